@@ -1,0 +1,30 @@
+# Two commands, each sets itself up from nothing:
+#   make demo   run the thesis square wave on the twin; log, summary and plots under runs/
+#   make test   run the test suite (fast tests and slow ones)
+PYTHON ?= python3
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+
+.PHONY: demo test test-fast bench clean
+
+$(STAMP): pyproject.toml
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[dev]'
+	touch $(STAMP)
+
+demo: $(STAMP)
+	MUJOCO_GL=$${MUJOCO_GL:-egl} $(PY) -m srarm_twin demo --out runs/demo
+
+test: $(STAMP)
+	MUJOCO_GL=$${MUJOCO_GL:-egl} $(PY) -m pytest -q
+
+test-fast: $(STAMP)
+	MUJOCO_GL=$${MUJOCO_GL:-egl} $(PY) -m pytest -q -m "not slow"
+
+bench: $(STAMP)
+	$(PY) -m srarm_twin bench
+
+clean:
+	rm -rf $(VENV) runs build *.egg-info .pytest_cache

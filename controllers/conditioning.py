@@ -1,0 +1,122 @@
+"""The output stage every controller shares: saturation to ±u_max, then a slew-rate limit.
+
+    out = OutputConditioner(u_max=10.0, slew_rate=50.0, dt=0.001)
+    out.apply(7.0)   # -> 0.05: clipped to ±10 V, then at most 50 V/s * 1 ms away from 0 V
+    out.reset()      # back to u_prev = 0 V, the DAQ's safe state
+
+Order: first clip to ±u_max, then limit the change to u_prev ± slew_rate·dt. The result stays
+within ±u_max because u_prev does. The scalar and batch paths do the same IEEE operations in the
+same order, so a batch of copies matches single copies bit for bit.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import numpy.typing as npt
+
+from controllers.base import check_batch, check_dt
+
+__all__ = ["OutputConditioner"]
+
+
+class OutputConditioner:
+    """Saturation and slew limit of a command, with the previous output as state.
+
+    Args:
+      u_max: saturation limit, volts (> 0); the output stays within ±u_max.
+      slew_rate: largest rate of change, volts per second (> 0), or ``None`` for no limit.
+      dt: sample period, seconds (> 0).
+      batch: ``None`` for one copy (floats), or B copies ((B,) arrays).
+    """
+
+    def __init__(
+        self,
+        u_max: float = 10.0,
+        slew_rate: float | None = 50.0,
+        *,
+        dt: float,
+        batch: int | None = None,
+    ) -> None:
+        if isinstance(u_max, bool) or not isinstance(u_max, (int, float, np.floating)) or not (
+            math.isfinite(u_max) and u_max > 0
+        ):
+            raise ValueError(f"u_max must be a finite number of volts > 0, got {u_max!r}")
+        if slew_rate is not None and (
+            isinstance(slew_rate, bool)
+            or not isinstance(slew_rate, (int, float, np.floating))
+            or not (math.isfinite(slew_rate) and slew_rate > 0)
+        ):
+            raise ValueError(
+                f"slew_rate must be None (off) or a finite number of volts per second > 0, "
+                f"got {slew_rate!r}"
+            )
+        self.u_max = float(u_max)
+        self.slew_rate = None if slew_rate is None else float(slew_rate)
+        self.dt = check_dt(dt)
+        self.batch = check_batch(batch)
+        self.max_change = None if slew_rate is None else self.slew_rate * self.dt
+        """Largest change per step, volts (slew_rate·dt), or ``None``."""
+        self.reset()
+
+    def reset(self) -> None:
+        """Previous output back to 0 V."""
+        self._u_prev = 0.0 if self.batch is None else np.zeros(self.batch)
+
+    @property
+    def u_prev(self) -> float | np.ndarray:
+        """The last output, volts: a float or a copy of the (B,) array."""
+        return self._u_prev if self.batch is None else self._u_prev.copy()
+
+    def bounds(self) -> tuple[float, float] | tuple[np.ndarray, np.ndarray]:
+        """(lo, hi): the interval the next output can reach, volts; floats or (B,) arrays."""
+        u_max, step, prev = self.u_max, self.max_change, self._u_prev
+        if step is None:
+            if self.batch is None:
+                return -u_max, u_max
+            return np.full(self.batch, -u_max), np.full(self.batch, u_max)
+        if self.batch is None:
+            return max(-u_max, prev - step), min(u_max, prev + step)
+        return np.maximum(-u_max, prev - step), np.minimum(u_max, prev + step)
+
+    def apply(self, u_raw: float | npt.ArrayLike) -> float | np.ndarray:
+        """Condition one raw command (volts) and remember it; float in/out or (B,) in/out.
+
+        Raises:
+          ValueError: the raw command is NaN (a bug upstream; never passed on silently).
+        """
+        u_max, step = self.u_max, self.max_change
+        if self.batch is None:
+            if u_raw != u_raw:
+                raise ValueError("raw command is NaN; refusing to pass it to the output")
+            u = u_max if u_raw > u_max else (-u_max if u_raw < -u_max else u_raw)
+            if step is not None:
+                prev = self._u_prev
+                hi = prev + step
+                lo = prev - step
+                u = hi if u > hi else (lo if u < lo else u)
+            u = float(u)
+            self._u_prev = u
+            return u
+        u = np.asarray(u_raw, dtype=np.float64)
+        if u.shape != (self.batch,):
+            raise ValueError(
+                f"raw command must have shape ({self.batch},), got shape {u.shape}"
+            )
+        if np.isnan(u).any():
+            raise ValueError("raw command is NaN; refusing to pass it to the output")
+        u = np.minimum(np.maximum(u, -u_max), u_max)
+        if step is not None:
+            prev = self._u_prev
+            u = np.minimum(np.maximum(u, prev - step), prev + step)
+        self._u_prev = u
+        return u.copy()
+
+    __call__ = apply
+
+    def __repr__(self) -> str:
+        return (
+            f"OutputConditioner(u_max={self.u_max!r}, slew_rate={self.slew_rate!r}, "
+            f"dt={self.dt!r}, batch={self.batch!r})"
+        )

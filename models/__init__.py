@@ -1,0 +1,1 @@
+"""MJCF models and parameter presets of the SR-ARM twin (package data)."""

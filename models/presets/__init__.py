@@ -1,0 +1,1 @@
+"""Parameter presets (TOML), listed by ``srarm-twin presets``."""

@@ -1,0 +1,26 @@
+"""`srarm-twin presets`: the shipped parameter presets, one line each."""
+
+from __future__ import annotations
+
+import argparse
+
+from ..params import load_params, preset_names
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("presets", help="list the shipped parameter presets",
+                       description="List the shipped parameter presets (models/presets/*.toml), one line "
+                                   "each; --show NAME prints one in full as TOML, a start for your own file.")
+    p.add_argument("--show", metavar="NAME", help="print the preset NAME as TOML")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.show:
+        print(load_params(args.show).to_toml(), end="")
+        return 0
+    names = preset_names()
+    width = max(map(len, names))
+    for name in names:
+        print(f"{name:<{width}}  {load_params(name).description}")
+    return 0

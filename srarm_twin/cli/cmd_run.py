@@ -1,0 +1,85 @@
+"""`srarm-twin run`: one experiment on the twin, with its log, summary and plots."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from ..experiment import RunConfig, run_experiment
+from ..scenarios import scenario, tick_count
+from .progress import tick_progress
+
+DESCRIPTION = """\
+Run one experiment: the scenario's reference drives the controller around the twin
+through the same DAQ seam as the bench, at --rate Hz in lockstep (no wall time).
+Writes DIR/run.mcap (the log: open it in Foxglove or with srarm_twin.load_run),
+DIR/summary.json (RMS and max tracking error over the whole run and over the last 40 %,
+steady-state error at the end of each constant segment, max |u|, max slew, final weights
+and their spread) and PNG plots of the thesis figures (tracking, error, control input,
+weights, and all four stacked in overview.png).
+
+Scenarios (`srarm-twin scenarios`): square, sine, sampled-sine (the 0.05 Hz sine held
+2 s per sample: the thesis's "10 seconds per sample" read as 10 samples per 20 s period,
+since samples 10 s apart of that sine are all zero), time-varying, step, chirp, prbs, or
+a TOML file. Each has a default preset, duration and controller."""
+
+
+def add_run_options(p: argparse.ArgumentParser) -> None:
+    """The options `run` shares with commands that run experiments (`hw run`)."""
+    p.add_argument("--scenario", default="square", metavar="S",
+                   help="scenario name or TOML file (default: square)")
+    src = p.add_mutually_exclusive_group()
+    src.add_argument("--preset", metavar="P", help="parameter preset (default: the scenario's)")
+    src.add_argument("--params", metavar="FILE", help="parameter TOML file instead of a preset")
+    p.add_argument("--controller", metavar="NAME",
+                   help="afir | pid | none | module:Class (default: the scenario's, usually afir)")
+    p.add_argument("--config", metavar="FILE",
+                   help="controller config TOML (fields of the law; default: the thesis values)")
+    p.add_argument("--duration", type=float, metavar="T", help="seconds to run (default: the scenario's)")
+    p.add_argument("--rate", type=float, default=1000.0, metavar="HZ", help="control rate (default: 1000)")
+    p.add_argument("--seed", type=int, metavar="N", help="seed for AFIR's randn θ(0) and the sensor noise")
+    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="folder for the log, summary and plots")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+
+
+def config_from_args(args: argparse.Namespace) -> RunConfig:
+    return RunConfig(scenario=args.scenario, params=args.params or args.preset, controller=args.controller,
+                     controller_config=args.config, duration=args.duration, rate=args.rate, seed=args.seed,
+                     out=args.out, plots=not args.no_plots)
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("run", help="run one experiment on the twin", description=DESCRIPTION,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_run_options(p)
+    p.set_defaults(func=run)
+
+
+def execute(config: RunConfig) -> int:
+    """Run with a progress bar and print the summary's headline figures."""
+    sc = scenario(config.scenario)
+    period = 1.0 / config.rate
+    n = tick_count(config.duration or sc.duration, period)
+    with tick_progress(n, f"{sc.name}", period=period) as progress:
+        outcome = run_experiment(config, progress=progress)
+    s = outcome.summary
+    print(f"{sc.name} on {s['preset']} with {s['controller']}: {outcome.result.ticks} ticks "
+          f"in {outcome.result.wall_time:.2f} s wall ({outcome.result.reason})")
+    print(f"  RMS error {s['rms_error']:.4f} V (last 40 %: {s['rms_error_last40']:.4f} V), "
+          f"max |e| {s['max_abs_error']:.3f} V")
+    if "max_abs_steady_state" in s:
+        print(f"  steady-state |e| at segment ends: max {s['max_abs_steady_state']:.4f} V "
+              f"({100 * s['max_abs_steady_state'] / s['full_scale']:.2f} % of full scale)")
+    print(f"  max |u| {s['max_abs_command']:.2f} V, max slew {s['max_slew']:.1f} V/s")
+    if "weight_mean" in s:
+        print(f"  final weights: mean {s['weight_mean']:.4f}, spread (std/mean) {100 * s['weight_spread']:.2f} %")
+    print(f"  wrote {outcome.log_path}, {outcome.out / 'summary.json'}"
+          + (f", {len(outcome.plots)} plots" if outcome.plots else ""))
+    if not outcome.result.completed:
+        print(f"  stopped early: {outcome.result.detail}")
+        return 1
+    return 0
+
+
+def run(args: argparse.Namespace) -> int:
+    return execute(config_from_args(args))

@@ -1,0 +1,180 @@
+"""One experiment, end to end: scenario → controller → DAQ → loop → MCAP log → summary → plots.
+
+  outcome = run_experiment(RunConfig(scenario="square", out=Path("runs/sq")))
+  outcome.summary["rms_error_last40"], outcome.log_path
+
+The CLI's `run`, `demo` and `thesis` commands and the tests all come through here.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime as dt
+import json
+import platform
+import shlex
+import socket
+import sys
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from controllers import controller_class, make_controller
+from hardware import DAQ, SafetyStage, open_daq
+
+from . import __version__
+from .loop import LoopResult, run_loop
+from .model import build_spec
+from .params import TwinParams, load_params
+from .plots import plot_run
+from .reader import load_run
+from .runlog import RunLogger
+from .scenarios import Scenario, scenario, tick_count
+from .summary import summarize
+from .twin_daq import open_twin_daq
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """What to run. None picks the scenario's default (preset, controller, duration).
+
+    scenario: a name or a TOML file. params: a preset name or TOML file (twin runs).
+    controller: "afir" | "pid" | "none" | "module:Class". controller_config: a TOML
+    file/text or a mapping of the controller's fields. rate: control rate, Hz.
+    seed: overrides the controller's seed (AFIR θ(0)) and the sensor noise seed.
+    daq: a DAQ URL; None runs the twin of `params`. out: the run's folder.
+    """
+
+    scenario: str = "square"
+    params: str | None = None
+    controller: str | None = None
+    controller_config: str | Mapping[str, Any] | None = None
+    duration: float | None = None
+    rate: float = 1000.0
+    seed: int | None = None
+    daq: str | None = None
+    out: Path = Path("runs/run")
+    plots: bool = True
+    command_line: str = field(default_factory=lambda: shlex.join(sys.argv))
+
+    def __post_init__(self) -> None:
+        if not (self.rate > 0):
+            raise ValueError(f"rate must be > 0 Hz, got {self.rate!r}")
+        if self.duration is not None and not (self.duration > 0):
+            raise ValueError(f"duration must be > 0 s, got {self.duration!r}")
+
+
+@dataclass
+class RunOutcome:
+    """What a run left behind: the log, summary.json, plots, and how the loop ended."""
+
+    out: Path
+    log_path: Path
+    summary: dict[str, Any]
+    result: LoopResult
+    plots: list[Path]
+
+
+@dataclass
+class Prepared:
+    """Everything built for a run, before it runs (used by run and by validation)."""
+
+    scenario: Scenario
+    params: TwinParams | None
+    controller: Any
+    controller_name: str
+    period: float
+    references: np.ndarray
+
+
+def prepare(config: RunConfig) -> Prepared:
+    """Resolve the scenario, parameters and controller of a run config."""
+    sc = scenario(config.scenario)
+    params = load_params(config.params or sc.preset) if config.daq is None or config.params else None
+    if params is not None and config.seed is not None:
+        params = params.with_values({"sensor.seed": config.seed})
+    period = 1.0 / config.rate
+    name = config.controller or sc.controller
+    controller = make_controller(name, config.controller_config, dt=period)
+    if config.seed is not None and hasattr(controller.config, "seed"):
+        seeded = dataclasses.replace(controller.config, seed=config.seed)
+        controller = controller_class(name)(seeded, period)
+    n = tick_count(config.duration or sc.duration, period)
+    refs = sc.reference(np.arange(n) * period)
+    return Prepared(sc, params, controller, name, period, refs)
+
+
+def run_metadata(prep: Prepared, daq: DAQ, config: RunConfig) -> dict[str, str]:
+    """The "srarm" metadata record: enough to rerun the experiment from the log alone."""
+    meta = {
+        "scenario": json.dumps(prep.scenario.to_mapping()),
+        "controller": prep.controller_name,
+        "controller_config": prep.controller.config_toml(),
+        "rate": repr(1.0 / prep.period),
+        "period": repr(prep.period),
+        "ticks": str(len(prep.references)),
+        "daq": daq.url,
+        "daq_info": json.dumps(dict(daq.metadata()), default=str),
+        "version": __version__,
+        "mujoco": mujoco.__version__,
+        "numpy": np.__version__,
+        "python": platform.python_version(),
+        "command_line": config.command_line,
+        "start_time": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
+        "host": socket.gethostname(),
+        "run_config": json.dumps({k: (str(v) if isinstance(v, Path) else v)
+                                  for k, v in dataclasses.asdict(config).items()}, default=str),
+    }
+    if prep.params is not None:
+        meta["params"] = prep.params.to_toml()
+        meta["preset"] = prep.params.name
+    return meta
+
+
+def run_experiment(config: RunConfig, *, progress: Callable[[int, int], None] | None = None) -> RunOutcome:
+    """Run config's experiment and write run.mcap, summary.json and the plots under config.out."""
+    prep = prepare(config)
+    out = Path(config.out)
+    out.mkdir(parents=True, exist_ok=True)
+    if config.daq is None:
+        daq: DAQ = open_twin_daq(prep.params, prep.period)
+    else:
+        daq = open_daq(config.daq)
+    with daq:
+        clock = daq.native_clock(prep.period)
+        if clock is None:
+            raise ValueError(f"{daq.url} has no clock of its own; hardware runs use `srarm-twin hw run`")
+        attachments = {"srarm.xml": build_spec(prep.params).to_xml()} if prep.params is not None else {}
+        log_path = out / "run.mcap"
+        with RunLogger(log_path, period=prep.period, metadata=run_metadata(prep, daq, config),
+                       attachments=attachments) as log:
+            result = run_loop(prep.controller, daq, clock, prep.references,
+                              safety=SafetyStage(daq.output_range), recorder=log, progress=progress)
+    summary, plots = summarize_log(log_path, prep, title=f"{prep.scenario.name} on "
+                                   f"{prep.params.name if prep.params else daq.url}", plots=config.plots)
+    summary["stop"] = {"reason": result.reason, "detail": result.detail, "ticks": result.ticks}
+    summary["wall_time"] = result.wall_time
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    return RunOutcome(out, log_path, summary, result, plots)
+
+
+def summarize_log(log_path: Path, prep: Prepared, *, title: str, plots: bool = True) -> tuple[dict[str, Any], list[Path]]:
+    """The summary figures of a logged run (and its plots), computed from the log itself."""
+    run = load_run(log_path)
+    y = run["/srarm/measurement"]["volts"]
+    n = len(y)
+    t = run.time("/srarm/measurement")
+    r = run["/srarm/reference"]["volts"][:n]
+    u = run["/srarm/command"]["volts"][:n]
+    ctl = run.topics.get("/srarm/controller", {})
+    weights = ctl.get("weights") if "weights" in ctl and np.ndim(ctl["weights"]) == 2 else None
+    summary = summarize(t, r, y, u, period=prep.period, segment_ends=prep.scenario.segment_ends(n * prep.period),
+                        weights=weights)
+    summary.update({"scenario": prep.scenario.name, "controller": prep.controller_name,
+                    "preset": prep.params.name if prep.params else None})
+    paths = plot_run(run, log_path.parent, title=title) if plots else []
+    return summary, paths

@@ -1,0 +1,143 @@
+"""The one control loop: controller × DAQ × clock × reference, for twin and hardware alike.
+
+  result = run_loop(controller, daq, clock, references, safety=SafetyStage(daq.output_range),
+                    recorder=logger)
+
+At tick k: read y(k), check it, compute u(k) from r(k) and y(k), condition it through the
+safety stage, write it, let the recorder note the tick, and let the clock advance to the
+next tick. Nothing here knows what is behind the DAQ: the twin, a serial bridge, a card,
+or a scripted fake in a test. The output is at 0 V before the first tick and on every way
+out (normal end, safety trip, exception, SIGINT, SIGTERM).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import signal
+import time
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import numpy as np
+
+from hardware import Clock, DAQ, SafetyStage, SafetyTrip
+
+
+class RunInterrupted(BaseException):
+    """SIGINT or SIGTERM arrived during a run (a BaseException, like KeyboardInterrupt)."""
+
+    def __init__(self, signum: int) -> None:
+        self.signum = signum
+        super().__init__(signal.Signals(signum).name)
+
+
+class Recorder(Protocol):
+    """What listens to the loop: the MCAP logger, an in-memory recorder, a live display."""
+
+    def record(self, tick: int, reference: Any, measurement: Any, command: Any,
+               controller_state: Mapping[str, Any], truth: Mapping[str, Any] | None) -> None:
+        """One tick: r(k), y(k), u(k) as written, the controller's state, ground truth."""
+
+    def stopped(self, tick: int, reason: str, detail: str) -> None:
+        """The run ended at tick (the first tick not run); the output is now 0 V."""
+
+
+@dataclass(frozen=True)
+class LoopResult:
+    """How a run ended. ticks: ticks completed. missed: ticks the clock skipped.
+    reason: "completed", "safety", "interrupted", "error". detail: the message."""
+
+    ticks: int
+    missed: int
+    reason: str
+    detail: str
+    wall_time: float
+
+    @property
+    def completed(self) -> bool:
+        return self.reason == "completed"
+
+
+@contextlib.contextmanager
+def interrupts_as_exceptions() -> Iterator[None]:
+    """Within the block, SIGINT and SIGTERM raise RunInterrupted (main thread only)."""
+    def handler(signum: int, _frame: Any) -> None:
+        raise RunInterrupted(signum)
+
+    try:
+        previous = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    except ValueError:  # not the main thread: leave signals alone
+        yield
+        return
+    try:
+        yield
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
+
+
+def run_loop(
+    controller: Any,
+    daq: DAQ,
+    clock: Clock,
+    references: Sequence[float] | np.ndarray,
+    *,
+    safety: SafetyStage | None = None,
+    recorder: Recorder | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    progress_every: int = 1000,
+) -> LoopResult:
+    """Run len(references) ticks (or until a stop) and return how the run ended.
+
+    references: r(k) in volts, shape (n,) for one bench or (n, B) for a batch. The
+    controller's dt must equal the clock period (RateMismatchError otherwise). A safety
+    trip or SIGINT/SIGTERM ends the run cleanly (reported in the result); any other
+    exception is re-raised after the output is at 0 V and the recorder was told.
+    """
+    clock.check_rate(controller.dt)
+    safety = safety if safety is not None else SafetyStage(daq.output_range)
+    refs = references.tolist() if isinstance(references, np.ndarray) and references.ndim == 1 else references
+    n = len(refs)
+    reason, detail, k = "completed", "", 0
+    started = time.perf_counter()
+    daq.safe_state()  # 0 V before enabling
+    clock.start()
+    read, write, step = daq.read, daq.write, controller.step
+    check, condition = safety.check_measurement, safety.filter_command
+    truth = daq.ground_truth
+    try:
+        with interrupts_as_exceptions():
+            while k < n:
+                y = read()
+                check(k, y)
+                r = refs[k]
+                u = condition(k, step(r, y))
+                write(u)
+                if recorder is not None:
+                    recorder.record(k, r, y, u, controller.state, truth())
+                k = clock.tick()
+                if progress is not None and k % progress_every == 0:
+                    progress(k, n)
+    except SafetyTrip as trip:
+        reason, detail = "safety", str(trip)
+    except RunInterrupted as stop:
+        reason, detail = "interrupted", f"stopped by {stop}"
+    except BaseException as exc:
+        reason, detail = "error", f"{type(exc).__name__}: {exc}"
+        _stop(daq, clock, recorder, min(k, n), reason, detail)
+        raise
+    _stop(daq, clock, recorder, min(k, n), reason, detail)
+    return LoopResult(min(k, n), clock.stats.missed, reason, detail, time.perf_counter() - started)
+
+
+def _stop(daq: DAQ, clock: Clock, recorder: Recorder | None, tick: int, reason: str, detail: str) -> None:
+    """Output to 0 V first, then tell the recorder and release the clock."""
+    try:
+        daq.safe_state()
+    finally:
+        try:
+            if recorder is not None:
+                recorder.stopped(tick, reason, detail)
+        finally:
+            clock.stop()

@@ -1,0 +1,263 @@
+"""The twin: the SR-ARM's MuJoCo model and data, stepped in whole control periods.
+
+  twin = Twin(load_params("lab-arm"), control_period=1e-3)
+  twin.apply_command(2.0)        # DAQ volts, held for the period
+  twin.advance()                 # substeps x mj_step
+  y = twin.measure()             # potentiometer volts through the sensor chain and ADC
+  twin.angle, twin.truth()       # ground truth (rad, rad/s, A, N·m)
+
+`BatchTwin` is the same for B variants at once, on `mujoco.batch.Batch`, with each
+variant compiled from its own parameter set; arrays of shape (B,) in and out.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import mujoco
+import numpy as np
+import numpy.typing as npt
+from mujoco import batch as mj_batch
+
+from .chain import SignalChain
+from .model import compile_model
+from .params import TwinParams
+
+
+class TwinError(ValueError):
+    """The twin was asked for something its model cannot do."""
+
+
+def substeps_per_period(control_period: float, timestep: float) -> int:
+    """How many physics steps make one control period; an error unless a whole number."""
+    if not (control_period > 0):
+        raise TwinError(f"control period must be > 0 s, got {control_period!r}")
+    n = round(control_period / timestep)
+    if n < 1 or not math.isclose(n * timestep, control_period, rel_tol=1e-9):
+        raise TwinError(
+            f"control period ({control_period:g} s) must be a whole number of physics timesteps "
+            f"(sim.timestep = {timestep:g} s); ratio is {control_period / timestep:g}"
+        )
+    return n
+
+
+class _Layout:
+    """Where the link angle, the motor joint and the motor's state live in a model."""
+
+    def __init__(self, model: mujoco.MjModel, params: TwinParams) -> None:
+        self.motor_id = model.actuator("motor").id
+        self.motor_dof = model.joint("hinge").dofadr[0]
+        # link angle = hinge, plus the gear play where backlash is modelled
+        self.angle_qpos = [model.joint("hinge").qposadr[0]]
+        self.angle_dof = [self.motor_dof]
+        if params.gear.backlash > 0:
+            self.angle_qpos.append(model.joint("backlash").qposadr[0])
+            self.angle_dof.append(model.joint("backlash").dofadr[0])
+        # the armature current is an activation state only when inductance is modelled
+        act = model.actuator_actadr[self.motor_id]
+        self.current_act = act if params.motor.inductance > 0 else -1
+
+
+class _MotorLaw:
+    """The dcmotor's current for ground truth, from its terminal law (vectorisable).
+
+    Exact with inductance (the state); otherwise i = (V - K·ω_m)/R clipped at the current
+    limit, with V the amplifier's voltage (voltage mode) or the drive voltage that delivers
+    the commanded torque within its rail (current mode), as MuJoCo's dcmotor computes it.
+    """
+
+    def __init__(self, params: TwinParams, model: mujoco.MjModel, layout: _Layout) -> None:
+        mp, ap = params.motor, params.amplifier
+        self.k = mp.k
+        self.r = mp.resistance
+        self.gear = params.gear.ratio
+        self.current_mode = ap.mode == "current"
+        self.rail = ap.rail if ap.rail is not None else np.inf
+        self.i_max = mp.current_limit if mp.current_limit is not None else np.inf
+        lo, hi = model.actuator_ctrlrange[layout.motor_id]
+        limited = bool(model.actuator_ctrllimited[layout.motor_id])
+        self.ctrl_lo, self.ctrl_hi = (lo, hi) if limited else (-np.inf, np.inf)
+
+    def current(self, ctrl, motor_joint_velocity):
+        ctrl = np.clip(ctrl, self.ctrl_lo, self.ctrl_hi)
+        emf = self.k * self.gear * np.asarray(motor_joint_velocity)
+        volts = np.clip(self.r / self.k * ctrl + emf, -self.rail, self.rail) if self.current_mode else ctrl
+        return np.clip((volts - emf) / self.r, -self.i_max, self.i_max)
+
+
+class Twin:
+    """One simulated SR-ARM. Time advances only through `advance()`."""
+
+    def __init__(self, params: TwinParams, *, control_period: float | None = None,
+                 model: mujoco.MjModel | None = None) -> None:
+        self.params = params
+        self.model = model if model is not None else compile_model(params)
+        self.data = mujoco.MjData(self.model)
+        self.control_period = float(control_period or params.sim.timestep)
+        self.substeps = substeps_per_period(self.control_period, self.model.opt.timestep)
+        self.chain = SignalChain(params)
+        self._layout = _Layout(self.model, params)
+        self._law = _MotorLaw(params, self.model, self._layout)
+        self._noisy = params.sensor.noise > 0
+        self.reset()
+
+    def reset(self, angle: float = 0.0, velocity: float = 0.0) -> None:
+        """Back to rest (or the given link angle, rad, and velocity, rad/s), command 0 V."""
+        mujoco.mj_resetData(self.model, self.data)
+        self.data.qpos[self._layout.angle_qpos[0]] = angle
+        self.data.qvel[self._layout.angle_dof[0]] = velocity
+        self.data.ctrl[:] = self.chain.command_to_ctrl(0.0)
+        self._rng = np.random.default_rng(self.params.sensor.seed)
+        self._fresh = False
+        mujoco.mj_forward(self.model, self.data)
+        self._fresh = True
+
+    # -- the DAQ side -------------------------------------------------------------------------
+    def apply_command(self, volts: float) -> None:
+        """Set the DAQ output, volts; held (zero-order) until the next call."""
+        self.data.ctrl[0] = self.chain.command_to_ctrl(float(volts))
+        self._fresh = False
+
+    def measure(self) -> float:
+        """The potentiometer reading at this instant, volts (after conditioning and ADC)."""
+        noise = self._rng.standard_normal() if self._noisy else 0.0
+        return self.chain.angle_to_volts(self.angle, noise)
+
+    def advance(self, periods: int = 1) -> None:
+        """Step physics by whole control periods with the command held."""
+        mujoco.mj_step(self.model, self.data, nstep=self.substeps * periods)
+        self._fresh = False
+
+    # -- ground truth -------------------------------------------------------------------------
+    @property
+    def time(self) -> float:
+        return self.data.time
+
+    @property
+    def angle(self) -> float:
+        """Link angle, rad (0 hanging down)."""
+        qpos = self.data.qpos
+        return float(sum(qpos[i] for i in self._layout.angle_qpos))
+
+    @property
+    def velocity(self) -> float:
+        """Link angular velocity, rad/s."""
+        qvel = self.data.qvel
+        return float(sum(qvel[i] for i in self._layout.angle_dof))
+
+    def truth(self) -> dict[str, float]:
+        """{"q" rad, "qdot" rad/s, "current" A, "torque" N·m at the link} at this instant."""
+        if not self._fresh:
+            mujoco.mj_forward(self.model, self.data)
+            self._fresh = True
+        layout, data = self._layout, self.data
+        if layout.current_act >= 0:
+            current = float(data.act[layout.current_act])
+        else:
+            current = float(self._law.current(data.ctrl[0], data.qvel[layout.motor_dof]))
+        return {
+            "q": self.angle,
+            "qdot": self.velocity,
+            "current": current,
+            "torque": float(data.qfrc_actuator[layout.motor_dof]),
+        }
+
+
+class BatchTwin:
+    """B variants of the SR-ARM stepped together by `mujoco.batch`; (B,) arrays in and out.
+
+    Every variant is compiled from its own parameter set, so a variant in the batch steps
+    exactly as a `Twin` of the same parameters does. Variants must share a model layout
+    (all with backlash or none, the same actuator delay).
+    """
+
+    def __init__(self, variants: Sequence[TwinParams], *, control_period: float, nthread: int = 0) -> None:
+        if not variants:
+            raise TwinError("a BatchTwin needs at least one parameter set")
+        self.variants = list(variants)
+        self.models = [compile_model(p) for p in self.variants]
+        first = self.models[0]
+        for i, m in enumerate(self.models):
+            shape = (m.nq, m.nv, m.na, m.nu, m.nhistory)
+            if shape != (first.nq, first.nv, first.na, first.nu, first.nhistory):
+                raise TwinError(
+                    f"variant {i} has model layout (nq, nv, na, nu, nhistory) = {shape}, variant 0 has "
+                    f"{(first.nq, first.nv, first.na, first.nu, first.nhistory)}; give every variant "
+                    "backlash (or none) and the same amplifier.delay"
+                )
+        self.nsim = len(self.variants)
+        self.control_period = float(control_period)
+        steps = {substeps_per_period(control_period, m.opt.timestep) for m in self.models}
+        if len(steps) != 1:
+            raise TwinError(f"variants need different substep counts {sorted(steps)}; use one sim.timestep")
+        self.substeps = steps.pop()
+        self.batch = mj_batch.Batch(first, nsim=self.nsim, nthread=nthread)
+        if self.nsim > 1:
+            self.batch.set_models(self.models)
+        self._layouts = [_Layout(m, p) for m, p in zip(self.models, self.variants)]
+        self._laws = [_MotorLaw(p, m, lay) for p, m, lay in zip(self.variants, self.models, self._layouts)]
+        self._qpos = self.batch.bind("qpos")
+        self._qvel = self.batch.bind("qvel")
+        self._ctrl = self.batch.bind("ctrl")
+        chains = [SignalChain(p) for p in self.variants]
+        self._chain = _stack_chains(chains)
+        self._angle_qpos = self._layouts[0].angle_qpos
+        self._angle_dof = self._layouts[0].angle_dof
+        if any(lay.angle_qpos != self._angle_qpos for lay in self._layouts):
+            raise TwinError("variants disagree on where the link angle lives")
+        self._noise_std = np.array([p.sensor.noise for p in self.variants])
+        self.reset()
+
+    def reset(self, angle: npt.ArrayLike = 0.0, velocity: npt.ArrayLike = 0.0) -> None:
+        """Every variant back to rest (or the given angles/velocities), command 0 V."""
+        self.batch.reset()
+        self._qpos[:, self._angle_qpos[0]] = angle
+        self._qvel[:, self._angle_dof[0]] = velocity
+        self._ctrl[:, 0] = self._chain.command_to_ctrl(np.zeros(self.nsim))
+        self.batch.forward()
+        self._rngs = [np.random.default_rng(p.sensor.seed) for p in self.variants]
+
+    def apply_command(self, volts: npt.ArrayLike) -> None:
+        u = np.broadcast_to(np.asarray(volts, dtype=float), (self.nsim,))
+        self._ctrl[:, 0] = self._chain.command_to_ctrl(u)
+
+    def measure(self) -> np.ndarray:
+        """(B,) potentiometer volts; each variant's noise from its own seeded generator."""
+        noise = np.array([g.standard_normal() if s > 0 else 0.0 for g, s in zip(self._rngs, self._noise_std)])
+        return self._chain.angle_to_volts(self.angle, noise)
+
+    def advance(self, periods: int = 1) -> None:
+        self.batch.step(nstep=self.substeps * periods)
+
+    @property
+    def angle(self) -> np.ndarray:
+        return self._qpos[:, self._angle_qpos].sum(axis=1)
+
+    @property
+    def velocity(self) -> np.ndarray:
+        return self._qvel[:, self._angle_dof].sum(axis=1)
+
+    def truth(self) -> dict[str, np.ndarray]:
+        """Ground truth per variant ("q", "qdot", "current", "torque" are (B,) arrays)."""
+        self.batch.forward()
+        qfrc = self.batch.bind("qfrc_actuator")
+        act = self.batch.bind("act") if self.models[0].na else None
+        current = np.empty(self.nsim)
+        torque = np.empty(self.nsim)
+        for i, (lay, law) in enumerate(zip(self._layouts, self._laws)):
+            if lay.current_act >= 0:
+                current[i] = act[i, lay.current_act]
+            else:
+                current[i] = law.current(self._ctrl[i, 0], self._qvel[i, lay.motor_dof])
+            torque[i] = qfrc[i, lay.motor_dof]
+        return {"q": self.angle, "qdot": self.velocity, "current": current, "torque": torque}
+
+
+def _stack_chains(chains: Sequence[SignalChain]) -> SignalChain:
+    """One SignalChain whose coefficients are (B,) arrays, one entry per variant."""
+    stacked = object.__new__(SignalChain)
+    for name in vars(chains[0]):
+        values = np.array([getattr(c, name) for c in chains], dtype=float)
+        setattr(stacked, name, values)
+    return stacked

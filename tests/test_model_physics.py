@@ -1,0 +1,135 @@
+"""The compiled twin is the thesis's physics: checked against scipy, closed forms and MuJoCo itself."""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from srarm_twin.model import compile_model, linearize, plant_coefficients, thesis_plant
+from srarm_twin.params import load_params, preset_names
+from srarm_twin.twin import Twin, TwinError
+
+
+def chirp_volts(t: np.ndarray) -> np.ndarray:
+    """A 10 s, 0.05 -> 2 Hz linear chirp of 3 V amplitude, the open-loop excitation."""
+    f0, f1, duration = 0.05, 2.0, 10.0
+    return 3.0 * np.sin(2 * np.pi * (f0 * t + 0.5 * (f1 - f0) / duration * t**2))
+
+
+@pytest.mark.parametrize("preset,lam1,lam2", [("thesis-square", 5.0, 2.0), ("thesis-sine", 1.7, 2.6)])
+def test_thesis_preset_matches_scipy_ode_under_chirp(preset, lam1, lam2):
+    params = load_params(preset)
+    twin = Twin(params, control_period=1e-3)
+    period, n = 1e-3, 10_000
+    u = chirp_volts(np.arange(n) * period)
+    q_twin = np.empty(n + 1)
+    q_twin[0] = twin.angle
+    for k in range(n):
+        twin.apply_command(float(u[k]))
+        twin.advance()
+        q_twin[k + 1] = twin.angle
+
+    # independent: q'' = -lam1 q' - lam2 sin q + b u, u zero-order held, integrated per interval
+    state = np.zeros(2)
+    q_ref = np.empty(n + 1)
+    q_ref[0] = 0.0
+    for k in range(n):
+        sol = solve_ivp(lambda _t, x, uk=u[k]: [x[1], -lam1 * x[1] - lam2 * math.sin(x[0]) + uk],
+                        (0.0, period), state, rtol=1e-10, atol=1e-12)
+        state = sol.y[:, -1]
+        q_ref[k + 1] = state[0]
+    err = np.max(np.abs(q_twin - q_ref))
+    print(f"{preset}: max |dq| = {err:.3g} rad")
+    assert err <= 1e-3
+    assert np.ptp(q_ref) > 0.5  # the chirp really moved the arm
+
+
+@pytest.mark.parametrize("preset,lam1,lam2", [("thesis-square", 5.0, 2.0), ("thesis-sine", 1.7, 2.6)])
+def test_thesis_presets_are_the_derivation(preset, lam1, lam2):
+    params = load_params(preset)
+    derived = thesis_plant(lam1, lam2, 1.0)
+    for name in ("link", "joint", "gear", "motor", "amplifier", "sensor", "daq", "sim"):
+        assert getattr(params, name) == getattr(derived, name), name
+    c = plant_coefficients(params)
+    assert (c.lambda1, c.lambda2, c.b) == pytest.approx((lam1, lam2, 1.0), rel=1e-12)
+
+
+@pytest.mark.parametrize("preset", preset_names())
+def test_closed_form_coefficients_agree_with_mujoco_linearisation(preset):
+    # friction and hard stops are not part of eq. 3.2: linearise the smooth plant
+    params = load_params(preset).with_values({"joint.frictionloss": 0.0, "joint.range": None})
+    c = plant_coefficients(params)
+    a, b = linearize(compile_model(params))
+    gain = params.amplifier.gain  # MuJoCo's control is the amplifier's output, not DAQ volts
+    assert -a[1, 1] == pytest.approx(c.lambda1, rel=0.01)
+    assert -a[1, 0] == pytest.approx(c.lambda2, rel=0.01)
+    assert b[1, 0] * gain == pytest.approx(c.b, rel=0.01)
+
+
+def test_lab_arm_no_load_speed_is_the_catalogue_value():
+    params = load_params("lab-arm").with_values({"sim.gravity": 0.0, "joint.range": None})
+    twin = Twin(params)
+    twin.apply_command(10.0)  # full DAQ output: the amplifier's 12 V rail
+    for _ in range(1500):
+        twin.advance()
+    catalogue = 3456 / params.gear.ratio * 2 * math.pi / 60  # rad/s at the link
+    assert twin.velocity == pytest.approx(catalogue, rel=0.05)
+    # the datasheet's friction torque, reflected, draws the no-load current Kt I0 = T_f
+    assert twin.truth()["current"] == pytest.approx(0.47, rel=0.05)
+
+
+@pytest.mark.parametrize("preset", preset_names())
+def test_every_preset_runs_random_commands_without_warnings(preset):
+    params = load_params(preset)
+    twin = Twin(params)
+    rng = np.random.default_rng(0)
+    for _ in range(1000):
+        twin.apply_command(float(rng.uniform(-10, 10)))
+        twin.advance()
+        assert np.isfinite(twin.measure())
+    warnings = twin.data.warning
+    assert all(w.number == 0 for w in warnings), [(mujoco.mjtWarning(i).name, w.number) for i, w in enumerate(warnings) if w.number]
+
+
+def test_gravity_sign_and_rest_angle():
+    # q'' + l1 q' + l2 sin q = b u: a constant 1 V holds the thesis-square arm at asin(b/l2)
+    twin = Twin(load_params("thesis-square"))
+    twin.apply_command(1.0)
+    for _ in range(30000):
+        twin.advance()
+    assert twin.angle == pytest.approx(math.asin(0.5), abs=1e-4)
+
+
+def test_control_period_must_be_whole_timesteps():
+    with pytest.raises(TwinError, match=r"control period \(0.0015 s\) must be a whole number.*0.001 s"):
+        Twin(load_params("thesis-square"), control_period=1.5e-3)
+
+
+def test_backlash_adds_play_between_gear_and_link():
+    params = load_params("lab-arm").with_values({"gear.backlash": 0.05, "sim.gravity": 0.0})
+    model = compile_model(params)
+    assert model.nv == 2 and model.joint("backlash").range[1] == pytest.approx(0.025)
+    twin = Twin(params, model=model)
+    twin.apply_command(0.5)
+    for _ in range(300):
+        twin.advance()
+    # the link's sensor angle is the sum of gear output and play
+    gear, play = twin.data.qpos[model.joint("hinge").qposadr[0]], twin.data.qpos[model.joint("backlash").qposadr[0]]
+    assert twin.angle == pytest.approx(gear + play)
+    assert twin.measure() == pytest.approx(twin.angle * 10 / math.pi, abs=0.02)
+
+
+def test_current_mode_amplifier_commands_torque():
+    params = load_params("lab-arm").with_values(
+        {"amplifier.mode": "current", "amplifier.gain": 0.5, "amplifier.rail": 24.0, "joint.frictionloss": 0.0,
+         "daq.dac_bits": 0})
+    twin = Twin(params)
+    twin.apply_command(2.0)  # 1 A
+    twin.advance()
+    truth = twin.truth()
+    assert truth["current"] == pytest.approx(1.0, rel=1e-6)
+    assert truth["torque"] == pytest.approx(params.gear.ratio * params.motor.k * 1.0, rel=1e-6)
