@@ -48,7 +48,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except (CLIError, ValueError, OSError, RuntimeError, LookupError) as exc:
+    except (CLIError, ValueError, OSError, RuntimeError, LookupError, ImportError, TypeError) as exc:
         if args.debug:
             traceback.print_exc()
         message = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
