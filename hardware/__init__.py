@@ -1,12 +1,22 @@
 """The bench side of the project: the DAQ seam, clocks, the safety stage and real backends.
 
-Knows nothing of ``controllers`` or ``srarm_twin``.
+Knows nothing of ``controllers`` or ``srarm_twin``. Backends open by URL (`open_daq`):
+``serial://`` (the microcontroller bridge, `serial_daq`), ``comedi://`` (the PCI-1711 through
+comedilib, `comedi_daq`), ``nidaqmx://`` (NI-DAQmx, `nidaqmx_daq`); each imported on first use.
 """
 
 from .clock import Clock, ClockError, ClockStats, RateMismatchError, StepClock
 from .daq import DAQ, DAQError, VoltageRange
-from .safety import SafetyStage, SafetyTrip
+from .estop import EStop
+from .paced import DeviceClock, PacedDAQ
+from .realtime import DeadlineTrip, OverrunPolicy, RealTimeClock, TimingStats, measure_lateness
+from .safety import SafetyLimits, SafetyStage, SafetySupervisor, SafetyTrip
+from .tuning import TuningReport, TuningRequest, realtime_tuning
 from .url import ParsedURL, daq_schemes, open_daq, parse_daq_url, register_daq_scheme
+
+register_daq_scheme("serial", "hardware.serial_daq:open_serial")
+register_daq_scheme("comedi", "hardware.comedi_daq:open_comedi")
+register_daq_scheme("nidaqmx", "hardware.nidaqmx_daq:open_nidaqmx")
 
 __all__ = [
     "Clock",
@@ -14,14 +24,27 @@ __all__ = [
     "ClockStats",
     "DAQ",
     "DAQError",
+    "DeadlineTrip",
+    "DeviceClock",
+    "EStop",
+    "OverrunPolicy",
+    "PacedDAQ",
     "ParsedURL",
     "RateMismatchError",
+    "RealTimeClock",
+    "SafetyLimits",
     "SafetyStage",
+    "SafetySupervisor",
     "SafetyTrip",
     "StepClock",
+    "TimingStats",
+    "TuningReport",
+    "TuningRequest",
     "VoltageRange",
     "daq_schemes",
+    "measure_lateness",
     "open_daq",
     "parse_daq_url",
+    "realtime_tuning",
     "register_daq_scheme",
 ]

@@ -4,15 +4,29 @@
   stage.check_measurement(k, y)        # raises SafetyTrip on an implausible or unsafe reading
   u = stage.filter_command(k, u)       # clamp into the DAQ's output range
 
+  sup = SafetySupervisor(SafetyLimits(output_range=daq.output_range, slew=50.0,
+                                      soft_limits=(-8.0, 8.0), watchdog=0.05), period=1e-3,
+                         on_event=logger.event, estop=estop)
+
 A trip ends the run: the loop puts the output at 0 V, logs the reason and stops.
+`SafetyStage` only clamps and refuses NaN; `SafetySupervisor` is the full supervisor of a
+hardware run: clamp and slew limit (also on (B,) batches), soft angle limits in sensor volts,
+sensor plausibility (NaN, out of range, stuck at a rail, a jump no arm can make in one tick),
+a deadline watchdog on the time between measurements, and an e-stop.
 """
 
 from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
 
 from .daq import VoltageRange
+
+EventHook = Callable[[int, str, str, str], None]
 
 
 class SafetyTrip(RuntimeError):
@@ -57,3 +71,187 @@ class SafetyStage:
         if np.any(out != v):
             self.clamped += 1
         return out
+
+
+@dataclass(frozen=True)
+class SafetyLimits:
+    """What the supervisor enforces. Volts at the DAQ seam, seconds, ticks.
+
+    output_range: commands are clamped into it.
+    slew: max command slew, V/s (None: off); the thesis bench's is 50 V/s.
+    soft_limits: (low, high) sensor volts; a reading beyond trips (output to 0 V, stop).
+    input_range: plausible readings; beyond by more than `range_margin` trips.
+    rail_margin, stuck_ticks: a reading within rail_margin of an input_range end for
+        stuck_ticks consecutive ticks trips (open wiper, unplugged sensor); None: off.
+    max_rate: the fastest sensor change any arm can make, V/s; a larger jump between
+        two readings trips (None: off). The default 2000 V/s is 2 V per 1 ms tick: 630
+        rad/s at the link at 3.18 V/rad, twice a 3200 rpm motor with no gear at all.
+    watchdog: the longest wall time between two measurements, s (None: off).
+    """
+
+    output_range: VoltageRange = VoltageRange()
+    slew: float | None = None
+    soft_limits: tuple[float, float] | None = None
+    input_range: VoltageRange | None = None
+    range_margin: float = 0.05
+    rail_margin: float = 0.02
+    stuck_ticks: int | None = None
+    max_rate: float | None = None
+    watchdog: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.slew is not None and not (self.slew > 0):
+            raise ValueError(f"slew limit must be > 0 V/s or None, got {self.slew!r}")
+        if self.soft_limits is not None:
+            lo, hi = self.soft_limits
+            if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
+                raise ValueError(f"soft limits must be finite with low < high, got {self.soft_limits!r}")
+            object.__setattr__(self, "soft_limits", (float(lo), float(hi)))
+        if self.stuck_ticks is not None and self.stuck_ticks < 1:
+            raise ValueError(f"stuck_ticks must be >= 1 or None, got {self.stuck_ticks!r}")
+        if self.max_rate is not None and not (self.max_rate > 0):
+            raise ValueError(f"max_rate must be > 0 V/s or None, got {self.max_rate!r}")
+        if self.watchdog is not None and not (self.watchdog > 0):
+            raise ValueError(f"watchdog must be > 0 s or None, got {self.watchdog!r}")
+        if self.range_margin < 0 or self.rail_margin < 0:
+            raise ValueError(f"margins must be >= 0 V, got range {self.range_margin!r}, rail {self.rail_margin!r}")
+
+    @classmethod
+    def for_hardware(cls, output_range: VoltageRange, input_range: VoltageRange, **overrides: object) -> SafetyLimits:
+        """The defaults of a hardware run: 50 V/s slew, plausibility and a 50 ms watchdog."""
+        base = dict(output_range=output_range, input_range=input_range, slew=50.0, stuck_ticks=200,
+                    max_rate=2000.0, watchdog=0.05)
+        base.update(overrides)
+        return cls(**base)  # type: ignore[arg-type]
+
+    def to_dict(self) -> dict[str, object]:
+        rng = lambda r: None if r is None else [r.low, r.high]  # noqa: E731
+        return {"output_range": rng(self.output_range), "slew": self.slew,
+                "soft_limits": list(self.soft_limits) if self.soft_limits else None,
+                "input_range": rng(self.input_range), "range_margin": self.range_margin,
+                "rail_margin": self.rail_margin, "stuck_ticks": self.stuck_ticks,
+                "max_rate": self.max_rate, "watchdog": self.watchdog}
+
+
+class SafetySupervisor(SafetyStage):
+    """The full supervisor: a SafetyStage with slew, soft limits, plausibility, watchdog, e-stop.
+
+    period: the loop's period, s (slew and jump limits scale with the ticks elapsed).
+    on_event: hook(tick, kind, reason, detail), e.g. RunLogger.event; each trip is reported
+    there (kind "trip") before it is raised, and the first clamp / slew limit of a run too.
+    estop: anything with a `triggered` attribute (str reason or "") checked every tick.
+    now: the wall-time source of the watchdog (seconds, injectable for tests).
+    """
+
+    def __init__(self, limits: SafetyLimits, *, period: float, on_event: EventHook | None = None,
+                 estop: object | None = None, now: Callable[[], float] = time.monotonic) -> None:
+        super().__init__(limits.output_range)
+        if not (period > 0):
+            raise ValueError(f"period must be > 0 s, got {period!r}")
+        self.limits = limits
+        self.period = float(period)
+        self.on_event = on_event
+        self.estop = estop
+        self.now = now
+        self.reset()
+
+    def reset(self) -> None:
+        super().reset()
+        self.slew_limited = 0
+        self.trips: list[SafetyTrip] = []
+        self._last_y: np.ndarray | float | None = None
+        self._last_k: int | None = None
+        self._last_t: float | None = None
+        self._last_u: np.ndarray | float | None = None
+        self._last_uk: int | None = None
+        self._rail_run = 0
+
+    def counts(self) -> dict[str, int]:
+        return {"clamped": self.clamped, "slew_limited": self.slew_limited, "trips": len(self.trips)}
+
+    # -- trips ------------------------------------------------------------------------------
+    def trip(self, tick: int, reason: str, detail: str = "") -> SafetyTrip:
+        """Record and report a trip; the caller raises what this returns."""
+        trip = SafetyTrip(reason, tick, detail)
+        self.trips.append(trip)
+        if self.on_event is not None:
+            self.on_event(tick, "trip", reason, detail)
+        return trip
+
+    def _event(self, tick: int, kind: str, reason: str, detail: str) -> None:
+        if self.on_event is not None:
+            self.on_event(tick, kind, reason, detail)
+
+    # -- the loop's calls -------------------------------------------------------------------
+    def check_measurement(self, tick: int, volts: float | np.ndarray) -> None:
+        lim = self.limits
+        now = self.now()
+        if self.estop is not None and getattr(self.estop, "triggered", ""):
+            raise self.trip(tick, "e-stop", str(self.estop.triggered))
+        if lim.watchdog is not None and self._last_t is not None and now - self._last_t > lim.watchdog:
+            raise self.trip(tick, "deadline watchdog",
+                            f"{(now - self._last_t) * 1e3:.1f} ms since the last measurement "
+                            f"(limit {lim.watchdog * 1e3:.1f} ms)")
+        y = volts if isinstance(volts, float) else np.asarray(volts, dtype=float)
+        if not np.all(np.isfinite(y)):
+            raise self.trip(tick, "sensor reading is not finite", f"read {volts!r}")
+        if lim.input_range is not None:
+            lo, hi = lim.input_range.low - lim.range_margin, lim.input_range.high + lim.range_margin
+            if np.any(y < lo) or np.any(y > hi):
+                raise self.trip(tick, "sensor reading out of range",
+                                f"read {_fmt(y)} V, plausible [{lim.input_range.low:g}, {lim.input_range.high:g}] V")
+            if lim.stuck_ticks is not None:
+                at_rail = (np.any(y >= lim.input_range.high - lim.rail_margin)
+                           or np.any(y <= lim.input_range.low + lim.rail_margin))
+                self._rail_run = self._rail_run + 1 if at_rail else 0
+                if self._rail_run >= lim.stuck_ticks:
+                    raise self.trip(tick, "sensor stuck at a rail",
+                                    f"read {_fmt(y)} V for {self._rail_run} ticks (limit {lim.stuck_ticks}); "
+                                    "open wiper or unplugged sensor?")
+        if lim.soft_limits is not None:
+            lo, hi = lim.soft_limits
+            if np.any(y < lo) or np.any(y > hi):
+                raise self.trip(tick, "soft angle limit exceeded", f"read {_fmt(y)} V, limits [{lo:g}, {hi:g}] V")
+        if lim.max_rate is not None and self._last_y is not None:
+            ticks = max(1, tick - (self._last_k or 0))
+            jump = np.max(np.abs(y - self._last_y))
+            if jump > lim.max_rate * self.period * ticks:
+                raise self.trip(tick, "implausible sensor jump",
+                                f"{jump:.3f} V in {ticks} tick(s), limit {lim.max_rate * self.period * ticks:.3f} V "
+                                f"({lim.max_rate:g} V/s)")
+        self._last_y, self._last_k, self._last_t = y, tick, now
+
+    def filter_command(self, tick: int, volts: npt.ArrayLike) -> float | np.ndarray:
+        """Clamp into the output range, then limit the slew from the last command written."""
+        clamped_before = self.clamped
+        u = super().filter_command(tick, volts)
+        if self.clamped > clamped_before and self.clamped == 1:
+            self._event(tick, "safety", "command clamped", f"{_fmt(volts)} V into "
+                        f"[{self.output_range.low:g}, {self.output_range.high:g}] V (first time; counted after)")
+        slew = self.limits.slew
+        if slew is not None:
+            if self._last_u is None:
+                prev = 0.0  # the output sits at 0 V before the first command
+                ticks = 1
+            else:
+                prev, ticks = self._last_u, max(1, tick - (self._last_uk or 0))
+            step = slew * self.period * ticks
+            if isinstance(u, float) and isinstance(prev, float):
+                limited = min(max(u, prev - step), prev + step)
+                changed = limited != u
+            else:
+                limited = np.clip(u, np.asarray(prev) - step, np.asarray(prev) + step)
+                changed = bool(np.any(limited != u))
+            if changed:
+                self.slew_limited += 1
+                if self.slew_limited == 1:
+                    self._event(tick, "safety", "command slew limited",
+                                f"{_fmt(u)} V after {_fmt(prev)} V, limit {slew:g} V/s (first time; counted after)")
+            u = limited
+        self._last_u, self._last_uk = u, tick
+        return u
+
+
+def _fmt(v: object) -> str:
+    a = np.asarray(v, dtype=float)
+    return f"{float(a):.4g}" if a.ndim == 0 else np.array2string(a, precision=4, threshold=6)

@@ -1,0 +1,264 @@
+"""`serial://` — the microcontroller bridge over a serial port (USB CDC, UART, or a pty).
+
+  daq = open_daq("serial:///dev/ttyACM0?baud=2000000&watchdog_ms=50&losses=5")
+  clock = daq.native_clock(1e-3)          # the device owns the 1 kHz clock
+
+The device speaks `hardware.protocol` (COBS + CRC-16 frames). Opening sends Hello and
+checks the Info answer (protocol version, period); the clock's start sends Start, and from
+then on each `tick()` blocks for the next Sample. `write()` sends a Command for the current
+tick. A run is stopped safely (`LinkFault`, a SafetyTrip) when `losses` frames in a row were
+lost, when the device's watchdog tripped, or when the device reports a sensor fault; a
+transport failure (unplugged, the emulator's end closed) is `LinkLost`, a DAQError. In both
+cases the device's own watchdog puts its output at 0 V within watchdog_ms of the last
+command, whatever the host does.
+
+URL options: baud (default 2000000; ignored by USB CDC and ptys), rate (Hz, 1000),
+watchdog_ms (50), losses (consecutive lost frames that stop a run, 5), timeout (s without
+a sample that stops a run, 0.05), hello_timeout (s, 1.0).
+"""
+
+from __future__ import annotations
+
+import time
+from collections import Counter
+from collections.abc import Mapping
+from typing import Any
+
+import numpy.typing as npt
+
+from .daq import DAQError, VoltageRange
+from .link import Link, LinkLost
+from .paced import PacedDAQ
+from .protocol import NO_TICK, VERSION, Command, Fault, FaultCode, Flags, Hello, Info, Sample, Start, Status, Stop
+from .safety import SafetyTrip
+from .url import ParsedURL
+
+
+class LinkFault(SafetyTrip):
+    """The bridge reported or suffered a fault that must stop the run (frames lost in a row,
+    device watchdog, sensor fault)."""
+
+
+class SerialDAQ(PacedDAQ):
+    """A PacedDAQ over a `Link` to a bridge device; see the module docstring.
+
+    port: an open pyserial-like port (serial_for_url(...), a pty, loop://).
+    """
+
+    def __init__(self, port: Any, *, url: str = "serial://", rate: float = 1000.0, watchdog_ms: int = 50,
+                 losses: int = 5, timeout: float = 0.05, hello_timeout: float = 1.0,
+                 confirm_timeout: float = 0.05) -> None:
+        if losses < 1:
+            raise ValueError(f"losses must be >= 1 frame, got {losses!r}")
+        self.url = url
+        self.link = Link(port, name=url)
+        self.rate = float(rate)
+        self.timeout = float(timeout)
+        self.watchdog_ms = int(watchdog_ms)
+        self.loss_limit = int(losses)
+        self.confirm_timeout = confirm_timeout
+        self.info: Info | None = None
+        self.last: Sample | None = None
+        self.faults: list[Fault] = []
+        self.latency = Counter()        # ticks by which each applied command was late (0 = on time)
+        self.device_rx_errors = 0
+        self._tick = 0
+        self._commanded = False
+        try:
+            self.info = self._hello(hello_timeout)
+        except BaseException:
+            self.link.close()
+            self._closed = True
+            raise
+        fs = self.info.full_scale_mv / 1000.0
+        self.input_range = VoltageRange(-fs, fs)
+        self.output_range = VoltageRange(-fs, fs)
+
+    # -- handshake ------------------------------------------------------------------------------
+    def _hello(self, timeout: float) -> Info:
+        period_us = round(1e6 / self.rate)
+        deadline = time.monotonic() + timeout
+        tries = 0
+        while time.monotonic() < deadline:
+            self.link.send(Hello(period_us, self.watchdog_ms))
+            tries += 1
+            end = min(deadline, time.monotonic() + timeout / 4)
+            while time.monotonic() < end:
+                got = self.link.receive(end - time.monotonic())
+                if got is None:
+                    break
+                msg, _ = got
+                if isinstance(msg, Info):
+                    if msg.period_us != period_us:
+                        raise DAQError(f"{self.url}: device runs at period {msg.period_us} µs, "
+                                       f"asked for {period_us} µs (rate {self.rate:g} Hz)")
+                    return msg
+                if isinstance(msg, Fault) and msg.code == FaultCode.BAD_VERSION:
+                    raise DAQError(f"{self.url}: device refused protocol version {VERSION}; "
+                                   "flash the firmware of this release (hardware/firmware/)")
+        raise DAQError(f"{self.url}: no answer to Hello within {timeout:g} s ({tries} tries, "
+                       f"{self.link.stats.bad_frames} bad frames); is the bridge firmware running "
+                       "and the baud rate right?")
+
+    # -- PacedDAQ -------------------------------------------------------------------------------
+    def _begin(self, period: float) -> None:
+        if round(period * 1e6) != self.info.period_us:
+            raise DAQError(f"{self.url}: loop period {period * 1e6:g} µs differs from the device's "
+                           f"{self.info.period_us} µs; open with ?rate={1.0 / period:g}")
+        self.link.discard_input()
+        self._commanded = False
+        self.last = None
+        self.link.send(Start())
+
+    def _end(self) -> None:
+        if self.link.is_lost:
+            return
+        self.link.send(Stop())
+        self._await_status(self.confirm_timeout)
+
+    def _await(self, timeout: float) -> tuple[float, int] | None:
+        deadline = time.monotonic() + timeout
+        self.link.poll()
+        latest: Sample | None = None
+        while True:
+            while self.link.pending():
+                msg, gap = self.link.receive(0)
+                self._check_gap(gap)
+                if type(msg) is Sample:
+                    latest = msg
+                    self._note_sample(msg)
+                elif isinstance(msg, Fault):
+                    self._note_fault(msg)
+            if latest is not None:
+                self._tick = latest.tick
+                return latest.ain, latest.tick
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                return None
+            got = self.link.receive(remaining)
+            if got is None:
+                return None
+            msg, gap = got
+            self._check_gap(gap)
+            if type(msg) is Sample:
+                latest = msg
+                self._note_sample(msg)
+            elif isinstance(msg, Fault):
+                self._note_fault(msg)
+
+    def _check_gap(self, gap: int) -> None:
+        if gap >= self.loss_limit:
+            raise LinkFault(f"{gap} consecutive frames lost (limit {self.loss_limit})", self._tick + 1,
+                            f"{self.url}: {self.link.stats.lost} lost and {self.link.stats.bad_frames} "
+                            "bad frames in all")
+
+    def _note_sample(self, s: Sample) -> None:
+        self.last = s
+        self.device_rx_errors = s.rx_errors
+        if s.cmd_tick != NO_TICK and s.tick > 0:
+            self.latency[max(0, s.tick - 1 - s.cmd_tick)] += 1
+        if s.flags & Flags.WATCHDOG and self._commanded:
+            raise LinkFault("device watchdog tripped", s.tick,
+                            f"no command reached the device for {self.info.watchdog_ms} ms; its output is at 0 V")
+        if s.flags & Flags.SENSOR_FAULT:
+            raise LinkFault("device reports a sensor fault", s.tick, f"flags 0x{s.flags:02X}")
+
+    def _note_fault(self, f: Fault) -> None:
+        self.faults.append(f)
+
+    # -- DAQ ------------------------------------------------------------------------------------
+    def _write(self, volts: npt.ArrayLike) -> None:
+        v = float(volts)
+        v = min(max(v, self.output_range.low), self.output_range.high) if v == v else 0.0
+        self.link.send(Command(self._tick, v))
+        if self._running:
+            self._commanded = True
+
+    def safe_state(self) -> None:
+        """Command 0 V and wait until the device's next frame shows 0 V on its output.
+
+        When the link is already lost this returns: the device's watchdog sets 0 V on its own.
+        DAQError when the device is alive but does not confirm within confirm_timeout."""
+        if self._closed or self.link.is_lost:
+            return
+        if not self._running:
+            self.link.send(Stop())
+            if not self._await_status(self.confirm_timeout):
+                raise DAQError(f"{self.url}: device did not confirm Stop (0 V) within "
+                               f"{self.confirm_timeout * 1e3:.0f} ms")
+            return
+        deadline = time.monotonic() + self.confirm_timeout
+        while time.monotonic() < deadline:
+            self.link.send(Command(self._tick, 0.0))
+            end = min(deadline, time.monotonic() + 0.005)
+            while time.monotonic() < end:
+                got = self.link.receive(end - time.monotonic())
+                if got is None:
+                    break
+                msg, _ = got
+                if isinstance(msg, Sample):
+                    self.last = msg
+                    self._tick = msg.tick
+                    if msg.aout == 0.0:
+                        return
+        raise DAQError(f"{self.url}: device did not confirm 0 V within {self.confirm_timeout * 1e3:.0f} ms")
+
+    def _await_status(self, timeout: float) -> bool:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            try:
+                got = self.link.receive(deadline - time.monotonic())
+            except LinkLost:
+                return False
+            if got is None:
+                return False
+            if type(got[0]) is Status:
+                self.last = got[0]
+                return got[0].aout == 0.0
+        return False
+
+    def _close(self) -> None:
+        try:
+            super()._close()
+        except (DAQError, SafetyTrip):
+            pass
+        finally:
+            self.link.close()
+
+    def metadata(self) -> Mapping[str, object]:
+        info = self.info
+        return {**super().metadata(), "protocol_version": VERSION,
+                "firmware": f"{info.fw_major}.{info.fw_minor}" if info else None,
+                "device_period_us": info.period_us if info else None,
+                "watchdog_ms": info.watchdog_ms if info else None,
+                "adc_bits": info.adc_bits if info else None, "dac_bits": info.dac_bits if info else None,
+                "loss_limit": self.loss_limit}
+
+    def link_report(self) -> dict[str, object]:
+        """What the link counted (for the run's log): frames, losses, latency histogram."""
+        return {**self.link.stats.to_dict(), "device_rx_errors": self.device_rx_errors,
+                "command_latency_ticks": {str(k): v for k, v in sorted(self.latency.items())},
+                "faults": [(int(f.code), f.tick) for f in self.faults]}
+
+
+def open_serial(url: ParsedURL) -> SerialDAQ:
+    """serial:///dev/ttyACM0?baud=2000000&rate=1000&watchdog_ms=50&losses=5&timeout=0.05."""
+    try:
+        import serial
+    except ImportError as exc:  # pragma: no cover - pyserial is a dependency
+        raise DAQError("serial:// needs pyserial (pip install pyserial)") from exc
+    if not url.target:
+        raise DAQError(f"{url.text!r} names no port; expected serial:///dev/ttyACM0")
+    known = {"baud", "rate", "watchdog_ms", "losses", "timeout", "hello_timeout"}
+    unknown = set(url.options) - known
+    if unknown:
+        raise DAQError(f"{url.text!r}: unknown option(s) {', '.join(sorted(unknown))}; known: {', '.join(sorted(known))}")
+    try:
+        port = serial.serial_for_url(url.target, baudrate=int(url.option("baud", "2000000")), timeout=0.005,
+                                     write_timeout=0.1, exclusive=True)
+    except (serial.SerialException, ValueError) as exc:
+        raise DAQError(f"cannot open {url.target!r}: {exc}") from exc
+    return SerialDAQ(port, url=url.text, rate=float(url.option("rate", "1000")),
+                     watchdog_ms=int(url.option("watchdog_ms", "50")), losses=int(url.option("losses", "5")),
+                     timeout=float(url.option("timeout", "0.05")),
+                     hello_timeout=float(url.option("hello_timeout", "1.0")))
