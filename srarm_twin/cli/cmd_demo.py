@@ -1,0 +1,27 @@
+"""`srarm-twin demo`: the main job on the twin, what `make demo` runs."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from ..experiment import RunConfig
+from .cmd_run import execute
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "demo", help="the thesis square wave on the twin, with plots and log (make demo)",
+        description="Run the thesis's square-wave experiment (±4 V, 20 s period, 100 s) with the AFIR / "
+                    "leaky-NLMS controller on the thesis-square twin, and leave the MCAP log, summary.json "
+                    "and the thesis figures (tracking, error, control input, weights) in DIR.")
+    p.add_argument("--out", type=Path, default=Path("runs/demo"), metavar="DIR", help="default: runs/demo")
+    p.add_argument("--seed", type=int, default=0, help="seed of AFIR's randn θ(0) (default 0)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    status = execute(RunConfig(scenario="square", params="thesis-square", controller="afir", seed=args.seed,
+                               out=args.out))
+    print(f"open {args.out}/overview.png for the thesis figures 5.2-5.5; {args.out}/run.mcap opens in Foxglove")
+    return status

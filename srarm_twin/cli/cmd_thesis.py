@@ -1,0 +1,32 @@
+"""`srarm-twin thesis`: reproduce the thesis's experiments and write the report."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from ..thesis import EXPERIMENTS, reproduce_thesis
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    keys = ", ".join(e.key for e in EXPERIMENTS)
+    p = sub.add_parser(
+        "thesis", help="reproduce the thesis's figures and write a report",
+        description="Run the thesis's experiments on the twin — figs. 5.2–5.7 on the thesis presets "
+                    "(square on thesis-square, sine on thesis-sine) and the chapter-6 bench experiments on "
+                    "lab-arm (sine, sampled sine, square, time-varying) — each with its log, summary and "
+                    f"plots under DIR/<key>/ ({keys}), and write DIR/report.md with every figure beside the "
+                    "thesis's stated result. About a minute or two on a laptop core.")
+    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="folder for the runs and report.md")
+    p.add_argument("--seed", type=int, default=0, help="seed of AFIR's randn θ(0) (default 0)")
+    p.add_argument("--only", metavar="KEY", action="append", choices=[e.key for e in EXPERIMENTS],
+                   help="run only this experiment (repeatable)")
+    p.add_argument("--no-frames", action="store_true", help="skip the rendered key frames")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    chosen = tuple(e for e in EXPERIMENTS if not args.only or e.key in args.only)
+    report = reproduce_thesis(args.out, seed=args.seed, experiments=chosen, frames=not args.no_frames)
+    print(f"wrote {report}")
+    return 0
