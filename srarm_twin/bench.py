@@ -1,0 +1,605 @@
+"""The benchmark behind `srarm-twin bench`: the twin's speed as ratios against bare MuJoCo.
+
+  report = run_benchmarks(BenchSettings.quick_settings())
+  print(format_table(report))            # or json.dumps(report.to_dict())
+
+Every figure is a median over repeats with the min–max beside it, and each row says what was
+measured. Speeds are also given as ratios against bare MuJoCo stepping the same compiled
+model in the same process, the two interleaved repeat by repeat, so machine noise (a shared
+2-core box) hits both and the ratio holds where the absolute number does not.
+
+Rows measured here: the closed-loop twin run (AFIR, logging on and off) against a bare
+`mujoco.mj_step` loop; the AFIR step alone (one copy, and a batch); the batched closed loop
+(`BatchTwin` on `mujoco.batch`) against bare `Batch.step` with the same threads; the logging
+overhead; what `BatchTwin.truth()` costs per tick.
+
+Plug-ins: rows of other features (rendering, validation, the real-time clock, calibration)
+come from a function their module offers. `PLUGINS` lists where each is looked for: the
+first of `functions` found in one of `modules` (or, for a package, in its submodules). The
+contract, for the authors of those modules::
+
+    def benchmark_render(*, quick: bool = False) -> Mapping | Sequence[Mapping] | Row | float:
+        ...
+
+  - quick=True must finish in a few seconds (the smoke test runs it); the full run may take
+    a minute or two.
+  - Return one row as a mapping: {"values": [one float per repeat] (or "value": x),
+    "unit": "fps", "what": "what was measured, how many repeats", optional "label" and
+    "target": (">=", 30.0)}; several rows as a sequence of such mappings (or {"rows": [...]});
+    or a flat mapping of named figures, e.g. {"p50_us": 12.0, "p99_us": 40.0, "max_us": 90.0,
+    "overruns": 0}, one row each (units read from the suffix _us, _ms, _s, _fps; a key
+    "what" is taken as the description of them all). A bare float or a list of floats is
+    one row in the plug-in's default unit. Raising is reported in the row, never fatal.
+
+  Functions looked for: render `benchmark_render` (srarm_twin.render); validation
+  `benchmark_validation` (srarm_twin.validation or srarm_twin.validate, 256 variants × 60 s);
+  clock `benchmark_clock` (hardware.realtime, hardware.rtclock, hardware.clock; lateness
+  p50/p99/max and overruns over 10 s at 1 kHz); calibration `benchmark_calibration`
+  (srarm_twin.calibrate or srarm_twin.calibration; two 10 s recordings). A missing one is the
+  row "not yet: …".
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import importlib.util
+import inspect
+import math
+import os
+import pkgutil
+import platform
+import statistics
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+
+__all__ = ["BenchSettings", "PLUGINS", "Plugin", "Report", "Row", "format_table", "plugin_rows",
+           "run_benchmarks", "GROUPS"]
+
+GROUPS = ("closed_loop", "afir", "batch", "render", "validate", "clock", "calibrate")
+
+
+# --------------------------------------------------------------------------- results
+@dataclass(frozen=True)
+class Row:
+    """One line of the table. values: one figure per repeat (empty when not measured).
+    status: "ok", "not yet" (the feature does not exist) or "error" (it raised; see what).
+    target: (">=" or "<=", bound) where the project has a target for the figure."""
+
+    key: str
+    label: str
+    unit: str = ""
+    values: tuple[float, ...] = ()
+    what: str = ""
+    status: str = "ok"
+    target: tuple[str, float] | None = None
+
+    def __post_init__(self) -> None:
+        if self.status not in ("ok", "not yet", "error"):
+            raise ValueError(f'Row.status must be "ok", "not yet" or "error", got {self.status!r}')
+        object.__setattr__(self, "values", tuple(float(v) for v in self.values))
+        if self.target is not None:
+            op, bound = self.target
+            if op not in (">=", "<="):
+                raise ValueError(f'Row.target must be (">=" or "<=", number), got {self.target!r}')
+            object.__setattr__(self, "target", (op, float(bound)))
+
+    @property
+    def median(self) -> float | None:
+        return statistics.median(self.values) if self.values else None
+
+    @property
+    def low(self) -> float | None:
+        return min(self.values) if self.values else None
+
+    @property
+    def high(self) -> float | None:
+        return max(self.values) if self.values else None
+
+    @property
+    def target_met(self) -> bool | None:
+        """Whether the median meets the target (None without a target or a figure)."""
+        if self.target is None or self.median is None:
+            return None
+        op, bound = self.target
+        return self.median >= bound if op == ">=" else self.median <= bound
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"key": self.key, "label": self.label, "unit": self.unit, "median": self.median,
+                "min": self.low, "max": self.high, "values": list(self.values), "what": self.what,
+                "status": self.status, "target": list(self.target) if self.target else None,
+                "target_met": self.target_met}
+
+
+@dataclass(frozen=True)
+class Report:
+    """What `run_benchmarks` measured: the machine and software (header) and the rows."""
+
+    header: dict[str, str]
+    rows: tuple[Row, ...]
+    quick: bool
+    wall_time: float
+
+    def row(self, key: str) -> Row:
+        for r in self.rows:
+            if r.key == key:
+                return r
+        import difflib
+
+        near = difflib.get_close_matches(key, [r.key for r in self.rows], n=1)
+        hint = f"; did you mean {near[0]!r}?" if near else ""
+        raise KeyError(f"no bench row {key!r}{hint}")
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"header": self.header, "quick": self.quick, "wall_time": self.wall_time,
+                "rows": [r.to_dict() for r in self.rows]}
+
+
+@dataclass(frozen=True)
+class BenchSettings:
+    """How long and how often to measure. Defaults: the full run (a minute or two)."""
+
+    preset: str = "thesis-square"
+    scenario: str = "square"
+    duration: float = 20.0        # closed-loop run, simulated s
+    repeats: int = 5              # closed-loop and AFIR repeats
+    afir_calls: int = 20000       # AFIR single-copy calls per repeat (a tenth of it for the batch)
+    batch: int = 1024             # B of the batched rows
+    batch_ticks: int = 500        # ticks per batched repeat
+    batch_repeats: int = 5
+    nthread: int = 0              # mujoco.batch threads, 0: all CPUs
+    groups: tuple[str, ...] = GROUPS
+    quick: bool = False
+
+    def __post_init__(self) -> None:
+        for name in ("repeats", "afir_calls", "batch", "batch_ticks", "batch_repeats"):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and value >= 1):
+                raise ValueError(f"BenchSettings.{name} must be an integer >= 1, got {value!r}")
+        if not (self.duration > 0):
+            raise ValueError(f"BenchSettings.duration must be > 0 s, got {self.duration!r}")
+        unknown = [g for g in self.groups if g not in GROUPS]
+        if unknown:
+            import difflib
+
+            near = difflib.get_close_matches(unknown[0], GROUPS, n=1)
+            hint = f"; did you mean {near[0]!r}?" if near else ""
+            raise ValueError(f"unknown bench group {unknown[0]!r}{hint} (groups: {', '.join(GROUPS)})")
+
+    @classmethod
+    def quick_settings(cls, **overrides: Any) -> BenchSettings:
+        """Short runs and few repeats: seconds, for the smoke test."""
+        values = dict(duration=1.0, repeats=2, afir_calls=2000, batch=64, batch_ticks=50, batch_repeats=2,
+                      quick=True)
+        values.update(overrides)
+        return cls(**values)
+
+
+# --------------------------------------------------------------------------- timing helpers
+def _timed(fn: Callable[[], Any]) -> float:
+    t0 = time.perf_counter()
+    fn()
+    return time.perf_counter() - t0
+
+
+def bare_mj_step(model: mujoco.MjModel, steps: int) -> float:
+    """Seconds for `steps` calls of mujoco.mj_step on a fresh MjData of model, from a Python loop."""
+    data = mujoco.MjData(model)
+    step = mujoco.mj_step
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        step(model, data)
+    return time.perf_counter() - t0
+
+
+def _prepared(settings: BenchSettings):
+    from .experiment import RunConfig, prepare
+
+    return prepare(RunConfig(scenario=settings.scenario, params=settings.preset, duration=settings.duration,
+                             seed=0, plots=False, command_line="srarm-twin bench"))
+
+
+def closed_loop_run(settings: BenchSettings, *, log: bool) -> tuple[float, int, mujoco.MjModel]:
+    """One closed-loop twin run as `srarm-twin run` makes it (AFIR, SafetyStage, lockstep clock),
+    logging to a temporary MCAP file when log. Returns (seconds of run_loop and the log's
+    close, ticks, the twin's compiled model); building and the log's header are not timed."""
+    from hardware import SafetyStage
+
+    from .experiment import RunConfig, run_metadata
+    from .loop import run_loop
+    from .model import build_spec
+    from .runlog import RunLogger
+    from .twin_daq import open_twin_daq
+
+    prep = _prepared(settings)
+    daq = open_twin_daq(prep.params, prep.period)
+    with daq, tempfile.TemporaryDirectory(prefix="srarm-bench-") as tmp:
+        clock = daq.native_clock(prep.period)
+        safety = SafetyStage(daq.output_range)
+        if log:
+            config = RunConfig(scenario=settings.scenario, params=settings.preset, duration=settings.duration,
+                               seed=0, command_line="srarm-twin bench", out=Path(tmp))
+            logger = RunLogger(Path(tmp) / "run.mcap", period=prep.period, metadata=run_metadata(prep, daq, config),
+                               attachments={"srarm.xml": build_spec(prep.params).to_xml()})
+            t0 = time.perf_counter()
+            with logger:
+                result = run_loop(prep.controller, daq, clock, prep.references, safety=safety, recorder=logger)
+            wall = time.perf_counter() - t0
+        else:
+            t0 = time.perf_counter()
+            result = run_loop(prep.controller, daq, clock, prep.references, safety=safety)
+            wall = time.perf_counter() - t0
+    if not result.completed:
+        raise RuntimeError(f"bench run stopped early: {result.reason} ({result.detail})")
+    return wall, result.ticks, daq.twin.model
+
+
+# --------------------------------------------------------------------------- the rows measured here
+def closed_loop_rows(settings: BenchSettings, progress: Callable[[str], None] = lambda _: None) -> list[Row]:
+    """Closed loop with and without the log, and the bare mj_step loop, interleaved."""
+    from .twin_daq import open_twin_daq
+
+    prep = _prepared(settings)
+    twin = open_twin_daq(prep.params, prep.period).twin
+    ticks, steps = len(prep.references), len(prep.references) * twin.substeps
+    times: dict[str, list[float]] = {"log": [], "nolog": [], "bare": []}
+    for i in range(settings.repeats):
+        progress(f"closed loop, repeat {i + 1}/{settings.repeats}")
+        order = ["log", "nolog", "bare"]
+        for name in order[i % 3:] + order[:i % 3]:  # rotated, so drift reaches all three alike
+            if name == "bare":
+                times[name].append(bare_mj_step(twin.model, steps))
+            else:
+                times[name].append(closed_loop_run(settings, log=name == "log")[0])
+    bare, log, nolog = (np.array(times[k]) for k in ("bare", "log", "nolog"))
+    run = (f"{settings.scenario} on {settings.preset}, {settings.duration:g} s = {ticks} ticks, "
+           f"{settings.repeats} repeats")
+    integ = f"{mujoco.mjtIntegrator(twin.model.opt.integrator).name.removeprefix('mjINT_')}, " \
+            f"{twin.model.opt.timestep * 1e3:g} ms, {twin.model.nv} DoF"
+    return [
+        Row("closed_loop.log", "closed loop, AFIR, logging on", "ticks/s", ticks / log,
+            f"run_loop + RunLogger (MCAP, temp dir) incl. its close; {run}"),
+        Row("closed_loop.log_ratio", "  ratio to bare mj_step loop", "×", bare / log,
+            f"same compiled model, {steps} mj_step calls ({integ}), interleaved", target=(">=", 0.5)),
+        Row("closed_loop.nolog", "closed loop, AFIR, no log", "ticks/s", ticks / nolog,
+            f"run_loop without a recorder (so no twin.truth() either); {run}"),
+        Row("closed_loop.nolog_ratio", "  ratio to bare mj_step loop", "×", bare / nolog,
+            "same as above, without the log"),
+        Row("closed_loop.bare", "bare mujoco.mj_step loop", "steps/s", steps / bare,
+            f"for _ in range(n): mj_step(m, d); {integ}"),
+        Row("logging.overhead", "logging overhead", "×", log / nolog,
+            "wall with the log / without (the log's cost includes twin.truth() each tick)"),
+    ]
+
+
+def afir_rows(settings: BenchSettings, progress: Callable[[str], None] = lambda _: None) -> list[Row]:
+    """The AFIR step alone: one copy (python floats) and a batch of B ((B,) arrays)."""
+    from controllers import make_controller
+
+    rng = np.random.default_rng(0)
+    n = settings.afir_calls
+    nb = max(1, n // 10)
+    b = settings.batch
+    refs = np.where(np.arange(n) % 4000 < 2000, 4.0, -4.0)
+    ys = (refs * 0.8 + rng.normal(0.0, 0.2, n)).tolist()
+    refs = refs.tolist()
+    rb = np.full(b, 4.0)
+    yb = [rb * 0.8 + rng.normal(0.0, 0.2, b) for _ in range(16)]
+    single, batch = [], []
+    for i in range(settings.repeats):
+        progress(f"AFIR step, repeat {i + 1}/{settings.repeats}")
+        ctl = make_controller("afir", None, dt=1e-3)
+        step = ctl.step
+        t0 = time.perf_counter()
+        for r, y in zip(refs, ys):
+            step(r, y)
+        single.append((time.perf_counter() - t0) / n * 1e6)
+        ctl = make_controller("afir", None, dt=1e-3, batch=b)
+        step = ctl.step
+        t0 = time.perf_counter()
+        for k in range(nb):
+            step(rb, yb[k % 16])
+        batch.append((time.perf_counter() - t0) / nb * 1e6)
+    return [
+        Row("afir.single", "AFIR step, single copy", "µs", single,
+            f"controller.step(r, y) on python floats, N = 10 taps; {n} calls × {settings.repeats} repeats"),
+        Row("afir.batch", f"AFIR step, B = {b}", "µs", batch,
+            f"one step of {b} copies on (B,) arrays (≈ {statistics.median(batch) * 1e3 / b:.0f} ns a copy); "
+            f"{nb} calls × {settings.repeats} repeats"),
+    ]
+
+
+def batch_rows(settings: BenchSettings, progress: Callable[[str], None] = lambda _: None) -> list[Row]:
+    """The batched closed loop (BatchTwin, AFIR, run_loop) against bare Batch.step, interleaved."""
+    from controllers import make_controller
+
+    from .loop import run_loop
+    from .params import load_params
+    from .scenarios import scenario
+    from .twin import BatchTwin
+    from .twin_daq import TwinDAQ
+
+    b, n = settings.batch, settings.batch_ticks
+    progress(f"batched closed loop: compiling {b} variants")
+    params = load_params(settings.preset)
+    bt = BatchTwin([params] * b, control_period=1e-3, nthread=settings.nthread)
+    refs = np.repeat(scenario(settings.scenario).reference(np.arange(n) * 1e-3)[:, None], b, axis=1)
+    loop_t, bare_t = [], []
+    for i in range(settings.batch_repeats):
+        progress(f"batched closed loop, repeat {i + 1}/{settings.batch_repeats}")
+        for name in (("loop", "bare") if i % 2 == 0 else ("bare", "loop")):
+            bt.reset()
+            if name == "bare":
+                step = bt.batch.step
+                nstep = bt.substeps
+                t0 = time.perf_counter()
+                for _ in range(n):
+                    step(nstep=nstep)
+                bare_t.append(time.perf_counter() - t0)
+            else:
+                ctl = make_controller("afir", None, dt=1e-3, batch=b)
+                daq = TwinDAQ(bt)
+                result = run_loop(ctl, daq, daq.native_clock(1e-3), refs)
+                if not result.completed:
+                    raise RuntimeError(f"batched bench run stopped early: {result.reason} ({result.detail})")
+                loop_t.append(result.wall_time)
+    truth_t = []
+    calls = max(2, min(20, n // 10))
+    for _ in range(calls):
+        truth_t.append(_timed(bt.truth) * 1e3)
+    loop, bare = np.array(loop_t), np.array(bare_t)
+    threads = bt.batch.nthread
+    what = f"B = {b} copies of {settings.preset}, {n} ticks × {settings.batch_repeats} repeats, {threads} threads"
+    return [
+        Row("batch.loop", f"batched closed loop, B = {b}, AFIR", "env-steps/s", n * b / loop,
+            f"run_loop over BatchTwin (mujoco.batch), no recorder; {what}"),
+        Row("batch.loop_ratio", "  ratio to bare Batch.step", "×", bare / loop,
+            f"Batch.step on the same Batch, same {threads} threads, interleaved", target=(">=", 0.8)),
+        Row("batch.bare", f"bare Batch.step, B = {b}", "env-steps/s", n * b / bare, what),
+        Row("batch.truth", f"BatchTwin.truth(), B = {b}", "ms/tick", truth_t,
+            f"ground truth of the batch once (what a recorder costs a batched tick); {calls} calls"),
+    ]
+
+
+# --------------------------------------------------------------------------- plug-ins
+@dataclass(frozen=True)
+class Plugin:
+    """Where a feature's benchmark function is looked for, and how its row reads."""
+
+    group: str
+    label: str
+    missing: str                     # "not yet: <missing>"
+    modules: tuple[str, ...]
+    functions: tuple[str, ...]
+    unit: str = ""
+    target: tuple[str, float] | None = None
+
+
+PLUGINS: tuple[Plugin, ...] = (
+    Plugin("render", "rendering at 640×480", "srarm_twin.render.benchmark_render (Render)",
+           ("srarm_twin.render", "srarm_twin.render_gl", "srarm_twin.render_scene"), ("benchmark_render",), "fps",
+           (">=", 30.0)),
+    Plugin("validate", "validation, 256 variants × 60 s", "a validation benchmark_validation (Validate)",
+           ("srarm_twin.validation", "srarm_twin.validate"), ("benchmark_validation", "benchmark_validate"), "s"),
+    Plugin("clock", "real-time clock at 1 kHz", "a real-time clock benchmark_clock (Hardware)",
+           ("hardware.realtime", "hardware.rtclock", "hardware.realtime_clock", "hardware.clock", "hardware"),
+           ("benchmark_clock", "benchmark_realtime", "measure_lateness"), "µs"),
+    Plugin("calibrate", "calibration, two 10 s recordings", "srarm_twin.calibrate.benchmark_calibration (Compare)",
+           ("srarm_twin.calibrate", "srarm_twin.calibration"), ("benchmark_calibration", "benchmark_calibrate"), "s"),
+)
+
+
+def find_plugin(plugin: Plugin) -> tuple[Callable[..., Any] | None, str]:
+    """(function, "module.function") of the first match, or (None, why not)."""
+    errors = []
+    for name in plugin.modules:
+        try:
+            module = sys.modules.get(name)
+            if module is None:
+                if importlib.util.find_spec(name) is None:
+                    continue
+                module = importlib.import_module(name)
+        except ModuleNotFoundError:
+            continue
+        except Exception as exc:  # noqa: BLE001 - a broken module is reported, not fatal
+            errors.append(f"importing {name} failed: {type(exc).__name__}: {exc}")
+            continue
+        candidates = [module]
+        if hasattr(module, "__path__"):  # a package: its submodules too
+            for info in pkgutil.iter_modules(module.__path__):
+                try:
+                    candidates.append(importlib.import_module(f"{name}.{info.name}"))
+                except Exception as exc:  # noqa: BLE001
+                    errors.append(f"importing {name}.{info.name} failed: {type(exc).__name__}: {exc}")
+        for mod in candidates:
+            for fn_name in plugin.functions:
+                fn = getattr(mod, fn_name, None)
+                if callable(fn):
+                    return fn, f"{mod.__name__}.{fn_name}"
+    return None, "; ".join(errors)
+
+
+_CONTEXT_KEYS = ("rate", "seconds", "ticks", "repeats", "variants", "duration")
+_SUFFIX_UNITS = (("_us", "µs"), ("_ms", "ms"), ("_ns", "ns"), ("_fps", "fps"), ("_hz", "Hz"), ("_s", "s"))
+
+
+def _numbers(value: Any) -> tuple[float, ...] | None:
+    if isinstance(value, bool):
+        return None
+    if isinstance(value, (int, float, np.integer, np.floating)):
+        return (float(value),)
+    if isinstance(value, (list, tuple, np.ndarray)) and len(value) and all(
+            isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool) for v in value):
+        return tuple(float(v) for v in value)
+    return None
+
+
+def _to_rows(plugin: Plugin, where: str, result: Any) -> list[Row]:
+    """A plug-in's result as rows (see the module docstring for the shapes accepted)."""
+    key = plugin.group
+    if isinstance(result, Row):
+        return [result]
+    if isinstance(result, Sequence) and result and all(isinstance(r, (Row, Mapping)) for r in result):
+        rows: list[Row] = []
+        for i, r in enumerate(result):
+            rows += _to_rows(dataclasses.replace(plugin, group=f"{key}.{i}"), where, r)
+        return rows
+    values = _numbers(result)
+    if values is not None:
+        return [Row(key, plugin.label, plugin.unit, values, f"from {where}", target=plugin.target)]
+    if isinstance(result, Mapping):
+        if "rows" in result:
+            return _to_rows(plugin, where, list(result["rows"]))
+        single = next((k for k in ("values", "value", "median") if k in result), None)
+        if single is not None:
+            vals = _numbers(result[single])
+            if vals is None:
+                raise TypeError(f"{where} returned {single}={result[single]!r}; expected a number or a list of numbers")
+            target = result.get("target", plugin.target)
+            return [Row(str(result.get("key", key)), str(result.get("label", plugin.label)),
+                        str(result.get("unit", plugin.unit)), vals,
+                        str(result.get("what", f"from {where}")), target=tuple(target) if target else None)]
+        context = [f"{k} {result[k]:g}" for k in _CONTEXT_KEYS if _numbers(result.get(k)) is not None
+                   and len(_numbers(result[k])) == 1]
+        what = str(result.get("what", f"from {where}" + (f" ({', '.join(context)})" if context else "")))
+        rows = []
+        for name, value in result.items():
+            if name == "what" or name in _CONTEXT_KEYS:
+                continue
+            vals = _numbers(value)
+            if vals is None:
+                continue
+            unit = next((u for suffix, u in _SUFFIX_UNITS if name.endswith(suffix)), "")
+            label = name[: -len(next(s for s, u in _SUFFIX_UNITS if u == unit))] if unit else name
+            rows.append(Row(f"{key}.{name}", f"{plugin.label}: {label.replace('_', ' ')}", unit, vals, what))
+        if rows:
+            return rows
+    raise TypeError(f"{where} returned {type(result).__name__} {result!r:.80}; see srarm_twin.bench's docstring "
+                    "for the shapes a benchmark function may return")
+
+
+def plugin_rows(plugin: Plugin, *, quick: bool) -> list[Row]:
+    """The plug-in's rows, or one "not yet" / "error" row."""
+    fn, where = find_plugin(plugin)
+    if fn is None:
+        if where:
+            return [Row(plugin.group, plugin.label, status="error", what=where)]
+        return [Row(plugin.group, plugin.label, status="not yet", what=plugin.missing)]
+    try:
+        params = inspect.signature(fn).parameters
+        if "quick" in params or any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
+            result = fn(quick=quick)
+        elif quick and "seconds" in params:  # a measuring function of the old shape: keep quick short
+            result = fn(seconds=1.0)
+        else:
+            result = fn()
+        return _to_rows(plugin, where, result)
+    except Exception as exc:  # noqa: BLE001 - one feature's failure must not sink the table
+        return [Row(plugin.group, plugin.label, status="error", what=f"{where}: {type(exc).__name__}: {exc}")]
+
+
+# --------------------------------------------------------------------------- the whole run
+def environment_header(settings: BenchSettings) -> dict[str, str]:
+    """Machine and software facts that move the numbers (BLAS and its env included)."""
+    header = {
+        "python": platform.python_version(),
+        "mujoco": mujoco.__version__,
+        "numpy": np.__version__,
+        "cpus": f"{len(os.sched_getaffinity(0)) if hasattr(os, 'sched_getaffinity') else os.cpu_count()}",
+        "machine": f"{platform.machine()} {platform.processor() or platform.system()}".strip(),
+        "preset": settings.preset,
+        "scenario": settings.scenario,
+    }
+    try:
+        blas = np.show_config(mode="dicts")["Build Dependencies"]["blas"]
+        header["blas"] = f"{blas.get('name', '?')} {blas.get('version', '')}".strip()
+    except Exception:  # noqa: BLE001 - numpy without that API
+        header["blas"] = "unknown"
+    env = [f"{k}={os.environ[k]}" for k in ("OPENBLAS_CORETYPE", "OPENBLAS_L2_SIZE", "OPENBLAS_NUM_THREADS",
+                                            "OMP_NUM_THREADS") if k in os.environ]
+    header["blas_env"] = (", ".join(env) + " (OPENBLAS_CORETYPE/L2_SIZE slow numpy's BLAS kernels here)"
+                          if env else "none set")
+    return header
+
+
+def run_benchmarks(settings: BenchSettings | None = None, *,
+                   progress: Callable[[str], None] = lambda _: None) -> Report:
+    """Measure every group in settings.groups; rows in GROUPS order."""
+    settings = settings or BenchSettings()
+    started = time.perf_counter()
+    rows: list[Row] = []
+    measured = {"closed_loop": closed_loop_rows, "afir": afir_rows, "batch": batch_rows}
+    for group in GROUPS:
+        if group not in settings.groups:
+            continue
+        if group in measured:
+            rows += measured[group](settings, progress)
+        else:
+            plugin = next(p for p in PLUGINS if p.group == group)
+            progress(f"{plugin.label}")
+            rows += plugin_rows(plugin, quick=settings.quick)
+    return Report(environment_header(settings), tuple(rows), settings.quick, time.perf_counter() - started)
+
+
+# --------------------------------------------------------------------------- the table
+def _fmt(x: float | None) -> str:
+    if x is None:
+        return ""
+    if x == 0 or not math.isfinite(x):
+        return f"{x:g}"
+    mag = abs(x)
+    if mag >= 1e4:
+        return f"{x:,.0f}"
+    if mag >= 100:
+        return f"{x:.0f}"
+    if mag >= 10:
+        return f"{x:.1f}"
+    if mag >= 1:
+        return f"{x:.2f}"
+    return f"{x:.3g}"
+
+
+def _target_text(row: Row) -> str:
+    if row.target is None or row.median is None:
+        return ""
+    op, bound = row.target
+    met = row.target_met
+    if met:
+        return f"target {op} {bound:g}: met"
+    if op == ">=":
+        return f"target {op} {bound:g}: not met ({row.median / bound:.0%} of it, {bound / row.median:.1f}× short)"
+    return f"target {op} {bound:g}: not met ({row.median / bound:.1f}× over)"
+
+
+def format_table(report: Report) -> str:
+    """The table as text: label, median, min–max, unit, and what was measured (and targets)."""
+    h = report.header
+    lines = [
+        f"srarm-twin bench{' --quick' if report.quick else ''}: medians over repeats, min–max beside; "
+        f"{report.wall_time:.0f} s",
+        f"  python {h['python']}, mujoco {h['mujoco']}, numpy {h['numpy']} (BLAS {h['blas']}; BLAS env: "
+        f"{h['blas_env']}), {h['cpus']} CPUs, {h['machine']}",
+        f"  preset {h['preset']}, scenario {h['scenario']}",
+        "",
+    ]
+    table = [("", "median", "min – max", "unit", "what was measured")]
+    for r in report.rows:
+        if r.status != "ok":
+            table.append((r.label, "—", "", "", f"{r.status}: {r.what}"))
+            continue
+        spread = f"{_fmt(r.low)} – {_fmt(r.high)}" if len(r.values) > 1 else ""
+        what = r.what + (f"; {_target_text(r)}" if r.target else "")
+        table.append((r.label, _fmt(r.median), spread, r.unit, what))
+    widths = [max(len(row[i]) for row in table) for i in range(4)]
+    for row in table:
+        lines.append(f"{row[0]:<{widths[0]}}  {row[1]:>{widths[1]}}  {row[2]:^{widths[2]}}  "
+                     f"{row[3]:<{widths[3]}}  {row[4]}".rstrip())
+    return "\n".join(lines)
