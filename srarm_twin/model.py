@@ -143,7 +143,7 @@ def _apply_motor(params: TwinParams, act) -> None:
         motorconst=[mp.kt, mp.ke],
         resistance=mp.resistance,
         inductance=[mp.inductance, 0.0],
-        saturation=[0.0, mp.current_limit or 0.0, 0.0],
+        saturation=[mp.torque_limit or 0.0, mp.current_limit or 0.0, 0.0],
         lugre=lugre,
         # a current-mode drive: the dcmotor's own controller turns a torque command into
         # the voltage that delivers it (v = R/K τ + K l̇), clamped at the drive's rail
@@ -245,7 +245,8 @@ def thesis_plant(lambda1: float, lambda2: float, b: float = 1.0, *, gear_ratio: 
         joint=dataclasses.replace(base.joint, damping=0.0, frictionloss=0.0),
         gear=dataclasses.replace(base.gear, ratio=gear_ratio, backlash=0.0),
         motor=dataclasses.replace(base.motor, resistance=resistance, kt=k, ke=k, inductance=0.0,
-                                  rotor_inertia=rotor, viscous=0.0, current_limit=None, lugre=None),
+                                  rotor_inertia=rotor, viscous=0.0, current_limit=None, torque_limit=None,
+                                  lugre=None),
         amplifier=dataclasses.replace(base.amplifier, mode="voltage", gain=1.0, offset=0.0, rail=None,
                                       current_limit=None, delay=0.0),
     )

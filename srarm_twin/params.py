@@ -171,7 +171,8 @@ class MotorParams:
     resistance: terminal resistance R, Ohm. kt: torque constant, N·m/A. ke: back-EMF
     constant, V·s/rad. inductance: L, H (0: current algebraic). rotor_inertia: J_m, kg·m².
     viscous: motor viscous friction B_m, N·m·s/rad. current_limit: continuous current
-    saturation, A (None: none). lugre: LuGre friction (stiffness N·m/rad, damping N·m·s/rad,
+    saturation, A (None: none). torque_limit: motor torque saturation, N·m at the motor
+    shaft (None: none; takes precedence over current_limit, as in MuJoCo). lugre: LuGre friction (stiffness N·m/rad, damping N·m·s/rad,
     coulomb N·m, static N·m, stribeck rad/s), motor side, or None.
     """
 
@@ -183,6 +184,7 @@ class MotorParams:
     rotor_inertia: float = 1e-6
     viscous: float = 0.0
     current_limit: float | None = None
+    torque_limit: float | None = None
     lugre: tuple[float, float, float, float, float] | None = None
 
     def __post_init__(self) -> None:
@@ -193,6 +195,7 @@ class MotorParams:
         _nonnegative(self, "rotor_inertia", "kg·m²")
         _nonnegative(self, "viscous", "N·m·s/rad")
         _optional_positive(self, "current_limit", "A")
+        _optional_positive(self, "torque_limit", "N·m")
         if self.lugre is not None:
             v = tuple(self.lugre)
             _check(
@@ -221,6 +224,10 @@ class AmplifierParams:
     motor current = gain·(u + offset), gain in A/V, clipped at ±current_limit A, the
     drive's output voltage limited to ±rail V. rail None: unlimited (ideal).
     delay: input transport delay, s (a whole number of physics timesteps).
+    gain_negative: the gain where u + offset < 0, same unit as gain (None: gain; a
+    direction-asymmetric drive, e.g. an H-bridge whose two half-bridges differ).
+    deadband: the drive ignores |u + offset| up to deadband and passes the excess,
+    sign(v)·max(|v| − deadband, 0), V (0: none; a driver's dead zone, PWM minimum duty).
     """
 
     _section = "amplifier"
@@ -230,6 +237,8 @@ class AmplifierParams:
     rail: float | None = None
     current_limit: float | None = None
     delay: float = 0.0
+    gain_negative: float | None = None
+    deadband: float = 0.0
 
     def __post_init__(self) -> None:
         _check(self.mode in ("voltage", "current"), "amplifier.mode", self.mode, '"voltage" or "current"')
@@ -238,6 +247,10 @@ class AmplifierParams:
         _optional_positive(self, "rail", "V")
         _optional_positive(self, "current_limit", "A")
         _nonnegative(self, "delay", "s")
+        if self.gain_negative is not None:
+            _check(_finite(self.gain_negative) and self.gain_negative != 0 and (self.gain_negative > 0) == (self.gain > 0),
+                   "amplifier.gain_negative", self.gain_negative, "None or a finite nonzero number of the sign of gain")
+        _nonnegative(self, "deadband", "V")
 
 
 @dataclass(frozen=True)

@@ -74,7 +74,8 @@ class _MotorLaw:
         self.gear = params.gear.ratio
         self.current_mode = ap.mode == "current"
         self.rail = ap.rail if ap.rail is not None else np.inf
-        self.i_max = mp.current_limit if mp.current_limit is not None else np.inf
+        self.i_max = (mp.torque_limit / mp.k if mp.torque_limit is not None
+                      else mp.current_limit if mp.current_limit is not None else np.inf)
         lo, hi = model.actuator_ctrlrange[layout.motor_id]
         limited = bool(model.actuator_ctrllimited[layout.motor_id])
         self.ctrl_lo, self.ctrl_hi = (lo, hi) if limited else (-np.inf, np.inf)

@@ -133,3 +133,17 @@ def test_current_mode_amplifier_commands_torque():
     truth = twin.truth()
     assert truth["current"] == pytest.approx(1.0, rel=1e-6)
     assert truth["torque"] == pytest.approx(params.gear.ratio * params.motor.k * 1.0, rel=1e-6)
+
+
+@pytest.mark.parametrize("field,value,expected_current", [("motor.current_limit", 2.0, 2.0),
+                                                          ("motor.torque_limit", 0.0327, 1.0)])
+def test_motor_saturation_caps_current(field, value, expected_current):
+    # at stall, 10 V on lab-arm would drive 12 V / 0.345 Ohm = 35 A without a limit
+    params = load_params("lab-arm").with_values({field: value, "joint.range": None})
+    twin = Twin(params)
+    twin.apply_command(10.0)
+    twin.advance()
+    twin.data.qvel[:] = 0.0
+    truth = twin.truth()
+    assert truth["current"] == pytest.approx(expected_current, rel=1e-9)
+    assert twin.data.actuator_force[0] == pytest.approx(params.motor.k * expected_current, rel=1e-9)

@@ -67,9 +67,11 @@ def execute(config: RunConfig) -> int:
           f"in {outcome.result.wall_time:.2f} s wall ({outcome.result.reason})")
     print(f"  RMS error {s['rms_error']:.4f} V (last 40 %: {s['rms_error_last40']:.4f} V), "
           f"max |e| {s['max_abs_error']:.3f} V")
-    if "max_abs_steady_state" in s:
-        print(f"  steady-state |e| at segment ends: max {s['max_abs_steady_state']:.4f} V "
-              f"({100 * s['max_abs_steady_state'] / s['full_scale']:.2f} % of full scale)")
+    if s.get("steady_state"):
+        ss = [abs(seg["error"]) for seg in s["steady_state"]]
+        late = [abs(seg["error"]) for seg in s["steady_state"] if seg["t_end"] > 0.4 * s["duration"]] or ss
+        print(f"  steady-state |e| at the {len(ss)} segment ends: first {ss[0]:.4f} V, last {ss[-1]:.4f} V "
+              f"({100 * ss[-1] / s['full_scale']:.2f} % of full scale), max over the last 60 % {max(late):.4f} V")
     print(f"  max |u| {s['max_abs_command']:.2f} V, max slew {s['max_slew']:.1f} V/s")
     if "weight_mean" in s:
         print(f"  final weights: mean {s['weight_mean']:.4f}, spread (std/mean) {100 * s['weight_spread']:.2f} %")
