@@ -6,14 +6,18 @@
 
 Command path: the DAC quantises u to its resolution and range; the amplifier makes it a
 terminal voltage (voltage mode, gain V/V) or a motor current (current mode, gain A/V,
-handed to the dcmotor as the torque K·i). Rails and current limits are the model's
-`ctrlrange`, so MuJoCo clamps them, in single and batched runs alike.
+handed to the dcmotor as the torque K·i), with an optional dead zone and a separate gain
+for negative drive (amplifier.deadband, amplifier.gain_negative; neutral by default). Rails
+and current limits are the model's `ctrlrange`, so MuJoCo clamps them, in single and
+batched runs alike.
 Sensor path: volts_per_rad·q + offset + noise, clipped at ±range, then the ADC.
 
 Scalars (python floats) take a plain-float fast path; (B,) arrays are handled by numpy.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -49,6 +53,10 @@ class SignalChain:
         # amplifier: ctrl = ctrl_gain * (u + offset); current mode hands K·i to the dcmotor
         self.ctrl_gain = amp.gain * (motor.k if amp.mode == "current" else 1.0)
         self.amp_offset = amp.offset
+        # direction asymmetry and dead zone of the drive (neutral by default)
+        negative = amp.gain if amp.gain_negative is None else amp.gain_negative
+        self.ctrl_gain_negative = negative * (motor.k if amp.mode == "current" else 1.0)
+        self.deadband = amp.deadband
         self.volts_per_rad = sensor.volts_per_rad
         self.sensor_offset = sensor.offset
         self.sensor_range = sensor.range
@@ -57,7 +65,15 @@ class SignalChain:
     def command_to_ctrl(self, volts: float | np.ndarray) -> float | np.ndarray:
         """The dcmotor control for a DAQ output command in volts (V, or N·m in current mode)."""
         u = quantize(volts, self.dac_lsb, self.full_scale)
-        return self.ctrl_gain * (u + self.amp_offset)
+        v = u + self.amp_offset
+        if isinstance(v, float):
+            if self.deadband:
+                v = math.copysign(max(abs(v) - self.deadband, 0.0), v)
+            return (self.ctrl_gain if v >= 0.0 else self.ctrl_gain_negative) * v
+        v = np.asarray(v, dtype=float)
+        if np.any(self.deadband):
+            v = np.sign(v) * np.maximum(np.abs(v) - self.deadband, 0.0)
+        return np.where(v >= 0.0, self.ctrl_gain, self.ctrl_gain_negative) * v
 
     def angle_to_volts(self, angle: float | np.ndarray, noise: float | np.ndarray = 0.0) -> float | np.ndarray:
         """The ADC reading, volts, for a link angle in rad; noise: standard normal draws."""

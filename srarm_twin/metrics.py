@@ -1,0 +1,237 @@
+"""How well one signal matches another: fit %, RMSE, max error, lag, and step figures.
+
+  m = signal_metrics(t, y_real, y_twin)          # SignalMetrics(fit=97.1, rmse=..., lag=0.004, ...)
+  steps = step_metrics(t, reference, y_real)      # one StepMetrics per reference step
+
+Conventions. fit is the NRMSE fit in percent, 100·(1 − ‖y − ŷ‖/‖y − ȳ‖): 100 for a perfect
+match, 0 for a prediction no better than the real signal's mean, negative when worse. lag is
+the delay of the prediction ŷ behind the real signal y, seconds, found by cross-correlation
+(positive: the twin is late). Signals are (n,) arrays sampled at the same instants t (s,
+strictly increasing, irregular allowed: the lag search resamples onto a uniform grid).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+
+class MetricsError(ValueError):
+    """Signals that cannot be compared (lengths, too few samples, non-finite values)."""
+
+
+@dataclass(frozen=True)
+class SignalMetrics:
+    """One signal, real against twin. fit: NRMSE fit, %. rmse, max_error: in the signal's
+    unit. lag: twin behind real, s (nan where the search found no peak). n: samples."""
+
+    fit: float
+    rmse: float
+    max_error: float
+    lag: float
+    n: int
+
+    def to_dict(self) -> dict[str, float]:
+        return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in asdict(self).items()}
+
+
+def _pair(y: npt.ArrayLike, yhat: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+    y = np.asarray(y, dtype=float)
+    yhat = np.asarray(yhat, dtype=float)
+    if y.shape != yhat.shape or y.ndim != 1:
+        raise MetricsError(f"real and twin signals must be (n,) arrays of one length, got shapes {y.shape} and {yhat.shape}")
+    if y.size < 2:
+        raise MetricsError(f"need at least 2 samples to compare, got {y.size}")
+    if not (np.isfinite(y).all() and np.isfinite(yhat).all()):
+        raise MetricsError("signals to compare must be finite (the twin may have diverged)")
+    return y, yhat
+
+
+def nrmse_fit(y: npt.ArrayLike, yhat: npt.ArrayLike) -> float:
+    """100·(1 − ‖y − ŷ‖/‖y − ȳ‖), %; 100 when y is constant and ŷ equals it, else −inf for constant y."""
+    y, yhat = _pair(y, yhat)
+    err = float(np.linalg.norm(y - yhat))
+    spread = float(np.linalg.norm(y - y.mean()))
+    if spread == 0.0:
+        return 100.0 if err == 0.0 else -math.inf
+    return 100.0 * (1.0 - err / spread)
+
+
+def rmse(y: npt.ArrayLike, yhat: npt.ArrayLike) -> float:
+    y, yhat = _pair(y, yhat)
+    return float(np.sqrt(np.mean((y - yhat) ** 2)))
+
+
+def max_error(y: npt.ArrayLike, yhat: npt.ArrayLike) -> float:
+    y, yhat = _pair(y, yhat)
+    return float(np.max(np.abs(y - yhat)))
+
+
+def uniform_grid(t: npt.ArrayLike) -> tuple[np.ndarray, float]:
+    """A uniform grid over t at its median sample period (s): (grid (m,), period)."""
+    t = np.asarray(t, dtype=float)
+    dt = float(np.median(np.diff(t)))
+    if not dt > 0:
+        raise MetricsError("sample times must be strictly increasing")
+    m = int(math.floor((t[-1] - t[0]) / dt + 1e-9)) + 1
+    return t[0] + dt * np.arange(m), dt
+
+
+def estimate_lag(t: npt.ArrayLike, y: npt.ArrayLike, yhat: npt.ArrayLike, *, max_lag: float | None = None) -> float:
+    """Delay of yhat behind y, s, from the peak of their normalised cross-correlation.
+
+    Both are resampled (linear interpolation) onto a uniform grid at the median period; for
+    each shift k within ±max_lag (default: a quarter of the duration, at most 1 s) the Pearson
+    correlation of y[i] with yhat[i + k] over their overlap is computed (FFT for the cross
+    sums, cumulative sums for the overlaps' means and spreads), so a delayed copy correlates
+    exactly 1 at its delay; the peak is refined by a parabola through its neighbours, so lags
+    finer than one sample are found. Returns nan when either signal is constant.
+    """
+    t = np.asarray(t, dtype=float)
+    y, yhat = _pair(y, yhat)
+    grid, dt = uniform_grid(t)
+    a = np.interp(grid, t, y)
+    b = np.interp(grid, t, yhat)
+    a = a - a.mean()
+    b = b - b.mean()
+    if not (np.ptp(a) > 0 and np.ptp(b) > 0):
+        return math.nan
+    n = len(grid)
+    duration = grid[-1] - grid[0]
+    max_lag = min(duration / 4, 1.0) if max_lag is None else float(max_lag)
+    kmax = max(1, min(n - 3, int(round(max_lag / dt))))
+    nfft = 1 << int(math.ceil(math.log2(2 * n)))
+    # cross[k] = sum_i a[i] b[i + k] (b delayed by k samples matches a at k)
+    cross = np.fft.irfft(np.conj(np.fft.rfft(a, nfft)) * np.fft.rfft(b, nfft), nfft)
+    lags = np.arange(-kmax, kmax + 1)
+    m = (n - np.abs(lags)).astype(float)
+    ca, ca2 = np.concatenate([[0.0], np.cumsum(a)]), np.concatenate([[0.0], np.cumsum(a * a)])
+    cb, cb2 = np.concatenate([[0.0], np.cumsum(b)]), np.concatenate([[0.0], np.cumsum(b * b)])
+    # overlap for lag k: a[i0:i1] with b[i0 + k:i1 + k]
+    i0 = np.maximum(0, -lags)
+    i1 = np.minimum(n, n - lags)
+    sa, sa2 = ca[i1] - ca[i0], ca2[i1] - ca2[i0]
+    sb, sb2 = cb[i1 + lags] - cb[i0 + lags], cb2[i1 + lags] - cb2[i0 + lags]
+    cov = cross[lags % nfft] - sa * sb / m
+    var = np.maximum(sa2 - sa * sa / m, 0.0) * np.maximum(sb2 - sb * sb / m, 0.0)
+    rho = np.where(var > 0, cov / np.sqrt(np.where(var > 0, var, 1.0)), -np.inf)
+    i = int(np.argmax(rho))
+    shift = float(lags[i])
+    if 0 < i < len(rho) - 1 and np.isfinite(rho[i - 1]) and np.isfinite(rho[i + 1]):
+        y0, y1, y2 = rho[i - 1], rho[i], rho[i + 1]
+        denom = y0 - 2 * y1 + y2
+        if denom < 0:
+            shift += 0.5 * (y0 - y2) / denom
+    return shift * dt
+
+
+def signal_metrics(t: npt.ArrayLike, y: npt.ArrayLike, yhat: npt.ArrayLike, *,
+                   max_lag: float | None = None) -> SignalMetrics:
+    """Fit, RMSE, max error and lag of yhat (twin) against y (real), sampled at t (s)."""
+    y, yhat = _pair(y, yhat)
+    return SignalMetrics(
+        fit=nrmse_fit(y, yhat),
+        rmse=rmse(y, yhat),
+        max_error=max_error(y, yhat),
+        lag=estimate_lag(t, y, yhat, max_lag=max_lag),
+        n=int(y.size),
+    )
+
+
+# --------------------------------------------------------------------------- steps
+@dataclass(frozen=True)
+class StepResponse:
+    """One step of a response. rise_time: 10 → 90 % of the step, s. overshoot: peak beyond
+    the new level, % of the step size. settling_time: after the step, until the response
+    stays within ±band of the step size of the final value, s. steady_state_error:
+    reference minus the response's mean over the last 10 % of the segment, signal units.
+    Any figure the response never reached is nan."""
+
+    rise_time: float
+    overshoot: float
+    settling_time: float
+    steady_state_error: float
+
+    def to_dict(self) -> dict[str, float | None]:
+        return {k: (None if not math.isfinite(v) else v) for k, v in asdict(self).items()}
+
+
+@dataclass(frozen=True)
+class Step:
+    """A jump of the reference at time t (s) from level `before` to `after`, held until `end` (s)."""
+
+    time: float
+    before: float
+    after: float
+    end: float
+
+
+def find_steps(t: npt.ArrayLike, reference: npt.ArrayLike, *, min_hold: float = 0.2,
+               rel_size: float = 0.05) -> list[Step]:
+    """The reference's jumps: changes between consecutive samples larger than rel_size of its
+    full span, followed by a level held (within 0.5 % of the span) for at least min_hold s."""
+    t = np.asarray(t, dtype=float)
+    r = np.asarray(reference, dtype=float)
+    span = float(np.ptp(r)) if r.size else 0.0
+    if span == 0.0:
+        return []
+    jumps = np.flatnonzero(np.abs(np.diff(r)) > rel_size * span) + 1
+    steps: list[Step] = []
+    for n, j in enumerate(jumps):
+        stop = jumps[n + 1] if n + 1 < len(jumps) else len(r)
+        level = r[j]
+        held = np.abs(r[j:stop] - level) <= 0.005 * span
+        k = j + (int(np.argmin(held)) if not held.all() else stop - j)
+        end = t[k - 1]
+        if end - t[j] >= min_hold:
+            steps.append(Step(time=float(t[j]), before=float(r[j - 1]), after=float(level), end=float(end)))
+    return steps
+
+
+def step_response(t: npt.ArrayLike, y: npt.ArrayLike, step: Step, *, band: float = 0.02) -> StepResponse:
+    """Rise time, overshoot, settling time and steady-state error of y over one step."""
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    sel = (t >= step.time) & (t <= step.end)
+    ts, ys = t[sel], y[sel]
+    size = step.after - step.before
+    if ts.size < 3 or size == 0:
+        nan = math.nan
+        return StepResponse(nan, nan, nan, nan)
+    sign = 1.0 if size > 0 else -1.0
+    progress = sign * (ys - step.before) / abs(size)       # 0 at the old level, 1 at the new
+    tail = max(1, ts.size // 10)
+    final = float(ys[-tail:].mean())
+    sse = step.after - final
+
+    def first(level: float) -> float:
+        idx = np.flatnonzero(progress >= level)
+        return float(ts[idx[0]]) if idx.size else math.nan
+
+    rise = first(0.9) - first(0.1)
+    peak = float(progress.max())
+    overshoot = max(0.0, 100.0 * (peak - 1.0))
+    outside = np.flatnonzero(np.abs(ys - final) > band * abs(size))
+    if outside.size == 0:
+        settling = 0.0
+    elif outside[-1] == ts.size - 1:
+        settling = math.nan
+    else:
+        settling = float(ts[outside[-1] + 1] - step.time)
+    return StepResponse(rise_time=rise, overshoot=overshoot, settling_time=settling, steady_state_error=sse)
+
+
+def step_table(t: npt.ArrayLike, reference: npt.ArrayLike, y: npt.ArrayLike, yhat: npt.ArrayLike,
+               **find: float) -> list[dict[str, object]]:
+    """For each reference step: its time and levels, and the real and twin step figures side by side."""
+    rows = []
+    for step in find_steps(t, reference, **find):
+        rows.append({
+            "time": step.time, "from": step.before, "to": step.after,
+            "real": step_response(t, y, step).to_dict(),
+            "twin": step_response(t, yhat, step).to_dict(),
+        })
+    return rows

@@ -1,0 +1,368 @@
+"""The twin driven by a recording: open-loop replay, restarted windows, and closed-loop rerun.
+
+  angles = replay(variants, t, u, q0=y[0], qd0=0.0)                         # (B, n), rad
+  angles = replay(variants, t, u, segments=windows(t, 1.0), q0=..., qd0=...)  # restarted windows
+  out = rerun(variants, reference_rad, period=2e-3, controller=ctl, q0=0.0)  # closed loop
+
+B parameter variants run together on `mujoco.batch.Batch` (one compiled model each), so a
+finite-difference Jacobian or a global search is one batched rollout.
+
+Timing. A recorded command u[i] is held (zero-order) from its own instant t[i] until
+t[i+1] — never interpolated — and the physics runs at its own step h (`sim.timestep`),
+which need not divide the recording's periods: each physics step receives the mean of the
+held (and delayed) drive signal over that step, which is the held value itself wherever a
+step lies inside one hold, and makes a sub-step input delay or an off-grid instant a
+smooth function of time. The input delay is `amplifier.delay` of each variant, applied
+here to the drive signal (the models are compiled with delay 0), so it may take any
+value ≥ 0, not only whole physics steps; for whole steps it equals MuJoCo's own actuator
+delay. Before the first instant the drive holds the first command.
+
+Angles. The twin's prediction of a recorded angle is the sensor's view without noise or
+quantisation: q + sensor.offset / sensor.volts_per_rad, rad; an initial measured angle y0
+puts the link at q = y0 − offset / volts_per_rad.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+import numpy.typing as npt
+from mujoco import batch as mj_batch
+
+from .chain import SignalChain, quantize
+from .model import compile_model
+from .params import TwinParams
+
+_TOL = 1e-9  # relative to the physics step: instants this close to a step boundary sit on it
+
+
+class PlaybackError(ValueError):
+    """A recording or variant set the playback cannot run."""
+
+
+# --------------------------------------------------------------------------- held signals
+class HeldSignal:
+    """Piecewise-constant signals values[b, i] held on [times[i], times[i+1]), one row per
+    variant; values[:, 0] before times[0], values[:, -1] after the last instant.
+
+    times: (n,) s, strictly increasing. values: (B, n)."""
+
+    def __init__(self, times: npt.ArrayLike, values: npt.ArrayLike) -> None:
+        self.times = np.asarray(times, dtype=float)
+        self.values = np.atleast_2d(np.asarray(values, dtype=float))
+        if self.values.shape[1] != self.times.size:
+            raise PlaybackError(f"held signal: {self.times.size} instants but values of shape {self.values.shape}")
+        widths = np.diff(self.times)
+        self._cum = np.concatenate(
+            [np.zeros((self.values.shape[0], 1)), np.cumsum(self.values[:, :-1] * widths, axis=1)], axis=1)
+
+    def _index(self, x: np.ndarray) -> np.ndarray:
+        return np.clip(np.searchsorted(self.times, x, side="right") - 1, 0, self.times.size - 1)
+
+    def _integral(self, x: np.ndarray, idx: np.ndarray) -> np.ndarray:
+        rows = np.arange(self.values.shape[0])[:, None]
+        return self._cum[rows, idx] + self.values[rows, idx] * (x - self.times[idx])
+
+    def average(self, starts: npt.ArrayLike, width: float, delay: npt.ArrayLike = 0.0) -> np.ndarray:
+        """(B, J) mean of each row's signal s(t − delay[b]) over [starts[j], starts[j] + width).
+
+        starts: (J,) s. width: s (> 0). delay: scalar or (B,) s (>= 0). Exactly the held
+        value where an interval lies within one hold (to a tolerance of 1e-9·width)."""
+        starts = np.asarray(starts, dtype=float)
+        nb = self.values.shape[0]
+        d = np.broadcast_to(np.asarray(delay, dtype=float), (nb,))[:, None]
+        a = starts[None, :] - d
+        b = a + width
+        tol = _TOL * width
+        ia = self._index(a + tol)
+        ib = self._index(b - tol)
+        rows = np.arange(nb)[:, None]
+        same = ia == ib
+        out = self.values[rows, ia].copy()
+        if not same.all():
+            mean = (self._integral(b, ib) - self._integral(a, ia)) / width
+            out[~same] = mean[~same]
+        return out
+
+    def at(self, x: npt.ArrayLike) -> np.ndarray:
+        """(B, J) the held value at instants x (J,)."""
+        x = np.asarray(x, dtype=float)
+        idx = self._index(x + 1e-12 * max(1.0, float(np.abs(self.times).max(initial=1.0))))
+        return self.values[:, idx]
+
+
+# --------------------------------------------------------------------------- variants
+@dataclass
+class Variants:
+    """B parameter sets compiled for playback: delay taken out of the models, chains
+    stacked into (B,) coefficient arrays."""
+
+    params: list[TwinParams]
+    models: list[mujoco.MjModel]
+    chain: SignalChain
+    delay: np.ndarray           # (B,) s
+    offset_rad: np.ndarray      # (B,) sensor.offset / volts_per_rad
+    qpos_angle: list[int]       # qpos addresses whose sum is the link angle
+    dof_angle: list[int]
+    timestep: float
+
+    @property
+    def size(self) -> int:
+        return len(self.params)
+
+
+def prepare_variants(variants: Sequence[TwinParams], *, timestep: float | None = None) -> Variants:
+    """Compile every parameter set (amplifier.delay moved out of the model; sim.timestep
+    replaced by `timestep` when given) and check they share one model layout."""
+    if not variants:
+        raise PlaybackError("playback needs at least one parameter set")
+    params = list(variants)
+    compiled = []
+    for p in params:
+        changes: dict[str, object] = {"amplifier.delay": 0.0}
+        if timestep is not None:
+            changes["sim.timestep"] = timestep
+        compiled.append(p.with_values(changes))
+    models = [compile_model(p) for p in compiled]
+    first = models[0]
+    steps = {m.opt.timestep for m in models}
+    if len(steps) != 1:
+        raise PlaybackError(f"variants have different sim.timestep {sorted(steps)}; use one")
+    for i, m in enumerate(models):
+        if (m.nq, m.nv, m.na, m.nu) != (first.nq, first.nv, first.na, first.nu):
+            raise PlaybackError(
+                f"variant {i} has model layout (nq, nv, na, nu) = {(m.nq, m.nv, m.na, m.nu)}, variant 0 "
+                f"{(first.nq, first.nv, first.na, first.nu)}: give every variant backlash, inductance and "
+                "LuGre friction alike (a zero value where unused)")
+    qpos = [first.joint("hinge").qposadr[0]]
+    dof = [first.joint("hinge").dofadr[0]]
+    if any(p.gear.backlash > 0 for p in params):
+        if not all(p.gear.backlash > 0 for p in params):
+            raise PlaybackError("either every variant has gear.backlash > 0 or none")
+        qpos.append(first.joint("backlash").qposadr[0])
+        dof.append(first.joint("backlash").dofadr[0])
+    chains = [SignalChain(p) for p in params]
+    stacked = object.__new__(SignalChain)
+    for name in vars(chains[0]):
+        setattr(stacked, name, np.array([getattr(c, name) for c in chains], dtype=float))
+    return Variants(
+        params=params, models=models, chain=stacked,
+        delay=np.array([p.amplifier.delay for p in params]),
+        offset_rad=np.array([p.sensor.offset / p.sensor.volts_per_rad for p in params]),
+        qpos_angle=qpos, dof_angle=dof, timestep=float(first.opt.timestep),
+    )
+
+
+def _as_variants(variants: Sequence[TwinParams] | Variants, timestep: float | None = None) -> Variants:
+    return variants if isinstance(variants, Variants) else prepare_variants(variants, timestep=timestep)
+
+
+def _drive(v: Variants, command: npt.ArrayLike) -> np.ndarray:
+    """Each variant's dcmotor control for commands at the DAQ seam: (B,) one per variant, or
+    (n,) / (B, n) instants (a (n,) command is shared by all variants); returns (B,) or (B, n)."""
+    ch = v.chain
+    u = np.asarray(command, dtype=float)
+    if u.ndim == 1 and u.shape != (v.size,):
+        u = np.broadcast_to(u, (v.size, u.size))
+    shape = (v.size,) + (1,) * (u.ndim - 1)
+    col = lambda a: np.reshape(a, shape)  # noqa: E731
+    w = quantize(u, col(ch.dac_lsb), col(ch.full_scale)) + col(ch.amp_offset)
+    if np.any(ch.deadband):
+        w = np.sign(w) * np.maximum(np.abs(w) - col(ch.deadband), 0.0)
+    return np.where(w >= 0.0, col(ch.ctrl_gain), col(ch.ctrl_gain_negative)) * w
+
+
+def _batch(v: Variants, per_variant: int, nthread: int | None) -> mj_batch.Batch:
+    nsim = v.size * per_variant
+    threads = min(os.cpu_count() or 1, nsim) if nthread is None else nthread
+    b = mj_batch.Batch(v.models[0], nsim=nsim, nthread=threads)
+    if nsim > 1 or v.size > 1:
+        b.set_models([m for m in v.models for _ in range(per_variant)])
+    return b
+
+
+# --------------------------------------------------------------------------- open loop
+def windows(times: npt.ArrayLike, length: float) -> list[tuple[int, int]]:
+    """Consecutive index ranges [i0, i1) of about `length` s each covering times (n,);
+    a short remainder joins the last window."""
+    t = np.asarray(times, dtype=float)
+    if not length > 0:
+        raise PlaybackError(f"window length must be > 0 s, got {length!r}")
+    edges = np.searchsorted(t, t[0] + length * np.arange(1, int((t[-1] - t[0]) / length) + 1), side="left")
+    bounds = [0, *[int(e) for e in edges if 0 < e < t.size], t.size]
+    bounds = sorted(set(bounds))
+    segs = [(a, b) for a, b in zip(bounds[:-1], bounds[1:])]
+    if len(segs) > 1 and (t[segs[-1][1] - 1] - t[segs[-1][0]]) < 0.5 * length:
+        segs[-2:] = [(segs[-2][0], segs[-1][1])]
+    return [s for s in segs if s[1] - s[0] >= 2]
+
+
+def replay(variants: Sequence[TwinParams] | Variants, times: npt.ArrayLike, command: npt.ArrayLike, *,
+           q0: npt.ArrayLike, qd0: npt.ArrayLike = 0.0, segments: Sequence[tuple[int, int]] | None = None,
+           nthread: int | None = None) -> np.ndarray:
+    """Open-loop predictions of the measured angle at the recorded instants, rad.
+
+    times, command: (n,) the recording's instants (s) and commands at the DAQ seam, each
+    held until the next instant. segments: index ranges [i0, i1); each is simulated from
+    its own initial state (q0[s], qd0[s]): measured angle (rad) and velocity (rad/s) at
+    t[i0] (scalars broadcast). Default: one segment over the whole recording.
+    Returns (B, n): predictions at every instant inside a segment, nan elsewhere.
+    """
+    v = _as_variants(variants)
+    t = np.asarray(times, dtype=float)
+    u = np.asarray(command, dtype=float)
+    if t.ndim != 1 or u.shape != t.shape or t.size < 2:
+        raise PlaybackError(f"replay needs (n,) times and commands, n >= 2, got shapes {t.shape} and {u.shape}")
+    segs = [(0, t.size)] if segments is None else list(segments)
+    ns = len(segs)
+    q0 = np.broadcast_to(np.asarray(q0, dtype=float), (ns,))
+    qd0 = np.broadcast_to(np.asarray(qd0, dtype=float), (ns,))
+    h = v.timestep
+    starts = np.array([t[a] for a, _ in segs])
+    nstep = int(max(math.ceil((t[b - 1] - t[a]) / h - 1e-9) for a, b in segs))
+    nstep = max(nstep, 1)
+    held = HeldSignal(t, _drive(v, np.broadcast_to(u, (v.size, u.size))))
+    grid = np.arange(nstep)
+    # control (B, S, N): the mean drive over each physics step of each segment
+    step_starts = (starts[:, None] + grid[None, :] * h).ravel()
+    control = held.average(step_starts, h, v.delay).reshape(v.size, ns, nstep)
+    b = _batch(v, ns, nthread)
+    _set_initial(b, v, np.tile(q0, v.size), np.tile(qd0, v.size), np.repeat(v.offset_rad, ns))
+    rec = b.rollout(nstep, control=control.reshape(v.size * ns, nstep, 1), record=("qpos",))["qpos"]
+    angle = rec[:, :, v.qpos_angle].sum(axis=2)                       # (B·S, N): at t0 + (j+1)h
+    initial = np.tile(q0, v.size) - np.repeat(v.offset_rad, ns)
+    traj = np.concatenate([initial[:, None], angle], axis=1) + np.repeat(v.offset_rad, ns)[:, None]
+    out = np.full((v.size, t.size), np.nan)
+    for s, (a, e) in enumerate(segs):
+        local = (t[a:e] - starts[s]) / h
+        tgrid = np.arange(nstep + 1)
+        for k in range(v.size):
+            out[k, a:e] = np.interp(local, tgrid, traj[k * ns + s])
+    return out
+
+
+def _set_initial(b: mj_batch.Batch, v: Variants, y0: np.ndarray, qd0: np.ndarray, offset: np.ndarray) -> None:
+    b.reset(stage=mujoco.mjtStage.mjSTAGE_NONE.value)
+    qpos, qvel = b.bind("qpos"), b.bind("qvel")
+    qpos[:, v.qpos_angle[0]] = y0 - offset
+    qvel[:, v.dof_angle[0]] = qd0
+    b.forward()
+
+
+# --------------------------------------------------------------------------- closed loop
+@dataclass(frozen=True)
+class RerunResult:
+    """A closed-loop rerun at the tick instants t0 + k·period. angle: (B, K) the twin's
+    angle (noise-free sensor view, rad); measurement: (B, K) what the controller read (V);
+    command: (B, K) what it wrote (V); reference: (K,) the reference angle, rad."""
+
+    time: np.ndarray
+    angle: np.ndarray
+    measurement: np.ndarray
+    command: np.ndarray
+    reference: np.ndarray
+
+
+def rerun_timestep(period: float, timestep: float) -> float:
+    """The physics step a rerun at `period` uses: timestep if it divides the period,
+    else the largest step below timestep that does."""
+    n = max(1, math.ceil(period / timestep - 1e-9))
+    return period / n
+
+
+def rerun(variants: Sequence[TwinParams] | Variants, reference: npt.ArrayLike, *, period: float,
+          controller: object, q0: float = 0.0, qd0: float = 0.0, t0: float = 0.0,
+          nthread: int | None = None, progress: Callable[[int, int], None] | None = None) -> RerunResult:
+    """The recorded reference drives `controller` around each variant, as `run_loop` does.
+
+    reference: (K,) reference angle at the ticks, rad (given to the controller in the sensor's
+    volts, volts_per_rad · r, per variant). controller: a batched Controller (batch = B, dt =
+    period) or a callable B -> such a controller. At tick k: read y(k) through the sensor
+    chain (noise from each variant's seeded generator, ADC), u(k) = step(r(k), y(k)),
+    clamped to the DAQ range, held for one period (delayed by amplifier.delay).
+    """
+    if isinstance(variants, Variants):
+        v = variants
+    else:
+        h = rerun_timestep(period, variants[0].sim.timestep)
+        v = prepare_variants(variants, timestep=None if math.isclose(h, variants[0].sim.timestep) else h)
+    nsub = round(period / v.timestep)
+    if not math.isclose(nsub * v.timestep, period, rel_tol=1e-9):
+        raise PlaybackError(f"rerun period {period:g} s is not a whole number of physics steps ({v.timestep:g} s)")
+    ctl = controller(v.size) if callable(controller) and not hasattr(controller, "step") else controller
+    if getattr(ctl, "batch", None) != v.size:
+        raise PlaybackError(f"the rerun controller must be a batch of {v.size} copies, got batch={getattr(ctl, 'batch', None)}")
+    if not math.isclose(ctl.dt, period, rel_tol=1e-9):
+        raise PlaybackError(f"controller dt ({ctl.dt:g} s) must equal the rerun period ({period:g} s)")
+    r_rad = np.asarray(reference, dtype=float)
+    nk = r_rad.size
+    ch = v.chain
+    vpr = np.asarray(ch.volts_per_rad)
+    r_volts = r_rad[:, None] * vpr[None, :]                               # (K, B)
+    b = _batch(v, 1, nthread)
+    _set_initial(b, v, np.full(v.size, q0), np.full(v.size, qd0), v.offset_rad)
+    qpos = b.bind("qpos")
+    noisy = np.asarray(ch.noise_std) > 0
+    rngs = [np.random.default_rng(p.sensor.seed) for p in v.params]
+    lim = np.asarray(ch.full_scale)
+    delayed = bool(np.any(v.delay > 0))
+    memory = int(math.ceil(float(v.delay.max(initial=0.0)) / period)) + 2   # ticks of history a delay reaches
+    angles = np.empty((v.size, nk))
+    meas = np.empty((v.size, nk))
+    cmds = np.empty((v.size, nk))
+    ctrl_hist = np.empty((v.size, nk))
+    ctrl_view = b.bind("ctrl")
+    h = v.timestep
+    sub_starts = np.arange(nsub) * h
+    noise = np.zeros(v.size)
+    ctl.reset()
+    for k in range(nk):
+        q = qpos[:, v.qpos_angle].sum(axis=1)
+        angles[:, k] = q + v.offset_rad
+        if noisy.any():
+            noise = np.array([g.standard_normal() if n else 0.0 for g, n in zip(rngs, noisy)])
+        y = ch.angle_to_volts(q, noise)
+        u = np.clip(ctl.step(r_volts[k], y), -lim, lim)
+        meas[:, k] = y
+        cmds[:, k] = u
+        c = _drive(v, u)
+        ctrl_hist[:, k] = c
+        if not delayed:
+            ctrl_view[:, 0] = c
+            b.step(nstep=nsub)
+        else:
+            first = max(0, k - memory)
+            held = HeldSignal(np.arange(first, k + 1) * period, ctrl_hist[:, first: k + 1])
+            block = held.average(k * period + sub_starts, h, v.delay)
+            b.rollout(nsub, control=block[:, :, None], record=())
+        if progress is not None and (k + 1) % 1000 == 0:
+            progress(k + 1, nk)
+    tick_times = t0 + np.arange(nk) * period
+    return RerunResult(tick_times, angles, meas, cmds, r_rad)
+
+
+# --------------------------------------------------------------------------- state estimates
+def smooth_velocity(times: npt.ArrayLike, angle: npt.ArrayLike, *, window: float = 0.05) -> np.ndarray:
+    """Angular velocity, rad/s, from a (quantised, noisy) angle: a Savitzky–Golay derivative
+    (quadratic over `window` s) on a uniform grid at the median period, read back at times."""
+    from scipy.signal import savgol_filter
+
+    t = np.asarray(times, dtype=float)
+    y = np.asarray(angle, dtype=float)
+    dt = float(np.median(np.diff(t)))
+    m = int(math.floor((t[-1] - t[0]) / dt + 1e-9)) + 1
+    grid = t[0] + dt * np.arange(m)
+    yg = np.interp(grid, t, y)
+    npts = max(5, int(round(window / dt)) | 1)
+    if npts > m:
+        npts = m if m % 2 else m - 1
+    if npts < 3:
+        return np.gradient(y, t)
+    vel = savgol_filter(yg, npts, min(2, npts - 1), deriv=1, delta=dt, mode="interp")
+    return np.interp(t, grid, vel)
