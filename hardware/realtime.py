@@ -208,3 +208,13 @@ def measure_lateness(seconds: float = 10.0, rate: float = 1000.0, *, spin: float
         k = clock.tick()
     clock.stop()
     return {"rate": rate, "seconds": seconds, **clock.stats.to_dict()}
+
+
+def benchmark_clock(*, quick: bool = False) -> dict[str, float | int | str]:
+    """The `srarm-twin bench` row of the clock: lateness p50/p99/max and overruns at 1 kHz
+    over 10 s (1 s when quick), sleeping until 0.2 ms before each deadline, then spinning."""
+    seconds = 1.0 if quick else 10.0
+    m = measure_lateness(seconds, 1000.0)
+    return {"p50_us": m["lateness_p50_us"], "p99_us": m["lateness_p99_us"], "max_us": m["lateness_max_us"],
+            "overruns": m["missed"],
+            "what": f"RealTimeClock at 1 kHz for {seconds:g} s, empty loop, 0.2 ms spin, no real-time tuning"}

@@ -1,0 +1,77 @@
+"""`srarm-twin emulate`: the twin behind a pseudo-terminal, speaking the bridge protocol."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+from pathlib import Path
+
+from hardware.faults import FaultSpec
+
+from ..emulator import Emulator
+from ..params import load_params
+
+DESCRIPTION = """\
+Emulate the microcontroller bridge with the twin as its arm: open a pseudo-terminal, print
+its path, and answer on it exactly as the firmware in hardware/firmware/ does (COBS +
+CRC-16 frames, the device's own 1 kHz clock, its watchdog), paced in real time. Connect a
+hardware run to it:
+
+  srarm-twin emulate --preset lab-arm &            # prints e.g. /dev/pts/7
+  srarm-twin hw run --daq serial:///dev/pts/7 --scenario square --duration 10 --out runs/emu ...
+
+--faults injects faults, comma-separated (times in device seconds from the start):
+  drop=P, flip=P, truncate=P     per device->host frame: drop it, flip one bit, cut it short
+  rx_drop=P, rx_flip=P           the same on what the host sends
+  burst=T:N                      drop the N frames sent from T s on
+  stall=T:D                      the device hangs for D s from T (sends and hears nothing)
+  disconnect=T[:V]               the sensor reads V volts (default the positive rail) from T on
+  unplug=T                       close the device's end at T (the host sees the port vanish)
+Runs until SIGINT/SIGTERM, --duration, or an unplug; then prints its counts as one JSON line."""
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("emulate", help="the twin behind a pty, speaking the serial bridge protocol",
+                       description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
+    src = p.add_mutually_exclusive_group()
+    src.add_argument("--preset", default="lab-arm", metavar="P", help="parameter preset (default: lab-arm)")
+    src.add_argument("--params", metavar="FILE", help="parameter TOML file instead of a preset")
+    p.add_argument("--faults", default="", metavar="SPEC", help="faults to inject (see above; default none)")
+    p.add_argument("--seed", type=int, default=0, metavar="N", help="seed of the fault injector (default 0)")
+    p.add_argument("--rate", type=float, default=1000.0, metavar="HZ", help="the device's clock (default 1000)")
+    p.add_argument("--duration", type=float, metavar="T", help="stop after T s of device time (default: never)")
+    p.add_argument("--watchdog-ms", type=int, default=50, metavar="MS",
+                   help="device watchdog until the host's Hello sets its own (default 50)")
+    p.add_argument("--link", metavar="PATH", help="also make a symlink PATH to the pty (e.g. /tmp/srarm-tty)")
+    p.add_argument("--stats", type=Path, metavar="FILE", help="also write the final counts as JSON to FILE")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    faults = FaultSpec.parse(args.faults)
+    params = load_params(args.params or args.preset)
+    emu = Emulator(params, rate=args.rate, faults=faults, seed=args.seed, watchdog_ms=args.watchdog_ms,
+                   link=args.link)
+
+    def stop(_signum: int, _frame: object) -> None:
+        emu._stop.set()
+
+    previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        print(emu.path, flush=True)
+        print(f"srarm-twin emulate: {params.name} at {args.rate:g} Hz on {emu.path}"
+              + (f" (link {args.link})" if args.link else "") + f", faults: {faults.describe()}; "
+              f"connect with --daq serial://{emu.path}", file=sys.stderr, flush=True)
+        emu.serve(args.duration)
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
+        report = emu.report()
+        emu.close()
+    line = json.dumps(report, default=str)
+    print(line, flush=True)
+    if args.stats:
+        args.stats.write_text(line + "\n")
+    return 0

@@ -1,0 +1,165 @@
+"""`srarm-twin hw run` (an experiment on the bench) and `srarm-twin hw lateness` (the clock)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+from pathlib import Path
+
+from hardware import OverrunPolicy, TuningRequest, measure_lateness, realtime_tuning
+
+from ..hw import HardwareOptions, run_hardware
+from .cmd_run import add_run_options, config_from_args
+
+RUN_DESCRIPTION = """\
+Run one experiment on real hardware (or on the emulator, or the twin) through the DAQ at
+--daq, with the same options, log (DIR/run.mcap), summary and plots as `srarm-twin run`.
+
+DAQ URLs:
+  serial:///dev/ttyACM0?baud=2000000   the microcontroller bridge (hardware/firmware/),
+                                       or `srarm-twin emulate`'s pty
+  comedi:///dev/comedi0?ai=0&ao=0      the PCI-1711 via comedilib (unipolar output unless a
+                                       level shifter is wired: see ao_gain/ao_offset)
+  nidaqmx://Dev1/ai0,ao0               NI-DAQmx, hardware-timed single point
+  twin://lab-arm                       the twin itself (lockstep, a dry run)
+Options of each are in hardware/README.md.
+
+The run refuses to start unless --validation names a passing validation.json (from
+`srarm-twin validate`) whose controller config and parameter hashes match this run's;
+--override-interlock skips that check, loudly, and the log records it.
+
+The supervisor clamps the command to the DAQ's range and its slew to --slew, and stops the
+run with the output at 0 V on: a reading beyond --soft-limits, a reading that is NaN, out of
+range, stuck at a rail (--stuck-ticks) or jumps faster than --max-rate, no measurement for
+--watchdog s, too many missed ticks (--max-consecutive-misses, --miss-window/--max-miss-rate),
+a lost link, the device's watchdog, SIGINT/SIGTERM, or the e-stop (a key, SIGUSR1, SIGQUIT).
+Every trip and missed tick is logged on /srarm/event."""
+
+
+def _pair(text: str) -> tuple[float, float]:
+    try:
+        lo, hi = (float(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected LOW,HIGH in volts, got {text!r}") from None
+    return lo, hi
+
+
+def _off_or_float(text: str) -> float | None:
+    return None if text.lower() in ("off", "none", "0") else float(text)
+
+
+def _off_or_int(text: str) -> int | None:
+    return None if text.lower() in ("off", "none", "0") else int(text)
+
+
+def add_tuning_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("real-time tuning (each tried only when asked; failures reported, never fatal)")
+    g.add_argument("--fifo", type=int, metavar="PRIO", help="run under SCHED_FIFO at this priority (1-99)")
+    g.add_argument("--mlock", action="store_true", help="lock all memory (mlockall)")
+    g.add_argument("--dma-latency", type=int, metavar="US",
+                   help="hold /dev/cpu_dma_latency at US microseconds (0: no deep C-states)")
+    g.add_argument("--gc-freeze", action="store_true", help="freeze and disable Python's garbage collector")
+    g.add_argument("--cpu", type=int, metavar="N", help="pin the process to CPU N")
+
+
+def tuning_from_args(args: argparse.Namespace) -> TuningRequest:
+    return TuningRequest(fifo=args.fifo, mlock=args.mlock, dma_latency=args.dma_latency,
+                         gc_freeze=args.gc_freeze, cpu=args.cpu)
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    hw = sub.add_parser("hw", help="run on hardware; measure the real-time clock",
+                        description="Hardware runs and the real-time clock. `srarm-twin hw COMMAND --help`.")
+    hw_sub = hw.add_subparsers(dest="hw_command", metavar="COMMAND", required=True)
+
+    p = hw_sub.add_parser("run", help="run one experiment through a hardware DAQ", description=RUN_DESCRIPTION,
+                          formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--daq", required=True, metavar="URL", help="the DAQ to run on (see above)")
+    add_run_options(p)
+    g = p.add_argument_group("interlock")
+    g.add_argument("--validation", type=Path, metavar="FILE",
+                   help="validation.json of `srarm-twin validate` for this controller config and parameters")
+    g.add_argument("--override-interlock", action="store_true",
+                   help="run without a matching validation (loud warning; recorded in the log)")
+    s = p.add_argument_group("safety supervisor (volts at the DAQ seam; 'off' disables a limit)")
+    s.add_argument("--slew", type=_off_or_float, default=50.0, metavar="V/S",
+                   help="command slew limit, V/s (default 50, the thesis bench's)")
+    s.add_argument("--soft-limits", type=_pair, metavar="LOW,HIGH",
+                   help="sensor volts beyond which the output goes to 0 V and the run stops (default: none)")
+    s.add_argument("--stuck-ticks", type=_off_or_int, default=200, metavar="M",
+                   help="stop when the sensor sits at a rail for M ticks (default 200)")
+    s.add_argument("--max-rate", type=_off_or_float, default=2000.0, metavar="V/S",
+                   help="stop on a sensor jump faster than this, V/s (default 2000 = 2 V per 1 ms tick)")
+    s.add_argument("--watchdog", type=_off_or_float, default=0.05, metavar="S",
+                   help="stop when two measurements are further apart than S seconds (default 0.05)")
+    s.add_argument("--max-consecutive-misses", type=_off_or_int, default=50, metavar="N",
+                   help="stop after N missed ticks in a row (default 50)")
+    s.add_argument("--miss-window", type=_off_or_int, default=1000, metavar="W",
+                   help="ticks of the sliding window for --max-miss-rate (default 1000)")
+    s.add_argument("--max-miss-rate", type=float, default=0.05, metavar="R",
+                   help="stop when more than R of the window's ticks were missed (default 0.05)")
+    s.add_argument("--estop-keys", default="e", metavar="KEYS",
+                   help="keys that trigger the e-stop in a terminal (default 'e'; '' for none)")
+    s.add_argument("--no-live", action="store_true", help="no live status line")
+    s.add_argument("--spin", type=float, default=2e-4, metavar="S",
+                   help="software clock only: busy-wait this long before each deadline (default 0.0002)")
+    add_tuning_options(p)
+    p.set_defaults(func=run)
+
+    lat = hw_sub.add_parser("lateness", help="measure the real-time clock's lateness on this machine",
+                            description="Run an empty loop on the real-time clock and print how late each tick "
+                                        "returned: p50/p99/max in µs and the ticks missed.")
+    lat.add_argument("--seconds", type=float, default=10.0, metavar="T", help="how long (default 10)")
+    lat.add_argument("--rate", type=float, default=1000.0, metavar="HZ", help="tick rate (default 1000)")
+    lat.add_argument("--spin", type=float, default=2e-4, metavar="S",
+                     help="busy-wait before each deadline, s (default 0.0002; 0 = sleep only)")
+    lat.add_argument("--json", action="store_true", help="print the figures as JSON")
+    add_tuning_options(lat)
+    lat.set_defaults(func=lateness)
+
+
+def run(args: argparse.Namespace) -> int:
+    config = config_from_args(args)
+    options = HardwareOptions(
+        daq=args.daq, validation=args.validation, override_interlock=args.override_interlock, slew=args.slew,
+        soft_limits=args.soft_limits, stuck_ticks=args.stuck_ticks, max_rate=args.max_rate, watchdog=args.watchdog,
+        policy=OverrunPolicy(max_consecutive=args.max_consecutive_misses, window=args.miss_window,
+                             max_rate=args.max_miss_rate),
+        tuning=tuning_from_args(args), estop_keys=args.estop_keys or None,
+        estop_signals=(signal.SIGUSR1, signal.SIGQUIT), spin=args.spin, live=not args.no_live)
+    outcome = run_hardware(config, options)
+    s, hw = outcome.summary, outcome.hardware
+    print(f"{s['scenario']} on {args.daq} with {s['controller']}: {outcome.result.ticks} ticks in "
+          f"{outcome.result.wall_time:.2f} s wall ({outcome.result.reason}); interlock {s['hardware']['interlock']}")
+    print(f"  RMS error {s['rms_error']:.4f} V, max |e| {s['max_abs_error']:.3f} V, max |u| "
+          f"{s['max_abs_command']:.2f} V, max slew {s['max_slew']:.1f} V/s")
+    clock = hw["clock"]
+    print(f"  missed ticks {clock['missed']} (longest run {clock['longest_run']}); supervisor "
+          f"{hw['supervisor']['clamped']} clamped, {hw['supervisor']['slew_limited']} slew-limited")
+    if "link" in hw:
+        link = hw["link"]
+        print(f"  link: {link['frames']} frames, {link['lost']} lost, {link['bad_frames']} rejected; "
+              f"command latency (ticks: count) {link['command_latency_ticks']}")
+    print(f"  wrote {outcome.log_path}, {outcome.out / 'summary.json'}"
+          + (f", {len(outcome.plots)} plots" if outcome.plots else ""))
+    if not outcome.result.completed:
+        print(f"  STOPPED: {outcome.result.detail}; the output is at 0 V")
+        return 1
+    return 0
+
+
+def lateness(args: argparse.Namespace) -> int:
+    with realtime_tuning(tuning_from_args(args)) as report:
+        result = measure_lateness(args.seconds, args.rate, spin=args.spin)
+    result["tuning"] = report.results
+    if args.json:
+        print(json.dumps(result, indent=2))
+        return 0
+    for line in report.lines():
+        print(f"tuning: {line}")
+    print(f"{result['ticks']} ticks at {args.rate:g} Hz over {args.seconds:g} s (spin {args.spin * 1e6:g} µs): "
+          f"lateness p50 {result['lateness_p50_us']:.1f} µs, p99 {result['lateness_p99_us']:.1f} µs, "
+          f"max {result['lateness_max_us']:.1f} µs; missed {result['missed']} "
+          f"(longest run {result['longest_run']})")
+    return 0

@@ -1,0 +1,215 @@
+"""A run on the bench: `srarm-twin run`'s experiment, through a hardware DAQ, supervised.
+
+  outcome = run_hardware(RunConfig(scenario="square", duration=30, out=Path("runs/hw1")),
+                         HardwareOptions(daq="serial:///dev/ttyACM0", validation=Path("val/validation.json")))
+
+The same pieces and the same log contract as a twin run (`experiment.prepare`,
+`run_metadata`, `RunLogger`, `run_loop`), plus what a bench needs: the validation interlock
+(`interlock.require_validation`, or a loud, logged override), the full `SafetySupervisor`
+with an e-stop (a key and signals), the device's clock or a `RealTimeClock` as the watchdog
+of timing, optional real-time tuning, a live terminal line, and every trip, missed tick and
+link count written to the log's /srarm/event topic.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import signal
+import sys
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TextIO
+
+from hardware import (DAQ, DeviceClock, EStop, OverrunPolicy, RealTimeClock, SafetyLimits, SafetySupervisor,
+                      TuningRequest, open_daq, realtime_tuning)
+
+from .experiment import RunConfig, RunOutcome, prepare, run_metadata, summarize_log
+from .loop import run_loop
+from .model import build_spec
+from .runlog import RunLogger
+from .scenarios import scenario
+
+OVERRIDE_WARNING = """\
+!!! WARNING: --override-interlock: this controller and parameter set have NOT been shown to
+!!! pass `srarm-twin validate`. The run goes ahead on real hardware at your own risk, and the
+!!! override is recorded in the run's log metadata (srarm.hardware.interlock)."""
+
+
+@dataclass(frozen=True)
+class HardwareOptions:
+    """How a hardware run is guarded. Volts at the seam, seconds, ticks.
+
+    daq: the DAQ URL. validation: the validation.json the interlock checks; override_interlock
+    skips the check (loudly, and logged). slew (V/s), soft_limits (sensor volts), stuck_ticks,
+    max_rate (V/s), watchdog (s): the supervisor's limits (see hardware.SafetyLimits; None turns
+    one off). policy: when missed ticks stop the run. tuning: real-time tuning to try.
+    estop_keys: keys that trigger the e-stop in a terminal (None: none); estop_signals: signals
+    that do. spin: the real-time clock's busy-wait before each deadline, s. live: draw the
+    live line on `stream` when it is a terminal.
+    """
+
+    daq: str
+    validation: Path | None = None
+    override_interlock: bool = False
+    slew: float | None = 50.0
+    soft_limits: tuple[float, float] | None = None
+    stuck_ticks: int | None = 200
+    max_rate: float | None = 2000.0
+    watchdog: float | None = 0.05
+    policy: OverrunPolicy = field(default_factory=OverrunPolicy)
+    tuning: TuningRequest = field(default_factory=TuningRequest)
+    estop_keys: str | None = "e"
+    estop_signals: tuple[int, ...] = (signal.SIGUSR1, signal.SIGQUIT)
+    spin: float = 2e-4
+    live: bool = True
+
+
+@dataclass
+class HardwareOutcome(RunOutcome):
+    """A RunOutcome plus what the hardware side counted (also in summary.json's "hardware")."""
+
+    hardware: dict[str, Any] = field(default_factory=dict)
+
+
+class LiveLine:
+    """A loop Recorder drawing one refreshed terminal line: angle, error, command, overruns."""
+
+    def __init__(self, stream: TextIO, *, period: float, volts_per_rad: float, clock: Any, daq: DAQ,
+                 interval: float = 0.25) -> None:
+        self.stream, self.period, self.vpr = stream, period, volts_per_rad
+        self.clock, self.daq, self.interval = clock, daq, interval
+        self._next = 0.0
+        self._drawn = False
+
+    def record(self, tick: int, reference: Any, measurement: Any, command: Any,
+               controller_state: Mapping[str, Any], truth: Mapping[str, Any] | None) -> None:
+        if tick % 50:
+            return
+        now = time.monotonic()
+        if now < self._next:
+            return
+        self._next = now + self.interval
+        y, r, u = float(measurement), float(reference), float(command)
+        line = (f"t {tick * self.period:7.2f} s  angle {y:+7.3f} V ({y / self.vpr:+6.3f} rad)  "
+                f"error {r - y:+7.3f} V  command {u:+6.2f} V  overruns {self.clock.stats.missed}")
+        link = getattr(self.daq, "link", None)
+        if link is not None:
+            line += f"  lost frames {link.stats.lost}"
+        self.stream.write("\r" + line + "\x1b[K")
+        self.stream.flush()
+        self._drawn = True
+
+    def stopped(self, tick: int, reason: str, detail: str) -> None:
+        if self._drawn:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+class Tee:
+    """Several Recorders as one."""
+
+    def __init__(self, *recorders: Any) -> None:
+        self.recorders = [r for r in recorders if r is not None]
+
+    def record(self, *args: Any) -> None:
+        for r in self.recorders:
+            r.record(*args)
+
+    def stopped(self, tick: int, reason: str, detail: str) -> None:
+        for r in self.recorders:
+            r.stopped(tick, reason, detail)
+
+
+def check_interlock(options: HardwareOptions, controller_toml: str, params_toml: str, *,
+                    stream: TextIO = sys.stderr) -> dict[str, Any]:
+    """The interlock's verdict for the log metadata; InterlockError (a RuntimeError) when refused."""
+    if options.override_interlock:
+        stream.write(OVERRIDE_WARNING + "\n")
+        stream.flush()
+        return {"status": "OVERRIDDEN", "validation": str(options.validation) if options.validation else None}
+    from .interlock import InterlockError, require_validation
+
+    if options.validation is None:
+        raise InterlockError("a hardware run needs --validation FILE (the validation.json written by "
+                             "`srarm-twin validate` for this controller and parameter set) or --override-interlock")
+    record = require_validation(options.validation, controller_config_toml=controller_toml, params_toml=params_toml)
+    return {"status": "passed", "validation": str(options.validation), "hashes": record.get("hashes", {})}
+
+
+def run_hardware(config: RunConfig, options: HardwareOptions, *, stream: TextIO = sys.stderr) -> HardwareOutcome:
+    """Run config's experiment on options.daq and write run.mcap, summary.json and plots under config.out."""
+    sc = scenario(config.scenario)
+    config = dataclasses.replace(config, daq=options.daq, params=config.params or sc.preset)
+    prep = prepare(config)
+    interlock = check_interlock(options, prep.controller.config_toml(), prep.params.to_toml(), stream=stream)
+    out = Path(config.out)
+    out.mkdir(parents=True, exist_ok=True)
+    log_path = out / "run.mcap"
+    estop = EStop()
+    with open_daq(options.daq) as daq:
+        clock = daq.native_clock(prep.period)
+        paced = isinstance(clock, DeviceClock)
+        if clock is None:
+            clock = RealTimeClock(prep.period, policy=options.policy, spin=options.spin)
+        elif paced:
+            clock.policy = options.policy
+        realtime = isinstance(clock, (RealTimeClock, DeviceClock))
+        limits = SafetyLimits.for_hardware(
+            daq.output_range, daq.input_range, slew=options.slew, soft_limits=options.soft_limits,
+            stuck_ticks=options.stuck_ticks, max_rate=options.max_rate,
+            watchdog=options.watchdog if realtime else None)
+        hardware_meta = {"interlock": interlock, "limits": limits.to_dict(), "clock": type(clock).__name__,
+                         "policy": dataclasses.asdict(options.policy), "estop_keys": options.estop_keys,
+                         "estop_signals": [signal.Signals(s).name for s in options.estop_signals]}
+        meta = run_metadata(prep, daq, config)
+        meta["interlock"] = interlock["status"]
+        meta["hardware"] = json.dumps(hardware_meta, default=str)
+        with RunLogger(log_path, period=prep.period, metadata=meta,
+                       attachments={"srarm.xml": build_spec(prep.params).to_xml()}) as log:
+            if hasattr(clock, "on_event"):
+                clock.on_event = log.event
+            supervisor = SafetySupervisor(limits, period=prep.period, on_event=log.event, estop=estop)
+            live = (LiveLine(stream, period=prep.period, volts_per_rad=prep.params.sensor.volts_per_rad,
+                             clock=clock, daq=daq) if options.live and _isatty(stream) else None)
+            with realtime_tuning(options.tuning) as tuning:
+                hardware_meta["tuning"] = tuning.results
+                for line in tuning.lines() if not options.tuning.empty else []:
+                    stream.write(f"tuning: {line}\n")
+                log.event(0, "hardware", "start", json.dumps(hardware_meta, default=str))
+                with estop.armed(signals=options.estop_signals, keys=options.estop_keys):
+                    if options.estop_keys and _isatty(sys.stdin):
+                        stream.write(f"e-stop: press {' or '.join(repr(k) for k in options.estop_keys.split())} "
+                                     f"(or send {', '.join(signal.Signals(s).name for s in options.estop_signals)})\n")
+                    try:
+                        result = run_loop(prep.controller, daq, clock, prep.references, safety=supervisor,
+                                          recorder=Tee(log, live))
+                    finally:
+                        report = _hardware_report(clock, supervisor, daq)
+                        log.event(min(clock.index, len(prep.references)), "hardware", "counts",
+                                  json.dumps(report, default=str))
+    summary, plots = summarize_log(log_path, prep, title=f"{prep.scenario.name} on {options.daq}", plots=config.plots)
+    summary["stop"] = {"reason": result.reason, "detail": result.detail, "ticks": result.ticks}
+    summary["wall_time"] = result.wall_time
+    summary["hardware"] = {"interlock": interlock["status"], **report}
+    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=str) + "\n")
+    return HardwareOutcome(out, log_path, summary, result, plots, hardware=report)
+
+
+def _hardware_report(clock: Any, supervisor: SafetySupervisor, daq: DAQ) -> dict[str, Any]:
+    stats = clock.stats
+    report: dict[str, Any] = {"clock": stats.to_dict() if hasattr(stats, "to_dict") else vars(stats).copy(),
+                              "supervisor": supervisor.counts(),
+                              "trips": [str(t) for t in supervisor.trips]}
+    if hasattr(daq, "link_report"):
+        report["link"] = daq.link_report()
+    return report
+
+
+def _isatty(stream: Any) -> bool:
+    try:
+        return bool(stream.isatty())
+    except (AttributeError, ValueError):
+        return False
