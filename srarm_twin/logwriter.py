@@ -1,0 +1,559 @@
+"""An MCAP writer that encodes a whole chunk of ticks at once, inline, on a thread or in a child process.
+
+  sink = open_sink("run.mcap", mode="process")     # or "thread", "inline"
+  sink.submit("schema", 1, "srarm.Volts", "jsonschema", b"{...}")
+  sink.submit("channel", 1, "/srarm/command", 1, "json", {})
+  sink.submit("batch", batch)                      # see `encode_chunk` for the batch layout
+  sink.close()                                     # summary, index, footer; raises on failure
+
+Why: formatting a float64 as shortest round-trip JSON text costs ~0.4 µs, and a tick logs
+about 25 of them, as much as the physics tick itself. So the loop only stores numbers in
+preallocated arrays (runlog.RunLogger); once per chunk (~1 s of ticks) the whole batch is
+formatted with one `%` per channel from a fixed-width template (every float as
+``%-24.17g``: 17 significant digits, which read back as exactly the same float64, left-
+justified in 24 characters, which JSON reads as the number followed by blanks), which makes every message of a channel the same length, so the MCAP message
+records, their index and the chunk are assembled with numpy instead of per message.
+In "process" mode all of that runs in a child Python process fed through a pipe, so a twin
+run uses a second core and a hardware loop's GIL never waits on the encoder.
+
+Crash behaviour: every chunk is written to the OS as soon as it is encoded (one write per
+chunk, then flush), schemas, channels, metadata and attachments before the first chunk, so
+a process killed with SIGKILL leaves a file whose complete chunks all read back (the
+reader recovers them; the summary and footer are missing). In process mode a child whose
+parent vanished (pipe closed without "finish") writes the summary itself and notes it in a
+metadata record "srarm.writer", so killing only the run's process loses only the ticks it
+had not yet handed over (at most one chunk).
+
+This module imports nothing from the project (numpy, zstandard, mcap.records only), so the
+child process can load it from its file without importing srarm_twin, mujoco and friends.
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+import queue
+import signal
+import struct
+import subprocess
+import sys
+import threading
+import zlib
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any, BinaryIO
+
+import numpy as np
+from mcap.data_stream import RecordBuilder
+from mcap.records import (
+    Attachment,
+    AttachmentIndex,
+    Channel,
+    ChunkIndex,
+    DataEnd,
+    Footer,
+    Header,
+    Metadata,
+    MetadataIndex,
+    Schema,
+    Statistics,
+    SummaryOffset,
+)
+
+MAGIC = b"\x89MCAP0\r\n"
+OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK, OP_MESSAGE_INDEX = 0x03, 0x04, 0x05, 0x06, 0x07
+OP_CHUNK_INDEX, OP_ATTACHMENT_INDEX, OP_STATISTICS, OP_METADATA_INDEX = 0x08, 0x0A, 0x0B, 0x0D
+MODES = ("inline", "thread", "process")
+
+# A message record's fixed part: opcode, record length, channel id, sequence, log and publish time.
+_MESSAGE_HEAD = np.dtype([("op", "u1"), ("length", "<u8"), ("channel", "<u2"), ("sequence", "<u4"),
+                          ("log_time", "<u8"), ("publish_time", "<u8")])
+assert _MESSAGE_HEAD.itemsize == 31
+
+
+class LogWriteError(OSError):
+    """The log could not be written (disk full, the writer process died, a bad value)."""
+
+
+# --------------------------------------------------------------------------- batch encoding
+FLOAT = b"%-24.17g"  #: a float64 in a fixed-width field: 17 significant digits round-trip exactly
+_SLICE = 64  # rows formatted per `%` call (each call holds the GIL: ~0.3 ms for 64 ticks of weights)
+
+
+def format_block(template: bytes, values: np.ndarray) -> list[bytes] | tuple[bytes, int]:
+    """The n payloads of one channel: template % row, for each row of values (n, m).
+
+    Returns (data, L) when every payload has the same length L (data is the n payloads
+    back to back), else the list of payloads. Non-finite numbers in FLOAT fields are
+    written as null (JSON has no nan or inf).
+    """
+    n, m = values.shape
+    flat: list[Any] = values.ravel().tolist()
+    finite = np.isfinite(values)
+    if not finite.all():
+        template = template.replace(FLOAT, b"%-24s")
+        flat = [b"%.17g" % x if ok else b"null" for x, ok in zip(flat, finite.ravel().tolist())]
+    if m == 0:
+        return template * n, len(template % ())
+    # in slices, so a writer thread lets go of the GIL often
+    data = b"".join((template * (len(part) // m)) % tuple(part)
+                    for part in (flat[k * m:(k + _SLICE) * m] for k in range(0, n, _SLICE)))
+    # Each field pads to its width, so no payload is shorter than the template filled with zeros;
+    # if the total is n times that, every payload has exactly that length.
+    size = len(template % ((b"0" if b"%-24s" in template else 0.0,) * m))
+    if len(data) == n * size:
+        return data, size
+    return [template % tuple(flat[k * m:(k + 1) * m]) for k in range(n)]
+
+
+def _message_record(channel: int, sequence: int, log_time: int, payload: bytes) -> bytes:
+    return struct.pack("<BQHIQQ", OP_MESSAGE, 22 + len(payload), channel, sequence & 0xFFFFFFFF,
+                       log_time, log_time) + payload
+
+
+def encode_chunk(batch: Mapping[str, Any]) -> tuple[bytes, dict[int, tuple[np.ndarray, np.ndarray]], int, int]:
+    """The uncompressed records of one chunk and where each channel's messages sit in it.
+
+    batch: {"log_times": (n,) int64 ns, "sequence": (n,) ticks,
+            "blocks": [(channel_id, template bytes, values (n, m) float64), ...] one message per
+                      tick each, laid out tick by tick in block order,
+            "first": [(channel_id, log_time, payload), ...] messages before the ticks,
+            "last":  [(channel_id, log_time, payload), ...] messages after them}
+    Returns (records, {channel: (log_times, offsets)}, start_time, end_time).
+    """
+    times = np.asarray(batch.get("log_times", ()), dtype=np.int64)
+    seq = np.asarray(batch.get("sequence", np.zeros(len(times))), dtype=np.int64) & 0xFFFFFFFF
+    blocks = batch.get("blocks", ())
+    index: dict[int, list[tuple[np.ndarray, np.ndarray]]] = {}
+    parts: list[bytes] = []
+    offset = 0
+    all_times: list[int] = []
+
+    def loose(items: Sequence[tuple[int, int, bytes]]) -> None:
+        nonlocal offset
+        for channel, log_time, payload in items:
+            rec = _message_record(channel, 0, log_time, payload)
+            index.setdefault(channel, []).append((np.array([log_time]), np.array([offset])))
+            parts.append(rec)
+            offset += len(rec)
+            all_times.append(log_time)
+
+    loose(batch.get("first", ()))
+    n = len(times)
+    if n and blocks:
+        formatted = [format_block(tpl, np.asarray(vals, dtype=float).reshape(n, -1) if np.size(vals) else np.zeros((n, 0)))
+                     for _, tpl, vals in blocks]
+        if all(isinstance(f, tuple) for f in formatted):
+            columns, col = [], 0
+            rows = np.arange(n, dtype=np.int64)
+            starts = []
+            for (channel, _, _), (data, size) in zip(blocks, formatted):
+                head = np.empty(n, _MESSAGE_HEAD)
+                head["op"] = OP_MESSAGE
+                head["length"] = 22 + size
+                head["channel"] = channel
+                head["sequence"] = seq
+                head["log_time"] = times
+                head["publish_time"] = times
+                rec = np.empty((n, 31 + size), np.uint8)
+                rec[:, :31] = head.view(np.uint8).reshape(n, 31)
+                rec[:, 31:] = np.frombuffer(data, np.uint8).reshape(n, size)
+                columns.append(rec)
+                starts.append(col)
+                col += 31 + size
+            for (channel, _, _), start in zip(blocks, starts):
+                index.setdefault(channel, []).append((times, offset + start + rows * col))
+            body = np.concatenate(columns, axis=1).tobytes()
+            parts.append(body)
+            offset += len(body)
+        else:  # some payloads differ in length: assemble message by message
+            payloads = [f if isinstance(f, list) else [f[0][k * f[1]:(k + 1) * f[1]] for k in range(n)]
+                        for f in formatted]
+            for k in range(n):
+                for (channel, _, _), msgs in zip(blocks, payloads):
+                    rec = _message_record(channel, int(seq[k]), int(times[k]), msgs[k])
+                    index.setdefault(channel, []).append((times[k:k + 1], np.array([offset])))
+                    parts.append(rec)
+                    offset += len(rec)
+        all_times += [int(times.min()), int(times.max())]
+    loose(batch.get("last", ()))
+    merged = {}
+    for channel, pieces in index.items():
+        t = np.concatenate([p[0] for p in pieces]).astype(np.uint64)
+        o = np.concatenate([p[1] for p in pieces]).astype(np.uint64)
+        order = np.lexsort((o, t))
+        merged[channel] = (t[order], o[order])
+    start, end = (min(all_times), max(all_times)) if all_times else (0, 0)
+    return b"".join(parts), merged, start, end
+
+
+# --------------------------------------------------------------------------- the file
+class McapChunkWriter:
+    """Writes one MCAP file: header, schemas, channels, metadata, attachments, chunks, summary.
+
+    Schema and channel ids are chosen by the caller (so a caller in another process knows them).
+    compression: "zstd" (default), "lz4" or "" (none).
+    """
+
+    def __init__(self, path: str | Path, *, compression: str = "zstd", level: int = 3,
+                 library: str = "srarm-twin") -> None:
+        self.path = Path(path)
+        self._file: BinaryIO = open(self.path, "wb")
+        self._compression = compression
+        if compression == "zstd":
+            import zstandard
+            self._compress = zstandard.ZstdCompressor(level=level).compress
+        elif compression == "lz4":
+            import lz4.frame
+            self._compress = lz4.frame.compress
+        elif compression == "":
+            self._compress = bytes
+        else:
+            raise ValueError(f"compression must be 'zstd', 'lz4' or '', got {compression!r}")
+        self._crc = 0
+        self._offset = 0
+        self._schemas: dict[int, Schema] = {}
+        self._channels: dict[int, Channel] = {}
+        self._chunk_indexes: list[ChunkIndex] = []
+        self._attachment_indexes: list[AttachmentIndex] = []
+        self._metadata_indexes: list[MetadataIndex] = []
+        self._counts: dict[int, int] = {}
+        self._times: list[int] = []
+        self._attachments = 0
+        self._finished = False
+        self._write(MAGIC)
+        self._record(Header(profile="", library=library))
+
+    # -- low level
+    def _write(self, data: bytes) -> None:
+        self._file.write(data)
+        self._crc = zlib.crc32(data, self._crc)
+        self._offset += len(data)
+
+    def _record(self, record: Any) -> int:
+        builder = RecordBuilder()
+        record.write(builder)
+        data = builder.end()
+        start = self._offset
+        self._write(data)
+        return start
+
+    # -- what the caller registers
+    def add_schema(self, schema_id: int, name: str, encoding: str, data: bytes) -> None:
+        schema = Schema(id=schema_id, name=name, encoding=encoding, data=data)
+        self._schemas[schema_id] = schema
+        self._record(schema)
+
+    def add_channel(self, channel_id: int, topic: str, schema_id: int, message_encoding: str = "json",
+                    metadata: Mapping[str, str] | None = None) -> None:
+        channel = Channel(id=channel_id, topic=topic, message_encoding=message_encoding,
+                          schema_id=schema_id, metadata=dict(metadata or {}))
+        self._channels[channel_id] = channel
+        self._counts.setdefault(channel_id, 0)
+        self._record(channel)
+
+    def add_metadata(self, name: str, data: Mapping[str, str]) -> None:
+        start = self._record(Metadata(name=name, metadata={str(k): str(v) for k, v in data.items()}))
+        self._metadata_indexes.append(MetadataIndex(offset=start, length=self._offset - start, name=name))
+
+    def add_attachment(self, name: str, media_type: str, data: bytes, log_time: int = 0,
+                       create_time: int = 0) -> None:
+        start = self._record(Attachment(create_time=create_time, log_time=log_time, name=name,
+                                        media_type=media_type, data=data))
+        self._attachment_indexes.append(AttachmentIndex(
+            offset=start, length=self._offset - start, log_time=log_time, create_time=create_time,
+            data_size=len(data), name=name, media_type=media_type))
+        self._attachments += 1
+
+    def write_batch(self, batch: Mapping[str, Any]) -> None:
+        """Encode one batch (see `encode_chunk`) as a chunk and its message indexes, and flush."""
+        records, index, start, end = encode_chunk(batch)
+        if not records:
+            return
+        for channel, (t, _) in index.items():
+            if channel not in self._channels:
+                raise LogWriteError(f"message on channel {channel}, which was never registered")
+            self._counts[channel] += len(t)
+        self._times += [start, end]
+        compressed = self._compress(records)
+        comp = self._compression.encode()
+        head = struct.pack("<QQQI", start, end, len(records), zlib.crc32(records))
+        body = head + struct.pack("<I", len(comp)) + comp + struct.pack("<Q", len(compressed))
+        chunk = struct.pack("<BQ", OP_CHUNK, len(body) + len(compressed)) + body
+        chunk_start = self._offset
+        pieces = [chunk, compressed]
+        at = chunk_start + len(chunk) + len(compressed)
+        index_offsets = {}
+        for channel in sorted(index):
+            t, o = index[channel]
+            pairs = np.empty((len(t), 2), "<u8")
+            pairs[:, 0], pairs[:, 1] = t, o
+            raw = pairs.tobytes()
+            rec = struct.pack("<BQHI", OP_MESSAGE_INDEX, 6 + len(raw), channel, len(raw)) + raw
+            index_offsets[channel] = at
+            at += len(rec)
+            pieces.append(rec)
+        for piece in pieces:
+            self._write(piece)
+        self._file.flush()
+        self._chunk_indexes.append(ChunkIndex(
+            message_start_time=start, message_end_time=end, chunk_start_offset=chunk_start,
+            chunk_length=len(chunk) + len(compressed), message_index_offsets=index_offsets,
+            message_index_length=at - (chunk_start + len(chunk) + len(compressed)),
+            compression=self._compression, compressed_size=len(compressed), uncompressed_size=len(records)))
+
+    def finish(self) -> None:
+        """Data end, the summary (schemas, channels, statistics, indexes), its offsets, the footer."""
+        if self._finished:
+            return
+        self._finished = True
+        self._record(DataEnd(data_section_crc=self._crc))
+        summary_start = self._offset
+        builder = RecordBuilder()
+        offsets: list[SummaryOffset] = []
+
+        def group(opcode: int, records: Sequence[Any]) -> None:
+            if not records:
+                return
+            begin = builder.count
+            for rec in records:
+                rec.write(builder)
+            offsets.append(SummaryOffset(group_opcode=opcode, group_start=summary_start + begin,
+                                         group_length=builder.count - begin))
+
+        group(OP_SCHEMA, list(self._schemas.values()))
+        group(OP_CHANNEL, list(self._channels.values()))
+        group(OP_STATISTICS, [Statistics(
+            message_count=sum(self._counts.values()), schema_count=len(self._schemas),
+            channel_count=len(self._channels), attachment_count=self._attachments,
+            metadata_count=len(self._metadata_indexes), chunk_count=len(self._chunk_indexes),
+            message_start_time=min(self._times) if self._times else 0,
+            message_end_time=max(self._times) if self._times else 0,
+            channel_message_counts=dict(self._counts))])
+        group(OP_CHUNK_INDEX, self._chunk_indexes)
+        group(OP_ATTACHMENT_INDEX, self._attachment_indexes)
+        group(OP_METADATA_INDEX, self._metadata_indexes)
+        offset_start = summary_start + builder.count
+        for off in offsets:
+            off.write(builder)
+        summary = builder.end()
+        crc = zlib.crc32(struct.pack("<BQQQ", 0x02, 20, summary_start, offset_start), zlib.crc32(summary))
+        self._file.write(summary)
+        footer = RecordBuilder()
+        Footer(summary_start=summary_start, summary_offset_start=offset_start, summary_crc=crc).write(footer)
+        self._file.write(footer.end() + MAGIC)
+        self._file.flush()
+
+    def close(self) -> None:
+        if not self._file.closed:
+            self._file.close()
+
+
+# --------------------------------------------------------------------------- sinks
+class _InlineSink:
+    """Runs every operation on the caller's thread."""
+
+    def __init__(self, path: Path, options: Mapping[str, Any]) -> None:
+        self._writer = McapChunkWriter(path, **options)
+
+    def submit(self, op: str, *args: Any) -> None:
+        _dispatch(self._writer, op, args)
+
+    def close(self) -> None:
+        try:
+            self._writer.finish()
+        finally:
+            self._writer.close()
+
+    def abort(self) -> None:
+        self._writer.close()
+
+
+class _ThreadSink:
+    """Runs the operations on a background thread, at most `depth` batches behind."""
+
+    def __init__(self, path: Path, options: Mapping[str, Any], depth: int = 1) -> None:
+        self._writer = McapChunkWriter(path, **options)
+        self._queue: queue.Queue = queue.Queue(maxsize=depth)
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._work, name="srarm-log-writer", daemon=True)
+        self._thread.start()
+
+    def _work(self) -> None:
+        while True:
+            item = self._queue.get()
+            if item is None:
+                return
+            if self._error is None:
+                try:
+                    _dispatch(self._writer, item[0], item[1])
+                except BaseException as exc:  # reported on the caller's next submit/close
+                    self._error = exc
+
+    def _raise(self) -> None:
+        if self._error is not None:
+            raise LogWriteError(f"log writer failed: {self._error}") from self._error
+
+    def submit(self, op: str, *args: Any) -> None:
+        self._raise()
+        self._queue.put((op, args))
+
+    def close(self) -> None:
+        self._queue.put(None)
+        self._thread.join()
+        try:
+            self._raise()
+            self._writer.finish()
+        finally:
+            self._writer.close()
+
+    def abort(self) -> None:
+        self.close()
+
+
+class _ProcessSink:
+    """Runs the operations in a child process (this file, loaded on its own); a sender thread
+    keeps the caller from ever blocking on the pipe, with at most `depth` batches in flight."""
+
+    def __init__(self, path: Path, options: Mapping[str, Any], depth: int = 1) -> None:
+        code = ("import importlib.util as u, sys; s = u.spec_from_file_location('_srarm_logwriter', sys.argv[1]); "
+                "m = u.module_from_spec(s); s.loader.exec_module(m); m.child_main()")
+        self._proc = subprocess.Popen(
+            [sys.executable, "-P", "-c", code, str(Path(__file__).resolve())],
+            stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        try:  # a pipe that holds a whole chunk survives this process: the child still reads it
+            import fcntl
+            fcntl.fcntl(self._proc.stdin.fileno(), getattr(fcntl, "F_SETPIPE_SZ", 1031), 1 << 20)
+        except (ImportError, OSError):
+            pass
+        self._queue: queue.Queue = queue.Queue(maxsize=depth)
+        self._error: BaseException | None = None
+        self._closed = False
+        self._thread = threading.Thread(target=self._send, name="srarm-log-sender", daemon=True)
+        self._thread.start()
+        self.submit("open", str(path), dict(options))
+
+    def _send(self) -> None:
+        pipe = self._proc.stdin
+        while True:
+            item = self._queue.get()
+            if item is None:
+                break
+            if self._error is not None:
+                continue
+            try:
+                data = pickle.dumps(item, protocol=pickle.HIGHEST_PROTOCOL)
+                pipe.write(struct.pack("<Q", len(data)))
+                pipe.write(data)
+                pipe.flush()
+            except (OSError, ValueError) as exc:
+                self._error = exc
+        try:
+            pipe.close()
+        except OSError:
+            pass
+
+    def _raise(self) -> None:
+        if self._error is not None:
+            raise LogWriteError(f"log writer process failed: {self._child_error() or self._error}")
+
+    def _child_error(self) -> str:
+        if self._proc.poll() is None:
+            return ""
+        lines = (self._proc.stderr.read() or b"").decode(errors="replace").strip().splitlines()
+        return lines[-1] if lines else f"exit status {self._proc.returncode}"
+
+    def submit(self, op: str, *args: Any) -> None:
+        self._raise()
+        self._queue.put((op, args))
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        self._queue.put(("finish", ()))
+        self._queue.put(None)
+        self._thread.join()
+        status = self._proc.wait()
+        stderr = (self._proc.stderr.read() or b"").decode(errors="replace").strip()
+        self._proc.stderr.close()
+        if status != 0 or self._error is not None:
+            detail = stderr.splitlines()[-1] if stderr else f"exit status {status}"
+            raise LogWriteError(f"log writer process failed: {detail}")
+
+    def abort(self) -> None:
+        self.close()
+
+
+def open_sink(path: str | Path, *, mode: str = "process", **options: Any) -> _InlineSink | _ThreadSink | _ProcessSink:
+    """A writer for path in one of MODES; options go to McapChunkWriter (compression, level, library)."""
+    path = Path(path)
+    if mode == "inline":
+        return _InlineSink(path, options)
+    if mode == "thread":
+        return _ThreadSink(path, options)
+    if mode == "process":
+        return _ProcessSink(path, options)
+    raise ValueError(f"log writer mode must be one of {', '.join(MODES)}, got {mode!r}")
+
+
+def _dispatch(writer: McapChunkWriter, op: str, args: Sequence[Any]) -> None:
+    if op == "schema":
+        writer.add_schema(*args)
+    elif op == "channel":
+        writer.add_channel(*args)
+    elif op == "metadata":
+        writer.add_metadata(*args)
+    elif op == "attachment":
+        writer.add_attachment(*args)
+    elif op == "batch":
+        writer.write_batch(*args)
+    elif op == "finish":
+        writer.finish()
+    else:
+        raise ValueError(f"unknown log writer operation {op!r}")
+
+
+def child_main() -> None:
+    """The writer process: length-prefixed pickled operations on stdin until "finish" or EOF."""
+    for sig in (signal.SIGINT, signal.SIGTERM, getattr(signal, "SIGHUP", None)):
+        if sig is not None:
+            signal.signal(sig, signal.SIG_IGN)  # the run's process decides when the log ends
+    stdin = sys.stdin.buffer
+    writer: McapChunkWriter | None = None
+    finished = False
+    try:
+        while True:
+            head = stdin.read(8)
+            if len(head) < 8:
+                break
+            (size,) = struct.unpack("<Q", head)
+            data = stdin.read(size)
+            if len(data) < size:
+                break
+            op, args = pickle.loads(data)
+            if op == "open":
+                writer = McapChunkWriter(args[0], **args[1])
+                continue
+            if writer is None:
+                raise LogWriteError("log writer got data before 'open'")
+            _dispatch(writer, op, args)
+            if op == "finish":
+                finished = True
+                break
+        if writer is not None and not finished:  # the run's process went away: close the file properly
+            writer.add_metadata("srarm.writer", {
+                "note": "the run's process ended without closing the log; the writer process wrote the "
+                        "summary itself, so the ticks that process had not yet handed over are missing"})
+            writer.finish()
+    except BaseException as exc:
+        print(f"{type(exc).__name__}: {exc}", file=sys.stderr)
+        if writer is not None:
+            try:
+                writer.finish()
+            except BaseException:
+                pass
+        os._exit(1)
+    finally:
+        if writer is not None:
+            writer.close()
