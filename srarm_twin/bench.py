@@ -541,7 +541,11 @@ def run_benchmarks(settings: BenchSettings | None = None, *,
         if group not in settings.groups:
             continue
         if group in measured:
-            rows += measured[group](settings, progress)
+            try:
+                rows += measured[group](settings, progress)
+            except Exception as exc:  # noqa: BLE001 - reported in the table; the other rows still run
+                rows.append(Row(group, f"{group.replace('_', ' ')} rows", status="error",
+                                what=f"{type(exc).__name__}: {exc}"))
         else:
             plugin = next(p for p in PLUGINS if p.group == group)
             progress(f"{plugin.label}")
