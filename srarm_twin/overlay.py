@@ -1,0 +1,159 @@
+"""What is drawn over and under the 3D view: a heads-up text box and a strip chart.
+
+  hud = HeadsUp(height=480)
+  hud.draw(frame, [("t", "12.35 s", WHITE), ("ref", "+72.0°  +4.000 V", BLUE)])
+  chart = StripChart(640, 120, t, [("ref", ref_deg, BLUE), ("angle", q_deg, ORANGE)])
+  chart.draw(frame[360:], t_now=12.35)
+
+Both draw in place into (h, w, 3) uint8 RGB arrays, with Pillow (text, lines) and numpy (the
+box, the cursor). The chart is drawn once, bright and dimmed; each frame copies the past from
+the bright copy and the future from the dim one, so a frame costs two slices and a cursor.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from functools import lru_cache
+
+import numpy as np
+from PIL import Image, ImageDraw, ImageFont
+
+WHITE = (235, 235, 235)
+GREY = (150, 155, 160)
+ORANGE = (235, 140, 40)     # the link (material link_metal, lit)
+BLUE = (80, 160, 255)       # the reference ghost
+GREEN = (90, 220, 110)      # the compare ghost
+
+Series = tuple[str, np.ndarray, tuple[int, int, int]]
+
+
+@lru_cache(maxsize=8)
+def font(size: int) -> ImageFont.ImageFont:
+    """DejaVu Sans Mono (shipped with matplotlib) at size px; Pillow's own font if absent."""
+    try:
+        from pathlib import Path
+
+        from matplotlib import get_data_path
+
+        return ImageFont.truetype(str(Path(get_data_path()) / "fonts" / "ttf" / "DejaVuSansMono.ttf"), size)
+    except (ImportError, OSError):
+        return ImageFont.load_default(size=size)
+
+
+class HeadsUp:
+    """Lines of "label value" text in a translucent dark box at the top left of the frame.
+
+    height: frame height, px (the text scales with it). rows: lines at most. label_width:
+    characters of the label column. The box is as wide as the widest line drawn so far, so
+    it does not jitter from frame to frame.
+    """
+
+    def __init__(self, height: int, *, rows: int = 6, label_width: int = 6) -> None:
+        self.size = max(10, round(height / 32))
+        self.font = font(self.size)
+        self.pad = max(4, self.size // 2)
+        self.line = round(self.size * 1.25)
+        self.label_px = round(self.font.getlength("0" * label_width))
+        self.rows = rows
+        self.box_width = 0
+
+    def draw(self, frame: np.ndarray, lines: Sequence[tuple[str, str, tuple[int, int, int]]]) -> None:
+        """Draw up to `rows` (label, value, rgb) lines into frame (h, w, 3) uint8, in place."""
+        lines = lines[: self.rows]
+        widest = max((self.font.getlength(value) for _, value, _ in lines), default=0.0)
+        self.box_width = max(self.box_width, round(2 * self.pad + self.label_px + widest + self.size / 2))
+        w = min(self.box_width, frame.shape[1])
+        h = min(self.pad * 2 + self.line * len(lines), frame.shape[0])
+        region = frame[:h, :w]
+        region //= 2  # darken what is behind the box: the text reads on any scene, the arm shows through
+        image = Image.fromarray(region)
+        draw = ImageDraw.Draw(image)
+        for i, (label, value, colour) in enumerate(lines):
+            y = self.pad + i * self.line
+            draw.text((self.pad, y), label, font=self.font, fill=colour)
+            draw.text((self.pad + self.label_px, y), value, font=self.font, fill=WHITE)
+        region[...] = np.asarray(image)
+
+
+class StripChart:
+    """Traces over the time span [t[0], t[-1]] with a cursor at the current time.
+
+    width, height: px. t: (n,) s. series: (label, values (n,), rgb); NaN values leave gaps.
+    unit: appended to the value axis labels (e.g. "°").
+    """
+
+    def __init__(self, width: int, height: int, t: np.ndarray, series: Sequence[Series], *, unit: str = "°") -> None:
+        t = np.asarray(t, dtype=float)
+        if t.ndim != 1 or t.size < 2 or not t[-1] > t[0]:
+            raise ValueError(f"a strip chart needs an increasing time axis of >= 2 samples, got shape {t.shape}")
+        self.width, self.height = width, height
+        self.t0, self.t1 = float(t[0]), float(t[-1])
+        size = max(9, round(height / 9))
+        text = font(size)
+        self.left = round(text.getlength(f"-000{unit}") + size * 0.6)
+        self.right = width - max(4, size // 2)
+        top, bottom = max(3, size // 3), height - round(size * 1.4)
+        finite = [np.abs(v[np.isfinite(v)]) for _, v, _ in series if np.isfinite(v).any()]
+        span = max((float(v.max()) for v in finite), default=1.0)
+        limit = _nice_limit(span)
+
+        def ypix(v: np.ndarray) -> np.ndarray:
+            return top + (bottom - top) * (1 - (v + limit) / (2 * limit))
+
+        bright = Image.new("RGB", (width, height), (22, 25, 30))
+        draw = ImageDraw.Draw(bright)
+        for v in (-limit, 0.0, limit):
+            y = float(ypix(np.array(v)))
+            draw.line([(self.left, y), (self.right, y)], fill=(55, 60, 68) if v else (80, 86, 95))
+            draw.text((self.left - size * 0.3, y), f"{v:+.0f}{unit}" if v else f"0{unit}", font=text,
+                      fill=GREY, anchor="rm")
+        draw.text((self.left, height - 1), f"{self.t0:.1f} s", font=text, fill=GREY, anchor="ld")
+        draw.text((self.right, height - 1), f"{self.t1:.1f} s", font=text, fill=GREY, anchor="rd")
+        # traces: resampled at 2 points per pixel column (an envelope would hide nothing at this scale)
+        n = 2 * (self.right - self.left)
+        grid = np.linspace(self.t0, self.t1, n)
+        xs = np.linspace(self.left, self.right, n)
+        for _label, values, colour in series:
+            v = np.interp(grid, t, np.asarray(values, dtype=float))
+            ys = ypix(np.clip(v, -limit, limit))
+            for run in _finite_runs(v):
+                pts = list(zip(xs[run].tolist(), ys[run].tolist()))
+                if len(pts) > 1:
+                    draw.line(pts, fill=colour, width=max(1, height // 60))
+        legend = [(label, colour) for label, _values, colour in series]
+        widths = [text.getlength(label) + size * 1.5 for label, _ in legend]
+        x = (self.left + self.right - sum(widths)) / 2  # legend along the bottom, between the times
+        for (label, colour), w in zip(legend, widths):
+            draw.line([(x, height - size * 0.6), (x + size, height - size * 0.6)], fill=colour, width=2)
+            draw.text((x + size * 1.2, height - 1), label, font=text, fill=colour, anchor="ld")
+            x += w + size
+        self._bright = np.asarray(bright).copy()
+        dim = self._bright.astype(np.uint16) * 2 // 5 + 10
+        self._dim = dim.astype(np.uint8)
+
+    def x_of(self, t_now: float) -> int:
+        """The cursor's pixel column at time t_now, s."""
+        frac = (t_now - self.t0) / (self.t1 - self.t0)
+        return int(round(self.left + min(max(frac, 0.0), 1.0) * (self.right - self.left)))
+
+    def draw(self, region: np.ndarray, t_now: float) -> None:
+        """Fill region (height, width, 3) uint8: the past bright, the future dim, a cursor at t_now."""
+        x = self.x_of(t_now)
+        region[:, :x] = self._bright[:, :x]
+        region[:, x:] = self._dim[:, x:]
+        region[:, max(x - 1, 0): x + 1] = WHITE
+
+
+def _nice_limit(span: float) -> float:
+    """The axis limit above span: 10, 20, 45, 90, 135, 180, 270, 360 ... (degrees read well)."""
+    for limit in (5, 10, 20, 45, 90, 135, 180, 270, 360):
+        if span <= limit * 1.0001:
+            return float(limit)
+    return float(np.ceil(span / 180) * 180)
+
+
+def _finite_runs(v: np.ndarray) -> list[slice]:
+    """Slices of consecutive finite values."""
+    ok = np.isfinite(v)
+    edges = np.flatnonzero(np.diff(np.r_[False, ok, False].astype(np.int8)))
+    return [slice(a, b) for a, b in zip(edges[::2], edges[1::2])]

@@ -1,0 +1,315 @@
+"""Videos and key frames of a run: the arm replayed on its bench, ghost arms, heads-up, strip chart.
+
+  render_run("runs/sq/run.mcap", "runs/sq/run.mp4", strip_chart=True)            # H.264 MP4
+  render_keyframes("runs/sq/run.mcap", "report/frames", times=[0.5, 5, 12])       # PNGs
+  print(f"{benchmark_render():.0f} fps at 640×480")
+
+Each frame: the link at the logged angle (`render_replay`), a blue ghost at the reference,
+optionally a green ghost at another trajectory (`compare=`: a run log, a CSV with a mapping,
+or a `Trajectory`), time-aligned by interpolation at the frame's time; a heads-up box with
+time, reference, angle, error and command; optionally a strip chart of reference and angle
+under the 3D view (the requested size is the whole frame). Rendering is headless through
+`MUJOCO_GL` (egl by default; see `render_gl`); a missing backend fails before any file is
+written, and a failed render leaves no partial video.
+"""
+
+from __future__ import annotations
+
+import math
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .overlay import BLUE, GREEN, ORANGE, WHITE, HeadsUp, StripChart
+from .reader import LogError, Run
+from .render_replay import Replay, Trajectory, load_replay, load_trajectory
+from .render_scene import COMPARE, REFERENCE, ArmView
+
+_DEG = 180.0 / math.pi
+
+
+@dataclass(frozen=True)
+class RenderOptions:
+    """How to draw a run. fps: video frames per s. width, height: whole frame, px (even).
+    camera: "front", "oblique", "close". start, end: run time span, s (None: the log's).
+    speed: run seconds per video second. strip_chart: a chart of reference and angle in the
+    bottom quarter. hud: the heads-up text. reference_ghost: the arm at the reference."""
+
+    fps: float = 30.0
+    width: int = 640
+    height: int = 480
+    camera: str = "front"
+    start: float | None = None
+    end: float | None = None
+    speed: float = 1.0
+    strip_chart: bool = False
+    hud: bool = True
+    reference_ghost: bool = True
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.fps, (int, float)) and 1 <= self.fps <= 240):
+            raise ValueError(f"fps must be in 1..240, got {self.fps!r}")
+        for name in ("width", "height"):
+            v = getattr(self, name)
+            if not (isinstance(v, int) and not isinstance(v, bool) and 16 <= v <= 4096 and v % 2 == 0):
+                raise ValueError(f"{name} must be an even number of pixels in 16..4096 (H.264 yuv420p), got {v!r}")
+        if not (isinstance(self.speed, (int, float)) and math.isfinite(self.speed) and self.speed > 0):
+            raise ValueError(f"speed must be a number > 0 (run seconds per video second), got {self.speed!r}")
+        for name in ("start", "end"):
+            v = getattr(self, name)
+            if v is not None and not (isinstance(v, (int, float)) and math.isfinite(v)):
+                raise ValueError(f"{name} must be a time in s, got {v!r}")
+        if self.start is not None and self.end is not None and not self.end > self.start:
+            raise ValueError(f"end ({self.end} s) must be after start ({self.start} s)")
+
+    @property
+    def chart_height(self) -> int:
+        return 2 * round(self.height / 8) if self.strip_chart else 0
+
+    def frame_times(self, replay: Replay) -> np.ndarray:
+        """Run times (s) of the video's frames: from start, speed/fps apart, up to end."""
+        t0 = replay.start if self.start is None else self.start
+        t1 = replay.end if self.end is None else self.end
+        eps = 1e-9
+        if t0 < replay.start - eps or t1 > replay.end + 1e-3 or not t1 > t0:
+            raise ValueError(f"start/end ({t0:g}, {t1:g} s) must lie within the run's "
+                             f"{replay.start:g}..{replay.end:g} s, start before end")
+        n = max(1, round((t1 - t0) / self.speed * self.fps))
+        return t0 + np.arange(n) * (self.speed / self.fps)
+
+
+def _fmt(v: float, spec: str, unit: str) -> str:
+    text = format(v, spec) + unit
+    return text if math.isfinite(v) else " " * (len(format(0.0, spec)) - 1) + "–" + " " * len(unit)
+
+
+class FrameSource:
+    """The frames of one replay at given times; a context manager holding the renderer.
+
+    replay: the run. times: (n,) s. compare: the second ghost's trajectory or None.
+    """
+
+    def __init__(self, replay: Replay, times: np.ndarray, options: RenderOptions,
+                 compare: Trajectory | None = None) -> None:
+        self.replay, self.options, self.times = replay, options, np.asarray(times, dtype=float)
+        o = options
+        ghosts = ((REFERENCE,) if o.reference_ghost else ()) + ((COMPARE,) if compare is not None else ())
+        self.samples = replay.sample(self.times)
+        self.compare = compare
+        self.compare_angle = compare.at(self.times) if compare is not None else None
+        self.view_height = o.height - o.chart_height
+        self.frame = np.empty((o.height, o.width, 3), dtype=np.uint8)
+        self.hud = HeadsUp(o.height, rows=6 if compare is not None else 5) if o.hud else None
+        self.chart = self._chart(compare) if o.strip_chart else None
+        self.view = ArmView(replay.params, width=o.width, height=self.view_height, camera=o.camera, ghosts=ghosts)
+
+    def _chart(self, compare: Trajectory | None) -> StripChart:
+        o, r = self.options, self.replay
+        t0, t1 = float(self.times[0]), float(self.times[-1])
+        if not t1 > t0:
+            t1 = t0 + 1e-3
+        t = np.linspace(t0, t1, max(2, 4 * o.width))  # finer than a pixel; the log is held/interpolated
+        s = r.sample(t)
+        series = []
+        if r.reference is not None:
+            series.append(("ref", s["reference_angle"] * _DEG, BLUE))
+        series.append(("angle", s["angle"] * _DEG, ORANGE))
+        if compare is not None:
+            series.append((compare.label, compare.at(t) * _DEG, GREEN))
+        return StripChart(o.width, o.chart_height, t, series, unit="°")
+
+    def __len__(self) -> int:
+        return self.times.size
+
+    def render(self, k: int) -> np.ndarray:
+        """Frame k, (height, width, 3) uint8 (a buffer reused by the next call)."""
+        s, o, frame = self.samples, self.options, self.frame
+        ghosts = {}
+        if o.reference_ghost:
+            ghosts["reference"] = float(s["reference_angle"][k])
+        if self.compare_angle is not None:
+            ghosts["compare"] = float(self.compare_angle[k])
+        self.view.frame(float(s["angle"][k]), ghosts, out=frame[: self.view_height])
+        if self.hud is not None:
+            self.hud.draw(frame, self._hud_lines(k))
+        if self.chart is not None:
+            self.chart.draw(frame[self.view_height:], float(self.times[k]))
+        return frame
+
+    def _hud_lines(self, k: int) -> list[tuple[str, str, tuple[int, int, int]]]:
+        s, o = self.samples, self.options
+        vpr = self.replay.params.sensor.volts_per_rad
+        speed = f"  ×{o.speed:g}" if o.speed != 1 else ""
+        lines = [
+            ("t", _fmt(float(self.times[k]), "8.2f", " s") + speed, WHITE),
+            ("ref", _fmt(s["reference_angle"][k] * _DEG, "+7.1f", "°") + _fmt(s["reference"][k], "+9.3f", " V"), BLUE),
+            ("angle", _fmt(s["angle"][k] * _DEG, "+7.1f", "°") + _fmt(s["measurement"][k], "+9.3f", " V"), ORANGE),
+            ("error", _fmt(s["error"][k] / vpr * _DEG, "+7.1f", "°") + _fmt(s["error"][k], "+9.3f", " V"), WHITE),
+            ("u", " " * 8 + _fmt(s["command"][k], "+9.3f", " V"), WHITE),
+        ]
+        if self.compare_angle is not None:
+            lines.append((self.compare.label[:6], _fmt(self.compare_angle[k] * _DEG, "+7.1f", "°"), GREEN))
+        return lines
+
+    def close(self) -> None:
+        self.view.close()
+
+    def __enter__(self) -> FrameSource:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def _compare(compare, mapping, replay: Replay) -> Trajectory | None:
+    if compare is None:
+        return None
+    return load_trajectory(compare, mapping=mapping, params=replay.params)
+
+
+def render_run(run_path: str | Path | Run, out_path: str | Path | None = None, *, fps: float = 30,
+               width: int = 640, height: int = 480, camera: str = "front", start: float | None = None,
+               end: float | None = None, speed: float = 1.0, compare: str | Path | Run | Trajectory | None = None,
+               mapping: str | Path | dict | None = None, strip_chart: bool = False, hud: bool = True,
+               reference_ghost: bool = True, into_mcap: bool = False, progress: bool = True) -> Path:
+    """Render a run log to an H.264 MP4 and return its path (default: the log's, as .mp4).
+
+    into_mcap: also write the frames into the log as foxglove.CompressedImage on /srarm/camera
+    (the log is rewritten, atomically). progress: a tqdm bar on stderr.
+    """
+    from tqdm import tqdm
+
+    from .render_mcap import CameraFrames, add_camera_topic
+    from .render_video import VideoWriter
+
+    options = RenderOptions(fps=fps, width=width, height=height, camera=camera, start=start, end=end,
+                            speed=speed, strip_chart=strip_chart, hud=hud, reference_ghost=reference_ghost)
+    replay = load_replay(run_path)
+    out = Path(out_path) if out_path is not None else replay.path.with_suffix(".mp4")
+    times = options.frame_times(replay)
+    other = _compare(compare, mapping, replay)
+    if into_mcap and not replay.path.is_file():
+        raise LogError(f"--into-mcap needs the run's log file; {str(replay.path)!r} is not one")
+    with FrameSource(replay, times, options, other) as source, \
+            VideoWriter(out, width=width, height=height, fps=fps) as video:
+        frames = None
+        if into_mcap:
+            scratch = replay.path.with_name(f".{replay.path.stem}.camera.{id(source)}.mcap")
+            frames = CameraFrames(scratch, frame_id=camera)
+        try:
+            for k in tqdm(range(len(source)), desc=f"render {out.name}", unit="frame", disable=not progress,
+                          leave=False):
+                frame = source.render(k)
+                video.write(frame)
+                if frames is not None:
+                    frames.add(float(times[k]), frame)
+        except BaseException:
+            if frames is not None:
+                frames.discard()
+            raise
+    if frames is not None:
+        frames.close()
+        add_camera_topic(replay.path, frames.path)
+    return out
+
+
+def render_keyframes(run_path: str | Path | Run, out_dir: str | Path, times: list[float] | None = None, *,
+                     width: int = 640, height: int = 480, camera: str = "front",
+                     compare: str | Path | Run | Trajectory | None = None, mapping: str | Path | dict | None = None,
+                     strip_chart: bool = True, hud: bool = True) -> list[Path]:
+    """PNG frames of a run at the given run times (s; default 6 evenly spaced), for a report.
+
+    The strip chart spans the whole run with its cursor at each frame's time. Returns the
+    paths, DIR/<log stem>_<camera>_<t>s.png, in the order of times.
+    """
+    from PIL import Image
+
+    replay = load_replay(run_path)
+    if times is None:
+        times = np.linspace(replay.start, replay.end, 6).tolist()
+    times_arr = np.asarray(times, dtype=float)
+    if times_arr.ndim != 1 or times_arr.size == 0:
+        raise ValueError(f"times must be a non-empty list of run times in s, got {times!r}")
+    bad = times_arr[(times_arr < replay.start - 1e-9) | (times_arr > replay.end + 1e-9)]
+    if bad.size:
+        raise ValueError(f"key frame time {bad[0]:g} s is outside the run's {replay.start:g}..{replay.end:g} s")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    options = RenderOptions(width=width, height=height, camera=camera, strip_chart=strip_chart, hud=hud)
+    other = _compare(compare, mapping, replay)
+    source_times = np.r_[times_arr, replay.start, replay.end]  # the chart spans the whole run
+    order = np.argsort(source_times, kind="stable")
+    paths = []
+    with FrameSource(replay, source_times[order], options, other) as source:
+        where = {int(i): j for j, i in enumerate(order)}
+        for i, t in enumerate(times_arr):
+            path = out / f"{replay.path.stem}_{camera}_{t:08.3f}s.png"
+            Image.fromarray(source.render(where[i])).save(path)
+            paths.append(path)
+    return paths
+
+
+@dataclass(frozen=True)
+class RenderBenchmark:
+    """Frames per second over a synthetic run: fps of the whole pipeline (3D, heads-up,
+    optional strip chart, H.264 encode), scene_fps of the 3D render alone. renderer: GL_RENDERER."""
+
+    fps: float
+    scene_fps: float
+    frames: int
+    width: int
+    height: int
+    camera: str
+    renderer: str
+
+
+def _synthetic_replay(seconds: float) -> Replay:
+    from .params import load_params
+
+    params = load_params("thesis-square")
+    vpr = params.sensor.volts_per_rad
+    t = np.arange(0.0, seconds + 1e-3, 1e-3)
+    ref = np.where(np.sin(2 * np.pi * t / 4) >= 0, 4.0, -4.0)
+    angle = ref / vpr * (1 - np.exp(-(t % 2) * 3)) * 0.98
+    y = angle * vpr
+    volts = {"reference": (t, ref), "measurement": (t, y), "command": (t, np.clip(2 * (ref - y), -10, 10))}
+    return Replay(Path("<benchmark>"), params, Trajectory(t, angle, "angle"), Trajectory(t, ref / vpr, "reference"), volts)
+
+
+def measure_render(frames: int = 120, *, width: int = 640, height: int = 480, camera: str = "front",
+                   strip_chart: bool = False, hud: bool = True) -> RenderBenchmark:
+    """Time rendering a synthetic swinging run: the 3D view alone (after a warm-up frame), then
+    the whole pipeline into a scratch MP4."""
+    from .render_video import VideoWriter
+
+    if frames < 2:
+        raise ValueError(f"frames must be >= 2, got {frames}")
+    options = RenderOptions(width=width, height=height, camera=camera, strip_chart=strip_chart, hud=hud)
+    replay = _synthetic_replay(frames / options.fps)
+    times = options.frame_times(replay)[:frames]
+    with FrameSource(replay, times, options) as source, tempfile.TemporaryDirectory() as tmp:
+        source.render(0)
+        t = time.perf_counter()
+        for k in range(1, len(source)):
+            source.view.frame(float(source.samples["angle"][k]), {"reference": 0.5}, out=source.frame[: source.view_height])
+        scene_fps = (len(source) - 1) / (time.perf_counter() - t)
+        video = VideoWriter(Path(tmp) / "bench.mp4", width=width, height=height, fps=options.fps)
+        t = time.perf_counter()
+        for k in range(len(source)):
+            video.write(source.render(k))
+        video.close()
+        fps = len(source) / (time.perf_counter() - t)
+        return RenderBenchmark(fps, scene_fps, len(source), width, height, camera, source.view.gl_renderer)
+
+
+def benchmark_render(frames: int = 120, *, width: int = 640, height: int = 480, camera: str = "front") -> float:
+    """Frames per second of the whole render pipeline at width × height (3D, heads-up, H.264
+    encode and the file's close), over a synthetic run of `frames` frames."""
+    return measure_render(frames, width=width, height=height, camera=camera).fps
+
+
+__all__ = ["FrameSource", "RenderBenchmark", "RenderOptions", "benchmark_render", "measure_render",
+           "render_keyframes", "render_run"]

@@ -1,0 +1,141 @@
+"""Which OpenGL backend renders, and a clear error when none can.
+
+  prepare_gl_environment()            # srarm_twin/__init__ calls this before mujoco is imported
+  ctx = open_gl_context(640, 480)     # current on return; ctx.free() when done
+
+MuJoCo reads ``MUJOCO_GL`` once, when ``mujoco`` is first imported, and fails to import at all
+with a value it does not know or whose library is missing (osmesa without libOSMesa). So the
+package sets ``MUJOCO_GL=egl`` (headless: Mesa on a CPU, the driver on a GPU) before that import
+when the user has chosen nothing, and a value that would break it is set aside for that import
+(``disable``) and reported by the renderer as one line saying what to install or set; commands
+that do not render work whatever the value.
+The context is chosen from ``MUJOCO_GL`` when a renderer opens, not from what mujoco read at
+import, so rendering works even where mujoco was imported before this package.
+"""
+
+from __future__ import annotations
+
+import ctypes.util
+import os
+import platform
+import sys
+import warnings
+from typing import NoReturn
+
+_SYSTEM = platform.system()
+_BACKENDS = {"Linux": ("egl", "osmesa", "glfw", "glx"), "Darwin": ("cgl", "glfw"), "Windows": ("wgl", "glfw")}
+_ON = ("enable", "enabled", "on", "true", "1", "")
+_OFF = ("disable", "disabled", "off", "false", "0")
+
+#: (MUJOCO_GL as the user gave it, why it cannot work) when mujoco would have failed to import
+#: with it; None when it was usable.
+rejected_backend: tuple[str, str] | None = None
+_LIBRARIES = {"egl": "EGL", "osmesa": "OSMesa"}  # what PyOpenGL loads for these platforms
+
+
+class GLUnavailableError(RuntimeError):
+    """No OpenGL context could be made for offscreen rendering; the message says what to do."""
+
+
+def _known() -> tuple[str, ...]:
+    return _BACKENDS.get(_SYSTEM, ("glfw",))
+
+
+def _library_missing(choice: str) -> bool:
+    lib = _LIBRARIES.get(choice)
+    return _SYSTEM == "Linux" and lib is not None and ctypes.util.find_library(lib) is None
+
+
+def prepare_gl_environment() -> None:
+    """Default ``MUJOCO_GL`` to egl on Linux (where libEGL is installed), and keep a value
+    that would break ``import mujoco`` (unknown, or its library missing) from doing so: mujoco
+    is imported with GL off and rendering reports the value. Does nothing once mujoco is imported."""
+    global rejected_backend
+    if "mujoco" in sys.modules:
+        return
+    value = os.environ.get("MUJOCO_GL")
+    if value is None or not value.strip():
+        if _SYSTEM == "Linux":
+            pyopengl = os.environ.get("PYOPENGL_PLATFORM", "").lower().strip()
+            choice = pyopengl if pyopengl in ("egl", "osmesa") else "egl"
+            if not _library_missing(choice):
+                os.environ["MUJOCO_GL"] = choice
+        return
+    choice = value.lower().strip()
+    if choice not in _known() and choice not in _ON and choice not in _OFF:
+        rejected_backend = (value, f"is not an OpenGL backend MuJoCo knows (expected one of {', '.join(_known())})")
+    elif _library_missing(choice):
+        rejected_backend = (value, f"needs lib{_LIBRARIES[choice]}, which is not installed")
+    else:
+        return
+    os.environ["MUJOCO_GL"] = "disable"
+    try:
+        import mujoco  # noqa: F401 - imported now, with GL off, so the value cannot break it
+    finally:
+        os.environ["MUJOCO_GL"] = value
+
+
+def backend() -> str:
+    """The backend a renderer opened now would use (egl, osmesa, glfw, ...)."""
+    if rejected_backend is not None:
+        value, why = rejected_backend
+        return _refuse(f"MUJOCO_GL={value!r} {why}", value.lower().strip())
+    choice = os.environ.get("MUJOCO_GL", "").lower().strip()
+    if choice in _OFF:
+        return _refuse(f"rendering is switched off (MUJOCO_GL={choice})", "egl")
+    if choice in _ON:
+        return "egl" if _SYSTEM == "Linux" else ("cgl" if _SYSTEM == "Darwin" else "glfw")
+    if choice not in _known():
+        return _refuse(f"MUJOCO_GL={choice!r} is not an OpenGL backend MuJoCo knows on {_SYSTEM} "
+                       f"(expected one of {', '.join(_known())})", "egl")
+    if _library_missing(choice):
+        return _refuse(f"MUJOCO_GL={choice} needs lib{_LIBRARIES[choice]}, which is not installed", choice)
+    return choice
+
+
+def _refuse(problem: str, name: str) -> NoReturn:
+    raise GLUnavailableError(f"{problem}; {_hint(name if name in _LIBRARIES else 'egl')}")
+
+
+def _hint(name: str) -> str:
+    if _SYSTEM != "Linux":
+        return "set MUJOCO_GL=glfw on a machine with a display"
+    return {
+        "egl": "for headless rendering install EGL and Mesa (Debian/Ubuntu: apt install libegl1 "
+               "libgl1-mesa-dri) and set MUJOCO_GL=egl, or install libosmesa6 and set MUJOCO_GL=osmesa",
+        "osmesa": "install OSMesa (Debian/Ubuntu: apt install libosmesa6), or use EGL: "
+                  "apt install libegl1 libgl1-mesa-dri and set MUJOCO_GL=egl",
+    }.get(name, "headless, use MUJOCO_GL=egl (Debian/Ubuntu: apt install libegl1 libgl1-mesa-dri) "
+                "or MUJOCO_GL=osmesa (apt install libosmesa6)")
+
+
+def open_gl_context(width: int, height: int):
+    """A current OpenGL context of at least width × height px for offscreen rendering.
+
+    Returns mujoco's GLContext of the chosen backend (``make_current()``, ``free()``).
+    Raises GLUnavailableError, with what to install or set, when it cannot be made.
+    """
+    name = backend()
+    if name in ("glfw", "glx") and _SYSTEM == "Linux" and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        raise GLUnavailableError(f"MUJOCO_GL={name} needs a display and DISPLAY is not set; {_hint(name)}")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # GLFW reports its failures as warnings too
+            if name == "egl":
+                from mujoco.egl import GLContext
+            elif name == "osmesa":
+                from mujoco.osmesa import GLContext
+            elif name == "cgl":
+                from mujoco.cgl import GLContext
+            else:
+                from mujoco.glfw import GLContext
+            context = GLContext(width, height)
+            if getattr(context, "_context", True) in (None, 0):
+                raise RuntimeError("no window could be created")
+            context.make_current()
+    # the backends fail in many ways (ImportError, OSError, RuntimeError, AttributeError from
+    # PyOpenGL without a platform library, EGL errors): each means "this backend cannot render"
+    except Exception as exc:  # noqa: BLE001
+        detail = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise GLUnavailableError(f"no OpenGL context with MUJOCO_GL={name} ({detail}); {_hint(name)}") from exc
+    return context
