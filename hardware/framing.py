@@ -139,7 +139,10 @@ class FrameSplitter:
                 self._skip = False
                 self._buf.clear()
                 continue
-            if self._buf:
+            if len(self._buf) > self.max_chunk:
+                self.overflows += 1
+                self._buf.clear()
+            elif self._buf:
                 chunk = bytes(self._buf)
                 self._buf.clear()
                 yield chunk

@@ -60,6 +60,8 @@ class Link:
         self._tx_seq = 0
         self._rx_seq: int | None = None
         self._lost = False
+        #: set to a list to keep the payload of every frame accepted (tests, diagnostics)
+        self.accepted: list[bytes] | None = None
 
     # -- sending --------------------------------------------------------------------------------
     def send(self, msg: Message) -> None:
@@ -123,7 +125,8 @@ class Link:
         self.stats.bytes_in += len(data)
         for chunk in self._splitter.feed(data):
             try:
-                msg, seq = decode(unframe(chunk))
+                raw = unframe(chunk)
+                msg, seq = decode(raw)
             except (FrameError, ProtocolError) as exc:
                 self.stats.bad_frames += 1
                 self.stats.last_error = str(exc)
@@ -132,6 +135,8 @@ class Link:
             if gap >= 0x8000:  # a duplicate or a restarted sender: resynchronise, lose nothing
                 gap = 0
             self._rx_seq = seq
+            if self.accepted is not None:
+                self.accepted.append(raw)
             self.stats.frames += 1
             self.stats.lost += gap
             self.stats.max_gap = max(self.stats.max_gap, gap)
