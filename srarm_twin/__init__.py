@@ -1,6 +1,10 @@
 """srarm-twin: a MuJoCo digital twin of the SR-ARM single-link robot arm."""
 
-from .params import ParameterError, TwinParams, load_params, preset_names
+from .render_gl import prepare_gl_environment as _prepare_gl
+
+_prepare_gl()  # before mujoco is imported: MUJOCO_GL=egl unless the user chose a backend
+
+from .params import ParameterError, TwinParams, load_params, preset_names  # noqa: E402
 
 __all__ = ["ParameterError", "TwinParams", "load_params", "preset_names"]
 __version__ = "0.1.0"
