@@ -52,6 +52,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("run", help="run one experiment on the twin", description=DESCRIPTION,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     add_run_options(p)
+    p.add_argument("--video", action="store_true",
+                   help="also render the log to DIR/run.mp4 after the run (as `srarm-twin render`, offscreen)")
     p.set_defaults(func=run)
 
 
@@ -84,4 +86,15 @@ def execute(config: RunConfig) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    return execute(config_from_args(args))
+    if getattr(args, "video", False):
+        from ..render_gl import backend
+
+        backend()  # no usable GL backend: say so before the run, not after it
+    status = execute(config_from_args(args))
+    if getattr(args, "video", False):
+        import sys
+
+        from ..render import render_run
+
+        print(f"  wrote {render_run(args.out / 'run.mcap', args.out / 'run.mp4', progress=sys.stderr.isatty())}")
+    return status
