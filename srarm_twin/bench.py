@@ -560,6 +560,8 @@ def _fmt(x: float | None) -> str:
     if x == 0 or not math.isfinite(x):
         return f"{x:g}"
     mag = abs(x)
+    if x == int(x) and mag < 1e4:  # counts (overruns, ticks) and whole figures
+        return f"{int(x)}"
     if mag >= 1e4:
         return f"{x:,.0f}"
     if mag >= 100:
