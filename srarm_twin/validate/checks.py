@@ -1,0 +1,354 @@
+"""The checks of one run over B variants: per-variant figures, then pass/fail with the worst case.
+
+  figures = measure(batch_run, scenario, thresholds, limits)     # {name: Figure of (B,) values}
+  checks = judge(figures, variants, scope="sweep/square")        # [Check, ...], worst variant named
+
+Every figure is computed for every variant from the recorded arrays, vectorised over the
+batch; a check passes when every variant's value meets its threshold. Errors are
+e = r − y in volts (10 V = π rad); angles in rad.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..params import TwinParams
+from ..scenarios import Scenario
+from .harness import BatchRun
+from .spreads import Variant
+from .thresholds import Thresholds
+
+CHECKS: dict[str, str] = {
+    "command_range": "command within the DAQ range",
+    "slew": "command slew within the limit",
+    "soft_limits": "angle inside the soft limits",
+    "hard_stops": "angle never reaching the hard stops",
+    "steady_state": "steady-state error at the end of constant segments",
+    "rms_last40": "RMS error over the last 40 % (sine-like references)",
+    "settling": "settling time after reference jumps",
+    "oscillation": "no sustained oscillation in the steady part",
+    "divergence": "no divergence (finite signals, bounded controller state)",
+    "stability": "closed loop of the linearised twin stable (converged controller)",
+    "gain_margin": "gain margin of the linearised loop (converged controller)",
+    "phase_margin": "phase margin of the linearised loop (converged controller)",
+}
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Where the arm may go and what the DAQ can give: soft (low, high) and hard (low, high)
+    angles in rad (hard None: no stops modelled), command range V, slew V/s."""
+
+    soft: tuple[float, float]
+    hard: tuple[float, float] | None
+    command_range: float
+    slew: float
+
+    @classmethod
+    def of(cls, params: TwinParams, th: Thresholds) -> Limits:
+        hard = params.joint.range
+        if th.soft_limits is not None:
+            soft = th.soft_limits
+        elif hard is not None:
+            soft = (0.9 * hard[0], 0.9 * hard[1])
+        else:
+            soft = (-0.9 * math.pi, 0.9 * math.pi)
+        rng = th.command_range if th.command_range is not None else params.daq.range
+        return cls(tuple(soft), hard, float(rng), th.slew_limit)
+
+
+@dataclass
+class Figure:
+    """One check's per-variant values (B,), its threshold and how they compare.
+
+    relation: "<=" or "<" (values must stay at or below) or ">=" (at or above). where: (B,)
+    strings locating each variant's worst instant (optional). applicable: False when the
+    check does not apply to the run (then `note` says why).
+    """
+
+    values: np.ndarray
+    threshold: float
+    relation: str
+    unit: str
+    where: list[str] | None = None
+    applicable: bool = True
+    note: str = ""
+
+    def passed_each(self) -> np.ndarray:
+        v = self.values
+        with np.errstate(invalid="ignore"):
+            if self.relation == "<=":
+                ok = v <= self.threshold
+            elif self.relation == "<":
+                ok = v < self.threshold
+            else:
+                ok = v >= self.threshold
+        return ok & ~np.isnan(v)
+
+    def worst_index(self) -> int:
+        v = np.where(np.isnan(self.values), np.inf if self.relation != ">=" else -np.inf, self.values)
+        return int(np.argmin(v) if self.relation == ">=" else np.argmax(v))
+
+
+@dataclass(frozen=True)
+class Check:
+    """One check's verdict over a run's variants: the worst value against the threshold."""
+
+    name: str
+    scope: str
+    passed: bool
+    value: float
+    threshold: float
+    relation: str
+    unit: str
+    worst_variant: int | None
+    worst_values: Mapping[str, Any] = field(default_factory=dict)
+    failing_variants: int = 0
+    variants: int = 1
+    detail: str = ""
+    applicable: bool = True
+
+    @property
+    def key(self) -> str:
+        return f"{self.scope}/{self.name}"
+
+    def to_mapping(self) -> dict[str, Any]:
+        return {
+            "name": self.name, "scope": self.scope, "description": CHECKS.get(self.name, self.name),
+            "passed": self.passed, "applicable": self.applicable,
+            "value": _num(self.value), "threshold": _num(self.threshold), "relation": self.relation,
+            "unit": self.unit, "variants": self.variants, "failing_variants": self.failing_variants,
+            "worst": {"variant": self.worst_variant, "values": dict(self.worst_values)},
+            "detail": self.detail,
+        }
+
+
+def _num(v: float) -> float | str | None:
+    v = float(v)
+    if math.isnan(v):
+        return None
+    return v if math.isfinite(v) else ("inf" if v > 0 else "-inf")
+
+
+# --------------------------------------------------------------------------- segments
+@dataclass(frozen=True)
+class Segment:
+    """A constant stretch of the reference, ticks [start, end); jump: the step into it, V."""
+
+    start: int
+    end: int
+    jump: float
+
+
+def scored_segments(reference: np.ndarray, scenario: Scenario, period: float, th: Thresholds) -> list[Segment]:
+    """The constant segments ending after the transient, each at least steady_window long."""
+    n = len(reference)
+    duration = n * period
+    out = []
+    for t_end in scenario.segment_ends(duration):
+        end = min(n, int(round(t_end / period)))
+        if end <= 0 or t_end < th.transient_of(duration) - 1e-9:
+            continue
+        level = reference[end - 1]
+        differs = np.flatnonzero(reference[:end] != level)
+        start = int(differs[-1] + 1) if differs.size else 0
+        if (end - start) * period < th.steady_window - 1e-12:
+            continue
+        jump = float(level - (reference[start - 1] if start > 0 else 0.0))
+        out.append(Segment(start, end, jump))
+    return out
+
+
+# --------------------------------------------------------------------------- figures
+def measure(run: BatchRun, scenario: Scenario, th: Thresholds, limits: Limits) -> dict[str, Figure]:
+    """Every tracking, limit and divergence figure of a run, per variant."""
+    rec, dt = run.recorder, run.period
+    k = max(0, min(run.result.ticks, rec.n))
+    r = np.asarray(run.references, dtype=float)
+    r2 = (r[:k, None] if r.ndim == 1 else r[:k]) * np.ones((1, rec.batch))
+    y, u, raw, q = rec.y[:k], rec.u[:k], rec.raw[:k], rec.q[:k]
+    e = r2 - y
+    b = rec.batch
+    figs: dict[str, Figure] = {}
+    t_of = lambda i: f"t = {i * dt:.3f} s"  # noqa: E731
+
+    # the command: raw (before the safety stage) against the DAQ range and the slew limit
+    absraw = np.abs(raw)
+    figs["command_range"] = Figure(absraw.max(axis=0, initial=0.0), limits.command_range, "<=", "V",
+                                   [t_of(i) for i in _argmax0(absraw)])
+    prev = np.vstack([np.zeros((1, b)), u[:-1]]) if k else u
+    slew = np.abs(raw - prev) / dt
+    figs["slew"] = Figure(slew.max(axis=0, initial=0.0), limits.slew * (1 + 1e-9), "<=", "V/s",
+                          [t_of(i) for i in _argmax0(slew)])
+
+    # the angle: fraction of the soft limits / hard stops reached (1 = on the limit)
+    lo, hi = limits.soft
+    used = np.maximum(q / hi, q / lo)
+    figs["soft_limits"] = Figure(_nanmax0(used), 1.0, "<=", "× limit",
+                                 [f"{t_of(i)}, q = {q[i, j]:.3f} rad, soft limits [{lo:.3f}, {hi:.3f}] rad"
+                                  for j, i in enumerate(_argmax0(used))])
+    if limits.hard is not None:
+        hlo, hhi = limits.hard
+        used_h = np.maximum(q / hhi, q / hlo)
+        figs["hard_stops"] = Figure(_nanmax0(used_h), 1.0, "<", "× stop",
+                                    [f"{t_of(i)}, q = {q[i, j]:.3f} rad, stops [{hlo:.3f}, {hhi:.3f}] rad"
+                                     for j, i in enumerate(_argmax0(used_h))])
+    else:
+        figs["hard_stops"] = Figure(np.zeros(b), 1.0, "<", "× stop", applicable=False,
+                                    note="the twin has no hard stops (joint.range unset)")
+
+    segments = scored_segments(r2[:, 0], scenario, dt, th)
+    figs.update(_tracking(e, segments, dt, th, scenario, k))
+    figs["oscillation"] = _oscillation(e, segments, dt, th)
+    figs["divergence"] = _divergence(run, y, u, raw, q, th)
+    return figs
+
+
+def _argmax0(a: np.ndarray) -> np.ndarray:
+    if a.shape[0] == 0:
+        return np.zeros(a.shape[1], dtype=int)
+    return np.argmax(np.where(np.isnan(a), -np.inf, a), axis=0)
+
+
+def _nanmax0(a: np.ndarray) -> np.ndarray:
+    if a.shape[0] == 0:
+        return np.zeros(a.shape[1])
+    return np.where(np.isnan(a).any(axis=0), np.inf, np.max(np.where(np.isnan(a), -np.inf, a), axis=0))
+
+
+def _tracking(e: np.ndarray, segments: Sequence[Segment], dt: float, th: Thresholds, scenario: Scenario,
+              k: int) -> dict[str, Figure]:
+    b = e.shape[1]
+    figs: dict[str, Figure] = {}
+    w = max(1, int(round(th.steady_window / dt)))
+    if segments:
+        ss = np.stack([np.abs(e[s.end - w:s.end].mean(axis=0)) for s in segments])  # (S, B)
+        worst = np.argmax(np.where(np.isnan(ss), np.inf, ss), axis=0)
+        figs["steady_state"] = Figure(_nanmax0(ss), th.steady_state, "<=", "V",
+                                      [f"segment ending at {segments[i].end * dt:g} s" for i in worst])
+        t0 = th.transient_of(k * dt)
+        jumps = [s for s in segments if s.start > 0 and s.start * dt >= t0 - 1e-9 and s.jump != 0.0]
+        if jumps:
+            settle = np.zeros((len(jumps), b))
+            for j, s in enumerate(jumps):
+                band = max(th.settling_band * abs(s.jump), th.steady_state)
+                outside = ~(np.abs(e[s.start:s.end]) <= band)  # NaN counts as outside
+                m = s.end - s.start
+                last = m - 1 - np.argmax(outside[::-1], axis=0)
+                t_settle = np.where(outside.any(axis=0), (last + 1) * dt, 0.0)
+                settle[j] = np.where(outside[-1], np.inf, t_settle)  # still outside at the end: never settled
+            worst = np.argmax(settle, axis=0)
+            figs["settling"] = Figure(
+                settle.max(axis=0), th.settling_time, "<=", "s",
+                [f"jump of {jumps[i].jump:+.2f} V at {jumps[i].start * dt:g} s, band "
+                 f"±{max(th.settling_band * abs(jumps[i].jump), th.steady_state):.3g} V"
+                 + (" (never settled)" if not np.isfinite(settle[i, j]) else "") for j, i in enumerate(worst)])
+        else:
+            figs["settling"] = Figure(np.zeros(b), th.settling_time, "<=", "s", applicable=False,
+                                      note=f"no reference jump after the transient ({th.transient_of(k * dt):g} s)")
+    else:
+        why = ("the reference has no constant segments" if not len(scenario.segment_ends(k * dt))
+               else f"no constant segment ends after the transient ({th.transient_of(k * dt):g} s)")
+        for name, unit in (("steady_state", "V"), ("settling", "s")):
+            figs[name] = Figure(np.zeros(b), getattr(th, name if name == "steady_state" else "settling_time"),
+                                "<=", unit, applicable=False, note=why)
+    if len(scenario.segment_ends(k * dt)) == 0 and k:
+        tail = e[int(0.6 * k):]
+        figs["rms_last40"] = Figure(np.sqrt(np.mean(tail**2, axis=0)), th.rms_last40, "<=", "V",
+                                    [f"over {0.6 * k * dt:g}–{k * dt:g} s"] * b)
+    else:
+        figs["rms_last40"] = Figure(np.zeros(b), th.rms_last40, "<=", "V", applicable=False,
+                                    note="the reference has constant segments (scored by steady_state)")
+    return figs
+
+
+def hysteresis_cycles(res: np.ndarray, h: float) -> np.ndarray:
+    """Full cycles in each column of res (m, B): sign changes between excursions beyond ±h, / 2."""
+    m = res.shape[0]
+    s = np.where(res > h, 1, np.where(res < -h, -1, 0)).astype(np.int8)
+    idx = np.where(s != 0, np.arange(m)[:, None], 0)
+    np.maximum.accumulate(idx, axis=0, out=idx)
+    ff = np.take_along_axis(s, idx, axis=0)
+    changes = (ff[1:] != ff[:-1]) & (ff[:-1] != 0)
+    return changes.sum(axis=0) / 2.0
+
+
+def _moving_average(x: np.ndarray, w: int) -> np.ndarray:
+    """Centred moving average over w rows of (m, B), 'valid' part: (m − w + 1, B)."""
+    c = np.cumsum(np.vstack([np.zeros((1, x.shape[1])), x]), axis=0)
+    return (c[w:] - c[:-w]) / w
+
+
+def _oscillation(e: np.ndarray, segments: Sequence[Segment], dt: float, th: Thresholds) -> Figure:
+    """Amplitude (√2·RMS, V) of a sustained oscillation in the steady windows; 0 where none."""
+    k, b = e.shape
+    windows: list[tuple[np.ndarray, float, str]] = []  # (residual, length s, label)
+    if segments:
+        for s in segments:
+            a = s.start + (s.end - s.start) // 2
+            win = e[a:s.end]
+            if len(win) > 2:
+                windows.append((win - win.mean(axis=0), len(win) * dt, f"{a * dt:g}–{s.end * dt:g} s"))
+    elif k:
+        a = int(0.6 * k)
+        w = max(1, int(round(th.oscillation_highpass / dt)))
+        win = e[a:]
+        if len(win) > w + 2:
+            res = win[w // 2: w // 2 + len(win) - w + 1] - _moving_average(win, w)
+            windows.append((res, len(res) * dt, f"{a * dt:g}–{k * dt:g} s"))
+    value = np.zeros(b)
+    where = ["no steady window"] * b if not windows else ["none"] * b
+    for res, length, label in windows:
+        amp = np.sqrt(2.0 * np.mean(res**2, axis=0))
+        cycles = hysteresis_cycles(res, th.oscillation_amplitude / 2)
+        amp = np.where(np.isfinite(amp), amp, np.inf)
+        sustained = np.where(cycles >= th.oscillation_cycles, amp, 0.0)
+        for j in np.flatnonzero(sustained > value):
+            where[j] = f"{cycles[j]:g} cycles ≈ {cycles[j] / length:.2f} Hz in {label}"
+        value = np.maximum(value, sustained)
+    return Figure(value, th.oscillation_amplitude, "<=", "V", where,
+                  note=f"sustained: ≥ {th.oscillation_cycles} cycles beyond ±{th.oscillation_amplitude / 2:g} V")
+
+
+def _divergence(run: BatchRun, y, u, raw, q, th: Thresholds) -> Figure:
+    rec = run.recorder
+    b = rec.batch
+    keys = sorted(rec.state_max)
+    state = np.stack([rec.state_max[kk] for kk in keys]) if keys else np.zeros((1, b))
+    value = state.max(axis=0)
+    where = [f"|{keys[i]}| largest" if keys else "no controller state" for i in np.argmax(state, axis=0)]
+    bad = ~(np.isfinite(y).all(axis=0) & np.isfinite(u).all(axis=0) & np.isfinite(raw).all(axis=0)
+            & np.isfinite(q).all(axis=0)) | rec.nonfinite_state
+    value = np.where(bad, np.inf, value)
+    for j in np.flatnonzero(bad):
+        where[j] = "a signal or the controller state is not finite"
+    if not run.result.completed:
+        value = np.full(b, np.inf)
+        where = [f"run stopped at tick {run.result.ticks}: {run.result.reason} ({run.result.detail})"] * b
+    return Figure(value, th.state_bound, "<=", "", where)
+
+
+# --------------------------------------------------------------------------- verdicts
+def judge(figures: Mapping[str, Figure], variants: Sequence[Variant], *, scope: str) -> list[Check]:
+    """One Check per figure: passed when every variant passes; the worst variant named."""
+    out = []
+    for name, fig in figures.items():
+        n = len(fig.values)
+        if not fig.applicable:
+            out.append(Check(name, scope, True, math.nan, fig.threshold, fig.relation, fig.unit, None, {},
+                             0, n, fig.note or "not applicable", applicable=False))
+            continue
+        ok = fig.passed_each()
+        i = fig.worst_index()
+        v = variants[i]
+        detail = fig.where[i] if fig.where else ""
+        if fig.note:
+            detail = f"{detail}; {fig.note}" if detail else fig.note
+        out.append(Check(name, scope, bool(ok.all()), float(fig.values[i]), fig.threshold, fig.relation,
+                         fig.unit, v.id, dict(v.values), int((~ok).sum()), n, detail))
+    return out

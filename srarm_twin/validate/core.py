@@ -1,0 +1,368 @@
+"""A controller proves itself on the twin: the scenario suite on the nominal twin and a
+Monte-Carlo robustness sweep, every check pass/fail with its worst case.
+
+  result = validate(ValidationConfig(controller="afir", params="lab-arm", variants=256))
+  result.passed, result.failed           # ["sweep/square/steady_state", ...]
+  write_outputs(result, Path("runs/val"))  # validation.json, validation.md, plots
+
+The sweep's variants run together (one BatchTwin per chunk, the controller's batched
+step, the one loop) on a process pool by default, or on a Dask cluster.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime as _dt
+import math
+import os
+import platform
+import shlex
+import sys
+import time
+import tomllib
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from controllers import make_controller
+
+from ..interlock import SCHEMA, config_hash
+from ..params import TwinParams, load_params
+from ..scenarios import Scenario, ScenarioError, scenario
+from .checks import Check, Figure, Limits, judge
+from .harness import run_variants
+from .spreads import Spread, Variant, load_spreads, nominal_variant, sample_variants, spreads_from_mapping, \
+    spreads_to_mapping
+from .sweep import RunTask, TaskResult, chunk_tasks, dask_executor, local_executor, run_tasks
+from .thresholds import Thresholds, load_thresholds
+
+SUITE = ("square", "sine", "sampled-sine", "time-varying", "step")
+"""The named scenarios every controller runs on the nominal twin."""
+
+
+@dataclass(frozen=True)
+class ValidationConfig:
+    """What to validate and how hard.
+
+    controller: "afir" | "pid" | "none" | "module:Class". controller_config: its config as a
+    TOML file path, TOML text or mapping (None: defaults). params: preset name or TOML file
+    (the nominal twin, and what the hardware will run against). suite: named scenarios run on
+    the nominal twin; user_scenarios: a TOML file adding scenarios ([[scenario]] tables, or one
+    scenario at top level). duration: overrides every suite scenario's duration, s.
+    variants: size of the robustness set; seed: its draw. spreads: a TOML file or mapping
+    overriding the default spreads. thresholds: a TOML file, mapping or Thresholds.
+    sweep_scenario, sweep_duration: what the variants run. rate: control rate, Hz.
+    workers: local processes (1: inline); chunks: tasks the sweep is split into (None: one per
+    worker). dask: a Dask scheduler address (then the sweep runs there).
+    """
+
+    controller: str = "afir"
+    controller_config: str | Mapping[str, Any] | None = None
+    params: str = "lab-arm"
+    suite: tuple[str, ...] = SUITE
+    user_scenarios: str | None = None
+    duration: float | None = None
+    variants: int = 256
+    seed: int = 0
+    spreads: str | Mapping[str, Any] | None = None
+    thresholds: str | Mapping[str, Any] | Thresholds | None = None
+    sweep_scenario: str = "square"
+    sweep_duration: float = 60.0
+    rate: float = 1000.0
+    workers: int = 2
+    chunks: int | None = None
+    dask: str | None = None
+    command_line: str = field(default_factory=lambda: shlex.join(sys.argv))
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.variants, int) and self.variants >= 0):
+            raise ValueError(f"variants must be an integer >= 0, got {self.variants!r}")
+        for name in ("sweep_duration", "rate"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
+        if self.duration is not None and not (self.duration > 0):
+            raise ValueError(f"duration must be > 0 s, got {self.duration!r}")
+        if not (isinstance(self.workers, int) and self.workers >= 1):
+            raise ValueError(f"workers must be an integer >= 1, got {self.workers!r}")
+        if self.chunks is not None and not (isinstance(self.chunks, int) and self.chunks >= 1):
+            raise ValueError(f"chunks must be an integer >= 1, got {self.chunks!r}")
+        object.__setattr__(self, "suite", tuple(self.suite))
+
+
+@dataclass
+class ValidationResult:
+    """Every check and what it was computed from; `passed` when every applicable check passed."""
+
+    config: ValidationConfig
+    params: TwinParams
+    controller_name: str
+    controller_toml: str
+    params_toml: str
+    thresholds: Thresholds
+    spreads: dict[str, Spread]
+    variants: list[Variant]
+    checks: list[Check]
+    results: dict[str, TaskResult]
+    scenarios: dict[str, Scenario]
+    period: float
+    wall_time: float
+    sweep_wall_time: float
+    worst_run: Any = None
+    worst_variant: Variant | None = None
+
+    @property
+    def passed(self) -> bool:
+        return all(c.passed for c in self.checks)
+
+    @property
+    def failed(self) -> list[str]:
+        return [c.key for c in self.checks if not c.passed]
+
+    @property
+    def hashes(self) -> dict[str, str]:
+        return {"controller_config": config_hash(self.controller_toml), "params": config_hash(self.params_toml)}
+
+
+# --------------------------------------------------------------------------- inputs
+def _controller_toml(name: str, config: Any, period: float) -> str:
+    """The controller's full config as TOML (every field): what the interlock hashes."""
+    return make_controller(name, config, dt=period).config_toml()
+
+
+def load_user_scenarios(path: str | os.PathLike) -> list[Scenario]:
+    """Scenarios from a TOML file: [[scenario]] tables, or one scenario at the top level."""
+    p = Path(path)
+    if not p.is_file():
+        raise ScenarioError(f"scenario file {str(path)!r} does not exist")
+    try:
+        data = tomllib.loads(p.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"scenario file {str(path)!r} is not valid TOML: {exc}") from None
+    tables = data.get("scenario")
+    if isinstance(tables, list):
+        extra = set(data) - {"scenario"}
+        if extra:
+            raise ScenarioError(f"{path}: top-level keys {sorted(extra)} beside [[scenario]] tables")
+        return [Scenario.from_mapping(t, origin=f"{path} [[scenario]] #{i}") for i, t in enumerate(tables)]
+    return [Scenario.from_mapping(data, origin=str(path))]
+
+
+def _spreads(config: ValidationConfig) -> dict[str, Spread]:
+    if isinstance(config.spreads, Mapping):
+        return spreads_from_mapping(config.spreads)
+    return load_spreads(config.spreads)
+
+
+def _thresholds(config: ValidationConfig) -> Thresholds:
+    th = config.thresholds
+    if isinstance(th, Thresholds):
+        return th
+    if isinstance(th, Mapping):
+        return Thresholds.from_mapping(th)
+    return load_thresholds(th)
+
+
+def plan(config: ValidationConfig) -> tuple[list[RunTask], list[RunTask], dict[str, Any]]:
+    """The nominal tasks, the sweep tasks and the resolved inputs of a validation."""
+    period = 1.0 / config.rate
+    params = load_params(config.params)
+    ctoml = _controller_toml(config.controller, config.controller_config, period)
+    th = _thresholds(config)
+    spreads = _spreads(config)
+    limits = Limits.of(params, th)
+    suite = [scenario(s) for s in config.suite]
+    if config.user_scenarios:
+        suite += load_user_scenarios(config.user_scenarios)
+    names = [s.name for s in suite]
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise ScenarioError(f"scenario names must be unique, {dup} appear twice")
+    sweep_sc = scenario(config.sweep_scenario)
+    nominal = nominal_variant(params)
+
+    def task(scope: str, variants: tuple[Variant, ...], sc: Scenario, duration: float, single: bool) -> RunTask:
+        return RunTask(scope, variants, sc, duration, config.controller, ctoml, period, th, limits, single=single,
+                       trace_every=max(1, round(0.01 / period)))
+
+    nominal_tasks = [task(f"nominal/{sc.name}", (nominal,), sc, config.duration or sc.duration, True) for sc in suite]
+    variants = sample_variants(params, spreads, config.variants, seed=config.seed)
+    chunks = config.chunks or config.workers
+    sweep_tasks = chunk_tasks(variants, chunks=chunks,
+                              make=lambda tag, vs: task(f"sweep/{sweep_sc.name}#{tag}", vs, sweep_sc,
+                                                        config.sweep_duration, False)) if variants else []
+    inputs = {"params": params, "controller_toml": ctoml, "thresholds": th, "spreads": spreads,
+              "variants": variants, "period": period, "scenarios": {s.name: s for s in [*suite, sweep_sc]},
+              "sweep_scenario": sweep_sc, "limits": limits}
+    return nominal_tasks, sweep_tasks, inputs
+
+
+# --------------------------------------------------------------------------- running
+def validate(config: ValidationConfig, *, executor: Any = None,
+             progress: Callable[[int, int, str], None] | None = None) -> ValidationResult:
+    """Run the suite and the sweep and judge every check.
+
+    executor: any concurrent.futures-style executor; None makes one from config (a local
+    process pool of config.workers, or the Dask cluster at config.dask).
+    progress(done, total, label): called as each task finishes.
+    """
+    started = time.perf_counter()
+    nominal_tasks, sweep_tasks, inputs = plan(config)
+    tasks = [*sweep_tasks, *nominal_tasks]  # the long ones first
+    report = (lambda d, n, r: progress(d, n, r.scope)) if progress else None
+    sweep_started = time.perf_counter()
+    if executor is not None:
+        results = run_tasks(tasks, executor, progress=report)
+    elif config.dask:
+        with dask_executor(config.dask) as ex:
+            results = run_tasks(tasks, ex, progress=report)
+    else:
+        with local_executor(config.workers) as ex:
+            results = run_tasks(tasks, ex, progress=report)
+    sweep_wall = time.perf_counter() - sweep_started
+    by_scope = {r.scope: r for r in results}
+    checks: list[Check] = []
+    merged: dict[str, TaskResult] = {}
+    nominal = nominal_variant(inputs["params"])
+    for t in nominal_tasks:
+        r = by_scope[t.scope]
+        merged[t.scope] = r
+        checks += judge(r.figures, [nominal], scope=t.scope)
+    variants: list[Variant] = inputs["variants"]
+    if sweep_tasks:
+        scope = f"sweep/{inputs['sweep_scenario'].name}"
+        parts = [by_scope[t.scope] for t in sweep_tasks]
+        sweep = merge_results(scope, parts)
+        merged[scope] = sweep
+        by_id = {v.id: v for v in variants}
+        checks += judge(sweep.figures, [by_id[i] for i in sweep.ids], scope=scope)
+    result = ValidationResult(
+        config=config, params=inputs["params"], controller_name=config.controller,
+        controller_toml=inputs["controller_toml"], params_toml=inputs["params"].to_toml(),
+        thresholds=inputs["thresholds"], spreads=inputs["spreads"], variants=variants, checks=checks,
+        results=merged, scenarios=inputs["scenarios"], period=inputs["period"],
+        wall_time=time.perf_counter() - started, sweep_wall_time=sweep_wall)
+    if sweep_tasks:
+        result.worst_variant = worst_variant(result)
+    return result
+
+
+def merge_results(scope: str, parts: Sequence[TaskResult]) -> TaskResult:
+    """One TaskResult over the chunks of a sweep (variants in chunk order)."""
+    first = parts[0]
+    figures: dict[str, Figure] = {}
+    for name, fig in first.figures.items():
+        figs = [p.figures[name] for p in parts]
+        where = None if any(f.where is None for f in figs) else [w for f in figs for w in f.where]
+        figures[name] = dataclasses.replace(fig, values=np.concatenate([f.values for f in figs]), where=where,
+                                            applicable=all(f.applicable for f in figs))
+    m = min(len(p.traces["t"]) for p in parts)
+    traces = {"t": first.traces["t"][:m], "r": first.traces["r"][:m],
+              "e": np.concatenate([p.traces["e"][:m] for p in parts], axis=1),
+              "u": np.concatenate([p.traces["u"][:m] for p in parts], axis=1)}
+    weights = None if any(p.final_weights is None for p in parts) else np.vstack([p.final_weights for p in parts])
+    stops = sorted({p.stop for p in parts})
+    loops = None if any(p.loop_response is None for p in parts) else np.vstack([p.loop_response for p in parts])
+    return TaskResult(scope, [i for p in parts for i in p.ids], figures, traces, weights,
+                      [row for p in parts for row in p.margins], min(p.ticks for p in parts),
+                      "; ".join(stops), max(p.wall_time for p in parts), loops)
+
+
+def worst_variant(result: ValidationResult) -> Variant | None:
+    """The variant furthest past (or nearest to) its thresholds over the sweep's checks."""
+    sweep = next((r for s, r in result.results.items() if s.startswith("sweep/")), None)
+    if sweep is None or not sweep.ids:
+        return None
+    score = np.zeros(len(sweep.ids))
+    for fig in sweep.figures.values():
+        if not fig.applicable or fig.threshold == 0:
+            continue
+        v = np.nan_to_num(fig.values.astype(float), nan=np.inf, posinf=1e6, neginf=-1e6)
+        if fig.relation == ">=":
+            # margins: how far below the threshold (1 = on it), relative to the threshold's size
+            s = 1.0 + (fig.threshold - v) / max(abs(fig.threshold), 1e-9)
+        else:
+            s = v / fig.threshold
+        score = np.maximum(score, s)
+    by_id = {v.id: v for v in result.variants}
+    return by_id[sweep.ids[int(np.argmax(score))]]
+
+
+def rerun_variant(result: ValidationResult, variant: Variant):
+    """The variant alone, on a Twin, on the sweep scenario: its full-rate arrays for the report."""
+    from ..scenarios import tick_count
+
+    sc = next(r for s, r in result.results.items() if s.startswith("sweep/"))
+    sweep_sc = result.scenarios[sc.scope.split("/", 1)[1]]
+    n = tick_count(result.config.sweep_duration, result.period)
+    refs = sweep_sc.reference(np.arange(n) * result.period)
+    return run_variants([variant], result.controller_name, result.controller_toml, refs, period=result.period,
+                        single=True)
+
+
+def software_versions() -> dict[str, str]:
+    import mujoco
+    import scipy
+
+    from .. import __version__
+    out = {"srarm_twin": __version__, "python": platform.python_version(), "numpy": np.__version__,
+           "scipy": scipy.__version__, "mujoco": mujoco.__version__, "platform": platform.platform()}
+    try:
+        import distributed
+        out["distributed"] = distributed.__version__
+    except ImportError:
+        pass
+    return out
+
+
+def to_record(result: ValidationResult) -> dict[str, Any]:
+    """validation.json: every check, the worst variants, hashes, spreads, seed, versions."""
+    cfg = result.config
+    scopes: dict[str, dict[str, Any]] = {}
+    for c in result.checks:
+        s = scopes.setdefault(c.scope, {"passed": True, "checks": []})
+        s["checks"].append(c.to_mapping())
+        s["passed"] &= c.passed
+    for scope, r in result.results.items():
+        if scope in scopes:
+            scopes[scope].update(ticks=r.ticks, stop=r.stop, wall_time=r.wall_time)
+            sc = result.scenarios[scope.split("/", 1)[1].split("#")[0]]
+            scopes[scope]["scenario"] = sc.to_mapping()
+            scopes[scope]["duration"] = r.ticks * result.period
+            if scope.startswith("nominal/") and r.margins and r.margins[0] is not None:
+                scopes[scope]["margins"] = r.margins[0]
+            if r.final_weights is not None and scope.startswith("nominal/"):
+                scopes[scope]["final_weights"] = r.final_weights[0].tolist()
+    sweep = next((r for s, r in result.results.items() if s.startswith("sweep/")), None)
+    record: dict[str, Any] = {
+        "schema": SCHEMA,
+        "passed": result.passed,
+        "failed": result.failed,
+        "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "command_line": cfg.command_line,
+        "hashes": result.hashes,
+        "controller": {"name": result.controller_name, "config_toml": result.controller_toml},
+        "params": {"name": result.params.name, "source": cfg.params, "toml": result.params_toml},
+        "rate_hz": cfg.rate,
+        "seed": cfg.seed,
+        "variants": len(result.variants),
+        "spreads": spreads_to_mapping(result.spreads),
+        "thresholds": result.thresholds.to_mapping(),
+        "limits": dataclasses.asdict(Limits.of(result.params, result.thresholds)),
+        "sweep": {"scenario": cfg.sweep_scenario, "duration": cfg.sweep_duration, "variants": len(result.variants),
+                  "chunks": cfg.chunks or cfg.workers, "executor": f"dask {cfg.dask}" if cfg.dask else
+                  (f"process pool of {cfg.workers}" if cfg.workers > 1 else "inline"),
+                  "wall_time": result.sweep_wall_time},
+        "scopes": scopes,
+        "checks": [c.to_mapping() for c in result.checks],
+        "worst_variant": None if result.worst_variant is None else {
+            "id": result.worst_variant.id, "values": dict(result.worst_variant.values)},
+        "versions": software_versions(),
+        "wall_time": result.wall_time,
+    }
+    if sweep is not None and sweep.margins and any(m is not None for m in sweep.margins):
+        record["sweep"]["margins"] = {str(i): m for i, m in zip(sweep.ids, sweep.margins)}
+    return record

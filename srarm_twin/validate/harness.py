@@ -1,0 +1,207 @@
+"""What a validation run puts around the one loop: a delaying DAQ, an in-memory recorder,
+and a safety stage that remembers the raw commands.
+
+  daq = DelayedDAQ(TwinDAQ(BatchTwin(params_list, control_period=1e-3)), delays=[0, 1, 2, ...])
+  rec = ArrayRecorder(n_ticks, batch=B)
+  result = run_loop(controller, daq, daq.native_clock(1e-3), refs, safety=RecordingSafety(daq, rec),
+                    recorder=rec)
+  rec.y, rec.u, rec.raw, rec.q      # (n, B) arrays, volts and rad
+
+`run_variants` does exactly that for a list of variants (one `BatchTwin`, the controller's
+batched step) or, with `single=True`, for one variant on a plain `Twin`; the two give the
+same numbers bit for bit (the batch test holds them to it).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from controllers import make_controller
+from hardware import DAQ, Clock, SafetyStage
+
+from ..loop import LoopResult, run_loop
+from ..twin import BatchTwin, Twin
+from ..twin_daq import TwinDAQ
+from .spreads import Variant, check_variant_layout
+
+
+class DelayedDAQ(DAQ):
+    """A twin DAQ whose commands reach the amplifier `delays` whole ticks late, per variant.
+
+    The loop's computation delay, modelled at the seam: the command written at tick k is
+    applied at tick k + d (0 V before). `delays` is an int or a (B,) sequence of ints.
+    `ground_truth()` is the link angle only ({"q": rad}), cheap enough for every tick.
+    """
+
+    def __init__(self, inner: TwinDAQ, delays: int | Sequence[int] = 0) -> None:
+        self.inner = inner
+        self.url = inner.url
+        self.input_range = inner.input_range
+        self.output_range = inner.output_range
+        self._batch = isinstance(inner.twin, BatchTwin)
+        nsim = inner.twin.nsim if self._batch else 1
+        d = np.broadcast_to(np.asarray(delays, dtype=np.int64), (nsim,)).copy()
+        if (d < 0).any():
+            raise ValueError(f"loop delays must be whole ticks >= 0, got {d.tolist()}")
+        self.delays = d
+        self._dmax = int(d.max(initial=0))
+        self._cols = np.arange(nsim)
+        self._scalar_delay = int(d[0])
+        self._reset_history()
+
+    def _reset_history(self) -> None:
+        if self._batch:
+            self._hist = np.zeros((self._dmax + 1, len(self.delays)))
+        else:
+            self._hist_s = [0.0] * (self._scalar_delay + 1)
+
+    def _read(self) -> float | np.ndarray:
+        return self.inner.read()
+
+    def _write(self, volts: npt.ArrayLike) -> None:
+        if self._dmax == 0:
+            self.inner.write(volts)
+            return
+        if self._batch:
+            h = self._hist
+            h[1:] = h[:-1]
+            h[0] = volts
+            self.inner.write(h[self.delays, self._cols])
+        else:
+            h = self._hist_s
+            h.pop()
+            h.insert(0, volts)
+            self.inner.write(h[-1])
+
+    def safe_state(self) -> None:
+        """0 V at once, and no delayed command left to arrive."""
+        if not self.closed:
+            self._reset_history()
+            self.inner.write(0.0)
+
+    def _close(self) -> None:
+        self.inner.close()
+
+    def ground_truth(self) -> Mapping[str, float | np.ndarray]:
+        return {"q": self.inner.twin.angle}
+
+    def native_clock(self, period: float) -> Clock | None:
+        return self.inner.native_clock(period)
+
+    def metadata(self) -> Mapping[str, object]:
+        return {**self.inner.metadata(), "loop_delays": self.delays.tolist()}
+
+
+class ArrayRecorder:
+    """The loop's recorder for validation: preallocated (n, B) arrays, no I/O.
+
+    y: measurement, V. u: command as written, V. raw: the controller's command before the
+    safety stage, V (filled by RecordingSafety). q: link angle, rad. state_max: per state
+    key but "error", the largest |value| per variant over ticks k ≡ 0 (mod every) and the last tick;
+    nonfinite_state: per variant, whether any sampled state value was not finite.
+    stop: (tick, reason, detail) once the run ended.
+    """
+
+    def __init__(self, n: int, batch: int | None = None, *, every: int = 10) -> None:
+        b = 1 if batch is None else batch
+        self.n, self.batch, self.every = n, b, max(1, int(every))
+        self.y = np.full((n, b), np.nan)
+        self.u = np.full((n, b), np.nan)
+        self.raw = np.full((n, b), np.nan)
+        self.q = np.full((n, b), np.nan)
+        self.state_max: dict[str, np.ndarray] = {}
+        self.nonfinite_state = np.zeros(b, dtype=bool)
+        self.stop: tuple[int, str, str] | None = None
+
+    def record(self, tick: int, reference: Any, measurement: Any, command: Any,
+               controller_state: Mapping[str, Any], truth: Mapping[str, Any] | None) -> None:
+        self.y[tick] = measurement
+        self.u[tick] = command
+        if truth is not None:
+            self.q[tick] = truth["q"]
+        if tick % self.every == 0 or tick == self.n - 1:
+            self._sample_state(controller_state)
+
+    def _sample_state(self, state: Mapping[str, Any]) -> None:
+        b = self.batch
+        for key, value in state.items():
+            if key == "error":  # an input of the law, bounded by the sensor; not a state
+                continue
+            a = np.abs(np.asarray(value, dtype=float)).reshape(b, -1) if np.size(value) else np.zeros((b, 1))
+            finite = np.isfinite(a).all(axis=1)
+            self.nonfinite_state |= ~finite
+            m = np.where(finite, a.max(axis=1, initial=0.0), np.inf)
+            prev = self.state_max.get(key)
+            self.state_max[key] = m if prev is None else np.maximum(prev, m)
+
+    def stopped(self, tick: int, reason: str, detail: str) -> None:
+        self.stop = (tick, reason, detail)
+
+
+class RecordingSafety(SafetyStage):
+    """The loop's safety stage (clamp to the DAQ range), noting each raw command first."""
+
+    def __init__(self, daq: DAQ, recorder: ArrayRecorder) -> None:
+        super().__init__(daq.output_range)
+        self._raw = recorder.raw
+
+    def filter_command(self, tick: int, volts: npt.ArrayLike) -> float | np.ndarray:
+        self._raw[tick] = volts
+        return super().filter_command(tick, volts)
+
+
+@dataclass
+class BatchRun:
+    """The arrays of one validation run over B variants (B = 1 for a single run).
+
+    references: (n,) or (n, B) volts. final_state: the controller's weights after the last
+    update, (B, N), where it has them (AFIR), else None.
+    """
+
+    variants: list[Variant]
+    period: float
+    references: np.ndarray
+    recorder: ArrayRecorder
+    result: LoopResult
+    final_weights: np.ndarray | None
+
+
+def run_variants(variants: Sequence[Variant], controller_name: str, controller_config: Any,
+                 references: np.ndarray, *, period: float, single: bool = False,
+                 every: int = 10, progress=None) -> BatchRun:
+    """Run the variants through `run_loop` together (one BatchTwin, the controller's batched
+    step) or, with single=True, the one variant on a `Twin` with a single-copy controller.
+
+    references: (n,) volts for every variant, or (n, B).
+    """
+    variants = list(variants)
+    refs = np.asarray(references, dtype=float)
+    if single:
+        if len(variants) != 1:
+            raise ValueError(f"single=True runs one variant, got {len(variants)}")
+        twin: Twin | BatchTwin = Twin(variants[0].params, control_period=period)
+        batch = None
+        delays: int | list[int] = variants[0].loop_delay
+        if refs.ndim == 2:
+            refs = refs[:, 0]
+    else:
+        check_variant_layout(variants)
+        twin = BatchTwin([v.params for v in variants], control_period=period, nthread=1)
+        batch = len(variants)
+        delays = [v.loop_delay for v in variants]
+        if refs.ndim == 2 and refs.shape[1] != batch:
+            raise ValueError(f"references must be (n,) or (n, {batch}), got {refs.shape}")
+    controller = make_controller(controller_name, controller_config, dt=period, batch=batch)
+    n = refs.shape[0]
+    rec = ArrayRecorder(n, batch, every=every)
+    with DelayedDAQ(TwinDAQ(twin, url="twin://validation"), delays) as daq:
+        result = run_loop(controller, daq, daq.native_clock(period), refs,
+                          safety=RecordingSafety(daq, rec), recorder=rec, progress=progress)
+    weights = getattr(controller, "weights", None)
+    final = None if weights is None else np.atleast_2d(np.asarray(weights, dtype=float))
+    return BatchRun(variants, period, refs, rec, result, final)

@@ -1,0 +1,216 @@
+"""Stability margins of the closed loop, from a numerical linearisation of the twin.
+
+  plant = discrete_plant(params, period=1e-3, angle=1.2566, loop_delay=1)
+  ctl = controller_polynomials("afir", config, weights=theta, dt=1e-3)
+  m = loop_margins(plant, ctl)          # m.gain_margin (dB), m.phase_margin (deg), m.stable
+
+The plant is MuJoCo's own Jacobian (`srarm_twin.model.linearize`, mjd_transitionFD) of the arm
+at rest at the operating angle, held there by the command that balances gravity. Its
+continuous (A, B) are discretised at the control period with a zero-order hold (scipy), the
+input scaled by the amplifier (DAQ volts in) and the output by the potentiometer (volts
+out): P(z) = C (zI − A_d)⁻¹ B_d, one tick of delay inherent (y(k) is sampled before u(k) acts).
+The loop delay and any amplifier delay add z^−d. Coulomb friction and gear backlash are
+left out of the linearisation (they are not differentiable; friction is a bounded
+disturbance, the play a dead zone); converters are taken as ideal.
+
+The converged AFIR weights make C(z) = Σ θ_i z^−i (u = θᵀx, x the error history, adaptation
+frozen); a PID makes C(z) = kp + ki·dt/(1 − z⁻¹) + kd/(tf + dt)·(1 − z⁻¹)/(1 − tf/(tf + dt)·z⁻¹).
+L(z) = C(z) P(z) z^−d on the unit circle gives the gain and phase margins; the closed loop's
+poles (roots of 1 + L = 0) say whether it is stable at all.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import numpy.polynomial.polynomial as P
+from scipy import signal
+
+from ..chain import SignalChain
+from ..model import compile_model, linearize, plant_coefficients
+from ..params import TwinParams
+
+
+@dataclass(frozen=True)
+class DiscretePlant:
+    """P(z) = num(z⁻¹)/den(z⁻¹) · z^−delay: DAQ volts in, measured volts out.
+
+    num, den: coefficients ascending in z⁻¹. angle: the operating point, rad. hold: the
+    command that holds it, V. delay: whole ticks (loop delay plus amplifier delay).
+    period: s. note: what was left out or approximated.
+    """
+
+    num: np.ndarray
+    den: np.ndarray
+    delay: int
+    period: float
+    angle: float
+    hold: float
+    a_cont: np.ndarray = field(repr=False, default_factory=lambda: np.zeros((0, 0)))
+    note: str = ""
+
+    def response(self, w: np.ndarray) -> np.ndarray:
+        """P(e^{jωT}) at angular frequencies w, rad/s."""
+        q = np.exp(-1j * np.asarray(w) * self.period)
+        return P.polyval(q, self.num) / P.polyval(q, self.den) * q**self.delay
+
+
+@dataclass(frozen=True)
+class ControllerPolynomials:
+    """C(z) = num(z⁻¹)/den(z⁻¹), coefficients ascending in z⁻¹; `kind` says whence."""
+
+    num: np.ndarray
+    den: np.ndarray
+    kind: str
+
+    def response(self, w: np.ndarray, period: float) -> np.ndarray:
+        q = np.exp(-1j * np.asarray(w) * period)
+        return P.polyval(q, self.num) / P.polyval(q, self.den)
+
+
+@dataclass(frozen=True)
+class Margins:
+    """Gain margin (dB) at the phase crossover w_pc (rad/s), phase margin (deg) at the gain
+    crossover w_gc; inf where there is no crossover. stable: every closed-loop pole inside the
+    unit circle; spectral_radius: the largest pole modulus."""
+
+    gain_margin: float
+    phase_margin: float
+    w_pc: float
+    w_gc: float
+    stable: bool
+    spectral_radius: float
+
+    def to_mapping(self) -> dict[str, Any]:
+        return {k: _jsonable(getattr(self, k)) for k in
+                ("gain_margin", "phase_margin", "w_pc", "w_gc", "stable", "spectral_radius")}
+
+
+def _jsonable(v: Any) -> Any:
+    if isinstance(v, float) and not math.isfinite(v):
+        return None if math.isnan(v) else ("inf" if v > 0 else "-inf")
+    return v
+
+
+def linear_params(params: TwinParams) -> TwinParams:
+    """The parameters linearised: no Coulomb friction, no backlash (see the module docstring)."""
+    return params.with_values({"joint.frictionloss": 0.0, "gear.backlash": 0.0})
+
+
+def holding_command(params: TwinParams, angle: float) -> float:
+    """DAQ volts that hold the link at rest at `angle` against gravity (friction-free model)."""
+    pc = plant_coefficients(params)
+    return pc.gravity * math.sin(angle) / pc.torque_per_volt - params.amplifier.offset
+
+
+def discrete_plant(params: TwinParams, *, period: float, angle: float, loop_delay: int = 0) -> DiscretePlant:
+    """The twin's linearised plant at rest at `angle` (rad), discretised with a ZOH at `period`."""
+    lin = linear_params(params)
+    model = compile_model(lin)
+    chain = SignalChain(lin)
+    hold = holding_command(lin, angle)
+    ctrl = float(chain.ctrl_gain * (hold + chain.amp_offset))
+    a, b = linearize(model, qpos=angle, ctrl=ctrl)
+    b = b[:, :1] * chain.ctrl_gain  # DAQ volts in
+    nx = a.shape[0]
+    c = np.zeros((1, nx))
+    c[0, 0] = chain.volts_per_rad  # qpos of the hinge (the only joint without backlash)
+    ad, bd, cd, dd, _ = signal.cont2discrete((a, b, c, np.zeros((1, 1))), period, method="zoh")
+    num, den = signal.ss2tf(ad, bd, cd, dd)
+    num = np.atleast_1d(np.squeeze(num))
+    den = np.atleast_1d(np.squeeze(den))
+    notes = ["Coulomb friction and backlash left out", "converters ideal"]
+    amp_ticks = params.amplifier.delay / period
+    delay = int(loop_delay) + int(round(amp_ticks))
+    if not math.isclose(amp_ticks, round(amp_ticks), abs_tol=1e-9):
+        notes.append(f"amplifier delay {params.amplifier.delay:g} s rounded to {round(amp_ticks)} ticks")
+    limit = params.amplifier.rail
+    if limit is not None and abs(chain.ctrl_gain * hold) > limit:
+        notes.append(f"holding {angle:.3f} rad needs {hold:.2f} V, beyond the amplifier's rail")
+    # ascending in z⁻¹ (both of degree nx in z: divide by z^nx)
+    return DiscretePlant(num=num, den=den, delay=delay, period=period, angle=float(angle), hold=float(hold),
+                         a_cont=a, note="; ".join(notes))
+
+
+def controller_polynomials(name: str, config: Any, *, weights: np.ndarray | None, dt: float) -> ControllerPolynomials | None:
+    """C(z) of the converged controller: AFIR from its final weights, PID from its gains; None
+    for a law whose linear form is not known here."""
+    kind = name.strip().lower()
+    if kind == "afir" and weights is not None:
+        theta = np.asarray(weights, dtype=float).ravel()
+        return ControllerPolynomials(theta.copy(), np.array([1.0]), "afir: C(z) = Σ θ_i z^-i (final weights)")
+    if kind == "pid":
+        kp, ki, kd, tf = (float(getattr(config, k)) for k in ("kp", "ki", "kd", "tf"))
+        a_d, b_d = tf / (tf + dt), kd / (tf + dt)
+        den = P.polymul([1.0, -1.0], [1.0, -a_d])
+        num = P.polyadd(P.polyadd(kp * den, ki * dt * np.array([1.0, -a_d])), b_d * P.polymul([1.0, -1.0], [1.0, -1.0]))
+        return ControllerPolynomials(num, den, "pid: kp + ki·dt/(1 − z⁻¹) + filtered backward-difference D")
+    if kind == "none":
+        return ControllerPolynomials(np.array([0.0]), np.array([1.0]), "open loop")
+    return None
+
+
+def closed_loop_poles(plant: DiscretePlant, ctl: ControllerPolynomials) -> np.ndarray:
+    """Roots in z of den_c·den_p + num_c·num_p·z^−d (ascending in z⁻¹ = descending in z)."""
+    shifted = np.concatenate([np.zeros(plant.delay), plant.num])
+    char = P.polyadd(P.polymul(ctl.den, plant.den), P.polymul(ctl.num, shifted))
+    char = np.trim_zeros(char, "b")
+    return np.roots(char) if len(char) > 1 else np.empty(0)
+
+
+def loop_response(plant: DiscretePlant, ctl: ControllerPolynomials, w: np.ndarray) -> np.ndarray:
+    """L(e^{jωT}) = C·P·z^−d at w, rad/s."""
+    return ctl.response(w, plant.period) * plant.response(w)
+
+
+def frequency_grid(period: float, n: int = 4000) -> np.ndarray:
+    """Log-spaced rad/s from 1e-3 to the Nyquist frequency π/T."""
+    return np.logspace(-3, math.log10(math.pi / period), n)
+
+
+def loop_margins(plant: DiscretePlant, ctl: ControllerPolynomials, *, n: int = 4000) -> Margins:
+    """Gain and phase margins of L = C·P (negative feedback) and closed-loop stability."""
+    poles = closed_loop_poles(plant, ctl)
+    radius = float(np.max(np.abs(poles))) if poles.size else 0.0
+    w = frequency_grid(plant.period, n)
+    lw = loop_response(plant, ctl, w)
+    mag = np.abs(lw)
+    phase = np.unwrap(np.angle(lw))
+    phase -= 2 * np.pi * np.round(phase[0] / (2 * np.pi))  # start in (−π, π]
+    gm, w_pc = math.inf, math.nan
+    k = np.floor((phase + np.pi) / (2 * np.pi))  # crossings of ±180° (mod 360°) change k
+    for i in np.flatnonzero(np.diff(k) != 0):
+        target = (max(k[i], k[i + 1])) * 2 * np.pi - np.pi
+        f = (target - phase[i]) / (phase[i + 1] - phase[i])
+        m = math.exp((1 - f) * math.log(max(mag[i], 1e-300)) + f * math.log(max(mag[i + 1], 1e-300)))
+        g = -20 * math.log10(m) if m > 0 else math.inf
+        if g < gm:
+            gm, w_pc = g, float(w[i] * (w[i + 1] / w[i]) ** f)
+    pm, w_gc = math.inf, math.nan
+    above = mag >= 1.0
+    for i in np.flatnonzero(above[1:] != above[:-1]):
+        f = -math.log(mag[i]) / (math.log(mag[i + 1]) - math.log(mag[i]))
+        ph = phase[i] + f * (phase[i + 1] - phase[i])
+        margin = math.degrees((ph + math.pi) % (2 * math.pi))
+        margin = margin if margin <= 180 else margin - 360
+        if margin < pm:
+            pm, w_gc = margin, float(w[i] * (w[i + 1] / w[i]) ** f)
+    return Margins(float(gm), float(pm), w_pc, w_gc, radius < 1.0, radius)
+
+
+def margins_of(params: TwinParams, name: str, config: Any, *, weights: np.ndarray | None, period: float,
+               angle: float, loop_delay: int = 0) -> tuple[Margins, DiscretePlant, ControllerPolynomials] | None:
+    """Everything in one call; None where the controller's linear form is unknown."""
+    ctl = controller_polynomials(name, config, weights=weights, dt=period)
+    if ctl is None:
+        return None
+    plant = discrete_plant(params, period=period, angle=angle, loop_delay=loop_delay)
+    return loop_margins(plant, ctl), plant, ctl
+
+
+def describe_operating_point(plant: DiscretePlant) -> Mapping[str, Any]:
+    return {"angle_rad": plant.angle, "hold_command_V": plant.hold, "delay_ticks": plant.delay, "note": plant.note}

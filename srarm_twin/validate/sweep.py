@@ -1,0 +1,216 @@
+"""Validation runs as tasks for any `concurrent.futures`-style executor.
+
+  tasks = [RunTask(...nominal...), *chunk_tasks(variants, ..., chunks=2)]
+  with local_executor(workers=2) as ex:          # or dask_executor("tcp://scheduler:8786")
+      results = run_tasks(tasks, ex)             # TaskResult per task, in task order
+
+A task is plain data (variants, scenario, controller name and full config TOML, thresholds)
+and `execute_task` is a module-level function, so a process pool or a Dask cluster can run
+it anywhere the package is installed. Each task builds its own BatchTwin; a task's figures
+depend only on its variants, so any chunking and any executor give the same numbers.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import contextlib
+import math
+import multiprocessing
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from controllers import controller_class
+
+from ..scenarios import Scenario, tick_count
+from .checks import Figure, Limits, measure
+from .harness import run_variants
+from .margins import frequency_grid, loop_response, margins_of
+from .spreads import Variant
+from .thresholds import Thresholds
+
+
+@dataclass(frozen=True)
+class RunTask:
+    """One run: `variants` (one for a single run) on `scenario` for `duration` s.
+
+    controller_config: the controller's full config as TOML text. single: run the one
+    variant on a plain Twin (the nominal suite) instead of a BatchTwin. trace_every: ticks
+    between the samples of error and command kept for the report's envelopes.
+    """
+
+    scope: str
+    variants: tuple[Variant, ...]
+    scenario: Scenario
+    duration: float
+    controller: str
+    controller_config: str
+    period: float
+    thresholds: Thresholds
+    limits: Limits
+    single: bool = False
+    trace_every: int = 10
+    margins: bool = True
+
+
+@dataclass
+class TaskResult:
+    """What a task sends back: per-variant figures, thinned traces and the final weights.
+
+    traces: {"t": (m,), "r": (m,) or (m, B), "e": (m, B), "u": (m, B)} float32 (t float64).
+    margins: per variant {"gain_margin", ..., "angle_rad", ...} (or None), for the report.
+    """
+
+    scope: str
+    ids: list[int]
+    figures: dict[str, Figure]
+    traces: dict[str, np.ndarray]
+    final_weights: np.ndarray | None
+    margins: list[dict[str, Any] | None]
+    ticks: int
+    stop: str
+    wall_time: float
+    loop_response: np.ndarray | None = None
+    """(B, m) complex L(e^{jωT}) at `loop_grid(period)` rad/s per variant (None without margins)."""
+
+
+def execute_task(task: RunTask) -> TaskResult:
+    """Run a task and measure it (module-level: picklable for any executor)."""
+    n = tick_count(task.duration, task.period)
+    refs = task.scenario.reference(np.arange(n) * task.period)
+    run = run_variants(task.variants, task.controller, task.controller_config, refs,
+                       period=task.period, single=task.single)
+    figures = measure(run, task.scenario, task.thresholds, task.limits)
+    margin_rows: list[dict[str, Any] | None] = []
+    responses: list[np.ndarray] = []
+    if task.margins:
+        figures.update(_margin_figures(task, run.final_weights, refs, margin_rows, responses))
+    every = max(1, task.trace_every)
+    k = run.result.ticks
+    sl = slice(0, k, every)
+    r = run.references
+    traces = {
+        "t": np.arange(k)[sl] * task.period,
+        "r": np.asarray(r[sl], dtype=np.float32),
+        "e": np.asarray((r[sl] if r.ndim == 2 else r[sl, None]) - run.recorder.y[sl], dtype=np.float32),
+        "u": np.asarray(run.recorder.u[sl], dtype=np.float32),
+    }
+    return TaskResult(task.scope, [v.id for v in task.variants], figures, traces, run.final_weights, margin_rows,
+                      k, run.result.reason if run.result.completed else f"{run.result.reason}: {run.result.detail}",
+                      run.result.wall_time,
+                      np.stack(responses) if responses and len(responses) == len(task.variants) else None)
+
+
+def loop_grid(period: float) -> np.ndarray:
+    """The frequencies (rad/s) at which tasks sample L for the report's plots."""
+    return frequency_grid(period, 300)
+
+
+def _margin_figures(task: RunTask, weights: np.ndarray | None, refs: np.ndarray,
+                    rows: list[dict[str, Any] | None], responses: list[np.ndarray]) -> dict[str, Figure]:
+    """stability (spectral radius < 1), gain_margin (dB), phase_margin (deg) per variant."""
+    b = len(task.variants)
+    sweep = not task.single
+    gm_min = task.thresholds.sweep_gain_margin if sweep else task.thresholds.gain_margin
+    pm_min = task.thresholds.sweep_phase_margin if sweep else task.thresholds.phase_margin
+    cfg = controller_class(task.controller).config_class.from_toml(task.controller_config)
+    radius, gm, pm = np.full(b, np.nan), np.full(b, np.nan), np.full(b, np.nan)
+    where = [""] * b
+    note = ""
+    r_end = float(np.asarray(refs)[-1] if np.ndim(refs) == 1 else np.asarray(refs)[-1, 0]) if len(refs) else 0.0
+    for j, v in enumerate(task.variants):
+        s = v.params.sensor
+        angle = (r_end - s.offset) / s.volts_per_rad
+        w = None if weights is None else weights[j]
+        got = margins_of(v.params, task.controller, cfg, weights=w, period=task.period, angle=angle,
+                         loop_delay=v.loop_delay)
+        if got is None:
+            rows.append(None)
+            note = f"no linear form known for controller {task.controller!r}"
+            continue
+        m, plant, ctl = got
+        responses.append(loop_response(plant, ctl, loop_grid(task.period)).astype(np.complex64))
+        radius[j], gm[j], pm[j] = m.spectral_radius, m.gain_margin, m.phase_margin
+        delay_margin = math.radians(m.phase_margin) / m.w_gc if math.isfinite(m.phase_margin) and m.w_gc > 0 else math.inf
+        rows.append({**m.to_mapping(), "delay_margin_s": delay_margin if math.isfinite(delay_margin) else None,
+                     "angle_rad": angle, "hold_V": plant.hold, "delay_ticks": plant.delay, "controller": ctl.kind,
+                     "note": plant.note})
+        where[j] = (f"at q = {angle:.3f} rad (reference {r_end:+.2f} V at the end), delay {plant.delay} ticks, "
+                    f"crossovers {m.w_gc:.3g} rad/s (gain), {m.w_pc:.3g} rad/s (phase); {plant.note}")
+    if note:
+        return {name: Figure(np.zeros(b), thr, rel, unit, applicable=False, note=note)
+                for name, thr, rel, unit in (("stability", 1.0, "<", ""),
+                                             ("gain_margin", gm_min, ">=", "dB"),
+                                             ("phase_margin", pm_min, ">=", "deg"))}
+    return {
+        "stability": Figure(radius, 1.0, "<", "", where, note="value: the largest closed-loop pole modulus"),
+        "gain_margin": Figure(gm, gm_min, ">=", "dB", where),
+        "phase_margin": Figure(pm, pm_min, ">=", "deg", where),
+    }
+
+
+def chunk_tasks(variants: Sequence[Variant], *, chunks: int, make: Callable[[str, tuple[Variant, ...]], RunTask]
+                ) -> list[RunTask]:
+    """Split variants into `chunks` near-equal consecutive groups, one task (one BatchTwin) each."""
+    chunks = max(1, min(int(chunks), len(variants)))
+    bounds = np.linspace(0, len(variants), chunks + 1).round().astype(int)
+    return [make(f"chunk{i}", tuple(variants[a:b])) for i, (a, b) in enumerate(zip(bounds[:-1], bounds[1:])) if b > a]
+
+
+# --------------------------------------------------------------------------- executors
+class InlineExecutor(cf.Executor):
+    """Runs each task at submit time in this process (no pool): for debugging and tiny runs."""
+
+    def submit(self, fn, /, *args, **kwargs):  # noqa: D102
+        future: cf.Future = cf.Future()
+        try:
+            future.set_result(fn(*args, **kwargs))
+        except BaseException as exc:  # noqa: BLE001 - handed to the caller through the future
+            future.set_exception(exc)
+        return future
+
+
+@contextlib.contextmanager
+def local_executor(workers: int = 2) -> Iterator[cf.Executor]:
+    """A process pool of `workers` (spawned, so no thread state is forked); 1 runs inline."""
+    if workers <= 1:
+        yield InlineExecutor()
+        return
+    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as ex:
+        yield ex
+
+
+@contextlib.contextmanager
+def dask_executor(address: str) -> Iterator[cf.Executor]:
+    """A Dask distributed cluster's executor (`Client(address).get_executor()`); closed after."""
+    try:
+        from distributed import Client
+    except ImportError as exc:  # pragma: no cover - a dependency of the project
+        raise RuntimeError(f"--dask needs the 'distributed' package (pip install 'dask[distributed]'): {exc}") from None
+    try:
+        client = Client(address, timeout=30, set_as_default=False)
+    except (OSError, TimeoutError) as exc:
+        raise OSError(f"cannot reach the Dask scheduler at {address!r}: {exc}") from None
+    try:
+        yield client.get_executor(pure=False)
+    finally:
+        client.close()
+
+
+def run_tasks(tasks: Sequence[RunTask], executor: cf.Executor, *,
+              progress: Callable[[int, int, TaskResult], None] | None = None) -> list[TaskResult]:
+    """Submit every task, wait for all; results in task order. progress(done, total, result)."""
+    futures = {executor.submit(execute_task, t): i for i, t in enumerate(tasks)}
+    results: list[TaskResult | None] = [None] * len(tasks)
+    try:
+        for done, fut in enumerate(cf.as_completed(futures), 1):
+            results[futures[fut]] = fut.result()
+            if progress is not None:
+                progress(done, len(tasks), results[futures[fut]])
+    except BaseException:
+        for fut in futures:
+            fut.cancel()
+        raise
+    return [r for r in results if r is not None]
