@@ -45,6 +45,7 @@ class ScanResult:
     path: Path
     library: str = ""
     schemas: dict[int, str] = field(default_factory=dict)
+    schema_data: dict[int, tuple[str, bytes]] = field(default_factory=dict)
     channels: dict[int, ChannelInfo] = field(default_factory=dict)
     messages: dict[int, tuple[list[int], list[bytes]]] = field(default_factory=dict)
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
@@ -167,7 +168,9 @@ def _record(result: ScanResult, op: int, body: memoryview, where: str) -> None:
         result.library = c.string()
     elif op == SCHEMA:
         sid = c.u16()
-        result.schemas.setdefault(sid, c.string())
+        name, encoding = c.string(), c.string()
+        result.schemas.setdefault(sid, name)
+        result.schema_data.setdefault(sid, (encoding, c.blob()))
     elif op == CHANNEL:
         cid, sid = c.u16(), c.u16()
         topic, encoding = c.string(), c.string()

@@ -65,16 +65,24 @@ class Topics(MutableMapping):
         self._path = path
         self._raw: dict[str, list[bytes]] = {}
         self._decoded: dict[str, dict[str, np.ndarray]] = {}
+        self._ints: dict[str, frozenset[str]] = {}
 
-    def add_raw(self, topic: str, payloads: list[bytes]) -> None:
+    def add_raw(self, topic: str, payloads: list[bytes], integers: frozenset[str] = frozenset()) -> None:
+        """A topic's payloads, to decode when asked for; integers: fields the schema types as integer."""
         self._raw[topic] = payloads
+        self._ints[topic] = integers
         self._decoded.pop(topic, None)
 
     def __getitem__(self, topic: str) -> dict[str, np.ndarray]:
         if topic not in self._decoded:
             if topic not in self._raw:
                 raise KeyError(topic)
-            self._decoded[topic] = _columns(_decode(self._path, topic, self._raw.pop(topic)))
+            columns = _columns(_decode(self._path, topic, self._raw.pop(topic)))
+            for name in self._ints.get(topic, ()):
+                values = columns.get(name)
+                if values is not None and values.dtype == float and np.all(np.mod(values, 1) == 0):
+                    columns[name] = values.astype(np.int64)
+            self._decoded[topic] = columns
         return self._decoded[topic]
 
     def __setitem__(self, topic: str, value: dict[str, np.ndarray]) -> None:
@@ -222,11 +230,34 @@ def load_run(path: str | Path, *, topics: Iterable[str] | None = None) -> Run:
             payloads = [payloads[i] for i in order.tolist()]
         run.log_times_ns[ch.topic] = stamps
         run.times[ch.topic] = stamps / 1e9
-        run.topics.add_raw(ch.topic, payloads)
+        run.topics.add_raw(ch.topic, payloads, _integer_fields(result.schema_data.get(ch.schema_id)))
     run.recovery = _recovery(run, result)
     if run.recovery is not None and run.recovery.truncated:
         warnings.warn(run.recovery.note, TruncatedLogWarning, stacklevel=2)
     return run
+
+
+def _integer_fields(schema: tuple[str, bytes] | None) -> frozenset[str]:
+    """Dotted names of the fields a JSON schema types as integer (e.g. tick, timestamp.sec)."""
+    if schema is None or schema[0] != "jsonschema":
+        return frozenset()
+    try:
+        root = json.loads(schema[1])
+    except ValueError:
+        return frozenset()
+    found: set[str] = set()
+
+    def walk(node: Any, prefix: str) -> None:
+        if not isinstance(node, dict):
+            return
+        for key, sub in (node.get("properties") or {}).items():
+            if isinstance(sub, dict):
+                if sub.get("type") == "integer":
+                    found.add(prefix + key)
+                walk(sub, f"{prefix}{key}.")
+
+    walk(root, "")
+    return frozenset(found)
 
 
 def _decode(path: Path, topic: str, payloads: list[bytes]) -> list[Any]:
