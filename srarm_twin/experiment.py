@@ -178,3 +178,45 @@ def summarize_log(log_path: Path, prep: Prepared, *, title: str, plots: bool = T
                     "preset": prep.params.name if prep.params else None})
     paths = plot_run(run, log_path.parent, title=title) if plots else []
     return summary, paths
+
+
+def rerun_config(log_path: str | Path, out: str | Path, *, plots: bool = True,
+                 params: str | None = None) -> RunConfig:
+    """The RunConfig that runs a logged experiment again, built from the log alone.
+
+    Writes the logged scenario, parameter set and controller config as TOML files into out
+    (scenario.toml, params.toml, controller.toml) and points the config at them, with the
+    logged controller, rate and tick count; seeds are inside those files. params: a preset or
+    TOML file to use instead of the logged parameters (needed for a hardware log, which has
+    none). Raises ValueError (LogError) when the log lacks what a rerun needs.
+    """
+    import tomli_w
+
+    from .reader import LogError
+
+    log_path, out = Path(log_path), Path(out)
+    run = load_run(log_path, topics=[])
+    meta = run.metadata.get("srarm")
+    if meta is None:
+        raise LogError(f"{log_path}: no 'srarm' metadata record, so the experiment cannot be rerun")
+    missing = [k for k in ("scenario", "controller", "controller_config", "ticks") if k not in meta]
+    if missing:
+        raise LogError(f"{log_path}: metadata 'srarm' lacks {', '.join(missing)}, so the experiment cannot be rerun")
+    if params is None and "params" not in meta:
+        raise LogError(f"{log_path}: the log has no parameter set (a hardware run?); give the twin's "
+                       "parameters to rerun it on the twin")
+    original = json.loads(meta.get("run_config", "{}") or "{}")
+    rate = float(original.get("rate") or meta["rate"])
+    out.mkdir(parents=True, exist_ok=True)
+    scenario_file = out / "scenario.toml"
+    scenario_file.write_text(tomli_w.dumps(json.loads(meta["scenario"])))
+    controller_file = out / "controller.toml"
+    controller_file.write_text(meta["controller_config"])
+    if params is None:
+        params_file = out / "params.toml"
+        params_file.write_text(meta["params"])
+        params = str(params_file)
+    ticks = int(meta["ticks"])
+    return RunConfig(scenario=str(scenario_file), params=params, controller=meta["controller"],
+                     controller_config=str(controller_file), duration=ticks / rate, rate=rate, seed=None,
+                     out=out, plots=plots)
