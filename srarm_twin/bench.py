@@ -9,7 +9,8 @@ model in the same process, the two interleaved repeat by repeat, so machine nois
 2-core box) hits both and the ratio holds where the absolute number does not.
 
 Rows measured here: the closed-loop twin run (AFIR, logging on and off) against a bare
-`mujoco.mj_step` loop; the AFIR step alone (one copy, and a batch); the batched closed loop
+`mujoco.mj_step` loop; where a closed-loop tick goes (the same ticks built up stage by
+stage: physics, DAQ I/O, controller, safety, loop, ground truth, log); the AFIR step alone (one copy, and a batch); the batched closed loop
 (`BatchTwin` on `mujoco.batch`) against bare `Batch.step` with the same threads; the logging
 overhead; what `BatchTwin.truth()` costs per tick.
 
@@ -64,7 +65,7 @@ import numpy as np
 __all__ = ["BenchSettings", "PLUGINS", "Plugin", "Report", "Row", "format_table", "plugin_rows",
            "run_benchmarks", "GROUPS"]
 
-GROUPS = ("closed_loop", "afir", "batch", "render", "validate", "clock", "calibrate")
+GROUPS = ("closed_loop", "breakdown", "afir", "batch", "render", "validate", "clock", "calibrate")
 
 
 # --------------------------------------------------------------------------- results
@@ -149,12 +150,12 @@ class BenchSettings:
 
     preset: str = "thesis-square"
     scenario: str = "square"
-    duration: float = 20.0        # closed-loop run, simulated s
-    repeats: int = 5              # closed-loop and AFIR repeats
+    duration: float = 20.0        # closed-loop run, simulated s (long enough to amortise the log's
+    repeats: int = 5              #   start and close: the process writer's child takes ~0.5 s)
     afir_calls: int = 20000       # AFIR single-copy calls per repeat (a tenth of it for the batch)
     batch: int = 1024             # B of the batched rows
-    batch_ticks: int = 500        # ticks per batched repeat
-    batch_repeats: int = 5
+    batch_ticks: int = 100        # ticks per batched repeat
+    batch_repeats: int = 11
     nthread: int = 0              # mujoco.batch threads, 0: all CPUs
     groups: tuple[str, ...] = GROUPS
     quick: bool = False
@@ -278,6 +279,98 @@ def closed_loop_rows(settings: BenchSettings, progress: Callable[[str], None] = 
         Row("logging.overhead", "logging overhead", "×", log / nolog,
             "wall with the log / without (the log's cost includes twin.truth() each tick)"),
     ]
+
+
+class _NullRecorder:
+    """A recorder that keeps nothing: what the loop pays for truth() and controller.state."""
+
+    def record(self, *args: Any) -> None:
+        pass
+
+    def stopped(self, *args: Any) -> None:
+        pass
+
+
+def breakdown_rows(settings: BenchSettings, progress: Callable[[str], None] = lambda _: None) -> list[Row]:
+    """Where a closed-loop tick goes: the same ticks built up stage by stage (µs per tick)."""
+    from hardware import SafetyStage
+
+    from .loop import run_loop
+    from .twin_daq import open_twin_daq
+
+    def setup():
+        prep = _prepared(settings)
+        daq = open_twin_daq(prep.params, prep.period)
+        return prep, daq, daq.twin, prep.references.tolist()
+
+    def bare():
+        prep, daq, twin, refs = setup()
+        return bare_mj_step(twin.model, len(refs) * twin.substeps)
+
+    def advance():
+        prep, daq, twin, refs = setup()
+        adv = twin.advance
+        t0 = time.perf_counter()
+        for _ in refs:
+            adv()
+        return time.perf_counter() - t0
+
+    def daq_io(control: bool, safety: bool):
+        prep, daq, twin, refs = setup()
+        adv, read, write, step = twin.advance, daq.read, daq.write, prep.controller.step
+        stage = SafetyStage(daq.output_range)
+        check, cond = stage.check_measurement, stage.filter_command
+        t0 = time.perf_counter()
+        for k, r in enumerate(refs):
+            y = read()
+            if safety:
+                check(k, y)
+            u = step(r, y) if control else 0.0
+            write(cond(k, u) if safety else u)
+            adv()
+        return time.perf_counter() - t0
+
+    def loop(recorder: bool):
+        prep, daq, twin, refs = setup()
+        rec = _NullRecorder() if recorder else None
+        t0 = time.perf_counter()
+        run_loop(prep.controller, daq, daq.native_clock(prep.period), prep.references,
+                 safety=SafetyStage(daq.output_range), recorder=rec)
+        return time.perf_counter() - t0
+
+    stages = [
+        ("bare", "bare mj_step", "for _ in range(n): mj_step(m, d)", bare),
+        ("advance", "+ Twin.advance", "the lockstep clock's physics call", advance),
+        ("io", "+ DAQ read/write", "TwinDAQ.read (sensor chain, ADC) and write (DAC, amplifier), no control",
+         lambda: daq_io(False, False)),
+        ("control", "+ AFIR step", "controller.step(r, y) between read and write", lambda: daq_io(True, False)),
+        ("safety", "+ safety stage", "SafetyStage.check_measurement and filter_command", lambda: daq_io(True, True)),
+        ("loop", "= run_loop, no recorder", "the project loop itself (clock.tick, bookkeeping)",
+         lambda: loop(False)),
+        ("truth", "+ truth() and state", "run_loop with a recorder that keeps nothing: twin.truth() and "
+         "controller.state each tick", lambda: loop(True)),
+    ]
+    ticks = len(_prepared(settings).references)
+    times: dict[str, list[float]] = {key: [] for key, *_ in stages}
+    times["log"] = []
+    for i in range(settings.repeats):
+        progress(f"tick breakdown, repeat {i + 1}/{settings.repeats}")
+        order = list(range(len(stages) + 1))
+        order = order[i % len(order):] + order[:i % len(order)]
+        for j in order:
+            if j == len(stages):
+                times["log"].append(closed_loop_run(settings, log=True)[0])
+            else:
+                times[stages[j][0]].append(stages[j][3]())
+    rows, previous = [], None
+    stages.append(("log", "= run_loop + RunLogger", "the whole logged run (its encoding and close included)", None))
+    for key, label, what, _ in stages:
+        per_tick = np.array(times[key]) / ticks * 1e6
+        median = float(np.median(per_tick))
+        step = f"; +{median - previous:.2f} µs over the row above" if previous is not None else ""
+        rows.append(Row(f"breakdown.{key}", f"tick: {label}", "µs/tick", per_tick, what + step))
+        previous = median
+    return rows
 
 
 def afir_rows(settings: BenchSettings, progress: Callable[[str], None] = lambda _: None) -> list[Row]:
@@ -536,7 +629,8 @@ def run_benchmarks(settings: BenchSettings | None = None, *,
     settings = settings or BenchSettings()
     started = time.perf_counter()
     rows: list[Row] = []
-    measured = {"closed_loop": closed_loop_rows, "afir": afir_rows, "batch": batch_rows}
+    measured = {"closed_loop": closed_loop_rows, "breakdown": breakdown_rows, "afir": afir_rows,
+                "batch": batch_rows}
     for group in GROUPS:
         if group not in settings.groups:
             continue

@@ -17,7 +17,8 @@ def test_bench_quick_json(capsys):
     rows = {r["key"]: r for r in report["rows"]}
     own = ["closed_loop.log", "closed_loop.log_ratio", "closed_loop.nolog", "closed_loop.nolog_ratio",
            "closed_loop.bare", "logging.overhead", "afir.single", "afir.batch", "batch.loop", "batch.loop_ratio",
-           "batch.bare", "batch.truth"]
+           "batch.bare", "batch.truth"] + [f"breakdown.{k}" for k in
+                                            ("bare", "advance", "io", "control", "safety", "loop", "truth", "log")]
     for key in own:
         row = rows[key]
         assert row["status"] == "ok", row
