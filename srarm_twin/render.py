@@ -25,6 +25,7 @@ import numpy as np
 
 from .overlay import BLUE, GREEN, ORANGE, WHITE, HeadsUp, StripChart
 from .reader import LogError, Run
+from .render_gl import backend
 from .render_replay import Replay, Trajectory, load_replay, load_trajectory
 from .render_scene import COMPARE, REFERENCE, ArmView
 
@@ -187,6 +188,7 @@ def render_run(run_path: str | Path | Run, out_path: str | Path | None = None, *
 
     options = RenderOptions(fps=fps, width=width, height=height, camera=camera, start=start, end=end,
                             speed=speed, strip_chart=strip_chart, hud=hud, reference_ghost=reference_ghost)
+    backend()  # no GL backend: say so before reading the log
     replay = load_replay(run_path)
     out = Path(out_path) if out_path is not None else replay.path.with_suffix(".mp4")
     times = options.frame_times(replay)

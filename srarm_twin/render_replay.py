@@ -6,8 +6,9 @@
 
 The link angle is the twin's ground truth (/srarm/twin q) where the log has it, otherwise the
 measured volts turned into radians through the run's sensor scale (a hardware run); the
-reference ghost's angle is the reference volts through the same scale. Angles are linearly
-interpolated between log samples, volts held from the last sample (they are step signals).
+reference ghost's angle is the reference volts through the same scale. The link angle is
+linearly interpolated between log samples; the reference and the volts are held from the last
+sample (they are step signals, changing at ticks).
 
 A CSV trajectory is read with a small mapping (TOML; keys below), or, without one, from a
 header with a time column (time, t, timestamp; s) and an angle column (angle, q, theta,
@@ -93,12 +94,13 @@ class Replay:
         return float(self.angle.t[-1])
 
     def sample(self, times: np.ndarray) -> dict[str, np.ndarray]:
-        """Per time (s): "angle", "reference_angle" (rad, NaN if unlogged), and "reference",
-        "measurement", "command", "error" (= reference − measurement) in V (NaN if unlogged)."""
+        """Per time (s): "angle" (interpolated) and "reference_angle" (held), rad; "reference",
+        "measurement", "command", "error" (= reference − measurement), V; NaN where unlogged."""
         times = np.asarray(times, dtype=float)
         nan = np.full(times.shape, np.nan)
+        ref = self.reference
         out = {"angle": self.angle.at(times),
-               "reference_angle": self.reference.at(times) if self.reference is not None else nan}
+               "reference_angle": _hold(ref.t, ref.angle, times) if ref is not None else nan}
         for name in ("reference", "measurement", "command"):
             out[name] = _hold(*self.volts[name], times) if name in self.volts else nan
         out["error"] = out["reference"] - out["measurement"]

@@ -80,6 +80,10 @@ def scene_spec(params: TwinParams, ghosts: tuple[Ghost, ...] = GHOSTS, *, width:
     spec = build_spec(params, scene=True)
     spec.visual.global_.offwidth = width
     spec.visual.global_.offheight = height
+    # a shadow map of twice the frame's longer side is as sharp as the frame can show; its
+    # pass costs the same whatever the frame size, so small frames get a smaller one
+    fit = 1 << max(7, (2 * max(width, height) - 1).bit_length())
+    spec.visual.quality.shadowsize = min(spec.visual.quality.shadowsize, fit)
     compiled = spec.compile()
     link_id = mujoco.mj_name2id(compiled, mujoco.mjtObj.mjOBJ_BODY, "link")
     link_geoms = [g for g in range(compiled.ngeom) if compiled.geom_bodyid[g] == link_id]
