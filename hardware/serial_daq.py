@@ -42,16 +42,21 @@ class LinkFault(SafetyTrip):
 class SerialDAQ(PacedDAQ):
     """A PacedDAQ over a `Link` to a bridge device; see the module docstring.
 
-    port: an open pyserial-like port (serial_for_url(...), a pty, loop://).
+    port: an open pyserial-like port (serial_for_url(...), a pty, loop://). losses: consecutive
+    lost frames that stop a run. timeout: s without a sample that stops it. confirm_timeout: s
+    to wait for the device to confirm 0 V. keep_frames: keep every accepted payload in
+    `link.accepted`.
     """
 
     def __init__(self, port: Any, *, url: str = "serial://", rate: float = 1000.0, watchdog_ms: int = 50,
                  losses: int = 5, timeout: float = 0.05, hello_timeout: float = 1.0,
-                 confirm_timeout: float = 0.05) -> None:
+                 confirm_timeout: float = 0.2, keep_frames: bool = False) -> None:
         if losses < 1:
             raise ValueError(f"losses must be >= 1 frame, got {losses!r}")
         self.url = url
         self.link = Link(port, name=url)
+        if keep_frames:  # every accepted payload, from the handshake on (tests, diagnostics)
+            self.link.accepted = []
         self.rate = float(rate)
         self.timeout = float(timeout)
         self.watchdog_ms = int(watchdog_ms)
@@ -113,8 +118,7 @@ class SerialDAQ(PacedDAQ):
     def _end(self) -> None:
         if self.link.is_lost:
             return
-        self.link.send(Stop())
-        self._await_status(self.confirm_timeout)
+        self._stop_confirmed(self.confirm_timeout)
 
     def _await(self, timeout: float) -> tuple[float, int] | None:
         deadline = time.monotonic() + timeout
@@ -182,8 +186,7 @@ class SerialDAQ(PacedDAQ):
         if self._closed or self.link.is_lost:
             return
         if not self._running:
-            self.link.send(Stop())
-            if not self._await_status(self.confirm_timeout):
+            if not self._stop_confirmed(self.confirm_timeout):
                 raise DAQError(f"{self.url}: device did not confirm Stop (0 V) within "
                                f"{self.confirm_timeout * 1e3:.0f} ms")
             return
@@ -202,6 +205,18 @@ class SerialDAQ(PacedDAQ):
                     if msg.aout == 0.0:
                         return
         raise DAQError(f"{self.url}: device did not confirm 0 V within {self.confirm_timeout * 1e3:.0f} ms")
+
+    def _stop_confirmed(self, timeout: float) -> bool:
+        """Send Stop (again every 10 ms, frames may be lost) until a Status shows 0 V."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            try:
+                self.link.send(Stop())
+            except LinkLost:
+                return False
+            if self._await_status(min(0.01, max(0.0, deadline - time.monotonic()))):
+                return True
+        return False
 
     def _await_status(self, timeout: float) -> bool:
         deadline = time.monotonic() + timeout

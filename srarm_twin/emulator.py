@@ -63,12 +63,13 @@ class Emulator:
 
     params: the twin's parameters. faults: what to inject (seeded by `seed`). watchdog_ms: the
     device watchdog's default (the host's Hello may change it). keep_frames: remember every
-    frame offered (for tests). link: also make a symlink at this path to the pty.
+    frame offered (for tests). link: also make a symlink at this path to the pty. fifo: serve
+    under SCHED_FIFO at this priority where permitted (`fifo_result` says whether it was).
     """
 
     def __init__(self, params: TwinParams, *, rate: float = 1000.0, faults: FaultSpec | None = None,
                  seed: int = 0, watchdog_ms: int = 50, keep_frames: bool = False, link: str | None = None,
-                 spin: float = 0.0) -> None:
+                 spin: float = 0.0, fifo: int | None = None) -> None:
         self.params = params
         self.period = 1.0 / rate
         self.twin = Twin(params, control_period=self.period)
@@ -77,6 +78,8 @@ class Emulator:
         self.stats = EmulatorStats()
         self.keep_frames = keep_frames
         self.spin = spin
+        self.fifo = fifo
+        self.fifo_result = "not asked"
         self._master, self._slave = os.openpty()
         tty.setraw(self._slave)
         os.set_blocking(self._master, False)
@@ -147,6 +150,12 @@ class Emulator:
     # -- the device's clock ---------------------------------------------------------------------------
     def serve(self, duration: float | None = None) -> None:
         """Run the device until stop(), `duration` s of device time, or an unplug fault."""
+        if self.fifo is not None:  # the calling thread only (Linux: pid 0 is this thread)
+            try:
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.fifo))
+                self.fifo_result = f"ok, priority {self.fifo}"
+            except (OSError, AttributeError) as exc:
+                self.fifo_result = f"failed: {exc}"
         clock = self.clock = RealTimeClock(self.period, policy=OverrunPolicy.never(), spin=self.spin,
                                            sleep=self._service)
         n_end = None if duration is None else round(duration / self.period)
@@ -227,6 +236,6 @@ class Emulator:
         """Counts for a person or a test: ticks, overruns, faults injected, device counters."""
         lat = self.clock.stats.lateness_percentiles() if self.clock else {}
         return {"ticks": self.stats.ticks, "overruns": self.stats.overruns, "tx_overflow": self.stats.tx_overflow,
-                "unplugged": self.stats.unplugged, "faults": self.faults.record.to_dict(),
+                "unplugged": self.stats.unplugged, "fifo": self.fifo_result, "faults": self.faults.record.to_dict(),
                 "device": vars(self.device.stats).copy(), "output": self.device.output,
                 "lateness_us": lat}

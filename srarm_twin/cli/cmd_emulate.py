@@ -46,6 +46,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="device watchdog until the host's Hello sets its own (default 50)")
     p.add_argument("--link", metavar="PATH", help="also make a symlink PATH to the pty (e.g. /tmp/srarm-tty)")
     p.add_argument("--stats", type=Path, metavar="FILE", help="also write the final counts as JSON to FILE")
+    p.add_argument("--fifo", type=int, metavar="PRIO",
+                   help="serve under SCHED_FIFO at this priority where permitted (reported, never fatal)")
     p.set_defaults(func=run)
 
 
@@ -53,7 +55,7 @@ def run(args: argparse.Namespace) -> int:
     faults = FaultSpec.parse(args.faults)
     params = load_params(args.params or args.preset)
     emu = Emulator(params, rate=args.rate, faults=faults, seed=args.seed, watchdog_ms=args.watchdog_ms,
-                   link=args.link)
+                   link=args.link, fifo=args.fifo)
 
     def stop(_signum: int, _frame: object) -> None:
         emu._stop.set()
