@@ -99,7 +99,7 @@ def run_loop(
     safety = safety if safety is not None else SafetyStage(daq.output_range)
     refs = references.tolist() if isinstance(references, np.ndarray) and references.ndim == 1 else references
     n = len(refs)
-    reason, detail, k = "completed", "", 0
+    reason, detail, k, done = "completed", "", 0, 0
     started = time.perf_counter()
     daq.safe_state()  # 0 V before enabling
     clock.start()
@@ -116,6 +116,7 @@ def run_loop(
                 write(u)
                 if recorder is not None:
                     recorder.record(k, r, y, u, controller.state, truth())
+                done = k + 1  # tick k is complete even if the clock raises (a timing trip) below
                 k = clock.tick()
                 if progress is not None and k % progress_every == 0:
                     progress(k, n)
@@ -125,10 +126,11 @@ def run_loop(
         reason, detail = "interrupted", f"stopped by {stop}"
     except BaseException as exc:
         reason, detail = "error", f"{type(exc).__name__}: {exc}"
-        _stop(daq, clock, recorder, min(k, n), reason, detail)
+        _stop(daq, clock, recorder, min(max(k, done), n), reason, detail)
         raise
-    _stop(daq, clock, recorder, min(k, n), reason, detail)
-    return LoopResult(min(k, n), clock.stats.missed, reason, detail, time.perf_counter() - started)
+    end = min(max(k, done), n)
+    _stop(daq, clock, recorder, end, reason, detail)
+    return LoopResult(end, clock.stats.missed, reason, detail, time.perf_counter() - started)
 
 
 def _stop(daq: DAQ, clock: Clock, recorder: Recorder | None, tick: int, reason: str, detail: str) -> None:
