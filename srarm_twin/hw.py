@@ -124,11 +124,11 @@ class Tee:
 
 
 def check_interlock(options: HardwareOptions, controller_toml: str, params_toml: str, *,
-                    stream: TextIO = sys.stderr) -> dict[str, Any]:
-    """The interlock's verdict for the log metadata; InterlockError (a RuntimeError) when refused."""
+                    stream: TextIO | None = None) -> dict[str, Any]:
+    """The interlock's verdict for the log metadata; InterlockError (a RuntimeError) when refused.
+    (The override's warning is printed by run_hardware once the DAQ is open, before anything moves.)"""
+    stream = sys.stderr if stream is None else stream
     if options.override_interlock:
-        stream.write(OVERRIDE_WARNING + "\n")
-        stream.flush()
         return {"status": "OVERRIDDEN", "validation": str(options.validation) if options.validation else None}
     from .interlock import InterlockError, require_validation
 
@@ -139,8 +139,11 @@ def check_interlock(options: HardwareOptions, controller_toml: str, params_toml:
     return {"status": "passed", "validation": str(options.validation), "hashes": record.get("hashes", {})}
 
 
-def run_hardware(config: RunConfig, options: HardwareOptions, *, stream: TextIO = sys.stderr) -> HardwareOutcome:
-    """Run config's experiment on options.daq and write run.mcap, summary.json and plots under config.out."""
+def run_hardware(config: RunConfig, options: HardwareOptions, *, stream: TextIO | None = None) -> HardwareOutcome:
+    """Run config's experiment on options.daq and write run.mcap, summary.json and plots under config.out.
+
+    stream: where the warnings and the live line go (default stderr)."""
+    stream = sys.stderr if stream is None else stream
     sc = scenario(config.scenario)
     config = dataclasses.replace(config, daq=options.daq, params=config.params or sc.preset)
     prep = prepare(config)
@@ -150,6 +153,9 @@ def run_hardware(config: RunConfig, options: HardwareOptions, *, stream: TextIO 
     log_path = out / "run.mcap"
     estop = EStop()
     with open_daq(options.daq) as daq:
+        if options.override_interlock:
+            stream.write(OVERRIDE_WARNING + "\n")
+            stream.flush()
         clock = daq.native_clock(prep.period)
         paced = isinstance(clock, DeviceClock)
         if clock is None:

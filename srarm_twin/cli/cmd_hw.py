@@ -135,7 +135,7 @@ def run(args: argparse.Namespace) -> int:
     print(f"  RMS error {s['rms_error']:.4f} V, max |e| {s['max_abs_error']:.3f} V, max |u| "
           f"{s['max_abs_command']:.2f} V, max slew {s['max_slew']:.1f} V/s")
     clock = hw["clock"]
-    print(f"  missed ticks {clock['missed']} (longest run {clock['longest_run']}); supervisor "
+    print(f"  missed ticks {clock['missed']} (longest run {clock.get('longest_run', 0)}); supervisor "
           f"{hw['supervisor']['clamped']} clamped, {hw['supervisor']['slew_limited']} slew-limited")
     if "link" in hw:
         link = hw["link"]
