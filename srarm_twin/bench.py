@@ -42,19 +42,13 @@ contract, for the authors of those modules::
 
 from __future__ import annotations
 
-import dataclasses
-import importlib
-import importlib.util
-import inspect
-import math
+import difflib
 import os
-import pkgutil
 import platform
 import statistics
-import sys
 import tempfile
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -62,86 +56,13 @@ from typing import Any
 import mujoco
 import numpy as np
 
-__all__ = ["BenchSettings", "PLUGINS", "Plugin", "Report", "Row", "format_table", "plugin_rows",
-           "run_benchmarks", "GROUPS"]
+from .bench_plugins import PLUGINS, Plugin, plugin_rows
+from .bench_report import Report, Row, format_table
+
+__all__ = ["GROUPS", "PLUGINS", "BenchSettings", "Plugin", "Report", "Row", "format_table", "plugin_rows",
+           "run_benchmarks"]
 
 GROUPS = ("closed_loop", "breakdown", "afir", "batch", "render", "validate", "clock", "calibrate")
-
-
-# --------------------------------------------------------------------------- results
-@dataclass(frozen=True)
-class Row:
-    """One line of the table. values: one figure per repeat (empty when not measured).
-    status: "ok", "not yet" (the feature does not exist) or "error" (it raised; see what).
-    target: (">=" or "<=", bound) where the project has a target for the figure."""
-
-    key: str
-    label: str
-    unit: str = ""
-    values: tuple[float, ...] = ()
-    what: str = ""
-    status: str = "ok"
-    target: tuple[str, float] | None = None
-
-    def __post_init__(self) -> None:
-        if self.status not in ("ok", "not yet", "error"):
-            raise ValueError(f'Row.status must be "ok", "not yet" or "error", got {self.status!r}')
-        object.__setattr__(self, "values", tuple(float(v) for v in self.values))
-        if self.target is not None:
-            op, bound = self.target
-            if op not in (">=", "<="):
-                raise ValueError(f'Row.target must be (">=" or "<=", number), got {self.target!r}')
-            object.__setattr__(self, "target", (op, float(bound)))
-
-    @property
-    def median(self) -> float | None:
-        return statistics.median(self.values) if self.values else None
-
-    @property
-    def low(self) -> float | None:
-        return min(self.values) if self.values else None
-
-    @property
-    def high(self) -> float | None:
-        return max(self.values) if self.values else None
-
-    @property
-    def target_met(self) -> bool | None:
-        """Whether the median meets the target (None without a target or a figure)."""
-        if self.target is None or self.median is None:
-            return None
-        op, bound = self.target
-        return self.median >= bound if op == ">=" else self.median <= bound
-
-    def to_dict(self) -> dict[str, Any]:
-        return {"key": self.key, "label": self.label, "unit": self.unit, "median": self.median,
-                "min": self.low, "max": self.high, "values": list(self.values), "what": self.what,
-                "status": self.status, "target": list(self.target) if self.target else None,
-                "target_met": self.target_met}
-
-
-@dataclass(frozen=True)
-class Report:
-    """What `run_benchmarks` measured: the machine and software (header) and the rows."""
-
-    header: dict[str, str]
-    rows: tuple[Row, ...]
-    quick: bool
-    wall_time: float
-
-    def row(self, key: str) -> Row:
-        for r in self.rows:
-            if r.key == key:
-                return r
-        import difflib
-
-        near = difflib.get_close_matches(key, [r.key for r in self.rows], n=1)
-        hint = f"; did you mean {near[0]!r}?" if near else ""
-        raise KeyError(f"no bench row {key!r}{hint}")
-
-    def to_dict(self) -> dict[str, Any]:
-        return {"header": self.header, "quick": self.quick, "wall_time": self.wall_time,
-                "rows": [r.to_dict() for r in self.rows]}
 
 
 @dataclass(frozen=True)
@@ -169,8 +90,6 @@ class BenchSettings:
             raise ValueError(f"BenchSettings.duration must be > 0 s, got {self.duration!r}")
         unknown = [g for g in self.groups if g not in GROUPS]
         if unknown:
-            import difflib
-
             near = difflib.get_close_matches(unknown[0], GROUPS, n=1)
             hint = f"; did you mean {near[0]!r}?" if near else ""
             raise ValueError(f"unknown bench group {unknown[0]!r}{hint} (groups: {', '.join(GROUPS)})")
@@ -182,6 +101,7 @@ class BenchSettings:
                       quick=True)
         values.update(overrides)
         return cls(**values)
+
 
 
 # --------------------------------------------------------------------------- timing helpers
@@ -462,143 +382,6 @@ def batch_rows(settings: BenchSettings, progress: Callable[[str], None] = lambda
     ]
 
 
-# --------------------------------------------------------------------------- plug-ins
-@dataclass(frozen=True)
-class Plugin:
-    """Where a feature's benchmark function is looked for, and how its row reads."""
-
-    group: str
-    label: str
-    missing: str                     # "not yet: <missing>"
-    modules: tuple[str, ...]
-    functions: tuple[str, ...]
-    unit: str = ""
-    target: tuple[str, float] | None = None
-
-
-PLUGINS: tuple[Plugin, ...] = (
-    Plugin("render", "rendering at 640×480", "srarm_twin.render.benchmark_render (Render)",
-           ("srarm_twin.render", "srarm_twin.render_gl", "srarm_twin.render_scene"), ("benchmark_render",), "fps",
-           (">=", 30.0)),
-    Plugin("validate", "validation, 256 variants × 60 s", "a validation benchmark_validation (Validate)",
-           ("srarm_twin.validation", "srarm_twin.validate"), ("benchmark_validation", "benchmark_validate"), "s"),
-    Plugin("clock", "real-time clock at 1 kHz", "a real-time clock benchmark_clock (Hardware)",
-           ("hardware.realtime", "hardware.rtclock", "hardware.realtime_clock", "hardware.clock", "hardware"),
-           ("benchmark_clock", "benchmark_realtime", "measure_lateness"), "µs"),
-    Plugin("calibrate", "calibration, two 10 s recordings", "srarm_twin.calibrate.benchmark_calibration (Compare)",
-           ("srarm_twin.calibrate", "srarm_twin.calibration"), ("benchmark_calibration", "benchmark_calibrate"), "s"),
-)
-
-
-def find_plugin(plugin: Plugin) -> tuple[Callable[..., Any] | None, str]:
-    """(function, "module.function") of the first match, or (None, why not)."""
-    errors = []
-    for name in plugin.modules:
-        try:
-            module = sys.modules.get(name)
-            if module is None:
-                if importlib.util.find_spec(name) is None:
-                    continue
-                module = importlib.import_module(name)
-        except ModuleNotFoundError:
-            continue
-        except Exception as exc:  # noqa: BLE001 - a broken module is reported, not fatal
-            errors.append(f"importing {name} failed: {type(exc).__name__}: {exc}")
-            continue
-        candidates = [module]
-        if hasattr(module, "__path__"):  # a package: its submodules too
-            for info in pkgutil.iter_modules(module.__path__):
-                try:
-                    candidates.append(importlib.import_module(f"{name}.{info.name}"))
-                except Exception as exc:  # noqa: BLE001
-                    errors.append(f"importing {name}.{info.name} failed: {type(exc).__name__}: {exc}")
-        for mod in candidates:
-            for fn_name in plugin.functions:
-                fn = getattr(mod, fn_name, None)
-                if callable(fn):
-                    return fn, f"{mod.__name__}.{fn_name}"
-    return None, "; ".join(errors)
-
-
-_CONTEXT_KEYS = ("rate", "seconds", "ticks", "repeats", "variants", "duration")
-_SUFFIX_UNITS = (("_us", "µs"), ("_ms", "ms"), ("_ns", "ns"), ("_fps", "fps"), ("_hz", "Hz"), ("_s", "s"))
-
-
-def _numbers(value: Any) -> tuple[float, ...] | None:
-    if isinstance(value, bool):
-        return None
-    if isinstance(value, (int, float, np.integer, np.floating)):
-        return (float(value),)
-    if isinstance(value, (list, tuple, np.ndarray)) and len(value) and all(
-            isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool) for v in value):
-        return tuple(float(v) for v in value)
-    return None
-
-
-def _to_rows(plugin: Plugin, where: str, result: Any) -> list[Row]:
-    """A plug-in's result as rows (see the module docstring for the shapes accepted)."""
-    key = plugin.group
-    if isinstance(result, Row):
-        return [result]
-    if isinstance(result, Sequence) and result and all(isinstance(r, (Row, Mapping)) for r in result):
-        rows: list[Row] = []
-        for i, r in enumerate(result):
-            rows += _to_rows(dataclasses.replace(plugin, group=f"{key}.{i}"), where, r)
-        return rows
-    values = _numbers(result)
-    if values is not None:
-        return [Row(key, plugin.label, plugin.unit, values, f"from {where}", target=plugin.target)]
-    if isinstance(result, Mapping):
-        if "rows" in result:
-            return _to_rows(plugin, where, list(result["rows"]))
-        single = next((k for k in ("values", "value", "median") if k in result), None)
-        if single is not None:
-            vals = _numbers(result[single])
-            if vals is None:
-                raise TypeError(f"{where} returned {single}={result[single]!r}; expected a number or a list of numbers")
-            target = result.get("target", plugin.target)
-            return [Row(str(result.get("key", key)), str(result.get("label", plugin.label)),
-                        str(result.get("unit", plugin.unit)), vals,
-                        str(result.get("what", f"from {where}")), target=tuple(target) if target else None)]
-        context = [f"{k} {result[k]:g}" for k in _CONTEXT_KEYS if _numbers(result.get(k)) is not None
-                   and len(_numbers(result[k])) == 1]
-        what = str(result.get("what", f"from {where}" + (f" ({', '.join(context)})" if context else "")))
-        rows = []
-        for name, value in result.items():
-            if name == "what" or name in _CONTEXT_KEYS:
-                continue
-            vals = _numbers(value)
-            if vals is None:
-                continue
-            unit = next((u for suffix, u in _SUFFIX_UNITS if name.endswith(suffix)), "")
-            label = name[: -len(next(s for s, u in _SUFFIX_UNITS if u == unit))] if unit else name
-            rows.append(Row(f"{key}.{name}", f"{plugin.label}: {label.replace('_', ' ')}", unit, vals, what))
-        if rows:
-            return rows
-    raise TypeError(f"{where} returned {type(result).__name__} {result!r:.80}; see srarm_twin.bench's docstring "
-                    "for the shapes a benchmark function may return")
-
-
-def plugin_rows(plugin: Plugin, *, quick: bool) -> list[Row]:
-    """The plug-in's rows, or one "not yet" / "error" row."""
-    fn, where = find_plugin(plugin)
-    if fn is None:
-        if where:
-            return [Row(plugin.group, plugin.label, status="error", what=where)]
-        return [Row(plugin.group, plugin.label, status="not yet", what=plugin.missing)]
-    try:
-        params = inspect.signature(fn).parameters
-        if "quick" in params or any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
-            result = fn(quick=quick)
-        elif quick and "seconds" in params:  # a measuring function of the old shape: keep quick short
-            result = fn(seconds=1.0)
-        else:
-            result = fn()
-        return _to_rows(plugin, where, result)
-    except Exception as exc:  # noqa: BLE001 - one feature's failure must not sink the table
-        return [Row(plugin.group, plugin.label, status="error", what=f"{where}: {type(exc).__name__}: {exc}")]
-
-
 # --------------------------------------------------------------------------- the whole run
 def environment_header(settings: BenchSettings) -> dict[str, str]:
     """Machine and software facts that move the numbers (BLAS and its env included)."""
@@ -645,61 +428,3 @@ def run_benchmarks(settings: BenchSettings | None = None, *,
             progress(f"{plugin.label}")
             rows += plugin_rows(plugin, quick=settings.quick)
     return Report(environment_header(settings), tuple(rows), settings.quick, time.perf_counter() - started)
-
-
-# --------------------------------------------------------------------------- the table
-def _fmt(x: float | None) -> str:
-    if x is None:
-        return ""
-    if x == 0 or not math.isfinite(x):
-        return f"{x:g}"
-    mag = abs(x)
-    if x == int(x) and mag < 1e4:  # counts (overruns, ticks) and whole figures
-        return f"{int(x)}"
-    if mag >= 1e4:
-        return f"{x:,.0f}"
-    if mag >= 100:
-        return f"{x:.0f}"
-    if mag >= 10:
-        return f"{x:.1f}"
-    if mag >= 1:
-        return f"{x:.2f}"
-    return f"{x:.3g}"
-
-
-def _target_text(row: Row) -> str:
-    if row.target is None or row.median is None:
-        return ""
-    op, bound = row.target
-    met = row.target_met
-    if met:
-        return f"target {op} {bound:g}: met"
-    if op == ">=":
-        return f"target {op} {bound:g}: not met ({row.median / bound:.0%} of it, {bound / row.median:.1f}× short)"
-    return f"target {op} {bound:g}: not met ({row.median / bound:.1f}× over)"
-
-
-def format_table(report: Report) -> str:
-    """The table as text: label, median, min–max, unit, and what was measured (and targets)."""
-    h = report.header
-    lines = [
-        f"srarm-twin bench{' --quick' if report.quick else ''}: medians over repeats, min–max beside; "
-        f"{report.wall_time:.0f} s",
-        f"  python {h['python']}, mujoco {h['mujoco']}, numpy {h['numpy']} (BLAS {h['blas']}; BLAS env: "
-        f"{h['blas_env']}), {h['cpus']} CPUs, {h['machine']}",
-        f"  preset {h['preset']}, scenario {h['scenario']}",
-        "",
-    ]
-    table = [("", "median", "min – max", "unit", "what was measured")]
-    for r in report.rows:
-        if r.status != "ok":
-            table.append((r.label, "—", "", "", f"{r.status}: {r.what}"))
-            continue
-        spread = f"{_fmt(r.low)} – {_fmt(r.high)}" if len(r.values) > 1 else ""
-        what = r.what + (f"; {_target_text(r)}" if r.target else "")
-        table.append((r.label, _fmt(r.median), spread, r.unit, what))
-    widths = [max(len(row[i]) for row in table) for i in range(4)]
-    for row in table:
-        lines.append(f"{row[0]:<{widths[0]}}  {row[1]:>{widths[1]}}  {row[2]:^{widths[2]}}  "
-                     f"{row[3]:<{widths[3]}}  {row[4]}".rstrip())
-    return "\n".join(lines)
