@@ -1,9 +1,10 @@
 <!-- The SR-ARM on its bench: floor, stand, lights and named cameras framing the arm.
      Open it with:  python -m mujoco.viewer --mjcf=models/scene.xml
-     Tuned for offscreen rendering at video rate on a CPU (Mesa llvmpipe through EGL): one
-     shadow-casting spot light (a 1024 px shadow map; each such light is one more pass), no floor
-     reflection (another pass), no multisampling here (it more than halves the frame rate on a
-     CPU; srarm_twin.render_scene turns it on where the GL renderer is a GPU). -->
+     Tuned for offscreen rendering at video rate on a CPU (Mesa llvmpipe through EGL): a 1024 px
+     shadow map for the one shadow-casting light (the floor casts none), no floor reflection (an
+     extra pass), no multisampling here (it more than halves the frame rate on a CPU). The
+     renderer (srarm_twin.render_scene) adds 4x multisampling on a GPU, and leaves the shadow
+     pass out on a CPU unless asked (it costs about as much as the rest of the frame). -->
 <mujoco model="srarm_scene">
   <include file="srarm.xml"/>
 
@@ -28,7 +29,7 @@
            diffuse="0.75 0.73 0.70" specular="0.3 0.3 0.3" castshadow="true"/>
     <light name="fill" pos="0.9 -0.7 0.9" dir="-0.7 0.55 -0.3" diffuse="0.25 0.27 0.30"
            specular="0 0 0" castshadow="false"/>
-    <geom name="floor" type="plane" size="5 5 0.05" material="floor" contype="0" conaffinity="0"/>
+    <geom name="floor" type="plane" size="5 5 0.05" material="floor" contype="0" conaffinity="0" castshadow="false"/>
     <geom name="stand_foot" type="box" size="0.10 0.08 0.012" pos="0 0.11 0.012" material="stand"
           contype="0" conaffinity="0"/>
     <geom name="stand_post" type="box" size="0.025 0.025 0.27" pos="0 0.11 0.28" material="stand"

@@ -93,6 +93,7 @@ class StripChart:
         self.left = round(text.getlength(f"-000{unit}") + size * 0.6)
         self.right = width - max(4, size // 2)
         top, bottom = max(3, size // 3), height - round(size * 1.4)
+        self._plot_rows = min(height, bottom + max(2, size // 4))
         finite = [np.abs(v[np.isfinite(v)]) for _, v, _ in series if np.isfinite(v).any()]
         span = max((float(v.max()) for v in finite), default=1.0)
         limit = _nice_limit(span)
@@ -138,10 +139,11 @@ class StripChart:
 
     def draw(self, region: np.ndarray, t_now: float) -> None:
         """Fill region (height, width, 3) uint8: the past bright, the future dim, a cursor at t_now."""
-        x = self.x_of(t_now)
-        region[:, :x] = self._bright[:, :x]
-        region[:, x:] = self._dim[:, x:]
-        region[:, max(x - 1, 0): x + 1] = WHITE
+        x, rows = self.x_of(t_now), self._plot_rows
+        region[:rows, :x] = self._bright[:rows, :x]
+        region[:rows, x:] = self._dim[:rows, x:]
+        region[rows:] = self._bright[rows:]  # the time labels and the legend stay bright
+        region[:rows, max(x - 1, 0): x + 1] = WHITE
 
 
 def _nice_limit(span: float) -> float:

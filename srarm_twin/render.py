@@ -37,7 +37,8 @@ class RenderOptions:
     """How to draw a run. fps: video frames per s. width, height: whole frame, px (even).
     camera: "front", "oblique", "close". start, end: run time span, s (None: the log's).
     speed: run seconds per video second. strip_chart: a chart of reference and angle in the
-    bottom quarter. hud: the heads-up text. reference_ghost: the arm at the reference."""
+    bottom quarter. hud: the heads-up text. reference_ghost: the arm at the reference.
+    shadows, samples: see `ArmView` (None: chosen for the GL renderer, fast on a CPU)."""
 
     fps: float = 30.0
     width: int = 640
@@ -49,6 +50,8 @@ class RenderOptions:
     strip_chart: bool = False
     hud: bool = True
     reference_ghost: bool = True
+    shadows: bool | None = None
+    samples: int | None = None
 
     def __post_init__(self) -> None:
         if not (isinstance(self.fps, (int, float)) and 1 <= self.fps <= 240):
@@ -63,6 +66,8 @@ class RenderOptions:
             v = getattr(self, name)
             if v is not None and not (isinstance(v, (int, float)) and math.isfinite(v)):
                 raise ValueError(f"{name} must be a time in s, got {v!r}")
+        if self.samples is not None and not (isinstance(self.samples, int) and 0 <= self.samples <= 16):
+            raise ValueError(f"samples must be a multisample count in 0..16, got {self.samples!r}")
         if self.start is not None and self.end is not None and not self.end > self.start:
             raise ValueError(f"end ({self.end} s) must be after start ({self.start} s)")
 
@@ -105,7 +110,8 @@ class FrameSource:
         self.frame = np.empty((o.height, o.width, 3), dtype=np.uint8)
         self.hud = HeadsUp(o.height, rows=6 if compare is not None else 5) if o.hud else None
         self.chart = self._chart(compare) if o.strip_chart else None
-        self.view = ArmView(replay.params, width=o.width, height=self.view_height, camera=o.camera, ghosts=ghosts)
+        self.view = ArmView(replay.params, width=o.width, height=self.view_height, camera=o.camera, ghosts=ghosts,
+                            samples=o.samples, shadows=o.shadows)
 
     def _chart(self, compare: Trajectory | None) -> StripChart:
         o, r = self.options, self.replay
@@ -175,11 +181,13 @@ def render_run(run_path: str | Path | Run, out_path: str | Path | None = None, *
                width: int = 640, height: int = 480, camera: str = "front", start: float | None = None,
                end: float | None = None, speed: float = 1.0, compare: str | Path | Run | Trajectory | None = None,
                mapping: str | Path | dict | None = None, strip_chart: bool = False, hud: bool = True,
-               reference_ghost: bool = True, into_mcap: bool = False, progress: bool = True) -> Path:
+               reference_ghost: bool = True, shadows: bool | None = None, into_mcap: bool = False,
+               progress: bool = True) -> Path:
     """Render a run log to an H.264 MP4 and return its path (default: the log's, as .mp4).
 
-    into_mcap: also write the frames into the log as foxglove.CompressedImage on /srarm/camera
-    (the log is rewritten, atomically). progress: a tqdm bar on stderr.
+    shadows: the key light's shadows (None: on a GPU, off on a CPU, where they halve the frame
+    rate). into_mcap: also write the frames into the log as foxglove.CompressedImage on
+    /srarm/camera (the log is rewritten, atomically). progress: a tqdm bar on stderr.
     """
     from tqdm import tqdm
 
@@ -187,7 +195,8 @@ def render_run(run_path: str | Path | Run, out_path: str | Path | None = None, *
     from .render_video import VideoWriter
 
     options = RenderOptions(fps=fps, width=width, height=height, camera=camera, start=start, end=end,
-                            speed=speed, strip_chart=strip_chart, hud=hud, reference_ghost=reference_ghost)
+                            speed=speed, strip_chart=strip_chart, hud=hud, reference_ghost=reference_ghost,
+                            shadows=shadows)
     backend()  # no GL backend: say so before reading the log
     replay = load_replay(run_path)
     out = Path(out_path) if out_path is not None else replay.path.with_suffix(".mp4")
@@ -221,10 +230,11 @@ def render_run(run_path: str | Path | Run, out_path: str | Path | None = None, *
 def render_keyframes(run_path: str | Path | Run, out_dir: str | Path, times: list[float] | None = None, *,
                      width: int = 640, height: int = 480, camera: str = "front",
                      compare: str | Path | Run | Trajectory | None = None, mapping: str | Path | dict | None = None,
-                     strip_chart: bool = True, hud: bool = True) -> list[Path]:
+                     strip_chart: bool = True, hud: bool = True, quality: bool = True) -> list[Path]:
     """PNG frames of a run at the given run times (s; default 6 evenly spaced), for a report.
 
-    The strip chart spans the whole run with its cursor at each frame's time. Returns the
+    The strip chart spans the whole run with its cursor at each frame's time. quality:
+    shadows and 4× multisampling even on a CPU (a few frames can afford them). Returns the
     paths, DIR/<log stem>_<camera>_<t>s.png, in the order of times.
     """
     from PIL import Image
@@ -240,7 +250,8 @@ def render_keyframes(run_path: str | Path | Run, out_dir: str | Path, times: lis
         raise ValueError(f"key frame time {bad[0]:g} s is outside the run's {replay.start:g}..{replay.end:g} s")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    options = RenderOptions(width=width, height=height, camera=camera, strip_chart=strip_chart, hud=hud)
+    options = RenderOptions(width=width, height=height, camera=camera, strip_chart=strip_chart, hud=hud,
+                            shadows=True if quality else None, samples=4 if quality else None)
     other = _compare(compare, mapping, replay)
     source_times = np.r_[times_arr, replay.start, replay.end]  # the chart spans the whole run
     order = np.argsort(source_times, kind="stable")
@@ -282,14 +293,15 @@ def _synthetic_replay(seconds: float) -> Replay:
 
 
 def measure_render(frames: int = 120, *, width: int = 640, height: int = 480, camera: str = "front",
-                   strip_chart: bool = False, hud: bool = True) -> RenderBenchmark:
+                   strip_chart: bool = False, hud: bool = True, shadows: bool | None = None) -> RenderBenchmark:
     """Time rendering a synthetic swinging run: the 3D view alone (after a warm-up frame), then
     the whole pipeline into a scratch MP4."""
     from .render_video import VideoWriter
 
     if frames < 2:
         raise ValueError(f"frames must be >= 2, got {frames}")
-    options = RenderOptions(width=width, height=height, camera=camera, strip_chart=strip_chart, hud=hud)
+    options = RenderOptions(width=width, height=height, camera=camera, strip_chart=strip_chart, hud=hud,
+                            shadows=shadows)
     replay = _synthetic_replay(frames / options.fps)
     times = options.frame_times(replay)[:frames]
     with FrameSource(replay, times, options) as source, tempfile.TemporaryDirectory() as tmp:
@@ -307,10 +319,12 @@ def measure_render(frames: int = 120, *, width: int = 640, height: int = 480, ca
         return RenderBenchmark(fps, scene_fps, len(source), width, height, camera, source.view.gl_renderer)
 
 
-def benchmark_render(frames: int = 120, *, width: int = 640, height: int = 480, camera: str = "front") -> float:
+def benchmark_render(frames: int = 120, *, width: int = 640, height: int = 480, camera: str = "front",
+                     quick: bool = False) -> float:
     """Frames per second of the whole render pipeline at width × height (3D, heads-up, H.264
-    encode and the file's close), over a synthetic run of `frames` frames."""
-    return measure_render(frames, width=width, height=height, camera=camera).fps
+    encode and the file's close), over a synthetic run of `frames` frames (quick: 30 at most;
+    `srarm-twin bench` calls it so)."""
+    return measure_render(min(frames, 30) if quick else frames, width=width, height=height, camera=camera).fps
 
 
 __all__ = ["FrameSource", "RenderBenchmark", "RenderOptions", "benchmark_render", "measure_render",

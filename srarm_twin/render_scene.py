@@ -119,10 +119,13 @@ class ArmView:
     ("front", "oblique", "close"). ghosts: the translucent arms `frame` may show.
     samples: multisample anti-aliasing (0: off); None picks 4 on a GPU and the scene's own
     setting (0) on a software rasteriser, where multisampling more than halves the frame rate.
+    shadows: the key light's shadows; None: on a GPU, off on a software rasteriser, where the
+    extra lighting pass costs more than the rest of the frame (about 14 of 27 ms CPU at 640×480).
     """
 
     def __init__(self, params: TwinParams, *, width: int = 640, height: int = 480, camera: str = "front",
-                 ghosts: tuple[Ghost, ...] = GHOSTS, samples: int | None = None) -> None:
+                 ghosts: tuple[Ghost, ...] = GHOSTS, samples: int | None = None,
+                 shadows: bool | None = None) -> None:
         for name, v in (("width", width), ("height", height)):
             if not (isinstance(v, int) and 16 <= v <= 8192):
                 raise SceneError(f"{name} must be an integer number of pixels in 16..8192, got {v!r}")
@@ -151,10 +154,12 @@ class ArmView:
         self._context = None
         self._gl = open_gl_context(width, height)
         self.gl_renderer = gl_renderer_name()
+        self.software = any(w in self.gl_renderer.lower() for w in _SOFTWARE)
         if samples is None:
-            software = any(w in self.gl_renderer.lower() for w in _SOFTWARE)
-            samples = int(self.model.vis.quality.offsamples) if software else 4
+            samples = int(self.model.vis.quality.offsamples) if self.software else 4
         self.model.vis.quality.offsamples = samples
+        self.shadows = (not self.software) if shadows is None else bool(shadows)
+        self._scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = self.shadows
         try:
             self._context = mujoco.MjrContext(self.model, mujoco.mjtFontScale.mjFONTSCALE_50.value)
             mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self._context)

@@ -110,4 +110,4 @@ def test_strip_chart_cursor_moves_with_time():
     xs = [chart.x_of(v) for v in (0, 5, 10)]
     assert xs[0] < xs[1] < xs[2] and xs[1] == pytest.approx((xs[0] + xs[2]) / 2, abs=1)
     chart.draw(region, 5.0)
-    assert (region[:, xs[1] - 1] == 235).all()
+    assert (region[:40, xs[1] - 1] == 235).all()  # the cursor, over the plot (not the labels)

@@ -16,7 +16,9 @@ time. A heads-up box shows time, reference, angle, error and command; --strip-ch
 chart of reference and angle under the 3D view (within the requested size).
 
 Rendering is offscreen through MUJOCO_GL (egl when unset: Mesa on a CPU, the driver on a GPU;
-osmesa and glfw also work). Without a working backend the command stops with one line saying
+osmesa and glfw also work). On a software renderer (Mesa llvmpipe) videos leave out shadows
+and multisampling to keep at least real time (--shadows brings the shadows back); key frames
+(--keyframes) have both. Without a working backend the command stops with one line saying
 what to install; no video is written then, nor on any other failure (the file is written
 under a temporary name and renamed when complete).
 
@@ -50,6 +52,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--strip-chart", action="store_true", help="a chart of reference and angle under the 3D view")
     p.add_argument("--no-hud", action="store_true", help="leave out the heads-up text box")
     p.add_argument("--no-ghost", action="store_true", help="leave out the reference ghost")
+    p.add_argument("--shadows", action="store_true",
+                   help="draw the key light's shadows even on a CPU renderer (about half the frame rate "
+                        "there; on a GPU they are always on)")
     p.add_argument("--into-mcap", action="store_true",
                    help="also write the frames into RUN.mcap as foxglove.CompressedImage (JPEG) on "
                         "/srarm/camera, for Foxglove's Image panel (the log is rewritten atomically)")
@@ -94,7 +99,8 @@ def run(args: argparse.Namespace) -> int:
     out = render_run(args.run, args.output, fps=args.fps, width=args.width, height=args.height,
                      camera=args.camera, start=args.start, end=args.end, speed=args.speed,
                      compare=args.compare, mapping=args.mapping, strip_chart=args.strip_chart,
-                     hud=not args.no_hud, reference_ghost=not args.no_ghost, into_mcap=args.into_mcap,
+                     hud=not args.no_hud, reference_ghost=not args.no_ghost,
+                     shadows=True if args.shadows else None, into_mcap=args.into_mcap,
                      progress=sys.stderr.isatty())
     print(f"wrote {out}" + (f" and the frames into {args.run} (/srarm/camera)" if args.into_mcap else ""))
     return 0
