@@ -116,7 +116,8 @@ def encode_chunk(batch: Mapping[str, Any]) -> tuple[bytes, dict[int, tuple[np.nd
 
     batch: {"log_times": (n,) int64 ns, "sequence": (n,) ticks,
             "blocks": [(channel_id, template bytes, values (n, m) float64), ...] one message per
-                      tick each, laid out tick by tick in block order,
+                      tick each, laid out tick by tick in block order (template None: values
+                      is the list of the n payloads themselves),
             "first": [(channel_id, log_time, payload), ...] messages before the ticks,
             "last":  [(channel_id, log_time, payload), ...] messages after them}
     Returns (records, {channel: (log_times, offsets)}, start_time, end_time).
@@ -141,7 +142,8 @@ def encode_chunk(batch: Mapping[str, Any]) -> tuple[bytes, dict[int, tuple[np.nd
     loose(batch.get("first", ()))
     n = len(times)
     if n and blocks:
-        formatted = [format_block(tpl, np.asarray(vals, dtype=float).reshape(n, -1) if np.size(vals) else np.zeros((n, 0)))
+        formatted = [list(vals) if tpl is None else
+                     format_block(tpl, np.asarray(vals, dtype=float).reshape(n, -1) if np.size(vals) else np.zeros((n, 0)))
                      for _, tpl, vals in blocks]
         if all(isinstance(f, tuple) for f in formatted):
             columns, col = [], 0
@@ -188,6 +190,18 @@ def encode_chunk(batch: Mapping[str, Any]) -> tuple[bytes, dict[int, tuple[np.nd
 
 
 # --------------------------------------------------------------------------- the file
+def _codec(compression: str, level: int):
+    if compression == "zstd":
+        import zstandard
+        return zstandard.ZstdCompressor(level=level).compress
+    if compression == "lz4":
+        import lz4.frame
+        return lz4.frame.compress
+    if compression == "":
+        return bytes
+    raise ValueError(f"compression must be 'zstd', 'lz4' or '', got {compression!r}")
+
+
 class McapChunkWriter:
     """Writes one MCAP file: header, schemas, channels, metadata, attachments, chunks, summary.
 
@@ -198,18 +212,9 @@ class McapChunkWriter:
     def __init__(self, path: str | Path, *, compression: str = "zstd", level: int = 3,
                  library: str = "srarm-twin") -> None:
         self.path = Path(path)
+        self._compression, self._level = compression, level
+        self._compress = _codec(compression, level)
         self._file: BinaryIO = open(self.path, "wb")
-        self._compression = compression
-        if compression == "zstd":
-            import zstandard
-            self._compress = zstandard.ZstdCompressor(level=level).compress
-        elif compression == "lz4":
-            import lz4.frame
-            self._compress = lz4.frame.compress
-        elif compression == "":
-            self._compress = bytes
-        else:
-            raise ValueError(f"compression must be 'zstd', 'lz4' or '', got {compression!r}")
         self._crc = 0
         self._offset = 0
         self._schemas: dict[int, Schema] = {}
@@ -223,6 +228,29 @@ class McapChunkWriter:
         self._finished = False
         self._write(MAGIC)
         self._record(Header(profile="", library=library))
+
+    # -- handing the file to another process
+    _STATE = ("path", "_compression", "_level", "_crc", "_offset", "_schemas", "_channels", "_chunk_indexes",
+              "_attachment_indexes", "_metadata_indexes", "_counts", "_times", "_attachments", "_finished")
+
+    def export_state(self) -> dict[str, Any]:
+        """Everything needed to go on writing this file elsewhere (picklable); closes it here."""
+        self._file.flush()
+        state = {name: getattr(self, name) for name in self._STATE}
+        self._file.close()
+        return state
+
+    @classmethod
+    def resume(cls, state: Mapping[str, Any]) -> McapChunkWriter:
+        """Go on writing a file another McapChunkWriter exported with `export_state`."""
+        self = cls.__new__(cls)
+        for name in cls._STATE:
+            setattr(self, name, state[name])
+        self._compress = _codec(self._compression, self._level)
+        self._file = open(self.path, "r+b")
+        self._file.seek(self._offset)
+        self._file.truncate()
+        return self
 
     # -- low level
     def _write(self, data: bytes) -> None:
@@ -412,26 +440,53 @@ class _ThreadSink:
 
 
 class _ProcessSink:
-    """Runs the operations in a child process (this file, loaded on its own); a sender thread
-    keeps the caller from ever blocking on the pipe, with at most `depth` batches in flight."""
+    """Runs the operations in a child process (this file, loaded on its own).
+
+    The file is opened, and its header, metadata and attachments written, right here; so are
+    the first chunks, while the child starts (a fraction of a second: a short run never
+    waits for it). Once the child says it is ready, the open file is handed over to it
+    (`McapChunkWriter.export_state`) and from then on a sender thread pickles the batches
+    into a pipe big enough for a chunk, with at most `depth` batches queued, so the caller
+    never waits on the encoder. A child that cannot start leaves everything here (inline).
+    """
 
     def __init__(self, path: Path, options: Mapping[str, Any], depth: int = 1) -> None:
+        self._writer: McapChunkWriter | None = McapChunkWriter(path, **options)
         code = ("import importlib.util as u, sys; s = u.spec_from_file_location('_srarm_logwriter', sys.argv[1]); "
                 "m = u.module_from_spec(s); s.loader.exec_module(m); m.child_main()")
         self._proc = subprocess.Popen(
             [sys.executable, "-P", "-c", code, str(Path(__file__).resolve())],
-            stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
         try:  # a pipe that holds a whole chunk survives this process: the child still reads it
             import fcntl
             fcntl.fcntl(self._proc.stdin.fileno(), getattr(fcntl, "F_SETPIPE_SZ", 1031), 1 << 20)
         except (ImportError, OSError):
             pass
+        self._ready = threading.Event()
+        threading.Thread(target=self._wait_ready, name="srarm-log-ready", daemon=True).start()
         self._queue: queue.Queue = queue.Queue(maxsize=depth)
         self._error: BaseException | None = None
         self._closed = False
+        self._thread: threading.Thread | None = None
+
+    @property
+    def handed_over(self) -> bool:
+        """Whether the child process writes the file now."""
+        return self._writer is None
+
+    def _wait_ready(self) -> None:
+        try:
+            if self._proc.stdout.read(1) == b"R":
+                self._ready.set()
+        except (OSError, ValueError):
+            pass
+
+    def _hand_over(self) -> None:
+        state = self._writer.export_state()
+        self._writer = None
         self._thread = threading.Thread(target=self._send, name="srarm-log-sender", daemon=True)
         self._thread.start()
-        self.submit("open", str(path), dict(options))
+        self._queue.put(("adopt", (state,)))
 
     def _send(self) -> None:
         pipe = self._proc.stdin
@@ -464,19 +519,42 @@ class _ProcessSink:
         return lines[-1] if lines else f"exit status {self._proc.returncode}"
 
     def submit(self, op: str, *args: Any) -> None:
+        if self._writer is not None:
+            if not self._ready.is_set():
+                _dispatch(self._writer, op, args)
+                return
+            self._hand_over()
         self._raise()
         self._queue.put((op, args))
+
+    def _dismiss(self) -> None:
+        """The child never took the file: send it away."""
+        for stream in (self._proc.stdin, self._proc.stdout, self._proc.stderr):
+            try:
+                stream.close()
+            except OSError:
+                pass
+        self._proc.kill()
+        self._proc.wait()
 
     def close(self) -> None:
         if self._closed:
             return
         self._closed = True
+        if self._writer is not None:
+            try:
+                self._writer.finish()
+            finally:
+                self._writer.close()
+                self._dismiss()
+            return
         self._queue.put(("finish", ()))
         self._queue.put(None)
         self._thread.join()
         status = self._proc.wait()
         stderr = (self._proc.stderr.read() or b"").decode(errors="replace").strip()
-        self._proc.stderr.close()
+        for stream in (self._proc.stdout, self._proc.stderr):
+            stream.close()
         if status != 0 or self._error is not None:
             detail = stderr.splitlines()[-1] if stderr else f"exit status {status}"
             raise LogWriteError(f"log writer process failed: {detail}")
@@ -515,13 +593,17 @@ def _dispatch(writer: McapChunkWriter, op: str, args: Sequence[Any]) -> None:
 
 
 def child_main() -> None:
-    """The writer process: length-prefixed pickled operations on stdin until "finish" or EOF."""
+    """The writer process: says "R" on stdout, then runs length-prefixed pickled operations from
+    stdin ("adopt" the open file first) until "finish", or until EOF: then the run's process is
+    gone, and the file is finished here."""
     for sig in (signal.SIGINT, signal.SIGTERM, getattr(signal, "SIGHUP", None)):
         if sig is not None:
             signal.signal(sig, signal.SIG_IGN)  # the run's process decides when the log ends
     stdin = sys.stdin.buffer
     writer: McapChunkWriter | None = None
     finished = False
+    sys.stdout.buffer.write(b"R")  # imports done: ready to take the file over
+    sys.stdout.buffer.flush()
     try:
         while True:
             head = stdin.read(8)
@@ -532,11 +614,11 @@ def child_main() -> None:
             if len(data) < size:
                 break
             op, args = pickle.loads(data)
-            if op == "open":
-                writer = McapChunkWriter(args[0], **args[1])
+            if op == "adopt":
+                writer = McapChunkWriter.resume(args[0])
                 continue
             if writer is None:
-                raise LogWriteError("log writer got data before 'open'")
+                raise LogWriteError(f"log writer got {op!r} before the file was handed over")
             _dispatch(writer, op, args)
             if op == "finish":
                 finished = True

@@ -65,20 +65,23 @@ class Topics(MutableMapping):
         self._path = path
         self._raw: dict[str, list[bytes]] = {}
         self._decoded: dict[str, dict[str, np.ndarray]] = {}
-        self._ints: dict[str, frozenset[str]] = {}
+        self._schema: dict[str, tuple[str, bytes] | None] = {}
 
-    def add_raw(self, topic: str, payloads: list[bytes], integers: frozenset[str] = frozenset()) -> None:
-        """A topic's payloads, to decode when asked for; integers: fields the schema types as integer."""
+    def add_raw(self, topic: str, payloads: list[bytes], schema: tuple[str, bytes] | None = None) -> None:
+        """A topic's payloads, to decode when asked for, and its schema (for integer and empty fields)."""
         self._raw[topic] = payloads
-        self._ints[topic] = integers
+        self._schema[topic] = schema
         self._decoded.pop(topic, None)
 
     def __getitem__(self, topic: str) -> dict[str, np.ndarray]:
         if topic not in self._decoded:
             if topic not in self._raw:
                 raise KeyError(topic)
-            columns = _columns(_decode(self._path, topic, self._raw.pop(topic)))
-            for name in self._ints.get(topic, ()):
+            payloads = self._raw.pop(topic)
+            integers, leaves = _schema_fields(self._schema.get(topic))
+            columns = _columns(_decode(self._path, topic, payloads)) if payloads else \
+                {name: np.empty(0, dtype=np.int64 if name in integers else float) for name in leaves}
+            for name in integers:
                 values = columns.get(name)
                 if values is not None and values.dtype == float and np.all(np.mod(values, 1) == 0):
                     columns[name] = values.astype(np.int64)
@@ -230,34 +233,40 @@ def load_run(path: str | Path, *, topics: Iterable[str] | None = None) -> Run:
             payloads = [payloads[i] for i in order.tolist()]
         run.log_times_ns[ch.topic] = stamps
         run.times[ch.topic] = stamps / 1e9
-        run.topics.add_raw(ch.topic, payloads, _integer_fields(result.schema_data.get(ch.schema_id)))
+        run.topics.add_raw(ch.topic, payloads, result.schema_data.get(ch.schema_id))
     run.recovery = _recovery(run, result)
     if run.recovery is not None and run.recovery.truncated:
         warnings.warn(run.recovery.note, TruncatedLogWarning, stacklevel=2)
     return run
 
 
-def _integer_fields(schema: tuple[str, bytes] | None) -> frozenset[str]:
-    """Dotted names of the fields a JSON schema types as integer (e.g. tick, timestamp.sec)."""
+def _schema_fields(schema: tuple[str, bytes] | None) -> tuple[frozenset[str], list[str]]:
+    """From a JSON schema: the dotted names of the fields typed integer (tick, timestamp.sec, ...)
+    and of all its leaf fields."""
     if schema is None or schema[0] != "jsonschema":
-        return frozenset()
+        return frozenset(), []
     try:
         root = json.loads(schema[1])
     except ValueError:
-        return frozenset()
-    found: set[str] = set()
+        return frozenset(), []
+    integers: set[str] = set()
+    leaves: list[str] = []
 
     def walk(node: Any, prefix: str) -> None:
         if not isinstance(node, dict):
             return
         for key, sub in (node.get("properties") or {}).items():
-            if isinstance(sub, dict):
-                if sub.get("type") == "integer":
-                    found.add(prefix + key)
+            if not isinstance(sub, dict):
+                continue
+            if sub.get("type") == "integer":
+                integers.add(prefix + key)
+            if sub.get("properties"):
                 walk(sub, f"{prefix}{key}.")
+            else:
+                leaves.append(prefix + key)
 
     walk(root, "")
-    return frozenset(found)
+    return frozenset(integers), leaves
 
 
 def _decode(path: Path, topic: str, payloads: list[bytes]) -> list[Any]:

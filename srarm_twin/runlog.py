@@ -259,6 +259,7 @@ class RunLogger:
         self._b_state = [(bufs["s." + k], k) for k, _ in lay["state"]]
         self._b_truth = [(bufs["t." + k], k) for k, _ in lay["truth"]] if lay["truth"] else []
         self._state_other = lay["state_other"]
+        self._state_json: list[bytes] = []
 
     # -- Recorder -------------------------------------------------------------------------------
     def record(self, tick: int, reference: Any, measurement: Any, command: Any,
@@ -282,10 +283,9 @@ class RunLogger:
         except (KeyError, ValueError, TypeError) as exc:
             raise LogWriteError(f"tick {tick}: cannot log this tick like the first one "
                                 f"({type(exc).__name__}: {exc})") from None
-        if self._state_other:
-            other = {k: _plain(controller_state[k]) for k in self._state_other}
-            self._loose.append((self._channels["/srarm/controller"], tick * self.period_ns,
-                                json.dumps(other, default=str).encode()))
+        if self._state_other:  # a state with text in it: this topic is encoded message by message
+            self._state_json.append(json.dumps({k: _plain(v) for k, v in controller_state.items()},
+                                               default=str).encode())
         self._n = i = i + 1
         if i >= self.flush_every:
             self.flush()
@@ -312,7 +312,7 @@ class RunLogger:
         self._loose = []
         batch: dict[str, Any] = {"blocks": [], "first": [], "last": loose}
         if n:
-            lay, bufs = self._layout, self._bufs
+            lay, bufs, state_json = self._layout, self._bufs, self._state_json
             self._n = 0
             self._alloc()
             ticks = bufs["tick"][:n]
@@ -322,7 +322,9 @@ class RunLogger:
             blocks = batch["blocks"]
             for topic, name in zip(TOPICS[:3], ("reference", "measurement", "command")):
                 blocks.append((ch[topic], lay["volts_tpl"][name], bufs[name][:n].reshape(n, -1)))
-            if lay["state"]:
+            if lay["state_other"]:
+                blocks.append((ch["/srarm/controller"], None, state_json))
+            elif lay["state"]:
                 blocks.append((ch["/srarm/controller"], lay["state_tpl"],
                                np.column_stack([bufs["s." + k][:n].reshape(n, -1) for k, _ in lay["state"]])))
             if lay["truth"]:

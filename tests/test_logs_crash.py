@@ -1,0 +1,174 @@
+"""Crash safety: SIGKILL midway loses at most about one chunk (~1 s), SIGINT/SIGTERM finish the file."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from srarm_twin.reader import TruncatedLogWarning, load_run
+
+# Runs the loop with a RunLogger and kills itself (or its whole process group) with SIGKILL
+# right after logging tick K: the precise form of "kill -9 midway".
+KILLER = textwrap.dedent("""
+    import os, signal, sys
+    from pathlib import Path
+    from srarm_twin.experiment import RunConfig, prepare, run_metadata
+    from srarm_twin.loop import run_loop
+    from srarm_twin.runlog import RunLogger
+    from srarm_twin.twin_daq import open_twin_daq
+
+    mode, out, kill_at, who, wait = sys.argv[1], Path(sys.argv[2]), int(sys.argv[3]), sys.argv[4], sys.argv[5]
+    config = RunConfig(scenario="square", duration=30.0, out=out, plots=False, command_line="crash test")
+    prep = prepare(config)
+    daq = open_twin_daq(prep.params, prep.period)
+    log = RunLogger(out / "run.mcap", period=prep.period, metadata=run_metadata(prep, daq, config),
+                    flush_every=1000, writer=mode)
+
+    class Killing:
+        def record(self, tick, *rest):
+            log.record(tick, *rest)
+            if tick == 1500 and wait == "wait":  # let the writer process start and take the file over
+                assert log._sink._ready.wait(30), "the writer process did not start"
+            if tick == kill_at:
+                os.killpg(0, signal.SIGKILL) if who == "group" else os.kill(os.getpid(), signal.SIGKILL)
+
+        def stopped(self, *args):
+            log.stopped(*args)
+
+    run_loop(prep.controller, daq, daq.native_clock(prep.period), prep.references, recorder=Killing())
+    log.close()
+""")
+
+
+def _killed_run(tmp_path: Path, mode: str, kill_at: int, who: str, wait: bool = False) -> Path:
+    done = subprocess.run([sys.executable, "-c", KILLER, mode, str(tmp_path), str(kill_at), who,
+                           "wait" if wait else "no"],
+                          start_new_session=True, capture_output=True, text=True, timeout=120)
+    assert done.returncode == -signal.SIGKILL, done.stderr
+    if who == "group":
+        return tmp_path / "run.mcap"
+    for _ in range(400):  # the orphaned writer process finishes the file on its own
+        data = (tmp_path / "run.mcap").read_bytes()
+        if data.endswith(b"\x89MCAP0\r\n") and len(data) > 16:
+            break
+        time.sleep(0.05)
+    return tmp_path / "run.mcap"
+
+
+def _ticks(run) -> np.ndarray:
+    return run.log_times_ns["/srarm/measurement"] // 1_000_000
+
+
+@pytest.mark.parametrize("mode", ["inline", "process"])
+def test_sigkill_of_the_whole_process_group_loses_at_most_the_chunks_in_flight(tmp_path, mode):
+    kill_at = 2990  # mid-chunk: ticks 2000..2990 are buffered, not yet written
+    path = _killed_run(tmp_path, mode, kill_at, "group")
+    with pytest.warns(TruncatedLogWarning, match="truncated log"):
+        run = load_run(path)
+    ticks = _ticks(run)
+    assert len(ticks) and np.array_equal(ticks, np.arange(len(ticks))), "contiguous from tick 0"
+    assert len(ticks) % 1000 == 0, "only whole chunks"
+    lost = kill_at + 1 - len(ticks)
+    # Each chunk is written as it fills (in process mode too: the writer process is still starting
+    # this early in the run, and the first chunks are written in place): only the chunk in progress
+    # is lost. (Later in a run, a writer process dying with the run may also lose the one it was
+    # encoding: at most two chunks.)
+    assert 0 < lost <= 1000
+    assert run.recovery.truncated and not run.recovery.stopped
+    assert run.recovery.planned_duration == pytest.approx(30.0)
+
+
+def test_sigkill_of_the_group_once_the_writer_process_writes_loses_at_most_two_chunks(tmp_path):
+    kill_at = 4990
+    path = _killed_run(tmp_path, "process", kill_at, "group", wait=True)
+    with pytest.warns(TruncatedLogWarning, match="truncated log"):
+        run = load_run(path)
+    ticks = _ticks(run)
+    assert np.array_equal(ticks, np.arange(len(ticks))) and len(ticks) % 1000 == 0
+    assert 0 < kill_at + 1 - len(ticks) <= 2000  # the chunk in progress, and the one being encoded
+
+
+def test_sigkill_of_the_run_process_alone_the_writer_finishes_the_file(tmp_path):
+    kill_at = 2990
+    path = _killed_run(tmp_path, "process", kill_at, "self", wait=True)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", TruncatedLogWarning)  # a complete, indexed file
+        run = load_run(path)
+    ticks = _ticks(run)
+    assert np.array_equal(ticks, np.arange(2000)), "every chunk handed over before the kill"
+    assert not run.recovery.truncated and "writer process wrote the summary" in run.recovery.note
+    from mcap.reader import make_reader
+    with open(path, "rb") as f:
+        assert make_reader(f).get_summary().statistics.message_count > 0
+
+
+def _start_cli_run(out: Path) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "srarm_twin", "run", "--scenario", "square", "--duration", "600",
+                             "--out", str(out), "--no-plots"], start_new_session=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+
+
+def _wait_for_growth(proc: subprocess.Popen, path: Path, size: int, timeout: float = 90.0) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if path.exists() and path.stat().st_size >= size:
+            return
+        if proc.poll() is not None:
+            raise AssertionError(f"the run ended early: {proc.stderr.read().decode()[-500:]}")
+        time.sleep(0.02)
+    os.killpg(proc.pid, signal.SIGKILL)
+    raise AssertionError(f"{path} did not grow to {size} bytes")
+
+
+def test_kill_9_a_long_cli_run_midway(tmp_path):
+    proc = _start_cli_run(tmp_path)
+    try:
+        _wait_for_growth(proc, tmp_path / "run.mcap", 1_500_000)  # a few 1 s chunks
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.communicate(timeout=30)
+    with pytest.warns(TruncatedLogWarning):
+        run = load_run(tmp_path / "run.mcap")
+    ticks = _ticks(run)
+    assert len(ticks) >= 3000 and len(ticks) % 1000 == 0
+    assert np.array_equal(ticks, np.arange(len(ticks)))
+    assert run.recovery.truncated and run.recovery.planned_duration == pytest.approx(600.0)
+    assert f"{run.recovery.last_time:.3f} s of a planned 600.000 s" in run.recovery.note
+    assert run.count("/srarm/transform") == len(ticks) and run.metadata["srarm"]["scenario"]
+
+
+@pytest.mark.parametrize("sig, to_group", [(signal.SIGINT, True), (signal.SIGTERM, False)],
+                         ids=["sigint-ctrl-c", "sigterm"])
+def test_interrupt_midway_leaves_a_complete_indexed_file_ending_at_0_V(tmp_path, sig, to_group):
+    proc = _start_cli_run(tmp_path)
+    try:
+        _wait_for_growth(proc, tmp_path / "run.mcap", 1_500_000)
+        (os.killpg if to_group else os.kill)(proc.pid, sig)  # Ctrl-C signals the whole group
+        _, err = proc.communicate(timeout=90)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 1, err.decode()[-500:]  # `run` exits 1 when stopped early
+    from mcap.reader import make_reader
+    with open(tmp_path / "run.mcap", "rb") as f:
+        summary = make_reader(f, validate_crcs=True).get_summary()
+        assert summary is not None and summary.chunk_indexes and summary.statistics.message_count > 0
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", TruncatedLogWarning)
+        run = load_run(tmp_path / "run.mcap")
+    assert run.complete
+    stop = run.stop_event()
+    assert stop["reason"] == "interrupted" and signal.Signals(sig).name in stop["detail"]
+    n = run.count("/srarm/measurement")
+    assert n >= 3000 and stop["tick"] == n
+    command = run["/srarm/command"]["volts"]
+    assert len(command) == n + 1 and command[-1] == 0.0 and run.time("/srarm/command")[-1] == n * 1e-3

@@ -1,0 +1,264 @@
+"""The logger and reader round trip, in every writer mode, and what the reader does with bad files."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from srarm_twin.logwriter import LogWriteError
+from srarm_twin.reader import LogError, TruncatedLogWarning, load_run
+from srarm_twin.runlog import RunLogger
+
+
+def _write(path: Path, writer: str, n: int = 2500, flush_every: int = 1000, *, stop: bool = True,
+           period: float = 1e-3) -> dict:
+    """Log n ticks of known values (random, so exactness is tested); returns what was logged."""
+    rng = np.random.default_rng(7)
+    r, y, u = rng.normal(size=(3, n)) * 3
+    w = rng.normal(size=(n, 10))
+    truth = rng.normal(size=(n, 4))
+    with RunLogger(path, period=period, metadata={"ticks": n, "note": "ünïcode"}, attachments={"a.txt": "hello"},
+                   flush_every=flush_every, writer=writer) as log:
+        for k in range(n):
+            log.record(k, float(r[k]), float(y[k]), float(u[k]), {"error": float(r[k] - y[k]), "weights": w[k]},
+                       dict(zip(("q", "qdot", "current", "torque"), truth[k].tolist())))
+            if k == 10:
+                log.event(k, "missed", "deadline", "late by 1 ms")
+        if stop:
+            log.stopped(n, "completed", "")
+    return {"r": r, "y": y, "u": u, "w": w, "truth": truth, "n": n}
+
+
+@pytest.mark.parametrize("writer", ["inline", "thread", "process"])
+def test_round_trip_is_exact_in_every_writer_mode(tmp_path, writer):
+    logged = _write(tmp_path / "run.mcap", writer)
+    run = load_run(tmp_path / "run.mcap")
+    n = logged["n"]
+    assert run.complete and run.recovery is None
+    for topic, key in (("/srarm/reference", "r"), ("/srarm/measurement", "y")):
+        assert run[topic]["volts"].tobytes() == logged[key].tobytes()
+    assert run["/srarm/command"]["volts"][:n].tobytes() == logged["u"].tobytes()
+    assert run["/srarm/command"]["volts"][n] == 0.0 and run.time("/srarm/command")[n] == n * 1e-3
+    assert run["/srarm/controller"]["weights"].tobytes() == logged["w"].tobytes()
+    np.testing.assert_array_equal(run["/srarm/twin"]["torque"], logged["truth"][:, 3])
+    np.testing.assert_array_equal(run.log_times_ns["/srarm/measurement"], np.arange(n) * 1_000_000)
+    events = run["/srarm/event"]
+    assert list(events["kind"]) == ["missed", "stop"] and events["tick"].dtype == np.int64
+    assert run.stop_event() == {"tick": n, "kind": "stop", "reason": "completed", "detail": ""}
+    assert run.metadata["srarm"] == {"ticks": str(n), "note": "ünïcode"}
+    assert run.metadata["srarm.log"]["ticks_per_chunk"] == "1000" and run.attachments["a.txt"] == b"hello"
+    assert run.count("/srarm/scene") == 3  # one per chunk
+    assert run.period == 1e-3 and run.duration == pytest.approx(2.5)
+
+
+def test_batch_values_nonfinite_and_text_state(tmp_path):
+    with RunLogger(tmp_path / "b.mcap", period=0.01, writer="inline") as log:
+        for k in range(5):
+            v = np.array([1.0, -2.0, np.nan if k == 2 else 3.0])
+            log.record(k, v, v * 2, v * 3, {"mode": "hold", "gain": np.array([[1, 2], [3, 4]])}, None)
+        log.stopped(5, "safety", "tripped")
+    run = load_run(tmp_path / "b.mcap")
+    y = run["/srarm/measurement"]["volts"]
+    assert y.shape == (5, 3) and np.isnan(y[2, 2]) and y[4, 2] == 6.0
+    assert run["/srarm/controller"]["gain"].shape == (5, 2, 2)
+    assert "/srarm/transform" not in run and "/srarm/twin" not in run  # no transforms for batch runs
+    assert run.stop_event()["reason"] == "safety"
+
+
+def test_record_errors_are_clear(tmp_path):
+    log = RunLogger(tmp_path / "e.mcap", period=1e-3, writer="inline")
+    log.record(0, 1.0, 1.0, 1.0, {"error": 0.0}, None)
+    with pytest.raises(LogWriteError, match="tick 1: cannot log this tick like the first one"):
+        log.record(1, 1.0, 1.0, 1.0, {"wrong": 0.0}, None)
+    log.close()
+    log.close()  # harmless twice
+    with pytest.raises(LogWriteError, match="after close"):
+        log.record(2, 1.0, 1.0, 1.0, {"error": 0.0}, None)
+    with pytest.raises(ValueError, match="period must be a positive"):
+        RunLogger(tmp_path / "x.mcap", period=0.0)
+    with pytest.raises(ValueError, match="log writer mode must be one of"):
+        RunLogger(tmp_path / "y.mcap", period=1e-3, writer="fast")
+
+
+@pytest.fixture(scope="module")
+def complete(tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("cut") / "run.mcap"
+    _write(path, "inline", n=3500, flush_every=1000)
+    return path
+
+
+def _chunks(data: bytes) -> list[tuple[int, int, int]]:
+    """(start, end, end of its message indexes) of each chunk record, walking the file by hand."""
+    import struct
+    pos, out = 8, []
+    while pos < len(data):
+        op, n = struct.unpack_from("<BQ", data, pos)
+        if op == 0x06:
+            out.append((pos, pos + 9 + n, pos + 9 + n))
+        elif op == 0x07 and out:
+            out[-1] = (out[-1][0], out[-1][1], pos + 9 + n)
+        elif op == 0x0F:
+            break
+        pos += 9 + n
+    return out
+
+
+def _chunk_ends(data: bytes) -> list[int]:
+    return [group_end for _, _, group_end in _chunks(data)]
+
+
+def test_every_truncation_recovers_the_complete_chunks(complete, tmp_path):
+    data = complete.read_bytes()
+    chunks = _chunks(data)
+    assert len(chunks) == 4  # 3500 ticks in chunks of 1000 (the last one also holds the stop)
+    for i in range(3):
+        group_end = chunks[i][2]
+        next_start, next_end = chunks[i + 1][0], chunks[i + 1][1]
+        for cut in (group_end, group_end + 1, (next_start + next_end) // 2, next_end - 1):
+            part = tmp_path / f"cut{cut}.mcap"
+            part.write_bytes(data[:cut])
+            with pytest.warns(TruncatedLogWarning, match="truncated log"):
+                run = load_run(part)
+            ticks = run.log_times_ns["/srarm/measurement"] // 1_000_000
+            assert np.array_equal(ticks, np.arange(1000 * (i + 1))), (cut, len(ticks))
+            rec = run.recovery
+            assert rec.truncated and rec.chunks == i + 1 and not rec.stopped
+            assert rec.last_time == pytest.approx((1000 * (i + 1) - 1) * 1e-3)
+            assert rec.planned_duration == pytest.approx(3.5) and rec.chunk_duration == 1.0
+            assert (rec.discarded_bytes > 0) == (cut != group_end)
+            assert f"data up to t = {rec.last_time:.3f} s of a planned 3.500 s" in rec.note
+
+
+def test_a_file_killed_before_any_chunk_has_metadata_but_no_messages(complete, tmp_path):
+    data = complete.read_bytes()
+    part = tmp_path / "early.mcap"
+    part.write_bytes(data[:_chunks(data)[0][1] - 50])  # inside the first chunk
+    with pytest.warns(TruncatedLogWarning):
+        run = load_run(part)
+    assert run.recovery.chunks == 0 and run.count("/srarm/measurement") == 0
+    assert run["/srarm/measurement"]["volts"].shape == (0,)  # empty, with the schema's fields
+    assert run.metadata["srarm"]["ticks"] == "3500" and run.attachments["a.txt"] == b"hello"
+
+
+def test_a_zero_filled_tail_counts_as_truncation(complete, tmp_path):
+    data = complete.read_bytes()
+    part = tmp_path / "zeros.mcap"
+    part.write_bytes(data[:_chunk_ends(data)[1]] + bytes(5000))
+    with pytest.warns(TruncatedLogWarning):
+        run = load_run(part)
+    assert run.recovery.chunks == 2 and run.recovery.discarded_bytes == 5000
+
+
+@pytest.mark.parametrize("content, match", [
+    (b"", "empty"),
+    (b"hello world, not a log at all", "not an MCAP file"),
+    (b"\x89MCAP", "truncated before its first record"),
+])
+def test_not_mcap_files_raise_one_clear_error(tmp_path, content, match):
+    path = tmp_path / "bad.mcap"
+    path.write_bytes(content)
+    with pytest.raises(LogError, match=match):
+        load_run(path)
+
+
+def test_corruption_inside_a_chunk_is_an_error_not_a_recovery(complete, tmp_path):
+    data = bytearray(complete.read_bytes())
+    ends = _chunk_ends(bytes(data))
+    data[ends[0] + 200] ^= 0xFF  # inside the second chunk's compressed bytes
+    path = tmp_path / "flip.mcap"
+    path.write_bytes(bytes(data))
+    with pytest.raises(LogError, match=r"corrupt|CRC|decompress"):
+        load_run(path)
+    garbage = bytearray(complete.read_bytes())
+    garbage[ends[0]] = 0x42  # an opcode that does not exist where a record should start
+    path.write_bytes(bytes(garbage))
+    with pytest.raises(LogError, match="unknown record opcode 0x42"):
+        load_run(path)
+
+
+def test_missing_file_and_unknown_names(complete, tmp_path):
+    with pytest.raises(LogError, match="does not exist"):
+        load_run(tmp_path / "nope.mcap")
+    run = load_run(complete)
+    with pytest.raises(LogError, match=r"no topic '/srarm/measurment'; did you mean '/srarm/measurement'\?"):
+        run["/srarm/measurment"]
+    with pytest.raises(LogError, match=r"no field of '/srarm/controller' 'weight'; did you mean 'weights'\?"):
+        run.field("/srarm/controller", "weight")
+    with pytest.raises(LogError, match="no topic '/srarm/x'"):
+        load_run(complete, topics=["/srarm/x"])
+    only = load_run(complete, topics=["/srarm/command"])
+    assert list(only.topics) == ["/srarm/command"]
+
+
+def test_complete_file_without_a_stop_is_flagged(tmp_path):
+    _write(tmp_path / "nostop.mcap", "inline", n=300, stop=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # not truncated: no warning
+        run = load_run(tmp_path / "nostop.mcap")
+    assert run.recovery is not None and not run.recovery.truncated and "no stop event" in run.recovery.note
+
+
+def _cli(capsys, *args: str) -> tuple[int, str, str]:
+    from srarm_twin.cli import main
+    status = main(list(args))
+    out = capsys.readouterr()
+    return status, out.out, out.err
+
+
+def test_cli_info_export_and_their_errors(complete, tmp_path, capsys):
+    status, out, err = _cli(capsys, "info", str(complete))
+    assert status == 0, err
+    assert "/srarm/measurement" in out and "3500 msgs" in out and "attachment a.txt" in out
+    csv_dir = tmp_path / "csv"
+    status, out, err = _cli(capsys, "export", str(complete), "--csv", str(csv_dir), "--topic", "/srarm/controller",
+                            "--topic", "/srarm/event")
+    assert status == 0, err
+    lines = (csv_dir / "srarm_controller.csv").read_text().splitlines()
+    assert lines[0].split(",")[:4] == ["time", "error", "weights[0]", "weights[1]"] and len(lines) == 3501
+    first = [float(v) for v in lines[1].split(",")]
+    run = load_run(complete)
+    assert first[0] == 0.0 and first[2:] == run["/srarm/controller"]["weights"][0].tolist()
+    assert (csv_dir / "srarm_event.csv").read_text().splitlines()[1].startswith("0.01,10,missed,deadline")
+    # truncated: info reports the recovery
+    data = complete.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: len(data) // 2])
+    status, out, _ = _cli(capsys, "info", str(cut))
+    assert status == 0 and "RECOVERY: " in out and "truncated log" in out
+    # errors: one line each, exit status 2
+    bad = tmp_path / "bad.mcap"
+    bad.write_text("not a log")
+    for args, match in ((("info", str(bad)), "not an MCAP file"),
+                        (("export", str(cut), "--csv", str(csv_dir), "--topic", "/srarm/comand"), "did you mean"),
+                        (("info", str(tmp_path / "missing.mcap")), "does not exist")):
+        status, _, err = _cli(capsys, *args)
+        assert status == 2 and len(err.strip().splitlines()) == 1 and match in err, err
+
+
+def test_the_console_entry_point_reports_a_bad_log_in_one_line(tmp_path):
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(b"\x89MCAP0\r\n" + bytes([0x42]) + bytes(20) + b"junk")
+    done = subprocess.run([sys.executable, "-m", "srarm_twin", "info", str(bad)], capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 2 and done.stderr.count("\n") == 1
+    assert done.stderr.startswith("srarm-twin info: error: ") and "corrupt" in done.stderr
+
+
+def test_describe_mentions_the_metadata(tmp_path):
+    from srarm_twin.reader import describe
+    path = tmp_path / "m.mcap"
+    meta = {"scenario": json.dumps({"name": "square"}), "controller": "afir", "rate": "1000.0", "ticks": "2",
+            "host": "bench-pc", "command_line": "srarm-twin run --scenario square"}
+    with RunLogger(path, period=1e-3, metadata=meta, writer="inline") as log:
+        for k in range(2):
+            log.record(k, 0.0, 0.0, 0.0, {"error": 0.0}, None)
+        log.stopped(2, "completed", "")
+    text = "\n".join(describe(load_run(path)))
+    assert "scenario square" in text and "controller afir" in text and "host bench-pc" in text
+    assert "command line: srarm-twin run --scenario square" in text and "stopped at tick 2: completed" in text
