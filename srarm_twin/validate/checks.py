@@ -252,12 +252,12 @@ def _tracking(e: np.ndarray, segments: Sequence[Segment], dt: float, th: Thresho
             figs["settling"] = Figure(np.zeros(b), th.settling_time, "<=", "s", applicable=False,
                                       note=f"no reference jump after the transient ({th.transient_of(k * dt):g} s)")
     else:
-        why = ("the reference has no constant segments" if not len(scenario.segment_ends(k * dt))
+        why = ("the reference has no constant segments" if not hasattr(scenario.signal, "segment_ends")
                else f"no constant segment ends after the transient ({th.transient_of(k * dt):g} s)")
         for name, unit in (("steady_state", "V"), ("settling", "s")):
             figs[name] = Figure(np.zeros(b), getattr(th, name if name == "steady_state" else "settling_time"),
                                 "<=", unit, applicable=False, note=why)
-    if len(scenario.segment_ends(k * dt)) == 0 and k:
+    if not hasattr(scenario.signal, "segment_ends") and k:  # a reference without constant segments
         tail = e[int(0.6 * k):]
         figs["rms_last40"] = Figure(np.sqrt(np.mean(tail**2, axis=0)), th.rms_last40, "<=", "V",
                                     [f"over {0.6 * k * dt:g}–{k * dt:g} s"] * b)
@@ -276,6 +276,18 @@ def hysteresis_cycles(res: np.ndarray, h: float) -> np.ndarray:
     ff = np.take_along_axis(s, idx, axis=0)
     changes = (ff[1:] != ff[:-1]) & (ff[:-1] != 0)
     return changes.sum(axis=0) / 2.0
+
+
+def _frequency(x: np.ndarray, h: float, dt: float) -> float:
+    """Hz of the oscillation in x (m,): half-periods between the first and last crossing."""
+    s = np.where(x > h, 1, np.where(x < -h, -1, 0))
+    nz = np.flatnonzero(s)
+    if nz.size < 2:
+        return 0.0
+    flips = nz[1:][s[nz[1:]] != s[nz[:-1]]]
+    if flips.size < 2:
+        return 0.0
+    return (flips.size - 1) / 2.0 / ((flips[-1] - flips[0]) * dt)
 
 
 def _moving_average(x: np.ndarray, w: int) -> np.ndarray:
@@ -309,7 +321,7 @@ def _oscillation(e: np.ndarray, segments: Sequence[Segment], dt: float, th: Thre
         amp = np.where(np.isfinite(amp), amp, np.inf)
         sustained = np.where(cycles >= th.oscillation_cycles, amp, 0.0)
         for j in np.flatnonzero(sustained > value):
-            where[j] = f"{cycles[j]:g} cycles ≈ {cycles[j] / length:.2f} Hz in {label}"
+            where[j] = f"{cycles[j]:g} cycles ≈ {_frequency(res[:, j], th.oscillation_amplitude / 2, dt):.2f} Hz in {label}"
         value = np.maximum(value, sustained)
     return Figure(value, th.oscillation_amplitude, "<=", "V", where,
                   note=f"sustained: ≥ {th.oscillation_cycles} cycles beyond ±{th.oscillation_amplitude / 2:g} V")

@@ -56,7 +56,7 @@ class ValidationConfig:
     overriding the default spreads. thresholds: a TOML file, mapping or Thresholds.
     sweep_scenario, sweep_duration: what the variants run. rate: control rate, Hz.
     workers: local processes (1: inline); chunks: tasks the sweep is split into (None: one per
-    worker). dask: a Dask scheduler address (then the sweep runs there).
+    worker, at least ~32 variants each; on Dask, 64 variants a task). dask: a Dask scheduler address (then the sweep runs there).
     """
 
     controller: str = "afir"
@@ -111,7 +111,7 @@ class ValidationResult:
     period: float
     wall_time: float
     sweep_wall_time: float
-    worst_run: Any = None
+    chunks: int = 0
     worst_variant: Variant | None = None
 
     @property
@@ -190,7 +190,8 @@ def plan(config: ValidationConfig) -> tuple[list[RunTask], list[RunTask], dict[s
 
     nominal_tasks = [task(f"nominal/{sc.name}", (nominal,), sc, config.duration or sc.duration, True) for sc in suite]
     variants = sample_variants(params, spreads, config.variants, seed=config.seed)
-    chunks = config.chunks or config.workers
+    chunks = config.chunks or (math.ceil(config.variants / 64) if config.dask else
+                               default_chunks(config.variants, config.workers))
     sweep_tasks = chunk_tasks(variants, chunks=chunks,
                               make=lambda tag, vs: task(f"sweep/{sweep_sc.name}#{tag}", vs, sweep_sc,
                                                         config.sweep_duration, False)) if variants else []
@@ -198,6 +199,12 @@ def plan(config: ValidationConfig) -> tuple[list[RunTask], list[RunTask], dict[s
               "variants": variants, "period": period, "scenarios": {s.name: s for s in [*suite, sweep_sc]},
               "sweep_scenario": sweep_sc, "limits": limits}
     return nominal_tasks, sweep_tasks, inputs
+
+
+def default_chunks(variants: int, workers: int) -> int:
+    """One chunk per worker, but at least ~32 variants a chunk: a BatchTwin step costs a fixed
+    ~0.1 ms of Python per tick on top of ~10 µs per variant, so small chunks waste the core."""
+    return max(1, min(workers, math.ceil(variants / 32)))
 
 
 # --------------------------------------------------------------------------- running
@@ -244,7 +251,7 @@ def validate(config: ValidationConfig, *, executor: Any = None,
         controller_toml=inputs["controller_toml"], params_toml=inputs["params"].to_toml(),
         thresholds=inputs["thresholds"], spreads=inputs["spreads"], variants=variants, checks=checks,
         results=merged, scenarios=inputs["scenarios"], period=inputs["period"],
-        wall_time=time.perf_counter() - started, sweep_wall_time=sweep_wall)
+        wall_time=time.perf_counter() - started, sweep_wall_time=sweep_wall, chunks=len(sweep_tasks))
     if sweep_tasks:
         result.worst_variant = worst_variant(result)
     return result
@@ -353,7 +360,7 @@ def to_record(result: ValidationResult) -> dict[str, Any]:
         "thresholds": result.thresholds.to_mapping(),
         "limits": dataclasses.asdict(Limits.of(result.params, result.thresholds)),
         "sweep": {"scenario": cfg.sweep_scenario, "duration": cfg.sweep_duration, "variants": len(result.variants),
-                  "chunks": cfg.chunks or cfg.workers, "executor": f"dask {cfg.dask}" if cfg.dask else
+                  "chunks": result.chunks, "executor": f"dask {cfg.dask}" if cfg.dask else
                   (f"process pool of {cfg.workers}" if cfg.workers > 1 else "inline"),
                   "wall_time": result.sweep_wall_time},
         "scopes": scopes,

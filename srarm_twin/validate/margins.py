@@ -115,7 +115,13 @@ def discrete_plant(params: TwinParams, *, period: float, angle: float, loop_dela
     hold = holding_command(lin, angle)
     ctrl = float(chain.ctrl_gain * (hold + chain.amp_offset))
     a, b = linearize(model, qpos=angle, ctrl=ctrl)
+    # hinge joints only: d(qpos)/dt = qvel exactly; `linearize` reads these rows off one
+    # semi-implicit Euler step, which leaves O(dt) terms in them (they move P's zero near z = -1)
+    nv = model.nv
+    a[:nv, :] = 0.0
+    a[:nv, nv:2 * nv] = np.eye(nv)
     b = b[:, :1] * chain.ctrl_gain  # DAQ volts in
+    b[:nv] = 0.0
     nx = a.shape[0]
     c = np.zeros((1, nx))
     c[0, 0] = chain.volts_per_rad  # qpos of the hinge (the only joint without backlash)
@@ -190,6 +196,13 @@ def loop_margins(plant: DiscretePlant, ctl: ControllerPolynomials, *, n: int = 4
         g = -20 * math.log10(m) if m > 0 else math.inf
         if g < gm:
             gm, w_pc = g, float(w[i] * (w[i + 1] / w[i]) ** f)
+    for w_end in (0.0, math.pi / plant.period):  # a crossover exactly at DC or Nyquist (L real there)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            l_end = complex(loop_response(plant, ctl, np.array([w_end]))[0])
+        if np.isfinite(l_end) and l_end.real < 0 and abs(l_end.imag) <= 1e-9 * abs(l_end):
+            g = -20 * math.log10(abs(l_end))
+            if g < gm:
+                gm, w_pc = g, w_end
     pm, w_gc = math.inf, math.nan
     above = mag >= 1.0
     for i in np.flatnonzero(above[1:] != above[:-1]):

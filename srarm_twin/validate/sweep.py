@@ -183,14 +183,15 @@ def local_executor(workers: int = 2) -> Iterator[cf.Executor]:
 
 
 @contextlib.contextmanager
-def dask_executor(address: str) -> Iterator[cf.Executor]:
-    """A Dask distributed cluster's executor (`Client(address).get_executor()`); closed after."""
+def dask_executor(address: str, *, timeout: float = 30.0) -> Iterator[cf.Executor]:
+    """A Dask distributed cluster's executor (`Client(address).get_executor()`); closed after.
+    timeout: seconds to wait for the scheduler."""
     try:
         from distributed import Client
     except ImportError as exc:  # pragma: no cover - a dependency of the project
         raise RuntimeError(f"--dask needs the 'distributed' package (pip install 'dask[distributed]'): {exc}") from None
     try:
-        client = Client(address, timeout=30, set_as_default=False)
+        client = Client(address, timeout=timeout, set_as_default=False)
     except (OSError, TimeoutError) as exc:
         raise OSError(f"cannot reach the Dask scheduler at {address!r}: {exc}") from None
     try:

@@ -1,0 +1,87 @@
+"""The interlock: a hardware run starts only with a passing validation of exactly its config and parameters."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+
+import pytest
+
+from controllers import AFIRConfig, PIDConfig
+from srarm_twin import load_params
+from srarm_twin.interlock import InterlockError, config_hash, require_validation
+
+AFIR = AFIRConfig().to_toml()
+LAB = load_params("lab-arm").to_toml()
+
+
+def write_record(path, *, passed=True, controller="afir", config=AFIR, params=LAB, failed=()):
+    record = {"schema": "srarm-twin/validation/1", "passed": passed, "failed": list(failed),
+              "controller": {"name": controller, "config_toml": config},
+              "params": {"name": "lab-arm", "toml": params},
+              "hashes": {"controller_config": config_hash(config), "params": config_hash(params)}}
+    path.write_text(json.dumps(record))
+    return path
+
+
+def test_config_hash_is_sha256_of_the_content_not_the_spelling():
+    a = 'taps = 10\nstep_size = 0.001\n[x]\nname = "y"\n'
+    b = '# a comment\nstep_size=0.001\ntaps   = 10\n\n[x]\nname = "y"  # trailing\n'
+    assert config_hash(a) == config_hash(b)
+    assert config_hash(a) != config_hash(a.replace("0.001", "0.002"))
+    canonical = json.dumps({"step_size": 0.001, "taps": 10, "x": {"name": "y"}}, sort_keys=True, separators=(",", ":"))
+    assert config_hash(a) == hashlib.sha256(canonical.encode()).hexdigest()
+    with pytest.raises(ValueError, match="not valid TOML"):
+        config_hash("taps = = 3")
+
+
+def test_a_matching_passing_validation_is_returned(tmp_path):
+    path = write_record(tmp_path / "validation.json")
+    record = require_validation(path, controller_config_toml=AFIR, params_toml=LAB)
+    assert record["passed"] is True
+
+
+def test_a_partial_config_file_matches_the_full_config_it_builds(tmp_path):
+    path = write_record(tmp_path / "validation.json")
+    # a user's file that leaves every field but one at its default, and the preset's own file
+    require_validation(path, controller_config_toml="taps = 10\n", params_toml=LAB)
+    assert require_validation(path, controller_config_toml=AFIR, params_toml=load_params("lab-arm").to_toml())
+
+
+def test_missing_file_says_how_to_make_one(tmp_path):
+    with pytest.raises(InterlockError, match="no validation at .*srarm-twin validate"):
+        require_validation(tmp_path / "validation.json", controller_config_toml=AFIR, params_toml=LAB)
+
+
+def test_a_failed_validation_is_refused_with_its_failures(tmp_path):
+    path = write_record(tmp_path / "v.json", passed=False, failed=["sweep/square/steady_state"])
+    with pytest.raises(InterlockError, match="did not pass.*sweep/square/steady_state"):
+        require_validation(path, controller_config_toml=AFIR, params_toml=LAB)
+
+
+def test_another_controller_config_is_refused(tmp_path):
+    path = write_record(tmp_path / "v.json")
+    other = AFIRConfig(step_size=0.002).to_toml()
+    with pytest.raises(InterlockError, match="controller config does not match"):
+        require_validation(path, controller_config_toml=other, params_toml=LAB)
+    with pytest.raises(InterlockError, match="controller config does not match"):
+        require_validation(path, controller_config_toml=PIDConfig().to_toml(), params_toml=LAB)
+
+
+def test_another_parameter_set_is_refused(tmp_path):
+    path = write_record(tmp_path / "v.json")
+    heavier = load_params("lab-arm").with_values({"link.mass": 0.2}).to_toml()
+    with pytest.raises(InterlockError, match="parameter set does not match.*lab-arm"):
+        require_validation(path, controller_config_toml=AFIR, params_toml=heavier)
+
+
+@pytest.mark.parametrize("content", ["not json", json.dumps({"hello": 1}), json.dumps([1, 2])])
+def test_a_file_that_is_no_validation_is_refused(tmp_path, content):
+    path = tmp_path / "v.json"
+    path.write_text(content)
+    with pytest.raises(InterlockError):
+        require_validation(path, controller_config_toml=AFIR, params_toml=LAB)
+
+
+def test_interlock_error_is_a_runtime_error():
+    assert issubclass(InterlockError, RuntimeError)  # the CLI reports it as one line

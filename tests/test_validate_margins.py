@@ -1,0 +1,114 @@
+"""Stability margins: against closed forms, against the closed-loop poles, against the laws themselves."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy import signal
+
+from controllers import PIDConfig, PIDController
+from srarm_twin import load_params
+from srarm_twin.twin import Twin
+from srarm_twin.validate.margins import (
+    ControllerPolynomials,
+    DiscretePlant,
+    closed_loop_poles,
+    controller_polynomials,
+    discrete_plant,
+    holding_command,
+    loop_margins,
+)
+
+T = 1e-3
+
+
+def first_order(a: float, b: float, delay: int = 0) -> DiscretePlant:
+    """P(z) = b z⁻¹ / (1 − a z⁻¹) (a ZOH'd first-order lag)."""
+    return DiscretePlant(np.array([0.0, b]), np.array([1.0, -a]), delay, T, 0.0, 0.0)
+
+
+def gain(k: float) -> ControllerPolynomials:
+    return ControllerPolynomials(np.array([k]), np.array([1.0]), "gain")
+
+
+@pytest.mark.parametrize("k", [0.5, 2.0, 10.0, 25.0])
+def test_first_order_loop_matches_the_closed_form(k):
+    a, b = 0.9, 0.05
+    m = loop_margins(first_order(a, b), gain(k))
+    # the only phase crossover is at Nyquist, z = -1: |L| = k b / (1 + a)
+    assert m.gain_margin == pytest.approx(20 * math.log10((1 + a) / (k * b)), abs=1e-6)
+    # the closed-loop pole is a - k b
+    assert m.spectral_radius == pytest.approx(abs(a - k * b), rel=1e-12)
+    assert m.stable == (abs(a - k * b) < 1) == (m.gain_margin > 0)
+
+
+def test_gain_margin_is_where_the_poles_reach_the_unit_circle():
+    plant = discrete_plant(load_params("thesis-square"), period=T, angle=0.5, loop_delay=2)
+    ctl = ControllerPolynomials(np.full(10, 2.0), np.array([1.0]), "afir")
+    m = loop_margins(plant, ctl)
+    assert m.stable and m.gain_margin > 6
+    g = 10 ** (m.gain_margin / 20)
+    for factor, stable in ((0.99, True), (1.01, False)):
+        scaled = ControllerPolynomials(ctl.num * g * factor, ctl.den, "scaled")
+        radius = np.max(np.abs(closed_loop_poles(plant, scaled)))
+        assert (radius < 1) == stable, (factor, radius)
+
+
+def test_phase_margin_is_the_delay_the_loop_tolerates():
+    params = load_params("thesis-sine")
+    ctl = ControllerPolynomials(np.full(10, 2.0), np.array([1.0]), "afir")
+    m = loop_margins(discrete_plant(params, period=T, angle=0.0), ctl)
+    ticks = math.radians(m.phase_margin) / (m.w_gc * T)  # extra whole ticks of delay to lose it all
+    assert 5 < ticks < 60
+    below = loop_margins(discrete_plant(params, period=T, angle=0.0, loop_delay=math.floor(ticks)), ctl)
+    above = loop_margins(discrete_plant(params, period=T, angle=0.0, loop_delay=math.ceil(ticks)), ctl)
+    assert below.stable and not above.stable
+
+
+@pytest.mark.parametrize(("lambda1", "lambda2", "preset"), [(5.0, 2.0, "thesis-square"), (1.7, 2.6, "thesis-sine")])
+@pytest.mark.parametrize("angle", [0.0, 1.2])
+def test_linearised_twin_is_the_thesis_plant(lambda1, lambda2, preset, angle):
+    """q'' + λ1 q' + λ2 sin q = u, linearised: P(s) = (10/π) / (s² + λ1 s + λ2 cos q0), ZOH by scipy."""
+    plant = discrete_plant(load_params(preset), period=T, angle=angle)
+    a = np.array([[0.0, 1.0], [-lambda2 * math.cos(angle), -lambda1]])
+    ref = signal.cont2discrete((a, np.array([[0.0], [1.0]]), np.array([[10 / math.pi, 0.0]]), np.zeros((1, 1))), T)
+    num, den = signal.ss2tf(*ref[:4])
+    w = np.logspace(-2, math.log10(math.pi / T) - 0.01, 200)
+    q = np.exp(-1j * w * T)
+    want = np.polyval(np.squeeze(num)[::-1], q) / np.polyval(den[::-1], q)
+    # |ΔP| / |P| (complex): mjd_transitionFD's Euler step of 1e-5 s leaves O(λ·dt) in A
+    assert np.max(np.abs(plant.response(w) - want) / np.abs(want)) < 5e-3
+    assert plant.hold == pytest.approx(lambda2 * math.sin(angle), rel=1e-3)  # b = 1 V⁻¹ rad/s²
+
+
+def test_holding_command_holds_the_arm_still():
+    params = load_params("lab-arm").with_values({"joint.frictionloss": 0.0, "sensor.noise": 0.0})
+    angle = 0.9
+    twin = Twin(params, control_period=T)
+    twin.reset(angle=angle)
+    twin.apply_command(holding_command(params, angle))
+    twin.advance(1000)
+    assert abs(twin.angle - angle) < 2e-3  # the 12-bit DAC rounds the command: a small drift
+
+
+def test_pid_polynomials_are_the_pid_law():
+    cfg = PIDConfig(kp=3.0, ki=2.0, kd=0.4, tf=0.01, derivative_on="error", u_max=1e9, slew_rate=None)
+    pid = PIDController(cfg, dt=T)
+    rng = np.random.default_rng(0)
+    e = rng.standard_normal(400)
+    u = np.array([pid.step(float(x), 0.0) for x in e])
+    ctl = controller_polynomials("pid", cfg, weights=None, dt=T)
+    # the law's first step takes s(-1) = s(0) (no derivative kick): the filter sees a zero-mean start
+    want = signal.lfilter(ctl.num, ctl.den, e) - signal.lfilter(
+        [cfg.kd / (cfg.tf + T)], [1.0, -cfg.tf / (cfg.tf + T)], np.r_[e[0], np.zeros(len(e) - 1)])
+    np.testing.assert_allclose(u, want, rtol=1e-9, atol=1e-9)
+
+
+def test_afir_polynomial_is_the_fir_of_the_weights():
+    theta = np.arange(1.0, 11.0)
+    ctl = controller_polynomials("afir", None, weights=theta, dt=T)
+    e = np.random.default_rng(1).standard_normal(50)
+    np.testing.assert_allclose(signal.lfilter(ctl.num, ctl.den, e), np.convolve(e, theta)[:50])
+    assert controller_polynomials("my.module:Law", None, weights=None, dt=T) is None
