@@ -16,6 +16,7 @@ written, and a failed render leaves no partial video.
 from __future__ import annotations
 
 import math
+import os
 import tempfile
 import time
 from dataclasses import dataclass
@@ -83,6 +84,7 @@ class RenderOptions:
         if t0 < replay.start - eps or t1 > replay.end + 1e-3 or not t1 > t0:
             raise ValueError(f"start/end ({t0:g}, {t1:g} s) must lie within the run's "
                              f"{replay.start:g}..{replay.end:g} s, start before end")
+        t1 = min(t1, replay.end)
         n = max(1, round((t1 - t0) / self.speed * self.fps))
         return t0 + np.arange(n) * (self.speed / self.fps)
 
@@ -208,7 +210,7 @@ def render_run(run_path: str | Path | Run, out_path: str | Path | None = None, *
             VideoWriter(out, width=width, height=height, fps=fps) as video:
         frames = None
         if into_mcap:
-            scratch = replay.path.with_name(f".{replay.path.stem}.camera.{id(source)}.mcap")
+            scratch = replay.path.with_name(f".{replay.path.stem}.camera.{os.getpid()}.mcap")
             frames = CameraFrames(scratch, frame_id=camera)
         try:
             for k in tqdm(range(len(source)), desc=f"render {out.name}", unit="frame", disable=not progress,
@@ -289,7 +291,8 @@ def _synthetic_replay(seconds: float) -> Replay:
     angle = ref / vpr * (1 - np.exp(-(t % 2) * 3)) * 0.98
     y = angle * vpr
     volts = {"reference": (t, ref), "measurement": (t, y), "command": (t, np.clip(2 * (ref - y), -10, 10))}
-    return Replay(Path("<benchmark>"), params, Trajectory(t, angle, "angle"), Trajectory(t, ref / vpr, "reference"), volts)
+    return Replay(Path("<benchmark>"), params, Trajectory(t, angle, "angle"), Trajectory(t, ref / vpr, "reference"),
+                  volts)
 
 
 def measure_render(frames: int = 120, *, width: int = 640, height: int = 480, camera: str = "front",
@@ -308,7 +311,8 @@ def measure_render(frames: int = 120, *, width: int = 640, height: int = 480, ca
         source.render(0)
         t = time.perf_counter()
         for k in range(1, len(source)):
-            source.view.frame(float(source.samples["angle"][k]), {"reference": 0.5}, out=source.frame[: source.view_height])
+            source.view.frame(float(source.samples["angle"][k]), {"reference": 0.5},
+                              out=source.frame[: source.view_height])
         scene_fps = (len(source) - 1) / (time.perf_counter() - t)
         video = VideoWriter(Path(tmp) / "bench.mp4", width=width, height=height, fps=options.fps)
         t = time.perf_counter()

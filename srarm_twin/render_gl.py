@@ -116,7 +116,8 @@ def open_gl_context(width: int, height: int):
     Raises GLUnavailableError, with what to install or set, when it cannot be made.
     """
     name = backend()
-    if name in ("glfw", "glx") and _SYSTEM == "Linux" and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+    display = os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+    if name in ("glfw", "glx") and _SYSTEM == "Linux" and not display:
         raise GLUnavailableError(f"MUJOCO_GL={name} needs a display and DISPLAY is not set; {_hint(name)}")
     try:
         with warnings.catch_warnings():

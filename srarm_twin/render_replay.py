@@ -55,7 +55,8 @@ class Trajectory:
             raise LogError(f"trajectory {self.label!r}: times ({t.size}) and angles ({a.size}) must match, and be > 0")
         if not np.isfinite(t).all() or (np.diff(t) < 0).any():
             bad = int(np.flatnonzero(~np.isfinite(t) | np.r_[False, np.diff(t) < 0])[0])
-            raise LogError(f"trajectory {self.label!r}: time must be finite and non-decreasing; row {bad} is {t[bad]!r}")
+            raise LogError(f"trajectory {self.label!r}: time must be finite and non-decreasing; "
+                           f"row {bad} is {t[bad]!r}")
         object.__setattr__(self, "t", t)
         object.__setattr__(self, "angle", a)
 
@@ -99,7 +100,7 @@ class Replay:
         times = np.asarray(times, dtype=float)
         nan = np.full(times.shape, np.nan)
         ref = self.reference
-        out = {"angle": self.angle.at(times),
+        out = {"angle": np.interp(times, self.angle.t, self.angle.angle),  # held at the ends
                "reference_angle": _hold(ref.t, ref.angle, times) if ref is not None else nan}
         for name in ("reference", "measurement", "command"):
             out[name] = _hold(*self.volts[name], times) if name in self.volts else nan

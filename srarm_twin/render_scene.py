@@ -177,6 +177,8 @@ class ArmView:
         angle (rad; missing, None or NaN: hidden). out: (height, width, 3) uint8 to fill."""
         if self._context is None:
             raise RuntimeError("ArmView.frame called after close()")
+        if not math.isfinite(angle):
+            raise SceneError(f"the link angle must be a finite number of rad, got {angle!r}")
         ghosts = ghosts or {}
         unknown = set(ghosts) - {g.name for g in self.ghosts}
         if unknown:
