@@ -81,7 +81,7 @@ class Recording:
         if len(bad):
             i = int(bad[0]) + 1
             raise RecordingError(f"recording {self.name!r}: time is not strictly increasing at sample {i} "
-                                 f"(t = {t[i]!r} s after {t[i - 1]!r} s)")
+                                 f"(t = {float(t[i])!r} s after {float(t[i - 1])!r} s)")
         set_ = object.__setattr__
         set_(self, "time", t)
         for name in ("command", "angle"):
@@ -375,7 +375,7 @@ def _from_csv(path: Path, m: ColumnMapping) -> Recording:
         if len(back):
             i = int(back[0]) + 1
             raise RecordingError(f"{path}: time is not strictly increasing at line {lines[i]} "
-                                 f"({m.time!r} = {values[i, index['time']]!r} after {values[i - 1, index['time']]!r})")
+                                 f"({m.time!r} = {float(values[i, index['time']])!r} after {float(values[i - 1, index['time']])!r})")
     else:
         t = np.arange(len(values)) * float(m.period)
     to_rad = _TO_RAD[m.angle_unit]
