@@ -21,7 +21,9 @@ position; rad):
   angle_scale = 1.0     # rad per unit (0.0174533 for degrees; negative flips the sign)
   angle_offset = 0.0    # rad, added after scaling
   label = "real rig"    # legend text
-Times are shifted so a CSV starts at 0 s (a recording starts when the run starts).
+Times are shifted so a CSV starts at 0 s (a recording starts when the run starts). A full
+column mapping of the recording import (`srarm_twin.recording.ColumnMapping`, recognised by
+its `command` key) works too: the CSV is then read by `load_recording` and its angle drawn.
 """
 
 from __future__ import annotations
@@ -169,7 +171,26 @@ def load_trajectory(source: str | Path | Run | Trajectory, *, mapping: str | Pat
     path = Path(source)
     if path.suffix.lower() not in (".csv", ".txt"):
         raise LogError(f"cannot compare with {str(path)!r}: expected a .mcap run log or a .csv recording")
+    if _is_recording_mapping(mapping):
+        from .recording import ColumnMapping, load_recording
+
+        if isinstance(mapping, dict):
+            mapping = ColumnMapping.from_mapping(mapping, origin="mapping")
+        rec = load_recording(path, mapping)
+        return Trajectory(rec.time - rec.time[0], rec.angle, label or path.stem)
     return _load_csv(path, _mapping(mapping), label)
+
+
+def _is_recording_mapping(mapping: str | Path | dict | None) -> bool:
+    """A column mapping of `srarm_twin.recording` (it names a command column)."""
+    if mapping is None:
+        return False
+    if isinstance(mapping, dict):
+        return "command" in mapping
+    try:
+        return "command" in tomllib.loads(Path(mapping).read_text())
+    except (OSError, tomllib.TOMLDecodeError):
+        return False  # _mapping() says what is wrong with it
 
 
 _MAPPING_KEYS = ("time", "rate", "time_scale", "angle", "angle_scale", "angle_offset", "label")

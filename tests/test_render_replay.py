@@ -111,3 +111,19 @@ def test_strip_chart_cursor_moves_with_time():
     assert xs[0] < xs[1] < xs[2] and xs[1] == pytest.approx((xs[0] + xs[2]) / 2, abs=1)
     chart.draw(region, 5.0)
     assert (region[:40, xs[1] - 1] == 235).all()  # the cursor, over the plot (not the labels)
+
+
+def test_a_recording_import_mapping_works_for_compare(shared_data):
+    """The column mappings of the recording import (examples/mappings) read the same CSV."""
+    from pathlib import Path
+
+    from srarm_twin.recording import load_recording
+
+    mapping = Path(__file__).resolve().parents[1] / "examples/mappings/gkeiel_dc_servo.toml"
+    if not mapping.is_file():
+        pytest.skip(f"{mapping} not found")
+    path = shared_data / "gkeiel_dc_servo/dc_motor_position_control_pid/data.csv"
+    traj = load_trajectory(path, mapping=mapping)
+    rec = load_recording(path, mapping)
+    assert traj.t == pytest.approx(rec.time - rec.time[0])
+    assert traj.angle == pytest.approx(rec.angle)

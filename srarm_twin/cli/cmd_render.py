@@ -29,7 +29,9 @@ A CSV for --compare needs a time column (time/t/timestamp, s) and an angle colum
   angle = "position"     # column name or 0-based index
   angle_scale = 1.0      # rad per unit (0.0174533 for degrees; negative flips the sign)
   angle_offset = 0.0     # rad added after scaling
-  label = "real rig"     # legend text"""
+  label = "real rig"     # legend text
+A column mapping of the recording import (examples/mappings/*.toml, with a command column)
+works as well."""
 
 
 def register(sub: argparse._SubParsersAction) -> None:
