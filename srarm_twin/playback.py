@@ -15,7 +15,9 @@ step lies inside one hold, and makes a sub-step input delay or an off-grid insta
 smooth function of time. The input delay is `amplifier.delay` of each variant, applied
 here to the drive signal (the models are compiled with delay 0), so it may take any
 value ≥ 0, not only whole physics steps; for whole steps it equals MuJoCo's own actuator
-delay. Before the first instant the drive holds the first command.
+delay (exactly with the Euler integrator; with RK4 MuJoCo samples the delayed control at the
+intermediate stages, a fraction of a step apart). Before the first instant the command is
+0 V, the DAQ's safe state, as before every run of the loop.
 
 Angles. The twin's prediction of a recorded angle is the sensor's view without noise or
 quantisation: q + sensor.offset / sensor.volts_per_rad, rad; an initial measured angle y0
@@ -49,25 +51,34 @@ class PlaybackError(ValueError):
 # --------------------------------------------------------------------------- held signals
 class HeldSignal:
     """Piecewise-constant signals values[b, i] held on [times[i], times[i+1]), one row per
-    variant; values[:, 0] before times[0], values[:, -1] after the last instant.
+    variant; `before[b]` before times[0] (default: values[:, 0]), values[:, -1] after the last.
 
-    times: (n,) s, strictly increasing. values: (B, n)."""
+    times: (n,) s, strictly increasing. values: (B, n). before: (B,) or None."""
 
-    def __init__(self, times: npt.ArrayLike, values: npt.ArrayLike) -> None:
+    def __init__(self, times: npt.ArrayLike, values: npt.ArrayLike, before: npt.ArrayLike | None = None) -> None:
         self.times = np.asarray(times, dtype=float)
         self.values = np.atleast_2d(np.asarray(values, dtype=float))
         if self.values.shape[1] != self.times.size:
             raise PlaybackError(f"held signal: {self.times.size} instants but values of shape {self.values.shape}")
+        nb = self.values.shape[0]
+        self.before = (self.values[:, 0].copy() if before is None
+                       else np.broadcast_to(np.asarray(before, dtype=float), (nb,)).copy())
         widths = np.diff(self.times)
-        self._cum = np.concatenate(
-            [np.zeros((self.values.shape[0], 1)), np.cumsum(self.values[:, :-1] * widths, axis=1)], axis=1)
+        self._cum = np.concatenate([np.zeros((nb, 1)), np.cumsum(self.values[:, :-1] * widths, axis=1)], axis=1)
+        self._rows = np.arange(nb)[:, None]
 
     def _index(self, x: np.ndarray) -> np.ndarray:
-        return np.clip(np.searchsorted(self.times, x, side="right") - 1, 0, self.times.size - 1)
+        """Index of the hold each x lies in; -1 before the first instant."""
+        return np.searchsorted(self.times, x, side="right") - 1
+
+    def _value(self, idx: np.ndarray) -> np.ndarray:
+        return np.where(idx < 0, self.before[:, None], self.values[self._rows, np.maximum(idx, 0)])
 
     def _integral(self, x: np.ndarray, idx: np.ndarray) -> np.ndarray:
-        rows = np.arange(self.values.shape[0])[:, None]
-        return self._cum[rows, idx] + self.values[rows, idx] * (x - self.times[idx])
+        """∫ from times[0] to x of the signal (negative before times[0])."""
+        i = np.maximum(idx, 0)
+        inside = self._cum[self._rows, i] + self.values[self._rows, i] * (x - self.times[i])
+        return np.where(idx < 0, self.before[:, None] * (x - self.times[0]), inside)
 
     def average(self, starts: npt.ArrayLike, width: float, delay: npt.ArrayLike = 0.0) -> np.ndarray:
         """(B, J) mean of each row's signal s(t − delay[b]) over [starts[j], starts[j] + width).
@@ -82,19 +93,17 @@ class HeldSignal:
         tol = _TOL * width
         ia = self._index(a + tol)
         ib = self._index(b - tol)
-        rows = np.arange(nb)[:, None]
-        same = ia == ib
-        out = self.values[rows, ia].copy()
-        if not same.all():
+        out = self._value(ia)
+        mixed = ia != ib
+        if mixed.any():
             mean = (self._integral(b, ib) - self._integral(a, ia)) / width
-            out[~same] = mean[~same]
+            out[mixed] = mean[mixed]
         return out
 
     def at(self, x: npt.ArrayLike) -> np.ndarray:
         """(B, J) the held value at instants x (J,)."""
         x = np.asarray(x, dtype=float)
-        idx = self._index(x + 1e-12 * max(1.0, float(np.abs(self.times).max(initial=1.0))))
-        return self.values[:, idx]
+        return self._value(self._index(x + 1e-12 * max(1.0, float(np.abs(self.times).max(initial=1.0)))))
 
 
 # --------------------------------------------------------------------------- variants
@@ -117,19 +126,28 @@ class Variants:
         return len(self.params)
 
 
-def prepare_variants(variants: Sequence[TwinParams], *, timestep: float | None = None) -> Variants:
-    """Compile every parameter set (amplifier.delay moved out of the model; sim.timestep
-    replaced by `timestep` when given) and check they share one model layout."""
+def model_params(params: TwinParams, *, timestep: float | None = None) -> TwinParams:
+    """The parameters a playback model is compiled from: amplifier.delay 0 (the playback
+    delays the drive itself), sim.timestep replaced by `timestep` when given."""
+    changes: dict[str, object] = {"amplifier.delay": 0.0}
+    if timestep is not None:
+        changes["sim.timestep"] = timestep
+    return params.with_values(changes)
+
+
+def prepare_variants(variants: Sequence[TwinParams], *, timestep: float | None = None,
+                     models: Sequence[mujoco.MjModel] | None = None) -> Variants:
+    """Compile every parameter set (see `model_params`; or take `models`, one per set,
+    compiled from `model_params(p, timestep=...)`) and check they share one model layout."""
     if not variants:
         raise PlaybackError("playback needs at least one parameter set")
     params = list(variants)
-    compiled = []
-    for p in params:
-        changes: dict[str, object] = {"amplifier.delay": 0.0}
-        if timestep is not None:
-            changes["sim.timestep"] = timestep
-        compiled.append(p.with_values(changes))
-    models = [compile_model(p) for p in compiled]
+    if models is None:
+        models = [compile_model(model_params(p, timestep=timestep)) for p in params]
+    else:
+        models = list(models)
+        if len(models) != len(params):
+            raise PlaybackError(f"{len(params)} parameter sets but {len(models)} models")
     first = models[0]
     steps = {m.opt.timestep for m in models}
     if len(steps) != 1:
@@ -227,7 +245,8 @@ def replay(variants: Sequence[TwinParams] | Variants, times: npt.ArrayLike, comm
     starts = np.array([t[a] for a, _ in segs])
     nstep = int(max(math.ceil((t[b - 1] - t[a]) / h - 1e-9) for a, b in segs))
     nstep = max(nstep, 1)
-    held = HeldSignal(t, _drive(v, np.broadcast_to(u, (v.size, u.size))))
+    # before the first instant the drive is the DAQ's safe state, 0 V (what a delay reaches back to)
+    held = HeldSignal(t, _drive(v, np.broadcast_to(u, (v.size, u.size))), before=_drive(v, np.zeros(v.size)))
     grid = np.arange(nstep)
     # control (B, S, N): the mean drive over each physics step of each segment
     step_starts = (starts[:, None] + grid[None, :] * h).ravel()
@@ -276,6 +295,12 @@ def rerun_timestep(period: float, timestep: float) -> float:
     return period / n
 
 
+def rerun_model_timestep(period: float, timestep: float) -> float | None:
+    """The `timestep` argument of `model_params` for a rerun at period (None: unchanged)."""
+    h = rerun_timestep(period, timestep)
+    return None if math.isclose(h, timestep, rel_tol=1e-12) else h
+
+
 def rerun(variants: Sequence[TwinParams] | Variants, reference: npt.ArrayLike, *, period: float,
           controller: object, q0: float = 0.0, qd0: float = 0.0, t0: float = 0.0,
           nthread: int | None = None, progress: Callable[[int, int], None] | None = None) -> RerunResult:
@@ -290,8 +315,7 @@ def rerun(variants: Sequence[TwinParams] | Variants, reference: npt.ArrayLike, *
     if isinstance(variants, Variants):
         v = variants
     else:
-        h = rerun_timestep(period, variants[0].sim.timestep)
-        v = prepare_variants(variants, timestep=None if math.isclose(h, variants[0].sim.timestep) else h)
+        v = prepare_variants(variants, timestep=rerun_model_timestep(period, variants[0].sim.timestep))
     nsub = round(period / v.timestep)
     if not math.isclose(nsub * v.timestep, period, rel_tol=1e-9):
         raise PlaybackError(f"rerun period {period:g} s is not a whole number of physics steps ({v.timestep:g} s)")
@@ -312,14 +336,21 @@ def rerun(variants: Sequence[TwinParams] | Variants, reference: npt.ArrayLike, *
     rngs = [np.random.default_rng(p.sensor.seed) for p in v.params]
     lim = np.asarray(ch.full_scale)
     delayed = bool(np.any(v.delay > 0))
-    memory = int(math.ceil(float(v.delay.max(initial=0.0)) / period)) + 2   # ticks of history a delay reaches
+    if delayed:
+        # the delayed drive over substep j of tick k mixes the commands of ticks k − m − 1
+        # and k − m (d = m·period + f, 0 <= f < period): weights fixed per variant and substep
+        m = np.floor(v.delay / period + 1e-9).astype(int)                       # (B,)
+        f = v.delay - m * period
+        a = np.arange(nsub)[None, :] * v.timestep - f[:, None]                  # (B, J)
+        w_prev = np.clip(-a, 0.0, v.timestep) / v.timestep
+        w_cur = 1.0 - w_prev
+        rows = np.arange(v.size)
+        safe = _drive(v, np.zeros(v.size))   # before the first tick the output was 0 V
     angles = np.empty((v.size, nk))
     meas = np.empty((v.size, nk))
     cmds = np.empty((v.size, nk))
     ctrl_hist = np.empty((v.size, nk))
     ctrl_view = b.bind("ctrl")
-    h = v.timestep
-    sub_starts = np.arange(nsub) * h
     noise = np.zeros(v.size)
     ctl.reset()
     for k in range(nk):
@@ -337,9 +368,9 @@ def rerun(variants: Sequence[TwinParams] | Variants, reference: npt.ArrayLike, *
             ctrl_view[:, 0] = c
             b.step(nstep=nsub)
         else:
-            first = max(0, k - memory)
-            held = HeldSignal(np.arange(first, k + 1) * period, ctrl_hist[:, first: k + 1])
-            block = held.average(k * period + sub_starts, h, v.delay)
+            cur = np.where(k - m >= 0, ctrl_hist[rows, np.maximum(k - m, 0)], safe)
+            prev = np.where(k - m - 1 >= 0, ctrl_hist[rows, np.maximum(k - m - 1, 0)], safe)
+            block = w_prev * prev[:, None] + w_cur * cur[:, None]
             b.rollout(nsub, control=block[:, :, None], record=())
         if progress is not None and (k + 1) % 1000 == 0:
             progress(k + 1, nk)
@@ -348,9 +379,10 @@ def rerun(variants: Sequence[TwinParams] | Variants, reference: npt.ArrayLike, *
 
 
 # --------------------------------------------------------------------------- state estimates
-def smooth_velocity(times: npt.ArrayLike, angle: npt.ArrayLike, *, window: float = 0.05) -> np.ndarray:
-    """Angular velocity, rad/s, from a (quantised, noisy) angle: a Savitzky–Golay derivative
-    (quadratic over `window` s) on a uniform grid at the median period, read back at times."""
+def smooth_state(times: npt.ArrayLike, angle: npt.ArrayLike, *, window: float = 0.1) -> tuple[np.ndarray, np.ndarray]:
+    """(angle rad, velocity rad/s) at times from a (quantised, noisy) angle: a Savitzky–Golay
+    fit (quadratic over `window` s, centred) on a uniform grid at the median period, read
+    back at times. Smoothing the angle too takes out most of a coarse sensor's rounding."""
     from scipy.signal import savgol_filter
 
     t = np.asarray(times, dtype=float)
@@ -363,6 +395,13 @@ def smooth_velocity(times: npt.ArrayLike, angle: npt.ArrayLike, *, window: float
     if npts > m:
         npts = m if m % 2 else m - 1
     if npts < 3:
-        return np.gradient(y, t)
-    vel = savgol_filter(yg, npts, min(2, npts - 1), deriv=1, delta=dt, mode="interp")
-    return np.interp(t, grid, vel)
+        return y.copy(), np.gradient(y, t)
+    order = min(2, npts - 1)
+    pos = savgol_filter(yg, npts, order, mode="interp")
+    vel = savgol_filter(yg, npts, order, deriv=1, delta=dt, mode="interp")
+    return np.interp(t, grid, pos), np.interp(t, grid, vel)
+
+
+def smooth_velocity(times: npt.ArrayLike, angle: npt.ArrayLike, *, window: float = 0.1) -> np.ndarray:
+    """Angular velocity, rad/s, from a (quantised, noisy) angle; see `smooth_state`."""
+    return smooth_state(times, angle, window=window)[1]

@@ -152,3 +152,31 @@ def test_direction_asymmetric_gain_and_dead_zone() -> None:
     dead = base.with_values({"amplifier.deadband": 3.0, "joint.frictionloss": 0.0})
     assert np.abs(replay([dead], t, np.full(1000, 2.9), q0=0.0)).max() < 1e-9
     assert np.abs(_twin_run(dead, 1e-3, np.full(1000, 2.9))).max() < 1e-9
+
+
+@pytest.mark.parametrize("delay", [0.002, 0.0035])
+def test_rerun_input_delay_matches_the_loop_and_the_replay(delay) -> None:
+    # whole steps: run_loop on a twin with MuJoCo's actuator delay (Euler: exact); any delay:
+    # the closed loop's commands replayed open loop give the same angles
+    p = load_params("lab-arm").with_values({"sensor.noise": 0.0, "sim.integrator": "Euler",
+                                             "sim.timestep": 5e-4, "amplifier.delay": delay})
+    period, n = 1e-3, 2000
+    refs = np.where((np.arange(n) * period) % 1 < 0.5, 2.0, -2.0)
+    res = rerun([p], refs / p.sensor.volts_per_rad, period=period,
+                controller=lambda b: make_controller("pid", None, dt=period, batch=b))
+    again = replay([p], res.time, res.command[0], q0=0.0)[0]
+    np.testing.assert_allclose(again, res.angle[0], atol=1e-12)
+    if delay == 0.002:
+        daq = open_twin_daq(p, period)
+        rows = []
+
+        class Rec:
+            def record(self, k, r, y, u, state, truth):
+                rows.append(truth["q"])
+
+            def stopped(self, *a):
+                pass
+
+        with daq:
+            run_loop(make_controller("pid", None, dt=period), daq, daq.native_clock(period), refs, recorder=Rec())
+        np.testing.assert_allclose(res.angle[0], rows, atol=1e-12)

@@ -13,8 +13,9 @@ copies like every controller.
 Units at the seam. The controller receives reference and measurement in the twin's sensor
 volts and converts the error to degrees with `deg_per_volt` (180: the `gkeiel-servo`
 preset's potentiometer, 1/π V/rad, the ADC's ±10 V spanning the pot's ±1800°); it writes
-u_fw · `command_per_unit` (0.001: the duty fraction, ±1, as the recordings' command column is
-mapped). The sample period T is the controller's dt.
+u_fw · `command_per_unit` (0.01: ±1000 = ±100 % duty = ±10 V, as examples/mappings/
+gkeiel_dc_servo.toml maps the recordings' command column). The sample period T is the
+controller's dt.
 """
 
 from __future__ import annotations
@@ -44,7 +45,7 @@ class _SeamConfig(ControllerConfig):
     command written per firmware unit. u_limit: saturation, firmware units."""
 
     deg_per_volt: float = 180.0
-    command_per_unit: float = 0.001
+    command_per_unit: float = 0.01
     u_limit: float = 1000.0
 
     def _check_seam(self) -> None:

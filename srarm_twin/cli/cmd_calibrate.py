@@ -1,0 +1,116 @@
+"""`srarm-twin calibrate`: fit twin parameters to recordings through mujoco.sysid."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+
+from ..calibrate import CalibrationConfig, calibrate, fittable_names, parse_fit, write_calibration
+from ..compare import MODES
+from ..params import load_params
+from ..recording import add_mapping_arguments, load_recording, mapping_from_args
+
+DESCRIPTION = """\
+Fit the named parameters of a start parameter file to one or more recordings: box-constrained
+least squares through mujoco.sysid (its ParameterDict, ModelSequences and residual pipeline,
+with the project's batched rollouts as custom_rollout: commands held at the recorded
+instants, the rig's controller in the loop for rerun), a global stage (Latin-hypercube
+samples of the box, in one batched rollout) and local fits from the start and the best
+samples (MuJoCo's minimize.least_squares).
+
+--fit NAME[=lo:hi],...  dotted TwinParams names (srarm-twin calibrate --list shows them all;
+  motor.lugre.coulomb etc. for LuGre elements), each with optional bounds. Without bounds a
+  positive start value gets [start/10, 10·start]; a start of 0 needs bounds (amplifier.delay
+  defaults to 0:0.05). Bounds that exclude the start value are an error.
+
+Writes OUT.toml (the start parameters with the fitted values; [sources] says how each was
+found) and OUT.report/ (report.json, report.md: values with 95 % confidence intervals from
+the Jacobian at the optimum, which parameters the data cannot tell apart — e.g. amplifier
+gain, resistance and inertia scale together without a current measurement — fit % before
+and after per recording, residual plots, wall time).
+
+  srarm-twin calibrate ../shared/data/gkeiel_dc_servo/dc_motor_position_control_pid_step/data.csv \\
+      --mapping examples/mappings/gkeiel_dc_servo.toml --params models/presets/gkeiel-servo.toml \\
+      --fit amplifier.gain=0.3:5,amplifier.gain_negative=0.3:5,joint.frictionloss=0.05:5 \\
+      --mode windows --out runs/gkeiel.toml"""
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("calibrate", help="fit twin parameters to recordings", description=DESCRIPTION,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("recordings", type=Path, nargs="*", metavar="DATA", help="run logs (.mcap) or CSV recordings")
+    src = p.add_mutually_exclusive_group()
+    src.add_argument("--params", metavar="START.toml", help="start parameters: a TOML file (or a preset name)")
+    src.add_argument("--preset", metavar="P", help="start parameters: a preset")
+    p.add_argument("--fit", action="append", metavar="NAME[=lo:hi],...", help="parameters to fit (repeatable)")
+    p.add_argument("--list", action="store_true", help="list the names --fit accepts and exit")
+    p.add_argument("--mode", choices=MODES, default="windows", help="windows (default), replay or rerun")
+    p.add_argument("--window", type=float, default=1.0, metavar="S", help="windows' length, s (default 1.0)")
+    p.add_argument("--controller", metavar="NAME", help="rerun's controller (default: the recording's)")
+    p.add_argument("--config", metavar="FILE", help="the controller's config TOML")
+    p.add_argument("--rate", type=float, metavar="HZ", help="rerun's control rate (default: the recording's)")
+    p.add_argument("--window-from", type=float, metavar="T0", help="use each recording from T0 s (its own time)")
+    p.add_argument("--window-to", type=float, metavar="T1", help="use each recording up to T1 s")
+    p.add_argument("--global-samples", type=int, default=12, metavar="N",
+                   help="samples of the box in the global stage (default 12; 0: none)")
+    p.add_argument("--starts", type=int, default=3, metavar="N", help="local fits at most (default 3)")
+    p.add_argument("--max-iters", type=int, default=25, metavar="N", help="iterations per local fit (default 25)")
+    p.add_argument("--seed", type=int, default=0, metavar="N", help="seed of the global stage's samples")
+    p.add_argument("--out", type=Path, metavar="FILE.toml", help="calibrated parameters (report in FILE.report/)")
+    p.add_argument("--no-plots", action="store_true", help="skip the residual plots")
+    add_mapping_arguments(p)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.list:
+        print("\n".join(fittable_names()))
+        return 0
+    if not args.recordings:
+        raise ValueError("give one or more recordings (DATA...)")
+    if not (args.params or args.preset):
+        raise ValueError("give the start parameters: --params START.toml (or --preset P)")
+    if not args.fit:
+        raise ValueError("give the parameters to fit: --fit NAME[=lo:hi],...")
+    if args.out is None:
+        raise ValueError("give --out FILE.toml for the calibrated parameters")
+    start = load_params(args.params or args.preset)
+    fit = parse_fit(args.fit, start)
+    mapping = mapping_from_args(args)
+    recs = []
+    for path in args.recordings:
+        rec = load_recording(path, mapping if path.suffix.lower() != ".mcap" else None)
+        if args.window_from is not None or args.window_to is not None:
+            lo = rec.time[0] if args.window_from is None else args.window_from
+            hi = rec.time[-1] if args.window_to is None else args.window_to
+            rec = rec.window(lo, hi)
+        recs.append(rec)
+    names = [r.name for r in recs]
+    if len(set(names)) != len(names):
+        raise ValueError(f"two recordings have the same name ({names}); give distinct files")
+    config = CalibrationConfig(mode=args.mode, window=args.window, controller=args.controller,
+                               controller_config=args.config, rate=args.rate, global_samples=args.global_samples,
+                               starts=args.starts, max_iters=args.max_iters, seed=args.seed)
+    started = time.perf_counter()
+
+    def say(msg: str) -> None:
+        print(f"  [{time.perf_counter() - started:6.1f} s] {msg}", file=sys.stderr, flush=True)
+
+    result = calibrate(recs, start, fit, config, progress=say)
+    paths = write_calibration(result, args.out, plots=not args.no_plots)
+    print(f"calibrated {len(fit)} parameter(s) on {len(recs)} recording(s), {config.mode} mode, "
+          f"in {result.wall_time:.1f} s wall ({result.evaluations} rollouts)")
+    for f in fit:
+        v, ci = result.values[f.name], result.intervals[f.name]
+        ci_text = "± inf" if not math.isfinite(ci) else f"± {ci:.3g}"
+        flag = "" if result.identifiable[f.name] else "   NOT identifiable"
+        print(f"  {f.name:28s} {f.start:12.6g} -> {v:12.6g} {ci_text} (95 %){flag}")
+    for group in result.not_separable:
+        print(f"  not separable from these data: {', '.join(group)}")
+    for r in result.recordings:
+        print(f"  {r['name']}: fit {r['fit_before']:.2f} % -> {r['fit_after']:.2f} %")
+    print("  wrote " + ", ".join(str(p) for p in paths[:3]) + (f" and {len(paths) - 3} plots" if len(paths) > 3 else ""))
+    return 0

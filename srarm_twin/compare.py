@@ -1,0 +1,418 @@
+"""Twin against real: one recording, one parameter set, three ways of driving the twin.
+
+  rec = load_recording("real.csv", mapping="rig.toml")
+  result = compare(rec, load_params("gkeiel-servo"), CompareConfig(mode="rerun"))
+  result.metrics["angle"].fit, result.metrics["command"].lag
+  write_comparison(result, Path("runs/cmp"))          # compare.json, compare.png
+
+Modes (see `srarm_twin.playback` for the timing rules):
+  rerun    closed loop: the recorded reference drives a controller (the recording's own, from
+           its metadata, or one named, e.g. "srarm_twin.rigs.gkeiel:GkeielPID") around the twin
+           at the recording's rate (or `rate`); the angle and the command are compared. The
+           primary comparison: a feedback-stabilised run cannot be replayed open loop.
+  replay   open loop: the recorded command, held at the recording's own instants, drives the
+           twin from the recorded initial state, physics at its own step.
+  windows  short replays (`window` s each) restarted from the measured state (angle, and the
+           recorded velocity or a smoothed derivative of the angle): the robust open-loop
+           prediction figure where long free runs drift or diverge.
+
+Metrics per signal (`srarm_twin.metrics`): NRMSE fit %, RMSE, max error, lag (twin behind
+real, s); for each reference step, rise time, overshoot, settling time and steady-state error
+of real and twin side by side.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import json
+import math
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal, Protocol
+
+import numpy as np
+
+from controllers import make_controller
+
+from .metrics import SignalMetrics, signal_metrics, step_table
+from .params import TwinParams
+from .playback import (HeldSignal, Variants, prepare_variants, replay, rerun, rerun_model_timestep, smooth_state,
+                       smooth_velocity, windows)
+
+Mode = Literal["rerun", "replay", "windows"]
+MODES: tuple[str, ...] = ("rerun", "replay", "windows")
+
+
+class CompareError(ValueError):
+    """A recording and a parameter set that cannot be compared as asked."""
+
+
+class RecordingLike(Protocol):
+    """What comparison reads of a recording (`srarm_twin.recording.Recording`)."""
+
+    name: str
+    time: np.ndarray
+    command: np.ndarray
+    angle: np.ndarray
+    reference: np.ndarray | None
+    velocity: np.ndarray | None
+    meta: Mapping[str, Any]
+
+
+@dataclass(frozen=True)
+class CompareConfig:
+    """How to drive the twin. mode: rerun | replay | windows. controller: a registered name or
+    "module:Class" for rerun (None: the recording's metadata, then the rig laws of
+    `srarm_twin.rigs`). controller_config: TOML file/text or mapping of its fields.
+    window: windows' length, s. rate: rerun's control rate, Hz (None: the recording's).
+    delay: input delay, s, replacing amplifier.delay (None: the parameters'). velocity_window:
+    the smoothing span of the velocity estimate for windows' initial states, s."""
+
+    mode: Mode = "rerun"
+    controller: str | None = None
+    controller_config: str | Mapping[str, Any] | None = None
+    window: float = 1.0
+    rate: float | None = None
+    delay: float | None = None
+    velocity_window: float = 0.1
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            import difflib
+            near = difflib.get_close_matches(str(self.mode), MODES, n=1)
+            hint = f"; did you mean {near[0]!r}?" if near else ""
+            raise CompareError(f"mode must be one of {', '.join(MODES)}, got {self.mode!r}{hint}")
+        if not (self.window > 0):
+            raise CompareError(f"window must be > 0 s, got {self.window!r}")
+        if self.rate is not None and not (self.rate > 0):
+            raise CompareError(f"rate must be > 0 Hz, got {self.rate!r}")
+        if self.delay is not None and not (self.delay >= 0):
+            raise CompareError(f"delay must be >= 0 s, got {self.delay!r}")
+        if not (self.velocity_window > 0):
+            raise CompareError(f"velocity_window must be > 0 s, got {self.velocity_window!r}")
+
+
+@dataclass
+class Comparison:
+    """The result. time: (n,) the recording's instants, s. real/twin: per signal ("angle",
+    rad; "command", the seam's unit, rerun only) the (n,) arrays compared. metrics: per signal.
+    steps: real and twin step figures. windows: per window {t0, t1, fit} (windows mode)."""
+
+    name: str
+    mode: str
+    params: TwinParams
+    time: np.ndarray
+    real: dict[str, np.ndarray]
+    twin: dict[str, np.ndarray]
+    metrics: dict[str, SignalMetrics]
+    steps: list[dict[str, Any]] = field(default_factory=list)
+    windows: list[dict[str, float]] = field(default_factory=list)
+    info: dict[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Every figure, JSON-ready (compare.json)."""
+        return {
+            "recording": self.name,
+            "mode": self.mode,
+            "params": self.params.name,
+            "samples": int(self.time.size),
+            "duration": float(self.time[-1] - self.time[0]),
+            "metrics": {k: m.to_dict() for k, m in self.metrics.items()},
+            "steps": self.steps,
+            "windows": self.windows,
+            **self.info,
+        }
+
+
+# --------------------------------------------------------------------------- checks
+def check_recording(rec: RecordingLike) -> None:
+    """One clear error for a recording that cannot drive the twin."""
+    t = np.asarray(rec.time, dtype=float)
+    if t.ndim != 1 or t.size < 2:
+        raise CompareError(f"recording {rec.name!r} needs at least 2 samples, got {t.size}")
+    if rec.command is None:
+        raise CompareError(f"recording {rec.name!r} has no command column: the twin needs the input it was given")
+    for what in ("command", "angle"):
+        a = np.asarray(getattr(rec, what), dtype=float)
+        if a.shape != t.shape:
+            raise CompareError(f"recording {rec.name!r}: {what} has {a.size} samples, time has {t.size}")
+        if not np.isfinite(a).all():
+            raise CompareError(f"recording {rec.name!r}: {what} has non-finite values")
+    if not (np.diff(t) > 0).all():
+        raise CompareError(f"recording {rec.name!r}: time must be strictly increasing")
+
+
+def _with_delay(params: TwinParams, delay: float | None) -> TwinParams:
+    return params if delay is None else params.with_values({"amplifier.delay": float(delay)})
+
+
+def model_timestep(rec: RecordingLike, params: TwinParams, config: CompareConfig) -> float | None:
+    """The physics step the playback models of rec need (None: params' own): a rerun's step
+    divides its control period."""
+    if config.mode != "rerun":
+        return None
+    period = 1.0 / config.rate if config.rate else recording_period(rec)
+    return rerun_model_timestep(period, params.sim.timestep)
+
+
+def recording_period(rec: RecordingLike) -> float:
+    """The recording's nominal sample period, s: its metadata's `period` (or 1/`rate`), else
+    the median of its time steps."""
+    meta = _meta(rec)
+    for key, conv in (("period", float), ("rate", lambda v: 1.0 / float(v))):
+        if key in meta:
+            try:
+                value = conv(meta[key])
+            except (TypeError, ValueError, ZeroDivisionError):
+                continue
+            if value > 0 and math.isfinite(value):
+                return value
+    return float(np.median(np.diff(np.asarray(rec.time, dtype=float))))
+
+
+def _meta(rec: RecordingLike) -> dict[str, Any]:
+    """The recording's metadata, with the "srarm" record of an MCAP run of this project
+    (controller, controller_config, rate, period, params) merged in."""
+    meta = dict(rec.meta or {})
+    inner = meta.get("srarm")
+    if not isinstance(inner, Mapping) and meta.get("format") == "mcap" and meta.get("source"):
+        inner = _run_metadata(str(meta["source"]))
+    if isinstance(inner, Mapping):
+        meta = {**dict(inner), **{k: v for k, v in meta.items() if k != "srarm"}}
+    return meta
+
+
+@functools.lru_cache(maxsize=16)
+def _run_metadata(path: str) -> Mapping[str, str]:
+    from .reader import LogError, load_run
+
+    try:
+        return dict(load_run(path, topics=()).metadata.get("srarm", {}))
+    except (LogError, OSError, TypeError):
+        return {}
+
+
+def recording_params(rec: RecordingLike) -> TwinParams | None:
+    """The parameter set an MCAP run of this project was made with (None for other sources)."""
+    text = _meta(rec).get("params")
+    return TwinParams.from_toml(text, origin=f"{rec.name} metadata") if isinstance(text, str) else None
+
+
+def resolve_controller(rec: RecordingLike, config: CompareConfig) -> tuple[str, Any]:
+    """(controller name, config) for a rerun: the one asked for, else the recording's metadata
+    ("controller", "controller_config"), else a documented rig law (srarm_twin.rigs)."""
+    if config.controller:
+        return config.controller, config.controller_config
+    meta = _meta(rec)
+    if meta.get("controller"):
+        return str(meta["controller"]), config.controller_config or meta.get("controller_config") or None
+    from .rigs.gkeiel import run_controller
+
+    for key in (meta.get("source"), meta.get("path"), rec.name):
+        if key:
+            try:
+                name, cfg = run_controller(str(key))
+            except LookupError:
+                continue
+            return name, config.controller_config or cfg
+    raise CompareError(
+        f"rerun needs the controller the rig ran: recording {rec.name!r} names none in its metadata; "
+        "give one (--controller NAME or module:Class, with --config FILE)")
+
+
+# --------------------------------------------------------------------------- the three modes
+def _initial_velocity(rec: RecordingLike, window: float) -> np.ndarray:
+    if rec.velocity is not None:
+        v = np.asarray(rec.velocity, dtype=float)
+        if v.shape == np.shape(rec.time) and np.isfinite(v).all():
+            return v
+    return smooth_velocity(rec.time, rec.angle, window=window)
+
+
+def initial_states(rec: RecordingLike, segments: list[tuple[int, int]], window: float) -> tuple[np.ndarray, np.ndarray]:
+    """Measured (angle rad, velocity rad/s) at each segment's start: the recorded angle and
+    velocity where the recording has a velocity; otherwise both from a Savitzky–Golay fit over
+    `window` s (the smoothed angle as well, which takes out most of a coarse sensor's rounding)."""
+    starts = [a for a, _ in segments]
+    if rec.velocity is not None:
+        return np.asarray(rec.angle, dtype=float)[starts], _initial_velocity(rec, window)[starts]
+    q, qd = smooth_state(rec.time, rec.angle, window=window)
+    return q[starts], qd[starts]
+
+
+def predict(rec: RecordingLike, params: TwinParams, config: CompareConfig, *,
+            variants: list[TwinParams] | None = None, models: list[Any] | None = None) -> dict[str, Any]:
+    """The twin's predictions at the recording's instants for one or more variants.
+
+    variants: parameter sets (default [params]); models: their compiled playback models
+    (`model_params(p, timestep=model_timestep(rec, p, config))`), or None to compile here.
+    Returns {"angle": (B, n), "command": (B, n) or None, "windows": segments or None,
+    "controller": (name, config) or None, "period": rerun period or None}."""
+    check_recording(rec)
+    vs = [_with_delay(p, config.delay) for p in (variants or [params])]
+    if models is not None:
+        vs = prepare_variants(vs, models=models)
+    t = np.asarray(rec.time, dtype=float)
+    y = np.asarray(rec.angle, dtype=float)
+    u = np.asarray(rec.command, dtype=float)
+    out: dict[str, Any] = {"command": None, "windows": None, "controller": None, "period": None}
+    if config.mode == "replay":
+        qd0 = _initial_velocity(rec, config.velocity_window)[0] if rec.velocity is not None else 0.0
+        out["angle"] = replay(vs, t, u, q0=y[0], qd0=qd0)
+    elif config.mode == "windows":
+        segs = windows(t, config.window)
+        q0, qd0 = initial_states(rec, segs, config.velocity_window)
+        out["angle"] = replay(vs, t, u, q0=q0, qd0=qd0, segments=segs)
+        out["windows"] = segs
+    else:
+        if rec.reference is None:
+            raise CompareError(f"rerun needs the recorded reference, and recording {rec.name!r} has none; "
+                               "use --mode replay or windows")
+        period = 1.0 / config.rate if config.rate else recording_period(rec)
+        name, ccfg = resolve_controller(rec, config)
+        nk = int(math.floor((t[-1] - t[0]) / period + 1e-9)) + 1
+        ticks = t[0] + period * np.arange(nk)
+        ref = HeldSignal(t, np.asarray(rec.reference, dtype=float)[None, :]).at(ticks)[0]
+        if not isinstance(vs, Variants):
+            vs = prepare_variants(vs, timestep=rerun_model_timestep(period, vs[0].sim.timestep))
+        res = rerun(vs, ref, period=period, q0=y[0],
+                    controller=lambda b: make_controller(name, ccfg, dt=period, batch=b), t0=t[0])
+        angle = np.array([np.interp(t, res.time, a) for a in res.angle])
+        command = HeldSignal(res.time, res.command).at(t)
+        out.update(angle=angle, command=command, controller=(name, ccfg), period=period)
+    return out
+
+
+def compare(rec: RecordingLike, params: TwinParams, config: CompareConfig = CompareConfig()) -> Comparison:
+    """Drive the twin of params as config says and measure it against the recording."""
+    started = time.perf_counter()
+    pred = predict(rec, params, config)
+    t = np.asarray(rec.time, dtype=float)
+    real = {"angle": np.asarray(rec.angle, dtype=float)}
+    twin = {"angle": pred["angle"][0]}
+    if pred["command"] is not None:
+        real["command"] = np.asarray(rec.command, dtype=float)
+        twin["command"] = pred["command"][0]
+    metrics = {}
+    for name in real:
+        ok = np.isfinite(twin[name])
+        if not np.all(ok):
+            raise CompareError(f"the twin's {name} is not finite (it diverged): check the parameters")
+        metrics[name] = signal_metrics(t, real[name], twin[name])
+    steps = step_table(t, rec.reference, real["angle"], twin["angle"]) if rec.reference is not None else []
+    wins = []
+    if pred["windows"] is not None:
+        for a, b in pred["windows"]:
+            seg = slice(a, b)
+            m = signal_metrics(t[seg], real["angle"][seg], twin["angle"][seg])
+            wins.append({"t0": float(t[a]), "t1": float(t[b - 1]), "fit": m.fit, "rmse": m.rmse})
+    p = _with_delay(params, config.delay)
+    info: dict[str, Any] = {
+        "config": {k: v for k, v in dataclasses.asdict(config).items() if not isinstance(v, Mapping)},
+        "delay": p.amplifier.delay,
+        "physics_timestep": p.sim.timestep,
+        "initial_angle": float(real["angle"][0]),
+        "wall_time": time.perf_counter() - started,
+    }
+    if pred["controller"] is not None:
+        name, ccfg = pred["controller"]
+        info["controller"] = name
+        info["controller_config"] = ccfg if isinstance(ccfg, (Mapping, str, type(None))) else str(ccfg)
+        info["rate"] = 1.0 / pred["period"]
+    if wins:
+        fits = [w["fit"] for w in wins]
+        info["window_fit_median"] = float(np.median(fits))
+    return Comparison(rec.name, config.mode, params, t, real, twin, metrics, steps, wins, info)
+
+
+# --------------------------------------------------------------------------- output
+def _jsonable(x: Any) -> Any:
+    if isinstance(x, Mapping):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, (np.floating, float)):
+        return float(x) if math.isfinite(x) else None
+    if isinstance(x, np.integer):
+        return int(x)
+    if isinstance(x, Path):
+        return str(x)
+    return x
+
+
+def plot_comparison(result: Comparison, path: Path) -> Path:
+    """Overlay (real vs twin), residual, and the commands (rerun): one PNG."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = result.time - result.time[0]
+    rows = 3 if "command" in result.real else 2
+    fig, ax = plt.subplots(rows, 1, figsize=(10, 2.6 * rows), sharex=True, constrained_layout=True)
+    deg = 180 / math.pi
+    m = result.metrics["angle"]
+    ax[0].plot(t, result.real["angle"] * deg, color="0.2", lw=1.0, label="real")
+    ax[0].plot(t, result.twin["angle"] * deg, color="tab:orange", lw=1.0, label="twin")
+    if result.windows:
+        for w in result.windows:
+            ax[0].axvline(w["t0"] - result.time[0], color="0.85", lw=0.6, zorder=0)
+    ax[0].set_ylabel("angle, deg")
+    ax[0].legend(loc="upper right")
+    ax[0].set_title(f"{result.name}: {result.mode} on {result.params.name} — angle fit {m.fit:.1f} %, "
+                    f"RMSE {m.rmse * deg:.2f}°, lag {1e3 * m.lag:.1f} ms" if math.isfinite(m.lag)
+                    else f"{result.name}: {result.mode} on {result.params.name} — angle fit {m.fit:.1f} %")
+    ax[1].plot(t, (result.twin["angle"] - result.real["angle"]) * deg, color="tab:red", lw=0.8)
+    ax[1].axhline(0, color="0.5", lw=0.5)
+    ax[1].set_ylabel("twin − real, deg")
+    if rows == 3:
+        mc = result.metrics["command"]
+        ax[2].plot(t, result.real["command"], color="0.2", lw=0.8, label="real")
+        ax[2].plot(t, result.twin["command"], color="tab:orange", lw=0.8, label="twin")
+        ax[2].set_ylabel("command")
+        ax[2].set_title(f"command fit {mc.fit:.1f} %", fontsize=9)
+        ax[2].legend(loc="upper right")
+    ax[-1].set_xlabel("time, s")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def write_comparison(result: Comparison, out: Path, *, plots: bool = True) -> list[Path]:
+    """compare.json (every figure) and compare.png (overlay, residual) under out."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = [out / "compare.json"]
+    paths[0].write_text(json.dumps(_jsonable(result.to_dict()), indent=2) + "\n")
+    if plots:
+        paths.append(plot_comparison(result, out / "compare.png"))
+    return paths
+
+
+def render_comparison_video(result: Comparison, out: Path, **options: Any) -> Path:
+    """The ghost-arm video of the recording with the twin's prediction as the "compare"
+    trajectory, through the Render engineer's `srarm_twin.render` (an error where absent)."""
+    import importlib
+    import importlib.util
+
+    if importlib.util.find_spec("srarm_twin.render") is None:
+        raise CompareError("--video needs srarm_twin.render (the renderer), which is not installed in this tree yet")
+    render = importlib.import_module("srarm_twin.render")
+    fn = None
+    for name in ("render_comparison", "render_compare", "render_run", "render_video", "render"):
+        cand = getattr(render, name, None)
+        if callable(cand):
+            fn = cand
+            break
+    if fn is None:
+        raise CompareError("srarm_twin.render has no function to render a run with a compare trajectory "
+                           "(looked for render_comparison, render_compare, render_run, render_video, render)")
+    from .render_replay import Trajectory
+
+    twin = Trajectory(result.time - result.time[0], result.twin["angle"], label="twin")
+    real = Trajectory(result.time - result.time[0], result.real["angle"], label="real")
+    path = Path(out) / "compare.mp4"
+    fn(real, compare=twin, out=path, params=result.params, **options)
+    return path
