@@ -1,28 +1,26 @@
-"""An MCAP writer that encodes a whole chunk of ticks at once, inline, on a thread or in a child process.
+"""An MCAP file written a chunk at a time, each chunk's messages encoded in one batch.
 
-  sink = open_sink("run.mcap", mode="process")     # or "thread", "inline"
-  sink.submit("schema", 1, "srarm.Volts", "jsonschema", b"{...}")
-  sink.submit("channel", 1, "/srarm/command", 1, "json", {})
-  sink.submit("batch", batch)                      # see `encode_chunk` for the batch layout
-  sink.close()                                     # summary, index, footer; raises on failure
+  writer = McapChunkWriter("run.mcap")
+  writer.add_schema(1, "srarm.Volts", "jsonschema", b"{...}")
+  writer.add_channel(1, "/srarm/command", 1, "json")
+  writer.write_batch({"log_times": t, "sequence": k, "blocks": [(1, b'{"volts":%-24.17g}', u)]})
+  writer.finish()                # data end, summary, summary offsets, footer
 
-Why: formatting a float64 as shortest round-trip JSON text costs ~0.4 µs, and a tick logs
-about 25 of them, as much as the physics tick itself. So the loop only stores numbers in
-preallocated arrays (runlog.RunLogger); once per chunk (~1 s of ticks) the whole batch is
-formatted with one `%` per channel from a fixed-width template (every float as
-``%-24.17g``: 17 significant digits, which read back as exactly the same float64, left-
-justified in 24 characters, which JSON reads as the number followed by blanks), which makes every message of a channel the same length, so the MCAP message
-records, their index and the chunk are assembled with numpy instead of per message.
-In "process" mode all of that runs in a child Python process fed through a pipe, so a twin
-run uses a second core and a hardware loop's GIL never waits on the encoder.
+Why batches: formatting a float64 as round-trip JSON text costs ~0.3-0.4 µs, and a tick
+logs about 25 of them, about as much as the physics tick itself. So the loop only stores
+numbers (runlog.RunLogger) and once per chunk (~1 s of ticks) a whole batch is formatted
+with one `%` per channel from a fixed-width template: every float as ``%-24.17g`` (17
+significant digits read back as exactly the same float64; left-justified in 24 characters,
+which JSON reads as the number followed by blanks). Every message of a channel then has the
+same length, so the message records, their index and the chunk are assembled with numpy
+rather than one by one. Where that runs — right there, on a thread, or in a child process —
+is srarm_twin.logsink's business; `child_main` is that child process.
 
-Crash behaviour: every chunk is written to the OS as soon as it is encoded (one write per
-chunk, then flush), schemas, channels, metadata and attachments before the first chunk, so
-a process killed with SIGKILL leaves a file whose complete chunks all read back (the
-reader recovers them; the summary and footer are missing). In process mode a child whose
-parent vanished (pipe closed without "finish") writes the summary itself and notes it in a
-metadata record "srarm.writer", so killing only the run's process loses only the ticks it
-had not yet handed over (at most one chunk).
+Crash behaviour: schemas, channels, metadata and attachments are written before the first
+chunk, and every chunk (with its message indexes) in one write as soon as it is encoded,
+then flushed to the OS; so a process killed with SIGKILL leaves a file whose complete
+chunks all read back (srarm_twin.mcapscan recovers them; only summary and footer are
+missing).
 
 This module imports nothing from the project (numpy, zstandard, mcap.records only), so the
 child process can load it from its file without importing srarm_twin, mujoco and friends.
@@ -32,12 +30,9 @@ from __future__ import annotations
 
 import os
 import pickle
-import queue
 import signal
 import struct
-import subprocess
 import sys
-import threading
 import zlib
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -63,7 +58,6 @@ from mcap.records import (
 MAGIC = b"\x89MCAP0\r\n"
 OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK, OP_MESSAGE_INDEX = 0x03, 0x04, 0x05, 0x06, 0x07
 OP_CHUNK_INDEX, OP_ATTACHMENT_INDEX, OP_STATISTICS, OP_METADATA_INDEX = 0x08, 0x0A, 0x0B, 0x0D
-MODES = ("inline", "thread", "process")
 
 # A message record's fixed part: opcode, record length, channel id, sequence, log and publish time.
 _MESSAGE_HEAD = np.dtype([("op", "u1"), ("length", "<u8"), ("channel", "<u2"), ("sequence", "<u4"),
@@ -106,6 +100,12 @@ def format_block(template: bytes, values: np.ndarray) -> list[bytes] | tuple[byt
     return [template % tuple(flat[k * m:(k + 1) * m]) for k in range(n)]
 
 
+def _table(values: Any, n: int) -> np.ndarray:
+    """values as an (n, m) float array (m = 0 for a template without placeholders)."""
+    arr = np.asarray(values, dtype=float)
+    return arr.reshape(n, -1) if arr.size else np.zeros((n, 0))
+
+
 def _message_record(channel: int, sequence: int, log_time: int, payload: bytes) -> bytes:
     return struct.pack("<BQHIQQ", OP_MESSAGE, 22 + len(payload), channel, sequence & 0xFFFFFFFF,
                        log_time, log_time) + payload
@@ -142,9 +142,7 @@ def encode_chunk(batch: Mapping[str, Any]) -> tuple[bytes, dict[int, tuple[np.nd
     loose(batch.get("first", ()))
     n = len(times)
     if n and blocks:
-        formatted = [list(vals) if tpl is None else
-                     format_block(tpl, np.asarray(vals, dtype=float).reshape(n, -1) if np.size(vals) else np.zeros((n, 0)))
-                     for _, tpl, vals in blocks]
+        formatted = [list(vals) if tpl is None else format_block(tpl, _table(vals, n)) for _, tpl, vals in blocks]
         if all(isinstance(f, tuple) for f in formatted):
             columns, col = [], 0
             rows = np.arange(n, dtype=np.int64)
@@ -321,8 +319,7 @@ class McapChunkWriter:
             index_offsets[channel] = at
             at += len(rec)
             pieces.append(rec)
-        for piece in pieces:
-            self._write(piece)
+        self._write(b"".join(pieces))  # one write: the chunk and its indexes land together
         self._file.flush()
         self._chunk_indexes.append(ChunkIndex(
             message_start_time=start, message_end_time=end, chunk_start_offset=chunk_start,
@@ -377,204 +374,7 @@ class McapChunkWriter:
             self._file.close()
 
 
-# --------------------------------------------------------------------------- sinks
-class _InlineSink:
-    """Runs every operation on the caller's thread."""
-
-    def __init__(self, path: Path, options: Mapping[str, Any]) -> None:
-        self._writer = McapChunkWriter(path, **options)
-
-    def submit(self, op: str, *args: Any) -> None:
-        _dispatch(self._writer, op, args)
-
-    def close(self) -> None:
-        try:
-            self._writer.finish()
-        finally:
-            self._writer.close()
-
-    def abort(self) -> None:
-        self._writer.close()
-
-
-class _ThreadSink:
-    """Runs the operations on a background thread, at most `depth` batches behind."""
-
-    def __init__(self, path: Path, options: Mapping[str, Any], depth: int = 1) -> None:
-        self._writer = McapChunkWriter(path, **options)
-        self._queue: queue.Queue = queue.Queue(maxsize=depth)
-        self._error: BaseException | None = None
-        self._thread = threading.Thread(target=self._work, name="srarm-log-writer", daemon=True)
-        self._thread.start()
-
-    def _work(self) -> None:
-        while True:
-            item = self._queue.get()
-            if item is None:
-                return
-            if self._error is None:
-                try:
-                    _dispatch(self._writer, item[0], item[1])
-                except BaseException as exc:  # reported on the caller's next submit/close
-                    self._error = exc
-
-    def _raise(self) -> None:
-        if self._error is not None:
-            raise LogWriteError(f"log writer failed: {self._error}") from self._error
-
-    def submit(self, op: str, *args: Any) -> None:
-        self._raise()
-        self._queue.put((op, args))
-
-    def close(self) -> None:
-        self._queue.put(None)
-        self._thread.join()
-        try:
-            self._raise()
-            self._writer.finish()
-        finally:
-            self._writer.close()
-
-    def abort(self) -> None:
-        self.close()
-
-
-class _ProcessSink:
-    """Runs the operations in a child process (this file, loaded on its own).
-
-    The file is opened, and its header, metadata and attachments written, right here; so are
-    the first chunks, while the child starts (a fraction of a second: a short run never
-    waits for it). Once the child says it is ready, the open file is handed over to it
-    (`McapChunkWriter.export_state`) and from then on a sender thread pickles the batches
-    into a pipe big enough for a chunk, with at most `depth` batches queued, so the caller
-    never waits on the encoder. A child that cannot start leaves everything here (inline).
-    """
-
-    def __init__(self, path: Path, options: Mapping[str, Any], depth: int = 1) -> None:
-        self._writer: McapChunkWriter | None = McapChunkWriter(path, **options)
-        code = ("import importlib.util as u, sys; s = u.spec_from_file_location('_srarm_logwriter', sys.argv[1]); "
-                "m = u.module_from_spec(s); s.loader.exec_module(m); m.child_main()")
-        self._proc = subprocess.Popen(
-            [sys.executable, "-P", "-c", code, str(Path(__file__).resolve())],
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-        try:  # a pipe that holds a whole chunk survives this process: the child still reads it
-            import fcntl
-            fcntl.fcntl(self._proc.stdin.fileno(), getattr(fcntl, "F_SETPIPE_SZ", 1031), 1 << 20)
-        except (ImportError, OSError):
-            pass
-        self._ready = threading.Event()
-        threading.Thread(target=self._wait_ready, name="srarm-log-ready", daemon=True).start()
-        self._queue: queue.Queue = queue.Queue(maxsize=depth)
-        self._error: BaseException | None = None
-        self._closed = False
-        self._thread: threading.Thread | None = None
-
-    @property
-    def handed_over(self) -> bool:
-        """Whether the child process writes the file now."""
-        return self._writer is None
-
-    def _wait_ready(self) -> None:
-        try:
-            if self._proc.stdout.read(1) == b"R":
-                self._ready.set()
-        except (OSError, ValueError):
-            pass
-
-    def _hand_over(self) -> None:
-        state = self._writer.export_state()
-        self._writer = None
-        self._thread = threading.Thread(target=self._send, name="srarm-log-sender", daemon=True)
-        self._thread.start()
-        self._queue.put(("adopt", (state,)))
-
-    def _send(self) -> None:
-        pipe = self._proc.stdin
-        while True:
-            item = self._queue.get()
-            if item is None:
-                break
-            if self._error is not None:
-                continue
-            try:
-                data = pickle.dumps(item, protocol=pickle.HIGHEST_PROTOCOL)
-                pipe.write(struct.pack("<Q", len(data)))
-                pipe.write(data)
-                pipe.flush()
-            except (OSError, ValueError) as exc:
-                self._error = exc
-        try:
-            pipe.close()
-        except OSError:
-            pass
-
-    def _raise(self) -> None:
-        if self._error is not None:
-            raise LogWriteError(f"log writer process failed: {self._child_error() or self._error}")
-
-    def _child_error(self) -> str:
-        if self._proc.poll() is None:
-            return ""
-        lines = (self._proc.stderr.read() or b"").decode(errors="replace").strip().splitlines()
-        return lines[-1] if lines else f"exit status {self._proc.returncode}"
-
-    def submit(self, op: str, *args: Any) -> None:
-        if self._writer is not None:
-            if not self._ready.is_set():
-                _dispatch(self._writer, op, args)
-                return
-            self._hand_over()
-        self._raise()
-        self._queue.put((op, args))
-
-    def _dismiss(self) -> None:
-        """The child never took the file: send it away."""
-        for stream in (self._proc.stdin, self._proc.stdout, self._proc.stderr):
-            try:
-                stream.close()
-            except OSError:
-                pass
-        self._proc.kill()
-        self._proc.wait()
-
-    def close(self) -> None:
-        if self._closed:
-            return
-        self._closed = True
-        if self._writer is not None:
-            try:
-                self._writer.finish()
-            finally:
-                self._writer.close()
-                self._dismiss()
-            return
-        self._queue.put(("finish", ()))
-        self._queue.put(None)
-        self._thread.join()
-        status = self._proc.wait()
-        stderr = (self._proc.stderr.read() or b"").decode(errors="replace").strip()
-        for stream in (self._proc.stdout, self._proc.stderr):
-            stream.close()
-        if status != 0 or self._error is not None:
-            detail = stderr.splitlines()[-1] if stderr else f"exit status {status}"
-            raise LogWriteError(f"log writer process failed: {detail}")
-
-    def abort(self) -> None:
-        self.close()
-
-
-def open_sink(path: str | Path, *, mode: str = "process", **options: Any) -> _InlineSink | _ThreadSink | _ProcessSink:
-    """A writer for path in one of MODES; options go to McapChunkWriter (compression, level, library)."""
-    path = Path(path)
-    if mode == "inline":
-        return _InlineSink(path, options)
-    if mode == "thread":
-        return _ThreadSink(path, options)
-    if mode == "process":
-        return _ProcessSink(path, options)
-    raise ValueError(f"log writer mode must be one of {', '.join(MODES)}, got {mode!r}")
-
-
+# --------------------------------------------------------------------------- the writer process
 def _dispatch(writer: McapChunkWriter, op: str, args: Sequence[Any]) -> None:
     if op == "schema":
         writer.add_schema(*args)

@@ -196,7 +196,8 @@ def _record(result: ScanResult, op: int, body: memoryview, where: str) -> None:
         result.chunks += 1
     elif op == ATTACHMENT:
         c.u64(), c.u64()
-        name, _media = c.string(), c.string()
+        name = c.string()
+        c.string()  # media type
         result.attachments[name] = c.blob(8)
     elif op == METADATA:
         name = c.string()

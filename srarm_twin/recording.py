@@ -374,8 +374,9 @@ def _from_csv(path: Path, m: ColumnMapping) -> Recording:
         back = np.flatnonzero(steps <= 0)
         if len(back):
             i = int(back[0]) + 1
+            now, before = float(values[i, index["time"]]), float(values[i - 1, index["time"]])
             raise RecordingError(f"{path}: time is not strictly increasing at line {lines[i]} "
-                                 f"({m.time!r} = {float(values[i, index['time']])!r} after {float(values[i - 1, index['time']])!r})")
+                                 f"({m.time!r} = {now!r} after {before!r})")
     else:
         t = np.arange(len(values)) * float(m.period)
     to_rad = _TO_RAD[m.angle_unit]

@@ -22,18 +22,22 @@ versions, ...) and "srarm.log" (this logger's format facts). Batch runs ((B,) va
 lists per message and no transforms.
 
 Off the hot path: `record()` only stores the tick's numbers into preallocated arrays. Every
-`flush_every` ticks (default: about 1 s) the batch goes to a writer (srarm_twin.logwriter)
-that formats it in one go and writes it as one MCAP chunk — by default in a child process
-("process"), or on a thread ("thread") or right there ("inline"). A killed process loses at
-most the chunk in progress (see logwriter for the exact guarantees); SIGINT/SIGTERM end the
-run through the loop, whose stop this logger records (0 V) before writing the summary.
+`flush_every` ticks (default: about 1 s) the batch is handed to a sink (srarm_twin.logsink)
+that formats it in one go and writes it as one MCAP chunk (srarm_twin.logwriter): by
+default in a child process ("process"), else on a thread ("thread") or right there
+("inline"). A killed process loses at most the chunk in progress (see logsink for the
+exact guarantees); SIGINT/SIGTERM end the run through the loop, whose stop this logger
+records (0 V at the stop tick) before the summary is written.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
+import signal
+import threading
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -41,7 +45,8 @@ from typing import Any
 import numpy as np
 
 from . import foxglove
-from .logwriter import FLOAT, MODES, LogWriteError, open_sink
+from .logsink import MODES, open_sink
+from .logwriter import FLOAT, LogWriteError
 
 TOPICS = ("/srarm/reference", "/srarm/measurement", "/srarm/command", "/srarm/controller", "/srarm/twin")
 TRANSFORM_TOPIC = "/srarm/transform"
@@ -133,6 +138,36 @@ def _plain(value: Any) -> Any:
 
 def _media_type(name: str, data: str | bytes) -> str:
     return _MEDIA.get(Path(name).suffix.lower(), "text/plain" if isinstance(data, str) else "application/octet-stream")
+
+
+@contextlib.contextmanager
+def _signals_deferred():
+    """SIGINT and SIGTERM that arrive in the block take effect when it is done, so a chunk is
+    handed over whole: the loop turns them into an exception, which could otherwise strike
+    between taking the buffers and handing them over. (Main thread only; elsewhere a no-op.)"""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught: list[int] = []
+    previous: dict[int, Any] = {}
+    try:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            previous[sig] = signal.signal(sig, lambda signum, _frame: caught.append(signum))
+    except BaseException:  # a signal handled just now: nothing was touched yet
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        raise
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        for sig in caught[:1]:  # now act on it as the handler in place would have
+            handler = previous[sig]
+            if callable(handler):
+                handler(sig, None)
+            elif handler == signal.SIG_DFL:
+                os.kill(os.getpid(), sig)
 
 
 def default_writer_mode() -> str:
@@ -255,7 +290,8 @@ class RunLogger:
         lay = self._layout
         bufs = lay["buffers"]()
         self._bufs = bufs
-        self._b_tick, self._b_r, self._b_y, self._b_u = (bufs[k] for k in ("tick", "reference", "measurement", "command"))
+        self._b_tick, self._b_r = bufs["tick"], bufs["reference"]
+        self._b_y, self._b_u = bufs["measurement"], bufs["command"]
         self._b_state = [(bufs["s." + k], k) for k, _ in lay["state"]]
         self._b_truth = [(bufs["t." + k], k) for k, _ in lay["truth"]] if lay["truth"] else []
         self._state_other = lay["state_other"]
@@ -270,6 +306,9 @@ class RunLogger:
                 raise LogWriteError(f"{self.path}: record() after close()")
             self._setup(reference, measurement, command, controller_state, truth)
         i = self._n
+        if i >= self.flush_every:  # full: the flush after the last tick was cut short
+            self.flush()
+            i = 0
         try:
             self._b_tick[i] = tick
             self._b_r[i] = reference
@@ -306,6 +345,10 @@ class RunLogger:
     # -- writing --------------------------------------------------------------------------------
     def flush(self) -> None:
         """Hand the buffered ticks (and pending events) to the writer as one MCAP chunk."""
+        with _signals_deferred():
+            self._flush()
+
+    def _flush(self) -> None:
         n, loose = self._n, self._loose
         if not n and not loose:
             return
@@ -348,10 +391,11 @@ class RunLogger:
         if self._closed:
             return
         self._closed = True
-        try:
-            self.flush()
-        finally:
-            self._sink.close()
+        with _signals_deferred():
+            try:
+                self._flush()
+            finally:
+                self._sink.close()
 
     def __enter__(self) -> RunLogger:
         return self

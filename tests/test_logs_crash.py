@@ -169,6 +169,11 @@ def test_interrupt_midway_leaves_a_complete_indexed_file_ending_at_0_V(tmp_path,
     stop = run.stop_event()
     assert stop["reason"] == "interrupted" and signal.Signals(sig).name in stop["detail"]
     n = run.count("/srarm/measurement")
-    assert n >= 3000 and stop["tick"] == n
+    ticks = _ticks(run)
+    assert n >= 3000 and np.array_equal(ticks, np.arange(n))
+    # the stop tick is the first tick the clock did not reach: n, or n - 1 when the signal landed
+    # after tick n - 1 was written and logged but before the clock advanced (then 0 V follows it at once)
+    assert stop["tick"] in (n, n - 1)
     command = run["/srarm/command"]["volts"]
-    assert len(command) == n + 1 and command[-1] == 0.0 and run.time("/srarm/command")[-1] == n * 1e-3
+    assert len(command) == n + 1 and command[-1] == 0.0
+    assert run.log_times_ns["/srarm/command"][-1] == stop["tick"] * 1_000_000

@@ -207,7 +207,8 @@ def test_recording_validation(kwargs, match):
      r"time is not strictly increasing at line 4 \('t' = 0.1 after 0.1\)"),
     ("", ColumnMapping(time="t", command="u", angle="y"), "empty file"),
     ("t,u,y\n", ColumnMapping(time="t", command="u", angle="y"), "no data rows"),
-    ("t,u,y\n0,1,2\n0.1,x,2\n", ColumnMapping(time="t", command="u", angle="y"), r"line 3, column 'u': 'x' is not a number"),
+    ("t,u,y\n0,1,2\n0.1,x,2\n", ColumnMapping(time="t", command="u", angle="y"),
+     r"line 3, column 'u': 'x' is not a number"),
     ("a,b\n0,0\n0,0\n", ColumnMapping(time=None, command="a", angle="b", period=1.0, drop_leading_zero_rows=True),
      "every row is zero padding"),
 ])

@@ -40,7 +40,8 @@ def run(args: argparse.Namespace) -> int:
     rec = load_recording(args.file, mapping_from_args(args))
     dt = np.diff(rec.time)
     print(f"{rec.meta.get('source', args.file)}: recording {rec.name!r}")
-    print(f"  {len(rec)} rows" + (f" (+{rec.meta['padding_rows']} padding rows dropped)" if rec.meta.get("padding_rows") else "")
+    padding = rec.meta.get("padding_rows")
+    print(f"  {len(rec)} rows" + (f" (+{padding} padding rows dropped)" if padding else "")
           + f", {rec.duration:.3f} s, median rate {rec.rate:.2f} Hz"
           + (f" (steps {dt.min() * 1e3:.3g}–{dt.max() * 1e3:.3g} ms)" if len(dt) else ""))
     units = rec.meta.get("units", {})
