@@ -204,10 +204,11 @@ class McapChunkWriter:
     """Writes one MCAP file: header, schemas, channels, metadata, attachments, chunks, summary.
 
     Schema and channel ids are chosen by the caller (so a caller in another process knows them).
-    compression: "zstd" (default), "lz4" or "" (none).
+    compression: "zstd" (default), "lz4" or "" (none); level: the zstd level (1: on twin logs both
+    the fastest and the smallest of levels 1-12 measured).
     """
 
-    def __init__(self, path: str | Path, *, compression: str = "zstd", level: int = 3,
+    def __init__(self, path: str | Path, *, compression: str = "zstd", level: int = 1,
                  library: str = "srarm-twin") -> None:
         self.path = Path(path)
         self._compression, self._level = compression, level
