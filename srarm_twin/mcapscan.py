@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import struct
 import zlib
+from array import array
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -38,16 +39,30 @@ class ChannelInfo:
     schema_id: int
 
 
+class ChannelMessages:
+    """Where one channel's messages are: log times (ns) and, per message, its chunk (-1: outside
+    any chunk) and byte span there. Numbers only, so a long log does not cost a Python object
+    per message; `ScanResult.payloads` cuts the bytes out when they are wanted."""
+
+    __slots__ = ("times", "chunk", "start", "end")
+
+    def __init__(self) -> None:
+        self.times, self.chunk, self.start, self.end = array("q"), array("q"), array("q"), array("q")
+
+    def __len__(self) -> int:
+        return len(self.times)
+
+
 @dataclass
 class ScanResult:
-    """Everything found. messages[channel_id] = (log times ns, payloads) in file order."""
+    """Everything found. messages[channel_id]: where its messages are, in file order."""
 
     path: Path
     library: str = ""
     schemas: dict[int, str] = field(default_factory=dict)
     schema_data: dict[int, tuple[str, bytes]] = field(default_factory=dict)
     channels: dict[int, ChannelInfo] = field(default_factory=dict)
-    messages: dict[int, tuple[list[int], list[bytes]]] = field(default_factory=dict)
+    messages: dict[int, ChannelMessages] = field(default_factory=dict)
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
     attachments: dict[str, bytes] = field(default_factory=dict)
     chunks: int = 0
@@ -55,6 +70,27 @@ class ScanResult:
     discarded_bytes: int = 0
     last_log_time: int | None = None
     summary: bool = False
+    data: bytes = b""
+    chunk_spans: list[tuple[int, int, str, int]] = field(default_factory=list)
+    loose: list[bytes] = field(default_factory=list)
+
+    def payloads(self, channel_id: int) -> list[bytes]:
+        """The channel's message payloads, in file order (chunks decompressed again as needed)."""
+        m = self.messages.get(channel_id)
+        if m is None:
+            return []
+        out: list[bytes] = []
+        current, records = -2, b""
+        for ci, start, end in zip(m.chunk, m.start, m.end):
+            if ci < 0:
+                out.append(self.loose[start])
+                continue
+            if ci != current:
+                begin, length, compression, size = self.chunk_spans[ci]
+                records = _decompress(compression, self.data[begin:begin + length], size, f"{self.path} (chunk)")
+                current = ci
+            out.append(records[start:end])
+        return out
 
 
 class _Cursor:
@@ -128,7 +164,7 @@ def scan(path: str | Path) -> ScanResult:
         if MAGIC.startswith(data):
             raise LogError(f"{path}: truncated before its first record ({len(data)} bytes)")
         raise LogError(f"{path}: not an MCAP file (starts with {data[:8]!r}, expected {MAGIC!r})")
-    result = ScanResult(path)
+    result = ScanResult(path, data=data)
     view = memoryview(data)
     pos, end = len(MAGIC), len(data)
     footer = False
@@ -154,14 +190,15 @@ def scan(path: str | Path) -> ScanResult:
                 raise LogError(f"{where}: the footer is not followed by the closing magic")
             pos = body_end
             break
-        _record(result, op, body, where)
+        _record(result, op, body, where, pos + 9)
         pos = body_end
     if not footer:
         result.truncated = True
     return result
 
 
-def _record(result: ScanResult, op: int, body: memoryview, where: str) -> None:
+def _record(result: ScanResult, op: int, body: memoryview, where: str, body_offset: int = -1) -> None:
+    """One record; body_offset: where its body starts in the file (chunks only)."""
     c = _Cursor(body, where)
     if op == HEADER:
         c.string()
@@ -179,20 +216,26 @@ def _record(result: ScanResult, op: int, body: memoryview, where: str) -> None:
         if len(body) < 22:
             raise LogError(f"{where}: message record too short (corrupt)")
         cid, _seq, log_time, _pub = struct.unpack_from("<HIQQ", body, 0)
-        times, payloads = result.messages.setdefault(cid, ([], []))
-        times.append(log_time)
-        payloads.append(bytes(body[22:]))
+        m = result.messages.setdefault(cid, ChannelMessages())
+        m.times.append(log_time)
+        m.chunk.append(-1)
+        m.start.append(len(result.loose))
+        m.end.append(0)
+        result.loose.append(bytes(body[22:]))
         result.last_log_time = max(log_time, result.last_log_time or 0)
     elif op == CHUNK:
         _start, _end, size, crc = struct.unpack_from("<QQQI", body, 0)
         c.pos = 28
         compression = c.string()
-        records = _decompress(compression, c.blob(8), size, where + " (chunk)")
+        length = c.u64()
+        span = (body_offset + c.pos, length, compression, size)
+        records = _decompress(compression, bytes(c.take(length)), size, where + " (chunk)")
         if len(records) != size:
             raise LogError(f"{where}: chunk holds {len(records)} bytes, its header says {size} (corrupt)")
         if crc and zlib.crc32(records) != crc:
             raise LogError(f"{where}: chunk CRC mismatch (the file is corrupt)")
-        _chunk_records(result, bytes(records), where)
+        result.chunk_spans.append(span)
+        _chunk_records(result, bytes(records), where, len(result.chunk_spans) - 1)
         result.chunks += 1
     elif op == ATTACHMENT:
         c.u64(), c.u64()
@@ -206,13 +249,13 @@ def _record(result: ScanResult, op: int, body: memoryview, where: str) -> None:
         result.summary = True
 
 
-def _chunk_records(result: ScanResult, records: bytes, where: str) -> None:
+def _chunk_records(result: ScanResult, records: bytes, where: str, chunk_id: int) -> None:
     """The records inside a chunk: messages (the hot loop), schemas and channels."""
     pos, end = 0, len(records)
     messages = result.messages
     unpack, header = _MESSAGE.unpack_from, _RECORD.unpack_from
     last = -1 if result.last_log_time is None else result.last_log_time
-    current, times, payloads = -1, [], []
+    current, m = -1, None
     while pos < end:
         if pos + 9 > end:
             raise LogError(f"{where}: chunk ends inside a record header (corrupt)")
@@ -225,10 +268,13 @@ def _chunk_records(result: ScanResult, records: bytes, where: str) -> None:
                 raise LogError(f"{where}: a message record in the chunk is too short (corrupt)")
             _op, _len, cid, _seq, log_time, _pub = unpack(records, pos)
             if cid != current:
-                times, payloads = messages.setdefault(cid, ([], []))
+                m = messages.get(cid) or messages.setdefault(cid, ChannelMessages())
+                times, chunk, starts, ends = m.times, m.chunk, m.start, m.end
                 current = cid
             times.append(log_time)
-            payloads.append(records[pos + 31:stop])
+            chunk.append(chunk_id)
+            starts.append(pos + 31)
+            ends.append(stop)
             if log_time > last:
                 last = log_time
         elif op in (SCHEMA, CHANNEL):

@@ -21,7 +21,7 @@ from __future__ import annotations
 import difflib
 import json
 import warnings
-from collections.abc import Iterable, Iterator, MutableMapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, MutableMapping, Sequence
 from dataclasses import dataclass, field
 from operator import itemgetter
 from pathlib import Path
@@ -63,12 +63,14 @@ class Topics(MutableMapping):
 
     def __init__(self, path: Path) -> None:
         self._path = path
-        self._raw: dict[str, list[bytes]] = {}
+        self._raw: dict[str, Callable[[], list[bytes]]] = {}
         self._decoded: dict[str, dict[str, np.ndarray]] = {}
         self._schema: dict[str, tuple[str, bytes] | None] = {}
 
-    def add_raw(self, topic: str, payloads: list[bytes], schema: tuple[str, bytes] | None = None) -> None:
-        """A topic's payloads, to decode when asked for, and its schema (for integer and empty fields)."""
+    def add_raw(self, topic: str, payloads: Callable[[], list[bytes]],
+                schema: tuple[str, bytes] | None = None) -> None:
+        """A topic's payloads (a function that cuts them out, in log-time order), decoded when asked
+        for, and its schema (for integer and empty fields)."""
         self._raw[topic] = payloads
         self._schema[topic] = schema
         self._decoded.pop(topic, None)
@@ -77,7 +79,8 @@ class Topics(MutableMapping):
         if topic not in self._decoded:
             if topic not in self._raw:
                 raise KeyError(topic)
-            payloads = self._raw.pop(topic)
+            payloads = self._raw[topic]()
+            del self._raw[topic]
             integers, leaves = _schema_fields(self._schema.get(topic))
             columns = _columns(_decode(self._path, topic, payloads)) if payloads else \
                 {name: np.empty(0, dtype=np.int64 if name in integers else float) for name in leaves}
@@ -221,23 +224,30 @@ def load_run(path: str | Path, *, topics: Iterable[str] | None = None) -> Run:
     for cid, ch in sorted(result.channels.items()):
         if wanted is not None and ch.topic not in wanted:
             continue
-        times, payloads = result.messages.get(cid, ([], []))
+        messages = result.messages.get(cid)
         run.schemas[ch.topic] = result.schemas.get(ch.schema_id, "")
         if ch.encoding != "json":
             run.skipped[ch.topic] = ch.encoding
             continue
-        stamps = np.asarray(times, dtype=np.int64)
+        stamps = np.frombuffer(messages.times, dtype=np.int64).copy() if messages else np.empty(0, np.int64)
+        order = None
         if len(stamps) > 1 and np.any(np.diff(stamps) < 0):
             order = np.argsort(stamps, kind="stable")
             stamps = stamps[order]
-            payloads = [payloads[i] for i in order.tolist()]
         run.log_times_ns[ch.topic] = stamps
         run.times[ch.topic] = stamps / 1e9
-        run.topics.add_raw(ch.topic, payloads, result.schema_data.get(ch.schema_id))
+        run.topics.add_raw(ch.topic, _cutter(result, cid, order), result.schema_data.get(ch.schema_id))
     run.recovery = _recovery(run, result)
     if run.recovery is not None and run.recovery.truncated:
         warnings.warn(run.recovery.note, TruncatedLogWarning, stacklevel=2)
     return run
+
+
+def _cutter(result: Any, cid: int, order: np.ndarray | None) -> Callable[[], list[bytes]]:
+    def cut() -> list[bytes]:
+        payloads = result.payloads(cid)
+        return payloads if order is None else [payloads[i] for i in order.tolist()]
+    return cut
 
 
 def _schema_fields(schema: tuple[str, bytes] | None) -> tuple[frozenset[str], list[str]]:
