@@ -14,8 +14,9 @@ from ..validate import SUITE, ValidationConfig, validate, write_outputs
 DESCRIPTION = f"""\
 Validate a controller on the twin before a hardware run.
 
-1. The scenario suite ({', '.join(SUITE)}, plus any from --scenarios) runs on the nominal
-   twin (--preset/--params), each for its default duration (or --duration).
+1. The scenario suite ({', '.join(SUITE)},
+   plus any from --scenarios) runs on the nominal twin (--preset/--params, default
+   lab-arm), each for its default duration (or --duration).
 2. A Monte-Carlo robustness set of --variants twins (default 256) runs --sweep-scenario for
    --sweep-duration s, all variants together (one BatchTwin per chunk, the controller's
    batched step, the same loop as every run), on a local process pool (--workers) or on a
@@ -84,7 +85,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help=f"local worker processes (default: {os.cpu_count() or 1}, the CPU count; 1 runs in this "
                         "process)")
     p.add_argument("--chunks", type=int, metavar="N",
-                   help="split the sweep into N tasks, one BatchTwin each (default: one per worker)")
+                   help="split the sweep into N tasks, one BatchTwin each (default: one per worker, at least "
+                        "~32 variants each)")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="folder for validation.json, the report, plots")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.set_defaults(func=run)

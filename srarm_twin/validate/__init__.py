@@ -10,7 +10,7 @@ its worst variant; stability margins from MuJoCo's linearisation. `srarm_twin.in
 reads the file before a hardware run.
 """
 
-from .bench import benchmark_sweep
+from .bench import benchmark_sweep, benchmark_validation, physics_floor
 from .checks import CHECKS, Check, Figure, Limits, judge, measure
 from .core import SUITE, ValidationConfig, ValidationResult, load_user_scenarios, plan, to_record, validate
 from .harness import ArrayRecorder, BatchRun, DelayedDAQ, RecordingSafety, run_variants
@@ -25,7 +25,7 @@ __all__ = [
     "ArrayRecorder", "BatchRun", "CHECKS", "Check", "ControllerPolynomials", "DelayedDAQ", "DiscretePlant",
     "Figure", "LOOP_DELAY", "Limits", "Margins", "RecordingSafety", "RunTask", "SUITE", "Spread", "SpreadError",
     "TaskResult", "ThresholdError", "Thresholds", "ValidationConfig", "ValidationResult", "Variant",
-    "benchmark_sweep", "controller_polynomials", "dask_executor", "default_spreads", "discrete_plant",
+    "benchmark_sweep", "benchmark_validation", "physics_floor", "controller_polynomials", "dask_executor", "default_spreads", "discrete_plant",
     "execute_task", "judge", "load_spreads", "load_thresholds", "load_user_scenarios", "local_executor",
     "loop_margins", "margins_of", "measure", "plan", "run_tasks", "run_variants", "sample_variants", "to_record",
     "validate", "write_outputs",

@@ -361,6 +361,9 @@ def judge(figures: Mapping[str, Figure], variants: Sequence[Variant], *, scope: 
         detail = fig.where[i] if fig.where else ""
         if fig.note:
             detail = f"{detail}; {fig.note}" if detail else fig.note
+        ties = int(np.sum(fig.values == fig.values[i]))
+        if n > 1 and ties > 1:
+            detail += f"; {ties} of {n} variants reach this value"
         out.append(Check(name, scope, bool(ok.all()), float(fig.values[i]), fig.threshold, fig.relation,
                          fig.unit, v.id, dict(v.values), int((~ok).sum()), n, detail))
     return out

@@ -213,7 +213,8 @@ def validate(config: ValidationConfig, *, executor: Any = None,
     """Run the suite and the sweep and judge every check.
 
     executor: any concurrent.futures-style executor; None makes one from config (a local
-    process pool of config.workers, or the Dask cluster at config.dask).
+    process pool of config.workers, or the Dask cluster at config.dask). The local pool
+    spawns its workers, so a script calling this needs the `if __name__ == "__main__":` guard.
     progress(done, total, label): called as each task finishes.
     """
     started = time.perf_counter()
@@ -288,6 +289,8 @@ def worst_variant(result: ValidationResult) -> Variant | None:
         if not fig.applicable or fig.threshold == 0:
             continue
         v = np.nan_to_num(fig.values.astype(float), nan=np.inf, posinf=1e6, neginf=-1e6)
+        if np.ptp(v) <= 1e-12 * max(abs(fig.threshold), 1.0):
+            continue  # every variant alike (all saturate at the DAQ range, say): says nothing of which is worst
         if fig.relation == ">=":
             # margins: how far below the threshold (1 = on it), relative to the threshold's size
             s = 1.0 + (fig.threshold - v) / max(abs(fig.threshold), 1e-9)

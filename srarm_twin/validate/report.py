@@ -30,7 +30,7 @@ def write_outputs(result: ValidationResult, out: Path, *, plots: bool = True) ->
     """Write validation.json, validation.md and (plots=True) the PNGs under out."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    record = to_record(result)
+    record = _clean(to_record(result))
     json_path = out / "validation.json"
     json_path.write_text(json.dumps(record, indent=2, allow_nan=False, default=_jsonable) + "\n")
     images: list[Path] = []
@@ -45,6 +45,20 @@ def write_outputs(result: ValidationResult, out: Path, *, plots: bool = True) ->
     md = out / "validation.md"
     md.write_text(markdown(result, record, [p.name for p in images]))
     return {"json": json_path, "report": md, "plots": images}
+
+
+def _clean(v: Any) -> Any:
+    """Strict JSON: non-finite floats become "inf"/"-inf"/null, numpy scalars plain numbers."""
+    if isinstance(v, dict):
+        return {k: _clean(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_clean(x) for x in v]
+    if isinstance(v, (np.floating, float)):
+        f = float(v)
+        return f if math.isfinite(f) else (None if math.isnan(f) else ("inf" if f > 0 else "-inf"))
+    if isinstance(v, np.integer):
+        return int(v)
+    return v
 
 
 def _jsonable(v: Any) -> Any:
