@@ -19,7 +19,7 @@ from srarm_twin.reader import TruncatedLogWarning, load_run
 # Runs the loop with a RunLogger and kills itself (or its whole process group) with SIGKILL
 # right after logging tick K: the precise form of "kill -9 midway".
 KILLER = textwrap.dedent("""
-    import os, signal, sys
+    import os, signal, sys, time
     from pathlib import Path
     from srarm_twin.experiment import RunConfig, prepare, run_metadata
     from srarm_twin.loop import run_loop
@@ -36,7 +36,9 @@ KILLER = textwrap.dedent("""
     class Killing:
         def record(self, tick, *rest):
             log.record(tick, *rest)
-            if tick == 1500 and wait == "wait":  # let the writer process start and take the file over
+            if wait == "wait" and tick == 1500:  # a run past half a second of wall time starts the writer
+                time.sleep(0.6)                  # process at its next chunk (tick 1999) ...
+            if wait == "wait" and tick == 2500:  # ... which takes the file over at the chunk after (2999)
                 assert log._sink._ready.wait(30), "the writer process did not start"
             if tick == kill_at:
                 os.killpg(0, signal.SIGKILL) if who == "group" else os.kill(os.getpid(), signal.SIGKILL)
@@ -78,11 +80,10 @@ def test_sigkill_of_the_whole_process_group_loses_at_most_the_chunks_in_flight(t
     assert len(ticks) and np.array_equal(ticks, np.arange(len(ticks))), "contiguous from tick 0"
     assert len(ticks) % 1000 == 0, "only whole chunks"
     lost = kill_at + 1 - len(ticks)
-    # Each chunk is written as it fills (in process mode too: the writer process is still starting
-    # this early in the run, and the first chunks are written in place): only the chunk in progress
-    # is lost. (Later in a run, a writer process dying with the run may also lose the one it was
-    # encoding: at most two chunks.)
-    assert 0 < lost <= 1000
+    # inline writes each chunk as it fills: only the chunk in progress is lost. Process mode encodes
+    # on a thread this early in the run (the writer process is not started yet), which may still be
+    # at the previous chunk when everything dies: at most two chunks.
+    assert 0 < lost <= (1000 if mode == "inline" else 2000)
     assert run.recovery.truncated and not run.recovery.stopped
     assert run.recovery.planned_duration == pytest.approx(30.0)
 
@@ -98,13 +99,13 @@ def test_sigkill_of_the_group_once_the_writer_process_writes_loses_at_most_two_c
 
 
 def test_sigkill_of_the_run_process_alone_the_writer_finishes_the_file(tmp_path):
-    kill_at = 2990
+    kill_at = 3990
     path = _killed_run(tmp_path, "process", kill_at, "self", wait=True)
     with warnings.catch_warnings():
         warnings.simplefilter("error", TruncatedLogWarning)  # a complete, indexed file
         run = load_run(path)
     ticks = _ticks(run)
-    assert np.array_equal(ticks, np.arange(2000)), "every chunk handed over before the kill"
+    assert np.array_equal(ticks, np.arange(3000)), "every chunk handed over before the kill"
     assert not run.recovery.truncated and "writer process wrote the summary" in run.recovery.note
     from mcap.reader import make_reader
     with open(path, "rb") as f:
