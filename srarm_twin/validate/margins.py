@@ -104,7 +104,13 @@ def linear_params(params: TwinParams) -> TwinParams:
 def holding_command(params: TwinParams, angle: float) -> float:
     """DAQ volts that hold the link at rest at `angle` against gravity (friction-free model)."""
     pc = plant_coefficients(params)
-    return pc.gravity * math.sin(angle) / pc.torque_per_volt - params.amplifier.offset
+    amp = params.amplifier
+    need = pc.gravity * math.sin(angle) / pc.torque_per_volt  # at the amplifier's input, positive gain
+    if need < 0 and getattr(amp, "gain_negative", None) is not None:
+        need *= amp.gain / amp.gain_negative
+    if need != 0 and getattr(amp, "deadband", 0.0):
+        need += math.copysign(amp.deadband, need)
+    return need - amp.offset
 
 
 def discrete_plant(params: TwinParams, *, period: float, angle: float, loop_delay: int = 0) -> DiscretePlant:
@@ -113,14 +119,15 @@ def discrete_plant(params: TwinParams, *, period: float, angle: float, loop_dela
     model = compile_model(lin)
     chain = SignalChain(lin)
     hold = holding_command(lin, angle)
-    ctrl = float(chain.ctrl_gain * (hold + chain.amp_offset))
+    ctrl = float(chain.command_to_ctrl(float(hold)))
+    slope = chain.ctrl_gain if hold + chain.amp_offset >= 0 else getattr(chain, "ctrl_gain_negative", chain.ctrl_gain)
     a, b = linearize(model, qpos=angle, ctrl=ctrl)
     # hinge joints only: d(qpos)/dt = qvel exactly; `linearize` reads these rows off one
     # semi-implicit Euler step, which leaves O(dt) terms in them (they move P's zero near z = -1)
     nv = model.nv
     a[:nv, :] = 0.0
     a[:nv, nv:2 * nv] = np.eye(nv)
-    b = b[:, :1] * chain.ctrl_gain  # DAQ volts in
+    b = b[:, :1] * slope  # DAQ volts in (the amplifier's gain on this side of zero)
     b[:nv] = 0.0
     nx = a.shape[0]
     c = np.zeros((1, nx))
@@ -130,13 +137,16 @@ def discrete_plant(params: TwinParams, *, period: float, angle: float, loop_dela
     num = np.atleast_1d(np.squeeze(num))
     den = np.atleast_1d(np.squeeze(den))
     notes = ["Coulomb friction and backlash left out", "converters ideal"]
+    if getattr(params.amplifier, "deadband", 0.0):
+        notes.append(f"amplifier dead zone ±{params.amplifier.deadband:g} V left out")
     amp_ticks = params.amplifier.delay / period
     delay = int(loop_delay) + int(round(amp_ticks))
     if not math.isclose(amp_ticks, round(amp_ticks), abs_tol=1e-9):
         notes.append(f"amplifier delay {params.amplifier.delay:g} s rounded to {round(amp_ticks)} ticks")
-    limit = params.amplifier.rail
-    if limit is not None and abs(chain.ctrl_gain * hold) > limit:
-        notes.append(f"holding {angle:.3f} rad needs {hold:.2f} V, beyond the amplifier's rail")
+    motor = model.actuator("motor").id
+    lo, hi = model.actuator_ctrlrange[motor]
+    if model.actuator_ctrllimited[motor] and not lo <= ctrl <= hi:
+        notes.append(f"holding {angle:.3f} rad needs {hold:.2f} V, beyond the amplifier's range (saturated: B = 0)")
     # ascending in z⁻¹ (both of degree nx in z: divide by z^nx)
     return DiscretePlant(num=num, den=den, delay=delay, period=period, angle=float(angle), hold=float(hold),
                          a_cont=a, note="; ".join(notes))
