@@ -90,3 +90,21 @@ def test_a_pid_with_far_too_much_gain_fails():
     result = validate(config, executor=InlineExecutor())
     failed = set(result.failed)
     assert {"nominal/square/oscillation", "nominal/square/steady_state", "nominal/square/phase_margin"} <= failed
+
+
+def test_thesis_sine_tracks_but_its_phase_margin_is_thin():
+    """On thesis-sine (λ1 = 1.7) the converged weights (~2 each, loop gain ~20 V/V) leave the loop
+    lightly damped: the thesis's sine is tracked well within 0.15 V RMS, but the phase margin is
+    about 10° — and the same controller on the same plant with the square wave rings in a
+    ~0.65 Hz limit cycle. The validation says so rather than pass it."""
+    config = ValidationConfig(params="thesis-sine", suite=("sine", "square"), duration=60.0, variants=0,
+                              command_line="test")
+    result = validate(config, executor=InlineExecutor())
+    checks = {c.key: c for c in result.checks}
+    assert checks["nominal/sine/rms_last40"].passed and checks["nominal/sine/rms_last40"].value < 0.15
+    assert not checks["nominal/sine/phase_margin"].passed
+    assert 8 < checks["nominal/sine/phase_margin"].value < 12
+    assert checks["nominal/sine/stability"].passed and checks["nominal/sine/gain_margin"].passed
+    for name in ("oscillation", "steady_state"):
+        assert not checks[f"nominal/square/{name}"].passed
+    assert "Hz" in checks["nominal/square/oscillation"].detail
