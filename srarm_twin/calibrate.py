@@ -99,7 +99,8 @@ def get_value(params: TwinParams, name: str) -> float:
 
 def set_values(params: TwinParams, values: Mapping[str, float]) -> TwinParams:
     """A copy with the fitted names set (motor.lugre.* written into the tuple)."""
-    plain = {k: float(v) for k, v in values.items() if not k.startswith("motor.lugre.")}
+    plain = {k: (v if isinstance(v, (int, np.integer)) and not isinstance(v, bool) else float(v))
+             for k, v in values.items() if not k.startswith("motor.lugre.")}
     lugre = {k: float(v) for k, v in values.items() if k.startswith("motor.lugre.")}
     if lugre:
         current = list(params.motor.lugre)
@@ -189,7 +190,10 @@ class CalibrationConfig:
     1e-2 in rerun, whose quantised closed loop is not smooth); command_weight: weight of the
     command residual in rerun (0: the angle alone); ci_threshold: a parameter whose 95 %
     half-width exceeds this fraction of its value is reported as not identifiable; seed: the
-    global stage's samples."""
+    global stage's samples; loss: "linear" (least squares) or "soft_l1" (pseudo-Huber: errors
+    beyond loss_scale × the recording's spread count linearly, for data with a few events the
+    twin cannot follow, e.g. windows falling off an unstable equilibrium); initial: replay's
+    and windows' initial states "estimate"d (default) or "measured" (see CompareConfig)."""
 
     mode: str = "windows"
     window: float = 1.0
@@ -203,8 +207,11 @@ class CalibrationConfig:
     max_iters: int = 25
     fd_step: float | None = None
     command_weight: float = 0.0
-    ci_threshold: float = 0.1
+    ci_threshold: float = 0.05
     seed: int = 0
+    loss: str = "linear"
+    loss_scale: float = 0.1
+    initial: str = "estimate"
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -218,12 +225,17 @@ class CalibrationConfig:
                 raise CalibrationError(f"{name} must be an integer ({'>= 0' if name == 'global_samples' else '>= 1'}), got {v!r}")
         if self.fd_step is not None and not (0 < self.fd_step < 1):
             raise CalibrationError(f"fd_step must be in (0, 1), got {self.fd_step!r}")
+        if self.loss not in ("linear", "soft_l1"):
+            raise CalibrationError(f"loss must be 'linear' or 'soft_l1', got {self.loss!r}")
+        if not (self.loss_scale > 0):
+            raise CalibrationError(f"loss_scale must be > 0, got {self.loss_scale!r}")
         if not (self.command_weight >= 0):
             raise CalibrationError(f"command_weight must be >= 0, got {self.command_weight!r}")
 
     def compare_config(self) -> CompareConfig:
         return CompareConfig(mode=self.mode, controller=self.controller, controller_config=self.controller_config,
-                             window=self.window, rate=self.rate, velocity_window=self.velocity_window)
+                             window=self.window, rate=self.rate, velocity_window=self.velocity_window,
+                             initial=self.initial)
 
     @property
     def step(self) -> float:
@@ -389,7 +401,13 @@ class _Problem:
         y, yhat = measured.data[:, 0], pred.data[:, 0]
         n = y.size
         sigma = float(np.std(y)) or 1.0
-        r = (yhat - y) / (sigma * math.sqrt(n))
+        e = (yhat - y) / sigma
+        if self.config.loss == "soft_l1":
+            # pseudo-Huber in residual form: quadratic below loss_scale, linear above, so a window
+            # that falls off an unstable equilibrium does not outweigh all the others
+            c = self.config.loss_scale
+            e = np.sign(e) * c * np.sqrt(2.0 * (np.sqrt(1.0 + (e / c) ** 2) - 1.0))
+        r = e / math.sqrt(n)
         if self.cmp.mode == "rerun" and self.config.command_weight > 0:
             u, uhat = measured.data[:, 2], pred.data[:, 2]
             su = float(np.std(u)) or 1.0
@@ -439,32 +457,57 @@ def _lhs(n: int, lo: np.ndarray, hi: np.ndarray, log: np.ndarray, rng: np.random
     return np.where(log[:, None], np.exp(x), x)
 
 
+NULL_RATIO = 1e-4
+"""A direction of the Jacobian (in relative units) whose singular value is below this fraction of
+the largest is taken as unobservable from the data."""
+
+
 def _identifiability(J: np.ndarray, names: list[str], values: np.ndarray, scale: np.ndarray, residual: np.ndarray,
                      threshold: float, sysid: Any) -> tuple[dict, dict, list, list, list]:
-    """Intervals (field units), identifiable flags, not-separable groups, correlations, singular values."""
-    _, ci_z = sysid.calculate_intervals([residual], J)
-    ci = np.abs(ci_z) * scale
-    s, vt = np.linalg.svd(J, full_matrices=False)[1:]
+    """Intervals (field units), identifiable flags, not-separable groups, correlations, singular values.
+
+    J is the residual's Jacobian in the normalised coordinates z = x / scale. Identifiability
+    is judged on relative sensitivities, J·diag(z): their SVD's directions below NULL_RATIO of
+    the largest singular value are unobservable, and every parameter loading on one (|v| > 0.3
+    of the direction's largest entry) is not separable from the others there (interval ∞).
+    The other intervals are sysid.calculate_intervals' (t-quantile × the residual's variance ×
+    the pseudo-inverse of JᵀJ), computed on the observable subspace; sysid's own routine only
+    treats eigenvalues below 1e-15 of the largest as zero, which a finite-difference Jacobian
+    of a genuinely unobservable direction never reaches."""
+    import scipy.special
+
+    z = values / scale
+    rel = np.where(z != 0, np.abs(z), 1.0)
+    Jr = J * rel[None, :]
+    _, s, vt = np.linalg.svd(Jr, full_matrices=False)
     smax = s[0] if s.size and s[0] > 0 else 1.0
+    null = s / smax < NULL_RATIO
     groups: list[list[str]] = []
-    for k in range(s.size):
-        if s[k] / smax < 1e-3:
-            v = vt[k] / np.abs(vt[k]).max()
-            members = [names[j] for j in range(len(names)) if abs(v[j]) > 0.3]
-            if len(members) > 1 and members not in groups:
-                groups.append(members)
+    unobservable = np.zeros(len(names), dtype=bool)
+    for k in np.flatnonzero(null):
+        v = vt[k] / np.abs(vt[k]).max()
+        members = [j for j in range(len(names)) if abs(v[j]) > 0.3]
+        unobservable[members] = True
+        group = [names[j] for j in members]
+        if len(group) > 1 and group not in groups:
+            groups.append(group)
     dof = max(1, residual.size - J.shape[1])
     s2 = float(residual @ residual) / dof
-    cov = s2 * np.linalg.pinv(J.T @ J, rcond=1e-12)
-    d = np.sqrt(np.clip(np.diag(cov), 1e-300, None))
-    rho = cov / np.outer(d, d)
+    keep = ~null
+    inv_s2 = np.where(keep, 1.0 / np.where(keep, s, 1.0) ** 2, 0.0)
+    cov_rel = s2 * (vt.T * inv_s2) @ vt                     # pseudo-inverse on the observable subspace
+    tq = float(scipy.special.stdtrit(dof, 0.975))
+    ci_rel = tq * np.sqrt(np.clip(np.diag(cov_rel), 0.0, None))
+    ci = np.where(unobservable, np.inf, ci_rel * rel * scale)
+    if not null.any():  # full rank: sysid's own intervals (the same numbers, a cross-check)
+        _, ci_z = sysid.calculate_intervals([residual], J)
+        ci = np.abs(ci_z) * scale
+    d = np.sqrt(np.clip(np.diag(cov_rel), 1e-300, None))
+    rho = cov_rel / np.outer(d, d)
     corr = [(names[a], names[b], float(rho[a, b])) for a in range(len(names)) for b in range(a + 1, len(names))
-            if abs(rho[a, b]) > 0.95]
-    rel = np.where(values != 0, ci / np.maximum(np.abs(values), 1e-300), np.inf)
-    ident = {n: bool(math.isfinite(r) and r <= threshold) for n, r in zip(names, rel)}
-    for g in groups:
-        for n in g:
-            ident[n] = False
+            if not (unobservable[a] or unobservable[b]) and abs(rho[a, b]) > 0.95]
+    relci = np.where(values != 0, ci / np.maximum(np.abs(values), 1e-300), np.inf)
+    ident = {n: bool(math.isfinite(r) and r <= threshold and not u) for n, r, u in zip(names, relci, unobservable)}
     return dict(zip(names, ci.tolist())), ident, groups, corr, (s / smax).tolist()
 
 
@@ -629,3 +672,71 @@ def write_calibration(result: CalibrationResult, out: Path, *, report: Path | No
     if plots:
         paths += _plot(result, folder)
     return paths
+
+
+# --------------------------------------------------------------------------- synthetic data, benchmark
+def twin_recordings(true: TwinParams, durations: Sequence[float], *, period: float = 2e-3, seed: int = 0,
+                    controller: str = "srarm_twin.rigs.gkeiel:GkeielPID",
+                    controller_config: Mapping[str, Any] | None = None) -> list[Any]:
+    """Recordings made by the twin itself: closed-loop runs of `controller` on `true` tracking a
+    random staircase plus a 0.5 Hz sine (rad), one per duration (s), each with its own seed.
+    The angle is what the twin's sensor read (true.sensor's noise and the ADC), the command
+    what the controller wrote, as a real rig's log would hold them."""
+    from controllers import make_controller
+
+    from .playback import rerun
+    from .recording import Recording
+
+    cfg = dict(controller_config or {"kp": 30.0, "ki": 20.0, "kd": 0.5})
+    out = []
+    for i, duration in enumerate(durations):
+        n = int(round(duration / period))
+        t = np.arange(n) * period
+        rng = np.random.default_rng(seed + i)
+        hold = max(1, int(round(1.0 / period)))
+        ref = np.repeat(rng.uniform(-1.5, 1.5, n // hold + 1), hold)[:n] + 0.3 * np.sin(2 * np.pi * 0.5 * t)
+        p = true.with_values({"sensor.seed": true.sensor.seed + i})
+        res = rerun([p], ref, period=period, controller=lambda b: make_controller(controller, cfg, dt=period, batch=b))
+        s = p.sensor
+        angle = (res.measurement[0] - s.offset) / s.volts_per_rad
+        out.append(Recording(f"twin-{seed + i}", t, res.command[0], angle, ref, None,
+                             {"controller": controller, "controller_config": cfg, "period": period,
+                              "source": "srarm_twin.calibrate.twin_recordings"}))
+    return out
+
+
+BENCH_TRUE = {"amplifier.gain": 1.0, "amplifier.gain_negative": 0.8, "joint.frictionloss": 0.8,
+              "motor.rotor_inertia": 3e-5, "daq.adc_bits": 12, "sensor.noise": 0.001}
+BENCH_START = {"amplifier.gain": 1.2, "amplifier.gain_negative": 1.2, "joint.frictionloss": 1.0,
+               "motor.rotor_inertia": 2e-5, "daq.adc_bits": 12, "sensor.noise": 0.0}
+BENCH_FIT = "amplifier.gain=0.3:5,amplifier.gain_negative=0.3:5,joint.frictionloss=0.05:5,motor.rotor_inertia=1e-6:1e-4"
+
+
+def calibration_timing(mode: str = "windows", seconds: float = 10.0) -> dict[str, Any]:
+    """Calibrate 4 parameters (gain and negative gain, Coulomb friction, rotor inertia) of the
+    gkeiel-servo twin to two `seconds`-s recordings the twin made itself (PID in the loop,
+    12-bit sensor with noise), from a start 20–50 % off; wall time and the worst relative error."""
+    from .params import load_params
+
+    base = load_params("gkeiel-servo")
+    recs = twin_recordings(set_values(base, BENCH_TRUE), [seconds, seconds], seed=1)
+    start = set_values(base, BENCH_START)
+    fit = parse_fit(BENCH_FIT, start)
+    result = calibrate(recs, start, fit, CalibrationConfig(mode=mode))
+    worst = max(abs(result.values[k] / BENCH_TRUE[k] - 1) for k in result.values)
+    return {"seconds": result.wall_time, "mode": mode, "recordings": 2, "duration": seconds,
+            "parameters": len(fit), "rollouts": result.evaluations, "worst_error": worst}
+
+
+def benchmark_calibration(modes: Sequence[str] = ("windows", "replay", "rerun"), seconds: float = 10.0) -> dict[str, Any]:
+    """The rows `srarm-twin bench` prints: per mode, the wall time of `calibration_timing`
+    (two 10 s recordings; target about a minute on this 2-core machine)."""
+    rows = []
+    for mode in modes:
+        r = calibration_timing(mode, seconds)
+        rows.append({"key": f"calibrate.{mode}", "label": f"calibration, two {seconds:g} s recordings, {mode}",
+                     "unit": "s", "value": r["seconds"], "target": ("<=", 90.0),
+                     "what": (f"srarm_twin.calibrate.calibration_timing: {r['parameters']} parameters, "
+                              f"{r['rollouts']} rollouts, worst error {100 * r['worst_error']:.2g} % "
+                              "of the true values")})
+    return {"rows": rows}

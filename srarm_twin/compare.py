@@ -18,7 +18,8 @@ Modes (see `srarm_twin.playback` for the timing rules):
 
 Metrics per signal (`srarm_twin.metrics`): NRMSE fit %, RMSE, max error, lag (twin behind
 real, s); for each reference step, rise time, overshoot, settling time and steady-state error
-of real and twin side by side.
+of real and twin side by side. The twin's angle is compared as its own sensor reads it (the
+parameters' noise and ADC), like the recorded one; calibration fits the noise-free angle.
 """
 
 from __future__ import annotations
@@ -69,7 +70,10 @@ class CompareConfig:
     `srarm_twin.rigs`). controller_config: TOML file/text or mapping of its fields.
     window: windows' length, s. rate: rerun's control rate, Hz (None: the recording's).
     delay: input delay, s, replacing amplifier.delay (None: the parameters'). velocity_window:
-    the smoothing span of the velocity estimate for windows' initial states, s."""
+    the smoothing span of the velocity estimate for windows' initial states, s. initial:
+    "estimate" (replay and windows start from the measured state corrected by the initial
+    angle and velocity error that best explains the segment, to first order — as system
+    identification tools estimate initial conditions; see `playback.replay`) or "measured"."""
 
     mode: Mode = "rerun"
     controller: str | None = None
@@ -78,8 +82,11 @@ class CompareConfig:
     rate: float | None = None
     delay: float | None = None
     velocity_window: float = 0.1
+    initial: str = "estimate"
 
     def __post_init__(self) -> None:
+        if self.initial not in ("estimate", "measured"):
+            raise CompareError(f"initial must be 'estimate' or 'measured', got {self.initial!r}")
         if self.mode not in MODES:
             import difflib
             near = difflib.get_close_matches(str(self.mode), MODES, n=1)
@@ -108,6 +115,7 @@ class Comparison:
     real: dict[str, np.ndarray]
     twin: dict[str, np.ndarray]
     metrics: dict[str, SignalMetrics]
+    reference: np.ndarray | None = None
     steps: list[dict[str, Any]] = field(default_factory=list)
     windows: list[dict[str, float]] = field(default_factory=list)
     info: dict[str, Any] = field(default_factory=dict)
@@ -143,6 +151,25 @@ def check_recording(rec: RecordingLike) -> None:
             raise CompareError(f"recording {rec.name!r}: {what} has non-finite values")
     if not (np.diff(t) > 0).all():
         raise CompareError(f"recording {rec.name!r}: time must be strictly increasing")
+
+
+def time_span(rec: RecordingLike, t0: float | None, t1: float | None) -> RecordingLike:
+    """The part of rec within [t0, t1] s (None: its own start or end); a clear error where the
+    span does not overlap the recording or leaves fewer than 2 samples."""
+    if t0 is None and t1 is None:
+        return rec
+    t = np.asarray(rec.time, dtype=float)
+    lo = float(t[0]) if t0 is None else float(t0)
+    hi = float(t[-1]) if t1 is None else float(t1)
+    if not hi > lo:
+        raise CompareError(f"time span {lo:g}..{hi:g} s is empty (the end must be after the start)")
+    if hi < t[0] or lo > t[-1]:
+        raise CompareError(f"time span {lo:g}..{hi:g} s does not overlap recording {rec.name!r}, "
+                           f"which spans {t[0]:g}..{t[-1]:g} s")
+    keep = (t >= lo) & (t <= hi)
+    if keep.sum() < 2:
+        raise CompareError(f"time span {lo:g}..{hi:g} s holds {int(keep.sum())} sample(s) of {rec.name!r}; need 2")
+    return rec.window(lo, hi)
 
 
 def _with_delay(params: TwinParams, delay: float | None) -> TwinParams:
@@ -249,8 +276,10 @@ def predict(rec: RecordingLike, params: TwinParams, config: CompareConfig, *,
 
     variants: parameter sets (default [params]); models: their compiled playback models
     (`model_params(p, timestep=model_timestep(rec, p, config))`), or None to compile here.
-    Returns {"angle": (B, n), "command": (B, n) or None, "windows": segments or None,
-    "controller": (name, config) or None, "period": rerun period or None}."""
+    Returns {"angle": (B, n) the twin's true angle in the sensor's frame (no noise, no ADC: what
+    calibration fits), "measured": (B, n) what the twin's sensor read in a rerun (else None),
+    "command": (B, n) or None, "windows": segments or None, "controller": (name, config) or
+    None, "period": rerun period or None}."""
     check_recording(rec)
     vs = [_with_delay(p, config.delay) for p in (variants or [params])]
     if models is not None:
@@ -258,14 +287,15 @@ def predict(rec: RecordingLike, params: TwinParams, config: CompareConfig, *,
     t = np.asarray(rec.time, dtype=float)
     y = np.asarray(rec.angle, dtype=float)
     u = np.asarray(rec.command, dtype=float)
-    out: dict[str, Any] = {"command": None, "windows": None, "controller": None, "period": None}
+    out: dict[str, Any] = {"command": None, "measured": None, "windows": None, "controller": None, "period": None}
+    fit0 = y if config.initial == "estimate" else None
     if config.mode == "replay":
         qd0 = _initial_velocity(rec, config.velocity_window)[0] if rec.velocity is not None else 0.0
-        out["angle"] = replay(vs, t, u, q0=y[0], qd0=qd0)
+        out["angle"] = replay(vs, t, u, q0=y[0], qd0=qd0, fit_initial_to=fit0, initial_out=out)
     elif config.mode == "windows":
         segs = windows(t, config.window)
         q0, qd0 = initial_states(rec, segs, config.velocity_window)
-        out["angle"] = replay(vs, t, u, q0=q0, qd0=qd0, segments=segs)
+        out["angle"] = replay(vs, t, u, q0=q0, qd0=qd0, segments=segs, fit_initial_to=fit0, initial_out=out)
         out["windows"] = segs
     else:
         if rec.reference is None:
@@ -282,8 +312,23 @@ def predict(rec: RecordingLike, params: TwinParams, config: CompareConfig, *,
                     controller=lambda b: make_controller(name, ccfg, dt=period, batch=b), t0=t[0])
         angle = np.array([np.interp(t, res.time, a) for a in res.angle])
         command = HeldSignal(res.time, res.command).at(t)
-        out.update(angle=angle, command=command, controller=(name, ccfg), period=period)
+        ch = vs.chain
+        measured_rad = (res.measurement - np.asarray(ch.sensor_offset)[:, None]) / np.asarray(ch.volts_per_rad)[:, None]
+        measured = HeldSignal(res.time, measured_rad).at(t)
+        out.update(angle=angle, command=command, measured=measured, controller=(name, ccfg), period=period)
     return out
+
+
+def sensor_reading(params: TwinParams, angle: np.ndarray) -> np.ndarray:
+    """The angle (n,) rad, sensor frame, as the twin's sensor reports it: noise from the
+    sensor's seeded generator (one draw per sample), ADC, back in rad."""
+    from .chain import SignalChain
+
+    ch = SignalChain(params)
+    s = params.sensor
+    noise = np.random.default_rng(s.seed).standard_normal(angle.size) if s.noise > 0 else 0.0
+    volts = ch.angle_to_volts(np.asarray(angle, dtype=float) - s.offset / s.volts_per_rad, noise)
+    return (np.asarray(volts) - s.offset) / s.volts_per_rad
 
 
 def compare(rec: RecordingLike, params: TwinParams, config: CompareConfig = CompareConfig()) -> Comparison:
@@ -292,7 +337,9 @@ def compare(rec: RecordingLike, params: TwinParams, config: CompareConfig = Comp
     pred = predict(rec, params, config)
     t = np.asarray(rec.time, dtype=float)
     real = {"angle": np.asarray(rec.angle, dtype=float)}
-    twin = {"angle": pred["angle"][0]}
+    p = _with_delay(params, config.delay)
+    # like for like: the twin's angle as its own sensor reads it (noise, ADC), as the recording's is
+    twin = {"angle": pred["measured"][0] if pred["measured"] is not None else sensor_reading(p, pred["angle"][0])}
     if pred["command"] is not None:
         real["command"] = np.asarray(rec.command, dtype=float)
         twin["command"] = pred["command"][0]
@@ -309,7 +356,6 @@ def compare(rec: RecordingLike, params: TwinParams, config: CompareConfig = Comp
             seg = slice(a, b)
             m = signal_metrics(t[seg], real["angle"][seg], twin["angle"][seg])
             wins.append({"t0": float(t[a]), "t1": float(t[b - 1]), "fit": m.fit, "rmse": m.rmse})
-    p = _with_delay(params, config.delay)
     info: dict[str, Any] = {
         "config": {k: v for k, v in dataclasses.asdict(config).items() if not isinstance(v, Mapping)},
         "delay": p.amplifier.delay,
@@ -322,10 +368,15 @@ def compare(rec: RecordingLike, params: TwinParams, config: CompareConfig = Comp
         info["controller"] = name
         info["controller_config"] = ccfg if isinstance(ccfg, (Mapping, str, type(None))) else str(ccfg)
         info["rate"] = 1.0 / pred["period"]
+    if "dq" in pred:
+        info["initial"] = config.initial
+        info["initial_correction_rad"] = float(np.max(np.abs(pred["dq"][0])))
+        info["initial_correction_rad_s"] = float(np.max(np.abs(pred["dv"][0])))
     if wins:
         fits = [w["fit"] for w in wins]
         info["window_fit_median"] = float(np.median(fits))
-    return Comparison(rec.name, config.mode, params, t, real, twin, metrics, steps, wins, info)
+    ref = None if rec.reference is None else np.asarray(rec.reference, dtype=float)
+    return Comparison(rec.name, config.mode, params, t, real, twin, metrics, ref, steps, wins, info)
 
 
 # --------------------------------------------------------------------------- output
@@ -391,28 +442,49 @@ def write_comparison(result: Comparison, out: Path, *, plots: bool = True) -> li
     return paths
 
 
+def twin_run_log(result: Comparison, path: Path) -> Path:
+    """The twin's side of a comparison as a run log of this project (MCAP: reference,
+    measurement and command volts, the twin's angle as /srarm/twin q), on a uniform grid at
+    the recording's median period, so the renderer and Foxglove can replay it."""
+    from .runlog import RunLogger
+
+    t = result.time
+    period = float(np.median(np.diff(t)))
+    grid = t[0] + period * np.arange(int(math.floor((t[-1] - t[0]) / period + 1e-9)) + 1)
+    p = result.params
+    vpr, off = p.sensor.volts_per_rad, p.sensor.offset
+    angle = np.interp(grid, t, result.twin["angle"])
+    held = lambda x: HeldSignal(t, np.asarray(x, dtype=float)[None, :]).at(grid)[0]  # noqa: E731
+    command = held(result.twin.get("command", result.real.get("command", np.zeros_like(t))))
+    reference = held(result.reference) if result.reference is not None else angle
+    meta = {"params": p.to_toml(), "period": repr(period), "rate": repr(1.0 / period), "scenario": "compare",
+            "controller": str(result.info.get("controller", "replay")), "recording": result.name,
+            "mode": result.mode}
+    with RunLogger(path, period=period, metadata=meta, params=p, writer="inline") as log:
+        for k in range(grid.size):
+            q = float(angle[k] - off / vpr)
+            log.record(k, float(reference[k] * vpr), float(angle[k] * vpr), float(command[k]), {},
+                       {"q": q, "qdot": 0.0, "current": 0.0, "torque": 0.0})
+        log.stopped(grid.size, "completed", f"twin side of compare ({result.mode})")
+    return path
+
+
 def render_comparison_video(result: Comparison, out: Path, **options: Any) -> Path:
-    """The ghost-arm video of the recording with the twin's prediction as the "compare"
-    trajectory, through the Render engineer's `srarm_twin.render` (an error where absent)."""
+    """The ghost-arm video: the twin's arm (its side of the comparison written as a run log,
+    `twin_run_log`) with the real recording as the green "compare" ghost, through the Render
+    engineer's `srarm_twin.render.render_run` (an error where the renderer is absent)."""
     import importlib
     import importlib.util
 
     if importlib.util.find_spec("srarm_twin.render") is None:
-        raise CompareError("--video needs srarm_twin.render (the renderer), which is not installed in this tree yet")
+        raise CompareError("--video needs srarm_twin.render (the renderer), which is not installed in this tree")
     render = importlib.import_module("srarm_twin.render")
-    fn = None
-    for name in ("render_comparison", "render_compare", "render_run", "render_video", "render"):
-        cand = getattr(render, name, None)
-        if callable(cand):
-            fn = cand
-            break
-    if fn is None:
-        raise CompareError("srarm_twin.render has no function to render a run with a compare trajectory "
-                           "(looked for render_comparison, render_compare, render_run, render_video, render)")
+    fn = getattr(render, "render_run", None)
+    if not callable(fn):
+        raise CompareError("srarm_twin.render has no render_run(run, out, compare=...) to draw a compare trajectory")
     from .render_replay import Trajectory
 
-    twin = Trajectory(result.time - result.time[0], result.twin["angle"], label="twin")
+    out = Path(out)
+    log = twin_run_log(result, out / "compare_twin.mcap")
     real = Trajectory(result.time - result.time[0], result.real["angle"], label="real")
-    path = Path(out) / "compare.mp4"
-    fn(real, compare=twin, out=path, params=result.params, **options)
-    return path
+    return Path(fn(log, out / "compare.mp4", compare=real, strip_chart=True, progress=False, **options))

@@ -223,6 +223,7 @@ def windows(times: npt.ArrayLike, length: float) -> list[tuple[int, int]]:
 
 def replay(variants: Sequence[TwinParams] | Variants, times: npt.ArrayLike, command: npt.ArrayLike, *,
            q0: npt.ArrayLike, qd0: npt.ArrayLike = 0.0, segments: Sequence[tuple[int, int]] | None = None,
+           fit_initial_to: npt.ArrayLike | None = None, initial_out: dict | None = None,
            nthread: int | None = None) -> np.ndarray:
     """Open-loop predictions of the measured angle at the recorded instants, rad.
 
@@ -230,6 +231,15 @@ def replay(variants: Sequence[TwinParams] | Variants, times: npt.ArrayLike, comm
     held until the next instant. segments: index ranges [i0, i1); each is simulated from
     its own initial state (q0[s], qd0[s]): measured angle (rad) and velocity (rad/s) at
     t[i0] (scalars broadcast). Default: one segment over the whole recording.
+
+    fit_initial_to: the measured angle (n,) rad; then each segment's initial state is
+    corrected by the (δq, δv) that best fits it, to first order: two more rollouts per
+    segment give the sensitivities of the prediction to the initial angle and velocity and a
+    2×2 least-squares solve per variant and segment removes the part of the misfit an
+    initial-state error explains (as system identification tools estimate initial
+    conditions; a quantised or noisy first sample otherwise biases everything after it —
+    for a horizontal arm a wrong start angle never decays). initial_out, a dict, receives
+    "dq", "dv": (B, S) the corrections.
     Returns (B, n): predictions at every instant inside a segment, nan elsewhere.
     """
     v = _as_variants(variants)
@@ -241,8 +251,17 @@ def replay(variants: Sequence[TwinParams] | Variants, times: npt.ArrayLike, comm
     ns = len(segs)
     q0 = np.broadcast_to(np.asarray(q0, dtype=float), (ns,))
     qd0 = np.broadcast_to(np.asarray(qd0, dtype=float), (ns,))
+    fit = fit_initial_to is not None
+    eq, ev = 1e-4, 1e-3
+    if fit:
+        sim_q0 = np.concatenate([q0, q0 + eq, q0])
+        sim_qd0 = np.concatenate([qd0, qd0, qd0 + ev])
+        sim_segs = segs * 3
+    else:
+        sim_q0, sim_qd0, sim_segs = q0, qd0, segs
+    nsim = len(sim_segs)
     h = v.timestep
-    starts = np.array([t[a] for a, _ in segs])
+    starts = np.array([t[a] for a, _ in sim_segs])
     nstep = int(max(math.ceil((t[b - 1] - t[a]) / h - 1e-9) for a, b in segs))
     nstep = max(nstep, 1)
     # before the first instant the drive is the DAQ's safe state, 0 V (what a delay reaches back to)
@@ -250,19 +269,40 @@ def replay(variants: Sequence[TwinParams] | Variants, times: npt.ArrayLike, comm
     grid = np.arange(nstep)
     # control (B, S, N): the mean drive over each physics step of each segment
     step_starts = (starts[:, None] + grid[None, :] * h).ravel()
-    control = held.average(step_starts, h, v.delay).reshape(v.size, ns, nstep)
-    b = _batch(v, ns, nthread)
-    _set_initial(b, v, np.tile(q0, v.size), np.tile(qd0, v.size), np.repeat(v.offset_rad, ns))
-    rec = b.rollout(nstep, control=control.reshape(v.size * ns, nstep, 1), record=("qpos",))["qpos"]
+    control = held.average(step_starts, h, v.delay).reshape(v.size, nsim, nstep)
+    b = _batch(v, nsim, nthread)
+    _set_initial(b, v, np.tile(sim_q0, v.size), np.tile(sim_qd0, v.size), np.repeat(v.offset_rad, nsim))
+    rec = b.rollout(nstep, control=control.reshape(v.size * nsim, nstep, 1), record=("qpos",))["qpos"]
     angle = rec[:, :, v.qpos_angle].sum(axis=2)                       # (B·S, N): at t0 + (j+1)h
-    initial = np.tile(q0, v.size) - np.repeat(v.offset_rad, ns)
-    traj = np.concatenate([initial[:, None], angle], axis=1) + np.repeat(v.offset_rad, ns)[:, None]
+    initial = np.tile(sim_q0, v.size) - np.repeat(v.offset_rad, nsim)
+    traj = np.concatenate([initial[:, None], angle], axis=1) + np.repeat(v.offset_rad, nsim)[:, None]
+    tgrid = np.arange(nstep + 1)
+
+    def at(k: int, s: int) -> np.ndarray:
+        a, e = sim_segs[s]
+        return np.interp((t[a:e] - starts[s]) / h, tgrid, traj[k * nsim + s])
+
     out = np.full((v.size, t.size), np.nan)
+    dq = np.zeros((v.size, ns))
+    dv = np.zeros((v.size, ns))
+    y = None if not fit else np.asarray(fit_initial_to, dtype=float)
     for s, (a, e) in enumerate(segs):
-        local = (t[a:e] - starts[s]) / h
-        tgrid = np.arange(nstep + 1)
         for k in range(v.size):
-            out[k, a:e] = np.interp(local, tgrid, traj[k * ns + s])
+            base = at(k, s)
+            if fit:
+                sq = (at(k, s + ns) - base) / eq
+                sv = (at(k, s + 2 * ns) - base) / ev
+                A = np.stack([sq, sv], axis=1)
+                r = y[a:e] - base
+                if np.isfinite(A).all() and np.isfinite(r).all():
+                    ata = A.T @ A
+                    ata += 1e-9 * max(float(np.trace(ata)), 1e-12) * np.eye(2)
+                    d = np.linalg.solve(ata, A.T @ r)
+                    base = base + A @ d
+                    dq[k, s], dv[k, s] = d
+            out[k, a:e] = base
+    if initial_out is not None:
+        initial_out["dq"], initial_out["dv"] = dq, dv
     return out
 
 
@@ -329,7 +369,8 @@ def rerun(variants: Sequence[TwinParams] | Variants, reference: npt.ArrayLike, *
     ch = v.chain
     vpr = np.asarray(ch.volts_per_rad)
     r_volts = r_rad[:, None] * vpr[None, :]                               # (K, B)
-    b = _batch(v, 1, nthread)
+    # a call per tick is short: a thread pool pays for its hand-offs only with many variants
+    b = _batch(v, 1, (1 if v.size < 8 else None) if nthread is None else nthread)
     _set_initial(b, v, np.full(v.size, q0), np.full(v.size, qd0), v.offset_rad)
     qpos = b.bind("qpos")
     noisy = np.asarray(ch.noise_std) > 0
@@ -351,18 +392,40 @@ def rerun(variants: Sequence[TwinParams] | Variants, reference: npt.ArrayLike, *
     cmds = np.empty((v.size, nk))
     ctrl_hist = np.empty((v.size, nk))
     ctrl_view = b.bind("ctrl")
-    noise = np.zeros(v.size)
     ctl.reset()
+    # the sensor and drive chains inlined (the same IEEE operations as SignalChain's, in order)
+    vpr_, soff, srange, nstd = (np.asarray(x, dtype=float) for x in (ch.volts_per_rad, ch.sensor_offset,
+                                                                       ch.sensor_range, ch.noise_std))
+    adc, dac = np.asarray(ch.adc_lsb), np.asarray(ch.dac_lsb)
+    adc_all, adc_any, dac_any = bool((adc > 0).all()), bool(adc.any()), bool(dac.any())
+    aoff, db = np.asarray(ch.amp_offset), np.asarray(ch.deadband)
+    gpos, gneg, has_db = np.asarray(ch.ctrl_gain), np.asarray(ch.ctrl_gain_negative), bool(db.any())
+    noise_all = np.zeros((v.size, nk))
+    for i, (g, n) in enumerate(zip(rngs, noisy)):
+        if n:
+            noise_all[i] = g.standard_normal(nk)
+    any_noise = bool(noisy.any())
+    qidx = v.qpos_angle
+    single = len(qidx) == 1
     for k in range(nk):
-        q = qpos[:, v.qpos_angle].sum(axis=1)
+        q = qpos[:, qidx[0]].copy() if single else qpos[:, qidx].sum(axis=1)
         angles[:, k] = q + v.offset_rad
-        if noisy.any():
-            noise = np.array([g.standard_normal() if n else 0.0 for g, n in zip(rngs, noisy)])
-        y = ch.angle_to_volts(q, noise)
-        u = np.clip(ctl.step(r_volts[k], y), -lim, lim)
+        y = vpr_ * q + soff
+        if any_noise:
+            y = y + nstd * noise_all[:, k]
+        y = np.minimum(np.maximum(y, -srange), srange)
+        if adc_all:
+            y = np.minimum(np.maximum(np.round(y / adc) * adc, -lim), lim - adc)
+        elif adc_any:
+            y = quantize(y, adc, lim)
+        u = ctl.step(r_volts[k], y)
+        u = np.minimum(np.maximum(u, -lim), lim)
         meas[:, k] = y
         cmds[:, k] = u
-        c = _drive(v, u)
+        w = (quantize(u, dac, lim) if dac_any else u) + aoff
+        if has_db:
+            w = np.sign(w) * np.maximum(np.abs(w) - db, 0.0)
+        c = np.where(w >= 0.0, gpos, gneg) * w
         ctrl_hist[:, k] = c
         if not delayed:
             ctrl_view[:, 0] = c

@@ -9,7 +9,7 @@ import time
 from pathlib import Path
 
 from ..calibrate import CalibrationConfig, calibrate, fittable_names, parse_fit, write_calibration
-from ..compare import MODES
+from ..compare import MODES, time_span
 from ..params import load_params
 from ..recording import add_mapping_arguments, load_recording, mapping_from_args
 
@@ -52,8 +52,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--controller", metavar="NAME", help="rerun's controller (default: the recording's)")
     p.add_argument("--config", metavar="FILE", help="the controller's config TOML")
     p.add_argument("--rate", type=float, metavar="HZ", help="rerun's control rate (default: the recording's)")
-    p.add_argument("--window-from", type=float, metavar="T0", help="use each recording from T0 s (its own time)")
-    p.add_argument("--window-to", type=float, metavar="T1", help="use each recording up to T1 s")
+    p.add_argument("--from", dest="t_from", type=float, metavar="T0", help="use each recording from T0 s (its own time)")
+    p.add_argument("--to", dest="t_to", type=float, metavar="T1", help="use each recording up to T1 s")
     p.add_argument("--global-samples", type=int, default=12, metavar="N",
                    help="samples of the box in the global stage (default 12; 0: none)")
     p.add_argument("--starts", type=int, default=3, metavar="N", help="local fits at most (default 3)")
@@ -83,11 +83,7 @@ def run(args: argparse.Namespace) -> int:
     recs = []
     for path in args.recordings:
         rec = load_recording(path, mapping if path.suffix.lower() != ".mcap" else None)
-        if args.window_from is not None or args.window_to is not None:
-            lo = rec.time[0] if args.window_from is None else args.window_from
-            hi = rec.time[-1] if args.window_to is None else args.window_to
-            rec = rec.window(lo, hi)
-        recs.append(rec)
+        recs.append(time_span(rec, args.t_from, args.t_to))
     names = [r.name for r in recs]
     if len(set(names)) != len(names):
         raise ValueError(f"two recordings have the same name ({names}); give distinct files")

@@ -6,7 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
-from ..compare import MODES, CompareConfig, compare, recording_params, render_comparison_video, write_comparison
+from ..compare import MODES, CompareConfig, time_span, compare, recording_params, render_comparison_video, write_comparison
 from ..params import load_params
 from ..recording import add_mapping_arguments, load_recording, mapping_from_args
 
@@ -49,6 +49,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--delay", type=float, metavar="S", help="input delay, s, instead of the parameters' amplifier.delay")
     p.add_argument("--velocity-window", type=float, default=0.1, metavar="S",
                    help="smoothing span of the velocity (and angle) estimate at window starts, s (default 0.1)")
+    p.add_argument("--from", dest="t_from", type=float, metavar="T0", help="compare from T0 s of the recording's time")
+    p.add_argument("--to", dest="t_to", type=float, metavar="T1", help="compare up to T1 s")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="folder for compare.json and compare.png")
     p.add_argument("--video", action="store_true", help="also render the ghost-arm video (needs srarm_twin.render)")
     p.add_argument("--no-plots", action="store_true", help="skip compare.png")
@@ -57,7 +59,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    rec = load_recording(args.recording, mapping_from_args(args))
+    rec = time_span(load_recording(args.recording, mapping_from_args(args)), args.t_from, args.t_to)
     if args.params or args.preset:
         params = load_params(args.params or args.preset)
     else:
