@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+from srarm_twin.chain import SignalChain
 from srarm_twin.model import compile_model, linearize, plant_coefficients, thesis_plant
 from srarm_twin.params import load_params, preset_names
 from srarm_twin.twin import Twin, TwinError
@@ -64,7 +65,7 @@ def test_closed_form_coefficients_agree_with_mujoco_linearisation(preset):
     params = load_params(preset).with_values({"joint.frictionloss": 0.0, "joint.range": None})
     c = plant_coefficients(params)
     a, b = linearize(compile_model(params))
-    gain = params.amplifier.gain  # MuJoCo's control is the amplifier's output, not DAQ volts
+    gain = SignalChain(params).ctrl_gain  # MuJoCo's control per DAQ volt: the amplifier (and K·i in current mode)
     assert -a[1, 1] == pytest.approx(c.lambda1, rel=0.01)
     assert -a[1, 0] == pytest.approx(c.lambda2, rel=0.01)
     assert b[1, 0] * gain == pytest.approx(c.b, rel=0.01)
