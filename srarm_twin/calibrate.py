@@ -193,7 +193,7 @@ class CalibrationConfig:
     global stage's samples; loss: "linear" (least squares) or "soft_l1" (pseudo-Huber: errors
     beyond loss_scale × the recording's spread count linearly, for data with a few events the
     twin cannot follow, e.g. windows falling off an unstable equilibrium); initial: replay's
-    and windows' initial states "estimate"d (default) or "measured" (see CompareConfig)."""
+    and windows' initial states: "angle" (default), "state" or "measured" (see CompareConfig)."""
 
     mode: str = "windows"
     window: float = 1.0
@@ -211,7 +211,7 @@ class CalibrationConfig:
     seed: int = 0
     loss: str = "linear"
     loss_scale: float = 0.1
-    initial: str = "estimate"
+    initial: str = "angle"
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -607,6 +607,10 @@ def calibrate(recordings: Sequence[RecordingLike], start: TwinParams, fit: Seque
         if at_bound[f.name]:
             notes.append(f"{f.name} ended at a bound ({values[fit.index(f)]:.4g}); its interval assumes the bound "
                          "is not active — widen the bounds if that is not physics")
+    if config.mode == "rerun":
+        notes.append("rerun residuals are not smooth in the parameters (quantised feedback, switching "
+                     "controllers, the loop compensating plant changes): its intervals are optimistic; "
+                     "check them against a windows or replay calibration")
     say("fits before and after")
     before, _ = prob.per_recording_fit(z0)
     after, preds = prob.per_recording_fit(z_best)

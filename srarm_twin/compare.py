@@ -45,6 +45,7 @@ from .playback import (HeldSignal, Variants, prepare_variants, replay, rerun, re
 
 Mode = Literal["rerun", "replay", "windows"]
 MODES: tuple[str, ...] = ("rerun", "replay", "windows")
+INITIAL: tuple[str, ...] = ("angle", "state", "measured")
 
 
 class CompareError(ValueError):
@@ -70,10 +71,11 @@ class CompareConfig:
     `srarm_twin.rigs`). controller_config: TOML file/text or mapping of its fields.
     window: windows' length, s. rate: rerun's control rate, Hz (None: the recording's).
     delay: input delay, s, replacing amplifier.delay (None: the parameters'). velocity_window:
-    the smoothing span of the velocity estimate for windows' initial states, s. initial:
-    "estimate" (replay and windows start from the measured state corrected by the initial
-    angle and velocity error that best explains the segment, to first order — as system
-    identification tools estimate initial conditions; see `playback.replay`) or "measured"."""
+    the smoothing span of the velocity estimate for windows' initial states, s. initial: how
+    replay and windows start: "angle" (default: the measured state with its angle corrected
+    by the offset that best explains the segment, to first order — as system identification
+    tools estimate initial conditions; see `playback.replay`), "state" (angle and velocity
+    corrected) or "measured" (as recorded)."""
 
     mode: Mode = "rerun"
     controller: str | None = None
@@ -82,11 +84,11 @@ class CompareConfig:
     rate: float | None = None
     delay: float | None = None
     velocity_window: float = 0.1
-    initial: str = "estimate"
+    initial: str = "angle"
 
     def __post_init__(self) -> None:
-        if self.initial not in ("estimate", "measured"):
-            raise CompareError(f"initial must be 'estimate' or 'measured', got {self.initial!r}")
+        if self.initial not in INITIAL:
+            raise CompareError(f"initial must be one of {', '.join(INITIAL)}, got {self.initial!r}")
         if self.mode not in MODES:
             import difflib
             near = difflib.get_close_matches(str(self.mode), MODES, n=1)
@@ -288,14 +290,16 @@ def predict(rec: RecordingLike, params: TwinParams, config: CompareConfig, *,
     y = np.asarray(rec.angle, dtype=float)
     u = np.asarray(rec.command, dtype=float)
     out: dict[str, Any] = {"command": None, "measured": None, "windows": None, "controller": None, "period": None}
-    fit0 = y if config.initial == "estimate" else None
+    fit0 = y if config.initial in ("angle", "state") else None
+    fitv = config.initial == "state"
     if config.mode == "replay":
         qd0 = _initial_velocity(rec, config.velocity_window)[0] if rec.velocity is not None else 0.0
-        out["angle"] = replay(vs, t, u, q0=y[0], qd0=qd0, fit_initial_to=fit0, initial_out=out)
+        out["angle"] = replay(vs, t, u, q0=y[0], qd0=qd0, fit_initial_to=fit0, fit_velocity=fitv, initial_out=out)
     elif config.mode == "windows":
         segs = windows(t, config.window)
         q0, qd0 = initial_states(rec, segs, config.velocity_window)
-        out["angle"] = replay(vs, t, u, q0=q0, qd0=qd0, segments=segs, fit_initial_to=fit0, initial_out=out)
+        out["angle"] = replay(vs, t, u, q0=q0, qd0=qd0, segments=segs, fit_initial_to=fit0, fit_velocity=fitv,
+                              initial_out=out)
         out["windows"] = segs
     else:
         if rec.reference is None:

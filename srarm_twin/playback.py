@@ -223,8 +223,8 @@ def windows(times: npt.ArrayLike, length: float) -> list[tuple[int, int]]:
 
 def replay(variants: Sequence[TwinParams] | Variants, times: npt.ArrayLike, command: npt.ArrayLike, *,
            q0: npt.ArrayLike, qd0: npt.ArrayLike = 0.0, segments: Sequence[tuple[int, int]] | None = None,
-           fit_initial_to: npt.ArrayLike | None = None, initial_out: dict | None = None,
-           nthread: int | None = None) -> np.ndarray:
+           fit_initial_to: npt.ArrayLike | None = None, fit_velocity: bool = False,
+           initial_out: dict | None = None, nthread: int | None = None) -> np.ndarray:
     """Open-loop predictions of the measured angle at the recorded instants, rad.
 
     times, command: (n,) the recording's instants (s) and commands at the DAQ seam, each
@@ -232,14 +232,15 @@ def replay(variants: Sequence[TwinParams] | Variants, times: npt.ArrayLike, comm
     its own initial state (q0[s], qd0[s]): measured angle (rad) and velocity (rad/s) at
     t[i0] (scalars broadcast). Default: one segment over the whole recording.
 
-    fit_initial_to: the measured angle (n,) rad; then each segment's initial state is
-    corrected by the (δq, δv) that best fits it, to first order: two more rollouts per
-    segment give the sensitivities of the prediction to the initial angle and velocity and a
-    2×2 least-squares solve per variant and segment removes the part of the misfit an
-    initial-state error explains (as system identification tools estimate initial
-    conditions; a quantised or noisy first sample otherwise biases everything after it —
-    for a horizontal arm a wrong start angle never decays). initial_out, a dict, receives
-    "dq", "dv": (B, S) the corrections.
+    fit_initial_to: the measured angle (n,) rad; then each segment's initial angle (and with
+    fit_velocity its velocity too) is corrected by the δq (δv) that best fits it, to first
+    order: one (two) more rollouts per segment give the sensitivities of the prediction to the
+    initial angle (velocity), and a least-squares solve per variant and segment removes the
+    part of the misfit an initial-state error explains (as system identification tools
+    estimate initial conditions; a quantised or noisy first sample otherwise biases everything
+    after it — for a horizontal arm a wrong start angle never decays). Estimating the velocity
+    as well lets each window absorb part of a wrong inertia; the angle alone does not.
+    initial_out, a dict, receives "dq", "dv": (B, S) the corrections.
     Returns (B, n): predictions at every instant inside a segment, nan elsewhere.
     """
     v = _as_variants(variants)
@@ -254,9 +255,9 @@ def replay(variants: Sequence[TwinParams] | Variants, times: npt.ArrayLike, comm
     fit = fit_initial_to is not None
     eq, ev = 1e-4, 1e-3
     if fit:
-        sim_q0 = np.concatenate([q0, q0 + eq, q0])
-        sim_qd0 = np.concatenate([qd0, qd0, qd0 + ev])
-        sim_segs = segs * 3
+        sim_q0 = np.concatenate([q0, q0 + eq, q0][: 3 if fit_velocity else 2])
+        sim_qd0 = np.concatenate([qd0, qd0, qd0 + ev][: 3 if fit_velocity else 2])
+        sim_segs = segs * (3 if fit_velocity else 2)
     else:
         sim_q0, sim_qd0, sim_segs = q0, qd0, segs
     nsim = len(sim_segs)
@@ -290,16 +291,18 @@ def replay(variants: Sequence[TwinParams] | Variants, times: npt.ArrayLike, comm
         for k in range(v.size):
             base = at(k, s)
             if fit:
-                sq = (at(k, s + ns) - base) / eq
-                sv = (at(k, s + 2 * ns) - base) / ev
-                A = np.stack([sq, sv], axis=1)
+                cols = [(at(k, s + ns) - base) / eq]
+                if fit_velocity:
+                    cols.append((at(k, s + 2 * ns) - base) / ev)
+                A = np.stack(cols, axis=1)
                 r = y[a:e] - base
                 if np.isfinite(A).all() and np.isfinite(r).all():
                     ata = A.T @ A
-                    ata += 1e-9 * max(float(np.trace(ata)), 1e-12) * np.eye(2)
+                    ata += 1e-9 * max(float(np.trace(ata)), 1e-12) * np.eye(A.shape[1])
                     d = np.linalg.solve(ata, A.T @ r)
                     base = base + A @ d
-                    dq[k, s], dv[k, s] = d
+                    dq[k, s] = d[0]
+                    dv[k, s] = d[1] if fit_velocity else 0.0
             out[k, a:e] = base
     if initial_out is not None:
         initial_out["dq"], initial_out["dv"] = dq, dv

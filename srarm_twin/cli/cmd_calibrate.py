@@ -9,7 +9,7 @@ import time
 from pathlib import Path
 
 from ..calibrate import CalibrationConfig, calibrate, fittable_names, parse_fit, write_calibration
-from ..compare import MODES, time_span
+from ..compare import INITIAL, MODES, time_span
 from ..params import load_params
 from ..recording import add_mapping_arguments, load_recording, mapping_from_args
 
@@ -58,6 +58,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="samples of the box in the global stage (default 12; 0: none)")
     p.add_argument("--starts", type=int, default=3, metavar="N", help="local fits at most (default 3)")
     p.add_argument("--max-iters", type=int, default=25, metavar="N", help="iterations per local fit (default 25)")
+    p.add_argument("--loss", choices=("linear", "soft_l1"), default="linear",
+                   help="least squares, or soft_l1 (pseudo-Huber) for data with events the twin cannot follow")
+    p.add_argument("--initial", choices=INITIAL, default="angle",
+                   help="replay/windows initial states: angle offset estimated (default), 'state', or 'measured'")
     p.add_argument("--seed", type=int, default=0, metavar="N", help="seed of the global stage's samples")
     p.add_argument("--out", type=Path, metavar="FILE.toml", help="calibrated parameters (report in FILE.report/)")
     p.add_argument("--no-plots", action="store_true", help="skip the residual plots")
@@ -89,7 +93,8 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"two recordings have the same name ({names}); give distinct files")
     config = CalibrationConfig(mode=args.mode, window=args.window, controller=args.controller,
                                controller_config=args.config, rate=args.rate, global_samples=args.global_samples,
-                               starts=args.starts, max_iters=args.max_iters, seed=args.seed)
+                               starts=args.starts, max_iters=args.max_iters, seed=args.seed, loss=args.loss,
+                               initial=args.initial)
     started = time.perf_counter()
 
     def say(msg: str) -> None:

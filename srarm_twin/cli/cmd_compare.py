@@ -6,7 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
-from ..compare import MODES, CompareConfig, time_span, compare, recording_params, render_comparison_video, write_comparison
+from ..compare import INITIAL, MODES, CompareConfig, time_span, compare, recording_params, render_comparison_video, write_comparison
 from ..params import load_params
 from ..recording import add_mapping_arguments, load_recording, mapping_from_args
 
@@ -49,6 +49,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--delay", type=float, metavar="S", help="input delay, s, instead of the parameters' amplifier.delay")
     p.add_argument("--velocity-window", type=float, default=0.1, metavar="S",
                    help="smoothing span of the velocity (and angle) estimate at window starts, s (default 0.1)")
+    p.add_argument("--initial", choices=INITIAL, default="angle",
+                   help="replay/windows start: the measured state with its angle (or, 'state', angle and velocity) "
+                        "corrected by the offset that best explains the segment (default 'angle'), or 'measured'")
     p.add_argument("--from", dest="t_from", type=float, metavar="T0", help="compare from T0 s of the recording's time")
     p.add_argument("--to", dest="t_to", type=float, metavar="T1", help="compare up to T1 s")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="folder for compare.json and compare.png")
@@ -68,7 +71,8 @@ def run(args: argparse.Namespace) -> int:
             raise ValueError(f"{args.recording}: give the twin's parameters (--preset P or --params FILE); "
                              "only a run log of this project carries its own")
     config = CompareConfig(mode=args.mode, controller=args.controller, controller_config=args.config,
-                           window=args.window, rate=args.rate, delay=args.delay, velocity_window=args.velocity_window)
+                           window=args.window, rate=args.rate, delay=args.delay, velocity_window=args.velocity_window,
+                           initial=args.initial)
     result = compare(rec, params, config)
     paths = write_comparison(result, args.out, plots=not args.no_plots)
     if args.video:
