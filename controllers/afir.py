@@ -203,7 +203,8 @@ class AFIRController(Controller):
     """Adaptive FIR controller with leaky-NLMS weights; see the module docstring for the law.
 
     ``state``: ``{"error": e(k), "weights": theta(k)}``, theta(k) being the weights that computed
-    u(k) (before this step's update); shapes (), (N,) or (B,), (B, N); read-only.
+    u(k) (before this step's update): a float and a tuple of N floats for one copy, (B,) and
+    (B, N) read-only arrays for a batch.
     """
 
     config_class = AFIRConfig
@@ -281,10 +282,8 @@ class AFIRController(Controller):
     @property
     def state(self) -> Mapping[str, float | np.ndarray]:
         """``{"error", "weights"}`` of the step just taken (before any step: 0 and theta(0))."""
-        if self._batch is None:
-            w = np.array(self._theta_used)
-            w.flags.writeable = False
-            return MappingProxyType({"error": self._error, "weights": w})
+        if self._batch is None:  # a tuple: read-only, and cheap on the per-tick path
+            return MappingProxyType({"error": self._error, "weights": tuple(self._theta_used)})
         w = self._theta_used_t.T.view()
         w.flags.writeable = False
         err = self._error_b.view()

@@ -51,7 +51,10 @@ class SafetyStage:
 
     def check_measurement(self, tick: int, volts: float | np.ndarray) -> None:
         """Raise SafetyTrip when the reading is not a finite number."""
-        if not np.all(np.isfinite(volts)):
+        if isinstance(volts, float):
+            if volts - volts != 0.0:  # NaN or ±inf (a float fast path: this runs every tick)
+                raise SafetyTrip("sensor reading is not finite", tick, f"read {volts!r}")
+        elif not np.all(np.isfinite(volts)):
             raise SafetyTrip("sensor reading is not finite", tick, f"read {volts!r}")
 
     def filter_command(self, tick: int, volts: npt.ArrayLike) -> float | np.ndarray:

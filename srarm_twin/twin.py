@@ -42,6 +42,15 @@ def substeps_per_period(control_period: float, timestep: float) -> int:
     return n
 
 
+# mj_step = checks, mj_forward, mj_checkAcc, then the integrator: the last two, by integrator
+_INTEGRATE = {
+    int(mujoco.mjtIntegrator.mjINT_EULER): mujoco.mj_Euler,
+    int(mujoco.mjtIntegrator.mjINT_RK4): lambda m, d: mujoco.mj_RungeKutta(m, d, 4),
+    int(mujoco.mjtIntegrator.mjINT_IMPLICIT): mujoco.mj_implicit,
+    int(mujoco.mjtIntegrator.mjINT_IMPLICITFAST): mujoco.mj_implicit,
+}
+
+
 class _Layout:
     """Where the link angle, the motor joint and the motor's state live in a model."""
 
@@ -60,11 +69,12 @@ class _Layout:
 
 
 class _MotorLaw:
-    """The dcmotor's current for ground truth, from its terminal law (vectorisable).
+    """The dcmotor's current for ground truth, from its terminal law.
 
     Exact with inductance (the state); otherwise i = (V - K·ω_m)/R clipped at the current
     limit, with V the amplifier's voltage (voltage mode) or the drive voltage that delivers
     the commanded torque within its rail (current mode), as MuJoCo's dcmotor computes it.
+    Coefficients are floats for one model, or (B,) arrays after `stack`.
     """
 
     def __init__(self, params: TwinParams, model: mujoco.MjModel, layout: _Layout) -> None:
@@ -73,18 +83,30 @@ class _MotorLaw:
         self.r = mp.resistance
         self.gear = params.gear.ratio
         self.current_mode = ap.mode == "current"
-        self.rail = ap.rail if ap.rail is not None else np.inf
+        self.rail = ap.rail if ap.rail is not None else math.inf
         self.i_max = (mp.torque_limit / mp.k if mp.torque_limit is not None
-                      else mp.current_limit if mp.current_limit is not None else np.inf)
+                      else mp.current_limit if mp.current_limit is not None else math.inf)
         lo, hi = model.actuator_ctrlrange[layout.motor_id]
         limited = bool(model.actuator_ctrllimited[layout.motor_id])
-        self.ctrl_lo, self.ctrl_hi = (lo, hi) if limited else (-np.inf, np.inf)
+        self.ctrl_lo, self.ctrl_hi = (float(lo), float(hi)) if limited else (-math.inf, math.inf)
 
-    def current(self, ctrl, motor_joint_velocity):
-        ctrl = np.clip(ctrl, self.ctrl_lo, self.ctrl_hi)
-        emf = self.k * self.gear * np.asarray(motor_joint_velocity)
-        volts = np.clip(self.r / self.k * ctrl + emf, -self.rail, self.rail) if self.current_mode else ctrl
-        return np.clip((volts - emf) / self.r, -self.i_max, self.i_max)
+    def current(self, ctrl: float, motor_joint_velocity: float) -> float:
+        """Motor current, A, for one model (python floats)."""
+        ctrl = min(max(ctrl, self.ctrl_lo), self.ctrl_hi)
+        emf = self.k * self.gear * motor_joint_velocity
+        volts = min(max(self.r / self.k * ctrl + emf, -self.rail), self.rail) if self.current_mode else ctrl
+        return min(max((volts - emf) / self.r, -self.i_max), self.i_max)
+
+    @staticmethod
+    def currents(laws: Sequence[_MotorLaw], ctrl: np.ndarray, motor_joint_velocity: np.ndarray) -> np.ndarray:
+        """(B,) motor currents, A, one law per variant, by the same arithmetic as `current`."""
+        col = lambda name: np.array([getattr(law, name) for law in laws], dtype=float)  # noqa: E731
+        k, r, gear, rail, i_max = col("k"), col("r"), col("gear"), col("rail"), col("i_max")
+        current_mode = np.array([law.current_mode for law in laws])
+        ctrl = np.minimum(np.maximum(ctrl, col("ctrl_lo")), col("ctrl_hi"))
+        emf = k * gear * motor_joint_velocity
+        volts = np.where(current_mode, np.minimum(np.maximum(r / k * ctrl + emf, -rail), rail), ctrl)
+        return np.minimum(np.maximum((volts - emf) / r, -i_max), i_max)
 
 
 class Twin:
@@ -101,6 +123,9 @@ class Twin:
         self._layout = _Layout(self.model, params)
         self._law = _MotorLaw(params, self.model, self._layout)
         self._noisy = params.sensor.noise > 0
+        self._rigid = len(self._layout.angle_qpos) == 1
+        self._qadr, self._dadr = self._layout.angle_qpos[0], self._layout.angle_dof[0]
+        self._integrate = _INTEGRATE.get(int(self.model.opt.integrator)) if self.model.nhistory == 0 else None
         self.reset()
 
     def reset(self, angle: float = 0.0, velocity: float = 0.0) -> None:
@@ -126,8 +151,19 @@ class Twin:
         return self.chain.angle_to_volts(self.angle, noise)
 
     def advance(self, periods: int = 1) -> None:
-        """Step physics by whole control periods with the command held."""
-        mujoco.mj_step(self.model, self.data, nstep=self.substeps * periods)
+        """Step physics by whole control periods with the command held.
+
+        When `truth()` has just run the forward dynamics on this very state and command,
+        the first step reuses them instead of running mj_step's own mj_forward again: the
+        same calls in the same order, so the result is bit for bit that of mj_step.
+        """
+        m, d, n = self.model, self.data, self.substeps * periods
+        if self._fresh and self._integrate is not None:
+            mujoco.mj_checkAcc(m, d)
+            self._integrate(m, d)
+            n -= 1
+        if n:
+            mujoco.mj_step(m, d, nstep=n)
         self._fresh = False
 
     # -- ground truth -------------------------------------------------------------------------
@@ -139,29 +175,37 @@ class Twin:
     def angle(self) -> float:
         """Link angle, rad (0 hanging down)."""
         qpos = self.data.qpos
-        return float(sum(qpos[i] for i in self._layout.angle_qpos))
+        if self._rigid:
+            return float(qpos[self._qadr])
+        return float(qpos[self._layout.angle_qpos[0]] + qpos[self._layout.angle_qpos[1]])
 
     @property
     def velocity(self) -> float:
         """Link angular velocity, rad/s."""
         qvel = self.data.qvel
-        return float(sum(qvel[i] for i in self._layout.angle_dof))
+        if self._rigid:
+            return float(qvel[self._dadr])
+        return float(qvel[self._layout.angle_dof[0]] + qvel[self._layout.angle_dof[1]])
 
     def truth(self) -> dict[str, float]:
-        """{"q" rad, "qdot" rad/s, "current" A, "torque" N·m at the link} at this instant."""
+        """{"q" rad, "qdot" rad/s, "current" A, "torque" N·m at the link} at this instant,
+        with the command last applied (the forward dynamics run once, reused by `advance`)."""
+        m, d = self.model, self.data
         if not self._fresh:
-            mujoco.mj_forward(self.model, self.data)
+            mujoco.mj_checkPos(m, d)
+            mujoco.mj_checkVel(m, d)
+            mujoco.mj_forward(m, d)
             self._fresh = True
-        layout, data = self._layout, self.data
+        layout = self._layout
         if layout.current_act >= 0:
-            current = float(data.act[layout.current_act])
+            current = float(d.act[layout.current_act])
         else:
-            current = float(self._law.current(data.ctrl[0], data.qvel[layout.motor_dof]))
+            current = self._law.current(float(d.ctrl[0]), float(d.qvel[layout.motor_dof]))
         return {
             "q": self.angle,
             "qdot": self.velocity,
             "current": current,
-            "torque": float(data.qfrc_actuator[layout.motor_dof]),
+            "torque": float(d.qfrc_actuator[layout.motor_dof]),
         }
 
 
@@ -201,6 +245,9 @@ class BatchTwin:
         self._qpos = self.batch.bind("qpos")
         self._qvel = self.batch.bind("qvel")
         self._ctrl = self.batch.bind("ctrl")
+        # derived fields are copied out only after calls made once they are bound: bind them now
+        self._qfrc_actuator = self.batch.bind("qfrc_actuator")
+        self._act = self.batch.bind("act")
         chains = [SignalChain(p) for p in self.variants]
         self._chain = _stack_chains(chains)
         self._angle_qpos = self._layouts[0].angle_qpos
@@ -217,7 +264,7 @@ class BatchTwin:
         self._qvel[:, self._angle_dof[0]] = velocity
         self._ctrl[:, 0] = self._chain.command_to_ctrl(np.zeros(self.nsim))
         self.batch.forward()
-        self._rngs = [np.random.default_rng(p.sensor.seed) for p in self.variants]
+        self._noise = _NoiseBlocks([p.sensor.seed for p in self.variants], self._noise_std > 0)
 
     def apply_command(self, volts: npt.ArrayLike) -> None:
         u = np.broadcast_to(np.asarray(volts, dtype=float), (self.nsim,))
@@ -225,8 +272,7 @@ class BatchTwin:
 
     def measure(self) -> np.ndarray:
         """(B,) potentiometer volts; each variant's noise from its own seeded generator."""
-        noise = np.array([g.standard_normal() if s > 0 else 0.0 for g, s in zip(self._rngs, self._noise_std)])
-        return self._chain.angle_to_volts(self.angle, noise)
+        return self._chain.angle_to_volts(self.angle, self._noise.next())
 
     def advance(self, periods: int = 1) -> None:
         self.batch.step(nstep=self.substeps * periods)
@@ -242,17 +288,40 @@ class BatchTwin:
     def truth(self) -> dict[str, np.ndarray]:
         """Ground truth per variant ("q", "qdot", "current", "torque" are (B,) arrays)."""
         self.batch.forward()
-        qfrc = self.batch.bind("qfrc_actuator")
-        act = self.batch.bind("act") if self.models[0].na else None
-        current = np.empty(self.nsim)
-        torque = np.empty(self.nsim)
-        for i, (lay, law) in enumerate(zip(self._layouts, self._laws)):
-            if lay.current_act >= 0:
-                current[i] = act[i, lay.current_act]
-            else:
-                current[i] = law.current(self._ctrl[i, 0], self._qvel[i, lay.motor_dof])
-            torque[i] = qfrc[i, lay.motor_dof]
+        motor_dof = self._layouts[0].motor_dof
+        current = _MotorLaw.currents(self._laws, self._ctrl[:, 0], self._qvel[:, motor_dof])
+        from_state = np.array([lay.current_act >= 0 for lay in self._layouts])
+        if from_state.any():  # inductance modelled: the current is the activation state
+            rows = np.flatnonzero(from_state)
+            current[rows] = self._act[rows, [self._layouts[i].current_act for i in rows]]
+        torque = self._qfrc_actuator[:, motor_dof].copy()
         return {"q": self.angle, "qdot": self.velocity, "current": current, "torque": torque}
+
+
+class _NoiseBlocks:
+    """Standard normal draws, one per variant per call, from each variant's own generator.
+
+    Drawn a block at a time (a Generator's block is the same stream as its single draws);
+    variants without noise draw nothing and read 0.
+    """
+
+    def __init__(self, seeds: Sequence[int], noisy: np.ndarray, block: int = 1024) -> None:
+        self._rngs = [np.random.default_rng(s) if on else None for s, on in zip(seeds, noisy)]
+        self._any = bool(np.any(noisy))
+        self._block = block
+        self._buf = np.zeros((len(self._rngs), block))
+        self._i = block
+
+    def next(self) -> np.ndarray | float:
+        if not self._any:
+            return 0.0
+        if self._i == self._block:
+            for row, rng in zip(self._buf, self._rngs):
+                if rng is not None:
+                    row[:] = rng.standard_normal(self._block)
+            self._i = 0
+        self._i += 1
+        return self._buf[:, self._i - 1]
 
 
 def _stack_chains(chains: Sequence[SignalChain]) -> SignalChain:

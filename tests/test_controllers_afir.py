@@ -186,7 +186,7 @@ def test_state_reports_the_weights_that_computed_the_command():
     assert ctl.state["error"] == 1.0
     assert np.array_equal(ctl.state["weights"], theta0)  # before this step's update
     assert not np.array_equal(ctl.weights, theta0)  # theta(1), for the next step
-    with pytest.raises(ValueError, match="read-only"):
+    with pytest.raises(TypeError):  # a tuple: immutable
         ctl.state["weights"][0] = 1.0
     ctl.reset()
     assert np.array_equal(ctl.weights, theta0) and ctl.state["error"] == 0.0
