@@ -6,13 +6,13 @@
   writer.write_batch({"log_times": t, "sequence": k, "blocks": [(1, b'{"volts":%-24.17g}', u)]})
   writer.finish()                # data end, summary, summary offsets, footer
 
-Why batches: formatting a float64 as round-trip JSON text costs ~0.3-0.4 µs, and a tick
-logs about 25 of them, about as much as the physics tick itself. So the loop only stores
-numbers (runlog.RunLogger) and once per chunk (~1 s of ticks) a whole batch is formatted
-with one `%` per channel from a fixed-width template: every float as ``%-24.17g`` (17
-significant digits read back as exactly the same float64; left-justified in 24 characters,
-which JSON reads as the number followed by blanks). Every message of a channel then has the
-same length, so the message records, their index and the chunk are assembled with numpy
+Why batches: formatting a float64 as round-trip JSON text one by one costs ~0.3-0.4 µs in
+Python, and a tick logs about 35 of them, more than the physics tick itself. So the loop
+only stores numbers (runlog.RunLogger) and once per chunk (~1 s of ticks) a whole batch is
+formatted per channel from a fixed-width template: orjson writes each column's floats as
+their shortest round-trip text (~20 ns each), left-justified in a 24-character field (JSON
+reads the number followed by blanks). Every message of a channel then has the same length,
+so the payloads, the message records, their index and the chunk are assembled with numpy
 rather than one by one. Where that runs — right there, on a thread, or in a child process —
 is srarm_twin.logsink's business; `child_main` is that child process.
 
@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import os
 import pickle
+import re
 import signal
 import struct
 import sys
@@ -39,6 +40,7 @@ from pathlib import Path
 from typing import Any, BinaryIO
 
 import numpy as np
+import orjson
 from mcap.data_stream import RecordBuilder
 from mcap.records import (
     Attachment,
@@ -70,34 +72,60 @@ class LogWriteError(OSError):
 
 
 # --------------------------------------------------------------------------- batch encoding
-FLOAT = b"%-24.17g"  #: a float64 in a fixed-width field: 17 significant digits round-trip exactly
-_SLICE = 64  # rows formatted per `%` call (each call holds the GIL: ~0.3 ms for 64 ticks of weights)
+FLOAT = b"%-24.17g"  #: a float64 field of a template: 24 characters hold any shortest round-trip repr
+_FIELD = re.compile(rb"%%|%-(\d+)(?:\.\d+)?([dg])")
 
 
-def format_block(template: bytes, values: np.ndarray) -> list[bytes] | tuple[bytes, int]:
-    """The n payloads of one channel: template % row, for each row of values (n, m).
+def _parse_template(template: bytes) -> tuple[list[bytes], list[tuple[int, bool]]]:
+    """Literal segments (m + 1, with %% unescaped) and the m fields between them as
+    (width, is_integer) — %-Nd fields are integers, %-N.Mg fields floats."""
+    literals, fields, pos, current = [], [], 0, b""
+    for match in _FIELD.finditer(template):
+        current += template[pos:match.start()]
+        pos = match.end()
+        if match.group(0) == b"%%":
+            current += b"%"
+            continue
+        literals.append(current)
+        fields.append((int(match.group(1)), match.group(2) == b"d"))
+        current = b""
+    literals.append(current + template[pos:])
+    return literals, fields
 
-    Returns (data, L) when every payload has the same length L (data is the n payloads
-    back to back), else the list of payloads. Non-finite numbers in FLOAT fields are
-    written as null (JSON has no nan or inf).
+
+def _column_texts(column: np.ndarray, integer: bool) -> list[bytes]:
+    """Each number of a column as its shortest round-trip JSON text (orjson: ~20 ns a number;
+    NaN and ±inf become null), or as an integer (truncated, as %d does)."""
+    values = column.astype(np.int64) if integer else np.ascontiguousarray(column, dtype=np.float64)
+    return orjson.dumps(values, option=orjson.OPT_SERIALIZE_NUMPY)[1:-1].split(b",")
+
+
+def format_block(template: bytes, values: np.ndarray) -> tuple[bytes, int] | list[bytes]:
+    """The n payloads of one channel: the template filled with each row of values (n, m).
+
+    Returns (data, L) when every payload has the same length L (data is the n payloads back
+    to back), else the list of payloads. Each field is padded with blanks to its width
+    (JSON reads the number followed by white space), so a template's payloads all have the
+    same length unless a number outgrows its field. Floats are the shortest text that reads
+    back as exactly the same float64; integer fields (%-Nd) are truncated as %d does;
+    non-finite numbers are null (JSON has no nan or inf).
     """
     n, m = values.shape
-    flat: list[Any] = values.ravel().tolist()
-    finite = np.isfinite(values)
-    if not finite.all():
-        template = template.replace(FLOAT, b"%-24s")
-        flat = [b"%.17g" % x if ok else b"null" for x, ok in zip(flat, finite.ravel().tolist())]
+    literals, fields = _parse_template(template)
+    if len(fields) != m:
+        raise ValueError(f"template has {len(fields)} fields, values have {m} columns")
+    text_template = literals[0].replace(b"%", b"%%")
+    for (width, _), literal in zip(fields, literals[1:]):
+        text_template += b"%%-%ds" % width + literal.replace(b"%", b"%%")
     if m == 0:
-        return template * n, len(template % ())
-    # in slices, so a writer thread lets go of the GIL often
-    data = b"".join((template * (len(part) // m)) % tuple(part)
-                    for part in (flat[k * m:(k + _SLICE) * m] for k in range(0, n, _SLICE)))
-    # Each field pads to its width, so no payload is shorter than the template filled with zeros;
-    # if the total is n times that, every payload has exactly that length.
-    size = len(template % ((b"0" if b"%-24s" in template else 0.0,) * m))
+        return text_template.replace(b"%%", b"%") * n, len(literals[0])
+    columns = [_column_texts(values[:, j], integer) for j, (_, integer) in enumerate(fields)]
+    args = columns[0] if m == 1 else [x for row in zip(*columns) for x in row]
+    data = (text_template * n) % tuple(args)
+    size = sum(map(len, literals)) + sum(width for width, _ in fields)
     if len(data) == n * size:
         return data, size
-    return [template % tuple(flat[k * m:(k + 1) * m]) for k in range(n)]
+    return [text_template % tuple(args[k * m:(k + 1) * m]) for k in range(n)]
 
 
 def _table(values: Any, n: int) -> np.ndarray:
