@@ -359,7 +359,9 @@ def compare(rec: RecordingLike, params: TwinParams, config: CompareConfig = Comp
         for a, b in pred["windows"]:
             seg = slice(a, b)
             m = signal_metrics(t[seg], real["angle"][seg], twin["angle"][seg])
-            wins.append({"t0": float(t[a]), "t1": float(t[b - 1]), "fit": m.fit, "rmse": m.rmse})
+            # a window where the real angle does not move has no fit % (nothing to explain)
+            fit = m.fit if np.ptp(real["angle"][seg]) > 0 else math.nan
+            wins.append({"t0": float(t[a]), "t1": float(t[b - 1]), "fit": fit, "rmse": m.rmse})
     info: dict[str, Any] = {
         "config": {k: v for k, v in dataclasses.asdict(config).items() if not isinstance(v, Mapping)},
         "delay": p.amplifier.delay,
@@ -377,8 +379,8 @@ def compare(rec: RecordingLike, params: TwinParams, config: CompareConfig = Comp
         info["initial_correction_rad"] = float(np.max(np.abs(pred["dq"][0])))
         info["initial_correction_rad_s"] = float(np.max(np.abs(pred["dv"][0])))
     if wins:
-        fits = [w["fit"] for w in wins]
-        info["window_fit_median"] = float(np.median(fits))
+        fits = [w["fit"] for w in wins if math.isfinite(w["fit"])]
+        info["window_fit_median"] = float(np.median(fits)) if fits else math.nan
     ref = None if rec.reference is None else np.asarray(rec.reference, dtype=float)
     return Comparison(rec.name, config.mode, params, t, real, twin, metrics, ref, steps, wins, info)
 

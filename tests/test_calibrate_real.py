@@ -20,7 +20,7 @@ MARGIN = 1.0  # percentage points below the measured fit
 
 # held-out fits (%), measured: (start preset, calibrated)
 GKEIEL_HELD_OUT = {
-    "dc_motor_position_control_repetitive/data.csv": {"rerun": (96.5, 96.5), "windows": (94.2, 95.0)},
+    "dc_motor_position_control_repetitive/data.csv": {"rerun": (96.5, 96.3), "windows": (94.2, 95.0)},
     "dc_motor_position_control_pr/data.csv": {"rerun": (97.7, 97.8), "windows": (94.0, 95.0)},
     "dc_motor_position_control_pmr_triangular/data_h1.csv": {"rerun": (95.5, 96.4), "windows": (87.5, 90.0)},
     "dc_motor_position_control_pmr_triangular/data_h6.csv": {"rerun": (96.1, 96.9), "windows": (86.9, 89.2)},
@@ -67,8 +67,8 @@ def test_gkeiel_held_out_prediction(gkeiel, name) -> None:
 
 
 DFKI_HELD_OUT = {  # windows of 0.3 s (an unstable pendulum near upright diverges in longer free runs)
-    "control_method_pd/system_identification/data_measured.csv": (79.6, 79.4),
-    "control_method_pd/1nm_torque_limited_swingup_failure/data_measured.csv": (78.3, 80.0),
+    "control_method_pd/system_identification/data_measured.csv": (90.5, 90.1),
+    "control_method_pd/1nm_torque_limited_swingup_failure/data_measured.csv": (82.6, 83.8),
 }
 
 

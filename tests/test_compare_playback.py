@@ -36,7 +36,7 @@ def _staircase(n, hold, seed=0, first_zero=0):
     return u
 
 
-@pytest.mark.parametrize("period", [1e-3, 2e-3, 5e-3])
+@pytest.mark.parametrize("period", [1e-3, 2e-3, 5e-3, 1e-2])
 def test_replay_equals_the_twin_holding_each_command(arm, period) -> None:
     n = int(2.0 / period)
     u = _staircase(n, 20)
