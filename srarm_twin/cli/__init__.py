@@ -2,15 +2,15 @@
 
 Each subcommand lives in a module `cmd_<name>.py` of this package defining
 ``register(subparsers)``, which adds its parser and sets ``func`` to a function taking
-the parsed arguments and returning an exit status. Modules are discovered, so a new
-command is one new file.
+the parsed arguments and returning an exit status. `COMMANDS` lists them with their
+one-line help, so that only the command being run is imported (several pull in scipy,
+matplotlib or dm_control): a new command is one new file and one line here.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
-import pkgutil
 import sys
 import traceback
 
@@ -26,7 +26,33 @@ class CLIError(Exception):
     """A user error the CLI reports as one line (exit status 2)."""
 
 
-def build_parser() -> argparse.ArgumentParser:
+#: name -> one-line help; the command lives in cmd_<name>.py (tests check the two agree)
+COMMANDS: dict[str, str] = {
+    "demo": "the thesis square wave on the twin, with plots and log (make demo)",
+    "run": "run one experiment on the twin",
+    "thesis": "reproduce the thesis's figures and write a report",
+    "presets": "list the shipped parameter presets",
+    "scenarios": "list the reference scenarios",
+    "info": "show what a run's log or a CSV recording holds",
+    "export": "export a run's topics as CSV files",
+    "rerun": "rerun a logged experiment from its log",
+    "render": "render a run's log to an MP4 video (offscreen, EGL)",
+    "compare": "compare the twin with a real recording",
+    "calibrate": "fit twin parameters to recordings",
+    "validate": "validate a controller on the twin (suite + Monte-Carlo sweep)",
+    "hw": "run on hardware; measure the real-time clock",
+    "emulate": "the twin behind a pty, speaking the serial bridge protocol",
+    "bench": "benchmark the twin against bare MuJoCo",
+}
+
+
+def _chosen(argv: list[str]) -> str | None:
+    """The command named on the command line (the first word that is one)."""
+    return next((a for a in argv if a in COMMANDS), None)
+
+
+def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
+    """The parser; the full sub-parser only of the command in argv (None: of every command)."""
     parser = argparse.ArgumentParser(
         prog="srarm-twin",
         description="MuJoCo digital twin of the SR-ARM single-link robot arm and its adaptive "
@@ -37,14 +63,18 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"srarm-twin {__version__}")
     parser.add_argument("--debug", action="store_true", help="show full tracebacks on errors")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    for info in sorted(pkgutil.iter_modules(__path__), key=lambda m: m.name):
-        if info.name.startswith("cmd_"):
-            importlib.import_module(f"{__name__}.{info.name}").register(sub)
+    chosen = None if argv is None else _chosen(argv)
+    for name, help_text in COMMANDS.items():
+        if argv is None or name == chosen:
+            importlib.import_module(f"{__name__}.cmd_{name}").register(sub)
+        else:
+            sub.add_parser(name, help=help_text)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else argv
+    parser = build_parser(argv)
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
