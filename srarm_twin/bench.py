@@ -42,7 +42,6 @@ contract, for the authors of those modules::
 
 from __future__ import annotations
 
-import difflib
 import os
 import platform
 import statistics
@@ -58,6 +57,7 @@ import numpy as np
 
 from .bench_plugins import PLUGINS, Plugin, plugin_rows
 from .bench_report import Report, Row, format_table
+from .userinput import did_you_mean
 
 __all__ = ["GROUPS", "PLUGINS", "BenchSettings", "Plugin", "Report", "Row", "format_table", "plugin_rows",
            "run_benchmarks"]
@@ -90,8 +90,7 @@ class BenchSettings:
             raise ValueError(f"BenchSettings.duration must be > 0 s, got {self.duration!r}")
         unknown = [g for g in self.groups if g not in GROUPS]
         if unknown:
-            near = difflib.get_close_matches(unknown[0], GROUPS, n=1)
-            hint = f"; did you mean {near[0]!r}?" if near else ""
+            hint = did_you_mean(unknown[0], GROUPS)
             raise ValueError(f"unknown bench group {unknown[0]!r}{hint} (groups: {', '.join(GROUPS)})")
 
     @classmethod

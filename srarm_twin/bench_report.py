@@ -7,11 +7,12 @@
 
 from __future__ import annotations
 
-import difflib
 import math
 import statistics
 from dataclasses import dataclass
 from typing import Any
+
+from .userinput import did_you_mean
 
 __all__ = ["Report", "Row", "format_table"]
 
@@ -80,9 +81,7 @@ class Report:
         for r in self.rows:
             if r.key == key:
                 return r
-        near = difflib.get_close_matches(key, [r.key for r in self.rows], n=1)
-        hint = f"; did you mean {near[0]!r}?" if near else ""
-        raise KeyError(f"no bench row {key!r}{hint}")
+        raise KeyError(f"no bench row {key!r}{did_you_mean(key, [r.key for r in self.rows])}")
 
     def to_dict(self) -> dict[str, Any]:
         return {"header": self.header, "quick": self.quick, "wall_time": self.wall_time,

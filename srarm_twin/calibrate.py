@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import difflib
 import io
 import json
 import math
@@ -51,6 +50,7 @@ from .metrics import nrmse_fit
 from .model import build_spec, compile_model
 from .params import ParameterError, TwinParams
 from .playback import model_params
+from .userinput import did_you_mean
 
 
 class CalibrationError(ValueError):
@@ -111,9 +111,7 @@ def set_values(params: TwinParams, values: Mapping[str, float]) -> TwinParams:
 
 
 def _unknown(name: str) -> CalibrationError:
-    near = difflib.get_close_matches(name, fittable_names(), n=1, cutoff=0.5)
-    hint = f"; did you mean {near[0]!r}?" if near else ""
-    return CalibrationError(f"unknown parameter {name!r} to fit{hint}")
+    return CalibrationError(f"unknown parameter {name!r} to fit{did_you_mean(name, fittable_names(), cutoff=0.5)}")
 
 
 @dataclass(frozen=True)
@@ -215,8 +213,7 @@ class CalibrationConfig:
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
-            near = difflib.get_close_matches(str(self.mode), MODES, n=1)
-            hint = f"; did you mean {near[0]!r}?" if near else ""
+            hint = did_you_mean(str(self.mode), MODES)
             raise CalibrationError(f"mode must be one of {', '.join(MODES)}, got {self.mode!r}{hint}")
         for name, ok in (("global_samples", lambda v: v >= 0), ("starts", lambda v: v >= 1),
                          ("max_iters", lambda v: v >= 1)):

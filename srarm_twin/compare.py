@@ -42,6 +42,7 @@ from .metrics import SignalMetrics, signal_metrics, step_table
 from .params import TwinParams
 from .playback import (HeldSignal, Variants, prepare_variants, replay, rerun, rerun_model_timestep, smooth_state,
                        smooth_velocity, windows)
+from .userinput import did_you_mean
 
 Mode = Literal["rerun", "replay", "windows"]
 MODES: tuple[str, ...] = ("rerun", "replay", "windows")
@@ -90,9 +91,7 @@ class CompareConfig:
         if self.initial not in INITIAL:
             raise CompareError(f"initial must be one of {', '.join(INITIAL)}, got {self.initial!r}")
         if self.mode not in MODES:
-            import difflib
-            near = difflib.get_close_matches(str(self.mode), MODES, n=1)
-            hint = f"; did you mean {near[0]!r}?" if near else ""
+            hint = did_you_mean(str(self.mode), MODES)
             raise CompareError(f"mode must be one of {', '.join(MODES)}, got {self.mode!r}{hint}")
         if not (self.window > 0):
             raise CompareError(f"window must be > 0 s, got {self.window!r}")

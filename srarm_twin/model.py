@@ -12,7 +12,6 @@ and the link angle becomes the sum of the two, exposed as the fixed tendon ``lin
 
 from __future__ import annotations
 
-import difflib
 import math
 from dataclasses import dataclass
 from importlib import resources
@@ -21,6 +20,7 @@ import mujoco
 import numpy as np
 
 from .params import TwinParams
+from .userinput import did_you_mean
 
 _MODELS = resources.files("srarm_twin.models")
 ARM_XML = "srarm.xml"
@@ -47,9 +47,7 @@ def _named(finder, kind: str, name: str, spec: mujoco.MjSpec):
     element = finder(name)
     if element is None:
         names = [e.name for e in getattr(spec, kind + "s")]
-        near = difflib.get_close_matches(name, names, n=1)
-        hint = f"; did you mean {near[0]!r}?" if near else ""
-        raise ModelError(f"MJCF has no {kind} named {name!r}{hint}")
+        raise ModelError(f"MJCF has no {kind} named {name!r}{did_you_mean(name, names)}")
     return element
 
 

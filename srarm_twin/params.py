@@ -13,7 +13,6 @@ presets make them ideal. The MJCF template is edited from these values by
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import math
 import tomllib
 from collections.abc import Mapping
@@ -23,6 +22,8 @@ from pathlib import Path
 from typing import Any, Literal
 
 import tomli_w
+
+from .userinput import did_you_mean
 
 
 class ParameterError(ValueError):
@@ -424,17 +425,14 @@ class TwinParams:
 def _split_dotted(dotted: str) -> tuple[str, str]:
     section, _, name = dotted.partition(".")
     if section not in _SECTIONS or name not in {f.name for f in fields(_SECTIONS[section])}:
-        near = difflib.get_close_matches(dotted, TwinParams.field_names(), n=1)
-        hint = f"; did you mean {near[0]!r}?" if near else ""
-        raise ParameterError(f"unknown parameter {dotted!r}{hint}")
+        raise ParameterError(f"unknown parameter {dotted!r}{did_you_mean(dotted, TwinParams.field_names())}")
     return section, name
 
 
 def _refuse_unknown(data: Mapping[str, Any], known: set[str], where: str) -> None:
     for key in data:
         if key not in known:
-            near = difflib.get_close_matches(key, sorted(known), n=1)
-            hint = f"; did you mean {near[0]!r}?" if near else ""
+            hint = did_you_mean(key, sorted(known))
             raise ParameterError(f"{where}: unknown key {key!r}{hint} (known: {', '.join(sorted(known))})")
 
 
@@ -457,8 +455,7 @@ def load_params(preset_or_path: str | Path) -> TwinParams:
         return TwinParams.from_toml(path.read_text(), origin=text_name)
     names = preset_names()
     if text_name not in names:
-        near = difflib.get_close_matches(text_name, names, n=1)
-        hint = f"; did you mean {near[0]!r}?" if near else ""
+        hint = did_you_mean(text_name, names)
         raise ParameterError(f"unknown preset {text_name!r}{hint} (presets: {', '.join(names)})")
     resource = _PRESETS / f"{text_name}.toml"
     return TwinParams.from_toml(resource.read_text(), origin=f"preset {text_name!r}")

@@ -18,7 +18,6 @@ summary, no footer, maybe half a chunk at the end — still yields every complet
 
 from __future__ import annotations
 
-import difflib
 import json
 import warnings
 from collections.abc import Callable, Iterable, Iterator, MutableMapping, Sequence
@@ -30,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from .mcapscan import LogError, scan
+from .userinput import did_you_mean
 
 
 class TruncatedLogWarning(UserWarning):
@@ -205,8 +205,7 @@ class Run:
 
 
 def _unknown(path: Path, what: str, name: str, known: Sequence[str]) -> str:
-    near = difflib.get_close_matches(name, list(known), n=1)
-    hint = f"; did you mean {near[0]!r}?" if near else ""
+    hint = did_you_mean(name, known)
     return f"{path}: no {what} {name!r}{hint} ({what}s: {', '.join(sorted(known)) or 'none'})"
 
 

@@ -24,7 +24,6 @@ from __future__ import annotations
 import argparse
 import csv
 import dataclasses
-import difflib
 import math
 import tomllib
 from collections.abc import Mapping
@@ -35,6 +34,8 @@ from typing import Any, Literal
 
 import numpy as np
 import numpy.typing as npt
+
+from .userinput import close_match, did_you_mean
 
 
 class RecordingError(ValueError):
@@ -215,8 +216,7 @@ class ColumnMapping:
         known = [f.name for f in dataclasses.fields(cls)]
         for key in data:
             if key not in known:
-                near = difflib.get_close_matches(key, known, n=1)
-                hint = f"; did you mean {near[0]!r}?" if near else ""
+                hint = did_you_mean(key, known)
                 raise RecordingError(f"{origin}: unknown key {key!r}{hint} (keys: {', '.join(known)})")
         missing = [k for k in ("command", "angle") if k not in data]
         if missing:
@@ -338,8 +338,8 @@ def _from_csv(path: Path, m: ColumnMapping) -> Recording:
         if column is None:
             continue
         if column not in header:
-            near = difflib.get_close_matches(column, header, n=1)
-            hint = f" (did you mean {near[0]!r}?)" if near else ""
+            near = close_match(column, header)
+            hint = f" (did you mean {near!r}?)" if near is not None else ""
             raise RecordingError(f"{path}: no {role} column {column!r}{hint}; the columns are: "
                                  f"{', '.join(repr(h) for h in header)}")
         index[role] = header.index(column)

@@ -29,7 +29,6 @@ its `command` key) works too: the CSV is then read by `load_recording` and its a
 from __future__ import annotations
 
 import csv
-import difflib
 import math
 import tomllib
 from dataclasses import dataclass, field
@@ -40,6 +39,7 @@ import numpy as np
 
 from .params import TwinParams
 from .reader import LogError, Run, load_run
+from .userinput import did_you_mean
 
 
 @dataclass(frozen=True)
@@ -212,8 +212,7 @@ def _mapping(mapping: str | Path | dict | None) -> dict[str, Any]:
         origin = str(path)
     for key in data:
         if key not in _MAPPING_KEYS:
-            near = difflib.get_close_matches(key, _MAPPING_KEYS, n=1)
-            hint = f"; did you mean {near[0]!r}?" if near else ""
+            hint = did_you_mean(key, _MAPPING_KEYS)
             raise LogError(f"{origin}: unknown key {key!r}{hint} (keys: {', '.join(_MAPPING_KEYS)})")
     for key in ("rate", "time_scale", "angle_scale", "angle_offset"):
         if key in data and not (isinstance(data[key], (int, float)) and math.isfinite(data[key])):
@@ -232,9 +231,7 @@ def _column(header: list[str], key: Any, candidates: tuple[str, ...], what: str,
     if key is not None:
         if key in names:
             return names.index(key)
-        near = difflib.get_close_matches(str(key), names, n=1)
-        hint = f"; did you mean {near[0]!r}?" if near else ""
-        raise LogError(f"{path}: no {what} column {key!r}{hint} (columns: {', '.join(names)})")
+        raise LogError(f"{path}: no {what} column {key!r}{did_you_mean(str(key), names)} (columns: {', '.join(names)})")
     lower = [n.lower() for n in names]
     for c in candidates:
         if c in lower:

@@ -18,7 +18,6 @@ fails with one clear line; one scene, one context and one pixel buffer serve eve
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -29,6 +28,7 @@ import numpy as np
 from .model import build_spec
 from .params import TwinParams
 from .render_gl import GLUnavailableError, open_gl_context
+from .userinput import did_you_mean
 
 
 @dataclass(frozen=True)
@@ -134,8 +134,7 @@ class ArmView:
         self.data = mujoco.MjData(self.model)
         cameras = [self.model.camera(i).name for i in range(self.model.ncam)]
         if camera not in cameras:
-            near = difflib.get_close_matches(camera, cameras, n=1)
-            hint = f"; did you mean {near[0]!r}?" if near else ""
+            hint = did_you_mean(camera, cameras)
             raise SceneError(f"no camera named {camera!r}{hint} (cameras: {', '.join(cameras)})")
         self.camera_name = camera
         self._qadr = {"link": self._qpos_address("hinge")}

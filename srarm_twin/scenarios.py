@@ -10,7 +10,6 @@ Named scenarios carry the preset, duration and controller they are run with by d
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import math
 import tomllib
 from collections.abc import Mapping
@@ -19,6 +18,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from .userinput import did_you_mean
 
 
 class ScenarioError(ValueError):
@@ -193,8 +194,7 @@ class Scenario:
         data = dict(data)
         kind = data.pop("kind", None) or data.get("name")
         if kind not in KINDS:
-            near = difflib.get_close_matches(str(kind), list(KINDS), n=1)
-            hint = f"; did you mean {near[0]!r}?" if near else ""
+            hint = did_you_mean(str(kind), KINDS)
             raise ScenarioError(f"{origin}: unknown scenario kind {kind!r}{hint} (kinds: {', '.join(KINDS)})")
         name = data.pop("name", kind)
         meta_keys = ("description", "preset", "duration", "controller", "thesis")
@@ -205,8 +205,7 @@ class Scenario:
         known = {f.name for f in dataclasses.fields(klass)}
         for key in signal_fields:
             if key not in known:
-                near = difflib.get_close_matches(key, sorted(known | set(meta_keys)), n=1)
-                hint = f"; did you mean {near[0]!r}?" if near else ""
+                hint = did_you_mean(key, known | set(meta_keys))
                 raise ScenarioError(f"{origin}: {kind} has no field {key!r}{hint}")
         try:
             signal = klass(**signal_fields)
@@ -254,8 +253,7 @@ def scenario(name_or_path: str | Path) -> Scenario:
         except tomllib.TOMLDecodeError as exc:
             raise ScenarioError(f"scenario file {text!r} is not valid TOML: {exc}") from None
         return Scenario.from_mapping(data, origin=text)
-    near = difflib.get_close_matches(text, list(SCENARIOS), n=1)
-    hint = f"; did you mean {near[0]!r}?" if near else ""
+    hint = did_you_mean(text, SCENARIOS)
     raise ScenarioError(f"unknown scenario {text!r}{hint} (scenarios: {', '.join(SCENARIOS)})")
 
 

@@ -356,12 +356,11 @@ through the file) and 7 (triangular repetitive: firmware not in the repository) 
 
 def run_controller(name: str) -> tuple[str, dict[str, Any]]:
     """The (controller path, config) of a recording by folder name, folder/file stem or path."""
-    import difflib
+    from ..userinput import did_you_mean
 
     key = str(name).replace("\\", "/").removesuffix(".csv")
     for run in sorted(RUNS, key=len, reverse=True):
         if key.endswith(run) or key.endswith(run + "/data"):
             return RUNS[run]
-    near = difflib.get_close_matches(key.split("/")[-1], list(RUNS), n=1)
-    hint = f"; did you mean {near[0]!r}?" if near else ""
+    hint = did_you_mean(key.split("/")[-1], RUNS)
     raise LookupError(f"no documented gkeiel controller for {name!r}{hint} (known: {', '.join(RUNS)})")

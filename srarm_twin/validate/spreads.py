@@ -26,7 +26,6 @@ and ``defaults = false`` at top level starts from no spread at all:
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import math
 import tomllib
 from collections.abc import Mapping, Sequence
@@ -37,6 +36,7 @@ from typing import Any, Literal
 import numpy as np
 
 from ..params import ParameterError, TwinParams
+from ..userinput import did_you_mean
 
 LOOP_DELAY = "loop.delay"
 """The pseudo-parameter for the loop delay, whole control ticks (not a TwinParams field)."""
@@ -78,8 +78,7 @@ class Spread:
             except ParameterError as exc:
                 raise SpreadError(f"{where}: {exc}") from None
         if self.kind not in KINDS:
-            near = difflib.get_close_matches(str(self.kind), KINDS, n=1)
-            hint = f"; did you mean {near[0]!r}?" if near else ""
+            hint = did_you_mean(str(self.kind), KINDS)
             raise SpreadError(f"{where}: kind must be one of {', '.join(KINDS)} (or \"off\"), got {self.kind!r}{hint}")
         if self.dist not in ("uniform", "normal"):
             raise SpreadError(f'{where}: dist must be "uniform" or "normal", got {self.dist!r}')
@@ -168,8 +167,7 @@ def spreads_from_mapping(data: Mapping[str, Any], *, origin: str = "spreads") ->
     data = dict(data)
     for key in data:
         if key not in ("defaults", "spread"):
-            near = difflib.get_close_matches(key, ["defaults", "spread"], n=1)
-            hint = f"; did you mean {near[0]!r}?" if near else ""
+            hint = did_you_mean(key, ["defaults", "spread"])
             raise SpreadError(f"{origin}: unknown key {key!r}{hint} (known: defaults, spread)")
     use_defaults = data.get("defaults", True)
     if not isinstance(use_defaults, bool):
@@ -185,8 +183,7 @@ def spreads_from_mapping(data: Mapping[str, Any], *, origin: str = "spreads") ->
             continue
         for key in table:
             if key not in allowed:
-                near = difflib.get_close_matches(key, sorted(allowed), n=1)
-                hint = f"; did you mean {near[0]!r}?" if near else ""
+                hint = did_you_mean(key, allowed)
                 raise SpreadError(f"{origin}: [spread.{name!r}] unknown key {key!r}{hint}")
         if "kind" not in table:
             raise SpreadError(f"{origin}: [spread.{name!r}] needs a kind ({', '.join(KINDS)} or \"off\")")

@@ -9,13 +9,14 @@ Volts are at the potentiometer scale (full scale 10 V = π rad); times in second
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import math
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+from ..userinput import did_you_mean
 
 
 class ThresholdError(ValueError):
@@ -105,8 +106,7 @@ class Thresholds:
         names = [f.name for f in dataclasses.fields(cls)]
         for key in data:
             if key not in names:
-                near = difflib.get_close_matches(key, names, n=1)
-                hint = f"; did you mean {near[0]!r}?" if near else ""
+                hint = did_you_mean(key, names)
                 raise ThresholdError(f"{origin}: unknown threshold {key!r}{hint} (known: {', '.join(names)})")
         values = {k: (tuple(v) if isinstance(v, list) else v) for k, v in data.items()}
         return cls(**values)

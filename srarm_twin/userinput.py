@@ -1,0 +1,56 @@
+"""What users type — names, mapping keys, TOML — checked with errors that help.
+
+  raise ParameterError(f"unknown preset {name!r}{did_you_mean(name, presets)}")
+  refuse_unknown(data, known, where=origin, error=RecordingError, label="keys")
+  data = read_toml(path, what="threshold", error=ThresholdError)
+
+Each helper takes the error class to raise, so every module keeps its own error type and
+its own wording; the messages are built here once.
+"""
+
+from __future__ import annotations
+
+import difflib
+import os
+import tomllib
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+from typing import Any
+
+
+def close_match(name: str, choices: Iterable[str], *, cutoff: float = 0.6) -> str | None:
+    """The choice closest to `name` (difflib), or None when none is close enough."""
+    near = difflib.get_close_matches(name, list(choices), n=1, cutoff=cutoff)
+    return near[0] if near else None
+
+
+def did_you_mean(name: str, choices: Iterable[str], *, cutoff: float = 0.6) -> str:
+    """The hint "; did you mean 'x'?" for the closest of `choices`, or "" when none is close."""
+    near = close_match(name, choices, cutoff=cutoff)
+    return f"; did you mean {near!r}?" if near is not None else ""
+
+
+def refuse_unknown(keys: Iterable[str], known: Sequence[str], *, where: str, error: type[Exception],
+                   what: str = "key", label: str = "known") -> None:
+    """Raise `error` at the first of `keys` not in `known`:
+    "{where}: unknown {what} 'x'; did you mean 'y'? ({label}: a, b, c)" (known in its order)."""
+    for key in keys:
+        if key not in known:
+            raise error(f"{where}: unknown {what} {key!r}{did_you_mean(key, known)} ({label}: {', '.join(known)})")
+
+
+def load_toml(text: str, *, origin: str, error: type[Exception]) -> dict[str, Any]:
+    """The table of TOML `text`; `error` "{origin} is not valid TOML: ..." when it is not."""
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise error(f"{origin} is not valid TOML: {exc}") from None
+
+
+def read_toml(path: str | os.PathLike, *, what: str, error: type[Exception]) -> dict[str, Any]:
+    """The table of the TOML file `path`; `error` "{what} file 'path' does not exist" or
+    "... is not valid TOML: ..." (the path as given)."""
+    p = Path(path)
+    if not p.is_file():
+        raise error(f"{what} file {str(path)!r} does not exist")
+    return load_toml(p.read_text(), origin=f"{what} file {str(path)!r}", error=error)
