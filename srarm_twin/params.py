@@ -23,7 +23,7 @@ from typing import Any, Literal
 
 import tomli_w
 
-from .userinput import did_you_mean
+from .userinput import did_you_mean, refuse_unknown
 
 
 class ParameterError(ValueError):
@@ -360,13 +360,13 @@ class TwinParams:
         """Build from nested mappings as TOML gives them; unknown names are refused."""
         data = dict(data)
         top = {"name", "description", "sources", *(_SECTIONS)}
-        _refuse_unknown(data, top, origin)
+        refuse_unknown(data, sorted(top), where=origin, error=ParameterError)
         kwargs: dict[str, Any] = {k: data[k] for k in ("name", "description") if k in data}
         kwargs["sources"] = dict(data.get("sources", {}))
         for section, klass in _SECTIONS.items():
             values = dict(data.get(section, {}))
             names = {f.name for f in fields(klass)}
-            _refuse_unknown(values, names, f"{origin} [{section}]")
+            refuse_unknown(values, sorted(names), where=f"{origin} [{section}]", error=ParameterError)
             for key, value in values.items():
                 if isinstance(value, list):
                     values[key] = tuple(value)
@@ -427,13 +427,6 @@ def _split_dotted(dotted: str) -> tuple[str, str]:
     if section not in _SECTIONS or name not in {f.name for f in fields(_SECTIONS[section])}:
         raise ParameterError(f"unknown parameter {dotted!r}{did_you_mean(dotted, TwinParams.field_names())}")
     return section, name
-
-
-def _refuse_unknown(data: Mapping[str, Any], known: set[str], where: str) -> None:
-    for key in data:
-        if key not in known:
-            hint = did_you_mean(key, sorted(known))
-            raise ParameterError(f"{where}: unknown key {key!r}{hint} (known: {', '.join(sorted(known))})")
 
 
 # --------------------------------------------------------------------------- presets

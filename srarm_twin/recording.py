@@ -35,7 +35,7 @@ from typing import Any, Literal
 import numpy as np
 import numpy.typing as npt
 
-from .userinput import close_match, did_you_mean
+from .userinput import close_match, refuse_unknown
 
 
 class RecordingError(ValueError):
@@ -214,10 +214,7 @@ class ColumnMapping:
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any], *, origin: str = "column mapping") -> ColumnMapping:
         known = [f.name for f in dataclasses.fields(cls)]
-        for key in data:
-            if key not in known:
-                hint = did_you_mean(key, known)
-                raise RecordingError(f"{origin}: unknown key {key!r}{hint} (keys: {', '.join(known)})")
+        refuse_unknown(data, known, where=origin, error=RecordingError, label="keys")
         missing = [k for k in ("command", "angle") if k not in data]
         if missing:
             raise RecordingError(f"{origin}: missing {' and '.join(repr(k) for k in missing)} (the column names)")

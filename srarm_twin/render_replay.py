@@ -39,7 +39,7 @@ import numpy as np
 
 from .params import TwinParams
 from .reader import LogError, Run, load_run
-from .userinput import did_you_mean
+from .userinput import did_you_mean, refuse_unknown
 
 
 @dataclass(frozen=True)
@@ -210,10 +210,7 @@ def _mapping(mapping: str | Path | dict | None) -> dict[str, Any]:
         except tomllib.TOMLDecodeError as exc:
             raise LogError(f"mapping file {str(path)!r} is not valid TOML: {exc}") from None
         origin = str(path)
-    for key in data:
-        if key not in _MAPPING_KEYS:
-            hint = did_you_mean(key, _MAPPING_KEYS)
-            raise LogError(f"{origin}: unknown key {key!r}{hint} (keys: {', '.join(_MAPPING_KEYS)})")
+    refuse_unknown(data, _MAPPING_KEYS, where=origin, error=LogError, label="keys")
     for key in ("rate", "time_scale", "angle_scale", "angle_offset"):
         if key in data and not (isinstance(data[key], (int, float)) and math.isfinite(data[key])):
             raise LogError(f"{origin}: {key} must be a number, got {data[key]!r}")

@@ -36,7 +36,7 @@ from typing import Any, Literal
 import numpy as np
 
 from ..params import ParameterError, TwinParams
-from ..userinput import did_you_mean
+from ..userinput import did_you_mean, refuse_unknown
 
 LOOP_DELAY = "loop.delay"
 """The pseudo-parameter for the loop delay, whole control ticks (not a TwinParams field)."""
@@ -165,10 +165,7 @@ def default_spreads() -> dict[str, Spread]:
 def spreads_from_mapping(data: Mapping[str, Any], *, origin: str = "spreads") -> dict[str, Spread]:
     """Defaults overridden by `data` ({"defaults": bool, "spread": {name: {kind, ...}}})."""
     data = dict(data)
-    for key in data:
-        if key not in ("defaults", "spread"):
-            hint = did_you_mean(key, ["defaults", "spread"])
-            raise SpreadError(f"{origin}: unknown key {key!r}{hint} (known: defaults, spread)")
+    refuse_unknown(data, ("defaults", "spread"), where=origin, error=SpreadError)
     use_defaults = data.get("defaults", True)
     if not isinstance(use_defaults, bool):
         raise SpreadError(f"{origin}: defaults must be true or false, got {use_defaults!r}")

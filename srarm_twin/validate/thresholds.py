@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ..userinput import did_you_mean
+from ..userinput import refuse_unknown
 
 
 class ThresholdError(ValueError):
@@ -104,10 +104,7 @@ class Thresholds:
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any], *, origin: str = "thresholds") -> Thresholds:
         names = [f.name for f in dataclasses.fields(cls)]
-        for key in data:
-            if key not in names:
-                hint = did_you_mean(key, names)
-                raise ThresholdError(f"{origin}: unknown threshold {key!r}{hint} (known: {', '.join(names)})")
+        refuse_unknown(data, names, where=origin, error=ThresholdError, what="threshold")
         values = {k: (tuple(v) if isinstance(v, list) else v) for k, v in data.items()}
         return cls(**values)
 
