@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from importlib import resources
@@ -23,7 +22,7 @@ from typing import Any, Literal
 
 import tomli_w
 
-from .userinput import did_you_mean, refuse_unknown
+from .userinput import did_you_mean, load_toml, refuse_unknown
 
 
 class ParameterError(ValueError):
@@ -378,11 +377,7 @@ class TwinParams:
 
     @classmethod
     def from_toml(cls, text: str, *, origin: str = "parameters") -> TwinParams:
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise ParameterError(f"{origin} is not valid TOML: {exc}") from None
-        return cls.from_mapping(data, origin=origin)
+        return cls.from_mapping(load_toml(text, origin=origin, error=ParameterError), origin=origin)
 
     def to_mapping(self) -> dict[str, Any]:
         """Nested plain dict (None values left out, as TOML has no null)."""

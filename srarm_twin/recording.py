@@ -25,7 +25,6 @@ import argparse
 import csv
 import dataclasses
 import math
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -35,7 +34,7 @@ from typing import Any, Literal
 import numpy as np
 import numpy.typing as npt
 
-from .userinput import close_match, refuse_unknown
+from .userinput import close_match, load_toml, refuse_unknown
 
 
 class RecordingError(ValueError):
@@ -232,11 +231,7 @@ class ColumnMapping:
             if not path.is_file():
                 raise RecordingError(f"column mapping file {text!r} does not exist")
             text, origin = path.read_text(), str(path)
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise RecordingError(f"{origin} is not valid TOML: {exc}") from None
-        return cls.from_mapping(data, origin=origin)
+        return cls.from_mapping(load_toml(text, origin=origin, error=RecordingError), origin=origin)
 
     def to_mapping(self) -> dict[str, Any]:
         """The non-default fields (what a TOML file would hold)."""

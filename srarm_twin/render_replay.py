@@ -39,7 +39,7 @@ import numpy as np
 
 from .params import TwinParams
 from .reader import LogError, Run, load_run
-from .userinput import did_you_mean, refuse_unknown
+from .userinput import did_you_mean, load_toml, refuse_unknown
 
 
 @dataclass(frozen=True)
@@ -204,11 +204,10 @@ def _mapping(mapping: str | Path | dict | None) -> dict[str, Any]:
     else:
         path = Path(mapping)
         try:
-            data = tomllib.loads(path.read_text())
+            text = path.read_text()
         except FileNotFoundError:
             raise LogError(f"mapping file {str(path)!r} does not exist") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise LogError(f"mapping file {str(path)!r} is not valid TOML: {exc}") from None
+        data = load_toml(text, origin=f"mapping file {str(path)!r}", error=LogError)
         origin = str(path)
     refuse_unknown(data, _MAPPING_KEYS, where=origin, error=LogError, label="keys")
     for key in ("rate", "time_scale", "angle_scale", "angle_offset"):

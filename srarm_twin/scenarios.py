@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -19,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from .userinput import did_you_mean
+from .userinput import did_you_mean, read_toml
 
 
 class ScenarioError(ValueError):
@@ -245,14 +244,7 @@ def scenario(name_or_path: str | Path) -> Scenario:
     if text in SCENARIOS:
         return SCENARIOS[text]
     if text.endswith(".toml") or Path(text).is_file():
-        path = Path(text)
-        if not path.is_file():
-            raise ScenarioError(f"scenario file {text!r} does not exist")
-        try:
-            data = tomllib.loads(path.read_text())
-        except tomllib.TOMLDecodeError as exc:
-            raise ScenarioError(f"scenario file {text!r} is not valid TOML: {exc}") from None
-        return Scenario.from_mapping(data, origin=text)
+        return Scenario.from_mapping(read_toml(text, what="scenario", error=ScenarioError), origin=text)
     hint = did_you_mean(text, SCENARIOS)
     raise ScenarioError(f"unknown scenario {text!r}{hint} (scenarios: {', '.join(SCENARIOS)})")
 

@@ -19,7 +19,6 @@ import platform
 import shlex
 import sys
 import time
-import tomllib
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -32,6 +31,7 @@ from controllers import make_controller
 from ..interlock import SCHEMA, config_hash
 from ..params import TwinParams, load_params
 from ..scenarios import Scenario, ScenarioError, scenario
+from ..userinput import read_toml
 from .checks import Check, Figure, Limits, judge
 from .harness import run_variants
 from .spreads import Spread, Variant, load_spreads, nominal_variant, sample_variants, spreads_from_mapping, \
@@ -135,13 +135,7 @@ def _controller_toml(name: str, config: Any, period: float) -> str:
 
 def load_user_scenarios(path: str | os.PathLike) -> list[Scenario]:
     """Scenarios from a TOML file: [[scenario]] tables, or one scenario at the top level."""
-    p = Path(path)
-    if not p.is_file():
-        raise ScenarioError(f"scenario file {str(path)!r} does not exist")
-    try:
-        data = tomllib.loads(p.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"scenario file {str(path)!r} is not valid TOML: {exc}") from None
+    data = read_toml(path, what="scenario", error=ScenarioError)
     tables = data.get("scenario")
     if isinstance(tables, list):
         extra = set(data) - {"scenario"}

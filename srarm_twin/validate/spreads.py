@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -36,7 +35,7 @@ from typing import Any, Literal
 import numpy as np
 
 from ..params import ParameterError, TwinParams
-from ..userinput import did_you_mean, refuse_unknown
+from ..userinput import did_you_mean, read_toml, refuse_unknown
 
 LOOP_DELAY = "loop.delay"
 """The pseudo-parameter for the loop delay, whole control ticks (not a TwinParams field)."""
@@ -197,14 +196,7 @@ def load_spreads(path: str | Path | None = None) -> dict[str, Spread]:
     """The default spreads, overridden from a TOML file when given."""
     if path is None:
         return default_spreads()
-    p = Path(path)
-    if not p.is_file():
-        raise SpreadError(f"spread file {str(path)!r} does not exist")
-    try:
-        data = tomllib.loads(p.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise SpreadError(f"spread file {str(path)!r} is not valid TOML: {exc}") from None
-    return spreads_from_mapping(data, origin=str(path))
+    return spreads_from_mapping(read_toml(path, what="spread", error=SpreadError), origin=str(path))
 
 
 # --------------------------------------------------------------------------- variants

@@ -10,13 +10,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ..userinput import refuse_unknown
+from ..userinput import read_toml, refuse_unknown
 
 
 class ThresholdError(ValueError):
@@ -121,14 +120,7 @@ def load_thresholds(path: str | Path | None = None) -> Thresholds:
     """The thesis defaults, with any fields a TOML file sets (at top level)."""
     if path is None:
         return Thresholds()
-    p = Path(path)
-    if not p.is_file():
-        raise ThresholdError(f"threshold file {str(path)!r} does not exist")
-    try:
-        data = tomllib.loads(p.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ThresholdError(f"threshold file {str(path)!r} is not valid TOML: {exc}") from None
-    return Thresholds.from_mapping(data, origin=str(path))
+    return Thresholds.from_mapping(read_toml(path, what="threshold", error=ThresholdError), origin=str(path))
 
 
 def _real(v: Any) -> bool:
