@@ -98,11 +98,7 @@ def plot_envelopes(result: ValidationResult, out: Path) -> list[Path]:
     axes[1].set_xlabel("time (s)")
     fig.suptitle(f"{sweep.scope}: {len(sweep.ids)} variants of {result.params.name} ({result.controller_name}); "
                  "error axis clipped", fontsize=10)
-    fig.tight_layout()
-    path = out / "envelopes.png"
-    fig.savefig(path)
-    plt.close(fig)
-    return [path]
+    return _save(fig, out / "envelopes.png")
 
 
 def plot_worst(result: ValidationResult, out: Path) -> list[Path]:
@@ -130,11 +126,7 @@ def plot_worst(result: ValidationResult, out: Path) -> list[Path]:
         ax.grid(alpha=0.3)
     vals = ", ".join(f"{k}={_fmt(x)}" for k, x in v.values.items() if k != "sensor.seed")
     fig.suptitle(f"worst variant #{v.id}: {vals}", fontsize=7, wrap=True)
-    fig.tight_layout()
-    path = out / "worst.png"
-    fig.savefig(path)
-    plt.close(fig)
-    return [path]
+    return _save(fig, out / "worst.png")
 
 
 def plot_nominal(result: ValidationResult, out: Path) -> list[Path]:
@@ -161,11 +153,7 @@ def plot_nominal(result: ValidationResult, out: Path) -> list[Path]:
     axes[0][1].set_title("error, V (clipped)", fontsize=9)
     axes[-1][0].set_xlabel("time (s)")
     axes[-1][1].set_xlabel("time (s)")
-    fig.tight_layout()
-    path = out / "nominal.png"
-    fig.savefig(path)
-    plt.close(fig)
-    return [path]
+    return _save(fig, out / "nominal.png")
 
 
 def plot_margins(result: ValidationResult, out: Path) -> list[Path]:
@@ -212,8 +200,12 @@ def plot_margins(result: ValidationResult, out: Path) -> list[Path]:
     sc_ax.legend(fontsize=6)
     sc_ax.grid(alpha=0.3)
     fig.suptitle("loop L = C(z)·P(z)·z^-d, converged controller, linearised twin", fontsize=10)
+    return _save(fig, out / "margins.png")
+
+
+def _save(fig, path: Path) -> list[Path]:
+    """Lay out, write and close fig; [path]."""
     fig.tight_layout()
-    path = out / "margins.png"
     fig.savefig(path)
     plt.close(fig)
     return [path]
