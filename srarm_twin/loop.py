@@ -7,7 +7,8 @@ At tick k: read y(k), check it, compute u(k) from r(k) and y(k), condition it th
 safety stage, write it, let the recorder note the tick, and let the clock advance to the
 next tick. Nothing here knows what is behind the DAQ: the twin, a serial bridge, a card,
 or a scripted fake in a test. The output is at 0 V before the first tick and on every way
-out (normal end, safety trip, exception, SIGINT, SIGTERM).
+out (normal end, safety trip, exception, SIGINT, SIGTERM); a signal stops the run at once
+while the loop waits on the device or the clock, otherwise at the end of the tick.
 """
 
 from __future__ import annotations
@@ -59,22 +60,43 @@ class LoopResult:
         return self.reason == "completed"
 
 
-@contextlib.contextmanager
-def interrupts_as_exceptions() -> Iterator[None]:
-    """Within the block, SIGINT and SIGTERM raise RunInterrupted (main thread only)."""
-    def handler(signum: int, _frame: Any) -> None:
-        raise RunInterrupted(signum)
+class _Interrupts:
+    """SIGINT and SIGTERM during a run, honoured at tick boundaries.
 
-    try:
-        previous = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
-    except ValueError:  # not the main thread: leave signals alone
-        yield
-        return
-    try:
-        yield
-    finally:
-        for s, h in previous.items():
-            signal.signal(s, h)
+    While the loop waits — in the DAQ's read() or the clock's tick(), where a device can
+    block — a signal raises RunInterrupted at once; anywhere else it is noted and raised at
+    the next wait, so a stop never splits a tick (tick k is either logged whole or not at
+    all, and the 0 V lands on the first tick not run).
+    """
+
+    def __init__(self) -> None:
+        self.pending = 0
+        self.waiting = False
+
+    def handler(self, signum: int, _frame: Any) -> None:
+        self.pending = signum
+        if self.waiting:
+            raise RunInterrupted(signum)
+
+    def wait(self) -> None:
+        """About to block: raise a signal that came during the tick, take the next at once."""
+        self.waiting = True
+        if self.pending:
+            raise RunInterrupted(self.pending)
+
+    @contextlib.contextmanager
+    def installed(self) -> Iterator[_Interrupts]:
+        """Within the block the handler catches SIGINT and SIGTERM (main thread only)."""
+        try:
+            previous = {s: signal.signal(s, self.handler) for s in (signal.SIGINT, signal.SIGTERM)}
+        except ValueError:  # not the main thread: leave signals alone
+            yield self
+            return
+        try:
+            yield self
+        finally:
+            for s, h in previous.items():
+                signal.signal(s, h)
 
 
 def run_loop(
@@ -101,15 +123,19 @@ def run_loop(
     n = len(refs)
     reason, detail, k, done = "completed", "", 0, 0
     started = time.perf_counter()
-    daq.safe_state()  # 0 V before enabling
-    clock.start()
     read, write, step = daq.read, daq.write, controller.step
     check, condition = safety.check_measurement, safety.filter_command
     truth = daq.ground_truth
+    irq = _Interrupts()
     try:
-        with interrupts_as_exceptions():
+        with irq.installed():
+            irq.wait()
+            daq.safe_state()  # 0 V before enabling
+            clock.start()
             while k < n:
+                irq.wait()
                 y = read()
+                irq.waiting = False
                 check(k, y)
                 r = refs[k]
                 u = condition(k, step(r, y))
@@ -117,7 +143,9 @@ def run_loop(
                 if recorder is not None:
                     recorder.record(k, r, y, u, controller.state, truth())
                 done = k + 1  # tick k is complete even if the clock raises (a timing trip) below
+                irq.wait()
                 k = clock.tick()
+                irq.waiting = False
                 if progress is not None and k % progress_every == 0:
                     progress(k, n)
     except SafetyTrip as trip:

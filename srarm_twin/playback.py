@@ -26,7 +26,6 @@ puts the link at q = y0 − offset / volts_per_rad.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import os
 from collections.abc import Callable, Sequence

@@ -83,7 +83,8 @@ class TimeVarying:
 
     The thesis shows the figure, not the formula; this one is defined here:
       0–5 s: +3 V;  5–10 s: −2 V                          (abrupt steps)
-      10–60 s: 2 sin(2π·(t − 10)/50) − 2·(1 − (t − 10)/50)   (slow: from −2 V to 0 through +2 V)
+      10–60 s: 2 sin(2π·(t − 10)/50) − 2·(1 − (t − 10)/50)   (slow: from −2 V up to +0.53 V at
+               23.8 s, down to −2.53 V at 46.2 s, and back to 0 V at 60 s)
       60–65 s: +3 V;  65–70 s: −3 V                        (abrupt steps)
       70 s on: 2.5·sin(2π·(t − 70)/60) V                     (slow)
     """
@@ -232,10 +233,6 @@ SCENARIOS: dict[str, Scenario] = {
         Scenario("prbs", PRBS(), "±2 V PRBS, 0.2 s bits, open loop", "lab-arm", 20.0, controller="none"),
     )
 }
-
-
-def scenario_names() -> list[str]:
-    return list(SCENARIOS)
 
 
 def scenario(name_or_path: str | Path) -> Scenario:

@@ -11,7 +11,6 @@ import pytest
 from srarm_twin.cli import main
 from srarm_twin.compare import CompareConfig, compare, recording_params
 from srarm_twin.experiment import RunConfig, run_experiment
-from srarm_twin.params import load_params
 from srarm_twin.recording import load_recording
 
 

@@ -95,8 +95,27 @@ def test_sigterm_stops_the_run_cleanly():
     rec = ListRecorder()
     result = run_loop(OpenLoopController(None, 1e-3), daq, StepClock(1e-3), [1.0] * 100, recorder=rec)
     assert result.reason == "interrupted" and "SIGTERM" in result.detail
-    assert daq.writes[-1] == 0.0 and rec.stops[0][1] == "interrupted"
+    # the signal came while the loop waited on the device for tick 6: tick 6 never ran
+    assert result.ticks == 6 and [t[0] for t in rec.ticks] == list(range(6))
+    assert daq.writes[-1] == 0.0 and rec.stops == [(6, "interrupted", "stopped by SIGTERM")]
     assert signal.getsignal(signal.SIGTERM) == signal.SIG_DFL  # the handler was put back
+
+
+def test_a_signal_during_a_tick_stops_the_run_at_the_end_of_that_tick():
+    class InterruptedMidTick(OpenLoopController):
+        def step(self, reference, measurement):
+            if reference == 6.0:
+                os.kill(os.getpid(), signal.SIGINT)  # lands while tick 6 is being computed
+            return super().step(reference, measurement)
+
+    daq = ScriptedDAQ(readings=np.zeros(20))
+    rec = ListRecorder()
+    result = run_loop(InterruptedMidTick(None, 1e-3), daq, StepClock(1e-3), np.arange(20.0),
+                      recorder=rec)
+    assert result.reason == "interrupted" and "SIGINT" in result.detail
+    # tick 6 was written and logged whole; the stop (0 V) is the first tick not run
+    assert result.ticks == 7 and [t[0] for t in rec.ticks] == list(range(7))
+    assert daq.writes == [0.0, *np.arange(7.0), 0.0] and rec.stops[0][:2] == (7, "interrupted")
 
 
 def test_nonfinite_reading_trips_the_safety_stage():
@@ -130,20 +149,28 @@ def test_logged_commands_are_the_law_recomputed_from_the_log_alone(tmp_path):
     n, alpha, gamma, eps = config.taps, config.step_size, config.leakage, config.eps
     theta, x, u_prev = theta0.copy(), np.zeros(n), 0.0
     u_expected = np.empty(len(y))
+    theta_expected = np.empty((len(y), n))
     for k in range(len(y)):
         e = r[k] - y[k]
         x = np.concatenate([[e], x[:-1]])
+        theta_expected[k] = theta  # θ(k): the weights that compute u(k)
         raw = float(theta @ x)
         if e != 0.0:
             theta = gamma * theta + alpha * e * x / (eps + x @ x)
         u = min(max(raw, -10.0), 10.0)
         u = min(max(u, u_prev - 50.0e-3), u_prev + 50.0e-3)
         u_expected[k] = u_prev = u
+    weights_logged = run["/srarm/controller"]["weights"][: len(y)]
     assert np.allclose(u_logged, u_expected, rtol=0, atol=1e-9)
+    assert np.allclose(weights_logged, theta_expected, rtol=0, atol=1e-9)
     # and the project's law itself, built from the logged config with the logged θ(0), bit for bit
     law = AFIRController(AFIRConfig.from_mapping({**config.to_mapping(), "init": theta0.tolist()}), 1e-3)
-    replayed = np.array([law.step(float(rk), float(yk)) for rk, yk in zip(r, y)])
+    replayed, replayed_weights = [], []
+    for rk, yk in zip(r, y):
+        replayed.append(law.step(float(rk), float(yk)))
+        replayed_weights.append(law.state["weights"])
     assert np.array_equal(replayed, u_logged)
+    assert np.array_equal(np.array(replayed_weights), weights_logged)
     # the first controller message holds θ(0): randn with the logged seed
     assert np.array_equal(theta0, np.random.default_rng(3).standard_normal(10))
     # the run ended with the output at 0 V, logged

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -82,9 +83,12 @@ def test_cli_unknown_preset_suggests_nearest():
 @pytest.mark.slow
 def test_non_editable_install_works_from_any_directory(tmp_path):
     """`pip install .` ships the MJCF and presets: build the wheel, install it apart, run from elsewhere."""
-    wheel_dir, target = tmp_path / "wheel", tmp_path / "site"
+    wheel_dir, target, source = tmp_path / "wheel", tmp_path / "site", tmp_path / "source"
+    # build from a copy, so the build leaves nothing (build/, *.egg-info) in the working tree
+    shutil.copytree(ROOT, source, ignore=shutil.ignore_patterns(".venv", ".git", "runs", "build", "*.egg-info",
+                                                                 "__pycache__", ".pytest_cache", ".hypothesis"))
     subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q",
-                    "-w", str(wheel_dir), str(ROOT)], check=True, capture_output=True)
+                    "-w", str(wheel_dir), str(source)], check=True, capture_output=True)
     wheel = next(wheel_dir.glob("srarm_twin-*.whl"))
     names = zipfile.ZipFile(wheel).namelist()
     for needed in ("srarm_twin/models/srarm.xml", "srarm_twin/models/scene.xml",

@@ -22,7 +22,6 @@ poles (roots of 1 + L = 0) say whether it is stable at all.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -233,7 +232,3 @@ def margins_of(params: TwinParams, name: str, config: Any, *, weights: np.ndarra
         return None
     plant = discrete_plant(params, period=period, angle=angle, loop_delay=loop_delay)
     return loop_margins(plant, ctl), plant, ctl
-
-
-def describe_operating_point(plant: DiscretePlant) -> Mapping[str, Any]:
-    return {"angle_rad": plant.angle, "hold_command_V": plant.hold, "delay_ticks": plant.delay, "note": plant.note}
