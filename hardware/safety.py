@@ -195,7 +195,10 @@ class SafetySupervisor(SafetyStage):
             raise self.trip(tick, "deadline watchdog",
                             f"{(now - self._last_t) * 1e3:.1f} ms since the last measurement "
                             f"(limit {lim.watchdog * 1e3:.1f} ms)")
-        y = volts if isinstance(volts, float) else np.asarray(volts, dtype=float)
+        if isinstance(volts, float) and (self._last_y is None or isinstance(self._last_y, float)):
+            self._check_scalar(tick, volts, now)
+            return
+        y = np.asarray(volts, dtype=float)
         if not np.all(np.isfinite(y)):
             raise self.trip(tick, "sensor reading is not finite", f"read {volts!r}")
         if lim.input_range is not None:
@@ -224,8 +227,42 @@ class SafetySupervisor(SafetyStage):
                                 f"({lim.max_rate:g} V/s)")
         self._last_y, self._last_k, self._last_t = y, tick, now
 
+    def _check_scalar(self, tick: int, y: float, now: float) -> None:
+        """check_measurement's checks for one float reading, in plain Python (the loop's hot
+        path: numpy on a Python float costs ~20 µs a tick). The same trips, in the same order,
+        at the same thresholds as the array path."""
+        lim = self.limits
+        if y - y != 0.0:  # NaN or ±inf
+            raise self.trip(tick, "sensor reading is not finite", f"read {y!r}")
+        rng = lim.input_range
+        if rng is not None:
+            if y < rng.low - lim.range_margin or y > rng.high + lim.range_margin:
+                raise self.trip(tick, "sensor reading out of range",
+                                f"read {_fmt(y)} V, plausible [{rng.low:g}, {rng.high:g}] V")
+            if lim.stuck_ticks is not None:
+                at_rail = y >= rng.high - lim.rail_margin or y <= rng.low + lim.rail_margin
+                self._rail_run = self._rail_run + 1 if at_rail else 0
+                if self._rail_run >= lim.stuck_ticks:
+                    raise self.trip(tick, "sensor stuck at a rail",
+                                    f"read {_fmt(y)} V for {self._rail_run} ticks (limit {lim.stuck_ticks}); "
+                                    "open wiper or unplugged sensor?")
+        if lim.soft_limits is not None:
+            lo, hi = lim.soft_limits
+            if y < lo or y > hi:
+                raise self.trip(tick, "soft angle limit exceeded", f"read {_fmt(y)} V, limits [{lo:g}, {hi:g}] V")
+        if lim.max_rate is not None and self._last_y is not None:
+            ticks = max(1, tick - (self._last_k or 0))
+            jump = abs(y - self._last_y)
+            if jump > lim.max_rate * self.period * ticks:
+                raise self.trip(tick, "implausible sensor jump",
+                                f"{jump:.3f} V in {ticks} tick(s), limit {lim.max_rate * self.period * ticks:.3f} V "
+                                f"({lim.max_rate:g} V/s)")
+        self._last_y, self._last_k, self._last_t = y, tick, now
+
     def filter_command(self, tick: int, volts: npt.ArrayLike) -> float | np.ndarray:
         """Clamp into the output range, then limit the slew from the last command written."""
+        if isinstance(volts, float) and (self._last_u is None or isinstance(self._last_u, float)):
+            return self._filter_scalar(tick, volts)
         clamped_before = self.clamped
         u = super().filter_command(tick, volts)
         if self.clamped > clamped_before and self.clamped == 1:
@@ -246,6 +283,35 @@ class SafetySupervisor(SafetyStage):
                 limited = np.clip(u, np.asarray(prev) - step, np.asarray(prev) + step)
                 changed = bool(np.any(limited != u))
             if changed:
+                self.slew_limited += 1
+                if self.slew_limited == 1:
+                    self._event(tick, "safety", "command slew limited",
+                                f"{_fmt(u)} V after {_fmt(prev)} V, limit {slew:g} V/s (first time; counted after)")
+            u = limited
+        self._last_u, self._last_uk = u, tick
+        return u
+
+    def _filter_scalar(self, tick: int, volts: float) -> float:
+        """filter_command for one float command in plain Python; the same result and events."""
+        low, high = self.output_range.low, self.output_range.high
+        if volts != volts:
+            raise SafetyTrip("controller command is NaN", tick)
+        u = volts
+        if u < low or u > high:
+            self.clamped += 1
+            u = low if u < low else high
+            if self.clamped == 1:
+                self._event(tick, "safety", "command clamped", f"{_fmt(volts)} V into [{low:g}, {high:g}] V "
+                            "(first time; counted after)")
+        slew = self.limits.slew
+        if slew is not None:
+            if self._last_u is None:
+                prev, ticks = 0.0, 1  # the output sits at 0 V before the first command
+            else:
+                prev, ticks = self._last_u, max(1, tick - (self._last_uk or 0))
+            step = slew * self.period * ticks
+            limited = min(max(u, prev - step), prev + step)
+            if limited != u:
                 self.slew_limited += 1
                 if self.slew_limited == 1:
                     self._event(tick, "safety", "command slew limited",

@@ -189,3 +189,65 @@ def test_limits_are_validated():
         SafetyLimits(slew=0.0)
     hw = SafetyLimits.for_hardware(FS, FS, soft_limits=(-9, 9))
     assert hw.slew == 50.0 and hw.watchdog == 0.05 and hw.soft_limits == (-9.0, 9.0)
+
+
+# -- the float fast path ------------------------------------------------------------------------
+def _drive(supervisor, readings, commands, ticks, as_array):
+    """Feed a supervisor tick by tick; (outputs, (tick, reason) of the trip or None)."""
+    wrap = (lambda v: np.full(3, v)) if as_array else (lambda v: v)
+    outputs = []
+    for k, y, u in zip(ticks, readings, commands):
+        try:
+            supervisor.check_measurement(k, wrap(y))
+            out = supervisor.filter_command(k, wrap(u))
+        except SafetyTrip as trip:
+            return outputs, (trip.tick, trip.reason)
+        outputs.append(out if not as_array else out[0])
+        if as_array:
+            assert np.all(out == out[0])
+    return outputs, None
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_scalar_and_batch_paths_agree_bit_for_bit_including_trips(seed):
+    """The plain-float path of check_measurement/filter_command against the (B,) numpy path on
+    the same random readings and commands: the same outputs (bit for bit), counts, events and
+    trips (tick and reason). Readings wander near the rails and jump now and then; commands
+    overshoot the range and step faster than the slew limit; ticks skip sometimes."""
+    rng = np.random.default_rng(seed)
+    n = 600
+    y = 9.995 * np.sin(np.cumsum(rng.normal(0.01, 0.01, n)) + rng.uniform(0, 6)) + rng.normal(0, 0.003, n)
+    hazard = rng.integers(n // 3, n)
+    kind = seed % 5           # 0: NaN, 1: out of range, 2: a jump, 3: beyond the soft limit, 4: rails only
+    if kind == 0:
+        y[hazard] = np.nan
+    elif kind == 1:
+        y[hazard] = -10.3
+    elif kind == 2:
+        y[hazard:] += 2.5 * np.sign(-y[hazard])
+    u = rng.normal(0, 8, n)
+    ticks = np.cumsum(rng.choice([1, 1, 1, 2, 5], n))
+    limits = dict(slew=float(rng.choice([50.0, 5000.0])), soft_limits=(-9.0, 9.0) if kind == 3 else None,
+                  input_range=FS, stuck_ticks=int(rng.integers(3, 40)), max_rate=2000.0, watchdog=None)
+    (a, ea), (b, eb) = sup(**limits), sup(**limits)
+    out_a, trip_a = _drive(a, y.tolist(), u.tolist(), ticks.tolist(), as_array=False)
+    out_b, trip_b = _drive(b, y.tolist(), u.tolist(), ticks.tolist(), as_array=True)
+    assert all(type(v) is float for v in out_a)                  # the fast path ran
+    assert out_a == [float(v) for v in out_b]
+    assert trip_a == trip_b
+    assert a.counts() == b.counts()
+    assert [e[:3] for e in ea] == [e[:3] for e in eb]
+
+
+def test_float_fast_path_trips_like_the_array_path_on_each_check():
+    cases = [(dict(input_range=FS), [1.0, float("inf")], "not finite"),
+             (dict(input_range=FS), [1.0, -10.2], "out of range"),
+             (dict(input_range=FS, stuck_ticks=3), [9.99, 9.99, 9.99], "stuck at a rail"),
+             (dict(soft_limits=(-1.0, 1.0)), [0.5, 1.5], "soft angle limit"),
+             (dict(max_rate=1000.0), [0.0, 0.9, 2.1], "implausible sensor jump")]
+    for limits, readings, match in cases:
+        for wrap in (float, lambda v: np.array([v])):
+            s, _ = sup(**limits)
+            with pytest.raises(SafetyTrip, match=match):
+                for k, v in enumerate(readings):
+                    s.check_measurement(k, wrap(v))
