@@ -95,10 +95,6 @@ class Link:
         """Valid messages received and not yet taken."""
         return len(self._inbox)
 
-    def resync(self) -> None:
-        """Forget the receive sequence (after the device restarts its numbering)."""
-        self._rx_seq = None
-
     def discard_input(self) -> None:
         """Drop everything received so far (stale samples before a start)."""
         self.poll()

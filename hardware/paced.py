@@ -16,8 +16,6 @@ within `timeout` seconds is a `DeadlineTrip`.
 from __future__ import annotations
 
 import abc
-import time
-from array import array
 from collections.abc import Mapping
 
 from .clock import Clock, ClockError
@@ -113,19 +111,16 @@ class DeviceClock(Clock):
         self._t0 = 0
         self._started = False
         self._misses = MissCounter(self.policy, self.stats, "device clock")
-        self.intervals_ns: array = array("q")
 
     def start(self) -> None:
         self._k = 0
         self.stats = TimingStats()
         self._misses = MissCounter(self.policy, self.stats, "device clock")
-        self.intervals_ns = array("q")
         self.daq.start_acquisition(self.period)
         self.daq._clocked = True
         _, tick = self.daq.fetch(self.timeout)
         self._t0 = tick
         self._started = True
-        self._last_ns = time.monotonic_ns()
 
     def tick(self) -> int:
         if not self._started:
@@ -138,9 +133,6 @@ class DeviceClock(Clock):
         missed = k - self._k - 1
         self._k = k
         self.stats.ticks += 1
-        now = time.monotonic_ns()
-        self.intervals_ns.append(now - self._last_ns)  # wall time between ticks (jitter seen by the host)
-        self._last_ns = now
         if missed and self.on_event is not None:
             self.on_event(k, "clock", "missed", f"{missed} device tick(s) skipped before tick {k}")
         self._misses.note(k, missed, self.period)
