@@ -221,3 +221,36 @@ def fake_nidaqmx_interpreter(period: float = 1e-3):
     interp.write_analog_scalar_f64.side_effect = write_scalar
     with mock.patch("nidaqmx.utils._select_interpreter", return_value=interp):
         yield SimpleNamespace(interpreter=interp, bench=bench)
+
+
+try:
+    from controllers import AFIRController
+except ImportError:  # pragma: no cover - controllers is part of the project
+    AFIRController = object
+
+
+class TweakedAFIR(AFIRController):  # type: ignore[misc, valid-type]
+    """Another controller class with AFIR's config fields (config_class inherited: AFIRConfig),
+    so its config TOML hashes the same: the interlock must still tell it from "afir"
+    ("hw_fakes:TweakedAFIR")."""
+
+    def step(self, r, y):
+        return 2.0 * super().step(r, y)
+
+
+def validation_stub(path, config, *, passed: bool = True):
+    """A validation.json for RunConfig `config` as `srarm-twin validate` writes it (the fields
+    the interlock reads: schema, verdict, controller name, rate, hashes)."""
+    import json
+
+    from srarm_twin.experiment import prepare
+    from srarm_twin.interlock import SCHEMA, config_hash, full_controller_toml, params_hash
+
+    prep = prepare(config)
+    path.write_text(json.dumps({
+        "schema": SCHEMA, "passed": passed, "failed": [] if passed else ["steady_state_error"],
+        "controller": {"name": prep.controller_name}, "params": {"name": prep.params.name}, "rate_hz": config.rate,
+        "hashes": {"controller_config": config_hash(full_controller_toml(prep.controller_name,
+                                                                         prep.controller.config_toml())),
+                   "params": params_hash(prep.params.to_toml())}}))
+    return path

@@ -10,7 +10,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import signal
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,8 +19,9 @@ from hardware import OverrunPolicy, TuningRequest, open_daq
 from hardware.faults import FaultSpec, FaultSpecError
 from hardware.framing import unframe
 from hardware.serial_daq import SerialDAQ
+from hw_fakes import validation_stub
 from srarm_twin.emulator import Emulator
-from srarm_twin.experiment import RunConfig, prepare, run_experiment
+from srarm_twin.experiment import RunConfig, run_experiment
 from srarm_twin.hw import HardwareOptions, run_hardware
 from srarm_twin.loop import run_loop
 from srarm_twin.params import load_params
@@ -133,22 +133,10 @@ def test_a_stalled_device_trips_the_host_watchdog_and_a_disconnected_sensor_the_
     assert out.result.reason == "safety" and "stuck at a rail" in out.result.detail
 
 
-def _stub_validation(path: Path, config: RunConfig) -> Path:
-    from srarm_twin.interlock import config_hash, full_controller_toml, full_params_toml
-
-    prep = prepare(config)
-    record = {"passed": True, "controller": {"name": prep.controller_name}, "params": {"name": prep.params.name},
-              "hashes": {"controller_config": config_hash(full_controller_toml(prep.controller_name,
-                                                                               prep.controller.config_toml())),
-                         "params": config_hash(full_params_toml(prep.params.to_toml()))}}
-    path.write_text(json.dumps(record))
-    return path
-
-
 def test_afir_through_the_emulator_tracks_like_the_twin(tmp_path, capsys):
     config = RunConfig(scenario="square", params="lab-arm", duration=3.0, out=tmp_path / "twin", plots=False)
     twin = run_experiment(config)
-    validation = _stub_validation(tmp_path / "validation.json", config)
+    validation = validation_stub(tmp_path / "validation.json", config)
     # real time on a shared 2-core machine: both sides ask for SCHED_FIFO (granted or not)
     with Emulator(LAB, fifo=20) as emu:
         emu.start()

@@ -47,11 +47,11 @@ def test_a_tiny_validation_writes_its_outputs_and_feeds_the_interlock(tmp_path, 
     assert set(record["scopes"]) == {"nominal/step", "nominal/hold", "sweep/square"}
     assert (out / "validation.md").is_file()
     # the hardware runner's call: the user's partial config file matches the full config validated
-    require_validation(out / "validation.json", controller_config_toml=config.read_text(),
-                       params_toml=load_params("thesis-square").to_toml())
+    require_validation(out / "validation.json", controller_name="afir", rate_hz=1000.0,
+                       controller_config_toml=config.read_text(), params_toml=load_params("thesis-square").to_toml())
     with pytest.raises(InterlockError, match="parameter set does not match"):
-        require_validation(out / "validation.json", controller_config_toml=AFIRConfig().to_toml(),
-                           params_toml=load_params("lab-arm").to_toml())
+        require_validation(out / "validation.json", controller_name="afir", rate_hz=1000.0,
+                           controller_config_toml=AFIRConfig().to_toml(), params_toml=load_params("lab-arm").to_toml())
 
 
 def test_a_failing_validation_exits_1_and_names_the_checks(tmp_path, capsys):

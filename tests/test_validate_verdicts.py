@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from srarm_twin.interlock import config_hash, require_validation
+from srarm_twin.interlock import config_hash, params_hash, require_validation
 from srarm_twin.validate import ValidationConfig, local_executor, validate, write_outputs
 from srarm_twin.validate.sweep import InlineExecutor
 
@@ -46,7 +46,7 @@ def test_outputs_hold_every_check_and_the_hashes(thesis_square):
     record = json.loads(paths["json"].read_text())
     assert record["passed"] is True and record["failed"] == []
     assert record["hashes"]["controller_config"] == config_hash(result.controller_toml)
-    assert record["hashes"]["params"] == config_hash(result.params.to_toml())
+    assert record["hashes"]["params"] == params_hash(result.params.to_toml())
     assert record["seed"] == 0 and record["variants"] == 8
     assert "link.mass" in record["spreads"] and record["spreads"]["loop.delay"]["values"] == [0, 1, 2]
     assert {"mujoco", "numpy", "scipy", "python"} <= set(record["versions"])
@@ -61,7 +61,8 @@ def test_outputs_hold_every_check_and_the_hashes(thesis_square):
     md = paths["report"].read_text()
     assert "**PASSED**" in md and "## Robustness set" in md and "![envelopes.png](envelopes.png)" in md
     # the interlock accepts exactly this controller config and parameter set
-    assert require_validation(paths["json"], controller_config_toml=result.controller_toml,
+    assert require_validation(paths["json"], controller_name=result.controller_name, rate_hz=1000.0,
+                              controller_config_toml=result.controller_toml,
                               params_toml=result.params.to_toml())["passed"] is True
 
 

@@ -28,7 +28,7 @@ import numpy as np
 
 from controllers import make_controller
 
-from ..interlock import SCHEMA, config_hash
+from ..interlock import SCHEMA, config_hash, params_hash
 from ..params import TwinParams, load_params
 from ..scenarios import Scenario, ScenarioError, scenario
 from ..userinput import read_toml
@@ -124,7 +124,7 @@ class ValidationResult:
 
     @property
     def hashes(self) -> dict[str, str]:
-        return {"controller_config": config_hash(self.controller_toml), "params": config_hash(self.params_toml)}
+        return {"controller_config": config_hash(self.controller_toml), "params": params_hash(self.params_toml)}
 
 
 # --------------------------------------------------------------------------- inputs
