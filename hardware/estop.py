@@ -49,7 +49,7 @@ class EStop:
         reader = None
         restore = None
         stream = sys.stdin if stream is None else stream
-        if keys and _isatty(stream):
+        if keys and isatty(stream):
             restore = _cbreak(stream)
             reader = threading.Thread(target=self._watch_keys, args=(stream, set(keys.replace(" ", "")), stop),
                                       name="estop-keys", daemon=True)
@@ -77,7 +77,8 @@ class EStop:
                     self.trigger(f"e-stop by key {ch!r}")
 
 
-def _isatty(stream: object) -> bool:
+def isatty(stream: object) -> bool:
+    """Whether stream is a terminal (False for anything without a working isatty())."""
     try:
         return bool(stream.isatty())  # type: ignore[attr-defined]
     except (AttributeError, ValueError):

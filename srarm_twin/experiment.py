@@ -24,7 +24,7 @@ import mujoco
 import numpy as np
 
 from controllers import controller_class, make_controller
-from hardware import DAQ, SafetyStage, open_daq
+from hardware import DAQ, SafetyStage, open_daq, parse_daq_url
 
 from . import __version__
 from .loop import LoopResult, run_loop
@@ -46,7 +46,8 @@ class RunConfig:
     controller: "afir" | "pid" | "none" | "module:Class". controller_config: a TOML
     file/text or a mapping of the controller's fields. rate: control rate, Hz.
     seed: overrides the controller's seed (AFIR θ(0)) and the sensor noise seed.
-    daq: a DAQ URL; None runs the twin of `params`. out: the run's folder.
+    daq: None runs the twin of `params`; `run_experiment` takes only a twin:// URL here
+    (hardware runs go through `srarm_twin.hw.run_hardware`, which sets it). out: the run's folder.
     """
 
     scenario: str = "square"
@@ -136,7 +137,15 @@ def run_metadata(prep: Prepared, daq: DAQ, config: RunConfig) -> dict[str, str]:
 
 
 def run_experiment(config: RunConfig, *, progress: Callable[[int, int], None] | None = None) -> RunOutcome:
-    """Run config's experiment and write run.mcap, summary.json and the plots under config.out."""
+    """Run config's experiment on the twin and write run.mcap, summary.json and the plots under config.out.
+
+    config.daq must be None or a twin:// URL: this runs with a clamp as its only safety, so any
+    other DAQ is refused (ValueError) in favour of `srarm-twin hw run` /
+    `srarm_twin.hw.run_hardware` (interlock, supervisor, e-stop)."""
+    if config.daq is not None and parse_daq_url(config.daq).scheme != "twin":
+        raise ValueError(f"run_experiment runs the twin only (daq None or 'twin://PRESET'), got daq={config.daq!r}: "
+                         "real hardware needs the validation interlock, the safety supervisor and the e-stop; "
+                         "use `srarm-twin hw run` or srarm_twin.hw.run_hardware")
     prep = prepare(config)
     out = Path(config.out)
     out.mkdir(parents=True, exist_ok=True)

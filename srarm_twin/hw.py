@@ -24,13 +24,13 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from hardware import (DAQ, DeviceClock, EStop, OverrunPolicy, RealTimeClock, SafetyLimits, SafetySupervisor,
-                      TuningRequest, open_daq, realtime_tuning)
+                      TuningRequest, open_daq, parse_daq_url, realtime_tuning)
+from hardware.estop import isatty
 
 from .experiment import RunConfig, RunOutcome, prepare, run_metadata, summarize_log
 from .loop import run_loop
 from .model import build_spec
 from .runlog import RunLogger
-from .scenarios import scenario
 
 OVERRIDE_WARNING = """\
 !!! WARNING: --override-interlock: this controller and parameter set have NOT been shown to
@@ -124,8 +124,10 @@ class Tee:
 
 
 def check_interlock(options: HardwareOptions, controller_toml: str, params_toml: str, *,
-                    stream: TextIO | None = None) -> dict[str, Any]:
+                    controller_name: str, rate_hz: float, stream: TextIO | None = None) -> dict[str, Any]:
     """The interlock's verdict for the log metadata; InterlockError (a RuntimeError) when refused.
+    controller_name and rate_hz: the controller ("afir", "module:Class", ...) and control rate the
+    run uses, checked against the validation record with the config and parameter hashes.
     (The override's warning is printed by run_hardware once the DAQ is open, before anything moves.)"""
     stream = sys.stderr if stream is None else stream
     if options.override_interlock:
@@ -135,19 +137,42 @@ def check_interlock(options: HardwareOptions, controller_toml: str, params_toml:
     if options.validation is None:
         raise InterlockError("a hardware run needs --validation FILE (the validation.json written by "
                              "`srarm-twin validate` for this controller and parameter set) or --override-interlock")
-    record = require_validation(options.validation, controller_config_toml=controller_toml, params_toml=params_toml)
-    return {"status": "passed", "validation": str(options.validation), "hashes": record.get("hashes", {})}
+    record = require_validation(options.validation, controller_name=controller_name, rate_hz=rate_hz,
+                                controller_config_toml=controller_toml, params_toml=params_toml)
+    return {"status": "passed", "validation": str(options.validation), "hashes": record.get("hashes", {}),
+            "controller": controller_name, "rate_hz": rate_hz}
+
+
+def hardware_params(config: RunConfig, daq_url: str) -> str:
+    """The parameter set (preset or TOML file) of the plant a hardware run drives.
+
+    config.params when given; for a `twin://PRESET` DAQ that preset (the twin it runs);
+    otherwise ValueError: the scenario's default preset is a twin, not the rig on the bench,
+    and the log, its attached model and the interlock would all name the wrong plant."""
+    if config.params:
+        return config.params
+    url = parse_daq_url(daq_url)
+    if url.scheme == "twin":
+        return url.target or "lab-arm"   # what twin:// opens without a target
+    raise ValueError(f"a hardware run on {daq_url!r} needs --params FILE or --preset NAME: the parameter set "
+                     "of the plant on this bench (logged, attached as its model, and checked by the interlock); "
+                     "the scenario's default preset is not your rig")
 
 
 def run_hardware(config: RunConfig, options: HardwareOptions, *, stream: TextIO | None = None) -> HardwareOutcome:
     """Run config's experiment on options.daq and write run.mcap, summary.json and plots under config.out.
 
-    stream: where the warnings and the live line go (default stderr)."""
+    config.params names the plant on the bench (required unless options.daq is twin://PRESET;
+    see `hardware_params`). stream: where the warnings and the live line go (default stderr).
+
+    Order: interlock, DAQ open, logger (its writer and the writer's child process start
+    here), supervisor, e-stop; the real-time tuning (SCHED_FIFO, CPU pinning, ...) comes last,
+    right before the loop, so nothing started for the run inherits it but the loop's thread."""
     stream = sys.stderr if stream is None else stream
-    sc = scenario(config.scenario)
-    config = dataclasses.replace(config, daq=options.daq, params=config.params or sc.preset)
+    config = dataclasses.replace(config, daq=options.daq, params=hardware_params(config, options.daq))
     prep = prepare(config)
-    interlock = check_interlock(options, prep.controller.config_toml(), prep.params.to_toml(), stream=stream)
+    interlock = check_interlock(options, prep.controller.config_toml(), prep.params.to_toml(),
+                                controller_name=prep.controller_name, rate_hz=config.rate, stream=stream)
     out = Path(config.out)
     out.mkdir(parents=True, exist_ok=True)
     log_path = out / "run.mcap"
@@ -169,7 +194,8 @@ def run_hardware(config: RunConfig, options: HardwareOptions, *, stream: TextIO 
             watchdog=options.watchdog if realtime else None)
         hardware_meta = {"interlock": interlock, "limits": limits.to_dict(), "clock": type(clock).__name__,
                          "policy": dataclasses.asdict(options.policy), "estop_keys": options.estop_keys,
-                         "estop_signals": [signal.Signals(s).name for s in options.estop_signals]}
+                         "estop_signals": [signal.Signals(s).name for s in options.estop_signals],
+                         "tuning_requested": dataclasses.asdict(options.tuning)}
         meta = run_metadata(prep, daq, config)
         meta["interlock"] = interlock["status"]
         meta["hardware"] = json.dumps(hardware_meta, default=str)
@@ -179,16 +205,20 @@ def run_hardware(config: RunConfig, options: HardwareOptions, *, stream: TextIO 
                 clock.on_event = log.event
             supervisor = SafetySupervisor(limits, period=prep.period, on_event=log.event, estop=estop)
             live = (LiveLine(stream, period=prep.period, volts_per_rad=prep.params.sensor.volts_per_rad,
-                             clock=clock, daq=daq) if options.live and _isatty(stream) else None)
-            with realtime_tuning(options.tuning) as tuning:
-                hardware_meta["tuning"] = tuning.results
-                for line in tuning.lines() if not options.tuning.empty else []:
-                    stream.write(f"tuning: {line}\n")
-                log.event(0, "hardware", "start", json.dumps(hardware_meta, default=str))
-                with estop.armed(signals=options.estop_signals, keys=options.estop_keys):
-                    if options.estop_keys and _isatty(sys.stdin):
-                        stream.write(f"e-stop: press {' or '.join(repr(k) for k in options.estop_keys.split())} "
-                                     f"(or send {', '.join(signal.Signals(s).name for s in options.estop_signals)})\n")
+                             clock=clock, daq=daq) if options.live and isatty(stream) else None)
+            log.event(0, "hardware", "start", json.dumps(hardware_meta, default=str))
+            with estop.armed(signals=options.estop_signals, keys=options.estop_keys):
+                if options.estop_keys and isatty(sys.stdin):
+                    stream.write(f"e-stop: press {' or '.join(repr(k) for k in options.estop_keys.split())} "
+                                 f"(or send {', '.join(signal.Signals(s).name for s in options.estop_signals)})\n")
+                # last: the logger's writer (and its child process), the e-stop's key reader and
+                # the DAQ exist already, so they keep the normal scheduler and every CPU
+                with realtime_tuning(options.tuning) as tuning:
+                    hardware_meta["tuning"] = tuning.results
+                    if not options.tuning.empty:
+                        for line in tuning.lines():
+                            stream.write(f"tuning: {line}\n")
+                        log.event(0, "hardware", "tuning", json.dumps(tuning.results, default=str))
                     try:
                         result = run_loop(prep.controller, daq, clock, prep.references, safety=supervisor,
                                           recorder=Tee(log, live))
@@ -199,7 +229,7 @@ def run_hardware(config: RunConfig, options: HardwareOptions, *, stream: TextIO 
     summary, plots = summarize_log(log_path, prep, title=f"{prep.scenario.name} on {options.daq}", plots=config.plots)
     summary["stop"] = {"reason": result.reason, "detail": result.detail, "ticks": result.ticks}
     summary["wall_time"] = result.wall_time
-    summary["hardware"] = {"interlock": interlock["status"], **report}
+    summary["hardware"] = {"interlock": interlock["status"], "tuning": hardware_meta.get("tuning", {}), **report}
     (out / "summary.json").write_text(json.dumps(summary, indent=2, default=str) + "\n")
     return HardwareOutcome(out, log_path, summary, result, plots, hardware=report)
 
@@ -212,10 +242,3 @@ def _hardware_report(clock: Any, supervisor: SafetySupervisor, daq: DAQ) -> dict
     if hasattr(daq, "link_report"):
         report["link"] = daq.link_report()
     return report
-
-
-def _isatty(stream: Any) -> bool:
-    try:
-        return bool(stream.isatty())
-    except (AttributeError, ValueError):
-        return False

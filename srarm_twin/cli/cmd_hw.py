@@ -25,9 +25,14 @@ DAQ URLs:
   twin://lab-arm                       the twin itself (lockstep, a dry run)
 Options of each are in hardware/README.md.
 
+--params FILE or --preset NAME is required: the parameter set of the plant on this bench
+(logged, attached to the log as its model, checked by the interlock); only a twin://PRESET
+DAQ defaults to its own preset.
+
 The run refuses to start unless --validation names a passing validation.json (from
-`srarm-twin validate`) whose controller config and parameter hashes match this run's;
---override-interlock skips that check, loudly, and the log records it.
+`srarm-twin validate`) of the same controller (name or module:Class) at the same --rate,
+whose controller config and parameter hashes match this run's; --override-interlock skips
+that check, loudly, and the log records it.
 
 The supervisor clamps the command to the DAQ's range and its slew to --slew, and stops the
 run with the output at 0 V on: a reading beyond --soft-limits, a reading that is NaN, out of
@@ -77,9 +82,15 @@ def register(sub: argparse._SubParsersAction) -> None:
                           formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--daq", required=True, metavar="URL", help="the DAQ to run on (see above)")
     add_run_options(p)
+    for action in p._actions:   # the shared options' help, as it applies to a bench
+        if action.dest == "preset":
+            action.help = ("parameter preset of the plant on this bench (this or --params is required; "
+                           "a twin://PRESET DAQ defaults to PRESET)")
+        elif action.dest == "params":
+            action.help = "parameter TOML file of the plant on this bench (e.g. from `srarm-twin calibrate`)"
     g = p.add_argument_group("interlock")
     g.add_argument("--validation", type=Path, metavar="FILE",
-                   help="validation.json of `srarm-twin validate` for this controller config and parameters")
+                   help="validation.json of `srarm-twin validate` for this controller, rate, config and parameters")
     g.add_argument("--override-interlock", action="store_true",
                    help="run without a matching validation (loud warning; recorded in the log)")
     s = p.add_argument_group("safety supervisor (volts at the DAQ seam; 'off' disables a limit)")
