@@ -12,6 +12,13 @@ clocks the output from the AI sample clock instead (jitter-free, but each comman
 effect one tick later). NI-DAQmx reports no tick count through this API, so ticks the loop
 was late for are estimated from the wall time between reads.
 
+0 V at every end, in both modes: the output task starts on-demand and writes 0 V at open
+(before the AI clock exists). With `ao_timing=hwtsp` a written value only leaves the card at
+the next AI sample-clock edge, so stopping writes 0 V, reads the AI until a sample-clock edge
+has passed since that write (the 0 V is out), and only then stops the tasks (stopping the AI
+stops the clock); the output task then goes back to on-demand timing and writes 0 V once
+more, so a later `safe_state()` or `close()` writes to a task that can still output it.
+
 URL: nidaqmx://DEVICE/AI_CHAN,AO_CHAN (default ai0,ao0). Options: min, max (AI range, V,
 ±10), ao_min, ao_max (±10), terminal (default | rse | nrse | diff | pseudo_diff), rate (Hz,
 1000), timeout (s, 0.05), ao_timing (on_demand | hwtsp). Needs the `nidaqmx` package and NI's
@@ -77,9 +84,9 @@ class NIDAQ(PacedDAQ):
             self.ao_task = nidaqmx.Task("srarm-ao")
             self.ao_task.ao_channels.add_ao_voltage_chan(self.ao_chan, min_val=ao_min, max_val=ao_max)
             self.reader = AnalogSingleChannelReader(self.ai_task.in_stream)
-            self.writer = AnalogSingleChannelWriter(self.ao_task.out_stream, auto_start=ao_timing == "on_demand")
-            if ao_timing == "on_demand":
-                self.writer.write_one_sample(0.0, timeout=self.timeout)   # 0 V before anything else
+            # on-demand until _begin clocks it (hwtsp): 0 V before anything else, in both modes
+            self.writer = AnalogSingleChannelWriter(self.ao_task.out_stream, auto_start=True)
+            self.writer.write_one_sample(0.0, timeout=self.timeout)
         except nidaqmx.errors.DaqNotFoundError as exc:
             self._abandon()
             raise DAQError(f"{self.url}: the NI-DAQmx runtime is not installed ({exc})") from exc
@@ -106,19 +113,48 @@ class NIDAQ(PacedDAQ):
             if self.ao_timing == "hwtsp":
                 self.ao_task.timing.cfg_samp_clk_timing(rate, source=f"/{self.device}/ai/SampleClock",
                                                         sample_mode=AcquisitionType.HW_TIMED_SINGLE_POINT)
+                self.writer.auto_start = False
                 self.ao_task.start()
             self.ai_task.start()
         except self._ni.errors.DaqError as exc:
+            if self.ao_timing == "hwtsp":   # leave an output task that can still write 0 V
+                try:
+                    self.ao_task.stop()
+                except self._ni.errors.DaqError:
+                    pass
+                self._on_demand_zero()
             raise DAQError(f"{self.url}: cannot start hardware-timed single point at {rate:g} Hz: {exc}") from exc
         self._count = -1
         self._last_ns = 0
 
     def _end(self) -> None:
+        errors = self._ni.errors.DaqError
+        if self.ao_timing == "hwtsp":
+            try:  # 0 V, then sample-clock edges until it is out: the first read may return a
+                # sample taken before the write (a late loop), the second waits for the edge after it
+                self.writer.write_one_sample(0.0, timeout=self.timeout)
+                for _ in range(2):
+                    self.reader.read_one_sample(timeout=max(self.timeout, 2.0 / self.rate))
+            except errors:
+                pass
         for task in (self.ai_task, self.ao_task) if self.ao_timing == "hwtsp" else (self.ai_task,):
             try:
                 task.stop()
-            except self._ni.errors.DaqError:
+            except errors:
                 pass
+        if self.ao_timing == "hwtsp":
+            self._on_demand_zero()
+
+    def _on_demand_zero(self) -> None:
+        """The stopped output task back to on-demand timing, and 0 V written through it now."""
+        from nidaqmx.constants import SampleTimingType
+
+        try:
+            self.ao_task.timing.samp_timing_type = SampleTimingType.ON_DEMAND
+            self.writer.auto_start = True
+            self.writer.write_one_sample(0.0, timeout=self.timeout)
+        except self._ni.errors.DaqError:
+            pass
 
     def _await(self, timeout: float) -> tuple[float, int] | None:
         try:

@@ -188,40 +188,109 @@ class FakeComedi:
 
 @contextmanager
 def fake_nidaqmx_interpreter(period: float = 1e-3):
-    """Patch nidaqmx so Tasks talk to an autospec'd interpreter over a LagBench (no NI runtime)."""
+    """Patch nidaqmx so Tasks talk to an autospec'd interpreter over a LagBench (no NI runtime).
+
+    It keeps each task's state as DAQmx does: timing (on-demand until `cfg_samp_clk_timing`
+    sets hardware-timed single point, on-demand again when SampTimingType is set so), running
+    or not (start/stop, auto_start on an on-demand write). An on-demand write reaches the
+    output at once; a hardware-timed write is held until the next AI sample-clock edge (a
+    read while the AI runs), and one left when the AI (the clock) stops is never output.
+    Writing to a stopped task without auto_start is DAQmx error -200479, as is a hardware-timed
+    write on a stopped task. `events` records ("write", value, how), ("out", value) when a
+    value reaches the output, ("stop", "ai"|"ao") and ("lost", value) for a held value dropped.
+    """
+    import nidaqmx.errors
     from nidaqmx._base_interpreter import BaseInterpreter
+    from nidaqmx.constants import AcquisitionType, SampleTimingType
 
     bench = LagBench(period)
     interp = mock.create_autospec(BaseInterpreter, instance=True)
     handles = iter(range(1, 1000))
     names: dict[int, str] = {}
+    kind: dict[int, str] = {}
+    hwtsp: dict[int, bool] = {}
+    running: dict[int, bool] = {}
+    held: dict[int, float] = {}
+    events: list[tuple] = []
     clock = {"next": None}
+
+    def not_started(task):
+        raise nidaqmx.errors.DaqError(f"task {names[task]!r} is not running and auto start is off", -200479)
 
     def create_task(name):
         h = next(handles)
         names[h] = name
+        hwtsp[h], running[h] = False, False
         return h, True
 
+    def add_chan(which):
+        def add(task, *args, **kw):
+            kind[task] = which
+        return add
+
+    def cfg_timing(task, rate, source, active_edge, sample_mode, samps_per_chan):
+        hwtsp[task] = sample_mode == AcquisitionType.HW_TIMED_SINGLE_POINT.value
+
+    def set_int32(task, attribute, value):
+        if attribute == 0x1347:   # SampTimingType
+            hwtsp[task] = value != SampleTimingType.ON_DEMAND.value
+
+    def output(value):
+        bench.write(value)
+        events.append(("out", value))
+
+    def start(task):
+        running[task] = True
+
+    def stop(task):
+        if kind.get(task) == "ai":   # the sample clock stops: a held value never goes out
+            for ao, v in list(held.items()):
+                events.append(("lost", v))
+                del held[ao]
+        running[task] = False
+        events.append(("stop", kind.get(task, "?")))
+
     def read_scalar(task, timeout):
+        if not running[task]:
+            if hwtsp[task]:
+                not_started(task)
+            return bench.step()
         now = time.monotonic()
         nxt = clock["next"] if clock["next"] is not None else now
         if nxt - now > timeout:
             raise AssertionError("fake sample clock would time out")
         time.sleep(max(0.0, nxt - now))
         clock["next"] = max(nxt, time.monotonic() - period) + period
+        for ao, v in list(held.items()):   # the edge clocks out what the AO task holds
+            output(v)
+            del held[ao]
         return bench.step()
 
     def write_scalar(task, auto_start, timeout, value):
-        bench.write(value)
+        if hwtsp[task]:
+            events.append(("write", value, "hwtsp"))
+            if not running[task]:
+                not_started(task)
+            held[task] = value
+        else:
+            events.append(("write", value, "on_demand"))
+            if not (running[task] or auto_start):
+                not_started(task)
+            output(value)
         return 1
 
     interp.create_task.side_effect = create_task
+    interp.create_ai_voltage_chan.side_effect = add_chan("ai")
+    interp.create_ao_voltage_chan.side_effect = add_chan("ao")
+    interp.cfg_samp_clk_timing.side_effect = cfg_timing
+    interp.set_timing_attribute_int32.side_effect = set_int32
+    interp.start_task.side_effect = start
+    interp.stop_task.side_effect = stop
     interp.get_task_attribute_string.side_effect = lambda task, attr: names.get(task, "task")
     interp.read_analog_scalar_f64.side_effect = read_scalar
     interp.write_analog_scalar_f64.side_effect = write_scalar
     with mock.patch("nidaqmx.utils._select_interpreter", return_value=interp):
-        yield SimpleNamespace(interpreter=interp, bench=bench)
-
+        yield SimpleNamespace(interpreter=interp, bench=bench, events=events, held=held, running=running)
 
 try:
     from controllers import AFIRController

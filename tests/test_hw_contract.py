@@ -248,3 +248,38 @@ def test_nidaqmx_without_the_runtime_is_one_clear_error():
         assert "NI-DAQmx runtime is not installed" in str(exc) or "Dev1" in str(exc)
     else:
         pytest.skip("an NI-DAQmx runtime with a Dev1 is installed here")
+
+
+def test_nidaqmx_hwtsp_output_is_clocked_out_at_zero_volts_before_its_clock_stops():
+    """ao_timing=hwtsp: a write leaves the card only at the next AI sample-clock edge. 0 V goes
+    out at open (on demand, before there is a clock); at the end the last value written before
+    the tasks stop is 0 V and an edge clocked it out before the AI (the clock) stopped; close()
+    then writes 0 V on demand to the stopped task without an error."""
+    pytest.importorskip("nidaqmx")
+    with fake_nidaqmx_interpreter(PERIOD) as ni:
+        daq = open_daq("nidaqmx://Dev1/ai0,ao0?ao_timing=hwtsp&timeout=0.5")
+        assert ni.events[:2] == [("write", 0.0, "on_demand"), ("out", 0.0)]
+        result = run_loop(Const(3.0), daq, clock_of(daq), np.zeros(20))
+        assert result.completed
+        assert ("write", 3.0, "hwtsp") in ni.events and ("out", 3.0) in ni.events   # on the sample clock
+        stopped = ni.events.index(("stop", "ai"))
+        before = ni.events[:stopped]
+        last_write = max(i for i, e in enumerate(before) if e[0] == "write")
+        assert before[last_write][1] == 0.0 and ("out", 0.0) in before[last_write:]
+        assert [e for e in before if e[0] == "out"][-1] == ("out", 0.0)
+        assert not any(e[0] == "lost" for e in ni.events) and ni.bench.writes[-1] == 0.0
+        daq.close()
+        assert ni.events[-1] == ("out", 0.0) and ni.bench.writes[-1] == 0.0
+        # closed while the clock still runs (an exception path): the same 0 V out before the stop
+        daq = open_daq("nidaqmx://Dev1/ai0,ao0?ao_timing=hwtsp&timeout=0.5")
+        clock = clock_of(daq)
+        clock.start()
+        daq.read()
+        daq.write(2.0)
+        clock.tick()
+        n = len(ni.events)
+        daq.close()
+        tail = ni.events[n:]
+        assert ("out", 2.0) in ni.events and not any(e[0] == "lost" for e in tail)
+        assert [e for e in tail[:tail.index(("stop", "ai"))] if e[0] == "out"][-1] == ("out", 0.0)
+        assert ni.bench.writes[-1] == 0.0
