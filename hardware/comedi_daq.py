@@ -7,7 +7,9 @@ Analog input: a comedi command on the AI subdevice, one channel, one scan per pe
 driver waking the reader at every scan (CMDF_WAKE_EOS); `tick()` blocks in read(2) on the
 device file until the next sample, drops samples the loop was too slow for and counts them.
 Analog output: `comedi_data_write` on demand, right after the controller computed, as the
-thesis's bench did.
+thesis's bench did; 0 V is written at open, before anything else. The card holds its last
+value if this process dies (see hardware/README.md: the rig needs an enable relay or a
+hardware watchdog).
 
 **The PCI-1711's analog outputs are unipolar** (0-5 V or 0-10 V from the internal reference;
 bipolar only when wired to an external reference). The output range is therefore
@@ -131,6 +133,12 @@ class ComediDAQ(PacedDAQ):
             self._closed = True
             raise DAQError(f"{self.url}: the output range [{ends[0]:g}, {ends[1]:g}] V does not contain 0 V, "
                            "the safe state; check ao_gain and ao_offset")
+        try:  # 0 V before anything else: the card holds whatever it output last (or its power-on code)
+            self._write(0.0)
+        except BaseException:
+            lib.comedi_close(self.dev)
+            self._closed = True
+            raise
 
     def _subdevice(self, kind: int, name: str) -> int:
         sub = self.lib.comedi_find_subdevice_by_type(self.dev, kind, 0)

@@ -182,6 +182,21 @@ def test_comedi_unipolar_output_is_configurable_and_warned_about():
     daq.close()
 
 
+def test_comedi_writes_zero_volts_at_open():
+    """The card holds its last output (or its power-on code) until written: opening writes 0 V
+    at the seam first, whatever the front end (a level shifter: 5 V at the card)."""
+    from hardware.comedi_daq import open_comedi
+
+    for url, card_volts in [("comedi:///dev/comedi0?ao_range=0", 0.0),
+                            ("comedi:///dev/comedi0?ao_range=1&ao_gain=2&ao_offset=-10", 5.0)]:
+        fake = FakeComedi()
+        fake.bench.u = 7.0     # what the card held from before
+        daq = open_comedi(parse_daq_url(url), lib=fake)
+        assert len(fake.ao_codes) == 1 and fake.ao_codes[0] in (2047, 2048)
+        assert fake.last_output() == pytest.approx(card_volts, abs=20 / 4095)
+        daq.close()
+
+
 def test_comedi_device_paced_command_is_set_up_as_comedilib_expects():
     from hardware.comedi_daq import open_comedi
 
