@@ -4,17 +4,22 @@
   writer.add_schema(1, "srarm.Volts", "jsonschema", b"{...}")
   writer.add_channel(1, "/srarm/command", 1, "json")
   writer.write_batch({"log_times": t, "sequence": k, "blocks": [(1, b'{"volts":%-24.17g}', u)]})
+  writer.write_batch(assemble_batch(layout, buffers, n, loose))   # what a RunLogger chunk becomes
   writer.finish()                # data end, summary, summary offsets, footer
 
 Why batches: formatting a float64 as round-trip JSON text one by one costs ~0.3-0.4 µs in
 Python, and a tick logs about 35 of them, more than the physics tick itself. So the loop
-only stores numbers (runlog.RunLogger) and once per chunk (~1 s of ticks) a whole batch is
-formatted per channel from a fixed-width template: orjson writes each column's floats as
-their shortest round-trip text (~20 ns each), left-justified in a 24-character field (JSON
-reads the number followed by blanks). Every message of a channel then has the same length,
-so the payloads, the message records, their index and the chunk are assembled with numpy
-rather than one by one. Where that runs — right there, on a thread, or in a child process —
-is srarm_twin.logsink's business; `child_main` is that child process.
+only stores numbers (runlog.RunLogger) into preallocated per-field buffers and hands the
+full buffers over once per chunk (~1 s of ticks); everything after that happens away from
+the loop thread: `assemble_batch` stacks the columns, computes the Foxglove transforms
+(sin/cos of the half angle) and the scene message, and `encode_chunk` formats each channel
+from a fixed-width template: orjson writes each column's floats as their shortest
+round-trip text (~20 ns each), left-justified in a 24-character field (JSON reads the
+number followed by blanks). Every message of a channel then has the same length, so the
+payloads, the message records, their index and the chunk are assembled with numpy rather
+than one by one. Where that runs (right there, on a thread, or in a child process) is
+srarm_twin.logsink's business; `child_main` is that child process, and `write_frame` /
+`read_frame` are how operations reach it (pickle protocol 5, the numpy buffers out of band).
 
 Crash behaviour: schemas, channels, metadata and attachments are written before the first
 chunk, and every chunk (with its message indexes) in one write as soon as it is encoded,
@@ -22,12 +27,13 @@ then flushed to the OS; so a process killed with SIGKILL leaves a file whose com
 chunks all read back (srarm_twin.mcapscan recovers them; only summary and footer are
 missing).
 
-This module imports nothing from the project (numpy, zstandard, mcap.records only), so the
-child process can load it from its file without importing srarm_twin, mujoco and friends.
+This module imports nothing from the project (numpy, orjson, zstandard, mcap.records only),
+so the child process can load it from its file without importing srarm_twin, mujoco and friends.
 """
 
 from __future__ import annotations
 
+import json
 import os
 import pickle
 import re
@@ -213,6 +219,63 @@ def encode_chunk(batch: Mapping[str, Any]) -> tuple[bytes, dict[int, tuple[np.nd
         merged[channel] = (t[order], o[order])
     start, end = (min(all_times), max(all_times)) if all_times else (0, 0)
     return b"".join(parts), merged, start, end
+
+
+# --------------------------------------------------------------------------- a logger's chunk
+def _stamp_json(t_ns: int) -> bytes:
+    """A Foxglove time {"sec", "nsec"} as json.dumps writes it."""
+    sec, nsec = divmod(int(t_ns), 1_000_000_000)
+    return b'{"sec": %d, "nsec": %d}' % (sec, nsec)
+
+
+def _payload(value: bytes | Mapping[str, Any]) -> bytes:
+    return value if isinstance(value, (bytes, bytearray)) else json.dumps(value, default=str).encode()
+
+
+def assemble_batch(layout: Mapping[str, Any], buffers: Mapping[str, Any] | None, n: int,
+                   loose: Sequence[tuple[int, int, bytes | Mapping[str, Any]]] = ()) -> dict[str, Any]:
+    """The encode_chunk batch of n logged ticks: the work a RunLogger keeps off its loop thread.
+
+    layout (built once by the logger, picklable):
+      {"period_ns": int,
+       "blocks": [(channel, template, (buffer names...)), ...]   one channel each: the named
+                 buffers' first n rows, flattened and side by side, fill the template's fields;
+                 template None: the one named buffer is a list of dicts, JSON-encoded one by one,
+       "transforms": [(channel, template, buffer, offset, volts_per_rad), ...]  a FrameTransform
+                 per tick about +y by q = (buffer - offset) / volts_per_rad (both None: q = buffer),
+       "scene": (channel, [literal pieces]) or None   sent at the chunk's first tick; its time
+                 stamps go between the pieces}
+    buffers: name -> array (capacity, ...) ("tick": int64 ticks), or None when n == 0.
+    loose: (channel, log_time, payload) messages after the ticks; a payload that is not bytes
+    (a dict) is JSON-encoded here.
+    """
+    batch: dict[str, Any] = {"blocks": [], "first": [], "last": [(c, t, _payload(p)) for c, t, p in loose]}
+    if not n:
+        return batch
+    ticks = np.asarray(buffers["tick"][:n], dtype=np.int64)
+    times = ticks * int(layout["period_ns"])
+    batch["log_times"], batch["sequence"] = times, ticks
+    blocks = batch["blocks"]
+    for channel, template, names in layout["blocks"]:
+        if template is None:
+            blocks.append((channel, None, [_payload(d) for d in buffers[names[0]][:n]]))
+        elif len(names) == 1:
+            blocks.append((channel, template, np.asarray(buffers[names[0]][:n]).reshape(n, -1)))
+        else:
+            blocks.append((channel, template, np.column_stack([np.asarray(buffers[k][:n]).reshape(n, -1)
+                                                               for k in names])))
+    if layout.get("transforms"):
+        sec, nsec = np.divmod(times, 1_000_000_000)
+        for channel, template, name, offset, scale in layout["transforms"]:
+            q = np.asarray(buffers[name][:n])
+            if scale is not None:
+                q = (q - offset) / scale
+            blocks.append((channel, template, np.column_stack([sec, nsec, np.sin(q / 2), np.cos(q / 2)])))
+    if layout.get("scene"):
+        channel, pieces = layout["scene"]
+        t0 = int(times[0])
+        batch["first"].append((channel, t0, _stamp_json(t0).join(pieces)))
+    return batch
 
 
 # --------------------------------------------------------------------------- the file
@@ -415,40 +478,120 @@ def _dispatch(writer: McapChunkWriter, op: str, args: Sequence[Any]) -> None:
         writer.add_attachment(*args)
     elif op == "batch":
         writer.write_batch(*args)
+    elif op == "chunk":
+        writer.write_batch(assemble_batch(*args))
     elif op == "finish":
         writer.finish()
     else:
         raise ValueError(f"unknown log writer operation {op!r}")
 
 
+def leave_realtime() -> None:
+    """Drop what a hardware run's tuning may have handed down to this process: SCHED_FIFO (back
+    to SCHED_OTHER), a pin to the loop's CPU (all CPUs again), and nice +5, so the writer never
+    competes with the control loop. Each step is skipped where the OS or permissions refuse it;
+    the nice step is done once per process (the child's bootstrap and child_main both call this)."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    except (AttributeError, OSError):
+        pass
+    try:
+        os.sched_setaffinity(0, range(os.cpu_count() or 1))
+    except (AttributeError, OSError, ValueError):
+        pass
+    if os.environ.get("_SRARM_LOGWRITER_NICED") != "1":
+        os.environ["_SRARM_LOGWRITER_NICED"] = "1"
+        try:
+            os.nice(5)
+        except (AttributeError, OSError):
+            pass
+
+
+def write_frame(stream: BinaryIO, item: Any) -> None:
+    """One operation to the writer process: pickle protocol 5 with numpy buffers out of band
+    (written straight from the arrays, no copy into the pickle). Frame: <QI> pickle size and
+    buffer count, <Q> per buffer size, the pickle, the buffers."""
+    buffers: list[pickle.PickleBuffer] = []
+    data = pickle.dumps(item, protocol=5, buffer_callback=buffers.append)
+    raws = [b.raw() for b in buffers]
+    stream.write(struct.pack("<QI", len(data), len(raws)) + b"".join(struct.pack("<Q", r.nbytes) for r in raws))
+    stream.write(data)
+    for raw in raws:
+        stream.write(raw)
+    stream.flush()
+
+
+def _read_exact(stream: BinaryIO, size: int) -> bytearray | None:
+    buf = bytearray(size)
+    view, got = memoryview(buf), 0
+    while got < size:
+        k = stream.readinto(view[got:])
+        if not k:
+            return None
+        got += k
+    return buf
+
+
+def read_frame(stream: BinaryIO) -> Any:
+    """The operation write_frame wrote; None at end of file (or a frame cut short)."""
+    head = _read_exact(stream, 12)
+    if head is None:
+        return None
+    size, count = struct.unpack("<QI", head)
+    sizes = _read_exact(stream, 8 * count) if count else bytearray()
+    if sizes is None:
+        return None
+    data = _read_exact(stream, size)
+    if data is None:
+        return None
+    buffers = []
+    for (length,) in struct.iter_unpack("<Q", sizes):
+        raw = _read_exact(stream, length)
+        if raw is None:
+            return None
+        buffers.append(raw)
+    return pickle.loads(data, buffers=buffers)
+
+
 def child_main() -> None:
-    """The writer process: says "R" on stdout, then runs length-prefixed pickled operations from
-    stdin ("adopt" the open file first) until "finish", or until EOF: then the run's process is
-    gone, and the file is finished here."""
+    """The writer process: leaves any real-time scheduling it inherited (`leave_realtime`), says
+    "R" on stdout, then runs the operations of `write_frame` from stdin ("adopt" the open file
+    first) until "finish", or until EOF: then the run's process is gone, and the file is
+    finished here. After each chunk ("batch" or "chunk") is in the file it says "W" on stdout,
+    so the run's process knows which buffers it may reuse."""
+    leave_realtime()
     for sig in (signal.SIGINT, signal.SIGTERM, getattr(signal, "SIGHUP", None)):
         if sig is not None:
             signal.signal(sig, signal.SIG_IGN)  # the run's process decides when the log ends
-    stdin = sys.stdin.buffer
+    stdin, stdout = sys.stdin.buffer, sys.stdout.buffer
     writer: McapChunkWriter | None = None
     finished = False
-    sys.stdout.buffer.write(b"R")  # imports done: ready to take the file over
-    sys.stdout.buffer.flush()
+    acks = True
+
+    def say(what: bytes) -> None:
+        nonlocal acks
+        if acks:
+            try:
+                stdout.write(what)
+                stdout.flush()
+            except OSError:  # the run's process is gone: go on writing the file
+                acks = False
+
+    say(b"R")  # imports done: ready to take the file over
     try:
         while True:
-            head = stdin.read(8)
-            if len(head) < 8:
+            item = read_frame(stdin)
+            if item is None:
                 break
-            (size,) = struct.unpack("<Q", head)
-            data = stdin.read(size)
-            if len(data) < size:
-                break
-            op, args = pickle.loads(data)
+            op, args = item
             if op == "adopt":
                 writer = McapChunkWriter.resume(args[0])
                 continue
             if writer is None:
                 raise LogWriteError(f"log writer got {op!r} before the file was handed over")
             _dispatch(writer, op, args)
+            if op in ("batch", "chunk"):
+                say(b"W")
             if op == "finish":
                 finished = True
                 break

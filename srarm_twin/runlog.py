@@ -18,26 +18,56 @@ Topics (JSON messages, each channel with a registered JSON schema; log_time = k�
                                                    the first tick of every chunk (entities persist)
   /srarm/event           {"tick","kind","reason","detail"}  how the run ended, safety trips
 Metadata records: "srarm" (the caller's: scenario, parameters, controller config, rate,
-versions, ...) and "srarm.log" (this logger's format facts). Batch runs ((B,) values) log
-lists per message and no transforms.
+versions, ...), "srarm.log" (this logger's format facts) and, once closed, "srarm.log.end"
+(ticks, chunks, and whether the loop ever waited for the writer). Batch runs ((B,) values)
+log lists per message and no transforms.
 
-Off the hot path: `record()` only stores the tick's numbers into preallocated arrays. Every
-`flush_every` ticks (default: about 1 s) the batch is handed to a sink (srarm_twin.logsink)
-that formats it in one go and writes it as one MCAP chunk (srarm_twin.logwriter): by
-default in a child process ("process"), else on a thread ("thread") or right there
-("inline"). A killed process loses at most the chunk in progress (see logsink for the
-exact guarantees); SIGINT/SIGTERM end the run through the loop, whose stop this logger
-records (0 V at the stop tick) before the summary is written.
+Ticks and time: every tick the loop ran is logged once on each per-tick topic, at log_time
+= k·period (integer ns; the message's sequence is k). A tick the clock skipped (a hardware
+run's missed deadline) is absent from every topic: the log times then have a gap, so read
+the times (Run.time), never index·period, and compute rates from differences of times
+(summary.summarize does). /srarm/command has exactly one message more, the 0 V safe state,
+at the first tick not run (`stopped`'s tick; when the loop reports a tick already logged,
+the tick after the last one logged), so no tick ever has two commands.
+
+Off the hot path: what the loop thread pays, measured by timing every record() call of a
+10 s twin run from the loop, in a 2-core VM ("process" mode, the writer child ready, as it
+is ~0.2 s into a hardware run, long before the first boundary):
+  - record(): ~1.6 µs median (copying the tick's numbers into preallocated buffers);
+  - a chunk boundary (every flush_every ticks, default ~1 s): ~35 µs median, <0.1 ms max:
+    swap to the other buffer set and put the full one on the writer's queue; nothing is
+    assembled, formatted or written there (O(1) in the chunk size);
+  - tick 0: ~0.2-0.4 ms: learn the shapes, register the channels, allocate two buffer sets;
+  - the constructor, before the run: open the file, queue metadata and attachments, start
+    the writer process (~2-10 ms);
+  - the loop waits at a boundary only when the writer is still a whole chunk behind (the
+    buffer set it holds comes back once its chunk is in the file); such waits are counted
+    in "srarm.log.end".
+Everything else (stacking the columns, the transforms' sin/cos, the scene message, the JSON
+formatting, compression and writing: logwriter.assemble_batch and encode_chunk) runs in the
+writer child process ("process", the default), on a thread ("thread"; it shares the GIL, so
+a tick can wait for it up to the interpreter's switch interval) or right there ("inline",
+~6 ms a chunk on the loop thread: tests and offline tools); see srarm_twin.logsink.
+
+A killed process loses at most the chunk in progress and the one before it (see logsink for
+the exact guarantees). SIGINT/SIGTERM end the run through the loop at a tick boundary, whose
+stop this logger records (0 V at the stop tick) before the summary is written; `stopped` and
+`close` defer those signals until they are done. record() does not (it would cost ~0.1 ms a
+boundary): outside run_loop a KeyboardInterrupt in the middle of a hand-over can lose that
+chunk, never the file.
 """
 
 from __future__ import annotations
 
 import contextlib
+import functools
 import json
 import math
 import os
+import queue
 import signal
 import threading
+import time
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -54,6 +84,7 @@ TRUE_TRANSFORM_TOPIC = "/srarm/transform_true"
 SCENE_TOPIC = "/srarm/scene"
 EVENT_TOPIC = "/srarm/event"
 FORMAT = "srarm-log/2"
+_SCENE_SENTINEL_NS = 4_102_444_800_123_456_789  # a time no scene's other numbers look like
 
 VOLTS_SCHEMA = {
     "type": "object",
@@ -136,6 +167,17 @@ def _plain(value: Any) -> Any:
     return value
 
 
+def _scene_pieces(geometry: foxglove.ArmGeometry, truth: bool) -> list[bytes]:
+    """json.dumps(foxglove.arm_scene(t, geometry, truth=truth)) cut at its time stamps: the writer
+    joins the pieces with the chunk's {"sec", "nsec"} (logwriter.assemble_batch)."""
+    stamp = json.dumps(foxglove.stamp(_SCENE_SENTINEL_NS)).encode()
+    text = json.dumps(foxglove.arm_scene(_SCENE_SENTINEL_NS, geometry, truth=truth)).encode()
+    pieces = text.split(stamp)
+    if len(pieces) < 2:
+        raise AssertionError("the scene's time stamps were not found")
+    return pieces
+
+
 def _media_type(name: str, data: str | bytes) -> str:
     return _MEDIA.get(Path(name).suffix.lower(), "text/plain" if isinstance(data, str) else "application/octet-stream")
 
@@ -188,7 +230,15 @@ class RunLogger:
     geometry and the measured angle (default: parsed from metadata["params"], else the
     default arm). writer: "process" | "thread" | "inline" (default: $SRARM_LOG_WRITER or
     "process").
+
+    Create it before the run (and before any real-time tuning of the loop's thread): that is
+    when the file is opened, the metadata and attachments are queued and, in "process" mode,
+    the writer process is started (what the loop thread pays is in the module docstring).
     """
+
+    #: buffer sets: the one being filled and one with the writer (a set comes back once its
+    #: chunk is in the file), so at most two chunks are ever missing from the file.
+    BUFFER_SETS = 2
 
     def __init__(self, path: str | Path, *, period: float, metadata: Mapping[str, Any] | None = None,
                  attachments: Mapping[str, str | bytes] | None = None, flush_every: int | None = None,
@@ -207,14 +257,27 @@ class RunLogger:
             from .params import TwinParams
             params = TwinParams.from_toml(str(metadata["params"]), origin="metadata['params']")
         self.geometry = foxglove.ArmGeometry.from_params(params)
+        # what the first tick's setup needs and can be made now, before the run
+        self._scenes = {truth: _scene_pieces(self.geometry, truth) for truth in (False, True)}
+        self._foxglove = {
+            "tf_schema": (foxglove.FRAME_TRANSFORM, json.dumps(foxglove.frame_transform_schema()).encode()),
+            "scene_schema": (foxglove.SCENE_UPDATE, json.dumps(foxglove.scene_update_schema()).encode()),
+            "tf": foxglove.frame_transform_template("world", "link", self.geometry.hinge),
+            "tf_true": foxglove.frame_transform_template("world", "link_true", self.geometry.hinge)}
         self._sink = open_sink(self.path, mode=self.writer)
         self._closed = False
         self._ids = {"schema": 0, "channel": 0}
         self._channels: dict[str, int] = {}
         self._schemas: dict[str, int] = {}
         self._layout: dict[str, Any] | None = None
-        self._loose: list[tuple[int, int, bytes]] = []
+        self._writer_layout: dict[str, Any] = {"period_ns": self.period_ns, "blocks": [], "transforms": [],
+                                               "scene": None}
+        self._free: queue.SimpleQueue = queue.SimpleQueue()
+        self._loose: list[tuple[int, int, Any]] = []
         self._n = 0
+        self._last_tick: int | None = None
+        self._ticks = self._chunks = self._waits = 0
+        self._wait_s = 0.0
         for topic in TOPICS[:3]:
             self._channel(topic, VOLTS_SCHEMA)
         self._channel(EVENT_TOPIC, EVENT_SCHEMA)
@@ -228,10 +291,10 @@ class RunLogger:
             self._sink.submit("attachment", name, _media_type(name, data), payload, 0, 0)
 
     # -- registration ---------------------------------------------------------------------------
-    def _channel(self, topic: str, schema: Mapping[str, Any]) -> int:
+    def _channel(self, topic: str, schema: Mapping[str, Any] | tuple[str, bytes]) -> int:
+        """Register topic (once) with its schema: a JSON schema, or (title, its JSON text)."""
         if topic not in self._channels:
-            title = schema["title"]
-            data = json.dumps(schema).encode()
+            title, data = schema if isinstance(schema, tuple) else (schema["title"], json.dumps(schema).encode())
             key = f"{title}\0{data!r}"
             if key not in self._schemas:
                 self._ids["schema"] += 1
@@ -244,7 +307,8 @@ class RunLogger:
 
     def _setup(self, reference: Any, measurement: Any, command: Any, state: Mapping[str, Any],
                truth: Mapping[str, Any] | None) -> None:
-        """Learn the shapes from the first tick; allocate the buffers; register the channels."""
+        """Learn the shapes from the first tick; register the channels; describe the chunk for
+        the writer (logwriter.assemble_batch's layout); allocate the buffer sets."""
         values = {"reference": reference, "measurement": measurement, "command": command}
         shapes = {name: _numeric_shape(v) for name, v in values.items()}
         for name, shape in shapes.items():
@@ -254,60 +318,104 @@ class RunLogger:
         truth_layout = [(k, _numeric_shape(v)) for k, v in truth.items()] if truth is not None else None
         if truth_layout and any(shape is None for _, shape in truth_layout):
             raise LogWriteError(f"ground truth values must be numbers, got {dict(truth)!r}")
-        cap = self.flush_every
-        lay: dict[str, Any] = {
-            "shapes": shapes,
-            "state": [(k, s) for k, s in state_layout if s is not None],
-            "state_other": [k for k, s in state_layout if s is None],
-            "truth": truth_layout,
-            "scalar": shapes["measurement"] == (),
-        }
-        lay["volts_tpl"] = {n: b'{"volts":' + _field(s) + b"}" for n, s in shapes.items()}
-        lay["state_tpl"] = _template(lay["state"])
-        lay["truth_tpl"] = _template(truth_layout) if truth_layout else b""
-        lay["buffers"] = lambda: {
-            "tick": np.empty(cap, np.int64),
-            **{n: np.empty((cap,) + s) for n, s in shapes.items()},
-            **{"s." + k: np.empty((cap,) + s) for k, s in lay["state"]},
-            **({"t." + k: np.empty((cap,) + s) for k, s in truth_layout} if truth_layout else {}),
-        }
+        numeric_state = [(k, s) for k, s in state_layout if s is not None]
+        text_state = any(s is None for _, s in state_layout)
+        ch = self._channels
+        blocks: list[tuple[int, bytes | None, tuple[str, ...]]] = [
+            (ch[topic], b'{"volts":' + _field(shapes[name]) + b"}", (name,))
+            for topic, name in zip(TOPICS[:3], ("reference", "measurement", "command"))]
         self._channel("/srarm/controller", _state_schema(state_layout))
+        if text_state:  # a state with text in it: this topic is JSON-encoded message by message
+            blocks.append((ch["/srarm/controller"], None, ("json",)))
+        elif numeric_state:
+            blocks.append((ch["/srarm/controller"], _template(numeric_state), tuple("s." + k for k, _ in numeric_state)))
         if truth_layout is not None:
             self._channel("/srarm/twin", TWIN_SCHEMA if {k for k, _ in truth_layout} == set(TWIN_SCHEMA["properties"])
                           else _state_schema(truth_layout) | {"title": "srarm.TwinTruth"})
-        if lay["scalar"]:
-            g = self.geometry
-            self._channel(TRANSFORM_TOPIC, foxglove.frame_transform_schema())
-            lay["tf_tpl"] = foxglove.frame_transform_template("world", "link", g.hinge)
-            if truth_layout is not None and dict(truth_layout).get("q") == ():
-                self._channel(TRUE_TRANSFORM_TOPIC, foxglove.frame_transform_schema())
-                lay["tf_true_tpl"] = foxglove.frame_transform_template("world", "link_true", g.hinge)
-            self._channel(SCENE_TOPIC, foxglove.scene_update_schema())
-        self._layout = lay
-        self._alloc()
+            if truth_layout:
+                blocks.append((ch["/srarm/twin"], _template(truth_layout), tuple("t." + k for k, _ in truth_layout)))
+        transforms: list[tuple[int, bytes, str, float | None, float | None]] = []
+        scene = None
+        if shapes["measurement"] == ():
+            g, fox = self.geometry, self._foxglove
+            self._channel(TRANSFORM_TOPIC, fox["tf_schema"])
+            transforms.append((ch[TRANSFORM_TOPIC], fox["tf"], "measurement", g.offset, g.volts_per_rad))
+            has_true = truth_layout is not None and dict(truth_layout).get("q") == ()
+            if has_true:
+                self._channel(TRUE_TRANSFORM_TOPIC, fox["tf_schema"])
+                transforms.append((ch[TRUE_TRANSFORM_TOPIC], fox["tf_true"], "t.q", None, None))
+            self._channel(SCENE_TOPIC, fox["scene_schema"])
+            scene = (ch[SCENE_TOPIC], self._scenes[has_true])
+        cap = self.flush_every
+        fields = {"tick": ((), np.int64), **{n: (s, np.float64) for n, s in shapes.items()}}
+        if not text_state:
+            fields.update({"s." + k: (s, np.float64) for k, s in numeric_state})
+        fields.update({"t." + k: (s, np.float64) for k, s in truth_layout or ()})
 
-    def _alloc(self) -> None:
+        def new_set() -> dict[str, Any]:
+            # np.empty: no page is touched here; only the rows record() wrote are ever read
+            bufs: dict[str, Any] = {name: np.empty((cap,) + shape, dtype) for name, (shape, dtype) in fields.items()}
+            if text_state:
+                bufs["json"] = []
+            return bufs
+
+        self._layout = {"state": [] if text_state else numeric_state, "truth": truth_layout or [],
+                        "text": text_state}
+        self._writer_layout = {"period_ns": self.period_ns, "blocks": blocks, "transforms": transforms,
+                               "scene": scene}
+        self._new_set = new_set
+        for _ in range(self.BUFFER_SETS - 1):
+            self._free.put(new_set())
+        self._bind(new_set())
+
+    def _bind(self, bufs: dict[str, Any]) -> None:
+        """Make bufs the set record() fills."""
         lay = self._layout
-        bufs = lay["buffers"]()
         self._bufs = bufs
         self._b_tick, self._b_r = bufs["tick"], bufs["reference"]
         self._b_y, self._b_u = bufs["measurement"], bufs["command"]
         self._b_state = [(bufs["s." + k], k) for k, _ in lay["state"]]
-        self._b_truth = [(bufs["t." + k], k) for k, _ in lay["truth"]] if lay["truth"] else []
-        self._state_other = lay["state_other"]
-        self._state_json: list[bytes] = []
+        self._b_truth = [(bufs["t." + k], k) for k, _ in lay["truth"]]
+        self._b_json = bufs.get("json")
+
+    def _release(self, bufs: dict[str, Any]) -> None:
+        """The writer is done with bufs (called on its thread): back to the free sets."""
+        if "json" in bufs:
+            bufs["json"].clear()
+        self._free.put(bufs)
+
+    def _take(self) -> dict[str, Any]:
+        """A free buffer set. Waits (and counts it) only when the writer is a whole chunk
+        behind; a set lost to an interrupt in the middle of a hand-over is replaced."""
+        try:
+            return self._free.get_nowait()
+        except queue.Empty:
+            pass
+        started = time.perf_counter()
+        self._waits += 1
+        try:
+            while True:
+                try:
+                    return self._free.get(timeout=0.2)
+                except queue.Empty:
+                    self._sink.check()
+                    if self._sink.drain(0) and self._free.empty():  # nothing in flight, none free
+                        return self._new_set()
+        finally:
+            self._wait_s += time.perf_counter() - started
 
     # -- Recorder -------------------------------------------------------------------------------
     def record(self, tick: int, reference: Any, measurement: Any, command: Any,
                controller_state: Mapping[str, Any], truth: Mapping[str, Any] | None) -> None:
-        """One tick: store the numbers (the encoding happens per chunk, elsewhere)."""
+        """One tick: copy the numbers into the buffers (~2 µs); every flush_every ticks, hand
+        the full buffers to the writer (O(1), see the module docstring)."""
         if self._layout is None or self._closed:
             if self._closed:
                 raise LogWriteError(f"{self.path}: record() after close()")
             self._setup(reference, measurement, command, controller_state, truth)
         i = self._n
-        if i >= self.flush_every:  # full: the flush after the last tick was cut short
-            self.flush()
+        if i >= self.flush_every:  # full: the hand-over after the last tick was cut short
+            self._flush()
             i = 0
         try:
             self._b_tick[i] = tick
@@ -319,28 +427,33 @@ class RunLogger:
             if truth is not None:
                 for buf, key in self._b_truth:
                     buf[i] = truth[key]
+            if self._b_json is not None:
+                self._b_json.append({k: _plain(v) for k, v in controller_state.items()})
         except (KeyError, ValueError, TypeError) as exc:
             raise LogWriteError(f"tick {tick}: cannot log this tick like the first one "
                                 f"({type(exc).__name__}: {exc})") from None
-        if self._state_other:  # a state with text in it: this topic is encoded message by message
-            self._state_json.append(json.dumps({k: _plain(v) for k, v in controller_state.items()},
-                                               default=str).encode())
+        self._last_tick = tick
         self._n = i = i + 1
         if i >= self.flush_every:
-            self.flush()
+            self._flush()
 
     def stopped(self, tick: int, reason: str, detail: str) -> None:
-        """Log the output's safe state (0 V) at tick and how the run ended, and close the chunk."""
+        """Log the output's safe state (0 V) at tick, the first tick not run, and how the run
+        ended, and close the chunk. A tick that was already logged (tick <= the last one
+        recorded) is moved to the tick after the last one, so no tick ever gets two commands."""
+        if self._last_tick is not None and tick <= self._last_tick:
+            tick = self._last_tick + 1
         t = tick * self.period_ns
         self._loose.append((self._channels["/srarm/command"], t, b'{"volts":0.0}'))
-        self._loose.append((self._channels[EVENT_TOPIC], t, json.dumps(
-            {"tick": tick, "kind": "stop", "reason": reason, "detail": detail}).encode()))
+        self._loose.append((self._channels[EVENT_TOPIC], t,
+                            {"tick": tick, "kind": "stop", "reason": reason, "detail": detail}))
         self.flush()
 
     def event(self, tick: int, kind: str, reason: str, detail: str = "") -> None:
-        """Note something that happened at tick (a missed deadline, a clamp, a trip)."""
-        self._loose.append((self._channels[EVENT_TOPIC], tick * self.period_ns, json.dumps(
-            {"tick": tick, "kind": kind, "reason": reason, "detail": detail}).encode()))
+        """Note something that happened at tick (a missed deadline, a clamp, a trip); encoded
+        with the next chunk, by the writer."""
+        self._loose.append((self._channels[EVENT_TOPIC], tick * self.period_ns,
+                            {"tick": tick, "kind": kind, "reason": reason, "detail": detail}))
 
     # -- writing --------------------------------------------------------------------------------
     def flush(self) -> None:
@@ -349,51 +462,40 @@ class RunLogger:
             self._flush()
 
     def _flush(self) -> None:
+        """The chunk boundary on the loop thread: swap buffer sets, queue the full one. O(1)."""
         n, loose = self._n, self._loose
         if not n and not loose:
             return
         self._loose = []
-        batch: dict[str, Any] = {"blocks": [], "first": [], "last": loose}
+        bufs = None
         if n:
-            lay, bufs, state_json = self._layout, self._bufs, self._state_json
+            bufs = self._bufs
+            self._bind(self._take())
             self._n = 0
-            self._alloc()
-            ticks = bufs["tick"][:n]
-            times = ticks * self.period_ns
-            batch["log_times"], batch["sequence"] = times, ticks
-            ch = self._channels
-            blocks = batch["blocks"]
-            for topic, name in zip(TOPICS[:3], ("reference", "measurement", "command")):
-                blocks.append((ch[topic], lay["volts_tpl"][name], bufs[name][:n].reshape(n, -1)))
-            if lay["state_other"]:
-                blocks.append((ch["/srarm/controller"], None, state_json))
-            elif lay["state"]:
-                blocks.append((ch["/srarm/controller"], lay["state_tpl"],
-                               np.column_stack([bufs["s." + k][:n].reshape(n, -1) for k, _ in lay["state"]])))
-            if lay["truth"]:
-                blocks.append((ch["/srarm/twin"], lay["truth_tpl"],
-                               np.column_stack([bufs["t." + k][:n].reshape(n, -1) for k, _ in lay["truth"]])))
-            if lay["scalar"]:
-                sec, nsec = np.divmod(times, 1_000_000_000)
-                q = self.geometry.angle(bufs["measurement"][:n])
-                blocks.append((ch[TRANSFORM_TOPIC], lay["tf_tpl"],
-                               np.column_stack([sec, nsec, np.sin(q / 2), np.cos(q / 2)])))
-                if "tf_true_tpl" in lay:
-                    qt = bufs["t.q"][:n]
-                    blocks.append((ch[TRUE_TRANSFORM_TOPIC], lay["tf_true_tpl"],
-                                   np.column_stack([sec, nsec, np.sin(qt / 2), np.cos(qt / 2)])))
-                scene = foxglove.arm_scene(int(times[0]), self.geometry, truth="tf_true_tpl" in lay)
-                batch["first"].append((ch[SCENE_TOPIC], int(times[0]), json.dumps(scene).encode()))
-        self._sink.submit("batch", batch)
+            self._ticks += n
+            self._chunks += 1
+        self._sink.submit_chunk(self._writer_layout, bufs, n, loose,
+                                functools.partial(self._release, bufs) if bufs is not None else None)
+
+    def drain(self, timeout: float | None = None) -> bool:
+        """Wait until every chunk handed over so far is in the file (False: not within timeout s)."""
+        return self._sink.drain(timeout)
 
     def close(self) -> None:
-        """Write what is buffered, the summary and the index; harmless twice."""
+        """Write what is buffered, the summary and the index; harmless twice.
+
+        Also writes a metadata record "srarm.log.end": ticks and chunks logged, and how often
+        (and how long, s) the loop thread waited at a chunk boundary for the writer to hand a
+        buffer set back (0 unless the writer fell a whole chunk behind)."""
         if self._closed:
             return
         self._closed = True
         with _signals_deferred():
             try:
                 self._flush()
+                self._sink.submit("metadata", "srarm.log.end", {
+                    "ticks": str(self._ticks), "chunks": str(self._chunks),
+                    "boundary_waits": str(self._waits), "boundary_wait_s": f"{self._wait_s:.6f}"})
             finally:
                 self._sink.close()
 
