@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -17,9 +18,13 @@ import pytest
 from srarm_twin.reader import TruncatedLogWarning, load_run
 
 # Runs the loop with a RunLogger and kills itself (or its whole process group) with SIGKILL
-# right after logging tick K: the precise form of "kill -9 midway".
+# right after logging tick K: the precise form of "kill -9 midway". With "wait" the writer
+# process is up before the first chunk is handed over (as on hardware, where the first chunk
+# comes after 1 s of wall time): it writes every chunk. With "drain" the kill waits until every
+# chunk handed over is in the file (no race between the kill and the writer). Just before the
+# kill it notes in state.json whether the writer process had the file.
 KILLER = textwrap.dedent("""
-    import os, signal, sys, time
+    import json, os, signal, sys, time
     from pathlib import Path
     from srarm_twin.experiment import RunConfig, prepare, run_metadata
     from srarm_twin.loop import run_loop
@@ -36,11 +41,12 @@ KILLER = textwrap.dedent("""
     class Killing:
         def record(self, tick, *rest):
             log.record(tick, *rest)
-            if wait == "wait" and tick == 1500:  # a run past half a second of wall time starts the writer
-                time.sleep(0.6)                  # process at its next chunk (tick 1999) ...
-            if wait == "wait" and tick == 2500:  # ... which takes the file over at the chunk after (2999)
+            if wait != "no" and tick == 500:
                 assert log._sink._ready.wait(30), "the writer process did not start"
             if tick == kill_at:
+                if wait == "drain":
+                    assert log.drain(60), "the writer did not write the chunks handed over"
+                (out / "state.json").write_text(json.dumps({"handed_over": getattr(log._sink, "handed_over", None)}))
                 os.killpg(0, signal.SIGKILL) if who == "group" else os.kill(os.getpid(), signal.SIGKILL)
 
         def stopped(self, *args):
@@ -51,19 +57,22 @@ KILLER = textwrap.dedent("""
 """)
 
 
-def _killed_run(tmp_path: Path, mode: str, kill_at: int, who: str, wait: bool = False) -> Path:
-    done = subprocess.run([sys.executable, "-c", KILLER, mode, str(tmp_path), str(kill_at), who,
-                           "wait" if wait else "no"],
+def _killed_run(tmp_path: Path, mode: str, kill_at: int, who: str, wait: str = "no") -> Path:
+    done = subprocess.run([sys.executable, "-c", KILLER, mode, str(tmp_path), str(kill_at), who, wait],
                           start_new_session=True, capture_output=True, text=True, timeout=120)
     assert done.returncode == -signal.SIGKILL, done.stderr
     if who == "group":
         return tmp_path / "run.mcap"
-    for _ in range(400):  # the orphaned writer process finishes the file on its own
+    for _ in range(400):  # the orphaned writer process finishes the file on its own: wait for its footer
         data = (tmp_path / "run.mcap").read_bytes()
         if data.endswith(b"\x89MCAP0\r\n") and len(data) > 16:
             break
         time.sleep(0.05)
     return tmp_path / "run.mcap"
+
+
+def _handed_over(tmp_path: Path) -> bool | None:
+    return json.loads((tmp_path / "state.json").read_text())["handed_over"]
 
 
 def _ticks(run) -> np.ndarray:
@@ -80,9 +89,10 @@ def test_sigkill_of_the_whole_process_group_loses_at_most_the_chunks_in_flight(t
     assert len(ticks) and np.array_equal(ticks, np.arange(len(ticks))), "contiguous from tick 0"
     assert len(ticks) % 1000 == 0, "only whole chunks"
     lost = kill_at + 1 - len(ticks)
-    # inline writes each chunk as it fills: only the chunk in progress is lost. Process mode encodes
-    # on a thread this early in the run (the writer process is not started yet), which may still be
-    # at the previous chunk when everything dies: at most two chunks.
+    # inline writes each chunk as it fills: only the chunk in progress is lost. Process mode this
+    # early in a twin run (~0.15 s of wall time) writes on its thread or just handed the file to the
+    # child, either of which may still be at the previous chunk when everything dies; the loop gets
+    # a buffer set back only once its chunk is in the file, so at most two chunks.
     assert 0 < lost <= (1000 if mode == "inline" else 2000)
     assert run.recovery.truncated and not run.recovery.stopped
     assert run.recovery.planned_duration == pytest.approx(30.0)
@@ -90,17 +100,28 @@ def test_sigkill_of_the_whole_process_group_loses_at_most_the_chunks_in_flight(t
 
 def test_sigkill_of_the_group_once_the_writer_process_writes_loses_at_most_two_chunks(tmp_path):
     kill_at = 4990
-    path = _killed_run(tmp_path, "process", kill_at, "group", wait=True)
+    path = _killed_run(tmp_path, "process", kill_at, "group", wait="wait")
+    assert _handed_over(tmp_path), "the writer process had the file"
     with pytest.warns(TruncatedLogWarning, match="truncated log"):
         run = load_run(path)
     ticks = _ticks(run)
     assert np.array_equal(ticks, np.arange(len(ticks))) and len(ticks) % 1000 == 0
-    assert 0 < kill_at + 1 - len(ticks) <= 2000  # the chunk in progress, and the one being encoded
+    # the chunk in progress, and at most the one the child was writing: a buffer set comes back
+    # to the loop only once the child said its chunk is in the file
+    assert 0 < kill_at + 1 - len(ticks) <= 2000
+
+
+def test_sigkill_of_the_group_after_the_writer_caught_up_loses_only_the_chunk_in_progress(tmp_path):
+    path = _killed_run(tmp_path, "process", 4990, "group", wait="drain")
+    with pytest.warns(TruncatedLogWarning, match="truncated log"):
+        run = load_run(path)
+    assert np.array_equal(_ticks(run), np.arange(4000))
 
 
 def test_sigkill_of_the_run_process_alone_the_writer_finishes_the_file(tmp_path):
     kill_at = 3990
-    path = _killed_run(tmp_path, "process", kill_at, "self", wait=True)
+    path = _killed_run(tmp_path, "process", kill_at, "self", wait="drain")
+    assert _handed_over(tmp_path)
     with warnings.catch_warnings():
         warnings.simplefilter("error", TruncatedLogWarning)  # a complete, indexed file
         run = load_run(path)
@@ -170,11 +191,12 @@ def test_interrupt_midway_leaves_a_complete_indexed_file_ending_at_0_V(tmp_path,
     stop = run.stop_event()
     assert stop["reason"] == "interrupted" and signal.Signals(sig).name in stop["detail"]
     n = run.count("/srarm/measurement")
-    ticks = _ticks(run)
-    assert n >= 3000 and np.array_equal(ticks, np.arange(n))
-    # the stop tick is the first tick the clock did not reach: n, or n - 1 when the signal landed
-    # after tick n - 1 was written and logged but before the clock advanced (then 0 V follows it at once)
-    assert stop["tick"] in (n, n - 1)
-    command = run["/srarm/command"]["volts"]
-    assert len(command) == n + 1 and command[-1] == 0.0
-    assert run.log_times_ns["/srarm/command"][-1] == stop["tick"] * 1_000_000
+    assert n >= 3000
+    # the contract, exactly: each per-tick topic once at every tick 0..n-1, and the command once
+    # more, 0 V, at tick n, the first tick not run (never a second command at a logged tick)
+    for topic in ("/srarm/reference", "/srarm/measurement", "/srarm/controller", "/srarm/twin", "/srarm/transform"):
+        assert np.array_equal(run.log_times_ns[topic], np.arange(n) * 1_000_000), topic
+    assert stop["tick"] == n
+    assert np.array_equal(run.log_times_ns["/srarm/command"], np.arange(n + 1) * 1_000_000)
+    assert run["/srarm/command"]["volts"][-1] == 0.0
+    assert run.log_times_ns["/srarm/event"][-1] == n * 1_000_000
