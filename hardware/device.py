@@ -7,8 +7,11 @@
 It is the same state machine as `hardware/firmware/srarm_bridge/srarm_bridge.ino`, kept in
 step with it by hand (the wire format by the shared test vectors). The analog front end is
 anything with `sample() -> volts` and `apply(volts)`. The output is 0 V and disabled until
-Start, after Stop, and when the watchdog trips (no valid Command for watchdog_ms; latched
-until the next Start).
+Start, after Stop, when the watchdog trips (no valid Command for watchdog_ms) and on a sensor
+fault (the reading within one ADC code of a rail, or not a number, for `sensor_fault_samples`
+samples in a row: a potentiometer past its electrical range, an open wiper or an unplugged
+sensor, which the front end's pull-up puts on the positive rail); both latch until the next
+Start, are flagged in every Sample (WATCHDOG, SENSOR_FAULT) and announced by one Fault.
 """
 
 from __future__ import annotations
@@ -39,7 +42,13 @@ class DeviceStats:
     rx_bad: int = 0
     rx_lost: int = 0
     watchdog_trips: int = 0
+    sensor_faults: int = 0
     overruns: int = 0
+
+
+#: Consecutive samples at an ADC rail that make a sensor fault (20 ms at 1 kHz); the firmware's
+#: SENSOR_FAULT_SAMPLES.
+SENSOR_FAULT_SAMPLES = 20
 
 
 class BridgeDevice:
@@ -47,7 +56,9 @@ class BridgeDevice:
 
     def __init__(self, front_end: FrontEnd, *, send: Callable[[bytes], None], period_us: int = 1000,
                  watchdog_ms: int = 50, full_scale: float = 10.0, adc_bits: int = 12, dac_bits: int = 12,
-                 firmware: tuple[int, int] = (1, 0)) -> None:
+                 firmware: tuple[int, int] = (1, 0), sensor_fault_samples: int = SENSOR_FAULT_SAMPLES) -> None:
+        if sensor_fault_samples < 1:
+            raise ValueError(f"sensor_fault_samples must be >= 1, got {sensor_fault_samples!r}")
         self.front_end = front_end
         self.send_bytes = send
         self.period_us = period_us
@@ -61,6 +72,9 @@ class BridgeDevice:
         self._rx_seq: int | None = None
         self.started = False
         self.watchdog_tripped = False
+        self.sensor_fault = False    # latched until the next Start
+        self.sensor_fault_samples = sensor_fault_samples
+        self._rail_run = 0
         self.tick = -1               # index of the last sample sent since Start
         self.output = 0.0            # volts on the DAC now
         self.cmd_tick = NO_TICK      # for_tick of the command on the DAC now
@@ -77,16 +91,33 @@ class BridgeDevice:
         self.output = v
         self.front_end.apply(v)
 
+    @property
+    def enabled(self) -> bool:
+        """Whether the output follows commands: started, no watchdog trip, no sensor fault."""
+        return self.started and not self.watchdog_tripped and not self.sensor_fault
+
+    def at_rail(self, volts: float) -> bool:
+        """Whether a reading is within one ADC code of a rail (code <= 1 or >= 2**adc_bits - 2,
+        codes mapped as the firmware maps them: 0 = -full_scale, 2**adc_bits - 1 = +full_scale);
+        NaN and readings beyond full scale count as at a rail."""
+        if not abs(volts) <= self.full_scale:
+            return True
+        top = (1 << self.adc_bits) - 1
+        code = round((volts + self.full_scale) / (2.0 * self.full_scale) * top)
+        return code <= 1 or code >= top - 1
+
     def _send(self, msg: Message) -> None:
         self.send_bytes(encode(msg, self._tx_seq))
         self._tx_seq = (self._tx_seq + 1) & 0xFFFF
 
     def _flags(self) -> int:
         f = Flags(0)
-        if self.started and not self.watchdog_tripped:
+        if self.enabled:
             f |= Flags.OUTPUT_ENABLED
         if self.watchdog_tripped:
             f |= Flags.WATCHDOG
+        if self.sensor_fault:
+            f |= Flags.SENSOR_FAULT
         if self._late:
             f |= Flags.COMMAND_LATE
         if self._overrun:
@@ -96,8 +127,9 @@ class BridgeDevice:
         return int(f)
 
     def _status(self, cls: type[Sample]) -> Sample:
+        """A Status: the last sample's state, sampling nothing (OVERRUN belongs to a tick's Sample)."""
         return cls(max(self.tick, 0), self.last_ain, self.output,
-                   self.cmd_tick, self._flags(), min(self.stats.rx_bad + self.stats.rx_lost, 0xFFFF))
+                   self.cmd_tick, self._flags() & ~Flags.OVERRUN, min(self.stats.rx_bad + self.stats.rx_lost, 0xFFFF))
 
     # -- host -> device ----------------------------------------------------------------------------
     def receive(self, data: bytes) -> None:
@@ -134,6 +166,8 @@ class BridgeDevice:
         elif isinstance(msg, Start):
             self.started = True
             self.watchdog_tripped = False
+            self.sensor_fault = False
+            self._rail_run = 0
             self.tick = -1
             self.cmd_tick = NO_TICK
             self._since_command = 0
@@ -145,7 +179,7 @@ class BridgeDevice:
             self._send(self._status(Status))
         elif isinstance(msg, Command):
             self.stats.commands += 1
-            if self.started and not self.watchdog_tripped:
+            if self.enabled:
                 self._set_output(msg.volts)
                 self.cmd_tick = msg.for_tick
                 self._since_command = 0
@@ -171,6 +205,12 @@ class BridgeDevice:
             self._set_output(0.0)
             self._send(Fault(FaultCode.WATCHDOG, self.tick))
         ain = self.last_ain = float(self.front_end.sample())
+        self._rail_run = self._rail_run + 1 if self.at_rail(ain) else 0
+        if not self.sensor_fault and self._rail_run >= self.sensor_fault_samples:
+            self.sensor_fault = True
+            self.stats.sensor_faults += 1
+            self._set_output(0.0)
+            self._send(Fault(FaultCode.SENSOR, self.tick))
         self._send(Sample(self.tick, ain, self.output, self.cmd_tick, self._flags(),
                           min(self.stats.rx_bad + self.stats.rx_lost, 0xFFFF)))
         self.stats.samples_sent += 1

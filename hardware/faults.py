@@ -8,7 +8,8 @@ Rates are per frame, device -> host (drop, flip, truncate) and host -> device (r
 rx_flip). Events are at device time in seconds: burst=T:N drops the N frames sent from T on;
 stall=T:D sends and receives nothing for D seconds from T (the device hangs; its output holds);
 disconnect=T[:V] makes the sensor read V volts (default the positive rail) from T on, like an
-open wiper; unplug=T closes the device's end of the link at T. `record` keeps, per frame
+open wiper (at a rail, the device reports a sensor fault after `device.SENSOR_FAULT_SAMPLES`
+samples); unplug=T closes the device's end of the link at T. `record` keeps, per frame
 sent, what was done to it, so a test can check that no damaged frame was accepted.
 """
 

@@ -7,7 +7,9 @@ The device speaks `hardware.protocol` (COBS + CRC-16 frames). Opening sends Hell
 checks the Info answer (protocol version, period); the clock's start sends Start, and from
 then on each `tick()` blocks for the next Sample. `write()` sends a Command for the current
 tick. A run is stopped safely (`LinkFault`, a SafetyTrip) when `losses` frames in a row were
-lost, when the device's watchdog tripped, or when the device reports a sensor fault; a
+lost, when the device's watchdog tripped, or when the device reports a sensor fault (its ADC
+within a code of a rail for `device.SENSOR_FAULT_SAMPLES` samples in a row: a potentiometer
+past its range, an open wiper or an unplugged sensor; the device has put 0 V out itself); a
 transport failure (unplugged, the emulator's end closed) is `LinkLost`, a DAQError. In both
 cases the device's own watchdog puts its output at 0 V within watchdog_ms of the last
 command, whatever the host does.
@@ -27,6 +29,7 @@ from typing import Any
 import numpy.typing as npt
 
 from .daq import DAQError, VoltageRange
+from .device import SENSOR_FAULT_SAMPLES
 from .link import Link, LinkLost
 from .paced import PacedDAQ
 from .protocol import NO_TICK, VERSION, Command, Fault, FaultCode, Flags, Hello, Info, Sample, Start, Status, Stop
@@ -165,7 +168,9 @@ class SerialDAQ(PacedDAQ):
             raise LinkFault("device watchdog tripped", s.tick,
                             f"no command reached the device for {self.info.watchdog_ms} ms; its output is at 0 V")
         if s.flags & Flags.SENSOR_FAULT:
-            raise LinkFault("device reports a sensor fault", s.tick, f"flags 0x{s.flags:02X}")
+            raise LinkFault("device reports a sensor fault", s.tick,
+                            f"its ADC read {s.ain:.3f} V, at a rail, for {SENSOR_FAULT_SAMPLES} samples: open wiper, "
+                            f"unplugged sensor or past the potentiometer's range? (flags 0x{s.flags:02X}); output at 0 V")
 
     def _note_fault(self, f: Fault) -> None:
         self.faults.append(f)

@@ -11,7 +11,10 @@ steps physics one period with the command on its DAC, samples the sensor and sen
 between ticks it services the host's frames as they arrive, so a command that answers tick n
 before tick n+1 is due acts over [n, n+1), exactly as in the lockstep loop. Commands that come
 later act one tick late (counted by the device, `late_commands`, and seen by the host in each
-Sample's cmd_tick). Faults (`hardware.faults`) are injected on the wire and in the sensor.
+Sample's cmd_tick). Faults (`hardware.faults`) are injected on the wire and in the sensor, at
+device time counted from when serving began (`fault_clock="serve"`) or from the host's first
+Start (`fault_clock="start"`: a fault then hits the run, however long the host took to connect).
+A disconnected sensor reads the rail, so the device reports a sensor fault (SENSOR_FAULT).
 """
 
 from __future__ import annotations
@@ -56,6 +59,9 @@ class EmulatorStats:
     tx_bytes: int = 0
     unplugged: bool = False
     frames: list[bytes] = field(default_factory=list)   # every frame offered, before faults
+    #: (device tick, periods skipped) each time the emulator itself was late: the physics after
+    #: that tick's sample ran 1 + skipped periods before the next sample (the device counts one)
+    overruns_at: list[tuple[int, int]] = field(default_factory=list)
 
 
 class Emulator:
@@ -65,11 +71,17 @@ class Emulator:
     device watchdog's default (the host's Hello may change it). keep_frames: remember every
     frame offered (for tests). link: also make a symlink at this path to the pty. fifo: serve
     under SCHED_FIFO at this priority where permitted (`fifo_result` says whether it was).
+    fault_clock: "serve" (fault times from when serving began) or "start" (from the host's
+    first Start; before it no timed fault fires).
     """
 
     def __init__(self, params: TwinParams, *, rate: float = 1000.0, faults: FaultSpec | None = None,
                  seed: int = 0, watchdog_ms: int = 50, keep_frames: bool = False, link: str | None = None,
-                 spin: float = 0.0, fifo: int | None = None) -> None:
+                 spin: float = 0.0, fifo: int | None = None, fault_clock: str = "serve") -> None:
+        if fault_clock not in ("serve", "start"):
+            raise ValueError(f"fault_clock must be 'serve' or 'start', got {fault_clock!r}")
+        self.fault_clock = fault_clock
+        self._k0: int | None = 0 if fault_clock == "serve" else None
         self.params = params
         self.period = 1.0 / rate
         self.twin = Twin(params, control_period=self.period)
@@ -164,7 +176,9 @@ class Emulator:
         try:
             stalled_ticks = 0
             while not self._stop.is_set() and (n_end is None or k < n_end):
-                self._t = k * self.period
+                if self._k0 is None and self.device.started:
+                    self._k0 = k
+                self._t = (k - self._k0) * self.period if self._k0 is not None else -1.0
                 if self._open and self.faults.unplugged(self._t):
                     self._unplug()
                 self.front_end.override = self.faults.sensor_override(self._t, self.params.sensor.range)
@@ -178,6 +192,8 @@ class Emulator:
                 nxt = clock.tick()
                 skipped = nxt - k - 1
                 self.stats.overruns += skipped
+                if skipped and self.device.started:
+                    self.stats.overruns_at.append((self.device.tick, skipped))
                 self.twin.advance(nxt - k)
                 self.stats.ticks += nxt - k
                 k = nxt

@@ -204,3 +204,113 @@ def test_device_answers_another_protocol_version_with_a_fault():
     bad[0] = 9
     dev.receive(frame(bytes(bad)))
     assert out == [Fault(FaultCode.BAD_VERSION, 0)] and dev.stats.rx_bad == 1
+
+
+# -- the firmware sketch itself, on the host ----------------------------------------------------
+def _adc_volts(code: int) -> float:
+    """The sketch's adc_read() in float32, operation by operation."""
+    import numpy as np
+
+    f = np.float32
+    return float((f(code) / f(4095.0) * f(3.3) - f(1.65)) / f(0.165))
+
+
+class _ADC:
+    def __init__(self) -> None:
+        self.code = 2048
+
+    def sample(self) -> float:
+        return _adc_volts(self.code)
+
+    def apply(self, volts: float) -> None:
+        pass
+
+
+def _script() -> list[tuple]:
+    """Hello, Start, commands, a late one, a lost and a corrupt frame, the watchdog, a Start
+    again, a sensor at the rail (open wiper) until the fault, an overrun, Stop."""
+    seq = iter(range(1000))
+    steps: list[tuple] = [("rx", encode(Hello(1000, 5), next(seq))), ("tick", 2048, 1), ("rx", encode(Start(), next(seq)))]
+    for k in range(6):
+        steps.append(("tick", 2048 + 300 * k, 1))
+        if k != 3:
+            steps.append(("rx", encode(Command(k, 0.5 * k - 1.0), next(seq))))
+    next(seq)                                                            # a frame lost on the way
+    bad = bytearray(encode(Command(6, 1.0), next(seq)))
+    bad[3] ^= 0x10
+    steps += [("rx", bytes(bad)), ("tick", 3000, 1), ("rx", encode(Command(6, 99.0), next(seq)))]
+    steps += [("tick", 3000, 1)] * 8                                     # no commands: the watchdog
+    steps.append(("rx", encode(Command(20, 2.0), next(seq))))           # latched: ignored
+    steps.append(("rx", encode(Start(), next(seq))))
+    for k in range(30):                                                  # the wiper opens at k = 5
+        steps.append(("tick", 3100 if k < 5 else (4095 if k % 7 else 4094), 1))
+        steps.append(("rx", encode(Command(k, 1.5), next(seq))))
+    steps += [("tick", 1000, 3), ("rx", encode(Stop(), next(seq))), ("tick", 1000, 1)]
+    return steps
+
+
+@pytest.mark.skipif(shutil.which("g++") is None, reason="g++ not installed")
+def test_the_firmware_sketch_and_device_py_send_the_same_bytes(tmp_path):
+    """srarm_bridge.ino compiled for the host (firmware/test/sketch_host.cpp, Arduino calls
+    stubbed) and hardware/device.py run the same script; every frame each sends is compared
+    byte for byte, and the ENABLE relay with the device's `enabled`. Covers Start, commands
+    (clamped), late and lost frames, the watchdog, and the sensor fault of an ADC at its rail."""
+    exe = tmp_path / "sketch_host"
+    build = subprocess.run(["g++", "-std=c++11", "-O1", "-Wall", "-Wextra", "-Werror",
+                            f"-I{FIRMWARE / 'test' / 'arduino_stub'}", f"-I{FIRMWARE / 'srarm_bridge'}",
+                            str(FIRMWARE / "srarm_bridge" / "protocol.cpp"), str(FIRMWARE / "test" / "sketch_host.cpp"),
+                            "-o", str(exe)], capture_output=True, text=True, timeout=120)
+    assert build.returncode == 0, build.stderr
+    steps = _script()
+    lines = "".join(f"rx {s[1].hex()}\n" if s[0] == "rx" else f"tick {s[1]} {s[2]}\n" for s in steps)
+    run = subprocess.run([str(exe)], input=lines, capture_output=True, text=True, timeout=60)
+    assert run.returncode == 0, run.stderr
+    out = run.stdout.splitlines()
+    fw_tx, fw_enable = [bytes.fromhex(x[3:]) for x in out[0::2]], [x == "enable 1" for x in out[1::2]]
+
+    sent: list[bytes] = []
+    adc = _ADC()
+    dev = BridgeDevice(adc, send=sent.append)
+    kinds = []
+    for i, step in enumerate(steps):
+        sent.clear()
+        if step[0] == "rx":
+            dev.receive(step[1])
+        else:
+            adc.code = step[1]
+            dev.on_tick(skipped=step[2] - 1) if dev.started else None
+        assert b"".join(sent) == fw_tx[i], f"step {i} {step[0]}: device.py {b''.join(sent).hex()} vs {fw_tx[i].hex()}"
+        assert dev.enabled == fw_enable[i], f"step {i}"
+        kinds += [decode(unframe(c))[0] for c in FrameSplitter().feed(b"".join(sent))]
+    faults = [m.code for m in kinds if isinstance(m, Fault)]
+    assert faults == [FaultCode.WATCHDOG, FaultCode.SENSOR, FaultCode.WATCHDOG]   # commands refused after it
+    samples = [m for m in kinds if type(m) is Sample]
+    assert any(m.flags & Flags.SENSOR_FAULT for m in samples) and any(m.flags & Flags.OVERRUN for m in samples)
+    assert any(m.flags & Flags.RX_ERROR for m in samples) and any(m.flags & Flags.COMMAND_LATE for m in samples)
+    assert dev.stats.sensor_faults == 1 and not dev.enabled
+
+
+def test_device_sensor_fault_after_n_samples_at_a_rail_latches_until_start():
+    dev, fe, out = device()
+    dev.sensor_fault_samples = 4
+    dev.receive(encode(Start(), 0))
+    fe.y = 10.0                     # an open wiper pulled to the positive rail
+    for k in range(3):
+        dev.on_tick()
+        dev.receive(encode(Command(k, 2.0), k + 1))
+    assert not dev.sensor_fault and dev.output == 2.0
+    fe.y = 9.9                      # a reading off the rail restarts the count
+    dev.on_tick()
+    fe.y = -10.0
+    for k in range(4):
+        dev.on_tick()
+    assert dev.sensor_fault and dev.output == 0.0 and fe.applied[-1] == 0.0
+    assert [m for m in out if isinstance(m, Fault)] == [Fault(FaultCode.SENSOR, dev.tick)]
+    assert out[-1].flags & Flags.SENSOR_FAULT and not out[-1].flags & Flags.OUTPUT_ENABLED
+    fe.y = 0.5
+    dev.on_tick()
+    dev.receive(encode(Command(dev.tick, 3.0), 10))
+    assert dev.output == 0.0 and out[-1].flags & Flags.SENSOR_FAULT   # latched
+    dev.receive(encode(Start(), 11))
+    dev.receive(encode(Command(0, 1.0), 12))
+    assert dev.output == 1.0 and not dev.sensor_fault

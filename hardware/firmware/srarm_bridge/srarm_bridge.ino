@@ -9,11 +9,15 @@
 // Analog front end (see ../README.md for the schematic notes):
 //   sensor  ±10 V (potentiometer, ±π rad) -> divider + 1.65 V offset (gain 0.165) -> A0, 12-bit ADC
 //           ain = (code / 4095 * 3.3 - 1.65) / 0.165                         [V, ±10]
+//           a weak pull-up at the sensor input (e.g. 1 MOhm to +15 V, negligible against the
+//           1 kOhm pot) drives an open wiper or an unplugged sensor past the top of the range
+//           (A0's clamp holds 3.3 V, code 4095), so it reads as a sensor fault (below)
 //   command MCP4922 12-bit SPI DAC, Vref 4.096 V, channel A -> level shifter (Vout - 2.048) * 4.8828
 //           code = 2048 + volts * 204.8, clamped to 0..4095; 0 V = code 2048   [V, ±10]
 //   ENABLE  pin 2 drives the relay (or the amplifier's enable input) in series with the command;
 //           a pull-down keeps it off at power-up, when the MCP4922's 0 V output would be -10 V.
-//           It is on only after Start while the watchdog holds, off on Stop, watchdog or fault.
+//           It is on only after Start while the watchdog holds and the sensor reads, off on Stop,
+//           watchdog or sensor fault.
 //
 // Behaviour (the same as hardware/device.py):
 //   Hello    -> Info (period and watchdog taken from the Hello)
@@ -22,6 +26,9 @@
 //   Stop     -> output 0 V, relay off, streaming off, Status answered
 //   watchdog -> no valid Command for watchdog_ms: output 0 V, relay off, Fault sent, WATCHDOG
 //               latched in every Sample until the next Start
+//   sensor   -> the ADC within one code of a rail (code <= 1 or >= 4094) for SENSOR_FAULT_SAMPLES
+//               samples in a row (past the potentiometer's range, open wiper, unplugged): output
+//               0 V, relay off, Fault F_SENSOR sent, SENSOR_FAULT latched until the next Start
 #include <SPI.h>
 
 #include "protocol.h"
@@ -32,6 +39,7 @@ static const int PIN_ADC = A0;
 static const int PIN_DAC_CS = 10;
 static const int PIN_ENABLE = 2;
 static const float FULL_SCALE = 10.0f;
+static const uint32_t SENSOR_FAULT_SAMPLES = 20;  // hardware/device.py SENSOR_FAULT_SAMPLES
 
 static IntervalTimer timer;
 static volatile uint32_t ticks_due = 0;     // incremented by the timer interrupt
@@ -39,7 +47,8 @@ static uint32_t ticks_done = 0;
 
 static uint32_t period_us = 1000;
 static uint16_t watchdog_ms = 50;
-static bool started = false, watchdog_tripped = false, rx_error = false, late = false;
+static bool started = false, watchdog_tripped = false, sensor_fault = false, rx_error = false, late = false;
+static uint32_t rail_run = 0;  // consecutive samples at an ADC rail
 static int32_t tick = -1;
 static uint32_t cmd_tick = NO_TICK, since_command = 0, rx_errors = 0;
 static int32_t last_rx_seq = -1;
@@ -63,7 +72,13 @@ static void dac_write(float volts) {
 
 static void set_enabled(bool on) { digitalWriteFast(PIN_ENABLE, on ? HIGH : LOW); }
 
-static float adc_read() { return ((float)analogRead(PIN_ADC) / 4095.0f * 3.3f - 1.65f) / 0.165f; }
+static int adc_code = 2048;  // the last raw reading
+static float adc_read() {
+  adc_code = analogRead(PIN_ADC);
+  return ((float)adc_code / 4095.0f * 3.3f - 1.65f) / 0.165f;
+}
+
+static bool enabled() { return started && !watchdog_tripped && !sensor_fault; }
 
 static void send(Message& m) {
   uint8_t wire[MAX_WIRE];
@@ -74,8 +89,9 @@ static void send(Message& m) {
 
 static uint8_t flags() {
   uint8_t f = 0;
-  if (started && !watchdog_tripped) f |= OUTPUT_ENABLED;
+  if (enabled()) f |= OUTPUT_ENABLED;
   if (watchdog_tripped) f |= WATCHDOG;
+  if (sensor_fault) f |= SENSOR_FAULT;
   if (late) f |= COMMAND_LATE;
   if (rx_error) f |= RX_ERROR;
   return f;
@@ -104,7 +120,8 @@ static void handle(const Message& m) {
       break;
     }
     case START:
-      started = true; watchdog_tripped = false; tick = -1; cmd_tick = NO_TICK; since_command = 0;
+      started = true; watchdog_tripped = false; sensor_fault = false; rail_run = 0;
+      tick = -1; cmd_tick = NO_TICK; since_command = 0;
       dac_write(0.0f); set_enabled(true);
       noInterrupts(); ticks_done = ticks_due; interrupts();
       break;
@@ -113,7 +130,7 @@ static void handle(const Message& m) {
       send_sample(STATUS, last_ain, 0);
       break;
     case COMMAND:
-      if (started && !watchdog_tripped) { dac_write(m.command.volts); cmd_tick = m.command.for_tick; since_command = 0; }
+      if (enabled()) { dac_write(m.command.volts); cmd_tick = m.command.for_tick; since_command = 0; }
       break;
     default: break;  // device -> host types are ignored
   }
@@ -156,6 +173,16 @@ static void on_tick(uint32_t skipped) {
     send(f);
   }
   last_ain = adc_read();
+  rail_run = (adc_code <= 1 || adc_code >= 4094) ? rail_run + 1 : 0;
+  if (!sensor_fault && rail_run >= SENSOR_FAULT_SAMPLES) {
+    sensor_fault = true;
+    dac_write(0.0f);
+    set_enabled(false);
+    Message f;
+    f.type = FAULT;
+    f.fault = {F_SENSOR, (uint32_t)tick};
+    send(f);
+  }
   send_sample(SAMPLE, last_ain, skipped ? OVERRUN : 0);
   rx_error = false;
 }
