@@ -13,8 +13,8 @@ being filled and the one before it are ever missing from the file.
 
 "inline" assembles, encodes and writes inside submit_chunk, on the caller's thread (~5-10 ms
 a chunk: for tests and offline tools, not for a 1 kHz loop). "thread" and "process" only put
-the operation on an unbounded queue (queue.SimpleQueue: never waits, a microsecond or two);
-all the work happens elsewhere:
+the operation on an unbounded queue (queue.SimpleQueue: never waits); all the work happens
+elsewhere:
 
 - "thread": a background thread assembles, encodes and writes. The loop thread does none of
   it but shares the GIL with it: the worker releases the GIL in numpy, zstd and the file
@@ -235,7 +235,7 @@ class _ProcessSink(_Queued):
             self._proc = subprocess.Popen(
                 [sys.executable, "-P", "-c", _bootstrap_code(), str(Path(logwriter.__file__).resolve())],
                 stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-        except OSError:
+        except (OSError, ValueError, TypeError):  # no interpreter to start, no source to give it
             self._child_gone = True  # no child: the worker thread does it all
             return
         try:  # a pipe that holds a whole chunk survives this process: the child still reads it

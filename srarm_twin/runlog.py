@@ -30,19 +30,22 @@ the times (Run.time), never index·period, and compute rates from differences of
 at the first tick not run (`stopped`'s tick; when the loop reports a tick already logged,
 the tick after the last one logged), so no tick ever has two commands.
 
-Off the hot path: what the loop thread pays, measured by timing every record() call of a
-10 s twin run from the loop, in a 2-core VM ("process" mode, the writer child ready, as it
-is ~0.2 s into a hardware run, long before the first boundary):
-  - record(): ~1.6 µs median (copying the tick's numbers into preallocated buffers);
-  - a chunk boundary (every flush_every ticks, default ~1 s): ~35 µs median, <0.1 ms max:
-    swap to the other buffer set and put the full one on the writer's queue; nothing is
-    assembled, formatted or written there (O(1) in the chunk size);
-  - tick 0: ~0.2-0.4 ms: learn the shapes, register the channels, allocate two buffer sets;
+Off the hot path: what the loop thread pays, measured by timing every record() call of
+twin runs in a 2-core VM ("process" mode; the twin at full speed, and paced to 1 kHz real
+time, where caches are colder):
+  - record(): ~1.6 µs median (paced ~3-4 µs): copying the tick's numbers into preallocated
+    buffers;
+  - a chunk boundary (every flush_every ticks, default ~1 s): ~30-40 µs median (paced ~55
+    µs), under 0.2 ms: swap to the other buffer set and put the full one on the writer's
+    queue; nothing is assembled, formatted or written there (O(1) in the chunk size);
+  - tick 0: ~0.2-0.3 ms: learn the shapes, register the channels, allocate two buffer sets;
   - the constructor, before the run: open the file, queue metadata and attachments, start
-    the writer process (~2-10 ms);
+    the writer process (~1-10 ms; the child is ready ~0.1-0.3 s later, before a hardware
+    run's first boundary);
   - the loop waits at a boundary only when the writer is still a whole chunk behind (the
-    buffer set it holds comes back once its chunk is in the file); such waits are counted
-    in "srarm.log.end".
+    buffer set it holds comes back once its chunk is in the file): not at 1 kHz unless a
+    chunk (~6 ms of work) takes the writer over a second, now and then in a twin run faster
+    than real time; such waits are counted in "srarm.log.end".
 Everything else (stacking the columns, the transforms' sin/cos, the scene message, the JSON
 formatting, compression and writing: logwriter.assemble_batch and encode_chunk) runs in the
 writer child process ("process", the default), on a thread ("thread"; it shares the GIL, so
