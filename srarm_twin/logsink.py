@@ -116,7 +116,8 @@ class _Queued:
         self._handled = 0    # by the worker, under _done
         self._thread = threading.Thread(target=self._work, name="srarm-log-writer", daemon=True)
 
-    def _run(self, op: str, args: tuple, release: Release | None) -> None:
+    def _run(self, op: str, args: tuple, release: Release | None) -> Release | None:
+        """Run one operation; returns the release still to call (None: someone else will)."""
         raise NotImplementedError
 
     def _work(self) -> None:

@@ -187,9 +187,11 @@ def _media_type(name: str, data: str | bytes) -> str:
 
 @contextlib.contextmanager
 def _signals_deferred():
-    """SIGINT and SIGTERM that arrive in the block take effect when it is done, so a chunk is
-    handed over whole: the loop turns them into an exception, which could otherwise strike
-    between taking the buffers and handing them over. (Main thread only; elsewhere a no-op.)"""
+    """SIGINT and SIGTERM that arrive in the block take effect when it is done, so the stop,
+    the last chunk and the summary are written whole: `stopped` and `close` run after the
+    loop has put its own handlers back, where a signal would otherwise raise
+    KeyboardInterrupt or end the process in the middle. (Main thread only; elsewhere a
+    no-op. Not used per chunk: swapping handlers costs ~0.1 ms, see the module docstring.)"""
     if threading.current_thread() is not threading.main_thread():
         yield
         return

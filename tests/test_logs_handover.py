@@ -12,7 +12,6 @@ import json
 import os
 import signal
 import threading
-import time
 import warnings
 
 import numpy as np
