@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import re
+import select
 import signal
 
 import numpy as np
@@ -81,13 +83,15 @@ def test_with_dropped_frames_and_bit_flips_no_corrupt_frame_is_accepted_and_ever
 
 
 def test_a_burst_of_lost_frames_stops_the_run_safely_and_the_log_says_why(tmp_path):
-    with Emulator(LAB, faults=FaultSpec(drop=0.02, burst=(0.8, 6)), seed=1) as emu:
+    with Emulator(LAB, faults=FaultSpec(drop=0.02, burst=(0.8, 6)), seed=1, fault_clock="start") as emu:
         emu.start()
         out = run_hardware(RunConfig(scenario="step", params="lab-arm", duration=3.0, out=tmp_path, plots=False),
                            options(f"{emu.url}?losses=5&timeout=0.5&watchdog_ms=500"))
         output_after = emu.device.output
     assert out.result.reason == "safety"
-    assert "6 consecutive frames lost (limit 5)" in out.result.detail
+    # the burst's 6, or 7+ when a random drop (2 %) falls right next to it
+    lost = re.search(r"(\d+) consecutive frames lost \(limit 5\)", out.result.detail)
+    assert lost and int(lost.group(1)) >= 6, out.result.detail
     assert output_after == 0.0
     run = load_run(out.log_path)
     n = len(run["/srarm/measurement"]["volts"])
@@ -96,77 +100,163 @@ def test_a_burst_of_lost_frames_stops_the_run_safely_and_the_log_says_why(tmp_pa
     stop = [e for e in events(run) if e["kind"] == "stop"]
     assert stop and stop[-1]["reason"] == "safety" and "consecutive frames lost" in stop[-1]["detail"]
     counts = json.loads(next(e for e in events(run) if e["reason"] == "counts")["detail"])
-    assert counts["link"]["max_gap"] >= 6 and counts["link"]["lost"] >= 6
+    assert counts["link"]["max_gap"] >= int(lost.group(1)) and counts["link"]["lost"] >= 6
     assert json.loads(run.metadata["srarm"]["hardware"])["interlock"]["status"] == "OVERRIDDEN"
 
 
 def test_unplugging_ends_the_run_with_zero_volts_a_clear_message_and_a_complete_log(tmp_path):
-    emu = Emulator(LAB, faults=FaultSpec(unplug=1.2))
+    emu = Emulator(LAB, faults=FaultSpec(unplug=1.2), fault_clock="start")
     emu.start()
     with pytest.raises(OSError, match=r"link lost on (read|write) \(device unplugged or closed its end\?\)"):
         run_hardware(RunConfig(scenario="step", params="lab-arm", duration=5.0, out=tmp_path, plots=False),
-                     options(f"{emu.url}?timeout=0.5"))
+                     options(f"{emu.url}?timeout=0.5&watchdog_ms=200"))
     emu._thread.join(timeout=5.0)             # the device runs on unheard until its watchdog trips
-    assert emu.stats.unplugged and emu.device.watchdog_tripped
-    assert emu.device.output == 0.0 and emu.twin.data.ctrl[0] == 0.0
+    assert emu.stats.unplugged and emu.device.watchdog_tripped, emu.report()
+    assert emu.device.output == 0.0 and emu.twin.data.ctrl[0] == 0.0, emu.report()
     emu.close()
     run = load_run(tmp_path / "run.mcap")
     n = len(run["/srarm/measurement"]["volts"])
     assert 100 < n < 5000 and len(run["/srarm/reference"]["volts"]) == n
     assert run["/srarm/command"]["volts"][-1] == 0.0
     stop = [e for e in events(run) if e["kind"] == "stop"]
+    assert stop[-1]["reason"] == "error" and "link lost" in stop[-1]["detail"]
+    # the log is complete up to the failure: the stop's tick follows the last logged tick, past
+    # the device ticks the host skipped just before it (each skip is logged as a "missed" event)
     last_tick = round(run.time("/srarm/measurement")[-1] / 1e-3)
-    assert stop[-1]["reason"] == "error" and "link lost" in stop[-1]["detail"] and stop[-1]["tick"] == last_tick + 1
+    skipped = sum(int(re.match(r"(\d+) device tick", e["detail"]).group(1)) for e in events(run)
+                  if e["kind"] == "clock" and e["reason"] == "missed" and e["tick"] == stop[-1]["tick"])
+    assert stop[-1]["tick"] == last_tick + 1 + skipped, (stop[-1], last_tick, skipped)
 
 
-def test_a_stalled_device_trips_the_host_watchdog_and_a_disconnected_sensor_the_supervisor(tmp_path):
-    with Emulator(LAB, faults=FaultSpec(stall=(0.8, 0.3))) as emu:
+def test_a_stalled_device_trips_the_host_watchdog(tmp_path):
+    """A 150 ms stall 0.8 s into the run: the host's 50 ms timeout trips, and the device, back
+    well inside the host's 200 ms confirm window, confirms the 0 V it is then sent. (The device
+    watchdog is 500 ms here, as in every test where it is not the subject: a host starved for
+    50 ms on a loaded machine would trip the default one first.)"""
+    with Emulator(LAB, faults=FaultSpec(stall=(0.8, 0.15)), fault_clock="start") as emu:
         emu.start()
-        out = run_hardware(RunConfig(scenario="step", params="lab-arm", duration=3.0, out=tmp_path / "a", plots=False),
-                           options(f"{emu.url}?timeout=0.1"))
+        out = run_hardware(RunConfig(scenario="step", params="lab-arm", duration=3.0, out=tmp_path, plots=False),
+                           options(f"{emu.url}?timeout=0.05&watchdog_ms=500"))
+        output = emu.device.output
     assert out.result.reason == "safety" and "no sample from the device" in out.result.detail
-    with Emulator(LAB, faults=FaultSpec(disconnect=(0.6, None))) as emu:
+    assert output == 0.0 and out.summary["stop"]["ticks"] < 1500
+
+
+def test_a_disconnected_sensor_makes_the_device_report_a_sensor_fault(tmp_path):
+    """The emulator's "disconnect" (an open wiper at the positive rail) 0.6 s into the run: the
+    device flags SENSOR_FAULT after SENSOR_FAULT_SAMPLES samples at the rail and puts 0 V out
+    itself; the host stops on the flag, before the supervisor's own stuck-at-rail check (200)."""
+    from hardware.device import SENSOR_FAULT_SAMPLES
+
+    with Emulator(LAB, faults=FaultSpec(disconnect=(0.6, None)), fault_clock="start") as emu:
         emu.start()
-        out = run_hardware(RunConfig(scenario="step", params="lab-arm", duration=3.0, out=tmp_path / "b", plots=False),
-                           options(f"{emu.url}?timeout=0.5", max_rate=None, stuck_ticks=20))
-        assert emu.device.output == 0.0
-    assert out.result.reason == "safety" and "stuck at a rail" in out.result.detail
+        out = run_hardware(RunConfig(scenario="step", params="lab-arm", duration=3.0, out=tmp_path, plots=False),
+                           options(f"{emu.url}?timeout=0.5&watchdog_ms=500", max_rate=None))
+        assert emu.device.output == 0.0 and emu.device.sensor_fault and emu.device.stats.sensor_faults == 1
+    assert out.result.reason == "safety" and "device reports a sensor fault" in out.result.detail
+    assert f"for {SENSOR_FAULT_SAMPLES} samples" in out.result.detail
+    run = load_run(out.log_path)
+    y, ticks = run["/srarm/measurement"]["volts"], np.round(run.time("/srarm/measurement") / 1e-3).astype(int)
+    at_rail = ticks[np.abs(y) > 9.99]
+    assert 1 <= len(at_rail) < SENSOR_FAULT_SAMPLES        # the host stopped at the device's flag
+    assert out.result.ticks - at_rail[0] <= SENSOR_FAULT_SAMPLES
+    assert run["/srarm/command"]["volts"][-1] == 0.0
+
+
+def _twin_with_the_same_timing(config: RunConfig, emu: Emulator, host_ticks: np.ndarray,
+                               host_y: np.ndarray) -> np.ndarray:
+    """The emulator run replayed on a lockstep twin with the same timing: the controller steps
+    only on the ticks the host ran (`host_ticks`, counted from the device tick its clock started
+    on), over each device period the twin holds the command the device had on its DAC then
+    (each Sample's cmd_tick: late commands act late), periods the emulator itself overran are
+    stepped too, and what crossed the wire is rounded to float32 as the protocol does.
+    host_y: the readings the host logged (they place its tick 0 among the device's).
+    Returns the replayed angle volts at host_ticks."""
+    from hardware import SafetyLimits, SafetySupervisor, VoltageRange
+    from hardware.protocol import NO_TICK, Sample, decode
+    from srarm_twin.experiment import prepare
+    from srarm_twin.twin import Twin
+
+    f32 = lambda v: float(np.float32(v))  # noqa: E731
+    samples = [m for m in (decode(unframe(f[:-1]))[0] for f in emu.stats.frames) if type(m) is Sample]
+    samples = samples[next(i for i, m in enumerate(samples) if m.tick == 0 and m.cmd_tick == NO_TICK):]
+    assert [m.tick for m in samples] == list(range(len(samples)))
+    # the host's tick 0 is the device tick its clock started on (0, or later when the host came
+    # late): the one offset at which the host's readings are the device's samples
+    ain = np.array([m.ain for m in samples])
+    offsets = [t0 for t0 in range(len(ain) - int(host_ticks[-1]))
+               if np.array_equal(ain[host_ticks + t0], host_y)]
+    assert len(offsets) == 1, f"the host's readings are the device's samples at offsets {offsets}"
+    t0 = offsets[0]
+    prep = prepare(config)
+    full = VoltageRange(-LAB.daq.range, LAB.daq.range)
+    supervisor = SafetySupervisor(SafetyLimits.for_hardware(full, full, watchdog=None), period=prep.period)
+    twin = Twin(LAB, control_period=prep.period)
+    overran = dict(emu.stats.overruns_at)
+    run_on = set((host_ticks + t0).tolist())
+    refs, commands, y_at = prep.references, {}, {}
+    for j in range(int(host_ticks[-1] + t0) + 1):
+        y = f32(twin.measure())
+        if j in run_on:
+            y_at[j] = y
+            supervisor.check_measurement(j - t0, y)
+            commands[j] = f32(supervisor.filter_command(j - t0, prep.controller.step(float(refs[j - t0]), y)))
+        held = samples[j + 1].cmd_tick if j + 1 < len(samples) else NO_TICK
+        twin.apply_command(commands.get(held, 0.0) if held != NO_TICK else 0.0)
+        twin.advance(1 + overran.get(j, 0))
+    return np.array([y_at[j] for j in (host_ticks + t0).tolist()])
+
+
+def _fit(y: np.ndarray, ref: np.ndarray) -> float:
+    return 100 * (1 - np.linalg.norm(y - ref) / np.linalg.norm(ref - ref.mean()))
 
 
 def test_afir_through_the_emulator_tracks_like_the_twin(tmp_path, capsys):
+    """The issue's bar: the angle of a 3 s AFIR square-wave run through the emulator fits the
+    direct twin run at >= 98 %. That holds for a clean run (no tick missed by the host, no
+    command applied late, no emulator overrun). On a loaded machine those timing effects are
+    the machine's, not the protocol's: every run is therefore also compared with the twin
+    replayed under the very same timing (`_twin_with_the_same_timing`), which it must match
+    (>= 99.9 %; it is exact in practice), and the plain fit of an unclean run is printed."""
     config = RunConfig(scenario="square", params="lab-arm", duration=3.0, out=tmp_path / "twin", plots=False)
     twin = run_experiment(config)
     validation = validation_stub(tmp_path / "validation.json", config)
     # real time on a shared 2-core machine: both sides ask for SCHED_FIFO (granted or not)
-    with Emulator(LAB, fifo=20) as emu:
+    with Emulator(LAB, fifo=20, keep_frames=True) as emu:
         emu.start()
         hw = run_hardware(dataclasses.replace(config, out=tmp_path / "emu"),
-                          options(f"{emu.url}?timeout=0.5", override_interlock=False, validation=validation,
+                          options(f"{emu.url}?timeout=0.5&watchdog_ms=500", override_interlock=False,
+                                  validation=validation,
                                   tuning=TuningRequest(fifo=20)))
+        emu.stop()
         device = dict(vars(emu.device.stats))
         fifo = emu.fifo_result
-    assert hw.result.completed, hw.result.detail
+        assert hw.result.completed, hw.result.detail
+        b = load_run(hw.log_path)
+        t_emu, y_emu = b.time("/srarm/measurement"), b["/srarm/measurement"]["volts"]
+        ticks = np.round(t_emu / 1e-3).astype(int)     # ticks the host missed are not in its log
+        same_timing = _twin_with_the_same_timing(config, emu, ticks, y_emu)
+        overruns = emu.stats.overruns
     assert hw.summary["hardware"]["interlock"] == "passed"
-    a, b = load_run(twin.log_path), load_run(hw.log_path)
-    y_twin = a["/srarm/measurement"]["volts"]
-    t_emu, y_emu = b.time("/srarm/measurement"), b["/srarm/measurement"]["volts"]
-    ticks = np.round(t_emu / 1e-3).astype(int)     # ticks the host missed are not in its log
-    ref = y_twin[ticks]
-    fit = 100 * (1 - np.linalg.norm(y_emu - ref) / np.linalg.norm(ref - ref.mean()))
+    y_twin = load_run(twin.log_path)["/srarm/measurement"]["volts"]
+    fit = _fit(y_emu, y_twin[ticks])
+    fit_timed = _fit(y_emu, same_timing)
+    worst = float(np.max(np.abs(y_emu - same_timing)))
     latency = hw.hardware["link"]["command_latency_ticks"]
-    on_time = latency.get("0", 0) / max(1, sum(latency.values()))
+    late = sum(v for k, v in latency.items() if k != "0")
+    missed = hw.hardware["clock"]["missed"]
+    clean = missed == 0 and late == 0 and device["late_commands"] == 0 and overruns == 0
     with capsys.disabled():
-        print(f"\n  AFIR square 3 s on lab-arm, emulator vs twin: angle fit {fit:.2f} %, host missed "
-              f"{hw.hardware['clock']['missed']} ticks; commands applied late by (ticks: count) {latency} "
-              f"({100 * on_time:.1f} % on time); device saw {device['late_commands']} late commands; "
-              f"SCHED_FIFO: {fifo}")
-    missed = hw.hardware["clock"]["missed"] / hw.result.ticks
-    if missed > 0.02 and fit < 98.0:
-        # each missed tick is a controller step not taken and a command held: on an overloaded
-        # machine (other jobs on both cores; the pty's bytes cross the kernel on a normal-priority
-        # worker even when both ends run SCHED_FIFO) this is not the protocol's doing
-        pytest.skip(f"no real time to be had here: {100 * missed:.1f} % of ticks missed (fit {fit:.2f} %)")
-    assert fit >= 98.0
+        print(f"\n  AFIR square 3 s on lab-arm, emulator vs twin: angle fit {fit:.2f} % "
+              f"({'clean run' if clean else 'not clean'}), vs the twin with the same timing {fit_timed:.3f} % "
+              f"(max |dy| {worst:.2g} V); host missed {missed} ticks, emulator overran {overruns}; "
+              f"commands applied late by (ticks: count) {latency}; device saw "
+              f"{device['late_commands']} late commands; SCHED_FIFO: {fifo}")
+    # the replay is exact in practice (max |dy| 0 V): the emulator and the protocol add nothing
+    # but timing; 99.9 % leaves room only for a rounding difference, not for a divergence
+    assert fit_timed >= 99.9, f"the emulator does not reproduce the twin under its own timing (max |dy| {worst} V)"
+    if clean:
+        assert fit >= 98.0
     assert np.max(np.abs(y_twin)) > 3.0          # it did track the +4 V step
 
 
@@ -188,9 +278,11 @@ def test_emulate_command_prints_the_pty_and_serves_a_host(tmp_path):
                              "--stats", str(tmp_path / "stats.json")],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
+        ready, _, _ = select.select([proc.stdout], [], [], 60.0)   # never wait forever for it
+        assert ready, "`srarm-twin emulate` printed no pty path within 60 s"
         path = proc.stdout.readline().strip()
         assert path.startswith("/dev/")
-        with open_daq(f"serial://{path}?timeout=0.5") as daq:
+        with open_daq(f"serial://{path}?timeout=0.5&watchdog_ms=500") as daq:
             clock = daq.native_clock(1e-3)
             clock.policy = OverrunPolicy.never()
             clock.start()
