@@ -230,7 +230,8 @@ def _script() -> list[tuple]:
     """Hello, Start, commands, a late one, a lost and a corrupt frame, the watchdog, a Start
     again, a sensor at the rail (open wiper) until the fault, an overrun, Stop."""
     seq = iter(range(1000))
-    steps: list[tuple] = [("rx", encode(Hello(1000, 5), next(seq))), ("tick", 2048, 1), ("rx", encode(Start(), next(seq)))]
+    steps: list[tuple] = [("rx", encode(Hello(1000, 5), next(seq))), ("tick", 2048, 1),
+                          ("rx", encode(Start(), next(seq)))]
     for k in range(6):
         steps.append(("tick", 2048 + 300 * k, 1))
         if k != 3:

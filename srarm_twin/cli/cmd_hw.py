@@ -38,7 +38,8 @@ The supervisor clamps the command to the DAQ's range and its slew to --slew, and
 run with the output at 0 V on: a reading beyond --soft-limits, a reading that is NaN, out of
 range, stuck at a rail (--stuck-ticks) or jumps faster than --max-rate, no measurement for
 --watchdog s, too many missed ticks (--max-consecutive-misses, --miss-window/--max-miss-rate),
-a lost link, the device's watchdog, SIGINT/SIGTERM, or the e-stop (a key, SIGUSR1, SIGQUIT).
+a lost link, the device's watchdog or sensor fault, SIGINT/SIGTERM, or the e-stop (a key, SIGUSR1,
+SIGQUIT).
 Every trip and missed tick is logged on /srarm/event."""
 
 
