@@ -20,7 +20,7 @@ CRC-16 frames, the device's own 1 kHz clock, its watchdog), paced in real time. 
 hardware run to it:
 
   srarm-twin emulate --preset lab-arm &            # prints e.g. /dev/pts/7
-  srarm-twin hw run --daq serial:///dev/pts/7 --scenario square --duration 10 --out runs/emu ...
+  srarm-twin hw run --daq serial:///dev/pts/7 --preset lab-arm --scenario square --duration 10 --out runs/emu ...
 
 --faults injects faults, comma-separated (times in device seconds from the start):
   drop=P, flip=P, truncate=P     per device->host frame: drop it, flip one bit, cut it short

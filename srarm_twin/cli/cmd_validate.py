@@ -36,7 +36,8 @@ Writes DIR/validation.json (every check, value, threshold, worst variant and its
 sha256 of the controller's full config TOML and of the parameter TOML, spreads, seed,
 versions), DIR/validation.md and PNG plots (error envelopes over all variants, the worst
 variant's run, the nominal runs, margins). `srarm-twin hw run` refuses to start unless a
-passing validation.json matches its controller config and parameters.
+passing validation.json matches its controller (name or module:Class), its full config, its
+control rate and its parameters (sensor.seed and the documentation fields aside).
 
 Exit status: 0 passed, 1 failed, 2 bad input."""
 

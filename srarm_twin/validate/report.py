@@ -254,8 +254,8 @@ def markdown(result: ValidationResult, record: dict[str, Any], images: list[str]
         f"| sweep | {len(result.variants)} variants × {cfg.sweep_duration:g} s of `{cfg.sweep_scenario}`, seed {cfg.seed}, "
         f"{record['sweep']['executor']}, {result.sweep_wall_time:.1f} s wall for all runs |",
         f"| command | `{cfg.command_line}` |", "",
-        "The interlock (`srarm-twin hw run`) accepts this file only for exactly this controller config "
-        "and parameter set (their sha256 above, in full in validation.json).", "",
+        "The interlock (`srarm-twin hw run`) accepts this file only for exactly this controller, its "
+        "config, this control rate and this parameter set (their sha256 above, in full in validation.json).", "",
     ]
     lines += ["## Checks", ""]
     lines += ["| scope | check | verdict | worst value | threshold | worst variant | where |",
