@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import time
 from collections import Counter
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy.typing as npt
@@ -85,28 +85,47 @@ class SerialDAQ(PacedDAQ):
     # -- handshake ------------------------------------------------------------------------------
     def _hello(self, timeout: float) -> Info:
         period_us = round(1e6 / self.rate)
-        deadline = time.monotonic() + timeout
         tries = 0
-        while time.monotonic() < deadline:
-            self.link.send(Hello(period_us, self.watchdog_ms))
+
+        def hello() -> Hello:
+            nonlocal tries
             tries += 1
-            end = min(deadline, time.monotonic() + timeout / 4)
+            return Hello(period_us, self.watchdog_ms)
+
+        def accept(msg: Any) -> Info | None:
+            if isinstance(msg, Info):
+                if msg.period_us != period_us:
+                    raise DAQError(f"{self.url}: device runs at period {msg.period_us} µs, "
+                                   f"asked for {period_us} µs (rate {self.rate:g} Hz)")
+                return msg
+            if isinstance(msg, Fault) and msg.code == FaultCode.BAD_VERSION:
+                raise DAQError(f"{self.url}: device refused protocol version {VERSION}; "
+                               "flash the firmware of this release (hardware/firmware/)")
+            return None
+
+        info = self._until_answered(hello, accept, timeout=timeout, resend_every=timeout / 4)
+        if info is None:
+            raise DAQError(f"{self.url}: no answer to Hello within {timeout:g} s ({tries} tries, "
+                           f"{self.link.stats.bad_frames} bad frames); is the bridge firmware running "
+                           "and the baud rate right?")
+        return info
+
+    def _until_answered(self, message: Callable[[], Any], accept: Callable[[Any], Any], *,
+                        timeout: float, resend_every: float) -> Any:
+        """Send message(), again every resend_every s (frames may be lost either way), until
+        accept(reply) returns something other than None, or timeout s pass (then None)."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            self.link.send(message())
+            end = min(deadline, time.monotonic() + resend_every)
             while time.monotonic() < end:
                 got = self.link.receive(end - time.monotonic())
                 if got is None:
                     break
-                msg, _ = got
-                if isinstance(msg, Info):
-                    if msg.period_us != period_us:
-                        raise DAQError(f"{self.url}: device runs at period {msg.period_us} µs, "
-                                       f"asked for {period_us} µs (rate {self.rate:g} Hz)")
-                    return msg
-                if isinstance(msg, Fault) and msg.code == FaultCode.BAD_VERSION:
-                    raise DAQError(f"{self.url}: device refused protocol version {VERSION}; "
-                                   "flash the firmware of this release (hardware/firmware/)")
-        raise DAQError(f"{self.url}: no answer to Hello within {timeout:g} s ({tries} tries, "
-                       f"{self.link.stats.bad_frames} bad frames); is the bridge firmware running "
-                       "and the baud rate right?")
+                result = accept(got[0])
+                if result is not None:
+                    return result
+        return None
 
     # -- PacedDAQ -------------------------------------------------------------------------------
     def _begin(self, period: float) -> None:
@@ -195,20 +214,17 @@ class SerialDAQ(PacedDAQ):
                 raise DAQError(f"{self.url}: device did not confirm Stop (0 V) within "
                                f"{self.confirm_timeout * 1e3:.0f} ms")
             return
-        deadline = time.monotonic() + self.confirm_timeout
-        while time.monotonic() < deadline:
-            self.link.send(Command(self._tick, 0.0))
-            end = min(deadline, time.monotonic() + 0.005)
-            while time.monotonic() < end:
-                got = self.link.receive(end - time.monotonic())
-                if got is None:
-                    break
-                msg, _ = got
-                if isinstance(msg, Sample):
-                    self.last = msg
-                    self._tick = msg.tick
-                    if msg.aout == 0.0:
-                        return
+        def accept(msg: Any) -> bool | None:
+            if isinstance(msg, Sample):
+                self.last = msg
+                self._tick = msg.tick
+                if msg.aout == 0.0:
+                    return True
+            return None
+
+        if self._until_answered(lambda: Command(self._tick, 0.0), accept, timeout=self.confirm_timeout,
+                                resend_every=0.005):
+            return
         raise DAQError(f"{self.url}: device did not confirm 0 V within {self.confirm_timeout * 1e3:.0f} ms")
 
     def _stop_confirmed(self, timeout: float) -> bool:
