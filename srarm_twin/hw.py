@@ -124,10 +124,13 @@ class Tee:
 
 
 def check_interlock(options: HardwareOptions, controller_toml: str, params_toml: str, *,
-                    controller_name: str, rate_hz: float, stream: TextIO | None = None) -> dict[str, Any]:
+                    controller_name: str, rate_hz: float, scenario: dict[str, Any] | None = None,
+                    duration: float | None = None, stream: TextIO | None = None) -> dict[str, Any]:
     """The interlock's verdict for the log metadata; InterlockError (a RuntimeError) when refused.
     controller_name and rate_hz: the controller ("afir", "module:Class", ...) and control rate the
-    run uses, checked against the validation record with the config and parameter hashes.
+    run uses, checked against the validation record with the config and parameter hashes;
+    scenario (a `Scenario.to_mapping()`) and duration (s): what it runs, which the validation
+    must have covered.
     (The override's warning is printed by run_hardware once the DAQ is open, before anything moves.)"""
     stream = sys.stderr if stream is None else stream
     if options.override_interlock:
@@ -138,7 +141,8 @@ def check_interlock(options: HardwareOptions, controller_toml: str, params_toml:
         raise InterlockError("a hardware run needs --validation FILE (the validation.json written by "
                              "`srarm-twin validate` for this controller and parameter set) or --override-interlock")
     record = require_validation(options.validation, controller_name=controller_name, rate_hz=rate_hz,
-                                controller_config_toml=controller_toml, params_toml=params_toml)
+                                controller_config_toml=controller_toml, params_toml=params_toml,
+                                scenario=scenario, duration=duration)
     return {"status": "passed", "validation": str(options.validation), "hashes": record.get("hashes", {}),
             "controller": controller_name, "rate_hz": rate_hz}
 
@@ -172,7 +176,9 @@ def run_hardware(config: RunConfig, options: HardwareOptions, *, stream: TextIO 
     config = dataclasses.replace(config, daq=options.daq, params=hardware_params(config, options.daq))
     prep = prepare(config)
     interlock = check_interlock(options, prep.controller.config_toml(), prep.params.to_toml(),
-                                controller_name=prep.controller_name, rate_hz=config.rate, stream=stream)
+                                controller_name=prep.controller_name, rate_hz=config.rate,
+                                scenario=prep.scenario.to_mapping(), duration=len(prep.references) * prep.period,
+                                stream=stream)
     out = Path(config.out)
     out.mkdir(parents=True, exist_ok=True)
     log_path = out / "run.mcap"

@@ -34,9 +34,17 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
-SCHEMA = "srarm-twin/validation/2"
-"""Version 2: params hashed by `params_hash` (seed and documentation left out), rate and
-controller name checked. A version 1 record must be validated again."""
+SCHEMA = "srarm-twin/validation/3"
+"""Version 3: the record carries a digest of its own content and the sha256 of the code that
+wrote it; the interlock also checks the suite (the hardware run's scenario, at least as long)
+and the number of variants. Version 2 added `params_hash`, rate and controller name. An older
+record must be validated again."""
+
+MIN_VARIANTS = 64
+"""The fewest Monte-Carlo variants a validation that unlocks hardware must have passed."""
+
+PACKAGES = ("controllers", "hardware", "srarm_twin")
+"""The packages whose source `code_hash` covers (.py, .xml, .toml files)."""
 
 #: Dotted keys of a parameter set that `params_hash` leaves out: simulation-only (the sensor
 #: noise generator's seed) and documentation. Everything else is the twin and is hashed.
@@ -92,6 +100,38 @@ def _plain(value: Any) -> Any:
     return str(value)  # TOML dates and times
 
 
+def code_hash(controller_name: str = "afir") -> str:
+    """sha256 (hex) of the code a validation ran: every .py, .xml and .toml file of PACKAGES
+    (by relative path and content), and, for a "module:Class" controller, that module's source.
+    A validation binds to it, so changed code (the project's or the controller's) validates again."""
+    import importlib.util
+
+    digest = hashlib.sha256()
+    here = Path(__file__).resolve().parent.parent
+    roots = [here / name for name in PACKAGES]
+    models = Path(__file__).resolve().parent / "models"
+    if not models.is_dir():
+        models = here / "models"   # a source checkout: package-dir maps srarm_twin.models to models/
+    roots.append(models)
+    for root in roots:
+        for f in sorted(root.rglob("*")):
+            if f.suffix in (".py", ".xml", ".toml") and "__pycache__" not in f.parts and f.is_file():
+                digest.update(str(f.relative_to(root.parent)).encode() + b"\0" + f.read_bytes() + b"\0")
+    module = str(controller_name).split(":", 1)[0] if ":" in str(controller_name) else None
+    if module:
+        spec = importlib.util.find_spec(module) if not module.endswith(".py") else None
+        origin = Path(module) if spec is None else Path(spec.origin or "")
+        if origin.is_file():
+            digest.update(b"controller\0" + origin.read_bytes())
+    return digest.hexdigest()
+
+
+def record_digest(record: dict[str, Any]) -> str:
+    """sha256 (hex) of a validation record's content, its "digest" field left out."""
+    body = {k: v for k, v in record.items() if k != "digest"}
+    return _data_hash(body)
+
+
 def full_controller_toml(controller: str, toml_text: str) -> str:
     """The controller config as its full TOML (every field), from possibly partial TOML text."""
     from controllers import controller_class
@@ -121,13 +161,18 @@ def _controller_key(name: str) -> str:
 
 
 def require_validation(validation_path: str | Path, *, controller_name: str, rate_hz: float,
-                       controller_config_toml: str, params_toml: str) -> dict:
+                       controller_config_toml: str, params_toml: str,
+                       scenario: dict[str, Any] | None = None, duration: float | None = None) -> dict:
     """The validation record at validation_path, if it passed and matches; InterlockError otherwise.
 
     controller_name: the controller as the hardware run makes it ("afir", "pid", "none" or
     "module:Class", as given to `make_controller`). rate_hz: its control rate, Hz.
     controller_config_toml: the config it will use (ideally Controller.config_toml()).
     params_toml: the parameter set it runs against (TwinParams.to_toml()).
+    scenario: the scenario it runs (`Scenario.to_mapping()`), duration its length, s: the
+    validation must have run that scenario on the nominal twin for at least that long.
+    Besides matching, the record must be intact (its digest), written by this code
+    (`code_hash`), have at least one check and MIN_VARIANTS variants in its sweep.
     """
     path = Path(validation_path)
     if not path.is_file():
@@ -145,17 +190,28 @@ def require_validation(validation_path: str | Path, *, controller_name: str, rat
     if record.get("schema") != SCHEMA:
         raise InterlockError(f"validation {str(path)!r} is of schema {record.get('schema')!r}, this srarm-twin "
                              f"checks {SCHEMA!r} (its hashes are computed differently); validate again")
+    if record.get("digest") != record_digest(record):
+        raise InterlockError(f"validation {str(path)!r} was edited after `srarm-twin validate` wrote it "
+                             "(its content does not match its digest); validate again")
+    if not record.get("checks"):
+        raise InterlockError(f"validation {str(path)!r} ran no checks (an empty suite and no variants): "
+                             "it shows nothing; validate with the default suite")
     if record.get("passed") is not True:
         failed = record.get("failed") or []
         listed = ", ".join(failed[:6]) + (f" and {len(failed) - 6} more" if len(failed) > 6 else "")
         raise InterlockError(f"validation {str(path)!r} did not pass (failed: {listed or 'unknown'}); "
                              "fix the controller and validate again")
+    _require_coverage(record, path, scenario, duration)
     validated = (record.get("controller") or {}).get("name")
     if validated is None or _controller_key(validated) != _controller_key(controller_name):
         raise InterlockError(
             f"controller {controller_name!r} is not the validated one: {str(path)!r} validated {validated!r}; "
             "another controller class is another controller, even with the same config fields: validate it first"
         )
+    if record.get("code") != code_hash(controller_name):
+        raise InterlockError(f"validation {str(path)!r} was written by other code (code sha256 "
+                             f"{str(record.get('code'))[:12]}…, this srarm-twin and controller are "
+                             f"{code_hash(controller_name)[:12]}…): the code changed since; validate again")
     want_rate = record.get("rate_hz")
     try:
         same_rate = math.isclose(float(want_rate), float(rate_hz), rel_tol=1e-9)
@@ -182,3 +238,32 @@ def require_validation(validation_path: str | Path, *, controller_name: str, rat
             f"in {str(path)!r} (validated on {name!r}); validate against these parameters first"
         )
     return record
+
+
+def _require_coverage(record: dict[str, Any], path: Path, scenario: dict[str, Any] | None,
+                      duration: float | None) -> None:
+    """InterlockError unless the record swept enough variants and ran the run's scenario."""
+    variants = record.get("variants")
+    if not isinstance(variants, int) or variants < MIN_VARIANTS:
+        raise InterlockError(f"validation {str(path)!r} swept {variants!r} variants; hardware needs at least "
+                             f"{MIN_VARIANTS} (validate with --variants {MIN_VARIANTS} or more)")
+    if scenario is None:
+        return
+    name = scenario.get("name")
+    scopes = record.get("scopes") or {}
+    same = [s for key, s in scopes.items() if key.startswith("nominal/")
+            and _same_signal(s.get("scenario") or {}, scenario)]
+    if not same:
+        validated = sorted(k.split("/", 1)[1] for k in scopes if k.startswith("nominal/"))
+        raise InterlockError(f"validation {str(path)!r} did not run scenario {name!r} on the nominal twin "
+                             f"(it ran {', '.join(validated) or 'none'}); validate with --suite including {name}")
+    longest = max(float(s.get("duration") or 0.0) for s in same)
+    if duration is not None and longest + 1e-9 < duration * (1 - 1e-9):
+        raise InterlockError(f"validation {str(path)!r} ran scenario {name!r} for {longest:g} s, this run is "
+                             f"{duration:g} s: validate it at least as long (--duration {duration:g})")
+
+
+def _same_signal(validated: dict[str, Any], run: dict[str, Any]) -> bool:
+    """Whether two scenario mappings are the same signal (duration and documentation aside)."""
+    run = json.loads(json.dumps(run, default=_plain))   # as it reads back from validation.json
+    return validated.get("kind") == run.get("kind") and validated.get("signal") == run.get("signal")

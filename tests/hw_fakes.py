@@ -307,19 +307,35 @@ class TweakedAFIR(AFIRController):  # type: ignore[misc, valid-type]
         return 2.0 * super().step(r, y)
 
 
+class ReturnsHuge(AFIRController):  # type: ignore[misc, valid-type]
+    """A controller that commands 1e9 V whatever it sees ("hw_fakes:ReturnsHuge")."""
+
+    def step(self, r, y):
+        super().step(r, y)
+        return 1e9 if isinstance(r, float) else 1e9 + 0 * r
+
+
 def validation_stub(path, config, *, passed: bool = True):
     """A validation.json for RunConfig `config` as `srarm-twin validate` writes it (the fields
-    the interlock reads: schema, verdict, controller name, rate, hashes)."""
+    the interlock reads: schema, verdict, controller name, rate, hashes, the run's scenario as
+    its one nominal scope, MIN_VARIANTS variants, code hash and digest)."""
     import json
 
     from srarm_twin.experiment import prepare
-    from srarm_twin.interlock import SCHEMA, config_hash, full_controller_toml, params_hash
+    from srarm_twin.interlock import (MIN_VARIANTS, SCHEMA, code_hash, config_hash, full_controller_toml,
+                                      params_hash, record_digest)
 
     prep = prepare(config)
-    path.write_text(json.dumps({
+    sc = json.loads(json.dumps(prep.scenario.to_mapping()))
+    record = {
         "schema": SCHEMA, "passed": passed, "failed": [] if passed else ["steady_state_error"],
         "controller": {"name": prep.controller_name}, "params": {"name": prep.params.name}, "rate_hz": config.rate,
+        "variants": MIN_VARIANTS, "checks": [{"key": "nominal/run/steady_state_error", "passed": passed}],
+        "scopes": {f"nominal/{sc['name']}": {"scenario": sc, "duration": len(prep.references) * prep.period}},
         "hashes": {"controller_config": config_hash(full_controller_toml(prep.controller_name,
                                                                          prep.controller.config_toml())),
-                   "params": params_hash(prep.params.to_toml())}}))
+                   "params": params_hash(prep.params.to_toml())},
+        "code": code_hash(prep.controller_name)}
+    record["digest"] = record_digest(record)
+    path.write_text(json.dumps(record))
     return path

@@ -209,3 +209,18 @@ def test_realtime_tuning_comes_last_after_the_logger_and_its_writer(tmp_path, mo
 
     if default_writer_mode() == "process":
         assert seen["spawned_before"] >= 1     # the log writer's child exists before the tuning
+
+
+def test_an_empty_validation_of_a_huge_controller_unlocks_nothing(tmp_path, capsys):
+    """`validate --suite none --variants 0` ran nothing: it fails, and `hw run` refuses it."""
+    out = tmp_path / "val"
+    code = main(["validate", "--preset", "lab-arm", "--controller", "hw_fakes:ReturnsHuge", "--suite", "none",
+                 "--variants", "0", "--workers", "1", "--no-plots", "--out", str(out)])
+    printed = capsys.readouterr().out
+    assert code == 1 and "FAILED (0/0 checks" in printed and "unlocks no hardware" in printed
+    args = [*RUN, "--controller", "hw_fakes:ReturnsHuge", "--validation", str(out / "validation.json"),
+            "--out", str(tmp_path / "run")]
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "ran no checks" in err[0]
+    assert not (tmp_path / "run" / "run.mcap").exists()

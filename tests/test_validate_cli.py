@@ -11,7 +11,7 @@ from srarm_twin import load_params
 from srarm_twin.cli import main
 from srarm_twin.interlock import InterlockError, require_validation
 
-TINY = ["validate", "--preset", "thesis-square", "--suite", "step", "--duration", "4", "--variants", "3",
+TINY = ["validate", "--preset", "thesis-square", "--suite", "step", "--duration", "4", "--variants", "64",
         "--sweep-duration", "3", "--workers", "1", "--no-plots"]
 
 
@@ -41,7 +41,7 @@ def test_a_tiny_validation_writes_its_outputs_and_feeds_the_interlock(tmp_path, 
     assert code == 0, printed
     assert "PASSED" in printed and "nominal/hold: ok" in printed
     record = json.loads((out / "validation.json").read_text())
-    assert record["passed"] and record["seed"] == 5 and record["variants"] == 3
+    assert record["passed"] and record["seed"] == 5 and record["variants"] == 64
     assert record["spreads"]["link.mass"]["width"] == 0.2 and "gear.backlash" not in record["spreads"]
     assert record["thresholds"]["steady_state"] == 2.0
     assert set(record["scopes"]) == {"nominal/step", "nominal/hold", "sweep/square"}

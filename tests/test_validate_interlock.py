@@ -9,20 +9,35 @@ import pytest
 
 from controllers import AFIRConfig, PIDConfig, make_controller
 from srarm_twin import load_params
-from srarm_twin.interlock import SCHEMA, InterlockError, config_hash, params_hash, require_validation
+from srarm_twin.interlock import (MIN_VARIANTS, SCHEMA, InterlockError, code_hash, config_hash, params_hash,
+                                  record_digest, require_validation)
+from srarm_twin.scenarios import scenario
 
 AFIR = AFIRConfig().to_toml()
 LAB = load_params("lab-arm").to_toml()
 RUN = {"controller_name": "afir", "rate_hz": 1000.0}   # what the hardware run says it runs
 
 
+SQUARE = scenario("square").to_mapping()
+
+
+def seal(record, controller="afir"):
+    """What `srarm-twin validate` adds last: the code's sha256 and the record's digest."""
+    record["code"] = code_hash(controller)
+    record["digest"] = record_digest(record)
+    return record
+
+
 def write_record(path, *, passed=True, controller="afir", config=AFIR, params=LAB, failed=(), rate=1000.0,
-                 schema=SCHEMA):
+                 schema=SCHEMA, variants=MIN_VARIANTS, suite=(SQUARE,), checks=1):
     record = {"schema": schema, "passed": passed, "failed": list(failed),
               "controller": {"name": controller, "config_toml": config},
-              "params": {"name": "lab-arm", "toml": params}, "rate_hz": rate,
+              "params": {"name": "lab-arm", "toml": params}, "rate_hz": rate, "variants": variants,
+              "checks": [{"key": f"nominal/square/check{i}", "passed": passed} for i in range(checks)],
+              "scopes": {f"nominal/{sc['name']}": {"scenario": json.loads(json.dumps(sc)), "duration": sc["duration"]}
+                         for sc in suite},
               "hashes": {"controller_config": config_hash(config), "params": params_hash(params)}}
-    path.write_text(json.dumps(record))
+    path.write_text(json.dumps(seal(record, controller)))
     return path
 
 
@@ -94,7 +109,7 @@ def test_another_control_rate_is_refused(tmp_path):
     norate = tmp_path / "norate.json"
     record = json.loads(path.read_text())
     del record["rate_hz"]
-    norate.write_text(json.dumps(record))
+    norate.write_text(json.dumps(seal(record)))
     with pytest.raises(InterlockError, match="control rate"):
         require_validation(norate, **RUN, controller_config_toml=AFIR, params_toml=LAB)
 
@@ -137,3 +152,48 @@ def test_a_record_of_another_schema_is_refused(tmp_path):
 
 def test_interlock_error_is_a_runtime_error():
     assert issubclass(InterlockError, RuntimeError)  # the CLI reports it as one line
+
+
+def test_an_empty_validation_is_refused(tmp_path):
+    """`validate --suite none --variants 0` shows nothing: it must not unlock hardware."""
+    path = write_record(tmp_path / "v.json", checks=0, suite=(), variants=0)
+    with pytest.raises(InterlockError, match="ran no checks"):
+        require_validation(path, **RUN, controller_config_toml=AFIR, params_toml=LAB)
+
+
+def test_too_few_variants_are_refused(tmp_path):
+    path = write_record(tmp_path / "v.json", variants=MIN_VARIANTS - 1)
+    with pytest.raises(InterlockError, match=f"swept {MIN_VARIANTS - 1} variants.*at least {MIN_VARIANTS}"):
+        require_validation(path, **RUN, controller_config_toml=AFIR, params_toml=LAB)
+
+
+def test_the_run_scenario_must_have_been_validated_at_least_as_long(tmp_path):
+    path = write_record(tmp_path / "v.json")
+    run = dict(RUN, controller_config_toml=AFIR, params_toml=LAB)
+    assert require_validation(path, **run, scenario=SQUARE, duration=SQUARE["duration"])
+    with pytest.raises(InterlockError, match=r"did not run scenario 'sine'.*it ran square"):
+        require_validation(path, **run, scenario=scenario("sine").to_mapping(), duration=10.0)
+    with pytest.raises(InterlockError, match=r"ran scenario 'square' for 100 s, this run is 200 s"):
+        require_validation(path, **run, scenario=SQUARE, duration=200.0)
+    shorter = write_record(tmp_path / "w.json", suite=(dict(SQUARE, duration=5.0),))
+    with pytest.raises(InterlockError, match=r"for 5 s, this run is 100 s"):
+        require_validation(shorter, **run, scenario=SQUARE, duration=100.0)
+
+
+def test_a_hand_edited_record_is_refused(tmp_path):
+    path = write_record(tmp_path / "v.json", passed=False, failed=["nominal/square/check0"])
+    record = json.loads(path.read_text())
+    record["passed"], record["failed"] = True, []
+    path.write_text(json.dumps(record, indent=1))
+    with pytest.raises(InterlockError, match="edited after `srarm-twin validate` wrote it"):
+        require_validation(path, **RUN, controller_config_toml=AFIR, params_toml=LAB)
+
+
+def test_a_record_written_by_other_code_is_refused(tmp_path):
+    path = write_record(tmp_path / "v.json")
+    record = json.loads(path.read_text())
+    record["code"] = "0" * 64
+    record["digest"] = record_digest(record)   # intact, but of other code
+    path.write_text(json.dumps(record))
+    with pytest.raises(InterlockError, match="written by other code"):
+        require_validation(path, **RUN, controller_config_toml=AFIR, params_toml=LAB)

@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from srarm_twin.interlock import config_hash, params_hash, require_validation
+from srarm_twin.interlock import InterlockError, config_hash, params_hash, require_validation
 from srarm_twin.validate import ValidationConfig, local_executor, validate, write_outputs
 from srarm_twin.validate.sweep import InlineExecutor
 
@@ -60,10 +60,10 @@ def test_outputs_hold_every_check_and_the_hashes(thesis_square):
         assert (out / png).stat().st_size > 10_000
     md = paths["report"].read_text()
     assert "**PASSED**" in md and "## Robustness set" in md and "![envelopes.png](envelopes.png)" in md
-    # the interlock accepts exactly this controller config and parameter set
-    assert require_validation(paths["json"], controller_name=result.controller_name, rate_hz=1000.0,
-                              controller_config_toml=result.controller_toml,
-                              params_toml=result.params.to_toml())["passed"] is True
+    # the interlock reads it (digest and code intact) and refuses it only for its 8 variants
+    with pytest.raises(InterlockError, match="swept 8 variants; hardware needs at least 64"):
+        require_validation(paths["json"], controller_name=result.controller_name, rate_hz=1000.0,
+                           controller_config_toml=result.controller_toml, params_toml=result.params.to_toml())
 
 
 def test_an_oscillating_afir_fails_with_the_failing_checks_named():

@@ -9,6 +9,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
+from ..interlock import MIN_VARIANTS
 from ..validate import SUITE, ValidationConfig, validate, write_outputs
 
 DESCRIPTION = f"""\
@@ -134,5 +135,9 @@ def run(args: argparse.Namespace) -> int:
             who = "nominal" if c.worst_variant == -1 else f"variant #{c.worst_variant}"
             print(f"  FAIL {c.key}: {c.value:.4g} {c.unit} (needs {c.relation} {c.threshold:.4g}); worst {who}; "
                   f"{c.detail}")
+    if not result.checks:
+        print("  no checks ran (empty suite and no variants): this shows nothing and unlocks no hardware")
+    elif len(result.variants) < MIN_VARIANTS:
+        print(f"  {len(result.variants)} variants: `hw run` needs a validation of at least {MIN_VARIANTS}")
     print(f"  wrote {paths['json']}, {paths['report']}" + (f", {len(paths['plots'])} plots" if paths["plots"] else ""))
     return 0 if result.passed else 1

@@ -27,7 +27,7 @@ import numpy as np
 
 from controllers import make_controller
 
-from ..interlock import SCHEMA, config_hash, params_hash
+from ..interlock import SCHEMA, code_hash, config_hash, params_hash
 from ..params import TwinParams, load_params
 from ..scenarios import Scenario, ScenarioError, scenario
 from ..userinput import read_toml
@@ -115,7 +115,8 @@ class ValidationResult:
 
     @property
     def passed(self) -> bool:
-        return all(c.passed for c in self.checks)
+        """Every check passed, and there was at least one (an empty validation shows nothing)."""
+        return bool(self.checks) and all(c.passed for c in self.checks)
 
     @property
     def failed(self) -> list[str]:
@@ -347,6 +348,7 @@ def to_record(result: ValidationResult) -> dict[str, Any]:
         "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
         "command_line": cfg.command_line,
         "hashes": result.hashes,
+        "code": code_hash(result.controller_name),
         "controller": {"name": result.controller_name, "config_toml": result.controller_toml},
         "params": {"name": result.params.name, "source": cfg.params, "toml": result.params_toml},
         "rate_hz": cfg.rate,

@@ -21,6 +21,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from ..interlock import record_digest  # noqa: E402
 from .checks import CHECKS, Check  # noqa: E402
 from .core import ValidationResult, rerun_variant, to_record  # noqa: E402
 from .sweep import loop_grid  # noqa: E402
@@ -30,9 +31,10 @@ def write_outputs(result: ValidationResult, out: Path, *, plots: bool = True) ->
     """Write validation.json, validation.md and (plots=True) the PNGs under out."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    record = _clean(to_record(result))
+    record = json.loads(json.dumps(_clean(to_record(result)), allow_nan=False, default=_jsonable))
+    record["digest"] = record_digest(record)   # of the content exactly as the interlock reads it back
     json_path = out / "validation.json"
-    json_path.write_text(json.dumps(record, indent=2, allow_nan=False, default=_jsonable) + "\n")
+    json_path.write_text(json.dumps(record, indent=2, allow_nan=False) + "\n")
     images: list[Path] = []
     if plots:
         images += plot_nominal(result, out)
