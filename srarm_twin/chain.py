@@ -11,17 +11,25 @@ for negative drive (amplifier.deadband, amplifier.gain_negative; neutral by defa
 and current limits are the model's `ctrlrange`, so MuJoCo clamps them, in single and
 batched runs alike.
 Sensor path: volts_per_rad·q + offset + noise, clipped at ±range, then the ADC.
+Input delay (amplifier.delay, any value >= 0 s): the drive reaching the motor is the held
+command delayed by d, averaged over each physics step (`HeldSignal.average`; `DelayLine` is
+the same on a uniform tick grid, for the twin's per-tick stepping).
 
-Scalars (python floats) take a plain-float fast path; (B,) arrays are handled by numpy.
+Scalars (python floats) take a plain-float fast path; (B,) arrays are handled by numpy
+(`SignalChain.stack`: one chain whose coefficients are (B,) arrays).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
+import numpy.typing as npt
 
 from .params import TwinParams
+
+_TOL = 1e-9  # relative to a physics step: instants this close to a hold's boundary sit on it
 
 
 def quantize(volts: float | np.ndarray, lsb: float | np.ndarray,
@@ -62,6 +70,14 @@ class SignalChain:
         self.sensor_range = sensor.range
         self.noise_std = sensor.noise
 
+    @classmethod
+    def stack(cls, chains: Sequence[SignalChain]) -> SignalChain:
+        """One chain whose coefficients are (B,) arrays, one entry per variant."""
+        stacked = object.__new__(cls)
+        for name in vars(chains[0]):
+            setattr(stacked, name, np.array([getattr(c, name) for c in chains], dtype=float))
+        return stacked
+
     def command_to_ctrl(self, volts: float | np.ndarray) -> float | np.ndarray:
         """The dcmotor control for a DAQ output command in volts (V, or N·m in current mode)."""
         u = quantize(volts, self.dac_lsb, self.full_scale)
@@ -75,6 +91,10 @@ class SignalChain:
             v = np.sign(v) * np.maximum(np.abs(v) - self.deadband, 0.0)
         return np.where(v >= 0.0, self.ctrl_gain, self.ctrl_gain_negative) * v
 
+    def command_slope(self, volts: float) -> float:
+        """d ctrl / d volts at a command (ideal converters; the gain on that side of zero)."""
+        return self.ctrl_gain if volts + self.amp_offset >= 0 else self.ctrl_gain_negative
+
     def angle_to_volts(self, angle: float | np.ndarray, noise: float | np.ndarray = 0.0) -> float | np.ndarray:
         """The ADC reading, volts, for a link angle in rad; noise: standard normal draws."""
         r = self.sensor_range
@@ -84,3 +104,110 @@ class SignalChain:
         else:
             v = np.clip(self.volts_per_rad * angle + self.sensor_offset + self.noise_std * noise, -r, r)
         return quantize(v, self.adc_lsb, self.full_scale)
+
+
+class HeldSignal:
+    """Piecewise-constant signals values[b, i] held on [times[i], times[i+1]), one row per
+    variant; `before[b]` before times[0] (default: values[:, 0]), values[:, -1] after the last.
+
+    times: (n,) s, strictly increasing. values: (B, n). before: (B,) or None."""
+
+    def __init__(self, times: npt.ArrayLike, values: npt.ArrayLike, before: npt.ArrayLike | None = None) -> None:
+        self.times = np.asarray(times, dtype=float)
+        self.values = np.atleast_2d(np.asarray(values, dtype=float))
+        if self.values.shape[1] != self.times.size:
+            raise ValueError(f"held signal: {self.times.size} instants but values of shape {self.values.shape}")
+        nb = self.values.shape[0]
+        self.before = (self.values[:, 0].copy() if before is None
+                       else np.broadcast_to(np.asarray(before, dtype=float), (nb,)).copy())
+        widths = np.diff(self.times)
+        self._cum = np.concatenate([np.zeros((nb, 1)), np.cumsum(self.values[:, :-1] * widths, axis=1)], axis=1)
+        self._rows = np.arange(nb)[:, None]
+
+    def _index(self, x: np.ndarray) -> np.ndarray:
+        """Index of the hold each x lies in; -1 before the first instant."""
+        return np.searchsorted(self.times, x, side="right") - 1
+
+    def _value(self, idx: np.ndarray) -> np.ndarray:
+        return np.where(idx < 0, self.before[:, None], self.values[self._rows, np.maximum(idx, 0)])
+
+    def _integral(self, x: np.ndarray, idx: np.ndarray) -> np.ndarray:
+        """∫ from times[0] to x of the signal (negative before times[0])."""
+        i = np.maximum(idx, 0)
+        inside = self._cum[self._rows, i] + self.values[self._rows, i] * (x - self.times[i])
+        return np.where(idx < 0, self.before[:, None] * (x - self.times[0]), inside)
+
+    def average(self, starts: npt.ArrayLike, width: float, delay: npt.ArrayLike = 0.0) -> np.ndarray:
+        """(B, J) mean of each row's signal s(t − delay[b]) over [starts[j], starts[j] + width).
+
+        starts: (J,) s. width: s (> 0). delay: scalar or (B,) s (>= 0). Exactly the held
+        value where an interval lies within one hold (to a tolerance of 1e-9·width)."""
+        starts = np.asarray(starts, dtype=float)
+        nb = self.values.shape[0]
+        d = np.broadcast_to(np.asarray(delay, dtype=float), (nb,))[:, None]
+        a = starts[None, :] - d
+        b = a + width
+        tol = _TOL * width
+        ia = self._index(a + tol)
+        ib = self._index(b - tol)
+        out = self._value(ia)
+        mixed = ia != ib
+        if mixed.any():
+            mean = (self._integral(b, ib) - self._integral(a, ia)) / width
+            out[mixed] = mean[mixed]
+        return out
+
+    def at(self, x: npt.ArrayLike) -> np.ndarray:
+        """(B, J) the held value at instants x (J,)."""
+        x = np.asarray(x, dtype=float)
+        return self._value(self._index(x + 1e-12 * max(1.0, float(np.abs(self.times).max(initial=1.0)))))
+
+
+class DelayLine:
+    """The input delay on the twin's tick grid: `HeldSignal.average` of the commands held one
+    period each, delayed by d, over each physics substep, in closed form.
+
+    delay: (B,) s (>= 0). period: the control period, s; substeps: physics steps a period.
+    before: (B,) the drive before the first tick (the DAQ's 0 V through the chain).
+    write(ctrl) sets tick k's drive (B,) (a later write in the same tick replaces it: the
+    output held when physics advances is the one that acts); block() is (B, substeps): the
+    drive over substep j of tick k, ctrl(k − m) or ctrl(k − m − 1) (d = m·period + f) or their
+    mean where a step straddles the delayed hold boundary; tick() moves to tick k + 1, the
+    command held.
+    """
+
+    def __init__(self, delay: npt.ArrayLike, period: float, substeps: int, before: npt.ArrayLike) -> None:
+        d = np.atleast_1d(np.asarray(delay, dtype=float))
+        if not (d >= 0).all():
+            raise ValueError(f"input delay must be >= 0 s, got {d.tolist()}")
+        h = period / substeps
+        self._m = np.floor(d / period + _TOL).astype(int)                       # (B,) whole periods
+        a = np.arange(substeps)[None, :] * h - (d - self._m * period)[:, None]   # (B, J) step start − f
+        tol = _TOL * h
+        self._w = np.where(a + tol >= 0, 0.0, np.where(a + h - tol <= 0, 1.0, -a / h))  # weight of ctrl(k−m−1)
+        self._depth = int(self._m.max(initial=0)) + 2
+        self._rows = np.arange(d.size)
+        self._before = np.broadcast_to(np.asarray(before, dtype=float), d.shape).copy()
+        self.reset()
+
+    def reset(self) -> None:
+        """Tick 0, no command yet: the drive is `before` until the first command arrives."""
+        self._hist = np.tile(self._before, (self._depth, 1))
+        self._k = 0
+
+    def write(self, ctrl: npt.ArrayLike) -> np.ndarray:
+        """Tick k's drive is ctrl (B,); returns `block()`."""
+        self._hist[self._k % self._depth] = ctrl
+        return self.block()
+
+    def tick(self) -> None:
+        self._k += 1
+        self._hist[self._k % self._depth] = self._hist[(self._k - 1) % self._depth]
+
+    def block(self) -> np.ndarray:
+        k, depth, m = self._k, self._depth, self._m
+        cur = np.where(k - m >= 0, self._hist[(k - m) % depth, self._rows], self._before)
+        prev = np.where(k - m - 1 >= 0, self._hist[(k - m - 1) % depth, self._rows], self._before)
+        w = self._w
+        mixed = w * prev[:, None] + (1.0 - w) * cur[:, None]
+        return np.where(w == 0.0, cur[:, None], np.where(w == 1.0, prev[:, None], mixed))

@@ -40,7 +40,8 @@ from controllers import make_controller
 
 from .metrics import SignalMetrics, signal_metrics, step_table
 from .params import TwinParams
-from .playback import (HeldSignal, Variants, prepare_variants, replay, rerun, rerun_model_timestep, smooth_state,
+from .chain import HeldSignal
+from .playback import (Variants, prepare_variants, replay, rerun, rerun_model_timestep, smooth_state,
                        smooth_velocity, windows)
 from .userinput import did_you_mean
 

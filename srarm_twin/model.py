@@ -5,7 +5,8 @@
   print(plant_coefficients(params))                                # λ1, λ2, b of q'' + λ1 q' + λ2 sin q = b u
 
 The MJCF template (`models/srarm.xml`, included by `models/scene.xml`) names every
-element; this module edits those elements by name. With gear backlash the arm gains a
+element; this module edits those elements by name. The amplifier's input delay is not in the
+model: the twin applies it to the drive (`srarm_twin.chain.DelayLine`), so it may take any value. With gear backlash the arm gains a
 second hinge on the same axis ("backlash": gear output → link, range-limited, unsprung)
 and the link angle becomes the sum of the two, exposed as the fixed tendon ``link_angle``.
 """
@@ -160,16 +161,6 @@ def _apply_motor(params: TwinParams, act) -> None:
         act.ctrlrange = [-limit, limit]
     else:
         act.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
-    if ap.delay > 0:
-        nsample = round(ap.delay / params.sim.timestep)
-        if nsample < 1 or not math.isclose(nsample * params.sim.timestep, ap.delay, rel_tol=1e-6):
-            raise ModelError(
-                f"amplifier.delay ({ap.delay:g} s) must be a whole number of physics timesteps "
-                f"(sim.timestep = {params.sim.timestep:g} s)"
-            )
-        act.nsample = nsample + 1
-        act.delay = ap.delay
-        act.interp = 0
 
 
 # --------------------------------------------------------------------------- the plant in closed form

@@ -36,80 +36,21 @@ import numpy as np
 import numpy.typing as npt
 from mujoco import batch as mj_batch
 
-from .chain import SignalChain, quantize
+from .chain import HeldSignal, SignalChain
 from .model import compile_model
 from .params import TwinParams
-
-_TOL = 1e-9  # relative to the physics step: instants this close to a step boundary sit on it
-
+from .loop import run_loop
+from .twin import BatchTwin, TwinError, shared_layout
+from .twin_daq import TwinDAQ
 
 class PlaybackError(ValueError):
     """A recording or variant set the playback cannot run."""
 
 
-# --------------------------------------------------------------------------- held signals
-class HeldSignal:
-    """Piecewise-constant signals values[b, i] held on [times[i], times[i+1]), one row per
-    variant; `before[b]` before times[0] (default: values[:, 0]), values[:, -1] after the last.
-
-    times: (n,) s, strictly increasing. values: (B, n). before: (B,) or None."""
-
-    def __init__(self, times: npt.ArrayLike, values: npt.ArrayLike, before: npt.ArrayLike | None = None) -> None:
-        self.times = np.asarray(times, dtype=float)
-        self.values = np.atleast_2d(np.asarray(values, dtype=float))
-        if self.values.shape[1] != self.times.size:
-            raise PlaybackError(f"held signal: {self.times.size} instants but values of shape {self.values.shape}")
-        nb = self.values.shape[0]
-        self.before = (self.values[:, 0].copy() if before is None
-                       else np.broadcast_to(np.asarray(before, dtype=float), (nb,)).copy())
-        widths = np.diff(self.times)
-        self._cum = np.concatenate([np.zeros((nb, 1)), np.cumsum(self.values[:, :-1] * widths, axis=1)], axis=1)
-        self._rows = np.arange(nb)[:, None]
-
-    def _index(self, x: np.ndarray) -> np.ndarray:
-        """Index of the hold each x lies in; -1 before the first instant."""
-        return np.searchsorted(self.times, x, side="right") - 1
-
-    def _value(self, idx: np.ndarray) -> np.ndarray:
-        return np.where(idx < 0, self.before[:, None], self.values[self._rows, np.maximum(idx, 0)])
-
-    def _integral(self, x: np.ndarray, idx: np.ndarray) -> np.ndarray:
-        """∫ from times[0] to x of the signal (negative before times[0])."""
-        i = np.maximum(idx, 0)
-        inside = self._cum[self._rows, i] + self.values[self._rows, i] * (x - self.times[i])
-        return np.where(idx < 0, self.before[:, None] * (x - self.times[0]), inside)
-
-    def average(self, starts: npt.ArrayLike, width: float, delay: npt.ArrayLike = 0.0) -> np.ndarray:
-        """(B, J) mean of each row's signal s(t − delay[b]) over [starts[j], starts[j] + width).
-
-        starts: (J,) s. width: s (> 0). delay: scalar or (B,) s (>= 0). Exactly the held
-        value where an interval lies within one hold (to a tolerance of 1e-9·width)."""
-        starts = np.asarray(starts, dtype=float)
-        nb = self.values.shape[0]
-        d = np.broadcast_to(np.asarray(delay, dtype=float), (nb,))[:, None]
-        a = starts[None, :] - d
-        b = a + width
-        tol = _TOL * width
-        ia = self._index(a + tol)
-        ib = self._index(b - tol)
-        out = self._value(ia)
-        mixed = ia != ib
-        if mixed.any():
-            mean = (self._integral(b, ib) - self._integral(a, ia)) / width
-            out[mixed] = mean[mixed]
-        return out
-
-    def at(self, x: npt.ArrayLike) -> np.ndarray:
-        """(B, J) the held value at instants x (J,)."""
-        x = np.asarray(x, dtype=float)
-        return self._value(self._index(x + 1e-12 * max(1.0, float(np.abs(self.times).max(initial=1.0)))))
-
-
 # --------------------------------------------------------------------------- variants
 @dataclass
 class Variants:
-    """B parameter sets compiled for playback: delay taken out of the models, chains
-    stacked into (B,) coefficient arrays."""
+    """B parameter sets compiled for playback, their chains stacked into (B,) coefficients."""
 
     params: list[TwinParams]
     models: list[mujoco.MjModel]
@@ -126,12 +67,9 @@ class Variants:
 
 
 def model_params(params: TwinParams, *, timestep: float | None = None) -> TwinParams:
-    """The parameters a playback model is compiled from: amplifier.delay 0 (the playback
-    delays the drive itself), sim.timestep replaced by `timestep` when given."""
-    changes: dict[str, object] = {"amplifier.delay": 0.0}
-    if timestep is not None:
-        changes["sim.timestep"] = timestep
-    return params.with_values(changes)
+    """The parameters a playback model is compiled from: sim.timestep replaced by `timestep`
+    when given."""
+    return params if timestep is None else params.with_values({"sim.timestep": timestep})
 
 
 def prepare_variants(variants: Sequence[TwinParams], *, timestep: float | None = None,
@@ -141,38 +79,21 @@ def prepare_variants(variants: Sequence[TwinParams], *, timestep: float | None =
     if not variants:
         raise PlaybackError("playback needs at least one parameter set")
     params = list(variants)
-    if models is None:
-        models = [compile_model(model_params(p, timestep=timestep)) for p in params]
-    else:
-        models = list(models)
-        if len(models) != len(params):
-            raise PlaybackError(f"{len(params)} parameter sets but {len(models)} models")
-    first = models[0]
+    models = [compile_model(model_params(p, timestep=timestep)) for p in params] if models is None else list(models)
+    if len(models) != len(params):
+        raise PlaybackError(f"{len(params)} parameter sets but {len(models)} models")
     steps = {m.opt.timestep for m in models}
     if len(steps) != 1:
         raise PlaybackError(f"variants have different sim.timestep {sorted(steps)}; use one")
-    for i, m in enumerate(models):
-        if (m.nq, m.nv, m.na, m.nu) != (first.nq, first.nv, first.na, first.nu):
-            raise PlaybackError(
-                f"variant {i} has model layout (nq, nv, na, nu) = {(m.nq, m.nv, m.na, m.nu)}, variant 0 "
-                f"{(first.nq, first.nv, first.na, first.nu)}: give every variant backlash, inductance and "
-                "LuGre friction alike (a zero value where unused)")
-    qpos = [first.joint("hinge").qposadr[0]]
-    dof = [first.joint("hinge").dofadr[0]]
-    if any(p.gear.backlash > 0 for p in params):
-        if not all(p.gear.backlash > 0 for p in params):
-            raise PlaybackError("either every variant has gear.backlash > 0 or none")
-        qpos.append(first.joint("backlash").qposadr[0])
-        dof.append(first.joint("backlash").dofadr[0])
-    chains = [SignalChain(p) for p in params]
-    stacked = object.__new__(SignalChain)
-    for name in vars(chains[0]):
-        setattr(stacked, name, np.array([getattr(c, name) for c in chains], dtype=float))
+    try:
+        layout = shared_layout(models, params)
+    except TwinError as exc:
+        raise PlaybackError(str(exc)) from None
     return Variants(
-        params=params, models=models, chain=stacked,
+        params=params, models=models, chain=SignalChain.stack([SignalChain(p) for p in params]),
         delay=np.array([p.amplifier.delay for p in params]),
         offset_rad=np.array([p.sensor.offset / p.sensor.volts_per_rad for p in params]),
-        qpos_angle=qpos, dof_angle=dof, timestep=float(first.opt.timestep),
+        qpos_angle=layout.angle_qpos, dof_angle=layout.angle_dof, timestep=float(steps.pop()),
     )
 
 
@@ -183,16 +104,10 @@ def _as_variants(variants: Sequence[TwinParams] | Variants, timestep: float | No
 def _drive(v: Variants, command: npt.ArrayLike) -> np.ndarray:
     """Each variant's dcmotor control for commands at the DAQ seam: (B,) one per variant, or
     (n,) / (B, n) instants (a (n,) command is shared by all variants); returns (B,) or (B, n)."""
-    ch = v.chain
     u = np.asarray(command, dtype=float)
-    if u.ndim == 1 and u.shape != (v.size,):
-        u = np.broadcast_to(u, (v.size, u.size))
-    shape = (v.size,) + (1,) * (u.ndim - 1)
-    col = lambda a: np.reshape(a, shape)  # noqa: E731
-    w = quantize(u, col(ch.dac_lsb), col(ch.full_scale)) + col(ch.amp_offset)
-    if np.any(ch.deadband):
-        w = np.sign(w) * np.maximum(np.abs(w) - col(ch.deadband), 0.0)
-    return np.where(w >= 0.0, col(ch.ctrl_gain), col(ch.ctrl_gain_negative)) * w
+    if u.ndim == 1 and u.shape == (v.size,):
+        return v.chain.command_to_ctrl(u)
+    return v.chain.command_to_ctrl(np.broadcast_to(u, (v.size, u.shape[-1])).T).T
 
 
 def _batch(v: Variants, per_variant: int, nthread: int | None) -> mj_batch.Batch:
@@ -346,13 +261,13 @@ def rerun_model_timestep(period: float, timestep: float) -> float | None:
 def rerun(variants: Sequence[TwinParams] | Variants, reference: npt.ArrayLike, *, period: float,
           controller: object, q0: float = 0.0, qd0: float = 0.0, t0: float = 0.0,
           nthread: int | None = None, progress: Callable[[int, int], None] | None = None) -> RerunResult:
-    """The recorded reference drives `controller` around each variant, as `run_loop` does.
+    """The recorded reference drives `controller` around each variant through `run_loop`.
 
     reference: (K,) reference angle at the ticks, rad (given to the controller in the sensor's
     volts, volts_per_rad · r, per variant). controller: a batched Controller (batch = B, dt =
-    period) or a callable B -> such a controller. At tick k: read y(k) through the sensor
-    chain (noise from each variant's seeded generator, ADC), u(k) = step(r(k), y(k)),
-    clamped to the DAQ range, held for one period (delayed by amplifier.delay).
+    period) or a callable B -> such a controller. The loop is the project's one loop over a
+    `BatchTwin` of the variants (the one plant: sensor chain, noise, ADC, DAC, amplifier, input
+    delay), the commands clamped to the DAQ range by its safety stage.
     """
     if isinstance(variants, Variants):
         v = variants
@@ -368,79 +283,31 @@ def rerun(variants: Sequence[TwinParams] | Variants, reference: npt.ArrayLike, *
         raise PlaybackError(f"controller dt ({ctl.dt:g} s) must equal the rerun period ({period:g} s)")
     r_rad = np.asarray(reference, dtype=float)
     nk = r_rad.size
-    ch = v.chain
-    vpr = np.asarray(ch.volts_per_rad)
-    r_volts = r_rad[:, None] * vpr[None, :]                               # (K, B)
     # a call per tick is short: a thread pool pays for its hand-offs only with many variants
-    b = _batch(v, 1, (1 if v.size < 8 else None) if nthread is None else nthread)
-    _set_initial(b, v, np.full(v.size, q0), np.full(v.size, qd0), v.offset_rad)
-    qpos = b.bind("qpos")
-    noisy = np.asarray(ch.noise_std) > 0
-    rngs = [np.random.default_rng(p.sensor.seed) for p in v.params]
-    lim = np.asarray(ch.full_scale)
-    delayed = bool(np.any(v.delay > 0))
-    if delayed:
-        # the delayed drive over substep j of tick k mixes the commands of ticks k − m − 1
-        # and k − m (d = m·period + f, 0 <= f < period): weights fixed per variant and substep
-        m = np.floor(v.delay / period + 1e-9).astype(int)                       # (B,)
-        f = v.delay - m * period
-        a = np.arange(nsub)[None, :] * v.timestep - f[:, None]                  # (B, J)
-        w_prev = np.clip(-a, 0.0, v.timestep) / v.timestep
-        w_cur = 1.0 - w_prev
-        rows = np.arange(v.size)
-        safe = _drive(v, np.zeros(v.size))   # before the first tick the output was 0 V
-    angles = np.empty((v.size, nk))
-    meas = np.empty((v.size, nk))
-    cmds = np.empty((v.size, nk))
-    ctrl_hist = np.empty((v.size, nk))
-    ctrl_view = b.bind("ctrl")
+    threads = (1 if v.size < 8 else min(os.cpu_count() or 1, v.size)) if nthread is None else nthread
+    twin = BatchTwin(v.params, control_period=period, nthread=threads, models=v.models)
+    twin.reset(angle=q0 - v.offset_rad, velocity=qd0)
+    trace = _Trace(nk, v.size)
     ctl.reset()
-    # the sensor and drive chains inlined (the same IEEE operations as SignalChain's, in order)
-    vpr_, soff, srange, nstd = (np.asarray(x, dtype=float) for x in (ch.volts_per_rad, ch.sensor_offset,
-                                                                       ch.sensor_range, ch.noise_std))
-    adc, dac = np.asarray(ch.adc_lsb), np.asarray(ch.dac_lsb)
-    adc_all, adc_any, dac_any = bool((adc > 0).all()), bool(adc.any()), bool(dac.any())
-    aoff, db = np.asarray(ch.amp_offset), np.asarray(ch.deadband)
-    gpos, gneg, has_db = np.asarray(ch.ctrl_gain), np.asarray(ch.ctrl_gain_negative), bool(db.any())
-    noise_all = np.zeros((v.size, nk))
-    for i, (g, n) in enumerate(zip(rngs, noisy)):
-        if n:
-            noise_all[i] = g.standard_normal(nk)
-    any_noise = bool(noisy.any())
-    qidx = v.qpos_angle
-    single = len(qidx) == 1
-    for k in range(nk):
-        q = qpos[:, qidx[0]].copy() if single else qpos[:, qidx].sum(axis=1)
-        angles[:, k] = q + v.offset_rad
-        y = vpr_ * q + soff
-        if any_noise:
-            y = y + nstd * noise_all[:, k]
-        y = np.minimum(np.maximum(y, -srange), srange)
-        if adc_all:
-            y = np.minimum(np.maximum(np.round(y / adc) * adc, -lim), lim - adc)
-        elif adc_any:
-            y = quantize(y, adc, lim)
-        u = ctl.step(r_volts[k], y)
-        u = np.minimum(np.maximum(u, -lim), lim)
-        meas[:, k] = y
-        cmds[:, k] = u
-        w = (quantize(u, dac, lim) if dac_any else u) + aoff
-        if has_db:
-            w = np.sign(w) * np.maximum(np.abs(w) - db, 0.0)
-        c = np.where(w >= 0.0, gpos, gneg) * w
-        ctrl_hist[:, k] = c
-        if not delayed:
-            ctrl_view[:, 0] = c
-            b.step(nstep=nsub)
-        else:
-            cur = np.where(k - m >= 0, ctrl_hist[rows, np.maximum(k - m, 0)], safe)
-            prev = np.where(k - m - 1 >= 0, ctrl_hist[rows, np.maximum(k - m - 1, 0)], safe)
-            block = w_prev * prev[:, None] + w_cur * cur[:, None]
-            b.rollout(nsub, control=block[:, :, None], record=())
-        if progress is not None and (k + 1) % 1000 == 0:
-            progress(k + 1, nk)
-    tick_times = t0 + np.arange(nk) * period
-    return RerunResult(tick_times, angles, meas, cmds, r_rad)
+    with TwinDAQ(twin, url="twin://rerun", truth="angle") as daq:
+        result = run_loop(ctl, daq, daq.native_clock(period), r_rad[:, None] * np.asarray(v.chain.volts_per_rad),
+                          recorder=trace, progress=progress)
+    if not result.completed:
+        raise PlaybackError(f"the rerun stopped at tick {result.ticks} of {nk}: {result.detail}")
+    return RerunResult(t0 + np.arange(nk) * period, trace.q.T + v.offset_rad[:, None], trace.y.T, trace.u.T, r_rad)
+
+
+class _Trace:
+    """run_loop's recorder for a rerun: (K, B) measurement, command and link angle."""
+
+    def __init__(self, n: int, batch: int) -> None:
+        self.y, self.u, self.q = (np.full((n, batch), np.nan) for _ in range(3))
+
+    def record(self, tick, reference, measurement, command, controller_state, truth) -> None:
+        self.y[tick], self.u[tick], self.q[tick] = measurement, command, truth["q"]
+
+    def stopped(self, tick: int, reason: str, detail: str) -> None:
+        pass
 
 
 # --------------------------------------------------------------------------- state estimates

@@ -7,7 +7,11 @@
   twin.angle, twin.truth()       # ground truth (rad, rad/s, A, N·m)
 
 `BatchTwin` is the same for B variants at once, on `mujoco.batch.Batch`, with each
-variant compiled from its own parameter set; arrays of shape (B,) in and out.
+variant compiled from its own parameter set; arrays of shape (B,) in and out. `Twin` is its
+scalar fast path (python floats; the batch test holds the two to the same numbers bit for bit).
+This is the one plant: the signal chain (`srarm_twin.chain`), the input delay (`DelayLine`),
+the motor law and the link-angle readout (hinge + backlash) are used from here by twin runs,
+validation, replay/rerun, calibration and the dm_control environment.
 """
 
 from __future__ import annotations
@@ -20,7 +24,7 @@ import numpy as np
 import numpy.typing as npt
 from mujoco import batch as mj_batch
 
-from .chain import SignalChain
+from .chain import DelayLine, SignalChain
 from .model import compile_model
 from .params import TwinParams
 
@@ -68,6 +72,21 @@ class _Layout:
         self.current_act = act if params.motor.inductance > 0 else -1
 
 
+def shared_layout(models: Sequence[mujoco.MjModel], variants: Sequence[TwinParams]) -> _Layout:
+    """The one layout B models share (variant 0's), or a TwinError naming the odd one out."""
+    first = models[0]
+    shape0 = (first.nq, first.nv, first.na, first.nu)
+    for i, m in enumerate(models):
+        if (m.nq, m.nv, m.na, m.nu) != shape0:
+            raise TwinError(
+                f"variant {i} has model layout (nq, nv, na, nu) = {(m.nq, m.nv, m.na, m.nu)}, variant 0 has "
+                f"{shape0}; give every variant backlash, inductance and LuGre friction alike (a zero value "
+                "where unused)")
+    if len({p.gear.backlash > 0 for p in variants}) > 1:
+        raise TwinError("either every variant has gear.backlash > 0 or none (one model layout)")
+    return _Layout(first, variants[0])
+
+
 class _MotorLaw:
     """The dcmotor's current for ground truth, from its terminal law.
 
@@ -113,10 +132,10 @@ class Twin:
     """One simulated SR-ARM. Time advances only through `advance()`."""
 
     def __init__(self, params: TwinParams, *, control_period: float | None = None,
-                 model: mujoco.MjModel | None = None) -> None:
+                 model: mujoco.MjModel | None = None, data: mujoco.MjData | None = None) -> None:
         self.params = params
         self.model = model if model is not None else compile_model(params)
-        self.data = mujoco.MjData(self.model)
+        self.data = data if data is not None else mujoco.MjData(self.model)
         self.control_period = float(control_period or params.sim.timestep)
         self.substeps = substeps_per_period(self.control_period, self.model.opt.timestep)
         self.chain = SignalChain(params)
@@ -126,6 +145,8 @@ class Twin:
         self._rigid = len(self._layout.angle_qpos) == 1
         self._qadr, self._dadr = self._layout.angle_qpos[0], self._layout.angle_dof[0]
         self._integrate = _INTEGRATE.get(int(self.model.opt.integrator)) if self.model.nhistory == 0 else None
+        self._delay = (DelayLine(params.amplifier.delay, self.control_period, self.substeps,
+                                 self.chain.command_to_ctrl(0.0)) if params.amplifier.delay > 0 else None)
         self.reset()
 
     def reset(self, angle: float = 0.0, velocity: float = 0.0) -> None:
@@ -134,15 +155,28 @@ class Twin:
         self.data.qpos[self._layout.angle_qpos[0]] = angle
         self.data.qvel[self._layout.angle_dof[0]] = velocity
         self.data.ctrl[:] = self.chain.command_to_ctrl(0.0)
-        self._rng = np.random.default_rng(self.params.sensor.seed)
+        if self._delay is not None:
+            self._delay.reset()
+            self._block = [self.data.ctrl[0]] * self.substeps
+        self.reset_sensor()
         self._fresh = False
         mujoco.mj_forward(self.model, self.data)
         self._fresh = True
 
+    def reset_sensor(self) -> None:
+        """Restart the sensor noise from params.sensor.seed."""
+        self._rng = np.random.default_rng(self.params.sensor.seed)
+
     # -- the DAQ side -------------------------------------------------------------------------
     def apply_command(self, volts: float) -> None:
-        """Set the DAQ output, volts; held (zero-order) until the next call."""
-        self.data.ctrl[0] = self.chain.command_to_ctrl(float(volts))
+        """Set the DAQ output, volts; held (zero-order) until the next call, reaching the
+        motor amplifier.delay later."""
+        ctrl = self.chain.command_to_ctrl(float(volts))
+        if self._delay is None:
+            self.data.ctrl[0] = ctrl
+        else:
+            self._block = self._delay.write(np.array([ctrl]))[0].tolist()
+            self.data.ctrl[0] = self._block[0]
         self._fresh = False
 
     def measure(self) -> float:
@@ -157,7 +191,21 @@ class Twin:
         the first step reuses them instead of running mj_step's own mj_forward again: the
         same calls in the same order, so the result is bit for bit that of mj_step.
         """
-        m, d, n = self.model, self.data, self.substeps * periods
+        if self._delay is None:
+            self._steps(self.substeps * periods)
+            return
+        for _ in range(periods):
+            for ctrl in self._block:
+                if ctrl != self.data.ctrl[0]:
+                    self.data.ctrl[0] = ctrl
+                    self._fresh = False
+                self._steps(1)
+            self._delay.tick()  # the command held: the next period's delayed drive
+            self._block = self._delay.block()[0].tolist()
+            self.data.ctrl[0] = self._block[0]
+
+    def _steps(self, n: int) -> None:
+        m, d = self.model, self.data
         if self._fresh and self._integrate is not None:
             mujoco.mj_checkAcc(m, d)
             self._integrate(m, d)
@@ -217,27 +265,22 @@ class BatchTwin:
     (all with backlash or none, the same actuator delay).
     """
 
-    def __init__(self, variants: Sequence[TwinParams], *, control_period: float, nthread: int = 0) -> None:
+    def __init__(self, variants: Sequence[TwinParams], *, control_period: float, nthread: int = 0,
+                 models: Sequence[mujoco.MjModel] | None = None) -> None:
         if not variants:
             raise TwinError("a BatchTwin needs at least one parameter set")
         self.variants = list(variants)
-        self.models = [compile_model(p) for p in self.variants]
-        first = self.models[0]
-        for i, m in enumerate(self.models):
-            shape = (m.nq, m.nv, m.na, m.nu, m.nhistory)
-            if shape != (first.nq, first.nv, first.na, first.nu, first.nhistory):
-                raise TwinError(
-                    f"variant {i} has model layout (nq, nv, na, nu, nhistory) = {shape}, variant 0 has "
-                    f"{(first.nq, first.nv, first.na, first.nu, first.nhistory)}; give every variant "
-                    "backlash (or none) and the same amplifier.delay"
-                )
+        self.models = [compile_model(p) for p in self.variants] if models is None else list(models)
+        if len(self.models) != len(self.variants):
+            raise TwinError(f"{len(self.variants)} parameter sets but {len(self.models)} models")
+        layout = shared_layout(self.models, self.variants)
         self.nsim = len(self.variants)
         self.control_period = float(control_period)
         steps = {substeps_per_period(control_period, m.opt.timestep) for m in self.models}
         if len(steps) != 1:
             raise TwinError(f"variants need different substep counts {sorted(steps)}; use one sim.timestep")
         self.substeps = steps.pop()
-        self.batch = mj_batch.Batch(first, nsim=self.nsim, nthread=nthread)
+        self.batch = mj_batch.Batch(self.models[0], nsim=self.nsim, nthread=nthread)
         if self.nsim > 1:
             self.batch.set_models(self.models)
         self._layouts = [_Layout(m, p) for m, p in zip(self.models, self.variants)]
@@ -248,12 +291,11 @@ class BatchTwin:
         # derived fields are copied out only after calls made once they are bound: bind them now
         self._qfrc_actuator = self.batch.bind("qfrc_actuator")
         self._act = self.batch.bind("act")
-        chains = [SignalChain(p) for p in self.variants]
-        self._chain = _stack_chains(chains)
-        self._angle_qpos = self._layouts[0].angle_qpos
-        self._angle_dof = self._layouts[0].angle_dof
-        if any(lay.angle_qpos != self._angle_qpos for lay in self._layouts):
-            raise TwinError("variants disagree on where the link angle lives")
+        self._chain = SignalChain.stack([SignalChain(p) for p in self.variants])
+        delays = np.array([p.amplifier.delay for p in self.variants])
+        self._delay = (DelayLine(delays, self.control_period, self.substeps,
+                                 self._chain.command_to_ctrl(np.zeros(self.nsim))) if delays.any() else None)
+        self._angle_qpos, self._angle_dof = layout.angle_qpos, layout.angle_dof
         self._noise_std = np.array([p.sensor.noise for p in self.variants])
         self.reset()
 
@@ -263,19 +305,37 @@ class BatchTwin:
         self._qpos[:, self._angle_qpos[0]] = angle
         self._qvel[:, self._angle_dof[0]] = velocity
         self._ctrl[:, 0] = self._chain.command_to_ctrl(np.zeros(self.nsim))
+        if self._delay is not None:
+            self._delay.reset()
+            self._block = np.repeat(self._ctrl[:, :1], self.substeps, axis=1)
         self.batch.forward()
         self._noise = _NoiseBlocks([p.sensor.seed for p in self.variants], self._noise_std > 0)
 
     def apply_command(self, volts: npt.ArrayLike) -> None:
         u = np.broadcast_to(np.asarray(volts, dtype=float), (self.nsim,))
-        self._ctrl[:, 0] = self._chain.command_to_ctrl(u)
+        ctrl = self._chain.command_to_ctrl(u)
+        if self._delay is None:
+            self._ctrl[:, 0] = ctrl
+        else:
+            self._block = self._delay.write(ctrl)
+            self._ctrl[:, 0] = self._block[:, 0]
 
     def measure(self) -> np.ndarray:
         """(B,) potentiometer volts; each variant's noise from its own seeded generator."""
         return self._chain.angle_to_volts(self.angle, self._noise.next())
 
     def advance(self, periods: int = 1) -> None:
-        self.batch.step(nstep=self.substeps * periods)
+        if self._delay is None:
+            self.batch.step(nstep=self.substeps * periods)
+            return
+        for _ in range(periods):
+            if self.substeps == 1:
+                self.batch.step(nstep=1)
+            else:
+                self.batch.rollout(self.substeps, control=self._block[:, :, None], record=())
+            self._delay.tick()  # the command held: the next period's delayed drive
+            self._block = self._delay.block()
+            self._ctrl[:, 0] = self._block[:, 0]
 
     @property
     def angle(self) -> np.ndarray:
@@ -322,12 +382,3 @@ class _NoiseBlocks:
             self._i = 0
         self._i += 1
         return self._buf[:, self._i - 1]
-
-
-def _stack_chains(chains: Sequence[SignalChain]) -> SignalChain:
-    """One SignalChain whose coefficients are (B,) arrays, one entry per variant."""
-    stacked = object.__new__(SignalChain)
-    for name in vars(chains[0]):
-        values = np.array([getattr(c, name) for c in chains], dtype=float)
-        setattr(stacked, name, values)
-    return stacked

@@ -21,11 +21,17 @@ from .twin import BatchTwin, Twin
 
 
 class TwinDAQ(DAQ):
-    """A DAQ whose bench is a `Twin` (or a `BatchTwin`: then volts are (B,) arrays)."""
+    """A DAQ whose bench is a `Twin` (or a `BatchTwin`: then volts are (B,) arrays).
 
-    def __init__(self, twin: Twin | BatchTwin, *, url: str = "twin://") -> None:
+    truth: "full" (ground_truth is `twin.truth()`: angle, velocity, current, torque) or "angle"
+    ({"q": the link angle, rad}: no forward dynamics, cheap enough for every batched tick)."""
+
+    def __init__(self, twin: Twin | BatchTwin, *, url: str = "twin://", truth: str = "full") -> None:
+        if truth not in ("full", "angle"):
+            raise ValueError(f"truth must be 'full' or 'angle', got {truth!r}")
         self.twin = twin
         self.url = url
+        self._angle_only = truth == "angle"
         full_scale = twin.params.daq.range if isinstance(twin, Twin) else twin.variants[0].daq.range
         self.input_range = VoltageRange(-full_scale, full_scale)
         self.output_range = VoltageRange(-full_scale, full_scale)
@@ -37,7 +43,7 @@ class TwinDAQ(DAQ):
         self.twin.apply_command(volts)
 
     def ground_truth(self) -> Mapping[str, float | np.ndarray]:
-        return self.twin.truth()
+        return {"q": self.twin.angle} if self._angle_only else self.twin.truth()
 
     def native_clock(self, period: float) -> Clock:
         return LockstepClock(self.twin, period)

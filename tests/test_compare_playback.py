@@ -10,7 +10,8 @@ from controllers import make_controller
 from srarm_twin.chain import SignalChain
 from srarm_twin.loop import run_loop
 from srarm_twin.params import load_params
-from srarm_twin.playback import HeldSignal, prepare_variants, replay, rerun, smooth_velocity, windows
+from srarm_twin.chain import HeldSignal
+from srarm_twin.playback import prepare_variants, replay, rerun, smooth_velocity, windows
 from srarm_twin.twin import Twin
 from srarm_twin.twin_daq import open_twin_daq
 
