@@ -698,8 +698,7 @@ def twin_recordings(true: TwinParams, durations: Sequence[float], *, period: flo
         ref = np.repeat(rng.uniform(-1.5, 1.5, n // hold + 1), hold)[:n] + 0.3 * np.sin(2 * np.pi * 0.5 * t)
         p = true.with_values({"sensor.seed": true.sensor.seed + i})
         res = rerun([p], ref, period=period, controller=lambda b: make_controller(controller, cfg, dt=period, batch=b))
-        s = p.sensor
-        angle = (res.measurement[0] - s.offset) / s.volts_per_rad
+        angle = res.measurement[0] / p.sensor.volts_per_rad  # the sensor's reading, as a rig logs it
         out.append(Recording(f"twin-{seed + i}", t, res.command[0], angle, ref, None,
                              {"controller": controller, "controller_config": cfg, "period": period,
                               "source": "srarm_twin.calibrate.twin_recordings"}))

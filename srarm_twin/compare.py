@@ -18,8 +18,9 @@ Modes (see `srarm_twin.playback` for the timing rules):
 
 Metrics per signal (`srarm_twin.metrics`): NRMSE fit %, RMSE, max error, lag (twin behind
 real, s); for each reference step, rise time, overshoot, settling time and steady-state error
-of real and twin side by side. The twin's angle is compared as its own sensor reads it (the
-parameters' noise and ADC), like the recorded one; calibration fits the noise-free angle.
+of real and twin side by side. A recorded angle is the sensor's reading in rad (volts /
+volts_per_rad, sensor.offset included); the twin's angle is compared as its own sensor reads
+it (offset, noise, ADC), like for like; calibration fits the noise-free sensor view.
 """
 
 from __future__ import annotations
@@ -316,23 +317,21 @@ def predict(rec: RecordingLike, params: TwinParams, config: CompareConfig, *,
                     controller=lambda b: make_controller(name, ccfg, dt=period, batch=b), t0=t[0])
         angle = np.array([np.interp(t, res.time, a) for a in res.angle])
         command = HeldSignal(res.time, res.command).at(t)
-        ch = vs.chain
-        measured_rad = (res.measurement - np.asarray(ch.sensor_offset)[:, None]) / np.asarray(ch.volts_per_rad)[:, None]
-        measured = HeldSignal(res.time, measured_rad).at(t)
+        measured = HeldSignal(res.time, res.measurement / np.asarray(vs.chain.volts_per_rad)[:, None]).at(t)
         out.update(angle=angle, command=command, measured=measured, controller=(name, ccfg), period=period)
     return out
 
 
 def sensor_reading(params: TwinParams, angle: np.ndarray) -> np.ndarray:
     """The angle (n,) rad, sensor frame, as the twin's sensor reports it: noise from the
-    sensor's seeded generator (one draw per sample), ADC, back in rad."""
+    sensor's seeded generator (one draw per sample), ADC, in rad (volts / volts_per_rad, the
+    offset kept as in the recording)."""
     from .chain import SignalChain
 
-    ch = SignalChain(params)
     s = params.sensor
     noise = np.random.default_rng(s.seed).standard_normal(angle.size) if s.noise > 0 else 0.0
-    volts = ch.angle_to_volts(np.asarray(angle, dtype=float) - s.offset / s.volts_per_rad, noise)
-    return (np.asarray(volts) - s.offset) / s.volts_per_rad
+    volts = SignalChain(params).angle_to_volts(np.asarray(angle, dtype=float) - s.offset / s.volts_per_rad, noise)
+    return np.asarray(volts) / s.volts_per_rad
 
 
 def compare(rec: RecordingLike, params: TwinParams, config: CompareConfig = CompareConfig()) -> Comparison:

@@ -23,9 +23,10 @@ tick for tick (the tests check the angle against the run's log).
 Pieces, in dm_control's suite layout (model, physics, task and loop kept apart):
   - `SRArmPhysics`: a `dm_control.mujoco.Physics` of the compiled MJCF (the arm on its bench,
     `build_spec(params, scene=True)`, so `physics.render(camera_id="front")` works with
-    MUJOCO_GL=egl), with readers angle() rad, angular_velocity() rad/s, current() A, and the
-    DAQ side through the project's `SignalChain`: measure() volts (sensor, conditioning,
-    noise, ADC) and apply_command(volts) (DAC quantise, amplifier).
+    MUJOCO_GL=egl), stepped by the project's one plant (`srarm_twin.twin.Twin` on this
+    physics' model and data), with readers angle() rad, angular_velocity() rad/s, current() A,
+    and the DAQ side: measure() volts (sensor, conditioning, noise, ADC) and
+    apply_command(volts) (DAC quantise, amplifier, input delay).
   - `Tracking`: a `dm_control.suite.base.Task` whose reference is any scenario
     (`srarm_twin.scenarios`). Action: command volts, BoundedArray (1,) in ±10 V (the DAQ's
     output range; values outside are clamped like the loop's SafetyStage). Observation, an
@@ -56,10 +57,9 @@ from dm_control.suite import base
 from dm_control.utils import rewards
 from dm_env import specs
 
-from .chain import SignalChain
 from .model import compile_model
 from .params import TwinParams
-from .twin import substeps_per_period
+from .twin import Twin, substeps_per_period
 
 __all__ = ["SRArmPhysics", "Tracking", "TrackingConfig", "make_env"]
 
@@ -74,73 +74,59 @@ class SRArmPhysics(dm_mujoco.Physics):
     """
 
     @classmethod
-    def from_params(cls, params: TwinParams) -> SRArmPhysics:
-        """The physics of params' compiled scene model, at rest, command 0 V."""
+    def from_params(cls, params: TwinParams, control_period: float | None = None) -> SRArmPhysics:
+        """The physics of params' compiled scene model, at rest, command 0 V; control_period, s
+        (default: one physics step) is what one `step` of the environment advances."""
         physics = cls.from_model(wrapper.MjModel(compile_model(params, scene=True)))
-        physics._attach(params)
+        physics._attach(params, control_period)
         return physics
 
-    def _attach(self, params: TwinParams) -> None:
-        model = self.model.ptr
+    def _attach(self, params: TwinParams, control_period: float | None) -> None:
+        """The project's plant on this physics' own model and data (chain, delay, motor law)."""
         self.params = params
-        self.chain = SignalChain(params)
-        self._angle_joints = ["hinge"] + (["backlash"] if params.gear.backlash > 0 else [])
-        self._angle_qpos = [int(model.joint(j).qposadr[0]) for j in self._angle_joints]
-        self._angle_dof = [int(model.joint(j).dofadr[0]) for j in self._angle_joints]
-        self._motor = int(model.actuator("motor").id)
-        self._noisy = params.sensor.noise > 0
-        self.reset_sensor()
+        self.twin = Twin(params, control_period=control_period, model=self.model.ptr, data=self.data.ptr)
 
     def copy(self, share_model: bool = False) -> SRArmPhysics:
         new = super().copy(share_model=share_model)
-        new._attach(self.params)
-        new._rng = np.random.default_rng()
-        new._rng.bit_generator.state = self._rng.bit_generator.state
+        new._attach(self.params, self.twin.control_period)
+        new.twin._rng.bit_generator.state = self.twin._rng.bit_generator.state
         return new
+
+    def step(self, nstep: int = 1) -> None:
+        """nstep physics steps (whole control periods) through the plant, its input delay included."""
+        periods, rest = divmod(nstep, self.twin.substeps)
+        if rest:
+            raise ValueError(f"step({nstep}): steps must come in whole periods of {self.twin.substeps}")
+        self.twin._fresh = False  # the state may have been set through physics.data
+        with self.check_invalid_state():
+            self.twin.advance(periods)
 
     # -- ground truth ---------------------------------------------------------------------
     def angle(self) -> float:
         """Link angle, rad (0 hanging down); hinge plus the gear play where backlash is modelled."""
-        qpos = self.data.qpos
-        return float(sum(qpos[i] for i in self._angle_qpos))
+        return self.twin.angle
 
     def angular_velocity(self) -> float:
         """Link angular velocity, rad/s."""
-        qvel = self.data.qvel
-        return float(sum(qvel[i] for i in self._angle_dof))
+        return self.twin.velocity
 
     def current(self) -> float:
-        """Motor current, A: the dcmotor's state with inductance, else its terminal law
-        i = (V − K·r·q̇_m)/R at the current control (clipped at the current limit)."""
-        mp, ap = self.params.motor, self.params.amplifier
-        if mp.inductance > 0:
-            return float(self.data.act[self.model.actuator_actadr[self._motor]])
-        ctrl = float(self.data.ctrl[self._motor])
-        if self.model.actuator_ctrllimited[self._motor]:
-            lo, hi = self.model.actuator_ctrlrange[self._motor]
-            ctrl = min(max(ctrl, float(lo)), float(hi))
-        emf = mp.k * self.params.gear.ratio * float(self.data.qvel[self._angle_dof[0]])
-        if ap.mode == "current":
-            rail = ap.rail if ap.rail is not None else math.inf
-            volts = min(max(mp.resistance / mp.k * ctrl + emf, -rail), rail)
-        else:
-            volts = ctrl
-        i_max = mp.current_limit if mp.current_limit is not None else math.inf
-        return min(max((volts - emf) / mp.resistance, -i_max), i_max)
+        """Motor current, A: the twin's (the dcmotor's state with inductance, else its terminal
+        law at the current control, within the current or torque limit)."""
+        return self.twin.truth()["current"]
 
     # -- the DAQ side ---------------------------------------------------------------------
     def reset_sensor(self) -> None:
         """Restart the sensor noise from params.sensor.seed (as `Twin.reset` does)."""
-        self._rng = np.random.default_rng(self.params.sensor.seed)
+        self.twin.reset_sensor()
 
     def measure(self) -> float:
         """The potentiometer reading now, volts (conditioning, noise, ADC); one noise draw."""
-        noise = self._rng.standard_normal() if self._noisy else 0.0
-        return self.chain.angle_to_volts(self.angle(), noise)
+        return self.twin.measure()
 
     def apply_command(self, volts: float) -> None:
         """Set the DAQ output, volts, through the DAC and the amplifier; held until changed."""
-        self.data.ctrl[self._motor] = self.chain.command_to_ctrl(float(volts))
+        self.twin.apply_command(volts)
 
 
 @dataclass(frozen=True)
@@ -192,10 +178,7 @@ class Tracking(base.Task):
 
     def initialize_episode(self, physics: SRArmPhysics) -> None:
         """At rest, hanging down, command 0 V, sensor noise restarted; reads y(0)."""
-        physics.data.qpos[:] = 0.0
-        physics.data.qvel[:] = 0.0
-        physics.apply_command(0.0)
-        physics.reset_sensor()
+        physics.twin.reset()
         self._k = 0
         self._y = physics.measure()
         base.Task.after_step(self, physics)  # base's initialize_episode would call our after_step
@@ -260,7 +243,7 @@ def make_env(scenario: str = "square", preset: str | None = None, duration: floa
 
     prep = prepare(RunConfig(scenario=scenario, params=preset, duration=duration, rate=rate, seed=seed,
                              plots=False, command_line=""))
-    physics = SRArmPhysics.from_params(prep.params)
+    physics = SRArmPhysics.from_params(prep.params, prep.period)
     n_sub = substeps_per_period(prep.period, physics.timestep())
     n = len(prep.references)
     final = float(prep.scenario.reference(np.array([n * prep.period]))[0])

@@ -249,7 +249,8 @@ def load_recording(path: str | Path, mapping: ColumnMapping | str | Path | None 
     """A recording from an .mcap run of this project or a .csv with a column mapping.
 
     .mcap: command = /srarm/command volts (the stop's extra 0 V dropped), angle and reference
-    = (volts - sensor.offset) / sensor.volts_per_rad with the run's parameters, velocity =
+    = volts / sensor.volts_per_rad with the run's parameters (the sensor's reading in rad, its
+    offset kept, as a real rig's recording holds it), velocity =
     /srarm/twin qdot where the twin logged it. .csv: the mapping is required (a ColumnMapping
     or a TOML file). Errors (RecordingError, one line): missing file, empty file, a missing
     column (the columns that exist are named), a cell that is not a number, time that is
@@ -293,12 +294,12 @@ def _from_mcap(path: Path) -> Recording:
         velocity, vnote = run["/srarm/twin"]["qdot"][: len(y)], "/srarm/twin qdot (the twin's ground truth)"
     meta = {"source": str(path), "format": "mcap",
             "units": {"time": "s", "command": "V", "angle": "rad", "reference": "rad", "velocity": "rad/s"},
-            "notes": [f"angle = (volts - {geom.offset!r}) / {geom.volts_per_rad!r} from {scale_note}",
+            "notes": [f"angle = volts / {geom.volts_per_rad!r} from {scale_note} (the sensor's reading)",
                       f"velocity: {vnote}"]}
     if run.recovery is not None:
         meta["notes"].append(run.recovery.note)
     name = path.parent.name if path.stem == "run" else path.stem
-    return Recording(name, t, u, geom.angle(y), None if r is None else geom.angle(r), velocity, meta)
+    return Recording(name, t, u, y / geom.volts_per_rad, None if r is None else r / geom.volts_per_rad, velocity, meta)
 
 
 def _read_csv(path: Path, delimiter: str) -> tuple[list[str], list[list[str]], list[int]]:

@@ -143,3 +143,24 @@ def test_task_and_config_validation():
         TrackingConfig(tolerance=-1.0)
     physics = SRArmPhysics.from_params(load_params("thesis-square"))
     assert physics.angle() == 0.0 and physics.copy().angle() == 0.0
+
+
+def test_current_with_a_torque_limit_equals_the_twins_and_mujocos():
+    """With motor.torque_limit active the env's current is the twin's and MuJoCo's dcmotor's
+    (force / Kt), saturated at torque_limit / K (issue 13: it used to ignore the limit)."""
+    params = load_params("lab-arm").with_values({"motor.torque_limit": 0.005, "sensor.noise": 0.0})
+    physics = SRArmPhysics.from_params(params, 1e-3)
+    twin = Twin(params, control_period=1e-3)
+    physics.twin.reset()
+    limit = 0.005 / params.motor.k
+    saturated = 0
+    for u in np.concatenate([np.full(50, 8.0), np.full(50, -8.0), np.linspace(-1, 1, 50)]):
+        physics.apply_command(float(u))
+        twin.apply_command(float(u))
+        i_env, i_twin = physics.current(), twin.truth()["current"]
+        assert i_env == i_twin
+        assert i_env == pytest.approx(physics.data.actuator_force[0] / params.motor.kt, rel=1e-9, abs=1e-12)
+        saturated += abs(i_env) == pytest.approx(limit, rel=1e-12)
+        physics.step(1)
+        twin.advance()
+    assert saturated >= 50

@@ -7,9 +7,8 @@ import pytest
 
 from srarm_twin import load_params
 from srarm_twin.twin import BatchTwin, Twin
-from srarm_twin.twin_daq import TwinDAQ
-from srarm_twin.validate.harness import ArrayRecorder, DelayedDAQ, run_variants
-from srarm_twin.validate.spreads import default_spreads, sample_variants
+from srarm_twin.validate.harness import ArrayRecorder, run_variants, with_loop_delay
+from srarm_twin.validate.spreads import Variant, default_spreads, sample_variants
 
 PERIOD = 1e-3
 
@@ -19,32 +18,23 @@ def _applied(twin) -> np.ndarray:
     return np.array(twin.batch.bind("ctrl")[:, 0]) if isinstance(twin, BatchTwin) else np.array([twin.data.ctrl[0]])
 
 
-def test_delayed_daq_applies_each_command_d_ticks_late():
+def test_loop_delay_applies_each_command_d_ticks_late():
+    """A variant's loop delay is the plant's input delay: the command written at tick k drives
+    the motor from tick k + d (0 V before), in a BatchTwin and in a Twin alike."""
     p = load_params("thesis-square")  # ideal chain: ctrl = volts
-    twin = BatchTwin([p, p, p], control_period=PERIOD, nthread=1)
-    daq = DelayedDAQ(TwinDAQ(twin), [0, 1, 2])
-    seen = []
+    variants = [Variant(i, p, loop_delay=d) for i, d in enumerate((0, 1, 2))]
+    twin = BatchTwin(with_loop_delay(variants, PERIOD), control_period=PERIOD, nthread=1)
+    single = Twin(with_loop_delay(variants[2:], PERIOD)[0], control_period=PERIOD)
+    seen, seen_single = [], []
     for u in (1.0, 2.0, 3.0, 4.0):
-        daq.write(np.full(3, u))
+        twin.apply_command(np.full(3, u))
+        single.apply_command(u)
         seen.append(_applied(twin))
+        seen_single.append(_applied(single)[0])
+        twin.advance()
+        single.advance()
     np.testing.assert_array_equal(np.array(seen), [[1, 0, 0], [2, 1, 0], [3, 2, 1], [4, 3, 2]])
-    daq.safe_state()  # 0 V at once, nothing left in flight
-    np.testing.assert_array_equal(_applied(twin), [0, 0, 0])
-    daq.write(np.full(3, 5.0))
-    np.testing.assert_array_equal(_applied(twin), [5, 0, 0])
-    daq.close()
-
-
-def test_delayed_daq_single_twin_and_ground_truth():
-    p = load_params("thesis-square")
-    twin = Twin(p, control_period=PERIOD)
-    with DelayedDAQ(TwinDAQ(twin), 2) as daq:
-        for u in (1.0, 2.0, 3.0):
-            daq.write(u)
-        assert _applied(twin)[0] == 1.0
-        assert daq.ground_truth() == {"q": twin.angle}
-        assert daq.native_clock(PERIOD) is not None
-    assert _applied(twin)[0] == 0.0  # closing puts the output at 0 V
+    assert seen_single == [0, 0, 1, 2]
 
 
 def test_recorder_preallocates_and_tracks_state_bounds():

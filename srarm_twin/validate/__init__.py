@@ -13,7 +13,7 @@ reads the file before a hardware run.
 from .bench import benchmark_sweep, benchmark_validation, physics_floor
 from .checks import CHECKS, Check, Figure, Limits, judge, measure
 from .core import SUITE, ValidationConfig, ValidationResult, load_user_scenarios, plan, to_record, validate
-from .harness import ArrayRecorder, BatchRun, DelayedDAQ, RecordingSafety, run_variants
+from .harness import ArrayRecorder, BatchRun, RecordingSafety, run_variants
 from .margins import ControllerPolynomials, DiscretePlant, Margins, controller_polynomials, discrete_plant, \
     loop_margins, margins_of
 from .report import write_outputs
@@ -22,7 +22,7 @@ from .sweep import RunTask, TaskResult, dask_executor, execute_task, local_execu
 from .thresholds import ThresholdError, Thresholds, load_thresholds
 
 __all__ = [
-    "ArrayRecorder", "BatchRun", "CHECKS", "Check", "ControllerPolynomials", "DelayedDAQ", "DiscretePlant",
+    "ArrayRecorder", "BatchRun", "CHECKS", "Check", "ControllerPolynomials", "DiscretePlant",
     "Figure", "LOOP_DELAY", "Limits", "Margins", "RecordingSafety", "RunTask", "SUITE", "Spread", "SpreadError",
     "TaskResult", "ThresholdError", "Thresholds", "ValidationConfig", "ValidationResult", "Variant",
     "benchmark_sweep", "benchmark_validation", "physics_floor", "controller_polynomials", "dask_executor", "default_spreads", "discrete_plant",

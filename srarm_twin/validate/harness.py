@@ -1,7 +1,9 @@
-"""What a validation run puts around the one loop: a delaying DAQ, an in-memory recorder,
-and a safety stage that remembers the raw commands.
+"""What a validation run puts around the one loop: an in-memory recorder and a safety stage
+that remembers the raw commands. A variant's loop delay (whole ticks between computing a
+command and its reaching the amplifier) is added to its amplifier.delay: the plant's one
+input delay (`srarm_twin.chain.DelayLine`).
 
-  daq = DelayedDAQ(TwinDAQ(BatchTwin(params_list, control_period=1e-3)), delays=[0, 1, 2, ...])
+  daq = TwinDAQ(BatchTwin(with_loop_delay(variants, 1e-3), control_period=1e-3), truth="angle")
   rec = ArrayRecorder(n_ticks, batch=B)
   result = run_loop(controller, daq, daq.native_clock(1e-3), refs, safety=RecordingSafety(daq, rec),
                     recorder=rec)
@@ -22,79 +24,12 @@ import numpy as np
 import numpy.typing as npt
 
 from controllers import make_controller
-from hardware import DAQ, Clock, SafetyStage
+from hardware import DAQ, SafetyStage
 
 from ..loop import LoopResult, run_loop
 from ..twin import BatchTwin, Twin
 from ..twin_daq import TwinDAQ
 from .spreads import Variant, check_variant_layout
-
-
-class DelayedDAQ(DAQ):
-    """A twin DAQ whose commands reach the amplifier `delays` whole ticks late, per variant.
-
-    The loop's computation delay, modelled at the seam: the command written at tick k is
-    applied at tick k + d (0 V before). `delays` is an int or a (B,) sequence of ints.
-    `ground_truth()` is the link angle only ({"q": rad}), cheap enough for every tick.
-    """
-
-    def __init__(self, inner: TwinDAQ, delays: int | Sequence[int] = 0) -> None:
-        self.inner = inner
-        self.url = inner.url
-        self.input_range = inner.input_range
-        self.output_range = inner.output_range
-        self._batch = isinstance(inner.twin, BatchTwin)
-        nsim = inner.twin.nsim if self._batch else 1
-        d = np.broadcast_to(np.asarray(delays, dtype=np.int64), (nsim,)).copy()
-        if (d < 0).any():
-            raise ValueError(f"loop delays must be whole ticks >= 0, got {d.tolist()}")
-        self.delays = d
-        self._dmax = int(d.max(initial=0))
-        self._cols = np.arange(nsim)
-        self._scalar_delay = int(d[0])
-        self._reset_history()
-
-    def _reset_history(self) -> None:
-        if self._batch:
-            self._hist = np.zeros((self._dmax + 1, len(self.delays)))
-        else:
-            self._hist_s = [0.0] * (self._scalar_delay + 1)
-
-    def _read(self) -> float | np.ndarray:
-        return self.inner.read()
-
-    def _write(self, volts: npt.ArrayLike) -> None:
-        if self._dmax == 0:
-            self.inner.write(volts)
-            return
-        if self._batch:
-            h = self._hist
-            h[1:] = h[:-1]
-            h[0] = volts
-            self.inner.write(h[self.delays, self._cols])
-        else:
-            h = self._hist_s
-            h.pop()
-            h.insert(0, volts)
-            self.inner.write(h[-1])
-
-    def safe_state(self) -> None:
-        """0 V at once, and no delayed command left to arrive."""
-        if not self.closed:
-            self._reset_history()
-            self.inner.write(0.0)
-
-    def _close(self) -> None:
-        self.inner.close()
-
-    def ground_truth(self) -> Mapping[str, float | np.ndarray]:
-        return {"q": self.inner.twin.angle}
-
-    def native_clock(self, period: float) -> Clock | None:
-        return self.inner.native_clock(period)
-
-    def metadata(self) -> Mapping[str, object]:
-        return {**self.inner.metadata(), "loop_delays": self.delays.tolist()}
 
 
 class ArrayRecorder:
@@ -171,6 +106,13 @@ class BatchRun:
     final_weights: np.ndarray | None
 
 
+def with_loop_delay(variants: Sequence[Variant], period: float) -> list[Any]:
+    """Each variant's parameters with its loop delay (ticks of `period` s) added to amplifier.delay."""
+    return [v.params if not v.loop_delay else
+            v.params.with_values({"amplifier.delay": v.params.amplifier.delay + v.loop_delay * period})
+            for v in variants]
+
+
 def run_variants(variants: Sequence[Variant], controller_name: str, controller_config: Any,
                  references: np.ndarray, *, period: float, single: bool = False,
                  every: int = 10, progress=None) -> BatchRun:
@@ -184,22 +126,20 @@ def run_variants(variants: Sequence[Variant], controller_name: str, controller_c
     if single:
         if len(variants) != 1:
             raise ValueError(f"single=True runs one variant, got {len(variants)}")
-        twin: Twin | BatchTwin = Twin(variants[0].params, control_period=period)
+        twin: Twin | BatchTwin = Twin(with_loop_delay(variants, period)[0], control_period=period)
         batch = None
-        delays: int | list[int] = variants[0].loop_delay
         if refs.ndim == 2:
             refs = refs[:, 0]
     else:
         check_variant_layout(variants)
-        twin = BatchTwin([v.params for v in variants], control_period=period, nthread=1)
+        twin = BatchTwin(with_loop_delay(variants, period), control_period=period, nthread=1)
         batch = len(variants)
-        delays = [v.loop_delay for v in variants]
         if refs.ndim == 2 and refs.shape[1] != batch:
             raise ValueError(f"references must be (n,) or (n, {batch}), got {refs.shape}")
     controller = make_controller(controller_name, controller_config, dt=period, batch=batch)
     n = refs.shape[0]
     rec = ArrayRecorder(n, batch, every=every)
-    with DelayedDAQ(TwinDAQ(twin, url="twin://validation"), delays) as daq:
+    with TwinDAQ(twin, url="twin://validation", truth="angle") as daq:
         result = run_loop(controller, daq, daq.native_clock(period), refs,
                           safety=RecordingSafety(daq, rec), recorder=rec, progress=progress)
     weights = getattr(controller, "weights", None)
