@@ -10,14 +10,11 @@ finite-difference Jacobian or a global search is one batched rollout.
 Timing. A recorded command u[i] is held (zero-order) from its own instant t[i] until
 t[i+1] — never interpolated — and the physics runs at its own step h (`sim.timestep`),
 which need not divide the recording's periods: each physics step receives the mean of the
-held (and delayed) drive signal over that step, which is the held value itself wherever a
-step lies inside one hold, and makes a sub-step input delay or an off-grid instant a
-smooth function of time. The input delay is `amplifier.delay` of each variant, applied
-here to the drive signal (the models are compiled with delay 0), so it may take any
-value ≥ 0, not only whole physics steps; for whole steps it equals MuJoCo's own actuator
-delay (exactly with the Euler integrator; with RK4 MuJoCo samples the delayed control at the
-intermediate stages, a fraction of a step apart). Before the first instant the command is
-0 V, the DAQ's safe state, as before every run of the loop.
+held (and delayed) drive signal over that step (`srarm_twin.chain.HeldSignal.average`, the
+plant's one input-delay model, which the twin's `DelayLine` applies on its tick grid), so a
+sub-step input delay or an off-grid instant is a smooth function of time. Before the first
+instant the command is 0 V, the DAQ's safe state, as before every run of the loop. The
+closed-loop rerun is `run_loop` over a `BatchTwin` of the variants.
 
 Angles. The twin's prediction of a recorded angle is the sensor's view without noise or
 quantisation: q + sensor.offset / sensor.volts_per_rad, rad; an initial measured angle y0

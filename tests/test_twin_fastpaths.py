@@ -46,3 +46,43 @@ def test_batch_truth_and_noise_equal_single_twins():
         batch.advance()
         for t in singles:
             t.advance()
+
+
+@pytest.mark.parametrize("extra", [{"gear.backlash": 0.02}, {"motor.torque_limit": 0.01}])
+def test_batch_with_input_delays_equals_single_twins(extra):
+    """The scalar path (Twin) and the batch path (BatchTwin) of the one plant agree bit for bit
+    with per-variant input delays (whole ticks, fractions, within a substep) and with extra effects."""
+    base = load_params("lab-arm").with_values({"sim.timestep": 2.5e-4, **extra})
+    variants = [base.with_values({"amplifier.delay": d}) for d in (0.0, 0.001, 0.0023, 0.0001)]
+    batch = BatchTwin(variants, control_period=1e-3)
+    singles = [Twin(p, control_period=1e-3) for p in variants]
+    for u in np.random.default_rng(3).uniform(-6, 6, (600, len(variants))):
+        assert np.array_equal(batch.measure(), [t.measure() for t in singles])
+        batch.apply_command(u)
+        for t, ui in zip(singles, u):
+            t.apply_command(float(ui))
+        truth = batch.truth()
+        for i, t in enumerate(singles):
+            assert {k: float(v[i]) for k, v in truth.items()} == t.truth()
+        batch.advance()
+        for t in singles:
+            t.advance()
+
+
+def test_delay_line_is_the_held_signal_delayed_and_averaged():
+    """DelayLine's closed form equals HeldSignal.average (the playback's integral) of the same
+    held commands, for delays on and off the tick and substep grids."""
+    from srarm_twin.chain import DelayLine, HeldSignal
+
+    period, nsub = 1e-3, 4
+    delays = np.array([0.0, 0.00025, 0.001, 0.0013, 0.0037])
+    line = DelayLine(delays, period, nsub, before=np.zeros(delays.size))
+    ctrl = np.random.default_rng(4).uniform(-1, 1, (50, delays.size))
+    blocks = [line.write(c) for c in ctrl[:1]]
+    for c in ctrl[1:]:
+        line.tick()
+        blocks.append(line.write(c))
+    held = HeldSignal(np.arange(50) * period, ctrl.T, before=np.zeros(delays.size))
+    starts = (np.arange(50)[:, None] * period + np.arange(nsub)[None, :] * period / nsub).ravel()
+    expected = held.average(starts, period / nsub, delays).reshape(delays.size, 50, nsub)
+    np.testing.assert_allclose(np.stack(blocks, axis=1), expected, rtol=0, atol=1e-12)

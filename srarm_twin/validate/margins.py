@@ -119,7 +119,7 @@ def discrete_plant(params: TwinParams, *, period: float, angle: float, loop_dela
     chain = SignalChain(lin)
     hold = holding_command(lin, angle)
     ctrl = float(chain.command_to_ctrl(float(hold)))
-    slope = chain.ctrl_gain if hold + chain.amp_offset >= 0 else getattr(chain, "ctrl_gain_negative", chain.ctrl_gain)
+    slope = chain.command_slope(hold)
     a, b = linearize(model, qpos=angle, ctrl=ctrl)
     # hinge joints only: d(qpos)/dt = qvel exactly; `linearize` reads these rows off one
     # semi-implicit Euler step, which leaves O(dt) terms in them (they move P's zero near z = -1)
