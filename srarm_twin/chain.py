@@ -32,22 +32,32 @@ from .params import TwinParams
 _TOL = 1e-9  # relative to a physics step: instants this close to a hold's boundary sit on it
 
 
+def converter_kind(lsb: float | np.ndarray) -> str:
+    """"ideal" (every lsb 0), "coded" (every lsb > 0) or "mixed": which arithmetic `quantize` needs."""
+    lsb = np.asarray(lsb)
+    return "ideal" if not lsb.any() else "coded" if (lsb > 0).all() else "mixed"
+
+
 def quantize(volts: float | np.ndarray, lsb: float | np.ndarray,
-             full_scale: float | np.ndarray) -> float | np.ndarray:
+             full_scale: float | np.ndarray, kind: str | None = None) -> float | np.ndarray:
     """A bipolar converter's reading: the nearest code (0 V is a code), within
     [-full_scale, full_scale - lsb]; lsb = 0 means ideal (only the range clips).
-    lsb and full_scale may be (B,) arrays, one converter per variant."""
+    lsb and full_scale may be (B,) arrays, one converter per variant; kind: their
+    `converter_kind`, when known."""
     if isinstance(volts, float):
         if lsb == 0.0:
             return min(max(volts, -full_scale), full_scale)
         v = round(volts / lsb) * lsb
         return min(max(v, -full_scale), full_scale - lsb)
-    lsb = np.asarray(lsb)
-    if not lsb.any():
-        return np.clip(volts, -full_scale, full_scale)
-    step = np.where(lsb > 0, lsb, 1.0)
-    v = np.where(lsb > 0, np.round(np.asarray(volts) / step) * step, volts)
-    return np.clip(v, -full_scale, full_scale - lsb)
+    kind = kind or converter_kind(lsb)
+    if kind == "ideal":
+        return np.minimum(np.maximum(volts, -full_scale), full_scale)
+    if kind == "coded":
+        v = np.round(np.asarray(volts) / lsb) * lsb
+    else:
+        step = np.where(lsb > 0, lsb, 1.0)
+        v = np.where(lsb > 0, np.round(np.asarray(volts) / step) * step, volts)
+    return np.minimum(np.maximum(v, -full_scale), full_scale - lsb)
 
 
 class SignalChain:
@@ -69,25 +79,32 @@ class SignalChain:
         self.sensor_offset = sensor.offset
         self.sensor_range = sensor.range
         self.noise_std = sensor.noise
+        self._kinds()
+
+    def _kinds(self) -> None:
+        self._dac_kind, self._adc_kind = converter_kind(self.dac_lsb), converter_kind(self.adc_lsb)
+        self._has_deadband = bool(np.any(self.deadband))
 
     @classmethod
     def stack(cls, chains: Sequence[SignalChain]) -> SignalChain:
         """One chain whose coefficients are (B,) arrays, one entry per variant."""
         stacked = object.__new__(cls)
         for name in vars(chains[0]):
-            setattr(stacked, name, np.array([getattr(c, name) for c in chains], dtype=float))
+            if not name.startswith("_"):
+                setattr(stacked, name, np.array([getattr(c, name) for c in chains], dtype=float))
+        stacked._kinds()
         return stacked
 
     def command_to_ctrl(self, volts: float | np.ndarray) -> float | np.ndarray:
         """The dcmotor control for a DAQ output command in volts (V, or N·m in current mode)."""
-        u = quantize(volts, self.dac_lsb, self.full_scale)
+        u = quantize(volts, self.dac_lsb, self.full_scale, self._dac_kind)
         v = u + self.amp_offset
         if isinstance(v, float):
             if self.deadband:
                 v = math.copysign(max(abs(v) - self.deadband, 0.0), v)
             return (self.ctrl_gain if v >= 0.0 else self.ctrl_gain_negative) * v
         v = np.asarray(v, dtype=float)
-        if np.any(self.deadband):
+        if self._has_deadband:
             v = np.sign(v) * np.maximum(np.abs(v) - self.deadband, 0.0)
         return np.where(v >= 0.0, self.ctrl_gain, self.ctrl_gain_negative) * v
 
@@ -102,8 +119,8 @@ class SignalChain:
             v = self.volts_per_rad * angle + self.sensor_offset + self.noise_std * noise
             v = min(max(v, -r), r)
         else:
-            v = np.clip(self.volts_per_rad * angle + self.sensor_offset + self.noise_std * noise, -r, r)
-        return quantize(v, self.adc_lsb, self.full_scale)
+            v = np.minimum(np.maximum(self.volts_per_rad * angle + self.sensor_offset + self.noise_std * noise, -r), r)
+        return quantize(v, self.adc_lsb, self.full_scale, self._adc_kind)
 
 
 class HeldSignal:

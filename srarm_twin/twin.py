@@ -312,8 +312,8 @@ class BatchTwin:
         self._noise = _NoiseBlocks([p.sensor.seed for p in self.variants], self._noise_std > 0)
 
     def apply_command(self, volts: npt.ArrayLike) -> None:
-        u = np.broadcast_to(np.asarray(volts, dtype=float), (self.nsim,))
-        ctrl = self._chain.command_to_ctrl(u)
+        u = np.asarray(volts, dtype=float)
+        ctrl = self._chain.command_to_ctrl(u if u.shape == (self.nsim,) else np.broadcast_to(u, (self.nsim,)))
         if self._delay is None:
             self._ctrl[:, 0] = ctrl
         else:
@@ -339,6 +339,8 @@ class BatchTwin:
 
     @property
     def angle(self) -> np.ndarray:
+        if len(self._angle_qpos) == 1:
+            return self._qpos[:, self._angle_qpos[0]].copy()
         return self._qpos[:, self._angle_qpos].sum(axis=1)
 
     @property
