@@ -171,3 +171,25 @@ def _stop(daq: DAQ, clock: Clock, recorder: Recorder | None, tick: int, reason: 
                 recorder.stopped(tick, reason, detail)
         finally:
             clock.stop()
+
+
+class TickArrays:
+    """A recorder that keeps preallocated (n, B) arrays, no I/O: y the measurement, V; u the
+    command as written, V; q the link angle from ground truth, rad (nan where none came);
+    stop = (tick, reason, detail) once the run ended."""
+
+    def __init__(self, n: int, batch: int | None = None) -> None:
+        b = 1 if batch is None else batch
+        self.n, self.batch = n, b
+        self.y, self.u, self.q = (np.full((n, b), np.nan) for _ in range(3))
+        self.stop: tuple[int, str, str] | None = None
+
+    def record(self, tick: int, reference: Any, measurement: Any, command: Any,
+               controller_state: Mapping[str, Any], truth: Mapping[str, Any] | None) -> None:
+        self.y[tick] = measurement
+        self.u[tick] = command
+        if truth is not None:
+            self.q[tick] = truth["q"]
+
+    def stopped(self, tick: int, reason: str, detail: str) -> None:
+        self.stop = (tick, reason, detail)

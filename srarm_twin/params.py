@@ -223,7 +223,7 @@ class AmplifierParams:
     gain in V/V, clipped at ±rail V. mode "current" (a torque-commanding drive):
     motor current = gain·(u + offset), gain in A/V, clipped at ±current_limit A, the
     drive's output voltage limited to ±rail V. rail None: unlimited (ideal).
-    delay: input transport delay, s (a whole number of physics timesteps).
+    delay: input transport delay, s (any value >= 0: the twin delays the drive, `chain.DelayLine`).
     gain_negative: the gain where u + offset < 0, same unit as gain (None: gain; a
     direction-asymmetric drive, e.g. an H-bridge whose two half-bridges differ).
     deadband: the drive ignores |u + offset| up to deadband and passes the excess,

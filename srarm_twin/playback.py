@@ -31,12 +31,11 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 import numpy.typing as npt
-from mujoco import batch as mj_batch
 
 from .chain import HeldSignal, SignalChain
 from .model import compile_model
 from .params import TwinParams
-from .loop import run_loop
+from .loop import TickArrays, run_loop
 from .twin import BatchTwin, TwinError, shared_layout
 from .twin_daq import TwinDAQ
 
@@ -54,8 +53,6 @@ class Variants:
     chain: SignalChain
     delay: np.ndarray           # (B,) s
     offset_rad: np.ndarray      # (B,) sensor.offset / volts_per_rad
-    qpos_angle: list[int]       # qpos addresses whose sum is the link angle
-    dof_angle: list[int]
     timestep: float
 
     @property
@@ -83,14 +80,14 @@ def prepare_variants(variants: Sequence[TwinParams], *, timestep: float | None =
     if len(steps) != 1:
         raise PlaybackError(f"variants have different sim.timestep {sorted(steps)}; use one")
     try:
-        layout = shared_layout(models, params)
+        shared_layout(models, params)
     except TwinError as exc:
         raise PlaybackError(str(exc)) from None
     return Variants(
         params=params, models=models, chain=SignalChain.stack([SignalChain(p) for p in params]),
         delay=np.array([p.amplifier.delay for p in params]),
         offset_rad=np.array([p.sensor.offset / p.sensor.volts_per_rad for p in params]),
-        qpos_angle=layout.angle_qpos, dof_angle=layout.angle_dof, timestep=float(steps.pop()),
+        timestep=float(steps.pop()),
     )
 
 
@@ -105,15 +102,6 @@ def _drive(v: Variants, command: npt.ArrayLike) -> np.ndarray:
     if u.ndim == 1 and u.shape == (v.size,):
         return v.chain.command_to_ctrl(u)
     return v.chain.command_to_ctrl(np.broadcast_to(u, (v.size, u.shape[-1])).T).T
-
-
-def _batch(v: Variants, per_variant: int, nthread: int | None) -> mj_batch.Batch:
-    nsim = v.size * per_variant
-    threads = min(os.cpu_count() or 1, nsim) if nthread is None else nthread
-    b = mj_batch.Batch(v.models[0], nsim=nsim, nthread=threads)
-    if nsim > 1 or v.size > 1:
-        b.set_models([m for m in v.models for _ in range(per_variant)])
-    return b
 
 
 # --------------------------------------------------------------------------- open loop
@@ -182,11 +170,12 @@ def replay(variants: Sequence[TwinParams] | Variants, times: npt.ArrayLike, comm
     # control (B, S, N): the mean drive over each physics step of each segment
     step_starts = (starts[:, None] + grid[None, :] * h).ravel()
     control = held.average(step_starts, h, v.delay).reshape(v.size, nsim, nstep)
-    b = _batch(v, nsim, nthread)
-    _set_initial(b, v, np.tile(sim_q0, v.size), np.tile(sim_qd0, v.size), np.repeat(v.offset_rad, nsim))
-    rec = b.rollout(nstep, control=control.reshape(v.size * nsim, nstep, 1), record=("qpos",))["qpos"]
-    angle = rec[:, :, v.qpos_angle].sum(axis=2)                       # (B·S, N): at t0 + (j+1)h
+    threads = min(os.cpu_count() or 1, v.size * nsim) if nthread is None else nthread
+    twin = BatchTwin([p for p in v.params for _ in range(nsim)], control_period=h, nthread=threads,
+                     models=[m for m in v.models for _ in range(nsim)])
     initial = np.tile(sim_q0, v.size) - np.repeat(v.offset_rad, nsim)
+    twin.reset(angle=initial, velocity=np.tile(sim_qd0, v.size))
+    angle = twin.rollout(control.reshape(v.size * nsim, nstep))           # (B·S, N): at t0 + (j+1)h
     traj = np.concatenate([initial[:, None], angle], axis=1) + np.repeat(v.offset_rad, nsim)[:, None]
     tgrid = np.arange(nstep + 1)
 
@@ -218,14 +207,6 @@ def replay(variants: Sequence[TwinParams] | Variants, times: npt.ArrayLike, comm
     if initial_out is not None:
         initial_out["dq"], initial_out["dv"] = dq, dv
     return out
-
-
-def _set_initial(b: mj_batch.Batch, v: Variants, y0: np.ndarray, qd0: np.ndarray, offset: np.ndarray) -> None:
-    b.reset(stage=mujoco.mjtStage.mjSTAGE_NONE.value)
-    qpos, qvel = b.bind("qpos"), b.bind("qvel")
-    qpos[:, v.qpos_angle[0]] = y0 - offset
-    qvel[:, v.dof_angle[0]] = qd0
-    b.forward()
 
 
 # --------------------------------------------------------------------------- closed loop
@@ -284,7 +265,7 @@ def rerun(variants: Sequence[TwinParams] | Variants, reference: npt.ArrayLike, *
     threads = (1 if v.size < 8 else min(os.cpu_count() or 1, v.size)) if nthread is None else nthread
     twin = BatchTwin(v.params, control_period=period, nthread=threads, models=v.models)
     twin.reset(angle=q0 - v.offset_rad, velocity=qd0)
-    trace = _Trace(nk, v.size)
+    trace = TickArrays(nk, v.size)
     ctl.reset()
     with TwinDAQ(twin, url="twin://rerun", truth="angle") as daq:
         result = run_loop(ctl, daq, daq.native_clock(period), r_rad[:, None] * np.asarray(v.chain.volts_per_rad),
@@ -292,19 +273,6 @@ def rerun(variants: Sequence[TwinParams] | Variants, reference: npt.ArrayLike, *
     if not result.completed:
         raise PlaybackError(f"the rerun stopped at tick {result.ticks} of {nk}: {result.detail}")
     return RerunResult(t0 + np.arange(nk) * period, trace.q.T + v.offset_rad[:, None], trace.y.T, trace.u.T, r_rad)
-
-
-class _Trace:
-    """run_loop's recorder for a rerun: (K, B) measurement, command and link angle."""
-
-    def __init__(self, n: int, batch: int) -> None:
-        self.y, self.u, self.q = (np.full((n, batch), np.nan) for _ in range(3))
-
-    def record(self, tick, reference, measurement, command, controller_state, truth) -> None:
-        self.y[tick], self.u[tick], self.q[tick] = measurement, command, truth["q"]
-
-    def stopped(self, tick: int, reason: str, detail: str) -> None:
-        pass
 
 
 # --------------------------------------------------------------------------- state estimates

@@ -283,15 +283,16 @@ class BatchTwin:
         self.batch = mj_batch.Batch(self.models[0], nsim=self.nsim, nthread=nthread)
         if self.nsim > 1:
             self.batch.set_models(self.models)
-        self._layouts = [_Layout(m, p) for m, p in zip(self.models, self.variants)]
-        self._laws = [_MotorLaw(p, m, lay) for p, m, lay in zip(self.variants, self.models, self._layouts)]
+        self._laws: list[_MotorLaw] | None = None  # built on the first truth()
+        self._motor_dof = layout.motor_dof
         self._qpos = self.batch.bind("qpos")
         self._qvel = self.batch.bind("qvel")
         self._ctrl = self.batch.bind("ctrl")
         # derived fields are copied out only after calls made once they are bound: bind them now
         self._qfrc_actuator = self.batch.bind("qfrc_actuator")
         self._act = self.batch.bind("act")
-        self._chain = SignalChain.stack([SignalChain(p) for p in self.variants])
+        chains: dict[int, SignalChain] = {}  # variants repeated (replay's segments) share a chain
+        self._chain = SignalChain.stack([chains.setdefault(id(p), SignalChain(p)) for p in self.variants])
         delays = np.array([p.amplifier.delay for p in self.variants])
         self._delay = (DelayLine(delays, self.control_period, self.substeps,
                                  self._chain.command_to_ctrl(np.zeros(self.nsim))) if delays.any() else None)
@@ -347,15 +348,26 @@ class BatchTwin:
     def velocity(self) -> np.ndarray:
         return self._qvel[:, self._angle_dof].sum(axis=1)
 
+    def rollout(self, drive: np.ndarray) -> np.ndarray:
+        """Open loop: drive (B, N) is the motor's control over each of N physics steps as it
+        reaches the motor (chain and delay already applied, e.g. by `HeldSignal.average`);
+        returns (B, N) the link angle, rad, after each step."""
+        drive = np.asarray(drive, dtype=float)
+        qpos = self.batch.rollout(drive.shape[1], control=drive[:, :, None], record=("qpos",))["qpos"]
+        return qpos[:, :, self._angle_qpos].sum(axis=2)
+
     def truth(self) -> dict[str, np.ndarray]:
         """Ground truth per variant ("q", "qdot", "current", "torque" are (B,) arrays)."""
         self.batch.forward()
-        motor_dof = self._layouts[0].motor_dof
+        if self._laws is None:
+            layouts = [_Layout(m, p) for m, p in zip(self.models, self.variants)]
+            self._laws = [_MotorLaw(p, m, lay) for p, m, lay in zip(self.variants, self.models, layouts)]
+            self._current_act = np.array([lay.current_act for lay in layouts])
+        motor_dof = self._motor_dof
         current = _MotorLaw.currents(self._laws, self._ctrl[:, 0], self._qvel[:, motor_dof])
-        from_state = np.array([lay.current_act >= 0 for lay in self._layouts])
-        if from_state.any():  # inductance modelled: the current is the activation state
-            rows = np.flatnonzero(from_state)
-            current[rows] = self._act[rows, [self._layouts[i].current_act for i in rows]]
+        if (self._current_act >= 0).any():  # inductance modelled: the current is the activation state
+            rows = np.flatnonzero(self._current_act >= 0)
+            current[rows] = self._act[rows, self._current_act[rows]]
         torque = self._qfrc_actuator[:, motor_dof].copy()
         return {"q": self.angle, "qdot": self.velocity, "current": current, "torque": torque}
 

@@ -26,39 +26,29 @@ import numpy.typing as npt
 from controllers import make_controller
 from hardware import DAQ, SafetyStage
 
-from ..loop import LoopResult, run_loop
+from ..loop import LoopResult, TickArrays, run_loop
 from ..twin import BatchTwin, Twin
 from ..twin_daq import TwinDAQ
 from .spreads import Variant, check_variant_layout
 
 
-class ArrayRecorder:
-    """The loop's recorder for validation: preallocated (n, B) arrays, no I/O.
-
-    y: measurement, V. u: command as written, V. raw: the controller's command before the
-    safety stage, V (filled by RecordingSafety). q: link angle, rad. state_max: per state
-    key but "error", the largest |value| per variant over ticks k ≡ 0 (mod every) and the last tick;
-    nonfinite_state: per variant, whether any sampled state value was not finite.
-    stop: (tick, reason, detail) once the run ended.
+class ArrayRecorder(TickArrays):
+    """The loop's recorder for validation: `TickArrays` (y, u, q, stop) and raw: the
+    controller's command before the safety stage, V (filled by RecordingSafety). state_max: per
+    state key but "error", the largest |value| per variant over ticks k ≡ 0 (mod every) and the
+    last tick; nonfinite_state: per variant, whether any sampled state value was not finite.
     """
 
     def __init__(self, n: int, batch: int | None = None, *, every: int = 10) -> None:
-        b = 1 if batch is None else batch
-        self.n, self.batch, self.every = n, b, max(1, int(every))
-        self.y = np.full((n, b), np.nan)
-        self.u = np.full((n, b), np.nan)
-        self.raw = np.full((n, b), np.nan)
-        self.q = np.full((n, b), np.nan)
+        super().__init__(n, batch)
+        self.every = max(1, int(every))
+        self.raw = np.full((n, self.batch), np.nan)
         self.state_max: dict[str, np.ndarray] = {}
-        self.nonfinite_state = np.zeros(b, dtype=bool)
-        self.stop: tuple[int, str, str] | None = None
+        self.nonfinite_state = np.zeros(self.batch, dtype=bool)
 
     def record(self, tick: int, reference: Any, measurement: Any, command: Any,
                controller_state: Mapping[str, Any], truth: Mapping[str, Any] | None) -> None:
-        self.y[tick] = measurement
-        self.u[tick] = command
-        if truth is not None:
-            self.q[tick] = truth["q"]
+        super().record(tick, reference, measurement, command, controller_state, truth)
         if tick % self.every == 0 or tick == self.n - 1:
             self._sample_state(controller_state)
 
@@ -74,8 +64,6 @@ class ArrayRecorder:
             prev = self.state_max.get(key)
             self.state_max[key] = m if prev is None else np.maximum(prev, m)
 
-    def stopped(self, tick: int, reason: str, detail: str) -> None:
-        self.stop = (tick, reason, detail)
 
 
 class RecordingSafety(SafetyStage):
