@@ -97,7 +97,7 @@ class SRArmPhysics(dm_mujoco.Physics):
         periods, rest = divmod(nstep, self.twin.substeps)
         if rest:
             raise ValueError(f"step({nstep}): steps must come in whole periods of {self.twin.substeps}")
-        self.twin._fresh = False  # the state may have been set through physics.data
+        self.twin.state_changed()  # the state may have been set through physics.data
         with self.check_invalid_state():
             self.twin.advance(periods)
 

@@ -163,6 +163,11 @@ class Twin:
         mujoco.mj_forward(self.model, self.data)
         self._fresh = True
 
+    def state_changed(self) -> None:
+        """The state was written from outside (MjData directly): forget the forward dynamics
+        `truth()` ran, so the next `advance` runs its own."""
+        self._fresh = False
+
     def reset_sensor(self) -> None:
         """Restart the sensor noise from params.sensor.seed."""
         self._rng = np.random.default_rng(self.params.sensor.seed)

@@ -262,14 +262,14 @@ def spreads_to_mapping(spreads: Mapping[str, Spread]) -> dict[str, dict[str, Any
 
 
 def check_variant_layout(variants: Sequence[Variant]) -> None:
-    """All variants must share backlash-or-not and amplifier.delay (BatchTwin's one model layout)."""
+    """All variants must share backlash-or-not (BatchTwin's one model layout; the input delay
+    is the plant's, so it may differ per variant)."""
     if not variants:
         return
     first = variants[0].params
     for v in variants:
-        if (v.params.gear.backlash > 0) != (first.gear.backlash > 0) or v.params.amplifier.delay != first.amplifier.delay:
+        if (v.params.gear.backlash > 0) != (first.gear.backlash > 0):
             raise SpreadError(
-                f"variant {v.id} has backlash {v.params.gear.backlash:g} rad and amplifier.delay "
-                f"{v.params.amplifier.delay:g} s, variant {variants[0].id} has {first.gear.backlash:g} rad and "
-                f"{first.amplifier.delay:g} s; spread backlash over every variant (or none), never amplifier.delay"
+                f"variant {v.id} has backlash {v.params.gear.backlash:g} rad, variant {variants[0].id} has "
+                f"{first.gear.backlash:g} rad; spread backlash over every variant (or none)"
             )
