@@ -138,7 +138,9 @@ def replay(variants: Sequence[TwinParams] | Variants, times: npt.ArrayLike, comm
     part of the misfit an initial-state error explains (as system identification tools
     estimate initial conditions; a quantised or noisy first sample otherwise biases everything
     after it — for a horizontal arm a wrong start angle never decays). Estimating the velocity
-    as well lets each window absorb part of a wrong inertia; the angle alone does not.
+    as well lets each window absorb part of a wrong inertia; the angle alone does not. With
+    gear backlash the play's position at each start (no recording holds it) is chosen among
+    centred and either contact, whichever fits the segment best after the correction.
     initial_out, a dict, receives "dq", "dv": (B, S) the corrections.
     Returns (B, n): predictions at every instant inside a segment, nan elsewhere.
     """
@@ -153,12 +155,14 @@ def replay(variants: Sequence[TwinParams] | Variants, times: npt.ArrayLike, comm
     qd0 = np.broadcast_to(np.asarray(qd0, dtype=float), (ns,))
     fit = fit_initial_to is not None
     eq, ev = 1e-4, 1e-3
-    if fit:
-        sim_q0 = np.concatenate([q0, q0 + eq, q0][: 3 if fit_velocity else 2])
-        sim_qd0 = np.concatenate([qd0, qd0, qd0 + ev][: 3 if fit_velocity else 2])
-        sim_segs = segs * (3 if fit_velocity else 2)
-    else:
-        sim_q0, sim_qd0, sim_segs = q0, qd0, segs
+    groups = (3 if fit_velocity else 2) if fit else 1       # the state, then its perturbations
+    # with backlash and a fit, the play's position (a state no recording holds) is chosen per
+    # segment among centred and the two contacts, by the residual after the correction
+    plays = (0.0, -0.5, 0.5) if fit and any(p.gear.backlash > 0 for p in v.params) else (0.0,)
+    sim_q0 = np.tile(np.concatenate([q0, q0 + eq, q0][:groups]), len(plays))
+    sim_qd0 = np.tile(np.concatenate([qd0, qd0, qd0 + ev][:groups]), len(plays))
+    sim_play = np.repeat(plays, groups * ns)                 # fraction of each variant's backlash
+    sim_segs = segs * groups * len(plays)
     nsim = len(sim_segs)
     h = v.timestep
     starts = np.array([t[a] for a, _ in sim_segs])
@@ -174,7 +178,8 @@ def replay(variants: Sequence[TwinParams] | Variants, times: npt.ArrayLike, comm
     twin = BatchTwin([p for p in v.params for _ in range(nsim)], control_period=h, nthread=threads,
                      models=[m for m in v.models for _ in range(nsim)])
     initial = np.tile(sim_q0, v.size) - np.repeat(v.offset_rad, nsim)
-    twin.reset(angle=initial, velocity=np.tile(sim_qd0, v.size))
+    backlash = np.array([p.gear.backlash for p in v.params])
+    twin.reset(angle=initial, velocity=np.tile(sim_qd0, v.size), play=np.outer(backlash, sim_play).ravel())
     angle = twin.rollout(control.reshape(v.size * nsim, nstep))           # (B·S, N): at t0 + (j+1)h
     traj = np.concatenate([initial[:, None], angle], axis=1) + np.repeat(v.offset_rad, nsim)[:, None]
     tgrid = np.arange(nstep + 1)
@@ -189,21 +194,26 @@ def replay(variants: Sequence[TwinParams] | Variants, times: npt.ArrayLike, comm
     y = None if not fit else np.asarray(fit_initial_to, dtype=float)
     for s, (a, e) in enumerate(segs):
         for k in range(v.size):
-            base = at(k, s)
-            if fit:
-                cols = [(at(k, s + ns) - base) / eq]
-                if fit_velocity:
-                    cols.append((at(k, s + 2 * ns) - base) / ev)
-                A = np.stack(cols, axis=1)
-                r = y[a:e] - base
-                if np.isfinite(A).all() and np.isfinite(r).all():
-                    ata = A.T @ A
-                    ata += 1e-9 * max(float(np.trace(ata)), 1e-12) * np.eye(A.shape[1])
-                    d = np.linalg.solve(ata, A.T @ r)
-                    base = base + A @ d
-                    dq[k, s] = d[0]
-                    dv[k, s] = d[1] if fit_velocity else 0.0
-            out[k, a:e] = base
+            best = None
+            for i in range(len(plays)):
+                first = i * groups * ns + s
+                base = at(k, first)
+                d = np.zeros(2)
+                if fit:
+                    cols = [(at(k, first + ns) - base) / eq]
+                    if fit_velocity:
+                        cols.append((at(k, first + 2 * ns) - base) / ev)
+                    A = np.stack(cols, axis=1)
+                    r = y[a:e] - base
+                    if np.isfinite(A).all() and np.isfinite(r).all():
+                        ata = A.T @ A
+                        ata += 1e-9 * max(float(np.trace(ata)), 1e-12) * np.eye(A.shape[1])
+                        d[: A.shape[1]] = np.linalg.solve(ata, A.T @ r)
+                        base = base + A @ d[: A.shape[1]]
+                miss = float(np.sum((y[a:e] - base) ** 2)) if fit else 0.0
+                if best is None or miss < best[0]:
+                    best = (miss, base, d)
+            _, out[k, a:e], (dq[k, s], dv[k, s]) = best
     if initial_out is not None:
         initial_out["dq"], initial_out["dv"] = dq, dv
     return out

@@ -305,10 +305,17 @@ class BatchTwin:
         self._noise_std = np.array([p.sensor.noise for p in self.variants])
         self.reset()
 
-    def reset(self, angle: npt.ArrayLike = 0.0, velocity: npt.ArrayLike = 0.0) -> None:
-        """Every variant back to rest (or the given angles/velocities), command 0 V."""
+    def reset(self, angle: npt.ArrayLike = 0.0, velocity: npt.ArrayLike = 0.0, play: npt.ArrayLike = 0.0) -> None:
+        """Every variant back to rest (or the given link angles, rad, and velocities, rad/s),
+        command 0 V; play: where the link sits in the gear's backlash, rad (link − gear output,
+        0 = centred; backlash models only)."""
         self.batch.reset()
         self._qpos[:, self._angle_qpos[0]] = angle
+        if len(self._angle_qpos) > 1:
+            self._qpos[:, self._angle_qpos[0]] -= play
+            self._qpos[:, self._angle_qpos[1]] = play
+        elif np.any(play):
+            raise TwinError("play is the gear backlash's position: these variants have no backlash")
         self._qvel[:, self._angle_dof[0]] = velocity
         self._ctrl[:, 0] = self._chain.command_to_ctrl(np.zeros(self.nsim))
         if self._delay is not None:

@@ -35,9 +35,9 @@ def test_self_compare_fits_with_zero_lag(run_log, mode) -> None:
     params = recording_params(rec)
     assert all(params.value(k) == v for k, v in EFFECTS[effect].items())
     result = compare(rec, params, CompareConfig(mode=mode))
-    # windows restart each 1 s window with the gear play centred: the play's position is a state
-    # the recording does not hold, so there the fit is short of 99.9 % (measured 99.56 %)
-    hidden = effect == "backlash" and mode == "windows"
+    # windows restart from a smoothed state with the gear's play at its best-fitting contact: a
+    # residual of ~1e-3 rad leaves a sub-sample lag estimate there (measured 2.4e-5 s)
+    lag_tol = 1e-4 if (effect, mode) == ("backlash", "windows") else 1e-9  # s; one sample is 1e-3 s
     for name, m in result.metrics.items():
-        assert m.fit >= (99.5 if hidden else 99.9), (effect, mode, name, m.fit)
-        assert abs(m.lag) < (1e-4 if hidden else 1e-9), (effect, mode, name, m.lag)  # s; one sample is 1e-3
+        assert m.fit >= 99.9, (effect, mode, name, m.fit)
+        assert abs(m.lag) < lag_tol, (effect, mode, name, m.lag)
