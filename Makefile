@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(PY) -m srarm_twin demo --out runs/demo
+	$(PY) -m srarm_twin demo --out runs/demo --force
 
 test: $(STAMP)
 	$(PY) -m pytest -q

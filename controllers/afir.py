@@ -34,6 +34,11 @@ __all__ = ["AFIRConfig", "AFIRController", "fir_output", "nlms_update"]
 
 INIT_NAMES = ("randn", "zeros")
 
+#: The longest FIR a config may ask for: 1 s of error history at 1 kHz (the thesis uses 10).
+#: Each tick sums N products and a run's log keeps all N weights of every tick (8 kB a tick
+#: at the limit: 0.8 GB for the thesis's 100 s), so this bounds the log as well as the loop.
+MAX_TAPS = 1000
+
 
 def _dot_norm_t(theta_t: np.ndarray, x_t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(θᵀx, ‖x‖²) over axis 0 of (N, ...) arrays, summed tap by tap from tap 0.
@@ -117,7 +122,7 @@ class AFIRConfig(ControllerConfig):
     """Parameters of the AFIR / leaky-NLMS law (thesis ch. 5 defaults).
 
     Attributes:
-      taps: N, the FIR length (int >= 1).
+      taps: N, the FIR length (int in 1..MAX_TAPS = 1000).
       step_size: alpha, the NLMS step size (> 0).
       leakage: gamma, the leakage factor in (0, 1]; 1 is no leakage.
       eps: NLMS regulariser, V² (> 0). Default 1e-9 V²: far below one 12-bit ±10 V ADC count
@@ -141,7 +146,7 @@ class AFIRConfig(ControllerConfig):
     slew_rate: float | None = 50.0
 
     def __post_init__(self) -> None:
-        check_int(self, "taps", expected="an integer >= 1", ok=lambda v: v >= 1)
+        check_int(self, "taps", expected=f"an integer in 1..{MAX_TAPS}", ok=lambda v: 1 <= v <= MAX_TAPS)
         check_float(self, "step_size", expected="a finite number > 0", ok=lambda v: v > 0)
         check_float(self, "leakage", expected="a number in (0, 1]", ok=lambda v: 0 < v <= 1)
         check_float(self, "eps", expected="a finite number > 0 (V²)", ok=lambda v: v > 0)

@@ -138,6 +138,11 @@ class ControllerConfig:
             except tomllib.TOMLDecodeError as err:
                 where = os.fspath(source)
                 raise ConfigError(f"{cls.__name__}: invalid TOML in {where!r}: {err}") from err
+            except UnicodeDecodeError as err:
+                where = os.fspath(source)
+                raise ConfigError(f"{cls.__name__}: {where!r} is not UTF-8 text (a binary file?): {err}") from None
+            except IsADirectoryError:
+                raise ConfigError(f"{cls.__name__}: {os.fspath(source)!r} is a folder, not a TOML file") from None
         else:
             try:
                 data = tomllib.loads(str(source))

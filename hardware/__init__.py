@@ -10,7 +10,8 @@ from .daq import DAQ, DAQError, VoltageRange
 from .estop import EStop
 from .paced import DeviceClock, PacedDAQ
 from .realtime import DeadlineTrip, OverrunPolicy, RealTimeClock, TimingStats, measure_lateness
-from .safety import SafetyLimits, SafetyStage, SafetySupervisor, SafetyTrip
+from .safety import (HARDWARE_DEFAULTS, SOFT_LIMIT_FRACTION, SafetyLimits, SafetyStage, SafetySupervisor, SafetyTrip,
+                     angles_to_sensor_volts, default_soft_limits)
 from .tuning import TuningReport, TuningRequest, realtime_tuning
 from .url import ParsedURL, daq_schemes, open_daq, parse_daq_url, register_daq_scheme
 
@@ -27,11 +28,13 @@ __all__ = [
     "DeadlineTrip",
     "DeviceClock",
     "EStop",
+    "HARDWARE_DEFAULTS",
     "OverrunPolicy",
     "PacedDAQ",
     "ParsedURL",
     "RateMismatchError",
     "RealTimeClock",
+    "SOFT_LIMIT_FRACTION",
     "SafetyLimits",
     "SafetyStage",
     "SafetySupervisor",
@@ -41,7 +44,9 @@ __all__ = [
     "TuningReport",
     "TuningRequest",
     "VoltageRange",
+    "angles_to_sensor_volts",
     "daq_schemes",
+    "default_soft_limits",
     "measure_lateness",
     "open_daq",
     "parse_daq_url",

@@ -40,21 +40,21 @@ class OverrunPolicy:
 
     max_consecutive: trip once this many ticks in a row were missed (None: never).
     window, max_rate: trip once more than max_rate·window ticks were missed within the
-    last `window` grid ticks (None: never). The defaults stop a 1 kHz loop after 50 ms of
+    last `window` grid ticks (either None: never). The defaults stop a 1 kHz loop after 50 ms of
     consecutive misses or 5 % misses over one second.
     """
 
     max_consecutive: int | None = 50
     window: int | None = 1000
-    max_rate: float = 0.05
+    max_rate: float | None = 0.05
 
     def __post_init__(self) -> None:
         if self.max_consecutive is not None and self.max_consecutive < 1:
             raise ValueError(f"max_consecutive must be >= 1 tick or None, got {self.max_consecutive!r}")
         if self.window is not None and self.window < 1:
             raise ValueError(f"window must be >= 1 tick or None, got {self.window!r}")
-        if not (0.0 <= self.max_rate < 1.0):
-            raise ValueError(f"max_rate must be in [0, 1), got {self.max_rate!r}")
+        if self.max_rate is not None and not (0.0 <= self.max_rate < 1.0):
+            raise ValueError(f"max_rate must be in [0, 1) or None, got {self.max_rate!r}")
 
     @classmethod
     def never(cls) -> OverrunPolicy:
@@ -109,7 +109,7 @@ class MissCounter:
             raise DeadlineTrip(
                 f"{self.run} consecutive ticks missed (limit {p.max_consecutive})", index,
                 f"{self.what} late by {self.run * period * 1e3:.1f} ms; {s.missed} missed in all")
-        if p.window is not None:
+        if p.window is not None and p.max_rate is not None:
             self._recent.append((index, missed))
             self._in_window += missed
             while self._recent and self._recent[0][0] <= index - p.window:

@@ -4,9 +4,8 @@
   stage.check_measurement(k, y)        # raises SafetyTrip on an implausible or unsafe reading
   u = stage.filter_command(k, u)       # clamp into the DAQ's output range
 
-  sup = SafetySupervisor(SafetyLimits(output_range=daq.output_range, slew=50.0,
-                                      soft_limits=(-8.0, 8.0), watchdog=0.05), period=1e-3,
-                         on_event=logger.event, estop=estop)
+  limits = SafetyLimits.for_hardware(daq.output_range, daq.input_range, soft_limits=(-8.0, 8.0))
+  sup = SafetySupervisor(limits, period=1e-3, on_event=logger.event, estop=estop)
 
 A trip ends the run: the loop puts the output at 0 V, logs the reason and stops.
 `SafetyStage` only clamps and refuses NaN; `SafetySupervisor` is the full supervisor of a
@@ -17,9 +16,11 @@ a deadline watchdog on the time between measurements, and an e-stop.
 
 from __future__ import annotations
 
+import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from types import MappingProxyType
 
 import numpy as np
 import numpy.typing as npt
@@ -27,6 +28,31 @@ import numpy.typing as npt
 from .daq import VoltageRange
 
 EventHook = Callable[[int, str, str, str], None]
+
+#: The supervisor limits of a hardware run unless the user sets them (`SafetyLimits.for_hardware`,
+#: `srarm-twin hw run`'s defaults and help, and validation's slew threshold read these):
+#: slew V/s (the thesis bench's), stuck_ticks ticks, max_rate V/s (2 V per 1 ms tick), watchdog s.
+HARDWARE_DEFAULTS: Mapping[str, float | int] = MappingProxyType(
+    {"slew": 50.0, "stuck_ticks": 200, "max_rate": 2000.0, "watchdog": 0.05})
+
+#: Default soft limits: this share of the way from 0 rad to each hard stop (or to ±π, the
+#: potentiometer's span, where the plant has none); validation checks the same limits.
+SOFT_LIMIT_FRACTION = 0.9
+
+
+def default_soft_limits(hard_stops: tuple[float, float] | None) -> tuple[float, float]:
+    """The default soft limits (low, high), rad: SOFT_LIMIT_FRACTION of the hard stops
+    (low < 0 < high, rad), or of ±π where there are none (None)."""
+    lo, hi = hard_stops if hard_stops is not None else (-math.pi, math.pi)
+    return (SOFT_LIMIT_FRACTION * lo, SOFT_LIMIT_FRACTION * hi)
+
+
+def angles_to_sensor_volts(angles: tuple[float, float], volts_per_rad: float,
+                           offset: float = 0.0) -> tuple[float, float]:
+    """(low, high) angles, rad, as (low, high) sensor volts (y = volts_per_rad·q + offset,
+    either sign of scale)."""
+    a, b = (volts_per_rad * q + offset for q in angles)
+    return (min(a, b), max(a, b))
 
 
 class SafetyTrip(RuntimeError):
@@ -81,14 +107,15 @@ class SafetyLimits:
     """What the supervisor enforces. Volts at the DAQ seam, seconds, ticks.
 
     output_range: commands are clamped into it.
-    slew: max command slew, V/s (None: off); the thesis bench's is 50 V/s.
+    slew: max command slew, V/s (None: off); a hardware run's default is the thesis bench's
+        (HARDWARE_DEFAULTS, as stuck_ticks, max_rate and watchdog).
     soft_limits: (low, high) sensor volts; a reading beyond trips (output to 0 V, stop).
     input_range: plausible readings; beyond by more than `range_margin` trips.
     rail_margin, stuck_ticks: a reading within rail_margin of an input_range end for
         stuck_ticks consecutive ticks trips (open wiper, unplugged sensor); None: off.
     max_rate: the fastest sensor change any arm can make, V/s; a larger jump between
-        two readings trips (None: off). The default 2000 V/s is 2 V per 1 ms tick: 630
-        rad/s at the link at 3.18 V/rad, twice a 3200 rpm motor with no gear at all.
+        two readings trips (None: off). The hardware default 2000 V/s is 2 V per 1 ms tick:
+        630 rad/s at the link at 3.18 V/rad, twice a 3200 rpm motor with no gear at all.
     watchdog: the longest wall time between two measurements, s (None: off).
     """
 
@@ -121,11 +148,18 @@ class SafetyLimits:
 
     @classmethod
     def for_hardware(cls, output_range: VoltageRange, input_range: VoltageRange, **overrides: object) -> SafetyLimits:
-        """The defaults of a hardware run: 50 V/s slew, plausibility and a 50 ms watchdog."""
-        base = dict(output_range=output_range, input_range=input_range, slew=50.0, stuck_ticks=200,
-                    max_rate=2000.0, watchdog=0.05)
+        """The defaults of a hardware run (HARDWARE_DEFAULTS: slew limit, plausibility, watchdog),
+        with `overrides` (None turns one off). Soft limits come from the plant's parameters
+        (`default_soft_limits`), so the caller passes them."""
+        base = dict(output_range=output_range, input_range=input_range, **HARDWARE_DEFAULTS)
         base.update(overrides)
         return cls(**base)  # type: ignore[arg-type]
+
+    def disabled(self) -> list[str]:
+        """The names of the supervisor's limits that are off (None): slew, soft_limits,
+        stuck_ticks, max_rate, watchdog, and input_range (the out-of-range check)."""
+        return [name for name in ("slew", "soft_limits", "input_range", "stuck_ticks", "max_rate", "watchdog")
+                if getattr(self, name) is None]
 
     def to_dict(self) -> dict[str, object]:
         rng = lambda r: None if r is None else [r.low, r.high]  # noqa: E731

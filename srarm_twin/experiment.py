@@ -33,7 +33,7 @@ from .params import TwinParams, load_params
 from .plots import plot_run
 from .reader import load_run
 from .runlog import RunLogger
-from .scenarios import Scenario, scenario, tick_count
+from .scenarios import Scenario, check_duration, check_rate, check_reference_range, scenario, tick_count
 from .summary import summarize
 from .twin_daq import open_twin_daq
 
@@ -63,10 +63,9 @@ class RunConfig:
     command_line: str = field(default_factory=lambda: shlex.join(sys.argv))
 
     def __post_init__(self) -> None:
-        if not (self.rate > 0):
-            raise ValueError(f"rate must be > 0 Hz, got {self.rate!r}")
-        if self.duration is not None and not (self.duration > 0):
-            raise ValueError(f"duration must be > 0 s, got {self.duration!r}")
+        check_rate(self.rate, what="--rate")        # limits: scenarios.LIMITS_HELP
+        if self.duration is not None:
+            check_duration(self.duration, what="--duration")
 
 
 @dataclass
@@ -106,6 +105,8 @@ def prepare(config: RunConfig) -> Prepared:
         controller = controller_class(name)(seeded, period)
     n = tick_count(config.duration or sc.duration, period)
     refs = sc.reference(np.arange(n) * period)
+    if params is not None:
+        check_reference_range(sc.name, refs, min(params.sensor.range, params.daq.range), plant=params.name)
     return Prepared(sc, params, controller, name, period, refs)
 
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import signal
 import sys
 import time
@@ -23,19 +24,32 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
 
-from hardware import (DAQ, DeviceClock, EStop, OverrunPolicy, RealTimeClock, SafetyLimits, SafetySupervisor,
-                      TuningRequest, open_daq, parse_daq_url, realtime_tuning)
+from hardware import (DAQ, HARDWARE_DEFAULTS, DeviceClock, EStop, OverrunPolicy, RealTimeClock, SafetyLimits,
+                      SafetySupervisor, TuningRequest, angles_to_sensor_volts, default_soft_limits, open_daq,
+                      parse_daq_url, realtime_tuning)
 from hardware.estop import isatty
 
 from .experiment import RunConfig, RunOutcome, prepare, run_metadata, summarize_log
 from .loop import run_loop
 from .model import build_spec
+from .params import TwinParams
 from .runlog import RunLogger
 
 OVERRIDE_WARNING = """\
 !!! WARNING: --override-interlock: this controller and parameter set have NOT been shown to
 !!! pass `srarm-twin validate`. The run goes ahead on real hardware at your own risk, and the
 !!! override is recorded in the run's log metadata (srarm.hardware.interlock)."""
+
+ALL_LIMITS_OFF_WARNING = """\
+!!! WARNING: every safety supervisor limit is off (slew, soft limits, stuck sensor, sensor
+!!! jumps, watchdog, missed ticks): only the clamp into the DAQ's range and the 0 V at the stop
+!!! remain. Recorded in the run's log metadata (srarm.hardware.warnings)."""
+
+#: HardwareOptions.soft_limits: take them from the plant's parameters (the default)
+SOFT_LIMITS_FROM_PARAMS = "params"
+
+#: the supervisor's limits as `limits_off` names them (the missed-tick policy is one)
+SUPERVISOR_LIMITS = ("slew", "soft_limits", "stuck_ticks", "max_rate", "watchdog", "missed_ticks")
 
 
 @dataclass(frozen=True)
@@ -45,7 +59,8 @@ class HardwareOptions:
     daq: the DAQ URL. validation: the validation.json the interlock checks; override_interlock
     skips the check (loudly, and logged). slew (V/s), soft_limits (sensor volts), stuck_ticks,
     max_rate (V/s), watchdog (s): the supervisor's limits (see hardware.SafetyLimits; None turns
-    one off). policy: when missed ticks stop the run. tuning: real-time tuning to try.
+    one off; defaults hardware.HARDWARE_DEFAULTS; soft limits SOFT_LIMITS_FROM_PARAMS, see
+    `soft_limits_volts`). policy: when missed ticks stop the run. tuning: real-time tuning to try.
     estop_keys: keys that trigger the e-stop in a terminal (None: none); estop_signals: signals
     that do. spin: the real-time clock's busy-wait before each deadline, s. live: draw the
     live line on `stream` when it is a terminal.
@@ -54,11 +69,11 @@ class HardwareOptions:
     daq: str
     validation: Path | None = None
     override_interlock: bool = False
-    slew: float | None = 50.0
-    soft_limits: tuple[float, float] | None = None
-    stuck_ticks: int | None = 200
-    max_rate: float | None = 2000.0
-    watchdog: float | None = 0.05
+    slew: float | None = float(HARDWARE_DEFAULTS["slew"])
+    soft_limits: tuple[float, float] | str | None = SOFT_LIMITS_FROM_PARAMS
+    stuck_ticks: int | None = int(HARDWARE_DEFAULTS["stuck_ticks"])
+    max_rate: float | None = float(HARDWARE_DEFAULTS["max_rate"])
+    watchdog: float | None = float(HARDWARE_DEFAULTS["watchdog"])
     policy: OverrunPolicy = field(default_factory=OverrunPolicy)
     tuning: TuningRequest = field(default_factory=TuningRequest)
     estop_keys: str | None = "e"
@@ -147,6 +162,38 @@ def check_interlock(options: HardwareOptions, controller_toml: str, params_toml:
             "controller": controller_name, "rate_hz": rate_hz}
 
 
+def soft_limits_volts(requested: tuple[float, float] | str | None, params: TwinParams) -> tuple[float, float] | None:
+    """A run's soft limits in sensor volts. requested: None (off); SOFT_LIMITS_FROM_PARAMS
+    (`hardware.default_soft_limits` of the plant's hard stops, joint.range, the limits validation
+    checks); or (low, high) V, which must lie inside the hard stops (or the sensor's ±π span
+    where there are none) in sensor volts, else ValueError: a limit past a stop never trips."""
+    if requested is None:
+        return None
+    s = params.sensor
+    if isinstance(requested, str):
+        if requested != SOFT_LIMITS_FROM_PARAMS:
+            raise ValueError(f"soft limits must be (low, high) V, None or {SOFT_LIMITS_FROM_PARAMS!r}, got {requested!r}")
+        return angles_to_sensor_volts(default_soft_limits(params.joint.range), s.volts_per_rad, s.offset)
+    lo, hi = (float(v) for v in requested)
+    stops = params.joint.range or (-math.pi, math.pi)
+    hard = angles_to_sensor_volts(stops, s.volts_per_rad, s.offset)
+    if not (hard[0] < lo < hi < hard[1]):
+        where = "hard stops" if params.joint.range else "sensor's ±π span (no hard stops)"
+        raise ValueError(f"--soft-limits {lo:g},{hi:g} V must lie inside the {where} of {params.name}: "
+                         f"[{stops[0]:g}, {stops[1]:g}] rad = [{hard[0]:.4g}, {hard[1]:.4g}] V "
+                         "(a soft limit past a stop never trips)")
+    return (lo, hi)
+
+
+def limits_off(options: HardwareOptions) -> list[str]:
+    """The supervisor limits `options` turn off (the missed-tick policy counts as one)."""
+    off = [name for name in SUPERVISOR_LIMITS[:-1] if getattr(options, name) is None]
+    p = options.policy
+    if p.max_consecutive is None and (p.window is None or p.max_rate is None):
+        off.append("missed_ticks")
+    return off
+
+
 def hardware_params(config: RunConfig, daq_url: str) -> str:
     """The parameter set (preset or TOML file) of the plant a hardware run drives.
 
@@ -179,6 +226,9 @@ def run_hardware(config: RunConfig, options: HardwareOptions, *, stream: TextIO 
                                 controller_name=prep.controller_name, rate_hz=config.rate,
                                 scenario=prep.scenario.to_mapping(), duration=len(prep.references) * prep.period,
                                 stream=stream)
+    soft_limits = soft_limits_volts(options.soft_limits, prep.params)
+    off = limits_off(options)
+    limit_warnings = ["every safety supervisor limit is off: " + ", ".join(off)] if off == list(SUPERVISOR_LIMITS) else []
     out = Path(config.out)
     out.mkdir(parents=True, exist_ok=True)
     log_path = out / "run.mcap"
@@ -186,6 +236,9 @@ def run_hardware(config: RunConfig, options: HardwareOptions, *, stream: TextIO 
     with open_daq(options.daq) as daq:
         if options.override_interlock:
             stream.write(OVERRIDE_WARNING + "\n")
+            stream.flush()
+        if limit_warnings:
+            stream.write(ALL_LIMITS_OFF_WARNING + "\n")
             stream.flush()
         clock = daq.native_clock(prep.period)
         paced = isinstance(clock, DeviceClock)
@@ -195,10 +248,11 @@ def run_hardware(config: RunConfig, options: HardwareOptions, *, stream: TextIO 
             clock.policy = options.policy
         realtime = isinstance(clock, (RealTimeClock, DeviceClock))
         limits = SafetyLimits.for_hardware(
-            daq.output_range, daq.input_range, slew=options.slew, soft_limits=options.soft_limits,
+            daq.output_range, daq.input_range, slew=options.slew, soft_limits=soft_limits,
             stuck_ticks=options.stuck_ticks, max_rate=options.max_rate,
             watchdog=options.watchdog if realtime else None)
-        hardware_meta = {"interlock": interlock, "limits": limits.to_dict(), "clock": type(clock).__name__,
+        hardware_meta = {"interlock": interlock, "limits": limits.to_dict(), "limits_off": off, "warnings": limit_warnings,
+                         "clock": type(clock).__name__,
                          "policy": dataclasses.asdict(options.policy), "estop_keys": options.estop_keys,
                          "estop_signals": [signal.Signals(s).name for s in options.estop_signals],
                          "tuning_requested": dataclasses.asdict(options.tuning)}

@@ -22,7 +22,7 @@ from typing import Any, Literal
 
 import tomli_w
 
-from .userinput import did_you_mean, load_toml, refuse_unknown
+from .userinput import did_you_mean, load_toml, read_text, refuse_unknown
 
 
 class ParameterError(ValueError):
@@ -377,7 +377,13 @@ class TwinParams:
 
     @classmethod
     def from_toml(cls, text: str, *, origin: str = "parameters") -> TwinParams:
-        return cls.from_mapping(load_toml(text, origin=origin, error=ParameterError), origin=origin)
+        """From TOML text; an empty table is refused (it would silently mean the defaults,
+        a plant no bench is)."""
+        data = load_toml(text, origin=origin, error=ParameterError)
+        if not data:
+            raise ParameterError(f"{origin} is empty: it would mean the built-in defaults, not your plant; "
+                                 "start from a preset (`srarm-twin presets`, models/presets/*.toml)")
+        return cls.from_mapping(data, origin=origin)
 
     def to_mapping(self) -> dict[str, Any]:
         """Nested plain dict (None values left out, as TOML has no null)."""
@@ -438,9 +444,8 @@ def load_params(preset_or_path: str | Path) -> TwinParams:
     text_name = str(preset_or_path)
     path = Path(text_name)
     if text_name.endswith(".toml") or path.exists():
-        if not path.is_file():
-            raise ParameterError(f"parameter file {text_name!r} does not exist")
-        return TwinParams.from_toml(path.read_text(), origin=text_name)
+        text = read_text(path, what="parameter", error=ParameterError)
+        return TwinParams.from_toml(text, origin=text_name)
     names = preset_names()
     if text_name not in names:
         hint = did_you_mean(text_name, names)

@@ -25,7 +25,68 @@ class ScenarioError(ValueError):
     """A scenario name or definition is not one this module can build."""
 
 
+# --------------------------------------------------------------------------- run length limits
+#: The longest run, s (24 h), the fastest control rate, Hz (100 kHz), and the most ticks a run
+#: may have (24 h at 1 kHz): far past any bench experiment, well short of a run whose
+#: references and log alone would exhaust the machine.
+MAX_DURATION_S = 86_400.0
+MAX_RATE_HZ = 100_000.0
+MAX_TICKS = 86_400_000
+LIMITS_HELP = (f"duration <= {MAX_DURATION_S:g} s (24 h), rate <= {MAX_RATE_HZ:g} Hz, "
+               f"rate x duration <= {MAX_TICKS:g} ticks")
+
+
+def check_duration(duration: Any, *, what: str = "duration", error: type[Exception] = ScenarioError) -> float:
+    """`duration` as a float of seconds in (0, MAX_DURATION_S]; `error` naming `what` otherwise."""
+    if not (isinstance(duration, (int, float)) and not isinstance(duration, bool)
+            and 0 < duration <= MAX_DURATION_S):
+        raise error(f"{what} must be a number of seconds in (0, {MAX_DURATION_S:g}] (24 h), got {duration!r}")
+    return float(duration)
+
+
+def check_rate(rate: Any, *, what: str = "rate", error: type[Exception] = ScenarioError) -> float:
+    """`rate` as a float of Hz in (0, MAX_RATE_HZ]; `error` naming `what` otherwise."""
+    if not (isinstance(rate, (int, float)) and not isinstance(rate, bool) and 0 < rate <= MAX_RATE_HZ):
+        raise error(f"{what} must be a number of Hz in (0, {MAX_RATE_HZ:g}] (100 kHz), got {rate!r}")
+    return float(rate)
+
+
 # --------------------------------------------------------------------------- signal kinds
+def _check_fields(signal: Any, *, positive: tuple[str, ...] = (), nonnegative: tuple[str, ...] = ()) -> None:
+    """Every number of a signal finite (seeds whole); `positive` fields > 0, `nonnegative` >= 0;
+    a PRBS bit or a hold no shorter than one tick at MAX_RATE_HZ. ScenarioError otherwise.
+    (Whether the reference stays inside the sensor's range is checked against a plant's
+    parameters: `check_reference_range`.)"""
+    kind = type(signal).__name__
+    for f in dataclasses.fields(signal):
+        v = getattr(signal, f.name)
+        if f.name == "seed":
+            if not (isinstance(v, int) and not isinstance(v, bool)):
+                raise ScenarioError(f"{kind}.seed must be an integer, got {v!r}")
+            continue
+        if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)):
+            raise ScenarioError(f"{kind}.{f.name} must be a finite number, got {v!r}")
+        if f.name in positive and not v > 0:
+            raise ScenarioError(f"{kind}.{f.name} must be > 0, got {v!r}")
+        if f.name in nonnegative and not v >= 0:
+            raise ScenarioError(f"{kind}.{f.name} must be >= 0, got {v!r}")
+    for name in ("bit_time", "hold"):
+        v = getattr(signal, name, None)
+        if v is not None and v < 1.0 / MAX_RATE_HZ:
+            raise ScenarioError(f"{kind}.{name} must be at least one tick at {MAX_RATE_HZ:g} Hz "
+                                f"({1.0 / MAX_RATE_HZ:g} s), got {v!r}")
+
+
+def check_reference_range(name: str, reference: np.ndarray, full_scale: float, *, plant: str = "") -> None:
+    """ScenarioError when the reference (volts) leaves ±full_scale V (the sensor's and the DAQ's
+    range of the plant): no arm can be asked to be where its sensor cannot read."""
+    peak = float(np.max(np.abs(reference), initial=0.0))
+    if not peak <= full_scale:
+        on = f" of {plant}" if plant else ""
+        raise ScenarioError(f"scenario {name!r} reaches {peak:g} V; a reference must stay within the sensor's "
+                            f"and the DAQ's range{on}, ±{full_scale:g} V")
+
+
 @dataclass(frozen=True)
 class Square:
     """±amplitude V square wave of `period` s, starting at +amplitude (plus offset V)."""
@@ -33,6 +94,9 @@ class Square:
     amplitude: float = 4.0
     period: float = 20.0
     offset: float = 0.0
+
+    def __post_init__(self) -> None:
+        _check_fields(self, positive=("period",))
 
     def __call__(self, t: np.ndarray) -> np.ndarray:
         phase = np.floor(2.0 * t / self.period).astype(np.int64) % 2
@@ -52,6 +116,9 @@ class Sine:
     frequency: float = 0.05
     offset: float = 0.0
 
+    def __post_init__(self) -> None:
+        _check_fields(self, nonnegative=("frequency",))
+
     def __call__(self, t: np.ndarray) -> np.ndarray:
         return self.offset + self.amplitude * np.sin(2 * np.pi * self.frequency * t)
 
@@ -68,6 +135,9 @@ class SampledSine:
     amplitude: float = 4.0
     frequency: float = 0.05
     hold: float = 2.0
+
+    def __post_init__(self) -> None:
+        _check_fields(self, nonnegative=("frequency",), positive=("hold",))
 
     def __call__(self, t: np.ndarray) -> np.ndarray:
         held = np.floor(t / self.hold + 1e-9) * self.hold
@@ -109,6 +179,9 @@ class Step:
     amplitude: float = 2.0
     t_step: float = 1.0
 
+    def __post_init__(self) -> None:
+        _check_fields(self, nonnegative=("t_step",))
+
     def __call__(self, t: np.ndarray) -> np.ndarray:
         return np.where(t >= self.t_step, self.amplitude, 0.0)
 
@@ -125,6 +198,9 @@ class Chirp:
     f1: float = 2.0
     sweep: float = 20.0
 
+    def __post_init__(self) -> None:
+        _check_fields(self, nonnegative=("f0", "f1"), positive=("sweep",))
+
     def __call__(self, t: np.ndarray) -> np.ndarray:
         tau = np.mod(t, self.sweep)
         return self.amplitude * np.sin(2 * np.pi * (self.f0 * tau + 0.5 * (self.f1 - self.f0) / self.sweep * tau**2))
@@ -137,6 +213,9 @@ class PRBS:
     amplitude: float = 2.0
     bit_time: float = 0.2
     seed: int = 0
+
+    def __post_init__(self) -> None:
+        _check_fields(self, positive=("bit_time",))
 
     def __call__(self, t: np.ndarray) -> np.ndarray:
         nbits = int(np.max(t, initial=0.0) // self.bit_time) + 1
@@ -209,10 +288,10 @@ class Scenario:
                 raise ScenarioError(f"{origin}: {kind} has no field {key!r}{hint}")
         try:
             signal = klass(**signal_fields)
-        except TypeError as exc:
+        except (TypeError, ScenarioError) as exc:
             raise ScenarioError(f"{origin}: {exc}") from None
-        if "duration" in meta and not (isinstance(meta["duration"], (int, float)) and meta["duration"] > 0):
-            raise ScenarioError(f"{origin}: duration must be a number > 0 s, got {meta['duration']!r}")
+        if "duration" in meta:
+            check_duration(meta["duration"], what=f"{origin}: duration")
         return cls(name=name, signal=signal, _kind=kind, **meta)
 
 
@@ -247,5 +326,10 @@ def scenario(name_or_path: str | Path) -> Scenario:
 
 
 def tick_count(duration: float, period: float) -> int:
-    """Ticks in a run of `duration` s at `period` s (the last tick starts before duration)."""
-    return int(math.floor(duration / period + 1e-9))
+    """Ticks in a run of `duration` s at `period` s (the last tick starts before duration);
+    ScenarioError beyond MAX_TICKS (or for a non-finite count)."""
+    ticks = duration / period
+    if not ticks <= MAX_TICKS:
+        raise ScenarioError(f"a run of {duration:g} s at {1 / period:g} Hz would be {ticks:g} ticks; the limit is "
+                            f"{MAX_TICKS:g} ({LIMITS_HELP})")
+    return int(math.floor(ticks + 1e-9))

@@ -2,7 +2,7 @@
 
   raise ParameterError(f"unknown preset {name!r}{did_you_mean(name, presets)}")
   refuse_unknown(data, known, where=origin, error=RecordingError, label="keys")
-  data = read_toml(path, what="threshold", error=ThresholdError)
+  data = read_toml(path, what="threshold", error=ThresholdError)   # missing, binary, > 1 MiB, bad TOML
 
 Each helper takes the error class to raise, so every module keeps its own error type and
 its own wording; the messages are built here once.
@@ -47,10 +47,27 @@ def load_toml(text: str, *, origin: str, error: type[Exception]) -> dict[str, An
         raise error(f"{origin} is not valid TOML: {exc}") from None
 
 
-def read_toml(path: str | os.PathLike, *, what: str, error: type[Exception]) -> dict[str, Any]:
-    """The table of the TOML file `path`; `error` "{what} file 'path' does not exist" or
-    "... is not valid TOML: ..." (the path as given)."""
-    p = Path(path)
+#: The largest text file (params, scenarios, mappings, thresholds, ...) read, bytes.
+MAX_TEXT_BYTES = 1 << 20
+
+
+def read_text(path: str | os.PathLike, *, what: str, error: type[Exception]) -> str:
+    """The UTF-8 text of the file `path`; `error` "{what} file 'path' does not exist", "... is
+    not UTF-8 text (a binary file?)" or "... is larger than 1 MiB" (the path as given)."""
+    p, name = Path(path), f"{what} file {str(path)!r}"
     if not p.is_file():
-        raise error(f"{what} file {str(path)!r} does not exist")
-    return load_toml(p.read_text(), origin=f"{what} file {str(path)!r}", error=error)
+        raise error(f"{name} does not exist" + (" (it is a folder)" if p.is_dir() else ""))
+    if p.stat().st_size > MAX_TEXT_BYTES:
+        raise error(f"{name} is {p.stat().st_size} bytes, larger than the {MAX_TEXT_BYTES} (1 MiB) a "
+                    f"{what} file may have")
+    try:
+        return p.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise error(f"{name} is not UTF-8 text (a binary file?): byte {exc.start} is "
+                    f"0x{exc.object[exc.start]:02x}") from None
+
+
+def read_toml(path: str | os.PathLike, *, what: str, error: type[Exception]) -> dict[str, Any]:
+    """The table of the TOML file `path`; `error` as `read_text`, or "... is not valid TOML: ..."
+    (the path as given)."""
+    return load_toml(read_text(path, what=what, error=error), origin=f"{what} file {str(path)!r}", error=error)

@@ -21,9 +21,9 @@ from controllers import (
 @pytest.mark.parametrize(
     ("cls", "kwargs", "match"),
     [
-        (AFIRConfig, {"taps": 0}, r"^AFIRConfig\.taps must be an integer >= 1, got 0$"),
-        (AFIRConfig, {"taps": 2.5}, r"AFIRConfig\.taps must be an integer >= 1, got 2\.5"),
-        (AFIRConfig, {"taps": True}, r"AFIRConfig\.taps must be an integer >= 1, got True"),
+        (AFIRConfig, {"taps": 0}, r"^AFIRConfig\.taps must be an integer in 1..1000, got 0$"),
+        (AFIRConfig, {"taps": 2.5}, r"AFIRConfig\.taps must be an integer in 1..1000, got 2\.5"),
+        (AFIRConfig, {"taps": True}, r"AFIRConfig\.taps must be an integer in 1..1000, got True"),
         (AFIRConfig, {"step_size": 0.0}, r"AFIRConfig\.step_size must be a finite number > 0, got 0\.0"),
         (AFIRConfig, {"step_size": -0.1}, r"AFIRConfig\.step_size must be .* got -0\.1"),
         (AFIRConfig, {"leakage": 0.0}, r"AFIRConfig\.leakage must be a number in \(0, 1\], got 0\.0"),

@@ -222,7 +222,7 @@ def test_cli_bad_controller_config_gives_one_clear_line(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "srarm_twin", "run", "--config", str(bad), "--duration", "0.01",
                            "--out", str(tmp_path / "o")], capture_output=True, text=True)
     assert proc.returncode == 2
-    assert "taps must be an integer >= 1, got 0" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+    assert "taps must be an integer in 1..1000, got 0" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
 
 
 def test_cli_run_writes_log_summary_and_plots(tmp_path):

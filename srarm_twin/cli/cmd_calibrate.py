@@ -10,6 +10,7 @@ from pathlib import Path
 
 from ..calibrate import CalibrationConfig, calibrate, fittable_names, parse_fit, write_calibration
 from ..compare import INITIAL, MODES, time_span
+from ..outputs import add_force_option, claim_file, claim_folder, claimed
 from ..params import load_params
 from ..recording import add_mapping_arguments, load_recording, mapping_from_args
 
@@ -64,6 +65,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="replay/windows initial states: angle offset estimated (default), 'state', or 'measured'")
     p.add_argument("--seed", type=int, default=0, metavar="N", help="seed of the global stage's samples")
     p.add_argument("--out", type=Path, metavar="FILE.toml", help="calibrated parameters (report in FILE.report/)")
+    add_force_option(p, "FILE.toml and FILE.report/")
     p.add_argument("--no-plots", action="store_true", help="skip the residual plots")
     add_mapping_arguments(p)
     p.set_defaults(func=run)
@@ -81,6 +83,8 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("give the parameters to fit: --fit NAME[=lo:hi],...")
     if args.out is None:
         raise ValueError("give --out FILE.toml for the calibrated parameters")
+    out = claimed(claim_file(args.out, force=args.force))
+    claim_folder(out.with_suffix(".report"), force=args.force, option="report folder")  # beside out, refused alike
     start = load_params(args.params or args.preset)
     fit = parse_fit(args.fit, start)
     mapping = mapping_from_args(args)
@@ -101,7 +105,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"  [{time.perf_counter() - started:6.1f} s] {msg}", file=sys.stderr, flush=True)
 
     result = calibrate(recs, start, fit, config, progress=say)
-    paths = write_calibration(result, args.out, plots=not args.no_plots)
+    paths = write_calibration(result, out, plots=not args.no_plots)
     print(f"calibrated {len(fit)} parameter(s) on {len(recs)} recording(s), {config.mode} mode, "
           f"in {result.wall_time:.1f} s wall ({result.evaluations} rollouts)")
     for f in fit:

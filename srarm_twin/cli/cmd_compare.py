@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 
 from ..compare import INITIAL, MODES, CompareConfig, time_span, compare, recording_params, render_comparison_video, write_comparison
+from ..outputs import add_force_option, claim_folder, claimed
 from ..params import load_params
 from ..recording import add_mapping_arguments, load_recording, mapping_from_args
 
@@ -55,6 +56,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--from", dest="t_from", type=float, metavar="T0", help="compare from T0 s of the recording's time")
     p.add_argument("--to", dest="t_to", type=float, metavar="T1", help="compare up to T1 s")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="folder for compare.json and compare.png")
+    add_force_option(p)
     p.add_argument("--video", action="store_true", help="also render the ghost-arm video (needs srarm_twin.render)")
     p.add_argument("--no-plots", action="store_true", help="skip compare.png")
     add_mapping_arguments(p)
@@ -62,6 +64,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    out = claimed(claim_folder(args.out, force=args.force))
     rec = time_span(load_recording(args.recording, mapping_from_args(args)), args.t_from, args.t_to)
     if args.params or args.preset:
         params = load_params(args.params or args.preset)
@@ -74,10 +77,10 @@ def run(args: argparse.Namespace) -> int:
                            window=args.window, rate=args.rate, delay=args.delay, velocity_window=args.velocity_window,
                            initial=args.initial)
     result = compare(rec, params, config)
-    paths = write_comparison(result, args.out, plots=not args.no_plots)
+    paths = write_comparison(result, out, plots=not args.no_plots)
     if args.video:
         try:
-            paths.append(render_comparison_video(result, args.out))
+            paths.append(render_comparison_video(result, out))
         except ValueError as exc:
             print(f"  video: {exc}")
     print(f"{result.name}: {result.mode} on {params.name}, {result.time.size} samples over "

@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from ..experiment import RunConfig
+from ..outputs import add_force_option, claim_folder, claimed
 from .cmd_run import execute
 
 
@@ -16,12 +17,14 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "leaky-NLMS controller on the thesis-square twin, and leave the MCAP log, summary.json "
                     "and the thesis figures (tracking, error, control input, weights) in DIR.")
     p.add_argument("--out", type=Path, default=Path("runs/demo"), metavar="DIR", help="default: runs/demo")
+    add_force_option(p)
     p.add_argument("--seed", type=int, default=0, help="seed of AFIR's randn θ(0) (default 0)")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    out = claimed(claim_folder(args.out, force=args.force))
     status = execute(RunConfig(scenario="square", params="thesis-square", controller="afir", seed=args.seed,
-                               out=args.out))
-    print(f"open {args.out}/overview.png for the thesis figures 5.2-5.5; {args.out}/run.mcap opens in Foxglove")
+                               out=out))
+    print(f"open {out}/overview.png for the thesis figures 5.2-5.5; {out}/run.mcap opens in Foxglove")
     return status

@@ -4,13 +4,19 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
+import re
 import signal
 from pathlib import Path
 
-from hardware import OverrunPolicy, TuningRequest, measure_lateness, realtime_tuning
+from hardware import (HARDWARE_DEFAULTS, SOFT_LIMIT_FRACTION, OverrunPolicy, TuningRequest, measure_lateness,
+                      realtime_tuning)
 
-from ..hw import HardwareOptions, run_hardware
+from ..hw import SOFT_LIMITS_FROM_PARAMS, HardwareOptions, run_hardware
+from ..scenarios import check_duration, check_rate, tick_count
 from .cmd_run import add_run_options, config_from_args
+
+POLICY = OverrunPolicy()   # the missed-tick defaults
 
 RUN_DESCRIPTION = """\
 Run one experiment on real hardware (or on the emulator, or the twin) through the DAQ at
@@ -40,23 +46,50 @@ range, stuck at a rail (--stuck-ticks) or jumps faster than --max-rate, no measu
 --watchdog s, too many missed ticks (--max-consecutive-misses, --miss-window/--max-miss-rate),
 a lost link, the device's watchdog or sensor fault, SIGINT/SIGTERM, or the e-stop (a key, SIGUSR1,
 SIGQUIT).
-Every trip and missed tick is logged on /srarm/event."""
+Every trip and missed tick is logged on /srarm/event. Each limit takes 'off' (or 'none');
+turning every one off is allowed, with a loud warning on stderr and in the log's metadata.
+A negative --soft-limits is written --soft-limits=-8,8 or --soft-limits -8,8.
+
+An existing, non-empty --out is refused unless --force; a folder holding a hardware log is
+never overwritten, even with --force: the run then goes to OUT-2, OUT-3, ... and says so."""
 
 
-def _pair(text: str) -> tuple[float, float]:
+OFF = ("off", "none")
+
+#: what argparse takes as a value, not an option: -8, -0.5, -8,8, -1e-3,2 (so that
+#: `--soft-limits -8,8` parses as `--soft-limits=-8,8` does)
+NEGATIVE_VALUE = re.compile(r"^-\.?\d[\d.eE+-]*(,[-+]?\.?\d[\d.eE+-]*)?$")
+
+
+def _soft_limits(text: str) -> tuple[float, float] | str | None:
+    """'LOW,HIGH' sensor volts (finite, LOW < HIGH), 'off', or 'params' (from the plant's parameters)."""
+    if text.strip().lower() in OFF:
+        return None
+    if text.strip().lower() == SOFT_LIMITS_FROM_PARAMS:
+        return SOFT_LIMITS_FROM_PARAMS
     try:
         lo, hi = (float(x) for x in text.split(","))
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected LOW,HIGH in volts, got {text!r}") from None
+        raise argparse.ArgumentTypeError(f"expected LOW,HIGH in volts (e.g. -8,8) or 'off', got {text!r}") from None
+    if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+        raise argparse.ArgumentTypeError(f"expected finite LOW < HIGH in volts, got {text!r}")
     return lo, hi
 
 
-def _off_or_float(text: str) -> float | None:
-    return None if text.lower() in ("off", "none", "0") else float(text)
-
-
-def _off_or_int(text: str) -> int | None:
-    return None if text.lower() in ("off", "none", "0") else int(text)
+def _off_or(kind: type, what: str):
+    """An argparse type: 'off'/'none' -> None, else a finite `kind` (the limit's own checks follow)."""
+    def convert(text: str) -> float | int | None:
+        if text.strip().lower() in OFF:
+            return None
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {what} or 'off', got {text!r}") from None
+        if not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"expected a finite {what} or 'off', got {text!r}")
+        return value
+    convert.__name__ = what   # argparse names the type in its messages
+    return convert
 
 
 def add_tuning_options(p: argparse.ArgumentParser) -> None:
@@ -94,29 +127,35 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="validation.json of `srarm-twin validate` for this controller, rate, config and parameters")
     g.add_argument("--override-interlock", action="store_true",
                    help="run without a matching validation (loud warning; recorded in the log)")
+    d = HARDWARE_DEFAULTS
     s = p.add_argument_group("safety supervisor (volts at the DAQ seam; 'off' disables a limit)")
-    s.add_argument("--slew", type=_off_or_float, default=50.0, metavar="V/S",
-                   help="command slew limit, V/s (default 50, the thesis bench's)")
-    s.add_argument("--soft-limits", type=_pair, metavar="LOW,HIGH",
-                   help="sensor volts beyond which the output goes to 0 V and the run stops (default: none)")
-    s.add_argument("--stuck-ticks", type=_off_or_int, default=200, metavar="M",
-                   help="stop when the sensor sits at a rail for M ticks (default 200)")
-    s.add_argument("--max-rate", type=_off_or_float, default=2000.0, metavar="V/S",
-                   help="stop on a sensor jump faster than this, V/s (default 2000 = 2 V per 1 ms tick)")
-    s.add_argument("--watchdog", type=_off_or_float, default=0.05, metavar="S",
-                   help="stop when two measurements are further apart than S seconds (default 0.05)")
-    s.add_argument("--max-consecutive-misses", type=_off_or_int, default=50, metavar="N",
-                   help="stop after N missed ticks in a row (default 50)")
-    s.add_argument("--miss-window", type=_off_or_int, default=1000, metavar="W",
-                   help="ticks of the sliding window for --max-miss-rate (default 1000)")
-    s.add_argument("--max-miss-rate", type=float, default=0.05, metavar="R",
-                   help="stop when more than R of the window's ticks were missed (default 0.05)")
+    s.add_argument("--slew", type=_off_or(float, "V/s"), default=d["slew"], metavar="V/S",
+                   help=f"command slew limit, V/s (default {d['slew']:g}, the thesis bench's)")
+    s.add_argument("--soft-limits", type=_soft_limits, default=SOFT_LIMITS_FROM_PARAMS, metavar="LOW,HIGH",
+                   help="sensor volts beyond which the output goes to 0 V and the run stops; inside the hard "
+                        f"stops (default '{SOFT_LIMITS_FROM_PARAMS}': {SOFT_LIMIT_FRACTION * 100:g} %% of the way to each "
+                        "hard stop, joint.range, or to ±π without stops, in sensor volts: the soft limits "
+                        "validation checks)")
+    s.add_argument("--stuck-ticks", type=_off_or(int, "ticks"), default=d["stuck_ticks"], metavar="M",
+                   help=f"stop when the sensor sits at a rail for M ticks (default {d['stuck_ticks']})")
+    s.add_argument("--max-rate", type=_off_or(float, "V/s"), default=d["max_rate"], metavar="V/S",
+                   help=f"stop on a sensor jump faster than this, V/s (default {d['max_rate']:g} = "
+                        f"{d['max_rate'] * 1e-3:g} V per 1 ms tick)")
+    s.add_argument("--watchdog", type=_off_or(float, "seconds"), default=d["watchdog"], metavar="S",
+                   help=f"stop when two measurements are further apart than S seconds (default {d['watchdog']:g})")
+    s.add_argument("--max-consecutive-misses", type=_off_or(int, "ticks"), default=POLICY.max_consecutive,
+                   metavar="N", help=f"stop after N missed ticks in a row (default {POLICY.max_consecutive})")
+    s.add_argument("--miss-window", type=_off_or(int, "ticks"), default=POLICY.window, metavar="W",
+                   help=f"ticks of the sliding window for --max-miss-rate (default {POLICY.window})")
+    s.add_argument("--max-miss-rate", type=_off_or(float, "fraction"), default=POLICY.max_rate, metavar="R",
+                   help=f"stop when more than R of the window's ticks were missed (default {POLICY.max_rate:g})")
     s.add_argument("--estop-keys", default="e", metavar="KEYS",
                    help="keys that trigger the e-stop in a terminal (default 'e'; '' for none)")
     s.add_argument("--no-live", action="store_true", help="no live status line")
     s.add_argument("--spin", type=float, default=2e-4, metavar="S",
                    help="software clock only: busy-wait this long before each deadline (default 0.0002)")
     add_tuning_options(p)
+    p._negative_number_matcher = NEGATIVE_VALUE   # argparse's own hook (a parser attribute since 2.7)
     p.set_defaults(func=run)
 
     lat = hw_sub.add_parser("lateness", help="measure the real-time clock's lateness on this machine",
@@ -132,7 +171,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    config = config_from_args(args)
+    config = config_from_args(args)   # --out as claimed: a hardware log is never overwritten
     options = HardwareOptions(
         daq=args.daq, validation=args.validation, override_interlock=args.override_interlock, slew=args.slew,
         soft_limits=args.soft_limits, stuck_ticks=args.stuck_ticks, max_rate=args.max_rate, watchdog=args.watchdog,
@@ -162,6 +201,8 @@ def run(args: argparse.Namespace) -> int:
 
 
 def lateness(args: argparse.Namespace) -> int:
+    check_rate(args.rate, what="--rate")
+    tick_count(check_duration(args.seconds, what="--seconds"), 1.0 / args.rate)   # limits as a run's
     with realtime_tuning(tuning_from_args(args)) as report:
         result = measure_lateness(args.seconds, args.rate, spin=args.spin)
     result["tuning"] = report.results

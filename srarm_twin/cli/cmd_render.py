@@ -6,6 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from ..outputs import add_force_option, claim_file, claim_folder, claimed
+
 DESCRIPTION = """\
 Replay a run log in the MuJoCo scene (models/scene.xml, built from the run's own parameters)
 and encode it as an H.264 MP4 (yuv420p, plays in a browser). The link is drawn at the logged
@@ -63,6 +65,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--keyframes", type=Path, metavar="DIR",
                    help="write PNG frames to DIR instead of a video (at --at times, default 6 evenly spaced)")
     p.add_argument("--at", metavar="T,T,...", help="run times of the --keyframes PNGs, s, comma-separated")
+    add_force_option(p, "the video (or the --keyframes folder)")
     p.add_argument("--benchmark", action="store_true",
                    help="print the rendering speed at --width × --height on this machine (no RUN needed)")
     p.set_defaults(func=run)
@@ -93,12 +96,14 @@ def run(args: argparse.Namespace) -> int:
     if args.at is not None and args.keyframes is None:
         raise ValueError("--at sets the --keyframes times; give --keyframes DIR too")
     if args.keyframes is not None:
-        paths = render_keyframes(args.run, args.keyframes, _times(args.at), width=args.width, height=args.height,
+        keyframes = claimed(claim_folder(args.keyframes, force=args.force, option="--keyframes"))
+        paths = render_keyframes(args.run, keyframes, _times(args.at), width=args.width, height=args.height,
                                  camera=args.camera, compare=args.compare, mapping=args.mapping,
                                  strip_chart=args.strip_chart, hud=not args.no_hud)
-        print(f"wrote {len(paths)} PNG frame(s) to {args.keyframes}")
+        print(f"wrote {len(paths)} PNG frame(s) to {keyframes}")
         return 0
-    out = render_run(args.run, args.output, fps=args.fps, width=args.width, height=args.height,
+    output = claimed(claim_file(args.output or args.run.with_suffix(".mp4"), force=args.force, option="--output"))
+    out = render_run(args.run, output, fps=args.fps, width=args.width, height=args.height,
                      camera=args.camera, start=args.start, end=args.end, speed=args.speed,
                      compare=args.compare, mapping=args.mapping, strip_chart=args.strip_chart,
                      hud=not args.no_hud, reference_ghost=not args.no_ghost,

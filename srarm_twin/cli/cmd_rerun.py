@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from ..experiment import rerun_config
+from ..outputs import add_force_option, claim_folder, claimed
 from ..reader import load_run
 from .cmd_run import execute
 
@@ -26,6 +27,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("log", type=Path, metavar="RUN.mcap", help="the original run's log")
     p.add_argument("--out", type=Path, metavar="DIR", help="folder for the rerun (default: beside the log, "
                    "in <log folder>-rerun)")
+    add_force_option(p)
     src = p.add_mutually_exclusive_group()
     src.add_argument("--preset", metavar="P", help="use this parameter preset instead of the logged parameters")
     src.add_argument("--params", metavar="FILE", help="use this parameter TOML file instead of the logged one")
@@ -38,6 +40,7 @@ def run(args: argparse.Namespace) -> int:
     out = args.out or args.log.resolve().parent.with_name(args.log.resolve().parent.name + "-rerun")
     if out.resolve() == args.log.resolve().parent:
         raise ValueError(f"--out {out} is the original run's folder; choose another")
+    out = claimed(claim_folder(out, force=args.force))
     config = rerun_config(args.log, out, plots=not args.no_plots, params=args.params or args.preset)
     status = execute(config)
     if args.check:

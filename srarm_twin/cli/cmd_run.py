@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from pathlib import Path
 
 from ..experiment import RunConfig, run_experiment
-from ..scenarios import scenario, tick_count
+from ..outputs import add_force_option, claim_folder, claimed
+from ..scenarios import LIMITS_HELP, scenario, tick_count
 from .progress import tick_progress
 
 DESCRIPTION = """\
@@ -21,7 +23,10 @@ weights, and all four stacked in overview.png).
 Scenarios (`srarm-twin scenarios`): square, sine, sampled-sine (the 0.05 Hz sine held
 2 s per sample: the thesis's "10 seconds per sample" read as 10 samples per 20 s period,
 since samples 10 s apart of that sine are all zero), time-varying, step, chirp, prbs, or
-a TOML file. Each has a default preset, duration and controller."""
+a TOML file. Each has a default preset, duration and controller.
+
+Limits: {limits}; a reference within the sensor's and the DAQ's range.
+An existing, non-empty --out is refused unless --force.""".format(limits=LIMITS_HELP)
 
 
 def add_run_options(p: argparse.ArgumentParser) -> None:
@@ -39,13 +44,17 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rate", type=float, default=1000.0, metavar="HZ", help="control rate (default: 1000)")
     p.add_argument("--seed", type=int, metavar="N", help="seed for AFIR's randn θ(0) and the sensor noise")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="folder for the log, summary and plots")
+    add_force_option(p)
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
 
 
 def config_from_args(args: argparse.Namespace) -> RunConfig:
-    return RunConfig(scenario=args.scenario, params=args.params or args.preset, controller=args.controller,
-                     controller_config=args.config, duration=args.duration, rate=args.rate, seed=args.seed,
-                     out=args.out, plots=not args.no_plots)
+    """The run's config; its out is --out as `outputs.claim_folder` allows (refused, or a new
+    numbered folder beside a hardware log)."""
+    config = RunConfig(scenario=args.scenario, params=args.params or args.preset, controller=args.controller,
+                       controller_config=args.config, duration=args.duration, rate=args.rate, seed=args.seed,
+                       out=args.out, plots=not args.no_plots)
+    return dataclasses.replace(config, out=claimed(claim_folder(args.out, force=args.force)))
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -90,11 +99,12 @@ def run(args: argparse.Namespace) -> int:
         from ..render_gl import backend
 
         backend()  # no usable GL backend: say so before the run, not after it
-    status = execute(config_from_args(args))
+    config = config_from_args(args)
+    status = execute(config)
     if getattr(args, "video", False):
         import sys
 
         from ..render import render_run
 
-        print(f"  wrote {render_run(args.out / 'run.mcap', args.out / 'run.mp4', progress=sys.stderr.isatty())}")
+        print(f"  wrote {render_run(config.out / 'run.mcap', config.out / 'run.mp4', progress=sys.stderr.isatty())}")
     return status

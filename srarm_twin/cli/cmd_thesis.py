@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from ..outputs import add_force_option, claim_folder, claimed
 from ..thesis import EXPERIMENTS, reproduce_thesis
 
 
@@ -18,6 +19,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                     f"plots under DIR/<key>/ ({keys}), and write DIR/report.md with every figure beside the "
                     "thesis's stated result. About a minute or two on a laptop core.")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="folder for the runs and report.md")
+    add_force_option(p)
     p.add_argument("--seed", type=int, default=0, help="seed of AFIR's randn θ(0) (default 0)")
     p.add_argument("--only", metavar="KEY", action="append", choices=[e.key for e in EXPERIMENTS],
                    help="run only this experiment (repeatable)")
@@ -27,6 +29,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     chosen = tuple(e for e in EXPERIMENTS if not args.only or e.key in args.only)
-    report = reproduce_thesis(args.out, seed=args.seed, experiments=chosen, frames=not args.no_frames)
+    out = claimed(claim_folder(args.out, force=args.force))
+    report = reproduce_thesis(out, seed=args.seed, experiments=chosen, frames=not args.no_frames)
     print(f"wrote {report}")
     return 0

@@ -10,6 +10,9 @@ from pathlib import Path
 from tqdm import tqdm
 
 from ..interlock import MIN_VARIANTS
+from ..outputs import add_force_option, claim_folder, claimed
+from ..scenarios import LIMITS_HELP
+from ..validate.core import MAX_VARIANTS
 from ..validate import SUITE, ValidationConfig, validate, write_outputs
 
 DESCRIPTION = f"""\
@@ -39,6 +42,9 @@ versions), DIR/validation.md and PNG plots (error envelopes over all variants, t
 variant's run, the nominal runs, margins). `srarm-twin hw run` refuses to start unless a
 passing validation.json matches its controller (name or module:Class), its full config, its
 control rate and its parameters (sensor.seed and the documentation fields aside).
+
+Limits: {LIMITS_HELP} (each of --duration and --sweep-duration with --rate), at most
+{MAX_VARIANTS} variants. An existing, non-empty --out is refused unless --force.
 
 Exit status: 0 passed, 1 failed, 2 bad input."""
 
@@ -90,6 +96,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="split the sweep into N tasks, one BatchTwin each (default: one per worker, at least "
                         "~32 variants each)")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="folder for validation.json, the report, plots")
+    add_force_option(p)
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.set_defaults(func=run)
 
@@ -106,6 +113,7 @@ def config_from_args(args: argparse.Namespace) -> ValidationConfig:
 
 def run(args: argparse.Namespace) -> int:
     config = config_from_args(args)
+    out = claimed(claim_folder(args.out, force=args.force))
     if args.config is not None and not Path(args.config).is_file():
         raise OSError(f"controller config {args.config!r} does not exist")
     bar = tqdm(total=None, desc="validate", unit="run", disable=not sys.stderr.isatty(), leave=False)
@@ -119,7 +127,7 @@ def run(args: argparse.Namespace) -> int:
         result = validate(config, progress=progress)
     finally:
         bar.close()
-    paths = write_outputs(result, args.out, plots=not args.no_plots)
+    paths = write_outputs(result, out, plots=not args.no_plots)
     verdict = "PASSED" if result.passed else "FAILED"
     print(f"validate {result.controller_name} on {result.params.name}: {verdict} "
           f"({sum(c.passed for c in result.checks)}/{len(result.checks)} checks; "

@@ -17,6 +17,8 @@ from typing import Any
 
 import numpy as np
 
+from hardware import default_soft_limits
+
 from ..params import TwinParams
 from ..scenarios import Scenario
 from .harness import BatchRun
@@ -52,12 +54,7 @@ class Limits:
     @classmethod
     def of(cls, params: TwinParams, th: Thresholds) -> Limits:
         hard = params.joint.range
-        if th.soft_limits is not None:
-            soft = th.soft_limits
-        elif hard is not None:
-            soft = (0.9 * hard[0], 0.9 * hard[1])
-        else:
-            soft = (-0.9 * math.pi, 0.9 * math.pi)
+        soft = th.soft_limits if th.soft_limits is not None else default_soft_limits(hard)  # as `hw run`
         rng = th.command_range if th.command_range is not None else params.daq.range
         return cls(tuple(soft), hard, float(rng), th.slew_limit)
 

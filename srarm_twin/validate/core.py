@@ -29,7 +29,7 @@ from controllers import make_controller
 
 from ..interlock import SCHEMA, code_hash, config_hash, params_hash
 from ..params import TwinParams, load_params
-from ..scenarios import Scenario, ScenarioError, scenario
+from ..scenarios import Scenario, ScenarioError, check_duration, check_rate, scenario
 from ..userinput import read_toml
 from .checks import Check, Figure, Limits, judge
 from .harness import run_variants
@@ -40,6 +40,10 @@ from .thresholds import Thresholds, load_thresholds
 
 SUITE = ("square", "sine", "sampled-sine", "time-varying", "step")
 """The named scenarios every controller runs on the nominal twin."""
+
+
+#: The largest robustness set (variants) a validation runs: every variant's run is held in memory.
+MAX_VARIANTS = 4096
 
 
 @dataclass(frozen=True)
@@ -79,12 +83,13 @@ class ValidationConfig:
     def __post_init__(self) -> None:
         if not (isinstance(self.variants, int) and self.variants >= 0):
             raise ValueError(f"variants must be an integer >= 0, got {self.variants!r}")
-        for name in ("sweep_duration", "rate"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
-        if self.duration is not None and not (self.duration > 0):
-            raise ValueError(f"duration must be > 0 s, got {self.duration!r}")
+        if self.variants > MAX_VARIANTS:
+            raise ValueError(f"variants must be at most {MAX_VARIANTS} (the sweep holds every variant's run "
+                             f"in memory), got {self.variants}")
+        check_rate(self.rate, what="rate")          # limits: scenarios.LIMITS_HELP
+        check_duration(self.sweep_duration, what="sweep_duration")
+        if self.duration is not None:
+            check_duration(self.duration, what="duration")
         if not (isinstance(self.workers, int) and self.workers >= 1):
             raise ValueError(f"workers must be an integer >= 1, got {self.workers!r}")
         if self.chunks is not None and not (isinstance(self.chunks, int) and self.chunks >= 1):

@@ -15,6 +15,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from hardware import HARDWARE_DEFAULTS
+
 from ..userinput import read_toml, refuse_unknown
 
 
@@ -42,10 +44,12 @@ class Thresholds:
       40 % of a run without constant segments),
       counted on the error less its window mean (constant segments) or its centred moving
       average over `oscillation_highpass` s (otherwise).
-    slew_limit: largest command change, V/s (thesis: 50 V/s).
+    slew_limit: largest command change, V/s (default: the slew limit of a hardware run,
+      hardware.HARDWARE_DEFAULTS, the thesis's 50 V/s).
     command_range: largest |command|, V; None: the DAQ's range.
-    soft_limits: (low, high) link angle, rad, never to be passed; None: 90 % of the hard
-      stops (joint.range), or of ±π (the potentiometer's span) where there are none.
+    soft_limits: (low, high) link angle, rad, never to be passed; None: the default soft
+      limits of a hardware run (hardware.default_soft_limits: 90 % of the hard stops,
+      joint.range, or of ±π, the potentiometer's span, where there are none).
     state_bound: largest |controller state| (weights, integral, ...) taken as bounded; the
       AFIR weights settle near α/(N(1 − γ)) = 2, so a million is divergence by any reading.
     gain_margin, phase_margin: smallest stability margins of the linearised closed loop with
@@ -64,7 +68,7 @@ class Thresholds:
     oscillation_amplitude: float = 0.05
     oscillation_cycles: int = 2
     oscillation_highpass: float = 1.0
-    slew_limit: float = 50.0
+    slew_limit: float = float(HARDWARE_DEFAULTS["slew"])
     command_range: float | None = None
     soft_limits: tuple[float, float] | None = None
     state_bound: float = 1e6
