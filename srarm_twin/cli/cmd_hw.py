@@ -13,8 +13,8 @@ from hardware import (HARDWARE_DEFAULTS, SOFT_LIMIT_FRACTION, OverrunPolicy, Tun
                       realtime_tuning)
 
 from ..hw import SOFT_LIMITS_FROM_PARAMS, HardwareOptions, run_hardware
-from ..scenarios import check_duration, check_rate, tick_count
-from .cmd_run import add_run_options, config_from_args
+from ..scenarios import LIMITS_HELP, check_duration, check_rate, tick_count
+from .cmd_run import MAX_TAPS, add_run_options, config_from_args
 
 POLICY = OverrunPolicy()   # the missed-tick defaults
 
@@ -51,7 +51,10 @@ turning every one off is allowed, with a loud warning on stderr and in the log's
 A negative --soft-limits is written --soft-limits=-8,8 or --soft-limits -8,8.
 
 An existing, non-empty --out is refused unless --force; a folder holding a hardware log is
-never overwritten, even with --force: the run then goes to OUT-2, OUT-3, ... and says so."""
+never overwritten, even with --force: the run then goes to OUT-2, OUT-3, ... and says so.
+
+Input limits, as `run`'s: {limits}; a reference within the sensor's and the DAQ's range;
+AFIR at most {taps} taps.""".format(limits=LIMITS_HELP, taps=MAX_TAPS)
 
 
 OFF = ("off", "none")

@@ -6,6 +6,8 @@ import argparse
 import dataclasses
 from pathlib import Path
 
+from controllers.afir import MAX_TAPS
+
 from ..experiment import RunConfig, run_experiment
 from ..outputs import add_force_option, claim_folder, claimed
 from ..scenarios import LIMITS_HELP, scenario, tick_count
@@ -25,8 +27,8 @@ Scenarios (`srarm-twin scenarios`): square, sine, sampled-sine (the 0.05 Hz sine
 since samples 10 s apart of that sine are all zero), time-varying, step, chirp, prbs, or
 a TOML file. Each has a default preset, duration and controller.
 
-Limits: {limits}; a reference within the sensor's and the DAQ's range.
-An existing, non-empty --out is refused unless --force.""".format(limits=LIMITS_HELP)
+Limits: {limits}; a reference within the sensor's and the DAQ's range; AFIR at most
+{taps} taps. An existing, non-empty --out is refused unless --force.""".format(limits=LIMITS_HELP, taps=MAX_TAPS)
 
 
 def add_run_options(p: argparse.ArgumentParser) -> None:
