@@ -41,21 +41,21 @@ def test_compare_missing_command_column(csv_rec, tmp_path, capsys) -> None:
 
 def test_compare_needs_a_mapping_and_parameters(csv_rec, tmp_path, capsys) -> None:
     path, mapping, _ = csv_rec
-    assert "column mapping" in _err(capsys, ["compare", str(path), "--preset", "lab-arm", "--out", str(tmp_path)])
+    assert "column mapping" in _err(capsys, ["compare", str(path), "--preset", "lab-arm", "--out", str(tmp_path / "out")])
     assert "--preset P or --params FILE" in _err(capsys, ["compare", str(path), "--mapping", str(mapping),
-                                                          "--mode", "replay", "--out", str(tmp_path)])
+                                                          "--mode", "replay", "--out", str(tmp_path / "out")])
 
 
 def test_compare_time_span_without_overlap(csv_rec, tmp_path, capsys) -> None:
     path, mapping, _ = csv_rec
     line = _err(capsys, ["compare", str(path), "--mapping", str(mapping), "--preset", "lab-arm", "--mode", "replay",
-                         "--from", "5", "--to", "9", "--out", str(tmp_path)])
+                         "--from", "5", "--to", "9", "--out", str(tmp_path / "out")])
     assert "does not overlap" in line and "0..1.995 s" in line
 
 
 def test_rerun_needs_a_controller_and_a_reference(csv_rec, tmp_path, capsys) -> None:
     path, mapping, _ = csv_rec
-    line = _err(capsys, ["compare", str(path), "--mapping", str(mapping), "--preset", "lab-arm", "--out", str(tmp_path)])
+    line = _err(capsys, ["compare", str(path), "--mapping", str(mapping), "--preset", "lab-arm", "--out", str(tmp_path / "out")])
     assert "rerun needs the controller" in line and "--controller" in line
     rec = Recording("r", np.arange(10) * 0.01, np.zeros(10), np.zeros(10))
     with pytest.raises(CompareError, match="rerun needs the recorded reference"):

@@ -145,13 +145,14 @@ def test_a_stalled_device_trips_the_host_watchdog(tmp_path):
 def test_a_disconnected_sensor_makes_the_device_report_a_sensor_fault(tmp_path):
     """The emulator's "disconnect" (an open wiper at the positive rail) 0.6 s into the run: the
     device flags SENSOR_FAULT after SENSOR_FAULT_SAMPLES samples at the rail and puts 0 V out
-    itself; the host stops on the flag, before the supervisor's own stuck-at-rail check (200)."""
+    itself; the host stops on the flag, before the supervisor's own stuck-at-rail check (200).
+    (The supervisor's jump and soft limits, which a reading at the rail trips first, are off.)"""
     from hardware.device import SENSOR_FAULT_SAMPLES
 
     with Emulator(LAB, faults=FaultSpec(disconnect=(0.6, None)), fault_clock="start") as emu:
         emu.start()
         out = run_hardware(RunConfig(scenario="step", params="lab-arm", duration=3.0, out=tmp_path, plots=False),
-                           options(f"{emu.url}?timeout=0.5&watchdog_ms=500", max_rate=None))
+                           options(f"{emu.url}?timeout=0.5&watchdog_ms=500", max_rate=None, soft_limits=None))
         assert emu.device.output == 0.0 and emu.device.sensor_fault and emu.device.stats.sensor_faults == 1
     assert out.result.reason == "safety" and "device reports a sensor fault" in out.result.detail
     assert f"for {SENSOR_FAULT_SAMPLES} samples" in out.result.detail

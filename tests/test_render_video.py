@@ -95,7 +95,7 @@ def test_cli_renders_and_reports_bad_input_in_one_line(run20, tmp_path, capsys):
                           cwd=ROOT, timeout=120)
     assert done.returncode == 0, done.stderr
     assert probe_video(out).frames == 5
-    assert main(args + ["obliq"]) == 2
+    assert main(args + ["obliq", "--force"]) == 2
     assert capsys.readouterr().err.strip().splitlines() == [
         "srarm-twin render: error: no camera named 'obliq'; did you mean 'oblique'? (cameras: front, oblique, close)"]
     assert main(["render", str(run20), "--mapping", "m.toml"]) == 2
