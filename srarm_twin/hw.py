@@ -172,7 +172,8 @@ def soft_limits_volts(requested: tuple[float, float] | str | None, params: TwinP
     s = params.sensor
     if isinstance(requested, str):
         if requested != SOFT_LIMITS_FROM_PARAMS:
-            raise ValueError(f"soft limits must be (low, high) V, None or {SOFT_LIMITS_FROM_PARAMS!r}, got {requested!r}")
+            raise ValueError(f"soft limits must be (low, high) V, None or {SOFT_LIMITS_FROM_PARAMS!r}, "
+                             f"got {requested!r}")
         return angles_to_sensor_volts(default_soft_limits(params.joint.range), s.volts_per_rad, s.offset)
     lo, hi = (float(v) for v in requested)
     stops = params.joint.range or (-math.pi, math.pi)
@@ -228,7 +229,8 @@ def run_hardware(config: RunConfig, options: HardwareOptions, *, stream: TextIO 
                                 stream=stream)
     soft_limits = soft_limits_volts(options.soft_limits, prep.params)
     off = limits_off(options)
-    limit_warnings = ["every safety supervisor limit is off: " + ", ".join(off)] if off == list(SUPERVISOR_LIMITS) else []
+    all_off = off == list(SUPERVISOR_LIMITS)
+    limit_warnings = ["every safety supervisor limit is off: " + ", ".join(off)] if all_off else []
     out = Path(config.out)
     out.mkdir(parents=True, exist_ok=True)
     log_path = out / "run.mcap"
@@ -251,8 +253,8 @@ def run_hardware(config: RunConfig, options: HardwareOptions, *, stream: TextIO 
             daq.output_range, daq.input_range, slew=options.slew, soft_limits=soft_limits,
             stuck_ticks=options.stuck_ticks, max_rate=options.max_rate,
             watchdog=options.watchdog if realtime else None)
-        hardware_meta = {"interlock": interlock, "limits": limits.to_dict(), "limits_off": off, "warnings": limit_warnings,
-                         "clock": type(clock).__name__,
+        hardware_meta = {"interlock": interlock, "limits": limits.to_dict(), "limits_off": off,
+                         "warnings": limit_warnings, "clock": type(clock).__name__,
                          "policy": dataclasses.asdict(options.policy), "estop_keys": options.estop_keys,
                          "estop_signals": [signal.Signals(s).name for s in options.estop_signals],
                          "tuning_requested": dataclasses.asdict(options.tuning)}

@@ -280,6 +280,21 @@ def test_sizes_that_would_exhaust_the_machine_are_refused_before_the_bench_moves
     assert not (tmp_path / "run").exists()
 
 
+@pytest.mark.parametrize("args, message", [
+    (["validate", "--rate", "inf"], "rate must be a number of Hz in (0, 100000] (100 kHz), got inf"),
+    (["validate", "--sweep-duration", "1e12"], "sweep_duration must be a number of seconds in (0, 86400]"),
+    (["validate", "--rate", "100000", "--sweep-duration", "3600"], "would be 3.6e+08 ticks; the limit is 8.64e+07"),
+    (["validate", "--variants", "1000000"], "variants must be at most 4096"),
+    (["hw", "lateness", "--seconds", "inf"], "--seconds must be a number of seconds in (0, 86400] (24 h), got inf"),
+    (["hw", "lateness", "--rate", "1e9"], "--rate must be a number of Hz in (0, 100000] (100 kHz)"),
+])
+def test_validation_and_the_clock_measurement_refuse_sizes_alike(tmp_path, capsys, args, message):
+    out = ["--out", str(tmp_path / "val")] if args[0] == "validate" else []
+    assert main([*args, *out]) == 2
+    assert message in one_error_line(capsys, args[0])
+    assert not (tmp_path / "val").exists()
+
+
 def test_the_input_limits_are_in_the_help(capsys):
     for command in (["run"], ["hw", "run"], ["validate"]):
         with pytest.raises(SystemExit):

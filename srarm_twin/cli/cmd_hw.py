@@ -136,8 +136,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help=f"command slew limit, V/s (default {d['slew']:g}, the thesis bench's)")
     s.add_argument("--soft-limits", type=_soft_limits, default=SOFT_LIMITS_FROM_PARAMS, metavar="LOW,HIGH",
                    help="sensor volts beyond which the output goes to 0 V and the run stops; inside the hard "
-                        f"stops (default '{SOFT_LIMITS_FROM_PARAMS}': {SOFT_LIMIT_FRACTION * 100:g} %% of the way to each "
-                        "hard stop, joint.range, or to ±π without stops, in sensor volts: the soft limits "
+                        f"stops (default '{SOFT_LIMITS_FROM_PARAMS}': {SOFT_LIMIT_FRACTION * 100:g} %% of the way "
+                        "to each hard stop, joint.range, or to ±π without stops, in sensor volts: the soft limits "
                         "validation checks)")
     s.add_argument("--stuck-ticks", type=_off_or(int, "ticks"), default=d["stuck_ticks"], metavar="M",
                    help=f"stop when the sensor sits at a rail for M ticks (default {d['stuck_ticks']})")

@@ -29,7 +29,7 @@ from controllers import make_controller
 
 from ..interlock import SCHEMA, code_hash, config_hash, params_hash
 from ..params import TwinParams, load_params
-from ..scenarios import Scenario, ScenarioError, check_duration, check_rate, scenario
+from ..scenarios import Scenario, ScenarioError, check_duration, check_rate, scenario, tick_count
 from ..userinput import read_toml
 from .checks import Check, Figure, Limits, judge
 from .harness import run_variants
@@ -87,9 +87,9 @@ class ValidationConfig:
             raise ValueError(f"variants must be at most {MAX_VARIANTS} (the sweep holds every variant's run "
                              f"in memory), got {self.variants}")
         check_rate(self.rate, what="rate")          # limits: scenarios.LIMITS_HELP
-        check_duration(self.sweep_duration, what="sweep_duration")
+        tick_count(check_duration(self.sweep_duration, what="sweep_duration"), 1.0 / self.rate)
         if self.duration is not None:
-            check_duration(self.duration, what="duration")
+            tick_count(check_duration(self.duration, what="duration"), 1.0 / self.rate)
         if not (isinstance(self.workers, int) and self.workers >= 1):
             raise ValueError(f"workers must be an integer >= 1, got {self.workers!r}")
         if self.chunks is not None and not (isinstance(self.chunks, int) and self.chunks >= 1):
