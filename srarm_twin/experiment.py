@@ -29,6 +29,7 @@ from hardware import DAQ, SafetyStage, open_daq, parse_daq_url
 from . import __version__
 from .loop import LoopResult, run_loop
 from .model import build_spec
+from .outputs import refuse_hardware_log
 from .params import TwinParams, load_params
 from .plots import plot_run
 from .reader import load_run
@@ -149,6 +150,7 @@ def run_experiment(config: RunConfig, *, progress: Callable[[int, int], None] | 
                          "use `srarm-twin hw run` or srarm_twin.hw.run_hardware")
     prep = prepare(config)
     out = Path(config.out)
+    refuse_hardware_log(out / "run.mcap")
     out.mkdir(parents=True, exist_ok=True)
     if config.daq is None:
         daq: DAQ = open_twin_daq(prep.params, prep.period)

@@ -32,6 +32,7 @@ from hardware.estop import isatty
 from .experiment import RunConfig, RunOutcome, prepare, run_metadata, summarize_log
 from .loop import run_loop
 from .model import build_spec
+from .outputs import refuse_hardware_log
 from .params import TwinParams
 from .runlog import RunLogger
 
@@ -232,8 +233,9 @@ def run_hardware(config: RunConfig, options: HardwareOptions, *, stream: TextIO 
     all_off = off == list(SUPERVISOR_LIMITS)
     limit_warnings = ["every safety supervisor limit is off: " + ", ".join(off)] if all_off else []
     out = Path(config.out)
-    out.mkdir(parents=True, exist_ok=True)
     log_path = out / "run.mcap"
+    refuse_hardware_log(log_path)
+    out.mkdir(parents=True, exist_ok=True)
     estop = EStop()
     with open_daq(options.daq) as daq:
         if options.override_interlock:

@@ -110,6 +110,14 @@ def claim_file(path: str | Path, *, force: bool = False, option: str = "--out") 
     return Claim(path)
 
 
+def refuse_hardware_log(path: str | Path) -> None:
+    """OutputExists when the log about to be written at `path` would replace a hardware log
+    (the library's own guard under `run_experiment` and `run_hardware`, CLI or not)."""
+    path = Path(path)
+    if path.is_file() and is_hardware_log(path):
+        raise OutputExists(f"{path} is a hardware log, which is never overwritten; choose another output folder")
+
+
 def claimed(claim: Claim) -> Path:
     """claim.path, after printing claim.note (if any) as one line on stdout."""
     if claim.note:

@@ -15,6 +15,9 @@ import pytest
 
 from srarm_twin.cli import main
 from srarm_twin.emulator import Emulator
+from srarm_twin.experiment import RunConfig, run_experiment
+from srarm_twin.hw import HardwareOptions, run_hardware
+from srarm_twin.outputs import OutputExists
 from srarm_twin.params import load_params
 from srarm_twin.reader import load_run
 
@@ -185,8 +188,16 @@ def test_a_hardware_log_is_never_overwritten_even_with_force(tmp_path, capsys):
     assert main(["run", "--scenario", "step", "--preset", "lab-arm", "--duration", "0.2", "--no-plots", "--force",
                  "--out", str(out)]) == 0
     assert f"writing to {out}-3 instead" in capsys.readouterr().out
-    assert snapshot(out) == recording
     assert (tmp_path / "bench-2" / "run.mcap").is_file() and (tmp_path / "bench-3" / "run.mcap").is_file()
+    # and the library under the CLI refuses too
+    for run in (lambda: run_experiment(RunConfig(scenario="step", params="lab-arm", duration=0.2, out=out,
+                                                 plots=False)),
+                lambda: run_hardware(RunConfig(scenario="step", params="lab-arm", duration=0.2, out=out, plots=False),
+                                     HardwareOptions(daq="twin://lab-arm", override_interlock=True, live=False,
+                                                     estop_keys=None, estop_signals=()))):
+        with pytest.raises(OutputExists, match="is a hardware log, which is never overwritten"):
+            run()
+    assert snapshot(out) == recording
 
 
 @pytest.mark.parametrize("command, option", [
