@@ -10,8 +10,8 @@ from .daq import DAQ, DAQError, VoltageRange
 from .estop import EStop
 from .paced import DeviceClock, PacedDAQ
 from .realtime import DeadlineTrip, OverrunPolicy, RealTimeClock, TimingStats, measure_lateness
-from .safety import (HARDWARE_DEFAULTS, SOFT_LIMIT_FRACTION, SafetyLimits, SafetyStage, SafetySupervisor, SafetyTrip,
-                     angles_to_sensor_volts, default_soft_limits)
+from .safety import (HARDWARE_DEFAULTS, SOFT_LIMIT_FRACTION, SOFT_LIMITS_FROM_PARAMS, SafetyLimits, SafetyStage,
+                     SafetySupervisor, SafetyTrip, angles_to_sensor_volts, default_soft_limits, soft_limits_volts)
 from .tuning import TuningReport, TuningRequest, realtime_tuning
 from .url import ParsedURL, daq_schemes, open_daq, parse_daq_url, register_daq_scheme
 
@@ -35,6 +35,7 @@ __all__ = [
     "RateMismatchError",
     "RealTimeClock",
     "SOFT_LIMIT_FRACTION",
+    "SOFT_LIMITS_FROM_PARAMS",
     "SafetyLimits",
     "SafetyStage",
     "SafetySupervisor",
@@ -52,4 +53,5 @@ __all__ = [
     "parse_daq_url",
     "realtime_tuning",
     "register_daq_scheme",
+    "soft_limits_volts",
 ]

@@ -47,6 +47,35 @@ def default_soft_limits(hard_stops: tuple[float, float] | None) -> tuple[float, 
     return (SOFT_LIMIT_FRACTION * lo, SOFT_LIMIT_FRACTION * hi)
 
 
+#: `soft_limits_volts`'s request for the default soft limits of the plant's hard stops
+SOFT_LIMITS_FROM_PARAMS = "params"
+
+
+def soft_limits_volts(requested: tuple[float, float] | str | None, hard_stops: tuple[float, float] | None,
+                      volts_per_rad: float, offset: float = 0.0, *,
+                      plant: str = "the plant") -> tuple[float, float] | None:
+    """A run's soft limits, sensor volts. requested: None (off); SOFT_LIMITS_FROM_PARAMS
+    (`default_soft_limits` of hard_stops, rad, through the sensor's scale, V/rad, and offset, V:
+    what validation checks); or (low, high) V, which must lie inside the hard stops (the
+    sensor's ±π span where there are none), else ValueError: a limit past a stop never trips."""
+    if requested is None:
+        return None
+    if isinstance(requested, str):
+        if requested != SOFT_LIMITS_FROM_PARAMS:
+            raise ValueError(f"soft limits must be (low, high) V, None or {SOFT_LIMITS_FROM_PARAMS!r}, "
+                             f"got {requested!r}")
+        return angles_to_sensor_volts(default_soft_limits(hard_stops), volts_per_rad, offset)
+    lo, hi = (float(v) for v in requested)
+    stops = hard_stops or (-math.pi, math.pi)
+    hard = angles_to_sensor_volts(stops, volts_per_rad, offset)
+    if not (hard[0] < lo < hi < hard[1]):
+        where = "hard stops" if hard_stops else "sensor's ±π span (no hard stops)"
+        raise ValueError(f"--soft-limits {lo:g},{hi:g} V must lie inside the {where} of {plant}: "
+                         f"[{stops[0]:g}, {stops[1]:g}] rad = [{hard[0]:.4g}, {hard[1]:.4g}] V "
+                         "(a soft limit past a stop never trips)")
+    return (lo, hi)
+
+
 def angles_to_sensor_volts(angles: tuple[float, float], volts_per_rad: float,
                            offset: float = 0.0) -> tuple[float, float]:
     """(low, high) angles, rad, as (low, high) sensor volts (y = volts_per_rad·q + offset,

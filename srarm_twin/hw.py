@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 import signal
 import sys
 import time
@@ -24,16 +23,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
 
-from hardware import (DAQ, HARDWARE_DEFAULTS, DeviceClock, EStop, OverrunPolicy, RealTimeClock, SafetyLimits,
-                      SafetySupervisor, TuningRequest, angles_to_sensor_volts, default_soft_limits, open_daq,
-                      parse_daq_url, realtime_tuning)
+from hardware import (DAQ, HARDWARE_DEFAULTS, SOFT_LIMITS_FROM_PARAMS, DeviceClock, EStop, OverrunPolicy,
+                      RealTimeClock, SafetyLimits, SafetySupervisor, TuningRequest, open_daq, parse_daq_url,
+                      realtime_tuning, soft_limits_volts)
 from hardware.estop import isatty
 
 from .experiment import RunConfig, RunOutcome, prepare, run_metadata, summarize_log
 from .loop import run_loop
 from .model import build_spec
 from .outputs import refuse_hardware_log
-from .params import TwinParams
 from .runlog import RunLogger
 
 OVERRIDE_WARNING = """\
@@ -45,9 +43,6 @@ ALL_LIMITS_OFF_WARNING = """\
 !!! WARNING: every safety supervisor limit is off (slew, soft limits, stuck sensor, sensor
 !!! jumps, watchdog, missed ticks): only the clamp into the DAQ's range and the 0 V at the stop
 !!! remain. Recorded in the run's log metadata (srarm.hardware.warnings)."""
-
-#: HardwareOptions.soft_limits: take them from the plant's parameters (the default)
-SOFT_LIMITS_FROM_PARAMS = "params"
 
 #: the supervisor's limits as `limits_off` names them (the missed-tick policy is one)
 SUPERVISOR_LIMITS = ("slew", "soft_limits", "stuck_ticks", "max_rate", "watchdog", "missed_ticks")
@@ -61,7 +56,7 @@ class HardwareOptions:
     skips the check (loudly, and logged). slew (V/s), soft_limits (sensor volts), stuck_ticks,
     max_rate (V/s), watchdog (s): the supervisor's limits (see hardware.SafetyLimits; None turns
     one off; defaults hardware.HARDWARE_DEFAULTS; soft limits SOFT_LIMITS_FROM_PARAMS, see
-    `soft_limits_volts`). policy: when missed ticks stop the run. tuning: real-time tuning to try.
+    `hardware.soft_limits_volts`). policy: when missed ticks stop the run. tuning: real-time tuning to try.
     estop_keys: keys that trigger the e-stop in a terminal (None: none); estop_signals: signals
     that do. spin: the real-time clock's busy-wait before each deadline, s. live: draw the
     live line on `stream` when it is a terminal.
@@ -163,30 +158,6 @@ def check_interlock(options: HardwareOptions, controller_toml: str, params_toml:
             "controller": controller_name, "rate_hz": rate_hz}
 
 
-def soft_limits_volts(requested: tuple[float, float] | str | None, params: TwinParams) -> tuple[float, float] | None:
-    """A run's soft limits in sensor volts. requested: None (off); SOFT_LIMITS_FROM_PARAMS
-    (`hardware.default_soft_limits` of the plant's hard stops, joint.range, the limits validation
-    checks); or (low, high) V, which must lie inside the hard stops (or the sensor's ±π span
-    where there are none) in sensor volts, else ValueError: a limit past a stop never trips."""
-    if requested is None:
-        return None
-    s = params.sensor
-    if isinstance(requested, str):
-        if requested != SOFT_LIMITS_FROM_PARAMS:
-            raise ValueError(f"soft limits must be (low, high) V, None or {SOFT_LIMITS_FROM_PARAMS!r}, "
-                             f"got {requested!r}")
-        return angles_to_sensor_volts(default_soft_limits(params.joint.range), s.volts_per_rad, s.offset)
-    lo, hi = (float(v) for v in requested)
-    stops = params.joint.range or (-math.pi, math.pi)
-    hard = angles_to_sensor_volts(stops, s.volts_per_rad, s.offset)
-    if not (hard[0] < lo < hi < hard[1]):
-        where = "hard stops" if params.joint.range else "sensor's ±π span (no hard stops)"
-        raise ValueError(f"--soft-limits {lo:g},{hi:g} V must lie inside the {where} of {params.name}: "
-                         f"[{stops[0]:g}, {stops[1]:g}] rad = [{hard[0]:.4g}, {hard[1]:.4g}] V "
-                         "(a soft limit past a stop never trips)")
-    return (lo, hi)
-
-
 def limits_off(options: HardwareOptions) -> list[str]:
     """The supervisor limits `options` turn off (the missed-tick policy counts as one)."""
     off = [name for name in SUPERVISOR_LIMITS[:-1] if getattr(options, name) is None]
@@ -228,7 +199,9 @@ def run_hardware(config: RunConfig, options: HardwareOptions, *, stream: TextIO 
                                 controller_name=prep.controller_name, rate_hz=config.rate,
                                 scenario=prep.scenario.to_mapping(), duration=len(prep.references) * prep.period,
                                 stream=stream)
-    soft_limits = soft_limits_volts(options.soft_limits, prep.params)
+    sensor = prep.params.sensor
+    soft_limits = soft_limits_volts(options.soft_limits, prep.params.joint.range, sensor.volts_per_rad,
+                                    sensor.offset, plant=prep.params.name)
     off = limits_off(options)
     all_off = off == list(SUPERVISOR_LIMITS)
     limit_warnings = ["every safety supervisor limit is off: " + ", ".join(off)] if all_off else []

@@ -251,3 +251,19 @@ def test_float_fast_path_trips_like_the_array_path_on_each_check():
             with pytest.raises(SafetyTrip, match=match):
                 for k, v in enumerate(readings):
                     s.check_measurement(k, wrap(v))
+
+
+def test_default_soft_limits_stop_short_of_the_stops_in_sensor_volts_of_either_sign():
+    from hardware import SOFT_LIMITS_FROM_PARAMS, default_soft_limits, soft_limits_volts
+
+    assert default_soft_limits((-3.0, 2.0)) == pytest.approx((-2.7, 1.8))
+    assert default_soft_limits(None) == pytest.approx((-0.9 * np.pi, 0.9 * np.pi))   # the potentiometer's span
+    # a sensor wired the other way round (negative scale) and offset: the volts still come out (low, high)
+    lo, hi = soft_limits_volts(SOFT_LIMITS_FROM_PARAMS, (-3.0, 2.0), -2.0, 0.5)
+    assert (lo, hi) == pytest.approx((-2.0 * 1.8 + 0.5, -2.0 * -2.7 + 0.5))
+    assert soft_limits_volts((-1.0, 1.0), (-3.0, 2.0), -2.0, 0.5) == (-1.0, 1.0)
+    assert soft_limits_volts(None, (-3.0, 2.0), 1.0) is None
+    with pytest.raises(ValueError, match=r"inside the hard stops of rig: \[-3, 2\] rad = \[-3.5, 6.5\] V"):
+        soft_limits_volts((-4.0, 1.0), (-3.0, 2.0), -2.0, 0.5, plant="rig")
+    with pytest.raises(ValueError, match=r"sensor's ±π span \(no hard stops\)"):
+        soft_limits_volts((-10.5, 1.0), None, 10 / np.pi)

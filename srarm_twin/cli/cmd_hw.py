@@ -9,10 +9,10 @@ import re
 import signal
 from pathlib import Path
 
-from hardware import (HARDWARE_DEFAULTS, SOFT_LIMIT_FRACTION, OverrunPolicy, TuningRequest, measure_lateness,
-                      realtime_tuning)
+from hardware import (HARDWARE_DEFAULTS, SOFT_LIMIT_FRACTION, SOFT_LIMITS_FROM_PARAMS, OverrunPolicy, TuningRequest,
+                      measure_lateness, realtime_tuning)
 
-from ..hw import SOFT_LIMITS_FROM_PARAMS, HardwareOptions, run_hardware
+from ..hw import HardwareOptions, run_hardware
 from ..scenarios import LIMITS_HELP, check_duration, check_rate, tick_count
 from .cmd_run import MAX_TAPS, add_run_options, config_from_args
 
