@@ -40,18 +40,34 @@ def add_force_option(parser: argparse.ArgumentParser, what: str = "the output fo
                              "overwritten; a hardware log never is: the output then goes to OUT-2, OUT-3, ...)")
 
 
-def is_hardware_log(path: Path) -> bool:
-    """Whether the .mcap at `path` was recorded on hardware (its run's DAQ is not twin://), or
-    cannot be told (unreadable metadata counts as hardware: it is kept)."""
+def _log_daq(path: Path) -> str | None:
+    """The DAQ URL in the log's "srarm" metadata: from the summary's index (a complete log, a
+    few ms), else by scanning what was recovered (a cut log); None when it cannot be read."""
+    from mcap.reader import make_reader
+
     from .reader import TruncatedLogWarning, load_run
 
     try:
+        with open(path, "rb") as f:
+            reader = make_reader(f)
+            if reader.get_summary() is not None:
+                meta = next((m.metadata for m in reader.iter_metadata() if m.name == "srarm"), {})
+                return str(meta.get("daq", ""))
+    except Exception:  # noqa: BLE001 - fall back to the recovering reader
+        pass
+    try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", TruncatedLogWarning)
-            meta = load_run(path, topics=[]).metadata.get("srarm", {})
+            return str(load_run(path, topics=[]).metadata.get("srarm", {}).get("daq", ""))
     except Exception:  # noqa: BLE001 - any unreadable log is kept, whatever the reason
-        return True
-    return not str(meta.get("daq", "")).startswith("twin://")
+        return None
+
+
+def is_hardware_log(path: Path) -> bool:
+    """Whether the .mcap at `path` was recorded on hardware (its run's DAQ is not twin://), or
+    cannot be told (unreadable metadata counts as hardware: it is kept)."""
+    daq = _log_daq(path)
+    return daq is None or not daq.startswith("twin://")
 
 
 def hardware_logs(path: Path) -> list[Path]:

@@ -200,6 +200,25 @@ def test_a_hardware_log_is_never_overwritten_even_with_force(tmp_path, capsys):
     assert snapshot(out) == recording
 
 
+def test_a_log_that_cannot_be_read_counts_as_a_hardware_log_and_is_kept(tmp_path, capsys):
+    """A cut twin log still names its DAQ (twin://, overwritable); an .mcap whose metadata cannot
+    be read at all might be a recording: --force keeps it and writes beside it."""
+    twin = tmp_path / "twin"
+    assert main(["run", "--scenario", "step", "--preset", "lab-arm", "--duration", "2", "--no-plots",
+                 "--out", str(twin)]) == 0
+    data = (twin / "run.mcap").read_bytes()
+    (twin / "run.mcap").write_bytes(data[: len(data) // 2])           # killed mid-run: no summary
+    junk = tmp_path / "junk"
+    junk.mkdir()
+    (junk / "run.mcap").write_bytes(b"\x89MCAP0\r\n garbage")
+    capsys.readouterr()
+    base = ["run", "--scenario", "step", "--preset", "lab-arm", "--duration", "0.2", "--no-plots", "--force"]
+    assert main([*base, "--out", str(twin)]) == 0 and "never overwritten" not in capsys.readouterr().out
+    assert main([*base, "--out", str(junk)]) == 0
+    assert f"{junk} holds a hardware log (run.mcap)" in capsys.readouterr().out
+    assert (junk / "run.mcap").read_bytes() == b"\x89MCAP0\r\n garbage" and (tmp_path / "junk-2" / "run.mcap").is_file()
+
+
 @pytest.mark.parametrize("command, option", [
     (["validate", "--suite", "step", "--variants", "0", "--out", "{dir}"], "--out"),
     (["compare", "rec.csv", "--preset", "lab-arm", "--out", "{dir}"], "--out"),
