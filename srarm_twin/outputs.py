@@ -79,6 +79,8 @@ def hardware_logs(path: Path) -> list[Path]:
 
 
 def _next_free(path: Path) -> Path:
+    """The first of path-2, path-3, ... that does not exist."""
+    path = path if path.name else path.resolve()   # "." or ".." have no name to number
     for n in range(2, 1000):
         candidate = path.with_name(f"{path.name}-{n}")
         if not candidate.exists():
