@@ -267,7 +267,7 @@ class BatchTwin:
 
     Every variant is compiled from its own parameter set, so a variant in the batch steps
     exactly as a `Twin` of the same parameters does. Variants must share a model layout
-    (all with backlash or none, the same actuator delay).
+    (all with backlash or none, inductance and LuGre alike); input delays may differ.
     """
 
     def __init__(self, variants: Sequence[TwinParams], *, control_period: float, nthread: int = 0,
