@@ -234,9 +234,27 @@ class CalibrationConfig:
                              window=self.window, rate=self.rate, velocity_window=self.velocity_window,
                              initial=self.initial)
 
+    def step_for(self, modes: Sequence[str]) -> float:
+        """The finite-difference step for recordings driven in `modes` (1e-2 where any is a rerun)."""
+        return self.fd_step if self.fd_step is not None else (1e-2 if "rerun" in modes else 1e-4)
+
     @property
     def step(self) -> float:
-        return self.fd_step if self.fd_step is not None else (1e-2 if self.mode == "rerun" else 1e-4)
+        return self.step_for([self.mode])
+
+
+@dataclass(frozen=True)
+class RecordingSetup:
+    """How one recording of a calibration is driven (its own mode, controller, window, ...:
+    a CompareConfig) and weighed: its residual is scaled by sqrt(weight), so its share of the
+    cost is weight × (1 − fit/100)²."""
+
+    compare: CompareConfig
+    weight: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.weight, (int, float)) and math.isfinite(self.weight) and self.weight > 0):
+            raise CalibrationError(f"a recording's weight must be a finite number > 0, got {self.weight!r}")
 
 
 @dataclass
@@ -302,9 +320,21 @@ class CalibrationResult:
                 ident += " (at a bound)"
             lines.append(f"| {f.name} | {f.start:.5g} | {self.values[f.name]:.5g} | {ci_text} | "
                          f"{f.low:g}:{f.high:g} | {ident} |")
-        lines += ["", "| recording | fit before, % | fit after, % |", "|---|---|---|"]
+        lines += ["", "| recording | mode | weight | fit before, % | fit after, % |", "|---|---|---|---|---|"]
         for r in self.recordings:
-            lines.append(f"| {r['name']} | {r['fit_before']:.2f} | {r['fit_after']:.2f} |")
+            name = f"{r['name']} (held out)" if r.get("held_out") else r["name"]
+            lines.append(f"| {name} | {r.get('mode', self.mode)} | {r.get('weight', 1.0):g} | "
+                         f"{r['fit_before']:.2f} | {r['fit_after']:.2f} |")
+        pinned = [r for r in self.recordings if r.get("pins")]
+        if pinned:
+            lines += ["", "Which recordings pin which parameter: each recording's share of the parameter's "
+                          "squared relative sensitivity at the optimum; * where that recording alone identifies it.",
+                      "", "| parameter | " + " | ".join(r["name"] for r in pinned) + " |",
+                      "|---|" + "---|" * len(pinned)]
+            for f in self.fit:
+                cells = [f"{100 * r['pins'][f.name]['share']:.0f} %" + (" *" if r["pins"][f.name]["alone"] else "")
+                         for r in pinned]
+                lines.append(f"| {f.name} | " + " | ".join(cells) + " |")
         if self.not_separable:
             lines += ["", "Not separable from these data (they move together along a near-null direction "
                           "of the Jacobian; fix all but one, or add a measurement that tells them apart):"]
@@ -322,7 +352,7 @@ class _Problem:
     """The recordings, start parameters and fitted names, as mujoco.sysid objects."""
 
     def __init__(self, recordings: Sequence[RecordingLike], start: TwinParams, fit: Sequence[FitParameter],
-                 config: CalibrationConfig) -> None:
+                 config: CalibrationConfig, setups: Sequence[RecordingSetup]) -> None:
         from mujoco import sysid
 
         self.sysid = sysid
@@ -330,17 +360,19 @@ class _Problem:
         self.start = start
         self.fit = list(fit)
         self.config = config
-        self.cmp = config.compare_config()
+        self.cmps = [s.compare for s in setups]
+        self.weights = np.array([s.weight for s in setups], dtype=float)
         self.scale = np.array([f.scale for f in self.fit])
         self.pdict = sysid.ParameterDict({
             f.name: sysid.Parameter(f.name, nominal=f.start / s, min_value=f.low / s, max_value=f.high / s)
             for f, s in zip(self.fit, self.scale)})
         self.sequences = []
         self._by_control: dict[int, int] = {}
+        self._by_measured: dict[int, int] = {}
         self._by_spec: dict[int, int] = {}
         self._timestep: list[float | None] = []
         for i, rec in enumerate(self.recs):
-            h = model_timestep(rec, start, self.cmp)
+            h = model_timestep(rec, start, self.cmps[i])
             self._timestep.append(h)
             spec = build_spec(model_params(start, timestep=h))
             model = spec.compile()
@@ -357,6 +389,7 @@ class _Problem:
             seq = sysid.ModelSequences(rec.name, spec, rec.name, initial, control, sensordata)
             self.sequences.append(seq)
             self._by_control[id(seq.measured_rollout[0].control)] = i
+            self._by_measured[id(seq.measured_rollout[0].sensordata)] = i
             self._by_spec[id(spec)] = i
         self.residual_fn = sysid.build_residual_fn(
             models_sequences=self.sequences, build_model=self._build_model, custom_rollout=self._rollout,
@@ -381,7 +414,7 @@ class _Problem:
         rec = self.recs[i]
         variants = [self._params_of_dict(pd) for pd in param_dicts]
         self.evaluations += len(variants)
-        pred = predict(rec, self.start, self.cmp, variants=variants, models=list(models))
+        pred = predict(rec, self.start, self.cmps[i], variants=variants, models=list(models))
         t = np.asarray(rec.time, dtype=float)
         out = []
         for k, model in enumerate(models):
@@ -395,6 +428,7 @@ class _Problem:
         return out
 
     def _residual(self, params, pred, measured, model, return_pred_all, **_: Any):
+        i = self._by_measured[id(measured)]
         y, yhat = measured.data[:, 0], pred.data[:, 0]
         n = y.size
         sigma = float(np.std(y)) or 1.0
@@ -404,28 +438,35 @@ class _Problem:
             # that falls off an unstable equilibrium does not outweigh all the others
             c = self.config.loss_scale
             e = np.sign(e) * c * np.sqrt(2.0 * (np.sqrt(1.0 + (e / c) ** 2) - 1.0))
-        r = e / math.sqrt(n)
-        if self.cmp.mode == "rerun" and self.config.command_weight > 0:
+        r = e * math.sqrt(self.weights[i] / n)
+        if self.cmps[i].mode == "rerun" and self.config.command_weight > 0:
             u, uhat = measured.data[:, 2], pred.data[:, 2]
             su = float(np.std(u)) or 1.0
-            r = np.concatenate([r, self.config.command_weight * (uhat - u) / (su * math.sqrt(n))])
+            r = np.concatenate([r, self.config.command_weight * (uhat - u) * math.sqrt(self.weights[i] / n) / su])
         r = np.where(np.isfinite(r), r, 1e3)  # a diverged candidate is a bad one, not a crash
         return r, pred, measured
 
     # -- evaluation
     def residuals(self, z: np.ndarray) -> np.ndarray:
-        """(N,) for one point or (N, K) for K columns of z (p, K), one batched call per recording."""
+        """(N,) for one point or (N, K) for K columns of z (p, K), one batched call per recording;
+        `rows` then holds each recording's row count, in order."""
         res, _, _ = self.residual_fn(np.asarray(z, dtype=float), self.pdict.copy())
+        self.rows = [r.shape[0] for r in res]
         return np.concatenate(res, axis=0)
 
     def per_recording_fit(self, z: np.ndarray) -> tuple[list[float], dict[str, dict[str, np.ndarray]]]:
-        p = self.params_of(z)
-        fits, preds = [], {}
-        for rec in self.recs:
-            pred = predict(rec, p, self.cmp)
-            fits.append(nrmse_fit(rec.angle, pred["angle"][0]))
-            preds[rec.name] = {"time": np.asarray(rec.time), "real": np.asarray(rec.angle), "twin": pred["angle"][0]}
-        return fits, preds
+        return recording_fits(self.recs, self.cmps, self.params_of(z))
+
+
+def recording_fits(recs: Sequence[RecordingLike], cmps: Sequence[CompareConfig], p: TwinParams
+                   ) -> tuple[list[float], dict[str, dict[str, np.ndarray]]]:
+    """Each recording's angle fit % (noise-free sensor view, as fitted) under p, and the arrays."""
+    fits, preds = [], {}
+    for rec, cmp in zip(recs, cmps):
+        pred = predict(rec, p, cmp)
+        fits.append(nrmse_fit(rec.angle, pred["angle"][0]))
+        preds[rec.name] = {"time": np.asarray(rec.time), "real": np.asarray(rec.angle), "twin": pred["angle"][0]}
+    return fits, preds
 
 
 @contextlib.contextmanager
@@ -508,24 +549,59 @@ def _identifiability(J: np.ndarray, names: list[str], values: np.ndarray, scale:
     return dict(zip(names, ci.tolist())), ident, groups, corr, (s / smax).tolist()
 
 
+def _pins(J: np.ndarray, residual: np.ndarray, rows: Sequence[int], recordings: Sequence[str], names: list[str],
+          values: np.ndarray, scale: np.ndarray, threshold: float, sysid: Any) -> dict[str, dict[str, dict]]:
+    """Which recordings pin which parameter: per recording and parameter, `share` (its part of
+    the parameter's squared relative sensitivity Σ (∂r/∂ln x)², over all recordings: 0..1) and
+    `alone` (whether that recording's own Jacobian rows identify the parameter, as
+    `_identifiability` judges the whole)."""
+    z = values / scale
+    rel = np.where(z != 0, np.abs(z), 1.0)
+    sens = (J * rel[None, :]) ** 2
+    total = sens.sum(axis=0)
+    out: dict[str, dict[str, dict]] = {}
+    edges = np.concatenate([[0], np.cumsum(rows)])
+    for rec, a, b in zip(recordings, edges[:-1], edges[1:]):
+        part = sens[a:b].sum(axis=0)
+        _, alone, _, _, _ = _identifiability(J[a:b], names, values, scale, residual[a:b], threshold, sysid)
+        out[rec] = {n: {"share": float(part[j] / total[j]) if total[j] > 0 else 0.0, "alone": bool(alone[n])}
+                    for j, n in enumerate(names)}
+    return out
+
+
 def calibrate(recordings: Sequence[RecordingLike], start: TwinParams, fit: Sequence[FitParameter],
               config: CalibrationConfig = CalibrationConfig(), *,
+              setups: Sequence[RecordingSetup] | None = None,
+              held_out: Sequence[tuple[RecordingLike, RecordingSetup]] = (),
               progress: Callable[[str], None] | None = None) -> CalibrationResult:
-    """Fit `fit` to the recordings from `start`; see the module docstring for the method."""
+    """Fit `fit` to the recordings from `start`; see the module docstring for the method.
+
+    setups: one per recording, its own mode, controller, ... and weight (default: every
+    recording driven as config says, weight 1). held_out: (recording, setup) pairs never
+    fitted, only reported (fit before and after, marked held out)."""
     started = time.perf_counter()
     say = progress or (lambda _msg: None)
     if not recordings:
         raise CalibrationError("calibration needs at least one recording")
+    if setups is None:
+        setups = [RecordingSetup(config.compare_config())] * len(recordings)
+    setups = list(setups)
+    if len(setups) != len(recordings):
+        raise CalibrationError(f"{len(recordings)} recordings but {len(setups)} setups")
     names = [r.name for r in recordings]
-    if len(set(names)) != len(names):
-        raise CalibrationError(f"recordings must have distinct names, got {names}")
-    for rec in recordings:
+    all_names = names + [r.name for r, _ in held_out]
+    if len(set(all_names)) != len(all_names):
+        raise CalibrationError(f"recordings must have distinct names, got {all_names}")
+    for rec in [*recordings, *(r for r, _ in held_out)]:
         try:
             check_recording(rec)
         except CompareError as exc:
             raise CalibrationError(str(exc)) from None
+    modes = sorted({s.compare.mode for s in setups})
+    mode = modes[0] if len(modes) == 1 else "+".join(modes)
+    step = config.step_for(modes)
     fit = list(fit)
-    prob = _Problem(recordings, start, fit, config)
+    prob = _Problem(recordings, start, fit, config, setups)
     sysid = prob.sysid
     z0 = prob.pdict.as_vector()
     lo, hi = prob.pdict.get_bounds()
@@ -535,7 +611,7 @@ def calibrate(recordings: Sequence[RecordingLike], start: TwinParams, fit: Seque
         r = prob.residuals(z)
         return 0.5 * np.sum(r * r, axis=0)
 
-    say(f"start: {len(recordings)} recording(s), {len(fit)} parameter(s), mode {config.mode}")
+    say(f"start: {len(recordings)} recording(s), {len(fit)} parameter(s), mode {mode}")
     cost0 = float(cost(z0))
     candidates = [(cost0, z0, "start")]
     if config.global_samples > 0:
@@ -565,7 +641,7 @@ def calibrate(recordings: Sequence[RecordingLike], start: TwinParams, fit: Seque
         out = io.StringIO()
         with _quiet_absl():
             opt, res = sysid.optimize(pd, prob.residual_fn, optimizer="mujoco", verbose=False,
-                                      max_iters=config.max_iters, eps=config.step, output=out, xtol=1e-7, gtol=1e-10)
+                                      max_iters=config.max_iters, eps=step, output=out, xtol=1e-7, gtol=1e-10)
         z = np.clip(opt.as_vector(), lo, hi)
         c = float(cost(z))
         iters = len(res.extras.get("objective", [])) if hasattr(res, "extras") else None
@@ -583,7 +659,7 @@ def calibrate(recordings: Sequence[RecordingLike], start: TwinParams, fit: Seque
     assert best is not None
     c_best, z_best, _ = best
     say("confidence intervals: central-difference Jacobian at the optimum")
-    h = np.maximum(config.step, 1e-3) * np.maximum(1.0, np.abs(z_best))
+    h = np.maximum(step, 1e-3) * np.maximum(1.0, np.abs(z_best))
     cols = []
     for j in range(z_best.size):
         zp, zm = z_best.copy(), z_best.copy()
@@ -595,8 +671,10 @@ def calibrate(recordings: Sequence[RecordingLike], start: TwinParams, fit: Seque
     J = (rr[:, 0::2] - rr[:, 1::2]) / steps[None, :]
     r_best = prob.residuals(z_best)
     values = z_best * prob.scale
-    intervals, ident, groups, corr, sv = _identifiability(J, [f.name for f in fit], values, prob.scale, r_best,
+    fit_names = [f.name for f in fit]
+    intervals, ident, groups, corr, sv = _identifiability(J, fit_names, values, prob.scale, r_best,
                                                           config.ci_threshold, sysid)
+    pins = _pins(J, r_best, prob.rows, names, fit_names, values, prob.scale, config.ci_threshold, sysid)
     span = hi - lo
     at_bound = {f.name: bool(min(z_best[j] - lo[j], hi[j] - z_best[j]) <= 1e-4 * span[j])
                 for j, f in enumerate(fit)}
@@ -604,7 +682,7 @@ def calibrate(recordings: Sequence[RecordingLike], start: TwinParams, fit: Seque
         if at_bound[f.name]:
             notes.append(f"{f.name} ended at a bound ({values[fit.index(f)]:.4g}); its interval assumes the bound "
                          "is not active — widen the bounds if that is not physics")
-    if config.mode == "rerun":
+    if "rerun" in modes:
         notes.append("rerun residuals are not smooth in the parameters (quantised feedback, switching "
                      "controllers, the loop compensating plant changes): its intervals are optimistic; "
                      "check them against a windows or replay calibration")
@@ -612,18 +690,27 @@ def calibrate(recordings: Sequence[RecordingLike], start: TwinParams, fit: Seque
     before, _ = prob.per_recording_fit(z0)
     after, preds = prob.per_recording_fit(z_best)
     calibrated = prob.params_of(z_best)
+    recs_out = [{"name": n, "mode": s.compare.mode, "weight": s.weight, "held_out": False, "fit_before": b,
+                 "fit_after": a, "pins": pins[n]} for n, s, b, a in zip(names, setups, before, after)]
+    if held_out:
+        say(f"held-out recordings ({len(held_out)}): fits before and after, not fitted")
+        h_recs, h_cmps = [r for r, _ in held_out], [s.compare for _, s in held_out]
+        h_before, _ = recording_fits(h_recs, h_cmps, prob.params_of(z0))
+        h_after, h_preds = recording_fits(h_recs, h_cmps, calibrated)
+        preds.update(h_preds)
+        recs_out += [{"name": r.name, "mode": s.compare.mode, "weight": s.weight, "held_out": True, "fit_before": b,
+                      "fit_after": a} for (r, s), b, a in zip(held_out, h_before, h_after)]
     sources = dict(calibrated.sources)
     for f, v in zip(fit, values):
         ci = intervals[f.name]
-        sources[f.name] = (f"calibrated by srarm-twin calibrate ({config.mode}) from {', '.join(names)}: "
+        sources[f.name] = (f"calibrated by srarm-twin calibrate ({mode}) from {', '.join(names)}: "
                            f"{v:.6g} ± {ci:.3g} (95 %)" + ("" if ident[f.name] else "; NOT identifiable from these data"))
     calibrated = dataclasses.replace(calibrated, sources=sources)
     return CalibrationResult(
         params=calibrated, start=start, fit=fit, values=dict(zip([f.name for f in fit], values.tolist())),
         intervals=intervals, identifiable=ident, at_bound=at_bound, not_separable=groups, correlations=corr,
         singular_values=sv,
-        recordings=[{"name": n, "fit_before": b, "fit_after": a} for n, b, a in zip(names, before, after)],
-        cost_start=cost0, cost=c_best, mode=config.mode, wall_time=time.perf_counter() - started,
+        recordings=recs_out, cost_start=cost0, cost=c_best, mode=mode, wall_time=time.perf_counter() - started,
         starts=runs, notes=notes, predictions=preds, evaluations=prob.evaluations)
 
 

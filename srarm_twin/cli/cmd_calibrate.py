@@ -9,6 +9,7 @@ import time
 from pathlib import Path
 
 from ..calibrate import CalibrationConfig, calibrate, fittable_names, parse_fit, write_calibration
+from ..campaign import calibrate_campaign, is_campaign, load_campaign
 from ..compare import INITIAL, MODES, time_span
 from ..outputs import add_force_option, claim_file, claim_folder, claimed
 from ..params import load_params
@@ -36,34 +37,41 @@ and after per recording, residual plots, wall time).
   srarm-twin calibrate ../shared/data/gkeiel_dc_servo/dc_motor_position_control_pid_step/data.csv \\
       --mapping examples/mappings/gkeiel_dc_servo.toml --params models/presets/gkeiel-servo.toml \\
       --fit amplifier.gain=0.3:5,amplifier.gain_negative=0.3:5,joint.frictionloss=0.05:5 \\
-      --mode windows --out runs/gkeiel.toml"""
+      --mode windows --out runs/gkeiel.toml
+
+A campaign (one CAMPAIGN.toml listing recordings, each with its own mapping, mode, controller,
+span and weight, some held out; see srarm_twin.campaign) fits one parameter set to all of
+them; the report says, per recording and parameter, which recordings pin which parameter:
+
+  srarm-twin calibrate rig.campaign.toml --out runs/rig.toml    # params and fit from the file"""
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("calibrate", help="fit twin parameters to recordings", description=DESCRIPTION,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("recordings", type=Path, nargs="*", metavar="DATA", help="run logs (.mcap) or CSV recordings")
+    p.add_argument("recordings", type=Path, nargs="*", metavar="DATA",
+                   help="run logs (.mcap) or CSV recordings, or one CAMPAIGN.toml")
     src = p.add_mutually_exclusive_group()
     src.add_argument("--params", metavar="START.toml", help="start parameters: a TOML file (or a preset name)")
     src.add_argument("--preset", metavar="P", help="start parameters: a preset")
     p.add_argument("--fit", action="append", metavar="NAME[=lo:hi],...", help="parameters to fit (repeatable)")
     p.add_argument("--list", action="store_true", help="list the names --fit accepts and exit")
-    p.add_argument("--mode", choices=MODES, default="windows", help="windows (default), replay or rerun")
-    p.add_argument("--window", type=float, default=1.0, metavar="S", help="windows' length, s (default 1.0)")
+    p.add_argument("--mode", choices=MODES, help="windows (default), replay or rerun")
+    p.add_argument("--window", type=float, metavar="S", help="windows' length, s (default 1.0)")
     p.add_argument("--controller", metavar="NAME", help="rerun's controller (default: the recording's)")
     p.add_argument("--config", metavar="FILE", help="the controller's config TOML")
     p.add_argument("--rate", type=float, metavar="HZ", help="rerun's control rate (default: the recording's)")
     p.add_argument("--from", dest="t_from", type=float, metavar="T0", help="use each recording from T0 s (its own time)")
     p.add_argument("--to", dest="t_to", type=float, metavar="T1", help="use each recording up to T1 s")
-    p.add_argument("--global-samples", type=int, default=12, metavar="N",
+    p.add_argument("--global-samples", type=int, metavar="N",
                    help="samples of the box in the global stage (default 12; 0: none)")
-    p.add_argument("--starts", type=int, default=3, metavar="N", help="local fits at most (default 3)")
-    p.add_argument("--max-iters", type=int, default=25, metavar="N", help="iterations per local fit (default 25)")
-    p.add_argument("--loss", choices=("linear", "soft_l1"), default="linear",
-                   help="least squares, or soft_l1 (pseudo-Huber) for data with events the twin cannot follow")
-    p.add_argument("--initial", choices=INITIAL, default="angle",
+    p.add_argument("--starts", type=int, metavar="N", help="local fits at most (default 3)")
+    p.add_argument("--max-iters", type=int, metavar="N", help="iterations per local fit (default 25)")
+    p.add_argument("--loss", choices=("linear", "soft_l1"),
+                   help="least squares (default), or soft_l1 (pseudo-Huber) for data with events the twin cannot follow")
+    p.add_argument("--initial", choices=INITIAL,
                    help="replay/windows initial states: angle offset estimated (default), 'state', or 'measured'")
-    p.add_argument("--seed", type=int, default=0, metavar="N", help="seed of the global stage's samples")
+    p.add_argument("--seed", type=int, metavar="N", help="seed of the global stage's samples (default 0)")
     p.add_argument("--out", type=Path, metavar="FILE.toml", help="calibrated parameters (report in FILE.report/)")
     add_force_option(p, "FILE.toml and FILE.report/")
     p.add_argument("--no-plots", action="store_true", help="skip the residual plots")
@@ -71,42 +79,63 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+#: per-recording options, which a campaign sets per entry instead
+_PER_ENTRY = {"mode": "--mode", "window": "--window", "controller": "--controller", "config": "--config",
+              "rate": "--rate", "t_from": "--from", "t_to": "--to", "initial": "--initial", "mapping": "--mapping"}
+#: fit options: dest -> CalibrationConfig field
+_OPTIONS = {"global_samples": "global_samples", "starts": "starts", "max_iters": "max_iters", "seed": "seed",
+            "loss": "loss"}
+
+
 def run(args: argparse.Namespace) -> int:
     if args.list:
         print("\n".join(fittable_names()))
         return 0
     if not args.recordings:
-        raise ValueError("give one or more recordings (DATA...)")
-    if not (args.params or args.preset):
-        raise ValueError("give the start parameters: --params START.toml (or --preset P)")
-    if not args.fit:
-        raise ValueError("give the parameters to fit: --fit NAME[=lo:hi],...")
+        raise ValueError("give one or more recordings (DATA...) or a CAMPAIGN.toml")
     if args.out is None:
         raise ValueError("give --out FILE.toml for the calibrated parameters")
+    campaign = load_campaign(args.recordings[0]) if len(args.recordings) == 1 and is_campaign(args.recordings[0]) \
+        else None
+    if campaign is None:
+        if not (args.params or args.preset):
+            raise ValueError("give the start parameters: --params START.toml (or --preset P)")
+        if not args.fit:
+            raise ValueError("give the parameters to fit: --fit NAME[=lo:hi],...")
+    else:
+        given = [flag for dest, flag in _PER_ENTRY.items() if getattr(args, dest, None) is not None]
+        if given or mapping_from_args(args) is not None:
+            raise ValueError(f"{args.recordings[0]} is a campaign: set {', '.join(given) or 'the column mapping'} "
+                             "per [[recording]] entry there, not on the command line")
     out = claimed(claim_file(args.out, force=args.force))
     claim_folder(out.with_suffix(".report"), force=args.force, option="report folder")  # beside out, refused alike
-    start = load_params(args.params or args.preset)
-    fit = parse_fit(args.fit, start)
-    mapping = mapping_from_args(args)
-    recs = []
-    for path in args.recordings:
-        rec = load_recording(path, mapping if path.suffix.lower() != ".mcap" else None)
-        recs.append(time_span(rec, args.t_from, args.t_to))
-    names = [r.name for r in recs]
-    if len(set(names)) != len(names):
-        raise ValueError(f"two recordings have the same name ({names}); give distinct files")
-    config = CalibrationConfig(mode=args.mode, window=args.window, controller=args.controller,
-                               controller_config=args.config, rate=args.rate, global_samples=args.global_samples,
-                               starts=args.starts, max_iters=args.max_iters, seed=args.seed, loss=args.loss,
-                               initial=args.initial)
+    options = {field: getattr(args, dest) for dest, field in _OPTIONS.items() if getattr(args, dest) is not None}
     started = time.perf_counter()
 
     def say(msg: str) -> None:
         print(f"  [{time.perf_counter() - started:6.1f} s] {msg}", file=sys.stderr, flush=True)
 
-    result = calibrate(recs, start, fit, config, progress=say)
+    if campaign is not None:
+        override = load_params(args.params or args.preset) if (args.params or args.preset) else None
+        result = calibrate_campaign(campaign, params=override, fit=args.fit, progress=say, **options)
+        fit, recs = result.fit, campaign.entries
+    else:
+        start = load_params(args.params or args.preset)
+        fit = parse_fit(args.fit, start)
+        mapping = mapping_from_args(args)
+        recs = []
+        for path in args.recordings:
+            rec = load_recording(path, mapping if path.suffix.lower() != ".mcap" else None)
+            recs.append(time_span(rec, args.t_from, args.t_to))
+        names = [r.name for r in recs]
+        if len(set(names)) != len(names):
+            raise ValueError(f"two recordings have the same name ({names}); give distinct files")
+        config = CalibrationConfig(mode=args.mode or "windows", window=args.window or 1.0,
+                                   controller=args.controller, controller_config=args.config, rate=args.rate,
+                                   initial=args.initial or "angle", **options)
+        result = calibrate(recs, start, fit, config, progress=say)
     paths = write_calibration(result, out, plots=not args.no_plots)
-    print(f"calibrated {len(fit)} parameter(s) on {len(recs)} recording(s), {config.mode} mode, "
+    print(f"calibrated {len(fit)} parameter(s) on {len(recs)} recording(s), {result.mode} mode, "
           f"in {result.wall_time:.1f} s wall ({result.evaluations} rollouts)")
     for f in fit:
         v, ci = result.values[f.name], result.intervals[f.name]
@@ -116,6 +145,7 @@ def run(args: argparse.Namespace) -> int:
     for group in result.not_separable:
         print(f"  not separable from these data: {', '.join(group)}")
     for r in result.recordings:
-        print(f"  {r['name']}: fit {r['fit_before']:.2f} % -> {r['fit_after']:.2f} %")
+        held = " (held out)" if r.get("held_out") else ""
+        print(f"  {r['name']}{held}: fit {r['fit_before']:.2f} % -> {r['fit_after']:.2f} %")
     print("  wrote " + ", ".join(str(p) for p in paths[:3]) + (f" and {len(paths) - 3} plots" if len(paths) > 3 else ""))
     return 0

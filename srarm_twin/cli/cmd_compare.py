@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 
 from ..compare import INITIAL, MODES, CompareConfig, time_span, compare, recording_params, render_comparison_video, write_comparison
+from ..campaign import compare_campaign, is_campaign, load_campaign
 from ..outputs import add_force_option, claim_folder, claimed
 from ..params import load_params
 from ..recording import add_mapping_arguments, load_recording, mapping_from_args
@@ -31,13 +32,20 @@ by side; per-window fits) and DIR/compare.png (overlay, residual, commands). A C
 a column mapping (--mapping FILE, see examples/mappings/, or the column options).
 
   srarm-twin compare ../shared/data/gkeiel_dc_servo/dc_motor_position_control_pid/data.csv \\
-      --mapping examples/mappings/gkeiel_dc_servo.toml --preset gkeiel-servo --out runs/cmp"""
+      --mapping examples/mappings/gkeiel_dc_servo.toml --preset gkeiel-servo --out runs/cmp
+
+A campaign (CAMPAIGN.toml, see srarm_twin.campaign) compares every entry its own way (mode,
+controller, span) and writes DIR/NAME/ per entry and DIR/campaign.json (per entry: held out
+or fitted, angle and command fit); the twin is --params/--preset, else the campaign's own:
+
+  srarm-twin compare rig.campaign.toml --params runs/rig.toml --out runs/rig-cmp"""
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("compare", help="compare the twin with a real recording", description=DESCRIPTION,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("recording", type=Path, metavar="REAL", help="a run log (.mcap) or a CSV recording (with a mapping)")
+    p.add_argument("recording", type=Path, metavar="REAL",
+                   help="a run log (.mcap), a CSV recording (with a mapping) or a CAMPAIGN.toml")
     src = p.add_mutually_exclusive_group()
     src.add_argument("--preset", metavar="P", help="parameter preset of the twin (e.g. gkeiel-servo, dfki-pendulum)")
     src.add_argument("--params", metavar="FILE", help="parameter TOML file (e.g. the output of `srarm-twin calibrate`)")
@@ -64,6 +72,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if is_campaign(args.recording):
+        return _run_campaign(args)
     out = claimed(claim_folder(args.out, force=args.force))
     rec = time_span(load_recording(args.recording, mapping_from_args(args)), args.t_from, args.t_to)
     if args.params or args.preset:
@@ -96,4 +106,31 @@ def run(args: argparse.Namespace) -> int:
     summary = {k: m.to_dict() for k, m in result.metrics.items()}
     if getattr(args, "debug", False):
         print(json.dumps(summary, indent=2))
+    return 0
+
+
+_PER_ENTRY = {"controller": "--controller", "config": "--config", "rate": "--rate", "t_from": "--from",
+              "t_to": "--to", "delay": "--delay"}
+
+
+def _run_campaign(args: argparse.Namespace) -> int:
+    campaign = load_campaign(args.recording)
+    given = [flag for dest, flag in _PER_ENTRY.items() if getattr(args, dest, None) is not None]
+    if given or mapping_from_args(args) is not None or args.mode != "rerun":
+        given += [] if args.mode == "rerun" else ["--mode"]
+        raise ValueError(f"{args.recording} is a campaign: set {', '.join(given) or 'the column mapping'} per "
+                         "[[recording]] entry there, not on the command line")
+    out = claimed(claim_folder(args.out, force=args.force))
+    override = load_params(args.params or args.preset) if (args.params or args.preset) else None
+    rows, paths = [], []
+    print(f"{campaign.path}: {len(campaign.entries)} recordings ({len(campaign.held_out)} held out)")
+    for entry, result in compare_campaign(campaign, override):
+        paths += write_comparison(result, out / entry.name, plots=not args.no_plots)
+        row = {"name": entry.name, "held_out": entry.held_out, "mode": result.mode, "weight": entry.setup.weight,
+               "span": entry.span, "fit": {k: m.fit for k, m in result.metrics.items()}}
+        rows.append(row)
+        figures = "   ".join(f"{k} fit {v:6.2f} %" for k, v in row["fit"].items())
+        print(f"  {entry.name:24s} {'held out' if entry.held_out else 'fitted  '} {result.mode:8s} {figures}")
+    (out / "campaign.json").write_text(json.dumps({"campaign": str(campaign.path), "recordings": rows}, indent=2) + "\n")
+    print(f"  wrote {out / 'campaign.json'} and {len(paths)} files under {out}/")
     return 0
