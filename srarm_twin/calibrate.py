@@ -191,7 +191,9 @@ class CalibrationConfig:
     global stage's samples; loss: "linear" (least squares) or "soft_l1" (pseudo-Huber: errors
     beyond loss_scale × the recording's spread count linearly, for data with a few events the
     twin cannot follow, e.g. windows falling off an unstable equilibrium); initial: replay's
-    and windows' initial states: "angle" (default), "state" or "measured" (see CompareConfig)."""
+    and windows' initial states: "angle" (default), "state" or "measured" (see CompareConfig);
+    stall_evaluations, stall_tol: a local fit ends once that many candidates in a row lower the
+    best cost by no more than the fraction stall_tol (0: never; see _StallGuard)."""
 
     mode: str = "windows"
     window: float = 1.0
@@ -210,16 +212,21 @@ class CalibrationConfig:
     loss: str = "linear"
     loss_scale: float = 0.1
     initial: str = "angle"
+    stall_evaluations: int = 6
+    stall_tol: float = 1e-3
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
             hint = did_you_mean(str(self.mode), MODES)
             raise CalibrationError(f"mode must be one of {', '.join(MODES)}, got {self.mode!r}{hint}")
         for name, ok in (("global_samples", lambda v: v >= 0), ("starts", lambda v: v >= 1),
-                         ("max_iters", lambda v: v >= 1)):
+                         ("max_iters", lambda v: v >= 1), ("stall_evaluations", lambda v: v >= 0)):
             v = getattr(self, name)
             if not (isinstance(v, int) and ok(v)):
-                raise CalibrationError(f"{name} must be an integer ({'>= 0' if name == 'global_samples' else '>= 1'}), got {v!r}")
+                bound = ">= 0" if name in ("global_samples", "stall_evaluations") else ">= 1"
+                raise CalibrationError(f"{name} must be an integer ({bound}), got {v!r}")
+        if not (0 <= self.stall_tol < 1):
+            raise CalibrationError(f"stall_tol must be in [0, 1), got {self.stall_tol!r}")
         if self.fd_step is not None and not (0 < self.fd_step < 1):
             raise CalibrationError(f"fd_step must be in (0, 1), got {self.fd_step!r}")
         if self.loss not in ("linear", "soft_l1"):
@@ -469,6 +476,41 @@ def recording_fits(recs: Sequence[RecordingLike], cmps: Sequence[CompareConfig],
     return fits, preds
 
 
+class _Stalled(Exception):
+    """Raised by _StallGuard to end a local fit whose cost no longer falls."""
+
+
+class _StallGuard:
+    """A sysid residual function wrapped to end a local fit once its cost stalls: after
+    `patience` single-point evaluations in a row that do not lower the best cost by more than
+    the fraction `tol`, it raises _Stalled (least_squares near a noise floor otherwise spends
+    up to ~140 evaluations raising its regulariser before it gives up). best_z, best_cost:
+    the best single point evaluated; evaluations: how many single points."""
+
+    def __init__(self, residual_fn: Callable[..., Any], patience: int, tol: float) -> None:
+        self.residual_fn, self.patience, self.tol = residual_fn, patience, tol
+        self.best_z: np.ndarray | None = None
+        self.best_cost = math.inf
+        self.misses = 0
+        self.evaluations = 0
+
+    def __call__(self, x: np.ndarray, params: Any, **kwargs: Any):
+        out = self.residual_fn(x, params, **kwargs)
+        x = np.asarray(x, dtype=float)
+        if x.ndim == 1 or x.shape[1] == 1:  # a candidate, not a finite-difference batch
+            self.evaluations += 1
+            c = 0.5 * float(sum(np.sum(np.asarray(r) ** 2) for r in out[0]))
+            if c < self.best_cost * (1.0 - self.tol) or self.best_z is None:
+                self.misses = 0
+            else:
+                self.misses += 1
+            if c < self.best_cost:
+                self.best_cost, self.best_z = c, x.ravel().copy()
+            if self.patience and self.misses >= self.patience:
+                raise _Stalled
+        return out
+
+
 @contextlib.contextmanager
 def _quiet_absl():
     """sysid warns through absl (e.g. a start on a bound, which is fine here: a delay of 0)."""
@@ -639,14 +681,18 @@ def calibrate(recordings: Sequence[RecordingLike], start: TwinParams, fit: Seque
         pd = prob.pdict.copy()
         pd.update_from_vector(np.clip(zs, lo, hi))
         out = io.StringIO()
+        guard = _StallGuard(prob.residual_fn, config.stall_evaluations, config.stall_tol)
+        stalled = False
         with _quiet_absl():
-            opt, res = sysid.optimize(pd, prob.residual_fn, optimizer="mujoco", verbose=False,
-                                      max_iters=config.max_iters, eps=step, output=out, xtol=1e-7, gtol=1e-10)
-        z = np.clip(opt.as_vector(), lo, hi)
-        c = float(cost(z))
-        iters = len(res.extras.get("objective", [])) if hasattr(res, "extras") else None
-        runs.append({"from": label, "cost_start": c0, "cost": c, "iterations": iters,
-                     "value": (z * prob.scale).tolist()})
+            try:
+                sysid.optimize(pd, guard, optimizer="mujoco", verbose=False, max_iters=config.max_iters, eps=step,
+                               output=out, xtol=1e-7, gtol=1e-10)
+            except _Stalled:
+                stalled = True
+        # the best point evaluated (least_squares returns its best accepted one, never better)
+        z, c = np.clip(guard.best_z, lo, hi), guard.best_cost
+        runs.append({"from": label, "cost_start": c0, "cost": c, "evaluations": guard.evaluations,
+                     "stalled": stalled, "value": (z * prob.scale).tolist()})
         if best is not None and abs(c - best[0]) <= 0.01 * best[0] and \
                 np.linalg.norm((z - best[1]) / (hi - lo)) < 0.05:
             runs[-1]["agrees"] = True
@@ -797,27 +843,33 @@ BENCH_TRUE = {"amplifier.gain": 1.0, "amplifier.gain_negative": 0.8, "joint.fric
 BENCH_START = {"amplifier.gain": 1.2, "amplifier.gain_negative": 1.2, "joint.frictionloss": 1.0,
                "motor.rotor_inertia": 2e-5, "daq.adc_bits": 12, "sensor.noise": 0.0}
 BENCH_FIT = "amplifier.gain=0.3:5,amplifier.gain_negative=0.3:5,joint.frictionloss=0.05:5,motor.rotor_inertia=1e-6:1e-4"
+BENCH_RIG_FIT = BENCH_FIT + ",amplifier.delay=0:0.03"
+"""The rig case of issue 18: five parameters (the true delay is 0, inside the box)."""
 
 
-def calibration_timing(mode: str = "windows", seconds: float = 10.0) -> dict[str, Any]:
-    """Calibrate 4 parameters (gain and negative gain, Coulomb friction, rotor inertia) of the
-    gkeiel-servo twin to two `seconds`-s recordings the twin made itself (PID in the loop,
-    12-bit sensor with noise), from a start 20–50 % off; wall time and the worst relative error."""
+def calibration_timing(mode: str = "windows", seconds: float = 10.0, *, period: float = 2e-3,
+                       fit: str = BENCH_FIT) -> dict[str, Any]:
+    """Calibrate the `fit` parameters (default 4: gain and negative gain, Coulomb friction,
+    rotor inertia) of the gkeiel-servo twin to two `seconds`-s recordings the twin made itself
+    at `period` (the Python PID in the loop, 12-bit sensor with noise), from a start 20–50 %
+    off; wall time and the worst relative error (absolute, rad·s, for a true value of 0)."""
     from .params import load_params
 
     base = load_params("gkeiel-servo")
-    recs = twin_recordings(set_values(base, BENCH_TRUE), [seconds, seconds], seed=1)
+    true = set_values(base, BENCH_TRUE)
+    recs = twin_recordings(true, [seconds, seconds], period=period, seed=1)
     start = set_values(base, BENCH_START)
-    fit = parse_fit(BENCH_FIT, start)
+    fit = parse_fit(fit, start)
     result = calibrate(recs, start, fit, CalibrationConfig(mode=mode))
-    worst = max(abs(result.values[k] / BENCH_TRUE[k] - 1) for k in result.values)
+    worst = max(abs(v / get_value(true, k) - 1) if get_value(true, k) else abs(v) for k, v in result.values.items())
     return {"seconds": result.wall_time, "mode": mode, "recordings": 2, "duration": seconds,
             "parameters": len(fit), "rollouts": result.evaluations, "worst_error": worst}
 
 
 def benchmark_calibration(modes: Sequence[str] = ("windows", "replay", "rerun"), seconds: float = 10.0) -> dict[str, Any]:
     """The rows `srarm-twin bench` prints: per mode, the wall time of `calibration_timing`
-    (two 10 s recordings; target about a minute on this 2-core machine)."""
+    (two 10 s recordings; target about a minute on this 2-core machine), and the rig case
+    (two seconds/2 s closed-loop recordings at 200 Hz, 5 parameters, target <= 60 s)."""
     rows = []
     for mode in modes:
         r = calibration_timing(mode, seconds)
@@ -826,4 +878,10 @@ def benchmark_calibration(modes: Sequence[str] = ("windows", "replay", "rerun"),
                      "what": (f"srarm_twin.calibrate.calibration_timing: {r['parameters']} parameters, "
                               f"{r['rollouts']} rollouts, worst error {100 * r['worst_error']:.2g} % "
                               "of the true values")})
+    r = calibration_timing("rerun", seconds / 2, period=5e-3, fit=BENCH_RIG_FIT)
+    rows.append({"key": "calibrate.rig", "unit": "s", "value": r["seconds"], "target": ("<=", 60.0),
+                 "label": f"calibration, two {seconds / 2:g} s closed-loop recordings at 200 Hz, 5 parameters",
+                 "what": (f"srarm_twin.calibrate.calibration_timing(rerun, period=5 ms, BENCH_RIG_FIT): the Python "
+                          f"PID in the loop, {r['rollouts']} rollouts, worst error {100 * r['worst_error']:.2g} % "
+                          "(issue 18's rig case)")})
     return {"rows": rows}

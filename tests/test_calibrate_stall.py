@@ -1,0 +1,53 @@
+"""The stall guard that ends a local fit once its cost stops falling: it counts only single
+candidates (not finite-difference batches), ends after `patience` of them in a row without a
+relative improvement beyond `tol`, and keeps the best point it saw."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from srarm_twin.calibrate import CalibrationConfig, CalibrationError, _Stalled, _StallGuard
+
+
+def _fake(costs):
+    """A sysid-shaped residual function whose k-th single-point call has cost costs[k]
+    (residual [sqrt(2 c)]); a batch (p, K) gets zeros."""
+    calls = iter(costs)
+
+    def fn(x, params):
+        x = np.asarray(x)
+        if x.ndim == 2 and x.shape[1] > 1:
+            return [np.zeros((3, x.shape[1]))], None, None
+        return [np.array([np.sqrt(2.0 * next(calls))])], None, None
+    return fn
+
+
+def test_stops_after_patience_candidates_without_progress_and_keeps_the_best() -> None:
+    costs = [1.0, 0.5, 0.4999, 0.6, 0.49995, 0.7]   # after 0.5: improvements below 0.1 % and worse steps
+    guard = _StallGuard(_fake(costs), patience=4, tol=1e-3)
+    for k, c in enumerate(costs[:5]):
+        guard(np.full(2, float(k)), None)
+        guard(np.ones((2, 4)), None)                    # a Jacobian batch between candidates: not counted
+    with pytest.raises(_Stalled):
+        guard(np.full(2, 5.0), None)
+    assert guard.evaluations == 6
+    assert guard.best_cost == pytest.approx(0.4999) and guard.best_z.tolist() == [2.0, 2.0]
+
+
+def test_real_progress_resets_the_count_and_zero_patience_never_stops() -> None:
+    costs = [1.0, 1.0, 1.0, 0.5, 0.5, 0.5, 0.25]
+    guard = _StallGuard(_fake(costs), patience=3, tol=1e-3)
+    for k in range(len(costs)):
+        guard(np.full(1, float(k)), None)               # two misses, progress, two misses, progress
+    assert guard.best_cost == pytest.approx(0.25)
+    never = _StallGuard(_fake([1.0] * 50), patience=0, tol=1e-3)
+    for _ in range(50):
+        never(np.zeros(1), None)
+    assert never.evaluations == 50
+
+
+@pytest.mark.parametrize("field, value", [("stall_evaluations", -1), ("stall_tol", 1.0), ("stall_evaluations", 2.5)])
+def test_config_refuses_bad_stall_settings(field, value) -> None:
+    with pytest.raises(CalibrationError, match=field):
+        CalibrationConfig(**{field: value})
