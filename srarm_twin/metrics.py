@@ -235,3 +235,33 @@ def step_table(t: npt.ArrayLike, reference: npt.ArrayLike, y: npt.ArrayLike, yha
             "twin": step_response(t, yhat, step).to_dict(),
         })
     return rows
+
+
+def lowpass(t: npt.ArrayLike, y: npt.ArrayLike, cutoff: float, *, order: int = 2) -> np.ndarray:
+    """y (n,) low-passed at `cutoff` Hz: a zero-phase Butterworth (order `order`, run forward
+    and back) on the uniform grid of `uniform_grid`, read back at t; y unchanged where the
+    cutoff is at or above the grid's Nyquist frequency or there are too few samples."""
+    from scipy.signal import butter, sosfiltfilt
+
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if not cutoff > 0:
+        raise MetricsError(f"low-pass cutoff must be > 0 Hz, got {cutoff!r}")
+    grid, dt = uniform_grid(t)
+    if cutoff >= 0.5 / dt:
+        return y.copy()
+    sos = butter(order, cutoff, fs=1.0 / dt, output="sos")
+    yg = np.interp(grid, t, y)
+    if yg.size <= 3 * (2 * len(sos) + 1):
+        return y.copy()
+    return np.interp(t, grid, sosfiltfilt(sos, yg))
+
+
+def hold_level(t: npt.ArrayLike, y: npt.ArrayLike, step: Step, *, tail: float = 0.25) -> float:
+    """The mean of y over the last `tail` fraction of a reference step's hold (e.g. the command
+    that holds the arm at the new level), in y's unit; nan with no sample there."""
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    start = step.end - tail * (step.end - step.time)
+    sel = (t >= start) & (t <= step.end)
+    return float(y[sel].mean()) if sel.any() else math.nan
