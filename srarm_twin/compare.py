@@ -39,7 +39,7 @@ import numpy as np
 
 from controllers import make_controller
 
-from .metrics import SignalMetrics, signal_metrics, step_table
+from .metrics import SignalMetrics, find_steps, hold_level, lowpass, signal_metrics, step_table
 from .params import TwinParams
 from .chain import HeldSignal
 from .playback import (Variants, prepare_variants, replay, rerun, rerun_model_timestep, smooth_state,
@@ -78,7 +78,10 @@ class CompareConfig:
     replay and windows start: "angle" (default: the measured state with its angle corrected
     by the offset that best explains the segment, to first order — as system identification
     tools estimate initial conditions; see `playback.replay`), "state" (angle and velocity
-    corrected) or "measured" (as recorded)."""
+    corrected) or "measured" (as recorded). after: an instant, s of the recording's time, from
+    which the figures are also reported (the twin still runs from the start: "after" in
+    compare.json). command_cutoff: the low-pass, Hz, of the "command_lowpass" fit (a PWM
+    duty or a noisy feedback command compared at the bandwidth the arm follows)."""
 
     mode: Mode = "rerun"
     controller: str | None = None
@@ -88,8 +91,14 @@ class CompareConfig:
     delay: float | None = None
     velocity_window: float = 0.1
     initial: str = "angle"
+    after: float | None = None
+    command_cutoff: float = 10.0
 
     def __post_init__(self) -> None:
+        if self.after is not None and not math.isfinite(self.after):
+            raise CompareError(f"after must be a finite instant, s, got {self.after!r}")
+        if not (self.command_cutoff > 0):
+            raise CompareError(f"command_cutoff must be > 0 Hz, got {self.command_cutoff!r}")
         if self.initial not in INITIAL:
             raise CompareError(f"initial must be one of {', '.join(INITIAL)}, got {self.initial!r}")
         if self.mode not in MODES:
@@ -346,13 +355,26 @@ def compare(rec: RecordingLike, params: TwinParams, config: CompareConfig = Comp
     if pred["command"] is not None:
         real["command"] = np.asarray(rec.command, dtype=float)
         twin["command"] = pred["command"][0]
-    metrics = {}
     for name in real:
-        ok = np.isfinite(twin[name])
-        if not np.all(ok):
+        if not np.all(np.isfinite(twin[name])):
             raise CompareError(f"the twin's {name} is not finite (it diverged): check the parameters")
-        metrics[name] = signal_metrics(t, real[name], twin[name])
+    if "command" in real:
+        real["command_lowpass"] = lowpass(t, real["command"], config.command_cutoff)
+        twin["command_lowpass"] = lowpass(t, twin["command"], config.command_cutoff)
+    metrics = {name: signal_metrics(t, real[name], twin[name]) for name in real}
+    after = None
+    if config.after is not None:
+        sel = t >= config.after
+        if sel.sum() < 3:
+            raise CompareError(f"after {config.after:g} s leaves {int(sel.sum())} sample(s) of {rec.name!r} "
+                               f"(it spans {t[0]:g}..{t[-1]:g} s); need 3")
+        after = {"time": float(config.after),
+                 "metrics": {name: signal_metrics(t[sel], real[name][sel], twin[name][sel]).to_dict() for name in real}}
     steps = step_table(t, rec.reference, real["angle"], twin["angle"]) if rec.reference is not None else []
+    if steps and "command" in real:
+        for row, step in zip(steps, find_steps(t, rec.reference)):
+            row["hold_command"] = {side: hold_level(t, sig["command"], step) for side, sig in
+                                   (("real", real), ("twin", twin))}
     wins = []
     if pred["windows"] is not None:
         for a, b in pred["windows"]:
@@ -377,6 +399,8 @@ def compare(rec: RecordingLike, params: TwinParams, config: CompareConfig = Comp
         info["initial"] = config.initial
         info["initial_correction_rad"] = float(np.max(np.abs(pred["dq"][0])))
         info["initial_correction_rad_s"] = float(np.max(np.abs(pred["dv"][0])))
+    if after is not None:
+        info["after"] = after
     if wins:
         fits = [w["fit"] for w in wins if math.isfinite(w["fit"])]
         info["window_fit_median"] = float(np.median(fits)) if fits else math.nan
@@ -437,11 +461,18 @@ def plot_comparison(result: Comparison, path: Path) -> Path:
 
 
 def write_comparison(result: Comparison, out: Path, *, plots: bool = True) -> list[Path]:
-    """compare.json (every figure) and compare.png (overlay, residual) under out."""
+    """compare.json (every figure), compare.npz (the arrays: time (n,) s, reference (n,) rad
+    where recorded, real_NAME and twin_NAME (n,) per signal compared) and compare.png
+    (overlay, residual) under out."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    paths = [out / "compare.json"]
+    paths = [out / "compare.json", out / "compare.npz"]
     paths[0].write_text(json.dumps(_jsonable(result.to_dict()), indent=2) + "\n")
+    arrays = {"time": result.time, **{f"real_{k}": v for k, v in result.real.items()},
+              **{f"twin_{k}": v for k, v in result.twin.items()}}
+    if result.reference is not None:
+        arrays["reference"] = result.reference
+    np.savez(paths[1], **arrays)
     if plots:
         paths.append(plot_comparison(result, out / "compare.png"))
     return paths

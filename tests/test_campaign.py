@@ -129,7 +129,7 @@ def test_compare_campaign_cli_marks_held_out_entries(rig: Path, tmp_path, capsys
     summary = json.loads((tmp_path / "cmp" / "campaign.json").read_text())
     rows = {r["name"]: r for r in summary["recordings"]}
     assert rows["loop"]["held_out"] and not rows["push"]["held_out"]
-    assert set(rows["loop"]["fit"]) == {"angle", "command"} and set(rows["push"]["fit"]) == {"angle"}
+    assert set(rows["loop"]["fit"]) == {"angle", "command", "command_lowpass"} and set(rows["push"]["fit"]) == {"angle"}
     # the true twin made every recording: each is matched to the sensor's rounding and noise
     assert all(r["fit"]["angle"] > 95 for r in rows.values()), rows
     each = json.loads((tmp_path / "cmp" / "pull" / "compare.json").read_text())

@@ -26,9 +26,11 @@ Drive the twin the way a recording was made and measure how well it follows.
   windows  replays of --window s each, restarted from the measured state (angle, and the
            recorded velocity or a smoothed derivative): robust where free runs drift.
 
-Writes DIR/compare.json (NRMSE fit %, RMSE, max error and lag per signal; rise time,
-overshoot, settling time and steady-state error per reference step, real and twin side
-by side; per-window fits) and DIR/compare.png (overlay, residual, commands). A CSV needs
+Writes DIR/compare.json (NRMSE fit %, RMSE, max error and lag per signal, the command also
+low-passed at --command-cutoff; with --after T the same from T on; rise time, overshoot,
+settling time, steady-state error and hold command per reference step, real and twin side
+by side; per-window fits), DIR/compare.npz (the arrays compared) and DIR/compare.png
+(overlay, residual, commands). A CSV needs
 a column mapping (--mapping FILE, see examples/mappings/, or the column options).
 
   srarm-twin compare ../shared/data/gkeiel_dc_servo/dc_motor_position_control_pid/data.csv \\
@@ -63,6 +65,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "corrected by the offset that best explains the segment (default 'angle'), or 'measured'")
     p.add_argument("--from", dest="t_from", type=float, metavar="T0", help="compare from T0 s of the recording's time")
     p.add_argument("--to", dest="t_to", type=float, metavar="T1", help="compare up to T1 s")
+    p.add_argument("--after", type=float, metavar="T", help="also report every figure from T s of the recording's "
+                   "time on (e.g. after a step), the twin still run from the start")
+    p.add_argument("--command-cutoff", type=float, default=10.0, metavar="HZ",
+                   help="low-pass of the command_lowpass fit, Hz (default 10)")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="folder for compare.json and compare.png")
     add_force_option(p)
     p.add_argument("--video", action="store_true", help="also render the ghost-arm video (needs srarm_twin.render)")
@@ -85,7 +91,7 @@ def run(args: argparse.Namespace) -> int:
                              "only a run log of this project carries its own")
     config = CompareConfig(mode=args.mode, controller=args.controller, controller_config=args.config,
                            window=args.window, rate=args.rate, delay=args.delay, velocity_window=args.velocity_window,
-                           initial=args.initial)
+                           initial=args.initial, after=args.after, command_cutoff=args.command_cutoff)
     result = compare(rec, params, config)
     paths = write_comparison(result, out, plots=not args.no_plots)
     if args.video:
@@ -98,6 +104,9 @@ def run(args: argparse.Namespace) -> int:
     for name, m in result.metrics.items():
         lag = "n/a" if m.lag != m.lag else f"{1e3 * m.lag:+.1f} ms"
         print(f"  {name:8s} fit {m.fit:6.2f} %   RMSE {m.rmse:.4g}   max error {m.max_error:.4g}   lag {lag}")
+    if "after" in result.info:
+        fits = ", ".join(f"{k} {m['fit']:.2f} %" for k, m in result.info["after"]["metrics"].items())
+        print(f"  after {args.after:g} s: fit {fits}")
     if result.windows:
         print(f"  {len(result.windows)} windows of {args.window:g} s, median fit {result.info['window_fit_median']:.2f} %")
     if result.steps:
@@ -110,7 +119,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 _PER_ENTRY = {"controller": "--controller", "config": "--config", "rate": "--rate", "t_from": "--from",
-              "t_to": "--to", "delay": "--delay"}
+              "t_to": "--to", "delay": "--delay", "after": "--after"}
 
 
 def _run_campaign(args: argparse.Namespace) -> int:
