@@ -21,7 +21,7 @@ The file (paths relative to it):
   span = [0.5, 5.0]                        # s of the recording's own time (default: all of it)
   weight = 1.0                             # its share of the cost (default 1)
   held_out = false                         # true: only compared, never fitted
-  window = 1.0, rate = 200, initial = "angle", velocity_window = 0.1, after = 1.0   # as in CompareConfig
+  window = 1.0, rate = 200, initial = "angle", velocity_window = 0.1, after = 1.0, restart = 1.0   # CompareConfig
 
 Every error is one line naming the campaign file and the entry (CampaignError).
 """
@@ -47,8 +47,9 @@ class CampaignError(ValueError):
 
 TOP_KEYS = ("params", "fit", "options", "recording")
 ENTRY_KEYS = ("name", "path", "mapping", "mode", "controller", "config", "span", "weight", "held_out",
-              "window", "rate", "initial", "velocity_window", "after")
-_COMPARE_KEYS = ("mode", "controller", "config", "window", "rate", "initial", "velocity_window", "after")
+              "window", "rate", "initial", "velocity_window", "after", "restart")
+_COMPARE_KEYS = ("mode", "controller", "config", "window", "rate", "initial", "velocity_window", "after",
+                 "restart")
 #: how far a span may reach past the recording's ends (s): half a sample of slack is not "outside"
 SPAN_SLACK = 1e-9
 

@@ -81,7 +81,9 @@ class CompareConfig:
     corrected) or "measured" (as recorded). after: an instant, s of the recording's time, from
     which the figures are also reported (the twin still runs from the start: "after" in
     compare.json). command_cutoff: the low-pass, Hz, of the "command_lowpass" fit (a PWM
-    duty or a noisy feedback command compared at the bandwidth the arm follows)."""
+    duty or a noisy feedback command compared at the bandwidth the arm follows). restart:
+    rerun only, s: also closed-loop windows of this length, each restarted from the measured
+    (smoothed) state and from the state fitted to the window (`restarted_rerun`)."""
 
     mode: Mode = "rerun"
     controller: str | None = None
@@ -93,10 +95,14 @@ class CompareConfig:
     initial: str = "angle"
     after: float | None = None
     command_cutoff: float = 10.0
+    restart: float | None = None
 
     def __post_init__(self) -> None:
         if self.after is not None and not math.isfinite(self.after):
             raise CompareError(f"after must be a finite instant, s, got {self.after!r}")
+        if self.restart is not None and not (self.restart > 0 and self.mode == "rerun"):
+            raise CompareError(f"restart (closed-loop windows, s) must be > 0 and needs mode rerun, got "
+                               f"{self.restart!r} with mode {self.mode!r}")
         if not (self.command_cutoff > 0):
             raise CompareError(f"command_cutoff must be > 0 Hz, got {self.command_cutoff!r}")
         if self.initial not in INITIAL:
@@ -276,10 +282,16 @@ def initial_states(rec: RecordingLike, segments: list[tuple[int, int]], window: 
     velocity where the recording has a velocity; otherwise both from a Savitzky–Golay fit over
     `window` s (the smoothed angle as well, which takes out most of a coarse sensor's rounding)."""
     starts = [a for a, _ in segments]
-    if rec.velocity is not None:
-        return np.asarray(rec.angle, dtype=float)[starts], _initial_velocity(rec, window)[starts]
-    q, qd = smooth_state(rec.time, rec.angle, window=window)
+    q, qd = measured_state(rec, window)
     return q[starts], qd[starts]
+
+
+def measured_state(rec: RecordingLike, window: float) -> tuple[np.ndarray, np.ndarray]:
+    """(angle rad, velocity rad/s), (n,) each, at the recording's instants: as recorded where it
+    has a velocity, else both from `smooth_state` over `window` s."""
+    if rec.velocity is not None:
+        return np.asarray(rec.angle, dtype=float), _initial_velocity(rec, window)
+    return smooth_state(rec.time, rec.angle, window=window)
 
 
 def predict(rec: RecordingLike, params: TwinParams, config: CompareConfig, *,
@@ -312,14 +324,7 @@ def predict(rec: RecordingLike, params: TwinParams, config: CompareConfig, *,
                               initial_out=out)
         out["windows"] = segs
     else:
-        if rec.reference is None:
-            raise CompareError(f"rerun needs the recorded reference, and recording {rec.name!r} has none; "
-                               "use --mode replay or windows")
-        period = 1.0 / config.rate if config.rate else recording_period(rec)
-        name, ccfg = resolve_controller(rec, config)
-        nk = int(math.floor((t[-1] - t[0]) / period + 1e-9)) + 1
-        ticks = t[0] + period * np.arange(nk)
-        ref = HeldSignal(t, np.asarray(rec.reference, dtype=float)[None, :]).at(ticks)[0]
+        period, name, ccfg, ticks, ref = _rerun_setup(rec, config)
         if not isinstance(vs, Variants):
             vs = prepare_variants(vs, timestep=rerun_model_timestep(period, vs[0].sim.timestep))
         res = rerun(vs, ref, period=period, q0=y[0],
@@ -329,6 +334,104 @@ def predict(rec: RecordingLike, params: TwinParams, config: CompareConfig, *,
         measured = HeldSignal(res.time, res.measurement / np.asarray(vs.chain.volts_per_rad)[:, None]).at(t)
         out.update(angle=angle, command=command, measured=measured, controller=(name, ccfg), period=period)
     return out
+
+
+def _rerun_setup(rec: RecordingLike, config: CompareConfig) -> tuple[float, str, Any, np.ndarray, np.ndarray]:
+    """(period, controller name, its config, tick instants (K,), reference at the ticks (K,) rad)."""
+    if rec.reference is None:
+        raise CompareError(f"rerun needs the recorded reference, and recording {rec.name!r} has none; "
+                           "use --mode replay or windows")
+    t = np.asarray(rec.time, dtype=float)
+    period = 1.0 / config.rate if config.rate else recording_period(rec)
+    name, ccfg = resolve_controller(rec, config)
+    nk = int(math.floor((t[-1] - t[0]) / period + 1e-9)) + 1
+    ticks = t[0] + period * np.arange(nk)
+    ref = HeldSignal(t, np.asarray(rec.reference, dtype=float)[None, :]).at(ticks)[0]
+    return period, name, ccfg, ticks, ref
+
+
+def restarted_rerun(rec: RecordingLike, params: TwinParams, config: CompareConfig) -> dict[str, Any]:
+    """Closed-loop windows of config.restart s, each a rerun of the recorded reference from a
+    start state, all windows in one batch. The controller enters each window in the state the
+    recording's own history puts it in: it is stepped (output discarded) on the recorded
+    reference and measured angle of every tick before the window — a firmware's integrator
+    and filters are functions of what it read — after zero-error ticks (reference =
+    measurement = the first measured angle) that align the windows' histories in the batch.
+    Two start states of the arm:
+
+      measured_start  the recording's angle and velocity at the window's first tick, smoothed
+                      (`measured_state`: Savitzky–Golay over velocity_window, or the recorded
+                      velocity);
+      fitted_start    that state with its angle corrected, to first order, by the offset that
+                      best explains the window (one more rerun gives the sensitivity), then
+                      rerun from the corrected state.
+
+    Returns {"window": s, "measured_start"/"fitted_start": {"fit_median": %, "windows": [{t0,
+    t1, fit, q0, qd0}]}}; fit: the angle's NRMSE fit % over the window (nan where the real
+    angle does not move)."""
+    from .metrics import nrmse_fit
+
+    period, name, ccfg, ticks, ref = _rerun_setup(rec, config)
+    p = _with_delay(params, config.delay)
+    segs = windows(ticks, float(config.restart))
+    t = np.asarray(rec.time, dtype=float)
+    y = np.asarray(rec.angle, dtype=float)
+    q_s, qd_s = measured_state(rec, config.velocity_window)
+    starts = np.array([ticks[a] for a, _ in segs])
+    q0 = np.interp(starts, t, q_s)
+    qd0 = np.interp(starts, t, qd_s)
+    width = max(b - a for a, b in segs)
+    refs = np.stack([np.concatenate([ref[a:b], np.full(width - (b - a), ref[b - 1])]) for a, b in segs], axis=1)
+    h = rerun_model_timestep(period, p.sim.timestep)
+    eq = 1e-3
+    vpr = p.sensor.volts_per_rad
+    seen = HeldSignal(t, y[None, :]).at(ticks)[0]                          # what the firmware read, rad
+    lead = max(a for a, _ in segs)
+
+    def warmed(copies: int) -> Any:
+        """The controller for `copies` batches of the windows, stepped through each window's history."""
+        ctl = make_controller(name, ccfg, dt=period, batch=copies * len(segs))
+        ctl.reset()
+        hist_r = np.full((lead, len(segs)), seen[0])
+        hist_y = hist_r.copy()
+        for s, (a, _) in enumerate(segs):
+            hist_r[lead - a:, s], hist_y[lead - a:, s] = ref[:a], seen[:a]
+        for k in range(lead):
+            ctl.step(np.tile(hist_r[k], copies) * vpr, np.tile(hist_y[k], copies) * vpr)
+        return ctl
+
+    def run(q: np.ndarray, qd: np.ndarray, r: np.ndarray) -> np.ndarray:
+        vs = prepare_variants([p] * q.size, timestep=h)
+        res = rerun(vs, r, period=period, q0=q, qd0=qd, controller=warmed(q.size // len(segs)),
+                    reset_controller=False)
+        return res.angle                                                   # (B, width) at the window's ticks
+
+    def at_instants(angle: np.ndarray, s: int) -> tuple[np.ndarray, np.ndarray]:
+        a, b = segs[s]
+        sel = (t >= ticks[a]) & (t <= ticks[b - 1])
+        return sel, np.interp(t[sel], ticks[a] + period * np.arange(width), angle)
+
+    ns = len(segs)
+    base = run(np.concatenate([q0, q0 + eq]), np.concatenate([qd0, qd0]), np.tile(refs, 2))
+    dq = np.zeros(ns)
+    for s in range(ns):
+        sel, y0 = at_instants(base[s], s)
+        a = (at_instants(base[ns + s], s)[1] - y0) / eq
+        dq[s] = float(a @ (y[sel] - y0)) / max(float(a @ a), 1e-12)
+    fitted = run(q0 + dq, qd0, refs)
+
+    def report(angles: np.ndarray, qs: np.ndarray, qds: np.ndarray) -> dict[str, Any]:
+        rows = []
+        for s, (a, b) in enumerate(segs):
+            sel, pred = at_instants(angles[s], s)
+            fit = nrmse_fit(y[sel], pred) if np.ptp(y[sel]) > 0 else math.nan
+            rows.append({"t0": float(ticks[a]), "t1": float(ticks[b - 1]), "fit": fit, "q0": float(qs[s]),
+                         "qd0": float(qds[s])})
+        fits = [r["fit"] for r in rows if math.isfinite(r["fit"])]
+        return {"fit_median": float(np.median(fits)) if fits else math.nan, "windows": rows}
+
+    return {"window": float(config.restart), "measured_start": report(base[:ns], q0, qd0),
+            "fitted_start": report(fitted, q0 + dq, qd0)}
 
 
 def sensor_reading(params: TwinParams, angle: np.ndarray) -> np.ndarray:
@@ -401,6 +504,8 @@ def compare(rec: RecordingLike, params: TwinParams, config: CompareConfig = Comp
         info["initial_correction_rad_s"] = float(np.max(np.abs(pred["dv"][0])))
     if after is not None:
         info["after"] = after
+    if config.restart is not None:
+        info["restarted"] = restarted_rerun(rec, params, config)
     if wins:
         fits = [w["fit"] for w in wins if math.isfinite(w["fit"])]
         info["window_fit_median"] = float(np.median(fits)) if fits else math.nan

@@ -224,7 +224,7 @@ def replay(variants: Sequence[TwinParams] | Variants, times: npt.ArrayLike, comm
 class RerunResult:
     """A closed-loop rerun at the tick instants t0 + k·period. angle: (B, K) the twin's
     angle (noise-free sensor view, rad); measurement: (B, K) what the controller read (V);
-    command: (B, K) what it wrote (V); reference: (K,) the reference angle, rad."""
+    command: (B, K) what it wrote (V); reference: (K,) or (K, B) the reference angle, rad."""
 
     time: np.ndarray
     angle: np.ndarray
@@ -247,12 +247,16 @@ def rerun_model_timestep(period: float, timestep: float) -> float | None:
 
 
 def rerun(variants: Sequence[TwinParams] | Variants, reference: npt.ArrayLike, *, period: float,
-          controller: object, q0: float = 0.0, qd0: float = 0.0, t0: float = 0.0,
-          nthread: int | None = None, progress: Callable[[int, int], None] | None = None) -> RerunResult:
+          controller: object, q0: npt.ArrayLike = 0.0, qd0: npt.ArrayLike = 0.0, t0: float = 0.0,
+          nthread: int | None = None, progress: Callable[[int, int], None] | None = None,
+          reset_controller: bool = True) -> RerunResult:
     """The recorded reference drives `controller` around each variant through `run_loop`.
 
-    reference: (K,) reference angle at the ticks, rad (given to the controller in the sensor's
-    volts, volts_per_rad · r, per variant). controller: a batched Controller (batch = B, dt =
+    reference: (K,) reference angle at the ticks, rad, shared, or (K, B) one per variant (given
+    to the controller in the sensor's volts, volts_per_rad · r, per variant). q0, qd0: the
+    initial measured angle (sensor frame, rad) and velocity (rad/s), scalars or (B,).
+    reset_controller: False keeps the controller's state as given (e.g. warmed up on a
+    recording's history). controller: a batched Controller (batch = B, dt =
     period) or a callable B -> such a controller. The loop is the project's one loop over a
     `BatchTwin` of the variants (the one plant: sensor chain, noise, ADC, DAC, amplifier, input
     delay), the commands clamped to the DAQ range by its safety stage.
@@ -270,15 +274,19 @@ def rerun(variants: Sequence[TwinParams] | Variants, reference: npt.ArrayLike, *
     if not math.isclose(ctl.dt, period, rel_tol=1e-9):
         raise PlaybackError(f"controller dt ({ctl.dt:g} s) must equal the rerun period ({period:g} s)")
     r_rad = np.asarray(reference, dtype=float)
-    nk = r_rad.size
+    if not (r_rad.ndim == 1 or (r_rad.ndim == 2 and r_rad.shape[1] == v.size)):
+        raise PlaybackError(f"rerun reference must be (K,) or (K, {v.size}), got shape {r_rad.shape}")
+    nk = r_rad.shape[0]
+    vpr = np.asarray(v.chain.volts_per_rad)
     # a call per tick is short: a thread pool pays for its hand-offs only with many variants
     threads = (1 if v.size < 8 else min(os.cpu_count() or 1, v.size)) if nthread is None else nthread
     twin = BatchTwin(v.params, control_period=period, nthread=threads, models=v.models)
     twin.reset(angle=q0 - v.offset_rad, velocity=qd0)
     trace = TickArrays(nk, v.size)
-    ctl.reset()
+    if reset_controller:
+        ctl.reset()
     with TwinDAQ(twin, url="twin://rerun", truth="angle") as daq:
-        result = run_loop(ctl, daq, daq.native_clock(period), r_rad[:, None] * np.asarray(v.chain.volts_per_rad),
+        result = run_loop(ctl, daq, daq.native_clock(period), (r_rad if r_rad.ndim == 2 else r_rad[:, None]) * vpr,
                           recorder=trace, progress=progress)
     if not result.completed:
         raise PlaybackError(f"the rerun stopped at tick {result.ticks} of {nk}: {result.detail}")

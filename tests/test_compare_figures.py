@@ -84,7 +84,26 @@ def test_compare_cli_after(params, tmp_path, capsys) -> None:
     (tmp_path / "p.toml").write_text(params.to_toml())
     assert main(["compare", str(csv), "--time-column", "t", "--command-column", "u", "--angle-column", "y",
                  "--reference-column", "r",
-                 "--params", str(tmp_path / "p.toml"), "--controller", PID, "--after", "0.5",
+                 "--params", str(tmp_path / "p.toml"), "--controller", PID, "--after", "0.5", "--restart", "0.5",
                  "--out", str(tmp_path / "o"), "--no-plots"]) == 0
-    assert "after 0.5 s: fit angle" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "after 0.5 s: fit angle" in out and "2 closed-loop windows of 0.5 s" in out
     assert (tmp_path / "o" / "compare.npz").is_file()
+
+
+def test_restarted_closed_loop_windows_from_measured_and_fitted_states(params) -> None:
+    rec = _twin_run(params, levels=(0.0, 0.8, -0.4, 0.3), hold=0.75)
+    res = compare(rec, params, CompareConfig(mode="rerun", restart=1.0))
+    r = res.info["restarted"]
+    assert r["window"] == 1.0 and [w["t0"] for w in r["measured_start"]["windows"]] == pytest.approx([0, 1, 2])
+    # the twin's own run: each window, restarted mid-transient from the (smoothed) measured state
+    # with the PID warmed up on the recorded history (its integrator holds the arm against
+    # friction), follows the recording (from reset PID states the later windows do not)
+    for m, f in zip(r["measured_start"]["windows"], r["fitted_start"]["windows"]):
+        assert m["t0"] == f["t0"] and m["fit"] > 97 and f["fit"] >= m["fit"] - 0.1, (m, f)
+        assert f["qd0"] == m["qd0"]                         # only the angle is fitted
+    # the measured start is what the recording says at each window's first tick (smoothed)
+    for w in r["measured_start"]["windows"]:
+        assert w["q0"] == pytest.approx(np.interp(w["t0"], rec.time, rec.angle), abs=2e-3)
+    with pytest.raises(CompareError, match="needs mode rerun"):
+        CompareConfig(mode="windows", restart=1.0)

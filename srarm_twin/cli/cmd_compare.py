@@ -67,6 +67,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--to", dest="t_to", type=float, metavar="T1", help="compare up to T1 s")
     p.add_argument("--after", type=float, metavar="T", help="also report every figure from T s of the recording's "
                    "time on (e.g. after a step), the twin still run from the start")
+    p.add_argument("--restart", type=float, metavar="S",
+                   help="rerun: also closed-loop windows of S s restarted from the measured (smoothed) state and "
+                        "from the state fitted to each window, the controller warmed up on the recorded history")
     p.add_argument("--command-cutoff", type=float, default=10.0, metavar="HZ",
                    help="low-pass of the command_lowpass fit, Hz (default 10)")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="folder for compare.json and compare.png")
@@ -91,7 +94,8 @@ def run(args: argparse.Namespace) -> int:
                              "only a run log of this project carries its own")
     config = CompareConfig(mode=args.mode, controller=args.controller, controller_config=args.config,
                            window=args.window, rate=args.rate, delay=args.delay, velocity_window=args.velocity_window,
-                           initial=args.initial, after=args.after, command_cutoff=args.command_cutoff)
+                           initial=args.initial, after=args.after, command_cutoff=args.command_cutoff,
+                           restart=args.restart)
     result = compare(rec, params, config)
     paths = write_comparison(result, out, plots=not args.no_plots)
     if args.video:
@@ -107,6 +111,11 @@ def run(args: argparse.Namespace) -> int:
     if "after" in result.info:
         fits = ", ".join(f"{k} {m['fit']:.2f} %" for k, m in result.info["after"]["metrics"].items())
         print(f"  after {args.after:g} s: fit {fits}")
+    if "restarted" in result.info:
+        r = result.info["restarted"]
+        print(f"  {len(r['measured_start']['windows'])} closed-loop windows of {r['window']:g} s: median angle fit "
+              f"{r['measured_start']['fit_median']:.2f} % from the measured start, "
+              f"{r['fitted_start']['fit_median']:.2f} % from the fitted start")
     if result.windows:
         print(f"  {len(result.windows)} windows of {args.window:g} s, median fit {result.info['window_fit_median']:.2f} %")
     if result.steps:
@@ -119,7 +128,8 @@ def run(args: argparse.Namespace) -> int:
 
 
 _PER_ENTRY = {"controller": "--controller", "config": "--config", "rate": "--rate", "t_from": "--from",
-              "t_to": "--to", "delay": "--delay", "after": "--after"}
+              "t_to": "--to", "delay": "--delay", "after": "--after",
+              "restart": "--restart"}
 
 
 def _run_campaign(args: argparse.Namespace) -> int:
