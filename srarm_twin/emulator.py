@@ -26,6 +26,7 @@ import threading
 import time
 import tty
 from dataclasses import dataclass, field
+from typing import Any
 
 from hardware.device import BridgeDevice
 from hardware.faults import FaultInjector, FaultSpec
@@ -72,15 +73,18 @@ class Emulator:
     frame offered (for tests). link: also make a symlink at this path to the pty. fifo: serve
     under SCHED_FIFO at this priority where permitted (`fifo_result` says whether it was).
     fault_clock: "serve" (fault times from when serving began) or "start" (from the host's
-    first Start; before it no timed fault fires).
+    first Start; before it no timed fault fires). live: a loop Recorder (a
+    srarm_twin.live.LiveView) told each device tick while the host has started it: the sample
+    sent, the output held, the twin's ground truth (no reference or controller: the host has those).
     """
 
     def __init__(self, params: TwinParams, *, rate: float = 1000.0, faults: FaultSpec | None = None,
                  seed: int = 0, watchdog_ms: int = 50, keep_frames: bool = False, link: str | None = None,
-                 spin: float = 0.0, fifo: int | None = None, fault_clock: str = "serve") -> None:
+                 spin: float = 0.0, fifo: int | None = None, fault_clock: str = "serve", live: Any = None) -> None:
         if fault_clock not in ("serve", "start"):
             raise ValueError(f"fault_clock must be 'serve' or 'start', got {fault_clock!r}")
         self.fault_clock = fault_clock
+        self.live = live
         self._k0: int | None = 0 if fault_clock == "serve" else None
         self.params = params
         self.period = 1.0 / rate
@@ -187,6 +191,10 @@ class Emulator:
                 else:
                     self.device.on_tick(skipped=stalled_ticks)
                     stalled_ticks = 0
+                    live = self.live
+                    if live is not None and self.device.started and live.due(self.device.tick):
+                        live.record(self.device.tick, None, self.device.last_ain, self.device.output, {},
+                                    self.twin.truth())
                 if not self._open and (self.device.watchdog_tripped or not self.device.started):
                     break   # unplugged: ran until the device's own watchdog put 0 V out
                 nxt = clock.tick()

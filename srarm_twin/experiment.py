@@ -8,6 +8,7 @@ The CLI's `run`, `demo` and `thesis` commands and the tests all come through her
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import datetime as dt
 import json
@@ -18,7 +19,7 @@ import sys
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import mujoco
 import numpy as np
@@ -36,6 +37,9 @@ from .runlog import RunLogger
 from .scenarios import Scenario, scenario, tick_count
 from .summary import summarize
 from .twin_daq import open_twin_daq
+
+if TYPE_CHECKING:
+    from .live import LiveOptions
 
 
 @dataclass(frozen=True)
@@ -136,12 +140,15 @@ def run_metadata(prep: Prepared, daq: DAQ, config: RunConfig) -> dict[str, str]:
     return meta
 
 
-def run_experiment(config: RunConfig, *, progress: Callable[[int, int], None] | None = None) -> RunOutcome:
+def run_experiment(config: RunConfig, *, progress: Callable[[int, int], None] | None = None,
+                   live: LiveOptions | None = None) -> RunOutcome:
     """Run config's experiment on the twin and write run.mcap, summary.json and the plots under config.out.
 
     config.daq must be None or a twin:// URL: this runs with a clamp as its only safety, so any
     other DAQ is refused (ValueError) in favour of `srarm-twin hw run` /
-    `srarm_twin.hw.run_hardware` (interlock, supervisor, e-stop)."""
+    `srarm_twin.hw.run_hardware` (interlock, supervisor, e-stop). live: also publish the run on
+    a Foxglove WebSocket server (srarm_twin.live), at wall-clock pace; its counts go in the
+    summary's "live" (the results are those of the run without it)."""
     if config.daq is not None and parse_daq_url(config.daq).scheme != "twin":
         raise ValueError(f"run_experiment runs the twin only (daq None or 'twin://PRESET'), got daq={config.daq!r}: "
                          "real hardware needs the validation interlock, the safety supervisor and the e-stop; "
@@ -160,13 +167,22 @@ def run_experiment(config: RunConfig, *, progress: Callable[[int, int], None] | 
         attachments = {"srarm.xml": build_spec(prep.params).to_xml()} if prep.params is not None else {}
         log_path = out / "run.mcap"
         with RunLogger(log_path, period=prep.period, metadata=run_metadata(prep, daq, config),
-                       attachments=attachments) as log:
+                       attachments=attachments) as log, contextlib.ExitStack() as stack:
+            recorder: Any = log
+            if live is not None:
+                from .hw import Tee
+                from .live import LiveView, wall_clock_paced
+
+                view = stack.enter_context(LiveView(live, period=prep.period, params=prep.params))
+                clock, recorder = wall_clock_paced(clock), Tee(log, view)
             result = run_loop(prep.controller, daq, clock, prep.references,
-                              safety=SafetyStage(daq.output_range), recorder=log, progress=progress)
+                              safety=SafetyStage(daq.output_range), recorder=recorder, progress=progress)
     summary, plots = summarize_log(log_path, prep, title=f"{prep.scenario.name} on "
                                    f"{prep.params.name if prep.params else daq.url}", plots=config.plots)
     summary["stop"] = {"reason": result.reason, "detail": result.detail, "ticks": result.ticks}
     summary["wall_time"] = result.wall_time
+    if live is not None:
+        summary["live"] = {**view.report(), "pacing": clock.stats.to_dict() if hasattr(clock.stats, "to_dict") else {}}
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     return RunOutcome(out, log_path, summary, result, plots)
 

@@ -13,6 +13,7 @@ link count written to the log's /srarm/event topic.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import signal
@@ -21,7 +22,7 @@ import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, TextIO
+from typing import TYPE_CHECKING, Any, TextIO
 
 from hardware import (DAQ, DeviceClock, EStop, OverrunPolicy, RealTimeClock, SafetyLimits, SafetySupervisor,
                       TuningRequest, open_daq, parse_daq_url, realtime_tuning)
@@ -31,6 +32,9 @@ from .experiment import RunConfig, RunOutcome, prepare, run_metadata, summarize_
 from .loop import run_loop
 from .model import build_spec
 from .runlog import RunLogger
+
+if TYPE_CHECKING:
+    from .live import LiveOptions
 
 OVERRIDE_WARNING = """\
 !!! WARNING: --override-interlock: this controller and parameter set have NOT been shown to
@@ -163,11 +167,15 @@ def hardware_params(config: RunConfig, daq_url: str) -> str:
                      "the scenario's default preset is not your rig")
 
 
-def run_hardware(config: RunConfig, options: HardwareOptions, *, stream: TextIO | None = None) -> HardwareOutcome:
+def run_hardware(config: RunConfig, options: HardwareOptions, *, stream: TextIO | None = None,
+                 live: LiveOptions | None = None) -> HardwareOutcome:
     """Run config's experiment on options.daq and write run.mcap, summary.json and plots under config.out.
 
     config.params names the plant on the bench (required unless options.daq is twin://PRESET;
     see `hardware_params`). stream: where the warnings and the live line go (default stderr).
+    live: also publish the run on a Foxglove WebSocket server (srarm_twin.live; started with the
+    logger, before the e-stop and the tuning; a twin:// DAQ then goes at wall-clock pace);
+    its counts go in the summary's "live".
 
     Order: interlock, DAQ open, logger (its writer and the writer's child process start
     here), supervisor, e-stop; the real-time tuning (SCHED_FIFO, CPU pinning, ...) comes last,
@@ -206,12 +214,19 @@ def run_hardware(config: RunConfig, options: HardwareOptions, *, stream: TextIO 
         meta["interlock"] = interlock["status"]
         meta["hardware"] = json.dumps(hardware_meta, default=str)
         with RunLogger(log_path, period=prep.period, metadata=meta,
-                       attachments={"srarm.xml": build_spec(prep.params).to_xml()}) as log:
+                       attachments={"srarm.xml": build_spec(prep.params).to_xml()}) as log, \
+                contextlib.ExitStack() as stack:
             if hasattr(clock, "on_event"):
                 clock.on_event = log.event
             supervisor = SafetySupervisor(limits, period=prep.period, on_event=log.event, estop=estop)
-            live = (LiveLine(stream, period=prep.period, volts_per_rad=prep.params.sensor.volts_per_rad,
-                             clock=clock, daq=daq) if options.live and isatty(stream) else None)
+            live_line = (LiveLine(stream, period=prep.period, volts_per_rad=prep.params.sensor.volts_per_rad,
+                                  clock=clock, daq=daq) if options.live and isatty(stream) else None)
+            view = None
+            if live is not None:
+                from .live import LiveView, wall_clock_paced
+
+                view = stack.enter_context(LiveView(live, period=prep.period, params=prep.params, stream=stream))
+                clock = wall_clock_paced(clock)
             log.event(0, "hardware", "start", json.dumps(hardware_meta, default=str))
             with estop.armed(signals=options.estop_signals, keys=options.estop_keys):
                 if options.estop_keys and isatty(sys.stdin):
@@ -227,7 +242,7 @@ def run_hardware(config: RunConfig, options: HardwareOptions, *, stream: TextIO 
                         log.event(0, "hardware", "tuning", json.dumps(tuning.results, default=str))
                     try:
                         result = run_loop(prep.controller, daq, clock, prep.references, safety=supervisor,
-                                          recorder=Tee(log, live))
+                                          recorder=Tee(log, live_line, view))
                     finally:
                         report = _hardware_report(clock, supervisor, daq)
                         log.event(min(clock.index, len(prep.references)), "hardware", "counts",
@@ -236,6 +251,8 @@ def run_hardware(config: RunConfig, options: HardwareOptions, *, stream: TextIO 
     summary["stop"] = {"reason": result.reason, "detail": result.detail, "ticks": result.ticks}
     summary["wall_time"] = result.wall_time
     summary["hardware"] = {"interlock": interlock["status"], "tuning": hardware_meta.get("tuning", {}), **report}
+    if view is not None:
+        summary["live"] = view.report()
     (out / "summary.json").write_text(json.dumps(summary, indent=2, default=str) + "\n")
     return HardwareOutcome(out, log_path, summary, result, plots, hardware=report)
 

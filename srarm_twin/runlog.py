@@ -133,6 +133,20 @@ def _state_schema(layout: list[tuple[str, tuple[int, ...] | None]]) -> dict[str,
     return {"type": "object", "title": "srarm.ControllerState", "properties": props}
 
 
+def controller_schema(state: Mapping[str, Any]) -> dict[str, Any]:
+    """/srarm/controller's JSON schema for a controller state like this one (numbers and arrays
+    typed by their shapes, anything else left open)."""
+    return _state_schema([(k, _numeric_shape(v)) for k, v in state.items()])
+
+
+def truth_schema(truth: Mapping[str, Any]) -> dict[str, Any]:
+    """/srarm/twin's JSON schema: TWIN_SCHEMA for the twin's {"q", "qdot", "current", "torque"},
+    else one typed by the values' shapes."""
+    if set(truth) == set(TWIN_SCHEMA["properties"]):
+        return TWIN_SCHEMA
+    return _state_schema([(k, _numeric_shape(v)) for k, v in truth.items()]) | {"title": "srarm.TwinTruth"}
+
+
 def _field(shape: tuple[int, ...]) -> bytes:
     """A fixed-width JSON number (or nested list of them) of that shape."""
     if not shape:
@@ -329,14 +343,13 @@ class RunLogger:
         blocks: list[tuple[int, bytes | None, tuple[str, ...]]] = [
             (ch[topic], b'{"volts":' + _field(shapes[name]) + b"}", (name,))
             for topic, name in zip(TOPICS[:3], ("reference", "measurement", "command"))]
-        self._channel("/srarm/controller", _state_schema(state_layout))
+        self._channel("/srarm/controller", controller_schema(state))
         if text_state:  # a state with text in it: this topic is JSON-encoded message by message
             blocks.append((ch["/srarm/controller"], None, ("json",)))
         elif numeric_state:
             blocks.append((ch["/srarm/controller"], _template(numeric_state), tuple("s." + k for k, _ in numeric_state)))
         if truth_layout is not None:
-            self._channel("/srarm/twin", TWIN_SCHEMA if {k for k, _ in truth_layout} == set(TWIN_SCHEMA["properties"])
-                          else _state_schema(truth_layout) | {"title": "srarm.TwinTruth"})
+            self._channel("/srarm/twin", truth_schema(truth))
             if truth_layout:
                 blocks.append((ch["/srarm/twin"], _template(truth_layout), tuple("t." + k for k, _ in truth_layout)))
         transforms: list[tuple[int, bytes, str, float | None, float | None]] = []

@@ -11,6 +11,7 @@ from pathlib import Path
 from hardware.faults import FaultSpec
 
 from ..emulator import Emulator
+from ..live import LiveView, add_live_options, live_from_args, live_summary_line
 from ..params import load_params
 
 DESCRIPTION = """\
@@ -48,14 +49,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--stats", type=Path, metavar="FILE", help="also write the final counts as JSON to FILE")
     p.add_argument("--fifo", type=int, metavar="PRIO",
                    help="serve under SCHED_FIFO at this priority where permitted (reported, never fatal)")
+    add_live_options(p)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     faults = FaultSpec.parse(args.faults)
     params = load_params(args.params or args.preset)
+    live = live_from_args(args)
+    view = LiveView(live, period=1.0 / args.rate, params=params) if live is not None else None
     emu = Emulator(params, rate=args.rate, faults=faults, seed=args.seed, watchdog_ms=args.watchdog_ms,
-                   link=args.link, fifo=args.fifo)
+                   link=args.link, fifo=args.fifo, live=view)
 
     def stop(_signum: int, _frame: object) -> None:
         emu._stop.set()
@@ -72,6 +76,10 @@ def run(args: argparse.Namespace) -> int:
             signal.signal(s, h)
         report = emu.report()
         emu.close()
+        if view is not None:
+            view.close()
+            report["live"] = view.report()
+            print(live_summary_line(report["live"]), file=sys.stderr, flush=True)
     line = json.dumps(report, default=str)
     print(line, flush=True)
     if args.stats:

@@ -10,6 +10,7 @@ from pathlib import Path
 from hardware import OverrunPolicy, TuningRequest, measure_lateness, realtime_tuning
 
 from ..hw import HardwareOptions, run_hardware
+from ..live import add_live_options, live_from_args, live_summary_line
 from .cmd_run import add_run_options, config_from_args
 
 RUN_DESCRIPTION = """\
@@ -117,6 +118,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--spin", type=float, default=2e-4, metavar="S",
                    help="software clock only: busy-wait this long before each deadline (default 0.0002)")
     add_tuning_options(p)
+    add_live_options(p)
     p.set_defaults(func=run)
 
     lat = hw_sub.add_parser("lateness", help="measure the real-time clock's lateness on this machine",
@@ -140,7 +142,7 @@ def run(args: argparse.Namespace) -> int:
                              max_rate=args.max_miss_rate),
         tuning=tuning_from_args(args), estop_keys=args.estop_keys or None,
         estop_signals=(signal.SIGUSR1, signal.SIGQUIT), spin=args.spin, live=not args.no_live)
-    outcome = run_hardware(config, options)
+    outcome = run_hardware(config, options, live=live_from_args(args))
     s, hw = outcome.summary, outcome.hardware
     print(f"{s['scenario']} on {args.daq} with {s['controller']}: {outcome.result.ticks} ticks in "
           f"{outcome.result.wall_time:.2f} s wall ({outcome.result.reason}); interlock {s['hardware']['interlock']}")
@@ -153,6 +155,8 @@ def run(args: argparse.Namespace) -> int:
         link = hw["link"]
         print(f"  link: {link['frames']} frames, {link['lost']} lost, {link['bad_frames']} rejected; "
               f"command latency (ticks: count) {link['command_latency_ticks']}")
+    if "live" in s:
+        print(f"  {live_summary_line(s['live'])}")
     print(f"  wrote {outcome.log_path}, {outcome.out / 'summary.json'}"
           + (f", {len(outcome.plots)} plots" if outcome.plots else ""))
     if not outcome.result.completed:

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from ..experiment import rerun_config
+from ..live import add_live_options, live_from_args
 from ..reader import load_run
 from .cmd_run import execute
 
@@ -31,6 +32,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     src.add_argument("--params", metavar="FILE", help="use this parameter TOML file instead of the logged one")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.add_argument("--check", action="store_true", help="compare the rerun's commands with the original's")
+    add_live_options(p)
     p.set_defaults(func=run)
 
 
@@ -39,7 +41,7 @@ def run(args: argparse.Namespace) -> int:
     if out.resolve() == args.log.resolve().parent:
         raise ValueError(f"--out {out} is the original run's folder; choose another")
     config = rerun_config(args.log, out, plots=not args.no_plots, params=args.params or args.preset)
-    status = execute(config)
+    status = execute(config, live_from_args(args))
     if args.check:
         before = load_run(args.log, topics=["/srarm/command"])["/srarm/command"]["volts"]
         after = load_run(out / "run.mcap", topics=["/srarm/command"])["/srarm/command"]["volts"]

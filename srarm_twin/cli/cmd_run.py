@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from ..experiment import RunConfig, run_experiment
+from ..live import LiveOptions, add_live_options, live_from_args, live_summary_line
 from ..scenarios import scenario, tick_count
 from .progress import tick_progress
 
@@ -54,16 +55,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_run_options(p)
     p.add_argument("--video", action="store_true",
                    help="also render the log to DIR/run.mp4 after the run (as `srarm-twin render`, offscreen)")
+    add_live_options(p)
     p.set_defaults(func=run)
 
 
-def execute(config: RunConfig) -> int:
-    """Run with a progress bar and print the summary's headline figures."""
+def execute(config: RunConfig, live: LiveOptions | None = None) -> int:
+    """Run with a progress bar (and a live view when asked) and print the summary's headline figures."""
     sc = scenario(config.scenario)
     period = 1.0 / config.rate
     n = tick_count(config.duration or sc.duration, period)
     with tick_progress(n, f"{sc.name}", period=period) as progress:
-        outcome = run_experiment(config, progress=progress)
+        outcome = run_experiment(config, progress=progress, live=live)
     s = outcome.summary
     print(f"{sc.name} on {s['preset']} with {s['controller']}: {outcome.result.ticks} ticks "
           f"in {outcome.result.wall_time:.2f} s wall ({outcome.result.reason})")
@@ -77,6 +79,8 @@ def execute(config: RunConfig) -> int:
     print(f"  max |u| {s['max_abs_command']:.2f} V, max slew {s['max_slew']:.1f} V/s")
     if "weight_mean" in s:
         print(f"  final weights: mean {s['weight_mean']:.4f}, spread (std/mean) {100 * s['weight_spread']:.2f} %")
+    if "live" in s:
+        print(f"  {live_summary_line(s['live'])}")
     print(f"  wrote {outcome.log_path}, {outcome.out / 'summary.json'}"
           + (f", {len(outcome.plots)} plots" if outcome.plots else ""))
     if not outcome.result.completed:
@@ -90,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
         from ..render_gl import backend
 
         backend()  # no usable GL backend: say so before the run, not after it
-    status = execute(config_from_args(args))
+    status = execute(config_from_args(args), live_from_args(args))
     if getattr(args, "video", False):
         import sys
 
