@@ -36,8 +36,9 @@ contract, for the authors of those modules::
   `benchmark_validation` (srarm_twin.validation or srarm_twin.validate, 256 variants × 60 s);
   clock `benchmark_clock` (hardware.realtime, hardware.rtclock, hardware.clock; lateness
   p50/p99/max and overruns over 10 s at 1 kHz); calibration `benchmark_calibration`
-  (srarm_twin.calibrate or srarm_twin.calibration; two 10 s recordings). A missing one is the
-  row "not yet: …".
+  (srarm_twin.calibrate or srarm_twin.calibration; two 10 s recordings); live `benchmark_live`
+  (srarm_twin.live.bench; the closed loop with a live viewer connected and without). A missing
+  one is the row "not yet: …".
 """
 
 from __future__ import annotations
@@ -62,7 +63,7 @@ from .userinput import did_you_mean
 __all__ = ["GROUPS", "PLUGINS", "BenchSettings", "Plugin", "Report", "Row", "format_table", "plugin_rows",
            "run_benchmarks"]
 
-GROUPS = ("closed_loop", "breakdown", "afir", "batch", "render", "validate", "clock", "calibrate")
+GROUPS = ("closed_loop", "breakdown", "afir", "batch", "render", "validate", "clock", "calibrate", "live")
 
 
 @dataclass(frozen=True)

@@ -1,4 +1,4 @@
-"""Rows of other features' benchmarks (render, validate, clock, calibrate), found by name.
+"""Rows of other features' benchmarks (render, validate, clock, calibrate, live), found by name.
 
   rows = plugin_rows(PLUGINS[0], quick=True)     # the feature's rows, or one "not yet" row
 
@@ -47,6 +47,8 @@ PLUGINS: tuple[Plugin, ...] = (
            ("benchmark_clock", "benchmark_realtime", "measure_lateness"), "µs"),
     Plugin("calibrate", "calibration, two 10 s recordings", "srarm_twin.calibrate.benchmark_calibration (Compare)",
            ("srarm_twin.calibrate", "srarm_twin.calibration"), ("benchmark_calibration", "benchmark_calibrate"), "s"),
+    Plugin("live", "closed loop with a live viewer", "srarm_twin.live.bench.benchmark_live (Live view)",
+           ("srarm_twin.live.bench",), ("benchmark_live",), "µs/tick"),
 )
 
 

@@ -1,0 +1,22 @@
+"""Live view: watch a run in Foxglove while it goes (`--live [HOST:]PORT`).
+
+  live = LiveView(LiveOptions.parse("8765"), period=1e-3, params=params)   # ws://127.0.0.1:8765
+  run_loop(controller, daq, wall_clock_paced(clock), refs, recorder=Tee(log, live))
+  live.close(); live.report()
+
+view: the Recorder that publishes the log's channels on a foxglove-sdk WebSocket server, off
+the loop thread. options: where it listens (127.0.0.1 unless a host is named; a loud line
+when beyond) and the CLI's --live/--live-rate. pacing: twin runs at wall-clock pace
+(WallPaced), never skipping a tick. bench: the `srarm-twin bench` row (the loop's cost with a
+viewer connected and without).
+
+Nothing listens unless a LiveView is made; foxglove-sdk is imported only then.
+"""
+
+from .options import (DEFAULT_PORT, DEFAULT_RATE, LiveOptions, add_live_options, live_from_args,
+                      live_summary_line)
+from .pacing import PacingStats, WallPaced, wall_clock_paced
+from .view import QUEUE_FRAMES, LiveView
+
+__all__ = ["DEFAULT_PORT", "DEFAULT_RATE", "QUEUE_FRAMES", "LiveOptions", "LiveView", "PacingStats", "WallPaced",
+           "add_live_options", "live_from_args", "live_summary_line", "wall_clock_paced"]

@@ -1,0 +1,94 @@
+"""Where a live view listens and how fast it publishes; the --live options of the CLI.
+
+  opts = LiveOptions.parse("0.0.0.0:8765", rate=50.0)   # [HOST:]PORT; HOST defaults to 127.0.0.1
+  opts.loopback                                          # False: reachable beyond this machine
+"""
+
+from __future__ import annotations
+
+import argparse
+import ipaddress
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+DEFAULT_PORT = 8765
+DEFAULT_RATE = 50.0
+_LOOPBACK_NAMES = ("localhost", "ip6-localhost")
+
+
+@dataclass(frozen=True)
+class LiveOptions:
+    """Where and how fast to publish. host: the address to bind (127.0.0.1: this machine only);
+    port: TCP port (0: any free one); rate: frames per second, Hz; backlog: messages the
+    server keeps per viewer before it drops that viewer's oldest."""
+
+    host: str = "127.0.0.1"
+    port: int = DEFAULT_PORT
+    rate: float = DEFAULT_RATE
+    backlog: int = 1024
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.port, int) and 0 <= self.port <= 65535):
+            raise ValueError(f"live view port must be 0-65535, got {self.port!r}")
+        if not (isinstance(self.rate, (int, float)) and math.isfinite(self.rate) and self.rate > 0):
+            raise ValueError(f"live view rate must be > 0 Hz, got {self.rate!r}")
+        if not (isinstance(self.backlog, int) and self.backlog >= 1):
+            raise ValueError(f"live view backlog must be >= 1 message, got {self.backlog!r}")
+
+    @classmethod
+    def parse(cls, address: str, *, rate: float = DEFAULT_RATE, backlog: int = 1024) -> LiveOptions:
+        """From "[HOST:]PORT" ("8765", "0.0.0.0:8765", "[::1]:8765"); ValueError when it is not one."""
+        text = address.strip()
+        host, sep, port = text.rpartition(":")
+        host = host.strip("[]") if sep else "127.0.0.1"
+        if not port.isdigit() or (sep and not host):
+            raise ValueError(f"--live expects [HOST:]PORT (e.g. 8765 or 0.0.0.0:8765), got {address!r}")
+        return cls(host=host, port=int(port), rate=rate, backlog=backlog)
+
+    @property
+    def loopback(self) -> bool:
+        """True when only this machine can connect."""
+        if self.host.lower() in _LOOPBACK_NAMES:
+            return True
+        try:
+            return ipaddress.ip_address(self.host).is_loopback
+        except ValueError:  # a host name: it may resolve to anything
+            return False
+
+
+# --------------------------------------------------------------------------- CLI
+def add_live_options(p: argparse.ArgumentParser) -> None:
+    """--live [HOST:]PORT and --live-rate HZ, for the commands that run something."""
+    g = p.add_argument_group("live view (Foxglove WebSocket; see foxglove/README.md)")
+    g.add_argument("--live", metavar="[HOST:]PORT", type=_address,
+                   help=f"publish the run live on ws://HOST:PORT (HOST default 127.0.0.1; e.g. {DEFAULT_PORT}); "
+                        "twin runs then go at wall-clock pace")
+    g.add_argument("--live-rate", type=float, default=DEFAULT_RATE, metavar="HZ",
+                   help=f"frames per second published (default {DEFAULT_RATE:g})")
+
+
+def _address(text: str) -> str:
+    try:
+        LiveOptions.parse(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
+
+
+def live_from_args(args: argparse.Namespace) -> LiveOptions | None:
+    """The LiveOptions of --live/--live-rate; None without --live (nothing listens)."""
+    if getattr(args, "live", None) is None:
+        return None
+    return LiveOptions.parse(args.live, rate=args.live_rate)
+
+
+def live_summary_line(report: Mapping[str, Any]) -> str:
+    """One line for the end of a run from LiveView.report() (summary.json's "live")."""
+    line = (f"live view {report['url']}: {report['published']} of {report['frames']} frames published, "
+            f"{report['dropped']} dropped, {report['viewers']} viewer(s)")
+    behind = report.get("pacing", {}).get("behind")
+    if behind:
+        line += f"; {behind} tick(s) a period or more behind wall-clock time"
+    return line + (f"; the publisher failed: {report['error']}" if report.get("error") else "")

@@ -1,0 +1,86 @@
+"""Twin runs at wall-clock pace: a lockstep clock whose ticks wait for their time.
+
+  clock = wall_clock_paced(daq.native_clock(1e-3))   # WallPaced(LockstepClock) for the twin
+  run_loop(controller, daq, clock, refs); clock.stats.behind
+
+WallPaced never skips a tick (the run is the one without pacing, bit for bit); a tick that
+comes late runs at once and is counted (stats.behind: a whole period or more late).
+"""
+
+from __future__ import annotations
+
+import time
+from array import array
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from hardware import Clock, ClockStats
+
+
+@dataclass
+class PacingStats(ClockStats):
+    """ClockStats of a WallPaced clock: missed stays 0 (no tick is skipped); lateness_ns: how
+    long after its wall-clock time each tick began (0 when on time); behind: ticks that began a
+    whole period or more late (ticks a real-time clock would have skipped)."""
+
+    lateness_ns: array = field(default_factory=lambda: array("q"))
+    behind: int = 0
+    slept_s: float = 0.0          # time spent waiting for the wall clock, s
+
+    def to_dict(self) -> dict[str, float | int]:
+        late = np.frombuffer(self.lateness_ns, dtype=np.int64) / 1e3 if self.lateness_ns else np.zeros(1)
+        return {"ticks": self.ticks, "missed": self.missed, "behind": self.behind,
+                "lateness_p50_us": float(np.percentile(late, 50)), "lateness_p99_us": float(np.percentile(late, 99)),
+                "lateness_max_us": float(late.max())}
+
+
+class WallPaced(Clock):
+    """`inner`'s ticks (a lockstep twin's: each advances physics one period), each held until
+    its wall-clock time t0 + k·period (time.monotonic_ns). Never skips a tick; one that comes
+    late runs at once and is counted (stats.behind when a whole period late)."""
+
+    def __init__(self, inner: Clock, *, now_ns: Any = time.monotonic_ns, sleep: Any = time.sleep) -> None:
+        super().__init__(inner.period)
+        self.inner = inner
+        self.period_ns = round(inner.period * 1e9)
+        self.now_ns, self.sleep = now_ns, sleep
+        self.stats: PacingStats = PacingStats()
+        self._t0 = 0
+
+    @property
+    def index(self) -> int:
+        return self.inner.index
+
+    def start(self) -> None:
+        self.inner.start()
+        self.stats = PacingStats()
+        self._t0 = self.now_ns()
+
+    def tick(self) -> int:
+        k = self.inner.tick()
+        deadline = self._t0 + k * self.period_ns
+        now = self.now_ns()
+        if now < deadline:
+            self.sleep((deadline - now) / 1e9)
+            self.stats.slept_s += (self.now_ns() - now) / 1e9
+            late = 0
+        else:
+            late = now - deadline
+            if late >= self.period_ns:
+                self.stats.behind += 1
+        self.stats.ticks += 1
+        self.stats.lateness_ns.append(late)
+        return k
+
+    def stop(self) -> None:
+        self.inner.stop()
+
+
+def wall_clock_paced(clock: Clock) -> Clock:
+    """clock at wall-clock pace: a lockstep twin clock wrapped in WallPaced; any other clock
+    (a real-time or device clock) waits on time already and is returned as it is."""
+    from ..twin_daq import LockstepClock
+
+    return WallPaced(clock) if isinstance(clock, LockstepClock) else clock
