@@ -173,7 +173,8 @@ def run_experiment(config: RunConfig, *, progress: Callable[[int, int], None] | 
                 from .hw import Tee
                 from .live import LiveView, wall_clock_paced
 
-                view = stack.enter_context(LiveView(live, period=prep.period, params=prep.params))
+                view = stack.enter_context(LiveView(live, period=prep.period, params=prep.params,
+                                                    state=prep.controller.state, truth=daq.ground_truth()))
                 clock, recorder = wall_clock_paced(clock), Tee(log, view)
             result = run_loop(prep.controller, daq, clock, prep.references,
                               safety=SafetyStage(daq.output_range), recorder=recorder, progress=progress)

@@ -225,7 +225,8 @@ def run_hardware(config: RunConfig, options: HardwareOptions, *, stream: TextIO 
             if live is not None:
                 from .live import LiveView, wall_clock_paced
 
-                view = stack.enter_context(LiveView(live, period=prep.period, params=prep.params, stream=stream))
+                view = stack.enter_context(LiveView(live, period=prep.period, params=prep.params, stream=stream,
+                                                    state=prep.controller.state, truth=daq.ground_truth()))
                 clock = wall_clock_paced(clock)
             log.event(0, "hardware", "start", json.dumps(hardware_meta, default=str))
             with estop.armed(signals=options.estop_signals, keys=options.estop_keys):

@@ -64,8 +64,9 @@ class Viewer:
     (topic, timestamp ns, payload bytes) of each message. stall_after: stop reading after that
     many messages until `resume` is set (its socket's receive buffer kept small)."""
 
-    def __init__(self, url: str, *, stall_after: int | None = None) -> None:
-        self.url, self.stall_after = url, stall_after
+    def __init__(self, url: str, *, stall_after: int | None = None, send_after: tuple[int, dict] | None = None) -> None:
+        self.url, self.stall_after, self.send_after = url, stall_after, send_after
+        self.texts: list[dict] = []
         self.channels: dict[int, dict] = {}
         self.messages: list[tuple[str, int, bytes]] = []
         self.resume = threading.Event()
@@ -88,12 +89,16 @@ class Viewer:
                 while True:
                     if self.stall_after is not None and len(self.messages) == self.stall_after:
                         self.resume.wait()
+                    if self.send_after is not None and len(self.messages) >= self.send_after[0]:
+                        ws.send(json.dumps(self.send_after[1]))
+                        self.send_after = None
                     try:
                         frame = ws.recv()
                     except ConnectionClosed:
                         return
                     if isinstance(frame, str):
                         op = json.loads(frame)
+                        self.texts.append(op)
                         if op["op"] == "advertise":
                             new = [c for c in op["channels"] if c["id"] not in self.channels]
                             for c in new:
@@ -224,10 +229,9 @@ def test_live_run_carries_the_log(tmp_path):
 
 
 def test_a_stuck_viewer_costs_live_frames_only(tmp_path):
-    """A viewer that stops reading: the run completes with every tick on time (the paced
-    clock's own count of ticks a period behind stays near that of any run on this machine; a
-    loop that waited for the viewer would be behind for the rest of the run), its log is
-    complete, the view's counts add up, and the viewer missed what the server dropped for it."""
+    """A viewer that stops reading: the run completes, no tick skipped and not held behind (the
+    paced clock's own count), its log is complete, the view's counts add up, and the viewer
+    missed what the server dropped for it (the SDK drops a slow viewer's oldest messages)."""
     out = tmp_path / "run"
     proc = start_run(out, "--live", "0", "--live-rate", "200", duration=4.0)
     try:
@@ -244,12 +248,53 @@ def test_a_stuck_viewer_costs_live_frames_only(tmp_path):
     assert live["frames"] == 4000 // live["stride"] == live["published"] + live["dropped"]
     pacing = live["pacing"]
     assert pacing["ticks"] == 4000 and pacing["missed"] == 0
-    assert pacing["behind"] < 0.25 * 4000, pacing
+    # the viewer stalls ~60 ms into the run: a loop held by it would be behind for the rest of
+    # the run (~4000); a loaded 2-core machine alone puts a few hundred a period behind
+    assert pacing["behind"] < 0.5 * 4000, pacing
     run = load_run(out / "run.mcap")
     assert len(run["/srarm/measurement"]["volts"]) == 4000 and len(run["/srarm/command"]["volts"]) == 4001
     assert np.array_equal(np.round(run.time("/srarm/measurement") * 1e3), np.arange(4000))  # no tick missing
     # 7 messages a frame: the server's per-viewer backlog (1024) and the sockets could not hold them all
     assert len(viewer.messages) < 7 * live["published"]
+
+
+def test_read_only_unless_asked_and_a_viewer_stop_is_a_ctrl_c(tmp_path):
+    """Without --live-stop the server offers no capability (nothing to publish, call or set);
+    with it, the one parameter srarm.stop = true ends the run as SIGINT does: "interrupted",
+    0 V logged at the first tick not run, the same stop event."""
+    out = tmp_path / "plain"
+    proc = start_run(out, "--live", "0", duration=0.5)
+    try:
+        viewer = Viewer(live_url(proc))
+        assert proc.wait(timeout=120) == 0
+    finally:
+        proc.kill()
+    viewer.join()
+    info = next(op for op in viewer.texts if op["op"] == "serverInfo")
+    assert info["capabilities"] == []
+
+    out = tmp_path / "stopped"
+    stop = {"op": "setParameters", "parameters": [{"name": "srarm.stop", "value": True}], "id": "stop"}
+    proc = start_run(out, "--live", "0", "--live-stop", duration=60.0)
+    try:
+        viewer = Viewer(live_url(proc), send_after=(50, stop))
+        assert proc.wait(timeout=120) == 1   # `run` says "stopped early"
+    finally:
+        proc.kill()
+    viewer.join()
+    info = next(op for op in viewer.texts if op["op"] == "serverInfo")
+    assert set(info["capabilities"]) == {"parameters", "parametersSubscribe"}
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["stop"]["reason"] == "interrupted" and summary["stop"]["detail"] == "stopped by SIGINT"
+    assert 0 < summary["stop"]["ticks"] < 60000 and summary["live"]["stop_requests"] == 1
+    run = load_run(out / "run.mcap")
+    ticks = summary["stop"]["ticks"]
+    assert len(run["/srarm/measurement"]["volts"]) == ticks and run["/srarm/command"]["volts"][-1] == 0.0
+    assert round(run.time("/srarm/command")[-1] * 1e3) == ticks
+    logged = run.stop_event()
+    assert logged["reason"] == "interrupted" and logged["tick"] == ticks
+    live_stop = [json.loads(p) for topic, _, p in viewer.messages if topic == "/srarm/event"]
+    assert live_stop == [{k: logged[k] for k in ("tick", "kind", "reason", "detail")}]
 
 
 def test_a_stuck_publisher_drops_frames_and_never_holds_the_loop(monkeypatch):

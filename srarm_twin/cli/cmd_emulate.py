@@ -49,17 +49,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--stats", type=Path, metavar="FILE", help="also write the final counts as JSON to FILE")
     p.add_argument("--fifo", type=int, metavar="PRIO",
                    help="serve under SCHED_FIFO at this priority where permitted (reported, never fatal)")
-    add_live_options(p)
+    add_live_options(p, stop=False)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     faults = FaultSpec.parse(args.faults)
     params = load_params(args.params or args.preset)
-    live = live_from_args(args)
-    view = LiveView(live, period=1.0 / args.rate, params=params) if live is not None else None
     emu = Emulator(params, rate=args.rate, faults=faults, seed=args.seed, watchdog_ms=args.watchdog_ms,
-                   link=args.link, fifo=args.fifo, live=view)
+                   link=args.link, fifo=args.fifo)
+    live = live_from_args(args)
+    view = emu.live = (LiveView(live, period=emu.period, params=params, reference=False, truth=emu.twin.truth())
+                       if live is not None else None)
 
     def stop(_signum: int, _frame: object) -> None:
         emu._stop.set()

@@ -87,14 +87,20 @@ def benchmark_live(*, quick: bool = False) -> list[dict[str, Any]]:
 
     duration, repeats = (1.0, 2) if quick else (5.0, 3)
     ticks = round(duration * 1000)
-    view = LiveView(LiveOptions(port=0), period=1e-3, stream=io.StringIO())
+    from ..experiment import RunConfig, prepare
+    from ..twin_daq import open_twin_daq
+
+    prep = prepare(RunConfig(scenario="square", params="thesis-square", plots=False, command_line="srarm-twin bench"))
+    with open_twin_daq(prep.params, prep.period) as daq:
+        view = LiveView(LiveOptions(port=0), period=1e-3, params=prep.params, state=prep.controller.state,
+                        truth=daq.ground_truth(), stream=io.StringIO())
     viewer = subprocess.Popen([sys.executable, "-c", _VIEWER, view.url], stdout=subprocess.PIPE, text=True)
     try:
         if viewer.stdout.readline().strip() != "connected":
             raise RuntimeError(f"the benchmark's viewer did not connect to {view.url}")
         deadline = time.monotonic() + 10.0
-        while not view.report()["viewers"] and time.monotonic() < deadline:  # advertised, then subscribed
-            _run(view, 0.1)
+        while not view.report()["viewers"] and time.monotonic() < deadline:
+            time.sleep(0.05)
         if not view.report()["viewers"]:
             raise RuntimeError("the benchmark's viewer never subscribed")
         busy: dict[str, list[float]] = {"without": [], "viewer": []}

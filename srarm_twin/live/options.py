@@ -22,12 +22,14 @@ _LOOPBACK_NAMES = ("localhost", "ip6-localhost")
 class LiveOptions:
     """Where and how fast to publish. host: the address to bind (127.0.0.1: this machine only);
     port: TCP port (0: any free one); rate: frames per second, Hz; backlog: messages the
-    server keeps per viewer before it drops that viewer's oldest."""
+    server keeps per viewer before it drops that viewer's oldest; stop: let a viewer stop the
+    run (0 V) with the parameter "srarm.stop" (default: read-only)."""
 
     host: str = "127.0.0.1"
     port: int = DEFAULT_PORT
     rate: float = DEFAULT_RATE
     backlog: int = 1024
+    stop: bool = False
 
     def __post_init__(self) -> None:
         if not (isinstance(self.port, int) and 0 <= self.port <= 65535):
@@ -38,14 +40,14 @@ class LiveOptions:
             raise ValueError(f"live view backlog must be >= 1 message, got {self.backlog!r}")
 
     @classmethod
-    def parse(cls, address: str, *, rate: float = DEFAULT_RATE, backlog: int = 1024) -> LiveOptions:
+    def parse(cls, address: str, *, rate: float = DEFAULT_RATE, backlog: int = 1024, stop: bool = False) -> LiveOptions:
         """From "[HOST:]PORT" ("8765", "0.0.0.0:8765", "[::1]:8765"); ValueError when it is not one."""
         text = address.strip()
         host, sep, port = text.rpartition(":")
         host = host.strip("[]") if sep else "127.0.0.1"
         if not port.isdigit() or (sep and not host):
             raise ValueError(f"--live expects [HOST:]PORT (e.g. 8765 or 0.0.0.0:8765), got {address!r}")
-        return cls(host=host, port=int(port), rate=rate, backlog=backlog)
+        return cls(host=host, port=int(port), rate=rate, backlog=backlog, stop=stop)
 
     @property
     def loopback(self) -> bool:
@@ -59,14 +61,18 @@ class LiveOptions:
 
 
 # --------------------------------------------------------------------------- CLI
-def add_live_options(p: argparse.ArgumentParser) -> None:
-    """--live [HOST:]PORT and --live-rate HZ, for the commands that run something."""
+def add_live_options(p: argparse.ArgumentParser, *, stop: bool = True) -> None:
+    """--live [HOST:]PORT, --live-rate HZ and (stop: for commands that run the loop) --live-stop."""
     g = p.add_argument_group("live view (Foxglove WebSocket; see foxglove/README.md)")
     g.add_argument("--live", metavar="[HOST:]PORT", type=_address,
                    help=f"publish the run live on ws://HOST:PORT (HOST default 127.0.0.1; e.g. {DEFAULT_PORT}); "
                         "twin runs then go at wall-clock pace")
     g.add_argument("--live-rate", type=float, default=DEFAULT_RATE, metavar="HZ",
                    help=f"frames per second published (default {DEFAULT_RATE:g})")
+    if stop:
+        g.add_argument("--live-stop", action="store_true",
+                       help="let a viewer stop the run (0 V, as Ctrl-C) by setting the parameter srarm.stop "
+                            "to true (default: the view is read-only)")
 
 
 def _address(text: str) -> str:
@@ -81,7 +87,7 @@ def live_from_args(args: argparse.Namespace) -> LiveOptions | None:
     """The LiveOptions of --live/--live-rate; None without --live (nothing listens)."""
     if getattr(args, "live", None) is None:
         return None
-    return LiveOptions.parse(args.live, rate=args.live_rate)
+    return LiveOptions.parse(args.live, rate=args.live_rate, stop=getattr(args, "live_stop", False))
 
 
 def live_summary_line(report: Mapping[str, Any]) -> str:

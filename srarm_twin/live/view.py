@@ -20,16 +20,20 @@ and drops that viewer's oldest (the SDK does not count them). Neither delays a t
 touches the log.
 
 Read-only: the server is started with no capabilities (no client publishing, services or
-parameters).
+parameters), unless options.stop: then it offers one parameter, STOP_PARAMETER, which a viewer
+sets true to stop the run through the path of Ctrl-C (SIGINT: the loop stops at the tick with
+the output at 0 V); nothing else can be set.
 """
 
 from __future__ import annotations
 
+import os
+import signal
 import sys
 import threading
 import time
 from collections import deque
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any, TextIO
 
 import numpy as np
@@ -45,16 +49,35 @@ QUEUE_FRAMES = 16
 _NUMPY = orjson.OPT_SERIALIZE_NUMPY
 
 
-def _listener(sdk: Any) -> Any:
-    """The server's callbacks (the SDK's ServerListener, whose other callbacks do nothing): only
-    which viewers subscribed. Read-only: the server offers nothing else to call."""
+#: the one parameter a viewer may set, and only with LiveOptions.stop: true requests a safe stop
+STOP_PARAMETER = "srarm.stop"
+
+
+def _listener(sdk: Any, *, stop: bool, running: Callable[[], bool]) -> Any:
+    """The server's callbacks (the SDK's ServerListener; the others do nothing): which viewers
+    subscribed, and with stop, the parameter STOP_PARAMETER: set true while running(), it
+    raises SIGINT in this process, the stop path of Ctrl-C (the loop ends at the tick, the
+    output at 0 V); once per run."""
 
     class Listener(sdk.websocket.ServerListener):
         def __init__(self) -> None:
             self.viewers: set[int] = set()
+            self.stop_requests: list[int] = []   # ids of the viewers that asked
 
         def on_subscribe(self, client: Any, channel: Any) -> None:
             self.viewers.add(client.id)
+
+        def on_get_parameters(self, client: Any, param_names: list[str], request_id: str | None = None) -> list:
+            return [sdk.Parameter(STOP_PARAMETER, value=bool(self.stop_requests))] if stop else []
+
+        def on_set_parameters(self, client: Any, parameters: list, request_id: str | None = None) -> list:
+            if not stop:
+                return []
+            if any(p.name == STOP_PARAMETER and p.get_value() is True for p in parameters) and running():
+                if not self.stop_requests:
+                    os.kill(os.getpid(), signal.SIGINT)
+                self.stop_requests.append(client.id)
+            return [sdk.Parameter(STOP_PARAMETER, value=bool(self.stop_requests))]
 
     return Listener()
 
@@ -67,12 +90,20 @@ class LiveView:
     """A loop Recorder that publishes the run on a Foxglove WebSocket server (module docstring).
 
     options: where and how fast. period: the loop's tick period, s. params: the TwinParams of
-    the run (the arm's geometry and the measured angle; None: the default arm). stream: where
-    the "listening on" line goes. name: the server's name shown in Foxglove.
-    Starts listening when made; close() (or the with block's end) stops it; harmless twice.
+    the run (the arm's geometry and the measured angle; None: the default arm). What the
+    channels carry, known before the run: reference (False: no /srarm/reference, as behind
+    the emulator), state (a controller state like the run's, e.g. controller.state; None: no
+    /srarm/controller), truth (a ground truth like the run's, e.g. daq.ground_truth(); None:
+    no /srarm/twin or /srarm/transform_true). stream: where the "listening on" line goes.
+    name: the server's name shown in Foxglove.
+
+    Every channel exists before the server listens, so each viewer's first advertisement has
+    them all. Starts listening when made; close() (or the with block's end) stops it;
+    harmless twice.
     """
 
-    def __init__(self, options: LiveOptions, *, period: float, params: Any | None = None,
+    def __init__(self, options: LiveOptions, *, period: float, params: Any | None = None, reference: bool = True,
+                 state: Mapping[str, Any] | None = None, truth: Mapping[str, Any] | None = None,
                  stream: TextIO | None = None, name: str = "srarm-twin") -> None:
         import foxglove as fox_sdk  # the SDK loads only where a live view is asked for
 
@@ -84,9 +115,13 @@ class LiveView:
         self.geometry = foxglove.ArmGeometry.from_params(params)
         self._sdk = fox_sdk
         self._context = fox_sdk.Context()
-        self._listener = _listener(fox_sdk)
+        self._has_true = bool(truth) and "q" in truth and np.ndim(truth["q"]) == 0
+        self._channels = self._open(reference, state, truth)
+        self._running = False   # between a run's first record() and its stopped()
+        self._listener = _listener(fox_sdk, stop=options.stop, running=lambda: self._running)
         self._server = fox_sdk.start_server(name=name, host=options.host, port=options.port, context=self._context,
-                                            server_listener=self._listener, capabilities=[],
+                                            server_listener=self._listener,
+                                            capabilities=[fox_sdk.Capability.Parameters] if options.stop else [],
                                             message_backlog_size=options.backlog)
         self.port = self._server.port
         self.url = f"ws://{options.host if ':' not in options.host else f'[{options.host}]'}:{self.port}"
@@ -95,14 +130,14 @@ class LiveView:
             stream.write(f"!!! live view listening on {self.url} BEYOND THIS MACHINE: anyone who can reach "
                          "this address can watch the run (read-only). Use 127.0.0.1 to keep it local.\n")
         stream.write(f"live view: {self.url} at {1.0 / (self.period * self.stride):g} Hz "
-                     "(Foxglove: Open connection > Foxglove WebSocket)\n")
+                     "(Foxglove: Open connection > Foxglove WebSocket)"
+                     + (f"; a viewer may stop the run (parameter {STOP_PARAMETER} = true)" if options.stop else "")
+                     + "\n")
         stream.flush()
         self._queue: deque[tuple] = deque()
         self._lock = threading.Lock()
         self._next = 0
         self.frames = self.dropped = self.published = 0
-        self._channels: dict[str, Any] | None = None
-        self._has_true = False
         self._next_scene = 0
         self._closed = False
         self._done = threading.Event()
@@ -123,6 +158,7 @@ class LiveView:
         """One tick: nothing unless a frame is due; then copy its numbers into the queue (or drop it)."""
         if tick < self._next:
             return
+        self._running = True
         self._next = (tick // self.stride + 1) * self.stride
         frame = (tick, reference, measurement, command, {k: _copy(v) for k, v in controller_state.items()},
                  None if truth is None else {k: _copy(v) for k, v in truth.items()})
@@ -136,6 +172,7 @@ class LiveView:
     def stopped(self, tick: int, reason: str, detail: str) -> None:
         """The run ended at tick: 0 V on /srarm/command and the stop on /srarm/event, as the log has
         them. A next run on the same view starts again at tick 0."""
+        self._running = False
         with self._lock:
             self._queue.append(("stop", tick, reason, detail))
         self._next = self._next_scene = 0
@@ -156,31 +193,26 @@ class LiveView:
         except BaseException as exc:  # noqa: BLE001 - kept for report(); the run goes on
             self.error = exc
 
-    def _open(self, frame: tuple) -> dict[str, Any]:
-        """Advertise the channels the first frame has data for, with the log's schemas."""
-        _, reference, measurement, command, state, truth = frame
-        Channel = self._sdk.Channel
-        ctx = self._context
-        chans: dict[str, Any] = {}
-        for topic, value in zip(TOPICS[:3], (reference, measurement, command)):
-            if value is not None:
-                chans[topic] = Channel(topic, schema=VOLTS_SCHEMA, context=ctx)
+    def _open(self, reference: bool, state: Mapping[str, Any] | None,
+              truth: Mapping[str, Any] | None) -> dict[str, Any]:
+        """The channels, with the log's schemas (single-copy runs: scalar volts)."""
+        Channel, ctx = self._sdk.Channel, self._context
+        topics = [TOPICS[1], TOPICS[2]] if not reference else list(TOPICS[:3])
+        chans = {topic: Channel(topic, schema=VOLTS_SCHEMA, context=ctx) for topic in topics}
         if state:
             chans[TOPICS[3]] = Channel(TOPICS[3], schema=controller_schema(state), context=ctx)
         if truth:
             chans[TOPICS[4]] = Channel(TOPICS[4], schema=truth_schema(truth), context=ctx)
         chans[EVENT_TOPIC] = Channel(EVENT_TOPIC, schema=EVENT_SCHEMA, context=ctx)
-        if np.ndim(measurement) == 0:
-            tf = foxglove.frame_transform_schema()
-            chans[TRANSFORM_TOPIC] = Channel(TRANSFORM_TOPIC, schema=tf, context=ctx)
-            self._has_true = bool(truth) and np.ndim(truth.get("q", ())) == 0 and "q" in truth
-            if self._has_true:
-                chans[TRUE_TRANSFORM_TOPIC] = Channel(TRUE_TRANSFORM_TOPIC, schema=tf, context=ctx)
-            chans[SCENE_TOPIC] = Channel(SCENE_TOPIC, schema=foxglove.scene_update_schema(), context=ctx)
+        tf = foxglove.frame_transform_schema()
+        chans[TRANSFORM_TOPIC] = Channel(TRANSFORM_TOPIC, schema=tf, context=ctx)
+        if self._has_true:
+            chans[TRUE_TRANSFORM_TOPIC] = Channel(TRUE_TRANSFORM_TOPIC, schema=tf, context=ctx)
+        chans[SCENE_TOPIC] = Channel(SCENE_TOPIC, schema=foxglove.scene_update_schema(), context=ctx)
         return chans
 
     def _log(self, topic: str, message: Any, t_ns: int) -> None:
-        channel = self._channels.get(topic) if self._channels else None
+        channel = self._channels.get(topic)
         if channel is not None:
             channel.log(orjson.dumps(message, option=_NUMPY), log_time=t_ns)
 
@@ -191,8 +223,6 @@ class LiveView:
             self._log(TOPICS[2], {"volts": 0.0}, t)
             self._log(EVENT_TOPIC, {"tick": tick, "kind": "stop", "reason": reason, "detail": detail}, t)
             return
-        if self._channels is None:
-            self._channels = self._open(item)
         tick, reference, measurement, command, state, truth = item
         t = tick * self.period_ns
         for topic, value in zip(TOPICS[:3], (reference, measurement, command)):
@@ -202,7 +232,7 @@ class LiveView:
             self._log(TOPICS[3], state, t)
         if truth:
             self._log(TOPICS[4], truth, t)
-        if TRANSFORM_TOPIC in self._channels:
+        if np.ndim(measurement) == 0:
             g = self.geometry
             q = float(g.angle(measurement))
             self._log(TRANSFORM_TOPIC, foxglove.frame_transform(t, "world", "link", g.hinge,
@@ -238,6 +268,7 @@ class LiveView:
         return {"url": self.url, "rate_hz": 1.0 / (self.period * self.stride), "stride": self.stride,
                 "frames": self.frames, "published": self.published, "dropped": self.dropped,
                 "viewers": len(self._listener.viewers), "backlog": self.options.backlog,
+                "stop_requests": len(self._listener.stop_requests),
                 "error": None if self.error is None else f"{type(self.error).__name__}: {self.error}"}
 
     def __enter__(self) -> LiveView:
