@@ -297,6 +297,42 @@ def test_read_only_unless_asked_and_a_viewer_stop_is_a_ctrl_c(tmp_path):
     assert live_stop == [{k: logged[k] for k in ("tick", "kind", "reason", "detail")}]
 
 
+def test_hw_run_and_the_emulator_publish_live(tmp_path):
+    """`hw run --live` through the emulator, itself `emulate --live`: the host's view counts a
+    frame per stride of its ticks; the emulator's view carries what the device has (no
+    reference, no controller), each message valid against its schema."""
+    from hardware import OverrunPolicy
+    from srarm_twin.emulator import Emulator
+    from srarm_twin.experiment import RunConfig
+    from srarm_twin.hw import HardwareOptions, run_hardware
+
+    lab = load_params("lab-arm")
+    with Emulator(lab, fault_clock="start") as emu:
+        emu.live = LiveView(LiveOptions(port=0), period=emu.period, params=lab, reference=False,
+                            truth=emu.twin.truth())
+        viewer = Viewer(emu.live.url)
+        assert viewer.connected.wait(10)
+        emu.start()
+        out = run_hardware(RunConfig(scenario="step", params="lab-arm", duration=1.0, out=tmp_path, plots=False),
+                           HardwareOptions(daq=f"{emu.url}?timeout=0.5&watchdog_ms=500", override_interlock=True,
+                                           policy=OverrunPolicy.never(), live=False, estop_keys=None,
+                                           estop_signals=(), watchdog=0.5),
+                           live=LiveOptions(port=0))
+        time.sleep(0.1)
+        emu.live.close()
+    viewer.join()
+    assert out.result.completed
+    live = out.summary["live"]
+    assert live["published"] == live["frames"] and live["dropped"] == 0
+    assert abs(live["frames"] - out.result.ticks // live["stride"]) <= 1 + out.result.missed // live["stride"]
+    advertised = {c["topic"]: json.loads(c["schema"]) for c in viewer.channels.values()}
+    assert set(advertised) == set(TOPICS) - {"/srarm/reference", "/srarm/controller"}
+    seen = {topic for topic, _, _ in viewer.messages}
+    assert seen >= {"/srarm/measurement", "/srarm/command", "/srarm/twin", "/srarm/transform", "/srarm/scene"}
+    for topic, _, payload in viewer.messages:
+        jsonschema.validate(json.loads(payload), advertised[topic])
+
+
 def test_a_stuck_publisher_drops_frames_and_never_holds_the_loop(monkeypatch):
     """When the publisher cannot hand frames to the server (its log call blocks), record()
     still returns at once: QUEUE_FRAMES frames wait, each later one is dropped and counted."""
