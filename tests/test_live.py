@@ -1,18 +1,17 @@
 """The live view: a Foxglove WebSocket client watches real `srarm-twin run --live` processes.
 
-The client here is a plain `websockets` client speaking the Foxglove WebSocket protocol
-(subprotocol "foxglove.sdk.v1", the one foxglove-sdk's server accepts): it subscribes to every
-channel the server advertises and decodes the binary Message Data frames (opcode 1: u32
-subscription id, u64 timestamp ns, payload). What it receives is checked against the run's
-own MCAP log, which is written by other code (srarm_twin.runlog and logwriter).
+The client (srarm_twin.live.client) is a plain `websockets` client speaking the Foxglove
+WebSocket protocol (subprotocol "foxglove.sdk.v1", the one foxglove-sdk's server accepts): it
+subscribes to every channel the server advertises and decodes the binary Message Data frames
+(opcode 1: u32 subscription id, u64 timestamp ns, payload). What it receives is checked
+against the run's own MCAP log, which is written by other code (srarm_twin.runlog and
+logwriter), and each message against the JSON schema the server advertised (jsonschema).
 """
 
 from __future__ import annotations
 
 import json
 import math
-import socket
-import struct
 import subprocess
 import sys
 import threading
@@ -24,16 +23,14 @@ import numpy as np
 import psutil
 import pytest
 from mcap.reader import make_reader
-from websockets.exceptions import ConnectionClosed
-from websockets.sync.client import connect
 
 from srarm_twin import foxglove
 from srarm_twin.live import QUEUE_FRAMES, LiveOptions, LiveView, WallPaced
+from srarm_twin.live.client import LiveClient
 from srarm_twin.params import load_params
 from srarm_twin.reader import load_run
 
 ROOT = Path(__file__).resolve().parents[1]
-SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]
 TOPICS = ("/srarm/reference", "/srarm/measurement", "/srarm/command", "/srarm/controller", "/srarm/twin",
           "/srarm/transform", "/srarm/transform_true", "/srarm/scene", "/srarm/event")
 
@@ -57,66 +54,6 @@ def live_url(proc: subprocess.Popen, timeout: float = 60.0) -> str:
             threading.Thread(target=proc.stderr.read, daemon=True).start()  # keep the pipe flowing
             return line.split()[2]
     raise AssertionError(f"no 'live view:' line from the run (exit {proc.poll()})")
-
-
-class Viewer:
-    """A Foxglove WebSocket client on a thread: subscribes to every advertised channel and keeps
-    (topic, timestamp ns, payload bytes) of each message. stall_after: stop reading after that
-    many messages until `resume` is set (its socket's receive buffer kept small)."""
-
-    def __init__(self, url: str, *, stall_after: int | None = None, send_after: tuple[int, dict] | None = None) -> None:
-        self.url, self.stall_after, self.send_after = url, stall_after, send_after
-        self.texts: list[dict] = []
-        self.channels: dict[int, dict] = {}
-        self.messages: list[tuple[str, int, bytes]] = []
-        self.resume = threading.Event()
-        self.connected = threading.Event()
-        self.error: BaseException | None = None
-        self.thread = threading.Thread(target=self._run, daemon=True)
-        self.thread.start()
-
-    def _run(self) -> None:
-        try:
-            host, port = self.url.removeprefix("ws://").rsplit(":", 1)
-            sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-            if self.stall_after is not None:
-                sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
-            sock.connect((host, int(port)))
-            with connect(self.url, sock=sock, subprotocols=SUBPROTOCOLS, compression=None, max_size=None,
-                         max_queue=4) as ws:
-                self.connected.set()
-                subs: dict[int, int] = {}
-                while True:
-                    if self.stall_after is not None and len(self.messages) == self.stall_after:
-                        self.resume.wait()
-                    if self.send_after is not None and len(self.messages) >= self.send_after[0]:
-                        ws.send(json.dumps(self.send_after[1]))
-                        self.send_after = None
-                    try:
-                        frame = ws.recv()
-                    except ConnectionClosed:
-                        return
-                    if isinstance(frame, str):
-                        op = json.loads(frame)
-                        self.texts.append(op)
-                        if op["op"] == "advertise":
-                            new = [c for c in op["channels"] if c["id"] not in self.channels]
-                            for c in new:
-                                self.channels[c["id"]] = c
-                                subs[len(subs) + 1] = c["id"]
-                            ws.send(json.dumps({"op": "subscribe", "subscriptions": [
-                                {"id": sid, "channelId": cid} for sid, cid in subs.items()
-                                if self.channels[cid] in new]}))
-                    elif frame[0] == 1:  # Message Data
-                        sid, stamp = struct.unpack_from("<IQ", frame, 1)
-                        self.messages.append((self.channels[subs[sid]]["topic"], stamp, bytes(frame[13:])))
-        except BaseException as exc:  # noqa: BLE001 - reported by the test
-            self.error = exc
-
-    def join(self, timeout: float = 60.0) -> None:
-        self.thread.join(timeout)
-        assert not self.thread.is_alive(), "the viewer did not see the server close"
-        assert self.error is None, f"viewer failed: {self.error!r}"
 
 
 def log_schemas(path: Path) -> dict[str, tuple[str, dict]]:
@@ -175,7 +112,7 @@ def test_live_run_carries_the_log(tmp_path):
     out = tmp_path / "run"
     proc = start_run(out, "--live", "0", duration=2.0)
     try:
-        viewer = Viewer(live_url(proc))
+        viewer = LiveClient(live_url(proc))
         assert proc.wait(timeout=120) == 0
     finally:
         proc.kill()
@@ -235,7 +172,7 @@ def test_a_stuck_viewer_costs_live_frames_only(tmp_path):
     out = tmp_path / "run"
     proc = start_run(out, "--live", "0", "--live-rate", "200", duration=4.0)
     try:
-        viewer = Viewer(live_url(proc), stall_after=20)
+        viewer = LiveClient(live_url(proc), stall_after=20)
         assert proc.wait(timeout=120) == 0
     finally:
         proc.kill()
@@ -265,7 +202,7 @@ def test_read_only_unless_asked_and_a_viewer_stop_is_a_ctrl_c(tmp_path):
     out = tmp_path / "plain"
     proc = start_run(out, "--live", "0", duration=0.5)
     try:
-        viewer = Viewer(live_url(proc))
+        viewer = LiveClient(live_url(proc))
         assert proc.wait(timeout=120) == 0
     finally:
         proc.kill()
@@ -277,7 +214,7 @@ def test_read_only_unless_asked_and_a_viewer_stop_is_a_ctrl_c(tmp_path):
     stop = {"op": "setParameters", "parameters": [{"name": "srarm.stop", "value": True}], "id": "stop"}
     proc = start_run(out, "--live", "0", "--live-stop", duration=60.0)
     try:
-        viewer = Viewer(live_url(proc), send_after=(50, stop))
+        viewer = LiveClient(live_url(proc), send_after=(50, stop))
         assert proc.wait(timeout=120) == 1   # `run` says "stopped early"
     finally:
         proc.kill()
@@ -310,7 +247,7 @@ def test_hw_run_and_the_emulator_publish_live(tmp_path):
     with Emulator(lab, fault_clock="start") as emu:
         emu.live = LiveView(LiveOptions(port=0), period=emu.period, params=lab, reference=False,
                             truth=emu.twin.truth())
-        viewer = Viewer(emu.live.url)
+        viewer = LiveClient(emu.live.url)
         assert viewer.connected.wait(10)
         emu.start()
         out = run_hardware(RunConfig(scenario="step", params="lab-arm", duration=1.0, out=tmp_path, plots=False),

@@ -20,34 +20,6 @@ from typing import Any
 
 import numpy as np
 
-#: the viewer process: connect, subscribe to whatever is advertised, read until the server closes
-_VIEWER = r"""
-import json, sys
-from websockets.sync.client import connect
-from websockets.exceptions import ConnectionClosed
-n = 0
-with connect(sys.argv[1], subprotocols=["foxglove.sdk.v1"], compression=None, max_size=None) as ws:
-    print("connected", flush=True)
-    sub = 0
-    try:
-        while True:
-            m = ws.recv()
-            if isinstance(m, str):
-                op = json.loads(m)
-                if op["op"] == "advertise":
-                    subs = []
-                    for c in op["channels"]:
-                        sub += 1
-                        subs.append({"id": sub, "channelId": c["id"]})
-                    ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
-            else:
-                n += 1
-    except ConnectionClosed:
-        pass
-print(n, flush=True)
-"""
-
-
 class _Nothing:
     def record(self, *args: Any) -> None:
         pass
@@ -94,7 +66,7 @@ def benchmark_live(*, quick: bool = False) -> list[dict[str, Any]]:
     with open_twin_daq(prep.params, prep.period) as daq:
         view = LiveView(LiveOptions(port=0), period=1e-3, params=prep.params, state=prep.controller.state,
                         truth=daq.ground_truth(), stream=io.StringIO())
-    viewer = subprocess.Popen([sys.executable, "-c", _VIEWER, view.url], stdout=subprocess.PIPE, text=True)
+    viewer = subprocess.Popen([sys.executable, "-m", "srarm_twin.live.client", view.url], stdout=subprocess.PIPE, text=True)
     try:
         if viewer.stdout.readline().strip() != "connected":
             raise RuntimeError(f"the benchmark's viewer did not connect to {view.url}")
