@@ -163,6 +163,11 @@ def test_live_run_carries_the_log(tmp_path):
     assert set(seen) == set(TOPICS)
     assert seen["/srarm/measurement"] >= 0.8 * live["published"]  # the viewer joined at the start
     assert seen["/srarm/scene"] >= 1 and seen["/srarm/event"] == 1
+    # paced and watched, the run is the one without --live: its rerun (no --live) matches bit for bit
+    again = subprocess.run([sys.executable, "-m", "srarm_twin", "rerun", str(out / "run.mcap"), "--out",
+                            str(tmp_path / "again"), "--no-plots", "--check"], cwd=ROOT, capture_output=True,
+                           text=True, timeout=120)
+    assert again.returncode == 0 and "identical to the original's, bit for bit" in again.stdout, again.stdout
 
 
 def test_a_stuck_viewer_costs_live_frames_only(tmp_path):
