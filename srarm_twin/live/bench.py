@@ -84,9 +84,9 @@ def benchmark_live(*, quick: bool = False) -> list[dict[str, Any]]:
                 seconds, late = _run(recorder, duration)
                 busy[name].append(seconds / ticks * 1e6)
                 behind[name].append(float(late))
-        report = view.report()
     finally:
         view.close()
+        report = view.report()
         try:
             received = int(viewer.communicate(timeout=30)[0].split()[-1])
         except (subprocess.TimeoutExpired, ValueError, IndexError):
@@ -98,8 +98,8 @@ def benchmark_live(*, quick: bool = False) -> list[dict[str, Any]]:
          "values": busy["without"], "what": f"run_loop with a recorder that keeps nothing (truth() each tick); {run}"},
         {"key": "live.viewer", "label": "paced loop, live view + 1 viewer: busy", "unit": "µs/tick",
          "values": busy["viewer"],
-         "what": f"LiveView at 50 Hz, one websockets viewer process on every channel; {report['published']} "
-                 f"frames published, {report['dropped']} dropped, {received} messages received in all"},
+         "what": f"LiveView at 50 Hz, one websockets viewer process on every channel; {report['frames']} frames, "
+                 f"{report['published']} published, {report['dropped']} dropped, {received} messages received"},
         {"key": "live.ratio", "label": "  with the viewer / without", "unit": "×",
          "values": list(np.array(busy["viewer"]) / np.array(busy["without"])), "what": "repeat by repeat"},
         {"key": "live.behind_without", "label": "ticks a period behind, no live view", "unit": "ticks",
