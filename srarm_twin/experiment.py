@@ -169,18 +169,19 @@ def run_experiment(config: RunConfig, *, progress: Callable[[int, int], None] | 
             raise ValueError(f"{daq.url} has no clock of its own; hardware runs use `srarm-twin hw run`")
         attachments = {"srarm.xml": build_spec(prep.params).to_xml()} if prep.params is not None else {}
         log_path = out / "run.mcap"
-        with RunLogger(log_path, period=prep.period, metadata=run_metadata(prep, daq, config),
-                       attachments=attachments) as log, contextlib.ExitStack() as stack:
-            recorder: Any = log
-            if live is not None:
+        with contextlib.ExitStack() as stack:
+            view = None
+            if live is not None:  # listening (or refused) before the log is opened
                 from .hw import Tee
                 from .live import LiveView, wall_clock_paced
 
                 view = stack.enter_context(LiveView(live, period=prep.period, params=prep.params,
                                                     state=prep.controller.state, truth=daq.ground_truth()))
-                clock, recorder = wall_clock_paced(clock), Tee(log, view)
-            result = run_loop(prep.controller, daq, clock, prep.references,
-                              safety=SafetyStage(daq.output_range), recorder=recorder, progress=progress)
+                clock = wall_clock_paced(clock)
+            log = stack.enter_context(RunLogger(log_path, period=prep.period, metadata=run_metadata(prep, daq, config),
+                                                attachments=attachments))
+            result = run_loop(prep.controller, daq, clock, prep.references, safety=SafetyStage(daq.output_range),
+                              recorder=log if view is None else Tee(log, view), progress=progress)
     summary, plots = summarize_log(log_path, prep, title=f"{prep.scenario.name} on "
                                    f"{prep.params.name if prep.params else daq.url}", plots=config.plots)
     summary["stop"] = {"reason": result.reason, "detail": result.detail, "ticks": result.ticks}

@@ -193,9 +193,9 @@ def run_hardware(config: RunConfig, options: HardwareOptions, *, stream: TextIO 
 
     config.params names the plant on the bench (required unless options.daq is twin://PRESET;
     see `hardware_params`). stream: where the warnings and the live line go (default stderr).
-    live: also publish the run on a Foxglove WebSocket server (srarm_twin.live; started with the
-    logger, before the e-stop and the tuning; a twin:// DAQ then goes at wall-clock pace);
-    its counts go in the summary's "live".
+    live: also publish the run on a Foxglove WebSocket server (srarm_twin.live; started just
+    before the logger, so before the e-stop and the tuning; a twin:// DAQ then goes at
+    wall-clock pace); its counts go in the summary's "live".
 
     Order: interlock, DAQ open, logger (its writer and the writer's child process start
     here), supervisor, e-stop; the real-time tuning (SCHED_FIFO, CPU pinning, ...) comes last,
@@ -244,21 +244,21 @@ def run_hardware(config: RunConfig, options: HardwareOptions, *, stream: TextIO 
         meta = run_metadata(prep, daq, config)
         meta["interlock"] = interlock["status"]
         meta["hardware"] = json.dumps(hardware_meta, default=str)
-        with RunLogger(log_path, period=prep.period, metadata=meta,
-                       attachments={"srarm.xml": build_spec(prep.params).to_xml()}) as log, \
-                contextlib.ExitStack() as stack:
-            if hasattr(clock, "on_event"):
-                clock.on_event = log.event
-            supervisor = SafetySupervisor(limits, period=prep.period, on_event=log.event, estop=estop)
-            live_line = (LiveLine(stream, period=prep.period, volts_per_rad=prep.params.sensor.volts_per_rad,
-                                  clock=clock, daq=daq) if options.live and isatty(stream) else None)
+        with contextlib.ExitStack() as stack:
             view = None
-            if live is not None:
+            if live is not None:  # listening (or refused) before the log is opened
                 from .live import LiveView, wall_clock_paced
 
                 view = stack.enter_context(LiveView(live, period=prep.period, params=prep.params, stream=stream,
                                                     state=prep.controller.state, truth=daq.ground_truth()))
                 clock = wall_clock_paced(clock)
+            log = stack.enter_context(RunLogger(log_path, period=prep.period, metadata=meta,
+                                                attachments={"srarm.xml": build_spec(prep.params).to_xml()}))
+            if hasattr(clock, "on_event"):
+                clock.on_event = log.event
+            supervisor = SafetySupervisor(limits, period=prep.period, on_event=log.event, estop=estop)
+            live_line = (LiveLine(stream, period=prep.period, volts_per_rad=prep.params.sensor.volts_per_rad,
+                                  clock=clock, daq=daq) if options.live and isatty(stream) else None)
             log.event(0, "hardware", "start", json.dumps(hardware_meta, default=str))
             with estop.armed(signals=options.estop_signals, keys=options.estop_keys):
                 if options.estop_keys and isatty(sys.stdin):

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import math
+import socket
 import subprocess
 import sys
 import threading
@@ -91,6 +92,18 @@ def test_cli_refuses_a_bad_address(tmp_path):
                           cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2
     assert "--live expects [HOST:]PORT" in proc.stderr
+
+
+def test_a_port_in_use_is_one_line_and_no_log(tmp_path):
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        proc = subprocess.run([sys.executable, "-m", "srarm_twin", "run", "--live", str(port), "--duration", "0.1",
+                               "--out", str(tmp_path / "run")], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2
+    assert f"cannot listen on 127.0.0.1:{port}" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "run" / "run.mcap").exists()
 
 
 def test_a_listener_beyond_localhost_is_announced_loudly():
@@ -175,7 +188,8 @@ def test_a_stuck_viewer_costs_live_frames_only(tmp_path):
     paced clock's own count), its log is complete, the view's counts add up, and the viewer
     missed what the server dropped for it (the SDK drops a slow viewer's oldest messages)."""
     out = tmp_path / "run"
-    proc = start_run(out, "--live", "0", "--live-rate", "200", duration=4.0)
+    # every tick published, 8 s: ~6 MB, more than the sockets (4 MB) and the server's backlog hold
+    proc = start_run(out, "--live", "0", "--live-rate", "1000", duration=8.0)
     try:
         viewer = LiveClient(live_url(proc), stall_after=20)
         assert proc.wait(timeout=120) == 0
@@ -184,19 +198,19 @@ def test_a_stuck_viewer_costs_live_frames_only(tmp_path):
     viewer.resume.set()
     viewer.join()
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["stop"] == {"reason": "completed", "detail": "", "ticks": 4000}
+    assert summary["stop"] == {"reason": "completed", "detail": "", "ticks": 8000}
     live = summary["live"]
-    assert live["viewers"] == 1
-    assert live["frames"] == 4000 // live["stride"] == live["published"] + live["dropped"]
+    assert live["viewers"] == 1 and live["stuck_viewer"] is True
+    assert live["frames"] == 8000 == live["published"] + live["dropped"]
     pacing = live["pacing"]
-    assert pacing["ticks"] == 4000 and pacing["missed"] == 0
-    # the viewer stalls ~60 ms into the run: a loop held by it would be behind for the rest of
-    # the run (~4000); a loaded 2-core machine alone puts a few hundred a period behind
-    assert pacing["behind"] < 0.5 * 4000, pacing
+    assert pacing["ticks"] == 8000 and pacing["missed"] == 0
+    # the viewer stalls a few ms into the run: a loop held by it would be behind for the rest of
+    # the run (~8000); a loaded 2-core machine puts some hundreds a period behind anyway
+    assert pacing["behind"] < 0.5 * 8000, pacing
     run = load_run(out / "run.mcap")
-    assert len(run["/srarm/measurement"]["volts"]) == 4000 and len(run["/srarm/command"]["volts"]) == 4001
-    assert np.array_equal(np.round(run.time("/srarm/measurement") * 1e3), np.arange(4000))  # no tick missing
-    # 7 messages a frame: the server's per-viewer backlog (1024) and the sockets could not hold them all
+    assert len(run["/srarm/measurement"]["volts"]) == 8000 and len(run["/srarm/command"]["volts"]) == 8001
+    assert np.array_equal(np.round(run.time("/srarm/measurement") * 1e3), np.arange(8000))  # no tick missing
+    # 7 messages a frame (and the scenes): the viewer got fewer, the server dropped the rest
     assert len(viewer.messages) < 7 * live["published"]
 
 

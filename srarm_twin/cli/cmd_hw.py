@@ -176,6 +176,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    live = live_from_args(args)       # refused before the output folder is claimed
     config = config_from_args(args)   # --out as claimed: a hardware log is never overwritten
     options = HardwareOptions(
         daq=args.daq, validation=args.validation, override_interlock=args.override_interlock, slew=args.slew,
@@ -184,7 +185,7 @@ def run(args: argparse.Namespace) -> int:
                              max_rate=args.max_miss_rate),
         tuning=tuning_from_args(args), estop_keys=args.estop_keys or None,
         estop_signals=(signal.SIGUSR1, signal.SIGQUIT), spin=args.spin, live=not args.no_live)
-    outcome = run_hardware(config, options, live=live_from_args(args))
+    outcome = run_hardware(config, options, live=live)
     s, hw = outcome.summary, outcome.hardware
     print(f"{s['scenario']} on {args.daq} with {s['controller']}: {outcome.result.ticks} ticks in "
           f"{outcome.result.wall_time:.2f} s wall ({outcome.result.reason}); interlock {s['hardware']['interlock']}")

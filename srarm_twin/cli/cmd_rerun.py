@@ -42,9 +42,10 @@ def run(args: argparse.Namespace) -> int:
     out = args.out or args.log.resolve().parent.with_name(args.log.resolve().parent.name + "-rerun")
     if out.resolve() == args.log.resolve().parent:
         raise ValueError(f"--out {out} is the original run's folder; choose another")
+    live = live_from_args(args)
     out = claimed(claim_folder(out, force=args.force))
     config = rerun_config(args.log, out, plots=not args.no_plots, params=args.params or args.preset)
-    status = execute(config, live_from_args(args))
+    status = execute(config, live)
     if args.check:
         before = load_run(args.log, topics=["/srarm/command"])["/srarm/command"]["volts"]
         after = load_run(out / "run.mcap", topics=["/srarm/command"])["/srarm/command"]["volts"]

@@ -105,8 +105,9 @@ def run(args: argparse.Namespace) -> int:
         from ..render_gl import backend
 
         backend()  # no usable GL backend: say so before the run, not after it
+    live = live_from_args(args)   # a bad --live-rate is refused before the output folder is claimed
     config = config_from_args(args)
-    status = execute(config, live_from_args(args))
+    status = execute(config, live)
     if getattr(args, "video", False):
         import sys
 

@@ -54,8 +54,9 @@ class LiveClient:
         if self.stall_after is not None:
             sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
         sock.connect((host, int(port)))
+        # no keepalive pings: a stalled client would miss the pongs and close the connection itself
         return connect(self.url, sock=sock, subprotocols=SUBPROTOCOLS, compression=None, max_size=None,
-                       max_queue=4)
+                       max_queue=4, ping_interval=None)
 
     def _run(self) -> None:
         from websockets.exceptions import ConnectionClosed

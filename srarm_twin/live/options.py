@@ -94,6 +94,8 @@ def live_summary_line(report: Mapping[str, Any]) -> str:
     """One line for the end of a run from LiveView.report() (summary.json's "live")."""
     line = (f"live view {report['url']}: {report['published']} of {report['frames']} frames published, "
             f"{report['dropped']} dropped, {report['viewers']} viewer(s)")
+    if report.get("stuck_viewer"):
+        line += "; a viewer stopped reading (the server dropped its oldest messages)"
     behind = report.get("pacing", {}).get("behind")
     if behind:
         line += f"; {behind} tick(s) a period or more behind wall-clock time"

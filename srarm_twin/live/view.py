@@ -119,16 +119,21 @@ class LiveView:
         self._channels = self._open(reference, state, truth)
         self._running = False   # between a run's first record() and its stopped()
         self._listener = _listener(fox_sdk, stop=options.stop, running=lambda: self._running)
-        self._server = fox_sdk.start_server(name=name, host=options.host, port=options.port, context=self._context,
-                                            server_listener=self._listener,
-                                            capabilities=[fox_sdk.Capability.Parameters] if options.stop else [],
-                                            message_backlog_size=options.backlog)
+        try:
+            self._server = fox_sdk.start_server(
+                name=name, host=options.host, port=options.port, context=self._context,
+                server_listener=self._listener, capabilities=[fox_sdk.Capability.Parameters] if options.stop else [],
+                message_backlog_size=options.backlog)
+        except RuntimeError as exc:  # the SDK's FoxgloveError: port in use, no such address, ...
+            raise OSError(f"live view: cannot listen on {options.host}:{options.port} ({exc}); "
+                          "choose another --live port (0: any free one)") from None
         self.port = self._server.port
         self.url = f"ws://{options.host if ':' not in options.host else f'[{options.host}]'}:{self.port}"
         stream = sys.stderr if stream is None else stream
         if not options.loopback:
             stream.write(f"!!! live view listening on {self.url} BEYOND THIS MACHINE: anyone who can reach "
-                         "this address can watch the run (read-only). Use 127.0.0.1 to keep it local.\n")
+                         "this address can watch the run" + (" and stop it" if options.stop else " (read-only)")
+                         + ". Use 127.0.0.1 to keep it local.\n")
         stream.write(f"live view: {self.url} at {1.0 / (self.period * self.stride):g} Hz "
                      "(Foxglove: Open connection > Foxglove WebSocket)"
                      + (f"; a viewer may stop the run (parameter {STOP_PARAMETER} = true)" if options.stop else "")
@@ -140,6 +145,7 @@ class LiveView:
         self.frames = self.dropped = self.published = 0
         self._next_scene = 0
         self._closed = False
+        self.stuck_viewer = False
         self._done = threading.Event()
         self.error: BaseException | None = None
         self._thread = threading.Thread(target=self._publish_forever, name="srarm-live", daemon=True)
@@ -248,10 +254,15 @@ class LiveView:
     # -- lifecycle ------------------------------------------------------------------------------
     #: s the server stays up after the last message, so it reaches the viewers (the SDK has no flush)
     LINGER = 0.25
+    #: s close() waits for the server to stop: it waits for every viewer's queue to drain, which
+    #: a viewer that does not read never lets happen
+    STOP_WAIT = 2.0
 
     def close(self) -> None:
         """Publish what is queued (the stop included), stop the publisher and, LINGER s later
-        when a viewer is connected, the server; harmless twice."""
+        when a viewer is connected, the server: waited for STOP_WAIT s at most (a viewer that
+        does not read holds it; its connection then goes when the process ends, and
+        report()["stuck_viewer"] says so). Harmless twice."""
         if self._closed:
             return
         self._closed = True
@@ -259,7 +270,10 @@ class LiveView:
         self._thread.join(timeout=5.0)
         if self._listener.viewers:
             time.sleep(self.LINGER)
-        self._server.stop()
+        stopping = threading.Thread(target=self._server.stop, name="srarm-live-stop", daemon=True)
+        stopping.start()
+        stopping.join(self.STOP_WAIT)
+        self.stuck_viewer = stopping.is_alive()
 
     def report(self) -> dict[str, Any]:
         """What the view did: frames due, published, dropped (the publisher was QUEUE_FRAMES
@@ -268,7 +282,7 @@ class LiveView:
         return {"url": self.url, "rate_hz": 1.0 / (self.period * self.stride), "stride": self.stride,
                 "frames": self.frames, "published": self.published, "dropped": self.dropped,
                 "viewers": len(self._listener.viewers), "backlog": self.options.backlog,
-                "stop_requests": len(self._listener.stop_requests),
+                "stop_requests": len(self._listener.stop_requests), "stuck_viewer": self.stuck_viewer,
                 "error": None if self.error is None else f"{type(self.error).__name__}: {self.error}"}
 
     def __enter__(self) -> LiveView:
