@@ -43,7 +43,7 @@ from typing import Any
 import numpy.typing as npt
 
 from .clock import Clock
-from .daq import DAQError, VoltageRange
+from .daq import DAQError, VoltageRange, check_silence
 from .paced import PacedDAQ
 from .url import ParsedURL
 
@@ -91,6 +91,7 @@ class ComediDAQ(PacedDAQ):
             raise DAQError(f"clock must be 'device' or 'software', got {clock!r}")
         if ao_gain == 0:
             raise DAQError("ao_gain must not be 0")
+        check_silence(url or f"comedi://{path}", "timeout", timeout, rate=rate)
         self.lib, self.path = lib, path
         self.url = url or f"comedi://{path}"
         self.ai, self.ao, self.aref_name = ai, ao, aref

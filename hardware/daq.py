@@ -28,6 +28,33 @@ class DAQError(OSError):
     """A DAQ could not be opened, read or written."""
 
 
+#: The longest either side of a bench may go without hearing the other before it acts, s: the
+#: host waiting for a sample (`timeout` of the device-paced DAQs) and the serial bridge waiting
+#: for a command before its watchdog sets 0 V (`watchdog_ms`, also the firmware's
+#: WATCHDOG_MS_MAX). It bounds how long a dead or hung host leaves the output driven: the
+#: lab-arm twin at the full 10 V moves 0.24 rad in the default 50 ms from rest, 1.3 rad in
+#: 250 ms and 2.7 rad (into its end stop) in 500 ms; past that a "watchdog" protects nothing.
+#: 500 ms is 500 control periods at 1 kHz: room for a host starved on a loaded machine.
+MAX_SILENCE_S = 0.5
+
+
+def check_silence(url: str, name: str, value: float, *, rate: float, unit: str = "s") -> float:
+    """value (in `unit`, "s" or "ms") when it lies within [2 control periods, MAX_SILENCE_S]:
+    shorter trips on every tick's ordinary jitter, longer leaves a silent side driving the arm;
+    DAQError naming the range otherwise. rate: the control rate, Hz."""
+    if not (0 < rate < float("inf")):
+        raise DAQError(f"{url}: rate must be a finite number of Hz > 0, got {rate!r}")
+    scale = 1e3 if unit == "ms" else 1.0
+    low, high = 2 * scale / rate, MAX_SILENCE_S * scale
+    if low > high:
+        raise DAQError(f"{url}: at {rate:g} Hz no {name} fits between 2 control periods and {high:g} {unit}; "
+                       f"use a rate of at least {2 / MAX_SILENCE_S:g} Hz")
+    if not (low <= value <= high):
+        raise DAQError(f"{url}: {name} must be within [{low:g}, {high:g}] {unit} (2 control periods at "
+                       f"{rate:g} Hz to the {high:g} {unit} any side may go unheard), got {value!r}")
+    return value
+
+
 @dataclass(frozen=True)
 class VoltageRange:
     """A closed interval of volts, [low, high]."""
@@ -81,10 +108,16 @@ class DAQ(abc.ABC):
         self._check_open()
         self._write(volts)
 
-    def safe_state(self) -> None:
-        """Put the output in its safe state, 0 V. Harmless after close."""
+    def safe_state(self) -> bool | None:
+        """Put the output in its safe state, 0 V. Harmless after close.
+
+        Returns True when the device confirmed its output is at 0 V (it reads it back), None
+        when 0 V was written but this DAQ cannot read its output back, False when it could not
+        be sent (the link is lost: only the device's own watchdog can set it). Raises
+        DAQError when the device is there but did not confirm it."""
         if not self._closed:
             self._write(0.0)
+        return None
 
     def close(self) -> None:
         """Output to 0 V, then release the device. Calling it twice is harmless."""

@@ -7,7 +7,8 @@
 It is the same state machine as `hardware/firmware/srarm_bridge/srarm_bridge.ino`, kept in
 step with it by hand (the wire format by the shared test vectors). The analog front end is
 anything with `sample() -> volts` and `apply(volts)`. The output is 0 V and disabled until
-Start, after Stop, when the watchdog trips (no valid Command for watchdog_ms) and on a sensor
+Start, after Stop, when the watchdog trips (no valid Command for watchdog_ms, which a Hello
+sets and `protocol.WATCHDOG_MS_MAX` bounds) and on a sensor
 fault (the reading within one ADC code of a rail, or not a number, for `sensor_fault_samples`
 samples in a row: a potentiometer past its electrical range, an open wiper or an unplugged
 sensor, which the front end's pull-up puts on the positive rail); both latch until the next
@@ -21,8 +22,8 @@ from dataclasses import dataclass
 from typing import Protocol
 
 from .framing import FrameError, FrameSplitter, unframe
-from .protocol import (NO_TICK, Command, Fault, FaultCode, Flags, Hello, Info, Message, ProtocolError, Sample,
-                       Start, Status, Stop, decode, encode, seq_gap)
+from .protocol import (NO_TICK, WATCHDOG_MS_MAX, Command, Fault, FaultCode, Flags, Hello, Info, Message,
+                       ProtocolError, Sample, Start, Status, Stop, decode, encode, seq_gap)
 
 
 class FrontEnd(Protocol):
@@ -59,6 +60,8 @@ class BridgeDevice:
                  firmware: tuple[int, int] = (1, 0), sensor_fault_samples: int = SENSOR_FAULT_SAMPLES) -> None:
         if sensor_fault_samples < 1:
             raise ValueError(f"sensor_fault_samples must be >= 1, got {sensor_fault_samples!r}")
+        if not (isinstance(watchdog_ms, int) and 1 <= watchdog_ms <= WATCHDOG_MS_MAX):
+            raise ValueError(f"watchdog_ms must be an integer in [1, {WATCHDOG_MS_MAX}] ms, got {watchdog_ms!r}")
         self.front_end = front_end
         self.send_bytes = send
         self.period_us = period_us
@@ -131,6 +134,12 @@ class BridgeDevice:
         return cls(max(self.tick, 0), self.last_ain, self.output,
                    self.cmd_tick, self._flags() & ~Flags.OVERRUN, min(self.stats.rx_bad + self.stats.rx_lost, 0xFFFF))
 
+    def power_off(self) -> None:
+        """The device stops: output 0 V and disabled, streaming off (as Stop, answering nothing)."""
+        self.started = False
+        self._set_output(0.0)
+        self.cmd_tick = NO_TICK
+
     # -- host -> device ----------------------------------------------------------------------------
     def receive(self, data: bytes) -> None:
         """Handle bytes from the host (any chunking)."""
@@ -160,7 +169,7 @@ class BridgeDevice:
             if msg.period_us:
                 self.period_us = msg.period_us
             if msg.watchdog_ms:
-                self.watchdog_ms = msg.watchdog_ms
+                self.watchdog_ms = min(msg.watchdog_ms, WATCHDOG_MS_MAX)
             self._send(Info(self.firmware[0], self.firmware[1], self.period_us, self.watchdog_ms,
                             self.adc_bits, self.dac_bits, round(self.full_scale * 1000)))
         elif isinstance(msg, Start):

@@ -5,7 +5,8 @@
   wire = inj.outgoing(frame_bytes, time_s)     # b"" when dropped; bits flipped; cut short
 
 Rates are per frame, device -> host (drop, flip, truncate) and host -> device (rx_drop,
-rx_flip). Events are at device time in seconds: burst=T:N drops the N frames sent from T on;
+rx_flip). Events are at device time in seconds, which the emulator counts from the host's
+Start (`srarm_twin.emulator`): burst=T:N drops the N frames sent from T on;
 stall=T:D sends and receives nothing for D seconds from T (the device hangs; its output holds);
 disconnect=T[:V] makes the sensor read V volts (default the positive rail) from T on, like an
 open wiper (at a rail, the device reports a sensor fault after `device.SENSOR_FAULT_SAMPLES`
@@ -48,6 +49,15 @@ class FaultSpec:
             p = getattr(self, name)
             if not (0.0 <= p < 1.0):
                 raise FaultSpecError(f"{name} must be a probability in [0, 1), got {p!r}")
+        for name in _EVENTS:
+            value = getattr(self, name)
+            t = value[0] if isinstance(value, tuple) else value
+            if t is not None and not (0.0 <= t < float("inf")):
+                raise FaultSpecError(f"{name}: the time must be >= 0 s from the host's Start, got {t!r}")
+        if self.burst is not None and not self.burst[1] >= 1:
+            raise FaultSpecError(f"burst: the count must be >= 1 frame, got {self.burst[1]!r}")
+        if self.stall is not None and not (0.0 < self.stall[1] < float("inf")):
+            raise FaultSpecError(f"stall: the duration must be > 0 s, got {self.stall[1]!r}")
 
     @classmethod
     def parse(cls, text: str | None) -> FaultSpec:

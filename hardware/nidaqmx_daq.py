@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy.typing as npt
 
-from .daq import DAQError, VoltageRange
+from .daq import DAQError, VoltageRange, check_silence
 from .paced import PacedDAQ
 from .url import ParsedURL
 
@@ -61,6 +61,7 @@ class NIDAQ(PacedDAQ):
             raise DAQError(f"terminal must be one of {', '.join(TERMINALS)}, got {terminal!r}")
         if ao_timing not in ("on_demand", "hwtsp"):
             raise DAQError(f"ao_timing must be 'on_demand' or 'hwtsp', got {ao_timing!r}")
+        check_silence(url or f"nidaqmx://{device}", "timeout", timeout, rate=rate)
         nidaqmx = self._ni = _nidaqmx()
         from nidaqmx.constants import TerminalConfiguration
         from nidaqmx.stream_readers import AnalogSingleChannelReader

@@ -12,7 +12,7 @@ Info (answers Hello), Sample (every tick while started), Status (answers Stop), 
 The device owns the clock: after Start it samples the ADC every period, sends a Sample
 with its tick count, and applies each Command on arrival. Its watchdog sets the output to
 0 V (and latches WATCHDOG until the next Start) when no valid Command came for
-`watchdog_ms`. Layouts (bytes after the header):
+`watchdog_ms`, at most `WATCHDOG_MS_MAX` (a longer one in a Hello is held to it). Layouts (bytes after the header):
 
   Hello    0x01  period_us u32, watchdog_ms u16                          6
   Start    0x02  -                                                       0
@@ -34,10 +34,14 @@ import struct
 from dataclasses import dataclass
 from typing import ClassVar
 
+from .daq import MAX_SILENCE_S
 from .framing import frame
 
 VERSION = 1
 HEADER = struct.Struct("<BBH")
+#: The longest device watchdog, ms (`daq.MAX_SILENCE_S`; the firmware's WATCHDOG_MS_MAX): the
+#: device holds a Hello's longer one to this, and reports what it took in its Info.
+WATCHDOG_MS_MAX = round(MAX_SILENCE_S * 1000)
 #: cmd_tick of a Sample before any Command was applied.
 NO_TICK = 0xFFFFFFFF
 
@@ -73,7 +77,10 @@ class Message:
     BODY: ClassVar[struct.Struct]
 
     def body(self) -> bytes:
-        return self.BODY.pack(*astuple_shallow(self))
+        try:
+            return self.BODY.pack(*astuple_shallow(self))
+        except struct.error as exc:  # a field beyond its wire type (u16, u32, ...)
+            raise ProtocolError(f"{self!r} does not fit the {type(self).__name__} layout: {exc}") from None
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,9 @@
                          on_event=logger.event, estop=estop)
 
 A trip ends the run: the loop puts the output at 0 V, logs the reason and stops.
-`SafetyStage` only clamps and refuses NaN; `SafetySupervisor` is the full supervisor of a
+`SafetyStage` is the command policy of every run (twin, validation, hardware): NaN, ±inf
+and commands beyond ±`SafetyLimits.command_bound` trip, finite commands beyond the output
+range are clamped and counted; `SafetySupervisor` is the full supervisor of a
 hardware run: clamp and slew limit (also on (B,) batches), soft angle limits in sensor volts,
 sensor plausibility (NaN, out of range, stuck at a rail, a jump no arm can make in one tick),
 a deadline watchdog on the time between measurements, and an e-stop.
@@ -40,39 +42,88 @@ class SafetyTrip(RuntimeError):
 
 
 class SafetyStage:
-    """Clamp every command into the DAQ's output range; refuse non-finite readings."""
+    """The command policy of every run, twin and hardware alike, and the finite-reading check.
 
-    def __init__(self, output_range: VoltageRange = VoltageRange()) -> None:
+    A command that is not a number, infinite, or beyond ±command_bound V (a broken law, not a
+    saturated one) trips: the run stops at 0 V with the reason. A finite command beyond the
+    output range is clamped into it, counted (`clamped`, ticks) and, the first time, reported
+    to on_event (kind "safety"). command_bound: V, default `SafetyLimits.command_bound`.
+    on_event: hook(tick, kind, reason, detail), e.g. RunLogger.event; each trip is reported
+    there (kind "trip") before it is raised.
+    """
+
+    def __init__(self, output_range: VoltageRange = VoltageRange(), *, command_bound: float | None = None,
+                 on_event: EventHook | None = None) -> None:
         self.output_range = output_range
-        self.clamped = 0  # ticks on which a command was clamped
+        self.command_bound = SafetyLimits.command_bound if command_bound is None else float(command_bound)
+        if not (self.command_bound >= max(abs(output_range.low), abs(output_range.high))):
+            raise ValueError(f"command_bound must be a number of volts >= the output range's largest |end| "
+                             f"({max(abs(output_range.low), abs(output_range.high)):g} V), got {command_bound!r}")
+        self.on_event = on_event
+        self.reset()
 
     def reset(self) -> None:
-        self.clamped = 0
+        self.clamped = 0  # ticks on which a command was clamped
+        self.trips: list[SafetyTrip] = []
+
+    def counts(self) -> dict[str, int]:
+        """What the stage did: ticks clamped, trips."""
+        return {"clamped": self.clamped, "trips": len(self.trips)}
+
+    def trip(self, tick: int, reason: str, detail: str = "") -> SafetyTrip:
+        """Record and report a trip; the caller raises what this returns."""
+        trip = SafetyTrip(reason, tick, detail)
+        self.trips.append(trip)
+        if self.on_event is not None:
+            self.on_event(tick, "trip", reason, detail)
+        return trip
+
+    def _event(self, tick: int, kind: str, reason: str, detail: str) -> None:
+        if self.on_event is not None:
+            self.on_event(tick, kind, reason, detail)
 
     def check_measurement(self, tick: int, volts: float | np.ndarray) -> None:
         """Raise SafetyTrip when the reading is not a finite number."""
         if isinstance(volts, float):
             if volts - volts != 0.0:  # NaN or ±inf (a float fast path: this runs every tick)
-                raise SafetyTrip("sensor reading is not finite", tick, f"read {volts!r}")
+                raise self.trip(tick, "sensor reading is not finite", f"read {volts!r}")
         elif not np.all(np.isfinite(volts)):
-            raise SafetyTrip("sensor reading is not finite", tick, f"read {volts!r}")
+            raise self.trip(tick, "sensor reading is not finite", f"read {volts!r}")
+
+    def _refuse(self, tick: int, volts: npt.ArrayLike) -> SafetyTrip:
+        """The trip for a command outside ±command_bound (NaN and ±inf included)."""
+        v = np.asarray(volts, dtype=float)
+        bad = v[~(np.abs(v) <= self.command_bound)] if v.ndim else v.reshape(1)
+        first = float(bad[0])
+        which = "NaN" if first != first else "infinite" if not np.isfinite(first) else "absurd"
+        return self.trip(tick, f"controller command is {which}",
+                         f"{first!r} V (a command must be finite and within ±{self.command_bound:g} V; "
+                         f"within it, beyond [{self.output_range.low:g}, {self.output_range.high:g}] V, "
+                         "it is clamped)")
+
+    def _note_clamp(self, tick: int, volts: npt.ArrayLike) -> None:
+        self.clamped += 1
+        if self.clamped == 1:
+            self._event(tick, "safety", "command clamped", f"{_fmt(volts)} V into "
+                        f"[{self.output_range.low:g}, {self.output_range.high:g}] V (first time; counted after)")
 
     def filter_command(self, tick: int, volts: npt.ArrayLike) -> float | np.ndarray:
-        """Return the command clamped into the output range; NaN trips."""
+        """Return the command clamped into the output range; trips on NaN, ±inf and beyond
+        ±command_bound."""
         low, high = self.output_range.low, self.output_range.high
         if isinstance(volts, float):
-            if volts != volts:
-                raise SafetyTrip("controller command is NaN", tick)
+            if not (-self.command_bound <= volts <= self.command_bound):  # NaN fails too
+                raise self._refuse(tick, volts)
             if volts < low or volts > high:
-                self.clamped += 1
+                self._note_clamp(tick, volts)
                 return low if volts < low else high
             return volts
         v = np.asarray(volts, dtype=float)
-        if np.isnan(v).any():
-            raise SafetyTrip("controller command is NaN", tick)
+        if not np.all(np.abs(v) <= self.command_bound):
+            raise self._refuse(tick, v)
         out = np.clip(v, low, high)
         if np.any(out != v):
-            self.clamped += 1
+            self._note_clamp(tick, v)
         return out
 
 
@@ -90,6 +141,13 @@ class SafetyLimits:
         two readings trips (None: off). The default 2000 V/s is 2 V per 1 ms tick: 630
         rad/s at the link at 3.18 V/rad, twice a 3200 rpm motor with no gear at all.
     watchdog: the longest wall time between two measurements, s (None: off).
+    command_bound: a command beyond ±command_bound V (or NaN, ±inf) is a broken controller,
+        not a saturated one: it trips, on the twin as on hardware (`SafetyStage`). 1000 V is
+        100× the ±10 V seam, far above any law that merely saturates.
+    max_loss_rate, loss_window: stop when more than max_loss_rate of the frames of the last
+        loss_window device ticks were lost, in either direction (a DAQ with a link: serial://;
+        host -> device as the device counts it); None: off. 5 % of 1000 ticks: a link that
+        loses one command in 20 no longer controls the arm it claims to.
     """
 
     output_range: VoltageRange = VoltageRange()
@@ -101,8 +159,17 @@ class SafetyLimits:
     stuck_ticks: int | None = None
     max_rate: float | None = None
     watchdog: float | None = None
+    command_bound: float = 1000.0
+    max_loss_rate: float | None = 0.05
+    loss_window: int = 1000
 
     def __post_init__(self) -> None:
+        if not (self.command_bound > 0 and np.isfinite(self.command_bound)):
+            raise ValueError(f"command_bound must be a finite number of volts > 0, got {self.command_bound!r}")
+        if self.max_loss_rate is not None and not (0 < self.max_loss_rate < 1):
+            raise ValueError(f"max_loss_rate must be a fraction in (0, 1) or None, got {self.max_loss_rate!r}")
+        if not (isinstance(self.loss_window, int) and self.loss_window >= 10):
+            raise ValueError(f"loss_window must be an integer >= 10 ticks, got {self.loss_window!r}")
         if self.slew is not None and not (self.slew > 0):
             raise ValueError(f"slew limit must be > 0 V/s or None, got {self.slew!r}")
         if self.soft_limits is not None:
@@ -133,7 +200,8 @@ class SafetyLimits:
                 "soft_limits": list(self.soft_limits) if self.soft_limits else None,
                 "input_range": rng(self.input_range), "range_margin": self.range_margin,
                 "rail_margin": self.rail_margin, "stuck_ticks": self.stuck_ticks,
-                "max_rate": self.max_rate, "watchdog": self.watchdog}
+                "max_rate": self.max_rate, "watchdog": self.watchdog, "command_bound": self.command_bound,
+                "max_loss_rate": self.max_loss_rate, "loss_window": self.loss_window}
 
 
 class SafetySupervisor(SafetyStage):
@@ -148,20 +216,17 @@ class SafetySupervisor(SafetyStage):
 
     def __init__(self, limits: SafetyLimits, *, period: float, on_event: EventHook | None = None,
                  estop: object | None = None, now: Callable[[], float] = time.monotonic) -> None:
-        super().__init__(limits.output_range)
         if not (period > 0):
             raise ValueError(f"period must be > 0 s, got {period!r}")
         self.limits = limits
         self.period = float(period)
-        self.on_event = on_event
         self.estop = estop
         self.now = now
-        self.reset()
+        super().__init__(limits.output_range, command_bound=limits.command_bound, on_event=on_event)
 
     def reset(self) -> None:
         super().reset()
         self.slew_limited = 0
-        self.trips: list[SafetyTrip] = []
         self._last_y: np.ndarray | float | None = None
         self._last_k: int | None = None
         self._last_t: float | None = None
@@ -170,20 +235,7 @@ class SafetySupervisor(SafetyStage):
         self._rail_run = 0
 
     def counts(self) -> dict[str, int]:
-        return {"clamped": self.clamped, "slew_limited": self.slew_limited, "trips": len(self.trips)}
-
-    # -- trips ------------------------------------------------------------------------------
-    def trip(self, tick: int, reason: str, detail: str = "") -> SafetyTrip:
-        """Record and report a trip; the caller raises what this returns."""
-        trip = SafetyTrip(reason, tick, detail)
-        self.trips.append(trip)
-        if self.on_event is not None:
-            self.on_event(tick, "trip", reason, detail)
-        return trip
-
-    def _event(self, tick: int, kind: str, reason: str, detail: str) -> None:
-        if self.on_event is not None:
-            self.on_event(tick, kind, reason, detail)
+        return {**super().counts(), "slew_limited": self.slew_limited}
 
     # -- the loop's calls -------------------------------------------------------------------
     def check_measurement(self, tick: int, volts: float | np.ndarray) -> None:
@@ -263,11 +315,7 @@ class SafetySupervisor(SafetyStage):
         """Clamp into the output range, then limit the slew from the last command written."""
         if isinstance(volts, float) and (self._last_u is None or isinstance(self._last_u, float)):
             return self._filter_scalar(tick, volts)
-        clamped_before = self.clamped
         u = super().filter_command(tick, volts)
-        if self.clamped > clamped_before and self.clamped == 1:
-            self._event(tick, "safety", "command clamped", f"{_fmt(volts)} V into "
-                        f"[{self.output_range.low:g}, {self.output_range.high:g}] V (first time; counted after)")
         slew = self.limits.slew
         if slew is not None:
             if self._last_u is None:
@@ -294,15 +342,12 @@ class SafetySupervisor(SafetyStage):
     def _filter_scalar(self, tick: int, volts: float) -> float:
         """filter_command for one float command in plain Python; the same result and events."""
         low, high = self.output_range.low, self.output_range.high
-        if volts != volts:
-            raise SafetyTrip("controller command is NaN", tick)
+        if not (-self.command_bound <= volts <= self.command_bound):  # NaN fails too
+            raise self._refuse(tick, volts)
         u = volts
         if u < low or u > high:
-            self.clamped += 1
+            self._note_clamp(tick, volts)
             u = low if u < low else high
-            if self.clamped == 1:
-                self._event(tick, "safety", "command clamped", f"{_fmt(volts)} V into [{low:g}, {high:g}] V "
-                            "(first time; counted after)")
         slew = self.limits.slew
         if slew is not None:
             if self._last_u is None:

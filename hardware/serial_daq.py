@@ -16,19 +16,22 @@ command, whatever the host does.
 
 URL options: baud (default 2000000; ignored by USB CDC and ptys), rate (Hz, 1000),
 watchdog_ms (50), losses (consecutive lost frames that stop a run, 5), timeout (s without
-a sample that stops a run, 0.05), hello_timeout (s, 1.0).
+a sample that stops a run, 0.05), hello_timeout (s, 1.0). watchdog_ms and timeout must lie
+within [2 control periods, `daq.MAX_SILENCE_S`] (2-500 ms at 1 kHz): see there why. A hardware
+run also stops when the link loses more than `SafetyLimits.max_loss_rate` of its frames in
+either direction (`supervise_link`, `LossMonitor`).
 """
 
 from __future__ import annotations
 
 import time
-from collections import Counter
+from collections import Counter, deque
 from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy.typing as npt
 
-from .daq import DAQError, VoltageRange
+from .daq import DAQError, VoltageRange, check_silence
 from .device import SENSOR_FAULT_SAMPLES
 from .link import Link, LinkLost
 from .paced import PacedDAQ
@@ -54,8 +57,14 @@ class SerialDAQ(PacedDAQ):
     def __init__(self, port: Any, *, url: str = "serial://", rate: float = 1000.0, watchdog_ms: int = 50,
                  losses: int = 5, timeout: float = 0.05, hello_timeout: float = 1.0,
                  confirm_timeout: float = 0.2, keep_frames: bool = False) -> None:
-        if losses < 1:
-            raise ValueError(f"losses must be >= 1 frame, got {losses!r}")
+        if not (isinstance(losses, int) and losses >= 1):
+            raise DAQError(f"{url}: losses must be an integer >= 1 frame, got {losses!r}")
+        check_silence(url, "watchdog_ms", watchdog_ms, rate=rate, unit="ms")
+        check_silence(url, "timeout", timeout, rate=rate)
+        if rate > 1e6:
+            raise DAQError(f"{url}: rate must be at most 1000000 Hz (a period of 1 µs), got {rate!r}")
+        if not (0 < hello_timeout <= 60):
+            raise DAQError(f"{url}: hello_timeout must be within (0, 60] s, got {hello_timeout!r}")
         self.url = url
         self.link = Link(port, name=url)
         if keep_frames:  # every accepted payload, from the handshake on (tests, diagnostics)
@@ -70,6 +79,7 @@ class SerialDAQ(PacedDAQ):
         self.faults: list[Fault] = []
         self.latency = Counter()        # ticks by which each applied command was late (0 = on time)
         self.device_rx_errors = 0
+        self.loss: LossMonitor | None = None   # the supervisor's loss-rate limit (supervise_link)
         self._tick = 0
         self._commanded = False
         try:
@@ -97,6 +107,9 @@ class SerialDAQ(PacedDAQ):
                 if msg.period_us != period_us:
                     raise DAQError(f"{self.url}: device runs at period {msg.period_us} µs, "
                                    f"asked for {period_us} µs (rate {self.rate:g} Hz)")
+                if msg.watchdog_ms != self.watchdog_ms:
+                    raise DAQError(f"{self.url}: device took a watchdog of {msg.watchdog_ms} ms, asked for "
+                                   f"{self.watchdog_ms} ms; flash the firmware of this release (hardware/firmware/)")
                 return msg
             if isinstance(msg, Fault) and msg.code == FaultCode.BAD_VERSION:
                 raise DAQError(f"{self.url}: device refused protocol version {VERSION}; "
@@ -172,6 +185,11 @@ class SerialDAQ(PacedDAQ):
             elif isinstance(msg, Fault):
                 self._note_fault(msg)
 
+    def supervise_link(self, max_rate: float | None, window: int) -> None:
+        """Stop the run (LinkFault) when more than max_rate of the last `window` device ticks'
+        frames were lost, either way (None: off); from `SafetyLimits.max_loss_rate`."""
+        self.loss = None if max_rate is None else LossMonitor(max_rate, window, self.url)
+
     def _check_gap(self, gap: int) -> None:
         if gap >= self.loss_limit:
             raise LinkFault(f"{gap} consecutive frames lost (limit {self.loss_limit})", self._tick + 1,
@@ -181,6 +199,8 @@ class SerialDAQ(PacedDAQ):
     def _note_sample(self, s: Sample) -> None:
         self.last = s
         self.device_rx_errors = s.rx_errors
+        if self.loss is not None and self._running:
+            self.loss.note(s.tick, self.link.stats.lost, s.rx_errors)
         if s.cmd_tick != NO_TICK and s.tick > 0:
             self.latency[max(0, s.tick - 1 - s.cmd_tick)] += 1
         if s.flags & Flags.WATCHDOG and self._commanded:
@@ -202,18 +222,20 @@ class SerialDAQ(PacedDAQ):
         if self._running:
             self._commanded = True
 
-    def safe_state(self) -> None:
-        """Command 0 V and wait until the device's next frame shows 0 V on its output.
+    def safe_state(self) -> bool:
+        """Command 0 V and wait until the device's next frame shows 0 V on its output: True.
 
-        When the link is already lost this returns: the device's watchdog sets 0 V on its own.
-        DAQError when the device is alive but does not confirm within confirm_timeout."""
+        False when the link is already lost (the device's watchdog sets 0 V on its own) or the
+        DAQ is closed. DAQError when the device is alive but does not confirm within
+        confirm_timeout."""
         if self._closed or self.link.is_lost:
-            return
+            return False
         if not self._running:
             if not self._stop_confirmed(self.confirm_timeout):
                 raise DAQError(f"{self.url}: device did not confirm Stop (0 V) within "
                                f"{self.confirm_timeout * 1e3:.0f} ms")
-            return
+            return True
+
         def accept(msg: Any) -> bool | None:
             if isinstance(msg, Sample):
                 self.last = msg
@@ -224,7 +246,7 @@ class SerialDAQ(PacedDAQ):
 
         if self._until_answered(lambda: Command(self._tick, 0.0), accept, timeout=self.confirm_timeout,
                                 resend_every=0.005):
-            return
+            return True
         raise DAQError(f"{self.url}: device did not confirm 0 V within {self.confirm_timeout * 1e3:.0f} ms")
 
     def _stop_confirmed(self, timeout: float) -> bool:
@@ -277,6 +299,37 @@ class SerialDAQ(PacedDAQ):
                 "faults": [(int(f.code), f.tick) for f in self.faults]}
 
 
+class LossMonitor:
+    """Frames lost per direction over the last `window` device ticks; LinkFault past max_rate.
+
+    down: frames the host missed (its sequence gaps); up: the host's frames the device found
+    lost or bad (each Sample's rx_errors, a count that saturates at 65535, which stops the run
+    too: past it the device can no longer tell). Checked once a whole window has passed."""
+
+    def __init__(self, max_rate: float, window: int, url: str) -> None:
+        self.max_rate, self.window, self.url = float(max_rate), int(window), url
+        self._ring: deque[tuple[int, int, int]] = deque(maxlen=self.window + 1)
+        self.worst = 0.0   # the highest windowed rate seen, either way
+
+    def note(self, tick: int, down: int, up: int) -> None:
+        ring = self._ring
+        ring.append((tick, down, up))
+        t0, d0, u0 = ring[0]
+        span = tick - t0
+        if span < self.window:
+            return
+        for way, lost in (("device -> host", down - d0), ("host -> device", up - u0)):
+            rate = lost / span
+            self.worst = max(self.worst, rate)
+            if rate > self.max_rate:
+                raise LinkFault(f"the link lost {100 * rate:.1f} % of its frames {way} over the last {span} ticks "
+                                f"(limit {100 * self.max_rate:g} %)", tick,
+                                f"{self.url}: {lost} frames lost or bad; a link this poor no longer controls the arm")
+        if up >= 0xFFFF:
+            raise LinkFault("the device's count of lost or bad host frames saturated (65535)", tick,
+                            f"{self.url}: it can no longer tell how many commands are lost")
+
+
 def open_serial(url: ParsedURL) -> SerialDAQ:
     """serial:///dev/ttyACM0?baud=2000000&rate=1000&watchdog_ms=50&losses=5&timeout=0.05."""
     try:
@@ -289,12 +342,17 @@ def open_serial(url: ParsedURL) -> SerialDAQ:
     unknown = set(url.options) - known
     if unknown:
         raise DAQError(f"{url.text!r}: unknown option(s) {', '.join(sorted(unknown))}; known: {', '.join(sorted(known))}")
+    baud = url.number("baud", 2000000, integer=True)
     try:
-        port = serial.serial_for_url(url.target, baudrate=int(url.option("baud", "2000000")), timeout=0.005,
+        port = serial.serial_for_url(url.target, baudrate=baud, timeout=0.005,
                                      write_timeout=0.1, exclusive=True)
     except (serial.SerialException, ValueError) as exc:
         raise DAQError(f"cannot open {url.target!r}: {exc}") from exc
-    return SerialDAQ(port, url=url.text, rate=float(url.option("rate", "1000")),
-                     watchdog_ms=int(url.option("watchdog_ms", "50")), losses=int(url.option("losses", "5")),
-                     timeout=float(url.option("timeout", "0.05")),
-                     hello_timeout=float(url.option("hello_timeout", "1.0")))
+    try:
+        return SerialDAQ(port, url=url.text, rate=url.number("rate", 1000.0),
+                         watchdog_ms=url.number("watchdog_ms", 50, integer=True),
+                         losses=url.number("losses", 5, integer=True), timeout=url.number("timeout", 0.05),
+                         hello_timeout=url.number("hello_timeout", 1.0))
+    except BaseException:
+        port.close()
+        raise

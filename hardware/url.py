@@ -30,6 +30,21 @@ class ParsedURL:
     def option(self, name: str, default: str | None = None) -> str | None:
         return self.options.get(name, default)
 
+    def number(self, name: str, default: float, *, integer: bool = False) -> float:
+        """Option `name` as a finite number (an int when integer), `default` when absent;
+        DAQError naming the option and what arrived otherwise (ranges: the backend's)."""
+        text = self.options.get(name)
+        if text is None:
+            return default
+        try:
+            value = int(text) if integer else float(text)
+        except ValueError:
+            value = None
+        if value is None or value != value or value in (float("inf"), float("-inf")):
+            raise DAQError(f"{self.text!r}: option {name} must be {'an integer' if integer else 'a finite number'}, "
+                           f"got {text!r}")
+        return value
+
 
 DAQFactory = Callable[[ParsedURL], DAQ]
 

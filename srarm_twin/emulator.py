@@ -12,8 +12,10 @@ between ticks it services the host's frames as they arrive, so a command that an
 before tick n+1 is due acts over [n, n+1), exactly as in the lockstep loop. Commands that come
 later act one tick late (counted by the device, `late_commands`, and seen by the host in each
 Sample's cmd_tick). Faults (`hardware.faults`) are injected on the wire and in the sensor, at
-device time counted from when serving began (`fault_clock="serve"`) or from the host's first
-Start (`fault_clock="start"`: a fault then hits the run, however long the host took to connect).
+device time counted from the host's first Start (`fault_clock="start"`, the default and the
+CLI's: `stall=1.0:0.5` hangs the device 1.0 s into the run, however long the host took to
+connect; before the Start no timed fault fires), or from when serving began
+(`fault_clock="serve"`: to fault the handshake itself).
 A disconnected sensor reads the rail, so the device reports a sensor fault (SENSOR_FAULT).
 """
 
@@ -71,13 +73,13 @@ class Emulator:
     device watchdog's default (the host's Hello may change it). keep_frames: remember every
     frame offered (for tests). link: also make a symlink at this path to the pty. fifo: serve
     under SCHED_FIFO at this priority where permitted (`fifo_result` says whether it was).
-    fault_clock: "serve" (fault times from when serving began) or "start" (from the host's
-    first Start; before it no timed fault fires).
+    fault_clock: "start" (fault times from the host's first Start; before it no timed fault
+    fires) or "serve" (from when serving began).
     """
 
     def __init__(self, params: TwinParams, *, rate: float = 1000.0, faults: FaultSpec | None = None,
                  seed: int = 0, watchdog_ms: int = 50, keep_frames: bool = False, link: str | None = None,
-                 spin: float = 0.0, fifo: int | None = None, fault_clock: str = "serve") -> None:
+                 spin: float = 0.0, fifo: int | None = None, fault_clock: str = "start") -> None:
         if fault_clock not in ("serve", "start"):
             raise ValueError(f"fault_clock must be 'serve' or 'start', got {fault_clock!r}")
         self.fault_clock = fault_clock
@@ -161,7 +163,8 @@ class Emulator:
 
     # -- the device's clock ---------------------------------------------------------------------------
     def serve(self, duration: float | None = None) -> None:
-        """Run the device until stop(), `duration` s of device time, or an unplug fault."""
+        """Run the device until stop(), `duration` s of device time, or an unplug fault; the
+        output is at 0 V when this returns or raises."""
         if self.fifo is not None:  # the calling thread only (Linux: pid 0 is this thread)
             try:
                 os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.fifo))
@@ -202,6 +205,7 @@ class Emulator:
             raise
         finally:
             clock.stop()
+            self.device.power_off()   # however serving ends, the emulated output ends at 0 V
 
     def _unplug(self) -> None:
         """Close the device's end: the host's next read fails; the device runs on unheard."""

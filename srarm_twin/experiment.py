@@ -27,7 +27,7 @@ from controllers import controller_class, make_controller
 from hardware import DAQ, SafetyStage, open_daq, parse_daq_url
 
 from . import __version__
-from .loop import LoopResult, run_loop
+from .loop import LoopResult, run_loop, signal_name
 from .model import build_spec
 from .params import TwinParams, load_params
 from .plots import plot_run
@@ -161,14 +161,24 @@ def run_experiment(config: RunConfig, *, progress: Callable[[int, int], None] | 
         log_path = out / "run.mcap"
         with RunLogger(log_path, period=prep.period, metadata=run_metadata(prep, daq, config),
                        attachments=attachments) as log:
+            stage = SafetyStage(daq.output_range, on_event=log.event)
             result = run_loop(prep.controller, daq, clock, prep.references,
-                              safety=SafetyStage(daq.output_range), recorder=log, progress=progress)
+                              safety=stage, recorder=log, progress=progress, catch=True)
     summary, plots = summarize_log(log_path, prep, title=f"{prep.scenario.name} on "
                                    f"{prep.params.name if prep.params else daq.url}", plots=config.plots)
-    summary["stop"] = {"reason": result.reason, "detail": result.detail, "ticks": result.ticks}
+    summary["stop"] = stop_summary(result)
+    summary["safety"] = stage.counts()
     summary["wall_time"] = result.wall_time
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     return RunOutcome(out, log_path, summary, result, plots)
+
+
+def stop_summary(result: LoopResult) -> dict[str, Any]:
+    """summary.json's "stop": how the loop ended (reason, detail, ticks, the signal if one
+    stopped it) and what is known of the 0 V commanded at the stop (`loop.SAFE_STATES`)."""
+    return {"reason": result.reason, "detail": result.detail, "ticks": result.ticks,
+            "signal": signal_name(result.signum) if result.signum else None,
+            "zero_volts": result.safe_state, "zero_volts_detail": result.safe_state_detail}
 
 
 def summarize_log(log_path: Path, prep: Prepared, *, title: str, plots: bool = True) -> tuple[dict[str, Any], list[Path]]:

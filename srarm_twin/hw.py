@@ -13,12 +13,13 @@ link count written to the log's /srarm/event topic.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import signal
 import sys
 import time
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
@@ -27,8 +28,8 @@ from hardware import (DAQ, DeviceClock, EStop, OverrunPolicy, RealTimeClock, Saf
                       TuningRequest, open_daq, parse_daq_url, realtime_tuning)
 from hardware.estop import isatty
 
-from .experiment import RunConfig, RunOutcome, prepare, run_metadata, summarize_log
-from .loop import run_loop
+from .experiment import RunConfig, RunOutcome, prepare, run_metadata, stop_summary, summarize_log
+from .loop import describe_error, run_loop
 from .model import build_spec
 from .runlog import RunLogger
 
@@ -59,6 +60,8 @@ class HardwareOptions:
     stuck_ticks: int | None = 200
     max_rate: float | None = 2000.0
     watchdog: float | None = 0.05
+    max_loss_rate: float | None = SafetyLimits.max_loss_rate
+    loss_window: int = SafetyLimits.loss_window
     policy: OverrunPolicy = field(default_factory=OverrunPolicy)
     tuning: TuningRequest = field(default_factory=TuningRequest)
     estop_keys: str | None = "e"
@@ -183,7 +186,8 @@ def run_hardware(config: RunConfig, options: HardwareOptions, *, stream: TextIO 
     out.mkdir(parents=True, exist_ok=True)
     log_path = out / "run.mcap"
     estop = EStop()
-    with open_daq(options.daq) as daq:
+    close_errors: list[str] = []
+    with _closed_quietly(open_daq(options.daq), close_errors) as daq:
         if options.override_interlock:
             stream.write(OVERRIDE_WARNING + "\n")
             stream.flush()
@@ -197,7 +201,10 @@ def run_hardware(config: RunConfig, options: HardwareOptions, *, stream: TextIO 
         limits = SafetyLimits.for_hardware(
             daq.output_range, daq.input_range, slew=options.slew, soft_limits=options.soft_limits,
             stuck_ticks=options.stuck_ticks, max_rate=options.max_rate,
-            watchdog=options.watchdog if realtime else None)
+            watchdog=options.watchdog if realtime else None, max_loss_rate=options.max_loss_rate,
+            loss_window=options.loss_window)
+        if hasattr(daq, "supervise_link"):  # a DAQ with a link (serial://) enforces its loss rate
+            daq.supervise_link(limits.max_loss_rate, limits.loss_window)
         hardware_meta = {"interlock": interlock, "limits": limits.to_dict(), "clock": type(clock).__name__,
                          "policy": dataclasses.asdict(options.policy), "estop_keys": options.estop_keys,
                          "estop_signals": [signal.Signals(s).name for s in options.estop_signals],
@@ -227,17 +234,33 @@ def run_hardware(config: RunConfig, options: HardwareOptions, *, stream: TextIO 
                         log.event(0, "hardware", "tuning", json.dumps(tuning.results, default=str))
                     try:
                         result = run_loop(prep.controller, daq, clock, prep.references, safety=supervisor,
-                                          recorder=Tee(log, live))
+                                          recorder=Tee(log, live), catch=True)
                     finally:
                         report = _hardware_report(clock, supervisor, daq)
                         log.event(min(clock.index, len(prep.references)), "hardware", "counts",
                                   json.dumps(report, default=str))
     summary, plots = summarize_log(log_path, prep, title=f"{prep.scenario.name} on {options.daq}", plots=config.plots)
-    summary["stop"] = {"reason": result.reason, "detail": result.detail, "ticks": result.ticks}
+    summary["stop"] = stop_summary(result)
+    summary["safety"] = supervisor.counts()
     summary["wall_time"] = result.wall_time
-    summary["hardware"] = {"interlock": interlock["status"], "tuning": hardware_meta.get("tuning", {}), **report}
+    summary["hardware"] = {"interlock": interlock["status"], "tuning": hardware_meta.get("tuning", {}), **report,
+                           "close_errors": close_errors}
     (out / "summary.json").write_text(json.dumps(summary, indent=2, default=str) + "\n")
     return HardwareOutcome(out, log_path, summary, result, plots, hardware=report)
+
+
+@contextlib.contextmanager
+def _closed_quietly(daq: DAQ, errors: list[str]) -> Iterator[DAQ]:
+    """The DAQ, closed (0 V again, then released) when the block ends; an error closing it
+    (a device that does not confirm the 0 V once more) goes into errors, so it never hides
+    how the run itself ended (the loop already reported its own 0 V)."""
+    try:
+        yield daq
+    finally:
+        try:
+            daq.close()
+        except Exception as exc:  # noqa: BLE001 - reported in summary.json
+            errors.append(describe_error(exc))
 
 
 def _hardware_report(clock: Any, supervisor: SafetySupervisor, daq: DAQ) -> dict[str, Any]:

@@ -69,7 +69,6 @@ import math
 import os
 import queue
 import signal
-import threading
 import time
 from collections.abc import Mapping
 from pathlib import Path
@@ -80,6 +79,7 @@ import numpy as np
 from . import foxglove
 from .logsink import MODES, open_sink
 from .logwriter import FLOAT, LogWriteError
+from .stopsignals import stop_signals_caught
 
 TOPICS = ("/srarm/reference", "/srarm/measurement", "/srarm/command", "/srarm/controller", "/srarm/twin")
 TRANSFORM_TOPIC = "/srarm/transform"
@@ -187,34 +187,17 @@ def _media_type(name: str, data: str | bytes) -> str:
 
 @contextlib.contextmanager
 def _signals_deferred():
-    """SIGINT and SIGTERM that arrive in the block take effect when it is done, so the stop,
-    the last chunk and the summary are written whole: `stopped` and `close` run after the
-    loop has put its own handlers back, where a signal would otherwise raise
-    KeyboardInterrupt or end the process in the middle. (Main thread only; elsewhere a
-    no-op. Not used per chunk: swapping handlers costs ~0.1 ms, see the module docstring.)"""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
+    """Stop signals (`stopsignals.STOP_SIGNALS`: SIGINT, SIGTERM, SIGHUP, ...) that arrive in
+    the block take effect when it is done, so the stop, the last chunk and the summary are
+    written whole: `stopped` and `close` run after the loop has put its own handlers back,
+    where a signal would otherwise raise or end the process in the middle. (Main thread only;
+    elsewhere a no-op. Not used per chunk: swapping handlers costs ~0.1 ms, see the module
+    docstring.)"""
     caught: list[int] = []
-    previous: dict[int, Any] = {}
-    try:
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            previous[sig] = signal.signal(sig, lambda signum, _frame: caught.append(signum))
-    except BaseException:  # a signal handled just now: nothing was touched yet
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
-        raise
-    try:
+    with stop_signals_caught(lambda signum, _frame: caught.append(signum)):
         yield
-    finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
-        for sig in caught[:1]:  # now act on it as the handler in place would have
-            handler = previous[sig]
-            if callable(handler):
-                handler(sig, None)
-            elif handler == signal.SIG_DFL:
-                os.kill(os.getpid(), sig)
+    for sig in caught[:1]:  # now act on it as the handler in place would have
+        signal.raise_signal(sig)
 
 
 def default_writer_mode() -> str:

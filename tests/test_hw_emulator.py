@@ -107,9 +107,12 @@ def test_a_burst_of_lost_frames_stops_the_run_safely_and_the_log_says_why(tmp_pa
 def test_unplugging_ends_the_run_with_zero_volts_a_clear_message_and_a_complete_log(tmp_path):
     emu = Emulator(LAB, faults=FaultSpec(unplug=1.2), fault_clock="start")
     emu.start()
-    with pytest.raises(OSError, match=r"link lost on (read|write) \(device unplugged or closed its end\?\)"):
-        run_hardware(RunConfig(scenario="step", params="lab-arm", duration=5.0, out=tmp_path, plots=False),
-                     options(f"{emu.url}?timeout=0.5&watchdog_ms=200"))
+    out = run_hardware(RunConfig(scenario="step", params="lab-arm", duration=5.0, out=tmp_path, plots=False),
+                       options(f"{emu.url}?timeout=0.5&watchdog_ms=200"))
+    assert out.result.reason == "error" and isinstance(out.result.error, OSError)
+    assert re.search(r"link lost on (read|write) \(device unplugged or closed its end\?\)", out.result.detail)
+    assert out.result.safe_state in ("link lost", "unconfirmed")      # the device's watchdog must do it
+    assert json.loads((tmp_path / "summary.json").read_text())["stop"]["reason"] == "error"
     emu._thread.join(timeout=5.0)             # the device runs on unheard until its watchdog trips
     assert emu.stats.unplugged and emu.device.watchdog_tripped, emu.report()
     assert emu.device.output == 0.0 and emu.twin.data.ctrl[0] == 0.0, emu.report()
@@ -297,6 +300,7 @@ def test_emulate_command_prints_the_pty_and_serves_a_host(tmp_path):
         proc.send_signal(signal.SIGTERM)
         out, err = proc.communicate(timeout=20)
     report = json.loads(out.strip().splitlines()[-1])
-    assert report["device"]["samples_sent"] >= 50 and proc.returncode == 0
+    assert report["device"]["samples_sent"] >= 50 and report["output"] == 0.0
+    assert proc.returncode == 128 + signal.SIGTERM and "stopped by SIGTERM; output at 0 V" in err
     assert json.loads((tmp_path / "stats.json").read_text()) == report
     assert "connect with --daq serial://" in err

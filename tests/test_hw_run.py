@@ -68,8 +68,8 @@ def test_soft_limits_stop_the_run_and_say_so(tmp_path, capsys):
     code = main(["hw", "run", "--daq", "twin://lab-arm", "--scenario", "step", "--preset", "lab-arm",
                  "--duration", "3", "--no-plots", "--estop-keys", "", "--override-interlock",
                  "--soft-limits=-1,1", "--out", str(tmp_path)])
-    out = capsys.readouterr().out
-    assert code == 1 and "STOPPED: safety stop at tick" in out and "soft angle limit exceeded" in out
+    err = capsys.readouterr().err
+    assert code == 3 and "stopped by the safety layer: safety stop at tick" in err and "soft angle limit exceeded" in err
     run = load_run(tmp_path / "run.mcap")
     kinds = list(run["/srarm/event"]["kind"])
     assert "trip" in kinds and run["/srarm/command"]["volts"][-1] == 0.0

@@ -179,7 +179,7 @@ def test_interrupt_midway_leaves_a_complete_indexed_file_ending_at_0_V(tmp_path,
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
-    assert proc.returncode == 1, err.decode()[-500:]  # `run` exits 1 when stopped early
+    assert proc.returncode == 128 + sig, err.decode()[-500:]  # `run` exits 128 + N when signal N stopped it
     from mcap.reader import make_reader
     with open(tmp_path / "run.mcap", "rb") as f:
         summary = make_reader(f, validate_crcs=True).get_summary()

@@ -17,14 +17,47 @@ import traceback
 
 from .. import __version__
 
+#: Exit statuses, the same for every command (documented in --help and the README).
+EXIT_OK = 0          # done (a run: every tick ran)
+EXIT_FAILED = 1      # a check came out negative: validation FAILED, `rerun --check` differs
+EXIT_BAD_INPUT = 2   # bad input, refused before anything moved (one line on stderr)
+EXIT_STOPPED = 3     # a run was stopped by a fault: a safety stop or the e-stop, an exception in
+                     # the controller (SystemExit too), the device or the link failing
+EXIT_SIGNAL = 128    # + N: stopped by signal N (129 SIGHUP, 130 SIGINT, 143 SIGTERM, ...)
+
+EXIT_CODES = """\
+Exit status: 0 done; 1 a check failed (validate, rerun --check); 2 bad input, refused
+before anything moved; 3 a run was stopped by a fault (safety stop, e-stop, controller
+exception, device or link failure); 128+N stopped by signal N (129 SIGHUP, 130 SIGINT,
+143 SIGTERM). A run stopped either way has commanded 0 V first and says whether the device
+confirmed it; its log and summary.json say why it stopped."""
+
 EPILOG = """\
 Typical day: `srarm-twin presets`, `srarm-twin run --scenario square --out runs/sq`,
 look at runs/sq/*.png and open runs/sq/run.mcap in Foxglove. `srarm-twin COMMAND --help`
-explains each command."""
+explains each command.
+
+""" + EXIT_CODES
 
 
 class CLIError(Exception):
     """A user error the CLI reports as one line (exit status 2)."""
+
+
+def run_status(command: str, result, *, stream=None) -> int:
+    """The exit status of a run that ended as `result` (a loop.LoopResult), and, unless it
+    completed, one line on stderr saying why it stopped and what is known of the 0 V."""
+    if result.completed:
+        return EXIT_OK
+    if result.reason == "interrupted" and result.signum:
+        status, why = EXIT_SIGNAL + result.signum, f"{result.detail} at tick {result.ticks}"
+    else:
+        status = EXIT_STOPPED
+        why = {"safety": "stopped by the safety layer: ", "error": "stopped by a fault: "}.get(result.reason, "")
+        why += result.detail
+    print(f"srarm-twin {command}: {why}; {result.zero_volts()} (exit {status})",
+          file=sys.stderr if stream is None else stream)
+    return status
 
 
 #: name -> one-line help; the command lives in cmd_<name>.py (tests check the two agree)
@@ -77,8 +110,14 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     parser = build_parser(argv)
     args = parser.parse_args(argv)
+    from ..stopsignals import RunInterrupted, stop_signals_raise
+
     try:
-        return int(args.func(args) or 0)
+        with stop_signals_raise():  # a signal outside a run's loop unwinds: DAQs close at 0 V
+            return int(args.func(args) or 0)
+    except RunInterrupted as stop:
+        print(f"srarm-twin {args.command}: stopped by {stop} (exit {EXIT_SIGNAL + stop.signum})", file=sys.stderr)
+        return EXIT_SIGNAL + stop.signum
     except BrokenPipeError:  # the output was piped into a command that stopped reading (head)
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
@@ -87,7 +126,7 @@ def main(argv: list[str] | None = None) -> int:
             traceback.print_exc()
         message = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         print(f"srarm-twin {args.command}: error: {message}", file=sys.stderr)
-        return 2
+        return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print(f"srarm-twin {args.command}: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_SIGNAL + 2

@@ -4,14 +4,16 @@ from __future__ import annotations
 
 import argparse
 import json
-import signal
 import sys
 from pathlib import Path
 
 from hardware.faults import FaultSpec
+from hardware.protocol import WATCHDOG_MS_MAX
 
 from ..emulator import Emulator
 from ..params import load_params
+from ..stopsignals import signal_name, stop_signals_caught
+from . import EXIT_SIGNAL
 
 DESCRIPTION = """\
 Emulate the microcontroller bridge with the twin as its arm: open a pseudo-terminal, print
@@ -22,14 +24,17 @@ hardware run to it:
   srarm-twin emulate --preset lab-arm &            # prints e.g. /dev/pts/7
   srarm-twin hw run --daq serial:///dev/pts/7 --preset lab-arm --scenario square --duration 10 --out runs/emu ...
 
---faults injects faults, comma-separated (times in device seconds from the start):
+--faults injects faults, comma-separated. Times are seconds from the host's Start (the run's
+tick 0), however long the host took to connect; before it no timed fault fires:
   drop=P, flip=P, truncate=P     per device->host frame: drop it, flip one bit, cut it short
   rx_drop=P, rx_flip=P           the same on what the host sends
   burst=T:N                      drop the N frames sent from T s on
   stall=T:D                      the device hangs for D s from T (sends and hears nothing)
   disconnect=T[:V]               the sensor reads V volts (default the positive rail) from T on
   unplug=T                       close the device's end at T (the host sees the port vanish)
-Runs until SIGINT/SIGTERM, --duration, or an unplug; then prints its counts as one JSON line."""
+Runs until --duration, an unplug, or a signal that would end the process (SIGINT, SIGTERM,
+SIGHUP, ...); then puts its output at 0 V and prints its counts as one JSON line. Exit
+status 0, or 128+N when signal N stopped it (143 for SIGTERM); 2 for bad input."""
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -43,7 +48,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--rate", type=float, default=1000.0, metavar="HZ", help="the device's clock (default 1000)")
     p.add_argument("--duration", type=float, metavar="T", help="stop after T s of device time (default: never)")
     p.add_argument("--watchdog-ms", type=int, default=50, metavar="MS",
-                   help="device watchdog until the host's Hello sets its own (default 50)")
+                   help=f"device watchdog until the host's Hello sets its own (default 50; at most "
+                        f"{WATCHDOG_MS_MAX}, hardware.daq.MAX_SILENCE_S)")
     p.add_argument("--link", metavar="PATH", help="also make a symlink PATH to the pty (e.g. /tmp/srarm-tty)")
     p.add_argument("--stats", type=Path, metavar="FILE", help="also write the final counts as JSON to FILE")
     p.add_argument("--fifo", type=int, metavar="PRIO",
@@ -57,23 +63,28 @@ def run(args: argparse.Namespace) -> int:
     emu = Emulator(params, rate=args.rate, faults=faults, seed=args.seed, watchdog_ms=args.watchdog_ms,
                    link=args.link, fifo=args.fifo)
 
-    def stop(_signum: int, _frame: object) -> None:
+    stopped_by: list[int] = []
+
+    def stop(signum: int, _frame: object) -> None:
+        stopped_by.append(signum)
         emu._stop.set()
 
-    previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
-        print(emu.path, flush=True)
-        print(f"srarm-twin emulate: {params.name} at {args.rate:g} Hz on {emu.path}"
-              + (f" (link {args.link})" if args.link else "") + f", faults: {faults.describe()}; "
-              f"connect with --daq serial://{emu.path}", file=sys.stderr, flush=True)
-        emu.serve(args.duration)
+        with stop_signals_caught(stop):
+            print(emu.path, flush=True)
+            print(f"srarm-twin emulate: {params.name} at {args.rate:g} Hz on {emu.path}"
+                  + (f" (link {args.link})" if args.link else "") + f", faults: {faults.describe()} "
+                  f"(times from the host's Start); connect with --daq serial://{emu.path}", file=sys.stderr, flush=True)
+            emu.serve(args.duration)
     finally:
-        for s, h in previous.items():
-            signal.signal(s, h)
         report = emu.report()
         emu.close()
     line = json.dumps(report, default=str)
     print(line, flush=True)
     if args.stats:
         args.stats.write_text(line + "\n")
+    if stopped_by:
+        print(f"srarm-twin emulate: stopped by {signal_name(stopped_by[0])}; output at 0 V "
+              f"(exit {EXIT_SIGNAL + stopped_by[0]})", file=sys.stderr)
+        return EXIT_SIGNAL + stopped_by[0]
     return 0

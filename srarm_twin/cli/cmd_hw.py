@@ -7,10 +7,11 @@ import json
 import signal
 from pathlib import Path
 
-from hardware import OverrunPolicy, TuningRequest, measure_lateness, realtime_tuning
+from hardware import OverrunPolicy, SafetyLimits, TuningRequest, measure_lateness, realtime_tuning
 
 from ..hw import HardwareOptions, run_hardware
-from .cmd_run import add_run_options, config_from_args
+from . import EXIT_CODES, run_status
+from .cmd_run import COMMAND_POLICY, add_run_options, config_from_args, warn_clamped
 
 RUN_DESCRIPTION = """\
 Run one experiment on real hardware (or on the emulator, or the twin) through the DAQ at
@@ -38,9 +39,13 @@ The supervisor clamps the command to the DAQ's range and its slew to --slew, and
 run with the output at 0 V on: a reading beyond --soft-limits, a reading that is NaN, out of
 range, stuck at a rail (--stuck-ticks) or jumps faster than --max-rate, no measurement for
 --watchdog s, too many missed ticks (--max-consecutive-misses, --miss-window/--max-miss-rate),
-a lost link, the device's watchdog or sensor fault, SIGINT/SIGTERM, or the e-stop (a key, SIGUSR1,
-SIGQUIT).
-Every trip and missed tick is logged on /srarm/event."""
+a link losing more than --max-loss-rate of its frames (either way) over --loss-window ticks,
+a lost link, the device's watchdog or sensor fault, the e-stop (a key, SIGUSR1, SIGQUIT), or
+any other signal that would end the process (SIGHUP: the terminal closed, SIGTERM, SIGINT, ...).
+Every trip and missed tick is logged on /srarm/event; summary.json says how the run ended
+and whether the device confirmed the 0 V.
+
+""" + COMMAND_POLICY + "\n\n" + EXIT_CODES
 
 
 def _pair(text: str) -> tuple[float, float]:
@@ -111,6 +116,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="ticks of the sliding window for --max-miss-rate (default 1000)")
     s.add_argument("--max-miss-rate", type=float, default=0.05, metavar="R",
                    help="stop when more than R of the window's ticks were missed (default 0.05)")
+    s.add_argument("--max-loss-rate", type=_off_or_float, default=SafetyLimits.max_loss_rate, metavar="R",
+                   help="stop when more than R of the link's frames (either way) of the last --loss-window "
+                        f"ticks were lost (serial://; default {SafetyLimits.max_loss_rate:g})")
+    s.add_argument("--loss-window", type=int, default=SafetyLimits.loss_window, metavar="W",
+                   help=f"ticks of the sliding window for --max-loss-rate (default {SafetyLimits.loss_window})")
     s.add_argument("--estop-keys", default="e", metavar="KEYS",
                    help="keys that trigger the e-stop in a terminal (default 'e'; '' for none)")
     s.add_argument("--no-live", action="store_true", help="no live status line")
@@ -136,7 +146,7 @@ def run(args: argparse.Namespace) -> int:
     options = HardwareOptions(
         daq=args.daq, validation=args.validation, override_interlock=args.override_interlock, slew=args.slew,
         soft_limits=args.soft_limits, stuck_ticks=args.stuck_ticks, max_rate=args.max_rate, watchdog=args.watchdog,
-        policy=OverrunPolicy(max_consecutive=args.max_consecutive_misses, window=args.miss_window,
+        max_loss_rate=args.max_loss_rate, loss_window=args.loss_window, policy=OverrunPolicy(max_consecutive=args.max_consecutive_misses, window=args.miss_window,
                              max_rate=args.max_miss_rate),
         tuning=tuning_from_args(args), estop_keys=args.estop_keys or None,
         estop_signals=(signal.SIGUSR1, signal.SIGQUIT), spin=args.spin, live=not args.no_live)
@@ -151,14 +161,13 @@ def run(args: argparse.Namespace) -> int:
           f"{hw['supervisor']['clamped']} clamped, {hw['supervisor']['slew_limited']} slew-limited")
     if "link" in hw:
         link = hw["link"]
-        print(f"  link: {link['frames']} frames, {link['lost']} lost, {link['bad_frames']} rejected; "
-              f"command latency (ticks: count) {link['command_latency_ticks']}")
+        print(f"  link: {link['frames']} frames, {link['lost']} lost, {link['bad_frames']} rejected; the device "
+              f"saw {link['device_rx_errors']} bad or lost; command latency (ticks: count) "
+              f"{link['command_latency_ticks']}")
     print(f"  wrote {outcome.log_path}, {outcome.out / 'summary.json'}"
           + (f", {len(outcome.plots)} plots" if outcome.plots else ""))
-    if not outcome.result.completed:
-        print(f"  STOPPED: {outcome.result.detail}; the output is at 0 V")
-        return 1
-    return 0
+    warn_clamped("hw run", s)
+    return run_status("hw run", outcome.result)
 
 
 def lateness(args: argparse.Namespace) -> int:

@@ -5,9 +5,17 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from hardware import SafetyLimits
+
 from ..experiment import RunConfig, run_experiment
 from ..scenarios import scenario, tick_count
+from . import EXIT_CODES, run_status
 from .progress import tick_progress
+
+COMMAND_POLICY = (f"Commands (twin and hardware alike): a NaN, infinite or absurd command (beyond "
+                  f"±{SafetyLimits.command_bound:g} V) stops\nthe run at 0 V (exit 3); a finite one beyond the "
+                  "DAQ's range is clamped, counted in\nsummary.json (\"safety\") and warned about.")
+
 
 DESCRIPTION = """\
 Run one experiment: the scenario's reference drives the controller around the twin
@@ -21,7 +29,9 @@ weights, and all four stacked in overview.png).
 Scenarios (`srarm-twin scenarios`): square, sine, sampled-sine (the 0.05 Hz sine held
 2 s per sample: the thesis's "10 seconds per sample" read as 10 samples per 20 s period,
 since samples 10 s apart of that sine are all zero), time-varying, step, chirp, prbs, or
-a TOML file. Each has a default preset, duration and controller."""
+a TOML file. Each has a default preset, duration and controller.
+
+""" + COMMAND_POLICY + "\n\n" + EXIT_CODES
 
 
 def add_run_options(p: argparse.ArgumentParser) -> None:
@@ -79,10 +89,19 @@ def execute(config: RunConfig) -> int:
         print(f"  final weights: mean {s['weight_mean']:.4f}, spread (std/mean) {100 * s['weight_spread']:.2f} %")
     print(f"  wrote {outcome.log_path}, {outcome.out / 'summary.json'}"
           + (f", {len(outcome.plots)} plots" if outcome.plots else ""))
-    if not outcome.result.completed:
-        print(f"  stopped early: {outcome.result.detail}")
-        return 1
-    return 0
+    warn_clamped("run", s)
+    return run_status("run", outcome.result)
+
+
+def warn_clamped(command: str, summary: dict) -> None:
+    """A warning on stderr when commands were clamped into the DAQ's range (counted in summary.json)."""
+    clamped = summary.get("safety", {}).get("clamped", 0)
+    if clamped:
+        import sys
+
+        print(f"srarm-twin {command}: warning: the controller's command was beyond the DAQ's output range "
+              f"on {clamped} ticks and was clamped (summary.json \"safety\"; the log's first \"command clamped\" "
+              "event says when)", file=sys.stderr)
 
 
 def run(args: argparse.Namespace) -> int:

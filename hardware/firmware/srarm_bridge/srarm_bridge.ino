@@ -40,6 +40,7 @@ static const int PIN_DAC_CS = 10;
 static const int PIN_ENABLE = 2;
 static const float FULL_SCALE = 10.0f;
 static const uint32_t SENSOR_FAULT_SAMPLES = 20;  // hardware/device.py SENSOR_FAULT_SAMPLES
+static const uint16_t WATCHDOG_MS_MAX = 500;      // hardware/protocol.py WATCHDOG_MS_MAX: a longer Hello is held to it
 
 static IntervalTimer timer;
 static volatile uint32_t ticks_due = 0;     // incremented by the timer interrupt
@@ -111,7 +112,7 @@ static void handle(const Message& m) {
   switch (m.type) {
     case HELLO: {
       if (m.hello.period_us) period_us = m.hello.period_us;
-      if (m.hello.watchdog_ms) watchdog_ms = m.hello.watchdog_ms;
+      if (m.hello.watchdog_ms) watchdog_ms = m.hello.watchdog_ms < WATCHDOG_MS_MAX ? m.hello.watchdog_ms : WATCHDOG_MS_MAX;
       timer.update(period_us);
       Message r;
       r.type = INFO;
