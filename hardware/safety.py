@@ -97,9 +97,8 @@ class SafetyStage:
         first = float(bad[0])
         which = "NaN" if first != first else "infinite" if not np.isfinite(first) else "absurd"
         return self.trip(tick, f"controller command is {which}",
-                         f"{first!r} V (a command must be finite and within ±{self.command_bound:g} V; "
-                         f"within it, beyond [{self.output_range.low:g}, {self.output_range.high:g}] V, "
-                         "it is clamped)")
+                         f"{first:g} V; a command must be finite and within ±{self.command_bound:g} V "
+                         f"(one beyond [{self.output_range.low:g}, {self.output_range.high:g}] V within that is clamped)")
 
     def _note_clamp(self, tick: int, volts: npt.ArrayLike) -> None:
         self.clamped += 1

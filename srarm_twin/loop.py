@@ -116,7 +116,7 @@ class _Interrupts:
         """Within the block the handler catches every stop signal it may take (main thread
         only); a signal noted while stopping is raised again once the handlers are back, so
         it takes effect as it would have without the run (after the output is at 0 V)."""
-        with stop_signals_caught(self.handler):
+        with stop_signals_caught(self.handler, interpreter_ignored=True):
             yield self
         for signum in self.late[:1]:
             signal.raise_signal(signum)

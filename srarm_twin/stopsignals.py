@@ -56,28 +56,40 @@ def _raise_interrupted(signum: int, _frame: Any) -> None:
 _raise_interrupted.srarm_stop_guard = True  # type: ignore[attr-defined]
 
 
-def _takeable(handler: Any) -> bool:
+#: Stop signals the interpreter itself ignores at startup, so that a write fails with EPIPE or
+#: EFBIG instead of ending the process. During a run (`stop_signals_caught(...,
+#: interpreter_ignored=True)`, run_loop) they stop it like any other: the pipeline the run
+#: reports to is gone, or its files hit their size limit.
+INTERPRETER_IGNORED: frozenset[int] = frozenset(
+    getattr(signal, name) for name in ("SIGPIPE", "SIGXFSZ") if hasattr(signal, name))
+
+
+def _takeable(signum: int, handler: Any, interpreter_ignored: bool) -> bool:
     """Whether a stop signal's handler may be taken over: the default action, Python's
-    KeyboardInterrupt, or the process guard of `stop_signals_raise`. An ignored signal (nohup,
-    Python's own SIGPIPE and SIGXFSZ, which become EPIPE/EFBIG errors) and a handler someone
-    else installed (the e-stop's SIGUSR1/SIGQUIT) are left as they are."""
+    KeyboardInterrupt, the process guard of `stop_signals_raise`, and with
+    interpreter_ignored the SIG_IGN Python gives SIGPIPE and SIGXFSZ. Any other ignored
+    signal (nohup's SIGHUP) and a handler someone else installed (the e-stop's SIGUSR1 and
+    SIGQUIT) are left as they are."""
+    if handler is signal.SIG_IGN:
+        return interpreter_ignored and signum in INTERPRETER_IGNORED
     return (handler is signal.SIG_DFL or handler is signal.default_int_handler
             or getattr(handler, "srarm_stop_guard", False))
 
 
 @contextlib.contextmanager
-def stop_signals_caught(handler: Callable[[int, Any], None]) -> Iterator[tuple[int, ...]]:
+def stop_signals_caught(handler: Callable[[int, Any], None], *,
+                        interpreter_ignored: bool = False) -> Iterator[tuple[int, ...]]:
     """Within the block, handler(signum, frame) handles every `STOP_SIGNALS` member whose
     handler may be taken over (see `_takeable`); yields those taken. Main thread only
-    (elsewhere nothing is taken). The one mechanism behind the loop's stop, the CLI's guard
-    and the emulator's."""
+    (elsewhere nothing is taken). The one mechanism behind the loop's stop, the CLI's guard,
+    the log's deferral and the emulator's stop."""
     if threading.current_thread() is not threading.main_thread():
         yield ()
         return
     previous: dict[int, Any] = {}
     try:
         for s in STOP_SIGNALS:
-            if _takeable(signal.getsignal(s)):
+            if _takeable(s, signal.getsignal(s), interpreter_ignored):
                 previous[s] = signal.signal(s, handler)
         yield tuple(previous)
     finally:
