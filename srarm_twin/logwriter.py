@@ -560,9 +560,11 @@ def child_main() -> None:
     finished here. After each chunk ("batch" or "chunk") is in the file it says "W" on stdout,
     so the run's process knows which buffers it may reuse."""
     leave_realtime()
-    for sig in (signal.SIGINT, signal.SIGTERM, getattr(signal, "SIGHUP", None)):
-        if sig is not None:
-            signal.signal(sig, signal.SIG_IGN)  # the run's process decides when the log ends
+    # what a terminal sends the whole group (Ctrl-C, Ctrl-\, a hangup) and SIGTERM: the run's
+    # process decides when the log ends
+    for name in ("SIGINT", "SIGQUIT", "SIGHUP", "SIGTERM"):
+        if hasattr(signal, name):
+            signal.signal(getattr(signal, name), signal.SIG_IGN)
     stdin, stdout = sys.stdin.buffer, sys.stdout.buffer
     writer: McapChunkWriter | None = None
     finished = False

@@ -21,6 +21,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from .experiment import RunConfig, RunOutcome, run_experiment  # noqa: E402
+from .stopsignals import RunInterrupted  # noqa: E402
 from .reader import load_run  # noqa: E402
 
 Check = Callable[[dict[str, Any], np.ndarray, np.ndarray], tuple[str, bool]]
@@ -188,6 +189,10 @@ def reproduce_thesis(out: Path, *, seed: int = 0, experiments: tuple[Experiment,
         progress(f"{exp.key}: {exp.scenario} on {exp.preset} (thesis figs. {exp.figures})")
         outcome: RunOutcome = run_experiment(RunConfig(scenario=exp.scenario, params=exp.preset, seed=seed,
                                                        duration=duration, out=out / exp.key))
+        if outcome.result.signum:   # a stop signal ends the whole reproduction, not one experiment
+            raise RunInterrupted(outcome.result.signum)
+        if not outcome.result.completed:
+            raise RuntimeError(f"{exp.key} stopped early: {outcome.result.detail}; see {outcome.out / 'summary.json'}")
         t, e = _error_series(outcome.log_path)
         zoom = _zoom_plot(t, e, outcome.out, half_height=exp.zoom, title=exp.title)
         shots = _keyframes(outcome.log_path, outcome.out) if frames else []

@@ -22,6 +22,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     status = execute(RunConfig(scenario="square", params="thesis-square", controller="afir", seed=args.seed,
-                               out=args.out))
+                               out=args.out), command="demo")
     print(f"open {args.out}/overview.png for the thesis figures 5.2-5.5; {args.out}/run.mcap opens in Foxglove")
     return status

@@ -39,7 +39,7 @@ def run(args: argparse.Namespace) -> int:
     if out.resolve() == args.log.resolve().parent:
         raise ValueError(f"--out {out} is the original run's folder; choose another")
     config = rerun_config(args.log, out, plots=not args.no_plots, params=args.params or args.preset)
-    status = execute(config)
+    status = execute(config, command="rerun")
     if args.check:
         before = load_run(args.log, topics=["/srarm/command"])["/srarm/command"]["volts"]
         after = load_run(out / "run.mcap", topics=["/srarm/command"])["/srarm/command"]["volts"]

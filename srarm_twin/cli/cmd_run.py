@@ -67,8 +67,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def execute(config: RunConfig) -> int:
-    """Run with a progress bar and print the summary's headline figures."""
+def execute(config: RunConfig, *, command: str = "run") -> int:
+    """Run with a progress bar, print the summary's headline figures, return the exit status
+    (`run_status`; `command` names the CLI command in its messages)."""
     sc = scenario(config.scenario)
     period = 1.0 / config.rate
     n = tick_count(config.duration or sc.duration, period)
@@ -89,8 +90,8 @@ def execute(config: RunConfig) -> int:
         print(f"  final weights: mean {s['weight_mean']:.4f}, spread (std/mean) {100 * s['weight_spread']:.2f} %")
     print(f"  wrote {outcome.log_path}, {outcome.out / 'summary.json'}"
           + (f", {len(outcome.plots)} plots" if outcome.plots else ""))
-    warn_clamped("run", s)
-    return run_status("run", outcome.result)
+    warn_clamped(command, s)
+    return run_status(command, outcome.result)
 
 
 def warn_clamped(command: str, summary: dict) -> None:
