@@ -227,10 +227,11 @@ class _ADC:
 
 
 def _script() -> list[tuple]:
-    """Hello, Start, commands, a late one, a lost and a corrupt frame, the watchdog, a Start
+    """Hello (one asking more than the watchdog's bound), Start, commands, a late one, a lost and a corrupt frame, the watchdog, a Start
     again, a sensor at the rail (open wiper) until the fault, an overrun, Stop."""
     seq = iter(range(1000))
-    steps: list[tuple] = [("rx", encode(Hello(1000, 5), next(seq))), ("tick", 2048, 1),
+    steps: list[tuple] = [("rx", encode(Hello(1000, 65535), next(seq))),   # held to WATCHDOG_MS_MAX
+                          ("rx", encode(Hello(1000, 5), next(seq))), ("tick", 2048, 1),
                           ("rx", encode(Start(), next(seq)))]
     for k in range(6):
         steps.append(("tick", 2048 + 300 * k, 1))
