@@ -16,6 +16,7 @@ import sys
 import traceback
 
 from .. import __version__
+from ..stopsignals import RunInterrupted, stop_signals_raise
 
 #: Exit statuses, the same for every command (documented in --help and the README).
 EXIT_OK = 0          # done (a run: every tick ran)
@@ -44,11 +45,14 @@ class CLIError(Exception):
     """A user error the CLI reports as one line (exit status 2)."""
 
 
-def run_status(command: str, result, *, stream=None) -> int:
+def run_status(command: str, result, *, debug: bool = False, stream=None) -> int:
     """The exit status of a run that ended as `result` (a loop.LoopResult), and, unless it
-    completed, one line on stderr saying why it stopped and what is known of the 0 V."""
+    completed, one line on stderr saying why it stopped and what is known of the 0 V (with
+    debug, the traceback of the exception that stopped it first)."""
     if result.completed:
         return EXIT_OK
+    if debug and result.error is not None:
+        traceback.print_exception(result.error, file=sys.stderr if stream is None else stream)
     if result.reason == "interrupted" and result.signum:
         status, why = EXIT_SIGNAL + result.signum, f"{result.detail} at tick {result.ticks}"
     else:
@@ -110,8 +114,6 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     parser = build_parser(argv)
     args = parser.parse_args(argv)
-    from ..stopsignals import RunInterrupted, stop_signals_raise
-
     try:
         with stop_signals_raise():  # a signal outside a run's loop unwinds: DAQs close at 0 V
             return int(args.func(args) or 0)

@@ -167,7 +167,7 @@ def run(args: argparse.Namespace) -> int:
     print(f"  wrote {outcome.log_path}, {outcome.out / 'summary.json'}"
           + (f", {len(outcome.plots)} plots" if outcome.plots else ""))
     warn_clamped("hw run", s)
-    return run_status("hw run", outcome.result)
+    return run_status("hw run", outcome.result, debug=args.debug)
 
 
 def lateness(args: argparse.Namespace) -> int:

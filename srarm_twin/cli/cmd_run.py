@@ -67,7 +67,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def execute(config: RunConfig, *, command: str = "run") -> int:
+def execute(config: RunConfig, *, command: str = "run", debug: bool = False) -> int:
     """Run with a progress bar, print the summary's headline figures, return the exit status
     (`run_status`; `command` names the CLI command in its messages)."""
     sc = scenario(config.scenario)
@@ -91,7 +91,7 @@ def execute(config: RunConfig, *, command: str = "run") -> int:
     print(f"  wrote {outcome.log_path}, {outcome.out / 'summary.json'}"
           + (f", {len(outcome.plots)} plots" if outcome.plots else ""))
     warn_clamped(command, s)
-    return run_status(command, outcome.result)
+    return run_status(command, outcome.result, debug=debug)
 
 
 def warn_clamped(command: str, summary: dict) -> None:
@@ -110,7 +110,7 @@ def run(args: argparse.Namespace) -> int:
         from ..render_gl import backend
 
         backend()  # no usable GL backend: say so before the run, not after it
-    status = execute(config_from_args(args))
+    status = execute(config_from_args(args), debug=args.debug)
     if getattr(args, "video", False):
         import sys
 
