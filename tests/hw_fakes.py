@@ -315,6 +315,15 @@ class ReturnsHuge(AFIRController):  # type: ignore[misc, valid-type]
         return 1e9 if isinstance(r, float) else 1e9 + 0 * r
 
 
+class ReturnsRail(AFIRController):  # type: ignore[misc, valid-type]
+    """A controller that commands 12 V whatever it sees: past the ±10 V seam, so clamped to the
+    rail, the arm driven flat out ("hw_fakes:ReturnsRail"; 1e9 V would be refused as absurd)."""
+
+    def step(self, r, y):
+        super().step(r, y)
+        return 12.0 if isinstance(r, float) else 12.0 + 0 * r
+
+
 def validation_stub(path, config, *, passed: bool = True):
     """A validation.json for RunConfig `config` as `srarm-twin validate` writes it (the fields
     the interlock reads: schema, verdict, controller name, rate, hashes, the run's scenario as
