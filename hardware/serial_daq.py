@@ -4,8 +4,8 @@
   clock = daq.native_clock(1e-3)          # the device owns the 1 kHz clock
 
 The device speaks `hardware.protocol` (COBS + CRC-16 frames). Opening sends Hello and
-checks the Info answer (protocol version, period); the clock's start sends Start, and from
-then on each `tick()` blocks for the next Sample. `write()` sends a Command for the current
+checks the Info answer (protocol version, period, watchdog); the clock's start sends Start
+(again until a Sample comes), and from then on each `tick()` blocks for the next Sample. `write()` sends a Command for the current
 tick. A run is stopped safely (`LinkFault`, a SafetyTrip) when `losses` frames in a row were
 lost, when the device's watchdog tripped, or when the device reports a sensor fault (its ADC
 within a code of a rail for `device.SENSOR_FAULT_SAMPLES` samples in a row: a potentiometer
@@ -148,7 +148,10 @@ class SerialDAQ(PacedDAQ):
         self.link.discard_input()
         self._commanded = False
         self.last = None
-        self.link.send(Start())
+        # Start again until the first Sample shows the device streaming (a lossy link loses a
+        # Start as it loses any frame); none within the timeout: the clock's first fetch trips
+        self._until_answered(Start, lambda msg: msg if type(msg) is Sample else None, timeout=self.timeout,
+                             resend_every=min(self.timeout / 2, max(0.01, 3 * period)))
 
     def _end(self) -> None:
         if self.link.is_lost:
@@ -293,10 +296,12 @@ class SerialDAQ(PacedDAQ):
                 "loss_limit": self.loss_limit}
 
     def link_report(self) -> dict[str, object]:
-        """What the link counted (for the run's log): frames, losses, latency histogram."""
+        """What the link counted (for the run's log): frames, losses, latency histogram, the
+        worst windowed loss rate either way (None without a loss limit)."""
         return {**self.link.stats.to_dict(), "device_rx_errors": self.device_rx_errors,
                 "command_latency_ticks": {str(k): v for k, v in sorted(self.latency.items())},
-                "faults": [(int(f.code), f.tick) for f in self.faults]}
+                "faults": [(int(f.code), f.tick) for f in self.faults],
+                "worst_loss_rate": self.loss.worst if self.loss is not None else None}
 
 
 class LossMonitor:

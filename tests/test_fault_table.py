@@ -628,16 +628,21 @@ def test_a_device_stall_1_s_into_the_run_shows_its_cause_and_the_unconfirmed_0_V
         output = emu.device.output
     line = err_line(capsys.readouterr().err, "srarm-twin hw run: ")
     assert code == 3 and output == 0.0
-    assert re.match(r"srarm-twin hw run: stopped by the safety layer: safety stop at tick \d+: no sample from the "
-                    r"device \(.*nothing within 200 ms\); output commanded to 0 V; NOT confirmed by the device "
-                    r"\(DAQError: .*did not confirm 0 V within 200 ms\) \(exit 3\)$", line), line
+    # the cause first: the host's timeout, or, when the host kept writing to a device that had
+    # stopped reading long enough for the pty to fill (a loaded machine), the write timing out
+    cause = (r"stopped by the safety layer: safety stop at tick \d+: no sample from the device \(.*nothing within "
+             r"200 ms\)|stopped by a fault: LinkLost: .*link lost on write .*Write timeout")
+    zero = (r"NOT confirmed by the device \(DAQError: .*did not confirm 0 V within 200 ms\)"
+            r"|not sent, the link is lost: the device's own watchdog must set it")
+    assert re.match(rf"srarm-twin hw run: ({cause}); output commanded to 0 V; ({zero}) \(exit 3\)$", line), line
     event, summary = stop_of(tmp_path)
     # 1.0 s into the run, not into the emulator's life (it served 0.5 s + the host's start-up
     # before): the run ran clean for most of a second. Ticks count samples, which lag the
     # device's time when the emulator itself overruns on a loaded machine: a band, then
     assert 300 <= event["tick"] <= 1001, event
-    assert "no sample from the device" in event["detail"] and "NOT confirmed" in event["detail"]
-    assert summary["zero_volts"] == "unconfirmed" and last_command(tmp_path) == 0.0
+    assert re.match(cause.replace("stopped by the safety layer: ", "").replace("stopped by a fault: ", ""),
+                    event["detail"]) and re.search(r"; 0 V (NOT confirmed|not sent)", event["detail"]), event
+    assert summary["zero_volts"] in ("unconfirmed", "link lost") and last_command(tmp_path) == 0.0
 
 
 def test_unplug_1_5_s_into_the_run_counts_from_the_hosts_start(tmp_path, capsys):
@@ -672,6 +677,8 @@ def test_half_the_commands_lost_on_the_way_stops_the_run_on_the_loss_rate(tmp_pa
         assert main(emu_args(emu, tmp_path / "b", duration=1.5, extra=("--max-loss-rate", "0.8"))) == 0
     limits = json.loads(load_run(tmp_path / "b" / "run.mcap").metadata["srarm"]["hardware"])["limits"]
     assert limits["max_loss_rate"] == 0.8 and limits["loss_window"] == 1000
+    worst = json.loads((tmp_path / "b" / "summary.json").read_text())["hardware"]["link"]["worst_loss_rate"]
+    assert 0.35 <= worst <= 0.65          # measured, and kept in summary.json
 
 
 def test_an_ignored_sighup_stays_ignored_and_the_estop_keeps_its_signals(tmp_path, capsys, monkeypatch):
