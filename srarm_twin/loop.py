@@ -29,8 +29,14 @@ from hardware import Clock, DAQ, SafetyStage, SafetyTrip
 
 from .stopsignals import STOP_SIGNALS, RunInterrupted, signal_name, stop_signals_caught, stop_signals_raise
 
-__all__ = ["LoopResult", "Recorder", "RunInterrupted", "SAFE_STATES", "STOP_SIGNALS", "describe_error", "run_loop",
+__all__ = ["LoopResult", "Recorder", "RunError", "RunInterrupted", "SAFE_STATES", "STOP_SIGNALS", "describe_error", "run_loop",
            "signal_name", "stop_signals_caught", "stop_signals_raise"]
+
+
+class RunError(RuntimeError):
+    """A BaseException that is not an Exception (SystemExit, KeyboardInterrupt, ...) raised
+    inside a run, re-raised by run_loop(catch=False) as an ordinary error: the run is a fault,
+    not the program's wish to exit."""
 
 
 class Recorder(Protocol):
@@ -140,8 +146,9 @@ def run_loop(
     controller's dt must equal the clock period (RateMismatchError otherwise). A safety
     trip or a stop signal ends the run cleanly (reported in the result). Any other exception
     (BaseException: SystemExit and KeyboardInterrupt raised by a controller too) ends it with
-    the output at 0 V and the recorder told; it is then re-raised, or with catch=True
-    returned as reason "error" (`LoopResult.error`), as the run drivers do. A DAQ that does
+    the output at 0 V and the recorder told; it is then re-raised (a non-Exception as a
+    RunError, so that it cannot end the program silently), or with catch=True returned as
+    reason "error" (`LoopResult.error`), as the run drivers do. A DAQ that does
     not confirm the 0 V never hides why the run stopped: it is reported in
     `LoopResult.safe_state` (and a run that had completed becomes an "error").
     """
@@ -196,6 +203,8 @@ def run_loop(
         if reason == "interrupted":
             irq.late.clear()  # the run stopped for a signal already
     if error is not None and not catch:
+        if not isinstance(error, Exception):  # SystemExit, KeyboardInterrupt from a controller: never
+            raise RunError(detail) from error  # end the program silently as if all were well
         raise error
     return LoopResult(end, clock.stats.missed, reason, detail, time.perf_counter() - started, signum, error,
                       safe, safe_detail)

@@ -705,3 +705,19 @@ def test_the_exit_statuses_are_in_the_help(capsys, argv):
     text = " ".join(capsys.readouterr().out.split())
     assert ("Exit status: 0 done; 1 a check failed (validate, rerun --check); 2 bad input, refused before anything "
             "moved; 3 a run was stopped by a fault") in text and "128+N stopped by signal N (129 SIGHUP" in text
+
+
+class RaisesBareSystemExit(Raises):
+    def step(self, reference, measurement):
+        if self.k >= self.at:
+            raise SystemExit   # exit status 0, were it to reach the interpreter
+        return super().step(reference, measurement)
+
+
+def test_a_controller_exiting_during_validation_is_an_error_never_a_silent_exit_0(tmp_path, capsys):
+    code = main(["validate", "--preset", "lab-arm", "--controller", "test_fault_table:RaisesBareSystemExit",
+                 "--suite", "step", "--duration", "0.5", "--variants", "0", "--workers", "1", "--no-plots",
+                 "--out", str(tmp_path)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and err == ["srarm-twin validate: error: SystemExit (raised by the controller at tick 20)"]
+    assert not (tmp_path / "validation.json").exists()
