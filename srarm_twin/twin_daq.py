@@ -14,7 +14,7 @@ from collections.abc import Mapping
 import numpy as np
 import numpy.typing as npt
 
-from hardware import Clock, DAQ, ParsedURL, VoltageRange, register_daq_scheme
+from hardware import Clock, DAQ, DAQError, ParsedURL, VoltageRange, register_daq_scheme
 
 from .params import TwinParams, load_params
 from .twin import BatchTwin, Twin
@@ -78,7 +78,9 @@ def open_twin_daq(params: TwinParams | str, period: float, *, batch: list[TwinPa
 
 def _from_url(url: ParsedURL) -> TwinDAQ:
     """twin://PRESET[?rate=HZ] or twin:///path/params.toml; the rate defaults to 1 kHz."""
-    rate = float(url.option("rate", "1000"))
+    rate = url.number("rate", 1000.0)
+    if not rate > 0:
+        raise DAQError(f"{url.text!r}: option rate must be > 0 Hz, got {rate!r}")
     return open_twin_daq(url.target or "lab-arm", 1.0 / rate)
 
 

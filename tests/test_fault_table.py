@@ -721,3 +721,14 @@ def test_a_controller_exiting_during_validation_is_an_error_never_a_silent_exit_
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and err == ["srarm-twin validate: error: SystemExit (raised by the controller at tick 20)"]
     assert not (tmp_path / "validation.json").exists()
+
+
+@pytest.mark.parametrize("url, message", [("twin://lab-arm?rate=0", "option rate must be > 0 Hz, got 0.0"),
+                                          ("twin://lab-arm?rate=abc", "option rate must be a finite number, got 'abc'"),
+                                          ("twin://lab-arm?rate=inf", "option rate must be a finite number, got 'inf'")])
+def test_a_daq_url_rate_that_is_no_usable_number_is_one_line(tmp_path, capsys, url, message):
+    code = main(["hw", "run", "--daq", url, "--scenario", "step", "--duration", "0.1", "--override-interlock",
+                 "--out", str(tmp_path / "run")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and message in err[0], err
+    assert not (tmp_path / "run" / "run.mcap").exists()
