@@ -25,6 +25,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     out = claimed(claim_folder(args.out, force=args.force))
     status = execute(RunConfig(scenario="square", params="thesis-square", controller="afir", seed=args.seed,
-                               out=out))
+                               out=out), command="demo")
     print(f"open {out}/overview.png for the thesis figures 5.2-5.5; {out}/run.mcap opens in Foxglove")
     return status

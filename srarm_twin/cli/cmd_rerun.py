@@ -42,7 +42,7 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--out {out} is the original run's folder; choose another")
     out = claimed(claim_folder(out, force=args.force))
     config = rerun_config(args.log, out, plots=not args.no_plots, params=args.params or args.preset)
-    status = execute(config)
+    status = execute(config, command="rerun")
     if args.check:
         before = load_run(args.log, topics=["/srarm/command"])["/srarm/command"]["volts"]
         after = load_run(out / "run.mcap", topics=["/srarm/command"])["/srarm/command"]["volts"]
