@@ -45,7 +45,7 @@ def run(args: argparse.Namespace) -> int:
     live = live_from_args(args)
     out = claimed(claim_folder(out, force=args.force))
     config = rerun_config(args.log, out, plots=not args.no_plots, params=args.params or args.preset)
-    status = execute(config, live)
+    status = execute(config, command="rerun", live=live)
     if args.check:
         before = load_run(args.log, topics=["/srarm/command"])["/srarm/command"]["volts"]
         after = load_run(out / "run.mcap", topics=["/srarm/command"])["/srarm/command"]["volts"]
