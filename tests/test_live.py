@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import math
+import signal
 import socket
 import subprocess
 import sys
@@ -198,7 +199,7 @@ def test_a_stuck_viewer_costs_live_frames_only(tmp_path):
     viewer.resume.set()
     viewer.join()
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["stop"] == {"reason": "completed", "detail": "", "ticks": 8000}
+    assert (summary["stop"]["reason"], summary["stop"]["ticks"]) == ("completed", 8000)
     live = summary["live"]
     assert live["viewers"] == 1 and live["stuck_viewer"] is True
     assert live["frames"] == 8000 == live["published"] + live["dropped"]
@@ -234,14 +235,14 @@ def test_read_only_unless_asked_and_a_viewer_stop_is_a_ctrl_c(tmp_path):
     proc = start_run(out, "--live", "0", "--live-stop", duration=60.0)
     try:
         viewer = LiveClient(live_url(proc), send_after=(50, stop))
-        assert proc.wait(timeout=120) == 1   # `run` says "stopped early"
+        assert proc.wait(timeout=120) == 128 + signal.SIGINT   # as on Ctrl-C
     finally:
         proc.kill()
     viewer.join()
     info = next(op for op in viewer.texts if op["op"] == "serverInfo")
     assert set(info["capabilities"]) == {"parameters", "parametersSubscribe"}
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["stop"]["reason"] == "interrupted" and summary["stop"]["detail"] == "stopped by SIGINT"
+    assert summary["stop"]["reason"] == "interrupted" and summary["stop"]["signal"] == "SIGINT"
     assert 0 < summary["stop"]["ticks"] < 60000 and summary["live"]["stop_requests"] == 1
     run = load_run(out / "run.mcap")
     ticks = summary["stop"]["ticks"]
