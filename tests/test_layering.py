@@ -16,7 +16,7 @@ FORBIDDEN = {"controllers": {"srarm_twin", "hardware"}, "hardware": {"srarm_twin
 
 # srarm_twin's layers, lowest first; a module not named here is an application (layer "apps")
 LAYERS: list[tuple[str, set[str]]] = [
-    ("base", {"params", "userinput", "scenarios", "metrics"}),
+    ("base", {"params", "userinput", "scenarios", "metrics", "stopsignals"}),
     ("plant", {"chain", "model", "twin", "twin_daq"}),
     ("loop", {"loop"}),
     ("playback", {"playback"}),
