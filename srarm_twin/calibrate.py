@@ -63,6 +63,8 @@ _EFFECTIVE = {  # None-valued fields whose effective value is another one's
     "amplifier.gain_negative": lambda p: p.amplifier.gain,
     "link.com": lambda p: p.link.com_distance,
     "link.inertia_com": lambda p: p.link.bar_inertia_com,
+    "daq.adc_range": lambda p: p.daq.adc_full_scale,
+    "daq.dac_range": lambda p: p.daq.dac_full_scale,
 }
 _ZERO_BOUNDS = {"amplifier.delay": (0.0, 0.05)}
 
@@ -70,7 +72,7 @@ _ZERO_BOUNDS = {"amplifier.delay": (0.0, 0.05)}
 def fittable_names() -> list[str]:
     """Every name --fit accepts: the numeric TwinParams fields and motor.lugre's elements."""
     skip = {"amplifier.mode", "sim.integrator", "joint.range", "daq.adc_bits", "daq.dac_bits", "sensor.seed",
-            "motor.lugre"}
+            "motor.lugre", "amplifier.pwm_counts", "sensor.kind", "sensor.cpr", "sensor.wrap", "daq.transfer"}
     names = [n for n in TwinParams.field_names() if n not in skip]
     return names + [f"motor.lugre.{e}" for e in _LUGRE]
 

@@ -4,13 +4,18 @@
   ctrl = chain.command_to_ctrl(u_volts)        # DAC -> amplifier -> dcmotor control
   y = chain.angle_to_volts(q_rad, noise)       # potentiometer -> conditioning -> ADC
 
-Command path: the DAC quantises u to its resolution and range; the amplifier makes it a
-terminal voltage (voltage mode, gain V/V) or a motor current (current mode, gain A/V,
-handed to the dcmotor as the torque K·i), with an optional dead zone and a separate gain
+Command path: the DAC quantises u to its resolution and range (daq.dac_bits over
+±daq.dac_full_scale, mid-tread or mid-riser); the amplifier makes it a terminal voltage
+(voltage mode, gain V/V), a motor current (current mode, gain A/V, handed to the dcmotor as
+the torque K·i) or a PWM bridge's mean terminal voltage (pwm mode: duty clipped at ±1,
+rounded to amplifier.pwm_counts, less the dead-time duty, times the supply; the bridge's
+R_on is in the model's winding resistance), with an optional dead zone and a separate gain
 for negative drive (amplifier.deadband, amplifier.gain_negative; neutral by default). Rails
 and current limits are the model's `ctrlrange`, so MuJoCo clamps them, in single and
 batched runs alike.
-Sensor path: volts_per_rad·q + offset + noise, clipped at ±range, then the ADC.
+Sensor path: a potentiometer reads volts_per_rad·q + offset + noise, clipped at its rails
+±sensor.range, then the ADC (daq.adc_bits over ±daq.adc_full_scale); a motor-shaft encoder
+reads whole counts of the gear output angle (`SignalChain.encoder_angle`), never clipped.
 Input delay (amplifier.delay, any value >= 0 s): the drive reaching the motor is the held
 command delayed by d, averaged over each physics step (`HeldSignal.average`; `DelayLine` is
 the same on a uniform tick grid, for the twin's per-tick stepping).
@@ -39,25 +44,31 @@ def converter_kind(lsb: float | np.ndarray) -> str:
 
 
 def quantize(volts: float | np.ndarray, lsb: float | np.ndarray,
-             full_scale: float | np.ndarray, kind: str | None = None) -> float | np.ndarray:
-    """A bipolar converter's reading: the nearest code (0 V is a code), within
-    [-full_scale, full_scale - lsb]; lsb = 0 means ideal (only the range clips).
-    lsb and full_scale may be (B,) arrays, one converter per variant; kind: their
-    `converter_kind`, when known."""
+             full_scale: float | np.ndarray, kind: str | None = None,
+             riser: float | np.ndarray = 0.0) -> float | np.ndarray:
+    """A bipolar converter's reading over ±full_scale; lsb = 0 means ideal (only the range clips).
+
+    riser 0 (mid-tread): the nearest code, 0 V is a code, within [-full_scale, full_scale - lsb].
+    riser 1 (mid-riser): (floor(v / lsb) + ½)·lsb, no code at 0 V, within
+    [-full_scale + lsb/2, full_scale - lsb/2]. lsb, full_scale and riser may be (B,) arrays,
+    one converter per variant; kind: their `converter_kind`, when known."""
     if isinstance(volts, float):
         if lsb == 0.0:
             return min(max(volts, -full_scale), full_scale)
+        if riser:
+            v = (math.floor(volts / lsb) + 0.5) * lsb
+            return min(max(v, -full_scale + 0.5 * lsb), full_scale - 0.5 * lsb)
         v = round(volts / lsb) * lsb
         return min(max(v, -full_scale), full_scale - lsb)
     kind = kind or converter_kind(lsb)
     if kind == "ideal":
         return np.minimum(np.maximum(volts, -full_scale), full_scale)
-    if kind == "coded":
-        v = np.round(np.asarray(volts) / lsb) * lsb
-    else:
-        step = np.where(lsb > 0, lsb, 1.0)
-        v = np.where(lsb > 0, np.round(np.asarray(volts) / step) * step, volts)
-    return np.minimum(np.maximum(v, -full_scale), full_scale - lsb)
+    step = lsb if kind == "coded" else np.where(lsb > 0, lsb, 1.0)
+    x = np.asarray(volts) / step
+    codes = np.round(x) if not np.any(riser) else np.where(riser, np.floor(x) + 0.5, np.round(x))
+    v = codes * step if kind == "coded" else np.where(lsb > 0, codes * step, volts)
+    half = 0.5 * riser * lsb
+    return np.minimum(np.maximum(v, -full_scale + half), full_scale - lsb + half)
 
 
 class SignalChain:
@@ -65,25 +76,40 @@ class SignalChain:
 
     def __init__(self, params: TwinParams) -> None:
         daq, amp, sensor, motor = params.daq, params.amplifier, params.sensor, params.motor
-        self.full_scale = daq.range
-        self.dac_lsb = daq.lsb(daq.dac_bits)
-        self.adc_lsb = daq.lsb(daq.adc_bits)
-        # amplifier: ctrl = ctrl_gain * (u + offset); current mode hands K·i to the dcmotor
-        self.ctrl_gain = amp.gain * (motor.k if amp.mode == "current" else 1.0)
+        self.full_scale = daq.dac_full_scale
+        self.adc_full_scale = daq.adc_full_scale
+        self.dac_lsb = daq.dac_lsb
+        self.adc_lsb = daq.adc_lsb
+        self.riser = 1.0 if daq.transfer == "mid-riser" else 0.0
+        # amplifier: ctrl = ctrl_gain * (u + offset); current mode hands K·i to the dcmotor;
+        # pwm mode: ctrl_gain is duty per volt and the duty stage below makes it volts
+        pwm = amp.mode == "pwm"
+        unit = motor.k if amp.mode == "current" else 1.0 / daq.dac_full_scale if pwm else 1.0
+        self.ctrl_gain = amp.gain * unit
         self.amp_offset = amp.offset
         # direction asymmetry and dead zone of the drive (neutral by default)
         negative = amp.gain if amp.gain_negative is None else amp.gain_negative
-        self.ctrl_gain_negative = negative * (motor.k if amp.mode == "current" else 1.0)
+        self.ctrl_gain_negative = negative * unit
         self.deadband = amp.deadband
+        # the PWM bridge's duty stage (pwm = 0: none)
+        self.pwm = 1.0 if pwm else 0.0
+        self.pwm_counts = float(amp.pwm_counts)
+        self.duty_dead_zone = amp.duty_dead_zone
+        self.supply = amp.supply if pwm else 0.0
         self.volts_per_rad = sensor.volts_per_rad
         self.sensor_offset = sensor.offset
         self.sensor_range = sensor.range
         self.noise_std = sensor.noise
+        # an encoder on the motor shaft: counts per rad at the load, the register's wrap (0: none)
+        self.encoder = 1.0 if sensor.kind == "encoder" else 0.0
+        self.counts_per_rad = (sensor.cpr * params.gear.ratio / (2.0 * math.pi)) if sensor.cpr else 1.0
+        self.wrap = float(sensor.wrap or 0)
         self._kinds()
 
     def _kinds(self) -> None:
         self._dac_kind, self._adc_kind = converter_kind(self.dac_lsb), converter_kind(self.adc_lsb)
         self._has_deadband = bool(np.any(self.deadband))
+        self._any_pwm, self._any_encoder = bool(np.any(self.pwm)), bool(np.any(self.encoder))
 
     @classmethod
     def stack(cls, chains: Sequence[SignalChain]) -> SignalChain:
@@ -97,30 +123,81 @@ class SignalChain:
 
     def command_to_ctrl(self, volts: float | np.ndarray) -> float | np.ndarray:
         """The dcmotor control for a DAQ output command in volts (V, or N·m in current mode)."""
-        u = quantize(volts, self.dac_lsb, self.full_scale, self._dac_kind)
+        u = quantize(volts, self.dac_lsb, self.full_scale, self._dac_kind, self.riser)
         v = u + self.amp_offset
         if isinstance(v, float):
             if self.deadband:
                 v = math.copysign(max(abs(v) - self.deadband, 0.0), v)
-            return (self.ctrl_gain if v >= 0.0 else self.ctrl_gain_negative) * v
+            ctrl = (self.ctrl_gain if v >= 0.0 else self.ctrl_gain_negative) * v
+            return self._bridge(ctrl) if self.pwm else ctrl
         v = np.asarray(v, dtype=float)
         if self._has_deadband:
             v = np.sign(v) * np.maximum(np.abs(v) - self.deadband, 0.0)
-        return np.where(v >= 0.0, self.ctrl_gain, self.ctrl_gain_negative) * v
+        ctrl = np.where(v >= 0.0, self.ctrl_gain, self.ctrl_gain_negative) * v
+        if self._any_pwm:
+            ctrl = np.where(self.pwm > 0, self._bridge_array(ctrl), ctrl)
+        return ctrl
+
+    def _bridge(self, duty: float) -> float:
+        """The PWM bridge's mean terminal volts for a duty (python float): clipped at ±1,
+        the magnitude rounded to pwm_counts, less the dead zone, times the supply."""
+        d = min(abs(duty), 1.0)
+        if self.pwm_counts:
+            d = round(d * self.pwm_counts) / self.pwm_counts
+        d = max(d - self.duty_dead_zone, 0.0)
+        return math.copysign(d * self.supply, duty)
+
+    def _bridge_array(self, duty: np.ndarray) -> np.ndarray:
+        d = np.minimum(np.abs(duty), 1.0)
+        counts = np.where(self.pwm_counts > 0, self.pwm_counts, 1.0)
+        d = np.where(self.pwm_counts > 0, np.round(d * counts) / counts, d)
+        return np.sign(duty) * np.maximum(d - self.duty_dead_zone, 0.0) * self.supply
 
     def command_slope(self, volts: float) -> float:
         """d ctrl / d volts at a command (ideal converters; the gain on that side of zero)."""
-        return self.ctrl_gain if volts + self.amp_offset >= 0 else self.ctrl_gain_negative
+        gain = self.ctrl_gain if volts + self.amp_offset >= 0 else self.ctrl_gain_negative
+        return gain * self.supply if self.pwm else gain
 
     def angle_to_volts(self, angle: float | np.ndarray, noise: float | np.ndarray = 0.0) -> float | np.ndarray:
-        """The ADC reading, volts, for a link angle in rad; noise: standard normal draws."""
+        """The sensor's reading, volts, for a link angle in rad (an encoder: the gear output
+        angle, without backlash play); noise: standard normal draws."""
+        if self._any_encoder:
+            return self._encoder_volts(angle, noise)
         r = self.sensor_range
         if isinstance(angle, float):
             v = self.volts_per_rad * angle + self.sensor_offset + self.noise_std * noise
             v = min(max(v, -r), r)
         else:
             v = np.minimum(np.maximum(self.volts_per_rad * angle + self.sensor_offset + self.noise_std * noise, -r), r)
-        return quantize(v, self.adc_lsb, self.full_scale, self._adc_kind)
+        return quantize(v, self.adc_lsb, self.adc_full_scale, self._adc_kind, self.riser)
+
+    def encoder_angle(self, angle: float | np.ndarray) -> float | np.ndarray:
+        """What a motor-shaft encoder reads of a gear output angle, rad at the load:
+        floor(angle·counts_per_rad) counts (wrapped to [−wrap/2, wrap/2) where wrap > 0)."""
+        if isinstance(angle, float):
+            c = math.floor(angle * self.counts_per_rad)
+            if self.wrap:
+                half = self.wrap // 2
+                c = (c + half) % self.wrap - half
+            return c / self.counts_per_rad
+        c = np.floor(np.asarray(angle) * self.counts_per_rad)
+        if np.any(self.wrap):
+            w = np.where(self.wrap > 0, self.wrap, 1.0)
+            half = np.floor(w / 2)
+            c = np.where(self.wrap > 0, np.mod(c + half, w) - half, c)
+        return c / self.counts_per_rad
+
+    def _encoder_volts(self, angle: float | np.ndarray, noise: float | np.ndarray) -> float | np.ndarray:
+        if isinstance(angle, float) and self.encoder:
+            return self.volts_per_rad * self.encoder_angle(angle) + self.sensor_offset + self.noise_std * noise
+        a = np.asarray(angle, dtype=float)
+        enc = self.volts_per_rad * self.encoder_angle(a) + self.sensor_offset + self.noise_std * noise
+        if np.all(self.encoder):
+            return enc
+        r = self.sensor_range
+        pot = np.minimum(np.maximum(self.volts_per_rad * a + self.sensor_offset + self.noise_std * noise, -r), r)
+        pot = quantize(pot, self.adc_lsb, self.adc_full_scale, self._adc_kind, self.riser)
+        return np.where(self.encoder > 0, enc, pot)
 
 
 class HeldSignal:

@@ -140,7 +140,7 @@ def _apply_motor(params: TwinParams, act) -> None:
     lugre = list(mp.lugre) if mp.lugre is not None else [0.0] * 5
     act.set_to_dcmotor(
         motorconst=[mp.kt, mp.ke],
-        resistance=mp.resistance,
+        resistance=mp.resistance + ap.winding_resistance_extra,  # a PWM bridge's R_on in series
         inductance=[mp.inductance, 0.0],
         saturation=[mp.torque_limit or 0.0, mp.current_limit or 0.0, 0.0],
         lugre=lugre,
@@ -154,6 +154,8 @@ def _apply_motor(params: TwinParams, act) -> None:
     act.damping = [mp.viscous, 0.0, 0.0]
     if current_mode:
         limit = None if ap.current_limit is None else mp.k * ap.current_limit
+    elif ap.mode == "pwm":
+        limit = ap.supply
     else:
         limit = ap.rail
     if limit is not None:
@@ -196,9 +198,11 @@ def plant_coefficients(params: TwinParams) -> PlantCoefficients:
     r, mp, ap = params.gear.ratio, params.motor, params.amplifier
     inertia = params.link.inertia_hinge + r**2 * mp.rotor_inertia
     damping = params.joint.damping + r**2 * mp.viscous
-    if ap.mode == "voltage":
-        damping += r**2 * mp.k**2 / mp.resistance
-        torque_per_volt = r * mp.k * ap.gain / mp.resistance
+    if ap.mode in ("voltage", "pwm"):
+        resistance = mp.resistance + ap.winding_resistance_extra
+        volts_per_volt = ap.gain if ap.mode == "voltage" else ap.gain * ap.supply / params.daq.dac_full_scale
+        damping += r**2 * mp.k**2 / resistance
+        torque_per_volt = r * mp.k * volts_per_volt / resistance
     else:
         torque_per_volt = r * mp.k * ap.gain
     gravity = params.link.gravity_moment * params.sim.gravity

@@ -59,6 +59,11 @@ def _optional_positive(obj: Any, name: str, unit: str) -> None:
         _positive(obj, name, unit)
 
 
+def _count(x: Any, low: int, high: int) -> bool:
+    """An integer (not a bool) within low..high."""
+    return isinstance(x, int) and not isinstance(x, bool) and low <= x <= high
+
+
 def _section(obj: Any) -> str:
     return getattr(obj, "_section", type(obj).__name__)
 
@@ -212,7 +217,7 @@ class MotorParams:
         return math.sqrt(self.kt * self.ke)
 
 
-AmplifierMode = Literal["voltage", "current"]
+AmplifierMode = Literal["voltage", "current", "pwm"]
 
 
 @dataclass(frozen=True)
@@ -223,11 +228,23 @@ class AmplifierParams:
     gain in V/V, clipped at ±rail V. mode "current" (a torque-commanding drive):
     motor current = gain·(u + offset), gain in A/V, clipped at ±current_limit A, the
     drive's output voltage limited to ±rail V. rail None: unlimited (ideal).
-    delay: input transport delay, s (a whole number of physics timesteps).
+    mode "pwm" (a sign-magnitude PWM H-bridge, brake in the off phase): duty d =
+    gain·(u + offset) / daq.dac_full_scale, gain dimensionless (±full scale ↔ ±100 % duty
+    at gain 1), clipped at ±1; its magnitude rounded to pwm_counts counts (0: ideal); the
+    bridge's dead time eats duty_dead_zone of every period, d → sign(d)·max(|d| − duty_dead_zone, 0);
+    averaged over the PWM period the winding sees d·supply minus bridge_resistance·i (the two
+    conducting switches' R_on in series with the winding, in the on and in the off
+    (low-side brake) phase alike, so the averaged model is exact: the motor's resistance
+    becomes motor.resistance + bridge_resistance). The PWM ripple itself is not modelled.
+    delay: input transport delay, s (any value >= 0).
     gain_negative: the gain where u + offset < 0, same unit as gain (None: gain; a
     direction-asymmetric drive, e.g. an H-bridge whose two half-bridges differ).
     deadband: the drive ignores |u + offset| up to deadband and passes the excess,
     sign(v)·max(|v| − deadband, 0), V (0: none; a driver's dead zone, PWM minimum duty).
+    supply: the bridge's supply voltage, V (mode "pwm" only, required there).
+    pwm_counts: duty resolution, counts for 100 % duty (e.g. 255 for an 8-bit timer; 0: ideal).
+    bridge_resistance: R_on of the conducting path through the bridge, Ohm (mode "pwm").
+    duty_dead_zone: duty lost to the bridge's dead time each period, a fraction in [0, 1).
     """
 
     _section = "amplifier"
@@ -239,9 +256,14 @@ class AmplifierParams:
     delay: float = 0.0
     gain_negative: float | None = None
     deadband: float = 0.0
+    supply: float | None = None
+    pwm_counts: int = 0
+    bridge_resistance: float = 0.0
+    duty_dead_zone: float = 0.0
 
     def __post_init__(self) -> None:
-        _check(self.mode in ("voltage", "current"), "amplifier.mode", self.mode, '"voltage" or "current"')
+        _check(self.mode in ("voltage", "current", "pwm"), "amplifier.mode", self.mode,
+               '"voltage", "current" or "pwm"')
         _check(_finite(self.gain) and self.gain != 0, "amplifier.gain", self.gain, "a finite nonzero number")
         _real(self, "offset", "V")
         _optional_positive(self, "rail", "V")
@@ -251,15 +273,52 @@ class AmplifierParams:
             _check(_finite(self.gain_negative) and self.gain_negative != 0 and (self.gain_negative > 0) == (self.gain > 0),
                    "amplifier.gain_negative", self.gain_negative, "None or a finite nonzero number of the sign of gain")
         _nonnegative(self, "deadband", "V")
+        _optional_positive(self, "supply", "V")
+        _check(_count(self.pwm_counts, 0, 2**24), "amplifier.pwm_counts", self.pwm_counts,
+               "an integer in 0..16777216 (0: ideal duty)")
+        _nonnegative(self, "bridge_resistance", "Ohm")
+        _check(_finite(self.duty_dead_zone) and 0 <= self.duty_dead_zone < 1, "amplifier.duty_dead_zone",
+               self.duty_dead_zone, "a duty fraction in [0, 1)")
+        if self.mode == "pwm":
+            _check(self.supply is not None, "amplifier.supply", self.supply,
+                   'the bridge supply in V (> 0) with mode = "pwm"')
+            for name, what in (("rail", "the bridge's limit is amplifier.supply"),
+                               ("current_limit", "a PWM bridge commands voltage; use motor.current_limit")):
+                _check(getattr(self, name) is None, f"amplifier.{name}", getattr(self, name),
+                       f'left out with mode = "pwm" ({what})')
+        else:
+            for name, default in (("supply", None), ("pwm_counts", 0), ("bridge_resistance", 0.0),
+                                  ("duty_dead_zone", 0.0)):
+                _check(getattr(self, name) == default, f"amplifier.{name}", getattr(self, name),
+                       f'left at {default!r} unless mode = "pwm" (mode is {self.mode!r})')
+
+    @property
+    def winding_resistance_extra(self) -> float:
+        """Resistance the drive adds in series with the winding, Ohm (the bridge's R_on in pwm mode)."""
+        return self.bridge_resistance if self.mode == "pwm" else 0.0
+
+
+SensorKind = Literal["potentiometer", "encoder"]
+Transfer = Literal["mid-tread", "mid-riser"]
 
 
 @dataclass(frozen=True)
 class SensorParams:
-    """The potentiometer and its signal conditioning, angle to volts.
+    """The angle sensor and its signal conditioning, angle to volts.
 
+    kind "potentiometer" (on the link): volts_per_rad·q + offset + noise, clipped at its
+    rails ±range V, then the ADC. kind "encoder" (on the motor shaft, incremental): the count
+    c = floor(q_m·cpr / 2π) of the motor angle q_m = gear.ratio·(gear output angle: the
+    hinge, without the backlash play), read as c·2π/(cpr·gear.ratio) rad at the load (one
+    count is 2π/(cpr·gear.ratio) rad there), then volts_per_rad·(that) + offset + noise; no
+    rails, no ADC (a counter is digital), never clipped.
     volts_per_rad: scale, V/rad (10/π: ±π rad ↔ ±10 V). offset: V at q = 0.
-    noise: white measurement noise, standard deviation in V. range: the conditioned
-    signal clips at ±range V. seed: noise generator seed.
+    noise: white measurement noise, standard deviation in V. range: the potentiometer's
+    rails, ±range V (unused by an encoder). seed: noise generator seed.
+    cpr: encoder counts per motor revolution (after quadrature decoding; encoder only).
+    wrap: the encoder's count register wraps modulo wrap counts, read as a signed
+    (two's-complement) count in [−wrap/2, wrap/2) (e.g. 65536 for a 16-bit timer); None:
+    the firmware keeps the full count (encoder only).
     """
 
     _section = "sensor"
@@ -268,6 +327,9 @@ class SensorParams:
     noise: float = 0.0
     range: float = 10.0
     seed: int = 0
+    kind: SensorKind = "potentiometer"
+    cpr: int | None = None
+    wrap: int | None = None
 
     def __post_init__(self) -> None:
         _check(
@@ -278,6 +340,16 @@ class SensorParams:
         _nonnegative(self, "noise", "V")
         _positive(self, "range", "V")
         _check(isinstance(self.seed, int) and not isinstance(self.seed, bool), "sensor.seed", self.seed, "an integer")
+        _check(self.kind in ("potentiometer", "encoder"), "sensor.kind", self.kind, '"potentiometer" or "encoder"')
+        if self.kind == "encoder":
+            _check(_count(self.cpr, 1, 2**31), "sensor.cpr", self.cpr,
+                   'the encoder\'s counts per motor revolution, an integer >= 1, with kind = "encoder"')
+            if self.wrap is not None:
+                _check(_count(self.wrap, 2, 2**63), "sensor.wrap", self.wrap, "None or an integer number of counts >= 2")
+        else:
+            for name in ("cpr", "wrap"):
+                _check(getattr(self, name) is None, f"sensor.{name}", getattr(self, name),
+                       f'left out unless kind = "encoder" (kind is {self.kind!r})')
 
 
 @dataclass(frozen=True)
@@ -285,23 +357,51 @@ class DAQParams:
     """The DAQ card's converters (Advantech PCI-1711: 12-bit, ±10 V in and out).
 
     adc_bits, dac_bits: resolution over the full range (0: ideal, no quantisation).
-    range: both converters span ±range V.
+    range: both converters span ±range V, unless adc_range / dac_range (V) give the input
+    (ADC) or the output (DAC, or the PWM's command full scale) its own span (None: range).
+    transfer: both converters' code layout over their span. "mid-tread": 2**bits codes
+    −full_scale + k·lsb, k = 0..2**bits − 1, 0 V is a code, a reading is the nearest code;
+    "mid-riser": codes −full_scale + (k + ½)·lsb, no code at 0 V, a reading is
+    (floor(v / lsb) + ½)·lsb. lsb = 2·full_scale / 2**bits.
     """
 
     _section = "daq"
     adc_bits: int = 0
     dac_bits: int = 0
     range: float = 10.0
+    adc_range: float | None = None
+    dac_range: float | None = None
+    transfer: Transfer = "mid-tread"
 
     def __post_init__(self) -> None:
         for name in ("adc_bits", "dac_bits"):
             v = getattr(self, name)
-            _check(isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= 24, f"daq.{name}", v, "an integer in 0..24")
+            _check(_count(v, 0, 24), f"daq.{name}", v, "an integer in 0..24")
         _positive(self, "range", "V")
+        _optional_positive(self, "adc_range", "V")
+        _optional_positive(self, "dac_range", "V")
+        _check(self.transfer in ("mid-tread", "mid-riser"), "daq.transfer", self.transfer,
+               '"mid-tread" or "mid-riser"')
 
-    def lsb(self, bits: int) -> float:
-        """One converter count, V (0.0 when ideal)."""
-        return 0.0 if bits == 0 else 2.0 * self.range / 2**bits
+    @property
+    def adc_full_scale(self) -> float:
+        """The ADC spans ±adc_full_scale V."""
+        return self.range if self.adc_range is None else self.adc_range
+
+    @property
+    def dac_full_scale(self) -> float:
+        """The DAC (or the PWM's command) spans ±dac_full_scale V."""
+        return self.range if self.dac_range is None else self.dac_range
+
+    @property
+    def adc_lsb(self) -> float:
+        """One ADC count, V (0.0 when ideal)."""
+        return 0.0 if self.adc_bits == 0 else 2.0 * self.adc_full_scale / 2**self.adc_bits
+
+    @property
+    def dac_lsb(self) -> float:
+        """One DAC count, V (0.0 when ideal)."""
+        return 0.0 if self.dac_bits == 0 else 2.0 * self.dac_full_scale / 2**self.dac_bits
 
 
 Integrator = Literal["RK4", "implicitfast", "implicit", "Euler"]

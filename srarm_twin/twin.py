@@ -99,7 +99,7 @@ class _MotorLaw:
     def __init__(self, params: TwinParams, model: mujoco.MjModel, layout: _Layout) -> None:
         mp, ap = params.motor, params.amplifier
         self.k = mp.k
-        self.r = mp.resistance
+        self.r = mp.resistance + ap.winding_resistance_extra
         self.gear = params.gear.ratio
         self.current_mode = ap.mode == "current"
         self.rail = ap.rail if ap.rail is not None else math.inf
@@ -143,6 +143,7 @@ class Twin:
         self._law = _MotorLaw(params, self.model, self._layout)
         self._noisy = params.sensor.noise > 0
         self._rigid = len(self._layout.angle_qpos) == 1
+        self._encoder_at_hinge = params.sensor.kind == "encoder" and not self._rigid
         self._qadr, self._dadr = self._layout.angle_qpos[0], self._layout.angle_dof[0]
         self._integrate = _INTEGRATE.get(int(self.model.opt.integrator)) if self.model.nhistory == 0 else None
         self._delay = (DelayLine(params.amplifier.delay, self.control_period, self.substeps,
@@ -182,6 +183,8 @@ class Twin:
     def measure(self) -> float:
         """The potentiometer reading at this instant, volts (after conditioning and ADC)."""
         noise = self._rng.standard_normal() if self._noisy else 0.0
+        if self._encoder_at_hinge:  # a motor-shaft encoder sees the gear output, not the play
+            return self.chain.angle_to_volts(float(self.data.qpos[self._qadr]), noise)
         return self.chain.angle_to_volts(self.angle, noise)
 
     def advance(self, periods: int = 1) -> None:
@@ -297,6 +300,7 @@ class BatchTwin:
                                  self._chain.command_to_ctrl(np.zeros(self.nsim))) if delays.any() else None)
         self._angle_qpos, self._angle_dof = layout.angle_qpos, layout.angle_dof
         self._noise_std = np.array([p.sensor.noise for p in self.variants])
+        self._encoder_at_hinge = len(self._angle_qpos) > 1 and bool(np.any(self._chain.encoder))
         self.reset()
 
     def reset(self, angle: npt.ArrayLike = 0.0, velocity: npt.ArrayLike = 0.0) -> None:
@@ -321,7 +325,11 @@ class BatchTwin:
             self._ctrl[:, 0] = self._block[:, 0]
 
     def measure(self) -> np.ndarray:
-        """(B,) potentiometer volts; each variant's noise from its own seeded generator."""
+        """(B,) sensor volts; each variant's noise from its own seeded generator (a motor-shaft
+        encoder reads the gear output angle, without the backlash play)."""
+        if self._encoder_at_hinge:
+            angle = np.where(self._chain.encoder > 0, self._qpos[:, self._angle_qpos[0]], self.angle)
+            return self._chain.angle_to_volts(angle, self._noise.next())
         return self._chain.angle_to_volts(self.angle, self._noise.next())
 
     def advance(self, periods: int = 1) -> None:

@@ -32,9 +32,9 @@ class TwinDAQ(DAQ):
         self.twin = twin
         self.url = url
         self._angle_only = truth == "angle"
-        full_scale = twin.params.daq.range if isinstance(twin, Twin) else twin.variants[0].daq.range
-        self.input_range = VoltageRange(-full_scale, full_scale)
-        self.output_range = VoltageRange(-full_scale, full_scale)
+        daq = twin.params.daq if isinstance(twin, Twin) else twin.variants[0].daq
+        self.input_range = VoltageRange(-daq.adc_full_scale, daq.adc_full_scale)
+        self.output_range = VoltageRange(-daq.dac_full_scale, daq.dac_full_scale)
 
     def _read(self) -> float | np.ndarray:
         return self.twin.measure()

@@ -26,7 +26,7 @@ def test_presets_round_trip_through_toml():
     [
         ({"link.mass": -1.0}, r"link.mass must be a finite number > 0 kg, got -1.0"),
         ({"motor.resistance": 0.0}, r"motor.resistance must be a finite number > 0 Ohm, got 0.0"),
-        ({"amplifier.mode": "pwm"}, r"amplifier.mode must be \"voltage\" or \"current\", got 'pwm'"),
+        ({"amplifier.mode": "servo"}, r"amplifier.mode must be \"voltage\", \"current\" or \"pwm\", got 'servo'"),
         ({"joint.range": (0.5, 1.0)}, r"joint.range must be two finite angles"),
         ({"daq.adc_bits": 40}, r"daq.adc_bits must be an integer in 0..24, got 40"),
         ({"sim.timestep": float("nan")}, r"sim.timestep must be a finite number > 0 s, got nan"),
