@@ -1,15 +1,19 @@
-"""Controllers by name: "afir", "pid", "none", or "package.module:Class" for a user's own law.
+"""Controllers by name: "afir", "pid", "none", or a user's own law as "module:Class" or "path/file.py:Class".
 
     ctl = make_controller("afir", {"taps": 12}, dt=0.001)
     ctl = make_controller("pid", "configs/pid.toml", dt=0.001, batch=64)
-    cls = controller_class("my_lab.laws:SlidingMode")  # a Controller subclass with a config_class
+    cls = controller_class("my_lab.laws:SlidingMode")   # importable from sys.path or the working directory
+    cls = controller_class("rig/firmware.py:RigPID")    # a file, relative to the working directory
 """
 
 from __future__ import annotations
 
 import difflib
 import importlib
+import importlib.util
 import os
+import sys
+from pathlib import Path
 from collections.abc import Mapping
 from typing import Any
 
@@ -38,7 +42,8 @@ def controller_class(name: str) -> type[Controller]:
 
     Raises:
       ValueError: an unknown registered name (the nearest one suggested).
-      ImportError: "module:Class" whose module cannot be imported or lacks the class.
+      ImportError: "module:Class" (or "file.py:Class") that cannot be imported or lacks the
+        class; the message says how to make it importable.
       TypeError: "module:Class" that is not a Controller subclass with a ``config_class``.
     """
     if not isinstance(name, str):
@@ -58,15 +63,13 @@ def controller_class(name: str) -> type[Controller]:
 
 
 def _load(path: str) -> type[Controller]:
-    module_name, _, class_name = path.partition(":")
+    module_name, _, class_name = path.rpartition(":")
     if not module_name or not class_name:
-        raise ValueError(f'controller path must look like "package.module:Class", got {path!r}')
-    try:
-        module = importlib.import_module(module_name)
-    except ImportError as err:
-        raise ImportError(
-            f"cannot import module {module_name!r} for controller {path!r}: {err}"
-        ) from err
+        raise ValueError(f'controller path must look like "package.module:Class" or "path/file.py:Class", got {path!r}')
+    if module_name.endswith(".py") or "/" in module_name or os.sep in module_name:
+        module = _import_file(Path(module_name), path)
+    else:
+        module = _import_module(module_name, path)
     try:
         cls = getattr(module, class_name)
     except AttributeError:
@@ -85,6 +88,61 @@ def _load(path: str) -> type[Controller]:
     return cls
 
 
+def _import_module(module_name: str, path: str):
+    """The module from sys.path, else from the working directory (appended to sys.path,
+    so it never shadows an installed module)."""
+    try:
+        return importlib.import_module(module_name)
+    except ModuleNotFoundError as err:
+        top = module_name.partition(".")[0]
+        cwd = os.getcwd()
+        if err.name != top or cwd in sys.path:
+            raise _not_importable(module_name, path, err) from err
+        sys.path.append(cwd)
+        try:
+            return importlib.import_module(module_name)
+        except ModuleNotFoundError as again:
+            sys.path.remove(cwd)
+            raise _not_importable(module_name, path, again) from again
+    except ImportError as err:
+        raise _not_importable(module_name, path, err) from err
+
+
+def _not_importable(module_name: str, path: str, err: ImportError) -> ImportError:
+    cls = path.rpartition(":")[2]
+    return ImportError(
+        f"cannot import module {module_name!r} for controller {path!r} ({err}); the working directory "
+        f"{os.getcwd()!r} and sys.path were searched: give the file instead "
+        f"(path/to/{module_name.replace('.', '/')}.py:{cls}) or put its folder on PYTHONPATH"
+    )
+
+
+def _import_file(file: Path, path: str):
+    """The module in a .py file (relative to the working directory), imported once under its stem."""
+    if not file.is_file():
+        raise ImportError(f"controller file {str(file)!r} (from {path!r}) does not exist "
+                          f"(relative paths start at {os.getcwd()!r})")
+    resolved = file.resolve()
+    name = resolved.stem
+    known = sys.modules.get(name)
+    if known is not None:
+        if Path(getattr(known, "__file__", "") or "").resolve() == resolved:
+            return known
+        raise ImportError(f"controller file {str(file)!r}: a different module named {name!r} is already "
+                          f"imported ({getattr(known, '__file__', 'built in')}); rename the file")
+    spec = importlib.util.spec_from_file_location(name, resolved)
+    if spec is None or spec.loader is None:
+        raise ImportError(f"controller file {str(file)!r} is not a Python module (expected a .py file)")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    try:
+        spec.loader.exec_module(module)
+    except Exception as err:
+        del sys.modules[name]
+        raise ImportError(f"controller file {str(file)!r} failed to import: {type(err).__name__}: {err}") from err
+    return module
+
+
 def make_controller(
     name: str,
     config: ControllerConfig | Mapping[str, Any] | str | os.PathLike | None = None,
@@ -95,7 +153,7 @@ def make_controller(
     """Build a controller by name from a config, a mapping, a TOML path or TOML text.
 
     Args:
-      name: a registered name ("afir", "pid", "none") or "module:Class".
+      name: a registered name ("afir", "pid", "none"), "module:Class" or "path/file.py:Class".
       config: ``None`` (defaults), a config instance, a mapping of fields, a path to a TOML
         file, or TOML text (fields at top level).
       dt: sample period, seconds (> 0).

@@ -116,3 +116,58 @@ def test_make_controller_defaults():
     assert ctl.config.slew_rate is None and ctl.config.u_max == 10.0
     assert ctl.step(12.0, 0.0) == 10.0
     assert dict(ctl.state) == {"error": 12.0}
+
+
+_USER_LAW = '''
+import dataclasses
+from types import MappingProxyType
+from controllers import Controller, ControllerConfig
+
+
+@dataclasses.dataclass(frozen=True)
+class HalfConfig(ControllerConfig):
+    pass
+
+
+class Half(Controller):
+    config_class = HalfConfig
+
+    def reset(self):
+        pass
+
+    def step(self, reference, measurement):
+        return 0.5 * (reference - measurement)
+
+    @property
+    def state(self):
+        return MappingProxyType({})
+'''
+
+
+def test_a_file_path_loads_a_user_controller(tmp_path, monkeypatch):
+    law = tmp_path / "rig" / "half_law_file.py"
+    law.parent.mkdir()
+    law.write_text(_USER_LAW)
+    cls = controller_class(f"{law}:Half")
+    assert make_controller(f"{law}:Half", dt=0.01).step(2.0, 1.0) == 0.5
+    monkeypatch.chdir(tmp_path)
+    assert controller_class("rig/half_law_file.py:Half") is cls   # relative to the working directory, once
+
+
+def test_the_working_directory_is_importable(tmp_path, monkeypatch):
+    (tmp_path / "half_law_cwd.py").write_text(_USER_LAW)
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr("sys.path", [p for p in __import__("sys").path if p not in ("", str(tmp_path))])
+    assert make_controller("half_law_cwd:Half", dt=0.01).step(3.0, 1.0) == 1.0
+
+
+@pytest.mark.parametrize(("path", "match"), [
+    ("no_such_law_xyz:Half", r"give the file instead \(path/to/no_such_law_xyz\.py:Half\) or put its folder on PYTHONPATH"),
+    ("missing/law.py:Half", r"controller file 'missing/law.py' .* does not exist \(relative paths start at"),
+    ("broken_law.py:Half", r"controller file 'broken_law.py' failed to import: SyntaxError"),
+])
+def test_import_errors_say_how_to_fix_them(tmp_path, monkeypatch, path, match):
+    (tmp_path / "broken_law.py").write_text("def (:\n")
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(ImportError, match=match):
+        controller_class(path)
