@@ -236,7 +236,7 @@ class AmplifierParams:
     conducting switches' R_on in series with the winding, in the on and in the off
     (low-side brake) phase alike, so the averaged model is exact: the motor's resistance
     becomes motor.resistance + bridge_resistance). The PWM ripple itself is not modelled.
-    delay: input transport delay, s (any value >= 0).
+    delay: input transport delay, s (any value >= 0: the twin delays the drive, `chain.DelayLine`).
     gain_negative: the gain where u + offset < 0, same unit as gain (None: gain; a
     direction-asymmetric drive, e.g. an H-bridge whose two half-bridges differ).
     deadband: the drive ignores |u + offset| up to deadband and passes the excess,
