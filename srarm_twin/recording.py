@@ -2,16 +2,20 @@
 
   rec = load_recording("runs/sq/run.mcap")                                  # a run of ours
   rec = load_recording("data.csv", "examples/mappings/gkeiel_dc_servo.toml")  # someone else's
+  rec = load_recording("run.mat", mapping)            # MATLAB v5/v7: variables by name, same mapping
   rec.time, rec.command, rec.angle, rec.reference     # s, V (after the mapping), rad, rad
+  rec.inputs["excitation"]                            # a mapped extra column, for a controller to read
 
-A CSV needs a `ColumnMapping`: which column is time (or a fixed row period instead), command,
-angle and optionally reference and velocity, with scales, offsets and units. Values become
+A CSV or .mat needs a `ColumnMapping`: which column is time (or a fixed row period instead),
+command, angle and optionally reference, velocity and named extra inputs, with scales, offsets
+and units. Values become
 
   time      = time_scale · raw                                   s
   command   = command_scale · raw + command_offset               command_unit (V at the DAQ seam)
   angle     = to_rad(angle_scale · raw + angle_offset)           rad (angle_unit: "rad" | "deg")
   reference = to_rad(reference_scale · raw + reference_offset)   rad (scale/offset default to angle's)
   velocity  = to_rad(velocity_scale · raw)                       rad/s (scale defaults to angle's)
+  inputs[n] = input_scale[n] · raw + input_offset[n]             the unit the controller reads (V)
 
 so a sign convention is a negative scale, percent duty to volts is command_scale = 0.1
 (±100 % ↔ ±10 V), milliseconds are time_scale = 0.001. A mapping loads from a small TOML
@@ -62,6 +66,8 @@ class Recording:
     DAQ seam, V (after the mapping's scale; meta["units"]["command"] says if it is not V).
     angle: (n,) link angle, rad. reference: (n,) reference angle, rad, or None.
     velocity: (n,) rad/s if recorded, else None. meta: source path, mapping used, units, notes.
+    inputs: name -> (n,) extra recorded signals a controller may read (`Controller.inputs`),
+    in the unit the mapping made them (an excitation or feed-forward in V at the DAQ seam).
     """
 
     name: str
@@ -71,6 +77,7 @@ class Recording:
     reference: np.ndarray | None = None
     velocity: np.ndarray | None = None
     meta: Mapping[str, Any] = field(default_factory=dict)
+    inputs: Mapping[str, np.ndarray] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         t = _vector("time", self.time, None)
@@ -90,6 +97,8 @@ class Recording:
             if getattr(self, name) is not None:
                 set_(self, name, _vector(name, getattr(self, name), len(t)))
         set_(self, "meta", MappingProxyType(dict(self.meta)))
+        set_(self, "inputs", MappingProxyType({str(k): _vector(f"inputs[{k!r}]", v, len(t))
+                                               for k, v in self.inputs.items()}))
 
     def __len__(self) -> int:
         return len(self.time)
@@ -133,13 +142,15 @@ class Recording:
             self, time=t, command=self.command[idx], angle=self.angle[idx],
             reference=None if self.reference is None else self.reference[idx],
             velocity=None if self.velocity is None else self.velocity[idx],
-            meta={**self.meta, "resampled": "zero-order hold"})
+            meta={**self.meta, "resampled": "zero-order hold"},
+            inputs={k: v[idx] for k, v in self.inputs.items()})
 
     def _take(self, keep: np.ndarray, note: Mapping[str, Any]) -> Recording:
         pick = (lambda a: None if a is None else a[keep])
         return dataclasses.replace(self, time=self.time[keep], command=self.command[keep],
                                    angle=self.angle[keep], reference=pick(self.reference),
-                                   velocity=pick(self.velocity), meta={**self.meta, **note})
+                                   velocity=pick(self.velocity), meta={**self.meta, **note},
+                                   inputs={k: v[keep] for k, v in self.inputs.items()})
 
 
 AngleUnit = Literal["rad", "deg"]
@@ -148,7 +159,8 @@ _TO_RAD = {"rad": 1.0, "deg": math.pi / 180.0}
 
 @dataclass(frozen=True)
 class ColumnMapping:
-    """How a CSV's columns become a Recording (see the module docstring for the formulas).
+    """How a CSV's columns (or a .mat file's variables) become a Recording (see the module
+    docstring for the formulas).
 
     time: the time column, or None with `period` (time = row index × period, s, counted
     after any dropped padding rows). command, angle: required columns. reference,
@@ -158,6 +170,9 @@ class ColumnMapping:
     command_unit: what the command is after its scale ("V" unless the rig takes e.g. "N*m").
     drop_leading_zero_rows: drop the rows at the top whose every cell is 0 (logger padding).
     delimiter: the CSV field separator.
+    inputs: extra signals by name -> column (e.g. {"excitation": "u_exc"}), for a controller
+    that declares it reads them. input_scale, input_offset: name -> linear map (default 1, 0).
+    In a .mat file a column is a variable name, "struct.field", or "matrix[k]" (column k, 0-based).
     """
 
     time: str | None
@@ -178,6 +193,9 @@ class ColumnMapping:
     command_unit: str = "V"
     drop_leading_zero_rows: bool = False
     delimiter: str = ","
+    inputs: Mapping[str, str] = field(default_factory=dict)
+    input_scale: Mapping[str, float] = field(default_factory=dict)
+    input_offset: Mapping[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         for name in ("command", "angle"):
@@ -195,7 +213,7 @@ class ColumnMapping:
         if self.period is not None and not (_real(self.period) and self.period > 0):
             raise RecordingError(f"column mapping: period must be > 0 s, got {self.period!r}")
         for f in dataclasses.fields(self):
-            if f.name.endswith(("_scale", "_offset")):
+            if f.name.endswith(("_scale", "_offset")) and not f.name.startswith("input_"):
                 value = getattr(self, f.name)
                 if value is None and f.name.startswith(("reference", "velocity")):
                     continue
@@ -209,6 +227,30 @@ class ColumnMapping:
                                  f"got {self.drop_leading_zero_rows!r}")
         if not isinstance(self.delimiter, str) or len(self.delimiter) != 1:
             raise RecordingError(f"column mapping: delimiter must be one character, got {self.delimiter!r}")
+        self._check_inputs()
+
+    def _check_inputs(self) -> None:
+        for name in ("inputs", "input_scale", "input_offset"):
+            if not isinstance(getattr(self, name), Mapping):
+                raise RecordingError(f"column mapping: {name} must be a table of input name -> "
+                                     f"{'column' if name == 'inputs' else 'number'}, got {getattr(self, name)!r}")
+        for name, column in self.inputs.items():
+            if not (isinstance(name, str) and name.isidentifier()):
+                raise RecordingError(f"column mapping: input name {name!r} must be a Python identifier "
+                                     "(the name a controller asks for)")
+            if not isinstance(column, str) or not column:
+                raise RecordingError(f"column mapping: inputs.{name} must name a column, got {column!r}")
+        for table in ("input_scale", "input_offset"):
+            for name, value in getattr(self, table).items():
+                if name not in self.inputs:
+                    raise RecordingError(f"column mapping: {table}.{name} has no input {name!r} "
+                                         f"(inputs: {', '.join(self.inputs) or 'none'})")
+                if not _real(value) or (table == "input_scale" and value == 0):
+                    raise RecordingError(f"column mapping: {table}.{name} must be a finite"
+                                         f"{' nonzero' if table == 'input_scale' else ''} number, got {value!r}")
+        set_ = object.__setattr__
+        for name in ("inputs", "input_scale", "input_offset"):
+            set_(self, name, MappingProxyType(dict(getattr(self, name))))
 
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any], *, origin: str = "column mapping") -> ColumnMapping:
@@ -235,9 +277,15 @@ class ColumnMapping:
 
     def to_mapping(self) -> dict[str, Any]:
         """The non-default fields (what a TOML file would hold)."""
-        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
-                if getattr(self, f.name) is not None
-                and (f.default is dataclasses.MISSING or getattr(self, f.name) != f.default)}
+        out = {}
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, Mapping):
+                if value:
+                    out[f.name] = dict(value)
+            elif value is not None and (f.default is dataclasses.MISSING or value != f.default):
+                out[f.name] = value
+        return out
 
 
 def _real(x: Any) -> bool:
@@ -246,7 +294,8 @@ def _real(x: Any) -> bool:
 
 # --------------------------------------------------------------------------- loading
 def load_recording(path: str | Path, mapping: ColumnMapping | str | Path | None = None) -> Recording:
-    """A recording from an .mcap run of this project or a .csv with a column mapping.
+    """A recording from an .mcap run of this project, or a .csv or MATLAB .mat (v5/v7) file with
+    a column mapping (in a .mat, the mapping's columns name variables; v7.3, HDF5, is refused).
 
     .mcap: command = /srarm/command volts (the stop's extra 0 V dropped), angle and reference
     = volts / sensor.volts_per_rad with the run's parameters (the sensor's reading in rad, its
@@ -263,11 +312,16 @@ def load_recording(path: str | Path, mapping: ColumnMapping | str | Path | None 
         if mapping is not None:
             raise RecordingError(f"{path}: a column mapping is for CSV files; an .mcap run maps itself")
         return _from_mcap(path)
+    kind = "a .mat file" if path.suffix.lower() == ".mat" else "a CSV"
     if mapping is None:
-        raise RecordingError(f"{path}: a CSV needs a column mapping (a TOML file or ColumnMapping)")
+        raise RecordingError(f"{path}: {kind} needs a column mapping (a TOML file or ColumnMapping)")
     if not isinstance(mapping, ColumnMapping):
         mapping = ColumnMapping.from_toml(mapping)
-    return _from_csv(path, mapping)
+    if path.suffix.lower() == ".mat":
+        return _from_table(path, mapping, *_read_mat(path, mapping), fmt="mat")
+    header, rows, lines = _read_csv(path, mapping.delimiter)
+    _column_index(path, mapping, header)
+    return _from_table(path, mapping, header, _csv_values(path, header, rows, lines), lines, fmt="csv")
 
 
 def _from_mcap(path: Path) -> Recording:
@@ -322,20 +376,28 @@ def _read_csv(path: Path, delimiter: str) -> tuple[list[str], list[list[str]], l
     return [h.strip() for h in header], rows, lines
 
 
-def _from_csv(path: Path, m: ColumnMapping) -> Recording:
-    header, rows, lines = _read_csv(path, m.delimiter)
-    wanted = {"time": m.time, "command": m.command, "angle": m.angle, "reference": m.reference,
-              "velocity": m.velocity}
+def _wanted(m: ColumnMapping) -> dict[str, str]:
+    """Role (time, command, ..., "input NAME") -> the column that holds it."""
+    roles = {"time": m.time, "command": m.command, "angle": m.angle, "reference": m.reference,
+             "velocity": m.velocity, **{f"input {n}": c for n, c in m.inputs.items()}}
+    return {role: column for role, column in roles.items() if column is not None}
+
+
+def _column_index(path: Path, m: ColumnMapping, header: list[str]) -> dict[str, int]:
+    """Role -> its column's position in header; a missing column is named, with the nearest."""
     index = {}
-    for role, column in wanted.items():
-        if column is None:
-            continue
+    for role, column in _wanted(m).items():
         if column not in header:
             near = close_match(column, header)
             hint = f" (did you mean {near!r}?)" if near is not None else ""
             raise RecordingError(f"{path}: no {role} column {column!r}{hint}; the columns are: "
                                  f"{', '.join(repr(h) for h in header)}")
         index[role] = header.index(column)
+    return index
+
+
+def _csv_values(path: Path, header: list[str], rows: list[list[str]], lines: list[int]) -> np.ndarray:
+    """The (n, columns) numbers of a CSV's data rows; a cell that is not one is named."""
     if not rows:
         raise RecordingError(f"{path}: no data rows after the header")
     try:
@@ -351,6 +413,70 @@ def _from_csv(path: Path, m: ColumnMapping) -> Recording:
                     float(cell)
                 except ValueError:
                     raise RecordingError(f"{path}: line {line}, column {col!r}: {cell!r} is not a number") from None
+    return values
+
+
+def _read_mat(path: Path, m: ColumnMapping) -> tuple[list[str], np.ndarray, list[int]]:
+    """The mapped variables of a MATLAB v5/v7 file as a table: (names, (n, k) values, sample numbers)."""
+    import scipy.io
+
+    try:
+        data = scipy.io.loadmat(path, simplify_cells=True)
+    except NotImplementedError:
+        raise RecordingError(f"{path}: a MATLAB v7.3 file (HDF5) is not supported; save it with "
+                             "save(FILE, ..., '-v7') or as CSV") from None
+    except (ValueError, TypeError, OSError) as exc:
+        raise RecordingError(f"{path}: not a readable MATLAB .mat file ({exc})") from None
+    variables = sorted(k for k in data if not k.startswith("__"))
+    columns, names = [], []
+    for role, column in _wanted(m).items():
+        if column in names:
+            continue
+        vector = _mat_column(path, data, column, role, variables)
+        if columns and len(vector) != len(columns[0]):
+            raise RecordingError(f"{path}: {role} variable {column!r} has {len(vector)} samples, "
+                                 f"{names[0]!r} has {len(columns[0])}")
+        columns.append(vector)
+        names.append(column)
+    if not len(columns[0]):
+        raise RecordingError(f"{path}: no samples in {names[0]!r}")
+    return names, np.stack(columns, axis=1), list(range(1, len(columns[0]) + 1))
+
+
+def _mat_column(path: Path, data: Mapping[str, Any], column: str, role: str, variables: list[str]) -> np.ndarray:
+    """One variable as a vector: "name", "struct.field" or "matrix[k]" (column k of an (n, m) matrix)."""
+    base, _, index = column.partition("[")
+    value: Any = data
+    for part in base.split("."):
+        if not isinstance(value, Mapping) or part not in value:
+            where = variables if value is data else sorted(value) if isinstance(value, Mapping) else []
+            near = close_match(part, where)
+            hint = f" (did you mean {near!r}?)" if near is not None else ""
+            raise RecordingError(f"{path}: no {role} variable {column!r}{hint}; the variables are: "
+                                 f"{', '.join(repr(v) for v in variables)}")
+        value = value[part]
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise RecordingError(f"{path}: {role} variable {column!r} is not numeric ({type(value).__name__})") from None
+    if index:
+        k = index.rstrip("]")
+        if not k.isdigit() or arr.ndim != 2 or int(k) >= arr.shape[1]:
+            raise RecordingError(f"{path}: {role} column {column!r} needs a matrix with more than {k} columns "
+                                 f"(0-based), {base!r} has shape {arr.shape}")
+        return arr[:, int(k)]
+    if arr.ndim != 1 and not (arr.ndim == 2 and 1 in arr.shape):
+        raise RecordingError(f"{path}: {role} variable {column!r} has shape {arr.shape}; give a vector, "
+                             f"or a matrix column as {base}[k]")
+    return arr.ravel()
+
+
+def _from_table(path: Path, m: ColumnMapping, header: list[str], values: np.ndarray, lines: list[int],
+                *, fmt: str) -> Recording:
+    """A Recording from a table of numbers, (n, len(header)); lines: where each row is in the
+    file (CSV line numbers, or 1-based sample numbers of a .mat)."""
+    where = "line" if fmt == "csv" else "sample"
+    index = _column_index(path, m, header)
     padding = 0
     if m.drop_leading_zero_rows:
         nonzero = np.flatnonzero(np.any(values != 0.0, axis=1))
@@ -360,7 +486,7 @@ def _from_csv(path: Path, m: ColumnMapping) -> Recording:
             raise RecordingError(f"{path}: every row is zero padding ({padding} rows)")
     bad = np.flatnonzero(~np.isfinite(values[:, list(index.values())]).all(axis=1))
     if len(bad):
-        raise RecordingError(f"{path}: line {lines[bad[0]]} holds a value that is not finite")
+        raise RecordingError(f"{path}: {where} {lines[bad[0]]} holds a value that is not finite")
     if m.time is not None:
         t = m.time_scale * values[:, index["time"]]
         steps = np.diff(t)
@@ -368,7 +494,7 @@ def _from_csv(path: Path, m: ColumnMapping) -> Recording:
         if len(back):
             i = int(back[0]) + 1
             now, before = float(values[i, index["time"]]), float(values[i - 1, index["time"]])
-            raise RecordingError(f"{path}: time is not strictly increasing at line {lines[i]} "
+            raise RecordingError(f"{path}: time is not strictly increasing at {where} {lines[i]} "
                                  f"({m.time!r} = {now!r} after {before!r})")
     else:
         t = np.arange(len(values)) * float(m.period)
@@ -381,13 +507,14 @@ def _from_csv(path: Path, m: ColumnMapping) -> Recording:
     angle = to_rad * (m.angle_scale * col("angle") + m.angle_offset)
     reference = to_rad * (ref_scale * col("reference") + ref_offset) if m.reference else None
     velocity = to_rad * vel_scale * col("velocity") if m.velocity else None
-    meta = {"source": str(path), "format": "csv", "mapping": m.to_mapping(), "rows": len(values),
+    inputs = {n: m.input_scale.get(n, 1.0) * col(f"input {n}") + m.input_offset.get(n, 0.0) for n in m.inputs}
+    meta = {"source": str(path), "format": fmt, "mapping": m.to_mapping(), "rows": len(values),
             "padding_rows": padding, "first_line": lines[0],
             "units": {"time": "s", "command": m.command_unit, "angle": "rad", "reference": "rad",
                       "velocity": "rad/s"},
             "notes": [f"time = row index × {m.period} s" if m.time is None else f"time from column {m.time!r}"]}
     name = f"{path.parent.name}/{path.stem}" if path.stem in ("data", "data_measured", "data_desired") else path.stem
-    return Recording(name, t, command, angle, reference, velocity, meta)
+    return Recording(name, t, command, angle, reference, velocity, meta, inputs)
 
 
 # --------------------------------------------------------------------------- command line
@@ -415,6 +542,8 @@ def add_mapping_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--mapping", metavar="FILE", help="column mapping TOML file; the options below override it")
     for flag, dest, kind, text in _CLI:
         g.add_argument(f"--{flag}", dest=f"map_{dest}", type=kind, metavar="X", help=text)
+    g.add_argument("--input", dest="map_inputs", action="append", metavar="NAME=COLUMN",
+                   help="an extra column a controller reads as input NAME (repeatable)")
     g.add_argument("--drop-leading-zero-rows", dest="map_drop_leading_zero_rows", action="store_true",
                    default=None, help="drop the all-zero padding rows at the top of the file")
 
@@ -426,6 +555,11 @@ def mapping_from_args(args: argparse.Namespace) -> ColumnMapping | None:
              if getattr(args, f"map_{dest}", None) is not None}
     if getattr(args, "map_drop_leading_zero_rows", None):
         given["drop_leading_zero_rows"] = True
+    for item in getattr(args, "map_inputs", None) or ():
+        name, sep, column = item.partition("=")
+        if not sep or not name or not column:
+            raise RecordingError(f"--input must look like NAME=COLUMN, got {item!r}")
+        given.setdefault("inputs", dict(base.get("inputs", {})))[name.strip()] = column.strip()
     if not base and not given:
         return None
     data = {**base, **given}
