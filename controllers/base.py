@@ -6,6 +6,16 @@
 
 A batch is B independent copies of ONE configured controller (same config, same initial state),
 each driven by its own plant; stepping them together equals stepping them one by one, bit for bit.
+
+Recorded inputs: a law that reads more than reference and measurement (a rig firmware's
+excitation, feed-forward or mode flag) names them in the class attribute ``inputs``; the loop
+then calls ``step(reference, measurement, inputs)`` with ``inputs`` a mapping of each name to
+this tick's value (a float, or a (B,) array for a batch run that gives one per copy):
+
+    class RigPID(Controller):
+        inputs = ("excitation",)
+        def step(self, reference, measurement, inputs):
+            return pid(reference, measurement) + gravity(measurement) + inputs["excitation"]
 """
 
 from __future__ import annotations
@@ -20,7 +30,7 @@ import numpy.typing as npt
 
 from controllers.config import ConfigError, ControllerConfig
 
-__all__ = ["Controller", "as_batch_input", "as_scalar_input", "check_batch", "check_dt"]
+__all__ = ["Controller", "as_batch_input", "as_scalar_input", "check_batch", "check_dt", "check_input_names"]
 
 
 def check_dt(dt: object) -> float:
@@ -31,6 +41,17 @@ def check_dt(dt: object) -> float:
     if not (math.isfinite(value) and value > 0.0):
         raise ValueError(f"dt must be a finite sample period in seconds > 0, got {dt!r}")
     return value
+
+
+def check_input_names(cls: type) -> tuple[str, ...]:
+    """A controller class's declared ``inputs``: a tuple of distinct Python identifiers."""
+    names = getattr(cls, "inputs", ())
+    if isinstance(names, str) or not isinstance(names, (tuple, list)):
+        raise TypeError(f"{cls.__name__}.inputs must be a tuple of input names (e.g. ('excitation',)), got {names!r}")
+    bad = [n for n in names if not (isinstance(n, str) and n.isidentifier())]
+    if bad or len(set(names)) != len(names):
+        raise TypeError(f"{cls.__name__}.inputs must hold distinct Python identifiers, got {tuple(names)!r}")
+    return tuple(names)
 
 
 def check_batch(batch: object) -> int | None:
@@ -91,6 +112,9 @@ class Controller(abc.ABC):
     """
 
     config_class: ClassVar[type[ControllerConfig]]
+    #: recorded inputs the law reads each tick besides reference and measurement, by name
+    #: (column names of the recording's mapping, ``ColumnMapping.inputs``); () reads none.
+    inputs: ClassVar[tuple[str, ...]] = ()
 
     def __init__(self, config: Any, dt: float, *, batch: int | None = None) -> None:
         cls = self.config_class
@@ -104,6 +128,7 @@ class Controller(abc.ABC):
                 f"its fields, or None for the defaults; got {type(config).__name__}"
             )
         self._config = config
+        check_input_names(type(self))
         self._dt = check_dt(dt)
         self._batch = check_batch(batch)
 
@@ -127,11 +152,15 @@ class Controller(abc.ABC):
         """Back to the initial state: initial weights, u_prev = 0 V, histories zero."""
 
     @abc.abstractmethod
-    def step(self, reference: npt.ArrayLike, measurement: npt.ArrayLike) -> float | np.ndarray:
+    def step(self, reference: npt.ArrayLike, measurement: npt.ArrayLike,
+             inputs: Mapping[str, float | np.ndarray] | None = None) -> float | np.ndarray:
         """One sample: reference and measurement in volts -> command in volts.
 
         Shapes: python floats (batch=None) or (B,) arrays (a scalar broadcasts); returns a
         python float or a new (B,) float64 array. Non-finite input raises ValueError.
+        inputs: only for a class that declares ``inputs``: each declared name -> this tick's
+        value (a python float, or a (B,) array); a class declaring none may leave it out of
+        its signature, and the loop never passes it.
         """
 
     @property

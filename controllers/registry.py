@@ -18,7 +18,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from controllers.afir import AFIRController
-from controllers.base import Controller
+from controllers.base import Controller, check_input_names
 from controllers.config import ControllerConfig
 from controllers.openloop import OpenLoopController
 from controllers.pid import PIDController
@@ -85,6 +85,7 @@ def _load(path: str) -> type[Controller]:
             f"{path!r} needs a class attribute config_class, a ControllerConfig subclass; "
             f"got {config_class!r}"
         )
+    check_input_names(cls)
     return cls
 
 

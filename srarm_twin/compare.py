@@ -313,8 +313,9 @@ def predict(rec: RecordingLike, params: TwinParams, config: CompareConfig, *,
         ref = HeldSignal(t, np.asarray(rec.reference, dtype=float)[None, :]).at(ticks)[0]
         if not isinstance(vs, Variants):
             vs = prepare_variants(vs, timestep=rerun_model_timestep(period, vs[0].sim.timestep))
+        inputs = {k: HeldSignal(t, np.asarray(v)[None, :]).at(ticks)[0] for k, v in rec.inputs.items()}
         res = rerun(vs, ref, period=period, q0=y[0],
-                    controller=lambda b: make_controller(name, ccfg, dt=period, batch=b), t0=t[0])
+                    controller=lambda b: make_controller(name, ccfg, dt=period, batch=b), t0=t[0], inputs=inputs)
         angle = np.array([np.interp(t, res.time, a) for a in res.angle])
         command = HeldSignal(res.time, res.command).at(t)
         measured = HeldSignal(res.time, res.measurement / np.asarray(vs.chain.volts_per_rad)[:, None]).at(t)

@@ -3,7 +3,8 @@
   result = run_loop(controller, daq, clock, references, safety=SafetyStage(daq.output_range),
                     recorder=logger)
 
-At tick k: read y(k), check it, compute u(k) from r(k) and y(k), condition it through the
+At tick k: read y(k), check it, compute u(k) from r(k) and y(k) (and the recorded inputs the
+controller declares, `Controller.inputs`, at tick k), condition it through the
 safety stage, write it, let the recorder note the tick, and let the clock advance to the
 next tick. Nothing here knows what is behind the DAQ: the twin, a serial bridge, a card,
 or a scripted fake in a test. The output is at 0 V before the first tick and on every way
@@ -109,6 +110,7 @@ def run_loop(
     recorder: Recorder | None = None,
     progress: Callable[[int, int], None] | None = None,
     progress_every: int = 1000,
+    inputs: Mapping[str, Sequence[float] | np.ndarray] | None = None,
 ) -> LoopResult:
     """Run len(references) ticks (or until a stop) and return how the run ended.
 
@@ -116,11 +118,14 @@ def run_loop(
     controller's dt must equal the clock period (RateMismatchError otherwise). A safety
     trip or SIGINT/SIGTERM ends the run cleanly (reported in the result); any other
     exception is re-raised after the output is at 0 V and the recorder was told.
+    inputs: name -> (n,) or (n, B) recorded signals; those the controller declares in its
+    ``inputs`` reach step(r, y, inputs) at tick k (others are ignored; a missing one is an error).
     """
     clock.check_rate(controller.dt)
     safety = safety if safety is not None else SafetyStage(daq.output_range)
     refs = references.tolist() if isinstance(references, np.ndarray) and references.ndim == 1 else references
     n = len(refs)
+    feeds = tick_inputs(controller, inputs, n)  # None: the controller reads none
     reason, detail, k, done = "completed", "", 0, 0
     started = time.perf_counter()
     read, write, step = daq.read, daq.write, controller.step
@@ -138,7 +143,7 @@ def run_loop(
                 irq.waiting = False
                 check(k, y)
                 r = refs[k]
-                u = condition(k, step(r, y))
+                u = condition(k, step(r, y) if feeds is None else step(r, y, feeds[k]))
                 write(u)
                 if recorder is not None:
                     recorder.record(k, r, y, u, controller.state, truth())
@@ -159,6 +164,28 @@ def run_loop(
     end = min(max(k, done), n)
     _stop(daq, clock, recorder, end, reason, detail)
     return LoopResult(end, clock.stats.missed, reason, detail, time.perf_counter() - started)
+
+
+def tick_inputs(controller: Any, inputs: Mapping[str, Any] | None, n: int) -> list[dict[str, Any]] | None:
+    """The declared inputs of controller per tick, [{name: value at tick k}] for k < n (python
+    floats from (n,) arrays, (B,) rows from (n, B)); None when it declares none."""
+    names = tuple(getattr(controller, "inputs", ()))
+    if not names:
+        return None
+    given = dict(inputs or {})
+    missing = [name for name in names if name not in given]
+    if missing:
+        have = ", ".join(repr(k) for k in given) or "none"
+        raise ValueError(f"{type(controller).__name__} reads the recorded input(s) {', '.join(map(repr, missing))}, "
+                         f"which the run does not give (it gives {have}); map them from the recording "
+                         "(ColumnMapping inputs, --input NAME=COLUMN)")
+    columns = []
+    for name in names:
+        arr = np.asarray(given[name], dtype=float)
+        if arr.ndim not in (1, 2) or len(arr) < n:
+            raise ValueError(f"recorded input {name!r} must have one value per tick ({n}), got shape {arr.shape}")
+        columns.append(arr[:n].tolist() if arr.ndim == 1 else list(arr[:n]))
+    return [dict(zip(names, values)) for values in zip(*columns)]
 
 
 def _stop(daq: DAQ, clock: Clock, recorder: Recorder | None, tick: int, reason: str, detail: str) -> None:

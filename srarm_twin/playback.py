@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 import mujoco
@@ -238,14 +238,17 @@ def rerun_model_timestep(period: float, timestep: float) -> float | None:
 
 def rerun(variants: Sequence[TwinParams] | Variants, reference: npt.ArrayLike, *, period: float,
           controller: object, q0: float = 0.0, qd0: float = 0.0, t0: float = 0.0,
-          nthread: int | None = None, progress: Callable[[int, int], None] | None = None) -> RerunResult:
+          nthread: int | None = None, progress: Callable[[int, int], None] | None = None,
+          inputs: Mapping[str, npt.ArrayLike] | None = None) -> RerunResult:
     """The recorded reference drives `controller` around each variant through `run_loop`.
 
     reference: (K,) reference angle at the ticks, rad (given to the controller in the sensor's
     volts, volts_per_rad · r, per variant). controller: a batched Controller (batch = B, dt =
     period) or a callable B -> such a controller. The loop is the project's one loop over a
     `BatchTwin` of the variants (the one plant: sensor chain, noise, ADC, DAC, amplifier, input
-    delay), the commands clamped to the DAQ range by its safety stage.
+    delay), the commands clamped to the DAQ range by its safety stage. inputs: name -> (K,)
+    recorded signals at the ticks, for a controller that declares it reads them
+    (`Controller.inputs`: e.g. a recorded excitation the firmware adds its feedback to).
     """
     if isinstance(variants, Variants):
         v = variants
@@ -269,7 +272,7 @@ def rerun(variants: Sequence[TwinParams] | Variants, reference: npt.ArrayLike, *
     ctl.reset()
     with TwinDAQ(twin, url="twin://rerun", truth="angle") as daq:
         result = run_loop(ctl, daq, daq.native_clock(period), r_rad[:, None] * np.asarray(v.chain.volts_per_rad),
-                          recorder=trace, progress=progress)
+                          recorder=trace, progress=progress, inputs=inputs)
     if not result.completed:
         raise PlaybackError(f"the rerun stopped at tick {result.ticks} of {nk}: {result.detail}")
     return RerunResult(t0 + np.arange(nk) * period, trace.q.T + v.offset_rad[:, None], trace.y.T, trace.u.T, r_rad)

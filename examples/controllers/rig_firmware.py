@@ -1,0 +1,54 @@
+"""A rig's firmware law as a controller: PID + gravity compensation + a recorded excitation.
+
+    srarm-twin compare run.csv --mapping rig.toml --mode rerun \
+        --controller examples/controllers/rig_firmware.py:RigFirmware
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from types import MappingProxyType
+
+import numpy as np
+
+from controllers import Controller, ControllerConfig
+
+
+@dataclasses.dataclass(frozen=True)
+class RigFirmwareConfig(ControllerConfig):
+    kp: float = 8.0              # V/rad
+    ki: float = 2.0              # V/(rad·s)
+    kd: float = 0.2              # V·s/rad
+    gravity: float = 1.5         # V that hold the arm horizontal (q = 90°)
+    volts_per_rad: float = 10 / math.pi   # the sensor's scale, as in the twin's parameters
+    u_max: float = 10.0          # V, the firmware's saturation
+
+
+class RigFirmware(Controller):
+    """u = kp·e + ki·∫e + kd·ė + gravity·sin(q) + excitation, clipped at ±u_max (e, q in rad)."""
+
+    config_class = RigFirmwareConfig
+    inputs = ("excitation",)     # a mapped column of the recording, V at the DAQ seam
+
+    def __init__(self, config=None, dt=0.005, *, batch=None):
+        super().__init__(config, dt, batch=batch)
+        self.reset()
+
+    def reset(self):
+        self._i = self._e = self._u = 0.0
+
+    def step(self, reference, measurement, inputs):
+        c = self.config
+        e = (np.asarray(reference) - np.asarray(measurement)) / c.volts_per_rad
+        de = (e - self._e) / self.dt
+        self._i = self._i + e * self.dt
+        self._e = e
+        q = np.asarray(measurement) / c.volts_per_rad
+        u = c.kp * e + c.ki * self._i + c.kd * de + c.gravity * np.sin(q) + inputs["excitation"]
+        self._u = np.clip(u, -c.u_max, c.u_max)
+        return float(self._u) if self.batch is None else np.array(self._u, dtype=float)
+
+    @property
+    def state(self):
+        return MappingProxyType({"error": self._e, "integral": self._i, "command": self._u})
