@@ -247,6 +247,6 @@ def make_env(scenario: str = "square", preset: str | None = None, duration: floa
     n_sub = substeps_per_period(prep.period, physics.timestep())
     n = len(prep.references)
     final = float(prep.scenario.reference(np.array([n * prep.period]))[0])
-    full_scale = prep.params.daq.range
+    full_scale = prep.params.daq.dac_full_scale
     task = Tracking(prep.references, final, output_range=(-full_scale, full_scale), reward=reward, random=seed)
     return control.Environment(physics, task, n_sub_steps=n_sub)

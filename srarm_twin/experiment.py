@@ -107,7 +107,7 @@ def prepare(config: RunConfig) -> Prepared:
     n = tick_count(config.duration or sc.duration, period)
     refs = sc.reference(np.arange(n) * period)
     if params is not None:
-        check_reference_range(sc.name, refs, min(params.sensor.range, params.daq.range), plant=params.name)
+        check_reference_range(sc.name, refs, min(params.sensor.range, params.daq.adc_full_scale), plant=params.name)
     return Prepared(sc, params, controller, name, period, refs)
 
 

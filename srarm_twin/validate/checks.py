@@ -55,7 +55,7 @@ class Limits:
     def of(cls, params: TwinParams, th: Thresholds) -> Limits:
         hard = params.joint.range
         soft = th.soft_limits if th.soft_limits is not None else default_soft_limits(hard)  # as `hw run`
-        rng = th.command_range if th.command_range is not None else params.daq.range
+        rng = th.command_range if th.command_range is not None else params.daq.dac_full_scale
         return cls(tuple(soft), hard, float(rng), th.slew_limit)
 
 
