@@ -96,6 +96,9 @@ class SignalChain:
         self.pwm_counts = float(amp.pwm_counts)
         self.duty_dead_zone = amp.duty_dead_zone
         self.supply = amp.supply if pwm else 0.0
+        # a coasting bridge: the back-EMF acts only during the pulse (see `coast_drive`)
+        self.coast = 1.0 if pwm and amp.off_phase == "coast" else 0.0
+        self.emf_per_joint_velocity = motor.k * params.gear.ratio
         self.volts_per_rad = sensor.volts_per_rad
         self.sensor_offset = sensor.offset
         self.sensor_range = sensor.range
@@ -110,6 +113,12 @@ class SignalChain:
         self._dac_kind, self._adc_kind = converter_kind(self.dac_lsb), converter_kind(self.adc_lsb)
         self._has_deadband = bool(np.any(self.deadband))
         self._any_pwm, self._any_encoder = bool(np.any(self.pwm)), bool(np.any(self.encoder))
+        self._coasts = bool(np.any(self.coast))
+
+    @property
+    def coasts(self) -> bool:
+        """Whether any variant's bridge coasts (its drive then needs `coast_drive` every physics step)."""
+        return self._coasts
 
     @classmethod
     def stack(cls, chains: Sequence[SignalChain]) -> SignalChain:
@@ -152,6 +161,17 @@ class SignalChain:
         counts = np.where(self.pwm_counts > 0, self.pwm_counts, 1.0)
         d = np.where(self.pwm_counts > 0, np.round(d * counts) / counts, d)
         return np.sign(duty) * np.maximum(d - self.duty_dead_zone, 0.0) * self.supply
+
+    def coast_drive(self, drive: float | np.ndarray, joint_velocity: float | np.ndarray) -> float | np.ndarray:
+        """The dcmotor's voltage for a coasting PWM bridge: drive (the brake-mode mean volts
+        |d|·supply·sign, as `command_to_ctrl` gives it, after any delay) plus the back-EMF of
+        the off phase, (1 − |drive|/supply)·K·r·q̇, so that the mean current is
+        |d|·(±supply − K·ω_m)/R. joint_velocity: the motor's hinge, rad/s. Other variants: drive."""
+        if isinstance(drive, float):
+            return drive + (1.0 - abs(drive) / self.supply) * self.emf_per_joint_velocity * joint_velocity
+        supply = np.where(self.coast > 0, self.supply, 1.0)
+        off = self.coast * (1.0 - np.abs(drive) / supply)
+        return drive + off * self.emf_per_joint_velocity * joint_velocity
 
     def command_slope(self, volts: float) -> float:
         """d ctrl / d volts at a command (ideal converters; the gain on that side of zero)."""

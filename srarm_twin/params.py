@@ -218,6 +218,7 @@ class MotorParams:
 
 
 AmplifierMode = Literal["voltage", "current", "pwm"]
+OffPhase = Literal["brake", "coast"]
 
 
 @dataclass(frozen=True)
@@ -228,14 +229,22 @@ class AmplifierParams:
     gain in V/V, clipped at ±rail V. mode "current" (a torque-commanding drive):
     motor current = gain·(u + offset), gain in A/V, clipped at ±current_limit A, the
     drive's output voltage limited to ±rail V. rail None: unlimited (ideal).
-    mode "pwm" (a sign-magnitude PWM H-bridge, brake in the off phase): duty d =
+    mode "pwm" (a sign-magnitude PWM H-bridge): duty d =
     gain·(u + offset) / daq.dac_full_scale, gain dimensionless (±full scale ↔ ±100 % duty
     at gain 1), clipped at ±1; its magnitude rounded to pwm_counts counts (0: ideal); the
     bridge's dead time eats duty_dead_zone of every period, d → sign(d)·max(|d| − duty_dead_zone, 0);
     averaged over the PWM period the winding sees d·supply minus bridge_resistance·i (the two
-    conducting switches' R_on in series with the winding, in the on and in the off
-    (low-side brake) phase alike, so the averaged model is exact: the motor's resistance
-    becomes motor.resistance + bridge_resistance). The PWM ripple itself is not modelled.
+    conducting switches' R_on in series with the winding: the motor's resistance becomes
+    motor.resistance + bridge_resistance). The PWM ripple itself is not modelled.
+    off_phase "brake" (both low-side switches on): the winding is shorted through R_on between
+    pulses, so the mean terminal voltage is d·supply, exactly. "coast" (all switches off): the
+    current cannot reverse through the bridge; in the limit the period allows without
+    inductance (motor.inductance = 0: the current dies out right after each pulse) it flows
+    only during the pulse, i = |d|·(±supply − K·ω)/(R + R_on), i.e. a mean terminal voltage
+    V + (1 − |V|/supply)·K·ω for the brake-mode V; the twin applies it at every physics step
+    with ω at the step's start (explicit in ω). Not modelled: continuous conduction
+    through the diodes (an inductive winding at a slow PWM), their drop, regeneration when
+    K·ω exceeds the supply.
     delay: input transport delay, s (any value >= 0: the twin delays the drive, `chain.DelayLine`).
     gain_negative: the gain where u + offset < 0, same unit as gain (None: gain; a
     direction-asymmetric drive, e.g. an H-bridge whose two half-bridges differ).
@@ -245,6 +254,7 @@ class AmplifierParams:
     pwm_counts: duty resolution, counts for 100 % duty (e.g. 255 for an 8-bit timer; 0: ideal).
     bridge_resistance: R_on of the conducting path through the bridge, Ohm (mode "pwm").
     duty_dead_zone: duty lost to the bridge's dead time each period, a fraction in [0, 1).
+    off_phase: "brake" or "coast", what the bridge does between pulses (mode "pwm").
     """
 
     _section = "amplifier"
@@ -260,6 +270,7 @@ class AmplifierParams:
     pwm_counts: int = 0
     bridge_resistance: float = 0.0
     duty_dead_zone: float = 0.0
+    off_phase: OffPhase = "brake"
 
     def __post_init__(self) -> None:
         _check(self.mode in ("voltage", "current", "pwm"), "amplifier.mode", self.mode,
@@ -279,6 +290,7 @@ class AmplifierParams:
         _nonnegative(self, "bridge_resistance", "Ohm")
         _check(_finite(self.duty_dead_zone) and 0 <= self.duty_dead_zone < 1, "amplifier.duty_dead_zone",
                self.duty_dead_zone, "a duty fraction in [0, 1)")
+        _check(self.off_phase in ("brake", "coast"), "amplifier.off_phase", self.off_phase, '"brake" or "coast"')
         if self.mode == "pwm":
             _check(self.supply is not None, "amplifier.supply", self.supply,
                    'the bridge supply in V (> 0) with mode = "pwm"')
@@ -288,7 +300,7 @@ class AmplifierParams:
                        f'left out with mode = "pwm" ({what})')
         else:
             for name, default in (("supply", None), ("pwm_counts", 0), ("bridge_resistance", 0.0),
-                                  ("duty_dead_zone", 0.0)):
+                                  ("duty_dead_zone", 0.0), ("off_phase", "brake")):
                 _check(getattr(self, name) == default, f"amplifier.{name}", getattr(self, name),
                        f'left at {default!r} unless mode = "pwm" (mode is {self.mode!r})')
 
@@ -452,6 +464,12 @@ class TwinParams:
     daq: DAQParams = field(default_factory=DAQParams)
     sim: SimParams = field(default_factory=SimParams)
     sources: Mapping[str, str] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.amplifier.off_phase == "coast" and self.motor.inductance > 0:
+            raise ParameterError(
+                'amplifier.off_phase = "coast" is modelled with the current dying out within each PWM '
+                f"period, which needs motor.inductance = 0, got {self.motor.inductance!r} H (use \"brake\")")
 
     # ---------------------------------------------------------------- construction
     @classmethod

@@ -144,6 +144,7 @@ class Twin:
         self._noisy = params.sensor.noise > 0
         self._rigid = len(self._layout.angle_qpos) == 1
         self._encoder_at_hinge = params.sensor.kind == "encoder" and not self._rigid
+        self._coast = self.chain.coasts
         self._qadr, self._dadr = self._layout.angle_qpos[0], self._layout.angle_dof[0]
         self._integrate = _INTEGRATE.get(int(self.model.opt.integrator)) if self.model.nhistory == 0 else None
         self._delay = (DelayLine(params.amplifier.delay, self.control_period, self.substeps,
@@ -155,7 +156,9 @@ class Twin:
         mujoco.mj_resetData(self.model, self.data)
         self.data.qpos[self._layout.angle_qpos[0]] = angle
         self.data.qvel[self._layout.angle_dof[0]] = velocity
-        self.data.ctrl[:] = self.chain.command_to_ctrl(0.0)
+        self.data.ctrl[:] = self._drive = self.chain.command_to_ctrl(0.0)
+        if self._coast:
+            self.data.ctrl[0] = self.chain.coast_drive(self._drive, float(self.data.qvel[self._layout.motor_dof]))
         if self._delay is not None:
             self._delay.reset()
             self._block = [self.data.ctrl[0]] * self.substeps
@@ -177,12 +180,14 @@ class Twin:
     def apply_command(self, volts: float) -> None:
         """Set the DAQ output, volts; held (zero-order) until the next call, reaching the
         motor amplifier.delay later."""
-        ctrl = self.chain.command_to_ctrl(float(volts))
+        ctrl = self._drive = self.chain.command_to_ctrl(float(volts))
         if self._delay is None:
             self.data.ctrl[0] = ctrl
         else:
             self._block = self._delay.write(np.array([ctrl]))[0].tolist()
             self.data.ctrl[0] = self._block[0]
+        if self._coast:
+            self.data.ctrl[0] = self.chain.coast_drive(float(self.data.ctrl[0]), float(self.data.qvel[self._layout.motor_dof]))
         self._fresh = False
 
     def measure(self) -> float:
@@ -199,6 +204,9 @@ class Twin:
         the first step reuses them instead of running mj_step's own mj_forward again: the
         same calls in the same order, so the result is bit for bit that of mj_step.
         """
+        if self._coast:
+            self._advance_coasting(periods)
+            return
         if self._delay is None:
             self._steps(self.substeps * periods)
             return
@@ -211,6 +219,20 @@ class Twin:
             self._delay.tick()  # the command held: the next period's delayed drive
             self._block = self._delay.block()[0].tolist()
             self.data.ctrl[0] = self._block[0]
+
+    def _advance_coasting(self, periods: int) -> None:
+        """A coasting PWM bridge: each physics step's voltage from its drive and the motor's
+        velocity at the step's start (`SignalChain.coast_drive`)."""
+        d, dof, coast = self.data, self._layout.motor_dof, self.chain.coast_drive
+        for _ in range(periods):
+            for drive in (self._block if self._delay is not None else [self._drive] * self.substeps):
+                d.ctrl[0] = coast(drive, float(d.qvel[dof]))
+                self._fresh = False
+                self._steps(1)
+            if self._delay is not None:
+                self._delay.tick()
+                self._block = self._delay.block()[0].tolist()
+            d.ctrl[0] = coast(self._block[0] if self._delay is not None else self._drive, float(d.qvel[dof]))
 
     def _steps(self, n: int) -> None:
         m, d = self.model, self.data
@@ -321,21 +343,25 @@ class BatchTwin:
         elif np.any(play):
             raise TwinError("play is the gear backlash's position: these variants have no backlash")
         self._qvel[:, self._angle_dof[0]] = velocity
-        self._ctrl[:, 0] = self._chain.command_to_ctrl(np.zeros(self.nsim))
+        self._ctrl[:, 0] = self._drive = self._chain.command_to_ctrl(np.zeros(self.nsim))
         if self._delay is not None:
             self._delay.reset()
             self._block = np.repeat(self._ctrl[:, :1], self.substeps, axis=1)
+        if self._chain.coasts:
+            self._ctrl[:, 0] = self._chain.coast_drive(self._drive, self._qvel[:, self._motor_dof])
         self.batch.forward()
         self._noise = _NoiseBlocks([p.sensor.seed for p in self.variants], self._noise_std > 0)
 
     def apply_command(self, volts: npt.ArrayLike) -> None:
         u = np.asarray(volts, dtype=float)
-        ctrl = self._chain.command_to_ctrl(u if u.shape == (self.nsim,) else np.broadcast_to(u, (self.nsim,)))
+        ctrl = self._drive = self._chain.command_to_ctrl(u if u.shape == (self.nsim,) else np.broadcast_to(u, (self.nsim,)))
         if self._delay is None:
             self._ctrl[:, 0] = ctrl
         else:
             self._block = self._delay.write(ctrl)
             self._ctrl[:, 0] = self._block[:, 0]
+        if self._chain.coasts:
+            self._ctrl[:, 0] = self._chain.coast_drive(self._ctrl[:, 0], self._qvel[:, self._motor_dof])
 
     def measure(self) -> np.ndarray:
         """(B,) sensor volts; each variant's noise from its own seeded generator (a motor-shaft
@@ -346,6 +372,16 @@ class BatchTwin:
         return self._chain.angle_to_volts(self.angle, self._noise.next())
 
     def advance(self, periods: int = 1) -> None:
+        if self._chain.coasts:
+            for _ in range(periods):
+                blocks = self._block if self._delay is not None else np.repeat(self._drive[:, None], self.substeps, 1)
+                self._coasting_steps(blocks)
+                if self._delay is not None:
+                    self._delay.tick()
+                    self._block = self._delay.block()
+                drive = self._block[:, 0] if self._delay is not None else self._drive
+                self._ctrl[:, 0] = self._chain.coast_drive(drive, self._qvel[:, self._motor_dof])
+            return
         if self._delay is None:
             self.batch.step(nstep=self.substeps * periods)
             return
@@ -373,8 +409,21 @@ class BatchTwin:
         reaches the motor (chain and delay already applied, e.g. by `HeldSignal.average`);
         returns (B, N) the link angle, rad, after each step."""
         drive = np.asarray(drive, dtype=float)
+        if self._chain.coasts:
+            return self._coasting_steps(drive, record=True)
         qpos = self.batch.rollout(drive.shape[1], control=drive[:, :, None], record=("qpos",))["qpos"]
         return qpos[:, :, self._angle_qpos].sum(axis=2)
+
+    def _coasting_steps(self, drive: np.ndarray, record: bool = False) -> np.ndarray | None:
+        """Step drive's (B, N) physics steps one at a time, each step's voltage from its drive and
+        the motor velocity at its start (`SignalChain.coast_drive`); record: the (B, N) link angle."""
+        out = np.empty(drive.shape) if record else None
+        for j in range(drive.shape[1]):
+            self._ctrl[:, 0] = self._chain.coast_drive(drive[:, j], self._qvel[:, self._motor_dof])
+            self.batch.step(nstep=1)
+            if record:
+                out[:, j] = self._qpos[:, self._angle_qpos].sum(axis=1)
+        return out
 
     def truth(self) -> dict[str, np.ndarray]:
         """Ground truth per variant ("q", "qdot", "current", "torque" are (B,) arrays)."""

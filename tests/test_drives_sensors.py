@@ -182,3 +182,69 @@ def test_a_rig_round_trips_through_toml():
 def test_bad_drive_and_sensor_values_say_what_was_expected(change, match):
     with pytest.raises(ParameterError, match=match):
         TwinParams().with_values(change)
+
+
+# --------------------------------------------------------------------------- a coasting bridge
+def _coasting(duty_command: float = 5.0) -> tuple[TwinParams, float]:
+    params = _pwm_rig(off_phase="coast", pwm_counts=0, duty_dead_zone=0.0)
+    return params, abs(duty_command) / 10.0
+
+
+def test_coasting_bridge_steady_speed_is_the_closed_form():
+    """Coast, no inductance: current flows only in the pulse, i = |d|·(V_s − K·ω)/(R + R_on); with
+    K·i = B·ω at steady state, ω = K·|d|·V_s / (K²·|d| + (R + R_on)·B) — far from brake's."""
+    params, d = _coasting()
+    twin = Twin(params, control_period=0.005)
+    twin.apply_command(5.0)
+    twin.advance(400)
+    expected = K * d * 12.0 / (K**2 * d + (R + R_ON) * B_M) / GEAR
+    brake = K * d * 12.0 / (K**2 + (R + R_ON) * B_M) / GEAR
+    assert twin.velocity == pytest.approx(expected, rel=1e-6)
+    assert expected > 1.5 * brake
+
+
+def test_coasting_bridge_transient_matches_an_ode_solver():
+    from scipy.integrate import solve_ivp
+
+    params, d = _coasting(-6.0)
+    j_link = params.link.inertia_hinge + GEAR**2 * params.motor.rotor_inertia
+    rt = R + R_ON
+
+    def rhs(_t, x):  # link side: J q̈ = r·K·|d|·(−V_s − K·r·q̇)/R_t − r²·B_m·q̇
+        return [GEAR * K * d * (-12.0 - K * GEAR * x[0]) / rt / j_link - GEAR**2 * B_M * x[0] / j_link]
+
+    times = np.arange(1, 61) * 0.005
+    ref = solve_ivp(rhs, (0, times[-1]), [0.0], t_eval=times, rtol=1e-10, atol=1e-12).y[0]
+    twin = Twin(params.with_values({"sim.timestep": 0.0005}), control_period=0.005)
+    twin.apply_command(-6.0)
+    got = []
+    for _ in times:
+        twin.advance()
+        got.append(twin.velocity)
+    assert np.max(np.abs(np.array(got) - ref)) < 2e-3 * np.max(np.abs(ref))
+
+
+def test_coasting_batch_and_rollout_equal_the_twin():
+    coast, _ = _coasting()
+    variants = [coast, _pwm_rig()]                                   # a coasting and a braking bridge
+    u = [5.0, -3.0, 8.5, 0.0, -9.0]
+    twins = [Twin(p, control_period=0.005) for p in variants]
+    batch = BatchTwin(variants, control_period=0.005)
+    for v in u:
+        batch.apply_command(v)
+        batch.advance()
+        for t in twins:
+            t.apply_command(v)
+            t.advance()
+    assert batch.angle.tolist() == [t.angle for t in twins]
+    assert batch.truth()["current"].tolist() == pytest.approx([t.truth()["current"] for t in twins], rel=1e-12)
+    again = BatchTwin(variants, control_period=0.005)
+    drive = np.repeat(np.stack([again._chain.command_to_ctrl(np.full(2, v)) for v in u], axis=1), 5, axis=1)
+    assert again.rollout(drive)[:, -1].tolist() == [t.angle for t in twins]
+
+
+def test_coast_needs_a_pwm_bridge_and_no_inductance():
+    with pytest.raises(ParameterError, match=r"amplifier.off_phase must be left at 'brake' unless mode = \"pwm\""):
+        TwinParams().with_values({"amplifier.off_phase": "coast"})
+    with pytest.raises(ParameterError, match=r"coast.*needs motor.inductance = 0, got 0.001 H"):
+        _pwm_rig(off_phase="coast").with_values({"motor.inductance": 1e-3})
