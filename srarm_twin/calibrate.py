@@ -72,7 +72,8 @@ _ZERO_BOUNDS = {"amplifier.delay": (0.0, 0.05)}
 def fittable_names() -> list[str]:
     """Every name --fit accepts: the numeric TwinParams fields and motor.lugre's elements."""
     skip = {"amplifier.mode", "sim.integrator", "joint.range", "daq.adc_bits", "daq.dac_bits", "sensor.seed",
-            "motor.lugre", "amplifier.pwm_counts", "sensor.kind", "sensor.cpr", "sensor.wrap", "daq.transfer"}
+            "motor.lugre", "amplifier.pwm_counts", "amplifier.off_phase", "sensor.kind", "sensor.cpr", "sensor.wrap",
+            "daq.transfer"}
     names = [n for n in TwinParams.field_names() if n not in skip]
     return names + [f"motor.lugre.{e}" for e in _LUGRE]
 
