@@ -97,3 +97,32 @@ def test_the_readme_shows_the_example_firmware_verbatim():
     source = (ROOT / "examples/controllers/rig_firmware.py").read_text()
     body = source[source.index("@dataclasses.dataclass"):]
     assert "\n".join("    " + line if line else "" for line in body.splitlines()) in readme
+
+
+def test_compare_reruns_a_recorded_excitation_with_the_firmware_from_the_command_line(tmp_path, capsys):
+    """A synthetic rig recording (firmware feedback + excitation; the angle as its 12-bit sensor read it) as CSV; `compare --mode rerun`
+    with the firmware file and the mapped excitation reproduces it; without the mapping, one line, exit 2."""
+    import json
+
+    from srarm_twin.cli import main
+
+    cfg = {"kp": 6.0, "ki": 1.5, "kd": 0.1, "gravity": 1.2, "volts_per_rad": PARAMS.sensor.volts_per_rad}
+    ref = np.where(np.arange(K) < 100, 0.0, 0.6)
+    exc = _excitation()
+    res = rerun([PARAMS], ref, period=PERIOD, controller=lambda b: make_controller(FIRMWARE, cfg, dt=PERIOD, batch=b),
+                inputs={"excitation": exc})
+    rows = ["t,u,q,r,exc"] + [",".join(repr(float(x)) for x in row)
+                              for row in zip(res.time, res.command[0], res.measurement[0] / PARAMS.sensor.volts_per_rad, ref, exc)]
+    (tmp_path / "rig.csv").write_text("\n".join(rows) + "\n")
+    (tmp_path / "map.toml").write_text('time = "t"\ncommand = "u"\nangle = "q"\nreference = "r"\n')
+    (tmp_path / "params.toml").write_text(PARAMS.to_toml())
+    (tmp_path / "fw.toml").write_text("".join(f"{k} = {v!r}\n" for k, v in cfg.items()))
+    argv = ["compare", str(tmp_path / "rig.csv"), "--mapping", str(tmp_path / "map.toml"), "--params",
+            str(tmp_path / "params.toml"), "--controller", FIRMWARE, "--config", str(tmp_path / "fw.toml"),
+            "--out", str(tmp_path / "cmp"), "--no-plots"]
+    assert main(argv) == 2
+    assert "RigFirmware reads the recorded input(s) 'excitation'" in capsys.readouterr().err
+    assert main([*argv, "--input", "excitation=exc"]) == 0
+    report = json.loads((tmp_path / "cmp" / "compare.json").read_text())
+    assert report["metrics"]["angle"]["fit"] == pytest.approx(100.0, abs=1e-6)
+    assert report["metrics"]["command"]["fit"] == pytest.approx(100.0, abs=1e-6)

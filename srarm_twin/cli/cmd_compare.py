@@ -42,8 +42,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     src.add_argument("--preset", metavar="P", help="parameter preset of the twin (e.g. gkeiel-servo, dfki-pendulum)")
     src.add_argument("--params", metavar="FILE", help="parameter TOML file (e.g. the output of `srarm-twin calibrate`)")
     p.add_argument("--mode", choices=MODES, default="rerun", help="rerun (closed loop, default), replay or windows")
-    p.add_argument("--controller", metavar="NAME", help="rerun's controller: afir | pid | none | module:Class "
-                   "(default: the one the recording names)")
+    p.add_argument("--controller", metavar="NAME", help="rerun's controller: afir | pid | none | module:Class | "
+                   "path/file.py:Class (default: the one the recording names)")
     p.add_argument("--config", metavar="FILE", help="the controller's config TOML (fields of its law)")
     p.add_argument("--window", type=float, default=1.0, metavar="S", help="windows' length, s (default 1.0)")
     p.add_argument("--rate", type=float, metavar="HZ", help="rerun's control rate (default: the recording's)")

@@ -39,7 +39,7 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
     src.add_argument("--preset", metavar="P", help="parameter preset (default: the scenario's)")
     src.add_argument("--params", metavar="FILE", help="parameter TOML file instead of a preset")
     p.add_argument("--controller", metavar="NAME",
-                   help="afir | pid | none | module:Class (default: the scenario's, usually afir)")
+                   help="afir | pid | none | module:Class | path/file.py:Class (default: the scenario's, usually afir)")
     p.add_argument("--config", metavar="FILE",
                    help="controller config TOML (fields of the law; default: the thesis values)")
     p.add_argument("--duration", type=float, metavar="T", help="seconds to run (default: the scenario's)")

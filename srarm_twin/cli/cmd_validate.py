@@ -63,7 +63,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("validate", help="validate a controller on the twin (suite + Monte-Carlo sweep)",
                        description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--controller", default="afir", metavar="NAME",
-                   help="afir | pid | none | module:Class (default: afir)")
+                   help="afir | pid | none | module:Class | path/file.py:Class (default: afir)")
     p.add_argument("--config", metavar="FILE", help="controller config TOML (default: the law's defaults)")
     src = p.add_mutually_exclusive_group()
     src.add_argument("--preset", metavar="P", help="parameter preset of the nominal twin (default: lab-arm)")
