@@ -42,7 +42,7 @@ and after per recording, residual plots, wall time).
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("calibrate", help="fit twin parameters to recordings", description=DESCRIPTION,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("recordings", type=Path, nargs="*", metavar="DATA", help="run logs (.mcap) or CSV recordings")
+    p.add_argument("recordings", type=Path, nargs="*", metavar="DATA", help="run logs (.mcap), CSV or MATLAB .mat recordings")
     src = p.add_mutually_exclusive_group()
     src.add_argument("--params", metavar="START.toml", help="start parameters: a TOML file (or a preset name)")
     src.add_argument("--preset", metavar="P", help="start parameters: a preset")

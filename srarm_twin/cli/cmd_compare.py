@@ -27,8 +27,9 @@ Drive the twin the way a recording was made and measure how well it follows.
 
 Writes DIR/compare.json (NRMSE fit %, RMSE, max error and lag per signal; rise time,
 overshoot, settling time and steady-state error per reference step, real and twin side
-by side; per-window fits) and DIR/compare.png (overlay, residual, commands). A CSV needs
-a column mapping (--mapping FILE, see examples/mappings/, or the column options).
+by side; per-window fits) and DIR/compare.png (overlay, residual, commands). A CSV or .mat
+needs a column mapping (--mapping FILE, see examples/mappings/, or the column options); a
+controller that reads recorded inputs gets them from the mapping (--input NAME=COLUMN).
 
   srarm-twin compare ../shared/data/gkeiel_dc_servo/dc_motor_position_control_pid/data.csv \\
       --mapping examples/mappings/gkeiel_dc_servo.toml --preset gkeiel-servo --out runs/cmp"""
@@ -37,7 +38,7 @@ a column mapping (--mapping FILE, see examples/mappings/, or the column options)
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("compare", help="compare the twin with a real recording", description=DESCRIPTION,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("recording", type=Path, metavar="REAL", help="a run log (.mcap) or a CSV recording (with a mapping)")
+    p.add_argument("recording", type=Path, metavar="REAL", help="a run log (.mcap), or a CSV or MATLAB .mat recording (with a mapping)")
     src = p.add_mutually_exclusive_group()
     src.add_argument("--preset", metavar="P", help="parameter preset of the twin (e.g. gkeiel-servo, dfki-pendulum)")
     src.add_argument("--params", metavar="FILE", help="parameter TOML file (e.g. the output of `srarm-twin calibrate`)")

@@ -24,7 +24,7 @@ column options) and see the rows, rate, duration and ranges it loads as."""
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("info", help="show what a run's log or a CSV recording holds", description=DESCRIPTION,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("file", type=Path, metavar="FILE", help="a run.mcap, or a .csv with a column mapping")
+    p.add_argument("file", type=Path, metavar="FILE", help="a run.mcap, or a .csv or .mat with a column mapping")
     add_mapping_arguments(p)
     p.set_defaults(func=run)
 
