@@ -126,3 +126,17 @@ def test_compare_reruns_a_recorded_excitation_with_the_firmware_from_the_command
     report = json.loads((tmp_path / "cmp" / "compare.json").read_text())
     assert report["metrics"]["angle"]["fit"] == pytest.approx(100.0, abs=1e-6)
     assert report["metrics"]["command"]["fit"] == pytest.approx(100.0, abs=1e-6)
+
+
+def test_the_example_rig_holds_a_step_under_its_firmware():
+    """examples/rigs/pwm-encoder-rig.toml under the example firmware at 200 Hz: the arm reaches a
+    0.8 rad step and sits within 1 % of it over the last 0.5 s (drive, encoder and law of one sign)."""
+    rig = load_params(ROOT / "examples/rigs/pwm-encoder-rig.toml")
+    g = rig.link.gravity_moment * rig.sim.gravity          # N·m at 90°; in command volts below
+    volts_per_nm = 10.0 * rig.motor.resistance / (rig.amplifier.supply * rig.motor.kt * rig.gear.ratio)
+    cfg = {"kp": 20.0, "ki": 10.0, "kd": 0.5, "gravity": g * volts_per_nm}
+    ref = np.where(np.arange(800) < 40, 0.0, 0.8)
+    res = rerun([rig], ref, period=PERIOD, inputs={"excitation": np.zeros(800)},
+                controller=lambda b: make_controller(FIRMWARE, cfg, dt=PERIOD, batch=b))
+    assert abs(res.angle[0, -100:].mean() - 0.8) < 0.008
+    assert np.abs(res.command[0]).max() <= 10.0
