@@ -9,7 +9,8 @@ Command path: the DAC quantises u to its resolution and range (daq.dac_bits over
 (voltage mode, gain V/V), a motor current (current mode, gain A/V, handed to the dcmotor as
 the torque K·i) or a PWM bridge's mean terminal voltage (pwm mode: duty clipped at ±1,
 rounded to amplifier.pwm_counts, less the dead-time duty, times the supply; the bridge's
-R_on is in the model's winding resistance), with an optional dead zone and a separate gain
+R_on is in the model's winding resistance; a coasting bridge's off phase is added each
+physics step by `coast_drive`, from the motor's velocity), with an optional dead zone and a separate gain
 for negative drive (amplifier.deadband, amplifier.gain_negative; neutral by default). Rails
 and current limits are the model's `ctrlrange`, so MuJoCo clamps them, in single and
 batched runs alike.

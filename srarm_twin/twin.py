@@ -191,7 +191,8 @@ class Twin:
         self._fresh = False
 
     def measure(self) -> float:
-        """The potentiometer reading at this instant, volts (after conditioning and ADC)."""
+        """The sensor's reading at this instant, volts (a potentiometer after conditioning and ADC,
+        or a motor-shaft encoder's count of the gear output angle)."""
         noise = self._rng.standard_normal() if self._noisy else 0.0
         if self._encoder_at_hinge:  # a motor-shaft encoder sees the gear output, not the play
             return self.chain.angle_to_volts(float(self.data.qpos[self._qadr]), noise)
