@@ -24,7 +24,7 @@ srarm_twin.logsink's business; `child_main` is that child process, and `write_fr
 Crash behaviour: schemas, channels, metadata and attachments are written before the first
 chunk, and every chunk (with its message indexes) in one write as soon as it is encoded,
 then flushed to the OS; so a process killed with SIGKILL leaves a file whose complete
-chunks all read back (srarm_twin.mcapscan recovers them; only summary and footer are
+chunks all read back (srarm_twin.logindex recovers them; only summary and footer are
 missing).
 
 This module imports nothing from the project (numpy, orjson, zstandard, mcap.records only),

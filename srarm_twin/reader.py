@@ -7,13 +7,19 @@
   run.metadata["srarm"]["params"]                     # the parameter set, TOML text
   run.recovery                                        # None, or what a truncated file lost
 
+  for part in read_parts("run.mcap", ["/srarm/measurement"]):   # one Run per chunk: memory
+      part["/srarm/measurement"]["volts"]                         # bounded by a chunk, not the run
+
 The same reader loads twin runs and hardware runs (hardware runs have no /srarm/twin), and
-any MCAP file with JSON messages. It walks the file from the start (srarm_twin.mcapscan)
-rather than trusting the summary at its end, so a file whose writer was killed — no
-summary, no footer, maybe half a chunk at the end — still yields every complete chunk;
-`Run.recovery` then says where the data stop and how much is missing, and a
-`TruncatedLogWarning` is issued. A file that is not MCAP, or whose content is damaged
-(a chunk whose CRC does not match, undecodable JSON) raises one `LogError`.
+any MCAP file with JSON messages. The file is indexed with the `mcap` library
+(srarm_twin.logindex): through its summary, or — for a file whose writer was killed (no
+summary, no footer, maybe half a chunk at the end) — by walking it from the start, which
+still yields every complete chunk; `Run.recovery` then says where the data stop and how
+much is missing, and a `TruncatedLogWarning` is issued. A chunk that is damaged (bytes
+that do not decompress, a CRC that does not match) costs that chunk only: every other chunk
+is read, `Run.lost` names it (number, time range, messages) and a `LostChunkWarning` is
+issued. Only the topics asked for are decoded. A file that is not MCAP, or undecodable JSON
+in a chunk that reads, raises one `LogError`.
 """
 
 from __future__ import annotations
@@ -27,13 +33,21 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import orjson
 
-from .mcapscan import LogError, scan
+from .logindex import ChunkLost, LogError, LogIndex, LostChunk
 from .userinput import did_you_mean
+
+__all__ = ["LogError", "LostChunk", "LostChunkWarning", "Recovery", "Run", "TruncatedLogWarning", "describe",
+           "load_run", "read_parts"]
 
 
 class TruncatedLogWarning(UserWarning):
     """A log was cut short (its writer never finished); what could be read was recovered."""
+
+
+class LostChunkWarning(UserWarning):
+    """A chunk of a log could not be read (damaged); every other chunk was."""
 
 
 @dataclass(frozen=True)
@@ -45,7 +59,7 @@ class Recovery:
     read. last_time: log time of the last message read, s. planned_duration: what the run
     meant to cover (metadata ticks × period), s, or None. chunk_duration: ticks per chunk
     × period, s (the most a crash loses of what had run). stopped: whether the run logged
-    its stop (0 V). note: one line for people.
+    its stop (0 V). note: one line for people. lost: damaged chunks that were skipped.
     """
 
     truncated: bool
@@ -56,6 +70,7 @@ class Recovery:
     chunk_duration: float | None
     stopped: bool
     note: str
+    lost: tuple[LostChunk, ...] = ()
 
 
 class Topics(MutableMapping):
@@ -122,7 +137,8 @@ class Run:
     strings and irregular values; nested objects flattened to dotted names ("rotation.y").
     times[topic]: (n,) log times, s; log_times_ns[topic]: the same in integer ns.
     schemas[topic]: the channel's schema name. metadata[name]: metadata records.
-    attachments[name]: bytes. recovery: None for a complete log that recorded its stop.
+    attachments[name]: bytes. recovery: None for a complete log that recorded its stop and
+    lost no chunk. lost: the chunks that could not be read (damaged), in file order.
     """
 
     path: Path
@@ -135,6 +151,7 @@ class Run:
     skipped: dict[str, str] = field(default_factory=dict)
     recovery: Recovery | None = None
     library: str = ""
+    lost: list[LostChunk] = field(default_factory=list)
 
     def __getitem__(self, topic: str) -> dict[str, np.ndarray]:
         if topic not in self.topics:
@@ -162,7 +179,7 @@ class Run:
 
     @property
     def complete(self) -> bool:
-        """The file was finished properly and the run logged its stop."""
+        """The file was finished properly, every chunk read and the run logged its stop."""
         return self.recovery is None
 
     @property
@@ -209,42 +226,157 @@ def _unknown(path: Path, what: str, name: str, known: Sequence[str]) -> str:
     return f"{path}: no {what} {name!r}{hint} ({what}s: {', '.join(sorted(known)) or 'none'})"
 
 
-def load_run(path: str | Path, *, topics: Iterable[str] | None = None) -> Run:
-    """Read an MCAP run log into arrays (only `topics` if given; LogError names unknown ones)."""
+def load_run(path: str | Path, *, topics: Iterable[str] | None = None, if_present: bool = False) -> Run:
+    """Read an MCAP run log into arrays (only `topics` if given; LogError names unknown ones,
+    unless if_present: then the topics the log has of those).
+
+    Every chunk holding a wanted topic is read once here (its times; a damaged one is lost,
+    with a LostChunkWarning); a topic's payloads are cut out and decoded when it is first
+    asked for. topics=() reads the metadata and attachments only."""
     path = Path(path)
-    result = scan(path)
-    run = Run(path, topics=Topics(path), metadata=result.metadata, attachments=result.attachments,
-              library=result.library)
-    wanted = None if topics is None else list(topics)
-    present = {ch.topic for ch in result.channels.values()}
-    for topic in wanted or ():
-        if topic not in present:
-            raise LogError(_unknown(path, "topic", topic, sorted(present)))
-    for cid, ch in sorted(result.channels.items()):
-        if wanted is not None and ch.topic not in wanted:
-            continue
-        messages = result.messages.get(cid)
-        run.schemas[ch.topic] = result.schemas.get(ch.schema_id, "")
-        if ch.encoding != "json":
-            run.skipped[ch.topic] = ch.encoding
-            continue
-        stamps = np.frombuffer(messages.times, dtype=np.int64).copy() if messages else np.empty(0, np.int64)
+    with LogIndex.open(path) as index:
+        if if_present and topics is not None:
+            present = {ch.topic for ch in index.channels.values()}
+            topics = [t for t in topics if t in present]
+        run, channels = _new_run(index, topics)
+        stamps: dict[int, list[np.ndarray]] = {cid: [] for cid in channels}
+        good: list[int] = []
+        if channels:
+            for chunk in index.chunks:
+                try:
+                    found = index.messages(chunk, index.chunk_records(chunk), set(channels), payloads=False)
+                except ChunkLost as lost:
+                    run.lost.append(_lost(index, chunk, str(lost)))
+                    continue
+                good.append(chunk.number)
+                for cid, (times, _) in found.items():
+                    stamps[cid].append(times)
+    for cid, topic in channels.items():
+        loose = [t for c, t, _ in index.loose if c == cid]
+        times = np.concatenate([*stamps[cid], np.array(loose, np.int64)]).astype(np.int64)
         order = None
-        if len(stamps) > 1 and np.any(np.diff(stamps) < 0):
-            order = np.argsort(stamps, kind="stable")
-            stamps = stamps[order]
-        run.log_times_ns[ch.topic] = stamps
-        run.times[ch.topic] = stamps / 1e9
-        run.topics.add_raw(ch.topic, _cutter(result, cid, order), result.schema_data.get(ch.schema_id))
-    run.recovery = _recovery(run, result)
-    if run.recovery is not None and run.recovery.truncated:
-        warnings.warn(run.recovery.note, TruncatedLogWarning, stacklevel=2)
+        if len(times) > 1 and np.any(np.diff(times) < 0):
+            order = np.argsort(times, kind="stable")
+            times = times[order]
+        run.log_times_ns[topic] = times
+        run.times[topic] = times / 1e9
+        run.topics.add_raw(topic, _cutter(path, cid, good, order), _schema(index, cid))
+    _finish(run, index)
     return run
 
 
-def _cutter(result: Any, cid: int, order: np.ndarray | None) -> Callable[[], list[bytes]]:
+def read_parts(path: str | Path, topics: Iterable[str]) -> Iterator[Run]:
+    """The log one chunk at a time: a Run per readable chunk (file order) holding only that
+    chunk's messages of `topics` (loose messages outside chunks come last, as one more part).
+    Memory is bounded by a chunk. A lost chunk is skipped with a LostChunkWarning (the first
+    part's `lost`, and the last's, list those found so far); truncation warns at the end."""
+    path = Path(path)
+    with LogIndex.open(path) as index:
+        template, channels = _new_run(index, topics)
+        lost: list[LostChunk] = []
+        for chunk in index.chunks:
+            try:
+                found = index.messages(chunk, index.chunk_records(chunk), set(channels))
+            except ChunkLost as exc:
+                lost.append(_lost(index, chunk, str(exc)))
+                warnings.warn(lost[-1].note, LostChunkWarning, stacklevel=2)
+                continue
+            yield _part(template, index, channels, found, lost)
+        if index.loose:
+            found = {cid: (np.array([t for c, t, _ in index.loose if c == cid], np.int64),
+                           [p for c, _, p in index.loose if c == cid]) for cid in channels}
+            yield _part(template, index, channels, found, lost)
+    if index.truncated:
+        template.lost = lost
+        template.recovery = _recovery(template, index)
+        warnings.warn(template.recovery.note, TruncatedLogWarning, stacklevel=2)
+
+
+def count_messages(path: str | Path, topics: Iterable[str]) -> dict[str, int]:
+    """topic -> messages that read back (chunks lost to damage not counted), chunk by chunk."""
+    counts = dict.fromkeys(topics, 0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", LostChunkWarning)
+        warnings.simplefilter("ignore", TruncatedLogWarning)
+        path = Path(path)
+        with LogIndex.open(path) as index:
+            _, channels = _new_run(index, counts)
+            for chunk in index.chunks:
+                try:
+                    found = index.messages(chunk, index.chunk_records(chunk), set(channels), payloads=False)
+                except ChunkLost:
+                    continue
+                for cid, (times, _) in found.items():
+                    counts[channels[cid]] += len(times)
+            for cid, _, _ in index.loose:
+                if cid in channels:
+                    counts[channels[cid]] += 1
+    return counts
+
+
+def _new_run(index: LogIndex, topics: Iterable[str] | None) -> tuple[Run, dict[int, str]]:
+    """An empty Run of the index's file, and the JSON channels to read (id -> topic)."""
+    run = Run(index.path, topics=Topics(index.path), metadata=index.metadata, attachments=index.attachments,
+              library=index.library)
+    wanted = None if topics is None else list(topics)
+    present = {ch.topic for ch in index.channels.values()}
+    for topic in wanted or ():
+        if topic not in present:
+            raise LogError(_unknown(index.path, "topic", topic, sorted(present)))
+    channels: dict[int, str] = {}
+    for cid, ch in sorted(index.channels.items()):
+        if wanted is not None and ch.topic not in wanted:
+            continue
+        schema = index.schemas.get(ch.schema_id)
+        run.schemas[ch.topic] = schema.name if schema is not None else ""
+        if ch.message_encoding != "json":
+            run.skipped[ch.topic] = ch.message_encoding
+            continue
+        channels[cid] = ch.topic
+    return run, channels
+
+
+def _schema(index: LogIndex, cid: int) -> tuple[str, bytes] | None:
+    schema = index.schemas.get(index.channels[cid].schema_id)
+    return None if schema is None else (schema.encoding, schema.data)
+
+
+def _lost(index: LogIndex, chunk: Any, reason: str) -> LostChunk:
+    return LostChunk(chunk.number, chunk.start_ns / 1e9, chunk.end_ns / 1e9, index.message_counts(chunk),
+                     f"{reason} (chunk record at byte {chunk.offset})")
+
+
+def _part(template: Run, index: LogIndex, channels: dict[int, str], found: dict[int, Any],
+          lost: list[LostChunk]) -> Run:
+    part = Run(index.path, topics=Topics(index.path), metadata=template.metadata,
+               attachments=template.attachments, schemas=template.schemas, library=template.library,
+               lost=lost)
+    for cid, topic in channels.items():
+        times, payloads = found.get(cid, (np.empty(0, np.int64), []))
+        part.log_times_ns[topic] = times
+        part.times[topic] = times / 1e9
+        part.topics.add_raw(topic, lambda p=payloads: p, _schema(index, cid))
+    return part
+
+
+def _finish(run: Run, index: LogIndex) -> None:
+    """Recovery and the warnings of a loaded run."""
+    run.recovery = _recovery(run, index)
+    for lost in run.lost:
+        warnings.warn(lost.note, LostChunkWarning, stacklevel=3)
+    if run.recovery is not None and run.recovery.truncated:
+        warnings.warn(run.recovery.note, TruncatedLogWarning, stacklevel=3)
+
+
+def _cutter(path: Path, cid: int, good: list[int], order: np.ndarray | None) -> Callable[[], list[bytes]]:
+    """A function that cuts channel cid's payloads out of the chunks that read (again, when asked)."""
     def cut() -> list[bytes]:
-        payloads = result.payloads(cid)
+        payloads: list[bytes] = []
+        with LogIndex.open(path) as index:
+            for number in good:
+                chunk = index.chunks[number]
+                payloads += index.messages(chunk, index.chunk_records(chunk), {cid})[cid][1]
+            payloads += [p for c, _, p in index.loose if c == cid]
         return payloads if order is None else [payloads[i] for i in order.tolist()]
     return cut
 
@@ -282,12 +414,14 @@ def _decode(path: Path, topic: str, payloads: list[bytes]) -> list[Any]:
     """All payloads of a channel in one json.loads; on failure, find and name the bad one."""
     if not payloads:
         return []
-    try:
-        items = json.loads(b"[" + b",".join(payloads) + b"]")
-        if len(items) == len(payloads):
-            return items
-    except (ValueError, UnicodeDecodeError):
-        pass
+    text = b"[" + b",".join(payloads) + b"]"
+    for loads in (orjson.loads, json.loads):  # orjson: the fast path; json: NaN, Infinity
+        try:
+            items = loads(text)
+            if len(items) == len(payloads):
+                return items
+        except (ValueError, UnicodeDecodeError):
+            pass
     for i, data in enumerate(payloads):
         try:
             json.loads(data)
@@ -334,14 +468,15 @@ def _array(values: list[Any]) -> np.ndarray:
     return arr
 
 
-def _recovery(run: Run, result: Any) -> Recovery | None:
-    stop = run.stop_event()
+def _recovery(run: Run, index: LogIndex) -> Recovery | None:
+    stop = run.stop_event() if "/srarm/event" in run.topics else None
     writer_note = run.metadata.get("srarm.writer", {}).get("note")
-    if not result.truncated and stop is not None and writer_note is None:
+    if not index.truncated and not run.lost and (stop is not None or "/srarm/event" not in run.topics) \
+            and writer_note is None:
         return None
     last = max((float(t[-1]) for t in run.times.values() if len(t)), default=None)
-    if last is None and result.last_log_time is not None:
-        last = result.last_log_time / 1e9
+    if last is None and index.last_log_time is not None:
+        last = index.last_log_time / 1e9
     meta, period = run.metadata.get("srarm", {}), run.period
     planned = int(meta["ticks"]) * period if "ticks" in meta and period else None
     log = run.metadata.get("srarm.log", {})
@@ -349,19 +484,26 @@ def _recovery(run: Run, result: Any) -> Recovery | None:
     upto = "no messages" if last is None else f"data up to t = {last:.3f} s"
     if planned is not None and last is not None:
         upto += f" of a planned {planned:.3f} s"
-    if result.truncated:
+    read = len(index.chunks) - len(run.lost)
+    if index.truncated:
         note = (f"{run.path}: truncated log (no summary or footer: the writer did not finish, e.g. the process "
-                f"was killed): recovered {result.chunks} complete chunk{'s' if result.chunks != 1 else ''}, {upto}")
-        if result.discarded_bytes:
-            note += f"; discarded {result.discarded_bytes} bytes of an incomplete record at the end"
+                f"was killed): recovered {read} complete chunk{'s' if read != 1 else ''}, {upto}")
+        if index.stop_reason:
+            note += f"; the walk stopped at a damaged record ({index.stop_reason})"
+        if index.discarded_bytes:
+            note += f"; discarded {index.discarded_bytes} bytes of an incomplete record at the end"
         if chunk:
             note += f"; at most one chunk ({chunk:g} s) of what had run is lost"
     elif writer_note is not None:
         note = f"{run.path}: {writer_note}; {upto}"
+    elif run.lost:
+        note = f"{run.path}: {len(run.lost)} damaged chunk{'s' if len(run.lost) != 1 else ''} lost, {read} read; {upto}"
     else:
         note = f"{run.path}: the run logged no stop event (it did not end through the loop); {upto}"
-    return Recovery(result.truncated, result.discarded_bytes, result.chunks, last, planned, chunk,
-                    stop is not None, note)
+    if run.lost:
+        note += "; " + "; ".join(lost.note for lost in run.lost)
+    return Recovery(index.truncated, index.discarded_bytes, read, last, planned, chunk, stop is not None, note,
+                    tuple(run.lost))
 
 
 def describe(run: Run) -> list[str]:
@@ -400,6 +542,8 @@ def describe(run: Run) -> list[str]:
     if stop is not None:
         lines.append(f"  stopped at tick {stop.get('tick')}: {stop.get('reason')}"
                      + (f" ({stop.get('detail')})" if stop.get("detail") else ""))
+    for lost in run.lost:
+        lines.append(f"  LOST: {lost.note}")
     if run.recovery is not None:
         lines.append(f"  RECOVERY: {run.recovery.note}")
     return lines

@@ -274,7 +274,8 @@ def _from_mcap(path: Path) -> Recording:
     from .reader import LogError, load_run
 
     try:
-        run = load_run(path)
+        run = load_run(path, topics=("/srarm/measurement", "/srarm/command", "/srarm/reference", "/srarm/twin"),
+                       if_present=True)
         y = run["/srarm/measurement"]["volts"]
         t = run.time("/srarm/measurement")
         u = run["/srarm/command"]["volts"][: len(y)]

@@ -110,6 +110,9 @@ class Replay:
         return out
 
 
+REPLAY_TOPICS = ("/srarm/twin", "/srarm/reference", "/srarm/measurement", "/srarm/command")  # what is drawn
+
+
 def _params_of(run: Run) -> TwinParams:
     text = run.metadata.get("srarm", {}).get("params")
     if not text:
@@ -136,7 +139,7 @@ def _angle_of(run: Run, params: TwinParams, label: str) -> Trajectory:
 
 def load_replay(run: str | Path | Run) -> Replay:
     """The angle, reference and volts of a run log (a path or a loaded `Run`)."""
-    run = run if isinstance(run, Run) else load_run(run)
+    run = run if isinstance(run, Run) else load_run(run, topics=REPLAY_TOPICS, if_present=True)
     params = _params_of(run)
     angle = _angle_of(run, params, "angle")
     volts = {}
@@ -160,7 +163,7 @@ def load_trajectory(source: str | Path | Run | Trajectory, *, mapping: str | Pat
     if isinstance(source, Trajectory):
         return source
     if isinstance(source, Run) or Path(source).suffix.lower() == ".mcap":
-        run = source if isinstance(source, Run) else load_run(source)
+        run = source if isinstance(source, Run) else load_run(source, topics=REPLAY_TOPICS, if_present=True)
         try:
             run_params = _params_of(run)
         except LogError:

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from srarm_twin.logwriter import LogWriteError
-from srarm_twin.reader import LogError, TruncatedLogWarning, load_run
+from srarm_twin.reader import LogError, LostChunkWarning, TruncatedLogWarning, load_run
 from srarm_twin.runlog import RunLogger
 
 
@@ -167,19 +167,29 @@ def test_not_mcap_files_raise_one_clear_error(tmp_path, content, match):
         load_run(path)
 
 
-def test_corruption_inside_a_chunk_is_an_error_not_a_recovery(complete, tmp_path):
+def test_corruption_inside_a_chunk_costs_that_chunk_only(complete, tmp_path):
     data = bytearray(complete.read_bytes())
     ends = _chunk_ends(bytes(data))
     data[ends[0] + 200] ^= 0xFF  # inside the second chunk's compressed bytes
     path = tmp_path / "flip.mcap"
     path.write_bytes(bytes(data))
-    with pytest.raises(LogError, match=r"corrupt|CRC|decompress"):
-        load_run(path)
+    with pytest.warns(LostChunkWarning, match=r"chunk 1 lost \(t = 1.000–1.999 s, 7001 messages\): .*CRC|crc"):
+        run = load_run(path)
+    ticks = run.log_times_ns["/srarm/measurement"] // 1_000_000
+    assert np.array_equal(ticks, np.r_[0:1000, 2000:3500]) and run.stop_event()["tick"] == 3500
     garbage = bytearray(complete.read_bytes())
-    garbage[ends[0]] = 0x42  # an opcode that does not exist where a record should start
+    garbage[ends[0]] = 0x42  # an opcode that does not exist where the second chunk should start
     path.write_bytes(bytes(garbage))
-    with pytest.raises(LogError, match="unknown record opcode 0x42"):
-        load_run(path)
+    with pytest.warns(LostChunkWarning, match="chunk 1 lost .*no chunk record at byte"):
+        run = load_run(path)
+    assert run.count("/srarm/measurement") == 2500 and [c.number for c in run.lost] == [1]
+    path.write_bytes(bytes(garbage[:ends[2]]))  # no summary: the walk skips the record it cannot name
+    with pytest.warns(TruncatedLogWarning, match="recovered 2 complete chunks"):
+        run = load_run(path)
+    ticks = run.log_times_ns["/srarm/measurement"] // 1_000_000
+    assert np.array_equal(ticks, np.r_[0:1000, 2000:3000])
+    whole = load_run(complete)["/srarm/measurement"]["volts"]
+    assert run["/srarm/measurement"]["volts"].tobytes() == np.r_[whole[:1000], whole[2000:3000]].tobytes()
 
 
 def test_missing_file_and_unknown_names(complete, tmp_path):

@@ -14,6 +14,7 @@ import importlib
 import os
 import sys
 import traceback
+import warnings
 
 from .. import __version__
 
@@ -77,6 +78,14 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     parser = build_parser(argv)
     args = parser.parse_args(argv)
+    with warnings.catch_warnings():
+        warnings.filterwarnings("always", category=UserWarning, module=r"srarm_twin\.")  # a lost chunk: a line each
+        warnings.showwarning = lambda message, *_: print(f"srarm-twin {args.command}: warning: {message}",
+                                                         file=sys.stderr)
+        return _run(args)
+
+
+def _run(args: argparse.Namespace) -> int:
     try:
         return int(args.func(args) or 0)
     except BrokenPipeError:  # the output was piped into a command that stopped reading (head)

@@ -7,7 +7,7 @@ import warnings
 from pathlib import Path
 
 from ..csvexport import export_csv
-from ..reader import TruncatedLogWarning, load_run
+from ..reader import LostChunkWarning, TruncatedLogWarning, load_run
 
 DESCRIPTION = """\
 Write each topic of a run's MCAP log as a CSV file in DIR: srarm_reference.csv,
@@ -30,6 +30,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", TruncatedLogWarning)
+        warnings.simplefilter("ignore", LostChunkWarning)  # the note below names them
         log = load_run(args.log, topics=args.topic)
     if log.recovery is not None:
         print(f"note: {log.recovery.note}")

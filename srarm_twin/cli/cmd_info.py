@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..reader import TruncatedLogWarning, describe, load_run
+from ..reader import LostChunkWarning, TruncatedLogWarning, describe, load_run
 from ..recording import add_mapping_arguments, load_recording, mapping_from_args
 
 DESCRIPTION = """\
@@ -33,6 +33,7 @@ def run(args: argparse.Namespace) -> int:
     if args.file.suffix.lower() == ".mcap":
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", TruncatedLogWarning)
+            warnings.simplefilter("ignore", LostChunkWarning)  # describe() lists the lost chunks
             log = load_run(args.file)
         for line in describe(log):
             print(line)
