@@ -15,7 +15,7 @@ import platform
 import shlex
 import socket
 import sys
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -31,10 +31,10 @@ from .loop import LoopResult, run_loop
 from .model import build_spec
 from .params import TwinParams, load_params
 from .plots import plot_run
-from .reader import load_run
+from .reader import Run, count_messages, load_run, read_parts
 from .runlog import RunLogger
 from .scenarios import Scenario, scenario, tick_count
-from .summary import summarize
+from .summary import Accumulator
 from .twin_daq import open_twin_daq
 
 
@@ -80,6 +80,48 @@ class RunOutcome:
     plots: list[Path]
 
 
+class References(Sequence):
+    """r(k) = scenario.reference(k · period) for k < n, V, made a block of ticks at a time when
+    the loop asks for them, so a run's memory does not grow with its length.
+
+    refs[k]: a float (the block holding k is computed once); refs[a:b]: an (m,) array;
+    np.asarray(refs): all n, (n,) (for short runs and analyses). Values are the scenario's
+    at the same float64 instants k · period, whichever way they are asked for."""
+
+    def __init__(self, scenario: Scenario, n: int, period: float, block: int | None = None) -> None:
+        self.scenario, self.n, self.period = scenario, int(n), float(period)
+        self.block = block or max(1, round(1.0 / period))
+        self._start, self._values = -1, []
+
+    def __len__(self) -> int:
+        return self.n
+
+    def _at(self, start: int, stop: int) -> np.ndarray:
+        return self.scenario.reference(np.arange(start, stop) * self.period)
+
+    def __getitem__(self, k):  # type: ignore[override]
+        if isinstance(k, slice):
+            start, stop, step = k.indices(self.n)
+            return self._at(start, stop)[::step] if start < stop else np.empty(0)
+        if k < 0:
+            k += self.n
+        if not 0 <= k < self.n:
+            raise IndexError(f"reference tick {k} outside 0..{self.n - 1}")
+        i = k - self._start
+        if self._start < 0 or not 0 <= i < len(self._values):
+            self._start = k - k % self.block
+            self._values = self._at(self._start, min(self._start + self.block, self.n)).tolist()
+            i = k - self._start
+        return self._values[i]
+
+    def __array__(self, dtype=None, copy=None) -> np.ndarray:
+        values = self._at(0, self.n)
+        return values if dtype is None else values.astype(dtype)
+
+    def tolist(self) -> list[float]:
+        return self._at(0, self.n).tolist()
+
+
 @dataclass
 class Prepared:
     """Everything built for a run, before it runs (used by run and by validation)."""
@@ -89,7 +131,7 @@ class Prepared:
     controller: Any
     controller_name: str
     period: float
-    references: np.ndarray
+    references: References
 
 
 def prepare(config: RunConfig) -> Prepared:
@@ -105,8 +147,7 @@ def prepare(config: RunConfig) -> Prepared:
         seeded = dataclasses.replace(controller.config, seed=config.seed)
         controller = controller_class(name)(seeded, period)
     n = tick_count(config.duration or sc.duration, period)
-    refs = sc.reference(np.arange(n) * period)
-    return Prepared(sc, params, controller, name, period, refs)
+    return Prepared(sc, params, controller, name, period, References(sc, n, period))
 
 
 def run_metadata(prep: Prepared, daq: DAQ, config: RunConfig) -> dict[str, str]:
@@ -171,22 +212,35 @@ def run_experiment(config: RunConfig, *, progress: Callable[[int, int], None] | 
     return RunOutcome(out, log_path, summary, result, plots)
 
 
+SUMMARY_TOPICS = ("/srarm/reference", "/srarm/measurement", "/srarm/command", "/srarm/controller")
+
+
 def summarize_log(log_path: Path, prep: Prepared, *, title: str, plots: bool = True) -> tuple[dict[str, Any], list[Path]]:
-    """The summary figures of a logged run (and its plots), computed from the log itself."""
-    run = load_run(log_path)
-    y = run["/srarm/measurement"]["volts"]
-    n = len(y)
-    t = run.time("/srarm/measurement")
-    r = run["/srarm/reference"]["volts"][:n]
-    u = run["/srarm/command"]["volts"][:n]
-    ctl = run.topics.get("/srarm/controller", {})
-    weights = ctl.get("weights") if "weights" in ctl and np.ndim(ctl["weights"]) == 2 else None
-    summary = summarize(t, r, y, u, period=prep.period, segment_ends=prep.scenario.segment_ends(n * prep.period),
-                        weights=weights)
+    """The summary figures of a logged run (and its plots), computed from the log itself, read
+    a chunk at a time (memory bounded by a chunk, whatever the run's length)."""
+    n = count_messages(log_path, ["/srarm/measurement"])["/srarm/measurement"]
+    acc = Accumulator(n, period=prep.period, segment_ends=prep.scenario.segment_ends(n * prep.period))
+    for part in read_parts(log_path, SUMMARY_TOPICS, if_present=True):
+        t, r, y, u, w = _tick_series(part)
+        acc.add(t, r, y, u, w)
+    summary = acc.result()
     summary.update({"scenario": prep.scenario.name, "controller": prep.controller_name,
                     "preset": prep.params.name if prep.params else None})
-    paths = plot_run(run, log_path.parent, title=title) if plots else []
+    paths = plot_run(log_path, log_path.parent, title=title) if plots else []
     return summary, paths
+
+
+def _tick_series(part: Run) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
+    """t, r, y, u (one per logged tick: the stop's extra 0 V command left out) and the AFIR
+    weights (m, N) or None, of a run or one part of it."""
+    y = part["/srarm/measurement"]["volts"]
+    n = len(y)
+    t = part.time("/srarm/measurement")
+    r = part["/srarm/reference"]["volts"][:n]
+    u = part["/srarm/command"]["volts"][:n]
+    ctl = part.topics.get("/srarm/controller", {})
+    weights = ctl["weights"][:n] if "weights" in ctl and np.ndim(ctl["weights"]) == 2 else None
+    return t, r, y, u, weights
 
 
 def rerun_config(log_path: str | Path, out: str | Path, *, plots: bool = True,

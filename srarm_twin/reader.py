@@ -235,10 +235,7 @@ def load_run(path: str | Path, *, topics: Iterable[str] | None = None, if_presen
     asked for. topics=() reads the metadata and attachments only."""
     path = Path(path)
     with LogIndex.open(path) as index:
-        if if_present and topics is not None:
-            present = {ch.topic for ch in index.channels.values()}
-            topics = [t for t in topics if t in present]
-        run, channels = _new_run(index, topics)
+        run, channels = _new_run(index, topics, if_present)
         stamps: dict[int, list[np.ndarray]] = {cid: [] for cid in channels}
         good: list[int] = []
         if channels:
@@ -265,14 +262,15 @@ def load_run(path: str | Path, *, topics: Iterable[str] | None = None, if_presen
     return run
 
 
-def read_parts(path: str | Path, topics: Iterable[str]) -> Iterator[Run]:
+def read_parts(path: str | Path, topics: Iterable[str], *, if_present: bool = False) -> Iterator[Run]:
     """The log one chunk at a time: a Run per readable chunk (file order) holding only that
     chunk's messages of `topics` (loose messages outside chunks come last, as one more part).
     Memory is bounded by a chunk. A lost chunk is skipped with a LostChunkWarning (the first
-    part's `lost`, and the last's, list those found so far); truncation warns at the end."""
+    part's `lost`, and the last's, list those found so far); truncation warns at the end.
+    if_present: read those of topics the log has (else LogError for one it lacks)."""
     path = Path(path)
     with LogIndex.open(path) as index:
-        template, channels = _new_run(index, topics)
+        template, channels = _new_run(index, topics, if_present)
         lost: list[LostChunk] = []
         for chunk in index.chunks:
             try:
@@ -314,12 +312,14 @@ def count_messages(path: str | Path, topics: Iterable[str]) -> dict[str, int]:
     return counts
 
 
-def _new_run(index: LogIndex, topics: Iterable[str] | None) -> tuple[Run, dict[int, str]]:
+def _new_run(index: LogIndex, topics: Iterable[str] | None, if_present: bool = False) -> tuple[Run, dict[int, str]]:
     """An empty Run of the index's file, and the JSON channels to read (id -> topic)."""
     run = Run(index.path, topics=Topics(index.path), metadata=index.metadata, attachments=index.attachments,
               library=index.library)
     wanted = None if topics is None else list(topics)
     present = {ch.topic for ch in index.channels.values()}
+    if if_present and wanted is not None:
+        wanted = [t for t in wanted if t in present]
     for topic in wanted or ():
         if topic not in present:
             raise LogError(_unknown(index.path, "topic", topic, sorted(present)))
