@@ -30,11 +30,11 @@ from . import __version__
 from .loop import LoopResult, run_loop
 from .model import build_spec
 from .params import TwinParams, load_params
-from .plots import plot_run
-from .reader import Run, count_messages, load_run, read_parts
+from .plots import PlotSeries, write_plots
+from .reader import count_messages, load_run, read_parts
 from .runlog import RunLogger
 from .scenarios import Scenario, scenario, tick_count
-from .summary import Accumulator
+from .summary import SERIES_TOPICS, Accumulator, tick_series
 from .twin_daq import open_twin_daq
 
 
@@ -212,35 +212,22 @@ def run_experiment(config: RunConfig, *, progress: Callable[[int, int], None] | 
     return RunOutcome(out, log_path, summary, result, plots)
 
 
-SUMMARY_TOPICS = ("/srarm/reference", "/srarm/measurement", "/srarm/command", "/srarm/controller")
-
-
 def summarize_log(log_path: Path, prep: Prepared, *, title: str, plots: bool = True) -> tuple[dict[str, Any], list[Path]]:
     """The summary figures of a logged run (and its plots), computed from the log itself, read
-    a chunk at a time (memory bounded by a chunk, whatever the run's length)."""
+    a chunk at a time in one pass for both (memory bounded by a chunk, whatever the run's length)."""
     n = count_messages(log_path, ["/srarm/measurement"])["/srarm/measurement"]
     acc = Accumulator(n, period=prep.period, segment_ends=prep.scenario.segment_ends(n * prep.period))
-    for part in read_parts(log_path, SUMMARY_TOPICS, if_present=True):
-        t, r, y, u, w = _tick_series(part)
-        acc.add(t, r, y, u, w)
+    series = PlotSeries(n) if plots else None
+    for part in read_parts(log_path, SERIES_TOPICS, if_present=True):
+        s = tick_series(part)
+        acc.add(s["t"], s["r"], s["y"], s["u"], s.get("w"))
+        if series is not None:
+            series.add(part)
     summary = acc.result()
     summary.update({"scenario": prep.scenario.name, "controller": prep.controller_name,
                     "preset": prep.params.name if prep.params else None})
-    paths = plot_run(log_path, log_path.parent, title=title) if plots else []
+    paths = write_plots(series.result(), log_path.parent, title=title) if series is not None else []
     return summary, paths
-
-
-def _tick_series(part: Run) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
-    """t, r, y, u (one per logged tick: the stop's extra 0 V command left out) and the AFIR
-    weights (m, N) or None, of a run or one part of it."""
-    y = part["/srarm/measurement"]["volts"]
-    n = len(y)
-    t = part.time("/srarm/measurement")
-    r = part["/srarm/reference"]["volts"][:n]
-    u = part["/srarm/command"]["volts"][:n]
-    ctl = part.topics.get("/srarm/controller", {})
-    weights = ctl["weights"][:n] if "weights" in ctl and np.ndim(ctl["weights"]) == 2 else None
-    return t, r, y, u, weights
 
 
 def rerun_config(log_path: str | Path, out: str | Path, *, plots: bool = True,

@@ -242,15 +242,15 @@ class LogIndex:
         return self._file.read(n)
 
     # -- reading chunks
-    def chunk_records(self, chunk: ChunkRef) -> bytes:
-        """The chunk's records, decompressed, CRC-checked (ChunkLost when that fails)."""
+    def chunk_records(self, chunk: ChunkRef, *, check: bool = True) -> bytes:
+        """The chunk's records, decompressed and (check) CRC-checked; ChunkLost when that fails."""
         head = self._read_at(chunk.offset, _RECORD_HEAD)
         if len(head) < _RECORD_HEAD or head[0] != Opcode.CHUNK:
             raise ChunkLost(f"no chunk record at byte {chunk.offset} (found opcode "
                             f"{head[0] if head else None!r})")
         try:
             record = Chunk.read(ReadDataStream(self._file))
-            stream, n = get_chunk_data_stream(record, validate_crc=True)
+            stream, n = get_chunk_data_stream(record, validate_crc=check)
             records = stream.read(n) if n else b""
         except Exception as exc:  # the codecs and the CRC check raise their own error types
             raise ChunkLost(f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__) from None

@@ -4,13 +4,15 @@
 
 Each figure is also drawn into one stacked `overview.png`. Volts on every axis (the
 thesis's convention; 10 V = π rad), time in seconds. A log is read a chunk at a time; a run
-longer than MAX_POINTS ticks is drawn as bins of whole ticks, each as its minimum and its
-maximum (so a one-tick spike still shows), keeping memory bounded by a chunk and the bins.
+longer than MAX_POINTS ticks is drawn as bins of whole ticks, a band from each bin's minimum
+to its maximum (so a one-tick spike still shows), keeping memory bounded by a chunk and the
+bins (a band is also far cheaper for the renderer than a zigzag line through the same points).
 """
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -19,35 +21,19 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from .reader import Run, count_messages, read_parts  # noqa: E402
+from .summary import SERIES_TOPICS, tick_series  # noqa: E402
 
 MAX_POINTS = 4000  #: samples drawn per series at most (then min/max per bin of ticks)
-TOPICS = ("/srarm/reference", "/srarm/measurement", "/srarm/command", "/srarm/controller")
-
-
-def _part_series(run: Run) -> dict[str, np.ndarray]:
-    """t, r, y, e = r − y, u (and the weights w (m, N) of AFIR) of a run or a part of it."""
-    n = len(run["/srarm/measurement"]["volts"])
-    out = {
-        "t": run.time("/srarm/measurement"),
-        "r": run["/srarm/reference"]["volts"][:n],
-        "y": run["/srarm/measurement"]["volts"],
-        "u": run["/srarm/command"]["volts"][:n],
-    }
-    out["e"] = out["r"] - out["y"]
-    ctl = run.topics.get("/srarm/controller", {})
-    if "weights" in ctl and ctl["weights"].ndim == 2:
-        out["w"] = ctl["weights"][:n]
-    return out
 
 
 class _Envelope:
     """Series fed in consecutive parts, kept as bins of `width` samples: each bin's first time
-    twice and its minimum and maximum (width 1: the samples themselves)."""
+    and, per series, its minimum and maximum as a (low, high) pair (width 1: the samples)."""
 
     def __init__(self, width: int) -> None:
         self.width = width
         self.carry: dict[str, np.ndarray] = {}
-        self.bins: dict[str, list[np.ndarray]] = {}
+        self.bins: dict[str, list[Any]] = {}
 
     def add(self, series: dict[str, np.ndarray], final: bool = False) -> None:
         joined = {k: np.concatenate([self.carry[k], v]) if k in self.carry else v for k, v in series.items()}
@@ -56,58 +42,89 @@ class _Envelope:
         self.carry = {k: v[whole:] for k, v in joined.items()}
         if not whole:
             return
+        starts = np.arange(0, whole, self.width)
         for key, v in joined.items():
             v = v[:whole]
             if self.width == 1:
                 binned = v
+            elif key == "t":
+                binned = v[starts]
             else:
-                starts = np.arange(0, whole, self.width)
-                if key == "t":
-                    binned = np.repeat(v[starts], 2)
-                else:
-                    low, high = np.minimum.reduceat(v, starts, axis=0), np.maximum.reduceat(v, starts, axis=0)
-                    binned = np.stack([low, high], axis=1).reshape((-1,) + v.shape[1:])
+                binned = (np.minimum.reduceat(v, starts, axis=0), np.maximum.reduceat(v, starts, axis=0))
             self.bins.setdefault(key, []).append(binned)
 
-    def result(self) -> dict[str, np.ndarray]:
+    def result(self) -> dict[str, Any]:
         self.add({k: v[:0] for k, v in self.carry.items()}, final=True)
-        return {k: np.concatenate(v) for k, v in self.bins.items()}
+        out: dict[str, Any] = {}
+        for key, pieces in self.bins.items():
+            if pieces and isinstance(pieces[0], tuple):
+                out[key] = tuple(np.concatenate(side) for side in zip(*pieces))
+            else:
+                out[key] = np.concatenate(pieces)
+        return out
 
 
-def _series(source: Run | str | Path) -> dict[str, np.ndarray]:
+class PlotSeries:
+    """What the figures draw, fed a run of n ticks in consecutive parts (`add`: a Run of a
+    chunk, or of the whole run); memory bounded by MAX_POINTS bins and a part."""
+
+    def __init__(self, n: int) -> None:
+        self._envelope = _Envelope(max(1, -(-n // MAX_POINTS)))
+
+    def add(self, part: Run) -> None:
+        self._envelope.add(tick_series(part))
+
+    def result(self) -> dict[str, Any]:
+        """"t" (m,) s and per series its values, or (low, high) per bin once binned."""
+        return self._envelope.result()
+
+
+def _series(source: Run | str | Path) -> dict[str, Any]:
     """The plotted series of a run (a Run, or a log read a chunk at a time), binned as needed."""
     if isinstance(source, Run):
         n, parts = len(source["/srarm/measurement"]["volts"]), [source]
     else:
         n = count_messages(source, ["/srarm/measurement"])["/srarm/measurement"]
-        parts = read_parts(source, TOPICS, if_present=True)
-    envelope = _Envelope(max(1, -(-n // MAX_POINTS)))
+        parts = read_parts(source, SERIES_TOPICS, if_present=True)
+    series = PlotSeries(n)
     for part in parts:
-        envelope.add(_part_series(part))
-    return envelope.result()
+        series.add(part)
+    return series.result()
+
+
+def _draw(ax, t: np.ndarray, v: Any, **style: Any) -> None:
+    """A series as a line, or, binned ((low, high) per bin), as the band between the two."""
+    if not isinstance(v, tuple):
+        ax.plot(t, v, **style)
+        return
+    low, high = v
+    color, label = style.get("color"), style.get("label")
+    for j in range(1 if low.ndim == 1 else low.shape[1]):
+        lo, hi = (low, high) if low.ndim == 1 else (low[:, j], high[:, j])
+        ax.fill_between(t, lo, hi, step="post", lw=0.5 * style.get("lw", 1.0), color=color or f"C{j}",
+                        label=label if j == 0 else None)  # the edge: a narrow band still shows as a line
 
 
 def _tracking(ax, s):
-    ax.plot(s["t"], s["r"], color="0.35", lw=1.2, ls="--", label="reference r")
-    ax.plot(s["t"], s["y"], color="tab:blue", lw=1.0, label="output y")
+    _draw(ax, s["t"], s["r"], color="0.35", lw=1.2, ls="--", label="reference r")
+    _draw(ax, s["t"], s["y"], color="tab:blue", lw=1.0, label="output y")
     ax.set_ylabel("position (V)")
     ax.legend(loc="upper right", fontsize=8)
 
 
 def _error(ax, s):
-    ax.plot(s["t"], s["e"], color="tab:red", lw=0.8)
+    _draw(ax, s["t"], s["e"], color="tab:red", lw=0.8)
     ax.axhline(0.0, color="0.6", lw=0.5)
     ax.set_ylabel("error r − y (V)")
 
 
 def _command(ax, s):
-    ax.plot(s["t"], s["u"], color="tab:green", lw=0.8)
+    _draw(ax, s["t"], s["u"], color="tab:green", lw=0.8)
     ax.set_ylabel("control input u (V)")
 
 
 def _weights(ax, s):
-    w = s["w"]
-    ax.plot(s["t"], w, lw=0.8)
+    _draw(ax, s["t"], s["w"], lw=0.8)
     ax.set_ylabel("weights θ")
 
 
@@ -117,9 +134,13 @@ PANELS = {"tracking": _tracking, "error": _error, "command": _command, "weights"
 def plot_run(run: Run | str | Path, out_dir: str | Path, *, title: str = "") -> list[Path]:
     """Write tracking.png, error.png, command.png, weights.png (AFIR) and overview.png of a run
     (a loaded Run, or the path of its log)."""
+    return write_plots(_series(run), out_dir, title=title)
+
+
+def write_plots(s: dict[str, Any], out_dir: str | Path, *, title: str = "") -> list[Path]:
+    """The figures of PlotSeries.result() (see plot_run)."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    s = _series(run)
     names = [n for n in PANELS if n != "weights" or "w" in s]
     paths = []
     for name in names:

@@ -369,13 +369,14 @@ def _finish(run: Run, index: LogIndex) -> None:
 
 
 def _cutter(path: Path, cid: int, good: list[int], order: np.ndarray | None) -> Callable[[], list[bytes]]:
-    """A function that cuts channel cid's payloads out of the chunks that read (again, when asked)."""
+    """A function that cuts channel cid's payloads out of the chunks that read (again, when asked;
+    their CRCs were checked by the first reading)."""
     def cut() -> list[bytes]:
         payloads: list[bytes] = []
         with LogIndex.open(path) as index:
             for number in good:
                 chunk = index.chunks[number]
-                payloads += index.messages(chunk, index.chunk_records(chunk), {cid})[cid][1]
+                payloads += index.messages(chunk, index.chunk_records(chunk, check=False), {cid})[cid][1]
             payloads += [p for c, _, p in index.loose if c == cid]
         return payloads if order is None else [payloads[i] for i in order.tolist()]
     return cut
@@ -434,10 +435,10 @@ def _columns(items: list[Any], prefix: str = "") -> dict[str, np.ndarray]:
     """A list of JSON objects as one array per key: lists become 2-D rows, nested objects dotted keys."""
     if not items:
         return {}
-    if not all(isinstance(item, dict) for item in items):
+    if set(map(type, items)) != {dict}:  # (map: the per-item loops run in C)
         return {prefix or "value": _array(items)}
     first = items[0].keys()
-    same = all(item.keys() == first for item in items)
+    same = all(map(first.__eq__, map(dict.keys, items)))
     keys: dict[str, None] = dict.fromkeys(first)
     if not same:
         for item in items:

@@ -23,6 +23,23 @@ from typing import Any
 import numpy as np
 
 FULL_SCALE = 10.0  # V
+#: the log topics of a run's figures (and plots)
+SERIES_TOPICS = ("/srarm/reference", "/srarm/measurement", "/srarm/command", "/srarm/controller")
+
+
+def tick_series(run: Any) -> dict[str, np.ndarray]:
+    """From a loaded run (srarm_twin.reader.Run, whole or one chunk of it): "t" (n,) s, "r", "y",
+    "u", "e" = r − y, V, one per logged tick (the stop's extra 0 V command left out), and
+    "w" (n, N), the AFIR weights, where the controller logs them."""
+    y = run["/srarm/measurement"]["volts"]
+    n = len(y)
+    out = {"t": run.time("/srarm/measurement"), "r": run["/srarm/reference"]["volts"][:n], "y": y,
+           "u": run["/srarm/command"]["volts"][:n]}
+    out["e"] = out["r"] - out["y"]
+    ctl = run.topics.get("/srarm/controller", {})
+    if "weights" in ctl and np.ndim(ctl["weights"]) == 2:
+        out["w"] = ctl["weights"][:n]
+    return out
 
 
 def steady_state_errors(t: np.ndarray, e: np.ndarray, segment_ends: np.ndarray,
