@@ -7,17 +7,21 @@
   writer.write_batch(assemble_batch(layout, buffers, n, loose))   # what a RunLogger chunk becomes
   writer.finish()                # data end, summary, summary offsets, footer
 
-Why batches: formatting a float64 as round-trip JSON text one by one costs ~0.3-0.4 µs in
-Python, and a tick logs about 35 of them, more than the physics tick itself. So the loop
-only stores numbers (runlog.RunLogger) into preallocated per-field buffers and hands the
-full buffers over once per chunk (~1 s of ticks); everything after that happens away from
-the loop thread: `assemble_batch` stacks the columns, computes the Foxglove transforms
-(sin/cos of the half angle) and the scene message, and `encode_chunk` formats each channel
-from a fixed-width template: orjson writes each column's floats as their shortest
-round-trip text (~20 ns each), left-justified in a 24-character field (JSON reads the
-number followed by blanks). Every message of a channel then has the same length, so the
-payloads, the message records, their index and the chunk are assembled with numpy rather
-than one by one. Where that runs (right there, on a thread, or in a child process) is
+Why our own chunk encoder (and not mcap.writer.Writer, which this module uses for every
+record but the chunks): the library's writer takes one message at a time, each a Python call
+that builds its record field by field, and each payload must be formatted as JSON on its
+own; a tick logs ten messages with about 35 numbers. `python -m srarm_twin.logbench
+--writers` writes the same messages both ways (medians of interleaved repeats): the library
+path costs several times ours, more than the physics tick. So the loop only stores numbers
+(runlog.RunLogger) into preallocated per-field buffers and hands the full buffers over once
+per chunk (~1 s of ticks); everything after that happens away from the loop thread:
+`assemble_batch` stacks the columns, computes the Foxglove transforms (sin/cos of the half
+angle) and the scene message, and `encode_chunk` formats each channel from a fixed-width
+template: orjson writes each column's floats as their shortest round-trip text, left-justified
+in a 24-character field (JSON reads the number followed by blanks). Every message of a channel
+then has the same length, so the payloads, the message records, their index and the chunk
+are assembled with numpy rather than one by one. Reading is the library's (srarm_twin.logindex).
+Where the encoding runs (right there, on a thread, or in a child process) is
 srarm_twin.logsink's business; `child_main` is that child process, and `write_frame` /
 `read_frame` are how operations reach it (pickle protocol 5, the numpy buffers out of band).
 
@@ -100,8 +104,8 @@ def _parse_template(template: bytes) -> tuple[list[bytes], list[tuple[int, bool]
 
 
 def _column_texts(column: np.ndarray, integer: bool) -> list[bytes]:
-    """Each number of a column as its shortest round-trip JSON text (orjson: ~20 ns a number;
-    NaN and ±inf become null), or as an integer (truncated, as %d does)."""
+    """Each number of a column as its shortest round-trip JSON text (orjson; NaN and ±inf
+    become null), or as an integer (truncated, as %d does)."""
     values = column.astype(np.int64) if integer else np.ascontiguousarray(column, dtype=np.float64)
     return orjson.dumps(values, option=orjson.OPT_SERIALIZE_NUMPY)[1:-1].split(b",")
 
