@@ -15,7 +15,7 @@ import platform
 import shlex
 import socket
 import sys
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -29,11 +29,12 @@ from hardware import DAQ, SafetyStage, open_daq, parse_daq_url
 from . import __version__
 from .loop import LoopResult, run_loop
 from .model import build_spec
+from .outputs import refuse_hardware_log
 from .params import TwinParams, load_params
 from .plots import PlotSeries, write_plots
 from .reader import count_messages, load_run, read_parts
 from .runlog import RunLogger
-from .scenarios import Scenario, scenario, tick_count
+from .scenarios import Scenario, check_duration, check_rate, check_reference_range, scenario, tick_count
 from .summary import SERIES_TOPICS, Accumulator, tick_series
 from .twin_daq import open_twin_daq
 
@@ -63,10 +64,9 @@ class RunConfig:
     command_line: str = field(default_factory=lambda: shlex.join(sys.argv))
 
     def __post_init__(self) -> None:
-        if not (self.rate > 0):
-            raise ValueError(f"rate must be > 0 Hz, got {self.rate!r}")
-        if self.duration is not None and not (self.duration > 0):
-            raise ValueError(f"duration must be > 0 s, got {self.duration!r}")
+        check_rate(self.rate, what="--rate")        # limits: scenarios.LIMITS_HELP
+        if self.duration is not None:
+            check_duration(self.duration, what="--duration")
 
 
 @dataclass
@@ -114,6 +114,11 @@ class References(Sequence):
             i = k - self._start
         return self._values[i]
 
+    def blocks(self) -> Iterator[np.ndarray]:
+        """All n values, a block at a time (arrays of up to `block` values)."""
+        for start in range(0, self.n, self.block):
+            yield self._at(start, min(start + self.block, self.n))
+
     def __array__(self, dtype=None, copy=None) -> np.ndarray:
         values = self._at(0, self.n)
         return values if dtype is None else values.astype(dtype)
@@ -147,7 +152,11 @@ def prepare(config: RunConfig) -> Prepared:
         seeded = dataclasses.replace(controller.config, seed=config.seed)
         controller = controller_class(name)(seeded, period)
     n = tick_count(config.duration or sc.duration, period)
-    return Prepared(sc, params, controller, name, period, References(sc, n, period))
+    refs = References(sc, n, period)
+    if params is not None:
+        peak = max((float(np.max(np.abs(block), initial=0.0)) for block in refs.blocks()), default=0.0)
+        check_reference_range(sc.name, np.array([peak]), min(params.sensor.range, params.daq.range), plant=params.name)
+    return Prepared(sc, params, controller, name, period, refs)
 
 
 def run_metadata(prep: Prepared, daq: DAQ, config: RunConfig) -> dict[str, str]:
@@ -189,6 +198,7 @@ def run_experiment(config: RunConfig, *, progress: Callable[[int, int], None] | 
                          "use `srarm-twin hw run` or srarm_twin.hw.run_hardware")
     prep = prepare(config)
     out = Path(config.out)
+    refuse_hardware_log(out / "run.mcap")
     out.mkdir(parents=True, exist_ok=True)
     if config.daq is None:
         daq: DAQ = open_twin_daq(prep.params, prep.period)
