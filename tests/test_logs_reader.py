@@ -245,7 +245,7 @@ def test_cli_info_export_and_their_errors(complete, tmp_path, capsys):
     bad = tmp_path / "bad.mcap"
     bad.write_text("not a log")
     for args, match in ((("info", str(bad)), "not an MCAP file"),
-                        (("export", str(cut), "--csv", str(csv_dir), "--topic", "/srarm/comand"), "did you mean"),
+                        (("export", str(cut), "--csv", str(tmp_path / "csv2"), "--topic", "/srarm/comand"), "did you mean"),
                         (("info", str(tmp_path / "missing.mcap")), "does not exist")):
         status, _, err = _cli(capsys, *args)
         assert status == 2 and len(err.strip().splitlines()) == 1 and match in err, err
