@@ -30,33 +30,29 @@ the times (Run.time), never index·period, and compute rates from differences of
 at the first tick not run (`stopped`'s tick; when the loop reports a tick already logged,
 the tick after the last one logged), so no tick ever has two commands.
 
-Off the hot path: what the loop thread pays, measured by timing every record() call of
-twin runs in a 2-core VM ("process" mode; the twin at full speed, and paced to 1 kHz real
-time, where caches are colder):
-  - record(): ~1.6 µs median (paced ~3-4 µs): copying the tick's numbers into preallocated
-    buffers;
-  - a chunk boundary (every flush_every ticks, default ~1 s): ~30-40 µs median (paced ~55
-    µs), under 0.2 ms: swap to the other buffer set and put the full one on the writer's
-    queue; nothing is assembled, formatted or written there (O(1) in the chunk size);
-  - tick 0: ~0.2-0.3 ms: learn the shapes, register the channels, allocate two buffer sets;
-  - the constructor, before the run: open the file, queue metadata and attachments, start
-    the writer process (~1-10 ms; the child is ready ~0.1-0.3 s later, before a hardware
-    run's first boundary);
+Off the hot path: what the loop thread does (tests/test_logs_handover.py checks it; the
+benchmark `python -m srarm_twin.logbench` measures it):
+  - record(): copies the tick's numbers into preallocated buffers;
+  - a chunk boundary (every flush_every ticks, default ~1 s): swaps to the other buffer set
+    and puts the full one on the writer's queue; nothing is assembled, formatted or written
+    there (O(1) in the chunk size);
+  - tick 0: learns the shapes, registers the channels, allocates two buffer sets;
+  - the constructor, before the run: opens the file, queues metadata and attachments, starts
+    the writer process (ready before a hardware run's first boundary);
   - the loop waits at a boundary only when the writer is still a whole chunk behind (the
-    buffer set it holds comes back once its chunk is in the file): not at 1 kHz unless a
-    chunk (~6 ms of work) takes the writer over a second, now and then in a twin run faster
-    than real time; such waits are counted in "srarm.log.end".
+    buffer set it holds comes back once its chunk is in the file); such waits are counted in
+    "srarm.log.end".
 Everything else (stacking the columns, the transforms' sin/cos, the scene message, the JSON
 formatting, compression and writing: logwriter.assemble_batch and encode_chunk) runs in the
 writer child process ("process", the default), on a thread ("thread"; it shares the GIL, so
 a tick can wait for it up to the interpreter's switch interval) or right there ("inline",
-~6 ms a chunk on the loop thread: tests and offline tools); see srarm_twin.logsink.
+the whole chunk's encoding on the loop thread: tests and offline tools); see srarm_twin.logsink.
 
 A killed process loses at most the chunk in progress and the one before it (see logsink for
 the exact guarantees). SIGINT/SIGTERM end the run through the loop at a tick boundary, whose
 stop this logger records (0 V at the stop tick) before the summary is written; `stopped` and
-`close` defer those signals until they are done. record() does not (it would cost ~0.1 ms a
-boundary): outside run_loop a KeyboardInterrupt in the middle of a hand-over can lose that
+`close` defer those signals until they are done. record() does not (swapping signal handlers
+at every boundary would cost more than the boundary itself): outside run_loop a KeyboardInterrupt in the middle of a hand-over can lose that
 chunk, never the file.
 """
 
@@ -191,7 +187,8 @@ def _signals_deferred():
     the last chunk and the summary are written whole: `stopped` and `close` run after the
     loop has put its own handlers back, where a signal would otherwise raise
     KeyboardInterrupt or end the process in the middle. (Main thread only; elsewhere a
-    no-op. Not used per chunk: swapping handlers costs ~0.1 ms, see the module docstring.)"""
+    no-op. Not used per chunk: swapping handlers costs more than a boundary, see the module
+    docstring.)"""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
@@ -412,7 +409,7 @@ class RunLogger:
     # -- Recorder -------------------------------------------------------------------------------
     def record(self, tick: int, reference: Any, measurement: Any, command: Any,
                controller_state: Mapping[str, Any], truth: Mapping[str, Any] | None) -> None:
-        """One tick: copy the numbers into the buffers (~2 µs); every flush_every ticks, hand
+        """One tick: copy the numbers into the buffers; every flush_every ticks, hand
         the full buffers to the writer (O(1), see the module docstring)."""
         if self._layout is None or self._closed:
             if self._closed:
