@@ -192,6 +192,25 @@ def test_corruption_inside_a_chunk_costs_that_chunk_only(complete, tmp_path):
     assert run["/srarm/measurement"]["volts"].tobytes() == np.r_[whole[:1000], whole[2000:3000]].tobytes()
 
 
+def test_a_damaged_message_index_falls_back_to_the_librarys_split_and_a_damaged_header_loses_its_chunk(
+        complete, tmp_path):
+    data = complete.read_bytes()
+    chunks = _chunks(data)
+    whole = load_run(complete)
+    path = tmp_path / "index.mcap"
+    _, end, _ = chunks[1]
+    path.write_bytes(data[:end + 20] + bytes(40) + data[end + 60:])  # the first index record's entries
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the data are intact: nothing lost, nothing to warn of
+        run = load_run(path)
+    assert run["/srarm/controller"]["weights"].tobytes() == whole["/srarm/controller"]["weights"].tobytes()
+    start = chunks[2][0]
+    path.write_bytes(data[:start + 25] + b"\xff" * 8 + data[start + 33:])  # chunk 2's uncompressed size
+    with pytest.warns(LostChunkWarning, match="chunk 2 lost"):
+        run = load_run(path)
+    assert run.count("/srarm/measurement") == 2500
+
+
 def test_missing_file_and_unknown_names(complete, tmp_path):
     with pytest.raises(LogError, match="does not exist"):
         load_run(tmp_path / "nope.mcap")
