@@ -262,9 +262,10 @@ def load_run(path: str | Path, *, topics: Iterable[str] | None = None, if_presen
     return run
 
 
-def read_parts(path: str | Path, topics: Iterable[str], *, if_present: bool = False) -> Iterator[Run]:
+def read_parts(path: str | Path, topics: Iterable[str] | None, *, if_present: bool = False) -> Iterator[Run]:
     """The log one chunk at a time: a Run per readable chunk (file order) holding only that
-    chunk's messages of `topics` (loose messages outside chunks come last, as one more part).
+    chunk's messages of `topics` (None: all; loose messages outside chunks come last, as one
+    more part).
     Memory is bounded by a chunk. A lost chunk is skipped with a LostChunkWarning (the first
     part's `lost`, and the last's, list those found so far); truncation warns at the end.
     if_present: read those of topics the log has (else LogError for one it lacks)."""

@@ -81,7 +81,8 @@ def test_info_export_render_and_compare_name_the_lost_chunk(damaged, tmp_path, c
     assert _named(out, lost) and "LOST: " in out and f"{kept:>8} msgs" in out
 
     status, out, err = _cli(capsys, "export", str(broken), "--csv", str(tmp_path / "csv"))
-    assert status == 0, err and _named(out, lost)
+    assert status == 0, err
+    assert _named(err, lost) and "warning: " in err
     rows = np.loadtxt(tmp_path / "csv" / "srarm_measurement.csv", delimiter=",", skiprows=1)
     np.testing.assert_array_equal(np.rint(rows[:, 0] * 1e3).astype(np.int64), t[(t < lost["start"]) | (t > lost["end"])]
                                   // 1_000_000)

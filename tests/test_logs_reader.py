@@ -291,3 +291,12 @@ def test_describe_mentions_the_metadata(tmp_path):
     text = "\n".join(describe(load_run(path)))
     assert "scenario square" in text and "controller afir" in text and "host bench-pc" in text
     assert "command line: srarm-twin run --scenario square" in text and "stopped at tick 2: completed" in text
+
+
+def test_export_a_chunk_at_a_time_writes_what_the_whole_loaded_run_writes(complete, tmp_path):
+    from srarm_twin.csvexport import export_csv
+    streamed = export_csv(complete, tmp_path / "streamed")  # 4 chunks, read one at a time
+    whole = export_csv(load_run(complete), tmp_path / "whole")  # every topic decoded at once
+    assert [p.name for p in streamed] == [p.name for p in whole] and len(whole) == 9
+    for a, b in zip(streamed, whole):
+        assert a.read_bytes() == b.read_bytes(), a.name

@@ -3,19 +3,18 @@
 from __future__ import annotations
 
 import argparse
-import warnings
 from pathlib import Path
 
 from ..csvexport import export_csv
 from ..outputs import add_force_option, claim_folder, claimed
-from ..reader import LostChunkWarning, TruncatedLogWarning, load_run
 
 DESCRIPTION = """\
 Write each topic of a run's MCAP log as a CSV file in DIR: srarm_reference.csv,
 srarm_measurement.csv, ... One header row; the first column is the log time in seconds,
 then one column per field (lists as one column per element: weights[0], weights[1], ...;
-nested fields by dotted name: rotation.y). A truncated log (a killed run) exports what was
-recovered, with a note."""
+nested fields by dotted name: rotation.y). The log is read a chunk at a time. A truncated
+log (a killed run) exports what was recovered, and a damaged chunk costs only itself: each is
+named in a warning."""
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -31,13 +30,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     out = claimed(claim_folder(args.csv, force=args.force, option="--csv"))
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", TruncatedLogWarning)
-        warnings.simplefilter("ignore", LostChunkWarning)  # the note below names them
-        log = load_run(args.log, topics=args.topic)
-    if log.recovery is not None:
-        print(f"note: {log.recovery.note}")
-    paths = export_csv(log, out, topics=args.topic)
+    paths = export_csv(args.log, out, topics=args.topic)  # a chunk at a time; lost chunks warned of
     for path in paths:
         print(f"wrote {path}")
     return 0
