@@ -263,11 +263,11 @@ def load_run(path: str | Path, *, topics: Iterable[str] | None = None, if_presen
 
 
 def read_parts(path: str | Path, topics: Iterable[str] | None, *, if_present: bool = False) -> Iterator[Run]:
-    """The log one chunk at a time: a Run per readable chunk (file order) holding only that
-    chunk's messages of `topics` (None: all; loose messages outside chunks come last, as one
-    more part).
-    Memory is bounded by a chunk. A lost chunk is skipped with a LostChunkWarning (the first
-    part's `lost`, and the last's, list those found so far); truncation warns at the end.
+    """The log one chunk at a time: a Run per readable chunk, in file order (a log whose chunks
+    overlap in time yields them so), holding only that chunk's messages of `topics` (None:
+    all; messages outside any chunk come last, as one more part). Memory is bounded by a
+    chunk. A lost chunk is skipped with a LostChunkWarning (every part's `lost` is the one
+    list of those found so far); a truncation is warned of at the end.
     if_present: read those of topics the log has (else LogError for one it lacks)."""
     path = Path(path)
     with LogIndex.open(path) as index:
