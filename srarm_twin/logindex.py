@@ -153,13 +153,13 @@ class LogIndex:
 
     def _from_summary(self) -> bool:
         """Read schemas, channels, chunk indexes, metadata and attachments through the summary;
-        False when the file has none that reads (then it is walked)."""
+        False when the file has none that reads, or no chunk index (then it is walked)."""
         f = self._file
         f.seek(0)
         reader = SeekingReader(f)
         try:
             summary = reader.get_summary()
-            if summary is None:
+            if summary is None or not summary.chunk_indexes:
                 return False
             self.library = reader.get_header().library
             self.metadata = {}
@@ -174,18 +174,7 @@ class LogIndex:
                                 dict(c.message_index_offsets)) for k, c in enumerate(ordered)]
         if summary.statistics is not None and summary.statistics.message_count:
             self.last_log_time = summary.statistics.message_end_time
-        if summary.statistics is not None and summary.statistics.chunk_count == 0:
-            self._loose_messages()  # an unchunked file: its messages are in the data section
         return True
-
-    def _loose_messages(self) -> None:
-        f = self._file
-        f.seek(0)
-        for record in StreamReader(f, emit_chunks=True).records:
-            if isinstance(record, Message):
-                self.loose.append((record.channel_id, record.log_time, record.data))
-            elif isinstance(record, DataEnd):
-                break
 
     def _walk(self) -> None:
         """Every record from the start, up to the first one that does not fit in the file."""
@@ -221,7 +210,7 @@ class LogIndex:
                 elif isinstance(record, Attachment):
                     self.attachments[record.name] = record.data
                 elif isinstance(record, DataEnd):
-                    footer = True  # the data are complete; a damaged summary follows
+                    footer = True  # the data are complete (a summary without chunk indexes follows)
                     break
                 elif isinstance(record, Footer):
                     footer = True
