@@ -238,16 +238,13 @@ def load_run(path: str | Path, *, topics: Iterable[str] | None = None, if_presen
         run, channels = _new_run(index, topics, if_present)
         stamps: dict[int, list[np.ndarray]] = {cid: [] for cid in channels}
         good: list[int] = []
-        if channels:
-            for chunk in index.chunks:
-                try:
-                    found = index.messages(chunk, index.chunk_records(chunk), set(channels), payloads=False)
-                except ChunkLost as lost:
-                    run.lost.append(_lost(index, chunk, str(lost)))
-                    continue
-                good.append(chunk.number)
-                for cid, (times, _) in found.items():
-                    stamps[cid].append(times)
+        for chunk, found in _read_chunks(index, channels, payloads=False):
+            if isinstance(found, LostChunk):
+                run.lost.append(found)
+                continue
+            good.append(chunk.number)
+            for cid, (times, _) in found.items():
+                stamps[cid].append(times)
     for cid, topic in channels.items():
         loose = [t for c, t, _ in index.loose if c == cid]
         times = np.concatenate([*stamps[cid], np.array(loose, np.int64)]).astype(np.int64)
@@ -273,12 +270,10 @@ def read_parts(path: str | Path, topics: Iterable[str] | None, *, if_present: bo
     with LogIndex.open(path) as index:
         template, channels = _new_run(index, topics, if_present)
         lost: list[LostChunk] = []
-        for chunk in index.chunks:
-            try:
-                found = index.messages(chunk, index.chunk_records(chunk), set(channels))
-            except ChunkLost as exc:
-                lost.append(_lost(index, chunk, str(exc)))
-                warnings.warn(lost[-1].note, LostChunkWarning, stacklevel=2)
+        for _, found in _read_chunks(index, channels, payloads=True):
+            if isinstance(found, LostChunk):
+                lost.append(found)
+                warnings.warn(found.note, LostChunkWarning, stacklevel=2)
                 continue
             yield _part(template, index, channels, found, lost)
         if index.loose:
@@ -300,17 +295,23 @@ def count_messages(path: str | Path, topics: Iterable[str]) -> dict[str, int]:
         path = Path(path)
         with LogIndex.open(path) as index:
             _, channels = _new_run(index, counts)
-            for chunk in index.chunks:
-                try:
-                    found = index.messages(chunk, index.chunk_records(chunk), set(channels), payloads=False)
-                except ChunkLost:
-                    continue
-                for cid, (times, _) in found.items():
+            for _, found in _read_chunks(index, channels, payloads=False):
+                for cid, (times, _) in ({} if isinstance(found, LostChunk) else found).items():
                     counts[channels[cid]] += len(times)
             for cid, _, _ in index.loose:
                 if cid in channels:
                     counts[channels[cid]] += 1
     return counts
+
+
+def _read_chunks(index: LogIndex, channels: dict[int, str], *, payloads: bool) -> Iterator[tuple[Any, Any]]:
+    """(chunk, {channel: (log times ns, payloads or None)}) for each chunk that reads, and
+    (chunk, LostChunk) for each that does not; nothing when no channel is wanted."""
+    for chunk in index.chunks if channels else ():
+        try:
+            yield chunk, index.messages(chunk, index.chunk_records(chunk), set(channels), payloads=payloads)
+        except ChunkLost as exc:
+            yield chunk, _lost(index, chunk, str(exc))
 
 
 def _new_run(index: LogIndex, topics: Iterable[str] | None, if_present: bool = False) -> tuple[Run, dict[int, str]]:
