@@ -5,7 +5,8 @@
   print(plant_coefficients(params))                                # λ1, λ2, b of q'' + λ1 q' + λ2 sin q = b u
 
 The MJCF template (`models/srarm.xml`, included by `models/scene.xml`) names every
-element; this module edits those elements by name. With gear backlash the arm gains a
+element; this module edits those elements by name. The amplifier's input delay is not in the
+model: the twin applies it to the drive (`srarm_twin.chain.DelayLine`), so it may take any value. With gear backlash the arm gains a
 second hinge on the same axis ("backlash": gear output → link, range-limited, unsprung)
 and the link angle becomes the sum of the two, exposed as the fixed tendon ``link_angle``.
 """
@@ -139,7 +140,7 @@ def _apply_motor(params: TwinParams, act) -> None:
     lugre = list(mp.lugre) if mp.lugre is not None else [0.0] * 5
     act.set_to_dcmotor(
         motorconst=[mp.kt, mp.ke],
-        resistance=mp.resistance,
+        resistance=mp.resistance + ap.winding_resistance_extra,  # a PWM bridge's R_on in series
         inductance=[mp.inductance, 0.0],
         saturation=[mp.torque_limit or 0.0, mp.current_limit or 0.0, 0.0],
         lugre=lugre,
@@ -153,6 +154,8 @@ def _apply_motor(params: TwinParams, act) -> None:
     act.damping = [mp.viscous, 0.0, 0.0]
     if current_mode:
         limit = None if ap.current_limit is None else mp.k * ap.current_limit
+    elif ap.mode == "pwm":
+        limit = ap.supply
     else:
         limit = ap.rail
     if limit is not None:
@@ -160,16 +163,6 @@ def _apply_motor(params: TwinParams, act) -> None:
         act.ctrlrange = [-limit, limit]
     else:
         act.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
-    if ap.delay > 0:
-        nsample = round(ap.delay / params.sim.timestep)
-        if nsample < 1 or not math.isclose(nsample * params.sim.timestep, ap.delay, rel_tol=1e-6):
-            raise ModelError(
-                f"amplifier.delay ({ap.delay:g} s) must be a whole number of physics timesteps "
-                f"(sim.timestep = {params.sim.timestep:g} s)"
-            )
-        act.nsample = nsample + 1
-        act.delay = ap.delay
-        act.interp = 0
 
 
 # --------------------------------------------------------------------------- the plant in closed form
@@ -205,9 +198,11 @@ def plant_coefficients(params: TwinParams) -> PlantCoefficients:
     r, mp, ap = params.gear.ratio, params.motor, params.amplifier
     inertia = params.link.inertia_hinge + r**2 * mp.rotor_inertia
     damping = params.joint.damping + r**2 * mp.viscous
-    if ap.mode == "voltage":
-        damping += r**2 * mp.k**2 / mp.resistance
-        torque_per_volt = r * mp.k * ap.gain / mp.resistance
+    if ap.mode in ("voltage", "pwm"):
+        resistance = mp.resistance + ap.winding_resistance_extra
+        volts_per_volt = ap.gain if ap.mode == "voltage" else ap.gain * ap.supply / params.daq.dac_full_scale
+        damping += r**2 * mp.k**2 / resistance
+        torque_per_volt = r * mp.k * volts_per_volt / resistance
     else:
         torque_per_volt = r * mp.k * ap.gain
     gravity = params.link.gravity_moment * params.sim.gravity

@@ -10,14 +10,11 @@ finite-difference Jacobian or a global search is one batched rollout.
 Timing. A recorded command u[i] is held (zero-order) from its own instant t[i] until
 t[i+1] — never interpolated — and the physics runs at its own step h (`sim.timestep`),
 which need not divide the recording's periods: each physics step receives the mean of the
-held (and delayed) drive signal over that step, which is the held value itself wherever a
-step lies inside one hold, and makes a sub-step input delay or an off-grid instant a
-smooth function of time. The input delay is `amplifier.delay` of each variant, applied
-here to the drive signal (the models are compiled with delay 0), so it may take any
-value ≥ 0, not only whole physics steps; for whole steps it equals MuJoCo's own actuator
-delay (exactly with the Euler integrator; with RK4 MuJoCo samples the delayed control at the
-intermediate stages, a fraction of a step apart). Before the first instant the command is
-0 V, the DAQ's safe state, as before every run of the loop.
+held (and delayed) drive signal over that step (`srarm_twin.chain.HeldSignal.average`, the
+plant's one input-delay model, which the twin's `DelayLine` applies on its tick grid), so a
+sub-step input delay or an off-grid instant is a smooth function of time. Before the first
+instant the command is 0 V, the DAQ's safe state, as before every run of the loop. The
+closed-loop rerun is `run_loop` over a `BatchTwin` of the variants.
 
 Angles. The twin's prediction of a recorded angle is the sensor's view without noise or
 quantisation: q + sensor.offset / sensor.volts_per_rad, rad; an initial measured angle y0
@@ -28,96 +25,34 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 import mujoco
 import numpy as np
 import numpy.typing as npt
-from mujoco import batch as mj_batch
 
-from .chain import SignalChain, quantize
+from .chain import HeldSignal, SignalChain
 from .model import compile_model
 from .params import TwinParams
-
-_TOL = 1e-9  # relative to the physics step: instants this close to a step boundary sit on it
-
+from .loop import TickArrays, run_loop
+from .twin import BatchTwin, TwinError, shared_layout
+from .twin_daq import TwinDAQ
 
 class PlaybackError(ValueError):
     """A recording or variant set the playback cannot run."""
 
 
-# --------------------------------------------------------------------------- held signals
-class HeldSignal:
-    """Piecewise-constant signals values[b, i] held on [times[i], times[i+1]), one row per
-    variant; `before[b]` before times[0] (default: values[:, 0]), values[:, -1] after the last.
-
-    times: (n,) s, strictly increasing. values: (B, n). before: (B,) or None."""
-
-    def __init__(self, times: npt.ArrayLike, values: npt.ArrayLike, before: npt.ArrayLike | None = None) -> None:
-        self.times = np.asarray(times, dtype=float)
-        self.values = np.atleast_2d(np.asarray(values, dtype=float))
-        if self.values.shape[1] != self.times.size:
-            raise PlaybackError(f"held signal: {self.times.size} instants but values of shape {self.values.shape}")
-        nb = self.values.shape[0]
-        self.before = (self.values[:, 0].copy() if before is None
-                       else np.broadcast_to(np.asarray(before, dtype=float), (nb,)).copy())
-        widths = np.diff(self.times)
-        self._cum = np.concatenate([np.zeros((nb, 1)), np.cumsum(self.values[:, :-1] * widths, axis=1)], axis=1)
-        self._rows = np.arange(nb)[:, None]
-
-    def _index(self, x: np.ndarray) -> np.ndarray:
-        """Index of the hold each x lies in; -1 before the first instant."""
-        return np.searchsorted(self.times, x, side="right") - 1
-
-    def _value(self, idx: np.ndarray) -> np.ndarray:
-        return np.where(idx < 0, self.before[:, None], self.values[self._rows, np.maximum(idx, 0)])
-
-    def _integral(self, x: np.ndarray, idx: np.ndarray) -> np.ndarray:
-        """∫ from times[0] to x of the signal (negative before times[0])."""
-        i = np.maximum(idx, 0)
-        inside = self._cum[self._rows, i] + self.values[self._rows, i] * (x - self.times[i])
-        return np.where(idx < 0, self.before[:, None] * (x - self.times[0]), inside)
-
-    def average(self, starts: npt.ArrayLike, width: float, delay: npt.ArrayLike = 0.0) -> np.ndarray:
-        """(B, J) mean of each row's signal s(t − delay[b]) over [starts[j], starts[j] + width).
-
-        starts: (J,) s. width: s (> 0). delay: scalar or (B,) s (>= 0). Exactly the held
-        value where an interval lies within one hold (to a tolerance of 1e-9·width)."""
-        starts = np.asarray(starts, dtype=float)
-        nb = self.values.shape[0]
-        d = np.broadcast_to(np.asarray(delay, dtype=float), (nb,))[:, None]
-        a = starts[None, :] - d
-        b = a + width
-        tol = _TOL * width
-        ia = self._index(a + tol)
-        ib = self._index(b - tol)
-        out = self._value(ia)
-        mixed = ia != ib
-        if mixed.any():
-            mean = (self._integral(b, ib) - self._integral(a, ia)) / width
-            out[mixed] = mean[mixed]
-        return out
-
-    def at(self, x: npt.ArrayLike) -> np.ndarray:
-        """(B, J) the held value at instants x (J,)."""
-        x = np.asarray(x, dtype=float)
-        return self._value(self._index(x + 1e-12 * max(1.0, float(np.abs(self.times).max(initial=1.0)))))
-
-
 # --------------------------------------------------------------------------- variants
 @dataclass
 class Variants:
-    """B parameter sets compiled for playback: delay taken out of the models, chains
-    stacked into (B,) coefficient arrays."""
+    """B parameter sets compiled for playback, their chains stacked into (B,) coefficients."""
 
     params: list[TwinParams]
     models: list[mujoco.MjModel]
     chain: SignalChain
     delay: np.ndarray           # (B,) s
     offset_rad: np.ndarray      # (B,) sensor.offset / volts_per_rad
-    qpos_angle: list[int]       # qpos addresses whose sum is the link angle
-    dof_angle: list[int]
     timestep: float
 
     @property
@@ -126,12 +61,9 @@ class Variants:
 
 
 def model_params(params: TwinParams, *, timestep: float | None = None) -> TwinParams:
-    """The parameters a playback model is compiled from: amplifier.delay 0 (the playback
-    delays the drive itself), sim.timestep replaced by `timestep` when given."""
-    changes: dict[str, object] = {"amplifier.delay": 0.0}
-    if timestep is not None:
-        changes["sim.timestep"] = timestep
-    return params.with_values(changes)
+    """The parameters a playback model is compiled from: sim.timestep replaced by `timestep`
+    when given."""
+    return params if timestep is None else params.with_values({"sim.timestep": timestep})
 
 
 def prepare_variants(variants: Sequence[TwinParams], *, timestep: float | None = None,
@@ -141,38 +73,21 @@ def prepare_variants(variants: Sequence[TwinParams], *, timestep: float | None =
     if not variants:
         raise PlaybackError("playback needs at least one parameter set")
     params = list(variants)
-    if models is None:
-        models = [compile_model(model_params(p, timestep=timestep)) for p in params]
-    else:
-        models = list(models)
-        if len(models) != len(params):
-            raise PlaybackError(f"{len(params)} parameter sets but {len(models)} models")
-    first = models[0]
+    models = [compile_model(model_params(p, timestep=timestep)) for p in params] if models is None else list(models)
+    if len(models) != len(params):
+        raise PlaybackError(f"{len(params)} parameter sets but {len(models)} models")
     steps = {m.opt.timestep for m in models}
     if len(steps) != 1:
         raise PlaybackError(f"variants have different sim.timestep {sorted(steps)}; use one")
-    for i, m in enumerate(models):
-        if (m.nq, m.nv, m.na, m.nu) != (first.nq, first.nv, first.na, first.nu):
-            raise PlaybackError(
-                f"variant {i} has model layout (nq, nv, na, nu) = {(m.nq, m.nv, m.na, m.nu)}, variant 0 "
-                f"{(first.nq, first.nv, first.na, first.nu)}: give every variant backlash, inductance and "
-                "LuGre friction alike (a zero value where unused)")
-    qpos = [first.joint("hinge").qposadr[0]]
-    dof = [first.joint("hinge").dofadr[0]]
-    if any(p.gear.backlash > 0 for p in params):
-        if not all(p.gear.backlash > 0 for p in params):
-            raise PlaybackError("either every variant has gear.backlash > 0 or none")
-        qpos.append(first.joint("backlash").qposadr[0])
-        dof.append(first.joint("backlash").dofadr[0])
-    chains = [SignalChain(p) for p in params]
-    stacked = object.__new__(SignalChain)
-    for name in vars(chains[0]):
-        setattr(stacked, name, np.array([getattr(c, name) for c in chains], dtype=float))
+    try:
+        shared_layout(models, params)
+    except TwinError as exc:
+        raise PlaybackError(str(exc)) from None
     return Variants(
-        params=params, models=models, chain=stacked,
+        params=params, models=models, chain=SignalChain.stack([SignalChain(p) for p in params]),
         delay=np.array([p.amplifier.delay for p in params]),
         offset_rad=np.array([p.sensor.offset / p.sensor.volts_per_rad for p in params]),
-        qpos_angle=qpos, dof_angle=dof, timestep=float(first.opt.timestep),
+        timestep=float(steps.pop()),
     )
 
 
@@ -183,25 +98,10 @@ def _as_variants(variants: Sequence[TwinParams] | Variants, timestep: float | No
 def _drive(v: Variants, command: npt.ArrayLike) -> np.ndarray:
     """Each variant's dcmotor control for commands at the DAQ seam: (B,) one per variant, or
     (n,) / (B, n) instants (a (n,) command is shared by all variants); returns (B,) or (B, n)."""
-    ch = v.chain
     u = np.asarray(command, dtype=float)
-    if u.ndim == 1 and u.shape != (v.size,):
-        u = np.broadcast_to(u, (v.size, u.size))
-    shape = (v.size,) + (1,) * (u.ndim - 1)
-    col = lambda a: np.reshape(a, shape)  # noqa: E731
-    w = quantize(u, col(ch.dac_lsb), col(ch.full_scale)) + col(ch.amp_offset)
-    if np.any(ch.deadband):
-        w = np.sign(w) * np.maximum(np.abs(w) - col(ch.deadband), 0.0)
-    return np.where(w >= 0.0, col(ch.ctrl_gain), col(ch.ctrl_gain_negative)) * w
-
-
-def _batch(v: Variants, per_variant: int, nthread: int | None) -> mj_batch.Batch:
-    nsim = v.size * per_variant
-    threads = min(os.cpu_count() or 1, nsim) if nthread is None else nthread
-    b = mj_batch.Batch(v.models[0], nsim=nsim, nthread=threads)
-    if nsim > 1 or v.size > 1:
-        b.set_models([m for m in v.models for _ in range(per_variant)])
-    return b
+    if u.ndim == 1 and u.shape == (v.size,):
+        return v.chain.command_to_ctrl(u)
+    return v.chain.command_to_ctrl(np.broadcast_to(u, (v.size, u.shape[-1])).T).T
 
 
 # --------------------------------------------------------------------------- open loop
@@ -238,7 +138,9 @@ def replay(variants: Sequence[TwinParams] | Variants, times: npt.ArrayLike, comm
     part of the misfit an initial-state error explains (as system identification tools
     estimate initial conditions; a quantised or noisy first sample otherwise biases everything
     after it — for a horizontal arm a wrong start angle never decays). Estimating the velocity
-    as well lets each window absorb part of a wrong inertia; the angle alone does not.
+    as well lets each window absorb part of a wrong inertia; the angle alone does not. With
+    gear backlash the play's position at each start (no recording holds it) is chosen among
+    centred and either contact, whichever fits the segment best after the correction.
     initial_out, a dict, receives "dq", "dv": (B, S) the corrections.
     Returns (B, n): predictions at every instant inside a segment, nan elsewhere.
     """
@@ -253,12 +155,14 @@ def replay(variants: Sequence[TwinParams] | Variants, times: npt.ArrayLike, comm
     qd0 = np.broadcast_to(np.asarray(qd0, dtype=float), (ns,))
     fit = fit_initial_to is not None
     eq, ev = 1e-4, 1e-3
-    if fit:
-        sim_q0 = np.concatenate([q0, q0 + eq, q0][: 3 if fit_velocity else 2])
-        sim_qd0 = np.concatenate([qd0, qd0, qd0 + ev][: 3 if fit_velocity else 2])
-        sim_segs = segs * (3 if fit_velocity else 2)
-    else:
-        sim_q0, sim_qd0, sim_segs = q0, qd0, segs
+    groups = (3 if fit_velocity else 2) if fit else 1       # the state, then its perturbations
+    # with backlash and a fit, the play's position (a state no recording holds) is chosen per
+    # segment among centred and the two contacts, by the residual after the correction
+    plays = (0.0, -0.5, 0.5) if fit and any(p.gear.backlash > 0 for p in v.params) else (0.0,)
+    sim_q0 = np.tile(np.concatenate([q0, q0 + eq, q0][:groups]), len(plays))
+    sim_qd0 = np.tile(np.concatenate([qd0, qd0, qd0 + ev][:groups]), len(plays))
+    sim_play = np.repeat(plays, groups * ns)                 # fraction of each variant's backlash
+    sim_segs = segs * groups * len(plays)
     nsim = len(sim_segs)
     h = v.timestep
     starts = np.array([t[a] for a, _ in sim_segs])
@@ -270,11 +174,13 @@ def replay(variants: Sequence[TwinParams] | Variants, times: npt.ArrayLike, comm
     # control (B, S, N): the mean drive over each physics step of each segment
     step_starts = (starts[:, None] + grid[None, :] * h).ravel()
     control = held.average(step_starts, h, v.delay).reshape(v.size, nsim, nstep)
-    b = _batch(v, nsim, nthread)
-    _set_initial(b, v, np.tile(sim_q0, v.size), np.tile(sim_qd0, v.size), np.repeat(v.offset_rad, nsim))
-    rec = b.rollout(nstep, control=control.reshape(v.size * nsim, nstep, 1), record=("qpos",))["qpos"]
-    angle = rec[:, :, v.qpos_angle].sum(axis=2)                       # (B·S, N): at t0 + (j+1)h
+    threads = min(os.cpu_count() or 1, v.size * nsim) if nthread is None else nthread
+    twin = BatchTwin([p for p in v.params for _ in range(nsim)], control_period=h, nthread=threads,
+                     models=[m for m in v.models for _ in range(nsim)])
     initial = np.tile(sim_q0, v.size) - np.repeat(v.offset_rad, nsim)
+    backlash = np.array([p.gear.backlash for p in v.params])
+    twin.reset(angle=initial, velocity=np.tile(sim_qd0, v.size), play=np.outer(backlash, sim_play).ravel())
+    angle = twin.rollout(control.reshape(v.size * nsim, nstep))           # (B·S, N): at t0 + (j+1)h
     traj = np.concatenate([initial[:, None], angle], axis=1) + np.repeat(v.offset_rad, nsim)[:, None]
     tgrid = np.arange(nstep + 1)
 
@@ -288,32 +194,29 @@ def replay(variants: Sequence[TwinParams] | Variants, times: npt.ArrayLike, comm
     y = None if not fit else np.asarray(fit_initial_to, dtype=float)
     for s, (a, e) in enumerate(segs):
         for k in range(v.size):
-            base = at(k, s)
-            if fit:
-                cols = [(at(k, s + ns) - base) / eq]
-                if fit_velocity:
-                    cols.append((at(k, s + 2 * ns) - base) / ev)
-                A = np.stack(cols, axis=1)
-                r = y[a:e] - base
-                if np.isfinite(A).all() and np.isfinite(r).all():
-                    ata = A.T @ A
-                    ata += 1e-9 * max(float(np.trace(ata)), 1e-12) * np.eye(A.shape[1])
-                    d = np.linalg.solve(ata, A.T @ r)
-                    base = base + A @ d
-                    dq[k, s] = d[0]
-                    dv[k, s] = d[1] if fit_velocity else 0.0
-            out[k, a:e] = base
+            best = None
+            for i in range(len(plays)):
+                first = i * groups * ns + s
+                base = at(k, first)
+                d = np.zeros(2)
+                if fit:
+                    cols = [(at(k, first + ns) - base) / eq]
+                    if fit_velocity:
+                        cols.append((at(k, first + 2 * ns) - base) / ev)
+                    A = np.stack(cols, axis=1)
+                    r = y[a:e] - base
+                    if np.isfinite(A).all() and np.isfinite(r).all():
+                        ata = A.T @ A
+                        ata += 1e-9 * max(float(np.trace(ata)), 1e-12) * np.eye(A.shape[1])
+                        d[: A.shape[1]] = np.linalg.solve(ata, A.T @ r)
+                        base = base + A @ d[: A.shape[1]]
+                miss = float(np.sum((y[a:e] - base) ** 2)) if fit else 0.0
+                if best is None or miss < best[0]:
+                    best = (miss, base, d)
+            _, out[k, a:e], (dq[k, s], dv[k, s]) = best
     if initial_out is not None:
         initial_out["dq"], initial_out["dv"] = dq, dv
     return out
-
-
-def _set_initial(b: mj_batch.Batch, v: Variants, y0: np.ndarray, qd0: np.ndarray, offset: np.ndarray) -> None:
-    b.reset(stage=mujoco.mjtStage.mjSTAGE_NONE.value)
-    qpos, qvel = b.bind("qpos"), b.bind("qvel")
-    qpos[:, v.qpos_angle[0]] = y0 - offset
-    qvel[:, v.dof_angle[0]] = qd0
-    b.forward()
 
 
 # --------------------------------------------------------------------------- closed loop
@@ -345,14 +248,17 @@ def rerun_model_timestep(period: float, timestep: float) -> float | None:
 
 def rerun(variants: Sequence[TwinParams] | Variants, reference: npt.ArrayLike, *, period: float,
           controller: object, q0: float = 0.0, qd0: float = 0.0, t0: float = 0.0,
-          nthread: int | None = None, progress: Callable[[int, int], None] | None = None) -> RerunResult:
-    """The recorded reference drives `controller` around each variant, as `run_loop` does.
+          nthread: int | None = None, progress: Callable[[int, int], None] | None = None,
+          inputs: Mapping[str, npt.ArrayLike] | None = None) -> RerunResult:
+    """The recorded reference drives `controller` around each variant through `run_loop`.
 
     reference: (K,) reference angle at the ticks, rad (given to the controller in the sensor's
     volts, volts_per_rad · r, per variant). controller: a batched Controller (batch = B, dt =
-    period) or a callable B -> such a controller. At tick k: read y(k) through the sensor
-    chain (noise from each variant's seeded generator, ADC), u(k) = step(r(k), y(k)),
-    clamped to the DAQ range, held for one period (delayed by amplifier.delay).
+    period) or a callable B -> such a controller. The loop is the project's one loop over a
+    `BatchTwin` of the variants (the one plant: sensor chain, noise, ADC, DAC, amplifier, input
+    delay), the commands clamped to the DAQ range by its safety stage. inputs: name -> (K,)
+    recorded signals at the ticks, for a controller that declares it reads them
+    (`Controller.inputs`: e.g. a recorded excitation the firmware adds its feedback to).
     """
     if isinstance(variants, Variants):
         v = variants
@@ -368,79 +274,18 @@ def rerun(variants: Sequence[TwinParams] | Variants, reference: npt.ArrayLike, *
         raise PlaybackError(f"controller dt ({ctl.dt:g} s) must equal the rerun period ({period:g} s)")
     r_rad = np.asarray(reference, dtype=float)
     nk = r_rad.size
-    ch = v.chain
-    vpr = np.asarray(ch.volts_per_rad)
-    r_volts = r_rad[:, None] * vpr[None, :]                               # (K, B)
     # a call per tick is short: a thread pool pays for its hand-offs only with many variants
-    b = _batch(v, 1, (1 if v.size < 8 else None) if nthread is None else nthread)
-    _set_initial(b, v, np.full(v.size, q0), np.full(v.size, qd0), v.offset_rad)
-    qpos = b.bind("qpos")
-    noisy = np.asarray(ch.noise_std) > 0
-    rngs = [np.random.default_rng(p.sensor.seed) for p in v.params]
-    lim = np.asarray(ch.full_scale)
-    delayed = bool(np.any(v.delay > 0))
-    if delayed:
-        # the delayed drive over substep j of tick k mixes the commands of ticks k − m − 1
-        # and k − m (d = m·period + f, 0 <= f < period): weights fixed per variant and substep
-        m = np.floor(v.delay / period + 1e-9).astype(int)                       # (B,)
-        f = v.delay - m * period
-        a = np.arange(nsub)[None, :] * v.timestep - f[:, None]                  # (B, J)
-        w_prev = np.clip(-a, 0.0, v.timestep) / v.timestep
-        w_cur = 1.0 - w_prev
-        rows = np.arange(v.size)
-        safe = _drive(v, np.zeros(v.size))   # before the first tick the output was 0 V
-    angles = np.empty((v.size, nk))
-    meas = np.empty((v.size, nk))
-    cmds = np.empty((v.size, nk))
-    ctrl_hist = np.empty((v.size, nk))
-    ctrl_view = b.bind("ctrl")
+    threads = (1 if v.size < 8 else min(os.cpu_count() or 1, v.size)) if nthread is None else nthread
+    twin = BatchTwin(v.params, control_period=period, nthread=threads, models=v.models)
+    twin.reset(angle=q0 - v.offset_rad, velocity=qd0)
+    trace = TickArrays(nk, v.size)
     ctl.reset()
-    # the sensor and drive chains inlined (the same IEEE operations as SignalChain's, in order)
-    vpr_, soff, srange, nstd = (np.asarray(x, dtype=float) for x in (ch.volts_per_rad, ch.sensor_offset,
-                                                                       ch.sensor_range, ch.noise_std))
-    adc, dac = np.asarray(ch.adc_lsb), np.asarray(ch.dac_lsb)
-    adc_all, adc_any, dac_any = bool((adc > 0).all()), bool(adc.any()), bool(dac.any())
-    aoff, db = np.asarray(ch.amp_offset), np.asarray(ch.deadband)
-    gpos, gneg, has_db = np.asarray(ch.ctrl_gain), np.asarray(ch.ctrl_gain_negative), bool(db.any())
-    noise_all = np.zeros((v.size, nk))
-    for i, (g, n) in enumerate(zip(rngs, noisy)):
-        if n:
-            noise_all[i] = g.standard_normal(nk)
-    any_noise = bool(noisy.any())
-    qidx = v.qpos_angle
-    single = len(qidx) == 1
-    for k in range(nk):
-        q = qpos[:, qidx[0]].copy() if single else qpos[:, qidx].sum(axis=1)
-        angles[:, k] = q + v.offset_rad
-        y = vpr_ * q + soff
-        if any_noise:
-            y = y + nstd * noise_all[:, k]
-        y = np.minimum(np.maximum(y, -srange), srange)
-        if adc_all:
-            y = np.minimum(np.maximum(np.round(y / adc) * adc, -lim), lim - adc)
-        elif adc_any:
-            y = quantize(y, adc, lim)
-        u = ctl.step(r_volts[k], y)
-        u = np.minimum(np.maximum(u, -lim), lim)
-        meas[:, k] = y
-        cmds[:, k] = u
-        w = (quantize(u, dac, lim) if dac_any else u) + aoff
-        if has_db:
-            w = np.sign(w) * np.maximum(np.abs(w) - db, 0.0)
-        c = np.where(w >= 0.0, gpos, gneg) * w
-        ctrl_hist[:, k] = c
-        if not delayed:
-            ctrl_view[:, 0] = c
-            b.step(nstep=nsub)
-        else:
-            cur = np.where(k - m >= 0, ctrl_hist[rows, np.maximum(k - m, 0)], safe)
-            prev = np.where(k - m - 1 >= 0, ctrl_hist[rows, np.maximum(k - m - 1, 0)], safe)
-            block = w_prev * prev[:, None] + w_cur * cur[:, None]
-            b.rollout(nsub, control=block[:, :, None], record=())
-        if progress is not None and (k + 1) % 1000 == 0:
-            progress(k + 1, nk)
-    tick_times = t0 + np.arange(nk) * period
-    return RerunResult(tick_times, angles, meas, cmds, r_rad)
+    with TwinDAQ(twin, url="twin://rerun", truth="angle") as daq:
+        result = run_loop(ctl, daq, daq.native_clock(period), r_rad[:, None] * np.asarray(v.chain.volts_per_rad),
+                          recorder=trace, progress=progress, inputs=inputs)
+    if not result.completed:
+        raise PlaybackError(f"the rerun stopped at tick {result.ticks} of {nk}: {result.detail}")
+    return RerunResult(t0 + np.arange(nk) * period, trace.q.T + v.offset_rad[:, None], trace.y.T, trace.u.T, r_rad)
 
 
 # --------------------------------------------------------------------------- state estimates
