@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from srarm_twin.logwriter import LogWriteError
-from srarm_twin.reader import LogError, TruncatedLogWarning, load_run
+from srarm_twin.reader import LogError, LostChunkWarning, TruncatedLogWarning, load_run
 from srarm_twin.runlog import RunLogger
 
 
@@ -167,19 +167,48 @@ def test_not_mcap_files_raise_one_clear_error(tmp_path, content, match):
         load_run(path)
 
 
-def test_corruption_inside_a_chunk_is_an_error_not_a_recovery(complete, tmp_path):
+def test_corruption_inside_a_chunk_costs_that_chunk_only(complete, tmp_path):
     data = bytearray(complete.read_bytes())
     ends = _chunk_ends(bytes(data))
     data[ends[0] + 200] ^= 0xFF  # inside the second chunk's compressed bytes
     path = tmp_path / "flip.mcap"
     path.write_bytes(bytes(data))
-    with pytest.raises(LogError, match=r"corrupt|CRC|decompress"):
-        load_run(path)
+    with pytest.warns(LostChunkWarning, match=r"chunk 1 lost \(t = 1.000–1.999 s, 7001 messages\): .*CRC|crc"):
+        run = load_run(path)
+    ticks = run.log_times_ns["/srarm/measurement"] // 1_000_000
+    assert np.array_equal(ticks, np.r_[0:1000, 2000:3500]) and run.stop_event()["tick"] == 3500
     garbage = bytearray(complete.read_bytes())
-    garbage[ends[0]] = 0x42  # an opcode that does not exist where a record should start
+    garbage[ends[0]] = 0x42  # an opcode that does not exist where the second chunk should start
     path.write_bytes(bytes(garbage))
-    with pytest.raises(LogError, match="unknown record opcode 0x42"):
-        load_run(path)
+    with pytest.warns(LostChunkWarning, match="chunk 1 lost .*no chunk record at byte"):
+        run = load_run(path)
+    assert run.count("/srarm/measurement") == 2500 and [c.number for c in run.lost] == [1]
+    path.write_bytes(bytes(garbage[:ends[2]]))  # no summary: the walk skips the record it cannot name
+    with pytest.warns(TruncatedLogWarning, match="recovered 2 complete chunks"):
+        run = load_run(path)
+    ticks = run.log_times_ns["/srarm/measurement"] // 1_000_000
+    assert np.array_equal(ticks, np.r_[0:1000, 2000:3000])
+    whole = load_run(complete)["/srarm/measurement"]["volts"]
+    assert run["/srarm/measurement"]["volts"].tobytes() == np.r_[whole[:1000], whole[2000:3000]].tobytes()
+
+
+def test_a_damaged_message_index_falls_back_to_the_librarys_split_and_a_damaged_header_loses_its_chunk(
+        complete, tmp_path):
+    data = complete.read_bytes()
+    chunks = _chunks(data)
+    whole = load_run(complete)
+    path = tmp_path / "index.mcap"
+    _, end, _ = chunks[1]
+    path.write_bytes(data[:end + 20] + bytes(40) + data[end + 60:])  # the first index record's entries
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the data are intact: nothing lost, nothing to warn of
+        run = load_run(path)
+    assert run["/srarm/controller"]["weights"].tobytes() == whole["/srarm/controller"]["weights"].tobytes()
+    start = chunks[2][0]
+    path.write_bytes(data[:start + 25] + b"\xff" * 8 + data[start + 33:])  # chunk 2's uncompressed size
+    with pytest.warns(LostChunkWarning, match="chunk 2 lost"):
+        run = load_run(path)
+    assert run.count("/srarm/measurement") == 2500
 
 
 def test_missing_file_and_unknown_names(complete, tmp_path):
@@ -235,7 +264,7 @@ def test_cli_info_export_and_their_errors(complete, tmp_path, capsys):
     bad = tmp_path / "bad.mcap"
     bad.write_text("not a log")
     for args, match in ((("info", str(bad)), "not an MCAP file"),
-                        (("export", str(cut), "--csv", str(csv_dir), "--topic", "/srarm/comand"), "did you mean"),
+                        (("export", str(cut), "--csv", str(tmp_path / "csv2"), "--topic", "/srarm/comand"), "did you mean"),
                         (("info", str(tmp_path / "missing.mcap")), "does not exist")):
         status, _, err = _cli(capsys, *args)
         assert status == 2 and len(err.strip().splitlines()) == 1 and match in err, err
@@ -262,3 +291,12 @@ def test_describe_mentions_the_metadata(tmp_path):
     text = "\n".join(describe(load_run(path)))
     assert "scenario square" in text and "controller afir" in text and "host bench-pc" in text
     assert "command line: srarm-twin run --scenario square" in text and "stopped at tick 2: completed" in text
+
+
+def test_export_a_chunk_at_a_time_writes_what_the_whole_loaded_run_writes(complete, tmp_path):
+    from srarm_twin.csvexport import export_csv
+    streamed = export_csv(complete, tmp_path / "streamed")  # 4 chunks, read one at a time
+    whole = export_csv(load_run(complete), tmp_path / "whole")  # every topic decoded at once
+    assert [p.name for p in streamed] == [p.name for p in whole] and len(whole) == 9
+    for a, b in zip(streamed, whole):
+        assert a.read_bytes() == b.read_bytes(), a.name
