@@ -57,8 +57,11 @@ def test_thesis_runs_unchanged(tmp_path: Path, scenario: str, preset: str) -> No
                                        out=tmp_path, command_line=""))
     digest, rms, rms40, umax, slew = THESIS_RUNS[(scenario, preset)]
     s = outcome.summary
-    assert (s["rms_error"], s["rms_error_last40"], s["max_abs_command"], s["max_slew"]) == (rms, rms40, umax, slew)
+    # the logged run bit for bit; its figures to the last bits (the summary is now summed
+    # chunk by chunk from the log, so a sum of squares may round differently in its last bit)
     assert _digest(load_run(outcome.log_path)) == digest
+    assert (s["max_abs_command"], s["max_slew"]) == (umax, slew)
+    assert (s["rms_error"], s["rms_error_last40"]) == pytest.approx((rms, rms40), rel=1e-13, abs=0)
 
 
 @pytest.mark.parametrize("name,mode", sorted(GKEIEL_FITS))
