@@ -327,8 +327,9 @@ def predict(rec: RecordingLike, params: TwinParams, config: CompareConfig, *,
         period, name, ccfg, ticks, ref = _rerun_setup(rec, config)
         if not isinstance(vs, Variants):
             vs = prepare_variants(vs, timestep=rerun_model_timestep(period, vs[0].sim.timestep))
+        inputs = {k: HeldSignal(t, np.asarray(v)[None, :]).at(ticks)[0] for k, v in rec.inputs.items()}
         res = rerun(vs, ref, period=period, q0=y[0],
-                    controller=lambda b: make_controller(name, ccfg, dt=period, batch=b), t0=t[0])
+                    controller=lambda b: make_controller(name, ccfg, dt=period, batch=b), t0=t[0], inputs=inputs)
         angle = np.array([np.interp(t, res.time, a) for a in res.angle])
         command = HeldSignal(res.time, res.command).at(t)
         measured = HeldSignal(res.time, res.measurement / np.asarray(vs.chain.volts_per_rad)[:, None]).at(t)
@@ -369,6 +370,7 @@ def restarted_rerun(rec: RecordingLike, params: TwinParams, config: CompareConfi
     Returns {"window": s, "measured_start"/"fitted_start": {"fit_median": %, "windows": [{t0,
     t1, fit, q0, qd0}]}}; fit: the angle's NRMSE fit % over the window (nan where the real
     angle does not move)."""
+    from .loop import tick_inputs
     from .metrics import nrmse_fit
 
     period, name, ccfg, ticks, ref = _rerun_setup(rec, config)
@@ -387,23 +389,34 @@ def restarted_rerun(rec: RecordingLike, params: TwinParams, config: CompareConfi
     vpr = p.sensor.volts_per_rad
     seen = HeldSignal(t, y[None, :]).at(ticks)[0]                          # what the firmware read, rad
     lead = max(a for a, _ in segs)
+    # recorded inputs (a firmware's excitation, ...) at the ticks, and per window (width, S)
+    tick_in = {k: HeldSignal(t, np.asarray(v)[None, :]).at(ticks)[0] for k, v in rec.inputs.items()}
+    win_in = {k: np.stack([np.concatenate([v[a:b], np.full(width - (b - a), v[b - 1])]) for a, b in segs], axis=1)
+              for k, v in tick_in.items()}
 
     def warmed(copies: int) -> Any:
         """The controller for `copies` batches of the windows, stepped through each window's history."""
         ctl = make_controller(name, ccfg, dt=period, batch=copies * len(segs))
         ctl.reset()
+        reads = tuple(getattr(ctl, "inputs", ()))
+        tick_inputs(ctl, tick_in, 0)                                       # a missing recorded input: its error
         hist_r = np.full((lead, len(segs)), seen[0])
         hist_y = hist_r.copy()
+        hist_in = {k: np.full((lead, len(segs)), tick_in[k][0]) for k in reads if k in tick_in}
         for s, (a, _) in enumerate(segs):
             hist_r[lead - a:, s], hist_y[lead - a:, s] = ref[:a], seen[:a]
+            for k in hist_in:
+                hist_in[k][lead - a:, s] = tick_in[k][:a]
         for k in range(lead):
-            ctl.step(np.tile(hist_r[k], copies) * vpr, np.tile(hist_y[k], copies) * vpr)
+            args = (np.tile(hist_r[k], copies) * vpr, np.tile(hist_y[k], copies) * vpr)
+            ctl.step(*args, {n: np.tile(v[k], copies) for n, v in hist_in.items()}) if reads else ctl.step(*args)
         return ctl
 
     def run(q: np.ndarray, qd: np.ndarray, r: np.ndarray) -> np.ndarray:
         vs = prepare_variants([p] * q.size, timestep=h)
-        res = rerun(vs, r, period=period, q0=q, qd0=qd, controller=warmed(q.size // len(segs)),
-                    reset_controller=False)
+        copies = q.size // len(segs)
+        res = rerun(vs, r, period=period, q0=q, qd0=qd, controller=warmed(copies), reset_controller=False,
+                    inputs={k: np.tile(v, copies) for k, v in win_in.items()})
         return res.angle                                                   # (B, width) at the window's ticks
 
     def at_instants(angle: np.ndarray, s: int) -> tuple[np.ndarray, np.ndarray]:

@@ -14,7 +14,7 @@ from collections.abc import Mapping
 import numpy as np
 import numpy.typing as npt
 
-from hardware import Clock, DAQ, ParsedURL, VoltageRange, register_daq_scheme
+from hardware import Clock, DAQ, DAQError, ParsedURL, VoltageRange, register_daq_scheme
 
 from .params import TwinParams, load_params
 from .twin import BatchTwin, Twin
@@ -32,9 +32,9 @@ class TwinDAQ(DAQ):
         self.twin = twin
         self.url = url
         self._angle_only = truth == "angle"
-        full_scale = twin.params.daq.range if isinstance(twin, Twin) else twin.variants[0].daq.range
-        self.input_range = VoltageRange(-full_scale, full_scale)
-        self.output_range = VoltageRange(-full_scale, full_scale)
+        daq = twin.params.daq if isinstance(twin, Twin) else twin.variants[0].daq
+        self.input_range = VoltageRange(-daq.adc_full_scale, daq.adc_full_scale)
+        self.output_range = VoltageRange(-daq.dac_full_scale, daq.dac_full_scale)
 
     def _read(self) -> float | np.ndarray:
         return self.twin.measure()
@@ -84,7 +84,9 @@ def open_twin_daq(params: TwinParams | str, period: float, *, batch: list[TwinPa
 
 def _from_url(url: ParsedURL) -> TwinDAQ:
     """twin://PRESET[?rate=HZ] or twin:///path/params.toml; the rate defaults to 1 kHz."""
-    rate = float(url.option("rate", "1000"))
+    rate = url.number("rate", 1000.0)
+    if not rate > 0:
+        raise DAQError(f"{url.text!r}: option rate must be > 0 Hz, got {rate!r}")
     return open_twin_daq(url.target or "lab-arm", 1.0 / rate)
 
 

@@ -107,3 +107,31 @@ def test_restarted_closed_loop_windows_from_measured_and_fitted_states(params) -
         assert w["q0"] == pytest.approx(np.interp(w["t0"], rec.time, rec.angle), abs=2e-3)
     with pytest.raises(CompareError, match="needs mode rerun"):
         CompareConfig(mode="windows", restart=1.0)
+
+
+def test_restarted_windows_with_a_firmware_that_reads_a_recorded_excitation() -> None:
+    """A gravity arm under the example rig firmware (PID + gravity + a recorded excitation, its
+    integrator holding the arm): every restarted window gets its slice of the excitation and
+    the firmware's state from the recorded history, so the twin's own run is followed."""
+    from pathlib import Path
+
+    firmware = f"{Path(__file__).resolve().parents[1] / 'examples/controllers/rig_firmware.py'}:RigFirmware"
+    p = load_params("lab-arm").with_values({"sensor.noise": 0.0})
+    period, k = 0.005, 600
+    t = np.arange(k) * period
+    exc = 1.0 * np.sin(2 * np.pi * 0.7 * t)
+    ref = np.where(t < 1.0, 0.3, 0.9)
+    cfg = {"kp": 6.0, "ki": 1.5, "kd": 0.1, "gravity": 1.2, "volts_per_rad": p.sensor.volts_per_rad, "u_max": 9.0}
+    res = rerun([p], ref, period=period, inputs={"excitation": exc},
+                controller=lambda b: make_controller(firmware, cfg, dt=period, batch=b))
+    rec = Recording("fw", t, res.command[0], res.measurement[0] / p.sensor.volts_per_rad, ref, None,
+                    {"controller": firmware, "controller_config": cfg, "period": period}, inputs={"excitation": exc})
+    r = compare(rec, p, CompareConfig(mode="rerun", restart=1.0)).info["restarted"]
+    assert len(r["measured_start"]["windows"]) == 3
+    # the smoothed state is biased where the arm accelerates hard (e.g. at rest at t = 0, 1.1 rad/s
+    # estimated); the fitted start angle takes most of that up
+    assert all(w["fit"] > 95 for w in r["measured_start"]["windows"]), r["measured_start"]
+    assert all(w["fit"] > 99 for w in r["fitted_start"]["windows"]), r["fitted_start"]
+    bare = Recording("fw", t, rec.command, rec.angle, ref, None, rec.meta)
+    with pytest.raises(ValueError, match="reads the recorded input"):
+        compare(bare, p, CompareConfig(mode="rerun", restart=1.0))

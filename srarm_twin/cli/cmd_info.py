@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..reader import TruncatedLogWarning, describe, load_run
+from ..reader import LostChunkWarning, TruncatedLogWarning, describe, load_run
 from ..recording import add_mapping_arguments, load_recording, mapping_from_args
 
 DESCRIPTION = """\
@@ -24,7 +24,7 @@ column options) and see the rows, rate, duration and ranges it loads as."""
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("info", help="show what a run's log or a CSV recording holds", description=DESCRIPTION,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("file", type=Path, metavar="FILE", help="a run.mcap, or a .csv with a column mapping")
+    p.add_argument("file", type=Path, metavar="FILE", help="a run.mcap, or a .csv or .mat with a column mapping")
     add_mapping_arguments(p)
     p.set_defaults(func=run)
 
@@ -33,6 +33,7 @@ def run(args: argparse.Namespace) -> int:
     if args.file.suffix.lower() == ".mcap":
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", TruncatedLogWarning)
+            warnings.simplefilter("ignore", LostChunkWarning)  # describe() lists the lost chunks
             log = load_run(args.file)
         for line in describe(log):
             print(line)

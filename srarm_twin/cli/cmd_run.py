@@ -7,11 +7,19 @@ import dataclasses
 from pathlib import Path
 
 from controllers.afir import MAX_TAPS
+from hardware import SafetyLimits
 
 from ..experiment import RunConfig, run_experiment
+from ..live import LiveOptions, add_live_options, live_from_args, live_summary_line
 from ..outputs import add_force_option, claim_folder, claimed
 from ..scenarios import LIMITS_HELP, scenario, tick_count
+from . import EXIT_CODES, run_status
 from .progress import tick_progress
+
+COMMAND_POLICY = (f"Commands (twin and hardware alike): a NaN, infinite or absurd command (beyond "
+                  f"±{SafetyLimits.command_bound:g} V) stops\nthe run at 0 V (exit 3); a finite one beyond the "
+                  "DAQ's range is clamped, counted in\nsummary.json (\"safety\") and warned about.")
+
 
 DESCRIPTION = """\
 Run one experiment: the scenario's reference drives the controller around the twin
@@ -28,7 +36,9 @@ since samples 10 s apart of that sine are all zero), time-varying, step, chirp, 
 a TOML file. Each has a default preset, duration and controller.
 
 Limits: {limits}; a reference within the sensor's and the DAQ's range; AFIR at most
-{taps} taps. An existing, non-empty --out is refused unless --force.""".format(limits=LIMITS_HELP, taps=MAX_TAPS)
+{taps} taps. An existing, non-empty --out is refused unless --force.
+
+""".format(limits=LIMITS_HELP, taps=MAX_TAPS) + COMMAND_POLICY + "\n\n" + EXIT_CODES
 
 
 def add_run_options(p: argparse.ArgumentParser) -> None:
@@ -39,7 +49,7 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
     src.add_argument("--preset", metavar="P", help="parameter preset (default: the scenario's)")
     src.add_argument("--params", metavar="FILE", help="parameter TOML file instead of a preset")
     p.add_argument("--controller", metavar="NAME",
-                   help="afir | pid | none | module:Class (default: the scenario's, usually afir)")
+                   help="afir | pid | none | module:Class | path/file.py:Class (default: the scenario's, usually afir)")
     p.add_argument("--config", metavar="FILE",
                    help="controller config TOML (fields of the law; default: the thesis values)")
     p.add_argument("--duration", type=float, metavar="T", help="seconds to run (default: the scenario's)")
@@ -65,16 +75,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_run_options(p)
     p.add_argument("--video", action="store_true",
                    help="also render the log to DIR/run.mp4 after the run (as `srarm-twin render`, offscreen)")
+    add_live_options(p)
     p.set_defaults(func=run)
 
 
-def execute(config: RunConfig) -> int:
-    """Run with a progress bar and print the summary's headline figures."""
+def execute(config: RunConfig, *, command: str = "run", debug: bool = False, live: LiveOptions | None = None) -> int:
+    """Run with a progress bar (and a live view when asked), print the summary's headline
+    figures, return the exit status (`run_status`; `command` names the CLI command in its messages)."""
     sc = scenario(config.scenario)
     period = 1.0 / config.rate
     n = tick_count(config.duration or sc.duration, period)
     with tick_progress(n, f"{sc.name}", period=period) as progress:
-        outcome = run_experiment(config, progress=progress)
+        outcome = run_experiment(config, progress=progress, live=live)
     s = outcome.summary
     print(f"{sc.name} on {s['preset']} with {s['controller']}: {outcome.result.ticks} ticks "
           f"in {outcome.result.wall_time:.2f} s wall ({outcome.result.reason})")
@@ -88,12 +100,23 @@ def execute(config: RunConfig) -> int:
     print(f"  max |u| {s['max_abs_command']:.2f} V, max slew {s['max_slew']:.1f} V/s")
     if "weight_mean" in s:
         print(f"  final weights: mean {s['weight_mean']:.4f}, spread (std/mean) {100 * s['weight_spread']:.2f} %")
+    if "live" in s:
+        print(f"  {live_summary_line(s['live'])}")
     print(f"  wrote {outcome.log_path}, {outcome.out / 'summary.json'}"
           + (f", {len(outcome.plots)} plots" if outcome.plots else ""))
-    if not outcome.result.completed:
-        print(f"  stopped early: {outcome.result.detail}")
-        return 1
-    return 0
+    warn_clamped(command, s)
+    return run_status(command, outcome.result, debug=debug)
+
+
+def warn_clamped(command: str, summary: dict) -> None:
+    """A warning on stderr when commands were clamped into the DAQ's range (counted in summary.json)."""
+    clamped = summary.get("safety", {}).get("clamped", 0)
+    if clamped:
+        import sys
+
+        print(f"srarm-twin {command}: warning: the controller's command was beyond the DAQ's output range "
+              f"on {clamped} ticks and was clamped (summary.json \"safety\"; the log's first \"command clamped\" "
+              "event says when)", file=sys.stderr)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -101,8 +124,9 @@ def run(args: argparse.Namespace) -> int:
         from ..render_gl import backend
 
         backend()  # no usable GL backend: say so before the run, not after it
+    live = live_from_args(args)   # a bad --live-rate is refused before the output folder is claimed
     config = config_from_args(args)
-    status = execute(config)
+    status = execute(config, debug=args.debug, live=live)
     if getattr(args, "video", False):
         import sys
 
