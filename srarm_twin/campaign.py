@@ -16,7 +16,8 @@ The file (paths relative to it):
   path = "data/step.csv"
   mapping = "rig_mapping.toml"             # or an inline table {command = "u", angle = "y", ...}
   mode = "rerun"                           # replay | windows | rerun (default windows)
-  controller = "srarm_twin.rigs.gkeiel:GkeielPID"   # rerun; default: the recording's own
+  controller = "srarm_twin.rigs.gkeiel:GkeielPID"   # rerun (or "firmware.py:Class", beside this file);
+                                                    # default: the recording's own
   config = { kp = 30.0 }                   # the controller's fields (or a TOML file)
   span = [0.5, 5.0]                        # s of the recording's own time (default: all of it)
   weight = 1.0                             # its share of the cost (default 1)
@@ -188,6 +189,9 @@ def _entry(item: Mapping[str, Any], base: Path, label: str, params: TwinParams |
         cfg["controller_config"] = cfg.pop("config")
         if isinstance(cfg["controller_config"], str) and _looks_like_file(cfg["controller_config"]):
             cfg["controller_config"] = str(_resolve(base, cfg["controller_config"]))
+    ctl = cfg.get("controller")
+    if isinstance(ctl, str) and ".py:" in ctl and not Path(ctl.partition(".py:")[0]).is_absolute():
+        cfg["controller"] = str(base / ctl)                                   # a firmware file beside the campaign
     cfg.setdefault("mode", "windows")
     try:
         cmp = CompareConfig(**cfg)

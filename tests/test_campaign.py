@@ -181,3 +181,35 @@ def test_span_inside_cuts_the_recording(rig: Path) -> None:
     camp = load_campaign(_campaign(rig, ENTRIES.replace('mode = "replay"', 'mode = "replay"\n    span = [0.5, 2.5]')))
     t = camp.entries[0].recording.time
     assert t[0] >= 0.5 and t[-1] <= 2.5 and t.size == pytest.approx(1000, abs=2)
+
+
+@pytest.mark.slow
+def test_gkeiel_campaign_predicts_held_out_runs_no_worse_than_pinned(shared_data) -> None:
+    """examples/campaigns/gkeiel.campaign.toml: the same fit as test_calibrate_real's, written as
+    a campaign with the held-out runs in it, in both modes: each held-out comparison at or above
+    its pinned value there."""
+    from test_calibrate_real import GKEIEL_HELD_OUT, MARGIN
+
+    camp = load_campaign(Path(__file__).resolve().parents[1] / "examples/campaigns/gkeiel.campaign.toml")
+    res = calibrate_campaign(camp)
+    root = shared_data / "gkeiel_dc_servo"
+    checked = 0
+    for entry, cmp in compare_campaign(camp, res.params):
+        if entry.held_out:
+            pinned = GKEIEL_HELD_OUT[entry.path.resolve().relative_to(root.resolve()).as_posix()][cmp.mode][1]
+            assert cmp.metrics["angle"].fit >= pinned - MARGIN, (entry.name, cmp.metrics["angle"].fit, pinned)
+            checked += 1
+    assert checked == 8
+
+
+def test_a_firmware_file_is_found_beside_the_campaign(rig: Path) -> None:
+    import shutil
+
+    shutil.copy(Path(__file__).resolve().parents[1] / "examples/controllers/rig_firmware.py", rig / "fw.py")
+    body = ENTRIES.replace('controller = "srarm_twin.rigs.gkeiel:GkeielPID"', 'controller = "fw.py:RigFirmware"')
+    body = body.replace("config = { kp = 30.0, ki = 20.0, kd = 0.5 }", "config = { kp = 3.0 }")
+    camp = load_campaign(_campaign(rig, body))
+    assert camp.entries[2].setup.compare.controller == f"{rig / 'fw.py'}:RigFirmware"
+    (rig / "fw.py").unlink()
+    with pytest.raises(CampaignError, match="recording 'loop': controller"):
+        load_campaign(_campaign(rig, body))
