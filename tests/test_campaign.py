@@ -99,8 +99,9 @@ def test_campaign_fits_one_set_to_mixed_modes_and_says_which_recording_pins_what
     assert recs["push"]["pins"]["amplifier.gain"]["share"] > 0.99
     assert recs["pull"]["pins"]["amplifier.gain_negative"]["share"] > 0.99
     assert recs["push"]["pins"]["amplifier.gain_negative"]["share"] < 0.01
-    assert recs["push"]["pins"]["amplifier.gain"]["alone"] and not recs["push"]["pins"]["amplifier.gain_negative"]["alone"]
-    assert recs["pull"]["pins"]["amplifier.gain_negative"]["alone"] and not recs["pull"]["pins"]["amplifier.gain"]["alone"]
+    alone = {(r, n): recs[r]["pins"][n]["alone"] for r in ("push", "pull") for n in TRUE}
+    assert alone == {("push", "amplifier.gain"): True, ("push", "amplifier.gain_negative"): False,
+                     ("pull", "amplifier.gain"): False, ("pull", "amplifier.gain_negative"): True}
     # the held-out closed loop is reported, not fitted, and predicted better by the calibrated twin
     assert recs["loop"]["held_out"] and "pins" not in recs["loop"] and recs["loop"]["mode"] == "rerun"
     assert recs["loop"]["fit_after"] > recs["loop"]["fit_before"] and recs["loop"]["fit_after"] > 95

@@ -151,6 +151,7 @@ def _run_campaign(args: argparse.Namespace) -> int:
         rows.append(row)
         figures = "   ".join(f"{k} fit {v:6.2f} %" for k, v in row["fit"].items())
         print(f"  {entry.name:24s} {'held out' if entry.held_out else 'fitted  '} {result.mode:8s} {figures}")
-    (out / "campaign.json").write_text(json.dumps({"campaign": str(campaign.path), "recordings": rows}, indent=2) + "\n")
+    summary = {"campaign": str(campaign.path), "recordings": rows}
+    (out / "campaign.json").write_text(json.dumps(summary, indent=2) + "\n")
     print(f"  wrote {out / 'campaign.json'} and {len(paths)} files under {out}/")
     return 0
