@@ -156,7 +156,7 @@ def hardware_params(config: RunConfig, daq_url: str) -> str:
     if config.params:
         return config.params
     url = parse_daq_url(daq_url)
-    if url.scheme == "twin":
+    if url.scheme == "twin" and url.target != "mystery":   # a mystery bench's plant is unknown
         return url.target or "lab-arm"   # what twin:// opens without a target
     raise ValueError(f"a hardware run on {daq_url!r} needs --params FILE or --preset NAME: the parameter set "
                      "of the plant on this bench (logged, attached as its model, and checked by the interlock); "

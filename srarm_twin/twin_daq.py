@@ -77,8 +77,16 @@ def open_twin_daq(params: TwinParams | str, period: float, *, batch: list[TwinPa
 
 
 def _from_url(url: ParsedURL) -> TwinDAQ:
-    """twin://PRESET[?rate=HZ] or twin:///path/params.toml; the rate defaults to 1 kHz."""
+    """twin://PRESET[?rate=HZ], twin:///path/params.toml, or twin://mystery[?seed=N] (a bench of
+    undisclosed parameters: `srarm_twin.mystery`); the rate defaults to 1 kHz."""
     rate = float(url.option("rate", "1000"))
+    if url.target == "mystery":
+        from .mystery import open_mystery_daq
+
+        seed = url.option("seed", "0")
+        if not seed.isdigit():
+            raise ValueError(f"{url.text}: seed=N takes a whole number, got {seed!r}")
+        return open_mystery_daq(int(seed), 1.0 / rate)
     return open_twin_daq(url.target or "lab-arm", 1.0 / rate)
 
 
