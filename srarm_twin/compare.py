@@ -492,4 +492,4 @@ def render_comparison_video(result: Comparison, out: Path, **options: Any) -> Pa
     out = Path(out)
     log = twin_run_log(result, out / "compare_twin.mcap")
     real = Trajectory(result.time - result.time[0], result.real["angle"], label="real")
-    return Path(fn(log, out / "compare.mp4", compare=real, strip_chart=True, progress=False, **options))
+    return Path(fn(log, out / "compare.mp4", compare=real, strip_chart=True, **options))

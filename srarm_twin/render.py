@@ -19,6 +19,7 @@ import math
 import os
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -184,15 +185,14 @@ def render_run(run_path: str | Path | Run, out_path: str | Path | None = None, *
                end: float | None = None, speed: float = 1.0, compare: str | Path | Run | Trajectory | None = None,
                mapping: str | Path | dict | None = None, strip_chart: bool = False, hud: bool = True,
                reference_ghost: bool = True, shadows: bool | None = None, into_mcap: bool = False,
-               progress: bool = True) -> Path:
+               progress: Callable[[int, int], None] | None = None) -> Path:
     """Render a run log to an H.264 MP4 and return its path (default: the log's, as .mp4).
 
     shadows: the key light's shadows (None: on a GPU, off on a CPU, where they halve the frame
     rate). into_mcap: also write the frames into the log as foxglove.CompressedImage on
-    /srarm/camera (the log is rewritten, atomically). progress: a tqdm bar on stderr.
+    /srarm/camera (the log is rewritten, atomically). progress(done, total): called after
+    each frame with the frames written and the frames in all.
     """
-    from tqdm import tqdm
-
     from .render_mcap import CameraFrames, add_camera_topic
     from .render_video import VideoWriter
 
@@ -213,12 +213,13 @@ def render_run(run_path: str | Path | Run, out_path: str | Path | None = None, *
             scratch = replay.path.with_name(f".{replay.path.stem}.camera.{os.getpid()}.mcap")
             frames = CameraFrames(scratch, frame_id=camera)
         try:
-            for k in tqdm(range(len(source)), desc=f"render {out.name}", unit="frame", disable=not progress,
-                          leave=False):
+            for k in range(len(source)):
                 frame = source.render(k)
                 video.write(frame)
                 if frames is not None:
                     frames.add(float(times[k]), frame)
+                if progress:
+                    progress(k + 1, len(source))
         except BaseException:
             if frames is not None:
                 frames.discard()
@@ -229,11 +230,31 @@ def render_run(run_path: str | Path | Run, out_path: str | Path | None = None, *
     return out
 
 
+def keyframe_times(replay: Replay, n: int = 6) -> list[float]:
+    """n run times (s) whose frames show the arm away from rest: the run cut into n equal spans
+    and, in each, the instant the link is farthest from hanging straight down (largest |angle|);
+    a span where it never leaves rest (within 1 mrad) gives its middle. Evenly spaced instants
+    would land on a periodic reference's zero crossings (0, 20, 40 s of a 20 s sine)."""
+    if n < 1:
+        raise ValueError(f"the number of key frames must be >= 1, got {n}")
+    t, q = replay.angle.t, np.abs(replay.angle.angle)
+    edges = np.linspace(replay.start, replay.end, n + 1)
+    out = []
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        inside = np.flatnonzero((t >= lo) & (t <= hi))
+        if inside.size == 0 or q[inside].max() < 1e-3:
+            out.append(float((lo + hi) / 2))
+        else:
+            out.append(float(t[inside[np.argmax(q[inside])]]))
+    return out
+
+
 def render_keyframes(run_path: str | Path | Run, out_dir: str | Path, times: list[float] | None = None, *,
                      width: int = 640, height: int = 480, camera: str = "front",
                      compare: str | Path | Run | Trajectory | None = None, mapping: str | Path | dict | None = None,
                      strip_chart: bool = True, hud: bool = True, quality: bool = True) -> list[Path]:
-    """PNG frames of a run at the given run times (s; default 6 evenly spaced), for a report.
+    """PNG frames of a run at the given run times (s; default `keyframe_times`: 6 that show the
+    arm away from rest), for a report.
 
     The strip chart spans the whole run with its cursor at each frame's time. quality:
     shadows and 4× multisampling even on a CPU (a few frames can afford them). Returns the
@@ -243,7 +264,7 @@ def render_keyframes(run_path: str | Path | Run, out_dir: str | Path, times: lis
 
     replay = load_replay(run_path)
     if times is None:
-        times = np.linspace(replay.start, replay.end, 6).tolist()
+        times = keyframe_times(replay)
     times_arr = np.asarray(times, dtype=float)
     if times_arr.ndim != 1 or times_arr.size == 0:
         raise ValueError(f"times must be a non-empty list of run times in s, got {times!r}")
@@ -332,4 +353,4 @@ def benchmark_render(frames: int = 120, *, width: int = 640, height: int = 480, 
 
 
 __all__ = ["FrameSource", "RenderBenchmark", "RenderOptions", "benchmark_render", "measure_render",
-           "render_keyframes", "render_run"]
+           "keyframe_times", "render_keyframes", "render_run"]

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 
 from ..bench import GROUPS, BenchSettings, format_table, run_benchmarks
+from .progress import stage_printer
 
 DESCRIPTION = """\
 Measure the twin and print one table: medians over repeats with min–max beside, each row
@@ -18,23 +18,24 @@ to bare Batch.step with the same threads; the logging overhead; BatchTwin.truth(
 then rendering fps at 640×480, validation wall time (256 variants × 60 s), the real-time
 clock's lateness at 1 kHz and calibration wall time, where those features exist (a row
 says "not yet" otherwise). Targets: closed loop >= 0.5× bare mj_step, batched >= 0.8× bare
-Batch.step. The full run takes a few minutes; --quick takes seconds (short runs, B = 64)."""
+Batch.step. The full run takes a few minutes; --quick under 20 s (the same rows from 2 s runs, B = 256, the
+plug-ins' quick forms: no figures to quote, a smoke test)."""
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("bench", help="benchmark the twin against bare MuJoCo", description=DESCRIPTION,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--quick", action="store_true",
-                   help="short runs and few repeats (seconds; for smoke tests, not for figures)")
+                   help="short runs and few repeats (under 20 s; for smoke tests, not for figures)")
     p.add_argument("--json", action="store_true", help="print the results as JSON instead of the table")
     p.add_argument("--only", metavar="GROUPS",
                    help=f"comma-separated groups to run (default: all): {', '.join(GROUPS)}")
     p.add_argument("--preset", default="thesis-square", metavar="P",
                    help="parameter preset the twin rows use (default: thesis-square)")
     p.add_argument("--repeats", type=int, metavar="N", help="repeats of each closed-loop and AFIR row "
-                   "(default: 5, or 2 with --quick)")
+                   "(default: 5, or 3 with --quick)")
     p.add_argument("--batch", type=int, metavar="B", help="copies in the batched rows (default: 1024, "
-                   "or 64 with --quick)")
+                   "or 256 with --quick)")
     p.add_argument("--threads", type=int, default=0, metavar="N",
                    help="mujoco.batch threads for the batched rows (default: 0 = all CPUs)")
     p.set_defaults(func=run)
@@ -53,14 +54,8 @@ def settings_from_args(args: argparse.Namespace) -> BenchSettings:
 
 def run(args: argparse.Namespace) -> int:
     settings = settings_from_args(args)
-    show = sys.stderr.isatty()
-
-    def progress(message: str) -> None:
-        if show:
-            print(f"\r\x1b[Kbench: {message} …", end="", file=sys.stderr, flush=True)
-
-    report = run_benchmarks(settings, progress=progress)
-    if show:
-        print("\r\x1b[K", end="", file=sys.stderr, flush=True)
+    say = stage_printer("bench", transient=True)
+    report = run_benchmarks(settings, progress=say)
+    say("")
     print(json.dumps(report.to_dict(), indent=2) if args.json else format_table(report))
     return 0

@@ -4,14 +4,13 @@ from __future__ import annotations
 
 import argparse
 import math
-import sys
-import time
 from pathlib import Path
 
 from ..calibrate import CalibrationConfig, calibrate, fittable_names, parse_fit, write_calibration
 from ..compare import INITIAL, MODES, time_span
 from ..params import load_params
 from ..recording import add_mapping_arguments, load_recording, mapping_from_args
+from .progress import stage_printer
 
 DESCRIPTION = """\
 Fit the named parameters of a start parameter file to one or more recordings: box-constrained
@@ -95,12 +94,7 @@ def run(args: argparse.Namespace) -> int:
                                controller_config=args.config, rate=args.rate, global_samples=args.global_samples,
                                starts=args.starts, max_iters=args.max_iters, seed=args.seed, loss=args.loss,
                                initial=args.initial)
-    started = time.perf_counter()
-
-    def say(msg: str) -> None:
-        print(f"  [{time.perf_counter() - started:6.1f} s] {msg}", file=sys.stderr, flush=True)
-
-    result = calibrate(recs, start, fit, config, progress=say)
+    result = calibrate(recs, start, fit, config, progress=stage_printer("calibrate"))
     paths = write_calibration(result, args.out, plots=not args.no_plots)
     print(f"calibrated {len(fit)} parameter(s) on {len(recs)} recording(s), {config.mode} mode, "
           f"in {result.wall_time:.1f} s wall ({result.evaluations} rollouts)")

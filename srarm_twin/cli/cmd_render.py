@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
+
+from .progress import job_progress
 
 DESCRIPTION = """\
 Replay a run log in the MuJoCo scene (models/scene.xml, built from the run's own parameters)
@@ -61,7 +62,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="also write the frames into RUN.mcap as foxglove.CompressedImage (JPEG) on "
                         "/srarm/camera, for Foxglove's Image panel (the log is rewritten atomically)")
     p.add_argument("--keyframes", type=Path, metavar="DIR",
-                   help="write PNG frames to DIR instead of a video (at --at times, default 6 evenly spaced)")
+                   help="write PNG frames to DIR instead of a video (at --at times; default 6 where the arm "
+                        "is farthest from rest)")
     p.add_argument("--at", metavar="T,T,...", help="run times of the --keyframes PNGs, s, comma-separated")
     p.add_argument("--benchmark", action="store_true",
                    help="print the rendering speed at --width × --height on this machine (no RUN needed)")
@@ -98,11 +100,13 @@ def run(args: argparse.Namespace) -> int:
                                  strip_chart=args.strip_chart, hud=not args.no_hud)
         print(f"wrote {len(paths)} PNG frame(s) to {args.keyframes}")
         return 0
-    out = render_run(args.run, args.output, fps=args.fps, width=args.width, height=args.height,
-                     camera=args.camera, start=args.start, end=args.end, speed=args.speed,
-                     compare=args.compare, mapping=args.mapping, strip_chart=args.strip_chart,
-                     hud=not args.no_hud, reference_ghost=not args.no_ghost,
-                     shadows=True if args.shadows else None, into_mcap=args.into_mcap,
-                     progress=sys.stderr.isatty())
+    video = args.output if args.output is not None else args.run.with_suffix(".mp4")
+    with job_progress(None, f"render {video.name}", unit="frames") as frames:
+        out = render_run(args.run, args.output, fps=args.fps, width=args.width, height=args.height,
+                         camera=args.camera, start=args.start, end=args.end, speed=args.speed,
+                         compare=args.compare, mapping=args.mapping, strip_chart=args.strip_chart,
+                         hud=not args.no_hud, reference_ghost=not args.no_ghost,
+                         shadows=True if args.shadows else None, into_mcap=args.into_mcap,
+                         progress=lambda done, total: frames(done, total))
     print(f"wrote {out}" + (f" and the frames into {args.run} (/srarm/camera)" if args.into_mcap else ""))
     return 0

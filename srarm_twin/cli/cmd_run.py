@@ -7,7 +7,7 @@ from pathlib import Path
 
 from ..experiment import RunConfig, run_experiment
 from ..scenarios import scenario, tick_count
-from .progress import tick_progress
+from .progress import job_progress, tick_progress
 
 DESCRIPTION = """\
 Run one experiment: the scenario's reference drives the controller around the twin
@@ -92,9 +92,10 @@ def run(args: argparse.Namespace) -> int:
         backend()  # no usable GL backend: say so before the run, not after it
     status = execute(config_from_args(args))
     if getattr(args, "video", False):
-        import sys
-
         from ..render import render_run
 
-        print(f"  wrote {render_run(args.out / 'run.mcap', args.out / 'run.mp4', progress=sys.stderr.isatty())}")
+        with job_progress(None, "render run.mp4", unit="frames") as frames:
+            video = render_run(args.out / "run.mcap", args.out / "run.mp4",
+                               progress=lambda done, total: frames(done, total))
+        print(f"  wrote {video}")
     return status

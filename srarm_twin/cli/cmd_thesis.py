@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from ..thesis import EXPERIMENTS, reproduce_thesis
+from .progress import stage_printer
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -27,6 +28,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     chosen = tuple(e for e in EXPERIMENTS if not args.only or e.key in args.only)
-    report = reproduce_thesis(args.out, seed=args.seed, experiments=chosen, frames=not args.no_frames)
+    say, started = stage_printer("thesis"), iter(range(1, len(chosen) + 1))
+    report = reproduce_thesis(args.out, seed=args.seed, experiments=chosen, frames=not args.no_frames,
+                              progress=lambda message: say(f"[{next(started, len(chosen))}/{len(chosen)}] {message}"))
     print(f"wrote {report}")
     return 0

@@ -4,13 +4,11 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 from pathlib import Path
-
-from tqdm import tqdm
 
 from ..interlock import MIN_VARIANTS
 from ..validate import SUITE, ValidationConfig, validate, write_outputs
+from .progress import job_progress
 
 DESCRIPTION = f"""\
 Validate a controller on the twin before a hardware run.
@@ -108,17 +106,8 @@ def run(args: argparse.Namespace) -> int:
     config = config_from_args(args)
     if args.config is not None and not Path(args.config).is_file():
         raise OSError(f"controller config {args.config!r} does not exist")
-    bar = tqdm(total=None, desc="validate", unit="run", disable=not sys.stderr.isatty(), leave=False)
-
-    def progress(done: int, total: int, scope: str) -> None:
-        bar.total = total
-        bar.set_postfix_str(scope)
-        bar.update(done - bar.n)
-
-    try:
-        result = validate(config, progress=progress)
-    finally:
-        bar.close()
+    with job_progress(None, "validate", unit="tasks") as update:
+        result = validate(config, progress=lambda done, total, scope: update(done, total, scope))
     paths = write_outputs(result, args.out, plots=not args.no_plots)
     verdict = "PASSED" if result.passed else "FAILED"
     print(f"validate {result.controller_name} on {result.params.name}: {verdict} "

@@ -1,25 +1,119 @@
-"""A terminal progress bar for long work (tqdm), silent when stderr is not a terminal."""
+"""Progress of long CLI jobs on stderr, on a terminal and off one (a log, a pipe, CI).
+
+  with job_progress(n_frames, "render hw.mp4", unit="frames") as update:
+      for k in range(n_frames): ...; update(k + 1)
+  with tick_progress(n_ticks, "square", period=1e-3) as progress:    # a loop's progress(k, n)
+      run_experiment(config, progress=progress)
+  say = stage_printer("calibrate"); say("local fit 1/3")              # jobs told in stages
+
+On a terminal a job of known size draws a tqdm bar; off one it prints a line each time it
+passes another `every` % (default 5 %), once it has run for `quiet` s (default 1 s: short
+jobs stay silent), with the time it has taken. Jobs told in stages print a line per stage
+with the seconds since they started (on a terminal, optionally one line rewritten in place).
+"""
 
 from __future__ import annotations
 
 import sys
+import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from typing import TextIO
 
 from tqdm import tqdm
 
 
+class Progress:
+    """One job of `total` units (None: not known yet) drawn on `stream` (default stderr).
+
+    update(done, total=None, note=""): done units so far (absolute), optionally the total
+    once known, and a short note (the part being worked on). close(): end the bar."""
+
+    def __init__(self, total: float | None, label: str, *, unit: str = "", stream: TextIO | None = None,
+                 every: float = 5.0, quiet: float = 1.0, number: str = "{:g}") -> None:
+        self.stream = sys.stderr if stream is None else stream
+        self.label, self.unit, self.every, self.quiet, self.number = label, unit, every, quiet, number
+        self.total, self.done, self.note = total, 0.0, ""
+        self._started = time.monotonic()
+        self._next = every
+        self._printed = False
+        self._bar = None
+        if _isatty(self.stream):
+            self._bar = tqdm(total=total, desc=label, unit=unit or "it", file=self.stream, leave=False,
+                             dynamic_ncols=True)
+
+    def update(self, done: float, total: float | None = None, note: str = "") -> None:
+        if total is not None:
+            self.total = total
+        self.done, self.note = done, note or self.note
+        if self._bar is not None:
+            if total is not None:
+                self._bar.total = total
+            if note:
+                self._bar.set_postfix_str(note, refresh=False)
+            self._bar.update(done - self._bar.n)
+            return
+        if not self.total:
+            return
+        percent = 100.0 * done / self.total
+        if percent + 1e-9 < self._next:
+            return
+        self._next = (int(percent // self.every) + 1) * self.every
+        elapsed = time.monotonic() - self._started
+        if elapsed < self.quiet and not self._printed:
+            return   # a short job tells nothing
+        amount = f"{self.number.format(done)}/{self.number.format(self.total)}" + (f" {self.unit}" if self.unit else "")
+        note = f", {self.note}" if self.note else ""
+        self.stream.write(f"{self.label}: {percent:3.0f} % ({amount}{note}; {elapsed:.0f} s)\n")
+        self.stream.flush()
+        self._printed = True
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.close()
+            self._bar = None
+
+
 @contextmanager
-def tick_progress(total: int, label: str, *, period: float) -> Iterator[Callable[[int, int], None]]:
-    """A loop `progress(k, n)` callback drawing simulated seconds done against the total."""
-    bar = tqdm(total=round(total * period, 3), desc=label, unit="s", unit_scale=False,
-               bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} s sim [{elapsed}<{remaining}]",
-               disable=not sys.stderr.isatty(), leave=False)
-
-    def update(k: int, _n: int) -> None:
-        bar.update(round(k * period - bar.n, 3))
-
+def job_progress(total: float | None, label: str, **options) -> Iterator[Callable[..., None]]:
+    """A `Progress`'s update(done, total=None, note="") for the length of the block (options as Progress's)."""
+    bar = Progress(total, label, **options)
     try:
-        yield update
+        yield bar.update
     finally:
         bar.close()
+
+
+@contextmanager
+def tick_progress(total: int, label: str, *, period: float, **options) -> Iterator[Callable[[int, int], None]]:
+    """A loop `progress(k, n)` callback: simulated seconds done (k·period, s) against total·period
+    (options as Progress's: stream, every, quiet)."""
+    with job_progress(round(total * period, 3), label, unit="s sim", number="{:.1f}", **options) as update:
+        yield lambda k, _n: update(round(k * period, 3))
+
+
+def stage_printer(label: str, *, stream: TextIO | None = None, transient: bool = False) -> Callable[[str], None]:
+    """A say(message) callback for jobs told in stages: `label [  12.3 s] message` per stage.
+
+    transient: on a terminal, rewrite one line in place (call say("") at the end to clear it);
+    off a terminal every stage is a line either way."""
+    out = sys.stderr if stream is None else stream
+    started = time.monotonic()
+    rewrite = transient and _isatty(out)
+
+    def say(message: str) -> None:
+        if rewrite:
+            text = f"{label} [{time.monotonic() - started:6.1f} s] {message} …" if message else ""
+            out.write("\r\x1b[K" + text)
+        elif message:
+            out.write(f"{label} [{time.monotonic() - started:6.1f} s] {message}\n")
+        out.flush()
+
+    return say
+
+
+def _isatty(stream: TextIO) -> bool:
+    try:
+        return stream.isatty()
+    except (AttributeError, ValueError):
+        return False
