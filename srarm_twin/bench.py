@@ -95,8 +95,10 @@ class BenchSettings:
 
     @classmethod
     def quick_settings(cls, **overrides: Any) -> BenchSettings:
-        """Short runs and few repeats: seconds, for the smoke test."""
-        values = dict(duration=1.0, repeats=2, afir_calls=2000, batch=64, batch_ticks=50, batch_repeats=2,
+        """Shorter runs, the same rows: under 20 s in all on a 2-core machine, for the smoke test.
+        The batch stays large enough (256) for mujoco.batch's threads to pay as they do at 1024,
+        and three repeats give a median; the plug-ins run their own quick forms."""
+        values = dict(duration=2.0, repeats=3, afir_calls=2000, batch=256, batch_ticks=40, batch_repeats=3,
                       quick=True)
         values.update(overrides)
         return cls(**values)

@@ -729,9 +729,13 @@ def calibration_timing(mode: str = "windows", seconds: float = 10.0) -> dict[str
             "parameters": len(fit), "rollouts": result.evaluations, "worst_error": worst}
 
 
-def benchmark_calibration(modes: Sequence[str] = ("windows", "replay", "rerun"), seconds: float = 10.0) -> dict[str, Any]:
+def benchmark_calibration(modes: Sequence[str] = ("windows", "replay", "rerun"), seconds: float = 10.0, *,
+                          quick: bool = False) -> dict[str, Any]:
     """The rows `srarm-twin bench` prints: per mode, the wall time of `calibration_timing`
-    (two 10 s recordings; target about a minute on this 2-core machine)."""
+    (two 10 s recordings; target about a minute on this 2-core machine). quick: replay alone,
+    on two 1 s recordings (windows and rerun take three and fifteen times as long)."""
+    if quick:
+        modes, seconds = ("replay",), 1.0
     rows = []
     for mode in modes:
         r = calibration_timing(mode, seconds)
