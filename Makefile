@@ -1,6 +1,7 @@
 # Two commands, each sets itself up from nothing:
 #   make demo   run the thesis square wave on the twin; log, summary and plots under runs/
-#   make test   run the test suite (fast tests and slow ones)
+#   make test   run the test suite (fast tests and slow ones: about half an hour on 2 cores)
+#   make test-fast   the suite without the tests marked slow
 PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
