@@ -29,8 +29,11 @@ from .twin_daq import TwinDAQ
 MYSTERY_BASE = "lab-arm"
 """The preset a mystery arm is drawn around (the twin a user starts from)."""
 
-MYSTERY_NAMES = ("amplifier.gain", "joint.frictionloss", "joint.damping")
-"""The parameters a mystery arm differs in: the ones the README's bench day calibrates."""
+MYSTERY_NAMES = ("amplifier.gain", "joint.frictionloss")
+"""The parameters a mystery arm differs in: the ones the README's bench day calibrates, and a
+step on lab-arm identifies (its bearing damping, 1e-3 N·m·s/rad against 0.7 N·m of Coulomb
+friction, does not show in any run; nor, without a current measurement, does the motor's
+resistance apart from the amplifier gain)."""
 
 
 def mystery_values(seed: int = 0, base: TwinParams | None = None) -> dict[str, float]:
