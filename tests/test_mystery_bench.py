@@ -74,3 +74,19 @@ def test_hw_run_on_the_mystery_bench_needs_the_plant_named_and_logs_no_truth(tmp
 def test_a_bad_seed_says_what_was_expected() -> None:
     with pytest.raises(ValueError, match=r"seed=N takes a whole number, got 'x'"):
         open_daq("twin://mystery?seed=x")
+
+
+def test_emulate_mystery_serves_the_mystery_arm(monkeypatch, capsys) -> None:
+    from srarm_twin.cli import cmd_emulate
+
+    seen = {}
+
+    class Captured(cmd_emulate.Emulator):
+        def __init__(self, params, **kw):
+            seen["params"] = params
+            super().__init__(params, **kw)
+
+    monkeypatch.setattr(cmd_emulate, "Emulator", Captured)
+    assert main(["emulate", "--mystery", "2", "--duration", "0.05"]) == 0
+    assert seen["params"] == mystery_params(2)
+    assert "emulate: mystery at 1000 Hz" in capsys.readouterr().err

@@ -38,6 +38,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     src = p.add_mutually_exclusive_group()
     src.add_argument("--preset", default="lab-arm", metavar="P", help="parameter preset (default: lab-arm)")
     src.add_argument("--params", metavar="FILE", help="parameter TOML file instead of a preset")
+    src.add_argument("--mystery", type=int, nargs="?", const=0, metavar="SEED",
+                     help="the mystery bench of twin://mystery?seed=SEED (default 0) instead of a preset")
     p.add_argument("--faults", default="", metavar="SPEC", help="faults to inject (see above; default none)")
     p.add_argument("--seed", type=int, default=0, metavar="N", help="seed of the fault injector (default 0)")
     p.add_argument("--rate", type=float, default=1000.0, metavar="HZ", help="the device's clock (default 1000)")
@@ -53,7 +55,12 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     faults = FaultSpec.parse(args.faults)
-    params = load_params(args.params or args.preset)
+    if args.mystery is not None:
+        from ..mystery import mystery_params
+
+        params = mystery_params(args.mystery)
+    else:
+        params = load_params(args.params or args.preset)
     emu = Emulator(params, rate=args.rate, faults=faults, seed=args.seed, watchdog_ms=args.watchdog_ms,
                    link=args.link, fifo=args.fifo)
 

@@ -157,6 +157,11 @@ def run(args: argparse.Namespace) -> int:
           + (f", {len(outcome.plots)} plots" if outcome.plots else ""))
     if not outcome.result.completed:
         print(f"  STOPPED: {outcome.result.detail}; the output is at 0 V")
+        if clock["missed"] and "ticks missed" in outcome.result.detail:
+            print(f"  the clock missed deadlines: this machine did not keep {args.rate:g} Hz (a loaded CPU, or an "
+                  "emulator sharing it; `srarm-twin hw lateness` measures it, --fifo PRIO and --cpu N help). A dry "
+                  "run on the emulator tolerates more with a higher --max-miss-rate and --max-consecutive-misses; "
+                  "twin://PRESET never misses (lockstep)")
         return 1
     return 0
 
