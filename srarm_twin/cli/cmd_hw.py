@@ -23,6 +23,8 @@ DAQ URLs:
                                        level shifter is wired: see ao_gain/ao_offset)
   nidaqmx://Dev1/ai0,ao0               NI-DAQmx, hardware-timed single point
   twin://lab-arm                       the twin itself (lockstep, a dry run)
+  twin://mystery?seed=N                a bench to practise on: lab-arm with undisclosed parameters
+                                       (no ground truth; name the plant: --preset lab-arm)
 Options of each are in hardware/README.md.
 
 --params FILE or --preset NAME is required: the parameter set of the plant on this bench
