@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from ..outputs import add_force_option, claim_file, claim_folder, claimed
 from .progress import job_progress
 
 DESCRIPTION = """\
@@ -65,6 +66,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="write PNG frames to DIR instead of a video (at --at times; default 6 where the arm "
                         "is farthest from rest)")
     p.add_argument("--at", metavar="T,T,...", help="run times of the --keyframes PNGs, s, comma-separated")
+    add_force_option(p, "the video (or the --keyframes folder)")
     p.add_argument("--benchmark", action="store_true",
                    help="print the rendering speed at --width × --height on this machine (no RUN needed)")
     p.set_defaults(func=run)
@@ -95,14 +97,15 @@ def run(args: argparse.Namespace) -> int:
     if args.at is not None and args.keyframes is None:
         raise ValueError("--at sets the --keyframes times; give --keyframes DIR too")
     if args.keyframes is not None:
-        paths = render_keyframes(args.run, args.keyframes, _times(args.at), width=args.width, height=args.height,
+        keyframes = claimed(claim_folder(args.keyframes, force=args.force, option="--keyframes"))
+        paths = render_keyframes(args.run, keyframes, _times(args.at), width=args.width, height=args.height,
                                  camera=args.camera, compare=args.compare, mapping=args.mapping,
                                  strip_chart=args.strip_chart, hud=not args.no_hud)
-        print(f"wrote {len(paths)} PNG frame(s) to {args.keyframes}")
+        print(f"wrote {len(paths)} PNG frame(s) to {keyframes}")
         return 0
-    video = args.output if args.output is not None else args.run.with_suffix(".mp4")
-    with job_progress(None, f"render {video.name}", unit="frames") as frames:
-        out = render_run(args.run, args.output, fps=args.fps, width=args.width, height=args.height,
+    output = claimed(claim_file(args.output or args.run.with_suffix(".mp4"), force=args.force, option="--output"))
+    with job_progress(None, f"render {output.name}", unit="frames") as frames:
+        out = render_run(args.run, output, fps=args.fps, width=args.width, height=args.height,
                          camera=args.camera, start=args.start, end=args.end, speed=args.speed,
                          compare=args.compare, mapping=args.mapping, strip_chart=args.strip_chart,
                          hud=not args.no_hud, reference_ghost=not args.no_ghost,

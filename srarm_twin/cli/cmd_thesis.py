@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from ..outputs import add_force_option, claim_folder, claimed
 from ..thesis import EXPERIMENTS, reproduce_thesis
 from .progress import stage_printer
 
@@ -19,6 +20,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                     f"plots under DIR/<key>/ ({keys}), and write DIR/report.md with every figure beside the "
                     "thesis's stated result. About a minute or two on a laptop core.")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="folder for the runs and report.md")
+    add_force_option(p)
     p.add_argument("--seed", type=int, default=0, help="seed of AFIR's randn θ(0) (default 0)")
     p.add_argument("--only", metavar="KEY", action="append", choices=[e.key for e in EXPERIMENTS],
                    help="run only this experiment (repeatable)")
@@ -28,8 +30,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     chosen = tuple(e for e in EXPERIMENTS if not args.only or e.key in args.only)
+    out = claimed(claim_folder(args.out, force=args.force))
     say, started = stage_printer("thesis"), iter(range(1, len(chosen) + 1))
-    report = reproduce_thesis(args.out, seed=args.seed, experiments=chosen, frames=not args.no_frames,
+    report = reproduce_thesis(out, seed=args.seed, experiments=chosen, frames=not args.no_frames,
                               progress=lambda message: say(f"[{next(started, len(chosen))}/{len(chosen)}] {message}"))
     print(f"wrote {report}")
     return 0
