@@ -18,7 +18,7 @@ import json
 import signal
 import sys
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
@@ -183,11 +183,13 @@ def hardware_params(config: RunConfig, daq_url: str) -> str:
                      "the scenario's default preset is not your rig")
 
 
-def run_hardware(config: RunConfig, options: HardwareOptions, *, stream: TextIO | None = None) -> HardwareOutcome:
+def run_hardware(config: RunConfig, options: HardwareOptions, *, stream: TextIO | None = None,
+                 progress: Callable[[int, int], None] | None = None) -> HardwareOutcome:
     """Run config's experiment on options.daq and write run.mcap, summary.json and plots under config.out.
 
     config.params names the plant on the bench (required unless options.daq is twin://PRESET;
     see `hardware_params`). stream: where the warnings and the live line go (default stderr).
+    progress: the loop's progress(k, n) callback (every 1000 ticks), as `run_experiment`'s.
 
     Order: interlock, DAQ open, logger (its writer and the writer's child process start
     here), supervisor, e-stop; the real-time tuning (SCHED_FIFO, CPU pinning, ...) comes last,
@@ -258,7 +260,7 @@ def run_hardware(config: RunConfig, options: HardwareOptions, *, stream: TextIO 
                         log.event(0, "hardware", "tuning", json.dumps(tuning.results, default=str))
                     try:
                         result = run_loop(prep.controller, daq, clock, prep.references, safety=supervisor,
-                                          recorder=Tee(log, live))
+                                          recorder=Tee(log, live), progress=progress)
                     finally:
                         report = _hardware_report(clock, supervisor, daq)
                         log.event(min(clock.index, len(prep.references)), "hardware", "counts",

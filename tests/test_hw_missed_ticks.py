@@ -1,5 +1,6 @@
-"""A hardware run stopped by missed deadlines says so and what to do: a DAQ that takes 3 ms to
-read cannot keep a 1 kHz real-time clock, whatever the machine's load."""
+"""What a hardware run tells off a terminal: its progress, a line per 5 % of the run's seconds
+(it lasts its wall time on the real-time clock); and, stopped by missed deadlines, that and what
+to do (a DAQ that takes 3 ms to read cannot keep a 1 kHz clock, whatever the machine's load)."""
 
 from __future__ import annotations
 
@@ -10,11 +11,15 @@ from srarm_twin.cli import main
 from srarm_twin.twin_daq import TwinDAQ, open_twin_daq
 
 
-class SlowTwin(TwinDAQ):
-    """The twin on the software real-time clock, 3 ms a reading."""
+class WallClockTwin(TwinDAQ):
+    """The twin on the software real-time clock, as a bench without a clock of its own."""
 
     def native_clock(self, period):
         return None
+
+
+class SlowTwin(WallClockTwin):
+    """... and 3 ms a reading."""
 
     def _read(self):
         time.sleep(3e-3)
@@ -29,3 +34,14 @@ def test_a_run_stopped_by_missed_ticks_says_why_and_what_helps(tmp_path, capsys)
     out = capsys.readouterr().out
     assert code == 1 and "STOPPED: safety stop at tick" in out and "ticks missed" in out
     assert "did not keep 1000 Hz" in out and "hw lateness" in out and "--max-miss-rate" in out
+
+
+def test_a_run_off_a_terminal_prints_its_progress(tmp_path, capsys) -> None:
+    register_daq_scheme("wallclocktwin", lambda url: WallClockTwin(open_twin_daq("lab-arm", 1e-3).twin, url=url.text))
+    code = main(["hw", "run", "--daq", "wallclocktwin://lab-arm", "--preset", "lab-arm", "--scenario", "step",
+                 "--duration", "2.5", "--no-plots", "--estop-keys", "", "--override-interlock", "--watchdog", "off",
+                 "--max-consecutive-misses", "off", "--max-miss-rate", "off", "--out", str(tmp_path)])
+    err = capsys.readouterr().err.splitlines()
+    lines = [line for line in err if line.startswith("hw run:")]
+    assert code == 0 and lines and lines[-1].startswith("hw run: 100 % (2.5/2.5 s;"), err
+    assert all("s sim" not in line for line in lines)   # a bench's seconds are real

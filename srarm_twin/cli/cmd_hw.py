@@ -7,14 +7,18 @@ import json
 import math
 import re
 import signal
+import sys
+from contextlib import nullcontext
 from pathlib import Path
 
 from hardware import (HARDWARE_DEFAULTS, SOFT_LIMIT_FRACTION, SOFT_LIMITS_FROM_PARAMS, OverrunPolicy, TuningRequest,
                       measure_lateness, realtime_tuning)
+from hardware.estop import isatty
 
 from ..hw import HardwareOptions, run_hardware
-from ..scenarios import LIMITS_HELP, check_duration, check_rate, tick_count
+from ..scenarios import LIMITS_HELP, check_duration, check_rate, scenario, tick_count
 from .cmd_run import MAX_TAPS, add_run_options, config_from_args
+from .progress import tick_progress
 
 POLICY = OverrunPolicy()   # the missed-tick defaults
 
@@ -184,7 +188,13 @@ def run(args: argparse.Namespace) -> int:
                              max_rate=args.max_miss_rate),
         tuning=tuning_from_args(args), estop_keys=args.estop_keys or None,
         estop_signals=(signal.SIGUSR1, signal.SIGQUIT), spin=args.spin, live=not args.no_live)
-    outcome = run_hardware(config, options)
+    period = 1.0 / config.rate
+    ticks = tick_count(config.duration or scenario(config.scenario).duration, period)
+    live_line = options.live and isatty(sys.stderr)   # it shows the run's time itself
+    with nullcontext() if live_line else tick_progress(ticks, "hw run", period=period, unit="s") as progress:
+        outcome = run_hardware(config, options, progress=progress)
+        if progress is not None:
+            progress(outcome.result.ticks, ticks)   # the loop reports every 1000 ticks: the last few
     s, hw = outcome.summary, outcome.hardware
     print(f"{s['scenario']} on {args.daq} with {s['controller']}: {outcome.result.ticks} ticks in "
           f"{outcome.result.wall_time:.2f} s wall ({outcome.result.reason}); interlock {s['hardware']['interlock']}")

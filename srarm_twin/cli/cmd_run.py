@@ -75,6 +75,7 @@ def execute(config: RunConfig) -> int:
     n = tick_count(config.duration or sc.duration, period)
     with tick_progress(n, f"{sc.name}", period=period) as progress:
         outcome = run_experiment(config, progress=progress)
+        progress(outcome.result.ticks, n)   # the loop reports every 1000 ticks: the last few
     s = outcome.summary
     print(f"{sc.name} on {s['preset']} with {s['controller']}: {outcome.result.ticks} ticks "
           f"in {outcome.result.wall_time:.2f} s wall ({outcome.result.reason})")

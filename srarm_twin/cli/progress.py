@@ -85,10 +85,11 @@ def job_progress(total: float | None, label: str, **options) -> Iterator[Callabl
 
 
 @contextmanager
-def tick_progress(total: int, label: str, *, period: float, **options) -> Iterator[Callable[[int, int], None]]:
-    """A loop `progress(k, n)` callback: simulated seconds done (k·period, s) against total·period
-    (options as Progress's: stream, every, quiet)."""
-    with job_progress(round(total * period, 3), label, unit="s sim", number="{:.1f}", **options) as update:
+def tick_progress(total: int, label: str, *, period: float, unit: str = "s sim",
+                  **options) -> Iterator[Callable[[int, int], None]]:
+    """A loop `progress(k, n)` callback: the run's seconds done (k·period, s) against total·period;
+    unit: "s sim" on the twin, "s" on a bench (options as Progress's: stream, every, quiet)."""
+    with job_progress(round(total * period, 3), label, unit=unit, number="{:.1f}", **options) as update:
         yield lambda k, _n: update(round(k * period, 3))
 
 
