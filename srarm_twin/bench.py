@@ -426,6 +426,6 @@ def run_benchmarks(settings: BenchSettings | None = None, *,
                                 what=f"{type(exc).__name__}: {exc}"))
         else:
             plugin = next(p for p in PLUGINS if p.group == group)
-            progress(f"{plugin.label}")
+            progress(f"{plugin.label}" + (" (its quick form)" if settings.quick else ""))
             rows += plugin_rows(plugin, quick=settings.quick)
     return Report(environment_header(settings), tuple(rows), settings.quick, time.perf_counter() - started)
