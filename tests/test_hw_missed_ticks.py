@@ -7,7 +7,7 @@ from __future__ import annotations
 import time
 
 from hardware import register_daq_scheme
-from srarm_twin.cli import main
+from srarm_twin.cli import EXIT_STOPPED, main
 from srarm_twin.twin_daq import TwinDAQ, open_twin_daq
 
 
@@ -31,9 +31,9 @@ def test_a_run_stopped_by_missed_ticks_says_why_and_what_helps(tmp_path, capsys)
     code = main(["hw", "run", "--daq", "slowtwin://lab-arm", "--preset", "lab-arm", "--scenario", "step",
                  "--duration", "2", "--no-plots", "--estop-keys", "", "--override-interlock", "--watchdog", "off",
                  "--out", str(tmp_path)])
-    out = capsys.readouterr().out
-    assert code == 1 and "STOPPED: safety stop at tick" in out and "ticks missed" in out
-    assert "did not keep 1000 Hz" in out and "hw lateness" in out and "--max-miss-rate" in out
+    err = capsys.readouterr().err
+    assert code == EXIT_STOPPED and "stopped by the safety layer" in err and "ticks missed" in err
+    assert "did not keep 1000 Hz" in err and "hw lateness" in err and "--max-miss-rate" in err
 
 
 def test_a_run_off_a_terminal_prints_its_progress(tmp_path, capsys) -> None:

@@ -10,7 +10,7 @@ import json
 import numpy as np
 import pytest
 
-from hardware import open_daq
+from hardware import DAQError, open_daq
 from srarm_twin.cli import main
 from srarm_twin.mystery import MYSTERY_NAMES, mystery_params, mystery_values
 from srarm_twin.params import TwinParams, load_params
@@ -72,8 +72,10 @@ def test_hw_run_on_the_mystery_bench_needs_the_plant_named_and_logs_no_truth(tmp
 
 
 def test_a_bad_seed_says_what_was_expected() -> None:
-    with pytest.raises(ValueError, match=r"seed=N takes a whole number, got 'x'"):
+    with pytest.raises(DAQError, match=r"option seed must be an integer, got 'x'"):
         open_daq("twin://mystery?seed=x")
+    with pytest.raises(DAQError, match=r"option seed must be a whole number >= 0, got -1"):
+        open_daq("twin://mystery?seed=-1")
 
 
 def test_emulate_mystery_serves_the_mystery_arm(monkeypatch, capsys) -> None:

@@ -17,7 +17,8 @@ from hardware.estop import isatty
 
 from ..hw import HardwareOptions, run_hardware
 from ..scenarios import LIMITS_HELP, check_duration, check_rate, scenario, tick_count
-from .cmd_run import MAX_TAPS, add_run_options, config_from_args
+from . import EXIT_CODES, run_status
+from .cmd_run import COMMAND_POLICY, MAX_TAPS, add_run_options, config_from_args, warn_clamped
 from .progress import tick_progress
 
 POLICY = OverrunPolicy()   # the missed-tick defaults
@@ -50,9 +51,11 @@ The supervisor clamps the command to the DAQ's range and its slew to --slew, and
 run with the output at 0 V on: a reading beyond --soft-limits, a reading that is NaN, out of
 range, stuck at a rail (--stuck-ticks) or jumps faster than --max-rate, no measurement for
 --watchdog s, too many missed ticks (--max-consecutive-misses, --miss-window/--max-miss-rate),
-a lost link, the device's watchdog or sensor fault, SIGINT/SIGTERM, or the e-stop (a key, SIGUSR1,
-SIGQUIT).
-Every trip and missed tick is logged on /srarm/event. Each limit takes 'off' (or 'none');
+a link losing more than --max-loss-rate of its frames (either way) over --loss-window ticks,
+a lost link, the device's watchdog or sensor fault, the e-stop (a key, SIGUSR1, SIGQUIT), or
+any other signal that would end the process (SIGHUP: the terminal closed, SIGTERM, SIGINT, ...).
+Every trip and missed tick is logged on /srarm/event; summary.json says how the run ended
+and whether the device confirmed the 0 V. Each limit takes 'off' (or 'none');
 turning every one off is allowed, with a loud warning on stderr and in the log's metadata.
 A negative --soft-limits is written --soft-limits=-8,8 or --soft-limits -8,8.
 
@@ -60,7 +63,9 @@ An existing, non-empty --out is refused unless --force; a folder holding a hardw
 never overwritten, even with --force: the run then goes to OUT-2, OUT-3, ... and says so.
 
 Input limits, as `run`'s: {limits}; a reference within the sensor's and the DAQ's range;
-AFIR at most {taps} taps.""".format(limits=LIMITS_HELP, taps=MAX_TAPS)
+AFIR at most {taps} taps.
+
+""".format(limits=LIMITS_HELP, taps=MAX_TAPS) + COMMAND_POLICY + "\n\n" + EXIT_CODES
 
 
 OFF = ("off", "none")
@@ -158,6 +163,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help=f"ticks of the sliding window for --max-miss-rate (default {POLICY.window})")
     s.add_argument("--max-miss-rate", type=_off_or(float, "fraction"), default=POLICY.max_rate, metavar="R",
                    help=f"stop when more than R of the window's ticks were missed (default {POLICY.max_rate:g})")
+    s.add_argument("--max-loss-rate", type=_off_or(float, "fraction"), default=d["max_loss_rate"], metavar="R",
+                   help="stop when more than R of the link's frames (either way) of the last --loss-window "
+                        f"ticks were lost (serial://; default {d['max_loss_rate']:g})")
+    s.add_argument("--loss-window", type=int, default=d["loss_window"], metavar="W",
+                   help=f"ticks of the sliding window for --max-loss-rate (default {d['loss_window']})")
     s.add_argument("--estop-keys", default="e", metavar="KEYS",
                    help="keys that trigger the e-stop in a terminal (default 'e'; '' for none)")
     s.add_argument("--no-live", action="store_true", help="no live status line")
@@ -184,6 +194,7 @@ def run(args: argparse.Namespace) -> int:
     options = HardwareOptions(
         daq=args.daq, validation=args.validation, override_interlock=args.override_interlock, slew=args.slew,
         soft_limits=args.soft_limits, stuck_ticks=args.stuck_ticks, max_rate=args.max_rate, watchdog=args.watchdog,
+        max_loss_rate=args.max_loss_rate, loss_window=args.loss_window,
         policy=OverrunPolicy(max_consecutive=args.max_consecutive_misses, window=args.miss_window,
                              max_rate=args.max_miss_rate),
         tuning=tuning_from_args(args), estop_keys=args.estop_keys or None,
@@ -205,19 +216,19 @@ def run(args: argparse.Namespace) -> int:
           f"{hw['supervisor']['clamped']} clamped, {hw['supervisor']['slew_limited']} slew-limited")
     if "link" in hw:
         link = hw["link"]
-        print(f"  link: {link['frames']} frames, {link['lost']} lost, {link['bad_frames']} rejected; "
-              f"command latency (ticks: count) {link['command_latency_ticks']}")
+        print(f"  link: {link['frames']} frames, {link['lost']} lost, {link['bad_frames']} rejected; the device "
+              f"saw {link['device_rx_errors']} bad or lost; command latency (ticks: count) "
+              f"{link['command_latency_ticks']}")
     print(f"  wrote {outcome.log_path}, {outcome.out / 'summary.json'}"
           + (f", {len(outcome.plots)} plots" if outcome.plots else ""))
-    if not outcome.result.completed:
-        print(f"  STOPPED: {outcome.result.detail}; the output is at 0 V")
-        if clock["missed"] and "ticks missed" in outcome.result.detail:
-            print(f"  the clock missed deadlines: this machine did not keep {args.rate:g} Hz (a loaded CPU, or an "
-                  "emulator sharing it; `srarm-twin hw lateness` measures it, --fifo PRIO and --cpu N help). A dry "
-                  "run on the emulator tolerates more with a higher --max-miss-rate and --max-consecutive-misses; "
-                  "twin://PRESET never misses (lockstep)")
-        return 1
-    return 0
+    warn_clamped("hw run", s)
+    status = run_status("hw run", outcome.result, debug=args.debug)
+    if not outcome.result.completed and clock["missed"] and "ticks missed" in outcome.result.detail:
+        print(f"srarm-twin hw run: the clock missed deadlines: this machine did not keep {args.rate:g} Hz (a loaded "
+              "CPU, or an emulator sharing it; `srarm-twin hw lateness` measures it, --fifo PRIO and --cpu N help). "
+              "A dry run on the emulator tolerates more with a higher --max-miss-rate and --max-consecutive-misses; "
+              "twin://PRESET never misses (lockstep)", file=sys.stderr)
+    return status
 
 
 def lateness(args: argparse.Namespace) -> int:
