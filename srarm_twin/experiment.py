@@ -8,6 +8,7 @@ The CLI's `run`, `demo` and `thesis` commands and the tests all come through her
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import datetime as dt
 import json
@@ -18,7 +19,7 @@ import sys
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import mujoco
 import numpy as np
@@ -37,6 +38,9 @@ from .runlog import RunLogger
 from .scenarios import Scenario, check_duration, check_rate, check_reference_range, scenario, tick_count
 from .summary import summarize
 from .twin_daq import open_twin_daq
+
+if TYPE_CHECKING:
+    from .live import LiveOptions
 
 
 @dataclass(frozen=True)
@@ -138,12 +142,15 @@ def run_metadata(prep: Prepared, daq: DAQ, config: RunConfig) -> dict[str, str]:
     return meta
 
 
-def run_experiment(config: RunConfig, *, progress: Callable[[int, int], None] | None = None) -> RunOutcome:
+def run_experiment(config: RunConfig, *, progress: Callable[[int, int], None] | None = None,
+                   live: LiveOptions | None = None) -> RunOutcome:
     """Run config's experiment on the twin and write run.mcap, summary.json and the plots under config.out.
 
     config.daq must be None or a twin:// URL: this runs with a clamp as its only safety, so any
     other DAQ is refused (ValueError) in favour of `srarm-twin hw run` /
-    `srarm_twin.hw.run_hardware` (interlock, supervisor, e-stop)."""
+    `srarm_twin.hw.run_hardware` (interlock, supervisor, e-stop). live: also publish the run on
+    a Foxglove WebSocket server (srarm_twin.live), at wall-clock pace; its counts go in the
+    summary's "live" (the results are those of the run without it)."""
     if config.daq is not None and parse_daq_url(config.daq).scheme != "twin":
         raise ValueError(f"run_experiment runs the twin only (daq None or 'twin://PRESET'), got daq={config.daq!r}: "
                          "real hardware needs the validation interlock, the safety supervisor and the e-stop; "
@@ -162,16 +169,27 @@ def run_experiment(config: RunConfig, *, progress: Callable[[int, int], None] | 
             raise ValueError(f"{daq.url} has no clock of its own; hardware runs use `srarm-twin hw run`")
         attachments = {"srarm.xml": build_spec(prep.params).to_xml()} if prep.params is not None else {}
         log_path = out / "run.mcap"
-        with RunLogger(log_path, period=prep.period, metadata=run_metadata(prep, daq, config),
-                       attachments=attachments) as log:
+        with contextlib.ExitStack() as stack:
+            view = None
+            if live is not None:  # listening (or refused) before the log is opened
+                from .hw import Tee
+                from .live import LiveView, wall_clock_paced
+
+                view = stack.enter_context(LiveView(live, period=prep.period, params=prep.params,
+                                                    state=prep.controller.state, truth=daq.ground_truth()))
+                clock = wall_clock_paced(clock)
+            log = stack.enter_context(RunLogger(log_path, period=prep.period, metadata=run_metadata(prep, daq, config),
+                                                attachments=attachments))
             stage = SafetyStage(daq.output_range, on_event=log.event)
-            result = run_loop(prep.controller, daq, clock, prep.references,
-                              safety=stage, recorder=log, progress=progress, catch=True)
+            result = run_loop(prep.controller, daq, clock, prep.references, safety=stage,
+                              recorder=log if view is None else Tee(log, view), progress=progress, catch=True)
     summary, plots = summarize_log(log_path, prep, title=f"{prep.scenario.name} on "
                                    f"{prep.params.name if prep.params else daq.url}", plots=config.plots)
     summary["stop"] = stop_summary(result)
     summary["safety"] = stage.counts()
     summary["wall_time"] = result.wall_time
+    if live is not None:
+        summary["live"] = {**view.report(), "pacing": clock.stats.to_dict() if hasattr(clock.stats, "to_dict") else {}}
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     return RunOutcome(out, log_path, summary, result, plots)
 

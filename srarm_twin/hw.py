@@ -22,7 +22,7 @@ import time
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, TextIO
+from typing import TYPE_CHECKING, Any, TextIO
 
 from hardware import (DAQ, HARDWARE_DEFAULTS, SOFT_LIMITS_FROM_PARAMS, DeviceClock, EStop, OverrunPolicy,
                       RealTimeClock, SafetyLimits, SafetySupervisor, TuningRequest, open_daq, parse_daq_url,
@@ -34,6 +34,9 @@ from .loop import describe_error, run_loop
 from .model import build_spec
 from .outputs import refuse_hardware_log
 from .runlog import RunLogger
+
+if TYPE_CHECKING:
+    from .live import LiveOptions
 
 OVERRIDE_WARNING = """\
 !!! WARNING: --override-interlock: this controller and parameter set have NOT been shown to
@@ -188,11 +191,15 @@ def hardware_params(config: RunConfig, daq_url: str) -> str:
 
 
 def run_hardware(config: RunConfig, options: HardwareOptions, *, stream: TextIO | None = None,
+                 live: LiveOptions | None = None,
                  progress: Callable[[int, int], None] | None = None) -> HardwareOutcome:
     """Run config's experiment on options.daq and write run.mcap, summary.json and plots under config.out.
 
     config.params names the plant on the bench (required unless options.daq is twin://PRESET;
     see `hardware_params`). stream: where the warnings and the live line go (default stderr).
+    live: also publish the run on a Foxglove WebSocket server (srarm_twin.live; started just
+    before the logger, so before the e-stop and the tuning; a twin:// DAQ then goes at
+    wall-clock pace); its counts go in the summary's "live".
     progress: the loop's progress(k, n) callback (every 1000 ticks), as `run_experiment`'s.
 
     Order: interlock, DAQ open, logger (its writer and the writer's child process start
@@ -246,13 +253,21 @@ def run_hardware(config: RunConfig, options: HardwareOptions, *, stream: TextIO 
         meta = run_metadata(prep, daq, config)
         meta["interlock"] = interlock["status"]
         meta["hardware"] = json.dumps(hardware_meta, default=str)
-        with RunLogger(log_path, period=prep.period, metadata=meta,
-                       attachments={"srarm.xml": build_spec(prep.params).to_xml()}) as log:
+        with contextlib.ExitStack() as stack:
+            view = None
+            if live is not None:  # listening (or refused) before the log is opened
+                from .live import LiveView, wall_clock_paced
+
+                view = stack.enter_context(LiveView(live, period=prep.period, params=prep.params, stream=stream,
+                                                    state=prep.controller.state, truth=daq.ground_truth()))
+                clock = wall_clock_paced(clock)
+            log = stack.enter_context(RunLogger(log_path, period=prep.period, metadata=meta,
+                                                attachments={"srarm.xml": build_spec(prep.params).to_xml()}))
             if hasattr(clock, "on_event"):
                 clock.on_event = log.event
             supervisor = SafetySupervisor(limits, period=prep.period, on_event=log.event, estop=estop)
-            live = (LiveLine(stream, period=prep.period, volts_per_rad=prep.params.sensor.volts_per_rad,
-                             clock=clock, daq=daq) if options.live and isatty(stream) else None)
+            live_line = (LiveLine(stream, period=prep.period, volts_per_rad=prep.params.sensor.volts_per_rad,
+                                  clock=clock, daq=daq) if options.live and isatty(stream) else None)
             log.event(0, "hardware", "start", json.dumps(hardware_meta, default=str))
             with estop.armed(signals=options.estop_signals, keys=options.estop_keys):
                 if options.estop_keys and isatty(sys.stdin):
@@ -268,7 +283,7 @@ def run_hardware(config: RunConfig, options: HardwareOptions, *, stream: TextIO 
                         log.event(0, "hardware", "tuning", json.dumps(tuning.results, default=str))
                     try:
                         result = run_loop(prep.controller, daq, clock, prep.references, safety=supervisor,
-                                          recorder=Tee(log, live), catch=True, progress=progress)
+                                          recorder=Tee(log, live_line, view), catch=True, progress=progress)
                     finally:
                         report = _hardware_report(clock, supervisor, daq)
                         log.event(min(clock.index, len(prep.references)), "hardware", "counts",
@@ -279,6 +294,8 @@ def run_hardware(config: RunConfig, options: HardwareOptions, *, stream: TextIO 
     summary["wall_time"] = result.wall_time
     summary["hardware"] = {"interlock": interlock["status"], "tuning": hardware_meta.get("tuning", {}), **report,
                            "close_errors": close_errors}
+    if view is not None:
+        summary["live"] = view.report()
     (out / "summary.json").write_text(json.dumps(summary, indent=2, default=str) + "\n")
     return HardwareOutcome(out, log_path, summary, result, plots, hardware=report)
 

@@ -11,6 +11,7 @@ from hardware.faults import FaultSpec
 from hardware.protocol import WATCHDOG_MS_MAX
 
 from ..emulator import Emulator
+from ..live import LiveView, add_live_options, live_from_args, live_summary_line
 from ..params import load_params
 from ..stopsignals import signal_name, stop_signals_caught
 from . import EXIT_SIGNAL
@@ -56,6 +57,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--stats", type=Path, metavar="FILE", help="also write the final counts as JSON to FILE")
     p.add_argument("--fifo", type=int, metavar="PRIO",
                    help="serve under SCHED_FIFO at this priority where permitted (reported, never fatal)")
+    add_live_options(p, stop=False)
     p.set_defaults(func=run)
 
 
@@ -69,6 +71,9 @@ def run(args: argparse.Namespace) -> int:
         params = load_params(args.params or args.preset)
     emu = Emulator(params, rate=args.rate, faults=faults, seed=args.seed, watchdog_ms=args.watchdog_ms,
                    link=args.link, fifo=args.fifo)
+    live = live_from_args(args)
+    view = emu.live = (LiveView(live, period=emu.period, params=params, reference=False, truth=emu.twin.truth())
+                       if live is not None else None)
 
     stopped_by: list[int] = []
 
@@ -86,6 +91,10 @@ def run(args: argparse.Namespace) -> int:
     finally:
         report = emu.report()
         emu.close()
+        if view is not None:
+            view.close()
+            report["live"] = view.report()
+            print(live_summary_line(report["live"]), file=sys.stderr, flush=True)
     line = json.dumps(report, default=str)
     print(line, flush=True)
     if args.stats:

@@ -16,6 +16,7 @@ from hardware import (HARDWARE_DEFAULTS, SOFT_LIMIT_FRACTION, SOFT_LIMITS_FROM_P
 from hardware.estop import isatty
 
 from ..hw import HardwareOptions, run_hardware
+from ..live import add_live_options, live_from_args, live_summary_line
 from ..scenarios import LIMITS_HELP, check_duration, check_rate, scenario, tick_count
 from . import EXIT_CODES, run_status
 from .cmd_run import COMMAND_POLICY, MAX_TAPS, add_run_options, config_from_args, warn_clamped
@@ -174,6 +175,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--spin", type=float, default=2e-4, metavar="S",
                    help="software clock only: busy-wait this long before each deadline (default 0.0002)")
     add_tuning_options(p)
+    add_live_options(p)
     p._negative_number_matcher = NEGATIVE_VALUE   # argparse's own hook (a parser attribute since 2.7)
     p.set_defaults(func=run)
 
@@ -190,6 +192,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    live = live_from_args(args)       # refused before the output folder is claimed
     config = config_from_args(args)   # --out as claimed: a hardware log is never overwritten
     options = HardwareOptions(
         daq=args.daq, validation=args.validation, override_interlock=args.override_interlock, slew=args.slew,
@@ -203,7 +206,7 @@ def run(args: argparse.Namespace) -> int:
     ticks = tick_count(config.duration or scenario(config.scenario).duration, period)
     live_line = options.live and isatty(sys.stderr)   # it shows the run's time itself
     with nullcontext() if live_line else tick_progress(ticks, "hw run", period=period, unit="s") as progress:
-        outcome = run_hardware(config, options, progress=progress)
+        outcome = run_hardware(config, options, live=live, progress=progress)
         if progress is not None:
             progress(outcome.result.ticks, ticks)   # the loop reports every 1000 ticks: the last few
     s, hw = outcome.summary, outcome.hardware
@@ -219,6 +222,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"  link: {link['frames']} frames, {link['lost']} lost, {link['bad_frames']} rejected; the device "
               f"saw {link['device_rx_errors']} bad or lost; command latency (ticks: count) "
               f"{link['command_latency_ticks']}")
+    if "live" in s:
+        print(f"  {live_summary_line(s['live'])}")
     print(f"  wrote {outcome.log_path}, {outcome.out / 'summary.json'}"
           + (f", {len(outcome.plots)} plots" if outcome.plots else ""))
     warn_clamped("hw run", s)

@@ -10,6 +10,7 @@ from controllers.afir import MAX_TAPS
 from hardware import SafetyLimits
 
 from ..experiment import RunConfig, run_experiment
+from ..live import LiveOptions, add_live_options, live_from_args, live_summary_line
 from ..outputs import add_force_option, claim_folder, claimed
 from ..scenarios import LIMITS_HELP, scenario, tick_count
 from . import EXIT_CODES, run_status
@@ -74,17 +75,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_run_options(p)
     p.add_argument("--video", action="store_true",
                    help="also render the log to DIR/run.mp4 after the run (as `srarm-twin render`, offscreen)")
+    add_live_options(p)
     p.set_defaults(func=run)
 
 
-def execute(config: RunConfig, *, command: str = "run", debug: bool = False) -> int:
-    """Run with a progress bar, print the summary's headline figures, return the exit status
-    (`run_status`; `command` names the CLI command in its messages)."""
+def execute(config: RunConfig, *, command: str = "run", debug: bool = False, live: LiveOptions | None = None) -> int:
+    """Run with a progress bar (and a live view when asked), print the summary's headline
+    figures, return the exit status (`run_status`; `command` names the CLI command in its messages)."""
     sc = scenario(config.scenario)
     period = 1.0 / config.rate
     n = tick_count(config.duration or sc.duration, period)
     with tick_progress(n, f"{sc.name}", period=period) as progress:
-        outcome = run_experiment(config, progress=progress)
+        outcome = run_experiment(config, progress=progress, live=live)
         progress(outcome.result.ticks, n)   # the loop reports every 1000 ticks: the last few
     s = outcome.summary
     print(f"{sc.name} on {s['preset']} with {s['controller']}: {outcome.result.ticks} ticks "
@@ -99,6 +101,8 @@ def execute(config: RunConfig, *, command: str = "run", debug: bool = False) -> 
     print(f"  max |u| {s['max_abs_command']:.2f} V, max slew {s['max_slew']:.1f} V/s")
     if "weight_mean" in s:
         print(f"  final weights: mean {s['weight_mean']:.4f}, spread (std/mean) {100 * s['weight_spread']:.2f} %")
+    if "live" in s:
+        print(f"  {live_summary_line(s['live'])}")
     print(f"  wrote {outcome.log_path}, {outcome.out / 'summary.json'}"
           + (f", {len(outcome.plots)} plots" if outcome.plots else ""))
     warn_clamped(command, s)
@@ -121,8 +125,9 @@ def run(args: argparse.Namespace) -> int:
         from ..render_gl import backend
 
         backend()  # no usable GL backend: say so before the run, not after it
+    live = live_from_args(args)   # a bad --live-rate is refused before the output folder is claimed
     config = config_from_args(args)
-    status = execute(config, debug=args.debug)
+    status = execute(config, debug=args.debug, live=live)
     if getattr(args, "video", False):
         from ..render import render_run
 
