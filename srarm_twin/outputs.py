@@ -41,20 +41,10 @@ def add_force_option(parser: argparse.ArgumentParser, what: str = "the output fo
 
 
 def _log_daq(path: Path) -> str | None:
-    """The DAQ URL in the log's "srarm" metadata: from the summary's index (a complete log, a
-    few ms), else by scanning what was recovered (a cut log); None when it cannot be read."""
-    from mcap.reader import make_reader
-
+    """The DAQ URL in the log's "srarm" metadata (load_run with no topics reads the summary's
+    metadata index of a complete log, or walks a cut one); None when it cannot be read."""
     from .reader import TruncatedLogWarning, load_run
 
-    try:
-        with open(path, "rb") as f:
-            reader = make_reader(f)
-            if reader.get_summary() is not None:
-                meta = next((m.metadata for m in reader.iter_metadata() if m.name == "srarm"), {})
-                return str(meta.get("daq", ""))
-    except Exception:  # noqa: BLE001 - fall back to the recovering reader
-        pass
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", TruncatedLogWarning)
