@@ -36,14 +36,17 @@ class _Envelope:
         self.bins: dict[str, list[Any]] = {}
 
     def add(self, series: dict[str, np.ndarray], final: bool = False) -> None:
-        joined = {k: np.concatenate([self.carry[k], v]) if k in self.carry else v for k, v in series.items()}
-        m = len(joined["t"])
-        whole = m if final else m - m % self.width
-        self.carry = {k: v[whole:] for k, v in joined.items()}
-        if not whole:
-            return
-        starts = np.arange(0, whole, self.width)
+        # each series binned on its own: a part may lack one (a last chunk without /srarm/controller)
+        joined = dict(self.carry)
+        for k, v in series.items():
+            joined[k] = np.concatenate([self.carry[k], v]) if k in self.carry else v
+        self.carry = {}
         for key, v in joined.items():
+            whole = len(v) if final else len(v) - len(v) % self.width
+            self.carry[key] = v[whole:]
+            if not whole:
+                continue
+            starts = np.arange(0, whole, self.width)
             v = v[:whole]
             if self.width == 1:
                 binned = v
