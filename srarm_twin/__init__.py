@@ -9,4 +9,4 @@ from .params import ParameterError, TwinParams, load_params, preset_names  # noq
 __all__ = ["ParameterError", "TwinParams", "load_params", "preset_names"]
 __version__ = "0.1.0"
 
-from . import twin_daq as _twin_daq  # noqa: E402,F401 - registers the twin:// DAQ scheme
+from . import twin_url as _twin_url  # noqa: E402,F401 - registers the twin:// DAQ scheme

@@ -1,4 +1,4 @@
-"""The twin behind the DAQ and clock seams: what `twin://PRESET` opens.
+"""The twin behind the DAQ and clock seams (`twin://PRESET` opens one: `srarm_twin.twin_url`).
 
   daq = open_daq("twin://lab-arm")          # or twin:///path/to/params.toml
   clock = daq.native_clock(1e-3)            # lockstep: each tick advances physics one period
@@ -14,7 +14,7 @@ from collections.abc import Mapping
 import numpy as np
 import numpy.typing as npt
 
-from hardware import Clock, DAQ, DAQError, ParsedURL, VoltageRange, register_daq_scheme
+from hardware import Clock, DAQ, VoltageRange
 
 from .params import TwinParams, load_params
 from .twin import BatchTwin, Twin
@@ -80,22 +80,3 @@ def open_twin_daq(params: TwinParams | str, period: float, *, batch: list[TwinPa
         return TwinDAQ(BatchTwin(batch, control_period=period), url="twin://batch")
     params = load_params(params) if isinstance(params, str) else params
     return TwinDAQ(Twin(params, control_period=period), url=f"twin://{params.name}")
-
-
-def _from_url(url: ParsedURL) -> TwinDAQ:
-    """twin://PRESET[?rate=HZ], twin:///path/params.toml, or twin://mystery[?seed=N] (a bench of
-    undisclosed parameters: `srarm_twin.mystery`); the rate defaults to 1 kHz."""
-    rate = url.number("rate", 1000.0)
-    if not rate > 0:
-        raise DAQError(f"{url.text!r}: option rate must be > 0 Hz, got {rate!r}")
-    if url.target == "mystery":
-        from .mystery import open_mystery_daq
-
-        seed = url.number("seed", 0, integer=True)
-        if seed < 0:
-            raise DAQError(f"{url.text!r}: option seed must be a whole number >= 0, got {seed!r}")
-        return open_mystery_daq(seed, 1.0 / rate)
-    return open_twin_daq(url.target or "lab-arm", 1.0 / rate)
-
-
-register_daq_scheme("twin", _from_url)
