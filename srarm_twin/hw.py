@@ -19,7 +19,7 @@ import json
 import signal
 import sys
 import time
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, TextIO
@@ -183,7 +183,7 @@ def hardware_params(config: RunConfig, daq_url: str) -> str:
     if config.params:
         return config.params
     url = parse_daq_url(daq_url)
-    if url.scheme == "twin":
+    if url.scheme == "twin" and url.target != "mystery":   # a mystery bench's plant is unknown
         return url.target or "lab-arm"   # what twin:// opens without a target
     raise ValueError(f"a hardware run on {daq_url!r} needs --params FILE or --preset NAME: the parameter set "
                      "of the plant on this bench (logged, attached as its model, and checked by the interlock); "
@@ -191,7 +191,8 @@ def hardware_params(config: RunConfig, daq_url: str) -> str:
 
 
 def run_hardware(config: RunConfig, options: HardwareOptions, *, stream: TextIO | None = None,
-                 live: LiveOptions | None = None) -> HardwareOutcome:
+                 live: LiveOptions | None = None,
+                 progress: Callable[[int, int], None] | None = None) -> HardwareOutcome:
     """Run config's experiment on options.daq and write run.mcap, summary.json and plots under config.out.
 
     config.params names the plant on the bench (required unless options.daq is twin://PRESET;
@@ -199,6 +200,7 @@ def run_hardware(config: RunConfig, options: HardwareOptions, *, stream: TextIO 
     live: also publish the run on a Foxglove WebSocket server (srarm_twin.live; started just
     before the logger, so before the e-stop and the tuning; a twin:// DAQ then goes at
     wall-clock pace); its counts go in the summary's "live".
+    progress: the loop's progress(k, n) callback (every 1000 ticks), as `run_experiment`'s.
 
     Order: interlock, DAQ open, logger (its writer and the writer's child process start
     here), supervisor, e-stop; the real-time tuning (SCHED_FIFO, CPU pinning, ...) comes last,
@@ -281,7 +283,7 @@ def run_hardware(config: RunConfig, options: HardwareOptions, *, stream: TextIO 
                         log.event(0, "hardware", "tuning", json.dumps(tuning.results, default=str))
                     try:
                         result = run_loop(prep.controller, daq, clock, prep.references, safety=supervisor,
-                                          recorder=Tee(log, live_line, view), catch=True)
+                                          recorder=Tee(log, live_line, view), catch=True, progress=progress)
                     finally:
                         report = _hardware_report(clock, supervisor, daq)
                         log.event(min(clock.index, len(prep.references)), "hardware", "counts",

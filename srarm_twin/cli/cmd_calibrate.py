@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import sys
-import time
 from pathlib import Path
 
 from ..calibrate import CalibrationConfig, calibrate, fittable_names, parse_fit, write_calibration
@@ -14,6 +12,7 @@ from ..compare import INITIAL, MODES, time_span
 from ..outputs import add_force_option, claim_file, claim_folder, claimed
 from ..params import load_params
 from ..recording import add_mapping_arguments, load_recording, mapping_from_args
+from .progress import stage_printer
 
 DESCRIPTION = """\
 Fit the named parameters of a start parameter file to one or more recordings: box-constrained
@@ -110,11 +109,7 @@ def run(args: argparse.Namespace) -> int:
     out = claimed(claim_file(args.out, force=args.force))
     claim_folder(out.with_suffix(".report"), force=args.force, option="report folder")  # beside out, refused alike
     options = {field: getattr(args, dest) for dest, field in _OPTIONS.items() if getattr(args, dest) is not None}
-    started = time.perf_counter()
-
-    def say(msg: str) -> None:
-        print(f"  [{time.perf_counter() - started:6.1f} s] {msg}", file=sys.stderr, flush=True)
-
+    say = stage_printer("calibrate")
     if campaign is not None:
         override = load_params(args.params or args.preset) if (args.params or args.preset) else None
         result = calibrate_campaign(campaign, params=override, fit=args.fit, progress=say, **options)
