@@ -131,7 +131,7 @@ def load_campaign(path: str | Path) -> Campaign:
         if isinstance(item.get("name"), str):
             label = f"{path}, recording {item['name']!r}"
         try:
-            entries.append(_entry(item, base, label, params))
+            entries.append(_entry(item, base, label))
         except CampaignError:
             raise
         except (ValueError, OSError, ImportError, TypeError, LookupError) as exc:
@@ -154,7 +154,7 @@ def _resolve(base: Path, value: str) -> Path:
     return p if p.is_absolute() else base / p
 
 
-def _entry(item: Mapping[str, Any], base: Path, label: str, params: TwinParams | None) -> CampaignEntry:
+def _entry(item: Mapping[str, Any], base: Path, label: str) -> CampaignEntry:
     refuse_unknown(item, ENTRY_KEYS, where=label, error=CampaignError)
     if not isinstance(item.get("path"), str):
         raise CampaignError(f"{label}: give its file, path = \"...\"")
@@ -168,8 +168,8 @@ def _entry(item: Mapping[str, Any], base: Path, label: str, params: TwinParams |
         mapping = ColumnMapping.from_toml(_resolve(base, mapping))
     elif mapping is not None:
         raise CampaignError(f"{label}: mapping must be a file name or an inline table, got {mapping!r}")
-    if path.suffix.lower() == ".mcap":
-        mapping = None if mapping is None else _refuse(label, "an .mcap run maps itself; drop its mapping")
+    if path.suffix.lower() == ".mcap" and mapping is not None:
+        raise CampaignError(f"{label}: an .mcap run maps itself; drop its mapping")
     try:
         rec = load_recording(path, mapping)
     except RecordingError as exc:
@@ -201,10 +201,6 @@ def _entry(item: Mapping[str, Any], base: Path, label: str, params: TwinParams |
     if cmp.mode == "rerun":
         _check_rerun(rec, cmp, label)
     return CampaignEntry(str(name), path, rec, setup, held, span)
-
-
-def _refuse(label: str, why: str) -> None:
-    raise CampaignError(f"{label}: {why}")
 
 
 def _span(span: Any, rec: Recording, label: str) -> tuple[float, float]:
