@@ -1,7 +1,14 @@
-"""How well one signal matches another: fit %, RMSE, max error, lag, and step figures.
+"""The figures of merit, defined once: tracking (steady state, last 40 %), steps (overshoot,
+settling), oscillation (sign changes), slew, trends; and how well one signal matches another.
 
   m = signal_metrics(t, y_real, y_twin)          # SignalMetrics(fit=97.1, rmse=..., lag=0.004, ...)
-  steps = step_metrics(t, reference, y_real)      # one StepMetrics per reference step
+  steps = step_table(t, reference, y_real, y_twin)  # step figures per reference step, real and twin
+  e_ss = steady_state_error(t, e, end=10.0)      # mean error over the last 0.1 s before 10 s
+  e[last40(len(e))]                              # the last 40 % of a run
+  slope, p = decreasing_trend(times, values)     # least-squares slope and its one-sided p-value
+
+Used by summary (a run's figures), validate.checks (per variant, (n, B) arrays), the thesis
+report and compare; a figure is changed here or nowhere.
 
 Conventions. fit is the NRMSE fit in percent, 100·(1 − ‖y − ŷ‖/‖y − ȳ‖): 100 for a perfect
 match, 0 for a prediction no better than the real signal's mean, negative when worse. lag is
@@ -146,9 +153,9 @@ def signal_metrics(t: npt.ArrayLike, y: npt.ArrayLike, yhat: npt.ArrayLike, *,
 class StepResponse:
     """One step of a response. rise_time: 10 → 90 % of the step, s. overshoot: peak beyond
     the new level, % of the step size. settling_time: after the step, until the response
-    stays within ±band of the step size of the final value, s. steady_state_error:
-    reference minus the response's mean over the last 10 % of the segment, signal units.
-    Any figure the response never reached is nan."""
+    stays within ±band of the step size of the final value, s (`settling_time`; inf: never
+    settled). steady_state_error: reference minus the response's mean over the last 10 % of the
+    segment, signal units. A level the response never reached leaves rise_time nan."""
 
     rise_time: float
     overshoot: float
@@ -191,6 +198,23 @@ def find_steps(t: npt.ArrayLike, reference: npt.ArrayLike, *, min_hold: float = 
     return steps
 
 
+def settling_time(since: np.ndarray, deviation: np.ndarray, band: float | np.ndarray) -> float | np.ndarray:
+    """Time from a step until |deviation| stays within band, s: `since` at the first sample
+    after the last one outside.
+
+    since: (m,) time of each sample since the step, s. deviation: (m,) or (m, B) from the
+    step on (the error against the reference, or the response against its final value);
+    band: scalar or (B,). 0 when never outside; inf when still outside at the last sample
+    (never settled); NaN counts as outside."""
+    outside = ~(np.abs(deviation) <= band)
+    m = outside.shape[0]
+    last = m - 1 - np.argmax(outside[::-1], axis=0)
+    after = np.minimum(last + 1, m - 1)
+    settled = np.where(outside.any(axis=0), np.asarray(since)[after], 0.0)
+    out = np.where(outside[-1], np.inf, settled)
+    return float(out) if out.ndim == 0 else out
+
+
 def step_response(t: npt.ArrayLike, y: npt.ArrayLike, step: Step, *, band: float = 0.02) -> StepResponse:
     """Rise time, overshoot, settling time and steady-state error of y over one step."""
     t = np.asarray(t, dtype=float)
@@ -214,13 +238,7 @@ def step_response(t: npt.ArrayLike, y: npt.ArrayLike, step: Step, *, band: float
     rise = first(0.9) - first(0.1)
     peak = float(progress.max())
     overshoot = max(0.0, 100.0 * (peak - 1.0))
-    outside = np.flatnonzero(np.abs(ys - final) > band * abs(size))
-    if outside.size == 0:
-        settling = 0.0
-    elif outside[-1] == ts.size - 1:
-        settling = math.nan
-    else:
-        settling = float(ts[outside[-1] + 1] - step.time)
+    settling = settling_time(ts - step.time, ys - final, band * abs(size))
     return StepResponse(rise_time=rise, overshoot=overshoot, settling_time=settling, steady_state_error=sse)
 
 
@@ -235,3 +253,132 @@ def step_table(t: npt.ArrayLike, reference: npt.ArrayLike, y: npt.ArrayLike, yha
             "twin": step_response(t, yhat, step).to_dict(),
         })
     return rows
+
+
+# --------------------------------------------------------------------------- a run's figures
+FULL_SCALE = 10.0
+"""V: the potentiometer's and the DAQ's span (±10 V = ±π rad); 1 % of full scale is 0.1 V."""
+
+STEADY_WINDOW = 0.1
+"""s: the steady state of a constant segment is the mean error over its last 0.1 s."""
+
+TAIL_START = 0.6
+"""The "last 40 %" of a run starts at sample int(0.6·n)."""
+
+
+def last40(n: int) -> slice:
+    """The samples of the last 40 % of a run of n samples: [int(0.6·n), n)."""
+    return slice(int(TAIL_START * n), n)
+
+
+def rms(x: np.ndarray, axis: int = 0) -> float | np.ndarray:
+    """Root mean square over axis (nan for no samples)."""
+    x = np.asarray(x, dtype=float)
+    if x.shape[axis] == 0:
+        return math.nan
+    out = np.sqrt(np.mean(x**2, axis=axis))
+    return float(out) if np.ndim(out) == 0 else out
+
+
+def steady_state_error(t: np.ndarray, e: np.ndarray, end: float,
+                       window: float = STEADY_WINDOW) -> float | np.ndarray | None:
+    """Mean of e over the samples with end − window ≤ t < end (times within 1e-9 s), signal units.
+
+    t: (n,) s (the log's times: a gap has no samples); e: (n,) or (n, B). None when no
+    sample falls in the window."""
+    mask = (t < end - 1e-9) & (t >= end - window - 1e-9)
+    if not mask.any():
+        return None
+    out = np.mean(e[mask], axis=0)
+    return float(out) if np.ndim(out) == 0 else out
+
+
+def steady_state_errors(t: np.ndarray, e: np.ndarray, segment_ends: np.ndarray,
+                        window: float = STEADY_WINDOW) -> list[dict[str, float]]:
+    """`steady_state_error` at each segment end that has samples: [{"t_end", "error"}], s and V."""
+    out = []
+    for end in segment_ends:
+        v = steady_state_error(t, e, float(end), window)
+        if v is not None:
+            out.append({"t_end": float(end), "error": v})
+    return out
+
+
+def hysteresis_crossings(x: np.ndarray, h: float) -> np.ndarray | int:
+    """Sign changes of x between excursions beyond ±h (a crossing inside ±h is not counted).
+
+    x: (m,) or (m, B); returns an int or (B,) counts. One overshoot past zero and back is 2."""
+    x = np.asarray(x, dtype=float)
+    flat = x.ndim == 1
+    x2 = x[:, None] if flat else x
+    m = x2.shape[0]
+    s = np.where(x2 > h, 1, np.where(x2 < -h, -1, 0)).astype(np.int8)
+    idx = np.where(s != 0, np.arange(m)[:, None], 0)
+    np.maximum.accumulate(idx, axis=0, out=idx)
+    ff = np.take_along_axis(s, idx, axis=0)
+    changes = ((ff[1:] != ff[:-1]) & (ff[:-1] != 0)).sum(axis=0)
+    return int(changes[0]) if flat else changes
+
+
+def hysteresis_cycles(x: np.ndarray, h: float) -> np.ndarray:
+    """Full cycles in each column of x (m, B): `hysteresis_crossings` / 2."""
+    return hysteresis_crossings(x, h) / 2.0
+
+
+def slew_rates(t: np.ndarray, u: np.ndarray, period: float, *, previous: np.ndarray | None = None) -> np.ndarray:
+    """|Δu/Δt| of each sample, V/s: u[k] against previous[k − 1] (default: u itself; the
+    first against the 0 V safe state one period before), over the time between them.
+
+    Time differences within 1e-6 of a whole number of periods count as exactly that many
+    periods (the log's times are whole ticks), so a gap of skipped ticks spreads the change
+    over the gap and a gapless log gives |Δu| / period. t: (n,) s, strictly increasing; u
+    and previous: (n,) or (n, B) V. Returns u's shape."""
+    t, u = np.asarray(t, dtype=float), np.asarray(u, dtype=float)
+    if t.shape != u.shape[:1]:
+        raise ValueError(f"max_slew: t must have one time per command, got shape {t.shape} for {u.shape[0]} commands")
+    dt = np.diff(t, prepend=t[0] - period) if len(t) else t
+    if not np.all(dt > 0):
+        k = int(np.argmin(dt > 0))
+        raise ValueError(f"max_slew: times must increase, got t[{k}] = {t[k]!r} after {t[k] - dt[k]!r}")
+    steps = dt / period
+    whole = np.rint(steps)
+    dt = np.where((whole >= 1) & (np.abs(steps - whole) <= 1e-6 * whole), whole * period, dt)
+    before = u if previous is None else np.asarray(previous, dtype=float)
+    du = u - np.concatenate([np.zeros((1,) + u.shape[1:]), before[:-1]])
+    return np.abs(du) / dt.reshape((-1,) + (1,) * (u.ndim - 1))
+
+
+def max_slew(t: np.ndarray, u: np.ndarray, period: float) -> float:
+    """max `slew_rates`, V/s (over a batch too); nan for no samples."""
+    u = np.asarray(u, dtype=float)
+    if not len(u):
+        return float("nan")
+    return float(np.max(slew_rates(t, u, period)))
+
+
+@dataclass(frozen=True)
+class Trend:
+    """A least-squares line through (x, y): slope (y per x), its standard error, and the
+    one-sided p-value of "slope < 0" (Student's t with n − 2 degrees of freedom). n: points."""
+
+    slope: float
+    stderr: float
+    p_decreasing: float
+    n: int
+
+
+def decreasing_trend(x: npt.ArrayLike, y: npt.ArrayLike) -> Trend:
+    """Fit y = a + b·x by least squares; p_decreasing is small when b < 0 is significant.
+
+    Needs at least 3 points (nan p-value otherwise)."""
+    from scipy import stats
+
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    if x.size < 3:
+        return Trend(math.nan, math.nan, math.nan, int(x.size))
+    fit = stats.linregress(x, y)
+    if fit.stderr == 0:
+        p = 0.0 if fit.slope < 0 else 1.0
+    else:
+        p = float(stats.t.cdf(fit.slope / fit.stderr, x.size - 2))
+    return Trend(float(fit.slope), float(fit.stderr), p, int(x.size))

@@ -7,7 +7,8 @@ import pytest
 
 from srarm_twin.reader import load_run
 from srarm_twin.runlog import RunLogger
-from srarm_twin.summary import max_slew, summarize
+from srarm_twin.metrics import max_slew
+from srarm_twin.summary import summarize
 
 
 def test_gapless_log_gives_the_per_tick_change_over_the_period():

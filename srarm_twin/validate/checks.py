@@ -4,7 +4,8 @@
   checks = judge(figures, variants, scope="sweep/square")        # [Check, ...], worst variant named
 
 Every figure is computed for every variant from the recorded arrays, vectorised over the
-batch; a check passes when every variant's value meets its threshold. Errors are
+batch (the definitions of steady state, settling, the last 40 %, slew and oscillation cycles
+are `srarm_twin.metrics`'); a check passes when every variant's value meets its threshold. Errors are
 e = r − y in volts (10 V = π rad); angles in rad.
 """
 
@@ -17,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from ..metrics import hysteresis_cycles, last40, rms, settling_time, slew_rates, steady_state_error
 from ..params import TwinParams
 from ..scenarios import Scenario
 from .harness import BatchRun
@@ -181,8 +183,8 @@ def measure(run: BatchRun, scenario: Scenario, th: Thresholds, limits: Limits) -
     absraw = np.abs(raw)
     figs["command_range"] = Figure(absraw.max(axis=0, initial=0.0), limits.command_range, "<=", "V",
                                    [t_of(i) for i in _argmax0(absraw)])
-    prev = np.vstack([np.zeros((1, b)), u[:-1]]) if k else u
-    slew = np.abs(raw - prev) / dt
+    t = np.arange(k) * dt
+    slew = slew_rates(t, raw, dt, previous=u)  # the raw command against the one written before it
     figs["slew"] = Figure(slew.max(axis=0, initial=0.0), limits.slew * (1 + 1e-9), "<=", "V/s",
                           [t_of(i) for i in _argmax0(slew)])
 
@@ -203,7 +205,7 @@ def measure(run: BatchRun, scenario: Scenario, th: Thresholds, limits: Limits) -
                                     note="the twin has no hard stops (joint.range unset)")
 
     segments = scored_segments(r2[:, 0], scenario, dt, th)
-    figs.update(_tracking(e, segments, dt, th, scenario, k))
+    figs.update(_tracking(t, e, segments, dt, th, scenario, k))
     figs["oscillation"] = _oscillation(e, segments, dt, th)
     figs["divergence"] = _divergence(run, y, u, raw, q, th)
     return figs
@@ -221,13 +223,13 @@ def _nanmax0(a: np.ndarray) -> np.ndarray:
     return np.where(np.isnan(a).any(axis=0), np.inf, np.max(np.where(np.isnan(a), -np.inf, a), axis=0))
 
 
-def _tracking(e: np.ndarray, segments: Sequence[Segment], dt: float, th: Thresholds, scenario: Scenario,
-              k: int) -> dict[str, Figure]:
+def _tracking(t: np.ndarray, e: np.ndarray, segments: Sequence[Segment], dt: float, th: Thresholds,
+              scenario: Scenario, k: int) -> dict[str, Figure]:
     b = e.shape[1]
     figs: dict[str, Figure] = {}
-    w = max(1, int(round(th.steady_window / dt)))
     if segments:
-        ss = np.stack([np.abs(e[s.end - w:s.end].mean(axis=0)) for s in segments])  # (S, B)
+        ss = np.stack([np.abs(steady_state_error(t, e, s.end * dt, max(th.steady_window, dt)))
+                       for s in segments])  # (S, B)
         worst = np.argmax(np.where(np.isnan(ss), np.inf, ss), axis=0)
         figs["steady_state"] = Figure(_nanmax0(ss), th.steady_state, "<=", "V",
                                       [f"segment ending at {segments[i].end * dt:g} s" for i in worst])
@@ -237,11 +239,7 @@ def _tracking(e: np.ndarray, segments: Sequence[Segment], dt: float, th: Thresho
             settle = np.zeros((len(jumps), b))
             for j, s in enumerate(jumps):
                 band = max(th.settling_band * abs(s.jump), th.steady_state)
-                outside = ~(np.abs(e[s.start:s.end]) <= band)  # NaN counts as outside
-                m = s.end - s.start
-                last = m - 1 - np.argmax(outside[::-1], axis=0)
-                t_settle = np.where(outside.any(axis=0), (last + 1) * dt, 0.0)
-                settle[j] = np.where(outside[-1], np.inf, t_settle)  # still outside at the end: never settled
+                settle[j] = settling_time(np.arange(s.end - s.start) * dt, e[s.start:s.end], band)
             worst = np.argmax(settle, axis=0)
             figs["settling"] = Figure(
                 settle.max(axis=0), th.settling_time, "<=", "s",
@@ -258,24 +256,13 @@ def _tracking(e: np.ndarray, segments: Sequence[Segment], dt: float, th: Thresho
             figs[name] = Figure(np.zeros(b), getattr(th, name if name == "steady_state" else "settling_time"),
                                 "<=", unit, applicable=False, note=why)
     if not hasattr(scenario.signal, "segment_ends") and k:  # a reference without constant segments
-        tail = e[int(0.6 * k):]
-        figs["rms_last40"] = Figure(np.sqrt(np.mean(tail**2, axis=0)), th.rms_last40, "<=", "V",
-                                    [f"over {0.6 * k * dt:g}–{k * dt:g} s"] * b)
+        tail = last40(k)
+        figs["rms_last40"] = Figure(rms(e[tail], axis=0), th.rms_last40, "<=", "V",
+                                    [f"over {tail.start * dt:g}–{k * dt:g} s"] * b)
     else:
         figs["rms_last40"] = Figure(np.zeros(b), th.rms_last40, "<=", "V", applicable=False,
                                     note="the reference has constant segments (scored by steady_state)")
     return figs
-
-
-def hysteresis_cycles(res: np.ndarray, h: float) -> np.ndarray:
-    """Full cycles in each column of res (m, B): sign changes between excursions beyond ±h, / 2."""
-    m = res.shape[0]
-    s = np.where(res > h, 1, np.where(res < -h, -1, 0)).astype(np.int8)
-    idx = np.where(s != 0, np.arange(m)[:, None], 0)
-    np.maximum.accumulate(idx, axis=0, out=idx)
-    ff = np.take_along_axis(s, idx, axis=0)
-    changes = (ff[1:] != ff[:-1]) & (ff[:-1] != 0)
-    return changes.sum(axis=0) / 2.0
 
 
 def _frequency(x: np.ndarray, h: float, dt: float) -> float:
@@ -307,7 +294,7 @@ def _oscillation(e: np.ndarray, segments: Sequence[Segment], dt: float, th: Thre
             if len(win) > 2:
                 windows.append((win - win.mean(axis=0), len(win) * dt, f"{a * dt:g}–{s.end * dt:g} s"))
     elif k:
-        a = int(0.6 * k)
+        a = last40(k).start
         w = max(1, int(round(th.oscillation_highpass / dt)))
         win = e[a:]
         if len(win) > w + 2:
