@@ -62,7 +62,8 @@ def test_replay_holds_commands_at_irregular_instants(arm) -> None:
     u = rng.uniform(-5, 5, t.size)
     coarse = replay([arm], t, u, q0=0.0)[0]
     fine = replay([arm.with_values({"sim.timestep": 2e-5})], t, u, q0=0.0)[0]
-    assert np.abs(coarse - fine).max() < 5e-3 * np.abs(fine).max()  # 1 ms against 20 µs physics steps
+    # 1 ms against 20 µs physics steps: under one count of the 12-bit potentiometer reading
+    assert np.abs(coarse - fine).max() < 2 * np.pi / 4096 and np.abs(fine).max() > 0.03
     # the twin on a 20 µs control grid holding each command from its own instant
     grid = np.arange(0, t[-1], 2e-5)
     held = u[np.searchsorted(t, grid + 1e-12, side="right") - 1]

@@ -71,16 +71,21 @@ def test_closed_form_coefficients_agree_with_mujoco_linearisation(preset):
     assert b[1, 0] * gain == pytest.approx(c.b, rel=0.01)
 
 
-def test_lab_arm_no_load_speed_is_the_catalogue_value():
+def test_lab_arm_no_load_speed_is_the_thesis_value():
     params = load_params("lab-arm").with_values({"sim.gravity": 0.0, "joint.range": None})
     twin = Twin(params)
     twin.apply_command(10.0)  # full DAQ output: the amplifier's 12 V rail
     for _ in range(1500):
         twin.advance()
-    catalogue = 3456 / params.gear.ratio * 2 * math.pi / 60  # rad/s at the link
-    assert twin.velocity == pytest.approx(catalogue, rel=0.05)
-    # the datasheet's friction torque, reflected, draws the no-load current Kt I0 = T_f
-    assert twin.truth()["current"] == pytest.approx(0.47, rel=0.05)
+    # independent: the DC motor's steady state, V = R i + K w_m and r K i = F + B w (link side)
+    r, m, j = params.gear.ratio, params.motor, params.joint
+    volts = params.amplifier.gain * 10.0
+    rk = r * m.k
+    speed = (volts / rk - m.resistance * j.frictionloss / rk**2) / (1 + m.resistance * j.damping / rk**2)
+    assert twin.velocity == pytest.approx(speed, rel=1e-3)
+    assert twin.truth()["current"] == pytest.approx((j.frictionloss + j.damping * speed) / rk, rel=1e-3)
+    # and that is the thesis's "maximum speed of 3200 revolutions per minute" at the motor
+    assert twin.velocity * r * 60 / (2 * math.pi) == pytest.approx(3200, rel=0.03)
 
 
 @pytest.mark.parametrize("preset", preset_names())
@@ -126,20 +131,20 @@ def test_backlash_adds_play_between_gear_and_link():
 
 def test_current_mode_amplifier_commands_torque():
     params = load_params("lab-arm").with_values(
-        {"amplifier.mode": "current", "amplifier.gain": 0.5, "amplifier.rail": 24.0, "joint.frictionloss": 0.0,
+        {"amplifier.mode": "current", "amplifier.gain": 0.05, "amplifier.rail": 24.0, "joint.frictionloss": 0.0,
          "daq.dac_bits": 0})
     twin = Twin(params)
-    twin.apply_command(2.0)  # 1 A
+    twin.apply_command(2.0)  # 0.1 A (6.1 V across the winding, inside the 24 V rail)
     twin.advance()
     truth = twin.truth()
-    assert truth["current"] == pytest.approx(1.0, rel=1e-6)
-    assert truth["torque"] == pytest.approx(params.gear.ratio * params.motor.k * 1.0, rel=1e-6)
+    assert truth["current"] == pytest.approx(0.1, rel=1e-6)
+    assert truth["torque"] == pytest.approx(params.gear.ratio * params.motor.k * 0.1, rel=1e-6)
 
 
-@pytest.mark.parametrize("field,value,expected_current", [("motor.current_limit", 2.0, 2.0),
-                                                          ("motor.torque_limit", 0.0327, 1.0)])
+@pytest.mark.parametrize("field,value,expected_current", [("motor.current_limit", 0.1, 0.1),
+                                                          ("motor.torque_limit", 0.03581 * 0.05, 0.05)])
 def test_motor_saturation_caps_current(field, value, expected_current):
-    # at stall, 10 V on lab-arm would drive 12 V / 0.345 Ohm = 35 A without a limit
+    # at stall, 10 V on lab-arm would drive 12 V / 60.88 Ohm = 0.197 A without a limit
     params = load_params("lab-arm").with_values({field: value, "joint.range": None})
     twin = Twin(params)
     twin.apply_command(10.0)

@@ -21,12 +21,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of AFIR's randn θ(0) (default 0)")
     p.add_argument("--only", metavar="KEY", action="append", choices=[e.key for e in EXPERIMENTS],
                    help="run only this experiment (repeatable)")
+    p.add_argument("--bench", metavar="PRESET|TOML", default=None,
+                   help="parameters for the chapter-6 runs instead of lab-arm (e.g. a calibrated bench)")
     p.add_argument("--no-frames", action="store_true", help="skip the rendered key frames")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     chosen = tuple(e for e in EXPERIMENTS if not args.only or e.key in args.only)
-    report = reproduce_thesis(args.out, seed=args.seed, experiments=chosen, frames=not args.no_frames)
+    report = reproduce_thesis(args.out, seed=args.seed, experiments=chosen, frames=not args.no_frames,
+                              bench=args.bench)
     print(f"wrote {report}")
     return 0
