@@ -55,7 +55,7 @@ ONE_COUNT = 20.0 / 4096  # V: one count of the bench's 12-bit ±10 V card, the s
 class RunData:
     """One logged run. t, r, y, e, u: (n,) s and V (u as written). raw: (n,) the controller's
     output θ(k)ᵀx(k) before conditioning, recomputed from the logged weights and errors (None
-    when the controller logs no weights). segment_ends: (S,) s."""
+    when the controller logs no weights)."""
 
     t: np.ndarray
     r: np.ndarray
@@ -63,7 +63,6 @@ class RunData:
     e: np.ndarray
     u: np.ndarray
     raw: np.ndarray | None
-    segment_ends: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -113,7 +112,7 @@ def raw_output(weights: np.ndarray, error: np.ndarray) -> np.ndarray:
     return np.asarray(fir_output(weights, x[:n]))
 
 
-def read_run(log_path: Path, segment_ends: np.ndarray) -> RunData:
+def read_run(log_path: Path) -> RunData:
     """The arrays of a logged run that the checks read."""
     run = load_run(log_path)
     y = run["/srarm/measurement"]["volts"]
@@ -123,8 +122,7 @@ def read_run(log_path: Path, segment_ends: np.ndarray) -> RunData:
     raw = None
     if "weights" in ctl and np.ndim(ctl["weights"]) == 2 and "error" in ctl:
         raw = raw_output(np.asarray(ctl["weights"][:n], dtype=float), np.asarray(ctl["error"][:n], dtype=float))
-    return RunData(run.time("/srarm/measurement"), r, y, r - y, run["/srarm/command"]["volts"][:n], raw,
-                   np.asarray(segment_ends, dtype=float))
+    return RunData(run.time("/srarm/measurement"), r, y, r - y, run["/srarm/command"]["volts"][:n], raw)
 
 
 def jumps(d: RunData) -> list[tuple[float, float]]:
@@ -305,7 +303,7 @@ def weights_converge(s: dict[str, Any], _d: RunData) -> Verdict:
 
 
 # --------------------------------------------------------------------------- the experiments
-_RAW_RANGE = "raw θᵀx (before the clamp), outside 3 s after each jump"
+_RAW_RANGE = "raw θᵀx (before the clamp), outside the transient after each jump (3 s, at most half the time to the next)"
 _BAND = "≈ 1 % read as 0.5–2 % of full scale"
 
 EXPERIMENTS: tuple[Experiment, ...] = (
@@ -330,7 +328,7 @@ EXPERIMENTS: tuple[Experiment, ...] = (
     Experiment("lab-sampled-sine", "Bench: sampled sine on the lab arm", "sampled-sine", BENCH, "6.7–6.9", (
         Claim("6.8", "a small variation of the error around zero between the steps", small_steady_state,
               f"|steady-state error| ≤ 2 % of full scale at every step end after {LATE:g} s"),
-        Claim("6.9", "control input within ±10 V", raw_within_range, "raw θᵀx, outside the transient after each step"),
+        Claim("6.9", "control input within ±10 V", raw_within_range, _RAW_RANGE),
     ), zoom=0.3),
     Experiment("lab-square", "Bench: square wave on the lab arm", "square", BENCH, "6.10–6.14", (
         Claim("6.11", "no oscillations in the output", no_oscillations,
@@ -368,10 +366,17 @@ DIFFERENCES = """\
   (figs. 5.6–5.7, 6.8) has no number in the thesis and gets the bound named in its row.
 - "No abrupt changes" and "within ±10 V" are judged on the controller's raw output θᵀx, before
   the clamp and the 50 V/s limiter; the command the DAQ writes meets both by construction.
-- The potentiometer's "±1 % uncertainty" cannot be white noise of that size: σ = 33 mV through the
-  FIR's taps would swing the raw output by hundreds of V/s, against fig. 6.6; the twin's noise is
-  set below the bound fig. 6.6 allows, and the ±1 % is read as the pot's static tolerance, which
-  does not show in e = r − y (the loop regulates what the pot reads).
+- The potentiometer's "±1 % uncertainty" cannot be white noise of that size: through the FIR's
+  taps, noise of σ = 4 mV already takes the raw output's slew to 52 V/s and σ = 10 mV to 110 V/s,
+  against fig. 6.6 (`tools/calibrate_lab_arm.py --noise`); the twin's 2 mV is inside that bound,
+  and the ±1 % is read as the pot's static tolerance, which does not show in e = r − y (the loop
+  regulates what the pot reads).
+- In the twin the square wave's steady-state error falls because the weights grow from θ(0) =
+  randn towards α/(N(1 − γ)) = 2 each (time constant 1/(1 − γ) = 20 s), so the loop stiffens;
+  the thesis states the fall without a cause, so this is the twin's explanation, not the bench's.
+- The chapter-6 results fix ratios, not parts: the stall torque against the link's gravity
+  moment, the link's no-load speed, the back-EMF damping. Another motor, gear and link with the
+  same ratios would pass the same checks; the preset's `[sources]` says which figure bounds which.
 - The sampled sine's "10 seconds per sample" and the time-varying reference's formula are
   readings of the text (see `srarm-twin scenarios`), so those rows depend on them.
 """
@@ -415,8 +420,7 @@ def run_claims(exp: Experiment, *, out: Path, seed: int = 0, duration: float | N
     preset = bench if (bench is not None and exp.preset == BENCH) else exp.preset
     outcome = run_experiment(RunConfig(scenario=exp.scenario, params=preset, seed=seed, duration=duration,
                                        out=out, plots=plots))
-    ends = [seg["t_end"] for seg in outcome.summary.get("steady_state", [])]
-    data = read_run(outcome.log_path, np.asarray(ends))
+    data = read_run(outcome.log_path)
     return outcome, data, [claim.check(outcome.summary, data) for claim in exp.claims]
 
 

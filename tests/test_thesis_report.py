@@ -42,7 +42,7 @@ def _summary(ends, errors) -> dict:
 
 
 def _data(t, r, y, raw=None) -> RunData:
-    return RunData(t, r, y, r - y, np.clip(r - y, -10, 10), raw, np.empty(0))
+    return RunData(t, r, y, r - y, np.clip(r - y, -10, 10), raw)
 
 
 @pytest.mark.parametrize("level,ok", [(0.1, True), (0.06, True), (0.19, True), (0.002, False), (0.3, False)])
@@ -111,7 +111,7 @@ def test_raw_output_recomputed_from_the_log_is_the_controllers(tmp_path):
     # where neither the clamp nor the limiter acted, the command written is the raw output, bit for bit
     out = run_experiment(RunConfig(scenario="square", params="thesis-square", duration=4.0, seed=3, out=tmp_path,
                                    plots=False))
-    d = read_run(out.log_path, np.empty(0))
+    d = read_run(out.log_path)
     prev = np.concatenate([[0.0], d.u[:-1]])
     free = (np.abs(d.raw) < 10.0) & (np.abs(d.raw - prev) <= 50.0 * DT * (1 - 1e-9))
     assert free.sum() > 0.5 * len(free) and (~free).sum() > 20  # both kinds of tick happen
