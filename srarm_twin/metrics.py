@@ -265,6 +265,10 @@ STEADY_WINDOW = 0.1
 TAIL_START = 0.6
 """The "last 40 %" of a run starts at sample int(0.6·n)."""
 
+ADAPTATION = 40.0
+"""s: the AFIR weights' adaptation, two leak time constants 1/(1 − γ) = 20 s at the thesis's γ;
+steady-state figures of the converged controller are scored after it."""
+
 
 def last40(n: int) -> slice:
     """The samples of the last 40 % of a run of n samples: [int(0.6·n), n)."""

@@ -30,8 +30,8 @@ import numpy as np  # noqa: E402
 from controllers.afir import fir_output  # noqa: E402
 
 from .experiment import RunConfig, RunOutcome, run_experiment  # noqa: E402
-from .metrics import (FULL_SCALE, decreasing_trend, find_steps, hysteresis_crossings, last40,  # noqa: E402
-                      rms, slew_rates, step_response)
+from .metrics import (ADAPTATION, FULL_SCALE, decreasing_trend, find_steps, hysteresis_crossings,  # noqa: E402
+                      last40, rms, slew_rates, step_response)
 from .reader import load_run  # noqa: E402
 
 BENCH = "lab-arm"
@@ -39,7 +39,7 @@ BENCH = "lab-arm"
 
 ONE_PERCENT = FULL_SCALE / 100  # V
 NEAR_ONE_PERCENT = (0.5 * ONE_PERCENT, 2.0 * ONE_PERCENT)  # V: "≈ 1 %" read as 0.5–2 % of full scale
-LATE = 40.0  # s: the converged controller (two leak time constants 1/(1 − γ) = 20 s)
+LATE = ADAPTATION  # s: steady states of the converged controller are scored after it
 SETTLE = 3.0  # s after a reference jump (at most half the time to the next) left out as transient
 OVERSHOOT_LIMIT = 5.0  # % of the step: "no oscillations"
 CROSSINGS_LIMIT = 2  # sign changes of e after an edge: one overshoot and its return, no ringing

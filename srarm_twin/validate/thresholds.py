@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from ..metrics import ADAPTATION, STEADY_WINDOW, TAIL_START
 from ..userinput import read_toml, refuse_unknown
 
 
@@ -56,9 +57,9 @@ class Thresholds:
     """
 
     steady_state: float = 0.15
-    steady_window: float = 0.1
+    steady_window: float = STEADY_WINDOW
     rms_last40: float = 0.15
-    transient: float = 40.0
+    transient: float = ADAPTATION
     settling_band: float = 0.05
     settling_time: float = 5.0
     oscillation_amplitude: float = 0.05
@@ -109,7 +110,7 @@ class Thresholds:
 
     def transient_of(self, duration: float) -> float:
         """The adaptation time of a run of `duration` s: transient, at most 60 % of the run."""
-        return min(self.transient, 0.6 * duration)
+        return min(self.transient, TAIL_START * duration)  # the last 40 % is always scored
 
     def to_mapping(self) -> dict[str, Any]:
         return {f.name: (list(v) if isinstance(v := getattr(self, f.name), tuple) else v)
