@@ -23,19 +23,29 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
 
-from hardware import (DAQ, DeviceClock, EStop, OverrunPolicy, RealTimeClock, SafetyLimits, SafetySupervisor,
-                      TuningRequest, open_daq, parse_daq_url, realtime_tuning)
+from hardware import (DAQ, HARDWARE_DEFAULTS, SOFT_LIMITS_FROM_PARAMS, DeviceClock, EStop, OverrunPolicy,
+                      RealTimeClock, SafetyLimits, SafetySupervisor, TuningRequest, open_daq, parse_daq_url,
+                      realtime_tuning, soft_limits_volts)
 from hardware.estop import isatty
 
 from .experiment import RunConfig, RunOutcome, prepare, run_metadata, summarize_log
 from .loop import run_loop
 from .model import build_spec
+from .outputs import refuse_hardware_log
 from .runlog import RunLogger
 
 OVERRIDE_WARNING = """\
 !!! WARNING: --override-interlock: this controller and parameter set have NOT been shown to
 !!! pass `srarm-twin validate`. The run goes ahead on real hardware at your own risk, and the
 !!! override is recorded in the run's log metadata (srarm.hardware.interlock)."""
+
+ALL_LIMITS_OFF_WARNING = """\
+!!! WARNING: every safety supervisor limit is off (slew, soft limits, stuck sensor, sensor
+!!! jumps, watchdog, missed ticks): only the clamp into the DAQ's range and the 0 V at the stop
+!!! remain. Recorded in the run's log metadata (srarm.hardware.warnings)."""
+
+#: the supervisor's limits as `limits_off` names them (the missed-tick policy is one)
+SUPERVISOR_LIMITS = ("slew", "soft_limits", "stuck_ticks", "max_rate", "watchdog", "missed_ticks")
 
 
 @dataclass(frozen=True)
@@ -45,7 +55,8 @@ class HardwareOptions:
     daq: the DAQ URL. validation: the validation.json the interlock checks; override_interlock
     skips the check (loudly, and logged). slew (V/s), soft_limits (sensor volts), stuck_ticks,
     max_rate (V/s), watchdog (s): the supervisor's limits (see hardware.SafetyLimits; None turns
-    one off). policy: when missed ticks stop the run. tuning: real-time tuning to try.
+    one off; defaults hardware.HARDWARE_DEFAULTS; soft limits SOFT_LIMITS_FROM_PARAMS, see
+    `hardware.soft_limits_volts`). policy: when missed ticks stop the run. tuning: real-time tuning to try.
     estop_keys: keys that trigger the e-stop in a terminal (None: none); estop_signals: signals
     that do. spin: the real-time clock's busy-wait before each deadline, s. live: draw the
     live line on `stream` when it is a terminal.
@@ -54,11 +65,11 @@ class HardwareOptions:
     daq: str
     validation: Path | None = None
     override_interlock: bool = False
-    slew: float | None = 50.0
-    soft_limits: tuple[float, float] | None = None
-    stuck_ticks: int | None = 200
-    max_rate: float | None = 2000.0
-    watchdog: float | None = 0.05
+    slew: float | None = float(HARDWARE_DEFAULTS["slew"])
+    soft_limits: tuple[float, float] | str | None = SOFT_LIMITS_FROM_PARAMS
+    stuck_ticks: int | None = int(HARDWARE_DEFAULTS["stuck_ticks"])
+    max_rate: float | None = float(HARDWARE_DEFAULTS["max_rate"])
+    watchdog: float | None = float(HARDWARE_DEFAULTS["watchdog"])
     policy: OverrunPolicy = field(default_factory=OverrunPolicy)
     tuning: TuningRequest = field(default_factory=TuningRequest)
     estop_keys: str | None = "e"
@@ -147,6 +158,15 @@ def check_interlock(options: HardwareOptions, controller_toml: str, params_toml:
             "controller": controller_name, "rate_hz": rate_hz}
 
 
+def limits_off(options: HardwareOptions) -> list[str]:
+    """The supervisor limits `options` turn off (the missed-tick policy counts as one)."""
+    off = [name for name in SUPERVISOR_LIMITS[:-1] if getattr(options, name) is None]
+    p = options.policy
+    if p.max_consecutive is None and (p.window is None or p.max_rate is None):
+        off.append("missed_ticks")
+    return off
+
+
 def hardware_params(config: RunConfig, daq_url: str) -> str:
     """The parameter set (preset or TOML file) of the plant a hardware run drives.
 
@@ -179,13 +199,23 @@ def run_hardware(config: RunConfig, options: HardwareOptions, *, stream: TextIO 
                                 controller_name=prep.controller_name, rate_hz=config.rate,
                                 scenario=prep.scenario.to_mapping(), duration=len(prep.references) * prep.period,
                                 stream=stream)
+    sensor = prep.params.sensor
+    soft_limits = soft_limits_volts(options.soft_limits, prep.params.joint.range, sensor.volts_per_rad,
+                                    sensor.offset, plant=prep.params.name)
+    off = limits_off(options)
+    all_off = off == list(SUPERVISOR_LIMITS)
+    limit_warnings = ["every safety supervisor limit is off: " + ", ".join(off)] if all_off else []
     out = Path(config.out)
-    out.mkdir(parents=True, exist_ok=True)
     log_path = out / "run.mcap"
+    refuse_hardware_log(log_path)
+    out.mkdir(parents=True, exist_ok=True)
     estop = EStop()
     with open_daq(options.daq) as daq:
         if options.override_interlock:
             stream.write(OVERRIDE_WARNING + "\n")
+            stream.flush()
+        if limit_warnings:
+            stream.write(ALL_LIMITS_OFF_WARNING + "\n")
             stream.flush()
         clock = daq.native_clock(prep.period)
         paced = isinstance(clock, DeviceClock)
@@ -195,10 +225,11 @@ def run_hardware(config: RunConfig, options: HardwareOptions, *, stream: TextIO 
             clock.policy = options.policy
         realtime = isinstance(clock, (RealTimeClock, DeviceClock))
         limits = SafetyLimits.for_hardware(
-            daq.output_range, daq.input_range, slew=options.slew, soft_limits=options.soft_limits,
+            daq.output_range, daq.input_range, slew=options.slew, soft_limits=soft_limits,
             stuck_ticks=options.stuck_ticks, max_rate=options.max_rate,
             watchdog=options.watchdog if realtime else None)
-        hardware_meta = {"interlock": interlock, "limits": limits.to_dict(), "clock": type(clock).__name__,
+        hardware_meta = {"interlock": interlock, "limits": limits.to_dict(), "limits_off": off,
+                         "warnings": limit_warnings, "clock": type(clock).__name__,
                          "policy": dataclasses.asdict(options.policy), "estop_keys": options.estop_keys,
                          "estop_signals": [signal.Signals(s).name for s in options.estop_signals],
                          "tuning_requested": dataclasses.asdict(options.tuning)}
