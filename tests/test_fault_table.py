@@ -45,12 +45,13 @@ def untouched(emu: Emulator) -> None:
 @pytest.fixture(scope="module")
 def validations(tmp_path_factory):
     """Real validation records: an empty one (no suite, no variants; it fails), one of the step
-    scenario for 5 s with MIN_VARIANTS variants (it passes), and the empty one hand-edited to
-    say it passed."""
+    scenario for 20 s with MIN_VARIANTS variants (it passes: on lab-arm, calibrated to the
+    thesis's bench, the weights need ~20 s to hold the step within 0.15 V), and the empty one
+    hand-edited to say it passed."""
     root = tmp_path_factory.mktemp("validations")
     quick = ["--preset", "lab-arm", "--workers", "1", "--no-plots"]
     assert main(["validate", *quick, "--suite", "none", "--variants", "0", "--out", str(root / "empty")]) == 1
-    assert main(["validate", *quick, "--suite", "step", "--duration", "5", "--variants", "64",
+    assert main(["validate", *quick, "--suite", "step", "--duration", "20", "--variants", "64",
                  "--sweep-scenario", "step", "--sweep-duration", "0.5", "--out", str(root / "step5")]) == 0
     edited = root / "edited"
     edited.mkdir()
@@ -63,7 +64,7 @@ def validations(tmp_path_factory):
 
 @pytest.mark.parametrize("which, duration, reason", [
     ("empty", "5", "ran no checks (an empty suite and no variants)"),
-    ("step5", "8", "ran scenario 'step' for 5 s, this run is 8 s"),
+    ("step5", "25", "ran scenario 'step' for 20 s, this run is 25 s"),
     ("edited", "5", "was edited after `srarm-twin validate` wrote it"),
 ])
 def test_the_interlock_refuses_on_the_emulator_with_one_line_nothing_written_and_the_device_at_0v(
