@@ -383,6 +383,11 @@ DIFFERENCES = """\
 
 
 # --------------------------------------------------------------------------- running
+def table_cell(text: str) -> str:
+    """text for a Markdown table cell: its | (as in |e|) escaped."""
+    return text.replace("|", "\\|")
+
+
 def _zoom_plot(t: np.ndarray, e: np.ndarray, out: Path, *, half_height: float, title: str) -> Path:
     """The thesis's zoomed error figures (6.5, 6.11, 6.13, 6.17): the error at a scale that shows 1 %."""
     fig, ax = plt.subplots(figsize=(8, 3.2), dpi=110)
@@ -445,8 +450,8 @@ def reproduce_thesis(out: Path, *, seed: int = 0, experiments: tuple[Experiment,
                  "| fig. | the thesis says | read as | the twin gives | |", "|---|---|---|---|---|"]
         for claim, verdict in zip(exp.claims, results):
             verdicts.append(verdict.ok)
-            lines.append(f"| {claim.figure} | {claim.thesis} | {claim.reading} | {verdict.text} | "
-                         f"{'✅' if verdict.ok else '❌'} |")
+            lines.append(f"| {claim.figure} | {table_cell(claim.thesis)} | {table_cell(claim.reading)} | "
+                         f"{table_cell(verdict.text)} | {'✅' if verdict.ok else '❌'} |")
         lines.append("")
         if exp.notes:
             lines += [exp.notes, ""]
@@ -473,4 +478,4 @@ def reproduce_thesis(out: Path, *, seed: int = 0, experiments: tuple[Experiment,
 
 
 __all__ = ["BENCH", "EXPERIMENTS", "Claim", "Experiment", "RunData", "Verdict", "raw_output", "read_run",
-           "reproduce_thesis", "run_claims"]
+           "reproduce_thesis", "run_claims", "table_cell"]

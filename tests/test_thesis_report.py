@@ -16,7 +16,7 @@ import pytest
 from srarm_twin.experiment import RunConfig, run_experiment
 from srarm_twin.thesis import (EXPERIMENTS, RunData, no_oscillations, raw_slew_below_limiter, read_run,
                                reproduce_thesis, run_claims, steady_state_decreasing, steady_state_near_one_percent,
-                               within_tenth_of_a_volt, zoomed_error_near_one_percent)
+                               table_cell, within_tenth_of_a_volt, zoomed_error_near_one_percent)
 
 DT = 1e-3
 
@@ -30,8 +30,11 @@ def test_report_has_a_row_per_claim_and_its_figures(tmp_path):
         assert (tmp_path / exp.key / "overview.png").is_file()
         assert (tmp_path / exp.key / "error_zoom.png").is_file()
         for claim in exp.claims:
-            assert claim.thesis in text and claim.reading in text
-    assert text.count("✅") + text.count("❌") == sum(len(e.claims) for e in chosen)
+            assert table_cell(claim.thesis) in text and table_cell(claim.reading) in text
+    rows = [line for line in text.splitlines() if line.startswith("| ") and line.endswith(("✅ |", "❌ |"))]
+    assert len(rows) == sum(len(e.claims) for e in chosen)
+    assert all(line.replace("\\|", "").count("|") == 6 for line in rows)  # five cells each, no stray |
+    assert text.count("✅") + text.count("❌") == len(rows)
     assert "Where the twin differs" in text
 
 
