@@ -18,8 +18,9 @@ Modes (see `srarm_twin.playback` for the timing rules):
 
 Metrics per signal (`srarm_twin.metrics`): NRMSE fit %, RMSE, max error, lag (twin behind
 real, s); for each reference step, rise time, overshoot, settling time and steady-state error
-of real and twin side by side. The twin's angle is compared as its own sensor reads it (the
-parameters' noise and ADC), like the recorded one; calibration fits the noise-free angle.
+of real and twin side by side. A recorded angle is the sensor's reading in rad (volts /
+volts_per_rad, sensor.offset included); the twin's angle is compared as its own sensor reads
+it (offset, noise, ADC), like for like; calibration fits the noise-free sensor view.
 """
 
 from __future__ import annotations
@@ -40,7 +41,8 @@ from controllers import make_controller
 
 from .metrics import SignalMetrics, signal_metrics, step_table
 from .params import TwinParams
-from .playback import (HeldSignal, Variants, prepare_variants, replay, rerun, rerun_model_timestep, smooth_state,
+from .chain import HeldSignal
+from .playback import (Variants, prepare_variants, replay, rerun, rerun_model_timestep, smooth_state,
                        smooth_velocity, windows)
 from .userinput import did_you_mean
 
@@ -311,27 +313,26 @@ def predict(rec: RecordingLike, params: TwinParams, config: CompareConfig, *,
         ref = HeldSignal(t, np.asarray(rec.reference, dtype=float)[None, :]).at(ticks)[0]
         if not isinstance(vs, Variants):
             vs = prepare_variants(vs, timestep=rerun_model_timestep(period, vs[0].sim.timestep))
+        inputs = {k: HeldSignal(t, np.asarray(v)[None, :]).at(ticks)[0] for k, v in rec.inputs.items()}
         res = rerun(vs, ref, period=period, q0=y[0],
-                    controller=lambda b: make_controller(name, ccfg, dt=period, batch=b), t0=t[0])
+                    controller=lambda b: make_controller(name, ccfg, dt=period, batch=b), t0=t[0], inputs=inputs)
         angle = np.array([np.interp(t, res.time, a) for a in res.angle])
         command = HeldSignal(res.time, res.command).at(t)
-        ch = vs.chain
-        measured_rad = (res.measurement - np.asarray(ch.sensor_offset)[:, None]) / np.asarray(ch.volts_per_rad)[:, None]
-        measured = HeldSignal(res.time, measured_rad).at(t)
+        measured = HeldSignal(res.time, res.measurement / np.asarray(vs.chain.volts_per_rad)[:, None]).at(t)
         out.update(angle=angle, command=command, measured=measured, controller=(name, ccfg), period=period)
     return out
 
 
 def sensor_reading(params: TwinParams, angle: np.ndarray) -> np.ndarray:
     """The angle (n,) rad, sensor frame, as the twin's sensor reports it: noise from the
-    sensor's seeded generator (one draw per sample), ADC, back in rad."""
+    sensor's seeded generator (one draw per sample), ADC, in rad (volts / volts_per_rad, the
+    offset kept as in the recording)."""
     from .chain import SignalChain
 
-    ch = SignalChain(params)
     s = params.sensor
     noise = np.random.default_rng(s.seed).standard_normal(angle.size) if s.noise > 0 else 0.0
-    volts = ch.angle_to_volts(np.asarray(angle, dtype=float) - s.offset / s.volts_per_rad, noise)
-    return (np.asarray(volts) - s.offset) / s.volts_per_rad
+    volts = SignalChain(params).angle_to_volts(np.asarray(angle, dtype=float) - s.offset / s.volts_per_rad, noise)
+    return np.asarray(volts) / s.volts_per_rad
 
 
 def compare(rec: RecordingLike, params: TwinParams, config: CompareConfig = CompareConfig()) -> Comparison:

@@ -69,7 +69,6 @@ import math
 import os
 import queue
 import signal
-import threading
 import time
 from collections.abc import Mapping
 from pathlib import Path
@@ -80,6 +79,7 @@ import numpy as np
 from . import foxglove
 from .logsink import MODES, open_sink
 from .logwriter import FLOAT, LogWriteError
+from .stopsignals import stop_signals_caught
 
 TOPICS = ("/srarm/reference", "/srarm/measurement", "/srarm/command", "/srarm/controller", "/srarm/twin")
 TRANSFORM_TOPIC = "/srarm/transform"
@@ -131,6 +131,20 @@ def _number_schema(shape: tuple[int, ...]) -> dict[str, Any]:
 def _state_schema(layout: list[tuple[str, tuple[int, ...] | None]]) -> dict[str, Any]:
     props = {key: (_number_schema(shape) if shape is not None else {}) for key, shape in layout}
     return {"type": "object", "title": "srarm.ControllerState", "properties": props}
+
+
+def controller_schema(state: Mapping[str, Any]) -> dict[str, Any]:
+    """/srarm/controller's JSON schema for a controller state like this one (numbers and arrays
+    typed by their shapes, anything else left open)."""
+    return _state_schema([(k, _numeric_shape(v)) for k, v in state.items()])
+
+
+def truth_schema(truth: Mapping[str, Any]) -> dict[str, Any]:
+    """/srarm/twin's JSON schema: TWIN_SCHEMA for the twin's {"q", "qdot", "current", "torque"},
+    else one typed by the values' shapes."""
+    if set(truth) == set(TWIN_SCHEMA["properties"]):
+        return TWIN_SCHEMA
+    return _state_schema([(k, _numeric_shape(v)) for k, v in truth.items()]) | {"title": "srarm.TwinTruth"}
 
 
 def _field(shape: tuple[int, ...]) -> bytes:
@@ -187,34 +201,17 @@ def _media_type(name: str, data: str | bytes) -> str:
 
 @contextlib.contextmanager
 def _signals_deferred():
-    """SIGINT and SIGTERM that arrive in the block take effect when it is done, so the stop,
-    the last chunk and the summary are written whole: `stopped` and `close` run after the
-    loop has put its own handlers back, where a signal would otherwise raise
-    KeyboardInterrupt or end the process in the middle. (Main thread only; elsewhere a
-    no-op. Not used per chunk: swapping handlers costs ~0.1 ms, see the module docstring.)"""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
+    """Stop signals (`stopsignals.STOP_SIGNALS`: SIGINT, SIGTERM, SIGHUP, ...) that arrive in
+    the block take effect when it is done, so the stop, the last chunk and the summary are
+    written whole: `stopped` and `close` run after the loop has put its own handlers back,
+    where a signal would otherwise raise or end the process in the middle. (Main thread only;
+    elsewhere a no-op. Not used per chunk: swapping handlers costs ~0.1 ms, see the module
+    docstring.)"""
     caught: list[int] = []
-    previous: dict[int, Any] = {}
-    try:
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            previous[sig] = signal.signal(sig, lambda signum, _frame: caught.append(signum))
-    except BaseException:  # a signal handled just now: nothing was touched yet
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
-        raise
-    try:
+    with stop_signals_caught(lambda signum, _frame: caught.append(signum)):
         yield
-    finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
-        for sig in caught[:1]:  # now act on it as the handler in place would have
-            handler = previous[sig]
-            if callable(handler):
-                handler(sig, None)
-            elif handler == signal.SIG_DFL:
-                os.kill(os.getpid(), sig)
+    for sig in caught[:1]:  # now act on it as the handler in place would have
+        signal.raise_signal(sig)
 
 
 def default_writer_mode() -> str:
@@ -329,14 +326,13 @@ class RunLogger:
         blocks: list[tuple[int, bytes | None, tuple[str, ...]]] = [
             (ch[topic], b'{"volts":' + _field(shapes[name]) + b"}", (name,))
             for topic, name in zip(TOPICS[:3], ("reference", "measurement", "command"))]
-        self._channel("/srarm/controller", _state_schema(state_layout))
+        self._channel("/srarm/controller", controller_schema(state))
         if text_state:  # a state with text in it: this topic is JSON-encoded message by message
             blocks.append((ch["/srarm/controller"], None, ("json",)))
         elif numeric_state:
             blocks.append((ch["/srarm/controller"], _template(numeric_state), tuple("s." + k for k, _ in numeric_state)))
         if truth_layout is not None:
-            self._channel("/srarm/twin", TWIN_SCHEMA if {k for k, _ in truth_layout} == set(TWIN_SCHEMA["properties"])
-                          else _state_schema(truth_layout) | {"title": "srarm.TwinTruth"})
+            self._channel("/srarm/twin", truth_schema(truth))
             if truth_layout:
                 blocks.append((ch["/srarm/twin"], _template(truth_layout), tuple("t." + k for k, _ in truth_layout)))
         transforms: list[tuple[int, bytes, str, float | None, float | None]] = []

@@ -33,6 +33,7 @@ from .experiment import RunConfig, RunOutcome, run_experiment  # noqa: E402
 from .metrics import (ADAPTATION, FULL_SCALE, decreasing_trend, find_steps, hysteresis_crossings,  # noqa: E402
                       last40, rms, slew_rates, step_response)
 from .reader import load_run  # noqa: E402
+from .stopsignals import RunInterrupted  # noqa: E402
 
 BENCH = "lab-arm"
 """The preset chapter 6 runs on unless reproduce_thesis is given another bench."""
@@ -421,10 +422,16 @@ def _keyframes(log_path: Path, out: Path) -> list[Path]:
 
 def run_claims(exp: Experiment, *, out: Path, seed: int = 0, duration: float | None = None,
                bench: str | None = None, plots: bool = True) -> tuple[RunOutcome, RunData, list[Verdict]]:
-    """Run one experiment under out (bench replaces the BENCH preset) and judge its claims."""
+    """Run one experiment under out (bench replaces the BENCH preset) and judge its claims.
+
+    Raises RunInterrupted when a stop signal ended the run, RuntimeError when it stopped early."""
     preset = bench if (bench is not None and exp.preset == BENCH) else exp.preset
     outcome = run_experiment(RunConfig(scenario=exp.scenario, params=preset, seed=seed, duration=duration,
                                        out=out, plots=plots))
+    if outcome.result.signum:   # a stop signal ends the whole reproduction, not one experiment
+        raise RunInterrupted(outcome.result.signum)
+    if not outcome.result.completed:
+        raise RuntimeError(f"{exp.key} stopped early: {outcome.result.detail}; see {outcome.out / 'summary.json'}")
     data = read_run(outcome.log_path)
     return outcome, data, [claim.check(outcome.summary, data) for claim in exp.claims]
 

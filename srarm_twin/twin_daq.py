@@ -14,21 +14,27 @@ from collections.abc import Mapping
 import numpy as np
 import numpy.typing as npt
 
-from hardware import Clock, DAQ, ParsedURL, VoltageRange, register_daq_scheme
+from hardware import Clock, DAQ, DAQError, ParsedURL, VoltageRange, register_daq_scheme
 
 from .params import TwinParams, load_params
 from .twin import BatchTwin, Twin
 
 
 class TwinDAQ(DAQ):
-    """A DAQ whose bench is a `Twin` (or a `BatchTwin`: then volts are (B,) arrays)."""
+    """A DAQ whose bench is a `Twin` (or a `BatchTwin`: then volts are (B,) arrays).
 
-    def __init__(self, twin: Twin | BatchTwin, *, url: str = "twin://") -> None:
+    truth: "full" (ground_truth is `twin.truth()`: angle, velocity, current, torque) or "angle"
+    ({"q": the link angle, rad}: no forward dynamics, cheap enough for every batched tick)."""
+
+    def __init__(self, twin: Twin | BatchTwin, *, url: str = "twin://", truth: str = "full") -> None:
+        if truth not in ("full", "angle"):
+            raise ValueError(f"truth must be 'full' or 'angle', got {truth!r}")
         self.twin = twin
         self.url = url
-        full_scale = twin.params.daq.range if isinstance(twin, Twin) else twin.variants[0].daq.range
-        self.input_range = VoltageRange(-full_scale, full_scale)
-        self.output_range = VoltageRange(-full_scale, full_scale)
+        self._angle_only = truth == "angle"
+        daq = twin.params.daq if isinstance(twin, Twin) else twin.variants[0].daq
+        self.input_range = VoltageRange(-daq.adc_full_scale, daq.adc_full_scale)
+        self.output_range = VoltageRange(-daq.dac_full_scale, daq.dac_full_scale)
 
     def _read(self) -> float | np.ndarray:
         return self.twin.measure()
@@ -37,7 +43,7 @@ class TwinDAQ(DAQ):
         self.twin.apply_command(volts)
 
     def ground_truth(self) -> Mapping[str, float | np.ndarray]:
-        return self.twin.truth()
+        return {"q": self.twin.angle} if self._angle_only else self.twin.truth()
 
     def native_clock(self, period: float) -> Clock:
         return LockstepClock(self.twin, period)
@@ -78,7 +84,9 @@ def open_twin_daq(params: TwinParams | str, period: float, *, batch: list[TwinPa
 
 def _from_url(url: ParsedURL) -> TwinDAQ:
     """twin://PRESET[?rate=HZ] or twin:///path/params.toml; the rate defaults to 1 kHz."""
-    rate = float(url.option("rate", "1000"))
+    rate = url.number("rate", 1000.0)
+    if not rate > 0:
+        raise DAQError(f"{url.text!r}: option rate must be > 0 Hz, got {rate!r}")
     return open_twin_daq(url.target or "lab-arm", 1.0 / rate)
 
 

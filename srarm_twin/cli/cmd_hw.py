@@ -13,8 +13,10 @@ from hardware import (HARDWARE_DEFAULTS, SOFT_LIMIT_FRACTION, SOFT_LIMITS_FROM_P
                       measure_lateness, realtime_tuning)
 
 from ..hw import HardwareOptions, run_hardware
+from ..live import add_live_options, live_from_args, live_summary_line
 from ..scenarios import LIMITS_HELP, check_duration, check_rate, tick_count
-from .cmd_run import MAX_TAPS, add_run_options, config_from_args
+from . import EXIT_CODES, run_status
+from .cmd_run import COMMAND_POLICY, MAX_TAPS, add_run_options, config_from_args, warn_clamped
 
 POLICY = OverrunPolicy()   # the missed-tick defaults
 
@@ -44,9 +46,11 @@ The supervisor clamps the command to the DAQ's range and its slew to --slew, and
 run with the output at 0 V on: a reading beyond --soft-limits, a reading that is NaN, out of
 range, stuck at a rail (--stuck-ticks) or jumps faster than --max-rate, no measurement for
 --watchdog s, too many missed ticks (--max-consecutive-misses, --miss-window/--max-miss-rate),
-a lost link, the device's watchdog or sensor fault, SIGINT/SIGTERM, or the e-stop (a key, SIGUSR1,
-SIGQUIT).
-Every trip and missed tick is logged on /srarm/event. Each limit takes 'off' (or 'none');
+a link losing more than --max-loss-rate of its frames (either way) over --loss-window ticks,
+a lost link, the device's watchdog or sensor fault, the e-stop (a key, SIGUSR1, SIGQUIT), or
+any other signal that would end the process (SIGHUP: the terminal closed, SIGTERM, SIGINT, ...).
+Every trip and missed tick is logged on /srarm/event; summary.json says how the run ended
+and whether the device confirmed the 0 V. Each limit takes 'off' (or 'none');
 turning every one off is allowed, with a loud warning on stderr and in the log's metadata.
 A negative --soft-limits is written --soft-limits=-8,8 or --soft-limits -8,8.
 
@@ -54,7 +58,9 @@ An existing, non-empty --out is refused unless --force; a folder holding a hardw
 never overwritten, even with --force: the run then goes to OUT-2, OUT-3, ... and says so.
 
 Input limits, as `run`'s: {limits}; a reference within the sensor's and the DAQ's range;
-AFIR at most {taps} taps.""".format(limits=LIMITS_HELP, taps=MAX_TAPS)
+AFIR at most {taps} taps.
+
+""".format(limits=LIMITS_HELP, taps=MAX_TAPS) + COMMAND_POLICY + "\n\n" + EXIT_CODES
 
 
 OFF = ("off", "none")
@@ -152,12 +158,18 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help=f"ticks of the sliding window for --max-miss-rate (default {POLICY.window})")
     s.add_argument("--max-miss-rate", type=_off_or(float, "fraction"), default=POLICY.max_rate, metavar="R",
                    help=f"stop when more than R of the window's ticks were missed (default {POLICY.max_rate:g})")
+    s.add_argument("--max-loss-rate", type=_off_or(float, "fraction"), default=d["max_loss_rate"], metavar="R",
+                   help="stop when more than R of the link's frames (either way) of the last --loss-window "
+                        f"ticks were lost (serial://; default {d['max_loss_rate']:g})")
+    s.add_argument("--loss-window", type=int, default=d["loss_window"], metavar="W",
+                   help=f"ticks of the sliding window for --max-loss-rate (default {d['loss_window']})")
     s.add_argument("--estop-keys", default="e", metavar="KEYS",
                    help="keys that trigger the e-stop in a terminal (default 'e'; '' for none)")
     s.add_argument("--no-live", action="store_true", help="no live status line")
     s.add_argument("--spin", type=float, default=2e-4, metavar="S",
                    help="software clock only: busy-wait this long before each deadline (default 0.0002)")
     add_tuning_options(p)
+    add_live_options(p)
     p._negative_number_matcher = NEGATIVE_VALUE   # argparse's own hook (a parser attribute since 2.7)
     p.set_defaults(func=run)
 
@@ -174,15 +186,17 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    live = live_from_args(args)       # refused before the output folder is claimed
     config = config_from_args(args)   # --out as claimed: a hardware log is never overwritten
     options = HardwareOptions(
         daq=args.daq, validation=args.validation, override_interlock=args.override_interlock, slew=args.slew,
         soft_limits=args.soft_limits, stuck_ticks=args.stuck_ticks, max_rate=args.max_rate, watchdog=args.watchdog,
+        max_loss_rate=args.max_loss_rate, loss_window=args.loss_window,
         policy=OverrunPolicy(max_consecutive=args.max_consecutive_misses, window=args.miss_window,
                              max_rate=args.max_miss_rate),
         tuning=tuning_from_args(args), estop_keys=args.estop_keys or None,
         estop_signals=(signal.SIGUSR1, signal.SIGQUIT), spin=args.spin, live=not args.no_live)
-    outcome = run_hardware(config, options)
+    outcome = run_hardware(config, options, live=live)
     s, hw = outcome.summary, outcome.hardware
     print(f"{s['scenario']} on {args.daq} with {s['controller']}: {outcome.result.ticks} ticks in "
           f"{outcome.result.wall_time:.2f} s wall ({outcome.result.reason}); interlock {s['hardware']['interlock']}")
@@ -193,14 +207,15 @@ def run(args: argparse.Namespace) -> int:
           f"{hw['supervisor']['clamped']} clamped, {hw['supervisor']['slew_limited']} slew-limited")
     if "link" in hw:
         link = hw["link"]
-        print(f"  link: {link['frames']} frames, {link['lost']} lost, {link['bad_frames']} rejected; "
-              f"command latency (ticks: count) {link['command_latency_ticks']}")
+        print(f"  link: {link['frames']} frames, {link['lost']} lost, {link['bad_frames']} rejected; the device "
+              f"saw {link['device_rx_errors']} bad or lost; command latency (ticks: count) "
+              f"{link['command_latency_ticks']}")
+    if "live" in s:
+        print(f"  {live_summary_line(s['live'])}")
     print(f"  wrote {outcome.log_path}, {outcome.out / 'summary.json'}"
           + (f", {len(outcome.plots)} plots" if outcome.plots else ""))
-    if not outcome.result.completed:
-        print(f"  STOPPED: {outcome.result.detail}; the output is at 0 V")
-        return 1
-    return 0
+    warn_clamped("hw run", s)
+    return run_status("hw run", outcome.result, debug=args.debug)
 
 
 def lateness(args: argparse.Namespace) -> int:
