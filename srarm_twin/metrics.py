@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -329,35 +330,40 @@ def hysteresis_cycles(x: np.ndarray, h: float) -> np.ndarray:
     return hysteresis_crossings(x, h) / 2.0
 
 
-def slew_rates(t: np.ndarray, u: np.ndarray, period: float, *, previous: np.ndarray | None = None) -> np.ndarray:
-    """|Δu/Δt| of each sample, V/s: u[k] against previous[k − 1] (default: u itself; the
-    first against the 0 V safe state one period before), over the time between them.
+def slew_rates(t: np.ndarray, u: np.ndarray, period: float, *, previous: tuple[float, Any] | None = None,
+               against: np.ndarray | None = None) -> np.ndarray:
+    """|Δu/Δt| of each sample, V/s: u[k] against the command before it, over the time between them.
 
-    Time differences within 1e-6 of a whole number of periods count as exactly that many
-    periods (the log's times are whole ticks), so a gap of skipped ticks spreads the change
-    over the gap and a gapless log gives |Δu| / period. t: (n,) s, strictly increasing; u
-    and previous: (n,) or (n, B) V. Returns u's shape."""
+    The command before u[k] is against[k − 1] (default: u itself); before the first sample it
+    is previous = (time s, command) of the sample before t[0] (a later part of a run), else the
+    0 V safe state one period before. Time differences within 1e-6 of a whole number of
+    periods count as exactly that many periods (the log's times are whole ticks), so a gap of
+    skipped ticks spreads the change over the gap and a gapless log gives |Δu| / period.
+    t: (n,) s, strictly increasing; u, against: (n,) or (n, B) V. Returns u's shape."""
     t, u = np.asarray(t, dtype=float), np.asarray(u, dtype=float)
     if t.shape != u.shape[:1]:
         raise ValueError(f"max_slew: t must have one time per command, got shape {t.shape} for {u.shape[0]} commands")
-    dt = np.diff(t, prepend=t[0] - period) if len(t) else t
+    t_before, u_before = (t[0] - period if len(t) else 0.0, np.zeros(u.shape[1:])) if previous is None else previous
+    dt = np.diff(t, prepend=t_before)
     if not np.all(dt > 0):
         k = int(np.argmin(dt > 0))
         raise ValueError(f"max_slew: times must increase, got t[{k}] = {t[k]!r} after {t[k] - dt[k]!r}")
     steps = dt / period
     whole = np.rint(steps)
     dt = np.where((whole >= 1) & (np.abs(steps - whole) <= 1e-6 * whole), whole * period, dt)
-    before = u if previous is None else np.asarray(previous, dtype=float)
-    du = u - np.concatenate([np.zeros((1,) + u.shape[1:]), before[:-1]])
+    before = u if against is None else np.asarray(against, dtype=float)
+    first = np.reshape(np.asarray(u_before, dtype=float), (1,) + u.shape[1:])
+    du = u - np.concatenate([first, before[:-1]])
     return np.abs(du) / dt.reshape((-1,) + (1,) * (u.ndim - 1))
 
 
-def max_slew(t: np.ndarray, u: np.ndarray, period: float) -> float:
-    """max `slew_rates`, V/s (over a batch too); nan for no samples."""
+def max_slew(t: np.ndarray, u: np.ndarray, period: float, previous: tuple[float, Any] | None = None) -> float:
+    """max `slew_rates` (over a batch too), V/s; nan for no samples. previous: (time s,
+    command) of the sample before t[0], for the later parts of a run given part by part."""
     u = np.asarray(u, dtype=float)
     if not len(u):
         return float("nan")
-    return float(np.max(slew_rates(t, u, period)))
+    return float(np.max(slew_rates(t, u, period, previous=previous)))
 
 
 @dataclass(frozen=True)

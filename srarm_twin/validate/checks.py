@@ -181,7 +181,7 @@ def measure(run: BatchRun, scenario: Scenario, th: Thresholds, limits: Limits) -
     figs["command_range"] = Figure(absraw.max(axis=0, initial=0.0), limits.command_range, "<=", "V",
                                    [t_of(i) for i in _argmax0(absraw)])
     t = np.arange(k) * dt
-    slew = slew_rates(t, raw, dt, previous=u)  # the raw command against the one written before it
+    slew = slew_rates(t, raw, dt, against=u)  # the raw command against the one written before it
     figs["slew"] = Figure(slew.max(axis=0, initial=0.0), limits.slew * (1 + 1e-9), "<=", "V/s",
                           [t_of(i) for i in _argmax0(slew)])
 
