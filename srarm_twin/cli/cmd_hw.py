@@ -7,16 +7,20 @@ import json
 import math
 import re
 import signal
+import sys
+from contextlib import nullcontext
 from pathlib import Path
 
 from hardware import (HARDWARE_DEFAULTS, SOFT_LIMIT_FRACTION, SOFT_LIMITS_FROM_PARAMS, OverrunPolicy, TuningRequest,
                       measure_lateness, realtime_tuning)
+from hardware.estop import isatty
 
 from ..hw import HardwareOptions, run_hardware
 from ..live import add_live_options, live_from_args, live_summary_line
-from ..scenarios import LIMITS_HELP, check_duration, check_rate, tick_count
+from ..scenarios import LIMITS_HELP, check_duration, check_rate, scenario, tick_count
 from . import EXIT_CODES, run_status
 from .cmd_run import COMMAND_POLICY, MAX_TAPS, add_run_options, config_from_args, warn_clamped
+from .progress import tick_progress
 
 POLICY = OverrunPolicy()   # the missed-tick defaults
 
@@ -31,6 +35,8 @@ DAQ URLs:
                                        level shifter is wired: see ao_gain/ao_offset)
   nidaqmx://Dev1/ai0,ao0               NI-DAQmx, hardware-timed single point
   twin://lab-arm                       the twin itself (lockstep, a dry run)
+  twin://mystery?seed=N                a bench to practise on: lab-arm with undisclosed parameters
+                                       (no ground truth; name the plant: --preset lab-arm)
 Options of each are in hardware/README.md.
 
 --params FILE or --preset NAME is required: the parameter set of the plant on this bench
@@ -196,7 +202,13 @@ def run(args: argparse.Namespace) -> int:
                              max_rate=args.max_miss_rate),
         tuning=tuning_from_args(args), estop_keys=args.estop_keys or None,
         estop_signals=(signal.SIGUSR1, signal.SIGQUIT), spin=args.spin, live=not args.no_live)
-    outcome = run_hardware(config, options, live=live)
+    period = 1.0 / config.rate
+    ticks = tick_count(config.duration or scenario(config.scenario).duration, period)
+    live_line = options.live and isatty(sys.stderr)   # it shows the run's time itself
+    with nullcontext() if live_line else tick_progress(ticks, "hw run", period=period, unit="s") as progress:
+        outcome = run_hardware(config, options, live=live, progress=progress)
+        if progress is not None:
+            progress(outcome.result.ticks, ticks)   # the loop reports every 1000 ticks: the last few
     s, hw = outcome.summary, outcome.hardware
     print(f"{s['scenario']} on {args.daq} with {s['controller']}: {outcome.result.ticks} ticks in "
           f"{outcome.result.wall_time:.2f} s wall ({outcome.result.reason}); interlock {s['hardware']['interlock']}")
@@ -215,7 +227,13 @@ def run(args: argparse.Namespace) -> int:
     print(f"  wrote {outcome.log_path}, {outcome.out / 'summary.json'}"
           + (f", {len(outcome.plots)} plots" if outcome.plots else ""))
     warn_clamped("hw run", s)
-    return run_status("hw run", outcome.result, debug=args.debug)
+    status = run_status("hw run", outcome.result, debug=args.debug)
+    if not outcome.result.completed and clock["missed"] and "ticks missed" in outcome.result.detail:
+        print(f"srarm-twin hw run: the clock missed deadlines: this machine did not keep {args.rate:g} Hz (a loaded "
+              "CPU, or an emulator sharing it; `srarm-twin hw lateness` measures it, --fifo PRIO and --cpu N help). "
+              "A dry run on the emulator tolerates more with a higher --max-miss-rate and --max-consecutive-misses; "
+              "twin://PRESET never misses (lockstep)", file=sys.stderr)
+    return status
 
 
 def lateness(args: argparse.Namespace) -> int:

@@ -14,7 +14,7 @@ from ..live import LiveOptions, add_live_options, live_from_args, live_summary_l
 from ..outputs import add_force_option, claim_folder, claimed
 from ..scenarios import LIMITS_HELP, scenario, tick_count
 from . import EXIT_CODES, run_status
-from .progress import tick_progress
+from .progress import job_progress, tick_progress
 
 COMMAND_POLICY = (f"Commands (twin and hardware alike): a NaN, infinite or absurd command (beyond "
                   f"±{SafetyLimits.command_bound:g} V) stops\nthe run at 0 V (exit 3); a finite one beyond the "
@@ -87,6 +87,7 @@ def execute(config: RunConfig, *, command: str = "run", debug: bool = False, liv
     n = tick_count(config.duration or sc.duration, period)
     with tick_progress(n, f"{sc.name}", period=period) as progress:
         outcome = run_experiment(config, progress=progress, live=live)
+        progress(outcome.result.ticks, n)   # the loop reports every 1000 ticks: the last few
     s = outcome.summary
     print(f"{sc.name} on {s['preset']} with {s['controller']}: {outcome.result.ticks} ticks "
           f"in {outcome.result.wall_time:.2f} s wall ({outcome.result.reason})")
@@ -128,9 +129,10 @@ def run(args: argparse.Namespace) -> int:
     config = config_from_args(args)
     status = execute(config, debug=args.debug, live=live)
     if getattr(args, "video", False):
-        import sys
-
         from ..render import render_run
 
-        print(f"  wrote {render_run(config.out / 'run.mcap', config.out / 'run.mp4', progress=sys.stderr.isatty())}")
+        with job_progress(None, "render run.mp4", unit="frames") as frames:
+            video = render_run(config.out / "run.mcap", config.out / "run.mp4",
+                               progress=lambda done, total: frames(done, total))
+        print(f"  wrote {video}")
     return status

@@ -7,6 +7,7 @@ from pathlib import Path
 
 from ..outputs import add_force_option, claim_folder, claimed
 from ..thesis import EXPERIMENTS, reproduce_thesis
+from .progress import stage_printer
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -32,6 +33,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     chosen = tuple(e for e in EXPERIMENTS if not args.only or e.key in args.only)
     out = claimed(claim_folder(args.out, force=args.force))
-    report = reproduce_thesis(out, seed=args.seed, experiments=chosen, frames=not args.no_frames, bench=args.bench)
+    say, started = stage_printer("thesis"), iter(range(1, len(chosen) + 1))
+    report = reproduce_thesis(out, seed=args.seed, experiments=chosen, frames=not args.no_frames, bench=args.bench,
+                              progress=lambda message: say(f"[{next(started, len(chosen))}/{len(chosen)}] {message}"))
     print(f"wrote {report}")
     return 0
