@@ -114,8 +114,9 @@ def test_bench_day_block_parses_into_the_steps() -> None:
         outs = {args[i + 1] for i, a in enumerate(args[:-1]) if a in ("--out", "-o")}
         read = [a for a in args[2:] if a.endswith((".mcap", ".json", ".toml")) and a not in outs]
         for path in read:
-            assert path in written or any(path.startswith(w + "/") for w in written), (
-                f"{c!r} reads {path}, which no earlier command of the block writes")
+            shipped = not path.startswith("runs/") and (ROOT / path).is_file()  # a file of the repository
+            assert shipped or path in written or any(path.startswith(w + "/") for w in written), (
+                f"{c!r} reads {path}, which no earlier command of the block writes and the repository does not hold")
         written |= outs
 
 
