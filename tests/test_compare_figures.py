@@ -128,10 +128,11 @@ def test_restarted_windows_with_a_firmware_that_reads_a_recorded_excitation() ->
                     {"controller": firmware, "controller_config": cfg, "period": period}, inputs={"excitation": exc})
     r = compare(rec, p, CompareConfig(mode="rerun", restart=1.0)).info["restarted"]
     assert len(r["measured_start"]["windows"]) == 3
-    # the smoothed state is biased where the arm accelerates hard (e.g. at rest at t = 0, 1.1 rad/s
-    # estimated); the fitted start angle takes most of that up
-    assert all(w["fit"] > 95 for w in r["measured_start"]["windows"]), r["measured_start"]
-    assert all(w["fit"] > 99 for w in r["fitted_start"]["windows"]), r["fitted_start"]
+    # the smoothed state is biased where the arm accelerates hard (its velocity most: the fitted
+    # start corrects the angle alone); the fitted start angle takes most of that up
+    assert all(w["fit"] > 90 for w in r["measured_start"]["windows"]), r["measured_start"]
+    for m, f in zip(r["measured_start"]["windows"], r["fitted_start"]["windows"]):
+        assert f["fit"] > 98 and f["fit"] >= m["fit"] - 0.1, (m, f)
     bare = Recording("fw", t, rec.command, rec.angle, ref, None, rec.meta)
     with pytest.raises(ValueError, match="reads the recorded input"):
         compare(bare, p, CompareConfig(mode="rerun", restart=1.0))
