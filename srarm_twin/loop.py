@@ -133,7 +133,9 @@ def run_loop(
             daq.safe_state()  # 0 V before enabling
             clock.start()
             while k < n:
-                irq.wait()
+                irq.waiting = True  # irq.wait() inlined: about to block in the device's read
+                if irq.pending:
+                    raise RunInterrupted(irq.pending)
                 y = read()
                 irq.waiting = False
                 check(k, y)
@@ -143,7 +145,9 @@ def run_loop(
                 if recorder is not None:
                     recorder.record(k, r, y, u, controller.state, truth())
                 done = k + 1  # tick k is complete even if the clock raises (a timing trip) below
-                irq.wait()
+                irq.waiting = True  # and in the clock's wait
+                if irq.pending:
+                    raise RunInterrupted(irq.pending)
                 k = clock.tick()
                 irq.waiting = False
                 if progress is not None and k % progress_every == 0:

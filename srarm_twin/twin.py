@@ -187,7 +187,8 @@ class Twin:
     def measure(self) -> float:
         """The potentiometer reading at this instant, volts (after conditioning and ADC)."""
         noise = self._rng.standard_normal() if self._noisy else 0.0
-        return self.chain.angle_to_volts(self.angle, noise)
+        angle = float(self.data.qpos[self._qadr]) if self._rigid else self.angle
+        return self.chain.angle_to_volts(angle, noise)
 
     def advance(self, periods: int = 1) -> None:
         """Step physics by whole control periods with the command held.
@@ -250,16 +251,17 @@ class Twin:
             mujoco.mj_forward(m, d)
             self._fresh = True
         layout = self._layout
+        motor_dof = layout.motor_dof
+        qvel = d.qvel
         if layout.current_act >= 0:
             current = float(d.act[layout.current_act])
         else:
-            current = self._law.current(float(d.ctrl[0]), float(d.qvel[layout.motor_dof]))
-        return {
-            "q": self.angle,
-            "qdot": self.velocity,
-            "current": current,
-            "torque": float(d.qfrc_actuator[layout.motor_dof]),
-        }
+            current = self._law.current(float(d.ctrl[0]), float(qvel[motor_dof]))
+        if self._rigid:  # the angle and velocity properties, inlined (this runs every logged tick)
+            q, qdot = float(d.qpos[self._qadr]), float(qvel[self._dadr])
+        else:
+            q, qdot = self.angle, self.velocity
+        return {"q": q, "qdot": qdot, "current": current, "torque": float(d.qfrc_actuator[motor_dof])}
 
 
 class BatchTwin:

@@ -36,6 +36,18 @@ class TwinDAQ(DAQ):
         self.input_range = VoltageRange(-full_scale, full_scale)
         self.output_range = VoltageRange(-full_scale, full_scale)
 
+    def read(self) -> float | np.ndarray:
+        """The DAQ contract's read (refused after close), one call to the twin per tick."""
+        if self._closed:
+            self._check_open()
+        return self.twin.measure()
+
+    def write(self, volts: npt.ArrayLike) -> None:
+        """The DAQ contract's write (refused after close), one call to the twin per tick."""
+        if self._closed:
+            self._check_open()
+        self.twin.apply_command(volts)
+
     def _read(self) -> float | np.ndarray:
         return self.twin.measure()
 
@@ -66,9 +78,10 @@ class LockstepClock(Clock):
                 f"({twin.control_period:g} s)"
             )
         self.twin = twin
+        self._advance = twin.advance
 
     def tick(self) -> int:
-        self.twin.advance()
+        self._advance()
         self._k += 1
         self.stats.ticks += 1
         return self._k
