@@ -10,6 +10,7 @@ from srarm_twin.bench import GROUPS
 from srarm_twin.cli import main
 
 
+@pytest.mark.slow  # the whole quick benchmark, every group
 def test_bench_quick_json(capsys):
     assert main(["bench", "--quick", "--json"]) == 0
     report = json.loads(capsys.readouterr().out)

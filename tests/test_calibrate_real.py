@@ -45,6 +45,7 @@ def gkeiel():
     return root, start, result
 
 
+@pytest.mark.slow  # the module's gkeiel calibration takes minutes
 def test_gkeiel_calibration_improves_its_training_fits(gkeiel) -> None:
     _, _, result = gkeiel
     for r in result.recordings:
@@ -55,6 +56,7 @@ def test_gkeiel_calibration_improves_its_training_fits(gkeiel) -> None:
     assert result.identifiable["amplifier.gain"] and result.identifiable["amplifier.gain_negative"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(GKEIEL_HELD_OUT))
 def test_gkeiel_held_out_prediction(gkeiel, name) -> None:
     root, start, result = gkeiel

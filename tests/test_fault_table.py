@@ -168,6 +168,7 @@ def test_an_earlier_run_is_never_overwritten_silently(tmp_path, capsys):
     assert len(load_run(out / "run.mcap")["/srarm/measurement"]["volts"]) == 200
 
 
+@pytest.mark.realtime
 def test_a_hardware_log_is_never_overwritten_even_with_force(tmp_path, capsys):
     """A recording made on the (emulated) bench: `hw run --force` and `run --force` into its
     folder each write to the next numbered folder and say so; the recording stays byte for byte."""

@@ -74,7 +74,8 @@ def _nidaqmx() -> Iterator[Bench]:
 BACKENDS = {"twin": _twin, "emulator": _emulator, "comedi": _comedi, "nidaqmx": _nidaqmx}
 
 
-@pytest.fixture(params=list(BACKENDS))
+@pytest.fixture(params=[pytest.param(name, marks=pytest.mark.realtime) if name == "emulator" else name
+                        for name in BACKENDS])
 def bench(request) -> Iterator[Bench]:
     yield from BACKENDS[request.param]()
 

@@ -53,6 +53,7 @@ class Const:
         return self.value
 
 
+@pytest.mark.realtime
 def test_with_dropped_frames_and_bit_flips_no_corrupt_frame_is_accepted_and_every_loss_counted():
     spec = FaultSpec(drop=0.02, flip=0.02, rx_drop=0.02, rx_flip=0.02)
     with Emulator(LAB, faults=spec, seed=3, keep_frames=True) as emu:
@@ -82,6 +83,7 @@ def test_with_dropped_frames_and_bit_flips_no_corrupt_frame_is_accepted_and_ever
     assert emu.device.stats.rx_bad + emu.device.stats.rx_lost > 0 and device_rx_errors > 0
 
 
+@pytest.mark.realtime
 def test_a_burst_of_lost_frames_stops_the_run_safely_and_the_log_says_why(tmp_path):
     with Emulator(LAB, faults=FaultSpec(drop=0.02, burst=(0.8, 6)), seed=1, fault_clock="start") as emu:
         emu.start()
@@ -104,6 +106,7 @@ def test_a_burst_of_lost_frames_stops_the_run_safely_and_the_log_says_why(tmp_pa
     assert json.loads(run.metadata["srarm"]["hardware"])["interlock"]["status"] == "OVERRIDDEN"
 
 
+@pytest.mark.realtime
 def test_unplugging_ends_the_run_with_zero_volts_a_clear_message_and_a_complete_log(tmp_path):
     emu = Emulator(LAB, faults=FaultSpec(unplug=1.2), fault_clock="start")
     emu.start()
@@ -128,6 +131,7 @@ def test_unplugging_ends_the_run_with_zero_volts_a_clear_message_and_a_complete_
     assert stop[-1]["tick"] == last_tick + 1 + skipped, (stop[-1], last_tick, skipped)
 
 
+@pytest.mark.realtime
 def test_a_stalled_device_trips_the_host_watchdog(tmp_path):
     """A 150 ms stall 0.8 s into the run: the host's 50 ms timeout trips, and the device, back
     well inside the host's 200 ms confirm window, confirms the 0 V it is then sent. (The device
@@ -142,6 +146,7 @@ def test_a_stalled_device_trips_the_host_watchdog(tmp_path):
     assert output == 0.0 and out.summary["stop"]["ticks"] < 1500
 
 
+@pytest.mark.realtime
 def test_a_disconnected_sensor_makes_the_device_report_a_sensor_fault(tmp_path):
     """The emulator's "disconnect" (an open wiper at the positive rail) 0.6 s into the run: the
     device flags SENSOR_FAULT after SENSOR_FAULT_SAMPLES samples at the rail and puts 0 V out
@@ -212,6 +217,7 @@ def _fit(y: np.ndarray, ref: np.ndarray) -> float:
     return 100 * (1 - np.linalg.norm(y - ref) / np.linalg.norm(ref - ref.mean()))
 
 
+@pytest.mark.realtime
 def test_afir_through_the_emulator_tracks_like_the_twin(tmp_path, capsys):
     """The issue's bar: the angle of a 3 s AFIR square-wave run through the emulator fits the
     direct twin run at >= 98 %. That holds for a clean run (no tick missed by the host, no
@@ -271,6 +277,7 @@ def test_fault_specs_parse_and_refuse_typos():
         FaultSpec.parse("flip=2")
 
 
+@pytest.mark.realtime
 def test_emulate_command_prints_the_pty_and_serves_a_host(tmp_path):
     import subprocess
     import sys

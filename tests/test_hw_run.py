@@ -148,6 +148,7 @@ def test_help_explains_every_option(capsys):
         assert "--" in text and "help" in text
 
 
+@pytest.mark.realtime
 def test_realtime_tuning_comes_last_after_the_logger_and_its_writer(tmp_path, monkeypatch):
     """SCHED_FIFO and CPU pinning are inherited by threads and processes started after them: the
     logger (its writer thread and child process), the e-stop and the DAQ come first, and no
