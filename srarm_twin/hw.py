@@ -13,12 +13,13 @@ link count written to the log's /srarm/event topic.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import signal
 import sys
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
@@ -28,8 +29,8 @@ from hardware import (DAQ, HARDWARE_DEFAULTS, SOFT_LIMITS_FROM_PARAMS, DeviceClo
                       realtime_tuning, soft_limits_volts)
 from hardware.estop import isatty
 
-from .experiment import RunConfig, RunOutcome, prepare, run_metadata, summarize_log
-from .loop import run_loop
+from .experiment import RunConfig, RunOutcome, prepare, run_metadata, stop_summary, summarize_log
+from .loop import describe_error, run_loop
 from .model import build_spec
 from .outputs import refuse_hardware_log
 from .runlog import RunLogger
@@ -45,7 +46,7 @@ ALL_LIMITS_OFF_WARNING = """\
 !!! remain. Recorded in the run's log metadata (srarm.hardware.warnings)."""
 
 #: the supervisor's limits as `limits_off` names them (the missed-tick policy is one)
-SUPERVISOR_LIMITS = ("slew", "soft_limits", "stuck_ticks", "max_rate", "watchdog", "missed_ticks")
+SUPERVISOR_LIMITS = ("slew", "soft_limits", "stuck_ticks", "max_rate", "watchdog", "max_loss_rate", "missed_ticks")
 
 
 @dataclass(frozen=True)
@@ -54,7 +55,8 @@ class HardwareOptions:
 
     daq: the DAQ URL. validation: the validation.json the interlock checks; override_interlock
     skips the check (loudly, and logged). slew (V/s), soft_limits (sensor volts), stuck_ticks,
-    max_rate (V/s), watchdog (s): the supervisor's limits (see hardware.SafetyLimits; None turns
+    max_rate (V/s), watchdog (s), max_loss_rate (a fraction of the link's frames, serial://) over
+    loss_window (ticks): the supervisor's limits (see hardware.SafetyLimits; None turns
     one off; defaults hardware.HARDWARE_DEFAULTS; soft limits SOFT_LIMITS_FROM_PARAMS, see
     `hardware.soft_limits_volts`). policy: when missed ticks stop the run. tuning: real-time tuning to try.
     estop_keys: keys that trigger the e-stop in a terminal (None: none); estop_signals: signals
@@ -70,6 +72,8 @@ class HardwareOptions:
     stuck_ticks: int | None = int(HARDWARE_DEFAULTS["stuck_ticks"])
     max_rate: float | None = float(HARDWARE_DEFAULTS["max_rate"])
     watchdog: float | None = float(HARDWARE_DEFAULTS["watchdog"])
+    max_loss_rate: float | None = float(HARDWARE_DEFAULTS["max_loss_rate"])
+    loss_window: int = int(HARDWARE_DEFAULTS["loss_window"])
     policy: OverrunPolicy = field(default_factory=OverrunPolicy)
     tuning: TuningRequest = field(default_factory=TuningRequest)
     estop_keys: str | None = "e"
@@ -176,18 +180,20 @@ def hardware_params(config: RunConfig, daq_url: str) -> str:
     if config.params:
         return config.params
     url = parse_daq_url(daq_url)
-    if url.scheme == "twin":
+    if url.scheme == "twin" and url.target != "mystery":   # a mystery bench's plant is unknown
         return url.target or "lab-arm"   # what twin:// opens without a target
     raise ValueError(f"a hardware run on {daq_url!r} needs --params FILE or --preset NAME: the parameter set "
                      "of the plant on this bench (logged, attached as its model, and checked by the interlock); "
                      "the scenario's default preset is not your rig")
 
 
-def run_hardware(config: RunConfig, options: HardwareOptions, *, stream: TextIO | None = None) -> HardwareOutcome:
+def run_hardware(config: RunConfig, options: HardwareOptions, *, stream: TextIO | None = None,
+                 progress: Callable[[int, int], None] | None = None) -> HardwareOutcome:
     """Run config's experiment on options.daq and write run.mcap, summary.json and plots under config.out.
 
     config.params names the plant on the bench (required unless options.daq is twin://PRESET;
     see `hardware_params`). stream: where the warnings and the live line go (default stderr).
+    progress: the loop's progress(k, n) callback (every 1000 ticks), as `run_experiment`'s.
 
     Order: interlock, DAQ open, logger (its writer and the writer's child process start
     here), supervisor, e-stop; the real-time tuning (SCHED_FIFO, CPU pinning, ...) comes last,
@@ -210,7 +216,8 @@ def run_hardware(config: RunConfig, options: HardwareOptions, *, stream: TextIO 
     refuse_hardware_log(log_path)
     out.mkdir(parents=True, exist_ok=True)
     estop = EStop()
-    with open_daq(options.daq) as daq:
+    close_errors: list[str] = []
+    with _closed_quietly(open_daq(options.daq), close_errors) as daq:
         if options.override_interlock:
             stream.write(OVERRIDE_WARNING + "\n")
             stream.flush()
@@ -227,7 +234,10 @@ def run_hardware(config: RunConfig, options: HardwareOptions, *, stream: TextIO 
         limits = SafetyLimits.for_hardware(
             daq.output_range, daq.input_range, slew=options.slew, soft_limits=soft_limits,
             stuck_ticks=options.stuck_ticks, max_rate=options.max_rate,
-            watchdog=options.watchdog if realtime else None)
+            watchdog=options.watchdog if realtime else None, max_loss_rate=options.max_loss_rate,
+            loss_window=options.loss_window)
+        if hasattr(daq, "supervise_link"):  # a DAQ with a link (serial://) enforces its loss rate
+            daq.supervise_link(limits.max_loss_rate, limits.loss_window)
         hardware_meta = {"interlock": interlock, "limits": limits.to_dict(), "limits_off": off,
                          "warnings": limit_warnings, "clock": type(clock).__name__,
                          "policy": dataclasses.asdict(options.policy), "estop_keys": options.estop_keys,
@@ -258,17 +268,33 @@ def run_hardware(config: RunConfig, options: HardwareOptions, *, stream: TextIO 
                         log.event(0, "hardware", "tuning", json.dumps(tuning.results, default=str))
                     try:
                         result = run_loop(prep.controller, daq, clock, prep.references, safety=supervisor,
-                                          recorder=Tee(log, live))
+                                          recorder=Tee(log, live), catch=True, progress=progress)
                     finally:
                         report = _hardware_report(clock, supervisor, daq)
                         log.event(min(clock.index, len(prep.references)), "hardware", "counts",
                                   json.dumps(report, default=str))
     summary, plots = summarize_log(log_path, prep, title=f"{prep.scenario.name} on {options.daq}", plots=config.plots)
-    summary["stop"] = {"reason": result.reason, "detail": result.detail, "ticks": result.ticks}
+    summary["stop"] = stop_summary(result)
+    summary["safety"] = supervisor.counts()
     summary["wall_time"] = result.wall_time
-    summary["hardware"] = {"interlock": interlock["status"], "tuning": hardware_meta.get("tuning", {}), **report}
+    summary["hardware"] = {"interlock": interlock["status"], "tuning": hardware_meta.get("tuning", {}), **report,
+                           "close_errors": close_errors}
     (out / "summary.json").write_text(json.dumps(summary, indent=2, default=str) + "\n")
     return HardwareOutcome(out, log_path, summary, result, plots, hardware=report)
+
+
+@contextlib.contextmanager
+def _closed_quietly(daq: DAQ, errors: list[str]) -> Iterator[DAQ]:
+    """The DAQ, closed (0 V again, then released) when the block ends; an error closing it
+    (a device that does not confirm the 0 V once more) goes into errors, so it never hides
+    how the run itself ended (the loop already reported its own 0 V)."""
+    try:
+        yield daq
+    finally:
+        try:
+            daq.close()
+        except Exception as exc:  # noqa: BLE001 - reported in summary.json
+            errors.append(describe_error(exc))
 
 
 def _hardware_report(clock: Any, supervisor: SafetySupervisor, daq: DAQ) -> dict[str, Any]:
