@@ -1,7 +1,8 @@
 # Two commands, each sets itself up from nothing:
 #   make demo   run the thesis square wave on the twin; log, summary and plots under runs/
 #   make test   run the test suite (fast tests and slow ones: about half an hour on 2 cores)
-#   make test-fast   the suite without the tests marked slow
+#   make test-fast   the suite without the tests marked slow or realtime
+#   make test-realtime   only the realtime ones (the emulator and clocks in wall time)
 PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
