@@ -15,9 +15,8 @@ stage: physics, DAQ I/O, controller, safety, loop, ground truth, log); the AFIR 
 overhead; what `BatchTwin.truth()` costs per tick.
 
 Plug-ins: rows of other features (rendering, validation, the real-time clock, calibration)
-come from a function their module offers. `PLUGINS` lists where each is looked for: the
-first of `functions` found in one of `modules` (or, for a package, in its submodules). The
-contract, for the authors of those modules::
+come from a function their module offers; `PLUGINS` (srarm_twin.bench_plugins) names each
+one, "module:function". The contract, for the authors of those modules::
 
     def benchmark_render(*, quick: bool = False) -> Mapping | Sequence[Mapping] | Row | float:
         ...
@@ -32,16 +31,19 @@ contract, for the authors of those modules::
     "what" is taken as the description of them all). A bare float or a list of floats is
     one row in the plug-in's default unit. Raising is reported in the row, never fatal.
 
-  Functions looked for: render `benchmark_render` (srarm_twin.render); validation
-  `benchmark_validation` (srarm_twin.validation or srarm_twin.validate, 256 variants × 60 s);
-  clock `benchmark_clock` (hardware.realtime, hardware.rtclock, hardware.clock; lateness
-  p50/p99/max and overruns over 10 s at 1 kHz); calibration `benchmark_calibration`
-  (srarm_twin.calibrate or srarm_twin.calibration; two 10 s recordings). A missing one is the
-  row "not yet: …".
+  The functions: render `srarm_twin.render:benchmark_render`; validation
+  `srarm_twin.validate.bench:benchmark_validation` (256 variants × 60 s); clock
+  `hardware.realtime:benchmark_clock` (lateness p50/p99/max and overruns over 10 s at 1 kHz);
+  calibration `srarm_twin.calibrate:benchmark_calibration` (two 10 s recordings). One that is
+  missing or raises is an "error" row naming it.
+
+Every row carries the command that measures it again (`Row.command`, "command" in --json),
+its target where the project has one, and whether the median meets it ("target_met").
 """
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import platform
 import statistics
@@ -407,6 +409,17 @@ def environment_header(settings: BenchSettings) -> dict[str, str]:
     return header
 
 
+def reproduce_command(settings: BenchSettings, group: str) -> str:
+    """The `srarm-twin bench` command line that measures group's rows again with settings."""
+    base = BenchSettings.quick_settings() if settings.quick else BenchSettings()
+    parts = ["srarm-twin", "bench", "--json", "--only", group] + (["--quick"] if settings.quick else [])
+    for name, flag in (("preset", "--preset"), ("repeats", "--repeats"), ("batch", "--batch"),
+                       ("nthread", "--threads")):
+        if getattr(settings, name) != getattr(base, name):
+            parts += [flag, str(getattr(settings, name))]
+    return " ".join(parts)
+
+
 def run_benchmarks(settings: BenchSettings | None = None, *,
                    progress: Callable[[str], None] = lambda _: None) -> Report:
     """Measure every group in settings.groups; rows in GROUPS order."""
@@ -420,12 +433,14 @@ def run_benchmarks(settings: BenchSettings | None = None, *,
             continue
         if group in measured:
             try:
-                rows += measured[group](settings, progress)
+                found = measured[group](settings, progress)
             except Exception as exc:  # noqa: BLE001 - reported in the table; the other rows still run
-                rows.append(Row(group, f"{group.replace('_', ' ')} rows", status="error",
-                                what=f"{type(exc).__name__}: {exc}"))
+                found = [Row(group, f"{group.replace('_', ' ')} rows", status="error",
+                             what=f"{type(exc).__name__}: {exc}")]
         else:
             plugin = next(p for p in PLUGINS if p.group == group)
             progress(f"{plugin.label}" + (" (its quick form)" if settings.quick else ""))
-            rows += plugin_rows(plugin, quick=settings.quick)
+            found = plugin_rows(plugin, quick=settings.quick)
+        command = reproduce_command(settings, group)
+        rows += [r if r.command else dataclasses.replace(r, command=command) for r in found]
     return Report(environment_header(settings), tuple(rows), settings.quick, time.perf_counter() - started)

@@ -1,18 +1,17 @@
-"""Rows of other features' benchmarks (render, validate, clock, calibrate), found by name.
+"""Rows of other features' benchmarks (render, validate, clock, calibrate): a static list.
 
-  rows = plugin_rows(PLUGINS[0], quick=True)     # the feature's rows, or one "not yet" row
+  rows = plugin_rows(PLUGINS[0], quick=True)     # the feature's rows, or one "error" row
 
-The contract a feature's module fulfils is in `srarm_twin.bench`'s docstring.
+Each entry names the one function ("module:function") that measures its feature; the
+contract that function fulfils is in `srarm_twin.bench`'s docstring. A function that is
+missing or raises is an "error" row naming it, never a crash of the table.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import importlib
-import importlib.util
 import inspect
-import pkgutil
-import sys
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -23,61 +22,38 @@ from .bench_report import Row
 
 __all__ = ["PLUGINS", "Plugin", "find_plugin", "plugin_rows"]
 
+
 @dataclass(frozen=True)
 class Plugin:
-    """Where a feature's benchmark function is looked for, and how its row reads."""
+    """A feature's benchmark: its group, how its row reads, and the function that measures it
+    ("module:function")."""
 
     group: str
     label: str
-    missing: str                     # "not yet: <missing>"
-    modules: tuple[str, ...]
-    functions: tuple[str, ...]
+    function: str
     unit: str = ""
     target: tuple[str, float] | None = None
 
 
 PLUGINS: tuple[Plugin, ...] = (
-    Plugin("render", "rendering at 640×480", "srarm_twin.render.benchmark_render (Render)",
-           ("srarm_twin.render", "srarm_twin.render_gl", "srarm_twin.render_scene"), ("benchmark_render",), "fps",
-           (">=", 30.0)),
-    Plugin("validate", "validation, 256 variants × 60 s", "a validation benchmark_validation (Validate)",
-           ("srarm_twin.validation", "srarm_twin.validate"), ("benchmark_validation", "benchmark_validate"), "s"),
-    Plugin("clock", "real-time clock at 1 kHz", "a real-time clock benchmark_clock (Hardware)",
-           ("hardware.realtime", "hardware.rtclock", "hardware.realtime_clock", "hardware.clock", "hardware"),
-           ("benchmark_clock", "benchmark_realtime", "measure_lateness"), "µs"),
-    Plugin("calibrate", "calibration, two 10 s recordings", "srarm_twin.calibrate.benchmark_calibration (Compare)",
-           ("srarm_twin.calibrate", "srarm_twin.calibration"), ("benchmark_calibration", "benchmark_calibrate"), "s"),
+    Plugin("render", "rendering at 640×480", "srarm_twin.render:benchmark_render", "fps", (">=", 30.0)),
+    Plugin("validate", "validation, 256 variants × 60 s", "srarm_twin.validate.bench:benchmark_validation", "s"),
+    Plugin("clock", "real-time clock at 1 kHz", "hardware.realtime:benchmark_clock", "µs"),
+    Plugin("calibrate", "calibration, two 10 s recordings", "srarm_twin.calibrate:benchmark_calibration", "s"),
 )
 
 
 def find_plugin(plugin: Plugin) -> tuple[Callable[..., Any] | None, str]:
-    """(function, "module.function") of the first match, or (None, why not)."""
-    errors = []
-    for name in plugin.modules:
-        try:
-            module = sys.modules.get(name)
-            if module is None:
-                if importlib.util.find_spec(name) is None:
-                    continue
-                module = importlib.import_module(name)
-        except ModuleNotFoundError:
-            continue
-        except Exception as exc:  # noqa: BLE001 - a broken module is reported, not fatal
-            errors.append(f"importing {name} failed: {type(exc).__name__}: {exc}")
-            continue
-        candidates = [module]
-        if hasattr(module, "__path__"):  # a package: its submodules too
-            for info in pkgutil.iter_modules(module.__path__):
-                try:
-                    candidates.append(importlib.import_module(f"{name}.{info.name}"))
-                except Exception as exc:  # noqa: BLE001
-                    errors.append(f"importing {name}.{info.name} failed: {type(exc).__name__}: {exc}")
-        for mod in candidates:
-            for fn_name in plugin.functions:
-                fn = getattr(mod, fn_name, None)
-                if callable(fn):
-                    return fn, f"{mod.__name__}.{fn_name}"
-    return None, "; ".join(errors)
+    """(the function, "module.function"), or (None, why it is not there)."""
+    module_name, _, fn_name = plugin.function.partition(":")
+    try:
+        module = importlib.import_module(module_name)
+    except Exception as exc:  # noqa: BLE001 - a broken or missing module is reported, not fatal
+        return None, f"importing {module_name} failed: {type(exc).__name__}: {exc}"
+    fn = getattr(module, fn_name, None)
+    if not callable(fn):
+        return None, f"{module_name} has no function {fn_name}"
+    return fn, f"{module_name}.{fn_name}"
 
 
 _CONTEXT_KEYS = ("rate", "seconds", "ticks", "repeats", "variants", "duration")
@@ -140,12 +116,10 @@ def _to_rows(plugin: Plugin, where: str, result: Any) -> list[Row]:
 
 
 def plugin_rows(plugin: Plugin, *, quick: bool) -> list[Row]:
-    """The plug-in's rows, or one "not yet" / "error" row."""
+    """The plug-in's rows, or one "error" row."""
     fn, where = find_plugin(plugin)
     if fn is None:
-        if where:
-            return [Row(plugin.group, plugin.label, status="error", what=where)]
-        return [Row(plugin.group, plugin.label, status="not yet", what=plugin.missing)]
+        return [Row(plugin.group, plugin.label, status="error", what=where)]
     try:
         params = inspect.signature(fn).parameters
         if "quick" in params or any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):

@@ -21,7 +21,8 @@ __all__ = ["Report", "Row", "format_table"]
 class Row:
     """One line of the table. values: one figure per repeat (empty when not measured).
     status: "ok", "not yet" (the feature does not exist) or "error" (it raised; see what).
-    target: (">=" or "<=", bound) where the project has a target for the figure."""
+    target: (">=" or "<=", bound) where the project has a target for the figure.
+    command: the command line that measures this row again (`srarm-twin bench --json ...`)."""
 
     key: str
     label: str
@@ -30,6 +31,7 @@ class Row:
     what: str = ""
     status: str = "ok"
     target: tuple[str, float] | None = None
+    command: str = ""
 
     def __post_init__(self) -> None:
         if self.status not in ("ok", "not yet", "error"):
@@ -65,7 +67,7 @@ class Row:
         return {"key": self.key, "label": self.label, "unit": self.unit, "median": self.median,
                 "min": self.low, "max": self.high, "values": list(self.values), "what": self.what,
                 "status": self.status, "target": list(self.target) if self.target else None,
-                "target_met": self.target_met}
+                "target_met": self.target_met, "command": self.command}
 
 
 @dataclass(frozen=True)

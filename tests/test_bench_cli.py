@@ -25,6 +25,7 @@ def test_bench_quick_json(capsys):
         assert row["status"] == "ok", row
         assert len(row["values"]) >= 2 and all(v > 0 for v in row["values"]), row
         assert row["min"] <= row["median"] <= row["max"] and row["what"]
+        assert row["command"].startswith("srarm-twin bench --json --only ") and "--quick" in row["command"]
     assert rows["closed_loop.log_ratio"]["target"] == [">=", 0.5]
     assert rows["batch.loop_ratio"]["target"] == [">=", 0.8]
     for group in ("render", "validate", "clock", "calibrate"):  # each feature: its rows, or one "not yet"

@@ -1,19 +1,20 @@
-"""The bench's plug-in discovery and its rows: fake feature modules, no timing asserted."""
+"""The bench's plug-in rows from fake feature modules (no timing asserted)."""
 
 from __future__ import annotations
 
+import inspect
 import math
 import sys
 import types
 
 import pytest
 
-from srarm_twin.bench import BenchSettings, Plugin, Report, Row, format_table, plugin_rows
+from srarm_twin.bench import PLUGINS, BenchSettings, Plugin, Report, Row, format_table, plugin_rows
+from srarm_twin.bench_plugins import find_plugin
 
 
-def _plugin(modules=("fake_feature",), functions=("benchmark_fake",)) -> Plugin:
-    return Plugin("fake", "fake feature", "fake_feature.benchmark_fake (Fake)", modules, functions, "fps",
-                  (">=", 30.0))
+def _plugin(function="fake_feature:benchmark_fake") -> Plugin:
+    return Plugin("fake", "fake feature", function, "fps", (">=", 30.0))
 
 
 def _install(monkeypatch, name: str, **attrs) -> None:
@@ -23,10 +24,20 @@ def _install(monkeypatch, name: str, **attrs) -> None:
     monkeypatch.setitem(sys.modules, name, module)
 
 
-def test_missing_feature_is_not_yet():
-    [row] = plugin_rows(_plugin(modules=("no_such_module_srarm",)), quick=True)
-    assert row.status == "not yet" and row.values == ()
-    assert "not yet: fake_feature.benchmark_fake (Fake)" in format_table(Report({**_HEADER}, (row,), True, 0.0))
+def test_a_missing_module_or_function_is_an_error_row_naming_it(monkeypatch):
+    [row] = plugin_rows(_plugin("no_such_module_srarm:benchmark_fake"), quick=True)
+    assert row.status == "error" and row.values == () and "no_such_module_srarm" in row.what
+    _install(monkeypatch, "fake_feature")
+    [row] = plugin_rows(_plugin(), quick=True)
+    assert row.status == "error" and "fake_feature has no function benchmark_fake" in row.what
+
+
+def test_every_listed_plugin_function_exists():
+    """The static list names functions that are there (a rename shows here, not as an error row)."""
+    for plugin in PLUGINS:
+        fn, where = find_plugin(plugin)
+        assert fn is not None, where
+        assert set(inspect.signature(fn).parameters) >= {"quick"}, where
 
 
 def test_mapping_row_with_repeats_and_quick_passed(monkeypatch):
@@ -78,17 +89,6 @@ def test_a_failing_plugin_is_an_error_row_not_a_crash(monkeypatch):
     assert row.status == "error" and "shapes" in row.what
 
 
-def test_function_found_in_a_package_submodule(tmp_path, monkeypatch):
-    pkg = tmp_path / "fake_pkg_srarm"
-    pkg.mkdir()
-    (pkg / "__init__.py").write_text("")
-    (pkg / "bench_part.py").write_text("def benchmark_fake(*, quick=False):\n    return 12.5\n")
-    monkeypatch.syspath_prepend(str(tmp_path))
-    [row] = plugin_rows(_plugin(modules=("fake_pkg_srarm",)), quick=True)
-    assert row.values == (12.5,) and "fake_pkg_srarm.bench_part.benchmark_fake" in row.what
-    assert row.target_met is False
-
-
 def test_row_validation_and_target_text():
     with pytest.raises(ValueError, match="status"):
         Row("k", "l", status="fine")
@@ -110,3 +110,17 @@ def test_settings_validation():
 
 _HEADER = {"python": "3", "mujoco": "4", "numpy": "2", "blas": "x", "blas_env": "none set", "cpus": "2",
            "machine": "m", "preset": "thesis-square", "scenario": "square"}
+
+
+@pytest.mark.parametrize("quick, overrides", [(True, {}), (False, {"repeats": 7, "preset": "lab-arm"}),
+                                              (True, {"batch": 8, "nthread": 1})])
+def test_each_rows_command_parses_back_to_the_settings_that_measured_it(quick, overrides):
+    from srarm_twin.bench import reproduce_command
+    from srarm_twin.cli import build_parser
+    from srarm_twin.cli.cmd_bench import settings_from_args
+
+    settings = (BenchSettings.quick_settings if quick else BenchSettings)(**overrides, groups=("afir",))
+    argv = reproduce_command(settings, "afir").split()
+    assert argv[:2] == ["srarm-twin", "bench"] and "--json" in argv
+    parsed = settings_from_args(build_parser(argv[1:]).parse_args(argv[1:]))
+    assert parsed == settings
