@@ -189,25 +189,39 @@ class RealTimeClock(Clock):
 
 
 def measure_lateness(seconds: float = 10.0, rate: float = 1000.0, *, spin: float = 2e-4,
-                     work: Callable[[], None] | None = None) -> dict[str, float | int]:
+                     work: Callable[[], None] | None = None,
+                     clock: RealTimeClock | None = None) -> dict[str, float | int]:
     """Run an empty (or `work`) loop on a RealTimeClock for `seconds` at `rate` Hz.
 
     Returns {"rate", "seconds", "ticks", "missed", "late_calls", "longest_run",
-    "lateness_p50_us", "lateness_p99_us", "lateness_max_us", "lateness_mean_us"}:
-    lateness is how long after its deadline each tick returned. Never trips.
+    "lateness_p50_us", "lateness_p99_us", "lateness_max_us", "lateness_mean_us"} (the clock's
+    own figures: after a skip, lateness is counted from the latest deadline passed, so it
+    stays under a period) and "due_lateness_{p50,p99,max,mean}_us": how long after the
+    deadline of the tick the loop asked for each tick() returned (a late tick's whole
+    lateness), with "overruns": the tick() calls that returned a period or more after it.
+    Never trips. clock: a RealTimeClock to measure (default: one at rate with spin).
     """
     if not (seconds > 0 and rate > 0):
         raise ValueError(f"seconds and rate must be > 0, got {seconds!r} s at {rate!r} Hz")
-    clock = RealTimeClock(1.0 / rate, policy=OverrunPolicy.never(), spin=spin)
+    clock = clock or RealTimeClock(1.0 / rate, policy=OverrunPolicy.never(), spin=spin)
     n = round(seconds * rate)
+    due = array("q")
     clock.start()
+    deadline, now_ns, tick = clock.deadline_ns, clock.now_ns, clock.tick
     k = 0
     while k < n:
         if work is not None:
             work()
-        k = clock.tick()
+        wanted = deadline(k + 1)
+        k = tick()
+        due.append(now_ns() - wanted)
     clock.stop()
-    return {"rate": rate, "seconds": seconds, **clock.stats.to_dict()}
+    late = np.frombuffer(due, dtype=np.int64) / 1e3
+    return {"rate": rate, "seconds": seconds, **clock.stats.to_dict(),
+            **{f"due_lateness_{name}_us": float(v) for name, v in
+               (("p50", np.percentile(late, 50)), ("p99", np.percentile(late, 99)), ("max", late.max()),
+                ("mean", late.mean()))},
+            "overruns": int(np.count_nonzero(late >= clock.period * 1e6))}
 
 
 def benchmark_clock(*, quick: bool = False) -> dict[str, float | int | str]:
@@ -215,6 +229,8 @@ def benchmark_clock(*, quick: bool = False) -> dict[str, float | int | str]:
     over 10 s (1 s when quick), sleeping until 0.2 ms before each deadline, then spinning."""
     seconds = 1.0 if quick else 10.0
     m = measure_lateness(seconds, 1000.0)
-    return {"p50_us": m["lateness_p50_us"], "p99_us": m["lateness_p99_us"], "max_us": m["lateness_max_us"],
-            "overruns": m["missed"],
-            "what": f"RealTimeClock at 1 kHz for {seconds:g} s, empty loop, 0.2 ms spin, no real-time tuning"}
+    return {"p50_us": m["due_lateness_p50_us"], "p99_us": m["due_lateness_p99_us"],
+            "max_us": m["due_lateness_max_us"], "overruns": m["overruns"], "missed": m["missed"],
+            "what": f"RealTimeClock at 1 kHz for {seconds:g} s, empty loop, 0.2 ms spin, no real-time tuning; "
+                    "lateness after each tick's own deadline, overruns: ticks a period or more late, "
+                    "missed: ticks skipped"}

@@ -194,6 +194,25 @@ def test_measure_lateness_reports_its_figures():
     assert set(b) >= {"p50_us", "p99_us", "max_us", "overruns", "what"}
 
 
+def test_measured_lateness_counts_a_stall_from_the_tick_the_loop_asked_for():
+    """A 5 ms stall in the work of tick 10: the clock's own lateness stays under a period
+    (counted from tick 15's deadline), the due lateness is the 4 ms past tick 11's deadline,
+    and it is one overrun with 4 ticks missed."""
+    c, ft = clock()
+    calls = []
+
+    def work():
+        calls.append(1)
+        if len(calls) == 11:
+            ft.jump(5.0)
+
+    m = measure_lateness(0.05, 1000.0, work=work, clock=c)
+    assert m["missed"] == 4 and m["overruns"] == 1
+    assert m["lateness_max_us"] < 1000.0
+    assert 4000.0 <= m["due_lateness_max_us"] < 4100.0
+    assert m["due_lateness_p50_us"] < 10.0  # on-time ticks: the fake clock's microsecond looks
+
+
 def test_tuning_is_reported_never_fatal_and_undone():
     was = gc.isenabled()
     policy = os.sched_getscheduler(0)
