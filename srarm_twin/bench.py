@@ -9,10 +9,11 @@ model in the same process, the two interleaved repeat by repeat, so machine nois
 2-core box) hits both and the ratio holds where the absolute number does not.
 
 Rows measured here: the closed-loop twin run (AFIR, logging on and off) against a bare
-`mujoco.mj_step` loop; where a closed-loop tick goes (the same ticks built up stage by
-stage: physics, DAQ I/O, controller, safety, loop, ground truth, log); the AFIR step alone (one copy, and a batch); the batched closed loop
-(`BatchTwin` on `mujoco.batch`) against bare `Batch.step` with the same threads; the logging
-overhead; what `BatchTwin.truth()` costs per tick.
+`mujoco.mj_step` loop (and, full runs only, the whole `srarm-twin run` command); where a
+logged tick goes (each stage's share of a cProfile'd run, times the unprofiled tick); the
+AFIR step alone (one copy, and a batch); the batched closed loop (`BatchTwin` on
+`mujoco.batch`) against bare `Batch.step` with the same threads; the logging overhead; what
+`BatchTwin.truth()` costs per tick.
 
 Plug-ins: rows of other features (rendering, validation, the real-time clock, calibration)
 come from a function their module offers; `PLUGINS` (srarm_twin.bench_plugins) names each
@@ -43,8 +44,12 @@ its target where the project has one, and whether the median meets it ("target_m
 
 from __future__ import annotations
 
+import contextlib
+import cProfile
 import dataclasses
+import io
 import os
+import pstats
 import platform
 import statistics
 import tempfile
@@ -82,6 +87,7 @@ class BenchSettings:
     nthread: int = 0              # mujoco.batch threads, 0: all CPUs
     groups: tuple[str, ...] = GROUPS
     quick: bool = False
+    end_to_end_duration: float = 300.0  # the whole `srarm-twin run` (full runs only)
 
     def __post_init__(self) -> None:
         for name in ("repeats", "afir_calls", "batch", "batch_ticks", "batch_repeats"):
@@ -134,7 +140,8 @@ def _prepared(settings: BenchSettings):
 def closed_loop_run(settings: BenchSettings, *, log: bool) -> tuple[float, int, mujoco.MjModel]:
     """One closed-loop twin run as `srarm-twin run` makes it (AFIR, SafetyStage, lockstep clock),
     logging to a temporary MCAP file when log. Returns (seconds of run_loop and the log's
-    close, ticks, the twin's compiled model); building and the log's header are not timed."""
+    close, ticks, the twin's compiled model); building, the log's header and the writer's
+    start are not timed (`end_to_end_rows` times the whole command)."""
     from hardware import SafetyStage
 
     from .experiment import RunConfig, run_metadata
@@ -153,7 +160,8 @@ def closed_loop_run(settings: BenchSettings, *, log: bool) -> tuple[float, int, 
                                seed=0, command_line="srarm-twin bench", out=Path(tmp))
             logger = RunLogger(Path(tmp) / "run.mcap", period=prep.period, metadata=run_metadata(prep, daq, config),
                                attachments={"srarm.xml": build_spec(prep.params).to_xml()})
-            t0 = time.perf_counter()
+            logger.drain()  # the writer is up (its process started) before the clock starts: a
+            t0 = time.perf_counter()  # short run times the same per-tick work as a long one
             with logger:
                 result = run_loop(prep.controller, daq, clock, prep.references, safety=safety, recorder=logger)
             wall = time.perf_counter() - t0
@@ -204,95 +212,131 @@ def closed_loop_rows(settings: BenchSettings, progress: Callable[[str], None] = 
     ]
 
 
-class _NullRecorder:
-    """A recorder that keeps nothing: what the loop pays for truth() and controller.state."""
+def end_to_end_rows(settings: BenchSettings, progress: Callable[[str], None] = lambda _: None) -> list[Row]:
+    """`srarm-twin run` (AFIR, logged, --no-plots) as a user runs it, in this process, against a
+    bare mj_step loop over the model its log attaches, interleaved. Full runs only: its start
+    and close do not shrink with the run, so a quick form would be different work."""
+    from .cli import main
+    from .reader import load_run
 
-    def record(self, *args: Any) -> None:
-        pass
+    seconds = settings.end_to_end_duration
+    run_s, bare_s, model = [], [], None
+    with tempfile.TemporaryDirectory(prefix="srarm-bench-") as tmp:
+        args = ["run", "--scenario", settings.scenario, "--preset", settings.preset, "--duration", f"{seconds:g}",
+                "--seed", "0", "--no-plots", "--force", "--out", str(Path(tmp) / "run")]
+        for i in range(settings.repeats):
+            progress(f"srarm-twin run {seconds:g} s, repeat {i + 1}/{settings.repeats}")
+            for name in (("run", "bare") if i % 2 == 0 else ("bare", "run")):
+                if name == "run":
+                    said = io.StringIO()  # its report would land in the middle of bench --json
+                    t0 = time.perf_counter()
+                    with contextlib.redirect_stdout(said), contextlib.redirect_stderr(said):
+                        code = main(args)
+                    if code != 0:
+                        raise RuntimeError(f"srarm-twin {' '.join(args)} failed: {said.getvalue()[-300:]}")
+                    run_s.append(time.perf_counter() - t0)
+                    if model is None:
+                        xml = load_run(Path(tmp) / "run" / "run.mcap", topics=[]).attachments["srarm.xml"]
+                        model = mujoco.MjModel.from_xml_string(xml.decode() if isinstance(xml, bytes) else xml)
+                if name == "bare" and model is not None:
+                    bare_s.append(bare_mj_step(model, round(seconds / model.opt.timestep)))
+        if len(bare_s) < len(run_s):  # the first repeat ran bare before the model was known
+            bare_s.append(bare_mj_step(model, round(seconds / model.opt.timestep)))
+    pairs = list(zip(bare_s, run_s))
+    return [Row("closed_loop.end_to_end", f"srarm-twin run {seconds:g} s, logged, --no-plots", "×",
+                [b / r for b, r in pairs],
+                f"wall of the whole command in this process (set-up, the run, the log's close, the summary) "
+                f"vs a bare mj_step loop over the model the log attaches, {seconds / model.opt.timestep:.0f} steps; "
+                f"{len(pairs)} interleaved repeats (median run {statistics.median(run_s):.1f} s)",
+                target=(">=", 0.5))]
 
-    def stopped(self, *args: Any) -> None:
-        pass
+
+def _profiled_logged_run(settings: BenchSettings) -> tuple[pstats.Stats, dict[str, Any]]:
+    """One logged closed-loop run (as `closed_loop_run`) under cProfile; (its stats, the objects
+    whose functions the breakdown looks up: daq, twin, controller, safety, logger)."""
+    from hardware import SafetyStage
+
+    from .experiment import RunConfig, run_metadata
+    from .loop import run_loop
+    from .model import build_spec
+    from .runlog import RunLogger
+    from .twin_daq import open_twin_daq
+
+    prep = _prepared(settings)
+    daq = open_twin_daq(prep.params, prep.period)
+    profile = cProfile.Profile()
+    with daq, tempfile.TemporaryDirectory(prefix="srarm-bench-") as tmp:
+        config = RunConfig(scenario=settings.scenario, params=settings.preset, duration=settings.duration,
+                           seed=0, command_line="srarm-twin bench", out=Path(tmp))
+        logger = RunLogger(Path(tmp) / "run.mcap", period=prep.period, metadata=run_metadata(prep, daq, config),
+                           attachments={"srarm.xml": build_spec(prep.params).to_xml()})
+        logger.drain()
+        safety = SafetyStage(daq.output_range)
+        clock = daq.native_clock(prep.period)
+        with logger:
+            profile.enable()
+            try:
+                run_loop(prep.controller, daq, clock, prep.references, safety=safety, recorder=logger)
+            finally:
+                profile.disable()
+    return pstats.Stats(profile), {"daq": daq, "twin": daq.twin, "controller": prep.controller,
+                                   "safety": safety, "logger": logger, "run_loop": run_loop}
+
+
+def _cumulative(stats: pstats.Stats, *functions: Any) -> float:
+    """Cumulative seconds of these functions (methods, properties' getters) in a profile."""
+    total = 0.0
+    for fn in functions:
+        fn = getattr(fn, "fget", fn)
+        code = getattr(fn, "__code__", None) or fn.__func__.__code__
+        entry = stats.stats.get((code.co_filename, code.co_firstlineno, code.co_name))  # type: ignore[attr-defined]
+        if entry is not None:
+            total += entry[3]
+    return total
 
 
 def breakdown_rows(settings: BenchSettings, progress: Callable[[str], None] = lambda _: None) -> list[Row]:
-    """Where a closed-loop tick goes: the same ticks built up stage by stage (µs per tick)."""
-    from hardware import SafetyStage
-
-    from .loop import run_loop
-    from .twin_daq import open_twin_daq
-
-    def setup():
-        prep = _prepared(settings)
-        daq = open_twin_daq(prep.params, prep.period)
-        return prep, daq, daq.twin, prep.references.tolist()
-
-    def bare():
-        prep, daq, twin, refs = setup()
-        return bare_mj_step(twin.model, len(refs) * twin.substeps)
-
-    def advance():
-        prep, daq, twin, refs = setup()
-        adv = twin.advance
-        t0 = time.perf_counter()
-        for _ in refs:
-            adv()
-        return time.perf_counter() - t0
-
-    def daq_io(control: bool, safety: bool):
-        prep, daq, twin, refs = setup()
-        adv, read, write, step = twin.advance, daq.read, daq.write, prep.controller.step
-        stage = SafetyStage(daq.output_range)
-        check, cond = stage.check_measurement, stage.filter_command
-        t0 = time.perf_counter()
-        for k, r in enumerate(refs):
-            y = read()
-            if safety:
-                check(k, y)
-            u = step(r, y) if control else 0.0
-            write(cond(k, u) if safety else u)
-            adv()
-        return time.perf_counter() - t0
-
-    def loop(recorder: bool):
-        prep, daq, twin, refs = setup()
-        rec = _NullRecorder() if recorder else None
-        t0 = time.perf_counter()
-        run_loop(prep.controller, daq, daq.native_clock(prep.period), prep.references,
-                 safety=SafetyStage(daq.output_range), recorder=rec)
-        return time.perf_counter() - t0
-
+    """Where a logged closed-loop tick goes, by profiling: each stage's share of run_loop's
+    cumulative time in a cProfile'd run, times the tick of an unprofiled logged run measured
+    just before it (µs per tick; the shares of one profile add up to the whole tick)."""
     stages = [
-        ("bare", "bare mj_step", "for _ in range(n): mj_step(m, d)", bare),
-        ("advance", "+ Twin.advance", "the lockstep clock's physics call", advance),
-        ("io", "+ DAQ read/write", "TwinDAQ.read (sensor chain, ADC) and write (DAC, amplifier), no control",
-         lambda: daq_io(False, False)),
-        ("control", "+ AFIR step", "controller.step(r, y) between read and write", lambda: daq_io(True, False)),
-        ("safety", "+ safety stage", "SafetyStage.check_measurement and filter_command", lambda: daq_io(True, True)),
-        ("loop", "= run_loop, no recorder", "the project loop itself (clock.tick, bookkeeping)",
-         lambda: loop(False)),
-        ("truth", "+ truth() and state", "run_loop with a recorder that keeps nothing: twin.truth() and "
-         "controller.state each tick", lambda: loop(True)),
+        ("physics", "physics (Twin.advance)", "the lockstep clock's physics call",
+         lambda o: [type(o["twin"]).advance]),
+        ("read", "DAQ read", "TwinDAQ.read: the twin's angle through the sensor chain and ADC",
+         lambda o: [type(o["daq"]).read]),
+        ("write", "DAQ write", "TwinDAQ.write: DAC, amplifier, the model's control",
+         lambda o: [type(o["daq"]).write]),
+        ("controller", "controller step", "controller.step(r, y)", lambda o: [type(o["controller"]).step]),
+        ("safety", "safety stage", "SafetyStage.check_measurement and filter_command",
+         lambda o: [type(o["safety"]).check_measurement, type(o["safety"]).filter_command]),
+        ("truth", "ground truth", "TwinDAQ.ground_truth: twin.truth() (its forward dynamics are reused by "
+         "the next step)", lambda o: [type(o["daq"]).ground_truth]),
+        ("state", "controller state", "controller.state for the log", lambda o: [type(o["controller"]).state]),
+        ("record", "log record", "RunLogger.record: the tick into the buffers, the chunk hand-off",
+         lambda o: [type(o["logger"]).record]),
     ]
     ticks = len(_prepared(settings).references)
-    times: dict[str, list[float]] = {key: [] for key, *_ in stages}
-    times["log"] = []
+    shares: dict[str, list[float]] = {key: [] for key, *_ in stages}
+    shares["loop"] = []
+    tick_us = []
     for i in range(settings.repeats):
         progress(f"tick breakdown, repeat {i + 1}/{settings.repeats}")
-        order = list(range(len(stages) + 1))
-        order = order[i % len(order):] + order[:i % len(order)]
-        for j in order:
-            if j == len(stages):
-                times["log"].append(closed_loop_run(settings, log=True)[0])
-            else:
-                times[stages[j][0]].append(stages[j][3]())
-    rows, previous = [], None
-    stages.append(("log", "= run_loop + RunLogger", "the whole logged run (its encoding and close included)", None))
+        tick_us.append(closed_loop_run(settings, log=True)[0] / ticks * 1e6)
+        stats, objects = _profiled_logged_run(settings)
+        whole = _cumulative(stats, objects["run_loop"])
+        for key, _, _, functions in stages:
+            shares[key].append(_cumulative(stats, *functions(objects)) / whole)
+        shares["loop"].append(1.0 - sum(shares[key][-1] for key, *_ in stages))
+    stages.append(("loop", "loop and the rest", "run_loop's own time and what no stage above covers "
+                   "(clock bookkeeping, the close's wait is outside)", None))
+    tick = np.array(tick_us)
+    rows = [Row("breakdown.tick", "logged tick, unprofiled", "µs/tick", tick,
+                f"closed_loop_run(log=True) / ticks; {ticks} ticks × {settings.repeats} repeats")]
     for key, label, what, _ in stages:
-        per_tick = np.array(times[key]) / ticks * 1e6
-        median = float(np.median(per_tick))
-        step = f"; +{median - previous:.2f} µs over the row above" if previous is not None else ""
-        rows.append(Row(f"breakdown.{key}", f"tick: {label}", "µs/tick", per_tick, what + step))
-        previous = median
+        share = np.array(shares[key])
+        rows.append(Row(f"breakdown.{key}", f"tick: {label}", "µs/tick", share * tick,
+                        f"{what}; {np.median(share):.0%} of run_loop's cumulative time under cProfile "
+                        "(which slows Python calls more than MuJoCo's), × the unprofiled tick"))
     return rows
 
 
@@ -426,7 +470,11 @@ def run_benchmarks(settings: BenchSettings | None = None, *,
     settings = settings or BenchSettings()
     started = time.perf_counter()
     rows: list[Row] = []
-    measured = {"closed_loop": closed_loop_rows, "breakdown": breakdown_rows, "afir": afir_rows,
+    def closed_loop(settings: BenchSettings, progress: Callable[[str], None]) -> list[Row]:
+        rows = closed_loop_rows(settings, progress)
+        return rows if settings.quick else rows + end_to_end_rows(settings, progress)
+
+    measured = {"closed_loop": closed_loop, "breakdown": breakdown_rows, "afir": afir_rows,
                 "batch": batch_rows}
     for group in GROUPS:
         if group not in settings.groups:

@@ -19,7 +19,8 @@ def test_bench_quick_json(capsys):
     own = ["closed_loop.log", "closed_loop.log_ratio", "closed_loop.nolog", "closed_loop.nolog_ratio",
            "closed_loop.bare", "logging.overhead", "afir.single", "afir.batch", "batch.loop", "batch.loop_ratio",
            "batch.bare", "batch.truth"] + [f"breakdown.{k}" for k in
-                                            ("bare", "advance", "io", "control", "safety", "loop", "truth", "log")]
+                                            ("tick", "physics", "read", "write", "controller", "safety", "truth",
+                                             "state", "record", "loop")]
     for key in own:
         row = rows[key]
         assert row["status"] == "ok", row
