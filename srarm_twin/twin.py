@@ -47,11 +47,12 @@ def substeps_per_period(control_period: float, timestep: float) -> int:
 
 
 # mj_step = checks, mj_forward, mj_checkAcc, then the integrator: the last two, by integrator
+# (the integrator's function and its arguments after (model, data))
 _INTEGRATE = {
-    int(mujoco.mjtIntegrator.mjINT_EULER): mujoco.mj_Euler,
-    int(mujoco.mjtIntegrator.mjINT_RK4): lambda m, d: mujoco.mj_RungeKutta(m, d, 4),
-    int(mujoco.mjtIntegrator.mjINT_IMPLICIT): mujoco.mj_implicit,
-    int(mujoco.mjtIntegrator.mjINT_IMPLICITFAST): mujoco.mj_implicit,
+    int(mujoco.mjtIntegrator.mjINT_EULER): (mujoco.mj_Euler, ()),
+    int(mujoco.mjtIntegrator.mjINT_RK4): (mujoco.mj_RungeKutta, (4,)),
+    int(mujoco.mjtIntegrator.mjINT_IMPLICIT): (mujoco.mj_implicit, ()),
+    int(mujoco.mjtIntegrator.mjINT_IMPLICITFAST): (mujoco.mj_implicit, ()),
 }
 
 
@@ -144,7 +145,11 @@ class Twin:
         self._noisy = params.sensor.noise > 0
         self._rigid = len(self._layout.angle_qpos) == 1
         self._qadr, self._dadr = self._layout.angle_qpos[0], self._layout.angle_dof[0]
-        self._integrate = _INTEGRATE.get(int(self.model.opt.integrator)) if self.model.nhistory == 0 else None
+        # views of the MjData buffers (fixed for its life), so the per-tick reads skip the binding
+        self._qpos, self._qvel, self._ctrl = self.data.qpos, self.data.qvel, self.data.ctrl
+        self._act, self._qfrc_actuator = self.data.act, self.data.qfrc_actuator
+        self._integrate, self._integrate_args = (_INTEGRATE.get(int(self.model.opt.integrator), (None, ()))
+                                                 if self.model.nhistory == 0 else (None, ()))
         self._delay = (DelayLine(params.amplifier.delay, self.control_period, self.substeps,
                                  self.chain.command_to_ctrl(0.0)) if params.amplifier.delay > 0 else None)
         self.reset()
@@ -178,7 +183,7 @@ class Twin:
         motor amplifier.delay later."""
         ctrl = self.chain.command_to_ctrl(float(volts))
         if self._delay is None:
-            self.data.ctrl[0] = ctrl
+            self._ctrl[0] = ctrl
         else:
             self._block = self._delay.write(np.array([ctrl]))[0].tolist()
             self.data.ctrl[0] = self._block[0]
@@ -187,7 +192,7 @@ class Twin:
     def measure(self) -> float:
         """The potentiometer reading at this instant, volts (after conditioning and ADC)."""
         noise = self._rng.standard_normal() if self._noisy else 0.0
-        angle = float(self.data.qpos[self._qadr]) if self._rigid else self.angle
+        angle = self._qpos.item(self._qadr) if self._rigid else self.angle
         return self.chain.angle_to_volts(angle, noise)
 
     def advance(self, periods: int = 1) -> None:
@@ -214,7 +219,7 @@ class Twin:
         m, d = self.model, self.data
         if self._fresh and self._integrate is not None:
             mujoco.mj_checkAcc(m, d)
-            self._integrate(m, d)
+            self._integrate(m, d, *self._integrate_args)
             n -= 1
         if n:
             mujoco.mj_step(m, d, nstep=n)
@@ -252,16 +257,16 @@ class Twin:
             self._fresh = True
         layout = self._layout
         motor_dof = layout.motor_dof
-        qvel = d.qvel
+        qvel = self._qvel
         if layout.current_act >= 0:
-            current = float(d.act[layout.current_act])
+            current = self._act.item(layout.current_act)
         else:
-            current = self._law.current(float(d.ctrl[0]), float(qvel[motor_dof]))
+            current = self._law.current(self._ctrl.item(0), qvel.item(motor_dof))
         if self._rigid:  # the angle and velocity properties, inlined (this runs every logged tick)
-            q, qdot = float(d.qpos[self._qadr]), float(qvel[self._dadr])
+            q, qdot = self._qpos.item(self._qadr), qvel.item(self._dadr)
         else:
             q, qdot = self.angle, self.velocity
-        return {"q": q, "qdot": qdot, "current": current, "torque": float(d.qfrc_actuator[motor_dof])}
+        return {"q": q, "qdot": qdot, "current": current, "torque": self._qfrc_actuator.item(motor_dof)}
 
 
 class BatchTwin:
