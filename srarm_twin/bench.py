@@ -35,8 +35,9 @@ one, "module:function". The contract, for the authors of those modules::
   The functions: render `srarm_twin.render:benchmark_render`; validation
   `srarm_twin.validate.bench:benchmark_validation` (256 variants × 60 s); clock
   `hardware.realtime:benchmark_clock` (lateness p50/p99/max and overruns over 10 s at 1 kHz);
-  calibration `srarm_twin.calibrate:benchmark_calibration` (two 10 s recordings). One that is
-  missing or raises is an "error" row naming it.
+  calibration `srarm_twin.calibrate:benchmark_calibration` (two 10 s recordings); live
+  `srarm_twin.live.bench:benchmark_live` (the closed loop with a live viewer connected and
+  without). One that is missing or raises is an "error" row naming it.
 
 Every row carries the command that measures it again (`Row.command`, "command" in --json),
 its target where the project has one, and whether the median meets it ("target_met").
@@ -69,7 +70,7 @@ from .userinput import did_you_mean
 __all__ = ["GROUPS", "PLUGINS", "BenchSettings", "Plugin", "Report", "Row", "format_table", "plugin_rows",
            "run_benchmarks"]
 
-GROUPS = ("closed_loop", "breakdown", "afir", "batch", "render", "validate", "clock", "calibrate")
+GROUPS = ("closed_loop", "breakdown", "afir", "batch", "render", "validate", "clock", "calibrate", "live")
 
 
 @dataclass(frozen=True)

@@ -1,4 +1,4 @@
-"""Rows of other features' benchmarks (render, validate, clock, calibrate): a static list.
+"""Rows of other features' benchmarks (render, validate, clock, calibrate, live): a static list.
 
   rows = plugin_rows(PLUGINS[0], quick=True)     # the feature's rows, or one "error" row
 
@@ -40,6 +40,7 @@ PLUGINS: tuple[Plugin, ...] = (
     Plugin("validate", "validation, 256 variants × 60 s", "srarm_twin.validate.bench:benchmark_validation", "s"),
     Plugin("clock", "real-time clock at 1 kHz", "hardware.realtime:benchmark_clock", "µs"),
     Plugin("calibrate", "calibration, two 10 s recordings", "srarm_twin.calibrate:benchmark_calibration", "s"),
+    Plugin("live", "closed loop with a live viewer", "srarm_twin.live.bench:benchmark_live", "µs/tick"),
 )
 
 

@@ -8,6 +8,7 @@ The CLI's `run`, `demo` and `thesis` commands and the tests all come through her
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import datetime as dt
 import json
@@ -15,10 +16,10 @@ import platform
 import shlex
 import socket
 import sys
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import mujoco
 import numpy as np
@@ -31,12 +32,15 @@ from .loop import LoopResult, run_loop, signal_name
 from .model import build_spec
 from .outputs import refuse_hardware_log
 from .params import TwinParams, load_params
-from .plots import plot_run
-from .reader import load_run
+from .plots import PlotSeries, write_plots
+from .reader import count_messages, load_run, read_parts
 from .runlog import RunLogger
 from .scenarios import Scenario, check_duration, check_rate, check_reference_range, scenario, tick_count
-from .summary import summarize
+from .summary import SERIES_TOPICS, Accumulator, tick_series
 from .twin_daq import open_twin_daq
+
+if TYPE_CHECKING:
+    from .live import LiveOptions
 
 
 @dataclass(frozen=True)
@@ -80,6 +84,53 @@ class RunOutcome:
     plots: list[Path]
 
 
+class References(Sequence):
+    """r(k) = scenario.reference(k · period) for k < n, V, made a block of ticks at a time when
+    the loop asks for them, so a run's memory does not grow with its length.
+
+    refs[k]: a float (the block holding k is computed once); refs[a:b]: an (m,) array;
+    np.asarray(refs): all n, (n,) (for short runs and analyses). Values are the scenario's
+    at the same float64 instants k · period, whichever way they are asked for."""
+
+    def __init__(self, scenario: Scenario, n: int, period: float, block: int | None = None) -> None:
+        self.scenario, self.n, self.period = scenario, int(n), float(period)
+        self.block = block or max(1, round(1.0 / period))
+        self._start, self._values = -1, []
+
+    def __len__(self) -> int:
+        return self.n
+
+    def _at(self, start: int, stop: int) -> np.ndarray:
+        return self.scenario.reference(np.arange(start, stop) * self.period)
+
+    def __getitem__(self, k):  # type: ignore[override]
+        if isinstance(k, slice):
+            start, stop, step = k.indices(self.n)
+            return self._at(start, stop)[::step] if start < stop else np.empty(0)
+        if k < 0:
+            k += self.n
+        if not 0 <= k < self.n:
+            raise IndexError(f"reference tick {k} outside 0..{self.n - 1}")
+        i = k - self._start
+        if self._start < 0 or not 0 <= i < len(self._values):
+            self._start = k - k % self.block
+            self._values = self._at(self._start, min(self._start + self.block, self.n)).tolist()
+            i = k - self._start
+        return self._values[i]
+
+    def blocks(self) -> Iterator[np.ndarray]:
+        """All n values, a block at a time (arrays of up to `block` values)."""
+        for start in range(0, self.n, self.block):
+            yield self._at(start, min(start + self.block, self.n))
+
+    def __array__(self, dtype=None, copy=None) -> np.ndarray:
+        values = self._at(0, self.n)
+        return values if dtype is None else values.astype(dtype)
+
+    def tolist(self) -> list[float]:
+        return self._at(0, self.n).tolist()
+
+
 @dataclass
 class Prepared:
     """Everything built for a run, before it runs (used by run and by validation)."""
@@ -89,7 +140,7 @@ class Prepared:
     controller: Any
     controller_name: str
     period: float
-    references: np.ndarray
+    references: References
 
 
 def prepare(config: RunConfig) -> Prepared:
@@ -105,9 +156,11 @@ def prepare(config: RunConfig) -> Prepared:
         seeded = dataclasses.replace(controller.config, seed=config.seed)
         controller = controller_class(name)(seeded, period)
     n = tick_count(config.duration or sc.duration, period)
-    refs = sc.reference(np.arange(n) * period)
+    refs = References(sc, n, period)
     if params is not None:
-        check_reference_range(sc.name, refs, min(params.sensor.range, params.daq.range), plant=params.name)
+        peak = max((float(np.max(np.abs(block), initial=0.0)) for block in refs.blocks()), default=0.0)
+        check_reference_range(sc.name, np.array([peak]), min(params.sensor.range, params.daq.adc_full_scale),
+                              plant=params.name)
     return Prepared(sc, params, controller, name, period, refs)
 
 
@@ -138,12 +191,15 @@ def run_metadata(prep: Prepared, daq: DAQ, config: RunConfig) -> dict[str, str]:
     return meta
 
 
-def run_experiment(config: RunConfig, *, progress: Callable[[int, int], None] | None = None) -> RunOutcome:
+def run_experiment(config: RunConfig, *, progress: Callable[[int, int], None] | None = None,
+                   live: LiveOptions | None = None) -> RunOutcome:
     """Run config's experiment on the twin and write run.mcap, summary.json and the plots under config.out.
 
     config.daq must be None or a twin:// URL: this runs with a clamp as its only safety, so any
     other DAQ is refused (ValueError) in favour of `srarm-twin hw run` /
-    `srarm_twin.hw.run_hardware` (interlock, supervisor, e-stop)."""
+    `srarm_twin.hw.run_hardware` (interlock, supervisor, e-stop). live: also publish the run on
+    a Foxglove WebSocket server (srarm_twin.live), at wall-clock pace; its counts go in the
+    summary's "live" (the results are those of the run without it)."""
     if config.daq is not None and parse_daq_url(config.daq).scheme != "twin":
         raise ValueError(f"run_experiment runs the twin only (daq None or 'twin://PRESET'), got daq={config.daq!r}: "
                          "real hardware needs the validation interlock, the safety supervisor and the e-stop; "
@@ -162,16 +218,27 @@ def run_experiment(config: RunConfig, *, progress: Callable[[int, int], None] | 
             raise ValueError(f"{daq.url} has no clock of its own; hardware runs use `srarm-twin hw run`")
         attachments = {"srarm.xml": build_spec(prep.params).to_xml()} if prep.params is not None else {}
         log_path = out / "run.mcap"
-        with RunLogger(log_path, period=prep.period, metadata=run_metadata(prep, daq, config),
-                       attachments=attachments) as log:
+        with contextlib.ExitStack() as stack:
+            view = None
+            if live is not None:  # listening (or refused) before the log is opened
+                from .hw import Tee
+                from .live import LiveView, wall_clock_paced
+
+                view = stack.enter_context(LiveView(live, period=prep.period, params=prep.params,
+                                                    state=prep.controller.state, truth=daq.ground_truth()))
+                clock = wall_clock_paced(clock)
+            log = stack.enter_context(RunLogger(log_path, period=prep.period, metadata=run_metadata(prep, daq, config),
+                                                attachments=attachments))
             stage = SafetyStage(daq.output_range, on_event=log.event)
-            result = run_loop(prep.controller, daq, clock, prep.references,
-                              safety=stage, recorder=log, progress=progress, catch=True)
+            result = run_loop(prep.controller, daq, clock, prep.references, safety=stage,
+                              recorder=log if view is None else Tee(log, view), progress=progress, catch=True)
     summary, plots = summarize_log(log_path, prep, title=f"{prep.scenario.name} on "
                                    f"{prep.params.name if prep.params else daq.url}", plots=config.plots)
     summary["stop"] = stop_summary(result)
     summary["safety"] = stage.counts()
     summary["wall_time"] = result.wall_time
+    if live is not None:
+        summary["live"] = {**view.report(), "pacing": clock.stats.to_dict() if hasattr(clock.stats, "to_dict") else {}}
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     return RunOutcome(out, log_path, summary, result, plots)
 
@@ -185,20 +252,20 @@ def stop_summary(result: LoopResult) -> dict[str, Any]:
 
 
 def summarize_log(log_path: Path, prep: Prepared, *, title: str, plots: bool = True) -> tuple[dict[str, Any], list[Path]]:
-    """The summary figures of a logged run (and its plots), computed from the log itself."""
-    run = load_run(log_path)
-    y = run["/srarm/measurement"]["volts"]
-    n = len(y)
-    t = run.time("/srarm/measurement")
-    r = run["/srarm/reference"]["volts"][:n]
-    u = run["/srarm/command"]["volts"][:n]
-    ctl = run.topics.get("/srarm/controller", {})
-    weights = ctl.get("weights") if "weights" in ctl and np.ndim(ctl["weights"]) == 2 else None
-    summary = summarize(t, r, y, u, period=prep.period, segment_ends=prep.scenario.segment_ends(n * prep.period),
-                        weights=weights)
+    """The summary figures of a logged run (and its plots), computed from the log itself, read
+    a chunk at a time in one pass for both (memory bounded by a chunk, whatever the run's length)."""
+    n = count_messages(log_path, ["/srarm/measurement"])["/srarm/measurement"]
+    acc = Accumulator(n, period=prep.period, segment_ends=prep.scenario.segment_ends(n * prep.period))
+    series = PlotSeries(n) if plots else None
+    for part in read_parts(log_path, SERIES_TOPICS, if_present=True):
+        s = tick_series(part)
+        acc.add(s["t"], s["r"], s["y"], s["u"], s.get("w"))
+        if series is not None:
+            series.add(part)
+    summary = acc.result()
     summary.update({"scenario": prep.scenario.name, "controller": prep.controller_name,
                     "preset": prep.params.name if prep.params else None})
-    paths = plot_run(run, log_path.parent, title=title) if plots else []
+    paths = write_plots(series.result(), log_path.parent, title=title) if series is not None else []
     return summary, paths
 
 
