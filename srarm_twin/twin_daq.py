@@ -36,18 +36,6 @@ class TwinDAQ(DAQ):
         self.input_range = VoltageRange(-daq.adc_full_scale, daq.adc_full_scale)
         self.output_range = VoltageRange(-daq.dac_full_scale, daq.dac_full_scale)
 
-    def read(self) -> float | np.ndarray:
-        """The DAQ contract's read (refused after close), one call to the twin per tick."""
-        if self._closed:
-            self._check_open()
-        return self.twin.measure()
-
-    def write(self, volts: npt.ArrayLike) -> None:
-        """The DAQ contract's write (refused after close), one call to the twin per tick."""
-        if self._closed:
-            self._check_open()
-        self.twin.apply_command(volts)
-
     def _read(self) -> float | np.ndarray:
         return self.twin.measure()
 

@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import time
 
+import pytest
+
 from hardware import register_daq_scheme
 from srarm_twin.cli import EXIT_STOPPED, main
 from srarm_twin.twin_daq import TwinDAQ, open_twin_daq
@@ -26,6 +28,7 @@ class SlowTwin(WallClockTwin):
         return super()._read()
 
 
+@pytest.mark.realtime
 def test_a_run_stopped_by_missed_ticks_says_why_and_what_helps(tmp_path, capsys) -> None:
     register_daq_scheme("slowtwin", lambda url: SlowTwin(open_twin_daq("lab-arm", 1e-3).twin, url=url.text))
     code = main(["hw", "run", "--daq", "slowtwin://lab-arm", "--preset", "lab-arm", "--scenario", "step",
@@ -36,6 +39,7 @@ def test_a_run_stopped_by_missed_ticks_says_why_and_what_helps(tmp_path, capsys)
     assert "did not keep 1000 Hz" in err and "hw lateness" in err and "--max-miss-rate" in err
 
 
+@pytest.mark.realtime
 def test_a_run_off_a_terminal_prints_its_progress(tmp_path, capsys) -> None:
     register_daq_scheme("wallclocktwin", lambda url: WallClockTwin(open_twin_daq("lab-arm", 1e-3).twin, url=url.text))
     code = main(["hw", "run", "--daq", "wallclocktwin://lab-arm", "--preset", "lab-arm", "--scenario", "step",

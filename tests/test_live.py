@@ -254,6 +254,7 @@ def test_read_only_unless_asked_and_a_viewer_stop_is_a_ctrl_c(tmp_path):
     assert live_stop == [{k: logged[k] for k in ("tick", "kind", "reason", "detail")}]
 
 
+@pytest.mark.realtime
 def test_hw_run_and_the_emulator_publish_live(tmp_path):
     """`hw run --live` through the emulator, itself `emulate --live`: the host's view counts a
     frame per stride of its ticks; the emulator's view carries what the device has (no
@@ -307,6 +308,7 @@ def test_a_stuck_publisher_drops_frames_and_never_holds_the_loop(monkeypatch):
     assert view.dropped == 500 - QUEUE_FRAMES - taken_before_block
 
 
+@pytest.mark.realtime
 def test_wall_paced_holds_ticks_to_the_wall_clock_and_skips_none():
     """A fake time source: each tick waits until k·period; a tick that comes late runs at
     once and is counted behind when a whole period late."""
