@@ -22,7 +22,8 @@ from typing import Any
 
 import numpy as np
 
-FULL_SCALE = 10.0  # V
+from .metrics import FULL_SCALE, STEADY_WINDOW, last40, max_slew, steady_state_errors
+
 #: the log topics of a run's figures (and plots)
 SERIES_TOPICS = ("/srarm/reference", "/srarm/measurement", "/srarm/command", "/srarm/controller")
 
@@ -42,50 +43,13 @@ def tick_series(run: Any) -> dict[str, np.ndarray]:
     return out
 
 
-def steady_state_errors(t: np.ndarray, e: np.ndarray, segment_ends: np.ndarray,
-                        window: float = 0.1) -> list[dict[str, float]]:
-    """Mean error over the last `window` s of each constant segment, V."""
-    out = []
-    for end in segment_ends:
-        mask = (t < end - 1e-9) & (t >= end - window - 1e-9)
-        if mask.any():
-            out.append({"t_end": float(end), "error": float(np.mean(e[mask]))})
-    return out
-
-
-def max_slew(t: np.ndarray, u: np.ndarray, period: float, previous: tuple[float, Any] | None = None) -> float:
-    """max |Δu/Δt| over the samples, V/s: each command against the one before it, over the time
-    between them (a gap of skipped ticks spreads the change over the gap), and the first one
-    against the 0 V safe state one period before it. Time differences within 1e-6 of a whole
-    number of periods count as exactly that many periods (the log's times are whole ticks). t: (n,) s, strictly increasing; u: (n,) V
-    or (n, B) for a batch run (the maximum over the batch). previous: (time s, command) of the
-    sample before t[0] (the samples are a later part of a run), instead of 0 V one period before."""
-    t, u = np.asarray(t, dtype=float), np.asarray(u, dtype=float)
-    if not len(u):
-        return float("nan")
-    if t.shape != u.shape[:1]:
-        raise ValueError(f"max_slew: t must have one time per command, got shape {t.shape} for {u.shape[0]} commands")
-    t_before, u_before = (t[0] - period, np.zeros(u.shape[1:])) if previous is None else previous
-    dt = np.diff(t, prepend=t_before)
-    if not np.all(dt > 0):
-        k = int(np.argmin(dt > 0))
-        raise ValueError(f"max_slew: times must increase, got t[{k}] = {t[k]!r} after {t[k] - dt[k]!r}")
-    # log times are whole ticks: a difference that is a whole number of periods (up to the float
-    # noise of times in seconds) counts as exactly that, so a gapless log gives |Δu| / period
-    steps = dt / period
-    whole = np.rint(steps)
-    dt = np.where((whole >= 1) & (np.abs(steps - whole) <= 1e-6 * whole), whole * period, dt)
-    du = np.diff(u, axis=0, prepend=np.reshape(np.asarray(u_before, dtype=float), (1,) + u.shape[1:]))
-    return float(np.max(np.abs(du) / dt.reshape((-1,) + (1,) * (u.ndim - 1))))
-
-
 class Accumulator:
     """The figures of `summarize`, fed a run's samples in consecutive parts (`add`), in memory
     bounded by a part. n: samples in the whole run (the last 40 % start at int(0.6 n))."""
 
     def __init__(self, n: int, *, period: float, segment_ends: np.ndarray | None = None) -> None:
         self.n, self.period, self.seen = int(n), float(period), 0
-        self.tail_start = int(0.6 * self.n)
+        self.tail_start = last40(self.n).start
         self._sums = {"all": [0.0, 0.0], "tail": [0.0, 0.0]}  # Neumaier: sum, compensation
         self.max_abs_error = self.max_abs_error_tail = self.max_abs_command = self.max_slew = -np.inf
         self._previous: tuple[float, Any] | None = None
@@ -124,7 +88,7 @@ class Accumulator:
             self.final_weights = np.asarray(weights[-1], dtype=float)
         self.seen += m
 
-    def _steady(self, t: np.ndarray, e: np.ndarray, window: float = 0.1) -> None:
+    def _steady(self, t: np.ndarray, e: np.ndarray, window: float = STEADY_WINDOW) -> None:
         """Collect the samples of each segment end's window [end − window, end); once the
         samples have passed its end, steady_state_errors averages them."""
         last = t[-1]

@@ -24,6 +24,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of AFIR's randn θ(0) (default 0)")
     p.add_argument("--only", metavar="KEY", action="append", choices=[e.key for e in EXPERIMENTS],
                    help="run only this experiment (repeatable)")
+    p.add_argument("--bench", metavar="PRESET|TOML", default=None,
+                   help="parameters for the chapter-6 runs instead of lab-arm (e.g. a calibrated bench)")
     p.add_argument("--no-frames", action="store_true", help="skip the rendered key frames")
     p.set_defaults(func=run)
 
@@ -32,7 +34,7 @@ def run(args: argparse.Namespace) -> int:
     chosen = tuple(e for e in EXPERIMENTS if not args.only or e.key in args.only)
     out = claimed(claim_folder(args.out, force=args.force))
     say, started = stage_printer("thesis"), iter(range(1, len(chosen) + 1))
-    report = reproduce_thesis(out, seed=args.seed, experiments=chosen, frames=not args.no_frames,
+    report = reproduce_thesis(out, seed=args.seed, experiments=chosen, frames=not args.no_frames, bench=args.bench,
                               progress=lambda message: say(f"[{next(started, len(chosen))}/{len(chosen)}] {message}"))
     print(f"wrote {report}")
     return 0
