@@ -1,13 +1,14 @@
 # Two commands, each sets itself up from nothing:
 #   make demo   run the thesis square wave on the twin; log, summary and plots under runs/
 #   make test   run the test suite (fast tests and slow ones: about half an hour on 2 cores)
-#   make test-fast   the suite without the tests marked slow
+#   make test-fast   the suite without the tests marked slow or realtime
+#   make test-realtime   only the realtime ones (the emulator and clocks in wall time)
 PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test test-fast bench clean
+.PHONY: demo test test-fast test-realtime bench clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -22,7 +23,10 @@ test: $(STAMP)
 	$(PY) -m pytest -q
 
 test-fast: $(STAMP)
-	$(PY) -m pytest -q -m "not slow"
+	$(PY) -m pytest -q -m "not slow and not realtime"
+
+test-realtime: $(STAMP)
+	$(PY) -m pytest -q -m realtime
 
 bench: $(STAMP)
 	$(PY) -m srarm_twin bench

@@ -66,9 +66,10 @@ class LockstepClock(Clock):
                 f"({twin.control_period:g} s)"
             )
         self.twin = twin
+        self._advance = twin.advance
 
     def tick(self) -> int:
-        self.twin.advance()
+        self._advance()
         self._k += 1
         self.stats.ticks += 1
         return self._k

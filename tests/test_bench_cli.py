@@ -10,6 +10,7 @@ from srarm_twin.bench import GROUPS
 from srarm_twin.cli import main
 
 
+@pytest.mark.slow  # the whole quick benchmark, every group
 def test_bench_quick_json(capsys):
     assert main(["bench", "--quick", "--json"]) == 0
     report = json.loads(capsys.readouterr().out)
@@ -18,12 +19,14 @@ def test_bench_quick_json(capsys):
     own = ["closed_loop.log", "closed_loop.log_ratio", "closed_loop.nolog", "closed_loop.nolog_ratio",
            "closed_loop.bare", "logging.overhead", "afir.single", "afir.batch", "batch.loop", "batch.loop_ratio",
            "batch.bare", "batch.truth"] + [f"breakdown.{k}" for k in
-                                            ("bare", "advance", "io", "control", "safety", "loop", "truth", "log")]
+                                            ("tick", "physics", "read", "write", "controller", "safety", "truth",
+                                             "state", "record", "loop")]
     for key in own:
         row = rows[key]
         assert row["status"] == "ok", row
         assert len(row["values"]) >= 2 and all(v > 0 for v in row["values"]), row
         assert row["min"] <= row["median"] <= row["max"] and row["what"]
+        assert row["command"].startswith("srarm-twin bench --json --only ") and "--quick" in row["command"]
     assert rows["closed_loop.log_ratio"]["target"] == [">=", 0.5]
     assert rows["batch.loop_ratio"]["target"] == [">=", 0.8]
     for group in ("render", "validate", "clock", "calibrate"):  # each feature: its rows, or one "not yet"
