@@ -408,13 +408,14 @@ def _zoom_plot(t: np.ndarray, e: np.ndarray, out: Path, *, half_height: float, t
 
 
 def _keyframes(log_path: Path, out: Path) -> list[Path]:
-    """A few rendered frames of the run, where the renderer is available."""
+    """A few rendered frames of the run (`render.keyframe_times`: where the arm is away from
+    rest, not at a sine's zero crossings), where the renderer is available."""
     try:
         from .render import render_keyframes
     except ImportError:
         return []
     try:
-        return list(render_keyframes(log_path, out / "frames", times=[1.0, 10.5, 20.5, 60.0]))
+        return list(render_keyframes(log_path, out / "frames"))
     except Exception as exc:  # noqa: BLE001 - a report without frames beats no report
         print(f"  (key frames skipped: {exc})")
         return []
