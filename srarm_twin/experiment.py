@@ -32,7 +32,6 @@ from .loop import LoopResult, run_loop, signal_name
 from .model import build_spec
 from .outputs import refuse_hardware_log
 from .params import TwinParams, load_params
-from .plots import PlotSeries, write_plots
 from .reader import count_messages, load_run, read_parts
 from .runlog import RunLogger
 from .scenarios import Scenario, check_duration, check_rate, check_reference_range, scenario, tick_count
@@ -256,7 +255,11 @@ def summarize_log(log_path: Path, prep: Prepared, *, title: str, plots: bool = T
     a chunk at a time in one pass for both (memory bounded by a chunk, whatever the run's length)."""
     n = count_messages(log_path, ["/srarm/measurement"])["/srarm/measurement"]
     acc = Accumulator(n, period=prep.period, segment_ends=prep.scenario.segment_ends(n * prep.period))
-    series = PlotSeries(n) if plots else None
+    series = None
+    if plots:
+        from .plots import PlotSeries   # matplotlib: only when plots are drawn
+
+        series = PlotSeries(n)
     for part in read_parts(log_path, SERIES_TOPICS, if_present=True):
         s = tick_series(part)
         acc.add(s["t"], s["r"], s["y"], s["u"], s.get("w"))
@@ -265,7 +268,11 @@ def summarize_log(log_path: Path, prep: Prepared, *, title: str, plots: bool = T
     summary = acc.result()
     summary.update({"scenario": prep.scenario.name, "controller": prep.controller_name,
                     "preset": prep.params.name if prep.params else None})
-    paths = write_plots(series.result(), log_path.parent, title=title) if series is not None else []
+    paths = []
+    if series is not None:
+        from .plots import write_plots
+
+        paths = write_plots(series.result(), log_path.parent, title=title)
     return summary, paths
 
 
