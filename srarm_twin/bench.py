@@ -45,10 +45,8 @@ its target where the project has one, and whether the median meets it ("target_m
 
 from __future__ import annotations
 
-import contextlib
 import cProfile
 import dataclasses
-import io
 import os
 import pstats
 import platform
@@ -219,27 +217,26 @@ def end_to_end_rows(settings: BenchSettings, progress: Callable[[str], None] = l
     """`srarm-twin run` (AFIR, logged, --no-plots) as a user runs it, in this process, against a
     bare mj_step loop over the model its log attaches, interleaved. Full runs only: its start
     and close do not shrink with the run, so a quick form would be different work."""
-    from .cli import main
+    from .experiment import RunConfig, run_experiment
     from .reader import load_run
 
     seconds = settings.end_to_end_duration
     run_s, bare_s, model = [], [], None
     with tempfile.TemporaryDirectory(prefix="srarm-bench-") as tmp:
-        args = ["run", "--scenario", settings.scenario, "--preset", settings.preset, "--duration", f"{seconds:g}",
-                "--seed", "0", "--no-plots", "--force", "--out", str(Path(tmp) / "run")]
         for i in range(settings.repeats):
             progress(f"srarm-twin run {seconds:g} s, repeat {i + 1}/{settings.repeats}")
             for name in (("run", "bare") if i % 2 == 0 else ("bare", "run")):
                 if name == "run":
-                    said = io.StringIO()  # its report would land in the middle of bench --json
+                    # what `srarm-twin run --no-plots` calls (the CLI only parses and prints around it)
+                    config = RunConfig(scenario=settings.scenario, params=settings.preset, duration=seconds, seed=0,
+                                       plots=False, out=Path(tmp) / f"run{i}", command_line="srarm-twin bench")
                     t0 = time.perf_counter()
-                    with contextlib.redirect_stdout(said), contextlib.redirect_stderr(said):
-                        code = main(args)
-                    if code != 0:
-                        raise RuntimeError(f"srarm-twin {' '.join(args)} failed: {said.getvalue()[-300:]}")
+                    outcome = run_experiment(config)
+                    if not outcome.result.completed:
+                        raise RuntimeError(f"the benchmark's run stopped early: {outcome.result.detail}")
                     run_s.append(time.perf_counter() - t0)
                     if model is None:
-                        xml = load_run(Path(tmp) / "run" / "run.mcap", topics=[]).attachments["srarm.xml"]
+                        xml = load_run(outcome.log_path, topics=[]).attachments["srarm.xml"]
                         model = mujoco.MjModel.from_xml_string(xml.decode() if isinstance(xml, bytes) else xml)
                 if name == "bare" and model is not None:
                     bare_s.append(bare_mj_step(model, round(seconds / model.opt.timestep)))
