@@ -556,7 +556,10 @@ def _identifiability(J: np.ndarray, names: list[str], values: np.ndarray, scale:
     The other intervals are sysid.calculate_intervals' (t-quantile × the residual's variance ×
     the pseudo-inverse of JᵀJ), computed on the observable subspace; sysid's own routine only
     treats eigenvalues below 1e-15 of the largest as zero, which a finite-difference Jacobian
-    of a genuinely unobservable direction never reaches."""
+    of a genuinely unobservable direction never reaches. Those assume white residuals; a
+    closed-loop or quantised recording's are correlated over many samples, so each interval
+    is also computed with the Newey–West (Bartlett-kernel HAC) covariance of the residual's
+    autocorrelation (`_hac_covariance`), and the wider of the two is reported."""
     import scipy.special
 
     z = values / scale
@@ -585,6 +588,9 @@ def _identifiability(J: np.ndarray, names: list[str], values: np.ndarray, scale:
     if not null.any():  # full rank: sysid's own intervals (the same numbers, a cross-check)
         _, ci_z = sysid.calculate_intervals([residual], J)
         ci = np.abs(ci_z) * scale
+    pinv = (vt.T * inv_s2) @ vt
+    ci_hac = tq * np.sqrt(np.clip(np.diag(pinv @ _hac_covariance(Jr, residual) @ pinv), 0.0, None)) * rel * scale
+    ci = np.where(unobservable, np.inf, np.maximum(ci, ci_hac))
     d = np.sqrt(np.clip(np.diag(cov_rel), 1e-300, None))
     rho = cov_rel / np.outer(d, d)
     corr = [(names[a], names[b], float(rho[a, b])) for a in range(len(names)) for b in range(a + 1, len(names))
@@ -592,6 +598,30 @@ def _identifiability(J: np.ndarray, names: list[str], values: np.ndarray, scale:
     relci = np.where(values != 0, ci / np.maximum(np.abs(values), 1e-300), np.inf)
     ident = {n: bool(math.isfinite(r) and r <= threshold and not u) for n, r, u in zip(names, relci, unobservable)}
     return dict(zip(names, ci.tolist())), ident, groups, corr, (s / smax).tolist()
+
+
+def _hac_covariance(J: np.ndarray, residual: np.ndarray, *, floor: float = 0.05) -> np.ndarray:
+    """Newey–West estimate of cov(Jᵀr), (p, p), for residuals r (m,) correlated in time, J (m, p).
+
+    Bartlett weights 1 − l/(L+1) over lags l ≤ L, with the bandwidth L four times the first lag at
+    which the residual's autocorrelation falls below `floor` (at most m/4): white residuals
+    give L = 4 and about the ordinary Σ r² JᵀJ, correlated ones widen the intervals by the
+    long-run variance they carry."""
+    m = residual.size
+    if m < 4:
+        return (J * residual[:, None] ** 2).T @ J
+    centred = residual - residual.mean()
+    spectrum = np.fft.rfft(centred, 2 * m)
+    acf = np.fft.irfft(spectrum * np.conj(spectrum))[:m]
+    acf = acf / acf[0] if acf[0] > 0 else np.zeros(m)
+    below = np.flatnonzero(acf < floor)
+    lag = int(min(m // 4, 4 * (below[0] if below.size else m)))
+    g = J * residual[:, None]
+    meat = g.T @ g
+    for l in range(1, lag + 1):
+        cross = g[l:].T @ g[:-l]
+        meat += (1.0 - l / (lag + 1)) * (cross + cross.T)
+    return meat
 
 
 def _pins(J: np.ndarray, residual: np.ndarray, rows: Sequence[int], recordings: Sequence[str], names: list[str],
