@@ -559,7 +559,8 @@ def _identifiability(J: np.ndarray, names: list[str], values: np.ndarray, scale:
     of a genuinely unobservable direction never reaches. Those assume white residuals; a
     closed-loop or quantised recording's are correlated over many samples, so each interval
     is also computed with the Newey–West (Bartlett-kernel HAC) covariance of the residual's
-    autocorrelation (`_hac_covariance`), and the wider of the two is reported."""
+    autocorrelation (`_hac_covariance`), and the wider of the two is reported; identifiability
+    is judged on the white-residual interval (what the sensitivities pin), as before."""
     import scipy.special
 
     z = values / scale
@@ -588,6 +589,10 @@ def _identifiability(J: np.ndarray, names: list[str], values: np.ndarray, scale:
     if not null.any():  # full rank: sysid's own intervals (the same numbers, a cross-check)
         _, ci_z = sysid.calculate_intervals([residual], J)
         ci = np.abs(ci_z) * scale
+    # identifiable: how well the data's sensitivities pin a parameter (the white-residual interval);
+    # the interval reported also carries the residual's autocorrelation
+    relci = np.where(values != 0, ci / np.maximum(np.abs(values), 1e-300), np.inf)
+    ident = {n: bool(math.isfinite(r) and r <= threshold and not u) for n, r, u in zip(names, relci, unobservable)}
     pinv = (vt.T * inv_s2) @ vt
     ci_hac = tq * np.sqrt(np.clip(np.diag(pinv @ _hac_covariance(Jr, residual) @ pinv), 0.0, None)) * rel * scale
     ci = np.where(unobservable, np.inf, np.maximum(ci, ci_hac))
@@ -595,8 +600,6 @@ def _identifiability(J: np.ndarray, names: list[str], values: np.ndarray, scale:
     rho = cov_rel / np.outer(d, d)
     corr = [(names[a], names[b], float(rho[a, b])) for a in range(len(names)) for b in range(a + 1, len(names))
             if not (unobservable[a] or unobservable[b]) and abs(rho[a, b]) > 0.95]
-    relci = np.where(values != 0, ci / np.maximum(np.abs(values), 1e-300), np.inf)
-    ident = {n: bool(math.isfinite(r) and r <= threshold and not u) for n, r, u in zip(names, relci, unobservable)}
     return dict(zip(names, ci.tolist())), ident, groups, corr, (s / smax).tolist()
 
 
