@@ -206,7 +206,6 @@ def run_loop(
             reason, detail, signum = "interrupted", f"stopped by {stop}", stop.signum
         except BaseException as exc:  # noqa: BLE001 - re-raised below unless catch
             reason, detail, error = "error", describe_error(exc), exc
-        irq.stopping = True
         end = min(max(k, done), n)
         reason, detail, safe, safe_detail = _stop(daq, clock, recorder, end, reason, detail)
         if reason == "interrupted":
@@ -219,9 +218,21 @@ def run_loop(
                       safe, safe_detail)
 
 
-def tick_inputs(controller: Any, inputs: Mapping[str, Any] | None, n: int) -> list[dict[str, Any]] | None:
-    """The declared inputs of controller per tick, [{name: value at tick k}] for k < n (python
-    floats from (n,) arrays, (B,) rows from (n, B)); None when it declares none."""
+class TickInputs:
+    """The declared recorded inputs by tick: `feeds[k]` is {name: value at tick k} (a python
+    float from an (n,) column, a (B,) row from an (n, B) one), built when the tick asks for it,
+    so the columns are all that is held, whatever the run's length."""
+
+    def __init__(self, names: tuple[str, ...], columns: list[Any]) -> None:
+        self.names, self.columns = names, columns
+
+    def __getitem__(self, k: int) -> dict[str, Any]:
+        return {name: column[k] for name, column in zip(self.names, self.columns)}
+
+
+def tick_inputs(controller: Any, inputs: Mapping[str, Any] | None, n: int) -> TickInputs | None:
+    """The declared inputs of controller for ticks k < n (`TickInputs`); None when it declares
+    none. ValueError for a missing input or one with fewer than n values."""
     names = tuple(getattr(controller, "inputs", ()))
     if not names:
         return None
@@ -237,9 +248,8 @@ def tick_inputs(controller: Any, inputs: Mapping[str, Any] | None, n: int) -> li
         arr = np.asarray(given[name], dtype=float)
         if arr.ndim not in (1, 2) or len(arr) < n:
             raise ValueError(f"recorded input {name!r} must have one value per tick ({n}), got shape {arr.shape}")
-        columns.append(arr[:n].tolist() if arr.ndim == 1 else list(arr[:n]))
-    return [dict(zip(names, values)) for values in zip(*columns)]
-
+        columns.append(arr[:n].tolist() if arr.ndim == 1 else arr[:n])
+    return TickInputs(names, columns)
 
 
 def describe_error(exc: BaseException) -> str:

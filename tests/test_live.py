@@ -19,6 +19,7 @@ import sys
 import threading
 import time
 from pathlib import Path
+from typing import Any
 
 import jsonschema
 import numpy as np
@@ -56,6 +57,18 @@ def live_url(proc: subprocess.Popen, timeout: float = 60.0) -> str:
             threading.Thread(target=proc.stderr.read, daemon=True).start()  # keep the pipe flowing
             return line.split()[2]
     raise AssertionError(f"no 'live view:' line from the run (exit {proc.poll()})")
+
+
+def watch_run(out: Path, *extra: str, duration: float, exit_code: int = 0, **client: Any) -> LiveClient:
+    """A `start_run` with a LiveClient (client: its options) watching it, waited for until it exits
+    with exit_code; returns the client, still to be joined."""
+    proc = start_run(out, *extra, duration=duration)
+    try:
+        viewer = LiveClient(live_url(proc), **client)
+        assert proc.wait(timeout=120) == exit_code
+    finally:
+        proc.kill()
+    return viewer
 
 
 def log_schemas(path: Path) -> dict[str, tuple[str, dict]]:
@@ -124,12 +137,7 @@ def test_live_run_carries_the_log(tmp_path):
     """Every channel decodes against its advertised schema, which is the log's; every number is
     the log's at the same tick; the FrameTransform angle is the logged measurement's angle."""
     out = tmp_path / "run"
-    proc = start_run(out, "--live", "0", duration=2.0)
-    try:
-        viewer = LiveClient(live_url(proc))
-        assert proc.wait(timeout=120) == 0
-    finally:
-        proc.kill()
+    viewer = watch_run(out, "--live", "0", duration=2.0)
     viewer.join()
     summary = json.loads((out / "summary.json").read_text())
     live = summary["live"]
@@ -190,12 +198,7 @@ def test_a_stuck_viewer_costs_live_frames_only(tmp_path):
     missed what the server dropped for it (the SDK drops a slow viewer's oldest messages)."""
     out = tmp_path / "run"
     # every tick published, 8 s: ~6 MB, more than the sockets (4 MB) and the server's backlog hold
-    proc = start_run(out, "--live", "0", "--live-rate", "1000", duration=8.0)
-    try:
-        viewer = LiveClient(live_url(proc), stall_after=20)
-        assert proc.wait(timeout=120) == 0
-    finally:
-        proc.kill()
+    viewer = watch_run(out, "--live", "0", "--live-rate", "1000", duration=8.0, stall_after=20)
     viewer.resume.set()
     viewer.join()
     summary = json.loads((out / "summary.json").read_text())
@@ -220,24 +223,15 @@ def test_read_only_unless_asked_and_a_viewer_stop_is_a_ctrl_c(tmp_path):
     with it, the one parameter srarm.stop = true ends the run as SIGINT does: "interrupted",
     0 V logged at the first tick not run, the same stop event."""
     out = tmp_path / "plain"
-    proc = start_run(out, "--live", "0", duration=0.5)
-    try:
-        viewer = LiveClient(live_url(proc))
-        assert proc.wait(timeout=120) == 0
-    finally:
-        proc.kill()
+    viewer = watch_run(out, "--live", "0", duration=0.5)
     viewer.join()
     info = next(op for op in viewer.texts if op["op"] == "serverInfo")
     assert info["capabilities"] == []
 
     out = tmp_path / "stopped"
     stop = {"op": "setParameters", "parameters": [{"name": "srarm.stop", "value": True}], "id": "stop"}
-    proc = start_run(out, "--live", "0", "--live-stop", duration=60.0)
-    try:
-        viewer = LiveClient(live_url(proc), send_after=(50, stop))
-        assert proc.wait(timeout=120) == 128 + signal.SIGINT   # as on Ctrl-C
-    finally:
-        proc.kill()
+    viewer = watch_run(out, "--live", "0", "--live-stop", duration=60.0, send_after=(50, stop),
+                       exit_code=128 + signal.SIGINT)   # as on Ctrl-C
     viewer.join()
     info = next(op for op in viewer.texts if op["op"] == "serverInfo")
     assert set(info["capabilities"]) == {"parameters", "parametersSubscribe"}

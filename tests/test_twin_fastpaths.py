@@ -34,18 +34,7 @@ def test_batch_truth_and_noise_equal_single_twins():
     batch = BatchTwin(variants, control_period=1e-3)
     singles = [Twin(p) for p in variants]
     commands = np.random.default_rng(2).uniform(-3, 3, (1500, len(variants)))
-    for u in commands:
-        y = batch.measure()
-        assert np.array_equal(y, [t.measure() for t in singles])
-        batch.apply_command(u)
-        for t, ui in zip(singles, u):
-            t.apply_command(float(ui))
-        truth = batch.truth()
-        for i, t in enumerate(singles):
-            assert {k: float(v[i]) for k, v in truth.items()} == t.truth()
-        batch.advance()
-        for t in singles:
-            t.advance()
+    assert_in_lockstep(batch, singles, commands)
 
 
 @pytest.mark.parametrize("extra", [{"gear.backlash": 0.02}, {"motor.torque_limit": 0.01}])
@@ -56,17 +45,7 @@ def test_batch_with_input_delays_equals_single_twins(extra):
     variants = [base.with_values({"amplifier.delay": d}) for d in (0.0, 0.001, 0.0023, 0.0001)]
     batch = BatchTwin(variants, control_period=1e-3)
     singles = [Twin(p, control_period=1e-3) for p in variants]
-    for u in np.random.default_rng(3).uniform(-6, 6, (600, len(variants))):
-        assert np.array_equal(batch.measure(), [t.measure() for t in singles])
-        batch.apply_command(u)
-        for t, ui in zip(singles, u):
-            t.apply_command(float(ui))
-        truth = batch.truth()
-        for i, t in enumerate(singles):
-            assert {k: float(v[i]) for k, v in truth.items()} == t.truth()
-        batch.advance()
-        for t in singles:
-            t.advance()
+    assert_in_lockstep(batch, singles, np.random.default_rng(3).uniform(-6, 6, (600, len(variants))))
 
 
 def test_delay_line_is_the_held_signal_delayed_and_averaged():
@@ -86,3 +65,19 @@ def test_delay_line_is_the_held_signal_delayed_and_averaged():
     starts = (np.arange(50)[:, None] * period + np.arange(nsub)[None, :] * period / nsub).ravel()
     expected = held.average(starts, period / nsub, delays).reshape(delays.size, 50, nsub)
     np.testing.assert_allclose(np.stack(blocks, axis=1), expected, rtol=0, atol=1e-12)
+
+
+def assert_in_lockstep(batch, singles, commands):
+    """Drive a BatchTwin and its Twins with commands (ticks, B): the same readings and ground
+    truth, bit for bit, every tick."""
+    for u in commands:
+        assert np.array_equal(batch.measure(), [t.measure() for t in singles])
+        batch.apply_command(u)
+        for t, ui in zip(singles, u):
+            t.apply_command(float(ui))
+        truth = batch.truth()
+        for i, t in enumerate(singles):
+            assert {k: float(v[i]) for k, v in truth.items()} == t.truth()
+        batch.advance()
+        for t in singles:
+            t.advance()
