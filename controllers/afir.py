@@ -30,7 +30,7 @@ from controllers.base import Controller, as_batch_input, as_scalar_input
 from controllers.conditioning import OutputConditioner
 from controllers.config import ConfigError, ControllerConfig, check_float, check_int
 
-__all__ = ["AFIRConfig", "AFIRController", "fir_output", "nlms_update"]
+__all__ = ["AFIRConfig", "AFIRController", "afir_kernel", "fir_output", "nlms_update"]
 
 INIT_NAMES = ("randn", "zeros")
 
@@ -115,6 +115,33 @@ def _pair(theta: npt.ArrayLike, x: npt.ArrayLike) -> tuple[np.ndarray, np.ndarra
             f"theta and x must have the same shape, (N,) or (B, N); got {th.shape} and {xx.shape}"
         )
     return th, xx
+
+
+def afir_kernel(theta: np.ndarray, theta_used: np.ndarray, x: np.ndarray, e: float,
+                alpha: float, gamma: float, eps: float) -> float:
+    """One single-copy step of the law on (N,) float64 arrays, in place; returns u_raw(k).
+
+    x (the error history) is shifted and e(k) put first; theta_used gets theta(k) (the weights
+    that compute u(k)); theta becomes theta(k+1), untouched when e == 0. Plain Python that
+    numba compiles as it is (`srarm_twin.fused`): the one definition of the scalar law, for
+    the loop's per-tick path and its compiled chunks alike."""
+    n = x.shape[0]
+    for j in range(n - 1, 0, -1):
+        x[j] = x[j - 1]
+    x[0] = e
+    u = 0.0
+    norm = 0.0
+    for j in range(n):
+        t = theta[j]
+        xi = x[j]
+        theta_used[j] = t
+        u += t * xi
+        norm += xi * xi
+    if e != 0.0:
+        g = alpha * e / (eps + norm)
+        for j in range(n):
+            theta[j] = gamma * theta[j] + g * x[j]
+    return u
 
 
 @dataclasses.dataclass(frozen=True)
@@ -228,9 +255,9 @@ class AFIRController(Controller):
         n = self._config.taps
         self._out.reset()
         if self._batch is None:
-            self._theta = [float(v) for v in self._w0]  # theta(k+1), next to be used
-            self._x = [0.0] * n
-            self._theta_used = self._theta
+            self._theta = np.array(self._w0, dtype=np.float64)  # theta(k+1), next to be used
+            self._theta_used = self._theta.copy()                # theta(k), that computed u(k)
+            self._x = np.zeros(n)
             self._error = 0.0
         else:
             self._theta_t = self._w0.T.copy()  # (N, B): tap j is row j, contiguous
@@ -251,20 +278,7 @@ class AFIRController(Controller):
             as_scalar_input(r, "reference")
             as_scalar_input(y, "measurement")
             raise ValueError(f"error reference - measurement is not finite: {e!r}")
-        x = self._x
-        x.pop()
-        x.insert(0, e)
-        theta = self._theta
-        u = 0.0
-        norm = 0.0
-        for t, xi in zip(theta, x):
-            u += t * xi
-            norm += xi * xi
-        if e != 0.0:
-            g = self._alpha * e / (self._eps + norm)
-            gamma = self._gamma
-            self._theta = [gamma * t + g * xi for t, xi in zip(theta, x)]
-        self._theta_used = theta
+        u = afir_kernel(self._theta, self._theta_used, self._x, e, self._alpha, self._gamma, self._eps)
         self._error = e
         return self._out.apply(u)
 
@@ -288,7 +302,7 @@ class AFIRController(Controller):
     def state(self) -> Mapping[str, float | np.ndarray]:
         """``{"error", "weights"}`` of the step just taken (before any step: 0 and theta(0))."""
         if self._batch is None:  # a tuple: read-only, and cheap on the per-tick path
-            return MappingProxyType({"error": self._error, "weights": tuple(self._theta_used)})
+            return MappingProxyType({"error": self._error, "weights": tuple(self._theta_used.tolist())})
         w = self._theta_used_t.T.view()
         w.flags.writeable = False
         err = self._error_b.view()
@@ -299,5 +313,5 @@ class AFIRController(Controller):
     def weights(self) -> np.ndarray:
         """theta(k+1): the weights the NEXT step will use, a copy, (N,) or (B, N)."""
         if self._batch is None:
-            return np.array(self._theta)
+            return self._theta.copy()
         return self._theta_t.T.copy()

@@ -18,7 +18,20 @@ import numpy.typing as npt
 
 from controllers.base import check_batch, check_dt
 
-__all__ = ["OutputConditioner"]
+__all__ = ["NAN_COMMAND", "OutputConditioner", "condition_kernel"]
+
+#: the error a NaN raw command raises (ValueError), on the per-tick and the compiled path alike
+NAN_COMMAND = "raw command is NaN; refusing to pass it to the output"
+
+
+def condition_kernel(u_raw: float, u_prev: float, u_max: float, max_change: float) -> float:
+    """One single-copy output: u_raw clipped to ±u_max, then to u_prev ± max_change (V; inf: no
+    slew limit). u_raw must not be NaN (the caller refuses it). Plain Python that numba compiles
+    as it is (`srarm_twin.fused`): the one definition for both paths."""
+    u = u_max if u_raw > u_max else (-u_max if u_raw < -u_max else u_raw)
+    hi = u_prev + max_change
+    lo = u_prev - max_change
+    return hi if u > hi else (lo if u < lo else u)
 
 
 class OutputConditioner:
@@ -89,14 +102,8 @@ class OutputConditioner:
         u_max, step = self.u_max, self.max_change
         if self.batch is None:
             if u_raw != u_raw:
-                raise ValueError("raw command is NaN; refusing to pass it to the output")
-            u = u_max if u_raw > u_max else (-u_max if u_raw < -u_max else u_raw)
-            if step is not None:
-                prev = self._u_prev
-                hi = prev + step
-                lo = prev - step
-                u = hi if u > hi else (lo if u < lo else u)
-            u = float(u)
+                raise ValueError(NAN_COMMAND)
+            u = float(condition_kernel(u_raw, self._u_prev, u_max, math.inf if step is None else step))
             self._u_prev = u
             return u
         u = np.asarray(u_raw, dtype=np.float64)
@@ -105,7 +112,7 @@ class OutputConditioner:
                 f"raw command must have shape ({self.batch},), got shape {u.shape}"
             )
         if np.isnan(u).any():
-            raise ValueError("raw command is NaN; refusing to pass it to the output")
+            raise ValueError(NAN_COMMAND)
         u = np.minimum(np.maximum(u, -u_max), u_max)
         if step is not None:
             prev = self._u_prev

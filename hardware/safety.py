@@ -98,6 +98,24 @@ class SafetyTrip(RuntimeError):
         super().__init__(f"safety stop at tick {tick}: {reason}" + (f" ({detail})" if detail else ""))
 
 
+#: `command_kernel`'s verdicts
+COMMAND_OK, COMMAND_CLAMPED, COMMAND_REFUSED = 0, 1, 2
+
+
+def command_kernel(volts: float, low: float, high: float, bound: float) -> tuple[int, float]:
+    """SafetyStage's policy for one float command, V: (COMMAND_REFUSED, volts) when NaN, ±inf
+    or beyond ±bound; (COMMAND_CLAMPED, the nearer end) beyond [low, high]; else (COMMAND_OK,
+    volts). Plain Python that numba compiles as it is (`srarm_twin.fused`): the one definition
+    of the policy for the per-tick path and the compiled chunks."""
+    if not (-bound <= volts <= bound):  # NaN fails too
+        return COMMAND_REFUSED, volts
+    if volts < low:
+        return COMMAND_CLAMPED, low
+    if volts > high:
+        return COMMAND_CLAMPED, high
+    return COMMAND_OK, volts
+
+
 class SafetyStage:
     """The command policy of every run, twin and hardware alike, and the finite-reading check.
 
@@ -157,9 +175,12 @@ class SafetyStage:
                          f"{first:g} V; a command must be finite and within ±{self.command_bound:g} V "
                          f"(one beyond [{self.output_range.low:g}, {self.output_range.high:g}] V within that is clamped)")
 
-    def _note_clamp(self, tick: int, volts: npt.ArrayLike) -> None:
-        self.clamped += 1
-        if self.clamped == 1:
+    def note_clamps(self, tick: int, volts: npt.ArrayLike, count: int = 1) -> None:
+        """Count count clamped ticks, the first at tick with the command volts (reported to
+        on_event when it is the run's first clamp)."""
+        first = self.clamped == 0
+        self.clamped += count
+        if first:
             self._event(tick, "safety", "command clamped", f"{_fmt(volts)} V into "
                         f"[{self.output_range.low:g}, {self.output_range.high:g}] V (first time; counted after)")
 
@@ -168,18 +189,18 @@ class SafetyStage:
         ±command_bound."""
         low, high = self.output_range.low, self.output_range.high
         if isinstance(volts, float):
-            if not (-self.command_bound <= volts <= self.command_bound):  # NaN fails too
+            verdict, u = command_kernel(volts, low, high, self.command_bound)
+            if verdict == COMMAND_REFUSED:
                 raise self._refuse(tick, volts)
-            if volts < low or volts > high:
-                self._note_clamp(tick, volts)
-                return low if volts < low else high
-            return volts
+            if verdict == COMMAND_CLAMPED:
+                self.note_clamps(tick, volts)
+            return u
         v = np.asarray(volts, dtype=float)
         if not np.all(np.abs(v) <= self.command_bound):
             raise self._refuse(tick, v)
         out = np.clip(v, low, high)
         if np.any(out != v):
-            self._note_clamp(tick, v)
+            self.note_clamps(tick, v)
         return out
 
 
@@ -410,7 +431,7 @@ class SafetySupervisor(SafetyStage):
             raise self._refuse(tick, volts)
         u = volts
         if u < low or u > high:
-            self._note_clamp(tick, volts)
+            self.note_clamps(tick, volts)
             u = low if u < low else high
         slew = self.limits.slew
         if slew is not None:

@@ -54,13 +54,7 @@ def quantize(volts: float | np.ndarray, lsb: float | np.ndarray,
     [-full_scale + lsb/2, full_scale - lsb/2]. lsb, full_scale and riser may be (B,) arrays,
     one converter per variant; kind: their `converter_kind`, when known."""
     if isinstance(volts, float):
-        if lsb == 0.0:
-            return min(max(volts, -full_scale), full_scale)
-        if riser:
-            v = (math.floor(volts / lsb) + 0.5) * lsb
-            return min(max(v, -full_scale + 0.5 * lsb), full_scale - 0.5 * lsb)
-        v = round(volts / lsb) * lsb
-        return min(max(v, -full_scale), full_scale - lsb)
+        return quantize_kernel(volts, lsb, full_scale, riser)
     kind = kind or converter_kind(lsb)
     if kind == "ideal":
         return np.minimum(np.maximum(volts, -full_scale), full_scale)
@@ -70,6 +64,65 @@ def quantize(volts: float | np.ndarray, lsb: float | np.ndarray,
     v = codes * step if kind == "coded" else np.where(lsb > 0, codes * step, volts)
     half = 0.5 * riser * lsb
     return np.minimum(np.maximum(v, -full_scale + half), full_scale - lsb + half)
+
+
+# -- the scalar chain: plain Python that numba compiles as it is (`srarm_twin.fused`), so the
+# per-tick path and the compiled chunks share one definition; each a leaf (calls no other).
+
+def quantize_kernel(volts: float, lsb: float, full_scale: float, riser: float) -> float:
+    """`quantize` of one python float (lsb 0: ideal). A NaN reading stays NaN (the loop's
+    finite check trips on it) and ±inf goes to the rail, as no code is computed for them."""
+    lo, hi = -full_scale, full_scale
+    if lsb == 0.0:
+        v = volts
+    else:
+        x = volts / lsb
+        finite = x - x == 0.0
+        if riser:
+            v = (math.floor(x) + 0.5) * lsb if finite else volts
+            lo, hi = -full_scale + 0.5 * lsb, full_scale - 0.5 * lsb
+        else:
+            v = round(x) * lsb if finite else volts
+            hi = full_scale - lsb
+    v = lo if lo > v else v
+    return hi if hi < v else v
+
+
+def drive_kernel(volts: float, amp_offset: float, deadband: float, gain: float, gain_negative: float,
+                 pwm: float, pwm_counts: float, duty_dead_zone: float, supply: float) -> float:
+    """The dcmotor control for one DAC output volts (already quantised): offset, dead zone,
+    the gain on that side of zero and, with pwm, the bridge's duty stage (see the module docstring)."""
+    v = volts + amp_offset
+    if deadband:
+        m = abs(v) - deadband
+        v = math.copysign(0.0 if 0.0 > m else m, v)
+    ctrl = (gain if v >= 0.0 else gain_negative) * v
+    if not pwm:
+        return ctrl
+    d = abs(ctrl)
+    d = 1.0 if 1.0 < d else d
+    if pwm_counts:
+        d = round(d * pwm_counts) / pwm_counts
+    d = d - duty_dead_zone
+    d = 0.0 if 0.0 > d else d
+    return math.copysign(d * supply, ctrl)
+
+
+def potentiometer_kernel(angle: float, noise: float, volts_per_rad: float, offset: float, noise_std: float,
+                         sensor_range: float) -> float:
+    """A potentiometer's volts for a link angle, rad, before the ADC: clipped at ±sensor_range."""
+    v = volts_per_rad * angle + offset + noise_std * noise
+    v = -sensor_range if -sensor_range > v else v
+    return sensor_range if sensor_range < v else v
+
+
+def encoder_kernel(angle: float, counts_per_rad: float, wrap: float) -> float:
+    """`SignalChain.encoder_angle` of one python float, rad."""
+    c = math.floor(angle * counts_per_rad)
+    if wrap:
+        half = wrap // 2
+        return ((c + half) % wrap - half) / counts_per_rad
+    return c / counts_per_rad
 
 
 class SignalChain:
@@ -133,14 +186,10 @@ class SignalChain:
 
     def command_to_ctrl(self, volts: float | np.ndarray) -> float | np.ndarray:
         """The dcmotor control for a DAQ output command in volts (V, or N·m in current mode)."""
+        if isinstance(volts, float):
+            return drive_kernel(quantize_kernel(volts, self.dac_lsb, self.full_scale, self.riser), *self.drive_coefficients())
         u = quantize(volts, self.dac_lsb, self.full_scale, self._dac_kind, self.riser)
-        v = u + self.amp_offset
-        if isinstance(v, float):
-            if self.deadband:
-                v = math.copysign(max(abs(v) - self.deadband, 0.0), v)
-            ctrl = (self.ctrl_gain if v >= 0.0 else self.ctrl_gain_negative) * v
-            return self._bridge(ctrl) if self.pwm else ctrl
-        v = np.asarray(v, dtype=float)
+        v = np.asarray(u + self.amp_offset, dtype=float)
         if self._has_deadband:
             v = np.sign(v) * np.maximum(np.abs(v) - self.deadband, 0.0)
         ctrl = np.where(v >= 0.0, self.ctrl_gain, self.ctrl_gain_negative) * v
@@ -148,14 +197,10 @@ class SignalChain:
             ctrl = np.where(self.pwm > 0, self._bridge_array(ctrl), ctrl)
         return ctrl
 
-    def _bridge(self, duty: float) -> float:
-        """The PWM bridge's mean terminal volts for a duty (python float): clipped at ±1,
-        the magnitude rounded to pwm_counts, less the dead zone, times the supply."""
-        d = min(abs(duty), 1.0)
-        if self.pwm_counts:
-            d = round(d * self.pwm_counts) / self.pwm_counts
-        d = max(d - self.duty_dead_zone, 0.0)
-        return math.copysign(d * self.supply, duty)
+    def drive_coefficients(self) -> tuple[float, ...]:
+        """`drive_kernel`'s arguments after volts, for one chain."""
+        return (self.amp_offset, self.deadband, self.ctrl_gain, self.ctrl_gain_negative, self.pwm,
+                self.pwm_counts, self.duty_dead_zone, self.supply)
 
     def _bridge_array(self, duty: np.ndarray) -> np.ndarray:
         d = np.minimum(np.abs(duty), 1.0)
@@ -186,8 +231,8 @@ class SignalChain:
             return self._encoder_volts(angle, noise)
         r = self.sensor_range
         if isinstance(angle, float):
-            v = self.volts_per_rad * angle + self.sensor_offset + self.noise_std * noise
-            v = min(max(v, -r), r)
+            v = potentiometer_kernel(angle, noise, self.volts_per_rad, self.sensor_offset, self.noise_std, r)
+            return quantize_kernel(v, self.adc_lsb, self.adc_full_scale, self.riser)
         else:
             v = np.minimum(np.maximum(self.volts_per_rad * angle + self.sensor_offset + self.noise_std * noise, -r), r)
         return quantize(v, self.adc_lsb, self.adc_full_scale, self._adc_kind, self.riser)
@@ -196,11 +241,7 @@ class SignalChain:
         """What a motor-shaft encoder reads of a gear output angle, rad at the load:
         floor(angle·counts_per_rad) counts (wrapped to [−wrap/2, wrap/2) where wrap > 0)."""
         if isinstance(angle, float):
-            c = math.floor(angle * self.counts_per_rad)
-            if self.wrap:
-                half = self.wrap // 2
-                c = (c + half) % self.wrap - half
-            return c / self.counts_per_rad
+            return encoder_kernel(angle, self.counts_per_rad, self.wrap)
         c = np.floor(np.asarray(angle) * self.counts_per_rad)
         if np.any(self.wrap):
             w = np.where(self.wrap > 0, self.wrap, 1.0)

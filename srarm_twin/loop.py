@@ -166,6 +166,8 @@ def run_loop(
     read, write, step = daq.read, daq.write, controller.step
     check, condition = safety.check_measurement, safety.filter_command
     truth = daq.ground_truth
+    compiled = getattr(daq, "compiled_ticks", None)  # a DAQ that runs whole chunks of ticks compiled
+    fused = compiled(controller, clock, safety, recorder, feeds) if compiled is not None else None
     irq = _Interrupts()
     with irq.installed():
         try:
@@ -173,6 +175,15 @@ def run_loop(
                 irq.wait()
                 daq.safe_state()  # 0 V before enabling
                 clock.start()
+                while fused is not None and k < n:  # whole chunks, compiled; stop signals between them
+                    if irq.pending:
+                        raise RunInterrupted(irq.pending)
+                    k, failure = fused.run(k, min(n, (k // progress_every + 1) * progress_every), references)
+                    done = k
+                    if failure is not None:
+                        failure()  # raises what the per-tick path raises at tick k
+                    if progress is not None and k % progress_every == 0:
+                        progress(k, n)
                 while k < n:
                     irq.waiting = True  # irq.wait() inlined (it runs twice a tick): about to block in read
                     if irq.pending:
@@ -302,6 +313,14 @@ class TickArrays:
         self.u[tick] = command
         if truth is not None:
             self.q[tick] = truth["q"]
+
+    def record_block(self, first_tick: int, columns: Mapping[str, np.ndarray]) -> None:
+        """Ticks first_tick.. at once (`RunLogger.record_block`'s columns, (c,) each)."""
+        rows = slice(first_tick, first_tick + len(columns["reference"]))
+        self.y[rows] = columns["measurement"][:, None]
+        self.u[rows] = columns["command"][:, None]
+        if "t.q" in columns:
+            self.q[rows] = columns["t.q"][:, None]
 
     def stopped(self, tick: int, reason: str, detail: str) -> None:
         self.stop = (tick, reason, detail)

@@ -434,6 +434,44 @@ class RunLogger:
         if i >= self.flush_every:
             self._flush()
 
+    def record_block(self, first_tick: int, columns: Mapping[str, np.ndarray]) -> None:
+        """Ticks first_tick, first_tick + 1, ... at once, as `record` logs them one by one:
+        columns maps "reference", "measurement", "command", "s.KEY" (the controller state's KEY)
+        and "t.KEY" (ground truth's) to arrays (c, ...), row j being tick first_tick + j. The
+        rows are copied into the chunk buffers (a slice per chunk they fall in)."""
+        c = len(columns["reference"])
+        if not c:
+            return
+        if self._layout is None or self._closed:
+            if self._closed:
+                raise LogWriteError(f"{self.path}: record_block() after close()")
+            row = {name: (col[0] if col.ndim > 1 else float(col[0])) for name, col in columns.items()}
+            self._setup(row["reference"], row["measurement"], row["command"],
+                        {name[2:]: v for name, v in row.items() if name.startswith("s.")},
+                        {name[2:]: v for name, v in row.items() if name.startswith("t.")} or None)
+        if self._b_json is not None:
+            raise LogWriteError("record_block() logs numeric controller states only")
+        done = 0
+        while done < c:
+            i = self._n
+            if i >= self.flush_every:
+                self._flush()
+                i = 0
+            take = min(c - done, self.flush_every - i)
+            bufs = self._bufs
+            bufs["tick"][i:i + take] = np.arange(first_tick + done, first_tick + done + take)
+            try:
+                for name, col in columns.items():
+                    bufs[name][i:i + take] = col[done:done + take]
+            except (KeyError, ValueError) as exc:
+                raise LogWriteError(f"ticks from {first_tick}: cannot log them like the first one "
+                                    f"({type(exc).__name__}: {exc})") from None
+            done += take
+            self._n = i + take
+            self._last_tick = first_tick + done - 1
+            if self._n >= self.flush_every:
+                self._flush()
+
     def stopped(self, tick: int, reason: str, detail: str) -> None:
         """Log the output's safe state (0 V) at tick, the first tick not run, and how the run
         ended, and close the chunk. A tick that was already logged (tick <= the last one

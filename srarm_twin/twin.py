@@ -88,6 +88,23 @@ def shared_layout(models: Sequence[mujoco.MjModel], variants: Sequence[TwinParam
     return _Layout(first, variants[0])
 
 
+def motor_current_kernel(ctrl: float, motor_joint_velocity: float, k: float, r: float, gear: float,
+                         current_mode: float, rail: float, i_max: float, ctrl_lo: float, ctrl_hi: float) -> float:
+    """`_MotorLaw.current` of python floats (A): plain Python that numba compiles as it is
+    (`srarm_twin.fused`), the one definition for both paths. min(max()) written out, NaN passing."""
+    ctrl = ctrl_lo if ctrl_lo > ctrl else ctrl
+    ctrl = ctrl_hi if ctrl_hi < ctrl else ctrl
+    emf = k * gear * motor_joint_velocity
+    volts = ctrl
+    if current_mode:
+        volts = r / k * ctrl + emf
+        volts = -rail if -rail > volts else volts
+        volts = rail if rail < volts else volts
+    i = (volts - emf) / r
+    i = -i_max if -i_max > i else i
+    return i_max if i_max < i else i
+
+
 class _MotorLaw:
     """The dcmotor's current for ground truth, from its terminal law.
 
@@ -109,13 +126,13 @@ class _MotorLaw:
         lo, hi = model.actuator_ctrlrange[layout.motor_id]
         limited = bool(model.actuator_ctrllimited[layout.motor_id])
         self.ctrl_lo, self.ctrl_hi = (float(lo), float(hi)) if limited else (-math.inf, math.inf)
+        #: `motor_current_kernel`'s arguments after (ctrl, velocity)
+        self.coefficients = (self.k, self.r, self.gear, 1.0 if self.current_mode else 0.0, self.rail, self.i_max,
+                             self.ctrl_lo, self.ctrl_hi)
 
     def current(self, ctrl: float, motor_joint_velocity: float) -> float:
         """Motor current, A, for one model (python floats)."""
-        ctrl = min(max(ctrl, self.ctrl_lo), self.ctrl_hi)
-        emf = self.k * self.gear * motor_joint_velocity
-        volts = min(max(self.r / self.k * ctrl + emf, -self.rail), self.rail) if self.current_mode else ctrl
-        return min(max((volts - emf) / self.r, -self.i_max), self.i_max)
+        return motor_current_kernel(ctrl, motor_joint_velocity, *self.coefficients)
 
     @staticmethod
     def currents(laws: Sequence[_MotorLaw], ctrl: np.ndarray, motor_joint_velocity: np.ndarray) -> np.ndarray:

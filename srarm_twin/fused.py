@@ -1,0 +1,328 @@
+"""The fused tick: a twin run's ticks in compiled chunks (numba), for `run_loop`.
+
+  ticks = fused_ticks(controller, daq, clock, safety, recorder)   # None: not this run
+  k, failure = ticks.run(k, end)     # ticks k..end-1 in one compiled call
+
+For the common twin run (a `Twin` behind a `TwinDAQ` with full ground truth, its lockstep
+clock, the plain `SafetyStage` and a single-copy AFIR controller; recorder None or one with
+`record_block`), one compiled call runs up to a chunk of ticks: the sensor chain (with the
+twin's noise stream), the safety stage's finite check and command policy, the controller's
+law and output stage, the command chain, ground truth from the forward dynamics the step
+itself uses, and the physics through MuJoCo's own C functions (`mj_step`, or mj_forward and
+the integrator where truth is read), on the twin's own MjModel/MjData. No second copy of any
+of it: the kernels are the plain-Python functions the per-tick path calls
+(`chain.quantize_kernel`, `controllers.afir.afir_kernel`, `hardware.safety.command_kernel`,
+...), compiled here as they are (tests/test_fused.py holds the two paths to the same logs
+bit for bit). A chunk ends early at a trip or a controller error; the caller then raises
+what the per-tick path raises at that tick. Clamps are reported to the safety stage after
+the chunk. Without numba (`AVAILABLE` False) there is no fused path and run_loop runs every
+tick in Python.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import glob
+import os
+from collections.abc import Callable
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from controllers.afir import AFIRController, afir_kernel
+from controllers.conditioning import NAN_COMMAND, condition_kernel
+from hardware import SafetyStage
+from hardware.safety import COMMAND_CLAMPED, COMMAND_REFUSED, command_kernel
+
+from .chain import drive_kernel, encoder_kernel, potentiometer_kernel, quantize_kernel
+from .twin import Twin, motor_current_kernel
+from .twin_daq import LockstepClock, TwinDAQ
+
+try:
+    import numba
+    from llvmlite import ir
+    from numba.extending import intrinsic
+except ImportError:  # pragma: no cover - exercised by test_fused's no-numba subprocess
+    numba = None
+
+AVAILABLE = numba is not None and os.environ.get("SRARM_NO_FUSED", "") == ""
+#: ticks per compiled call at most (the log's chunk at 1 kHz; the progress callback's default)
+CHUNK = 1000
+
+# the chunk's stop codes (`FusedTicks.run` raises for each what the per-tick path raises)
+_DONE, _MEASUREMENT, _CONTROLLER_INPUT, _CONTROLLER_NAN, _COMMAND = 0, 1, 2, 3, 4
+
+
+def _mujoco_functions() -> dict[str, int]:
+    """Addresses of the MuJoCo C functions the chunk calls, from the library the bindings load."""
+    found = sorted(glob.glob(os.path.join(os.path.dirname(mujoco.__file__), "libmujoco.so*"))
+                   + glob.glob(os.path.join(os.path.dirname(mujoco.__file__), "libmujoco*.dylib")))
+    if not found:
+        raise ImportError(f"libmujoco not found beside {mujoco.__file__}")
+    lib = ctypes.CDLL(found[0])
+    names = ("mj_step", "mj_checkPos", "mj_checkVel", "mj_checkAcc", "mj_forward", "mj_Euler", "mj_RungeKutta",
+             "mj_implicit")
+    return {name: ctypes.cast(getattr(lib, name), ctypes.c_void_p).value for name in names}
+
+
+#: the integrator's function (after mj_checkAcc) by mjtIntegrator, and whether it takes RK4's N
+_INTEGRATORS = {int(mujoco.mjtIntegrator.mjINT_EULER): ("mj_Euler", 0),
+                int(mujoco.mjtIntegrator.mjINT_RK4): ("mj_RungeKutta", 4),
+                int(mujoco.mjtIntegrator.mjINT_IMPLICIT): ("mj_implicit", 0),
+                int(mujoco.mjtIntegrator.mjINT_IMPLICITFAST): ("mj_implicit", 0)}
+
+if AVAILABLE:
+    @intrinsic
+    def _c_call(typingctx, fn, m, d):
+        """fn(m, d): a void C function of (mjModel*, mjData*) at address fn."""
+        def codegen(context, builder, signature, args):
+            i64 = ir.IntType(64)
+            f = builder.inttoptr(args[0], ir.FunctionType(ir.VoidType(), [i64, i64]).as_pointer())
+            builder.call(f, [args[1], args[2]])
+            return context.get_dummy_value()
+        return numba.types.void(numba.types.int64, numba.types.int64, numba.types.int64), codegen
+
+    @intrinsic
+    def _c_call_n(typingctx, fn, m, d, n):
+        """fn(m, d, (int) n): mj_RungeKutta's signature."""
+        def codegen(context, builder, signature, args):
+            i64, i32 = ir.IntType(64), ir.IntType(32)
+            f = builder.inttoptr(args[0], ir.FunctionType(ir.VoidType(), [i64, i64, i32]).as_pointer())
+            builder.call(f, [args[1], args[2], builder.trunc(args[3], i32)])
+            return context.get_dummy_value()
+        sig = numba.types.void(numba.types.int64, numba.types.int64, numba.types.int64, numba.types.int64)
+        return sig, codegen
+
+    _jit = numba.njit(cache=True)
+    _afir, _condition, _command = _jit(afir_kernel), _jit(condition_kernel), _jit(command_kernel)
+    _quantize, _drive, _pot, _encoder = (_jit(quantize_kernel), _jit(drive_kernel), _jit(potentiometer_kernel),
+                                         _jit(encoder_kernel))
+    _current = _jit(motor_current_kernel)
+
+    @_jit
+    def _chunk(k0, k1, refs, fn, lay, ch, law, qpos, qvel, ctrl, act, qfrc, noise,
+               theta, theta_used, x, ctl, safe, log, rec, rec_w, out):
+        """Ticks k0..k1-1 of a twin run, refs (k1 - k0,) their references; returns the first
+        tick not completed.
+
+        fn: int64 [m, d, mj_step, checkPos, checkVel, forward, checkAcc, integrator, rk4_n].
+        lay: int64 [qpos a, qpos b (-1: rigid), dof a, dof b, motor dof, current act (-1: law),
+        substeps, read the hinge only, noisy, encoder]. ch: float64 chain coefficients (see
+        `_twin_arguments`). law: `_MotorLaw.coefficients`. noise: the ticks' standard normal
+        draws (when noisy). theta, theta_used, x: the AFIR state (`afir_kernel`). ctl: float64
+        [alpha, gamma, eps, u_max, max_change, u_prev, error]. safe: [low, high, bound]. log:
+        record and read ground truth. rec: (8, CHUNK) rows r, y, u, error, q, qdot, current,
+        torque by tick - k0; rec_w: (CHUNK, N) the weights that computed u.
+        out: float64 [stop code, tick, the reading or command that stopped it, clamps, first
+        clamp's tick, its volts, noise draws used]."""
+        m, d = fn[0], fn[1]
+        substeps = lay[6]
+        nz = 0
+        clamps = 0
+        code = 0
+        k = k0
+        while k < k1:
+            i = k - k0
+            # read: the twin's sensor through its chain (Twin.measure)
+            angle = qpos[lay[0]] if lay[7] or lay[1] < 0 else qpos[lay[0]] + qpos[lay[1]]
+            w = 0.0
+            if lay[8]:
+                w = noise[nz]
+                nz += 1
+            if lay[9]:
+                y = ch[13] * _encoder(angle, ch[17], ch[18]) + ch[14] + ch[15] * w
+            else:
+                y = _quantize(_pot(angle, w, ch[13], ch[14], ch[15], ch[16]), ch[11], ch[12], ch[2])
+            out[2] = y
+            if y - y != 0.0:  # SafetyStage.check_measurement
+                code = _MEASUREMENT
+                break
+            # the controller: AFIRController.step
+            r = refs[i]
+            e = r - y
+            if e - e != 0.0:
+                code = _CONTROLLER_INPUT
+                break
+            u_raw = _afir(theta, theta_used, x, e, ctl[0], ctl[1], ctl[2])
+            ctl[6] = e
+            if u_raw != u_raw:
+                code = _CONTROLLER_NAN
+                break
+            c = _condition(u_raw, ctl[5], ctl[3], ctl[4])
+            ctl[5] = c
+            # the safety stage's command policy (SafetyStage.filter_command)
+            verdict, u = _command(c, safe[0], safe[1], safe[2])
+            if verdict == COMMAND_REFUSED:
+                out[2] = c
+                code = _COMMAND
+                break
+            if verdict == COMMAND_CLAMPED:
+                if clamps == 0:
+                    out[4] = k
+                    out[5] = c
+                clamps += 1
+            # write: Twin.apply_command (no delay, no coasting bridge)
+            ctrl[0] = _drive(_quantize(u, ch[0], ch[1], ch[2]), ch[3], ch[4], ch[5], ch[6], ch[7], ch[8], ch[9],
+                             ch[10])
+            steps = substeps
+            if log:
+                rec[0, i], rec[1, i], rec[2, i], rec[3, i] = r, y, u, e
+                rec_w[i, :] = theta_used
+                # ground truth (Twin.truth): the step's own forward dynamics, run here
+                _c_call(fn[3], m, d)
+                _c_call(fn[4], m, d)
+                _c_call(fn[5], m, d)
+                if lay[1] < 0:
+                    rec[4, i], rec[5, i] = qpos[lay[0]], qvel[lay[2]]
+                else:
+                    rec[4, i], rec[5, i] = qpos[lay[0]] + qpos[lay[1]], qvel[lay[2]] + qvel[lay[3]]
+                if lay[5] >= 0:
+                    rec[6, i] = act[lay[5]]
+                else:
+                    rec[6, i] = _current(ctrl[0], qvel[lay[4]], law[0], law[1], law[2], law[3], law[4], law[5],
+                                         law[6], law[7])
+                rec[7, i] = qfrc[lay[4]]
+                if fn[7] != 0:  # Twin._steps: the rest of mj_step after its mj_forward
+                    _c_call(fn[6], m, d)
+                    if fn[8] > 0:
+                        _c_call_n(fn[7], m, d, fn[8])
+                    else:
+                        _c_call(fn[7], m, d)
+                    steps -= 1
+            for _ in range(steps):
+                _c_call(fn[2], m, d)
+            k += 1
+        out[0] = code
+        out[1] = k
+        out[3] = clamps
+        out[6] = nz
+        return k
+
+
+def fused_ticks(controller: Any, daq: TwinDAQ, clock: Any, safety: Any, recorder: Any,
+                feeds: Any = None) -> FusedTicks | None:
+    """The fused path for this run, or None when some part of it is not one the chunk knows
+    (another DAQ, clock, safety stage or controller, a batch, recorded inputs, an input delay,
+    a coasting bridge, a recorder without `record_block`, angle-only truth, no numba)."""
+    if not AVAILABLE or feeds is not None:
+        return None
+    if type(daq) is not TwinDAQ or type(daq.twin) is not Twin or daq._angle_only:
+        return None
+    if type(clock) is not LockstepClock or clock.twin is not daq.twin or type(safety) is not SafetyStage:
+        return None
+    if type(controller) is not AFIRController or controller.batch is not None:
+        return None
+    if recorder is not None and not hasattr(recorder, "record_block"):
+        return None
+    twin = daq.twin
+    if twin._delay is not None or twin._coast or twin.model.nhistory != 0:
+        return None
+    return FusedTicks(controller, twin, clock, safety, recorder)
+
+
+class FusedTicks:
+    """Chunks of one run's ticks (see the module docstring); `run` is what run_loop calls."""
+
+    def __init__(self, controller: AFIRController, twin: Twin, clock: LockstepClock, safety: SafetyStage,
+                 recorder: Any) -> None:
+        self.controller, self.twin, self.clock, self.safety, self.recorder = controller, twin, clock, safety, recorder
+        self._fn, self._lay, self._ch, self._law = _twin_arguments(twin)
+        d = twin.data
+        self._views = (d.qpos, d.qvel, d.ctrl, d.act, d.qfrc_actuator)
+        out = controller._out
+        cfg = controller.config
+        self._ctl = np.array([cfg.step_size, cfg.leakage, cfg.eps, out.u_max,
+                              np.inf if out.max_change is None else out.max_change, 0.0, 0.0])
+        rng = safety.output_range
+        self._safe = np.array([rng.low, rng.high, safety.command_bound])
+        taps = controller.config.taps
+        self._rec = np.empty((8, CHUNK))
+        self._rec_w = np.empty((CHUNK, taps))
+        self._out = np.zeros(7)
+        self._no_noise = np.zeros(0)
+
+    def run(self, k: int, end: int, references: Any) -> tuple[int, Callable[[], None] | None]:
+        """Ticks k..end-1 (at most CHUNK of them) of the run's references (n,) (a sequence that
+        slices to an array). Returns (the first tick not completed, None) or, when tick j tripped
+        or the controller failed at it, (j, a function that raises what the per-tick path raises
+        there)."""
+        ctl, twin, out = self.controller, self.twin, self._out
+        end = min(end, k + CHUNK)
+        refs = np.ascontiguousarray(references[k:end], dtype=np.float64)
+        if refs.shape != (end - k,):
+            raise ValueError(f"references must be one value per tick, got {refs.shape} for ticks {k}..{end - 1}")
+        self._ctl[5], self._ctl[6] = ctl._out._u_prev, ctl._error
+        noise = self._no_noise
+        if twin._noisy:
+            saved = twin._rng.bit_generator.state
+            noise = twin._rng.standard_normal(end - k)
+        out[:] = 0.0
+        qpos, qvel, ctrl, act, qfrc = self._views
+        reached = _chunk(k, end, refs, self._fn, self._lay, self._ch, self._law, qpos, qvel, ctrl, act, qfrc,
+                         noise, ctl._theta, ctl._theta_used, ctl._x, self._ctl, self._safe, self.recorder is not None,
+                         self._rec, self._rec_w, out)
+        code, used = int(out[0]), int(out[6])
+        if twin._noisy and used < end - k:  # the stream as far as the ticks read it
+            twin._rng.bit_generator.state = saved
+            twin._rng.standard_normal(used)
+        ctl._out._u_prev, ctl._error = float(self._ctl[5]), float(self._ctl[6])
+        twin._drive = float(ctrl[0])
+        twin._fresh = False
+        self.clock._k = reached  # the lockstep clock's count, as its tick() keeps it
+        self.clock.stats.ticks += reached - k
+        if out[3]:
+            self.safety.note_clamps(int(out[4]), float(out[5]), int(out[3]))
+        if self.recorder is not None and reached > k:
+            c = reached - k
+            rec = self._rec
+            self.recorder.record_block(k, {
+                "reference": rec[0, :c], "measurement": rec[1, :c], "command": rec[2, :c],
+                "s.error": rec[3, :c], "s.weights": self._rec_w[:c],
+                "t.q": rec[4, :c], "t.qdot": rec[5, :c], "t.current": rec[6, :c], "t.torque": rec[7, :c]})
+        if code == _DONE:
+            return reached, None
+        return reached, self._failure(code, reached, float(refs[reached - k]), float(out[2]))
+
+    def _failure(self, code: int, tick: int, r: float, value: float) -> Callable[[], None]:
+        """What the per-tick path raises at tick for a chunk's stop code."""
+        safety, controller = self.safety, self.controller
+
+        def fail() -> None:
+            if code == _MEASUREMENT:
+                safety.check_measurement(tick, value)
+            elif code == _COMMAND:
+                safety.filter_command(tick, value)
+            else:
+                try:
+                    if code == _CONTROLLER_INPUT:
+                        controller.step(r, value)
+                    raise ValueError(NAN_COMMAND)
+                except BaseException as exc:
+                    exc.add_note(f"raised by the controller at tick {tick}")
+                    raise
+            raise AssertionError(f"fused chunk stop code {code} at tick {tick} raised nothing")
+
+        return fail
+
+
+def _twin_arguments(twin: Twin) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(fn, lay, ch, law): the chunk's view of a Twin (see `_chunk`)."""
+    f = _FUNCTIONS
+    lay_ = twin._layout
+    qa, da = lay_.angle_qpos, lay_.angle_dof
+    integ = _INTEGRATORS.get(int(twin.model.opt.integrator)) if twin._integrate is not None else None
+    fn = np.array([twin.model._address, twin.data._address, f["mj_step"], f["mj_checkPos"], f["mj_checkVel"],
+                   f["mj_forward"], f["mj_checkAcc"], f[integ[0]] if integ else 0, integ[1] if integ else 0],
+                  dtype=np.int64)
+    lay = np.array([qa[0], qa[1] if len(qa) > 1 else -1, da[0], da[1] if len(da) > 1 else -1, lay_.motor_dof,
+                    lay_.current_act, twin.substeps, 1 if twin._encoder_at_hinge else 0, 1 if twin._noisy else 0,
+                    1 if twin.chain.encoder else 0], dtype=np.int64)
+    c = twin.chain
+    ch = np.array([c.dac_lsb, c.full_scale, c.riser, *c.drive_coefficients(), c.adc_lsb, c.adc_full_scale,
+                   c.volts_per_rad, c.sensor_offset, c.noise_std, c.sensor_range, c.counts_per_rad, c.wrap], dtype=np.float64)
+    law = np.array(twin._law.coefficients, dtype=np.float64)
+    return fn, lay, ch, law
+
+
+_FUNCTIONS = _mujoco_functions() if AVAILABLE else {}
