@@ -5,15 +5,15 @@ Knows nothing of ``controllers`` or ``srarm_twin``. Backends open by URL (`open_
 comedilib, `comedi_daq`), ``nidaqmx://`` (NI-DAQmx, `nidaqmx_daq`); each imported on first use.
 """
 
-from .clock import Clock, ClockError, ClockStats, RateMismatchError, StepClock
-from .daq import DAQ, DAQError, VoltageRange
-from .estop import EStop
-from .paced import DeviceClock, PacedDAQ
-from .realtime import DeadlineTrip, OverrunPolicy, RealTimeClock, TimingStats, measure_lateness
-from .safety import (HARDWARE_DEFAULTS, SOFT_LIMIT_FRACTION, SOFT_LIMITS_FROM_PARAMS, SafetyLimits, SafetyStage,
+from hardware.clock import Clock, ClockError, ClockStats, RateMismatchError, StepClock
+from hardware.daq import DAQ, DAQError, VoltageRange
+from hardware.estop import EStop
+from hardware.paced import DeviceClock, PacedDAQ
+from hardware.realtime import DeadlineTrip, OverrunPolicy, RealTimeClock, TimingStats, measure_lateness
+from hardware.safety import (HARDWARE_DEFAULTS, SOFT_LIMIT_FRACTION, SOFT_LIMITS_FROM_PARAMS, SafetyLimits, SafetyStage,
                      SafetySupervisor, SafetyTrip, angles_to_sensor_volts, default_soft_limits, soft_limits_volts)
-from .tuning import TuningReport, TuningRequest, realtime_tuning
-from .url import ParsedURL, daq_schemes, open_daq, parse_daq_url, register_daq_scheme
+from hardware.tuning import TuningReport, TuningRequest, realtime_tuning
+from hardware.url import ParsedURL, daq_schemes, open_daq, parse_daq_url, register_daq_scheme
 
 register_daq_scheme("serial", "hardware.serial_daq:open_serial")
 register_daq_scheme("comedi", "hardware.comedi_daq:open_comedi")

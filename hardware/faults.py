@@ -6,7 +6,7 @@
 
 Rates are per frame, device -> host (drop, flip, truncate) and host -> device (rx_drop,
 rx_flip). Events are at device time in seconds, which the emulator counts from the host's
-Start (`srarm_twin.emulator`): burst=T:N drops the N frames sent from T on;
+Start (`srarm_twin.plant.emulator`): burst=T:N drops the N frames sent from T on;
 stall=T:D sends and receives nothing for D seconds from T (the device hangs; its output holds);
 disconnect=T[:V] makes the sensor read V volts (default the positive rail) from T on, like an
 open wiper (at a rail, the device reports a sensor fault after `device.SENSOR_FAULT_SAMPLES`

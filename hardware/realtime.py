@@ -222,15 +222,3 @@ def measure_lateness(seconds: float = 10.0, rate: float = 1000.0, *, spin: float
                (("p50", np.percentile(late, 50)), ("p99", np.percentile(late, 99)), ("max", late.max()),
                 ("mean", late.mean()))},
             "overruns": int(np.count_nonzero(late >= clock.period * 1e6))}
-
-
-def benchmark_clock(*, quick: bool = False) -> dict[str, float | int | str]:
-    """The `srarm-twin bench` row of the clock: lateness p50/p99/max and overruns at 1 kHz
-    over 10 s (1 s when quick), sleeping until 0.2 ms before each deadline, then spinning."""
-    seconds = 1.0 if quick else 10.0
-    m = measure_lateness(seconds, 1000.0)
-    return {"p50_us": m["due_lateness_p50_us"], "p99_us": m["due_lateness_p99_us"],
-            "max_us": m["due_lateness_max_us"], "overruns": m["overruns"], "missed": m["missed"],
-            "what": f"RealTimeClock at 1 kHz for {seconds:g} s, empty loop, 0.2 ms spin, no real-time tuning; "
-                    "lateness after each tick's own deadline, overruns: ticks a period or more late, "
-                    "missed: ticks skipped"}

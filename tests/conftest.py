@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 import srarm_twin  # noqa: F401 - before mujoco: chooses MUJOCO_GL
-from srarm_twin.render_gl import GLUnavailableError, open_gl_context
+from srarm_twin.render.gl import GLUnavailableError, open_gl_context
 
 ROOT = Path(__file__).resolve().parents[1]
 SHARED_DATA = ROOT.parent / "shared" / "data"

@@ -330,8 +330,8 @@ def validation_stub(path, config, *, passed: bool = True):
     its one nominal scope, MIN_VARIANTS variants, code hash and digest)."""
     import json
 
-    from srarm_twin.experiment import prepare
-    from srarm_twin.interlock import (MIN_VARIANTS, SCHEMA, code_hash, config_hash, full_controller_toml,
+    from srarm_twin.experiments.experiment import prepare
+    from srarm_twin.validate.interlock import (MIN_VARIANTS, SCHEMA, code_hash, config_hash, full_controller_toml,
                                       params_hash, record_digest)
 
     prep = prepare(config)

@@ -8,8 +8,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from srarm_twin.params import TwinParams, load_params
-from srarm_twin.runlog import RunLogger
+from srarm_twin.core.params import TwinParams, load_params
+from srarm_twin.logs.runlog import RunLogger
 
 
 def write_log(path: Path, q: np.ndarray, *, reference: np.ndarray | None = None, period: float = 1e-3,

@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from srarm_twin.bench import GROUPS
+from benchmarks.suite import GROUPS
 from srarm_twin.cli import main
 
 

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import pytest
 
-from srarm_twin.mystery import MYSTERY_NAMES, mystery_values
+from srarm_twin.experiments.mystery import MYSTERY_NAMES, mystery_values
 
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
@@ -84,7 +84,7 @@ def fresh_copy(dest: Path) -> None:
 
 
 def gl_problem() -> str | None:
-    from srarm_twin.render_gl import GLUnavailableError, open_gl_context
+    from srarm_twin.render.gl import GLUnavailableError, open_gl_context
 
     try:
         open_gl_context(8, 8).free()

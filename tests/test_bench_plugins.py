@@ -9,8 +9,8 @@ import types
 
 import pytest
 
-from srarm_twin.bench import PLUGINS, BenchSettings, Plugin, Report, Row, format_table, plugin_rows
-from srarm_twin.bench_plugins import find_plugin
+from benchmarks.suite import PLUGINS, BenchSettings, Plugin, Report, Row, format_table, plugin_rows
+from benchmarks.rows import find_plugin
 
 
 def _plugin(function="fake_feature:benchmark_fake") -> Plugin:
@@ -115,7 +115,7 @@ _HEADER = {"python": "3", "mujoco": "4", "numpy": "2", "blas": "x", "blas_env": 
 @pytest.mark.parametrize("quick, overrides", [(True, {}), (False, {"repeats": 7, "preset": "lab-arm"}),
                                               (True, {"batch": 8, "nthread": 1})])
 def test_each_rows_command_parses_back_to_the_settings_that_measured_it(quick, overrides):
-    from srarm_twin.bench import reproduce_command
+    from benchmarks.suite import reproduce_command
     from srarm_twin.cli import build_parser
     from srarm_twin.cli.cmd_bench import settings_from_args
 

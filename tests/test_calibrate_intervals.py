@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from srarm_twin.calibrate import _hac_covariance
+from srarm_twin.fit.calibrate import _hac_covariance
 
 
 def ar1(rho: float, m: int, seed: int = 0) -> np.ndarray:

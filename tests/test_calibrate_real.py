@@ -9,10 +9,10 @@ from pathlib import Path
 
 import pytest
 
-from srarm_twin.calibrate import CalibrationConfig, calibrate, parse_fit
-from srarm_twin.compare import CompareConfig, compare
-from srarm_twin.params import load_params
-from srarm_twin.recording import load_recording
+from srarm_twin.fit.calibrate import CalibrationConfig, calibrate, parse_fit
+from srarm_twin.fit.compare import CompareConfig, compare
+from srarm_twin.core.params import load_params
+from srarm_twin.fit.recording import load_recording
 
 GKEIEL_MAP = "examples/mappings/gkeiel_dc_servo.toml"
 DFKI_MAP = "examples/mappings/dfki_simple_pendulum.toml"

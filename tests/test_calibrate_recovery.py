@@ -9,9 +9,9 @@ import math
 import numpy as np
 import pytest
 
-from srarm_twin.calibrate import (CalibrationConfig, calibrate, parse_fit, set_values, twin_recordings,
-                                  write_calibration)
-from srarm_twin.params import TwinParams, load_params
+from benchmarks.calibrate import twin_recordings
+from srarm_twin.fit.calibrate import CalibrationConfig, calibrate, parse_fit, set_values, write_calibration
+from srarm_twin.core.params import TwinParams, load_params
 
 
 def _base() -> TwinParams:
@@ -77,7 +77,7 @@ def test_set_values_writes_lugre_elements() -> None:
 def test_stiction_above_coulomb_through_lugre() -> None:
     """LuGre (dcmotor) friction: breakaway needs more drive than keeping the motor turning, which
     joint frictionloss (static = Coulomb) cannot show; both come from MuJoCo's own features."""
-    from srarm_twin.playback import replay
+    from srarm_twin.fit.playback import replay
 
     t = np.arange(0, 8, 0.002)
     u = np.interp(t, [0, 4, 8], [0.0, 2.0, 0.0])   # a slow ramp up and back down, V

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from srarm_twin.calibrate import CalibrationConfig, CalibrationError, _Stalled, _StallGuard
+from srarm_twin.fit.calibrate import CalibrationConfig, CalibrationError, _Stalled, _StallGuard
 
 
 def _fake(costs):

@@ -14,12 +14,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from srarm_twin.calibrate import twin_recordings
-from srarm_twin.campaign import CampaignError, calibrate_campaign, compare_campaign, load_campaign
+from benchmarks.calibrate import twin_recordings
+from srarm_twin.fit.campaign import CampaignError, calibrate_campaign, compare_campaign, load_campaign
 from srarm_twin.cli import main
-from srarm_twin.compare import sensor_reading
-from srarm_twin.params import load_params
-from srarm_twin.playback import replay
+from srarm_twin.fit.compare import sensor_reading
+from srarm_twin.core.params import load_params
+from srarm_twin.fit.playback import replay
 
 TRUE = {"amplifier.gain": 1.0, "amplifier.gain_negative": 0.8}
 MAPPING = '{ time = "t", command = "u", angle = "y", reference = "r" }'

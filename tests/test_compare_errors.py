@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from srarm_twin.calibrate import CalibrationError, parse_fit
+from srarm_twin.fit.calibrate import CalibrationError, parse_fit
 from srarm_twin.cli import main
-from srarm_twin.compare import CompareConfig, CompareError, compare, time_span
-from srarm_twin.params import load_params
-from srarm_twin.recording import Recording
+from srarm_twin.fit.compare import CompareConfig, CompareError, compare, time_span
+from srarm_twin.core.params import load_params
+from srarm_twin.fit.recording import Recording
 
 
 @pytest.fixture

@@ -12,11 +12,11 @@ import pytest
 
 from controllers import make_controller
 from srarm_twin.cli import main
-from srarm_twin.compare import CompareConfig, CompareError, compare, write_comparison
-from srarm_twin.metrics import nrmse_fit
-from srarm_twin.params import load_params
-from srarm_twin.playback import rerun
-from srarm_twin.recording import Recording
+from srarm_twin.fit.compare import CompareConfig, CompareError, compare, write_comparison
+from srarm_twin.core.metrics import nrmse_fit
+from srarm_twin.core.params import load_params
+from srarm_twin.fit.playback import rerun
+from srarm_twin.fit.recording import Recording
 
 PID = "srarm_twin.rigs.gkeiel:GkeielPID"
 CFG = {"kp": 30.0, "ki": 20.0, "kd": 0.5}

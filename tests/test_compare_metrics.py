@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from srarm_twin.metrics import (MetricsError, Step, estimate_lag, find_steps, nrmse_fit, signal_metrics,
+from srarm_twin.core.metrics import (MetricsError, Step, estimate_lag, find_steps, nrmse_fit, signal_metrics,
                                 step_response, step_table)
 
 

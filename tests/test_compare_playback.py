@@ -7,13 +7,13 @@ import numpy as np
 import pytest
 
 from controllers import make_controller
-from srarm_twin.chain import SignalChain
-from srarm_twin.loop import run_loop
-from srarm_twin.params import load_params
-from srarm_twin.chain import HeldSignal
-from srarm_twin.playback import prepare_variants, replay, rerun, smooth_velocity, windows
-from srarm_twin.twin import Twin
-from srarm_twin.twin_daq import open_twin_daq
+from srarm_twin.plant.chain import SignalChain
+from srarm_twin.experiments.loop import run_loop
+from srarm_twin.core.params import load_params
+from srarm_twin.plant.chain import HeldSignal
+from srarm_twin.fit.playback import prepare_variants, replay, rerun, smooth_velocity, windows
+from srarm_twin.plant.twin import Twin
+from srarm_twin.plant.daq import open_twin_daq
 
 
 @pytest.fixture(scope="module")

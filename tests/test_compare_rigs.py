@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from controllers import make_controller
-from srarm_twin.recording import load_recording
+from srarm_twin.fit.recording import load_recording
 from srarm_twin.rigs.gkeiel import GkeielPID, resonant_coefficients, run_controller
 
 MAP = "examples/mappings/gkeiel_dc_servo.toml"

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from srarm_twin.cli import main
-from srarm_twin.compare import CompareConfig, compare, recording_params
-from srarm_twin.experiment import RunConfig, run_experiment
-from srarm_twin.recording import load_recording
+from srarm_twin.fit.compare import CompareConfig, compare, recording_params
+from srarm_twin.experiments.experiment import RunConfig, run_experiment
+from srarm_twin.fit.recording import load_recording
 
 
 @pytest.fixture(scope="module")
@@ -55,7 +55,7 @@ def test_a_5_ms_input_delay_is_found_as_5_ms_of_lag(twin_run) -> None:
 
 
 def test_the_same_run_shifted_by_5_ms_lags_by_5_ms(twin_run) -> None:
-    from srarm_twin.metrics import signal_metrics
+    from srarm_twin.core.metrics import signal_metrics
 
     rec = load_recording(twin_run)
     result = compare(rec, recording_params(rec), CompareConfig(mode="rerun"))

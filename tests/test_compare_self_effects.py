@@ -6,10 +6,10 @@ from __future__ import annotations
 
 import pytest
 
-from srarm_twin.compare import MODES, CompareConfig, compare, recording_params
-from srarm_twin.experiment import RunConfig, run_experiment
-from srarm_twin.params import load_params
-from srarm_twin.recording import load_recording
+from srarm_twin.fit.compare import MODES, CompareConfig, compare, recording_params
+from srarm_twin.experiments.experiment import RunConfig, run_experiment
+from srarm_twin.core.params import load_params
+from srarm_twin.fit.recording import load_recording
 
 EFFECTS = {
     "offset": {"sensor.offset": 0.2},

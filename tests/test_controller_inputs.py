@@ -11,11 +11,11 @@ import pytest
 
 from controllers import make_controller
 from controllers.base import check_input_names
-from srarm_twin.loop import run_loop
-from srarm_twin.params import load_params
-from srarm_twin.playback import PlaybackError, replay, rerun
-from srarm_twin.twin import Twin
-from srarm_twin.twin_daq import TwinDAQ
+from srarm_twin.experiments.loop import run_loop
+from srarm_twin.core.params import load_params
+from srarm_twin.fit.playback import PlaybackError, replay, rerun
+from srarm_twin.plant.twin import Twin
+from srarm_twin.plant.daq import TwinDAQ
 
 ROOT = Path(__file__).resolve().parents[1]
 FIRMWARE = f"{ROOT / 'examples/controllers/rig_firmware.py'}:RigFirmware"

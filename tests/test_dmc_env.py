@@ -12,12 +12,12 @@ import pytest
 from dm_env import specs, test_utils
 
 from controllers import make_controller
-from srarm_twin.dmc import OBSERVATIONS, SRArmPhysics, Tracking, TrackingConfig, make_env
-from srarm_twin.experiment import RunConfig, run_experiment
-from srarm_twin.params import load_params
-from srarm_twin.reader import load_run
-from srarm_twin.scenarios import scenario
-from srarm_twin.twin import Twin
+from srarm_twin.envs.dmc import OBSERVATIONS, SRArmPhysics, Tracking, TrackingConfig, make_env
+from srarm_twin.experiments.experiment import RunConfig, run_experiment
+from srarm_twin.core.params import load_params
+from srarm_twin.logs.reader import load_run
+from srarm_twin.core.scenarios import scenario
+from srarm_twin.plant.twin import Twin
 
 
 class DmEnvContract(test_utils.EnvironmentTestMixin, unittest.TestCase):

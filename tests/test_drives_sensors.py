@@ -9,10 +9,10 @@ import math
 import numpy as np
 import pytest
 
-from srarm_twin.chain import SignalChain, quantize
-from srarm_twin.params import ParameterError, TwinParams, load_params
-from srarm_twin.twin import BatchTwin, Twin
-from srarm_twin.twin_daq import TwinDAQ
+from srarm_twin.plant.chain import SignalChain, quantize
+from srarm_twin.core.params import ParameterError, TwinParams, load_params
+from srarm_twin.plant.twin import BatchTwin, Twin
+from srarm_twin.plant.daq import TwinDAQ
 
 K, R, R_ON, B_M, GEAR = 0.05, 2.0, 0.5, 1e-4, 10.0
 

@@ -22,12 +22,12 @@ import pytest
 from controllers import OpenLoopController
 from hardware.faults import FaultSpec
 from srarm_twin.cli import main
-from srarm_twin.emulator import Emulator
-from srarm_twin.experiment import RunConfig, run_experiment
-from srarm_twin.hw import HardwareOptions, run_hardware
-from srarm_twin.outputs import OutputExists
-from srarm_twin.params import load_params
-from srarm_twin.reader import load_run
+from srarm_twin.plant.emulator import Emulator
+from srarm_twin.experiments.experiment import RunConfig, run_experiment
+from srarm_twin.experiments.hw import HardwareOptions, run_hardware
+from srarm_twin.logs.outputs import OutputExists
+from srarm_twin.core.params import load_params
+from srarm_twin.logs.reader import load_run
 
 LAB = load_params("lab-arm")
 REPO = Path(__file__).resolve().parents[1]

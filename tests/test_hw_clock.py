@@ -14,7 +14,7 @@ import pytest
 
 from hardware import (ClockError, DeadlineTrip, DeviceClock, OverrunPolicy, PacedDAQ, RealTimeClock, SafetyTrip,
                       TuningRequest, measure_lateness, realtime_tuning)
-from hardware.realtime import benchmark_clock
+from benchmarks.clock import benchmark_clock
 
 MS = 1_000_000  # ns
 

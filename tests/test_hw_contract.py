@@ -16,9 +16,9 @@ import numpy as np
 import pytest
 
 from hardware import DAQ, OverrunPolicy, RealTimeClock, open_daq, parse_daq_url
-from srarm_twin.loop import run_loop
-from srarm_twin.params import load_params
-from srarm_twin.twin_daq import open_twin_daq
+from srarm_twin.experiments.loop import run_loop
+from srarm_twin.core.params import load_params
+from srarm_twin.plant.daq import open_twin_daq
 
 from hw_fakes import FakeComedi, fake_nidaqmx_interpreter
 
@@ -45,7 +45,7 @@ def _twin() -> Iterator[Bench]:
 
 
 def _emulator() -> Iterator[Bench]:
-    from srarm_twin.emulator import Emulator
+    from srarm_twin.plant.emulator import Emulator
 
     emu = Emulator(load_params("lab-arm")).start()
     daq = open_daq(f"{emu.url}?timeout=0.5&watchdog_ms=200")

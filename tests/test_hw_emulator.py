@@ -22,12 +22,12 @@ from hardware.faults import FaultSpec, FaultSpecError
 from hardware.framing import unframe
 from hardware.serial_daq import SerialDAQ
 from hw_fakes import validation_stub
-from srarm_twin.emulator import Emulator
-from srarm_twin.experiment import RunConfig, run_experiment
-from srarm_twin.hw import HardwareOptions, run_hardware
-from srarm_twin.loop import run_loop
-from srarm_twin.params import load_params
-from srarm_twin.reader import load_run
+from srarm_twin.plant.emulator import Emulator
+from srarm_twin.experiments.experiment import RunConfig, run_experiment
+from srarm_twin.experiments.hw import HardwareOptions, run_hardware
+from srarm_twin.experiments.loop import run_loop
+from srarm_twin.core.params import load_params
+from srarm_twin.logs.reader import load_run
 
 LAB = load_params("lab-arm")
 
@@ -183,8 +183,8 @@ def _twin_with_the_same_timing(config: RunConfig, emu: Emulator, host_ticks: np.
     Returns the replayed angle volts at host_ticks."""
     from hardware import SafetyLimits, SafetySupervisor, VoltageRange
     from hardware.protocol import NO_TICK, Sample, decode
-    from srarm_twin.experiment import prepare
-    from srarm_twin.twin import Twin
+    from srarm_twin.experiments.experiment import prepare
+    from srarm_twin.plant.twin import Twin
 
     f32 = lambda v: float(np.float32(v))  # noqa: E731
     samples = [m for m in (decode(unframe(f[:-1]))[0] for f in emu.stats.frames) if type(m) is Sample]

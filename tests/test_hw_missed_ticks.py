@@ -10,7 +10,7 @@ import pytest
 
 from hardware import register_daq_scheme
 from srarm_twin.cli import EXIT_STOPPED, main
-from srarm_twin.twin_daq import TwinDAQ, open_twin_daq
+from srarm_twin.plant.daq import TwinDAQ, open_twin_daq
 
 
 class WallClockTwin(TwinDAQ):

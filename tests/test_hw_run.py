@@ -9,8 +9,8 @@ import pytest
 
 from hw_fakes import validation_stub
 from srarm_twin.cli import main
-from srarm_twin.experiment import RunConfig, run_experiment
-from srarm_twin.reader import load_run
+from srarm_twin.experiments.experiment import RunConfig, run_experiment
+from srarm_twin.logs.reader import load_run
 
 RUN = ["hw", "run", "--daq", "twin://lab-arm", "--scenario", "step", "--preset", "lab-arm", "--duration", "0.5",
        "--no-plots", "--estop-keys", ""]
@@ -109,8 +109,8 @@ def test_a_hardware_run_names_its_plant(tmp_path, capsys):
             "--estop-keys", "", "--override-interlock", "--out", str(tmp_path / "b")]
     assert main(args) == 0
     run = load_run(tmp_path / "b" / "run.mcap")
-    from srarm_twin.model import build_spec
-    from srarm_twin.params import load_params
+    from srarm_twin.plant.model import build_spec
+    from srarm_twin.core.params import load_params
 
     assert run.metadata["srarm"]["preset"] == "lab-arm"
     attached = run.attachments["srarm.xml"].decode()
@@ -159,9 +159,9 @@ def test_realtime_tuning_comes_last_after_the_logger_and_its_writer(tmp_path, mo
     import subprocess
 
     from hardware import OverrunPolicy, TuningReport, register_daq_scheme
-    from srarm_twin import hw
-    from srarm_twin.hw import HardwareOptions, run_hardware
-    from srarm_twin.twin_daq import TwinDAQ, open_twin_daq
+    from srarm_twin.experiments import hw
+    from srarm_twin.experiments.hw import HardwareOptions, run_hardware
+    from srarm_twin.plant.daq import TwinDAQ, open_twin_daq
 
     class WallClockTwin(TwinDAQ):
         def native_clock(self, period):
@@ -206,7 +206,7 @@ def test_realtime_tuning_comes_last_after_the_logger_and_its_writer(tmp_path, mo
     assert out.result.completed
     assert seen["logger"] == "created before tuning" and seen["start_event"]
     assert seen["spawned_while_tuned"] == []
-    from srarm_twin.runlog import default_writer_mode
+    from srarm_twin.logs.runlog import default_writer_mode
 
     if default_writer_mode() == "process":
         assert seen["spawned_before"] >= 1     # the log writer's child exists before the tuning

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from hardware import DAQ, EStop, SafetyLimits, SafetySupervisor, SafetyTrip, StepClock, VoltageRange
-from srarm_twin.loop import run_loop
+from srarm_twin.experiments.loop import run_loop
 
 FS = VoltageRange(-10.0, 10.0)
 

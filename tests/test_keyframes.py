@@ -7,8 +7,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from srarm_twin.render import keyframe_times
-from srarm_twin.render_replay import load_replay
+from srarm_twin.render.run import keyframe_times
+from srarm_twin.render.source import load_replay
 from render_support import write_log
 
 

@@ -4,7 +4,7 @@ The client (srarm_twin.live.client) is a plain `websockets` client speaking the 
 WebSocket protocol (subprotocol "foxglove.sdk.v1", the one foxglove-sdk's server accepts): it
 subscribes to every channel the server advertises and decodes the binary Message Data frames
 (opcode 1: u32 subscription id, u64 timestamp ns, payload). What it receives is checked
-against the run's own MCAP log, which is written by other code (srarm_twin.runlog and
+against the run's own MCAP log, which is written by other code (srarm_twin.logs.runlog and
 logwriter), and each message against the JSON schema the server advertised (jsonschema).
 """
 
@@ -27,11 +27,11 @@ import psutil
 import pytest
 from mcap.reader import make_reader
 
-from srarm_twin import foxglove
+from srarm_twin.logs import foxglove
 from srarm_twin.live import QUEUE_FRAMES, LiveOptions, LiveView, WallPaced
 from srarm_twin.live.client import LiveClient
-from srarm_twin.params import load_params
-from srarm_twin.reader import load_run
+from srarm_twin.core.params import load_params
+from srarm_twin.logs.reader import load_run
 
 ROOT = Path(__file__).resolve().parents[1]
 TOPICS = ("/srarm/reference", "/srarm/measurement", "/srarm/command", "/srarm/controller", "/srarm/twin",
@@ -254,9 +254,9 @@ def test_hw_run_and_the_emulator_publish_live(tmp_path):
     frame per stride of its ticks; the emulator's view carries what the device has (no
     reference, no controller), each message valid against its schema."""
     from hardware import OverrunPolicy
-    from srarm_twin.emulator import Emulator
-    from srarm_twin.experiment import RunConfig
-    from srarm_twin.hw import HardwareOptions, run_hardware
+    from srarm_twin.plant.emulator import Emulator
+    from srarm_twin.experiments.experiment import RunConfig
+    from srarm_twin.experiments.hw import HardwareOptions, run_hardware
 
     lab = load_params("lab-arm")
     with Emulator(lab, fault_clock="start") as emu:

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from srarm_twin.reader import TruncatedLogWarning, load_run
+from srarm_twin.logs.reader import TruncatedLogWarning, load_run
 
 # Runs the loop with a RunLogger and kills itself (or its whole process group) with SIGKILL
 # right after logging tick K: the precise form of "kill -9 midway". With "wait" the writer
@@ -26,10 +26,10 @@ from srarm_twin.reader import TruncatedLogWarning, load_run
 KILLER = textwrap.dedent("""
     import json, os, signal, sys, time
     from pathlib import Path
-    from srarm_twin.experiment import RunConfig, prepare, run_metadata
-    from srarm_twin.loop import run_loop
-    from srarm_twin.runlog import RunLogger
-    from srarm_twin.twin_daq import open_twin_daq
+    from srarm_twin.experiments.experiment import RunConfig, prepare, run_metadata
+    from srarm_twin.experiments.loop import run_loop
+    from srarm_twin.logs.runlog import RunLogger
+    from srarm_twin.plant.daq import open_twin_daq
 
     mode, out, kill_at, who, wait = sys.argv[1], Path(sys.argv[2]), int(sys.argv[3]), sys.argv[4], sys.argv[5]
     config = RunConfig(scenario="square", duration=30.0, out=out, plots=False, command_line="crash test")

@@ -10,11 +10,11 @@ import mujoco
 import numpy as np
 import pytest
 
-from srarm_twin import foxglove
-from srarm_twin.experiment import RunConfig, run_experiment
-from srarm_twin.model import compile_model
-from srarm_twin.params import load_params
-from srarm_twin.reader import load_run
+from srarm_twin.logs import foxglove
+from srarm_twin.experiments.experiment import RunConfig, run_experiment
+from srarm_twin.plant.model import compile_model
+from srarm_twin.core.params import load_params
+from srarm_twin.logs.reader import load_run
 
 ROOT = Path(__file__).resolve().parents[1]
 

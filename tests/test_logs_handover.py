@@ -17,10 +17,14 @@ import warnings
 import numpy as np
 import pytest
 
-from srarm_twin import foxglove, logsink, logwriter
-from srarm_twin.logwriter import LogWriteError
-from srarm_twin.reader import TruncatedLogWarning, load_run
-from srarm_twin.runlog import RunLogger, _scene_pieces
+from srarm_twin.logs import foxglove
+
+from srarm_twin.logs import logsink
+
+from srarm_twin.logs import logwriter
+from srarm_twin.logs.logwriter import LogWriteError
+from srarm_twin.logs.reader import TruncatedLogWarning, load_run
+from srarm_twin.logs.runlog import RunLogger, _scene_pieces
 
 TRUTH_KEYS = ("q", "qdot", "current", "torque")
 

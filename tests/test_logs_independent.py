@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 import zstandard
 
-from srarm_twin.experiment import RunConfig, run_experiment
+from srarm_twin.experiments.experiment import RunConfig, run_experiment
 
 MAGIC = b"\x89MCAP0\r\n"
 

@@ -12,7 +12,7 @@ import pytest
 from mcap.reader import make_reader
 
 from srarm_twin.cli import main
-from srarm_twin.reader import LostChunkWarning, load_run, read_parts
+from srarm_twin.logs.reader import LostChunkWarning, load_run, read_parts
 
 DURATION, LOST = 4.0, 2  # s of a 1 kHz run, 1 s chunks; the chunk whose bytes are flipped
 

@@ -1,7 +1,7 @@
 """Logging changes nothing: the same seeded run with and without the MCAP logger is the same run,
 and the log holds exactly the values the loop handed over, bit for bit.
 
-(How fast logging is belongs to the benchmark: `python -m srarm_twin.logbench`, `srarm-twin bench`.)
+(How fast logging is belongs to the benchmark: `python -m benchmarks.logs`, `srarm-twin bench`.)
 """
 
 from __future__ import annotations
@@ -9,11 +9,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from srarm_twin.experiment import RunConfig, prepare
-from srarm_twin.loop import run_loop
-from srarm_twin.reader import load_run
-from srarm_twin.runlog import RunLogger
-from srarm_twin.twin_daq import open_twin_daq
+from srarm_twin.experiments.experiment import RunConfig, prepare
+from srarm_twin.experiments.loop import run_loop
+from srarm_twin.logs.reader import load_run
+from srarm_twin.logs.runlog import RunLogger
+from srarm_twin.plant.daq import open_twin_daq
 
 TRUTH = ("q", "qdot", "current", "torque")
 
@@ -104,7 +104,7 @@ def test_logging_changes_nothing_and_logs_exactly_what_the_loop_had(bare, tmp_pa
 
 
 def test_the_benchmark_runs_and_reports_every_case(capsys):
-    from srarm_twin.logbench import main
+    from benchmarks.logs import main
     assert main(["--duration", "0.2", "--repeats", "1", "--modes", "thread,process"]) == 0
     out = capsys.readouterr().out
     assert "bare loop" in out and "RunLogger thread" in out and "RunLogger process" in out

@@ -11,9 +11,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from srarm_twin.logwriter import LogWriteError
-from srarm_twin.reader import LogError, LostChunkWarning, TruncatedLogWarning, load_run
-from srarm_twin.runlog import RunLogger
+from srarm_twin.logs.logwriter import LogWriteError
+from srarm_twin.logs.reader import LogError, LostChunkWarning, TruncatedLogWarning, load_run
+from srarm_twin.logs.runlog import RunLogger
 
 
 def _write(path: Path, writer: str, n: int = 2500, flush_every: int = 1000, *, stop: bool = True,
@@ -280,7 +280,7 @@ def test_the_console_entry_point_reports_a_bad_log_in_one_line(tmp_path):
 
 
 def test_describe_mentions_the_metadata(tmp_path):
-    from srarm_twin.reader import describe
+    from srarm_twin.logs.reader import describe
     path = tmp_path / "m.mcap"
     meta = {"scenario": json.dumps({"name": "square"}), "controller": "afir", "rate": "1000.0", "ticks": "2",
             "host": "bench-pc", "command_line": "srarm-twin run --scenario square"}
@@ -294,7 +294,7 @@ def test_describe_mentions_the_metadata(tmp_path):
 
 
 def test_export_a_chunk_at_a_time_writes_what_the_whole_loaded_run_writes(complete, tmp_path):
-    from srarm_twin.csvexport import export_csv
+    from srarm_twin.logs.csvexport import export_csv
     streamed = export_csv(complete, tmp_path / "streamed")  # 4 chunks, read one at a time
     whole = export_csv(load_run(complete), tmp_path / "whole")  # every topic decoded at once
     assert [p.name for p in streamed] == [p.name for p in whole] and len(whole) == 9

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from srarm_twin.recording import ColumnMapping, Recording, RecordingError, load_recording
+from srarm_twin.fit.recording import ColumnMapping, Recording, RecordingError, load_recording
 
 ROOT = Path(__file__).resolve().parents[1]
 GK = "gkeiel_dc_servo"
@@ -136,8 +136,8 @@ def test_shipped_example_mappings_match_the_ones_written_here(shared_data):
 
 # --------------------------------------------------------------------------- our own runs
 def test_an_mcap_run_loads_as_a_recording(tmp_path):
-    from srarm_twin.experiment import RunConfig, run_experiment
-    from srarm_twin.reader import load_run
+    from srarm_twin.experiments.experiment import RunConfig, run_experiment
+    from srarm_twin.logs.reader import load_run
     outcome = run_experiment(RunConfig(scenario="sine", params="lab-arm", duration=1.0, out=tmp_path / "sine",
                                        plots=False, command_line="test"))
     rec = load_recording(outcome.log_path)

@@ -12,11 +12,11 @@ import pytest
 
 from controllers import AFIRConfig
 from srarm_twin.cli import main
-from srarm_twin.experiment import RunConfig, rerun_config, run_experiment
-from srarm_twin.model import build_spec
-from srarm_twin.params import TwinParams, load_params
-from srarm_twin.reader import LogError, load_run
-from srarm_twin.runlog import RunLogger
+from srarm_twin.experiments.experiment import RunConfig, rerun_config, run_experiment
+from srarm_twin.plant.model import build_spec
+from srarm_twin.core.params import TwinParams, load_params
+from srarm_twin.logs.reader import LogError, load_run
+from srarm_twin.logs.runlog import RunLogger
 
 
 @pytest.fixture(scope="module")

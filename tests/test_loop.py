@@ -13,9 +13,9 @@ import pytest
 
 from controllers import AFIRConfig, AFIRController, OpenLoopController, make_controller
 from hardware import DAQ, RateMismatchError, SafetyStage, StepClock, VoltageRange
-from srarm_twin.experiment import RunConfig, run_experiment
-from srarm_twin.loop import run_loop
-from srarm_twin.reader import load_run
+from srarm_twin.experiments.experiment import RunConfig, run_experiment
+from srarm_twin.experiments.loop import run_loop
+from srarm_twin.logs.reader import load_run
 
 
 class ScriptedDAQ(DAQ):

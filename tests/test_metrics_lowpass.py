@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from srarm_twin.metrics import MetricsError, Step, hold_level, lowpass
+from srarm_twin.core.metrics import MetricsError, Step, hold_level, lowpass
 
 
 def test_lowpass_keeps_the_passband_and_removes_the_stopband() -> None:

@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from srarm_twin.chain import SignalChain
-from srarm_twin.model import compile_model, linearize, plant_coefficients, thesis_plant
-from srarm_twin.params import load_params, preset_names
-from srarm_twin.twin import Twin, TwinError
+from srarm_twin.plant.chain import SignalChain
+from srarm_twin.plant.model import compile_model, linearize, plant_coefficients, thesis_plant
+from srarm_twin.core.params import load_params, preset_names
+from srarm_twin.plant.twin import Twin, TwinError
 
 
 def chirp_volts(t: np.ndarray) -> np.ndarray:

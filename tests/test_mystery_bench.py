@@ -12,10 +12,10 @@ import pytest
 
 from hardware import DAQError, open_daq
 from srarm_twin.cli import main
-from srarm_twin.mystery import MYSTERY_NAMES, mystery_params, mystery_values
-from srarm_twin.params import TwinParams, load_params
-from srarm_twin.reader import load_run
-from srarm_twin.twin import Twin
+from srarm_twin.experiments.mystery import MYSTERY_NAMES, mystery_params, mystery_values
+from srarm_twin.core.params import TwinParams, load_params
+from srarm_twin.logs.reader import load_run
+from srarm_twin.plant.twin import Twin
 from srarm_twin.validate.spreads import default_spreads
 
 

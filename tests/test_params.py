@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from srarm_twin.params import ParameterError, TwinParams, load_params, preset_names
+from srarm_twin.core.params import ParameterError, TwinParams, load_params, preset_names
 
 ROOT = Path(__file__).resolve().parents[1]
 

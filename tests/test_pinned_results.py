@@ -16,11 +16,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from srarm_twin.compare import CompareConfig, compare
-from srarm_twin.experiment import RunConfig, run_experiment
-from srarm_twin.params import load_params
-from srarm_twin.reader import load_run
-from srarm_twin.recording import load_recording
+from srarm_twin.fit.compare import CompareConfig, compare
+from srarm_twin.experiments.experiment import RunConfig, run_experiment
+from srarm_twin.core.params import load_params
+from srarm_twin.logs.reader import load_run
+from srarm_twin.fit.recording import load_recording
 
 # measured on c9beb54: (sha256 of measurement+command volts, rms_error, rms_error_last40,
 # max_abs_command, max_slew)

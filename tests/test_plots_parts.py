@@ -6,8 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from srarm_twin.experiment import RunConfig, run_experiment
-from srarm_twin.plots import _Envelope
+from srarm_twin.experiments.experiment import RunConfig, run_experiment
+from srarm_twin.logs.plots import _Envelope
 
 
 def test_bins_match_numpy_when_a_part_lacks_a_series() -> None:

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import scipy.io
 
-from srarm_twin.recording import (ColumnMapping, RecordingError, add_mapping_arguments, load_recording,
+from srarm_twin.fit.recording import (ColumnMapping, RecordingError, add_mapping_arguments, load_recording,
                                   mapping_from_args)
 
 N = 40

@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from srarm_twin.experiment import References
-from srarm_twin.scenarios import SCENARIOS
+from srarm_twin.experiments.experiment import References
+from srarm_twin.core.scenarios import SCENARIOS
 
 
 @pytest.mark.parametrize("name", sorted(SCENARIOS))

@@ -11,10 +11,10 @@ import pytest
 from PIL import Image
 from render_support import angle_from_mask, orange_mask, project, wrap, write_log
 
-from srarm_twin.params import load_params
-from srarm_twin.reader import load_run
-from srarm_twin.render import render_keyframes
-from srarm_twin.render_scene import ArmView
+from srarm_twin.core.params import load_params
+from srarm_twin.logs.reader import load_run
+from srarm_twin.render.run import render_keyframes
+from srarm_twin.render.scene import ArmView
 
 W, H = 640, 480
 ANGLES = [-2.9, -2.0, -1.1, -0.4, 0.0, 0.35, 1.2, 2.1, 3.0]

@@ -13,10 +13,10 @@ import numpy as np
 import pytest
 from render_support import write_log
 
-from srarm_twin import render_gl
+from srarm_twin.render import gl
 from srarm_twin.cli import main
-from srarm_twin.render import FrameSource, render_run
-from srarm_twin.render_gl import GLUnavailableError
+from srarm_twin.render.run import FrameSource, render_run
+from srarm_twin.render.gl import GLUnavailableError
 
 ROOT = Path(__file__).resolve().parents[1]
 

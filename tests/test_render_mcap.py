@@ -13,9 +13,9 @@ from mcap.reader import make_reader
 from PIL import Image
 from render_support import write_log
 
-from srarm_twin.reader import load_run
-from srarm_twin.render import render_run
-from srarm_twin.render_mcap import CAMERA_TOPIC
+from srarm_twin.logs.reader import load_run
+from srarm_twin.render.run import render_run
+from srarm_twin.render.to_mcap import CAMERA_TOPIC
 
 
 def _records(path):

@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 from render_support import write_log
 
-from srarm_twin.overlay import HeadsUp, StripChart
-from srarm_twin.params import load_params
-from srarm_twin.reader import LogError
-from srarm_twin.render import FrameSource, RenderOptions
-from srarm_twin.render_replay import Trajectory, load_replay, load_trajectory
+from srarm_twin.render.overlay import HeadsUp, StripChart
+from srarm_twin.core.params import load_params
+from srarm_twin.logs.reader import LogError
+from srarm_twin.render.run import FrameSource, RenderOptions
+from srarm_twin.render.source import Trajectory, load_replay, load_trajectory
 
 
 @pytest.fixture(scope="module")
@@ -117,7 +117,7 @@ def test_a_recording_import_mapping_works_for_compare(shared_data):
     """The column mappings of the recording import (examples/mappings) read the same CSV."""
     from pathlib import Path
 
-    from srarm_twin.recording import load_recording
+    from srarm_twin.fit.recording import load_recording
 
     mapping = Path(__file__).resolve().parents[1] / "examples/mappings/gkeiel_dc_servo.toml"
     if not mapping.is_file():

@@ -12,9 +12,10 @@ import pytest
 from render_support import write_log
 
 from srarm_twin.cli import main
-from srarm_twin.experiment import RunConfig, run_experiment
-from srarm_twin.render import benchmark_render, measure_render, render_run
-from srarm_twin.render_video import VideoWriter, probe_video
+from srarm_twin.experiments.experiment import RunConfig, run_experiment
+from benchmarks.render import benchmark_render, measure_render
+from srarm_twin.render.run import render_run
+from srarm_twin.render.encoder import VideoWriter, probe_video
 
 ROOT = Path(__file__).resolve().parents[1]
 

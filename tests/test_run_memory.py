@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from srarm_twin.reader import count_messages, read_parts
+from srarm_twin.logs.reader import count_messages, read_parts
 
 # Hz. Chunks are 1 s of ticks at any rate, so an hour is 3600 chunks either way; at the thesis's
 # 1 kHz the hour takes over 10 minutes on a shared 2-core machine, at 100 Hz under two.

@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from srarm_twin.plots import _Envelope
-from srarm_twin.summary import Accumulator, summarize
+from srarm_twin.logs.plots import _Envelope
+from srarm_twin.logs.summary import Accumulator, summarize
 
 PERIOD = 1e-3
 

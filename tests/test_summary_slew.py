@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from srarm_twin.reader import load_run
-from srarm_twin.runlog import RunLogger
-from srarm_twin.metrics import max_slew
-from srarm_twin.summary import summarize
+from srarm_twin.logs.reader import load_run
+from srarm_twin.logs.runlog import RunLogger
+from srarm_twin.core.metrics import max_slew
+from srarm_twin.logs.summary import summarize
 
 
 def test_gapless_log_gives_the_per_tick_change_over_the_period():

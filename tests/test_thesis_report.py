@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from srarm_twin.experiment import RunConfig, run_experiment
-from srarm_twin.thesis import (EXPERIMENTS, RunData, no_oscillations, raw_slew_below_limiter, read_run,
+from srarm_twin.experiments.experiment import RunConfig, run_experiment
+from srarm_twin.experiments.thesis import (EXPERIMENTS, RunData, no_oscillations, raw_slew_below_limiter, read_run,
                                reproduce_thesis, run_claims, steady_state_decreasing, steady_state_near_one_percent,
                                table_cell, within_tenth_of_a_volt, zoomed_error_near_one_percent)
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from srarm_twin.params import load_params
-from srarm_twin.twin import BatchTwin, Twin
+from srarm_twin.core.params import load_params
+from srarm_twin.plant.twin import BatchTwin, Twin
 
 
 @pytest.mark.parametrize("preset,extra", [("thesis-square", {}), ("lab-arm", {}),
@@ -51,7 +51,7 @@ def test_batch_with_input_delays_equals_single_twins(extra):
 def test_delay_line_is_the_held_signal_delayed_and_averaged():
     """DelayLine's closed form equals HeldSignal.average (the playback's integral) of the same
     held commands, for delays on and off the tick and substep grids."""
-    from srarm_twin.chain import DelayLine, HeldSignal
+    from srarm_twin.plant.chain import DelayLine, HeldSignal
 
     period, nsub = 1e-3, 4
     delays = np.array([0.0, 0.00025, 0.001, 0.0013, 0.0037])

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from srarm_twin import load_params
-from srarm_twin.twin import BatchTwin, Twin
+from srarm_twin.plant.twin import BatchTwin, Twin
 from srarm_twin.validate.harness import ArrayRecorder, run_variants, with_loop_delay
 from srarm_twin.validate.spreads import Variant, default_spreads, sample_variants
 

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from srarm_twin import load_params
-from srarm_twin.loop import LoopResult
-from srarm_twin.scenarios import Scenario, Sine, Square, Step
-from srarm_twin.metrics import hysteresis_cycles
+from srarm_twin.experiments.loop import LoopResult
+from srarm_twin.core.scenarios import Scenario, Sine, Square, Step
+from srarm_twin.core.metrics import hysteresis_cycles
 from srarm_twin.validate.checks import Limits, judge, measure, scored_segments
 from srarm_twin.validate.harness import ArrayRecorder, BatchRun
 from srarm_twin.validate.spreads import Variant

@@ -9,7 +9,7 @@ import pytest
 from controllers import AFIRConfig
 from srarm_twin import load_params
 from srarm_twin.cli import main
-from srarm_twin.interlock import InterlockError, require_validation
+from srarm_twin.validate.interlock import InterlockError, require_validation
 
 TINY = ["validate", "--preset", "thesis-square", "--suite", "step", "--duration", "4", "--variants", "64",
         "--sweep-duration", "3", "--workers", "1", "--no-plots"]

@@ -9,9 +9,9 @@ import pytest
 
 from controllers import AFIRConfig, PIDConfig, make_controller
 from srarm_twin import load_params
-from srarm_twin.interlock import (MIN_VARIANTS, SCHEMA, InterlockError, code_hash, config_hash, params_hash,
+from srarm_twin.validate.interlock import (MIN_VARIANTS, SCHEMA, InterlockError, code_hash, config_hash, params_hash,
                                   record_digest, require_validation)
-from srarm_twin.scenarios import scenario
+from srarm_twin.core.scenarios import scenario
 
 AFIR = AFIRConfig().to_toml()
 LAB = load_params("lab-arm").to_toml()

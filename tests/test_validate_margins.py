@@ -10,7 +10,7 @@ from scipy import signal
 
 from controllers import PIDConfig, PIDController
 from srarm_twin import load_params
-from srarm_twin.twin import Twin
+from srarm_twin.plant.twin import Twin
 from srarm_twin.validate.margins import (
     ControllerPolynomials,
     DiscretePlant,

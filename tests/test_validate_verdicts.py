@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from srarm_twin.interlock import InterlockError, config_hash, params_hash, require_validation
+from srarm_twin.validate.interlock import InterlockError, config_hash, params_hash, require_validation
 from srarm_twin.validate import ValidationConfig, local_executor, validate, write_outputs
 from srarm_twin.validate.sweep import InlineExecutor
 

@@ -4,7 +4,7 @@
     .venv/bin/python tools/calibrate_lab_arm.py --ratio 131 --stall 0.87 --only lab-square
 
 The thesis's text and figures are the only measurement of the real SR-ARM there is, so each
-candidate bench runs the four chapter-6 experiments (srarm_twin.thesis.run_claims, i.e.
+candidate bench runs the four chapter-6 experiments (srarm_twin.experiments.thesis.run_claims, i.e.
 run_experiment and the report's own checks) and is scored by the headline numbers against
 the thesis's statements. Fixed from the thesis: 30 cm link, 3200 rpm at the amplifier's full
 output (10 V from the PCI-1711), ±10 V = ±π rad, 12-bit converters, 1 ms. Searched (all ASSUMED
@@ -22,8 +22,8 @@ import sys
 import tempfile
 from pathlib import Path
 
-from srarm_twin.params import TwinParams, load_params
-from srarm_twin.thesis import BENCH, EXPERIMENTS, run_claims
+from srarm_twin.core.params import TwinParams, load_params
+from srarm_twin.experiments.thesis import BENCH, EXPERIMENTS, run_claims
 
 NO_LOAD_RPM = 3200.0  # thesis ch. 6: "a maximum speed of 3200 revolutions per minute"
 GAIN = 1.2  # V/V: 10 V from the DAQ is the 12 V winding's rating (ASSUMED)

@@ -16,8 +16,8 @@ import sys
 import traceback
 import warnings
 
-from .. import __version__
-from ..stopsignals import RunInterrupted, stop_signals_raise
+from srarm_twin import __version__
+from srarm_twin.core.stopsignals import RunInterrupted, stop_signals_raise
 
 #: Exit statuses, the same for every command (documented in --help and the README).
 EXIT_OK = 0          # done (a run: every tick ran)

@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 import json
 
-from ..bench import GROUPS, BenchSettings, format_table, run_benchmarks
-from .progress import stage_printer
+from benchmarks.suite import GROUPS, BenchSettings, format_table, run_benchmarks
+from srarm_twin.cli.progress import stage_printer
 
 DESCRIPTION = """\
 Measure the twin and print one table: medians over repeats with min–max beside, each row

@@ -6,13 +6,13 @@ import argparse
 import math
 from pathlib import Path
 
-from ..calibrate import CalibrationConfig, calibrate, fittable_names, parse_fit, write_calibration
-from ..campaign import calibrate_campaign, is_campaign, load_campaign
-from ..compare import INITIAL, MODES, time_span
-from ..outputs import add_force_option, claim_file, claim_folder, claimed
-from ..params import load_params
-from ..recording import add_mapping_arguments, load_recording, mapping_from_args
-from .progress import stage_printer
+from srarm_twin.fit.calibrate import CalibrationConfig, calibrate, fittable_names, parse_fit, write_calibration
+from srarm_twin.fit.campaign import calibrate_campaign, is_campaign, load_campaign
+from srarm_twin.fit.compare import INITIAL, MODES, time_span
+from srarm_twin.logs.outputs import add_force_option, claim_file, claim_folder, claimed
+from srarm_twin.core.params import load_params
+from srarm_twin.fit.recording import add_mapping_arguments, load_recording, mapping_from_args
+from srarm_twin.cli.progress import stage_printer
 
 DESCRIPTION = """\
 Fit the named parameters of a start parameter file to one or more recordings: box-constrained
@@ -39,7 +39,7 @@ and after per recording, residual plots, wall time).
       --mode windows --out runs/gkeiel.toml
 
 A campaign (one CAMPAIGN.toml listing recordings, each with its own mapping, mode, controller,
-span and weight, some held out; see srarm_twin.campaign) fits one parameter set to all of
+span and weight, some held out; see srarm_twin.fit.campaign) fits one parameter set to all of
 them; the report says, per recording and parameter, which recordings pin which parameter:
 
   srarm-twin calibrate rig.campaign.toml --out runs/rig.toml    # params and fit from the file"""

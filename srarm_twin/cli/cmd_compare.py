@@ -6,11 +6,11 @@ import argparse
 import json
 from pathlib import Path
 
-from ..compare import INITIAL, MODES, CompareConfig, time_span, compare, recording_params, render_comparison_video, write_comparison
-from ..campaign import compare_campaign, is_campaign, load_campaign
-from ..outputs import add_force_option, claim_folder, claimed
-from ..params import load_params
-from ..recording import add_mapping_arguments, load_recording, mapping_from_args
+from srarm_twin.fit.compare import INITIAL, MODES, CompareConfig, time_span, compare, recording_params, render_comparison_video, write_comparison
+from srarm_twin.fit.campaign import compare_campaign, is_campaign, load_campaign
+from srarm_twin.logs.outputs import add_force_option, claim_folder, claimed
+from srarm_twin.core.params import load_params
+from srarm_twin.fit.recording import add_mapping_arguments, load_recording, mapping_from_args
 
 DESCRIPTION = """\
 Drive the twin the way a recording was made and measure how well it follows.
@@ -37,7 +37,7 @@ them from the mapping (--input NAME=COLUMN).
   srarm-twin compare ../shared/data/gkeiel_dc_servo/dc_motor_position_control_pid/data.csv \\
       --mapping examples/mappings/gkeiel_dc_servo.toml --preset gkeiel-servo --out runs/cmp
 
-A campaign (CAMPAIGN.toml, see srarm_twin.campaign) compares every entry its own way (mode,
+A campaign (CAMPAIGN.toml, see srarm_twin.fit.campaign) compares every entry its own way (mode,
 controller, span) and writes DIR/NAME/ per entry and DIR/campaign.json (per entry: held out
 or fitted, angle and command fit); the twin is --params/--preset, else the campaign's own:
 
@@ -75,7 +75,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="low-pass of the command_lowpass fit, Hz (default 10)")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="folder for compare.json and compare.png")
     add_force_option(p)
-    p.add_argument("--video", action="store_true", help="also render the ghost-arm video (needs srarm_twin.render)")
+    p.add_argument("--video", action="store_true", help="also render the ghost-arm video (needs srarm_twin.render.run)")
     p.add_argument("--no-plots", action="store_true", help="skip compare.png")
     add_mapping_arguments(p)
     p.set_defaults(func=run)

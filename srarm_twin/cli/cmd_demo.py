@@ -5,9 +5,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ..experiment import RunConfig
-from ..outputs import add_force_option, claim_folder, claimed
-from .cmd_run import execute
+from srarm_twin.experiments.experiment import RunConfig
+from srarm_twin.logs.outputs import add_force_option, claim_folder, claimed
+from srarm_twin.cli.cmd_run import execute
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -10,11 +10,11 @@ from pathlib import Path
 from hardware.faults import FaultSpec
 from hardware.protocol import WATCHDOG_MS_MAX
 
-from ..emulator import Emulator
-from ..live import LiveView, add_live_options, live_from_args, live_summary_line
-from ..params import load_params
-from ..stopsignals import signal_name, stop_signals_caught
-from . import EXIT_SIGNAL
+from srarm_twin.plant.emulator import Emulator
+from srarm_twin.live import LiveView, add_live_options, live_from_args, live_summary_line
+from srarm_twin.core.params import load_params
+from srarm_twin.core.stopsignals import signal_name, stop_signals_caught
+from srarm_twin.cli import EXIT_SIGNAL
 
 DESCRIPTION = """\
 Emulate the microcontroller bridge with the twin as its arm: open a pseudo-terminal, print
@@ -64,7 +64,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     faults = FaultSpec.parse(args.faults)
     if args.mystery is not None:
-        from ..mystery import mystery_params
+        from srarm_twin.experiments.mystery import mystery_params
 
         params = mystery_params(args.mystery)
     else:

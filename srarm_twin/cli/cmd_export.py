@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ..csvexport import export_csv
-from ..outputs import add_force_option, claim_folder, claimed
+from srarm_twin.logs.csvexport import export_csv
+from srarm_twin.logs.outputs import add_force_option, claim_folder, claimed
 
 DESCRIPTION = """\
 Write each topic of a run's MCAP log as a CSV file in DIR: srarm_reference.csv,

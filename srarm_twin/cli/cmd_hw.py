@@ -15,12 +15,12 @@ from hardware import (HARDWARE_DEFAULTS, SOFT_LIMIT_FRACTION, SOFT_LIMITS_FROM_P
                       measure_lateness, realtime_tuning)
 from hardware.estop import isatty
 
-from ..hw import HardwareOptions, run_hardware
-from ..live import add_live_options, live_from_args, live_summary_line
-from ..scenarios import LIMITS_HELP, check_duration, check_rate, scenario, tick_count
-from . import EXIT_CODES, run_status
-from .cmd_run import COMMAND_POLICY, MAX_TAPS, add_run_options, config_from_args, warn_clamped
-from .progress import tick_progress
+from srarm_twin.experiments.hw import HardwareOptions, run_hardware
+from srarm_twin.live import add_live_options, live_from_args, live_summary_line
+from srarm_twin.core.scenarios import LIMITS_HELP, check_duration, check_rate, scenario, tick_count
+from srarm_twin.cli import EXIT_CODES, run_status
+from srarm_twin.cli.cmd_run import COMMAND_POLICY, MAX_TAPS, add_run_options, config_from_args, warn_clamped
+from srarm_twin.cli.progress import tick_progress
 
 POLICY = OverrunPolicy()   # the missed-tick defaults
 

@@ -8,8 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..reader import LostChunkWarning, TruncatedLogWarning, describe, load_run
-from ..recording import add_mapping_arguments, load_recording, mapping_from_args
+from srarm_twin.logs.reader import LostChunkWarning, TruncatedLogWarning, describe, load_run
+from srarm_twin.fit.recording import add_mapping_arguments, load_recording, mapping_from_args
 
 DESCRIPTION = """\
 For a run's MCAP log: its topics with message counts, time spans and schemas, the run's

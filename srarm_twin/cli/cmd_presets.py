@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from ..params import load_params, preset_names
+from srarm_twin.core.params import load_params, preset_names
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ..outputs import add_force_option, claim_file, claim_folder, claimed
-from .progress import job_progress
+from srarm_twin.logs.outputs import add_force_option, claim_file, claim_folder, claimed
+from srarm_twin.cli.progress import job_progress
 
 DESCRIPTION = """\
 Replay a run log in the MuJoCo scene (models/scene.xml, built from the run's own parameters)
@@ -82,7 +82,8 @@ def _times(text: str | None) -> list[float] | None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..render import measure_render, render_keyframes, render_run
+    from benchmarks.render import measure_render
+    from srarm_twin.render.run import render_keyframes, render_run
 
     if args.benchmark:
         b = measure_render(width=args.width, height=args.height, camera=args.camera)

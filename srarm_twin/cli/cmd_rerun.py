@@ -7,11 +7,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ..experiment import rerun_config
-from ..live import add_live_options, live_from_args
-from ..outputs import add_force_option, claim_folder, claimed
-from ..reader import load_run
-from .cmd_run import execute
+from srarm_twin.experiments.experiment import rerun_config
+from srarm_twin.live import add_live_options, live_from_args
+from srarm_twin.logs.outputs import add_force_option, claim_folder, claimed
+from srarm_twin.logs.reader import load_run
+from srarm_twin.cli.cmd_run import execute
 
 DESCRIPTION = """\
 Run the experiment a log records again, on the twin, from the log alone: its metadata

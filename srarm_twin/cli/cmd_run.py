@@ -9,12 +9,12 @@ from pathlib import Path
 from controllers.afir import MAX_TAPS
 from hardware import SafetyLimits
 
-from ..experiment import RunConfig, run_experiment
-from ..live import LiveOptions, add_live_options, live_from_args, live_summary_line
-from ..outputs import add_force_option, claim_folder, claimed
-from ..scenarios import LIMITS_HELP, scenario, tick_count
-from . import EXIT_CODES, run_status
-from .progress import job_progress, tick_progress
+from srarm_twin.experiments.experiment import RunConfig, run_experiment
+from srarm_twin.live import LiveOptions, add_live_options, live_from_args, live_summary_line
+from srarm_twin.logs.outputs import add_force_option, claim_folder, claimed
+from srarm_twin.core.scenarios import LIMITS_HELP, scenario, tick_count
+from srarm_twin.cli import EXIT_CODES, run_status
+from srarm_twin.cli.progress import job_progress, tick_progress
 
 COMMAND_POLICY = (f"Commands (twin and hardware alike): a NaN, infinite or absurd command (beyond "
                   f"±{SafetyLimits.command_bound:g} V) stops\nthe run at 0 V (exit 3); a finite one beyond the "
@@ -122,14 +122,14 @@ def warn_clamped(command: str, summary: dict) -> None:
 
 def run(args: argparse.Namespace) -> int:
     if getattr(args, "video", False):
-        from ..render_gl import backend
+        from srarm_twin.render.gl import backend
 
         backend()  # no usable GL backend: say so before the run, not after it
     live = live_from_args(args)   # a bad --live-rate is refused before the output folder is claimed
     config = config_from_args(args)
     status = execute(config, debug=args.debug, live=live)
     if getattr(args, "video", False):
-        from ..render import render_run
+        from srarm_twin.render.run import render_run
 
         with job_progress(None, "render run.mp4", unit="frames") as frames:
             video = render_run(config.out / "run.mcap", config.out / "run.mp4",

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from ..scenarios import SCENARIOS
+from srarm_twin.core.scenarios import SCENARIOS
 
 
 def register(sub: argparse._SubParsersAction) -> None:

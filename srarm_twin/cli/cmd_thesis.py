@@ -5,9 +5,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ..outputs import add_force_option, claim_folder, claimed
-from ..thesis import EXPERIMENTS, reproduce_thesis
-from .progress import stage_printer
+from srarm_twin.logs.outputs import add_force_option, claim_folder, claimed
+from srarm_twin.experiments.thesis import EXPERIMENTS, reproduce_thesis
+from srarm_twin.cli.progress import stage_printer
 
 
 def register(sub: argparse._SubParsersAction) -> None:

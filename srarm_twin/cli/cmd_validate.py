@@ -6,12 +6,12 @@ import argparse
 import os
 from pathlib import Path
 
-from ..interlock import MIN_VARIANTS
-from ..outputs import add_force_option, claim_folder, claimed
-from ..scenarios import LIMITS_HELP
-from ..validate.core import MAX_VARIANTS
-from ..validate import SUITE, ValidationConfig, validate, write_outputs
-from .progress import job_progress
+from srarm_twin.validate.interlock import MIN_VARIANTS
+from srarm_twin.logs.outputs import add_force_option, claim_folder, claimed
+from srarm_twin.core.scenarios import LIMITS_HELP
+from srarm_twin.validate.core import MAX_VARIANTS
+from srarm_twin.validate import SUITE, ValidationConfig, validate, write_outputs
+from srarm_twin.cli.progress import job_progress
 
 DESCRIPTION = f"""\
 Validate a controller on the twin before a hardware run.

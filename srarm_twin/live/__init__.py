@@ -13,10 +13,10 @@ viewer connected and without).
 Nothing listens unless a LiveView is made; foxglove-sdk is imported only then.
 """
 
-from .options import (DEFAULT_PORT, DEFAULT_RATE, LiveOptions, add_live_options, live_from_args,
+from srarm_twin.live.options import (DEFAULT_PORT, DEFAULT_RATE, LiveOptions, add_live_options, live_from_args,
                       live_summary_line)
-from .pacing import PacingStats, WallPaced, wall_clock_paced
-from .view import QUEUE_FRAMES, LiveView
+from srarm_twin.live.pacing import PacingStats, WallPaced, wall_clock_paced
+from srarm_twin.live.view import QUEUE_FRAMES, LiveView
 
 __all__ = ["DEFAULT_PORT", "DEFAULT_RATE", "QUEUE_FRAMES", "LiveOptions", "LiveView", "PacingStats", "WallPaced",
            "add_live_options", "live_from_args", "live_summary_line", "wall_clock_paced"]

@@ -81,6 +81,6 @@ class WallPaced(Clock):
 def wall_clock_paced(clock: Clock) -> Clock:
     """clock at wall-clock pace: a lockstep twin clock wrapped in WallPaced; any other clock
     (a real-time or device clock) waits on time already and is returned as it is."""
-    from ..twin_daq import LockstepClock
+    from srarm_twin.plant.daq import LockstepClock
 
     return WallPaced(clock) if isinstance(clock, LockstepClock) else clock

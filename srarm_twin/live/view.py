@@ -4,7 +4,7 @@
       run_loop(controller, daq, clock, refs, recorder=Tee(log, live))
   live.report()    # {"url", "rate_hz", "frames", "published", "dropped", "viewers", ...}
 
-Channels and schemas are the log's (srarm_twin.runlog): /srarm/reference, /srarm/measurement,
+Channels and schemas are the log's (srarm_twin.logs.runlog): /srarm/reference, /srarm/measurement,
 /srarm/command, /srarm/controller, /srarm/twin, /srarm/transform(_true), /srarm/scene and
 /srarm/event, JSON with the same JSON schemas, each message stamped k·period ns like the log's,
 so foxglove/srarm-layout.json shows a live run as it shows a log. Only every `stride`-th tick
@@ -39,10 +39,10 @@ from typing import Any, TextIO
 import numpy as np
 import orjson
 
-from .. import foxglove
-from ..runlog import (EVENT_SCHEMA, EVENT_TOPIC, SCENE_TOPIC, TOPICS, TRANSFORM_TOPIC, TRUE_TRANSFORM_TOPIC,
+from srarm_twin.logs import foxglove
+from srarm_twin.logs.runlog import (EVENT_SCHEMA, EVENT_TOPIC, SCENE_TOPIC, TOPICS, TRANSFORM_TOPIC, TRUE_TRANSFORM_TOPIC,
                       VOLTS_SCHEMA, controller_schema, truth_schema)
-from .options import LiveOptions
+from srarm_twin.live.options import LiveOptions
 
 #: frames the loop may queue ahead of the publisher before it drops them (~0.3 s at 50 Hz)
 QUEUE_FRAMES = 16

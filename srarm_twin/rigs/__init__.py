@@ -8,7 +8,7 @@ controllers a closed-loop rerun can run around the twin.
 
 from __future__ import annotations
 
-from .gkeiel import (GkeielPID, GkeielPIDConfig, GkeielRelay, GkeielRelayConfig, GkeielRepetitive,
+from srarm_twin.rigs.gkeiel import (GkeielPID, GkeielPIDConfig, GkeielRelay, GkeielRelayConfig, GkeielRepetitive,
                      GkeielRepetitiveConfig, GkeielResonant, GkeielResonantConfig, RUNS, run_controller)
 
 __all__ = ["GkeielPID", "GkeielPIDConfig", "GkeielRelay", "GkeielRelayConfig", "GkeielRepetitive",

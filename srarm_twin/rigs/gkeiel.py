@@ -356,7 +356,7 @@ through the file) and 7 (triangular repetitive: firmware not in the repository) 
 
 def run_controller(name: str) -> tuple[str, dict[str, Any]]:
     """The (controller path, config) of a recording by folder name, folder/file stem or path."""
-    from ..userinput import did_you_mean
+    from srarm_twin.core.userinput import did_you_mean
 
     key = str(name).replace("\\", "/").removesuffix(".csv")
     for run in sorted(RUNS, key=len, reverse=True):

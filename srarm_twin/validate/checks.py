@@ -5,7 +5,7 @@
 
 Every figure is computed for every variant from the recorded arrays, vectorised over the
 batch (the definitions of steady state, settling, the last 40 %, slew and oscillation cycles
-are `srarm_twin.metrics`'); a check passes when every variant's value meets its threshold. Errors are
+are `srarm_twin.core.metrics`'); a check passes when every variant's value meets its threshold. Errors are
 e = r − y in volts (10 V = π rad); angles in rad.
 """
 
@@ -20,12 +20,12 @@ import numpy as np
 
 from hardware import default_soft_limits
 
-from ..metrics import hysteresis_cycles, last40, rms, settling_time, slew_rates, steady_state_error
-from ..params import TwinParams
-from ..scenarios import Scenario
-from .harness import BatchRun
-from .spreads import Variant
-from .thresholds import Thresholds
+from srarm_twin.core.metrics import hysteresis_cycles, last40, rms, settling_time, slew_rates, steady_state_error
+from srarm_twin.core.params import TwinParams
+from srarm_twin.core.scenarios import Scenario
+from srarm_twin.validate.harness import BatchRun
+from srarm_twin.validate.spreads import Variant
+from srarm_twin.validate.thresholds import Thresholds
 
 CHECKS: dict[str, str] = {
     "command_range": "command within the DAQ range",

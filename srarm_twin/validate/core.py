@@ -27,16 +27,16 @@ import numpy as np
 
 from controllers import make_controller
 
-from ..interlock import SCHEMA, code_hash, config_hash, params_hash
-from ..params import TwinParams, load_params
-from ..scenarios import Scenario, ScenarioError, check_duration, check_rate, scenario, tick_count
-from ..userinput import read_toml
-from .checks import Check, Figure, Limits, judge
-from .harness import run_variants
-from .spreads import Spread, Variant, load_spreads, nominal_variant, sample_variants, spreads_from_mapping, \
+from srarm_twin.validate.interlock import SCHEMA, code_hash, config_hash, params_hash
+from srarm_twin.core.params import TwinParams, load_params
+from srarm_twin.core.scenarios import Scenario, ScenarioError, check_duration, check_rate, scenario, tick_count
+from srarm_twin.core.userinput import read_toml
+from srarm_twin.validate.checks import Check, Figure, Limits, judge
+from srarm_twin.validate.harness import run_variants
+from srarm_twin.validate.spreads import Spread, Variant, load_spreads, nominal_variant, sample_variants, spreads_from_mapping, \
     spreads_to_mapping
-from .sweep import RunTask, TaskResult, chunk_tasks, dask_executor, local_executor, run_tasks
-from .thresholds import Thresholds, load_thresholds
+from srarm_twin.validate.sweep import RunTask, TaskResult, chunk_tasks, dask_executor, local_executor, run_tasks
+from srarm_twin.validate.thresholds import Thresholds, load_thresholds
 
 SUITE = ("square", "sine", "sampled-sine", "time-varying", "step")
 """The named scenarios every controller runs on the nominal twin."""
@@ -302,7 +302,7 @@ def worst_variant(result: ValidationResult) -> Variant | None:
 
 def rerun_variant(result: ValidationResult, variant: Variant):
     """The variant alone, on a Twin, on the sweep scenario: its full-rate arrays for the report."""
-    from ..scenarios import tick_count
+    from srarm_twin.core.scenarios import tick_count
 
     sc = next(r for s, r in result.results.items() if s.startswith("sweep/"))
     sweep_sc = result.scenarios[sc.scope.split("/", 1)[1]]
@@ -316,7 +316,7 @@ def software_versions() -> dict[str, str]:
     import mujoco
     import scipy
 
-    from .. import __version__
+    from srarm_twin import __version__
     out = {"srarm_twin": __version__, "python": platform.python_version(), "numpy": np.__version__,
            "scipy": scipy.__version__, "mujoco": mujoco.__version__, "platform": platform.platform()}
     try:

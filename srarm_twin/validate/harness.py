@@ -1,7 +1,7 @@
 """What a validation run puts around the one loop: an in-memory recorder and a safety stage
 that remembers the raw commands. A variant's loop delay (whole ticks between computing a
 command and its reaching the amplifier) is added to its amplifier.delay: the plant's one
-input delay (`srarm_twin.chain.DelayLine`).
+input delay (`srarm_twin.plant.chain.DelayLine`).
 
   daq = TwinDAQ(BatchTwin(with_loop_delay(variants, 1e-3), control_period=1e-3), truth="angle")
   rec = ArrayRecorder(n_ticks, batch=B)
@@ -26,10 +26,10 @@ import numpy.typing as npt
 from controllers import make_controller
 from hardware import DAQ, SafetyStage
 
-from ..loop import LoopResult, TickArrays, run_loop
-from ..twin import BatchTwin, Twin
-from ..twin_daq import TwinDAQ
-from .spreads import Variant, check_variant_layout
+from srarm_twin.experiments.loop import LoopResult, TickArrays, run_loop
+from srarm_twin.plant.twin import BatchTwin, Twin
+from srarm_twin.plant.daq import TwinDAQ
+from srarm_twin.validate.spreads import Variant, check_variant_layout
 
 
 class ArrayRecorder(TickArrays):

@@ -4,7 +4,7 @@
   ctl = controller_polynomials("afir", config, weights=theta, dt=1e-3)
   m = loop_margins(plant, ctl)          # m.gain_margin (dB), m.phase_margin (deg), m.stable
 
-The plant is MuJoCo's own Jacobian (`srarm_twin.model.linearize`, mjd_transitionFD) of the arm
+The plant is MuJoCo's own Jacobian (`srarm_twin.plant.model.linearize`, mjd_transitionFD) of the arm
 at rest at the operating angle, held there by the command that balances gravity. Its
 continuous (A, B) are discretised at the control period with a zero-order hold (scipy), the
 input scaled by the amplifier (DAQ volts in) and the output by the potentiometer (volts
@@ -29,9 +29,9 @@ import numpy as np
 import numpy.polynomial.polynomial as P
 from scipy import signal
 
-from ..chain import SignalChain
-from ..model import compile_model, linearize, plant_coefficients
-from ..params import TwinParams
+from srarm_twin.plant.chain import SignalChain
+from srarm_twin.plant.model import compile_model, linearize, plant_coefficients
+from srarm_twin.core.params import TwinParams
 
 
 @dataclass(frozen=True)

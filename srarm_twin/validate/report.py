@@ -21,10 +21,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from ..interlock import record_digest  # noqa: E402
-from .checks import CHECKS, Check  # noqa: E402
-from .core import ValidationResult, rerun_variant, to_record  # noqa: E402
-from .sweep import loop_grid  # noqa: E402
+from srarm_twin.validate.interlock import record_digest  # noqa: E402
+from srarm_twin.validate.checks import CHECKS, Check  # noqa: E402
+from srarm_twin.validate.core import ValidationResult, rerun_variant, to_record  # noqa: E402
+from srarm_twin.validate.sweep import loop_grid  # noqa: E402
 
 
 def write_outputs(result: ValidationResult, out: Path, *, plots: bool = True) -> dict[str, Any]:

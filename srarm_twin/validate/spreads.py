@@ -34,8 +34,8 @@ from typing import Any, Literal
 
 import numpy as np
 
-from ..params import ParameterError, TwinParams
-from ..userinput import did_you_mean, read_toml, refuse_unknown
+from srarm_twin.core.params import ParameterError, TwinParams
+from srarm_twin.core.userinput import did_you_mean, read_toml, refuse_unknown
 
 LOOP_DELAY = "loop.delay"
 """The pseudo-parameter for the loop delay, whole control ticks (not a TwinParams field)."""

@@ -24,12 +24,12 @@ import numpy as np
 
 from controllers import controller_class
 
-from ..scenarios import Scenario, tick_count
-from .checks import Figure, Limits, measure
-from .harness import run_variants
-from .margins import frequency_grid, loop_response, margins_of
-from .spreads import Variant
-from .thresholds import Thresholds
+from srarm_twin.core.scenarios import Scenario, tick_count
+from srarm_twin.validate.checks import Figure, Limits, measure
+from srarm_twin.validate.harness import run_variants
+from srarm_twin.validate.margins import frequency_grid, loop_response, margins_of
+from srarm_twin.validate.spreads import Variant
+from srarm_twin.validate.thresholds import Thresholds
 
 
 @dataclass(frozen=True)

@@ -17,8 +17,8 @@ from typing import Any
 
 from hardware import HARDWARE_DEFAULTS
 
-from ..metrics import ADAPTATION, STEADY_WINDOW, TAIL_START
-from ..userinput import read_toml, refuse_unknown
+from srarm_twin.core.metrics import ADAPTATION, STEADY_WINDOW, TAIL_START
+from srarm_twin.core.userinput import read_toml, refuse_unknown
 
 
 class ThresholdError(ValueError):

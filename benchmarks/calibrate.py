@@ -1,0 +1,98 @@
+"""The calibration rows of `srarm-twin bench`, and recordings the twin makes of itself to fit.
+
+  recs = twin_recordings(true_params, [6.0, 6.0], seed=3)      # closed-loop runs, as a rig logs them
+  rows = benchmark_calibration(quick=True)
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from srarm_twin.core.params import TwinParams
+from srarm_twin.fit.calibrate import CalibrationConfig, calibrate, get_value, parse_fit, set_values
+
+
+def twin_recordings(true: TwinParams, durations: Sequence[float], *, period: float = 2e-3, seed: int = 0,
+                    controller: str = "srarm_twin.rigs.gkeiel:GkeielPID",
+                    controller_config: Mapping[str, Any] | None = None) -> list[Any]:
+    """Recordings made by the twin itself: closed-loop runs of `controller` on `true` tracking a
+    random staircase plus a 0.5 Hz sine (rad), one per duration (s), each with its own seed.
+    The angle is what the twin's sensor read (true.sensor's noise and the ADC), the command
+    what the controller wrote, as a real rig's log would hold them."""
+    from controllers import make_controller
+
+    from srarm_twin.fit.playback import rerun
+    from srarm_twin.fit.recording import Recording
+
+    cfg = dict(controller_config or {"kp": 30.0, "ki": 20.0, "kd": 0.5})
+    out = []
+    for i, duration in enumerate(durations):
+        n = int(round(duration / period))
+        t = np.arange(n) * period
+        rng = np.random.default_rng(seed + i)
+        hold = max(1, int(round(1.0 / period)))
+        ref = np.repeat(rng.uniform(-1.5, 1.5, n // hold + 1), hold)[:n] + 0.3 * np.sin(2 * np.pi * 0.5 * t)
+        p = true.with_values({"sensor.seed": true.sensor.seed + i})
+        res = rerun([p], ref, period=period, controller=lambda b: make_controller(controller, cfg, dt=period, batch=b))
+        angle = res.measurement[0] / p.sensor.volts_per_rad  # the sensor's reading, as a rig logs it
+        out.append(Recording(f"twin-{seed + i}", t, res.command[0], angle, ref, None,
+                             {"controller": controller, "controller_config": cfg, "period": period,
+                              "source": "benchmarks.calibrate.twin_recordings"}))
+    return out
+
+
+BENCH_TRUE = {"amplifier.gain": 1.0, "amplifier.gain_negative": 0.8, "joint.frictionloss": 0.8,
+              "motor.rotor_inertia": 3e-5, "daq.adc_bits": 12, "sensor.noise": 0.001}
+BENCH_START = {"amplifier.gain": 1.2, "amplifier.gain_negative": 1.2, "joint.frictionloss": 1.0,
+               "motor.rotor_inertia": 2e-5, "daq.adc_bits": 12, "sensor.noise": 0.0}
+BENCH_FIT = "amplifier.gain=0.3:5,amplifier.gain_negative=0.3:5,joint.frictionloss=0.05:5,motor.rotor_inertia=1e-6:1e-4"
+BENCH_RIG_FIT = BENCH_FIT + ",amplifier.delay=0:0.03"
+"""The rig case of issue 18: five parameters (the true delay is 0, inside the box)."""
+
+
+def calibration_timing(mode: str = "windows", seconds: float = 10.0, *, period: float = 2e-3,
+                       fit: str = BENCH_FIT) -> dict[str, Any]:
+    """Calibrate the `fit` parameters (default 4: gain and negative gain, Coulomb friction,
+    rotor inertia) of the gkeiel-servo twin to two `seconds`-s recordings the twin made itself
+    at `period` (the Python PID in the loop, 12-bit sensor with noise), from a start 20–50 %
+    off; wall time and the worst relative error (absolute, rad·s, for a true value of 0)."""
+    from srarm_twin.core.params import load_params
+
+    base = load_params("gkeiel-servo")
+    true = set_values(base, BENCH_TRUE)
+    recs = twin_recordings(true, [seconds, seconds], period=period, seed=1)
+    start = set_values(base, BENCH_START)
+    fit = parse_fit(fit, start)
+    result = calibrate(recs, start, fit, CalibrationConfig(mode=mode))
+    worst = max(abs(v / get_value(true, k) - 1) if get_value(true, k) else abs(v) for k, v in result.values.items())
+    return {"seconds": result.wall_time, "mode": mode, "recordings": 2, "duration": seconds,
+            "parameters": len(fit), "rollouts": result.evaluations, "worst_error": worst}
+
+
+def benchmark_calibration(modes: Sequence[str] = ("windows", "replay", "rerun"), seconds: float = 10.0, *,
+                          quick: bool = False) -> dict[str, Any]:
+    """The rows `srarm-twin bench` prints: per mode, the wall time of `calibration_timing`
+    (two 10 s recordings; target about a minute on this 2-core machine), and the rig case
+    (two seconds/2 s closed-loop recordings at 200 Hz, 5 parameters, target <= 60 s). quick:
+    replay alone, on two 1 s recordings (windows and rerun take three and fifteen times as
+    long), and the rig case on two 0.5 s recordings."""
+    if quick:
+        modes, seconds = ("replay",), 1.0
+    rows = []
+    for mode in modes:
+        r = calibration_timing(mode, seconds)
+        rows.append({"key": f"calibrate.{mode}", "label": f"calibration, two {seconds:g} s recordings, {mode}",
+                     "unit": "s", "value": r["seconds"], "target": ("<=", 90.0),
+                     "what": (f"benchmarks.calibrate.calibration_timing: {r['parameters']} parameters, "
+                              f"{r['rollouts']} rollouts, worst error {100 * r['worst_error']:.2g} % "
+                              "of the true values")})
+    r = calibration_timing("rerun", seconds / 2, period=5e-3, fit=BENCH_RIG_FIT)
+    rows.append({"key": "calibrate.rig", "unit": "s", "value": r["seconds"], "target": ("<=", 60.0),
+                 "label": f"calibration, two {seconds / 2:g} s closed-loop recordings at 200 Hz, 5 parameters",
+                 "what": (f"benchmarks.calibrate.calibration_timing(rerun, period=5 ms, BENCH_RIG_FIT): the Python "
+                          f"PID in the loop, {r['rollouts']} rollouts, worst error {100 * r['worst_error']:.2g} % "
+                          "(issue 18's rig case)")})
+    return {"rows": rows}

@@ -1,0 +1,1 @@
+"""What every part uses: parameters, scenarios, figures of merit, input checks, stop signals."""

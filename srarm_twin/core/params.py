@@ -1,0 +1,572 @@
+"""The twin's physical parameters: one tree of frozen, validated dataclasses, loaded from TOML.
+
+  params = load_params("lab-arm")                    # a shipped preset, or a path to a TOML file
+  heavier = params.with_values({"link.mass": 0.3})   # dotted names, as calibration and validation use
+  print(params.to_toml())
+
+SI units throughout (m, kg, s, rad, V, A, Ohm, H); every field names its unit in the
+docstring. Each stage of the electrical and sensor chain is a parameter; the thesis
+presets make them ideal. The MJCF template is edited from these values by
+`srarm_twin.plant.model` through `mujoco.MjSpec`; there is no second XML per preset.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields
+from importlib import resources
+from pathlib import Path
+from typing import Any, Literal
+
+import tomli_w
+
+from srarm_twin.core.userinput import did_you_mean, load_toml, read_text, refuse_unknown
+
+
+class ParameterError(ValueError):
+    """A parameter file or value is not what the twin can build."""
+
+
+# --------------------------------------------------------------------------- validation helpers
+def _check(ok: bool, where: str, value: Any, expected: str) -> None:
+    if not ok:
+        raise ParameterError(f"{where} must be {expected}, got {value!r}")
+
+
+def _finite(x: Any) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def _positive(obj: Any, name: str, unit: str) -> None:
+    v = getattr(obj, name)
+    _check(_finite(v) and v > 0, f"{_section(obj)}.{name}", v, f"a finite number > 0 {unit}".rstrip())
+
+
+def _nonnegative(obj: Any, name: str, unit: str) -> None:
+    v = getattr(obj, name)
+    _check(_finite(v) and v >= 0, f"{_section(obj)}.{name}", v, f"a finite number >= 0 {unit}".rstrip())
+
+
+def _real(obj: Any, name: str, unit: str) -> None:
+    v = getattr(obj, name)
+    _check(_finite(v), f"{_section(obj)}.{name}", v, f"a finite number {unit}".rstrip())
+
+
+def _optional_positive(obj: Any, name: str, unit: str) -> None:
+    if getattr(obj, name) is not None:
+        _positive(obj, name, unit)
+
+
+def _count(x: Any, low: int, high: int) -> bool:
+    """An integer (not a bool) within low..high."""
+    return isinstance(x, int) and not isinstance(x, bool) and low <= x <= high
+
+
+def _section(obj: Any) -> str:
+    return getattr(obj, "_section", type(obj).__name__)
+
+
+# --------------------------------------------------------------------------- the tree
+@dataclass(frozen=True)
+class LinkParams:
+    """The rigid link: a bar hanging from the hinge, with an optional tip mass.
+
+    length: hinge axis to tip, m. mass: bar mass, kg. com: hinge to the bar's centre of
+    mass, m (None: length/2). inertia_com: bar inertia about its centre of mass and an axis
+    parallel to the hinge, kg·m² (None: a uniform box, m·(length² + thickness²)/12).
+    width, thickness: bar cross-section (along the hinge axis, and in the swing plane), m.
+    tip_mass: point mass at the tip, kg. tip_radius: its drawn radius, m.
+    """
+
+    _section = "link"
+    length: float = 0.30
+    mass: float = 0.20
+    com: float | None = None
+    inertia_com: float | None = None
+    width: float = 0.025
+    thickness: float = 0.006
+    tip_mass: float = 0.0
+    tip_radius: float = 0.015
+
+    def __post_init__(self) -> None:
+        for name in ("length", "mass", "width", "thickness", "tip_radius"):
+            _positive(self, name, "m" if name != "mass" else "kg")
+        _nonnegative(self, "tip_mass", "kg")
+        _optional_positive(self, "com", "m")
+        _optional_positive(self, "inertia_com", "kg·m²")
+        if self.com is not None:
+            _check(self.com <= self.length, "link.com", self.com, f"<= link.length ({self.length} m)")
+
+    @property
+    def com_distance(self) -> float:
+        """Hinge to the bar's centre of mass, m."""
+        return self.length / 2 if self.com is None else self.com
+
+    @property
+    def bar_inertia_com(self) -> float:
+        """Bar inertia about its centre of mass, kg·m²."""
+        if self.inertia_com is not None:
+            return self.inertia_com
+        return self.mass * (self.length**2 + self.thickness**2) / 12.0
+
+    @property
+    def inertia_hinge(self) -> float:
+        """Link inertia about the hinge (bar and tip mass), kg·m²."""
+        return (
+            self.bar_inertia_com
+            + self.mass * self.com_distance**2
+            + self.tip_mass * self.length**2
+        )
+
+    @property
+    def gravity_moment(self) -> float:
+        """Sum of mass × distance to the hinge, kg·m (times g: the gravity torque at 90°)."""
+        return self.mass * self.com_distance + self.tip_mass * self.length
+
+
+@dataclass(frozen=True)
+class JointParams:
+    """The hinge, link side. damping: viscous friction B_l, N·m·s/rad. frictionloss:
+    Coulomb friction, N·m. range: hard stops (low, high), rad, or None for none."""
+
+    _section = "joint"
+    damping: float = 0.0
+    frictionloss: float = 0.0
+    range: tuple[float, float] | None = None
+
+    def __post_init__(self) -> None:
+        _nonnegative(self, "damping", "N·m·s/rad")
+        _nonnegative(self, "frictionloss", "N·m")
+        if self.range is not None:
+            r = tuple(self.range)
+            _check(
+                len(r) == 2 and all(_finite(x) for x in r) and r[0] < 0.0 < r[1],
+                "joint.range",
+                self.range,
+                "two finite angles (low, high) in rad with low < 0 < high",
+            )
+            object.__setattr__(self, "range", (float(r[0]), float(r[1])))
+
+
+@dataclass(frozen=True)
+class GearParams:
+    """The gearbox. ratio: motor turns per link turn (r). backlash: total play at the
+    output, rad (0: rigid); modelled as an unsprung, range-limited hinge between gear
+    output and link. output_inertia: inertia of the gear output stage that carries the
+    play, kg·m² (used only with backlash)."""
+
+    _section = "gear"
+    ratio: float = 1.0
+    backlash: float = 0.0
+    output_inertia: float = 1e-5
+
+    def __post_init__(self) -> None:
+        _positive(self, "ratio", "")
+        _nonnegative(self, "backlash", "rad")
+        _positive(self, "output_inertia", "kg·m²")
+        _check(self.backlash < 0.5, "gear.backlash", self.backlash, "< 0.5 rad")
+
+
+@dataclass(frozen=True)
+class MotorParams:
+    """The permanent-magnet DC motor, motor side (MuJoCo reflects inertia and damping by r²).
+
+    resistance: terminal resistance R, Ohm. kt: torque constant, N·m/A. ke: back-EMF
+    constant, V·s/rad. inductance: L, H (0: current algebraic). rotor_inertia: J_m, kg·m².
+    viscous: motor viscous friction B_m, N·m·s/rad. current_limit: continuous current
+    saturation, A (None: none). torque_limit: motor torque saturation, N·m at the motor
+    shaft (None: none; takes precedence over current_limit, as in MuJoCo). lugre: LuGre friction (stiffness N·m/rad, damping N·m·s/rad,
+    coulomb N·m, static N·m, stribeck rad/s), motor side, or None.
+    """
+
+    _section = "motor"
+    resistance: float = 1.0
+    kt: float = 0.01
+    ke: float = 0.01
+    inductance: float = 0.0
+    rotor_inertia: float = 1e-6
+    viscous: float = 0.0
+    current_limit: float | None = None
+    torque_limit: float | None = None
+    lugre: tuple[float, float, float, float, float] | None = None
+
+    def __post_init__(self) -> None:
+        _positive(self, "resistance", "Ohm")
+        _positive(self, "kt", "N·m/A")
+        _positive(self, "ke", "V·s/rad")
+        _nonnegative(self, "inductance", "H")
+        _nonnegative(self, "rotor_inertia", "kg·m²")
+        _nonnegative(self, "viscous", "N·m·s/rad")
+        _optional_positive(self, "current_limit", "A")
+        _optional_positive(self, "torque_limit", "N·m")
+        if self.lugre is not None:
+            v = tuple(self.lugre)
+            _check(
+                len(v) == 5 and all(_finite(x) and x >= 0 for x in v) and v[0] > 0,
+                "motor.lugre",
+                self.lugre,
+                "five numbers >= 0 (stiffness > 0, damping, coulomb, static, stribeck)",
+            )
+            object.__setattr__(self, "lugre", tuple(float(x) for x in v))
+
+    @property
+    def k(self) -> float:
+        """The effective motor constant MuJoCo uses, sqrt(kt·ke), N·m/A."""
+        return math.sqrt(self.kt * self.ke)
+
+
+AmplifierMode = Literal["voltage", "current", "pwm"]
+OffPhase = Literal["brake", "coast"]
+
+
+@dataclass(frozen=True)
+class AmplifierParams:
+    """The servo amplifier between the DAQ output and the motor terminals.
+
+    mode "voltage" (the thesis's linear amplifier): motor volts = gain·(u + offset),
+    gain in V/V, clipped at ±rail V. mode "current" (a torque-commanding drive):
+    motor current = gain·(u + offset), gain in A/V, clipped at ±current_limit A, the
+    drive's output voltage limited to ±rail V. rail None: unlimited (ideal).
+    mode "pwm" (a sign-magnitude PWM H-bridge): duty d =
+    gain·(u + offset) / daq.dac_full_scale, gain dimensionless (±full scale ↔ ±100 % duty
+    at gain 1), clipped at ±1; its magnitude rounded to pwm_counts counts (0: ideal); the
+    bridge's dead time eats duty_dead_zone of every period, d → sign(d)·max(|d| − duty_dead_zone, 0);
+    averaged over the PWM period the winding sees d·supply minus bridge_resistance·i (the two
+    conducting switches' R_on in series with the winding: the motor's resistance becomes
+    motor.resistance + bridge_resistance). The PWM ripple itself is not modelled.
+    off_phase "brake" (both low-side switches on): the winding is shorted through R_on between
+    pulses, so the mean terminal voltage is d·supply, exactly. "coast" (all switches off): the
+    current cannot reverse through the bridge; in the limit the period allows without
+    inductance (motor.inductance = 0: the current dies out right after each pulse) it flows
+    only during the pulse, i = |d|·(±supply − K·ω)/(R + R_on), i.e. a mean terminal voltage
+    V + (1 − |V|/supply)·K·ω for the brake-mode V; the twin applies it at every physics step
+    with ω at the step's start (explicit in ω). Not modelled: continuous conduction
+    through the diodes (an inductive winding at a slow PWM), their drop, regeneration when
+    K·ω exceeds the supply.
+    delay: input transport delay, s (any value >= 0: the twin delays the drive, `chain.DelayLine`).
+    gain_negative: the gain where u + offset < 0, same unit as gain (None: gain; a
+    direction-asymmetric drive, e.g. an H-bridge whose two half-bridges differ).
+    deadband: the drive ignores |u + offset| up to deadband and passes the excess,
+    sign(v)·max(|v| − deadband, 0), V (0: none; a driver's dead zone, PWM minimum duty).
+    supply: the bridge's supply voltage, V (mode "pwm" only, required there).
+    pwm_counts: duty resolution, counts for 100 % duty (e.g. 255 for an 8-bit timer; 0: ideal).
+    bridge_resistance: R_on of the conducting path through the bridge, Ohm (mode "pwm").
+    duty_dead_zone: duty lost to the bridge's dead time each period, a fraction in [0, 1).
+    off_phase: "brake" or "coast", what the bridge does between pulses (mode "pwm").
+    """
+
+    _section = "amplifier"
+    mode: AmplifierMode = "voltage"
+    gain: float = 1.0
+    offset: float = 0.0
+    rail: float | None = None
+    current_limit: float | None = None
+    delay: float = 0.0
+    gain_negative: float | None = None
+    deadband: float = 0.0
+    supply: float | None = None
+    pwm_counts: int = 0
+    bridge_resistance: float = 0.0
+    duty_dead_zone: float = 0.0
+    off_phase: OffPhase = "brake"
+
+    def __post_init__(self) -> None:
+        _check(self.mode in ("voltage", "current", "pwm"), "amplifier.mode", self.mode,
+               '"voltage", "current" or "pwm"')
+        _check(_finite(self.gain) and self.gain != 0, "amplifier.gain", self.gain, "a finite nonzero number")
+        _real(self, "offset", "V")
+        _optional_positive(self, "rail", "V")
+        _optional_positive(self, "current_limit", "A")
+        _nonnegative(self, "delay", "s")
+        if self.gain_negative is not None:
+            _check(_finite(self.gain_negative) and self.gain_negative != 0 and (self.gain_negative > 0) == (self.gain > 0),
+                   "amplifier.gain_negative", self.gain_negative, "None or a finite nonzero number of the sign of gain")
+        _nonnegative(self, "deadband", "V")
+        _optional_positive(self, "supply", "V")
+        _check(_count(self.pwm_counts, 0, 2**24), "amplifier.pwm_counts", self.pwm_counts,
+               "an integer in 0..16777216 (0: ideal duty)")
+        _nonnegative(self, "bridge_resistance", "Ohm")
+        _check(_finite(self.duty_dead_zone) and 0 <= self.duty_dead_zone < 1, "amplifier.duty_dead_zone",
+               self.duty_dead_zone, "a duty fraction in [0, 1)")
+        _check(self.off_phase in ("brake", "coast"), "amplifier.off_phase", self.off_phase, '"brake" or "coast"')
+        if self.mode == "pwm":
+            _check(self.supply is not None, "amplifier.supply", self.supply,
+                   'the bridge supply in V (> 0) with mode = "pwm"')
+            for name, what in (("rail", "the bridge's limit is amplifier.supply"),
+                               ("current_limit", "a PWM bridge commands voltage; use motor.current_limit")):
+                _check(getattr(self, name) is None, f"amplifier.{name}", getattr(self, name),
+                       f'left out with mode = "pwm" ({what})')
+        else:
+            for name, default in (("supply", None), ("pwm_counts", 0), ("bridge_resistance", 0.0),
+                                  ("duty_dead_zone", 0.0), ("off_phase", "brake")):
+                _check(getattr(self, name) == default, f"amplifier.{name}", getattr(self, name),
+                       f'left at {default!r} unless mode = "pwm" (mode is {self.mode!r})')
+
+    @property
+    def winding_resistance_extra(self) -> float:
+        """Resistance the drive adds in series with the winding, Ohm (the bridge's R_on in pwm mode)."""
+        return self.bridge_resistance if self.mode == "pwm" else 0.0
+
+
+SensorKind = Literal["potentiometer", "encoder"]
+Transfer = Literal["mid-tread", "mid-riser"]
+
+
+@dataclass(frozen=True)
+class SensorParams:
+    """The angle sensor and its signal conditioning, angle to volts.
+
+    kind "potentiometer" (on the link): volts_per_rad·q + offset + noise, clipped at its
+    rails ±range V, then the ADC. kind "encoder" (on the motor shaft, incremental): the count
+    c = floor(q_m·cpr / 2π) of the motor angle q_m = gear.ratio·(gear output angle: the
+    hinge, without the backlash play), read as c·2π/(cpr·gear.ratio) rad at the load (one
+    count is 2π/(cpr·gear.ratio) rad there), then volts_per_rad·(that) + offset + noise; no
+    rails, no ADC (a counter is digital), never clipped.
+    volts_per_rad: scale, V/rad (10/π: ±π rad ↔ ±10 V). offset: V at q = 0.
+    noise: white measurement noise, standard deviation in V. range: the potentiometer's
+    rails, ±range V (unused by an encoder). seed: noise generator seed.
+    cpr: encoder counts per motor revolution (after quadrature decoding; encoder only).
+    wrap: the encoder's count register wraps modulo wrap counts, read as a signed
+    (two's-complement) count in [−wrap/2, wrap/2) (e.g. 65536 for a 16-bit timer); None:
+    the firmware keeps the full count (encoder only).
+    """
+
+    _section = "sensor"
+    volts_per_rad: float = 10.0 / math.pi
+    offset: float = 0.0
+    noise: float = 0.0
+    range: float = 10.0
+    seed: int = 0
+    kind: SensorKind = "potentiometer"
+    cpr: int | None = None
+    wrap: int | None = None
+
+    def __post_init__(self) -> None:
+        _check(
+            _finite(self.volts_per_rad) and self.volts_per_rad != 0,
+            "sensor.volts_per_rad", self.volts_per_rad, "a finite nonzero number of V/rad",
+        )
+        _real(self, "offset", "V")
+        _nonnegative(self, "noise", "V")
+        _positive(self, "range", "V")
+        _check(isinstance(self.seed, int) and not isinstance(self.seed, bool), "sensor.seed", self.seed, "an integer")
+        _check(self.kind in ("potentiometer", "encoder"), "sensor.kind", self.kind, '"potentiometer" or "encoder"')
+        if self.kind == "encoder":
+            _check(_count(self.cpr, 1, 2**31), "sensor.cpr", self.cpr,
+                   'the encoder\'s counts per motor revolution, an integer >= 1, with kind = "encoder"')
+            if self.wrap is not None:
+                _check(_count(self.wrap, 2, 2**63), "sensor.wrap", self.wrap, "None or an integer number of counts >= 2")
+        else:
+            for name in ("cpr", "wrap"):
+                _check(getattr(self, name) is None, f"sensor.{name}", getattr(self, name),
+                       f'left out unless kind = "encoder" (kind is {self.kind!r})')
+
+
+@dataclass(frozen=True)
+class DAQParams:
+    """The DAQ card's converters (Advantech PCI-1711: 12-bit, ±10 V in and out).
+
+    adc_bits, dac_bits: resolution over the full range (0: ideal, no quantisation).
+    range: both converters span ±range V, unless adc_range / dac_range (V) give the input
+    (ADC) or the output (DAC, or the PWM's command full scale) its own span (None: range).
+    transfer: both converters' code layout over their span. "mid-tread": 2**bits codes
+    −full_scale + k·lsb, k = 0..2**bits − 1, 0 V is a code, a reading is the nearest code;
+    "mid-riser": codes −full_scale + (k + ½)·lsb, no code at 0 V, a reading is
+    (floor(v / lsb) + ½)·lsb. lsb = 2·full_scale / 2**bits.
+    """
+
+    _section = "daq"
+    adc_bits: int = 0
+    dac_bits: int = 0
+    range: float = 10.0
+    adc_range: float | None = None
+    dac_range: float | None = None
+    transfer: Transfer = "mid-tread"
+
+    def __post_init__(self) -> None:
+        for name in ("adc_bits", "dac_bits"):
+            v = getattr(self, name)
+            _check(_count(v, 0, 24), f"daq.{name}", v, "an integer in 0..24")
+        _positive(self, "range", "V")
+        _optional_positive(self, "adc_range", "V")
+        _optional_positive(self, "dac_range", "V")
+        _check(self.transfer in ("mid-tread", "mid-riser"), "daq.transfer", self.transfer,
+               '"mid-tread" or "mid-riser"')
+
+    @property
+    def adc_full_scale(self) -> float:
+        """The ADC spans ±adc_full_scale V."""
+        return self.range if self.adc_range is None else self.adc_range
+
+    @property
+    def dac_full_scale(self) -> float:
+        """The DAC (or the PWM's command) spans ±dac_full_scale V."""
+        return self.range if self.dac_range is None else self.dac_range
+
+    @property
+    def adc_lsb(self) -> float:
+        """One ADC count, V (0.0 when ideal)."""
+        return 0.0 if self.adc_bits == 0 else 2.0 * self.adc_full_scale / 2**self.adc_bits
+
+    @property
+    def dac_lsb(self) -> float:
+        """One DAC count, V (0.0 when ideal)."""
+        return 0.0 if self.dac_bits == 0 else 2.0 * self.dac_full_scale / 2**self.dac_bits
+
+
+Integrator = Literal["RK4", "implicitfast", "implicit", "Euler"]
+
+
+@dataclass(frozen=True)
+class SimParams:
+    """Physics settings. timestep: MuJoCo step, s (the control period must be a whole
+    number of them). integrator: MuJoCo's integrator. gravity: m/s², downward."""
+
+    _section = "sim"
+    timestep: float = 0.001
+    integrator: Integrator = "RK4"
+    gravity: float = 9.81
+
+    def __post_init__(self) -> None:
+        _positive(self, "timestep", "s")
+        _check(self.integrator in ("RK4", "implicitfast", "implicit", "Euler"), "sim.integrator",
+               self.integrator, '"RK4", "implicitfast", "implicit" or "Euler"')
+        _nonnegative(self, "gravity", "m/s²")
+
+
+_SECTIONS: dict[str, type] = {
+    "link": LinkParams,
+    "joint": JointParams,
+    "gear": GearParams,
+    "motor": MotorParams,
+    "amplifier": AmplifierParams,
+    "sensor": SensorParams,
+    "daq": DAQParams,
+    "sim": SimParams,
+}
+
+
+@dataclass(frozen=True)
+class TwinParams:
+    """Every parameter of one bench, twin or real. name and description identify it;
+    sources maps a dotted field name to where its value came from (catalogue, thesis)."""
+
+    name: str = "custom"
+    description: str = ""
+    link: LinkParams = field(default_factory=LinkParams)
+    joint: JointParams = field(default_factory=JointParams)
+    gear: GearParams = field(default_factory=GearParams)
+    motor: MotorParams = field(default_factory=MotorParams)
+    amplifier: AmplifierParams = field(default_factory=AmplifierParams)
+    sensor: SensorParams = field(default_factory=SensorParams)
+    daq: DAQParams = field(default_factory=DAQParams)
+    sim: SimParams = field(default_factory=SimParams)
+    sources: Mapping[str, str] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.amplifier.off_phase == "coast" and self.motor.inductance > 0:
+            raise ParameterError(
+                'amplifier.off_phase = "coast" is modelled with the current dying out within each PWM '
+                f"period, which needs motor.inductance = 0, got {self.motor.inductance!r} H (use \"brake\")")
+
+    # ---------------------------------------------------------------- construction
+    @classmethod
+    def from_mapping(cls, data: Mapping[str, Any], *, origin: str = "parameters") -> TwinParams:
+        """Build from nested mappings as TOML gives them; unknown names are refused."""
+        data = dict(data)
+        top = {"name", "description", "sources", *(_SECTIONS)}
+        refuse_unknown(data, sorted(top), where=origin, error=ParameterError)
+        kwargs: dict[str, Any] = {k: data[k] for k in ("name", "description") if k in data}
+        kwargs["sources"] = dict(data.get("sources", {}))
+        for section, klass in _SECTIONS.items():
+            values = dict(data.get(section, {}))
+            names = {f.name for f in fields(klass)}
+            refuse_unknown(values, sorted(names), where=f"{origin} [{section}]", error=ParameterError)
+            for key, value in values.items():
+                if isinstance(value, list):
+                    values[key] = tuple(value)
+            try:
+                kwargs[section] = klass(**values)
+            except TypeError as exc:  # wrong value types reaching the comparisons
+                raise ParameterError(f"{origin} [{section}]: {exc}") from None
+        return cls(**kwargs)
+
+    @classmethod
+    def from_toml(cls, text: str, *, origin: str = "parameters") -> TwinParams:
+        """From TOML text; an empty table is refused (it would silently mean the defaults,
+        a plant no bench is)."""
+        data = load_toml(text, origin=origin, error=ParameterError)
+        if not data:
+            raise ParameterError(f"{origin} is empty: it would mean the built-in defaults, not your plant; "
+                                 "start from a preset (`srarm-twin presets`, models/presets/*.toml)")
+        return cls.from_mapping(data, origin=origin)
+
+    def to_mapping(self) -> dict[str, Any]:
+        """Nested plain dict (None values left out, as TOML has no null)."""
+        out: dict[str, Any] = {"name": self.name, "description": self.description}
+        for section in _SECTIONS:
+            sub = getattr(self, section)
+            out[section] = {
+                f.name: (list(v) if isinstance(v, tuple) else v)
+                for f in fields(sub)
+                if (v := getattr(sub, f.name)) is not None
+            }
+        if self.sources:
+            out["sources"] = dict(self.sources)
+        return out
+
+    def to_toml(self) -> str:
+        return tomli_w.dumps(self.to_mapping())
+
+    # ---------------------------------------------------------------- dotted access
+    def value(self, dotted: str) -> Any:
+        """The value of e.g. "link.mass"."""
+        section, name = _split_dotted(dotted)
+        return getattr(getattr(self, section), name)
+
+    def with_values(self, values: Mapping[str, Any]) -> TwinParams:
+        """A copy with dotted fields replaced, validated again."""
+        by_section: dict[str, dict[str, Any]] = {}
+        for dotted, v in values.items():
+            section, name = _split_dotted(dotted)
+            by_section.setdefault(section, {})[name] = v
+        changes = {s: dataclasses.replace(getattr(self, s), **kv) for s, kv in by_section.items()}
+        return dataclasses.replace(self, **changes)
+
+    @staticmethod
+    def field_names() -> list[str]:
+        """Every dotted parameter name ("link.mass", ...)."""
+        return [f"{s}.{f.name}" for s, k in _SECTIONS.items() for f in fields(k)]
+
+
+def _split_dotted(dotted: str) -> tuple[str, str]:
+    section, _, name = dotted.partition(".")
+    if section not in _SECTIONS or name not in {f.name for f in fields(_SECTIONS[section])}:
+        raise ParameterError(f"unknown parameter {dotted!r}{did_you_mean(dotted, TwinParams.field_names())}")
+    return section, name
+
+
+# --------------------------------------------------------------------------- presets
+_PRESETS = resources.files("srarm_twin.models.presets")
+
+
+def preset_names() -> list[str]:
+    """Names of the shipped presets."""
+    return sorted(p.name[:-5] for p in _PRESETS.iterdir() if p.name.endswith(".toml"))
+
+
+def load_params(preset_or_path: str | Path) -> TwinParams:
+    """A shipped preset by name, or a TOML file by path."""
+    text_name = str(preset_or_path)
+    path = Path(text_name)
+    if text_name.endswith(".toml") or path.exists():
+        text = read_text(path, what="parameter", error=ParameterError)
+        return TwinParams.from_toml(text, origin=text_name)
+    names = preset_names()
+    if text_name not in names:
+        hint = did_you_mean(text_name, names)
+        raise ParameterError(f"unknown preset {text_name!r}{hint} (presets: {', '.join(names)})")
+    resource = _PRESETS / f"{text_name}.toml"
+    return TwinParams.from_toml(resource.read_text(), origin=f"preset {text_name!r}")

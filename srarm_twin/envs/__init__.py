@@ -1,0 +1,1 @@
+"""The twin as an environment for learners (dm_control)."""

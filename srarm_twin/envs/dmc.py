@@ -1,0 +1,252 @@
+"""The twin as a dm_control environment: bring your own controller or learner.
+
+  env = make_env("square", preset="thesis-square", duration=5.0, seed=0)
+  ts = env.reset()                                   # dm_env.TimeStep, observation at t = 0
+  ts = env.step([2.0])                               # command volts, held for one 1 ms period
+
+The AFIR controller drives it through dm_env's TimeStep API (the README shows this)::
+
+    from controllers import make_controller
+    from srarm_twin.envs.dmc import make_env
+
+    env = make_env("square", preset="thesis-square", duration=5.0, seed=0)
+    ctl = make_controller("afir", {"seed": 0}, dt=env.control_timestep())
+    ts = env.reset()
+    while not ts.last():
+        obs = ts.observation
+        u = ctl.step(float(obs["reference"][0]), float(obs["measurement"][0]))
+        ts = env.step([u])
+
+That episode is `srarm-twin run --scenario square --preset thesis-square --duration 5 --seed 0`
+tick for tick (the tests check the angle against the run's log).
+
+Pieces, in dm_control's suite layout (model, physics, task and loop kept apart):
+  - `SRArmPhysics`: a `dm_control.mujoco.Physics` of the compiled MJCF (the arm on its bench,
+    `build_spec(params, scene=True)`, so `physics.render(camera_id="front")` works with
+    MUJOCO_GL=egl), stepped by the project's one plant (`srarm_twin.plant.twin.Twin` on this
+    physics' model and data), with readers angle() rad, angular_velocity() rad/s, current() A,
+    and the DAQ side: measure() volts (sensor, conditioning, noise, ADC) and
+    apply_command(volts) (DAC quantise, amplifier, input delay).
+  - `Tracking`: a `dm_control.suite.base.Task` whose reference is any scenario
+    (`srarm_twin.core.scenarios`). Action: command volts, BoundedArray (1,) in ±10 V (the DAQ's
+    output range; values outside are clamped like the loop's SafetyStage). Observation, an
+    OrderedDict of (1,) float64 arrays: angle (rad, truth), velocity (rad/s, truth),
+    measurement (V, what the DAQ reads), reference (V, r(k)), error (V, r(k) − y(k)).
+    Reward: `rewards.tolerance` of the error, 1 within ±tolerance V, Gaussian falloff.
+  - `make_env(...)`: the factory; resolves scenario, preset, duration and seed exactly as
+    `srarm-twin run` does (`srarm_twin.experiments.experiment.prepare`).
+
+Tick order. The project loop at tick k reads y(k), steps the controller, writes u(k), then
+physics advances one period. Here reset() returns the observation of state 0 (y(0), r(0));
+step(u(k)) applies u(k), advances one period, and returns the observation of state k+1
+(y(k+1), r(k+1)). The episode ends (LAST, discount 1.0: a time limit, not a terminal state)
+after the scenario's n ticks, the same n the run has.
+"""
+
+from __future__ import annotations
+
+import collections
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from dm_control import mujoco as dm_mujoco
+from dm_control.mujoco import wrapper
+from dm_control.rl import control
+from dm_control.suite import base
+from dm_control.utils import rewards
+from dm_env import specs
+
+from srarm_twin.plant.model import compile_model
+from srarm_twin.core.params import TwinParams
+from srarm_twin.plant.twin import Twin, substeps_per_period
+
+__all__ = ["SRArmPhysics", "Tracking", "TrackingConfig", "make_env"]
+
+OBSERVATIONS = ("angle", "velocity", "measurement", "reference", "error")
+
+
+class SRArmPhysics(dm_mujoco.Physics):
+    """The SR-ARM's MuJoCo physics with named readers and the DAQ's signal chain.
+
+    Build it with `SRArmPhysics.from_params(params)`; the model is the arm on its bench
+    (floor, lights, cameras "front", "oblique", "close"), which steps exactly as the arm alone.
+    """
+
+    @classmethod
+    def from_params(cls, params: TwinParams, control_period: float | None = None) -> SRArmPhysics:
+        """The physics of params' compiled scene model, at rest, command 0 V; control_period, s
+        (default: one physics step) is what one `step` of the environment advances."""
+        physics = cls.from_model(wrapper.MjModel(compile_model(params, scene=True)))
+        physics._attach(params, control_period)
+        return physics
+
+    def _attach(self, params: TwinParams, control_period: float | None) -> None:
+        """The project's plant on this physics' own model and data (chain, delay, motor law)."""
+        self.params = params
+        self.twin = Twin(params, control_period=control_period, model=self.model.ptr, data=self.data.ptr)
+
+    def copy(self, share_model: bool = False) -> SRArmPhysics:
+        new = super().copy(share_model=share_model)
+        new._attach(self.params, self.twin.control_period)
+        new.twin._rng.bit_generator.state = self.twin._rng.bit_generator.state
+        return new
+
+    def step(self, nstep: int = 1) -> None:
+        """nstep physics steps (whole control periods) through the plant, its input delay included."""
+        periods, rest = divmod(nstep, self.twin.substeps)
+        if rest:
+            raise ValueError(f"step({nstep}): steps must come in whole periods of {self.twin.substeps}")
+        self.twin.state_changed()  # the state may have been set through physics.data
+        with self.check_invalid_state():
+            self.twin.advance(periods)
+
+    # -- ground truth ---------------------------------------------------------------------
+    def angle(self) -> float:
+        """Link angle, rad (0 hanging down); hinge plus the gear play where backlash is modelled."""
+        return self.twin.angle
+
+    def angular_velocity(self) -> float:
+        """Link angular velocity, rad/s."""
+        return self.twin.velocity
+
+    def current(self) -> float:
+        """Motor current, A: the twin's (the dcmotor's state with inductance, else its terminal
+        law at the current control, within the current or torque limit)."""
+        return self.twin.truth()["current"]
+
+    # -- the DAQ side ---------------------------------------------------------------------
+    def reset_sensor(self) -> None:
+        """Restart the sensor noise from params.sensor.seed (as `Twin.reset` does)."""
+        self.twin.reset_sensor()
+
+    def measure(self) -> float:
+        """The potentiometer reading now, volts (conditioning, noise, ADC); one noise draw."""
+        return self.twin.measure()
+
+    def apply_command(self, volts: float) -> None:
+        """Set the DAQ output, volts, through the DAC and the amplifier; held until changed."""
+        self.twin.apply_command(volts)
+
+
+@dataclass(frozen=True)
+class TrackingConfig:
+    """How `Tracking` rewards: 1 while |error| <= tolerance V, falling (Gaussian) to
+    value_at_margin at margin V beyond it. Defaults: 0.1 V (1 % of full scale), 2 V, 0.1."""
+
+    tolerance: float = 0.1
+    margin: float = 2.0
+    value_at_margin: float = 0.1
+
+    def __post_init__(self) -> None:
+        for name in ("tolerance", "margin"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                raise ValueError(f"TrackingConfig.{name} must be a finite number of volts >= 0, got {value!r}")
+        if not (0 < self.value_at_margin < 1):
+            raise ValueError(f"TrackingConfig.value_at_margin must be in (0, 1), got {self.value_at_margin!r}")
+
+
+class Tracking(base.Task):
+    """Follow a reference (volts) with the arm; see the module docstring for the contract.
+
+    references: r(k) in volts for the episode's ticks k = 0..n-1, shape (n,); final_reference:
+    r(n), shown in the last observation. output_range: (low, high) volts of the DAQ output.
+    """
+
+    def __init__(self, references: np.ndarray, final_reference: float, *,
+                 output_range: tuple[float, float] = (-10.0, 10.0),
+                 reward: TrackingConfig = TrackingConfig(), random: int | None = None) -> None:
+        refs = np.asarray(references, dtype=float)
+        if refs.ndim != 1 or refs.size == 0 or not np.isfinite(refs).all():
+            raise ValueError(f"references must be a non-empty finite (n,) array of volts, got shape {refs.shape}")
+        low, high = float(output_range[0]), float(output_range[1])
+        if not low < high:
+            raise ValueError(f"output_range must be (low, high) with low < high, got {output_range!r}")
+        super().__init__(random=random)
+        self._refs = np.append(refs, float(final_reference)).tolist()
+        self.ticks = len(refs)
+        self.output_range = (low, high)
+        self.reward_config = reward
+        self._k = 0
+        self._y = 0.0
+
+    @property
+    def tick(self) -> int:
+        """k: the tick whose observation was returned last (0 after reset)."""
+        return self._k
+
+    def initialize_episode(self, physics: SRArmPhysics) -> None:
+        """At rest, hanging down, command 0 V, sensor noise restarted; reads y(0)."""
+        physics.twin.reset()
+        self._k = 0
+        self._y = physics.measure()
+        base.Task.after_step(self, physics)  # base's initialize_episode would call our after_step
+
+    def action_spec(self, physics: SRArmPhysics) -> specs.BoundedArray:
+        low, high = self.output_range
+        return specs.BoundedArray((1,), np.float64, low, high, name="command")
+
+    def before_step(self, action, physics: SRArmPhysics) -> None:
+        """Clamp the command volts into the output range and write it through the DAC/amplifier."""
+        u = np.asarray(getattr(action, "continuous_actions", action), dtype=float)
+        if u.size != 1:
+            raise ValueError(f"action must be one command in volts, shape (1,), got shape {u.shape}")
+        volts = float(u.reshape(()))
+        if not math.isfinite(volts):
+            raise ValueError(f"action must be a finite number of volts, got {volts!r}")
+        low, high = self.output_range
+        physics.apply_command(min(max(volts, low), high))
+
+    def after_step(self, physics: SRArmPhysics) -> None:
+        """The period has passed: tick k+1, read y(k+1) once (one noise draw)."""
+        self._k += 1
+        self._y = physics.measure()
+        super().after_step(physics)
+
+    def _error(self) -> float:
+        return self._refs[self._k] - self._y
+
+    def get_observation(self, physics: SRArmPhysics) -> collections.OrderedDict:
+        r = self._refs[self._k]
+        obs = collections.OrderedDict()
+        obs["angle"] = np.array([physics.angle()])
+        obs["velocity"] = np.array([physics.angular_velocity()])
+        obs["measurement"] = np.array([self._y])
+        obs["reference"] = np.array([r])
+        obs["error"] = np.array([r - self._y])
+        return obs
+
+    def observation_spec(self, physics: SRArmPhysics) -> collections.OrderedDict:
+        return collections.OrderedDict((name, specs.Array((1,), np.float64, name=name)) for name in OBSERVATIONS)
+
+    def get_reward(self, physics: SRArmPhysics) -> float:
+        cfg = self.reward_config
+        return float(rewards.tolerance(self._error(), bounds=(-cfg.tolerance, cfg.tolerance), margin=cfg.margin,
+                                       sigmoid="gaussian", value_at_margin=cfg.value_at_margin))
+
+    def get_termination(self, physics: SRArmPhysics) -> float | None:
+        """1.0 (a time limit: the future still counts) once the scenario's n ticks ran."""
+        return 1.0 if self._k >= self.ticks else None
+
+
+def make_env(scenario: str = "square", preset: str | None = None, duration: float | None = None,
+             seed: int = 0, *, rate: float = 1000.0, reward: TrackingConfig = TrackingConfig()) -> control.Environment:
+    """The twin of `srarm-twin run --scenario S [--preset P] [--duration T] --seed N` as an environment.
+
+    scenario: a scenario name or TOML file; preset: a preset name or parameter TOML file
+    (default: the scenario's); duration: seconds (default: the scenario's); seed: the sensor
+    noise seed (as `--seed` sets it) and the task's random state; rate: control rate, Hz —
+    the control timestep must be a whole number of physics timesteps (n_sub_steps).
+    """
+    from srarm_twin.experiments.experiment import RunConfig, prepare  # deferred: experiment pulls in plotting
+
+    prep = prepare(RunConfig(scenario=scenario, params=preset, duration=duration, rate=rate, seed=seed,
+                             plots=False, command_line=""))
+    physics = SRArmPhysics.from_params(prep.params, prep.period)
+    n_sub = substeps_per_period(prep.period, physics.timestep())
+    n = len(prep.references)
+    final = float(prep.scenario.reference(np.array([n * prep.period]))[0])
+    full_scale = prep.params.daq.dac_full_scale
+    task = Tracking(prep.references, final, output_range=(-full_scale, full_scale), reward=reward, random=seed)
+    return control.Environment(physics, task, n_sub_steps=n_sub)

@@ -1,0 +1,1 @@
+"""Experiments: the one control loop, twin and bench runs, the thesis report, twin:// URLs."""

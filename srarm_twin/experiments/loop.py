@@ -1,0 +1,307 @@
+"""The one control loop: controller × DAQ × clock × reference, for twin and hardware alike.
+
+  result = run_loop(controller, daq, clock, references, safety=SafetyStage(daq.output_range),
+                    recorder=logger)
+
+At tick k: read y(k), check it, compute u(k) from r(k) and y(k) (and the recorded inputs the
+controller declares, `Controller.inputs`, at tick k), condition it through the
+safety stage, write it, let the recorder note the tick, and let the clock advance to the
+next tick. Nothing here knows what is behind the DAQ: the twin, a serial bridge, a card,
+or a scripted fake in a test. The output is at 0 V before the first tick and on every way
+out (normal end, safety trip, exception of any kind, and every signal that would end the
+process: `STOP_SIGNALS`); a signal stops the run at once while the loop waits on the device
+or the clock, otherwise at the end of the tick, and is reported as reason "interrupted" with
+its number (the CLI exits 128 + signum). The 0 V is commanded before the run is reported,
+and what is known of it (confirmed by the device, or not) is in the result.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import signal
+import time
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import numpy as np
+
+from hardware import Clock, DAQ, SafetyStage, SafetyTrip
+
+from srarm_twin.core.stopsignals import STOP_SIGNALS, RunInterrupted, signal_name, stop_signals_caught, stop_signals_raise
+
+__all__ = ["LoopResult", "Recorder", "RunError", "RunInterrupted", "SAFE_STATES", "STOP_SIGNALS", "describe_error", "run_loop",
+           "signal_name", "stop_signals_caught", "stop_signals_raise"]
+
+
+class RunError(RuntimeError):
+    """A BaseException that is not an Exception (SystemExit, KeyboardInterrupt, ...) raised
+    inside a run, re-raised by run_loop(catch=False) as an ordinary error: the run is a fault,
+    not the program's wish to exit."""
+
+
+class Recorder(Protocol):
+    """What listens to the loop: the MCAP logger, an in-memory recorder, a live display."""
+
+    def record(self, tick: int, reference: Any, measurement: Any, command: Any,
+               controller_state: Mapping[str, Any], truth: Mapping[str, Any] | None) -> None:
+        """One tick: r(k), y(k), u(k) as written, the controller's state, ground truth."""
+
+    def stopped(self, tick: int, reason: str, detail: str) -> None:
+        """The run ended at tick (the first tick not run); the output is now 0 V."""
+
+
+#: LoopResult.safe_state: what is known of the 0 V the loop commanded at the stop
+SAFE_STATES = {
+    "confirmed": "the device confirmed it",
+    "commanded": "this DAQ cannot read its output back",
+    "link lost": "not sent, the link is lost: the device's own watchdog must set it",
+    "unconfirmed": "NOT confirmed by the device",
+}
+
+
+@dataclass(frozen=True)
+class LoopResult:
+    """How a run ended. ticks: ticks completed. missed: ticks the clock skipped.
+    reason: "completed", "safety", "interrupted", "error". detail: the message.
+    signum: the signal that stopped an "interrupted" run (0 otherwise). error: the exception
+    of an "error" run (run_loop(catch=True)). safe_state: what is known of the 0 V commanded
+    at the stop, a key of `SAFE_STATES`; safe_state_detail: why it was not confirmed."""
+
+    ticks: int
+    missed: int
+    reason: str
+    detail: str
+    wall_time: float
+    signum: int = 0
+    error: BaseException | None = None
+    safe_state: str = "commanded"
+    safe_state_detail: str = ""
+
+    @property
+    def completed(self) -> bool:
+        return self.reason == "completed"
+
+    def zero_volts(self) -> str:
+        """One phrase for a person: "output commanded to 0 V; the device confirmed it"."""
+        text = f"output commanded to 0 V; {SAFE_STATES.get(self.safe_state, self.safe_state)}"
+        return text + (f" ({self.safe_state_detail})" if self.safe_state_detail else "")
+
+
+class _Interrupts:
+    """Stop signals during a run, honoured at tick boundaries.
+
+    While the loop waits — in the DAQ's read() or the clock's tick(), where a device can
+    block — a signal raises RunInterrupted at once; anywhere else it is noted and raised at
+    the next wait, so a stop never splits a tick (tick k is either logged whole or not at
+    all, and the 0 V lands on the first tick not run). Once the run is stopping (`stopping`)
+    a signal is only noted: the 0 V and the recorder's stop are never cut short.
+    """
+
+    def __init__(self) -> None:
+        self.pending = 0
+        self.waiting = False
+        self.stopping = False
+        self.late: list[int] = []    # signals noted while stopping
+
+    def handler(self, signum: int, _frame: Any) -> None:
+        if self.stopping:
+            self.late.append(signum)
+            return
+        self.pending = self.pending or signum
+        if self.waiting:
+            raise RunInterrupted(self.pending)
+
+    def wait(self) -> None:
+        """About to block: raise a signal that came during the tick, take the next at once."""
+        self.waiting = True
+        if self.pending:
+            raise RunInterrupted(self.pending)
+
+    @contextlib.contextmanager
+    def installed(self) -> Iterator[_Interrupts]:
+        """Within the block the handler catches every stop signal it may take (main thread
+        only); a signal noted while stopping is raised again once the handlers are back, so
+        it takes effect as it would have without the run (after the output is at 0 V)."""
+        with stop_signals_caught(self.handler, interpreter_ignored=True):
+            yield self
+        for signum in self.late[:1]:
+            signal.raise_signal(signum)
+
+
+def run_loop(
+    controller: Any,
+    daq: DAQ,
+    clock: Clock,
+    references: Sequence[float] | np.ndarray,
+    *,
+    safety: SafetyStage | None = None,
+    recorder: Recorder | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    progress_every: int = 1000,
+    catch: bool = False,
+    inputs: Mapping[str, Sequence[float] | np.ndarray] | None = None,
+) -> LoopResult:
+    """Run len(references) ticks (or until a stop) and return how the run ended.
+
+    references: r(k) in volts, shape (n,) for one bench or (n, B) for a batch. The
+    controller's dt must equal the clock period (RateMismatchError otherwise). A safety
+    trip or a stop signal ends the run cleanly (reported in the result). Any other exception
+    (BaseException: SystemExit and KeyboardInterrupt raised by a controller too) ends it with
+    the output at 0 V and the recorder told; it is then re-raised (a non-Exception as a
+    RunError, so that it cannot end the program silently), or with catch=True returned as
+    reason "error" (`LoopResult.error`), as the run drivers do. A DAQ that does
+    not confirm the 0 V never hides why the run stopped: it is reported in
+    `LoopResult.safe_state` (and a run that had completed becomes an "error").
+    inputs: name -> (n,) or (n, B) recorded signals; those the controller declares in its
+    ``inputs`` reach step(r, y, inputs) at tick k (others are ignored; a missing one is an error).
+    """
+    clock.check_rate(controller.dt)
+    safety = safety if safety is not None else SafetyStage(daq.output_range)
+    refs = references.tolist() if isinstance(references, np.ndarray) and references.ndim == 1 else references
+    n = len(refs)
+    feeds = tick_inputs(controller, inputs, n)  # None: the controller reads none
+    reason, detail, k, done, signum, error = "completed", "", 0, 0, 0, None
+    started = time.perf_counter()
+    read, write, step = daq.read, daq.write, controller.step
+    check, condition = safety.check_measurement, safety.filter_command
+    truth = daq.ground_truth
+    irq = _Interrupts()
+    with irq.installed():
+        try:
+            try:
+                irq.wait()
+                daq.safe_state()  # 0 V before enabling
+                clock.start()
+                while k < n:
+                    irq.waiting = True  # irq.wait() inlined (it runs twice a tick): about to block in read
+                    if irq.pending:
+                        raise RunInterrupted(irq.pending)
+                    y = read()
+                    irq.waiting = False
+                    check(k, y)
+                    r = refs[k]
+                    try:
+                        c = step(r, y) if feeds is None else step(r, y, feeds[k])
+                    except BaseException as exc:
+                        exc.add_note(f"raised by the controller at tick {k}")
+                        raise
+                    u = condition(k, c)
+                    write(u)
+                    if recorder is not None:
+                        recorder.record(k, r, y, u, controller.state, truth())
+                    done = k + 1  # tick k is complete even if the clock raises (a timing trip) below
+                    irq.waiting = True  # and in the clock's wait
+                    if irq.pending:
+                        raise RunInterrupted(irq.pending)
+                    k = clock.tick()
+                    irq.waiting = False
+                    if progress is not None and k % progress_every == 0:
+                        progress(k, n)
+            finally:
+                irq.stopping = True  # from here a signal is noted, never raised
+        except SafetyTrip as trip:
+            reason, detail = "safety", str(trip)
+        except RunInterrupted as stop:
+            reason, detail, signum = "interrupted", f"stopped by {stop}", stop.signum
+        except BaseException as exc:  # noqa: BLE001 - re-raised below unless catch
+            reason, detail, error = "error", describe_error(exc), exc
+        end = min(max(k, done), n)
+        reason, detail, safe, safe_detail = _stop(daq, clock, recorder, end, reason, detail)
+        if reason == "interrupted":
+            irq.late.clear()  # the run stopped for a signal already
+    if error is not None and not catch:
+        if not isinstance(error, Exception):  # SystemExit, KeyboardInterrupt from a controller: never
+            raise RunError(detail) from error  # end the program silently as if all were well
+        raise error
+    return LoopResult(end, clock.stats.missed, reason, detail, time.perf_counter() - started, signum, error,
+                      safe, safe_detail)
+
+
+class TickInputs:
+    """The declared recorded inputs by tick: `feeds[k]` is {name: value at tick k} (a python
+    float from an (n,) column, a (B,) row from an (n, B) one), built when the tick asks for it,
+    so the columns are all that is held, whatever the run's length."""
+
+    def __init__(self, names: tuple[str, ...], columns: list[Any]) -> None:
+        self.names, self.columns = names, columns
+
+    def __getitem__(self, k: int) -> dict[str, Any]:
+        return {name: column[k] for name, column in zip(self.names, self.columns)}
+
+
+def tick_inputs(controller: Any, inputs: Mapping[str, Any] | None, n: int) -> TickInputs | None:
+    """The declared inputs of controller for ticks k < n (`TickInputs`); None when it declares
+    none. ValueError for a missing input or one with fewer than n values."""
+    names = tuple(getattr(controller, "inputs", ()))
+    if not names:
+        return None
+    given = dict(inputs or {})
+    missing = [name for name in names if name not in given]
+    if missing:
+        have = ", ".join(repr(k) for k in given) or "none"
+        raise ValueError(f"{type(controller).__name__} reads the recorded input(s) {', '.join(map(repr, missing))}, "
+                         f"which the run does not give (it gives {have}); map them from the recording "
+                         "(ColumnMapping inputs, --input NAME=COLUMN)")
+    columns = []
+    for name in names:
+        arr = np.asarray(given[name], dtype=float)
+        if arr.ndim not in (1, 2) or len(arr) < n:
+            raise ValueError(f"recorded input {name!r} must have one value per tick ({n}), got shape {arr.shape}")
+        columns.append(arr[:n].tolist() if arr.ndim == 1 else arr[:n])
+    return TickInputs(names, columns)
+
+
+def describe_error(exc: BaseException) -> str:
+    """"ZeroDivisionError: controller bug (raised by the controller at tick 3)": the type, the
+    message (if any) and the notes added on the way (PEP 678)."""
+    text = type(exc).__name__ + (f": {exc}" if str(exc) else "")
+    notes = getattr(exc, "__notes__", None) or []
+    return text + "".join(f" ({note})" for note in notes)
+
+
+def _stop(daq: DAQ, clock: Clock, recorder: Recorder | None, tick: int, reason: str,
+          detail: str) -> tuple[str, str, str, str]:
+    """Output to 0 V first, then tell the recorder and release the clock. Returns (reason,
+    detail, safe_state, safe_state_detail): a DAQ that raises here is reported, never raised,
+    so the cause of the stop stays what the caller sees; the log's stop event says when the
+    0 V was not confirmed, and a completed run whose 0 V was not confirmed becomes an "error"."""
+    safe, safe_detail = "commanded", ""
+    try:
+        confirmed = daq.safe_state()
+        safe = "confirmed" if confirmed is True else "link lost" if confirmed is False else "commanded"
+    except Exception as exc:  # noqa: BLE001 - reported in the result and the log
+        safe, safe_detail = "unconfirmed", describe_error(exc)
+    if safe == "unconfirmed" and reason == "completed":
+        reason, detail = "error", "the output was not confirmed at 0 V after the last tick"
+    logged = detail
+    if safe in ("unconfirmed", "link lost"):
+        logged += f"; 0 V {SAFE_STATES[safe]}" + (f": {safe_detail}" if safe_detail else "")
+    try:
+        if recorder is not None:
+            recorder.stopped(tick, reason, logged)
+    finally:
+        clock.stop()
+    return reason, detail, safe, safe_detail
+
+
+class TickArrays:
+    """A recorder that keeps preallocated (n, B) arrays, no I/O: y the measurement, V; u the
+    command as written, V; q the link angle from ground truth, rad (nan where none came);
+    stop = (tick, reason, detail) once the run ended."""
+
+    def __init__(self, n: int, batch: int | None = None) -> None:
+        b = 1 if batch is None else batch
+        self.n, self.batch = n, b
+        self.y, self.u, self.q = (np.full((n, b), np.nan) for _ in range(3))
+        self.stop: tuple[int, str, str] | None = None
+
+    def record(self, tick: int, reference: Any, measurement: Any, command: Any,
+               controller_state: Mapping[str, Any], truth: Mapping[str, Any] | None) -> None:
+        self.y[tick] = measurement
+        self.u[tick] = command
+        if truth is not None:
+            self.q[tick] = truth["q"]
+
+    def stopped(self, tick: int, reason: str, detail: str) -> None:
+        self.stop = (tick, reason, detail)

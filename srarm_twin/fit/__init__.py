@@ -1,0 +1,1 @@
+"""The twin against recordings: replay, rerun, compare, calibrate, campaigns."""

@@ -1,0 +1,644 @@
+"""Twin against real: one recording, one parameter set, three ways of driving the twin.
+
+  rec = load_recording("real.csv", mapping="rig.toml")
+  result = compare(rec, load_params("gkeiel-servo"), CompareConfig(mode="rerun"))
+  result.metrics["angle"].fit, result.metrics["command"].lag
+  write_comparison(result, Path("runs/cmp"))          # compare.json, compare.png
+
+Modes (see `srarm_twin.fit.playback` for the timing rules):
+  rerun    closed loop: the recorded reference drives a controller (the recording's own, from
+           its metadata, or one named, e.g. "srarm_twin.rigs.gkeiel:GkeielPID") around the twin
+           at the recording's rate (or `rate`); the angle and the command are compared. The
+           primary comparison: a feedback-stabilised run cannot be replayed open loop.
+  replay   open loop: the recorded command, held at the recording's own instants, drives the
+           twin from the recorded initial state, physics at its own step.
+  windows  short replays (`window` s each) restarted from the measured state (angle, and the
+           recorded velocity or a smoothed derivative of the angle): the robust open-loop
+           prediction figure where long free runs drift or diverge.
+
+Metrics per signal (`srarm_twin.core.metrics`): NRMSE fit %, RMSE, max error, lag (twin behind
+real, s); for each reference step, rise time, overshoot, settling time and steady-state error
+of real and twin side by side. A recorded angle is the sensor's reading in rad (volts /
+volts_per_rad, sensor.offset included); the twin's angle is compared as its own sensor reads
+it (offset, noise, ADC), like for like; calibration fits the noise-free sensor view.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import json
+import math
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal, Protocol
+
+import numpy as np
+
+from controllers import make_controller
+
+from srarm_twin.core.metrics import SignalMetrics, find_steps, hold_level, lowpass, signal_metrics, step_table
+from srarm_twin.core.params import TwinParams
+from srarm_twin.plant.chain import HeldSignal
+from srarm_twin.fit.playback import (Variants, prepare_variants, replay, rerun, rerun_model_timestep, smooth_state,
+                       smooth_velocity, windows)
+from srarm_twin.core.userinput import did_you_mean
+
+Mode = Literal["rerun", "replay", "windows"]
+MODES: tuple[str, ...] = ("rerun", "replay", "windows")
+INITIAL: tuple[str, ...] = ("angle", "state", "measured")
+
+
+class CompareError(ValueError):
+    """A recording and a parameter set that cannot be compared as asked."""
+
+
+class RecordingLike(Protocol):
+    """What comparison reads of a recording (`srarm_twin.fit.recording.Recording`)."""
+
+    name: str
+    time: np.ndarray
+    command: np.ndarray
+    angle: np.ndarray
+    reference: np.ndarray | None
+    velocity: np.ndarray | None
+    meta: Mapping[str, Any]
+
+
+@dataclass(frozen=True)
+class CompareConfig:
+    """How to drive the twin. mode: rerun | replay | windows. controller: a registered name or
+    "module:Class" for rerun (None: the recording's metadata, then the rig laws of
+    `srarm_twin.rigs`). controller_config: TOML file/text or mapping of its fields.
+    window: windows' length, s. rate: rerun's control rate, Hz (None: the recording's).
+    delay: input delay, s, replacing amplifier.delay (None: the parameters'). velocity_window:
+    the smoothing span of the velocity estimate for windows' initial states, s. initial: how
+    replay and windows start: "angle" (default: the measured state with its angle corrected
+    by the offset that best explains the segment, to first order — as system identification
+    tools estimate initial conditions; see `playback.replay`), "state" (angle and velocity
+    corrected) or "measured" (as recorded). after: an instant, s of the recording's time, from
+    which the figures are also reported (the twin still runs from the start: "after" in
+    compare.json). command_cutoff: the low-pass, Hz, of the "command_lowpass" fit (a PWM
+    duty or a noisy feedback command compared at the bandwidth the arm follows). restart:
+    rerun only, s: also closed-loop windows of this length, each restarted from the measured
+    (smoothed) state and from the state fitted to the window (`restarted_rerun`)."""
+
+    mode: Mode = "rerun"
+    controller: str | None = None
+    controller_config: str | Mapping[str, Any] | None = None
+    window: float = 1.0
+    rate: float | None = None
+    delay: float | None = None
+    velocity_window: float = 0.1
+    initial: str = "angle"
+    after: float | None = None
+    command_cutoff: float = 10.0
+    restart: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.after is not None and not math.isfinite(self.after):
+            raise CompareError(f"after must be a finite instant, s, got {self.after!r}")
+        if self.restart is not None and not (self.restart > 0 and self.mode == "rerun"):
+            raise CompareError(f"restart (closed-loop windows, s) must be > 0 and needs mode rerun, got "
+                               f"{self.restart!r} with mode {self.mode!r}")
+        if not (self.command_cutoff > 0):
+            raise CompareError(f"command_cutoff must be > 0 Hz, got {self.command_cutoff!r}")
+        if self.initial not in INITIAL:
+            raise CompareError(f"initial must be one of {', '.join(INITIAL)}, got {self.initial!r}")
+        if self.mode not in MODES:
+            hint = did_you_mean(str(self.mode), MODES)
+            raise CompareError(f"mode must be one of {', '.join(MODES)}, got {self.mode!r}{hint}")
+        if not (self.window > 0):
+            raise CompareError(f"window must be > 0 s, got {self.window!r}")
+        if self.rate is not None and not (self.rate > 0):
+            raise CompareError(f"rate must be > 0 Hz, got {self.rate!r}")
+        if self.delay is not None and not (self.delay >= 0):
+            raise CompareError(f"delay must be >= 0 s, got {self.delay!r}")
+        if not (self.velocity_window > 0):
+            raise CompareError(f"velocity_window must be > 0 s, got {self.velocity_window!r}")
+
+
+@dataclass
+class Comparison:
+    """The result. time: (n,) the recording's instants, s. real/twin: per signal ("angle",
+    rad; "command", the seam's unit, rerun only) the (n,) arrays compared. metrics: per signal.
+    steps: real and twin step figures. windows: per window {t0, t1, fit} (windows mode)."""
+
+    name: str
+    mode: str
+    params: TwinParams
+    time: np.ndarray
+    real: dict[str, np.ndarray]
+    twin: dict[str, np.ndarray]
+    metrics: dict[str, SignalMetrics]
+    reference: np.ndarray | None = None
+    steps: list[dict[str, Any]] = field(default_factory=list)
+    windows: list[dict[str, float]] = field(default_factory=list)
+    info: dict[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Every figure, JSON-ready (compare.json)."""
+        return {
+            "recording": self.name,
+            "mode": self.mode,
+            "params": self.params.name,
+            "samples": int(self.time.size),
+            "duration": float(self.time[-1] - self.time[0]),
+            "metrics": {k: m.to_dict() for k, m in self.metrics.items()},
+            "steps": self.steps,
+            "windows": self.windows,
+            **self.info,
+        }
+
+
+# --------------------------------------------------------------------------- checks
+def check_recording(rec: RecordingLike) -> None:
+    """One clear error for a recording that cannot drive the twin."""
+    t = np.asarray(rec.time, dtype=float)
+    if t.ndim != 1 or t.size < 2:
+        raise CompareError(f"recording {rec.name!r} needs at least 2 samples, got {t.size}")
+    if rec.command is None:
+        raise CompareError(f"recording {rec.name!r} has no command column: the twin needs the input it was given")
+    for what in ("command", "angle"):
+        a = np.asarray(getattr(rec, what), dtype=float)
+        if a.shape != t.shape:
+            raise CompareError(f"recording {rec.name!r}: {what} has {a.size} samples, time has {t.size}")
+        if not np.isfinite(a).all():
+            raise CompareError(f"recording {rec.name!r}: {what} has non-finite values")
+    if not (np.diff(t) > 0).all():
+        raise CompareError(f"recording {rec.name!r}: time must be strictly increasing")
+
+
+def time_span(rec: RecordingLike, t0: float | None, t1: float | None) -> RecordingLike:
+    """The part of rec within [t0, t1] s (None: its own start or end); a clear error where the
+    span does not overlap the recording or leaves fewer than 2 samples."""
+    if t0 is None and t1 is None:
+        return rec
+    t = np.asarray(rec.time, dtype=float)
+    lo = float(t[0]) if t0 is None else float(t0)
+    hi = float(t[-1]) if t1 is None else float(t1)
+    if not hi > lo:
+        raise CompareError(f"time span {lo:g}..{hi:g} s is empty (the end must be after the start)")
+    if hi < t[0] or lo > t[-1]:
+        raise CompareError(f"time span {lo:g}..{hi:g} s does not overlap recording {rec.name!r}, "
+                           f"which spans {t[0]:g}..{t[-1]:g} s")
+    keep = (t >= lo) & (t <= hi)
+    if keep.sum() < 2:
+        raise CompareError(f"time span {lo:g}..{hi:g} s holds {int(keep.sum())} sample(s) of {rec.name!r}; need 2")
+    return rec.window(lo, hi)
+
+
+def _with_delay(params: TwinParams, delay: float | None) -> TwinParams:
+    return params if delay is None else params.with_values({"amplifier.delay": float(delay)})
+
+
+def model_timestep(rec: RecordingLike, params: TwinParams, config: CompareConfig) -> float | None:
+    """The physics step the playback models of rec need (None: params' own): a rerun's step
+    divides its control period."""
+    if config.mode != "rerun":
+        return None
+    period = 1.0 / config.rate if config.rate else recording_period(rec)
+    return rerun_model_timestep(period, params.sim.timestep)
+
+
+def recording_period(rec: RecordingLike) -> float:
+    """The recording's nominal sample period, s: its metadata's `period` (or 1/`rate`), else
+    the median of its time steps."""
+    meta = _meta(rec)
+    for key, conv in (("period", float), ("rate", lambda v: 1.0 / float(v))):
+        if key in meta:
+            try:
+                value = conv(meta[key])
+            except (TypeError, ValueError, ZeroDivisionError):
+                continue
+            if value > 0 and math.isfinite(value):
+                return value
+    return float(np.median(np.diff(np.asarray(rec.time, dtype=float))))
+
+
+def _meta(rec: RecordingLike) -> dict[str, Any]:
+    """The recording's metadata, with the "srarm" record of an MCAP run of this project
+    (controller, controller_config, rate, period, params) merged in."""
+    meta = dict(rec.meta or {})
+    inner = meta.get("srarm")
+    if not isinstance(inner, Mapping) and meta.get("format") == "mcap" and meta.get("source"):
+        inner = _run_metadata(str(meta["source"]))
+    if isinstance(inner, Mapping):
+        meta = {**dict(inner), **{k: v for k, v in meta.items() if k != "srarm"}}
+    return meta
+
+
+@functools.lru_cache(maxsize=16)
+def _run_metadata(path: str) -> Mapping[str, str]:
+    from srarm_twin.logs.reader import LogError, load_run
+
+    try:
+        return dict(load_run(path, topics=()).metadata.get("srarm", {}))
+    except (LogError, OSError, TypeError):
+        return {}
+
+
+def recording_params(rec: RecordingLike) -> TwinParams | None:
+    """The parameter set an MCAP run of this project was made with (None for other sources)."""
+    text = _meta(rec).get("params")
+    return TwinParams.from_toml(text, origin=f"{rec.name} metadata") if isinstance(text, str) else None
+
+
+def resolve_controller(rec: RecordingLike, config: CompareConfig) -> tuple[str, Any]:
+    """(controller name, config) for a rerun: the one asked for, else the recording's metadata
+    ("controller", "controller_config"), else a documented rig law (srarm_twin.rigs)."""
+    if config.controller:
+        return config.controller, config.controller_config
+    meta = _meta(rec)
+    if meta.get("controller"):
+        return str(meta["controller"]), config.controller_config or meta.get("controller_config") or None
+    from srarm_twin.rigs.gkeiel import run_controller
+
+    for key in (meta.get("source"), meta.get("path"), rec.name):
+        if key:
+            try:
+                name, cfg = run_controller(str(key))
+            except LookupError:
+                continue
+            return name, config.controller_config or cfg
+    raise CompareError(
+        f"rerun needs the controller the rig ran: recording {rec.name!r} names none in its metadata; "
+        "give one (--controller NAME or module:Class, with --config FILE)")
+
+
+# --------------------------------------------------------------------------- the three modes
+def _initial_velocity(rec: RecordingLike, window: float) -> np.ndarray:
+    if rec.velocity is not None:
+        v = np.asarray(rec.velocity, dtype=float)
+        if v.shape == np.shape(rec.time) and np.isfinite(v).all():
+            return v
+    return smooth_velocity(rec.time, rec.angle, window=window)
+
+
+def initial_states(rec: RecordingLike, segments: list[tuple[int, int]], window: float) -> tuple[np.ndarray, np.ndarray]:
+    """Measured (angle rad, velocity rad/s) at each segment's start: the recorded angle and
+    velocity where the recording has a velocity; otherwise both from a Savitzky–Golay fit over
+    `window` s (the smoothed angle as well, which takes out most of a coarse sensor's rounding)."""
+    starts = [a for a, _ in segments]
+    q, qd = measured_state(rec, window)
+    return q[starts], qd[starts]
+
+
+def measured_state(rec: RecordingLike, window: float) -> tuple[np.ndarray, np.ndarray]:
+    """(angle rad, velocity rad/s), (n,) each, at the recording's instants: as recorded where it
+    has a velocity, else both from `smooth_state` over `window` s."""
+    if rec.velocity is not None:
+        return np.asarray(rec.angle, dtype=float), _initial_velocity(rec, window)
+    return smooth_state(rec.time, rec.angle, window=window)
+
+
+def predict(rec: RecordingLike, params: TwinParams, config: CompareConfig, *,
+            variants: list[TwinParams] | None = None, models: list[Any] | None = None) -> dict[str, Any]:
+    """The twin's predictions at the recording's instants for one or more variants.
+
+    variants: parameter sets (default [params]); models: their compiled playback models
+    (`model_params(p, timestep=model_timestep(rec, p, config))`), or None to compile here.
+    Returns {"angle": (B, n) the twin's true angle in the sensor's frame (no noise, no ADC: what
+    calibration fits), "measured": (B, n) what the twin's sensor read in a rerun (else None),
+    "command": (B, n) or None, "windows": segments or None, "controller": (name, config) or
+    None, "period": rerun period or None}."""
+    check_recording(rec)
+    vs = [_with_delay(p, config.delay) for p in (variants or [params])]
+    if models is not None:
+        vs = prepare_variants(vs, models=models)
+    t = np.asarray(rec.time, dtype=float)
+    y = np.asarray(rec.angle, dtype=float)
+    u = np.asarray(rec.command, dtype=float)
+    out: dict[str, Any] = {"command": None, "measured": None, "windows": None, "controller": None, "period": None}
+    fit0 = y if config.initial in ("angle", "state") else None
+    fitv = config.initial == "state"
+    if config.mode == "replay":
+        qd0 = _initial_velocity(rec, config.velocity_window)[0] if rec.velocity is not None else 0.0
+        out["angle"] = replay(vs, t, u, q0=y[0], qd0=qd0, fit_initial_to=fit0, fit_velocity=fitv, initial_out=out)
+    elif config.mode == "windows":
+        segs = windows(t, config.window)
+        q0, qd0 = initial_states(rec, segs, config.velocity_window)
+        out["angle"] = replay(vs, t, u, q0=q0, qd0=qd0, segments=segs, fit_initial_to=fit0, fit_velocity=fitv,
+                              initial_out=out)
+        out["windows"] = segs
+    else:
+        period, name, ccfg, ticks, ref = _rerun_setup(rec, config)
+        if not isinstance(vs, Variants):
+            vs = prepare_variants(vs, timestep=rerun_model_timestep(period, vs[0].sim.timestep))
+        inputs = {k: HeldSignal(t, np.asarray(v)[None, :]).at(ticks)[0] for k, v in rec.inputs.items()}
+        res = rerun(vs, ref, period=period, q0=y[0],
+                    controller=lambda b: make_controller(name, ccfg, dt=period, batch=b), t0=t[0], inputs=inputs)
+        angle = np.array([np.interp(t, res.time, a) for a in res.angle])
+        command = HeldSignal(res.time, res.command).at(t)
+        measured = HeldSignal(res.time, res.measurement / np.asarray(vs.chain.volts_per_rad)[:, None]).at(t)
+        out.update(angle=angle, command=command, measured=measured, controller=(name, ccfg), period=period)
+    return out
+
+
+def _rerun_setup(rec: RecordingLike, config: CompareConfig) -> tuple[float, str, Any, np.ndarray, np.ndarray]:
+    """(period, controller name, its config, tick instants (K,), reference at the ticks (K,) rad)."""
+    if rec.reference is None:
+        raise CompareError(f"rerun needs the recorded reference, and recording {rec.name!r} has none; "
+                           "use --mode replay or windows")
+    t = np.asarray(rec.time, dtype=float)
+    period = 1.0 / config.rate if config.rate else recording_period(rec)
+    name, ccfg = resolve_controller(rec, config)
+    nk = int(math.floor((t[-1] - t[0]) / period + 1e-9)) + 1
+    ticks = t[0] + period * np.arange(nk)
+    ref = HeldSignal(t, np.asarray(rec.reference, dtype=float)[None, :]).at(ticks)[0]
+    return period, name, ccfg, ticks, ref
+
+
+def restarted_rerun(rec: RecordingLike, params: TwinParams, config: CompareConfig) -> dict[str, Any]:
+    """Closed-loop windows of config.restart s, each a rerun of the recorded reference from a
+    start state, all windows in one batch. The controller enters each window in the state the
+    recording's own history puts it in: it is stepped (output discarded) on the recorded
+    reference and measured angle of every tick before the window — a firmware's integrator
+    and filters are functions of what it read — after zero-error ticks (reference =
+    measurement = the first measured angle) that align the windows' histories in the batch.
+    Two start states of the arm:
+
+      measured_start  the recording's angle and velocity at the window's first tick, smoothed
+                      (`measured_state`: Savitzky–Golay over velocity_window, or the recorded
+                      velocity);
+      fitted_start    that state with its angle corrected, to first order, by the offset that
+                      best explains the window (one more rerun gives the sensitivity), then
+                      rerun from the corrected state.
+
+    Returns {"window": s, "measured_start"/"fitted_start": {"fit_median": %, "windows": [{t0,
+    t1, fit, q0, qd0}]}}; fit: the angle's NRMSE fit % over the window (nan where the real
+    angle does not move)."""
+    from srarm_twin.experiments.loop import tick_inputs
+    from srarm_twin.core.metrics import nrmse_fit
+
+    period, name, ccfg, ticks, ref = _rerun_setup(rec, config)
+    p = _with_delay(params, config.delay)
+    segs = windows(ticks, float(config.restart))
+    t = np.asarray(rec.time, dtype=float)
+    y = np.asarray(rec.angle, dtype=float)
+    q_s, qd_s = measured_state(rec, config.velocity_window)
+    starts = np.array([ticks[a] for a, _ in segs])
+    q0 = np.interp(starts, t, q_s)
+    qd0 = np.interp(starts, t, qd_s)
+    width = max(b - a for a, b in segs)
+    refs = np.stack([np.concatenate([ref[a:b], np.full(width - (b - a), ref[b - 1])]) for a, b in segs], axis=1)
+    h = rerun_model_timestep(period, p.sim.timestep)
+    eq = 1e-3
+    vpr = p.sensor.volts_per_rad
+    seen = HeldSignal(t, y[None, :]).at(ticks)[0]                          # what the firmware read, rad
+    lead = max(a for a, _ in segs)
+    # recorded inputs (a firmware's excitation, ...) at the ticks, and per window (width, S)
+    tick_in = {k: HeldSignal(t, np.asarray(v)[None, :]).at(ticks)[0] for k, v in rec.inputs.items()}
+    win_in = {k: np.stack([np.concatenate([v[a:b], np.full(width - (b - a), v[b - 1])]) for a, b in segs], axis=1)
+              for k, v in tick_in.items()}
+
+    def warmed(copies: int) -> Any:
+        """The controller for `copies` batches of the windows, stepped through each window's history."""
+        ctl = make_controller(name, ccfg, dt=period, batch=copies * len(segs))
+        ctl.reset()
+        reads = tuple(getattr(ctl, "inputs", ()))
+        tick_inputs(ctl, tick_in, 0)                                       # a missing recorded input: its error
+        hist_r = np.full((lead, len(segs)), seen[0])
+        hist_y = hist_r.copy()
+        hist_in = {k: np.full((lead, len(segs)), tick_in[k][0]) for k in reads if k in tick_in}
+        for s, (a, _) in enumerate(segs):
+            hist_r[lead - a:, s], hist_y[lead - a:, s] = ref[:a], seen[:a]
+            for k in hist_in:
+                hist_in[k][lead - a:, s] = tick_in[k][:a]
+        for k in range(lead):
+            args = (np.tile(hist_r[k], copies) * vpr, np.tile(hist_y[k], copies) * vpr)
+            ctl.step(*args, {n: np.tile(v[k], copies) for n, v in hist_in.items()}) if reads else ctl.step(*args)
+        return ctl
+
+    def run(q: np.ndarray, qd: np.ndarray, r: np.ndarray) -> np.ndarray:
+        vs = prepare_variants([p] * q.size, timestep=h)
+        copies = q.size // len(segs)
+        res = rerun(vs, r, period=period, q0=q, qd0=qd, controller=warmed(copies), reset_controller=False,
+                    inputs={k: np.tile(v, copies) for k, v in win_in.items()})
+        return res.angle                                                   # (B, width) at the window's ticks
+
+    def at_instants(angle: np.ndarray, s: int) -> tuple[np.ndarray, np.ndarray]:
+        a, b = segs[s]
+        sel = (t >= ticks[a]) & (t <= ticks[b - 1])
+        return sel, np.interp(t[sel], ticks[a] + period * np.arange(width), angle)
+
+    ns = len(segs)
+    base = run(np.concatenate([q0, q0 + eq]), np.concatenate([qd0, qd0]), np.tile(refs, 2))
+    dq = np.zeros(ns)
+    for s in range(ns):
+        sel, y0 = at_instants(base[s], s)
+        a = (at_instants(base[ns + s], s)[1] - y0) / eq
+        dq[s] = float(a @ (y[sel] - y0)) / max(float(a @ a), 1e-12)
+    fitted = run(q0 + dq, qd0, refs)
+
+    def report(angles: np.ndarray, qs: np.ndarray, qds: np.ndarray) -> dict[str, Any]:
+        rows = []
+        for s, (a, b) in enumerate(segs):
+            sel, pred = at_instants(angles[s], s)
+            fit = nrmse_fit(y[sel], pred) if np.ptp(y[sel]) > 0 else math.nan
+            rows.append({"t0": float(ticks[a]), "t1": float(ticks[b - 1]), "fit": fit, "q0": float(qs[s]),
+                         "qd0": float(qds[s])})
+        fits = [r["fit"] for r in rows if math.isfinite(r["fit"])]
+        return {"fit_median": float(np.median(fits)) if fits else math.nan, "windows": rows}
+
+    return {"window": float(config.restart), "measured_start": report(base[:ns], q0, qd0),
+            "fitted_start": report(fitted, q0 + dq, qd0)}
+
+
+def sensor_reading(params: TwinParams, angle: np.ndarray) -> np.ndarray:
+    """The angle (n,) rad, sensor frame, as the twin's sensor reports it: noise from the
+    sensor's seeded generator (one draw per sample), ADC, in rad (volts / volts_per_rad, the
+    offset kept as in the recording)."""
+    from srarm_twin.plant.chain import SignalChain
+
+    s = params.sensor
+    noise = np.random.default_rng(s.seed).standard_normal(angle.size) if s.noise > 0 else 0.0
+    volts = SignalChain(params).angle_to_volts(np.asarray(angle, dtype=float) - s.offset / s.volts_per_rad, noise)
+    return np.asarray(volts) / s.volts_per_rad
+
+
+def compare(rec: RecordingLike, params: TwinParams, config: CompareConfig = CompareConfig()) -> Comparison:
+    """Drive the twin of params as config says and measure it against the recording."""
+    started = time.perf_counter()
+    pred = predict(rec, params, config)
+    t = np.asarray(rec.time, dtype=float)
+    real = {"angle": np.asarray(rec.angle, dtype=float)}
+    p = _with_delay(params, config.delay)
+    # like for like: the twin's angle as its own sensor reads it (noise, ADC), as the recording's is
+    twin = {"angle": pred["measured"][0] if pred["measured"] is not None else sensor_reading(p, pred["angle"][0])}
+    if pred["command"] is not None:
+        real["command"] = np.asarray(rec.command, dtype=float)
+        twin["command"] = pred["command"][0]
+    for name in real:
+        if not np.all(np.isfinite(twin[name])):
+            raise CompareError(f"the twin's {name} is not finite (it diverged): check the parameters")
+    if "command" in real:
+        real["command_lowpass"] = lowpass(t, real["command"], config.command_cutoff)
+        twin["command_lowpass"] = lowpass(t, twin["command"], config.command_cutoff)
+    metrics = {name: signal_metrics(t, real[name], twin[name]) for name in real}
+    after = None
+    if config.after is not None:
+        sel = t >= config.after
+        if sel.sum() < 3:
+            raise CompareError(f"after {config.after:g} s leaves {int(sel.sum())} sample(s) of {rec.name!r} "
+                               f"(it spans {t[0]:g}..{t[-1]:g} s); need 3")
+        after = {"time": float(config.after),
+                 "metrics": {name: signal_metrics(t[sel], real[name][sel], twin[name][sel]).to_dict() for name in real}}
+    steps = step_table(t, rec.reference, real["angle"], twin["angle"]) if rec.reference is not None else []
+    if steps and "command" in real:
+        for row, step in zip(steps, find_steps(t, rec.reference)):
+            row["hold_command"] = {side: hold_level(t, sig["command"], step) for side, sig in
+                                   (("real", real), ("twin", twin))}
+    wins = []
+    if pred["windows"] is not None:
+        for a, b in pred["windows"]:
+            seg = slice(a, b)
+            m = signal_metrics(t[seg], real["angle"][seg], twin["angle"][seg])
+            # a window where the real angle does not move has no fit % (nothing to explain)
+            fit = m.fit if np.ptp(real["angle"][seg]) > 0 else math.nan
+            wins.append({"t0": float(t[a]), "t1": float(t[b - 1]), "fit": fit, "rmse": m.rmse})
+    info: dict[str, Any] = {
+        "config": {k: v for k, v in dataclasses.asdict(config).items() if not isinstance(v, Mapping)},
+        "delay": p.amplifier.delay,
+        "physics_timestep": p.sim.timestep,
+        "initial_angle": float(real["angle"][0]),
+        "wall_time": time.perf_counter() - started,
+    }
+    if pred["controller"] is not None:
+        name, ccfg = pred["controller"]
+        info["controller"] = name
+        info["controller_config"] = ccfg if isinstance(ccfg, (Mapping, str, type(None))) else str(ccfg)
+        info["rate"] = 1.0 / pred["period"]
+    if "dq" in pred:
+        info["initial"] = config.initial
+        info["initial_correction_rad"] = float(np.max(np.abs(pred["dq"][0])))
+        info["initial_correction_rad_s"] = float(np.max(np.abs(pred["dv"][0])))
+    if after is not None:
+        info["after"] = after
+    if config.restart is not None:
+        info["restarted"] = restarted_rerun(rec, params, config)
+    if wins:
+        fits = [w["fit"] for w in wins if math.isfinite(w["fit"])]
+        info["window_fit_median"] = float(np.median(fits)) if fits else math.nan
+    ref = None if rec.reference is None else np.asarray(rec.reference, dtype=float)
+    return Comparison(rec.name, config.mode, params, t, real, twin, metrics, ref, steps, wins, info)
+
+
+# --------------------------------------------------------------------------- output
+def _jsonable(x: Any) -> Any:
+    if isinstance(x, Mapping):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, (np.floating, float)):
+        return float(x) if math.isfinite(x) else None
+    if isinstance(x, np.integer):
+        return int(x)
+    if isinstance(x, Path):
+        return str(x)
+    return x
+
+
+def plot_comparison(result: Comparison, path: Path) -> Path:
+    """Overlay (real vs twin), residual, and the commands (rerun): one PNG."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = result.time - result.time[0]
+    rows = 3 if "command" in result.real else 2
+    fig, ax = plt.subplots(rows, 1, figsize=(10, 2.6 * rows), sharex=True, constrained_layout=True)
+    deg = 180 / math.pi
+    m = result.metrics["angle"]
+    ax[0].plot(t, result.real["angle"] * deg, color="0.2", lw=1.0, label="real")
+    ax[0].plot(t, result.twin["angle"] * deg, color="tab:orange", lw=1.0, label="twin")
+    if result.windows:
+        for w in result.windows:
+            ax[0].axvline(w["t0"] - result.time[0], color="0.85", lw=0.6, zorder=0)
+    ax[0].set_ylabel("angle, deg")
+    ax[0].legend(loc="upper right")
+    ax[0].set_title(f"{result.name}: {result.mode} on {result.params.name} — angle fit {m.fit:.1f} %, "
+                    f"RMSE {m.rmse * deg:.2f}°, lag {1e3 * m.lag:.1f} ms" if math.isfinite(m.lag)
+                    else f"{result.name}: {result.mode} on {result.params.name} — angle fit {m.fit:.1f} %")
+    ax[1].plot(t, (result.twin["angle"] - result.real["angle"]) * deg, color="tab:red", lw=0.8)
+    ax[1].axhline(0, color="0.5", lw=0.5)
+    ax[1].set_ylabel("twin − real, deg")
+    if rows == 3:
+        mc = result.metrics["command"]
+        ax[2].plot(t, result.real["command"], color="0.2", lw=0.8, label="real")
+        ax[2].plot(t, result.twin["command"], color="tab:orange", lw=0.8, label="twin")
+        ax[2].set_ylabel("command")
+        ax[2].set_title(f"command fit {mc.fit:.1f} %", fontsize=9)
+        ax[2].legend(loc="upper right")
+    ax[-1].set_xlabel("time, s")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def write_comparison(result: Comparison, out: Path, *, plots: bool = True) -> list[Path]:
+    """compare.json (every figure), compare.npz (the arrays: time (n,) s, reference (n,) rad
+    where recorded, real_NAME and twin_NAME (n,) per signal compared) and compare.png
+    (overlay, residual) under out."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = [out / "compare.json", out / "compare.npz"]
+    paths[0].write_text(json.dumps(_jsonable(result.to_dict()), indent=2) + "\n")
+    arrays = {"time": result.time, **{f"real_{k}": v for k, v in result.real.items()},
+              **{f"twin_{k}": v for k, v in result.twin.items()}}
+    if result.reference is not None:
+        arrays["reference"] = result.reference
+    np.savez(paths[1], **arrays)
+    if plots:
+        paths.append(plot_comparison(result, out / "compare.png"))
+    return paths
+
+
+def twin_run_log(result: Comparison, path: Path) -> Path:
+    """The twin's side of a comparison as a run log of this project (MCAP: reference,
+    measurement and command volts, the twin's angle as /srarm/twin q), on a uniform grid at
+    the recording's median period, so the renderer and Foxglove can replay it."""
+    from srarm_twin.logs.runlog import RunLogger
+
+    t = result.time
+    period = float(np.median(np.diff(t)))
+    grid = t[0] + period * np.arange(int(math.floor((t[-1] - t[0]) / period + 1e-9)) + 1)
+    p = result.params
+    vpr, off = p.sensor.volts_per_rad, p.sensor.offset
+    angle = np.interp(grid, t, result.twin["angle"])
+    held = lambda x: HeldSignal(t, np.asarray(x, dtype=float)[None, :]).at(grid)[0]  # noqa: E731
+    command = held(result.twin.get("command", result.real.get("command", np.zeros_like(t))))
+    reference = held(result.reference) if result.reference is not None else angle
+    meta = {"params": p.to_toml(), "period": repr(period), "rate": repr(1.0 / period), "scenario": "compare",
+            "controller": str(result.info.get("controller", "replay")), "recording": result.name,
+            "mode": result.mode}
+    with RunLogger(path, period=period, metadata=meta, params=p, writer="inline") as log:
+        for k in range(grid.size):
+            q = float(angle[k] - off / vpr)
+            log.record(k, float(reference[k] * vpr), float(angle[k] * vpr), float(command[k]), {},
+                       {"q": q, "qdot": 0.0, "current": 0.0, "torque": 0.0})
+        log.stopped(grid.size, "completed", f"twin side of compare ({result.mode})")
+    return path
+
+
+def render_comparison_video(result: Comparison, out: Path, **options: Any) -> Path:
+    """The ghost-arm video: the twin's arm (its side of the comparison written as a run log,
+    `twin_run_log`) with the real recording as the green "compare" ghost, through the Render
+    engineer's `srarm_twin.render.run.render_run` (an error where the renderer is absent)."""
+    import importlib
+    import importlib.util
+
+    if importlib.util.find_spec("srarm_twin.render.run") is None:
+        raise CompareError("--video needs srarm_twin.render.run (the renderer), which is not installed in this tree")
+    render = importlib.import_module("srarm_twin.render.run")
+    fn = getattr(render, "render_run", None)
+    if not callable(fn):
+        raise CompareError("srarm_twin.render.run has no render_run(run, out, compare=...) to draw a compare trajectory")
+    from srarm_twin.render.source import Trajectory
+
+    out = Path(out)
+    log = twin_run_log(result, out / "compare_twin.mcap")
+    real = Trajectory(result.time - result.time[0], result.real["angle"], label="real")
+    return Path(fn(log, out / "compare.mp4", compare=real, strip_chart=True, **options))

@@ -1,0 +1,324 @@
+"""The twin driven by a recording: open-loop replay, restarted windows, and closed-loop rerun.
+
+  angles = replay(variants, t, u, q0=y[0], qd0=0.0)                         # (B, n), rad
+  angles = replay(variants, t, u, segments=windows(t, 1.0), q0=..., qd0=...)  # restarted windows
+  out = rerun(variants, reference_rad, period=2e-3, controller=ctl, q0=0.0)  # closed loop
+
+B parameter variants run together on `mujoco.batch.Batch` (one compiled model each), so a
+finite-difference Jacobian or a global search is one batched rollout.
+
+Timing. A recorded command u[i] is held (zero-order) from its own instant t[i] until
+t[i+1] — never interpolated — and the physics runs at its own step h (`sim.timestep`),
+which need not divide the recording's periods: each physics step receives the mean of the
+held (and delayed) drive signal over that step (`srarm_twin.plant.chain.HeldSignal.average`, the
+plant's one input-delay model, which the twin's `DelayLine` applies on its tick grid), so a
+sub-step input delay or an off-grid instant is a smooth function of time. Before the first
+instant the command is 0 V, the DAQ's safe state, as before every run of the loop. The
+closed-loop rerun is `run_loop` over a `BatchTwin` of the variants.
+
+Angles. The twin's prediction of a recorded angle is the sensor's view without noise or
+quantisation: q + sensor.offset / sensor.volts_per_rad, rad; an initial measured angle y0
+puts the link at q = y0 − offset / volts_per_rad.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+import numpy.typing as npt
+
+from srarm_twin.plant.chain import HeldSignal, SignalChain
+from srarm_twin.plant.model import compile_model
+from srarm_twin.core.params import TwinParams
+from srarm_twin.experiments.loop import TickArrays, run_loop
+from srarm_twin.plant.twin import BatchTwin, TwinError, shared_layout
+from srarm_twin.plant.daq import TwinDAQ
+
+class PlaybackError(ValueError):
+    """A recording or variant set the playback cannot run."""
+
+
+# --------------------------------------------------------------------------- variants
+@dataclass
+class Variants:
+    """B parameter sets compiled for playback, their chains stacked into (B,) coefficients."""
+
+    params: list[TwinParams]
+    models: list[mujoco.MjModel]
+    chain: SignalChain
+    delay: np.ndarray           # (B,) s
+    offset_rad: np.ndarray      # (B,) sensor.offset / volts_per_rad
+    timestep: float
+
+    @property
+    def size(self) -> int:
+        return len(self.params)
+
+
+def model_params(params: TwinParams, *, timestep: float | None = None) -> TwinParams:
+    """The parameters a playback model is compiled from: sim.timestep replaced by `timestep`
+    when given."""
+    return params if timestep is None else params.with_values({"sim.timestep": timestep})
+
+
+def prepare_variants(variants: Sequence[TwinParams], *, timestep: float | None = None,
+                     models: Sequence[mujoco.MjModel] | None = None) -> Variants:
+    """Compile every parameter set (see `model_params`; or take `models`, one per set,
+    compiled from `model_params(p, timestep=...)`) and check they share one model layout."""
+    if not variants:
+        raise PlaybackError("playback needs at least one parameter set")
+    params = list(variants)
+    models = [compile_model(model_params(p, timestep=timestep)) for p in params] if models is None else list(models)
+    if len(models) != len(params):
+        raise PlaybackError(f"{len(params)} parameter sets but {len(models)} models")
+    steps = {m.opt.timestep for m in models}
+    if len(steps) != 1:
+        raise PlaybackError(f"variants have different sim.timestep {sorted(steps)}; use one")
+    try:
+        shared_layout(models, params)
+    except TwinError as exc:
+        raise PlaybackError(str(exc)) from None
+    return Variants(
+        params=params, models=models, chain=SignalChain.stack([SignalChain(p) for p in params]),
+        delay=np.array([p.amplifier.delay for p in params]),
+        offset_rad=np.array([p.sensor.offset / p.sensor.volts_per_rad for p in params]),
+        timestep=float(steps.pop()),
+    )
+
+
+def _as_variants(variants: Sequence[TwinParams] | Variants, timestep: float | None = None) -> Variants:
+    return variants if isinstance(variants, Variants) else prepare_variants(variants, timestep=timestep)
+
+
+def _drive(v: Variants, command: npt.ArrayLike) -> np.ndarray:
+    """Each variant's dcmotor control for commands at the DAQ seam: (B,) one per variant, or
+    (n,) / (B, n) instants (a (n,) command is shared by all variants); returns (B,) or (B, n)."""
+    u = np.asarray(command, dtype=float)
+    if u.ndim == 1 and u.shape == (v.size,):
+        return v.chain.command_to_ctrl(u)
+    return v.chain.command_to_ctrl(np.broadcast_to(u, (v.size, u.shape[-1])).T).T
+
+
+# --------------------------------------------------------------------------- open loop
+def windows(times: npt.ArrayLike, length: float) -> list[tuple[int, int]]:
+    """Consecutive index ranges [i0, i1) of about `length` s each covering times (n,);
+    a short remainder joins the last window."""
+    t = np.asarray(times, dtype=float)
+    if not length > 0:
+        raise PlaybackError(f"window length must be > 0 s, got {length!r}")
+    edges = np.searchsorted(t, t[0] + length * np.arange(1, int((t[-1] - t[0]) / length) + 1), side="left")
+    bounds = [0, *[int(e) for e in edges if 0 < e < t.size], t.size]
+    bounds = sorted(set(bounds))
+    segs = [(a, b) for a, b in zip(bounds[:-1], bounds[1:])]
+    if len(segs) > 1 and (t[segs[-1][1] - 1] - t[segs[-1][0]]) < 0.5 * length:
+        segs[-2:] = [(segs[-2][0], segs[-1][1])]
+    return [s for s in segs if s[1] - s[0] >= 2]
+
+
+def replay(variants: Sequence[TwinParams] | Variants, times: npt.ArrayLike, command: npt.ArrayLike, *,
+           q0: npt.ArrayLike, qd0: npt.ArrayLike = 0.0, segments: Sequence[tuple[int, int]] | None = None,
+           fit_initial_to: npt.ArrayLike | None = None, fit_velocity: bool = False,
+           initial_out: dict | None = None, nthread: int | None = None) -> np.ndarray:
+    """Open-loop predictions of the measured angle at the recorded instants, rad.
+
+    times, command: (n,) the recording's instants (s) and commands at the DAQ seam, each
+    held until the next instant. segments: index ranges [i0, i1); each is simulated from
+    its own initial state (q0[s], qd0[s]): measured angle (rad) and velocity (rad/s) at
+    t[i0] (scalars broadcast). Default: one segment over the whole recording.
+
+    fit_initial_to: the measured angle (n,) rad; then each segment's initial angle (and with
+    fit_velocity its velocity too) is corrected by the δq (δv) that best fits it, to first
+    order: one (two) more rollouts per segment give the sensitivities of the prediction to the
+    initial angle (velocity), and a least-squares solve per variant and segment removes the
+    part of the misfit an initial-state error explains (as system identification tools
+    estimate initial conditions; a quantised or noisy first sample otherwise biases everything
+    after it — for a horizontal arm a wrong start angle never decays). Estimating the velocity
+    as well lets each window absorb part of a wrong inertia; the angle alone does not. With
+    gear backlash the play's position at each start (no recording holds it) is chosen among
+    centred and either contact, whichever fits the segment best after the correction.
+    initial_out, a dict, receives "dq", "dv": (B, S) the corrections.
+    Returns (B, n): predictions at every instant inside a segment, nan elsewhere.
+    """
+    v = _as_variants(variants)
+    t = np.asarray(times, dtype=float)
+    u = np.asarray(command, dtype=float)
+    if t.ndim != 1 or u.shape != t.shape or t.size < 2:
+        raise PlaybackError(f"replay needs (n,) times and commands, n >= 2, got shapes {t.shape} and {u.shape}")
+    segs = [(0, t.size)] if segments is None else list(segments)
+    ns = len(segs)
+    q0 = np.broadcast_to(np.asarray(q0, dtype=float), (ns,))
+    qd0 = np.broadcast_to(np.asarray(qd0, dtype=float), (ns,))
+    fit = fit_initial_to is not None
+    eq, ev = 1e-4, 1e-3
+    groups = (3 if fit_velocity else 2) if fit else 1       # the state, then its perturbations
+    # with backlash and a fit, the play's position (a state no recording holds) is chosen per
+    # segment among centred and the two contacts, by the residual after the correction
+    plays = (0.0, -0.5, 0.5) if fit and any(p.gear.backlash > 0 for p in v.params) else (0.0,)
+    sim_q0 = np.tile(np.concatenate([q0, q0 + eq, q0][:groups]), len(plays))
+    sim_qd0 = np.tile(np.concatenate([qd0, qd0, qd0 + ev][:groups]), len(plays))
+    sim_play = np.repeat(plays, groups * ns)                 # fraction of each variant's backlash
+    sim_segs = segs * groups * len(plays)
+    nsim = len(sim_segs)
+    h = v.timestep
+    starts = np.array([t[a] for a, _ in sim_segs])
+    nstep = int(max(math.ceil((t[b - 1] - t[a]) / h - 1e-9) for a, b in segs))
+    nstep = max(nstep, 1)
+    # before the first instant the drive is the DAQ's safe state, 0 V (what a delay reaches back to)
+    held = HeldSignal(t, _drive(v, np.broadcast_to(u, (v.size, u.size))), before=_drive(v, np.zeros(v.size)))
+    grid = np.arange(nstep)
+    # control (B, S, N): the mean drive over each physics step of each segment
+    step_starts = (starts[:, None] + grid[None, :] * h).ravel()
+    control = held.average(step_starts, h, v.delay).reshape(v.size, nsim, nstep)
+    threads = min(os.cpu_count() or 1, v.size * nsim) if nthread is None else nthread
+    twin = BatchTwin([p for p in v.params for _ in range(nsim)], control_period=h, nthread=threads,
+                     models=[m for m in v.models for _ in range(nsim)])
+    initial = np.tile(sim_q0, v.size) - np.repeat(v.offset_rad, nsim)
+    backlash = np.array([p.gear.backlash for p in v.params])
+    twin.reset(angle=initial, velocity=np.tile(sim_qd0, v.size), play=np.outer(backlash, sim_play).ravel())
+    angle = twin.rollout(control.reshape(v.size * nsim, nstep))           # (B·S, N): at t0 + (j+1)h
+    traj = np.concatenate([initial[:, None], angle], axis=1) + np.repeat(v.offset_rad, nsim)[:, None]
+    tgrid = np.arange(nstep + 1)
+
+    def at(k: int, s: int) -> np.ndarray:
+        a, e = sim_segs[s]
+        return np.interp((t[a:e] - starts[s]) / h, tgrid, traj[k * nsim + s])
+
+    out = np.full((v.size, t.size), np.nan)
+    dq = np.zeros((v.size, ns))
+    dv = np.zeros((v.size, ns))
+    y = None if not fit else np.asarray(fit_initial_to, dtype=float)
+    for s, (a, e) in enumerate(segs):
+        for k in range(v.size):
+            best = None
+            for i in range(len(plays)):
+                first = i * groups * ns + s
+                base = at(k, first)
+                d = np.zeros(2)
+                if fit:
+                    cols = [(at(k, first + ns) - base) / eq]
+                    if fit_velocity:
+                        cols.append((at(k, first + 2 * ns) - base) / ev)
+                    A = np.stack(cols, axis=1)
+                    r = y[a:e] - base
+                    if np.isfinite(A).all() and np.isfinite(r).all():
+                        ata = A.T @ A
+                        ata += 1e-9 * max(float(np.trace(ata)), 1e-12) * np.eye(A.shape[1])
+                        d[: A.shape[1]] = np.linalg.solve(ata, A.T @ r)
+                        base = base + A @ d[: A.shape[1]]
+                miss = float(np.sum((y[a:e] - base) ** 2)) if fit else 0.0
+                if best is None or miss < best[0]:
+                    best = (miss, base, d)
+            _, out[k, a:e], (dq[k, s], dv[k, s]) = best
+    if initial_out is not None:
+        initial_out["dq"], initial_out["dv"] = dq, dv
+    return out
+
+
+# --------------------------------------------------------------------------- closed loop
+@dataclass(frozen=True)
+class RerunResult:
+    """A closed-loop rerun at the tick instants t0 + k·period. angle: (B, K) the twin's
+    angle (noise-free sensor view, rad); measurement: (B, K) what the controller read (V);
+    command: (B, K) what it wrote (V); reference: (K,) or (K, B) the reference angle, rad."""
+
+    time: np.ndarray
+    angle: np.ndarray
+    measurement: np.ndarray
+    command: np.ndarray
+    reference: np.ndarray
+
+
+def rerun_timestep(period: float, timestep: float) -> float:
+    """The physics step a rerun at `period` uses: timestep if it divides the period,
+    else the largest step below timestep that does."""
+    n = max(1, math.ceil(period / timestep - 1e-9))
+    return period / n
+
+
+def rerun_model_timestep(period: float, timestep: float) -> float | None:
+    """The `timestep` argument of `model_params` for a rerun at period (None: unchanged)."""
+    h = rerun_timestep(period, timestep)
+    return None if math.isclose(h, timestep, rel_tol=1e-12) else h
+
+
+def rerun(variants: Sequence[TwinParams] | Variants, reference: npt.ArrayLike, *, period: float,
+          controller: object, q0: npt.ArrayLike = 0.0, qd0: npt.ArrayLike = 0.0, t0: float = 0.0,
+          nthread: int | None = None, progress: Callable[[int, int], None] | None = None,
+          inputs: Mapping[str, npt.ArrayLike] | None = None, reset_controller: bool = True) -> RerunResult:
+    """The recorded reference drives `controller` around each variant through `run_loop`.
+
+    reference: (K,) reference angle at the ticks, rad, shared, or (K, B) one per variant (given
+    to the controller in the sensor's volts, volts_per_rad · r, per variant). q0, qd0: the
+    initial measured angle (sensor frame, rad) and velocity (rad/s), scalars or (B,).
+    reset_controller: False keeps the controller's state as given (e.g. warmed up on a
+    recording's history). controller: a batched Controller (batch = B, dt =
+    period) or a callable B -> such a controller. The loop is the project's one loop over a
+    `BatchTwin` of the variants (the one plant: sensor chain, noise, ADC, DAC, amplifier, input
+    delay), the commands clamped to the DAQ range by its safety stage. inputs: name -> (K,)
+    recorded signals at the ticks, for a controller that declares it reads them
+    (`Controller.inputs`: e.g. a recorded excitation the firmware adds its feedback to).
+    """
+    if isinstance(variants, Variants):
+        v = variants
+    else:
+        v = prepare_variants(variants, timestep=rerun_model_timestep(period, variants[0].sim.timestep))
+    nsub = round(period / v.timestep)
+    if not math.isclose(nsub * v.timestep, period, rel_tol=1e-9):
+        raise PlaybackError(f"rerun period {period:g} s is not a whole number of physics steps ({v.timestep:g} s)")
+    ctl = controller(v.size) if callable(controller) and not hasattr(controller, "step") else controller
+    if getattr(ctl, "batch", None) != v.size:
+        raise PlaybackError(f"the rerun controller must be a batch of {v.size} copies, got batch={getattr(ctl, 'batch', None)}")
+    if not math.isclose(ctl.dt, period, rel_tol=1e-9):
+        raise PlaybackError(f"controller dt ({ctl.dt:g} s) must equal the rerun period ({period:g} s)")
+    r_rad = np.asarray(reference, dtype=float)
+    if not (r_rad.ndim == 1 or (r_rad.ndim == 2 and r_rad.shape[1] == v.size)):
+        raise PlaybackError(f"rerun reference must be (K,) or (K, {v.size}), got shape {r_rad.shape}")
+    nk = r_rad.shape[0]
+    vpr = np.asarray(v.chain.volts_per_rad)
+    # a call per tick is short: a thread pool pays for its hand-offs only with many variants
+    threads = (1 if v.size < 8 else min(os.cpu_count() or 1, v.size)) if nthread is None else nthread
+    twin = BatchTwin(v.params, control_period=period, nthread=threads, models=v.models)
+    twin.reset(angle=q0 - v.offset_rad, velocity=qd0)
+    trace = TickArrays(nk, v.size)
+    if reset_controller:
+        ctl.reset()
+    with TwinDAQ(twin, url="twin://rerun", truth="angle") as daq:
+        result = run_loop(ctl, daq, daq.native_clock(period), (r_rad if r_rad.ndim == 2 else r_rad[:, None]) * vpr,
+                          recorder=trace, progress=progress, inputs=inputs)
+    if not result.completed:
+        raise PlaybackError(f"the rerun stopped at tick {result.ticks} of {nk}: {result.detail}")
+    return RerunResult(t0 + np.arange(nk) * period, trace.q.T + v.offset_rad[:, None], trace.y.T, trace.u.T, r_rad)
+
+
+# --------------------------------------------------------------------------- state estimates
+def smooth_state(times: npt.ArrayLike, angle: npt.ArrayLike, *, window: float = 0.1) -> tuple[np.ndarray, np.ndarray]:
+    """(angle rad, velocity rad/s) at times from a (quantised, noisy) angle: a Savitzky–Golay
+    fit (quadratic over `window` s, centred) on a uniform grid at the median period, read
+    back at times. Smoothing the angle too takes out most of a coarse sensor's rounding."""
+    from scipy.signal import savgol_filter
+
+    t = np.asarray(times, dtype=float)
+    y = np.asarray(angle, dtype=float)
+    dt = float(np.median(np.diff(t)))
+    m = int(math.floor((t[-1] - t[0]) / dt + 1e-9)) + 1
+    grid = t[0] + dt * np.arange(m)
+    yg = np.interp(grid, t, y)
+    npts = max(5, int(round(window / dt)) | 1)
+    if npts > m:
+        npts = m if m % 2 else m - 1
+    if npts < 3:
+        return y.copy(), np.gradient(y, t)
+    order = min(2, npts - 1)
+    pos = savgol_filter(yg, npts, order, mode="interp")
+    vel = savgol_filter(yg, npts, order, deriv=1, delta=dt, mode="interp")
+    return np.interp(t, grid, pos), np.interp(t, grid, vel)
+
+
+def smooth_velocity(times: npt.ArrayLike, angle: npt.ArrayLike, *, window: float = 0.1) -> np.ndarray:
+    """Angular velocity, rad/s, from a (quantised, noisy) angle; see `smooth_state`."""
+    return smooth_state(times, angle, window=window)[1]

@@ -1,0 +1,1 @@
+"""Run logs: MCAP writing and reading, summaries, plots, CSV export, Foxglove schemas, output folders."""

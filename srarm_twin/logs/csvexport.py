@@ -1,0 +1,111 @@
+"""A run's topics as CSV files, one per topic, for spreadsheets and other tools.
+
+  paths = export_csv("runs/sq/run.mcap", "runs/sq/csv")      # srarm_reference.csv, ...
+
+Each file has a header row: "time" (log time, s) and one column per field; list fields
+become one column per element ("weights[0]", "weights[1]", ...), nested fields keep their
+dotted names ("rotation.y"), text and irregular values are written as JSON. Numbers are
+written as the shortest text that reads back as the same float64.
+"""
+
+from __future__ import annotations
+
+import csv
+import itertools
+import json
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from srarm_twin.logs.reader import LogError, Run, read_parts
+
+
+def topic_filename(topic: str) -> str:
+    """"/srarm/reference" -> "srarm_reference.csv"."""
+    name = "".join(c if c.isalnum() or c in "-_." else "_" for c in topic.strip("/")) or "topic"
+    return f"{name}.csv"
+
+
+def _columns(run: Run, topic: str) -> tuple[list[str], list[np.ndarray]]:
+    names, cols = ["time"], [run.time(topic)]
+    for field, values in run[topic].items():
+        if values.dtype != object and values.ndim == 2:
+            names += [f"{field}[{i}]" for i in range(values.shape[1])]
+            cols += [values[:, i] for i in range(values.shape[1])]
+        elif values.dtype != object and values.ndim == 1:
+            names.append(field)
+            cols.append(values)
+        else:
+            names.append(field)
+            cols.append(np.array([v if isinstance(v, str) else json.dumps(v) for v in values.reshape(len(values), -1)
+                                  .tolist()] if values.ndim > 1 else
+                                 [v if isinstance(v, str) else json.dumps(v) for v in values.tolist()], dtype=object))
+    return names, cols
+
+
+def export_csv(run: Run | str | Path, out_dir: str | Path, topics: Iterable[str] | None = None) -> list[Path]:
+    """Write one CSV per topic (all, or `topics`) into out_dir; returns the paths written.
+
+    A log (a path) is read and written a chunk at a time, so memory does not grow with its
+    length; its lost chunks and truncation are warned of (reader.read_parts)."""
+    out = Path(out_dir)
+    if isinstance(run, Run):
+        chosen = list(run.topics) if topics is None else list(topics)
+        for topic in chosen:
+            run[topic]  # LogError, with a suggestion, for an unknown topic
+        parts: Iterable[Run] = [run]
+    else:
+        reading = read_parts(run, topics)
+        first = next(reading, None)  # unknown topics refused here, before any folder is made
+        parts = itertools.chain([first] if first is not None else [], reading)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise LogError(f"cannot create the folder {str(out)!r}: {exc.strerror or exc}") from None
+    files: dict[str, tuple[Any, list[str], bool]] = {}
+    empty: dict[str, list[str]] = {}
+    try:
+        for part in parts:
+            for topic in part.topics if topics is None else topics:
+                names, cols = _columns(part, topic)
+                if not len(cols[0]):
+                    empty.setdefault(topic, names)
+                    continue
+                if topic not in files:
+                    files[topic] = _start(out / topic_filename(topic), names, cols)
+                f, header, text = files[topic]
+                if names != header:
+                    raise LogError(f"{topic}: its fields change within the log ({', '.join(header)} -> "
+                                   f"{', '.join(names)}); export the chunks apart with --topic, or read the log")
+                _rows(f, cols, text)
+        for topic, names in empty.items():
+            if topic not in files:
+                files[topic] = _start(out / topic_filename(topic), names, [])
+    finally:
+        for f, _, _ in files.values():
+            f.close()
+    return [out / topic_filename(topic) for topic in sorted(files)]
+
+
+def _start(path: Path, names: list[str], cols: list[np.ndarray]) -> tuple[Any, list[str], bool]:
+    """Open a topic's file and write its header: (file, names, whether it holds text, so the
+    csv module writes its rows)."""
+    f = open(path, "w", newline="")
+    text = any(c.dtype == object for c in cols)
+    if text:
+        csv.writer(f).writerow(names)
+    else:
+        f.write(",".join(names) + "\n")
+    return f, names, text
+
+
+def _rows(f: Any, cols: list[np.ndarray], text: bool) -> None:
+    """One CSV row per message: numbers as their shortest round-trip text, the rest by csv."""
+    if not text and all(c.dtype != object for c in cols):
+        table = np.column_stack(cols)
+        line = ",".join(["%r"] * table.shape[1]) + "\n"
+        f.write((line * len(table)) % tuple(table.ravel().tolist()))
+    else:
+        csv.writer(f, **({} if text else {"lineterminator": "\n"})).writerows(zip(*[c.tolist() for c in cols]))

@@ -1,0 +1,384 @@
+"""Where a log's chunks are assembled, encoded and written: right there, on a thread, or in a child process.
+
+  sink = open_sink("run.mcap", mode="process")     # or "thread", "inline"
+  sink.submit("schema", 1, "srarm.Volts", "jsonschema", b"{...}")
+  sink.submit("channel", 1, "/srarm/command", 1, "json", {})
+  sink.submit_chunk(layout, buffers, n, loose, release)   # see logwriter.assemble_batch
+  sink.close()                                     # summary, index, footer; raises on failure
+
+The buffers handed to submit_chunk stay the sink's until it calls release() (from its
+own thread), once their chunk is in the file (written and flushed to the OS). That hand-back
+is the logger's backpressure: runlog.RunLogger has two buffer sets, so at most the chunk
+being filled and the one before it are ever missing from the file.
+
+"inline" assembles, encodes and writes inside submit_chunk, on the caller's thread (~5-10 ms
+a chunk: for tests and offline tools, not for a 1 kHz loop). "thread" and "process" only put
+the operation on an unbounded queue (queue.SimpleQueue: never waits); all the work happens
+elsewhere:
+
+- "thread": a background thread assembles, encodes and writes. The loop thread does none of
+  it but shares the GIL with it: the worker releases the GIL in numpy, zstd and the file
+  write, not in orjson and the template fill, so a tick can wait for the GIL while a chunk is
+  encoded (at most the interpreter's switch interval, sys.getswitchinterval(), 5 ms by
+  default). A twin run gains nothing from it (the GIL serialises the work).
+- "process" (runlog.RunLogger's default): opening the sink starts a child Python process
+  running logwriter.child_main, before the run (so it inherits nothing from a hardware run's
+  real-time tuning; it also drops SCHED_FIFO, a CPU pin and adds nice +5 itself, see
+  logwriter.leave_realtime). Until the child says it is ready (~0.1-0.3 s of imports) a
+  background thread encodes as in "thread"; then that thread hands the child the open file
+  (McapChunkWriter.export_state) and from then on only writes each operation into a pipe
+  (logwriter.write_frame: pickle protocol 5, the buffers written straight from the arrays,
+  with the GIL released during the write). Assembly, encoding, compression and writing then
+  run in the child, on another core, under its own GIL. The child acknowledges each chunk it
+  has written ("W"), and only then are its buffers released. A child that cannot start or
+  dies before taking the file changes nothing: the thread goes on encoding.
+
+Crash behaviour in "process" mode: a child whose parent vanished (its pipe closed without
+"finish") finishes the file itself and notes it in a metadata record "srarm.writer", so
+killing only the run's process loses only the ticks not yet piped (the chunk in progress;
+a full chunk is piped right after its boundary). Killing everything, or the run before the
+child took over, can also lose the chunk being encoded at that moment: at most two chunks.
+"""
+
+from __future__ import annotations
+
+import collections
+import inspect
+import queue
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+from srarm_twin.logs import logwriter
+from srarm_twin.logs.logwriter import LogWriteError, McapChunkWriter, _dispatch, assemble_batch, write_frame
+
+MODES = ("inline", "thread", "process")
+
+#: release(): the sink is done with the buffers of a chunk (its chunk is in the file).
+Release = Callable[[], None]
+
+
+def _sliced(args: tuple) -> tuple:
+    """A chunk's (layout, buffers, n, loose) with each buffer cut to its n rows (what is sent)."""
+    layout, buffers, n, loose = args
+    if buffers is not None:
+        buffers = {k: v[:n] for k, v in buffers.items()}
+    return layout, buffers, n, loose
+
+
+class _InlineSink:
+    """Runs every operation on the caller's thread."""
+
+    def __init__(self, path: Path, options: Mapping[str, Any]) -> None:
+        self._writer = McapChunkWriter(path, **options)
+
+    def submit(self, op: str, *args: Any) -> None:
+        _dispatch(self._writer, op, args)
+
+    def submit_chunk(self, layout: Mapping[str, Any], buffers: Any, n: int, loose: list,
+                     release: Release | None = None) -> None:
+        try:
+            self._writer.write_batch(assemble_batch(layout, buffers, n, loose))
+        finally:
+            if release is not None and buffers is not None:
+                release()
+
+    def check(self) -> None:
+        """Raise LogWriteError if writing failed (inline: it raised already)."""
+
+    def drain(self, timeout: float | None = None) -> bool:
+        """Wait until everything submitted is in the file (inline: it is)."""
+        return True
+
+    def close(self) -> None:
+        try:
+            self._writer.finish()
+        finally:
+            self._writer.close()
+
+    def abort(self) -> None:
+        self._writer.close()
+
+
+class _Queued:
+    """Operations run in order by a background thread; errors surface on the next submit/close."""
+
+    def __init__(self) -> None:
+        self._queue: queue.SimpleQueue = queue.SimpleQueue()
+        self._error: BaseException | None = None
+        self._closed = False
+        self._done = threading.Condition()
+        self._submitted = 0  # by the caller's thread
+        self._handled = 0    # by the worker, under _done
+        self._thread = threading.Thread(target=self._work, name="srarm-log-writer", daemon=True)
+
+    def _run(self, op: str, args: tuple, release: Release | None) -> Release | None:
+        """Run one operation; returns the release still to call (None: someone else will)."""
+        raise NotImplementedError
+
+    def _work(self) -> None:
+        while True:
+            item = self._queue.get()
+            if item is None:
+                return
+            op, args, release = item
+            try:
+                if self._error is None:
+                    release = self._run(op, args, release)
+            except BaseException as exc:  # reported on the caller's next submit/close
+                self._error = exc
+            finally:
+                if release is not None:
+                    release()
+                with self._done:
+                    self._handled += 1
+                    self._done.notify_all()
+
+    def _raise(self) -> None:
+        if self._error is not None:
+            raise LogWriteError(f"log writer failed: {self._error}") from self._error
+
+    def check(self) -> None:
+        """Raise LogWriteError if writing failed."""
+        self._raise()
+
+    def submit(self, op: str, *args: Any) -> None:
+        self._raise()
+        self._submitted += 1
+        self._queue.put((op, args, None))
+
+    def submit_chunk(self, layout: Mapping[str, Any], buffers: Any, n: int, loose: list,
+                     release: Release | None = None) -> None:
+        self._raise()
+        self._submitted += 1
+        self._queue.put(("chunk", (layout, buffers, n, loose), release if buffers is not None else None))
+
+    def _idle(self) -> bool:
+        return self._handled >= self._submitted
+
+    def drain(self, timeout: float | None = None) -> bool:
+        """Wait until everything submitted so far is in the file (False: not within timeout s)."""
+        deadline = None if timeout is None else time.monotonic() + timeout
+        with self._done:
+            while not self._idle():
+                left = None if deadline is None else deadline - time.monotonic()
+                if left is not None and left <= 0:
+                    return False
+                self._done.wait(0.5 if left is None else min(left, 0.5))
+        return True
+
+    def abort(self) -> None:
+        self.close()
+
+
+class _ThreadSink(_Queued):
+    """Assembles, encodes and writes on a background thread."""
+
+    def __init__(self, path: Path, options: Mapping[str, Any]) -> None:
+        super().__init__()
+        self._writer = McapChunkWriter(path, **options)
+        self._thread.start()
+
+    def _run(self, op: str, args: tuple, release: Release | None) -> Release | None:
+        _dispatch(self._writer, op, args)
+        return release
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        self._queue.put(None)
+        self._thread.join()
+        try:
+            self._raise()
+            self._writer.finish()
+        finally:
+            self._writer.close()
+
+
+def _bootstrap_code() -> str:
+    """The child's -c program: leave real-time scheduling before anything else (the imports
+    take ~0.1 s of CPU), then load logwriter from its file (not the package) and run it."""
+    return ("import os\n" + inspect.getsource(logwriter.leave_realtime) + "\nleave_realtime()\n"
+            "import importlib.util as u, sys\n"
+            "s = u.spec_from_file_location('_srarm_logwriter', sys.argv[1])\n"
+            "m = u.module_from_spec(s); s.loader.exec_module(m); m.child_main()\n")
+
+
+class _ProcessSink(_Queued):
+    """Encodes on a background thread until the child process (logwriter.child_main, started
+    here, before the run) is ready, then hands it the file and pipes it every operation."""
+
+    def __init__(self, path: Path, options: Mapping[str, Any]) -> None:
+        super().__init__()
+        self._writer: McapChunkWriter | None = McapChunkWriter(path, **options)
+        self._ready = threading.Event()
+        self._lock = threading.Lock()
+        self._unacked: collections.deque[Release] = collections.deque()
+        self._child_gone = False
+        self._closing = False
+        self._proc: subprocess.Popen | None = None
+        self._reader: threading.Thread | None = None
+        self._spawn()
+        self._thread.start()
+
+    @property
+    def handed_over(self) -> bool:
+        """Whether the child process writes the file now."""
+        return self._writer is None
+
+    def _spawn(self) -> None:
+        try:
+            self._proc = subprocess.Popen(
+                [sys.executable, "-P", "-c", _bootstrap_code(), str(Path(logwriter.__file__).resolve())],
+                stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        except (OSError, ValueError, TypeError):  # no interpreter to start, no source to give it
+            self._child_gone = True  # no child: the worker thread does it all
+            return
+        try:  # a pipe that holds a whole chunk survives this process: the child still reads it
+            import fcntl
+            fcntl.fcntl(self._proc.stdin.fileno(), getattr(fcntl, "F_SETPIPE_SZ", 1031), 1 << 20)
+        except (ImportError, OSError):
+            pass
+        self._reader = threading.Thread(target=self._read_child, name="srarm-log-acks", daemon=True)
+        self._reader.start()
+
+    def _read_child(self) -> None:
+        """"R" (ready), then one "W" per chunk written: release the oldest unacknowledged buffers."""
+        out = self._proc.stdout
+        try:
+            if out.read(1) == b"R":
+                self._ready.set()
+                while out.read(1) == b"W":
+                    with self._lock:
+                        release = self._unacked.popleft() if self._unacked else None
+                    if release is not None:
+                        release()
+                    with self._done:
+                        self._done.notify_all()
+        except (OSError, ValueError):
+            pass
+        finally:
+            with self._lock:
+                self._child_gone = True
+                pending = list(self._unacked)
+                self._unacked.clear()
+            for release in pending:  # those chunks are lost with the child: free the buffers
+                release()
+            if self._writer is None and not self._closing and self._error is None:
+                self._error = LogWriteError(f"the log writer process ended: {self._child_error()}")
+            with self._done:
+                self._done.notify_all()
+
+    def _idle(self) -> bool:
+        return self._handled >= self._submitted and not self._unacked
+
+    def _adopt(self) -> None:
+        state = self._writer.export_state()
+        self._writer = None
+        try:
+            write_frame(self._proc.stdin, ("adopt", (state,)))
+        except OSError:  # the child just went away: go on writing here
+            self._writer = McapChunkWriter.resume(state)
+
+    def _run(self, op: str, args: tuple, release: Release | None) -> Release | None:
+        if self._writer is not None and self._ready.is_set() and not self._child_gone:
+            self._adopt()
+        if self._writer is not None:
+            _dispatch(self._writer, op, args)
+            return release
+        entry = None
+        if op == "chunk":
+            args = _sliced(args)
+            if release is not None:
+                with self._lock:
+                    if not self._child_gone:  # released by the reader on the child's "W" (or its end)
+                        entry = release
+                        self._unacked.append(entry)
+        try:
+            write_frame(self._proc.stdin, (op, args))
+        except OSError:
+            self._error = LogWriteError(f"the log writer process ended: {self._child_error()}")
+            if entry is not None:
+                with self._lock:
+                    try:
+                        self._unacked.remove(entry)  # still ours to release (identity: the one callable)
+                    except ValueError:
+                        return None  # the reader released it already
+                return release
+        return None if entry is not None else release
+
+    def _raise(self) -> None:
+        if self._error is not None:
+            raise LogWriteError(f"log writer failed: {self._error}") from None
+
+    def _child_error(self) -> str:
+        if self._proc is None:
+            return "it never started"
+        try:
+            self._proc.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            return "it stopped answering"
+        lines = (self._proc.stderr.read() or b"").decode(errors="replace").strip().splitlines()
+        return lines[-1] if lines else f"exit status {self._proc.returncode}"
+
+    def _dismiss(self) -> None:
+        """The child never took the file: send it away."""
+        if self._proc is None:
+            return
+        self._proc.kill()
+        self._proc.wait()
+        if self._reader is not None:
+            self._reader.join(timeout=10)
+        for stream in (self._proc.stdin, self._proc.stdout, self._proc.stderr):
+            try:
+                stream.close()
+            except OSError:
+                pass
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        self._closing = True  # the child's end after "finish" is no error
+        self._queue.put(("finish", (), None))
+        self._queue.put(None)
+        self._thread.join()
+        if self._writer is not None:  # never handed over: the worker finished the file here
+            self._writer.close()
+            self._dismiss()
+            self._raise()
+            return
+        try:
+            self._proc.stdin.close()
+        except OSError:
+            pass
+        try:
+            status = self._proc.wait(timeout=120)
+        except subprocess.TimeoutExpired:
+            self._proc.kill()
+            raise LogWriteError("the log writer process did not finish the file within 120 s") from None
+        if self._reader is not None:
+            self._reader.join(timeout=10)
+        stderr = (self._proc.stderr.read() or b"").decode(errors="replace").strip()
+        for stream in (self._proc.stdout, self._proc.stderr):
+            stream.close()
+        if status != 0 or self._error is not None:
+            detail = stderr.splitlines()[-1] if stderr else (str(self._error) if self._error else f"exit {status}")
+            raise LogWriteError(f"log writer process failed: {detail}")
+
+
+def open_sink(path: str | Path, *, mode: str = "process", **options: Any) -> _InlineSink | _ThreadSink | _ProcessSink:
+    """A writer for path in one of MODES; options go to McapChunkWriter (compression, level, library)."""
+    path = Path(path)
+    if mode == "inline":
+        return _InlineSink(path, options)
+    if mode == "thread":
+        return _ThreadSink(path, options)
+    if mode == "process":
+        return _ProcessSink(path, options)
+    raise ValueError(f"log writer mode must be one of {', '.join(MODES)}, got {mode!r}")

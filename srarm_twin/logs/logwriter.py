@@ -1,0 +1,619 @@
+"""An MCAP file written a chunk at a time, each chunk's messages encoded in one batch.
+
+  writer = McapChunkWriter("run.mcap")
+  writer.add_schema(1, "srarm.Volts", "jsonschema", b"{...}")
+  writer.add_channel(1, "/srarm/command", 1, "json")
+  writer.write_batch({"log_times": t, "sequence": k, "blocks": [(1, b'{"volts":%-24.17g}', u)]})
+  writer.write_batch(assemble_batch(layout, buffers, n, loose))   # what a RunLogger chunk becomes
+  writer.finish()                # data end, summary, summary offsets, footer
+
+Why our own chunk encoder (and not mcap.writer.Writer, which this module uses for every
+record but the chunks): the library's writer takes one message at a time, each a Python call
+that builds its record field by field, and each payload must be formatted as JSON on its
+own; a tick logs ten messages with about 35 numbers. `python -m benchmarks.logs
+--writers` writes the same messages both ways (medians of interleaved repeats): the library
+path costs several times ours, more than the physics tick. So the loop only stores numbers
+(runlog.RunLogger) into preallocated per-field buffers and hands the full buffers over once
+per chunk (~1 s of ticks); everything after that happens away from the loop thread:
+`assemble_batch` stacks the columns, computes the Foxglove transforms (sin/cos of the half
+angle) and the scene message, and `encode_chunk` formats each channel from a fixed-width
+template: orjson writes each column's floats as their shortest round-trip text, left-justified
+in a 24-character field (JSON reads the number followed by blanks). Every message of a channel
+then has the same length, so the payloads, the message records, their index and the chunk
+are assembled with numpy rather than one by one. Reading is the library's (srarm_twin.logs.logindex).
+Where the encoding runs (right there, on a thread, or in a child process) is
+srarm_twin.logs.logsink's business; `child_main` is that child process, and `write_frame` /
+`read_frame` are how operations reach it (pickle protocol 5, the numpy buffers out of band).
+
+Crash behaviour: schemas, channels, metadata and attachments are written before the first
+chunk, and every chunk (with its message indexes) in one write as soon as it is encoded,
+then flushed to the OS; so a process killed with SIGKILL leaves a file whose complete
+chunks all read back (srarm_twin.logs.logindex recovers them; only summary and footer are
+missing).
+
+This module imports nothing from the project (numpy, orjson, zstandard, mcap.records only),
+so the child process can load it from its file without importing srarm_twin, mujoco and friends.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import pickle
+import re
+import signal
+import struct
+import sys
+import zlib
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any, BinaryIO
+
+import numpy as np
+import orjson
+from mcap.data_stream import RecordBuilder
+from mcap.records import (
+    Attachment,
+    AttachmentIndex,
+    Channel,
+    ChunkIndex,
+    DataEnd,
+    Footer,
+    Header,
+    Metadata,
+    MetadataIndex,
+    Schema,
+    Statistics,
+    SummaryOffset,
+)
+
+MAGIC = b"\x89MCAP0\r\n"
+OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK, OP_MESSAGE_INDEX = 0x03, 0x04, 0x05, 0x06, 0x07
+OP_CHUNK_INDEX, OP_ATTACHMENT_INDEX, OP_STATISTICS, OP_METADATA_INDEX = 0x08, 0x0A, 0x0B, 0x0D
+
+# A message record's fixed part: opcode, record length, channel id, sequence, log and publish time.
+_MESSAGE_HEAD = np.dtype([("op", "u1"), ("length", "<u8"), ("channel", "<u2"), ("sequence", "<u4"),
+                          ("log_time", "<u8"), ("publish_time", "<u8")])
+assert _MESSAGE_HEAD.itemsize == 31
+
+
+class LogWriteError(OSError):
+    """The log could not be written (disk full, the writer process died, a bad value)."""
+
+
+# --------------------------------------------------------------------------- batch encoding
+FLOAT = b"%-24.17g"  #: a float64 field of a template: 24 characters hold any shortest round-trip repr
+_FIELD = re.compile(rb"%%|%-(\d+)(?:\.\d+)?([dg])")
+
+
+def _parse_template(template: bytes) -> tuple[list[bytes], list[tuple[int, bool]]]:
+    """Literal segments (m + 1, with %% unescaped) and the m fields between them as
+    (width, is_integer) — %-Nd fields are integers, %-N.Mg fields floats."""
+    literals, fields, pos, current = [], [], 0, b""
+    for match in _FIELD.finditer(template):
+        current += template[pos:match.start()]
+        pos = match.end()
+        if match.group(0) == b"%%":
+            current += b"%"
+            continue
+        literals.append(current)
+        fields.append((int(match.group(1)), match.group(2) == b"d"))
+        current = b""
+    literals.append(current + template[pos:])
+    return literals, fields
+
+
+def _column_texts(column: np.ndarray, integer: bool) -> list[bytes]:
+    """Each number of a column as its shortest round-trip JSON text (orjson; NaN and ±inf
+    become null), or as an integer (truncated, as %d does)."""
+    values = column.astype(np.int64) if integer else np.ascontiguousarray(column, dtype=np.float64)
+    return orjson.dumps(values, option=orjson.OPT_SERIALIZE_NUMPY)[1:-1].split(b",")
+
+
+def format_block(template: bytes, values: np.ndarray) -> tuple[bytes, int] | list[bytes]:
+    """The n payloads of one channel: the template filled with each row of values (n, m).
+
+    Returns (data, L) when every payload has the same length L (data is the n payloads back
+    to back), else the list of payloads. Each field is padded with blanks to its width
+    (JSON reads the number followed by white space), so a template's payloads all have the
+    same length unless a number outgrows its field. Floats are the shortest text that reads
+    back as exactly the same float64; integer fields (%-Nd) are truncated as %d does;
+    non-finite numbers are null (JSON has no nan or inf).
+    """
+    n, m = values.shape
+    literals, fields = _parse_template(template)
+    if len(fields) != m:
+        raise ValueError(f"template has {len(fields)} fields, values have {m} columns")
+    text_template = literals[0].replace(b"%", b"%%")
+    for (width, _), literal in zip(fields, literals[1:]):
+        text_template += b"%%-%ds" % width + literal.replace(b"%", b"%%")
+    if m == 0:
+        return text_template.replace(b"%%", b"%") * n, len(literals[0])
+    columns = [_column_texts(values[:, j], integer) for j, (_, integer) in enumerate(fields)]
+    args = columns[0] if m == 1 else [x for row in zip(*columns) for x in row]
+    data = (text_template * n) % tuple(args)
+    size = sum(map(len, literals)) + sum(width for width, _ in fields)
+    if len(data) == n * size:
+        return data, size
+    return [text_template % tuple(args[k * m:(k + 1) * m]) for k in range(n)]
+
+
+def _table(values: Any, n: int) -> np.ndarray:
+    """values as an (n, m) float array (m = 0 for a template without placeholders)."""
+    arr = np.asarray(values, dtype=float)
+    return arr.reshape(n, -1) if arr.size else np.zeros((n, 0))
+
+
+def _message_record(channel: int, sequence: int, log_time: int, payload: bytes) -> bytes:
+    return struct.pack("<BQHIQQ", OP_MESSAGE, 22 + len(payload), channel, sequence & 0xFFFFFFFF,
+                       log_time, log_time) + payload
+
+
+def encode_chunk(batch: Mapping[str, Any]) -> tuple[bytes, dict[int, tuple[np.ndarray, np.ndarray]], int, int]:
+    """The uncompressed records of one chunk and where each channel's messages sit in it.
+
+    batch: {"log_times": (n,) int64 ns, "sequence": (n,) ticks,
+            "blocks": [(channel_id, template bytes, values (n, m) float64), ...] one message per
+                      tick each, laid out tick by tick in block order (template None: values
+                      is the list of the n payloads themselves),
+            "first": [(channel_id, log_time, payload), ...] messages before the ticks,
+            "last":  [(channel_id, log_time, payload), ...] messages after them}
+    Returns (records, {channel: (log_times, offsets)}, start_time, end_time).
+    """
+    times = np.asarray(batch.get("log_times", ()), dtype=np.int64)
+    seq = np.asarray(batch.get("sequence", np.zeros(len(times))), dtype=np.int64) & 0xFFFFFFFF
+    blocks = batch.get("blocks", ())
+    index: dict[int, list[tuple[np.ndarray, np.ndarray]]] = {}
+    parts: list[bytes] = []
+    offset = 0
+    all_times: list[int] = []
+
+    def loose(items: Sequence[tuple[int, int, bytes]]) -> None:
+        nonlocal offset
+        for channel, log_time, payload in items:
+            rec = _message_record(channel, 0, log_time, payload)
+            index.setdefault(channel, []).append((np.array([log_time]), np.array([offset])))
+            parts.append(rec)
+            offset += len(rec)
+            all_times.append(log_time)
+
+    loose(batch.get("first", ()))
+    n = len(times)
+    if n and blocks:
+        formatted = [list(vals) if tpl is None else format_block(tpl, _table(vals, n)) for _, tpl, vals in blocks]
+        if all(isinstance(f, tuple) for f in formatted):
+            columns, col = [], 0
+            rows = np.arange(n, dtype=np.int64)
+            starts = []
+            for (channel, _, _), (data, size) in zip(blocks, formatted):
+                head = np.empty(n, _MESSAGE_HEAD)
+                head["op"] = OP_MESSAGE
+                head["length"] = 22 + size
+                head["channel"] = channel
+                head["sequence"] = seq
+                head["log_time"] = times
+                head["publish_time"] = times
+                rec = np.empty((n, 31 + size), np.uint8)
+                rec[:, :31] = head.view(np.uint8).reshape(n, 31)
+                rec[:, 31:] = np.frombuffer(data, np.uint8).reshape(n, size)
+                columns.append(rec)
+                starts.append(col)
+                col += 31 + size
+            for (channel, _, _), start in zip(blocks, starts):
+                index.setdefault(channel, []).append((times, offset + start + rows * col))
+            body = np.concatenate(columns, axis=1).tobytes()
+            parts.append(body)
+            offset += len(body)
+        else:  # some payloads differ in length: assemble message by message
+            payloads = [f if isinstance(f, list) else [f[0][k * f[1]:(k + 1) * f[1]] for k in range(n)]
+                        for f in formatted]
+            for k in range(n):
+                for (channel, _, _), msgs in zip(blocks, payloads):
+                    rec = _message_record(channel, int(seq[k]), int(times[k]), msgs[k])
+                    index.setdefault(channel, []).append((times[k:k + 1], np.array([offset])))
+                    parts.append(rec)
+                    offset += len(rec)
+        all_times += [int(times.min()), int(times.max())]
+    loose(batch.get("last", ()))
+    merged = {}
+    for channel, pieces in index.items():
+        t = np.concatenate([p[0] for p in pieces]).astype(np.uint64)
+        o = np.concatenate([p[1] for p in pieces]).astype(np.uint64)
+        order = np.lexsort((o, t))
+        merged[channel] = (t[order], o[order])
+    start, end = (min(all_times), max(all_times)) if all_times else (0, 0)
+    return b"".join(parts), merged, start, end
+
+
+# --------------------------------------------------------------------------- a logger's chunk
+def _stamp_json(t_ns: int) -> bytes:
+    """A Foxglove time {"sec", "nsec"} as json.dumps writes it."""
+    sec, nsec = divmod(int(t_ns), 1_000_000_000)
+    return b'{"sec": %d, "nsec": %d}' % (sec, nsec)
+
+
+def _payload(value: bytes | Mapping[str, Any]) -> bytes:
+    return value if isinstance(value, (bytes, bytearray)) else json.dumps(value, default=str).encode()
+
+
+def assemble_batch(layout: Mapping[str, Any], buffers: Mapping[str, Any] | None, n: int,
+                   loose: Sequence[tuple[int, int, bytes | Mapping[str, Any]]] = ()) -> dict[str, Any]:
+    """The encode_chunk batch of n logged ticks: the work a RunLogger keeps off its loop thread.
+
+    layout (built once by the logger, picklable):
+      {"period_ns": int,
+       "blocks": [(channel, template, (buffer names...)), ...]   one channel each: the named
+                 buffers' first n rows, flattened and side by side, fill the template's fields;
+                 template None: the one named buffer is a list of dicts, JSON-encoded one by one,
+       "transforms": [(channel, template, buffer, offset, volts_per_rad), ...]  a FrameTransform
+                 per tick about +y by q = (buffer - offset) / volts_per_rad (both None: q = buffer),
+       "scene": (channel, [literal pieces]) or None   sent at the chunk's first tick; its time
+                 stamps go between the pieces}
+    buffers: name -> array (capacity, ...) ("tick": int64 ticks), or None when n == 0.
+    loose: (channel, log_time, payload) messages after the ticks; a payload that is not bytes
+    (a dict) is JSON-encoded here.
+    """
+    batch: dict[str, Any] = {"blocks": [], "first": [], "last": [(c, t, _payload(p)) for c, t, p in loose]}
+    if not n:
+        return batch
+    ticks = np.asarray(buffers["tick"][:n], dtype=np.int64)
+    times = ticks * int(layout["period_ns"])
+    batch["log_times"], batch["sequence"] = times, ticks
+    blocks = batch["blocks"]
+    for channel, template, names in layout["blocks"]:
+        if template is None:
+            blocks.append((channel, None, [_payload(d) for d in buffers[names[0]][:n]]))
+        elif len(names) == 1:
+            blocks.append((channel, template, np.asarray(buffers[names[0]][:n]).reshape(n, -1)))
+        else:
+            blocks.append((channel, template, np.column_stack([np.asarray(buffers[k][:n]).reshape(n, -1)
+                                                               for k in names])))
+    if layout.get("transforms"):
+        sec, nsec = np.divmod(times, 1_000_000_000)
+        for channel, template, name, offset, scale in layout["transforms"]:
+            q = np.asarray(buffers[name][:n])
+            if scale is not None:
+                q = (q - offset) / scale
+            blocks.append((channel, template, np.column_stack([sec, nsec, np.sin(q / 2), np.cos(q / 2)])))
+    if layout.get("scene"):
+        channel, pieces = layout["scene"]
+        t0 = int(times[0])
+        batch["first"].append((channel, t0, _stamp_json(t0).join(pieces)))
+    return batch
+
+
+# --------------------------------------------------------------------------- the file
+def _codec(compression: str, level: int):
+    if compression == "zstd":
+        import zstandard
+        return zstandard.ZstdCompressor(level=level).compress
+    if compression == "lz4":
+        import lz4.frame
+        return lz4.frame.compress
+    if compression == "":
+        return bytes
+    raise ValueError(f"compression must be 'zstd', 'lz4' or '', got {compression!r}")
+
+
+class McapChunkWriter:
+    """Writes one MCAP file: header, schemas, channels, metadata, attachments, chunks, summary.
+
+    Schema and channel ids are chosen by the caller (so a caller in another process knows them).
+    compression: "zstd" (default), "lz4" or "" (none); level: the zstd level (1: on twin logs both
+    the fastest and the smallest of levels 1-12 measured).
+    """
+
+    def __init__(self, path: str | Path, *, compression: str = "zstd", level: int = 1,
+                 library: str = "srarm-twin") -> None:
+        self.path = Path(path)
+        self._compression, self._level = compression, level
+        self._compress = _codec(compression, level)
+        self._file: BinaryIO = open(self.path, "wb")
+        self._crc = 0
+        self._offset = 0
+        self._schemas: dict[int, Schema] = {}
+        self._channels: dict[int, Channel] = {}
+        self._chunk_indexes: list[ChunkIndex] = []
+        self._attachment_indexes: list[AttachmentIndex] = []
+        self._metadata_indexes: list[MetadataIndex] = []
+        self._counts: dict[int, int] = {}
+        self._times: list[int] = []
+        self._attachments = 0
+        self._finished = False
+        self._write(MAGIC)
+        self._record(Header(profile="", library=library))
+
+    # -- handing the file to another process
+    _STATE = ("path", "_compression", "_level", "_crc", "_offset", "_schemas", "_channels", "_chunk_indexes",
+              "_attachment_indexes", "_metadata_indexes", "_counts", "_times", "_attachments", "_finished")
+
+    def export_state(self) -> dict[str, Any]:
+        """Everything needed to go on writing this file elsewhere (picklable); closes it here."""
+        self._file.flush()
+        state = {name: getattr(self, name) for name in self._STATE}
+        self._file.close()
+        return state
+
+    @classmethod
+    def resume(cls, state: Mapping[str, Any]) -> McapChunkWriter:
+        """Go on writing a file another McapChunkWriter exported with `export_state`."""
+        self = cls.__new__(cls)
+        for name in cls._STATE:
+            setattr(self, name, state[name])
+        self._compress = _codec(self._compression, self._level)
+        self._file = open(self.path, "r+b")
+        self._file.seek(self._offset)
+        self._file.truncate()
+        return self
+
+    # -- low level
+    def _write(self, data: bytes) -> None:
+        self._file.write(data)
+        self._crc = zlib.crc32(data, self._crc)
+        self._offset += len(data)
+
+    def _record(self, record: Any) -> int:
+        builder = RecordBuilder()
+        record.write(builder)
+        data = builder.end()
+        start = self._offset
+        self._write(data)
+        return start
+
+    # -- what the caller registers
+    def add_schema(self, schema_id: int, name: str, encoding: str, data: bytes) -> None:
+        schema = Schema(id=schema_id, name=name, encoding=encoding, data=data)
+        self._schemas[schema_id] = schema
+        self._record(schema)
+
+    def add_channel(self, channel_id: int, topic: str, schema_id: int, message_encoding: str = "json",
+                    metadata: Mapping[str, str] | None = None) -> None:
+        channel = Channel(id=channel_id, topic=topic, message_encoding=message_encoding,
+                          schema_id=schema_id, metadata=dict(metadata or {}))
+        self._channels[channel_id] = channel
+        self._counts.setdefault(channel_id, 0)
+        self._record(channel)
+
+    def add_metadata(self, name: str, data: Mapping[str, str]) -> None:
+        start = self._record(Metadata(name=name, metadata={str(k): str(v) for k, v in data.items()}))
+        self._metadata_indexes.append(MetadataIndex(offset=start, length=self._offset - start, name=name))
+
+    def add_attachment(self, name: str, media_type: str, data: bytes, log_time: int = 0,
+                       create_time: int = 0) -> None:
+        start = self._record(Attachment(create_time=create_time, log_time=log_time, name=name,
+                                        media_type=media_type, data=data))
+        self._attachment_indexes.append(AttachmentIndex(
+            offset=start, length=self._offset - start, log_time=log_time, create_time=create_time,
+            data_size=len(data), name=name, media_type=media_type))
+        self._attachments += 1
+
+    def write_batch(self, batch: Mapping[str, Any]) -> None:
+        """Encode one batch (see `encode_chunk`) as a chunk and its message indexes, and flush."""
+        records, index, start, end = encode_chunk(batch)
+        if not records:
+            return
+        for channel, (t, _) in index.items():
+            if channel not in self._channels:
+                raise LogWriteError(f"message on channel {channel}, which was never registered")
+            self._counts[channel] += len(t)
+        self._times += [start, end]
+        compressed = self._compress(records)
+        comp = self._compression.encode()
+        head = struct.pack("<QQQI", start, end, len(records), zlib.crc32(records))
+        body = head + struct.pack("<I", len(comp)) + comp + struct.pack("<Q", len(compressed))
+        chunk = struct.pack("<BQ", OP_CHUNK, len(body) + len(compressed)) + body
+        chunk_start = self._offset
+        pieces = [chunk, compressed]
+        at = chunk_start + len(chunk) + len(compressed)
+        index_offsets = {}
+        for channel in sorted(index):
+            t, o = index[channel]
+            pairs = np.empty((len(t), 2), "<u8")
+            pairs[:, 0], pairs[:, 1] = t, o
+            raw = pairs.tobytes()
+            rec = struct.pack("<BQHI", OP_MESSAGE_INDEX, 6 + len(raw), channel, len(raw)) + raw
+            index_offsets[channel] = at
+            at += len(rec)
+            pieces.append(rec)
+        self._write(b"".join(pieces))  # one write: the chunk and its indexes land together
+        self._file.flush()
+        self._chunk_indexes.append(ChunkIndex(
+            message_start_time=start, message_end_time=end, chunk_start_offset=chunk_start,
+            chunk_length=len(chunk) + len(compressed), message_index_offsets=index_offsets,
+            message_index_length=at - (chunk_start + len(chunk) + len(compressed)),
+            compression=self._compression, compressed_size=len(compressed), uncompressed_size=len(records)))
+
+    def finish(self) -> None:
+        """Data end, the summary (schemas, channels, statistics, indexes), its offsets, the footer."""
+        if self._finished:
+            return
+        self._finished = True
+        self._record(DataEnd(data_section_crc=self._crc))
+        summary_start = self._offset
+        builder = RecordBuilder()
+        offsets: list[SummaryOffset] = []
+
+        def group(opcode: int, records: Sequence[Any]) -> None:
+            if not records:
+                return
+            begin = builder.count
+            for rec in records:
+                rec.write(builder)
+            offsets.append(SummaryOffset(group_opcode=opcode, group_start=summary_start + begin,
+                                         group_length=builder.count - begin))
+
+        group(OP_SCHEMA, list(self._schemas.values()))
+        group(OP_CHANNEL, list(self._channels.values()))
+        group(OP_STATISTICS, [Statistics(
+            message_count=sum(self._counts.values()), schema_count=len(self._schemas),
+            channel_count=len(self._channels), attachment_count=self._attachments,
+            metadata_count=len(self._metadata_indexes), chunk_count=len(self._chunk_indexes),
+            message_start_time=min(self._times) if self._times else 0,
+            message_end_time=max(self._times) if self._times else 0,
+            channel_message_counts=dict(self._counts))])
+        group(OP_CHUNK_INDEX, self._chunk_indexes)
+        group(OP_ATTACHMENT_INDEX, self._attachment_indexes)
+        group(OP_METADATA_INDEX, self._metadata_indexes)
+        offset_start = summary_start + builder.count
+        for off in offsets:
+            off.write(builder)
+        summary = builder.end()
+        crc = zlib.crc32(struct.pack("<BQQQ", 0x02, 20, summary_start, offset_start), zlib.crc32(summary))
+        self._file.write(summary)
+        footer = RecordBuilder()
+        Footer(summary_start=summary_start, summary_offset_start=offset_start, summary_crc=crc).write(footer)
+        self._file.write(footer.end() + MAGIC)
+        self._file.flush()
+
+    def close(self) -> None:
+        if not self._file.closed:
+            self._file.close()
+
+
+# --------------------------------------------------------------------------- the writer process
+def _dispatch(writer: McapChunkWriter, op: str, args: Sequence[Any]) -> None:
+    if op == "schema":
+        writer.add_schema(*args)
+    elif op == "channel":
+        writer.add_channel(*args)
+    elif op == "metadata":
+        writer.add_metadata(*args)
+    elif op == "attachment":
+        writer.add_attachment(*args)
+    elif op == "batch":
+        writer.write_batch(*args)
+    elif op == "chunk":
+        writer.write_batch(assemble_batch(*args))
+    elif op == "finish":
+        writer.finish()
+    else:
+        raise ValueError(f"unknown log writer operation {op!r}")
+
+
+def leave_realtime() -> None:
+    """Drop what a hardware run's tuning may have handed down to this process: SCHED_FIFO (back
+    to SCHED_OTHER), a pin to the loop's CPU (all CPUs again), and nice +5, so the writer never
+    competes with the control loop. Each step is skipped where the OS or permissions refuse it;
+    the nice step is done once per process (the child's bootstrap and child_main both call this)."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    except (AttributeError, OSError):
+        pass
+    try:
+        os.sched_setaffinity(0, range(os.cpu_count() or 1))
+    except (AttributeError, OSError, ValueError):
+        pass
+    if os.environ.get("_SRARM_LOGWRITER_NICED") != "1":
+        os.environ["_SRARM_LOGWRITER_NICED"] = "1"
+        try:
+            os.nice(5)
+        except (AttributeError, OSError):
+            pass
+
+
+def write_frame(stream: BinaryIO, item: Any) -> None:
+    """One operation to the writer process: pickle protocol 5 with numpy buffers out of band
+    (written straight from the arrays, no copy into the pickle). Frame: <QI> pickle size and
+    buffer count, <Q> per buffer size, the pickle, the buffers."""
+    buffers: list[pickle.PickleBuffer] = []
+    data = pickle.dumps(item, protocol=5, buffer_callback=buffers.append)
+    raws = [b.raw() for b in buffers]
+    stream.write(struct.pack("<QI", len(data), len(raws)) + b"".join(struct.pack("<Q", r.nbytes) for r in raws))
+    stream.write(data)
+    for raw in raws:
+        stream.write(raw)
+    stream.flush()
+
+
+def _read_exact(stream: BinaryIO, size: int) -> bytearray | None:
+    buf = bytearray(size)
+    view, got = memoryview(buf), 0
+    while got < size:
+        k = stream.readinto(view[got:])
+        if not k:
+            return None
+        got += k
+    return buf
+
+
+def read_frame(stream: BinaryIO) -> Any:
+    """The operation write_frame wrote; None at end of file (or a frame cut short)."""
+    head = _read_exact(stream, 12)
+    if head is None:
+        return None
+    size, count = struct.unpack("<QI", head)
+    sizes = _read_exact(stream, 8 * count) if count else bytearray()
+    if sizes is None:
+        return None
+    data = _read_exact(stream, size)
+    if data is None:
+        return None
+    buffers = []
+    for (length,) in struct.iter_unpack("<Q", sizes):
+        raw = _read_exact(stream, length)
+        if raw is None:
+            return None
+        buffers.append(raw)
+    return pickle.loads(data, buffers=buffers)
+
+
+def child_main() -> None:
+    """The writer process: leaves any real-time scheduling it inherited (`leave_realtime`), says
+    "R" on stdout, then runs the operations of `write_frame` from stdin ("adopt" the open file
+    first) until "finish", or until EOF: then the run's process is gone, and the file is
+    finished here. After each chunk ("batch" or "chunk") is in the file it says "W" on stdout,
+    so the run's process knows which buffers it may reuse."""
+    leave_realtime()
+    # what a terminal sends the whole group (Ctrl-C, Ctrl-\, a hangup) and SIGTERM: the run's
+    # process decides when the log ends
+    for name in ("SIGINT", "SIGQUIT", "SIGHUP", "SIGTERM"):
+        if hasattr(signal, name):
+            signal.signal(getattr(signal, name), signal.SIG_IGN)
+    stdin, stdout = sys.stdin.buffer, sys.stdout.buffer
+    writer: McapChunkWriter | None = None
+    finished = False
+    acks = True
+
+    def say(what: bytes) -> None:
+        nonlocal acks
+        if acks:
+            try:
+                stdout.write(what)
+                stdout.flush()
+            except OSError:  # the run's process is gone: go on writing the file
+                acks = False
+
+    say(b"R")  # imports done: ready to take the file over
+    try:
+        while True:
+            item = read_frame(stdin)
+            if item is None:
+                break
+            op, args = item
+            if op == "adopt":
+                writer = McapChunkWriter.resume(args[0])
+                continue
+            if writer is None:
+                raise LogWriteError(f"log writer got {op!r} before the file was handed over")
+            _dispatch(writer, op, args)
+            if op in ("batch", "chunk"):
+                say(b"W")
+            if op == "finish":
+                finished = True
+                break
+        if writer is not None and not finished:  # the run's process went away: close the file properly
+            writer.add_metadata("srarm.writer", {
+                "note": "the run's process ended without closing the log; the writer process wrote the "
+                        "summary itself, so the ticks that process had not yet handed over are missing"})
+            writer.finish()
+    except BaseException as exc:
+        print(f"{type(exc).__name__}: {exc}", file=sys.stderr)
+        if writer is not None:
+            try:
+                writer.finish()
+            except BaseException:
+                pass
+        os._exit(1)
+    finally:
+        if writer is not None:
+            writer.close()

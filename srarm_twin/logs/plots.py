@@ -1,0 +1,170 @@
+"""The thesis's figures of a run, as PNG files: tracking, error, control input, weights.
+
+  paths = plot_run("runs/sq/run.mcap", out_dir, title="square on thesis-square")   # or a loaded Run
+
+Each figure is also drawn into one stacked `overview.png`. Volts on every axis (the
+thesis's convention; 10 V = π rad), time in seconds. A log is read a chunk at a time; a run
+longer than MAX_POINTS ticks is drawn as bins of whole ticks, a band from each bin's minimum
+to its maximum (so a one-tick spike still shows), keeping memory bounded by a chunk and the
+bins (a band is also far cheaper for the renderer than a zigzag line through the same points).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from srarm_twin.logs.reader import Run, count_messages, read_parts  # noqa: E402
+from srarm_twin.logs.summary import SERIES_TOPICS, tick_series  # noqa: E402
+
+MAX_POINTS = 4000  #: samples drawn per series at most (then min/max per bin of ticks)
+
+
+class _Envelope:
+    """Series fed in consecutive parts, kept as bins of `width` samples: each bin's first time
+    and, per series, its minimum and maximum as a (low, high) pair (width 1: the samples)."""
+
+    def __init__(self, width: int) -> None:
+        self.width = width
+        self.carry: dict[str, np.ndarray] = {}
+        self.bins: dict[str, list[Any]] = {}
+
+    def add(self, series: dict[str, np.ndarray], final: bool = False) -> None:
+        # each series binned on its own: a part may lack one (a last chunk without /srarm/controller)
+        joined = dict(self.carry)
+        for k, v in series.items():
+            joined[k] = np.concatenate([self.carry[k], v]) if k in self.carry else v
+        self.carry = {}
+        for key, v in joined.items():
+            whole = len(v) if final else len(v) - len(v) % self.width
+            self.carry[key] = v[whole:]
+            if not whole:
+                continue
+            starts = np.arange(0, whole, self.width)
+            v = v[:whole]
+            if self.width == 1:
+                binned = v
+            elif key == "t":
+                binned = v[starts]
+            else:
+                binned = (np.minimum.reduceat(v, starts, axis=0), np.maximum.reduceat(v, starts, axis=0))
+            self.bins.setdefault(key, []).append(binned)
+
+    def result(self) -> dict[str, Any]:
+        self.add({k: v[:0] for k, v in self.carry.items()}, final=True)
+        out: dict[str, Any] = {}
+        for key, pieces in self.bins.items():
+            if pieces and isinstance(pieces[0], tuple):
+                out[key] = tuple(np.concatenate(side) for side in zip(*pieces))
+            else:
+                out[key] = np.concatenate(pieces)
+        return out
+
+
+class PlotSeries:
+    """What the figures draw, fed a run of n ticks in consecutive parts (`add`: a Run of a
+    chunk, or of the whole run); memory bounded by MAX_POINTS bins and a part."""
+
+    def __init__(self, n: int) -> None:
+        self._envelope = _Envelope(max(1, -(-n // MAX_POINTS)))
+
+    def add(self, part: Run) -> None:
+        self._envelope.add(tick_series(part))
+
+    def result(self) -> dict[str, Any]:
+        """"t" (m,) s and per series its values, or (low, high) per bin once binned."""
+        return self._envelope.result()
+
+
+def _series(source: Run | str | Path) -> dict[str, Any]:
+    """The plotted series of a run (a Run, or a log read a chunk at a time), binned as needed."""
+    if isinstance(source, Run):
+        n, parts = len(source["/srarm/measurement"]["volts"]), [source]
+    else:
+        n = count_messages(source, ["/srarm/measurement"])["/srarm/measurement"]
+        parts = read_parts(source, SERIES_TOPICS, if_present=True)
+    series = PlotSeries(n)
+    for part in parts:
+        series.add(part)
+    return series.result()
+
+
+def _draw(ax, t: np.ndarray, v: Any, **style: Any) -> None:
+    """A series as a line, or, binned ((low, high) per bin), as the band between the two."""
+    if not isinstance(v, tuple):
+        ax.plot(t, v, **style)
+        return
+    low, high = v
+    color, label = style.get("color"), style.get("label")
+    for j in range(1 if low.ndim == 1 else low.shape[1]):
+        lo, hi = (low, high) if low.ndim == 1 else (low[:, j], high[:, j])
+        ax.fill_between(t, lo, hi, step="post", lw=0.5 * style.get("lw", 1.0), color=color or f"C{j}",
+                        label=label if j == 0 else None)  # the edge: a narrow band still shows as a line
+
+
+def _tracking(ax, s):
+    _draw(ax, s["t"], s["r"], color="0.35", lw=1.2, ls="--", label="reference r")
+    _draw(ax, s["t"], s["y"], color="tab:blue", lw=1.0, label="output y")
+    ax.set_ylabel("position (V)")
+    ax.legend(loc="upper right", fontsize=8)
+
+
+def _error(ax, s):
+    _draw(ax, s["t"], s["e"], color="tab:red", lw=0.8)
+    ax.axhline(0.0, color="0.6", lw=0.5)
+    ax.set_ylabel("error r − y (V)")
+
+
+def _command(ax, s):
+    _draw(ax, s["t"], s["u"], color="tab:green", lw=0.8)
+    ax.set_ylabel("control input u (V)")
+
+
+def _weights(ax, s):
+    _draw(ax, s["t"], s["w"], lw=0.8)
+    ax.set_ylabel("weights θ")
+
+
+PANELS = {"tracking": _tracking, "error": _error, "command": _command, "weights": _weights}
+
+
+def plot_run(run: Run | str | Path, out_dir: str | Path, *, title: str = "") -> list[Path]:
+    """Write tracking.png, error.png, command.png, weights.png (AFIR) and overview.png of a run
+    (a loaded Run, or the path of its log)."""
+    return write_plots(_series(run), out_dir, title=title)
+
+
+def write_plots(s: dict[str, Any], out_dir: str | Path, *, title: str = "") -> list[Path]:
+    """The figures of PlotSeries.result() (see plot_run)."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    names = [n for n in PANELS if n != "weights" or "w" in s]
+    paths = []
+    for name in names:
+        fig, ax = plt.subplots(figsize=(8, 3.2), dpi=110)
+        PANELS[name](ax, s)
+        ax.set_xlabel("time (s)")
+        ax.set_title(f"{title} — {name}" if title else name, fontsize=10)
+        ax.grid(alpha=0.3)
+        fig.tight_layout()
+        paths.append(out_dir / f"{name}.png")
+        fig.savefig(paths[-1])
+        plt.close(fig)
+    fig, axes = plt.subplots(len(names), 1, figsize=(9, 2.3 * len(names)), dpi=110, sharex=True)
+    for ax, name in zip(np.atleast_1d(axes), names):
+        PANELS[name](ax, s)
+        ax.grid(alpha=0.3)
+    np.atleast_1d(axes)[-1].set_xlabel("time (s)")
+    if title:
+        fig.suptitle(title, fontsize=11)
+    fig.tight_layout()
+    paths.append(out_dir / "overview.png")
+    fig.savefig(paths[-1])
+    plt.close(fig)
+    return paths

@@ -1,0 +1,552 @@
+"""Load a run's MCAP log into numpy arrays by topic — complete, or cut short by a crash.
+
+  run = load_run("runs/demo/run.mcap")
+  t, y = run.time("/srarm/measurement"), run["/srarm/measurement"]["volts"]
+  theta = run["/srarm/controller"]["weights"]        # (n, N)
+  run["/srarm/transform"]["rotation.y"]               # nested fields by dotted path
+  run.metadata["srarm"]["params"]                     # the parameter set, TOML text
+  run.recovery                                        # None, or what a truncated file lost
+
+  for part in read_parts("run.mcap", ["/srarm/measurement"]):   # one Run per chunk: memory
+      part["/srarm/measurement"]["volts"]                         # bounded by a chunk, not the run
+
+The same reader loads twin runs and hardware runs (hardware runs have no /srarm/twin), and
+any MCAP file with JSON messages. The file is indexed with the `mcap` library
+(srarm_twin.logs.logindex): through its summary, or — for a file whose writer was killed (no
+summary, no footer, maybe half a chunk at the end) — by walking it from the start, which
+still yields every complete chunk; `Run.recovery` then says where the data stop and how
+much is missing, and a `TruncatedLogWarning` is issued. A chunk that is damaged (bytes
+that do not decompress, a CRC that does not match) costs that chunk only: every other chunk
+is read, `Run.lost` names it (number, time range, messages) and a `LostChunkWarning` is
+issued. Only the topics asked for are decoded. A file that is not MCAP, or undecodable JSON
+in a chunk that reads, raises one `LogError`.
+"""
+
+from __future__ import annotations
+
+import json
+import warnings
+from collections.abc import Callable, Iterable, Iterator, MutableMapping, Sequence
+from dataclasses import dataclass, field
+from operator import itemgetter
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import orjson
+
+from srarm_twin.logs.logindex import ChunkLost, LogError, LogIndex, LostChunk
+from srarm_twin.core.userinput import did_you_mean
+
+__all__ = ["LogError", "LostChunk", "LostChunkWarning", "Recovery", "Run", "TruncatedLogWarning", "describe",
+           "load_run", "read_parts"]
+
+
+class TruncatedLogWarning(UserWarning):
+    """A log was cut short (its writer never finished); what could be read was recovered."""
+
+
+class LostChunkWarning(UserWarning):
+    """A chunk of a log could not be read (damaged); every other chunk was."""
+
+
+@dataclass(frozen=True)
+class Recovery:
+    """What a log that did not end properly lost.
+
+    truncated: the file has no footer (the writer never finished it). discarded_bytes:
+    bytes after the last complete record (a chunk cut in half). chunks: complete chunks
+    read. last_time: log time of the last message read, s. planned_duration: what the run
+    meant to cover (metadata ticks × period), s, or None. chunk_duration: ticks per chunk
+    × period, s (the most a crash loses of what had run). stopped: whether the run logged
+    its stop (0 V). note: one line for people. lost: damaged chunks that were skipped.
+    """
+
+    truncated: bool
+    discarded_bytes: int
+    chunks: int
+    last_time: float | None
+    planned_duration: float | None
+    chunk_duration: float | None
+    stopped: bool
+    note: str
+    lost: tuple[LostChunk, ...] = ()
+
+
+class Topics(MutableMapping):
+    """topic -> {field: array}, each topic's JSON decoded the first time it is asked for."""
+
+    def __init__(self, path: Path) -> None:
+        self._path = path
+        self._raw: dict[str, Callable[[], list[bytes]]] = {}
+        self._decoded: dict[str, dict[str, np.ndarray]] = {}
+        self._schema: dict[str, tuple[str, bytes] | None] = {}
+
+    def add_raw(self, topic: str, payloads: Callable[[], list[bytes]],
+                schema: tuple[str, bytes] | None = None) -> None:
+        """A topic's payloads (a function that cuts them out, in log-time order), decoded when asked
+        for, and its schema (for integer and empty fields)."""
+        self._raw[topic] = payloads
+        self._schema[topic] = schema
+        self._decoded.pop(topic, None)
+
+    def __getitem__(self, topic: str) -> dict[str, np.ndarray]:
+        if topic not in self._decoded:
+            if topic not in self._raw:
+                raise KeyError(topic)
+            payloads = self._raw[topic]()
+            del self._raw[topic]
+            integers, leaves = _schema_fields(self._schema.get(topic))
+            columns = _columns(_decode(self._path, topic, payloads)) if payloads else \
+                {name: np.empty(0, dtype=np.int64 if name in integers else float) for name in leaves}
+            for name in integers:
+                values = columns.get(name)
+                if values is not None and values.dtype == float and np.all(np.mod(values, 1) == 0):
+                    columns[name] = values.astype(np.int64)
+            self._decoded[topic] = columns
+        return self._decoded[topic]
+
+    def __setitem__(self, topic: str, value: dict[str, np.ndarray]) -> None:
+        self._raw.pop(topic, None)
+        self._decoded[topic] = value
+
+    def __delitem__(self, topic: str) -> None:
+        if topic not in self:
+            raise KeyError(topic)
+        self._raw.pop(topic, None)
+        self._decoded.pop(topic, None)
+
+    def __contains__(self, topic: object) -> bool:
+        return topic in self._decoded or topic in self._raw
+
+    def __iter__(self) -> Iterator[str]:
+        return iter([*self._decoded, *(t for t in self._raw if t not in self._decoded)])
+
+    def __len__(self) -> int:
+        return len(set(self._decoded) | set(self._raw))
+
+    def __repr__(self) -> str:
+        return f"Topics({sorted(self)})"
+
+
+@dataclass
+class Run:
+    """A loaded run: per topic, log times (s) and fields as arrays.
+
+    topics[topic][field]: (n,) numbers, (n, k) for fixed-length lists, object arrays for
+    strings and irregular values; nested objects flattened to dotted names ("rotation.y").
+    times[topic]: (n,) log times, s; log_times_ns[topic]: the same in integer ns.
+    schemas[topic]: the channel's schema name. metadata[name]: metadata records.
+    attachments[name]: bytes. recovery: None for a complete log that recorded its stop and
+    lost no chunk. lost: the chunks that could not be read (damaged), in file order.
+    """
+
+    path: Path
+    topics: MutableMapping[str, dict[str, np.ndarray]] = field(default_factory=dict)
+    times: dict[str, np.ndarray] = field(default_factory=dict)
+    metadata: dict[str, dict[str, str]] = field(default_factory=dict)
+    attachments: dict[str, bytes] = field(default_factory=dict)
+    log_times_ns: dict[str, np.ndarray] = field(default_factory=dict)
+    schemas: dict[str, str] = field(default_factory=dict)
+    skipped: dict[str, str] = field(default_factory=dict)
+    recovery: Recovery | None = None
+    library: str = ""
+    lost: list[LostChunk] = field(default_factory=list)
+
+    def __getitem__(self, topic: str) -> dict[str, np.ndarray]:
+        if topic not in self.topics:
+            raise LogError(_unknown(self.path, "topic", topic, list(self.topics)))
+        return self.topics[topic]
+
+    def __contains__(self, topic: object) -> bool:
+        return topic in self.topics
+
+    def time(self, topic: str) -> np.ndarray:
+        """Log times of topic's messages, s."""
+        self[topic]
+        return self.times[topic]
+
+    def field(self, topic: str, name: str) -> np.ndarray:
+        """One field of a topic (dotted names for nested fields)."""
+        fields = self[topic]
+        if name not in fields:
+            raise LogError(_unknown(self.path, f"field of {topic!r}", name, list(fields)))
+        return fields[name]
+
+    def count(self, topic: str) -> int:
+        """Messages on topic."""
+        return len(self.time(topic))
+
+    @property
+    def complete(self) -> bool:
+        """The file was finished properly, every chunk read and the run logged its stop."""
+        return self.recovery is None
+
+    @property
+    def duration(self) -> float:
+        """Last minus first log time over all topics, s (0 for an empty log)."""
+        ends = [(t[0], t[-1]) for t in self.times.values() if len(t)]
+        return float(max(e for _, e in ends) - min(s for s, _ in ends)) if ends else 0.0
+
+    @property
+    def period(self) -> float | None:
+        """The tick period, s, from the metadata (None if the log does not say)."""
+        log = self.metadata.get("srarm.log", {})
+        if "period_ns" in log:
+            return int(log["period_ns"]) / 1e9
+        meta = self.metadata.get("srarm", {})
+        return float(meta["period"]) if "period" in meta else None
+
+    def params(self) -> Any:
+        """The run's TwinParams, from the metadata (LogError if the log has none)."""
+        meta = self.metadata.get("srarm", {})
+        if "params" not in meta:
+            raise LogError(f"{self.path}: the log has no parameter set (metadata 'srarm' lacks 'params')")
+        from srarm_twin.core.params import TwinParams
+        return TwinParams.from_toml(meta["params"], origin=f"{self.path} metadata")
+
+    def stop_event(self) -> dict[str, Any] | None:
+        """The run's stop event ({"tick", "kind", "reason", "detail"}) or None."""
+        ev = self.topics.get("/srarm/event")
+        if not ev or "kind" not in ev:
+            return None
+        kinds = ev["kind"]
+        hits = np.flatnonzero(kinds == "stop")
+        if not len(hits):
+            return None
+        i = int(hits[-1])
+        out = {k: (v[i].item() if hasattr(v[i], "item") else v[i]) for k, v in ev.items()}
+        if isinstance(out.get("tick"), float) and out["tick"].is_integer():
+            out["tick"] = int(out["tick"])
+        return out
+
+
+def _unknown(path: Path, what: str, name: str, known: Sequence[str]) -> str:
+    hint = did_you_mean(name, known)
+    return f"{path}: no {what} {name!r}{hint} ({what}s: {', '.join(sorted(known)) or 'none'})"
+
+
+def load_run(path: str | Path, *, topics: Iterable[str] | None = None, if_present: bool = False) -> Run:
+    """Read an MCAP run log into arrays (only `topics` if given; LogError names unknown ones,
+    unless if_present: then the topics the log has of those).
+
+    Every chunk holding a wanted topic is read once here (its times; a damaged one is lost,
+    with a LostChunkWarning); a topic's payloads are cut out and decoded when it is first
+    asked for. topics=() reads the metadata and attachments only."""
+    path = Path(path)
+    with LogIndex.open(path) as index:
+        run, channels = _new_run(index, topics, if_present)
+        stamps: dict[int, list[np.ndarray]] = {cid: [] for cid in channels}
+        good: list[int] = []
+        for chunk, found in _read_chunks(index, channels, payloads=False):
+            if isinstance(found, LostChunk):
+                run.lost.append(found)
+                continue
+            good.append(chunk.number)
+            for cid, (times, _) in found.items():
+                stamps[cid].append(times)
+    for cid, topic in channels.items():
+        loose = [t for c, t, _ in index.loose if c == cid]
+        times = np.concatenate([*stamps[cid], np.array(loose, np.int64)]).astype(np.int64)
+        order = None
+        if len(times) > 1 and np.any(np.diff(times) < 0):
+            order = np.argsort(times, kind="stable")
+            times = times[order]
+        run.log_times_ns[topic] = times
+        run.times[topic] = times / 1e9
+        run.topics.add_raw(topic, _cutter(path, cid, good, order), _schema(index, cid))
+    _finish(run, index)
+    return run
+
+
+def read_parts(path: str | Path, topics: Iterable[str] | None, *, if_present: bool = False) -> Iterator[Run]:
+    """The log one chunk at a time: a Run per readable chunk, in file order (a log whose chunks
+    overlap in time yields them so), holding only that chunk's messages of `topics` (None:
+    all; messages outside any chunk come last, as one more part). Memory is bounded by a
+    chunk. A lost chunk is skipped with a LostChunkWarning (every part's `lost` is the one
+    list of those found so far); a truncation is warned of at the end.
+    if_present: read those of topics the log has (else LogError for one it lacks)."""
+    path = Path(path)
+    with LogIndex.open(path) as index:
+        template, channels = _new_run(index, topics, if_present)
+        lost: list[LostChunk] = []
+        for _, found in _read_chunks(index, channels, payloads=True):
+            if isinstance(found, LostChunk):
+                lost.append(found)
+                warnings.warn(found.note, LostChunkWarning, stacklevel=2)
+                continue
+            yield _part(template, index, channels, found, lost)
+        if index.loose:
+            found = {cid: (np.array([t for c, t, _ in index.loose if c == cid], np.int64),
+                           [p for c, _, p in index.loose if c == cid]) for cid in channels}
+            yield _part(template, index, channels, found, lost)
+    if index.truncated:
+        template.lost = lost
+        template.recovery = _recovery(template, index)
+        warnings.warn(template.recovery.note, TruncatedLogWarning, stacklevel=2)
+
+
+def count_messages(path: str | Path, topics: Iterable[str]) -> dict[str, int]:
+    """topic -> messages that read back (chunks lost to damage not counted), chunk by chunk."""
+    counts = dict.fromkeys(topics, 0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", LostChunkWarning)
+        warnings.simplefilter("ignore", TruncatedLogWarning)
+        path = Path(path)
+        with LogIndex.open(path) as index:
+            _, channels = _new_run(index, counts)
+            for _, found in _read_chunks(index, channels, payloads=False):
+                for cid, (times, _) in ({} if isinstance(found, LostChunk) else found).items():
+                    counts[channels[cid]] += len(times)
+            for cid, _, _ in index.loose:
+                if cid in channels:
+                    counts[channels[cid]] += 1
+    return counts
+
+
+def _read_chunks(index: LogIndex, channels: dict[int, str], *, payloads: bool) -> Iterator[tuple[Any, Any]]:
+    """(chunk, {channel: (log times ns, payloads or None)}) for each chunk that reads, and
+    (chunk, LostChunk) for each that does not; nothing when no channel is wanted."""
+    for chunk in index.chunks if channels else ():
+        try:
+            yield chunk, index.messages(chunk, index.chunk_records(chunk), set(channels), payloads=payloads)
+        except ChunkLost as exc:
+            yield chunk, _lost(index, chunk, str(exc))
+
+
+def _new_run(index: LogIndex, topics: Iterable[str] | None, if_present: bool = False) -> tuple[Run, dict[int, str]]:
+    """An empty Run of the index's file, and the JSON channels to read (id -> topic)."""
+    run = Run(index.path, topics=Topics(index.path), metadata=index.metadata, attachments=index.attachments,
+              library=index.library)
+    wanted = None if topics is None else list(topics)
+    present = {ch.topic for ch in index.channels.values()}
+    if if_present and wanted is not None:
+        wanted = [t for t in wanted if t in present]
+    for topic in wanted or ():
+        if topic not in present:
+            raise LogError(_unknown(index.path, "topic", topic, sorted(present)))
+    channels: dict[int, str] = {}
+    for cid, ch in sorted(index.channels.items()):
+        if wanted is not None and ch.topic not in wanted:
+            continue
+        schema = index.schemas.get(ch.schema_id)
+        run.schemas[ch.topic] = schema.name if schema is not None else ""
+        if ch.message_encoding != "json":
+            run.skipped[ch.topic] = ch.message_encoding
+            continue
+        channels[cid] = ch.topic
+    return run, channels
+
+
+def _schema(index: LogIndex, cid: int) -> tuple[str, bytes] | None:
+    schema = index.schemas.get(index.channels[cid].schema_id)
+    return None if schema is None else (schema.encoding, schema.data)
+
+
+def _lost(index: LogIndex, chunk: Any, reason: str) -> LostChunk:
+    return LostChunk(chunk.number, chunk.start_ns / 1e9, chunk.end_ns / 1e9, index.message_counts(chunk),
+                     f"{reason} (chunk record at byte {chunk.offset})")
+
+
+def _part(template: Run, index: LogIndex, channels: dict[int, str], found: dict[int, Any],
+          lost: list[LostChunk]) -> Run:
+    part = Run(index.path, topics=Topics(index.path), metadata=template.metadata,
+               attachments=template.attachments, schemas=template.schemas, library=template.library,
+               lost=lost)
+    for cid, topic in channels.items():
+        times, payloads = found.get(cid, (np.empty(0, np.int64), []))
+        part.log_times_ns[topic] = times
+        part.times[topic] = times / 1e9
+        part.topics.add_raw(topic, lambda p=payloads: p, _schema(index, cid))
+    return part
+
+
+def _finish(run: Run, index: LogIndex) -> None:
+    """Recovery and the warnings of a loaded run."""
+    run.recovery = _recovery(run, index)
+    for lost in run.lost:
+        warnings.warn(lost.note, LostChunkWarning, stacklevel=3)
+    if run.recovery is not None and run.recovery.truncated:
+        warnings.warn(run.recovery.note, TruncatedLogWarning, stacklevel=3)
+
+
+def _cutter(path: Path, cid: int, good: list[int], order: np.ndarray | None) -> Callable[[], list[bytes]]:
+    """A function that cuts channel cid's payloads out of the chunks that read (again, when asked;
+    their CRCs were checked by the first reading)."""
+    def cut() -> list[bytes]:
+        payloads: list[bytes] = []
+        with LogIndex.open(path) as index:
+            for number in good:
+                chunk = index.chunks[number]
+                payloads += index.messages(chunk, index.chunk_records(chunk, check=False), {cid})[cid][1]
+            payloads += [p for c, _, p in index.loose if c == cid]
+        return payloads if order is None else [payloads[i] for i in order.tolist()]
+    return cut
+
+
+def _schema_fields(schema: tuple[str, bytes] | None) -> tuple[frozenset[str], list[str]]:
+    """From a JSON schema: the dotted names of the fields typed integer (tick, timestamp.sec, ...)
+    and of all its leaf fields."""
+    if schema is None or schema[0] != "jsonschema":
+        return frozenset(), []
+    try:
+        root = json.loads(schema[1])
+    except ValueError:
+        return frozenset(), []
+    integers: set[str] = set()
+    leaves: list[str] = []
+
+    def walk(node: Any, prefix: str) -> None:
+        if not isinstance(node, dict):
+            return
+        for key, sub in (node.get("properties") or {}).items():
+            if not isinstance(sub, dict):
+                continue
+            if sub.get("type") == "integer":
+                integers.add(prefix + key)
+            if sub.get("properties"):
+                walk(sub, f"{prefix}{key}.")
+            else:
+                leaves.append(prefix + key)
+
+    walk(root, "")
+    return frozenset(integers), leaves
+
+
+def _decode(path: Path, topic: str, payloads: list[bytes]) -> list[Any]:
+    """All payloads of a channel in one json.loads; on failure, find and name the bad one."""
+    if not payloads:
+        return []
+    text = b"[" + b",".join(payloads) + b"]"
+    for loads in (orjson.loads, json.loads):  # orjson: the fast path; json: NaN, Infinity
+        try:
+            items = loads(text)
+            if len(items) == len(payloads):
+                return items
+        except (ValueError, UnicodeDecodeError):
+            pass
+    for i, data in enumerate(payloads):
+        try:
+            json.loads(data)
+        except (ValueError, UnicodeDecodeError) as exc:
+            raise LogError(f"{path}: message {i} on {topic} is not valid JSON ({exc}): {bytes(data[:60])!r}") from None
+    raise LogError(f"{path}: messages on {topic} are not one JSON value each")
+
+
+def _columns(items: list[Any], prefix: str = "") -> dict[str, np.ndarray]:
+    """A list of JSON objects as one array per key: lists become 2-D rows, nested objects dotted keys."""
+    if not items:
+        return {}
+    if set(map(type, items)) != {dict}:  # (map: the per-item loops run in C)
+        return {prefix or "value": _array(items)}
+    first = items[0].keys()
+    same = all(map(first.__eq__, map(dict.keys, items)))
+    keys: dict[str, None] = dict.fromkeys(first)
+    if not same:
+        for item in items:
+            keys.update(dict.fromkeys(item))
+    out: dict[str, np.ndarray] = {}
+    for key in keys:
+        values = list(map(itemgetter(key), items)) if same else [item.get(key) for item in items]
+        name = f"{prefix}{key}"
+        head = next((v for v in values if v is not None), None)
+        if isinstance(head, dict):
+            out.update(_columns([v if isinstance(v, dict) else {} for v in values], prefix=name + "."))
+        else:
+            out[name] = _array(values)
+    return out
+
+
+def _array(values: list[Any]) -> np.ndarray:
+    if not any(isinstance(v, (str, bool, dict)) for v in values[:1]):
+        try:
+            return np.asarray(values, dtype=float)
+        except (TypeError, ValueError):
+            try:
+                return np.asarray([np.nan if v is None else v for v in values], dtype=float)
+            except (TypeError, ValueError):
+                pass
+    arr = np.empty(len(values), dtype=object)
+    arr[:] = values
+    return arr
+
+
+def _recovery(run: Run, index: LogIndex) -> Recovery | None:
+    stop = run.stop_event() if "/srarm/event" in run.topics else None
+    writer_note = run.metadata.get("srarm.writer", {}).get("note")
+    if not index.truncated and not run.lost and (stop is not None or "/srarm/event" not in run.topics) \
+            and writer_note is None:
+        return None
+    last = max((float(t[-1]) for t in run.times.values() if len(t)), default=None)
+    if last is None and index.last_log_time is not None:
+        last = index.last_log_time / 1e9
+    meta, period = run.metadata.get("srarm", {}), run.period
+    planned = int(meta["ticks"]) * period if "ticks" in meta and period else None
+    log = run.metadata.get("srarm.log", {})
+    chunk = int(log["ticks_per_chunk"]) * period if "ticks_per_chunk" in log and period else None
+    upto = "no messages" if last is None else f"data up to t = {last:.3f} s"
+    if planned is not None and last is not None:
+        upto += f" of a planned {planned:.3f} s"
+    read = len(index.chunks) - len(run.lost)
+    if index.truncated:
+        note = (f"{run.path}: truncated log (no summary or footer: the writer did not finish, e.g. the process "
+                f"was killed): recovered {read} complete chunk{'s' if read != 1 else ''}, {upto}")
+        if index.stop_reason:
+            note += f"; the walk stopped at a damaged record ({index.stop_reason})"
+        if index.discarded_bytes:
+            note += f"; discarded {index.discarded_bytes} bytes of an incomplete record at the end"
+        if chunk:
+            note += f"; at most one chunk ({chunk:g} s) of what had run is lost"
+    elif writer_note is not None:
+        note = f"{run.path}: {writer_note}; {upto}"
+    elif run.lost:
+        note = f"{run.path}: {len(run.lost)} damaged chunk{'s' if len(run.lost) != 1 else ''} lost, {read} read; {upto}"
+    else:
+        note = f"{run.path}: the run logged no stop event (it did not end through the loop); {upto}"
+    if run.lost:
+        note += "; " + "; ".join(lost.note for lost in run.lost)
+    return Recovery(index.truncated, index.discarded_bytes, read, last, planned, chunk, stop is not None, note,
+                    tuple(run.lost))
+
+
+def describe(run: Run) -> list[str]:
+    """Lines for `srarm-twin info`: topics and counts, duration, metadata, attachments, recovery."""
+    lines = [f"{run.path}", f"  duration {run.duration:.3f} s, {len(run.topics)} topics"
+             + (f", written by {run.library}" if run.library else "")]
+    width = max((len(t) for t in run.topics), default=0)
+    for topic in sorted(run.topics):
+        t = run.times[topic]
+        span = f"{t[0]:.3f}–{t[-1]:.3f} s" if len(t) else "empty"
+        lines.append(f"  {topic:<{width}}  {len(t):>8} msgs  {span:<20} {run.schemas.get(topic, '')}")
+    for topic, enc in sorted(run.skipped.items()):
+        lines.append(f"  {topic:<{width}}  (not decoded: encoding {enc!r})")
+    meta = run.metadata.get("srarm", {})
+    if meta:
+        scenario = meta.get("scenario", "")
+        try:
+            scenario = json.loads(scenario).get("name", scenario)
+        except (ValueError, AttributeError):
+            pass
+        facts = [("scenario", scenario), ("preset", meta.get("preset")), ("controller", meta.get("controller")),
+                 ("rate", f"{float(meta['rate']):g} Hz" if "rate" in meta else None), ("ticks", meta.get("ticks")),
+                 ("daq", meta.get("daq")), ("started", meta.get("start_time")), ("host", meta.get("host")),
+                 ("version", meta.get("version")), ("mujoco", meta.get("mujoco")),
+                 ("command", meta.get("command_line"))]
+        lines.append("  metadata 'srarm': " + ", ".join(f"{k} {v}" for k, v in facts[:5] if v))
+        lines.append("    " + ", ".join(f"{k} {v}" for k, v in facts[5:10] if v))
+        if facts[10][1]:
+            lines.append(f"    command line: {facts[10][1]}")
+    others = [name for name in run.metadata if name != "srarm"]
+    if others:
+        lines.append(f"  other metadata: {', '.join(others)}")
+    for name, data in run.attachments.items():
+        lines.append(f"  attachment {name} ({len(data)} bytes)")
+    stop = run.stop_event()
+    if stop is not None:
+        lines.append(f"  stopped at tick {stop.get('tick')}: {stop.get('reason')}"
+                     + (f" ({stop.get('detail')})" if stop.get("detail") else ""))
+    for lost in run.lost:
+        lines.append(f"  LOST: {lost.note}")
+    if run.recovery is not None:
+        lines.append(f"  RECOVERY: {run.recovery.note}")
+    return lines

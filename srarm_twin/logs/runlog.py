@@ -1,0 +1,503 @@
+"""One run, one MCAP file: the log contract, written by a loop `Recorder`.
+
+  with RunLogger("runs/x/run.mcap", period=1e-3, metadata=meta, attachments={"srarm.xml": xml}) as log:
+      run_loop(controller, daq, clock, refs, recorder=log)
+
+Topics (JSON messages, each channel with a registered JSON schema; log_time = k·period in ns):
+  /srarm/reference       {"volts"}                 r(k)
+  /srarm/measurement     {"volts"}                 y(k), what the controller received
+  /srarm/command         {"volts"}                 u(k), what was written to the DAQ; one more
+                                                   message at the stop tick: the 0 V safe state
+  /srarm/controller      the controller's state    AFIR: {"error", "weights": [...]}, the
+                                                   weights that computed u(k) (θ(0) first)
+  /srarm/twin            {"q","qdot","current","torque"}  ground truth (twin runs only)
+  /srarm/transform       foxglove.FrameTransform   world → "link", rotated about +y by the
+                                                   measured angle (y(k) - offset)/volts_per_rad
+  /srarm/transform_true  foxglove.FrameTransform   world → "link_true" at the twin's q (twin only)
+  /srarm/scene           foxglove.SceneUpdate      base and link drawn for the 3D panel; sent at
+                                                   the first tick of every chunk (entities persist)
+  /srarm/event           {"tick","kind","reason","detail"}  how the run ended, safety trips
+Metadata records: "srarm" (the caller's: scenario, parameters, controller config, rate,
+versions, ...), "srarm.log" (this logger's format facts) and, once closed, "srarm.log.end"
+(ticks, chunks, and whether the loop ever waited for the writer). Batch runs ((B,) values)
+log lists per message and no transforms.
+
+Ticks and time: every tick the loop ran is logged once on each per-tick topic, at log_time
+= k·period (integer ns; the message's sequence is k). A tick the clock skipped (a hardware
+run's missed deadline) is absent from every topic: the log times then have a gap, so read
+the times (Run.time), never index·period, and compute rates from differences of times
+(summary.summarize does). /srarm/command has exactly one message more, the 0 V safe state,
+at the first tick not run (`stopped`'s tick; when the loop reports a tick already logged,
+the tick after the last one logged), so no tick ever has two commands.
+
+Off the hot path: what the loop thread does (tests/test_logs_handover.py checks it; the
+benchmark `python -m benchmarks.logs` measures it):
+  - record(): copies the tick's numbers into preallocated buffers;
+  - a chunk boundary (every flush_every ticks, default ~1 s): swaps to the other buffer set
+    and puts the full one on the writer's queue; nothing is assembled, formatted or written
+    there (O(1) in the chunk size);
+  - tick 0: learns the shapes, registers the channels, allocates two buffer sets;
+  - the constructor, before the run: opens the file, queues metadata and attachments, starts
+    the writer process (ready before a hardware run's first boundary);
+  - the loop waits at a boundary only when the writer is still a whole chunk behind (the
+    buffer set it holds comes back once its chunk is in the file); such waits are counted in
+    "srarm.log.end".
+Everything else (stacking the columns, the transforms' sin/cos, the scene message, the JSON
+formatting, compression and writing: logwriter.assemble_batch and encode_chunk) runs in the
+writer child process ("process", the default), on a thread ("thread"; it shares the GIL, so
+a tick can wait for it up to the interpreter's switch interval) or right there ("inline",
+the whole chunk's encoding on the loop thread: tests and offline tools); see srarm_twin.logs.logsink.
+
+A killed process loses at most the chunk in progress and the one before it (see logsink for
+the exact guarantees). SIGINT/SIGTERM end the run through the loop at a tick boundary, whose
+stop this logger records (0 V at the stop tick) before the summary is written; `stopped` and
+`close` defer those signals until they are done. record() does not (swapping signal handlers
+at every boundary would cost more than the boundary itself): outside run_loop a KeyboardInterrupt in the middle of a hand-over can lose that
+chunk, never the file.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import json
+import math
+import os
+import queue
+import signal
+import time
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from srarm_twin.logs import foxglove
+from srarm_twin.logs.logsink import MODES, open_sink
+from srarm_twin.logs.logwriter import FLOAT, LogWriteError
+from srarm_twin.core.stopsignals import stop_signals_caught
+
+TOPICS = ("/srarm/reference", "/srarm/measurement", "/srarm/command", "/srarm/controller", "/srarm/twin")
+TRANSFORM_TOPIC = "/srarm/transform"
+TRUE_TRANSFORM_TOPIC = "/srarm/transform_true"
+SCENE_TOPIC = "/srarm/scene"
+EVENT_TOPIC = "/srarm/event"
+FORMAT = "srarm-log/2"
+_SCENE_SENTINEL_NS = 4_102_444_800_123_456_789  # a time no scene's other numbers look like
+
+VOLTS_SCHEMA = {
+    "type": "object",
+    "title": "srarm.Volts",
+    "properties": {"volts": {"type": "number", "description": "volts at the DAQ seam"}},
+    "required": ["volts"],
+}
+TWIN_SCHEMA = {
+    "type": "object",
+    "title": "srarm.TwinTruth",
+    "properties": {
+        "q": {"type": "number", "description": "link angle, rad (0 hanging down)"},
+        "qdot": {"type": "number", "description": "link angular velocity, rad/s"},
+        "current": {"type": "number", "description": "motor current, A"},
+        "torque": {"type": "number", "description": "motor torque at the link, N m"},
+    },
+    "required": ["q", "qdot", "current", "torque"],
+}
+EVENT_SCHEMA = {
+    "type": "object",
+    "title": "srarm.Event",
+    "properties": {
+        "tick": {"type": "integer"},
+        "kind": {"type": "string"},
+        "reason": {"type": "string"},
+        "detail": {"type": "string"},
+    },
+    "required": ["tick", "kind", "reason"],
+}
+_MEDIA = {".xml": "application/xml", ".toml": "application/toml", ".json": "application/json",
+          ".txt": "text/plain", ".csv": "text/csv", ".png": "image/png"}
+
+
+def _number_schema(shape: tuple[int, ...]) -> dict[str, Any]:
+    schema: dict[str, Any] = {"type": "number"}
+    for _ in shape:
+        schema = {"type": "array", "items": schema}
+    return schema
+
+
+def _state_schema(layout: list[tuple[str, tuple[int, ...] | None]]) -> dict[str, Any]:
+    props = {key: (_number_schema(shape) if shape is not None else {}) for key, shape in layout}
+    return {"type": "object", "title": "srarm.ControllerState", "properties": props}
+
+
+def controller_schema(state: Mapping[str, Any]) -> dict[str, Any]:
+    """/srarm/controller's JSON schema for a controller state like this one (numbers and arrays
+    typed by their shapes, anything else left open)."""
+    return _state_schema([(k, _numeric_shape(v)) for k, v in state.items()])
+
+
+def truth_schema(truth: Mapping[str, Any]) -> dict[str, Any]:
+    """/srarm/twin's JSON schema: TWIN_SCHEMA for the twin's {"q", "qdot", "current", "torque"},
+    else one typed by the values' shapes."""
+    if set(truth) == set(TWIN_SCHEMA["properties"]):
+        return TWIN_SCHEMA
+    return _state_schema([(k, _numeric_shape(v)) for k, v in truth.items()]) | {"title": "srarm.TwinTruth"}
+
+
+def _field(shape: tuple[int, ...]) -> bytes:
+    """A fixed-width JSON number (or nested list of them) of that shape."""
+    if not shape:
+        return FLOAT
+    inner = _field(shape[1:])
+    return b"[" + b",".join([inner] * shape[0]) + b"]"
+
+
+def _template(layout: list[tuple[str, tuple[int, ...]]]) -> bytes:
+    parts = []
+    for key, shape in layout:
+        parts.append(json.dumps(key).replace("%", "%%").encode() + b":" + _field(shape))
+    return b"{" + b",".join(parts) + b"}"
+
+
+def _numeric_shape(value: Any) -> tuple[int, ...] | None:
+    """The shape of a number or numeric array; None for anything else (logged the slow way)."""
+    if isinstance(value, bool) or isinstance(value, np.bool_):
+        return None
+    if isinstance(value, (int, float, np.integer, np.floating)):
+        return ()
+    if isinstance(value, (np.ndarray, list, tuple)):
+        arr = np.asarray(value)
+        if arr.dtype.kind in "iuf" and arr.size:
+            return arr.shape
+    return None
+
+
+def _plain(value: Any) -> Any:
+    """JSON-ready: floats and (nested) lists of floats."""
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, (np.floating, np.integer, np.bool_)):
+        return value.item()
+    return value
+
+
+def _scene_pieces(geometry: foxglove.ArmGeometry, truth: bool) -> list[bytes]:
+    """json.dumps(foxglove.arm_scene(t, geometry, truth=truth)) cut at its time stamps: the writer
+    joins the pieces with the chunk's {"sec", "nsec"} (logwriter.assemble_batch)."""
+    stamp = json.dumps(foxglove.stamp(_SCENE_SENTINEL_NS)).encode()
+    text = json.dumps(foxglove.arm_scene(_SCENE_SENTINEL_NS, geometry, truth=truth)).encode()
+    pieces = text.split(stamp)
+    if len(pieces) < 2:
+        raise AssertionError("the scene's time stamps were not found")
+    return pieces
+
+
+def _media_type(name: str, data: str | bytes) -> str:
+    return _MEDIA.get(Path(name).suffix.lower(), "text/plain" if isinstance(data, str) else "application/octet-stream")
+
+
+@contextlib.contextmanager
+def _signals_deferred():
+    """Stop signals (`stopsignals.STOP_SIGNALS`: SIGINT, SIGTERM, SIGHUP, ...) that arrive in
+    the block take effect when it is done, so the stop, the last chunk and the summary are
+    written whole: `stopped` and `close` run after the loop has put its own handlers back,
+    where a signal would otherwise raise or end the process in the middle. (Main thread only;
+    elsewhere a no-op. Not used per chunk: swapping handlers costs more than a boundary, see
+    the module docstring.)"""
+    caught: list[int] = []
+    with stop_signals_caught(lambda signum, _frame: caught.append(signum)):
+        yield
+    for sig in caught[:1]:  # now act on it as the handler in place would have
+        signal.raise_signal(sig)
+
+
+def default_writer_mode() -> str:
+    """The writer mode: $SRARM_LOG_WRITER if set (inline, thread, process), else "process"."""
+    mode = os.environ.get("SRARM_LOG_WRITER", "process").strip().lower() or "process"
+    if mode not in MODES:
+        raise ValueError(f"SRARM_LOG_WRITER must be one of {', '.join(MODES)}, got {mode!r}")
+    return mode
+
+
+class RunLogger:
+    """Writes one run's MCAP file; a loop Recorder and a context manager.
+
+    path: the .mcap to write (its folder is created). period: the tick period, s.
+    metadata: the "srarm" metadata record (values become strings). attachments: name ->
+    text or bytes (e.g. the compiled MJCF as "srarm.xml"). flush_every: ticks per chunk
+    (default: about 1 s of ticks). params: the TwinParams of the run, for the Foxglove
+    geometry and the measured angle (default: parsed from metadata["params"], else the
+    default arm). writer: "process" | "thread" | "inline" (default: $SRARM_LOG_WRITER or
+    "process").
+
+    Create it before the run (and before any real-time tuning of the loop's thread): that is
+    when the file is opened, the metadata and attachments are queued and, in "process" mode,
+    the writer process is started (what the loop thread pays is in the module docstring).
+    """
+
+    #: buffer sets: the one being filled and one with the writer (a set comes back once its
+    #: chunk is in the file), so at most two chunks are ever missing from the file.
+    BUFFER_SETS = 2
+
+    def __init__(self, path: str | Path, *, period: float, metadata: Mapping[str, Any] | None = None,
+                 attachments: Mapping[str, str | bytes] | None = None, flush_every: int | None = None,
+                 params: Any | None = None, writer: str | None = None) -> None:
+        if not (isinstance(period, (int, float)) and math.isfinite(period) and period > 0):
+            raise ValueError(f"period must be a positive number of seconds, got {period!r}")
+        if flush_every is not None and not (isinstance(flush_every, int) and flush_every >= 1):
+            raise ValueError(f"flush_every must be a whole number of ticks >= 1, got {flush_every!r}")
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.period = float(period)
+        self.period_ns = round(period * 1e9)
+        self.flush_every = flush_every or max(1, round(1.0 / period))
+        self.writer = writer or default_writer_mode()
+        if params is None and metadata and "params" in metadata:
+            from srarm_twin.core.params import TwinParams
+            params = TwinParams.from_toml(str(metadata["params"]), origin="metadata['params']")
+        self.geometry = foxglove.ArmGeometry.from_params(params)
+        # what the first tick's setup needs and can be made now, before the run
+        self._scenes = {truth: _scene_pieces(self.geometry, truth) for truth in (False, True)}
+        self._foxglove = {
+            "tf_schema": (foxglove.FRAME_TRANSFORM, json.dumps(foxglove.frame_transform_schema()).encode()),
+            "scene_schema": (foxglove.SCENE_UPDATE, json.dumps(foxglove.scene_update_schema()).encode()),
+            "tf": foxglove.frame_transform_template("world", "link", self.geometry.hinge),
+            "tf_true": foxglove.frame_transform_template("world", "link_true", self.geometry.hinge)}
+        self._sink = open_sink(self.path, mode=self.writer)
+        self._closed = False
+        self._ids = {"schema": 0, "channel": 0}
+        self._channels: dict[str, int] = {}
+        self._schemas: dict[str, int] = {}
+        self._layout: dict[str, Any] | None = None
+        self._writer_layout: dict[str, Any] = {"period_ns": self.period_ns, "blocks": [], "transforms": [],
+                                               "scene": None}
+        self._free: queue.SimpleQueue = queue.SimpleQueue()
+        self._loose: list[tuple[int, int, Any]] = []
+        self._n = 0
+        self._last_tick: int | None = None
+        self._ticks = self._chunks = self._waits = 0
+        self._wait_s = 0.0
+        for topic in TOPICS[:3]:
+            self._channel(topic, VOLTS_SCHEMA)
+        self._channel(EVENT_TOPIC, EVENT_SCHEMA)
+        self._sink.submit("metadata", "srarm.log", {
+            "format": FORMAT, "period_ns": str(self.period_ns), "ticks_per_chunk": str(self.flush_every),
+            "writer": self.writer})
+        if metadata:
+            self._sink.submit("metadata", "srarm", {str(k): str(v) for k, v in metadata.items()})
+        for name, data in (attachments or {}).items():
+            payload = data.encode() if isinstance(data, str) else bytes(data)
+            self._sink.submit("attachment", name, _media_type(name, data), payload, 0, 0)
+
+    # -- registration ---------------------------------------------------------------------------
+    def _channel(self, topic: str, schema: Mapping[str, Any] | tuple[str, bytes]) -> int:
+        """Register topic (once) with its schema: a JSON schema, or (title, its JSON text)."""
+        if topic not in self._channels:
+            title, data = schema if isinstance(schema, tuple) else (schema["title"], json.dumps(schema).encode())
+            key = f"{title}\0{data!r}"
+            if key not in self._schemas:
+                self._ids["schema"] += 1
+                self._schemas[key] = self._ids["schema"]
+                self._sink.submit("schema", self._schemas[key], title, "jsonschema", data)
+            self._ids["channel"] += 1
+            self._channels[topic] = self._ids["channel"]
+            self._sink.submit("channel", self._ids["channel"], topic, self._schemas[key], "json", {})
+        return self._channels[topic]
+
+    def _setup(self, reference: Any, measurement: Any, command: Any, state: Mapping[str, Any],
+               truth: Mapping[str, Any] | None) -> None:
+        """Learn the shapes from the first tick; register the channels; describe the chunk for
+        the writer (logwriter.assemble_batch's layout); allocate the buffer sets."""
+        values = {"reference": reference, "measurement": measurement, "command": command}
+        shapes = {name: _numeric_shape(v) for name, v in values.items()}
+        for name, shape in shapes.items():
+            if shape is None:
+                raise LogWriteError(f"{name} must be a number or an array of numbers, got {values[name]!r}")
+        state_layout = [(k, _numeric_shape(v)) for k, v in state.items()]
+        truth_layout = [(k, _numeric_shape(v)) for k, v in truth.items()] if truth is not None else None
+        if truth_layout and any(shape is None for _, shape in truth_layout):
+            raise LogWriteError(f"ground truth values must be numbers, got {dict(truth)!r}")
+        numeric_state = [(k, s) for k, s in state_layout if s is not None]
+        text_state = any(s is None for _, s in state_layout)
+        ch = self._channels
+        blocks: list[tuple[int, bytes | None, tuple[str, ...]]] = [
+            (ch[topic], b'{"volts":' + _field(shapes[name]) + b"}", (name,))
+            for topic, name in zip(TOPICS[:3], ("reference", "measurement", "command"))]
+        self._channel("/srarm/controller", controller_schema(state))
+        if text_state:  # a state with text in it: this topic is JSON-encoded message by message
+            blocks.append((ch["/srarm/controller"], None, ("json",)))
+        elif numeric_state:
+            blocks.append((ch["/srarm/controller"], _template(numeric_state), tuple("s." + k for k, _ in numeric_state)))
+        if truth_layout is not None:
+            self._channel("/srarm/twin", truth_schema(truth))
+            if truth_layout:
+                blocks.append((ch["/srarm/twin"], _template(truth_layout), tuple("t." + k for k, _ in truth_layout)))
+        transforms: list[tuple[int, bytes, str, float | None, float | None]] = []
+        scene = None
+        if shapes["measurement"] == ():
+            g, fox = self.geometry, self._foxglove
+            self._channel(TRANSFORM_TOPIC, fox["tf_schema"])
+            transforms.append((ch[TRANSFORM_TOPIC], fox["tf"], "measurement", g.offset, g.volts_per_rad))
+            has_true = truth_layout is not None and dict(truth_layout).get("q") == ()
+            if has_true:
+                self._channel(TRUE_TRANSFORM_TOPIC, fox["tf_schema"])
+                transforms.append((ch[TRUE_TRANSFORM_TOPIC], fox["tf_true"], "t.q", None, None))
+            self._channel(SCENE_TOPIC, fox["scene_schema"])
+            scene = (ch[SCENE_TOPIC], self._scenes[has_true])
+        cap = self.flush_every
+        fields = {"tick": ((), np.int64), **{n: (s, np.float64) for n, s in shapes.items()}}
+        if not text_state:
+            fields.update({"s." + k: (s, np.float64) for k, s in numeric_state})
+        fields.update({"t." + k: (s, np.float64) for k, s in truth_layout or ()})
+
+        def new_set() -> dict[str, Any]:
+            # np.empty: no page is touched here; only the rows record() wrote are ever read
+            bufs: dict[str, Any] = {name: np.empty((cap,) + shape, dtype) for name, (shape, dtype) in fields.items()}
+            if text_state:
+                bufs["json"] = []
+            return bufs
+
+        self._layout = {"state": [] if text_state else numeric_state, "truth": truth_layout or [],
+                        "text": text_state}
+        self._writer_layout = {"period_ns": self.period_ns, "blocks": blocks, "transforms": transforms,
+                               "scene": scene}
+        self._new_set = new_set
+        for _ in range(self.BUFFER_SETS - 1):
+            self._free.put(new_set())
+        self._bind(new_set())
+
+    def _bind(self, bufs: dict[str, Any]) -> None:
+        """Make bufs the set record() fills."""
+        lay = self._layout
+        self._bufs = bufs
+        self._b_tick, self._b_r = bufs["tick"], bufs["reference"]
+        self._b_y, self._b_u = bufs["measurement"], bufs["command"]
+        self._b_state = [(bufs["s." + k], k) for k, _ in lay["state"]]
+        self._b_truth = [(bufs["t." + k], k) for k, _ in lay["truth"]]
+        self._b_json = bufs.get("json")
+
+    def _release(self, bufs: dict[str, Any]) -> None:
+        """The writer is done with bufs (called on its thread): back to the free sets."""
+        if "json" in bufs:
+            bufs["json"].clear()
+        self._free.put(bufs)
+
+    def _take(self) -> dict[str, Any]:
+        """A free buffer set. Waits (and counts it) only when the writer is a whole chunk
+        behind; a set lost to an interrupt in the middle of a hand-over is replaced."""
+        try:
+            return self._free.get_nowait()
+        except queue.Empty:
+            pass
+        started = time.perf_counter()
+        self._waits += 1
+        try:
+            while True:
+                try:
+                    return self._free.get(timeout=0.2)
+                except queue.Empty:
+                    self._sink.check()
+                    if self._sink.drain(0) and self._free.empty():  # nothing in flight, none free
+                        return self._new_set()
+        finally:
+            self._wait_s += time.perf_counter() - started
+
+    # -- Recorder -------------------------------------------------------------------------------
+    def record(self, tick: int, reference: Any, measurement: Any, command: Any,
+               controller_state: Mapping[str, Any], truth: Mapping[str, Any] | None) -> None:
+        """One tick: copy the numbers into the buffers; every flush_every ticks, hand
+        the full buffers to the writer (O(1), see the module docstring)."""
+        if self._layout is None or self._closed:
+            if self._closed:
+                raise LogWriteError(f"{self.path}: record() after close()")
+            self._setup(reference, measurement, command, controller_state, truth)
+        i = self._n
+        if i >= self.flush_every:  # full: the hand-over after the last tick was cut short
+            self._flush()
+            i = 0
+        try:
+            self._b_tick[i] = tick
+            self._b_r[i] = reference
+            self._b_y[i] = measurement
+            self._b_u[i] = command
+            for buf, key in self._b_state:
+                buf[i] = controller_state[key]
+            if truth is not None:
+                for buf, key in self._b_truth:
+                    buf[i] = truth[key]
+            if self._b_json is not None:
+                self._b_json.append({k: _plain(v) for k, v in controller_state.items()})
+        except (KeyError, ValueError, TypeError) as exc:
+            raise LogWriteError(f"tick {tick}: cannot log this tick like the first one "
+                                f"({type(exc).__name__}: {exc})") from None
+        self._last_tick = tick
+        self._n = i = i + 1
+        if i >= self.flush_every:
+            self._flush()
+
+    def stopped(self, tick: int, reason: str, detail: str) -> None:
+        """Log the output's safe state (0 V) at tick, the first tick not run, and how the run
+        ended, and close the chunk. A tick that was already logged (tick <= the last one
+        recorded) is moved to the tick after the last one, so no tick ever gets two commands."""
+        if self._last_tick is not None and tick <= self._last_tick:
+            tick = self._last_tick + 1
+        t = tick * self.period_ns
+        self._loose.append((self._channels["/srarm/command"], t, b'{"volts":0.0}'))
+        self._loose.append((self._channels[EVENT_TOPIC], t,
+                            {"tick": tick, "kind": "stop", "reason": reason, "detail": detail}))
+        self.flush()
+
+    def event(self, tick: int, kind: str, reason: str, detail: str = "") -> None:
+        """Note something that happened at tick (a missed deadline, a clamp, a trip); encoded
+        with the next chunk, by the writer."""
+        self._loose.append((self._channels[EVENT_TOPIC], tick * self.period_ns,
+                            {"tick": tick, "kind": kind, "reason": reason, "detail": detail}))
+
+    # -- writing --------------------------------------------------------------------------------
+    def flush(self) -> None:
+        """Hand the buffered ticks (and pending events) to the writer as one MCAP chunk."""
+        with _signals_deferred():
+            self._flush()
+
+    def _flush(self) -> None:
+        """The chunk boundary on the loop thread: swap buffer sets, queue the full one. O(1)."""
+        n, loose = self._n, self._loose
+        if not n and not loose:
+            return
+        self._loose = []
+        bufs = None
+        if n:
+            bufs = self._bufs
+            self._bind(self._take())
+            self._n = 0
+            self._ticks += n
+            self._chunks += 1
+        self._sink.submit_chunk(self._writer_layout, bufs, n, loose,
+                                functools.partial(self._release, bufs) if bufs is not None else None)
+
+    def drain(self, timeout: float | None = None) -> bool:
+        """Wait until every chunk handed over so far is in the file (False: not within timeout s)."""
+        return self._sink.drain(timeout)
+
+    def close(self) -> None:
+        """Write what is buffered, the summary and the index; harmless twice.
+
+        Also writes a metadata record "srarm.log.end": ticks and chunks logged, and how often
+        (and how long, s) the loop thread waited at a chunk boundary for the writer to hand a
+        buffer set back (0 unless the writer fell a whole chunk behind)."""
+        if self._closed:
+            return
+        self._closed = True
+        with _signals_deferred():
+            try:
+                self._flush()
+                self._sink.submit("metadata", "srarm.log.end", {
+                    "ticks": str(self._ticks), "chunks": str(self._chunks),
+                    "boundary_waits": str(self._waits), "boundary_wait_s": f"{self._wait_s:.6f}"})
+            finally:
+                self._sink.close()
+
+    def __enter__(self) -> RunLogger:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

@@ -1,0 +1,149 @@
+"""A run's figures of merit, from the arrays of its log (or of a recorder).
+
+  s = summarize(t, r, y, u, period=1e-3, segment_ends=sc.segment_ends(100.0), weights=theta)
+  s["rms_error_last40"], s["steady_state"], s["max_slew"]
+
+  acc = Accumulator(n, period=1e-3, segment_ends=ends)    # the same figures, a chunk at a time
+  for t, r, y, u, w in chunks: acc.add(t, r, y, u, w)
+  s = acc.result()
+
+Errors are e = r − y in volts (10 V = π rad); full scale is 10 V. Times are the log's
+(seconds, one per sample): a hardware log has no samples at the ticks its clock skipped, so
+rates come from the actual time differences, never from index × period. The accumulator
+holds a few numbers per figure and the samples of the steady-state window in progress, so a
+run's summary needs memory bounded by a chunk, not by the run; whole arrays given at once
+(`summarize`) give exactly numpy's figures, chunks give the same up to the rounding of the
+sums of squares (which add chunk sums, compensated).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from srarm_twin.core.metrics import FULL_SCALE, STEADY_WINDOW, last40, max_slew, steady_state_errors
+
+#: the log topics of a run's figures (and plots)
+SERIES_TOPICS = ("/srarm/reference", "/srarm/measurement", "/srarm/command", "/srarm/controller")
+
+
+def tick_series(run: Any) -> dict[str, np.ndarray]:
+    """From a loaded run (srarm_twin.logs.reader.Run, whole or one chunk of it): "t" (n,) s, "r", "y",
+    "u", "e" = r − y, V, one per logged tick (the stop's extra 0 V command left out), and
+    "w" (n, N), the AFIR weights, where the controller logs them."""
+    y = run["/srarm/measurement"]["volts"]
+    n = len(y)
+    out = {"t": run.time("/srarm/measurement"), "r": run["/srarm/reference"]["volts"][:n], "y": y,
+           "u": run["/srarm/command"]["volts"][:n]}
+    out["e"] = out["r"] - out["y"]
+    ctl = run.topics.get("/srarm/controller", {})
+    if "weights" in ctl and np.ndim(ctl["weights"]) == 2:
+        out["w"] = ctl["weights"][:n]
+    return out
+
+
+class Accumulator:
+    """The figures of `summarize`, fed a run's samples in consecutive parts (`add`), in memory
+    bounded by a part. n: samples in the whole run (the last 40 % start at int(0.6 n))."""
+
+    def __init__(self, n: int, *, period: float, segment_ends: np.ndarray | None = None) -> None:
+        self.n, self.period, self.seen = int(n), float(period), 0
+        self.tail_start = last40(self.n).start
+        self._sums = {"all": [0.0, 0.0], "tail": [0.0, 0.0]}  # Neumaier: sum, compensation
+        self.max_abs_error = self.max_abs_error_tail = self.max_abs_command = self.max_slew = -np.inf
+        self._previous: tuple[float, Any] | None = None
+        self._ends = [] if segment_ends is None else [float(e) for e in np.asarray(segment_ends)]
+        self.has_ends = segment_ends is not None and len(self._ends) > 0
+        self._window: dict[float, list[tuple[np.ndarray, np.ndarray]]] = {}
+        self.steady_state: list[dict[str, float]] = []
+        self.final_weights: np.ndarray | None = None
+
+    def _add_sum(self, key: str, values: np.ndarray) -> None:
+        x = float(np.sum(values))
+        acc = self._sums[key]
+        total = acc[0] + x
+        acc[1] += (acc[0] - total) + x if abs(acc[0]) >= abs(x) else (x - total) + acc[0]
+        acc[0] = total
+
+    def add(self, t: np.ndarray, r: np.ndarray, y: np.ndarray, u: np.ndarray,
+            weights: np.ndarray | None = None) -> None:
+        """The next m samples: t (m,) s, r, y, u (m,) V (or (m, B)), weights (m, N) or None."""
+        t, r, y, u = (np.asarray(a, dtype=float) for a in (t, r, y, u))
+        m = len(t)
+        if not m:
+            return
+        e = r - y
+        tail = e[max(0, self.tail_start - self.seen):]
+        self._add_sum("all", e**2)
+        self.max_abs_error = max(self.max_abs_error, float(np.max(np.abs(e))))
+        if len(tail):
+            self._add_sum("tail", tail**2)
+            self.max_abs_error_tail = max(self.max_abs_error_tail, float(np.max(np.abs(tail))))
+        self.max_abs_command = max(self.max_abs_command, float(np.max(np.abs(u))))
+        self.max_slew = max(self.max_slew, max_slew(t, u, self.period, self._previous))
+        self._previous = (float(t[-1]), u[-1])
+        self._steady(t, e)
+        if weights is not None and len(weights):
+            self.final_weights = np.asarray(weights[-1], dtype=float)
+        self.seen += m
+
+    def _steady(self, t: np.ndarray, e: np.ndarray, window: float = STEADY_WINDOW) -> None:
+        """Collect the samples of each segment end's window [end − window, end); once the
+        samples have passed its end, steady_state_errors averages them."""
+        last = t[-1]
+        for end in self._ends:
+            if end - window - 1e-9 > last:
+                break  # this and later windows start after these samples
+            mask = (t < end - 1e-9) & (t >= end - window - 1e-9)
+            if mask.any():
+                self._window.setdefault(end, []).append((t[mask], e[mask]))
+        while self._ends and last >= self._ends[0] - 1e-9:  # the samples have passed its end
+            self._close(self._ends.pop(0))
+
+    def _close(self, end: float) -> None:
+        parts = self._window.pop(end, [])
+        if parts:
+            t, e = (np.concatenate(a) for a in zip(*parts))
+            self.steady_state += steady_state_errors(t, e, np.array([end]))
+
+    def result(self) -> dict[str, Any]:
+        """summarize's dict of the samples added (see `summarize`)."""
+        for end in list(self._ends):
+            self._close(end)
+        self._ends = []
+        n, nan = self.seen, float("nan")
+        tail_n = n - min(self.tail_start, n)
+        out: dict[str, Any] = {
+            "ticks": n,
+            "duration": n * self.period,
+            "rms_error": float(np.sqrt(sum(self._sums["all"]) / n)) if n else nan,
+            "max_abs_error": self.max_abs_error if n else nan,
+            "rms_error_last40": float(np.sqrt(sum(self._sums["tail"]) / tail_n)) if tail_n else nan,
+            "max_abs_error_last40": self.max_abs_error_tail if tail_n else nan,
+            "max_abs_command": self.max_abs_command if n else nan,
+            "max_slew": self.max_slew if n else nan,
+            "full_scale": FULL_SCALE,
+        }
+        if self.has_ends:
+            out["steady_state"] = self.steady_state
+            if self.steady_state:
+                out["max_abs_steady_state"] = max(abs(s["error"]) for s in self.steady_state)
+        if self.final_weights is not None:
+            final = self.final_weights
+            mean = float(np.mean(final))
+            out["final_weights"] = final.tolist()
+            out["weight_mean"] = mean
+            out["weight_spread"] = float(np.std(final) / abs(mean)) if mean != 0 else float("inf")
+        return out
+
+
+def summarize(t: np.ndarray, r: np.ndarray, y: np.ndarray, u: np.ndarray, *, period: float,
+              segment_ends: np.ndarray | None = None, weights: np.ndarray | None = None) -> dict[str, Any]:
+    """Tracking, effort and adaptation figures of one run; arrays of shape (n,) (weights (n, N)).
+
+    t: the samples' times, s (the log times: gaps where ticks were skipped). "max_slew" is
+    `max_slew(t, u, period)`; "duration" is n × period (the time actually run)."""
+    acc = Accumulator(len(t), period=period, segment_ends=segment_ends)
+    acc.add(t, r, y, u, weights)
+    return acc.result()

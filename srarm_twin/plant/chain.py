@@ -1,0 +1,328 @@
+"""The electrical and sensor chain between DAQ volts and the MuJoCo model's SI quantities.
+
+  chain = SignalChain(params)
+  ctrl = chain.command_to_ctrl(u_volts)        # DAC -> amplifier -> dcmotor control
+  y = chain.angle_to_volts(q_rad, noise)       # potentiometer -> conditioning -> ADC
+
+Command path: the DAC quantises u to its resolution and range (daq.dac_bits over
+±daq.dac_full_scale, mid-tread or mid-riser); the amplifier makes it a terminal voltage
+(voltage mode, gain V/V), a motor current (current mode, gain A/V, handed to the dcmotor as
+the torque K·i) or a PWM bridge's mean terminal voltage (pwm mode: duty clipped at ±1,
+rounded to amplifier.pwm_counts, less the dead-time duty, times the supply; the bridge's
+R_on is in the model's winding resistance; a coasting bridge's off phase is added each
+physics step by `coast_drive`, from the motor's velocity), with an optional dead zone and a separate gain
+for negative drive (amplifier.deadband, amplifier.gain_negative; neutral by default). Rails
+and current limits are the model's `ctrlrange`, so MuJoCo clamps them, in single and
+batched runs alike.
+Sensor path: a potentiometer reads volts_per_rad·q + offset + noise, clipped at its rails
+±sensor.range, then the ADC (daq.adc_bits over ±daq.adc_full_scale); a motor-shaft encoder
+reads whole counts of the gear output angle (`SignalChain.encoder_angle`), never clipped.
+Input delay (amplifier.delay, any value >= 0 s): the drive reaching the motor is the held
+command delayed by d, averaged over each physics step (`HeldSignal.average`; `DelayLine` is
+the same on a uniform tick grid, for the twin's per-tick stepping).
+
+Scalars (python floats) take a plain-float fast path; (B,) arrays are handled by numpy
+(`SignalChain.stack`: one chain whose coefficients are (B,) arrays).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+import numpy.typing as npt
+
+from srarm_twin.core.params import TwinParams
+
+_TOL = 1e-9  # relative to a physics step: instants this close to a hold's boundary sit on it
+
+
+def converter_kind(lsb: float | np.ndarray) -> str:
+    """"ideal" (every lsb 0), "coded" (every lsb > 0) or "mixed": which arithmetic `quantize` needs."""
+    lsb = np.asarray(lsb)
+    return "ideal" if not lsb.any() else "coded" if (lsb > 0).all() else "mixed"
+
+
+def quantize(volts: float | np.ndarray, lsb: float | np.ndarray,
+             full_scale: float | np.ndarray, kind: str | None = None,
+             riser: float | np.ndarray = 0.0) -> float | np.ndarray:
+    """A bipolar converter's reading over ±full_scale; lsb = 0 means ideal (only the range clips).
+
+    riser 0 (mid-tread): the nearest code, 0 V is a code, within [-full_scale, full_scale - lsb].
+    riser 1 (mid-riser): (floor(v / lsb) + ½)·lsb, no code at 0 V, within
+    [-full_scale + lsb/2, full_scale - lsb/2]. lsb, full_scale and riser may be (B,) arrays,
+    one converter per variant; kind: their `converter_kind`, when known."""
+    if isinstance(volts, float):
+        if lsb == 0.0:
+            return min(max(volts, -full_scale), full_scale)
+        if riser:
+            v = (math.floor(volts / lsb) + 0.5) * lsb
+            return min(max(v, -full_scale + 0.5 * lsb), full_scale - 0.5 * lsb)
+        v = round(volts / lsb) * lsb
+        return min(max(v, -full_scale), full_scale - lsb)
+    kind = kind or converter_kind(lsb)
+    if kind == "ideal":
+        return np.minimum(np.maximum(volts, -full_scale), full_scale)
+    step = lsb if kind == "coded" else np.where(lsb > 0, lsb, 1.0)
+    x = np.asarray(volts) / step
+    codes = np.round(x) if not np.any(riser) else np.where(riser, np.floor(x) + 0.5, np.round(x))
+    v = codes * step if kind == "coded" else np.where(lsb > 0, codes * step, volts)
+    half = 0.5 * riser * lsb
+    return np.minimum(np.maximum(v, -full_scale + half), full_scale - lsb + half)
+
+
+class SignalChain:
+    """DAQ volts <-> MuJoCo control and joint angle, for one parameter set."""
+
+    def __init__(self, params: TwinParams) -> None:
+        daq, amp, sensor, motor = params.daq, params.amplifier, params.sensor, params.motor
+        self.full_scale = daq.dac_full_scale
+        self.adc_full_scale = daq.adc_full_scale
+        self.dac_lsb = daq.dac_lsb
+        self.adc_lsb = daq.adc_lsb
+        self.riser = 1.0 if daq.transfer == "mid-riser" else 0.0
+        # amplifier: ctrl = ctrl_gain * (u + offset); current mode hands K·i to the dcmotor;
+        # pwm mode: ctrl_gain is duty per volt and the duty stage below makes it volts
+        pwm = amp.mode == "pwm"
+        unit = motor.k if amp.mode == "current" else 1.0 / daq.dac_full_scale if pwm else 1.0
+        self.ctrl_gain = amp.gain * unit
+        self.amp_offset = amp.offset
+        # direction asymmetry and dead zone of the drive (neutral by default)
+        negative = amp.gain if amp.gain_negative is None else amp.gain_negative
+        self.ctrl_gain_negative = negative * unit
+        self.deadband = amp.deadband
+        # the PWM bridge's duty stage (pwm = 0: none)
+        self.pwm = 1.0 if pwm else 0.0
+        self.pwm_counts = float(amp.pwm_counts)
+        self.duty_dead_zone = amp.duty_dead_zone
+        self.supply = amp.supply if pwm else 0.0
+        # a coasting bridge: the back-EMF acts only during the pulse (see `coast_drive`)
+        self.coast = 1.0 if pwm and amp.off_phase == "coast" else 0.0
+        self.emf_per_joint_velocity = motor.k * params.gear.ratio
+        self.volts_per_rad = sensor.volts_per_rad
+        self.sensor_offset = sensor.offset
+        self.sensor_range = sensor.range
+        self.noise_std = sensor.noise
+        # an encoder on the motor shaft: counts per rad at the load, the register's wrap (0: none)
+        self.encoder = 1.0 if sensor.kind == "encoder" else 0.0
+        self.counts_per_rad = (sensor.cpr * params.gear.ratio / (2.0 * math.pi)) if sensor.cpr else 1.0
+        self.wrap = float(sensor.wrap or 0)
+        self._kinds()
+
+    def _kinds(self) -> None:
+        self._dac_kind, self._adc_kind = converter_kind(self.dac_lsb), converter_kind(self.adc_lsb)
+        self._has_deadband = bool(np.any(self.deadband))
+        self._any_pwm, self._any_encoder = bool(np.any(self.pwm)), bool(np.any(self.encoder))
+        self._coasts = bool(np.any(self.coast))
+
+    @property
+    def coasts(self) -> bool:
+        """Whether any variant's bridge coasts (its drive then needs `coast_drive` every physics step)."""
+        return self._coasts
+
+    @classmethod
+    def stack(cls, chains: Sequence[SignalChain]) -> SignalChain:
+        """One chain whose coefficients are (B,) arrays, one entry per variant."""
+        stacked = object.__new__(cls)
+        for name in vars(chains[0]):
+            if not name.startswith("_"):
+                setattr(stacked, name, np.array([getattr(c, name) for c in chains], dtype=float))
+        stacked._kinds()
+        return stacked
+
+    def command_to_ctrl(self, volts: float | np.ndarray) -> float | np.ndarray:
+        """The dcmotor control for a DAQ output command in volts (V, or N·m in current mode)."""
+        u = quantize(volts, self.dac_lsb, self.full_scale, self._dac_kind, self.riser)
+        v = u + self.amp_offset
+        if isinstance(v, float):
+            if self.deadband:
+                v = math.copysign(max(abs(v) - self.deadband, 0.0), v)
+            ctrl = (self.ctrl_gain if v >= 0.0 else self.ctrl_gain_negative) * v
+            return self._bridge(ctrl) if self.pwm else ctrl
+        v = np.asarray(v, dtype=float)
+        if self._has_deadband:
+            v = np.sign(v) * np.maximum(np.abs(v) - self.deadband, 0.0)
+        ctrl = np.where(v >= 0.0, self.ctrl_gain, self.ctrl_gain_negative) * v
+        if self._any_pwm:
+            ctrl = np.where(self.pwm > 0, self._bridge_array(ctrl), ctrl)
+        return ctrl
+
+    def _bridge(self, duty: float) -> float:
+        """The PWM bridge's mean terminal volts for a duty (python float): clipped at ±1,
+        the magnitude rounded to pwm_counts, less the dead zone, times the supply."""
+        d = min(abs(duty), 1.0)
+        if self.pwm_counts:
+            d = round(d * self.pwm_counts) / self.pwm_counts
+        d = max(d - self.duty_dead_zone, 0.0)
+        return math.copysign(d * self.supply, duty)
+
+    def _bridge_array(self, duty: np.ndarray) -> np.ndarray:
+        d = np.minimum(np.abs(duty), 1.0)
+        counts = np.where(self.pwm_counts > 0, self.pwm_counts, 1.0)
+        d = np.where(self.pwm_counts > 0, np.round(d * counts) / counts, d)
+        return np.sign(duty) * np.maximum(d - self.duty_dead_zone, 0.0) * self.supply
+
+    def coast_drive(self, drive: float | np.ndarray, joint_velocity: float | np.ndarray) -> float | np.ndarray:
+        """The dcmotor's voltage for a coasting PWM bridge: drive (the brake-mode mean volts
+        |d|·supply·sign, as `command_to_ctrl` gives it, after any delay) plus the back-EMF of
+        the off phase, (1 − |drive|/supply)·K·r·q̇, so that the mean current is
+        |d|·(±supply − K·ω_m)/R. joint_velocity: the motor's hinge, rad/s. Other variants: drive."""
+        if isinstance(drive, float):
+            return drive + (1.0 - abs(drive) / self.supply) * self.emf_per_joint_velocity * joint_velocity
+        supply = np.where(self.coast > 0, self.supply, 1.0)
+        off = self.coast * (1.0 - np.abs(drive) / supply)
+        return drive + off * self.emf_per_joint_velocity * joint_velocity
+
+    def command_slope(self, volts: float) -> float:
+        """d ctrl / d volts at a command (ideal converters; the gain on that side of zero)."""
+        gain = self.ctrl_gain if volts + self.amp_offset >= 0 else self.ctrl_gain_negative
+        return gain * self.supply if self.pwm else gain
+
+    def angle_to_volts(self, angle: float | np.ndarray, noise: float | np.ndarray = 0.0) -> float | np.ndarray:
+        """The sensor's reading, volts, for a link angle in rad (an encoder: the gear output
+        angle, without backlash play); noise: standard normal draws."""
+        if self._any_encoder:
+            return self._encoder_volts(angle, noise)
+        r = self.sensor_range
+        if isinstance(angle, float):
+            v = self.volts_per_rad * angle + self.sensor_offset + self.noise_std * noise
+            v = min(max(v, -r), r)
+        else:
+            v = np.minimum(np.maximum(self.volts_per_rad * angle + self.sensor_offset + self.noise_std * noise, -r), r)
+        return quantize(v, self.adc_lsb, self.adc_full_scale, self._adc_kind, self.riser)
+
+    def encoder_angle(self, angle: float | np.ndarray) -> float | np.ndarray:
+        """What a motor-shaft encoder reads of a gear output angle, rad at the load:
+        floor(angle·counts_per_rad) counts (wrapped to [−wrap/2, wrap/2) where wrap > 0)."""
+        if isinstance(angle, float):
+            c = math.floor(angle * self.counts_per_rad)
+            if self.wrap:
+                half = self.wrap // 2
+                c = (c + half) % self.wrap - half
+            return c / self.counts_per_rad
+        c = np.floor(np.asarray(angle) * self.counts_per_rad)
+        if np.any(self.wrap):
+            w = np.where(self.wrap > 0, self.wrap, 1.0)
+            half = np.floor(w / 2)
+            c = np.where(self.wrap > 0, np.mod(c + half, w) - half, c)
+        return c / self.counts_per_rad
+
+    def _encoder_volts(self, angle: float | np.ndarray, noise: float | np.ndarray) -> float | np.ndarray:
+        if isinstance(angle, float) and self.encoder:
+            return self.volts_per_rad * self.encoder_angle(angle) + self.sensor_offset + self.noise_std * noise
+        a = np.asarray(angle, dtype=float)
+        enc = self.volts_per_rad * self.encoder_angle(a) + self.sensor_offset + self.noise_std * noise
+        if np.all(self.encoder):
+            return enc
+        r = self.sensor_range
+        pot = np.minimum(np.maximum(self.volts_per_rad * a + self.sensor_offset + self.noise_std * noise, -r), r)
+        pot = quantize(pot, self.adc_lsb, self.adc_full_scale, self._adc_kind, self.riser)
+        return np.where(self.encoder > 0, enc, pot)
+
+
+class HeldSignal:
+    """Piecewise-constant signals values[b, i] held on [times[i], times[i+1]), one row per
+    variant; `before[b]` before times[0] (default: values[:, 0]), values[:, -1] after the last.
+
+    times: (n,) s, strictly increasing. values: (B, n). before: (B,) or None."""
+
+    def __init__(self, times: npt.ArrayLike, values: npt.ArrayLike, before: npt.ArrayLike | None = None) -> None:
+        self.times = np.asarray(times, dtype=float)
+        self.values = np.atleast_2d(np.asarray(values, dtype=float))
+        if self.values.shape[1] != self.times.size:
+            raise ValueError(f"held signal: {self.times.size} instants but values of shape {self.values.shape}")
+        nb = self.values.shape[0]
+        self.before = (self.values[:, 0].copy() if before is None
+                       else np.broadcast_to(np.asarray(before, dtype=float), (nb,)).copy())
+        widths = np.diff(self.times)
+        self._cum = np.concatenate([np.zeros((nb, 1)), np.cumsum(self.values[:, :-1] * widths, axis=1)], axis=1)
+        self._rows = np.arange(nb)[:, None]
+
+    def _index(self, x: np.ndarray) -> np.ndarray:
+        """Index of the hold each x lies in; -1 before the first instant."""
+        return np.searchsorted(self.times, x, side="right") - 1
+
+    def _value(self, idx: np.ndarray) -> np.ndarray:
+        return np.where(idx < 0, self.before[:, None], self.values[self._rows, np.maximum(idx, 0)])
+
+    def _integral(self, x: np.ndarray, idx: np.ndarray) -> np.ndarray:
+        """∫ from times[0] to x of the signal (negative before times[0])."""
+        i = np.maximum(idx, 0)
+        inside = self._cum[self._rows, i] + self.values[self._rows, i] * (x - self.times[i])
+        return np.where(idx < 0, self.before[:, None] * (x - self.times[0]), inside)
+
+    def average(self, starts: npt.ArrayLike, width: float, delay: npt.ArrayLike = 0.0) -> np.ndarray:
+        """(B, J) mean of each row's signal s(t − delay[b]) over [starts[j], starts[j] + width).
+
+        starts: (J,) s. width: s (> 0). delay: scalar or (B,) s (>= 0). Exactly the held
+        value where an interval lies within one hold (to a tolerance of 1e-9·width)."""
+        starts = np.asarray(starts, dtype=float)
+        nb = self.values.shape[0]
+        d = np.broadcast_to(np.asarray(delay, dtype=float), (nb,))[:, None]
+        a = starts[None, :] - d
+        b = a + width
+        tol = _TOL * width
+        ia = self._index(a + tol)
+        ib = self._index(b - tol)
+        out = self._value(ia)
+        mixed = ia != ib
+        if mixed.any():
+            mean = (self._integral(b, ib) - self._integral(a, ia)) / width
+            out[mixed] = mean[mixed]
+        return out
+
+    def at(self, x: npt.ArrayLike) -> np.ndarray:
+        """(B, J) the held value at instants x (J,)."""
+        x = np.asarray(x, dtype=float)
+        return self._value(self._index(x + 1e-12 * max(1.0, float(np.abs(self.times).max(initial=1.0)))))
+
+
+class DelayLine:
+    """The input delay on the twin's tick grid: `HeldSignal.average` of the commands held one
+    period each, delayed by d, over each physics substep, in closed form.
+
+    delay: (B,) s (>= 0). period: the control period, s; substeps: physics steps a period.
+    before: (B,) the drive before the first tick (the DAQ's 0 V through the chain).
+    write(ctrl) sets tick k's drive (B,) (a later write in the same tick replaces it: the
+    output held when physics advances is the one that acts); block() is (B, substeps): the
+    drive over substep j of tick k, ctrl(k − m) or ctrl(k − m − 1) (d = m·period + f) or their
+    mean where a step straddles the delayed hold boundary; tick() moves to tick k + 1, the
+    command held.
+    """
+
+    def __init__(self, delay: npt.ArrayLike, period: float, substeps: int, before: npt.ArrayLike) -> None:
+        d = np.atleast_1d(np.asarray(delay, dtype=float))
+        if not (d >= 0).all():
+            raise ValueError(f"input delay must be >= 0 s, got {d.tolist()}")
+        h = period / substeps
+        self._m = np.floor(d / period + _TOL).astype(int)                       # (B,) whole periods
+        a = np.arange(substeps)[None, :] * h - (d - self._m * period)[:, None]   # (B, J) step start − f
+        tol = _TOL * h
+        self._w = np.where(a + tol >= 0, 0.0, np.where(a + h - tol <= 0, 1.0, -a / h))  # weight of ctrl(k−m−1)
+        self._depth = int(self._m.max(initial=0)) + 2
+        self._rows = np.arange(d.size)
+        self._before = np.broadcast_to(np.asarray(before, dtype=float), d.shape).copy()
+        self.reset()
+
+    def reset(self) -> None:
+        """Tick 0, no command yet: the drive is `before` until the first command arrives."""
+        self._hist = np.tile(self._before, (self._depth, 1))
+        self._k = 0
+
+    def write(self, ctrl: npt.ArrayLike) -> np.ndarray:
+        """Tick k's drive is ctrl (B,); returns `block()`."""
+        self._hist[self._k % self._depth] = ctrl
+        return self.block()
+
+    def tick(self) -> None:
+        self._k += 1
+        self._hist[self._k % self._depth] = self._hist[(self._k - 1) % self._depth]
+
+    def block(self) -> np.ndarray:
+        k, depth, m = self._k, self._depth, self._m
+        cur = np.where(k - m >= 0, self._hist[(k - m) % depth, self._rows], self._before)
+        prev = np.where(k - m - 1 >= 0, self._hist[(k - m - 1) % depth, self._rows], self._before)
+        w = self._w
+        mixed = w * prev[:, None] + (1.0 - w) * cur[:, None]
+        return np.where(w == 0.0, cur[:, None], np.where(w == 1.0, prev[:, None], mixed))

@@ -1,0 +1,269 @@
+"""The twin behind a pseudo-terminal, speaking the bridge protocol in real time.
+
+  with Emulator(load_params("lab-arm"), faults=FaultSpec.parse("drop=0.02")) as emu:
+      emu.start()                                  # serve in a thread (or emu.serve() here)
+      daq = open_daq(f"serial://{emu.path}")       # the host side cannot tell it from a board
+  emu.record, emu.device.stats                     # what was injected, what the device saw
+
+The emulator is `hardware.device.BridgeDevice` (the firmware's state machine) with the twin as
+its analog front end, paced by a `RealTimeClock` at the twin's control period. Each tick it
+steps physics one period with the command on its DAC, samples the sensor and sends a Sample;
+between ticks it services the host's frames as they arrive, so a command that answers tick n
+before tick n+1 is due acts over [n, n+1), exactly as in the lockstep loop. Commands that come
+later act one tick late (counted by the device, `late_commands`, and seen by the host in each
+Sample's cmd_tick). Faults (`hardware.faults`) are injected on the wire and in the sensor, at
+device time counted from the host's first Start (`fault_clock="start"`, the default and the
+CLI's: `stall=1.0:0.5` hangs the device 1.0 s into the run, however long the host took to
+connect; before the Start no timed fault fires), or from when serving began
+(`fault_clock="serve"`: to fault the handshake itself).
+A disconnected sensor reads the rail, so the device reports a sensor fault (SENSOR_FAULT).
+"""
+
+from __future__ import annotations
+
+import errno
+import os
+import select
+import threading
+import time
+import tty
+from dataclasses import dataclass, field
+from typing import Any
+
+from hardware.device import BridgeDevice
+from hardware.faults import FaultInjector, FaultSpec
+from hardware.realtime import OverrunPolicy, RealTimeClock
+
+from srarm_twin.core.params import TwinParams
+from srarm_twin.plant.twin import Twin
+
+
+class TwinFrontEnd:
+    """The twin as the device's ADC and DAC (volts through its sensor and amplifier chain)."""
+
+    def __init__(self, twin: Twin) -> None:
+        self.twin = twin
+        self.override: float | None = None   # a disconnected sensor's reading
+
+    def sample(self) -> float:
+        y = self.twin.measure()
+        return y if self.override is None else self.override
+
+    def apply(self, volts: float) -> None:
+        self.twin.apply_command(volts)
+
+
+@dataclass
+class EmulatorStats:
+    ticks: int = 0
+    overruns: int = 0
+    tx_overflow: int = 0
+    rx_bytes: int = 0
+    tx_bytes: int = 0
+    unplugged: bool = False
+    frames: list[bytes] = field(default_factory=list)   # every frame offered, before faults
+    #: (device tick, periods skipped) each time the emulator itself was late: the physics after
+    #: that tick's sample ran 1 + skipped periods before the next sample (the device counts one)
+    overruns_at: list[tuple[int, int]] = field(default_factory=list)
+
+
+class Emulator:
+    """The SR-ARM bridge device, emulated on a pty (see the module docstring).
+
+    params: the twin's parameters. faults: what to inject (seeded by `seed`). watchdog_ms: the
+    device watchdog's default (the host's Hello may change it). keep_frames: remember every
+    frame offered (for tests). link: also make a symlink at this path to the pty. fifo: serve
+    under SCHED_FIFO at this priority where permitted (`fifo_result` says whether it was).
+    fault_clock: "start" (fault times from the host's first Start; before it no timed fault
+    fires) or "serve" (from when serving began). live: a loop Recorder (a
+    srarm_twin.live.LiveView) told each device tick while the host has started it: the sample
+    sent, the output held, the twin's ground truth (no reference or controller: the host has those).
+    """
+
+    def __init__(self, params: TwinParams, *, rate: float = 1000.0, faults: FaultSpec | None = None,
+                 seed: int = 0, watchdog_ms: int = 50, keep_frames: bool = False, link: str | None = None,
+                 spin: float = 0.0, fifo: int | None = None, fault_clock: str = "start", live: Any = None) -> None:
+        if fault_clock not in ("serve", "start"):
+            raise ValueError(f"fault_clock must be 'serve' or 'start', got {fault_clock!r}")
+        self.fault_clock = fault_clock
+        self.live = live
+        self._k0: int | None = 0 if fault_clock == "serve" else None
+        self.params = params
+        self.period = 1.0 / rate
+        self.twin = Twin(params, control_period=self.period)
+        self.front_end = TwinFrontEnd(self.twin)
+        self.faults = FaultInjector(faults or FaultSpec(), seed=seed)
+        self.stats = EmulatorStats()
+        self.keep_frames = keep_frames
+        self.spin = spin
+        self.fifo = fifo
+        self.fifo_result = "not asked"
+        self._master, self._slave = os.openpty()
+        tty.setraw(self._slave)
+        os.set_blocking(self._master, False)
+        self.path = os.ttyname(self._slave)
+        self.link = link
+        if link:
+            if os.path.lexists(link):
+                os.unlink(link)
+            os.symlink(self.path, link)
+        self.device = BridgeDevice(self.front_end, send=self._send, period_us=round(self.period * 1e6),
+                                   watchdog_ms=watchdog_ms, full_scale=params.daq.range,
+                                   adc_bits=params.daq.adc_bits, dac_bits=params.daq.dac_bits)
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._t = 0.0            # device time, s
+        self._open = True
+        self.error: BaseException | None = None
+        self.clock: RealTimeClock | None = None
+
+    @property
+    def url(self) -> str:
+        return f"serial://{self.path}"
+
+    # -- wire ---------------------------------------------------------------------------------------
+    def _send(self, frame: bytes) -> None:
+        if self.keep_frames:
+            self.stats.frames.append(frame)
+        out = self.faults.outgoing(frame, self._t)
+        if not out or not self._open:
+            return
+        try:
+            os.write(self._master, out)
+            self.stats.tx_bytes += len(out)
+        except BlockingIOError:
+            self.stats.tx_overflow += 1   # nobody reads the other end: the frame is lost
+        except OSError as exc:
+            if exc.errno not in (errno.EIO, errno.EBADF):
+                raise
+
+    def _service(self, seconds: float) -> None:
+        """Sleep for seconds, handling the host's bytes as they arrive (the clock's sleep)."""
+        end = time.monotonic() + seconds
+        while True:
+            remaining = end - time.monotonic()
+            if remaining <= 0:
+                return
+            if not self._open:
+                time.sleep(remaining)
+                return
+            try:
+                ready, _, _ = select.select([self._master], [], [], remaining)
+            except (OSError, ValueError):
+                continue
+            if not ready:
+                return
+            try:
+                data = os.read(self._master, 4096)
+            except BlockingIOError:
+                continue
+            except OSError:
+                time.sleep(max(0.0, end - time.monotonic()))
+                return
+            if self.faults.stalled(self._t):
+                continue
+            self.stats.rx_bytes += len(data)
+            self.device.receive(self.faults.incoming(data))
+
+    # -- the device's clock ---------------------------------------------------------------------------
+    def serve(self, duration: float | None = None) -> None:
+        """Run the device until stop(), `duration` s of device time, or an unplug fault; the
+        output is at 0 V when this returns or raises."""
+        if self.fifo is not None:  # the calling thread only (Linux: pid 0 is this thread)
+            try:
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.fifo))
+                self.fifo_result = f"ok, priority {self.fifo}"
+            except (OSError, AttributeError) as exc:
+                self.fifo_result = f"failed: {exc}"
+        clock = self.clock = RealTimeClock(self.period, policy=OverrunPolicy.never(), spin=self.spin,
+                                           sleep=self._service)
+        n_end = None if duration is None else round(duration / self.period)
+        clock.start()
+        k = 0
+        try:
+            stalled_ticks = 0
+            while not self._stop.is_set() and (n_end is None or k < n_end):
+                if self._k0 is None and self.device.started:
+                    self._k0 = k
+                self._t = (k - self._k0) * self.period if self._k0 is not None else -1.0
+                if self._open and self.faults.unplugged(self._t):
+                    self._unplug()
+                self.front_end.override = self.faults.sensor_override(self._t, self.params.sensor.range)
+                if self.faults.stalled(self._t):
+                    stalled_ticks += 1
+                else:
+                    self.device.on_tick(skipped=stalled_ticks)
+                    stalled_ticks = 0
+                    live = self.live
+                    if live is not None and self.device.started and live.due(self.device.tick):
+                        live.record(self.device.tick, None, self.device.last_ain, self.device.output, {},
+                                    self.twin.truth())
+                if not self._open and (self.device.watchdog_tripped or not self.device.started):
+                    break   # unplugged: ran until the device's own watchdog put 0 V out
+                nxt = clock.tick()
+                skipped = nxt - k - 1
+                self.stats.overruns += skipped
+                if skipped and self.device.started:
+                    self.stats.overruns_at.append((self.device.tick, skipped))
+                self.twin.advance(nxt - k)
+                self.stats.ticks += nxt - k
+                k = nxt
+        except BaseException as exc:  # noqa: BLE001 - reported to the thread's owner
+            self.error = exc
+            raise
+        finally:
+            clock.stop()
+            self.device.power_off()   # however serving ends, the emulated output ends at 0 V
+
+    def _unplug(self) -> None:
+        """Close the device's end: the host's next read fails; the device runs on unheard."""
+        self._open = False
+        self.stats.unplugged = True
+        for fd in (self._master, self._slave):
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+
+    # -- lifecycle ----------------------------------------------------------------------------------
+    def start(self, duration: float | None = None) -> Emulator:
+        """Serve in a background thread."""
+        self._thread = threading.Thread(target=self._serve_quietly, args=(duration,), name="srarm-emulator",
+                                        daemon=True)
+        self._thread.start()
+        return self
+
+    def _serve_quietly(self, duration: float | None) -> None:
+        try:
+            self.serve(duration)
+        except BaseException:  # noqa: BLE001 - kept in self.error
+            pass
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=5.0)
+            self._thread = None
+
+    def close(self) -> None:
+        """Stop serving and close the pty; harmless twice."""
+        self.stop()
+        if self._open:
+            self._unplug()
+            self.stats.unplugged = False
+        if self.link and os.path.islink(self.link):
+            os.unlink(self.link)
+
+    def __enter__(self) -> Emulator:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def report(self) -> dict[str, object]:
+        """Counts for a person or a test: ticks, overruns, faults injected, device counters."""
+        lat = self.clock.stats.lateness_percentiles() if self.clock else {}
+        return {"ticks": self.stats.ticks, "overruns": self.stats.overruns, "tx_overflow": self.stats.tx_overflow,
+                "unplugged": self.stats.unplugged, "fifo": self.fifo_result, "faults": self.faults.record.to_dict(),
+                "device": vars(self.device.stats).copy(), "output": self.device.output,
+                "lateness_us": lat}

@@ -1,0 +1,270 @@
+"""Build the SR-ARM's MuJoCo model from a parameter set, through `mujoco.MjSpec`.
+
+  model = compile_model(load_params("thesis-square"))            # the arm alone
+  model = compile_model(params, scene=True)                        # on its bench, for rendering
+  print(plant_coefficients(params))                                # λ1, λ2, b of q'' + λ1 q' + λ2 sin q = b u
+
+The MJCF template (`models/srarm.xml`, included by `models/scene.xml`) names every
+element; this module edits those elements by name. The amplifier's input delay is not in the
+model: the twin applies it to the drive (`srarm_twin.plant.chain.DelayLine`), so it may take any value. With gear backlash the arm gains a
+second hinge on the same axis ("backlash": gear output → link, range-limited, unsprung)
+and the link angle becomes the sum of the two, exposed as the fixed tendon ``link_angle``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from importlib import resources
+
+import mujoco
+import numpy as np
+
+from srarm_twin.core.params import TwinParams
+from srarm_twin.core.userinput import did_you_mean
+
+_MODELS = resources.files("srarm_twin.models")
+ARM_XML = "srarm.xml"
+SCENE_XML = "scene.xml"
+
+_INTEGRATORS = {
+    "RK4": mujoco.mjtIntegrator.mjINT_RK4,
+    "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+    "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
+    "Euler": mujoco.mjtIntegrator.mjINT_EULER,
+}
+
+
+class ModelError(ValueError):
+    """The MJCF template and the code disagree (a missing element, a failed compile)."""
+
+
+def _load_spec(scene: bool) -> mujoco.MjSpec:
+    with resources.as_file(_MODELS / (SCENE_XML if scene else ARM_XML)) as path:
+        return mujoco.MjSpec.from_file(str(path))
+
+
+def _named(finder, kind: str, name: str, spec: mujoco.MjSpec):
+    element = finder(name)
+    if element is None:
+        names = [e.name for e in getattr(spec, kind + "s")]
+        raise ModelError(f"MJCF has no {kind} named {name!r}{did_you_mean(name, names)}")
+    return element
+
+
+def build_spec(params: TwinParams, *, scene: bool = False) -> mujoco.MjSpec:
+    """The MJCF template with params applied; compile it with `spec.compile()`."""
+    spec = _load_spec(scene)
+    spec.option.timestep = params.sim.timestep
+    spec.option.integrator = _INTEGRATORS[params.sim.integrator]
+    spec.option.gravity = [0.0, 0.0, -params.sim.gravity]
+
+    body = lambda n: _named(spec.body, "body", n, spec)  # noqa: E731
+    geom = lambda n: _named(spec.geom, "geom", n, spec)  # noqa: E731
+    joint = lambda n: _named(spec.joint, "joint", n, spec)  # noqa: E731
+    site = lambda n: _named(spec.site, "site", n, spec)  # noqa: E731
+    actuator = lambda n: _named(spec.actuator, "actuator", n, spec)  # noqa: E731
+
+    _apply_link(params, body("link"), geom("bar"), site("tip"))
+    hinge = joint("hinge")
+    hinge.damping = [params.joint.damping, 0.0, 0.0]
+    hinge.frictionloss = params.joint.frictionloss
+    if params.joint.range is not None:
+        hinge.limited = mujoco.mjtLimited.mjLIMITED_TRUE
+        hinge.range = list(params.joint.range)
+    if params.link.tip_mass > 0:
+        body("link").add_geom(
+            name="tip_mass", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[params.link.tip_radius, 0, 0],
+            pos=[0, 0, -params.link.length], contype=0, conaffinity=0, group=1, material="tip",
+        )
+    if params.gear.backlash > 0:
+        _add_backlash(spec, params, body("link"), hinge)
+    _apply_motor(params, actuator("motor"))
+
+    try:
+        spec.compile()
+    except ValueError as exc:
+        raise ModelError(f"the MJCF did not compile with parameters {params.name!r}: {exc}") from None
+    return spec
+
+
+def compile_model(params: TwinParams, *, scene: bool = False) -> mujoco.MjModel:
+    """The compiled model of params (the arm alone, or with scene=True on its bench)."""
+    return build_spec(params, scene=scene).compile()
+
+
+def _apply_link(params: TwinParams, link, bar, tip) -> None:
+    lp = params.link
+    total = lp.mass + lp.tip_mass
+    com = (lp.mass * lp.com_distance + lp.tip_mass * lp.length) / total
+    # inertia about the combined centre of mass, hinge axis (y); parallel-axis theorem
+    iyy = lp.bar_inertia_com + lp.mass * (lp.com_distance - com) ** 2 + lp.tip_mass * (lp.length - com) ** 2
+    izz = lp.mass * (lp.width**2 + lp.thickness**2) / 12.0
+    ixx = iyy + lp.mass * (lp.width**2 - lp.thickness**2) / 12.0
+    link.explicitinertial = True
+    link.mass = total
+    link.ipos = [0.0, 0.0, -com]
+    link.inertia = [max(ixx, izz), iyy, izz]
+    bar.size = [lp.thickness / 2, lp.width / 2, lp.length / 2]
+    bar.pos = [0.0, 0.0, -lp.length / 2]
+    tip.pos = [0.0, 0.0, -lp.length]
+
+
+def _add_backlash(spec: mujoco.MjSpec, params: TwinParams, link, hinge) -> None:
+    """Give the link a second hinge, "backlash", on the same axis: the gear output turns
+    with "hinge" (the motor's joint, carrying the gear output inertia as armature) and the
+    link may turn ±backlash/2 against it, unsprung. The link angle is the tendon
+    ``link_angle`` = hinge + backlash; the hard stops and the angle sensors move onto it."""
+    half = params.gear.backlash / 2
+    link.add_joint(name="backlash", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 1, 0],
+                   limited=mujoco.mjtLimited.mjLIMITED_TRUE, range=[-half, half])
+    hinge.armature = params.gear.output_inertia
+    tendon = spec.add_tendon(name="link_angle")
+    tendon.wrap_joint("hinge", 1.0)
+    tendon.wrap_joint("backlash", 1.0)
+    if params.joint.range is not None:
+        hinge.limited = mujoco.mjtLimited.mjLIMITED_FALSE
+        tendon.limited = mujoco.mjtLimited.mjLIMITED_TRUE
+        tendon.range = list(params.joint.range)
+    for sensor in spec.sensors:
+        if sensor.name in ("angle", "velocity"):
+            sensor.type = (mujoco.mjtSensor.mjSENS_TENDONPOS if sensor.name == "angle"
+                           else mujoco.mjtSensor.mjSENS_TENDONVEL)
+            sensor.objtype = mujoco.mjtObj.mjOBJ_TENDON
+            sensor.objname = "link_angle"
+
+
+def _apply_motor(params: TwinParams, act) -> None:
+    mp, ap = params.motor, params.amplifier
+    current_mode = ap.mode == "current"
+    lugre = list(mp.lugre) if mp.lugre is not None else [0.0] * 5
+    act.set_to_dcmotor(
+        motorconst=[mp.kt, mp.ke],
+        resistance=mp.resistance + ap.winding_resistance_extra,  # a PWM bridge's R_on in series
+        inductance=[mp.inductance, 0.0],
+        saturation=[mp.torque_limit or 0.0, mp.current_limit or 0.0, 0.0],
+        lugre=lugre,
+        # a current-mode drive: the dcmotor's own controller turns a torque command into
+        # the voltage that delivers it (v = R/K τ + K l̇), clamped at the drive's rail
+        controller=[0.0, 0.0, 0.0, 0.0, 0.0, (ap.rail or 0.0) if current_mode else 0.0],
+        ctrlspec=int(mujoco.mjtCtrlInput.mjINPUT_FF if current_mode else mujoco.mjtCtrlInput.mjINPUT_VOLTAGE),
+    )
+    act.gear = [params.gear.ratio, 0, 0, 0, 0, 0]
+    act.armature = mp.rotor_inertia
+    act.damping = [mp.viscous, 0.0, 0.0]
+    if current_mode:
+        limit = None if ap.current_limit is None else mp.k * ap.current_limit
+    elif ap.mode == "pwm":
+        limit = ap.supply
+    else:
+        limit = ap.rail
+    if limit is not None:
+        act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        act.ctrlrange = [-limit, limit]
+    else:
+        act.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
+
+
+# --------------------------------------------------------------------------- the plant in closed form
+@dataclass(frozen=True)
+class PlantCoefficients:
+    """q'' + lambda1 q' + lambda2 sin q = b u (+ friction), u in DAQ volts, q in rad.
+
+    inertia: J = J_link + r² J_m, kg·m². damping: B = B_l + r² B_m (+ r² Kt Ke / R in voltage
+    mode), N·m·s/rad. gravity: M g l_c, N·m. torque_per_volt: link torque per DAQ volt, N·m/V.
+    """
+
+    inertia: float
+    damping: float
+    gravity: float
+    torque_per_volt: float
+
+    @property
+    def lambda1(self) -> float:
+        return self.damping / self.inertia
+
+    @property
+    def lambda2(self) -> float:
+        return self.gravity / self.inertia
+
+    @property
+    def b(self) -> float:
+        return self.torque_per_volt / self.inertia
+
+
+def plant_coefficients(params: TwinParams) -> PlantCoefficients:
+    """λ1, λ2 and b from the parameters alone (no MuJoCo): the thesis's eq. 3.2 with the
+    motor reflected through the gear by r² (backlash, friction and limits ignored)."""
+    r, mp, ap = params.gear.ratio, params.motor, params.amplifier
+    inertia = params.link.inertia_hinge + r**2 * mp.rotor_inertia
+    damping = params.joint.damping + r**2 * mp.viscous
+    if ap.mode in ("voltage", "pwm"):
+        resistance = mp.resistance + ap.winding_resistance_extra
+        volts_per_volt = ap.gain if ap.mode == "voltage" else ap.gain * ap.supply / params.daq.dac_full_scale
+        damping += r**2 * mp.k**2 / resistance
+        torque_per_volt = r * mp.k * volts_per_volt / resistance
+    else:
+        torque_per_volt = r * mp.k * ap.gain
+    gravity = params.link.gravity_moment * params.sim.gravity
+    return PlantCoefficients(inertia, damping, gravity, torque_per_volt)
+
+
+def thesis_plant(lambda1: float, lambda2: float, b: float = 1.0, *, gear_ratio: float = 100.0,
+                 base: TwinParams | None = None) -> TwinParams:
+    """Physical parameters whose model is exactly q'' + λ1 q' + λ2 sin q = b u.
+
+    Keeps base's link (default: a 30 cm, 0.2 kg bar), an ideal voltage amplifier of gain
+    1 V/V, no friction beyond back-EMF, and solves for the rotor inertia, motor constant and
+    resistance: J = M g l_c / λ2, J_m = (J − J_link)/r², K = λ1/(b r), R = λ1/(b² J).
+    """
+    import dataclasses
+
+    base = base or TwinParams()
+    link = base.link
+    for name, v in (("lambda1", lambda1), ("lambda2", lambda2), ("b", b), ("gear_ratio", gear_ratio)):
+        if not (math.isfinite(v) and v > 0):
+            raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
+    inertia = link.gravity_moment * base.sim.gravity / lambda2
+    rotor = (inertia - link.inertia_hinge) / gear_ratio**2
+    if rotor <= 0:
+        raise ValueError(
+            f"lambda2 = {lambda2} needs J = {inertia:.4g} kg·m², below the link's own "
+            f"{link.inertia_hinge:.4g} kg·m²; use a heavier link or a smaller lambda2"
+        )
+    k = lambda1 / (b * gear_ratio)
+    resistance = lambda1 / (b**2 * inertia)
+    return dataclasses.replace(
+        base,
+        joint=dataclasses.replace(base.joint, damping=0.0, frictionloss=0.0),
+        gear=dataclasses.replace(base.gear, ratio=gear_ratio, backlash=0.0),
+        motor=dataclasses.replace(base.motor, resistance=resistance, kt=k, ke=k, inductance=0.0,
+                                  rotor_inertia=rotor, viscous=0.0, current_limit=None, torque_limit=None,
+                                  lugre=None),
+        amplifier=dataclasses.replace(base.amplifier, mode="voltage", gain=1.0, offset=0.0, rail=None,
+                                      current_limit=None, delay=0.0),
+    )
+
+
+def linearize(model: mujoco.MjModel, qpos: float = 0.0, ctrl: float = 0.0, *,
+              timestep: float = 1e-5) -> tuple[np.ndarray, np.ndarray]:
+    """Continuous-time (A, B) of the arm at qpos, from MuJoCo's own `mjd_transitionFD`.
+
+    `mjd_transitionFD` gives the discrete transition of one step and does not support
+    RK4, so a copy of the model takes one semi-implicit Euler step of `timestep` s and
+    A = (A_d − I)/dt, B = B_d/dt (error O(λ·dt), about 1e-4 relative at the default).
+    State order: (qpos, qvel, act); shapes (nx, nx) and (nx, nu).
+    """
+    import copy
+
+    lin = copy.copy(model)
+    lin.opt.integrator = mujoco.mjtIntegrator.mjINT_EULER
+    lin.opt.timestep = timestep
+    data = mujoco.MjData(lin)
+    data.qpos[:] = qpos
+    data.ctrl[:] = ctrl
+    mujoco.mj_forward(lin, data)
+    nx = 2 * lin.nv + lin.na
+    a = np.zeros((nx, nx))
+    bm = np.zeros((nx, lin.nu))
+    mujoco.mjd_transitionFD(lin, data, 1e-6, True, a, bm, None, None)
+    return (a - np.eye(nx)) / timestep, bm / timestep

@@ -1,0 +1,223 @@
+"""The arm on its bench, drawn offscreen at given angles, with translucent ghost arms.
+
+  with ArmView(params, width=640, height=480, camera="front") as view:
+      rgb = view.frame(0.8, ghosts={"reference": 1.0})      # (480, 640, 3) uint8, top row first
+
+The model is `models/scene.xml` built from the run's parameters (`build_spec(params,
+scene=True)`), so the link has the run's length, width and tip mass. Each ghost is an extra
+body on the motor shaft with its own hinge, a copy of the link's geoms in a translucent
+material (no contacts, no shadow), drawn just behind the link and a little wider than it, so
+the link stays in plain view and the ghost shows as a coloured band around it where they agree.
+A ghost at None or NaN is hidden (its geom group switched off for that frame).
+
+The renderer is MuJoCo's own (mjv_updateScene, mjr_render, mjr_readPixels, as in
+`mujoco.Renderer`), on a context from `gl.open_gl_context`, so a missing GL backend
+fails with one clear line; one scene, one context and one pixel buffer serve every frame.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from srarm_twin.plant.model import build_spec
+from srarm_twin.core.params import TwinParams
+from srarm_twin.render.gl import GLUnavailableError, open_gl_context
+from srarm_twin.core.userinput import did_you_mean
+
+
+@dataclass(frozen=True)
+class Ghost:
+    """A translucent arm: name (also its key in `ArmView.frame`), rgba colour, label for legends."""
+
+    name: str
+    rgba: tuple[float, float, float, float]
+    label: str
+
+    def __post_init__(self) -> None:
+        if not (self.name.isidentifier() and len(self.rgba) == 4 and all(0 <= c <= 1 for c in self.rgba)):
+            raise ValueError(f"a ghost needs an identifier name and rgba in [0, 1]⁴, got {self.name!r}, {self.rgba!r}")
+
+
+REFERENCE = Ghost("reference", (0.20, 0.55, 1.00, 0.35), "reference")
+COMPARE = Ghost("compare", (0.25, 0.90, 0.35, 0.35), "compare")
+GHOSTS = (REFERENCE, COMPARE)
+_FIRST_GHOST_GROUP = 3  # mjvOption shows geom groups 0-2 by default; ghosts use 3, 4, 5
+
+
+_SOFTWARE = ("llvmpipe", "softpipe", "swrast", "software", "swiftshader")
+
+
+def gl_renderer_name() -> str:
+    """GL_RENDERER of the current context (e.g. "llvmpipe (LLVM 15.0.6, 256 bits)"), or "" if unknown."""
+    try:
+        from OpenGL import GL
+
+        name = GL.glGetString(GL.GL_RENDERER)
+    except Exception:  # noqa: BLE001 - only a hint for the choice of settings
+        return ""
+    return name.decode(errors="replace") if isinstance(name, bytes) else str(name or "")
+
+
+class SceneError(ValueError):
+    """A render request the scene cannot serve (unknown camera, bad size)."""
+
+
+def scene_spec(params: TwinParams, ghosts: tuple[Ghost, ...] = GHOSTS, *, width: int = 640,
+               height: int = 480) -> mujoco.MjSpec:
+    """The bench scene of params with ghost arms added, its offscreen buffer width × height.
+
+    Backlash is left out (the picture needs the link angle only, set directly).
+    """
+    if len(ghosts) > 3:
+        raise SceneError(f"at most 3 ghosts fit the free geom groups, got {len(ghosts)}")
+    params = dataclasses.replace(params, gear=dataclasses.replace(params.gear, backlash=0.0))
+    spec = build_spec(params, scene=True)
+    spec.visual.global_.offwidth = width
+    spec.visual.global_.offheight = height
+    # a shadow map of twice the frame's longer side is as sharp as the frame can show; its
+    # pass costs the same whatever the frame size, so small frames get a smaller one
+    fit = 1 << max(7, (2 * max(width, height) - 1).bit_length())
+    spec.visual.quality.shadowsize = min(spec.visual.quality.shadowsize, fit)
+    compiled = spec.compile()
+    link_id = mujoco.mj_name2id(compiled, mujoco.mjtObj.mjOBJ_BODY, "link")
+    link_geoms = [g for g in range(compiled.ngeom) if compiled.geom_bodyid[g] == link_id]
+    # behind the link (+y, away from the front cameras), a little wider in the swing plane
+    depth = 2 * float(compiled.geom_size[mujoco.mj_name2id(compiled, mujoco.mjtObj.mjOBJ_GEOM, "bar"), 1])
+    pad = max(0.004, params.link.thickness)
+    base = spec.body("base")
+    for k, ghost in enumerate(ghosts):
+        spec.add_material(name=f"ghost_{ghost.name}", rgba=list(ghost.rgba), specular=0.2, shininess=0.2)
+        body = base.add_body(name=f"ghost_{ghost.name}", pos=[0.0, (k + 1) * (depth + 0.002), 0.0],
+                             explicitinertial=True, mass=1e-3, inertia=[1e-6, 1e-6, 1e-6])
+        body.add_joint(name=f"ghost_{ghost.name}_hinge", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 1, 0])
+        for g in link_geoms:
+            size = compiled.geom_size[g].copy()
+            gtype = mujoco.mjtGeom(int(compiled.geom_type[g]))
+            if gtype == mujoco.mjtGeom.mjGEOM_BOX:
+                size[0] += pad / 2
+            else:
+                size[0] += pad / 4
+            body.add_geom(
+                name=f"ghost_{ghost.name}_{mujoco.mj_id2name(compiled, mujoco.mjtObj.mjOBJ_GEOM, g)}",
+                type=gtype, size=size.tolist(), pos=compiled.geom_pos[g].tolist(),
+                quat=compiled.geom_quat[g].tolist(), material=f"ghost_{ghost.name}",
+                contype=0, conaffinity=0, group=_FIRST_GHOST_GROUP + k, castshadow=False,
+            )
+    return spec
+
+
+class ArmView:
+    """Offscreen frames of the arm; a context manager (``close()`` twice is harmless).
+
+    width, height: px (even numbers suit H.264). camera: a named camera of scene.xml
+    ("front", "oblique", "close"). ghosts: the translucent arms `frame` may show.
+    samples: multisample anti-aliasing (0: off); None picks 4 on a GPU and the scene's own
+    setting (0) on a software rasteriser, where multisampling more than halves the frame rate.
+    shadows: the key light's shadows; None: on a GPU, off on a software rasteriser, where the
+    extra lighting pass costs more than the rest of the frame (about 14 of 27 ms CPU at 640×480).
+    """
+
+    def __init__(self, params: TwinParams, *, width: int = 640, height: int = 480, camera: str = "front",
+                 ghosts: tuple[Ghost, ...] = GHOSTS, samples: int | None = None,
+                 shadows: bool | None = None) -> None:
+        for name, v in (("width", width), ("height", height)):
+            if not (isinstance(v, int) and 16 <= v <= 8192):
+                raise SceneError(f"{name} must be an integer number of pixels in 16..8192, got {v!r}")
+        self.width, self.height, self.ghosts = width, height, tuple(ghosts)
+        self.model = scene_spec(params, self.ghosts, width=width, height=height).compile()
+        self.data = mujoco.MjData(self.model)
+        cameras = [self.model.camera(i).name for i in range(self.model.ncam)]
+        if camera not in cameras:
+            hint = did_you_mean(camera, cameras)
+            raise SceneError(f"no camera named {camera!r}{hint} (cameras: {', '.join(cameras)})")
+        self.camera_name = camera
+        self._qadr = {"link": self._qpos_address("hinge")}
+        for ghost in self.ghosts:
+            self._qadr[ghost.name] = self._qpos_address(f"ghost_{ghost.name}_hinge")
+        self._camera = mujoco.MjvCamera()
+        self._camera.type = mujoco.mjtCamera.mjCAMERA_FIXED
+        self._camera.fixedcamid = cameras.index(camera)
+        self._option = mujoco.MjvOption()
+        self._option.sitegroup[:] = 0
+        self._perturb = mujoco.MjvPerturb()
+        self._scene = mujoco.MjvScene(self.model, maxgeom=200)
+        self._rect = mujoco.MjrRect(0, 0, width, height)
+        self._pixels = np.empty((height, width, 3), dtype=np.uint8)
+        self._gl = None
+        self._context = None
+        self._gl = open_gl_context(width, height)
+        self.gl_renderer = gl_renderer_name()
+        self.software = any(w in self.gl_renderer.lower() for w in _SOFTWARE)
+        if samples is None:
+            samples = int(self.model.vis.quality.offsamples) if self.software else 4
+        self.model.vis.quality.offsamples = samples
+        self.shadows = (not self.software) if shadows is None else bool(shadows)
+        self._scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = self.shadows
+        try:
+            self._context = mujoco.MjrContext(self.model, mujoco.mjtFontScale.mjFONTSCALE_50.value)
+            mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self._context)
+        except Exception as exc:  # mujoco.FatalError and friends: the context cannot render
+            self.close()
+            raise GLUnavailableError(f"MuJoCo could not set up rendering on this OpenGL context: {exc}") from exc
+
+    def _qpos_address(self, joint: str) -> int:
+        jid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, joint)
+        return int(self.model.jnt_qposadr[jid])
+
+    def frame(self, angle: float, ghosts: Mapping[str, float | None] | None = None,
+              out: np.ndarray | None = None) -> np.ndarray:
+        """The picture with the link at angle (rad, 0 hanging down) and each named ghost at its
+        angle (rad; missing, None or NaN: hidden). out: (height, width, 3) uint8 to fill."""
+        if self._context is None:
+            raise RuntimeError("ArmView.frame called after close()")
+        if not math.isfinite(angle):
+            raise SceneError(f"the link angle must be a finite number of rad, got {angle!r}")
+        ghosts = ghosts or {}
+        unknown = set(ghosts) - {g.name for g in self.ghosts}
+        if unknown:
+            raise SceneError(f"unknown ghost(s) {sorted(unknown)}; this view has {[g.name for g in self.ghosts]}")
+        qpos = self.data.qpos
+        qpos[self._qadr["link"]] = angle
+        for k, ghost in enumerate(self.ghosts):
+            a = ghosts.get(ghost.name)
+            shown = a is not None and math.isfinite(a)
+            self._option.geomgroup[_FIRST_GHOST_GROUP + k] = shown
+            qpos[self._qadr[ghost.name]] = a if shown else 0.0
+        mujoco.mj_kinematics(self.model, self.data)
+        mujoco.mj_camlight(self.model, self.data)
+        mujoco.mjv_updateScene(self.model, self.data, self._option, self._perturb, self._camera,
+                               mujoco.mjtCatBit.mjCAT_ALL.value, self._scene)
+        self._gl.make_current()
+        mujoco.mjr_render(self._rect, self._scene, self._context)
+        mujoco.mjr_readPixels(self._pixels, None, self._rect, self._context)
+        if out is None:
+            out = np.empty_like(self._pixels)
+        np.copyto(out, self._pixels[::-1])
+        return out
+
+    def close(self) -> None:
+        if self._context is not None:
+            self._gl.make_current()
+            self._context.free()
+            self._context = None
+        if self._gl is not None:
+            self._gl.free()
+            self._gl = None
+
+    def __enter__(self) -> ArmView:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __del__(self) -> None:
+        try:
+            self.close()
+        except Exception:  # noqa: BLE001 - interpreter shutdown
+            pass

@@ -1,0 +1,269 @@
+"""The validation interlock: a controller touches hardware only after it passed on the twin.
+
+  record = require_validation("runs/val/validation.json", controller_name="afir", rate_hz=1000.0,
+                              controller_config_toml=controller.config_toml(),
+                              params_toml=params.to_toml())       # raises InterlockError otherwise
+
+`srarm-twin validate` writes validation.json with the controller's name, the control rate,
+and the sha256 of the controller's full config (`config_hash`) and of the parameter set
+(`params_hash`); `srarm-twin hw run` calls `require_validation` with the controller name,
+rate, config and parameters it is about to run and refuses to start unless the file exists,
+is of this schema, passed, names the same controller (the registry name or "module:Class"
+as run: another class with the same config fields is another controller) at the same rate,
+and both hashes match (its --override-interlock flag is the loud way round).
+
+Hashes are of the TOML's content, not its spelling: the text is parsed and re-serialised
+canonically (sorted keys, JSON) before hashing, so comments, key order and whitespace do not
+matter but every value does. `require_validation` also completes a partial file first (a
+controller config or parameter file that leaves fields at their defaults hashes as the full
+config it builds), using the controller named in the record.
+
+The parameter hash identifies the twin the controller was validated on, so it covers every
+physical field (noise level, integrator and time step included: they shape what the
+validation computed) and leaves out what does not change that twin: the noise generator's
+seed (`sensor.seed`, which `--seed` sets) and the documentation fields (`name`,
+`description`, `sources`); see `PARAMS_HASH_IGNORES`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import tomllib
+from pathlib import Path
+from typing import Any
+
+SCHEMA = "srarm-twin/validation/3"
+"""Version 3: the record carries a digest of its own content and the sha256 of the code that
+wrote it; the interlock also checks the suite (the hardware run's scenario, at least as long)
+and the number of variants. Version 2 added `params_hash`, rate and controller name. An older
+record must be validated again."""
+
+MIN_VARIANTS = 64
+"""The fewest Monte-Carlo variants a validation that unlocks hardware must have passed."""
+
+PACKAGES = ("controllers", "hardware", "srarm_twin")
+"""The packages whose source `code_hash` covers (.py, .xml, .toml files)."""
+
+#: Dotted keys of a parameter set that `params_hash` leaves out: simulation-only (the sensor
+#: noise generator's seed) and documentation. Everything else is the twin and is hashed.
+PARAMS_HASH_IGNORES = ("sensor.seed", "name", "description", "sources")
+
+
+class InterlockError(RuntimeError):
+    """The hardware run may not start: no passing validation matches what it would run."""
+
+
+def config_hash(toml_text: str) -> str:
+    """sha256 (hex) of a TOML document's content: parsed, then dumped as sorted-key JSON.
+
+    Raises ValueError when the text is not TOML.
+    """
+    return _data_hash(_parse(toml_text))
+
+
+def params_hash(params_toml: str) -> str:
+    """sha256 (hex) of a parameter set as the interlock compares it: the full set (a partial
+    file is completed with the defaults first), less `PARAMS_HASH_IGNORES`, hashed like
+    `config_hash`. Raises ValueError when the text is not TOML."""
+    try:
+        text = full_params_toml(params_toml)
+    except (ValueError, TypeError, LookupError):
+        text = params_toml   # not a valid parameter set: hash what it says (it will not match)
+    data = _parse(text)
+    for dotted in PARAMS_HASH_IGNORES:
+        *parents, leaf = dotted.split(".")
+        table = data
+        for key in parents:
+            table = table.get(key) if isinstance(table, dict) else None
+        if isinstance(table, dict):
+            table.pop(leaf, None)
+    return _data_hash(data)
+
+
+def _parse(toml_text: str) -> dict[str, Any]:
+    try:
+        return tomllib.loads(toml_text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"cannot hash: not valid TOML ({exc})") from None
+
+
+def _data_hash(data: dict[str, Any]) -> str:
+    canonical = json.dumps(data, sort_keys=True, separators=(",", ":"), ensure_ascii=False, default=_plain)
+    return hashlib.sha256(canonical.encode("utf-8")).hexdigest()
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, float) and not math.isfinite(value):
+        return repr(value)
+    return str(value)  # TOML dates and times
+
+
+def code_hash(controller_name: str = "afir") -> str:
+    """sha256 (hex) of the code a validation ran: every .py, .xml and .toml file of PACKAGES
+    (by relative path and content), and, for a "module:Class" controller, that module's source.
+    A validation binds to it, so changed code (the project's or the controller's) validates again."""
+    import importlib.util
+
+    digest = hashlib.sha256()
+    here = Path(__file__).resolve().parent.parent
+    roots = [here / name for name in PACKAGES]
+    models = Path(__file__).resolve().parent / "models"
+    if not models.is_dir():
+        models = here / "models"   # a source checkout: package-dir maps srarm_twin.models to models/
+    roots.append(models)
+    for root in roots:
+        for f in sorted(root.rglob("*")):
+            if f.suffix in (".py", ".xml", ".toml") and "__pycache__" not in f.parts and f.is_file():
+                digest.update(str(f.relative_to(root.parent)).encode() + b"\0" + f.read_bytes() + b"\0")
+    module = str(controller_name).split(":", 1)[0] if ":" in str(controller_name) else None
+    if module:
+        spec = importlib.util.find_spec(module) if not module.endswith(".py") else None
+        origin = Path(module) if spec is None else Path(spec.origin or "")
+        if origin.is_file():
+            digest.update(b"controller\0" + origin.read_bytes())
+    return digest.hexdigest()
+
+
+def record_digest(record: dict[str, Any]) -> str:
+    """sha256 (hex) of a validation record's content, its "digest" field left out."""
+    body = {k: v for k, v in record.items() if k != "digest"}
+    return _data_hash(body)
+
+
+def full_controller_toml(controller: str, toml_text: str) -> str:
+    """The controller config as its full TOML (every field), from possibly partial TOML text."""
+    from controllers import controller_class
+
+    return controller_class(controller).config_class.from_mapping(tomllib.loads(toml_text)).to_toml()
+
+
+def full_params_toml(toml_text: str) -> str:
+    """The parameter set as its full TOML, from possibly partial TOML text."""
+    from srarm_twin.core.params import TwinParams
+
+    return TwinParams.from_toml(toml_text).to_toml()
+
+
+def _normalised_hash(text: str, complete) -> str:
+    try:
+        return config_hash(complete(text))
+    except (ValueError, TypeError, LookupError, ImportError):
+        return config_hash(text)
+
+
+def _controller_key(name: str) -> str:
+    """A controller name as the registry resolves it: registered names ignore case and
+    surrounding space; a "module:Class" path is taken as written."""
+    name = str(name).strip()
+    return name if ":" in name else name.lower()
+
+
+def require_validation(validation_path: str | Path, *, controller_name: str, rate_hz: float,
+                       controller_config_toml: str, params_toml: str,
+                       scenario: dict[str, Any] | None = None, duration: float | None = None) -> dict:
+    """The validation record at validation_path, if it passed and matches; InterlockError otherwise.
+
+    controller_name: the controller as the hardware run makes it ("afir", "pid", "none" or
+    "module:Class", as given to `make_controller`). rate_hz: its control rate, Hz.
+    controller_config_toml: the config it will use (ideally Controller.config_toml()).
+    params_toml: the parameter set it runs against (TwinParams.to_toml()).
+    scenario: the scenario it runs (`Scenario.to_mapping()`), duration its length, s: the
+    validation must have run that scenario on the nominal twin for at least that long.
+    Besides matching, the record must be intact (its digest), written by this code
+    (`code_hash`), have at least one check and MIN_VARIANTS variants in its sweep.
+    """
+    path = Path(validation_path)
+    if not path.is_file():
+        raise InterlockError(
+            f"no validation at {str(path)!r}: run `srarm-twin validate --out {path.parent}` with this controller "
+            "config and parameter set first (or pass --override-interlock, which is logged)"
+        )
+    try:
+        record = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise InterlockError(f"validation file {str(path)!r} is not readable JSON: {exc}") from None
+    if not isinstance(record, dict) or "hashes" not in record or "passed" not in record:
+        raise InterlockError(f"{str(path)!r} is not a validation record (no 'passed' and 'hashes'); "
+                             "it was not written by `srarm-twin validate`")
+    if record.get("schema") != SCHEMA:
+        raise InterlockError(f"validation {str(path)!r} is of schema {record.get('schema')!r}, this srarm-twin "
+                             f"checks {SCHEMA!r} (its hashes are computed differently); validate again")
+    if record.get("digest") != record_digest(record):
+        raise InterlockError(f"validation {str(path)!r} was edited after `srarm-twin validate` wrote it "
+                             "(its content does not match its digest); validate again")
+    if not record.get("checks"):
+        raise InterlockError(f"validation {str(path)!r} ran no checks (an empty suite and no variants): "
+                             "it shows nothing; validate with the default suite")
+    if record.get("passed") is not True:
+        failed = record.get("failed") or []
+        listed = ", ".join(failed[:6]) + (f" and {len(failed) - 6} more" if len(failed) > 6 else "")
+        raise InterlockError(f"validation {str(path)!r} did not pass (failed: {listed or 'unknown'}); "
+                             "fix the controller and validate again")
+    _require_coverage(record, path, scenario, duration)
+    validated = (record.get("controller") or {}).get("name")
+    if validated is None or _controller_key(validated) != _controller_key(controller_name):
+        raise InterlockError(
+            f"controller {controller_name!r} is not the validated one: {str(path)!r} validated {validated!r}; "
+            "another controller class is another controller, even with the same config fields: validate it first"
+        )
+    if record.get("code") != code_hash(controller_name):
+        raise InterlockError(f"validation {str(path)!r} was written by other code (code sha256 "
+                             f"{str(record.get('code'))[:12]}…, this srarm-twin and controller are "
+                             f"{code_hash(controller_name)[:12]}…): the code changed since; validate again")
+    want_rate = record.get("rate_hz")
+    try:
+        same_rate = math.isclose(float(want_rate), float(rate_hz), rel_tol=1e-9)
+    except (TypeError, ValueError):
+        same_rate = False
+    if not same_rate:
+        raise InterlockError(
+            f"control rate {float(rate_hz):g} Hz is not the validated one: {str(path)!r} validated at "
+            f"{want_rate!r} Hz; a controller is validated at the rate it runs (validate with --rate {float(rate_hz):g})"
+        )
+    hashes = record["hashes"]
+    got_c = _normalised_hash(controller_config_toml, lambda t: full_controller_toml(controller_name, t))
+    got_p = params_hash(params_toml)
+    want_c, want_p = hashes.get("controller_config"), hashes.get("params")
+    if got_c != want_c:
+        raise InterlockError(
+            f"controller config does not match the validated one: sha256 {got_c[:12]}… here, {str(want_c)[:12]}… "
+            f"in {str(path)!r} (validated {validated!r} config); validate this config first"
+        )
+    if got_p != want_p:
+        name = record.get("params", {}).get("name", "?")
+        raise InterlockError(
+            f"parameter set does not match the validated one: sha256 {got_p[:12]}… here, {str(want_p)[:12]}… "
+            f"in {str(path)!r} (validated on {name!r}); validate against these parameters first"
+        )
+    return record
+
+
+def _require_coverage(record: dict[str, Any], path: Path, scenario: dict[str, Any] | None,
+                      duration: float | None) -> None:
+    """InterlockError unless the record swept enough variants and ran the run's scenario."""
+    variants = record.get("variants")
+    if not isinstance(variants, int) or variants < MIN_VARIANTS:
+        raise InterlockError(f"validation {str(path)!r} swept {variants!r} variants; hardware needs at least "
+                             f"{MIN_VARIANTS} (validate with --variants {MIN_VARIANTS} or more)")
+    if scenario is None:
+        return
+    name = scenario.get("name")
+    scopes = record.get("scopes") or {}
+    same = [s for key, s in scopes.items() if key.startswith("nominal/")
+            and _same_signal(s.get("scenario") or {}, scenario)]
+    if not same:
+        validated = sorted(k.split("/", 1)[1] for k in scopes if k.startswith("nominal/"))
+        raise InterlockError(f"validation {str(path)!r} did not run scenario {name!r} on the nominal twin "
+                             f"(it ran {', '.join(validated) or 'none'}); validate with --suite including {name}")
+    longest = max(float(s.get("duration") or 0.0) for s in same)
+    if duration is not None and longest + 1e-9 < duration * (1 - 1e-9):
+        raise InterlockError(f"validation {str(path)!r} ran scenario {name!r} for {longest:g} s, this run is "
+                             f"{duration:g} s: validate it at least as long (--duration {duration:g})")
+
+
+def _same_signal(validated: dict[str, Any], run: dict[str, Any]) -> bool:
+    """Whether two scenario mappings are the same signal (duration and documentation aside)."""
+    run = json.loads(json.dumps(run, default=_plain))   # as it reads back from validation.json
+    return validated.get("kind") == run.get("kind") and validated.get("signal") == run.get("signal")
