@@ -72,9 +72,9 @@ def test_unusable_backend_is_one_clear_line_and_no_video(log, tmp_path, monkeypa
 
 
 def test_rejected_backend_raises_in_process(monkeypatch):
-    monkeypatch.setattr(render_gl, "rejected_backend", ("bogus", "is not an OpenGL backend MuJoCo knows"))
+    monkeypatch.setattr(gl, "rejected_backend", ("bogus", "is not an OpenGL backend MuJoCo knows"))
     with pytest.raises(GLUnavailableError, match="MUJOCO_GL='bogus' is not an OpenGL backend"):
-        render_gl.open_gl_context(64, 48)
+        gl.open_gl_context(64, 48)
 
 
 def test_failure_midway_leaves_no_partial_video(log, tmp_path, monkeypatch):
