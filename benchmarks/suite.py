@@ -9,7 +9,8 @@ model in the same process, the two interleaved repeat by repeat, so machine nois
 2-core box) hits both and the ratio holds where the absolute number does not.
 
 Rows measured here: the closed-loop twin run (AFIR, logging on and off) against a bare
-`mujoco.mj_step` loop (and, full runs only, the whole `srarm-twin run` command); where a
+`mujoco.mj_step` loop (and, full runs only, the whole `srarm-twin run` command); the unlogged
+run against a 40-line pure-float peer (`benchmarks.peer`); where a
 logged tick goes (each stage's share of a cProfile'd run, times the unprofiled tick); the
 AFIR step alone (one copy, and a batch); the batched closed loop (`BatchTwin` on
 `mujoco.batch`) against bare `Batch.step` with the same threads; the logging overhead; what
@@ -54,7 +55,7 @@ from srarm_twin.core.userinput import did_you_mean
 __all__ = ["GROUPS", "PLUGINS", "BenchSettings", "Plugin", "Report", "Row", "format_table", "plugin_rows",
            "run_benchmarks"]
 
-GROUPS = ("closed_loop", "breakdown", "afir", "batch", "render", "validate", "clock", "calibrate", "live")
+GROUPS = ("closed_loop", "peer", "breakdown", "afir", "batch", "render", "validate", "clock", "calibrate", "live")
 
 
 @dataclass(frozen=True)
@@ -460,7 +461,9 @@ def run_benchmarks(settings: BenchSettings | None = None, *,
         rows = closed_loop_rows(settings, progress)
         return rows if settings.quick else rows + end_to_end_rows(settings, progress)
 
-    measured = {"closed_loop": closed_loop, "breakdown": breakdown_rows, "afir": afir_rows,
+    from benchmarks.peer import peer_rows
+
+    measured = {"closed_loop": closed_loop, "peer": peer_rows, "breakdown": breakdown_rows, "afir": afir_rows,
                 "batch": batch_rows}
     for group in GROUPS:
         if group not in settings.groups:
