@@ -181,6 +181,21 @@ def writer_comparison(*, ticks: int = 10_000, repeats: int = 5) -> dict[str, Any
             "library_over_ours": med["library"] / med["ours"], "counts": counts, "bytes": sizes}
 
 
+def benchmark_writers(*, quick: bool = False) -> dict[str, Any]:
+    """The `srarm-twin bench` row of the log writer: seconds of the mcap library's Writer over ours
+    for the same ticks' messages, per interleaved repeat (10 000 ticks, 5 repeats; quick: 2 000
+    and 3). Above 1, our chunk encoder earns its place."""
+    ticks, repeats = (2_000, 3) if quick else (10_000, 5)
+    r = writer_comparison(ticks=ticks, repeats=repeats)
+    if r["counts"]["ours"] != r["counts"]["library"]:
+        raise RuntimeError(f"the two files differ, so the work was not the same: {r['counts']}")
+    return {"values": [lib / ours for lib, ours in zip(r["all_s"]["library"], r["all_s"]["ours"])], "unit": "×",
+            "what": (f"{ticks} ticks of an AFIR run's messages, {repeats} interleaved repeats, the same messages in "
+                     f"both files; ours {r['per_tick_us']['ours']:.1f} µs/tick, the library's "
+                     f"{r['per_tick_us']['library']:.1f} (benchmarks.logs.writer_comparison)"),
+            "target": (">=", 1.0)}
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m benchmarks.logs", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)

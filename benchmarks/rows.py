@@ -41,6 +41,7 @@ PLUGINS: tuple[Plugin, ...] = (
     Plugin("clock", "real-time clock at 1 kHz", "benchmarks.clock:benchmark_clock", "µs"),
     Plugin("calibrate", "calibration, two 10 s recordings", "benchmarks.calibrate:benchmark_calibration", "s"),
     Plugin("live", "closed loop with a live viewer", "benchmarks.live:benchmark_live", "µs/tick"),
+    Plugin("logs", "MCAP writer: the mcap library's Writer time / ours", "benchmarks.logs:benchmark_writers", "×"),
 )
 
 
