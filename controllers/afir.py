@@ -123,7 +123,7 @@ def afir_kernel(theta: np.ndarray, theta_used: np.ndarray, x: np.ndarray, e: flo
 
     x (the error history) is shifted and e(k) put first; theta_used gets theta(k) (the weights
     that compute u(k)); theta becomes theta(k+1), untouched when e == 0. Plain Python that
-    numba compiles as it is (`srarm_twin.fused`): the one definition of the scalar law, for
+    numba compiles as it is (`srarm_twin.plant.fused`): the one definition of the scalar law, for
     the loop's per-tick path and its compiled chunks alike."""
     n = x.shape[0]
     for j in range(n - 1, 0, -1):

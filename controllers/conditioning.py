@@ -27,7 +27,7 @@ NAN_COMMAND = "raw command is NaN; refusing to pass it to the output"
 def condition_kernel(u_raw: float, u_prev: float, u_max: float, max_change: float) -> float:
     """One single-copy output: u_raw clipped to ±u_max, then to u_prev ± max_change (V; inf: no
     slew limit). u_raw must not be NaN (the caller refuses it). Plain Python that numba compiles
-    as it is (`srarm_twin.fused`): the one definition for both paths."""
+    as it is (`srarm_twin.plant.fused`): the one definition for both paths."""
     u = u_max if u_raw > u_max else (-u_max if u_raw < -u_max else u_raw)
     hi = u_prev + max_change
     lo = u_prev - max_change

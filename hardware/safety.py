@@ -105,7 +105,7 @@ COMMAND_OK, COMMAND_CLAMPED, COMMAND_REFUSED = 0, 1, 2
 def command_kernel(volts: float, low: float, high: float, bound: float) -> tuple[int, float]:
     """SafetyStage's policy for one float command, V: (COMMAND_REFUSED, volts) when NaN, ±inf
     or beyond ±bound; (COMMAND_CLAMPED, the nearer end) beyond [low, high]; else (COMMAND_OK,
-    volts). Plain Python that numba compiles as it is (`srarm_twin.fused`): the one definition
+    volts). Plain Python that numba compiles as it is (`srarm_twin.plant.fused`): the one definition
     of the policy for the per-tick path and the compiled chunks."""
     if not (-bound <= volts <= bound):  # NaN fails too
         return COMMAND_REFUSED, volts

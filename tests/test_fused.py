@@ -14,12 +14,12 @@ import pytest
 
 from controllers.afir import AFIRConfig, AFIRController
 from hardware import SafetyStage, VoltageRange
-from srarm_twin import fused
-from srarm_twin.loop import TickArrays, run_loop
-from srarm_twin.params import load_params
-from srarm_twin.reader import load_run
-from srarm_twin.runlog import RunLogger
-from srarm_twin.twin_daq import open_twin_daq
+from srarm_twin.plant import fused
+from srarm_twin.experiments.loop import TickArrays, run_loop
+from srarm_twin.core.params import load_params
+from srarm_twin.logs.reader import load_run
+from srarm_twin.logs.runlog import RunLogger
+from srarm_twin.plant.daq import open_twin_daq
 
 pytestmark = pytest.mark.skipif(not fused.AVAILABLE, reason="numba is not installed")
 
@@ -131,10 +131,10 @@ def test_without_numba_the_run_takes_the_per_tick_path(tmp_path):
 import sys, json
 sys.modules["numba"] = None  # what an environment without numba looks like to `import numba`
 import numpy as np
-from srarm_twin import fused
-from srarm_twin.loop import TickArrays, run_loop
-from srarm_twin.params import load_params
-from srarm_twin.twin_daq import open_twin_daq
+from srarm_twin.plant import fused
+from srarm_twin.experiments.loop import TickArrays, run_loop
+from srarm_twin.core.params import load_params
+from srarm_twin.plant.daq import open_twin_daq
 from controllers.afir import AFIRController, AFIRConfig
 params = load_params("lab-arm").with_values({{"sensor.noise": 0.02}})
 daq = open_twin_daq(params, {PERIOD})

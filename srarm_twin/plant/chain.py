@@ -66,7 +66,7 @@ def quantize(volts: float | np.ndarray, lsb: float | np.ndarray,
     return np.minimum(np.maximum(v, -full_scale + half), full_scale - lsb + half)
 
 
-# -- the scalar chain: plain Python that numba compiles as it is (`srarm_twin.fused`), so the
+# -- the scalar chain: plain Python that numba compiles as it is (`srarm_twin.plant.fused`), so the
 # per-tick path and the compiled chunks share one definition; each a leaf (calls no other).
 
 def quantize_kernel(volts: float, lsb: float, full_scale: float, riser: float) -> float:

@@ -50,9 +50,9 @@ class TwinDAQ(DAQ):
 
     def compiled_ticks(self, controller: object, clock: Clock, safety: object, recorder: object,
                        feeds: object) -> object | None:
-        """The run's ticks in compiled chunks (`srarm_twin.fused.FusedTicks`), or None where
+        """The run's ticks in compiled chunks (`srarm_twin.plant.fused.FusedTicks`), or None where
         this run is not one they cover (run_loop then runs each tick in Python)."""
-        from .fused import fused_ticks  # numba: imported for twin runs only
+        from srarm_twin.plant.fused import fused_ticks  # numba: imported for twin runs only
 
         return fused_ticks(controller, self, clock, safety, recorder, feeds)
 

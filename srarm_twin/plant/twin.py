@@ -91,7 +91,7 @@ def shared_layout(models: Sequence[mujoco.MjModel], variants: Sequence[TwinParam
 def motor_current_kernel(ctrl: float, motor_joint_velocity: float, k: float, r: float, gear: float,
                          current_mode: float, rail: float, i_max: float, ctrl_lo: float, ctrl_hi: float) -> float:
     """`_MotorLaw.current` of python floats (A): plain Python that numba compiles as it is
-    (`srarm_twin.fused`), the one definition for both paths. min(max()) written out, NaN passing."""
+    (`srarm_twin.plant.fused`), the one definition for both paths. min(max()) written out, NaN passing."""
     ctrl = ctrl_lo if ctrl_lo > ctrl else ctrl
     ctrl = ctrl_hi if ctrl_hi < ctrl else ctrl
     emf = k * gear * motor_joint_velocity

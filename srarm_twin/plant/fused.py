@@ -35,9 +35,9 @@ from controllers.conditioning import NAN_COMMAND, condition_kernel
 from hardware import SafetyStage
 from hardware.safety import COMMAND_CLAMPED, COMMAND_REFUSED, command_kernel
 
-from .chain import drive_kernel, encoder_kernel, potentiometer_kernel, quantize_kernel
-from .twin import Twin, motor_current_kernel
-from .twin_daq import LockstepClock, TwinDAQ
+from srarm_twin.plant.chain import drive_kernel, encoder_kernel, potentiometer_kernel, quantize_kernel
+from srarm_twin.plant.twin import Twin, motor_current_kernel
+from srarm_twin.plant.daq import LockstepClock, TwinDAQ
 
 try:
     import numba
