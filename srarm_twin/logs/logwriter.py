@@ -20,7 +20,9 @@ angle) and the scene message, and `encode_chunk` formats each channel from a fix
 template: orjson writes each column's floats as their shortest round-trip text, left-justified
 in a 24-character field (JSON reads the number followed by blanks). Every message of a channel
 then has the same length, so the payloads, the message records, their index and the chunk
-are assembled with numpy rather than one by one. Reading is the library's (srarm_twin.logs.logindex).
+are assembled with numpy rather than one by one; where numba is loaded (the writer child loads
+it before it says it is ready) `fill_field`, compiled, copies each column's text into its
+fields in place, else a %-template fills them (the same bytes; tests/test_logs_encoding.py). Reading is the library's (srarm_twin.logs.logindex).
 Where the encoding runs (right there, on a thread, or in a child process) is
 srarm_twin.logs.logsink's business; `child_main` is that child process, and `write_frame` /
 `read_frame` are how operations reach it (pickle protocol 5, the numpy buffers out of band).
@@ -110,6 +112,75 @@ def _column_texts(column: np.ndarray, integer: bool) -> list[bytes]:
     return orjson.dumps(values, option=orjson.OPT_SERIALIZE_NUMPY)[1:-1].split(b",")
 
 
+def fill_field(rows: np.ndarray, at: int, width: int, chars: np.ndarray) -> bool:
+    """Write the comma-separated numbers of chars (uint8, orjson's text of a column without its
+    brackets) into rows[k, at:at + width], number k left-justified with blanks; False when one
+    is longer than width. Plain Python, run only compiled (`_compiled_fill`): per character,
+    it is what the `%`-template path does per number."""
+    row = 0
+    j = 0
+    for p in range(chars.size):
+        c = chars[p]
+        if c == 44:  # ","
+            for q in range(j, width):
+                rows[row, at + q] = 32
+            row += 1
+            j = 0
+        else:
+            if j >= width:
+                return False
+            rows[row, at + j] = c
+            j += 1
+    for q in range(j, width):
+        rows[row, at + q] = 32
+    return True
+
+
+_FILL: list[Any] = []  # [the compiled fill_field, or None where numba is not to be loaded]
+
+
+def _compiled_fill(load: bool = False) -> Any:
+    """fill_field compiled by numba; None without numba, or (load False) where numba is not
+    imported yet: a process that never loaded it (a hardware run) keeps its GIL from the import
+    and uses the template path. The writer child loads it before it says it is ready."""
+    if not _FILL:
+        if "numba" not in sys.modules and not load:
+            return None
+        try:
+            import numba
+        except ImportError:
+            _FILL.append(None)
+        else:
+            fill = numba.njit(cache=True, nogil=True)(fill_field)
+            fill(np.zeros((1, 1), np.uint8), 0, 1, np.frombuffer(b"0", np.uint8))  # compiled (or loaded) now
+            _FILL.append(fill)
+    return _FILL[0]
+
+
+def _payload_size(template: bytes) -> int:
+    """The length of every payload of a template whose numbers all fit their fields."""
+    literals, fields = _parse_template(template)
+    return sum(map(len, literals)) + sum(width for width, _ in fields)
+
+
+def _fill_payloads(template: bytes, values: np.ndarray, fill: Any, rows: np.ndarray, base: int) -> bool:
+    """format_block's payloads written into rows[:, base:base + L] (uint8, one row per tick) by the
+    compiled fill, column by column; False when a number outgrows its field."""
+    literals, fields = _parse_template(template)
+    at = base
+    for j, literal in enumerate(literals):
+        rows[:, at:at + len(literal)] = np.frombuffer(literal, np.uint8)
+        at += len(literal)
+        if j < len(fields):
+            width, integer = fields[j]
+            column = values[:, j].astype(np.int64) if integer else np.ascontiguousarray(values[:, j], dtype=np.float64)
+            chars = np.frombuffer(orjson.dumps(column, option=orjson.OPT_SERIALIZE_NUMPY), np.uint8)[1:-1]
+            if not fill(rows, at, width, chars):
+                return False
+            at += width
+    return True
+
+
 def format_block(template: bytes, values: np.ndarray) -> tuple[bytes, int] | list[bytes]:
     """The n payloads of one channel: the template filled with each row of values (n, m).
 
@@ -124,6 +195,11 @@ def format_block(template: bytes, values: np.ndarray) -> tuple[bytes, int] | lis
     literals, fields = _parse_template(template)
     if len(fields) != m:
         raise ValueError(f"template has {len(fields)} fields, values have {m} columns")
+    fill = _compiled_fill() if n and m else None
+    if fill is not None:
+        rows = np.empty((n, _payload_size(template)), np.uint8)
+        if _fill_payloads(template, values, fill, rows, 0):
+            return rows.tobytes(), rows.shape[1]
     text_template = literals[0].replace(b"%", b"%%")
     for (width, _), literal in zip(fields, literals[1:]):
         text_template += b"%%-%ds" % width + literal.replace(b"%", b"%%")
@@ -179,7 +255,16 @@ def encode_chunk(batch: Mapping[str, Any]) -> tuple[bytes, dict[int, tuple[np.nd
 
     loose(batch.get("first", ()))
     n = len(times)
-    if n and blocks:
+    body = _fixed_body(blocks, n, seq, times) if n and blocks else None
+    if body is not None:  # every payload of a channel the same length: all filled in place
+        array, starts = body
+        rows = np.arange(n, dtype=np.int64)
+        for (channel, _, _), start in zip(blocks, starts):
+            index.setdefault(channel, []).append((times, offset + start + rows * array.shape[1]))
+        parts.append(array.tobytes())
+        offset += array.size
+        all_times += [int(times.min()), int(times.max())]
+    elif n and blocks:
         formatted = [list(vals) if tpl is None else format_block(tpl, _table(vals, n)) for _, tpl, vals in blocks]
         if all(isinstance(f, tuple) for f in formatted):
             columns, col = [], 0
@@ -223,6 +308,31 @@ def encode_chunk(batch: Mapping[str, Any]) -> tuple[bytes, dict[int, tuple[np.nd
         merged[channel] = (t[order], o[order])
     start, end = (min(all_times), max(all_times)) if all_times else (0, 0)
     return b"".join(parts), merged, start, end
+
+
+def _fixed_body(blocks: Sequence[tuple[int, bytes | None, Any]], n: int, seq: np.ndarray,
+                times: np.ndarray) -> tuple[np.ndarray, list[int]] | None:
+    """The chunk's n ticks of message records as one (n, row) uint8 array, each tick's messages
+    in block order, with each block's offset in a row; None without the compiled fill, for a
+    block of ready payloads (template None) or when a number outgrows its field."""
+    fill = _compiled_fill()
+    if fill is None or any(tpl is None for _, tpl, _ in blocks):
+        return None
+    sizes = [_payload_size(tpl) for _, tpl, _ in blocks]
+    starts = np.concatenate([[0], np.cumsum([31 + size for size in sizes])]).tolist()
+    body = np.empty((n, starts[-1]), np.uint8)
+    head = np.empty(n, _MESSAGE_HEAD)
+    head["op"] = OP_MESSAGE
+    head["sequence"] = seq
+    head["log_time"] = times
+    head["publish_time"] = times
+    for (channel, tpl, vals), size, start in zip(blocks, sizes, starts):
+        head["length"] = 22 + size
+        head["channel"] = channel
+        body[:, start:start + 31] = head.view(np.uint8).reshape(n, 31)
+        if not _fill_payloads(tpl, _table(vals, n), fill, body, start + 31):
+            return None
+    return body, starts[:-1]
 
 
 # --------------------------------------------------------------------------- a logger's chunk
@@ -583,6 +693,7 @@ def child_main() -> None:
             except OSError:  # the run's process is gone: go on writing the file
                 acks = False
 
+    _compiled_fill(load=True)  # numba's import and the fill's compile before the run's first chunk
     say(b"R")  # imports done: ready to take the file over
     try:
         while True:

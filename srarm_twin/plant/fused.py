@@ -100,7 +100,7 @@ if AVAILABLE:
                                          _jit(encoder_kernel))
     _current = _jit(motor_current_kernel)
 
-    @_jit
+    @numba.njit(cache=True, nogil=True)  # the GIL released: the log's hand-over threads run meanwhile
     def _chunk(k0, k1, refs, fn, lay, ch, law, qpos, qvel, ctrl, act, qfrc, noise,
                theta, theta_used, x, ctl, safe, log, rec, rec_w, out):
         """Ticks k0..k1-1 of a twin run, refs (k1 - k0,) their references; returns the first
