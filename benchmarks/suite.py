@@ -123,11 +123,17 @@ def _prepared(settings: BenchSettings):
                              seed=0, plots=False, command_line="srarm-twin bench"))
 
 
-def closed_loop_run(settings: BenchSettings, *, log: bool) -> tuple[float, int, mujoco.MjModel]:
+def closed_loop_run(settings: BenchSettings, *, log: bool, compiled: bool = True) -> tuple[float, int, mujoco.MjModel]:
     """One closed-loop twin run as `srarm-twin run` makes it (AFIR, SafetyStage, lockstep clock),
-    logging to a temporary MCAP file when log. Returns (seconds of run_loop, ticks, the twin's
+    logging to a temporary MCAP file when log; compiled False: every tick in Python (no fused
+    chunks, `srarm_twin.plant.fused.per_tick`). Returns (seconds of run_loop, ticks, the twin's
     compiled model); building, the log's header, the writer's start and the log's close are
     not timed (`end_to_end_rows` times the whole command)."""
+    if not compiled:
+        from srarm_twin.plant.fused import per_tick
+
+        with per_tick():
+            return closed_loop_run(settings, log=log)
     from hardware import SafetyStage
 
     from srarm_twin.experiments.experiment import RunConfig, run_metadata
@@ -169,30 +175,36 @@ def closed_loop_rows(settings: BenchSettings, progress: Callable[[str], None] = 
     prep = _prepared(settings)
     twin = open_twin_daq(prep.params, prep.period).twin
     ticks, steps = len(prep.references), len(prep.references) * twin.substeps
-    times: dict[str, list[float]] = {"log": [], "nolog": [], "bare": []}
+    order = ["log", "nolog", "bare", "log_per_tick", "nolog_per_tick"]
+    times: dict[str, list[float]] = {name: [] for name in order}
     for i in range(settings.repeats):
         progress(f"closed loop, repeat {i + 1}/{settings.repeats}")
-        order = ["log", "nolog", "bare"]
-        for name in order[i % 3:] + order[:i % 3]:  # rotated, so drift reaches all three alike
+        for name in order[i % 5:] + order[:i % 5]:  # rotated, so drift reaches all alike
             if name == "bare":
                 times[name].append(bare_mj_step(twin.model, steps))
             else:
-                times[name].append(closed_loop_run(settings, log=name == "log")[0])
-    bare, log, nolog = (np.array(times[k]) for k in ("bare", "log", "nolog"))
+                times[name].append(closed_loop_run(settings, log=name.startswith("log"),
+                                                   compiled=not name.endswith("per_tick"))[0])
+    bare, log, nolog, log_py, nolog_py = (np.array(times[k]) for k in order)
     run = (f"{settings.scenario} on {settings.preset}, {settings.duration:g} s = {ticks} ticks, "
            f"{settings.repeats} repeats")
     integ = f"{mujoco.mjtIntegrator(twin.model.opt.integrator).name.removeprefix('mjINT_')}, " \
             f"{twin.model.opt.timestep * 1e3:g} ms, {twin.model.nv} DoF"
     return [
         Row("closed_loop.log", "closed loop, AFIR, logging on", "ticks/s", ticks / log,
-            f"run_loop with RunLogger (MCAP, temp dir), the loop alone (the log's start and close: "
-            f"closed_loop.end_to_end); {run}"),
+            f"run_loop with RunLogger (MCAP, temp dir; writer process), the loop alone (the log's start "
+            f"and close: closed_loop.end_to_end), in fused chunks (srarm_twin.plant.fused); {run}"),
         Row("closed_loop.log_ratio", "  ratio to bare mj_step loop", "×", bare / log,
-            f"same compiled model, {steps} mj_step calls ({integ}), interleaved", target=(">=", 0.5)),
+            f"same compiled model, {steps} mj_step calls ({integ}), interleaved; the log's writer process "
+            "needs a core of its own", target=(">=", 0.6)),
         Row("closed_loop.nolog", "closed loop, AFIR, no log", "ticks/s", ticks / nolog,
-            f"run_loop without a recorder (so no twin.truth() either); {run}"),
+            f"run_loop without a recorder (so no ground truth either), in fused chunks; {run}"),
         Row("closed_loop.nolog_ratio", "  ratio to bare mj_step loop", "×", bare / nolog,
-            "same as above, without the log"),
+            "same as above, without the log", target=(">=", 0.8)),
+        Row("closed_loop.log_per_tick_ratio", "  logged, every tick in Python, ratio", "×", bare / log_py,
+            "closed_loop.log with the fused chunks off (fused.per_tick): the per-tick path hardware runs take"),
+        Row("closed_loop.nolog_per_tick_ratio", "  unlogged, every tick in Python, ratio", "×", bare / nolog_py,
+            "closed_loop.nolog with the fused chunks off"),
         Row("closed_loop.bare", "bare mujoco.mj_step loop", "steps/s", steps / bare,
             f"for _ in range(n): mj_step(m, d); {integ}"),
         Row("logging.overhead", "logging overhead", "×", log / nolog,
@@ -248,6 +260,7 @@ def _profiled_logged_run(settings: BenchSettings) -> tuple[pstats.Stats, dict[st
     from srarm_twin.plant.model import build_spec
     from srarm_twin.logs.runlog import RunLogger
     from srarm_twin.plant.daq import open_twin_daq
+    from srarm_twin.plant.fused import per_tick
 
     prep = _prepared(settings)
     daq = open_twin_daq(prep.params, prep.period)
@@ -260,7 +273,7 @@ def _profiled_logged_run(settings: BenchSettings) -> tuple[pstats.Stats, dict[st
         logger.drain()
         safety = SafetyStage(daq.output_range)
         clock = daq.native_clock(prep.period)
-        with logger:
+        with logger, per_tick():  # the stages are the per-tick path's (a fused chunk has no Python stages)
             profile.enable()
             try:
                 run_loop(prep.controller, daq, clock, prep.references, safety=safety, recorder=logger)
@@ -283,9 +296,10 @@ def _cumulative(stats: pstats.Stats, *functions: Any) -> float:
 
 
 def breakdown_rows(settings: BenchSettings, progress: Callable[[str], None] = lambda _: None) -> list[Row]:
-    """Where a logged closed-loop tick goes, by profiling: each stage's share of run_loop's
-    cumulative time in a cProfile'd run, times the tick of an unprofiled logged run measured
-    just before it (µs per tick; the shares of one profile add up to the whole tick)."""
+    """Where a logged closed-loop tick of the per-tick Python path goes (fused chunks off: the
+    path hardware runs take), by profiling: each stage's share of run_loop's cumulative time in
+    a cProfile'd run, times the tick of an unprofiled logged run measured just before it (µs
+    per tick; the shares of one profile add up to the whole tick)."""
     stages = [
         ("physics", "physics (Twin.advance)", "the lockstep clock's physics call",
          lambda o: [type(o["twin"]).advance]),
@@ -308,7 +322,7 @@ def breakdown_rows(settings: BenchSettings, progress: Callable[[str], None] = la
     tick_us = []
     for i in range(settings.repeats):
         progress(f"tick breakdown, repeat {i + 1}/{settings.repeats}")
-        tick_us.append(closed_loop_run(settings, log=True)[0] / ticks * 1e6)
+        tick_us.append(closed_loop_run(settings, log=True, compiled=False)[0] / ticks * 1e6)
         stats, objects = _profiled_logged_run(settings)
         whole = _cumulative(stats, objects["run_loop"])
         for key, _, _, functions in stages:
@@ -318,7 +332,7 @@ def breakdown_rows(settings: BenchSettings, progress: Callable[[str], None] = la
                    "(clock bookkeeping, the close's wait is outside)", None))
     tick = np.array(tick_us)
     rows = [Row("breakdown.tick", "logged tick, unprofiled", "µs/tick", tick,
-                f"closed_loop_run(log=True) / ticks; {ticks} ticks × {settings.repeats} repeats")]
+                f"closed_loop_run(log=True, compiled=False) / ticks; {ticks} ticks × {settings.repeats} repeats")]
     for key, label, what, _ in stages:
         share = np.array(shares[key])
         rows.append(Row(f"breakdown.{key}", f"tick: {label}", "µs/tick", share * tick,

@@ -17,7 +17,7 @@ def test_bench_quick_json(capsys):
     assert report["quick"] is True and report["header"]["mujoco"]
     rows = {r["key"]: r for r in report["rows"]}
     own = ["closed_loop.log", "closed_loop.log_ratio", "closed_loop.nolog", "closed_loop.nolog_ratio",
-           "closed_loop.bare", "logging.overhead", "afir.single", "afir.batch", "batch.loop", "batch.loop_ratio",
+           "closed_loop.log_per_tick_ratio", "closed_loop.nolog_per_tick_ratio", "closed_loop.bare", "logging.overhead", "afir.single", "afir.batch", "batch.loop", "batch.loop_ratio",
            "batch.bare", "batch.truth"] + [f"breakdown.{k}" for k in
                                             ("tick", "physics", "read", "write", "controller", "safety", "truth",
                                              "state", "record", "loop")]
@@ -27,7 +27,8 @@ def test_bench_quick_json(capsys):
         assert len(row["values"]) >= 2 and all(v > 0 for v in row["values"]), row
         assert row["min"] <= row["median"] <= row["max"] and row["what"]
         assert row["command"].startswith("srarm-twin bench --json --only ") and "--quick" in row["command"]
-    assert rows["closed_loop.log_ratio"]["target"] == [">=", 0.5]
+    assert rows["closed_loop.log_ratio"]["target"] == [">=", 0.6]
+    assert rows["closed_loop.nolog_ratio"]["target"] == [">=", 0.8]
     assert rows["batch.loop_ratio"]["target"] == [">=", 0.8]
     for group in ("render", "validate", "clock", "calibrate"):  # each feature: its rows, or one "not yet"
         mine = [r for k, r in rows.items() if k.split(".")[0] == group]

@@ -20,9 +20,9 @@ angle) and the scene message, and `encode_chunk` formats each channel from a fix
 template: orjson writes each column's floats as their shortest round-trip text, left-justified
 in a 24-character field (JSON reads the number followed by blanks). Every message of a channel
 then has the same length, so the payloads, the message records, their index and the chunk
-are assembled with numpy rather than one by one; where numba is loaded (the writer child loads
-it before it says it is ready) `fill_field`, compiled, copies each column's text into its
-fields in place, else a %-template fills them (the same bytes; tests/test_logs_encoding.py). Reading is the library's (srarm_twin.logs.logindex).
+are assembled with numpy rather than one by one; in the writer child (which loads numba
+before it says it is ready) `fill_field`, compiled, copies each column's text into its fields
+in place, elsewhere a %-template fills them (the same bytes; tests/test_logs_encoding.py). Reading is the library's (srarm_twin.logs.logindex).
 Where the encoding runs (right there, on a thread, or in a child process) is
 srarm_twin.logs.logsink's business; `child_main` is that child process, and `write_frame` /
 `read_frame` are how operations reach it (pickle protocol 5, the numpy buffers out of band).
@@ -140,11 +140,12 @@ _FILL: list[Any] = []  # [the compiled fill_field, or None where numba is not to
 
 
 def _compiled_fill(load: bool = False) -> Any:
-    """fill_field compiled by numba; None without numba, or (load False) where numba is not
-    imported yet: a process that never loaded it (a hardware run) keeps its GIL from the import
-    and uses the template path. The writer child loads it before it says it is ready."""
+    """fill_field compiled by numba, where this process loaded it (load True: now); else None,
+    and the %-template fills the fields. Only the writer child loads it, before it says it is
+    ready: importing and compiling hold the GIL for seconds, which no run's process may spend
+    (a sink's thread encoding beside the loop, a real-time hardware run)."""
     if not _FILL:
-        if "numba" not in sys.modules and not load:
+        if not load:
             return None
         try:
             import numba

@@ -21,10 +21,11 @@ tick in Python.
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import glob
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import mujoco
@@ -46,6 +47,7 @@ try:
 except ImportError:  # pragma: no cover - exercised by test_fused's no-numba subprocess
     numba = None
 
+#: whether twin runs use the fused path ($SRARM_NO_FUSED set to anything: never; see `per_tick`)
 AVAILABLE = numba is not None and os.environ.get("SRARM_NO_FUSED", "") == ""
 #: ticks per compiled call at most (the log's chunk at 1 kHz; the progress callback's default)
 CHUNK = 1000
@@ -198,6 +200,17 @@ if AVAILABLE:
         out[3] = clamps
         out[6] = nz
         return k
+
+
+@contextlib.contextmanager
+def per_tick() -> Iterator[None]:
+    """Within the block, runs take the per-tick Python path (the benchmark's baseline lever)."""
+    global AVAILABLE
+    was, AVAILABLE = AVAILABLE, False
+    try:
+        yield
+    finally:
+        AVAILABLE = was
 
 
 def fused_ticks(controller: Any, daq: TwinDAQ, clock: Any, safety: Any, recorder: Any,
