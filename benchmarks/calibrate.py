@@ -7,6 +7,7 @@
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -16,7 +17,7 @@ from srarm_twin.fit.calibrate import CalibrationConfig, calibrate, get_value, pa
 
 
 def twin_recordings(true: TwinParams, durations: Sequence[float], *, period: float = 2e-3, seed: int = 0,
-                    controller: str = "srarm_twin.rigs.gkeiel:GkeielPID",
+                    controller: str = f"{Path(__file__).resolve().parents[1] / 'examples/rigs/gkeiel.py'}:GkeielPID",
                     controller_config: Mapping[str, Any] | None = None) -> list[Any]:
     """Recordings made by the twin itself: closed-loop runs of `controller` on `true` tracking a
     random staircase plus a 0.5 Hz sine (rad), one per duration (s), each with its own seed.

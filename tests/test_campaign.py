@@ -22,6 +22,7 @@ from srarm_twin.core.params import load_params
 from srarm_twin.fit.playback import replay
 
 TRUE = {"amplifier.gain": 1.0, "amplifier.gain_negative": 0.8}
+GKEIEL_PID = f'controller = "{Path(__file__).resolve().parents[1] / "examples/rigs/gkeiel.py"}:GkeielPID"'
 MAPPING = '{ time = "t", command = "u", angle = "y", reference = "r" }'
 
 
@@ -80,7 +81,7 @@ ENTRIES = f"""\
     path = "loop.csv"
     mapping = {MAPPING}
     mode = "rerun"
-    controller = "srarm_twin.rigs.gkeiel:GkeielPID"
+    {GKEIEL_PID}
     config = {{ kp = 30.0, ki = 20.0, kd = 0.5 }}
     held_out = true
     """
@@ -155,7 +156,7 @@ def test_calibrate_campaign_cli(rig: Path, tmp_path, capsys) -> None:
 BAD = [
     ('path = "push.csv"', 'path = "gone.csv"', "recording 1: file", "does not exist"),
     ('angle = "y"', 'angle = "yy"', "recording 1", "no angle column 'yy'"),
-    ('controller = "srarm_twin.rigs.gkeiel:GkeielPID"', 'controller = "no_such_module:Law"', "recording 'loop'",
+    (GKEIEL_PID, 'controller = "no_such_module:Law"', "recording 'loop'",
      "cannot import module 'no_such_module'"),
     ('mode = "replay"', 'mode = "replay"\n    span = [1.0, 9.0]', "recording 1",
      "span [1, 9] s lies outside the recording"),
@@ -207,7 +208,7 @@ def test_a_firmware_file_is_found_beside_the_campaign(rig: Path) -> None:
     import shutil
 
     shutil.copy(Path(__file__).resolve().parents[1] / "examples/controllers/rig_firmware.py", rig / "fw.py")
-    body = ENTRIES.replace('controller = "srarm_twin.rigs.gkeiel:GkeielPID"', 'controller = "fw.py:RigFirmware"')
+    body = ENTRIES.replace(GKEIEL_PID, 'controller = "fw.py:RigFirmware"')
     body = body.replace("config = { kp = 30.0, ki = 20.0, kd = 0.5 }", "config = { kp = 3.0 }")
     camp = load_campaign(_campaign(rig, body))
     assert camp.entries[2].setup.compare.controller == f"{rig / 'fw.py'}:RigFirmware"

@@ -6,6 +6,7 @@ exactly where the recording was not touched; what was touched shows where it sho
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,7 +19,7 @@ from srarm_twin.core.params import load_params
 from srarm_twin.fit.playback import rerun
 from srarm_twin.fit.recording import Recording
 
-PID = "srarm_twin.rigs.gkeiel:GkeielPID"
+PID = f"{Path(__file__).resolve().parents[1] / 'examples/rigs/gkeiel.py'}:GkeielPID"
 CFG = {"kp": 30.0, "ki": 20.0, "kd": 0.5}
 PERIOD = 2e-3
 

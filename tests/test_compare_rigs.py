@@ -1,16 +1,21 @@
-"""The gkeiel firmware laws (srarm_twin.rigs.gkeiel) rebuild the commands the rig logged from the
+"""The gkeiel firmware laws (examples/rigs/gkeiel.py) rebuild the commands the rig logged from the
 logged reference and angle, as PROVENANCE.md documents them; and they run batched."""
 
 from __future__ import annotations
 
 import math
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from controllers import make_controller
+from controllers import controller_class, make_controller
 from srarm_twin.fit.recording import load_recording
-from srarm_twin.rigs.gkeiel import GkeielPID, resonant_coefficients, run_controller
+from srarm_twin.rigs.gkeiel import run_controller
+
+LAWS = str(Path(__file__).resolve().parents[1] / "examples/rigs/gkeiel.py")
+gkeiel = sys.modules[controller_class(f"{LAWS}:GkeielPID").__module__]   # the file, as --controller loads it
 
 MAP = "examples/mappings/gkeiel_dc_servo.toml"
 VPR = 1 / math.pi  # the gkeiel-servo preset's potentiometer, V/rad
@@ -49,9 +54,9 @@ def test_relay_law_on_the_rows_outside_the_band(shared_data) -> None:
 def test_batch_equals_single_copies() -> None:
     rng = np.random.default_rng(0)
     r, y = rng.uniform(-0.5, 0.5, (2, 300))
-    for law, config in (("srarm_twin.rigs.gkeiel:GkeielPID", None), ("srarm_twin.rigs.gkeiel:GkeielResonant", None),
-                        ("srarm_twin.rigs.gkeiel:GkeielRepetitive", {"period": 5, "every": 3, "phase": 1}),
-                        ("srarm_twin.rigs.gkeiel:GkeielRelay", None)):
+    for law, config in ((f"{LAWS}:GkeielPID", None), (f"{LAWS}:GkeielResonant", None),
+                        (f"{LAWS}:GkeielRepetitive", {"period": 5, "every": 3, "phase": 1}),
+                        (f"{LAWS}:GkeielRelay", None)):
         one = make_controller(law, config, dt=0.002)
         many = make_controller(law, config, dt=0.002, batch=3)
         a = np.array([one.step(ri, yi) for ri, yi in zip(r, y)])
@@ -60,7 +65,7 @@ def test_batch_equals_single_copies() -> None:
 
 
 def test_pid_law_against_its_closed_form() -> None:
-    ctl = GkeielPID({"kp": 2.0, "ki": 10.0, "kd": 0.5, "p": 4.0, "command_per_unit": 1.0, "u_limit": 1e9}, 0.01)
+    ctl = gkeiel.GkeielPID({"kp": 2.0, "ki": 10.0, "kd": 0.5, "p": 4.0, "command_per_unit": 1.0, "u_limit": 1e9}, 0.01)
     e = np.ones(50) / 180.0  # a unit step of 1 degree, in volts of a 180 deg/V seam
     u = np.array([ctl.step(x, 0.0) for x in e])
     k = np.arange(50)
@@ -72,7 +77,7 @@ def test_pid_law_against_its_closed_form() -> None:
 
 def test_resonator_coefficients_have_their_poles_at_the_resonance() -> None:
     w, dt = 2 * math.pi * 0.2, 0.002
-    b0, b2, a1, a2 = resonant_coefficients(50.0, w, 0.0, dt, prewarp=True)
+    b0, b2, a1, a2 = gkeiel.resonant_coefficients(50.0, w, 0.0, dt, prewarp=True)
     poles = np.roots([1.0, a1, a2])
     assert np.allclose(np.abs(poles), 1.0) and np.allclose(np.abs(np.angle(poles)), w * dt)
 

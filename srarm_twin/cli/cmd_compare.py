@@ -18,7 +18,7 @@ Drive the twin the way a recording was made and measure how well it follows.
   rerun    (default) closed loop: the recorded reference drives the rig's controller around
            the twin at the recording's rate (or --rate); angle and command are compared.
            The controller is the one the run's log names (MCAP runs of this project), a
-           documented rig law (the gkeiel recordings: srarm_twin.rigs.gkeiel.RUNS), or
+           documented rig law (the gkeiel recordings: examples/rigs/gkeiel.py RUNS), or
            --controller NAME|module:Class with --config FILE.
   replay   open loop: the recorded command, held from each recorded instant to the next
            (never interpolated), drives the twin from the recorded initial state; physics
