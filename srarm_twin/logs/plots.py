@@ -1,6 +1,8 @@
 """The thesis's figures of a run, as PNG files: tracking, error, control input, weights.
 
-  paths = plot_run("runs/sq/run.mcap", out_dir, title="square on thesis-square")   # or a loaded Run
+  series = PlotSeries(n_ticks)
+  for part in read_parts("runs/sq/run.mcap", SERIES_TOPICS, if_present=True): series.add(part)
+  paths = write_plots(series.result(), out_dir, title="square on thesis-square")
 
 Each figure is also drawn into one stacked `overview.png`. Volts on every axis (the
 thesis's convention; 10 V = π rad), time in seconds. A log is read a chunk at a time; a run
@@ -20,8 +22,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from srarm_twin.logs.reader import Run, count_messages, read_parts  # noqa: E402
-from srarm_twin.logs.summary import SERIES_TOPICS, tick_series  # noqa: E402
+from srarm_twin.logs.reader import Run  # noqa: E402
+from srarm_twin.logs.summary import tick_series  # noqa: E402
 
 MAX_POINTS = 4000  #: samples drawn per series at most (then min/max per bin of ticks)
 
@@ -82,19 +84,6 @@ class PlotSeries:
         return self._envelope.result()
 
 
-def _series(source: Run | str | Path) -> dict[str, Any]:
-    """The plotted series of a run (a Run, or a log read a chunk at a time), binned as needed."""
-    if isinstance(source, Run):
-        n, parts = len(source["/srarm/measurement"]["volts"]), [source]
-    else:
-        n = count_messages(source, ["/srarm/measurement"])["/srarm/measurement"]
-        parts = read_parts(source, SERIES_TOPICS, if_present=True)
-    series = PlotSeries(n)
-    for part in parts:
-        series.add(part)
-    return series.result()
-
-
 def _draw(ax, t: np.ndarray, v: Any, **style: Any) -> None:
     """A series as a line, or, binned ((low, high) per bin), as the band between the two."""
     if not isinstance(v, tuple):
@@ -134,14 +123,9 @@ def _weights(ax, s):
 PANELS = {"tracking": _tracking, "error": _error, "command": _command, "weights": _weights}
 
 
-def plot_run(run: Run | str | Path, out_dir: str | Path, *, title: str = "") -> list[Path]:
-    """Write tracking.png, error.png, command.png, weights.png (AFIR) and overview.png of a run
-    (a loaded Run, or the path of its log)."""
-    return write_plots(_series(run), out_dir, title=title)
-
-
 def write_plots(s: dict[str, Any], out_dir: str | Path, *, title: str = "") -> list[Path]:
-    """The figures of PlotSeries.result() (see plot_run)."""
+    """Write tracking.png, error.png, command.png, weights.png (AFIR) and overview.png of the
+    series of PlotSeries.result()."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     names = [n for n in PANELS if n != "weights" or "w" in s]

@@ -13,7 +13,6 @@ and the link angle becomes the sum of the two, exposed as the fixed tendon ``lin
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from importlib import resources
 
@@ -207,42 +206,6 @@ def plant_coefficients(params: TwinParams) -> PlantCoefficients:
         torque_per_volt = r * mp.k * ap.gain
     gravity = params.link.gravity_moment * params.sim.gravity
     return PlantCoefficients(inertia, damping, gravity, torque_per_volt)
-
-
-def thesis_plant(lambda1: float, lambda2: float, b: float = 1.0, *, gear_ratio: float = 100.0,
-                 base: TwinParams | None = None) -> TwinParams:
-    """Physical parameters whose model is exactly q'' + λ1 q' + λ2 sin q = b u.
-
-    Keeps base's link (default: a 30 cm, 0.2 kg bar), an ideal voltage amplifier of gain
-    1 V/V, no friction beyond back-EMF, and solves for the rotor inertia, motor constant and
-    resistance: J = M g l_c / λ2, J_m = (J − J_link)/r², K = λ1/(b r), R = λ1/(b² J).
-    """
-    import dataclasses
-
-    base = base or TwinParams()
-    link = base.link
-    for name, v in (("lambda1", lambda1), ("lambda2", lambda2), ("b", b), ("gear_ratio", gear_ratio)):
-        if not (math.isfinite(v) and v > 0):
-            raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
-    inertia = link.gravity_moment * base.sim.gravity / lambda2
-    rotor = (inertia - link.inertia_hinge) / gear_ratio**2
-    if rotor <= 0:
-        raise ValueError(
-            f"lambda2 = {lambda2} needs J = {inertia:.4g} kg·m², below the link's own "
-            f"{link.inertia_hinge:.4g} kg·m²; use a heavier link or a smaller lambda2"
-        )
-    k = lambda1 / (b * gear_ratio)
-    resistance = lambda1 / (b**2 * inertia)
-    return dataclasses.replace(
-        base,
-        joint=dataclasses.replace(base.joint, damping=0.0, frictionloss=0.0),
-        gear=dataclasses.replace(base.gear, ratio=gear_ratio, backlash=0.0),
-        motor=dataclasses.replace(base.motor, resistance=resistance, kt=k, ke=k, inductance=0.0,
-                                  rotor_inertia=rotor, viscous=0.0, current_limit=None, torque_limit=None,
-                                  lugre=None),
-        amplifier=dataclasses.replace(base.amplifier, mode="voltage", gain=1.0, offset=0.0, rail=None,
-                                      current_limit=None, delay=0.0),
-    )
 
 
 def linearize(model: mujoco.MjModel, qpos: float = 0.0, ctrl: float = 0.0, *,
