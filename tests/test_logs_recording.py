@@ -173,14 +173,10 @@ def test_mapping_scales_units_and_signs(tmp_path):
     assert rec.meta["padding_rows"] == 2 and rec.meta["first_line"] == 4
 
 
-def test_recording_window_and_hold(tmp_path):
+def test_recording_window(tmp_path):
     rec = Recording("x", np.array([0.0, 0.1, 0.25, 0.4]), np.array([1.0, 2.0, 3.0, 4.0]), np.zeros(4), None, None, {})
     w = rec.window(0.05, 0.3)
     assert w.time.tolist() == [0.1, 0.25] and w.command.tolist() == [2.0, 3.0] and w.meta["window"] == [0.05, 0.3]
-    held = rec.resample_hold([0.0, 0.05, 0.1, 0.3, 1.0])
-    assert held.command.tolist() == [1.0, 1.0, 2.0, 3.0, 4.0]
-    with pytest.raises(RecordingError, match="before the first sample"):
-        rec.resample_hold([-0.1])
     with pytest.raises(RecordingError, match="no samples in"):
         rec.window(2.0, 3.0)
     assert not rec.time.flags.writeable

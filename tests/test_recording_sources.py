@@ -69,12 +69,10 @@ def test_mat_v73_is_refused_with_what_to_do(tmp_path):
         load_recording(mat, MAP)
 
 
-def test_inputs_follow_windows_and_resampling(tmp_path):
+def test_inputs_follow_windows(tmp_path):
     rec = load_recording(_csv(tmp_path), MAP)
     win = rec.window(0.05, 0.1)
     assert np.array_equal(win.inputs["excitation"], rec.inputs["excitation"][10:21])
-    held = rec.resample_hold([0.0, 0.0071, 0.19])
-    assert held.inputs["excitation"].tolist() == rec.inputs["excitation"][[0, 1, 38]].tolist()
 
 
 @pytest.mark.parametrize("extra,match", [

@@ -128,23 +128,6 @@ class Recording:
                                  f"(it spans {self.time[0]:g}–{self.time[-1]:g} s)")
         return self._take(keep, {"window": [float(t0), float(t1)]})
 
-    def resample_hold(self, times: npt.ArrayLike) -> Recording:
-        """The recording at `times` (s, increasing), each signal held from the latest sample at or
-        before each time (zero-order hold, as a DAQ holds a command). times must not start before
-        the first sample."""
-        t = np.asarray(times, dtype=float)
-        if t.ndim != 1 or not len(t):
-            raise RecordingError(f"resample_hold needs a 1-D array of times, got shape {t.shape}")
-        if t[0] < self.time[0]:
-            raise RecordingError(f"resample_hold: {t[0]!r} s is before the first sample ({self.time[0]!r} s)")
-        idx = np.searchsorted(self.time, t, side="right") - 1
-        return dataclasses.replace(
-            self, time=t, command=self.command[idx], angle=self.angle[idx],
-            reference=None if self.reference is None else self.reference[idx],
-            velocity=None if self.velocity is None else self.velocity[idx],
-            meta={**self.meta, "resampled": "zero-order hold"},
-            inputs={k: v[idx] for k, v in self.inputs.items()})
-
     def _take(self, keep: np.ndarray, note: Mapping[str, Any]) -> Recording:
         pick = (lambda a: None if a is None else a[keep])
         return dataclasses.replace(self, time=self.time[keep], command=self.command[keep],
