@@ -66,7 +66,7 @@ def benchmark_live(*, quick: bool = False) -> list[dict[str, Any]]:
     with open_twin_daq(prep.params, prep.period) as daq:
         view = LiveView(LiveOptions(port=0), period=1e-3, params=prep.params, state=prep.controller.state,
                         truth=daq.ground_truth(), stream=io.StringIO())
-    viewer = subprocess.Popen([sys.executable, "-m", "srarm_twin.live.client", view.url], stdout=subprocess.PIPE,
+    viewer = subprocess.Popen([sys.executable, "-m", "benchmarks.live_client", view.url], stdout=subprocess.PIPE,
                               text=True)
     try:
         if viewer.stdout.readline().strip() != "connected":

@@ -3,7 +3,7 @@
   .venv/bin/python foxglove/live_snapshot.py [--out foxglove/live-view.png] [--duration 20]
 
 Runs `srarm-twin run --live 0` (the thesis square wave, AFIR, at wall-clock pace), connects
-srarm_twin.live.client to it as Foxglove would, and draws from the messages alone: the arm at
+benchmarks.live_client to it as Foxglove would, and draws from the messages alone: the arm at
 the last FrameTransforms (measured, and the twin's true angle translucent) as the 3D panel's
 side view, and the reference, measurement, error and weights as the layout's plots. No
 Foxglove app is needed (none can run offline here); the picture shows the stream, not the app.
@@ -25,7 +25,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from srarm_twin.live.client import LiveClient  # noqa: E402
+from benchmarks.live_client import LiveClient  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -1,6 +1,6 @@
 """The live view: a Foxglove WebSocket client watches real `srarm-twin run --live` processes.
 
-The client (srarm_twin.live.client) is a plain `websockets` client speaking the Foxglove
+The client (benchmarks.live_client) is a plain `websockets` client speaking the Foxglove
 WebSocket protocol (subprotocol "foxglove.sdk.v1", the one foxglove-sdk's server accepts): it
 subscribes to every channel the server advertises and decodes the binary Message Data frames
 (opcode 1: u32 subscription id, u64 timestamp ns, payload). What it receives is checked
@@ -29,7 +29,7 @@ from mcap.reader import make_reader
 
 from srarm_twin.logs import foxglove
 from srarm_twin.live import QUEUE_FRAMES, LiveOptions, LiveView, WallPaced
-from srarm_twin.live.client import LiveClient
+from benchmarks.live_client import LiveClient
 from srarm_twin.core.params import load_params
 from srarm_twin.logs.reader import load_run
 

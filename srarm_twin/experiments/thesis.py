@@ -27,7 +27,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from controllers.afir import fir_output  # noqa: E402
+from controllers.afir import AFIRConfig, fir_output  # noqa: E402
 
 from srarm_twin.experiments.experiment import RunConfig, RunOutcome, run_experiment  # noqa: E402
 from srarm_twin.core.metrics import (ADAPTATION, FULL_SCALE, decreasing_trend, find_steps, hysteresis_crossings,  # noqa: E402
@@ -45,8 +45,8 @@ SETTLE = 3.0  # s after a reference jump (at most half the time to the next) lef
 OVERSHOOT_LIMIT = 5.0  # % of the step: "no oscillations"
 CROSSINGS_LIMIT = 2  # sign changes of e after an edge: one overshoot and its return, no ringing
 CROSSING_BAND = 0.5 * ONE_PERCENT  # V: hysteresis of the sign-change count (noise is no crossing)
-COMMAND_LIMIT = 10.0  # V: the DAQ range and the controller's clamp
-SLEW_LIMIT = 50.0  # V/s: the controller's output limiter
+COMMAND_LIMIT = AFIRConfig.u_max  # V: the DAQ range and the controller's clamp
+SLEW_LIMIT = AFIRConfig.slew_rate  # V/s: the controller's output limiter
 SLEW_MARGIN = 0.8  # "no abrupt changes": the raw output's slew stays under 80 % of the limiter's
 SIGNIFICANCE = 0.05  # one-sided p-value a fitted trend must beat
 ONE_COUNT = 20.0 / 4096  # V: one count of the bench's 12-bit ±10 V card, the smallest change fig. 6.13 can show

@@ -7,8 +7,7 @@
 view: the Recorder that publishes the log's channels on a foxglove-sdk WebSocket server, off
 the loop thread. options: where it listens (127.0.0.1 unless a host is named; a loud line
 when beyond) and the CLI's --live/--live-rate. pacing: twin runs at wall-clock pace
-(WallPaced), never skipping a tick. bench: the `srarm-twin bench` row (the loop's cost with a
-viewer connected and without).
+(WallPaced), never skipping a tick. A test viewer: benchmarks/live_client.py.
 
 Nothing listens unless a LiveView is made; foxglove-sdk is imported only then.
 """

@@ -10,7 +10,7 @@ operations ("serverInfo", "advertise", ...; this client answers each advertiseme
 "subscribe"), binary Message Data (opcode 1: u32 subscription id, u64 timestamp ns, payload).
 Needs the `websockets` package (a dev dependency).
 
-  python -m srarm_twin.live.client URL     # prints "connected", then the message count at the end
+  python -m benchmarks.live_client URL     # prints "connected", then the message count at the end
 """
 
 from __future__ import annotations
