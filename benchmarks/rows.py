@@ -42,6 +42,7 @@ PLUGINS: tuple[Plugin, ...] = (
     Plugin("calibrate", "calibration, two 10 s recordings", "benchmarks.calibrate:benchmark_calibration", "s"),
     Plugin("live", "closed loop with a live viewer", "benchmarks.live:benchmark_live", "µs/tick"),
     Plugin("logs", "MCAP writer: the mcap library's Writer time / ours", "benchmarks.logs:benchmark_writers", "×"),
+    Plugin("memory", "peak memory against the run's length", "benchmarks.memory:benchmark_memory", "×"),
 )
 
 

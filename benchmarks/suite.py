@@ -55,7 +55,7 @@ from srarm_twin.core.userinput import did_you_mean
 __all__ = ["GROUPS", "PLUGINS", "BenchSettings", "Plugin", "Report", "Row", "format_table", "plugin_rows",
            "run_benchmarks"]
 
-GROUPS = ("closed_loop", "peer", "breakdown", "afir", "batch", "render", "validate", "clock", "calibrate", "live", "logs")
+GROUPS = ("closed_loop", "peer", "breakdown", "afir", "batch", "render", "validate", "clock", "calibrate", "live", "logs", "memory")
 
 
 @dataclass(frozen=True)

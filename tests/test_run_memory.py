@@ -7,13 +7,12 @@ from __future__ import annotations
 
 import json
 import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from benchmarks.memory import peak_rss
 from srarm_twin.logs.reader import count_messages, read_parts
 
 # Hz. Chunks are 1 s of ticks at any rate, so an hour is 3600 chunks either way; at the thesis's
@@ -21,17 +20,6 @@ from srarm_twin.logs.reader import count_messages, read_parts
 RATE = 100
 PER_TICK = ("/srarm/reference", "/srarm/measurement", "/srarm/controller", "/srarm/twin", "/srarm/transform",
             "/srarm/transform_true")
-_PEAK = ("import resource, subprocess, sys; subprocess.run(sys.argv[1:], check=True, stdout=subprocess.DEVNULL); "
-         "print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)")
-
-
-def _peak_rss(duration: float, out: Path) -> int:
-    """Peak RSS (bytes) of `srarm-twin run` (loop, log, summary, plots) for duration s."""
-    done = subprocess.run([sys.executable, "-c", _PEAK, sys.executable, "-m", "srarm_twin", "run", "--scenario",
-                           "square", "--preset", "thesis-square", "--duration", str(duration), "--rate", str(RATE),
-                           "--out", str(out)], capture_output=True, text=True, timeout=3000)
-    assert done.returncode == 0, done.stderr
-    return int(done.stdout.split()[-1]) * 1024  # ru_maxrss: KiB on Linux
 
 
 def _max_abs_weight(log: Path, until: float = np.inf) -> float:
@@ -47,8 +35,8 @@ def _max_abs_weight(log: Path, until: float = np.inf) -> float:
 
 @pytest.mark.slow
 def test_an_hour_peaks_within_one_and_a_half_minutes_memory(tmp_path):
-    minute = _peak_rss(60, tmp_path / "minute")
-    hour = _peak_rss(3600, tmp_path / "hour")
+    minute = peak_rss(60, tmp_path / "minute", rate=RATE)
+    hour = peak_rss(3600, tmp_path / "hour", rate=RATE)
     print(f"peak RSS: 60 s run {minute / 2**20:.0f} MiB, 3600 s run {hour / 2**20:.0f} MiB, ratio {hour / minute:.2f}")
     assert hour <= 1.5 * minute
     log = tmp_path / "hour" / "run.mcap"
