@@ -1,21 +1,16 @@
-"""The twin as a dm_control environment: bring your own controller or learner.
-
-  env = make_env("square", preset="thesis-square", duration=5.0, seed=0)
-  ts = env.reset()                                   # dm_env.TimeStep, observation at t = 0
-  ts = env.step([2.0])                               # command volts, held for one 1 ms period
-
-The AFIR controller drives it through dm_env's TimeStep API (the README shows this)::
+"""The twin as a dm_control environment: bring your own controller or learner. The AFIR
+controller drives it through dm_env's TimeStep API (the README shows this)::
 
     from controllers import make_controller
     from srarm_twin.envs.dmc import make_env
 
     env = make_env("square", preset="thesis-square", duration=5.0, seed=0)
     ctl = make_controller("afir", {"seed": 0}, dt=env.control_timestep())
-    ts = env.reset()
+    ts = env.reset()                  # dm_env.TimeStep, observation at t = 0
     while not ts.last():
         obs = ts.observation
         u = ctl.step(float(obs["reference"][0]), float(obs["measurement"][0]))
-        ts = env.step([u])
+        ts = env.step([u])            # command volts, held for one 1 ms period
 
 That episode is `srarm-twin run --scenario square --preset thesis-square --duration 5 --seed 0`
 tick for tick (the tests check the angle against the run's log).
