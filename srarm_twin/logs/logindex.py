@@ -3,7 +3,7 @@
   log = LogIndex.open("run.mcap")        # schemas, channels, metadata, attachments, chunks
   for chunk in log.chunks:
       records = log.chunk_records(chunk)   # decompressed and CRC-checked, or ChunkLost
-      spans = log.message_spans(chunk, records, {channel_id, ...})
+      found = log.messages(chunk, records, {channel_id, ...})   # {channel: (log times ns, payloads)}
 
 A finished file is read through its summary (`mcap.reader.SeekingReader`): the chunk
 indexes say where each chunk and its message indexes are, so each chunk is read on its own
