@@ -85,3 +85,9 @@ def test_resonator_coefficients_have_their_poles_at_the_resonance() -> None:
 def test_unknown_recording_suggests_a_law() -> None:
     with pytest.raises(LookupError, match="did you mean 'dc_motor_position_control_pid'"):
         run_controller("dc_motor_position_control_pdi")
+
+
+def test_the_old_module_name_loads_the_same_law_from_the_example_file() -> None:
+    """Logs made before the laws moved name "srarm_twin.rigs.gkeiel:GkeielPID": it is the file's class."""
+    assert controller_class("srarm_twin.rigs.gkeiel:GkeielPID") is gkeiel.GkeielPID
+    assert run_controller("dc_motor_position_control_pr")[0] == f"{LAWS}:GkeielResonant"
