@@ -1,6 +1,7 @@
 """The fused tick (srarm_twin.fused) changes nothing: a twin run in compiled chunks logs what the
 per-tick Python path logs, bit for bit, on every topic, including noise, backlash, converters,
-PWM, encoders, inductance, substeps, clamps and trips; without numba the run falls back."""
+PWM, encoders, inductance, substeps, input delays, clamps and trips; without numba the run
+falls back."""
 
 from __future__ import annotations
 
@@ -25,7 +26,7 @@ pytestmark = pytest.mark.skipif(not fused.AVAILABLE, reason="numba is not instal
 
 PERIOD = 1e-3
 # the one-plant variants the chunk covers: the thesis plant, the lab arm, and each effect the
-# chunk's code branches on (noise, converters, backlash, PWM, encoder, inductance, substeps)
+# chunk's code branches on (noise, converters, backlash, PWM, encoder, inductance, substeps, delay)
 VARIANTS = {
     "thesis-square": ("thesis-square", {}),
     "lab-arm noisy, 12-bit": ("lab-arm", {"sensor.noise": 0.02, "daq.adc_bits": 12, "daq.dac_bits": 12}),
@@ -37,6 +38,8 @@ VARIANTS = {
     "inductance, Euler, substeps": ("lab-arm", {"motor.inductance": 1e-3, "sim.integrator": "Euler",
                                                 "sim.timestep": 2.5e-4}),
     "current mode": ("lab-arm", {"amplifier.mode": "current", "amplifier.gain": 0.5}),
+    "delay within a substep": ("lab-arm", {"amplifier.delay": 0.0023, "sim.timestep": 2.5e-4, "sensor.noise": 0.01}),
+    "delay of whole ticks": ("thesis-square", {"amplifier.delay": 0.002}),
 }
 
 
@@ -105,7 +108,8 @@ def test_clamps_and_a_trip_end_the_run_as_the_per_tick_path_does(tmp_path, monke
 
 
 def test_unlogged_and_array_recorded_runs_end_in_the_same_state(monkeypatch):
-    params = load_params("lab-arm").with_values({"sensor.noise": 0.02, "gear.backlash": 0.02, "daq.adc_bits": 12})
+    params = load_params("lab-arm").with_values({"sensor.noise": 0.02, "gear.backlash": 0.02, "daq.adc_bits": 12,
+                                                 "amplifier.delay": 0.0013})
     refs = square(2200)
     finals = []
     for compiled in (True, False):

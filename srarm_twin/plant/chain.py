@@ -125,6 +125,17 @@ def encoder_kernel(angle: float, counts_per_rad: float, wrap: float) -> float:
     return c / counts_per_rad
 
 
+def delay_block_kernel(hist: np.ndarray, k: int, m: int, w: np.ndarray, before: float, out: np.ndarray) -> None:
+    """`DelayLine.block` of one variant into out (J,): hist (depth,) its ring of drives, k the
+    tick, m its whole periods of delay, w (J,) each substep's weight of ctrl(k − m − 1)."""
+    depth = hist.shape[0]
+    cur = hist[(k - m) % depth] if k - m >= 0 else before
+    prev = hist[(k - m - 1) % depth] if k - m - 1 >= 0 else before
+    for j in range(out.shape[0]):
+        wj = w[j]
+        out[j] = cur if wj == 0.0 else (prev if wj == 1.0 else wj * prev + (1.0 - wj) * cur)
+
+
 class SignalChain:
     """DAQ volts <-> MuJoCo control and joint angle, for one parameter set."""
 
@@ -359,6 +370,15 @@ class DelayLine:
     def tick(self) -> None:
         self._k += 1
         self._hist[self._k % self._depth] = self._hist[(self._k - 1) % self._depth]
+
+    def write_one(self, ctrl: float, out: np.ndarray) -> None:
+        """`write` for a line of one variant (a `Twin`'s): tick k's drive ctrl, its block into out (J,)."""
+        self._hist[self._k % self._depth, 0] = ctrl
+        self.block_one(out)
+
+    def block_one(self, out: np.ndarray) -> None:
+        """`block` for a line of one variant, into out (J,) (`delay_block_kernel`)."""
+        delay_block_kernel(self._hist[:, 0], self._k, int(self._m[0]), self._w[0], float(self._before[0]), out)
 
     def block(self) -> np.ndarray:
         k, depth, m = self._k, self._depth, self._m

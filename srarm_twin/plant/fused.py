@@ -1,22 +1,24 @@
 """The fused tick: a twin run's ticks in compiled chunks (numba), for `run_loop`.
 
   ticks = fused_ticks(controller, daq, clock, safety, recorder)   # None: not this run
-  k, failure = ticks.run(k, end)     # ticks k..end-1 in one compiled call
+  k, failure = ticks.run(k, end, references)   # ticks k..end-1 in one compiled call
 
 For the common twin run (a `Twin` behind a `TwinDAQ` with full ground truth, its lockstep
 clock, the plain `SafetyStage` and a single-copy AFIR controller; recorder None or one with
 `record_block`), one compiled call runs up to a chunk of ticks: the sensor chain (with the
 twin's noise stream), the safety stage's finite check and command policy, the controller's
-law and output stage, the command chain, ground truth from the forward dynamics the step
+law and output stage, the command chain and input delay, ground truth from the forward dynamics the step
 itself uses, and the physics through MuJoCo's own C functions (`mj_step`, or mj_forward and
 the integrator where truth is read), on the twin's own MjModel/MjData. No second copy of any
 of it: the kernels are the plain-Python functions the per-tick path calls
-(`chain.quantize_kernel`, `controllers.afir.afir_kernel`, `hardware.safety.command_kernel`,
-...), compiled here as they are (tests/test_fused.py holds the two paths to the same logs
+(`chain.quantize_kernel`, `chain.delay_block_kernel`, `controllers.afir.afir_kernel`,
+`hardware.safety.command_kernel`, ...), compiled here as they are (tests/test_fused.py holds the two paths to the same logs
 bit for bit). A chunk ends early at a trip or a controller error; the caller then raises
 what the per-tick path raises at that tick. Clamps are reported to the safety stage after
-the chunk. Without numba (`AVAILABLE` False) there is no fused path and run_loop runs every
-tick in Python.
+the chunk; stop signals are honoured between chunks. Without numba (`AVAILABLE` False; also
+with $SRARM_NO_FUSED set, or inside `per_tick()`) there is no fused path and run_loop runs
+every tick in Python. Compiled kernels are cached beside their modules (numba cache=True): a
+fresh checkout's first twin run compiles them (tens of seconds on a loaded 2-core machine).
 """
 
 from __future__ import annotations
@@ -36,7 +38,7 @@ from controllers.conditioning import NAN_COMMAND, condition_kernel
 from hardware import SafetyStage
 from hardware.safety import COMMAND_CLAMPED, COMMAND_REFUSED, command_kernel
 
-from srarm_twin.plant.chain import drive_kernel, encoder_kernel, potentiometer_kernel, quantize_kernel
+from srarm_twin.plant.chain import delay_block_kernel, drive_kernel, encoder_kernel, potentiometer_kernel, quantize_kernel
 from srarm_twin.plant.twin import Twin, motor_current_kernel
 from srarm_twin.plant.daq import LockstepClock, TwinDAQ
 
@@ -101,21 +103,24 @@ if AVAILABLE:
     _quantize, _drive, _pot, _encoder = (_jit(quantize_kernel), _jit(drive_kernel), _jit(potentiometer_kernel),
                                          _jit(encoder_kernel))
     _current = _jit(motor_current_kernel)
+    _delay_block = _jit(delay_block_kernel)
 
     @numba.njit(cache=True, nogil=True)  # the GIL released: the log's hand-over threads run meanwhile
     def _chunk(k0, k1, refs, fn, lay, ch, law, qpos, qvel, ctrl, act, qfrc, noise,
-               theta, theta_used, x, ctl, safe, log, rec, rec_w, out):
+               theta, theta_used, x, ctl, safe, log, rec, rec_w, out, hist, dk, dw, block):
         """Ticks k0..k1-1 of a twin run, refs (k1 - k0,) their references; returns the first
         tick not completed.
 
         fn: int64 [m, d, mj_step, checkPos, checkVel, forward, checkAcc, integrator, rk4_n].
         lay: int64 [qpos a, qpos b (-1: rigid), dof a, dof b, motor dof, current act (-1: law),
-        substeps, read the hinge only, noisy, encoder]. ch: float64 chain coefficients (see
+        substeps, read the hinge only, noisy, encoder, input delay]. ch: float64 chain coefficients (see
         `_twin_arguments`). law: `_MotorLaw.coefficients`. noise: the ticks' standard normal
         draws (when noisy). theta, theta_used, x: the AFIR state (`afir_kernel`). ctl: float64
         [alpha, gamma, eps, u_max, max_change, u_prev, error]. safe: [low, high, bound]. log:
         record and read ground truth. rec: (8, CHUNK) rows r, y, u, error, q, qdot, current,
-        torque by tick - k0; rec_w: (CHUNK, N) the weights that computed u.
+        torque by tick - k0; rec_w: (CHUNK, N) the weights that computed u. hist, dk, dw,
+        block: the input delay's (`DelayLine`, one variant: its ring (depth,), [its tick, m]
+        int64, [before] + each substep's weight, the drive over each substep (J,)), when lay[10].
         out: float64 [stop code, tick, the reading or command that stopped it, clamps, first
         clamp's tick, its volts, noise draws used]."""
         m, d = fn[0], fn[1]
@@ -164,10 +169,16 @@ if AVAILABLE:
                     out[4] = k
                     out[5] = c
                 clamps += 1
-            # write: Twin.apply_command (no delay, no coasting bridge)
-            ctrl[0] = _drive(_quantize(u, ch[0], ch[1], ch[2]), ch[3], ch[4], ch[5], ch[6], ch[7], ch[8], ch[9],
-                             ch[10])
+            # write: Twin.apply_command (no coasting bridge)
+            drive = _drive(_quantize(u, ch[0], ch[1], ch[2]), ch[3], ch[4], ch[5], ch[6], ch[7], ch[8], ch[9], ch[10])
+            if lay[10]:  # DelayLine.write_one
+                hist[dk[0] % hist.shape[0]] = drive
+                _delay_block(hist, dk[0], dk[1], dw[1:], dw[0], block)
+                ctrl[0] = block[0]
+            else:
+                ctrl[0] = drive
             steps = substeps
+            fresh = False
             if log:
                 rec[0, i], rec[1, i], rec[2, i], rec[3, i] = r, y, u, e
                 rec_w[i, :] = theta_used
@@ -185,15 +196,35 @@ if AVAILABLE:
                     rec[6, i] = _current(ctrl[0], qvel[lay[4]], law[0], law[1], law[2], law[3], law[4], law[5],
                                          law[6], law[7])
                 rec[7, i] = qfrc[lay[4]]
-                if fn[7] != 0:  # Twin._steps: the rest of mj_step after its mj_forward
+                fresh = True
+            if lay[10]:  # Twin.advance with a delay: each substep's drive
+                for j in range(substeps):
+                    if block[j] != ctrl[0]:
+                        ctrl[0] = block[j]
+                        fresh = False
+                    if fresh and fn[7] != 0:
+                        _c_call(fn[6], m, d)
+                        if fn[8] > 0:
+                            _c_call_n(fn[7], m, d, fn[8])
+                        else:
+                            _c_call(fn[7], m, d)
+                    else:
+                        _c_call(fn[2], m, d)
+                    fresh = False
+                dk[0] += 1  # DelayLine.tick, then block_one
+                hist[dk[0] % hist.shape[0]] = hist[(dk[0] - 1) % hist.shape[0]]
+                _delay_block(hist, dk[0], dk[1], dw[1:], dw[0], block)
+                ctrl[0] = block[0]
+            else:
+                if fresh and fn[7] != 0:  # Twin._steps: the rest of mj_step after its mj_forward
                     _c_call(fn[6], m, d)
                     if fn[8] > 0:
                         _c_call_n(fn[7], m, d, fn[8])
                     else:
                         _c_call(fn[7], m, d)
                     steps -= 1
-            for _ in range(steps):
-                _c_call(fn[2], m, d)
+                for _ in range(steps):
+                    _c_call(fn[2], m, d)
             k += 1
         out[0] = code
         out[1] = k
@@ -216,8 +247,8 @@ def per_tick() -> Iterator[None]:
 def fused_ticks(controller: Any, daq: TwinDAQ, clock: Any, safety: Any, recorder: Any,
                 feeds: Any = None) -> FusedTicks | None:
     """The fused path for this run, or None when some part of it is not one the chunk knows
-    (another DAQ, clock, safety stage or controller, a batch, recorded inputs, an input delay,
-    a coasting bridge, a recorder without `record_block`, angle-only truth, no numba)."""
+    (another DAQ, clock, safety stage or controller, a batch, recorded inputs, a coasting
+    bridge, a recorder without `record_block`, angle-only truth, no numba)."""
     if not AVAILABLE or feeds is not None:
         return None
     if type(daq) is not TwinDAQ or type(daq.twin) is not Twin or daq._angle_only:
@@ -229,7 +260,7 @@ def fused_ticks(controller: Any, daq: TwinDAQ, clock: Any, safety: Any, recorder
     if recorder is not None and not hasattr(recorder, "record_block"):
         return None
     twin = daq.twin
-    if twin._delay is not None or twin._coast or twin.model.nhistory != 0:
+    if twin._coast or twin.model.nhistory != 0:
         return None
     return FusedTicks(controller, twin, clock, safety, recorder)
 
@@ -254,6 +285,7 @@ class FusedTicks:
         self._rec_w = np.empty((CHUNK, taps))
         self._out = np.zeros(7)
         self._no_noise = np.zeros(0)
+        self._no_delay = (np.zeros(1), np.zeros(2, np.int64), np.zeros(2), np.zeros(1))
 
     def run(self, k: int, end: int, references: Any) -> tuple[int, Callable[[], None] | None]:
         """Ticks k..end-1 (at most CHUNK of them) of the run's references (n,) (a sequence that
@@ -272,9 +304,15 @@ class FusedTicks:
             noise = twin._rng.standard_normal(end - k)
         out[:] = 0.0
         qpos, qvel, ctrl, act, qfrc = self._views
+        line = twin._delay  # its arrays as they are now (a reset replaces them)
+        hist, dk, dw, block = self._no_delay if line is None else (
+            line._hist[:, 0], np.array([line._k, line._m[0]], np.int64),
+            np.concatenate([line._before[:1], line._w[0]]), twin._block)
         reached = _chunk(k, end, refs, self._fn, self._lay, self._ch, self._law, qpos, qvel, ctrl, act, qfrc,
                          noise, ctl._theta, ctl._theta_used, ctl._x, self._ctl, self._safe, self.recorder is not None,
-                         self._rec, self._rec_w, out)
+                         self._rec, self._rec_w, out, hist, dk, dw, block)
+        if line is not None:
+            line._k = int(dk[0])
         code, used = int(out[0]), int(out[6])
         if twin._noisy and used < end - k:  # the stream as far as the ticks read it
             twin._rng.bit_generator.state = saved
@@ -330,7 +368,7 @@ def _twin_arguments(twin: Twin) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.
                   dtype=np.int64)
     lay = np.array([qa[0], qa[1] if len(qa) > 1 else -1, da[0], da[1] if len(da) > 1 else -1, lay_.motor_dof,
                     lay_.current_act, twin.substeps, 1 if twin._encoder_at_hinge else 0, 1 if twin._noisy else 0,
-                    1 if twin.chain.encoder else 0], dtype=np.int64)
+                    1 if twin.chain.encoder else 0, 1 if twin._delay is not None else 0], dtype=np.int64)
     c = twin.chain
     ch = np.array([c.dac_lsb, c.full_scale, c.riser, *c.drive_coefficients(), c.adc_lsb, c.adc_full_scale,
                    c.volts_per_rad, c.sensor_offset, c.noise_std, c.sensor_range, c.counts_per_rad, c.wrap], dtype=np.float64)

@@ -183,7 +183,7 @@ class Twin:
             self.data.ctrl[0] = self.chain.coast_drive(self._drive, float(self.data.qvel[self._layout.motor_dof]))
         if self._delay is not None:
             self._delay.reset()
-            self._block = [self.data.ctrl[0]] * self.substeps
+            self._block = np.full(self.substeps, self.data.ctrl[0])  # the drive over each substep
         self.reset_sensor()
         self._fresh = False
         mujoco.mj_forward(self.model, self.data)
@@ -206,7 +206,7 @@ class Twin:
         if self._delay is None:
             self._ctrl[0] = ctrl
         else:
-            self._block = self._delay.write(np.array([ctrl]))[0].tolist()
+            self._delay.write_one(ctrl, self._block)
             self.data.ctrl[0] = self._block[0]
         if self._coast:
             self.data.ctrl[0] = self.chain.coast_drive(float(self.data.ctrl[0]), float(self.data.qvel[self._layout.motor_dof]))
@@ -240,7 +240,7 @@ class Twin:
                     self._fresh = False
                 self._steps(1)
             self._delay.tick()  # the command held: the next period's delayed drive
-            self._block = self._delay.block()[0].tolist()
+            self._delay.block_one(self._block)
             self.data.ctrl[0] = self._block[0]
 
     def _advance_coasting(self, periods: int) -> None:
@@ -254,7 +254,7 @@ class Twin:
                 self._steps(1)
             if self._delay is not None:
                 self._delay.tick()
-                self._block = self._delay.block()[0].tolist()
+                self._delay.block_one(self._block)
             d.ctrl[0] = coast(self._block[0] if self._delay is not None else self._drive, float(d.qvel[dof]))
 
     def _steps(self, n: int) -> None:
