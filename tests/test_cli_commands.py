@@ -24,10 +24,19 @@ def test_every_command_module_is_listed_with_its_own_help():
 
 
 @pytest.mark.parametrize("name", list(cli.COMMANDS))
-def test_help_of_every_command(name):
-    proc = subprocess.run([sys.executable, "-m", "srarm_twin", name, "--help"], capture_output=True, text=True)
+def test_help_of_every_command(name, capsys):
+    """In process (what `srarm-twin NAME --help` runs: `main`); the console entry itself is run
+    in a fresh interpreter below and by the CLI tests of each part."""
+    with pytest.raises(SystemExit) as done:
+        cli.main([name, "--help"])
+    assert done.value.code == 0, capsys.readouterr().err
+    assert capsys.readouterr().out.startswith("usage: srarm-twin " + name)
+
+
+def test_help_through_the_console_entry():
+    proc = subprocess.run([sys.executable, "-m", "srarm_twin", "run", "--help"], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.startswith("usage: srarm-twin " + name)
+    assert proc.stdout.startswith("usage: srarm-twin run")
 
 
 def test_listing_commands_imports_none_of_them():
