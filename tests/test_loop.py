@@ -14,6 +14,7 @@ import pytest
 from controllers import AFIRConfig, AFIRController, OpenLoopController, make_controller
 from hardware import DAQ, RateMismatchError, SafetyStage, StepClock, VoltageRange
 from srarm_twin.experiments.experiment import RunConfig, run_experiment
+from srarm_twin.cli import main
 from srarm_twin.experiments.loop import run_loop
 from srarm_twin.logs.reader import load_run
 
@@ -208,21 +209,22 @@ def test_thesis_sine_reproduction(tmp_path, seed):
         (["--controller", "nosuchmodule:Law"], "cannot import module 'nosuchmodule'"),
     ],
 )
-def test_cli_bad_run_options_give_one_clear_line(tmp_path, args, message):
-    proc = subprocess.run([sys.executable, "-m", "srarm_twin", "run", *args, "--duration", "0.01", "--out",
-                           str(tmp_path)], capture_output=True, text=True)
-    assert proc.returncode == 2, proc.stdout + proc.stderr
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and message in lines[0], proc.stderr
+def test_cli_bad_run_options_give_one_clear_line(tmp_path, capsys, args, message):
+    """Through `main` in process (what the console entry runs; the entry's own exit status and
+    stderr are checked in a fresh interpreter by test_cli_run_writes_log_summary_and_plots and
+    the parts' CLI tests)."""
+    assert main(["run", *args, "--duration", "0.01", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], err
 
 
-def test_cli_bad_controller_config_gives_one_clear_line(tmp_path):
+def test_cli_bad_controller_config_gives_one_clear_line(tmp_path, capsys):
     bad = tmp_path / "afir.toml"
     bad.write_text("taps = 0\n")
-    proc = subprocess.run([sys.executable, "-m", "srarm_twin", "run", "--config", str(bad), "--duration", "0.01",
-                           "--out", str(tmp_path / "o")], capture_output=True, text=True)
-    assert proc.returncode == 2
-    assert "taps must be an integer in 1..1000, got 0" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+    assert main(["run", "--config", str(bad), "--duration", "0.01", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "taps must be an integer in 1..1000, got 0" in err and len(err.strip().splitlines()) == 1
 
 
 def test_cli_run_writes_log_summary_and_plots(tmp_path):
