@@ -8,7 +8,9 @@ import pytest
 from srarm_twin.validate import ValidationConfig, dask_executor, local_executor, validate
 from srarm_twin.validate.sweep import InlineExecutor
 
-CONFIG = ValidationConfig(params="thesis-square", suite=(), variants=4, seed=7, sweep_duration=3.0, chunks=2,
+# 1 s of sweep: the four variants' figures already tell them apart (checked below), so an executor
+# or a chunking that redrew, dropped or reordered variants gives different numbers
+CONFIG = ValidationConfig(params="thesis-square", suite=(), variants=4, seed=7, sweep_duration=1.0, chunks=2,
                           command_line="test")
 
 
@@ -34,6 +36,8 @@ def pool_result():
 
 
 def test_chunking_does_not_change_the_numbers(pool_result):
+    margins = pool_result.results["sweep/square"].figures["gain_margin"].values
+    assert len(set(margins.tolist())) == CONFIG.variants  # each variant its own numbers
     one_chunk = validate(ValidationConfig(**{**CONFIG.__dict__, "chunks": 1}), executor=InlineExecutor())
     _same(_numbers(pool_result), _numbers(one_chunk))
 
