@@ -192,6 +192,7 @@ def test_live_run_carries_the_log(tmp_path):
     assert again.returncode == 0 and "identical to the original's, bit for bit" in again.stdout, again.stdout
 
 
+@pytest.mark.realtime  # 8 s paced to the wall clock: the claim is about the pacing (behind, missed)
 def test_a_stuck_viewer_costs_live_frames_only(tmp_path):
     """A viewer that stops reading: the run completes, no tick skipped and not held behind (the
     paced clock's own count), its log is complete, the view's counts add up, and the viewer
@@ -344,7 +345,7 @@ def _listeners_during(proc: subprocess.Popen) -> tuple[list, int]:
 
 
 def test_no_port_is_open_without_live(tmp_path):
-    proc = start_run(tmp_path / "quiet", duration=10.0)
+    proc = start_run(tmp_path / "quiet", duration=3.0)  # start-up, loop, log and summary: polled throughout
     quiet, polls = _listeners_during(proc)
     assert proc.returncode == 0 and polls >= 10
     assert quiet == []
