@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+from srarm_twin.cli import main
 from srarm_twin.core.params import ParameterError, TwinParams, load_params, preset_names
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -63,14 +64,15 @@ def test_malformed_toml_is_one_clear_error(tmp_path):
         ("[link\n", "is not valid TOML"),
     ],
 )
-def test_cli_reports_bad_parameter_files_in_one_line(tmp_path, toml_text, message):
+def test_cli_reports_bad_parameter_files_in_one_line(tmp_path, capsys, toml_text, message):
+    """Through `main` in process; the console entry's exit 2 without a traceback is run in a
+    fresh interpreter by the next test."""
     path = tmp_path / "p.toml"
     path.write_text(toml_text)
-    proc = subprocess.run([sys.executable, "-m", "srarm_twin", "run", "--params", str(path), "--duration", "0.01",
-                           "--out", str(tmp_path / "out")], capture_output=True, text=True)
-    assert proc.returncode == 2
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and message in lines[0], proc.stderr
+    assert main(["run", "--params", str(path), "--duration", "0.01", "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], err
 
 
 def test_cli_unknown_preset_suggests_nearest():
