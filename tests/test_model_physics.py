@@ -7,7 +7,7 @@ import math
 import mujoco
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
+from scipy.integrate import ode
 
 from srarm_twin.plant.chain import SignalChain
 from srarm_twin.plant.model import compile_model, linearize, plant_coefficients, thesis_plant
@@ -35,13 +35,16 @@ def test_thesis_preset_matches_scipy_ode_under_chirp(preset, lam1, lam2):
         q_twin[k + 1] = twin.angle
 
     # independent: q'' = -lam1 q' - lam2 sin q + b u, u zero-order held, integrated per interval
-    state = np.zeros(2)
+    # (scipy's Fortran DOP853 through the `ode` interface, set up once: a solve_ivp per interval
+    # spends most of its time setting up each of the 10 000; both agree to 1e-15 rad here)
+    ref = ode(lambda _t, x, uk: [x[1], -lam1 * x[1] - lam2 * math.sin(x[0]) + uk])
+    ref.set_integrator("dop853", rtol=1e-10, atol=1e-12, nsteps=10_000)
     q_ref = np.empty(n + 1)
-    q_ref[0] = 0.0
+    q_ref[0], state = 0.0, np.zeros(2)
     for k in range(n):
-        sol = solve_ivp(lambda _t, x, uk=u[k]: [x[1], -lam1 * x[1] - lam2 * math.sin(x[0]) + uk],
-                        (0.0, period), state, rtol=1e-10, atol=1e-12)
-        state = sol.y[:, -1]
+        ref.set_initial_value(state, k * period).set_f_params(float(u[k]))
+        state = ref.integrate((k + 1) * period)
+        assert ref.successful(), f"scipy's DOP853 failed on interval {k}"
         q_ref[k + 1] = state[0]
     err = np.max(np.abs(q_twin - q_ref))
     print(f"{preset}: max |dq| = {err:.3g} rad")
