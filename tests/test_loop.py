@@ -178,8 +178,14 @@ def test_logged_commands_are_the_law_recomputed_from_the_log_alone(tmp_path):
     assert run["/srarm/command"]["volts"][-1] == 0.0
 
 
+# Three draws of θ(0) and of the sensor noise per claim (was five): the claim is the same on every
+# draw, and each 100 s logged run is one of the suite's longest; seed 0's 8 s runs are pinned bit for
+# bit in test_pinned_results.
+THESIS_SEEDS = range(3)
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("seed", range(5))
+@pytest.mark.parametrize("seed", THESIS_SEEDS)
 def test_thesis_square_wave_reproduction(tmp_path, seed):
     """F2: thesis figs. 5.2-5.5 / 6.11-6.13 — steady state near 1 % of full scale, weights converge together."""
     s = run_experiment(RunConfig(scenario="square", seed=seed, out=tmp_path, plots=False, command_line="test")).summary
@@ -191,7 +197,7 @@ def test_thesis_square_wave_reproduction(tmp_path, seed):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("seed", range(5))
+@pytest.mark.parametrize("seed", THESIS_SEEDS)
 def test_thesis_sine_reproduction(tmp_path, seed):
     """F2: thesis figs. 5.6-5.7 — RMS error over the last 40 s at most 0.15 V."""
     s = run_experiment(RunConfig(scenario="sine", seed=seed, out=tmp_path, plots=False, command_line="test")).summary
