@@ -14,9 +14,9 @@ from render_support import write_log
 
 def test_sine_frames_at_the_peaks_not_the_zero_crossings(tmp_path) -> None:
     period, amplitude = 20.0, 1.2
-    t = np.arange(0, 100_000) * 1e-3                                   # 100 s at 1 kHz
-    q = amplitude * np.sin(2 * np.pi * t / period)
-    replay = load_replay(write_log(tmp_path / "sine.mcap", q))
+    t = np.arange(0, 10_000) * 1e-2                                    # 100 s at 100 Hz: a tick off a
+    q = amplitude * np.sin(2 * np.pi * t / period)                     # peak is |sin| > 1 - 3e-6
+    replay = load_replay(write_log(tmp_path / "sine.mcap", q, period=1e-2))
     even = np.linspace(replay.start, replay.end, 6)
     assert np.abs(amplitude * np.sin(2 * np.pi * even / period)).max() < 0.01   # what the old default showed
     times = keyframe_times(replay, 6)
