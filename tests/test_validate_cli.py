@@ -12,7 +12,7 @@ from srarm_twin.cli import main
 from srarm_twin.validate.interlock import InterlockError, require_validation
 
 TINY = ["validate", "--preset", "thesis-square", "--suite", "step", "--duration", "4", "--variants", "64",
-        "--sweep-duration", "3", "--workers", "1", "--no-plots"]
+        "--sweep-duration", "1", "--workers", "1", "--no-plots"]
 
 
 def test_help_explains_every_option(capsys):
