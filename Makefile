@@ -1,8 +1,9 @@
 # Two commands, each sets itself up from nothing:
 #   make demo   run the thesis square wave on the twin; log, summary and plots under runs/
 #   make test   run the test suite (fast tests and slow ones: about 12 minutes on a quiet 2-core machine)
-#   make test-fast   the suite without the tests marked slow or realtime
+#   make test-fast   the suite without the tests marked slow or realtime (goal: under 3 minutes)
 #   make test-realtime   only the realtime ones (the emulator and clocks in wall time)
+#   (test and test-fast list their 15 slowest tests: where the time goes, run after run)
 PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
@@ -20,10 +21,10 @@ demo: $(STAMP)
 	$(PY) -m srarm_twin demo --out runs/demo --force
 
 test: $(STAMP)
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q --durations=15
 
 test-fast: $(STAMP)
-	$(PY) -m pytest -q -m "not slow and not realtime"
+	$(PY) -m pytest -q --durations=15 -m "not slow and not realtime"
 
 test-realtime: $(STAMP)
 	$(PY) -m pytest -q -m realtime
