@@ -1,4 +1,5 @@
-"""A rig's firmware law as a controller: PID + gravity compensation + a recorded excitation.
+"""A rig's firmware law as a controller: PID + gravity and friction compensation + a recorded
+excitation (an open-loop identification run: gains and friction 0, the gravity term kept).
 
     srarm-twin compare run.csv --mapping rig.toml --mode rerun \
         --controller examples/controllers/rig_firmware.py:RigFirmware
@@ -21,12 +22,15 @@ class RigFirmwareConfig(ControllerConfig):
     ki: float = 2.0              # V/(rad·s)
     kd: float = 0.2              # V·s/rad
     gravity: float = 1.5         # V that hold the arm horizontal (q = 90°)
+    friction: float = 0.0        # V pushed the way the error points (tanh over friction_width)
+    friction_width: float = 0.01  # rad
     volts_per_rad: float = 10 / math.pi   # the sensor's scale, as in the twin's parameters
     u_max: float = 10.0          # V, the firmware's saturation
 
 
 class RigFirmware(Controller):
-    """u = kp·e + ki·∫e + kd·ė + gravity·sin(q) + excitation, clipped at ±u_max (e, q in rad)."""
+    """u = kp·e + ki·∫e + kd·ė + gravity·sin(q) + friction·tanh(e/friction_width) + excitation,
+    clipped at ±u_max (e, q in rad)."""
 
     config_class = RigFirmwareConfig
     inputs = ("excitation",)     # a mapped column of the recording, V at the DAQ seam
@@ -45,7 +49,8 @@ class RigFirmware(Controller):
         self._i = self._i + e * self.dt
         self._e = e
         q = np.asarray(measurement) / c.volts_per_rad
-        u = c.kp * e + c.ki * self._i + c.kd * de + c.gravity * np.sin(q) + inputs["excitation"]
+        u = (c.kp * e + c.ki * self._i + c.kd * de + c.gravity * np.sin(q)
+             + c.friction * np.tanh(e / c.friction_width) + inputs["excitation"])
         self._u = np.clip(u, -c.u_max, c.u_max)
         return float(self._u) if self.batch is None else np.array(self._u, dtype=float)
 
