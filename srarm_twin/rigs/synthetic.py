@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from ..params import TwinParams, load_params
+from srarm_twin.core.params import TwinParams, load_params
 
 
 def _examples() -> Path:
@@ -97,14 +97,15 @@ def record(kind: str, seed: int, duration: float = DURATION, params: TwinParams 
     it: columns t_ms, setpoint_deg, angle_deg, duty, excitation (module docstring), each (n,)."""
     from controllers import make_controller
 
-    from ..playback import rerun
+    from srarm_twin.fit.playback import rerun
 
     p = params or true_params(seed)
     n = int(round(duration / PERIOD))
     ref, exc = drive(kind, seed, n)
     cfg = FIRMWARE_CONFIG[kind]
     vpr = p.sensor.volts_per_rad
-    res = rerun([p], ref, period=PERIOD, inputs={"excitation": exc},
+    # the arm starts at rest hanging down (q = 0), where the encoder reads its offset
+    res = rerun([p], ref, period=PERIOD, q0=p.sensor.offset / vpr, inputs={"excitation": exc},
                 controller=lambda b: make_controller(FIRMWARE, cfg, dt=PERIOD, batch=b))
     deg = 180.0 / math.pi
     return {"t_ms": res.time * 1e3, "setpoint_deg": ref * deg, "angle_deg": res.measurement[0] / vpr * deg,
