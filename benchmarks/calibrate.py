@@ -49,8 +49,6 @@ BENCH_TRUE = {"amplifier.gain": 1.0, "amplifier.gain_negative": 0.8, "joint.fric
 BENCH_START = {"amplifier.gain": 1.2, "amplifier.gain_negative": 1.2, "joint.frictionloss": 1.0,
                "motor.rotor_inertia": 2e-5, "daq.adc_bits": 12, "sensor.noise": 0.0}
 BENCH_FIT = "amplifier.gain=0.3:5,amplifier.gain_negative=0.3:5,joint.frictionloss=0.05:5,motor.rotor_inertia=1e-6:1e-4"
-BENCH_RIG_FIT = BENCH_FIT + ",amplifier.delay=0:0.03"
-"""The rig case of issue 18: five parameters (the true delay is 0, inside the box)."""
 
 
 def calibration_timing(mode: str = "windows", seconds: float = 10.0, *, period: float = 2e-3,
@@ -72,6 +70,32 @@ def calibration_timing(mode: str = "windows", seconds: float = 10.0, *, period: 
             "parameters": len(fit), "rollouts": result.evaluations, "worst_error": worst}
 
 
+def rig_calibration_timing(seconds: float = 5.0) -> dict[str, Any]:
+    """Issue 18's rig case: the synthetic rig of `srarm_twin.rigs.synthetic` (PWM H-bridge,
+    motor-shaft encoder, offset, noise) calibrated from two `seconds`-s closed-loop logs at
+    200 Hz (CSV, read through its mapping), its firmware (a Python controller from a file) in
+    the loop, its five parameters from the catalogue start; wall time and the worst relative
+    error against the rig's truth."""
+    import tempfile
+
+    from srarm_twin.fit.calibrate import RecordingSetup
+    from srarm_twin.fit.compare import CompareConfig
+    from srarm_twin.fit.recording import load_recording
+    from srarm_twin.rigs import synthetic
+
+    runs = {"closed_a": ("closed", 1), "closed_b": ("closed", 3)}
+    with tempfile.TemporaryDirectory() as tmp:
+        recs = [load_recording(p, synthetic.MAPPING) for p in synthetic.write_rig(tmp, runs, duration=seconds)]
+    setup = RecordingSetup(CompareConfig(mode="rerun", controller=synthetic.FIRMWARE,
+                                         controller_config=synthetic.FIRMWARE_CONFIG["closed"]))
+    start, true = synthetic.start_params(), synthetic.true_params()
+    fit = parse_fit(synthetic.FIT, start)
+    result = calibrate(recs, start, fit, CalibrationConfig(mode="rerun"), setups=[setup] * len(recs))
+    worst = max(abs(v / get_value(true, k) - 1) for k, v in result.values.items())
+    return {"seconds": result.wall_time, "recordings": len(recs), "duration": seconds, "parameters": len(fit),
+            "rollouts": result.evaluations, "worst_error": worst}
+
+
 def benchmark_calibration(modes: Sequence[str] = ("windows", "replay", "rerun"), seconds: float = 10.0, *,
                           quick: bool = False) -> dict[str, Any]:
     """The rows `srarm-twin bench` prints: per mode, the wall time of `calibration_timing`
@@ -89,10 +113,10 @@ def benchmark_calibration(modes: Sequence[str] = ("windows", "replay", "rerun"),
                      "what": (f"benchmarks.calibrate.calibration_timing: {r['parameters']} parameters, "
                               f"{r['rollouts']} rollouts, worst error {100 * r['worst_error']:.2g} % "
                               "of the true values")})
-    r = calibration_timing("rerun", seconds / 2, period=5e-3, fit=BENCH_RIG_FIT)
+    r = rig_calibration_timing(seconds / 2)
     rows.append({"key": "calibrate.rig", "unit": "s", "value": r["seconds"], "target": ("<=", 60.0),
                  "label": f"calibration, two {seconds / 2:g} s closed-loop recordings at 200 Hz, 5 parameters",
-                 "what": (f"benchmarks.calibrate.calibration_timing(rerun, period=5 ms, BENCH_RIG_FIT): the Python "
-                          f"PID in the loop, {r['rollouts']} rollouts, worst error {100 * r['worst_error']:.2g} % "
+                 "what": (f"benchmarks.calibrate.rig_calibration_timing: the synthetic PWM/encoder rig, its Python "
+                          f"firmware in the loop, {r['rollouts']} rollouts, worst error {100 * r['worst_error']:.2g} % "
                           "(issue 18's rig case)")})
     return {"rows": rows}

@@ -173,9 +173,11 @@ def test_bad_entry_is_one_line_naming_it(rig: Path, capsys, old, new, entry, why
         load_campaign(path)
     msg = str(exc.value)
     assert "\n" not in msg and f"{path}, {entry}" in msg and why in msg, msg
-    assert main(["calibrate", str(path), "--out", str(rig / "c.toml")]) == 2
-    err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and why in err
+    for argv in (["calibrate", str(path), "--out", str(rig / "c.toml")], ["compare", str(path), "--out", str(rig / "c")]):
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and f"{path}, {entry}" in err and why in err, (argv[0], err)
+    assert not (rig / "c.toml").exists() and not (rig / "c").exists()    # refused before anything was written
 
 
 def test_span_inside_cuts_the_recording(rig: Path) -> None:
@@ -184,23 +186,40 @@ def test_span_inside_cuts_the_recording(rig: Path) -> None:
     assert t[0] >= 0.5 and t[-1] <= 2.5 and t.size == pytest.approx(1000, abs=2)
 
 
-@pytest.mark.slow
-def test_gkeiel_campaign_predicts_held_out_runs_no_worse_than_pinned(shared_data) -> None:
-    """examples/campaigns/gkeiel.campaign.toml: the same fit as test_calibrate_real's, written as
-    a campaign with the held-out runs in it, in both modes: each held-out comparison at or above
-    its pinned value there."""
-    from test_calibrate_real import GKEIEL_HELD_OUT, MARGIN
+def _pinned_gkeiel(rel: str, mode: str) -> float:
+    from test_calibrate_real import GKEIEL_HELD_OUT
 
-    camp = load_campaign(Path(__file__).resolve().parents[1] / "examples/campaigns/gkeiel.campaign.toml")
+    return GKEIEL_HELD_OUT[rel][mode][1]
+
+
+def _pinned_dfki(rel: str, mode: str) -> float:
+    from test_calibrate_real import DFKI_HELD_OUT
+
+    assert mode == "windows"
+    return DFKI_HELD_OUT[rel][1]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("campaign, data, pinned, count", [
+    ("gkeiel.campaign.toml", "gkeiel_dc_servo", _pinned_gkeiel, 8),
+    ("dfki.campaign.toml", "dfki_simple_pendulum/results", _pinned_dfki, 2)], ids=["gkeiel", "dfki"])
+def test_dev_rig_campaign_predicts_held_out_runs_no_worse_than_pinned(shared_data, campaign, data, pinned,
+                                                                      count) -> None:
+    """examples/campaigns/: test_calibrate_real's fits of the development rigs written as
+    campaigns with their held-out runs in them: each held-out comparison at or above the value
+    test_calibrate_real pins for it (gkeiel in rerun and windows, DFKI in 0.3 s windows)."""
+    from test_calibrate_real import MARGIN
+
+    camp = load_campaign(Path(__file__).resolve().parents[1] / "examples/campaigns" / campaign)
     res = calibrate_campaign(camp)
-    root = shared_data / "gkeiel_dc_servo"
+    root = (shared_data / data).resolve()
     checked = 0
     for entry, cmp in compare_campaign(camp, res.params):
         if entry.held_out:
-            pinned = GKEIEL_HELD_OUT[entry.path.resolve().relative_to(root.resolve()).as_posix()][cmp.mode][1]
-            assert cmp.metrics["angle"].fit >= pinned - MARGIN, (entry.name, cmp.metrics["angle"].fit, pinned)
+            floor = pinned(entry.path.resolve().relative_to(root).as_posix(), cmp.mode)
+            assert cmp.metrics["angle"].fit >= floor - MARGIN, (entry.name, cmp.metrics["angle"].fit, floor)
             checked += 1
-    assert checked == 8
+    assert checked == count
 
 
 def test_a_firmware_file_is_found_beside_the_campaign(rig: Path) -> None:

@@ -41,6 +41,7 @@ def _examples() -> Path:
 
 RIG = _examples() / "rigs" / "pwm-encoder-rig.toml"
 FIRMWARE = f"{_examples() / 'controllers' / 'rig_firmware.py'}:RigFirmware"
+MAPPING = _examples() / "mappings" / "synthetic_rig.toml"   # the logs' columns
 PERIOD = 0.005        # s, the firmware's tick (200 Hz)
 DUTY_VOLTS = 10.0 / 255   # V at the DAQ seam per duty count (±255 = ±10 V = ±100 % duty)
 
