@@ -173,7 +173,8 @@ def test_bad_entry_is_one_line_naming_it(rig: Path, capsys, old, new, entry, why
         load_campaign(path)
     msg = str(exc.value)
     assert "\n" not in msg and f"{path}, {entry}" in msg and why in msg, msg
-    for argv in (["calibrate", str(path), "--out", str(rig / "c.toml")], ["compare", str(path), "--out", str(rig / "c")]):
+    for argv in (["calibrate", str(path), "--out", str(rig / "c.toml")],
+                 ["compare", str(path), "--out", str(rig / "c")]):
         assert main(argv) == 2, argv
         err = capsys.readouterr().err.strip()
         assert len(err.splitlines()) == 1 and f"{path}, {entry}" in err and why in err, (argv[0], err)

@@ -9,8 +9,8 @@ TRUE moves its catalogue guesses (the calibration's honest start) and adds an en
 and white noise. Its firmware is examples/controllers/rig_firmware.py at 200 Hz: PID + gravity
 + friction compensation around a reference (closed-loop runs: reference steps), or, in the
 open-loop identification runs, only the gravity term added to a recorded excitation. Its
-gravity and friction gains are the firmware writer's, computed from the catalogue values, so
-they do not cancel the true plant's exactly.
+gravity gain is the firmware writer's figure from the catalogue values and its friction term
+a tuned guess, so neither cancels the true plant exactly.
 
 Each recording is what the rig's microcontroller logs, one row per 5 ms tick: t_ms, the
 setpoint in degrees, the encoder angle in degrees (offset and noise included; 5 decimals), the
