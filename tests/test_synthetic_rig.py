@@ -61,6 +61,17 @@ def test_each_log_is_the_firmware_law_on_its_own_columns(kind, seed) -> None:
         assert np.abs(log["excitation"]).max() == 0.0
 
 
+def test_the_angle_is_read_by_an_encoder_on_the_motor_shaft() -> None:
+    """Without noise, the logged angle less the offset is a whole number of encoder counts at
+    the load: 360° / (cpr · gear ratio)."""
+    rig = synthetic.true_params()
+    log = synthetic.record("open", 2, duration=1.0, params=rig.with_values({"sensor.noise": 0.0}))
+    offset_deg = math.degrees(rig.sensor.offset / rig.sensor.volts_per_rad)
+    counts = (log["angle_deg"] - offset_deg) / (360.0 / (rig.sensor.cpr * rig.gear.ratio))
+    assert np.abs(counts - np.round(counts)).max() < 0.01        # 5 decimals of a degree: 0.003 counts
+    assert np.unique(np.round(counts)).size > 100                # and the arm moved through many of them
+
+
 def test_the_campaign_runs_the_firmware_the_rig_ran_and_starts_from_the_catalogue() -> None:
     camp = tomllib.loads(CAMPAIGN.read_text())
     kinds = {e["name"]: synthetic.RUNS[e["name"]][0] for e in camp["recording"]}

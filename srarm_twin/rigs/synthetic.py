@@ -46,7 +46,10 @@ PERIOD = 0.005        # s, the firmware's tick (200 Hz)
 DUTY_VOLTS = 10.0 / 255   # V at the DAQ seam per duty count (±255 = ±10 V = ±100 % duty)
 
 #: the rig as built, against the catalogue values of RIG (each 15-40 % off) plus what RIG leaves
-#: out: the encoder's offset (its index is not at the hanging rest, 0.05 rad) and noise
+#: out: the encoder's offset (its index is not at the hanging rest, 0.05 rad) and noise (0.16 mrad,
+#: a few counts; the firmware feeds it back, which a rerun of the twin cannot replay: at 4x this
+#: noise the fitted values move by up to 6 %). amplifier.bridge_resistance stays the datasheet's
+#: (fitted too, it trades against tip mass and friction: a second minimum 20-60 % off)
 TRUE = {"link.tip_mass": 0.028, "joint.frictionloss": 0.026, "motor.rotor_inertia": 3.6e-6,
         "amplifier.duty_dead_zone": 0.04, "sensor.offset": 0.05 * 10 / math.pi, "sensor.noise": 0.0005}
 #: what a campaign fits, with its box (the start is RIG's own values, sensor.offset 0)
