@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import re
 import signal
@@ -15,6 +14,7 @@ from hardware import (HARDWARE_DEFAULTS, SOFT_LIMIT_FRACTION, SOFT_LIMITS_FROM_P
                       measure_lateness, realtime_tuning)
 from hardware.estop import isatty
 
+from srarm_twin.core.jsonout import dumps
 from srarm_twin.experiments.hw import HardwareOptions, run_hardware
 from srarm_twin.live import add_live_options, live_from_args, live_summary_line
 from srarm_twin.core.scenarios import LIMITS_HELP, check_duration, check_rate, scenario, tick_count
@@ -210,25 +210,25 @@ def run(args: argparse.Namespace) -> int:
         if progress is not None:
             progress(outcome.result.ticks, ticks)   # the loop reports every 1000 ticks: the last few
     s, hw = outcome.summary, outcome.hardware
-    print(f"{s['scenario']} on {args.daq} with {s['controller']}: {outcome.result.ticks} ticks in "
-          f"{outcome.result.wall_time:.2f} s wall ({outcome.result.reason}); interlock {s['hardware']['interlock']}")
-    print(f"  RMS error {s['rms_error']:.4f} V, max |e| {s['max_abs_error']:.3f} V, max |u| "
-          f"{s['max_abs_command']:.2f} V, max slew {s['max_slew']:.1f} V/s")
-    clock = hw["clock"]
-    print(f"  missed ticks {clock['missed']} (longest run {clock.get('longest_run', 0)}); supervisor "
-          f"{hw['supervisor']['clamped']} clamped, {hw['supervisor']['slew_limited']} slew-limited")
-    if "link" in hw:
-        link = hw["link"]
+    f = s.figures
+    print(f"{s.scenario} on {args.daq} with {s.controller}: {outcome.result.ticks} ticks in "
+          f"{outcome.result.wall_time:.2f} s wall ({outcome.result.reason}); interlock {hw.interlock}")
+    print(f"  RMS error {f.rms_error:.4f} V, max |e| {f.max_abs_error:.3f} V, max |u| "
+          f"{f.max_abs_command:.2f} V, max slew {f.max_slew:.1f} V/s")
+    print(f"  missed ticks {hw.missed} (longest run {hw.longest_run}); supervisor "
+          f"{hw.supervisor.clamped} clamped, {hw.supervisor.slew_limited} slew-limited")
+    if hw.link is not None:
+        link = hw.link   # the serial DAQ's `link_report()`
         print(f"  link: {link['frames']} frames, {link['lost']} lost, {link['bad_frames']} rejected; the device "
               f"saw {link['device_rx_errors']} bad or lost; command latency (ticks: count) "
               f"{link['command_latency_ticks']}")
-    if "live" in s:
-        print(f"  {live_summary_line(s['live'])}")
+    if s.live is not None:
+        print(f"  {live_summary_line(s.live)}")
     print(f"  wrote {outcome.log_path}, {outcome.out / 'summary.json'}"
           + (f", {len(outcome.plots)} plots" if outcome.plots else ""))
     warn_clamped("hw run", s)
     status = run_status("hw run", outcome.result, debug=args.debug)
-    if not outcome.result.completed and clock["missed"] and "ticks missed" in outcome.result.detail:
+    if not outcome.result.completed and hw.missed and "ticks missed" in outcome.result.detail:
         print(f"srarm-twin hw run: the clock missed deadlines: this machine did not keep {args.rate:g} Hz (a loaded "
               "CPU, or an emulator sharing it; `srarm-twin hw lateness` measures it, --fifo PRIO and --cpu N help). "
               "A dry run on the emulator tolerates more with a higher --max-miss-rate and --max-consecutive-misses; "
@@ -243,7 +243,7 @@ def lateness(args: argparse.Namespace) -> int:
         result = measure_lateness(args.seconds, args.rate, spin=args.spin)
     result["tuning"] = report.results
     if args.json:
-        print(json.dumps(result, indent=2))
+        print(dumps(result))
         return 0
     for line in report.lines():
         print(f"tuning: {line}")

@@ -10,6 +10,7 @@ from controllers.afir import MAX_TAPS
 from hardware import SafetyLimits
 
 from srarm_twin.experiments.experiment import RunConfig, run_experiment
+from srarm_twin.experiments.results import RunSummary
 from srarm_twin.live import LiveOptions, add_live_options, live_from_args, live_summary_line
 from srarm_twin.logs.outputs import add_force_option, claim_folder, claimed
 from srarm_twin.core.scenarios import LIMITS_HELP, scenario, tick_count
@@ -89,29 +90,30 @@ def execute(config: RunConfig, *, command: str = "run", debug: bool = False, liv
         outcome = run_experiment(config, progress=progress, live=live)
         progress(outcome.result.ticks, n)   # the loop reports every 1000 ticks: the last few
     s = outcome.summary
-    print(f"{sc.name} on {s['preset']} with {s['controller']}: {outcome.result.ticks} ticks "
+    f = s.figures
+    print(f"{sc.name} on {s.preset} with {s.controller}: {outcome.result.ticks} ticks "
           f"in {outcome.result.wall_time:.2f} s wall ({outcome.result.reason})")
-    print(f"  RMS error {s['rms_error']:.4f} V (last 40 %: {s['rms_error_last40']:.4f} V), "
-          f"max |e| {s['max_abs_error']:.3f} V")
-    if s.get("steady_state"):
-        ss = [abs(seg["error"]) for seg in s["steady_state"]]
-        late = [abs(seg["error"]) for seg in s["steady_state"] if seg["t_end"] > 0.4 * s["duration"]] or ss
+    print(f"  RMS error {f.rms_error:.4f} V (last 40 %: {f.rms_error_last40:.4f} V), "
+          f"max |e| {f.max_abs_error:.3f} V")
+    if f.steady_state:
+        ss = [abs(seg.error) for seg in f.steady_state]
+        late = [abs(seg.error) for seg in f.steady_state if seg.t_end > 0.4 * f.duration] or ss
         print(f"  steady-state |e| at the {len(ss)} segment ends: first {ss[0]:.4f} V, last {ss[-1]:.4f} V "
-              f"({100 * ss[-1] / s['full_scale']:.2f} % of full scale), max over the last 60 % {max(late):.4f} V")
-    print(f"  max |u| {s['max_abs_command']:.2f} V, max slew {s['max_slew']:.1f} V/s")
-    if "weight_mean" in s:
-        print(f"  final weights: mean {s['weight_mean']:.4f}, spread (std/mean) {100 * s['weight_spread']:.2f} %")
-    if "live" in s:
-        print(f"  {live_summary_line(s['live'])}")
+              f"({100 * ss[-1] / f.full_scale:.2f} % of full scale), max over the last 60 % {max(late):.4f} V")
+    print(f"  max |u| {f.max_abs_command:.2f} V, max slew {f.max_slew:.1f} V/s")
+    if f.weight_mean is not None:
+        print(f"  final weights: mean {f.weight_mean:.4f}, spread (std/mean) {100 * f.weight_spread:.2f} %")
+    if s.live is not None:
+        print(f"  {live_summary_line(s.live)}")
     print(f"  wrote {outcome.log_path}, {outcome.out / 'summary.json'}"
           + (f", {len(outcome.plots)} plots" if outcome.plots else ""))
     warn_clamped(command, s)
     return run_status(command, outcome.result, debug=debug)
 
 
-def warn_clamped(command: str, summary: dict) -> None:
+def warn_clamped(command: str, summary: RunSummary) -> None:
     """A warning on stderr when commands were clamped into the DAQ's range (counted in summary.json)."""
-    clamped = summary.get("safety", {}).get("clamped", 0)
+    clamped = summary.safety.clamped
     if clamped:
         import sys
 

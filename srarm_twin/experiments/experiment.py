@@ -1,9 +1,10 @@
 """One experiment, end to end: scenario → controller → DAQ → loop → MCAP log → summary → plots.
 
   outcome = run_experiment(RunConfig(scenario="square", out=Path("runs/sq")))
-  outcome.summary["rms_error_last40"], outcome.log_path
+  outcome.summary.figures.rms_error_last40, outcome.log_path
 
-The CLI's `run`, `demo` and `thesis` commands and the tests all come through here.
+The CLI's `run`, `demo` and `thesis` commands and the tests all come through here; `hw run`
+comes through the same `run_pipeline` with the bench's steps (`experiments.hw.BenchGuard`).
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ import sys
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TextIO
 
 import mujoco
 import numpy as np
@@ -28,14 +29,16 @@ from controllers import controller_class, make_controller
 from hardware import DAQ, SafetyStage, open_daq, parse_daq_url
 
 from srarm_twin import __version__
-from srarm_twin.experiments.loop import LoopResult, run_loop, signal_name
+from srarm_twin.core.jsonout import write_json
+from srarm_twin.experiments.loop import run_loop
+from srarm_twin.experiments.results import HardwareReport, RunOutcome, RunSummary, SafetyCounts, StopSummary
 from srarm_twin.plant.model import build_spec
 from srarm_twin.logs.outputs import refuse_hardware_log
 from srarm_twin.core.params import TwinParams, load_params
 from srarm_twin.logs.reader import count_messages, load_run, read_parts
 from srarm_twin.logs.runlog import RunLogger
 from srarm_twin.core.scenarios import Scenario, check_duration, check_rate, check_reference_range, scenario, tick_count
-from srarm_twin.logs.summary import SERIES_TOPICS, Accumulator, tick_series
+from srarm_twin.logs.summary import SERIES_TOPICS, Accumulator, Figures, tick_series
 from srarm_twin.plant.daq import open_twin_daq
 
 if TYPE_CHECKING:
@@ -70,17 +73,6 @@ class RunConfig:
         check_rate(self.rate, what="--rate")        # limits: scenarios.LIMITS_HELP
         if self.duration is not None:
             check_duration(self.duration, what="--duration")
-
-
-@dataclass
-class RunOutcome:
-    """What a run left behind: the log, summary.json, plots, and how the loop ended."""
-
-    out: Path
-    log_path: Path
-    summary: dict[str, Any]
-    result: LoopResult
-    plots: list[Path]
 
 
 class References(Sequence):
@@ -190,6 +182,131 @@ def run_metadata(prep: Prepared, daq: DAQ, config: RunConfig) -> dict[str, str]:
     return meta
 
 
+class TwinGuard:
+    """The steps of `run_pipeline` where runs differ by where they run; this base is the twin's
+    (lockstep, a clamp as the only safety), `experiments.hw.BenchGuard` the bench's (interlock,
+    supervisor, e-stop, tuning). Called in this order:
+
+    check(prep) before anything opens; open(prep, config) the DAQ (a context manager that
+    closes it); clock(daq, prep); metadata(meta, daq, clock) adds to the log's "srarm" record;
+    open_log(path, ...) the logger; safety(daq, log, clock) the loop's safety stage; recorders(daq, prep, clock) beside the log;
+    running(log) around the loop (e-stop, tuning); finished(log, clock, daq, ticks) right after
+    it, whichever way it ended; plant(prep, daq) names it in the plots; report() the summary's
+    "hardware" once the DAQ is closed."""
+
+    #: where the live view's "listening" line goes (None: stderr)
+    stream: TextIO | None = None
+
+    def check(self, prep: Prepared) -> None:
+        """Refuse the run (raise) before anything opens; the twin has nothing to check."""
+
+    def open(self, prep: Prepared, config: RunConfig) -> contextlib.AbstractContextManager[DAQ]:
+        """The DAQ: the twin of prep.params, or config.daq (a twin:// URL)."""
+        return open_twin_daq(prep.params, prep.period) if config.daq is None else open_daq(config.daq)
+
+    def clock(self, daq: DAQ, prep: Prepared) -> Any:
+        """The loop's clock: the DAQ's own (the twin's lockstep clock)."""
+        clock = daq.native_clock(prep.period)
+        if clock is None:
+            raise ValueError(f"{daq.url} has no clock of its own; hardware runs use `srarm-twin hw run`")
+        return clock
+
+    def metadata(self, meta: dict[str, str], daq: DAQ, clock: Any) -> dict[str, str]:
+        return meta
+
+    def open_log(self, path: Path, **kwargs: Any) -> RunLogger:
+        """The run's logger (`RunLogger(path, **kwargs)`), before the safety stage and the loop."""
+        return RunLogger(path, **kwargs)
+
+    def safety(self, daq: DAQ, log: RunLogger, clock: Any) -> SafetyStage:
+        """The command policy and the clamp into the DAQ's output range (`hardware.SafetyStage`)."""
+        return SafetyStage(daq.output_range, on_event=log.event)
+
+    def recorders(self, daq: DAQ, prep: Prepared, clock: Any) -> list[Any]:
+        return []
+
+    def running(self, log: RunLogger) -> contextlib.AbstractContextManager[Any]:
+        return contextlib.nullcontext()
+
+    def finished(self, log: RunLogger, clock: Any, daq: DAQ, ticks: int) -> None:
+        """Right after the loop (it ended however it did; ticks: the run's planned count):
+        nothing to count on the twin."""
+
+    def plant(self, prep: Prepared, daq: DAQ) -> str:
+        """What the plots' titles say the run drove."""
+        return prep.params.name if prep.params is not None else daq.url
+
+    def report(self) -> HardwareReport | None:
+        return None
+
+
+class Tee:
+    """Several Recorders as one (None ones left out)."""
+
+    def __init__(self, *recorders: Any) -> None:
+        self.recorders = [r for r in recorders if r is not None]
+
+    def record(self, *args: Any) -> None:
+        for r in self.recorders:
+            r.record(*args)
+
+    def stopped(self, tick: int, reason: str, detail: str) -> None:
+        for r in self.recorders:
+            r.stopped(tick, reason, detail)
+
+
+def run_pipeline(config: RunConfig, guard: TwinGuard, *, progress: Callable[[int, int], None] | None = None,
+                 live: LiveOptions | None = None) -> RunOutcome:
+    """The one experiment pipeline (`run` and `hw run`): prepare → guard.check → open the DAQ →
+    clock → logger (run.mcap, with the "srarm" metadata and the model attached) → run_loop →
+    summary.json and plots streamed from the log; guard supplies the steps that differ.
+
+    live: also publish the run on a Foxglove WebSocket server (srarm_twin.live), listening before
+    the log opens; a lockstep clock then goes at wall-clock pace (its pacing in the summary's
+    "live"). progress: the loop's progress(k, n) callback (every 1000 ticks)."""
+    prep = prepare(config)
+    guard.check(prep)
+    out = Path(config.out)
+    log_path = out / "run.mcap"
+    refuse_hardware_log(log_path)
+    out.mkdir(parents=True, exist_ok=True)
+    with guard.open(prep, config) as daq:
+        clock = guard.clock(daq, prep)
+        meta = guard.metadata(run_metadata(prep, daq, config), daq, clock)
+        attachments = {"srarm.xml": build_spec(prep.params).to_xml()} if prep.params is not None else {}
+        with contextlib.ExitStack() as stack:
+            view = paced = None
+            if live is not None:  # listening (or refused) before the log is opened
+                from srarm_twin.live import LiveView, wall_clock_paced
+
+                view = stack.enter_context(LiveView(live, period=prep.period, params=prep.params, stream=guard.stream,
+                                                    state=prep.controller.state, truth=daq.ground_truth()))
+                paced = wall_clock_paced(clock)
+                paced, clock = (paced if paced is not clock else None), paced
+            log = stack.enter_context(guard.open_log(log_path, period=prep.period, metadata=meta,
+                                                     attachments=attachments))
+            stage = guard.safety(daq, log, clock)
+            beside = [r for r in (*guard.recorders(daq, prep, clock), view) if r is not None]
+            recorder = Tee(log, *beside) if beside else log   # no Tee on the twin's hot path without one
+            with guard.running(log):
+                try:
+                    result = run_loop(prep.controller, daq, clock, prep.references, safety=stage,
+                                      recorder=recorder, progress=progress, catch=True)
+                finally:
+                    guard.finished(log, clock, daq, len(prep.references))
+    figures, plots = summarize_log(log_path, prep, title=f"{prep.scenario.name} on {guard.plant(prep, daq)}",
+                                   plots=config.plots)
+    live_report = None
+    if view is not None:   # a lockstep clock paced to the wall clock: how well it kept pace
+        pacing = getattr(paced.stats, "to_dict", dict)() if paced is not None else None
+        live_report = {**view.report(), **({"pacing": pacing} if pacing is not None else {})}
+    summary = RunSummary(figures, prep.scenario.name, prep.controller_name, prep.params.name if prep.params else None,
+                         StopSummary.of(result), SafetyCounts.of(stage.counts()), result.wall_time,
+                         hardware=guard.report(), live=live_report)
+    write_json(out / "summary.json", summary)
+    return RunOutcome(out, log_path, summary, result, plots)
+
+
 def run_experiment(config: RunConfig, *, progress: Callable[[int, int], None] | None = None,
                    live: LiveOptions | None = None) -> RunOutcome:
     """Run config's experiment on the twin and write run.mcap, summary.json and the plots under config.out.
@@ -203,56 +320,12 @@ def run_experiment(config: RunConfig, *, progress: Callable[[int, int], None] | 
         raise ValueError(f"run_experiment runs the twin only (daq None or 'twin://PRESET'), got daq={config.daq!r}: "
                          "real hardware needs the validation interlock, the safety supervisor and the e-stop; "
                          "use `srarm-twin hw run` or srarm_twin.experiments.hw.run_hardware")
-    prep = prepare(config)
-    out = Path(config.out)
-    refuse_hardware_log(out / "run.mcap")
-    out.mkdir(parents=True, exist_ok=True)
-    if config.daq is None:
-        daq: DAQ = open_twin_daq(prep.params, prep.period)
-    else:
-        daq = open_daq(config.daq)
-    with daq:
-        clock = daq.native_clock(prep.period)
-        if clock is None:
-            raise ValueError(f"{daq.url} has no clock of its own; hardware runs use `srarm-twin hw run`")
-        attachments = {"srarm.xml": build_spec(prep.params).to_xml()} if prep.params is not None else {}
-        log_path = out / "run.mcap"
-        with contextlib.ExitStack() as stack:
-            view = None
-            if live is not None:  # listening (or refused) before the log is opened
-                from srarm_twin.experiments.hw import Tee
-                from srarm_twin.live import LiveView, wall_clock_paced
-
-                view = stack.enter_context(LiveView(live, period=prep.period, params=prep.params,
-                                                    state=prep.controller.state, truth=daq.ground_truth()))
-                clock = wall_clock_paced(clock)
-            log = stack.enter_context(RunLogger(log_path, period=prep.period, metadata=run_metadata(prep, daq, config),
-                                                attachments=attachments))
-            stage = SafetyStage(daq.output_range, on_event=log.event)
-            result = run_loop(prep.controller, daq, clock, prep.references, safety=stage,
-                              recorder=log if view is None else Tee(log, view), progress=progress, catch=True)
-    summary, plots = summarize_log(log_path, prep, title=f"{prep.scenario.name} on "
-                                   f"{prep.params.name if prep.params else daq.url}", plots=config.plots)
-    summary["stop"] = stop_summary(result)
-    summary["safety"] = stage.counts()
-    summary["wall_time"] = result.wall_time
-    if live is not None:
-        summary["live"] = {**view.report(), "pacing": clock.stats.to_dict() if hasattr(clock.stats, "to_dict") else {}}
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    return RunOutcome(out, log_path, summary, result, plots)
+    return run_pipeline(config, TwinGuard(), progress=progress, live=live)
 
 
-def stop_summary(result: LoopResult) -> dict[str, Any]:
-    """summary.json's "stop": how the loop ended (reason, detail, ticks, the signal if one
-    stopped it) and what is known of the 0 V commanded at the stop (`loop.SAFE_STATES`)."""
-    return {"reason": result.reason, "detail": result.detail, "ticks": result.ticks,
-            "signal": signal_name(result.signum) if result.signum else None,
-            "zero_volts": result.safe_state, "zero_volts_detail": result.safe_state_detail}
-
-
-def summarize_log(log_path: Path, prep: Prepared, *, title: str, plots: bool = True) -> tuple[dict[str, Any], list[Path]]:
-    """The summary figures of a logged run (and its plots), computed from the log itself, read
-    a chunk at a time in one pass for both (memory bounded by a chunk, whatever the run's length)."""
+def summarize_log(log_path: Path, prep: Prepared, *, title: str, plots: bool = True) -> tuple[Figures, list[Path]]:
+    """The figures of a logged run (and its plots), computed from the log itself, read a chunk
+    at a time in one pass for both (memory bounded by a chunk, whatever the run's length)."""
     n = count_messages(log_path, ["/srarm/measurement"])["/srarm/measurement"]
     acc = Accumulator(n, period=prep.period, segment_ends=prep.scenario.segment_ends(n * prep.period))
     series = None
@@ -265,15 +338,12 @@ def summarize_log(log_path: Path, prep: Prepared, *, title: str, plots: bool = T
         acc.add(s["t"], s["r"], s["y"], s["u"], s.get("w"))
         if series is not None:
             series.add(part)
-    summary = acc.result()
-    summary.update({"scenario": prep.scenario.name, "controller": prep.controller_name,
-                    "preset": prep.params.name if prep.params else None})
     paths = []
     if series is not None:
         from srarm_twin.logs.plots import write_plots
 
         paths = write_plots(series.result(), log_path.parent, title=title)
-    return summary, paths
+    return acc.figures(), paths
 
 
 def rerun_config(log_path: str | Path, out: str | Path, *, plots: bool = True,

@@ -3,8 +3,8 @@
   outcome = run_hardware(RunConfig(scenario="square", duration=30, out=Path("runs/hw1")),
                          HardwareOptions(daq="serial:///dev/ttyACM0", validation=Path("val/validation.json")))
 
-The same pieces and the same log contract as a twin run (`experiment.prepare`,
-`run_metadata`, `RunLogger`, `run_loop`), plus what a bench needs: the validation interlock
+The same pipeline and log contract as a twin run (`experiment.run_pipeline`), with the
+bench's steps (`BenchGuard`) where a bench needs more: the validation interlock
 (`interlock.require_validation`, or a loud, logged override), the full `SafetySupervisor`
 with an e-stop (a key and signals), the device's clock or a `RealTimeClock` as the watchdog
 of timing, optional real-time tuning, a live terminal line, and every trip, missed tick and
@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import json
 import signal
 import sys
 import time
@@ -29,10 +28,10 @@ from hardware import (DAQ, HARDWARE_DEFAULTS, SOFT_LIMITS_FROM_PARAMS, DeviceClo
                       realtime_tuning, soft_limits_volts)
 from hardware.estop import isatty
 
-from srarm_twin.experiments.experiment import RunConfig, RunOutcome, prepare, run_metadata, stop_summary, summarize_log
-from srarm_twin.experiments.loop import describe_error, run_loop
-from srarm_twin.plant.model import build_spec
-from srarm_twin.logs.outputs import refuse_hardware_log
+from srarm_twin.core.jsonout import dumps
+from srarm_twin.experiments.experiment import Prepared, RunConfig, TwinGuard, run_pipeline
+from srarm_twin.experiments.loop import describe_error
+from srarm_twin.experiments.results import HardwareReport, RunOutcome, SafetyCounts
 from srarm_twin.logs.runlog import RunLogger
 
 if TYPE_CHECKING:
@@ -85,13 +84,6 @@ class HardwareOptions:
     live: bool = True
 
 
-@dataclass
-class HardwareOutcome(RunOutcome):
-    """A RunOutcome plus what the hardware side counted (also in summary.json's "hardware")."""
-
-    hardware: dict[str, Any] = field(default_factory=dict)
-
-
 class LiveLine:
     """A loop Recorder drawing one refreshed terminal line: angle, error, command, overruns."""
 
@@ -124,21 +116,6 @@ class LiveLine:
         if self._drawn:
             self.stream.write("\n")
             self.stream.flush()
-
-
-class Tee:
-    """Several Recorders as one."""
-
-    def __init__(self, *recorders: Any) -> None:
-        self.recorders = [r for r in recorders if r is not None]
-
-    def record(self, *args: Any) -> None:
-        for r in self.recorders:
-            r.record(*args)
-
-    def stopped(self, tick: int, reason: str, detail: str) -> None:
-        for r in self.recorders:
-            r.stopped(tick, reason, detail)
 
 
 def check_interlock(options: HardwareOptions, controller_toml: str, params_toml: str, *,
@@ -190,9 +167,129 @@ def hardware_params(config: RunConfig, daq_url: str) -> str:
                      "the scenario's default preset is not your rig")
 
 
+class BenchGuard(TwinGuard):
+    """`run_pipeline`'s steps for a bench (see `TwinGuard` for the order): the interlock before
+    anything opens; the DAQ closed quietly (an error closing it is reported, never hiding how
+    the run ended) after the warnings are printed; the device's clock or a `RealTimeClock`;
+    the supervisor's limits in the log's metadata; the `SafetySupervisor` with the e-stop; the
+    live line; around the loop the e-stop armed and, last, the real-time tuning; after it the
+    clock's, supervisor's and link's counts logged."""
+
+    def __init__(self, options: HardwareOptions, stream: TextIO) -> None:
+        self.options, self.stream = options, stream
+        self.estop = EStop()
+        self.close_errors: list[str] = []
+        self.counts: dict[str, Any] = {}
+        self.tuning: dict[str, Any] = {}
+
+    def check(self, prep: Prepared) -> None:
+        o = self.options
+        self.interlock = check_interlock(o, prep.controller.config_toml(), prep.params.to_toml(),
+                                         controller_name=prep.controller_name, rate_hz=1.0 / prep.period,
+                                         scenario=prep.scenario.to_mapping(),
+                                         duration=len(prep.references) * prep.period, stream=self.stream)
+        sensor = prep.params.sensor
+        self.soft_limits = soft_limits_volts(o.soft_limits, prep.params.joint.range, sensor.volts_per_rad,
+                                             sensor.offset, plant=prep.params.name)
+        self.off = limits_off(o)
+        all_off = self.off == list(SUPERVISOR_LIMITS)
+        self.limit_warnings = ["every safety supervisor limit is off: " + ", ".join(self.off)] if all_off else []
+
+    @contextlib.contextmanager
+    def open(self, prep: Prepared, config: RunConfig) -> Iterator[DAQ]:
+        with _closed_quietly(open_daq(self.options.daq), self.close_errors) as daq:
+            if self.options.override_interlock:
+                self.stream.write(OVERRIDE_WARNING + "\n")
+                self.stream.flush()
+            if self.limit_warnings:
+                self.stream.write(ALL_LIMITS_OFF_WARNING + "\n")
+                self.stream.flush()
+            yield daq
+
+    def clock(self, daq: DAQ, prep: Prepared) -> Any:
+        """The device's own sample clock (with the missed-tick policy) or a `RealTimeClock`."""
+        o, self.period = self.options, prep.period
+        clock = daq.native_clock(prep.period)
+        if clock is None:
+            clock = RealTimeClock(prep.period, policy=o.policy, spin=o.spin)
+        elif isinstance(clock, DeviceClock):
+            clock.policy = o.policy
+        realtime = isinstance(clock, (RealTimeClock, DeviceClock))
+        self.limits = SafetyLimits.for_hardware(
+            daq.output_range, daq.input_range, slew=o.slew, soft_limits=self.soft_limits,
+            stuck_ticks=o.stuck_ticks, max_rate=o.max_rate, watchdog=o.watchdog if realtime else None,
+            max_loss_rate=o.max_loss_rate, loss_window=o.loss_window)
+        if hasattr(daq, "supervise_link"):  # a DAQ with a link (serial://) enforces its loss rate
+            daq.supervise_link(self.limits.max_loss_rate, self.limits.loss_window)
+        return clock
+
+    def metadata(self, meta: dict[str, str], daq: DAQ, clock: Any) -> dict[str, str]:
+        """srarm.interlock and srarm.hardware: the interlock's verdict, the limits, what is off."""
+        o = self.options
+        self.hardware_meta = {"interlock": self.interlock, "limits": self.limits.to_dict(), "limits_off": self.off,
+                              "warnings": self.limit_warnings, "clock": type(clock).__name__,
+                              "policy": dataclasses.asdict(o.policy), "estop_keys": o.estop_keys,
+                              "estop_signals": [signal.Signals(s).name for s in o.estop_signals],
+                              "tuning_requested": dataclasses.asdict(o.tuning)}
+        return {**meta, "interlock": self.interlock["status"], "hardware": dumps(self.hardware_meta, indent=None)}
+
+    def open_log(self, path: Path, **kwargs: Any) -> RunLogger:
+        """The logger, as the twin's; named here so that a test can watch when the bench's starts
+        (its writer's child process must exist before the real-time tuning)."""
+        return RunLogger(path, **kwargs)
+
+    def safety(self, daq: DAQ, log: RunLogger, clock: Any) -> SafetySupervisor:
+        if hasattr(clock, "on_event"):
+            clock.on_event = log.event
+        self.supervisor = SafetySupervisor(self.limits, period=self.period, on_event=log.event, estop=self.estop)
+        return self.supervisor
+
+    def recorders(self, daq: DAQ, prep: Prepared, clock: Any) -> list[Any]:
+        if not (self.options.live and isatty(self.stream)):
+            return []
+        return [LiveLine(self.stream, period=prep.period, volts_per_rad=prep.params.sensor.volts_per_rad,
+                         clock=clock, daq=daq)]
+
+    @contextlib.contextmanager
+    def running(self, log: RunLogger) -> Iterator[None]:
+        o, stream = self.options, self.stream
+        log.event(0, "hardware", "start", dumps(self.hardware_meta, indent=None))
+        with self.estop.armed(signals=o.estop_signals, keys=o.estop_keys):
+            if o.estop_keys and isatty(sys.stdin):
+                stream.write(f"e-stop: press {' or '.join(repr(k) for k in o.estop_keys.split())} "
+                             f"(or send {', '.join(signal.Signals(s).name for s in o.estop_signals)})\n")
+            # last: the logger's writer (and its child process), the e-stop's key reader and
+            # the DAQ exist already, so they keep the normal scheduler and every CPU
+            with realtime_tuning(o.tuning) as tuning:
+                self.tuning = tuning.results
+                if not o.tuning.empty:
+                    for line in tuning.lines():
+                        stream.write(f"tuning: {line}\n")
+                    log.event(0, "hardware", "tuning", dumps(tuning.results, indent=None))
+                yield
+
+    def finished(self, log: RunLogger, clock: Any, daq: DAQ, ticks: int) -> None:
+        self.clock_stats = clock.stats
+        self.link = daq.link_report() if hasattr(daq, "link_report") else None
+        self.supervisor_counts = SafetyCounts.of(self.supervisor.counts())
+        self.trips = tuple(str(t) for t in self.supervisor.trips)
+        log.event(min(clock.index, ticks), "hardware", "counts", dumps(self._report().counts(), indent=None))
+
+    def _report(self) -> HardwareReport:
+        return HardwareReport(self.interlock["status"], self.tuning, self.clock_stats, self.supervisor_counts,
+                              self.trips, self.link, tuple(self.close_errors))
+
+    def report(self) -> HardwareReport:
+        """The hardware's counts (taken right after the loop) and any error closing the DAQ."""
+        return self._report()
+
+    def plant(self, prep: Prepared, daq: DAQ) -> str:
+        return self.options.daq
+
+
 def run_hardware(config: RunConfig, options: HardwareOptions, *, stream: TextIO | None = None,
                  live: LiveOptions | None = None,
-                 progress: Callable[[int, int], None] | None = None) -> HardwareOutcome:
+                 progress: Callable[[int, int], None] | None = None) -> RunOutcome:
     """Run config's experiment on options.daq and write run.mcap, summary.json and plots under config.out.
 
     config.params names the plant on the bench (required unless options.daq is twin://PRESET;
@@ -204,100 +301,11 @@ def run_hardware(config: RunConfig, options: HardwareOptions, *, stream: TextIO 
 
     Order: interlock, DAQ open, logger (its writer and the writer's child process start
     here), supervisor, e-stop; the real-time tuning (SCHED_FIFO, CPU pinning, ...) comes last,
-    right before the loop, so nothing started for the run inherits it but the loop's thread."""
+    right before the loop, so nothing started for the run inherits it but the loop's thread
+    (`BenchGuard`). The outcome's `hardware` holds what the hardware side counted."""
     stream = sys.stderr if stream is None else stream
     config = dataclasses.replace(config, daq=options.daq, params=hardware_params(config, options.daq))
-    prep = prepare(config)
-    interlock = check_interlock(options, prep.controller.config_toml(), prep.params.to_toml(),
-                                controller_name=prep.controller_name, rate_hz=config.rate,
-                                scenario=prep.scenario.to_mapping(), duration=len(prep.references) * prep.period,
-                                stream=stream)
-    sensor = prep.params.sensor
-    soft_limits = soft_limits_volts(options.soft_limits, prep.params.joint.range, sensor.volts_per_rad,
-                                    sensor.offset, plant=prep.params.name)
-    off = limits_off(options)
-    all_off = off == list(SUPERVISOR_LIMITS)
-    limit_warnings = ["every safety supervisor limit is off: " + ", ".join(off)] if all_off else []
-    out = Path(config.out)
-    log_path = out / "run.mcap"
-    refuse_hardware_log(log_path)
-    out.mkdir(parents=True, exist_ok=True)
-    estop = EStop()
-    close_errors: list[str] = []
-    with _closed_quietly(open_daq(options.daq), close_errors) as daq:
-        if options.override_interlock:
-            stream.write(OVERRIDE_WARNING + "\n")
-            stream.flush()
-        if limit_warnings:
-            stream.write(ALL_LIMITS_OFF_WARNING + "\n")
-            stream.flush()
-        clock = daq.native_clock(prep.period)
-        paced = isinstance(clock, DeviceClock)
-        if clock is None:
-            clock = RealTimeClock(prep.period, policy=options.policy, spin=options.spin)
-        elif paced:
-            clock.policy = options.policy
-        realtime = isinstance(clock, (RealTimeClock, DeviceClock))
-        limits = SafetyLimits.for_hardware(
-            daq.output_range, daq.input_range, slew=options.slew, soft_limits=soft_limits,
-            stuck_ticks=options.stuck_ticks, max_rate=options.max_rate,
-            watchdog=options.watchdog if realtime else None, max_loss_rate=options.max_loss_rate,
-            loss_window=options.loss_window)
-        if hasattr(daq, "supervise_link"):  # a DAQ with a link (serial://) enforces its loss rate
-            daq.supervise_link(limits.max_loss_rate, limits.loss_window)
-        hardware_meta = {"interlock": interlock, "limits": limits.to_dict(), "limits_off": off,
-                         "warnings": limit_warnings, "clock": type(clock).__name__,
-                         "policy": dataclasses.asdict(options.policy), "estop_keys": options.estop_keys,
-                         "estop_signals": [signal.Signals(s).name for s in options.estop_signals],
-                         "tuning_requested": dataclasses.asdict(options.tuning)}
-        meta = run_metadata(prep, daq, config)
-        meta["interlock"] = interlock["status"]
-        meta["hardware"] = json.dumps(hardware_meta, default=str)
-        with contextlib.ExitStack() as stack:
-            view = None
-            if live is not None:  # listening (or refused) before the log is opened
-                from srarm_twin.live import LiveView, wall_clock_paced
-
-                view = stack.enter_context(LiveView(live, period=prep.period, params=prep.params, stream=stream,
-                                                    state=prep.controller.state, truth=daq.ground_truth()))
-                clock = wall_clock_paced(clock)
-            log = stack.enter_context(RunLogger(log_path, period=prep.period, metadata=meta,
-                                                attachments={"srarm.xml": build_spec(prep.params).to_xml()}))
-            if hasattr(clock, "on_event"):
-                clock.on_event = log.event
-            supervisor = SafetySupervisor(limits, period=prep.period, on_event=log.event, estop=estop)
-            live_line = (LiveLine(stream, period=prep.period, volts_per_rad=prep.params.sensor.volts_per_rad,
-                                  clock=clock, daq=daq) if options.live and isatty(stream) else None)
-            log.event(0, "hardware", "start", json.dumps(hardware_meta, default=str))
-            with estop.armed(signals=options.estop_signals, keys=options.estop_keys):
-                if options.estop_keys and isatty(sys.stdin):
-                    stream.write(f"e-stop: press {' or '.join(repr(k) for k in options.estop_keys.split())} "
-                                 f"(or send {', '.join(signal.Signals(s).name for s in options.estop_signals)})\n")
-                # last: the logger's writer (and its child process), the e-stop's key reader and
-                # the DAQ exist already, so they keep the normal scheduler and every CPU
-                with realtime_tuning(options.tuning) as tuning:
-                    hardware_meta["tuning"] = tuning.results
-                    if not options.tuning.empty:
-                        for line in tuning.lines():
-                            stream.write(f"tuning: {line}\n")
-                        log.event(0, "hardware", "tuning", json.dumps(tuning.results, default=str))
-                    try:
-                        result = run_loop(prep.controller, daq, clock, prep.references, safety=supervisor,
-                                          recorder=Tee(log, live_line, view), catch=True, progress=progress)
-                    finally:
-                        report = _hardware_report(clock, supervisor, daq)
-                        log.event(min(clock.index, len(prep.references)), "hardware", "counts",
-                                  json.dumps(report, default=str))
-    summary, plots = summarize_log(log_path, prep, title=f"{prep.scenario.name} on {options.daq}", plots=config.plots)
-    summary["stop"] = stop_summary(result)
-    summary["safety"] = supervisor.counts()
-    summary["wall_time"] = result.wall_time
-    summary["hardware"] = {"interlock": interlock["status"], "tuning": hardware_meta.get("tuning", {}), **report,
-                           "close_errors": close_errors}
-    if view is not None:
-        summary["live"] = view.report()
-    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=str) + "\n")
-    return HardwareOutcome(out, log_path, summary, result, plots, hardware=report)
+    return run_pipeline(config, BenchGuard(options, stream), progress=progress, live=live)
 
 
 @contextlib.contextmanager
@@ -312,13 +320,3 @@ def _closed_quietly(daq: DAQ, errors: list[str]) -> Iterator[DAQ]:
             daq.close()
         except Exception as exc:  # noqa: BLE001 - reported in summary.json
             errors.append(describe_error(exc))
-
-
-def _hardware_report(clock: Any, supervisor: SafetySupervisor, daq: DAQ) -> dict[str, Any]:
-    stats = clock.stats
-    report: dict[str, Any] = {"clock": stats.to_dict() if hasattr(stats, "to_dict") else vars(stats).copy(),
-                              "supervisor": supervisor.counts(),
-                              "trips": [str(t) for t in supervisor.trips]}
-    if hasattr(daq, "link_report"):
-        report["link"] = daq.link_report()
-    return report

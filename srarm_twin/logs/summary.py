@@ -5,7 +5,7 @@
 
   acc = Accumulator(n, period=1e-3, segment_ends=ends)    # the same figures, a chunk at a time
   for t, r, y, u, w in chunks: acc.add(t, r, y, u, w)
-  s = acc.result()
+  s = acc.result()                                        # or acc.figures(): typed, `Figures`
 
 Errors are e = r − y in volts (10 V = π rad); full scale is 10 V. Times are the log's
 (seconds, one per sample): a hardware log has no samples at the ticks its clock skipped, so
@@ -18,10 +18,12 @@ sums of squares (which add chunk sums, compensated).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from srarm_twin.core.jsonout import JsonRecord
 from srarm_twin.core.metrics import FULL_SCALE, STEADY_WINDOW, last40, max_slew, steady_state_errors
 
 #: the log topics of a run's figures (and plots)
@@ -41,6 +43,38 @@ def tick_series(run: Any) -> dict[str, np.ndarray]:
     if "weights" in ctl and np.ndim(ctl["weights"]) == 2:
         out["w"] = ctl["weights"][:n]
     return out
+
+
+@dataclass(frozen=True)
+class SteadyState(JsonRecord):
+    """The steady-state error e = r − y, V, over the window ending at a constant segment's end t_end, s."""
+
+    t_end: float
+    error: float
+
+
+@dataclass(frozen=True)
+class Figures(JsonRecord):
+    """A run's figures of merit (`summarize`), V and s; NaN where the run has no samples for one.
+
+    steady_state: one per segment end with samples (None: the scenario has no constant segments);
+    max_abs_steady_state: the largest |error| of those (None without any); final_weights (N,),
+    their mean and spread std/|mean| (inf for a zero mean): None where the controller logs none."""
+
+    ticks: int
+    duration: float
+    rms_error: float
+    max_abs_error: float
+    rms_error_last40: float
+    max_abs_error_last40: float
+    max_abs_command: float
+    max_slew: float
+    full_scale: float
+    steady_state: tuple[SteadyState, ...] | None = None
+    max_abs_steady_state: float | None = None
+    final_weights: tuple[float, ...] | None = None
+    weight_mean: float | None = None
+    weight_spread: float | None = None
 
 
 class Accumulator:
@@ -107,35 +141,39 @@ class Accumulator:
             t, e = (np.concatenate(a) for a in zip(*parts))
             self.steady_state += steady_state_errors(t, e, np.array([end]))
 
-    def result(self) -> dict[str, Any]:
-        """summarize's dict of the samples added (see `summarize`)."""
+    def figures(self) -> Figures:
+        """The figures of the samples added (see `summarize`)."""
         for end in list(self._ends):
             self._close(end)
         self._ends = []
         n, nan = self.seen, float("nan")
         tail_n = n - min(self.tail_start, n)
-        out: dict[str, Any] = {
-            "ticks": n,
-            "duration": n * self.period,
-            "rms_error": float(np.sqrt(sum(self._sums["all"]) / n)) if n else nan,
-            "max_abs_error": self.max_abs_error if n else nan,
-            "rms_error_last40": float(np.sqrt(sum(self._sums["tail"]) / tail_n)) if tail_n else nan,
-            "max_abs_error_last40": self.max_abs_error_tail if tail_n else nan,
-            "max_abs_command": self.max_abs_command if n else nan,
-            "max_slew": self.max_slew if n else nan,
-            "full_scale": FULL_SCALE,
-        }
+        steady = None
         if self.has_ends:
-            out["steady_state"] = self.steady_state
-            if self.steady_state:
-                out["max_abs_steady_state"] = max(abs(s["error"]) for s in self.steady_state)
+            steady = tuple(SteadyState(s["t_end"], s["error"]) for s in self.steady_state)
+        weights = mean = spread = None
         if self.final_weights is not None:
             final = self.final_weights
             mean = float(np.mean(final))
-            out["final_weights"] = final.tolist()
-            out["weight_mean"] = mean
-            out["weight_spread"] = float(np.std(final) / abs(mean)) if mean != 0 else float("inf")
-        return out
+            weights = tuple(final.tolist())
+            spread = float(np.std(final) / abs(mean)) if mean != 0 else float("inf")
+        return Figures(
+            ticks=n,
+            duration=n * self.period,
+            rms_error=float(np.sqrt(sum(self._sums["all"]) / n)) if n else nan,
+            max_abs_error=self.max_abs_error if n else nan,
+            rms_error_last40=float(np.sqrt(sum(self._sums["tail"]) / tail_n)) if tail_n else nan,
+            max_abs_error_last40=self.max_abs_error_tail if tail_n else nan,
+            max_abs_command=self.max_abs_command if n else nan,
+            max_slew=self.max_slew if n else nan,
+            full_scale=FULL_SCALE,
+            steady_state=steady,
+            max_abs_steady_state=max(abs(s.error) for s in steady) if steady else None,
+            final_weights=weights, weight_mean=mean, weight_spread=spread)
+
+    def result(self) -> dict[str, Any]:
+        """`figures()` as the dict summary.json holds (see `summarize`)."""
+        return dict(self.figures())
 
 
 def summarize(t: np.ndarray, r: np.ndarray, y: np.ndarray, u: np.ndarray, *, period: float,

@@ -1,0 +1,113 @@
+"""The project's one JSON writer: strict JSON (no NaN or Infinity tokens), one rule for each kind.
+
+  write_json(out / "summary.json", outcome.summary)    # a file, indented, newline at the end
+  print(dumps(report))                                 # the same text, for --json on stdout
+
+The rule, the same in every file the project writes (summary.json, validation.json,
+compare.json, campaign.json, a calibration's report.json, `bench --json`, `hw lateness --json`):
+
+- NaN is null; +inf and -inf are the strings "inf" and "-inf" (`number`), so `json.loads`
+  (or any strict reader) reads every file, and an infinite figure (a spread over a zero
+  mean, an unbounded margin) stays told apart from a missing one;
+- numpy scalars are plain numbers, numpy arrays (nested) lists, tuples lists;
+- a dataclass is its `to_dict()` where it has one, else its fields (`dataclasses.asdict`);
+- a Path, an Enum's value, and anything else JSON has no type for: its `str()`.
+
+`JsonRecord` is a dataclass that writes as one JSON object and also reads as that object
+(`record["key"]`, as a reader of the file would), so typed results keep the file's names.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import json
+import math
+from collections.abc import Iterator, Mapping
+from functools import cached_property
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["JsonRecord", "dumps", "jsonable", "number", "write_json"]
+
+
+def number(value: float) -> float | str | None:
+    """A float as the project writes it: itself when finite, None for NaN, "inf" / "-inf"."""
+    if math.isfinite(value):
+        return value
+    return None if math.isnan(value) else ("inf" if value > 0 else "-inf")
+
+
+def jsonable(value: Any) -> Any:
+    """value as plain JSON types (dict with str keys, list, str, int, float, bool, None) by the
+    module's rule; a mapping's keys become their str()."""
+    if value is None or isinstance(value, (str, bool)):
+        return value
+    if isinstance(value, (int, np.integer)) and not isinstance(value, np.bool_):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        return number(float(value))
+    if isinstance(value, np.bool_):
+        return bool(value)
+    if isinstance(value, Mapping):
+        return {str(k): jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return jsonable(value.tolist())
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        to_dict = getattr(value, "to_dict", None)
+        return jsonable(to_dict() if callable(to_dict) else dataclasses.asdict(value))
+    if isinstance(value, enum.Enum):
+        return jsonable(value.value)
+    return str(value)   # Path, datetime, a TOML date, ...
+
+
+def dumps(value: Any, *, indent: int | None = 2) -> str:
+    """value as strict JSON text (`jsonable`, then json.dumps with allow_nan=False)."""
+    return json.dumps(jsonable(value), indent=indent, allow_nan=False)
+
+
+def write_json(path: str | Path, value: Any) -> Path:
+    """Write value to path as `dumps` text with a final newline; returns the path."""
+    path = Path(path)
+    path.write_text(dumps(value) + "\n")
+    return path
+
+
+def _plain(value: Any) -> Any:
+    """Nested dataclasses and mappings as dicts (lists for tuples of them); numbers left as they are."""
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        to_dict = getattr(value, "to_dict", None)
+        return _plain(to_dict() if callable(to_dict) else dataclasses.asdict(value))
+    if isinstance(value, Mapping):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    return value
+
+
+class JsonRecord(Mapping):
+    """A dataclass base: `to_dict()` (by default its fields, None ones left out) is the JSON
+    object it writes as, and `record["key"]` / `"key" in record` / iteration read that object
+    as Python values (an infinite figure a float, before the writer's rule): the names are the
+    file's. Subclasses are frozen dataclasses; the mapping is built once."""
+
+    def to_dict(self) -> dict[str, Any]:
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)   # type: ignore[arg-type]
+                if getattr(self, f.name) is not None}
+
+    @cached_property
+    def _mapping(self) -> dict[str, Any]:
+        return _plain(self.to_dict())
+
+    def __getitem__(self, key: str) -> Any:
+        return self._mapping[key]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._mapping)
+
+    def __len__(self) -> int:
+        return len(self._mapping)

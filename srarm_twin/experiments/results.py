@@ -1,0 +1,140 @@
+"""What a run leaves behind, typed: `RunOutcome` holds the `RunSummary` that summary.json is.
+
+  outcome = run_experiment(config)
+  outcome.summary.figures.rms_error_last40, outcome.summary.stop.reason   # typed
+  outcome.summary["rms_error_last40"], outcome.summary["stop"]["reason"]  # as summary.json reads
+
+Each record is a frozen dataclass that writes as its JSON object (`core.jsonout`) and reads
+as it too, so the names in code are the names in the file.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from srarm_twin.core.jsonout import JsonRecord
+from srarm_twin.experiments.loop import LoopResult, signal_name
+from srarm_twin.logs.summary import Figures
+
+__all__ = ["HardwareReport", "RunOutcome", "RunSummary", "SafetyCounts", "StopSummary"]
+
+
+@dataclass(frozen=True)
+class StopSummary(JsonRecord):
+    """summary.json's "stop": how the loop ended (reason, detail, ticks run, the signal's name if
+    one stopped it) and what is known of the 0 V commanded at the stop (`loop.SAFE_STATES`)."""
+
+    reason: str
+    detail: str
+    ticks: int
+    signal: str | None
+    zero_volts: str
+    zero_volts_detail: str
+
+    @classmethod
+    def of(cls, result: LoopResult) -> StopSummary:
+        return cls(result.reason, result.detail, result.ticks, signal_name(result.signum) if result.signum else None,
+                   result.safe_state, result.safe_state_detail)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"reason": self.reason, "detail": self.detail, "ticks": self.ticks, "signal": self.signal,
+                "zero_volts": self.zero_volts, "zero_volts_detail": self.zero_volts_detail}
+
+
+@dataclass(frozen=True)
+class SafetyCounts(JsonRecord):
+    """summary.json's "safety": ticks whose command was clamped into the DAQ's range, trips, and
+    (the hardware supervisor only) ticks slew-limited. From `SafetyStage.counts()`."""
+
+    clamped: int
+    trips: int
+    slew_limited: int | None = None
+
+    @classmethod
+    def of(cls, counts: Mapping[str, int]) -> SafetyCounts:
+        return cls(int(counts["clamped"]), int(counts["trips"]),
+                   None if counts.get("slew_limited") is None else int(counts["slew_limited"]))
+
+
+@dataclass(frozen=True)
+class HardwareReport(JsonRecord):
+    """summary.json's "hardware": the interlock's status, the real-time tuning's results, what
+    the clock (`ClockStats`: ticks, missed, ...), the supervisor and the link (serial://) counted,
+    the trips, and any error closing the DAQ after the run."""
+
+    interlock: str
+    tuning: Mapping[str, Any]
+    clock: Any
+    supervisor: SafetyCounts
+    trips: tuple[str, ...]
+    link: Mapping[str, Any] | None = None
+    close_errors: tuple[str, ...] = ()
+
+    @property
+    def missed(self) -> int:
+        """Ticks the clock missed."""
+        return int(self.clock.missed)
+
+    @property
+    def longest_run(self) -> int:
+        """The longest run of consecutive missed ticks (0 where the clock does not count runs)."""
+        return int(getattr(self.clock, "longest_run", 0))
+
+    def counts(self) -> dict[str, Any]:
+        """clock, supervisor, trips and link: the log's "hardware counts" event."""
+        stats = self.clock
+        out = {"clock": stats.to_dict() if hasattr(stats, "to_dict") else vars(stats).copy(),
+               "supervisor": self.supervisor, "trips": list(self.trips)}
+        if self.link is not None:
+            out["link"] = self.link
+        return out
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"interlock": self.interlock, "tuning": self.tuning, **self.counts(),
+                "close_errors": list(self.close_errors)}
+
+
+@dataclass(frozen=True)
+class RunSummary(JsonRecord):
+    """summary.json: the run's figures (`Figures`, computed from its log), what ran, how it
+    stopped, what the safety stage did, the loop's wall time (s), and, where they took part,
+    the hardware's counts and the live view's (`LiveView.report()`)."""
+
+    figures: Figures
+    scenario: str
+    controller: str
+    preset: str | None
+    stop: StopSummary
+    safety: SafetyCounts
+    wall_time: float
+    hardware: HardwareReport | None = None
+    live: Mapping[str, Any] | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        out = {**self.figures.to_dict(), "scenario": self.scenario, "controller": self.controller,
+               "preset": self.preset, "stop": self.stop, "safety": self.safety, "wall_time": self.wall_time}
+        if self.hardware is not None:
+            out["hardware"] = self.hardware
+        if self.live is not None:
+            out["live"] = self.live
+        return out
+
+
+@dataclass(frozen=True)
+class RunOutcome:
+    """What a run left behind: its folder, the log, summary.json's record, the plots, and how
+    the loop ended (`LoopResult`)."""
+
+    out: Path
+    log_path: Path
+    summary: RunSummary
+    result: LoopResult
+    plots: list[Path] = field(default_factory=list)
+
+    @property
+    def hardware(self) -> HardwareReport | None:
+        """The hardware's counts (a bench run), else None."""
+        return self.summary.hardware
