@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import argparse
-import json
 
 from benchmarks.suite import GROUPS, BenchSettings, format_table, run_benchmarks
+from srarm_twin.core.jsonout import dumps
 from srarm_twin.cli.progress import stage_printer
 
 DESCRIPTION = """\
@@ -57,5 +57,5 @@ def run(args: argparse.Namespace) -> int:
     say = stage_printer("bench", transient=True)
     report = run_benchmarks(settings, progress=say)
     say("")
-    print(json.dumps(report.to_dict(), indent=2) if args.json else format_table(report))
+    print(dumps(report.to_dict()) if args.json else format_table(report))
     return 0

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
+from srarm_twin.core.jsonout import dumps, write_json
 from srarm_twin.fit.compare import INITIAL, MODES, CompareConfig, time_span, compare, recording_params, render_comparison_video, write_comparison
 from srarm_twin.fit.campaign import compare_campaign, is_campaign, load_campaign
 from srarm_twin.logs.outputs import add_force_option, claim_folder, claimed
@@ -124,7 +124,7 @@ def run(args: argparse.Namespace) -> int:
     print("  wrote " + ", ".join(str(p) for p in paths))
     summary = {k: m.to_dict() for k, m in result.metrics.items()}
     if getattr(args, "debug", False):
-        print(json.dumps(summary, indent=2))
+        print(dumps(summary))
     return 0
 
 
@@ -152,6 +152,6 @@ def _run_campaign(args: argparse.Namespace) -> int:
         figures = "   ".join(f"{k} fit {v:6.2f} %" for k, v in row["fit"].items())
         print(f"  {entry.name:24s} {'held out' if entry.held_out else 'fitted  '} {result.mode:8s} {figures}")
     summary = {"campaign": str(campaign.path), "recordings": rows}
-    (out / "campaign.json").write_text(json.dumps(summary, indent=2) + "\n")
+    write_json(out / "campaign.json", summary)
     print(f"  wrote {out / 'campaign.json'} and {len(paths)} files under {out}/")
     return 0

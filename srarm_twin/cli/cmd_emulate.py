@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
 from hardware.faults import FaultSpec
 from hardware.protocol import WATCHDOG_MS_MAX
 
+from srarm_twin.core.jsonout import dumps
 from srarm_twin.plant.emulator import Emulator
 from srarm_twin.live import LiveView, add_live_options, live_from_args, live_summary_line
 from srarm_twin.core.params import load_params
@@ -95,7 +95,7 @@ def run(args: argparse.Namespace) -> int:
             view.close()
             report["live"] = view.report()
             print(live_summary_line(report["live"]), file=sys.stderr, flush=True)
-    line = json.dumps(report, default=str)
+    line = dumps(report, indent=None)
     print(line, flush=True)
     if args.stats:
         args.stats.write_text(line + "\n")

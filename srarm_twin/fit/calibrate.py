@@ -33,7 +33,6 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import io
-import json
 import math
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -44,6 +43,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from srarm_twin.core.jsonout import write_json
 from srarm_twin.fit.compare import (MODES, CompareConfig, CompareError, RecordingLike, check_recording, model_timestep,
                       predict)
 from srarm_twin.core.metrics import nrmse_fit
@@ -836,7 +836,7 @@ def write_calibration(result: CalibrationResult, out: Path, *, report: Path | No
     out.write_text(result.params.to_toml())
     folder = Path(report) if report is not None else out.with_suffix(".report")
     folder.mkdir(parents=True, exist_ok=True)
-    (folder / "report.json").write_text(json.dumps(result.to_dict(), indent=2) + "\n")
+    write_json(folder / "report.json", result.to_dict())
     (folder / "report.md").write_text(result.report_markdown())
     paths = [out, folder / "report.json", folder / "report.md"]
     if plots:

@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import json
 import math
 import time
 from collections.abc import Mapping
@@ -39,6 +38,7 @@ import numpy as np
 
 from controllers import make_controller
 
+from srarm_twin.core.jsonout import write_json
 from srarm_twin.core.metrics import SignalMetrics, find_steps, hold_level, lowpass, signal_metrics, step_table
 from srarm_twin.core.params import TwinParams
 from srarm_twin.plant.chain import HeldSignal
@@ -527,20 +527,6 @@ def compare(rec: RecordingLike, params: TwinParams, config: CompareConfig = Comp
 
 
 # --------------------------------------------------------------------------- output
-def _jsonable(x: Any) -> Any:
-    if isinstance(x, Mapping):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, (np.floating, float)):
-        return float(x) if math.isfinite(x) else None
-    if isinstance(x, np.integer):
-        return int(x)
-    if isinstance(x, Path):
-        return str(x)
-    return x
-
-
 def plot_comparison(result: Comparison, path: Path) -> Path:
     """Overlay (real vs twin), residual, and the commands (rerun): one PNG."""
     import matplotlib
@@ -585,7 +571,7 @@ def write_comparison(result: Comparison, out: Path, *, plots: bool = True) -> li
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     paths = [out / "compare.json", out / "compare.npz"]
-    paths[0].write_text(json.dumps(_jsonable(result.to_dict()), indent=2) + "\n")
+    write_json(paths[0], result.to_dict())
     arrays = {"time": result.time, **{f"real_{k}": v for k, v in result.real.items()},
               **{f"twin_{k}": v for k, v in result.twin.items()}}
     if result.reference is not None:

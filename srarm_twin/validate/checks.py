@@ -20,6 +20,7 @@ import numpy as np
 
 from hardware import default_soft_limits
 
+from srarm_twin.core.jsonout import number
 from srarm_twin.core.metrics import hysteresis_cycles, last40, rms, settling_time, slew_rates, steady_state_error
 from srarm_twin.core.params import TwinParams
 from srarm_twin.core.scenarios import Scenario
@@ -120,18 +121,11 @@ class Check:
         return {
             "name": self.name, "scope": self.scope, "description": CHECKS.get(self.name, self.name),
             "passed": self.passed, "applicable": self.applicable,
-            "value": _num(self.value), "threshold": _num(self.threshold), "relation": self.relation,
+            "value": number(float(self.value)), "threshold": number(float(self.threshold)), "relation": self.relation,
             "unit": self.unit, "variants": self.variants, "failing_variants": self.failing_variants,
             "worst": {"variant": self.worst_variant, "values": dict(self.worst_values)},
             "detail": self.detail,
         }
-
-
-def _num(v: float) -> float | str | None:
-    v = float(v)
-    if math.isnan(v):
-        return None
-    return v if math.isfinite(v) else ("inf" if v > 0 else "-inf")
 
 
 # --------------------------------------------------------------------------- segments

@@ -34,6 +34,8 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
+from srarm_twin.core.jsonout import dumps
+
 SCHEMA = "srarm-twin/validation/3"
 """Version 3: the record carries a digest of its own content and the sha256 of the code that
 wrote it; the interlock also checks the suite (the hardware run's scenario, at least as long)
@@ -265,5 +267,5 @@ def _require_coverage(record: dict[str, Any], path: Path, scenario: dict[str, An
 
 def _same_signal(validated: dict[str, Any], run: dict[str, Any]) -> bool:
     """Whether two scenario mappings are the same signal (duration and documentation aside)."""
-    run = json.loads(json.dumps(run, default=_plain))   # as it reads back from validation.json
+    run = json.loads(dumps(run, indent=None))   # as it reads back from validation.json (the one writer's rule)
     return validated.get("kind") == run.get("kind") and validated.get("signal") == run.get("signal")

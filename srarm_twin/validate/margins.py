@@ -29,6 +29,7 @@ import numpy as np
 import numpy.polynomial.polynomial as P
 from scipy import signal
 
+from srarm_twin.core.jsonout import number
 from srarm_twin.plant.chain import SignalChain
 from srarm_twin.plant.model import compile_model, linearize, plant_coefficients
 from srarm_twin.core.params import TwinParams
@@ -85,14 +86,8 @@ class Margins:
     spectral_radius: float
 
     def to_mapping(self) -> dict[str, Any]:
-        return {k: _jsonable(getattr(self, k)) for k in
+        return {k: number(v) if isinstance(v := getattr(self, k), float) else v for k in
                 ("gain_margin", "phase_margin", "w_pc", "w_gc", "stable", "spectral_radius")}
-
-
-def _jsonable(v: Any) -> Any:
-    if isinstance(v, float) and not math.isfinite(v):
-        return None if math.isnan(v) else ("inf" if v > 0 else "-inf")
-    return v
 
 
 def linear_params(params: TwinParams) -> TwinParams:

@@ -21,6 +21,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from srarm_twin.core.jsonout import dumps, write_json  # noqa: E402
 from srarm_twin.validate.interlock import record_digest  # noqa: E402
 from srarm_twin.validate.checks import CHECKS, Check  # noqa: E402
 from srarm_twin.validate.core import ValidationResult, rerun_variant, to_record  # noqa: E402
@@ -31,10 +32,9 @@ def write_outputs(result: ValidationResult, out: Path, *, plots: bool = True) ->
     """Write validation.json, validation.md and (plots=True) the PNGs under out."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    record = json.loads(json.dumps(_clean(to_record(result)), allow_nan=False, default=_jsonable))
+    record = json.loads(dumps(to_record(result), indent=None))
     record["digest"] = record_digest(record)   # of the content exactly as the interlock reads it back
-    json_path = out / "validation.json"
-    json_path.write_text(json.dumps(record, indent=2, allow_nan=False) + "\n")
+    json_path = write_json(out / "validation.json", record)
     images: list[Path] = []
     if plots:
         images += plot_nominal(result, out)
@@ -47,28 +47,6 @@ def write_outputs(result: ValidationResult, out: Path, *, plots: bool = True) ->
     md = out / "validation.md"
     md.write_text(markdown(result, record, [p.name for p in images]))
     return {"json": json_path, "report": md, "plots": images}
-
-
-def _clean(v: Any) -> Any:
-    """Strict JSON: non-finite floats become "inf"/"-inf"/null, numpy scalars plain numbers."""
-    if isinstance(v, dict):
-        return {k: _clean(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_clean(x) for x in v]
-    if isinstance(v, (np.floating, float)):
-        f = float(v)
-        return f if math.isfinite(f) else (None if math.isnan(f) else ("inf" if f > 0 else "-inf"))
-    if isinstance(v, np.integer):
-        return int(v)
-    return v
-
-
-def _jsonable(v: Any) -> Any:
-    if isinstance(v, (np.floating, np.integer)):
-        return v.item()
-    if isinstance(v, np.ndarray):
-        return v.tolist()
-    return str(v)
 
 
 def _sweep(result: ValidationResult):
