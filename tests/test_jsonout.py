@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from srarm_twin.cli import main
-from srarm_twin.core.jsonout import JsonRecord, dumps, jsonable, number, write_json
+from srarm_twin.core.jsonout import JsonRecord, dumps, json_number, json_ready, write_json
 from srarm_twin.experiments.experiment import RunConfig, run_experiment
 
 
@@ -56,8 +56,8 @@ def test_the_rule_for_each_kind() -> None:
         "nan": None, "inf": "inf", "-inf": "-inf", "f32": "inf", "i64": 7, "b": True,
         "arr": [[1.5, None], ["inf", "-inf"]], "t": [1, 2.5], "path": "runs/a",
         "dc": {"a": None, "where": "x"}, "own": {"own": "-inf"}, "3": "key"}
-    assert [number(x) for x in (0.25, math.nan, math.inf, -math.inf)] == [0.25, None, "inf", "-inf"]
-    assert type(jsonable(np.float64(0.1))) is float and jsonable(np.float64(0.1)) == 0.1
+    assert [json_number(x) for x in (0.25, math.nan, math.inf, -math.inf)] == [0.25, None, "inf", "-inf"]
+    assert type(json_ready(np.float64(0.1))) is float and json_ready(np.float64(0.1)) == 0.1
 
 
 def test_a_record_reads_as_the_object_it_writes(tmp_path: Path) -> None:
@@ -89,7 +89,7 @@ def test_summary_json_is_strict_and_writes_inf_and_nan_the_one_way(tmp_path: Pat
     doc = strict_loads((tmp_path / "summary.json").read_text())
     assert doc["weight_spread"] == "inf" and doc["rms_error_last40"] is None
     assert doc["stop"]["reason"] == "completed" and doc["ticks"] == out.summary.figures.ticks == 200
-    assert doc == jsonable(out.summary)   # the file is the typed summary, by the one rule
+    assert doc == json_ready(out.summary)   # the file is the typed summary, by the one rule
     assert out.summary["weight_spread"] == math.inf   # the record reads as Python values
 
 

@@ -6,7 +6,7 @@
 The rule, the same in every file the project writes (summary.json, validation.json,
 compare.json, campaign.json, a calibration's report.json, `bench --json`, `hw lateness --json`):
 
-- NaN is null; +inf and -inf are the strings "inf" and "-inf" (`number`), so `json.loads`
+- NaN is null; +inf and -inf are the strings "inf" and "-inf" (`json_number`), so `json.loads`
   (or any strict reader) reads every file, and an infinite figure (a spread over a zero
   mean, an unbounded margin) stays told apart from a missing one;
 - numpy scalars are plain numbers, numpy arrays (nested) lists, tuples lists;
@@ -30,17 +30,18 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["JsonRecord", "dumps", "jsonable", "number", "write_json"]
+__all__ = ["JsonRecord", "dumps", "json_number", "json_ready", "write_json"]
 
 
-def number(value: float) -> float | str | None:
-    """A float as the project writes it: itself when finite, None for NaN, "inf" / "-inf"."""
+def json_number(value: float) -> float | str | None:
+    """A number as the project writes it, a float: itself when finite, None for NaN, "inf" / "-inf"."""
+    value = float(value)
     if math.isfinite(value):
         return value
     return None if math.isnan(value) else ("inf" if value > 0 else "-inf")
 
 
-def jsonable(value: Any) -> Any:
+def json_ready(value: Any) -> Any:
     """value as plain JSON types (dict with str keys, list, str, int, float, bool, None) by the
     module's rule; a mapping's keys become their str()."""
     if value is None or isinstance(value, (str, bool)):
@@ -48,26 +49,26 @@ def jsonable(value: Any) -> Any:
     if isinstance(value, (int, np.integer)) and not isinstance(value, np.bool_):
         return int(value)
     if isinstance(value, (float, np.floating)):
-        return number(float(value))
+        return json_number(value)
     if isinstance(value, np.bool_):
         return bool(value)
     if isinstance(value, Mapping):
-        return {str(k): jsonable(v) for k, v in value.items()}
+        return {str(k): json_ready(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [jsonable(v) for v in value]
+        return [json_ready(v) for v in value]
     if isinstance(value, np.ndarray):
-        return jsonable(value.tolist())
+        return json_ready(value.tolist())
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
         to_dict = getattr(value, "to_dict", None)
-        return jsonable(to_dict() if callable(to_dict) else dataclasses.asdict(value))
+        return json_ready(to_dict() if callable(to_dict) else dataclasses.asdict(value))
     if isinstance(value, enum.Enum):
-        return jsonable(value.value)
+        return json_ready(value.value)
     return str(value)   # Path, datetime, a TOML date, ...
 
 
 def dumps(value: Any, *, indent: int | None = 2) -> str:
-    """value as strict JSON text (`jsonable`, then json.dumps with allow_nan=False)."""
-    return json.dumps(jsonable(value), indent=indent, allow_nan=False)
+    """value as strict JSON text (`json_ready`, then json.dumps with allow_nan=False)."""
+    return json.dumps(json_ready(value), indent=indent, allow_nan=False)
 
 
 def write_json(path: str | Path, value: Any) -> Path:

@@ -29,9 +29,9 @@ import numpy as np
 import numpy.polynomial.polynomial as P
 from scipy import signal
 
-from srarm_twin.core.jsonout import number
 from srarm_twin.plant.chain import SignalChain
 from srarm_twin.plant.model import compile_model, linearize, plant_coefficients
+from srarm_twin.core.jsonout import json_ready
 from srarm_twin.core.params import TwinParams
 
 
@@ -86,7 +86,7 @@ class Margins:
     spectral_radius: float
 
     def to_mapping(self) -> dict[str, Any]:
-        return {k: number(v) if isinstance(v := getattr(self, k), float) else v for k in
+        return {k: json_ready(getattr(self, k)) for k in
                 ("gain_margin", "phase_margin", "w_pc", "w_gc", "stable", "spectral_radius")}
 
 
