@@ -109,16 +109,16 @@ def run(args: argparse.Namespace) -> int:
     for name, m in result.metrics.items():
         lag = "n/a" if m.lag != m.lag else f"{1e3 * m.lag:+.1f} ms"
         print(f"  {name:8s} fit {m.fit:6.2f} %   RMSE {m.rmse:.4g}   max error {m.max_error:.4g}   lag {lag}")
-    if "after" in result.info:
-        fits = ", ".join(f"{k} {m['fit']:.2f} %" for k, m in result.info["after"]["metrics"].items())
+    if result.after is not None:
+        fits = ", ".join(f"{k} {m.fit:.2f} %" for k, m in result.after.metrics.items())
         print(f"  after {args.after:g} s: fit {fits}")
-    if "restarted" in result.info:
-        r = result.info["restarted"]
-        print(f"  {len(r['measured_start']['windows'])} closed-loop windows of {r['window']:g} s: median angle fit "
-              f"{r['measured_start']['fit_median']:.2f} % from the measured start, "
-              f"{r['fitted_start']['fit_median']:.2f} % from the fitted start")
+    if result.restarted is not None:
+        r = result.restarted
+        print(f"  {len(r.measured_start.windows)} closed-loop windows of {r.window:g} s: median angle fit "
+              f"{r.measured_start.fit_median:.2f} % from the measured start, "
+              f"{r.fitted_start.fit_median:.2f} % from the fitted start")
     if result.windows:
-        print(f"  {len(result.windows)} windows of {args.window:g} s, median fit {result.info['window_fit_median']:.2f} %")
+        print(f"  {len(result.windows)} windows of {args.window:g} s, median fit {result.window_fit_median:.2f} %")
     if result.steps:
         print(f"  {len(result.steps)} reference steps (rise, overshoot, settling, steady-state error in compare.json)")
     print("  wrote " + ", ".join(str(p) for p in paths))

@@ -43,7 +43,8 @@ class SignalMetrics:
     n: int
 
     def to_dict(self) -> dict[str, float]:
-        return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in asdict(self).items()}
+        """The figures by name; non-finite ones as they are (core.jsonout writes NaN null, ±inf "inf"/"-inf")."""
+        return asdict(self)
 
 
 def _pair(y: npt.ArrayLike, yhat: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
@@ -164,7 +165,8 @@ class StepResponse:
     steady_state_error: float
 
     def to_dict(self) -> dict[str, float | None]:
-        return {k: (None if not math.isfinite(v) else v) for k, v in asdict(self).items()}
+        """The figures by name; non-finite ones as they are (core.jsonout writes NaN null, ±inf "inf"/"-inf")."""
+        return asdict(self)
 
 
 @dataclass(frozen=True)

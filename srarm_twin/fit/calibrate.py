@@ -296,9 +296,8 @@ class CalibrationResult:
     evaluations: int = 0
 
     def to_dict(self) -> dict[str, Any]:
-        def num(v: float) -> float | None:
-            return float(v) if math.isfinite(v) else None
-
+        """report.json's content (written by core.jsonout: an infinite ci95, a parameter the data
+        do not pin, as "inf")."""
         return {
             "mode": self.mode,
             "wall_time": self.wall_time,
@@ -306,7 +305,7 @@ class CalibrationResult:
             "cost": self.cost,
             "parameters": [{
                 "name": f.name, "start": f.start, "low": f.low, "high": f.high, "value": self.values[f.name],
-                "ci95": num(self.intervals[f.name]), "identifiable": self.identifiable[f.name],
+                "ci95": float(self.intervals[f.name]), "identifiable": self.identifiable[f.name],
                 "at_bound": self.at_bound[f.name]} for f in self.fit],
             "not_separable": self.not_separable,
             "correlations": [{"a": a, "b": b, "rho": r} for a, b, r in self.correlations],

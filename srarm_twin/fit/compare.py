@@ -38,7 +38,7 @@ import numpy as np
 
 from controllers import make_controller
 
-from srarm_twin.core.jsonout import write_json
+from srarm_twin.core.jsonout import JsonRecord, write_json
 from srarm_twin.core.metrics import SignalMetrics, find_steps, hold_level, lowpass, signal_metrics, step_table
 from srarm_twin.core.params import TwinParams
 from srarm_twin.plant.chain import HeldSignal
@@ -120,6 +120,33 @@ class CompareConfig:
             raise CompareError(f"velocity_window must be > 0 s, got {self.velocity_window!r}")
 
 
+@dataclass(frozen=True)
+class AfterFigures(JsonRecord):
+    """Every signal's figures (`SignalMetrics`) from `time` s of the recording's time on
+    (CompareConfig.after), the twin still run from the start."""
+
+    time: float
+    metrics: dict[str, SignalMetrics]
+
+
+@dataclass(frozen=True)
+class RestartFit(JsonRecord):
+    """Closed-loop windows restarted from one start state: the median angle fit %, NaN when no
+    window moves, and each window {t0, t1 (s), fit (%), q0 (rad), qd0 (rad/s)}."""
+
+    fit_median: float
+    windows: list[dict[str, float]]
+
+
+@dataclass(frozen=True)
+class Restarted(JsonRecord):
+    """CompareConfig.restart's closed-loop windows of `window` s, from the measured and the fitted start."""
+
+    window: float
+    measured_start: RestartFit
+    fitted_start: RestartFit
+
+
 @dataclass
 class Comparison:
     """The result. time: (n,) the recording's instants, s. real/twin: per signal ("angle",
@@ -137,6 +164,21 @@ class Comparison:
     steps: list[dict[str, Any]] = field(default_factory=list)
     windows: list[dict[str, float]] = field(default_factory=list)
     info: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def after(self) -> AfterFigures | None:
+        """The figures after CompareConfig.after s (None without it)."""
+        return self.info.get("after")
+
+    @property
+    def restarted(self) -> Restarted | None:
+        """The restarted closed-loop windows (None without CompareConfig.restart)."""
+        return self.info.get("restarted")
+
+    @property
+    def window_fit_median(self) -> float | None:
+        """The median angle fit % of the windows (windows mode; None in other modes)."""
+        return self.info.get("window_fit_median")
 
     def to_dict(self) -> dict[str, Any]:
         """Every figure, JSON-ready (compare.json)."""
@@ -351,7 +393,7 @@ def _rerun_setup(rec: RecordingLike, config: CompareConfig) -> tuple[float, str,
     return period, name, ccfg, ticks, ref
 
 
-def restarted_rerun(rec: RecordingLike, params: TwinParams, config: CompareConfig) -> dict[str, Any]:
+def restarted_rerun(rec: RecordingLike, params: TwinParams, config: CompareConfig) -> Restarted:
     """Closed-loop windows of config.restart s, each a rerun of the recorded reference from a
     start state, all windows in one batch. The controller enters each window in the state the
     recording's own history puts it in: it is stepped (output discarded) on the recorded
@@ -367,9 +409,9 @@ def restarted_rerun(rec: RecordingLike, params: TwinParams, config: CompareConfi
                       best explains the window (one more rerun gives the sensitivity), then
                       rerun from the corrected state.
 
-    Returns {"window": s, "measured_start"/"fitted_start": {"fit_median": %, "windows": [{t0,
-    t1, fit, q0, qd0}]}}; fit: the angle's NRMSE fit % over the window (nan where the real
-    angle does not move)."""
+    Returns a `Restarted` (compare.json's {"window": s, "measured_start"/"fitted_start":
+    {"fit_median": %, "windows": [{t0, t1, fit, q0, qd0}]}}); fit: the angle's NRMSE fit % over
+    the window (nan where the real angle does not move)."""
     from srarm_twin.experiments.loop import tick_inputs
     from srarm_twin.core.metrics import nrmse_fit
 
@@ -433,7 +475,7 @@ def restarted_rerun(rec: RecordingLike, params: TwinParams, config: CompareConfi
         dq[s] = float(a @ (y[sel] - y0)) / max(float(a @ a), 1e-12)
     fitted = run(q0 + dq, qd0, refs)
 
-    def report(angles: np.ndarray, qs: np.ndarray, qds: np.ndarray) -> dict[str, Any]:
+    def report(angles: np.ndarray, qs: np.ndarray, qds: np.ndarray) -> RestartFit:
         rows = []
         for s, (a, b) in enumerate(segs):
             sel, pred = at_instants(angles[s], s)
@@ -441,10 +483,9 @@ def restarted_rerun(rec: RecordingLike, params: TwinParams, config: CompareConfi
             rows.append({"t0": float(ticks[a]), "t1": float(ticks[b - 1]), "fit": fit, "q0": float(qs[s]),
                          "qd0": float(qds[s])})
         fits = [r["fit"] for r in rows if math.isfinite(r["fit"])]
-        return {"fit_median": float(np.median(fits)) if fits else math.nan, "windows": rows}
+        return RestartFit(float(np.median(fits)) if fits else math.nan, rows)
 
-    return {"window": float(config.restart), "measured_start": report(base[:ns], q0, qd0),
-            "fitted_start": report(fitted, q0 + dq, qd0)}
+    return Restarted(float(config.restart), report(base[:ns], q0, qd0), report(fitted, q0 + dq, qd0))
 
 
 def sensor_reading(params: TwinParams, angle: np.ndarray) -> np.ndarray:
@@ -484,8 +525,8 @@ def compare(rec: RecordingLike, params: TwinParams, config: CompareConfig = Comp
         if sel.sum() < 3:
             raise CompareError(f"after {config.after:g} s leaves {int(sel.sum())} sample(s) of {rec.name!r} "
                                f"(it spans {t[0]:g}..{t[-1]:g} s); need 3")
-        after = {"time": float(config.after),
-                 "metrics": {name: signal_metrics(t[sel], real[name][sel], twin[name][sel]).to_dict() for name in real}}
+        after = AfterFigures(float(config.after),
+                             {name: signal_metrics(t[sel], real[name][sel], twin[name][sel]) for name in real})
     steps = step_table(t, rec.reference, real["angle"], twin["angle"]) if rec.reference is not None else []
     if steps and "command" in real:
         for row, step in zip(steps, find_steps(t, rec.reference)):
