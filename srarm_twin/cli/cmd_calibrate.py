@@ -140,7 +140,7 @@ def run(args: argparse.Namespace) -> int:
     for group in result.not_separable:
         print(f"  not separable from these data: {', '.join(group)}")
     for r in result.recordings:
-        held = " (held out)" if r.get("held_out") else ""
-        print(f"  {r['name']}{held}: fit {r['fit_before']:.2f} % -> {r['fit_after']:.2f} %")
+        held = " (held out)" if r.held_out else ""
+        print(f"  {r.name}{held}: fit {r.fit_before:.2f} % -> {r.fit_after:.2f} %")
     print("  wrote " + ", ".join(str(p) for p in paths[:3]) + (f" and {len(paths) - 3} plots" if len(paths) > 3 else ""))
     return 0

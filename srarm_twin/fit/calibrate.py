@@ -43,7 +43,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from srarm_twin.core.jsonout import write_json
+from srarm_twin.core.jsonout import JsonRecord, write_json
 from srarm_twin.fit.compare import (MODES, CompareConfig, CompareError, RecordingLike, check_recording, model_timestep,
                       predict)
 from srarm_twin.core.metrics import nrmse_fit
@@ -267,6 +267,21 @@ class RecordingSetup:
             raise CalibrationError(f"a recording's weight must be a finite number > 0, got {self.weight!r}")
 
 
+@dataclass(frozen=True)
+class RecordingFit(JsonRecord):
+    """One recording of a calibration: how it was driven (mode, weight), whether it was only
+    compared (held_out), its angle fit % before and after, and (fitted ones) which parameters it
+    pins: {name: {"share": 0..1, "alone": bool}} (`_pins`)."""
+
+    name: str
+    mode: str
+    weight: float
+    held_out: bool
+    fit_before: float
+    fit_after: float
+    pins: dict[str, dict[str, Any]] | None = None
+
+
 @dataclass
 class CalibrationResult:
     """What a calibration found. values/intervals: per name, the value and its 95 % half-width
@@ -285,7 +300,7 @@ class CalibrationResult:
     not_separable: list[list[str]]
     correlations: list[tuple[str, str, float]]
     singular_values: list[float]
-    recordings: list[dict[str, Any]]
+    recordings: list[RecordingFit]
     cost_start: float
     cost: float
     mode: str
@@ -771,16 +786,16 @@ def calibrate(recordings: Sequence[RecordingLike], start: TwinParams, fit: Seque
     before, _ = prob.per_recording_fit(z0)
     after, preds = prob.per_recording_fit(z_best)
     calibrated = prob.params_of(z_best)
-    recs_out = [{"name": n, "mode": s.compare.mode, "weight": s.weight, "held_out": False, "fit_before": b,
-                 "fit_after": a, "pins": pins[n]} for n, s, b, a in zip(names, setups, before, after)]
+    recs_out = [RecordingFit(n, s.compare.mode, s.weight, False, b, a, pins[n])
+                for n, s, b, a in zip(names, setups, before, after)]
     if held_out:
         say(f"held-out recordings ({len(held_out)}): fits before and after, not fitted")
         h_recs, h_cmps = [r for r, _ in held_out], [s.compare for _, s in held_out]
         h_before, _ = recording_fits(h_recs, h_cmps, prob.params_of(z0))
         h_after, h_preds = recording_fits(h_recs, h_cmps, calibrated)
         preds.update(h_preds)
-        recs_out += [{"name": r.name, "mode": s.compare.mode, "weight": s.weight, "held_out": True, "fit_before": b,
-                      "fit_after": a} for (r, s), b, a in zip(held_out, h_before, h_after)]
+        recs_out += [RecordingFit(r.name, s.compare.mode, s.weight, True, b, a)
+                     for (r, s), b, a in zip(held_out, h_before, h_after)]
     sources = dict(calibrated.sources)
     for f, v in zip(fit, values):
         ci = intervals[f.name]
