@@ -189,10 +189,10 @@ class TwinGuard:
 
     check(prep) before anything opens; open(prep, config) the DAQ (a context manager that
     closes it); clock(daq, prep); metadata(meta, daq, clock) adds to the log's "srarm" record;
-    open_log(path, ...) the logger; safety(daq, log, clock) the loop's safety stage; recorders(daq, prep, clock) beside the log;
-    running(log) around the loop (e-stop, tuning); finished(log, clock, daq, ticks) right after
-    it, whichever way it ended; plant(prep, daq) names it in the plots; report() the summary's
-    "hardware" once the DAQ is closed."""
+    open_log(path, ...) the logger; safety(daq, log, clock) the loop's safety stage;
+    recorders(daq, prep, clock) beside the log; running(log) around the loop (e-stop, tuning);
+    finished(log, clock, daq, ticks) right after it, whichever way it ended; plant(prep, daq)
+    names it in the plots; report() the summary's "hardware" once the DAQ is closed."""
 
     #: where the live view's "listening" line goes (None: stderr)
     stream: TextIO | None = None
@@ -281,8 +281,11 @@ def run_pipeline(config: RunConfig, guard: TwinGuard, *, progress: Callable[[int
 
                 view = stack.enter_context(LiveView(live, period=prep.period, params=prep.params, stream=guard.stream,
                                                     state=prep.controller.state, truth=daq.ground_truth()))
-                paced = wall_clock_paced(clock)
-                paced, clock = (paced if paced is not clock else None), paced
+                paced = wall_clock_paced(clock)   # a lockstep clock wrapped; any other as it is
+                if paced is clock:
+                    paced = None
+                else:
+                    clock = paced
             log = stack.enter_context(guard.open_log(log_path, period=prep.period, metadata=meta,
                                                      attachments=attachments))
             stage = guard.safety(daq, log, clock)
@@ -297,9 +300,8 @@ def run_pipeline(config: RunConfig, guard: TwinGuard, *, progress: Callable[[int
     figures, plots = summarize_log(log_path, prep, title=f"{prep.scenario.name} on {guard.plant(prep, daq)}",
                                    plots=config.plots)
     live_report = None
-    if view is not None:   # a lockstep clock paced to the wall clock: how well it kept pace
-        pacing = getattr(paced.stats, "to_dict", dict)() if paced is not None else None
-        live_report = {**view.report(), **({"pacing": pacing} if pacing is not None else {})}
+    if view is not None:   # and a lockstep clock paced to the wall clock: how well it kept pace
+        live_report = {**view.report(), **({"pacing": paced.stats.to_dict()} if paced is not None else {})}
     summary = RunSummary(figures, prep.scenario.name, prep.controller_name, prep.params.name if prep.params else None,
                          StopSummary.of(result), SafetyCounts.of(stage.counts()), result.wall_time,
                          hardware=guard.report(), live=live_report)

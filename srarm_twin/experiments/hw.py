@@ -179,7 +179,6 @@ class BenchGuard(TwinGuard):
         self.options, self.stream = options, stream
         self.estop = EStop()
         self.close_errors: list[str] = []
-        self.counts: dict[str, Any] = {}
         self.tuning: dict[str, Any] = {}
 
     def check(self, prep: Prepared) -> None:
@@ -273,15 +272,12 @@ class BenchGuard(TwinGuard):
         self.link = daq.link_report() if hasattr(daq, "link_report") else None
         self.supervisor_counts = SafetyCounts.of(self.supervisor.counts())
         self.trips = tuple(str(t) for t in self.supervisor.trips)
-        log.event(min(clock.index, ticks), "hardware", "counts", dumps(self._report().counts(), indent=None))
-
-    def _report(self) -> HardwareReport:
-        return HardwareReport(self.interlock["status"], self.tuning, self.clock_stats, self.supervisor_counts,
-                              self.trips, self.link, tuple(self.close_errors))
+        log.event(min(clock.index, ticks), "hardware", "counts", dumps(self.report().counts(), indent=None))
 
     def report(self) -> HardwareReport:
-        """The hardware's counts (taken right after the loop) and any error closing the DAQ."""
-        return self._report()
+        """The hardware's counts (taken right after the loop) and the errors closing the DAQ so far."""
+        return HardwareReport(self.interlock["status"], self.tuning, self.clock_stats, self.supervisor_counts,
+                              self.trips, self.link, tuple(self.close_errors))
 
     def plant(self, prep: Prepared, daq: DAQ) -> str:
         return self.options.daq
