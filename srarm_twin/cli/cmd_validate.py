@@ -136,5 +136,5 @@ def run(args: argparse.Namespace) -> int:
         print("  no checks ran (empty suite and no variants): this shows nothing and unlocks no hardware")
     elif len(result.variants) < MIN_VARIANTS:
         print(f"  {len(result.variants)} variants: `hw run` needs a validation of at least {MIN_VARIANTS}")
-    print(f"  wrote {paths['json']}, {paths['report']}" + (f", {len(paths['plots'])} plots" if paths["plots"] else ""))
+    print(f"  wrote {paths.json}, {paths.report}" + (f", {len(paths.plots)} plots" if paths.plots else ""))
     return 0 if result.passed else 1

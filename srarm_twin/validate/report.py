@@ -1,6 +1,6 @@
 """A validation's outputs: validation.json (the interlock reads it), validation.md and PNG plots.
 
-  paths = write_outputs(result, Path("runs/val"))    # {"json": ..., "report": ..., "plots": [...]}
+  paths = write_outputs(result, Path("runs/val"))    # ValidationOutputs: .json, .report, .plots
 
 Plots: the error and command envelopes over every variant of the sweep (min–max and
 5–95 % bands, the worst variant drawn over them), the worst variant's full run, the nominal
@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -21,14 +22,23 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from srarm_twin.core.jsonout import dumps, write_json  # noqa: E402
+from srarm_twin.core.jsonout import JsonRecord, dumps, write_json  # noqa: E402
 from srarm_twin.validate.interlock import record_digest  # noqa: E402
 from srarm_twin.validate.checks import CHECKS, Check  # noqa: E402
 from srarm_twin.validate.core import ValidationResult, rerun_variant, to_record  # noqa: E402
 from srarm_twin.validate.sweep import loop_grid  # noqa: E402
 
 
-def write_outputs(result: ValidationResult, out: Path, *, plots: bool = True) -> dict[str, Any]:
+@dataclass(frozen=True)
+class ValidationOutputs(JsonRecord):
+    """The files a validation wrote: validation.json, validation.md and the PNG plots."""
+
+    json: Path
+    report: Path
+    plots: list[Path]
+
+
+def write_outputs(result: ValidationResult, out: Path, *, plots: bool = True) -> ValidationOutputs:
     """Write validation.json, validation.md and (plots=True) the PNGs under out."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -46,7 +56,7 @@ def write_outputs(result: ValidationResult, out: Path, *, plots: bool = True) ->
         images += plot_margins(result, out)
     md = out / "validation.md"
     md.write_text(markdown(result, record, [p.name for p in images]))
-    return {"json": json_path, "report": md, "plots": images}
+    return ValidationOutputs(json_path, md, images)
 
 
 def _sweep(result: ValidationResult):
