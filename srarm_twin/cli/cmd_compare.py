@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
+from srarm_twin.core.jsonout import dumps, write_json
 from srarm_twin.fit.compare import INITIAL, MODES, CompareConfig, time_span, compare, recording_params, render_comparison_video, write_comparison
 from srarm_twin.fit.campaign import compare_campaign, is_campaign, load_campaign
 from srarm_twin.logs.outputs import add_force_option, claim_folder, claimed
@@ -109,22 +109,22 @@ def run(args: argparse.Namespace) -> int:
     for name, m in result.metrics.items():
         lag = "n/a" if m.lag != m.lag else f"{1e3 * m.lag:+.1f} ms"
         print(f"  {name:8s} fit {m.fit:6.2f} %   RMSE {m.rmse:.4g}   max error {m.max_error:.4g}   lag {lag}")
-    if "after" in result.info:
-        fits = ", ".join(f"{k} {m['fit']:.2f} %" for k, m in result.info["after"]["metrics"].items())
+    if result.after is not None:
+        fits = ", ".join(f"{k} {m.fit:.2f} %" for k, m in result.after.metrics.items())
         print(f"  after {args.after:g} s: fit {fits}")
-    if "restarted" in result.info:
-        r = result.info["restarted"]
-        print(f"  {len(r['measured_start']['windows'])} closed-loop windows of {r['window']:g} s: median angle fit "
-              f"{r['measured_start']['fit_median']:.2f} % from the measured start, "
-              f"{r['fitted_start']['fit_median']:.2f} % from the fitted start")
+    if result.restarted is not None:
+        r = result.restarted
+        print(f"  {len(r.measured_start.windows)} closed-loop windows of {r.window:g} s: median angle fit "
+              f"{r.measured_start.fit_median:.2f} % from the measured start, "
+              f"{r.fitted_start.fit_median:.2f} % from the fitted start")
     if result.windows:
-        print(f"  {len(result.windows)} windows of {args.window:g} s, median fit {result.info['window_fit_median']:.2f} %")
+        print(f"  {len(result.windows)} windows of {args.window:g} s, median fit {result.window_fit_median:.2f} %")
     if result.steps:
         print(f"  {len(result.steps)} reference steps (rise, overshoot, settling, steady-state error in compare.json)")
     print("  wrote " + ", ".join(str(p) for p in paths))
     summary = {k: m.to_dict() for k, m in result.metrics.items()}
     if getattr(args, "debug", False):
-        print(json.dumps(summary, indent=2))
+        print(dumps(summary))
     return 0
 
 
@@ -152,6 +152,6 @@ def _run_campaign(args: argparse.Namespace) -> int:
         figures = "   ".join(f"{k} fit {v:6.2f} %" for k, v in row["fit"].items())
         print(f"  {entry.name:24s} {'held out' if entry.held_out else 'fitted  '} {result.mode:8s} {figures}")
     summary = {"campaign": str(campaign.path), "recordings": rows}
-    (out / "campaign.json").write_text(json.dumps(summary, indent=2) + "\n")
+    write_json(out / "campaign.json", summary)
     print(f"  wrote {out / 'campaign.json'} and {len(paths)} files under {out}/")
     return 0
