@@ -1,11 +1,28 @@
-"""The render row of `srarm-twin bench`: frames per second of the whole pipeline (3D view,
-heads-up, H.264 encode) at 640×480 over a synthetic swinging run.
+"""The render rows of `srarm-twin bench`: `srarm-twin render` of a real run's log against a bare
+`mujoco.Renderer` of the same scene, interleaved in this process.
 
-  print(f"{benchmark_render():.0f} fps at 640×480")
+  b = measure_render(seconds=10)                 # RenderBenchmark(fps=…, bare_fps=…, ratio=…)
+  rows = benchmark_render(quick=True)            # the rows render.fps and render.ratio
+
+The log is made by the twin (`run_experiment`, the square-wave scenario on thesis-square,
+--no-plots) in a scratch folder, outside the timing. Each repeat times, in turn (the order
+alternating):
+
+- ours: `render_run(log, video)` from the log's path to the closed MP4, at 640×480 and 30 fps:
+  reading the log, building the scene and its GL context, the frames (3D view, heads-up,
+  H.264) and the file's close;
+- bare: a `mujoco.Renderer` opened on the same compiled scene (the model `ArmView` builds from
+  the log's parameters, with the same ghost, camera, size, shadows and multisampling), and per
+  frame the link and ghost set to the same angles, `mj_kinematics`, `update_scene`, `render`
+  reading the pixels. Its angles are sampled from the log before the clock starts.
+
+fps = frames / ours; ratio = bare seconds / ours seconds of the same repeat (median over
+repeats). `quick` renders a shorter log (4 s against 10 s), the same work per frame.
 """
 
 from __future__ import annotations
 
+import statistics
 import tempfile
 import time
 from dataclasses import dataclass
@@ -13,69 +30,136 @@ from pathlib import Path
 
 import numpy as np
 
-from srarm_twin.render.run import FrameSource, RenderOptions
-from srarm_twin.render.source import Replay, Trajectory
+from benchmarks.report import Row
+from srarm_twin.render.run import FrameSource, RenderOptions, render_run
+from srarm_twin.render.source import Replay, load_replay
+
+FULL_SECONDS, QUICK_SECONDS = 10.0, 4.0
+COMMAND = "srarm-twin bench --json --only render"
 
 
 @dataclass(frozen=True)
 class RenderBenchmark:
-    """Frames per second over a synthetic run: fps of the whole pipeline (3D, heads-up,
-    optional strip chart, H.264 encode), scene_fps of the 3D render alone. renderer: GL_RENDERER."""
+    """One measurement: seconds (per repeat) of ours (`render_run` end to end) and of the bare
+    Renderer; frames per clip; the frame size, camera and GL_RENDERER; the log's run length, s."""
 
-    fps: float
-    scene_fps: float
+    ours_s: tuple[float, ...]
+    bare_s: tuple[float, ...]
     frames: int
     width: int
     height: int
     camera: str
     renderer: str
+    run_seconds: float
+
+    @property
+    def fps(self) -> float:
+        return self.frames / statistics.median(self.ours_s)
+
+    @property
+    def bare_fps(self) -> float:
+        return self.frames / statistics.median(self.bare_s)
+
+    @property
+    def ratios(self) -> tuple[float, ...]:
+        """ours fps / bare fps of each repeat (the two of a repeat ran back to back)."""
+        return tuple(b / o for b, o in zip(self.bare_s, self.ours_s))
+
+    @property
+    def ratio(self) -> float:
+        return statistics.median(self.ratios)
 
 
-def _synthetic_replay(seconds: float) -> Replay:
-    from srarm_twin.core.params import load_params
+def make_run_log(seconds: float, folder: Path) -> Path:
+    """A real run's log: the twin on the square-wave scenario (thesis-square), `seconds` long,
+    as `srarm-twin run --scenario square --preset thesis-square --no-plots` writes it."""
+    from srarm_twin.experiments.experiment import RunConfig, run_experiment
 
-    params = load_params("thesis-square")
-    vpr = params.sensor.volts_per_rad
-    t = np.arange(0.0, seconds + 1e-3, 1e-3)
-    ref = np.where(np.sin(2 * np.pi * t / 4) >= 0, 4.0, -4.0)
-    angle = ref / vpr * (1 - np.exp(-(t % 2) * 3)) * 0.98
-    y = angle * vpr
-    volts = {"reference": (t, ref), "measurement": (t, y), "command": (t, np.clip(2 * (ref - y), -10, 10))}
-    return Replay(Path("<benchmark>"), params, Trajectory(t, angle, "angle"), Trajectory(t, ref / vpr, "reference"),
-                  volts)
-
-
-def measure_render(frames: int = 120, *, width: int = 640, height: int = 480, camera: str = "front",
-                   strip_chart: bool = False, hud: bool = True, shadows: bool | None = None) -> RenderBenchmark:
-    """Time rendering a synthetic swinging run: the 3D view alone (after a warm-up frame), then
-    the whole pipeline into a scratch MP4."""
-    from srarm_twin.render.encoder import VideoWriter
-
-    if frames < 2:
-        raise ValueError(f"frames must be >= 2, got {frames}")
-    options = RenderOptions(width=width, height=height, camera=camera, strip_chart=strip_chart, hud=hud,
-                            shadows=shadows)
-    replay = _synthetic_replay(frames / options.fps)
-    times = options.frame_times(replay)[:frames]
-    with FrameSource(replay, times, options) as source, tempfile.TemporaryDirectory() as tmp:
-        source.render(0)
-        t = time.perf_counter()
-        for k in range(1, len(source)):
-            source.view.frame(float(source.samples["angle"][k]), {"reference": 0.5},
-                              out=source.frame[: source.view_height])
-        scene_fps = (len(source) - 1) / (time.perf_counter() - t)
-        video = VideoWriter(Path(tmp) / "bench.mp4", width=width, height=height, fps=options.fps)
-        t = time.perf_counter()
-        for k in range(len(source)):
-            video.write(source.render(k))
-        video.close()
-        fps = len(source) / (time.perf_counter() - t)
-        return RenderBenchmark(fps, scene_fps, len(source), width, height, camera, source.view.gl_renderer)
+    config = RunConfig(scenario="square", params="thesis-square", duration=seconds, seed=0, plots=False,
+                       out=folder, command_line="srarm-twin bench")
+    outcome = run_experiment(config)
+    if not outcome.result.completed:
+        raise RuntimeError(f"the benchmark's run stopped early: {outcome.result.detail}")
+    return outcome.log_path
 
 
-def benchmark_render(frames: int = 120, *, width: int = 640, height: int = 480, camera: str = "front",
-                     quick: bool = False) -> float:
-    """Frames per second of the whole render pipeline at width × height (3D, heads-up, H.264
-    encode and the file's close), over a synthetic run of `frames` frames (quick: 30 at most;
-    `srarm-twin bench` calls it so)."""
-    return measure_render(min(frames, 30) if quick else frames, width=width, height=height, camera=camera).fps
+class BareRenderer:
+    """`mujoco.Renderer` on the scene `FrameSource` draws for replay: same compiled model (ghost
+    arm, offscreen size), camera, shadows and multisampling; the frames' angles sampled up front."""
+
+    def __init__(self, replay: Replay, options: RenderOptions) -> None:
+        times = options.frame_times(replay)
+        with FrameSource(replay, times, options) as source:
+            source.render(0)  # leaves view.option showing the reference ghost, as in every frame of a twin run
+            view = source.view
+            self.model, self.camera, self.shadows = view.model, view.camera_name, view.shadows
+            self.option, self.renderer_name = view.option, view.gl_renderer
+            self.qadr = (view.qpos_address("hinge"), view.qpos_address("ghost_reference_hinge"))
+            self.angles = np.c_[source.samples["angle"], np.nan_to_num(source.samples["reference_angle"])]
+        self.width, self.height = options.width, options.height
+
+    def __len__(self) -> int:
+        return len(self.angles)
+
+    def run(self) -> float:
+        """Seconds to open the Renderer and render every frame, reading its pixels."""
+        import mujoco  # after srarm_twin: mujoco.Renderer takes its GL backend from MUJOCO_GL at import
+
+        t0 = time.perf_counter()
+        renderer = mujoco.Renderer(self.model, self.height, self.width)
+        try:
+            renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = self.shadows
+            data, pixels = mujoco.MjData(self.model), np.empty((self.height, self.width, 3), np.uint8)
+            for link, ghost in self.angles:
+                data.qpos[self.qadr[0]], data.qpos[self.qadr[1]] = link, ghost
+                mujoco.mj_kinematics(self.model, data)
+                mujoco.mj_camlight(self.model, data)
+                renderer.update_scene(data, camera=self.camera, scene_option=self.option)
+                renderer.render(out=pixels)
+        finally:
+            renderer.close()
+        return time.perf_counter() - t0
+
+
+def measure_render(seconds: float = FULL_SECONDS, *, repeats: int = 3, width: int = 640, height: int = 480,
+                   camera: str = "front", progress=None) -> RenderBenchmark:
+    """Render a `seconds`-long twin run's log at 30 fps, width × height, `repeats` times against
+    the bare Renderer, interleaved (see the module docstring)."""
+    if repeats < 1 or not seconds > 0:
+        raise ValueError(f"repeats must be >= 1 and seconds > 0, got {repeats}, {seconds}")
+    options = RenderOptions(width=width, height=height, camera=camera)
+    with tempfile.TemporaryDirectory(prefix="srarm-bench-render-") as tmp:
+        log = make_run_log(seconds, Path(tmp) / "run")
+        bare = BareRenderer(load_replay(log), options)
+        video = Path(tmp) / "run.mp4"
+        ours_s, bare_s = [], []
+        for i in range(repeats):
+            if progress:
+                progress(f"render {seconds:g} s of run, repeat {i + 1}/{repeats}")
+            for name in (("ours", "bare") if i % 2 == 0 else ("bare", "ours")):
+                if name == "ours":
+                    t0 = time.perf_counter()
+                    render_run(log, video, width=width, height=height, camera=camera)
+                    ours_s.append(time.perf_counter() - t0)
+                else:
+                    bare_s.append(bare.run())
+    return RenderBenchmark(tuple(ours_s), tuple(bare_s), len(bare), width, height, camera, bare.renderer_name,
+                           seconds)
+
+
+def benchmark_render(quick: bool = False) -> list[Row]:
+    """The bench's render rows: render.fps (target >= 30) and render.ratio to the bare Renderer
+    (target >= 0.8), over a 10 s run's log (quick: 4 s), 3 interleaved repeats."""
+    b = measure_render(QUICK_SECONDS if quick else FULL_SECONDS)
+    what = (f"`srarm-twin render` of a {b.run_seconds:g} s twin run's log ({b.frames} frames, {b.width}×{b.height}, "
+            f"30 fps, {b.camera} camera, {b.renderer or 'unknown GL renderer'}), end to end from the log's path "
+            f"to the closed MP4 (reading the log, scene, frames, encoding)")
+    command = COMMAND + (" --quick" if quick else "")
+    return [
+        Row("render.fps", "render a run's log, 640×480", "fps", [b.frames / s for s in b.ours_s], what,
+            target=(">=", 30.0), command=command),
+        Row("render.ratio", "render a run's log vs bare mujoco.Renderer", "×", b.ratios,
+            f"{what}; vs a bare mujoco.Renderer of the same scene (opened, then per frame the same angles, "
+            f"update_scene, render reading the pixels; median {b.bare_fps:.1f} fps), {len(b.ratios)} "
+            f"interleaved repeats", target=(">=", 0.8), command=command),
+    ]

@@ -77,18 +77,20 @@ def test_rejected_backend_raises_in_process(monkeypatch):
         gl.open_gl_context(64, 48)
 
 
-def test_failure_midway_leaves_no_partial_video(log, tmp_path, monkeypatch):
+@pytest.mark.parametrize("overlap", [False, True])
+@pytest.mark.parametrize("stage", ["draw_view", "decorate"])  # the GL thread's part, the writer's
+def test_failure_midway_leaves_no_partial_video(log, tmp_path, monkeypatch, stage, overlap):
     out = tmp_path / "run.mp4"
     out.write_bytes(b"an older video")
-    original = FrameSource.render
+    original = getattr(FrameSource, stage)
 
-    def failing(self, k):
+    def failing(self, k, frame):
         if k == 5:
             raise RuntimeError("disk on fire")
-        return original(self, k)
+        return original(self, k, frame)
 
-    monkeypatch.setattr(FrameSource, "render", failing)
+    monkeypatch.setattr(FrameSource, stage, failing)
     with pytest.raises(RuntimeError, match="disk on fire"):
-        render_run(log, out, width=160, height=120, progress=False)
+        render_run(log, out, width=160, height=120, progress=False, overlap=overlap)
     assert out.read_bytes() == b"an older video"
     assert _leftovers(tmp_path) == ["run.mp4"]

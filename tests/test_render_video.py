@@ -13,7 +13,7 @@ from render_support import write_log
 
 from srarm_twin.cli import main
 from srarm_twin.experiments.experiment import RunConfig, run_experiment
-from benchmarks.render import benchmark_render, measure_render
+from benchmarks.render import measure_render
 from srarm_twin.render.run import render_run
 from srarm_twin.render.encoder import VideoWriter, probe_video
 
@@ -103,7 +103,10 @@ def test_cli_renders_and_reports_bad_input_in_one_line(run20, tmp_path, capsys):
     assert "give --compare too" in capsys.readouterr().err
 
 
-def test_benchmark_function_reports_frames_per_second():
-    assert benchmark_render(frames=4, width=160, height=120) > 0
-    b = measure_render(4, width=160, height=120)
-    assert b.fps > 0 and b.scene_fps > 0 and b.frames == 4
+def test_benchmark_renders_a_real_log_against_the_bare_renderer():
+    b = measure_render(0.5, repeats=2, width=160, height=120)
+    assert b.frames == 15 and len(b.ours_s) == len(b.bare_s) == 2  # 0.5 s of run at 30 fps, both sides
+    assert b.fps == pytest.approx(15 / np.median(b.ours_s)) and b.fps > 0
+    assert b.ratio == pytest.approx(np.median([bare / ours for bare, ours in zip(b.bare_s, b.ours_s)]))
+    with pytest.raises(ValueError, match="repeats must be >= 1"):
+        measure_render(0.5, repeats=0)

@@ -68,7 +68,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--at", metavar="T,T,...", help="run times of the --keyframes PNGs, s, comma-separated")
     add_force_option(p, "the video (or the --keyframes folder)")
     p.add_argument("--benchmark", action="store_true",
-                   help="print the rendering speed at --width × --height on this machine (no RUN needed)")
+                   help="print the speed of rendering a 10 s twin run's log at --width × --height on this "
+                        "machine, against a bare mujoco.Renderer of the same scene (no RUN needed; about a minute)")
     p.set_defaults(func=run)
 
 
@@ -87,9 +88,10 @@ def run(args: argparse.Namespace) -> int:
 
     if args.benchmark:
         b = measure_render(width=args.width, height=args.height, camera=args.camera)
-        print(f"render {b.width}×{b.height} ({b.camera} camera, {b.renderer or 'unknown GL renderer'}): "
-              f"{b.fps:.1f} fps with heads-up and H.264 encoding, {b.scene_fps:.1f} fps the 3D view alone "
-              f"({b.frames} frames)")
+        print(f"render of a {b.run_seconds:g} s twin run's log at {b.width}×{b.height} ({b.camera} camera, "
+              f"{b.renderer or 'unknown GL renderer'}), end to end: {b.fps:.1f} fps; a bare mujoco.Renderer "
+              f"of the same scene {b.bare_fps:.1f} fps; ratio {b.ratio:.2f} (median of {len(b.ratios)} "
+              f"interleaved repeats, {b.frames} frames each)")
         return 0
     if args.run is None:
         raise ValueError("give the run log to render (RUN.mcap), or --benchmark")

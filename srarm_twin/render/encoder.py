@@ -49,10 +49,14 @@ def h264_encoder() -> str:
 
 class VideoWriter:
     """Writes frames to an MP4; a context manager. width, height: px, even (yuv420p halves
-    chroma). fps: frames per second. crf: x264 quality (lower is better, 18-28 sensible)."""
+    chroma). fps: frames per second. crf: x264 quality (lower is better, 18-28 sensible).
+    preset: x264 speed preset; ultrafast costs the least CPU per frame (the scene is simple:
+    at crf 21 its PSNR is no lower than veryfast's, the file a few times larger). threads:
+    x264 threads (1: no frame threads, the least CPU in all and the same bytes every time;
+    `render_run` encodes on its own thread beside the GL one)."""
 
     def __init__(self, path: str | Path, *, width: int, height: int, fps: float = 30,
-                 crf: int = 21, preset: str = "veryfast") -> None:
+                 crf: int = 21, preset: str = "ultrafast", threads: int = 1) -> None:
         import av
 
         if width % 2 or height % 2 or width < 16 or height < 16:
@@ -76,7 +80,7 @@ class VideoWriter:
             self._stream.width, self._stream.height = width, height
             self._stream.pix_fmt = "yuv420p"
             if encoder == "libx264":
-                self._stream.options = {"crf": str(crf), "preset": preset}
+                self._stream.options = {"crf": str(crf), "preset": preset, "threads": str(threads)}
         except BaseException:
             self._container.close()
             self._tmp.unlink(missing_ok=True)

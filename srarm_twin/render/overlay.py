@@ -12,6 +12,7 @@ the bright copy and the future from the dim one, so a frame costs two slices and
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from functools import lru_cache
 
@@ -56,23 +57,90 @@ class HeadsUp:
         self.label_px = round(self.font.getlength("0" * label_width))
         self.rows = rows
         self.box_width = 0
+        self._glyphs: dict[tuple[str, int], tuple[np.ndarray, int, int]] = {}
+        self._advance: dict[str, float] = {}
+        self._masks: dict[tuple, tuple[np.ndarray, int, int] | None] = {}
 
     def draw(self, frame: np.ndarray, lines: Sequence[tuple[str, str, tuple[int, int, int]]]) -> None:
         """Draw up to `rows` (label, value, rgb) lines into frame (h, w, 3) uint8, in place."""
         lines = lines[: self.rows]
-        widest = max((self.font.getlength(value) for _, value, _ in lines), default=0.0)
+        widest = max((self.text_length(value) for _, value, _ in lines), default=0.0)
         self.box_width = max(self.box_width, round(2 * self.pad + self.label_px + widest + self.size / 2))
         w = min(self.box_width, frame.shape[1])
         h = min(self.pad * 2 + self.line * len(lines), frame.shape[0])
         region = frame[:h, :w]
         region //= 2  # darken what is behind the box: the text reads on any scene, the arm shows through
-        image = Image.fromarray(region)
-        draw = ImageDraw.Draw(image)
         for i, (label, value, colour) in enumerate(lines):
             y = self.pad + i * self.line
-            draw.text((self.pad, y), label, font=self.font, fill=colour)
-            draw.text((self.pad + self.label_px, y), value, font=self.font, fill=WHITE)
-        region[...] = np.asarray(image)
+            self._text(region, self.pad, y, label, colour)
+            self._text(region, self.pad + self.label_px, y, value, WHITE)
+
+    def text_length(self, text: str) -> float:
+        """Advance of text, px: the sum of its characters' (the font has no kerning to speak of)."""
+        total = 0.0
+        for ch in text:
+            if ch not in self._advance:
+                self._advance[ch] = self.font.getlength(ch)
+            total += self._advance[ch]
+        return total
+
+    def _glyph(self, ch: str, sub: int) -> tuple[np.ndarray, int, int]:
+        """(coverage (h, w) uint8, dx, dy px from the pen) of ch drawn `sub`/64 px right of a pixel
+        edge: Pillow's own rendering (`ImageDraw.text`), made once and kept."""
+        key = (ch, sub)
+        if key not in self._glyphs:
+            m = 2 * self.size  # room for bearings on every side
+            image = Image.new("L", (4 * self.size + m, 2 * self.size + m), 0)
+            ImageDraw.Draw(image).text((m / 2 + sub / 64, m / 2), ch, font=self.font, fill=255)
+            a = np.asarray(image)
+            rows, cols = np.flatnonzero(a.any(axis=1)), np.flatnonzero(a.any(axis=0))
+            if rows.size == 0:
+                self._glyphs[key] = (np.zeros((0, 0), np.uint8), 0, 0)
+            else:
+                tile = a[rows[0]: rows[-1] + 1, cols[0]: cols[-1] + 1].copy()
+                self._glyphs[key] = (tile, int(cols[0]) - m // 2, int(rows[0]) - m // 2)
+        return self._glyphs[key]
+
+    def _text(self, region: np.ndarray, x: float, y: int, text: str, colour: tuple[int, int, int]) -> None:
+        """text at pen (x, y) px into region (h, w, 3) uint8 in colour, blended through its
+        glyphs' coverage as Pillow blends (the glyphs of a line merged by their maximum)."""
+        key = (text, x, y, region.shape[:2])
+        if key not in self._masks:
+            if len(self._masks) >= 256:  # labels and repeated values hit; a run's times do not
+                self._masks.clear()
+            self._masks[key] = self._coverage(region.shape[:2], x, y, text)
+        if self._masks[key] is None:
+            return
+        mask, left, top = self._masks[key]
+        m = mask[..., None].astype(np.uint32)
+        box = region[top: top + mask.shape[0], left: left + mask.shape[1]]
+        t = box * (255 - m) + np.asarray(colour, np.uint32) * m + 128  # Pillow's BLEND with DIV255
+        box[...] = ((t >> 8) + t) >> 8
+
+    def _coverage(self, shape: tuple[int, int], x: float, y: int, text: str) -> tuple[np.ndarray, int, int] | None:
+        """(coverage (h, w) uint8, left, top px) of text at pen (x, y) in a region of shape
+        (h, w), clipped to it; None where nothing of it falls inside."""
+        h, w = shape
+        placed = []  # (tile, left, top) of each glyph, clipped to the region
+        for ch in text:
+            ix = math.floor(x)
+            tile, dx, dy = self._glyph(ch, round((x - ix) * 64))
+            x += self._advance[ch] if ch in self._advance else self.text_length(ch)
+            x0, y0 = ix + dx, y + dy
+            cx, cy = max(x0, 0), max(y0, 0)
+            x1, y1 = min(x0 + tile.shape[1], w), min(y0 + tile.shape[0], h)
+            if x1 > cx and y1 > cy:
+                placed.append((tile[cy - y0: y1 - y0, cx - x0: x1 - x0], cx, cy))
+        if not placed:
+            return None
+        left, top = min(p[1] for p in placed), min(p[2] for p in placed)
+        right = max(cx + t.shape[1] for t, cx, _ in placed)
+        bottom = max(cy + t.shape[0] for t, _, cy in placed)
+        mask = np.zeros((bottom - top, right - left), np.uint8)
+        for tile, cx, cy in placed:
+            target = mask[cy - top: cy - top + tile.shape[0], cx - left: cx - left + tile.shape[1]]
+            np.maximum(target, tile, out=target)
+        return mask, left, top
 
 
 class StripChart:

@@ -16,9 +16,10 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
-import time
+import threading
+from collections import deque
 from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -133,20 +134,31 @@ class FrameSource:
     def __len__(self) -> int:
         return self.times.size
 
-    def render(self, k: int) -> np.ndarray:
-        """Frame k, (height, width, 3) uint8 (a buffer reused by the next call)."""
-        s, o, frame = self.samples, self.options, self.frame
+    def render(self, k: int, out: np.ndarray | None = None) -> np.ndarray:
+        """Frame k, (height, width, 3) uint8, into out (default: a buffer reused by the next call)."""
+        frame = self.frame if out is None else out
+        self.draw_view(k, frame)
+        self.decorate(k, frame)
+        return frame
+
+    def draw_view(self, k: int, frame: np.ndarray) -> None:
+        """The 3D view of frame k into the top of frame (height, width, 3) uint8 (the GL part,
+        on the thread that opened this source)."""
+        s, o = self.samples, self.options
         ghosts = {}
         if o.reference_ghost:
             ghosts["reference"] = float(s["reference_angle"][k])
         if self.compare_angle is not None:
             ghosts["compare"] = float(self.compare_angle[k])
         self.view.frame(float(s["angle"][k]), ghosts, out=frame[: self.view_height])
+
+    def decorate(self, k: int, frame: np.ndarray) -> None:
+        """The heads-up and the strip chart of frame k over frame, in place (any thread, frames
+        in order: the heads-up box only grows)."""
         if self.hud is not None:
             self.hud.draw(frame, self._hud_lines(k))
         if self.chart is not None:
             self.chart.draw(frame[self.view_height:], float(self.times[k]))
-        return frame
 
     def _hud_lines(self, k: int) -> list[tuple[str, str, tuple[int, int, int]]]:
         s, o = self.samples, self.options
@@ -173,6 +185,56 @@ class FrameSource:
         self.close()
 
 
+def write_frames(source: FrameSource, write: Callable[[int, np.ndarray], None], *, overlap: bool = True,
+                 depth: int = 3) -> None:
+    """Draw every frame of source and hand it to write(k, frame) in order, k = 0, 1, ...
+
+    overlap: the 3D view of frame k+1 is drawn here (GL; its read-back waits with the GIL
+    released) while one writer thread decorates frame k and calls write (H.264 encoding also
+    releases the GIL), through a ring of `depth` frame buffers; otherwise both in turn on
+    this thread. write must not keep the frame (its buffer is reused). An exception from
+    write is raised here, and no frame is written after it.
+    """
+    n, shape = len(source), (source.options.height, source.options.width, 3)
+    if not overlap:
+        frame = np.empty(shape, dtype=np.uint8)
+        for k in range(n):
+            source.render(k, frame)
+            write(k, frame)
+        return
+    if depth < 2:
+        raise ValueError(f"overlapping needs a ring of >= 2 frame buffers, got depth={depth}")
+    ring = [np.empty(shape, dtype=np.uint8) for _ in range(depth)]
+
+    failed = threading.Event()  # set by a failed write: the frames queued after it are skipped
+
+    def finish(k: int, frame: np.ndarray) -> None:
+        if failed.is_set():
+            return
+        try:
+            source.decorate(k, frame)
+            write(k, frame)
+        except BaseException:
+            failed.set()
+            raise
+
+    pending: deque[Future] = deque()
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="srarm-render-write") as writer:
+        try:
+            for k in range(n):
+                if len(pending) == depth:
+                    pending.popleft().result()  # its buffer is free again; raises what write raised
+                frame = ring[k % depth]
+                source.draw_view(k, frame)
+                pending.append(writer.submit(finish, k, frame))
+            while pending:
+                pending.popleft().result()
+        except BaseException:
+            for f in pending:
+                f.cancel()
+            raise
+
+
 def _compare(compare, mapping, replay: Replay) -> Trajectory | None:
     if compare is None:
         return None
@@ -184,13 +246,14 @@ def render_run(run_path: str | Path | Run, out_path: str | Path | None = None, *
                end: float | None = None, speed: float = 1.0, compare: str | Path | Run | Trajectory | None = None,
                mapping: str | Path | dict | None = None, strip_chart: bool = False, hud: bool = True,
                reference_ghost: bool = True, shadows: bool | None = None, into_mcap: bool = False,
-               progress: Callable[[int, int], None] | None = None) -> Path:
+               progress: Callable[[int, int], None] | None = None, overlap: bool = True) -> Path:
     """Render a run log to an H.264 MP4 and return its path (default: the log's, as .mp4).
 
     shadows: the key light's shadows (None: on a GPU, off on a CPU, where they halve the frame
     rate). into_mcap: also write the frames into the log as foxglove.CompressedImage on
     /srarm/camera (the log is rewritten, atomically). progress(done, total): called after
-    each frame with the frames written and the frames in all.
+    each frame with the frames written and the frames in all (from the writing thread when
+    overlap). overlap: see `write_frames` (the frames are the same either way).
     """
     from srarm_twin.render.to_mcap import CameraFrames, add_camera_topic
     from srarm_twin.render.encoder import VideoWriter
@@ -211,14 +274,15 @@ def render_run(run_path: str | Path | Run, out_path: str | Path | None = None, *
         if into_mcap:
             scratch = replay.path.with_name(f".{replay.path.stem}.camera.{os.getpid()}.mcap")
             frames = CameraFrames(scratch, frame_id=camera)
+        def write(k: int, frame: np.ndarray) -> None:
+            video.write(frame)
+            if frames is not None:
+                frames.add(float(times[k]), frame)
+            if progress:
+                progress(k + 1, len(source))
+
         try:
-            for k in range(len(source)):
-                frame = source.render(k)
-                video.write(frame)
-                if frames is not None:
-                    frames.add(float(times[k]), frame)
-                if progress:
-                    progress(k + 1, len(source))
+            write_frames(source, write, overlap=overlap)
         except BaseException:
             if frames is not None:
                 frames.discard()
@@ -287,4 +351,4 @@ def render_keyframes(run_path: str | Path | Run, out_dir: str | Path, times: lis
     return paths
 
 
-__all__ = ["FrameSource", "RenderOptions", "keyframe_times", "render_keyframes", "render_run"]
+__all__ = ["FrameSource", "RenderOptions", "keyframe_times", "render_keyframes", "render_run", "write_frames"]

@@ -137,14 +137,14 @@ class ArmView:
             hint = did_you_mean(camera, cameras)
             raise SceneError(f"no camera named {camera!r}{hint} (cameras: {', '.join(cameras)})")
         self.camera_name = camera
-        self._qadr = {"link": self._qpos_address("hinge")}
+        self._qadr = {"link": self.qpos_address("hinge")}
         for ghost in self.ghosts:
-            self._qadr[ghost.name] = self._qpos_address(f"ghost_{ghost.name}_hinge")
+            self._qadr[ghost.name] = self.qpos_address(f"ghost_{ghost.name}_hinge")
         self._camera = mujoco.MjvCamera()
         self._camera.type = mujoco.mjtCamera.mjCAMERA_FIXED
         self._camera.fixedcamid = cameras.index(camera)
-        self._option = mujoco.MjvOption()
-        self._option.sitegroup[:] = 0
+        self.option = mujoco.MjvOption()  # what mjv_updateScene draws: no sites; ghost groups set per frame
+        self.option.sitegroup[:] = 0
         self._perturb = mujoco.MjvPerturb()
         self._scene = mujoco.MjvScene(self.model, maxgeom=200)
         self._rect = mujoco.MjrRect(0, 0, width, height)
@@ -166,7 +166,8 @@ class ArmView:
             self.close()
             raise GLUnavailableError(f"MuJoCo could not set up rendering on this OpenGL context: {exc}") from exc
 
-    def _qpos_address(self, joint: str) -> int:
+    def qpos_address(self, joint: str) -> int:
+        """The qpos index of a hinge of the scene ("hinge": the link, "ghost_<name>_hinge")."""
         jid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, joint)
         return int(self.model.jnt_qposadr[jid])
 
@@ -187,11 +188,11 @@ class ArmView:
         for k, ghost in enumerate(self.ghosts):
             a = ghosts.get(ghost.name)
             shown = a is not None and math.isfinite(a)
-            self._option.geomgroup[_FIRST_GHOST_GROUP + k] = shown
+            self.option.geomgroup[_FIRST_GHOST_GROUP + k] = shown
             qpos[self._qadr[ghost.name]] = a if shown else 0.0
         mujoco.mj_kinematics(self.model, self.data)
         mujoco.mj_camlight(self.model, self.data)
-        mujoco.mjv_updateScene(self.model, self.data, self._option, self._perturb, self._camera,
+        mujoco.mjv_updateScene(self.model, self.data, self.option, self._perturb, self._camera,
                                mujoco.mjtCatBit.mjCAT_ALL.value, self._scene)
         self._gl.make_current()
         mujoco.mjr_render(self._rect, self._scene, self._context)
