@@ -12,9 +12,11 @@ the bright copy and the future from the dim one, so a frame costs two slices and
 
 from __future__ import annotations
 
+import importlib.util
 import math
 from collections.abc import Sequence
 from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
@@ -30,15 +32,15 @@ Series = tuple[str, np.ndarray, tuple[int, int, int]]
 
 @lru_cache(maxsize=8)
 def font(size: int) -> ImageFont.ImageFont:
-    """DejaVu Sans Mono (shipped with matplotlib) at size px; Pillow's own font if absent."""
-    try:
-        from pathlib import Path
-
-        from matplotlib import get_data_path
-
-        return ImageFont.truetype(str(Path(get_data_path()) / "fonts" / "ttf" / "DejaVuSansMono.ttf"), size)
-    except (ImportError, OSError):
-        return ImageFont.load_default(size=size)
+    """DejaVu Sans Mono (shipped with matplotlib, found without importing it) at size px;
+    Pillow's own font if absent."""
+    spec = importlib.util.find_spec("matplotlib")
+    for folder in (spec.submodule_search_locations or []) if spec is not None else []:
+        try:
+            return ImageFont.truetype(str(Path(folder) / "mpl-data" / "fonts" / "ttf" / "DejaVuSansMono.ttf"), size)
+        except OSError:
+            continue
+    return ImageFont.load_default(size=size)
 
 
 class HeadsUp:

@@ -17,6 +17,7 @@ fails with one clear line; one scene, one context and one pixel buffer serve eve
 
 from __future__ import annotations
 
+import ctypes
 import dataclasses
 import math
 from collections.abc import Mapping
@@ -50,18 +51,24 @@ GHOSTS = (REFERENCE, COMPARE)
 _FIRST_GHOST_GROUP = 3  # mjvOption shows geom groups 0-2 by default; ghosts use 3, 4, 5
 
 
+_GL_RENDERER = 0x1F01  # glGetString's name for the renderer string
 _SOFTWARE = ("llvmpipe", "softpipe", "swrast", "software", "swiftshader")
 
 
 def gl_renderer_name() -> str:
-    """GL_RENDERER of the current context (e.g. "llvmpipe (LLVM 15.0.6, 256 bits)"), or "" if unknown."""
-    try:
-        from OpenGL import GL
+    """GL_RENDERER of the current context (e.g. "llvmpipe (LLVM 15.0.6, 256 bits)"), or "" if unknown.
 
-        name = GL.glGetString(GL.GL_RENDERER)
+    Asked through the GL library PyOpenGL's platform has loaded for the context (importing
+    OpenGL.GL would take longer than opening the context)."""
+    try:
+        from OpenGL import platform
+
+        get_string = platform.PLATFORM.GL["glGetString"]  # a fresh ctypes function, typed here only
+        get_string.restype, get_string.argtypes = ctypes.c_char_p, [ctypes.c_uint]
+        name = get_string(_GL_RENDERER)
     except Exception:  # noqa: BLE001 - only a hint for the choice of settings
         return ""
-    return name.decode(errors="replace") if isinstance(name, bytes) else str(name or "")
+    return name.decode(errors="replace") if name else ""
 
 
 class SceneError(ValueError):
@@ -120,7 +127,7 @@ class ArmView:
     samples: multisample anti-aliasing (0: off); None picks 4 on a GPU and the scene's own
     setting (0) on a software rasteriser, where multisampling more than halves the frame rate.
     shadows: the key light's shadows; None: on a GPU, off on a software rasteriser, where the
-    extra lighting pass costs more than the rest of the frame (about 14 of 27 ms CPU at 640×480).
+    extra lighting pass costs about as much as the rest of the frame.
     """
 
     def __init__(self, params: TwinParams, *, width: int = 640, height: int = 480, camera: str = "front",
