@@ -17,7 +17,8 @@ alternating):
   reading the pixels. Its angles are sampled from the log before the clock starts.
 
 fps = frames / ours; ratio = bare seconds / ours seconds of the same repeat (median over
-repeats). `quick` renders a shorter log (4 s against 10 s), the same work per frame.
+repeats). `quick` renders a shorter log (3 s against 10 s; 3 repeats against 5), the same
+work per frame.
 """
 
 from __future__ import annotations
@@ -34,17 +35,21 @@ from benchmarks.report import Row
 from srarm_twin.render.run import FrameSource, RenderOptions, render_run
 from srarm_twin.render.source import Replay, load_replay
 
-FULL_SECONDS, QUICK_SECONDS = 10.0, 4.0
+FULL_SECONDS, QUICK_SECONDS = 10.0, 3.0  # s of run: 300 and 90 frames
+FULL_REPEATS, QUICK_REPEATS = 5, 3
 COMMAND = "srarm-twin bench --json --only render"
 
 
 @dataclass(frozen=True)
 class RenderBenchmark:
-    """One measurement: seconds (per repeat) of ours (`render_run` end to end) and of the bare
-    Renderer; frames per clip; the frame size, camera and GL_RENDERER; the log's run length, s."""
+    """One measurement: wall seconds (per repeat) of ours (`render_run` end to end) and of the
+    bare Renderer, and the CPU seconds of this process over each (all threads, llvmpipe's
+    included); frames per clip; the frame size, camera and GL_RENDERER; the log's run length, s."""
 
     ours_s: tuple[float, ...]
     bare_s: tuple[float, ...]
+    ours_cpu_s: tuple[float, ...]
+    bare_cpu_s: tuple[float, ...]
     frames: int
     width: int
     height: int
@@ -68,6 +73,11 @@ class RenderBenchmark:
     @property
     def ratio(self) -> float:
         return statistics.median(self.ratios)
+
+    @property
+    def cpu_ratio(self) -> float:
+        """Median of bare CPU s / ours CPU s: what the ratio tends to where the cores are saturated."""
+        return statistics.median(b / o for b, o in zip(self.bare_cpu_s, self.ours_cpu_s))
 
 
 def make_run_log(seconds: float, folder: Path) -> Path:
@@ -101,8 +111,9 @@ class BareRenderer:
     def __len__(self) -> int:
         return len(self.angles)
 
-    def run(self) -> float:
-        """Seconds to open the Renderer and render every frame, reading its pixels."""
+    def run(self, keep: list[np.ndarray] | None = None) -> float:
+        """Seconds to open the Renderer and render every frame, reading its pixels (into keep,
+        copies, top row first, where given)."""
         import mujoco  # after srarm_twin: mujoco.Renderer takes its GL backend from MUJOCO_GL at import
 
         t0 = time.perf_counter()
@@ -116,6 +127,8 @@ class BareRenderer:
                 mujoco.mj_camlight(self.model, data)
                 renderer.update_scene(data, camera=self.camera, scene_option=self.option)
                 renderer.render(out=pixels)
+                if keep is not None:
+                    keep.append(pixels.copy())
         finally:
             renderer.close()
         return time.perf_counter() - t0
@@ -132,25 +145,28 @@ def measure_render(seconds: float = FULL_SECONDS, *, repeats: int = 3, width: in
         log = make_run_log(seconds, Path(tmp) / "run")
         bare = BareRenderer(load_replay(log), options)
         video = Path(tmp) / "run.mp4"
-        ours_s, bare_s = [], []
+        wall: dict[str, list[float]] = {"ours": [], "bare": []}
+        cpu: dict[str, list[float]] = {"ours": [], "bare": []}
         for i in range(repeats):
             if progress:
                 progress(f"render {seconds:g} s of run, repeat {i + 1}/{repeats}")
             for name in (("ours", "bare") if i % 2 == 0 else ("bare", "ours")):
+                c0 = time.process_time()
                 if name == "ours":
                     t0 = time.perf_counter()
                     render_run(log, video, width=width, height=height, camera=camera)
-                    ours_s.append(time.perf_counter() - t0)
+                    wall["ours"].append(time.perf_counter() - t0)
                 else:
-                    bare_s.append(bare.run())
-    return RenderBenchmark(tuple(ours_s), tuple(bare_s), len(bare), width, height, camera, bare.renderer_name,
-                           seconds)
+                    wall["bare"].append(bare.run())
+                cpu[name].append(time.process_time() - c0)
+    return RenderBenchmark(tuple(wall["ours"]), tuple(wall["bare"]), tuple(cpu["ours"]), tuple(cpu["bare"]),
+                           len(bare), width, height, camera, bare.renderer_name, seconds)
 
 
 def benchmark_render(quick: bool = False) -> list[Row]:
     """The bench's render rows: render.fps (target >= 30) and render.ratio to the bare Renderer
-    (target >= 0.8), over a 10 s run's log (quick: 4 s), 3 interleaved repeats."""
-    b = measure_render(QUICK_SECONDS if quick else FULL_SECONDS)
+    (target >= 0.8), over a 10 s run's log, 5 interleaved repeats (quick: 3 s, 3 repeats)."""
+    b = measure_render(QUICK_SECONDS if quick else FULL_SECONDS, repeats=QUICK_REPEATS if quick else FULL_REPEATS)
     what = (f"`srarm-twin render` of a {b.run_seconds:g} s twin run's log ({b.frames} frames, {b.width}×{b.height}, "
             f"30 fps, {b.camera} camera, {b.renderer or 'unknown GL renderer'}), end to end from the log's path "
             f"to the closed MP4 (reading the log, scene, frames, encoding)")
@@ -161,5 +177,6 @@ def benchmark_render(quick: bool = False) -> list[Row]:
         Row("render.ratio", "render a run's log vs bare mujoco.Renderer", "×", b.ratios,
             f"{what}; vs a bare mujoco.Renderer of the same scene (opened, then per frame the same angles, "
             f"update_scene, render reading the pixels; median {b.bare_fps:.1f} fps), {len(b.ratios)} "
-            f"interleaved repeats", target=(">=", 0.8), command=command),
+            f"interleaved repeats; CPU seconds of the process, bare / ours: {b.cpu_ratio:.2f}",
+            target=(">=", 0.8), command=command),
     ]

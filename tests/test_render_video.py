@@ -13,8 +13,9 @@ from render_support import write_log
 
 from srarm_twin.cli import main
 from srarm_twin.experiments.experiment import RunConfig, run_experiment
-from benchmarks.render import measure_render
-from srarm_twin.render.run import render_run
+from benchmarks.render import BareRenderer, measure_render
+from srarm_twin.render.run import FrameSource, RenderOptions, render_run
+from srarm_twin.render.source import load_replay
 from srarm_twin.render.encoder import VideoWriter, probe_video
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -110,3 +111,16 @@ def test_benchmark_renders_a_real_log_against_the_bare_renderer():
     assert b.ratio == pytest.approx(np.median([bare / ours for bare, ours in zip(b.bare_s, b.ours_s)]))
     with pytest.raises(ValueError, match="repeats must be >= 1"):
         measure_render(0.5, repeats=0)
+
+
+def test_bare_renderer_of_the_benchmark_draws_the_same_scene(run20):
+    """The baseline is the same work: mujoco.Renderer's pixels are the 3D view's, frame for frame."""
+    replay = load_replay(run20)
+    options = RenderOptions(width=160, height=120, fps=2, end=3.0, hud=False)
+    bare, frames = BareRenderer(replay, options), []
+    bare.run(keep=frames)
+    with FrameSource(replay, options.frame_times(replay), options) as source:
+        ours = [source.render(k).copy() for k in range(len(source))]
+    assert len(frames) == len(ours) == 6
+    assert all(np.array_equal(a, b) for a, b in zip(frames, ours))
+    assert not np.array_equal(ours[0], ours[3])  # the arm has moved: the angles are the log's
