@@ -94,7 +94,8 @@ class VideoWriter:
 
         if rgb.shape != (self.height, self.width, 3) or rgb.dtype != np.uint8:
             raise VideoError(f"frame must be ({self.height}, {self.width}, 3) uint8, got {rgb.shape} {rgb.dtype}")
-        frame = av.VideoFrame.from_ndarray(rgb, format="rgb24")
+        # converted to yuv420p here rather than inside encode(): the same bitstream for less CPU
+        frame = av.VideoFrame.from_ndarray(rgb, format="rgb24").reformat(format="yuv420p")
         frame.pts = self.frames
         frame.time_base = self._time_base
         for packet in self._stream.encode(frame):

@@ -114,9 +114,9 @@ class HeadsUp:
         if self._masks[key] is None:
             return
         mask, left, top = self._masks[key]
-        m = mask[..., None].astype(np.uint32)
+        m = mask[..., None].astype(np.uint16)
         box = region[top: top + mask.shape[0], left: left + mask.shape[1]]
-        t = box * (255 - m) + np.asarray(colour, np.uint32) * m + 128  # Pillow's BLEND with DIV255
+        t = box * (255 - m) + np.asarray(colour, np.uint16) * m + 128  # Pillow's BLEND with DIV255 (< 2**16)
         box[...] = ((t >> 8) + t) >> 8
 
     def _coverage(self, shape: tuple[int, int], x: float, y: int, text: str) -> tuple[np.ndarray, int, int] | None:
