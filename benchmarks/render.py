@@ -172,7 +172,8 @@ def benchmark_render(quick: bool = False) -> list[Row]:
             f"to the closed MP4 (reading the log, scene, frames, encoding)")
     command = COMMAND + (" --quick" if quick else "")
     return [
-        Row("render.fps", "render a run's log, 640×480", "fps", [b.frames / s for s in b.ours_s], what,
+        Row("render.fps", "render a run's log, 640×480", "fps", [b.frames / s for s in b.ours_s],
+            f"{what}; the bare Renderer of the same scene made {b.bare_fps:.1f} fps in the same repeats",
             target=(">=", 30.0), command=command),
         Row("render.ratio", "render a run's log vs bare mujoco.Renderer", "×", b.ratios,
             f"{what}; vs a bare mujoco.Renderer of the same scene (opened, then per frame the same angles, "
