@@ -9,7 +9,9 @@ or a `Trajectory`), time-aligned by interpolation at the frame's time; a heads-u
 time, reference, angle, error and command; optionally a strip chart of reference and angle
 under the 3D view (the requested size is the whole frame). Rendering is headless through
 `MUJOCO_GL` (egl by default; see `gl`); a missing backend fails before any file is
-written, and a failed render leaves no partial video.
+written, and a failed render leaves no partial video. `write_frames` draws the 3D view of
+the next frame on the calling (GL) thread while a writer thread adds the overlays to the
+last one and encodes it; the frames are those of the serial path, pixel for pixel.
 """
 
 from __future__ import annotations
