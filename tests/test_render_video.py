@@ -124,3 +124,23 @@ def test_bare_renderer_of_the_benchmark_draws_the_same_scene(run20):
     assert len(frames) == len(ours) == 6
     assert all(np.array_equal(a, b) for a, b in zip(frames, ours))
     assert not np.array_equal(ours[0], ours[3])  # the arm has moved: the angles are the log's
+
+
+def test_encoded_video_stays_close_to_the_drawn_frames(run20, tmp_path):
+    """x264's speed preset keeps the picture: decoded frames within 40 dB PSNR of those drawn,
+    taken through yuv420p (the chroma the format keeps), and the frame count is the one written."""
+    replay = load_replay(run20)
+    options = RenderOptions(width=320, height=240, fps=10, end=4.0, strip_chart=True)
+    with FrameSource(replay, options.frame_times(replay), options) as source, \
+            VideoWriter(tmp_path / "q.mp4", width=320, height=240, fps=10) as video:
+        drawn = []
+        for k in range(len(source)):
+            drawn.append(source.render(k).copy())
+            video.write(drawn[-1])
+    with av.open(str(tmp_path / "q.mp4")) as container:
+        decoded = [f.to_ndarray(format="rgb24") for f in container.decode(video=0)]
+    assert len(decoded) == len(drawn) == 40
+    for k, (d, f) in enumerate(zip(decoded, drawn)):
+        ref = av.VideoFrame.from_ndarray(f, format="rgb24").reformat(format="yuv420p").to_ndarray(format="rgb24")
+        mse = np.mean((d.astype(float) - ref) ** 2)
+        assert 10 * np.log10(255 ** 2 / max(mse, 1e-9)) > 40, f"frame {k}"
