@@ -13,11 +13,13 @@ alternating):
   H.264) and the file's close;
 - bare: a `mujoco.Renderer` opened on the same compiled scene (the model `ArmView` builds from
   the log's parameters, with the same ghost, camera, size, shadows and multisampling), and per
-  frame the link and ghost set to the same angles, `mj_kinematics`, `update_scene`, `render`
-  reading the pixels. Its angles are sampled from the log before the clock starts.
+  frame the link and ghost set to the same angles, `mj_kinematics`, `mj_camlight`,
+  `update_scene`, `render` reading the pixels (the 3D view's pixels exactly: see the tests).
+  Its angles are sampled from the log before the clock starts.
 
 fps = frames / ours; ratio = bare seconds / ours seconds of the same repeat (median over
-repeats). `quick` renders a shorter log (3 s against 10 s; 3 repeats against 5), the same
+repeats); the process's CPU seconds of each side are kept beside them (their ratio is what
+the wall ratio tends to where other work saturates the cores). `quick` renders a shorter log (3 s against 10 s; 3 repeats against 5), the same
 work per frame.
 """
 
@@ -26,6 +28,7 @@ from __future__ import annotations
 import statistics
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -135,7 +138,7 @@ class BareRenderer:
 
 
 def measure_render(seconds: float = FULL_SECONDS, *, repeats: int = 3, width: int = 640, height: int = 480,
-                   camera: str = "front", progress=None) -> RenderBenchmark:
+                   camera: str = "front", progress: Callable[[str], None] | None = None) -> RenderBenchmark:
     """Render a `seconds`-long twin run's log at 30 fps, width × height, `repeats` times against
     the bare Renderer, interleaved (see the module docstring)."""
     if repeats < 1 or not seconds > 0:
