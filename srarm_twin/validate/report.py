@@ -1,6 +1,6 @@
 """A validation's outputs: validation.json (the interlock reads it), validation.md and PNG plots.
 
-  paths = write_outputs(result, Path("runs/val"))    # {"json": ..., "report": ..., "plots": [...]}
+  paths = write_outputs(result, Path("runs/val"))    # ValidationOutputs: .json, .report, .plots
 
 Plots: the error and command envelopes over every variant of the sweep (min–max and
 5–95 % bands, the worst variant drawn over them), the worst variant's full run, the nominal
@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -21,21 +22,29 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from srarm_twin.core.jsonout import json_ready  # noqa: E402
+from srarm_twin.core.jsonout import JsonRecord, dumps, write_json  # noqa: E402
 from srarm_twin.validate.interlock import record_digest  # noqa: E402
 from srarm_twin.validate.checks import CHECKS, Check  # noqa: E402
 from srarm_twin.validate.core import ValidationResult, rerun_variant, to_record  # noqa: E402
 from srarm_twin.validate.sweep import loop_grid  # noqa: E402
 
 
-def write_outputs(result: ValidationResult, out: Path, *, plots: bool = True) -> dict[str, Any]:
+@dataclass(frozen=True)
+class ValidationOutputs(JsonRecord):
+    """The files a validation wrote: validation.json, validation.md and the PNG plots."""
+
+    json: Path
+    report: Path
+    plots: list[Path]
+
+
+def write_outputs(result: ValidationResult, out: Path, *, plots: bool = True) -> ValidationOutputs:
     """Write validation.json, validation.md and (plots=True) the PNGs under out."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    record = json.loads(json.dumps(json_ready(to_record(result)), allow_nan=False, default=_jsonable))
+    record = json.loads(dumps(to_record(result), indent=None))
     record["digest"] = record_digest(record)   # of the content exactly as the interlock reads it back
-    json_path = out / "validation.json"
-    json_path.write_text(json.dumps(record, indent=2, allow_nan=False) + "\n")
+    json_path = write_json(out / "validation.json", record)
     images: list[Path] = []
     if plots:
         images += plot_nominal(result, out)
@@ -47,15 +56,7 @@ def write_outputs(result: ValidationResult, out: Path, *, plots: bool = True) ->
         images += plot_margins(result, out)
     md = out / "validation.md"
     md.write_text(markdown(result, record, [p.name for p in images]))
-    return {"json": json_path, "report": md, "plots": images}
-
-
-def _jsonable(v: Any) -> Any:
-    if isinstance(v, (np.floating, np.integer)):
-        return v.item()
-    if isinstance(v, np.ndarray):
-        return v.tolist()
-    return str(v)
+    return ValidationOutputs(json_path, md, images)
 
 
 def _sweep(result: ValidationResult):
