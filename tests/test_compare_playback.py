@@ -107,6 +107,24 @@ def test_rerun_equals_run_loop_bit_for_bit() -> None:
     assert np.array_equal(res.angle[0], q)
 
 
+@pytest.mark.parametrize("preset, name, cfg", [
+    ("lab-arm", "afir", None),
+    ("gkeiel-servo", "srarm_twin.rigs.gkeiel:GkeielPID", {"kp": 30.0, "ki": 20.0, "kd": 0.5}),
+])
+def test_rerun_of_one_variant_on_the_scalar_twin_is_the_batch_of_one(preset, name, cfg) -> None:
+    # a factory and one variant run on Twin + a single-copy controller: the same numbers as a
+    # batch of one on BatchTwin (noise, ADC, delay, a start off rest and a per-tick input included)
+    p = load_params(preset).with_values({"sensor.noise": 0.002, "amplifier.delay": 0.0013})
+    period, n = 2e-3, 1500
+    ref = 0.8 * np.sign(np.sin(2 * np.pi * 0.7 * np.arange(n) * period))
+    kw = dict(period=period, q0=0.1, qd0=-0.3)
+    scalar = rerun([p], ref, controller=lambda b: make_controller(name, cfg, dt=period, batch=b), **kw)
+    batch = rerun([p], ref, controller=make_controller(name, cfg, dt=period, batch=1), **kw)
+    assert np.abs(scalar.command).max() > 0.5                   # the loop acts
+    for field in ("angle", "measurement", "command"):
+        np.testing.assert_array_equal(getattr(scalar, field), getattr(batch, field), err_msg=field)
+
+
 def test_rerun_refuses_a_wrong_controller_rate(arm) -> None:
     with pytest.raises(ValueError, match="must equal the rerun period"):
         rerun([arm], np.zeros(10), period=2e-3, controller=make_controller("pid", None, dt=1e-3, batch=1))

@@ -36,7 +36,7 @@ from srarm_twin.plant.chain import HeldSignal, SignalChain
 from srarm_twin.plant.model import compile_model
 from srarm_twin.core.params import TwinParams
 from srarm_twin.experiments.loop import TickArrays, run_loop
-from srarm_twin.plant.twin import BatchTwin, TwinError, shared_layout
+from srarm_twin.plant.twin import BatchTwin, Twin, TwinError, shared_layout
 from srarm_twin.plant.daq import TwinDAQ
 
 class PlaybackError(ValueError):
@@ -257,9 +257,11 @@ def rerun(variants: Sequence[TwinParams] | Variants, reference: npt.ArrayLike, *
     initial measured angle (sensor frame, rad) and velocity (rad/s), scalars or (B,).
     reset_controller: False keeps the controller's state as given (e.g. warmed up on a
     recording's history). controller: a batched Controller (batch = B, dt =
-    period) or a callable B -> such a controller. The loop is the project's one loop over a
-    `BatchTwin` of the variants (the one plant: sensor chain, noise, ADC, DAC, amplifier, input
-    delay), the commands clamped to the DAQ range by its safety stage. inputs: name -> (K,)
+    period) or a callable B -> such a controller (called with None for one variant: a
+    single-copy controller). The loop is the project's one loop over a `BatchTwin` of the
+    variants, or the `Twin` of the one variant a factory is given (the one plant: sensor chain,
+    noise, ADC, DAC, amplifier, input delay; the two agree bit for bit), the commands clamped
+    to the DAQ range by its safety stage. inputs: name -> (K,)
     recorded signals at the ticks, for a controller that declares it reads them
     (`Controller.inputs`: e.g. a recorded excitation the firmware adds its feedback to).
     """
@@ -270,26 +272,40 @@ def rerun(variants: Sequence[TwinParams] | Variants, reference: npt.ArrayLike, *
     nsub = round(period / v.timestep)
     if not math.isclose(nsub * v.timestep, period, rel_tol=1e-9):
         raise PlaybackError(f"rerun period {period:g} s is not a whole number of physics steps ({v.timestep:g} s)")
-    ctl = controller(v.size) if callable(controller) and not hasattr(controller, "step") else controller
-    if getattr(ctl, "batch", None) != v.size:
-        raise PlaybackError(f"the rerun controller must be a batch of {v.size} copies, got batch={getattr(ctl, 'batch', None)}")
-    if not math.isclose(ctl.dt, period, rel_tol=1e-9):
-        raise PlaybackError(f"controller dt ({ctl.dt:g} s) must equal the rerun period ({period:g} s)")
+    factory = callable(controller) and not hasattr(controller, "step")
     r_rad = np.asarray(reference, dtype=float)
     if not (r_rad.ndim == 1 or (r_rad.ndim == 2 and r_rad.shape[1] == v.size)):
         raise PlaybackError(f"rerun reference must be (K,) or (K, {v.size}), got shape {r_rad.shape}")
     nk = r_rad.shape[0]
+    # one variant from a controller factory: the twin's scalar fast path (`Twin` and a single-copy
+    # controller give the same numbers as a batch of one, bit for bit); a per-tick numpy call
+    # on a (1,) array costs more than the physics of the tick
+    single = factory and v.size == 1
+    ctl = controller(None if single else v.size) if factory else controller
+    if getattr(ctl, "batch", None) != (None if single else v.size):
+        raise PlaybackError(f"the rerun controller must be a batch of {v.size} copies, got batch={getattr(ctl, 'batch', None)}")
+    if not math.isclose(ctl.dt, period, rel_tol=1e-9):
+        raise PlaybackError(f"controller dt ({ctl.dt:g} s) must equal the rerun period ({period:g} s)")
     vpr = np.asarray(v.chain.volts_per_rad)
-    # a call per tick is short: a thread pool pays for its hand-offs only with many variants
-    threads = (1 if v.size < 8 else min(os.cpu_count() or 1, v.size)) if nthread is None else nthread
-    twin = BatchTwin(v.params, control_period=period, nthread=threads, models=v.models)
-    twin.reset(angle=q0 - v.offset_rad, velocity=qd0)
+    angle0 = np.broadcast_to(np.asarray(q0, dtype=float) - v.offset_rad, (v.size,))
+    velocity0 = np.broadcast_to(np.asarray(qd0, dtype=float), (v.size,))
+    refs = (r_rad if r_rad.ndim == 2 else r_rad[:, None]) * vpr                     # (K, B) V
+    if single:
+        twin: Twin | BatchTwin = Twin(v.params[0], control_period=period, model=v.models[0])
+        twin.reset(angle=float(angle0[0]), velocity=float(velocity0[0]))
+        refs = refs[:, 0]
+        inputs = None if inputs is None else {k: (a if np.ndim(a) == 1 else np.asarray(a)[:, 0])
+                                              for k, a in inputs.items()}
+    else:
+        # a call per tick is short: a thread pool pays for its hand-offs only with many variants
+        threads = (1 if v.size < 8 else min(os.cpu_count() or 1, v.size)) if nthread is None else nthread
+        twin = BatchTwin(v.params, control_period=period, nthread=threads, models=v.models)
+        twin.reset(angle=angle0, velocity=velocity0)
     trace = TickArrays(nk, v.size)
     if reset_controller:
         ctl.reset()
     with TwinDAQ(twin, url="twin://rerun", truth="angle") as daq:
-        result = run_loop(ctl, daq, daq.native_clock(period), (r_rad if r_rad.ndim == 2 else r_rad[:, None]) * vpr,
-                          recorder=trace, progress=progress, inputs=inputs)
+        result = run_loop(ctl, daq, daq.native_clock(period), refs, recorder=trace, progress=progress, inputs=inputs)
     if not result.completed:
         raise PlaybackError(f"the rerun stopped at tick {result.ticks} of {nk}: {result.detail}")
     return RerunResult(t0 + np.arange(nk) * period, trace.q.T + v.offset_rad[:, None], trace.y.T, trace.u.T, r_rad)
