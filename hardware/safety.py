@@ -144,7 +144,7 @@ class SafetyStage:
         if isinstance(volts, float):
             if volts - volts != 0.0:  # NaN or ±inf (a float fast path: this runs every tick)
                 raise self.trip(tick, "sensor reading is not finite", f"read {volts!r}")
-        elif not np.all(np.isfinite(volts)):
+        elif not np.isfinite(volts).all():
             raise self.trip(tick, "sensor reading is not finite", f"read {volts!r}")
 
     def _refuse(self, tick: int, volts: npt.ArrayLike) -> SafetyTrip:
@@ -175,12 +175,13 @@ class SafetyStage:
                 return low if volts < low else high
             return volts
         v = np.asarray(volts, dtype=float)
-        if not np.all(np.abs(v) <= self.command_bound):
+        lo, hi = v.min(), v.max()  # (B,): two reductions decide; nan in either fails every test
+        if low <= lo and hi <= high:
+            return v.copy()
+        if not (-self.command_bound <= lo and hi <= self.command_bound):
             raise self._refuse(tick, v)
-        out = np.clip(v, low, high)
-        if np.any(out != v):
-            self._note_clamp(tick, v)
-        return out
+        self._note_clamp(tick, v)
+        return np.minimum(np.maximum(v, low), high)
 
 
 @dataclass(frozen=True)

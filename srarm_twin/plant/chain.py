@@ -46,13 +46,14 @@ def converter_kind(lsb: float | np.ndarray) -> str:
 
 def quantize(volts: float | np.ndarray, lsb: float | np.ndarray,
              full_scale: float | np.ndarray, kind: str | None = None,
-             riser: float | np.ndarray = 0.0) -> float | np.ndarray:
+             riser: float | np.ndarray = 0.0, bounds: tuple | None = None) -> float | np.ndarray:
     """A bipolar converter's reading over ±full_scale; lsb = 0 means ideal (only the range clips).
 
     riser 0 (mid-tread): the nearest code, 0 V is a code, within [-full_scale, full_scale - lsb].
     riser 1 (mid-riser): (floor(v / lsb) + ½)·lsb, no code at 0 V, within
     [-full_scale + lsb/2, full_scale - lsb/2]. lsb, full_scale and riser may be (B,) arrays,
-    one converter per variant; kind: their `converter_kind`, when known."""
+    one converter per variant; kind: their `converter_kind`, when known; bounds: their
+    `converter_bounds`, when known (an array reading's per-call constants)."""
     if isinstance(volts, float):
         if lsb == 0.0:
             return min(max(volts, -full_scale), full_scale)
@@ -64,12 +65,20 @@ def quantize(volts: float | np.ndarray, lsb: float | np.ndarray,
     kind = kind or converter_kind(lsb)
     if kind == "ideal":
         return np.minimum(np.maximum(volts, -full_scale), full_scale)
+    low, high, any_riser = bounds if bounds is not None else converter_bounds(lsb, full_scale, riser)
     step = lsb if kind == "coded" else np.where(lsb > 0, lsb, 1.0)
     x = np.asarray(volts) / step
-    codes = np.round(x) if not np.any(riser) else np.where(riser, np.floor(x) + 0.5, np.round(x))
+    codes = x.round() if not any_riser else np.where(riser, np.floor(x) + 0.5, x.round())
     v = codes * step if kind == "coded" else np.where(lsb > 0, codes * step, volts)
+    return np.minimum(np.maximum(v, low), high)
+
+
+def converter_bounds(lsb: float | np.ndarray, full_scale: float | np.ndarray,
+                     riser: float | np.ndarray = 0.0) -> tuple[float | np.ndarray, float | np.ndarray, bool]:
+    """(lowest, highest reading, V; whether any converter is mid-riser) of `quantize`'s coded
+    converters, scalars or (B,) arrays."""
     half = 0.5 * riser * lsb
-    return np.minimum(np.maximum(v, -full_scale + half), full_scale - lsb + half)
+    return -full_scale + half, full_scale - lsb + half, bool(np.any(riser))
 
 
 class SignalChain:
@@ -112,6 +121,9 @@ class SignalChain:
 
     def _kinds(self) -> None:
         self._dac_kind, self._adc_kind = converter_kind(self.dac_lsb), converter_kind(self.adc_lsb)
+        self._dac_bounds = converter_bounds(self.dac_lsb, self.full_scale, self.riser)
+        self._adc_bounds = converter_bounds(self.adc_lsb, self.adc_full_scale, self.riser)
+        self._symmetric = bool(np.all(self.ctrl_gain == self.ctrl_gain_negative))
         self._has_deadband = bool(np.any(self.deadband))
         self._any_pwm, self._any_encoder = bool(np.any(self.pwm)), bool(np.any(self.encoder))
         self._coasts = bool(np.any(self.coast))
@@ -133,7 +145,7 @@ class SignalChain:
 
     def command_to_ctrl(self, volts: float | np.ndarray) -> float | np.ndarray:
         """The dcmotor control for a DAQ output command in volts (V, or N·m in current mode)."""
-        u = quantize(volts, self.dac_lsb, self.full_scale, self._dac_kind, self.riser)
+        u = quantize(volts, self.dac_lsb, self.full_scale, self._dac_kind, self.riser, self._dac_bounds)
         v = u + self.amp_offset
         if isinstance(v, float):
             if self.deadband:
@@ -143,7 +155,7 @@ class SignalChain:
         v = np.asarray(v, dtype=float)
         if self._has_deadband:
             v = np.sign(v) * np.maximum(np.abs(v) - self.deadband, 0.0)
-        ctrl = np.where(v >= 0.0, self.ctrl_gain, self.ctrl_gain_negative) * v
+        ctrl = self.ctrl_gain * v if self._symmetric else np.where(v >= 0.0, self.ctrl_gain, self.ctrl_gain_negative) * v
         if self._any_pwm:
             ctrl = np.where(self.pwm > 0, self._bridge_array(ctrl), ctrl)
         return ctrl
@@ -190,7 +202,7 @@ class SignalChain:
             v = min(max(v, -r), r)
         else:
             v = np.minimum(np.maximum(self.volts_per_rad * angle + self.sensor_offset + self.noise_std * noise, -r), r)
-        return quantize(v, self.adc_lsb, self.adc_full_scale, self._adc_kind, self.riser)
+        return quantize(v, self.adc_lsb, self.adc_full_scale, self._adc_kind, self.riser, self._adc_bounds)
 
     def encoder_angle(self, angle: float | np.ndarray) -> float | np.ndarray:
         """What a motor-shaft encoder reads of a gear output angle, rad at the load:
@@ -217,7 +229,7 @@ class SignalChain:
             return enc
         r = self.sensor_range
         pot = np.minimum(np.maximum(self.volts_per_rad * a + self.sensor_offset + self.noise_std * noise, -r), r)
-        pot = quantize(pot, self.adc_lsb, self.adc_full_scale, self._adc_kind, self.riser)
+        pot = quantize(pot, self.adc_lsb, self.adc_full_scale, self._adc_kind, self.riser, self._adc_bounds)
         return np.where(self.encoder > 0, enc, pot)
 
 

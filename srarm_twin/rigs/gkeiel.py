@@ -120,25 +120,72 @@ class GkeielPID(_FirmwareLaw):
     config_class = GkeielPIDConfig
 
     def reset(self) -> None:
+        c, t = self._config, self._dt
+        # the law's constant factors, each computed as the law writes it (the same bits)
+        self._ki_t, self._pt = c.ki * t, c.p * t
+        self._kd_gain = 2 * c.p * c.kd / (2 + self._pt)
+        if self._batch is None:  # one copy: python floats (a (1,) array per operation costs more)
+            self._e1 = self._ud = self._u = self._e = 0.0
+            self._ui = float(c.integral0)
+            return
         n = self._n
         self._e1 = np.zeros(n)
-        self._ui = np.full(n, self._config.integral0)
+        self._ui = np.full(n, c.integral0)
         self._ud = np.zeros(n)
         self._u = np.zeros(n)
         self._e = np.zeros(n)
 
     def step(self, reference: npt.ArrayLike, measurement: npt.ArrayLike) -> float | np.ndarray:
-        c, t = self._config, self._dt
-        e = self._inputs(reference, measurement)
-        self._ui = self._ui + c.ki * t * (e + self._e1) / 2
-        self._ud = self._ud * (2 - c.p * t) / (2 + c.p * t) + 2 * c.p * c.kd / (2 + c.p * t) * (e - self._e1)
+        c, pt = self._config, self._pt
+        if self._batch is None:
+            return self._step_one(reference, measurement)
+        e = _batch_error(self, reference, measurement)
+        self._ui = self._ui + self._ki_t * (e + self._e1) / 2
+        self._ud = self._ud * (2 - pt) / (2 + pt) + self._kd_gain * (e - self._e1)
         self._e1 = e
         self._e = e
-        return self._output(c.kp * e + self._ui + self._ud)
+        lim = c.u_limit
+        self._u = u = np.minimum(np.maximum(c.kp * e + self._ui + self._ud, -lim), lim)
+        return u * c.command_per_unit
+
+    def _step_one(self, reference: float, measurement: float) -> float:
+        """`step` for one copy in python floats: the same operations in the same order."""
+        c, pt = self._config, self._pt
+        r = reference if type(reference) is float else as_scalar_input(reference, "reference")
+        y = measurement if type(measurement) is float else as_scalar_input(measurement, "measurement")
+        d = r - y
+        if d - d != 0.0:  # nan or ±inf: a reading or reference that is not finite
+            as_scalar_input(r, "reference")
+            as_scalar_input(y, "measurement")
+        e = d * c.deg_per_volt
+        self._ui = self._ui + self._ki_t * (e + self._e1) / 2
+        self._ud = self._ud * (2 - pt) / (2 + pt) + self._kd_gain * (e - self._e1)
+        self._e1 = self._e = e
+        lim = c.u_limit
+        u = c.kp * e + self._ui + self._ud
+        self._u = u = min(max(u, -lim), lim)
+        return u * c.command_per_unit
 
     @property
     def state(self) -> Mapping[str, float | np.ndarray]:
+        if self._batch is None:
+            return MappingProxyType({"error": self._e, "integral": self._ui, "derivative": self._ud, "u_fw": self._u})
         return self._view(error=self._e, integral=self._ui, derivative=self._ud, u_fw=self._u)
+
+
+def _batch_error(law: _FirmwareLaw, reference: npt.ArrayLike, measurement: npt.ArrayLike) -> np.ndarray:
+    """(r − y)·deg_per_volt, (B,) degrees, for a batch: (B,) float arrays take one finiteness
+    check of the difference; anything else (or a non-finite difference) is checked input by
+    input (`as_batch_input`, whose errors name the input and the copy)."""
+    b = law._batch
+    if (type(reference) is np.ndarray and type(measurement) is np.ndarray and reference.shape == (b,)
+            and measurement.shape == (b,) and reference.dtype == measurement.dtype == np.float64):
+        d = reference - measurement
+        if np.isfinite(d).all():
+            return d * law._config.deg_per_volt
+    r = as_batch_input(reference, "reference", b)
+    y = as_batch_input(measurement, "measurement", b)
+    return (r - y) * law._config.deg_per_volt
 
 
 # --------------------------------------------------------------------------- relay
