@@ -315,6 +315,11 @@ class DelayLine:
         self._depth = int(self._m.max(initial=0)) + 2
         self._rows = np.arange(d.size)
         self._before = np.broadcast_to(np.asarray(before, dtype=float), d.shape).copy()
+        # once every variant is past its delay (k > max m): the flat history indices of ctrl(k − m)
+        # by k mod depth, and whether every substep takes it whole (whole-step delays)
+        phase = np.arange(self._depth)[:, None]
+        self._cur_at = ((phase - self._m) % self._depth) * d.size + self._rows      # (depth, B)
+        self._whole = not self._w.any()
         self.reset()
 
     def reset(self) -> None:
@@ -333,6 +338,8 @@ class DelayLine:
 
     def block(self) -> np.ndarray:
         k, depth, m = self._k, self._depth, self._m
+        if self._whole and k > depth - 2:  # past every delay, whole steps: ctrl(k − m) over the period
+            return np.repeat(self._hist.ravel()[self._cur_at[k % depth]][:, None], self._w.shape[1], axis=1)
         cur = np.where(k - m >= 0, self._hist[(k - m) % depth, self._rows], self._before)
         prev = np.where(k - m - 1 >= 0, self._hist[(k - m - 1) % depth, self._rows], self._before)
         w = self._w
