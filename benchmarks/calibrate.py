@@ -72,23 +72,52 @@ def calibration_timing(mode: str = "windows", seconds: float = 10.0, *, period: 
             "parameters": len(fit), "rollouts": result.evaluations, "worst_error": worst}
 
 
-def benchmark_calibration(modes: Sequence[str] = ("windows", "replay", "rerun"), seconds: float = 10.0, *,
-                          quick: bool = False) -> dict[str, Any]:
-    """The rows `srarm-twin bench` prints: per mode, the wall time of `calibration_timing`
-    (two 10 s recordings; target about a minute on this 2-core machine), and the rig case
-    (two seconds/2 s closed-loop recordings at 200 Hz, 5 parameters, target <= 60 s). quick:
-    replay alone, on two 1 s recordings (windows and rerun take three and fifteen times as
-    long), and the rig case on two 0.5 s recordings."""
+def rerun_vs_replay(seconds: float, repeats: int) -> dict[str, list[float]]:
+    """`calibration_timing` in replay and in rerun mode on the same two `seconds`-s recordings,
+    interleaved (the order alternating each repeat, after one untimed short calibration that
+    pays the imports and first compiles for both); {"replay": [s...], "rerun": [s...],
+    "ratio": [rerun / replay per repeat], "rollouts": {mode: rollouts}, "worst_error": {mode: ...}}."""
+    calibration_timing("replay", min(seconds, 0.3))
+    out: dict[str, Any] = {"replay": [], "rerun": [], "ratio": [], "rollouts": {}, "worst_error": {}}
+    for i in range(repeats):
+        for mode in (("replay", "rerun") if i % 2 == 0 else ("rerun", "replay")):
+            r = calibration_timing(mode, seconds)
+            out[mode].append(r["seconds"])
+            out["rollouts"][mode], out["worst_error"][mode] = r["rollouts"], r["worst_error"]
+        out["ratio"].append(out["rerun"][-1] / out["replay"][-1])
+    return out
+
+
+def benchmark_calibration(seconds: float = 10.0, *, quick: bool = False, repeats: int | None = None) -> dict[str, Any]:
+    """The rows `srarm-twin bench` prints: the wall time of `calibration_timing` (two `seconds`-s
+    recordings, 4 parameters; target about a minute on this 2-core machine) in windows mode
+    (full runs only) and in replay and rerun, interleaved (`rerun_vs_replay`, `repeats` pairs:
+    3, quick 2), their ratio (goal <= 3: closing the loop in the twin costs at most three
+    open-loop replays), and the rig case (two seconds/2 s closed-loop recordings at 200 Hz, 5
+    parameters, target <= 60 s). quick: 1 s recordings, no windows row."""
     if quick:
-        modes, seconds = ("replay",), 1.0
+        seconds = 1.0
+    repeats = repeats or (2 if quick else 3)
     rows = []
-    for mode in modes:
-        r = calibration_timing(mode, seconds)
-        rows.append({"key": f"calibrate.{mode}", "label": f"calibration, two {seconds:g} s recordings, {mode}",
-                     "unit": "s", "value": r["seconds"], "target": ("<=", 90.0),
-                     "what": (f"benchmarks.calibrate.calibration_timing: {r['parameters']} parameters, "
-                              f"{r['rollouts']} rollouts, worst error {100 * r['worst_error']:.2g} % "
-                              "of the true values")})
+
+    def row(mode: str, values: list[float], rollouts: int, worst: float) -> dict[str, Any]:
+        return {"key": f"calibrate.{mode}", "label": f"calibration, two {seconds:g} s recordings, {mode}",
+                "unit": "s", "values": values, "target": ("<=", 90.0),
+                "what": (f"benchmarks.calibrate.calibration_timing: 4 parameters, {rollouts} rollouts, worst error "
+                         f"{100 * worst:.2g} % of the true values")}
+
+    if not quick:
+        r = calibration_timing("windows", seconds)
+        rows.append(row("windows", [r["seconds"]], r["rollouts"], r["worst_error"]))
+    pair = rerun_vs_replay(seconds, repeats)
+    for mode in ("replay", "rerun"):
+        rows.append(row(mode, pair[mode], pair["rollouts"][mode], pair["worst_error"][mode]))
+    rows.append({"key": "calibrate.rerun_vs_replay", "label": "  rerun / replay, the same calibration", "unit": "×",
+                 "values": pair["ratio"], "target": ("<=", 3.0),
+                 "what": (f"benchmarks.calibrate.rerun_vs_replay: wall of the rerun calibration over the replay one, "
+                          f"{repeats} interleaved pairs after an untimed warm-up; rerun closes the loop in Python "
+                          "each tick (run_loop; one variant on the scalar Twin, a batch on BatchTwin), replay is "
+                          "one batched rollout per call")})
     r = calibration_timing("rerun", seconds / 2, period=5e-3, fit=BENCH_RIG_FIT)
     rows.append({"key": "calibrate.rig", "unit": "s", "value": r["seconds"], "target": ("<=", 60.0),
                  "label": f"calibration, two {seconds / 2:g} s closed-loop recordings at 200 Hz, 5 parameters",

@@ -1,68 +1,109 @@
-"""The sweep's speed, for `srarm-twin bench`: 256 variants × 60 s at 1 kHz on a process pool.
+"""The sweep's speed, for `srarm-twin bench`: 256 variants × 60 s at 1 kHz on a process pool,
+against its physics floor measured the same way.
 
-  wall = benchmark_sweep(variants=256, duration=60.0)      # seconds, on this machine's workers
-  rows = benchmark_validation(quick=True)                  # the bench plug-in's rows
+  timing = sweep_vs_floor(variants=256, duration=60.0, repeats=2)   # {"sweep": [s], "floor": [s], ...}
+  rows = benchmark_validation(quick=True)                          # the bench plug-in's rows
 
 Only the robustness sweep runs (no nominal suite, no report); the variants, spreads, chunks
-and checks are those of `srarm-twin validate`. Beside the wall time the plug-in gives the
-physics floor: bare `BatchTwin.advance` for one chunk's variants, extrapolated to the sweep.
+and checks are those of `srarm-twin validate`. The floor is the same tasks with the loop
+taken out: each chunk's `BatchTwin` built as the harness builds it, then bare `Batch.step`
+for every tick of the sweep (the calls the lockstep clock makes), one thread per worker, on
+the same pool. Both run in one pool, warmed up first (its processes spawned and the package
+imported), interleaved repeat by repeat, so the pool's start-up is in neither and machine
+noise reaches both.
 """
 
 from __future__ import annotations
 
-import math
+import concurrent.futures as cf
+import statistics
 import time
+from collections.abc import Sequence
 from typing import Any
 
 from srarm_twin.validate.core import ValidationConfig, plan
-from srarm_twin.validate.sweep import local_executor, run_tasks
+from srarm_twin.validate.sweep import RunTask, local_executor, run_tasks
 
 
-def benchmark_sweep(variants: int = 256, duration: float = 60.0, *, params: str = "lab-arm",
-                    controller: str = "afir", workers: int = 2, seed: int = 0, rate: float = 1000.0) -> float:
-    """Wall seconds for the sweep alone (variants × duration s of the square wave), checks included."""
+def sweep_tasks(variants: int = 256, duration: float = 60.0, *, params: str = "lab-arm", controller: str = "afir",
+                workers: int = 2, seed: int = 0, rate: float = 1000.0) -> list[RunTask]:
+    """The sweep's tasks as `srarm-twin validate` plans them (variants × duration s of the square wave)."""
     config = ValidationConfig(controller=controller, params=params, suite=(), variants=variants, seed=seed,
                               sweep_duration=duration, rate=rate, workers=workers, command_line="benchmark")
-    _, tasks, _ = plan(config)
+    return plan(config)[1]
+
+
+def bare_task(task: RunTask) -> int:
+    """A sweep task's physics alone: its BatchTwin as `run_variants` builds it (loop delays
+    included, one thread), a constant command, and `Batch.step` of one period for each of the
+    task's ticks. Module-level, so a process pool can run it; returns the ticks stepped."""
+    from srarm_twin.core.scenarios import tick_count
+    from srarm_twin.plant.twin import BatchTwin
+    from srarm_twin.validate.harness import with_loop_delay
+
+    twin = BatchTwin(with_loop_delay(task.variants, task.period), control_period=task.period, nthread=1)
+    twin.apply_command(1.0)
+    step, nstep = twin.batch.step, twin.substeps
+    n = tick_count(task.duration, task.period)
+    for _ in range(n):
+        step(nstep=nstep)
+    return n
+
+
+def _warm(_: int) -> None:
+    """A worker's start-up: the package imported (what the first task of a fresh pool pays)."""
+    import srarm_twin.validate.sweep  # noqa: F401
+    time.sleep(0.2)  # long enough that each worker takes one
+
+
+def _timed_floor(tasks: Sequence[RunTask], executor: cf.Executor) -> float:
     started = time.perf_counter()
-    with local_executor(workers) as ex:
-        run_tasks(tasks, ex)
+    for fut in [executor.submit(bare_task, t) for t in tasks]:
+        fut.result()
     return time.perf_counter() - started
 
 
-def physics_floor(variants: int = 256, duration: float = 60.0, *, params: str = "lab-arm", workers: int = 2,
-                  ticks: int = 1000, rate: float = 1000.0) -> float:
-    """Seconds that bare physics (BatchTwin.advance, one thread, no controller, no loop) would take
-    for the sweep spread over `workers` cores, extrapolated from `ticks` ticks of one chunk."""
-    from srarm_twin.plant.twin import BatchTwin
-
-    config = ValidationConfig(params=params, suite=(), variants=variants, sweep_duration=duration, rate=rate,
-                              workers=workers, command_line="benchmark")
-    _, tasks, _ = plan(config)
-    chunk = tasks[0].variants
-    twin = BatchTwin([v.params for v in chunk], control_period=1.0 / rate, nthread=1)
-    twin.apply_command(1.0)
+def _timed_sweep(tasks: Sequence[RunTask], executor: cf.Executor) -> float:
     started = time.perf_counter()
-    for _ in range(ticks):
-        twin.advance()
-    per_variant_tick = (time.perf_counter() - started) / ticks / len(chunk)
-    return per_variant_tick * variants * round(duration * rate) / min(workers, len(tasks))
+    run_tasks(tasks, executor)
+    return time.perf_counter() - started
+
+
+def sweep_vs_floor(variants: int = 256, duration: float = 60.0, *, repeats: int = 2, workers: int = 2,
+                   params: str = "lab-arm", controller: str = "afir") -> dict[str, Any]:
+    """Wall seconds of the sweep (loop, checks and margins) and of its physics floor
+    (`bare_task` for every task), interleaved on one warmed pool of `workers`;
+    {"sweep": [s], "floor": [s], "ratio": [floor / sweep per repeat], "tasks": n, "chunk": B}."""
+    tasks = sweep_tasks(variants, duration, params=params, controller=controller, workers=workers)
+    out: dict[str, Any] = {"sweep": [], "floor": [], "ratio": [], "tasks": len(tasks),
+                           "chunk": max(len(t.variants) for t in tasks)}
+    with local_executor(workers) as ex:
+        list(ex.map(_warm, range(workers)))
+        for i in range(repeats):
+            for name in (("sweep", "floor") if i % 2 == 0 else ("floor", "sweep")):
+                out[name].append((_timed_sweep if name == "sweep" else _timed_floor)(tasks, ex))
+            out["ratio"].append(out["floor"][-1] / out["sweep"][-1])
+    return out
 
 
 def benchmark_validation(*, quick: bool = False) -> list[dict[str, Any]]:
-    """The bench plug-in: sweep wall time (256 × 60 s; quick: 16 × 2 s) and its physics floor."""
-    variants, duration = (16, 2.0) if quick else (256, 60.0)
-    wall = benchmark_sweep(variants, duration)
-    floor = physics_floor(variants, duration, ticks=200 if quick else 2000)
+    """The bench plug-in: the sweep's wall time, its physics floor, and floor / sweep (goal >= 0.8).
+    Full: 256 variants × 60 s, 2 repeats; quick: 256 variants × 6 s (the same chunks of 128,
+    a tenth of the ticks), 2 repeats."""
+    variants, duration, repeats = (256, 6.0, 2) if quick else (256, 60.0, 2)
+    got = sweep_vs_floor(variants, duration, repeats=repeats)
     ticks = variants * round(duration * 1000)
-    what = (f"{variants} variants × {duration:g} s at 1 kHz of lab-arm, AFIR, square wave, checks and margins, "
-            "process pool of 2")
+    what = (f"{variants} variants × {duration:g} s at 1 kHz of lab-arm, AFIR, square wave, checks and margins; "
+            f"{got['tasks']} tasks of {got['chunk']} variants on a warmed process pool of 2, interleaved with the floor")
     return [
-        {"key": "validate.sweep", "label": f"validation sweep, {variants} variants × {duration:g} s", "values": [wall],
-         "unit": "s", "what": what, **({} if quick else {"target": ("<=", 60.0)})},
+        {"key": "validate.sweep", "label": f"validation sweep, {variants} variants × {duration:g} s",
+         "values": got["sweep"], "unit": "s", "what": what, **({} if quick else {"target": ("<=", 60.0)})},
         {"key": "validate.per_tick", "label": "validation, per variant-tick (2 cores)",
-         "values": [wall / ticks * 1e6], "unit": "µs", "what": "sweep wall time / (variants × ticks)"},
-        {"key": "validate.physics", "label": "validation, bare physics floor", "values": [floor], "unit": "s",
-         "what": f"BatchTwin.advance alone for the same variant-ticks on 2 cores ({100 * floor / wall:.0f} % of the "
-                 "sweep)" if wall > 0 and math.isfinite(floor) else "BatchTwin.advance alone"},
+         "values": [w / ticks * 1e6 for w in got["sweep"]], "unit": "µs", "what": "sweep wall time / (variants × ticks)"},
+        {"key": "validate.physics", "label": "validation, bare physics floor", "values": got["floor"], "unit": "s",
+         "what": ("benchmarks.validate.bare_task on the same pool: each task's BatchTwin built as the harness builds "
+                  f"it, then Batch.step for every tick, one thread a worker (median {statistics.median(got['floor']):.3g} s)")},
+        {"key": "validate.floor_ratio", "label": "  floor / sweep", "values": got["ratio"], "unit": "×",
+         "target": (">=", 0.8),
+         "what": "bare Batch.step of the same variants and ticks over the sweep's wall, per interleaved repeat"},
     ]

@@ -16,6 +16,7 @@ import concurrent.futures as cf
 import contextlib
 import math
 import multiprocessing
+import os
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -172,13 +173,34 @@ class InlineExecutor(cf.Executor):
         return future
 
 
+#: The environment of a pool's workers: one BLAS thread each. The workers already fill the
+#: cores, and a multi-threaded BLAS spinning up its threads for the margins' 3×3 matrix
+#: exponentials (scipy's expm) costs tens of ms a call where one thread takes under 1 ms.
+WORKER_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
+@contextlib.contextmanager
+def worker_environment(env: dict[str, str] = WORKER_ENV) -> Iterator[None]:
+    """os.environ with `env` set (the variables a user set stay theirs) while the block runs,
+    restored after: a spawned worker reads it when it starts, before it imports numpy."""
+    added = {k: v for k, v in env.items() if k not in os.environ}
+    os.environ.update(added)
+    try:
+        yield
+    finally:
+        for k in added:
+            os.environ.pop(k, None)
+
+
 @contextlib.contextmanager
 def local_executor(workers: int = 2) -> Iterator[cf.Executor]:
-    """A process pool of `workers` (spawned, so no thread state is forked); 1 runs inline."""
+    """A process pool of `workers` (spawned, so no thread state is forked; each worker with one
+    BLAS thread, `WORKER_ENV`); 1 runs inline."""
     if workers <= 1:
         yield InlineExecutor()
         return
-    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as ex:
+    with worker_environment(), cf.ProcessPoolExecutor(max_workers=workers,
+                                                      mp_context=multiprocessing.get_context("spawn")) as ex:
         yield ex
 
 
