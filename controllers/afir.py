@@ -270,9 +270,14 @@ class AFIRController(Controller):
 
     def _step_batch(self, reference: npt.ArrayLike, measurement: npt.ArrayLike) -> np.ndarray:
         b = self._batch
-        r = as_batch_input(reference, "reference", b)
-        e = r - as_batch_input(measurement, "measurement", b)
+        if (type(reference) is np.ndarray and type(measurement) is np.ndarray and reference.shape == (b,)
+                and measurement.shape == (b,) and reference.dtype == measurement.dtype == np.float64):
+            e = reference - measurement  # (B,) float arrays, the loop's: one finiteness check below
+        else:
+            e = as_batch_input(reference, "reference", b) - as_batch_input(measurement, "measurement", b)
         if not np.isfinite(e).all():
+            as_batch_input(reference, "reference", b)  # name the input and the copy
+            as_batch_input(measurement, "measurement", b)
             raise ValueError("error reference - measurement is not finite")
         x_t = self._x_t
         x_t[1:] = x_t[:-1]

@@ -403,9 +403,9 @@ class BatchTwin:
 
     @property
     def angle(self) -> np.ndarray:
-        if len(self._angle_qpos) == 1:
-            return self._qpos[:, self._angle_qpos[0]].copy()
-        return self._qpos[:, self._angle_qpos].sum(axis=1)
+        """(B,) link angles, rad: the hinge, plus the gear play where backlash is modelled."""
+        q, adr = self._qpos, self._angle_qpos
+        return q[:, adr[0]].copy() if len(adr) == 1 else q[:, adr[0]] + q[:, adr[1]]
 
     @property
     def velocity(self) -> np.ndarray:
