@@ -88,10 +88,12 @@ class BenchSettings:
 
     @classmethod
     def quick_settings(cls, **overrides: Any) -> BenchSettings:
-        """Shorter runs, the same rows: under 20 s in all on a 2-core machine, for the smoke test.
-        The batch stays large enough (256) for mujoco.batch's threads to pay as they do at 1024,
-        and three repeats give a median; the plug-ins run their own quick forms."""
-        values = dict(duration=2.0, repeats=3, afir_calls=2000, batch=256, batch_ticks=40, batch_repeats=3,
+        """Shorter runs of the same work, the same rows: the same batch (B = 1024: the per-tick
+        Python of a batched tick is amortised over B, so a smaller B is different work), fewer
+        ticks and repeats; closed-loop runs of 5 s (a 2 s run gave logged ratios 20-30 % under
+        the 20 s ones), each row's start-up paid by an untimed warm-up run on both sides; three
+        repeats give a median; the plug-ins run their own quick forms."""
+        values = dict(duration=5.0, repeats=3, afir_calls=2000, batch=1024, batch_ticks=40, batch_repeats=3,
                       quick=True)
         values.update(overrides)
         return cls(**values)
@@ -168,6 +170,10 @@ def closed_loop_rows(settings: BenchSettings, progress: Callable[[str], None] = 
     prep = _prepared(settings)
     twin = open_twin_daq(prep.params, prep.period).twin
     ticks, steps = len(prep.references), len(prep.references) * twin.substeps
+    warm = dataclasses.replace(settings, duration=min(settings.duration, 0.5))
+    for log in (True, False):  # untimed: the first run's imports and first calls, on both sides
+        closed_loop_run(warm, log=log)
+    bare_mj_step(twin.model, min(steps, 1000))
     times: dict[str, list[float]] = {"log": [], "nolog": [], "bare": []}
     for i in range(settings.repeats):
         progress(f"closed loop, repeat {i + 1}/{settings.repeats}")
@@ -370,15 +376,20 @@ def batch_rows(settings: BenchSettings, progress: Callable[[str], None] = lambda
     from srarm_twin.experiments.loop import run_loop
     from srarm_twin.core.params import load_params
     from srarm_twin.core.scenarios import scenario
+    from srarm_twin.plant.model import compile_model
     from srarm_twin.plant.twin import BatchTwin
     from srarm_twin.plant.daq import TwinDAQ
 
     b, n = settings.batch, settings.batch_ticks
-    progress(f"batched closed loop: compiling {b} variants")
+    progress(f"batched closed loop: {b} copies of {settings.preset}")
     params = load_params(settings.preset)
-    bt = BatchTwin([params] * b, control_period=1e-3, nthread=settings.nthread)
+    model = compile_model(params)  # B copies of one parameter set: one compiled model, B datas
+    bt = BatchTwin([params] * b, control_period=1e-3, nthread=settings.nthread, models=[model] * b)
     refs = np.repeat(scenario(settings.scenario).reference(np.arange(n) * 1e-3)[:, None], b, axis=1)
     loop_t, bare_t = [], []
+    warm = TwinDAQ(bt)  # untimed: the first run's first calls (a few ticks), and the threads started
+    run_loop(make_controller("afir", None, dt=1e-3, batch=b), warm, warm.native_clock(1e-3), refs[:min(n, 10)])
+    bt.batch.step(nstep=bt.substeps)
     for i in range(settings.batch_repeats):
         progress(f"batched closed loop, repeat {i + 1}/{settings.batch_repeats}")
         for name in (("loop", "bare") if i % 2 == 0 else ("bare", "loop")):
