@@ -3,6 +3,8 @@ held at the recorded instants, the input delay is MuJoCo's, the drive's asymmetr
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -109,7 +111,8 @@ def test_rerun_equals_run_loop_bit_for_bit() -> None:
 
 @pytest.mark.parametrize("preset, name, cfg", [
     ("lab-arm", "afir", None),
-    ("gkeiel-servo", "srarm_twin.rigs.gkeiel:GkeielPID", {"kp": 30.0, "ki": 20.0, "kd": 0.5}),
+    ("gkeiel-servo", f"{Path(__file__).resolve().parents[1] / 'examples/rigs/gkeiel.py'}:GkeielPID",
+     {"kp": 30.0, "ki": 20.0, "kd": 0.5}),
 ])
 def test_rerun_of_one_variant_on_the_scalar_twin_is_the_batch_of_one(preset, name, cfg) -> None:
     # a factory and one variant run on Twin + a single-copy controller: the same numbers as a
