@@ -35,10 +35,11 @@ def test_bench_quick_json(capsys):
 
 
 def test_bench_table_only_some_groups(capsys):
-    assert main(["bench", "--quick", "--only", "afir,calibrate", "--repeats", "2"]) == 0
+    # afir and clock: the two cheapest groups (1 s of clock; a quick calibration is interleaved pairs)
+    assert main(["bench", "--quick", "--only", "afir,clock", "--repeats", "2"]) == 0
     out = capsys.readouterr().out
     assert "AFIR step, single copy" in out and "µs" in out
-    assert "closed loop" not in out and set(GROUPS) >= {"afir", "calibrate"}
+    assert "closed loop" not in out and "calibration" not in out and set(GROUPS) >= {"afir", "clock"}
 
 
 def test_bench_bad_group_is_one_line_error(capsys):
