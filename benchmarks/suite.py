@@ -20,7 +20,7 @@ Other rows (rendering, validation, the real-time clock, calibration, live view) 
 function each in this package, listed in `benchmarks.rows.PLUGINS` ("module:function"):
 render `benchmarks.render:benchmark_render`, validation `benchmarks.validate:benchmark_validation`,
 clock `benchmarks.clock:benchmark_clock`, calibration `benchmarks.calibrate:benchmark_calibration`,
-live `benchmarks.live:benchmark_live`. Each takes `quick` (a few seconds; the smoke test runs
+live `benchmarks.live:benchmark_live`. Each takes `quick` (shorter runs of the same work; the smoke test runs
 it) and returns one row as a mapping {"values": [...] or "value": x, "unit", "what", optional
 "label" and "target": (">=", 30.0)}, several as a sequence (or {"rows": [...]}), or a flat
 mapping of named figures (units from the suffix _us, _ms, _s, _fps). One that raises is an

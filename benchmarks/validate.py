@@ -95,15 +95,18 @@ def benchmark_validation(*, quick: bool = False) -> list[dict[str, Any]]:
     got = sweep_vs_floor(variants, duration, repeats=repeats)
     ticks = variants * round(duration * 1000)
     what = (f"{variants} variants × {duration:g} s at 1 kHz of lab-arm, AFIR, square wave, checks and margins; "
-            f"{got['tasks']} tasks of {got['chunk']} variants on a warmed process pool of 2, interleaved with the floor")
+            f"{got['tasks']} tasks of {got['chunk']} variants on a warmed process pool of 2, interleaved with "
+            "the floor")
     return [
         {"key": "validate.sweep", "label": f"validation sweep, {variants} variants × {duration:g} s",
          "values": got["sweep"], "unit": "s", "what": what, **({} if quick else {"target": ("<=", 60.0)})},
         {"key": "validate.per_tick", "label": "validation, per variant-tick (2 cores)",
-         "values": [w / ticks * 1e6 for w in got["sweep"]], "unit": "µs", "what": "sweep wall time / (variants × ticks)"},
+         "values": [w / ticks * 1e6 for w in got["sweep"]], "unit": "µs",
+         "what": "sweep wall time / (variants × ticks)"},
         {"key": "validate.physics", "label": "validation, bare physics floor", "values": got["floor"], "unit": "s",
-         "what": ("benchmarks.validate.bare_task on the same pool: each task's BatchTwin built as the harness builds "
-                  f"it, then Batch.step for every tick, one thread a worker (median {statistics.median(got['floor']):.3g} s)")},
+         "what": ("benchmarks.validate.bare_task on the same pool: each task's BatchTwin built as the harness "
+                  "builds it, then Batch.step for every tick, one thread a worker "
+                  f"(median {statistics.median(got['floor']):.3g} s)")},
         {"key": "validate.floor_ratio", "label": "  floor / sweep", "values": got["ratio"], "unit": "×",
          "target": (">=", 0.8),
          "what": "bare Batch.step of the same variants and ticks over the sweep's wall, per interleaved repeat"},

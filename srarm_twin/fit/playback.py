@@ -283,7 +283,8 @@ def rerun(variants: Sequence[TwinParams] | Variants, reference: npt.ArrayLike, *
     single = factory and v.size == 1
     ctl = controller(None if single else v.size) if factory else controller
     if getattr(ctl, "batch", None) != (None if single else v.size):
-        raise PlaybackError(f"the rerun controller must be a batch of {v.size} copies, got batch={getattr(ctl, 'batch', None)}")
+        raise PlaybackError(f"the rerun controller must be a batch of {v.size} copies, "
+                            f"got batch={getattr(ctl, 'batch', None)}")
     if not math.isclose(ctl.dt, period, rel_tol=1e-9):
         raise PlaybackError(f"controller dt ({ctl.dt:g} s) must equal the rerun period ({period:g} s)")
     vpr = np.asarray(v.chain.volts_per_rad)

@@ -155,7 +155,8 @@ class SignalChain:
         v = np.asarray(v, dtype=float)
         if self._has_deadband:
             v = np.sign(v) * np.maximum(np.abs(v) - self.deadband, 0.0)
-        ctrl = self.ctrl_gain * v if self._symmetric else np.where(v >= 0.0, self.ctrl_gain, self.ctrl_gain_negative) * v
+        gain = self.ctrl_gain if self._symmetric else np.where(v >= 0.0, self.ctrl_gain, self.ctrl_gain_negative)
+        ctrl = gain * v
         if self._any_pwm:
             ctrl = np.where(self.pwm > 0, self._bridge_array(ctrl), ctrl)
         return ctrl
