@@ -55,3 +55,16 @@ def test_an_unreachable_scheduler_is_one_clear_error():
     with pytest.raises(OSError, match="cannot reach the Dask scheduler"):
         with dask_executor("tcp://127.0.0.1:9", timeout=1.0):
             pass
+
+
+def test_pool_workers_run_one_blas_thread_and_the_parent_keeps_its_environment(monkeypatch) -> None:
+    # a threaded BLAS in each of the pool's workers made the margins' small matrix exponentials
+    # ~50x slower on a busy machine; a variable the user set is theirs to keep
+    import os
+
+    monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
+    monkeypatch.setenv("OMP_NUM_THREADS", "3")
+    with local_executor(2) as ex:
+        seen = [ex.submit(os.getenv, name).result() for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")]
+    assert seen == ["1", "3"]
+    assert "OPENBLAS_NUM_THREADS" not in os.environ and os.environ["OMP_NUM_THREADS"] == "3"
