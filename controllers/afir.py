@@ -270,9 +270,10 @@ class AFIRController(Controller):
 
     def _step_batch(self, reference: npt.ArrayLike, measurement: npt.ArrayLike) -> np.ndarray:
         b = self._batch
-        if (type(reference) is np.ndarray and type(measurement) is np.ndarray and reference.shape == (b,)
-                and measurement.shape == (b,) and reference.dtype == measurement.dtype == np.float64):
-            e = reference - measurement  # (B,) float arrays, the loop's: one finiteness check below
+        if (type(measurement) is np.ndarray and measurement.shape == (b,) and measurement.dtype == np.float64
+                and (type(reference) is float or (type(reference) is np.ndarray and reference.shape == (b,)
+                                                  and reference.dtype == np.float64))):
+            e = reference - measurement  # the loop's inputs (a shared or (B,) reference): one check below
         else:
             e = as_batch_input(reference, "reference", b) - as_batch_input(measurement, "measurement", b)
         if not np.isfinite(e).all():

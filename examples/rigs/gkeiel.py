@@ -178,12 +178,14 @@ class GkeielPID(_FirmwareLaw):
 
 
 def _batch_error(law: _FirmwareLaw, reference: npt.ArrayLike, measurement: npt.ArrayLike) -> np.ndarray:
-    """(r − y)·deg_per_volt, (B,) degrees, for a batch: (B,) float arrays take one finiteness
-    check of the difference; anything else (or a non-finite difference) is checked input by
-    input (`as_batch_input`, whose errors name the input and the copy)."""
+    """(r − y)·deg_per_volt, (B,) degrees, for a batch: a (B,) float measurement and a float or
+    (B,) float reference take one finiteness check of the difference; anything else (or a
+    non-finite difference) is checked input by input (`as_batch_input`, whose errors name the
+    input and the copy)."""
     b = law._batch
-    if (type(reference) is np.ndarray and type(measurement) is np.ndarray and reference.shape == (b,)
-            and measurement.shape == (b,) and reference.dtype == measurement.dtype == np.float64):
+    if (type(measurement) is np.ndarray and measurement.shape == (b,) and measurement.dtype == np.float64
+            and (type(reference) is float or (type(reference) is np.ndarray and reference.shape == (b,)
+                                              and reference.dtype == np.float64))):
         d = reference - measurement
         if np.isfinite(d).all():
             return d * law._config.deg_per_volt
