@@ -8,14 +8,15 @@ Only the robustness sweep runs (no nominal suite, no report); the variants, spre
 and checks are those of `srarm-twin validate`. The floor is the same tasks with the loop
 taken out: each chunk's `BatchTwin` built as the harness builds it, then bare `Batch.step`
 for every tick of the sweep (the calls the lockstep clock makes), one thread per worker, on
-the same pool. Both run in one pool, warmed up first (its processes spawned and the package
-imported), interleaved repeat by repeat, so the pool's start-up is in neither and machine
+the same pool. Both run in one pool, warmed up first (its processes spawned, a small task run
+both ways in each), interleaved repeat by repeat, so the pool's start-up is in neither and machine
 noise reaches both.
 """
 
 from __future__ import annotations
 
 import concurrent.futures as cf
+import dataclasses
 import statistics
 import time
 from collections.abc import Sequence
@@ -50,10 +51,14 @@ def bare_task(task: RunTask) -> int:
     return n
 
 
-def _warm(_: int) -> None:
-    """A worker's start-up: the package imported (what the first task of a fresh pool pays)."""
-    import srarm_twin.validate.sweep  # noqa: F401
-    time.sleep(0.2)  # long enough that each worker takes one
+def _warm(task: RunTask) -> None:
+    """A worker's start-up, paid before timing: a small task run both ways (the first task of a
+    fresh worker imports and calls for the first time what every later one reuses)."""
+    from srarm_twin.validate.sweep import execute_task
+
+    execute_task(task)
+    bare_task(task)
+    time.sleep(0.5)  # so that each worker takes one
 
 
 def _timed_floor(tasks: Sequence[RunTask], executor: cf.Executor) -> float:
@@ -77,8 +82,9 @@ def sweep_vs_floor(variants: int = 256, duration: float = 60.0, *, repeats: int 
     tasks = sweep_tasks(variants, duration, params=params, controller=controller, workers=workers)
     out: dict[str, Any] = {"sweep": [], "floor": [], "ratio": [], "tasks": len(tasks),
                            "chunk": max(len(t.variants) for t in tasks)}
+    small = dataclasses.replace(tasks[0], variants=tasks[0].variants[:2], duration=0.05)
     with local_executor(workers) as ex:
-        list(ex.map(_warm, range(workers)))
+        list(ex.map(_warm, [small] * workers))
         for i in range(repeats):
             for name in (("sweep", "floor") if i % 2 == 0 else ("floor", "sweep")):
                 out[name].append((_timed_sweep if name == "sweep" else _timed_floor)(tasks, ex))
@@ -90,8 +96,8 @@ def benchmark_validation(*, quick: bool = False) -> list[dict[str, Any]]:
     """The bench plug-in: the sweep's wall time, its physics floor, and floor / sweep (goal >= 0.8).
     Full: 256 variants × 60 s, 2 repeats; quick: 256 variants × 2 s (the same chunks of 128,
     a thirtieth of the ticks: the per-variant set-up, the margins and the checks weigh more
-    there, so its ratio is a lower bound of the full one), 2 repeats."""
-    variants, duration, repeats = (256, 2.0, 2) if quick else (256, 60.0, 2)
+    there), 3 repeats."""
+    variants, duration, repeats = (256, 2.0, 3) if quick else (256, 60.0, 2)
     got = sweep_vs_floor(variants, duration, repeats=repeats)
     ticks = variants * round(duration * 1000)
     what = (f"{variants} variants × {duration:g} s at 1 kHz of lab-arm, AFIR, square wave, checks and margins; "
