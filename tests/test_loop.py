@@ -14,6 +14,7 @@ import pytest
 from controllers import AFIRConfig, AFIRController, OpenLoopController, make_controller
 from hardware import DAQ, RateMismatchError, SafetyStage, StepClock, VoltageRange
 from srarm_twin.experiments.experiment import RunConfig, run_experiment
+from srarm_twin.cli import main
 from srarm_twin.experiments.loop import run_loop
 from srarm_twin.logs.reader import load_run
 
@@ -177,8 +178,14 @@ def test_logged_commands_are_the_law_recomputed_from_the_log_alone(tmp_path):
     assert run["/srarm/command"]["volts"][-1] == 0.0
 
 
+# Three draws of θ(0) and of the sensor noise per claim (was five): the claim is the same on every
+# draw, and each 100 s logged run is one of the suite's longest; seed 0's 8 s runs are pinned bit for
+# bit in test_pinned_results.
+THESIS_SEEDS = range(3)
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("seed", range(5))
+@pytest.mark.parametrize("seed", THESIS_SEEDS)
 def test_thesis_square_wave_reproduction(tmp_path, seed):
     """F2: thesis figs. 5.2-5.5 / 6.11-6.13 — steady state near 1 % of full scale, weights converge together."""
     s = run_experiment(RunConfig(scenario="square", seed=seed, out=tmp_path, plots=False, command_line="test")).summary
@@ -190,7 +197,7 @@ def test_thesis_square_wave_reproduction(tmp_path, seed):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("seed", range(5))
+@pytest.mark.parametrize("seed", THESIS_SEEDS)
 def test_thesis_sine_reproduction(tmp_path, seed):
     """F2: thesis figs. 5.6-5.7 — RMS error over the last 40 s at most 0.15 V."""
     s = run_experiment(RunConfig(scenario="sine", seed=seed, out=tmp_path, plots=False, command_line="test")).summary
@@ -208,21 +215,22 @@ def test_thesis_sine_reproduction(tmp_path, seed):
         (["--controller", "nosuchmodule:Law"], "cannot import module 'nosuchmodule'"),
     ],
 )
-def test_cli_bad_run_options_give_one_clear_line(tmp_path, args, message):
-    proc = subprocess.run([sys.executable, "-m", "srarm_twin", "run", *args, "--duration", "0.01", "--out",
-                           str(tmp_path)], capture_output=True, text=True)
-    assert proc.returncode == 2, proc.stdout + proc.stderr
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and message in lines[0], proc.stderr
+def test_cli_bad_run_options_give_one_clear_line(tmp_path, capsys, args, message):
+    """Through `main` in process (what the console entry runs; the entry's own exit status and
+    stderr are checked in a fresh interpreter by test_cli_run_writes_log_summary_and_plots and
+    the parts' CLI tests)."""
+    assert main(["run", *args, "--duration", "0.01", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], err
 
 
-def test_cli_bad_controller_config_gives_one_clear_line(tmp_path):
+def test_cli_bad_controller_config_gives_one_clear_line(tmp_path, capsys):
     bad = tmp_path / "afir.toml"
     bad.write_text("taps = 0\n")
-    proc = subprocess.run([sys.executable, "-m", "srarm_twin", "run", "--config", str(bad), "--duration", "0.01",
-                           "--out", str(tmp_path / "o")], capture_output=True, text=True)
-    assert proc.returncode == 2
-    assert "taps must be an integer in 1..1000, got 0" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+    assert main(["run", "--config", str(bad), "--duration", "0.01", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "taps must be an integer in 1..1000, got 0" in err and len(err.strip().splitlines()) == 1
 
 
 def test_cli_run_writes_log_summary_and_plots(tmp_path):
