@@ -13,8 +13,9 @@ from render_support import write_log
 
 from srarm_twin.cli import main
 from srarm_twin.experiments.experiment import RunConfig, run_experiment
-from benchmarks.render import benchmark_render, measure_render
-from srarm_twin.render.run import render_run
+from benchmarks.render import BareRenderer, measure_render
+from srarm_twin.render.run import FrameSource, RenderOptions, render_run
+from srarm_twin.render.source import load_replay
 from srarm_twin.render.encoder import VideoWriter, probe_video
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -103,7 +104,43 @@ def test_cli_renders_and_reports_bad_input_in_one_line(run20, tmp_path, capsys):
     assert "give --compare too" in capsys.readouterr().err
 
 
-def test_benchmark_function_reports_frames_per_second():
-    assert benchmark_render(frames=4, width=160, height=120) > 0
-    b = measure_render(4, width=160, height=120)
-    assert b.fps > 0 and b.scene_fps > 0 and b.frames == 4
+def test_benchmark_renders_a_real_log_against_the_bare_renderer():
+    b = measure_render(0.5, repeats=2, width=160, height=120)
+    assert b.frames == 15 and len(b.ours_s) == len(b.bare_s) == 2  # 0.5 s of run at 30 fps, both sides
+    assert b.fps == pytest.approx(15 / np.median(b.ours_s)) and b.fps > 0
+    assert b.ratio == pytest.approx(np.median([bare / ours for bare, ours in zip(b.bare_s, b.ours_s)]))
+    with pytest.raises(ValueError, match="repeats must be >= 1"):
+        measure_render(0.5, repeats=0)
+
+
+def test_bare_renderer_of_the_benchmark_draws_the_same_scene(run20):
+    """The baseline is the same work: mujoco.Renderer's pixels are the 3D view's, frame for frame."""
+    replay = load_replay(run20)
+    options = RenderOptions(width=160, height=120, fps=2, end=3.0, hud=False)
+    bare, frames = BareRenderer(replay, options), []
+    bare.run(keep=frames)
+    with FrameSource(replay, options.frame_times(replay), options) as source:
+        ours = [source.render(k).copy() for k in range(len(source))]
+    assert len(frames) == len(ours) == 6
+    assert all(np.array_equal(a, b) for a, b in zip(frames, ours))
+    assert not np.array_equal(ours[0], ours[3])  # the arm has moved: the angles are the log's
+
+
+def test_encoded_video_stays_close_to_the_drawn_frames(run20, tmp_path):
+    """x264's speed preset keeps the picture: decoded frames within 40 dB PSNR of those drawn,
+    taken through yuv420p (the chroma the format keeps), and the frame count is the one written."""
+    replay = load_replay(run20)
+    options = RenderOptions(width=320, height=240, fps=10, end=4.0, strip_chart=True)
+    with FrameSource(replay, options.frame_times(replay), options) as source, \
+            VideoWriter(tmp_path / "q.mp4", width=320, height=240, fps=10) as video:
+        drawn = []
+        for k in range(len(source)):
+            drawn.append(source.render(k).copy())
+            video.write(drawn[-1])
+    with av.open(str(tmp_path / "q.mp4")) as container:
+        decoded = [f.to_ndarray(format="rgb24") for f in container.decode(video=0)]
+    assert len(decoded) == len(drawn) == 40
+    for k, (d, f) in enumerate(zip(decoded, drawn)):
+        ref = av.VideoFrame.from_ndarray(f, format="rgb24").reformat(format="yuv420p").to_ndarray(format="rgb24")
+        mse = np.mean((d.astype(float) - ref) ** 2)
+        assert 10 * np.log10(255 ** 2 / max(mse, 1e-9)) > 40, f"frame {k}"

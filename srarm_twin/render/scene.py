@@ -17,6 +17,7 @@ fails with one clear line; one scene, one context and one pixel buffer serve eve
 
 from __future__ import annotations
 
+import ctypes
 import dataclasses
 import math
 from collections.abc import Mapping
@@ -50,18 +51,24 @@ GHOSTS = (REFERENCE, COMPARE)
 _FIRST_GHOST_GROUP = 3  # mjvOption shows geom groups 0-2 by default; ghosts use 3, 4, 5
 
 
+_GL_RENDERER = 0x1F01  # glGetString's name for the renderer string
 _SOFTWARE = ("llvmpipe", "softpipe", "swrast", "software", "swiftshader")
 
 
 def gl_renderer_name() -> str:
-    """GL_RENDERER of the current context (e.g. "llvmpipe (LLVM 15.0.6, 256 bits)"), or "" if unknown."""
-    try:
-        from OpenGL import GL
+    """GL_RENDERER of the current context (e.g. "llvmpipe (LLVM 15.0.6, 256 bits)"), or "" if unknown.
 
-        name = GL.glGetString(GL.GL_RENDERER)
+    Asked through the GL library PyOpenGL's platform has loaded for the context (importing
+    OpenGL.GL would take longer than opening the context)."""
+    try:
+        from OpenGL import platform
+
+        get_string = platform.PLATFORM.GL["glGetString"]  # a fresh ctypes function, typed here only
+        get_string.restype, get_string.argtypes = ctypes.c_char_p, [ctypes.c_uint]
+        name = get_string(_GL_RENDERER)
     except Exception:  # noqa: BLE001 - only a hint for the choice of settings
         return ""
-    return name.decode(errors="replace") if isinstance(name, bytes) else str(name or "")
+    return name.decode(errors="replace") if name else ""
 
 
 class SceneError(ValueError):
@@ -120,7 +127,7 @@ class ArmView:
     samples: multisample anti-aliasing (0: off); None picks 4 on a GPU and the scene's own
     setting (0) on a software rasteriser, where multisampling more than halves the frame rate.
     shadows: the key light's shadows; None: on a GPU, off on a software rasteriser, where the
-    extra lighting pass costs more than the rest of the frame (about 14 of 27 ms CPU at 640×480).
+    extra lighting pass costs about as much as the rest of the frame.
     """
 
     def __init__(self, params: TwinParams, *, width: int = 640, height: int = 480, camera: str = "front",
@@ -137,14 +144,14 @@ class ArmView:
             hint = did_you_mean(camera, cameras)
             raise SceneError(f"no camera named {camera!r}{hint} (cameras: {', '.join(cameras)})")
         self.camera_name = camera
-        self._qadr = {"link": self._qpos_address("hinge")}
+        self._qadr = {"link": self.qpos_address("hinge")}
         for ghost in self.ghosts:
-            self._qadr[ghost.name] = self._qpos_address(f"ghost_{ghost.name}_hinge")
+            self._qadr[ghost.name] = self.qpos_address(f"ghost_{ghost.name}_hinge")
         self._camera = mujoco.MjvCamera()
         self._camera.type = mujoco.mjtCamera.mjCAMERA_FIXED
         self._camera.fixedcamid = cameras.index(camera)
-        self._option = mujoco.MjvOption()
-        self._option.sitegroup[:] = 0
+        self.option = mujoco.MjvOption()  # what mjv_updateScene draws: no sites; ghost groups set per frame
+        self.option.sitegroup[:] = 0
         self._perturb = mujoco.MjvPerturb()
         self._scene = mujoco.MjvScene(self.model, maxgeom=200)
         self._rect = mujoco.MjrRect(0, 0, width, height)
@@ -166,7 +173,8 @@ class ArmView:
             self.close()
             raise GLUnavailableError(f"MuJoCo could not set up rendering on this OpenGL context: {exc}") from exc
 
-    def _qpos_address(self, joint: str) -> int:
+    def qpos_address(self, joint: str) -> int:
+        """The qpos index of a hinge of the scene ("hinge": the link, "ghost_<name>_hinge")."""
         jid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, joint)
         return int(self.model.jnt_qposadr[jid])
 
@@ -187,11 +195,11 @@ class ArmView:
         for k, ghost in enumerate(self.ghosts):
             a = ghosts.get(ghost.name)
             shown = a is not None and math.isfinite(a)
-            self._option.geomgroup[_FIRST_GHOST_GROUP + k] = shown
+            self.option.geomgroup[_FIRST_GHOST_GROUP + k] = shown
             qpos[self._qadr[ghost.name]] = a if shown else 0.0
         mujoco.mj_kinematics(self.model, self.data)
         mujoco.mj_camlight(self.model, self.data)
-        mujoco.mjv_updateScene(self.model, self.data, self._option, self._perturb, self._camera,
+        mujoco.mjv_updateScene(self.model, self.data, self.option, self._perturb, self._camera,
                                mujoco.mjtCatBit.mjCAT_ALL.value, self._scene)
         self._gl.make_current()
         mujoco.mjr_render(self._rect, self._scene, self._context)
