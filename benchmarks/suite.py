@@ -191,7 +191,8 @@ def closed_loop_rows(settings: BenchSettings, progress: Callable[[str], None] = 
             else:
                 times[name].append(closed_loop_run(settings, log=name.startswith("log"),
                                                    compiled=not name.endswith("per_tick"))[0])
-    bare, log, nolog, log_py, nolog_py = (np.array(times[k]) for k in order)
+    bare, log, nolog, log_py, nolog_py = (np.array(times[k]) for k in ("bare", "log", "nolog", "log_per_tick",
+                                                                       "nolog_per_tick"))
     run = (f"{settings.scenario} on {settings.preset}, {settings.duration:g} s = {ticks} ticks, "
            f"{settings.repeats} repeats")
     integ = f"{mujoco.mjtIntegrator(twin.model.opt.integrator).name.removeprefix('mjINT_')}, " \
