@@ -10,6 +10,7 @@ matplotlib or dm_control): a new command is one new file and one line here.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import os
 import sys
@@ -111,11 +112,26 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     return parser
 
 
+#: a user's own choice of BLAS threads, which the CLI then leaves alone
+BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def blas_threads():
+    """One BLAS thread for the command (unless the user set one of BLAS_THREAD_VARIABLES): the
+    project's matrices are tiny (a 3×3 expm, a least-squares Jacobian of a few columns), where a
+    second BLAS thread only waits on the first (or on a busy core)."""
+    if any(name in os.environ for name in BLAS_THREAD_VARIABLES):
+        return contextlib.nullcontext()
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(limits=1, user_api="blas")
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     parser = build_parser(argv)
     args = parser.parse_args(argv)
-    with warnings.catch_warnings():
+    with warnings.catch_warnings(), blas_threads():
         warnings.filterwarnings("always", category=UserWarning, module=r"srarm_twin\.")  # a lost chunk: a line each
         warnings.showwarning = lambda message, *_: print(f"srarm-twin {args.command}: warning: {message}",
                                                          file=sys.stderr)
