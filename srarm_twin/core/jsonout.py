@@ -3,19 +3,9 @@
   write_json(out / "summary.json", outcome.summary)    # a file, indented, newline at the end
   print(dumps(report))                                 # the same text, for --json on stdout
 
-The rule, the same in every file the project writes (summary.json, validation.json,
-compare.json, campaign.json, a calibration's report.json, `bench --json`, `hw lateness --json`):
-
-- NaN is null; +inf and -inf are the strings "inf" and "-inf" (`json_number`), so `json.loads`
-  (or any strict reader) reads every file, and an infinite figure (a spread over a zero
-  mean, an unbounded margin) stays told apart from a missing one;
-- numpy scalars are plain numbers, numpy arrays (nested) lists, tuples lists;
-- a dataclass is its `to_dict()` where it has one, else its fields (`dataclasses.asdict`);
-- a Path, an Enum's value, and anything else JSON has no type for: its `str()`.
-
-`JsonRecord` is a dataclass that writes as one JSON object and also reads as that object
-(`record["key"]`, as a reader of the file would), so typed results keep the file's names.
-"""
+NaN → null; ±inf → "inf"/"-inf" (`json_number`); numpy scalars → numbers, arrays and tuples →
+lists; a dataclass → its `to_dict()` or fields; Path, Enum, anything else → `str()`.
+`JsonRecord`: a dataclass that writes as one JSON object and reads as it (`record["key"]`)."""
 
 from __future__ import annotations
 
@@ -91,10 +81,8 @@ def _plain(value: Any) -> Any:
 
 
 class JsonRecord(Mapping):
-    """A dataclass base: `to_dict()` (by default its fields, None ones left out) is the JSON
-    object it writes as, and `record["key"]` / `"key" in record` / iteration read that object
-    as Python values (an infinite figure a float, before the writer's rule): the names are the
-    file's. Subclasses are frozen dataclasses; the mapping is built once."""
+    """A dataclass base: `to_dict()` (its fields, None left out) is the object it writes as;
+    `record["key"]`, `in` and iteration read that object (inf still a float). Subclasses frozen."""
 
     def to_dict(self) -> dict[str, Any]:
         return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)   # type: ignore[arg-type]

@@ -7,15 +7,9 @@ settling), oscillation (sign changes), slew, trends; and how well one signal mat
   e[last40(len(e))]                              # the last 40 % of a run
   slope, p = decreasing_trend(times, values)     # least-squares slope and its one-sided p-value
 
-Used by summary (a run's figures), validate.checks (per variant, (n, B) arrays), the thesis
-report and compare; a figure is changed here or nowhere.
-
-Conventions. fit is the NRMSE fit in percent, 100·(1 − ‖y − ŷ‖/‖y − ȳ‖): 100 for a perfect
-match, 0 for a prediction no better than the real signal's mean, negative when worse. lag is
-the delay of the prediction ŷ behind the real signal y, seconds, found by cross-correlation
-(positive: the twin is late). Signals are (n,) arrays sampled at the same instants t (s,
-strictly increasing, irregular allowed: the lag search resamples onto a uniform grid).
-"""
+fit: NRMSE fit %, 100·(1 − ‖y − ŷ‖/‖y − ȳ‖) (100 perfect, 0 no better than the mean). lag: s,
+ŷ behind y by cross-correlation (positive: the twin is late). Signals (n,) at the same
+instants t (s, strictly increasing, irregular allowed)."""
 
 from __future__ import annotations
 
@@ -90,15 +84,11 @@ def uniform_grid(t: npt.ArrayLike) -> tuple[np.ndarray, float]:
 
 
 def estimate_lag(t: npt.ArrayLike, y: npt.ArrayLike, yhat: npt.ArrayLike, *, max_lag: float | None = None) -> float:
-    """Delay of yhat behind y, s, from the peak of their normalised cross-correlation.
+    """Delay of yhat behind y, s, at the peak of their normalised cross-correlation.
 
-    Both are resampled (linear interpolation) onto a uniform grid at the median period; for
-    each shift k within ±max_lag (default: a quarter of the duration, at most 1 s) the Pearson
-    correlation of y[i] with yhat[i + k] over their overlap is computed (FFT for the cross
-    sums, cumulative sums for the overlaps' means and spreads), so a delayed copy correlates
-    exactly 1 at its delay; the peak is refined by a parabola through its neighbours, so lags
-    finer than one sample are found. Returns nan when either signal is constant.
-    """
+    Resampled onto a uniform grid at the median period; shifts within ±max_lag (default a quarter
+    of the duration, at most 1 s); Pearson correlation over each overlap, so a delayed copy
+    scores exactly 1; sub-sample by a parabola through the peak. nan when either is constant."""
     t = np.asarray(t, dtype=float)
     y, yhat = _pair(y, yhat)
     grid, dt = uniform_grid(t)

@@ -4,11 +4,8 @@
   heavier = params.with_values({"link.mass": 0.3})   # dotted names, as calibration and validation use
   print(params.to_toml())
 
-SI units throughout (m, kg, s, rad, V, A, Ohm, H); every field names its unit in the
-docstring. Each stage of the electrical and sensor chain is a parameter; the thesis
-presets make them ideal. The MJCF template is edited from these values by
-`srarm_twin.plant.model` through `mujoco.MjSpec`; there is no second XML per preset.
-"""
+SI units throughout (m, kg, s, rad, V, A, Ohm, H); each field's unit is in its class's
+docstring. Bad values raise ParameterError naming the field and the value."""
 
 from __future__ import annotations
 
@@ -173,13 +170,10 @@ class GearParams:
 class MotorParams:
     """The permanent-magnet DC motor, motor side (MuJoCo reflects inertia and damping by r²).
 
-    resistance: terminal resistance R, Ohm. kt: torque constant, N·m/A. ke: back-EMF
-    constant, V·s/rad. inductance: L, H (0: current algebraic). rotor_inertia: J_m, kg·m².
-    viscous: motor viscous friction B_m, N·m·s/rad. current_limit: continuous current
-    saturation, A (None: none). torque_limit: motor torque saturation, N·m at the motor
-    shaft (None: none; takes precedence over current_limit, as in MuJoCo). lugre: LuGre friction (stiffness N·m/rad, damping N·m·s/rad,
-    coulomb N·m, static N·m, stribeck rad/s), motor side, or None.
-    """
+    resistance: R, Ohm. kt: N·m/A. ke: back-EMF, V·s/rad. inductance: L, H (0: current
+    algebraic). rotor_inertia: J_m, kg·m². viscous: B_m, N·m·s/rad. current_limit: A (None: none).
+    torque_limit: N·m at the motor shaft (None: none; takes precedence over current_limit).
+    lugre: (stiffness N·m/rad, damping N·m·s/rad, coulomb N·m, static N·m, stribeck rad/s), or None."""
 
     _section = "motor"
     resistance: float = 1.0
@@ -225,37 +219,19 @@ OffPhase = Literal["brake", "coast"]
 class AmplifierParams:
     """The servo amplifier between the DAQ output and the motor terminals.
 
-    mode "voltage" (the thesis's linear amplifier): motor volts = gain·(u + offset),
-    gain in V/V, clipped at ±rail V. mode "current" (a torque-commanding drive):
-    motor current = gain·(u + offset), gain in A/V, clipped at ±current_limit A, the
-    drive's output voltage limited to ±rail V. rail None: unlimited (ideal).
-    mode "pwm" (a sign-magnitude PWM H-bridge): duty d =
-    gain·(u + offset) / daq.dac_full_scale, gain dimensionless (±full scale ↔ ±100 % duty
-    at gain 1), clipped at ±1; its magnitude rounded to pwm_counts counts (0: ideal); the
-    bridge's dead time eats duty_dead_zone of every period, d → sign(d)·max(|d| − duty_dead_zone, 0);
-    averaged over the PWM period the winding sees d·supply minus bridge_resistance·i (the two
-    conducting switches' R_on in series with the winding: the motor's resistance becomes
-    motor.resistance + bridge_resistance). The PWM ripple itself is not modelled.
-    off_phase "brake" (both low-side switches on): the winding is shorted through R_on between
-    pulses, so the mean terminal voltage is d·supply, exactly. "coast" (all switches off): the
-    current cannot reverse through the bridge; in the limit the period allows without
-    inductance (motor.inductance = 0: the current dies out right after each pulse) it flows
-    only during the pulse, i = |d|·(±supply − K·ω)/(R + R_on), i.e. a mean terminal voltage
-    V + (1 − |V|/supply)·K·ω for the brake-mode V; the twin applies it at every physics step
-    with ω at the step's start (explicit in ω). Not modelled: continuous conduction
-    through the diodes (an inductive winding at a slow PWM), their drop, regeneration when
-    K·ω exceeds the supply.
-    delay: input transport delay, s (any value >= 0: the twin delays the drive, `chain.DelayLine`).
-    gain_negative: the gain where u + offset < 0, same unit as gain (None: gain; a
-    direction-asymmetric drive, e.g. an H-bridge whose two half-bridges differ).
-    deadband: the drive ignores |u + offset| up to deadband and passes the excess,
-    sign(v)·max(|v| − deadband, 0), V (0: none; a driver's dead zone, PWM minimum duty).
-    supply: the bridge's supply voltage, V (mode "pwm" only, required there).
-    pwm_counts: duty resolution, counts for 100 % duty (e.g. 255 for an 8-bit timer; 0: ideal).
-    bridge_resistance: R_on of the conducting path through the bridge, Ohm (mode "pwm").
-    duty_dead_zone: duty lost to the bridge's dead time each period, a fraction in [0, 1).
-    off_phase: "brake" or "coast", what the bridge does between pulses (mode "pwm").
-    """
+    mode "voltage": motor volts = gain·(u + offset), gain V/V, clipped at ±rail V.
+    mode "current": motor current = gain·(u + offset), gain A/V, clipped at ±current_limit A,
+    output voltage limited to ±rail V. rail None: unlimited.
+    mode "pwm" (sign-magnitude H-bridge): duty d = gain·(u + offset) / daq.dac_full_scale, clipped
+    at ±1, |d| rounded to pwm_counts (0: ideal), dead time d → sign(d)·max(|d| − duty_dead_zone, 0);
+    mean winding voltage d·supply, motor resistance + bridge_resistance. No ripple.
+    off_phase "brake": mean terminal voltage d·supply exactly. "coast" (needs motor.inductance = 0):
+    current only during the pulse, mean voltage V + (1 − |V|/supply)·K·ω for the brake-mode V,
+    ω at each physics step's start. Not modelled: diode conduction and drop, regeneration.
+    delay: input transport delay, s (>= 0, `chain.DelayLine`). gain_negative: gain where
+    u + offset < 0 (None: gain). deadband: V, sign(v)·max(|v| − deadband, 0). supply: V (pwm only,
+    required). pwm_counts: counts for 100 % duty (0: ideal). bridge_resistance: R_on, Ohm (pwm).
+    duty_dead_zone: fraction in [0, 1). off_phase: "brake" | "coast" (pwm)."""
 
     _section = "amplifier"
     mode: AmplifierMode = "voltage"
@@ -318,20 +294,13 @@ Transfer = Literal["mid-tread", "mid-riser"]
 class SensorParams:
     """The angle sensor and its signal conditioning, angle to volts.
 
-    kind "potentiometer" (on the link): volts_per_rad·q + offset + noise, clipped at its
-    rails ±range V, then the ADC. kind "encoder" (on the motor shaft, incremental): the count
-    c = floor(q_m·cpr / 2π) of the motor angle q_m = gear.ratio·(gear output angle: the
-    hinge, without the backlash play), read as c·2π/(cpr·gear.ratio) rad at the load (one
-    count is 2π/(cpr·gear.ratio) rad there), then volts_per_rad·(that) + offset + noise; no
-    rails, no ADC (a counter is digital), never clipped.
-    volts_per_rad: scale, V/rad (10/π: ±π rad ↔ ±10 V). offset: V at q = 0.
-    noise: white measurement noise, standard deviation in V. range: the potentiometer's
-    rails, ±range V (unused by an encoder). seed: noise generator seed.
-    cpr: encoder counts per motor revolution (after quadrature decoding; encoder only).
-    wrap: the encoder's count register wraps modulo wrap counts, read as a signed
-    (two's-complement) count in [−wrap/2, wrap/2) (e.g. 65536 for a 16-bit timer); None:
-    the firmware keeps the full count (encoder only).
-    """
+    kind "potentiometer" (on the link): volts_per_rad·q + offset + noise, clipped at ±range V,
+    then the ADC. kind "encoder" (motor shaft): count c = floor(q_m·cpr / 2π), q_m = gear.ratio ×
+    the gear output angle (no backlash play), read as c·2π/(cpr·gear.ratio) rad, then
+    volts_per_rad·(that) + offset + noise; no rails, no ADC.
+    volts_per_rad: V/rad (10/π: ±π rad ↔ ±10 V). offset: V at q = 0. noise: std, V. range: ±V
+    (potentiometer). seed: noise seed. cpr: counts per motor revolution (encoder). wrap: the count
+    wraps to a signed [−wrap/2, wrap/2) (None: never; encoder)."""
 
     _section = "sensor"
     volts_per_rad: float = 10.0 / math.pi
@@ -368,14 +337,10 @@ class SensorParams:
 class DAQParams:
     """The DAQ card's converters (Advantech PCI-1711: 12-bit, ±10 V in and out).
 
-    adc_bits, dac_bits: resolution over the full range (0: ideal, no quantisation).
-    range: both converters span ±range V, unless adc_range / dac_range (V) give the input
-    (ADC) or the output (DAC, or the PWM's command full scale) its own span (None: range).
-    transfer: both converters' code layout over their span. "mid-tread": 2**bits codes
-    −full_scale + k·lsb, k = 0..2**bits − 1, 0 V is a code, a reading is the nearest code;
-    "mid-riser": codes −full_scale + (k + ½)·lsb, no code at 0 V, a reading is
-    (floor(v / lsb) + ½)·lsb. lsb = 2·full_scale / 2**bits.
-    """
+    adc_bits, dac_bits: resolution (0: ideal). range: ±V for both, unless adc_range / dac_range
+    (V; the DAC's also the PWM command full scale). transfer: "mid-tread" (codes
+    −full_scale + k·lsb, nearest code) or "mid-riser" ((floor(v / lsb) + ½)·lsb);
+    lsb = 2·full_scale / 2**bits."""
 
     _section = "daq"
     adc_bits: int = 0
@@ -495,8 +460,7 @@ class TwinParams:
 
     @classmethod
     def from_toml(cls, text: str, *, origin: str = "parameters") -> TwinParams:
-        """From TOML text; an empty table is refused (it would silently mean the defaults,
-        a plant no bench is)."""
+        """From TOML text; an empty table is refused (it would mean the defaults, no bench's plant)."""
         data = load_toml(text, origin=origin, error=ParameterError)
         if not data:
             raise ParameterError(f"{origin} is empty: it would mean the built-in defaults, not your plant; "

@@ -26,9 +26,7 @@ class ScenarioError(ValueError):
 
 
 # --------------------------------------------------------------------------- run length limits
-#: The longest run, s (24 h), the fastest control rate, Hz (100 kHz), and the most ticks a run
-#: may have (24 h at 1 kHz): far past any bench experiment, well short of a run whose
-#: references and log alone would exhaust the machine.
+#: The longest run, s (24 h), the fastest control rate, Hz (100 kHz), the most ticks (24 h at 1 kHz).
 MAX_DURATION_S = 86_400.0
 MAX_RATE_HZ = 100_000.0
 MAX_TICKS = 86_400_000
@@ -53,10 +51,8 @@ def check_rate(rate: Any, *, what: str = "rate", error: type[Exception] = Scenar
 
 # --------------------------------------------------------------------------- signal kinds
 def _check_fields(signal: Any, *, positive: tuple[str, ...] = (), nonnegative: tuple[str, ...] = ()) -> None:
-    """Every number of a signal finite (seeds whole); `positive` fields > 0, `nonnegative` >= 0;
-    a PRBS bit or a hold no shorter than one tick at MAX_RATE_HZ. ScenarioError otherwise.
-    (Whether the reference stays inside the sensor's range is checked against a plant's
-    parameters: `check_reference_range`.)"""
+    """Every number finite (seeds whole); `positive` fields > 0, `nonnegative` >= 0; a PRBS bit or a
+    hold ≥ one tick at MAX_RATE_HZ. ScenarioError otherwise (range: `check_reference_range`)."""
     kind = type(signal).__name__
     for f in dataclasses.fields(signal):
         v = getattr(signal, f.name)
@@ -127,10 +123,8 @@ class Sine:
 class SampledSine:
     """The sine sampled every `hold` s and held (a staircase).
 
-    The thesis says "sampling time of 10 seconds per sample", which cannot be meant
-    literally for its 20 s sine: samples at 0, 10, 20 s all read sin(kπ) = 0. We read it
-    as 10 samples per period: hold = period/10 = 2 s by default.
-    """
+    The thesis's "10 seconds per sample" would sample its 20 s sine only at zeros; read as 10
+    samples per period: hold = period/10 = 2 s by default."""
 
     amplitude: float = 4.0
     frequency: float = 0.05

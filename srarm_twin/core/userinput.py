@@ -4,9 +4,7 @@
   refuse_unknown(data, known, where=origin, error=RecordingError, label="keys")
   data = read_toml(path, what="threshold", error=ThresholdError)   # missing, binary, > 1 MiB, bad TOML
 
-Each helper takes the error class to raise, so every module keeps its own error type and
-its own wording; the messages are built here once.
-"""
+Each helper raises the error class it is given; the wording is built here once."""
 
 from __future__ import annotations
 

@@ -2,9 +2,6 @@
 
   outcome = run_experiment(RunConfig(scenario="square", out=Path("runs/sq")))
   outcome.summary.figures.rms_error_last40, outcome.log_path
-
-The CLI's `run`, `demo` and `thesis` commands and the tests all come through here; `hw run`
-comes through the same `run_pipeline` with the bench's steps (`experiments.hw.BenchGuard`).
 """
 
 from __future__ import annotations
@@ -50,12 +47,10 @@ class RunConfig:
     """What to run. None picks the scenario's default (preset, controller, duration).
 
     scenario: a name or a TOML file. params: a preset name or TOML file (twin runs).
-    controller: "afir" | "pid" | "none" | "module:Class". controller_config: a TOML
-    file/text or a mapping of the controller's fields. rate: control rate, Hz.
-    seed: overrides the controller's seed (AFIR θ(0)) and the sensor noise seed.
-    daq: None runs the twin of `params`; `run_experiment` takes only a twin:// URL here
-    (hardware runs go through `srarm_twin.experiments.hw.run_hardware`, which sets it). out: the run's folder.
-    """
+    controller: "afir" | "pid" | "none" | "module:Class". controller_config: a TOML file/text or
+    a mapping. rate: control rate, Hz. seed: overrides the controller's seed and the sensor
+    noise seed. daq: None (the twin of `params`) or, for `run_experiment`, a twin:// URL
+    (`hw.run_hardware` sets others). out: the run's folder."""
 
     scenario: str = "square"
     params: str | None = None
@@ -76,12 +71,9 @@ class RunConfig:
 
 
 class References(Sequence):
-    """r(k) = scenario.reference(k · period) for k < n, V, made a block of ticks at a time when
-    the loop asks for them, so a run's memory does not grow with its length.
+    """r(k) = scenario.reference(k · period) for k < n, V, computed a block at a time on demand.
 
-    refs[k]: a float (the block holding k is computed once); refs[a:b]: an (m,) array;
-    np.asarray(refs): all n, (n,) (for short runs and analyses). Values are the scenario's
-    at the same float64 instants k · period, whichever way they are asked for."""
+    refs[k]: a float; refs[a:b]: (m,); np.asarray(refs): (n,). Same float64 values either way."""
 
     def __init__(self, scenario: Scenario, n: int, period: float, block: int | None = None) -> None:
         self.scenario, self.n, self.period = scenario, int(n), float(period)
@@ -183,16 +175,11 @@ def run_metadata(prep: Prepared, daq: DAQ, config: RunConfig) -> dict[str, str]:
 
 
 class TwinGuard:
-    """The steps of `run_pipeline` where runs differ by where they run; this base is the twin's
-    (lockstep, a clamp as the only safety), `experiments.hw.BenchGuard` the bench's (interlock,
-    supervisor, e-stop, tuning). Called in this order:
-
-    check(prep) before anything opens; open(prep, config) the DAQ (a context manager that
-    closes it); clock(daq, prep); metadata(meta, daq, clock) adds to the log's "srarm" record;
-    open_log(path, ...) the logger; safety(daq, log, clock) the loop's safety stage;
-    recorders(daq, prep, clock) beside the log; running(log) around the loop (e-stop, tuning);
-    finished(log, clock, daq, ticks) right after it, whichever way it ended; plant(prep, daq)
-    names it in the plots; report() the summary's "hardware" once the DAQ is closed."""
+    """The steps of `run_pipeline` that differ by where a run runs; this base is the twin's,
+    `hw.BenchGuard` the bench's. In order: check(prep); open(prep, config) the DAQ (a context
+    manager); clock(daq, prep); metadata(meta, daq, clock); open_log(path, ...); safety(daq, log,
+    clock); recorders(daq, prep, clock); running(log) around the loop; finished(log, clock, daq,
+    ticks) however it ended; plant(prep, daq); report() once the DAQ is closed."""
 
     #: where the live view's "listening" line goes (None: stderr)
     stream: TextIO | None = None
@@ -257,13 +244,10 @@ class Tee:
 
 def run_pipeline(config: RunConfig, guard: TwinGuard, *, progress: Callable[[int, int], None] | None = None,
                  live: LiveOptions | None = None) -> RunOutcome:
-    """The one experiment pipeline (`run` and `hw run`): prepare → guard.check → open the DAQ →
-    clock → logger (run.mcap, with the "srarm" metadata and the model attached) → run_loop →
-    summary.json and plots streamed from the log; guard supplies the steps that differ.
+    """The one experiment pipeline (`run` and `hw run`); guard supplies the steps that differ.
 
-    live: also publish the run on a Foxglove WebSocket server (srarm_twin.live), listening before
-    the log opens; a lockstep clock then goes at wall-clock pace (its pacing in the summary's
-    "live"). progress: the loop's progress(k, n) callback (every 1000 ticks)."""
+    live: also publish on a Foxglove WebSocket (srarm_twin.live); a lockstep clock then goes at
+    wall-clock pace. progress: progress(k, n), every 1000 ticks."""
     prep = prepare(config)
     guard.check(prep)
     out = Path(config.out)
@@ -311,13 +295,10 @@ def run_pipeline(config: RunConfig, guard: TwinGuard, *, progress: Callable[[int
 
 def run_experiment(config: RunConfig, *, progress: Callable[[int, int], None] | None = None,
                    live: LiveOptions | None = None) -> RunOutcome:
-    """Run config's experiment on the twin and write run.mcap, summary.json and the plots under config.out.
+    """Run config's experiment on the twin: run.mcap, summary.json and plots under config.out.
 
-    config.daq must be None or a twin:// URL: this runs with a clamp as its only safety, so any
-    other DAQ is refused (ValueError) in favour of `srarm-twin hw run` /
-    `srarm_twin.experiments.hw.run_hardware` (interlock, supervisor, e-stop). live: also publish the run on
-    a Foxglove WebSocket server (srarm_twin.live), at wall-clock pace; its counts go in the
-    summary's "live" (the results are those of the run without it)."""
+    config.daq must be None or twin://: any other DAQ raises ValueError (use `hw.run_hardware`).
+    live: also publish on a Foxglove WebSocket at wall-clock pace (counts in summary's "live")."""
     if config.daq is not None and parse_daq_url(config.daq).scheme != "twin":
         raise ValueError(f"run_experiment runs the twin only (daq None or 'twin://PRESET'), got daq={config.daq!r}: "
                          "real hardware needs the validation interlock, the safety supervisor and the e-stop; "
@@ -352,12 +333,9 @@ def rerun_config(log_path: str | Path, out: str | Path, *, plots: bool = True,
                  params: str | None = None) -> RunConfig:
     """The RunConfig that runs a logged experiment again, built from the log alone.
 
-    Writes the logged scenario, parameter set and controller config as TOML files into out
-    (scenario.toml, params.toml, controller.toml) and points the config at them, with the
-    logged controller, rate and tick count; seeds are inside those files. params: a preset or
-    TOML file to use instead of the logged parameters (needed for a hardware log, which has
-    none). Raises ValueError (LogError) when the log lacks what a rerun needs.
-    """
+    Writes scenario.toml, params.toml, controller.toml into out and points the config at them
+    (logged controller, rate, ticks; seeds inside). params: a preset or TOML file instead of the
+    logged one (needed for a hardware log). Raises ValueError (LogError) when the log lacks one."""
     import tomli_w
 
     from srarm_twin.logs.reader import LogError

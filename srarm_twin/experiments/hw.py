@@ -3,13 +3,8 @@
   outcome = run_hardware(RunConfig(scenario="square", duration=30, out=Path("runs/hw1")),
                          HardwareOptions(daq="serial:///dev/ttyACM0", validation=Path("val/validation.json")))
 
-The same pipeline and log contract as a twin run (`experiment.run_pipeline`), with the
-bench's steps (`BenchGuard`) where a bench needs more: the validation interlock
-(`interlock.require_validation`, or a loud, logged override), the full `SafetySupervisor`
-with an e-stop (a key and signals), the device's clock or a `RealTimeClock` as the watchdog
-of timing, optional real-time tuning, a live terminal line, and every trip, missed tick and
-link count written to the log's /srarm/event topic.
-"""
+`experiment.run_pipeline` with the bench's steps (`BenchGuard`): interlock, `SafetySupervisor`
+and e-stop, device or real-time clock, tuning, live line, counts logged to /srarm/event."""
 
 from __future__ import annotations
 
@@ -55,16 +50,12 @@ SUPERVISOR_LIMITS = ("slew", "soft_limits", "stuck_ticks", "max_rate", "watchdog
 class HardwareOptions:
     """How a hardware run is guarded. Volts at the seam, seconds, ticks.
 
-    daq: the DAQ URL. validation: the validation.json the interlock checks; override_interlock
-    skips the check (loudly, and logged). slew (V/s), soft_limits (sensor volts), stuck_ticks,
-    max_rate (V/s), watchdog (s), max_loss_rate (a fraction of the link's frames, serial://) over
-    loss_window (ticks): the supervisor's limits (see hardware.SafetyLimits; None turns
-    one off; defaults hardware.HARDWARE_DEFAULTS; soft limits SOFT_LIMITS_FROM_PARAMS, see
-    `hardware.soft_limits_volts`). policy: when missed ticks stop the run. tuning: real-time tuning to try.
-    estop_keys: keys that trigger the e-stop in a terminal (None: none); estop_signals: signals
-    that do. spin: the real-time clock's busy-wait before each deadline, s. live: draw the
-    live line on `stream` when it is a terminal.
-    """
+    daq: the DAQ URL. validation: the validation.json checked; override_interlock skips it (loudly,
+    logged). slew (V/s), soft_limits (sensor V), stuck_ticks, max_rate (V/s), watchdog (s),
+    max_loss_rate (fraction of frames, serial://) over loss_window (ticks): hardware.SafetyLimits
+    (None: off; defaults hardware.HARDWARE_DEFAULTS, soft limits SOFT_LIMITS_FROM_PARAMS). policy:
+    when missed ticks stop the run. tuning: real-time tuning to try. estop_keys, estop_signals:
+    e-stop triggers. spin: busy-wait before each deadline, s. live: the live line on `stream`."""
 
     daq: str
     validation: Path | None = None
@@ -121,12 +112,10 @@ class LiveLine:
 def check_interlock(options: HardwareOptions, controller_toml: str, params_toml: str, *,
                     controller_name: str, rate_hz: float, scenario: dict[str, Any] | None = None,
                     duration: float | None = None, stream: TextIO | None = None) -> dict[str, Any]:
-    """The interlock's verdict for the log metadata; InterlockError (a RuntimeError) when refused.
-    controller_name and rate_hz: the controller ("afir", "module:Class", ...) and control rate the
-    run uses, checked against the validation record with the config and parameter hashes;
-    scenario (a `Scenario.to_mapping()`) and duration (s): what it runs, which the validation
-    must have covered.
-    (The override's warning is printed by run_hardware once the DAQ is open, before anything moves.)"""
+    """The interlock's verdict for the log metadata; raises InterlockError (a RuntimeError).
+
+    controller_name, rate_hz (Hz), scenario (`Scenario.to_mapping()`) and duration (s) must be
+    covered by the validation record, with its config and parameter hashes."""
     stream = sys.stderr if stream is None else stream
     if options.override_interlock:
         return {"status": "OVERRIDDEN", "validation": str(options.validation) if options.validation else None}
@@ -152,11 +141,8 @@ def limits_off(options: HardwareOptions) -> list[str]:
 
 
 def hardware_params(config: RunConfig, daq_url: str) -> str:
-    """The parameter set (preset or TOML file) of the plant a hardware run drives.
-
-    config.params when given; for a `twin://PRESET` DAQ that preset (the twin it runs);
-    otherwise ValueError: the scenario's default preset is a twin, not the rig on the bench,
-    and the log, its attached model and the interlock would all name the wrong plant."""
+    """The parameter set of the plant a hardware run drives: config.params, or twin://PRESET's
+    preset; otherwise ValueError (the scenario's default preset is not the rig)."""
     if config.params:
         return config.params
     url = parse_daq_url(daq_url)
@@ -168,12 +154,9 @@ def hardware_params(config: RunConfig, daq_url: str) -> str:
 
 
 class BenchGuard(TwinGuard):
-    """`run_pipeline`'s steps for a bench (see `TwinGuard` for the order): the interlock before
-    anything opens; the DAQ closed quietly (an error closing it is reported, never hiding how
-    the run ended) after the warnings are printed; the device's clock or a `RealTimeClock`;
-    the supervisor's limits in the log's metadata; the `SafetySupervisor` with the e-stop; the
-    live line; around the loop the e-stop armed and, last, the real-time tuning; after it the
-    clock's, supervisor's and link's counts logged."""
+    """`run_pipeline`'s steps for a bench (order: `TwinGuard`): interlock first; device clock or
+    `RealTimeClock`; supervisor and e-stop; live line; real-time tuning last, right before the
+    loop; the clock's, supervisor's and link's counts logged after it."""
 
     def __init__(self, options: HardwareOptions, stream: TextIO) -> None:
         self.options, self.stream = options, stream
@@ -286,19 +269,11 @@ class BenchGuard(TwinGuard):
 def run_hardware(config: RunConfig, options: HardwareOptions, *, stream: TextIO | None = None,
                  live: LiveOptions | None = None,
                  progress: Callable[[int, int], None] | None = None) -> RunOutcome:
-    """Run config's experiment on options.daq and write run.mcap, summary.json and plots under config.out.
+    """Run config's experiment on options.daq: run.mcap, summary.json and plots under config.out.
 
-    config.params names the plant on the bench (required unless options.daq is twin://PRESET;
-    see `hardware_params`). stream: where the warnings and the live line go (default stderr).
-    live: also publish the run on a Foxglove WebSocket server (srarm_twin.live; started just
-    before the logger, so before the e-stop and the tuning; a twin:// DAQ then goes at
-    wall-clock pace); its counts go in the summary's "live".
-    progress: the loop's progress(k, n) callback (every 1000 ticks), as `run_experiment`'s.
-
-    Order: interlock, DAQ open, logger (its writer and the writer's child process start
-    here), supervisor, e-stop; the real-time tuning (SCHED_FIFO, CPU pinning, ...) comes last,
-    right before the loop, so nothing started for the run inherits it but the loop's thread
-    (`BenchGuard`). The outcome's `hardware` holds what the hardware side counted."""
+    config.params names the plant (required unless twin://PRESET; `hardware_params`). stream:
+    warnings and the live line (default stderr). live: also publish on a Foxglove WebSocket.
+    progress: progress(k, n), every 1000 ticks. The outcome's `hardware` holds the counts."""
     stream = sys.stderr if stream is None else stream
     config = dataclasses.replace(config, daq=options.daq, params=hardware_params(config, options.daq))
     return run_pipeline(config, BenchGuard(options, stream), progress=progress, live=live)
@@ -306,9 +281,7 @@ def run_hardware(config: RunConfig, options: HardwareOptions, *, stream: TextIO 
 
 @contextlib.contextmanager
 def _closed_quietly(daq: DAQ, errors: list[str]) -> Iterator[DAQ]:
-    """The DAQ, closed (0 V again, then released) when the block ends; an error closing it
-    (a device that does not confirm the 0 V once more) goes into errors, so it never hides
-    how the run itself ended (the loop already reported its own 0 V)."""
+    """The DAQ, closed (0 V, released) when the block ends; an error closing it goes into errors."""
     try:
         yield daq
     finally:

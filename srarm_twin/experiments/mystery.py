@@ -3,17 +3,8 @@
   hw run --daq twin://mystery --preset lab-arm ...      # (?seed=N: another mystery arm)
   true = mystery_params(seed=0)                          # what a test compares a calibration with
 
-The mystery arm is the `lab-arm` preset with the parameters of MYSTERY_NAMES moved away from
-their preset values, each by between half and all of the spread the validation's robustness
-set gives it (`validate.spreads.default_spreads`: what a real SR-ARM may differ from its twin),
-in a direction and by an amount drawn from `seed`. So calibration has something to find, and a
-controller validated on lab-arm was validated on arms like it. The names are looked up in the
-preset, so the mystery arm follows changes to lab-arm.
-
-Behind the DAQ seam it behaves like a bench, not a twin: no ground truth, and its metadata
-names no preset. Its values are written nowhere a user is told to look; `mystery_params`
-returns them.
-"""
+lab-arm with MYSTERY_NAMES moved by half to all of their validation spread, drawn from
+`seed`. No ground truth, no preset in its metadata."""
 
 from __future__ import annotations
 
@@ -37,10 +28,8 @@ resistance apart from the amplifier gain)."""
 
 
 def mystery_values(seed: int = 0, base: TwinParams | None = None) -> dict[str, float]:
-    """The mystery arm's values of MYSTERY_NAMES, by dotted name (units: the fields').
-
-    Each is base·(1 ± d), d uniform in [w/2, w] with w the relative width of the name's
-    default validation spread, the sign and d drawn from numpy's default_rng([seed, 7])."""
+    """The mystery arm's values of MYSTERY_NAMES, by dotted name (the fields' units): base·(1 ± d),
+    d uniform in [w/2, w], w the name's relative validation spread, from default_rng([seed, 7])."""
     from srarm_twin.validate.spreads import default_spreads
 
     base = load_params(MYSTERY_BASE) if base is None else base

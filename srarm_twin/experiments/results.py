@@ -3,9 +3,6 @@
   outcome = run_experiment(config)
   outcome.summary.figures.rms_error_last40, outcome.summary.stop.reason   # typed
   outcome.summary["rms_error_last40"], outcome.summary["stop"]["reason"]  # as summary.json reads
-
-Each record is a frozen dataclass that writes as its JSON object (`core.jsonout`) and reads
-as it too, so the names in code are the names in the file.
 """
 
 from __future__ import annotations
@@ -61,9 +58,8 @@ class SafetyCounts(JsonRecord):
 
 @dataclass(frozen=True)
 class HardwareReport(JsonRecord):
-    """summary.json's "hardware": the interlock's status, the real-time tuning's results, what
-    the clock (`ClockStats`: ticks, missed, ...), the supervisor and the link (serial://) counted,
-    the trips, and any error closing the DAQ after the run."""
+    """summary.json's "hardware": interlock status, tuning results, clock (`ClockStats`), supervisor
+    and link counts, trips, and any error closing the DAQ."""
 
     interlock: str
     tuning: Mapping[str, Any]
@@ -99,9 +95,8 @@ class HardwareReport(JsonRecord):
 
 @dataclass(frozen=True)
 class RunSummary(JsonRecord):
-    """summary.json: the run's figures (`Figures`, computed from its log), what ran, how it
-    stopped, what the safety stage did, the loop's wall time (s), and, where they took part,
-    the hardware's counts and the live view's (`LiveView.report()`)."""
+    """summary.json: figures (`Figures`), what ran, how it stopped, the safety stage's counts, loop
+    wall time (s), and where present the hardware's and the live view's counts."""
 
     figures: Figures
     scenario: str

@@ -3,15 +3,9 @@
   report = reproduce_thesis(Path("runs/thesis"))      # -> runs/thesis/report.md
   outcome, data, verdicts = run_claims(EXPERIMENTS[4], out=Path("runs/x"))   # one experiment
 
-Chapter 5 (simulation) runs on the thesis presets; chapter 6 (the bench) on `lab-arm`, the
-twin of the bench (or any parameter set given as `bench`). Every run is an ordinary
-`run_experiment` with its log, summary and plots in its own folder. Each claim is read the way
-it could be wrong: "≈ 1 %" as a band of 0.5–2 % of full scale, "decreases" as a fitted
-negative slope with its p-value, "no oscillations" as overshoot and sign changes after each
-edge, "within ±10 V" and "no abrupt changes" on the controller's raw output θᵀx, before the
-±10 V clamp and the 50 V/s limiter (the written command always meets them). The figures are
-`srarm_twin.core.metrics`'. Errors are e = r − y in volts; full scale 10 V, so 0.1 V = 1 %.
-"""
+Chapter 5 on the thesis presets, chapter 6 on `lab-arm` (or `bench`). Claims as bands, fitted
+trends and counts; "within ±10 V" and "no abrupt changes" on the raw output θᵀx, before the
+clamp and slew limit. e = r − y in V; full scale 10 V, so 0.1 V = 1 %."""
 
 from __future__ import annotations
 
@@ -178,9 +172,8 @@ def steady_state_near_one_percent(s: dict[str, Any], _d: RunData) -> Verdict:
 
 
 def steady_state_decreasing(s: dict[str, Any], _d: RunData) -> Verdict:
-    """The least-squares slope of |steady-state error| against time over every segment is
-    negative with one-sided p < SIGNIFICANCE, and the fitted fall over the run is at least one
-    count of the bench's 12-bit card (a smaller fall could not show in fig. 6.13)."""
+    """Slope of |steady-state error| against time negative with one-sided p < SIGNIFICANCE, and a
+    fitted fall of at least one 12-bit count over the run."""
     t_end, err = _steady(s)
     trend = decreasing_trend(t_end, err)
     if not math.isfinite(trend.p_decreasing):
@@ -250,9 +243,7 @@ def small_steady_state(s: dict[str, Any], _d: RunData) -> Verdict:
 
 
 def within_tenth_of_a_volt(transients: tuple[tuple[float, float], ...]) -> Check:
-    """Outside the thesis's transient intervals (each extended by SETTLE s), max |e| lies in
-    [0.05, 0.1] V: within ±0.1 V, and filling at least half of it ("approximately between
-    −0.1 and +0.1", where the thesis calls a smaller error "close to zero", as for fig. 6.4)."""
+    """Outside the transients (+ SETTLE s), max |e| in [0.05, 0.1] V (fills at least half of ±0.1 V)."""
     def check(s: dict[str, Any], d: RunData) -> Verdict:
         mask = np.ones_like(d.t, dtype=bool)
         for a, b in transients:

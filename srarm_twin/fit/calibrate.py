@@ -6,27 +6,9 @@
   result.intervals["amplifier.gain"]  # 95 % half-width, from the Jacobian at the optimum
   write_calibration(result, Path("cal.toml"))    # cal.toml + cal.report/ (json, md, plots)
 
-How it uses mujoco.sysid. The fitted values are a `sysid.ParameterDict` of `sysid.Parameter`s
-(normalised: z = x / scale, scale = |start|, so every coordinate is of order 1 and the
-finite-difference step is relative), each recording a `sysid.ModelSequences` (the MJCF of the
-start parameters, the recorded command as its control `TimeSeries`, the recorded angle in the
-`angle` sensor's column), and the residual `sysid.build_residual_fn` with
-  build_model      the candidate TwinParams compiled through `srarm_twin.plant.model` (a playback
-                   model: amplifier.delay moved into the drive signal, see `srarm_twin.fit.playback`);
-  custom_rollout   the recorded controller (rerun) or the held recorded command (replay,
-                   windows) around all candidates of one residual call at once, batched on
-                   `mujoco.batch` by `srarm_twin.fit.playback`, replacing `sysid_rollout`, which
-                   would interpolate the controls linearly and cannot close a loop;
-  modify_residual  (twin − real)/(σ·√n) per recording (σ: the recorded angle's spread), so
-                   every recording weighs the same and cost ≈ Σ (1 − fit/100)²;
-and `resample_true=False` (the held commands are never resampled). `sysid.optimize` with
-MuJoCo's own `minimize.least_squares` backend does the local fit, whose finite-difference
-columns arrive as one batched rollout; `sysid.calculate_intervals` turns the Jacobian at the
-optimum into 95 % confidence intervals. What sysid does not offer is added here: a global
-stage (Latin-hypercube samples of the box, all in one batched residual call) and multi-start
-from the best samples, and the identifiability report (singular values of the Jacobian,
-parameters loading on its near-null directions, correlations from the covariance).
-"""
+Parameters are normalised (z = x / |start|); the residual per recording is
+(twin − real)/(σ·√n), σ the recorded angle's spread, so cost ≈ Σ weight·(1 − fit/100)².
+Method (sysid hooks, global stage, identifiability): docs/ARCHITECTURE.md."""
 
 from __future__ import annotations
 
@@ -143,7 +125,7 @@ def parse_fit(spec: str | Sequence[str], start: TwinParams) -> list[FitParameter
     """--fit text "NAME[=lo:hi],..." (or a list of such items) against the start parameters.
 
     Without bounds: [start/10, 10·start] for a positive start (mirrored for a negative one);
-    amplifier.delay from 0 to 50 ms; any other start of 0 needs bounds."""
+    amplifier.delay 0..0.05 s; any other start of 0 needs bounds (ValueError otherwise)."""
     items = [s for part in ([spec] if isinstance(spec, str) else spec) for s in str(part).split(",")]
     items = [s.strip() for s in items if s.strip()]
     if not items:
@@ -181,22 +163,16 @@ def parse_fit(spec: str | Sequence[str], start: TwinParams) -> list[FitParameter
 # --------------------------------------------------------------------------- configuration and result
 @dataclass(frozen=True)
 class CalibrationConfig:
-    """How to fit. mode: rerun | replay | windows (see `srarm_twin.fit.compare`); window, rate,
-    controller, controller_config, velocity_window: as in CompareConfig. global_samples:
-    Latin-hypercube samples of the box evaluated before the local fits (0: none); starts:
-    local fits, from the start and then the best distinct samples, a sample only where its cost
-    is within restart_ratio × the best cost found so far (and no more once two local fits
-    agree: cost within 1 %, values within 5 % of the box); max_iters: iterations per local fit;
-    fd_step: finite-difference step in normalised units (relative to |start|; None: 1e-4,
-    1e-2 in rerun, whose quantised closed loop is not smooth); command_weight: weight of the
-    command residual in rerun (0: the angle alone); ci_threshold: a parameter whose 95 %
-    half-width exceeds this fraction of its value is reported as not identifiable; seed: the
-    global stage's samples; loss: "linear" (least squares) or "soft_l1" (pseudo-Huber: errors
-    beyond loss_scale × the recording's spread count linearly, for data with a few events the
-    twin cannot follow, e.g. windows falling off an unstable equilibrium); initial: replay's
-    and windows' initial states: "angle" (default), "state" or "measured" (see CompareConfig);
-    stall_evaluations, stall_tol: a local fit ends once that many candidates in a row lower the
-    best cost by no more than the fraction stall_tol (0: never; see _StallGuard)."""
+    """How to fit. mode: rerun | replay | windows; window, rate, controller, controller_config,
+    velocity_window, initial: as in CompareConfig. global_samples: Latin-hypercube samples of the
+    box before the local fits (0: none). starts: local fits, from the start and then the best
+    distinct samples within restart_ratio × the best cost (stop once two agree: cost 1 %, values
+    5 % of the box). max_iters: per local fit. fd_step: finite-difference step, normalised units
+    (None: 1e-4, 1e-2 in rerun). command_weight: rerun's command residual weight (0: angle only).
+    ci_threshold: 95 % half-width / value above which a parameter is not identifiable. seed: the
+    global samples. loss: "linear" or "soft_l1" (linear beyond loss_scale × the spread).
+    stall_evaluations, stall_tol: end a local fit after that many evaluations in a row each
+    lowering the best cost by ≤ the fraction stall_tol (0: never)."""
 
     mode: str = "windows"
     window: float = 1.0
@@ -255,9 +231,7 @@ class CalibrationConfig:
 
 @dataclass(frozen=True)
 class RecordingSetup:
-    """How one recording of a calibration is driven (its own mode, controller, window, ...:
-    a CompareConfig) and weighed: its residual is scaled by sqrt(weight), so its share of the
-    cost is weight × (1 − fit/100)²."""
+    """How one recording is driven (a CompareConfig) and weighed: residual × sqrt(weight)."""
 
     compare: CompareConfig
     weight: float = 1.0
@@ -269,9 +243,8 @@ class RecordingSetup:
 
 @dataclass(frozen=True)
 class RecordingFit(JsonRecord):
-    """One recording of a calibration: how it was driven (mode, weight), whether it was only
-    compared (held_out), its angle fit % before and after, and (fitted ones) which parameters it
-    pins: {name: {"share": 0..1, "alone": bool}} (`_pins`)."""
+    """One recording of a calibration: mode, weight, held_out, angle fit % before and after, and
+    (fitted ones) pins: {name: {"share": 0..1, "alone": bool}} (`_pins`)."""
 
     name: str
     mode: str
@@ -284,11 +257,10 @@ class RecordingFit(JsonRecord):
 
 @dataclass
 class CalibrationResult:
-    """What a calibration found. values/intervals: per name, the value and its 95 % half-width
-    (inf where the data do not determine it); identifiable: per name; not_separable: groups of
-    names that move together along a near-null direction of the Jacobian; correlations:
-    (a, b, ρ) with |ρ| > 0.95; recordings: per recording fit % before and after; cost: the
-    least-squares cost (½‖r‖²) at the start and at the optimum."""
+    """What a calibration found. values/intervals: per name, value and 95 % half-width (inf where
+    undetermined); identifiable: per name; not_separable: groups along a near-null Jacobian
+    direction; correlations: (a, b, ρ) with |ρ| > 0.95; recordings: per recording fit % before and
+    after; cost: ½‖r‖² at the start and at the optimum."""
 
     params: TwinParams
     start: TwinParams
@@ -498,11 +470,8 @@ class _Stalled(Exception):
 
 
 class _StallGuard:
-    """A sysid residual function wrapped to end a local fit once its cost stalls: after
-    `patience` single-point evaluations in a row that do not lower the best cost by more than
-    the fraction `tol`, it raises _Stalled (least_squares near a noise floor otherwise spends
-    up to ~140 evaluations raising its regulariser before it gives up). best_z, best_cost:
-    the best single point evaluated; evaluations: how many single points."""
+    """A sysid residual function that raises _Stalled after `patience` single-point evaluations in
+    a row lowering the best cost by ≤ the fraction `tol`. best_z, best_cost, evaluations: so far."""
 
     def __init__(self, residual_fn: Callable[..., Any], patience: int, tol: float) -> None:
         self.residual_fn, self.patience, self.tol = residual_fn, patience, tol
@@ -563,18 +532,11 @@ def _identifiability(J: np.ndarray, names: list[str], values: np.ndarray, scale:
                      threshold: float, sysid: Any) -> tuple[dict, dict, list, list, list]:
     """Intervals (field units), identifiable flags, not-separable groups, correlations, singular values.
 
-    J is the residual's Jacobian in the normalised coordinates z = x / scale. Identifiability
-    is judged on relative sensitivities, J·diag(z): their SVD's directions below NULL_RATIO of
-    the largest singular value are unobservable, and every parameter loading on one (|v| > 0.3
-    of the direction's largest entry) is not separable from the others there (interval ∞).
-    The other intervals are sysid.calculate_intervals' (t-quantile × the residual's variance ×
-    the pseudo-inverse of JᵀJ), computed on the observable subspace; sysid's own routine only
-    treats eigenvalues below 1e-15 of the largest as zero, which a finite-difference Jacobian
-    of a genuinely unobservable direction never reaches. Those assume white residuals; a
-    closed-loop or quantised recording's are correlated over many samples, so each interval
-    is also computed with the Newey–West (Bartlett-kernel HAC) covariance of the residual's
-    autocorrelation (`_hac_covariance`), and the wider of the two is reported; identifiability
-    is judged on the white-residual interval (what the sensitivities pin), as before."""
+    J (m, p): the residual's Jacobian in z = x / scale. Directions of the SVD of J·diag(z) below
+    NULL_RATIO of the largest are unobservable; parameters loading on one (|v| > 0.3 of its largest
+    entry) get interval ∞. Other intervals: the wider of sysid.calculate_intervals' (white
+    residuals, on the observable subspace) and the Newey–West one (`_hac_covariance`);
+    identifiable is judged on the white-residual interval."""
     import scipy.special
 
     z = values / scale
@@ -620,10 +582,8 @@ def _identifiability(J: np.ndarray, names: list[str], values: np.ndarray, scale:
 def _hac_covariance(J: np.ndarray, residual: np.ndarray, *, floor: float = 0.05) -> np.ndarray:
     """Newey–West estimate of cov(Jᵀr), (p, p), for residuals r (m,) correlated in time, J (m, p).
 
-    Bartlett weights 1 − l/(L+1) over lags l ≤ L, with the bandwidth L four times the first lag at
-    which the residual's autocorrelation falls below `floor` (at most m/4): white residuals
-    give L = 4 and about the ordinary Σ r² JᵀJ, correlated ones widen the intervals by the
-    long-run variance they carry."""
+    Bartlett weights over lags ≤ L, L = 4 × the first lag where the autocorrelation falls below
+    `floor` (at most m/4); white residuals give about Σ r² JᵀJ."""
     m = residual.size
     if m < 4:
         return (J * residual[:, None] ** 2).T @ J
@@ -643,10 +603,8 @@ def _hac_covariance(J: np.ndarray, residual: np.ndarray, *, floor: float = 0.05)
 
 def _pins(J: np.ndarray, residual: np.ndarray, rows: Sequence[int], recordings: Sequence[str], names: list[str],
           values: np.ndarray, scale: np.ndarray, threshold: float, sysid: Any) -> dict[str, dict[str, dict]]:
-    """Which recordings pin which parameter: per recording and parameter, `share` (its part of
-    the parameter's squared relative sensitivity Σ (∂r/∂ln x)², over all recordings: 0..1) and
-    `alone` (whether that recording's own Jacobian rows identify the parameter, as
-    `_identifiability` judges the whole)."""
+    """Per recording and parameter: `share` of the parameter's squared relative sensitivity
+    Σ (∂r/∂ln x)² (0..1) and `alone` (its own Jacobian rows identify the parameter)."""
     z = values / scale
     rel = np.where(z != 0, np.abs(z), 1.0)
     sens = (J * rel[None, :]) ** 2
@@ -666,11 +624,10 @@ def calibrate(recordings: Sequence[RecordingLike], start: TwinParams, fit: Seque
               setups: Sequence[RecordingSetup] | None = None,
               held_out: Sequence[tuple[RecordingLike, RecordingSetup]] = (),
               progress: Callable[[str], None] | None = None) -> CalibrationResult:
-    """Fit `fit` to the recordings from `start`; see the module docstring for the method.
+    """Fit `fit` to the recordings from `start`; returns a CalibrationResult.
 
-    setups: one per recording, its own mode, controller, ... and weight (default: every
-    recording driven as config says, weight 1). held_out: (recording, setup) pairs never
-    fitted, only reported (fit before and after, marked held out)."""
+    setups: per recording, its mode, controller, ... and weight (default: config, weight 1).
+    held_out: (recording, setup) pairs only reported, never fitted."""
     started = time.perf_counter()
     say = progress or (lambda _msg: None)
     if not recordings:

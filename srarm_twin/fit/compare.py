@@ -5,23 +5,10 @@
   result.metrics["angle"].fit, result.metrics["command"].lag
   write_comparison(result, Path("runs/cmp"))          # compare.json, compare.png
 
-Modes (see `srarm_twin.fit.playback` for the timing rules):
-  rerun    closed loop: the recorded reference drives a controller (the recording's own, from
-           its metadata, or one named, e.g. "srarm_twin.rigs.gkeiel:GkeielPID") around the twin
-           at the recording's rate (or `rate`); the angle and the command are compared. The
-           primary comparison: a feedback-stabilised run cannot be replayed open loop.
-  replay   open loop: the recorded command, held at the recording's own instants, drives the
-           twin from the recorded initial state, physics at its own step.
-  windows  short replays (`window` s each) restarted from the measured state (angle, and the
-           recorded velocity or a smoothed derivative of the angle): the robust open-loop
-           prediction figure where long free runs drift or diverge.
-
-Metrics per signal (`srarm_twin.core.metrics`): NRMSE fit %, RMSE, max error, lag (twin behind
-real, s); for each reference step, rise time, overshoot, settling time and steady-state error
-of real and twin side by side. A recorded angle is the sensor's reading in rad (volts /
-volts_per_rad, sensor.offset included); the twin's angle is compared as its own sensor reads
-it (offset, noise, ADC), like for like; calibration fits the noise-free sensor view.
-"""
+Modes: rerun (closed loop, the recorded reference into a controller around the twin; the
+primary one), replay (the recorded command, held, open loop), windows (short replays from the
+measured state). Angles in rad, sensor frame: the recording's offset is kept and the twin's
+angle is what its own sensor reads (offset, noise, ADC); calibration fits the noise-free view."""
 
 from __future__ import annotations
 
@@ -70,20 +57,14 @@ class RecordingLike(Protocol):
 @dataclass(frozen=True)
 class CompareConfig:
     """How to drive the twin. mode: rerun | replay | windows. controller: a registered name or
-    "module:Class" for rerun (None: the recording's metadata, then the rig laws of
-    `srarm_twin.rigs`). controller_config: TOML file/text or mapping of its fields.
-    window: windows' length, s. rate: rerun's control rate, Hz (None: the recording's).
-    delay: input delay, s, replacing amplifier.delay (None: the parameters'). velocity_window:
-    the smoothing span of the velocity estimate for windows' initial states, s. initial: how
-    replay and windows start: "angle" (default: the measured state with its angle corrected
-    by the offset that best explains the segment, to first order — as system identification
-    tools estimate initial conditions; see `playback.replay`), "state" (angle and velocity
-    corrected) or "measured" (as recorded). after: an instant, s of the recording's time, from
-    which the figures are also reported (the twin still runs from the start: "after" in
-    compare.json). command_cutoff: the low-pass, Hz, of the "command_lowpass" fit (a PWM
-    duty or a noisy feedback command compared at the bandwidth the arm follows). restart:
-    rerun only, s: also closed-loop windows of this length, each restarted from the measured
-    (smoothed) state and from the state fitted to the window (`restarted_rerun`)."""
+    "module:Class" for rerun (None: the recording's metadata, then `srarm_twin.rigs`).
+    controller_config: TOML file/text or mapping. window: windows' length, s. rate: rerun's
+    control rate, Hz (None: the recording's). delay: input delay, s (None: amplifier.delay).
+    velocity_window: smoothing span of windows' initial velocity, s. initial: replay/windows
+    start "angle" (measured, angle offset fitted to first order), "state" (angle and velocity
+    fitted) or "measured". after: s, also report the figures from this instant. command_cutoff:
+    Hz, low-pass of the "command_lowpass" fit. restart: s, rerun only: also closed-loop windows
+    of this length (`restarted_rerun`)."""
 
     mode: Mode = "rerun"
     controller: str | None = None
@@ -320,9 +301,8 @@ def _initial_velocity(rec: RecordingLike, window: float) -> np.ndarray:
 
 
 def initial_states(rec: RecordingLike, segments: list[tuple[int, int]], window: float) -> tuple[np.ndarray, np.ndarray]:
-    """Measured (angle rad, velocity rad/s) at each segment's start: the recorded angle and
-    velocity where the recording has a velocity; otherwise both from a Savitzky–Golay fit over
-    `window` s (the smoothed angle as well, which takes out most of a coarse sensor's rounding)."""
+    """Measured (angle rad, velocity rad/s) at each segment's start: recorded velocity where there is
+    one, else both from a Savitzky–Golay fit over `window` s."""
     starts = [a for a, _ in segments]
     q, qd = measured_state(rec, window)
     return q[starts], qd[starts]
@@ -340,12 +320,10 @@ def predict(rec: RecordingLike, params: TwinParams, config: CompareConfig, *,
             variants: list[TwinParams] | None = None, models: list[Any] | None = None) -> dict[str, Any]:
     """The twin's predictions at the recording's instants for one or more variants.
 
-    variants: parameter sets (default [params]); models: their compiled playback models
-    (`model_params(p, timestep=model_timestep(rec, p, config))`), or None to compile here.
-    Returns {"angle": (B, n) the twin's true angle in the sensor's frame (no noise, no ADC: what
-    calibration fits), "measured": (B, n) what the twin's sensor read in a rerun (else None),
-    "command": (B, n) or None, "windows": segments or None, "controller": (name, config) or
-    None, "period": rerun period or None}."""
+    variants: parameter sets (default [params]); models: their compiled playback models, or None.
+    Returns {"angle": (B, n) true angle, sensor frame, no noise/ADC; "measured": (B, n) the twin's
+    sensor reading in rerun, else None; "command": (B, n) or None; "windows"; "controller": (name,
+    config) or None; "period": rerun period, s, or None}."""
     check_recording(rec)
     vs = [_with_delay(p, config.delay) for p in (variants or [params])]
     if models is not None:
@@ -394,24 +372,12 @@ def _rerun_setup(rec: RecordingLike, config: CompareConfig) -> tuple[float, str,
 
 
 def restarted_rerun(rec: RecordingLike, params: TwinParams, config: CompareConfig) -> Restarted:
-    """Closed-loop windows of config.restart s, each a rerun of the recorded reference from a
-    start state, all windows in one batch. The controller enters each window in the state the
-    recording's own history puts it in: it is stepped (output discarded) on the recorded
-    reference and measured angle of every tick before the window — a firmware's integrator
-    and filters are functions of what it read — after zero-error ticks (reference =
-    measurement = the first measured angle) that align the windows' histories in the batch.
-    Two start states of the arm:
+    """Closed-loop windows of config.restart s, each a rerun of the recorded reference, in one batch.
 
-      measured_start  the recording's angle and velocity at the window's first tick, smoothed
-                      (`measured_state`: Savitzky–Golay over velocity_window, or the recorded
-                      velocity);
-      fitted_start    that state with its angle corrected, to first order, by the offset that
-                      best explains the window (one more rerun gives the sensitivity), then
-                      rerun from the corrected state.
-
-    Returns a `Restarted` (compare.json's {"window": s, "measured_start"/"fitted_start":
-    {"fit_median": %, "windows": [{t0, t1, fit, q0, qd0}]}}); fit: the angle's NRMSE fit % over
-    the window (nan where the real angle does not move)."""
+    The controller is first stepped (output discarded) on the recorded ticks before its window.
+    Starts: measured_start (smoothed recorded state) and fitted_start (angle offset fitted to first
+    order). Returns a `Restarted` (compare.json's {"window": s, "measured_start"/"fitted_start":
+    {"fit_median": %, "windows": [{t0, t1, fit, q0, qd0}]}}); fit nan where the angle does not move."""
     from srarm_twin.experiments.loop import tick_inputs
     from srarm_twin.core.metrics import nrmse_fit
 
@@ -489,9 +455,7 @@ def restarted_rerun(rec: RecordingLike, params: TwinParams, config: CompareConfi
 
 
 def sensor_reading(params: TwinParams, angle: np.ndarray) -> np.ndarray:
-    """The angle (n,) rad, sensor frame, as the twin's sensor reports it: noise from the
-    sensor's seeded generator (one draw per sample), ADC, in rad (volts / volts_per_rad, the
-    offset kept as in the recording)."""
+    """The angle (n,) rad as the twin's sensor reports it: seeded noise, ADC, offset kept."""
     from srarm_twin.plant.chain import SignalChain
 
     s = params.sensor
@@ -606,9 +570,8 @@ def plot_comparison(result: Comparison, path: Path) -> Path:
 
 
 def write_comparison(result: Comparison, out: Path, *, plots: bool = True) -> list[Path]:
-    """compare.json (every figure), compare.npz (the arrays: time (n,) s, reference (n,) rad
-    where recorded, real_NAME and twin_NAME (n,) per signal compared) and compare.png
-    (overlay, residual) under out."""
+    """compare.json, compare.npz (time (n,) s, reference (n,) rad where recorded, real_NAME and
+    twin_NAME (n,)) and compare.png under out."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     paths = [out / "compare.json", out / "compare.npz"]
@@ -624,9 +587,8 @@ def write_comparison(result: Comparison, out: Path, *, plots: bool = True) -> li
 
 
 def twin_run_log(result: Comparison, path: Path) -> Path:
-    """The twin's side of a comparison as a run log of this project (MCAP: reference,
-    measurement and command volts, the twin's angle as /srarm/twin q), on a uniform grid at
-    the recording's median period, so the renderer and Foxglove can replay it."""
+    """The twin's side of a comparison as a run log (MCAP, /srarm/twin q) on a uniform grid at the
+    recording's median period, for the renderer and Foxglove."""
     from srarm_twin.logs.runlog import RunLogger
 
     t = result.time
@@ -651,9 +613,8 @@ def twin_run_log(result: Comparison, path: Path) -> Path:
 
 
 def render_comparison_video(result: Comparison, out: Path, **options: Any) -> Path:
-    """The ghost-arm video: the twin's arm (its side of the comparison written as a run log,
-    `twin_run_log`) with the real recording as the green "compare" ghost, through the Render
-    engineer's `srarm_twin.render.run.render_run` (an error where the renderer is absent)."""
+    """The ghost-arm video: the twin's arm with the recording as the green "compare" ghost
+    (`render_run`; raises where the renderer is absent)."""
     import importlib
     import importlib.util
 

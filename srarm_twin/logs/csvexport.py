@@ -2,11 +2,8 @@
 
   paths = export_csv("runs/sq/run.mcap", "runs/sq/csv")      # srarm_reference.csv, ...
 
-Each file has a header row: "time" (log time, s) and one column per field; list fields
-become one column per element ("weights[0]", "weights[1]", ...), nested fields keep their
-dotted names ("rotation.y"), text and irregular values are written as JSON. Numbers are
-written as the shortest text that reads back as the same float64.
-"""
+Header: "time" (log time, s) and one column per field; lists become "weights[0]", ...,
+nested fields keep dotted names, text and irregular values are JSON; floats round-trip."""
 
 from __future__ import annotations
 
@@ -46,10 +43,8 @@ def _columns(run: Run, topic: str) -> tuple[list[str], list[np.ndarray]]:
 
 
 def export_csv(run: Run | str | Path, out_dir: str | Path, topics: Iterable[str] | None = None) -> list[Path]:
-    """Write one CSV per topic (all, or `topics`) into out_dir; returns the paths written.
-
-    A log (a path) is read and written a chunk at a time, so memory does not grow with its
-    length; its lost chunks and truncation are warned of (reader.read_parts)."""
+    """Write one CSV per topic (all, or `topics`) into out_dir, a chunk at a time; returns the paths.
+    Lost chunks and truncation are warned of (reader.read_parts)."""
     out = Path(out_dir)
     if isinstance(run, Run):
         chosen = list(run.topics) if topics is None else list(topics)

@@ -4,18 +4,11 @@
   scene = arm_scene(t_ns, geom, truth=True)                   # a foxglove.SceneUpdate (dict)
   tf = frame_transform(t_ns, "world", "link", geom.hinge, quaternion_about_y(q))
 
-Frames: "world" (z up, the MJCF world), "link" (the link, rotated about the hinge axis +y
-by the measured angle, origin on the hinge at the base body's position), and for twin runs
-"link_true" (the same at the simulated angle). q = 0 hangs straight down (-z); positive q
-turns about +y (right-hand rule), as in models/srarm.xml. The link is drawn in its own
-frame, so each FrameTransform moves it; entities have lifetime 0 and frame_locked true,
-so they persist and follow their frame.
-
-The JSON schemas are written here from Foxglove's published definitions (foxglove-sdk,
-schemas/jsonschema/FrameTransform.json and SceneUpdate.json): the same names, field names,
-types and required lists. SceneUpdate's primitives other than cubes, cylinders and spheres
-are declared as arrays of objects (we always send them empty). Timestamps are {"sec", "nsec"}.
-"""
+Frames: "world" (z up, the MJCF world), "link" (rotated about the hinge axis +y by the
+measured angle, origin on the hinge), "link_true" (twin runs: the simulated angle). q = 0
+hangs down (-z); positive q turns about +y, as in models/srarm.xml. Entities have lifetime 0
+and frame_locked true. Schemas follow foxglove-sdk's FrameTransform.json and SceneUpdate.json
+(unused primitive arrays sent empty); timestamps are {"sec", "nsec"}."""
 
 from __future__ import annotations
 

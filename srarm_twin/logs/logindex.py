@@ -5,20 +5,11 @@
       records = log.chunk_records(chunk)   # decompressed and CRC-checked, or ChunkLost
       found = log.messages(chunk, records, {channel_id, ...})   # {channel: (log times ns, payloads)}
 
-A finished file is read through its summary (`mcap.reader.SeekingReader`): the chunk
-indexes say where each chunk and its message indexes are, so each chunk is read on its own
-and a damaged one costs only itself. A file without a usable summary (its writer was
-killed) is walked from the start with `mcap.stream_reader.StreamReader`, which yields the
-chunks undecoded; the walk stops at the first record that does not fit in the file, and
-what it found before is kept (`truncated`, `discarded_bytes`). Decompression and the CRC
-check are the library's (`get_chunk_data_stream`); a chunk whose data do not decompress,
-whose CRC does not match or that is not where its index says becomes a `LostChunk`.
-
-Inside a good chunk, the messages of the channels asked for are located through the chunk's
-message indexes (the library's MessageIndex records, read here as numpy arrays: a log holds
-a few thousand index entries per second); a chunk without usable indexes is split into its
-records by the library (`breakup_chunk`).
-"""
+A finished file is read through its summary (`SeekingReader`), one chunk at a time; one
+without a usable summary is walked with `StreamReader` up to the first record that does not
+fit (`truncated`, `discarded_bytes`). A chunk that does not decompress, fails its CRC or is
+not where its index says becomes a `LostChunk`. Messages are located by the chunk's message
+indexes (read as numpy arrays), else by `breakup_chunk`."""
 
 from __future__ import annotations
 

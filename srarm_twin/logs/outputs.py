@@ -4,14 +4,10 @@
   out = claim.path                                      # args.out, or OUT-2, OUT-3, ... (claim.note says why)
   claim_file(args.output, force=args.force)
 
-An output folder that exists and is not empty, or an output file that exists, is refused
-unless `force`. With force the command writes its files over the old ones and deletes
-nothing else, except where the folder (or file) holds a hardware log: an .mcap (in the folder
-or one level down) recorded through a DAQ other than the twin, or one whose metadata cannot
-be read. That is never overwritten, even with force: the output goes to the first free
-sibling OUT-2, OUT-3, ... and `Claim.note` says so. Nothing is created here: a command that
-refuses afterwards (the interlock, a bad input) leaves no folder behind.
-"""
+A non-empty folder or an existing file is refused unless `force` (then files are written over,
+nothing deleted). A hardware log (an .mcap in the folder or one level down recorded through a
+DAQ other than the twin, or with unreadable metadata) is never overwritten: the output goes to
+the first free OUT-2, OUT-3, ... Nothing is created here."""
 
 from __future__ import annotations
 

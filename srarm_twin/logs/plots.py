@@ -4,12 +4,9 @@
   for part in read_parts("runs/sq/run.mcap", SERIES_TOPICS, if_present=True): series.add(part)
   paths = write_plots(series.result(), out_dir, title="square on thesis-square")
 
-Each figure is also drawn into one stacked `overview.png`. Volts on every axis (the
-thesis's convention; 10 V = π rad), time in seconds. A log is read a chunk at a time; a run
-longer than MAX_POINTS ticks is drawn as bins of whole ticks, a band from each bin's minimum
-to its maximum (so a one-tick spike still shows), keeping memory bounded by a chunk and the
-bins (a band is also far cheaper for the renderer than a zigzag line through the same points).
-"""
+Plus one stacked `overview.png`. Volts on every axis (10 V = π rad), time in s. A run longer
+than MAX_POINTS ticks is drawn as bins of whole ticks, each a min..max band (a one-tick
+spike still shows); memory is bounded by a chunk and the bins."""
 
 from __future__ import annotations
 

@@ -10,17 +10,10 @@
   for part in read_parts("run.mcap", ["/srarm/measurement"]):   # one Run per chunk: memory
       part["/srarm/measurement"]["volts"]                         # bounded by a chunk, not the run
 
-The same reader loads twin runs and hardware runs (hardware runs have no /srarm/twin), and
-any MCAP file with JSON messages. The file is indexed with the `mcap` library
-(srarm_twin.logs.logindex): through its summary, or — for a file whose writer was killed (no
-summary, no footer, maybe half a chunk at the end) — by walking it from the start, which
-still yields every complete chunk; `Run.recovery` then says where the data stop and how
-much is missing, and a `TruncatedLogWarning` is issued. A chunk that is damaged (bytes
-that do not decompress, a CRC that does not match) costs that chunk only: every other chunk
-is read, `Run.lost` names it (number, time range, messages) and a `LostChunkWarning` is
-issued. Only the topics asked for are decoded. A file that is not MCAP, or undecodable JSON
-in a chunk that reads, raises one `LogError`.
-"""
+Twin and hardware runs alike (hardware runs have no /srarm/twin), any MCAP of JSON messages.
+A truncated file yields every complete chunk (`Run.recovery`, TruncatedLogWarning); a damaged
+chunk costs only itself (`Run.lost`, LostChunkWarning). Not MCAP, or undecodable JSON in a
+chunk that reads: LogError."""
 
 from __future__ import annotations
 

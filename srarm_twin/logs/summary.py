@@ -7,14 +7,9 @@
   for t, r, y, u, w in chunks: acc.add(t, r, y, u, w)
   s = acc.result()                                        # or acc.figures(): typed, `Figures`
 
-Errors are e = r − y in volts (10 V = π rad); full scale is 10 V. Times are the log's
-(seconds, one per sample): a hardware log has no samples at the ticks its clock skipped, so
-rates come from the actual time differences, never from index × period. The accumulator
-holds a few numbers per figure and the samples of the steady-state window in progress, so a
-run's summary needs memory bounded by a chunk, not by the run; whole arrays given at once
-(`summarize`) give exactly numpy's figures, chunks give the same up to the rounding of the
-sums of squares (which add chunk sums, compensated).
-"""
+Errors e = r − y in V (10 V = π rad, full scale 10 V). Times are the log's, s: rates come from
+time differences (a hardware log skips missed ticks). The accumulator's memory is bounded by a
+chunk; it equals `summarize` up to the rounding of (compensated) sums of squares."""
 
 from __future__ import annotations
 

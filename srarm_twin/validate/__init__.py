@@ -3,11 +3,6 @@
   result = validate(ValidationConfig(controller="afir", params="lab-arm", variants=256))
   write_outputs(result, Path("runs/val"))      # validation.json, validation.md, PNG plots
   result.passed, result.failed
-
-The scenario suite on the nominal twin and a Monte-Carlo robustness sweep (one BatchTwin per
-chunk through the one loop, on a process pool or a Dask cluster); every check pass/fail with
-its worst variant; stability margins from MuJoCo's linearisation. `srarm_twin.validate.interlock`
-reads the file before a hardware run.
 """
 
 from srarm_twin.validate.core import SUITE, ValidationConfig, ValidationResult, validate

@@ -3,11 +3,7 @@
   figures = measure(batch_run, scenario, thresholds, limits)     # {name: Figure of (B,) values}
   checks = judge(figures, variants, scope="sweep/square")        # [Check, ...], worst variant named
 
-Every figure is computed for every variant from the recorded arrays, vectorised over the
-batch (the definitions of steady state, settling, the last 40 %, slew and oscillation cycles
-are `srarm_twin.core.metrics`'); a check passes when every variant's value meets its threshold. Errors are
-e = r − y in volts (10 V = π rad); angles in rad.
-"""
+A check passes when every variant meets its threshold. e = r − y in V (10 V = π rad); angles rad."""
 
 from __future__ import annotations
 
@@ -66,10 +62,8 @@ class Limits:
 class Figure:
     """One check's per-variant values (B,), its threshold and how they compare.
 
-    relation: "<=" or "<" (values must stay at or below) or ">=" (at or above). where: (B,)
-    strings locating each variant's worst instant (optional). applicable: False when the
-    check does not apply to the run (then `note` says why).
-    """
+    relation: "<=", "<" or ">=". where: (B,) strings, each variant's worst instant (optional).
+    applicable: False when the check does not apply (`note` says why)."""
 
     values: np.ndarray
     threshold: float

@@ -4,9 +4,6 @@ Monte-Carlo robustness sweep, every check pass/fail with its worst case.
   result = validate(ValidationConfig(controller="afir", params="lab-arm", variants=256))
   result.passed, result.failed           # ["sweep/square/steady_state", ...]
   write_outputs(result, Path("runs/val"))  # validation.json, validation.md, plots
-
-The sweep's variants run together (one BatchTwin per chunk, the controller's batched
-step, the one loop) on a process pool by default, or on a Dask cluster.
 """
 
 from __future__ import annotations
@@ -50,17 +47,13 @@ MAX_VARIANTS = 4096
 class ValidationConfig:
     """What to validate and how hard.
 
-    controller: "afir" | "pid" | "none" | "module:Class". controller_config: its config as a
-    TOML file path, TOML text or mapping (None: defaults). params: preset name or TOML file
-    (the nominal twin, and what the hardware will run against). suite: named scenarios run on
-    the nominal twin; user_scenarios: a TOML file adding scenarios ([[scenario]] tables, or one
-    scenario at top level). duration: overrides every suite scenario's duration, s.
-    variants: size of the robustness set; seed: its draw. spreads: a TOML file or mapping
-    overriding the default spreads. thresholds: a TOML file, mapping or Thresholds.
-    sweep_scenario, sweep_duration: what the variants run. rate: control rate, Hz.
-    workers: local processes (1: inline); chunks: tasks the sweep is split into (None: one per
-    worker, at least ~32 variants each; on Dask, 64 variants a task). dask: a Dask scheduler address (then the sweep runs there).
-    """
+    controller: "afir" | "pid" | "none" | "module:Class". controller_config: TOML path, text or
+    mapping (None: defaults). params: preset or TOML file (the nominal twin). suite: named
+    scenarios on the nominal twin; user_scenarios: a TOML file of more. duration: overrides the
+    suite's durations, s. variants, seed: the robustness set. spreads: TOML file or mapping.
+    thresholds: TOML file, mapping or Thresholds. sweep_scenario, sweep_duration: what the
+    variants run. rate: Hz. workers: local processes (1: inline). chunks: sweep tasks (None: one
+    per worker, ≥ ~32 variants each; Dask: 64 a task). dask: a scheduler address."""
 
     controller: str = "afir"
     controller_config: str | Mapping[str, Any] | None = None
@@ -211,11 +204,9 @@ def validate(config: ValidationConfig, *, executor: Any = None,
              progress: Callable[[int, int, str], None] | None = None) -> ValidationResult:
     """Run the suite and the sweep and judge every check.
 
-    executor: any concurrent.futures-style executor; None makes one from config (a local
-    process pool of config.workers, or the Dask cluster at config.dask). The local pool
-    spawns its workers, so a script calling this needs the `if __name__ == "__main__":` guard.
-    progress(done, total, label): called as each task finishes.
-    """
+    executor: a concurrent.futures-style executor (None: a spawned process pool of config.workers,
+    or Dask at config.dask; a calling script needs the `if __name__ == "__main__":` guard).
+    progress(done, total, label): as each task finishes."""
     started = time.perf_counter()
     nominal_tasks, sweep_tasks, inputs = plan(config)
     tasks = [*sweep_tasks, *nominal_tasks]  # the long ones first

@@ -4,26 +4,10 @@
                               controller_config_toml=controller.config_toml(),
                               params_toml=params.to_toml())       # raises InterlockError otherwise
 
-`srarm-twin validate` writes validation.json with the controller's name, the control rate,
-and the sha256 of the controller's full config (`config_hash`) and of the parameter set
-(`params_hash`); `srarm-twin hw run` calls `require_validation` with the controller name,
-rate, config and parameters it is about to run and refuses to start unless the file exists,
-is of this schema, passed, names the same controller (the registry name or "module:Class"
-as run: another class with the same config fields is another controller) at the same rate,
-and both hashes match (its --override-interlock flag is the loud way round).
-
-Hashes are of the TOML's content, not its spelling: the text is parsed and re-serialised
-canonically (sorted keys, JSON) before hashing, so comments, key order and whitespace do not
-matter but every value does. `require_validation` also completes a partial file first (a
-controller config or parameter file that leaves fields at their defaults hashes as the full
-config it builds), using the controller named in the record.
-
-The parameter hash identifies the twin the controller was validated on, so it covers every
-physical field (noise level, integrator and time step included: they shape what the
-validation computed) and leaves out what does not change that twin: the noise generator's
-seed (`sensor.seed`, which `--seed` sets) and the documentation fields (`name`,
-`description`, `sources`); see `PARAMS_HASH_IGNORES`.
-"""
+The record must have passed and match the controller name ("module:Class" as run), rate,
+`config_hash` and `params_hash`. Hashes are of the TOML's content (parsed, canonical JSON),
+after completing partial files with their defaults; the parameter hash leaves out
+`PARAMS_HASH_IGNORES` (sensor.seed, name, description, sources)."""
 
 from __future__ import annotations
 
@@ -66,9 +50,8 @@ def config_hash(toml_text: str) -> str:
 
 
 def params_hash(params_toml: str) -> str:
-    """sha256 (hex) of a parameter set as the interlock compares it: the full set (a partial
-    file is completed with the defaults first), less `PARAMS_HASH_IGNORES`, hashed like
-    `config_hash`. Raises ValueError when the text is not TOML."""
+    """sha256 (hex) of a parameter set completed with its defaults, less `PARAMS_HASH_IGNORES`,
+    hashed like `config_hash`. Raises ValueError when the text is not TOML."""
     try:
         text = full_params_toml(params_toml)
     except (ValueError, TypeError, LookupError):
@@ -103,9 +86,8 @@ def _plain(value: Any) -> Any:
 
 
 def code_hash(controller_name: str = "afir") -> str:
-    """sha256 (hex) of the code a validation ran: every .py, .xml and .toml file of PACKAGES
-    (by relative path and content), and, for a "module:Class" controller, that module's source.
-    A validation binds to it, so changed code (the project's or the controller's) validates again."""
+    """sha256 (hex) of the code a validation ran: every .py, .xml and .toml of PACKAGES (path and
+    content), plus a "module:Class" controller's module source."""
     import importlib.util
 
     digest = hashlib.sha256()
@@ -167,15 +149,10 @@ def require_validation(validation_path: str | Path, *, controller_name: str, rat
                        scenario: dict[str, Any] | None = None, duration: float | None = None) -> dict:
     """The validation record at validation_path, if it passed and matches; InterlockError otherwise.
 
-    controller_name: the controller as the hardware run makes it ("afir", "pid", "none" or
-    "module:Class", as given to `make_controller`). rate_hz: its control rate, Hz.
-    controller_config_toml: the config it will use (ideally Controller.config_toml()).
-    params_toml: the parameter set it runs against (TwinParams.to_toml()).
-    scenario: the scenario it runs (`Scenario.to_mapping()`), duration its length, s: the
-    validation must have run that scenario on the nominal twin for at least that long.
-    Besides matching, the record must be intact (its digest), written by this code
-    (`code_hash`), have at least one check and MIN_VARIANTS variants in its sweep.
-    """
+    controller_name: as given to `make_controller`. rate_hz: Hz. controller_config_toml,
+    params_toml: what the run uses. scenario (`Scenario.to_mapping()`) and duration (s): the
+    validation must have run it on the nominal twin at least that long. The record must also be
+    intact (digest), from this code (`code_hash`), with ≥ 1 check and MIN_VARIANTS variants."""
     path = Path(validation_path)
     if not path.is_file():
         raise InterlockError(

@@ -4,20 +4,11 @@
   ctl = controller_polynomials("afir", config, weights=theta, dt=1e-3)
   m = loop_margins(plant, ctl)          # m.gain_margin (dB), m.phase_margin (deg), m.stable
 
-The plant is MuJoCo's own Jacobian (`srarm_twin.plant.model.linearize`, mjd_transitionFD) of the arm
-at rest at the operating angle, held there by the command that balances gravity. Its
-continuous (A, B) are discretised at the control period with a zero-order hold (scipy), the
-input scaled by the amplifier (DAQ volts in) and the output by the potentiometer (volts
-out): P(z) = C (zI − A_d)⁻¹ B_d, one tick of delay inherent (y(k) is sampled before u(k) acts).
-The loop delay and any amplifier delay add z^−d. Coulomb friction and gear backlash are
-left out of the linearisation (they are not differentiable; friction is a bounded
-disturbance, the play a dead zone); converters are taken as ideal.
-
-The converged AFIR weights make C(z) = Σ θ_i z^−i (u = θᵀx, x the error history, adaptation
-frozen); a PID makes C(z) = kp + ki·dt/(1 − z⁻¹) + kd/(tf + dt)·(1 − z⁻¹)/(1 − tf/(tf + dt)·z⁻¹).
-L(z) = C(z) P(z) z^−d on the unit circle gives the gain and phase margins; the closed loop's
-poles (roots of 1 + L = 0) say whether it is stable at all.
-"""
+P(z): MuJoCo's Jacobian (`plant.model.linearize`) at rest at the operating angle, held by the
+gravity-balancing command, zero-order-hold discretised; DAQ volts in, sensor volts out, one
+tick inherent, loop and amplifier delay as z^−d. Coulomb friction, backlash and converters
+are left out. C(z): the frozen AFIR weights Σ θ_i z^−i, or the discrete PID. Margins from
+L = C·P·z^−d on the unit circle; stability from the poles of 1 + L = 0."""
 
 from __future__ import annotations
 

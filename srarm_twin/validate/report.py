@@ -1,11 +1,6 @@
 """A validation's outputs: validation.json (the interlock reads it), validation.md and PNG plots.
 
   paths = write_outputs(result, Path("runs/val"))    # ValidationOutputs: .json, .report, .plots
-
-Plots: the error and command envelopes over every variant of the sweep (min–max and
-5–95 % bands, the worst variant drawn over them), the worst variant's full run, the nominal
-scenario runs, and the margins (Bode of L = C·P for the nominal and every variant, and the
-variants' gain against phase margin).
 """
 
 from __future__ import annotations

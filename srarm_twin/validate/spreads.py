@@ -53,12 +53,11 @@ class SpreadError(ValueError):
 
 @dataclass(frozen=True)
 class Spread:
-    """How one parameter varies across the variants; see the module docstring for the kinds.
+    """How one parameter varies across the variants (kinds: the module docstring).
 
-    name: dotted field ("link.mass") or "loop.delay". width: relative (fraction) or absolute
-    (the field's unit) half-width of a uniform draw, or σ of a normal one. low, high: bounds
-    of a range. values: the choices. dist: "uniform" or "normal" (relative/absolute only).
-    """
+    name: dotted field or "loop.delay". width: relative (fraction) or absolute (field unit)
+    half-width of a uniform draw, or σ of a normal one. low, high: a range's bounds. values: the
+    choices. dist: "uniform" or "normal" (relative/absolute only)."""
 
     name: str
     kind: Kind
@@ -219,12 +218,9 @@ def _nominal_value(params: TwinParams, name: str) -> Any:
 
 def sample_variants(nominal: TwinParams, spreads: Mapping[str, Spread], n: int, *, seed: int = 0,
                     first: int = 0) -> list[Variant]:
-    """n variants of `nominal`, drawn with numpy's default_rng(seed).
+    """n variants of `nominal` from default_rng(seed); variant i depends only on (seed, i).
 
-    Every variant gets its own sensor noise seed. The draw for variant i depends only on
-    (seed, i), so a campaign split over machines can draw ids first..first+n-1 alone.
-    With backlash spread, every variant gets at least MIN_BACKLASH (one model layout).
-    """
+    Each gets its own sensor noise seed; with backlash spread, at least MIN_BACKLASH."""
     if not (isinstance(n, int) and n >= 0):
         raise SpreadError(f"the number of variants must be an integer >= 0, got {n!r}")
     names = sorted(spreads)

@@ -27,37 +27,22 @@ class ThresholdError(ValueError):
 
 @dataclass(frozen=True)
 class Thresholds:
-    """What a controller must achieve on every run (nominal and every variant).
+    """What a controller must achieve on every run (nominal and every variant). V, s.
 
-    steady_state: |mean error| over the last `steady_window` s of each constant segment
-      scored, V (thesis: 1.5 % of full scale = 0.15 V).
-    rms_last40: RMS error over the last 40 % of a run whose reference has no constant
-      segments (sine-like), V (thesis: 0.15 V over the last 40 s of 100 s).
-    transient: the first seconds of each run are adaptation (at most 60 % of a run): only
-      constant segments that end after them are scored for steady state, and only jumps after
-      them for settling (thesis: "after 40 s" for its square wave).
-    settling_band, settling_time: after each reference jump past the transient (the converged
-      controller) the error must enter and stay within ±settling_band·|jump| (at least
-      ±steady_state V) within settling_time s (0.05: the classical 5 % settling time).
-    oscillation_amplitude, oscillation_cycles, oscillation_highpass: a sustained oscillation is
-      at least `oscillation_cycles` full cycles of amplitude above `oscillation_amplitude` V in
-      the steady part of a run (the last half of each scored constant segment, or the last
-      40 % of a run without constant segments),
-      counted on the error less its window mean (constant segments) or its centred moving
-      average over `oscillation_highpass` s (otherwise).
-    slew_limit: largest command change, V/s (default: the slew limit of a hardware run,
-      hardware.HARDWARE_DEFAULTS, the thesis's 50 V/s).
-    command_range: largest |command|, V; None: the DAQ's range.
-    soft_limits: (low, high) link angle, rad, never to be passed; None: the default soft
-      limits of a hardware run (hardware.default_soft_limits: 90 % of the hard stops,
-      joint.range, or of ±π, the potentiometer's span, where there are none).
-    state_bound: largest |controller state| (weights, integral, ...) taken as bounded; the
-      AFIR weights settle near α/(N(1 − γ)) = 2, so a million is divergence by any reading.
-    gain_margin, phase_margin: smallest stability margins of the linearised closed loop with
-      the converged controller on the nominal twin, dB and degrees (the classical 6 dB, 30°:
-      room for what the twin does not model).
-    sweep_gain_margin, sweep_phase_margin: the same for every variant of the robustness set,
-      which already realises the modelled uncertainty: each must keep at least these (dB, deg).
+    steady_state: |mean error| over the last `steady_window` s of each scored constant segment, V
+      (thesis: 0.15 V). rms_last40: RMS error over the last 40 % of a run without constant
+      segments, V (thesis: 0.15 V). transient: s of adaptation at each run's start (≤ 60 % of
+      it), not scored for steady state or settling.
+    settling_band, settling_time: after each jump past the transient the error stays within
+      ±settling_band·|jump| (at least ±steady_state V) from settling_time s on.
+    oscillation_amplitude (V), oscillation_cycles, oscillation_highpass (s): a sustained
+      oscillation is ≥ cycles full cycles above the amplitude in the steady part (last half of
+      each scored segment, or last 40 %), on the error less its mean (or moving average).
+    slew_limit: V/s (default hardware.HARDWARE_DEFAULTS, 50 V/s). command_range: max |command|, V
+      (None: the DAQ's). soft_limits: (low, high) rad (None: hardware.default_soft_limits).
+    state_bound: largest |controller state| taken as bounded (AFIR weights settle near 2).
+    gain_margin, phase_margin: dB, deg, nominal twin (6 dB, 30°). sweep_gain_margin,
+      sweep_phase_margin: the same for every variant.
     """
 
     steady_state: float = 0.15
