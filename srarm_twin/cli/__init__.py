@@ -1,11 +1,7 @@
 """The `srarm-twin` command line: thin wrappers over library functions that tests also call.
 
-Each subcommand lives in a module `cmd_<name>.py` of this package defining
-``register(subparsers)``, which adds its parser and sets ``func`` to a function taking
-the parsed arguments and returning an exit status. `COMMANDS` lists them with their
-one-line help, so that only the command being run is imported (several pull in scipy,
-matplotlib or dm_control): a new command is one new file and one line here.
-"""
+A command is `cmd_<name>.py` with ``register(subparsers)`` (sets ``func(args) -> exit status``)
+and one line in `COMMANDS`; only the command being run is imported."""
 
 from __future__ import annotations
 
@@ -47,9 +43,8 @@ class CLIError(Exception):
 
 
 def run_status(command: str, result, *, debug: bool = False, stream=None) -> int:
-    """The exit status of a run that ended as `result` (a loop.LoopResult), and, unless it
-    completed, one line on stderr saying why it stopped and what is known of the 0 V (with
-    debug, the traceback of the exception that stopped it first)."""
+    """Exit status of a run that ended as `result` (loop.LoopResult); unless completed, one stderr
+    line on why and on the 0 V (with debug, the traceback)."""
     if result.completed:
         return EXIT_OK
     if debug and result.error is not None:

@@ -6,11 +6,7 @@
       run_experiment(config, progress=progress)
   say = stage_printer("calibrate"); say("local fit 1/3")              # jobs told in stages
 
-On a terminal a job of known size draws a tqdm bar; off one it prints a line each time it
-passes another `every` % (default 5 %), once it has run for `quiet` s (default 1 s: short
-jobs stay silent), with the time it has taken. Jobs told in stages print a line per stage
-with the seconds since they started (on a terminal, optionally one line rewritten in place).
-"""
+Terminal: a tqdm bar. Off one: a line per `every` % (default 5) after `quiet` s (default 1)."""
 
 from __future__ import annotations
 

@@ -1,5 +1,4 @@
-"""The twin as a dm_control environment: bring your own controller or learner. The AFIR
-controller drives it through dm_env's TimeStep API (the README shows this)::
+"""The twin as a dm_control environment: bring your own controller or learner::
 
     from controllers import make_controller
     from srarm_twin.envs.dmc import make_env
@@ -13,30 +12,9 @@ controller drives it through dm_env's TimeStep API (the README shows this)::
         ts = env.step([u])            # command volts, held for one 1 ms period
 
 That episode is `srarm-twin run --scenario square --preset thesis-square --duration 5 --seed 0`
-tick for tick (the tests check the angle against the run's log).
-
-Pieces, in dm_control's suite layout (model, physics, task and loop kept apart):
-  - `SRArmPhysics`: a `dm_control.mujoco.Physics` of the compiled MJCF (the arm on its bench,
-    `build_spec(params, scene=True)`, so `physics.render(camera_id="front")` works with
-    MUJOCO_GL=egl), stepped by the project's one plant (`srarm_twin.plant.twin.Twin` on this
-    physics' model and data), with readers angle() rad, angular_velocity() rad/s, current() A,
-    and the DAQ side: measure() volts (sensor, conditioning, noise, ADC) and
-    apply_command(volts) (DAC quantise, amplifier, input delay).
-  - `Tracking`: a `dm_control.suite.base.Task` whose reference is any scenario
-    (`srarm_twin.core.scenarios`). Action: command volts, BoundedArray (1,) in ±10 V (the DAQ's
-    output range; values outside are clamped like the loop's SafetyStage). Observation, an
-    OrderedDict of (1,) float64 arrays: angle (rad, truth), velocity (rad/s, truth),
-    measurement (V, what the DAQ reads), reference (V, r(k)), error (V, r(k) − y(k)).
-    Reward: `rewards.tolerance` of the error, 1 within ±tolerance V, Gaussian falloff.
-  - `make_env(...)`: the factory; resolves scenario, preset, duration and seed exactly as
-    `srarm-twin run` does (`srarm_twin.experiments.experiment.prepare`).
-
-Tick order. The project loop at tick k reads y(k), steps the controller, writes u(k), then
-physics advances one period. Here reset() returns the observation of state 0 (y(0), r(0));
-step(u(k)) applies u(k), advances one period, and returns the observation of state k+1
-(y(k+1), r(k+1)). The episode ends (LAST, discount 1.0: a time limit, not a terminal state)
-after the scenario's n ticks, the same n the run has.
-"""
+tick for tick. `SRArmPhysics` (stepped by `plant.twin.Twin`), `Tracking` (the task), `make_env`.
+reset() returns state 0 (y(0), r(0)); step(u(k)) applies u(k), advances one period and returns
+state k+1. LAST (discount 1.0, a time limit) after the scenario's n ticks, as the run has."""
 
 from __future__ import annotations
 
@@ -64,9 +42,8 @@ OBSERVATIONS = ("angle", "velocity", "measurement", "reference", "error")
 class SRArmPhysics(dm_mujoco.Physics):
     """The SR-ARM's MuJoCo physics with named readers and the DAQ's signal chain.
 
-    Build it with `SRArmPhysics.from_params(params)`; the model is the arm on its bench
-    (floor, lights, cameras "front", "oblique", "close"), which steps exactly as the arm alone.
-    """
+    `SRArmPhysics.from_params(params)`: the arm on its bench (cameras "front", "oblique", "close").
+    angle() rad, angular_velocity() rad/s, current() A; measure() V; apply_command(volts)."""
 
     @classmethod
     def from_params(cls, params: TwinParams, control_period: float | None = None) -> SRArmPhysics:
@@ -143,11 +120,12 @@ class TrackingConfig:
 
 
 class Tracking(base.Task):
-    """Follow a reference (volts) with the arm; see the module docstring for the contract.
+    """Follow a reference (volts) with the arm.
 
-    references: r(k) in volts for the episode's ticks k = 0..n-1, shape (n,); final_reference:
-    r(n), shown in the last observation. output_range: (low, high) volts of the DAQ output.
-    """
+    references: (n,) r(k), V; final_reference: r(n), V. output_range: (low, high) DAQ volts.
+    Action: BoundedArray (1,) in output_range (clamped as SafetyStage). Observation: (1,) float64
+    angle rad, velocity rad/s (truth), measurement V, reference V, error V = r − y. Reward:
+    `rewards.tolerance` of the error, 1 within ±tolerance V, Gaussian falloff."""
 
     def __init__(self, references: np.ndarray, final_reference: float, *,
                  output_range: tuple[float, float] = (-10.0, 10.0),
@@ -229,11 +207,9 @@ def make_env(scenario: str = "square", preset: str | None = None, duration: floa
              seed: int = 0, *, rate: float = 1000.0, reward: TrackingConfig = TrackingConfig()) -> control.Environment:
     """The twin of `srarm-twin run --scenario S [--preset P] [--duration T] --seed N` as an environment.
 
-    scenario: a scenario name or TOML file; preset: a preset name or parameter TOML file
-    (default: the scenario's); duration: seconds (default: the scenario's); seed: the sensor
-    noise seed (as `--seed` sets it) and the task's random state; rate: control rate, Hz —
-    the control timestep must be a whole number of physics timesteps (n_sub_steps).
-    """
+    scenario: name or TOML file; preset: name or TOML file (default: the scenario's); duration: s
+    (default: the scenario's); seed: sensor noise seed and the task's random state; rate: Hz, a
+    whole number of physics steps per period."""
     from srarm_twin.experiments.experiment import RunConfig, prepare  # deferred: experiment pulls in plotting
 
     prep = prepare(RunConfig(scenario=scenario, params=preset, duration=duration, rate=rate, seed=seed,

@@ -4,13 +4,8 @@
   run_loop(controller, daq, wall_clock_paced(clock), refs, recorder=Tee(log, live))
   live.close(); live.report()
 
-view: the Recorder that publishes the log's channels on a foxglove-sdk WebSocket server, off
-the loop thread. options: where it listens (127.0.0.1 unless a host is named; a loud line
-when beyond) and the CLI's --live/--live-rate. pacing: twin runs at wall-clock pace
-(WallPaced), never skipping a tick. A test viewer: benchmarks/live_client.py.
-
-Nothing listens unless a LiveView is made; foxglove-sdk is imported only then.
-"""
+view: the Recorder; options: where it listens; pacing: twin runs at wall-clock pace.
+foxglove-sdk is imported only when a LiveView is made."""
 
 from srarm_twin.live.options import (DEFAULT_PORT, DEFAULT_RATE, LiveOptions, add_live_options, live_from_args,
                       live_summary_line)

@@ -20,10 +20,9 @@ _LOOPBACK_NAMES = ("localhost", "ip6-localhost")
 
 @dataclass(frozen=True)
 class LiveOptions:
-    """Where and how fast to publish. host: the address to bind (127.0.0.1: this machine only);
-    port: TCP port (0: any free one); rate: frames per second, Hz; backlog: messages the
-    server keeps per viewer before it drops that viewer's oldest; stop: let a viewer stop the
-    run (0 V) with the parameter "srarm.stop" (default: read-only)."""
+    """Where and how fast to publish. host: bind address (127.0.0.1: this machine only); port: TCP
+    (0: any free); rate: frames/s, Hz; backlog: messages kept per viewer before its oldest drop;
+    stop: a viewer may stop the run (0 V) with the parameter "srarm.stop" (default: read-only)."""
 
     host: str = "127.0.0.1"
     port: int = DEFAULT_PORT

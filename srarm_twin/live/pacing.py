@@ -2,9 +2,6 @@
 
   clock = wall_clock_paced(daq.native_clock(1e-3))   # WallPaced(LockstepClock) for the twin
   run_loop(controller, daq, clock, refs); clock.stats.behind
-
-WallPaced never skips a tick (the run is the one without pacing, bit for bit); a tick that
-comes late runs at once and is counted (stats.behind: a whole period or more late).
 """
 
 from __future__ import annotations
@@ -21,9 +18,8 @@ from hardware import Clock, ClockStats
 
 @dataclass
 class PacingStats(ClockStats):
-    """ClockStats of a WallPaced clock: missed stays 0 (no tick is skipped); lateness_ns: how
-    long after its wall-clock time each tick began (0 when on time); behind: ticks that began a
-    whole period or more late (ticks a real-time clock would have skipped)."""
+    """ClockStats of a WallPaced clock: missed stays 0; lateness_ns: per tick, how late it began
+    (0 on time); behind: ticks a whole period or more late."""
 
     lateness_ns: array = field(default_factory=lambda: array("q"))
     behind: int = 0
@@ -37,9 +33,8 @@ class PacingStats(ClockStats):
 
 
 class WallPaced(Clock):
-    """`inner`'s ticks (a lockstep twin's: each advances physics one period), each held until
-    its wall-clock time t0 + k·period (time.monotonic_ns). Never skips a tick; one that comes
-    late runs at once and is counted (stats.behind when a whole period late)."""
+    """`inner`'s ticks, each held until t0 + k·period (time.monotonic_ns). Never skips a tick (bit
+    for bit the unpaced run); a late one runs at once and is counted."""
 
     def __init__(self, inner: Clock, *, now_ns: Any = time.monotonic_ns, sleep: Any = time.sleep) -> None:
         super().__init__(inner.period)

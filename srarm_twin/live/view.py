@@ -4,26 +4,10 @@
       run_loop(controller, daq, clock, refs, recorder=Tee(log, live))
   live.report()    # {"url", "rate_hz", "frames", "published", "dropped", "viewers", ...}
 
-Channels and schemas are the log's (srarm_twin.logs.runlog): /srarm/reference, /srarm/measurement,
-/srarm/command, /srarm/controller, /srarm/twin, /srarm/transform(_true), /srarm/scene and
-/srarm/event, JSON with the same JSON schemas, each message stamped k·period ns like the log's,
-so foxglove/srarm-layout.json shows a live run as it shows a log. Only every `stride`-th tick
-is published (options.rate, 50 Hz by default: what a browser draws); the scene once a second.
-
-Off the hot path: on the loop thread, record() only compares the tick with the next one due
-and, on a due tick, copies its numbers into a bounded queue (QUEUE_FRAMES frames). A
-publisher thread takes them from there, encodes them (orjson) and hands them to the
-foxglove-sdk server, whose own threads do the sending. A frame that finds the queue full is
-dropped and counted (`dropped`): the loop never waits for the view. A viewer that reads too
-slowly is the SDK's business: its server keeps at most options.backlog messages per viewer
-and drops that viewer's oldest (the SDK does not count them). Neither delays a tick or
-touches the log.
-
-Read-only: the server is started with no capabilities (no client publishing, services or
-parameters), unless options.stop: then it offers one parameter, STOP_PARAMETER, which a viewer
-sets true to stop the run through the path of Ctrl-C (SIGINT: the loop stops at the tick with
-the output at 0 V); nothing else can be set.
-"""
+The log's channels and JSON schemas (srarm_twin.logs.runlog), stamped k·period ns, every
+`stride`-th tick (options.rate, default 50 Hz); the scene once a second. record() only queues
+a due tick (QUEUE_FRAMES; full: dropped and counted); a publisher thread encodes and sends.
+The loop never waits for the view. Read-only unless options.stop (STOP_PARAMETER → SIGINT)."""
 
 from __future__ import annotations
 
@@ -54,10 +38,8 @@ STOP_PARAMETER = "srarm.stop"
 
 
 def _listener(sdk: Any, *, stop: bool, running: Callable[[], bool]) -> Any:
-    """The server's callbacks (the SDK's ServerListener; the others do nothing): which viewers
-    subscribed, and with stop, the parameter STOP_PARAMETER: set true while running(), it
-    raises SIGINT in this process, the stop path of Ctrl-C (the loop ends at the tick, the
-    output at 0 V); once per run."""
+    """The server's callbacks: which viewers subscribed, and with stop, STOP_PARAMETER set true while
+    running() raises SIGINT in this process (the Ctrl-C stop, 0 V); once per run."""
 
     class Listener(sdk.websocket.ServerListener):
         def __init__(self) -> None:
@@ -87,20 +69,13 @@ def _copy(value: Any) -> Any:
 
 
 class LiveView:
-    """A loop Recorder that publishes the run on a Foxglove WebSocket server (module docstring).
+    """A loop Recorder that publishes the run on a Foxglove WebSocket server; listens when made.
 
-    options: where and how fast. period: the loop's tick period, s. params: the TwinParams of
-    the run (the arm's geometry and the measured angle; None: the default arm). What the
-    channels carry, known before the run: reference (False: no /srarm/reference, as behind
-    the emulator), state (a controller state like the run's, e.g. controller.state; None: no
-    /srarm/controller), truth (a ground truth like the run's, e.g. daq.ground_truth(); None:
-    no /srarm/twin or /srarm/transform_true). stream: where the "listening on" line goes.
-    name: the server's name shown in Foxglove.
-
-    Every channel exists before the server listens, so each viewer's first advertisement has
-    them all. Starts listening when made; close() (or the with block's end) stops it;
-    harmless twice.
-    """
+    options: where and how fast. period: tick period, s. params: the run's TwinParams (None: the
+    default arm). reference: False: no /srarm/reference. state: a controller state like the run's
+    (None: no /srarm/controller). truth: a ground truth like the run's (None: no /srarm/twin,
+    /srarm/transform_true). stream: the "listening on" line. name: shown in Foxglove.
+    close() (or the with block's end) stops it; harmless twice."""
 
     def __init__(self, options: LiveOptions, *, period: float, params: Any | None = None, reference: bool = True,
                  state: Mapping[str, Any] | None = None, truth: Mapping[str, Any] | None = None,
@@ -259,10 +234,8 @@ class LiveView:
     STOP_WAIT = 2.0
 
     def close(self) -> None:
-        """Publish what is queued (the stop included), stop the publisher and, LINGER s later
-        when a viewer is connected, the server: waited for STOP_WAIT s at most (a viewer that
-        does not read holds it; its connection then goes when the process ends, and
-        report()["stuck_viewer"] says so). Harmless twice."""
+        """Publish what is queued (the stop included), then stop the publisher and the server (LINGER s
+        later with a viewer; waited STOP_WAIT s at most, else report()["stuck_viewer"]). Harmless twice."""
         if self._closed:
             return
         self._closed = True
@@ -276,9 +249,8 @@ class LiveView:
         self.stuck_viewer = stopping.is_alive()
 
     def report(self) -> dict[str, Any]:
-        """What the view did: frames due, published, dropped (the publisher was QUEUE_FRAMES
-        behind), viewers that subscribed; the SDK drops a slow viewer's oldest messages itself
-        and does not count them."""
+        """Frames due, published, dropped (queue full), viewers that subscribed (the SDK's own drops of a
+        slow viewer are not counted)."""
         return {"url": self.url, "rate_hz": 1.0 / (self.period * self.stride), "stride": self.stride,
                 "frames": self.frames, "published": self.published, "dropped": self.dropped,
                 "viewers": len(self._listener.viewers), "backlog": self.options.backlog,

@@ -3,20 +3,10 @@
   python -m srarm_twin.rigs.synthetic runs/synthetic-rig   # its four recordings as CSV files
   srarm-twin calibrate examples/campaigns/synthetic-rig.campaign.toml --out runs/rig.toml
 
-The rig is examples/rigs/pwm-encoder-rig.toml (a 12 V geared DC motor, 8-bit sign-magnitude
-PWM H-bridge with bridge drop and dead time, a 4096-count encoder on the motor shaft) as built:
-TRUE moves its catalogue guesses (the calibration's honest start) and adds an encoder offset
-and white noise. Its firmware is examples/controllers/rig_firmware.py at 200 Hz: PID + gravity
-+ friction compensation around a reference (closed-loop runs: reference steps), or, in the
-open-loop identification runs, only the gravity term added to a recorded excitation. Its
-gravity gain is the firmware writer's figure from the catalogue values and its friction term
-a tuned guess, so neither cancels the true plant exactly.
-
-Each recording is what the rig's microcontroller logs, one row per 5 ms tick: t_ms, the
-setpoint in degrees, the encoder angle in degrees (offset and noise included; 5 decimals), the
-duty it wrote in counts of ±255 and the excitation in duty counts (0 in closed loop).
-examples/mappings/synthetic_rig.toml maps these columns.
-"""
+The rig: examples/rigs/pwm-encoder-rig.toml as built (TRUE), firmware
+examples/controllers/rig_firmware.py at 200 Hz. Rows per 5 ms tick: t_ms, setpoint deg,
+encoder angle deg (offset, noise, 5 decimals), duty in counts of ±255, excitation in duty
+counts; examples/mappings/synthetic_rig.toml maps them."""
 
 from __future__ import annotations
 
