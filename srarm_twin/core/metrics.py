@@ -143,11 +143,9 @@ def signal_metrics(t: npt.ArrayLike, y: npt.ArrayLike, yhat: npt.ArrayLike, *,
 # --------------------------------------------------------------------------- steps
 @dataclass(frozen=True)
 class StepResponse:
-    """One step of a response. rise_time: 10 → 90 % of the step, s. overshoot: peak beyond
-    the new level, % of the step size. settling_time: after the step, until the response
-    stays within ±band of the step size of the final value, s (`settling_time`; inf: never
-    settled). steady_state_error: reference minus the response's mean over the last 10 % of the
-    segment, signal units. A level the response never reached leaves rise_time nan."""
+    """One step of a response. rise_time: 10 → 90 % of the step, s (nan: level never reached).
+    overshoot: % of the step size. settling_time: s to stay within ±band of the step size of the
+    final value (inf: never). steady_state_error: reference − mean over the segment's last 10 %."""
 
     rise_time: float
     overshoot: float
@@ -192,13 +190,9 @@ def find_steps(t: npt.ArrayLike, reference: npt.ArrayLike, *, min_hold: float = 
 
 
 def settling_time(since: np.ndarray, deviation: np.ndarray, band: float | np.ndarray) -> float | np.ndarray:
-    """Time from a step until |deviation| stays within band, s: `since` at the first sample
-    after the last one outside.
-
-    since: (m,) time of each sample since the step, s. deviation: (m,) or (m, B) from the
-    step on (the error against the reference, or the response against its final value);
-    band: scalar or (B,). 0 when never outside; inf when still outside at the last sample
-    (never settled); NaN counts as outside."""
+    """Time from a step until |deviation| stays within band, s (0: never outside; inf: still outside
+    at the end; NaN counts as outside). since: (m,) s since the step; deviation: (m,) or (m, B);
+    band: scalar or (B,)."""
     outside = ~(np.abs(deviation) <= band)
     m = outside.shape[0]
     last = m - 1 - np.argmax(outside[::-1], axis=0)
@@ -249,9 +243,8 @@ def step_table(t: npt.ArrayLike, reference: npt.ArrayLike, y: npt.ArrayLike, yha
 
 
 def lowpass(t: npt.ArrayLike, y: npt.ArrayLike, cutoff: float, *, order: int = 2) -> np.ndarray:
-    """y (n,) low-passed at `cutoff` Hz: a zero-phase Butterworth (order `order`, run forward
-    and back) on the uniform grid of `uniform_grid`, read back at t; y unchanged where the
-    cutoff is at or above the grid's Nyquist frequency or there are too few samples."""
+    """y (n,) low-passed at `cutoff` Hz (zero-phase Butterworth of `order` on `uniform_grid`, read
+    back at t); unchanged at or above the grid's Nyquist frequency or with too few samples."""
     from scipy.signal import butter, sosfiltfilt
 
     t = np.asarray(t, dtype=float)
@@ -309,10 +302,8 @@ def rms(x: np.ndarray, axis: int = 0) -> float | np.ndarray:
 
 def steady_state_error(t: np.ndarray, e: np.ndarray, end: float,
                        window: float = STEADY_WINDOW) -> float | np.ndarray | None:
-    """Mean of e over the samples with end − window ≤ t < end (times within 1e-9 s), signal units.
-
-    t: (n,) s (the log's times: a gap has no samples); e: (n,) or (n, B). None when no
-    sample falls in the window."""
+    """Mean of e over end − window ≤ t < end (1e-9 s slack), e's unit; None with no sample there.
+    t: (n,) s; e: (n,) or (n, B)."""
     mask = (t < end - 1e-9) & (t >= end - window - 1e-9)
     if not mask.any():
         return None
@@ -332,9 +323,7 @@ def steady_state_errors(t: np.ndarray, e: np.ndarray, segment_ends: np.ndarray,
 
 
 def hysteresis_crossings(x: np.ndarray, h: float) -> np.ndarray | int:
-    """Sign changes of x between excursions beyond ±h (a crossing inside ±h is not counted).
-
-    x: (m,) or (m, B); returns an int or (B,) counts. One overshoot past zero and back is 2."""
+    """Sign changes of x between excursions beyond ±h; x (m,) or (m, B) → int or (B,). Out and back is 2."""
     x = np.asarray(x, dtype=float)
     flat = x.ndim == 1
     x2 = x[:, None] if flat else x
@@ -354,14 +343,11 @@ def hysteresis_cycles(x: np.ndarray, h: float) -> np.ndarray:
 
 def slew_rates(t: np.ndarray, u: np.ndarray, period: float, *, previous: tuple[float, Any] | None = None,
                against: np.ndarray | None = None) -> np.ndarray:
-    """|Δu/Δt| of each sample, V/s: u[k] against the command before it, over the time between them.
+    """|Δu/Δt| of each sample, V/s; t (n,) s strictly increasing, u and against (n,) or (n, B) V → u's shape.
 
-    The command before u[k] is against[k − 1] (default: u itself); before the first sample it
-    is previous = (time s, command) of the sample before t[0] (a later part of a run), else the
-    0 V safe state one period before. Time differences within 1e-6 of a whole number of
-    periods count as exactly that many periods (the log's times are whole ticks), so a gap of
-    skipped ticks spreads the change over the gap and a gapless log gives |Δu| / period.
-    t: (n,) s, strictly increasing; u, against: (n,) or (n, B) V. Returns u's shape."""
+    The command before u[k] is against[k − 1] (default u); before the first, `previous` (time s,
+    command), else 0 V one period before. Time steps within 1e-6 of whole periods count as whole
+    periods (a gap spreads the change over the gap)."""
     t, u = np.asarray(t, dtype=float), np.asarray(u, dtype=float)
     if t.shape != u.shape[:1]:
         raise ValueError(f"max_slew: t must have one time per command, got shape {t.shape} for {u.shape[0]} commands")
@@ -400,9 +386,7 @@ class Trend:
 
 
 def decreasing_trend(x: npt.ArrayLike, y: npt.ArrayLike) -> Trend:
-    """Fit y = a + b·x by least squares; p_decreasing is small when b < 0 is significant.
-
-    Needs at least 3 points (nan p-value otherwise)."""
+    """Fit y = a + b·x by least squares; p_decreasing small when b < 0 is significant (≥ 3 points, else nan)."""
     from scipy import stats
 
     x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)

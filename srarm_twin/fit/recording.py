@@ -6,9 +6,7 @@
   rec.time, rec.command, rec.angle, rec.reference     # s, V (after the mapping), rad, rad
   rec.inputs["excitation"]                            # a mapped extra column, for a controller to read
 
-A CSV or .mat needs a `ColumnMapping`: which column is time (or a fixed row period instead),
-command, angle and optionally reference, velocity and named extra inputs, with scales, offsets
-and units. Values become
+A CSV or .mat needs a `ColumnMapping` (TOML, examples/mappings/, or `mapping_from_args`):
 
   time      = time_scale · raw                                   s
   command   = command_scale · raw + command_offset               command_unit (V at the DAQ seam)
@@ -17,11 +15,7 @@ and units. Values become
   velocity  = to_rad(velocity_scale · raw)                       rad/s (scale defaults to angle's)
   inputs[n] = input_scale[n] · raw + input_offset[n]             the unit the controller reads (V)
 
-so a sign convention is a negative scale, percent duty to volts is command_scale = 0.1
-(±100 % ↔ ±10 V), milliseconds are time_scale = 0.001. A mapping loads from a small TOML
-file (the same keys, top level; see examples/mappings/) or from command-line options
-(`add_mapping_arguments`, `mapping_from_args`).
-"""
+(a sign convention: a negative scale; % duty to volts: command_scale = 0.1; ms: time_scale = 0.001)."""
 
 from __future__ import annotations
 
@@ -62,13 +56,10 @@ def _vector(name: str, values: Any, n: int | None) -> np.ndarray:
 class Recording:
     """A trajectory from any source in the project's units.
 
-    time: (n,) s, strictly increasing (irregular allowed). command: (n,) the input at the
-    DAQ seam, V (after the mapping's scale; meta["units"]["command"] says if it is not V).
-    angle: (n,) link angle, rad. reference: (n,) reference angle, rad, or None.
-    velocity: (n,) rad/s if recorded, else None. meta: source path, mapping used, units, notes.
-    inputs: name -> (n,) extra recorded signals a controller may read (`Controller.inputs`),
-    in the unit the mapping made them (an excitation or feed-forward in V at the DAQ seam).
-    """
+    time: (n,) s, strictly increasing (irregular allowed). command: (n,) V at the DAQ seam
+    (meta["units"]["command"] otherwise). angle: (n,) rad. reference: (n,) rad or None.
+    velocity: (n,) rad/s or None. meta: source, mapping, units, notes. inputs: name -> (n,)
+    extra signals a controller may read (`Controller.inputs`), in the mapping's unit."""
 
     name: str
     time: np.ndarray
@@ -142,21 +133,14 @@ _TO_RAD = {"rad": 1.0, "deg": math.pi / 180.0}
 
 @dataclass(frozen=True)
 class ColumnMapping:
-    """How a CSV's columns (or a .mat file's variables) become a Recording (see the module
-    docstring for the formulas).
+    """How a CSV's columns (or a .mat's variables) become a Recording (formulas: module docstring).
 
-    time: the time column, or None with `period` (time = row index × period, s, counted
-    after any dropped padding rows). command, angle: required columns. reference,
-    velocity: optional columns. *_scale, *_offset: linear maps in the file's units
-    (negative scale: opposite sign convention); reference and velocity default to angle's.
-    angle_unit: unit of angle/reference (and velocity per second) after the scale.
-    command_unit: what the command is after its scale ("V" unless the rig takes e.g. "N*m").
-    drop_leading_zero_rows: drop the rows at the top whose every cell is 0 (logger padding).
-    delimiter: the CSV field separator.
-    inputs: extra signals by name -> column (e.g. {"excitation": "u_exc"}), for a controller
-    that declares it reads them. input_scale, input_offset: name -> linear map (default 1, 0).
-    In a .mat file a column is a variable name, "struct.field", or "matrix[k]" (column k, 0-based).
-    """
+    time: the time column, or None with `period` (s per row, after dropped padding rows). command,
+    angle: required. reference, velocity: optional. *_scale, *_offset: linear maps (reference and
+    velocity default to angle's). angle_unit: after the scale. command_unit: "V" unless e.g.
+    "N*m". drop_leading_zero_rows: drop all-zero top rows. delimiter: CSV separator. inputs:
+    name -> column; input_scale, input_offset: name -> map (default 1, 0). In a .mat a column is
+    a variable, "struct.field" or "matrix[k]" (0-based)."""
 
     time: str | None
     command: str
@@ -277,17 +261,13 @@ def _real(x: Any) -> bool:
 
 # --------------------------------------------------------------------------- loading
 def load_recording(path: str | Path, mapping: ColumnMapping | str | Path | None = None) -> Recording:
-    """A recording from an .mcap run of this project, or a .csv or MATLAB .mat (v5/v7) file with
-    a column mapping (in a .mat, the mapping's columns name variables; v7.3, HDF5, is refused).
+    """A recording from an .mcap run of this project, or a .csv or .mat (v5/v7; v7.3 refused) with a
+    column mapping (required: a ColumnMapping or a TOML file).
 
-    .mcap: command = /srarm/command volts (the stop's extra 0 V dropped), angle and reference
-    = volts / sensor.volts_per_rad with the run's parameters (the sensor's reading in rad, its
-    offset kept, as a real rig's recording holds it), velocity =
-    /srarm/twin qdot where the twin logged it. .csv: the mapping is required (a ColumnMapping
-    or a TOML file). Errors (RecordingError, one line): missing file, empty file, a missing
-    column (the columns that exist are named), a cell that is not a number, time that is
-    not strictly increasing (the first bad line is named).
-    """
+    .mcap: command = /srarm/command V (the stop's 0 V dropped), angle and reference = V /
+    sensor.volts_per_rad (offset kept), velocity = /srarm/twin qdot where logged. Raises
+    RecordingError (one line): missing or empty file, a missing column (those present named), a
+    cell not a number, time not strictly increasing (the first bad line named)."""
     path = Path(path)
     if not path.is_file():
         raise RecordingError(f"recording {str(path)!r} does not exist")

@@ -47,13 +47,10 @@ class LostChunkWarning(UserWarning):
 class Recovery:
     """What a log that did not end properly lost.
 
-    truncated: the file has no footer (the writer never finished it). discarded_bytes:
-    bytes after the last complete record (a chunk cut in half). chunks: complete chunks
-    read. last_time: log time of the last message read, s. planned_duration: what the run
-    meant to cover (metadata ticks × period), s, or None. chunk_duration: ticks per chunk
-    × period, s (the most a crash loses of what had run). stopped: whether the run logged
-    its stop (0 V). note: one line for people. lost: damaged chunks that were skipped.
-    """
+    truncated: no footer. discarded_bytes: after the last complete record. chunks: complete chunks
+    read. last_time: s, the last message read. planned_duration: s (metadata ticks × period) or
+    None. chunk_duration: s per chunk (the most a crash loses). stopped: the stop (0 V) was logged.
+    note: one line for people. lost: damaged chunks skipped."""
 
     truncated: bool
     discarded_bytes: int
@@ -77,8 +74,7 @@ class Topics(MutableMapping):
 
     def add_raw(self, topic: str, payloads: Callable[[], list[bytes]],
                 schema: tuple[str, bytes] | None = None) -> None:
-        """A topic's payloads (a function that cuts them out, in log-time order), decoded when asked
-        for, and its schema (for integer and empty fields)."""
+        """A topic's payloads (a cutter, log-time order), decoded when asked for, and its schema."""
         self._raw[topic] = payloads
         self._schema[topic] = schema
         self._decoded.pop(topic, None)
@@ -126,13 +122,10 @@ class Topics(MutableMapping):
 class Run:
     """A loaded run: per topic, log times (s) and fields as arrays.
 
-    topics[topic][field]: (n,) numbers, (n, k) for fixed-length lists, object arrays for
-    strings and irregular values; nested objects flattened to dotted names ("rotation.y").
-    times[topic]: (n,) log times, s; log_times_ns[topic]: the same in integer ns.
-    schemas[topic]: the channel's schema name. metadata[name]: metadata records.
-    attachments[name]: bytes. recovery: None for a complete log that recorded its stop and
-    lost no chunk. lost: the chunks that could not be read (damaged), in file order.
-    """
+    topics[topic][field]: (n,) numbers, (n, k) fixed-length lists, object arrays otherwise; nested
+    names dotted ("rotation.y"). times[topic]: (n,) s; log_times_ns[topic]: int ns. schemas,
+    metadata, attachments (bytes) by name. recovery: None for a complete, stopped log. lost: the
+    damaged chunks, in file order."""
 
     path: Path
     topics: MutableMapping[str, dict[str, np.ndarray]] = field(default_factory=dict)
@@ -220,12 +213,9 @@ def _unknown(path: Path, what: str, name: str, known: Sequence[str]) -> str:
 
 
 def load_run(path: str | Path, *, topics: Iterable[str] | None = None, if_present: bool = False) -> Run:
-    """Read an MCAP run log into arrays (only `topics` if given; LogError names unknown ones,
-    unless if_present: then the topics the log has of those).
+    """Read an MCAP run log into arrays (only `topics` if given; topics=() metadata and attachments).
 
-    Every chunk holding a wanted topic is read once here (its times; a damaged one is lost,
-    with a LostChunkWarning); a topic's payloads are cut out and decoded when it is first
-    asked for. topics=() reads the metadata and attachments only."""
+    Unknown topics raise LogError unless if_present. Payloads are decoded when first asked for."""
     path = Path(path)
     with LogIndex.open(path) as index:
         run, channels = _new_run(index, topics, if_present)
@@ -253,12 +243,10 @@ def load_run(path: str | Path, *, topics: Iterable[str] | None = None, if_presen
 
 
 def read_parts(path: str | Path, topics: Iterable[str] | None, *, if_present: bool = False) -> Iterator[Run]:
-    """The log one chunk at a time: a Run per readable chunk, in file order (a log whose chunks
-    overlap in time yields them so), holding only that chunk's messages of `topics` (None:
-    all; messages outside any chunk come last, as one more part). Memory is bounded by a
-    chunk. A lost chunk is skipped with a LostChunkWarning (every part's `lost` is the one
-    list of those found so far); a truncation is warned of at the end.
-    if_present: read those of topics the log has (else LogError for one it lacks)."""
+    """The log one chunk at a time: a Run per readable chunk, file order, with its messages of
+    `topics` (None: all; messages outside any chunk last, as one more part). Lost chunks are
+    skipped with a LostChunkWarning (each part's `lost`: those so far), truncation warned at the
+    end. if_present: those of topics the log has (else LogError for one it lacks)."""
     path = Path(path)
     with LogIndex.open(path) as index:
         template, channels = _new_run(index, topics, if_present)
@@ -364,8 +352,7 @@ def _finish(run: Run, index: LogIndex) -> None:
 
 
 def _cutter(path: Path, cid: int, good: list[int], order: np.ndarray | None) -> Callable[[], list[bytes]]:
-    """A function that cuts channel cid's payloads out of the chunks that read (again, when asked;
-    their CRCs were checked by the first reading)."""
+    """A function that cuts channel cid's payloads out of the readable chunks (CRCs checked already)."""
     def cut() -> list[bytes]:
         payloads: list[bytes] = []
         with LogIndex.open(path) as index:
@@ -378,8 +365,7 @@ def _cutter(path: Path, cid: int, good: list[int], order: np.ndarray | None) -> 
 
 
 def _schema_fields(schema: tuple[str, bytes] | None) -> tuple[frozenset[str], list[str]]:
-    """From a JSON schema: the dotted names of the fields typed integer (tick, timestamp.sec, ...)
-    and of all its leaf fields."""
+    """From a JSON schema: the dotted names of its integer fields and of all its leaf fields."""
     if schema is None or schema[0] != "jsonschema":
         return frozenset(), []
     try:
