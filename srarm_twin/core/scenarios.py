@@ -3,9 +3,8 @@
   sc = scenario("square")              # the thesis's ±4 V, 20 s square wave
   r = sc.reference(np.arange(100_000) * 1e-3)      # (n,) volts
 
-Named scenarios carry the preset, duration and controller they are run with by default;
-`Scenario.from_mapping` builds user scenarios (e.g. from a TOML file) of any kind below.
-"""
+Named scenarios carry their default preset, duration and controller; `Scenario.from_mapping`
+builds user ones (e.g. from TOML)."""
 
 from __future__ import annotations
 
@@ -74,8 +73,7 @@ def _check_fields(signal: Any, *, positive: tuple[str, ...] = (), nonnegative: t
 
 
 def check_reference_range(name: str, reference: np.ndarray, full_scale: float, *, plant: str = "") -> None:
-    """ScenarioError when the reference (volts) leaves ±full_scale V (the sensor's and the DAQ's
-    range of the plant): no arm can be asked to be where its sensor cannot read."""
+    """ScenarioError when the reference leaves ±full_scale V (the plant's sensor and DAQ range)."""
     peak = float(np.max(np.abs(reference), initial=0.0))
     if not peak <= full_scale:
         on = f" of {plant}" if plant else ""
@@ -320,8 +318,8 @@ def scenario(name_or_path: str | Path) -> Scenario:
 
 
 def tick_count(duration: float, period: float) -> int:
-    """Ticks in a run of `duration` s at `period` s (the last tick starts before duration);
-    ScenarioError beyond MAX_TICKS (or for a non-finite count)."""
+    """Ticks in `duration` s at `period` s (the last starts before duration); ScenarioError beyond
+    MAX_TICKS or non-finite."""
     ticks = duration / period
     if not ticks <= MAX_TICKS:
         raise ScenarioError(f"a run of {duration:g} s at {1 / period:g} Hz would be {ticks:g} ticks; the limit is "

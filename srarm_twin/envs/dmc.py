@@ -47,8 +47,7 @@ class SRArmPhysics(dm_mujoco.Physics):
 
     @classmethod
     def from_params(cls, params: TwinParams, control_period: float | None = None) -> SRArmPhysics:
-        """The physics of params' compiled scene model, at rest, command 0 V; control_period, s
-        (default: one physics step) is what one `step` of the environment advances."""
+        """The compiled scene model at rest, 0 V; control_period, s (default one physics step) per env step."""
         physics = cls.from_model(wrapper.MjModel(compile_model(params, scene=True)))
         physics._attach(params, control_period)
         return physics
@@ -103,8 +102,7 @@ class SRArmPhysics(dm_mujoco.Physics):
 
 @dataclass(frozen=True)
 class TrackingConfig:
-    """How `Tracking` rewards: 1 while |error| <= tolerance V, falling (Gaussian) to
-    value_at_margin at margin V beyond it. Defaults: 0.1 V (1 % of full scale), 2 V, 0.1."""
+    """`Tracking`'s reward: 1 while |error| <= tolerance V, Gaussian to value_at_margin at margin V beyond."""
 
     tolerance: float = 0.1
     margin: float = 2.0

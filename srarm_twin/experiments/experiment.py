@@ -216,8 +216,7 @@ class TwinGuard:
         return contextlib.nullcontext()
 
     def finished(self, log: RunLogger, clock: Any, daq: DAQ, ticks: int) -> None:
-        """Right after the loop (it ended however it did; ticks: the run's planned count):
-        nothing to count on the twin."""
+        """Right after the loop, however it ended (ticks: the planned count); nothing to count on the twin."""
 
     def plant(self, prep: Prepared, daq: DAQ) -> str:
         """What the plots' titles say the run drove."""
@@ -307,8 +306,7 @@ def run_experiment(config: RunConfig, *, progress: Callable[[int, int], None] | 
 
 
 def summarize_log(log_path: Path, prep: Prepared, *, title: str, plots: bool = True) -> tuple[Figures, list[Path]]:
-    """The figures of a logged run (and its plots), computed from the log itself, read a chunk
-    at a time in one pass for both (memory bounded by a chunk, whatever the run's length)."""
+    """The figures (and plots) of a logged run, from the log in one pass, a chunk at a time."""
     n = count_messages(log_path, ["/srarm/measurement"])["/srarm/measurement"]
     acc = Accumulator(n, period=prep.period, segment_ends=prep.scenario.segment_ends(n * prep.period))
     series = None

@@ -216,8 +216,7 @@ class BenchGuard(TwinGuard):
         return {**meta, "interlock": self.interlock["status"], "hardware": dumps(self.hardware_meta, indent=None)}
 
     def open_log(self, path: Path, **kwargs: Any) -> RunLogger:
-        """The logger, as the twin's; named here so that a test can watch when the bench's starts
-        (its writer's child process must exist before the real-time tuning)."""
+        """The logger, as the twin's; a seam for tests (its writer's process must predate the tuning)."""
         return RunLogger(path, **kwargs)
 
     def safety(self, daq: DAQ, log: RunLogger, clock: Any) -> SafetySupervisor:

@@ -21,8 +21,7 @@ __all__ = ["HardwareReport", "RunOutcome", "RunSummary", "SafetyCounts", "StopSu
 
 @dataclass(frozen=True)
 class StopSummary(JsonRecord):
-    """summary.json's "stop": how the loop ended (reason, detail, ticks run, the signal's name if
-    one stopped it) and what is known of the 0 V commanded at the stop (`loop.SAFE_STATES`)."""
+    """summary.json's "stop": reason, detail, ticks, the signal's name, and the 0 V's `loop.SAFE_STATES` key."""
 
     reason: str
     detail: str
@@ -43,8 +42,7 @@ class StopSummary(JsonRecord):
 
 @dataclass(frozen=True)
 class SafetyCounts(JsonRecord):
-    """summary.json's "safety": ticks whose command was clamped into the DAQ's range, trips, and
-    (the hardware supervisor only) ticks slew-limited. From `SafetyStage.counts()`."""
+    """summary.json's "safety" (`SafetyStage.counts()`): ticks clamped, trips, ticks slew-limited (hardware)."""
 
     clamped: int
     trips: int
@@ -120,8 +118,7 @@ class RunSummary(JsonRecord):
 
 @dataclass(frozen=True)
 class RunOutcome:
-    """What a run left behind: its folder, the log, summary.json's record, the plots, and how
-    the loop ended (`LoopResult`)."""
+    """What a run left behind: folder, log, summary.json's record, plots, and the `LoopResult`."""
 
     out: Path
     log_path: Path

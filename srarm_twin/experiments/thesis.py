@@ -48,9 +48,8 @@ ONE_COUNT = 20.0 / 4096  # V: one count of the bench's 12-bit ±10 V card, the s
 
 @dataclass(frozen=True)
 class RunData:
-    """One logged run. t, r, y, e, u: (n,) s and V (u as written). raw: (n,) the controller's
-    output θ(k)ᵀx(k) before conditioning, recomputed from the logged weights and errors (None
-    when the controller logs no weights)."""
+    """One logged run. t, r, y, e, u: (n,) s and V (u as written). raw: (n,) θ(k)ᵀx(k), V, before
+    conditioning, recomputed from the logged weights (None without weights)."""
 
     t: np.ndarray
     r: np.ndarray
@@ -99,8 +98,7 @@ class Experiment:
 
 # --------------------------------------------------------------------------- reading a run
 def raw_output(weights: np.ndarray, error: np.ndarray) -> np.ndarray:
-    """θ(k)ᵀx(k) per tick, V: weights (n, N) that computed each command, error (n,) e(k);
-    x(k) = [e(k), …, e(k − N + 1)], zeros before the start (the AFIR law, summed as it sums)."""
+    """θ(k)ᵀx(k) per tick, V, from weights (n, N) and error (n,); x(k) = [e(k), …, e(k − N + 1)], zeros before."""
     n, taps = weights.shape
     padded = np.concatenate([np.zeros(taps - 1), error])
     x = np.lib.stride_tricks.sliding_window_view(padded, taps)[:, ::-1]  # (n, N), newest first
@@ -121,9 +119,8 @@ def read_run(log_path: Path) -> RunData:
 
 
 def jumps(d: RunData) -> list[tuple[float, float]]:
-    """The reference's jumps as (time, s it is left out as transient): the start (from 0 V)
-    when r(0) is off zero, and every change over 5 % of its span; each left out for SETTLE s
-    or half the time to the next jump, whichever is shorter."""
+    """The reference's jumps as (time s, s left out): the start when r(0) ≠ 0 and every change over
+    5 % of its span, each for SETTLE s or half the time to the next jump, whichever is shorter."""
     span = float(np.ptp(d.r)) if d.r.size else 0.0
     times = [float(s.time) for s in find_steps(d.t, d.r, min_hold=0.0)]
     if span and abs(d.r[0]) > 0.05 * span:
@@ -217,8 +214,7 @@ def no_oscillations(s: dict[str, Any], d: RunData) -> Verdict:
 
 
 def zoomed_error_near_one_percent(s: dict[str, Any], d: RunData) -> Verdict:
-    """The zoomed error's size, RMS over the last 40 % (the converged controller), within
-    0.5–2 % of full scale."""
+    """RMS error over the last 40 % within 0.5–2 % of full scale."""
     tail = d.e[last40(len(d.e))]
     v = rms(tail)
     return Verdict(f"RMS error over the last 40 % = {v:.3f} V ({_pct(v)}), max |e| "
@@ -259,8 +255,7 @@ def within_tenth_of_a_volt(transients: tuple[tuple[float, float], ...]) -> Check
 
 
 def raw_within_range(s: dict[str, Any], d: RunData) -> Verdict:
-    """The controller's raw output within ±10 V outside the transients after reference jumps
-    (there the clamp may act: the thesis says so for fig. 6.14)."""
+    """The raw output within ±10 V outside the transients after reference jumps."""
     if d.raw is None:
         return Verdict("cannot be checked: the log has no controller weights to recompute the raw output", False)
     mask = settled(d)
@@ -272,8 +267,7 @@ def raw_within_range(s: dict[str, Any], d: RunData) -> Verdict:
 
 
 def raw_slew_below_limiter(s: dict[str, Any], d: RunData) -> Verdict:
-    """No abrupt changes: the raw output's slew under SLEW_MARGIN of the limiter's, outside
-    the transients after reference jumps."""
+    """The raw output's slew under SLEW_MARGIN of the limiter's, outside the transients after jumps."""
     if d.raw is None:
         return Verdict("cannot be checked: the log has no controller weights to recompute the raw output", False)
     mask = settled(d)
@@ -399,8 +393,7 @@ def _zoom_plot(t: np.ndarray, e: np.ndarray, out: Path, *, half_height: float, t
 
 
 def _keyframes(log_path: Path, out: Path) -> list[Path]:
-    """A few rendered frames of the run (`render.keyframe_times`: where the arm is away from
-    rest, not at a sine's zero crossings), where the renderer is available."""
+    """A few rendered frames (`render.keyframe_times`), where the renderer is available."""
     try:
         from srarm_twin.render.run import render_keyframes
     except ImportError:
@@ -414,9 +407,8 @@ def _keyframes(log_path: Path, out: Path) -> list[Path]:
 
 def run_claims(exp: Experiment, *, out: Path, seed: int = 0, duration: float | None = None,
                bench: str | None = None, plots: bool = True) -> tuple[RunOutcome, RunData, list[Verdict]]:
-    """Run one experiment under out (bench replaces the BENCH preset) and judge its claims.
-
-    Raises RunInterrupted when a stop signal ended the run, RuntimeError when it stopped early."""
+    """Run one experiment under out (bench replaces BENCH) and judge its claims; raises
+    RunInterrupted on a stop signal, RuntimeError when it stopped early."""
     preset = bench if (bench is not None and exp.preset == BENCH) else exp.preset
     outcome = run_experiment(RunConfig(scenario=exp.scenario, params=preset, seed=seed, duration=duration,
                                        out=out, plots=plots))
@@ -431,9 +423,7 @@ def run_claims(exp: Experiment, *, out: Path, seed: int = 0, duration: float | N
 def reproduce_thesis(out: Path, *, seed: int = 0, experiments: tuple[Experiment, ...] = EXPERIMENTS,
                      duration: float | None = None, frames: bool = True, bench: str | None = None,
                      progress: Callable[[str], None] = print) -> Path:
-    """Run every experiment under out/<key>/ and write out/report.md; returns the report's path.
-
-    bench: a preset name or TOML file for chapter 6 instead of BENCH."""
+    """Run every experiment under out/<key>/, write out/report.md and return its path (bench: for chapter 6)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     sections, verdicts = [], []

@@ -101,8 +101,7 @@ def _unknown(name: str) -> CalibrationError:
 
 @dataclass(frozen=True)
 class FitParameter:
-    """One fitted value: dotted name, start value and bounds (low ≤ start ≤ high), all in the
-    field's unit; scale: the normalisation z = x / scale the optimiser works in."""
+    """One fitted value: dotted name, start and bounds (low ≤ start ≤ high), field unit; scale: z = x / scale."""
 
     name: str
     start: float
@@ -800,8 +799,7 @@ def _plot(result: CalibrationResult, folder: Path) -> list[Path]:
 
 def write_calibration(result: CalibrationResult, out: Path, *, report: Path | None = None,
                       plots: bool = True) -> list[Path]:
-    """The calibrated parameters (out, TOML) and the report folder (default: beside out,
-    named after it with .report): report.json, report.md, residual plots."""
+    """The calibrated parameters (out, TOML) and out's .report folder (report.json, report.md, plots)."""
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(result.params.to_toml())

@@ -101,8 +101,8 @@ def is_campaign(path: str | Path) -> bool:
 
 
 def load_campaign(path: str | Path) -> Campaign:
-    """Read and check a campaign file: every entry's file, mapping, mode, controller and span
-    (module docstring); the recordings loaded and cut to their spans."""
+    """Read and check a campaign file (every entry's file, mapping, mode, controller, span); the
+    recordings loaded and cut to their spans. CampaignError (one line) otherwise."""
     path = Path(path)
     if not path.is_file():
         raise CampaignError(f"campaign file {str(path)!r} does not exist")

@@ -179,8 +179,7 @@ def frame_transform(t_ns: int, parent: str, child: str, translation: Sequence[fl
 
 
 def frame_transform_template(parent: str, child: str, translation: Sequence[float]) -> bytes:
-    """The JSON of frame_transform() for a rotation about +y, as a fixed-width template with four
-    placeholders: sec, nsec, rotation.y, rotation.w (see srarm_twin.logs.logwriter)."""
+    """frame_transform()'s JSON about +y as a fixed-width template: sec, nsec, rotation.y, rotation.w."""
     for name in (parent, child):
         if any(c in name for c in '"\\%'):
             raise ValueError(f"frame name {name!r} must not contain quotes, backslashes or %")
@@ -226,13 +225,11 @@ def scene_entity(t_ns: int, frame_id: str, entity_id: str, *, cubes: Sequence[Ma
 
 @dataclass(frozen=True)
 class ArmGeometry:
-    """What Foxglove needs to draw the arm and place its frame, m; and the sensor scale.
+    """What Foxglove needs to draw the arm, m; and the sensor scale.
 
-    hinge: the hinge in the world frame. length, width, thickness: the link bar (along -z of
-    the link frame, along the hinge axis y, in the swing plane x). tip_mass/tip_radius: a
-    drawn sphere at the tip when tip_mass > 0. volts_per_rad, offset: the potentiometer,
-    so the measured angle is (volts - offset) / volts_per_rad.
-    """
+    hinge: world position. length, width, thickness: the bar (along -z, y, x of the link frame).
+    tip_mass, tip_radius: a sphere drawn when tip_mass > 0. volts_per_rad, offset: angle =
+    (volts - offset) / volts_per_rad."""
 
     hinge: tuple[float, float, float] = HINGE
     length: float = 0.30
@@ -278,8 +275,7 @@ def _link_primitives(geom: ArmGeometry, rgba: Sequence[float]) -> dict[str, list
 
 
 def arm_scene(t_ns: int, geom: ArmGeometry, *, truth: bool = False) -> dict[str, Any]:
-    """A foxglove.SceneUpdate drawing the base (motor housing, shaft, a stand) in "world" and the
-    link in "link" (and a translucent one in "link_true" when truth)."""
+    """A foxglove.SceneUpdate: the base in "world", the link in "link" (translucent in "link_true")."""
     hx, hy, hz = geom.hinge
     stand = max(hz - 0.035, 0.01)  # a post from the floor (z = 0) up to the motor housing
     base = scene_entity(t_ns, "world", "base",

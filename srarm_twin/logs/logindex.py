@@ -50,8 +50,7 @@ class LogError(ValueError):
 
 @dataclass
 class ChunkRef:
-    """One chunk: where its record starts in the file (offset, bytes), its log-time range (ns),
-    and where its message index record for each channel starts (channel id -> offset)."""
+    """One chunk: record offset and bytes, log-time range (ns), message index offset per channel id."""
 
     number: int
     offset: int
@@ -62,9 +61,8 @@ class ChunkRef:
 
 @dataclass(frozen=True)
 class LostChunk:
-    """A chunk that could not be read. number: its place among the file's chunks (0 first);
-    start, end: its log-time range, s; messages: how many it held by its message indexes
-    (None where those are damaged too); reason: what was wrong."""
+    """A chunk that could not be read. number: 0-based; start, end: log times, s; messages: count by
+    its indexes (None if damaged too); reason."""
 
     number: int
     start: float
@@ -143,8 +141,7 @@ class LogIndex:
         self.close()
 
     def _from_summary(self) -> bool:
-        """Read schemas, channels, chunk indexes, metadata and attachments through the summary;
-        False when the file has none that reads, or no chunk index (then it is walked)."""
+        """Read everything through the summary; False when it does not read or has no chunk index."""
         f = self._file
         f.seek(0)
         reader = SeekingReader(f)
@@ -252,8 +249,7 @@ class LogIndex:
         return total
 
     def _index_entries(self, chunk: ChunkRef, channel: int) -> np.ndarray | None:
-        """(k, 2) uint64 [log time, offset] of the channel's messages in the chunk; None when the
-        index record is not there as it should be."""
+        """(k, 2) uint64 [log time, offset] of the channel's messages in the chunk; None when missing."""
         offset = chunk.index_offsets.get(channel)
         if offset is None:
             return np.empty((0, 2), np.uint64)
@@ -269,9 +265,7 @@ class LogIndex:
 
     def messages(self, chunk: ChunkRef, records: bytes, channels: set[int], *,
                  payloads: bool = True) -> dict[int, tuple[np.ndarray, list[bytes] | None]]:
-        """channel -> (log times (k,) int64 ns, payloads) of the chunk's messages on channels, in
-        the order of the chunk's records. payloads=False: the times only, where the indexes serve
-        (payloads None)."""
+        """channel -> (log times (k,) int64 ns, payloads) in the chunk's record order (payloads=False: None)."""
         out: dict[int, tuple[np.ndarray, list[bytes] | None]] = {}
         data = np.frombuffer(records, np.uint8)
         for channel in channels:

@@ -37,8 +37,7 @@ def add_force_option(parser: argparse.ArgumentParser, what: str = "the output fo
 
 
 def _log_daq(path: Path) -> str | None:
-    """The DAQ URL in the log's "srarm" metadata (load_run with no topics reads the summary's
-    metadata index of a complete log, or walks a cut one); None when it cannot be read."""
+    """The DAQ URL in the log's "srarm" metadata; None when it cannot be read."""
     from srarm_twin.logs.reader import TruncatedLogWarning, load_run
 
     try:
@@ -50,8 +49,7 @@ def _log_daq(path: Path) -> str | None:
 
 
 def is_hardware_log(path: Path) -> bool:
-    """Whether the .mcap at `path` was recorded on hardware (its run's DAQ is not twin://), or
-    cannot be told (unreadable metadata counts as hardware: it is kept)."""
+    """Whether the .mcap at `path` was recorded on hardware (DAQ not twin://) or cannot be told."""
     daq = _log_daq(path)
     return daq is None or not daq.startswith("twin://")
 
@@ -95,8 +93,7 @@ def claim_folder(path: str | Path, *, force: bool = False, option: str = "--out"
 
 
 def claim_file(path: str | Path, *, force: bool = False, option: str = "--out") -> Claim:
-    """The file a command may write for `path`: refused when it exists unless force; a
-    hardware log is never overwritten (then OUT-2.suffix, ...)."""
+    """The file a command may write for `path`: refused if it exists unless force; never over a hardware log."""
     path = Path(path)
     if path.is_dir():
         raise OutputExists(f"{option} {path} is a folder, not a file; choose another {option}")
@@ -115,8 +112,7 @@ def claim_file(path: str | Path, *, force: bool = False, option: str = "--out") 
 
 
 def refuse_hardware_log(path: str | Path) -> None:
-    """OutputExists when the log about to be written at `path` would replace a hardware log
-    (the library's own guard under `run_experiment` and `run_hardware`, CLI or not)."""
+    """OutputExists when writing the log at `path` would replace a hardware log (any caller)."""
     path = Path(path)
     if path.is_file() and is_hardware_log(path):
         raise OutputExists(f"{path} is a hardware log, which is never overwritten; choose another output folder")

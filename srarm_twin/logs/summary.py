@@ -26,9 +26,8 @@ SERIES_TOPICS = ("/srarm/reference", "/srarm/measurement", "/srarm/command", "/s
 
 
 def tick_series(run: Any) -> dict[str, np.ndarray]:
-    """From a loaded run (srarm_twin.logs.reader.Run, whole or one chunk of it): "t" (n,) s, "r", "y",
-    "u", "e" = r − y, V, one per logged tick (the stop's extra 0 V command left out), and
-    "w" (n, N), the AFIR weights, where the controller logs them."""
+    """From a loaded Run (whole or a chunk): "t" (n,) s; "r", "y", "u", "e" = r − y, (n,) V, the stop's
+    extra 0 V left out; "w" (n, N) AFIR weights where logged."""
     y = run["/srarm/measurement"]["volts"]
     n = len(y)
     out = {"t": run.time("/srarm/measurement"), "r": run["/srarm/reference"]["volts"][:n], "y": y,
@@ -52,9 +51,8 @@ class SteadyState(JsonRecord):
 class Figures(JsonRecord):
     """A run's figures of merit (`summarize`), V and s; NaN where the run has no samples for one.
 
-    steady_state: one per segment end with samples (None: the scenario has no constant segments);
-    max_abs_steady_state: the largest |error| of those (None without any); final_weights (N,),
-    their mean and spread std/|mean| (inf for a zero mean): None where the controller logs none."""
+    steady_state: per segment end with samples (None: no constant segments); max_abs_steady_state;
+    final_weights (N,), their mean and std/|mean| (inf for mean 0): None without logged weights."""
 
     ticks: int
     duration: float
@@ -73,8 +71,7 @@ class Figures(JsonRecord):
 
 
 class Accumulator:
-    """The figures of `summarize`, fed a run's samples in consecutive parts (`add`), in memory
-    bounded by a part. n: samples in the whole run (the last 40 % start at int(0.6 n))."""
+    """The figures of `summarize`, fed consecutive parts (`add`). n: samples in the whole run."""
 
     def __init__(self, n: int, *, period: float, segment_ends: np.ndarray | None = None) -> None:
         self.n, self.period, self.seen = int(n), float(period), 0
@@ -118,8 +115,7 @@ class Accumulator:
         self.seen += m
 
     def _steady(self, t: np.ndarray, e: np.ndarray, window: float = STEADY_WINDOW) -> None:
-        """Collect the samples of each segment end's window [end − window, end); once the
-        samples have passed its end, steady_state_errors averages them."""
+        """Collect each segment end's window [end − window, end) for steady_state_errors."""
         last = t[-1]
         for end in self._ends:
             if end - window - 1e-9 > last:
@@ -173,10 +169,9 @@ class Accumulator:
 
 def summarize(t: np.ndarray, r: np.ndarray, y: np.ndarray, u: np.ndarray, *, period: float,
               segment_ends: np.ndarray | None = None, weights: np.ndarray | None = None) -> dict[str, Any]:
-    """Tracking, effort and adaptation figures of one run; arrays of shape (n,) (weights (n, N)).
+    """Tracking, effort and adaptation figures of one run; t (n,) s (log times), r, y, u (n,) V, weights (n, N).
 
-    t: the samples' times, s (the log times: gaps where ticks were skipped). "max_slew" is
-    `max_slew(t, u, period)`; "duration" is n × period (the time actually run)."""
+    "max_slew": `max_slew(t, u, period)`; "duration": n × period, s."""
     acc = Accumulator(len(t), period=period, segment_ends=segment_ends)
     acc.add(t, r, y, u, weights)
     return acc.result()

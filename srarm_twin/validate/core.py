@@ -194,8 +194,7 @@ def plan(config: ValidationConfig) -> tuple[list[RunTask], list[RunTask], dict[s
 
 
 def default_chunks(variants: int, workers: int) -> int:
-    """One chunk per worker, but at least ~32 variants a chunk: a BatchTwin step costs a fixed
-    ~0.1 ms of Python per tick on top of ~10 µs per variant, so small chunks waste the core."""
+    """One chunk per worker, but at least ~32 variants a chunk (a batch step has a fixed per-tick cost)."""
     return max(1, min(workers, math.ceil(variants / 32)))
 
 

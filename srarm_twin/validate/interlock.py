@@ -42,10 +42,7 @@ class InterlockError(RuntimeError):
 
 
 def config_hash(toml_text: str) -> str:
-    """sha256 (hex) of a TOML document's content: parsed, then dumped as sorted-key JSON.
-
-    Raises ValueError when the text is not TOML.
-    """
+    """sha256 (hex) of a TOML document's content (parsed, dumped as sorted-key JSON); ValueError if not TOML."""
     return _data_hash(_parse(toml_text))
 
 
@@ -138,8 +135,7 @@ def _normalised_hash(text: str, complete) -> str:
 
 
 def _controller_key(name: str) -> str:
-    """A controller name as the registry resolves it: registered names ignore case and
-    surrounding space; a "module:Class" path is taken as written."""
+    """A controller name as the registry resolves it (registered names: case and space ignored)."""
     name = str(name).strip()
     return name if ":" in name else name.lower()
 

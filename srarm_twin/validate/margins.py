@@ -30,10 +30,8 @@ from srarm_twin.core.params import TwinParams
 class DiscretePlant:
     """P(z) = num(z⁻¹)/den(z⁻¹) · z^−delay: DAQ volts in, measured volts out.
 
-    num, den: coefficients ascending in z⁻¹. angle: the operating point, rad. hold: the
-    command that holds it, V. delay: whole ticks (loop delay plus amplifier delay).
-    period: s. note: what was left out or approximated.
-    """
+    num, den: ascending in z⁻¹. angle: operating point, rad. hold: the command holding it, V.
+    delay: whole ticks (loop + amplifier). period: s. note: what was left out or approximated."""
 
     num: np.ndarray
     den: np.ndarray

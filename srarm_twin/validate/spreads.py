@@ -4,24 +4,16 @@
   variants = sample_variants(load_params("lab-arm"), spreads, n=256, seed=0)
   variants[3].params, variants[3].loop_delay, variants[3].values
 
-A spread names a dotted TwinParams field ("link.mass") or the pseudo-parameter
-``loop.delay`` (whole control ticks between computing a command and its reaching the
-amplifier, 0-2 by default). Kinds:
+A spread names a dotted TwinParams field or ``loop.delay`` (whole ticks before a command
+reaches the amplifier, 0-2 by default). Kinds:
 
   relative  nominal·(1 + d), d uniform in ±width or normal with σ = width (cut at ±3σ)
   absolute  nominal + d, d as above, in the field's unit
   range     uniform in [low, high], in the field's unit
   choice    one of `values`, equally likely (integers such as daq.adc_bits, loop.delay)
 
-TOML, one table per name; a table replaces that name's default, ``kind = "off"`` drops it,
-and ``defaults = false`` at top level starts from no spread at all:
-
-  [spread."link.mass"]
-  kind = "relative"
-  width = 0.2
-  [spread."gear.backlash"]
-  kind = "off"
-"""
+TOML: one ``[spread."NAME"]`` table per name replaces its default; ``kind = "off"`` drops it;
+``defaults = false`` at top level starts from none."""
 
 from __future__ import annotations
 
