@@ -20,10 +20,8 @@ from tqdm import tqdm
 
 
 class Progress:
-    """One job of `total` units (None: not known yet) drawn on `stream` (default stderr).
-
-    update(done, total=None, note=""): done units so far (absolute), optionally the total
-    once known, and a short note (the part being worked on). close(): end the bar."""
+    """One job of `total` units (None: not known yet) on `stream` (default stderr). update(done,
+    total=None, note=""): absolute done units, the total once known, a short note. close()."""
 
     def __init__(self, total: float | None, label: str, *, unit: str = "", stream: TextIO | None = None,
                  every: float = 5.0, quiet: float = 1.0, number: str = "{:g}") -> None:
@@ -90,10 +88,8 @@ def tick_progress(total: int, label: str, *, period: float, unit: str = "s sim",
 
 
 def stage_printer(label: str, *, stream: TextIO | None = None, transient: bool = False) -> Callable[[str], None]:
-    """A say(message) callback for jobs told in stages: `label [  12.3 s] message` per stage.
-
-    transient: on a terminal, rewrite one line in place (call say("") at the end to clear it);
-    off a terminal every stage is a line either way."""
+    """A say(message) callback: `label [  12.3 s] message` per stage; transient: on a terminal, one
+    line rewritten in place (say("") clears it)."""
     out = sys.stderr if stream is None else stream
     started = time.monotonic()
     rewrite = transient and _isatty(out)

@@ -68,14 +68,11 @@ def _section(obj: Any) -> str:
 # --------------------------------------------------------------------------- the tree
 @dataclass(frozen=True)
 class LinkParams:
-    """The rigid link: a bar hanging from the hinge, with an optional tip mass.
+    """The rigid link: a bar hanging from the hinge, with an optional tip mass. m, kg, kg·m².
 
-    length: hinge axis to tip, m. mass: bar mass, kg. com: hinge to the bar's centre of
-    mass, m (None: length/2). inertia_com: bar inertia about its centre of mass and an axis
-    parallel to the hinge, kg·m² (None: a uniform box, m·(length² + thickness²)/12).
-    width, thickness: bar cross-section (along the hinge axis, and in the swing plane), m.
-    tip_mass: point mass at the tip, kg. tip_radius: its drawn radius, m.
-    """
+    length: hinge to tip. mass: bar. com: hinge to the bar's centre of mass (None: length/2).
+    inertia_com: about the centre of mass, axis parallel to the hinge (None: m·(length² +
+    thickness²)/12). width, thickness: along the hinge axis, in the swing plane. tip_mass, tip_radius."""
 
     _section = "link"
     length: float = 0.30
@@ -149,10 +146,8 @@ class JointParams:
 
 @dataclass(frozen=True)
 class GearParams:
-    """The gearbox. ratio: motor turns per link turn (r). backlash: total play at the
-    output, rad (0: rigid); modelled as an unsprung, range-limited hinge between gear
-    output and link. output_inertia: inertia of the gear output stage that carries the
-    play, kg·m² (used only with backlash)."""
+    """The gearbox. ratio: motor turns per link turn (r). backlash: total play at the output, rad
+    (0: rigid; an unsprung range-limited hinge). output_inertia: the stage carrying it, kg·m²."""
 
     _section = "gear"
     ratio: float = 1.0

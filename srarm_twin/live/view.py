@@ -128,8 +128,7 @@ class LiveView:
 
     # -- Recorder (the loop thread) -------------------------------------------------------------
     def due(self, tick: int) -> bool:
-        """Whether record() at this tick would publish a frame. Ticks that start again from a
-        lower count (a second run on the same emulated device) start the decimation again."""
+        """Whether record() at this tick would publish; a tick count that starts again restarts the decimation."""
         if tick + self.stride < self._next:
             self._next = self._next_scene = 0
         return tick >= self._next
@@ -151,8 +150,7 @@ class LiveView:
                 self._queue.append(frame)
 
     def stopped(self, tick: int, reason: str, detail: str) -> None:
-        """The run ended at tick: 0 V on /srarm/command and the stop on /srarm/event, as the log has
-        them. A next run on the same view starts again at tick 0."""
+        """The run ended at tick: 0 V on /srarm/command and the stop on /srarm/event; next run starts at 0."""
         self._running = False
         with self._lock:
             self._queue.append(("stop", tick, reason, detail))
