@@ -3,9 +3,8 @@
   sc = scenario("square")              # the thesis's ±4 V, 20 s square wave
   r = sc.reference(np.arange(100_000) * 1e-3)      # (n,) volts
 
-Named scenarios carry the preset, duration and controller they are run with by default;
-`Scenario.from_mapping` builds user scenarios (e.g. from a TOML file) of any kind below.
-"""
+Named scenarios carry their default preset, duration and controller; `Scenario.from_mapping`
+builds user ones (e.g. from TOML)."""
 
 from __future__ import annotations
 
@@ -26,9 +25,7 @@ class ScenarioError(ValueError):
 
 
 # --------------------------------------------------------------------------- run length limits
-#: The longest run, s (24 h), the fastest control rate, Hz (100 kHz), and the most ticks a run
-#: may have (24 h at 1 kHz): far past any bench experiment, well short of a run whose
-#: references and log alone would exhaust the machine.
+#: The longest run, s (24 h), the fastest control rate, Hz (100 kHz), the most ticks (24 h at 1 kHz).
 MAX_DURATION_S = 86_400.0
 MAX_RATE_HZ = 100_000.0
 MAX_TICKS = 86_400_000
@@ -53,10 +50,8 @@ def check_rate(rate: Any, *, what: str = "rate", error: type[Exception] = Scenar
 
 # --------------------------------------------------------------------------- signal kinds
 def _check_fields(signal: Any, *, positive: tuple[str, ...] = (), nonnegative: tuple[str, ...] = ()) -> None:
-    """Every number of a signal finite (seeds whole); `positive` fields > 0, `nonnegative` >= 0;
-    a PRBS bit or a hold no shorter than one tick at MAX_RATE_HZ. ScenarioError otherwise.
-    (Whether the reference stays inside the sensor's range is checked against a plant's
-    parameters: `check_reference_range`.)"""
+    """Every number finite (seeds whole); `positive` fields > 0, `nonnegative` >= 0; a PRBS bit or a
+    hold ≥ one tick at MAX_RATE_HZ. ScenarioError otherwise (range: `check_reference_range`)."""
     kind = type(signal).__name__
     for f in dataclasses.fields(signal):
         v = getattr(signal, f.name)
@@ -78,8 +73,7 @@ def _check_fields(signal: Any, *, positive: tuple[str, ...] = (), nonnegative: t
 
 
 def check_reference_range(name: str, reference: np.ndarray, full_scale: float, *, plant: str = "") -> None:
-    """ScenarioError when the reference (volts) leaves ±full_scale V (the sensor's and the DAQ's
-    range of the plant): no arm can be asked to be where its sensor cannot read."""
+    """ScenarioError when the reference leaves ±full_scale V (the plant's sensor and DAQ range)."""
     peak = float(np.max(np.abs(reference), initial=0.0))
     if not peak <= full_scale:
         on = f" of {plant}" if plant else ""
@@ -127,10 +121,8 @@ class Sine:
 class SampledSine:
     """The sine sampled every `hold` s and held (a staircase).
 
-    The thesis says "sampling time of 10 seconds per sample", which cannot be meant
-    literally for its 20 s sine: samples at 0, 10, 20 s all read sin(kπ) = 0. We read it
-    as 10 samples per period: hold = period/10 = 2 s by default.
-    """
+    The thesis's "10 seconds per sample" would sample its 20 s sine only at zeros; read as 10
+    samples per period: hold = period/10 = 2 s by default."""
 
     amplitude: float = 4.0
     frequency: float = 0.05
@@ -326,8 +318,8 @@ def scenario(name_or_path: str | Path) -> Scenario:
 
 
 def tick_count(duration: float, period: float) -> int:
-    """Ticks in a run of `duration` s at `period` s (the last tick starts before duration);
-    ScenarioError beyond MAX_TICKS (or for a non-finite count)."""
+    """Ticks in `duration` s at `period` s (the last starts before duration); ScenarioError beyond
+    MAX_TICKS or non-finite."""
     ticks = duration / period
     if not ticks <= MAX_TICKS:
         raise ScenarioError(f"a run of {duration:g} s at {1 / period:g} Hz would be {ticks:g} ticks; the limit is "

@@ -3,9 +3,6 @@
   outcome = run_experiment(config)
   outcome.summary.figures.rms_error_last40, outcome.summary.stop.reason   # typed
   outcome.summary["rms_error_last40"], outcome.summary["stop"]["reason"]  # as summary.json reads
-
-Each record is a frozen dataclass that writes as its JSON object (`core.jsonout`) and reads
-as it too, so the names in code are the names in the file.
 """
 
 from __future__ import annotations
@@ -24,8 +21,7 @@ __all__ = ["HardwareReport", "RunOutcome", "RunSummary", "SafetyCounts", "StopSu
 
 @dataclass(frozen=True)
 class StopSummary(JsonRecord):
-    """summary.json's "stop": how the loop ended (reason, detail, ticks run, the signal's name if
-    one stopped it) and what is known of the 0 V commanded at the stop (`loop.SAFE_STATES`)."""
+    """summary.json's "stop": reason, detail, ticks, the signal's name, and the 0 V's `loop.SAFE_STATES` key."""
 
     reason: str
     detail: str
@@ -46,8 +42,7 @@ class StopSummary(JsonRecord):
 
 @dataclass(frozen=True)
 class SafetyCounts(JsonRecord):
-    """summary.json's "safety": ticks whose command was clamped into the DAQ's range, trips, and
-    (the hardware supervisor only) ticks slew-limited. From `SafetyStage.counts()`."""
+    """summary.json's "safety" (`SafetyStage.counts()`): ticks clamped, trips, ticks slew-limited (hardware)."""
 
     clamped: int
     trips: int
@@ -61,9 +56,8 @@ class SafetyCounts(JsonRecord):
 
 @dataclass(frozen=True)
 class HardwareReport(JsonRecord):
-    """summary.json's "hardware": the interlock's status, the real-time tuning's results, what
-    the clock (`ClockStats`: ticks, missed, ...), the supervisor and the link (serial://) counted,
-    the trips, and any error closing the DAQ after the run."""
+    """summary.json's "hardware": interlock status, tuning results, clock (`ClockStats`), supervisor
+    and link counts, trips, and any error closing the DAQ."""
 
     interlock: str
     tuning: Mapping[str, Any]
@@ -99,9 +93,8 @@ class HardwareReport(JsonRecord):
 
 @dataclass(frozen=True)
 class RunSummary(JsonRecord):
-    """summary.json: the run's figures (`Figures`, computed from its log), what ran, how it
-    stopped, what the safety stage did, the loop's wall time (s), and, where they took part,
-    the hardware's counts and the live view's (`LiveView.report()`)."""
+    """summary.json: figures (`Figures`), what ran, how it stopped, the safety stage's counts, loop
+    wall time (s), and where present the hardware's and the live view's counts."""
 
     figures: Figures
     scenario: str
@@ -125,8 +118,7 @@ class RunSummary(JsonRecord):
 
 @dataclass(frozen=True)
 class RunOutcome:
-    """What a run left behind: its folder, the log, summary.json's record, the plots, and how
-    the loop ended (`LoopResult`)."""
+    """What a run left behind: folder, log, summary.json's record, plots, and the `LoopResult`."""
 
     out: Path
     log_path: Path

@@ -4,18 +4,11 @@
   scene = arm_scene(t_ns, geom, truth=True)                   # a foxglove.SceneUpdate (dict)
   tf = frame_transform(t_ns, "world", "link", geom.hinge, quaternion_about_y(q))
 
-Frames: "world" (z up, the MJCF world), "link" (the link, rotated about the hinge axis +y
-by the measured angle, origin on the hinge at the base body's position), and for twin runs
-"link_true" (the same at the simulated angle). q = 0 hangs straight down (-z); positive q
-turns about +y (right-hand rule), as in models/srarm.xml. The link is drawn in its own
-frame, so each FrameTransform moves it; entities have lifetime 0 and frame_locked true,
-so they persist and follow their frame.
-
-The JSON schemas are written here from Foxglove's published definitions (foxglove-sdk,
-schemas/jsonschema/FrameTransform.json and SceneUpdate.json): the same names, field names,
-types and required lists. SceneUpdate's primitives other than cubes, cylinders and spheres
-are declared as arrays of objects (we always send them empty). Timestamps are {"sec", "nsec"}.
-"""
+Frames: "world" (z up, the MJCF world), "link" (rotated about the hinge axis +y by the
+measured angle, origin on the hinge), "link_true" (twin runs: the simulated angle). q = 0
+hangs down (-z); positive q turns about +y, as in models/srarm.xml. Entities have lifetime 0
+and frame_locked true. Schemas follow foxglove-sdk's FrameTransform.json and SceneUpdate.json
+(unused primitive arrays sent empty); timestamps are {"sec", "nsec"}."""
 
 from __future__ import annotations
 
@@ -186,8 +179,7 @@ def frame_transform(t_ns: int, parent: str, child: str, translation: Sequence[fl
 
 
 def frame_transform_template(parent: str, child: str, translation: Sequence[float]) -> bytes:
-    """The JSON of frame_transform() for a rotation about +y, as a fixed-width template with four
-    placeholders: sec, nsec, rotation.y, rotation.w (see srarm_twin.logs.logwriter)."""
+    """frame_transform()'s JSON about +y as a fixed-width template: sec, nsec, rotation.y, rotation.w."""
     for name in (parent, child):
         if any(c in name for c in '"\\%'):
             raise ValueError(f"frame name {name!r} must not contain quotes, backslashes or %")
@@ -233,13 +225,11 @@ def scene_entity(t_ns: int, frame_id: str, entity_id: str, *, cubes: Sequence[Ma
 
 @dataclass(frozen=True)
 class ArmGeometry:
-    """What Foxglove needs to draw the arm and place its frame, m; and the sensor scale.
+    """What Foxglove needs to draw the arm, m; and the sensor scale.
 
-    hinge: the hinge in the world frame. length, width, thickness: the link bar (along -z of
-    the link frame, along the hinge axis y, in the swing plane x). tip_mass/tip_radius: a
-    drawn sphere at the tip when tip_mass > 0. volts_per_rad, offset: the potentiometer,
-    so the measured angle is (volts - offset) / volts_per_rad.
-    """
+    hinge: world position. length, width, thickness: the bar (along -z, y, x of the link frame).
+    tip_mass, tip_radius: a sphere drawn when tip_mass > 0. volts_per_rad, offset: angle =
+    (volts - offset) / volts_per_rad."""
 
     hinge: tuple[float, float, float] = HINGE
     length: float = 0.30
@@ -285,8 +275,7 @@ def _link_primitives(geom: ArmGeometry, rgba: Sequence[float]) -> dict[str, list
 
 
 def arm_scene(t_ns: int, geom: ArmGeometry, *, truth: bool = False) -> dict[str, Any]:
-    """A foxglove.SceneUpdate drawing the base (motor housing, shaft, a stand) in "world" and the
-    link in "link" (and a translucent one in "link_true" when truth)."""
+    """A foxglove.SceneUpdate: the base in "world", the link in "link" (translucent in "link_true")."""
     hx, hy, hz = geom.hinge
     stand = max(hz - 0.035, 0.01)  # a post from the floor (z = 0) up to the motor housing
     base = scene_entity(t_ns, "world", "base",

@@ -4,24 +4,16 @@
   variants = sample_variants(load_params("lab-arm"), spreads, n=256, seed=0)
   variants[3].params, variants[3].loop_delay, variants[3].values
 
-A spread names a dotted TwinParams field ("link.mass") or the pseudo-parameter
-``loop.delay`` (whole control ticks between computing a command and its reaching the
-amplifier, 0-2 by default). Kinds:
+A spread names a dotted TwinParams field or ``loop.delay`` (whole ticks before a command
+reaches the amplifier, 0-2 by default). Kinds:
 
   relative  nominal·(1 + d), d uniform in ±width or normal with σ = width (cut at ±3σ)
   absolute  nominal + d, d as above, in the field's unit
   range     uniform in [low, high], in the field's unit
   choice    one of `values`, equally likely (integers such as daq.adc_bits, loop.delay)
 
-TOML, one table per name; a table replaces that name's default, ``kind = "off"`` drops it,
-and ``defaults = false`` at top level starts from no spread at all:
-
-  [spread."link.mass"]
-  kind = "relative"
-  width = 0.2
-  [spread."gear.backlash"]
-  kind = "off"
-"""
+TOML: one ``[spread."NAME"]`` table per name replaces its default; ``kind = "off"`` drops it;
+``defaults = false`` at top level starts from none."""
 
 from __future__ import annotations
 
@@ -53,12 +45,11 @@ class SpreadError(ValueError):
 
 @dataclass(frozen=True)
 class Spread:
-    """How one parameter varies across the variants; see the module docstring for the kinds.
+    """How one parameter varies across the variants (kinds: the module docstring).
 
-    name: dotted field ("link.mass") or "loop.delay". width: relative (fraction) or absolute
-    (the field's unit) half-width of a uniform draw, or σ of a normal one. low, high: bounds
-    of a range. values: the choices. dist: "uniform" or "normal" (relative/absolute only).
-    """
+    name: dotted field or "loop.delay". width: relative (fraction) or absolute (field unit)
+    half-width of a uniform draw, or σ of a normal one. low, high: a range's bounds. values: the
+    choices. dist: "uniform" or "normal" (relative/absolute only)."""
 
     name: str
     kind: Kind
@@ -219,12 +210,9 @@ def _nominal_value(params: TwinParams, name: str) -> Any:
 
 def sample_variants(nominal: TwinParams, spreads: Mapping[str, Spread], n: int, *, seed: int = 0,
                     first: int = 0) -> list[Variant]:
-    """n variants of `nominal`, drawn with numpy's default_rng(seed).
+    """n variants of `nominal` from default_rng(seed); variant i depends only on (seed, i).
 
-    Every variant gets its own sensor noise seed. The draw for variant i depends only on
-    (seed, i), so a campaign split over machines can draw ids first..first+n-1 alone.
-    With backlash spread, every variant gets at least MIN_BACKLASH (one model layout).
-    """
+    Each gets its own sensor noise seed; with backlash spread, at least MIN_BACKLASH."""
     if not (isinstance(n, int) and n >= 0):
         raise SpreadError(f"the number of variants must be an integer >= 0, got {n!r}")
     names = sorted(spreads)
