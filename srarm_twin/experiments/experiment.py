@@ -48,8 +48,8 @@ class RunConfig:
 
     scenario: a name or a TOML file. params: a preset name or TOML file (twin runs).
     controller: "afir" | "pid" | "none" | "module:Class". controller_config: a TOML file/text or
-    a mapping. rate: control rate, Hz. seed: overrides the controller's seed and the sensor
-    noise seed. daq: None (the twin of `params`) or, for `run_experiment`, a twin:// URL
+    a mapping. rate: control rate, Hz. seed: overrides the controller's seed and the embedded
+    twin's sensor noise seed (a twin:// DAQ is a bench: its noise is its own). daq: None (the twin of `params`) or, for `run_experiment`, a twin:// URL
     (`hw.run_hardware` sets others). out: the run's folder."""
 
     scenario: str = "square"
