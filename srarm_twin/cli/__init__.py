@@ -1,15 +1,12 @@
 """The `srarm-twin` command line: thin wrappers over library functions that tests also call.
 
-Each subcommand lives in a module `cmd_<name>.py` of this package defining
-``register(subparsers)``, which adds its parser and sets ``func`` to a function taking
-the parsed arguments and returning an exit status. `COMMANDS` lists them with their
-one-line help, so that only the command being run is imported (several pull in scipy,
-matplotlib or dm_control): a new command is one new file and one line here.
-"""
+A command is `cmd_<name>.py` with ``register(subparsers)`` (sets ``func(args) -> exit status``)
+and one line in `COMMANDS`; only the command being run is imported."""
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import os
 import sys
@@ -47,9 +44,8 @@ class CLIError(Exception):
 
 
 def run_status(command: str, result, *, debug: bool = False, stream=None) -> int:
-    """The exit status of a run that ended as `result` (a loop.LoopResult), and, unless it
-    completed, one line on stderr saying why it stopped and what is known of the 0 V (with
-    debug, the traceback of the exception that stopped it first)."""
+    """Exit status of a run that ended as `result` (loop.LoopResult); unless completed, one stderr
+    line on why and on the 0 V (with debug, the traceback)."""
     if result.completed:
         return EXIT_OK
     if debug and result.error is not None:
@@ -111,11 +107,26 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     return parser
 
 
+#: a user's own choice of BLAS threads, which the CLI then leaves alone
+BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def blas_threads():
+    """One BLAS thread for the command (unless the user set one of BLAS_THREAD_VARIABLES): the
+    project's matrices are tiny (a 3×3 expm, a least-squares Jacobian of a few columns), where a
+    second BLAS thread only waits on the first (or on a busy core)."""
+    if any(name in os.environ for name in BLAS_THREAD_VARIABLES):
+        return contextlib.nullcontext()
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(limits=1, user_api="blas")
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     parser = build_parser(argv)
     args = parser.parse_args(argv)
-    with warnings.catch_warnings():
+    with warnings.catch_warnings(), blas_threads():
         warnings.filterwarnings("always", category=UserWarning, module=r"srarm_twin\.")  # a lost chunk: a line each
         warnings.showwarning = lambda message, *_: print(f"srarm-twin {args.command}: warning: {message}",
                                                          file=sys.stderr)

@@ -3,15 +3,9 @@
   report = reproduce_thesis(Path("runs/thesis"))      # -> runs/thesis/report.md
   outcome, data, verdicts = run_claims(EXPERIMENTS[4], out=Path("runs/x"))   # one experiment
 
-Chapter 5 (simulation) runs on the thesis presets; chapter 6 (the bench) on `lab-arm`, the
-twin of the bench (or any parameter set given as `bench`). Every run is an ordinary
-`run_experiment` with its log, summary and plots in its own folder. Each claim is read the way
-it could be wrong: "≈ 1 %" as a band of 0.5–2 % of full scale, "decreases" as a fitted
-negative slope with its p-value, "no oscillations" as overshoot and sign changes after each
-edge, "within ±10 V" and "no abrupt changes" on the controller's raw output θᵀx, before the
-±10 V clamp and the 50 V/s limiter (the written command always meets them). The figures are
-`srarm_twin.core.metrics`'. Errors are e = r − y in volts; full scale 10 V, so 0.1 V = 1 %.
-"""
+Chapter 5 on the thesis presets, chapter 6 on `lab-arm` (or `bench`). Claims as bands, fitted
+trends and counts; "within ±10 V" and "no abrupt changes" on the raw output θᵀx, before the
+clamp and slew limit. e = r − y in V; full scale 10 V, so 0.1 V = 1 %."""
 
 from __future__ import annotations
 
@@ -54,9 +48,8 @@ ONE_COUNT = 20.0 / 4096  # V: one count of the bench's 12-bit ±10 V card, the s
 
 @dataclass(frozen=True)
 class RunData:
-    """One logged run. t, r, y, e, u: (n,) s and V (u as written). raw: (n,) the controller's
-    output θ(k)ᵀx(k) before conditioning, recomputed from the logged weights and errors (None
-    when the controller logs no weights)."""
+    """One logged run. t, r, y, e, u: (n,) s and V (u as written). raw: (n,) θ(k)ᵀx(k), V, before
+    conditioning, recomputed from the logged weights (None without weights)."""
 
     t: np.ndarray
     r: np.ndarray
@@ -105,8 +98,7 @@ class Experiment:
 
 # --------------------------------------------------------------------------- reading a run
 def raw_output(weights: np.ndarray, error: np.ndarray) -> np.ndarray:
-    """θ(k)ᵀx(k) per tick, V: weights (n, N) that computed each command, error (n,) e(k);
-    x(k) = [e(k), …, e(k − N + 1)], zeros before the start (the AFIR law, summed as it sums)."""
+    """θ(k)ᵀx(k) per tick, V, from weights (n, N) and error (n,); x(k) = [e(k), …, e(k − N + 1)], zeros before."""
     n, taps = weights.shape
     padded = np.concatenate([np.zeros(taps - 1), error])
     x = np.lib.stride_tricks.sliding_window_view(padded, taps)[:, ::-1]  # (n, N), newest first
@@ -127,9 +119,8 @@ def read_run(log_path: Path) -> RunData:
 
 
 def jumps(d: RunData) -> list[tuple[float, float]]:
-    """The reference's jumps as (time, s it is left out as transient): the start (from 0 V)
-    when r(0) is off zero, and every change over 5 % of its span; each left out for SETTLE s
-    or half the time to the next jump, whichever is shorter."""
+    """The reference's jumps as (time s, s left out): the start when r(0) ≠ 0 and every change over
+    5 % of its span, each for SETTLE s or half the time to the next jump, whichever is shorter."""
     span = float(np.ptp(d.r)) if d.r.size else 0.0
     times = [float(s.time) for s in find_steps(d.t, d.r, min_hold=0.0)]
     if span and abs(d.r[0]) > 0.05 * span:
@@ -178,9 +169,8 @@ def steady_state_near_one_percent(s: dict[str, Any], _d: RunData) -> Verdict:
 
 
 def steady_state_decreasing(s: dict[str, Any], _d: RunData) -> Verdict:
-    """The least-squares slope of |steady-state error| against time over every segment is
-    negative with one-sided p < SIGNIFICANCE, and the fitted fall over the run is at least one
-    count of the bench's 12-bit card (a smaller fall could not show in fig. 6.13)."""
+    """Slope of |steady-state error| against time negative with one-sided p < SIGNIFICANCE, and a
+    fitted fall of at least one 12-bit count over the run."""
     t_end, err = _steady(s)
     trend = decreasing_trend(t_end, err)
     if not math.isfinite(trend.p_decreasing):
@@ -224,8 +214,7 @@ def no_oscillations(s: dict[str, Any], d: RunData) -> Verdict:
 
 
 def zoomed_error_near_one_percent(s: dict[str, Any], d: RunData) -> Verdict:
-    """The zoomed error's size, RMS over the last 40 % (the converged controller), within
-    0.5–2 % of full scale."""
+    """RMS error over the last 40 % within 0.5–2 % of full scale."""
     tail = d.e[last40(len(d.e))]
     v = rms(tail)
     return Verdict(f"RMS error over the last 40 % = {v:.3f} V ({_pct(v)}), max |e| "
@@ -250,9 +239,7 @@ def small_steady_state(s: dict[str, Any], _d: RunData) -> Verdict:
 
 
 def within_tenth_of_a_volt(transients: tuple[tuple[float, float], ...]) -> Check:
-    """Outside the thesis's transient intervals (each extended by SETTLE s), max |e| lies in
-    [0.05, 0.1] V: within ±0.1 V, and filling at least half of it ("approximately between
-    −0.1 and +0.1", where the thesis calls a smaller error "close to zero", as for fig. 6.4)."""
+    """Outside the transients (+ SETTLE s), max |e| in [0.05, 0.1] V (fills at least half of ±0.1 V)."""
     def check(s: dict[str, Any], d: RunData) -> Verdict:
         mask = np.ones_like(d.t, dtype=bool)
         for a, b in transients:
@@ -268,8 +255,7 @@ def within_tenth_of_a_volt(transients: tuple[tuple[float, float], ...]) -> Check
 
 
 def raw_within_range(s: dict[str, Any], d: RunData) -> Verdict:
-    """The controller's raw output within ±10 V outside the transients after reference jumps
-    (there the clamp may act: the thesis says so for fig. 6.14)."""
+    """The raw output within ±10 V outside the transients after reference jumps."""
     if d.raw is None:
         return Verdict("cannot be checked: the log has no controller weights to recompute the raw output", False)
     mask = settled(d)
@@ -281,8 +267,7 @@ def raw_within_range(s: dict[str, Any], d: RunData) -> Verdict:
 
 
 def raw_slew_below_limiter(s: dict[str, Any], d: RunData) -> Verdict:
-    """No abrupt changes: the raw output's slew under SLEW_MARGIN of the limiter's, outside
-    the transients after reference jumps."""
+    """The raw output's slew under SLEW_MARGIN of the limiter's, outside the transients after jumps."""
     if d.raw is None:
         return Verdict("cannot be checked: the log has no controller weights to recompute the raw output", False)
     mask = settled(d)
@@ -408,8 +393,7 @@ def _zoom_plot(t: np.ndarray, e: np.ndarray, out: Path, *, half_height: float, t
 
 
 def _keyframes(log_path: Path, out: Path) -> list[Path]:
-    """A few rendered frames of the run (`render.keyframe_times`: where the arm is away from
-    rest, not at a sine's zero crossings), where the renderer is available."""
+    """A few rendered frames (`render.keyframe_times`), where the renderer is available."""
     try:
         from srarm_twin.render.run import render_keyframes
     except ImportError:
@@ -423,9 +407,8 @@ def _keyframes(log_path: Path, out: Path) -> list[Path]:
 
 def run_claims(exp: Experiment, *, out: Path, seed: int = 0, duration: float | None = None,
                bench: str | None = None, plots: bool = True) -> tuple[RunOutcome, RunData, list[Verdict]]:
-    """Run one experiment under out (bench replaces the BENCH preset) and judge its claims.
-
-    Raises RunInterrupted when a stop signal ended the run, RuntimeError when it stopped early."""
+    """Run one experiment under out (bench replaces BENCH) and judge its claims; raises
+    RunInterrupted on a stop signal, RuntimeError when it stopped early."""
     preset = bench if (bench is not None and exp.preset == BENCH) else exp.preset
     outcome = run_experiment(RunConfig(scenario=exp.scenario, params=preset, seed=seed, duration=duration,
                                        out=out, plots=plots))
@@ -440,9 +423,7 @@ def run_claims(exp: Experiment, *, out: Path, seed: int = 0, duration: float | N
 def reproduce_thesis(out: Path, *, seed: int = 0, experiments: tuple[Experiment, ...] = EXPERIMENTS,
                      duration: float | None = None, frames: bool = True, bench: str | None = None,
                      progress: Callable[[str], None] = print) -> Path:
-    """Run every experiment under out/<key>/ and write out/report.md; returns the report's path.
-
-    bench: a preset name or TOML file for chapter 6 instead of BENCH."""
+    """Run every experiment under out/<key>/, write out/report.md and return its path (bench: for chapter 6)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     sections, verdicts = [], []
