@@ -1,4 +1,4 @@
-"""`srarm-twin bench`: the twin's speed, as ratios against bare MuJoCo in the same process."""
+"""`srarm-twin bench`: the project's speed, as ratios against baselines measured beside it."""
 
 from __future__ import annotations
 
@@ -9,24 +9,32 @@ from srarm_twin.core.jsonout import dumps
 from srarm_twin.cli.progress import stage_printer
 
 DESCRIPTION = """\
-Measure the twin and print one table: medians over repeats with min–max beside, each row
-saying what was measured. Rows: the closed-loop twin run (AFIR, logging on and off) in
-ticks/s and its ratio to a bare mujoco.mj_step loop on the same compiled model (interleaved
-repeats, so machine noise hits both); the AFIR step alone (one copy, and B copies); the
-batched closed loop (B = 1024 through BatchTwin / mujoco.batch) in env-steps/s and its ratio
-to bare Batch.step with the same threads; the logging overhead; BatchTwin.truth() per tick;
-then rendering fps at 640×480, validation wall time (256 variants × 60 s), the real-time
-clock's lateness at 1 kHz and calibration wall time, where those features exist (a row
-says "not yet" otherwise). Targets: closed loop >= 0.5× bare mj_step, batched >= 0.8× bare
-Batch.step. The full run takes a few minutes; --quick under 20 s (the same rows from 2 s runs, B = 256, the
-plug-ins' quick forms: no figures to quote, a smoke test)."""
+Measure the twin and print one table: medians over repeats with min–max beside, each row a
+ratio against a baseline measured interleaved with it in this process (so machine noise hits
+both), saying what was measured, its goal and whether the median meets it, and the command
+that measures it again. Groups (--only) and their goals:
+  closed_loop  the twin's run (AFIR; fused and per-tick) over a bare mj_step loop on the same
+               model: logged >= 0.6, unlogged >= 0.8; `srarm-twin run` end to end >= 0.5
+  peer         the unlogged run over a 40-line pure-float AFIR + mj_step peer: >= 1
+  breakdown    where a logged per-tick tick goes (cProfile cumulative shares)
+  afir, batch  the AFIR step alone; BatchTwin on mujoco.batch over bare Batch.step: >= 0.8
+  render       `srarm-twin render` of a real log, end to end: >= 30 fps, >= 0.8 of a bare Renderer
+  validate     the sweep's floor (bare Batch.step, same work) over its wall: >= 0.8
+  clock        the real-time clock's lateness at 1 kHz against each tick's own deadline
+  calibrate    rerun over replay calibration of the same recordings: <= 3; the rig case
+               (two 5 s closed-loop logs at 200 Hz, 5 parameters, Python firmware): <= 60 s
+  live         the loop with a live viewer connected and without
+  logs         the mcap library's Writer over our chunk encoder on the same messages: >= 1
+  memory       peak RSS of a 600 s run over a 60 s run: <= 1.5
+The full run takes a while (validate alone is 256 variants × 60 s); --quick runs the same
+work shorter (a smoke test: ratios close to the full run's, not figures to quote)."""
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("bench", help="benchmark the twin against bare MuJoCo", description=DESCRIPTION,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--quick", action="store_true",
-                   help="short runs and few repeats (under 20 s; for smoke tests, not for figures)")
+                   help="the same work, shorter, with fewer repeats (a smoke test, not figures)")
     p.add_argument("--json", action="store_true", help="print the results as JSON instead of the table")
     p.add_argument("--only", metavar="GROUPS",
                    help=f"comma-separated groups to run (default: all): {', '.join(GROUPS)}")
