@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import ctypes.util
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -50,7 +51,10 @@ def test_bogus_backend_is_one_clear_line_and_other_commands_still_work(log, tmp_
                           capture_output=True, text=True, env=env, cwd=ROOT, timeout=180)
     assert done.stdout.splitlines()[-1].split() == ["2", "0"], done.stderr
     errors = [line for line in done.stderr.splitlines() if "error" in line]
-    assert errors == [line for line in done.stderr.splitlines() if line.strip()], done.stderr
+    progress = re.compile(r"^\S+: \d+ % \(")  # a run past a second off a terminal says how far it is
+    others = [line for line in done.stderr.splitlines() if line.strip() and line not in errors
+              and not progress.match(line)]
+    assert others == [], done.stderr
     assert len(errors) == 1
     assert errors[0].startswith("srarm-twin render: error: MUJOCO_GL='bogus' is not an OpenGL backend")
     assert "apt install libegl1 libgl1-mesa-dri" in errors[0]
