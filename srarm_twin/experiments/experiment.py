@@ -35,7 +35,7 @@ from srarm_twin.core.params import TwinParams, load_params
 from srarm_twin.logs.reader import count_messages, load_run, read_parts
 from srarm_twin.logs.runlog import RunLogger
 from srarm_twin.core.scenarios import Scenario, check_duration, check_rate, check_reference_range, scenario, tick_count
-from srarm_twin.logs.summary import SERIES_TOPICS, Accumulator, Figures, tick_series
+from srarm_twin.logs.summary import SERIES_TOPICS, Accumulator, ChunkTap, Figures, tick_series
 from srarm_twin.plant.daq import open_twin_daq
 
 if TYPE_CHECKING:
@@ -271,6 +271,7 @@ def run_pipeline(config: RunConfig, guard: TwinGuard, *, progress: Callable[[int
                     clock = paced
             log = stack.enter_context(guard.open_log(log_path, period=prep.period, metadata=meta,
                                                      attachments=attachments))
+            tap = log.on_chunk = ChunkTap()   # the figures from the chunks as logged, not read back
             stage = guard.safety(daq, log, clock)
             beside = [r for r in (*guard.recorders(daq, prep, clock), view) if r is not None]
             recorder = Tee(log, *beside) if beside else log   # no Tee on the twin's hot path without one
@@ -281,7 +282,7 @@ def run_pipeline(config: RunConfig, guard: TwinGuard, *, progress: Callable[[int
                 finally:
                     guard.finished(log, clock, daq, len(prep.references))
     figures, plots = summarize_log(log_path, prep, title=f"{prep.scenario.name} on {guard.plant(prep, daq)}",
-                                   plots=config.plots)
+                                   plots=config.plots, tap=tap)
     live_report = None
     if view is not None:   # and a lockstep clock paced to the wall clock: how well it kept pace
         live_report = {**view.report(), **({"pacing": paced.stats.to_dict()} if paced is not None else {})}
@@ -305,18 +306,25 @@ def run_experiment(config: RunConfig, *, progress: Callable[[int, int], None] | 
     return run_pipeline(config, TwinGuard(), progress=progress, live=live)
 
 
-def summarize_log(log_path: Path, prep: Prepared, *, title: str, plots: bool = True) -> tuple[Figures, list[Path]]:
-    """The figures (and plots) of a logged run, from the log in one pass, a chunk at a time."""
-    n = count_messages(log_path, ["/srarm/measurement"])["/srarm/measurement"]
-    acc = Accumulator(n, period=prep.period, segment_ends=prep.scenario.segment_ends(n * prep.period))
+def summarize_log(log_path: Path, prep: Prepared, *, title: str, plots: bool = True,
+                  tap: ChunkTap | None = None) -> tuple[Figures, list[Path]]:
+    """The figures (and plots) of a logged run. tap: the run's chunks as its logger wrote them
+    (`ChunkTap`): the figures come from it and the log is read only for the plots; without one
+    (or one that could not keep a text state's weights) from the log in one pass, a chunk at a time."""
+    from_tap = tap is not None and tap.complete
+    if from_tap and not plots:
+        return tap.figures(prep.period, prep.scenario.segment_ends), []
+    n = tap.ticks if from_tap else count_messages(log_path, ["/srarm/measurement"])["/srarm/measurement"]
+    acc = None if from_tap else Accumulator(n, period=prep.period, segment_ends=prep.scenario.segment_ends(n * prep.period))
     series = None
     if plots:
         from srarm_twin.logs.plots import PlotSeries   # matplotlib: only when plots are drawn
 
         series = PlotSeries(n)
     for part in read_parts(log_path, SERIES_TOPICS, if_present=True):
-        s = tick_series(part)
-        acc.add(s["t"], s["r"], s["y"], s["u"], s.get("w"))
+        if acc is not None:
+            s = tick_series(part)
+            acc.add(s["t"], s["r"], s["y"], s["u"], s.get("w"))
         if series is not None:
             series.add(part)
     paths = []
@@ -324,7 +332,7 @@ def summarize_log(log_path: Path, prep: Prepared, *, title: str, plots: bool = T
         from srarm_twin.logs.plots import write_plots
 
         paths = write_plots(series.result(), log_path.parent, title=title)
-    return acc.figures(), paths
+    return (acc.figures() if acc is not None else tap.figures(prep.period, prep.scenario.segment_ends)), paths
 
 
 def rerun_config(log_path: str | Path, out: str | Path, *, plots: bool = True,

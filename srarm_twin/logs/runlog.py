@@ -66,7 +66,7 @@ import os
 import queue
 import signal
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -229,6 +229,11 @@ class RunLogger:
     default arm). writer: "process" | "thread" | "inline" (default: $SRARM_LOG_WRITER or
     "process").
 
+    on_chunk: None, or a function on_chunk(period_ns, buffers, n) called on the loop thread with
+    each chunk's buffers just before they go to the writer: buffers["tick"][:n], ["reference"],
+    ["measurement"], ["command"], ["s.KEY"] (the controller state's KEY), ["t.KEY"] (ground
+    truth's), or ["json"] (a text state's dicts); valid only during the call (the set is reused).
+
     Create it before the run (and before any real-time tuning of the loop's thread): that is
     when the file is opened, the metadata and attachments are queued and, in "process" mode,
     the writer process is started (what the loop thread pays is in the module docstring).
@@ -240,7 +245,8 @@ class RunLogger:
 
     def __init__(self, path: str | Path, *, period: float, metadata: Mapping[str, Any] | None = None,
                  attachments: Mapping[str, str | bytes] | None = None, flush_every: int | None = None,
-                 params: Any | None = None, writer: str | None = None) -> None:
+                 params: Any | None = None, writer: str | None = None,
+                 on_chunk: Callable[[int, Mapping[str, Any], int], None] | None = None) -> None:
         if not (isinstance(period, (int, float)) and math.isfinite(period) and period > 0):
             raise ValueError(f"period must be a positive number of seconds, got {period!r}")
         if flush_every is not None and not (isinstance(flush_every, int) and flush_every >= 1):
@@ -251,6 +257,7 @@ class RunLogger:
         self.period_ns = round(period * 1e9)
         self.flush_every = flush_every or max(1, round(1.0 / period))
         self.writer = writer or default_writer_mode()
+        self.on_chunk = on_chunk
         if params is None and metadata and "params" in metadata:
             from srarm_twin.core.params import TwinParams
             params = TwinParams.from_toml(str(metadata["params"]), origin="metadata['params']")
@@ -505,6 +512,8 @@ class RunLogger:
         bufs = None
         if n:
             bufs = self._bufs
+            if self.on_chunk is not None:
+                self.on_chunk(self.period_ns, bufs, n)
             self._bind(self._take())
             self._n = 0
             self._ticks += n

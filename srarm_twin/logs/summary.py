@@ -7,6 +7,9 @@
   for t, r, y, u, w in chunks: acc.add(t, r, y, u, w)
   s = acc.result()                                        # or acc.figures(): typed, `Figures`
 
+  tap = ChunkTap(); RunLogger(path, period=1e-3, on_chunk=tap); ...run...
+  tap.figures(1e-3, scenario.segment_ends)                 # the same figures, the log not read back
+
 Errors e = r − y in V (10 V = π rad, full scale 10 V). Times are the log's, s: rates come from
 time differences (a hardware log skips missed ticks). The accumulator's memory is bounded by a
 chunk; it equals `summarize` up to the rounding of (compensated) sums of squares."""
@@ -14,6 +17,7 @@ chunk; it equals `summarize` up to the rounding of (compensated) sums of squares
 from __future__ import annotations
 
 from dataclasses import dataclass
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy as np
@@ -175,3 +179,37 @@ def summarize(t: np.ndarray, r: np.ndarray, y: np.ndarray, u: np.ndarray, *, per
     acc = Accumulator(len(t), period=period, segment_ends=segment_ends)
     acc.add(t, r, y, u, weights)
     return acc.result()
+
+
+class ChunkTap:
+    """The figures' series of a run as its RunLogger hands each chunk to the writer
+    (`RunLogger(on_chunk=tap)`), so `figures` equals `summarize` of the log read back chunk by
+    chunk (the same parts, times and float64 values: the log's text round-trips) without
+    reading it. Keeps t, r, y, u (8 B each a tick) and each chunk's last weights (N,): the
+    run's length, and so the last 40 % and the segment ends, is known only once it ended.
+    complete is False once a chunk came whose state is text (no numeric weights to keep)."""
+
+    def __init__(self) -> None:
+        self.parts: list[tuple[np.ndarray, ...]] = []
+        self.complete = True
+
+    def __call__(self, period_ns: int, buffers: Mapping[str, Any], n: int) -> None:
+        if "json" in buffers:
+            self.complete = False
+            return
+        t = (buffers["tick"][:n].astype(np.int64) * int(period_ns)) / 1e9  # as the reader: log time ns / 1e9
+        w = buffers.get("s.weights")
+        last = w[n - 1:n].copy() if w is not None and w.ndim == 2 else None
+        self.parts.append((t, *(buffers[k][:n].copy() for k in ("reference", "measurement", "command")), last))
+
+    @property
+    def ticks(self) -> int:
+        return sum(len(p[0]) for p in self.parts)
+
+    def figures(self, period: float, segment_ends: Callable[[float], np.ndarray]) -> Figures:
+        """The run's `Figures`: period s; segment_ends(duration s) the scenario's constant segments' ends."""
+        n = self.ticks
+        acc = Accumulator(n, period=period, segment_ends=segment_ends(n * period))
+        for part in self.parts:
+            acc.add(*part)
+        return acc.figures()
