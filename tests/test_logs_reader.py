@@ -13,7 +13,7 @@ import pytest
 
 from srarm_twin.logs.logwriter import LogWriteError
 from srarm_twin.logs.reader import LogError, LostChunkWarning, TruncatedLogWarning, load_run
-from srarm_twin.logs.runlog import RunLogger
+from srarm_twin.logs.runlog import EVENT_TOPIC, RunLogger
 
 
 def _write(path: Path, writer: str, n: int = 2500, flush_every: int = 1000, *, stop: bool = True,
@@ -300,3 +300,30 @@ def test_export_a_chunk_at_a_time_writes_what_the_whole_loaded_run_writes(comple
     assert [p.name for p in streamed] == [p.name for p in whole] and len(whole) == 9
     for a, b in zip(streamed, whole):
         assert a.read_bytes() == b.read_bytes(), a.name
+
+
+def test_named_topics_decompress_each_chunk_once_and_read_as_all_topics_do(complete, tmp_path, monkeypatch):
+    from srarm_twin.logs.logindex import LogIndex
+
+    whole = load_run(complete)   # every topic, each cut when asked for
+    topics = ["/srarm/measurement", "/srarm/controller", EVENT_TOPIC]
+    calls = []
+    real = LogIndex.chunk_records
+    monkeypatch.setattr(LogIndex, "chunk_records", lambda self, chunk, **kw: (calls.append(chunk.number),
+                                                                             real(self, chunk, **kw))[1])
+    named = load_run(complete, topics=topics)
+    def exact(columns):  # bytes of numbers, the objects themselves of text fields
+        return {k: v.tolist() if v.dtype == object else (v.dtype, v.tobytes()) for k, v in columns.items()}
+
+    values = {t: exact(named[t]) for t in topics}
+    assert sorted(calls) == list(range(len(_chunks(complete.read_bytes()))))   # each chunk once
+    for t in topics:
+        assert values[t] == exact(whole[t]) and named.times[t].tobytes() == whole.times[t].tobytes()
+    data = bytearray(complete.read_bytes())
+    data[_chunk_ends(bytes(data))[0] + 200] ^= 0xFF  # the second chunk lost: the same ticks either way
+    path = tmp_path / "flip.mcap"
+    path.write_bytes(bytes(data))
+    with pytest.warns(LostChunkWarning):
+        lost_all, lost_named = load_run(path), load_run(path, topics=topics[:1])
+    assert lost_named[topics[0]]["volts"].tobytes() == lost_all[topics[0]]["volts"].tobytes()
+    assert [c.number for c in lost_named.lost] == [1]

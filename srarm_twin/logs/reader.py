@@ -215,19 +215,26 @@ def _unknown(path: Path, what: str, name: str, known: Sequence[str]) -> str:
 def load_run(path: str | Path, *, topics: Iterable[str] | None = None, if_present: bool = False) -> Run:
     """Read an MCAP run log into arrays (only `topics` if given; topics=() metadata and attachments).
 
-    Unknown topics raise LogError unless if_present. Payloads are decoded when first asked for."""
+    Unknown topics raise LogError unless if_present. Payloads are decoded when first asked for.
+    Topics given by name are cut out of each chunk in the one pass that checks it (each chunk
+    decompressed once; their payloads held until decoded); topics=None (all, as `info` reads a
+    log) keeps only the times and cuts a topic's payloads when it is first asked for."""
     path = Path(path)
+    eager = topics is not None
     with LogIndex.open(path) as index:
         run, channels = _new_run(index, topics, if_present)
         stamps: dict[int, list[np.ndarray]] = {cid: [] for cid in channels}
+        held: dict[int, list[list[bytes]]] = {cid: [] for cid in channels}
         good: list[int] = []
-        for chunk, found in _read_chunks(index, channels, payloads=False):
+        for chunk, found in _read_chunks(index, channels, payloads=eager):
             if isinstance(found, LostChunk):
                 run.lost.append(found)
                 continue
             good.append(chunk.number)
-            for cid, (times, _) in found.items():
+            for cid, (times, payloads) in found.items():
                 stamps[cid].append(times)
+                if eager:
+                    held[cid].append(payloads)
     for cid, topic in channels.items():
         loose = [t for c, t, _ in index.loose if c == cid]
         times = np.concatenate([*stamps[cid], np.array(loose, np.int64)]).astype(np.int64)
@@ -237,7 +244,8 @@ def load_run(path: str | Path, *, topics: Iterable[str] | None = None, if_presen
             times = times[order]
         run.log_times_ns[topic] = times
         run.times[topic] = times / 1e9
-        run.topics.add_raw(topic, _cutter(path, cid, good, order), _schema(index, cid))
+        payloads = _held(held.pop(cid), index, cid, order) if eager else _cutter(path, cid, good, order)
+        run.topics.add_raw(topic, payloads, _schema(index, cid))
     _finish(run, index)
     return run
 
@@ -349,6 +357,17 @@ def _finish(run: Run, index: LogIndex) -> None:
         warnings.warn(lost.note, LostChunkWarning, stacklevel=3)
     if run.recovery is not None and run.recovery.truncated:
         warnings.warn(run.recovery.note, TruncatedLogWarning, stacklevel=3)
+
+
+def _held(parts: list[list[bytes]], index: LogIndex, cid: int, order: np.ndarray | None) -> Callable[[], list[bytes]]:
+    """A function that gives channel cid's payloads already cut, chunk by chunk, then the loose ones."""
+    loose = [p for c, _, p in index.loose if c == cid]
+
+    def give() -> list[bytes]:
+        payloads = [p for part in parts for p in part] + loose
+        parts.clear()
+        return payloads if order is None else [payloads[i] for i in order.tolist()]
+    return give
 
 
 def _cutter(path: Path, cid: int, good: list[int], order: np.ndarray | None) -> Callable[[], list[bytes]]:
