@@ -269,9 +269,9 @@ def run_pipeline(config: RunConfig, guard: TwinGuard, *, progress: Callable[[int
                     paced = None
                 else:
                     clock = paced
+            tap = ChunkTap()   # the figures from the chunks as logged, so the log is not read back for them
             log = stack.enter_context(guard.open_log(log_path, period=prep.period, metadata=meta,
-                                                     attachments=attachments))
-            tap = log.on_chunk = ChunkTap()   # the figures from the chunks as logged, not read back
+                                                     attachments=attachments, on_chunk=tap))
             stage = guard.safety(daq, log, clock)
             beside = [r for r in (*guard.recorders(daq, prep, clock), view) if r is not None]
             recorder = Tee(log, *beside) if beside else log   # no Tee on the twin's hot path without one
