@@ -269,7 +269,7 @@ def run_pipeline(config: RunConfig, guard: TwinGuard, *, progress: Callable[[int
                     paced = None
                 else:
                     clock = paced
-            tap = ChunkTap()   # the figures from the chunks as logged, so the log is not read back for them
+            tap = ChunkTap(prep.period, prep.scenario.segment_ends, len(prep.references))   # the figures from the chunks as logged, so the log is not read back for them
             log = stack.enter_context(guard.open_log(log_path, period=prep.period, metadata=meta,
                                                      attachments=attachments, on_chunk=tap))
             stage = guard.safety(daq, log, clock)
@@ -313,7 +313,7 @@ def summarize_log(log_path: Path, prep: Prepared, *, title: str, plots: bool = T
     (or one that could not keep a text state's weights) from the log in one pass, a chunk at a time."""
     from_tap = tap is not None and tap.complete
     if from_tap and not plots:
-        return tap.figures(prep.period, prep.scenario.segment_ends), []
+        return tap.figures(), []
     n = tap.ticks if from_tap else count_messages(log_path, ["/srarm/measurement"])["/srarm/measurement"]
     acc = None if from_tap else Accumulator(n, period=prep.period, segment_ends=prep.scenario.segment_ends(n * prep.period))
     series = None
@@ -332,7 +332,7 @@ def summarize_log(log_path: Path, prep: Prepared, *, title: str, plots: bool = T
         from srarm_twin.logs.plots import write_plots
 
         paths = write_plots(series.result(), log_path.parent, title=title)
-    return (acc.figures() if acc is not None else tap.figures(prep.period, prep.scenario.segment_ends)), paths
+    return (acc.figures() if acc is not None else tap.figures()), paths
 
 
 def rerun_config(log_path: str | Path, out: str | Path, *, plots: bool = True,

@@ -7,8 +7,8 @@
   for t, r, y, u, w in chunks: acc.add(t, r, y, u, w)
   s = acc.result()                                        # or acc.figures(): typed, `Figures`
 
-  tap = ChunkTap(); RunLogger(path, period=1e-3, on_chunk=tap); ...run...
-  tap.figures(1e-3, scenario.segment_ends)                 # the same figures, the log not read back
+  tap = ChunkTap(1e-3, scenario.segment_ends, planned=n); RunLogger(path, period=1e-3, on_chunk=tap)
+  ...the run...; tap.figures()                              # the same figures, the log not read back
 
 Errors e = r − y in V (10 V = π rad, full scale 10 V). Times are the log's, s: rates come from
 time differences (a hardware log skips missed ticks). The accumulator's memory is bounded by a
@@ -75,11 +75,16 @@ class Figures(JsonRecord):
 
 
 class Accumulator:
-    """The figures of `summarize`, fed consecutive parts (`add`). n: samples in the whole run."""
+    """The figures of `summarize`, fed consecutive parts (`add`). n: samples in the whole run;
+    None: known only once the run ended (a run that may stop early), at the cost of keeping the
+    errors of the samples that may yet be in its last 40 % (from 60 % of those seen, 8 B each);
+    segment_ends then are those of the planned run, and `figures(segment_ends=...)` keeps those
+    of the run as it ended."""
 
-    def __init__(self, n: int, *, period: float, segment_ends: np.ndarray | None = None) -> None:
-        self.n, self.period, self.seen = int(n), float(period), 0
-        self.tail_start = last40(self.n).start
+    def __init__(self, n: int | None, *, period: float, segment_ends: np.ndarray | None = None) -> None:
+        self.n, self.period, self.seen = (None if n is None else int(n)), float(period), 0
+        self.tail_start = last40(self.n).start if self.n is not None else None
+        self._kept: list[tuple[int, np.ndarray]] = []   # (first sample, e): the possible tail, n unknown
         self._sums = {"all": [0.0, 0.0], "tail": [0.0, 0.0]}  # Neumaier: sum, compensation
         self.max_abs_error = self.max_abs_error_tail = self.max_abs_command = self.max_slew = -np.inf
         self._previous: tuple[float, Any] | None = None
@@ -104,12 +109,15 @@ class Accumulator:
         if not m:
             return
         e = r - y
-        tail = e[max(0, self.tail_start - self.seen):]
         self._add_sum("all", e**2)
         self.max_abs_error = max(self.max_abs_error, float(np.max(np.abs(e))))
-        if len(tail):
-            self._add_sum("tail", tail**2)
-            self.max_abs_error_tail = max(self.max_abs_error_tail, float(np.max(np.abs(tail))))
+        if self.tail_start is not None:
+            self._add_tail(self.seen, e)
+        else:   # keep what may be in the last 40 % of the run, whatever its final length
+            self._kept.append((self.seen, e))
+            first = last40(self.seen + m).start
+            while self._kept and self._kept[0][0] + len(self._kept[0][1]) <= first:
+                self._kept.pop(0)
         self.max_abs_command = max(self.max_abs_command, float(np.max(np.abs(u))))
         self.max_slew = max(self.max_slew, max_slew(t, u, self.period, self._previous))
         self._previous = (float(t[-1]), u[-1])
@@ -117,6 +125,13 @@ class Accumulator:
         if weights is not None and len(weights):
             self.final_weights = np.asarray(weights[-1], dtype=float)
         self.seen += m
+
+    def _add_tail(self, start: int, e: np.ndarray) -> None:
+        """The part of e (samples start..) in the last 40 % into its sums."""
+        tail = e[max(0, self.tail_start - start):]
+        if len(tail):
+            self._add_sum("tail", tail**2)
+            self.max_abs_error_tail = max(self.max_abs_error_tail, float(np.max(np.abs(tail))))
 
     def _steady(self, t: np.ndarray, e: np.ndarray, window: float = STEADY_WINDOW) -> None:
         """Collect each segment end's window [end − window, end) for steady_state_errors."""
@@ -136,11 +151,21 @@ class Accumulator:
             t, e = (np.concatenate(a) for a in zip(*parts))
             self.steady_state += steady_state_errors(t, e, np.array([end]))
 
-    def figures(self) -> Figures:
-        """The figures of the samples added (see `summarize`)."""
+    def figures(self, segment_ends: np.ndarray | None = None) -> Figures:
+        """The figures of the samples added (see `summarize`). segment_ends (n None only): the
+        run's as it ended, a leading part of those given at the start (the others are left out)."""
         for end in list(self._ends):
             self._close(end)
         self._ends = []
+        if self.tail_start is None:   # the run's length is known now
+            self.n, self.tail_start = self.seen, last40(self.seen).start
+            for start, e in self._kept:
+                self._add_tail(start, e)
+            self._kept = []
+            if segment_ends is not None:
+                final = {float(e) for e in np.asarray(segment_ends)}
+                self.steady_state = [s for s in self.steady_state if s["t_end"] in final]
+                self.has_ends = self.has_ends and len(final) > 0
         n, nan = self.seen, float("nan")
         tail_n = n - min(self.tail_start, n)
         steady = None
@@ -182,34 +207,33 @@ def summarize(t: np.ndarray, r: np.ndarray, y: np.ndarray, u: np.ndarray, *, per
 
 
 class ChunkTap:
-    """The figures' series of a run as its RunLogger hands each chunk to the writer
-    (`RunLogger(on_chunk=tap)`), so `figures` equals `summarize` of the log read back chunk by
-    chunk (the same parts, times and float64 values: the log's text round-trips) without
-    reading it. Keeps t, r, y, u (8 B each a tick) and each chunk's last weights (N,): the
-    run's length, and so the last 40 % and the segment ends, is known only once it ended.
-    complete is False once a chunk came whose state is text (no numeric weights to keep)."""
+    """A run's figures fed from the chunks its RunLogger hands the writer (`RunLogger(on_chunk=
+    tap)`), so they equal `summarize` of the log read back chunk by chunk (the same parts,
+    times and float64 values: the log's numbers round-trip) without reading it. The run may
+    stop early: an `Accumulator` of unknown length, with the planned run's segment ends.
+    complete is False once a chunk came whose state is text (its weights are not kept here).
 
-    def __init__(self) -> None:
-        self.parts: list[tuple[np.ndarray, ...]] = []
+    period: s; segment_ends(duration s): the scenario's constant segments' ends; planned: ticks."""
+
+    def __init__(self, period: float, segment_ends: Callable[[float], np.ndarray], planned: int) -> None:
+        self.period, self.segment_ends = float(period), segment_ends
+        self.accumulator = Accumulator(None, period=period, segment_ends=segment_ends(planned * period))
         self.complete = True
 
     def __call__(self, period_ns: int, buffers: Mapping[str, Any], n: int) -> None:
         if "json" in buffers:
             self.complete = False
+        if not self.complete:
             return
         t = (buffers["tick"][:n].astype(np.int64) * int(period_ns)) / 1e9  # as the reader: log time ns / 1e9
         w = buffers.get("s.weights")
-        last = w[n - 1:n].copy() if w is not None and w.ndim == 2 else None
-        self.parts.append((t, *(buffers[k][:n].copy() for k in ("reference", "measurement", "command")), last))
+        self.accumulator.add(t, *(buffers[k][:n] for k in ("reference", "measurement", "command")),
+                             w[n - 1:n] if w is not None and w.ndim == 2 else None)
 
     @property
     def ticks(self) -> int:
-        return sum(len(p[0]) for p in self.parts)
+        return self.accumulator.seen
 
-    def figures(self, period: float, segment_ends: Callable[[float], np.ndarray]) -> Figures:
-        """The run's `Figures`: period s; segment_ends(duration s) the scenario's constant segments' ends."""
-        n = self.ticks
-        acc = Accumulator(n, period=period, segment_ends=segment_ends(n * period))
-        for part in self.parts:
-            acc.add(*part)
-        return acc.figures()
+    def figures(self) -> Figures:
+        """The run's `Figures` (call once, after the run)."""
+        return self.accumulator.figures(self.segment_ends(self.ticks * self.period))
