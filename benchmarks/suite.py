@@ -229,6 +229,9 @@ def end_to_end_rows(settings: BenchSettings, progress: Callable[[str], None] = l
     seconds = settings.end_to_end_duration
     run_s, bare_s, model = [], [], None
     with tempfile.TemporaryDirectory(prefix="srarm-bench-") as tmp:
+        progress("srarm-twin run, an untimed 5 s warm-up (imports, the compiled tick's cache)")
+        run_experiment(RunConfig(scenario=settings.scenario, params=settings.preset, duration=5.0, seed=0,
+                                 plots=False, out=Path(tmp) / "warm-up", command_line="srarm-twin bench"))
         for i in range(settings.repeats):
             progress(f"srarm-twin run {seconds:g} s, repeat {i + 1}/{settings.repeats}")
             for name in (("run", "bare") if i % 2 == 0 else ("bare", "run")):
