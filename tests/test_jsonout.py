@@ -80,8 +80,9 @@ def test_summary_json_is_strict_and_writes_inf_and_nan_the_one_way(tmp_path: Pat
 
     real = summary_module.Accumulator.figures
 
-    def figures(self):
-        return dataclasses.replace(real(self), rms_error_last40=math.nan, weight_mean=0.0, weight_spread=math.inf)
+    def figures(self, *args, **kwargs):
+        return dataclasses.replace(real(self, *args, **kwargs), rms_error_last40=math.nan, weight_mean=0.0,
+                                   weight_spread=math.inf)
 
     monkeypatch.setattr(summary_module.Accumulator, "figures", figures)
     out = run_experiment(RunConfig(scenario="step", params="lab-arm", duration=0.2, seed=0, out=tmp_path,
