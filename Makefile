@@ -1,6 +1,6 @@
 # Two commands, each sets itself up from nothing:
 #   make demo   run the thesis square wave on the twin; log, summary and plots under runs/
-#   make test   run the test suite (fast tests and slow ones: about 12 minutes on a quiet 2-core machine)
+#   make test   run the test suite (fast tests and slow ones: about 14 minutes of tests on a 2-core machine, 15 with setup)
 #   make test-fast   the suite without the tests marked slow or realtime (goal: under 3 minutes)
 #   make test-realtime   only the realtime ones (the emulator and clocks in wall time)
 #   (test and test-fast list their 15 slowest tests: where the time goes, run after run)
