@@ -105,6 +105,19 @@ if AVAILABLE:
     _current = _jit(motor_current_kernel)
     _delay_block = _jit(delay_block_kernel)
 
+    @numba.njit(cache=True, nogil=True)
+    def _physics_step(fn, m, d, fresh):
+        """One physics step (Twin._steps): the rest of mj_step after its mj_forward where truth
+        has just run it on this state and command (fresh), else mj_step."""
+        if fresh and fn[7] != 0:
+            _c_call(fn[6], m, d)
+            if fn[8] > 0:
+                _c_call_n(fn[7], m, d, fn[8])
+            else:
+                _c_call(fn[7], m, d)
+        else:
+            _c_call(fn[2], m, d)
+
     @numba.njit(cache=True, nogil=True)  # the GIL released: the log's hand-over threads run meanwhile
     def _chunk(k0, k1, refs, fn, lay, ch, law, qpos, qvel, ctrl, act, qfrc, noise,
                theta, theta_used, x, ctl, safe, log, rec, rec_w, out, hist, dk, dw, block):
@@ -177,7 +190,6 @@ if AVAILABLE:
                 ctrl[0] = block[0]
             else:
                 ctrl[0] = drive
-            steps = substeps
             fresh = False
             if log:
                 rec[0, i], rec[1, i], rec[2, i], rec[3, i] = r, y, u, e
@@ -202,28 +214,15 @@ if AVAILABLE:
                     if block[j] != ctrl[0]:
                         ctrl[0] = block[j]
                         fresh = False
-                    if fresh and fn[7] != 0:
-                        _c_call(fn[6], m, d)
-                        if fn[8] > 0:
-                            _c_call_n(fn[7], m, d, fn[8])
-                        else:
-                            _c_call(fn[7], m, d)
-                    else:
-                        _c_call(fn[2], m, d)
+                    _physics_step(fn, m, d, fresh)
                     fresh = False
                 dk[0] += 1  # DelayLine.tick, then block_one
                 hist[dk[0] % hist.shape[0]] = hist[(dk[0] - 1) % hist.shape[0]]
                 _delay_block(hist, dk[0], dk[1], dw[1:], dw[0], block)
                 ctrl[0] = block[0]
             else:
-                if fresh and fn[7] != 0:  # Twin._steps: the rest of mj_step after its mj_forward
-                    _c_call(fn[6], m, d)
-                    if fn[8] > 0:
-                        _c_call_n(fn[7], m, d, fn[8])
-                    else:
-                        _c_call(fn[7], m, d)
-                    steps -= 1
-                for _ in range(steps):
+                _physics_step(fn, m, d, fresh)
+                for _ in range(substeps - 1):
                     _c_call(fn[2], m, d)
             k += 1
         out[0] = code
