@@ -7,10 +7,13 @@ against its physics floor measured the same way.
 Only the robustness sweep runs (no nominal suite, no report); the variants, spreads, chunks
 and checks are those of `srarm-twin validate`. The floor is the same tasks with the loop
 taken out: each chunk's `BatchTwin` built as the harness builds it, then bare `Batch.step`
-for every tick of the sweep (the calls the lockstep clock makes), one thread per worker, on
-the same pool. Both run in one pool, warmed up first (its processes spawned, a small task run
-both ways in each), interleaved repeat by repeat, so the pool's start-up is in neither and machine
-noise reaches both.
+for every tick of the sweep, on the sweep's own trajectory: each tick's motor control is the
+one the sweep's closed loop applied (`sweep_drive`, computed once before timing), written to
+the batch's ctrl before its step. MuJoCo's cost depends on the state (the constraint solver's
+iterations through friction and backlash), so a floor on another trajectory (a constant
+command settles the arm) would time other work. One thread per worker, on the same pool. Both
+run in one pool, warmed up first (its processes spawned, a small task run both ways in each),
+interleaved repeat by repeat, so the pool's start-up is in neither and machine noise reaches both.
 """
 
 from __future__ import annotations
@@ -21,6 +24,8 @@ import statistics
 import time
 from collections.abc import Sequence
 from typing import Any
+
+import numpy as np
 
 from srarm_twin.validate.core import ValidationConfig, plan
 from srarm_twin.validate.sweep import RunTask, local_executor, run_tasks
@@ -34,21 +39,49 @@ def sweep_tasks(variants: int = 256, duration: float = 60.0, *, params: str = "l
     return plan(config)[1]
 
 
-def bare_task(task: RunTask) -> int:
-    """A sweep task's physics alone: its BatchTwin as `run_variants` builds it (loop delays
-    included, one thread), a constant command, and `Batch.step` of one period for each of the
-    task's ticks. Module-level, so a process pool can run it; returns the ticks stepped."""
-    from srarm_twin.core.scenarios import tick_count
+def _floor_twin(task: RunTask):
+    """The task's BatchTwin as `run_variants` builds it (loop delays included, one thread)."""
     from srarm_twin.plant.twin import BatchTwin
     from srarm_twin.validate.harness import with_loop_delay
 
-    twin = BatchTwin(with_loop_delay(task.variants, task.period), control_period=task.period, nthread=1)
-    twin.apply_command(1.0)
-    step, nstep = twin.batch.step, twin.substeps
+    return BatchTwin(with_loop_delay(task.variants, task.period), control_period=task.period, nthread=1)
+
+
+def sweep_drive(task: RunTask) -> np.ndarray:
+    """(n, B) the motor's control at each tick of the task's closed-loop run: the task run by
+    `run_variants`, then its commands replayed through a fresh BatchTwin (the same chain and
+    delay line) and the batch's ctrl read after each write. RuntimeError unless the replay
+    retraces the run's link angles exactly (else the floor would time another trajectory)."""
+    from srarm_twin.core.scenarios import tick_count
+    from srarm_twin.validate.harness import run_variants
+
     n = tick_count(task.duration, task.period)
-    for _ in range(n):
+    run = run_variants(task.variants, task.controller, task.controller_config,
+                       task.scenario.reference(np.arange(n) * task.period), period=task.period)
+    twin = _floor_twin(task)
+    ctrl = twin.batch.bind("ctrl")
+    drive = np.empty((run.result.ticks, len(task.variants)))
+    for k, u in enumerate(run.recorder.u[:run.result.ticks]):
+        if not np.array_equal(twin.angle, run.recorder.q[k]):
+            raise RuntimeError(f"{task.scope}: the replayed commands leave the sweep's trajectory at tick {k}")
+        twin.apply_command(u)
+        drive[k] = ctrl[:, 0]
+        twin.advance()
+    return drive
+
+
+def bare_task(task: RunTask, drive: np.ndarray) -> int:
+    """A sweep task's physics alone: its BatchTwin as `run_variants` builds it, then for each
+    tick its drive row (`sweep_drive`, (n, B)) written to ctrl and `Batch.step` of one period
+    (held over the period: the sweep's trajectory where a period is one physics step, as at
+    1 kHz). Module-level, so a process pool can run it; returns the ticks stepped."""
+    twin = _floor_twin(task)
+    ctrl = twin.batch.bind("ctrl")
+    step, nstep = twin.batch.step, twin.substeps
+    for row in drive:
+        ctrl[:, 0] = row
         step(nstep=nstep)
-    return n
+    return len(drive)
 
 
 def _warm(task: RunTask) -> None:
@@ -57,13 +90,13 @@ def _warm(task: RunTask) -> None:
     from srarm_twin.validate.sweep import execute_task
 
     execute_task(task)
-    bare_task(task)
+    bare_task(task, sweep_drive(task))
     time.sleep(0.5)  # so that each worker takes one
 
 
-def _timed_floor(tasks: Sequence[RunTask], executor: cf.Executor) -> float:
+def _timed_floor(tasks: Sequence[RunTask], drives: Sequence[np.ndarray], executor: cf.Executor) -> float:
     started = time.perf_counter()
-    for fut in [executor.submit(bare_task, t) for t in tasks]:
+    for fut in [executor.submit(bare_task, t, d) for t, d in zip(tasks, drives)]:
         fut.result()
     return time.perf_counter() - started
 
@@ -77,7 +110,8 @@ def _timed_sweep(tasks: Sequence[RunTask], executor: cf.Executor) -> float:
 def sweep_vs_floor(variants: int = 256, duration: float = 60.0, *, repeats: int = 2, workers: int = 2,
                    params: str = "lab-arm", controller: str = "afir") -> dict[str, Any]:
     """Wall seconds of the sweep (loop, checks and margins) and of its physics floor
-    (`bare_task` for every task), interleaved on one warmed pool of `workers`;
+    (`bare_task` for every task on its `sweep_drive`, computed on the pool before timing),
+    interleaved on one warmed pool of `workers`;
     {"sweep": [s], "floor": [s], "ratio": [floor / sweep per repeat], "tasks": n, "chunk": B}."""
     tasks = sweep_tasks(variants, duration, params=params, controller=controller, workers=workers)
     out: dict[str, Any] = {"sweep": [], "floor": [], "ratio": [], "tasks": len(tasks),
@@ -85,9 +119,10 @@ def sweep_vs_floor(variants: int = 256, duration: float = 60.0, *, repeats: int 
     small = dataclasses.replace(tasks[0], variants=tasks[0].variants[:2], duration=0.05)
     with local_executor(workers) as ex:
         list(ex.map(_warm, [small] * workers))
+        drives = list(ex.map(sweep_drive, tasks))
         for i in range(repeats):
             for name in (("sweep", "floor") if i % 2 == 0 else ("floor", "sweep")):
-                out[name].append((_timed_sweep if name == "sweep" else _timed_floor)(tasks, ex))
+                out[name].append(_timed_sweep(tasks, ex) if name == "sweep" else _timed_floor(tasks, drives, ex))
             out["ratio"].append(out["floor"][-1] / out["sweep"][-1])
     return out
 
@@ -111,7 +146,7 @@ def benchmark_validation(*, quick: bool = False) -> list[dict[str, Any]]:
          "what": "sweep wall time / (variants × ticks)"},
         {"key": "validate.physics", "label": "validation, bare physics floor", "values": got["floor"], "unit": "s",
          "what": ("benchmarks.validate.bare_task on the same pool: each task's BatchTwin built as the harness "
-                  "builds it, then Batch.step for every tick, one thread a worker "
+                  "builds it, then Batch.step for every tick on the sweep's own drive, one thread a worker "
                   f"(median {statistics.median(got['floor']):.3g} s)")},
         {"key": "validate.floor_ratio", "label": "  floor / sweep", "values": got["ratio"], "unit": "×",
          "target": (">=", 0.8),
