@@ -52,7 +52,17 @@ def _named(finder, kind: str, name: str, spec: mujoco.MjSpec):
 
 
 def build_spec(params: TwinParams, *, scene: bool = False) -> mujoco.MjSpec:
-    """The MJCF template with params applied; compile it with `spec.compile()`."""
+    """The MJCF template with params applied (checked to compile); compile it with `spec.compile()`."""
+    return _built(params, scene)[0]
+
+
+def compile_model(params: TwinParams, *, scene: bool = False) -> mujoco.MjModel:
+    """The compiled model of params (the arm alone, or with scene=True on its bench)."""
+    return _built(params, scene)[1]
+
+
+def _built(params: TwinParams, scene: bool) -> tuple[mujoco.MjSpec, mujoco.MjModel]:
+    """(spec, its model): the spec edited and compiled once (ModelError where it does not compile)."""
     spec = _load_spec(scene)
     spec.option.timestep = params.sim.timestep
     spec.option.integrator = _INTEGRATORS[params.sim.integrator]
@@ -81,15 +91,9 @@ def build_spec(params: TwinParams, *, scene: bool = False) -> mujoco.MjSpec:
     _apply_motor(params, actuator("motor"))
 
     try:
-        spec.compile()
+        return spec, spec.compile()
     except ValueError as exc:
         raise ModelError(f"the MJCF did not compile with parameters {params.name!r}: {exc}") from None
-    return spec
-
-
-def compile_model(params: TwinParams, *, scene: bool = False) -> mujoco.MjModel:
-    """The compiled model of params (the arm alone, or with scene=True on its bench)."""
-    return build_spec(params, scene=scene).compile()
 
 
 def _apply_link(params: TwinParams, link, bar, tip) -> None:
