@@ -70,18 +70,19 @@ def sweep_drive(task: RunTask) -> np.ndarray:
     return drive
 
 
-def bare_task(task: RunTask, drive: np.ndarray) -> int:
+def bare_task(task: RunTask, drive: np.ndarray) -> np.ndarray:
     """A sweep task's physics alone: its BatchTwin as `run_variants` builds it, then for each
     tick its drive row (`sweep_drive`, (n, B)) written to ctrl and `Batch.step` of one period
     (held over the period: the sweep's trajectory where a period is one physics step, as at
-    1 kHz). Module-level, so a process pool can run it; returns the ticks stepped."""
+    1 kHz). Module-level, so a process pool can run it; returns the link angles after the
+    last tick, rad (B,)."""
     twin = _floor_twin(task)
     ctrl = twin.batch.bind("ctrl")
     step, nstep = twin.batch.step, twin.substeps
     for row in drive:
         ctrl[:, 0] = row
         step(nstep=nstep)
-    return len(drive)
+    return twin.angle
 
 
 def _warm(task: RunTask) -> None:

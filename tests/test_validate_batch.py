@@ -77,3 +77,19 @@ def test_per_variant_references_broadcast():
     assert run.recorder.y[-1, 0] > 0 > run.recorder.y[-1, 1]
     with pytest.raises(ValueError, match=r"\(n,\) or \(n, 2\)"):
         run_variants(variants, "pid", None, np.zeros((10, 3)), period=PERIOD)
+
+
+def test_benchmark_floor_steps_the_sweeps_own_trajectory():
+    """The bench's physics floor (bare Batch.step on `sweep_drive`) retraces the closed loop's
+    link angles bit for bit, so it times the sweep's own physics; a constant drive (the old
+    floor) ends elsewhere."""
+    from benchmarks.validate import bare_task, sweep_drive, sweep_tasks
+
+    (task,) = sweep_tasks(4, 0.3, workers=1)
+    n = round(0.3 / task.period)
+    run = run_variants(task.variants, task.controller, task.controller_config,
+                       task.scenario.reference(np.arange(n) * task.period), period=task.period)
+    drive = sweep_drive(task)
+    assert drive.shape == (n, 4)
+    np.testing.assert_array_equal(bare_task(task, drive[:-1]), run.recorder.q[-1])
+    assert not np.array_equal(bare_task(task, np.full((n - 1, 4), drive[-1, 0])), run.recorder.q[-1])
