@@ -85,6 +85,31 @@ def bare_task(task: RunTask, drive: np.ndarray) -> np.ndarray:
     return twin.angle
 
 
+def constant_vs_own_drive(variants: int = 128, duration: float = 2.0, *, block: int = 50) -> dict[str, float]:
+    """Why the floor takes the sweep's drive: bare `Batch.step` of one sweep task's BatchTwin
+    held at 1 V (the floor before) and of another on `sweep_drive`, alternating every `block`
+    ticks in this process (so machine noise reaches both); seconds of stepping each and
+    {"ratio": constant / own}."""
+    (task,) = sweep_tasks(variants, duration, workers=1)
+    drive = sweep_drive(task)
+    held, own = _floor_twin(task), _floor_twin(task)
+    held.apply_command(1.0)
+    ctrl = own.batch.bind("ctrl")
+    out = {"constant": 0.0, "own": 0.0}
+    for k0 in range(0, len(drive), block):
+        rows = drive[k0:k0 + block]
+        started = time.perf_counter()
+        for _ in rows:
+            held.batch.step(nstep=held.substeps)
+        middle = time.perf_counter()
+        for row in rows:
+            ctrl[:, 0] = row
+            own.batch.step(nstep=own.substeps)
+        out["constant"] += middle - started
+        out["own"] += time.perf_counter() - middle
+    return {**out, "ratio": out["constant"] / out["own"]}
+
+
 def _warm(task: RunTask) -> None:
     """A worker's start-up, paid before timing: a small task run both ways (the first task of a
     fresh worker imports and calls for the first time what every later one reuses)."""
