@@ -292,8 +292,6 @@ def worst_variant(result: ValidationResult) -> Variant | None:
 
 def rerun_variant(result: ValidationResult, variant: Variant):
     """The variant alone, on a Twin, on the sweep scenario: its full-rate arrays for the report."""
-    from srarm_twin.core.scenarios import tick_count
-
     sc = next(r for s, r in result.results.items() if s.startswith("sweep/"))
     sweep_sc = result.scenarios[sc.scope.split("/", 1)[1]]
     n = tick_count(result.config.sweep_duration, result.period)

@@ -65,7 +65,6 @@ class ArrayRecorder(TickArrays):
             self.state_max[key] = m if prev is None else np.maximum(prev, m)
 
 
-
 class RecordingSafety(SafetyStage):
     """The loop's safety stage (clamp to the DAQ range), noting each raw command first."""
 

@@ -13,7 +13,7 @@ L = C·P·z^−d on the unit circle; stability from the poles of 1 + L = 0."""
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -39,7 +39,6 @@ class DiscretePlant:
     period: float
     angle: float
     hold: float
-    a_cont: np.ndarray = field(repr=False, default_factory=lambda: np.zeros((0, 0)))
     note: str = ""
 
     def response(self, w: np.ndarray) -> np.ndarray:
@@ -132,7 +131,7 @@ def discrete_plant(params: TwinParams, *, period: float, angle: float, loop_dela
         notes.append(f"holding {angle:.3f} rad needs {hold:.2f} V, beyond the amplifier's range (saturated: B = 0)")
     # ascending in z⁻¹ (both of degree nx in z: divide by z^nx)
     return DiscretePlant(num=num, den=den, delay=delay, period=period, angle=float(angle), hold=float(hold),
-                         a_cont=a, note="; ".join(notes))
+                         note="; ".join(notes))
 
 
 def controller_polynomials(name: str, config: Any, *, weights: np.ndarray | None, dt: float) -> ControllerPolynomials | None:
