@@ -38,17 +38,17 @@ def _finite(x: Any) -> bool:
 
 def _positive(obj: Any, name: str, unit: str) -> None:
     v = getattr(obj, name)
-    _check(_finite(v) and v > 0, f"{_section(obj)}.{name}", v, f"a finite number > 0 {unit}".rstrip())
+    _check(_finite(v) and v > 0, f"{obj._section}.{name}", v, f"a finite number > 0 {unit}".rstrip())
 
 
 def _nonnegative(obj: Any, name: str, unit: str) -> None:
     v = getattr(obj, name)
-    _check(_finite(v) and v >= 0, f"{_section(obj)}.{name}", v, f"a finite number >= 0 {unit}".rstrip())
+    _check(_finite(v) and v >= 0, f"{obj._section}.{name}", v, f"a finite number >= 0 {unit}".rstrip())
 
 
 def _real(obj: Any, name: str, unit: str) -> None:
     v = getattr(obj, name)
-    _check(_finite(v), f"{_section(obj)}.{name}", v, f"a finite number {unit}".rstrip())
+    _check(_finite(v), f"{obj._section}.{name}", v, f"a finite number {unit}".rstrip())
 
 
 def _optional_positive(obj: Any, name: str, unit: str) -> None:
@@ -59,10 +59,6 @@ def _optional_positive(obj: Any, name: str, unit: str) -> None:
 def _count(x: Any, low: int, high: int) -> bool:
     """An integer (not a bool) within low..high."""
     return isinstance(x, int) and not isinstance(x, bool) and low <= x <= high
-
-
-def _section(obj: Any) -> str:
-    return getattr(obj, "_section", type(obj).__name__)
 
 
 # --------------------------------------------------------------------------- the tree
@@ -396,16 +392,8 @@ class SimParams:
         _nonnegative(self, "gravity", "m/s²")
 
 
-_SECTIONS: dict[str, type] = {
-    "link": LinkParams,
-    "joint": JointParams,
-    "gear": GearParams,
-    "motor": MotorParams,
-    "amplifier": AmplifierParams,
-    "sensor": SensorParams,
-    "daq": DAQParams,
-    "sim": SimParams,
-}
+_SECTIONS: dict[str, type] = {k._section: k for k in (LinkParams, JointParams, GearParams, MotorParams, AmplifierParams,
+                                                     SensorParams, DAQParams, SimParams)}
 
 
 @dataclass(frozen=True)
@@ -441,12 +429,9 @@ class TwinParams:
         kwargs: dict[str, Any] = {k: data[k] for k in ("name", "description") if k in data}
         kwargs["sources"] = dict(data.get("sources", {}))
         for section, klass in _SECTIONS.items():
-            values = dict(data.get(section, {}))
-            names = {f.name for f in fields(klass)}
-            refuse_unknown(values, sorted(names), where=f"{origin} [{section}]", error=ParameterError)
-            for key, value in values.items():
-                if isinstance(value, list):
-                    values[key] = tuple(value)
+            values = {k: tuple(v) if isinstance(v, list) else v for k, v in dict(data.get(section, {})).items()}
+            refuse_unknown(values, sorted(f.name for f in fields(klass)), where=f"{origin} [{section}]",
+                           error=ParameterError)
             try:
                 kwargs[section] = klass(**values)
             except TypeError as exc:  # wrong value types reaching the comparisons
