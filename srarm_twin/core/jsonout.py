@@ -31,10 +31,19 @@ def json_number(value: float) -> float | str | None:
     return None if math.isnan(value) else ("inf" if value > 0 else "-inf")
 
 
-def json_ready(value: Any) -> Any:
+def json_ready(value: Any, *, containers_only: bool = False) -> Any:
     """value as plain JSON types (dict with str keys, list, str, int, float, bool, None) by the
-    module's rule; a mapping's keys become their str()."""
-    if value is None or isinstance(value, (str, bool)):
+    module's rule; a mapping's keys become their str(). containers_only: dataclasses and mappings
+    as dicts, lists and tuples as lists, all else (keys, numbers, inf) left as it is."""
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        to_dict = getattr(value, "to_dict", None)
+        return json_ready(to_dict() if callable(to_dict) else dataclasses.asdict(value), containers_only=containers_only)
+    if isinstance(value, Mapping):
+        return {(k if containers_only else str(k)): json_ready(v, containers_only=containers_only)
+                for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_ready(v, containers_only=containers_only) for v in value]
+    if containers_only or value is None or isinstance(value, (str, bool)):
         return value
     if isinstance(value, (int, np.integer)) and not isinstance(value, np.bool_):
         return int(value)
@@ -42,15 +51,8 @@ def json_ready(value: Any) -> Any:
         return json_number(value)
     if isinstance(value, np.bool_):
         return bool(value)
-    if isinstance(value, Mapping):
-        return {str(k): json_ready(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [json_ready(v) for v in value]
     if isinstance(value, np.ndarray):
         return json_ready(value.tolist())
-    if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        to_dict = getattr(value, "to_dict", None)
-        return json_ready(to_dict() if callable(to_dict) else dataclasses.asdict(value))
     if isinstance(value, enum.Enum):
         return json_ready(value.value)
     return str(value)   # Path, datetime, a TOML date, ...
@@ -68,18 +70,6 @@ def write_json(path: str | Path, value: Any) -> Path:
     return path
 
 
-def _plain(value: Any) -> Any:
-    """Nested dataclasses and mappings as dicts (lists for tuples of them); numbers left as they are."""
-    if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        to_dict = getattr(value, "to_dict", None)
-        return _plain(to_dict() if callable(to_dict) else dataclasses.asdict(value))
-    if isinstance(value, Mapping):
-        return {k: _plain(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
-    return value
-
-
 class JsonRecord(Mapping):
     """A dataclass base: `to_dict()` (its fields, None left out) is the object it writes as;
     `record["key"]`, `in` and iteration read that object (inf still a float). Subclasses frozen."""
@@ -90,7 +80,7 @@ class JsonRecord(Mapping):
 
     @cached_property
     def _mapping(self) -> dict[str, Any]:
-        return _plain(self.to_dict())
+        return json_ready(self.to_dict(), containers_only=True)
 
     def __getitem__(self, key: str) -> Any:
         return self._mapping[key]
