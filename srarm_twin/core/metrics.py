@@ -92,10 +92,7 @@ def estimate_lag(t: npt.ArrayLike, y: npt.ArrayLike, yhat: npt.ArrayLike, *, max
     t = np.asarray(t, dtype=float)
     y, yhat = _pair(y, yhat)
     grid, dt = uniform_grid(t)
-    a = np.interp(grid, t, y)
-    b = np.interp(grid, t, yhat)
-    a = a - a.mean()
-    b = b - b.mean()
+    a, b = (v - v.mean() for v in (np.interp(grid, t, y), np.interp(grid, t, yhat)))
     if not (np.ptp(a) > 0 and np.ptp(b) > 0):
         return math.nan
     n = len(grid)
@@ -210,8 +207,7 @@ def step_response(t: npt.ArrayLike, y: npt.ArrayLike, step: Step, *, band: float
     ts, ys = t[sel], y[sel]
     size = step.after - step.before
     if ts.size < 3 or size == 0:
-        nan = math.nan
-        return StepResponse(nan, nan, nan, nan)
+        return StepResponse(math.nan, math.nan, math.nan, math.nan)
     sign = 1.0 if size > 0 else -1.0
     progress = sign * (ys - step.before) / abs(size)       # 0 at the old level, 1 at the new
     tail = max(1, ts.size // 10)
@@ -232,14 +228,9 @@ def step_response(t: npt.ArrayLike, y: npt.ArrayLike, step: Step, *, band: float
 def step_table(t: npt.ArrayLike, reference: npt.ArrayLike, y: npt.ArrayLike, yhat: npt.ArrayLike,
                **find: float) -> list[dict[str, object]]:
     """For each reference step: its time and levels, and the real and twin step figures side by side."""
-    rows = []
-    for step in find_steps(t, reference, **find):
-        rows.append({
-            "time": step.time, "from": step.before, "to": step.after,
-            "real": step_response(t, y, step).to_dict(),
-            "twin": step_response(t, yhat, step).to_dict(),
-        })
-    return rows
+    return [{"time": step.time, "from": step.before, "to": step.after,
+             "real": step_response(t, y, step).to_dict(), "twin": step_response(t, yhat, step).to_dict()}
+            for step in find_steps(t, reference, **find)]
 
 
 def lowpass(t: npt.ArrayLike, y: npt.ArrayLike, cutoff: float, *, order: int = 2) -> np.ndarray:
@@ -314,12 +305,8 @@ def steady_state_error(t: np.ndarray, e: np.ndarray, end: float,
 def steady_state_errors(t: np.ndarray, e: np.ndarray, segment_ends: np.ndarray,
                         window: float = STEADY_WINDOW) -> list[dict[str, float]]:
     """`steady_state_error` at each segment end that has samples: [{"t_end", "error"}], s and V."""
-    out = []
-    for end in segment_ends:
-        v = steady_state_error(t, e, float(end), window)
-        if v is not None:
-            out.append({"t_end": float(end), "error": v})
-    return out
+    return [{"t_end": float(end), "error": v} for end in segment_ends
+            if (v := steady_state_error(t, e, float(end), window)) is not None]
 
 
 def hysteresis_crossings(x: np.ndarray, h: float) -> np.ndarray | int:
