@@ -159,7 +159,7 @@ def test_realtime_tuning_comes_last_after_the_logger_and_its_writer(tmp_path, mo
     import subprocess
 
     from hardware import OverrunPolicy, TuningReport, register_daq_scheme
-    from srarm_twin.experiments import hw
+    from srarm_twin.experiments import experiment, hw
     from srarm_twin.experiments.hw import HardwareOptions, run_hardware
     from srarm_twin.plant.daq import TwinDAQ, open_twin_daq
 
@@ -169,7 +169,7 @@ def test_realtime_tuning_comes_last_after_the_logger_and_its_writer(tmp_path, mo
 
     register_daq_scheme("rttwin", lambda url: WallClockTwin(open_twin_daq("lab-arm", 1e-3).twin, url=url.text))
     seen: dict = {"tuned": False, "spawned_while_tuned": [], "spawned_before": 0}
-    real_logger, real_popen = hw.RunLogger, subprocess.Popen
+    real_logger, real_popen = experiment.RunLogger, subprocess.Popen
 
     class Logger(real_logger):
         def __init__(self, *a, **kw):
@@ -197,7 +197,7 @@ def test_realtime_tuning_comes_last_after_the_logger_and_its_writer(tmp_path, mo
         finally:
             seen["tuned"] = False
 
-    monkeypatch.setattr(hw, "RunLogger", Logger)
+    monkeypatch.setattr(experiment, "RunLogger", Logger)
     monkeypatch.setattr(hw, "realtime_tuning", tuning)
     monkeypatch.setattr(subprocess, "Popen", Popen)
     out = run_hardware(RunConfig(scenario="step", params="lab-arm", duration=1.6, out=tmp_path, plots=False),

@@ -109,14 +109,11 @@ class LiveLine:
             self.stream.flush()
 
 
-def check_interlock(options: HardwareOptions, controller_toml: str, params_toml: str, *,
-                    controller_name: str, rate_hz: float, scenario: dict[str, Any] | None = None,
-                    duration: float | None = None, stream: TextIO | None = None) -> dict[str, Any]:
+def check_interlock(options: HardwareOptions, prep: Prepared) -> dict[str, Any]:
     """The interlock's verdict for the log metadata; raises InterlockError (a RuntimeError).
 
-    controller_name, rate_hz (Hz), scenario (`Scenario.to_mapping()`) and duration (s) must be
-    covered by the validation record, with its config and parameter hashes."""
-    stream = sys.stderr if stream is None else stream
+    prep's controller, rate, scenario and duration must be covered by the validation record, with
+    its config and parameter hashes."""
     if options.override_interlock:
         return {"status": "OVERRIDDEN", "validation": str(options.validation) if options.validation else None}
     from srarm_twin.validate.interlock import InterlockError, require_validation
@@ -124,11 +121,12 @@ def check_interlock(options: HardwareOptions, controller_toml: str, params_toml:
     if options.validation is None:
         raise InterlockError("a hardware run needs --validation FILE (the validation.json written by "
                              "`srarm-twin validate` for this controller and parameter set) or --override-interlock")
-    record = require_validation(options.validation, controller_name=controller_name, rate_hz=rate_hz,
-                                controller_config_toml=controller_toml, params_toml=params_toml,
-                                scenario=scenario, duration=duration)
+    rate_hz = 1.0 / prep.period
+    record = require_validation(options.validation, controller_name=prep.controller_name, rate_hz=rate_hz,
+                                controller_config_toml=prep.controller.config_toml(), params_toml=prep.params.to_toml(),
+                                scenario=prep.scenario.to_mapping(), duration=len(prep.references) * prep.period)
     return {"status": "passed", "validation": str(options.validation), "hashes": record.get("hashes", {}),
-            "controller": controller_name, "rate_hz": rate_hz}
+            "controller": prep.controller_name, "rate_hz": rate_hz}
 
 
 def limits_off(options: HardwareOptions) -> list[str]:
@@ -166,10 +164,7 @@ class BenchGuard(TwinGuard):
 
     def check(self, prep: Prepared) -> None:
         o = self.options
-        self.interlock = check_interlock(o, prep.controller.config_toml(), prep.params.to_toml(),
-                                         controller_name=prep.controller_name, rate_hz=1.0 / prep.period,
-                                         scenario=prep.scenario.to_mapping(),
-                                         duration=len(prep.references) * prep.period, stream=self.stream)
+        self.interlock = check_interlock(o, prep)
         sensor = prep.params.sensor
         self.soft_limits = soft_limits_volts(o.soft_limits, prep.params.joint.range, sensor.volts_per_rad,
                                              sensor.offset, plant=prep.params.name)
@@ -179,14 +174,21 @@ class BenchGuard(TwinGuard):
 
     @contextlib.contextmanager
     def open(self, prep: Prepared, config: RunConfig) -> Iterator[DAQ]:
-        with _closed_quietly(open_daq(self.options.daq), self.close_errors) as daq:
-            if self.options.override_interlock:
-                self.stream.write(OVERRIDE_WARNING + "\n")
-                self.stream.flush()
-            if self.limit_warnings:
-                self.stream.write(ALL_LIMITS_OFF_WARNING + "\n")
-                self.stream.flush()
+        """options.daq, after the warnings; closed (0 V, released) when the block ends, an error
+        closing it kept in close_errors (summary.json)."""
+        daq = open_daq(self.options.daq)
+        try:
+            for warning, shown in ((OVERRIDE_WARNING, self.options.override_interlock),
+                                   (ALL_LIMITS_OFF_WARNING, self.limit_warnings)):
+                if shown:
+                    self.stream.write(warning + "\n")
+            self.stream.flush()
             yield daq
+        finally:
+            try:
+                daq.close()
+            except Exception as exc:  # noqa: BLE001 - reported in summary.json
+                self.close_errors.append(describe_error(exc))
 
     def clock(self, daq: DAQ, prep: Prepared) -> Any:
         """The device's own sample clock (with the missed-tick policy) or a `RealTimeClock`."""
@@ -214,10 +216,6 @@ class BenchGuard(TwinGuard):
                               "estop_signals": [signal.Signals(s).name for s in o.estop_signals],
                               "tuning_requested": dataclasses.asdict(o.tuning)}
         return {**meta, "interlock": self.interlock["status"], "hardware": dumps(self.hardware_meta, indent=None)}
-
-    def open_log(self, path: Path, **kwargs: Any) -> RunLogger:
-        """The logger, as the twin's; a seam for tests (its writer's process must predate the tuning)."""
-        return RunLogger(path, **kwargs)
 
     def safety(self, daq: DAQ, log: RunLogger, clock: Any) -> SafetySupervisor:
         if hasattr(clock, "on_event"):
@@ -276,15 +274,3 @@ def run_hardware(config: RunConfig, options: HardwareOptions, *, stream: TextIO 
     stream = sys.stderr if stream is None else stream
     config = dataclasses.replace(config, daq=options.daq, params=hardware_params(config, options.daq))
     return run_pipeline(config, BenchGuard(options, stream), progress=progress, live=live)
-
-
-@contextlib.contextmanager
-def _closed_quietly(daq: DAQ, errors: list[str]) -> Iterator[DAQ]:
-    """The DAQ, closed (0 V, released) when the block ends; an error closing it goes into errors."""
-    try:
-        yield daq
-    finally:
-        try:
-            daq.close()
-        except Exception as exc:  # noqa: BLE001 - reported in summary.json
-            errors.append(describe_error(exc))
