@@ -49,8 +49,8 @@ class RunConfig:
     scenario: a name or a TOML file. params: a preset name or TOML file (twin runs).
     controller: "afir" | "pid" | "none" | "module:Class". controller_config: a TOML file/text or
     a mapping. rate: control rate, Hz. seed: overrides the controller's seed and the embedded
-    twin's sensor noise seed (a twin:// DAQ is a bench: its noise is its own). daq: None (the twin of `params`) or, for `run_experiment`, a twin:// URL
-    (`hw.run_hardware` sets others). out: the run's folder."""
+    twin's sensor noise seed (a twin:// DAQ's noise is its own). daq: None (the twin of `params`),
+    a twin:// URL, or (set by `hw.run_hardware`) a bench's. out: the run's folder."""
 
     scenario: str = "square"
     params: str | None = None
@@ -65,7 +65,7 @@ class RunConfig:
     command_line: str = field(default_factory=lambda: shlex.join(sys.argv))
 
     def __post_init__(self) -> None:
-        check_rate(self.rate, what="--rate")        # limits: scenarios.LIMITS_HELP
+        check_rate(self.rate, what="--rate")
         if self.duration is not None:
             check_duration(self.duration, what="--duration")
 
@@ -109,9 +109,6 @@ class References(Sequence):
     def __array__(self, dtype=None, copy=None) -> np.ndarray:
         values = self._at(0, self.n)
         return values if dtype is None else values.astype(dtype)
-
-    def tolist(self) -> list[float]:
-        return self._at(0, self.n).tolist()
 
 
 @dataclass
@@ -264,12 +261,10 @@ def run_pipeline(config: RunConfig, guard: TwinGuard, *, progress: Callable[[int
 
                 view = stack.enter_context(LiveView(live, period=prep.period, params=prep.params, stream=guard.stream,
                                                     state=prep.controller.state, truth=daq.ground_truth()))
-                paced = wall_clock_paced(clock)   # a lockstep clock wrapped; any other as it is
-                if paced is clock:
-                    paced = None
-                else:
-                    clock = paced
-            tap = ChunkTap(prep.period, prep.scenario.segment_ends, len(prep.references))   # the figures from the chunks as logged, so the log is not read back for them
+                clock, unpaced = wall_clock_paced(clock), clock   # a lockstep clock wrapped; any other as it is
+                paced = clock if clock is not unpaced else None
+            # the figures from the chunks as logged, so the log is not read back for them
+            tap = ChunkTap(prep.period, prep.scenario.segment_ends, len(prep.references))
             log = stack.enter_context(guard.open_log(log_path, period=prep.period, metadata=meta,
                                                      attachments=attachments, on_chunk=tap))
             stage = guard.safety(daq, log, clock)
@@ -316,23 +311,18 @@ def summarize_log(log_path: Path, prep: Prepared, *, title: str, plots: bool = T
         return tap.figures(), []
     n = tap.ticks if from_tap else count_messages(log_path, ["/srarm/measurement"])["/srarm/measurement"]
     acc = None if from_tap else Accumulator(n, period=prep.period, segment_ends=prep.scenario.segment_ends(n * prep.period))
-    series = None
     if plots:
-        from srarm_twin.logs.plots import PlotSeries   # matplotlib: only when plots are drawn
+        from srarm_twin.logs.plots import PlotSeries, write_plots   # matplotlib: only when plots are drawn
 
         series = PlotSeries(n)
     for part in read_parts(log_path, SERIES_TOPICS, if_present=True):
         if acc is not None:
             s = tick_series(part)
             acc.add(s["t"], s["r"], s["y"], s["u"], s.get("w"))
-        if series is not None:
+        if plots:
             series.add(part)
-    paths = []
-    if series is not None:
-        from srarm_twin.logs.plots import write_plots
-
-        paths = write_plots(series.result(), log_path.parent, title=title)
-    return (acc.figures() if acc is not None else tap.figures()), paths
+    paths = write_plots(series.result(), log_path.parent, title=title) if plots else []
+    return (tap if acc is None else acc).figures(), paths
 
 
 def rerun_config(log_path: str | Path, out: str | Path, *, plots: bool = True,

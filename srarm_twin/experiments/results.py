@@ -8,7 +8,7 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -36,8 +36,7 @@ class StopSummary(JsonRecord):
                    result.safe_state, result.safe_state_detail)
 
     def to_dict(self) -> dict[str, Any]:
-        return {"reason": self.reason, "detail": self.detail, "ticks": self.ticks, "signal": self.signal,
-                "zero_volts": self.zero_volts, "zero_volts_detail": self.zero_volts_detail}
+        return asdict(self)   # signal None kept (null in summary.json)
 
 
 @dataclass(frozen=True)
