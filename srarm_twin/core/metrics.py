@@ -14,11 +14,13 @@ instants t (s, strictly increasing, irregular allowed)."""
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
+
+from srarm_twin.core.jsonout import JsonRecord
 
 
 class MetricsError(ValueError):
@@ -26,7 +28,7 @@ class MetricsError(ValueError):
 
 
 @dataclass(frozen=True)
-class SignalMetrics:
+class SignalMetrics(JsonRecord):
     """One signal, real against twin. fit: NRMSE fit, %. rmse, max_error: in the signal's
     unit. lag: twin behind real, s (nan where the search found no peak). n: samples."""
 
@@ -35,10 +37,6 @@ class SignalMetrics:
     max_error: float
     lag: float
     n: int
-
-    def to_dict(self) -> dict[str, float]:
-        """The figures by name; non-finite ones as they are (core.jsonout writes NaN null, ±inf "inf"/"-inf")."""
-        return asdict(self)
 
 
 def _pair(y: npt.ArrayLike, yhat: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
@@ -139,7 +137,7 @@ def signal_metrics(t: npt.ArrayLike, y: npt.ArrayLike, yhat: npt.ArrayLike, *,
 
 # --------------------------------------------------------------------------- steps
 @dataclass(frozen=True)
-class StepResponse:
+class StepResponse(JsonRecord):
     """One step of a response. rise_time: 10 → 90 % of the step, s (nan: level never reached).
     overshoot: % of the step size. settling_time: s to stay within ±band of the step size of the
     final value (inf: never). steady_state_error: reference − mean over the segment's last 10 %."""
@@ -148,10 +146,6 @@ class StepResponse:
     overshoot: float
     settling_time: float
     steady_state_error: float
-
-    def to_dict(self) -> dict[str, float | None]:
-        """The figures by name; non-finite ones as they are (core.jsonout writes NaN null, ±inf "inf"/"-inf")."""
-        return asdict(self)
 
 
 @dataclass(frozen=True)
