@@ -26,7 +26,7 @@ from controllers import controller_class, make_controller
 from hardware import DAQ, SafetyStage, open_daq, parse_daq_url
 
 from srarm_twin import __version__
-from srarm_twin.core.jsonout import write_json
+from srarm_twin.core.jsonout import dumps, write_json
 from srarm_twin.experiments.loop import run_loop
 from srarm_twin.experiments.results import HardwareReport, RunOutcome, RunSummary, SafetyCounts, StopSummary
 from srarm_twin.plant.model import build_spec
@@ -162,8 +162,7 @@ def run_metadata(prep: Prepared, daq: DAQ, config: RunConfig) -> dict[str, str]:
         "command_line": config.command_line,
         "start_time": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
         "host": socket.gethostname(),
-        "run_config": json.dumps({k: (str(v) if isinstance(v, Path) else v)
-                                  for k, v in dataclasses.asdict(config).items()}, default=str),
+        "run_config": dumps(config, indent=None),   # core.jsonout's rule: paths as text
     }
     if prep.params is not None:
         meta["params"] = prep.params.to_toml()
