@@ -37,7 +37,8 @@ def json_ready(value: Any, *, containers_only: bool = False) -> Any:
     as dicts, lists and tuples as lists, all else (keys, numbers, inf) left as it is."""
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
         to_dict = getattr(value, "to_dict", None)
-        return json_ready(to_dict() if callable(to_dict) else dataclasses.asdict(value), containers_only=containers_only)
+        return json_ready(to_dict() if callable(to_dict) else dataclasses.asdict(value),
+                          containers_only=containers_only)
     if isinstance(value, Mapping):
         return {(k if containers_only else str(k)): json_ready(v, containers_only=containers_only)
                 for k, v in value.items()}
