@@ -203,7 +203,7 @@ class SerialDAQ(PacedDAQ):
         self.last = s
         self.device_rx_errors = s.rx_errors
         if self.loss is not None and self._running:
-            self.loss.note(s.tick, self.link.stats.lost, s.rx_errors)
+            self.loss.note(s.tick, self.link.stats.lost, s.rx_errors, self.link.stats.sent)
         if s.cmd_tick != NO_TICK and s.tick > 0:
             self.latency[max(0, s.tick - 1 - s.cmd_tick)] += 1
         if s.flags & Flags.WATCHDOG and self._commanded:
@@ -307,24 +307,27 @@ class SerialDAQ(PacedDAQ):
 class LossMonitor:
     """Frames lost per direction over the last `window` device ticks; LinkFault past max_rate.
 
-    down: frames the host missed (its sequence gaps); up: the host's frames the device found
-    lost or bad (each Sample's rx_errors, a count that saturates at 65535, which stops the run
-    too: past it the device can no longer tell). Checked once a whole window has passed."""
+    down: frames the host missed (its sequence gaps), per device tick (the device sends one a
+    tick); up: the host's frames the device found lost or bad (each Sample's rx_errors, a count
+    that saturates at 65535, which stops the run too: past it the device can no longer tell), per
+    frame the host sent in the window (a loaded host that sends fewer frames than the device has
+    ticks must not dilute the rate). Checked once a whole window has passed."""
 
     def __init__(self, max_rate: float, window: int, url: str) -> None:
         self.max_rate, self.window, self.url = float(max_rate), int(window), url
-        self._ring: deque[tuple[int, int, int]] = deque(maxlen=self.window + 1)
+        self._ring: deque[tuple[int, int, int, int]] = deque(maxlen=self.window + 1)
         self.worst = 0.0   # the highest windowed rate seen, either way
 
-    def note(self, tick: int, down: int, up: int) -> None:
+    def note(self, tick: int, down: int, up: int, sent: int) -> None:
+        """Counts at device tick `tick`: frames lost down, host frames lost up, host frames sent."""
         ring = self._ring
-        ring.append((tick, down, up))
-        t0, d0, u0 = ring[0]
+        ring.append((tick, down, up, sent))
+        t0, d0, u0, s0 = ring[0]
         span = tick - t0
         if span < self.window:
             return
-        for way, lost in (("device -> host", down - d0), ("host -> device", up - u0)):
-            rate = lost / span
+        for way, lost, frames in (("device -> host", down - d0, span), ("host -> device", up - u0, sent - s0)):
+            rate = lost / max(frames, lost, 1)
             self.worst = max(self.worst, rate)
             if rate > self.max_rate:
                 raise LinkFault(f"the link lost {100 * rate:.1f} % of its frames {way} over the last {span} ticks "
