@@ -157,7 +157,7 @@ def benchmark_validation(*, quick: bool = False) -> list[dict[str, Any]]:
     """The bench plug-in: the sweep's wall time, its physics floor, and floor / sweep (goal >= 0.8).
     Full: 256 variants × 60 s, 2 repeats; quick: 256 variants × 2 s (the same chunks of 128,
     a thirtieth of the ticks: the per-variant set-up, the margins and the checks weigh more
-    there), 3 repeats."""
+    there), 3 repeats. Before timing, the floor's drives take one more untimed sweep and replay."""
     variants, duration, repeats = (256, 2.0, 3) if quick else (256, 60.0, 2)
     got = sweep_vs_floor(variants, duration, repeats=repeats)
     ticks = variants * round(duration * 1000)
