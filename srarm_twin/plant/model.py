@@ -4,15 +4,17 @@
   model = compile_model(params, scene=True)                        # on its bench, for rendering
   print(plant_coefficients(params))                                # λ1, λ2, b of q'' + λ1 q' + λ2 sin q = b u
 
-The MJCF template (`models/srarm.xml`, included by `models/scene.xml`) names every
-element; this module edits those elements by name. The amplifier's input delay is not in the
-model: the twin applies it to the drive (`srarm_twin.plant.chain.DelayLine`), so it may take any value. With gear backlash the arm gains a
-second hinge on the same axis ("backlash": gear output → link, range-limited, unsprung)
-and the link angle becomes the sum of the two, exposed as the fixed tendon ``link_angle``.
+The MJCF template (`models/srarm.xml`, included by `models/scene.xml`) names every element;
+this module edits those elements by name (a missing one, or a failed compile, is a ValueError).
+The amplifier's input delay is not in the model: the twin applies it to the drive
+(`srarm_twin.plant.chain.DelayLine`), so it may take any value. With gear backlash the arm gains
+a second hinge on the same axis ("backlash": gear output → link, range-limited, unsprung) and
+the link angle becomes the sum of the two, exposed as the fixed tendon ``link_angle``.
 """
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 from importlib import resources
 
@@ -22,68 +24,42 @@ import numpy as np
 from srarm_twin.core.params import TwinParams
 from srarm_twin.core.userinput import did_you_mean
 
-_MODELS = resources.files("srarm_twin.models")
-ARM_XML = "srarm.xml"
-SCENE_XML = "scene.xml"
-
-_INTEGRATORS = {
-    "RK4": mujoco.mjtIntegrator.mjINT_RK4,
-    "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
-    "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
-    "Euler": mujoco.mjtIntegrator.mjINT_EULER,
-}
-
-
-class ModelError(ValueError):
-    """The MJCF template and the code disagree (a missing element, a failed compile)."""
-
-
-def _load_spec(scene: bool) -> mujoco.MjSpec:
-    with resources.as_file(_MODELS / (SCENE_XML if scene else ARM_XML)) as path:
-        return mujoco.MjSpec.from_file(str(path))
-
-
-def _named(finder, kind: str, name: str, spec: mujoco.MjSpec):
-    element = finder(name)
-    if element is None:
-        names = [e.name for e in getattr(spec, kind + "s")]
-        raise ModelError(f"MJCF has no {kind} named {name!r}{did_you_mean(name, names)}")
-    return element
-
 
 def build_spec(params: TwinParams, *, scene: bool = False) -> mujoco.MjSpec:
     """The MJCF template with params applied; compile it with `spec.compile()`."""
-    spec = _load_spec(scene)
+    with resources.as_file(resources.files("srarm_twin.models") / ("scene.xml" if scene else "srarm.xml")) as path:
+        spec = mujoco.MjSpec.from_file(str(path))
     spec.option.timestep = params.sim.timestep
-    spec.option.integrator = _INTEGRATORS[params.sim.integrator]
+    spec.option.integrator = getattr(mujoco.mjtIntegrator, "mjINT_" + params.sim.integrator.upper())
     spec.option.gravity = [0.0, 0.0, -params.sim.gravity]
 
-    body = lambda n: _named(spec.body, "body", n, spec)  # noqa: E731
-    geom = lambda n: _named(spec.geom, "geom", n, spec)  # noqa: E731
-    joint = lambda n: _named(spec.joint, "joint", n, spec)  # noqa: E731
-    site = lambda n: _named(spec.site, "site", n, spec)  # noqa: E731
-    actuator = lambda n: _named(spec.actuator, "actuator", n, spec)  # noqa: E731
+    def named(kind: str, name: str):
+        element = getattr(spec, kind)(name)
+        if element is None:
+            names = [e.name for e in getattr(spec, kind + "s")]
+            raise ValueError(f"MJCF has no {kind} named {name!r}{did_you_mean(name, names)}")
+        return element
 
-    _apply_link(params, body("link"), geom("bar"), site("tip"))
-    hinge = joint("hinge")
+    link, hinge = named("body", "link"), named("joint", "hinge")
+    _apply_link(params, link, named("geom", "bar"), named("site", "tip"))
     hinge.damping = [params.joint.damping, 0.0, 0.0]
     hinge.frictionloss = params.joint.frictionloss
     if params.joint.range is not None:
         hinge.limited = mujoco.mjtLimited.mjLIMITED_TRUE
         hinge.range = list(params.joint.range)
     if params.link.tip_mass > 0:
-        body("link").add_geom(
+        link.add_geom(
             name="tip_mass", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[params.link.tip_radius, 0, 0],
             pos=[0, 0, -params.link.length], contype=0, conaffinity=0, group=1, material="tip",
         )
     if params.gear.backlash > 0:
-        _add_backlash(spec, params, body("link"), hinge)
-    _apply_motor(params, actuator("motor"))
+        _add_backlash(spec, params, link, hinge)
+    _apply_motor(params, named("actuator", "motor"))
 
     try:
         spec.compile()
     except ValueError as exc:
-        raise ModelError(f"the MJCF did not compile with parameters {params.name!r}: {exc}") from None
+        raise ValueError(f"the MJCF did not compile with parameters {params.name!r}: {exc}") from None
     return spec
 
 
@@ -151,17 +127,11 @@ def _apply_motor(params: TwinParams, act) -> None:
     act.gear = [params.gear.ratio, 0, 0, 0, 0, 0]
     act.armature = mp.rotor_inertia
     act.damping = [mp.viscous, 0.0, 0.0]
-    if current_mode:
-        limit = None if ap.current_limit is None else mp.k * ap.current_limit
-    elif ap.mode == "pwm":
-        limit = ap.supply
-    else:
-        limit = ap.rail
+    limit = (ap.supply if ap.mode == "pwm" else ap.rail if not current_mode
+             else None if ap.current_limit is None else mp.k * ap.current_limit)
+    act.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE if limit is None else mujoco.mjtLimited.mjLIMITED_TRUE
     if limit is not None:
-        act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
         act.ctrlrange = [-limit, limit]
-    else:
-        act.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
 
 
 # --------------------------------------------------------------------------- the plant in closed form
@@ -217,8 +187,6 @@ def linearize(model: mujoco.MjModel, qpos: float = 0.0, ctrl: float = 0.0, *,
     A = (A_d − I)/dt, B = B_d/dt (error O(λ·dt), about 1e-4 relative at the default).
     State order: (qpos, qvel, act); shapes (nx, nx) and (nx, nu).
     """
-    import copy
-
     lin = copy.copy(model)
     lin.opt.integrator = mujoco.mjtIntegrator.mjINT_EULER
     lin.opt.timestep = timestep
