@@ -4,19 +4,13 @@
   ctrl = chain.command_to_ctrl(u_volts)        # DAC -> amplifier -> dcmotor control
   y = chain.angle_to_volts(q_rad, noise)       # potentiometer -> conditioning -> ADC
 
-Command path: the DAC quantises u to its resolution and range (daq.dac_bits over
-±daq.dac_full_scale, mid-tread or mid-riser); the amplifier makes it a terminal voltage
-(voltage mode, gain V/V), a motor current (current mode, gain A/V, handed to the dcmotor as
-the torque K·i) or a PWM bridge's mean terminal voltage (pwm mode: duty clipped at ±1,
-rounded to amplifier.pwm_counts, less the dead-time duty, times the supply; the bridge's
-R_on is in the model's winding resistance; a coasting bridge's off phase is added each
-physics step by `coast_drive`, from the motor's velocity), with an optional dead zone and a separate gain
-for negative drive (amplifier.deadband, amplifier.gain_negative; neutral by default). Rails
-and current limits are the model's `ctrlrange`, so MuJoCo clamps them, in single and
-batched runs alike.
-Sensor path: a potentiometer reads volts_per_rad·q + offset + noise, clipped at its rails
-±sensor.range, then the ADC (daq.adc_bits over ±daq.adc_full_scale); a motor-shaft encoder
-reads whole counts of the gear output angle (`SignalChain.encoder_angle`), never clipped.
+Each stage is as `core.params` defines it (DAQParams, AmplifierParams, SensorParams). Command
+path: the DAC's code, then the amplifier's offset, dead zone and gain on that side of zero make
+the dcmotor's control: terminal volts (voltage mode), the torque K·i (current mode) or a PWM
+bridge's mean volts (pwm mode; the bridge's R_on is in the model's winding resistance, a
+coasting bridge's off phase is added each physics step by `coast_drive`). Rails and current
+limits are the model's `ctrlrange`, so MuJoCo clamps them, in single and batched runs alike.
+Sensor path: a potentiometer through the ADC, or a motor-shaft encoder's whole counts.
 Input delay (amplifier.delay, any value >= 0 s): the drive reaching the motor is the held
 command delayed by d, averaged over each physics step (`HeldSignal.average`; `DelayLine` is
 the same on a uniform tick grid, for the twin's per-tick stepping).
@@ -38,41 +32,33 @@ from srarm_twin.core.params import TwinParams
 _TOL = 1e-9  # relative to a physics step: instants this close to a hold's boundary sit on it
 
 
-def converter_kind(lsb: float | np.ndarray) -> str:
-    """"ideal" (every lsb 0), "coded" (every lsb > 0) or "mixed": which arithmetic `quantize` needs."""
-    lsb = np.asarray(lsb)
-    return "ideal" if not lsb.any() else "coded" if (lsb > 0).all() else "mixed"
+def converter(lsb: float | np.ndarray, full_scale: float | np.ndarray, riser: float | np.ndarray = 0.0) -> tuple:
+    """`quantize`'s constants for converters (scalars or (B,) arrays): (lowest, highest reading,
+    V; whether any is mid-riser; the arithmetic: "ideal" (every lsb 0), "coded" (every lsb > 0)
+    or "mixed")."""
+    half = 0.5 * riser * lsb
+    kind = "ideal" if not np.any(lsb) else "coded" if np.all(np.asarray(lsb) > 0) else "mixed"
+    return -full_scale + half, full_scale - lsb + half, bool(np.any(riser)), kind
 
 
-def quantize(volts: float | np.ndarray, lsb: float | np.ndarray,
-             full_scale: float | np.ndarray, kind: str | None = None,
-             riser: float | np.ndarray = 0.0, bounds: tuple | None = None) -> float | np.ndarray:
+def quantize(volts: float | np.ndarray, lsb: float | np.ndarray, full_scale: float | np.ndarray,
+             riser: float | np.ndarray = 0.0, conv: tuple | None = None) -> float | np.ndarray:
     """A bipolar converter's reading over ±full_scale; lsb = 0 means ideal (only the range clips).
 
     riser 0 (mid-tread): the nearest code, 0 V is a code, within [-full_scale, full_scale - lsb].
     riser 1 (mid-riser): (floor(v / lsb) + ½)·lsb, no code at 0 V, within
     [-full_scale + lsb/2, full_scale - lsb/2]. lsb, full_scale and riser may be (B,) arrays,
-    one converter per variant; kind: their `converter_kind`, when known; bounds: their
-    `converter_bounds`, when known (an array reading's per-call constants)."""
+    one converter per variant; conv: their `converter`, when known (an array reading's per-call
+    constants)."""
     if isinstance(volts, float):
         return quantize_kernel(volts, lsb, full_scale, riser)
-    kind = kind or converter_kind(lsb)
-    if kind == "ideal":
-        return np.minimum(np.maximum(volts, -full_scale), full_scale)
-    low, high, any_riser = bounds if bounds is not None else converter_bounds(lsb, full_scale, riser)
-    step = lsb if kind == "coded" else np.where(lsb > 0, lsb, 1.0)
-    x = np.asarray(volts) / step
-    codes = x.round() if not any_riser else np.where(riser, np.floor(x) + 0.5, x.round())
-    v = codes * step if kind == "coded" else np.where(lsb > 0, codes * step, volts)
-    return np.minimum(np.maximum(v, low), high)
-
-
-def converter_bounds(lsb: float | np.ndarray, full_scale: float | np.ndarray,
-                     riser: float | np.ndarray = 0.0) -> tuple[float | np.ndarray, float | np.ndarray, bool]:
-    """(lowest, highest reading, V; whether any converter is mid-riser) of `quantize`'s coded
-    converters, scalars or (B,) arrays."""
-    half = 0.5 * riser * lsb
-    return -full_scale + half, full_scale - lsb + half, bool(np.any(riser))
+    low, high, any_riser, kind = conv or converter(lsb, full_scale, riser)
+    if kind != "ideal":
+        step = lsb if kind == "coded" else np.where(lsb > 0, lsb, 1.0)
+        x = np.asarray(volts) / step
+        codes = x.round() if not any_riser else np.where(riser, np.floor(x) + 0.5, x.round())
+        volts = codes * step if kind == "coded" else np.where(lsb > 0, codes * step, volts)
+    return np.minimum(np.maximum(volts, low), high)
 
 
 # -- the scalar chain: plain Python that numba compiles as it is (`srarm_twin.plant.fused`), so the
@@ -126,7 +112,8 @@ def potentiometer_kernel(angle: float, noise: float, volts_per_rad: float, offse
 
 
 def encoder_kernel(angle: float, counts_per_rad: float, wrap: float) -> float:
-    """`SignalChain.encoder_angle` of one python float, rad."""
+    """What a motor-shaft encoder reads of a gear output angle, rad at the load: floor(angle·counts_per_rad)
+    counts (wrapped to [−wrap/2, wrap/2) where wrap > 0), as rad; `SignalChain.angle_to_volts`'s for arrays."""
     c = math.floor(angle * counts_per_rad)
     if wrap:
         half = wrap // 2
@@ -184,9 +171,8 @@ class SignalChain:
         self._kinds()
 
     def _kinds(self) -> None:
-        self._dac_kind, self._adc_kind = converter_kind(self.dac_lsb), converter_kind(self.adc_lsb)
-        self._dac_bounds = converter_bounds(self.dac_lsb, self.full_scale, self.riser)
-        self._adc_bounds = converter_bounds(self.adc_lsb, self.adc_full_scale, self.riser)
+        self._dac = converter(self.dac_lsb, self.full_scale, self.riser)
+        self._adc = converter(self.adc_lsb, self.adc_full_scale, self.riser)
         self._symmetric = bool(np.all(self.ctrl_gain == self.ctrl_gain_negative))
         self._has_deadband = bool(np.any(self.deadband))
         self._any_pwm, self._any_encoder = bool(np.any(self.pwm)), bool(np.any(self.encoder))
@@ -210,27 +196,25 @@ class SignalChain:
     def command_to_ctrl(self, volts: float | np.ndarray) -> float | np.ndarray:
         """The dcmotor control for a DAQ output command in volts (V, or N·m in current mode)."""
         if isinstance(volts, float):
-            return drive_kernel(quantize_kernel(volts, self.dac_lsb, self.full_scale, self.riser), *self.drive_coefficients())
-        u = quantize(volts, self.dac_lsb, self.full_scale, self._dac_kind, self.riser, self._dac_bounds)
+            u = quantize_kernel(volts, self.dac_lsb, self.full_scale, self.riser)
+            return drive_kernel(u, *self.drive_coefficients())
+        u = quantize(volts, self.dac_lsb, self.full_scale, self.riser, self._dac)
         v = np.asarray(u + self.amp_offset, dtype=float)
         if self._has_deadband:
             v = np.sign(v) * np.maximum(np.abs(v) - self.deadband, 0.0)
         gain = self.ctrl_gain if self._symmetric else np.where(v >= 0.0, self.ctrl_gain, self.ctrl_gain_negative)
         ctrl = gain * v
-        if self._any_pwm:
-            ctrl = np.where(self.pwm > 0, self._bridge_array(ctrl), ctrl)
+        if self._any_pwm:  # `drive_kernel`'s duty stage
+            d = np.minimum(np.abs(ctrl), 1.0)
+            counts = np.where(self.pwm_counts > 0, self.pwm_counts, 1.0)
+            d = np.where(self.pwm_counts > 0, np.round(d * counts) / counts, d)
+            ctrl = np.where(self.pwm > 0, np.sign(ctrl) * np.maximum(d - self.duty_dead_zone, 0.0) * self.supply, ctrl)
         return ctrl
 
     def drive_coefficients(self) -> tuple[float, ...]:
         """`drive_kernel`'s arguments after volts, for one chain."""
         return (self.amp_offset, self.deadband, self.ctrl_gain, self.ctrl_gain_negative, self.pwm,
                 self.pwm_counts, self.duty_dead_zone, self.supply)
-
-    def _bridge_array(self, duty: np.ndarray) -> np.ndarray:
-        d = np.minimum(np.abs(duty), 1.0)
-        counts = np.where(self.pwm_counts > 0, self.pwm_counts, 1.0)
-        d = np.where(self.pwm_counts > 0, np.round(d * counts) / counts, d)
-        return np.sign(duty) * np.maximum(d - self.duty_dead_zone, 0.0) * self.supply
 
     def coast_drive(self, drive: float | np.ndarray, joint_velocity: float | np.ndarray) -> float | np.ndarray:
         """The dcmotor's voltage for a coasting PWM bridge: drive (the brake-mode mean volts
@@ -250,40 +234,28 @@ class SignalChain:
 
     def angle_to_volts(self, angle: float | np.ndarray, noise: float | np.ndarray = 0.0) -> float | np.ndarray:
         """The sensor's reading, volts, for a link angle in rad (an encoder: the gear output
-        angle, without backlash play); noise: standard normal draws."""
-        if self._any_encoder:
-            return self._encoder_volts(angle, noise)
-        r = self.sensor_range
+        angle, without backlash play; `encoder_kernel`); noise: standard normal draws."""
         if isinstance(angle, float):
-            v = potentiometer_kernel(angle, noise, self.volts_per_rad, self.sensor_offset, self.noise_std, r)
+            if self.encoder:
+                c = encoder_kernel(angle, self.counts_per_rad, self.wrap)
+                return self.volts_per_rad * c + self.sensor_offset + self.noise_std * noise
+            v = potentiometer_kernel(angle, noise, self.volts_per_rad, self.sensor_offset, self.noise_std,
+                                     self.sensor_range)
             return quantize_kernel(v, self.adc_lsb, self.adc_full_scale, self.riser)
-        else:
-            v = np.minimum(np.maximum(self.volts_per_rad * angle + self.sensor_offset + self.noise_std * noise, -r), r)
-        return quantize(v, self.adc_lsb, self.adc_full_scale, self._adc_kind, self.riser, self._adc_bounds)
-
-    def encoder_angle(self, angle: float | np.ndarray) -> float | np.ndarray:
-        """What a motor-shaft encoder reads of a gear output angle, rad at the load:
-        floor(angle·counts_per_rad) counts (wrapped to [−wrap/2, wrap/2) where wrap > 0)."""
-        if isinstance(angle, float):
-            return encoder_kernel(angle, self.counts_per_rad, self.wrap)
-        c = np.floor(np.asarray(angle) * self.counts_per_rad)
-        if np.any(self.wrap):
-            w = np.where(self.wrap > 0, self.wrap, 1.0)
-            half = np.floor(w / 2)
-            c = np.where(self.wrap > 0, np.mod(c + half, w) - half, c)
-        return c / self.counts_per_rad
-
-    def _encoder_volts(self, angle: float | np.ndarray, noise: float | np.ndarray) -> float | np.ndarray:
-        if isinstance(angle, float) and self.encoder:
-            return self.volts_per_rad * self.encoder_angle(angle) + self.sensor_offset + self.noise_std * noise
         a = np.asarray(angle, dtype=float)
-        enc = self.volts_per_rad * self.encoder_angle(a) + self.sensor_offset + self.noise_std * noise
-        if np.all(self.encoder):
-            return enc
+        if self._any_encoder:
+            c = np.floor(a * self.counts_per_rad)
+            if np.any(self.wrap):
+                w = np.where(self.wrap > 0, self.wrap, 1.0)
+                half = np.floor(w / 2)
+                c = np.where(self.wrap > 0, np.mod(c + half, w) - half, c)
+            enc = self.volts_per_rad * (c / self.counts_per_rad) + self.sensor_offset + self.noise_std * noise
+            if np.all(self.encoder):
+                return enc
         r = self.sensor_range
-        pot = np.minimum(np.maximum(self.volts_per_rad * a + self.sensor_offset + self.noise_std * noise, -r), r)
-        pot = quantize(pot, self.adc_lsb, self.adc_full_scale, self._adc_kind, self.riser, self._adc_bounds)
-        return np.where(self.encoder > 0, enc, pot)
+        v = np.minimum(np.maximum(self.volts_per_rad * a + self.sensor_offset + self.noise_std * noise, -r), r)
+        v = quantize(v, self.adc_lsb, self.adc_full_scale, self.riser, self._adc)
+        return np.where(self.encoder > 0, enc, v) if self._any_encoder else v
 
 
 class HeldSignal:
