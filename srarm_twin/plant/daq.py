@@ -14,7 +14,7 @@ from collections.abc import Mapping
 import numpy as np
 import numpy.typing as npt
 
-from hardware import Clock, DAQ, VoltageRange
+from hardware import Clock, DAQ, StepClock, VoltageRange
 
 from srarm_twin.core.params import TwinParams, load_params
 from srarm_twin.plant.twin import BatchTwin, Twin
@@ -63,7 +63,7 @@ class TwinDAQ(DAQ):
         return meta
 
 
-class LockstepClock(Clock):
+class LockstepClock(StepClock):
     """Each tick advances the twin's physics by exactly one period; never misses."""
 
     def __init__(self, twin: Twin | BatchTwin, period: float) -> None:
@@ -74,18 +74,13 @@ class LockstepClock(Clock):
                 f"({twin.control_period:g} s)"
             )
         self.twin = twin
-        self._advance = twin.advance
 
     def tick(self) -> int:
-        self._advance()
-        self._k += 1
-        self.stats.ticks += 1
-        return self._k
+        self.twin.advance()
+        return super().tick()
 
 
-def open_twin_daq(params: TwinParams | str, period: float, *, batch: list[TwinParams] | None = None) -> TwinDAQ:
+def open_twin_daq(params: TwinParams | str, period: float) -> TwinDAQ:
     """A TwinDAQ of params (or a preset name / TOML path) with its control period set."""
-    if batch is not None:
-        return TwinDAQ(BatchTwin(batch, control_period=period), url="twin://batch")
     params = load_params(params) if isinstance(params, str) else params
     return TwinDAQ(Twin(params, control_period=period), url=f"twin://{params.name}")
