@@ -85,7 +85,7 @@ def test_with_dropped_frames_and_bit_flips_no_corrupt_frame_is_accepted_and_ever
 
 @pytest.mark.realtime
 def test_a_burst_of_lost_frames_stops_the_run_safely_and_the_log_says_why(tmp_path):
-    with Emulator(LAB, faults=FaultSpec(drop=0.02, burst=(0.8, 6)), seed=1, fault_clock="start") as emu:
+    with Emulator(LAB, faults=FaultSpec(drop=0.02, burst=(0.8, 6)), seed=1) as emu:
         emu.start()
         out = run_hardware(RunConfig(scenario="step", params="lab-arm", duration=3.0, out=tmp_path, plots=False),
                            options(f"{emu.url}?losses=5&timeout=0.5&watchdog_ms=500"))
@@ -108,7 +108,7 @@ def test_a_burst_of_lost_frames_stops_the_run_safely_and_the_log_says_why(tmp_pa
 
 @pytest.mark.realtime
 def test_unplugging_ends_the_run_with_zero_volts_a_clear_message_and_a_complete_log(tmp_path):
-    emu = Emulator(LAB, faults=FaultSpec(unplug=1.2), fault_clock="start")
+    emu = Emulator(LAB, faults=FaultSpec(unplug=1.2))
     emu.start()
     out = run_hardware(RunConfig(scenario="step", params="lab-arm", duration=5.0, out=tmp_path, plots=False),
                        options(f"{emu.url}?timeout=0.5&watchdog_ms=200"))
@@ -140,7 +140,7 @@ def test_a_stalled_device_trips_the_host_watchdog(tmp_path):
     well inside the host's 200 ms confirm window, confirms the 0 V it is then sent. (The device
     watchdog is 500 ms here, as in every test where it is not the subject: a host starved for
     50 ms on a loaded machine would trip the default one first.)"""
-    with Emulator(LAB, faults=FaultSpec(stall=(0.8, 0.15)), fault_clock="start") as emu:
+    with Emulator(LAB, faults=FaultSpec(stall=(0.8, 0.15))) as emu:
         emu.start()
         out = run_hardware(RunConfig(scenario="step", params="lab-arm", duration=3.0, out=tmp_path, plots=False),
                            options(f"{emu.url}?timeout=0.05&watchdog_ms=500"))
@@ -157,7 +157,7 @@ def test_a_disconnected_sensor_makes_the_device_report_a_sensor_fault(tmp_path):
     (The supervisor's jump and soft limits, which a reading at the rail trips first, are off.)"""
     from hardware.device import SENSOR_FAULT_SAMPLES
 
-    with Emulator(LAB, faults=FaultSpec(disconnect=(0.6, None)), fault_clock="start") as emu:
+    with Emulator(LAB, faults=FaultSpec(disconnect=(0.6, None))) as emu:
         emu.start()
         out = run_hardware(RunConfig(scenario="step", params="lab-arm", duration=3.0, out=tmp_path, plots=False),
                            options(f"{emu.url}?timeout=0.5&watchdog_ms=500", max_rate=None, soft_limits=None))

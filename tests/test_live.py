@@ -260,7 +260,7 @@ def test_hw_run_and_the_emulator_publish_live(tmp_path):
     from srarm_twin.experiments.hw import HardwareOptions, run_hardware
 
     lab = load_params("lab-arm")
-    with Emulator(lab, fault_clock="start") as emu:
+    with Emulator(lab) as emu:
         emu.live = LiveView(LiveOptions(port=0), period=emu.period, params=lab, reference=False,
                             truth=emu.twin.truth())
         viewer = LiveClient(emu.live.url)

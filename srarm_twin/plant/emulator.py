@@ -3,7 +3,7 @@
   with Emulator(load_params("lab-arm"), faults=FaultSpec.parse("drop=0.02")) as emu:
       emu.start()                                  # serve in a thread (or emu.serve() here)
       daq = open_daq(f"serial://{emu.path}")       # the host side cannot tell it from a board
-  emu.record, emu.device.stats                     # what was injected, what the device saw
+  emu.faults.record, emu.device.stats              # what was injected, what the device saw
 
 The emulator is `hardware.device.BridgeDevice` (the firmware's state machine) with the twin as
 its analog front end, paced by a `RealTimeClock` at the twin's control period. Each tick it
@@ -12,10 +12,8 @@ between ticks it services the host's frames as they arrive, so a command that an
 before tick n+1 is due acts over [n, n+1), exactly as in the lockstep loop. Commands that come
 later act one tick late (counted by the device, `late_commands`, and seen by the host in each
 Sample's cmd_tick). Faults (`hardware.faults`) are injected on the wire and in the sensor, at
-device time counted from the host's first Start (`fault_clock="start"`, the default and the
-CLI's: `stall=1.0:0.5` hangs the device 1.0 s into the run, however long the host took to
-connect; before the Start no timed fault fires), or from when serving began
-(`fault_clock="serve"`: to fault the handshake itself).
+device time counted from the host's first Start (`stall=1.0:0.5` hangs the device 1.0 s into
+the run, however long the host took to connect; before the Start no timed fault fires).
 A disconnected sensor reads the rail, so the device reports a sensor fault (SENSOR_FAULT).
 """
 
@@ -38,28 +36,12 @@ from srarm_twin.core.params import TwinParams
 from srarm_twin.plant.twin import Twin
 
 
-class TwinFrontEnd:
-    """The twin as the device's ADC and DAC (volts through its sensor and amplifier chain)."""
-
-    def __init__(self, twin: Twin) -> None:
-        self.twin = twin
-        self.override: float | None = None   # a disconnected sensor's reading
-
-    def sample(self) -> float:
-        y = self.twin.measure()
-        return y if self.override is None else self.override
-
-    def apply(self, volts: float) -> None:
-        self.twin.apply_command(volts)
-
-
 @dataclass
 class EmulatorStats:
     ticks: int = 0
     overruns: int = 0
     tx_overflow: int = 0
     rx_bytes: int = 0
-    tx_bytes: int = 0
     unplugged: bool = False
     frames: list[bytes] = field(default_factory=list)   # every frame offered, before faults
     #: (device tick, periods skipped) each time the emulator itself was late: the physics after
@@ -74,28 +56,23 @@ class Emulator:
     device watchdog's default (the host's Hello may change it). keep_frames: remember every
     frame offered (for tests). link: also make a symlink at this path to the pty. fifo: serve
     under SCHED_FIFO at this priority where permitted (`fifo_result` says whether it was).
-    fault_clock: "start" (fault times from the host's first Start; before it no timed fault
-    fires) or "serve" (from when serving began). live: a loop Recorder (a
-    srarm_twin.live.LiveView) told each device tick while the host has started it: the sample
-    sent, the output held, the twin's ground truth (no reference or controller: the host has those).
+    live: a loop Recorder (a srarm_twin.live.LiveView) told each device tick while the host has
+    started it: the sample sent, the output held, the twin's ground truth (no reference or
+    controller: the host has those).
     """
 
     def __init__(self, params: TwinParams, *, rate: float = 1000.0, faults: FaultSpec | None = None,
                  seed: int = 0, watchdog_ms: int = 50, keep_frames: bool = False, link: str | None = None,
-                 spin: float = 0.0, fifo: int | None = None, fault_clock: str = "start", live: Any = None) -> None:
-        if fault_clock not in ("serve", "start"):
-            raise ValueError(f"fault_clock must be 'serve' or 'start', got {fault_clock!r}")
-        self.fault_clock = fault_clock
+                 fifo: int | None = None, live: Any = None) -> None:
         self.live = live
-        self._k0: int | None = 0 if fault_clock == "serve" else None
+        self._k0: int | None = None  # the device tick of the host's first Start: fault time 0
         self.params = params
         self.period = 1.0 / rate
         self.twin = Twin(params, control_period=self.period)
-        self.front_end = TwinFrontEnd(self.twin)
+        self._override: float | None = None   # a disconnected sensor's reading
         self.faults = FaultInjector(faults or FaultSpec(), seed=seed)
         self.stats = EmulatorStats()
         self.keep_frames = keep_frames
-        self.spin = spin
         self.fifo = fifo
         self.fifo_result = "not asked"
         self._master, self._slave = os.openpty()
@@ -107,7 +84,7 @@ class Emulator:
             if os.path.lexists(link):
                 os.unlink(link)
             os.symlink(self.path, link)
-        self.device = BridgeDevice(self.front_end, send=self._send, period_us=round(self.period * 1e6),
+        self.device = BridgeDevice(self, send=self._send, period_us=round(self.period * 1e6),
                                    watchdog_ms=watchdog_ms, full_scale=params.daq.range,
                                    adc_bits=params.daq.adc_bits, dac_bits=params.daq.dac_bits)
         self._stop = threading.Event()
@@ -121,6 +98,14 @@ class Emulator:
     def url(self) -> str:
         return f"serial://{self.path}"
 
+    # -- the device's front end (`hardware.device.FrontEnd`): volts through the twin's sensor and amplifier chain
+    def sample(self) -> float:
+        y = self.twin.measure()
+        return y if self._override is None else self._override
+
+    def apply(self, volts: float) -> None:
+        self.twin.apply_command(volts)
+
     # -- wire ---------------------------------------------------------------------------------------
     def _send(self, frame: bytes) -> None:
         if self.keep_frames:
@@ -130,7 +115,6 @@ class Emulator:
             return
         try:
             os.write(self._master, out)
-            self.stats.tx_bytes += len(out)
         except BlockingIOError:
             self.stats.tx_overflow += 1   # nobody reads the other end: the frame is lost
         except OSError as exc:
@@ -175,7 +159,7 @@ class Emulator:
                 self.fifo_result = f"ok, priority {self.fifo}"
             except (OSError, AttributeError) as exc:
                 self.fifo_result = f"failed: {exc}"
-        clock = self.clock = RealTimeClock(self.period, policy=OverrunPolicy.never(), spin=self.spin,
+        clock = self.clock = RealTimeClock(self.period, policy=OverrunPolicy.never(), spin=0.0,
                                            sleep=self._service)
         n_end = None if duration is None else round(duration / self.period)
         clock.start()
@@ -188,7 +172,7 @@ class Emulator:
                 self._t = (k - self._k0) * self.period if self._k0 is not None else -1.0
                 if self._open and self.faults.unplugged(self._t):
                     self._unplug()
-                self.front_end.override = self.faults.sensor_override(self._t, self.params.sensor.range)
+                self._override = self.faults.sensor_override(self._t, self.params.sensor.range)
                 if self.faults.stalled(self._t):
                     stalled_ticks += 1
                 else:
