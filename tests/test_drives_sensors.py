@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from srarm_twin.plant.chain import SignalChain, quantize
+from srarm_twin.plant.chain import SignalChain, quantize, quantize_kernel
 from srarm_twin.core.params import ParameterError, TwinParams, load_params
 from srarm_twin.plant.twin import BatchTwin, Twin
 from srarm_twin.plant.daq import TwinDAQ
@@ -86,7 +86,7 @@ def test_mid_tread_and_mid_riser_are_the_textbook_quantisers():
     assert np.array_equal(riser, lsb * (np.floor(x / lsb) + 0.5))
     assert 0.0 in set(tread) and 0.0 not in set(riser)
     assert len(set(riser)) == 2**bits and min(riser) == -fs + lsb / 2 and max(riser) == fs - lsb / 2
-    assert [quantize(float(v), lsb, fs, riser=1.0) for v in x[:50]] == riser[:50].tolist()
+    assert [quantize_kernel(float(v), lsb, fs, 1.0) for v in x[:50]] == riser[:50].tolist()
 
 
 def test_adc_transfer_reaches_the_measurement():

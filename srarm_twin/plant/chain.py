@@ -49,9 +49,7 @@ def quantize(volts: float | np.ndarray, lsb: float | np.ndarray, full_scale: flo
     riser 1 (mid-riser): (floor(v / lsb) + ½)·lsb, no code at 0 V, within
     [-full_scale + lsb/2, full_scale - lsb/2]. lsb, full_scale and riser may be (B,) arrays,
     one converter per variant; conv: their `converter`, when known (an array reading's per-call
-    constants)."""
-    if isinstance(volts, float):
-        return quantize_kernel(volts, lsb, full_scale, riser)
+    constants). One python float: `quantize_kernel`."""
     low, high, any_riser, kind = conv or converter(lsb, full_scale, riser)
     if kind != "ideal":
         step = lsb if kind == "coded" else np.where(lsb > 0, lsb, 1.0)
@@ -270,8 +268,8 @@ class HeldSignal:
         if self.values.shape[1] != self.times.size:
             raise ValueError(f"held signal: {self.times.size} instants but values of shape {self.values.shape}")
         nb = self.values.shape[0]
-        self.before = (self.values[:, 0].copy() if before is None
-                       else np.broadcast_to(np.asarray(before, dtype=float), (nb,)).copy())
+        first = self.values[:, 0] if before is None else np.asarray(before, dtype=float)
+        self.before = np.broadcast_to(first, (nb,)).copy()
         widths = np.diff(self.times)
         self._cum = np.concatenate([np.zeros((nb, 1)), np.cumsum(self.values[:, :-1] * widths, axis=1)], axis=1)
         self._rows = np.arange(nb)[:, None]
@@ -295,8 +293,7 @@ class HeldSignal:
         starts: (J,) s. width: s (> 0). delay: scalar or (B,) s (>= 0). Exactly the held
         value where an interval lies within one hold (to a tolerance of 1e-9·width)."""
         starts = np.asarray(starts, dtype=float)
-        nb = self.values.shape[0]
-        d = np.broadcast_to(np.asarray(delay, dtype=float), (nb,))[:, None]
+        d = np.broadcast_to(np.asarray(delay, dtype=float), self.before.shape)[:, None]
         a = starts[None, :] - d
         b = a + width
         tol = _TOL * width
@@ -319,7 +316,7 @@ class DelayLine:
     """The input delay on the twin's tick grid: `HeldSignal.average` of the commands held one
     period each, delayed by d, over each physics substep, in closed form.
 
-    delay: (B,) s (>= 0). period: the control period, s; substeps: physics steps a period.
+    delay: (B,) s (>= 0: AmplifierParams checks it). period: the control period, s; substeps: physics steps a period.
     before: (B,) the drive before the first tick (the DAQ's 0 V through the chain).
     write(ctrl) sets tick k's drive (B,) (a later write in the same tick replaces it: the
     output held when physics advances is the one that acts); block() is (B, substeps): the
@@ -330,8 +327,6 @@ class DelayLine:
 
     def __init__(self, delay: npt.ArrayLike, period: float, substeps: int, before: npt.ArrayLike) -> None:
         d = np.atleast_1d(np.asarray(delay, dtype=float))
-        if not (d >= 0).all():
-            raise ValueError(f"input delay must be >= 0 s, got {d.tolist()}")
         h = period / substeps
         self._m = np.floor(d / period + _TOL).astype(int)                       # (B,) whole periods
         a = np.arange(substeps)[None, :] * h - (d - self._m * period)[:, None]   # (B, J) step start − f

@@ -19,6 +19,7 @@ A disconnected sensor reads the rail, so the device reports a sensor fault (SENS
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import os
 import select
@@ -124,10 +125,7 @@ class Emulator:
     def _service(self, seconds: float) -> None:
         """Sleep for seconds, handling the host's bytes as they arrive (the clock's sleep)."""
         end = time.monotonic() + seconds
-        while True:
-            remaining = end - time.monotonic()
-            if remaining <= 0:
-                return
+        while (remaining := end - time.monotonic()) > 0:
             if not self._open:
                 time.sleep(remaining)
                 return
@@ -204,10 +202,8 @@ class Emulator:
         self._open = False
         self.stats.unplugged = True
         for fd in (self._master, self._slave):
-            try:
+            with contextlib.suppress(OSError):
                 os.close(fd)
-            except OSError:
-                pass
 
     # -- lifecycle ----------------------------------------------------------------------------------
     def start(self, duration: float | None = None) -> Emulator:
@@ -218,10 +214,8 @@ class Emulator:
         return self
 
     def _serve_quietly(self, duration: float | None) -> None:
-        try:
+        with contextlib.suppress(BaseException):  # kept in self.error
             self.serve(duration)
-        except BaseException:  # noqa: BLE001 - kept in self.error
-            pass
 
     def stop(self) -> None:
         self._stop.set()
