@@ -32,6 +32,7 @@ from typing import Any
 from hardware.device import BridgeDevice
 from hardware.faults import FaultInjector, FaultSpec
 from hardware.realtime import OverrunPolicy, RealTimeClock
+from hardware.tuning import TuningRequest, realtime_tuning
 
 from srarm_twin.core.params import TwinParams
 from srarm_twin.plant.twin import Twin
@@ -56,7 +57,8 @@ class Emulator:
     params: the twin's parameters. faults: what to inject (seeded by `seed`). watchdog_ms: the
     device watchdog's default (the host's Hello may change it). keep_frames: remember every
     frame offered (for tests). link: also make a symlink at this path to the pty. fifo: serve
-    under SCHED_FIFO at this priority where permitted (`fifo_result` says whether it was).
+    under SCHED_FIFO at this priority (1-99, `hardware.tuning`) where permitted, undone when
+    serving ends (`fifo_result` says whether it was).
     live: a loop Recorder (a srarm_twin.live.LiveView) told each device tick while the host has
     started it: the sample sent, the output held, the twin's ground truth (no reference or
     controller: the host has those).
@@ -74,7 +76,7 @@ class Emulator:
         self.faults = FaultInjector(faults or FaultSpec(), seed=seed)
         self.stats = EmulatorStats()
         self.keep_frames = keep_frames
-        self.fifo = fifo
+        self._tuning = TuningRequest(fifo=fifo)
         self.fifo_result = "not asked"
         self._master, self._slave = os.openpty()
         tty.setraw(self._slave)
@@ -151,51 +153,47 @@ class Emulator:
     def serve(self, duration: float | None = None) -> None:
         """Run the device until stop(), `duration` s of device time, or an unplug fault; the
         output is at 0 V when this returns or raises."""
-        if self.fifo is not None:  # the calling thread only (Linux: pid 0 is this thread)
-            try:
-                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.fifo))
-                self.fifo_result = f"ok, priority {self.fifo}"
-            except (OSError, AttributeError) as exc:
-                self.fifo_result = f"failed: {exc}"
         clock = self.clock = RealTimeClock(self.period, policy=OverrunPolicy.never(), spin=0.0,
                                            sleep=self._service)
         n_end = None if duration is None else round(duration / self.period)
-        clock.start()
-        k = 0
-        try:
-            stalled_ticks = 0
-            while not self._stop.is_set() and (n_end is None or k < n_end):
-                if self._k0 is None and self.device.started:
-                    self._k0 = k
-                self._t = (k - self._k0) * self.period if self._k0 is not None else -1.0
-                if self._open and self.faults.unplugged(self._t):
-                    self._unplug()
-                self._override = self.faults.sensor_override(self._t, self.params.sensor.range)
-                if self.faults.stalled(self._t):
-                    stalled_ticks += 1
-                else:
-                    self.device.on_tick(skipped=stalled_ticks)
-                    stalled_ticks = 0
-                    live = self.live
-                    if live is not None and self.device.started and live.due(self.device.tick):
-                        live.record(self.device.tick, None, self.device.last_ain, self.device.output, {},
-                                    self.twin.truth())
-                if not self._open and (self.device.watchdog_tripped or not self.device.started):
-                    break   # unplugged: ran until the device's own watchdog put 0 V out
-                nxt = clock.tick()
-                skipped = nxt - k - 1
-                self.stats.overruns += skipped
-                if skipped and self.device.started:
-                    self.stats.overruns_at.append((self.device.tick, skipped))
-                self.twin.advance(nxt - k)
-                self.stats.ticks += nxt - k
-                k = nxt
-        except BaseException as exc:  # noqa: BLE001 - reported to the thread's owner
-            self.error = exc
-            raise
-        finally:
-            clock.stop()
-            self.device.power_off()   # however serving ends, the emulated output ends at 0 V
+        with realtime_tuning(self._tuning) as tuned:  # SCHED_FIFO: the calling thread only (Linux: pid 0)
+            self.fifo_result = tuned.results.get("SCHED_FIFO", "not asked")
+            clock.start()
+            k = 0
+            try:
+                stalled_ticks = 0
+                while not self._stop.is_set() and (n_end is None or k < n_end):
+                    if self._k0 is None and self.device.started:
+                        self._k0 = k
+                    self._t = (k - self._k0) * self.period if self._k0 is not None else -1.0
+                    if self._open and self.faults.unplugged(self._t):
+                        self._unplug()
+                    self._override = self.faults.sensor_override(self._t, self.params.sensor.range)
+                    if self.faults.stalled(self._t):
+                        stalled_ticks += 1
+                    else:
+                        self.device.on_tick(skipped=stalled_ticks)
+                        stalled_ticks = 0
+                        live = self.live
+                        if live is not None and self.device.started and live.due(self.device.tick):
+                            live.record(self.device.tick, None, self.device.last_ain, self.device.output, {},
+                                        self.twin.truth())
+                    if not self._open and (self.device.watchdog_tripped or not self.device.started):
+                        break   # unplugged: ran until the device's own watchdog put 0 V out
+                    nxt = clock.tick()
+                    skipped = nxt - k - 1
+                    self.stats.overruns += skipped
+                    if skipped and self.device.started:
+                        self.stats.overruns_at.append((self.device.tick, skipped))
+                    self.twin.advance(nxt - k)
+                    self.stats.ticks += nxt - k
+                    k = nxt
+            except BaseException as exc:  # noqa: BLE001 - reported to the thread's owner
+                self.error = exc
+                raise
+            finally:
+                clock.stop()
+                self.device.power_off()   # however serving ends, the emulated output ends at 0 V
 
     def _unplug(self) -> None:
         """Close the device's end: the host's next read fails; the device runs on unheard."""
