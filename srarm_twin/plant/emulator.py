@@ -238,8 +238,7 @@ class Emulator:
 
     def report(self) -> dict[str, object]:
         """Counts for a person or a test: ticks, overruns, faults injected, device counters."""
-        lat = self.clock.stats.lateness_percentiles() if self.clock else {}
         return {"ticks": self.stats.ticks, "overruns": self.stats.overruns, "tx_overflow": self.stats.tx_overflow,
                 "unplugged": self.stats.unplugged, "fifo": self.fifo_result, "faults": self.faults.record.to_dict(),
                 "device": vars(self.device.stats).copy(), "output": self.device.output,
-                "lateness_us": lat}
+                "lateness_us": self.clock.stats.lateness_percentiles() if self.clock else {}}
