@@ -7,6 +7,7 @@ A check passes when every variant meets its threshold. e = r − y in V (10 V = 
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -17,7 +18,8 @@ import numpy as np
 from hardware import default_soft_limits
 
 from srarm_twin.core.jsonout import json_number
-from srarm_twin.core.metrics import hysteresis_cycles, last40, rms, settling_time, slew_rates, steady_state_error
+from srarm_twin.core.metrics import (hysteresis_crossings, hysteresis_cycles, last40, rms, settling_time, slew_rates,
+                                     steady_state_error)
 from srarm_twin.core.params import TwinParams
 from srarm_twin.core.scenarios import Scenario
 from srarm_twin.validate.harness import BatchRun
@@ -74,15 +76,9 @@ class Figure:
     note: str = ""
 
     def passed_each(self) -> np.ndarray:
-        v = self.values
+        meets = {"<=": np.less_equal, "<": np.less, ">=": np.greater_equal}[self.relation]
         with np.errstate(invalid="ignore"):
-            if self.relation == "<=":
-                ok = v <= self.threshold
-            elif self.relation == "<":
-                ok = v < self.threshold
-            else:
-                ok = v >= self.threshold
-        return ok & ~np.isnan(v)
+            return meets(self.values, self.threshold) & ~np.isnan(self.values)
 
     def worst_index(self) -> int:
         v = np.where(np.isnan(self.values), np.inf if self.relation != ">=" else -np.inf, self.values)
@@ -173,27 +169,24 @@ def measure(run: BatchRun, scenario: Scenario, th: Thresholds, limits: Limits) -
     figs["slew"] = Figure(slew.max(axis=0, initial=0.0), limits.slew * (1 + 1e-9), "<=", "V/s",
                           [t_of(i) for i in _argmax0(slew)])
 
-    # the angle: fraction of the soft limits / hard stops reached (1 = on the limit)
-    lo, hi = limits.soft
-    used = np.maximum(q / hi, q / lo)
-    figs["soft_limits"] = Figure(_nanmax0(used), 1.0, "<=", "× limit",
-                                 [f"{t_of(i)}, q = {q[i, j]:.3f} rad, soft limits [{lo:.3f}, {hi:.3f}] rad"
-                                  for j, i in enumerate(_argmax0(used))])
-    if limits.hard is not None:
-        hlo, hhi = limits.hard
-        used_h = np.maximum(q / hhi, q / hlo)
-        figs["hard_stops"] = Figure(_nanmax0(used_h), 1.0, "<", "× stop",
-                                    [f"{t_of(i)}, q = {q[i, j]:.3f} rad, stops [{hlo:.3f}, {hhi:.3f}] rad"
-                                     for j, i in enumerate(_argmax0(used_h))])
-    else:
-        figs["hard_stops"] = Figure(np.zeros(b), 1.0, "<", "× stop", applicable=False,
-                                    note="the twin has no hard stops (joint.range unset)")
+    figs["soft_limits"] = _reached(q, limits.soft, "<=", "× limit", "soft limits", t_of)
+    figs["hard_stops"] = (_reached(q, limits.hard, "<", "× stop", "stops", t_of) if limits.hard is not None else
+                          Figure(np.zeros(b), 1.0, "<", "× stop", applicable=False,
+                                 note="the twin has no hard stops (joint.range unset)"))
 
     segments = scored_segments(r2[:, 0], scenario, dt, th)
     figs.update(_tracking(t, e, segments, dt, th, scenario, k))
     figs["oscillation"] = _oscillation(e, segments, dt, th)
     figs["divergence"] = _divergence(run, y, u, raw, q, th)
     return figs
+
+
+def _reached(q: np.ndarray, limits: tuple[float, float], relation: str, unit: str, label: str, t_of) -> Figure:
+    """The fraction of the angle limits (low, high) rad that q (k, B) reaches, 1 = on a limit."""
+    lo, hi = limits
+    used = np.maximum(q / hi, q / lo)
+    return Figure(_nanmax0(used), 1.0, relation, unit, [f"{t_of(i)}, q = {q[i, j]:.3f} rad, {label} [{lo:.3f}, "
+                                                        f"{hi:.3f}] rad" for j, i in enumerate(_argmax0(used))])
 
 
 def _argmax0(a: np.ndarray) -> np.ndarray:
@@ -221,15 +214,13 @@ def _tracking(t: np.ndarray, e: np.ndarray, segments: Sequence[Segment], dt: flo
         t0 = th.transient_of(k * dt)
         jumps = [s for s in segments if s.start > 0 and s.start * dt >= t0 - 1e-9 and s.jump != 0.0]
         if jumps:
-            settle = np.zeros((len(jumps), b))
-            for j, s in enumerate(jumps):
-                band = max(th.settling_band * abs(s.jump), th.steady_state)
-                settle[j] = settling_time(np.arange(s.end - s.start) * dt, e[s.start:s.end], band)
+            bands = [max(th.settling_band * abs(s.jump), th.steady_state) for s in jumps]
+            settle = np.stack([settling_time(np.arange(s.end - s.start) * dt, e[s.start:s.end], band)
+                               for s, band in zip(jumps, bands)])  # (J, B)
             worst = np.argmax(settle, axis=0)
             figs["settling"] = Figure(
                 settle.max(axis=0), th.settling_time, "<=", "s",
-                [f"jump of {jumps[i].jump:+.2f} V at {jumps[i].start * dt:g} s, band "
-                 f"±{max(th.settling_band * abs(jumps[i].jump), th.steady_state):.3g} V"
+                [f"jump of {jumps[i].jump:+.2f} V at {jumps[i].start * dt:g} s, band ±{bands[i]:.3g} V"
                  + (" (never settled)" if not np.isfinite(settle[i, j]) else "") for j, i in enumerate(worst)])
         else:
             figs["settling"] = Figure(np.zeros(b), th.settling_time, "<=", "s", applicable=False,
@@ -251,15 +242,14 @@ def _tracking(t: np.ndarray, e: np.ndarray, segments: Sequence[Segment], dt: flo
 
 
 def _frequency(x: np.ndarray, h: float, dt: float) -> float:
-    """Hz of the oscillation in x (m,): half-periods between the first and last crossing."""
-    s = np.where(x > h, 1, np.where(x < -h, -1, 0))
-    nz = np.flatnonzero(s)
-    if nz.size < 2:
+    """Hz of the oscillation in x (m,): half-periods between the first and last `hysteresis_crossings`,
+    each found as the shortest prefix of x holding that many."""
+    n = hysteresis_crossings(x, h)
+    if n < 2:
         return 0.0
-    flips = nz[1:][s[nz[1:]] != s[nz[:-1]]]
-    if flips.size < 2:
-        return 0.0
-    return (flips.size - 1) / 2.0 / ((flips[-1] - flips[0]) * dt)
+    first, last = (bisect.bisect_left(range(len(x)), c, key=lambda i: hysteresis_crossings(x[:i + 1], h))
+                   for c in (1, n))
+    return (n - 1) / 2.0 / ((last - first) * dt)
 
 
 def _moving_average(x: np.ndarray, w: int) -> np.ndarray:
@@ -306,8 +296,7 @@ def _divergence(run: BatchRun, y, u, raw, q, th: Thresholds) -> Figure:
     state = np.stack([rec.state_max[kk] for kk in keys]) if keys else np.zeros((1, b))
     value = state.max(axis=0)
     where = [f"|{keys[i]}| largest" if keys else "no controller state" for i in np.argmax(state, axis=0)]
-    bad = ~(np.isfinite(y).all(axis=0) & np.isfinite(u).all(axis=0) & np.isfinite(raw).all(axis=0)
-            & np.isfinite(q).all(axis=0)) | rec.nonfinite_state
+    bad = ~np.all([np.isfinite(x).all(axis=0) for x in (y, u, raw, q)], axis=0) | rec.nonfinite_state
     value = np.where(bad, np.inf, value)
     for j in np.flatnonzero(bad):
         where[j] = "a signal or the controller state is not finite"
