@@ -19,6 +19,8 @@ from pathlib import Path
 from typing import Any
 
 from srarm_twin.core.jsonout import dumps
+from srarm_twin.core.params import TwinParams
+from srarm_twin.core.userinput import load_toml
 
 SCHEMA = "srarm-twin/validation/3"
 """Version 3: the record carries a digest of its own content and the sha256 of the code that
@@ -43,17 +45,17 @@ class InterlockError(RuntimeError):
 
 def config_hash(toml_text: str) -> str:
     """sha256 (hex) of a TOML document's content (parsed, dumped as sorted-key JSON); ValueError if not TOML."""
-    return _data_hash(_parse(toml_text))
+    return _data_hash(load_toml(toml_text, origin="cannot hash: the text", error=ValueError))
 
 
 def params_hash(params_toml: str) -> str:
     """sha256 (hex) of a parameter set completed with its defaults, less `PARAMS_HASH_IGNORES`,
     hashed like `config_hash`. Raises ValueError when the text is not TOML."""
     try:
-        text = full_params_toml(params_toml)
+        text = TwinParams.from_toml(params_toml).to_toml()
     except (ValueError, TypeError, LookupError):
         text = params_toml   # not a valid parameter set: hash what it says (it will not match)
-    data = _parse(text)
+    data = load_toml(text, origin="cannot hash: the text", error=ValueError)
     for dotted in PARAMS_HASH_IGNORES:
         *parents, leaf = dotted.split(".")
         table = data
@@ -64,22 +66,10 @@ def params_hash(params_toml: str) -> str:
     return _data_hash(data)
 
 
-def _parse(toml_text: str) -> dict[str, Any]:
-    try:
-        return tomllib.loads(toml_text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"cannot hash: not valid TOML ({exc})") from None
-
-
 def _data_hash(data: dict[str, Any]) -> str:
-    canonical = json.dumps(data, sort_keys=True, separators=(",", ":"), ensure_ascii=False, default=_plain)
+    # json writes a float's nan/inf itself; str() is for what it cannot write (TOML dates and times)
+    canonical = json.dumps(data, sort_keys=True, separators=(",", ":"), ensure_ascii=False, default=str)
     return hashlib.sha256(canonical.encode("utf-8")).hexdigest()
-
-
-def _plain(value: Any) -> Any:
-    if isinstance(value, float) and not math.isfinite(value):
-        return repr(value)
-    return str(value)  # TOML dates and times
 
 
 def code_hash(controller_name: str = "afir") -> str:
@@ -118,20 +108,6 @@ def full_controller_toml(controller: str, toml_text: str) -> str:
     from controllers import controller_class
 
     return controller_class(controller).config_class.from_mapping(tomllib.loads(toml_text)).to_toml()
-
-
-def full_params_toml(toml_text: str) -> str:
-    """The parameter set as its full TOML, from possibly partial TOML text."""
-    from srarm_twin.core.params import TwinParams
-
-    return TwinParams.from_toml(toml_text).to_toml()
-
-
-def _normalised_hash(text: str, complete) -> str:
-    try:
-        return config_hash(complete(text))
-    except (ValueError, TypeError, LookupError, ImportError):
-        return config_hash(text)
 
 
 def _controller_key(name: str) -> str:
@@ -198,7 +174,10 @@ def require_validation(validation_path: str | Path, *, controller_name: str, rat
             f"{want_rate!r} Hz; a controller is validated at the rate it runs (validate with --rate {float(rate_hz):g})"
         )
     hashes = record["hashes"]
-    got_c = _normalised_hash(controller_config_toml, lambda t: full_controller_toml(controller_name, t))
+    try:
+        got_c = config_hash(full_controller_toml(controller_name, controller_config_toml))
+    except (ValueError, TypeError, LookupError, ImportError):
+        got_c = config_hash(controller_config_toml)   # not a valid config: hash what it says (it will not match)
     got_p = params_hash(params_toml)
     want_c, want_p = hashes.get("controller_config"), hashes.get("params")
     if got_c != want_c:
