@@ -36,7 +36,7 @@ from pathlib import Path
 from typing import Any
 
 from srarm_twin.fit.calibrate import CalibrationConfig, CalibrationError, CalibrationResult, RecordingSetup, calibrate, parse_fit
-from srarm_twin.fit.compare import CompareConfig, CompareError, Comparison, compare, recording_period, resolve_controller
+from srarm_twin.fit.compare import CompareConfig, CompareError, Comparison, compare, rerun_period, resolve_controller
 from srarm_twin.core.params import TwinParams, load_params
 from srarm_twin.fit.recording import ColumnMapping, Recording, RecordingError, load_recording
 from srarm_twin.core.userinput import load_toml, read_text, refuse_unknown
@@ -229,7 +229,7 @@ def _check_rerun(rec: Recording, cmp: CompareConfig, label: str) -> None:
         name, ccfg = resolve_controller(rec, cmp)
     except CompareError as exc:
         raise CampaignError(f"{label}: {exc}") from None
-    period = 1.0 / cmp.rate if cmp.rate else recording_period(rec)
+    period = rerun_period(rec, cmp)
     try:
         make_controller(name, ccfg, dt=period, batch=1)
     except (ImportError, ValueError, TypeError, OSError) as exc:

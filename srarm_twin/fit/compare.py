@@ -19,18 +19,19 @@ import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal, Protocol
+from typing import Any, Literal
 
 import numpy as np
 
 from controllers import make_controller
 
 from srarm_twin.core.jsonout import JsonRecord, write_json
-from srarm_twin.core.metrics import SignalMetrics, find_steps, hold_level, lowpass, signal_metrics, step_table
+from srarm_twin.core.metrics import (SignalMetrics, find_steps, hold_level, lowpass, signal_metrics, step_table,
+                                     uniform_grid)
 from srarm_twin.core.params import TwinParams
 from srarm_twin.plant.chain import HeldSignal
-from srarm_twin.fit.playback import (Variants, prepare_variants, replay, rerun, rerun_model_timestep, smooth_state,
-                       smooth_velocity, windows)
+from srarm_twin.fit.playback import Variants, prepare_variants, replay, rerun, rerun_model_timestep, smooth_state, windows
+from srarm_twin.fit.recording import Recording
 from srarm_twin.core.userinput import did_you_mean
 
 Mode = Literal["rerun", "replay", "windows"]
@@ -42,16 +43,8 @@ class CompareError(ValueError):
     """A recording and a parameter set that cannot be compared as asked."""
 
 
-class RecordingLike(Protocol):
-    """What comparison reads of a recording (`srarm_twin.fit.recording.Recording`)."""
-
-    name: str
-    time: np.ndarray
-    command: np.ndarray
-    angle: np.ndarray
-    reference: np.ndarray | None
-    velocity: np.ndarray | None
-    meta: Mapping[str, Any]
+RecordingLike = Recording
+"""What comparison reads (calibrate's name for it)."""
 
 
 @dataclass(frozen=True)
@@ -178,20 +171,10 @@ class Comparison:
 
 # --------------------------------------------------------------------------- checks
 def check_recording(rec: RecordingLike) -> None:
-    """One clear error for a recording that cannot drive the twin."""
-    t = np.asarray(rec.time, dtype=float)
-    if t.ndim != 1 or t.size < 2:
-        raise CompareError(f"recording {rec.name!r} needs at least 2 samples, got {t.size}")
-    if rec.command is None:
-        raise CompareError(f"recording {rec.name!r} has no command column: the twin needs the input it was given")
-    for what in ("command", "angle"):
-        a = np.asarray(getattr(rec, what), dtype=float)
-        if a.shape != t.shape:
-            raise CompareError(f"recording {rec.name!r}: {what} has {a.size} samples, time has {t.size}")
-        if not np.isfinite(a).all():
-            raise CompareError(f"recording {rec.name!r}: {what} has non-finite values")
-    if not (np.diff(t) > 0).all():
-        raise CompareError(f"recording {rec.name!r}: time must be strictly increasing")
+    """One clear error for a recording too short to drive the twin (a Recording checks the rest: shapes,
+    finite values, time strictly increasing)."""
+    if len(rec.time) < 2:
+        raise CompareError(f"recording {rec.name!r} needs at least 2 samples, got {len(rec.time)}")
 
 
 def time_span(rec: RecordingLike, t0: float | None, t1: float | None) -> RecordingLike:
@@ -222,13 +205,14 @@ def model_timestep(rec: RecordingLike, params: TwinParams, config: CompareConfig
     divides its control period."""
     if config.mode != "rerun":
         return None
-    period = 1.0 / config.rate if config.rate else recording_period(rec)
-    return rerun_model_timestep(period, params.sim.timestep)
+    return rerun_model_timestep(rerun_period(rec, config), params.sim.timestep)
 
 
-def recording_period(rec: RecordingLike) -> float:
-    """The recording's nominal sample period, s: its metadata's `period` (or 1/`rate`), else
-    the median of its time steps."""
+def rerun_period(rec: RecordingLike, config: CompareConfig) -> float:
+    """A rerun's control period, s: 1/config.rate, else the recording's metadata `period` (or
+    1/`rate`), else the median of its time steps."""
+    if config.rate:
+        return 1.0 / config.rate
     meta = _meta(rec)
     for key, conv in (("period", float), ("rate", lambda v: 1.0 / float(v))):
         if key in meta:
@@ -238,7 +222,7 @@ def recording_period(rec: RecordingLike) -> float:
                 continue
             if value > 0 and math.isfinite(value):
                 return value
-    return float(np.median(np.diff(np.asarray(rec.time, dtype=float))))
+    return rec.period
 
 
 def _meta(rec: RecordingLike) -> dict[str, Any]:
@@ -292,27 +276,11 @@ def resolve_controller(rec: RecordingLike, config: CompareConfig) -> tuple[str, 
 
 
 # --------------------------------------------------------------------------- the three modes
-def _initial_velocity(rec: RecordingLike, window: float) -> np.ndarray:
-    if rec.velocity is not None:
-        v = np.asarray(rec.velocity, dtype=float)
-        if v.shape == np.shape(rec.time) and np.isfinite(v).all():
-            return v
-    return smooth_velocity(rec.time, rec.angle, window=window)
-
-
-def initial_states(rec: RecordingLike, segments: list[tuple[int, int]], window: float) -> tuple[np.ndarray, np.ndarray]:
-    """Measured (angle rad, velocity rad/s) at each segment's start: recorded velocity where there is
-    one, else both from a Savitzky–Golay fit over `window` s."""
-    starts = [a for a, _ in segments]
-    q, qd = measured_state(rec, window)
-    return q[starts], qd[starts]
-
-
 def measured_state(rec: RecordingLike, window: float) -> tuple[np.ndarray, np.ndarray]:
     """(angle rad, velocity rad/s), (n,) each, at the recording's instants: as recorded where it
-    has a velocity, else both from `smooth_state` over `window` s."""
+    has a velocity, else both from `smooth_state` (Savitzky–Golay) over `window` s."""
     if rec.velocity is not None:
-        return np.asarray(rec.angle, dtype=float), _initial_velocity(rec, window)
+        return rec.angle, rec.velocity
     return smooth_state(rec.time, rec.angle, window=window)
 
 
@@ -335,19 +303,18 @@ def predict(rec: RecordingLike, params: TwinParams, config: CompareConfig, *,
     fit0 = y if config.initial in ("angle", "state") else None
     fitv = config.initial == "state"
     if config.mode == "replay":
-        qd0 = _initial_velocity(rec, config.velocity_window)[0] if rec.velocity is not None else 0.0
+        qd0 = rec.velocity[0] if rec.velocity is not None else 0.0
         out["angle"] = replay(vs, t, u, q0=y[0], qd0=qd0, fit_initial_to=fit0, fit_velocity=fitv, initial_out=out)
     elif config.mode == "windows":
         segs = windows(t, config.window)
-        q0, qd0 = initial_states(rec, segs, config.velocity_window)
+        q0, qd0 = (x[[a for a, _ in segs]] for x in measured_state(rec, config.velocity_window))
         out["angle"] = replay(vs, t, u, q0=q0, qd0=qd0, segments=segs, fit_initial_to=fit0, fit_velocity=fitv,
                               initial_out=out)
         out["windows"] = segs
     else:
-        period, name, ccfg, ticks, ref = _rerun_setup(rec, config)
+        period, name, ccfg, ticks, ref, inputs = _rerun_setup(rec, config)
         if not isinstance(vs, Variants):
             vs = prepare_variants(vs, timestep=rerun_model_timestep(period, vs[0].sim.timestep))
-        inputs = {k: HeldSignal(t, np.asarray(v)[None, :]).at(ticks)[0] for k, v in rec.inputs.items()}
         res = rerun(vs, ref, period=period, q0=y[0],
                     controller=lambda b: make_controller(name, ccfg, dt=period, batch=b), t0=t[0], inputs=inputs)
         angle = np.array([np.interp(t, res.time, a) for a in res.angle])
@@ -357,18 +324,19 @@ def predict(rec: RecordingLike, params: TwinParams, config: CompareConfig, *,
     return out
 
 
-def _rerun_setup(rec: RecordingLike, config: CompareConfig) -> tuple[float, str, Any, np.ndarray, np.ndarray]:
-    """(period, controller name, its config, tick instants (K,), reference at the ticks (K,) rad)."""
+def _rerun_setup(rec: RecordingLike, config: CompareConfig) -> tuple[float, str, Any, np.ndarray, np.ndarray, dict]:
+    """(period, controller name, its config, tick instants (K,), reference at the ticks (K,) rad,
+    the recorded inputs (a firmware's excitation, ...) at the ticks {name: (K,)})."""
     if rec.reference is None:
         raise CompareError(f"rerun needs the recorded reference, and recording {rec.name!r} has none; "
                            "use --mode replay or windows")
     t = np.asarray(rec.time, dtype=float)
-    period = 1.0 / config.rate if config.rate else recording_period(rec)
+    period = rerun_period(rec, config)
     name, ccfg = resolve_controller(rec, config)
     nk = int(math.floor((t[-1] - t[0]) / period + 1e-9)) + 1
     ticks = t[0] + period * np.arange(nk)
-    ref = HeldSignal(t, np.asarray(rec.reference, dtype=float)[None, :]).at(ticks)[0]
-    return period, name, ccfg, ticks, ref
+    ref = HeldSignal(t, rec.reference).at(ticks)[0]
+    return period, name, ccfg, ticks, ref, {k: HeldSignal(t, v).at(ticks)[0] for k, v in rec.inputs.items()}
 
 
 def restarted_rerun(rec: RecordingLike, params: TwinParams, config: CompareConfig) -> Restarted:
@@ -381,7 +349,7 @@ def restarted_rerun(rec: RecordingLike, params: TwinParams, config: CompareConfi
     from srarm_twin.experiments.loop import tick_inputs
     from srarm_twin.core.metrics import nrmse_fit
 
-    period, name, ccfg, ticks, ref = _rerun_setup(rec, config)
+    period, name, ccfg, ticks, ref, tick_in = _rerun_setup(rec, config)
     p = _with_delay(params, config.delay)
     segs = windows(ticks, float(config.restart))
     t = np.asarray(rec.time, dtype=float)
@@ -395,10 +363,9 @@ def restarted_rerun(rec: RecordingLike, params: TwinParams, config: CompareConfi
     h = rerun_model_timestep(period, p.sim.timestep)
     eq = 1e-3
     vpr = p.sensor.volts_per_rad
-    seen = HeldSignal(t, y[None, :]).at(ticks)[0]                          # what the firmware read, rad
+    seen = HeldSignal(t, y).at(ticks)[0]                                   # what the firmware read, rad
     lead = max(a for a, _ in segs)
-    # recorded inputs (a firmware's excitation, ...) at the ticks, and per window (width, S)
-    tick_in = {k: HeldSignal(t, np.asarray(v)[None, :]).at(ticks)[0] for k, v in rec.inputs.items()}
+    # the recorded inputs per window (width, S)
     win_in = {k: np.stack([np.concatenate([v[a:b], np.full(width - (b - a), v[b - 1])]) for a, b in segs], axis=1)
               for k, v in tick_in.items()}
 
@@ -545,9 +512,8 @@ def plot_comparison(result: Comparison, path: Path) -> Path:
     m = result.metrics["angle"]
     ax[0].plot(t, result.real["angle"] * deg, color="0.2", lw=1.0, label="real")
     ax[0].plot(t, result.twin["angle"] * deg, color="tab:orange", lw=1.0, label="twin")
-    if result.windows:
-        for w in result.windows:
-            ax[0].axvline(w["t0"] - result.time[0], color="0.85", lw=0.6, zorder=0)
+    for w in result.windows:
+        ax[0].axvline(w["t0"] - result.time[0], color="0.85", lw=0.6, zorder=0)
     ax[0].set_ylabel("angle, deg")
     ax[0].legend(loc="upper right")
     ax[0].set_title(f"{result.name}: {result.mode} on {result.params.name} — angle fit {m.fit:.1f} %, "
@@ -592,8 +558,7 @@ def twin_run_log(result: Comparison, path: Path) -> Path:
     from srarm_twin.logs.runlog import RunLogger
 
     t = result.time
-    period = float(np.median(np.diff(t)))
-    grid = t[0] + period * np.arange(int(math.floor((t[-1] - t[0]) / period + 1e-9)) + 1)
+    grid, period = uniform_grid(t)
     p = result.params
     vpr, off = p.sensor.volts_per_rad, p.sensor.offset
     angle = np.interp(grid, t, result.twin["angle"])
@@ -614,19 +579,11 @@ def twin_run_log(result: Comparison, path: Path) -> Path:
 
 def render_comparison_video(result: Comparison, out: Path, **options: Any) -> Path:
     """The ghost-arm video: the twin's arm with the recording as the green "compare" ghost
-    (`render_run`; raises where the renderer is absent)."""
-    import importlib
-    import importlib.util
-
-    if importlib.util.find_spec("srarm_twin.render.run") is None:
-        raise CompareError("--video needs srarm_twin.render.run (the renderer), which is not installed in this tree")
-    render = importlib.import_module("srarm_twin.render.run")
-    fn = getattr(render, "render_run", None)
-    if not callable(fn):
-        raise CompareError("srarm_twin.render.run has no render_run(run, out, compare=...) to draw a compare trajectory")
+    (`render_run`)."""
+    from srarm_twin.render.run import render_run
     from srarm_twin.render.source import Trajectory
 
     out = Path(out)
     log = twin_run_log(result, out / "compare_twin.mcap")
     real = Trajectory(result.time - result.time[0], result.real["angle"], label="real")
-    return Path(fn(log, out / "compare.mp4", compare=real, strip_chart=True, **options))
+    return Path(render_run(log, out / "compare.mp4", compare=real, strip_chart=True, **options))
