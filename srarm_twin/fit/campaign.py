@@ -168,8 +168,6 @@ def _entry(item: Mapping[str, Any], base: Path, label: str) -> CampaignEntry:
         mapping = ColumnMapping.from_toml(_resolve(base, mapping))
     elif mapping is not None:
         raise CampaignError(f"{label}: mapping must be a file name or an inline table, got {mapping!r}")
-    if path.suffix.lower() == ".mcap" and mapping is not None:
-        raise CampaignError(f"{label}: an .mcap run maps itself; drop its mapping")
     try:
         rec = load_recording(path, mapping)
     except RecordingError as exc:

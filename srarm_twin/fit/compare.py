@@ -30,7 +30,8 @@ from srarm_twin.core.metrics import (SignalMetrics, find_steps, hold_level, lowp
                                      uniform_grid)
 from srarm_twin.core.params import TwinParams
 from srarm_twin.plant.chain import HeldSignal
-from srarm_twin.fit.playback import Variants, prepare_variants, replay, rerun, rerun_model_timestep, smooth_state, windows
+from srarm_twin.fit.playback import (Variants, prepare_variants, replay, rerun, rerun_model_timestep, smooth_state,
+                                     windows)
 from srarm_twin.fit.recording import Recording
 from srarm_twin.core.userinput import did_you_mean
 

@@ -117,13 +117,10 @@ class Recording:
         if not keep.any():
             raise RecordingError(f"recording {self.name!r} has no samples in [{t0}, {t1}] s "
                                  f"(it spans {self.time[0]:g}–{self.time[-1]:g} s)")
-        return self._take(keep, {"window": [float(t0), float(t1)]})
-
-    def _take(self, keep: np.ndarray, note: Mapping[str, Any]) -> Recording:
         pick = (lambda a: None if a is None else a[keep])
         return dataclasses.replace(self, time=self.time[keep], command=self.command[keep],
                                    angle=self.angle[keep], reference=pick(self.reference),
-                                   velocity=pick(self.velocity), meta={**self.meta, **note},
+                                   velocity=pick(self.velocity), meta={**self.meta, "window": [float(t0), float(t1)]},
                                    inputs={k: v[keep] for k, v in self.inputs.items()})
 
 
@@ -165,13 +162,11 @@ class ColumnMapping:
     input_offset: Mapping[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        for name in ("command", "angle"):
-            if not isinstance(getattr(self, name), str) or not getattr(self, name):
-                raise RecordingError(f"column mapping: {name} must name a column, got {getattr(self, name)!r}")
-        for name in ("time", "reference", "velocity"):
-            value = getattr(self, name)
-            if value is not None and (not isinstance(value, str) or not value):
-                raise RecordingError(f"column mapping: {name} must name a column or be omitted, got {value!r}")
+        for name in ("command", "angle", "time", "reference", "velocity"):
+            value, required = getattr(self, name), name in ("command", "angle")
+            if (required or value is not None) and (not isinstance(value, str) or not value):
+                also = "" if required else " or be omitted"
+                raise RecordingError(f"column mapping: {name} must name a column{also}, got {value!r}")
         if self.time is None and self.period is None:
             raise RecordingError("column mapping: give a time column or a row period (s)")
         if self.time is not None and self.period is not None:
