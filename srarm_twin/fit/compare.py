@@ -13,7 +13,6 @@ angle is what its own sensor reads (offset, noise, ADC); calibration fits the no
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 import time
 from collections.abc import Mapping
@@ -229,23 +228,8 @@ def rerun_period(rec: RecordingLike, config: CompareConfig) -> float:
 def _meta(rec: RecordingLike) -> dict[str, Any]:
     """The recording's metadata, with the "srarm" record of an MCAP run of this project
     (controller, controller_config, rate, period, params) merged in."""
-    meta = dict(rec.meta or {})
-    inner = meta.get("srarm")
-    if not isinstance(inner, Mapping) and meta.get("format") == "mcap" and meta.get("source"):
-        inner = _run_metadata(str(meta["source"]))
-    if isinstance(inner, Mapping):
-        meta = {**dict(inner), **{k: v for k, v in meta.items() if k != "srarm"}}
-    return meta
-
-
-@functools.lru_cache(maxsize=16)
-def _run_metadata(path: str) -> Mapping[str, str]:
-    from srarm_twin.logs.reader import LogError, load_run
-
-    try:
-        return dict(load_run(path, topics=()).metadata.get("srarm", {}))
-    except (LogError, OSError, TypeError):
-        return {}
+    meta = dict(rec.meta)
+    return {**meta.pop("srarm", {}), **meta}
 
 
 def recording_params(rec: RecordingLike) -> TwinParams | None:

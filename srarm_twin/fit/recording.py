@@ -58,8 +58,9 @@ class Recording:
 
     time: (n,) s, strictly increasing (irregular allowed). command: (n,) V at the DAQ seam
     (meta["units"]["command"] otherwise). angle: (n,) rad. reference: (n,) rad or None.
-    velocity: (n,) rad/s or None. meta: source, mapping, units, notes. inputs: name -> (n,)
-    extra signals a controller may read (`Controller.inputs`), in the mapping's unit."""
+    velocity: (n,) rad/s or None. meta: source, mapping, units, notes (and an MCAP run's "srarm"
+    metadata record). inputs: name -> (n,) extra signals a controller may read (`Controller.inputs`),
+    in the mapping's unit."""
 
     name: str
     time: np.ndarray
@@ -305,7 +306,7 @@ def _from_mcap(path: Path) -> Recording:
     velocity, vnote = None, "not recorded"
     if "/srarm/twin" in run and "qdot" in run["/srarm/twin"]:
         velocity, vnote = run["/srarm/twin"]["qdot"][: len(y)], "/srarm/twin qdot (the twin's ground truth)"
-    meta = {"source": str(path), "format": "mcap",
+    meta = {"source": str(path), "format": "mcap", "srarm": dict(run.metadata.get("srarm", {})),
             "units": {"time": "s", "command": "V", "angle": "rad", "reference": "rad", "velocity": "rad/s"},
             "notes": [f"angle = volts / {geom.volts_per_rad!r} from {scale_note} (the sensor's reading)",
                       f"velocity: {vnote}"]}
