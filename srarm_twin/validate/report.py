@@ -21,6 +21,7 @@ from srarm_twin.core.jsonout import JsonRecord, dumps, write_json  # noqa: E402
 from srarm_twin.validate.interlock import record_digest  # noqa: E402
 from srarm_twin.validate.checks import CHECKS, Check  # noqa: E402
 from srarm_twin.validate.core import ValidationResult, rerun_variant, to_record  # noqa: E402
+from srarm_twin.validate.spreads import nominal_value  # noqa: E402
 from srarm_twin.validate.sweep import loop_grid  # noqa: E402
 
 
@@ -43,8 +44,7 @@ def write_outputs(result: ValidationResult, out: Path, *, plots: bool = True) ->
     images: list[Path] = []
     if plots:
         images += plot_nominal(result, out)
-        sweep = _sweep(result)
-        if sweep is not None:
+        if _sweep(result) is not None:
             images += plot_envelopes(result, out)
             if result.worst_variant is not None:
                 images += plot_worst(result, out)
@@ -56,6 +56,18 @@ def write_outputs(result: ValidationResult, out: Path, *, plots: bool = True) ->
 
 def _sweep(result: ValidationResult):
     return next((r for s, r in result.results.items() if s.startswith("sweep/")), None)
+
+
+def _nominal_margins(result: ValidationResult) -> list[tuple[str, dict[str, Any]]]:
+    """(scope, margins) of each nominal run that has them."""
+    return [(s, r.margins[0]) for s, r in result.results.items() if s.startswith("nominal/") and r.margins
+            and r.margins[0]]
+
+
+def _pm_gm(m: dict[str, Any]) -> tuple[float, ...]:
+    """(phase margin deg, gain margin dB) to plot; one not finite ("inf", null) at 180° / 60 dB."""
+    return tuple(float(m[k]) if isinstance(m[k], (int, float)) and math.isfinite(m[k]) else cap
+                 for k, cap in (("phase_margin", 180.0), ("gain_margin", 60.0)))
 
 
 # --------------------------------------------------------------------------- plots
@@ -167,15 +179,12 @@ def plot_margins(result: ValidationResult, out: Path) -> list[Path]:
         ax.grid(alpha=0.3, which="both")
     sweep = _sweep(result)
     th = result.thresholds
-    if sweep is not None and sweep.margins and any(m is not None for m in sweep.margins):
-        gm = [_finite_or(m["gain_margin"], 60.0) for m in sweep.margins if m]
-        pm = [_finite_or(m["phase_margin"], 180.0) for m in sweep.margins if m]
-        sc_ax.scatter(pm, gm, s=8, color="tab:blue", alpha=0.6, label="variants")
-    for scope, r in result.results.items():
-        if scope.startswith("nominal/") and r.margins and r.margins[0]:
-            m = r.margins[0]
-            sc_ax.scatter([_finite_or(m["phase_margin"], 180.0)], [_finite_or(m["gain_margin"], 60.0)], marker="*",
-                          s=90, label=scope, zorder=3, edgecolor="k", linewidth=0.4)
+    points = [_pm_gm(m) for m in (sweep.margins or []) if m] if sweep is not None else []
+    if points:
+        sc_ax.scatter(*zip(*points), s=8, color="tab:blue", alpha=0.6, label="variants")
+    for scope, m in _nominal_margins(result):
+        sc_ax.scatter(*([x] for x in _pm_gm(m)), marker="*", s=90, label=scope, zorder=3, edgecolor="k",
+                      linewidth=0.4)
     sc_ax.axvline(th.phase_margin, color="tab:red", ls=":", lw=0.8, label="nominal thresholds")
     sc_ax.axhline(th.gain_margin, color="tab:red", ls=":", lw=0.8)
     sc_ax.axvline(th.sweep_phase_margin, color="tab:orange", ls=":", lw=0.8, label="variant thresholds")
@@ -194,12 +203,6 @@ def _save(fig, path: Path) -> list[Path]:
     fig.savefig(path)
     plt.close(fig)
     return [path]
-
-
-def _finite_or(v: Any, cap: float) -> float:
-    if v is None or isinstance(v, str):
-        return cap
-    return float(v) if math.isfinite(float(v)) else cap
 
 
 def _fmt(x: Any) -> str:
@@ -280,13 +283,11 @@ def markdown(result: ValidationResult, record: dict[str, Any], images: list[str]
               "Coulomb friction and backlash are left out of the linearisation; converters ideal.", "",
               "| run | angle (rad) | delay (ticks) | GM (dB) | PM (deg) | delay margin (ms) | max pole |",
               "|---|---|---|---|---|---|---|"]
-    for scope, r in result.results.items():
-        if scope.startswith("nominal/") and r.margins and r.margins[0]:
-            m = r.margins[0]
-            dm = m.get("delay_margin_s")
-            lines.append(f"| {scope} | {m['angle_rad']:.3f} | {m['delay_ticks']} | {_fmt(m['gain_margin'])} | "
-                         f"{_fmt(m['phase_margin'])} | {'—' if dm is None else f'{1e3 * dm:.1f}'} | "
-                         f"{m['spectral_radius']:.5f} |")
+    for scope, m in _nominal_margins(result):
+        dm = m.get("delay_margin_s")
+        lines.append(f"| {scope} | {m['angle_rad']:.3f} | {m['delay_ticks']} | {_fmt(m['gain_margin'])} | "
+                     f"{_fmt(m['phase_margin'])} | {'—' if dm is None else f'{1e3 * dm:.1f}'} | "
+                     f"{m['spectral_radius']:.5f} |")
     lines.append("")
     for name in images:
         lines += [f"![{name}]({name})", ""]
@@ -295,9 +296,7 @@ def markdown(result: ValidationResult, record: dict[str, Any], images: list[str]
 
 
 def _nominal(result: ValidationResult, name: str) -> Any:
-    if name == "link.com" and result.params.link.com is None:
-        return result.params.link.com_distance
     try:
-        return result.params.value(name)
+        return nominal_value(result.params, name)
     except ValueError:
         return "—"

@@ -160,7 +160,7 @@ def spreads_from_mapping(data: Mapping[str, Any], *, origin: str = "spreads") ->
     if not isinstance(use_defaults, bool):
         raise SpreadError(f"{origin}: defaults must be true or false, got {use_defaults!r}")
     spreads = default_spreads() if use_defaults else {}
-    allowed = {f.name for f in dataclasses.fields(Spread)} - {"name"}
+    allowed = [f.name for f in dataclasses.fields(Spread) if f.name != "name"]
     for name, table in dict(data.get("spread", {})).items():
         if not isinstance(table, Mapping):
             raise SpreadError(f"{origin}: [spread.{name!r}] must be a table, got {table!r}")
@@ -168,10 +168,7 @@ def spreads_from_mapping(data: Mapping[str, Any], *, origin: str = "spreads") ->
         if table.get("kind") == "off":
             spreads.pop(name, None)
             continue
-        for key in table:
-            if key not in allowed:
-                hint = did_you_mean(key, allowed)
-                raise SpreadError(f"{origin}: [spread.{name!r}] unknown key {key!r}{hint}")
+        refuse_unknown(table, allowed, where=f"{origin}: [spread.{name!r}]", error=SpreadError)
         if "kind" not in table:
             raise SpreadError(f"{origin}: [spread.{name!r}] needs a kind ({', '.join(KINDS)} or \"off\")")
         if "values" in table:
@@ -202,7 +199,8 @@ class Variant:
     values: Mapping[str, Any] = field(default_factory=dict)
 
 
-def _nominal_value(params: TwinParams, name: str) -> Any:
+def nominal_value(params: TwinParams, name: str) -> Any:
+    """The nominal twin's value of a dotted field (link.com: its hinge-to-CoM distance where unset)."""
     if name == "link.com" and params.link.com is None:
         return params.link.com_distance
     return params.value(name)
@@ -221,10 +219,10 @@ def sample_variants(nominal: TwinParams, spreads: Mapping[str, Spread], n: int, 
         rng = np.random.default_rng([int(seed), i])
         values: dict[str, Any] = {}
         for name in names:
-            nominal_value = 0 if name == LOOP_DELAY else _nominal_value(nominal, name)
-            if nominal_value is None:
+            base = 0 if name == LOOP_DELAY else nominal_value(nominal, name)
+            if base is None:
                 continue  # an unset optional field (no current limit): nothing to spread
-            values[name] = spreads[name].draw(nominal_value, rng)
+            values[name] = spreads[name].draw(base, rng)
         values["sensor.seed"] = int(rng.integers(2**31 - 1))
         if "gear.backlash" in values:
             values["gear.backlash"] = max(float(values["gear.backlash"]), MIN_BACKLASH)
