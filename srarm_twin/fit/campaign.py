@@ -104,8 +104,6 @@ def load_campaign(path: str | Path) -> Campaign:
     """Read and check a campaign file (every entry's file, mapping, mode, controller, span); the
     recordings loaded and cut to their spans. CampaignError (one line) otherwise."""
     path = Path(path)
-    if not path.is_file():
-        raise CampaignError(f"campaign file {str(path)!r} does not exist")
     data = load_toml(read_text(path, what="campaign", error=CampaignError), origin=str(path), error=CampaignError)
     refuse_unknown(data, TOP_KEYS, where=str(path), error=CampaignError)
     raw = data.get("recording")

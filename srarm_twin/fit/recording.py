@@ -32,7 +32,7 @@ from typing import Any, Literal
 import numpy as np
 import numpy.typing as npt
 
-from srarm_twin.core.userinput import close_match, load_toml, refuse_unknown
+from srarm_twin.core.userinput import close_match, load_toml, read_text, refuse_unknown
 
 
 class RecordingError(ValueError):
@@ -75,8 +75,7 @@ class Recording:
         t = _vector("time", self.time, None)
         if len(t) == 0:
             raise RecordingError(f"recording {self.name!r} has no samples")
-        steps = np.diff(t)
-        bad = np.flatnonzero(steps <= 0)
+        bad = np.flatnonzero(np.diff(t) <= 0)
         if len(bad):
             i = int(bad[0]) + 1
             raise RecordingError(f"recording {self.name!r}: time is not strictly increasing at sample {i} "
@@ -233,9 +232,7 @@ class ColumnMapping:
         text, origin = str(path_or_text), "column mapping"
         path = Path(text)
         if "\n" not in text and ("=" not in text or path.suffix == ".toml"):
-            if not path.is_file():
-                raise RecordingError(f"column mapping file {text!r} does not exist")
-            text, origin = path.read_text(), str(path)
+            text, origin = read_text(path, what="column mapping", error=RecordingError), str(path)
         return cls.from_mapping(load_toml(text, origin=origin, error=RecordingError), origin=origin)
 
     def to_mapping(self) -> dict[str, Any]:
@@ -449,8 +446,7 @@ def _from_table(path: Path, m: ColumnMapping, header: list[str], values: np.ndar
         raise RecordingError(f"{path}: {where} {lines[bad[0]]} holds a value that is not finite")
     if m.time is not None:
         t = m.time_scale * values[:, index["time"]]
-        steps = np.diff(t)
-        back = np.flatnonzero(steps <= 0)
+        back = np.flatnonzero(np.diff(t) <= 0)
         if len(back):
             i = int(back[0]) + 1
             now, before = float(values[i, index["time"]]), float(values[i - 1, index["time"]])
