@@ -197,3 +197,14 @@ def test_a_record_written_by_other_code_is_refused(tmp_path):
     path.write_text(json.dumps(record))
     with pytest.raises(InterlockError, match="written by other code"):
         require_validation(path, **RUN, controller_config_toml=AFIR, params_toml=LAB)
+
+
+def test_the_code_hash_covers_every_package(monkeypatch):
+    """Each of PACKAGES (and the models) is hashed: leaving one out changes the hash, which a hash of no
+    files (a wrong root after a layout change) would not."""
+    from srarm_twin.validate import interlock
+
+    full, packages = code_hash("afir"), interlock.PACKAGES
+    for name in packages:
+        monkeypatch.setattr(interlock, "PACKAGES", tuple(p for p in packages if p != name))
+        assert code_hash("afir") != full, name

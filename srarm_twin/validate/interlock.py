@@ -78,11 +78,11 @@ def code_hash(controller_name: str = "afir") -> str:
     import importlib.util
 
     digest = hashlib.sha256()
-    here = Path(__file__).resolve().parent.parent
-    roots = [here / name for name in PACKAGES]
-    models = Path(__file__).resolve().parent / "models"
+    package = Path(__file__).resolve().parents[1]   # srarm_twin/, beside controllers/ and hardware/
+    roots = [package.parent / name for name in PACKAGES]
+    models = package / "models"
     if not models.is_dir():
-        models = here / "models"   # a source checkout: package-dir maps srarm_twin.models to models/
+        models = package.parent / "models"   # a source checkout: package-dir maps srarm_twin.models to models/
     roots.append(models)
     for root in roots:
         for f in sorted(root.rglob("*")):
