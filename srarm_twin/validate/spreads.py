@@ -171,8 +171,6 @@ def spreads_from_mapping(data: Mapping[str, Any], *, origin: str = "spreads") ->
         refuse_unknown(table, allowed, where=f"{origin}: [spread.{name!r}]", error=SpreadError)
         if "kind" not in table:
             raise SpreadError(f"{origin}: [spread.{name!r}] needs a kind ({', '.join(KINDS)} or \"off\")")
-        if "values" in table:
-            table["values"] = tuple(table["values"])
         try:
             spreads[name] = Spread(name=name, **table)
         except TypeError as exc:

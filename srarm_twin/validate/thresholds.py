@@ -94,8 +94,7 @@ class Thresholds:
     def from_mapping(cls, data: Mapping[str, Any], *, origin: str = "thresholds") -> Thresholds:
         names = [f.name for f in dataclasses.fields(cls)]
         refuse_unknown(data, names, where=origin, error=ThresholdError, what="threshold")
-        values = {k: (tuple(v) if isinstance(v, list) else v) for k, v in data.items()}
-        return cls(**values)
+        return cls(**data)   # soft_limits' TOML list becomes a tuple in __post_init__
 
     def transient_of(self, duration: float) -> float:
         """The adaptation time of a run of `duration` s: transient, at most 60 % of the run."""
