@@ -66,15 +66,10 @@ class Thresholds:
     def __post_init__(self) -> None:
         positive = ("steady_state", "steady_window", "rms_last40", "settling_band", "settling_time",
                     "oscillation_amplitude", "oscillation_highpass", "slew_limit", "state_bound")
-        for name in positive:
-            v = getattr(self, name)
-            if not _real(v) or not v > 0:
-                raise ThresholdError(f"threshold {name} must be a finite number > 0, got {v!r}")
-            object.__setattr__(self, name, float(v))
-        for name in ("gain_margin", "phase_margin", "sweep_gain_margin", "sweep_phase_margin"):
-            v = getattr(self, name)
-            if not _real(v):
-                raise ThresholdError(f"threshold {name} must be a finite number, got {v!r}")
+        for name in positive + ("gain_margin", "phase_margin", "sweep_gain_margin", "sweep_phase_margin"):
+            v, above = getattr(self, name), " > 0" if name in positive else ""
+            if not _real(v) or (above and not v > 0):
+                raise ThresholdError(f"threshold {name} must be a finite number{above}, got {v!r}")
             object.__setattr__(self, name, float(v))
         if not _real(self.transient) or not self.transient >= 0:
             raise ThresholdError(f"threshold transient must be a number of seconds >= 0, got {self.transient!r}")
