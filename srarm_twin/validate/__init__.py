@@ -5,9 +5,8 @@
   result.passed, result.failed
 """
 
-from srarm_twin.validate.core import SUITE, ValidationConfig, ValidationResult, validate
+from srarm_twin.validate.core import SUITE, ValidationConfig, validate
 from srarm_twin.validate.report import write_outputs
 from srarm_twin.validate.sweep import dask_executor, local_executor
 
-__all__ = ["SUITE", "ValidationConfig", "ValidationResult", "dask_executor", "local_executor", "validate",
-           "write_outputs"]
+__all__ = ["SUITE", "ValidationConfig", "dask_executor", "local_executor", "validate", "write_outputs"]
