@@ -426,14 +426,12 @@ def compare(rec: RecordingLike, params: TwinParams, config: CompareConfig = Comp
     # like for like: the twin's angle as its own sensor reads it (noise, ADC), as the recording's is
     twin = {"angle": pred["measured"][0] if pred["measured"] is not None else sensor_reading(p, pred["angle"][0])}
     if pred["command"] is not None:
-        real["command"] = np.asarray(rec.command, dtype=float)
-        twin["command"] = pred["command"][0]
+        real["command"], twin["command"] = rec.command, pred["command"][0]
+        for side in (real, twin):
+            side["command_lowpass"] = lowpass(t, side["command"], config.command_cutoff)
     for name in real:
         if not np.all(np.isfinite(twin[name])):
             raise CompareError(f"the twin's {name} is not finite (it diverged): check the parameters")
-    if "command" in real:
-        real["command_lowpass"] = lowpass(t, real["command"], config.command_cutoff)
-        twin["command_lowpass"] = lowpass(t, twin["command"], config.command_cutoff)
     metrics = {name: signal_metrics(t, real[name], twin[name]) for name in real}
     after = None
     if config.after is not None:
