@@ -25,8 +25,8 @@ import numpy as np
 from controllers import make_controller
 
 from srarm_twin.core.jsonout import JsonRecord, write_json
-from srarm_twin.core.metrics import (SignalMetrics, find_steps, hold_level, lowpass, signal_metrics, step_table,
-                                     uniform_grid)
+from srarm_twin.core.metrics import (SignalMetrics, find_steps, hold_level, lowpass, nrmse_fit, signal_metrics,
+                                     step_table, uniform_grid)
 from srarm_twin.core.params import TwinParams
 from srarm_twin.plant.chain import HeldSignal
 from srarm_twin.fit.playback import (Variants, prepare_variants, replay, rerun, rerun_model_timestep, smooth_state,
@@ -332,7 +332,6 @@ def restarted_rerun(rec: RecordingLike, params: TwinParams, config: CompareConfi
     order). Returns a `Restarted` (compare.json's {"window": s, "measured_start"/"fitted_start":
     {"fit_median": %, "windows": [{t0, t1, fit, q0, qd0}]}}); fit nan where the angle does not move."""
     from srarm_twin.experiments.loop import tick_inputs
-    from srarm_twin.core.metrics import nrmse_fit
 
     period, name, ccfg, ticks, ref, tick_in = _rerun_setup(rec, config)
     p = _with_delay(params, config.delay)
