@@ -185,8 +185,8 @@ def _reached(q: np.ndarray, limits: tuple[float, float], relation: str, unit: st
     """The fraction of the angle limits (low, high) rad that q (k, B) reaches, 1 = on a limit."""
     lo, hi = limits
     used = np.maximum(q / hi, q / lo)
-    return Figure(_nanmax0(used), 1.0, relation, unit, [f"{t_of(i)}, q = {q[i, j]:.3f} rad, {label} [{lo:.3f}, "
-                                                        f"{hi:.3f}] rad" for j, i in enumerate(_argmax0(used))])
+    where = [f"{t_of(i)}, q = {q[i, j]:.3f} rad, {label} [{lo:.3f}, {hi:.3f}] rad" for j, i in enumerate(_argmax0(used))]
+    return Figure(_nanmax0(used), 1.0, relation, unit, where)
 
 
 def _argmax0(a: np.ndarray) -> np.ndarray:
