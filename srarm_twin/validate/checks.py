@@ -185,7 +185,8 @@ def _reached(q: np.ndarray, limits: tuple[float, float], relation: str, unit: st
     """The fraction of the angle limits (low, high) rad that q (k, B) reaches, 1 = on a limit."""
     lo, hi = limits
     used = np.maximum(q / hi, q / lo)
-    where = [f"{t_of(i)}, q = {q[i, j]:.3f} rad, {label} [{lo:.3f}, {hi:.3f}] rad" for j, i in enumerate(_argmax0(used))]
+    where = [f"{t_of(i)}, q = {q[i, j]:.3f} rad, {label} [{lo:.3f}, {hi:.3f}] rad"
+             for j, i in enumerate(_argmax0(used))]
     return Figure(_nanmax0(used), 1.0, relation, unit, where)
 
 
@@ -283,7 +284,8 @@ def _oscillation(e: np.ndarray, segments: Sequence[Segment], dt: float, th: Thre
         amp = np.where(np.isfinite(amp), amp, np.inf)
         sustained = np.where(cycles >= th.oscillation_cycles, amp, 0.0)
         for j in np.flatnonzero(sustained > value):
-            where[j] = f"{cycles[j]:g} cycles ≈ {_frequency(res[:, j], th.oscillation_amplitude / 2, dt):.2f} Hz in {label}"
+            hz = _frequency(res[:, j], th.oscillation_amplitude / 2, dt)
+            where[j] = f"{cycles[j]:g} cycles ≈ {hz:.2f} Hz in {label}"
         value = np.maximum(value, sustained)
     return Figure(value, th.oscillation_amplitude, "<=", "V", where,
                   note=f"sustained: ≥ {th.oscillation_cycles} cycles beyond ±{th.oscillation_amplitude / 2:g} V")
