@@ -1,13 +1,19 @@
 # Two commands, each sets itself up from nothing:
 #   make demo   run the thesis square wave on the twin; log, summary and plots under runs/
-#   make test   run the test suite (fast tests and slow ones: about 14 minutes of tests on a 2-core machine, 15 with setup)
-#   make test-fast   the suite without the tests marked slow or realtime (goal: under 3 minutes)
-#   make test-realtime   only the realtime ones (the emulator and clocks in wall time)
-#   (test and test-fast list their 15 slowest tests: where the time goes, run after run)
+#   make test   run the test suite in two phases: every test but the realtime ones on two pytest-xdist
+#               workers (a whole file to a worker, so a module's fixture is built once), then the realtime
+#               ones alone, one at a time; it fails if either phase fails
+#   make test-fast   the suite without the tests marked slow or realtime, on two workers (goal: under 3 minutes)
+#   make test-realtime   only the realtime ones (the emulator and clocks in wall time), serially
+#   (each lists its 15 slowest tests: where the time goes, run after run; WORKERS=N sets the workers, 0 runs in one process)
+# Measured on the shared 2-core machine (load 5-9): the fast set in one process took 273 s user + 15 s
+# system for 791 s of wall; on a quiet 2-core clone it took 244 s, so one core idled: hence two workers.
 PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
+WORKERS ?= 2
+XDIST  := -n $(WORKERS) --dist loadfile
 
 .PHONY: demo test test-fast test-realtime bench clean
 
@@ -21,13 +27,14 @@ demo: $(STAMP)
 	$(PY) -m srarm_twin demo --out runs/demo --force
 
 test: $(STAMP)
-	$(PY) -m pytest -q --durations=15
+	status=0; $(PY) -m pytest -q --durations=15 $(XDIST) -m "not realtime" || status=1; \
+	$(PY) -m pytest -q --durations=15 -m realtime || status=1; exit $$status
 
 test-fast: $(STAMP)
-	$(PY) -m pytest -q --durations=15 -m "not slow and not realtime"
+	$(PY) -m pytest -q --durations=15 $(XDIST) -m "not slow and not realtime"
 
 test-realtime: $(STAMP)
-	$(PY) -m pytest -q -m realtime
+	$(PY) -m pytest -q --durations=15 -m realtime
 
 bench: $(STAMP)
 	$(PY) -m srarm_twin bench

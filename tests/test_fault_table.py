@@ -458,6 +458,7 @@ def test_every_stop_signal_ends_a_twin_run_at_0_V_with_128_plus_n(tmp_path, caps
     assert signal.getsignal(signal.SIGHUP) is signal.SIG_DFL   # the handlers are back
 
 
+@pytest.mark.realtime  # the emulated device runs in wall time: here and below, its runs are realtime tests
 def test_sighup_from_outside_stops_hw_run_on_the_emulator_with_the_device_at_0_V(tmp_path):
     """The terminal closes (SIGHUP) during `hw run` in its own process: 0 V, confirmed by the
     device, exit 129, summary.json and a complete log."""
@@ -501,6 +502,7 @@ def test_an_exception_of_any_kind_in_the_controller_is_a_fault_exit_3(tmp_path, 
     assert last_command(tmp_path) == 0.0
 
 
+@pytest.mark.realtime
 def test_a_controller_exception_on_hardware_writes_summary_json_and_the_device_confirms_0_V(tmp_path, capsys):
     with Emulator(LAB) as emu:
         emu.start()
@@ -584,6 +586,7 @@ def test_the_device_holds_a_longer_watchdog_to_its_bound_and_the_firmware_has_th
         encode(Hello(1000, 70000), 0)
 
 
+@pytest.mark.realtime
 def test_after_a_host_sigkill_the_device_is_at_0_V_within_its_bounded_watchdog(tmp_path):
     with Emulator(LAB, keep_frames=True) as emu:
         emu.start()
@@ -617,6 +620,7 @@ def test_after_a_host_sigkill_the_device_is_at_0_V_within_its_bounded_watchdog(t
     assert 500 <= trip - last_cmd <= 502      # the device's own count: the 500 ms bound, not 65 s
 
 
+@pytest.mark.realtime
 def test_a_device_stall_1_s_into_the_run_shows_its_cause_and_the_unconfirmed_0_V(tmp_path, capsys):
     """stall=1.0:0.5 counts from the host's Start: the host's 200 ms timeout trips ~1.2 s into
     the run; the device, stalled, cannot confirm the 0 V; the CLI says both, cause first."""
@@ -647,6 +651,7 @@ def test_a_device_stall_1_s_into_the_run_shows_its_cause_and_the_unconfirmed_0_V
     assert summary["zero_volts"] in ("unconfirmed", "link lost") and last_command(tmp_path) == 0.0
 
 
+@pytest.mark.realtime
 def test_unplug_1_5_s_into_the_run_counts_from_the_hosts_start(tmp_path, capsys):
     with Emulator(LAB, faults=FaultSpec(unplug=1.5)) as emu:
         emu.start()
@@ -661,6 +666,7 @@ def test_unplug_1_5_s_into_the_run_counts_from_the_hosts_start(tmp_path, capsys)
     assert last_command(tmp_path) == 0.0
 
 
+@pytest.mark.realtime
 def test_half_the_commands_lost_on_the_way_stops_the_run_on_the_loss_rate(tmp_path, capsys):
     with Emulator(LAB, faults=FaultSpec(rx_drop=0.5), seed=2) as emu:
         emu.start()

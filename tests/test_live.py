@@ -133,6 +133,7 @@ def test_a_listener_beyond_localhost_is_announced_loudly():
 
 
 # --------------------------------------------------------------------------- a live twin run
+@pytest.mark.realtime  # paced to the wall clock; 'dropped == 0' holds while the viewer has a core to read on
 def test_live_run_carries_the_log(tmp_path):
     """Every channel decodes against its advertised schema, which is the log's; every number is
     the log's at the same tick; the FrameTransform angle is the logged measurement's angle."""
@@ -219,6 +220,7 @@ def test_a_stuck_viewer_costs_live_frames_only(tmp_path):
     assert len(viewer.messages) < 7 * live["published"]
 
 
+@pytest.mark.realtime  # paced to the wall clock, stopped by the viewer
 def test_read_only_unless_asked_and_a_viewer_stop_is_a_ctrl_c(tmp_path):
     """Without --live-stop the server offers no capability (nothing to publish, call or set);
     with it, the one parameter srarm.stop = true ends the run as SIGINT does: "interrupted",
