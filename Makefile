@@ -6,8 +6,9 @@
 #   make test-fast   the suite without the tests marked slow or realtime, on two workers (goal: under 3 minutes)
 #   make test-realtime   only the realtime ones (the emulator and clocks in wall time), serially
 #   (each lists its 15 slowest tests: where the time goes, run after run; WORKERS=N sets the workers, 0 runs in one process)
-# Measured on the shared 2-core machine (load 5-9): the fast set in one process took 273 s user + 15 s
-# system for 791 s of wall; on a quiet 2-core clone it took 244 s, so one core idled: hence two workers.
+# Why two workers (README "Tests"): in one process the fast set took 273 s user + 15 s system of CPU
+# (loaded 2-core machine) and 244 s of wall on a quiet fresh clone, one core's work; on two workers the
+# same CPU, 269 s + 14 s.
 PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python

@@ -10,9 +10,9 @@ from benchmarks.suite import GROUPS
 from srarm_twin.cli import main
 
 
-@pytest.mark.slow  # the whole quick benchmark, every group
+@pytest.mark.slow  # the whole quick benchmark, every group; two repeats (the fewest a median and a min-max need)
 def test_bench_quick_json(capsys):
-    assert main(["bench", "--quick", "--json"]) == 0
+    assert main(["bench", "--quick", "--json", "--repeats", "2"]) == 0
     report = json.loads(capsys.readouterr().out)
     assert report["quick"] is True and report["header"]["mujoco"]
     rows = {r["key"]: r for r in report["rows"]}
