@@ -238,15 +238,8 @@ class LogIndex:
 
     def message_counts(self, chunk: ChunkRef) -> int | None:
         """Messages in the chunk by its message indexes (None when they are missing or damaged)."""
-        if not chunk.index_offsets:
-            return None
-        total = 0
-        for offset in chunk.index_offsets.values():
-            head = self._read_at(offset, _INDEX_HEAD)
-            if len(head) < _INDEX_HEAD or head[0] != Opcode.MESSAGE_INDEX:
-                return None
-            total += struct.unpack_from("<I", head, 11)[0] // 16
-        return total
+        entries = [self._index_entries(chunk, channel) for channel in chunk.index_offsets]
+        return None if not entries or any(e is None for e in entries) else sum(map(len, entries))
 
     def _index_entries(self, chunk: ChunkRef, channel: int) -> np.ndarray | None:
         """(k, 2) uint64 [log time, offset] of the channel's messages in the chunk; None when missing."""

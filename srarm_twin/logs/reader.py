@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import json
 import warnings
-from collections.abc import Callable, Iterable, Iterator, MutableMapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from operator import itemgetter
 from pathlib import Path
@@ -63,7 +63,7 @@ class Recovery:
     lost: tuple[LostChunk, ...] = ()
 
 
-class Topics(MutableMapping):
+class Topics(Mapping):
     """topic -> {field: array}, each topic's JSON decoded the first time it is asked for."""
 
     def __init__(self, path: Path) -> None:
@@ -72,12 +72,10 @@ class Topics(MutableMapping):
         self._decoded: dict[str, dict[str, np.ndarray]] = {}
         self._schema: dict[str, tuple[str, bytes] | None] = {}
 
-    def add_raw(self, topic: str, payloads: Callable[[], list[bytes]],
-                schema: tuple[str, bytes] | None = None) -> None:
+    def add_raw(self, topic: str, payloads: Callable[[], list[bytes]], schema: tuple[str, bytes] | None) -> None:
         """A topic's payloads (a cutter, log-time order), decoded when asked for, and its schema."""
         self._raw[topic] = payloads
         self._schema[topic] = schema
-        self._decoded.pop(topic, None)
 
     def __getitem__(self, topic: str) -> dict[str, np.ndarray]:
         if topic not in self._decoded:
@@ -95,24 +93,14 @@ class Topics(MutableMapping):
             self._decoded[topic] = columns
         return self._decoded[topic]
 
-    def __setitem__(self, topic: str, value: dict[str, np.ndarray]) -> None:
-        self._raw.pop(topic, None)
-        self._decoded[topic] = value
-
-    def __delitem__(self, topic: str) -> None:
-        if topic not in self:
-            raise KeyError(topic)
-        self._raw.pop(topic, None)
-        self._decoded.pop(topic, None)
-
     def __contains__(self, topic: object) -> bool:
         return topic in self._decoded or topic in self._raw
 
     def __iter__(self) -> Iterator[str]:
-        return iter([*self._decoded, *(t for t in self._raw if t not in self._decoded)])
+        return iter([*self._decoded, *self._raw])
 
     def __len__(self) -> int:
-        return len(set(self._decoded) | set(self._raw))
+        return len(self._decoded) + len(self._raw)
 
     def __repr__(self) -> str:
         return f"Topics({sorted(self)})"
@@ -128,7 +116,7 @@ class Run:
     damaged chunks, in file order."""
 
     path: Path
-    topics: MutableMapping[str, dict[str, np.ndarray]] = field(default_factory=dict)
+    topics: Mapping[str, dict[str, np.ndarray]] = field(default_factory=dict)
     times: dict[str, np.ndarray] = field(default_factory=dict)
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
     attachments: dict[str, bytes] = field(default_factory=dict)
@@ -225,28 +213,31 @@ def load_run(path: str | Path, *, topics: Iterable[str] | None = None, if_presen
         run, channels = _new_run(index, topics, if_present)
         stamps: dict[int, list[np.ndarray]] = {cid: [] for cid in channels}
         held: dict[int, list[list[bytes]]] = {cid: [] for cid in channels}
-        good: list[int] = []
+        good: list[int] = []  # the chunks to cut payloads out of when asked for (not eager)
         for chunk, found in _read_chunks(index, channels, payloads=eager):
             if isinstance(found, LostChunk):
                 run.lost.append(found)
                 continue
-            good.append(chunk.number)
+            if chunk is not None and not eager:
+                good.append(chunk.number)
             for cid, (times, payloads) in found.items():
                 stamps[cid].append(times)
-                if eager:
+                if chunk is None or eager:
                     held[cid].append(payloads)
     for cid, topic in channels.items():
-        loose = [t for c, t, _ in index.loose if c == cid]
-        times = np.concatenate([*stamps[cid], np.array(loose, np.int64)]).astype(np.int64)
+        times = np.concatenate([np.empty(0, np.int64), *stamps[cid]]).astype(np.int64)
         order = None
         if len(times) > 1 and np.any(np.diff(times) < 0):
             order = np.argsort(times, kind="stable")
             times = times[order]
         run.log_times_ns[topic] = times
         run.times[topic] = times / 1e9
-        payloads = _held(held.pop(cid), index, cid, order) if eager else _cutter(path, cid, good, order)
-        run.topics.add_raw(topic, payloads, _schema(index, cid))
-    _finish(run, index)
+        run.topics.add_raw(topic, _payloads(path, cid, good, held.pop(cid), order), _schema(index, cid))
+    run.recovery = _recovery(run, index)
+    for lost in run.lost:
+        warnings.warn(lost.note, LostChunkWarning, stacklevel=2)
+    if run.recovery is not None and run.recovery.truncated:
+        warnings.warn(run.recovery.note, TruncatedLogWarning, stacklevel=2)
     return run
 
 
@@ -264,10 +255,6 @@ def read_parts(path: str | Path, topics: Iterable[str] | None, *, if_present: bo
                 lost.append(found)
                 warnings.warn(found.note, LostChunkWarning, stacklevel=2)
                 continue
-            yield _part(template, index, channels, found, lost)
-        if index.loose:
-            found = {cid: (np.array([t for c, t, _ in index.loose if c == cid], np.int64),
-                           [p for c, _, p in index.loose if c == cid]) for cid in channels}
             yield _part(template, index, channels, found, lost)
     if index.truncated:
         template.lost = lost
@@ -287,20 +274,22 @@ def count_messages(path: str | Path, topics: Iterable[str]) -> dict[str, int]:
             for _, found in _read_chunks(index, channels, payloads=False):
                 for cid, (times, _) in ({} if isinstance(found, LostChunk) else found).items():
                     counts[channels[cid]] += len(times)
-            for cid, _, _ in index.loose:
-                if cid in channels:
-                    counts[channels[cid]] += 1
     return counts
 
 
 def _read_chunks(index: LogIndex, channels: dict[int, str], *, payloads: bool) -> Iterator[tuple[Any, Any]]:
-    """(chunk, {channel: (log times ns, payloads or None)}) for each chunk that reads, and
-    (chunk, LostChunk) for each that does not; nothing when no channel is wanted."""
+    """(chunk, {channel: (log times ns, payloads or None)}) for each chunk that reads, (chunk,
+    LostChunk) for each that does not, then (None, the same of the messages outside any chunk,
+    with payloads) if there are any; nothing when no channel is wanted."""
     for chunk in index.chunks if channels else ():
         try:
             yield chunk, index.messages(chunk, index.chunk_records(chunk), set(channels), payloads=payloads)
         except ChunkLost as exc:
-            yield chunk, _lost(index, chunk, str(exc))
+            yield chunk, LostChunk(chunk.number, chunk.start_ns / 1e9, chunk.end_ns / 1e9,
+                                   index.message_counts(chunk), f"{exc} (chunk record at byte {chunk.offset})")
+    if index.loose and channels:
+        yield None, {cid: (np.array([t for c, t, _ in index.loose if c == cid], np.int64),
+                           [p for c, _, p in index.loose if c == cid]) for cid in channels}
 
 
 def _new_run(index: LogIndex, topics: Iterable[str] | None, if_present: bool = False) -> tuple[Run, dict[int, str]]:
@@ -332,11 +321,6 @@ def _schema(index: LogIndex, cid: int) -> tuple[str, bytes] | None:
     return None if schema is None else (schema.encoding, schema.data)
 
 
-def _lost(index: LogIndex, chunk: Any, reason: str) -> LostChunk:
-    return LostChunk(chunk.number, chunk.start_ns / 1e9, chunk.end_ns / 1e9, index.message_counts(chunk),
-                     f"{reason} (chunk record at byte {chunk.offset})")
-
-
 def _part(template: Run, index: LogIndex, channels: dict[int, str], found: dict[int, Any],
           lost: list[LostChunk]) -> Run:
     part = Run(index.path, topics=Topics(index.path), metadata=template.metadata,
@@ -350,37 +334,20 @@ def _part(template: Run, index: LogIndex, channels: dict[int, str], found: dict[
     return part
 
 
-def _finish(run: Run, index: LogIndex) -> None:
-    """Recovery and the warnings of a loaded run."""
-    run.recovery = _recovery(run, index)
-    for lost in run.lost:
-        warnings.warn(lost.note, LostChunkWarning, stacklevel=3)
-    if run.recovery is not None and run.recovery.truncated:
-        warnings.warn(run.recovery.note, TruncatedLogWarning, stacklevel=3)
-
-
-def _held(parts: list[list[bytes]], index: LogIndex, cid: int, order: np.ndarray | None) -> Callable[[], list[bytes]]:
-    """A function that gives channel cid's payloads already cut, chunk by chunk, then the loose ones."""
-    loose = [p for c, _, p in index.loose if c == cid]
-
+def _payloads(path: Path, cid: int, good: list[int], held: list[list[bytes]],
+              order: np.ndarray | None) -> Callable[[], list[bytes]]:
+    """A function that gives channel cid's payloads: cut out of the chunks numbered `good` (CRCs
+    checked already), then those already cut (`held`, chunk by chunk); put in `order` if given."""
     def give() -> list[bytes]:
-        payloads = [p for part in parts for p in part] + loose
-        parts.clear()
+        payloads: list[bytes] = []
+        if good:
+            with LogIndex.open(path) as index:
+                for chunk in (index.chunks[number] for number in good):
+                    payloads += index.messages(chunk, index.chunk_records(chunk, check=False), {cid})[cid][1]
+        payloads += [p for part in held for p in part]
+        held.clear()
         return payloads if order is None else [payloads[i] for i in order.tolist()]
     return give
-
-
-def _cutter(path: Path, cid: int, good: list[int], order: np.ndarray | None) -> Callable[[], list[bytes]]:
-    """A function that cuts channel cid's payloads out of the readable chunks (CRCs checked already)."""
-    def cut() -> list[bytes]:
-        payloads: list[bytes] = []
-        with LogIndex.open(path) as index:
-            for number in good:
-                chunk = index.chunks[number]
-                payloads += index.messages(chunk, index.chunk_records(chunk, check=False), {cid})[cid][1]
-            payloads += [p for c, _, p in index.loose if c == cid]
-        return payloads if order is None else [payloads[i] for i in order.tolist()]
-    return cut
 
 
 def _schema_fields(schema: tuple[str, bytes] | None) -> tuple[frozenset[str], list[str]]:
