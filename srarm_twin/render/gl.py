@@ -16,6 +16,7 @@ import, so rendering works even where mujoco was imported before this package.
 from __future__ import annotations
 
 import ctypes.util
+import importlib
 import os
 import platform
 import sys
@@ -23,7 +24,8 @@ import warnings
 from typing import NoReturn
 
 _SYSTEM = platform.system()
-_BACKENDS = {"Linux": ("egl", "osmesa", "glfw", "glx"), "Darwin": ("cgl", "glfw"), "Windows": ("wgl", "glfw")}
+_KNOWN = {"Linux": ("egl", "osmesa", "glfw", "glx"), "Darwin": ("cgl", "glfw"), "Windows": ("wgl", "glfw")}.get(
+    _SYSTEM, ("glfw",))
 _ON = ("enable", "enabled", "on", "true", "1", "")
 _OFF = ("disable", "disabled", "off", "false", "0")
 
@@ -37,13 +39,14 @@ class GLUnavailableError(RuntimeError):
     """No OpenGL context could be made for offscreen rendering; the message says what to do."""
 
 
-def _known() -> tuple[str, ...]:
-    return _BACKENDS.get(_SYSTEM, ("glfw",))
-
-
-def _library_missing(choice: str) -> bool:
+def _unusable(choice: str) -> str | None:
+    """Why MUJOCO_GL=choice (lower case) cannot work here; None when it may."""
+    if choice not in _KNOWN and choice not in _ON and choice not in _OFF:
+        return f"is not an OpenGL backend MuJoCo knows on {_SYSTEM} (expected one of {', '.join(_KNOWN)})"
     lib = _LIBRARIES.get(choice)
-    return _SYSTEM == "Linux" and lib is not None and ctypes.util.find_library(lib) is None
+    if _SYSTEM == "Linux" and lib is not None and ctypes.util.find_library(lib) is None:
+        return f"needs lib{lib}, which is not installed"
+    return None
 
 
 def prepare_gl_environment() -> None:
@@ -58,16 +61,13 @@ def prepare_gl_environment() -> None:
         if _SYSTEM == "Linux":
             pyopengl = os.environ.get("PYOPENGL_PLATFORM", "").lower().strip()
             choice = pyopengl if pyopengl in ("egl", "osmesa") else "egl"
-            if not _library_missing(choice):
+            if _unusable(choice) is None:
                 os.environ["MUJOCO_GL"] = choice
         return
-    choice = value.lower().strip()
-    if choice not in _known() and choice not in _ON and choice not in _OFF:
-        rejected_backend = (value, f"is not an OpenGL backend MuJoCo knows (expected one of {', '.join(_known())})")
-    elif _library_missing(choice):
-        rejected_backend = (value, f"needs lib{_LIBRARIES[choice]}, which is not installed")
-    else:
+    why = _unusable(value.lower().strip())
+    if why is None:
         return
+    rejected_backend = (value, why)
     os.environ["MUJOCO_GL"] = "disable"
     try:
         import mujoco  # noqa: F401 - imported now, with GL off, so the value cannot break it
@@ -85,11 +85,9 @@ def backend() -> str:
         return _refuse(f"rendering is switched off (MUJOCO_GL={choice})", "egl")
     if choice in _ON:
         return "egl" if _SYSTEM == "Linux" else ("cgl" if _SYSTEM == "Darwin" else "glfw")
-    if choice not in _known():
-        return _refuse(f"MUJOCO_GL={choice!r} is not an OpenGL backend MuJoCo knows on {_SYSTEM} "
-                       f"(expected one of {', '.join(_known())})", "egl")
-    if _library_missing(choice):
-        return _refuse(f"MUJOCO_GL={choice} needs lib{_LIBRARIES[choice]}, which is not installed", choice)
+    why = _unusable(choice)
+    if why is not None:
+        return _refuse(f"MUJOCO_GL={choice if choice in _KNOWN else repr(choice)} {why}", choice)
     return choice
 
 
@@ -122,15 +120,8 @@ def open_gl_context(width: int, height: int):
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # GLFW reports its failures as warnings too
-            if name == "egl":
-                from mujoco.egl import GLContext
-            elif name == "osmesa":
-                from mujoco.osmesa import GLContext
-            elif name == "cgl":
-                from mujoco.cgl import GLContext
-            else:
-                from mujoco.glfw import GLContext
-            context = GLContext(width, height)
+            module = importlib.import_module(f"mujoco.{name if name in ('egl', 'osmesa', 'cgl') else 'glfw'}")
+            context = module.GLContext(width, height)
             if getattr(context, "_context", True) in (None, 0):
                 raise RuntimeError("no window could be created")
             context.make_current()
