@@ -16,7 +16,7 @@ from srarm_twin.experiments.experiment import RunConfig, run_experiment
 from benchmarks.render import BareRenderer, measure_render
 from srarm_twin.render.run import FrameSource, RenderOptions, render_run
 from srarm_twin.render.source import load_replay
-from srarm_twin.render.encoder import VideoWriter, probe_video
+from srarm_twin.render.encoder import VideoWriter
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -26,6 +26,14 @@ def run20(tmp_path_factory) -> Path:
     """A 20 s thesis square-wave run on the twin, as `srarm-twin run` writes it."""
     out = tmp_path_factory.mktemp("run20")
     return run_experiment(RunConfig(scenario="square", duration=20.0, out=out, plots=False)).log_path
+
+
+def probe_video(path: Path) -> tuple[int, float, float]:
+    """(frames decoded, duration s, average fps) of a video's first stream, read back with PyAV."""
+    with av.open(str(path)) as container:
+        stream = container.streams.video[0]
+        frames = sum(1 for _ in container.decode(stream))
+        return frames, float(stream.duration * stream.time_base), float(stream.average_rate)
 
 
 def test_video_of_a_20_s_run_has_its_duration_rate_and_size(run20, tmp_path):
@@ -46,10 +54,10 @@ def test_video_of_a_20_s_run_has_its_duration_rate_and_size(run20, tmp_path):
 def test_start_end_and_speed_set_the_clip(run20, tmp_path):
     out = render_run(run20, tmp_path / "clip.mp4", fps=10, width=160, height=120, start=5, end=9, speed=2,
                      strip_chart=True, progress=False)
-    info = probe_video(out)
-    assert info.frames == 20  # 4 s of run at 2x: 2 s of video at 10 fps
-    assert info.duration == pytest.approx(2.0, abs=0.1)
-    assert info.fps == 10
+    frames, duration, fps = probe_video(out)
+    assert frames == 20  # 4 s of run at 2x: 2 s of video at 10 fps
+    assert duration == pytest.approx(2.0, abs=0.1)
+    assert fps == 10
 
 
 def test_compare_ghost_from_another_run_and_default_output(run20, tmp_path):
@@ -57,7 +65,7 @@ def test_compare_ghost_from_another_run_and_default_output(run20, tmp_path):
     log.write_bytes(run20.read_bytes())
     out = render_run(log, fps=10, width=160, height=120, end=1.0, compare=run20, progress=False)
     assert out == tmp_path / "copy.mp4"
-    assert probe_video(out).frames == 10
+    assert probe_video(out)[0] == 10
 
 
 def test_hardware_style_log_without_twin_truth(tmp_path):
@@ -65,7 +73,7 @@ def test_hardware_style_log_without_twin_truth(tmp_path):
     q = np.linspace(0, 1, 500)
     log = write_log(tmp_path / "hw.mcap", q, twin=False)
     out = render_run(log, tmp_path / "hw.mp4", fps=10, width=160, height=120, progress=False)
-    assert probe_video(out).frames == 5
+    assert probe_video(out)[0] == 5
 
 
 @pytest.mark.parametrize(("kwargs", "match"), [
@@ -96,7 +104,7 @@ def test_cli_renders_and_reports_bad_input_in_one_line(run20, tmp_path, capsys):
     done = subprocess.run([sys.executable, "-m", "srarm_twin", *args, "oblique"], capture_output=True, text=True,
                           cwd=ROOT, timeout=120)
     assert done.returncode == 0, done.stderr
-    assert probe_video(out).frames == 5
+    assert probe_video(out)[0] == 5
     assert main(args + ["obliq", "--force"]) == 2
     assert capsys.readouterr().err.strip().splitlines() == [
         "srarm-twin render: error: no camera named 'obliq'; did you mean 'oblique'? (cameras: front, oblique, close)"]

@@ -25,7 +25,7 @@ SCENE_UPDATE = "foxglove.SceneUpdate"
 
 
 # --------------------------------------------------------------------------- schema pieces
-def _time(description: str, *, duration: bool = False) -> dict[str, Any]:
+def time_schema(description: str, *, duration: bool = False) -> dict[str, Any]:
     sec: dict[str, Any] = {"type": "integer"} if duration else {"type": "integer", "minimum": 0}
     return {"type": "object", "title": "duration" if duration else "time",
             "properties": {"sec": sec, "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999}},
@@ -70,7 +70,7 @@ def frame_transform_schema() -> dict[str, Any]:
         "description": "A transform between two reference frames in 3D space",
         "type": "object",
         "properties": {
-            "timestamp": _time("Timestamp of transform"),
+            "timestamp": time_schema("Timestamp of transform"),
             "parent_frame_id": {"type": "string", "description": "Name of the parent frame"},
             "child_frame_id": {"type": "string", "description": "Name of the child frame"},
             "translation": _vector3("Translation component of the transform"),
@@ -91,10 +91,10 @@ def scene_update_schema() -> dict[str, Any]:
                        "which all share the same frame of reference.",
         "type": "object",
         "properties": {
-            "timestamp": _time("Timestamp of the entity"),
+            "timestamp": time_schema("Timestamp of the entity"),
             "frame_id": {"type": "string", "description": "Frame of reference"},
             "id": {"type": "string", "description": "Identifier for the entity"},
-            "lifetime": _time("Length of time (relative to `timestamp`) after which the entity should be "
+            "lifetime": time_schema("Length of time (relative to `timestamp`) after which the entity should be "
                               "automatically removed. Zero value indicates the entity should remain visible "
                               "until it is replaced or deleted.", duration=True),
             "frame_locked": {"type": "boolean", "description": "Whether the entity should follow the frame "
@@ -132,7 +132,7 @@ def scene_update_schema() -> dict[str, Any]:
     }
     deletion = {
         "title": "foxglove.SceneEntityDeletion", "type": "object",
-        "properties": {"timestamp": _time("Timestamp of the deletion"),
+        "properties": {"timestamp": time_schema("Timestamp of the deletion"),
                        "type": {"title": "foxglove.SceneEntityDeletionType",
                                 "oneOf": [{"title": "MATCHING_ID", "const": 0}, {"title": "ALL", "const": 1}]},
                        "id": {"type": "string"}},

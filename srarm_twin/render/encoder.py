@@ -3,7 +3,6 @@
   with VideoWriter("run.mp4", width=640, height=480, fps=30) as video:
       for rgb in frames:                  # (480, 640, 3) uint8
           video.write(rgb)
-  info = probe_video("run.mp4")            # VideoInfo(duration=…, fps=…, …)
 
 The file is written as a hidden temporary next to the target and renamed onto it when the
 writer closes normally; on an exception it is deleted, so a failed render leaves no
@@ -14,7 +13,6 @@ starts playing before the whole file has arrived.
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
 
@@ -23,12 +21,6 @@ import numpy as np
 
 class VideoError(RuntimeError):
     """The video cannot be encoded (no H.264 encoder, bad size, unwritable place)."""
-
-
-def _rate(fps: float) -> Fraction:
-    if not (isinstance(fps, (int, float, Fraction)) and 1 <= fps <= 240):
-        raise VideoError(f"fps must be a number in 1..240, got {fps!r}")
-    return Fraction(fps).limit_denominator(1001)
 
 
 def h264_encoder() -> str:
@@ -66,7 +58,7 @@ class VideoWriter:
             raise VideoError(f"the video is an MP4: give a path ending in .mp4, got {str(self.path)!r}")
         if not self.path.parent.is_dir():
             raise VideoError(f"folder {str(self.path.parent)!r} for the video does not exist")
-        self.rate = _rate(fps)
+        self.rate = Fraction(fps).limit_denominator(1001)  # fps: 1..240, checked by RenderOptions
         self.width, self.height = width, height
         self.frames = 0
         encoder = h264_encoder()
@@ -134,29 +126,3 @@ class VideoWriter:
             self.close()
         else:
             self.abort()
-
-
-@dataclass(frozen=True)
-class VideoInfo:
-    """What a video file holds: duration s, fps (average rate), frames, width, height px,
-    codec name, pix_fmt."""
-
-    duration: float
-    fps: float
-    frames: int
-    width: int
-    height: int
-    codec: str
-    pix_fmt: str
-
-
-def probe_video(path: str | Path) -> VideoInfo:
-    """Read a video's stream facts back with PyAV (the frames are counted by decoding)."""
-    import av
-
-    with av.open(str(path)) as container:
-        stream = container.streams.video[0]
-        frames = sum(1 for _ in container.decode(stream))
-        duration = float(stream.duration * stream.time_base) if stream.duration else float("nan")
-        return VideoInfo(duration, float(stream.average_rate), frames, stream.width, stream.height,
-                         stream.codec_context.name, stream.codec_context.pix_fmt or "")

@@ -9,9 +9,7 @@ or a `Trajectory`), time-aligned by interpolation at the frame's time; a heads-u
 time, reference, angle, error and command; optionally a strip chart of reference and angle
 under the 3D view (the requested size is the whole frame). Rendering is headless through
 `MUJOCO_GL` (egl by default; see `gl`); a missing backend fails before any file is
-written, and a failed render leaves no partial video. `write_frames` draws the 3D view of
-the next frame on the calling (GL) thread while a writer thread adds the overlays to the
-last one and encodes it; the frames are those of the serial path, pixel for pixel.
+written, and a failed render leaves no partial video.
 """
 
 from __future__ import annotations
@@ -237,12 +235,6 @@ def write_frames(source: FrameSource, write: Callable[[int, np.ndarray], None], 
             raise
 
 
-def _compare(compare, mapping, replay: Replay) -> Trajectory | None:
-    if compare is None:
-        return None
-    return load_trajectory(compare, mapping=mapping, params=replay.params)
-
-
 def render_run(run_path: str | Path | Run, out_path: str | Path | None = None, *, fps: float = 30,
                width: int = 640, height: int = 480, camera: str = "front", start: float | None = None,
                end: float | None = None, speed: float = 1.0, compare: str | Path | Run | Trajectory | None = None,
@@ -267,7 +259,7 @@ def render_run(run_path: str | Path | Run, out_path: str | Path | None = None, *
     replay = load_replay(run_path)
     out = Path(out_path) if out_path is not None else replay.path.with_suffix(".mp4")
     times = options.frame_times(replay)
-    other = _compare(compare, mapping, replay)
+    other = None if compare is None else load_trajectory(compare, mapping=mapping, params=replay.params)
     if into_mcap and not replay.path.is_file():
         raise LogError(f"--into-mcap needs the run's log file; {str(replay.path)!r} is not one")
     with FrameSource(replay, times, options, other) as source, \
@@ -340,7 +332,7 @@ def render_keyframes(run_path: str | Path | Run, out_dir: str | Path, times: lis
     out.mkdir(parents=True, exist_ok=True)
     options = RenderOptions(width=width, height=height, camera=camera, strip_chart=strip_chart, hud=hud,
                             shadows=True if quality else None, samples=4 if quality else None)
-    other = _compare(compare, mapping, replay)
+    other = None if compare is None else load_trajectory(compare, mapping=mapping, params=replay.params)
     source_times = np.r_[times_arr, replay.start, replay.end]  # the chart spans the whole run
     order = np.argsort(source_times, kind="stable")
     paths = []

@@ -40,15 +40,11 @@ class Ghost:
     rgba: tuple[float, float, float, float]
     label: str
 
-    def __post_init__(self) -> None:
-        if not (self.name.isidentifier() and len(self.rgba) == 4 and all(0 <= c <= 1 for c in self.rgba)):
-            raise ValueError(f"a ghost needs an identifier name and rgba in [0, 1]⁴, got {self.name!r}, {self.rgba!r}")
-
 
 REFERENCE = Ghost("reference", (0.20, 0.55, 1.00, 0.35), "reference")
 COMPARE = Ghost("compare", (0.25, 0.90, 0.35, 0.35), "compare")
 GHOSTS = (REFERENCE, COMPARE)
-_FIRST_GHOST_GROUP = 3  # mjvOption shows geom groups 0-2 by default; ghosts use 3, 4, 5
+_FIRST_GHOST_GROUP = 3  # mjvOption shows geom groups 0-2 by default; the two ghosts use 3, 4
 
 
 _GL_RENDERER = 0x1F01  # glGetString's name for the renderer string
@@ -78,11 +74,7 @@ class SceneError(ValueError):
 def scene_spec(params: TwinParams, ghosts: tuple[Ghost, ...] = GHOSTS, *, width: int = 640,
                height: int = 480) -> mujoco.MjSpec:
     """The bench scene of params with ghost arms added, its offscreen buffer width × height.
-
-    Backlash is left out (the picture needs the link angle only, set directly).
-    """
-    if len(ghosts) > 3:
-        raise SceneError(f"at most 3 ghosts fit the free geom groups, got {len(ghosts)}")
+    Backlash is left out (the picture needs the link angle only, set directly)."""
     params = dataclasses.replace(params, gear=dataclasses.replace(params.gear, backlash=0.0))
     spec = build_spec(params, scene=True)
     spec.visual.global_.offwidth = width
@@ -133,9 +125,6 @@ class ArmView:
     def __init__(self, params: TwinParams, *, width: int = 640, height: int = 480, camera: str = "front",
                  ghosts: tuple[Ghost, ...] = GHOSTS, samples: int | None = None,
                  shadows: bool | None = None) -> None:
-        for name, v in (("width", width), ("height", height)):
-            if not (isinstance(v, int) and 16 <= v <= 8192):
-                raise SceneError(f"{name} must be an integer number of pixels in 16..8192, got {v!r}")
         self.width, self.height, self.ghosts = width, height, tuple(ghosts)
         self.model = scene_spec(params, self.ghosts, width=width, height=height).compile()
         self.data = mujoco.MjData(self.model)
@@ -156,8 +145,7 @@ class ArmView:
         self._scene = mujoco.MjvScene(self.model, maxgeom=200)
         self._rect = mujoco.MjrRect(0, 0, width, height)
         self._pixels = np.empty((height, width, 3), dtype=np.uint8)
-        self._gl = None
-        self._context = None
+        self._context = None  # (close() in __del__ after a failed open below)
         self._gl = open_gl_context(width, height)
         self.gl_renderer = gl_renderer_name()
         self.software = any(w in self.gl_renderer.lower() for w in _SOFTWARE)

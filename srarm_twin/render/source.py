@@ -10,18 +10,10 @@ reference ghost's angle is the reference volts through the same scale. The link 
 linearly interpolated between log samples; the reference and the volts are held from the last
 sample (they are step signals, changing at ticks).
 
-A CSV trajectory is read with a small mapping (TOML; keys below), or, without one, from a
-header with a time column (time, t, timestamp; s) and an angle column (angle, q, theta,
-position; rad):
-
-  time = "time"         # column name or 0-based index; or leave it out and give rate
-  rate = 500.0          # Hz, rows 1/rate s apart (a file without a time column)
-  time_scale = 1.0      # s per unit of the time column (0.001 for ms)
-  angle = "position"    # column name or 0-based index
-  angle_scale = 1.0     # rad per unit (0.0174533 for degrees; negative flips the sign)
-  angle_offset = 0.0    # rad, added after scaling
-  label = "real rig"    # legend text
-Times are shifted so a CSV starts at 0 s (a recording starts when the run starts). A full
+A CSV trajectory is read with a small mapping (TOML: time, rate, time_scale, angle,
+angle_scale, angle_offset, label, as `srarm-twin render --help` shows), or, without one, from
+a header with a time column (time, t, timestamp; s) and an angle column (angle, q, theta,
+position; rad). Times are shifted so a CSV starts at 0 s (a recording starts when the run starts). A full
 column mapping of the recording import (`srarm_twin.fit.recording.ColumnMapping`, recognised by
 its `command` key) works too: the CSV is then read by `load_recording` and its angle drawn.
 """
@@ -113,14 +105,6 @@ class Replay:
 REPLAY_TOPICS = ("/srarm/twin", "/srarm/reference", "/srarm/measurement", "/srarm/command")  # what is drawn
 
 
-def _params_of(run: Run) -> TwinParams:
-    text = run.metadata.get("srarm", {}).get("params")
-    if not text:
-        raise LogError(f"{run.path}: no run parameters (metadata 'srarm', key 'params'); "
-                       "the renderer needs them for the link's geometry and the sensor scale")
-    return TwinParams.from_toml(text, origin=f"{run.path} parameters")
-
-
 def _scalar(run: Run, topic: str, name: str) -> np.ndarray:
     values = run.field(topic, name)
     if values.ndim != 1 or values.dtype == object:
@@ -129,29 +113,29 @@ def _scalar(run: Run, topic: str, name: str) -> np.ndarray:
     return values
 
 
+def _from_volts(run: Run, topic: str, params: TwinParams, label: str) -> Trajectory:
+    """The angle, rad, that topic's volts stand for through the run's sensor scale."""
+    s = params.sensor
+    return Trajectory(run.time(topic), (_scalar(run, topic, "volts") - s.offset) / s.volts_per_rad, label)
+
+
 def _angle_of(run: Run, params: TwinParams, label: str) -> Trajectory:
     if "/srarm/twin" in run.topics:
         return Trajectory(run.time("/srarm/twin"), _scalar(run, "/srarm/twin", "q"), label)
-    volts = _scalar(run, "/srarm/measurement", "volts")
-    s = params.sensor
-    return Trajectory(run.time("/srarm/measurement"), (volts - s.offset) / s.volts_per_rad, label)
+    return _from_volts(run, "/srarm/measurement", params, label)
 
 
 def load_replay(run: str | Path | Run) -> Replay:
     """The angle, reference and volts of a run log (a path or a loaded `Run`)."""
     run = run if isinstance(run, Run) else load_run(run, topics=REPLAY_TOPICS, if_present=True)
-    params = _params_of(run)
+    params = run.params()  # the link's geometry and the sensor scale
     angle = _angle_of(run, params, "angle")
     volts = {}
     for name in ("reference", "measurement", "command"):
         topic = f"/srarm/{name}"
         if topic in run.topics:
             volts[name] = (run.time(topic), _scalar(run, topic, "volts"))
-    reference = None
-    if "reference" in volts:
-        t, v = volts["reference"]
-        s = params.sensor
-        reference = Trajectory(t, (v - s.offset) / s.volts_per_rad, "reference")
+    reference = _from_volts(run, "/srarm/reference", params, "reference") if "reference" in volts else None
     return Replay(run.path, params, angle, reference, volts)
 
 
@@ -165,7 +149,7 @@ def load_trajectory(source: str | Path | Run | Trajectory, *, mapping: str | Pat
     if isinstance(source, Run) or Path(source).suffix.lower() == ".mcap":
         run = source if isinstance(source, Run) else load_run(source, topics=REPLAY_TOPICS, if_present=True)
         try:
-            run_params = _params_of(run)
+            run_params = run.params()
         except LogError:
             if params is None and "/srarm/twin" not in run.topics:
                 raise

@@ -1,8 +1,9 @@
 """Rendered frames into a run's MCAP log as `foxglove.CompressedImage`, so Foxglove's Image
 panel plays the video next to the plots.
 
-  with CameraFrames(tmp_path, frame_id="front") as frames:
-      frames.add(t_seconds, rgb)                         # JPEG-encoded as it comes
+  frames = CameraFrames(tmp_path, frame_id="front")
+  frames.add(t_seconds, rgb)                             # JPEG-encoded as it comes; or frames.discard()
+  frames.close()
   add_camera_topic("runs/sq/run.mcap", tmp_path)         # rewrites the log with the images
 
 An MCAP file cannot be appended to once finished, so the log is rewritten: every schema,
@@ -28,6 +29,7 @@ from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 from PIL import Image
 
+from srarm_twin.logs import foxglove
 from srarm_twin.logs.reader import LogError
 
 CAMERA_TOPIC = "/srarm/camera"
@@ -37,15 +39,7 @@ COMPRESSED_IMAGE_SCHEMA = {
     "description": "A compressed image",
     "type": "object",
     "properties": {
-        "timestamp": {
-            "type": "object",
-            "title": "time",
-            "properties": {
-                "sec": {"type": "integer", "minimum": 0},
-                "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999},
-            },
-            "description": "Timestamp of image",
-        },
+        "timestamp": foxglove.time_schema("Timestamp of image"),
         "frame_id": {"type": "string", "description": "Frame of reference for the image."},
         "data": {"type": "string", "contentEncoding": "base64", "description": "Compressed image data"},
         "format": {"type": "string", "description": "Image format"},
@@ -57,31 +51,30 @@ def compressed_image(t_ns: int, rgb: np.ndarray, *, frame_id: str, quality: int 
     """One foxglove.CompressedImage message, JSON encoded: a JPEG of rgb (h, w, 3) uint8 at t_ns."""
     buf = io.BytesIO()
     Image.fromarray(rgb).save(buf, format="JPEG", quality=quality)
-    sec, nsec = divmod(int(t_ns), 1_000_000_000)
-    return json.dumps({"timestamp": {"sec": sec, "nsec": nsec}, "frame_id": frame_id,
+    return json.dumps({"timestamp": foxglove.stamp(t_ns), "frame_id": frame_id,
                        "data": base64.b64encode(buf.getvalue()).decode("ascii"), "format": "jpeg"}).encode()
 
 
 class CameraFrames:
-    """Image messages collected in a scratch MCAP file while a video renders; a context
-    manager (the scratch file is deleted by `discard()`, or after `add_camera_topic`)."""
+    """Image messages on CAMERA_TOPIC collected in a scratch MCAP file while a video renders
+    (the scratch file is deleted by `discard()`, or after `add_camera_topic`)."""
 
-    def __init__(self, path: str | Path, *, frame_id: str, topic: str = CAMERA_TOPIC, quality: int = 85) -> None:
-        self.path, self.frame_id, self.topic, self.quality = Path(path), frame_id, topic, quality
+    def __init__(self, path: str | Path, *, frame_id: str) -> None:
+        self.path, self.frame_id = Path(path), frame_id
         self._file = open(self.path, "wb")
         self._writer = Writer(self._file, compression=CompressionType.NONE)  # JPEG does not compress further
         self._writer.start(profile="", library="srarm-twin render")
         sid = self._writer.register_schema(COMPRESSED_IMAGE_SCHEMA["title"], "jsonschema",
                                            json.dumps(COMPRESSED_IMAGE_SCHEMA).encode())
-        self._channel = self._writer.register_channel(topic, "json", sid)
+        self._channel = self._writer.register_channel(CAMERA_TOPIC, "json", sid)
         self._closed = False
         self.count = 0
 
     def add(self, t: float, rgb: np.ndarray) -> None:
         """One frame at log time t, s."""
         t_ns = round(t * 1e9)
-        self._writer.add_message(self._channel, t_ns, compressed_image(t_ns, rgb, frame_id=self.frame_id,
-                                                                      quality=self.quality), t_ns, self.count)
+        self._writer.add_message(self._channel, t_ns, compressed_image(t_ns, rgb, frame_id=self.frame_id),
+                                 t_ns, self.count)
         self.count += 1
 
     def close(self) -> None:
@@ -95,15 +88,6 @@ class CameraFrames:
     def discard(self) -> None:
         self.close()
         self.path.unlink(missing_ok=True)
-
-    def __enter__(self) -> CameraFrames:
-        return self
-
-    def __exit__(self, exc_type, *exc: object) -> None:
-        if exc_type is None:
-            self.close()
-        else:
-            self.discard()
 
 
 def add_camera_topic(log_path: str | Path, frames_path: str | Path) -> Path:
