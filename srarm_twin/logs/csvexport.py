@@ -30,15 +30,14 @@ def _columns(run: Run, topic: str) -> tuple[list[str], list[np.ndarray]]:
     for field, values in run[topic].items():
         if values.dtype != object and values.ndim == 2:
             names += [f"{field}[{i}]" for i in range(values.shape[1])]
-            cols += [values[:, i] for i in range(values.shape[1])]
-        elif values.dtype != object and values.ndim == 1:
-            names.append(field)
+            cols += list(values.T)
+            continue
+        names.append(field)
+        if values.dtype != object and values.ndim == 1:
             cols.append(values)
         else:
-            names.append(field)
-            cols.append(np.array([v if isinstance(v, str) else json.dumps(v) for v in values.reshape(len(values), -1)
-                                  .tolist()] if values.ndim > 1 else
-                                 [v if isinstance(v, str) else json.dumps(v) for v in values.tolist()], dtype=object))
+            rows = values.reshape(len(values), -1).tolist() if values.ndim > 1 else values.tolist()
+            cols.append(np.array([v if isinstance(v, str) else json.dumps(v) for v in rows], dtype=object))
     return names, cols
 
 

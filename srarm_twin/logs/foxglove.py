@@ -163,19 +163,16 @@ def quaternion_about_y(q: float) -> tuple[float, float, float, float]:
     return (0.0, math.sin(q / 2.0), 0.0, math.cos(q / 2.0))
 
 
-def _xyz(v: Sequence[float]) -> dict[str, float]:
-    return {"x": float(v[0]), "y": float(v[1]), "z": float(v[2])}
-
-
-def _xyzw(v: Sequence[float]) -> dict[str, float]:
-    return {"x": float(v[0]), "y": float(v[1]), "z": float(v[2]), "w": float(v[3])}
+def _keyed(names: str, values: Sequence[float]) -> dict[str, float]:
+    """{"x": v[0], "y": v[1], ...} for names "xyz", floats."""
+    return dict(zip(names, map(float, values)))
 
 
 def frame_transform(t_ns: int, parent: str, child: str, translation: Sequence[float],
                     rotation: Sequence[float]) -> dict[str, Any]:
     """A foxglove.FrameTransform: child's pose in parent (translation m, rotation quaternion x, y, z, w)."""
     return {"timestamp": stamp(t_ns), "parent_frame_id": parent, "child_frame_id": child,
-            "translation": _xyz(translation), "rotation": _xyzw(rotation)}
+            "translation": _keyed("xyz", translation), "rotation": _keyed("xyzw", rotation)}
 
 
 def frame_transform_template(parent: str, child: str, translation: Sequence[float]) -> bytes:
@@ -190,28 +187,20 @@ def frame_transform_template(parent: str, child: str, translation: Sequence[floa
             + b'},"rotation":{"x":0.0,"y":%-24.17g,"z":0.0,"w":%-24.17g}}')
 
 
-def _color_value(rgba: Sequence[float]) -> dict[str, float]:
-    return {"r": rgba[0], "g": rgba[1], "b": rgba[2], "a": rgba[3]}
-
-
-def cube(position: Sequence[float], size: Sequence[float], rgba: Sequence[float],
-         orientation: Sequence[float] = (0.0, 0.0, 0.0, 1.0)) -> dict[str, Any]:
-    return {"pose": {"position": _xyz(position), "orientation": _xyzw(orientation)},
-            "size": _xyz(size), "color": _color_value(rgba)}
-
-
-def sphere(position: Sequence[float], diameter: float, rgba: Sequence[float]) -> dict[str, Any]:
-    return {"pose": {"position": _xyz(position), "orientation": _xyzw((0.0, 0.0, 0.0, 1.0))},
-            "size": _xyz((diameter,) * 3), "color": _color_value(rgba)}
+def primitive(position: Sequence[float], size: Sequence[float], rgba: Sequence[float],
+              orientation: Sequence[float] = (0.0, 0.0, 0.0, 1.0), **scales: float) -> dict[str, Any]:
+    """A cube, sphere or cylinder: centre m, size m (along the axes it is turned to), colour,
+    orientation quaternion x, y, z, w; a cylinder's bottom_scale, top_scale."""
+    return {"pose": {"position": _keyed("xyz", position), "orientation": _keyed("xyzw", orientation)},
+            "size": _keyed("xyz", size), **scales, "color": _keyed("rgba", rgba)}
 
 
 def cylinder_along_y(position: Sequence[float], diameter: float, length: float,
                      rgba: Sequence[float]) -> dict[str, Any]:
     """A cylinder whose axis is +y (Foxglove cylinders stand along z: turned -90° about x)."""
     h = math.sqrt(0.5)
-    return {"pose": {"position": _xyz(position), "orientation": _xyzw((-h, 0.0, 0.0, h))},
-            "size": _xyz((diameter, diameter, length)), "bottom_scale": 1.0, "top_scale": 1.0,
-            "color": _color_value(rgba)}
+    return primitive(position, (diameter, diameter, length), rgba, (-h, 0.0, 0.0, h), bottom_scale=1.0,
+                     top_scale=1.0)
 
 
 def scene_entity(t_ns: int, frame_id: str, entity_id: str, *, cubes: Sequence[Mapping] = (),
@@ -229,7 +218,7 @@ class ArmGeometry:
 
     hinge: world position. length, width, thickness: the bar (along -z, y, x of the link frame).
     tip_mass, tip_radius: a sphere drawn when tip_mass > 0. volts_per_rad, offset: angle =
-    (volts - offset) / volts_per_rad."""
+    (volts - offset) / volts_per_rad. The values are TwinParams' (checked there) or the defaults."""
 
     hinge: tuple[float, float, float] = HINGE
     length: float = 0.30
@@ -239,14 +228,6 @@ class ArmGeometry:
     tip_radius: float = 0.015
     volts_per_rad: float = 10.0 / math.pi
     offset: float = 0.0
-
-    def __post_init__(self) -> None:
-        for name in ("length", "width", "thickness", "tip_radius"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"ArmGeometry.{name} must be > 0 m, got {value!r}")
-        if not (math.isfinite(self.volts_per_rad) and self.volts_per_rad != 0):
-            raise ValueError(f"ArmGeometry.volts_per_rad must be finite and nonzero, got {self.volts_per_rad!r}")
 
     @classmethod
     def from_params(cls, params: Any | None) -> ArmGeometry:
@@ -268,9 +249,9 @@ HOUSING_RGBA = (0.25, 0.27, 0.30, 1.0)
 
 
 def _link_primitives(geom: ArmGeometry, rgba: Sequence[float]) -> dict[str, list]:
-    bar = cube((0.0, 0.0, -geom.length / 2), (geom.thickness, geom.width, geom.length), rgba)
+    bar = primitive((0.0, 0.0, -geom.length / 2), (geom.thickness, geom.width, geom.length), rgba)
     hub = cylinder_along_y((0.0, 0.0, 0.0), 0.036, 0.016, rgba)
-    spheres = [sphere((0.0, 0.0, -geom.length), 2 * geom.tip_radius, rgba)] if geom.tip_mass > 0 else []
+    spheres = [primitive((0.0, 0.0, -geom.length), (2 * geom.tip_radius,) * 3, rgba)] if geom.tip_mass > 0 else []
     return {"cubes": [bar], "cylinders": [hub], "spheres": spheres}
 
 
@@ -281,7 +262,7 @@ def arm_scene(t_ns: int, geom: ArmGeometry, *, truth: bool = False) -> dict[str,
     base = scene_entity(t_ns, "world", "base",
                         cylinders=[cylinder_along_y((hx, hy + 0.06, hz), 0.07, 0.08, HOUSING_RGBA),
                                    cylinder_along_y((hx, hy + 0.02, hz), 0.012, 0.06, HOUSING_RGBA)],
-                        cubes=[cube((hx, hy + 0.06, stand / 2), (0.05, 0.05, stand), HOUSING_RGBA)])
+                        cubes=[primitive((hx, hy + 0.06, stand / 2), (0.05, 0.05, stand), HOUSING_RGBA)])
     entities = [base, scene_entity(t_ns, "link", "link", **_link_primitives(geom, LINK_RGBA))]
     if truth:
         entities.append(scene_entity(t_ns, "link_true", "link_true", **_link_primitives(geom, TRUE_RGBA)))

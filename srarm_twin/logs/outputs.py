@@ -62,14 +62,15 @@ def hardware_logs(path: Path) -> list[Path]:
     return [p for p in sorted(found) if p.is_file() and is_hardware_log(p)]
 
 
-def _next_free(path: Path) -> Path:
-    """The first of path-2, path-3, ... that does not exist."""
+def _next_free(path: Path, option: str) -> Path:
+    """The first of path-2, path-3, ... that does not exist (a file: stem-2.suffix, ...)."""
     path = path if path.name else path.resolve()   # "." or ".." have no name to number
+    stem, suffix = (path.stem, path.suffix) if path.is_file() else (path.name, "")
     for n in range(2, 1000):
-        candidate = path.with_name(f"{path.name}-{n}")
+        candidate = path.with_name(f"{stem}-{n}{suffix}")
         if not candidate.exists():
             return candidate
-    raise OutputExists(f"{path}-2 ... {path}-999 all exist; choose another output")
+    raise OutputExists(f"{stem}-2{suffix} ... {stem}-999{suffix} all exist beside {path}; choose another {option}")
 
 
 def claim_folder(path: str | Path, *, force: bool = False, option: str = "--out") -> Claim:
@@ -86,7 +87,7 @@ def claim_folder(path: str | Path, *, force: bool = False, option: str = "--out"
                            f"or choose another {option}")
     logs = hardware_logs(path)
     if logs:
-        new = _next_free(path)
+        new = _next_free(path, option)
         return Claim(new, f"{path} holds a hardware log ({logs[0].name}), which is never overwritten; "
                           f"writing to {new} instead")
     return Claim(path)
@@ -102,12 +103,8 @@ def claim_file(path: str | Path, *, force: bool = False, option: str = "--out") 
     if not force:
         raise OutputExists(f"{option} {path} exists; pass --force to overwrite it or choose another {option}")
     if hardware_logs(path):
-        stem, suffix = path.stem, path.suffix
-        for n in range(2, 1000):
-            new = path.with_name(f"{stem}-{n}{suffix}")
-            if not new.exists():
-                return Claim(new, f"{path} is a hardware log, which is never overwritten; writing to {new} instead")
-        raise OutputExists(f"{stem}-2{suffix} ... {stem}-999{suffix} all exist beside {path}; choose another {option}")
+        new = _next_free(path, option)
+        return Claim(new, f"{path} is a hardware log, which is never overwritten; writing to {new} instead")
     return Claim(path)
 
 
