@@ -17,6 +17,8 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from srarm_twin.core.params import LinkParams, SensorParams
+
 #: The hinge (base body) position in the world, m: models/srarm.xml, <body name="base" pos="0 0 0.55">.
 HINGE = (0.0, 0.0, 0.55)
 
@@ -218,20 +220,20 @@ class ArmGeometry:
 
     hinge: world position. length, width, thickness: the bar (along -z, y, x of the link frame).
     tip_mass, tip_radius: a sphere drawn when tip_mass > 0. volts_per_rad, offset: angle =
-    (volts - offset) / volts_per_rad. The values are TwinParams' (checked there) or the defaults."""
+    (volts - offset) / volts_per_rad. The values are TwinParams' (checked there; defaults its own)."""
 
     hinge: tuple[float, float, float] = HINGE
-    length: float = 0.30
-    width: float = 0.025
-    thickness: float = 0.006
-    tip_mass: float = 0.0
-    tip_radius: float = 0.015
-    volts_per_rad: float = 10.0 / math.pi
-    offset: float = 0.0
+    length: float = LinkParams.length
+    width: float = LinkParams.width
+    thickness: float = LinkParams.thickness
+    tip_mass: float = LinkParams.tip_mass
+    tip_radius: float = LinkParams.tip_radius
+    volts_per_rad: float = SensorParams.volts_per_rad
+    offset: float = SensorParams.offset
 
     @classmethod
     def from_params(cls, params: Any | None) -> ArmGeometry:
-        """From a TwinParams (None: the default 30 cm bar and the ±10 V = ±π rad potentiometer)."""
+        """From a TwinParams (None: the defaults)."""
         if params is None:
             return cls()
         link, sensor = params.link, params.sensor

@@ -22,6 +22,7 @@ from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -235,26 +236,23 @@ def write_frames(source: FrameSource, write: Callable[[int, np.ndarray], None], 
             raise
 
 
-def render_run(run_path: str | Path | Run, out_path: str | Path | None = None, *, fps: float = 30,
-               width: int = 640, height: int = 480, camera: str = "front", start: float | None = None,
-               end: float | None = None, speed: float = 1.0, compare: str | Path | Run | Trajectory | None = None,
-               mapping: str | Path | dict | None = None, strip_chart: bool = False, hud: bool = True,
-               reference_ghost: bool = True, shadows: bool | None = None, into_mcap: bool = False,
-               progress: Callable[[int, int], None] | None = None, overlap: bool = True) -> Path:
+def render_run(run_path: str | Path | Run, out_path: str | Path | None = None, *,
+               compare: str | Path | Run | Trajectory | None = None, mapping: str | Path | dict | None = None,
+               into_mcap: bool = False, progress: Callable[[int, int], None] | None = None, overlap: bool = True,
+               **options: Any) -> Path:
     """Render a run log to an H.264 MP4 and return its path (default: the log's, as .mp4).
 
-    shadows: the key light's shadows (None: on a GPU, off on a CPU, where they halve the frame
-    rate). into_mcap: also write the frames into the log as foxglove.CompressedImage on
-    /srarm/camera (the log is rewritten, atomically). progress(done, total): called after
-    each frame with the frames written and the frames in all (from the writing thread when
-    overlap). overlap: see `write_frames` (the frames are the same either way).
+    options: `RenderOptions`' fields (fps, width, height, camera, start, end, speed, strip_chart,
+    hud, reference_ghost, shadows, samples). into_mcap: also write the frames into the log as
+    foxglove.CompressedImage on /srarm/camera (the log is rewritten, atomically).
+    progress(done, total): called after each frame with the frames written and the frames in
+    all (from the writing thread when overlap). overlap: see `write_frames` (the frames are the
+    same either way).
     """
     from srarm_twin.render.to_mcap import CameraFrames, add_camera_topic
     from srarm_twin.render.encoder import VideoWriter
 
-    options = RenderOptions(fps=fps, width=width, height=height, camera=camera, start=start, end=end,
-                            speed=speed, strip_chart=strip_chart, hud=hud, reference_ghost=reference_ghost,
-                            shadows=shadows)
+    options = RenderOptions(**options)
     backend()  # no GL backend: say so before reading the log
     replay = load_replay(run_path)
     out = Path(out_path) if out_path is not None else replay.path.with_suffix(".mp4")
@@ -263,11 +261,11 @@ def render_run(run_path: str | Path | Run, out_path: str | Path | None = None, *
     if into_mcap and not replay.path.is_file():
         raise LogError(f"--into-mcap needs the run's log file; {str(replay.path)!r} is not one")
     with FrameSource(replay, times, options, other) as source, \
-            VideoWriter(out, width=width, height=height, fps=fps) as video:
+            VideoWriter(out, width=options.width, height=options.height, fps=options.fps) as video:
         frames = None
         if into_mcap:
             scratch = replay.path.with_name(f".{replay.path.stem}.camera.{os.getpid()}.mcap")
-            frames = CameraFrames(scratch, frame_id=camera)
+            frames = CameraFrames(scratch, frame_id=options.camera)
         def write(k: int, frame: np.ndarray) -> None:
             video.write(frame)
             if frames is not None:

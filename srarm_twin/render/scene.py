@@ -34,15 +34,14 @@ from srarm_twin.core.userinput import did_you_mean
 
 @dataclass(frozen=True)
 class Ghost:
-    """A translucent arm: name (also its key in `ArmView.frame`), rgba colour, label for legends."""
+    """A translucent arm: name (also its key in `ArmView.frame`), rgba colour."""
 
     name: str
     rgba: tuple[float, float, float, float]
-    label: str
 
 
-REFERENCE = Ghost("reference", (0.20, 0.55, 1.00, 0.35), "reference")
-COMPARE = Ghost("compare", (0.25, 0.90, 0.35, 0.35), "compare")
+REFERENCE = Ghost("reference", (0.20, 0.55, 1.00, 0.35))
+COMPARE = Ghost("compare", (0.25, 0.90, 0.35, 0.35))
 GHOSTS = (REFERENCE, COMPARE)
 _FIRST_GHOST_GROUP = 3  # mjvOption shows geom groups 0-2 by default; the two ghosts use 3, 4
 
@@ -68,7 +67,7 @@ def gl_renderer_name() -> str:
 
 
 class SceneError(ValueError):
-    """A render request the scene cannot serve (unknown camera, bad size)."""
+    """A render request the scene cannot serve (unknown camera or ghost, an angle that is not finite)."""
 
 
 def scene_spec(params: TwinParams, ghosts: tuple[Ghost, ...] = GHOSTS, *, width: int = 640,
