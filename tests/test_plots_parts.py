@@ -16,8 +16,8 @@ def test_bins_match_numpy_when_a_part_lacks_a_series() -> None:
     t, w = np.arange(n) * 1e-3, rng.standard_normal((n, 4))
     env = _Envelope(width)
     for lo in range(0, n, 1000):
-        env.add({"t": t[lo:lo + 1000], "w": w[lo:lo + 1000]})
-    env.add({"t": t[:0]})                                 # the last part: no weights in it
+        env.add_series({"t": t[lo:lo + 1000], "w": w[lo:lo + 1000]})
+    env.add_series({"t": t[:0]})                                 # the last part: no weights in it
     got = env.result()
     starts = np.arange(0, n, width)
     assert np.array_equal(got["t"], t[starts])

@@ -34,7 +34,7 @@ class _Envelope:
         self.carry: dict[str, np.ndarray] = {}
         self.bins: dict[str, list[Any]] = {}
 
-    def add(self, series: dict[str, np.ndarray], final: bool = False) -> None:
+    def add_series(self, series: dict[str, np.ndarray], final: bool = False) -> None:
         # each series binned on its own: a part may lack one (a last chunk without /srarm/controller)
         joined = dict(self.carry)
         for k, v in series.items():
@@ -56,7 +56,8 @@ class _Envelope:
             self.bins.setdefault(key, []).append(binned)
 
     def result(self) -> dict[str, Any]:
-        self.add({k: v[:0] for k, v in self.carry.items()}, final=True)
+        """"t" (m,) s and per series its values, or (low, high) per bin once binned."""
+        self.add_series({k: v[:0] for k, v in self.carry.items()}, final=True)
         out: dict[str, Any] = {}
         for key, pieces in self.bins.items():
             if pieces and isinstance(pieces[0], tuple):
@@ -66,19 +67,15 @@ class _Envelope:
         return out
 
 
-class PlotSeries:
+class PlotSeries(_Envelope):
     """What the figures draw, fed a run of n ticks in consecutive parts (`add`: a Run of a
     chunk, or of the whole run); memory bounded by MAX_POINTS bins and a part."""
 
     def __init__(self, n: int) -> None:
-        self._envelope = _Envelope(max(1, -(-n // MAX_POINTS)))
+        super().__init__(max(1, -(-n // MAX_POINTS)))
 
     def add(self, part: Run) -> None:
-        self._envelope.add(tick_series(part))
-
-    def result(self) -> dict[str, Any]:
-        """"t" (m,) s and per series its values, or (low, high) per bin once binned."""
-        return self._envelope.result()
+        self.add_series(tick_series(part))
 
 
 def _draw(ax, t: np.ndarray, v: Any, **style: Any) -> None:
