@@ -207,7 +207,6 @@ def load_run(path: str | Path, *, topics: Iterable[str] | None = None, if_presen
     Topics given by name are cut out of each chunk in the one pass that checks it (each chunk
     decompressed once; their payloads held until decoded); topics=None (all, as `info` reads a
     log) keeps only the times and cuts a topic's payloads when it is first asked for."""
-    path = Path(path)
     eager = topics is not None
     with LogIndex.open(path) as index:
         run, channels = _new_run(index, topics, if_present)
@@ -232,7 +231,7 @@ def load_run(path: str | Path, *, topics: Iterable[str] | None = None, if_presen
             times = times[order]
         run.log_times_ns[topic] = times
         run.times[topic] = times / 1e9
-        run.topics.add_raw(topic, _payloads(path, cid, good, held.pop(cid), order), _schema(index, cid))
+        run.topics.add_raw(topic, _payloads(index.path, cid, good, held.pop(cid), order), _schema(index, cid))
     run.recovery = _recovery(run, index)
     for lost in run.lost:
         warnings.warn(lost.note, LostChunkWarning, stacklevel=2)
@@ -246,7 +245,6 @@ def read_parts(path: str | Path, topics: Iterable[str] | None, *, if_present: bo
     `topics` (None: all; messages outside any chunk last, as one more part). Lost chunks are
     skipped with a LostChunkWarning (each part's `lost`: those so far), truncation warned at the
     end. if_present: those of topics the log has (else LogError for one it lacks)."""
-    path = Path(path)
     with LogIndex.open(path) as index:
         template, channels = _new_run(index, topics, if_present)
         lost: list[LostChunk] = []
@@ -265,15 +263,11 @@ def read_parts(path: str | Path, topics: Iterable[str] | None, *, if_present: bo
 def count_messages(path: str | Path, topics: Iterable[str]) -> dict[str, int]:
     """topic -> messages that read back (chunks lost to damage not counted), chunk by chunk."""
     counts = dict.fromkeys(topics, 0)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", LostChunkWarning)
-        warnings.simplefilter("ignore", TruncatedLogWarning)
-        path = Path(path)
-        with LogIndex.open(path) as index:
-            _, channels = _new_run(index, counts)
-            for _, found in _read_chunks(index, channels, payloads=False):
-                for cid, (times, _) in ({} if isinstance(found, LostChunk) else found).items():
-                    counts[channels[cid]] += len(times)
+    with LogIndex.open(path) as index:  # (no warnings: only load_run and read_parts give them)
+        _, channels = _new_run(index, counts)
+        for _, found in _read_chunks(index, channels, payloads=False):
+            for cid, (times, _) in ({} if isinstance(found, LostChunk) else found).items():
+                counts[channels[cid]] += len(times)
     return counts
 
 
