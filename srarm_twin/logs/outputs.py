@@ -36,22 +36,18 @@ def add_force_option(parser: argparse.ArgumentParser, what: str = "the output fo
                              "overwritten; a hardware log never is: the output then goes to OUT-2, OUT-3, ...)")
 
 
-def _log_daq(path: Path) -> str | None:
-    """The DAQ URL in the log's "srarm" metadata; None when it cannot be read."""
+def is_hardware_log(path: Path) -> bool:
+    """Whether the .mcap at `path` was recorded on hardware (the DAQ URL in its "srarm" metadata
+    not twin://) or cannot be told."""
     from srarm_twin.logs.reader import TruncatedLogWarning, load_run
 
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", TruncatedLogWarning)
-            return str(load_run(path, topics=[]).metadata.get("srarm", {}).get("daq", ""))
+            daq = str(load_run(path, topics=[]).metadata.get("srarm", {}).get("daq", ""))
     except Exception:  # noqa: BLE001 - any unreadable log is kept, whatever the reason
-        return None
-
-
-def is_hardware_log(path: Path) -> bool:
-    """Whether the .mcap at `path` was recorded on hardware (DAQ not twin://) or cannot be told."""
-    daq = _log_daq(path)
-    return daq is None or not daq.startswith("twin://")
+        return True
+    return not daq.startswith("twin://")
 
 
 def hardware_logs(path: Path) -> list[Path]:

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import csv
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -158,44 +157,32 @@ def load_trajectory(source: str | Path | Run | Trajectory, *, mapping: str | Pat
     path = Path(source)
     if path.suffix.lower() not in (".csv", ".txt"):
         raise LogError(f"cannot compare with {str(path)!r}: expected a .mcap run log or a .csv recording")
-    if _is_recording_mapping(mapping):
+    data, origin = _mapping(mapping)
+    if "command" in data:  # a column mapping of `srarm_twin.fit.recording`
         from srarm_twin.fit.recording import ColumnMapping, load_recording
 
-        if isinstance(mapping, dict):
-            mapping = ColumnMapping.from_mapping(mapping, origin="mapping")
-        rec = load_recording(path, mapping)
+        rec = load_recording(path, ColumnMapping.from_mapping(data, origin=origin))
         return Trajectory(rec.time - rec.time[0], rec.angle, label or path.stem)
-    return _load_csv(path, _mapping(mapping), label)
-
-
-def _is_recording_mapping(mapping: str | Path | dict | None) -> bool:
-    """A column mapping of `srarm_twin.fit.recording` (it names a command column)."""
-    if mapping is None:
-        return False
-    if isinstance(mapping, dict):
-        return "command" in mapping
-    try:
-        return "command" in tomllib.loads(Path(mapping).read_text())
-    except (OSError, tomllib.TOMLDecodeError):
-        return False  # _mapping() says what is wrong with it
+    return _load_csv(path, _checked(data, origin), label)
 
 
 _MAPPING_KEYS = ("time", "rate", "time_scale", "angle", "angle_scale", "angle_offset", "label")
 
 
-def _mapping(mapping: str | Path | dict | None) -> dict[str, Any]:
-    if mapping is None:
-        return {}
-    if isinstance(mapping, dict):
-        data, origin = dict(mapping), "mapping"
-    else:
-        path = Path(mapping)
-        try:
-            text = path.read_text()
-        except FileNotFoundError:
-            raise LogError(f"mapping file {str(path)!r} does not exist") from None
-        data = load_toml(text, origin=f"mapping file {str(path)!r}", error=LogError)
-        origin = str(path)
+def _mapping(mapping: str | Path | dict | None) -> tuple[dict[str, Any], str]:
+    """The mapping's keys and where they come from (for messages)."""
+    if mapping is None or isinstance(mapping, dict):
+        return dict(mapping or {}), "mapping"
+    path = Path(mapping)
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise LogError(f"mapping file {str(path)!r} does not exist") from None
+    return load_toml(text, origin=f"mapping file {str(path)!r}", error=LogError), str(path)
+
+
+def _checked(data: dict[str, Any], origin: str) -> dict[str, Any]:
+    """The keys of a trajectory mapping, checked (LogError saying which is wrong)."""
     refuse_unknown(data, _MAPPING_KEYS, where=origin, error=LogError, label="keys")
     for key in ("rate", "time_scale", "angle_scale", "angle_offset"):
         if key in data and not (isinstance(data[key], (int, float)) and math.isfinite(data[key])):
