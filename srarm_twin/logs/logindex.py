@@ -150,7 +150,6 @@ class LogIndex:
             if summary is None or not summary.chunk_indexes:
                 return False
             self.library = reader.get_header().library
-            self.metadata = {}
             for meta in reader.iter_metadata():
                 self.metadata.setdefault(meta.name, {}).update(meta.metadata)
             self.attachments = {att.name: att.data for att in reader.iter_attachments()}

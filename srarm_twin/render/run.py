@@ -82,8 +82,7 @@ class RenderOptions:
         """Run times (s) of the video's frames: from start, speed/fps apart, up to end."""
         t0 = replay.start if self.start is None else self.start
         t1 = replay.end if self.end is None else self.end
-        eps = 1e-9
-        if t0 < replay.start - eps or t1 > replay.end + 1e-3 or not t1 > t0:
+        if t0 < replay.start - 1e-9 or t1 > replay.end + 1e-3 or not t1 > t0:
             raise ValueError(f"start/end ({t0:g}, {t1:g} s) must lie within the run's "
                              f"{replay.start:g}..{replay.end:g} s, start before end")
         t1 = min(t1, replay.end)
