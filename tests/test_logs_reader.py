@@ -327,3 +327,25 @@ def test_named_topics_decompress_each_chunk_once_and_read_as_all_topics_do(compl
         lost_all, lost_named = load_run(path), load_run(path, topics=topics[:1])
     assert lost_named[topics[0]]["volts"].tobytes() == lost_all[topics[0]]["volts"].tobytes()
     assert [c.number for c in lost_named.lost] == [1]
+
+
+def test_a_cut_inside_a_chunks_message_indexes_keeps_all_of_that_chunk(complete, tmp_path):
+    """A kill while the indexes after a chunk are written: the chunk itself is complete, so all
+    its messages read back (found without the indexes), not only those of the indexed topics."""
+    import struct
+    data = complete.read_bytes()
+    start, end, group_end = _chunks(data)[1]
+    first_index_end = end + 9 + struct.unpack_from("<Q", data, end + 1)[0]
+    assert end < first_index_end < group_end  # the chunk has several message indexes
+    whole = load_run(complete)
+    upto = whole.log_times_ns["/srarm/measurement"][1999]
+    for cut in (first_index_end, first_index_end + 5, group_end - 1):
+        part = tmp_path / f"cut{cut}.mcap"
+        part.write_bytes(data[:cut])
+        with pytest.warns(TruncatedLogWarning):
+            run = load_run(part)
+        assert run.recovery.chunks == 2
+        for topic in whole.topics:
+            expected = np.count_nonzero(whole.log_times_ns[topic] <= upto)
+            assert run.count(topic) == expected, (cut, topic)
+            assert len(run[topic][next(iter(run[topic]))]) == expected

@@ -57,7 +57,7 @@ def test_plot_bins_keep_each_bins_extremes(width):
     w = rng.normal(size=(n, 3))
     env = _Envelope(width)
     for part in _parts(n, rng):
-        env.add({"t": t[part], "v": v[part], "w": w[part]})
+        env.add_series({"t": t[part], "v": v[part], "w": w[part]})
     out = env.result()
     if width == 1:
         assert out["t"].tobytes() == t.tobytes() and out["v"].tobytes() == v.tobytes()

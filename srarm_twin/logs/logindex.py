@@ -209,6 +209,8 @@ class LogIndex:
         if not footer:
             self.truncated = True
             self.discarded_bytes = size - done
+            if self.chunks and group_end == done:  # cut within (or right after) its message indexes:
+                self.chunks[-1].index_offsets = {}  # they may be incomplete; the chunk is split instead
 
     def _last(self, t: int) -> None:
         self.last_log_time = t if self.last_log_time is None else max(self.last_log_time, t)
