@@ -97,10 +97,7 @@ def scene_spec(params: TwinParams, ghosts: tuple[Ghost, ...] = GHOSTS, *, width:
         for g in link_geoms:
             size = compiled.geom_size[g].copy()
             gtype = mujoco.mjtGeom(int(compiled.geom_type[g]))
-            if gtype == mujoco.mjtGeom.mjGEOM_BOX:
-                size[0] += pad / 2
-            else:
-                size[0] += pad / 4
+            size[0] += pad / 2 if gtype == mujoco.mjtGeom.mjGEOM_BOX else pad / 4
             body.add_geom(
                 name=f"ghost_{ghost.name}_{mujoco.mj_id2name(compiled, mujoco.mjtObj.mjOBJ_GEOM, g)}",
                 type=gtype, size=size.tolist(), pos=compiled.geom_pos[g].tolist(),
