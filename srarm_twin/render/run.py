@@ -9,9 +9,7 @@ or a `Trajectory`), time-aligned by interpolation at the frame's time; a heads-u
 time, reference, angle, error and command; optionally a strip chart of reference and angle
 under the 3D view (the requested size is the whole frame). Rendering is headless through
 `MUJOCO_GL` (egl by default; see `gl`); a missing backend fails before any file is
-written, and a failed render leaves no partial video. `write_frames` draws the 3D view of
-the next frame on the calling (GL) thread while a writer thread adds the overlays to the
-last one and encodes it; the frames are those of the serial path, pixel for pixel.
+written, and a failed render leaves no partial video.
 """
 
 from __future__ import annotations
@@ -24,6 +22,7 @@ from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -83,8 +82,7 @@ class RenderOptions:
         """Run times (s) of the video's frames: from start, speed/fps apart, up to end."""
         t0 = replay.start if self.start is None else self.start
         t1 = replay.end if self.end is None else self.end
-        eps = 1e-9
-        if t0 < replay.start - eps or t1 > replay.end + 1e-3 or not t1 > t0:
+        if t0 < replay.start - 1e-9 or t1 > replay.end + 1e-3 or not t1 > t0:
             raise ValueError(f"start/end ({t0:g}, {t1:g} s) must lie within the run's "
                              f"{replay.start:g}..{replay.end:g} s, start before end")
         t1 = min(t1, replay.end)
@@ -237,45 +235,36 @@ def write_frames(source: FrameSource, write: Callable[[int, np.ndarray], None], 
             raise
 
 
-def _compare(compare, mapping, replay: Replay) -> Trajectory | None:
-    if compare is None:
-        return None
-    return load_trajectory(compare, mapping=mapping, params=replay.params)
-
-
-def render_run(run_path: str | Path | Run, out_path: str | Path | None = None, *, fps: float = 30,
-               width: int = 640, height: int = 480, camera: str = "front", start: float | None = None,
-               end: float | None = None, speed: float = 1.0, compare: str | Path | Run | Trajectory | None = None,
-               mapping: str | Path | dict | None = None, strip_chart: bool = False, hud: bool = True,
-               reference_ghost: bool = True, shadows: bool | None = None, into_mcap: bool = False,
-               progress: Callable[[int, int], None] | None = None, overlap: bool = True) -> Path:
+def render_run(run_path: str | Path | Run, out_path: str | Path | None = None, *,
+               compare: str | Path | Run | Trajectory | None = None, mapping: str | Path | dict | None = None,
+               into_mcap: bool = False, progress: Callable[[int, int], None] | None = None, overlap: bool = True,
+               **options: Any) -> Path:
     """Render a run log to an H.264 MP4 and return its path (default: the log's, as .mp4).
 
-    shadows: the key light's shadows (None: on a GPU, off on a CPU, where they halve the frame
-    rate). into_mcap: also write the frames into the log as foxglove.CompressedImage on
-    /srarm/camera (the log is rewritten, atomically). progress(done, total): called after
-    each frame with the frames written and the frames in all (from the writing thread when
-    overlap). overlap: see `write_frames` (the frames are the same either way).
+    options: `RenderOptions`' fields (fps, width, height, camera, start, end, speed, strip_chart,
+    hud, reference_ghost, shadows, samples). into_mcap: also write the frames into the log as
+    foxglove.CompressedImage on /srarm/camera (the log is rewritten, atomically).
+    progress(done, total): called after each frame with the frames written and the frames in
+    all (from the writing thread when overlap). overlap: see `write_frames` (the frames are the
+    same either way).
     """
     from srarm_twin.render.to_mcap import CameraFrames, add_camera_topic
     from srarm_twin.render.encoder import VideoWriter
 
-    options = RenderOptions(fps=fps, width=width, height=height, camera=camera, start=start, end=end,
-                            speed=speed, strip_chart=strip_chart, hud=hud, reference_ghost=reference_ghost,
-                            shadows=shadows)
+    options = RenderOptions(**options)
     backend()  # no GL backend: say so before reading the log
     replay = load_replay(run_path)
     out = Path(out_path) if out_path is not None else replay.path.with_suffix(".mp4")
     times = options.frame_times(replay)
-    other = _compare(compare, mapping, replay)
+    other = None if compare is None else load_trajectory(compare, mapping=mapping, params=replay.params)
     if into_mcap and not replay.path.is_file():
         raise LogError(f"--into-mcap needs the run's log file; {str(replay.path)!r} is not one")
     with FrameSource(replay, times, options, other) as source, \
-            VideoWriter(out, width=width, height=height, fps=fps) as video:
+            VideoWriter(out, width=options.width, height=options.height, fps=options.fps) as video:
         frames = None
         if into_mcap:
             scratch = replay.path.with_name(f".{replay.path.stem}.camera.{os.getpid()}.mcap")
-            frames = CameraFrames(scratch, frame_id=camera)
+            frames = CameraFrames(scratch, frame_id=options.camera)
         def write(k: int, frame: np.ndarray) -> None:
             video.write(frame)
             if frames is not None:
@@ -340,7 +329,7 @@ def render_keyframes(run_path: str | Path | Run, out_dir: str | Path, times: lis
     out.mkdir(parents=True, exist_ok=True)
     options = RenderOptions(width=width, height=height, camera=camera, strip_chart=strip_chart, hud=hud,
                             shadows=True if quality else None, samples=4 if quality else None)
-    other = _compare(compare, mapping, replay)
+    other = None if compare is None else load_trajectory(compare, mapping=mapping, params=replay.params)
     source_times = np.r_[times_arr, replay.start, replay.end]  # the chart spans the whole run
     order = np.argsort(source_times, kind="stable")
     paths = []
