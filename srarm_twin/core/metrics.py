@@ -303,18 +303,22 @@ def steady_state_errors(t: np.ndarray, e: np.ndarray, segment_ends: np.ndarray,
             if (v := steady_state_error(t, e, float(end), window)) is not None]
 
 
-def hysteresis_crossings(x: np.ndarray, h: float) -> np.ndarray | int:
-    """Sign changes of x between excursions beyond ±h; x (m,) or (m, B) → int or (B,). Out and back is 2."""
-    x = np.asarray(x, dtype=float)
-    flat = x.ndim == 1
-    x2 = x[:, None] if flat else x
-    m = x2.shape[0]
-    s = np.where(x2 > h, 1, np.where(x2 < -h, -1, 0)).astype(np.int8)
+def hysteresis_changes(x: np.ndarray, h: float) -> np.ndarray:
+    """Where x (m, B) changes sign between excursions beyond ±h: (m − 1, B) bool, True at k for a
+    change between samples k and k + 1."""
+    m = x.shape[0]
+    s = np.where(x > h, 1, np.where(x < -h, -1, 0)).astype(np.int8)
     idx = np.where(s != 0, np.arange(m)[:, None], 0)
     np.maximum.accumulate(idx, axis=0, out=idx)
     ff = np.take_along_axis(s, idx, axis=0)
-    changes = ((ff[1:] != ff[:-1]) & (ff[:-1] != 0)).sum(axis=0)
-    return int(changes[0]) if flat else changes
+    return (ff[1:] != ff[:-1]) & (ff[:-1] != 0)
+
+
+def hysteresis_crossings(x: np.ndarray, h: float) -> np.ndarray | int:
+    """Sign changes of x between excursions beyond ±h; x (m,) or (m, B) → int or (B,). Out and back is 2."""
+    x = np.asarray(x, dtype=float)
+    changes = hysteresis_changes(x[:, None] if x.ndim == 1 else x, h).sum(axis=0)
+    return int(changes[0]) if x.ndim == 1 else changes
 
 
 def hysteresis_cycles(x: np.ndarray, h: float) -> np.ndarray:

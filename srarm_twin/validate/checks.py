@@ -7,7 +7,6 @@ A check passes when every variant meets its threshold. e = r − y in V (10 V = 
 
 from __future__ import annotations
 
-import bisect
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -18,7 +17,7 @@ import numpy as np
 from hardware import default_soft_limits
 
 from srarm_twin.core.jsonout import json_number
-from srarm_twin.core.metrics import (hysteresis_crossings, hysteresis_cycles, last40, rms, settling_time, slew_rates,
+from srarm_twin.core.metrics import (hysteresis_changes, hysteresis_cycles, last40, rms, settling_time, slew_rates,
                                      steady_state_error)
 from srarm_twin.core.params import TwinParams
 from srarm_twin.core.scenarios import Scenario
@@ -243,14 +242,11 @@ def _tracking(t: np.ndarray, e: np.ndarray, segments: Sequence[Segment], dt: flo
 
 
 def _frequency(x: np.ndarray, h: float, dt: float) -> float:
-    """Hz of the oscillation in x (m,): half-periods between the first and last `hysteresis_crossings`,
-    each found as the shortest prefix of x holding that many."""
-    n = hysteresis_crossings(x, h)
-    if n < 2:
+    """Hz of the oscillation in x (m,): half-periods between its first and last `hysteresis_changes`."""
+    ticks = np.flatnonzero(hysteresis_changes(np.asarray(x, dtype=float)[:, None], h)[:, 0])
+    if len(ticks) < 2:
         return 0.0
-    first, last = (bisect.bisect_left(range(len(x)), c, key=lambda i: hysteresis_crossings(x[:i + 1], h))
-                   for c in (1, n))
-    return (n - 1) / 2.0 / ((last - first) * dt)
+    return (len(ticks) - 1) / 2.0 / ((ticks[-1] - ticks[0]) * dt)
 
 
 def _moving_average(x: np.ndarray, w: int) -> np.ndarray:
