@@ -36,7 +36,7 @@ from pathlib import Path
 from typing import Any
 
 from srarm_twin.fit.calibrate import CalibrationConfig, CalibrationError, CalibrationResult, RecordingSetup, calibrate, parse_fit
-from srarm_twin.fit.compare import CompareConfig, CompareError, Comparison, compare, recording_period, resolve_controller
+from srarm_twin.fit.compare import CompareConfig, CompareError, Comparison, compare, rerun_period, resolve_controller
 from srarm_twin.core.params import TwinParams, load_params
 from srarm_twin.fit.recording import ColumnMapping, Recording, RecordingError, load_recording
 from srarm_twin.core.userinput import load_toml, read_text, refuse_unknown
@@ -104,8 +104,6 @@ def load_campaign(path: str | Path) -> Campaign:
     """Read and check a campaign file (every entry's file, mapping, mode, controller, span); the
     recordings loaded and cut to their spans. CampaignError (one line) otherwise."""
     path = Path(path)
-    if not path.is_file():
-        raise CampaignError(f"campaign file {str(path)!r} does not exist")
     data = load_toml(read_text(path, what="campaign", error=CampaignError), origin=str(path), error=CampaignError)
     refuse_unknown(data, TOP_KEYS, where=str(path), error=CampaignError)
     raw = data.get("recording")
@@ -168,8 +166,6 @@ def _entry(item: Mapping[str, Any], base: Path, label: str) -> CampaignEntry:
         mapping = ColumnMapping.from_toml(_resolve(base, mapping))
     elif mapping is not None:
         raise CampaignError(f"{label}: mapping must be a file name or an inline table, got {mapping!r}")
-    if path.suffix.lower() == ".mcap" and mapping is not None:
-        raise CampaignError(f"{label}: an .mcap run maps itself; drop its mapping")
     try:
         rec = load_recording(path, mapping)
     except RecordingError as exc:
@@ -229,7 +225,7 @@ def _check_rerun(rec: Recording, cmp: CompareConfig, label: str) -> None:
         name, ccfg = resolve_controller(rec, cmp)
     except CompareError as exc:
         raise CampaignError(f"{label}: {exc}") from None
-    period = 1.0 / cmp.rate if cmp.rate else recording_period(rec)
+    period = rerun_period(rec, cmp)
     try:
         make_controller(name, ccfg, dt=period, batch=1)
     except (ImportError, ValueError, TypeError, OSError) as exc:

@@ -32,7 +32,7 @@ from typing import Any, Literal
 import numpy as np
 import numpy.typing as npt
 
-from srarm_twin.core.userinput import close_match, load_toml, refuse_unknown
+from srarm_twin.core.userinput import close_match, load_toml, read_text, refuse_unknown
 
 
 class RecordingError(ValueError):
@@ -58,8 +58,9 @@ class Recording:
 
     time: (n,) s, strictly increasing (irregular allowed). command: (n,) V at the DAQ seam
     (meta["units"]["command"] otherwise). angle: (n,) rad. reference: (n,) rad or None.
-    velocity: (n,) rad/s or None. meta: source, mapping, units, notes. inputs: name -> (n,)
-    extra signals a controller may read (`Controller.inputs`), in the mapping's unit."""
+    velocity: (n,) rad/s or None. meta: source, mapping, units, notes (and an MCAP run's "srarm"
+    metadata record). inputs: name -> (n,) extra signals a controller may read (`Controller.inputs`),
+    in the mapping's unit."""
 
     name: str
     time: np.ndarray
@@ -74,8 +75,7 @@ class Recording:
         t = _vector("time", self.time, None)
         if len(t) == 0:
             raise RecordingError(f"recording {self.name!r} has no samples")
-        steps = np.diff(t)
-        bad = np.flatnonzero(steps <= 0)
+        bad = np.flatnonzero(np.diff(t) <= 0)
         if len(bad):
             i = int(bad[0]) + 1
             raise RecordingError(f"recording {self.name!r}: time is not strictly increasing at sample {i} "
@@ -117,13 +117,10 @@ class Recording:
         if not keep.any():
             raise RecordingError(f"recording {self.name!r} has no samples in [{t0}, {t1}] s "
                                  f"(it spans {self.time[0]:g}–{self.time[-1]:g} s)")
-        return self._take(keep, {"window": [float(t0), float(t1)]})
-
-    def _take(self, keep: np.ndarray, note: Mapping[str, Any]) -> Recording:
         pick = (lambda a: None if a is None else a[keep])
         return dataclasses.replace(self, time=self.time[keep], command=self.command[keep],
                                    angle=self.angle[keep], reference=pick(self.reference),
-                                   velocity=pick(self.velocity), meta={**self.meta, **note},
+                                   velocity=pick(self.velocity), meta={**self.meta, "window": [float(t0), float(t1)]},
                                    inputs={k: v[keep] for k, v in self.inputs.items()})
 
 
@@ -165,13 +162,11 @@ class ColumnMapping:
     input_offset: Mapping[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        for name in ("command", "angle"):
-            if not isinstance(getattr(self, name), str) or not getattr(self, name):
-                raise RecordingError(f"column mapping: {name} must name a column, got {getattr(self, name)!r}")
-        for name in ("time", "reference", "velocity"):
-            value = getattr(self, name)
-            if value is not None and (not isinstance(value, str) or not value):
-                raise RecordingError(f"column mapping: {name} must name a column or be omitted, got {value!r}")
+        for name in ("command", "angle", "time", "reference", "velocity"):
+            value, required = getattr(self, name), name in ("command", "angle")
+            if (required or value is not None) and (not isinstance(value, str) or not value):
+                also = "" if required else " or be omitted"
+                raise RecordingError(f"column mapping: {name} must name a column{also}, got {value!r}")
         if self.time is None and self.period is None:
             raise RecordingError("column mapping: give a time column or a row period (s)")
         if self.time is not None and self.period is not None:
@@ -237,9 +232,7 @@ class ColumnMapping:
         text, origin = str(path_or_text), "column mapping"
         path = Path(text)
         if "\n" not in text and ("=" not in text or path.suffix == ".toml"):
-            if not path.is_file():
-                raise RecordingError(f"column mapping file {text!r} does not exist")
-            text, origin = path.read_text(), str(path)
+            text, origin = read_text(path, what="column mapping", error=RecordingError), str(path)
         return cls.from_mapping(load_toml(text, origin=origin, error=RecordingError), origin=origin)
 
     def to_mapping(self) -> dict[str, Any]:
@@ -310,7 +303,7 @@ def _from_mcap(path: Path) -> Recording:
     velocity, vnote = None, "not recorded"
     if "/srarm/twin" in run and "qdot" in run["/srarm/twin"]:
         velocity, vnote = run["/srarm/twin"]["qdot"][: len(y)], "/srarm/twin qdot (the twin's ground truth)"
-    meta = {"source": str(path), "format": "mcap",
+    meta = {"source": str(path), "format": "mcap", "srarm": dict(run.metadata.get("srarm", {})),
             "units": {"time": "s", "command": "V", "angle": "rad", "reference": "rad", "velocity": "rad/s"},
             "notes": [f"angle = volts / {geom.volts_per_rad!r} from {scale_note} (the sensor's reading)",
                       f"velocity: {vnote}"]}
@@ -453,8 +446,7 @@ def _from_table(path: Path, m: ColumnMapping, header: list[str], values: np.ndar
         raise RecordingError(f"{path}: {where} {lines[bad[0]]} holds a value that is not finite")
     if m.time is not None:
         t = m.time_scale * values[:, index["time"]]
-        steps = np.diff(t)
-        back = np.flatnonzero(steps <= 0)
+        back = np.flatnonzero(np.diff(t) <= 0)
         if len(back):
             i = int(back[0]) + 1
             now, before = float(values[i, index["time"]]), float(values[i - 1, index["time"]])

@@ -150,7 +150,6 @@ class LogIndex:
             if summary is None or not summary.chunk_indexes:
                 return False
             self.library = reader.get_header().library
-            self.metadata = {}
             for meta in reader.iter_metadata():
                 self.metadata.setdefault(meta.name, {}).update(meta.metadata)
             self.attachments = {att.name: att.data for att in reader.iter_attachments()}
@@ -210,6 +209,8 @@ class LogIndex:
         if not footer:
             self.truncated = True
             self.discarded_bytes = size - done
+            if self.chunks and group_end == done:  # cut within (or right after) its message indexes:
+                self.chunks[-1].index_offsets = {}  # they may be incomplete; the chunk is split instead
 
     def _last(self, t: int) -> None:
         self.last_log_time = t if self.last_log_time is None else max(self.last_log_time, t)
@@ -238,15 +239,8 @@ class LogIndex:
 
     def message_counts(self, chunk: ChunkRef) -> int | None:
         """Messages in the chunk by its message indexes (None when they are missing or damaged)."""
-        if not chunk.index_offsets:
-            return None
-        total = 0
-        for offset in chunk.index_offsets.values():
-            head = self._read_at(offset, _INDEX_HEAD)
-            if len(head) < _INDEX_HEAD or head[0] != Opcode.MESSAGE_INDEX:
-                return None
-            total += struct.unpack_from("<I", head, 11)[0] // 16
-        return total
+        entries = [self._index_entries(chunk, channel) for channel in chunk.index_offsets]
+        return None if not entries or any(e is None for e in entries) else sum(map(len, entries))
 
     def _index_entries(self, chunk: ChunkRef, channel: int) -> np.ndarray | None:
         """(k, 2) uint64 [log time, offset] of the channel's messages in the chunk; None when missing."""
