@@ -17,6 +17,8 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from srarm_twin.core.params import LinkParams, SensorParams
+
 #: The hinge (base body) position in the world, m: models/srarm.xml, <body name="base" pos="0 0 0.55">.
 HINGE = (0.0, 0.0, 0.55)
 
@@ -25,7 +27,7 @@ SCENE_UPDATE = "foxglove.SceneUpdate"
 
 
 # --------------------------------------------------------------------------- schema pieces
-def _time(description: str, *, duration: bool = False) -> dict[str, Any]:
+def time_schema(description: str, *, duration: bool = False) -> dict[str, Any]:
     sec: dict[str, Any] = {"type": "integer"} if duration else {"type": "integer", "minimum": 0}
     return {"type": "object", "title": "duration" if duration else "time",
             "properties": {"sec": sec, "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999}},
@@ -70,7 +72,7 @@ def frame_transform_schema() -> dict[str, Any]:
         "description": "A transform between two reference frames in 3D space",
         "type": "object",
         "properties": {
-            "timestamp": _time("Timestamp of transform"),
+            "timestamp": time_schema("Timestamp of transform"),
             "parent_frame_id": {"type": "string", "description": "Name of the parent frame"},
             "child_frame_id": {"type": "string", "description": "Name of the child frame"},
             "translation": _vector3("Translation component of the transform"),
@@ -91,10 +93,10 @@ def scene_update_schema() -> dict[str, Any]:
                        "which all share the same frame of reference.",
         "type": "object",
         "properties": {
-            "timestamp": _time("Timestamp of the entity"),
+            "timestamp": time_schema("Timestamp of the entity"),
             "frame_id": {"type": "string", "description": "Frame of reference"},
             "id": {"type": "string", "description": "Identifier for the entity"},
-            "lifetime": _time("Length of time (relative to `timestamp`) after which the entity should be "
+            "lifetime": time_schema("Length of time (relative to `timestamp`) after which the entity should be "
                               "automatically removed. Zero value indicates the entity should remain visible "
                               "until it is replaced or deleted.", duration=True),
             "frame_locked": {"type": "boolean", "description": "Whether the entity should follow the frame "
@@ -132,7 +134,7 @@ def scene_update_schema() -> dict[str, Any]:
     }
     deletion = {
         "title": "foxglove.SceneEntityDeletion", "type": "object",
-        "properties": {"timestamp": _time("Timestamp of the deletion"),
+        "properties": {"timestamp": time_schema("Timestamp of the deletion"),
                        "type": {"title": "foxglove.SceneEntityDeletionType",
                                 "oneOf": [{"title": "MATCHING_ID", "const": 0}, {"title": "ALL", "const": 1}]},
                        "id": {"type": "string"}},
@@ -163,19 +165,16 @@ def quaternion_about_y(q: float) -> tuple[float, float, float, float]:
     return (0.0, math.sin(q / 2.0), 0.0, math.cos(q / 2.0))
 
 
-def _xyz(v: Sequence[float]) -> dict[str, float]:
-    return {"x": float(v[0]), "y": float(v[1]), "z": float(v[2])}
-
-
-def _xyzw(v: Sequence[float]) -> dict[str, float]:
-    return {"x": float(v[0]), "y": float(v[1]), "z": float(v[2]), "w": float(v[3])}
+def _keyed(names: str, values: Sequence[float]) -> dict[str, float]:
+    """{"x": v[0], "y": v[1], ...} for names "xyz", floats."""
+    return dict(zip(names, map(float, values)))
 
 
 def frame_transform(t_ns: int, parent: str, child: str, translation: Sequence[float],
                     rotation: Sequence[float]) -> dict[str, Any]:
     """A foxglove.FrameTransform: child's pose in parent (translation m, rotation quaternion x, y, z, w)."""
     return {"timestamp": stamp(t_ns), "parent_frame_id": parent, "child_frame_id": child,
-            "translation": _xyz(translation), "rotation": _xyzw(rotation)}
+            "translation": _keyed("xyz", translation), "rotation": _keyed("xyzw", rotation)}
 
 
 def frame_transform_template(parent: str, child: str, translation: Sequence[float]) -> bytes:
@@ -190,28 +189,20 @@ def frame_transform_template(parent: str, child: str, translation: Sequence[floa
             + b'},"rotation":{"x":0.0,"y":%-24.17g,"z":0.0,"w":%-24.17g}}')
 
 
-def _color_value(rgba: Sequence[float]) -> dict[str, float]:
-    return {"r": rgba[0], "g": rgba[1], "b": rgba[2], "a": rgba[3]}
-
-
-def cube(position: Sequence[float], size: Sequence[float], rgba: Sequence[float],
-         orientation: Sequence[float] = (0.0, 0.0, 0.0, 1.0)) -> dict[str, Any]:
-    return {"pose": {"position": _xyz(position), "orientation": _xyzw(orientation)},
-            "size": _xyz(size), "color": _color_value(rgba)}
-
-
-def sphere(position: Sequence[float], diameter: float, rgba: Sequence[float]) -> dict[str, Any]:
-    return {"pose": {"position": _xyz(position), "orientation": _xyzw((0.0, 0.0, 0.0, 1.0))},
-            "size": _xyz((diameter,) * 3), "color": _color_value(rgba)}
+def primitive(position: Sequence[float], size: Sequence[float], rgba: Sequence[float],
+              orientation: Sequence[float] = (0.0, 0.0, 0.0, 1.0), **scales: float) -> dict[str, Any]:
+    """A cube, sphere or cylinder: centre m, size m (along the axes it is turned to), colour,
+    orientation quaternion x, y, z, w; a cylinder's bottom_scale, top_scale."""
+    return {"pose": {"position": _keyed("xyz", position), "orientation": _keyed("xyzw", orientation)},
+            "size": _keyed("xyz", size), **scales, "color": _keyed("rgba", rgba)}
 
 
 def cylinder_along_y(position: Sequence[float], diameter: float, length: float,
                      rgba: Sequence[float]) -> dict[str, Any]:
     """A cylinder whose axis is +y (Foxglove cylinders stand along z: turned -90° about x)."""
     h = math.sqrt(0.5)
-    return {"pose": {"position": _xyz(position), "orientation": _xyzw((-h, 0.0, 0.0, h))},
-            "size": _xyz((diameter, diameter, length)), "bottom_scale": 1.0, "top_scale": 1.0,
-            "color": _color_value(rgba)}
+    return primitive(position, (diameter, diameter, length), rgba, (-h, 0.0, 0.0, h), bottom_scale=1.0,
+                     top_scale=1.0)
 
 
 def scene_entity(t_ns: int, frame_id: str, entity_id: str, *, cubes: Sequence[Mapping] = (),
@@ -229,28 +220,20 @@ class ArmGeometry:
 
     hinge: world position. length, width, thickness: the bar (along -z, y, x of the link frame).
     tip_mass, tip_radius: a sphere drawn when tip_mass > 0. volts_per_rad, offset: angle =
-    (volts - offset) / volts_per_rad."""
+    (volts - offset) / volts_per_rad. The values are TwinParams' (checked there; defaults its own)."""
 
     hinge: tuple[float, float, float] = HINGE
-    length: float = 0.30
-    width: float = 0.025
-    thickness: float = 0.006
-    tip_mass: float = 0.0
-    tip_radius: float = 0.015
-    volts_per_rad: float = 10.0 / math.pi
-    offset: float = 0.0
-
-    def __post_init__(self) -> None:
-        for name in ("length", "width", "thickness", "tip_radius"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"ArmGeometry.{name} must be > 0 m, got {value!r}")
-        if not (math.isfinite(self.volts_per_rad) and self.volts_per_rad != 0):
-            raise ValueError(f"ArmGeometry.volts_per_rad must be finite and nonzero, got {self.volts_per_rad!r}")
+    length: float = LinkParams.length
+    width: float = LinkParams.width
+    thickness: float = LinkParams.thickness
+    tip_mass: float = LinkParams.tip_mass
+    tip_radius: float = LinkParams.tip_radius
+    volts_per_rad: float = SensorParams.volts_per_rad
+    offset: float = SensorParams.offset
 
     @classmethod
     def from_params(cls, params: Any | None) -> ArmGeometry:
-        """From a TwinParams (None: the default 30 cm bar and the ±10 V = ±π rad potentiometer)."""
+        """From a TwinParams (None: the defaults)."""
         if params is None:
             return cls()
         link, sensor = params.link, params.sensor
@@ -268,9 +251,9 @@ HOUSING_RGBA = (0.25, 0.27, 0.30, 1.0)
 
 
 def _link_primitives(geom: ArmGeometry, rgba: Sequence[float]) -> dict[str, list]:
-    bar = cube((0.0, 0.0, -geom.length / 2), (geom.thickness, geom.width, geom.length), rgba)
+    bar = primitive((0.0, 0.0, -geom.length / 2), (geom.thickness, geom.width, geom.length), rgba)
     hub = cylinder_along_y((0.0, 0.0, 0.0), 0.036, 0.016, rgba)
-    spheres = [sphere((0.0, 0.0, -geom.length), 2 * geom.tip_radius, rgba)] if geom.tip_mass > 0 else []
+    spheres = [primitive((0.0, 0.0, -geom.length), (2 * geom.tip_radius,) * 3, rgba)] if geom.tip_mass > 0 else []
     return {"cubes": [bar], "cylinders": [hub], "spheres": spheres}
 
 
@@ -281,7 +264,7 @@ def arm_scene(t_ns: int, geom: ArmGeometry, *, truth: bool = False) -> dict[str,
     base = scene_entity(t_ns, "world", "base",
                         cylinders=[cylinder_along_y((hx, hy + 0.06, hz), 0.07, 0.08, HOUSING_RGBA),
                                    cylinder_along_y((hx, hy + 0.02, hz), 0.012, 0.06, HOUSING_RGBA)],
-                        cubes=[cube((hx, hy + 0.06, stand / 2), (0.05, 0.05, stand), HOUSING_RGBA)])
+                        cubes=[primitive((hx, hy + 0.06, stand / 2), (0.05, 0.05, stand), HOUSING_RGBA)])
     entities = [base, scene_entity(t_ns, "link", "link", **_link_primitives(geom, LINK_RGBA))]
     if truth:
         entities.append(scene_entity(t_ns, "link_true", "link_true", **_link_primitives(geom, TRUE_RGBA)))
