@@ -128,6 +128,24 @@ def test_rerun_of_one_variant_on_the_scalar_twin_is_the_batch_of_one(preset, nam
         np.testing.assert_array_equal(getattr(scalar, field), getattr(batch, field), err_msg=field)
 
 
+def test_recordings_rerun_together_equal_each_rerun_alone() -> None:
+    # calibration reruns a batch of variants for every recording of one controller at once: each
+    # recording's rows must be its own rerun bit for bit, a shorter one held past its end included
+    from benchmarks.calibrate import twin_recordings
+    from srarm_twin.fit.compare import CompareConfig, predict, predict_reruns
+
+    p = load_params("gkeiel-servo").with_values({"sensor.noise": 0.002, "amplifier.delay": 0.0013})
+    recs = twin_recordings(p, [0.6, 0.9], seed=4)
+    variants = [p, p.with_values({"amplifier.gain": 1.3, "sensor.seed": 9})]
+    cfg = CompareConfig(mode="rerun")
+    together = predict_reruns(recs, cfg, variants)
+    for rec, got in zip(recs, together):
+        alone = predict(rec, p, cfg, variants=variants)
+        assert got["angle"].shape == (2, len(rec.time)) and np.ptp(got["command"]) > 0.5
+        for field in ("angle", "command", "measured"):
+            np.testing.assert_array_equal(got[field], alone[field], err_msg=field)
+
+
 def test_rerun_refuses_a_wrong_controller_rate(arm) -> None:
     with pytest.raises(ValueError, match="must equal the rerun period"):
         rerun([arm], np.zeros(10), period=2e-3, controller=make_controller("pid", None, dt=1e-3, batch=1))

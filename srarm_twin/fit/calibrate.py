@@ -26,8 +26,8 @@ import mujoco
 import numpy as np
 
 from srarm_twin.core.jsonout import JsonRecord, write_json
-from srarm_twin.fit.compare import (MODES, CompareConfig, CompareError, RecordingLike, check_recording, model_timestep,
-                      predict)
+from srarm_twin.fit.compare import (MODES, CompareConfig, CompareError, RecordingLike, _rerun_setup, check_recording,
+                                    model_timestep, predict, predict_reruns)
 from srarm_twin.core.metrics import nrmse_fit
 from srarm_twin.plant.model import build_spec, compile_model
 from srarm_twin.core.params import ParameterError, TwinParams
@@ -223,10 +223,6 @@ class CalibrationConfig:
         """The finite-difference step for recordings driven in `modes` (1e-2 where any is a rerun)."""
         return self.fd_step if self.fd_step is not None else (1e-2 if "rerun" in modes else 1e-4)
 
-    @property
-    def step(self) -> float:
-        return self.step_for([self.mode])
-
 
 @dataclass(frozen=True)
 class RecordingSetup:
@@ -379,13 +375,17 @@ class _Problem:
                 data[:, 1] = np.asarray(rec.velocity, dtype=float)
             data[:, 2] = np.asarray(rec.command, dtype=float)  # the command rides in motor_force's slot
             sensordata = sysid.TimeSeries(t, data)
-            qpos = np.zeros(model.nq)
-            initial = sysid.create_initial_state(model, qpos)
+            initial = sysid.create_initial_state(model, np.zeros(model.nq))
             seq = sysid.ModelSequences(rec.name, spec, rec.name, initial, control, sensordata)
             self.sequences.append(seq)
             self._by_control[id(seq.measured_rollout[0].control)] = i
             self._by_measured[id(seq.measured_rollout[0].sensordata)] = i
             self._by_spec[id(spec)] = i
+        # rerun recordings that share a controller, period and model step: a batch of variants
+        # (a finite-difference Jacobian, the global samples) is rerun for all of them at once
+        self._group = [(c, _rerun_setup(r, c)[:3], sorted(r.inputs), h) if c.mode == "rerun" else i
+                       for i, (r, c, h) in enumerate(zip(self.recs, self.cmps, self._timestep))]
+        self._ahead: dict[int, tuple[list[bytes], dict]] = {}  # recording -> (its variants, predictions)
         self.residual_fn = sysid.build_residual_fn(
             models_sequences=self.sequences, build_model=self._build_model, custom_rollout=self._rollout,
             modify_residual=self._residual, resample_true=False, n_threads=1)
@@ -393,23 +393,27 @@ class _Problem:
 
     # -- parameters
     def params_of(self, z: np.ndarray) -> TwinParams:
-        values = {f.name: float(zi * s) for f, zi, s in zip(self.fit, np.ravel(z), self.scale)}
-        return set_values(self.start, values)
-
-    def _params_of_dict(self, pdict: Any) -> TwinParams:
-        return self.params_of(pdict.as_vector())
+        return set_values(self.start, {f.name: float(zi * s) for f, zi, s in zip(self.fit, np.ravel(z), self.scale)})
 
     # -- sysid hooks
     def _build_model(self, pdict: Any, spec: mujoco.MjSpec) -> mujoco.MjModel:
         i = self._by_spec[id(spec)]
-        return compile_model(model_params(self._params_of_dict(pdict), timestep=self._timestep[i]))
+        return compile_model(model_params(self.params_of(pdict.as_vector()), timestep=self._timestep[i]))
 
     def _rollout(self, *, models, datas, control_signal, initial_states, param_dicts, **_: Any):
         i = self._by_control[id(control_signal[0])]
         rec = self.recs[i]
-        variants = [self._params_of_dict(pd) for pd in param_dicts]
+        variants = [self.params_of(pd.as_vector()) for pd in param_dicts]
         self.evaluations += len(variants)
-        pred = predict(rec, self.start, self.cmps[i], variants=variants, models=list(models))
+        key, ahead = [pd.as_vector().tobytes() for pd in param_dicts], self._ahead.pop(i, None)
+        group = [j for j in range(i, len(self.recs)) if self._group[j] == self._group[i]]
+        if ahead is not None and ahead[0] == key:  # rerun with an earlier recording of its group
+            pred = ahead[1]
+        elif len(variants) > 1 and len(group) > 1:  # one variant runs faster on the scalar twin
+            pred, *rest = predict_reruns([self.recs[j] for j in group], self.cmps[i], variants, list(models))
+            self._ahead.update({j: (key, p) for j, p in zip(group[1:], rest)})
+        else:
+            pred = predict(rec, self.start, self.cmps[i], variants=variants, models=list(models))
         t = np.asarray(rec.time, dtype=float)
         out = []
         for k, model in enumerate(models):

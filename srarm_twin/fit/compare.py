@@ -344,16 +344,34 @@ def predict(rec: RecordingLike, params: TwinParams, config: CompareConfig, *,
                               initial_out=out)
         out["windows"] = segs
     else:
-        period, name, ccfg, ticks, ref = _rerun_setup(rec, config)
-        if not isinstance(vs, Variants):
-            vs = prepare_variants(vs, timestep=rerun_model_timestep(period, vs[0].sim.timestep))
-        inputs = {k: HeldSignal(t, np.asarray(v)[None, :]).at(ticks)[0] for k, v in rec.inputs.items()}
-        res = rerun(vs, ref, period=period, q0=y[0],
-                    controller=lambda b: make_controller(name, ccfg, dt=period, batch=b), t0=t[0], inputs=inputs)
-        angle = np.array([np.interp(t, res.time, a) for a in res.angle])
-        command = HeldSignal(res.time, res.command).at(t)
-        measured = HeldSignal(res.time, res.measurement / np.asarray(vs.chain.volts_per_rad)[:, None]).at(t)
-        out.update(angle=angle, command=command, measured=measured, controller=(name, ccfg), period=period)
+        out.update(predict_reruns([rec], config, variants or [params], models)[0])
+    return out
+
+
+def predict_reruns(recs: list[RecordingLike], config: CompareConfig, variants: list[TwinParams],
+                   models: list[Any] | None = None) -> list[dict[str, Any]]:
+    """`predict`'s rerun of recordings of one controller and period, every variant of every
+    recording in one batch (a shorter recording's reference and inputs held at their last tick
+    up to the longest one's: its own ticks cannot change). models: the variants' compiled
+    playback models, or None. Returns per recording `predict`'s rerun entries, (B, n_r) each."""
+    setups = [_rerun_setup(rec, config) for rec in recs]
+    (period, name, ccfg, _, _), nb, nk = setups[0], len(variants), max(s[3].size for s in setups)
+    params = [_with_delay(p, config.delay) for p in variants] * len(recs)  # recording r: rows r·B..
+    vs = prepare_variants(params, timestep=rerun_model_timestep(period, params[0].sim.timestep),
+                          models=None if models is None else list(models) * len(recs))
+    held = lambda a: np.repeat(np.append(a, np.full(nk - a.size, a[-1]))[:, None], nb, axis=1)  # noqa: E731
+    inputs = {k: np.hstack([held(HeldSignal(rec.time, np.asarray(rec.inputs[k])[None, :]).at(s[3])[0])
+                            for rec, s in zip(recs, setups)]) for k in recs[0].inputs}
+    res = rerun(vs, np.hstack([held(s[4]) for s in setups]), period=period, q0=np.repeat([r.angle[0] for r in recs], nb),
+                controller=lambda b: make_controller(name, ccfg, dt=period, batch=b), inputs=inputs)
+    measured = res.measurement / np.asarray(vs.chain.volts_per_rad)[:, None]
+    out = []
+    for r, (rec, (_, _, _, ticks, _)) in enumerate(zip(recs, setups)):
+        rows, k, t = slice(r * nb, (r + 1) * nb), ticks.size, np.asarray(rec.time, dtype=float)
+        out.append({"angle": np.array([np.interp(t, ticks, a[:k]) for a in res.angle[rows]]),
+                    "command": HeldSignal(ticks, res.command[rows, :k]).at(t),
+                    "measured": HeldSignal(ticks, measured[rows, :k]).at(t), "controller": (name, ccfg),
+                    "period": period})
     return out
 
 

@@ -91,10 +91,6 @@ def prepare_variants(variants: Sequence[TwinParams], *, timestep: float | None =
     )
 
 
-def _as_variants(variants: Sequence[TwinParams] | Variants, timestep: float | None = None) -> Variants:
-    return variants if isinstance(variants, Variants) else prepare_variants(variants, timestep=timestep)
-
-
 def _drive(v: Variants, command: npt.ArrayLike) -> np.ndarray:
     """Each variant's dcmotor control for commands at the DAQ seam: (B,) one per variant, or
     (n,) / (B, n) instants (a (n,) command is shared by all variants); returns (B,) or (B, n)."""
@@ -112,9 +108,8 @@ def windows(times: npt.ArrayLike, length: float) -> list[tuple[int, int]]:
     if not length > 0:
         raise PlaybackError(f"window length must be > 0 s, got {length!r}")
     edges = np.searchsorted(t, t[0] + length * np.arange(1, int((t[-1] - t[0]) / length) + 1), side="left")
-    bounds = [0, *[int(e) for e in edges if 0 < e < t.size], t.size]
-    bounds = sorted(set(bounds))
-    segs = [(a, b) for a, b in zip(bounds[:-1], bounds[1:])]
+    bounds = sorted({0, t.size, *(int(e) for e in edges if 0 < e < t.size)})
+    segs = list(zip(bounds[:-1], bounds[1:]))
     if len(segs) > 1 and (t[segs[-1][1] - 1] - t[segs[-1][0]]) < 0.5 * length:
         segs[-2:] = [(segs[-2][0], segs[-1][1])]
     return [s for s in segs if s[1] - s[0] >= 2]
@@ -144,7 +139,7 @@ def replay(variants: Sequence[TwinParams] | Variants, times: npt.ArrayLike, comm
     initial_out, a dict, receives "dq", "dv": (B, S) the corrections.
     Returns (B, n): predictions at every instant inside a segment, nan elsewhere.
     """
-    v = _as_variants(variants)
+    v = variants if isinstance(variants, Variants) else prepare_variants(variants)
     t = np.asarray(times, dtype=float)
     u = np.asarray(command, dtype=float)
     if t.ndim != 1 or u.shape != t.shape or t.size < 2:
@@ -233,16 +228,10 @@ class RerunResult:
     reference: np.ndarray
 
 
-def rerun_timestep(period: float, timestep: float) -> float:
-    """The physics step a rerun at `period` uses: timestep if it divides the period,
-    else the largest step below timestep that does."""
-    n = max(1, math.ceil(period / timestep - 1e-9))
-    return period / n
-
-
 def rerun_model_timestep(period: float, timestep: float) -> float | None:
-    """The `timestep` argument of `model_params` for a rerun at period (None: unchanged)."""
-    h = rerun_timestep(period, timestep)
+    """The `timestep` argument of `model_params` for a rerun at period: None where timestep
+    divides the period, else the largest step below timestep that does, s."""
+    h = period / max(1, math.ceil(period / timestep - 1e-9))
     return None if math.isclose(h, timestep, rel_tol=1e-12) else h
 
 
@@ -265,13 +254,8 @@ def rerun(variants: Sequence[TwinParams] | Variants, reference: npt.ArrayLike, *
     recorded signals at the ticks, for a controller that declares it reads them
     (`Controller.inputs`: e.g. a recorded excitation the firmware adds its feedback to).
     """
-    if isinstance(variants, Variants):
-        v = variants
-    else:
-        v = prepare_variants(variants, timestep=rerun_model_timestep(period, variants[0].sim.timestep))
-    nsub = round(period / v.timestep)
-    if not math.isclose(nsub * v.timestep, period, rel_tol=1e-9):
-        raise PlaybackError(f"rerun period {period:g} s is not a whole number of physics steps ({v.timestep:g} s)")
+    v = variants if isinstance(variants, Variants) else prepare_variants(
+        variants, timestep=rerun_model_timestep(period, variants[0].sim.timestep))
     factory = callable(controller) and not hasattr(controller, "step")
     r_rad = np.asarray(reference, dtype=float)
     if not (r_rad.ndim == 1 or (r_rad.ndim == 2 and r_rad.shape[1] == v.size)):
@@ -298,8 +282,8 @@ def rerun(variants: Sequence[TwinParams] | Variants, reference: npt.ArrayLike, *
         inputs = None if inputs is None else {k: (a if np.ndim(a) == 1 else np.asarray(a)[:, 0])
                                               for k, a in inputs.items()}
     else:
-        # a call per tick is short: a thread pool pays for its hand-offs only with many variants
-        threads = (1 if v.size < 8 else min(os.cpu_count() or 1, v.size)) if nthread is None else nthread
+        # a tick's step is short: a thread pool's hand-off each tick pays only with many variants
+        threads = (1 if v.size < 64 else min(os.cpu_count() or 1, v.size)) if nthread is None else nthread
         twin = BatchTwin(v.params, control_period=period, nthread=threads, models=v.models)
         twin.reset(angle=angle0, velocity=velocity0)
     trace = TickArrays(nk, v.size)
