@@ -113,15 +113,21 @@ def rig_calibration_timing(seconds: float = 5.0) -> dict[str, Any]:
             "rollouts": result.evaluations, "worst_error": worst}
 
 
+QUICK_SECONDS = 3.0
+"""The quick rows' recordings, s: the same two staircase-and-sine recordings, 4 parameters, shorter.
+A 1 s recording held one level of the staircase and its calibration was mostly fixed costs (the
+models compiled per rollout), which flattered the ratio (2.1 against 2.9 at 10 s, one run)."""
+
+
 def benchmark_calibration(seconds: float = 10.0, *, quick: bool = False, repeats: int | None = None) -> dict[str, Any]:
     """The rows `srarm-twin bench` prints: the wall time of `calibration_timing` (two `seconds`-s
     recordings, 4 parameters; target about a minute on this 2-core machine) in windows mode
     (full runs only) and in replay and rerun, interleaved (`rerun_vs_replay`, `repeats` pairs:
     3, quick 2), their ratio (goal <= 3: closing the loop in the twin costs at most three
     open-loop replays), and the rig case (two seconds/2 s closed-loop recordings at 200 Hz, 5
-    parameters, target <= 60 s). quick: 1 s recordings, no windows row."""
+    parameters, target <= 60 s). quick: `QUICK_SECONDS` recordings, no windows row."""
     if quick:
-        seconds = 1.0
+        seconds = QUICK_SECONDS
     repeats = repeats or (2 if quick else 3)
     rows = []
 
@@ -141,7 +147,8 @@ def benchmark_calibration(seconds: float = 10.0, *, quick: bool = False, repeats
                  "values": pair["ratio"], "target": ("<=", 3.0),
                  "what": (f"benchmarks.calibrate.rerun_vs_replay: wall of the rerun calibration over the replay one, "
                           f"{repeats} interleaved pairs after an untimed warm-up; rerun closes the loop in Python "
-                          "each tick (run_loop; one variant on the scalar Twin, a batch on BatchTwin), replay is "
+                          "each tick (run_loop: one variant on the scalar Twin; a batch of variants, e.g. a "
+                          "finite-difference Jacobian, for both recordings at once on one BatchTwin), replay is "
                           "one batched rollout per call")})
     r = rig_calibration_timing(seconds / 2)
     rows.append({"key": "calibrate.rig", "unit": "s", "value": r["seconds"], "target": ("<=", 60.0),
