@@ -374,9 +374,8 @@ class _Problem:
             if rec.velocity is not None:
                 data[:, 1] = np.asarray(rec.velocity, dtype=float)
             data[:, 2] = np.asarray(rec.command, dtype=float)  # the command rides in motor_force's slot
-            sensordata = sysid.TimeSeries(t, data)
             initial = sysid.create_initial_state(model, np.zeros(model.nq))
-            seq = sysid.ModelSequences(rec.name, spec, rec.name, initial, control, sensordata)
+            seq = sysid.ModelSequences(rec.name, spec, rec.name, initial, control, sysid.TimeSeries(t, data))
             self.sequences.append(seq)
             self._by_control[id(seq.measured_rollout[0].control)] = i
             self._by_measured[id(seq.measured_rollout[0].sensordata)] = i
@@ -559,8 +558,7 @@ def _identifiability(J: np.ndarray, names: list[str], values: np.ndarray, scale:
             groups.append(group)
     dof = max(1, residual.size - J.shape[1])
     s2 = float(residual @ residual) / dof
-    keep = ~null
-    inv_s2 = np.where(keep, 1.0 / np.where(keep, s, 1.0) ** 2, 0.0)
+    inv_s2 = np.where(~null, 1.0 / np.where(~null, s, 1.0) ** 2, 0.0)
     cov_rel = s2 * (vt.T * inv_s2) @ vt                     # pseudo-inverse on the observable subspace
     tq = float(scipy.special.stdtrit(dof, 0.975))
     ci_rel = tq * np.sqrt(np.clip(np.diag(cov_rel), 0.0, None))

@@ -161,13 +161,11 @@ def replay(variants: Sequence[TwinParams] | Variants, times: npt.ArrayLike, comm
     nsim = len(sim_segs)
     h = v.timestep
     starts = np.array([t[a] for a, _ in sim_segs])
-    nstep = int(max(math.ceil((t[b - 1] - t[a]) / h - 1e-9) for a, b in segs))
-    nstep = max(nstep, 1)
+    nstep = max(1, int(max(math.ceil((t[b - 1] - t[a]) / h - 1e-9) for a, b in segs)))
     # before the first instant the drive is the DAQ's safe state, 0 V (what a delay reaches back to)
     held = HeldSignal(t, _drive(v, np.broadcast_to(u, (v.size, u.size))), before=_drive(v, np.zeros(v.size)))
-    grid = np.arange(nstep)
     # control (B, S, N): the mean drive over each physics step of each segment
-    step_starts = (starts[:, None] + grid[None, :] * h).ravel()
+    step_starts = (starts[:, None] + np.arange(nstep)[None, :] * h).ravel()
     control = held.average(step_starts, h, v.delay).reshape(v.size, nsim, nstep)
     threads = min(os.cpu_count() or 1, v.size * nsim) if nthread is None else nthread
     twin = BatchTwin([p for p in v.params for _ in range(nsim)], control_period=h, nthread=threads,
@@ -184,8 +182,7 @@ def replay(variants: Sequence[TwinParams] | Variants, times: npt.ArrayLike, comm
         return np.interp((t[a:e] - starts[s]) / h, tgrid, traj[k * nsim + s])
 
     out = np.full((v.size, t.size), np.nan)
-    dq = np.zeros((v.size, ns))
-    dv = np.zeros((v.size, ns))
+    dq, dv = np.zeros((2, v.size, ns))
     y = None if not fit else np.asarray(fit_initial_to, dtype=float)
     for s, (a, e) in enumerate(segs):
         for k in range(v.size):
@@ -271,10 +268,9 @@ def rerun(variants: Sequence[TwinParams] | Variants, reference: npt.ArrayLike, *
                             f"got batch={getattr(ctl, 'batch', None)}")
     if not math.isclose(ctl.dt, period, rel_tol=1e-9):
         raise PlaybackError(f"controller dt ({ctl.dt:g} s) must equal the rerun period ({period:g} s)")
-    vpr = np.asarray(v.chain.volts_per_rad)
     angle0 = np.broadcast_to(np.asarray(q0, dtype=float) - v.offset_rad, (v.size,))
     velocity0 = np.broadcast_to(np.asarray(qd0, dtype=float), (v.size,))
-    refs = (r_rad if r_rad.ndim == 2 else r_rad[:, None]) * vpr                     # (K, B) V
+    refs = (r_rad if r_rad.ndim == 2 else r_rad[:, None]) * np.asarray(v.chain.volts_per_rad)      # (K, B) V
     if single:
         twin: Twin | BatchTwin = Twin(v.params[0], control_period=period, model=v.models[0])
         twin.reset(angle=float(angle0[0]), velocity=float(velocity0[0]))
