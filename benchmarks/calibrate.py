@@ -6,6 +6,8 @@
 
 from __future__ import annotations
 
+import statistics
+import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -57,7 +59,8 @@ def calibration_timing(mode: str = "windows", seconds: float = 10.0, *, period: 
     """Calibrate the `fit` parameters (default 4: gain and negative gain, Coulomb friction,
     rotor inertia) of the gkeiel-servo twin to two `seconds`-s recordings the twin made itself
     at `period` (the Python PID in the loop, 12-bit sensor with noise), from a start 20–50 %
-    off; wall time and the worst relative error (absolute, rad·s, for a true value of 0)."""
+    off; wall time, the process's CPU time (s, all threads) and the worst relative error
+    (absolute, rad·s, for a true value of 0)."""
     from srarm_twin.core.params import load_params
 
     base = load_params("gkeiel-servo")
@@ -65,9 +68,11 @@ def calibration_timing(mode: str = "windows", seconds: float = 10.0, *, period: 
     recs = twin_recordings(true, [seconds, seconds], period=period, seed=1)
     start = set_values(base, BENCH_START)
     fit = parse_fit(fit, start)
+    cpu = time.process_time()
     result = calibrate(recs, start, fit, CalibrationConfig(mode=mode))
+    cpu = time.process_time() - cpu
     worst = max(abs(v / get_value(true, k) - 1) if get_value(true, k) else abs(v) for k, v in result.values.items())
-    return {"seconds": result.wall_time, "mode": mode, "recordings": 2, "duration": seconds,
+    return {"seconds": result.wall_time, "cpu_seconds": cpu, "mode": mode, "recordings": 2, "duration": seconds,
             "parameters": len(fit), "rollouts": result.evaluations, "worst_error": worst}
 
 
@@ -75,15 +80,19 @@ def rerun_vs_replay(seconds: float, repeats: int) -> dict[str, list[float]]:
     """`calibration_timing` in replay and in rerun mode on the same two `seconds`-s recordings,
     interleaved (the order alternating each repeat, after one untimed short calibration that
     pays the imports and first compiles for both); {"replay": [s...], "rerun": [s...],
-    "ratio": [rerun / replay per repeat], "rollouts": {mode: rollouts}, "worst_error": {mode: ...}}."""
+    "ratio": [rerun / replay per repeat], "cpu_ratio": [the same of CPU time], "rollouts": {mode:
+    rollouts}, "worst_error": {mode: ...}}. On a loaded machine the CPU ratio moves less than
+    the wall one (replay's rollout runs on every core, so it is the larger of the two)."""
     calibration_timing("replay", min(seconds, 0.3))
-    out: dict[str, Any] = {"replay": [], "rerun": [], "ratio": [], "rollouts": {}, "worst_error": {}}
+    out: dict[str, Any] = {"replay": [], "rerun": [], "ratio": [], "cpu_ratio": [], "rollouts": {}, "worst_error": {}}
     for i in range(repeats):
+        cpu = {}
         for mode in (("replay", "rerun") if i % 2 == 0 else ("rerun", "replay")):
             r = calibration_timing(mode, seconds)
             out[mode].append(r["seconds"])
-            out["rollouts"][mode], out["worst_error"][mode] = r["rollouts"], r["worst_error"]
+            cpu[mode], out["rollouts"][mode], out["worst_error"][mode] = r["cpu_seconds"], r["rollouts"], r["worst_error"]
         out["ratio"].append(out["rerun"][-1] / out["replay"][-1])
+        out["cpu_ratio"].append(cpu["rerun"] / cpu["replay"])
     return out
 
 
@@ -149,7 +158,8 @@ def benchmark_calibration(seconds: float = 10.0, *, quick: bool = False, repeats
                           f"{repeats} interleaved pairs after an untimed warm-up; rerun closes the loop in Python "
                           "each tick (run_loop: one variant on the scalar Twin; a batch of variants, e.g. a "
                           "finite-difference Jacobian, for both recordings at once on one BatchTwin), replay is "
-                          "one batched rollout per call")})
+                          "one batched rollout per call; CPU-time ratio, median "
+                          f"{statistics.median(pair['cpu_ratio']):.2f}")})
     r = rig_calibration_timing(seconds / 2)
     rows.append({"key": "calibrate.rig", "unit": "s", "value": r["seconds"], "target": ("<=", 60.0),
                  "label": f"calibration, two {seconds / 2:g} s closed-loop recordings at 200 Hz, 5 parameters",
