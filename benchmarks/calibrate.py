@@ -90,7 +90,8 @@ def rerun_vs_replay(seconds: float, repeats: int) -> dict[str, list[float]]:
         for mode in (("replay", "rerun") if i % 2 == 0 else ("rerun", "replay")):
             r = calibration_timing(mode, seconds)
             out[mode].append(r["seconds"])
-            cpu[mode], out["rollouts"][mode], out["worst_error"][mode] = r["cpu_seconds"], r["rollouts"], r["worst_error"]
+            cpu[mode] = r["cpu_seconds"]
+            out["rollouts"][mode], out["worst_error"][mode] = r["rollouts"], r["worst_error"]
         out["ratio"].append(out["rerun"][-1] / out["replay"][-1])
         out["cpu_ratio"].append(cpu["rerun"] / cpu["replay"])
     return out

@@ -326,8 +326,7 @@ def predict(rec: RecordingLike, params: TwinParams, config: CompareConfig, *,
     config) or None; "period": rerun period, s, or None}."""
     check_recording(rec)
     vs = [_with_delay(p, config.delay) for p in (variants or [params])]
-    if models is not None:
-        vs = prepare_variants(vs, models=models)
+    vs = vs if models is None else prepare_variants(vs, models=models)
     t = np.asarray(rec.time, dtype=float)
     y = np.asarray(rec.angle, dtype=float)
     u = np.asarray(rec.command, dtype=float)
@@ -362,16 +361,17 @@ def predict_reruns(recs: list[RecordingLike], config: CompareConfig, variants: l
     held = lambda a: np.repeat(np.append(a, np.full(nk - a.size, a[-1]))[:, None], nb, axis=1)  # noqa: E731
     inputs = {k: np.hstack([held(HeldSignal(rec.time, np.asarray(rec.inputs[k])[None, :]).at(s[3])[0])
                             for rec, s in zip(recs, setups)]) for k in recs[0].inputs}
-    res = rerun(vs, np.hstack([held(s[4]) for s in setups]), period=period, q0=np.repeat([r.angle[0] for r in recs], nb),
-                controller=lambda b: make_controller(name, ccfg, dt=period, batch=b), inputs=inputs)
-    measured = res.measurement / np.asarray(vs.chain.volts_per_rad)[:, None]
+    res = rerun(vs, np.hstack([held(s[4]) for s in setups]), period=period, inputs=inputs,
+                q0=np.repeat([r.angle[0] for r in recs], nb),
+                controller=lambda b: make_controller(name, ccfg, dt=period, batch=b))
+    vpr = np.asarray(vs.chain.volts_per_rad)[:, None]
     out = []
     for r, (rec, (_, _, _, ticks, _)) in enumerate(zip(recs, setups)):
         rows, k, t = slice(r * nb, (r + 1) * nb), ticks.size, np.asarray(rec.time, dtype=float)
         out.append({"angle": np.array([np.interp(t, ticks, a[:k]) for a in res.angle[rows]]),
                     "command": HeldSignal(ticks, res.command[rows, :k]).at(t),
-                    "measured": HeldSignal(ticks, measured[rows, :k]).at(t), "controller": (name, ccfg),
-                    "period": period})
+                    "measured": HeldSignal(ticks, res.measurement[rows, :k] / vpr[rows]).at(t),
+                    "controller": (name, ccfg), "period": period})
     return out
 
 
