@@ -19,7 +19,9 @@ the single-copy path (python floats) and the batch path (numpy, column by column
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+import functools
+import os
+from collections.abc import Callable, Mapping
 from types import MappingProxyType
 from typing import Any
 
@@ -30,7 +32,7 @@ from controllers.base import Controller, as_batch_input, as_scalar_input
 from controllers.conditioning import OutputConditioner
 from controllers.config import ConfigError, ControllerConfig, check_float, check_int
 
-__all__ = ["AFIRConfig", "AFIRController", "afir_kernel", "fir_output", "nlms_update"]
+__all__ = ["AFIRConfig", "AFIRController", "afir_kernel", "compiled_afir_kernel", "fir_output", "nlms_update"]
 
 INIT_NAMES = ("randn", "zeros")
 
@@ -123,7 +125,7 @@ def afir_kernel(theta: np.ndarray, theta_used: np.ndarray, x: np.ndarray, e: flo
 
     x (the error history) is shifted and e(k) put first; theta_used gets theta(k) (the weights
     that compute u(k)); theta becomes theta(k+1), untouched when e == 0. Plain Python that
-    numba compiles as it is (`srarm_twin.plant.fused`): the one definition of the scalar law, for
+    numba compiles as it is (`compiled_afir_kernel`): the one definition of the scalar law, for
     the loop's per-tick path and its compiled chunks alike."""
     n = x.shape[0]
     for j in range(n - 1, 0, -1):
@@ -142,6 +144,24 @@ def afir_kernel(theta: np.ndarray, theta_used: np.ndarray, x: np.ndarray, e: flo
         for j in range(n):
             theta[j] = gamma * theta[j] + g * x[j]
     return u
+
+
+#: `afir_kernel`'s one signature compiled: (N,) contiguous float64 arrays, floats, returns a float
+_SIGNATURE = "float64(float64[::1], float64[::1], float64[::1], float64, float64, float64, float64)"
+
+
+@functools.cache
+def compiled_afir_kernel() -> Callable[..., float]:
+    """`afir_kernel` compiled by numba as it is (cached beside this module: a fresh checkout's
+    first call compiles, later ones load), or `afir_kernel` itself where numba is missing or
+    $SRARM_NO_FUSED is set. The controller takes it at construction, before any clock starts."""
+    if os.environ.get("SRARM_NO_FUSED", ""):
+        return afir_kernel
+    try:
+        import numba
+    except ImportError:
+        return afir_kernel
+    return numba.njit(_SIGNATURE, cache=True, nogil=True)(afir_kernel)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -248,6 +268,7 @@ class AFIRController(Controller):
         self._w0 = cfg.initial_weights(self._batch)  # validates init against batch
         self._out = OutputConditioner(cfg.u_max, cfg.slew_rate, dt=self._dt, batch=self._batch)
         self._alpha, self._gamma, self._eps = cfg.step_size, cfg.leakage, cfg.eps
+        self._kernel = compiled_afir_kernel() if self._batch is None else None
         self.reset()
 
     def reset(self) -> None:
@@ -278,7 +299,7 @@ class AFIRController(Controller):
             as_scalar_input(r, "reference")
             as_scalar_input(y, "measurement")
             raise ValueError(f"error reference - measurement is not finite: {e!r}")
-        u = afir_kernel(self._theta, self._theta_used, self._x, e, self._alpha, self._gamma, self._eps)
+        u = self._kernel(self._theta, self._theta_used, self._x, e, self._alpha, self._gamma, self._eps)
         self._error = e
         return self._out.apply(u)
 

@@ -13,11 +13,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from controllers.afir import AFIRConfig, AFIRController
+from controllers.afir import AFIRConfig, AFIRController, afir_kernel, compiled_afir_kernel
 from hardware import SafetyStage, VoltageRange
 from srarm_twin.plant import fused
 from srarm_twin.experiments.loop import TickArrays, run_loop
 from srarm_twin.core.params import load_params
+from srarm_twin.experiments.experiment import RunConfig, prepare
 from srarm_twin.logs.reader import load_run
 from srarm_twin.logs.runlog import RunLogger
 from srarm_twin.plant.daq import open_twin_daq
@@ -138,6 +139,7 @@ import numpy as np
 from srarm_twin.plant import fused
 from srarm_twin.experiments.loop import TickArrays, run_loop
 from srarm_twin.core.params import load_params
+from srarm_twin.experiments.experiment import RunConfig, prepare
 from srarm_twin.plant.daq import open_twin_daq
 from controllers.afir import AFIRController, AFIRConfig
 params = load_params("lab-arm").with_values({{"sensor.noise": 0.02}})
@@ -158,3 +160,34 @@ print(json.dumps(fused.AVAILABLE))
     rec = TickArrays(1500)
     run_loop(AFIRController(AFIRConfig(), dt=PERIOD), daq, daq.native_clock(PERIOD), square(1500), recorder=rec)
     assert np.array_equal(np.load(tmp_path / "y.npy"), rec.y)
+
+
+def test_the_compiled_afir_kernel_gives_the_interpreted_ones_bits_over_the_thesis_square():
+    """The thesis square (20 s on thesis-square) in closed loop, every tick in Python with the
+    compiled kernel the controller takes; the interpreted `afir_kernel` fed the run's errors gives
+    the same u_raw(k), theta(k) and theta(k+1) at every tick, bit for bit (numba without fastmath
+    keeps the tap-by-tap order and IEEE rounding: no reassociation, no fused multiply-add)."""
+    compiled = compiled_afir_kernel()
+    assert compiled is not afir_kernel
+    prep = prepare(RunConfig(scenario="square", params="thesis-square", duration=20.0, seed=0, plots=False))
+    assert prep.controller._kernel is compiled  # the per-tick path's kernel
+    daq = open_twin_daq(prep.params, prep.period)
+    n = len(prep.references)
+    rec = TickArrays(n)
+    with fused.per_tick():
+        assert run_loop(prep.controller, daq, daq.native_clock(prep.period), prep.references, recorder=rec).completed
+    errors = (np.asarray(prep.references, dtype=float) - rec.y[:, 0]).tolist()
+    cfg = prep.controller.config
+    law = (cfg.step_size, cfg.leakage, cfg.eps)
+    runs = []
+    for kernel in (afir_kernel, compiled):
+        theta, used, x = cfg.initial_weights(), np.empty(cfg.taps), np.zeros(cfg.taps)
+        u, w = np.empty(n), np.empty((n, cfg.taps))
+        for k, e in enumerate(errors):
+            u[k] = kernel(theta, used, x, e, *law)
+            w[k] = used
+        runs.append((u, w, theta))
+    (ua, wa, ta), (ub, wb, tb) = runs
+    assert np.array_equal(ua, ub) and np.array_equal(wa, wb) and np.array_equal(ta, tb)
+    assert np.array_equal(tb, prep.controller.weights)  # and the run's controller ended there
+    assert np.abs(wa[-1] - wa[0]).max() > 0.1 and (ua > 0).any() and (ua < 0).any()  # the law did adapt

@@ -33,7 +33,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from controllers.afir import AFIRController, afir_kernel
+from controllers.afir import AFIRController, compiled_afir_kernel
 from controllers.conditioning import NAN_COMMAND, condition_kernel
 from hardware import SafetyStage
 from hardware.safety import COMMAND_CLAMPED, COMMAND_REFUSED, command_kernel
@@ -99,7 +99,7 @@ if AVAILABLE:
         return sig, codegen
 
     _jit = numba.njit(cache=True)
-    _afir, _condition, _command = _jit(afir_kernel), _jit(condition_kernel), _jit(command_kernel)
+    _afir, _condition, _command = compiled_afir_kernel(), _jit(condition_kernel), _jit(command_kernel)
     _quantize, _drive, _pot, _encoder = (_jit(quantize_kernel), _jit(drive_kernel), _jit(potentiometer_kernel),
                                          _jit(encoder_kernel))
     _current = _jit(motor_current_kernel)
