@@ -154,7 +154,7 @@ def closed_loop_run(settings: BenchSettings, *, log: bool, compiled: bool = True
                                seed=0, command_line="srarm-twin bench", out=Path(tmp))
             logger = RunLogger(Path(tmp) / "run.mcap", period=prep.period, metadata=run_metadata(prep, daq, config),
                                attachments={"srarm.xml": build_spec(prep.params).to_xml()})
-            logger.drain()  # the writer is up (its process started) before the clock starts
+            logger.ready()  # the writer process has the file before the clock starts (run_loop waits so too)
             with logger:
                 t0 = time.perf_counter()
                 result = run_loop(prep.controller, daq, clock, prep.references, safety=safety, recorder=logger)
@@ -280,7 +280,7 @@ def _profiled_logged_run(settings: BenchSettings) -> tuple[pstats.Stats, dict[st
                            seed=0, command_line="srarm-twin bench", out=Path(tmp))
         logger = RunLogger(Path(tmp) / "run.mcap", period=prep.period, metadata=run_metadata(prep, daq, config),
                            attachments={"srarm.xml": build_spec(prep.params).to_xml()})
-        logger.drain()
+        logger.ready()
         safety = SafetyStage(daq.output_range)
         clock = daq.native_clock(prep.period)
         with logger, per_tick():  # the stages are the per-tick path's (a fused chunk has no Python stages)

@@ -217,3 +217,39 @@ def test_frames_carry_numpy_buffers_out_of_band(tmp_path):
         f.write(data[:-100])  # cut short: the reader says end of file, not garbage
     with open(tmp_path / "g", "rb") as f:
         assert logwriter.read_frame(f) is None
+
+
+def test_run_loop_starts_the_clock_once_the_writer_process_has_the_file(tmp_path, monkeypatch):
+    """run_loop calls the recorder's ready() before the clock starts, so the child encodes every
+    chunk from the first one on: none is assembled in the run's process, none waits for its start."""
+    from controllers.afir import AFIRController
+    from srarm_twin.core.params import load_params
+    from srarm_twin.experiments.loop import run_loop
+    from srarm_twin.plant.daq import LockstepClock, open_twin_daq
+
+    calls, order = [], []
+    real_assemble, real_ready, real_start = logwriter.assemble_batch, RunLogger.ready, LockstepClock.start
+
+    def assemble(*args, **kwargs):
+        calls.append(threading.current_thread().name)
+        return real_assemble(*args, **kwargs)
+
+    def ready(self, timeout=10.0):
+        order.append(("ready", real_ready(self, 120.0), self._sink.handed_over))  # generous: a loaded machine
+        return order[-1][1]
+
+    def start(self):
+        order.append(("clock", None, None))
+        return real_start(self)
+
+    monkeypatch.setattr(logsink, "assemble_batch", assemble)
+    monkeypatch.setattr(RunLogger, "ready", ready)
+    monkeypatch.setattr(LockstepClock, "start", start)
+    daq = open_twin_daq(load_params("thesis-square"), 1e-3)
+    refs = np.where(np.arange(1500) < 750, 3.0, -3.0)
+    with RunLogger(tmp_path / "run.mcap", period=1e-3, flush_every=250, writer="process") as log:
+        assert run_loop(AFIRController(None, dt=1e-3), daq, daq.native_clock(1e-3), refs, recorder=log).completed
+    assert order == [("ready", True, True), ("clock", None, None)]
+    assert calls == [], "the child process assembles every chunk"
+    run = load_run(tmp_path / "run.mcap")
+    assert run.complete and run.count("/srarm/measurement") == len(refs)

@@ -41,7 +41,8 @@ class RunError(RuntimeError):
 
 
 class Recorder(Protocol):
-    """What listens to the loop: the MCAP logger, an in-memory recorder, a live display."""
+    """What listens to the loop: the MCAP logger, an in-memory recorder, a live display. One may
+    also have ready(), which run_loop calls before the clock starts (RunLogger: its writer is up)."""
 
     def record(self, tick: int, reference: Any, measurement: Any, command: Any,
                controller_state: Mapping[str, Any], truth: Mapping[str, Any] | None) -> None:
@@ -174,6 +175,8 @@ def run_loop(
             try:
                 irq.wait()
                 daq.safe_state()  # 0 V before enabling
+                if hasattr(recorder, "ready"):
+                    recorder.ready()  # its writer up before the clock starts
                 clock.start()
                 while fused is not None and k < n:  # whole chunks, compiled; stop signals between them
                     if irq.pending:

@@ -25,7 +25,8 @@ elsewhere:
   running logwriter.child_main, before the run (so it inherits nothing from a hardware run's
   real-time tuning; it also drops SCHED_FIFO, a CPU pin and adds nice +5 itself, see
   logwriter.leave_realtime). Until the child says it is ready (~0.1-0.3 s of imports) a
-  background thread encodes as in "thread"; then that thread hands the child the open file
+  background thread encodes as in "thread" (`ready` waits until the child has the file; run_loop
+  calls it before the clock starts); then that thread hands the child the open file
   (McapChunkWriter.export_state) and from then on only writes each operation into a pipe
   (logwriter.write_frame: pickle protocol 5, the buffers written straight from the arrays,
   with the GIL released during the write). Assembly, encoding, compression and writing then
@@ -286,9 +287,22 @@ class _ProcessSink(_Queued):
         except OSError:  # the child just went away: go on writing here
             self._writer = McapChunkWriter.resume(state)
 
+    def ready(self, timeout: float = 10.0) -> bool:
+        """Wait (at most timeout s) until the child has taken the file over, so that none of its
+        start-up (its imports, this process encoding meanwhile) overlaps the run; False: it has
+        not (the thread goes on encoding until it has)."""
+        deadline = time.monotonic() + timeout
+        while not self._ready.wait(0.05):
+            if self._child_gone or time.monotonic() > deadline:
+                return False
+        self.submit("hand over")
+        return self.drain(max(0.0, deadline - time.monotonic())) and self.handed_over
+
     def _run(self, op: str, args: tuple, release: Release | None) -> Release | None:
         if self._writer is not None and self._ready.is_set() and not self._child_gone:
             self._adopt()
+        if op == "hand over":  # `ready`'s: the adoption above was all of it
+            return release
         if self._writer is not None:
             _dispatch(self._writer, op, args)
             return release

@@ -39,6 +39,7 @@ so the child process can load it from its file without importing srarm_twin, muj
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import pickle
@@ -88,9 +89,11 @@ FLOAT = b"%-24.17g"  #: a float64 field of a template: 24 characters hold any sh
 _FIELD = re.compile(rb"%%|%-(\d+)(?:\.\d+)?([dg])")
 
 
-def _parse_template(template: bytes) -> tuple[list[bytes], list[tuple[int, bool]]]:
+@functools.lru_cache(maxsize=256)
+def _parse_template(template: bytes) -> tuple[tuple[bytes, ...], tuple[tuple[int, bool], ...]]:
     """Literal segments (m + 1, with %% unescaped) and the m fields between them as
-    (width, is_integer) — %-Nd fields are integers, %-N.Mg fields floats."""
+    (width, is_integer) — %-Nd fields are integers, %-N.Mg fields floats. Cached: a log's
+    templates are the same every chunk."""
     literals, fields, pos, current = [], [], 0, b""
     for match in _FIELD.finditer(template):
         current += template[pos:match.start()]
@@ -102,7 +105,7 @@ def _parse_template(template: bytes) -> tuple[list[bytes], list[tuple[int, bool]
         fields.append((int(match.group(1)), match.group(2) == b"d"))
         current = b""
     literals.append(current + template[pos:])
-    return literals, fields
+    return tuple(literals), tuple(fields)
 
 
 def _column_texts(column: np.ndarray, integer: bool) -> list[bytes]:
@@ -114,16 +117,14 @@ def _column_texts(column: np.ndarray, integer: bool) -> list[bytes]:
 
 def fill_field(rows: np.ndarray, at: int, width: int, chars: np.ndarray) -> bool:
     """Write the comma-separated numbers of chars (uint8, orjson's text of a column without its
-    brackets) into rows[k, at:at + width], number k left-justified with blanks; False when one
-    is longer than width. Plain Python, run only compiled (`_compiled_fill`): per character,
+    brackets) into rows[k, at:at + width] (already blank), number k left-justified; False when
+    one is longer than width. Plain Python, run only compiled (`_compiled_fill`): per character,
     it is what the `%`-template path does per number."""
     row = 0
     j = 0
     for p in range(chars.size):
         c = chars[p]
         if c == 44:  # ","
-            for q in range(j, width):
-                rows[row, at + q] = 32
             row += 1
             j = 0
         else:
@@ -131,8 +132,6 @@ def fill_field(rows: np.ndarray, at: int, width: int, chars: np.ndarray) -> bool
                 return False
             rows[row, at + j] = c
             j += 1
-    for q in range(j, width):
-        rows[row, at + q] = 32
     return True
 
 
@@ -158,27 +157,34 @@ def _compiled_fill(load: bool = False) -> Any:
     return _FILL[0]
 
 
+@functools.lru_cache(maxsize=256)
+def _blank_payload(template: bytes) -> tuple[np.ndarray, tuple[tuple[int, int, bool], ...]]:
+    """A payload of the template with its fields blank, (L,) uint8 (read-only), and each field's
+    (start, width, is_integer) in it. Cached, as `_parse_template`."""
+    literals, fields = _parse_template(template)
+    row, spans = bytearray(literals[0]), []
+    for (width, integer), literal in zip(fields, literals[1:]):
+        spans.append((len(row), width, integer))
+        row += b" " * width + literal
+    blank = np.frombuffer(bytes(row), np.uint8)
+    return blank, tuple(spans)
+
+
 def _payload_size(template: bytes) -> int:
     """The length of every payload of a template whose numbers all fit their fields."""
-    literals, fields = _parse_template(template)
-    return sum(map(len, literals)) + sum(width for width, _ in fields)
+    return _blank_payload(template)[0].size
 
 
 def _fill_payloads(template: bytes, values: np.ndarray, fill: Any, rows: np.ndarray, base: int) -> bool:
-    """format_block's payloads written into rows[:, base:base + L] (uint8, one row per tick) by the
-    compiled fill, column by column; False when a number outgrows its field."""
-    literals, fields = _parse_template(template)
-    at = base
-    for j, literal in enumerate(literals):
-        rows[:, at:at + len(literal)] = np.frombuffer(literal, np.uint8)
-        at += len(literal)
-        if j < len(fields):
-            width, integer = fields[j]
-            column = values[:, j].astype(np.int64) if integer else np.ascontiguousarray(values[:, j], dtype=np.float64)
-            chars = np.frombuffer(orjson.dumps(column, option=orjson.OPT_SERIALIZE_NUMPY), np.uint8)[1:-1]
-            if not fill(rows, at, width, chars):
-                return False
-            at += width
+    """format_block's payloads written into rows[:, base:base + L] (uint8, one row per tick): the
+    blank payload, then the compiled fill, column by column; False when a number outgrows its field."""
+    blank, spans = _blank_payload(template)
+    rows[:, base:base + blank.size] = blank
+    for j, (at, width, integer) in enumerate(spans):
+        column = values[:, j].astype(np.int64) if integer else np.ascontiguousarray(values[:, j], dtype=np.float64)
+        chars = np.frombuffer(orjson.dumps(column, option=orjson.OPT_SERIALIZE_NUMPY), np.uint8)[1:-1]
+        if not fill(rows, base + at, width, chars):
+            return False
     return True
 
 
@@ -209,7 +215,7 @@ def format_block(template: bytes, values: np.ndarray) -> tuple[bytes, int] | lis
     columns = [_column_texts(values[:, j], integer) for j, (_, integer) in enumerate(fields)]
     args = columns[0] if m == 1 else [x for row in zip(*columns) for x in row]
     data = (text_template * n) % tuple(args)
-    size = sum(map(len, literals)) + sum(width for width, _ in fields)
+    size = _payload_size(template)
     if len(data) == n * size:
         return data, size
     return [text_template % tuple(args[k * m:(k + 1) * m]) for k in range(n)]
@@ -262,7 +268,7 @@ def encode_chunk(batch: Mapping[str, Any]) -> tuple[bytes, dict[int, tuple[np.nd
         rows = np.arange(n, dtype=np.int64)
         for (channel, _, _), start in zip(blocks, starts):
             index.setdefault(channel, []).append((times, offset + start + rows * array.shape[1]))
-        parts.append(array.tobytes())
+        parts.append(array.data)  # joined below: one copy, not two
         offset += array.size
         all_times += [int(times.min()), int(times.max())]
     elif n and blocks:

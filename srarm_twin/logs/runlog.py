@@ -38,7 +38,7 @@ benchmark `python -m benchmarks.logs` measures it):
     there (O(1) in the chunk size);
   - tick 0: learns the shapes, registers the channels, allocates two buffer sets;
   - the constructor, before the run: opens the file, queues metadata and attachments, starts
-    the writer process (ready before a hardware run's first boundary);
+    the writer process (run_loop waits until it has the file, `ready`, before the clock starts);
   - the loop waits at a boundary only when the writer is still a whole chunk behind (the
     buffer set it holds comes back once its chunk is in the file); such waits are counted in
     "srarm.log.end".
@@ -524,6 +524,11 @@ class RunLogger:
     def drain(self, timeout: float | None = None) -> bool:
         """Wait until every chunk handed over so far is in the file (False: not within timeout s)."""
         return self._sink.drain(timeout)
+
+    def ready(self, timeout: float = 10.0) -> bool:
+        """Wait until the writer takes chunks at full speed ("process": the child has the file;
+        False: not within timeout s; inline and thread: at once). run_loop calls it before the clock starts."""
+        return not hasattr(self._sink, "ready") or self._sink.ready(timeout)
 
     def close(self) -> None:
         """Write what is buffered, the summary and the index; harmless twice.
