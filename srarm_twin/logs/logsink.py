@@ -101,9 +101,6 @@ class _InlineSink:
         finally:
             self._writer.close()
 
-    def abort(self) -> None:
-        self._writer.close()
-
 
 class _Queued:
     """Operations run in order by a background thread; errors surface on the next submit/close."""
@@ -171,9 +168,6 @@ class _Queued:
                     return False
                 self._done.wait(0.5 if left is None else min(left, 0.5))
         return True
-
-    def abort(self) -> None:
-        self.close()
 
 
 class _ThreadSink(_Queued):
@@ -288,9 +282,8 @@ class _ProcessSink(_Queued):
             self._writer = McapChunkWriter.resume(state)
 
     def ready(self, timeout: float = 10.0) -> bool:
-        """Wait (at most timeout s) until the child has taken the file over, so that none of its
-        start-up (its imports, this process encoding meanwhile) overlaps the run; False: it has
-        not (the thread goes on encoding until it has)."""
+        """Wait (at most timeout s) until the child has the file, so that none of its start-up
+        overlaps the run (False: it has not; the thread encodes until it has)."""
         deadline = time.monotonic() + timeout
         while not self._ready.wait(0.05):
             if self._child_gone or time.monotonic() > deadline:

@@ -159,8 +159,9 @@ def _compiled_fill(load: bool = False) -> Any:
 
 @functools.lru_cache(maxsize=256)
 def _blank_payload(template: bytes) -> tuple[np.ndarray, tuple[tuple[int, int, bool], ...]]:
-    """A payload of the template with its fields blank, (L,) uint8 (read-only), and each field's
-    (start, width, is_integer) in it. Cached, as `_parse_template`."""
+    """A payload of the template with its fields blank, (L,) uint8 (read-only; L is every payload's
+    length while the numbers fit their fields), and each field's (start, width, is_integer) in it.
+    Cached, as `_parse_template`."""
     literals, fields = _parse_template(template)
     row, spans = bytearray(literals[0]), []
     for (width, integer), literal in zip(fields, literals[1:]):
@@ -168,11 +169,6 @@ def _blank_payload(template: bytes) -> tuple[np.ndarray, tuple[tuple[int, int, b
         row += b" " * width + literal
     blank = np.frombuffer(bytes(row), np.uint8)
     return blank, tuple(spans)
-
-
-def _payload_size(template: bytes) -> int:
-    """The length of every payload of a template whose numbers all fit their fields."""
-    return _blank_payload(template)[0].size
 
 
 def _fill_payloads(template: bytes, values: np.ndarray, fill: Any, rows: np.ndarray, base: int) -> bool:
@@ -204,7 +200,7 @@ def format_block(template: bytes, values: np.ndarray) -> tuple[bytes, int] | lis
         raise ValueError(f"template has {len(fields)} fields, values have {m} columns")
     fill = _compiled_fill() if n and m else None
     if fill is not None:
-        rows = np.empty((n, _payload_size(template)), np.uint8)
+        rows = np.empty((n, _blank_payload(template)[0].size), np.uint8)
         if _fill_payloads(template, values, fill, rows, 0):
             return rows.tobytes(), rows.shape[1]
     text_template = literals[0].replace(b"%", b"%%")
@@ -215,7 +211,7 @@ def format_block(template: bytes, values: np.ndarray) -> tuple[bytes, int] | lis
     columns = [_column_texts(values[:, j], integer) for j, (_, integer) in enumerate(fields)]
     args = columns[0] if m == 1 else [x for row in zip(*columns) for x in row]
     data = (text_template * n) % tuple(args)
-    size = _payload_size(template)
+    size = _blank_payload(template)[0].size
     if len(data) == n * size:
         return data, size
     return [text_template % tuple(args[k * m:(k + 1) * m]) for k in range(n)]
@@ -263,7 +259,7 @@ def encode_chunk(batch: Mapping[str, Any]) -> tuple[bytes, dict[int, tuple[np.nd
     loose(batch.get("first", ()))
     n = len(times)
     body = _fixed_body(blocks, n, seq, times) if n and blocks else None
-    if body is not None:  # every payload of a channel the same length: all filled in place
+    if body is not None:  # every payload of a channel the same length: one (n, row) array
         array, starts = body
         rows = np.arange(n, dtype=np.int64)
         for (channel, _, _), start in zip(blocks, starts):
@@ -271,40 +267,16 @@ def encode_chunk(batch: Mapping[str, Any]) -> tuple[bytes, dict[int, tuple[np.nd
         parts.append(array.data)  # joined below: one copy, not two
         offset += array.size
         all_times += [int(times.min()), int(times.max())]
-    elif n and blocks:
+    elif n and blocks:  # some payloads differ in length (or were given): message by message
         formatted = [list(vals) if tpl is None else format_block(tpl, _table(vals, n)) for _, tpl, vals in blocks]
-        if all(isinstance(f, tuple) for f in formatted):
-            columns, col = [], 0
-            rows = np.arange(n, dtype=np.int64)
-            starts = []
-            for (channel, _, _), (data, size) in zip(blocks, formatted):
-                head = np.empty(n, _MESSAGE_HEAD)
-                head["op"] = OP_MESSAGE
-                head["length"] = 22 + size
-                head["channel"] = channel
-                head["sequence"] = seq
-                head["log_time"] = times
-                head["publish_time"] = times
-                rec = np.empty((n, 31 + size), np.uint8)
-                rec[:, :31] = head.view(np.uint8).reshape(n, 31)
-                rec[:, 31:] = np.frombuffer(data, np.uint8).reshape(n, size)
-                columns.append(rec)
-                starts.append(col)
-                col += 31 + size
-            for (channel, _, _), start in zip(blocks, starts):
-                index.setdefault(channel, []).append((times, offset + start + rows * col))
-            body = np.concatenate(columns, axis=1).tobytes()
-            parts.append(body)
-            offset += len(body)
-        else:  # some payloads differ in length: assemble message by message
-            payloads = [f if isinstance(f, list) else [f[0][k * f[1]:(k + 1) * f[1]] for k in range(n)]
-                        for f in formatted]
-            for k in range(n):
-                for (channel, _, _), msgs in zip(blocks, payloads):
-                    rec = _message_record(channel, int(seq[k]), int(times[k]), msgs[k])
-                    index.setdefault(channel, []).append((times[k:k + 1], np.array([offset])))
-                    parts.append(rec)
-                    offset += len(rec)
+        payloads = [f if isinstance(f, list) else [f[0][k * f[1]:(k + 1) * f[1]] for k in range(n)]
+                    for f in formatted]
+        for k in range(n):
+            for (channel, _, _), msgs in zip(blocks, payloads):
+                rec = _message_record(channel, int(seq[k]), int(times[k]), msgs[k])
+                index.setdefault(channel, []).append((times[k:k + 1], np.array([offset])))
+                parts.append(rec)
+                offset += len(rec)
         all_times += [int(times.min()), int(times.max())]
     loose(batch.get("last", ()))
     merged = {}
@@ -320,12 +292,13 @@ def encode_chunk(batch: Mapping[str, Any]) -> tuple[bytes, dict[int, tuple[np.nd
 def _fixed_body(blocks: Sequence[tuple[int, bytes | None, Any]], n: int, seq: np.ndarray,
                 times: np.ndarray) -> tuple[np.ndarray, list[int]] | None:
     """The chunk's n ticks of message records as one (n, row) uint8 array, each tick's messages
-    in block order, with each block's offset in a row; None without the compiled fill, for a
-    block of ready payloads (template None) or when a number outgrows its field."""
-    fill = _compiled_fill()
-    if fill is None or any(tpl is None for _, tpl, _ in blocks):
+    in block order, with each block's offset in a row; None for a block of ready payloads
+    (template None) or when a number outgrows its field. The payloads are filled in place by
+    the compiled fill where it is loaded, else formatted by `format_block` and copied in."""
+    if any(tpl is None for _, tpl, _ in blocks):
         return None
-    sizes = [_payload_size(tpl) for _, tpl, _ in blocks]
+    fill = _compiled_fill()
+    sizes = [_blank_payload(tpl)[0].size for _, tpl, _ in blocks]
     starts = np.concatenate([[0], np.cumsum([31 + size for size in sizes])]).tolist()
     body = np.empty((n, starts[-1]), np.uint8)
     head = np.empty(n, _MESSAGE_HEAD)
@@ -337,8 +310,14 @@ def _fixed_body(blocks: Sequence[tuple[int, bytes | None, Any]], n: int, seq: np
         head["length"] = 22 + size
         head["channel"] = channel
         body[:, start:start + 31] = head.view(np.uint8).reshape(n, 31)
-        if not _fill_payloads(tpl, _table(vals, n), fill, body, start + 31):
+        if fill is not None:
+            if not _fill_payloads(tpl, _table(vals, n), fill, body, start + 31):
+                return None
+            continue
+        data = format_block(tpl, _table(vals, n))
+        if not isinstance(data, tuple):
             return None
+        body[:, start + 31:start + 31 + size] = np.frombuffer(data[0], np.uint8).reshape(n, size)
     return body, starts[:-1]
 
 

@@ -526,8 +526,8 @@ class RunLogger:
         return self._sink.drain(timeout)
 
     def ready(self, timeout: float = 10.0) -> bool:
-        """Wait until the writer takes chunks at full speed ("process": the child has the file;
-        False: not within timeout s; inline and thread: at once). run_loop calls it before the clock starts."""
+        """Wait until the writer takes chunks at full speed ("process": the child has the file; False:
+        not within timeout s; other modes: at once); run_loop calls it before the clock starts."""
         return not hasattr(self._sink, "ready") or self._sink.ready(timeout)
 
     def close(self) -> None:
