@@ -6,6 +6,8 @@ falls back."""
 from __future__ import annotations
 
 import json
+import os
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -191,3 +193,26 @@ def test_the_compiled_afir_kernel_gives_the_interpreted_ones_bits_over_the_thesi
     assert np.array_equal(ua, ub) and np.array_equal(wa, wb) and np.array_equal(ta, tb)
     assert np.array_equal(tb, prep.controller.weights)  # and the run's controller ended there
     assert np.abs(wa[-1] - wa[0]).max() > 0.1 and (ua > 0).any() and (ua < 0).any()  # the law did adapt
+
+
+def test_a_signal_during_a_fused_chunks_log_hand_over_stops_the_run_after_it(tmp_path):
+    """SIGTERM arriving while a chunk is handed to the log (inside its on_chunk) is raised between
+    chunks, not inside the hand-over: every tick reaches the chunk tap once, in order, and the run
+    reports the signal."""
+    fed = []
+
+    def on_chunk(period_ns, buffers, n):
+        fed.append(buffers["tick"][:n].copy())
+        if len(fed) == 2:
+            os.kill(os.getpid(), signal.SIGTERM)
+
+    params = load_params("thesis-square")
+    daq = open_twin_daq(params, PERIOD)
+    with RunLogger(tmp_path / "run.mcap", period=PERIOD, params=params, writer="inline", flush_every=500,
+                   on_chunk=on_chunk) as log:
+        result = run_loop(AFIRController(AFIRConfig(), dt=PERIOD), daq, daq.native_clock(PERIOD), square(3000),
+                          recorder=log)
+    assert result.reason == "interrupted" and result.signum == signal.SIGTERM
+    ticks = np.concatenate(fed)
+    assert np.array_equal(ticks, np.arange(len(ticks))) and 1000 <= len(ticks) < 3000
+    assert load_run(tmp_path / "run.mcap").count("/srarm/measurement") == len(ticks)

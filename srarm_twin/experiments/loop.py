@@ -41,8 +41,8 @@ class RunError(RuntimeError):
 
 
 class Recorder(Protocol):
-    """What listens to the loop: the MCAP logger, an in-memory recorder, a live display. One may
-    also have ready(), which run_loop calls before the clock starts (RunLogger: its writer is up)."""
+    """What listens to the loop: the logger, an in-memory recorder, a live display; ready(), if any,
+    runs before the clock starts (RunLogger: its writer process has the file)."""
 
     def record(self, tick: int, reference: Any, measurement: Any, command: Any,
                controller_state: Mapping[str, Any], truth: Mapping[str, Any] | None) -> None:
@@ -178,6 +178,7 @@ def run_loop(
                 if hasattr(recorder, "ready"):
                     recorder.ready()  # its writer up before the clock starts
                 clock.start()
+                irq.waiting = False  # a signal in a fused chunk (its log hand-over) is raised after it
                 while fused is not None and k < n:  # whole chunks, compiled; stop signals between them
                     if irq.pending:
                         raise RunInterrupted(irq.pending)

@@ -526,8 +526,7 @@ class RunLogger:
         return self._sink.drain(timeout)
 
     def ready(self, timeout: float = 10.0) -> bool:
-        """Wait until the writer takes chunks at full speed ("process": the child has the file; False:
-        not within timeout s; other modes: at once); run_loop calls it before the clock starts."""
+        """Wait (at most timeout s) for the writer process to have the file (other modes: True at once)."""
         return not hasattr(self._sink, "ready") or self._sink.ready(timeout)
 
     def close(self) -> None:
