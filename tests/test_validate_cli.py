@@ -74,7 +74,7 @@ def _pid(tmp_path):
     (["--preset", "lab-ram"], "did you mean 'lab-arm'"),
     (["--controller", "afri"], "did you mean 'afir'"),
     (["--suite", "squar"], "did you mean 'square'"),
-    (["--config", "/nonexistent/afir.toml"], "does not exist"),
+    (["--config", "/nonexistent/afir.toml"], "no TOML file at"),
     (["--sweep-scenario", "sine2"], "did you mean 'sine'"),
 ])
 def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, extra, match):

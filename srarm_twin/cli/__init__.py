@@ -20,9 +20,8 @@ from srarm_twin.core.stopsignals import RunInterrupted, stop_signals_raise
 EXIT_OK = 0          # done (a run: every tick ran)
 EXIT_FAILED = 1      # a check came out negative: validation FAILED, `rerun --check` differs
 EXIT_BAD_INPUT = 2   # bad input, refused before anything moved (one line on stderr)
-EXIT_STOPPED = 3     # a run was stopped by a fault: a safety stop or the e-stop, an exception in
-                     # the controller (SystemExit too), the device or the link failing
-EXIT_SIGNAL = 128    # + N: stopped by signal N (129 SIGHUP, 130 SIGINT, 143 SIGTERM, ...)
+EXIT_STOPPED = 3     # a run was stopped by a fault (the controller's SystemExit too)
+EXIT_SIGNAL = 128    # + N: stopped by signal N
 
 EXIT_CODES = """\
 Exit status: 0 done; 1 a check failed (validate, rerun --check); 2 bad input, refused
@@ -37,10 +36,6 @@ look at runs/sq/*.png and open runs/sq/run.mcap in Foxglove. `srarm-twin COMMAND
 explains each command.
 
 """ + EXIT_CODES
-
-
-class CLIError(Exception):
-    """A user error the CLI reports as one line (exit status 2)."""
 
 
 def run_status(command: str, result, *, debug: bool = False, stream=None) -> int:
@@ -81,11 +76,6 @@ COMMANDS: dict[str, str] = {
 }
 
 
-def _chosen(argv: list[str]) -> str | None:
-    """The command named on the command line (the first word that is one)."""
-    return next((a for a in argv if a in COMMANDS), None)
-
-
 def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     """The parser; the full sub-parser only of the command in argv (None: of every command)."""
     parser = argparse.ArgumentParser(
@@ -98,7 +88,7 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"srarm-twin {__version__}")
     parser.add_argument("--debug", action="store_true", help="show full tracebacks on errors")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    chosen = None if argv is None else _chosen(argv)
+    chosen = None if argv is None else next((a for a in argv if a in COMMANDS), None)  # the first word that is one
     for name, help_text in COMMANDS.items():
         if argv is None or name == chosen:
             importlib.import_module(f"{__name__}.cmd_{name}").register(sub)
@@ -130,25 +120,22 @@ def main(argv: list[str] | None = None) -> int:
         warnings.filterwarnings("always", category=UserWarning, module=r"srarm_twin\.")  # a lost chunk: a line each
         warnings.showwarning = lambda message, *_: print(f"srarm-twin {args.command}: warning: {message}",
                                                          file=sys.stderr)
-        return _run(args)
-
-
-def _run(args: argparse.Namespace) -> int:
-    try:
-        with stop_signals_raise():  # a signal outside a run's loop unwinds: DAQs close at 0 V
-            return int(args.func(args) or 0)
-    except RunInterrupted as stop:
-        print(f"srarm-twin {args.command}: stopped by {stop} (exit {EXIT_SIGNAL + stop.signum})", file=sys.stderr)
-        return EXIT_SIGNAL + stop.signum
-    except BrokenPipeError:  # the output was piped into a command that stopped reading (head)
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return 0
-    except (CLIError, ValueError, OSError, RuntimeError, LookupError, ImportError, TypeError) as exc:
-        if args.debug:
-            traceback.print_exc()
-        message = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        print(f"srarm-twin {args.command}: error: {message}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except KeyboardInterrupt:
-        print(f"srarm-twin {args.command}: interrupted", file=sys.stderr)
-        return EXIT_SIGNAL + 2
+        try:
+            with stop_signals_raise():  # a signal outside a run's loop unwinds: DAQs close at 0 V
+                return int(args.func(args) or 0)
+        except RunInterrupted as stop:
+            status = EXIT_SIGNAL + stop.signum
+            print(f"srarm-twin {args.command}: stopped by {stop} (exit {status})", file=sys.stderr)
+            return status
+        except BrokenPipeError:  # the output was piped into a command that stopped reading (head)
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+            return 0
+        except (ValueError, OSError, RuntimeError, LookupError, ImportError, TypeError) as exc:
+            if args.debug:
+                traceback.print_exc()
+            message = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            print(f"srarm-twin {args.command}: error: {message}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        except KeyboardInterrupt:
+            print(f"srarm-twin {args.command}: interrupted", file=sys.stderr)
+            return EXIT_SIGNAL + 2

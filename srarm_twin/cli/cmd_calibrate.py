@@ -12,6 +12,7 @@ from srarm_twin.fit.compare import INITIAL, MODES, time_span
 from srarm_twin.logs.outputs import add_force_option, claim_file, claim_folder, claimed
 from srarm_twin.core.params import load_params
 from srarm_twin.fit.recording import add_mapping_arguments, load_recording, mapping_from_args
+from srarm_twin.cli.cmd_compare import refuse_per_entry
 from srarm_twin.cli.progress import stage_printer
 
 DESCRIPTION = """\
@@ -60,14 +61,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--controller", metavar="NAME", help="rerun's controller (default: the recording's)")
     p.add_argument("--config", metavar="FILE", help="the controller's config TOML")
     p.add_argument("--rate", type=float, metavar="HZ", help="rerun's control rate (default: the recording's)")
-    p.add_argument("--from", dest="t_from", type=float, metavar="T0", help="use each recording from T0 s (its own time)")
+    p.add_argument("--from", dest="t_from", type=float, metavar="T0", help="use each recording from T0 s (own time)")
     p.add_argument("--to", dest="t_to", type=float, metavar="T1", help="use each recording up to T1 s")
     p.add_argument("--global-samples", type=int, metavar="N",
                    help="samples of the box in the global stage (default 12; 0: none)")
     p.add_argument("--starts", type=int, metavar="N", help="local fits at most (default 3)")
     p.add_argument("--max-iters", type=int, metavar="N", help="iterations per local fit (default 25)")
     p.add_argument("--loss", choices=("linear", "soft_l1"),
-                   help="least squares (default), or soft_l1 (pseudo-Huber) for data with events the twin cannot follow")
+                   help="least squares (default), or soft_l1 (pseudo-Huber) for data with events the twin can't follow")
     p.add_argument("--initial", choices=INITIAL,
                    help="replay/windows initial states: angle offset estimated (default), 'state', or 'measured'")
     p.add_argument("--seed", type=int, metavar="N", help="seed of the global stage's samples (default 0)")
@@ -81,9 +82,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 #: per-recording options, which a campaign sets per entry instead
 _PER_ENTRY = {"mode": "--mode", "window": "--window", "controller": "--controller", "config": "--config",
               "rate": "--rate", "t_from": "--from", "t_to": "--to", "initial": "--initial", "mapping": "--mapping"}
-#: fit options: dest -> CalibrationConfig field
-_OPTIONS = {"global_samples": "global_samples", "starts": "starts", "max_iters": "max_iters", "seed": "seed",
-            "loss": "loss"}
+#: CalibrationConfig fields set by the option of the same name when given (else the config's defaults)
+_OPTIONS = ("global_samples", "starts", "max_iters", "seed", "loss", "mode", "window", "initial")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -102,32 +102,21 @@ def run(args: argparse.Namespace) -> int:
         if not args.fit:
             raise ValueError("give the parameters to fit: --fit NAME[=lo:hi],...")
     else:
-        given = [flag for dest, flag in _PER_ENTRY.items() if getattr(args, dest, None) is not None]
-        if given or mapping_from_args(args) is not None:
-            raise ValueError(f"{args.recordings[0]} is a campaign: set {', '.join(given) or 'the column mapping'} "
-                             "per [[recording]] entry there, not on the command line")
+        refuse_per_entry(args, args.recordings[0], _PER_ENTRY)
     out = claimed(claim_file(args.out, force=args.force))
     claim_folder(out.with_suffix(".report"), force=args.force, option="report folder")  # beside out, refused alike
-    options = {field: getattr(args, dest) for dest, field in _OPTIONS.items() if getattr(args, dest) is not None}
+    options = {name: getattr(args, name) for name in _OPTIONS if getattr(args, name) is not None}
     say = stage_printer("calibrate")
+    start = load_params(args.params or args.preset) if (args.params or args.preset) else None
     if campaign is not None:
-        override = load_params(args.params or args.preset) if (args.params or args.preset) else None
-        result = calibrate_campaign(campaign, params=override, fit=args.fit, progress=say, **options)
+        result = calibrate_campaign(campaign, params=start, fit=args.fit, progress=say, **options)
         fit, recs = result.fit, campaign.entries
     else:
-        start = load_params(args.params or args.preset)
         fit = parse_fit(args.fit, start)
         mapping = mapping_from_args(args)
-        recs = []
-        for path in args.recordings:
-            rec = load_recording(path, mapping if path.suffix.lower() != ".mcap" else None)
-            recs.append(time_span(rec, args.t_from, args.t_to))
-        names = [r.name for r in recs]
-        if len(set(names)) != len(names):
-            raise ValueError(f"two recordings have the same name ({names}); give distinct files")
-        config = CalibrationConfig(mode=args.mode or "windows", window=args.window or 1.0,
-                                   controller=args.controller, controller_config=args.config, rate=args.rate,
-                                   initial=args.initial or "angle", **options)
+        recs = [time_span(load_recording(path, mapping if path.suffix.lower() != ".mcap" else None), args.t_from,
+                          args.t_to) for path in args.recordings]   # calibrate() refuses two of the same name
+        config = CalibrationConfig(controller=args.controller, controller_config=args.config, rate=args.rate, **options)
         result = calibrate(recs, start, fit, config, progress=say)
     paths = write_calibration(result, out, plots=not args.no_plots)
     print(f"calibrated {len(fit)} parameter(s) on {len(recs)} recording(s), {result.mode} mode, "
@@ -140,7 +129,6 @@ def run(args: argparse.Namespace) -> int:
     for group in result.not_separable:
         print(f"  not separable from these data: {', '.join(group)}")
     for r in result.recordings:
-        held = " (held out)" if r.held_out else ""
-        print(f"  {r.name}{held}: fit {r.fit_before:.2f} % -> {r.fit_after:.2f} %")
-    print("  wrote " + ", ".join(str(p) for p in paths[:3]) + (f" and {len(paths) - 3} plots" if len(paths) > 3 else ""))
+        print(f"  {r.name}{' (held out)' if r.held_out else ''}: fit {r.fit_before:.2f} % -> {r.fit_after:.2f} %")
+    print("  wrote " + ", ".join(map(str, paths[:3])) + (f" and {len(paths) - 3} plots" if len(paths) > 3 else ""))
     return 0

@@ -6,7 +6,8 @@ import argparse
 from pathlib import Path
 
 from srarm_twin.core.jsonout import dumps, write_json
-from srarm_twin.fit.compare import INITIAL, MODES, CompareConfig, time_span, compare, recording_params, render_comparison_video, write_comparison
+from srarm_twin.fit.compare import (INITIAL, MODES, CompareConfig, compare, recording_params, render_comparison_video,
+                                   time_span, write_comparison)
 from srarm_twin.fit.campaign import compare_campaign, is_campaign, load_campaign
 from srarm_twin.logs.outputs import add_force_option, claim_folder, claimed
 from srarm_twin.core.params import load_params
@@ -52,16 +53,16 @@ def register(sub: argparse._SubParsersAction) -> None:
     src = p.add_mutually_exclusive_group()
     src.add_argument("--preset", metavar="P", help="parameter preset of the twin (e.g. gkeiel-servo, dfki-pendulum)")
     src.add_argument("--params", metavar="FILE", help="parameter TOML file (e.g. the output of `srarm-twin calibrate`)")
-    p.add_argument("--mode", choices=MODES, default="rerun", help="rerun (closed loop, default), replay or windows")
+    p.add_argument("--mode", choices=MODES, help="rerun (closed loop, default), replay or windows")
     p.add_argument("--controller", metavar="NAME", help="rerun's controller: afir | pid | none | module:Class | "
                    "path/file.py:Class (default: the one the recording names)")
     p.add_argument("--config", metavar="FILE", help="the controller's config TOML (fields of its law)")
-    p.add_argument("--window", type=float, default=1.0, metavar="S", help="windows' length, s (default 1.0)")
+    p.add_argument("--window", type=float, metavar="S", help="windows' length, s (default 1.0)")
     p.add_argument("--rate", type=float, metavar="HZ", help="rerun's control rate (default: the recording's)")
-    p.add_argument("--delay", type=float, metavar="S", help="input delay, s, instead of the parameters' amplifier.delay")
-    p.add_argument("--velocity-window", type=float, default=0.1, metavar="S",
+    p.add_argument("--delay", type=float, metavar="S", help="input delay, s, instead of the params' amplifier.delay")
+    p.add_argument("--velocity-window", type=float, metavar="S",
                    help="smoothing span of the velocity (and angle) estimate at window starts, s (default 0.1)")
-    p.add_argument("--initial", choices=INITIAL, default="angle",
+    p.add_argument("--initial", choices=INITIAL,
                    help="replay/windows start: the measured state with its angle (or, 'state', angle and velocity) "
                         "corrected by the offset that best explains the segment (default 'angle'), or 'measured'")
     p.add_argument("--from", dest="t_from", type=float, metavar="T0", help="compare from T0 s of the recording's time")
@@ -71,7 +72,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--restart", type=float, metavar="S",
                    help="rerun: also closed-loop windows of S s restarted from the measured (smoothed) state and "
                         "from the state fitted to each window, the controller warmed up on the recorded history")
-    p.add_argument("--command-cutoff", type=float, default=10.0, metavar="HZ",
+    p.add_argument("--command-cutoff", type=float, metavar="HZ",
                    help="low-pass of the command_lowpass fit, Hz (default 10)")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="folder for compare.json and compare.png")
     add_force_option(p)
@@ -81,22 +82,22 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+#: CompareConfig fields set by the option of the same name when given (else the config's defaults)
+_CONFIG = ("mode", "controller", "window", "rate", "delay", "velocity_window", "initial", "after", "command_cutoff",
+           "restart")
+
+
 def run(args: argparse.Namespace) -> int:
     if is_campaign(args.recording):
         return _run_campaign(args)
     out = claimed(claim_folder(args.out, force=args.force))
     rec = time_span(load_recording(args.recording, mapping_from_args(args)), args.t_from, args.t_to)
-    if args.params or args.preset:
-        params = load_params(args.params or args.preset)
-    else:
-        params = recording_params(rec)
-        if params is None:
-            raise ValueError(f"{args.recording}: give the twin's parameters (--preset P or --params FILE); "
-                             "only a run log of this project carries its own")
-    config = CompareConfig(mode=args.mode, controller=args.controller, controller_config=args.config,
-                           window=args.window, rate=args.rate, delay=args.delay, velocity_window=args.velocity_window,
-                           initial=args.initial, after=args.after, command_cutoff=args.command_cutoff,
-                           restart=args.restart)
+    params = load_params(args.params or args.preset) if (args.params or args.preset) else recording_params(rec)
+    if params is None:
+        raise ValueError(f"{args.recording}: give the twin's parameters (--preset P or --params FILE); "
+                         "only a run log of this project carries its own")
+    config = CompareConfig(controller_config=args.config, **{name: getattr(args, name) for name in _CONFIG
+                                                             if getattr(args, name) is not None})
     result = compare(rec, params, config)
     paths = write_comparison(result, out, plots=not args.no_plots)
     if args.video:
@@ -111,47 +112,50 @@ def run(args: argparse.Namespace) -> int:
         print(f"  {name:8s} fit {m.fit:6.2f} %   RMSE {m.rmse:.4g}   max error {m.max_error:.4g}   lag {lag}")
     if result.after is not None:
         fits = ", ".join(f"{k} {m.fit:.2f} %" for k, m in result.after.metrics.items())
-        print(f"  after {args.after:g} s: fit {fits}")
+        print(f"  after {config.after:g} s: fit {fits}")
     if result.restarted is not None:
         r = result.restarted
         print(f"  {len(r.measured_start.windows)} closed-loop windows of {r.window:g} s: median angle fit "
               f"{r.measured_start.fit_median:.2f} % from the measured start, "
               f"{r.fitted_start.fit_median:.2f} % from the fitted start")
     if result.windows:
-        print(f"  {len(result.windows)} windows of {args.window:g} s, median fit {result.window_fit_median:.2f} %")
+        print(f"  {len(result.windows)} windows of {config.window:g} s, median fit {result.window_fit_median:.2f} %")
     if result.steps:
         print(f"  {len(result.steps)} reference steps (rise, overshoot, settling, steady-state error in compare.json)")
     print("  wrote " + ", ".join(str(p) for p in paths))
-    summary = {k: m.to_dict() for k, m in result.metrics.items()}
-    if getattr(args, "debug", False):
-        print(dumps(summary))
+    if args.debug:
+        print(dumps({k: m.to_dict() for k, m in result.metrics.items()}))
     return 0
 
 
+#: per-recording options (dest -> flag), which a campaign sets per entry instead
 _PER_ENTRY = {"controller": "--controller", "config": "--config", "rate": "--rate", "t_from": "--from",
-              "t_to": "--to", "delay": "--delay", "after": "--after",
-              "restart": "--restart"}
+              "t_to": "--to", "delay": "--delay", "after": "--after", "restart": "--restart", "mode": "--mode"}
+
+
+def refuse_per_entry(args: argparse.Namespace, campaign: Path, per_entry: dict[str, str]) -> None:
+    """ValueError when options a campaign sets per entry (per_entry: dest -> flag; the column mapping)
+    were given on the command line."""
+    given = [flag for dest, flag in per_entry.items() if getattr(args, dest, None) is not None]
+    if given or mapping_from_args(args) is not None:
+        raise ValueError(f"{campaign} is a campaign: set {', '.join(given) or 'the column mapping'} per "
+                         "[[recording]] entry there, not on the command line")
 
 
 def _run_campaign(args: argparse.Namespace) -> int:
     campaign = load_campaign(args.recording)
-    given = [flag for dest, flag in _PER_ENTRY.items() if getattr(args, dest, None) is not None]
-    if given or mapping_from_args(args) is not None or args.mode != "rerun":
-        given += [] if args.mode == "rerun" else ["--mode"]
-        raise ValueError(f"{args.recording} is a campaign: set {', '.join(given) or 'the column mapping'} per "
-                         "[[recording]] entry there, not on the command line")
+    refuse_per_entry(args, args.recording, _PER_ENTRY)
     out = claimed(claim_folder(args.out, force=args.force))
     override = load_params(args.params or args.preset) if (args.params or args.preset) else None
     rows, paths = [], []
     print(f"{campaign.path}: {len(campaign.entries)} recordings ({len(campaign.held_out)} held out)")
     for entry, result in compare_campaign(campaign, override):
         paths += write_comparison(result, out / entry.name, plots=not args.no_plots)
-        row = {"name": entry.name, "held_out": entry.held_out, "mode": result.mode, "weight": entry.setup.weight,
-               "span": entry.span, "fit": {k: m.fit for k, m in result.metrics.items()}}
-        rows.append(row)
-        figures = "   ".join(f"{k} fit {v:6.2f} %" for k, v in row["fit"].items())
+        fits = {k: m.fit for k, m in result.metrics.items()}
+        rows.append({"name": entry.name, "held_out": entry.held_out, "mode": result.mode, "weight": entry.setup.weight,
+                     "span": entry.span, "fit": fits})
+        figures = "   ".join(f"{k} fit {v:6.2f} %" for k, v in fits.items())
         print(f"  {entry.name:24s} {'held out' if entry.held_out else 'fitted  '} {result.mode:8s} {figures}")
-    summary = {"campaign": str(campaign.path), "recordings": rows}
-    write_json(out / "campaign.json", summary)
+    write_json(out / "campaign.json", {"campaign": str(campaign.path), "recordings": rows})
     print(f"  wrote {out / 'campaign.json'} and {len(paths)} files under {out}/")
     return 0

@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import math
 import re
-import signal
 import sys
 from contextlib import nullcontext
 from pathlib import Path
@@ -16,10 +15,9 @@ from hardware.estop import isatty
 
 from srarm_twin.core.jsonout import dumps
 from srarm_twin.experiments.hw import HardwareOptions, run_hardware
-from srarm_twin.live import add_live_options, live_from_args, live_summary_line
-from srarm_twin.core.scenarios import LIMITS_HELP, check_duration, check_rate, scenario, tick_count
-from srarm_twin.cli import EXIT_CODES, run_status
-from srarm_twin.cli.cmd_run import COMMAND_POLICY, MAX_TAPS, add_run_options, config_from_args, warn_clamped
+from srarm_twin.live import add_live_options, live_from_args
+from srarm_twin.core.scenarios import check_duration, check_rate, scenario, tick_count
+from srarm_twin.cli.cmd_run import RUN_LIMITS, add_run_options, config_from_args, finish
 from srarm_twin.cli.progress import tick_progress
 
 POLICY = OverrunPolicy()   # the missed-tick defaults
@@ -63,10 +61,7 @@ A negative --soft-limits is written --soft-limits=-8,8 or --soft-limits -8,8.
 An existing, non-empty --out is refused unless --force; a folder holding a hardware log is
 never overwritten, even with --force: the run then goes to OUT-2, OUT-3, ... and says so.
 
-Input limits, as `run`'s: {limits}; a reference within the sensor's and the DAQ's range;
-AFIR at most {taps} taps.
-
-""".format(limits=LIMITS_HELP, taps=MAX_TAPS) + COMMAND_POLICY + "\n\n" + EXIT_CODES
+""" + RUN_LIMITS
 
 
 OFF = ("off", "none")
@@ -130,13 +125,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = hw_sub.add_parser("run", help="run one experiment through a hardware DAQ", description=RUN_DESCRIPTION,
                           formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--daq", required=True, metavar="URL", help="the DAQ to run on (see above)")
-    add_run_options(p)
-    for action in p._actions:   # the shared options' help, as it applies to a bench
-        if action.dest == "preset":
-            action.help = ("parameter preset of the plant on this bench (this or --params is required; "
-                           "a twin://PRESET DAQ defaults to PRESET)")
-        elif action.dest == "params":
-            action.help = "parameter TOML file of the plant on this bench (e.g. from `srarm-twin calibrate`)"
+    add_run_options(p, preset_help="parameter preset of the plant on this bench (this or --params is required; "
+                    "a twin://PRESET DAQ defaults to PRESET)",
+                    params_help="parameter TOML file of the plant on this bench (e.g. from `srarm-twin calibrate`)")
     g = p.add_argument_group("interlock")
     g.add_argument("--validation", type=Path, metavar="FILE",
                    help="validation.json of `srarm-twin validate` for this controller, rate, config and parameters")
@@ -172,7 +163,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--estop-keys", default="e", metavar="KEYS",
                    help="keys that trigger the e-stop in a terminal (default 'e'; '' for none)")
     s.add_argument("--no-live", action="store_true", help="no live status line")
-    s.add_argument("--spin", type=float, default=2e-4, metavar="S",
+    s.add_argument("--spin", type=float, default=HardwareOptions.spin, metavar="S",
                    help="software clock only: busy-wait this long before each deadline (default 0.0002)")
     add_tuning_options(p)
     add_live_options(p)
@@ -184,7 +175,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                                         "returned: p50/p99/max in µs and the ticks missed.")
     lat.add_argument("--seconds", type=float, default=10.0, metavar="T", help="how long (default 10)")
     lat.add_argument("--rate", type=float, default=1000.0, metavar="HZ", help="tick rate (default 1000)")
-    lat.add_argument("--spin", type=float, default=2e-4, metavar="S",
+    lat.add_argument("--spin", type=float, default=HardwareOptions.spin, metavar="S",
                      help="busy-wait before each deadline, s (default 0.0002; 0 = sleep only)")
     lat.add_argument("--json", action="store_true", help="print the figures as JSON")
     add_tuning_options(lat)
@@ -194,14 +185,12 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     live = live_from_args(args)       # refused before the output folder is claimed
     config = config_from_args(args)   # --out as claimed: a hardware log is never overwritten
+    same = ("daq", "validation", "override_interlock", "slew", "soft_limits", "stuck_ticks", "max_rate", "watchdog",
+            "max_loss_rate", "loss_window", "spin")   # options named as HardwareOptions' fields
     options = HardwareOptions(
-        daq=args.daq, validation=args.validation, override_interlock=args.override_interlock, slew=args.slew,
-        soft_limits=args.soft_limits, stuck_ticks=args.stuck_ticks, max_rate=args.max_rate, watchdog=args.watchdog,
-        max_loss_rate=args.max_loss_rate, loss_window=args.loss_window,
+        **{name: getattr(args, name) for name in same}, tuning=tuning_from_args(args),
         policy=OverrunPolicy(max_consecutive=args.max_consecutive_misses, window=args.miss_window,
-                             max_rate=args.max_miss_rate),
-        tuning=tuning_from_args(args), estop_keys=args.estop_keys or None,
-        estop_signals=(signal.SIGUSR1, signal.SIGQUIT), spin=args.spin, live=not args.no_live)
+                             max_rate=args.max_miss_rate), estop_keys=args.estop_keys or None, live=not args.no_live)
     period = 1.0 / config.rate
     ticks = tick_count(config.duration or scenario(config.scenario).duration, period)
     live_line = options.live and isatty(sys.stderr)   # it shows the run's time itself
@@ -222,12 +211,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"  link: {link['frames']} frames, {link['lost']} lost, {link['bad_frames']} rejected; the device "
               f"saw {link['device_rx_errors']} bad or lost; command latency (ticks: count) "
               f"{link['command_latency_ticks']}")
-    if s.live is not None:
-        print(f"  {live_summary_line(s.live)}")
-    print(f"  wrote {outcome.log_path}, {outcome.out / 'summary.json'}"
-          + (f", {len(outcome.plots)} plots" if outcome.plots else ""))
-    warn_clamped("hw run", s)
-    status = run_status("hw run", outcome.result, debug=args.debug)
+    status = finish("hw run", outcome, debug=args.debug)
     if not outcome.result.completed and hw.missed and "ticks missed" in outcome.result.detail:
         print(f"srarm-twin hw run: the clock missed deadlines: this machine did not keep {args.rate:g} Hz (a loaded "
               "CPU, or an emulator sharing it; `srarm-twin hw lateness` measures it, --fifo PRIO and --cpu N help). "

@@ -11,6 +11,7 @@ from srarm_twin.experiments.experiment import rerun_config
 from srarm_twin.live import add_live_options, live_from_args
 from srarm_twin.logs.outputs import add_force_option, claim_folder, claimed
 from srarm_twin.logs.reader import load_run
+from srarm_twin.cli import EXIT_FAILED
 from srarm_twin.cli.cmd_run import execute
 
 DESCRIPTION = """\
@@ -57,5 +58,5 @@ def run(args: argparse.Namespace) -> int:
             where = f"first at tick {diff[0]} ({before[diff[0]]!r} V vs {after[diff[0]]!r} V)" if len(diff) else \
                 f"in length ({len(before)} vs {len(after)})"
             print(f"  check: the commands differ from the original's, {where}")
-            return 1
+            return EXIT_FAILED
     return status

@@ -4,23 +4,25 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import sys
 from pathlib import Path
 
 from controllers.afir import MAX_TAPS
 from hardware import SafetyLimits
 
 from srarm_twin.experiments.experiment import RunConfig, run_experiment
-from srarm_twin.experiments.results import RunSummary
+from srarm_twin.experiments.results import RunOutcome
 from srarm_twin.live import LiveOptions, add_live_options, live_from_args, live_summary_line
 from srarm_twin.logs.outputs import add_force_option, claim_folder, claimed
 from srarm_twin.core.scenarios import LIMITS_HELP, scenario, tick_count
 from srarm_twin.cli import EXIT_CODES, run_status
 from srarm_twin.cli.progress import job_progress, tick_progress
 
-COMMAND_POLICY = (f"Commands (twin and hardware alike): a NaN, infinite or absurd command (beyond "
-                  f"±{SafetyLimits.command_bound:g} V) stops\nthe run at 0 V (exit 3); a finite one beyond the "
-                  "DAQ's range is clamped, counted in\nsummary.json (\"safety\") and warned about.")
-
+#: the end of `run`'s and `hw run`'s --help: input limits, what becomes of a bad command, exit statuses
+RUN_LIMITS = (f"Limits: {LIMITS_HELP};\na reference within the sensor's and the DAQ's range; AFIR at most "
+              f"{MAX_TAPS} taps.\nCommands (twin and hardware alike): a NaN, infinite or absurd command (beyond "
+              f"±{SafetyLimits.command_bound:g} V)\nstops the run at 0 V (exit 3); a finite one beyond the DAQ's "
+              "range is clamped, counted in\nsummary.json (\"safety\") and warned about.\n\n" + EXIT_CODES)
 
 DESCRIPTION = """\
 Run one experiment: the scenario's reference drives the controller around the twin
@@ -29,26 +31,25 @@ Writes DIR/run.mcap (the log: open it in Foxglove or with srarm_twin.load_run),
 DIR/summary.json (RMS and max tracking error over the whole run and over the last 40 %,
 steady-state error at the end of each constant segment, max |u|, max slew, final weights
 and their spread) and PNG plots of the thesis figures (tracking, error, control input,
-weights, and all four stacked in overview.png).
+weights, and all four stacked in overview.png). An existing, non-empty --out is refused
+unless --force.
 
 Scenarios (`srarm-twin scenarios`): square, sine, sampled-sine (the 0.05 Hz sine held
 2 s per sample: the thesis's "10 seconds per sample" read as 10 samples per 20 s period,
 since samples 10 s apart of that sine are all zero), time-varying, step, chirp, prbs, or
 a TOML file. Each has a default preset, duration and controller.
 
-Limits: {limits}; a reference within the sensor's and the DAQ's range; AFIR at most
-{taps} taps. An existing, non-empty --out is refused unless --force.
-
-""".format(limits=LIMITS_HELP, taps=MAX_TAPS) + COMMAND_POLICY + "\n\n" + EXIT_CODES
+""" + RUN_LIMITS
 
 
-def add_run_options(p: argparse.ArgumentParser) -> None:
+def add_run_options(p: argparse.ArgumentParser, *, preset_help: str = "parameter preset (default: the scenario's)",
+                    params_help: str = "parameter TOML file instead of a preset") -> None:
     """The options `run` shares with commands that run experiments (`hw run`)."""
     p.add_argument("--scenario", default="square", metavar="S",
                    help="scenario name or TOML file (default: square)")
     src = p.add_mutually_exclusive_group()
-    src.add_argument("--preset", metavar="P", help="parameter preset (default: the scenario's)")
-    src.add_argument("--params", metavar="FILE", help="parameter TOML file instead of a preset")
+    src.add_argument("--preset", metavar="P", help=preset_help)
+    src.add_argument("--params", metavar="FILE", help=params_help)
     p.add_argument("--controller", metavar="NAME",
                    help="afir | pid | none | module:Class | path/file.py:Class (default: the scenario's, usually afir)")
     p.add_argument("--config", metavar="FILE",
@@ -103,23 +104,22 @@ def execute(config: RunConfig, *, command: str = "run", debug: bool = False, liv
     print(f"  max |u| {f.max_abs_command:.2f} V, max slew {f.max_slew:.1f} V/s")
     if f.weight_mean is not None:
         print(f"  final weights: mean {f.weight_mean:.4f}, spread (std/mean) {100 * f.weight_spread:.2f} %")
+    return finish(command, outcome, debug=debug)
+
+
+def finish(command: str, outcome: RunOutcome, *, debug: bool = False) -> int:
+    """A run's last lines (live view, files written, a warning on stderr when commands were clamped
+    into the DAQ's range) and its exit status (`run_status`), for `run` and `hw run` alike."""
+    s = outcome.summary
     if s.live is not None:
         print(f"  {live_summary_line(s.live)}")
     print(f"  wrote {outcome.log_path}, {outcome.out / 'summary.json'}"
           + (f", {len(outcome.plots)} plots" if outcome.plots else ""))
-    warn_clamped(command, s)
-    return run_status(command, outcome.result, debug=debug)
-
-
-def warn_clamped(command: str, summary: RunSummary) -> None:
-    """A warning on stderr when commands were clamped into the DAQ's range (counted in summary.json)."""
-    clamped = summary.safety.clamped
-    if clamped:
-        import sys
-
+    if s.safety.clamped:
         print(f"srarm-twin {command}: warning: the controller's command was beyond the DAQ's output range "
-              f"on {clamped} ticks and was clamped (summary.json \"safety\"; the log's first \"command clamped\" "
-              "event says when)", file=sys.stderr)
+              f"on {s.safety.clamped} ticks and was clamped (summary.json \"safety\"; the log's first \"command "
+              "clamped\" event says when)", file=sys.stderr)
+    return run_status(command, outcome.result, debug=debug)
 
 
 def run(args: argparse.Namespace) -> int:

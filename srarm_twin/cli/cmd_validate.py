@@ -11,6 +11,7 @@ from srarm_twin.logs.outputs import add_force_option, claim_folder, claimed
 from srarm_twin.core.scenarios import LIMITS_HELP
 from srarm_twin.validate.core import MAX_VARIANTS
 from srarm_twin.validate import SUITE, ValidationConfig, validate, write_outputs
+from srarm_twin.cli import EXIT_FAILED, EXIT_OK
 from srarm_twin.cli.progress import job_progress
 
 DESCRIPTION = f"""\
@@ -47,16 +48,6 @@ Limits: {LIMITS_HELP} (each of --duration and --sweep-duration with --rate), at 
 Exit status: 0 passed, 1 failed, 2 bad input."""
 
 
-def _positive_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {text!r}")
-    return v
-
-
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("validate", help="validate a controller on the twin (suite + Monte-Carlo sweep)",
                        description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -66,7 +57,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     src = p.add_mutually_exclusive_group()
     src.add_argument("--preset", metavar="P", help="parameter preset of the nominal twin (default: lab-arm)")
     src.add_argument("--params", metavar="FILE", help="parameter TOML file instead of a preset")
-    p.add_argument("--variants", type=_positive_int, default=256, metavar="N",
+    p.add_argument("--variants", type=int, default=256, metavar="N",
                    help="size of the Monte-Carlo robustness set (default: 256; 0 skips the sweep)")
     p.add_argument("--seed", type=int, default=0, metavar="S",
                    help="seed of the variant draw and of their sensor noise (default: 0); the controller's "
@@ -77,7 +68,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--scenarios", metavar="FILE",
                    help="TOML of extra scenarios for the nominal suite ([[scenario]] tables with kind = ...)")
     p.add_argument("--suite", default=",".join(SUITE), metavar="LIST",
-                   help=f"comma-separated named scenarios for the nominal suite, or 'none' (default: {','.join(SUITE)})")
+                   help=f"comma-separated named scenarios of the nominal suite, or 'none' (default: {','.join(SUITE)})")
     p.add_argument("--duration", type=float, metavar="T", help="seconds for every suite scenario (default: each one's)")
     p.add_argument("--sweep-scenario", default="square", metavar="S",
                    help="scenario the variants run (name or TOML file; default: square)")
@@ -93,7 +84,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--chunks", type=int, metavar="N",
                    help="split the sweep into N tasks, one BatchTwin each (default: one per worker, at least "
                         "~32 variants each)")
-    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="folder for validation.json, the report, plots")
+    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="folder for validation.json, report, plots")
     add_force_option(p)
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.set_defaults(func=run)
@@ -112,8 +103,6 @@ def config_from_args(args: argparse.Namespace) -> ValidationConfig:
 def run(args: argparse.Namespace) -> int:
     config = config_from_args(args)
     out = claimed(claim_folder(args.out, force=args.force))
-    if args.config is not None and not Path(args.config).is_file():
-        raise OSError(f"controller config {args.config!r} does not exist")
     with job_progress(None, "validate", unit="tasks") as update:
         result = validate(config, progress=lambda done, total, scope: update(done, total, scope))
     paths = write_outputs(result, out, plots=not args.no_plots)
@@ -121,12 +110,9 @@ def run(args: argparse.Namespace) -> int:
     print(f"validate {result.controller_name} on {result.params.name}: {verdict} "
           f"({sum(c.passed for c in result.checks)}/{len(result.checks)} checks; "
           f"{len(result.variants)} variants × {config.sweep_duration:g} s; {result.wall_time:.1f} s wall)")
-    scopes: dict[str, list] = {}
-    for c in result.checks:
-        scopes.setdefault(c.scope, []).append(c)
-    for scope, checks in scopes.items():
-        bad = [c for c in checks if not c.passed]
-        print(f"  {scope}: {'ok' if not bad else 'FAIL ' + ', '.join(c.name for c in bad)}")
+    for scope in dict.fromkeys(c.scope for c in result.checks):   # in order of first appearance
+        bad = [c.name for c in result.checks if c.scope == scope and not c.passed]
+        print(f"  {scope}: {'ok' if not bad else 'FAIL ' + ', '.join(bad)}")
     for c in result.checks:
         if not c.passed:
             who = "nominal" if c.worst_variant == -1 else f"variant #{c.worst_variant}"
@@ -137,4 +123,4 @@ def run(args: argparse.Namespace) -> int:
     elif len(result.variants) < MIN_VARIANTS:
         print(f"  {len(result.variants)} variants: `hw run` needs a validation of at least {MIN_VARIANTS}")
     print(f"  wrote {paths.json}, {paths.report}" + (f", {len(paths.plots)} plots" if paths.plots else ""))
-    return 0 if result.passed else 1
+    return EXIT_OK if result.passed else EXIT_FAILED
