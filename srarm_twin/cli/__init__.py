@@ -76,6 +76,12 @@ COMMANDS: dict[str, str] = {
 }
 
 
+def command_parser(sub: argparse._SubParsersAction, name: str, description: str) -> argparse.ArgumentParser:
+    """The parser of command `name`: its one-line help from COMMANDS, `description` as written."""
+    return sub.add_parser(name, help=COMMANDS[name], description=description,
+                          formatter_class=argparse.RawDescriptionHelpFormatter)
+
+
 def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     """The parser; the full sub-parser only of the command in argv (None: of every command)."""
     parser = argparse.ArgumentParser(

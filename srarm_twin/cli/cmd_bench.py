@@ -7,6 +7,7 @@ import argparse
 from benchmarks.suite import GROUPS, BenchSettings, format_table, run_benchmarks
 from srarm_twin.core.jsonout import dumps
 from srarm_twin.cli.progress import stage_printer
+from srarm_twin.cli import command_parser
 
 DESCRIPTION = """\
 Measure the twin and print one table: medians over repeats with min–max beside, each row a
@@ -31,8 +32,7 @@ work shorter (a smoke test: ratios close to the full run's, not figures to quote
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("bench", help="benchmark the twin against bare MuJoCo", description=DESCRIPTION,
-                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = command_parser(sub, "bench", DESCRIPTION)
     p.add_argument("--quick", action="store_true",
                    help="the same work, shorter, with fewer repeats (a smoke test, not figures)")
     p.add_argument("--json", action="store_true", help="print the results as JSON instead of the table")
@@ -42,21 +42,17 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="parameter preset the twin rows use (default: thesis-square)")
     p.add_argument("--repeats", type=int, metavar="N", help="repeats of each closed-loop and AFIR row "
                    "(default: 5, or 3 with --quick)")
-    p.add_argument("--batch", type=int, metavar="B", help="copies in the batched rows (default: 1024, "
-                   "or 256 with --quick)")
+    p.add_argument("--batch", type=int, metavar="B", help="copies in the batched rows (default: 1024)")
     p.add_argument("--threads", type=int, default=0, metavar="N",
                    help="mujoco.batch threads for the batched rows (default: 0 = all CPUs)")
     p.set_defaults(func=run)
 
 
 def settings_from_args(args: argparse.Namespace) -> BenchSettings:
-    overrides: dict = {"preset": args.preset, "nthread": args.threads}
+    overrides = {"preset": args.preset, "nthread": args.threads,
+                 **{name: getattr(args, name) for name in ("repeats", "batch") if getattr(args, name) is not None}}
     if args.only:
         overrides["groups"] = tuple(g.strip() for g in args.only.split(",") if g.strip())
-    if args.repeats is not None:
-        overrides["repeats"] = args.repeats
-    if args.batch is not None:
-        overrides["batch"] = args.batch
     return BenchSettings.quick_settings(**overrides) if args.quick else BenchSettings(**overrides)
 
 

@@ -14,6 +14,7 @@ from srarm_twin.core.params import load_params
 from srarm_twin.fit.recording import add_mapping_arguments, load_recording, mapping_from_args
 from srarm_twin.cli.cmd_compare import refuse_per_entry
 from srarm_twin.cli.progress import stage_printer
+from srarm_twin.cli import command_parser
 
 DESCRIPTION = """\
 Fit the named parameters of a start parameter file to one or more recordings: box-constrained
@@ -47,8 +48,7 @@ them; the report says, per recording and parameter, which recordings pin which p
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("calibrate", help="fit twin parameters to recordings", description=DESCRIPTION,
-                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = command_parser(sub, "calibrate", DESCRIPTION)
     p.add_argument("recordings", type=Path, nargs="*", metavar="DATA",
                    help="run logs (.mcap), CSV or MATLAB .mat recordings, or one CAMPAIGN.toml")
     src = p.add_mutually_exclusive_group()

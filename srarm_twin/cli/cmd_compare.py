@@ -12,6 +12,7 @@ from srarm_twin.fit.campaign import compare_campaign, is_campaign, load_campaign
 from srarm_twin.logs.outputs import add_force_option, claim_folder, claimed
 from srarm_twin.core.params import load_params
 from srarm_twin.fit.recording import add_mapping_arguments, load_recording, mapping_from_args
+from srarm_twin.cli import command_parser
 
 DESCRIPTION = """\
 Drive the twin the way a recording was made and measure how well it follows.
@@ -46,8 +47,7 @@ or fitted, angle and command fit); the twin is --params/--preset, else the campa
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("compare", help="compare the twin with a real recording", description=DESCRIPTION,
-                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = command_parser(sub, "compare", DESCRIPTION)
     p.add_argument("recording", type=Path, metavar="REAL",
                    help="a run log (.mcap), a CSV or MATLAB .mat recording (with a mapping), or a CAMPAIGN.toml")
     src = p.add_mutually_exclusive_group()

@@ -8,14 +8,14 @@ from pathlib import Path
 from srarm_twin.experiments.experiment import RunConfig
 from srarm_twin.logs.outputs import add_force_option, claim_folder, claimed
 from srarm_twin.cli.cmd_run import execute
+from srarm_twin.cli import command_parser
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser(
-        "demo", help="the thesis square wave on the twin, with plots and log (make demo)",
-        description="Run the thesis's square-wave experiment (±4 V, 20 s period, 100 s) with the AFIR / "
-                    "leaky-NLMS controller on the thesis-square twin, and leave the MCAP log, summary.json "
-                    "and the thesis figures (tracking, error, control input, weights) in DIR.")
+    p = command_parser(sub, "demo", """\
+Run the thesis's square-wave experiment (±4 V, 20 s period, 100 s) with the AFIR / leaky-NLMS
+controller on the thesis-square twin, and leave the MCAP log, summary.json and the thesis
+figures (tracking, error, control input, weights) in DIR.""")
     p.add_argument("--out", type=Path, default=Path("runs/demo"), metavar="DIR", help="default: runs/demo")
     add_force_option(p)
     p.add_argument("--seed", type=int, default=0, help="seed of AFIR's randn θ(0) (default 0)")

@@ -14,7 +14,7 @@ from srarm_twin.plant.emulator import Emulator
 from srarm_twin.live import LiveView, add_live_options, live_from_args, live_summary_line
 from srarm_twin.core.params import load_params
 from srarm_twin.core.stopsignals import signal_name, stop_signals_caught
-from srarm_twin.cli import EXIT_SIGNAL
+from srarm_twin.cli import EXIT_SIGNAL, command_parser
 
 DESCRIPTION = """\
 Emulate the microcontroller bridge with the twin as its arm: open a pseudo-terminal, print
@@ -39,8 +39,7 @@ status 0, or 128+N when signal N stopped it (143 for SIGTERM); 2 for bad input."
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("emulate", help="the twin behind a pty, speaking the serial bridge protocol",
-                       description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = command_parser(sub, "emulate", DESCRIPTION)
     src = p.add_mutually_exclusive_group()
     src.add_argument("--preset", default="lab-arm", metavar="P", help="parameter preset (default: lab-arm)")
     src.add_argument("--params", metavar="FILE", help="parameter TOML file instead of a preset")

@@ -7,6 +7,7 @@ from pathlib import Path
 
 from srarm_twin.logs.csvexport import export_csv
 from srarm_twin.logs.outputs import add_force_option, claim_folder, claimed
+from srarm_twin.cli import command_parser
 
 DESCRIPTION = """\
 Write each topic of a run's MCAP log as a CSV file in DIR: srarm_reference.csv,
@@ -18,8 +19,7 @@ named in a warning."""
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("export", help="export a run's topics as CSV files", description=DESCRIPTION,
-                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = command_parser(sub, "export", DESCRIPTION)
     p.add_argument("log", type=Path, metavar="RUN.mcap", help="the run's log")
     p.add_argument("--csv", type=Path, required=True, metavar="DIR", help="folder for the CSV files (created)")
     add_force_option(p)

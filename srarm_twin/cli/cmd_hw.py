@@ -19,6 +19,7 @@ from srarm_twin.live import add_live_options, live_from_args
 from srarm_twin.core.scenarios import check_duration, check_rate, scenario, tick_count
 from srarm_twin.cli.cmd_run import RUN_LIMITS, add_run_options, config_from_args, finish
 from srarm_twin.cli.progress import tick_progress
+from srarm_twin.cli import command_parser
 
 POLICY = OverrunPolicy()   # the missed-tick defaults
 
@@ -118,8 +119,7 @@ def tuning_from_args(args: argparse.Namespace) -> TuningRequest:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    hw = sub.add_parser("hw", help="run on hardware; measure the real-time clock",
-                        description="Hardware runs and the real-time clock. `srarm-twin hw COMMAND --help`.")
+    hw = command_parser(sub, "hw", "Hardware runs and the real-time clock. `srarm-twin hw COMMAND --help`.")
     hw_sub = hw.add_subparsers(dest="hw_command", metavar="COMMAND", required=True)
 
     p = hw_sub.add_parser("run", help="run one experiment through a hardware DAQ", description=RUN_DESCRIPTION,

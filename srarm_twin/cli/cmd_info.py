@@ -10,6 +10,7 @@ import numpy as np
 
 from srarm_twin.logs.reader import LostChunkWarning, TruncatedLogWarning, describe, load_run
 from srarm_twin.fit.recording import add_mapping_arguments, load_recording, mapping_from_args
+from srarm_twin.cli import command_parser
 
 DESCRIPTION = """\
 For a run's MCAP log: its topics with message counts, time spans and schemas, the run's
@@ -22,8 +23,7 @@ column options) and see the rows, rate, duration and ranges it loads as."""
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("info", help="show what a run's log or a CSV recording holds", description=DESCRIPTION,
-                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = command_parser(sub, "info", DESCRIPTION)
     p.add_argument("file", type=Path, metavar="FILE", help="a run.mcap, or a .csv or .mat with a column mapping")
     add_mapping_arguments(p)
     p.set_defaults(func=run)

@@ -5,12 +5,13 @@ from __future__ import annotations
 import argparse
 
 from srarm_twin.core.params import load_params, preset_names
+from srarm_twin.cli import command_parser
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("presets", help="list the shipped parameter presets",
-                       description="List the shipped parameter presets (models/presets/*.toml), one line "
-                                   "each; --show NAME prints one in full as TOML, a start for your own file.")
+    p = command_parser(sub, "presets", """\
+List the shipped parameter presets (models/presets/*.toml), one line each; --show NAME
+prints one in full as TOML, a start for your own file.""")
     p.add_argument("--show", metavar="NAME", help="print the preset NAME as TOML")
     p.set_defaults(func=run)
 

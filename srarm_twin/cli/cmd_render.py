@@ -7,6 +7,7 @@ from pathlib import Path
 
 from srarm_twin.logs.outputs import add_force_option, claim_file, claim_folder, claimed
 from srarm_twin.cli.progress import job_progress
+from srarm_twin.cli import command_parser
 
 DESCRIPTION = """\
 Replay a run log in the MuJoCo scene (models/scene.xml, built from the run's own parameters)
@@ -37,8 +38,7 @@ works as well."""
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("render", help="render a run's log to an MP4 video (offscreen, EGL)",
-                       description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = command_parser(sub, "render", DESCRIPTION)
     p.add_argument("run", type=Path, nargs="?", metavar="RUN.mcap", help="the run log to replay")
     p.add_argument("-o", "--output", type=Path, metavar="VIDEO.mp4",
                    help="the video to write (default: the log's path with .mp4)")

@@ -11,7 +11,7 @@ from srarm_twin.experiments.experiment import rerun_config
 from srarm_twin.live import add_live_options, live_from_args
 from srarm_twin.logs.outputs import add_force_option, claim_folder, claimed
 from srarm_twin.logs.reader import load_run
-from srarm_twin.cli import EXIT_FAILED
+from srarm_twin.cli import EXIT_FAILED, command_parser
 from srarm_twin.cli.cmd_run import execute
 
 DESCRIPTION = """\
@@ -24,8 +24,7 @@ compared with the original's, bit for bit (exit status 1 if they differ)."""
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("rerun", help="rerun a logged experiment from its log", description=DESCRIPTION,
-                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = command_parser(sub, "rerun", DESCRIPTION)
     p.add_argument("log", type=Path, metavar="RUN.mcap", help="the original run's log")
     p.add_argument("--out", type=Path, metavar="DIR", help="folder for the rerun (default: beside the log, "
                    "in <log folder>-rerun)")

@@ -15,7 +15,7 @@ from srarm_twin.experiments.results import RunOutcome
 from srarm_twin.live import LiveOptions, add_live_options, live_from_args, live_summary_line
 from srarm_twin.logs.outputs import add_force_option, claim_folder, claimed
 from srarm_twin.core.scenarios import LIMITS_HELP, scenario, tick_count
-from srarm_twin.cli import EXIT_CODES, run_status
+from srarm_twin.cli import EXIT_CODES, command_parser, run_status
 from srarm_twin.cli.progress import job_progress, tick_progress
 
 #: the end of `run`'s and `hw run`'s --help: input limits, what becomes of a bad command, exit statuses
@@ -72,8 +72,7 @@ def config_from_args(args: argparse.Namespace) -> RunConfig:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("run", help="run one experiment on the twin", description=DESCRIPTION,
-                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = command_parser(sub, "run", DESCRIPTION)
     add_run_options(p)
     p.add_argument("--video", action="store_true",
                    help="also render the log to DIR/run.mp4 after the run (as `srarm-twin render`, offscreen)")

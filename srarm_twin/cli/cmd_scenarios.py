@@ -5,14 +5,14 @@ from __future__ import annotations
 import argparse
 
 from srarm_twin.core.scenarios import SCENARIOS
+from srarm_twin.cli import command_parser
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("scenarios", help="list the reference scenarios",
-                       description="List the named scenarios: the reference (volts at the potentiometer "
-                                   "scale, ±10 V = ±π rad), and the preset, duration and controller each "
-                                   "runs with by default. A TOML file with `kind = ...` and the signal's "
-                                   "fields defines your own (pass its path to --scenario).")
+    p = command_parser(sub, "scenarios", """\
+List the named scenarios: the reference (volts at the potentiometer scale, ±10 V = ±π
+rad), and the preset, duration and controller each runs with by default. A TOML file with
+`kind = ...` and the signal's fields defines your own (pass its path to --scenario).""")
     p.set_defaults(func=run)
 
 

@@ -8,17 +8,17 @@ from pathlib import Path
 from srarm_twin.logs.outputs import add_force_option, claim_folder, claimed
 from srarm_twin.experiments.thesis import EXPERIMENTS, reproduce_thesis
 from srarm_twin.cli.progress import stage_printer
+from srarm_twin.cli import command_parser
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     keys = ", ".join(e.key for e in EXPERIMENTS)
-    p = sub.add_parser(
-        "thesis", help="reproduce the thesis's figures and write a report",
-        description="Run the thesis's experiments on the twin — figs. 5.2–5.7 on the thesis presets "
-                    "(square on thesis-square, sine on thesis-sine) and the chapter-6 bench experiments on "
-                    "lab-arm (sine, sampled sine, square, time-varying) — each with its log, summary and "
-                    f"plots under DIR/<key>/ ({keys}), and write DIR/report.md with every figure beside the "
-                    "thesis's stated result. About a minute or two on a laptop core.")
+    p = command_parser(sub, "thesis", f"""\
+Run the thesis's experiments on the twin — figs. 5.2–5.7 on the thesis presets (square on
+thesis-square, sine on thesis-sine) and the chapter-6 bench experiments on lab-arm (sine,
+sampled sine, square, time-varying) — each with its log, summary and plots under
+DIR/<key>/, and write DIR/report.md with every figure beside the thesis's stated result.
+About a minute or two on a laptop core. Keys: {keys}.""")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="folder for the runs and report.md")
     add_force_option(p)
     p.add_argument("--seed", type=int, default=0, help="seed of AFIR's randn θ(0) (default 0)")

@@ -11,7 +11,7 @@ from srarm_twin.logs.outputs import add_force_option, claim_folder, claimed
 from srarm_twin.core.scenarios import LIMITS_HELP
 from srarm_twin.validate.core import MAX_VARIANTS
 from srarm_twin.validate import SUITE, ValidationConfig, validate, write_outputs
-from srarm_twin.cli import EXIT_FAILED, EXIT_OK
+from srarm_twin.cli import EXIT_FAILED, EXIT_OK, command_parser
 from srarm_twin.cli.progress import job_progress
 
 DESCRIPTION = f"""\
@@ -49,8 +49,7 @@ Exit status: 0 passed, 1 failed, 2 bad input."""
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("validate", help="validate a controller on the twin (suite + Monte-Carlo sweep)",
-                       description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = command_parser(sub, "validate", DESCRIPTION)
     p.add_argument("--controller", default="afir", metavar="NAME",
                    help="afir | pid | none | module:Class | path/file.py:Class (default: afir)")
     p.add_argument("--config", metavar="FILE", help="controller config TOML (default: the law's defaults)")

@@ -16,6 +16,7 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import TextIO
 
+from hardware.estop import isatty
 from tqdm import tqdm
 
 
@@ -32,7 +33,7 @@ class Progress:
         self._next = every
         self._printed = False
         self._bar = None
-        if _isatty(self.stream):
+        if isatty(self.stream):
             self._bar = tqdm(total=total, desc=label, unit=unit or "it", file=self.stream, leave=False,
                              dynamic_ncols=True)
 
@@ -92,7 +93,7 @@ def stage_printer(label: str, *, stream: TextIO | None = None, transient: bool =
     line rewritten in place (say("") clears it)."""
     out = sys.stderr if stream is None else stream
     started = time.monotonic()
-    rewrite = transient and _isatty(out)
+    rewrite = transient and isatty(out)
 
     def say(message: str) -> None:
         if rewrite:
@@ -103,10 +104,3 @@ def stage_printer(label: str, *, stream: TextIO | None = None, transient: bool =
         out.flush()
 
     return say
-
-
-def _isatty(stream: TextIO) -> bool:
-    try:
-        return stream.isatty()
-    except (AttributeError, ValueError):
-        return False

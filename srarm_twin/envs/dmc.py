@@ -32,7 +32,7 @@ from dm_env import specs
 
 from srarm_twin.plant.model import compile_model
 from srarm_twin.core.params import TwinParams
-from srarm_twin.plant.twin import Twin, substeps_per_period
+from srarm_twin.plant.twin import Twin
 
 __all__ = ["SRArmPhysics", "Tracking", "TrackingConfig", "make_env"]
 
@@ -87,10 +87,6 @@ class SRArmPhysics(dm_mujoco.Physics):
         return self.twin.truth()["current"]
 
     # -- the DAQ side ---------------------------------------------------------------------
-    def reset_sensor(self) -> None:
-        """Restart the sensor noise from params.sensor.seed (as `Twin.reset` does)."""
-        self.twin.reset_sensor()
-
     def measure(self) -> float:
         """The potentiometer reading now, volts (conditioning, noise, ADC); one noise draw."""
         return self.twin.measure()
@@ -142,11 +138,6 @@ class Tracking(base.Task):
         self._k = 0
         self._y = 0.0
 
-    @property
-    def tick(self) -> int:
-        """k: the tick whose observation was returned last (0 after reset)."""
-        return self._k
-
     def initialize_episode(self, physics: SRArmPhysics) -> None:
         """At rest, hanging down, command 0 V, sensor noise restarted; reads y(0)."""
         physics.twin.reset()
@@ -175,26 +166,18 @@ class Tracking(base.Task):
         self._y = physics.measure()
         super().after_step(physics)
 
-    def _error(self) -> float:
-        return self._refs[self._k] - self._y
-
     def get_observation(self, physics: SRArmPhysics) -> collections.OrderedDict:
         r = self._refs[self._k]
-        obs = collections.OrderedDict()
-        obs["angle"] = np.array([physics.angle()])
-        obs["velocity"] = np.array([physics.angular_velocity()])
-        obs["measurement"] = np.array([self._y])
-        obs["reference"] = np.array([r])
-        obs["error"] = np.array([r - self._y])
-        return obs
+        values = (physics.angle(), physics.angular_velocity(), self._y, r, r - self._y)   # as OBSERVATIONS
+        return collections.OrderedDict((name, np.array([v])) for name, v in zip(OBSERVATIONS, values))
 
     def observation_spec(self, physics: SRArmPhysics) -> collections.OrderedDict:
         return collections.OrderedDict((name, specs.Array((1,), np.float64, name=name)) for name in OBSERVATIONS)
 
     def get_reward(self, physics: SRArmPhysics) -> float:
         cfg = self.reward_config
-        return float(rewards.tolerance(self._error(), bounds=(-cfg.tolerance, cfg.tolerance), margin=cfg.margin,
-                                       sigmoid="gaussian", value_at_margin=cfg.value_at_margin))
+        return float(rewards.tolerance(self._refs[self._k] - self._y, bounds=(-cfg.tolerance, cfg.tolerance),
+                                       margin=cfg.margin, sigmoid="gaussian", value_at_margin=cfg.value_at_margin))
 
     def get_termination(self, physics: SRArmPhysics) -> float | None:
         """1.0 (a time limit: the future still counts) once the scenario's n ticks ran."""
@@ -213,9 +196,8 @@ def make_env(scenario: str = "square", preset: str | None = None, duration: floa
     prep = prepare(RunConfig(scenario=scenario, params=preset, duration=duration, rate=rate, seed=seed,
                              plots=False, command_line=""))
     physics = SRArmPhysics.from_params(prep.params, prep.period)
-    n_sub = substeps_per_period(prep.period, physics.timestep())
     n = len(prep.references)
     final = float(prep.scenario.reference(np.array([n * prep.period]))[0])
     full_scale = prep.params.daq.dac_full_scale
     task = Tracking(prep.references, final, output_range=(-full_scale, full_scale), reward=reward, random=seed)
-    return control.Environment(physics, task, n_sub_steps=n_sub)
+    return control.Environment(physics, task, n_sub_steps=physics.twin.substeps)

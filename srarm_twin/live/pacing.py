@@ -7,29 +7,22 @@
 from __future__ import annotations
 
 import time
-from array import array
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
-
-from hardware import Clock, ClockStats
+from hardware import Clock, TimingStats
 
 
 @dataclass
-class PacingStats(ClockStats):
-    """ClockStats of a WallPaced clock: missed stays 0; lateness_ns: per tick, how late it began
-    (0 on time); behind: ticks a whole period or more late."""
+class PacingStats(TimingStats):
+    """TimingStats of a WallPaced clock: missed stays 0; lateness_ns: per tick, how late it began
+    (0 on time); behind: ticks a whole period or more late; slept_s: waiting for the wall clock, s."""
 
-    lateness_ns: array = field(default_factory=lambda: array("q"))
     behind: int = 0
-    slept_s: float = 0.0          # time spent waiting for the wall clock, s
+    slept_s: float = 0.0
 
     def to_dict(self) -> dict[str, float | int]:
-        late = np.frombuffer(self.lateness_ns, dtype=np.int64) / 1e3 if self.lateness_ns else np.zeros(1)
-        return {"ticks": self.ticks, "missed": self.missed, "behind": self.behind,
-                "lateness_p50_us": float(np.percentile(late, 50)), "lateness_p99_us": float(np.percentile(late, 99)),
-                "lateness_max_us": float(late.max())}
+        return {**super().to_dict(), "behind": self.behind}
 
 
 class WallPaced(Clock):

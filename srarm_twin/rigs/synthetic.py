@@ -21,17 +21,10 @@ import numpy as np
 from srarm_twin.core.params import TwinParams, load_params
 
 
-def _examples() -> Path:
-    """The repository's examples/ folder (the rig file, its firmware)."""
-    for folder in Path(__file__).resolve().parents:
-        if (folder / "examples" / "rigs" / "pwm-encoder-rig.toml").is_file():
-            return folder / "examples"
-    raise FileNotFoundError("examples/rigs/pwm-encoder-rig.toml not found above srarm_twin/rigs")
-
-
-RIG = _examples() / "rigs" / "pwm-encoder-rig.toml"
-FIRMWARE = f"{_examples() / 'controllers' / 'rig_firmware.py'}:RigFirmware"
-MAPPING = _examples() / "mappings" / "synthetic_rig.toml"   # the logs' columns
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples"   # the repository's: the rig file, its firmware
+RIG = EXAMPLES / "rigs" / "pwm-encoder-rig.toml"
+FIRMWARE = f"{EXAMPLES / 'controllers' / 'rig_firmware.py'}:RigFirmware"
+MAPPING = EXAMPLES / "mappings" / "synthetic_rig.toml"   # the logs' columns
 PERIOD = 0.005        # s, the firmware's tick (200 Hz)
 DUTY_VOLTS = 10.0 / 255   # V at the DAQ seam per duty count (±255 = ±10 V = ±100 % duty)
 
@@ -108,8 +101,8 @@ def record(kind: str, seed: int, duration: float = DURATION, params: TwinParams 
 
 def write_csv(path: Path, columns: Mapping[str, np.ndarray]) -> Path:
     """columns as a CSV file with a header row (5 decimals)."""
-    rows = zip(*columns.values())
-    path.write_text(",".join(columns) + "\n" + "".join(",".join(f"{v:.5f}" for v in row) + "\n" for row in rows))
+    np.savetxt(path, np.column_stack(list(columns.values())), fmt="%.5f", delimiter=",", header=",".join(columns),
+               comments="")
     return path
 
 
