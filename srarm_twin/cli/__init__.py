@@ -38,24 +38,6 @@ explains each command.
 """ + EXIT_CODES
 
 
-def run_status(command: str, result, *, debug: bool = False, stream=None) -> int:
-    """Exit status of a run that ended as `result` (loop.LoopResult); unless completed, one stderr
-    line on why and on the 0 V (with debug, the traceback)."""
-    if result.completed:
-        return EXIT_OK
-    if debug and result.error is not None:
-        traceback.print_exception(result.error, file=sys.stderr if stream is None else stream)
-    if result.reason == "interrupted" and result.signum:
-        status, why = EXIT_SIGNAL + result.signum, f"{result.detail} at tick {result.ticks}"
-    else:
-        status = EXIT_STOPPED
-        why = {"safety": "stopped by the safety layer: ", "error": "stopped by a fault: "}.get(result.reason, "")
-        why += result.detail
-    print(f"srarm-twin {command}: {why}; {result.zero_volts()} (exit {status})",
-          file=sys.stderr if stream is None else stream)
-    return status
-
-
 #: name -> one-line help; the command lives in cmd_<name>.py (tests check the two agree)
 COMMANDS: dict[str, str] = {
     "demo": "the thesis square wave on the twin, with plots and log (make demo)",

@@ -18,11 +18,9 @@ from srarm_twin.cli import command_parser
 
 DESCRIPTION = """\
 Fit the named parameters of a start parameter file to one or more recordings: box-constrained
-least squares through mujoco.sysid (its ParameterDict, ModelSequences and residual pipeline,
-with the project's batched rollouts as custom_rollout: commands held at the recorded
-instants, the rig's controller in the loop for rerun), a global stage (Latin-hypercube
-samples of the box, in one batched rollout) and local fits from the start and the best
-samples (MuJoCo's minimize.least_squares).
+least squares through mujoco.sysid (docs/ARCHITECTURE.md), the twin driven by the commands
+held at the recorded instants (the rig's controller in the loop for rerun); a global stage
+(Latin-hypercube samples of the box) and local fits from the start and the best samples.
 
 --fit NAME[=lo:hi],...  dotted TwinParams names (srarm-twin calibrate --list shows them all;
   motor.lugre.coulomb etc. for LuGre elements), each with optional bounds. Without bounds a

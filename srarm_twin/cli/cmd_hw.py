@@ -59,9 +59,6 @@ and whether the device confirmed the 0 V. Each limit takes 'off' (or 'none');
 turning every one off is allowed, with a loud warning on stderr and in the log's metadata.
 A negative --soft-limits is written --soft-limits=-8,8 or --soft-limits -8,8.
 
-An existing, non-empty --out is refused unless --force; a folder holding a hardware log is
-never overwritten, even with --force: the run then goes to OUT-2, OUT-3, ... and says so.
-
 """ + RUN_LIMITS
 
 
@@ -125,8 +122,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = hw_sub.add_parser("run", help="run one experiment through a hardware DAQ", description=RUN_DESCRIPTION,
                           formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--daq", required=True, metavar="URL", help="the DAQ to run on (see above)")
-    add_run_options(p, preset_help="parameter preset of the plant on this bench (this or --params is required; "
-                    "a twin://PRESET DAQ defaults to PRESET)",
+    add_run_options(p, preset_help="parameter preset of the plant on this bench (see above)",
                     params_help="parameter TOML file of the plant on this bench (e.g. from `srarm-twin calibrate`)")
     g = p.add_argument_group("interlock")
     g.add_argument("--validation", type=Path, metavar="FILE",

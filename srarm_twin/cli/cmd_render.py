@@ -99,20 +99,17 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("--mapping reads the --compare CSV; give --compare too")
     if args.at is not None and args.keyframes is None:
         raise ValueError("--at sets the --keyframes times; give --keyframes DIR too")
+    scene = dict(width=args.width, height=args.height, camera=args.camera, compare=args.compare, mapping=args.mapping,
+                 strip_chart=args.strip_chart, hud=not args.no_hud)   # what key frames and videos share
     if args.keyframes is not None:
         keyframes = claimed(claim_folder(args.keyframes, force=args.force, option="--keyframes"))
-        paths = render_keyframes(args.run, keyframes, _times(args.at), width=args.width, height=args.height,
-                                 camera=args.camera, compare=args.compare, mapping=args.mapping,
-                                 strip_chart=args.strip_chart, hud=not args.no_hud)
+        paths = render_keyframes(args.run, keyframes, _times(args.at), **scene)
         print(f"wrote {len(paths)} PNG frame(s) to {keyframes}")
         return 0
     output = claimed(claim_file(args.output or args.run.with_suffix(".mp4"), force=args.force, option="--output"))
     with job_progress(None, f"render {output.name}", unit="frames") as frames:
-        out = render_run(args.run, output, fps=args.fps, width=args.width, height=args.height,
-                         camera=args.camera, start=args.start, end=args.end, speed=args.speed,
-                         compare=args.compare, mapping=args.mapping, strip_chart=args.strip_chart,
-                         hud=not args.no_hud, reference_ghost=not args.no_ghost,
-                         shadows=True if args.shadows else None, into_mcap=args.into_mcap,
-                         progress=lambda done, total: frames(done, total))
+        out = render_run(args.run, output, fps=args.fps, start=args.start, end=args.end, speed=args.speed,
+                         reference_ghost=not args.no_ghost, shadows=True if args.shadows else None,
+                         into_mcap=args.into_mcap, progress=frames, **scene)
     print(f"wrote {out}" + (f" and the frames into {args.run} (/srarm/camera)" if args.into_mcap else ""))
     return 0

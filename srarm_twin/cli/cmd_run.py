@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import sys
+import traceback
 from pathlib import Path
 
 from controllers.afir import MAX_TAPS
@@ -15,7 +16,7 @@ from srarm_twin.experiments.results import RunOutcome
 from srarm_twin.live import LiveOptions, add_live_options, live_from_args, live_summary_line
 from srarm_twin.logs.outputs import add_force_option, claim_folder, claimed
 from srarm_twin.core.scenarios import LIMITS_HELP, scenario, tick_count
-from srarm_twin.cli import EXIT_CODES, command_parser, run_status
+from srarm_twin.cli import EXIT_CODES, EXIT_OK, EXIT_SIGNAL, EXIT_STOPPED, command_parser
 from srarm_twin.cli.progress import job_progress, tick_progress
 
 #: the end of `run`'s and `hw run`'s --help: input limits, what becomes of a bad command, exit statuses
@@ -31,13 +32,10 @@ Writes DIR/run.mcap (the log: open it in Foxglove or with srarm_twin.load_run),
 DIR/summary.json (RMS and max tracking error over the whole run and over the last 40 %,
 steady-state error at the end of each constant segment, max |u|, max slew, final weights
 and their spread) and PNG plots of the thesis figures (tracking, error, control input,
-weights, and all four stacked in overview.png). An existing, non-empty --out is refused
-unless --force.
+weights, and all four stacked in overview.png).
 
-Scenarios (`srarm-twin scenarios`): square, sine, sampled-sine (the 0.05 Hz sine held
-2 s per sample: the thesis's "10 seconds per sample" read as 10 samples per 20 s period,
-since samples 10 s apart of that sine are all zero), time-varying, step, chirp, prbs, or
-a TOML file. Each has a default preset, duration and controller.
+Scenarios: square, sine, sampled-sine, time-varying, step, chirp, prbs, or a TOML file;
+`srarm-twin scenarios` describes each, with its default preset, duration and controller.
 
 """ + RUN_LIMITS
 
@@ -82,7 +80,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def execute(config: RunConfig, *, command: str = "run", debug: bool = False, live: LiveOptions | None = None) -> int:
     """Run with a progress bar (and a live view when asked), print the summary's headline
-    figures, return the exit status (`run_status`; `command` names the CLI command in its messages)."""
+    figures, return the exit status (`finish`; `command` names the CLI command in its messages)."""
     sc = scenario(config.scenario)
     period = 1.0 / config.rate
     n = tick_count(config.duration or sc.duration, period)
@@ -107,9 +105,10 @@ def execute(config: RunConfig, *, command: str = "run", debug: bool = False, liv
 
 
 def finish(command: str, outcome: RunOutcome, *, debug: bool = False) -> int:
-    """A run's last lines (live view, files written, a warning on stderr when commands were clamped
-    into the DAQ's range) and its exit status (`run_status`), for `run` and `hw run` alike."""
-    s = outcome.summary
+    """A run's last lines, for `run` and `hw run` alike: live view, files written, a warning on stderr
+    when commands were clamped into the DAQ's range; unless completed, one stderr line on why and on
+    the 0 V (with debug, the traceback). Returns the exit status."""
+    s, result = outcome.summary, outcome.result
     if s.live is not None:
         print(f"  {live_summary_line(s.live)}")
     print(f"  wrote {outcome.log_path}, {outcome.out / 'summary.json'}"
@@ -118,22 +117,32 @@ def finish(command: str, outcome: RunOutcome, *, debug: bool = False) -> int:
         print(f"srarm-twin {command}: warning: the controller's command was beyond the DAQ's output range "
               f"on {s.safety.clamped} ticks and was clamped (summary.json \"safety\"; the log's first \"command "
               "clamped\" event says when)", file=sys.stderr)
-    return run_status(command, outcome.result, debug=debug)
+    if result.completed:
+        return EXIT_OK
+    if debug and result.error is not None:
+        traceback.print_exception(result.error, file=sys.stderr)
+    if result.reason == "interrupted" and result.signum:
+        status, why = EXIT_SIGNAL + result.signum, f"{result.detail} at tick {result.ticks}"
+    else:
+        status = EXIT_STOPPED
+        why = {"safety": "stopped by the safety layer: ", "error": "stopped by a fault: "}.get(result.reason, "")
+        why += result.detail
+    print(f"srarm-twin {command}: {why}; {result.zero_volts()} (exit {status})", file=sys.stderr)
+    return status
 
 
 def run(args: argparse.Namespace) -> int:
-    if getattr(args, "video", False):
+    if args.video:
         from srarm_twin.render.gl import backend
 
         backend()  # no usable GL backend: say so before the run, not after it
     live = live_from_args(args)   # a bad --live-rate is refused before the output folder is claimed
     config = config_from_args(args)
     status = execute(config, debug=args.debug, live=live)
-    if getattr(args, "video", False):
+    if args.video:
         from srarm_twin.render.run import render_run
 
         with job_progress(None, "render run.mp4", unit="frames") as frames:
-            video = render_run(config.out / "run.mcap", config.out / "run.mp4",
-                               progress=lambda done, total: frames(done, total))
+            video = render_run(config.out / "run.mcap", config.out / "run.mp4", progress=frames)
         print(f"  wrote {video}")
     return status

@@ -18,7 +18,8 @@ Run the thesis's experiments on the twin — figs. 5.2–5.7 on the thesis prese
 thesis-square, sine on thesis-sine) and the chapter-6 bench experiments on lab-arm (sine,
 sampled sine, square, time-varying) — each with its log, summary and plots under
 DIR/<key>/, and write DIR/report.md with every figure beside the thesis's stated result.
-About a minute or two on a laptop core. Keys: {keys}.""")
+About a minute or two on a laptop core.
+Keys (--only): {keys}.""")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="folder for the runs and report.md")
     add_force_option(p)
     p.add_argument("--seed", type=int, default=0, help="seed of AFIR's randn θ(0) (default 0)")

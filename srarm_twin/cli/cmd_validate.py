@@ -43,7 +43,7 @@ passing validation.json matches its controller (name or module:Class), its full 
 control rate and its parameters (sensor.seed and the documentation fields aside).
 
 Limits: {LIMITS_HELP} (each of --duration and --sweep-duration with --rate), at most
-{MAX_VARIANTS} variants. An existing, non-empty --out is refused unless --force.
+{MAX_VARIANTS} variants.
 
 Exit status: 0 passed, 1 failed, 2 bad input."""
 
@@ -103,7 +103,7 @@ def run(args: argparse.Namespace) -> int:
     config = config_from_args(args)
     out = claimed(claim_folder(args.out, force=args.force))
     with job_progress(None, "validate", unit="tasks") as update:
-        result = validate(config, progress=lambda done, total, scope: update(done, total, scope))
+        result = validate(config, progress=update)   # update(done, total, scope as the note)
     paths = write_outputs(result, out, plots=not args.no_plots)
     verdict = "PASSED" if result.passed else "FAILED"
     print(f"validate {result.controller_name} on {result.params.name}: {verdict} "

@@ -7,6 +7,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import ipaddress
 import math
 from collections.abc import Mapping
@@ -39,14 +40,14 @@ class LiveOptions:
             raise ValueError(f"live view backlog must be >= 1 message, got {self.backlog!r}")
 
     @classmethod
-    def parse(cls, address: str, *, rate: float = DEFAULT_RATE, backlog: int = 1024, stop: bool = False) -> LiveOptions:
+    def parse(cls, address: str) -> LiveOptions:
         """From "[HOST:]PORT" ("8765", "0.0.0.0:8765", "[::1]:8765"); ValueError when it is not one."""
         text = address.strip()
         host, sep, port = text.rpartition(":")
         host = host.strip("[]") if sep else "127.0.0.1"
         if not port.isdigit() or (sep and not host):
             raise ValueError(f"--live expects [HOST:]PORT (e.g. 8765 or 0.0.0.0:8765), got {address!r}")
-        return cls(host=host, port=int(port), rate=rate, backlog=backlog, stop=stop)
+        return cls(host=host, port=int(port))
 
     @property
     def loopback(self) -> bool:
@@ -74,19 +75,17 @@ def add_live_options(p: argparse.ArgumentParser, *, stop: bool = True) -> None:
                             "to true (default: the view is read-only)")
 
 
-def _address(text: str) -> str:
+def _address(text: str) -> LiveOptions:
     try:
-        LiveOptions.parse(text)
+        return LiveOptions.parse(text)
     except ValueError as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
-    return text
 
 
 def live_from_args(args: argparse.Namespace) -> LiveOptions | None:
-    """The LiveOptions of --live/--live-rate; None without --live (nothing listens)."""
-    if getattr(args, "live", None) is None:
-        return None
-    return LiveOptions.parse(args.live, rate=args.live_rate, stop=getattr(args, "live_stop", False))
+    """The LiveOptions of --live/--live-rate/--live-stop; None without --live (nothing listens)."""
+    stop = getattr(args, "live_stop", False)   # emulate's view is read-only
+    return None if args.live is None else dataclasses.replace(args.live, rate=args.live_rate, stop=stop)
 
 
 def live_summary_line(report: Mapping[str, Any]) -> str:

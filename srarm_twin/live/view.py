@@ -24,14 +24,12 @@ import numpy as np
 import orjson
 
 from srarm_twin.logs import foxglove
-from srarm_twin.logs.runlog import (EVENT_SCHEMA, EVENT_TOPIC, SCENE_TOPIC, TOPICS, TRANSFORM_TOPIC, TRUE_TRANSFORM_TOPIC,
-                      VOLTS_SCHEMA, controller_schema, truth_schema)
+from srarm_twin.logs.runlog import (EVENT_SCHEMA, EVENT_TOPIC, SCENE_TOPIC, TOPICS, TRANSFORM_TOPIC,
+                                    TRUE_TRANSFORM_TOPIC, VOLTS_SCHEMA, controller_schema, truth_schema)
 from srarm_twin.live.options import LiveOptions
 
 #: frames the loop may queue ahead of the publisher before it drops them (~0.3 s at 50 Hz)
 QUEUE_FRAMES = 16
-_NUMPY = orjson.OPT_SERIALIZE_NUMPY
-
 
 #: the one parameter a viewer may set, and only with LiveOptions.stop: true requests a safe stop
 STOP_PARAMETER = "srarm.stop"
@@ -116,9 +114,8 @@ class LiveView:
         stream.flush()
         self._queue: deque[tuple] = deque()
         self._lock = threading.Lock()
-        self._next = 0
+        self._next = self._next_scene = 0   # the next ticks due a frame, a scene
         self.frames = self.dropped = self.published = 0
-        self._next_scene = 0
         self._closed = False
         self.stuck_viewer = False
         self._done = threading.Event()
@@ -175,25 +172,21 @@ class LiveView:
     def _open(self, reference: bool, state: Mapping[str, Any] | None,
               truth: Mapping[str, Any] | None) -> dict[str, Any]:
         """The channels, with the log's schemas (single-copy runs: scalar volts)."""
-        Channel, ctx = self._sdk.Channel, self._context
-        topics = [TOPICS[1], TOPICS[2]] if not reference else list(TOPICS[:3])
-        chans = {topic: Channel(topic, schema=VOLTS_SCHEMA, context=ctx) for topic in topics}
-        if state:
-            chans[TOPICS[3]] = Channel(TOPICS[3], schema=controller_schema(state), context=ctx)
-        if truth:
-            chans[TOPICS[4]] = Channel(TOPICS[4], schema=truth_schema(truth), context=ctx)
-        chans[EVENT_TOPIC] = Channel(EVENT_TOPIC, schema=EVENT_SCHEMA, context=ctx)
         tf = foxglove.frame_transform_schema()
-        chans[TRANSFORM_TOPIC] = Channel(TRANSFORM_TOPIC, schema=tf, context=ctx)
+        schemas = {topic: VOLTS_SCHEMA for topic in TOPICS[0 if reference else 1:3]}
+        if state:
+            schemas[TOPICS[3]] = controller_schema(state)
+        if truth:
+            schemas[TOPICS[4]] = truth_schema(truth)
+        schemas.update({EVENT_TOPIC: EVENT_SCHEMA, TRANSFORM_TOPIC: tf, SCENE_TOPIC: foxglove.scene_update_schema()})
         if self._has_true:
-            chans[TRUE_TRANSFORM_TOPIC] = Channel(TRUE_TRANSFORM_TOPIC, schema=tf, context=ctx)
-        chans[SCENE_TOPIC] = Channel(SCENE_TOPIC, schema=foxglove.scene_update_schema(), context=ctx)
-        return chans
+            schemas[TRUE_TRANSFORM_TOPIC] = tf
+        return {topic: self._sdk.Channel(topic, schema=s, context=self._context) for topic, s in schemas.items()}
 
     def _log(self, topic: str, message: Any, t_ns: int) -> None:
         channel = self._channels.get(topic)
         if channel is not None:
-            channel.log(orjson.dumps(message, option=_NUMPY), log_time=t_ns)
+            channel.log(orjson.dumps(message, option=orjson.OPT_SERIALIZE_NUMPY), log_time=t_ns)
 
     def _publish(self, item: tuple) -> None:
         if item[0] == "stop":
