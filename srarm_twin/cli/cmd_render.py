@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 from srarm_twin.logs.outputs import add_force_option, claim_file, claim_folder, claimed
-from srarm_twin.cli.progress import job_progress
+from srarm_twin.cli.progress import Progress
 from srarm_twin.cli import command_parser
 
 DESCRIPTION = """\
@@ -107,9 +107,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"wrote {len(paths)} PNG frame(s) to {keyframes}")
         return 0
     output = claimed(claim_file(args.output or args.run.with_suffix(".mp4"), force=args.force, option="--output"))
-    with job_progress(None, f"render {output.name}", unit="frames") as frames:
+    with Progress(None, f"render {output.name}", unit="frames") as frames:
         out = render_run(args.run, output, fps=args.fps, start=args.start, end=args.end, speed=args.speed,
                          reference_ghost=not args.no_ghost, shadows=True if args.shadows else None,
-                         into_mcap=args.into_mcap, progress=frames, **scene)
+                         into_mcap=args.into_mcap, progress=frames.update, **scene)
     print(f"wrote {out}" + (f" and the frames into {args.run} (/srarm/camera)" if args.into_mcap else ""))
     return 0

@@ -17,7 +17,7 @@ from srarm_twin.live import LiveOptions, add_live_options, live_from_args, live_
 from srarm_twin.logs.outputs import add_force_option, claim_folder, claimed
 from srarm_twin.core.scenarios import LIMITS_HELP, scenario, tick_count
 from srarm_twin.cli import EXIT_CODES, EXIT_OK, EXIT_SIGNAL, EXIT_STOPPED, command_parser
-from srarm_twin.cli.progress import job_progress, tick_progress
+from srarm_twin.cli.progress import Progress, tick_progress
 
 #: the end of `run`'s and `hw run`'s --help: input limits, what becomes of a bad command, exit statuses
 RUN_LIMITS = (f"Limits: {LIMITS_HELP};\na reference within the sensor's and the DAQ's range; AFIR at most "
@@ -142,7 +142,7 @@ def run(args: argparse.Namespace) -> int:
     if args.video:
         from srarm_twin.render.run import render_run
 
-        with job_progress(None, "render run.mp4", unit="frames") as frames:
-            video = render_run(config.out / "run.mcap", config.out / "run.mp4", progress=frames)
+        with Progress(None, "render run.mp4", unit="frames") as frames:
+            video = render_run(config.out / "run.mcap", config.out / "run.mp4", progress=frames.update)
         print(f"  wrote {video}")
     return status

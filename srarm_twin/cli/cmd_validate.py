@@ -12,7 +12,7 @@ from srarm_twin.core.scenarios import LIMITS_HELP
 from srarm_twin.validate.core import MAX_VARIANTS
 from srarm_twin.validate import SUITE, ValidationConfig, validate, write_outputs
 from srarm_twin.cli import EXIT_FAILED, EXIT_OK, command_parser
-from srarm_twin.cli.progress import job_progress
+from srarm_twin.cli.progress import Progress
 
 DESCRIPTION = f"""\
 Validate a controller on the twin before a hardware run.
@@ -89,21 +89,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def config_from_args(args: argparse.Namespace) -> ValidationConfig:
+def run(args: argparse.Namespace) -> int:
     suite = () if args.suite.strip().lower() == "none" else tuple(s.strip() for s in args.suite.split(",") if s.strip())
-    return ValidationConfig(
+    config = ValidationConfig(
         controller=args.controller, controller_config=args.config, params=args.params or args.preset or "lab-arm",
         suite=suite, user_scenarios=args.scenarios, duration=args.duration, variants=args.variants, seed=args.seed,
         spreads=args.spread, thresholds=args.thresholds, sweep_scenario=args.sweep_scenario,
         sweep_duration=args.sweep_duration, rate=args.rate, workers=max(1, args.workers), chunks=args.chunks,
         dask=args.dask)
-
-
-def run(args: argparse.Namespace) -> int:
-    config = config_from_args(args)
     out = claimed(claim_folder(args.out, force=args.force))
-    with job_progress(None, "validate", unit="tasks") as update:
-        result = validate(config, progress=update)   # update(done, total, scope as the note)
+    with Progress(None, "validate", unit="tasks") as bar:
+        result = validate(config, progress=bar.update)   # update(done, total, scope as the note)
     paths = write_outputs(result, out, plots=not args.no_plots)
     verdict = "PASSED" if result.passed else "FAILED"
     print(f"validate {result.controller_name} on {result.params.name}: {verdict} "

@@ -1,7 +1,7 @@
 """Progress of long CLI jobs on stderr, on a terminal and off one (a log, a pipe, CI).
 
-  with job_progress(n_frames, "render hw.mp4", unit="frames") as update:
-      for k in range(n_frames): ...; update(k + 1)
+  with Progress(n_frames, "render hw.mp4", unit="frames") as bar:
+      for k in range(n_frames): ...; bar.update(k + 1)
   with tick_progress(n_ticks, "square", period=1e-3) as progress:    # a loop's progress(k, n)
       run_experiment(config, progress=progress)
   say = stage_printer("calibrate"); say("local fit 1/3")              # jobs told in stages
@@ -22,7 +22,8 @@ from tqdm import tqdm
 
 class Progress:
     """One job of `total` units (None: not known yet) on `stream` (default stderr). update(done,
-    total=None, note=""): absolute done units, the total once known, a short note. close()."""
+    total=None, note=""): absolute done units, the total once known, a short note. close(), or
+    the with block's end."""
 
     def __init__(self, total: float | None, label: str, *, unit: str = "", stream: TextIO | None = None,
                  every: float = 5.0, quiet: float = 1.0, number: str = "{:g}") -> None:
@@ -68,15 +69,11 @@ class Progress:
             self._bar.close()
             self._bar = None
 
+    def __enter__(self) -> Progress:
+        return self
 
-@contextmanager
-def job_progress(total: float | None, label: str, **options) -> Iterator[Callable[..., None]]:
-    """A `Progress`'s update(done, total=None, note="") for the length of the block (options as Progress's)."""
-    bar = Progress(total, label, **options)
-    try:
-        yield bar.update
-    finally:
-        bar.close()
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
 
 @contextmanager
@@ -84,8 +81,8 @@ def tick_progress(total: int, label: str, *, period: float, unit: str = "s sim",
                   **options) -> Iterator[Callable[[int, int], None]]:
     """A loop `progress(k, n)` callback: the run's seconds done (k·period, s) against total·period;
     unit: "s sim" on the twin, "s" on a bench (options as Progress's: stream, every, quiet)."""
-    with job_progress(round(total * period, 3), label, unit=unit, number="{:.1f}", **options) as update:
-        yield lambda k, _n: update(round(k * period, 3))
+    with Progress(round(total * period, 3), label, unit=unit, number="{:.1f}", **options) as bar:
+        yield lambda k, _n: bar.update(round(k * period, 3))
 
 
 def stage_printer(label: str, *, stream: TextIO | None = None, transient: bool = False) -> Callable[[str], None]:
