@@ -41,6 +41,8 @@ def test_chunked_figures_equal_the_whole_run():
     assert s["max_slew"] == np.max(np.abs(np.diff(u, prepend=0.0))) / PERIOD
     expected = [np.mean(e[(t < end - 1e-9) & (t >= end - 0.1 - 1e-9)]) for end in ends]
     assert [x["error"] for x in s["steady_state"]] == expected  # each window averaged whole
+    assert s["max_abs_steady_state"] == max(np.abs(expected))
+    assert s["max_abs_steady_state_late"] == max(np.abs(expected)[ends > 0.4 * n * PERIOD])  # ends after 8 s
     assert s["final_weights"] == w[-1].tolist()
     whole = summarize(t, r, y, u, period=PERIOD, segment_ends=ends, weights=w)
     assert whole["rms_error"] == np.sqrt(np.mean(e**2))  # one part: numpy's figure exactly

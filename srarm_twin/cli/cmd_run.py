@@ -95,9 +95,9 @@ def execute(config: RunConfig, *, command: str = "run", debug: bool = False, liv
           f"max |e| {f.max_abs_error:.3f} V")
     if f.steady_state:
         ss = [abs(seg.error) for seg in f.steady_state]
-        late = [abs(seg.error) for seg in f.steady_state if seg.t_end > 0.4 * f.duration] or ss
         print(f"  steady-state |e| at the {len(ss)} segment ends: first {ss[0]:.4f} V, last {ss[-1]:.4f} V "
-              f"({100 * ss[-1] / f.full_scale:.2f} % of full scale), max over the last 60 % {max(late):.4f} V")
+              f"({100 * ss[-1] / f.full_scale:.2f} % of full scale), "
+              f"max over the last 60 % {f.max_abs_steady_state_late:.4f} V")
     print(f"  max |u| {f.max_abs_command:.2f} V, max slew {f.max_slew:.1f} V/s")
     if f.weight_mean is not None:
         print(f"  final weights: mean {f.weight_mean:.4f}, spread (std/mean) {100 * f.weight_spread:.2f} %")

@@ -55,7 +55,8 @@ class SteadyState(JsonRecord):
 class Figures(JsonRecord):
     """A run's figures of merit (`summarize`), V and s; NaN where the run has no samples for one.
 
-    steady_state: per segment end with samples (None: no constant segments); max_abs_steady_state;
+    steady_state: per segment end with samples (None: no constant segments); max_abs_steady_state,
+    and _late over the ends in the last 60 % of the run (all ends where none is);
     final_weights (N,), their mean and std/|mean| (inf for mean 0): None without logged weights."""
 
     ticks: int
@@ -69,6 +70,7 @@ class Figures(JsonRecord):
     full_scale: float
     steady_state: tuple[SteadyState, ...] | None = None
     max_abs_steady_state: float | None = None
+    max_abs_steady_state_late: float | None = None
     final_weights: tuple[float, ...] | None = None
     weight_mean: float | None = None
     weight_spread: float | None = None
@@ -171,6 +173,7 @@ class Accumulator:
         steady = None
         if self.has_ends:
             steady = tuple(SteadyState(s["t_end"], s["error"]) for s in self.steady_state)
+        late = steady and ([s for s in steady if s.t_end > 0.4 * n * self.period] or steady)
         weights = mean = spread = None
         if self.final_weights is not None:
             final = self.final_weights
@@ -189,6 +192,7 @@ class Accumulator:
             full_scale=FULL_SCALE,
             steady_state=steady,
             max_abs_steady_state=max(abs(s.error) for s in steady) if steady else None,
+            max_abs_steady_state_late=max(abs(s.error) for s in late) if late else None,
             final_weights=weights, weight_mean=mean, weight_spread=spread)
 
     def result(self) -> dict[str, Any]:
