@@ -6,7 +6,8 @@ import argparse
 from pathlib import Path
 
 from srarm_twin.logs.outputs import add_force_option, claim_file, claim_folder, claimed
-from srarm_twin.cli.progress import job_progress
+from srarm_twin.cli.progress import Progress
+from srarm_twin.cli import command_parser
 
 DESCRIPTION = """\
 Replay a run log in the MuJoCo scene (models/scene.xml, built from the run's own parameters)
@@ -37,8 +38,7 @@ works as well."""
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("render", help="render a run's log to an MP4 video (offscreen, EGL)",
-                       description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = command_parser(sub, "render", DESCRIPTION)
     p.add_argument("run", type=Path, nargs="?", metavar="RUN.mcap", help="the run log to replay")
     p.add_argument("-o", "--output", type=Path, metavar="VIDEO.mp4",
                    help="the video to write (default: the log's path with .mp4)")
@@ -99,20 +99,17 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("--mapping reads the --compare CSV; give --compare too")
     if args.at is not None and args.keyframes is None:
         raise ValueError("--at sets the --keyframes times; give --keyframes DIR too")
+    scene = dict(width=args.width, height=args.height, camera=args.camera, compare=args.compare, mapping=args.mapping,
+                 strip_chart=args.strip_chart, hud=not args.no_hud)   # what key frames and videos share
     if args.keyframes is not None:
         keyframes = claimed(claim_folder(args.keyframes, force=args.force, option="--keyframes"))
-        paths = render_keyframes(args.run, keyframes, _times(args.at), width=args.width, height=args.height,
-                                 camera=args.camera, compare=args.compare, mapping=args.mapping,
-                                 strip_chart=args.strip_chart, hud=not args.no_hud)
+        paths = render_keyframes(args.run, keyframes, _times(args.at), **scene)
         print(f"wrote {len(paths)} PNG frame(s) to {keyframes}")
         return 0
     output = claimed(claim_file(args.output or args.run.with_suffix(".mp4"), force=args.force, option="--output"))
-    with job_progress(None, f"render {output.name}", unit="frames") as frames:
-        out = render_run(args.run, output, fps=args.fps, width=args.width, height=args.height,
-                         camera=args.camera, start=args.start, end=args.end, speed=args.speed,
-                         compare=args.compare, mapping=args.mapping, strip_chart=args.strip_chart,
-                         hud=not args.no_hud, reference_ghost=not args.no_ghost,
-                         shadows=True if args.shadows else None, into_mcap=args.into_mcap,
-                         progress=lambda done, total: frames(done, total))
+    with Progress(None, f"render {output.name}", unit="frames") as frames:
+        out = render_run(args.run, output, fps=args.fps, start=args.start, end=args.end, speed=args.speed,
+                         reference_ghost=not args.no_ghost, shadows=True if args.shadows else None,
+                         into_mcap=args.into_mcap, progress=frames.update, **scene)
     print(f"wrote {out}" + (f" and the frames into {args.run} (/srarm/camera)" if args.into_mcap else ""))
     return 0

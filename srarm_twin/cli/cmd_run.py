@@ -4,23 +4,26 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import sys
+import traceback
 from pathlib import Path
 
 from controllers.afir import MAX_TAPS
 from hardware import SafetyLimits
 
 from srarm_twin.experiments.experiment import RunConfig, run_experiment
-from srarm_twin.experiments.results import RunSummary
+from srarm_twin.experiments.results import RunOutcome
 from srarm_twin.live import LiveOptions, add_live_options, live_from_args, live_summary_line
 from srarm_twin.logs.outputs import add_force_option, claim_folder, claimed
 from srarm_twin.core.scenarios import LIMITS_HELP, scenario, tick_count
-from srarm_twin.cli import EXIT_CODES, run_status
-from srarm_twin.cli.progress import job_progress, tick_progress
+from srarm_twin.cli import EXIT_CODES, EXIT_OK, EXIT_SIGNAL, EXIT_STOPPED, command_parser
+from srarm_twin.cli.progress import Progress, tick_progress
 
-COMMAND_POLICY = (f"Commands (twin and hardware alike): a NaN, infinite or absurd command (beyond "
-                  f"±{SafetyLimits.command_bound:g} V) stops\nthe run at 0 V (exit 3); a finite one beyond the "
-                  "DAQ's range is clamped, counted in\nsummary.json (\"safety\") and warned about.")
-
+#: the end of `run`'s and `hw run`'s --help: input limits, what becomes of a bad command, exit statuses
+RUN_LIMITS = (f"Limits: {LIMITS_HELP};\na reference within the sensor's and the DAQ's range; AFIR at most "
+              f"{MAX_TAPS} taps.\nCommands (twin and hardware alike): a NaN, infinite or absurd command (beyond "
+              f"±{SafetyLimits.command_bound:g} V)\nstops the run at 0 V (exit 3); a finite one beyond the DAQ's "
+              "range is clamped, counted in\nsummary.json (\"safety\") and warned about.\n\n" + EXIT_CODES)
 
 DESCRIPTION = """\
 Run one experiment: the scenario's reference drives the controller around the twin
@@ -31,24 +34,20 @@ steady-state error at the end of each constant segment, max |u|, max slew, final
 and their spread) and PNG plots of the thesis figures (tracking, error, control input,
 weights, and all four stacked in overview.png).
 
-Scenarios (`srarm-twin scenarios`): square, sine, sampled-sine (the 0.05 Hz sine held
-2 s per sample: the thesis's "10 seconds per sample" read as 10 samples per 20 s period,
-since samples 10 s apart of that sine are all zero), time-varying, step, chirp, prbs, or
-a TOML file. Each has a default preset, duration and controller.
+Scenarios: square, sine, sampled-sine, time-varying, step, chirp, prbs, or a TOML file;
+`srarm-twin scenarios` describes each, with its default preset, duration and controller.
 
-Limits: {limits}; a reference within the sensor's and the DAQ's range; AFIR at most
-{taps} taps. An existing, non-empty --out is refused unless --force.
-
-""".format(limits=LIMITS_HELP, taps=MAX_TAPS) + COMMAND_POLICY + "\n\n" + EXIT_CODES
+""" + RUN_LIMITS
 
 
-def add_run_options(p: argparse.ArgumentParser) -> None:
+def add_run_options(p: argparse.ArgumentParser, *, preset_help: str = "parameter preset (default: the scenario's)",
+                    params_help: str = "parameter TOML file instead of a preset") -> None:
     """The options `run` shares with commands that run experiments (`hw run`)."""
     p.add_argument("--scenario", default="square", metavar="S",
                    help="scenario name or TOML file (default: square)")
     src = p.add_mutually_exclusive_group()
-    src.add_argument("--preset", metavar="P", help="parameter preset (default: the scenario's)")
-    src.add_argument("--params", metavar="FILE", help="parameter TOML file instead of a preset")
+    src.add_argument("--preset", metavar="P", help=preset_help)
+    src.add_argument("--params", metavar="FILE", help=params_help)
     p.add_argument("--controller", metavar="NAME",
                    help="afir | pid | none | module:Class | path/file.py:Class (default: the scenario's, usually afir)")
     p.add_argument("--config", metavar="FILE",
@@ -71,8 +70,7 @@ def config_from_args(args: argparse.Namespace) -> RunConfig:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("run", help="run one experiment on the twin", description=DESCRIPTION,
-                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = command_parser(sub, "run", DESCRIPTION)
     add_run_options(p)
     p.add_argument("--video", action="store_true",
                    help="also render the log to DIR/run.mp4 after the run (as `srarm-twin render`, offscreen)")
@@ -82,7 +80,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def execute(config: RunConfig, *, command: str = "run", debug: bool = False, live: LiveOptions | None = None) -> int:
     """Run with a progress bar (and a live view when asked), print the summary's headline
-    figures, return the exit status (`run_status`; `command` names the CLI command in its messages)."""
+    figures, return the exit status (`finish`; `command` names the CLI command in its messages)."""
     sc = scenario(config.scenario)
     period = 1.0 / config.rate
     n = tick_count(config.duration or sc.duration, period)
@@ -97,44 +95,54 @@ def execute(config: RunConfig, *, command: str = "run", debug: bool = False, liv
           f"max |e| {f.max_abs_error:.3f} V")
     if f.steady_state:
         ss = [abs(seg.error) for seg in f.steady_state]
-        late = [abs(seg.error) for seg in f.steady_state if seg.t_end > 0.4 * f.duration] or ss
         print(f"  steady-state |e| at the {len(ss)} segment ends: first {ss[0]:.4f} V, last {ss[-1]:.4f} V "
-              f"({100 * ss[-1] / f.full_scale:.2f} % of full scale), max over the last 60 % {max(late):.4f} V")
+              f"({100 * ss[-1] / f.full_scale:.2f} % of full scale), "
+              f"max over the last 60 % {f.max_abs_steady_state_late:.4f} V")
     print(f"  max |u| {f.max_abs_command:.2f} V, max slew {f.max_slew:.1f} V/s")
     if f.weight_mean is not None:
         print(f"  final weights: mean {f.weight_mean:.4f}, spread (std/mean) {100 * f.weight_spread:.2f} %")
+    return finish(command, outcome, debug=debug)
+
+
+def finish(command: str, outcome: RunOutcome, *, debug: bool = False) -> int:
+    """A run's last lines, for `run` and `hw run` alike: live view, files written, a warning on stderr
+    when commands were clamped into the DAQ's range; unless completed, one stderr line on why and on
+    the 0 V (with debug, the traceback). Returns the exit status."""
+    s, result = outcome.summary, outcome.result
     if s.live is not None:
         print(f"  {live_summary_line(s.live)}")
     print(f"  wrote {outcome.log_path}, {outcome.out / 'summary.json'}"
           + (f", {len(outcome.plots)} plots" if outcome.plots else ""))
-    warn_clamped(command, s)
-    return run_status(command, outcome.result, debug=debug)
-
-
-def warn_clamped(command: str, summary: RunSummary) -> None:
-    """A warning on stderr when commands were clamped into the DAQ's range (counted in summary.json)."""
-    clamped = summary.safety.clamped
-    if clamped:
-        import sys
-
+    if s.safety.clamped:
         print(f"srarm-twin {command}: warning: the controller's command was beyond the DAQ's output range "
-              f"on {clamped} ticks and was clamped (summary.json \"safety\"; the log's first \"command clamped\" "
-              "event says when)", file=sys.stderr)
+              f"on {s.safety.clamped} ticks and was clamped (summary.json \"safety\"; the log's first \"command "
+              "clamped\" event says when)", file=sys.stderr)
+    if result.completed:
+        return EXIT_OK
+    if debug and result.error is not None:
+        traceback.print_exception(result.error, file=sys.stderr)
+    if result.reason == "interrupted" and result.signum:
+        status, why = EXIT_SIGNAL + result.signum, f"{result.detail} at tick {result.ticks}"
+    else:
+        status = EXIT_STOPPED
+        why = {"safety": "stopped by the safety layer: ", "error": "stopped by a fault: "}.get(result.reason, "")
+        why += result.detail
+    print(f"srarm-twin {command}: {why}; {result.zero_volts()} (exit {status})", file=sys.stderr)
+    return status
 
 
 def run(args: argparse.Namespace) -> int:
-    if getattr(args, "video", False):
+    if args.video:
         from srarm_twin.render.gl import backend
 
         backend()  # no usable GL backend: say so before the run, not after it
     live = live_from_args(args)   # a bad --live-rate is refused before the output folder is claimed
     config = config_from_args(args)
     status = execute(config, debug=args.debug, live=live)
-    if getattr(args, "video", False):
+    if args.video:
         from srarm_twin.render.run import render_run
 
-        with job_progress(None, "render run.mp4", unit="frames") as frames:
-            video = render_run(config.out / "run.mcap", config.out / "run.mp4",
-                               progress=lambda done, total: frames(done, total))
+        with Progress(None, "render run.mp4", unit="frames") as frames:
+            video = render_run(config.out / "run.mcap", config.out / "run.mp4", progress=frames.update)
         print(f"  wrote {video}")
     return status

@@ -11,7 +11,8 @@ from srarm_twin.logs.outputs import add_force_option, claim_folder, claimed
 from srarm_twin.core.scenarios import LIMITS_HELP
 from srarm_twin.validate.core import MAX_VARIANTS
 from srarm_twin.validate import SUITE, ValidationConfig, validate, write_outputs
-from srarm_twin.cli.progress import job_progress
+from srarm_twin.cli import EXIT_FAILED, EXIT_OK, command_parser
+from srarm_twin.cli.progress import Progress
 
 DESCRIPTION = f"""\
 Validate a controller on the twin before a hardware run.
@@ -42,31 +43,20 @@ passing validation.json matches its controller (name or module:Class), its full 
 control rate and its parameters (sensor.seed and the documentation fields aside).
 
 Limits: {LIMITS_HELP} (each of --duration and --sweep-duration with --rate), at most
-{MAX_VARIANTS} variants. An existing, non-empty --out is refused unless --force.
+{MAX_VARIANTS} variants.
 
 Exit status: 0 passed, 1 failed, 2 bad input."""
 
 
-def _positive_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {text!r}")
-    return v
-
-
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("validate", help="validate a controller on the twin (suite + Monte-Carlo sweep)",
-                       description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = command_parser(sub, "validate", DESCRIPTION)
     p.add_argument("--controller", default="afir", metavar="NAME",
                    help="afir | pid | none | module:Class | path/file.py:Class (default: afir)")
     p.add_argument("--config", metavar="FILE", help="controller config TOML (default: the law's defaults)")
     src = p.add_mutually_exclusive_group()
     src.add_argument("--preset", metavar="P", help="parameter preset of the nominal twin (default: lab-arm)")
     src.add_argument("--params", metavar="FILE", help="parameter TOML file instead of a preset")
-    p.add_argument("--variants", type=_positive_int, default=256, metavar="N",
+    p.add_argument("--variants", type=int, default=256, metavar="N",
                    help="size of the Monte-Carlo robustness set (default: 256; 0 skips the sweep)")
     p.add_argument("--seed", type=int, default=0, metavar="S",
                    help="seed of the variant draw and of their sensor noise (default: 0); the controller's "
@@ -77,7 +67,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--scenarios", metavar="FILE",
                    help="TOML of extra scenarios for the nominal suite ([[scenario]] tables with kind = ...)")
     p.add_argument("--suite", default=",".join(SUITE), metavar="LIST",
-                   help=f"comma-separated named scenarios for the nominal suite, or 'none' (default: {','.join(SUITE)})")
+                   help=f"comma-separated named scenarios of the nominal suite, or 'none' (default: {','.join(SUITE)})")
     p.add_argument("--duration", type=float, metavar="T", help="seconds for every suite scenario (default: each one's)")
     p.add_argument("--sweep-scenario", default="square", metavar="S",
                    help="scenario the variants run (name or TOML file; default: square)")
@@ -93,40 +83,31 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--chunks", type=int, metavar="N",
                    help="split the sweep into N tasks, one BatchTwin each (default: one per worker, at least "
                         "~32 variants each)")
-    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="folder for validation.json, the report, plots")
+    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="folder for validation.json, report, plots")
     add_force_option(p)
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.set_defaults(func=run)
 
 
-def config_from_args(args: argparse.Namespace) -> ValidationConfig:
+def run(args: argparse.Namespace) -> int:
     suite = () if args.suite.strip().lower() == "none" else tuple(s.strip() for s in args.suite.split(",") if s.strip())
-    return ValidationConfig(
+    config = ValidationConfig(
         controller=args.controller, controller_config=args.config, params=args.params or args.preset or "lab-arm",
         suite=suite, user_scenarios=args.scenarios, duration=args.duration, variants=args.variants, seed=args.seed,
         spreads=args.spread, thresholds=args.thresholds, sweep_scenario=args.sweep_scenario,
         sweep_duration=args.sweep_duration, rate=args.rate, workers=max(1, args.workers), chunks=args.chunks,
         dask=args.dask)
-
-
-def run(args: argparse.Namespace) -> int:
-    config = config_from_args(args)
     out = claimed(claim_folder(args.out, force=args.force))
-    if args.config is not None and not Path(args.config).is_file():
-        raise OSError(f"controller config {args.config!r} does not exist")
-    with job_progress(None, "validate", unit="tasks") as update:
-        result = validate(config, progress=lambda done, total, scope: update(done, total, scope))
+    with Progress(None, "validate", unit="tasks") as bar:
+        result = validate(config, progress=bar.update)   # update(done, total, scope as the note)
     paths = write_outputs(result, out, plots=not args.no_plots)
     verdict = "PASSED" if result.passed else "FAILED"
     print(f"validate {result.controller_name} on {result.params.name}: {verdict} "
           f"({sum(c.passed for c in result.checks)}/{len(result.checks)} checks; "
           f"{len(result.variants)} variants × {config.sweep_duration:g} s; {result.wall_time:.1f} s wall)")
-    scopes: dict[str, list] = {}
-    for c in result.checks:
-        scopes.setdefault(c.scope, []).append(c)
-    for scope, checks in scopes.items():
-        bad = [c for c in checks if not c.passed]
-        print(f"  {scope}: {'ok' if not bad else 'FAIL ' + ', '.join(c.name for c in bad)}")
+    for scope in dict.fromkeys(c.scope for c in result.checks):   # in order of first appearance
+        bad = [c.name for c in result.checks if c.scope == scope and not c.passed]
+        print(f"  {scope}: {'ok' if not bad else 'FAIL ' + ', '.join(bad)}")
     for c in result.checks:
         if not c.passed:
             who = "nominal" if c.worst_variant == -1 else f"variant #{c.worst_variant}"
@@ -137,4 +118,4 @@ def run(args: argparse.Namespace) -> int:
     elif len(result.variants) < MIN_VARIANTS:
         print(f"  {len(result.variants)} variants: `hw run` needs a validation of at least {MIN_VARIANTS}")
     print(f"  wrote {paths.json}, {paths.report}" + (f", {len(paths.plots)} plots" if paths.plots else ""))
-    return 0 if result.passed else 1
+    return EXIT_OK if result.passed else EXIT_FAILED
