@@ -6,9 +6,8 @@
 #   make test-fast   the suite without the tests marked slow or realtime, on two workers (goal: under 3 minutes)
 #   make test-realtime   only the realtime ones (the emulator and clocks in wall time), serially
 #   (each lists its 15 slowest tests: where the time goes, run after run; WORKERS=N sets the workers, 0 runs in one process)
-# Why two workers (README "Tests"): in one process the fast set took 273 s user + 15 s system of CPU
-# (loaded 2-core machine) and 244 s of wall on a quiet fresh clone, one core's work; on two workers the
-# same CPU, 269 s + 14 s.
+# Measured from a fresh clone on a quiet 2-core machine (README "Tests"): make test 11 min 47 s of tests
+# (9:59 on two workers, then 1:48 realtime; 13:19 in one process), make test-fast 3 min 18 s (4:04).
 PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
