@@ -139,6 +139,12 @@ def test_compare_campaign_cli_marks_held_out_entries(rig: Path, tmp_path, capsys
     assert "held out" in capsys.readouterr().out
     # direct API: the same entries, the same order
     assert [e.name for e, _ in compare_campaign(load_campaign(path))] == ["push", "pull", "loop"]
+    # options the campaign would ignore are refused, one line each, nothing written
+    for option, why in (("--window", "per [[recording]] entry"), ("--initial", "per [[recording]] entry"),
+                        ("--velocity-window", "per [[recording]] entry"), ("--command-cutoff", "one recording's")):
+        value = "state" if option == "--initial" else "0.5"
+        assert main(["compare", str(path), "--out", str(tmp_path / "no"), "--no-plots", option, value]) == 2
+        assert why in capsys.readouterr().err and not (tmp_path / "no").exists()
 
 
 def test_calibrate_campaign_cli(rig: Path, tmp_path, capsys) -> None:

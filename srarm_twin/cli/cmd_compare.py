@@ -130,7 +130,8 @@ def run(args: argparse.Namespace) -> int:
 
 #: per-recording options (dest -> flag), which a campaign sets per entry instead
 _PER_ENTRY = {"controller": "--controller", "config": "--config", "rate": "--rate", "t_from": "--from",
-              "t_to": "--to", "delay": "--delay", "after": "--after", "restart": "--restart", "mode": "--mode"}
+              "t_to": "--to", "delay": "--delay", "after": "--after", "restart": "--restart", "mode": "--mode",
+              "window": "--window", "velocity_window": "--velocity-window", "initial": "--initial"}
 
 
 def refuse_per_entry(args: argparse.Namespace, campaign: Path, per_entry: dict[str, str]) -> None:
@@ -145,6 +146,8 @@ def refuse_per_entry(args: argparse.Namespace, campaign: Path, per_entry: dict[s
 def _run_campaign(args: argparse.Namespace) -> int:
     campaign = load_campaign(args.recording)
     refuse_per_entry(args, args.recording, _PER_ENTRY)
+    if args.command_cutoff is not None:
+        raise ValueError(f"{args.recording} is a campaign: --command-cutoff applies to one recording's compare only")
     out = claimed(claim_folder(args.out, force=args.force))
     override = load_params(args.params or args.preset) if (args.params or args.preset) else None
     rows, paths = [], []
