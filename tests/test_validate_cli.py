@@ -76,6 +76,7 @@ def _pid(tmp_path):
     (["--suite", "squar"], "did you mean 'square'"),
     (["--config", "/nonexistent/afir.toml"], "no TOML file at"),
     (["--sweep-scenario", "sine2"], "did you mean 'sine'"),
+    (["--workers", "0"], "workers must be an integer >= 1, got 0"),
 ])
 def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, extra, match):
     args = ["validate", "--variants", "1", "--workers", "1", "--out", str(tmp_path / "x"), *extra]

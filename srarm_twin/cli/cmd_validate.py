@@ -95,7 +95,7 @@ def run(args: argparse.Namespace) -> int:
         controller=args.controller, controller_config=args.config, params=args.params or args.preset or "lab-arm",
         suite=suite, user_scenarios=args.scenarios, duration=args.duration, variants=args.variants, seed=args.seed,
         spreads=args.spread, thresholds=args.thresholds, sweep_scenario=args.sweep_scenario,
-        sweep_duration=args.sweep_duration, rate=args.rate, workers=max(1, args.workers), chunks=args.chunks,
+        sweep_duration=args.sweep_duration, rate=args.rate, workers=args.workers, chunks=args.chunks,
         dask=args.dask)
     out = claimed(claim_folder(args.out, force=args.force))
     with Progress(None, "validate", unit="tasks") as bar:
