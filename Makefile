@@ -6,8 +6,8 @@
 #   make test-fast   the suite without the tests marked slow or realtime, on two workers (goal: under 3 minutes)
 #   make test-realtime   only the realtime ones (the emulator and clocks in wall time), serially
 #   (each lists its 15 slowest tests: where the time goes, run after run; WORKERS=N sets the workers, 0 runs in one process)
-# Measured from a fresh clone on a quiet 2-core machine (README "Tests"): make test 11 min 47 s of tests
-# (9:59 on two workers, then 1:48 realtime; 13:19 in one process), make test-fast 3 min 18 s (4:04).
+# Measured from a fresh clone on a quiet 2-core machine (README "Tests"): make test 10:43-11:47 of tests
+# (9:01-9:59 on two workers, then 1:42-1:48 realtime; 13:19 in one process), make test-fast 3:18 (4:04).
 PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
