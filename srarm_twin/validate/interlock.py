@@ -85,6 +85,8 @@ def code_hash(controller_name: str = "afir") -> str:
         models = package.parent / "models"   # a source checkout: package-dir maps srarm_twin.models to models/
     roots.append(models)
     for root in roots:
+        if not root.is_dir():  # a moved package would otherwise hash as no code at all
+            raise RuntimeError(f"code_hash: expected the package folder {root}, found none")
         for f in sorted(root.rglob("*")):
             if f.suffix in (".py", ".xml", ".toml") and "__pycache__" not in f.parts and f.is_file():
                 digest.update(str(f.relative_to(root.parent)).encode() + b"\0" + f.read_bytes() + b"\0")
