@@ -42,10 +42,11 @@ class RunError(RuntimeError):
 
 class Recorder(Protocol):
     """What listens to the loop: the logger, an in-memory recorder, a live display; ready(), if any,
-    runs before the clock starts (RunLogger: its writer process has the file)."""
+    runs before the clock starts (RunLogger: its writer process has the file); reads_state, if
+    False, says record() ignores controller_state (the loop then gives None, building no state)."""
 
     def record(self, tick: int, reference: Any, measurement: Any, command: Any,
-               controller_state: Mapping[str, Any], truth: Mapping[str, Any] | None) -> None:
+               controller_state: Mapping[str, Any] | None, truth: Mapping[str, Any] | None) -> None:
         """One tick: r(k), y(k), u(k) as written, the controller's state, ground truth."""
 
     def stopped(self, tick: int, reason: str, detail: str) -> None:
@@ -167,6 +168,7 @@ def run_loop(
     read, write, step = daq.read, daq.write, controller.step
     check, condition = safety.check_measurement, safety.filter_command
     truth = daq.ground_truth
+    state = getattr(recorder, "reads_state", True)
     compiled = getattr(daq, "compiled_ticks", None)  # a DAQ that runs whole chunks of ticks compiled
     fused = compiled(controller, clock, safety, recorder, feeds) if compiled is not None else None
     irq = _Interrupts()
@@ -204,7 +206,7 @@ def run_loop(
                     u = condition(k, c)
                     write(u)
                     if recorder is not None:
-                        recorder.record(k, r, y, u, controller.state, truth())
+                        recorder.record(k, r, y, u, controller.state if state else None, truth())
                     done = k + 1  # tick k is complete even if the clock raises (a timing trip) below
                     irq.waiting = True  # and in the clock's wait
                     if irq.pending:
@@ -304,6 +306,11 @@ class TickArrays:
     """A recorder that keeps preallocated (n, B) arrays, no I/O: y the measurement, V; u the
     command as written, V; q the link angle from ground truth, rad (nan where none came);
     stop = (tick, reason, detail) once the run ended."""
+
+    @property
+    def reads_state(self) -> bool:
+        """False: this record() ignores the controller's state (a subclass's own record() may read it)."""
+        return type(self).record is not TickArrays.record
 
     def __init__(self, n: int, batch: int | None = None) -> None:
         b = 1 if batch is None else batch
