@@ -51,3 +51,22 @@ def test_real_progress_resets_the_count_and_zero_patience_never_stops() -> None:
 def test_config_refuses_bad_stall_settings(field, value) -> None:
     with pytest.raises(CalibrationError, match=field):
         CalibrationConfig(**{field: value})
+
+
+def test_a_point_asked_again_at_once_is_answered_from_the_last_call_and_still_counts() -> None:
+    calls = []
+
+    def fn(x, params):
+        calls.append(np.asarray(x).copy())
+        return [np.array([float(np.sum(x))])], None, None
+    guard = _StallGuard(fn, patience=4, tol=1e-3)
+    a, b = np.full((2, 1), 1.0), np.full((2, 1), 2.0)
+    first = guard(a, None)
+    assert guard(a.copy(), None) is first and len(calls) == 1    # the same point bit for bit: no rollout
+    guard(b, None)
+    guard(a, None)                                               # asked again, not at once: evaluated
+    assert len(calls) == 3 and guard.evaluations == 4 and guard.misses == 3
+    assert guard.best_out is first and guard.best_z.tolist() == [1.0, 1.0]
+    with pytest.raises(_Stalled):                                # the repeats count toward the stall
+        guard(a, None)
+    assert len(calls) == 3

@@ -12,9 +12,7 @@ Method (sysid hooks, global stage, identifiability): docs/ARCHITECTURE.md."""
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
-import io
 import math
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -24,6 +22,7 @@ from typing import Any
 
 import mujoco
 import numpy as np
+from mujoco import minimize
 
 from srarm_twin.core.jsonout import JsonRecord, write_json
 from srarm_twin.fit.compare import (MODES, CompareConfig, CompareError, RecordingLike, _rerun_setup, check_recording,
@@ -447,24 +446,27 @@ class _Problem:
     # -- evaluation
     def residuals(self, z: np.ndarray) -> np.ndarray:
         """(N,) for one point or (N, K) for K columns of z (p, K), one batched call per recording;
-        `rows` then holds each recording's row count, in order."""
-        res, _, _ = self.residual_fn(np.asarray(z, dtype=float), self.pdict.copy())
-        self.rows = [r.shape[0] for r in res]
-        return np.concatenate(res, axis=0)
-
-    def per_recording_fit(self, z: np.ndarray) -> tuple[list[float], dict[str, dict[str, np.ndarray]]]:
-        return recording_fits(self.recs, self.cmps, self.params_of(z))
+        `rows` then holds each recording's row count, in order, and `out` residual_fn's answer."""
+        self.out = self.residual_fn(np.asarray(z, dtype=float), self.pdict.copy())
+        self.rows = [r.shape[0] for r in self.out[0]]
+        return np.concatenate(self.out[0], axis=0)
 
 
 def recording_fits(recs: Sequence[RecordingLike], cmps: Sequence[CompareConfig], p: TwinParams
                    ) -> tuple[list[float], dict[str, dict[str, np.ndarray]]]:
     """Each recording's angle fit % (noise-free sensor view, as fitted) under p, and the arrays."""
-    fits, preds = [], {}
-    for rec, cmp in zip(recs, cmps):
-        pred = predict(rec, p, cmp)
-        fits.append(nrmse_fit(rec.angle, pred["angle"][0]))
-        preds[rec.name] = {"time": np.asarray(rec.time), "real": np.asarray(rec.angle), "twin": pred["angle"][0]}
-    return fits, preds
+    return angle_fits(recs, [predict(rec, p, cmp)["angle"][0] for rec, cmp in zip(recs, cmps)])
+
+
+def angle_fits(recs: Sequence[RecordingLike], angles: Sequence[np.ndarray] | tuple
+               ) -> tuple[list[float], dict[str, dict[str, np.ndarray]]]:
+    """`recording_fits` from the predicted angles, (n,) rad per recording, or from a single point's
+    residual_fn answer (its predictions' first sensor column is the angle)."""
+    if isinstance(angles, tuple):
+        angles = [preds[0].data[:, 0] for preds in angles[1]]
+    return ([nrmse_fit(rec.angle, a) for rec, a in zip(recs, angles)],
+            {rec.name: {"time": np.asarray(rec.time), "real": np.asarray(rec.angle), "twin": a}
+             for rec, a in zip(recs, angles)})
 
 
 class _Stalled(Exception):
@@ -473,46 +475,35 @@ class _Stalled(Exception):
 
 class _StallGuard:
     """A sysid residual function that raises _Stalled after `patience` single-point evaluations in
-    a row lowering the best cost by ≤ the fraction `tol`. best_z, best_cost, evaluations: so far."""
+    a row lowering the best cost by ≤ the fraction `tol`; a point asked again at once (the
+    optimizer retrying a rejected step with more damping, which can leave it bit for bit the same)
+    is answered from the last call. best_z, best_cost, best_out (residual_fn's answer there),
+    evaluations: so far."""
 
     def __init__(self, residual_fn: Callable[..., Any], patience: int, tol: float) -> None:
         self.residual_fn, self.patience, self.tol = residual_fn, patience, tol
         self.best_z: np.ndarray | None = None
-        self.best_cost = math.inf
+        self.best_cost, self.best_out, self.last = math.inf, None, (None, None)
         self.misses = 0
         self.evaluations = 0
 
     def __call__(self, x: np.ndarray, params: Any, **kwargs: Any):
-        out = self.residual_fn(x, params, **kwargs)
         x = np.asarray(x, dtype=float)
-        if x.ndim == 1 or x.shape[1] == 1:  # a candidate, not a finite-difference batch
-            self.evaluations += 1
-            c = 0.5 * float(sum(np.sum(np.asarray(r) ** 2) for r in out[0]))
-            if c < self.best_cost * (1.0 - self.tol) or self.best_z is None:
-                self.misses = 0
-            else:
-                self.misses += 1
-            if c < self.best_cost:
-                self.best_cost, self.best_z = c, x.ravel().copy()
-            if self.patience and self.misses >= self.patience:
-                raise _Stalled
+        if x.ndim == 2 and x.shape[1] > 1:  # a finite-difference batch, not a candidate
+            return self.residual_fn(x, params, **kwargs)
+        out = self.last[1] if self.last[0] == x.tobytes() else self.residual_fn(x, params, **kwargs)
+        self.last = (x.tobytes(), out)
+        self.evaluations += 1
+        c = 0.5 * float(sum(np.sum(np.asarray(r) ** 2) for r in out[0]))
+        if c < self.best_cost * (1.0 - self.tol) or self.best_z is None:
+            self.misses = 0
+        else:
+            self.misses += 1
+        if c < self.best_cost:
+            self.best_cost, self.best_z, self.best_out = c, x.ravel().copy(), out
+        if self.patience and self.misses >= self.patience:
+            raise _Stalled
         return out
-
-
-@contextlib.contextmanager
-def _quiet_absl():
-    """sysid warns through absl (e.g. a start on a bound, which is fine here: a delay of 0)."""
-    try:
-        from absl import logging as absl_logging
-    except ImportError:  # pragma: no cover - absl comes with mujoco.sysid
-        yield
-        return
-    old = absl_logging.get_verbosity()
-    absl_logging.set_verbosity(absl_logging.ERROR)
-    try:
-        yield
-    finally:
-        absl_logging.set_verbosity(old)
 
 
 def _lhs(n: int, lo: np.ndarray, hi: np.ndarray, log: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -663,6 +654,7 @@ def calibrate(recordings: Sequence[RecordingLike], start: TwinParams, fit: Seque
 
     say(f"start: {len(recordings)} recording(s), {len(fit)} parameter(s), mode {mode}")
     cost0 = float(cost(z0))
+    before, _ = angle_fits(recordings, prob.out)
     candidates = [(cost0, z0, "start")]
     if config.global_samples > 0:
         rng = np.random.default_rng(config.seed)
@@ -679,24 +671,21 @@ def calibrate(recordings: Sequence[RecordingLike], start: TwinParams, fit: Seque
             break
         if all(np.linalg.norm((c[1] - s[1]) / (hi - lo)) > 0.05 for s in starts):
             starts.append(c)
-    best: tuple[float, np.ndarray, str] | None = None
+    best: tuple[float, np.ndarray, str, Any] | None = None
     runs = []
     for n, (c0, zs, label) in enumerate(starts):
         if best is not None and c0 > config.restart_ratio * best[0]:
             runs.append({"from": label, "cost_start": c0, "skipped": f"starts above {config.restart_ratio:g}× the best cost"})
             continue
         say(f"local fit {n + 1}/{len(starts)} from {label} (cost {c0:.4g})")
-        pd = prob.pdict.copy()
-        pd.update_from_vector(np.clip(zs, lo, hi))
-        out = io.StringIO()
-        guard = _StallGuard(prob.residual_fn, config.stall_evaluations, config.stall_tol)
+        guard, pd = _StallGuard(prob.residual_fn, config.stall_evaluations, config.stall_tol), prob.pdict.copy()
         stalled = False
-        with _quiet_absl():
-            try:
-                sysid.optimize(pd, guard, optimizer="mujoco", verbose=False, max_iters=config.max_iters, eps=step,
-                               output=out, xtol=1e-7, gtol=1e-10)
-            except _Stalled:
-                stalled = True
+        try:  # sysid.optimize's call of least_squares, silent: verbose, it adds a Jacobian at the end
+            minimize.least_squares(np.clip(zs, lo, hi), lambda x: np.concatenate(guard(x, pd)[0]), bounds=[lo, hi],
+                                   max_iter=config.max_iters, eps=step, xtol=1e-7, gtol=1e-10,
+                                   verbose=minimize.Verbosity.SILENT)
+        except _Stalled:
+            stalled = True
         # the best point evaluated (least_squares returns its best accepted one, never better)
         z, c = np.clip(guard.best_z, lo, hi), guard.best_cost
         runs.append({"from": label, "cost_start": c0, "cost": c, "evaluations": guard.evaluations,
@@ -705,13 +694,13 @@ def calibrate(recordings: Sequence[RecordingLike], start: TwinParams, fit: Seque
                 np.linalg.norm((z - best[1]) / (hi - lo)) < 0.05:
             runs[-1]["agrees"] = True
             if c < best[0]:
-                best = (c, z, label)
+                best = (c, z, label, guard.best_out)
             say("two local fits agree: the minimum is taken as found")
             break
         if best is None or c < best[0]:
-            best = (c, z, label)
+            best = (c, z, label, guard.best_out)
     assert best is not None
-    c_best, z_best, _ = best
+    c_best, z_best, _, out_best = best
     say("confidence intervals: central-difference Jacobian at the optimum")
     h = np.maximum(step, 1e-3) * np.maximum(1.0, np.abs(z_best))
     cols = []
@@ -723,7 +712,7 @@ def calibrate(recordings: Sequence[RecordingLike], start: TwinParams, fit: Seque
     rr = prob.residuals(np.stack(cols, axis=1))
     steps = np.array([cols[2 * j][j] - cols[2 * j + 1][j] for j in range(z_best.size)])
     J = (rr[:, 0::2] - rr[:, 1::2]) / steps[None, :]
-    r_best = prob.residuals(z_best)
+    r_best = np.concatenate(out_best[0]).ravel()
     values = z_best * prob.scale
     fit_names = [f.name for f in fit]
     intervals, ident, groups, corr, sv = _identifiability(J, fit_names, values, prob.scale, r_best,
@@ -741,8 +730,7 @@ def calibrate(recordings: Sequence[RecordingLike], start: TwinParams, fit: Seque
                      "controllers, the loop compensating plant changes): its intervals are optimistic; "
                      "check them against a windows or replay calibration")
     say("fits before and after")
-    before, _ = prob.per_recording_fit(z0)
-    after, preds = prob.per_recording_fit(z_best)
+    after, preds = angle_fits(recordings, out_best)
     calibrated = prob.params_of(z_best)
     recs_out = [RecordingFit(n, s.compare.mode, s.weight, False, b, a, pins[n])
                 for n, s, b, a in zip(names, setups, before, after)]
