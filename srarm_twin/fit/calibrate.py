@@ -653,8 +653,8 @@ def calibrate(recordings: Sequence[RecordingLike], start: TwinParams, fit: Seque
         return 0.5 * np.sum(r * r, axis=0)
 
     say(f"start: {len(recordings)} recording(s), {len(fit)} parameter(s), mode {mode}")
-    cost0 = float(cost(z0))
-    before, _ = angle_fits(recordings, prob.out)
+    cost0 = float(cost(z0[:, None])[0])  # a column, as least_squares asks: its first call is answered
+    start_out, (before, _) = prob.out, angle_fits(recordings, prob.out)
     candidates = [(cost0, z0, "start")]
     if config.global_samples > 0:
         rng = np.random.default_rng(config.seed)
@@ -679,6 +679,8 @@ def calibrate(recordings: Sequence[RecordingLike], start: TwinParams, fit: Seque
             continue
         say(f"local fit {n + 1}/{len(starts)} from {label} (cost {c0:.4g})")
         guard, pd = _StallGuard(prob.residual_fn, config.stall_evaluations, config.stall_tol), prob.pdict.copy()
+        if label == "start":
+            guard.last = (z0.tobytes(), start_out)
         stalled = False
         try:  # sysid.optimize's call of least_squares, silent: verbose, it adds a Jacobian at the end
             minimize.least_squares(np.clip(zs, lo, hi), lambda x: np.concatenate(guard(x, pd)[0]), bounds=[lo, hi],
