@@ -278,8 +278,8 @@ def rerun(variants: Sequence[TwinParams] | Variants, reference: npt.ArrayLike, *
         inputs = None if inputs is None else {k: (a if np.ndim(a) == 1 else np.asarray(a)[:, 0])
                                               for k, a in inputs.items()}
     else:
-        # a tick's step is short: a thread pool's hand-off each tick pays only with many variants
-        threads = (1 if v.size < 64 else min(os.cpu_count() or 1, v.size)) if nthread is None else nthread
+        # a tick's step is short: a thread pool's hand-off each tick pays only with some hundreds of variants
+        threads = (1 if v.size < 256 else min(os.cpu_count() or 1, v.size)) if nthread is None else nthread
         twin = BatchTwin(v.params, control_period=period, nthread=threads, models=v.models)
         twin.reset(angle=angle0, velocity=velocity0)
     trace = TickArrays(nk, v.size)
