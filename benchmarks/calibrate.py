@@ -80,20 +80,20 @@ def rerun_vs_replay(seconds: float, repeats: int) -> dict[str, list[float]]:
     """`calibration_timing` in replay and in rerun mode on the same two `seconds`-s recordings,
     interleaved (the order alternating each repeat, after one untimed short calibration that
     pays the imports and first compiles for both); {"replay": [s...], "rerun": [s...],
-    "ratio": [rerun / replay per repeat], "cpu_ratio": [the same of CPU time], "rollouts": {mode:
-    rollouts}, "worst_error": {mode: ...}}. On a loaded machine the CPU ratio moves less than
+    "ratio": [rerun / replay per repeat], "cpu": {mode: [CPU s...]}, "cpu_ratio": [the ratio of those],
+    "rollouts": {mode: rollouts}, "worst_error": {mode: ...}}. On a loaded machine the CPU ratio moves less than
     the wall one (replay's rollout runs on every core, so it is the larger of the two)."""
     calibration_timing("replay", min(seconds, 0.3))
-    out: dict[str, Any] = {"replay": [], "rerun": [], "ratio": [], "cpu_ratio": [], "rollouts": {}, "worst_error": {}}
+    out: dict[str, Any] = {"replay": [], "rerun": [], "ratio": [], "cpu": {"replay": [], "rerun": []},
+                           "cpu_ratio": [], "rollouts": {}, "worst_error": {}}
     for i in range(repeats):
-        cpu = {}
         for mode in (("replay", "rerun") if i % 2 == 0 else ("rerun", "replay")):
             r = calibration_timing(mode, seconds)
             out[mode].append(r["seconds"])
-            cpu[mode] = r["cpu_seconds"]
+            out["cpu"][mode].append(r["cpu_seconds"])
             out["rollouts"][mode], out["worst_error"][mode] = r["rollouts"], r["worst_error"]
         out["ratio"].append(out["rerun"][-1] / out["replay"][-1])
-        out["cpu_ratio"].append(cpu["rerun"] / cpu["replay"])
+        out["cpu_ratio"].append(out["cpu"]["rerun"][-1] / out["cpu"]["replay"][-1])
     return out
 
 
@@ -160,7 +160,8 @@ def benchmark_calibration(seconds: float = 10.0, *, quick: bool = False, repeats
                           "each tick (run_loop: one variant on the scalar Twin; a batch of variants, e.g. a "
                           "finite-difference Jacobian, for both recordings at once on one BatchTwin), replay is "
                           "one batched rollout per call; CPU-time ratio, median "
-                          f"{statistics.median(pair['cpu_ratio']):.2f}")})
+                          f"{statistics.median(pair['cpu_ratio']):.2f} (CPU s, medians: replay "
+                          f"{statistics.median(pair['cpu']['replay']):.3g}, rerun {statistics.median(pair['cpu']['rerun']):.3g})")})
     r = rig_calibration_timing(seconds / 2)
     rows.append({"key": "calibrate.rig", "unit": "s", "value": r["seconds"], "target": ("<=", 60.0),
                  "label": f"calibration, two {seconds / 2:g} s closed-loop recordings at 200 Hz, 5 parameters",
