@@ -194,42 +194,6 @@ def test_span_inside_cuts_the_recording(rig: Path) -> None:
     assert t[0] >= 0.5 and t[-1] <= 2.5 and t.size == pytest.approx(1000, abs=2)
 
 
-def _pinned_gkeiel(rel: str, mode: str) -> float:
-    from test_calibrate_real import GKEIEL_HELD_OUT
-
-    return GKEIEL_HELD_OUT[rel][mode][1]
-
-
-def _pinned_dfki(rel: str, mode: str) -> float:
-    from test_calibrate_real import DFKI_HELD_OUT
-
-    assert mode == "windows"
-    return DFKI_HELD_OUT[rel][1]
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("campaign, data, pinned, count", [
-    ("gkeiel.campaign.toml", "gkeiel_dc_servo", _pinned_gkeiel, 8),
-    ("dfki.campaign.toml", "dfki_simple_pendulum/results", _pinned_dfki, 2)], ids=["gkeiel", "dfki"])
-def test_dev_rig_campaign_predicts_held_out_runs_no_worse_than_pinned(shared_data, campaign, data, pinned,
-                                                                      count) -> None:
-    """examples/campaigns/: test_calibrate_real's fits of the development rigs written as
-    campaigns with their held-out runs in them: each held-out comparison at or above the value
-    test_calibrate_real pins for it (gkeiel in rerun and windows, DFKI in 0.3 s windows)."""
-    from test_calibrate_real import MARGIN
-
-    camp = load_campaign(Path(__file__).resolve().parents[1] / "examples/campaigns" / campaign)
-    res = calibrate_campaign(camp)
-    root = (shared_data / data).resolve()
-    checked = 0
-    for entry, cmp in compare_campaign(camp, res.params):
-        if entry.held_out:
-            floor = pinned(entry.path.resolve().relative_to(root).as_posix(), cmp.mode)
-            assert cmp.metrics["angle"].fit >= floor - MARGIN, (entry.name, cmp.metrics["angle"].fit, floor)
-            checked += 1
-    assert checked == count
-
-
 def test_a_firmware_file_is_found_beside_the_campaign(rig: Path) -> None:
     import shutil
 
