@@ -7,7 +7,7 @@ import json
 import pytest
 
 from srarm_twin.validate.interlock import InterlockError, config_hash, params_hash, require_validation
-from srarm_twin.validate import ValidationConfig, local_executor, validate, write_outputs
+from srarm_twin.validate import ValidationConfig, validate, write_outputs
 from srarm_twin.validate.sweep import InlineExecutor
 
 
@@ -16,12 +16,12 @@ def thesis_square(tmp_path_factory):
     """AFIR with the thesis defaults on thesis-square: the thesis's square wave, 8 variants × 60 s.
 
     60 s, not less: the weights adapt for the first 40 s (the thesis scores "after 40 s"), so a
-    shorter sweep would judge the adaptation, not the converged loop.
+    shorter sweep would judge the adaptation, not the converged loop. Inline: a process pool gives
+    the same numbers (test_validate_executors) and costs each worker its own start.
     """
     config = ValidationConfig(params="thesis-square", suite=("square",), variants=8, seed=0, sweep_duration=60.0,
                               command_line="test")
-    with local_executor(2) as ex:
-        result = validate(config, executor=ex)
+    result = validate(config, executor=InlineExecutor())
     out = tmp_path_factory.mktemp("val")
     return result, write_outputs(result, out), out
 
