@@ -4,11 +4,10 @@ log holds every tick's messages. Peak RSS is the kernel's (getrusage of the CLI 
 log writer, each run in a fresh wrapper process).
 
 The hour's peak is projected, not run: a minute and twenty minutes are run, and the growth
-between them is carried on in a straight line to 3600 s (a leak per tick or per chunk grows
-linearly with the length). The twin's own growth flattens (a real hour peaked at 1.07x the minute,
-this projection says ~1.3x), so the line bounds the hour from above. A recorder that keeps each
-tick's controller state (tests/leaking_recorder, about 0.6 kB a tick) projects to about 2x and
-fails this test."""
+between them is carried on in a straight line to 3600 s (growth with the run's length is growth
+per tick or per chunk, both linear in it; the twin's own, about 20 kB a chunk, projects to ~1.3x).
+A recorder that keeps each tick's controller state (tests/leaking_recorder, about 0.6 kB a tick)
+projects to over 2x and fails this test."""
 
 from __future__ import annotations
 
