@@ -69,6 +69,37 @@ def test_loop_runs_a_scripted_fake_daq():
     assert rec.stops == [(20, "completed", "")]
 
 
+class CountingState(OpenLoopController):
+    """An open loop whose state counts how often it is built."""
+
+    built = 0
+
+    @property
+    def state(self):
+        CountingState.built += 1
+        return {"built": CountingState.built}
+
+
+def test_a_recorder_that_reads_no_state_gets_none_and_the_controller_builds_none():
+    from srarm_twin.experiments.loop import TickArrays
+
+    class StateArrays(TickArrays):  # a subclass's own record() may read it: it gets the state
+        def record(self, tick, reference, measurement, command, controller_state, truth):
+            super().record(tick, reference, measurement, command, controller_state, truth)
+            self.seen = controller_state
+
+    refs = np.linspace(-1, 1, 20)
+    plain, sub, listed = TickArrays(20), StateArrays(20), ListRecorder()
+    CountingState.built = 0
+    run_loop(CountingState(None, 1e-3), ScriptedDAQ(np.zeros(20)), StepClock(1e-3), refs, recorder=plain)
+    assert CountingState.built == 0 and not plain.reads_state
+    np.testing.assert_array_equal(plain.u[:, 0], refs)          # it still records every tick
+    run_loop(CountingState(None, 1e-3), ScriptedDAQ(np.zeros(20)), StepClock(1e-3), refs, recorder=sub)
+    assert CountingState.built == 20 and sub.seen == {"built": 20}
+    run_loop(CountingState(None, 1e-3), ScriptedDAQ(np.zeros(20)), StepClock(1e-3), refs, recorder=listed)
+    assert CountingState.built == 40 and listed.ticks[-1][4] == {"built": 40}   # no reads_state: it reads it
+
+
 class Exploding(OpenLoopController):
     def step(self, reference, measurement):
         if reference > 2.5:
