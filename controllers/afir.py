@@ -12,14 +12,17 @@ The law, with e(k) = reference - measurement (volts) and x(k) = [e(k), e(k-1), .
     theta(k+1) = theta(k) exactly (no leakage either) when e(k) == 0      (thesis eq. 5.1)
     u(k)       = saturation ±u_max, then slew limit ±slew_rate·dt        (OutputConditioner)
 
-Arithmetic order is explicit (dot product and norm accumulated tap by tap, newest tap first), so
-the single-copy path (python floats) and the batch path (numpy, column by column) agree bit for bit.
+Arithmetic order is explicit (dot product and norm accumulated tap by tap, newest tap first), and
+the one definition, `afir_kernel` (on `fir_kernel` and `nlms_kernel`), runs on every path: one copy,
+a batch (`afir_batch_kernel`, one compiled call over the copies), the fused chunk and
+`fir_output`/`nlms_update`; so a batch agrees with single copies bit for bit.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 import os
 from collections.abc import Callable, Mapping
 from types import MappingProxyType
@@ -28,11 +31,12 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from controllers.base import Controller, as_batch_input, as_scalar_input
-from controllers.conditioning import OutputConditioner
+from controllers.base import Controller, as_batch_input, as_scalar_input, compiled
+from controllers.conditioning import NAN_COMMAND, OutputConditioner, condition_batch_kernel, condition_kernel
 from controllers.config import ConfigError, ControllerConfig, check_float, check_int
 
-__all__ = ["AFIRConfig", "AFIRController", "afir_kernel", "compiled_afir_kernel", "fir_output", "nlms_update"]
+__all__ = ["AFIRConfig", "AFIRController", "afir_batch_kernel", "afir_kernel", "compiled_afir_kernel", "fir_kernel",
+           "fir_output", "nlms_kernel", "nlms_update"]
 
 INIT_NAMES = ("randn", "zeros")
 
@@ -42,36 +46,15 @@ INIT_NAMES = ("randn", "zeros")
 MAX_TAPS = 1000
 
 
-def _dot_norm_t(theta_t: np.ndarray, x_t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(θᵀx, ‖x‖²) over axis 0 of (N, ...) arrays, summed tap by tap from tap 0.
-
-    Same order as the single-copy loop ``s = 0.0; for j: s += a[j]``, hence the same bits.
-    """
-    prod = theta_t * x_t
-    sq = x_t * x_t
-    dot = np.zeros(x_t.shape[1:])
-    norm = np.zeros(x_t.shape[1:])
-    for j in range(x_t.shape[0]):
-        dot += prod[j]
-        norm += sq[j]
-    return dot, norm
-
-
-def _update_t(theta_t, x_t, error, norm, step_size, leakage, eps) -> np.ndarray:
-    """Leaky-NLMS update of (N, ...) weights; held exactly where error == 0."""
-    gain = step_size * error / (eps + norm)
-    new = leakage * theta_t + gain * x_t
-    return np.where(error != 0.0, new, theta_t)
-
-
 def fir_output(theta: npt.ArrayLike, x: npt.ArrayLike) -> float | np.ndarray:
     """θᵀx for (N,) weights and regressor (a float), or row-wise for (B, N) (a (B,) array).
 
-    Summed tap by tap from tap 0, the order the controllers use.
+    Summed tap by tap from tap 0 (`fir_kernel`), the order the controllers use.
     """
     th, xx = _pair(theta, x)
-    dot, _ = _dot_norm_t(th.T, xx.T)
-    return float(dot) if th.ndim == 1 else dot
+    out = np.empty(th.shape[0])
+    _rows()(th, xx, out, out, 1.0, 1.0, 1.0, False)
+    return float(out[0]) if np.ndim(theta) == 1 else out
 
 
 def nlms_update(
@@ -101,22 +84,45 @@ def nlms_update(
     """
     th, xx = _pair(theta, x)
     e = np.asarray(error, dtype=np.float64)
-    if e.shape != th.shape[:-1]:
+    if e.shape != np.shape(theta)[:-1]:
         raise ValueError(
-            f"error must have shape {th.shape[:-1]} for weights of shape {th.shape}, got {e.shape}"
+            f"error must have shape {np.shape(theta)[:-1]} for weights of shape {np.shape(theta)}, got {e.shape}"
         )
-    _, norm = _dot_norm_t(th.T, xx.T)
-    return _update_t(th.T, xx.T, e, norm, float(step_size), float(leakage), float(eps)).T.copy()
+    _rows()(th, xx, np.ascontiguousarray(e.reshape(-1)), np.empty(th.shape[0]), float(step_size), float(leakage),
+            float(eps), True)
+    return th.reshape(np.shape(theta))
 
 
 def _pair(theta: npt.ArrayLike, x: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
-    th = np.asarray(theta, dtype=np.float64)
-    xx = np.asarray(x, dtype=np.float64)
-    if th.ndim not in (1, 2) or th.shape != xx.shape:
+    """(B, N) C-contiguous float64 copies of theta and x ((N,) as one row)."""
+    th = np.array(theta, dtype=np.float64, ndmin=2, order="C")
+    xx = np.array(x, dtype=np.float64, ndmin=2, order="C")
+    if np.ndim(theta) not in (1, 2) or np.shape(theta) != np.shape(x):
         raise ValueError(
-            f"theta and x must have the same shape, (N,) or (B, N); got {th.shape} and {xx.shape}"
+            f"theta and x must have the same shape, (N,) or (B, N); got {np.shape(theta)} and {np.shape(x)}"
         )
     return th, xx
+
+
+def fir_kernel(theta: np.ndarray, x: np.ndarray) -> tuple[float, float]:
+    """(θᵀx, ‖x‖²) of (N,) float64 arrays, summed tap by tap from tap 0 (the one order)."""
+    u = 0.0
+    norm = 0.0
+    for j in range(x.shape[0]):
+        xi = x[j]
+        u += theta[j] * xi
+        norm += xi * xi
+    return u, norm
+
+
+def nlms_kernel(theta: np.ndarray, x: np.ndarray, e: float, norm: float, alpha: float, gamma: float,
+                eps: float) -> None:
+    """Leaky NLMS on (N,) float64 weights in place: theta = gamma·theta + alpha·e·x / (eps + norm),
+    norm = ‖x‖²; untouched (no leakage either) when e == 0."""
+    if e != 0.0:
+        g = alpha * e / (eps + norm)
+        for j in range(x.shape[0]):
+            theta[j] = gamma * theta[j] + g * x[j]
 
 
 def afir_kernel(theta: np.ndarray, theta_used: np.ndarray, x: np.ndarray, e: float,
@@ -126,28 +132,50 @@ def afir_kernel(theta: np.ndarray, theta_used: np.ndarray, x: np.ndarray, e: flo
     x (the error history) is shifted and e(k) put first; theta_used gets theta(k) (the weights
     that compute u(k)); theta becomes theta(k+1), untouched when e == 0. Plain Python that
     numba compiles as it is (`compiled_afir_kernel`): the one definition of the scalar law, for
-    the loop's per-tick path and its compiled chunks alike."""
+    the loop's per-tick path, the batch step and the compiled chunks alike."""
     n = x.shape[0]
     for j in range(n - 1, 0, -1):
         x[j] = x[j - 1]
     x[0] = e
-    u = 0.0
-    norm = 0.0
     for j in range(n):
-        t = theta[j]
-        xi = x[j]
-        theta_used[j] = t
-        u += t * xi
-        norm += xi * xi
-    if e != 0.0:
-        g = alpha * e / (eps + norm)
-        for j in range(n):
-            theta[j] = gamma * theta[j] + g * x[j]
+        theta_used[j] = theta[j]
+    u, norm = fir_kernel(theta, x)
+    nlms_kernel(theta, x, e, norm, alpha, gamma, eps)
     return u
 
 
-#: `afir_kernel`'s one signature compiled: (N,) contiguous float64 arrays, floats, returns a float
+def afir_batch_kernel(theta: np.ndarray, theta_used: np.ndarray, x: np.ndarray, e: np.ndarray, u: np.ndarray,
+                      u_prev: np.ndarray, alpha: float, gamma: float, eps: float, u_max: float,
+                      max_change: float) -> int:
+    """One step of B copies in place: row b of the (B, N) C-contiguous theta, theta_used, x by
+    `afir_kernel` with error e[b] ((B,), V), then u ((B,), V) conditioned from u_prev ((B,), V) by
+    `condition_batch_kernel`. Returns 0; 1 when some e[b] is not finite (nothing changed); 2 when
+    some u_raw is NaN (the law stepped, u_prev untouched)."""
+    for b in range(e.shape[0]):
+        if not math.isfinite(e[b]):
+            return 1
+    for b in range(e.shape[0]):
+        u[b] = afir_kernel(theta[b], theta_used[b], x[b], e[b], alpha, gamma, eps)
+    return 0 if condition_batch_kernel(u, u_prev, u_max, max_change) else 2
+
+
+def _rows_kernel(theta: np.ndarray, x: np.ndarray, e: np.ndarray, out: np.ndarray, alpha: float, gamma: float,
+                 eps: float, update: bool) -> None:
+    """`fir_output` (out[b] = θᵀx of row b) and, where update, `nlms_update` (theta's rows in
+    place by error e[b]) on (B, N) C-contiguous theta and x, (B,) e and out."""
+    for b in range(x.shape[0]):
+        dot, norm = fir_kernel(theta[b], x[b])
+        out[b] = dot
+        if update:
+            nlms_kernel(theta[b], x[b], e[b], norm, alpha, gamma, eps)
+
+
+#: the kernels' one signature each: (N,) or (B, N) contiguous float64 arrays, floats
 _SIGNATURE = "float64(float64[::1], float64[::1], float64[::1], float64, float64, float64, float64)"
+_BATCH_SIGNATURE = ("int64(float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[::1], float64[::1], "
+                    "float64[::1], float64, float64, float64, float64, float64)")
+_ROWS_SIGNATURE = ("none(float64[:, ::1], float64[:, ::1], float64[::1], float64[::1], float64, float64, float64, "
+                   "boolean)")
 
 
 @functools.cache
@@ -157,11 +185,12 @@ def compiled_afir_kernel() -> Callable[..., float]:
     $SRARM_NO_FUSED is set. The controller takes it at construction, before any clock starts."""
     if os.environ.get("SRARM_NO_FUSED", ""):
         return afir_kernel
-    try:
-        import numba
-    except ImportError:
-        return afir_kernel
-    return numba.njit(_SIGNATURE, cache=True, nogil=True)(afir_kernel)
+    return compiled(afir_kernel, _SIGNATURE, fir_kernel, nlms_kernel)
+
+
+def _rows() -> Callable[..., None]:
+    """`_rows_kernel` compiled (`controllers.base.compiled`)."""
+    return compiled(_rows_kernel, _ROWS_SIGNATURE, fir_kernel, nlms_kernel)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -267,24 +296,20 @@ class AFIRController(Controller):
         cfg = self._config
         self._w0 = cfg.initial_weights(self._batch)  # validates init against batch
         self._out = OutputConditioner(cfg.u_max, cfg.slew_rate, dt=self._dt, batch=self._batch)
-        self._alpha, self._gamma, self._eps = cfg.step_size, cfg.leakage, cfg.eps
-        self._kernel = compiled_afir_kernel() if self._batch is None else None
+        self._law = (cfg.step_size, cfg.leakage, cfg.eps)
+        self._max_change = math.inf if self._out.max_change is None else self._out.max_change
+        self._kernel = compiled_afir_kernel() if self._batch is None else compiled(
+            afir_batch_kernel, _BATCH_SIGNATURE, afir_kernel, fir_kernel, nlms_kernel, condition_batch_kernel,
+            condition_kernel)
         self.reset()
 
     def reset(self) -> None:
         """theta back to theta(0), error history to zeros, output stage to 0 V."""
-        n = self._config.taps
         self._out.reset()
-        if self._batch is None:
-            self._theta = np.array(self._w0, dtype=np.float64)  # theta(k+1), next to be used
-            self._theta_used = self._theta.copy()                # theta(k), that computed u(k)
-            self._x = np.zeros(n)
-            self._error = 0.0
-        else:
-            self._theta_t = self._w0.T.copy()  # (N, B): tap j is row j, contiguous
-            self._x_t = np.zeros((n, self._batch))
-            self._theta_used_t = self._theta_t
-            self._error_b = np.zeros(self._batch)
+        self._theta = np.array(self._w0, dtype=np.float64)  # theta(k+1), next to be used: (N,) or (B, N)
+        self._theta_used = self._theta.copy()                # theta(k), that computed u(k)
+        self._x = np.zeros(self._theta.shape)                # error history, newest first
+        self._error = 0.0 if self._batch is None else np.zeros(self._batch)
 
     def step(self, reference: npt.ArrayLike, measurement: npt.ArrayLike) -> float | np.ndarray:
         """One sample: volts in, volts out (float, or a new (B,) array for a batch)."""
@@ -299,7 +324,7 @@ class AFIRController(Controller):
             as_scalar_input(r, "reference")
             as_scalar_input(y, "measurement")
             raise ValueError(f"error reference - measurement is not finite: {e!r}")
-        u = self._kernel(self._theta, self._theta_used, self._x, e, self._alpha, self._gamma, self._eps)
+        u = self._kernel(self._theta, self._theta_used, self._x, e, *self._law)
         self._error = e
         return self._out.apply(u)
 
@@ -308,37 +333,34 @@ class AFIRController(Controller):
         if (type(measurement) is np.ndarray and measurement.shape == (b,) and measurement.dtype == np.float64
                 and (type(reference) is float or (type(reference) is np.ndarray and reference.shape == (b,)
                                                   and reference.dtype == np.float64))):
-            e = reference - measurement  # the loop's inputs (a shared or (B,) reference): one check below
+            e = reference - measurement  # the loop's inputs (a shared or (B,) reference): checked in the kernel
         else:
             e = as_batch_input(reference, "reference", b) - as_batch_input(measurement, "measurement", b)
-        if not np.isfinite(e).all():
+        u = np.empty(b)
+        failed = self._kernel(self._theta, self._theta_used, self._x, e, u, self._out._u_prev, *self._law,
+                              self._out.u_max, self._max_change)
+        if failed == 1:
             as_batch_input(reference, "reference", b)  # name the input and the copy
             as_batch_input(measurement, "measurement", b)
             raise ValueError("error reference - measurement is not finite")
-        x_t = self._x_t
-        x_t[1:] = x_t[:-1]
-        x_t[0] = e
-        theta_t = self._theta_t
-        u, norm = _dot_norm_t(theta_t, x_t)
-        self._theta_t = _update_t(theta_t, x_t, e, norm, self._alpha, self._gamma, self._eps)
-        self._theta_used_t = theta_t
-        self._error_b = e
-        return self._out.apply(u)
+        self._error = e
+        if failed:
+            raise ValueError(NAN_COMMAND)
+        return u
 
     @property
     def state(self) -> Mapping[str, float | np.ndarray]:
-        """``{"error", "weights"}`` of the step just taken (before any step: 0 and theta(0))."""
+        """``{"error", "weights"}`` of the step just taken (before any step: 0 and theta(0)); a
+        batch's are read-only views (the weights' buffer is overwritten by the next step)."""
         if self._batch is None:  # a tuple: read-only, and cheap on the per-tick path
             return MappingProxyType({"error": self._error, "weights": tuple(self._theta_used.tolist())})
-        w = self._theta_used_t.T.view()
+        w = self._theta_used.view()
         w.flags.writeable = False
-        err = self._error_b.view()
+        err = self._error.view()
         err.flags.writeable = False
         return MappingProxyType({"error": err, "weights": w})
 
     @property
     def weights(self) -> np.ndarray:
         """theta(k+1): the weights the NEXT step will use, a copy, (N,) or (B, N)."""
-        if self._batch is None:
-            return self._theta.copy()
-        return self._theta_t.T.copy()
+        return self._theta.copy()

@@ -21,8 +21,9 @@ this tick's value (a float, or a (B,) array for a batch run that gives one per c
 from __future__ import annotations
 
 import abc
+import functools
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any, ClassVar
 
 import numpy as np
@@ -30,7 +31,24 @@ import numpy.typing as npt
 
 from controllers.config import ConfigError, ControllerConfig
 
-__all__ = ["Controller", "as_batch_input", "as_scalar_input", "check_batch", "check_dt", "check_input_names"]
+__all__ = ["Controller", "as_batch_input", "as_scalar_input", "check_batch", "check_dt", "check_input_names",
+           "compiled"]
+
+
+@functools.cache
+def compiled(kernel: Callable, signature: str, *callees: Callable) -> Callable:
+    """kernel (plain Python on floats and float64 arrays) compiled by numba now, for its one
+    signature (`numba.njit`, cached beside its module, the GIL released), the plain functions it
+    calls (callees) compiled into it; kernel itself where numba is missing (NUMBA_DISABLE_JIT=1:
+    numba runs it as Python). Called where a controller is built, before any clock starts."""
+    try:
+        import numba
+        from numba.extending import register_jitable
+    except ImportError:
+        return kernel
+    for fn in callees:
+        register_jitable(fn)
+    return numba.njit(signature, cache=True, nogil=True)(kernel)
 
 
 def check_dt(dt: object) -> float:

@@ -5,8 +5,8 @@
     out.reset()      # back to u_prev = 0 V, the DAQ's safe state
 
 Order: first clip to ±u_max, then limit the change to u_prev ± slew_rate·dt. The result stays
-within ±u_max because u_prev does. The scalar and batch paths do the same IEEE operations in the
-same order, so a batch of copies matches single copies bit for bit.
+within ±u_max because u_prev does. Both paths run `condition_kernel` (a batch: one compiled call
+looping over the copies, `condition_batch_kernel`), so a batch matches single copies bit for bit.
 """
 
 from __future__ import annotations
@@ -16,9 +16,9 @@ import math
 import numpy as np
 import numpy.typing as npt
 
-from controllers.base import check_batch, check_dt
+from controllers.base import check_batch, check_dt, compiled
 
-__all__ = ["NAN_COMMAND", "OutputConditioner", "condition_kernel"]
+__all__ = ["NAN_COMMAND", "OutputConditioner", "condition_batch_kernel", "condition_kernel"]
 
 #: the error a NaN raw command raises (ValueError), on the per-tick and the compiled path alike
 NAN_COMMAND = "raw command is NaN; refusing to pass it to the output"
@@ -32,6 +32,22 @@ def condition_kernel(u_raw: float, u_prev: float, u_max: float, max_change: floa
     hi = u_prev + max_change
     lo = u_prev - max_change
     return hi if u > hi else (lo if u < lo else u)
+
+
+def condition_batch_kernel(u: np.ndarray, u_prev: np.ndarray, u_max: float, max_change: float) -> bool:
+    """B outputs in place, (B,) float64 V: u[b] = `condition_kernel`(u[b], u_prev[b], ...) and
+    u_prev[b] = u[b]. False, and nothing changed, when some u[b] is NaN. Plain Python that numba
+    compiles as it is (`OutputConditioner`'s batch path and `controllers.afir`'s batch step)."""
+    for b in range(u.shape[0]):
+        if u[b] != u[b]:
+            return False
+    for b in range(u.shape[0]):
+        u[b] = u_prev[b] = condition_kernel(u[b], u_prev[b], u_max, max_change)
+    return True
+
+
+#: `condition_batch_kernel`'s one signature compiled: (B,) contiguous float64 arrays, two floats
+_SIGNATURE = "boolean(float64[::1], float64[::1], float64, float64)"
 
 
 class OutputConditioner:
@@ -71,6 +87,7 @@ class OutputConditioner:
         self.batch = check_batch(batch)
         self.max_change = None if slew_rate is None else self.slew_rate * self.dt
         """Largest change per step, volts (slew_rate·dt), or ``None``."""
+        self._kernel = None if self.batch is None else compiled(condition_batch_kernel, _SIGNATURE, condition_kernel)
         self.reset()
 
     def reset(self) -> None:
@@ -106,19 +123,14 @@ class OutputConditioner:
             u = float(condition_kernel(u_raw, self._u_prev, u_max, math.inf if step is None else step))
             self._u_prev = u
             return u
-        u = np.asarray(u_raw, dtype=np.float64)
+        u = np.array(u_raw, dtype=np.float64)  # a new array: conditioned in place, returned
         if u.shape != (self.batch,):
             raise ValueError(
                 f"raw command must have shape ({self.batch},), got shape {u.shape}"
             )
-        if np.isnan(u).any():
+        if not self._kernel(u, self._u_prev, u_max, math.inf if step is None else step):
             raise ValueError(NAN_COMMAND)
-        u = np.minimum(np.maximum(u, -u_max), u_max)
-        if step is not None:
-            prev = self._u_prev
-            u = np.minimum(np.maximum(u, prev - step), prev + step)
-        self._u_prev = u
-        return u.copy()
+        return u
 
     __call__ = apply
 

@@ -18,6 +18,7 @@ a deadline watchdog on the time between measurements, and an e-stop.
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from collections.abc import Callable, Mapping
@@ -116,6 +117,42 @@ def command_kernel(volts: float, low: float, high: float, bound: float) -> tuple
     return COMMAND_OK, volts
 
 
+def command_batch_kernel(volts: np.ndarray, out: np.ndarray, low: float, high: float, bound: float) -> int:
+    """`command_kernel` over (B,) float64 commands, V, into out: the number of copies clamped, or
+    -1 at the first copy refused (out then partly written). Plain Python that numba compiles."""
+    clamped = 0
+    for b in range(volts.shape[0]):
+        verdict, out[b] = command_kernel(volts[b], low, high, bound)
+        if verdict == COMMAND_REFUSED:
+            return -1
+        clamped += verdict == COMMAND_CLAMPED
+    return clamped
+
+
+def finite_kernel(volts: np.ndarray) -> bool:
+    """Whether every one of (B,) float64 readings is finite (no NaN, no ±inf)."""
+    for b in range(volts.shape[0]):
+        if not math.isfinite(volts[b]):
+            return False
+    return True
+
+
+@functools.cache
+def _batch_kernels() -> tuple[Callable[..., int], Callable[..., bool]]:
+    """(command_batch_kernel, finite_kernel) compiled by numba (imported here, on a run's first
+    (B,) array: a bench's float path never pays for it; cached beside this module), or as they
+    are without numba."""
+    try:
+        import numba
+        from numba.extending import register_jitable
+    except ImportError:
+        return command_batch_kernel, finite_kernel
+    register_jitable(command_kernel)
+    jit = functools.partial(numba.njit, cache=True, nogil=True)
+    return (jit("int64(float64[::1], float64[::1], float64, float64, float64)")(command_batch_kernel),
+            jit("boolean(float64[::1])")(finite_kernel))
+
+
 class SafetyStage:
     """The command policy of every run, twin and hardware alike, and the finite-reading check.
 
@@ -159,11 +196,8 @@ class SafetyStage:
 
     def check_measurement(self, tick: int, volts: float | np.ndarray) -> None:
         """Raise SafetyTrip when the reading is not a finite number."""
-        if isinstance(volts, float):
-            if volts - volts != 0.0:  # NaN or ±inf (a float fast path: this runs every tick)
-                raise self.trip(tick, "sensor reading is not finite", f"read {volts!r}")
-        elif not np.isfinite(volts).all():
-            raise self.trip(tick, "sensor reading is not finite", f"read {volts!r}")
+        if not (volts - volts == 0.0 if isinstance(volts, float) else _batch_kernels()[1](_flat(volts))):
+            raise self.trip(tick, "sensor reading is not finite", f"read {volts!r}")  # NaN or ±inf
 
     def _refuse(self, tick: int, volts: npt.ArrayLike) -> SafetyTrip:
         """The trip for a command outside ±command_bound (NaN and ±inf included)."""
@@ -195,14 +229,14 @@ class SafetyStage:
             if verdict == COMMAND_CLAMPED:
                 self.note_clamps(tick, volts)
             return u
-        v = np.asarray(volts, dtype=float)
-        lo, hi = v.min(), v.max()  # (B,): two reductions decide; nan in either fails every test
-        if low <= lo and hi <= high:
-            return v.copy()
-        if not (-self.command_bound <= lo and hi <= self.command_bound):
+        v = np.ascontiguousarray(volts, dtype=np.float64)
+        out = np.empty_like(v)
+        clamped = _batch_kernels()[0](v.reshape(-1), out.reshape(-1), low, high, self.command_bound)
+        if clamped < 0:
             raise self._refuse(tick, v)
-        self.note_clamps(tick, v)
-        return np.minimum(np.maximum(v, low), high)
+        if clamped:
+            self.note_clamps(tick, v)
+        return out
 
 
 @dataclass(frozen=True)
@@ -337,7 +371,7 @@ class SafetySupervisor(SafetyStage):
             self._check_scalar(tick, volts, now)
             return
         y = np.asarray(volts, dtype=float)
-        if not np.all(np.isfinite(y)):
+        if not _batch_kernels()[1](_flat(y)):
             raise self.trip(tick, "sensor reading is not finite", f"read {volts!r}")
         if lim.input_range is not None:
             lo, hi = lim.input_range.low - lim.range_margin, lim.input_range.high + lim.range_margin
@@ -450,6 +484,11 @@ class SafetySupervisor(SafetyStage):
             u = limited
         self._last_u, self._last_uk = u, tick
         return u
+
+
+def _flat(volts: npt.ArrayLike) -> np.ndarray:
+    """Readings or commands as one (B,) C-contiguous float64 array (a view where they are one)."""
+    return np.ascontiguousarray(volts, dtype=np.float64).reshape(-1)
 
 
 def _fmt(v: object) -> str:
