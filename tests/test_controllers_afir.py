@@ -2,11 +2,16 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+
 import numpy as np
 import padasip as pa
 import pytest
 
 from controllers import AFIRConfig, AFIRController, fir_output, nlms_update
+from controllers.conditioning import NAN_COMMAND
 
 DT = 1e-3
 
@@ -242,6 +247,42 @@ def test_bad_inputs_to_step_raise_value_error(ref, meas, batch, match):
     ctl = AFIRController(AFIRConfig(), DT, batch=batch)
     with pytest.raises(ValueError, match=match):
         ctl.step(ref, meas)
+
+
+@pytest.mark.filterwarnings("ignore:overflow encountered")
+def test_overflowing_error_and_nan_raw_command_raise_alike_in_batch_and_single_copies():
+    """Finite inputs whose difference overflows, and weights of ±1e308 whose θᵀx becomes
+    inf - inf = NaN once both taps hold the error: one copy and a batch raise the same errors
+    at the same step (the NaN one the output stage's), after the same first output."""
+    for batch, zeros in ((None, 0.0), (3, np.zeros(3))):
+        with pytest.raises(ValueError, match="error reference - measurement is not finite"):
+            AFIRController(AFIRConfig(), DT, batch=batch).step(1e308, zeros - 1e308)
+        ctl = AFIRController(AFIRConfig(taps=2, init=(1e308, -1e308), leakage=1.0), DT, batch=batch)
+        assert np.array_equal(ctl.step(2.0, zeros), zeros + 0.05)  # inf saturated, slew-limited
+        with pytest.raises(ValueError, match=NAN_COMMAND):
+            ctl.step(2.0, zeros)
+
+
+def test_without_the_jit_a_batch_gives_the_compiled_numbers(tmp_path):
+    """NUMBA_DISABLE_JIT=1: the batch kernels run as plain Python and give the compiled run's bits."""
+    script = """
+import sys, numpy as np
+from controllers import AFIRConfig, AFIRController
+from hardware import SafetyStage
+rng = np.random.default_rng(5)
+ctl, stage = AFIRController(AFIRConfig(step_size=0.05), 1e-3, batch=4), SafetyStage()
+u = [stage.filter_command(k, ctl.step(4.0, rng.normal(0, 3, 4))) for k in range(300)]
+np.save(sys.argv[1], np.concatenate([np.ravel(u), ctl.weights.ravel()]))
+"""
+    runs = []
+    for jit in ("0", "1"):
+        path = tmp_path / f"jit{jit}.npy"
+        env = {**os.environ, "NUMBA_DISABLE_JIT": jit}
+        done = subprocess.run([sys.executable, "-c", script, str(path)], env=env, capture_output=True, text=True,
+                              timeout=300)
+        assert done.returncode == 0, done.stderr
+        runs.append(np.load(path))
+    assert np.array_equal(runs[0], runs[1]) and np.abs(runs[0][:1200]).max() > 0.5
 
 
 def test_explicit_batch_init_must_match_the_batch():

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import os
 import signal
+import subprocess
+import sys
 import time
 
 import numpy as np
@@ -251,6 +253,39 @@ def test_float_fast_path_trips_like_the_array_path_on_each_check():
             with pytest.raises(SafetyTrip, match=match):
                 for k, v in enumerate(readings):
                     s.check_measurement(k, wrap(v))
+
+
+def test_the_float_path_never_imports_numba_and_the_array_path_clamps_and_trips_like_it():
+    """A bench's per-tick path (floats) leaves numba unimported; the (B,) path (compiled) then
+    gives the float path's commands, clamp count, first-clamp event and refusal."""
+    script = """
+import sys
+from hardware import SafetyStage
+s = SafetyStage()
+s.check_measurement(0, 1.0); s.filter_command(0, 12.0)
+print("numba" in sys.modules)
+"""
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == ["False"]
+    from hardware import SafetyStage
+    commands = [0.5, 11.0, -10.5, 3.0, -20.0, 999.0, 1000.5, float("nan")]
+    (fa, ea), (fb, eb) = ([], []), ([], [])
+    a, b = SafetyStage(on_event=lambda *e: ea.append(e)), SafetyStage(on_event=lambda *e: eb.append(e))
+    for k, u in enumerate(commands):
+        for stage, out, wrap in ((a, fa, float), (b, fb, lambda v: np.array([0.0, v, -1.0]))):
+            try:
+                stage.check_measurement(k, wrap(u))
+                out.append(stage.filter_command(k, wrap(u)))
+            except SafetyTrip as trip:
+                out.append((trip.tick, trip.reason))
+    assert [v if isinstance(v, tuple) else v[1] for v in fb] == fa
+    assert fa == [0.5, 10.0, -10.0, 3.0, -10.0, 10.0, (6, "controller command is absurd"),
+                  (7, "sensor reading is not finite")]
+    assert a.counts() == b.counts() == {"clamped": 4, "trips": 2}
+    assert [e[:3] for e in ea] == [e[:3] for e in eb] == [(1, "safety", "command clamped"),
+                                                          (6, "trip", "controller command is absurd"),
+                                                          (7, "trip", "sensor reading is not finite")]
 
 
 def test_default_soft_limits_stop_short_of_the_stops_in_sensor_volts_of_either_sign():
