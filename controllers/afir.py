@@ -21,7 +21,6 @@ a batch (`afir_batch_kernel`, one compiled call over the copies), the fused chun
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 import os
 from collections.abc import Callable, Mapping
@@ -178,11 +177,11 @@ _ROWS_SIGNATURE = ("none(float64[:, ::1], float64[:, ::1], float64[::1], float64
                    "boolean)")
 
 
-@functools.cache
 def compiled_afir_kernel() -> Callable[..., float]:
-    """`afir_kernel` compiled by numba as it is (cached beside this module: a fresh checkout's
-    first call compiles, later ones load), or `afir_kernel` itself where numba is missing or
-    $SRARM_NO_FUSED is set. The controller takes it at construction, before any clock starts."""
+    """`afir_kernel` compiled by numba as it is, once (`controllers.base.compiled`: cached beside
+    this module, a fresh checkout's first call compiles, later ones load), or `afir_kernel`
+    itself where numba is missing or $SRARM_NO_FUSED is set. The controller takes it at
+    construction, before any clock starts."""
     if os.environ.get("SRARM_NO_FUSED", ""):
         return afir_kernel
     return compiled(afir_kernel, _SIGNATURE, fir_kernel, nlms_kernel)
