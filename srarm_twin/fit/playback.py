@@ -91,15 +91,6 @@ def prepare_variants(variants: Sequence[TwinParams], *, timestep: float | None =
     )
 
 
-def _drive(v: Variants, command: npt.ArrayLike) -> np.ndarray:
-    """Each variant's dcmotor control for commands at the DAQ seam: (B,) one per variant, or
-    (n,) / (B, n) instants (a (n,) command is shared by all variants); returns (B,) or (B, n)."""
-    u = np.asarray(command, dtype=float)
-    if u.ndim == 1 and u.shape == (v.size,):
-        return v.chain.command_to_ctrl(u)
-    return v.chain.command_to_ctrl(np.broadcast_to(u, (v.size, u.shape[-1])).T).T
-
-
 # --------------------------------------------------------------------------- open loop
 def windows(times: npt.ArrayLike, length: float) -> list[tuple[int, int]]:
     """Consecutive index ranges [i0, i1) of about `length` s each covering times (n,);
@@ -162,8 +153,10 @@ def replay(variants: Sequence[TwinParams] | Variants, times: npt.ArrayLike, comm
     h = v.timestep
     starts = np.array([t[a] for a, _ in sim_segs])
     nstep = max(1, int(max(math.ceil((t[b - 1] - t[a]) / h - 1e-9) for a, b in segs)))
-    # before the first instant the drive is the DAQ's safe state, 0 V (what a delay reaches back to)
-    held = HeldSignal(t, _drive(v, np.broadcast_to(u, (v.size, u.size))), before=_drive(v, np.zeros(v.size)))
+    # each variant's drive at the instants, (B, n); before the first instant the DAQ's safe state,
+    # 0 V (what a delay reaches back to)
+    drive = v.chain.command_to_ctrl(np.broadcast_to(u[:, None], (u.size, v.size))).T
+    held = HeldSignal(t, drive, before=v.chain.command_to_ctrl(np.zeros(v.size)))
     # control (B, S, N): the mean drive over each physics step of each segment
     step_starts = (starts[:, None] + np.arange(nstep)[None, :] * h).ravel()
     control = held.average(step_starts, h, v.delay).reshape(v.size, nsim, nstep)

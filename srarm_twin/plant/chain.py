@@ -8,21 +8,22 @@ Each stage is as `core.params` defines it (DAQParams, AmplifierParams, SensorPar
 path: the DAC's code, then the amplifier's offset, dead zone and gain on that side of zero make
 the dcmotor's control: terminal volts (voltage mode), the torque K·i (current mode) or a PWM
 bridge's mean volts (pwm mode; the bridge's R_on is in the model's winding resistance, a
-coasting bridge's off phase is added each physics step by `coast_drive`). Rails and current
+coasting bridge's off phase is added each physics step by `coast_kernel`). Rails and current
 limits are the model's `ctrlrange`, so MuJoCo clamps them, in single and batched runs alike.
 Sensor path: a potentiometer through the ADC, or a motor-shaft encoder's whole counts.
 Input delay (amplifier.delay, any value >= 0 s): the drive reaching the motor is the held
 command delayed by d, averaged over each physics step (`HeldSignal.average`; `DelayLine` is
 the same on a uniform tick grid, for the twin's per-tick stepping).
 
-Scalars (python floats) take a plain-float fast path; (B,) arrays are handled by numpy
-(`SignalChain.stack`: one chain whose coefficients are (B,) arrays).
+Each stage is defined once, as a scalar kernel of python floats (`quantize_kernel`,
+`drive_kernel`, ...); `srarm_twin.plant.loops` compiles them and runs them over arrays, one
+coefficient row per variant (`SignalChain.coefficients`, (B, K), columns `COLUMNS`).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import numpy.typing as npt
@@ -32,39 +33,23 @@ from srarm_twin.core.params import TwinParams
 _TOL = 1e-9  # relative to a physics step: instants this close to a hold's boundary sit on it
 
 
-def converter(lsb: float | np.ndarray, full_scale: float | np.ndarray, riser: float | np.ndarray = 0.0) -> tuple:
-    """`quantize`'s constants for converters (scalars or (B,) arrays): (lowest, highest reading,
-    V; whether any is mid-riser; the arithmetic: "ideal" (every lsb 0), "coded" (every lsb > 0)
-    or "mixed")."""
-    half = 0.5 * riser * lsb
-    kind = "ideal" if not np.any(lsb) else "coded" if np.all(np.asarray(lsb) > 0) else "mixed"
-    return -full_scale + half, full_scale - lsb + half, bool(np.any(riser)), kind
+#: the columns of `SignalChain.coefficients`, one chain's numbers in the order the compiled
+#: loops (`srarm_twin.plant.loops`) and the fused chunk read them
+COLUMNS = ("dac_lsb", "full_scale", "riser", "amp_offset", "deadband", "ctrl_gain", "ctrl_gain_negative", "pwm",
+           "pwm_counts", "duty_dead_zone", "supply", "adc_lsb", "adc_full_scale", "volts_per_rad", "sensor_offset",
+           "noise_std", "sensor_range", "counts_per_rad", "wrap", "encoder", "coast", "emf_per_joint_velocity")
 
 
-def quantize(volts: float | np.ndarray, lsb: float | np.ndarray, full_scale: float | np.ndarray,
-             riser: float | np.ndarray = 0.0, conv: tuple | None = None) -> float | np.ndarray:
-    """A bipolar converter's reading over ±full_scale; lsb = 0 means ideal (only the range clips).
+# -- the scalar chain: plain Python that numba compiles as it is (`srarm_twin.plant.loops`), so the
+# per-tick path, the batch loops and the compiled chunks share one definition; each a leaf.
+
+def quantize_kernel(volts: float, lsb: float, full_scale: float, riser: float) -> float:
+    """A bipolar converter's reading of volts over ±full_scale; lsb = 0 means ideal (only the range clips).
 
     riser 0 (mid-tread): the nearest code, 0 V is a code, within [-full_scale, full_scale - lsb].
     riser 1 (mid-riser): (floor(v / lsb) + ½)·lsb, no code at 0 V, within
-    [-full_scale + lsb/2, full_scale - lsb/2]. lsb, full_scale and riser may be (B,) arrays,
-    one converter per variant; conv: their `converter`, when known (an array reading's per-call
-    constants). One python float: `quantize_kernel`."""
-    low, high, any_riser, kind = conv or converter(lsb, full_scale, riser)
-    if kind != "ideal":
-        step = lsb if kind == "coded" else np.where(lsb > 0, lsb, 1.0)
-        x = np.asarray(volts) / step
-        codes = x.round() if not any_riser else np.where(riser, np.floor(x) + 0.5, x.round())
-        volts = codes * step if kind == "coded" else np.where(lsb > 0, codes * step, volts)
-    return np.minimum(np.maximum(volts, low), high)
-
-
-# -- the scalar chain: plain Python that numba compiles as it is (`srarm_twin.plant.fused`), so the
-# per-tick path and the compiled chunks share one definition; each a leaf (calls no other).
-
-def quantize_kernel(volts: float, lsb: float, full_scale: float, riser: float) -> float:
-    """`quantize` of one python float (lsb 0: ideal). A NaN reading stays NaN (the loop's
-    finite check trips on it) and ±inf goes to the rail, as no code is computed for them."""
+    [-full_scale + lsb/2, full_scale - lsb/2]. A NaN reading stays NaN (the loop's finite check
+    trips on it) and ±inf goes to the rail, as no code is computed for them."""
     lo, hi = -full_scale, full_scale
     if lsb == 0.0:
         v = volts
@@ -111,12 +96,22 @@ def potentiometer_kernel(angle: float, noise: float, volts_per_rad: float, offse
 
 def encoder_kernel(angle: float, counts_per_rad: float, wrap: float) -> float:
     """What a motor-shaft encoder reads of a gear output angle, rad at the load: floor(angle·counts_per_rad)
-    counts (wrapped to [−wrap/2, wrap/2) where wrap > 0), as rad; `SignalChain.angle_to_volts`'s for arrays."""
-    c = math.floor(angle * counts_per_rad)
+    counts (wrapped to [−wrap/2, wrap/2) where wrap > 0), as rad."""
+    x = angle * counts_per_rad
+    if x - x != 0.0:  # NaN or ±inf: not a count (the loop's finite check trips on it)
+        return x / counts_per_rad
+    c = math.floor(x)
     if wrap:
         half = wrap // 2
         return ((c + half) % wrap - half) / counts_per_rad
     return c / counts_per_rad
+
+
+def coast_kernel(drive: float, joint_velocity: float, supply: float, emf_per_joint_velocity: float) -> float:
+    """The dcmotor's voltage for a coasting PWM bridge: drive (the brake-mode mean volts
+    |d|·supply·sign, after any delay) plus the back-EMF of the off phase, (1 − |drive|/supply)·K·r·q̇,
+    so that the mean current is |d|·(±supply − K·ω_m)/R. joint_velocity: the motor's hinge, rad/s."""
+    return drive + (1.0 - abs(drive) / supply) * emf_per_joint_velocity * joint_velocity
 
 
 def delay_block_kernel(hist: np.ndarray, k: int, m: int, w: np.ndarray, before: float, out: np.ndarray) -> None:
@@ -130,8 +125,13 @@ def delay_block_kernel(hist: np.ndarray, k: int, m: int, w: np.ndarray, before: 
         out[j] = cur if wj == 0.0 else (prev if wj == 1.0 else wj * prev + (1.0 - wj) * cur)
 
 
+def quantize(volts: npt.ArrayLike, lsb: float, full_scale: float, riser: float = 0.0) -> np.ndarray:
+    """`quantize_kernel` of every element of volts (V), one converter."""
+    return np.vectorize(quantize_kernel, otypes=[float])(volts, lsb, full_scale, riser)
+
+
 class SignalChain:
-    """DAQ volts <-> MuJoCo control and joint angle, for one parameter set."""
+    """DAQ volts <-> MuJoCo control and joint angle, for one parameter set (or B: `stack`)."""
 
     def __init__(self, params: TwinParams) -> None:
         daq, amp, sensor, motor = params.daq, params.amplifier, params.sensor, params.motor
@@ -155,7 +155,7 @@ class SignalChain:
         self.pwm_counts = float(amp.pwm_counts)
         self.duty_dead_zone = amp.duty_dead_zone
         self.supply = amp.supply if pwm else 0.0
-        # a coasting bridge: the back-EMF acts only during the pulse (see `coast_drive`)
+        # a coasting bridge: the back-EMF acts only during the pulse (see `coast_kernel`)
         self.coast = 1.0 if pwm and amp.off_phase == "coast" else 0.0
         self.emf_per_joint_velocity = motor.k * params.gear.ratio
         self.volts_per_rad = sensor.volts_per_rad
@@ -166,94 +166,56 @@ class SignalChain:
         self.encoder = 1.0 if sensor.kind == "encoder" else 0.0
         self.counts_per_rad = (sensor.cpr * params.gear.ratio / (2.0 * math.pi)) if sensor.cpr else 1.0
         self.wrap = float(sensor.wrap or 0)
-        self._kinds()
+        #: (B, K) float64: row b = variant b's numbers, in the order of `COLUMNS`
+        self.coefficients = np.array([[getattr(self, name) for name in COLUMNS]], dtype=float)
+        self._compiled()
 
-    def _kinds(self) -> None:
-        self._dac = converter(self.dac_lsb, self.full_scale, self.riser)
-        self._adc = converter(self.adc_lsb, self.adc_full_scale, self.riser)
-        self._symmetric = bool(np.all(self.ctrl_gain == self.ctrl_gain_negative))
-        self._has_deadband = bool(np.any(self.deadband))
-        self._any_pwm, self._any_encoder = bool(np.any(self.pwm)), bool(np.any(self.encoder))
-        self._coasts = bool(np.any(self.coast))
+    def _compiled(self) -> None:
+        from srarm_twin.plant import loops  # numba: loaded with the first chain, not with this module
 
-    @property
-    def coasts(self) -> bool:
-        """Whether any variant's bridge coasts (its drive then needs `coast_drive` every physics step)."""
-        return self._coasts
+        self._loops, self._row = loops, self.coefficients[0]
+        #: whether any variant's bridge coasts (its drive then needs `coast_kernel` every physics step)
+        self.coasts = bool(self.coefficients[:, COLUMNS.index("coast")].any())
 
     @classmethod
     def stack(cls, chains: Sequence[SignalChain]) -> SignalChain:
-        """One chain whose coefficients are (B,) arrays, one entry per variant."""
+        """One chain of B variants: `coefficients` (B, K), and each named coefficient a (B,) array."""
         stacked = object.__new__(cls)
-        for name in vars(chains[0]):
-            if not name.startswith("_"):
-                setattr(stacked, name, np.array([getattr(c, name) for c in chains], dtype=float))
-        stacked._kinds()
+        stacked.coefficients = np.concatenate([c.coefficients for c in chains])
+        for i, name in enumerate(COLUMNS):
+            setattr(stacked, name, stacked.coefficients[:, i])
+        stacked._compiled()
         return stacked
 
-    def command_to_ctrl(self, volts: float | np.ndarray) -> float | np.ndarray:
-        """The dcmotor control for a DAQ output command in volts (V, or N·m in current mode)."""
+    def _each(self, loop: Callable[..., None], *arrays: npt.ArrayLike) -> np.ndarray:
+        """loop over the arrays broadcast together and as (n, B) (B: this chain's variants, the last
+        axis; one chain: any shape), out in their shape."""
+        parts = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in arrays))
+        nb = self.coefficients.shape[0]
+        flat = [np.ascontiguousarray(a).reshape(-1, nb) for a in parts]
+        out = np.empty_like(flat[0])
+        loop(*flat, self.coefficients, out)
+        return out.reshape(parts[0].shape)
+
+    def command_to_ctrl(self, volts: float | npt.ArrayLike) -> float | np.ndarray:
+        """The dcmotor control for a DAQ output command in volts (V, or N·m in current mode):
+        a python float, or an array ((n, B) or (B,); one chain: any shape), elementwise."""
         if isinstance(volts, float):
-            u = quantize_kernel(volts, self.dac_lsb, self.full_scale, self.riser)
-            return drive_kernel(u, *self.drive_coefficients())
-        u = quantize(volts, self.dac_lsb, self.full_scale, self.riser, self._dac)
-        v = np.asarray(u + self.amp_offset, dtype=float)
-        if self._has_deadband:
-            v = np.sign(v) * np.maximum(np.abs(v) - self.deadband, 0.0)
-        gain = self.ctrl_gain if self._symmetric else np.where(v >= 0.0, self.ctrl_gain, self.ctrl_gain_negative)
-        ctrl = gain * v
-        if self._any_pwm:  # `drive_kernel`'s duty stage
-            d = np.minimum(np.abs(ctrl), 1.0)
-            counts = np.where(self.pwm_counts > 0, self.pwm_counts, 1.0)
-            d = np.where(self.pwm_counts > 0, np.round(d * counts) / counts, d)
-            ctrl = np.where(self.pwm > 0, np.sign(ctrl) * np.maximum(d - self.duty_dead_zone, 0.0) * self.supply, ctrl)
-        return ctrl
-
-    def drive_coefficients(self) -> tuple[float, ...]:
-        """`drive_kernel`'s arguments after volts, for one chain."""
-        return (self.amp_offset, self.deadband, self.ctrl_gain, self.ctrl_gain_negative, self.pwm,
-                self.pwm_counts, self.duty_dead_zone, self.supply)
-
-    def coast_drive(self, drive: float | np.ndarray, joint_velocity: float | np.ndarray) -> float | np.ndarray:
-        """The dcmotor's voltage for a coasting PWM bridge: drive (the brake-mode mean volts
-        |d|·supply·sign, as `command_to_ctrl` gives it, after any delay) plus the back-EMF of
-        the off phase, (1 − |drive|/supply)·K·r·q̇, so that the mean current is
-        |d|·(±supply − K·ω_m)/R. joint_velocity: the motor's hinge, rad/s. Other variants: drive."""
-        if isinstance(drive, float):
-            return drive + (1.0 - abs(drive) / self.supply) * self.emf_per_joint_velocity * joint_velocity
-        supply = np.where(self.coast > 0, self.supply, 1.0)
-        off = self.coast * (1.0 - np.abs(drive) / supply)
-        return drive + off * self.emf_per_joint_velocity * joint_velocity
+            return self._loops.drive(volts, self._row)
+        return self._each(self._loops.drives, volts)
 
     def command_slope(self, volts: float) -> float:
         """d ctrl / d volts at a command (ideal converters; the gain on that side of zero)."""
         gain = self.ctrl_gain if volts + self.amp_offset >= 0 else self.ctrl_gain_negative
         return gain * self.supply if self.pwm else gain
 
-    def angle_to_volts(self, angle: float | np.ndarray, noise: float | np.ndarray = 0.0) -> float | np.ndarray:
+    def angle_to_volts(self, angle: float | npt.ArrayLike, noise: float | npt.ArrayLike = 0.0) -> float | np.ndarray:
         """The sensor's reading, volts, for a link angle in rad (an encoder: the gear output
-        angle, without backlash play; `encoder_kernel`); noise: standard normal draws."""
+        angle, without backlash play; `encoder_kernel`); noise: standard normal draws. A python
+        float, or arrays as `command_to_ctrl` takes them."""
         if isinstance(angle, float):
-            if self.encoder:
-                c = encoder_kernel(angle, self.counts_per_rad, self.wrap)
-                return self.volts_per_rad * c + self.sensor_offset + self.noise_std * noise
-            v = potentiometer_kernel(angle, noise, self.volts_per_rad, self.sensor_offset, self.noise_std,
-                                     self.sensor_range)
-            return quantize_kernel(v, self.adc_lsb, self.adc_full_scale, self.riser)
-        a = np.asarray(angle, dtype=float)
-        if self._any_encoder:
-            c = np.floor(a * self.counts_per_rad)
-            if np.any(self.wrap):
-                w = np.where(self.wrap > 0, self.wrap, 1.0)
-                half = np.floor(w / 2)
-                c = np.where(self.wrap > 0, np.mod(c + half, w) - half, c)
-            enc = self.volts_per_rad * (c / self.counts_per_rad) + self.sensor_offset + self.noise_std * noise
-            if np.all(self.encoder):
-                return enc
-        r = self.sensor_range
-        v = np.minimum(np.maximum(self.volts_per_rad * a + self.sensor_offset + self.noise_std * noise, -r), r)
-        v = quantize(v, self.adc_lsb, self.adc_full_scale, self.riser, self._adc)
-        return np.where(self.encoder > 0, enc, v) if self._any_encoder else v
+            return self._loops.reading(angle, float(noise), self._row)
+        return self._each(self._loops.readings, angle, noise)
 
 
 class HeldSignal:
@@ -314,7 +276,7 @@ class HeldSignal:
 
 class DelayLine:
     """The input delay on the twin's tick grid: `HeldSignal.average` of the commands held one
-    period each, delayed by d, over each physics substep, in closed form.
+    period each, delayed by d, over each physics substep, in closed form (`delay_block_kernel`).
 
     delay: (B,) s (>= 0: AmplifierParams checks it). period: the control period, s; substeps: physics steps a period.
     before: (B,) the drive before the first tick (the DAQ's 0 V through the chain).
@@ -322,55 +284,38 @@ class DelayLine:
     output held when physics advances is the one that acts); block() is (B, substeps): the
     drive over substep j of tick k, ctrl(k − m) or ctrl(k − m − 1) (d = m·period + f) or their
     mean where a step straddles the delayed hold boundary; tick() moves to tick k + 1, the
-    command held.
+    command held. The ring of drives: hist (B, depth), row b variant b's.
     """
 
     def __init__(self, delay: npt.ArrayLike, period: float, substeps: int, before: npt.ArrayLike) -> None:
         d = np.atleast_1d(np.asarray(delay, dtype=float))
         h = period / substeps
-        self._m = np.floor(d / period + _TOL).astype(int)                       # (B,) whole periods
-        a = np.arange(substeps)[None, :] * h - (d - self._m * period)[:, None]   # (B, J) step start − f
+        self.m = np.floor(d / period + _TOL).astype(np.int64)                     # (B,) whole periods
+        a = np.arange(substeps)[None, :] * h - (d - self.m * period)[:, None]   # (B, J) step start − f
         tol = _TOL * h
-        self._w = np.where(a + tol >= 0, 0.0, np.where(a + h - tol <= 0, 1.0, -a / h))  # weight of ctrl(k−m−1)
-        self._depth = int(self._m.max(initial=0)) + 2
-        self._rows = np.arange(d.size)
-        self._before = np.broadcast_to(np.asarray(before, dtype=float), d.shape).copy()
-        # once every variant is past its delay (k > max m): the flat history indices of ctrl(k − m)
-        # by k mod depth, and whether every substep takes it whole (whole-step delays)
-        phase = np.arange(self._depth)[:, None]
-        self._cur_at = ((phase - self._m) % self._depth) * d.size + self._rows      # (depth, B)
-        self._whole = not self._w.any()
+        self.w = np.where(a + tol >= 0, 0.0, np.where(a + h - tol <= 0, 1.0, -a / h))  # weight of ctrl(k−m−1)
+        self._depth = int(self.m.max(initial=0)) + 2
+        self.before = np.broadcast_to(np.asarray(before, dtype=float), d.shape).copy()
+        from srarm_twin.plant.loops import delay_blocks
+
+        self._blocks = delay_blocks
         self.reset()
 
     def reset(self) -> None:
         """Tick 0, no command yet: the drive is `before` until the first command arrives."""
-        self._hist = np.tile(self._before, (self._depth, 1))
-        self._k = 0
+        self.hist = np.tile(self.before[:, None], (1, self._depth))
+        self.k = 0
 
     def write(self, ctrl: npt.ArrayLike) -> np.ndarray:
         """Tick k's drive is ctrl (B,); returns `block()`."""
-        self._hist[self._k % self._depth] = ctrl
+        self.hist[:, self.k % self._depth] = ctrl
         return self.block()
 
     def tick(self) -> None:
-        self._k += 1
-        self._hist[self._k % self._depth] = self._hist[(self._k - 1) % self._depth]
-
-    def write_one(self, ctrl: float, out: np.ndarray) -> None:
-        """`write` for a line of one variant (a `Twin`'s): tick k's drive ctrl, its block into out (J,)."""
-        self._hist[self._k % self._depth, 0] = ctrl
-        self.block_one(out)
-
-    def block_one(self, out: np.ndarray) -> None:
-        """`block` for a line of one variant, into out (J,) (`delay_block_kernel`)."""
-        delay_block_kernel(self._hist[:, 0], self._k, int(self._m[0]), self._w[0], float(self._before[0]), out)
+        self.k += 1
+        self.hist[:, self.k % self._depth] = self.hist[:, (self.k - 1) % self._depth]
 
     def block(self) -> np.ndarray:
-        k, depth, m = self._k, self._depth, self._m
-        if self._whole and k > depth - 2:  # past every delay, whole steps: ctrl(k − m) over the period
-            return np.repeat(self._hist.ravel()[self._cur_at[k % depth]][:, None], self._w.shape[1], axis=1)
-        cur = np.where(k - m >= 0, self._hist[(k - m) % depth, self._rows], self._before)
-        prev = np.where(k - m - 1 >= 0, self._hist[(k - m - 1) % depth, self._rows], self._before)
-        w = self._w
-        mixed = w * prev[:, None] + (1.0 - w) * cur[:, None]
-        return np.where(w == 0.0, cur[:, None], np.where(w == 1.0, prev[:, None], mixed))
+        out = np.empty(self.w.shape)
+        self._blocks(self.hist, self.k, self.m, self.w, self.before, out)
+        return out

@@ -12,7 +12,7 @@ itself uses, and the physics through MuJoCo's own C functions (`mj_step`, or mj_
 the integrator where truth is read), on the twin's own MjModel/MjData. No second copy of any
 of it: the kernels are the plain-Python functions the per-tick path calls
 (`chain.quantize_kernel`, `chain.delay_block_kernel`, `controllers.afir.afir_kernel`,
-`hardware.safety.command_kernel`, ...), compiled here as they are (tests/test_fused.py holds the two paths to the same logs
+`hardware.safety.command_kernel`, ...), compiled as they are (the chain's in `plant.loops`) (tests/test_fused.py holds the two paths to the same logs
 bit for bit). A chunk ends early at a trip or a controller error; the caller then raises
 what the per-tick path raises at that tick. Clamps are reported to the safety stage after
 the chunk; stop signals are honoured between chunks. Without numba (`AVAILABLE` False; also
@@ -38,8 +38,7 @@ from controllers.conditioning import NAN_COMMAND, condition_kernel
 from hardware import SafetyStage
 from hardware.safety import COMMAND_CLAMPED, COMMAND_REFUSED, command_kernel
 
-from srarm_twin.plant.chain import delay_block_kernel, drive_kernel, encoder_kernel, potentiometer_kernel, quantize_kernel
-from srarm_twin.plant.twin import Twin, motor_current_kernel
+from srarm_twin.plant.twin import Twin
 from srarm_twin.plant.daq import LockstepClock, TwinDAQ
 
 try:
@@ -98,12 +97,11 @@ if AVAILABLE:
         sig = numba.types.void(numba.types.int64, numba.types.int64, numba.types.int64, numba.types.int64)
         return sig, codegen
 
+    from srarm_twin.plant.loops import delay_block as _delay_block, drive as _drive, reading as _reading
+    from srarm_twin.plant.loops import motor_current as _current
+
     _jit = numba.njit(cache=True)
     _afir, _condition, _command = compiled_afir_kernel(), _jit(condition_kernel), _jit(command_kernel)
-    _quantize, _drive, _pot, _encoder = (_jit(quantize_kernel), _jit(drive_kernel), _jit(potentiometer_kernel),
-                                         _jit(encoder_kernel))
-    _current = _jit(motor_current_kernel)
-    _delay_block = _jit(delay_block_kernel)
 
     @numba.njit(cache=True, nogil=True)
     def _physics_step(fn, m, d, fresh):
@@ -126,14 +124,14 @@ if AVAILABLE:
 
         fn: int64 [m, d, mj_step, checkPos, checkVel, forward, checkAcc, integrator, rk4_n].
         lay: int64 [qpos a, qpos b (-1: rigid), dof a, dof b, motor dof, current act (-1: law),
-        substeps, read the hinge only, noisy, encoder, input delay]. ch: float64 chain coefficients (see
-        `_twin_arguments`). law: `_MotorLaw.coefficients`. noise: the ticks' standard normal
+        substeps, read the hinge only, noisy, input delay]. ch: the chain's coefficients (K,)
+        (`SignalChain.coefficients`' row). law: `twin.motor_law`. noise: the ticks' standard normal
         draws (when noisy). theta, theta_used, x: the AFIR state (`afir_kernel`). ctl: float64
         [alpha, gamma, eps, u_max, max_change, u_prev, error]. safe: [low, high, bound]. log:
         record and read ground truth. rec: (8, CHUNK) rows r, y, u, error, q, qdot, current,
         torque by tick - k0; rec_w: (CHUNK, N) the weights that computed u. hist, dk, dw,
         block: the input delay's (`DelayLine`, one variant: its ring (depth,), [its tick, m]
-        int64, [before] + each substep's weight, the drive over each substep (J,)), when lay[10].
+        int64, [before] + each substep's weight, the drive over each substep (J,)), when lay[9].
         out: float64 [stop code, tick, the reading or command that stopped it, clamps, first
         clamp's tick, its volts, noise draws used]."""
         m, d = fn[0], fn[1]
@@ -150,10 +148,7 @@ if AVAILABLE:
             if lay[8]:
                 w = noise[nz]
                 nz += 1
-            if lay[9]:
-                y = ch[13] * _encoder(angle, ch[17], ch[18]) + ch[14] + ch[15] * w
-            else:
-                y = _quantize(_pot(angle, w, ch[13], ch[14], ch[15], ch[16]), ch[11], ch[12], ch[2])
+            y = _reading(angle, w, ch)
             out[2] = y
             if y - y != 0.0:  # SafetyStage.check_measurement
                 code = _MEASUREMENT
@@ -183,8 +178,8 @@ if AVAILABLE:
                     out[5] = c
                 clamps += 1
             # write: Twin.apply_command (no coasting bridge)
-            drive = _drive(_quantize(u, ch[0], ch[1], ch[2]), ch[3], ch[4], ch[5], ch[6], ch[7], ch[8], ch[9], ch[10])
-            if lay[10]:  # DelayLine.write_one
+            drive = _drive(u, ch)
+            if lay[9]:  # DelayLine.write, one variant
                 hist[dk[0] % hist.shape[0]] = drive
                 _delay_block(hist, dk[0], dk[1], dw[1:], dw[0], block)
                 ctrl[0] = block[0]
@@ -209,14 +204,14 @@ if AVAILABLE:
                                          law[6], law[7])
                 rec[7, i] = qfrc[lay[4]]
                 fresh = True
-            if lay[10]:  # Twin.advance with a delay: each substep's drive
+            if lay[9]:  # Twin.advance with a delay: each substep's drive
                 for j in range(substeps):
                     if block[j] != ctrl[0]:
                         ctrl[0] = block[j]
                         fresh = False
                     _physics_step(fn, m, d, fresh)
                     fresh = False
-                dk[0] += 1  # DelayLine.tick, then block_one
+                dk[0] += 1  # DelayLine.tick, then block
                 hist[dk[0] % hist.shape[0]] = hist[(dk[0] - 1) % hist.shape[0]]
                 _delay_block(hist, dk[0], dk[1], dw[1:], dw[0], block)
                 ctrl[0] = block[0]
@@ -305,13 +300,13 @@ class FusedTicks:
         qpos, qvel, ctrl, act, qfrc = self._views
         line = twin._delay  # its arrays as they are now (a reset replaces them)
         hist, dk, dw, block = self._no_delay if line is None else (
-            line._hist[:, 0], np.array([line._k, line._m[0]], np.int64),
-            np.concatenate([line._before[:1], line._w[0]]), twin._block)
+            line.hist[0], np.array([line.k, line.m[0]], np.int64),
+            np.concatenate([line.before[:1], line.w[0]]), twin._block)
         reached = _chunk(k, end, refs, self._fn, self._lay, self._ch, self._law, qpos, qvel, ctrl, act, qfrc,
                          noise, ctl._theta, ctl._theta_used, ctl._x, self._ctl, self._safe, self.recorder is not None,
                          self._rec, self._rec_w, out, hist, dk, dw, block)
         if line is not None:
-            line._k = int(dk[0])
+            line.k = int(dk[0])
         code, used = int(out[0]), int(out[6])
         if twin._noisy and used < end - k:  # the stream as far as the ticks read it
             twin._rng.bit_generator.state = saved
@@ -367,12 +362,8 @@ def _twin_arguments(twin: Twin) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.
                   dtype=np.int64)
     lay = np.array([qa[0], qa[1] if len(qa) > 1 else -1, da[0], da[1] if len(da) > 1 else -1, lay_.motor_dof,
                     lay_.current_act, twin.substeps, 1 if twin._encoder_at_hinge else 0, 1 if twin._noisy else 0,
-                    1 if twin.chain.encoder else 0, 1 if twin._delay is not None else 0], dtype=np.int64)
-    c = twin.chain
-    ch = np.array([c.dac_lsb, c.full_scale, c.riser, *c.drive_coefficients(), c.adc_lsb, c.adc_full_scale,
-                   c.volts_per_rad, c.sensor_offset, c.noise_std, c.sensor_range, c.counts_per_rad, c.wrap], dtype=np.float64)
-    law = np.array(twin._law.coefficients, dtype=np.float64)
-    return fn, lay, ch, law
+                    1 if twin._delay is not None else 0], dtype=np.int64)
+    return fn, lay, twin.chain.coefficients[0], np.array(twin._law, dtype=np.float64)
 
 
 _FUNCTIONS = _mujoco_functions() if AVAILABLE else {}

@@ -90,8 +90,8 @@ def shared_layout(models: Sequence[mujoco.MjModel], variants: Sequence[TwinParam
 
 def motor_current_kernel(ctrl: float, motor_joint_velocity: float, k: float, r: float, gear: float,
                          current_mode: float, rail: float, i_max: float, ctrl_lo: float, ctrl_hi: float) -> float:
-    """`_MotorLaw.current` of python floats (A): plain Python that numba compiles as it is
-    (`srarm_twin.plant.fused`), the one definition for both paths. min(max()) written out, NaN passing."""
+    """The motor current, A, of `motor_law` for python floats: plain Python that numba compiles as it is
+    (`srarm_twin.plant.loops`), the one definition for every path. min(max()) written out, NaN passing."""
     ctrl = ctrl_lo if ctrl_lo > ctrl else ctrl
     ctrl = ctrl_hi if ctrl_hi < ctrl else ctrl
     emf = k * gear * motor_joint_velocity
@@ -105,45 +105,22 @@ def motor_current_kernel(ctrl: float, motor_joint_velocity: float, k: float, r: 
     return i_max if i_max < i else i
 
 
-class _MotorLaw:
-    """The dcmotor's current for ground truth, from its terminal law.
+def motor_law(params: TwinParams, model: mujoco.MjModel, layout: _Layout) -> tuple[float, ...]:
+    """The dcmotor's current law for ground truth: `motor_current_kernel`'s arguments after
+    (ctrl, velocity) for one model.
 
     Exact with inductance (the state); otherwise i = (V - K·ω_m)/R clipped at the current
     limit, with V the amplifier's voltage (voltage mode) or the drive voltage that delivers
     the commanded torque within its rail (current mode), as MuJoCo's dcmotor computes it.
-    Coefficients are floats for one model, or (B,) arrays after `stack`.
     """
-
-    def __init__(self, params: TwinParams, model: mujoco.MjModel, layout: _Layout) -> None:
-        mp, ap = params.motor, params.amplifier
-        self.k = mp.k
-        self.r = mp.resistance + ap.winding_resistance_extra
-        self.gear = params.gear.ratio
-        self.current_mode = ap.mode == "current"
-        self.rail = ap.rail if ap.rail is not None else math.inf
-        self.i_max = (mp.torque_limit / mp.k if mp.torque_limit is not None
-                      else mp.current_limit if mp.current_limit is not None else math.inf)
-        lo, hi = model.actuator_ctrlrange[layout.motor_id]
-        limited = bool(model.actuator_ctrllimited[layout.motor_id])
-        self.ctrl_lo, self.ctrl_hi = (float(lo), float(hi)) if limited else (-math.inf, math.inf)
-        #: `motor_current_kernel`'s arguments after (ctrl, velocity)
-        self.coefficients = (self.k, self.r, self.gear, 1.0 if self.current_mode else 0.0, self.rail, self.i_max,
-                             self.ctrl_lo, self.ctrl_hi)
-
-    def current(self, ctrl: float, motor_joint_velocity: float) -> float:
-        """Motor current, A, for one model (python floats)."""
-        return motor_current_kernel(ctrl, motor_joint_velocity, *self.coefficients)
-
-    @staticmethod
-    def currents(laws: Sequence[_MotorLaw], ctrl: np.ndarray, motor_joint_velocity: np.ndarray) -> np.ndarray:
-        """(B,) motor currents, A, one law per variant, by the same arithmetic as `current`."""
-        col = lambda name: np.array([getattr(law, name) for law in laws], dtype=float)  # noqa: E731
-        k, r, gear, rail, i_max = col("k"), col("r"), col("gear"), col("rail"), col("i_max")
-        current_mode = np.array([law.current_mode for law in laws])
-        ctrl = np.minimum(np.maximum(ctrl, col("ctrl_lo")), col("ctrl_hi"))
-        emf = k * gear * motor_joint_velocity
-        volts = np.where(current_mode, np.minimum(np.maximum(r / k * ctrl + emf, -rail), rail), ctrl)
-        return np.minimum(np.maximum((volts - emf) / r, -i_max), i_max)
+    mp, ap = params.motor, params.amplifier
+    i_max = (mp.torque_limit / mp.k if mp.torque_limit is not None
+             else mp.current_limit if mp.current_limit is not None else math.inf)
+    lo, hi = model.actuator_ctrlrange[layout.motor_id]
+    if not model.actuator_ctrllimited[layout.motor_id]:
+        lo, hi = -math.inf, math.inf
+    return (mp.k, mp.resistance + ap.winding_resistance_extra, params.gear.ratio, 1.0 if ap.mode == "current" else 0.0,
+            ap.rail if ap.rail is not None else math.inf, i_max, float(lo), float(hi))
 
 
 class Twin:
@@ -158,11 +135,12 @@ class Twin:
         self.substeps = substeps_per_period(self.control_period, self.model.opt.timestep)
         self.chain = SignalChain(params)
         self._layout = _Layout(self.model, params)
-        self._law = _MotorLaw(params, self.model, self._layout)
+        self._law = motor_law(params, self.model, self._layout)
         self._noisy = params.sensor.noise > 0
         self._rigid = len(self._layout.angle_qpos) == 1
         self._encoder_at_hinge = params.sensor.kind == "encoder" and not self._rigid
         self._coast = self.chain.coasts
+        self._loops, self._row = self.chain._loops, self.chain.coefficients[0]  # the compiled chain
         self._qadr, self._dadr = self._layout.angle_qpos[0], self._layout.angle_dof[0]
         # views of the MjData buffers (fixed for its life), so the per-tick reads skip the binding
         self._qpos, self._qvel, self._ctrl = self.data.qpos, self.data.qvel, self.data.ctrl
@@ -180,7 +158,7 @@ class Twin:
         self.data.qvel[self._layout.angle_dof[0]] = velocity
         self.data.ctrl[:] = self._drive = self.chain.command_to_ctrl(0.0)
         if self._coast:
-            self.data.ctrl[0] = self.chain.coast_drive(self._drive, float(self.data.qvel[self._layout.motor_dof]))
+            self.data.ctrl[0] = self._coasting(self._drive)
         if self._delay is not None:
             self._delay.reset()
             self._block = np.full(self.substeps, self.data.ctrl[0])  # the drive over each substep
@@ -202,23 +180,27 @@ class Twin:
     def apply_command(self, volts: float) -> None:
         """Set the DAQ output, volts; held (zero-order) until the next call, reaching the
         motor amplifier.delay later."""
-        ctrl = self._drive = self.chain.command_to_ctrl(float(volts))
+        ctrl = self._drive = self._loops.drive(float(volts), self._row)
         if self._delay is None:
             self._ctrl[0] = ctrl
         else:
-            self._delay.write_one(ctrl, self._block)
-            self.data.ctrl[0] = self._block[0]
+            self._block = self._delay.write(ctrl)[0]
+            self._ctrl[0] = self._block[0]
         if self._coast:
-            self.data.ctrl[0] = self.chain.coast_drive(float(self.data.ctrl[0]), float(self.data.qvel[self._layout.motor_dof]))
+            self._ctrl[0] = self._coasting(self._ctrl.item(0))
         self._fresh = False
+
+    def _coasting(self, drive: float) -> float:
+        """A coasting bridge's voltage for drive at the motor's velocity now (`chain.coast_kernel`)."""
+        return self._loops.coast(drive, self._qvel.item(self._layout.motor_dof), self._row)
 
     def measure(self) -> float:
         """The sensor's reading at this instant, volts (a potentiometer after conditioning and ADC,
         or a motor-shaft encoder's count of the gear output angle)."""
         noise = self._rng.standard_normal() if self._noisy else 0.0
-        if self._rigid or self._encoder_at_hinge:  # a motor-shaft encoder sees the gear output, not the play
-            return self.chain.angle_to_volts(self._qpos.item(self._qadr), noise)
-        return self.chain.angle_to_volts(self.angle, noise)
+        # a motor-shaft encoder sees the gear output, not the play
+        angle = self._qpos.item(self._qadr) if self._rigid or self._encoder_at_hinge else self.angle
+        return self._loops.reading(angle, noise, self._row)
 
     def advance(self, periods: int = 1) -> None:
         """Step physics by whole control periods with the command held.
@@ -240,22 +222,21 @@ class Twin:
                     self._fresh = False
                 self._steps(1)
             self._delay.tick()  # the command held: the next period's delayed drive
-            self._delay.block_one(self._block)
+            self._block = self._delay.block()[0]
             self.data.ctrl[0] = self._block[0]
 
     def _advance_coasting(self, periods: int) -> None:
         """A coasting PWM bridge: each physics step's voltage from its drive and the motor's
-        velocity at the step's start (`SignalChain.coast_drive`)."""
-        d, dof, coast = self.data, self._layout.motor_dof, self.chain.coast_drive
+        velocity at the step's start (`chain.coast_kernel`)."""
         for _ in range(periods):
             for drive in (self._block if self._delay is not None else [self._drive] * self.substeps):
-                d.ctrl[0] = coast(drive, float(d.qvel[dof]))
+                self._ctrl[0] = self._coasting(float(drive))
                 self._fresh = False
                 self._steps(1)
             if self._delay is not None:
                 self._delay.tick()
-                self._delay.block_one(self._block)
-            d.ctrl[0] = coast(self._block[0] if self._delay is not None else self._drive, float(d.qvel[dof]))
+                self._block = self._delay.block()[0]
+            self._ctrl[0] = self._coasting(float(self._block[0]) if self._delay is not None else self._drive)
 
     def _steps(self, n: int) -> None:
         m, d = self.model, self.data
@@ -303,7 +284,7 @@ class Twin:
         if layout.current_act >= 0:
             current = self._act.item(layout.current_act)
         else:
-            current = self._law.current(self._ctrl.item(0), qvel.item(motor_dof))
+            current = motor_current_kernel(self._ctrl.item(0), qvel.item(motor_dof), *self._law)
         if self._rigid:  # the angle and velocity properties, inlined (this runs every logged tick)
             q, qdot = self._qpos.item(self._qadr), qvel.item(self._dadr)
         else:
@@ -337,7 +318,7 @@ class BatchTwin:
         self.batch = mj_batch.Batch(self.models[0], nsim=self.nsim, nthread=nthread)
         if self.nsim > 1:
             self.batch.set_models(self.models)
-        self._laws: list[_MotorLaw] | None = None  # built on the first truth()
+        self._laws: np.ndarray | None = None  # (B, 8) `motor_law`s, built on the first truth()
         self._motor_dof = layout.motor_dof
         self._qpos = self.batch.bind("qpos")
         self._qvel = self.batch.bind("qvel")
@@ -348,11 +329,12 @@ class BatchTwin:
         chains: dict[int, SignalChain] = {}  # variants repeated (replay's segments) share a chain
         self._chain = SignalChain.stack([chains.setdefault(id(p), SignalChain(p)) for p in self.variants])
         delays = np.array([p.amplifier.delay for p in self.variants])
-        self._delay = (DelayLine(delays, self.control_period, self.substeps,
-                                 self._chain.command_to_ctrl(np.zeros(self.nsim))) if delays.any() else None)
+        self._delayed = bool(delays.any())  # else the line's drive is the command, at every substep
+        self._delay = DelayLine(delays, self.control_period, self.substeps,
+                                self._chain.command_to_ctrl(np.zeros(self.nsim)))
         self._angle_qpos, self._angle_dof = layout.angle_qpos, layout.angle_dof
-        self._noise_std = np.array([p.sensor.noise for p in self.variants])
-        self._encoder_at_hinge = len(self._angle_qpos) > 1 and bool(np.any(self._chain.encoder))
+        self._loops, self._coef = self._chain._loops, self._chain.coefficients
+        self._play = self._angle_qpos[1] if len(self._angle_qpos) > 1 else -1
         self.reset()
 
     def reset(self, angle: npt.ArrayLike = 0.0, velocity: npt.ArrayLike = 0.0, play: npt.ArrayLike = 0.0) -> None:
@@ -368,45 +350,39 @@ class BatchTwin:
             raise TwinError("play is the gear backlash's position: these variants have no backlash")
         self._qvel[:, self._angle_dof[0]] = velocity
         self._ctrl[:, 0] = self._drive = self._chain.command_to_ctrl(np.zeros(self.nsim))
-        if self._delay is not None:
-            self._delay.reset()
-            self._block = np.repeat(self._ctrl[:, :1], self.substeps, axis=1)
+        self._delay.reset()
+        self._block = np.repeat(self._ctrl[:, :1], self.substeps, axis=1)
         if self._chain.coasts:
-            self._ctrl[:, 0] = self._chain.coast_drive(self._drive, self._qvel[:, self._motor_dof])
+            self._loops.coasts(self._drive, self._coef, self._ctrl, self._qvel, self._motor_dof)
         self.batch.forward()
-        self._noise = _NoiseBlocks([p.sensor.seed for p in self.variants], self._noise_std > 0)
+        self._noise = _NoiseBlocks([p.sensor.seed for p in self.variants], [p.sensor.noise > 0 for p in self.variants])
 
     def apply_command(self, volts: npt.ArrayLike) -> None:
+        """Set the DAQ outputs, volts (B,) (or one for all); held until the next call, each
+        reaching its motor amplifier.delay later."""
         u = np.asarray(volts, dtype=float)
-        ctrl = self._drive = self._chain.command_to_ctrl(u if u.shape == (self.nsim,) else np.broadcast_to(u, (self.nsim,)))
-        if self._delay is None:
-            self._ctrl[:, 0] = ctrl
-        else:
-            self._block = self._delay.write(ctrl)
-            self._ctrl[:, 0] = self._block[:, 0]
-        if self._chain.coasts:
-            self._ctrl[:, 0] = self._chain.coast_drive(self._ctrl[:, 0], self._qvel[:, self._motor_dof])
+        u = u if u.shape == (self.nsim,) else np.broadcast_to(u, (self.nsim,))
+        self._drive = np.empty(self.nsim)
+        line = self._delay
+        self._loops.apply(u, self._coef, self._drive, line.hist, line.k, line.m, line.w, line.before, self._block,
+                          self._ctrl, self._qvel, self._motor_dof)
 
     def measure(self) -> np.ndarray:
         """(B,) sensor volts; each variant's noise from its own seeded generator (a motor-shaft
         encoder reads the gear output angle, without the backlash play)."""
-        if self._encoder_at_hinge:
-            angle = np.where(self._chain.encoder > 0, self._qpos[:, self._angle_qpos[0]], self.angle)
-            return self._chain.angle_to_volts(angle, self._noise.next())
-        return self._chain.angle_to_volts(self.angle, self._noise.next())
+        out = np.empty(self.nsim)
+        self._loops.measure(self._qpos, self._angle_qpos[0], self._play, self._noise.next(), self._coef, out)
+        return out
 
     def advance(self, periods: int = 1) -> None:
         if self._chain.coasts:
             for _ in range(periods):
-                blocks = self._block if self._delay is not None else np.repeat(self._drive[:, None], self.substeps, 1)
-                self._coasting_steps(blocks)
-                if self._delay is not None:
-                    self._delay.tick()
-                    self._block = self._delay.block()
-                drive = self._block[:, 0] if self._delay is not None else self._drive
-                self._ctrl[:, 0] = self._chain.coast_drive(drive, self._qvel[:, self._motor_dof])
+                self._coasting_steps(self._block)
+                self._delay.tick()
+                self._block = self._delay.block()
+                self._loops.coasts(self._block[:, 0], self._coef, self._ctrl, self._qvel, self._motor_dof)
             return
-        if self._delay is None:
+        if not self._delayed:
             self.batch.step(nstep=self.substeps * periods)
             return
         for _ in range(periods):
@@ -440,10 +416,10 @@ class BatchTwin:
 
     def _coasting_steps(self, drive: np.ndarray, record: bool = False) -> np.ndarray | None:
         """Step drive's (B, N) physics steps one at a time, each step's voltage from its drive and
-        the motor velocity at its start (`SignalChain.coast_drive`); record: the (B, N) link angle."""
+        the motor velocity at its start (`chain.coast_kernel`); record: the (B, N) link angle."""
         out = np.empty(drive.shape) if record else None
         for j in range(drive.shape[1]):
-            self._ctrl[:, 0] = self._chain.coast_drive(drive[:, j], self._qvel[:, self._motor_dof])
+            self._loops.coasts(drive[:, j], self._coef, self._ctrl, self._qvel, self._motor_dof)
             self.batch.step(nstep=1)
             if record:
                 out[:, j] = self._qpos[:, self._angle_qpos].sum(axis=1)
@@ -454,14 +430,11 @@ class BatchTwin:
         self.batch.forward()
         if self._laws is None:
             layouts = [_Layout(m, p) for m, p in zip(self.models, self.variants)]
-            self._laws = [_MotorLaw(p, m, lay) for p, m, lay in zip(self.variants, self.models, layouts)]
-            self._current_act = np.array([lay.current_act for lay in layouts])
-        motor_dof = self._motor_dof
-        current = _MotorLaw.currents(self._laws, self._ctrl[:, 0], self._qvel[:, motor_dof])
-        if (self._current_act >= 0).any():  # inductance modelled: the current is the activation state
-            rows = np.flatnonzero(self._current_act >= 0)
-            current[rows] = self._act[rows, self._current_act[rows]]
-        torque = self._qfrc_actuator[:, motor_dof].copy()
+            self._laws = np.array([motor_law(p, m, lay) for p, m, lay in zip(self.variants, self.models, layouts)])
+            self._current_act = np.array([lay.current_act for lay in layouts], dtype=np.int64)
+        current = np.empty(self.nsim)
+        self._loops.currents(self._ctrl, self._qvel, self._motor_dof, self._laws, self._act, self._current_act, current)
+        torque = self._qfrc_actuator[:, self._motor_dof].copy()
         return {"q": self.angle, "qdot": self.velocity, "current": current, "torque": torque}
 
 
@@ -472,20 +445,20 @@ class _NoiseBlocks:
     variants without noise draw nothing and read 0.
     """
 
-    def __init__(self, seeds: Sequence[int], noisy: np.ndarray, block: int = 1024) -> None:
+    def __init__(self, seeds: Sequence[int], noisy: Sequence[bool], block: int = 1024) -> None:
         self._rngs = [np.random.default_rng(s) if on else None for s, on in zip(seeds, noisy)]
         self._any = bool(np.any(noisy))
         self._block = block
-        self._buf = np.zeros((len(self._rngs), block))
-        self._i = block
+        self._buf = np.zeros((block if self._any else 1, len(self._rngs)))  # (block, B): a call's draws, a row
+        self._i = block if self._any else 0
 
-    def next(self) -> np.ndarray | float:
-        if not self._any:
-            return 0.0
-        if self._i == self._block:
-            for row, rng in zip(self._buf, self._rngs):
-                if rng is not None:
-                    row[:] = rng.standard_normal(self._block)
-            self._i = 0
-        self._i += 1
-        return self._buf[:, self._i - 1]
+    def next(self) -> np.ndarray:
+        """(B,) this call's draws (a view, valid until the next call)."""
+        if self._any:
+            if self._i == self._block:
+                for b, rng in enumerate(self._rngs):
+                    if rng is not None:
+                        self._buf[:, b] = rng.standard_normal(self._block)
+                self._i = 0
+            self._i += 1
+        return self._buf[self._i - 1]  # no noise: the one row of zeros
