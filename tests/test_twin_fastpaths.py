@@ -48,6 +48,31 @@ def test_batch_with_input_delays_equals_single_twins(extra):
     assert_in_lockstep(batch, singles, np.random.default_rng(3).uniform(-6, 6, (600, len(variants))))
 
 
+def test_a_batch_of_every_chain_stage_mixed_equals_single_twins():
+    """One BatchTwin holding a potentiometer and a wrapped encoder, mid-tread and mid-riser
+    converters, linear, current-mode and PWM drives (braking and coasting), a dead zone and an
+    asymmetric gain, input delays on and off the tick and substep grids, and noise: each variant
+    reads, drives and reports the truth of its own Twin, bit for bit, every tick."""
+    base = load_params("lab-arm").with_values({"sim.timestep": 2.5e-4, "sensor.noise": 0.01})
+    pwm = {"amplifier.mode": "pwm", "amplifier.supply": 12.0, "amplifier.pwm_counts": 255, "amplifier.rail": None}
+    variants = [
+        base,
+        base.with_values({"sensor.kind": "encoder", "sensor.cpr": 64, "sensor.wrap": 256, "sensor.seed": 3,
+                          "amplifier.delay": 0.0013}),
+        base.with_values({**pwm, "daq.transfer": "mid-riser", "daq.adc_bits": 8, "amplifier.delay": 0.00025}),
+        base.with_values({**pwm, "amplifier.off_phase": "coast", "amplifier.pwm_counts": 0, "amplifier.delay": 0.001,
+                          "sensor.noise": 0.0}),
+        base.with_values({"amplifier.mode": "current", "amplifier.gain": 0.5, "amplifier.gain_negative": 0.3,
+                          "amplifier.deadband": 0.4}),
+        base.with_values({**pwm, "amplifier.off_phase": "coast"}),
+    ]
+    batch = BatchTwin(variants, control_period=1e-3)
+    singles = [Twin(p, control_period=1e-3) for p in variants]
+    assert batch._chain.coasts and len({s.chain.encoder for s in singles}) == 2
+    assert_in_lockstep(batch, singles, np.random.default_rng(5).uniform(-8, 8, (400, len(variants))))
+    assert batch.angle.tolist() == [s.angle for s in singles] and np.ptp(batch.angle) > 0
+
+
 def test_delay_line_is_the_held_signal_delayed_and_averaged():
     """DelayLine's closed form equals HeldSignal.average (the playback's integral) of the same
     held commands, for delays on and off the tick and substep grids."""

@@ -13,11 +13,9 @@ limits are the model's `ctrlrange`, so MuJoCo clamps them, in single and batched
 Sensor path: a potentiometer through the ADC, or a motor-shaft encoder's whole counts.
 Input delay (amplifier.delay, any value >= 0 s): the drive reaching the motor is the held
 command delayed by d, averaged over each physics step (`HeldSignal.average`; `DelayLine` is
-the same on a uniform tick grid, for the twin's per-tick stepping).
-
-Each stage is defined once, as a scalar kernel of python floats (`quantize_kernel`,
-`drive_kernel`, ...); `srarm_twin.plant.loops` compiles them and runs them over arrays, one
-coefficient row per variant (`SignalChain.coefficients`, (B, K), columns `COLUMNS`).
+the same on a uniform tick grid, for the twin's per-tick stepping). Each stage is defined once,
+as a scalar kernel of python floats (`quantize_kernel`, `drive_kernel`, ...); `plant.loops`
+compiles them and runs them over arrays, a coefficient row per variant (`SignalChain.coefficients`).
 """
 
 from __future__ import annotations

@@ -12,9 +12,9 @@ itself uses, and the physics through MuJoCo's own C functions (`mj_step`, or mj_
 the integrator where truth is read), on the twin's own MjModel/MjData. No second copy of any
 of it: the kernels are the plain-Python functions the per-tick path calls
 (`chain.quantize_kernel`, `chain.delay_block_kernel`, `controllers.afir.afir_kernel`,
-`hardware.safety.command_kernel`, ...), compiled as they are (the chain's in `plant.loops`) (tests/test_fused.py holds the two paths to the same logs
-bit for bit). A chunk ends early at a trip or a controller error; the caller then raises
-what the per-tick path raises at that tick. Clamps are reported to the safety stage after
+`hardware.safety.command_kernel`, ...), compiled as they are (the chain's by `plant.loops`;
+tests/test_fused.py holds the two paths to the same logs bit for bit). A chunk ends early at a
+trip or a controller error; the caller then raises what the per-tick path raises at that tick. Clamps are reported to the safety stage after
 the chunk; stop signals are honoured between chunks. Without numba (`AVAILABLE` False; also
 with $SRARM_NO_FUSED set, or inside `per_tick()`) there is no fused path and run_loop runs
 every tick in Python. Compiled kernels are cached beside their modules (numba cache=True): a

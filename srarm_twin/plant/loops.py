@@ -21,9 +21,9 @@ except ImportError:  # pragma: no cover - test_fused's no-numba subprocess: the 
     def _jit(f):
         return f
 
-_quantize, _drive, _pot, _encoder, _coast, motor_current = map(_jit, (
-    quantize_kernel, drive_kernel, potentiometer_kernel, encoder_kernel, coast_kernel, motor_current_kernel))
-delay_block = _jit(delay_block_kernel)
+_quantize, _drive, _pot, _encoder, _coast, motor_current, delay_block = map(_jit, (
+    quantize_kernel, drive_kernel, potentiometer_kernel, encoder_kernel, coast_kernel, motor_current_kernel,
+    delay_block_kernel))
 _ENCODER, _COAST = COLUMNS.index("encoder"), COLUMNS.index("coast")
 
 

@@ -209,34 +209,23 @@ class Twin:
         the first step reuses them instead of running mj_step's own mj_forward again: the
         same calls in the same order, so the result is bit for bit that of mj_step.
         """
-        if self._coast:
-            self._advance_coasting(periods)
-            return
-        if self._delay is None:
+        if self._delay is None and not self._coast:
             self._steps(self.substeps * periods)
             return
+        delayed = self._delay is not None
         for _ in range(periods):
-            for ctrl in self._block:
-                if ctrl != self.data.ctrl[0]:
-                    self.data.ctrl[0] = ctrl
+            # each substep's drive (a coasting bridge's: `coast_kernel` at the step's start velocity)
+            for drive in (self._block if delayed else (self._drive,) * self.substeps):
+                ctrl = self._coasting(float(drive)) if self._coast else drive
+                if ctrl != self._ctrl[0]:
+                    self._ctrl[0] = ctrl
                     self._fresh = False
                 self._steps(1)
-            self._delay.tick()  # the command held: the next period's delayed drive
-            self._block = self._delay.block()[0]
-            self.data.ctrl[0] = self._block[0]
-
-    def _advance_coasting(self, periods: int) -> None:
-        """A coasting PWM bridge: each physics step's voltage from its drive and the motor's
-        velocity at the step's start (`chain.coast_kernel`)."""
-        for _ in range(periods):
-            for drive in (self._block if self._delay is not None else [self._drive] * self.substeps):
-                self._ctrl[0] = self._coasting(float(drive))
-                self._fresh = False
-                self._steps(1)
-            if self._delay is not None:
-                self._delay.tick()
+            if delayed:
+                self._delay.tick()  # the command held: the next period's delayed drive
                 self._block = self._delay.block()[0]
-            self._ctrl[0] = self._coasting(float(self._block[0]) if self._delay is not None else self._drive)
+            drive = float(self._block[0]) if delayed else self._drive
+            self._ctrl[0] = self._coasting(drive) if self._coast else drive
 
     def _steps(self, n: int) -> None:
         m, d = self.model, self.data
