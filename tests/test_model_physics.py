@@ -191,3 +191,40 @@ def test_motor_saturation_caps_current(field, value, expected_current):
     truth = twin.truth()
     assert truth["current"] == pytest.approx(expected_current, rel=1e-9)
     assert twin.data.actuator_force[0] == pytest.approx(params.motor.k * expected_current, rel=1e-9)
+
+
+def model_arrays(model: mujoco.MjModel) -> dict[str, np.ndarray]:
+    return {k: getattr(model, k) for k in dir(model) if isinstance(getattr(model, k, None), np.ndarray)}
+
+
+@pytest.mark.parametrize("scene", [False, True])
+def test_template_is_parsed_once_and_compiles_as_a_fresh_parse(monkeypatch, scene):
+    """compile_model edits a copy of the template parsed once; each model is the one a fresh
+    parse of the MJCF gives (the template cleared before each), array for array."""
+    from srarm_twin.plant import model as model_module
+
+    presets = [load_params("lab-arm"), load_params("thesis-square")]  # with and without backlash
+    fresh = []
+    for params in presets:
+        model_module._template.cache_clear()
+        fresh.append(compile_model(params, scene=scene))
+    parsed = []
+    monkeypatch.setattr(mujoco.MjSpec, "from_file", lambda *a, f=mujoco.MjSpec.from_file: parsed.append(a) or f(*a))
+    model_module._template.cache_clear()
+    for params, want in zip(presets * 2, fresh * 2):
+        got = model_arrays(compile_model(params, scene=scene))
+        assert got.keys() == model_arrays(want).keys()
+        for name, value in model_arrays(want).items():
+            np.testing.assert_array_equal(got[name], value, err_msg=name)
+    assert len(parsed) == 1
+
+
+def test_linearize_puts_the_models_own_integrator_and_timestep_back():
+    model = compile_model(load_params("thesis-square"))
+    before = (model.opt.integrator, model.opt.timestep)
+    assert before != (mujoco.mjtIntegrator.mjINT_EULER, 1e-5)
+    a, b = linearize(model, qpos=0.4, ctrl=0.1)
+    assert (model.opt.integrator, model.opt.timestep) == before
+    again = linearize(model, qpos=0.4, ctrl=0.1)
+    np.testing.assert_array_equal(a, again[0])
+    np.testing.assert_array_equal(b, again[1])

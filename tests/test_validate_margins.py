@@ -15,11 +15,18 @@ from srarm_twin.validate.margins import (
     ControllerPolynomials,
     DiscretePlant,
     closed_loop_poles,
+    continuous_plant,
     controller_polynomials,
     discrete_plant,
+    discrete_plants,
     holding_command,
     loop_margins,
+    loop_margins_all,
+    loop_responses,
+    margins_of,
+    margins_of_all,
 )
+from srarm_twin.validate.spreads import default_spreads, sample_variants
 
 T = 1e-3
 
@@ -112,3 +119,48 @@ def test_afir_polynomial_is_the_fir_of_the_weights():
     e = np.random.default_rng(1).standard_normal(50)
     np.testing.assert_allclose(signal.lfilter(ctl.num, ctl.den, e), np.convolve(e, theta)[:50])
     assert controller_polynomials("my.module:Law", None, weights=None, dt=T) is None
+
+
+def sweep_variants(n: int = 8):
+    """n lab-arm variants as the sweep samples them (masses, friction, backlash, delays differ)."""
+    return sample_variants(load_params("lab-arm"), default_spreads(), n, seed=3)
+
+
+def test_stacked_zoh_is_scipys_zoh_and_ss2tf_of_each_variant():
+    variants = sweep_variants()
+    angles = np.linspace(-1.2, 1.2, len(variants))
+    delays = [v.loop_delay for v in variants]
+    plants = discrete_plants([v.params for v in variants], period=T, angles=angles, loop_delays=delays)
+    for v, angle, delay, plant in zip(variants, angles, delays, plants):
+        a, b, c, hold, ticks, note = continuous_plant(v.params, period=T, angle=angle, loop_delay=delay)
+        ad, bd, cd, dd, _ = signal.cont2discrete((a, b, c, np.zeros((1, 1))), T, method="zoh")
+        num, den = signal.ss2tf(ad, bd, cd, dd)
+        np.testing.assert_allclose(plant.den, den, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(plant.num, np.squeeze(num), rtol=1e-12, atol=1e-15 * np.max(np.abs(num)))
+        assert (plant.hold, plant.delay, plant.note, plant.angle) == (hold, ticks, note, angle)
+
+
+def test_margins_of_a_batch_are_each_variants_own():
+    """All B on one grid (stacked responses, different tap counts and delays) against one at a time."""
+    variants = sweep_variants()
+    rng = np.random.default_rng(4)
+    weights = [rng.uniform(0.5, 3.0, 6 + j % 3) for j in range(len(variants))]  # rows of unequal length
+    angles = np.linspace(0.3, -0.9, len(variants))
+    delays = [j % 3 for j in range(len(variants))]
+    ctls = [controller_polynomials("afir", None, weights=w, dt=T) for w in weights]
+    plants = discrete_plants([v.params for v in variants], period=T, angles=angles, loop_delays=delays)
+    together = loop_margins_all(plants, ctls)
+    assert len({m.gain_margin for m in together}) == len(variants)
+    grid = np.logspace(-1, math.log10(math.pi / T), 50)
+    responses = loop_responses(plants, ctls, grid)
+    for j, (v, plant, ctl, m) in enumerate(zip(variants, plants, ctls, together)):
+        alone, plant_alone, _ = margins_of(v.params, "afir", None, weights=weights[j], period=T, angle=angles[j],
+                                           loop_delay=delays[j])
+        np.testing.assert_array_equal(plant_alone.num, plant.num)
+        for name in ("gain_margin", "phase_margin", "w_pc", "w_gc", "spectral_radius"):
+            assert getattr(m, name) == pytest.approx(getattr(alone, name), rel=1e-12), name
+        assert m.stable == alone.stable
+        want = ctl.num @ np.exp(-1j * np.outer(np.arange(len(ctl.num)), grid * T)) * plant.response(grid)
+        np.testing.assert_allclose(responses[j], want, rtol=1e-12)
+    assert margins_of_all([v.params for v in variants], "my.module:Law", None, weights=None, period=T,
+                          angles=angles, loop_delays=delays) is None

@@ -14,7 +14,7 @@ the link angle becomes the sum of the two, exposed as the fixed tendon ``link_an
 
 from __future__ import annotations
 
-import copy
+import functools
 from dataclasses import dataclass
 from importlib import resources
 
@@ -37,8 +37,7 @@ def compile_model(params: TwinParams, *, scene: bool = False) -> mujoco.MjModel:
 
 def _built(params: TwinParams, scene: bool) -> tuple[mujoco.MjSpec, mujoco.MjModel]:
     """(spec, its model): the spec edited and compiled once (ValueError where it does not compile)."""
-    with resources.as_file(resources.files("srarm_twin.models") / ("scene.xml" if scene else "srarm.xml")) as path:
-        spec = mujoco.MjSpec.from_file(str(path))
+    spec = _template(scene).copy()
     spec.option.timestep = params.sim.timestep
     spec.option.integrator = getattr(mujoco.mjtIntegrator, "mjINT_" + params.sim.integrator.upper())
     spec.option.gravity = [0.0, 0.0, -params.sim.gravity]
@@ -70,6 +69,13 @@ def _built(params: TwinParams, scene: bool) -> tuple[mujoco.MjSpec, mujoco.MjMod
         return spec, spec.compile()
     except ValueError as exc:
         raise ValueError(f"the MJCF did not compile with parameters {params.name!r}: {exc}") from None
+
+
+@functools.cache
+def _template(scene: bool) -> mujoco.MjSpec:
+    """The MJCF template, parsed once per process (`_built` edits a copy)."""
+    with resources.as_file(resources.files("srarm_twin.models") / ("scene.xml" if scene else "srarm.xml")) as path:
+        return mujoco.MjSpec.from_file(str(path))
 
 
 def _apply_link(params: TwinParams, link, bar, tip) -> None:
@@ -187,19 +193,21 @@ def linearize(model: mujoco.MjModel, qpos: float = 0.0, ctrl: float = 0.0, *,
     """Continuous-time (A, B) of the arm at qpos, from MuJoCo's own `mjd_transitionFD`.
 
     `mjd_transitionFD` gives the discrete transition of one step and does not support
-    RK4, so a copy of the model takes one semi-implicit Euler step of `timestep` s and
-    A = (A_d − I)/dt, B = B_d/dt (error O(λ·dt), about 1e-4 relative at the default).
-    State order: (qpos, qvel, act); shapes (nx, nx) and (nx, nu).
+    RK4, so the model takes one semi-implicit Euler step of `timestep` s (its own integrator
+    and timestep are put back after) and A = (A_d − I)/dt, B = B_d/dt (error O(λ·dt), about
+    1e-4 relative at the default). State order: (qpos, qvel, act); shapes (nx, nx) and (nx, nu).
     """
-    lin = copy.copy(model)
-    lin.opt.integrator = mujoco.mjtIntegrator.mjINT_EULER
-    lin.opt.timestep = timestep
-    data = mujoco.MjData(lin)
-    data.qpos[:] = qpos
-    data.ctrl[:] = ctrl
-    mujoco.mj_forward(lin, data)
-    nx = 2 * lin.nv + lin.na
-    a = np.zeros((nx, nx))
-    bm = np.zeros((nx, lin.nu))
-    mujoco.mjd_transitionFD(lin, data, 1e-6, True, a, bm, None, None)
+    kept = model.opt.integrator, model.opt.timestep
+    model.opt.integrator, model.opt.timestep = mujoco.mjtIntegrator.mjINT_EULER, timestep
+    try:
+        data = mujoco.MjData(model)
+        data.qpos[:] = qpos
+        data.ctrl[:] = ctrl
+        mujoco.mj_forward(model, data)
+        nx = 2 * model.nv + model.na
+        a = np.zeros((nx, nx))
+        bm = np.zeros((nx, model.nu))
+        mujoco.mjd_transitionFD(model, data, 1e-6, True, a, bm, None, None)
+    finally:
+        model.opt.integrator, model.opt.timestep = kept
     return (a - np.eye(nx)) / timestep, bm / timestep

@@ -14,11 +14,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 import numpy.polynomial.polynomial as P
-from scipy import signal
+from scipy import linalg
 
 from srarm_twin.plant.chain import SignalChain
 from srarm_twin.plant.model import compile_model, linearize, plant_coefficients
@@ -43,8 +44,7 @@ class DiscretePlant:
 
     def response(self, w: np.ndarray) -> np.ndarray:
         """P(e^{jωT}) at angular frequencies w, rad/s."""
-        q = np.exp(-1j * np.asarray(w) * self.period)
-        return P.polyval(q, self.num) / P.polyval(q, self.den) * q**self.delay
+        return rational_responses([self.num], [self.den], w, self.period, [self.delay])[0]
 
 
 @dataclass(frozen=True)
@@ -54,10 +54,6 @@ class ControllerPolynomials:
     num: np.ndarray
     den: np.ndarray
     kind: str
-
-    def response(self, w: np.ndarray, period: float) -> np.ndarray:
-        q = np.exp(-1j * np.asarray(w) * period)
-        return P.polyval(q, self.num) / P.polyval(q, self.den)
 
 
 @dataclass(frozen=True)
@@ -76,6 +72,20 @@ class Margins:
     def to_mapping(self) -> dict[str, Any]:
         return {k: json_ready(getattr(self, k)) for k in
                 ("gain_margin", "phase_margin", "w_pc", "w_gc", "stable", "spectral_radius")}
+
+
+def rational_responses(nums: Sequence[np.ndarray], dens: Sequence[np.ndarray], w: np.ndarray, period: float,
+                       delays: Sequence[int] | None = None) -> np.ndarray:
+    """(B, m): num_b(q)/den_b(q) · q^delay_b at q = e^{−jωT}, w (m,) rad/s; coefficients
+    ascending in q = z⁻¹, rows of different lengths padded with zeros (which Horner's rule adds exactly)."""
+    q = np.exp(-1j * np.asarray(w) * period)
+    out = P.polyval(q, _columns(nums), tensor=True) / P.polyval(q, _columns(dens), tensor=True)
+    return out if delays is None else out * q ** np.asarray(delays)[:, None]
+
+
+def _columns(rows: Sequence[np.ndarray]) -> np.ndarray:
+    """(k, B) coefficients, one column per row, zero-padded to the longest."""
+    return np.array([np.pad(r, (0, max(map(len, rows)) - len(r))) for r in rows], dtype=float).T
 
 
 def linear_params(params: TwinParams) -> TwinParams:
@@ -97,27 +107,48 @@ def holding_command(params: TwinParams, angle: float) -> float:
 
 def discrete_plant(params: TwinParams, *, period: float, angle: float, loop_delay: int = 0) -> DiscretePlant:
     """The twin's linearised plant at rest at `angle` (rad), discretised with a ZOH at `period`."""
+    return discrete_plants([params], period=period, angles=[angle], loop_delays=[loop_delay])[0]
+
+
+def discrete_plants(variants: Sequence[TwinParams], *, period: float, angles: Sequence[float],
+                    loop_delays: Sequence[int]) -> list[DiscretePlant]:
+    """`discrete_plant` of each variant (one model layout, as a BatchTwin's) at its angle (rad):
+    `continuous_plant` each, then one stacked ZOH (scipy's `cont2discrete` zoh: the exponential
+    of [[A, B], [0, 0]]·T) and one stacked state space to transfer function."""
+    plants = [continuous_plant(p, period=period, angle=q, loop_delay=d)
+              for p, q, d in zip(variants, angles, loop_delays, strict=True)]
+    a, b, c = (np.stack([plant[i] for plant in plants]) for i in range(3))
+    nx = a.shape[1]
+    em = np.zeros((len(a), nx + 1, nx + 1))
+    em[:, :nx, :nx], em[:, :nx, nx:] = a, b
+    ms = linalg.expm(period * em)[:, :nx]  # [A_d, B_d]
+    # as scipy's ss2tf: den = poly(A_d), num = poly(A_d − B_d·C) + (D − 1)·den with D = 0; both
+    # of degree nx in z, so ascending in z⁻¹ as they stand
+    den = np.array([np.poly(r) for r in np.linalg.eigvals(ms[:, :, :nx])])
+    num = np.array([np.poly(r) for r in np.linalg.eigvals(ms[:, :, :nx] - ms[:, :, nx:] @ c)]) - den
+    return [DiscretePlant(num=n, den=d, delay=delay, period=period, angle=float(q), hold=float(hold), note=note)
+            for n, d, q, (*_, hold, delay, note) in zip(num, den, angles, plants)]
+
+
+def continuous_plant(params: TwinParams, *, period: float, angle: float, loop_delay: int = 0
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, int, str]:
+    """(A (nx, nx), B (nx, 1), C (1, nx), hold V, delay whole ticks, note): the twin's plant
+    linearised at rest at `angle` (rad), DAQ volts in, sensor volts out, and what it leaves out."""
     lin = linear_params(params)
     model = compile_model(lin)
     chain = SignalChain(lin)
     hold = holding_command(lin, angle)
     ctrl = float(chain.command_to_ctrl(float(hold)))
-    slope = chain.command_slope(hold)
     a, b = linearize(model, qpos=angle, ctrl=ctrl)
     # hinge joints only: d(qpos)/dt = qvel exactly; `linearize` reads these rows off one
     # semi-implicit Euler step, which leaves O(dt) terms in them (they move P's zero near z = -1)
     nv = model.nv
     a[:nv, :] = 0.0
     a[:nv, nv:2 * nv] = np.eye(nv)
-    b = b[:, :1] * slope  # DAQ volts in (the amplifier's gain on this side of zero)
+    b = b[:, :1] * chain.command_slope(hold)  # DAQ volts in (the amplifier's gain on this side of zero)
     b[:nv] = 0.0
-    nx = a.shape[0]
-    c = np.zeros((1, nx))
+    c = np.zeros((1, a.shape[0]))
     c[0, 0] = chain.volts_per_rad  # qpos of the hinge (the only joint without backlash)
-    ad, bd, cd, dd, _ = signal.cont2discrete((a, b, c, np.zeros((1, 1))), period, method="zoh")
-    num, den = signal.ss2tf(ad, bd, cd, dd)
-    num = np.atleast_1d(np.squeeze(num))
-    den = np.atleast_1d(np.squeeze(den))
     notes = ["Coulomb friction and backlash left out", "converters ideal"]
     if getattr(params.amplifier, "deadband", 0.0):
         notes.append(f"amplifier dead zone ±{params.amplifier.deadband:g} V left out")
@@ -129,9 +160,7 @@ def discrete_plant(params: TwinParams, *, period: float, angle: float, loop_dela
     lo, hi = model.actuator_ctrlrange[motor]
     if model.actuator_ctrllimited[motor] and not lo <= ctrl <= hi:
         notes.append(f"holding {angle:.3f} rad needs {hold:.2f} V, beyond the amplifier's range (saturated: B = 0)")
-    # ascending in z⁻¹ (both of degree nx in z: divide by z^nx)
-    return DiscretePlant(num=num, den=den, delay=delay, period=period, angle=float(angle), hold=float(hold),
-                         note="; ".join(notes))
+    return a, b, c, hold, delay, "; ".join(notes)
 
 
 def controller_polynomials(name: str, config: Any, *, weights: np.ndarray | None, dt: float) -> ControllerPolynomials | None:
@@ -160,9 +189,11 @@ def closed_loop_poles(plant: DiscretePlant, ctl: ControllerPolynomials) -> np.nd
     return np.roots(char) if len(char) > 1 else np.empty(0)
 
 
-def loop_response(plant: DiscretePlant, ctl: ControllerPolynomials, w: np.ndarray) -> np.ndarray:
-    """L(e^{jωT}) = C·P·z^−d at w, rad/s."""
-    return ctl.response(w, plant.period) * plant.response(w)
+def loop_responses(plants: Sequence[DiscretePlant], ctls: Sequence[ControllerPolynomials], w: np.ndarray) -> np.ndarray:
+    """(B, m) L_b(e^{jωT}) of each plant (one period) with its controller at w (m,), rad/s."""
+    period = plants[0].period
+    return (rational_responses([c.num for c in ctls], [c.den for c in ctls], w, period)
+            * rational_responses([p.num for p in plants], [p.den for p in plants], w, period, [p.delay for p in plants]))
 
 
 def frequency_grid(period: float, n: int = 4000) -> np.ndarray:
@@ -172,46 +203,67 @@ def frequency_grid(period: float, n: int = 4000) -> np.ndarray:
 
 def loop_margins(plant: DiscretePlant, ctl: ControllerPolynomials, *, n: int = 4000) -> Margins:
     """Gain and phase margins of L = C·P (negative feedback) and closed-loop stability."""
-    poles = closed_loop_poles(plant, ctl)
-    radius = float(np.max(np.abs(poles))) if poles.size else 0.0
-    w = frequency_grid(plant.period, n)
-    lw = loop_response(plant, ctl, w)
-    mag = np.abs(lw)
-    phase = np.unwrap(np.angle(lw))
-    phase -= 2 * np.pi * np.round(phase[0] / (2 * np.pi))  # start in (−π, π]
-    gm, w_pc = math.inf, math.nan
-    k = np.floor((phase + np.pi) / (2 * np.pi))  # crossings of ±180° (mod 360°) change k
-    for i in np.flatnonzero(np.diff(k) != 0):
-        target = (max(k[i], k[i + 1])) * 2 * np.pi - np.pi
-        f = (target - phase[i]) / (phase[i + 1] - phase[i])
-        m = math.exp((1 - f) * math.log(max(mag[i], 1e-300)) + f * math.log(max(mag[i + 1], 1e-300)))
-        g = -20 * math.log10(m) if m > 0 else math.inf
-        if g < gm:
-            gm, w_pc = g, float(w[i] * (w[i + 1] / w[i]) ** f)
-    for w_end in (0.0, math.pi / plant.period):  # a crossover exactly at DC or Nyquist (L real there)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            l_end = complex(loop_response(plant, ctl, np.array([w_end]))[0])
-        if np.isfinite(l_end) and l_end.real < 0 and abs(l_end.imag) <= 1e-9 * abs(l_end):
-            g = -20 * math.log10(abs(l_end))
+    return loop_margins_all([plant], [ctl], n=n)[0]
+
+
+def loop_margins_all(plants: Sequence[DiscretePlant], ctls: Sequence[ControllerPolynomials], *,
+                     n: int = 4000) -> list[Margins]:
+    """`loop_margins` of each plant (one period) with its controller, on one grid of n frequencies."""
+    period = plants[0].period
+    w = frequency_grid(period, n)
+    lw = loop_responses(plants, ctls, w)
+    mags = np.abs(lw)
+    phases = np.unwrap(np.angle(lw), axis=1)
+    phases -= 2 * np.pi * np.round(phases[:, :1] / (2 * np.pi))  # start in (−π, π]
+    ks = np.floor((phases + np.pi) / (2 * np.pi))  # crossings of ±180° (mod 360°) change k
+    with np.errstate(divide="ignore", invalid="ignore"):  # a crossover exactly at DC or Nyquist (L real there)
+        ends = loop_responses(plants, ctls, np.array([0.0, math.pi / period]))
+    out = []
+    for plant, ctl, mag, phase, k, l_ends in zip(plants, ctls, mags, phases, ks, ends):
+        poles = closed_loop_poles(plant, ctl)
+        radius = float(np.max(np.abs(poles))) if poles.size else 0.0
+        gm, w_pc = math.inf, math.nan
+        for i in np.flatnonzero(np.diff(k) != 0):
+            target = (max(k[i], k[i + 1])) * 2 * np.pi - np.pi
+            f = (target - phase[i]) / (phase[i + 1] - phase[i])
+            m = math.exp((1 - f) * math.log(max(mag[i], 1e-300)) + f * math.log(max(mag[i + 1], 1e-300)))
+            g = -20 * math.log10(m) if m > 0 else math.inf
             if g < gm:
-                gm, w_pc = g, w_end
-    pm, w_gc = math.inf, math.nan
-    above = mag >= 1.0
-    for i in np.flatnonzero(above[1:] != above[:-1]):
-        f = -math.log(mag[i]) / (math.log(mag[i + 1]) - math.log(mag[i]))
-        ph = phase[i] + f * (phase[i + 1] - phase[i])
-        margin = math.degrees((ph + math.pi) % (2 * math.pi))
-        margin = margin if margin <= 180 else margin - 360
-        if margin < pm:
-            pm, w_gc = margin, float(w[i] * (w[i + 1] / w[i]) ** f)
-    return Margins(float(gm), float(pm), w_pc, w_gc, radius < 1.0, radius)
+                gm, w_pc = g, float(w[i] * (w[i + 1] / w[i]) ** f)
+        for w_end, l_end in zip((0.0, math.pi / period), map(complex, l_ends)):
+            if np.isfinite(l_end) and l_end.real < 0 and abs(l_end.imag) <= 1e-9 * abs(l_end):
+                g = -20 * math.log10(abs(l_end))
+                if g < gm:
+                    gm, w_pc = g, w_end
+        pm, w_gc = math.inf, math.nan
+        above = mag >= 1.0
+        for i in np.flatnonzero(above[1:] != above[:-1]):
+            f = -math.log(mag[i]) / (math.log(mag[i + 1]) - math.log(mag[i]))
+            ph = phase[i] + f * (phase[i + 1] - phase[i])
+            margin = math.degrees((ph + math.pi) % (2 * math.pi))
+            margin = margin if margin <= 180 else margin - 360
+            if margin < pm:
+                pm, w_gc = margin, float(w[i] * (w[i + 1] / w[i]) ** f)
+        out.append(Margins(float(gm), float(pm), w_pc, w_gc, radius < 1.0, radius))
+    return out
 
 
 def margins_of(params: TwinParams, name: str, config: Any, *, weights: np.ndarray | None, period: float,
                angle: float, loop_delay: int = 0) -> tuple[Margins, DiscretePlant, ControllerPolynomials] | None:
     """Everything in one call; None where the controller's linear form is unknown."""
-    ctl = controller_polynomials(name, config, weights=weights, dt=period)
-    if ctl is None:
+    got = margins_of_all([params], name, config, weights=None if weights is None else [weights], period=period,
+                         angles=[angle], loop_delays=[loop_delay])
+    return None if got is None else (got[0][0], got[1][0], got[2][0])
+
+
+def margins_of_all(variants: Sequence[TwinParams], name: str, config: Any, *, weights: Sequence[np.ndarray] | None,
+                   period: float, angles: Sequence[float], loop_delays: Sequence[int]
+                   ) -> tuple[list[Margins], list[DiscretePlant], list[ControllerPolynomials]] | None:
+    """`margins_of` of B variants (one model layout), weights (B, N) or None; None where the
+    controller's linear form is unknown."""
+    ctls = [controller_polynomials(name, config, weights=None if weights is None else weights[j], dt=period)
+            for j in range(len(variants))]
+    if any(c is None for c in ctls):
         return None
-    plant = discrete_plant(params, period=period, angle=angle, loop_delay=loop_delay)
-    return loop_margins(plant, ctl), plant, ctl
+    plants = discrete_plants(variants, period=period, angles=angles, loop_delays=loop_delays)
+    return loop_margins_all(plants, ctls), plants, ctls

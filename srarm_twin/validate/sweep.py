@@ -28,7 +28,7 @@ from controllers import controller_class
 from srarm_twin.core.scenarios import Scenario, tick_count
 from srarm_twin.validate.checks import Figure, Limits, measure
 from srarm_twin.validate.harness import run_variants
-from srarm_twin.validate.margins import frequency_grid, loop_response, margins_of
+from srarm_twin.validate.margins import frequency_grid, loop_responses, margins_of_all
 from srarm_twin.validate.spreads import Variant
 from srarm_twin.validate.thresholds import Thresholds
 
@@ -84,10 +84,11 @@ def execute_task(task: RunTask) -> TaskResult:
     run = run_variants(task.variants, task.controller, task.controller_config, refs,
                        period=task.period, single=task.single)
     figures = measure(run, task.scenario, task.thresholds, task.limits)
-    margin_rows: list[dict[str, Any] | None] = []
-    responses: list[np.ndarray] = []
+    margin_rows: list[dict[str, Any] | None] = [None] * len(task.variants)
+    responses = None
     if task.margins:
-        figures.update(_margin_figures(task, run.final_weights, refs, margin_rows, responses))
+        margin_figures, margin_rows, responses = _margin_figures(task, run.final_weights, refs)
+        figures.update(margin_figures)
     every = max(1, task.trace_every)
     k = run.result.ticks
     sl = slice(0, k, every)
@@ -100,8 +101,7 @@ def execute_task(task: RunTask) -> TaskResult:
     }
     return TaskResult(task.scope, [v.id for v in task.variants], figures, traces, run.final_weights, margin_rows,
                       k, run.result.reason if run.result.completed else f"{run.result.reason}: {run.result.detail}",
-                      run.result.wall_time,
-                      np.stack(responses) if responses and len(responses) == len(task.variants) else None)
+                      run.result.wall_time, responses)
 
 
 def loop_grid(period: float) -> np.ndarray:
@@ -109,47 +109,41 @@ def loop_grid(period: float) -> np.ndarray:
     return frequency_grid(period, 300)
 
 
-def _margin_figures(task: RunTask, weights: np.ndarray | None, refs: np.ndarray,
-                    rows: list[dict[str, Any] | None], responses: list[np.ndarray]) -> dict[str, Figure]:
-    """stability (spectral radius < 1), gain_margin (dB), phase_margin (deg) per variant."""
+def _margin_figures(task: RunTask, weights: np.ndarray | None, refs: np.ndarray
+                    ) -> tuple[dict[str, Figure], list[dict[str, Any] | None], np.ndarray | None]:
+    """stability (spectral radius < 1), gain_margin (dB), phase_margin (deg) per variant; the
+    report's rows per variant (None without a linear form) and L at `loop_grid`, (B, m) complex64 or None."""
     b = len(task.variants)
     sweep = not task.single
     gm_min = task.thresholds.sweep_gain_margin if sweep else task.thresholds.gain_margin
     pm_min = task.thresholds.sweep_phase_margin if sweep else task.thresholds.phase_margin
     cfg = controller_class(task.controller).config_class.from_toml(task.controller_config)
-    radius, gm, pm = np.full(b, np.nan), np.full(b, np.nan), np.full(b, np.nan)
-    where = [""] * b
-    note = ""
     r_end = float(np.asarray(refs)[-1] if np.ndim(refs) == 1 else np.asarray(refs)[-1, 0]) if len(refs) else 0.0
-    for j, v in enumerate(task.variants):
-        s = v.params.sensor
-        angle = (r_end - s.offset) / s.volts_per_rad
-        w = None if weights is None else weights[j]
-        got = margins_of(v.params, task.controller, cfg, weights=w, period=task.period, angle=angle,
-                         loop_delay=v.loop_delay)
-        if got is None:
-            rows.append(None)
-            note = f"no linear form known for controller {task.controller!r}"
-            continue
-        m, plant, ctl = got
-        responses.append(loop_response(plant, ctl, loop_grid(task.period)).astype(np.complex64))
-        radius[j], gm[j], pm[j] = m.spectral_radius, m.gain_margin, m.phase_margin
+    angles = [(r_end - v.params.sensor.offset) / v.params.sensor.volts_per_rad for v in task.variants]
+    got = margins_of_all([v.params for v in task.variants], task.controller, cfg, weights=weights,
+                         period=task.period, angles=angles, loop_delays=[v.loop_delay for v in task.variants])
+    if got is None:
+        note = f"no linear form known for controller {task.controller!r}"
+        return {name: Figure(np.zeros(b), thr, rel, unit, applicable=False, note=note)
+                for name, thr, rel, unit in (("stability", 1.0, "<", ""),
+                                             ("gain_margin", gm_min, ">=", "dB"),
+                                             ("phase_margin", pm_min, ">=", "deg"))}, [None] * b, None
+    margins, plants, ctls = got
+    rows: list[dict[str, Any] | None] = []
+    where = []
+    for m, plant, ctl, angle in zip(margins, plants, ctls, angles):
         delay_margin = math.radians(m.phase_margin) / m.w_gc if math.isfinite(m.phase_margin) and m.w_gc > 0 else math.inf
         rows.append({**m.to_mapping(), "delay_margin_s": delay_margin if math.isfinite(delay_margin) else None,
                      "angle_rad": angle, "hold_V": plant.hold, "delay_ticks": plant.delay, "controller": ctl.kind,
                      "note": plant.note})
-        where[j] = (f"at q = {angle:.3f} rad (reference {r_end:+.2f} V at the end), delay {plant.delay} ticks, "
-                    f"crossovers {m.w_gc:.3g} rad/s (gain), {m.w_pc:.3g} rad/s (phase); {plant.note}")
-    if note:
-        return {name: Figure(np.zeros(b), thr, rel, unit, applicable=False, note=note)
-                for name, thr, rel, unit in (("stability", 1.0, "<", ""),
-                                             ("gain_margin", gm_min, ">=", "dB"),
-                                             ("phase_margin", pm_min, ">=", "deg"))}
+        where.append(f"at q = {angle:.3f} rad (reference {r_end:+.2f} V at the end), delay {plant.delay} ticks, "
+                     f"crossovers {m.w_gc:.3g} rad/s (gain), {m.w_pc:.3g} rad/s (phase); {plant.note}")
+    radius, gm, pm = (np.array([getattr(m, k) for m in margins]) for k in ("spectral_radius", "gain_margin", "phase_margin"))
     return {
         "stability": Figure(radius, 1.0, "<", "", where, note="value: the largest closed-loop pole modulus"),
         "gain_margin": Figure(gm, gm_min, ">=", "dB", where),
         "phase_margin": Figure(pm, pm_min, ">=", "deg", where),
-    }
+    }, rows, loop_responses(plants, ctls, loop_grid(task.period)).astype(np.complex64)
 
 
 def chunk_tasks(variants: Sequence[Variant], *, chunks: int, make: Callable[[str, tuple[Variant, ...]], RunTask]
