@@ -17,14 +17,11 @@ from srarm_twin.validate.margins import (
     closed_loop_poles,
     continuous_plant,
     controller_polynomials,
-    discrete_plant,
     discrete_plants,
     holding_command,
     loop_margins,
-    loop_margins_all,
     loop_responses,
     margins_of,
-    margins_of_all,
 )
 from srarm_twin.validate.spreads import default_spreads, sample_variants
 
@@ -36,6 +33,16 @@ def first_order(a: float, b: float, delay: int = 0) -> DiscretePlant:
     return DiscretePlant(np.array([0.0, b]), np.array([1.0, -a]), delay, T, 0.0, 0.0)
 
 
+def discrete_plant(params, *, period: float, angle: float, loop_delay: int = 0) -> DiscretePlant:
+    """One variant's plant: the batch of one."""
+    return discrete_plants([params], period=period, angles=[angle], loop_delays=[loop_delay])[0]
+
+
+def margins1(plant: DiscretePlant, ctl: ControllerPolynomials):
+    (m,) = loop_margins([plant], [ctl])
+    return m
+
+
 def gain(k: float) -> ControllerPolynomials:
     return ControllerPolynomials(np.array([k]), np.array([1.0]), "gain")
 
@@ -43,7 +50,7 @@ def gain(k: float) -> ControllerPolynomials:
 @pytest.mark.parametrize("k", [0.5, 2.0, 10.0, 25.0])
 def test_first_order_loop_matches_the_closed_form(k):
     a, b = 0.9, 0.05
-    m = loop_margins(first_order(a, b), gain(k))
+    m = margins1(first_order(a, b), gain(k))
     # the only phase crossover is at Nyquist, z = -1: |L| = k b / (1 + a)
     assert m.gain_margin == pytest.approx(20 * math.log10((1 + a) / (k * b)), abs=1e-6)
     # the closed-loop pole is a - k b
@@ -54,7 +61,7 @@ def test_first_order_loop_matches_the_closed_form(k):
 def test_gain_margin_is_where_the_poles_reach_the_unit_circle():
     plant = discrete_plant(load_params("thesis-square"), period=T, angle=0.5, loop_delay=2)
     ctl = ControllerPolynomials(np.full(10, 2.0), np.array([1.0]), "afir")
-    m = loop_margins(plant, ctl)
+    m = margins1(plant, ctl)
     assert m.stable and m.gain_margin > 6
     g = 10 ** (m.gain_margin / 20)
     for factor, stable in ((0.99, True), (1.01, False)):
@@ -66,11 +73,11 @@ def test_gain_margin_is_where_the_poles_reach_the_unit_circle():
 def test_phase_margin_is_the_delay_the_loop_tolerates():
     params = load_params("thesis-sine")
     ctl = ControllerPolynomials(np.full(10, 2.0), np.array([1.0]), "afir")
-    m = loop_margins(discrete_plant(params, period=T, angle=0.0), ctl)
+    m = margins1(discrete_plant(params, period=T, angle=0.0), ctl)
     ticks = math.radians(m.phase_margin) / (m.w_gc * T)  # extra whole ticks of delay to lose it all
     assert 5 < ticks < 60
-    below = loop_margins(discrete_plant(params, period=T, angle=0.0, loop_delay=math.floor(ticks)), ctl)
-    above = loop_margins(discrete_plant(params, period=T, angle=0.0, loop_delay=math.ceil(ticks)), ctl)
+    below = margins1(discrete_plant(params, period=T, angle=0.0, loop_delay=math.floor(ticks)), ctl)
+    above = margins1(discrete_plant(params, period=T, angle=0.0, loop_delay=math.ceil(ticks)), ctl)
     assert below.stable and not above.stable
 
 
@@ -149,7 +156,7 @@ def test_margins_of_a_batch_are_each_variants_own():
     delays = [j % 3 for j in range(len(variants))]
     ctls = [controller_polynomials("afir", None, weights=w, dt=T) for w in weights]
     plants = discrete_plants([v.params for v in variants], period=T, angles=angles, loop_delays=delays)
-    together = loop_margins_all(plants, ctls)
+    together = loop_margins(plants, ctls)
     assert len({m.gain_margin for m in together}) == len(variants)
     grid = np.logspace(-1, math.log10(math.pi / T), 50)
     responses = loop_responses(plants, ctls, grid)
@@ -162,5 +169,4 @@ def test_margins_of_a_batch_are_each_variants_own():
         assert m.stable == alone.stable
         want = ctl.num @ np.exp(-1j * np.outer(np.arange(len(ctl.num)), grid * T)) * plant.response(grid)
         np.testing.assert_allclose(responses[j], want, rtol=1e-12)
-    assert margins_of_all([v.params for v in variants], "my.module:Law", None, weights=None, period=T,
-                          angles=angles, loop_delays=delays) is None
+    assert margins_of(variants[0].params, "my.module:Law", None, weights=None, period=T, angle=0.0) is None

@@ -1,8 +1,8 @@
 """Stability margins of the closed loop, from a numerical linearisation of the twin.
 
-  plant = discrete_plant(params, period=1e-3, angle=1.2566, loop_delay=1)
+  plants = discrete_plants([params], period=1e-3, angles=[1.2566], loop_delays=[1])   # B variants at once
   ctl = controller_polynomials("afir", config, weights=theta, dt=1e-3)
-  m = loop_margins(plant, ctl)          # m.gain_margin (dB), m.phase_margin (deg), m.stable
+  (m,) = loop_margins(plants, [ctl])    # m.gain_margin (dB), m.phase_margin (deg), m.stable
 
 P(z): MuJoCo's Jacobian (`plant.model.linearize`) at rest at the operating angle, held by the
 gravity-balancing command, zero-order-hold discretised; DAQ volts in, sensor volts out, one
@@ -12,6 +12,7 @@ L = C·P·z^−d on the unit circle; stability from the poles of 1 + L = 0."""
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 from collections.abc import Sequence
@@ -76,16 +77,20 @@ class Margins:
 
 def rational_responses(nums: Sequence[np.ndarray], dens: Sequence[np.ndarray], w: np.ndarray, period: float,
                        delays: Sequence[int] | None = None) -> np.ndarray:
-    """(B, m): num_b(q)/den_b(q) · q^delay_b at q = e^{−jωT}, w (m,) rad/s; coefficients
-    ascending in q = z⁻¹, rows of different lengths padded with zeros (which Horner's rule adds exactly)."""
+    """(B, m): num_b(q)/den_b(q) · q^delay_b at q = e^{−jωT}, w (m,) rad/s; coefficients ascending in q = z⁻¹."""
     q = np.exp(-1j * np.asarray(w) * period)
-    out = P.polyval(q, _columns(nums), tensor=True) / P.polyval(q, _columns(dens), tensor=True)
+    out = _horner(nums, q) / _horner(dens, q)
     return out if delays is None else out * q ** np.asarray(delays)[:, None]
 
 
-def _columns(rows: Sequence[np.ndarray]) -> np.ndarray:
-    """(k, B) coefficients, one column per row, zero-padded to the longest."""
-    return np.array([np.pad(r, (0, max(map(len, rows)) - len(r))) for r in rows], dtype=float).T
+def _horner(rows: Sequence[np.ndarray], q: np.ndarray) -> np.ndarray:
+    """(B, m) Σ_i rows[b][i]·q^i, q (m,), by Horner's rule in place (numpy's polyval's arithmetic,
+    without its (B, m) temporaries); rows of unequal length are zero-padded, which adds nothing."""
+    out = np.zeros((len(rows), q.size), dtype=complex)
+    for ci in np.array(list(itertools.zip_longest(*rows, fillvalue=0.0)), dtype=float)[::-1]:  # (k, B)
+        out *= q
+        out += ci[:, None]
+    return out
 
 
 def linear_params(params: TwinParams) -> TwinParams:
@@ -105,16 +110,11 @@ def holding_command(params: TwinParams, angle: float) -> float:
     return need - amp.offset
 
 
-def discrete_plant(params: TwinParams, *, period: float, angle: float, loop_delay: int = 0) -> DiscretePlant:
-    """The twin's linearised plant at rest at `angle` (rad), discretised with a ZOH at `period`."""
-    return discrete_plants([params], period=period, angles=[angle], loop_delays=[loop_delay])[0]
-
-
 def discrete_plants(variants: Sequence[TwinParams], *, period: float, angles: Sequence[float],
                     loop_delays: Sequence[int]) -> list[DiscretePlant]:
-    """`discrete_plant` of each variant (one model layout, as a BatchTwin's) at its angle (rad):
-    `continuous_plant` each, then one stacked ZOH (scipy's `cont2discrete` zoh: the exponential
-    of [[A, B], [0, 0]]·T) and one stacked state space to transfer function."""
+    """The twin's linearised plant of each variant (one model layout, as a BatchTwin's) at rest
+    at its angle (rad): `continuous_plant` each, then one stacked ZOH at `period` (scipy's
+    `cont2discrete` zoh: the exponential of [[A, B], [0, 0]]·T) and state space to transfer function."""
     plants = [continuous_plant(p, period=period, angle=q, loop_delay=d)
               for p, q, d in zip(variants, angles, loop_delays, strict=True)]
     a, b, c = (np.stack([plant[i] for plant in plants]) for i in range(3))
@@ -201,14 +201,10 @@ def frequency_grid(period: float, n: int = 4000) -> np.ndarray:
     return np.logspace(-3, math.log10(math.pi / period), n)
 
 
-def loop_margins(plant: DiscretePlant, ctl: ControllerPolynomials, *, n: int = 4000) -> Margins:
-    """Gain and phase margins of L = C·P (negative feedback) and closed-loop stability."""
-    return loop_margins_all([plant], [ctl], n=n)[0]
-
-
-def loop_margins_all(plants: Sequence[DiscretePlant], ctls: Sequence[ControllerPolynomials], *,
-                     n: int = 4000) -> list[Margins]:
-    """`loop_margins` of each plant (one period) with its controller, on one grid of n frequencies."""
+def loop_margins(plants: Sequence[DiscretePlant], ctls: Sequence[ControllerPolynomials], *, n: int = 4000
+                 ) -> list[Margins]:
+    """Gain and phase margins of each L = C·P (negative feedback; plants of one period) on one
+    grid of n frequencies, and closed-loop stability."""
     period = plants[0].period
     w = frequency_grid(period, n)
     lw = loop_responses(plants, ctls, w)
@@ -250,20 +246,10 @@ def loop_margins_all(plants: Sequence[DiscretePlant], ctls: Sequence[ControllerP
 
 def margins_of(params: TwinParams, name: str, config: Any, *, weights: np.ndarray | None, period: float,
                angle: float, loop_delay: int = 0) -> tuple[Margins, DiscretePlant, ControllerPolynomials] | None:
-    """Everything in one call; None where the controller's linear form is unknown."""
-    got = margins_of_all([params], name, config, weights=None if weights is None else [weights], period=period,
-                         angles=[angle], loop_delays=[loop_delay])
-    return None if got is None else (got[0][0], got[1][0], got[2][0])
-
-
-def margins_of_all(variants: Sequence[TwinParams], name: str, config: Any, *, weights: Sequence[np.ndarray] | None,
-                   period: float, angles: Sequence[float], loop_delays: Sequence[int]
-                   ) -> tuple[list[Margins], list[DiscretePlant], list[ControllerPolynomials]] | None:
-    """`margins_of` of B variants (one model layout), weights (B, N) or None; None where the
-    controller's linear form is unknown."""
-    ctls = [controller_polynomials(name, config, weights=None if weights is None else weights[j], dt=period)
-            for j in range(len(variants))]
-    if any(c is None for c in ctls):
+    """Everything in one call (the batch of one of `discrete_plants` and `loop_margins`); None
+    where the controller's linear form is unknown."""
+    ctl = controller_polynomials(name, config, weights=weights, dt=period)
+    if ctl is None:
         return None
-    plants = discrete_plants(variants, period=period, angles=angles, loop_delays=loop_delays)
-    return loop_margins_all(plants, ctls), plants, ctls
+    (plant,) = discrete_plants([params], period=period, angles=[angle], loop_delays=[loop_delay])
+    return loop_margins([plant], [ctl])[0], plant, ctl

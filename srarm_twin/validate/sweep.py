@@ -28,7 +28,8 @@ from controllers import controller_class
 from srarm_twin.core.scenarios import Scenario, tick_count
 from srarm_twin.validate.checks import Figure, Limits, measure
 from srarm_twin.validate.harness import run_variants
-from srarm_twin.validate.margins import frequency_grid, loop_responses, margins_of_all
+from srarm_twin.validate.margins import (controller_polynomials, discrete_plants, frequency_grid, loop_margins,
+                                         loop_responses)
 from srarm_twin.validate.spreads import Variant
 from srarm_twin.validate.thresholds import Thresholds
 
@@ -84,11 +85,8 @@ def execute_task(task: RunTask) -> TaskResult:
     run = run_variants(task.variants, task.controller, task.controller_config, refs,
                        period=task.period, single=task.single)
     figures = measure(run, task.scenario, task.thresholds, task.limits)
-    margin_rows: list[dict[str, Any] | None] = [None] * len(task.variants)
-    responses = None
-    if task.margins:
-        margin_figures, margin_rows, responses = _margin_figures(task, run.final_weights, refs)
-        figures.update(margin_figures)
+    margin_figures, margin_rows, responses = _margin_figures(task, run.final_weights, refs) if task.margins else ({}, [], None)
+    figures.update(margin_figures)
     every = max(1, task.trace_every)
     k = run.result.ticks
     sl = slice(0, k, every)
@@ -120,15 +118,17 @@ def _margin_figures(task: RunTask, weights: np.ndarray | None, refs: np.ndarray
     cfg = controller_class(task.controller).config_class.from_toml(task.controller_config)
     r_end = float(np.asarray(refs)[-1] if np.ndim(refs) == 1 else np.asarray(refs)[-1, 0]) if len(refs) else 0.0
     angles = [(r_end - v.params.sensor.offset) / v.params.sensor.volts_per_rad for v in task.variants]
-    got = margins_of_all([v.params for v in task.variants], task.controller, cfg, weights=weights,
-                         period=task.period, angles=angles, loop_delays=[v.loop_delay for v in task.variants])
-    if got is None:
+    ctls = [controller_polynomials(task.controller, cfg, weights=w, dt=task.period)
+            for w in (weights if weights is not None else [None] * b)]
+    if any(c is None for c in ctls):
         note = f"no linear form known for controller {task.controller!r}"
         return {name: Figure(np.zeros(b), thr, rel, unit, applicable=False, note=note)
                 for name, thr, rel, unit in (("stability", 1.0, "<", ""),
                                              ("gain_margin", gm_min, ">=", "dB"),
                                              ("phase_margin", pm_min, ">=", "deg"))}, [None] * b, None
-    margins, plants, ctls = got
+    plants = discrete_plants([v.params for v in task.variants], period=task.period, angles=angles,
+                             loop_delays=[v.loop_delay for v in task.variants])
+    margins = loop_margins(plants, ctls)
     rows: list[dict[str, Any] | None] = []
     where = []
     for m, plant, ctl, angle in zip(margins, plants, ctls, angles):
@@ -138,11 +138,11 @@ def _margin_figures(task: RunTask, weights: np.ndarray | None, refs: np.ndarray
                      "note": plant.note})
         where.append(f"at q = {angle:.3f} rad (reference {r_end:+.2f} V at the end), delay {plant.delay} ticks, "
                      f"crossovers {m.w_gc:.3g} rad/s (gain), {m.w_pc:.3g} rad/s (phase); {plant.note}")
-    radius, gm, pm = (np.array([getattr(m, k) for m in margins]) for k in ("spectral_radius", "gain_margin", "phase_margin"))
+    col = lambda key: np.array([getattr(m, key) for m in margins])  # noqa: E731
     return {
-        "stability": Figure(radius, 1.0, "<", "", where, note="value: the largest closed-loop pole modulus"),
-        "gain_margin": Figure(gm, gm_min, ">=", "dB", where),
-        "phase_margin": Figure(pm, pm_min, ">=", "deg", where),
+        "stability": Figure(col("spectral_radius"), 1.0, "<", "", where, note="value: the largest closed-loop pole modulus"),
+        "gain_margin": Figure(col("gain_margin"), gm_min, ">=", "dB", where),
+        "phase_margin": Figure(col("phase_margin"), pm_min, ">=", "deg", where),
     }, rows, loop_responses(plants, ctls, loop_grid(task.period)).astype(np.complex64)
 
 
