@@ -93,7 +93,8 @@ def test_linearised_twin_is_the_thesis_plant(lambda1, lambda2, preset, angle):
     q = np.exp(-1j * w * T)
     want = np.polyval(np.squeeze(num)[::-1], q) / np.polyval(den[::-1], q)
     # |ΔP| / |P| (complex): mjd_transitionFD's Euler step of 1e-5 s leaves O(λ·dt) in A
-    assert np.max(np.abs(plant.response(w) - want) / np.abs(want)) < 5e-3
+    (got,) = loop_responses([plant], [gain(1.0)], w)  # C = 1: P itself
+    assert np.max(np.abs(got - want) / np.abs(want)) < 5e-3
     assert plant.hold == pytest.approx(lambda2 * math.sin(angle), rel=1e-3)  # b = 1 V⁻¹ rad/s²
 
 
@@ -167,6 +168,7 @@ def test_margins_of_a_batch_are_each_variants_own():
         for name in ("gain_margin", "phase_margin", "w_pc", "w_gc", "spectral_radius"):
             assert getattr(m, name) == pytest.approx(getattr(alone, name), rel=1e-12), name
         assert m.stable == alone.stable
-        want = ctl.num @ np.exp(-1j * np.outer(np.arange(len(ctl.num)), grid * T)) * plant.response(grid)
+        q = np.exp(-1j * grid * T)  # L = C·P·z^-d term by term
+        want = np.polyval(ctl.num[::-1], q) * np.polyval(plant.num[::-1], q) / np.polyval(plant.den[::-1], q) * q**plant.delay
         np.testing.assert_allclose(responses[j], want, rtol=1e-12)
     assert margins_of(variants[0].params, "my.module:Law", None, weights=None, period=T, angle=0.0) is None

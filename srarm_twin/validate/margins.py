@@ -43,10 +43,6 @@ class DiscretePlant:
     hold: float
     note: str = ""
 
-    def response(self, w: np.ndarray) -> np.ndarray:
-        """P(e^{jωT}) at angular frequencies w, rad/s."""
-        return rational_responses([self.num], [self.den], w, self.period, [self.delay])[0]
-
 
 @dataclass(frozen=True)
 class ControllerPolynomials:
@@ -75,27 +71,14 @@ class Margins:
                 ("gain_margin", "phase_margin", "w_pc", "w_gc", "stable", "spectral_radius")}
 
 
-def rational_responses(nums: Sequence[np.ndarray], dens: Sequence[np.ndarray], w: np.ndarray, period: float,
-                       delays: Sequence[int] | None = None) -> np.ndarray:
-    """(B, m): num_b(q)/den_b(q) · q^delay_b at q = e^{−jωT}, w (m,) rad/s; coefficients ascending in q = z⁻¹."""
-    q = np.exp(-1j * np.asarray(w) * period)
-    out = _horner(nums, q) / _horner(dens, q)
-    return out if delays is None else out * q ** np.asarray(delays)[:, None]
-
-
 def _horner(rows: Sequence[np.ndarray], q: np.ndarray) -> np.ndarray:
     """(B, m) Σ_i rows[b][i]·q^i, q (m,), by Horner's rule in place (numpy's polyval's arithmetic,
-    without its (B, m) temporaries); rows of unequal length are zero-padded, which adds nothing."""
+    without its (B, m) temporaries); shorter rows are zero-padded, which adds nothing."""
     out = np.zeros((len(rows), q.size), dtype=complex)
     for ci in np.array(list(itertools.zip_longest(*rows, fillvalue=0.0)), dtype=float)[::-1]:  # (k, B)
         out *= q
         out += ci[:, None]
     return out
-
-
-def linear_params(params: TwinParams) -> TwinParams:
-    """The parameters linearised: no Coulomb friction, no backlash (see the module docstring)."""
-    return params.with_values({"joint.frictionloss": 0.0, "gear.backlash": 0.0})
 
 
 def holding_command(params: TwinParams, angle: float) -> float:
@@ -112,9 +95,8 @@ def holding_command(params: TwinParams, angle: float) -> float:
 
 def discrete_plants(variants: Sequence[TwinParams], *, period: float, angles: Sequence[float],
                     loop_delays: Sequence[int]) -> list[DiscretePlant]:
-    """The twin's linearised plant of each variant (one model layout, as a BatchTwin's) at rest
-    at its angle (rad): `continuous_plant` each, then one stacked ZOH at `period` (scipy's
-    `cont2discrete` zoh: the exponential of [[A, B], [0, 0]]·T) and state space to transfer function."""
+    """Each variant's `continuous_plant` (one model layout, as a BatchTwin's) at its angle (rad), then one
+    stacked ZOH at `period` (scipy's `cont2discrete` zoh: expm([[A, B], [0, 0]]·T)) and transfer function."""
     plants = [continuous_plant(p, period=period, angle=q, loop_delay=d)
               for p, q, d in zip(variants, angles, loop_delays, strict=True)]
     a, b, c = (np.stack([plant[i] for plant in plants]) for i in range(3))
@@ -122,8 +104,7 @@ def discrete_plants(variants: Sequence[TwinParams], *, period: float, angles: Se
     em = np.zeros((len(a), nx + 1, nx + 1))
     em[:, :nx, :nx], em[:, :nx, nx:] = a, b
     ms = linalg.expm(period * em)[:, :nx]  # [A_d, B_d]
-    # as scipy's ss2tf: den = poly(A_d), num = poly(A_d − B_d·C) + (D − 1)·den with D = 0; both
-    # of degree nx in z, so ascending in z⁻¹ as they stand
+    # scipy's ss2tf with D = 0: den = poly(A_d), num = poly(A_d − B_d·C) − den (degree nx in z: ascending in z⁻¹)
     den = np.array([np.poly(r) for r in np.linalg.eigvals(ms[:, :, :nx])])
     num = np.array([np.poly(r) for r in np.linalg.eigvals(ms[:, :, :nx] - ms[:, :, nx:] @ c)]) - den
     return [DiscretePlant(num=n, den=d, delay=delay, period=period, angle=float(q), hold=float(hold), note=note)
@@ -134,7 +115,7 @@ def continuous_plant(params: TwinParams, *, period: float, angle: float, loop_de
                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, int, str]:
     """(A (nx, nx), B (nx, 1), C (1, nx), hold V, delay whole ticks, note): the twin's plant
     linearised at rest at `angle` (rad), DAQ volts in, sensor volts out, and what it leaves out."""
-    lin = linear_params(params)
+    lin = params.with_values({"joint.frictionloss": 0.0, "gear.backlash": 0.0})  # see the module docstring
     model = compile_model(lin)
     chain = SignalChain(lin)
     hold = holding_command(lin, angle)
@@ -190,10 +171,11 @@ def closed_loop_poles(plant: DiscretePlant, ctl: ControllerPolynomials) -> np.nd
 
 
 def loop_responses(plants: Sequence[DiscretePlant], ctls: Sequence[ControllerPolynomials], w: np.ndarray) -> np.ndarray:
-    """(B, m) L_b(e^{jωT}) of each plant (one period) with its controller at w (m,), rad/s."""
-    period = plants[0].period
-    return (rational_responses([c.num for c in ctls], [c.den for c in ctls], w, period)
-            * rational_responses([p.num for p in plants], [p.den for p in plants], w, period, [p.delay for p in plants]))
+    """(B, m) L_b(e^{jωT}) = C_b·P_b·z^−d_b of each plant (one period) with its controller at w (m,), rad/s."""
+    q = np.exp(-1j * np.asarray(w) * plants[0].period)  # z⁻¹
+    c_num, c_den, p_num, p_den = (_horner([getattr(x, name) for x in xs], q) for xs, name in
+                                  ((ctls, "num"), (ctls, "den"), (plants, "num"), (plants, "den")))
+    return c_num / c_den * (p_num / p_den * q ** np.array([p.delay for p in plants])[:, None])
 
 
 def frequency_grid(period: float, n: int = 4000) -> np.ndarray:
@@ -203,8 +185,7 @@ def frequency_grid(period: float, n: int = 4000) -> np.ndarray:
 
 def loop_margins(plants: Sequence[DiscretePlant], ctls: Sequence[ControllerPolynomials], *, n: int = 4000
                  ) -> list[Margins]:
-    """Gain and phase margins of each L = C·P (negative feedback; plants of one period) on one
-    grid of n frequencies, and closed-loop stability."""
+    """Gain and phase margins of each L = C·P (negative feedback; one period), on one n-point grid, and stability."""
     period = plants[0].period
     w = frequency_grid(period, n)
     lw = loop_responses(plants, ctls, w)
@@ -246,8 +227,7 @@ def loop_margins(plants: Sequence[DiscretePlant], ctls: Sequence[ControllerPolyn
 
 def margins_of(params: TwinParams, name: str, config: Any, *, weights: np.ndarray | None, period: float,
                angle: float, loop_delay: int = 0) -> tuple[Margins, DiscretePlant, ControllerPolynomials] | None:
-    """Everything in one call (the batch of one of `discrete_plants` and `loop_margins`); None
-    where the controller's linear form is unknown."""
+    """Everything in one call (`discrete_plants`, `loop_margins` of one); None where C's linear form is unknown."""
     ctl = controller_polynomials(name, config, weights=weights, dt=period)
     if ctl is None:
         return None
