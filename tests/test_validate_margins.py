@@ -66,7 +66,7 @@ def test_gain_margin_is_where_the_poles_reach_the_unit_circle():
     g = 10 ** (m.gain_margin / 20)
     for factor, stable in ((0.99, True), (1.01, False)):
         scaled = ControllerPolynomials(ctl.num * g * factor, ctl.den, "scaled")
-        radius = np.max(np.abs(closed_loop_poles(plant, scaled)))
+        radius = np.max(np.abs(closed_loop_poles([plant], [scaled])[0]))
         assert (radius < 1) == stable, (factor, radius)
 
 
@@ -168,6 +168,12 @@ def test_margins_of_a_batch_are_each_variants_own():
         for name in ("gain_margin", "phase_margin", "w_pc", "w_gc", "spectral_radius"):
             assert getattr(m, name) == pytest.approx(getattr(alone, name), rel=1e-12), name
         assert m.stable == alone.stable
+        # the closed-loop poles: np.roots of den_c·den_p + num_c·num_p·z^-d, both products aligned at z⁰
+        products = (np.convolve(ctl.den, plant.den), np.convolve(ctl.num, np.r_[np.zeros(plant.delay), plant.num]))
+        char = np.zeros(max(map(len, products)))
+        for c in products:
+            char[:len(c)] += c
+        assert m.spectral_radius == pytest.approx(np.max(np.abs(np.roots(char))), rel=1e-12)
         q = np.exp(-1j * grid * T)  # L = C·P·z^-d term by term
         want = np.polyval(ctl.num[::-1], q) * np.polyval(plant.num[::-1], q) / np.polyval(plant.den[::-1], q) * q**plant.delay
         np.testing.assert_allclose(responses[j], want, rtol=1e-12)

@@ -162,12 +162,20 @@ def controller_polynomials(name: str, config: Any, *, weights: np.ndarray | None
     return None
 
 
-def closed_loop_poles(plant: DiscretePlant, ctl: ControllerPolynomials) -> np.ndarray:
-    """Roots in z of den_c·den_p + num_c·num_p·z^−d (ascending in z⁻¹ = descending in z)."""
-    shifted = np.concatenate([np.zeros(plant.delay), plant.num])
-    char = P.polyadd(P.polymul(ctl.den, plant.den), P.polymul(ctl.num, shifted))
-    char = np.trim_zeros(char, "b")
-    return np.roots(char) if len(char) > 1 else np.empty(0)
+def closed_loop_poles(plants: Sequence[DiscretePlant], ctls: Sequence[ControllerPolynomials]) -> list[np.ndarray]:
+    """Each loop's roots in z of den_c·den_p + num_c·num_p·z^−d (ascending in z⁻¹ = descending in z),
+    as np.roots finds them (its companion matrix's eigenvalues), in one eigvals per degree."""
+    chars = [np.trim_zeros(P.polyadd(P.polymul(c.den, p.den), P.polymul(c.num, np.r_[np.zeros(p.delay), p.num])))
+             for p, c in zip(plants, ctls)]  # zero roots (trailing zeros) left out: they add nothing to stability
+    poles = [np.empty(0)] * len(chars)
+    for n in {len(ch) for ch in chars} - {0, 1}:
+        which = [j for j, ch in enumerate(chars) if len(ch) == n]
+        companion = np.zeros((len(which), n - 1, n - 1))
+        companion[:, 1:, :-1] = np.eye(n - 2)
+        companion[:, 0] = [-chars[j][1:] / chars[j][0] for j in which]
+        for j, roots in zip(which, np.linalg.eigvals(companion)):
+            poles[j] = roots
+    return poles
 
 
 def loop_responses(plants: Sequence[DiscretePlant], ctls: Sequence[ControllerPolynomials], w: np.ndarray) -> np.ndarray:
@@ -196,8 +204,7 @@ def loop_margins(plants: Sequence[DiscretePlant], ctls: Sequence[ControllerPolyn
     with np.errstate(divide="ignore", invalid="ignore"):  # a crossover exactly at DC or Nyquist (L real there)
         ends = loop_responses(plants, ctls, np.array([0.0, math.pi / period]))
     out = []
-    for plant, ctl, mag, phase, k, l_ends in zip(plants, ctls, mags, phases, ks, ends):
-        poles = closed_loop_poles(plant, ctl)
+    for mag, phase, k, l_ends, poles in zip(mags, phases, ks, ends, closed_loop_poles(plants, ctls)):
         radius = float(np.max(np.abs(poles))) if poles.size else 0.0
         gm, w_pc = math.inf, math.nan
         for i in np.flatnonzero(np.diff(k) != 0):
