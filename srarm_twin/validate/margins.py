@@ -1,8 +1,8 @@
 """Stability margins of the closed loop, from a numerical linearisation of the twin.
 
-  plant = discrete_plant(params, period=1e-3, angle=1.2566, loop_delay=1)
+  plants = discrete_plants([params], period=1e-3, angles=[1.2566], loop_delays=[1])   # B variants at once
   ctl = controller_polynomials("afir", config, weights=theta, dt=1e-3)
-  m = loop_margins(plant, ctl)          # m.gain_margin (dB), m.phase_margin (deg), m.stable
+  (m,) = loop_margins(plants, [ctl])    # m.gain_margin (dB), m.phase_margin (deg), m.stable
 
 P(z): MuJoCo's Jacobian (`plant.model.linearize`) at rest at the operating angle, held by the
 gravity-balancing command, zero-order-hold discretised; DAQ volts in, sensor volts out, one
@@ -12,13 +12,15 @@ L = C·P·z^−d on the unit circle; stability from the poles of 1 + L = 0."""
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 import numpy.polynomial.polynomial as P
-from scipy import signal
+from scipy import linalg
 
 from srarm_twin.plant.chain import SignalChain
 from srarm_twin.plant.model import compile_model, linearize, plant_coefficients
@@ -41,11 +43,6 @@ class DiscretePlant:
     hold: float
     note: str = ""
 
-    def response(self, w: np.ndarray) -> np.ndarray:
-        """P(e^{jωT}) at angular frequencies w, rad/s."""
-        q = np.exp(-1j * np.asarray(w) * self.period)
-        return P.polyval(q, self.num) / P.polyval(q, self.den) * q**self.delay
-
 
 @dataclass(frozen=True)
 class ControllerPolynomials:
@@ -54,10 +51,6 @@ class ControllerPolynomials:
     num: np.ndarray
     den: np.ndarray
     kind: str
-
-    def response(self, w: np.ndarray, period: float) -> np.ndarray:
-        q = np.exp(-1j * np.asarray(w) * period)
-        return P.polyval(q, self.num) / P.polyval(q, self.den)
 
 
 @dataclass(frozen=True)
@@ -78,9 +71,14 @@ class Margins:
                 ("gain_margin", "phase_margin", "w_pc", "w_gc", "stable", "spectral_radius")}
 
 
-def linear_params(params: TwinParams) -> TwinParams:
-    """The parameters linearised: no Coulomb friction, no backlash (see the module docstring)."""
-    return params.with_values({"joint.frictionloss": 0.0, "gear.backlash": 0.0})
+def _horner(rows: Sequence[np.ndarray], q: np.ndarray) -> np.ndarray:
+    """(B, m) Σ_i rows[b][i]·q^i, q (m,), by Horner's rule in place (numpy's polyval's arithmetic,
+    without its (B, m) temporaries); shorter rows are zero-padded, which adds nothing."""
+    out = np.zeros((len(rows), q.size), dtype=complex)
+    for ci in np.array(list(itertools.zip_longest(*rows, fillvalue=0.0)), dtype=float)[::-1]:  # (k, B)
+        out *= q
+        out += ci[:, None]
+    return out
 
 
 def holding_command(params: TwinParams, angle: float) -> float:
@@ -95,29 +93,43 @@ def holding_command(params: TwinParams, angle: float) -> float:
     return need - amp.offset
 
 
-def discrete_plant(params: TwinParams, *, period: float, angle: float, loop_delay: int = 0) -> DiscretePlant:
-    """The twin's linearised plant at rest at `angle` (rad), discretised with a ZOH at `period`."""
-    lin = linear_params(params)
+def discrete_plants(variants: Sequence[TwinParams], *, period: float, angles: Sequence[float],
+                    loop_delays: Sequence[int]) -> list[DiscretePlant]:
+    """Each variant's `continuous_plant` (one model layout, as a BatchTwin's) at its angle (rad), then one
+    stacked ZOH at `period` (scipy's `cont2discrete` zoh: expm([[A, B], [0, 0]]·T)) and transfer function."""
+    plants = [continuous_plant(p, period=period, angle=q, loop_delay=d)
+              for p, q, d in zip(variants, angles, loop_delays, strict=True)]
+    a, b, c = (np.stack([plant[i] for plant in plants]) for i in range(3))
+    nx = a.shape[1]
+    em = np.zeros((len(a), nx + 1, nx + 1))
+    em[:, :nx, :nx], em[:, :nx, nx:] = a, b
+    ms = linalg.expm(period * em)[:, :nx]  # [A_d, B_d]
+    # scipy's ss2tf with D = 0: den = poly(A_d), num = poly(A_d − B_d·C) − den (degree nx in z: ascending in z⁻¹)
+    den = np.array([np.poly(r) for r in np.linalg.eigvals(ms[:, :, :nx])])
+    num = np.array([np.poly(r) for r in np.linalg.eigvals(ms[:, :, :nx] - ms[:, :, nx:] @ c)]) - den
+    return [DiscretePlant(num=n, den=d, delay=delay, period=period, angle=float(q), hold=float(hold), note=note)
+            for n, d, q, (*_, hold, delay, note) in zip(num, den, angles, plants)]
+
+
+def continuous_plant(params: TwinParams, *, period: float, angle: float, loop_delay: int = 0
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, int, str]:
+    """(A (nx, nx), B (nx, 1), C (1, nx), hold V, delay whole ticks, note): the twin's plant
+    linearised at rest at `angle` (rad), DAQ volts in, sensor volts out, and what it leaves out."""
+    lin = params.with_values({"joint.frictionloss": 0.0, "gear.backlash": 0.0})  # see the module docstring
     model = compile_model(lin)
     chain = SignalChain(lin)
     hold = holding_command(lin, angle)
     ctrl = float(chain.command_to_ctrl(float(hold)))
-    slope = chain.command_slope(hold)
     a, b = linearize(model, qpos=angle, ctrl=ctrl)
     # hinge joints only: d(qpos)/dt = qvel exactly; `linearize` reads these rows off one
     # semi-implicit Euler step, which leaves O(dt) terms in them (they move P's zero near z = -1)
     nv = model.nv
     a[:nv, :] = 0.0
     a[:nv, nv:2 * nv] = np.eye(nv)
-    b = b[:, :1] * slope  # DAQ volts in (the amplifier's gain on this side of zero)
+    b = b[:, :1] * chain.command_slope(hold)  # DAQ volts in (the amplifier's gain on this side of zero)
     b[:nv] = 0.0
-    nx = a.shape[0]
-    c = np.zeros((1, nx))
+    c = np.zeros((1, a.shape[0]))
     c[0, 0] = chain.volts_per_rad  # qpos of the hinge (the only joint without backlash)
-    ad, bd, cd, dd, _ = signal.cont2discrete((a, b, c, np.zeros((1, 1))), period, method="zoh")
-    num, den = signal.ss2tf(ad, bd, cd, dd)
-    num = np.atleast_1d(np.squeeze(num))
-    den = np.atleast_1d(np.squeeze(den))
     notes = ["Coulomb friction and backlash left out", "converters ideal"]
     if getattr(params.amplifier, "deadband", 0.0):
         notes.append(f"amplifier dead zone ±{params.amplifier.deadband:g} V left out")
@@ -129,9 +141,7 @@ def discrete_plant(params: TwinParams, *, period: float, angle: float, loop_dela
     lo, hi = model.actuator_ctrlrange[motor]
     if model.actuator_ctrllimited[motor] and not lo <= ctrl <= hi:
         notes.append(f"holding {angle:.3f} rad needs {hold:.2f} V, beyond the amplifier's range (saturated: B = 0)")
-    # ascending in z⁻¹ (both of degree nx in z: divide by z^nx)
-    return DiscretePlant(num=num, den=den, delay=delay, period=period, angle=float(angle), hold=float(hold),
-                         note="; ".join(notes))
+    return a, b, c, hold, delay, "; ".join(notes)
 
 
 def controller_polynomials(name: str, config: Any, *, weights: np.ndarray | None, dt: float) -> ControllerPolynomials | None:
@@ -152,17 +162,28 @@ def controller_polynomials(name: str, config: Any, *, weights: np.ndarray | None
     return None
 
 
-def closed_loop_poles(plant: DiscretePlant, ctl: ControllerPolynomials) -> np.ndarray:
-    """Roots in z of den_c·den_p + num_c·num_p·z^−d (ascending in z⁻¹ = descending in z)."""
-    shifted = np.concatenate([np.zeros(plant.delay), plant.num])
-    char = P.polyadd(P.polymul(ctl.den, plant.den), P.polymul(ctl.num, shifted))
-    char = np.trim_zeros(char, "b")
-    return np.roots(char) if len(char) > 1 else np.empty(0)
+def closed_loop_poles(plants: Sequence[DiscretePlant], ctls: Sequence[ControllerPolynomials]) -> list[np.ndarray]:
+    """Each loop's roots in z of den_c·den_p + num_c·num_p·z^−d (ascending in z⁻¹ = descending in z),
+    as np.roots finds them (its companion matrix's eigenvalues), in one eigvals per degree."""
+    chars = [np.trim_zeros(P.polyadd(P.polymul(c.den, p.den), P.polymul(c.num, np.r_[np.zeros(p.delay), p.num])))
+             for p, c in zip(plants, ctls)]  # zero roots (trailing zeros) left out: they add nothing to stability
+    poles = [np.empty(0)] * len(chars)
+    for n in {len(ch) for ch in chars} - {0, 1}:
+        which = [j for j, ch in enumerate(chars) if len(ch) == n]
+        companion = np.zeros((len(which), n - 1, n - 1))
+        companion[:, 1:, :-1] = np.eye(n - 2)
+        companion[:, 0] = [-chars[j][1:] / chars[j][0] for j in which]
+        for j, roots in zip(which, np.linalg.eigvals(companion)):
+            poles[j] = roots
+    return poles
 
 
-def loop_response(plant: DiscretePlant, ctl: ControllerPolynomials, w: np.ndarray) -> np.ndarray:
-    """L(e^{jωT}) = C·P·z^−d at w, rad/s."""
-    return ctl.response(w, plant.period) * plant.response(w)
+def loop_responses(plants: Sequence[DiscretePlant], ctls: Sequence[ControllerPolynomials], w: np.ndarray) -> np.ndarray:
+    """(B, m) L_b(e^{jωT}) = C_b·P_b·z^−d_b of each plant (one period) with its controller at w (m,), rad/s."""
+    q = np.exp(-1j * np.asarray(w) * plants[0].period)  # z⁻¹
+    c_num, c_den, p_num, p_den = (_horner([getattr(x, name) for x in xs], q) for xs, name in
+                                  ((ctls, "num"), (ctls, "den"), (plants, "num"), (plants, "den")))
+    return c_num / c_den * (p_num / p_den * q ** np.array([p.delay for p in plants])[:, None])
 
 
 def frequency_grid(period: float, n: int = 4000) -> np.ndarray:
@@ -170,48 +191,52 @@ def frequency_grid(period: float, n: int = 4000) -> np.ndarray:
     return np.logspace(-3, math.log10(math.pi / period), n)
 
 
-def loop_margins(plant: DiscretePlant, ctl: ControllerPolynomials, *, n: int = 4000) -> Margins:
-    """Gain and phase margins of L = C·P (negative feedback) and closed-loop stability."""
-    poles = closed_loop_poles(plant, ctl)
-    radius = float(np.max(np.abs(poles))) if poles.size else 0.0
-    w = frequency_grid(plant.period, n)
-    lw = loop_response(plant, ctl, w)
-    mag = np.abs(lw)
-    phase = np.unwrap(np.angle(lw))
-    phase -= 2 * np.pi * np.round(phase[0] / (2 * np.pi))  # start in (−π, π]
-    gm, w_pc = math.inf, math.nan
-    k = np.floor((phase + np.pi) / (2 * np.pi))  # crossings of ±180° (mod 360°) change k
-    for i in np.flatnonzero(np.diff(k) != 0):
-        target = (max(k[i], k[i + 1])) * 2 * np.pi - np.pi
-        f = (target - phase[i]) / (phase[i + 1] - phase[i])
-        m = math.exp((1 - f) * math.log(max(mag[i], 1e-300)) + f * math.log(max(mag[i + 1], 1e-300)))
-        g = -20 * math.log10(m) if m > 0 else math.inf
-        if g < gm:
-            gm, w_pc = g, float(w[i] * (w[i + 1] / w[i]) ** f)
-    for w_end in (0.0, math.pi / plant.period):  # a crossover exactly at DC or Nyquist (L real there)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            l_end = complex(loop_response(plant, ctl, np.array([w_end]))[0])
-        if np.isfinite(l_end) and l_end.real < 0 and abs(l_end.imag) <= 1e-9 * abs(l_end):
-            g = -20 * math.log10(abs(l_end))
+def loop_margins(plants: Sequence[DiscretePlant], ctls: Sequence[ControllerPolynomials], *, n: int = 4000
+                 ) -> list[Margins]:
+    """Gain and phase margins of each L = C·P (negative feedback; one period), on one n-point grid, and stability."""
+    period = plants[0].period
+    w = frequency_grid(period, n)
+    lw = loop_responses(plants, ctls, w)
+    mags = np.abs(lw)
+    phases = np.unwrap(np.angle(lw), axis=1)
+    phases -= 2 * np.pi * np.round(phases[:, :1] / (2 * np.pi))  # start in (−π, π]
+    ks = np.floor((phases + np.pi) / (2 * np.pi))  # crossings of ±180° (mod 360°) change k
+    with np.errstate(divide="ignore", invalid="ignore"):  # a crossover exactly at DC or Nyquist (L real there)
+        ends = loop_responses(plants, ctls, np.array([0.0, math.pi / period]))
+    out = []
+    for mag, phase, k, l_ends, poles in zip(mags, phases, ks, ends, closed_loop_poles(plants, ctls)):
+        radius = float(np.max(np.abs(poles))) if poles.size else 0.0
+        gm, w_pc = math.inf, math.nan
+        for i in np.flatnonzero(np.diff(k) != 0):
+            target = (max(k[i], k[i + 1])) * 2 * np.pi - np.pi
+            f = (target - phase[i]) / (phase[i + 1] - phase[i])
+            m = math.exp((1 - f) * math.log(max(mag[i], 1e-300)) + f * math.log(max(mag[i + 1], 1e-300)))
+            g = -20 * math.log10(m) if m > 0 else math.inf
             if g < gm:
-                gm, w_pc = g, w_end
-    pm, w_gc = math.inf, math.nan
-    above = mag >= 1.0
-    for i in np.flatnonzero(above[1:] != above[:-1]):
-        f = -math.log(mag[i]) / (math.log(mag[i + 1]) - math.log(mag[i]))
-        ph = phase[i] + f * (phase[i + 1] - phase[i])
-        margin = math.degrees((ph + math.pi) % (2 * math.pi))
-        margin = margin if margin <= 180 else margin - 360
-        if margin < pm:
-            pm, w_gc = margin, float(w[i] * (w[i + 1] / w[i]) ** f)
-    return Margins(float(gm), float(pm), w_pc, w_gc, radius < 1.0, radius)
+                gm, w_pc = g, float(w[i] * (w[i + 1] / w[i]) ** f)
+        for w_end, l_end in zip((0.0, math.pi / period), map(complex, l_ends)):
+            if np.isfinite(l_end) and l_end.real < 0 and abs(l_end.imag) <= 1e-9 * abs(l_end):
+                g = -20 * math.log10(abs(l_end))
+                if g < gm:
+                    gm, w_pc = g, w_end
+        pm, w_gc = math.inf, math.nan
+        above = mag >= 1.0
+        for i in np.flatnonzero(above[1:] != above[:-1]):
+            f = -math.log(mag[i]) / (math.log(mag[i + 1]) - math.log(mag[i]))
+            ph = phase[i] + f * (phase[i + 1] - phase[i])
+            margin = math.degrees((ph + math.pi) % (2 * math.pi))
+            margin = margin if margin <= 180 else margin - 360
+            if margin < pm:
+                pm, w_gc = margin, float(w[i] * (w[i + 1] / w[i]) ** f)
+        out.append(Margins(float(gm), float(pm), w_pc, w_gc, radius < 1.0, radius))
+    return out
 
 
 def margins_of(params: TwinParams, name: str, config: Any, *, weights: np.ndarray | None, period: float,
                angle: float, loop_delay: int = 0) -> tuple[Margins, DiscretePlant, ControllerPolynomials] | None:
-    """Everything in one call; None where the controller's linear form is unknown."""
+    """Everything in one call (`discrete_plants`, `loop_margins` of one); None where C's linear form is unknown."""
     ctl = controller_polynomials(name, config, weights=weights, dt=period)
     if ctl is None:
         return None
-    plant = discrete_plant(params, period=period, angle=angle, loop_delay=loop_delay)
-    return loop_margins(plant, ctl), plant, ctl
+    (plant,) = discrete_plants([params], period=period, angles=[angle], loop_delays=[loop_delay])
+    return loop_margins([plant], [ctl])[0], plant, ctl
