@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from srarm_twin.plant.chain import SignalChain, quantize, quantize_kernel
+from srarm_twin.plant.chain import SignalChain, quantize_kernel
 from srarm_twin.core.params import ParameterError, TwinParams, load_params
 from srarm_twin.plant.twin import BatchTwin, Twin
 from srarm_twin.plant.daq import TwinDAQ
@@ -80,8 +80,9 @@ def test_mid_tread_and_mid_riser_are_the_textbook_quantisers():
     x = rng.uniform(-9.99, 9.99, 4000)
     bits, fs = 4, 10.0
     lsb = 2 * fs / 2**bits
-    tread = quantize(x, lsb, fs)
-    riser = quantize(x, lsb, fs, riser=1.0)
+    quantize = np.vectorize(quantize_kernel, otypes=[float])  # the kernel on every element
+    tread = quantize(x, lsb, fs, 0.0)
+    riser = quantize(x, lsb, fs, 1.0)
     assert np.array_equal(tread, np.minimum(lsb * np.floor(x / lsb + 0.5), fs - lsb))
     assert np.array_equal(riser, lsb * (np.floor(x / lsb) + 0.5))
     assert 0.0 in set(tread) and 0.0 not in set(riser)

@@ -1,7 +1,7 @@
 """One sweep task's cost beyond its physics floor, for comparing two trees of the project
 (issue 16's per-task fixed costs): run it with the tree to measure as the working directory,
 
-  cd TREE && OPENBLAS_NUM_THREADS=1 python /path/to/benchmarks/task_overhead.py 5 [ft] [profile]
+  cd TREE && OPENBLAS_NUM_THREADS=1 python /path/to/tools/task_overhead.py 5 [ft] [profile]
 
 It prints one JSON line: the first task of `sweep_tasks(256, DURATION)` (128 variants) timed
 once by `execute_task` and once by `bare_task` on its own `sweep_drive` (order "tf" or "ft"),

@@ -123,11 +123,6 @@ def delay_block_kernel(hist: np.ndarray, k: int, m: int, w: np.ndarray, before: 
         out[j] = cur if wj == 0.0 else (prev if wj == 1.0 else wj * prev + (1.0 - wj) * cur)
 
 
-def quantize(volts: npt.ArrayLike, lsb: float, full_scale: float, riser: float = 0.0) -> np.ndarray:
-    """`quantize_kernel` of every element of volts (V), one converter."""
-    return np.vectorize(quantize_kernel, otypes=[float])(volts, lsb, full_scale, riser)
-
-
 class SignalChain:
     """DAQ volts <-> MuJoCo control and joint angle, for one parameter set (or B: `stack`)."""
 
