@@ -21,7 +21,6 @@ from srarm_twin.validate.margins import (
     holding_command,
     loop_margins,
     loop_responses,
-    margins_of,
 )
 from srarm_twin.validate.spreads import default_spreads, sample_variants
 
@@ -162,8 +161,8 @@ def test_margins_of_a_batch_are_each_variants_own():
     grid = np.logspace(-1, math.log10(math.pi / T), 50)
     responses = loop_responses(plants, ctls, grid)
     for j, (v, plant, ctl, m) in enumerate(zip(variants, plants, ctls, together)):
-        alone, plant_alone, _ = margins_of(v.params, "afir", None, weights=weights[j], period=T, angle=angles[j],
-                                           loop_delay=delays[j])
+        (plant_alone,) = discrete_plants([v.params], period=T, angles=[angles[j]], loop_delays=[delays[j]])
+        (alone,) = loop_margins([plant_alone], [controller_polynomials("afir", None, weights=weights[j], dt=T)])
         np.testing.assert_array_equal(plant_alone.num, plant.num)
         for name in ("gain_margin", "phase_margin", "w_pc", "w_gc", "spectral_radius"):
             assert getattr(m, name) == pytest.approx(getattr(alone, name), rel=1e-12), name
@@ -177,4 +176,4 @@ def test_margins_of_a_batch_are_each_variants_own():
         q = np.exp(-1j * grid * T)  # L = C·P·z^-d term by term
         want = np.polyval(ctl.num[::-1], q) * np.polyval(plant.num[::-1], q) / np.polyval(plant.den[::-1], q) * q**plant.delay
         np.testing.assert_allclose(responses[j], want, rtol=1e-12)
-    assert margins_of(variants[0].params, "my.module:Law", None, weights=None, period=T, angle=0.0) is None
+    assert controller_polynomials("my.module:Law", None, weights=None, dt=T) is None

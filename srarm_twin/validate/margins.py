@@ -231,12 +231,3 @@ def loop_margins(plants: Sequence[DiscretePlant], ctls: Sequence[ControllerPolyn
         out.append(Margins(float(gm), float(pm), w_pc, w_gc, radius < 1.0, radius))
     return out
 
-
-def margins_of(params: TwinParams, name: str, config: Any, *, weights: np.ndarray | None, period: float,
-               angle: float, loop_delay: int = 0) -> tuple[Margins, DiscretePlant, ControllerPolynomials] | None:
-    """Everything in one call (`discrete_plants`, `loop_margins` of one); None where C's linear form is unknown."""
-    ctl = controller_polynomials(name, config, weights=weights, dt=period)
-    if ctl is None:
-        return None
-    (plant,) = discrete_plants([params], period=period, angles=[angle], loop_delays=[loop_delay])
-    return loop_margins([plant], [ctl])[0], plant, ctl
