@@ -123,22 +123,21 @@ def rig_calibration_timing(seconds: float = 5.0) -> dict[str, Any]:
             "rollouts": result.evaluations, "worst_error": worst}
 
 
-QUICK_SECONDS = 3.0
-"""The quick rows' recordings, s: the same two staircase-and-sine recordings, 4 parameters, shorter.
-A 1 s recording held one level of the staircase and its calibration was mostly fixed costs (the
-models compiled per rollout), which flattered the ratio (2.1 against 2.9 at 10 s, one run)."""
+QUICK_RIG_SECONDS = 1.5
+"""The quick rig row's recordings, s. The quick ratio row runs the full row's two 10 s recordings,
+one interleaved pair instead of three: shorter recordings are other work (at 3 s the rerun fit
+needed relatively fewer iterations: 112 rollouts against replay's 90, at 10 s 142 against 92, so
+its ratio read 1.5× against 2.5×; at 1 s the models compiled per rollout dominated)."""
 
 
 def benchmark_calibration(seconds: float = 10.0, *, quick: bool = False, repeats: int | None = None) -> dict[str, Any]:
     """The rows `srarm-twin bench` prints: the wall time of `calibration_timing` (two `seconds`-s
     recordings, 4 parameters; target about a minute on this 2-core machine) in windows mode
     (full runs only) and in replay and rerun, interleaved (`rerun_vs_replay`, `repeats` pairs:
-    3, quick 2), their ratio (goal <= 3: closing the loop in the twin costs at most three
+    3, quick 1), their ratio (goal <= 3: closing the loop in the twin costs at most three
     open-loop replays), and the rig case (two seconds/2 s closed-loop recordings at 200 Hz, 5
-    parameters, target <= 60 s). quick: `QUICK_SECONDS` recordings, no windows row."""
-    if quick:
-        seconds = QUICK_SECONDS
-    repeats = repeats or (2 if quick else 3)
+    parameters, target <= 60 s). quick: one pair, `QUICK_RIG_SECONDS` rig recordings, no windows row."""
+    repeats = repeats or (1 if quick else 3)
     rows = []
 
     def row(mode: str, values: list[float], rollouts: int, worst: float) -> dict[str, Any]:
@@ -162,9 +161,10 @@ def benchmark_calibration(seconds: float = 10.0, *, quick: bool = False, repeats
                           "one batched rollout per call; CPU-time ratio, median "
                           f"{statistics.median(pair['cpu_ratio']):.2f} (CPU s, medians: replay "
                           f"{statistics.median(pair['cpu']['replay']):.3g}, rerun {statistics.median(pair['cpu']['rerun']):.3g})")})
-    r = rig_calibration_timing(seconds / 2)
+    rig_seconds = QUICK_RIG_SECONDS if quick else seconds / 2
+    r = rig_calibration_timing(rig_seconds)
     rows.append({"key": "calibrate.rig", "unit": "s", "value": r["seconds"], "target": ("<=", 60.0),
-                 "label": f"calibration, two {seconds / 2:g} s closed-loop recordings at 200 Hz, 5 parameters",
+                 "label": f"calibration, two {rig_seconds:g} s closed-loop recordings at 200 Hz, 5 parameters",
                  "what": (f"benchmarks.calibrate.rig_calibration_timing: the synthetic PWM/encoder rig, its Python "
                           f"firmware in the loop, {r['rollouts']} rollouts, worst error {100 * r['worst_error']:.2g} % "
                           "(issue 18's rig case)")})
