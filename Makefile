@@ -17,26 +17,36 @@ XDIST  := -n $(WORKERS) --dist loadfile
 
 .PHONY: demo test test-fast test-realtime bench clean
 
+# numba's cache (__pycache__/*.nbi, *.nbc) keys a compiled function on its own file only, so a kernel
+# edited in another file (chain.py's, inlined into fused.py's chunk) would leave stale machine code:
+# any change to a file with compiled kernels drops the whole cache before the next run.
+KERNELS := $(wildcard controllers/*.py hardware/safety.py srarm_twin/plant/*.py srarm_twin/logs/log*.py)
+NUMBA_STAMP := $(VENV)/.kernels
+
+$(NUMBA_STAMP): $(KERNELS) | $(STAMP)
+	find controllers hardware srarm_twin -name '*.nb[ic]' -delete
+	touch $@
+
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
-demo: $(STAMP)
+demo: $(STAMP) $(NUMBA_STAMP)
 	$(PY) -m srarm_twin demo --out runs/demo --force
 
-test: $(STAMP)
+test: $(STAMP) $(NUMBA_STAMP)
 	status=0; $(PY) -m pytest -q --durations=15 $(XDIST) -m "not realtime" || status=1; \
 	$(PY) -m pytest -q --durations=15 -m realtime || status=1; exit $$status
 
-test-fast: $(STAMP)
+test-fast: $(STAMP) $(NUMBA_STAMP)
 	$(PY) -m pytest -q --durations=15 $(XDIST) -m "not slow and not realtime"
 
-test-realtime: $(STAMP)
+test-realtime: $(STAMP) $(NUMBA_STAMP)
 	$(PY) -m pytest -q --durations=15 -m realtime
 
-bench: $(STAMP)
+bench: $(STAMP) $(NUMBA_STAMP)
 	$(PY) -m srarm_twin bench
 
 clean:
