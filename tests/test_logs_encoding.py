@@ -1,27 +1,17 @@
-"""The chunk encoder's two ways of filling fixed-width JSON templates (numba's compiled
-`fill_field`, or the %-template) write the same bytes, and every payload reads back (json)
-as exactly the numbers logged; a number that outgrows its field falls back to one by one."""
+"""The chunk encoder's fixed-width JSON payloads read back (json) as exactly the numbers logged;
+its two ways of laying out a chunk's records (one numpy array, or message by message) write the
+same bytes; a number that outgrows its field falls back to one by one."""
 
 from __future__ import annotations
 
 import json
 
 import numpy as np
-import pytest
 
 from srarm_twin.logs import logwriter
 
-pytest.importorskip("numba")
-
 TEMPLATE = (b'{"timestamp":{"sec":%-10d,"nsec":%-9d},"rotation":{"y":%-24.17g,"w":%-24.17g},'
             b'"weights":[%-24.17g,%-24.17g]}')
-
-
-@pytest.fixture(params=["compiled", "template"])
-def fill(request, monkeypatch):
-    compiled = logwriter._compiled_fill(load=True)
-    monkeypatch.setattr(logwriter, "_FILL", [compiled if request.param == "compiled" else None])
-    return request.param
 
 
 def values(n: int) -> np.ndarray:
@@ -32,7 +22,7 @@ def values(n: int) -> np.ndarray:
     return v
 
 
-def test_payloads_read_back_as_the_numbers(fill):
+def test_payloads_read_back_as_the_numbers():
     v = values(400)
     data, size = logwriter.format_block(TEMPLATE, v)
     assert len(data) == 400 * size
@@ -45,22 +35,22 @@ def test_payloads_read_back_as_the_numbers(fill):
         assert repr(got[4]) == repr(float(v[k, 4]))  # -0.0 keeps its sign
 
 
-def test_compiled_and_template_fills_write_the_same_chunk(monkeypatch):
-    compiled = logwriter._compiled_fill(load=True)
+def test_the_array_and_message_by_message_layouts_write_the_same_chunk():
+    """The (n, row) array of fixed-width records against struct-packed records one message at a
+    time (what a block of ready payloads, template None, takes), for the same payloads."""
     v = values(1000)
-    batch = {"log_times": np.arange(1000) * 1_000_000, "sequence": np.arange(1000),
-             "blocks": [(1, b'{"volts":%-24.17g}', v[:, 2:3]), (2, TEMPLATE, v)],
-             "last": [(3, 999_000_000, b'{"tick":999}')]}
-    encoded = []
-    for way in (compiled, None):
-        monkeypatch.setattr(logwriter, "_FILL", [way])
-        encoded.append(logwriter.encode_chunk(batch))
-    (ra, ia, *ta), (rb, ib, *tb) = encoded
+    data, size = logwriter.format_block(TEMPLATE, v)
+    ready = [data[k * size:(k + 1) * size] for k in range(1000)]
+    common = {"log_times": np.arange(1000) * 1_000_000, "sequence": np.arange(1000),
+              "last": [(3, 999_000_000, b'{"tick":999}')]}
+    volts = (1, b'{"volts":%-24.17g}', v[:, 2:3])
+    (ra, ia, *ta), (rb, ib, *tb) = (logwriter.encode_chunk({**common, "blocks": [volts, block]})
+                                    for block in [(2, TEMPLATE, v), (2, None, ready)])
     assert ra == rb and ta == tb
     assert ia.keys() == ib.keys() and all(np.array_equal(a, b) for c in ia for a, b in zip(ia[c], ib[c]))
 
 
-def test_a_number_longer_than_its_field_is_formatted_one_by_one(fill):
+def test_a_number_longer_than_its_field_is_formatted_one_by_one():
     v = np.array([[1.0], [12345678901.0], [3.0]])  # 11 digits in a 9-wide integer field
     out = logwriter.format_block(b'{"n":%-9d}', v)
     assert out == [b'{"n":1        }', b'{"n":12345678901}', b'{"n":3        }']

@@ -197,8 +197,8 @@ class _ThreadSink(_Queued):
 
 def _bootstrap_code() -> str:
     """The child's -c program: leave real-time scheduling before anything else (the imports
-    take ~0.1 s of CPU), then load logwriter from its file (not the package) under its own
-    name (numba's cache of its compiled fill names the module) and run it."""
+    take ~0.1 s of CPU), then load logwriter from its file under its own name (not the package,
+    which would import srarm_twin, mujoco and friends) and run it."""
     return ("import os\n" + inspect.getsource(logwriter.leave_realtime) + "\nleave_realtime()\n"
             "import importlib.util as u, sys\n"
             f"s = u.spec_from_file_location({logwriter.__name__!r}, sys.argv[1])\n"

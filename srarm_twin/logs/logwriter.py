@@ -20,9 +20,8 @@ angle) and the scene message, and `encode_chunk` formats each channel from a fix
 template: orjson writes each column's floats as their shortest round-trip text, left-justified
 in a 24-character field (JSON reads the number followed by blanks). Every message of a channel
 then has the same length, so the payloads, the message records, their index and the chunk
-are assembled with numpy rather than one by one; in the writer child (which loads numba
-before it says it is ready) `fill_field`, compiled, copies each column's text into its fields
-in place, elsewhere a %-template fills them (the same bytes; tests/test_logs_encoding.py). Reading is the library's (srarm_twin.logs.logindex).
+are assembled with numpy rather than one by one (each channel's payloads filled by one
+%-template; tests/test_logs_encoding.py). Reading is the library's (srarm_twin.logs.logindex).
 Where the encoding runs (right there, on a thread, or in a child process) is
 srarm_twin.logs.logsink's business; `child_main` is that child process, and `write_frame` /
 `read_frame` are how operations reach it (pickle protocol 5, the numpy buffers out of band).
@@ -115,73 +114,10 @@ def _column_texts(column: np.ndarray, integer: bool) -> list[bytes]:
     return orjson.dumps(values, option=orjson.OPT_SERIALIZE_NUMPY)[1:-1].split(b",")
 
 
-def fill_field(rows: np.ndarray, at: int, width: int, chars: np.ndarray) -> bool:
-    """Write the comma-separated numbers of chars (uint8, orjson's text of a column without its
-    brackets) into rows[k, at:at + width] (already blank), number k left-justified; False when
-    one is longer than width. Plain Python, run only compiled (`_compiled_fill`): per character,
-    it is what the `%`-template path does per number."""
-    row = 0
-    j = 0
-    for p in range(chars.size):
-        c = chars[p]
-        if c == 44:  # ","
-            row += 1
-            j = 0
-        else:
-            if j >= width:
-                return False
-            rows[row, at + j] = c
-            j += 1
-    return True
-
-
-_FILL: list[Any] = []  # [the compiled fill_field, or None where numba is not to be loaded]
-
-
-def _compiled_fill(load: bool = False) -> Any:
-    """fill_field compiled by numba, where this process loaded it (load True: now); else None,
-    and the %-template fills the fields. Only the writer child loads it, before it says it is
-    ready: importing and compiling hold the GIL for seconds, which no run's process may spend
-    (a sink's thread encoding beside the loop, a real-time hardware run)."""
-    if not _FILL:
-        if not load:
-            return None
-        try:
-            import numba
-        except ImportError:
-            _FILL.append(None)
-        else:
-            fill = numba.njit(cache=True, nogil=True)(fill_field)
-            fill(np.zeros((1, 1), np.uint8), 0, 1, np.frombuffer(b"0", np.uint8))  # compiled (or loaded) now
-            _FILL.append(fill)
-    return _FILL[0]
-
-
-@functools.lru_cache(maxsize=256)
-def _blank_payload(template: bytes) -> tuple[np.ndarray, tuple[tuple[int, int, bool], ...]]:
-    """A payload of the template with its fields blank, (L,) uint8 (read-only; L is every payload's
-    length while the numbers fit their fields), and each field's (start, width, is_integer) in it.
-    Cached, as `_parse_template`."""
+def _payload_size(template: bytes) -> int:
+    """L, the length of each payload of the template while its numbers fit their fields (bytes)."""
     literals, fields = _parse_template(template)
-    row, spans = bytearray(literals[0]), []
-    for (width, integer), literal in zip(fields, literals[1:]):
-        spans.append((len(row), width, integer))
-        row += b" " * width + literal
-    blank = np.frombuffer(bytes(row), np.uint8)
-    return blank, tuple(spans)
-
-
-def _fill_payloads(template: bytes, values: np.ndarray, fill: Any, rows: np.ndarray, base: int) -> bool:
-    """format_block's payloads written into rows[:, base:base + L] (uint8, one row per tick): the
-    blank payload, then the compiled fill, column by column; False when a number outgrows its field."""
-    blank, spans = _blank_payload(template)
-    rows[:, base:base + blank.size] = blank
-    for j, (at, width, integer) in enumerate(spans):
-        column = values[:, j].astype(np.int64) if integer else np.ascontiguousarray(values[:, j], dtype=np.float64)
-        chars = np.frombuffer(orjson.dumps(column, option=orjson.OPT_SERIALIZE_NUMPY), np.uint8)[1:-1]
-        if not fill(rows, base + at, width, chars):
-            return False
-    return True
+    return sum(map(len, literals)) + sum(width for width, _ in fields)
 
 
 def format_block(template: bytes, values: np.ndarray) -> tuple[bytes, int] | list[bytes]:
@@ -198,11 +134,6 @@ def format_block(template: bytes, values: np.ndarray) -> tuple[bytes, int] | lis
     literals, fields = _parse_template(template)
     if len(fields) != m:
         raise ValueError(f"template has {len(fields)} fields, values have {m} columns")
-    fill = _compiled_fill() if n and m else None
-    if fill is not None:
-        rows = np.empty((n, _blank_payload(template)[0].size), np.uint8)
-        if _fill_payloads(template, values, fill, rows, 0):
-            return rows.tobytes(), rows.shape[1]
     text_template = literals[0].replace(b"%", b"%%")
     for (width, _), literal in zip(fields, literals[1:]):
         text_template += b"%%-%ds" % width + literal.replace(b"%", b"%%")
@@ -211,7 +142,7 @@ def format_block(template: bytes, values: np.ndarray) -> tuple[bytes, int] | lis
     columns = [_column_texts(values[:, j], integer) for j, (_, integer) in enumerate(fields)]
     args = columns[0] if m == 1 else [x for row in zip(*columns) for x in row]
     data = (text_template * n) % tuple(args)
-    size = _blank_payload(template)[0].size
+    size = _payload_size(template)
     if len(data) == n * size:
         return data, size
     return [text_template % tuple(args[k * m:(k + 1) * m]) for k in range(n)]
@@ -293,12 +224,10 @@ def _fixed_body(blocks: Sequence[tuple[int, bytes | None, Any]], n: int, seq: np
                 times: np.ndarray) -> tuple[np.ndarray, list[int]] | None:
     """The chunk's n ticks of message records as one (n, row) uint8 array, each tick's messages
     in block order, with each block's offset in a row; None for a block of ready payloads
-    (template None) or when a number outgrows its field. The payloads are filled in place by
-    the compiled fill where it is loaded, else formatted by `format_block` and copied in."""
+    (template None) or when a number outgrows its field. The payloads are `format_block`'s."""
     if any(tpl is None for _, tpl, _ in blocks):
         return None
-    fill = _compiled_fill()
-    sizes = [_blank_payload(tpl)[0].size for _, tpl, _ in blocks]
+    sizes = [_payload_size(tpl) for _, tpl, _ in blocks]
     starts = np.concatenate([[0], np.cumsum([31 + size for size in sizes])]).tolist()
     body = np.empty((n, starts[-1]), np.uint8)
     head = np.empty(n, _MESSAGE_HEAD)
@@ -310,10 +239,6 @@ def _fixed_body(blocks: Sequence[tuple[int, bytes | None, Any]], n: int, seq: np
         head["length"] = 22 + size
         head["channel"] = channel
         body[:, start:start + 31] = head.view(np.uint8).reshape(n, 31)
-        if fill is not None:
-            if not _fill_payloads(tpl, _table(vals, n), fill, body, start + 31):
-                return None
-            continue
         data = format_block(tpl, _table(vals, n))
         if not isinstance(data, tuple):
             return None
@@ -679,7 +604,6 @@ def child_main() -> None:
             except OSError:  # the run's process is gone: go on writing the file
                 acks = False
 
-    _compiled_fill(load=True)  # numba's import and the fill's compile before the run's first chunk
     say(b"R")  # imports done: ready to take the file over
     try:
         while True:
