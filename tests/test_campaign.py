@@ -8,6 +8,7 @@ recording whose command is never negative says nothing about amplifier.gain_nega
 from __future__ import annotations
 
 import json
+import shutil
 import textwrap
 from pathlib import Path
 
@@ -38,17 +39,25 @@ def _write_csv(path: Path, t, u, y, r=None) -> Path:
     return path
 
 
-@pytest.fixture
-def rig(tmp_path: Path) -> Path:
+@pytest.fixture(scope="module")
+def recordings(tmp_path_factory) -> Path:
     """push.csv: only positive commands; pull.csv: only negative ones (both replays of the true
-    twin, 3 s at 2 ms); loop.csv: a closed-loop run of the rig's PID (3 s)."""
-    true = _true()
+    twin, 3 s at 2 ms); loop.csv: a closed-loop run of the rig's PID (3 s). Made once a module."""
+    folder, true = tmp_path_factory.mktemp("recordings"), _true()
     t = np.arange(0, 3, 2e-3)
     u = np.where(np.abs((t % 1.0) - 0.5) < 0.25, 2.0, 0.0)    # pulses mid-window: at rest at each start
     for name, cmd in (("push", u), ("pull", -u)):
-        _write_csv(tmp_path / f"{name}.csv", t, cmd, sensor_reading(true, replay([true], t, cmd, q0=0.0)[0]))
+        _write_csv(folder / f"{name}.csv", t, cmd, sensor_reading(true, replay([true], t, cmd, q0=0.0)[0]))
     rec = twin_recordings(true, [3.0], seed=2)[0]
-    _write_csv(tmp_path / "loop.csv", rec.time, rec.command, rec.angle, rec.reference)
+    _write_csv(folder / "loop.csv", rec.time, rec.command, rec.angle, rec.reference)
+    return folder
+
+
+@pytest.fixture
+def rig(recordings: Path, tmp_path: Path) -> Path:
+    """The recordings copied into the test's own folder, where its campaign files go."""
+    for csv in recordings.glob("*.csv"):
+        shutil.copy(csv, tmp_path)
     return tmp_path
 
 
