@@ -20,7 +20,7 @@ XDIST  := -n $(WORKERS) --dist loadfile
 # numba's cache (__pycache__/*.nbi, *.nbc) keys a compiled function on its own file only, so a kernel
 # edited in another file (chain.py's, inlined into fused.py's chunk) would leave stale machine code:
 # any change to a file with compiled kernels drops the whole cache before the next run.
-KERNELS := $(wildcard controllers/*.py hardware/safety.py srarm_twin/plant/*.py srarm_twin/logs/log*.py)
+KERNELS := $(wildcard controllers/*.py hardware/safety.py srarm_twin/plant/*.py)
 NUMBA_STAMP := $(VENV)/.kernels
 
 $(NUMBA_STAMP): $(KERNELS) | $(STAMP)
