@@ -125,7 +125,7 @@ def rig_calibration_timing(seconds: float = 5.0) -> dict[str, Any]:
 
 QUICK_RIG_SECONDS = 1.5
 """The quick rig row's recordings, s. The quick ratio row runs the full row's two 10 s recordings,
-one interleaved pair instead of three: shorter recordings are other work (at 3 s the rerun fit
+two interleaved pairs instead of three: shorter recordings are other work (at 3 s the rerun fit
 needed relatively fewer iterations: 112 rollouts against replay's 90, at 10 s 142 against 92, so
 its ratio read 1.5× against 2.5×; at 1 s the models compiled per rollout dominated)."""
 
@@ -134,10 +134,10 @@ def benchmark_calibration(seconds: float = 10.0, *, quick: bool = False, repeats
     """The rows `srarm-twin bench` prints: the wall time of `calibration_timing` (two `seconds`-s
     recordings, 4 parameters; target about a minute on this 2-core machine) in windows mode
     (full runs only) and in replay and rerun, interleaved (`rerun_vs_replay`, `repeats` pairs:
-    3, quick 1), their ratio (goal <= 3: closing the loop in the twin costs at most three
+    3, quick 2), their ratio (goal <= 3: closing the loop in the twin costs at most three
     open-loop replays), and the rig case (two seconds/2 s closed-loop recordings at 200 Hz, 5
-    parameters, target <= 60 s). quick: one pair, `QUICK_RIG_SECONDS` rig recordings, no windows row."""
-    repeats = repeats or (1 if quick else 3)
+    parameters, target <= 60 s). quick: two pairs, `QUICK_RIG_SECONDS` rig recordings, no windows row."""
+    repeats = repeats or (2 if quick else 3)
     rows = []
 
     def row(mode: str, values: list[float], rollouts: int, worst: float) -> dict[str, Any]:

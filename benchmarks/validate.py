@@ -155,10 +155,11 @@ def sweep_vs_floor(variants: int = 256, duration: float = 60.0, *, repeats: int 
 
 def benchmark_validation(*, quick: bool = False) -> list[dict[str, Any]]:
     """The bench plug-in: the sweep's wall time, its physics floor, and floor / sweep (goal >= 0.8).
-    Full: 256 variants × 60 s, 2 repeats; quick: 256 variants × 2 s (the same chunks of 128,
-    a thirtieth of the ticks: the per-variant set-up, the margins and the checks weigh more
-    there), 3 repeats. Before timing, the floor's drives take one more untimed sweep and replay."""
-    variants, duration, repeats = (256, 2.0, 3) if quick else (256, 60.0, 2)
+    Full: 256 variants × 60 s, 2 repeats; quick: 256 variants × 10 s (the same chunks of 128, a
+    sixth of the ticks), 2 repeats; at 2 s the per-task set-up, margins and checks weighed three
+    times more and the ratio read 0.71 against 1.02 at 20 s. Before timing, the floor's drives take
+    one more untimed sweep and replay."""
+    variants, duration, repeats = (256, 10.0, 2) if quick else (256, 60.0, 2)
     got = sweep_vs_floor(variants, duration, repeats=repeats)
     ticks = variants * round(duration * 1000)
     what = (f"{variants} variants × {duration:g} s at 1 kHz of lab-arm, AFIR, square wave, checks and margins; "
