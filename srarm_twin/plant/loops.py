@@ -75,12 +75,12 @@ def measure(qpos, hinge, play, noise, c, out):
 
 
 @_jit
-def apply(u, c, drive_out, hist, k, m, w, before, block, ctrl, qvel, dof):
-    """Tick k's commands u (B,) volts: each chain's drive into drive_out (B,) and the delay line's
-    ring hist (B, depth), block (B, J) the drive over each substep (`delay_block_kernel`: m (B,)
-    whole periods, w (B, J), before (B,)); ctrl[b, 0] what acts now (coasting: at qvel[b, dof])."""
+def apply(u, c, hist, k, m, w, before, block, ctrl, qvel, dof):
+    """Tick k's commands u (B,) volts: each chain's drive into the delay line's ring hist
+    (B, depth), block (B, J) the drive over each substep (`delay_block_kernel`: m (B,) whole
+    periods, w (B, J), before (B,)); ctrl[b, 0] what acts now (coasting: at qvel[b, dof])."""
     for b in range(u.shape[0]):
-        hist[b, k % hist.shape[1]] = drive_out[b] = drive(u[b], c[b])
+        hist[b, k % hist.shape[1]] = drive(u[b], c[b])
         delay_block(hist[b], k, m[b], w[b], before[b], block[b])
         ctrl[b, 0] = coast(block[b, 0], qvel[b, dof], c[b])
 

@@ -338,11 +338,11 @@ class BatchTwin:
         elif np.any(play):
             raise TwinError("play is the gear backlash's position: these variants have no backlash")
         self._qvel[:, self._angle_dof[0]] = velocity
-        self._ctrl[:, 0] = self._drive = self._chain.command_to_ctrl(np.zeros(self.nsim))
+        self._ctrl[:, 0] = drive = self._chain.command_to_ctrl(np.zeros(self.nsim))
         self._delay.reset()
         self._block = np.repeat(self._ctrl[:, :1], self.substeps, axis=1)
         if self._chain.coasts:
-            self._loops.coasts(self._drive, self._coef, self._ctrl, self._qvel, self._motor_dof)
+            self._loops.coasts(drive, self._coef, self._ctrl, self._qvel, self._motor_dof)
         self.batch.forward()
         self._noise = _NoiseBlocks([p.sensor.seed for p in self.variants], [p.sensor.noise > 0 for p in self.variants])
 
@@ -351,10 +351,9 @@ class BatchTwin:
         reaching its motor amplifier.delay later."""
         u = np.asarray(volts, dtype=float)
         u = u if u.shape == (self.nsim,) else np.broadcast_to(u, (self.nsim,))
-        self._drive = np.empty(self.nsim)
         line = self._delay
-        self._loops.apply(u, self._coef, self._drive, line.hist, line.k, line.m, line.w, line.before, self._block,
-                          self._ctrl, self._qvel, self._motor_dof)
+        self._loops.apply(u, self._coef, line.hist, line.k, line.m, line.w, line.before, self._block, self._ctrl,
+                          self._qvel, self._motor_dof)
 
     def measure(self) -> np.ndarray:
         """(B,) sensor volts; each variant's noise from its own seeded generator (a motor-shaft
