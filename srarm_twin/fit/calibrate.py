@@ -458,15 +458,18 @@ def recording_fits(recs: Sequence[RecordingLike], cmps: Sequence[CompareConfig],
     return angle_fits(recs, [predict(rec, p, cmp)["angle"][0] for rec, cmp in zip(recs, cmps)])
 
 
-def angle_fits(recs: Sequence[RecordingLike], angles: Sequence[np.ndarray] | tuple
+def angle_fits(recs: Sequence[RecordingLike], angles: Sequence[np.ndarray]
                ) -> tuple[list[float], dict[str, dict[str, np.ndarray]]]:
-    """`recording_fits` from the predicted angles, (n,) rad per recording, or from a single point's
-    residual_fn answer (its predictions' first sensor column is the angle)."""
-    if isinstance(angles, tuple):
-        angles = [preds[0].data[:, 0] for preds in angles[1]]
+    """`recording_fits` from the predicted angles, (n,) rad per recording."""
     return ([nrmse_fit(rec.angle, a) for rec, a in zip(recs, angles)],
             {rec.name: {"time": np.asarray(rec.time), "real": np.asarray(rec.angle), "twin": a}
              for rec, a in zip(recs, angles)})
+
+
+def _predicted_angles(out: tuple) -> list[np.ndarray]:
+    """A single point's residual_fn answer `out`: each recording's predicted angle, (n,) rad (its
+    predictions' first sensor column)."""
+    return [preds[0].data[:, 0] for preds in out[1]]
 
 
 class _Stalled(Exception):
@@ -654,7 +657,7 @@ def calibrate(recordings: Sequence[RecordingLike], start: TwinParams, fit: Seque
 
     say(f"start: {len(recordings)} recording(s), {len(fit)} parameter(s), mode {mode}")
     cost0 = float(cost(z0[:, None])[0])  # a column, as least_squares asks: its first call is answered
-    start_out, (before, _) = prob.out, angle_fits(recordings, prob.out)
+    start_out, (before, _) = prob.out, angle_fits(recordings, _predicted_angles(prob.out))
     candidates = [(cost0, z0, "start")]
     if config.global_samples > 0:
         rng = np.random.default_rng(config.seed)
@@ -732,7 +735,7 @@ def calibrate(recordings: Sequence[RecordingLike], start: TwinParams, fit: Seque
                      "controllers, the loop compensating plant changes): its intervals are optimistic; "
                      "check them against a windows or replay calibration")
     say("fits before and after")
-    after, preds = angle_fits(recordings, out_best)
+    after, preds = angle_fits(recordings, _predicted_angles(out_best))
     calibrated = prob.params_of(z_best)
     recs_out = [RecordingFit(n, s.compare.mode, s.weight, False, b, a, pins[n])
                 for n, s, b, a in zip(names, setups, before, after)]
