@@ -13,14 +13,14 @@ from __future__ import annotations
 import sys
 import time
 from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from contextlib import AbstractContextManager, contextmanager
 from typing import TextIO
 
 from hardware.estop import isatty
 from tqdm import tqdm
 
 
-class Progress:
+class Progress(AbstractContextManager):
     """One job of `total` units (None: not known yet) on `stream` (default stderr). update(done,
     total=None, note=""): absolute done units, the total once known, a short note. close(), or
     the with block's end."""
@@ -68,9 +68,6 @@ class Progress:
         if self._bar is not None:
             self._bar.close()
             self._bar = None
-
-    def __enter__(self) -> Progress:
-        return self
 
     def __exit__(self, *exc: object) -> None:
         self.close()

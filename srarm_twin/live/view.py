@@ -18,6 +18,7 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable, Mapping
+from contextlib import AbstractContextManager
 from typing import Any, TextIO
 
 import numpy as np
@@ -66,7 +67,7 @@ def _copy(value: Any) -> Any:
     return value.copy() if isinstance(value, np.ndarray) else value
 
 
-class LiveView:
+class LiveView(AbstractContextManager):
     """A loop Recorder that publishes the run on a Foxglove WebSocket server; listens when made.
 
     options: where and how fast. period: tick period, s. params: the run's TwinParams (None: the
@@ -247,9 +248,6 @@ class LiveView:
                 "viewers": len(self._listener.viewers), "backlog": self.options.backlog,
                 "stop_requests": len(self._listener.stop_requests), "stuck_viewer": self.stuck_viewer,
                 "error": None if self.error is None else f"{type(self.error).__name__}: {self.error}"}
-
-    def __enter__(self) -> LiveView:
-        return self
 
     def __exit__(self, *exc: object) -> None:
         self.close()

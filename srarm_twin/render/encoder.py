@@ -13,6 +13,7 @@ starts playing before the whole file has arrived.
 from __future__ import annotations
 
 import os
+from contextlib import AbstractContextManager
 from fractions import Fraction
 from pathlib import Path
 
@@ -39,7 +40,7 @@ def h264_encoder() -> str:
                      "(pip install av), whose FFmpeg includes libx264")
 
 
-class VideoWriter:
+class VideoWriter(AbstractContextManager):
     """Writes frames to an MP4; a context manager. width, height: px, even (yuv420p halves
     chroma). fps: frames per second. crf: x264 quality (lower is better, 18-28 sensible).
     preset: x264 speed preset; ultrafast costs the least CPU per frame (the scene is simple:
@@ -117,9 +118,6 @@ class VideoWriter:
             except Exception:  # noqa: BLE001 - the file is being thrown away
                 pass
             self._tmp.unlink(missing_ok=True)
-
-    def __enter__(self) -> VideoWriter:
-        return self
 
     def __exit__(self, exc_type, *exc: object) -> None:
         if exc_type is None:

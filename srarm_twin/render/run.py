@@ -20,6 +20,7 @@ import threading
 from collections import deque
 from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
+from contextlib import AbstractContextManager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -95,7 +96,7 @@ def _fmt(v: float, spec: str, unit: str) -> str:
     return text if math.isfinite(v) else " " * (len(format(0.0, spec)) - 1) + "–" + " " * len(unit)
 
 
-class FrameSource:
+class FrameSource(AbstractContextManager):
     """The frames of one replay at given times; a context manager holding the renderer.
 
     replay: the run. times: (n,) s. compare: the second ghost's trajectory or None.
@@ -177,9 +178,6 @@ class FrameSource:
 
     def close(self) -> None:
         self.view.close()
-
-    def __enter__(self) -> FrameSource:
-        return self
 
     def __exit__(self, *exc: object) -> None:
         self.close()

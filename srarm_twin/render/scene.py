@@ -21,6 +21,7 @@ import ctypes
 import dataclasses
 import math
 from collections.abc import Mapping
+from contextlib import AbstractContextManager
 from dataclasses import dataclass
 
 import mujoco
@@ -107,7 +108,7 @@ def scene_spec(params: TwinParams, ghosts: tuple[Ghost, ...] = GHOSTS, *, width:
     return spec
 
 
-class ArmView:
+class ArmView(AbstractContextManager):
     """Offscreen frames of the arm; a context manager (``close()`` twice is harmless).
 
     width, height: px (even numbers suit H.264). camera: a named camera of scene.xml
@@ -201,9 +202,6 @@ class ArmView:
         if self._gl is not None:
             self._gl.free()
             self._gl = None
-
-    def __enter__(self) -> ArmView:
-        return self
 
     def __exit__(self, *exc: object) -> None:
         self.close()
