@@ -259,10 +259,9 @@ def render_run(run_path: str | Path | Run, out_path: str | Path | None = None, *
         raise LogError(f"--into-mcap needs the run's log file; {str(replay.path)!r} is not one")
     with FrameSource(replay, times, options, other) as source, \
             VideoWriter(out, width=options.width, height=options.height, fps=options.fps) as video:
-        frames = None
-        if into_mcap:
-            scratch = replay.path.with_name(f".{replay.path.stem}.camera.{os.getpid()}.mcap")
-            frames = CameraFrames(scratch, frame_id=options.camera)
+        frames = (CameraFrames(replay.path.with_name(f".{replay.path.stem}.camera.{os.getpid()}.mcap"),
+                               frame_id=options.camera) if into_mcap else None)
+
         def write(k: int, frame: np.ndarray) -> None:
             video.write(frame)
             if frames is not None:
@@ -330,14 +329,9 @@ def render_keyframes(run_path: str | Path | Run, out_dir: str | Path, times: lis
     other = None if compare is None else load_trajectory(compare, mapping=mapping, params=replay.params)
     source_times = np.r_[times_arr, replay.start, replay.end]  # the chart spans the whole run
     order = np.argsort(source_times, kind="stable")
-    paths = []
+    paths = [out / f"{replay.path.stem}_{camera}_{t:08.3f}s.png" for t in times_arr]
     with FrameSource(replay, source_times[order], options, other) as source:
-        where = {int(i): j for j, i in enumerate(order)}
-        for i, t in enumerate(times_arr):
-            path = out / f"{replay.path.stem}_{camera}_{t:08.3f}s.png"
-            Image.fromarray(source.render(where[i])).save(path)
-            paths.append(path)
+        for path, k in zip(paths, np.argsort(order)):   # the inverse permutation: where each time went
+            Image.fromarray(source.render(k)).save(path)
     return paths
 
-
-__all__ = ["FrameSource", "RenderOptions", "keyframe_times", "render_keyframes", "render_run", "write_frames"]

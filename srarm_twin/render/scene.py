@@ -130,9 +130,8 @@ class ArmView(AbstractContextManager):
             hint = did_you_mean(camera, cameras)
             raise SceneError(f"no camera named {camera!r}{hint} (cameras: {', '.join(cameras)})")
         self.camera_name = camera
-        self._qadr = {"link": self.qpos_address("hinge")}
-        for ghost in self.ghosts:
-            self._qadr[ghost.name] = self.qpos_address(f"ghost_{ghost.name}_hinge")
+        self._qadr = {"link": self.qpos_address("hinge"),
+                      **{g.name: self.qpos_address(f"ghost_{g.name}_hinge") for g in self.ghosts}}
         self._camera = mujoco.MjvCamera()
         self._camera.type = mujoco.mjtCamera.mjCAMERA_FIXED
         self._camera.fixedcamid = cameras.index(camera)

@@ -129,11 +129,8 @@ def load_replay(run: str | Path | Run) -> Replay:
     run = run if isinstance(run, Run) else load_run(run, topics=REPLAY_TOPICS, if_present=True)
     params = run.params()  # the link's geometry and the sensor scale
     angle = _angle_of(run, params, "angle")
-    volts = {}
-    for name in ("reference", "measurement", "command"):
-        topic = f"/srarm/{name}"
-        if topic in run.topics:
-            volts[name] = (run.time(topic), _scalar(run, topic, "volts"))
+    volts = {name: (run.time(topic), _scalar(run, topic, "volts")) for name in ("reference", "measurement", "command")
+             if (topic := f"/srarm/{name}") in run.topics}
     reference = _from_volts(run, "/srarm/reference", params, "reference") if "reference" in volts else None
     return Replay(run.path, params, angle, reference, volts)
 
