@@ -5,8 +5,7 @@
   with tick_progress(n_ticks, "square", period=1e-3) as progress:    # a loop's progress(k, n)
       run_experiment(config, progress=progress)
   say = stage_printer("calibrate"); say("local fit 1/3")              # jobs told in stages
-
-Terminal: a tqdm bar. Off one: a line per `every` % (default 5) after `quiet` s (default 1)."""
+"""
 
 from __future__ import annotations
 
@@ -21,9 +20,9 @@ from tqdm import tqdm
 
 
 class Progress(AbstractContextManager):
-    """One job of `total` units (None: not known yet) on `stream` (default stderr). update(done,
-    total=None, note=""): absolute done units, the total once known, a short note. close(), or
-    the with block's end."""
+    """One job of `total` units (None: not known yet) on `stream` (default stderr): a tqdm bar on a
+    terminal, else a line per `every` % once `quiet` s have passed. update(done, total=None,
+    note=""): absolute done units, the total once known, a short note."""
 
     def __init__(self, total: float | None, label: str, *, unit: str = "", stream: TextIO | None = None,
                  every: float = 5.0, quiet: float = 1.0, number: str = "{:g}") -> None:

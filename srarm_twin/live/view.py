@@ -1,13 +1,10 @@
-"""The live view: a loop Recorder publishing the run on a foxglove-sdk WebSocket server.
+"""The live view: a loop Recorder publishing the run on a foxglove-sdk WebSocket server, with the
+log's channels and schemas, every `stride`-th tick (options.rate) and the scene once a second.
 
   with LiveView(LiveOptions(port=8765), period=1e-3, params=params) as live:   # listens now
       run_loop(controller, daq, clock, refs, recorder=Tee(log, live))
   live.report()    # {"url", "rate_hz", "frames", "published", "dropped", "viewers", ...}
-
-The log's channels and JSON schemas (srarm_twin.logs.runlog), stamped k·period ns, every
-`stride`-th tick (options.rate, default 50 Hz); the scene once a second. record() only queues
-a due tick (QUEUE_FRAMES; full: dropped and counted); a publisher thread encodes and sends.
-The loop never waits for the view. Read-only unless options.stop (STOP_PARAMETER → SIGINT)."""
+"""
 
 from __future__ import annotations
 
@@ -37,8 +34,8 @@ STOP_PARAMETER = "srarm.stop"
 
 
 def _listener(sdk: Any, *, stop: bool, running: Callable[[], bool]) -> Any:
-    """The server's callbacks: which viewers subscribed, and with stop, STOP_PARAMETER set true while
-    running() raises SIGINT in this process (the Ctrl-C stop, 0 V); once per run."""
+    """The server's callbacks: which viewers subscribed; with stop, STOP_PARAMETER set true while
+    running() raises SIGINT in this process (the Ctrl-C stop, 0 V), once per run."""
 
     class Listener(sdk.websocket.ServerListener):
         def __init__(self) -> None:
@@ -71,10 +68,9 @@ class LiveView(AbstractContextManager):
     """A loop Recorder that publishes the run on a Foxglove WebSocket server; listens when made.
 
     options: where and how fast. period: tick period, s. params: the run's TwinParams (None: the
-    default arm). reference: False: no /srarm/reference. state: a controller state like the run's
-    (None: no /srarm/controller). truth: a ground truth like the run's (None: no /srarm/twin,
-    /srarm/transform_true). stream: the "listening on" line. name: shown in Foxglove.
-    close() (or the with block's end) stops it; harmless twice."""
+    default arm). reference: False: no /srarm/reference. state, truth: a controller state and a
+    ground truth like the run's (None: no /srarm/controller; no /srarm/twin, /srarm/transform_true).
+    stream: the "listening on" line. name: shown in Foxglove. close() stops it; harmless twice."""
 
     def __init__(self, options: LiveOptions, *, period: float, params: Any | None = None, reference: bool = True,
                  state: Mapping[str, Any] | None = None, truth: Mapping[str, Any] | None = None,
@@ -221,8 +217,7 @@ class LiveView(AbstractContextManager):
     # -- lifecycle ------------------------------------------------------------------------------
     #: s the server stays up after the last message, so it reaches the viewers (the SDK has no flush)
     LINGER = 0.25
-    #: s close() waits for the server to stop: it waits for every viewer's queue to drain, which
-    #: a viewer that does not read never lets happen
+    #: s close() waits for the server to stop (it waits for every viewer's queue to drain)
     STOP_WAIT = 2.0
 
     def close(self) -> None:

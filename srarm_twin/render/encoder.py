@@ -3,11 +3,6 @@
   with VideoWriter("run.mp4", width=640, height=480, fps=30) as video:
       for rgb in frames:                  # (480, 640, 3) uint8
           video.write(rgb)
-
-The file is written as a hidden temporary next to the target and renamed onto it when the
-writer closes normally; on an exception it is deleted, so a failed render leaves no
-half-written video behind. The moov atom goes first (``movflags=+faststart``) so a browser
-starts playing before the whole file has arrived.
 """
 
 from __future__ import annotations
@@ -41,12 +36,10 @@ def h264_encoder() -> str:
 
 
 class VideoWriter(AbstractContextManager):
-    """Writes frames to an MP4; a context manager. width, height: px, even (yuv420p halves
-    chroma). fps: frames per second. crf: x264 quality (lower is better, 18-28 sensible).
-    preset: x264 speed preset; ultrafast costs the least CPU per frame (the scene is simple:
-    at crf 21 its PSNR is no lower than veryfast's, the file a few times larger). threads:
-    x264 threads (1: no frame threads, the least CPU in all and the same bytes every time;
-    `render_run` encodes on its own thread beside the GL one)."""
+    """Writes frames to an MP4 (moov atom first), as a hidden temporary renamed onto path when
+    closed normally and deleted on an exception; a context manager. width, height: px, even.
+    fps: frames per second. crf: x264 quality (lower is better). preset: x264 speed preset.
+    threads: x264 threads (1: the same bytes every time)."""
 
     def __init__(self, path: str | Path, *, width: int, height: int, fps: float = 30,
                  crf: int = 21, preset: str = "ultrafast", threads: int = 1) -> None:
@@ -87,7 +80,7 @@ class VideoWriter(AbstractContextManager):
 
         if rgb.shape != (self.height, self.width, 3) or rgb.dtype != np.uint8:
             raise VideoError(f"frame must be ({self.height}, {self.width}, 3) uint8, got {rgb.shape} {rgb.dtype}")
-        # converted to yuv420p here rather than inside encode(): the same bitstream for less CPU
+        # converted here rather than inside encode(): the same bitstream for less CPU
         frame = av.VideoFrame.from_ndarray(rgb, format="rgb24").reformat(format="yuv420p")
         frame.pts = self.frames
         frame.time_base = self._time_base

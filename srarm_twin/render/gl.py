@@ -1,16 +1,7 @@
-"""Which OpenGL backend renders, and a clear error when none can.
+"""Which OpenGL backend renders (MUJOCO_GL), and a clear error when none can.
 
   prepare_gl_environment()            # srarm_twin/__init__ calls this before mujoco is imported
   ctx = open_gl_context(640, 480)     # current on return; ctx.free() when done
-
-MuJoCo reads ``MUJOCO_GL`` once, when ``mujoco`` is first imported, and fails to import at all
-with a value it does not know or whose library is missing (osmesa without libOSMesa). So the
-package sets ``MUJOCO_GL=egl`` (headless: Mesa on a CPU, the driver on a GPU) before that import
-when the user has chosen nothing, and a value that would break it is set aside for that import
-(``disable``) and reported by the renderer as one line saying what to install or set; commands
-that do not render work whatever the value.
-The context is chosen from ``MUJOCO_GL`` when a renderer opens, not from what mujoco read at
-import, so rendering works even where mujoco was imported before this package.
 """
 
 from __future__ import annotations
@@ -50,9 +41,9 @@ def _unusable(choice: str) -> str | None:
 
 
 def prepare_gl_environment() -> None:
-    """Default ``MUJOCO_GL`` to egl on Linux (where libEGL is installed), and keep a value
-    that would break ``import mujoco`` (unknown, or its library missing) from doing so: mujoco
-    is imported with GL off and rendering reports the value. Does nothing once mujoco is imported."""
+    """Default ``MUJOCO_GL`` to egl on Linux (where libEGL is installed); a value that would break
+    ``import mujoco`` (unknown, or its library missing) is set aside for that import and kept in
+    `rejected_backend` for the renderer to report. Does nothing once mujoco is imported."""
     global rejected_backend
     if "mujoco" in sys.modules:
         return
@@ -76,7 +67,8 @@ def prepare_gl_environment() -> None:
 
 
 def backend() -> str:
-    """The backend a renderer opened now would use (egl, osmesa, glfw, ...)."""
+    """The backend a renderer opened now would use (egl, osmesa, glfw, ...), read from MUJOCO_GL
+    now; GLUnavailableError saying what to install or set when there is none."""
     if rejected_backend is not None:
         value, why = rejected_backend
         return _refuse(f"MUJOCO_GL={value!r} {why}", value.lower().strip())
@@ -108,11 +100,8 @@ def _hint(name: str) -> str:
 
 
 def open_gl_context(width: int, height: int):
-    """A current OpenGL context of at least width × height px for offscreen rendering.
-
-    Returns mujoco's GLContext of the chosen backend (``make_current()``, ``free()``).
-    Raises GLUnavailableError, with what to install or set, when it cannot be made.
-    """
+    """A current OpenGL context of at least width × height px for offscreen rendering: mujoco's
+    GLContext of `backend()` (``make_current()``, ``free()``); GLUnavailableError when it cannot be made."""
     name = backend()
     display = os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
     if name in ("glfw", "glx") and _SYSTEM == "Linux" and not display:
@@ -125,9 +114,7 @@ def open_gl_context(width: int, height: int):
             if getattr(context, "_context", True) in (None, 0):
                 raise RuntimeError("no window could be created")
             context.make_current()
-    # the backends fail in many ways (ImportError, OSError, RuntimeError, AttributeError from
-    # PyOpenGL without a platform library, EGL errors): each means "this backend cannot render"
-    except Exception as exc:  # noqa: BLE001
+    except Exception as exc:  # noqa: BLE001 - the backends fail in many ways, each "cannot render"
         detail = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise GLUnavailableError(f"no OpenGL context with MUJOCO_GL={name} ({detail}); {_hint(name)}") from exc
     return context

@@ -1,13 +1,10 @@
-"""What is drawn over and under the 3D view: a heads-up text box and a strip chart.
+"""What is drawn over and under the 3D view: a heads-up text box and a strip chart, in place into
+(h, w, 3) uint8 RGB arrays (Pillow for text and lines, numpy for the rest).
 
   hud = HeadsUp(height=480)
   hud.draw(frame, [("t", "12.35 s", WHITE), ("ref", "+72.0°  +4.000 V", BLUE)])
   chart = StripChart(640, 120, t, [("ref", ref_deg, BLUE), ("angle", q_deg, ORANGE)])
   chart.draw(frame[360:], t_now=12.35)
-
-Both draw in place into (h, w, 3) uint8 RGB arrays, with Pillow (text, lines) and numpy (the
-box, the cursor). The chart is drawn once, bright and dimmed; each frame copies the past from
-the bright copy and the future from the dim one, so a frame costs two slices and a cursor.
 """
 
 from __future__ import annotations
@@ -44,12 +41,9 @@ def font(size: int) -> ImageFont.ImageFont:
 
 
 class HeadsUp:
-    """Lines of "label value" text in a translucent dark box at the top left of the frame.
-
-    height: frame height, px (the text scales with it). rows: lines at most. label_width:
-    characters of the label column. The box is as wide as the widest line drawn so far, so
-    it does not jitter from frame to frame.
-    """
+    """Lines of "label value" text in a translucent dark box at the top left of the frame, as wide
+    as the widest line drawn so far. height: frame height, px (the text scales with it). rows:
+    lines at most. label_width: characters of the label column."""
 
     def __init__(self, height: int, *, rows: int = 6, label_width: int = 6) -> None:
         self.size = max(10, round(height / 32))
@@ -88,7 +82,7 @@ class HeadsUp:
 
     def _glyph(self, ch: str, sub: int) -> tuple[np.ndarray, int, int]:
         """(coverage (h, w) uint8, dx, dy px from the pen) of ch drawn `sub`/64 px right of a pixel
-        edge: Pillow's own rendering (`ImageDraw.text`), made once and kept."""
+        edge by `ImageDraw.text`, made once and kept."""
         key = (ch, sub)
         if key not in self._glyphs:
             m = 2 * self.size  # room for bearings on every side
@@ -146,11 +140,9 @@ class HeadsUp:
 
 
 class StripChart:
-    """Traces over the time span [t[0], t[-1]] with a cursor at the current time.
-
-    width, height: px. t: (n,) s. series: (label, values (n,), rgb); NaN values leave gaps.
-    unit: appended to the value axis labels (e.g. "°").
-    """
+    """Traces over the time span [t[0], t[-1]] with a cursor at the current time, drawn once bright
+    and once dim (a frame copies the past from one, the future from the other). width, height:
+    px. t: (n,) s. series: (label, values (n,), rgb); NaN values leave gaps. unit: of the value axis."""
 
     def __init__(self, width: int, height: int, t: np.ndarray, series: Sequence[Series], *, unit: str = "°") -> None:
         t = np.asarray(t, dtype=float)

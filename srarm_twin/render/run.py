@@ -2,14 +2,6 @@
 
   render_run("runs/sq/run.mcap", "runs/sq/run.mp4", strip_chart=True)            # H.264 MP4
   render_keyframes("runs/sq/run.mcap", "report/frames", times=[0.5, 5, 12])       # PNGs
-
-Each frame: the link at the logged angle (`source`), a blue ghost at the reference,
-optionally a green ghost at another trajectory (`compare=`: a run log, a CSV with a mapping,
-or a `Trajectory`), time-aligned by interpolation at the frame's time; a heads-up box with
-time, reference, angle, error and command; optionally a strip chart of reference and angle
-under the 3D view (the requested size is the whole frame). Rendering is headless through
-`MUJOCO_GL` (egl by default; see `gl`); a missing backend fails before any file is
-written, and a failed render leaves no partial video.
 """
 
 from __future__ import annotations
@@ -97,10 +89,8 @@ def _fmt(v: float, spec: str, unit: str) -> str:
 
 
 class FrameSource(AbstractContextManager):
-    """The frames of one replay at given times; a context manager holding the renderer.
-
-    replay: the run. times: (n,) s. compare: the second ghost's trajectory or None.
-    """
+    """The frames of replay at times (n,) s, compare the second ghost's trajectory (or None); a
+    context manager holding the renderer."""
 
     def __init__(self, replay: Replay, times: np.ndarray, options: RenderOptions,
                  compare: Trajectory | None = None) -> None:
@@ -185,14 +175,11 @@ class FrameSource(AbstractContextManager):
 
 def write_frames(source: FrameSource, write: Callable[[int, np.ndarray], None], *, overlap: bool = True,
                  depth: int = 3) -> None:
-    """Draw every frame of source and hand it to write(k, frame) in order, k = 0, 1, ...
+    """Draw every frame of source and hand it to write(k, frame (height, width, 3) uint8) in order.
 
-    overlap: the 3D view of frame k+1 is drawn here (GL; its read-back waits with the GIL
-    released) while one writer thread decorates frame k and calls write (H.264 encoding also
-    releases the GIL), through a ring of `depth` frame buffers; otherwise both in turn on
-    this thread. write must not keep the frame (its buffer is reused). An exception from
-    write is raised here, and no frame is written after it.
-    """
+    overlap: the 3D view of frame k+1 is drawn on this thread while a writer thread decorates frame
+    k and calls write, through a ring of `depth` buffers (write must not keep the frame). An
+    exception from write is raised here, and no frame is written after it."""
     n, shape = len(source), (source.options.height, source.options.width, 3)
     if not overlap:
         frame = np.empty(shape, dtype=np.uint8)
@@ -239,13 +226,9 @@ def render_run(run_path: str | Path | Run, out_path: str | Path | None = None, *
                **options: Any) -> Path:
     """Render a run log to an H.264 MP4 and return its path (default: the log's, as .mp4).
 
-    options: `RenderOptions`' fields (fps, width, height, camera, start, end, speed, strip_chart,
-    hud, reference_ghost, shadows, samples). into_mcap: also write the frames into the log as
-    foxglove.CompressedImage on /srarm/camera (the log is rewritten, atomically).
-    progress(done, total): called after each frame with the frames written and the frames in
-    all (from the writing thread when overlap). overlap: see `write_frames` (the frames are the
-    same either way).
-    """
+    options: `RenderOptions`' fields. into_mcap: also write the frames into the log on
+    /srarm/camera (`to_mcap`). progress(done, total): frames, after each frame (from the writing
+    thread when overlap). overlap: see `write_frames` (the same frames either way)."""
     from srarm_twin.render.to_mcap import CameraFrames, add_camera_topic
     from srarm_twin.render.encoder import VideoWriter
 
@@ -282,10 +265,8 @@ def render_run(run_path: str | Path | Run, out_path: str | Path | None = None, *
 
 
 def keyframe_times(replay: Replay, n: int = 6) -> list[float]:
-    """n run times (s) whose frames show the arm away from rest: the run cut into n equal spans
-    and, in each, the instant the link is farthest from hanging straight down (largest |angle|);
-    a span where it never leaves rest (within 1 mrad) gives its middle. Evenly spaced instants
-    would land on a periodic reference's zero crossings (0, 20, 40 s of a 20 s sine)."""
+    """n run times (s) that show the arm away from rest: in each of n equal spans of the run, the
+    instant of the largest |angle| (the span's middle where it stays within 1 mrad of rest)."""
     if n < 1:
         raise ValueError(f"the number of key frames must be >= 1, got {n}")
     t, q = replay.angle.t, np.abs(replay.angle.angle)
@@ -304,13 +285,9 @@ def render_keyframes(run_path: str | Path | Run, out_dir: str | Path, times: lis
                      width: int = 640, height: int = 480, camera: str = "front",
                      compare: str | Path | Run | Trajectory | None = None, mapping: str | Path | dict | None = None,
                      strip_chart: bool = True, hud: bool = True, quality: bool = True) -> list[Path]:
-    """PNG frames of a run at the given run times (s; default `keyframe_times`: 6 that show the
-    arm away from rest), for a report.
-
-    The strip chart spans the whole run with its cursor at each frame's time. quality:
-    shadows and 4× multisampling even on a CPU (a few frames can afford them). Returns the
-    paths, DIR/<log stem>_<camera>_<t>s.png, in the order of times.
-    """
+    """PNG frames of a run at run times (s; default `keyframe_times`), the strip chart spanning the
+    whole run. quality: shadows and 4× multisampling even on a CPU. Returns the paths,
+    DIR/<log stem>_<camera>_<t>s.png, in the order of times."""
     from PIL import Image
 
     replay = load_replay(run_path)

@@ -2,17 +2,6 @@
 
   with ArmView(params, width=640, height=480, camera="front") as view:
       rgb = view.frame(0.8, ghosts={"reference": 1.0})      # (480, 640, 3) uint8, top row first
-
-The model is `models/scene.xml` built from the run's parameters (`build_spec(params,
-scene=True)`), so the link has the run's length, width and tip mass. Each ghost is an extra
-body on the motor shaft with its own hinge, a copy of the link's geoms in a translucent
-material (no contacts, no shadow), drawn just behind the link and a little wider than it, so
-the link stays in plain view and the ghost shows as a coloured band around it where they agree.
-A ghost at None or NaN is hidden (its geom group switched off for that frame).
-
-The renderer is MuJoCo's own (mjv_updateScene, mjr_render, mjr_readPixels, as in
-`mujoco.Renderer`), on a context from `gl.open_gl_context`, so a missing GL backend
-fails with one clear line; one scene, one context and one pixel buffer serve every frame.
 """
 
 from __future__ import annotations
@@ -52,10 +41,7 @@ _SOFTWARE = ("llvmpipe", "softpipe", "swrast", "software", "swiftshader")
 
 
 def gl_renderer_name() -> str:
-    """GL_RENDERER of the current context (e.g. "llvmpipe (LLVM 15.0.6, 256 bits)"), or "" if unknown.
-
-    Asked through the GL library PyOpenGL's platform has loaded for the context (importing
-    OpenGL.GL would take longer than opening the context)."""
+    """GL_RENDERER of the current context (e.g. "llvmpipe (LLVM 15.0.6, 256 bits)"), or "" if unknown."""
     try:
         from OpenGL import platform
 
@@ -73,14 +59,13 @@ class SceneError(ValueError):
 
 def scene_spec(params: TwinParams, ghosts: tuple[Ghost, ...] = GHOSTS, *, width: int = 640,
                height: int = 480) -> mujoco.MjSpec:
-    """The bench scene of params with ghost arms added, its offscreen buffer width × height.
-    Backlash is left out (the picture needs the link angle only, set directly)."""
+    """The bench scene of params (`build_spec(params, scene=True)`, no backlash) with each ghost a
+    translucent copy of the link's geoms on its own hinge just behind it; offscreen buffer width × height px."""
     params = dataclasses.replace(params, gear=dataclasses.replace(params.gear, backlash=0.0))
     spec = build_spec(params, scene=True)
     spec.visual.global_.offwidth = width
     spec.visual.global_.offheight = height
-    # a shadow map of twice the frame's longer side is as sharp as the frame can show; its
-    # pass costs the same whatever the frame size, so small frames get a smaller one
+    # a shadow map of twice the frame's longer side is as sharp as the frame can show
     fit = 1 << max(7, (2 * max(width, height) - 1).bit_length())
     spec.visual.quality.shadowsize = min(spec.visual.quality.shadowsize, fit)
     compiled = spec.compile()
@@ -109,15 +94,12 @@ def scene_spec(params: TwinParams, ghosts: tuple[Ghost, ...] = GHOSTS, *, width:
 
 
 class ArmView(AbstractContextManager):
-    """Offscreen frames of the arm; a context manager (``close()`` twice is harmless).
+    """Offscreen frames of the arm (MuJoCo's mjv/mjr renderer on a `gl.open_gl_context`); a
+    context manager (``close()`` twice is harmless).
 
-    width, height: px (even numbers suit H.264). camera: a named camera of scene.xml
-    ("front", "oblique", "close"). ghosts: the translucent arms `frame` may show.
-    samples: multisample anti-aliasing (0: off); None picks 4 on a GPU and the scene's own
-    setting (0) on a software rasteriser, where multisampling more than halves the frame rate.
-    shadows: the key light's shadows; None: on a GPU, off on a software rasteriser, where the
-    extra lighting pass costs about as much as the rest of the frame.
-    """
+    width, height: px. camera: a camera of scene.xml ("front", "oblique", "close"). ghosts: the
+    arms `frame` may show. samples: multisampling (0: off); None: 4 on a GPU, the scene's own (0) on
+    a software rasteriser. shadows: the key light's; None: on a GPU only."""
 
     def __init__(self, params: TwinParams, *, width: int = 640, height: int = 480, camera: str = "front",
                  ghosts: tuple[Ghost, ...] = GHOSTS, samples: int | None = None,

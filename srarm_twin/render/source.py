@@ -4,18 +4,8 @@
   at = replay.sample(np.arange(0, 20, 1 / 30))          # per frame: angle, reference angle, volts
   real = load_trajectory("real.csv", mapping="real.toml", params=replay.params)
 
-The link angle is the twin's ground truth (/srarm/twin q) where the log has it, otherwise the
-measured volts turned into radians through the run's sensor scale (a hardware run); the
-reference ghost's angle is the reference volts through the same scale. The link angle is
-linearly interpolated between log samples; the reference and the volts are held from the last
-sample (they are step signals, changing at ticks).
-
-A CSV trajectory is read with a small mapping (TOML: time, rate, time_scale, angle,
-angle_scale, angle_offset, label, as `srarm-twin render --help` shows), or, without one, from
-a header with a time column (time, t, timestamp; s) and an angle column (angle, q, theta,
-position; rad). Times are shifted so a CSV starts at 0 s (a recording starts when the run starts). A full
-column mapping of the recording import (`srarm_twin.fit.recording.ColumnMapping`, recognised by
-its `command` key) works too: the CSV is then read by `load_recording` and its angle drawn.
+A CSV trajectory's mapping (TOML) has the keys time, rate, time_scale, angle, angle_scale,
+angle_offset, label (`srarm-twin render --help`), or is a recording import's column mapping.
 """
 
 from __future__ import annotations
@@ -119,6 +109,7 @@ def _from_volts(run: Run, topic: str, params: TwinParams, label: str) -> Traject
 
 
 def _angle_of(run: Run, params: TwinParams, label: str) -> Trajectory:
+    """The link: the twin's true q where logged, else the measured volts through the sensor scale."""
     if "/srarm/twin" in run.topics:
         return Trajectory(run.time("/srarm/twin"), _scalar(run, "/srarm/twin", "q"), label)
     return _from_volts(run, "/srarm/measurement", params, label)

@@ -1,16 +1,10 @@
-"""Rendered frames into a run's MCAP log as `foxglove.CompressedImage`, so Foxglove's Image
-panel plays the video next to the plots.
+"""Rendered frames into a run's MCAP log as `foxglove.CompressedImage` on /srarm/camera, for
+Foxglove's Image panel.
 
   frames = CameraFrames(tmp_path, frame_id="front")
   frames.add(t_seconds, rgb)                             # JPEG-encoded as it comes; or frames.discard()
   frames.close()
   add_camera_topic("runs/sq/run.mcap", tmp_path)         # rewrites the log with the images
-
-An MCAP file cannot be appended to once finished, so the log is rewritten: every schema,
-channel, message (log-time order, sequence and publish time kept), metadata record and
-attachment of the original is copied into a new file beside it with the image messages merged
-in by log time, and the new file replaces the original atomically (`os.replace`). A camera
-topic already in the log is replaced, so rendering twice does not duplicate it.
 """
 
 from __future__ import annotations
@@ -91,8 +85,9 @@ class CameraFrames:
 
 
 def add_camera_topic(log_path: str | Path, frames_path: str | Path) -> Path:
-    """Rewrite log_path with the image messages of frames_path (a `CameraFrames` file) merged in;
-    frames_path is deleted. Returns log_path."""
+    """Rewrite log_path with the image messages of frames_path (a `CameraFrames` file) merged in by
+    log time, everything of the original kept but an earlier camera topic, and replace it
+    atomically; frames_path is deleted. Returns log_path; LogError when it cannot."""
     log_path, frames_path = Path(log_path), Path(frames_path)
     tmp = log_path.with_name(f".{log_path.name}.{os.getpid()}.part")
     try:
