@@ -1,7 +1,7 @@
 """The `srarm-twin` command line: thin wrappers over library functions that tests also call.
 
-A command is `cmd_<name>.py` with ``register(subparsers)`` (sets ``func(args) -> exit status``)
-and one line in `COMMANDS`; only the command being run is imported."""
+A command is `cmd_<name>.py` with ``register(subparsers)`` (through `command_parser`) and
+``run(args) -> exit status``, and one line in `COMMANDS`; only the command being run is imported."""
 
 from __future__ import annotations
 
@@ -59,9 +59,12 @@ COMMANDS: dict[str, str] = {
 
 
 def command_parser(sub: argparse._SubParsersAction, name: str, description: str) -> argparse.ArgumentParser:
-    """The parser of command `name`: its one-line help from COMMANDS, `description` as written."""
-    return sub.add_parser(name, help=COMMANDS[name], description=description,
-                          formatter_class=argparse.RawDescriptionHelpFormatter)
+    """The parser of command `name`: its one-line help from COMMANDS, `description` as written, and
+    cmd_<name>.run as its func(args) -> exit status (a sub-command may set its own)."""
+    p = sub.add_parser(name, help=COMMANDS[name], description=description,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.set_defaults(func=importlib.import_module(f"{__name__}.cmd_{name}").run)
+    return p
 
 
 def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:

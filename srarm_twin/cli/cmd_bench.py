@@ -45,7 +45,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--batch", type=int, metavar="B", help="copies in the batched rows (default: 1024)")
     p.add_argument("--threads", type=int, default=0, metavar="N",
                    help="mujoco.batch threads for the batched rows (default: 0 = all CPUs)")
-    p.set_defaults(func=run)
 
 
 def settings_from_args(args: argparse.Namespace) -> BenchSettings:

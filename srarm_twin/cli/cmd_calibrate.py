@@ -74,7 +74,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_force_option(p, "FILE.toml and FILE.report/")
     p.add_argument("--no-plots", action="store_true", help="skip the residual plots")
     add_mapping_arguments(p)
-    p.set_defaults(func=run)
 
 
 #: per-recording options, which a campaign sets per entry instead

@@ -79,7 +79,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--video", action="store_true", help="also render the ghost-arm video (needs srarm_twin.render.run)")
     p.add_argument("--no-plots", action="store_true", help="skip compare.png")
     add_mapping_arguments(p)
-    p.set_defaults(func=run)
 
 
 #: CompareConfig fields set by the option of the same name when given (else the config's defaults)

@@ -19,7 +19,6 @@ figures (tracking, error, control input, weights) in DIR.""")
     p.add_argument("--out", type=Path, default=Path("runs/demo"), metavar="DIR", help="default: runs/demo")
     add_force_option(p)
     p.add_argument("--seed", type=int, default=0, help="seed of AFIR's randn θ(0) (default 0)")
-    p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -57,7 +57,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--fifo", type=int, metavar="PRIO",
                    help="serve under SCHED_FIFO at this priority where permitted (reported, never fatal)")
     add_live_options(p, stop=False)
-    p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:

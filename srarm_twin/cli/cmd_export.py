@@ -25,7 +25,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_force_option(p)
     p.add_argument("--topic", action="append", metavar="T",
                    help="export only this topic (repeatable; default: every topic)")
-    p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -164,7 +164,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_tuning_options(p)
     add_live_options(p)
     p._negative_number_matcher = NEGATIVE_VALUE   # argparse's own hook (a parser attribute since 2.7)
-    p.set_defaults(func=run)
 
     lat = hw_sub.add_parser("lateness", help="measure the real-time clock's lateness on this machine",
                             description="Run an empty loop on the real-time clock and print how late each tick "

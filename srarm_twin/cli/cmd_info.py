@@ -26,7 +26,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = command_parser(sub, "info", DESCRIPTION)
     p.add_argument("file", type=Path, metavar="FILE", help="a run.mcap, or a .csv or .mat with a column mapping")
     add_mapping_arguments(p)
-    p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:

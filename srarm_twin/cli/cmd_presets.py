@@ -13,7 +13,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 List the shipped parameter presets (models/presets/*.toml), one line each; --show NAME
 prints one in full as TOML, a start for your own file.""")
     p.add_argument("--show", metavar="NAME", help="print the preset NAME as TOML")
-    p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:

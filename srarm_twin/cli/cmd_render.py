@@ -70,7 +70,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--benchmark", action="store_true",
                    help="print the speed of rendering a 10 s twin run's log at --width × --height on this "
                         "machine, against a bare mujoco.Renderer of the same scene (no RUN needed; about a minute)")
-    p.set_defaults(func=run)
 
 
 def _times(text: str | None) -> list[float] | None:

@@ -75,7 +75,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--video", action="store_true",
                    help="also render the log to DIR/run.mp4 after the run (as `srarm-twin render`, offscreen)")
     add_live_options(p)
-    p.set_defaults(func=run)
 
 
 def execute(config: RunConfig, *, command: str = "run", debug: bool = False, live: LiveOptions | None = None) -> int:

@@ -13,7 +13,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 List the named scenarios: the reference (volts at the potentiometer scale, ±10 V = ±π
 rad), and the preset, duration and controller each runs with by default. A TOML file with
 `kind = ...` and the signal's fields defines your own (pass its path to --scenario).""")
-    p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -28,7 +28,6 @@ Keys (--only): {keys}.""")
     p.add_argument("--bench", metavar="PRESET|TOML", default=None,
                    help="parameters for the chapter-6 runs instead of lab-arm (e.g. a calibrated bench)")
     p.add_argument("--no-frames", action="store_true", help="skip the rendered key frames")
-    p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -86,7 +86,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="folder for validation.json, report, plots")
     add_force_option(p)
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
-    p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
