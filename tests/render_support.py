@@ -12,6 +12,13 @@ from srarm_twin.core.params import TwinParams, load_params
 from srarm_twin.logs.runlog import RunLogger
 
 
+def serial_frames(source, write) -> None:
+    """Every frame of source drawn and written in turn on this thread: what the overlapped
+    `render.run.write_frames` must give."""
+    for k in range(len(source)):
+        write(k, source.render(k))
+
+
 def write_log(path: Path, q: np.ndarray, *, reference: np.ndarray | None = None, period: float = 1e-3,
               params: TwinParams | None = None, twin: bool = True) -> Path:
     """A run log as the project writes it, with the link at q (rad) per tick; reference in rad

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from render_support import write_log
+from render_support import serial_frames, write_log
 
 from srarm_twin.render import gl
 from srarm_twin.cli import main
@@ -95,6 +95,8 @@ def test_failure_midway_leaves_no_partial_video(log, tmp_path, monkeypatch, stag
 
     monkeypatch.setattr(FrameSource, stage, failing)
     with pytest.raises(RuntimeError, match="disk on fire"):
-        render_run(log, out, width=160, height=120, progress=False, overlap=overlap)
+        if not overlap:
+            monkeypatch.setattr("srarm_twin.render.run.write_frames", serial_frames)
+        render_run(log, out, width=160, height=120, progress=False)
     assert out.read_bytes() == b"an older video"
     assert _leftovers(tmp_path) == ["run.mp4"]

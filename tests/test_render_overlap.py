@@ -8,7 +8,7 @@ import av
 import numpy as np
 import pytest
 from PIL import Image, ImageDraw
-from render_support import write_log
+from render_support import serial_frames, write_log
 
 from srarm_twin.render.overlay import BLUE, ORANGE, WHITE, HeadsUp
 from srarm_twin.render.run import FrameSource, RenderOptions, render_run, write_frames
@@ -35,7 +35,10 @@ def _frames(log, overlap: bool, depth: int = 3) -> list[np.ndarray]:
             order.append(k)
             got.append(frame.copy())
 
-        write_frames(source, keep, overlap=overlap, depth=depth)
+        if overlap:
+            write_frames(source, keep, depth=depth)
+        else:
+            serial_frames(source, keep)
         assert order == list(range(len(source)))
     return got
 
@@ -49,9 +52,10 @@ def test_overlapped_frames_are_the_serial_frames(log, depth):
     assert not np.array_equal(serial[0], serial[15])  # the frames are not all alike
 
 
-def test_overlapped_video_decodes_to_the_serial_video(log, tmp_path):
-    videos = [render_run(log, tmp_path / f"{name}.mp4", fps=10, width=W, height=H, overlap=overlap)
-              for name, overlap in (("serial", False), ("overlapped", True))]
+def test_overlapped_video_decodes_to_the_serial_video(log, tmp_path, monkeypatch):
+    videos = [render_run(log, tmp_path / "overlapped.mp4", fps=10, width=W, height=H)]
+    monkeypatch.setattr("srarm_twin.render.run.write_frames", serial_frames)
+    videos.insert(0, render_run(log, tmp_path / "serial.mp4", fps=10, width=W, height=H))
     decoded = []
     for path in videos:
         with av.open(str(path)) as container:
@@ -60,8 +64,8 @@ def test_overlapped_video_decodes_to_the_serial_video(log, tmp_path):
     assert all(np.array_equal(a, b) for a, b in zip(*decoded))
 
 
-@pytest.mark.parametrize("overlap", [False, True])
-def test_a_failed_write_is_raised_and_no_frame_is_written_after_it(log, overlap):
+@pytest.mark.parametrize("frames", [serial_frames, write_frames])
+def test_a_failed_write_is_raised_and_no_frame_is_written_after_it(log, frames):
     replay = load_replay(log)
     options = RenderOptions(width=W, height=H, fps=20)
     written = []
@@ -73,7 +77,7 @@ def test_a_failed_write_is_raised_and_no_frame_is_written_after_it(log, overlap)
 
     with FrameSource(replay, options.frame_times(replay), options) as source, \
             pytest.raises(OSError, match="disk full"):
-        write_frames(source, write, overlap=overlap)
+        frames(source, write)
     assert written == [0, 1, 2, 3]
 
 

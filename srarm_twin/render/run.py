@@ -173,20 +173,12 @@ class FrameSource(AbstractContextManager):
         self.close()
 
 
-def write_frames(source: FrameSource, write: Callable[[int, np.ndarray], None], *, overlap: bool = True,
-                 depth: int = 3) -> None:
-    """Draw every frame of source and hand it to write(k, frame (height, width, 3) uint8) in order.
-
-    overlap: the 3D view of frame k+1 is drawn on this thread while a writer thread decorates frame
-    k and calls write, through a ring of `depth` buffers (write must not keep the frame). An
-    exception from write is raised here, and no frame is written after it."""
+def write_frames(source: FrameSource, write: Callable[[int, np.ndarray], None], *, depth: int = 3) -> None:
+    """Draw every frame of source and hand it to write(k, frame (height, width, 3) uint8) in order:
+    the 3D view of frame k+1 is drawn on this thread while a writer thread decorates frame k and
+    calls write, through a ring of `depth` buffers (write must not keep the frame). An exception
+    from write is raised here, and no frame is written after it."""
     n, shape = len(source), (source.options.height, source.options.width, 3)
-    if not overlap:
-        frame = np.empty(shape, dtype=np.uint8)
-        for k in range(n):
-            source.render(k, frame)
-            write(k, frame)
-        return
     if depth < 2:
         raise ValueError(f"overlapping needs a ring of >= 2 frame buffers, got depth={depth}")
     ring = [np.empty(shape, dtype=np.uint8) for _ in range(depth)]
@@ -222,13 +214,12 @@ def write_frames(source: FrameSource, write: Callable[[int, np.ndarray], None], 
 
 def render_run(run_path: str | Path | Run, out_path: str | Path | None = None, *,
                compare: str | Path | Run | Trajectory | None = None, mapping: str | Path | dict | None = None,
-               into_mcap: bool = False, progress: Callable[[int, int], None] | None = None, overlap: bool = True,
-               **options: Any) -> Path:
+               into_mcap: bool = False, progress: Callable[[int, int], None] | None = None, **options: Any) -> Path:
     """Render a run log to an H.264 MP4 and return its path (default: the log's, as .mp4).
 
     options: `RenderOptions`' fields. into_mcap: also write the frames into the log on
     /srarm/camera (`to_mcap`). progress(done, total): frames, after each frame (from the writing
-    thread when overlap). overlap: see `write_frames` (the same frames either way)."""
+    thread of `write_frames`)."""
     from srarm_twin.render.to_mcap import CameraFrames, add_camera_topic
     from srarm_twin.render.encoder import VideoWriter
 
@@ -253,7 +244,7 @@ def render_run(run_path: str | Path | Run, out_path: str | Path | None = None, *
                 progress(k + 1, len(source))
 
         try:
-            write_frames(source, write, overlap=overlap)
+            write_frames(source, write)
         except BaseException:
             if frames is not None:
                 frames.discard()
