@@ -28,19 +28,15 @@ class Progress(AbstractContextManager):
                  every: float = 5.0, quiet: float = 1.0, number: str = "{:g}") -> None:
         self.stream = sys.stderr if stream is None else stream
         self.label, self.unit, self.every, self.quiet, self.number = label, unit, every, quiet, number
-        self.total, self.done, self.note = total, 0.0, ""
-        self._started = time.monotonic()
-        self._next = every
-        self._printed = False
-        self._bar = None
-        if isatty(self.stream):
-            self._bar = tqdm(total=total, desc=label, unit=unit or "it", file=self.stream, leave=False,
-                             dynamic_ncols=True)
+        self.total, self.note = total, ""
+        self._started, self._next, self._printed = time.monotonic(), every, False
+        self._bar = (tqdm(total=total, desc=label, unit=unit or "it", file=self.stream, leave=False, dynamic_ncols=True)
+                     if isatty(self.stream) else None)
 
     def update(self, done: float, total: float | None = None, note: str = "") -> None:
         if total is not None:
             self.total = total
-        self.done, self.note = done, note or self.note
+        self.note = note or self.note
         if self._bar is not None:
             if total is not None:
                 self._bar.total = total

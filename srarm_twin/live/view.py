@@ -70,11 +70,11 @@ class LiveView(AbstractContextManager):
     options: where and how fast. period: tick period, s. params: the run's TwinParams (None: the
     default arm). reference: False: no /srarm/reference. state, truth: a controller state and a
     ground truth like the run's (None: no /srarm/controller; no /srarm/twin, /srarm/transform_true).
-    stream: the "listening on" line. name: shown in Foxglove. close() stops it; harmless twice."""
+    stream: the "listening on" line. close() stops it; harmless twice."""
 
     def __init__(self, options: LiveOptions, *, period: float, params: Any | None = None, reference: bool = True,
                  state: Mapping[str, Any] | None = None, truth: Mapping[str, Any] | None = None,
-                 stream: TextIO | None = None, name: str = "srarm-twin") -> None:
+                 stream: TextIO | None = None) -> None:
         import foxglove as fox_sdk  # the SDK loads only where a live view is asked for
 
         self.options = options
@@ -91,7 +91,7 @@ class LiveView(AbstractContextManager):
         self._listener = _listener(fox_sdk, stop=options.stop, running=lambda: self._running)
         try:
             self._server = fox_sdk.start_server(
-                name=name, host=options.host, port=options.port, context=self._context,
+                name="srarm-twin", host=options.host, port=options.port, context=self._context,
                 server_listener=self._listener, capabilities=[fox_sdk.Capability.Parameters] if options.stop else [],
                 message_backlog_size=options.backlog)
         except RuntimeError as exc:  # the SDK's FoxgloveError: port in use, no such address, ...
@@ -113,8 +113,7 @@ class LiveView(AbstractContextManager):
         self._lock = threading.Lock()
         self._next = self._next_scene = 0   # the next ticks due a frame, a scene
         self.frames = self.dropped = self.published = 0
-        self._closed = False
-        self.stuck_viewer = False
+        self._closed = self.stuck_viewer = False
         self._done = threading.Event()
         self.error: BaseException | None = None
         self._thread = threading.Thread(target=self._publish_forever, name="srarm-live", daemon=True)

@@ -109,12 +109,9 @@ def add_camera_topic(log_path: str | Path, frames_path: str | Path) -> Path:
             for _t, source, _k, schema, channel, message in heapq.merge(tagged(original, 0), tagged(images, 1)):
                 key = (source, channel.id)
                 if key not in channels:
-                    sid = 0
-                    if schema is not None:
-                        skey = (source, schema.id)
-                        if skey not in schemas:
-                            schemas[skey] = writer.register_schema(schema.name, schema.encoding, schema.data)
-                        sid = schemas[skey]
+                    if schema is not None and (source, schema.id) not in schemas:
+                        schemas[source, schema.id] = writer.register_schema(schema.name, schema.encoding, schema.data)
+                    sid = 0 if schema is None else schemas[source, schema.id]
                     channels[key] = writer.register_channel(channel.topic, channel.message_encoding, sid,
                                                             dict(channel.metadata))
                 writer.add_message(channels[key], message.log_time, message.data, message.publish_time,
