@@ -93,9 +93,8 @@ BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THR
 
 
 def blas_threads():
-    """One BLAS thread for the command (unless the user set one of BLAS_THREAD_VARIABLES): the
-    project's matrices are tiny (a 3×3 expm, a least-squares Jacobian of a few columns), where a
-    second BLAS thread only waits on the first (or on a busy core)."""
+    """One BLAS thread for the command (the matrices are tiny), unless the user set one of
+    BLAS_THREAD_VARIABLES."""
     if any(name in os.environ for name in BLAS_THREAD_VARIABLES):
         return contextlib.nullcontext()
     from threadpoolctl import threadpool_limits

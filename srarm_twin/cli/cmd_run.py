@@ -61,8 +61,7 @@ def add_run_options(p: argparse.ArgumentParser, *, preset_help: str = "parameter
 
 
 def config_from_args(args: argparse.Namespace) -> RunConfig:
-    """The run's config; its out is --out as `outputs.claim_folder` allows (refused, or a new
-    numbered folder beside a hardware log)."""
+    """The run's config, its out --out as `outputs.claim_folder` allows (checked first, then claimed)."""
     config = RunConfig(scenario=args.scenario, params=args.params or args.preset, controller=args.controller,
                        controller_config=args.config, duration=args.duration, rate=args.rate, seed=args.seed,
                        out=args.out, plots=not args.no_plots)
@@ -78,8 +77,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def execute(config: RunConfig, *, command: str = "run", debug: bool = False, live: LiveOptions | None = None) -> int:
-    """Run with a progress bar (and a live view when asked), print the summary's headline
-    figures, return the exit status (`finish`; `command` names the CLI command in its messages)."""
+    """Run with a progress bar (and live view), print the headline figures; the exit status (`finish`)."""
     sc = scenario(config.scenario)
     period = 1.0 / config.rate
     n = tick_count(config.duration or sc.duration, period)
@@ -104,9 +102,8 @@ def execute(config: RunConfig, *, command: str = "run", debug: bool = False, liv
 
 
 def finish(command: str, outcome: RunOutcome, *, debug: bool = False) -> int:
-    """A run's last lines, for `run` and `hw run` alike: live view, files written, a warning on stderr
-    when commands were clamped into the DAQ's range; unless completed, one stderr line on why and on
-    the 0 V (with debug, the traceback). Returns the exit status."""
+    """A run's last lines (`run`, `hw run`): live view, files written, a stderr warning when commands
+    were clamped; unless completed, one stderr line on why and the 0 V. Returns the exit status."""
     s, result = outcome.summary, outcome.result
     if s.live is not None:
         print(f"  {live_summary_line(s.live)}")
