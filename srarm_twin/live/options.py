@@ -22,13 +22,12 @@ _LOOPBACK_NAMES = ("localhost", "ip6-localhost")
 @dataclass(frozen=True)
 class LiveOptions:
     """Where and how fast to publish. host: bind address (127.0.0.1: this machine only); port: TCP
-    (0: any free); rate: frames/s, Hz; backlog: messages kept per viewer before its oldest drop;
-    stop: a viewer may stop the run (0 V) with the parameter "srarm.stop" (default: read-only)."""
+    (0: any free); rate: frames/s, Hz; stop: a viewer may stop the run (0 V) with the parameter
+    "srarm.stop" (default: read-only)."""
 
     host: str = "127.0.0.1"
     port: int = DEFAULT_PORT
     rate: float = DEFAULT_RATE
-    backlog: int = 1024
     stop: bool = False
 
     def __post_init__(self) -> None:
@@ -36,8 +35,6 @@ class LiveOptions:
             raise ValueError(f"live view port must be 0-65535, got {self.port!r}")
         if not (isinstance(self.rate, (int, float)) and math.isfinite(self.rate) and self.rate > 0):
             raise ValueError(f"live view rate must be > 0 Hz, got {self.rate!r}")
-        if not (isinstance(self.backlog, int) and self.backlog >= 1):
-            raise ValueError(f"live view backlog must be >= 1 message, got {self.backlog!r}")
 
     @classmethod
     def parse(cls, address: str) -> LiveOptions:

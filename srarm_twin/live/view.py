@@ -29,6 +29,9 @@ from srarm_twin.live.options import LiveOptions
 #: frames the loop may queue ahead of the publisher before it drops them (~0.3 s at 50 Hz)
 QUEUE_FRAMES = 16
 
+#: messages the server keeps per viewer before it drops that viewer's oldest
+BACKLOG = 1024
+
 #: the one parameter a viewer may set, and only with LiveOptions.stop: true requests a safe stop
 STOP_PARAMETER = "srarm.stop"
 
@@ -93,7 +96,7 @@ class LiveView(AbstractContextManager):
             self._server = fox_sdk.start_server(
                 name="srarm-twin", host=options.host, port=options.port, context=self._context,
                 server_listener=self._listener, capabilities=[fox_sdk.Capability.Parameters] if options.stop else [],
-                message_backlog_size=options.backlog)
+                message_backlog_size=BACKLOG)
         except RuntimeError as exc:  # the SDK's FoxgloveError: port in use, no such address, ...
             raise OSError(f"live view: cannot listen on {options.host}:{options.port} ({exc}); "
                           "choose another --live port (0: any free one)") from None
@@ -239,7 +242,7 @@ class LiveView(AbstractContextManager):
         slow viewer are not counted)."""
         return {"url": self.url, "rate_hz": 1.0 / (self.period * self.stride), "stride": self.stride,
                 "frames": self.frames, "published": self.published, "dropped": self.dropped,
-                "viewers": len(self._listener.viewers), "backlog": self.options.backlog,
+                "viewers": len(self._listener.viewers), "backlog": BACKLOG,
                 "stop_requests": len(self._listener.stop_requests), "stuck_viewer": self.stuck_viewer,
                 "error": None if self.error is None else f"{type(self.error).__name__}: {self.error}"}
 
