@@ -183,16 +183,14 @@ class StripChart:
                 pts = list(zip(xs[run].tolist(), ys[run].tolist()))
                 if len(pts) > 1:
                     draw.line(pts, fill=colour, width=max(1, height // 60))
-        legend = [(label, colour) for label, _values, colour in series]
-        widths = [text.getlength(label) + size * 1.5 for label, _ in legend]
+        widths = [text.getlength(label) + size * 1.5 for label, _, _ in series]
         x = (self.left + self.right - sum(widths)) / 2  # legend along the bottom, between the times
-        for (label, colour), w in zip(legend, widths):
+        for (label, _, colour), w in zip(series, widths):
             draw.line([(x, height - size * 0.6), (x + size, height - size * 0.6)], fill=colour, width=2)
             draw.text((x + size * 1.2, height - 1), label, font=text, fill=colour, anchor="ld")
             x += w + size
         self._bright = np.asarray(bright).copy()
-        dim = self._bright.astype(np.uint16) * 2 // 5 + 10
-        self._dim = dim.astype(np.uint8)
+        self._dim = (self._bright.astype(np.uint16) * 2 // 5 + 10).astype(np.uint8)
 
     def x_of(self, t_now: float) -> int:
         """The cursor's pixel column at time t_now, s."""

@@ -208,9 +208,8 @@ def _load_csv(path: Path, m: dict[str, Any], label: str | None) -> Trajectory:
         raise LogError(f"{path}: expected a header row and data rows, got {len(rows)} row(s)")
     header, body = rows[0], [r for r in rows[1:] if r]
     a_col = _column(header, m.get("angle"), ("angle", "q", "theta", "position"), "angle", path)
-    t_col = None
-    if "time" in m or "rate" not in m:
-        t_col = _column(header, m.get("time"), ("time", "t", "timestamp"), "time", path)
+    t_col = (_column(header, m.get("time"), ("time", "t", "timestamp"), "time", path)
+             if "time" in m or "rate" not in m else None)
     try:
         data = np.array([[float(r[a_col]), float(r[t_col]) if t_col is not None else 0.0] for r in body])
     except (ValueError, IndexError) as exc:
