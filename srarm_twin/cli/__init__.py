@@ -67,8 +67,8 @@ def command_parser(sub: argparse._SubParsersAction, name: str, description: str)
     return p
 
 
-def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
-    """The parser; the full sub-parser only of the command in argv (None: of every command)."""
+def build_parser(argv: list[str]) -> argparse.ArgumentParser:
+    """The parser; the full sub-parser only of the command in argv (the first word that is one)."""
     parser = argparse.ArgumentParser(
         prog="srarm-twin",
         description="MuJoCo digital twin of the SR-ARM single-link robot arm and its adaptive "
@@ -79,9 +79,9 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"srarm-twin {__version__}")
     parser.add_argument("--debug", action="store_true", help="show full tracebacks on errors")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    chosen = None if argv is None else next((a for a in argv if a in COMMANDS), None)  # the first word that is one
+    chosen = next((a for a in argv if a in COMMANDS), None)
     for name, help_text in COMMANDS.items():
-        if argv is None or name == chosen:
+        if name == chosen:
             importlib.import_module(f"{__name__}.cmd_{name}").register(sub)
         else:
             sub.add_parser(name, help=help_text)

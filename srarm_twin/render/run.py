@@ -125,12 +125,11 @@ class FrameSource(AbstractContextManager):
     def __len__(self) -> int:
         return self.times.size
 
-    def render(self, k: int, out: np.ndarray | None = None) -> np.ndarray:
-        """Frame k, (height, width, 3) uint8, into out (default: a buffer reused by the next call)."""
-        frame = self.frame if out is None else out
-        self.draw_view(k, frame)
-        self.decorate(k, frame)
-        return frame
+    def render(self, k: int) -> np.ndarray:
+        """Frame k, (height, width, 3) uint8, in a buffer the next call reuses."""
+        self.draw_view(k, self.frame)
+        self.decorate(k, self.frame)
+        return self.frame
 
     def draw_view(self, k: int, frame: np.ndarray) -> None:
         """The 3D view of frame k into the top of frame (height, width, 3) uint8 (the GL part,
