@@ -20,7 +20,7 @@ import numpy as np
 
 from srarm_twin.core.params import TwinParams
 from srarm_twin.logs.reader import LogError, Run, load_run
-from srarm_twin.core.userinput import did_you_mean, load_toml, refuse_unknown
+from srarm_twin.core.userinput import did_you_mean, read_toml, refuse_unknown
 
 
 @dataclass(frozen=True)
@@ -162,11 +162,7 @@ def _mapping(mapping: str | Path | dict | None) -> tuple[dict[str, Any], str]:
     if mapping is None or isinstance(mapping, dict):
         return dict(mapping or {}), "mapping"
     path = Path(mapping)
-    try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise LogError(f"mapping file {str(path)!r} does not exist") from None
-    return load_toml(text, origin=f"mapping file {str(path)!r}", error=LogError), str(path)
+    return read_toml(path, what="mapping", error=LogError), str(path)
 
 
 def _checked(data: dict[str, Any], origin: str) -> dict[str, Any]:
