@@ -1,13 +1,17 @@
 """The stall guard that ends a local fit once its cost stops falling: it counts only single
 candidates (not finite-difference batches), ends after `patience` of them in a row without a
-relative improvement beyond `tol`, and keeps the best point it saw."""
+relative improvement beyond `tol`, and keeps the best point it saw; given the forward-difference
+points, it evaluates them beside each candidate and answers least_squares' Jacobian from them."""
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pytest
+from mujoco import minimize
 
-from srarm_twin.fit.calibrate import CalibrationConfig, CalibrationError, _Stalled, _StallGuard
+from srarm_twin.fit.calibrate import CalibrationConfig, CalibrationError, _forward_points, _Stalled, _StallGuard
 
 
 def _fake(costs):
@@ -70,3 +74,38 @@ def test_a_point_asked_again_at_once_is_answered_from_the_last_call_and_still_co
     with pytest.raises(_Stalled):                                # the repeats count toward the stall
         guard(a, None)
     assert len(calls) == 3
+
+
+@pytest.mark.parametrize("x", [[1.0, 0.5, 4.0], [5.0, 0.1, 2.55], [4.99, 3.0, 0.1]])
+def test_the_forward_points_are_those_mujoco_minimize_differences_at(x) -> None:
+    lo, hi, x = np.array([0.1, 0.1, 0.1]), np.array([5.0, 5.0, 5.0]), np.array(x)
+    seen = []
+    minimize.jacobian_fd(lambda xh: seen.append(xh.copy()) or np.zeros((1, xh.shape[1])), x.reshape(-1, 1),
+                         np.zeros((1, 1)), 1e-2, 0, [lo.reshape(-1, 1), hi.reshape(-1, 1)])
+    assert np.array_equal(_forward_points(x, 1e-2, lo, hi), seen[0])
+
+
+def test_candidates_with_their_jacobian_points_give_the_same_fit_without_a_jacobian_call() -> None:
+    t = np.linspace(0.0, 2.0, 20)
+    y = 2.0 * np.exp(-1.3 * t) + 0.1
+    lo, hi = np.array([0.1, 0.1]), np.array([5.0, 5.0])
+
+    def fit(fd_points):
+        calls = []
+
+        def fn(x, params):   # sysid-shaped: residuals (n, K), predictions and measurements per column
+            x = np.asarray(x, dtype=float).reshape(2, -1)
+            calls.append(x.shape[1])
+            r = x[0][None, :] * np.exp(-x[1][None, :] * t[:, None]) + 0.1 - y[:, None]
+            return [r], [[None] * x.shape[1]], [[None] * x.shape[1]]
+        guard = _StallGuard(fn, 0, 1e-3, fd_points)
+        x, trace = minimize.least_squares(np.array([1.0, 0.5]), lambda x: np.concatenate(guard(x, None)[0]),
+                                          bounds=[lo, hi], eps=1e-2, verbose=0)
+        return x, [log.objective for log in trace], calls, guard.evaluations
+
+    x0, costs0, calls0, n0 = fit(None)
+    x1, costs1, calls1, n1 = fit(functools.partial(_forward_points, eps=1e-2, lo=lo, hi=hi))
+    assert np.array_equal(x0, x1) and costs0 == costs1 and n0 == n1 and len(costs0) >= 3
+    assert set(calls0) == {1, 2} and set(calls1) == {3}             # every Jacobian rode with a candidate
+    assert len(calls1) == calls0.count(1)
+    assert abs(x1[0] - 2.0) < 1e-6 and abs(x1[1] - 1.3) < 1e-6

@@ -13,6 +13,7 @@ Method (sysid hooks, global stage, identifiability): docs/ARCHITECTURE.md."""
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -472,6 +473,20 @@ def _predicted_angles(out: tuple) -> list[np.ndarray]:
     return [preds[0].data[:, 0] for preds in out[1]]
 
 
+def _columns(out: tuple, cols: slice) -> tuple:
+    """residual_fn's answer `out` for K columns of points, cut to the columns `cols`."""
+    return [r[:, cols] for r in out[0]], *([p[cols] for p in part] for part in out[1:])
+
+
+def _forward_points(x: np.ndarray, eps: float, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """(p, p): the points, a column per parameter, at which mujoco.minimize.jacobian_fd takes its
+    forward differences around x (p,) in the box [lo, hi]: a step eps·max(1, |x_j|), backwards
+    from the box's upper half, clipped to the box."""
+    x, lo, hi = (np.reshape(a, (-1, 1)) for a in (x, lo, hi))
+    e = np.where((x > 0.5 * lo + 0.5 * hi) | (x == hi), -eps, eps) * np.maximum(1.0, np.abs(x))
+    return np.clip(x + np.diag(e.ravel()), lo, hi)
+
+
 class _Stalled(Exception):
     """Raised by _StallGuard to end a local fit whose cost no longer falls."""
 
@@ -480,21 +495,31 @@ class _StallGuard:
     """A sysid residual function that raises _Stalled after `patience` single-point evaluations in
     a row lowering the best cost by ≤ the fraction `tol`; a point asked again at once (the
     optimizer retrying a rejected step with more damping, which can leave it bit for bit the same)
-    is answered from the last call. best_z, best_cost, best_out (residual_fn's answer there),
-    evaluations: so far."""
+    is answered from the last call. fd_points (p,) -> (p, p): given, each candidate is evaluated
+    in one batch with the forward-difference points least_squares asks next (`ahead`: their
+    bytes and answer), for a rerun, where a batch's variant costs little beside its Python tick.
+    best_z, best_cost, best_out (residual_fn's answer there), evaluations: so far."""
 
-    def __init__(self, residual_fn: Callable[..., Any], patience: int, tol: float) -> None:
-        self.residual_fn, self.patience, self.tol = residual_fn, patience, tol
+    def __init__(self, residual_fn: Callable[..., Any], patience: int, tol: float,
+                 fd_points: Callable[[np.ndarray], np.ndarray] | None = None) -> None:
+        self.residual_fn, self.patience, self.tol, self.fd_points = residual_fn, patience, tol, fd_points
         self.best_z: np.ndarray | None = None
-        self.best_cost, self.best_out, self.last = math.inf, None, (None, None)
+        self.best_cost, self.best_out, self.last, self.ahead = math.inf, None, (None, None), (None, None)
         self.misses = 0
         self.evaluations = 0
 
     def __call__(self, x: np.ndarray, params: Any, **kwargs: Any):
         x = np.asarray(x, dtype=float)
         if x.ndim == 2 and x.shape[1] > 1:  # a finite-difference batch, not a candidate
-            return self.residual_fn(x, params, **kwargs)
-        out = self.last[1] if self.last[0] == x.tobytes() else self.residual_fn(x, params, **kwargs)
+            return self.ahead[1] if self.ahead[0] == x.tobytes() else self.residual_fn(x, params, **kwargs)
+        if self.last[0] == x.tobytes():
+            out = self.last[1]
+        elif self.fd_points is None:
+            out = self.residual_fn(x, params, **kwargs)
+        else:
+            xh = self.fd_points(x)
+            both = self.residual_fn(np.hstack([x.reshape(-1, 1), xh]), params, **kwargs)
+            out, self.ahead = _columns(both, slice(0, 1)), (xh.tobytes(), _columns(both, slice(1, None)))
         self.last = (x.tobytes(), out)
         self.evaluations += 1
         c = 0.5 * float(sum(np.sum(np.asarray(r) ** 2) for r in out[0]))
@@ -656,8 +681,14 @@ def calibrate(recordings: Sequence[RecordingLike], start: TwinParams, fit: Seque
         return 0.5 * np.sum(r * r, axis=0)
 
     say(f"start: {len(recordings)} recording(s), {len(fit)} parameter(s), mode {mode}")
-    cost0 = float(cost(z0[:, None])[0])  # a column, as least_squares asks: its first call is answered
-    start_out, (before, _) = prob.out, angle_fits(recordings, _predicted_angles(prob.out))
+    # the start as a column, as least_squares asks (its first call is answered), and in a rerun
+    # the points of its first Jacobian beside it
+    fd_points = functools.partial(_forward_points, eps=step, lo=lo, hi=hi) if "rerun" in modes else None
+    z0c = z0[:, None] if fd_points is None else np.hstack([z0[:, None], fd_points(z0)])
+    cost0 = float(cost(z0c)[0])
+    start_out = _columns(prob.out, slice(0, 1))
+    start_ahead = (z0c[:, 1:].tobytes(), _columns(prob.out, slice(1, None))) if fd_points else (None, None)
+    before, _ = angle_fits(recordings, _predicted_angles(start_out))
     candidates = [(cost0, z0, "start")]
     if config.global_samples > 0:
         rng = np.random.default_rng(config.seed)
@@ -681,9 +712,10 @@ def calibrate(recordings: Sequence[RecordingLike], start: TwinParams, fit: Seque
             runs.append({"from": label, "cost_start": c0, "skipped": f"starts above {config.restart_ratio:g}× the best cost"})
             continue
         say(f"local fit {n + 1}/{len(starts)} from {label} (cost {c0:.4g})")
-        guard, pd = _StallGuard(prob.residual_fn, config.stall_evaluations, config.stall_tol), prob.pdict.copy()
+        guard = _StallGuard(prob.residual_fn, config.stall_evaluations, config.stall_tol, fd_points)
+        pd = prob.pdict.copy()
         if label == "start":
-            guard.last = (z0.tobytes(), start_out)
+            guard.last, guard.ahead = (z0.tobytes(), start_out), start_ahead
         stalled = False
         try:  # sysid.optimize's call of least_squares, silent: verbose, it adds a Jacobian at the end
             minimize.least_squares(np.clip(zs, lo, hi), lambda x: np.concatenate(guard(x, pd)[0]), bounds=[lo, hi],
