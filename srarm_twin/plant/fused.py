@@ -3,22 +3,10 @@
   ticks = fused_ticks(controller, daq, clock, safety, recorder)   # None: not this run
   k, failure = ticks.run(k, end, references)   # ticks k..end-1 in one compiled call
 
-For the common twin run (a `Twin` behind a `TwinDAQ` with full ground truth, its lockstep
-clock, the plain `SafetyStage` and a single-copy AFIR controller; recorder None or one with
-`record_block`), one compiled call runs up to a chunk of ticks: the sensor chain (with the
-twin's noise stream), the safety stage's finite check and command policy, the controller's
-law and output stage, the command chain and input delay, ground truth from the forward dynamics the step
-itself uses, and the physics through MuJoCo's own C functions (`mj_step`, or mj_forward and
-the integrator where truth is read), on the twin's own MjModel/MjData. No second copy of any
-of it: the kernels are the plain-Python functions the per-tick path calls
-(`chain.quantize_kernel`, `chain.delay_block_kernel`, `controllers.afir.afir_kernel`,
-`hardware.safety.command_kernel`, ...), compiled as they are (the chain's by `plant.loops`;
-tests/test_fused.py holds the two paths to the same logs bit for bit). A chunk ends early at a
-trip or a controller error; the caller then raises what the per-tick path raises at that tick. Clamps are reported to the safety stage after
-the chunk; stop signals are honoured between chunks. Without numba (`AVAILABLE` False; also
-with $SRARM_NO_FUSED set, or inside `per_tick()`) there is no fused path and run_loop runs
-every tick in Python. Compiled kernels are cached beside their modules (numba cache=True): a
-fresh checkout's first twin run compiles them (tens of seconds on a loaded 2-core machine).
+What it covers and why it is the same tick: docs/ARCHITECTURE.md ("A tick"). The kernels are
+the per-tick path's own functions compiled; the physics is MuJoCo's C functions on the twin's
+MjModel/MjData. Without numba (`AVAILABLE` False; also with $SRARM_NO_FUSED set, or inside
+`per_tick()`) run_loop runs every tick in Python. Kernels are cached beside their modules.
 """
 
 from __future__ import annotations
@@ -68,12 +56,6 @@ def _mujoco_functions() -> dict[str, int]:
              "mj_implicit")
     return {name: ctypes.cast(getattr(lib, name), ctypes.c_void_p).value for name in names}
 
-
-#: the integrator's function (after mj_checkAcc) by mjtIntegrator, and whether it takes RK4's N
-_INTEGRATORS = {int(mujoco.mjtIntegrator.mjINT_EULER): ("mj_Euler", 0),
-                int(mujoco.mjtIntegrator.mjINT_RK4): ("mj_RungeKutta", 4),
-                int(mujoco.mjtIntegrator.mjINT_IMPLICIT): ("mj_implicit", 0),
-                int(mujoco.mjtIntegrator.mjINT_IMPLICITFAST): ("mj_implicit", 0)}
 
 if AVAILABLE:
     @intrinsic
@@ -243,20 +225,13 @@ def fused_ticks(controller: Any, daq: TwinDAQ, clock: Any, safety: Any, recorder
     """The fused path for this run, or None when some part of it is not one the chunk knows
     (another DAQ, clock, safety stage or controller, a batch, recorded inputs, a coasting
     bridge, a recorder without `record_block`, angle-only truth, no numba)."""
-    if not AVAILABLE or feeds is not None:
-        return None
-    if type(daq) is not TwinDAQ or type(daq.twin) is not Twin or daq._angle_only:
-        return None
-    if type(clock) is not LockstepClock or clock.twin is not daq.twin or type(safety) is not SafetyStage:
-        return None
-    if type(controller) is not AFIRController or controller.batch is not None:
-        return None
-    if recorder is not None and not hasattr(recorder, "record_block"):
-        return None
     twin = daq.twin
-    if twin._coast or twin.model.nhistory != 0:
-        return None
-    return FusedTicks(controller, twin, clock, safety, recorder)
+    known = (AVAILABLE and feeds is None and type(daq) is TwinDAQ and type(twin) is Twin and not daq._angle_only
+             and type(clock) is LockstepClock and clock.twin is twin and type(safety) is SafetyStage
+             and type(controller) is AFIRController and controller.batch is None
+             and (recorder is None or hasattr(recorder, "record_block")) and not twin._coast
+             and twin.model.nhistory == 0)
+    return FusedTicks(controller, twin, clock, safety, recorder) if known else None
 
 
 class FusedTicks:
@@ -265,18 +240,22 @@ class FusedTicks:
     def __init__(self, controller: AFIRController, twin: Twin, clock: LockstepClock, safety: SafetyStage,
                  recorder: Any) -> None:
         self.controller, self.twin, self.clock, self.safety, self.recorder = controller, twin, clock, safety, recorder
-        self._fn, self._lay, self._ch, self._law = _twin_arguments(twin)
-        d = twin.data
+        # the chunk's view of the twin (see `_chunk`)
+        f, layout, d = _FUNCTIONS, twin._layout, twin.data
+        qa, da = layout.angle_qpos, layout.angle_dof
+        integ, rk4_n = twin._integrate, twin._integrate_args[0] if twin._integrate_args else 0  # twin._INTEGRATE's
+        self._fn = np.array([twin.model._address, d._address, f["mj_step"], f["mj_checkPos"], f["mj_checkVel"],
+                             f["mj_forward"], f["mj_checkAcc"], f[integ.__name__] if integ else 0, rk4_n], np.int64)
+        self._lay = np.array([qa[0], qa[1] if len(qa) > 1 else -1, da[0], da[1] if len(da) > 1 else -1,
+                              layout.motor_dof, layout.current_act, twin.substeps, twin._encoder_at_hinge,
+                              twin._noisy, twin._delay is not None], dtype=np.int64)
+        self._ch, self._law = twin.chain.coefficients[0], np.array(twin._law, dtype=np.float64)
         self._views = (d.qpos, d.qvel, d.ctrl, d.act, d.qfrc_actuator)
-        out = controller._out
-        cfg = controller.config
+        cfg, out, rng = controller.config, controller._out, safety.output_range
         self._ctl = np.array([cfg.step_size, cfg.leakage, cfg.eps, out.u_max,
                               np.inf if out.max_change is None else out.max_change, 0.0, 0.0])
-        rng = safety.output_range
         self._safe = np.array([rng.low, rng.high, safety.command_bound])
-        taps = controller.config.taps
-        self._rec = np.empty((8, CHUNK))
-        self._rec_w = np.empty((CHUNK, taps))
+        self._rec, self._rec_w = np.empty((8, CHUNK)), np.empty((CHUNK, cfg.taps))
         self._out = np.zeros(7)
         self._no_noise = np.zeros(0)
         self._no_delay = (np.zeros(1), np.zeros(2, np.int64), np.zeros(2), np.zeros(1))
@@ -349,21 +328,6 @@ class FusedTicks:
             raise AssertionError(f"fused chunk stop code {code} at tick {tick} raised nothing")
 
         return fail
-
-
-def _twin_arguments(twin: Twin) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(fn, lay, ch, law): the chunk's view of a Twin (see `_chunk`)."""
-    f = _FUNCTIONS
-    lay_ = twin._layout
-    qa, da = lay_.angle_qpos, lay_.angle_dof
-    integ = _INTEGRATORS.get(int(twin.model.opt.integrator)) if twin._integrate is not None else None
-    fn = np.array([twin.model._address, twin.data._address, f["mj_step"], f["mj_checkPos"], f["mj_checkVel"],
-                   f["mj_forward"], f["mj_checkAcc"], f[integ[0]] if integ else 0, integ[1] if integ else 0],
-                  dtype=np.int64)
-    lay = np.array([qa[0], qa[1] if len(qa) > 1 else -1, da[0], da[1] if len(da) > 1 else -1, lay_.motor_dof,
-                    lay_.current_act, twin.substeps, 1 if twin._encoder_at_hinge else 0, 1 if twin._noisy else 0,
-                    1 if twin._delay is not None else 0], dtype=np.int64)
-    return fn, lay, twin.chain.coefficients[0], np.array(twin._law, dtype=np.float64)
 
 
 _FUNCTIONS = _mujoco_functions() if AVAILABLE else {}
