@@ -22,6 +22,11 @@ def chirp_volts(t: np.ndarray) -> np.ndarray:
     return 3.0 * np.sin(2 * np.pi * (f0 * t + 0.5 * (f1 - f0) / duration * t**2))
 
 
+def lambdas(c) -> tuple[float, float, float]:
+    """(λ1, λ2, b) of q'' + λ1 q' + λ2 sin q = b u from `PlantCoefficients` c."""
+    return c.damping / c.inertia, c.gravity / c.inertia, c.torque_per_volt / c.inertia
+
+
 def thesis_plant(lambda1: float, lambda2: float, b: float = 1.0, *, gear_ratio: float = 100.0,
                  base: TwinParams | None = None) -> TwinParams:
     """Physical parameters whose model is exactly q'' + λ1 q' + λ2 sin q = b u.
@@ -94,7 +99,7 @@ def test_thesis_presets_are_the_derivation(preset, lam1, lam2):
     for name in ("link", "joint", "gear", "motor", "amplifier", "sensor", "daq", "sim"):
         assert getattr(params, name) == getattr(derived, name), name
     c = plant_coefficients(params)
-    assert (c.lambda1, c.lambda2, c.b) == pytest.approx((lam1, lam2, 1.0), rel=1e-12)
+    assert lambdas(c) == pytest.approx((lam1, lam2, 1.0), rel=1e-12)
 
 
 @pytest.mark.parametrize("preset", preset_names())
@@ -104,9 +109,10 @@ def test_closed_form_coefficients_agree_with_mujoco_linearisation(preset):
     c = plant_coefficients(params)
     a, b = linearize(compile_model(params))
     gain = SignalChain(params).ctrl_gain  # MuJoCo's control per DAQ volt: the amplifier (and K·i in current mode)
-    assert -a[1, 1] == pytest.approx(c.lambda1, rel=0.01)
-    assert -a[1, 0] == pytest.approx(c.lambda2, rel=0.01)
-    assert b[1, 0] * gain == pytest.approx(c.b, rel=0.01)
+    lam1, lam2, b_u = lambdas(c)
+    assert -a[1, 1] == pytest.approx(lam1, rel=0.01)
+    assert -a[1, 0] == pytest.approx(lam2, rel=0.01)
+    assert b[1, 0] * gain == pytest.approx(b_u, rel=0.01)
 
 
 def test_lab_arm_no_load_speed_is_the_thesis_value():

@@ -2,14 +2,11 @@
 
   model = compile_model(load_params("thesis-square"))            # the arm alone
   model = compile_model(params, scene=True)                        # on its bench, for rendering
-  print(plant_coefficients(params))                                # λ1, λ2, b of q'' + λ1 q' + λ2 sin q = b u
+  print(plant_coefficients(params))                                # J, B, M g l_c and torque per volt
 
-The MJCF template (`models/srarm.xml`, included by `models/scene.xml`) names every element;
-this module edits those elements by name (a missing one, or a failed compile, is a ValueError).
-The amplifier's input delay is not in the model: the twin applies it to the drive
-(`srarm_twin.plant.chain.DelayLine`), so it may take any value. With gear backlash the arm gains
-a second hinge on the same axis ("backlash": gear output → link, range-limited, unsprung) and
-the link angle becomes the sum of the two, exposed as the fixed tendon ``link_angle``.
+The MJCF template (`models/srarm.xml`, included by `models/scene.xml`) is edited by element name
+(a missing one, or a failed compile, is a ValueError). The input delay is the twin's
+(`chain.DelayLine`), not the model's. Backlash: `_add_backlash`.
 """
 
 from __future__ import annotations
@@ -96,9 +93,8 @@ def _apply_link(params: TwinParams, link, bar, tip) -> None:
 
 
 def _add_backlash(spec: mujoco.MjSpec, params: TwinParams, link, hinge) -> None:
-    """Give the link a second hinge, "backlash", on the same axis: the gear output turns
-    with "hinge" (the motor's joint, carrying the gear output inertia as armature) and the
-    link may turn ±backlash/2 against it, unsprung. The link angle is the tendon
+    """A second hinge "backlash" on the link's axis: the link turns ±backlash/2 against the gear output
+    ("hinge", carrying the gear output inertia as armature), unsprung. The link angle is the tendon
     ``link_angle`` = hinge + backlash; the hard stops and the angle sensors move onto it."""
     half = params.gear.backlash / 2
     link.add_joint(name="backlash", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 1, 0],
@@ -129,8 +125,7 @@ def _apply_motor(params: TwinParams, act) -> None:
         inductance=[mp.inductance, 0.0],
         saturation=[mp.torque_limit or 0.0, mp.current_limit or 0.0, 0.0],
         lugre=lugre,
-        # a current-mode drive: the dcmotor's own controller turns a torque command into
-        # the voltage that delivers it (v = R/K τ + K l̇), clamped at the drive's rail
+        # current mode: the dcmotor's controller makes a torque command volts (v = R/K τ + K l̇) within the rail
         controller=[0.0, 0.0, 0.0, 0.0, 0.0, (ap.rail or 0.0) if current_mode else 0.0],
         ctrlspec=int(mujoco.mjtCtrlInput.mjINPUT_FF if current_mode else mujoco.mjtCtrlInput.mjINPUT_VOLTAGE),
     )
@@ -147,7 +142,8 @@ def _apply_motor(params: TwinParams, act) -> None:
 # --------------------------------------------------------------------------- the plant in closed form
 @dataclass(frozen=True)
 class PlantCoefficients:
-    """q'' + lambda1 q' + lambda2 sin q = b u (+ friction), u in DAQ volts, q in rad.
+    """q'' + λ1 q' + λ2 sin q = b u (+ friction), u in DAQ volts, q in rad, with λ1 = damping/inertia,
+    λ2 = gravity/inertia, b = torque_per_volt/inertia.
 
     inertia: J = J_link + r² J_m, kg·m². damping: B = B_l + r² B_m (+ r² Kt Ke / R in voltage
     mode), N·m·s/rad. gravity: M g l_c, N·m. torque_per_volt: link torque per DAQ volt, N·m/V.
@@ -157,18 +153,6 @@ class PlantCoefficients:
     damping: float
     gravity: float
     torque_per_volt: float
-
-    @property
-    def lambda1(self) -> float:
-        return self.damping / self.inertia
-
-    @property
-    def lambda2(self) -> float:
-        return self.gravity / self.inertia
-
-    @property
-    def b(self) -> float:
-        return self.torque_per_volt / self.inertia
 
 
 def plant_coefficients(params: TwinParams) -> PlantCoefficients:
@@ -190,12 +174,9 @@ def plant_coefficients(params: TwinParams) -> PlantCoefficients:
 
 def linearize(model: mujoco.MjModel, qpos: float = 0.0, ctrl: float = 0.0, *,
               timestep: float = 1e-5) -> tuple[np.ndarray, np.ndarray]:
-    """Continuous-time (A, B) of the arm at qpos, from MuJoCo's own `mjd_transitionFD`.
-
-    `mjd_transitionFD` gives the discrete transition of one step and does not support
-    RK4, so the model takes one semi-implicit Euler step of `timestep` s (its own integrator
-    and timestep are put back after) and A = (A_d − I)/dt, B = B_d/dt (error O(λ·dt), about
-    1e-4 relative at the default). State order: (qpos, qvel, act); shapes (nx, nx) and (nx, nu).
+    """Continuous-time (A, B) of the arm at qpos (rad) and ctrl, from MuJoCo's `mjd_transitionFD` of one
+    semi-implicit Euler step of `timestep` s (the model's integrator and timestep put back after):
+    A = (A_d − I)/dt, B = B_d/dt (error O(λ·dt)). State (qpos, qvel, act); shapes (nx, nx), (nx, nu).
     """
     kept = model.opt.integrator, model.opt.timestep
     model.opt.integrator, model.opt.timestep = mujoco.mjtIntegrator.mjINT_EULER, timestep
