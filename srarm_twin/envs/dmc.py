@@ -12,9 +12,7 @@
         ts = env.step([u])            # command volts, held for one 1 ms period
 
 That episode is `srarm-twin run --scenario square --preset thesis-square --duration 5 --seed 0`
-tick for tick. `SRArmPhysics` (stepped by `plant.twin.Twin`), `Tracking` (the task), `make_env`.
-reset() returns state 0 (y(0), r(0)); step(u(k)) applies u(k), advances one period and returns
-state k+1. LAST (discount 1.0, a time limit) after the scenario's n ticks, as the run has."""
+tick for tick: reset() returns state 0, step(u(k)) returns state k+1, LAST (discount 1.0) after n ticks."""
 
 from __future__ import annotations
 
@@ -40,10 +38,9 @@ OBSERVATIONS = ("angle", "velocity", "measurement", "reference", "error")
 
 
 class SRArmPhysics(dm_mujoco.Physics):
-    """The SR-ARM's MuJoCo physics with named readers and the DAQ's signal chain.
+    """The SR-ARM's MuJoCo physics stepped by `plant.twin.Twin` (its chain, delay and motor law).
 
-    `SRArmPhysics.from_params(params)`: the arm on its bench (cameras "front", "oblique", "close").
-    angle() rad, angular_velocity() rad/s, current() A; measure() V; apply_command(volts)."""
+    `from_params(params)`: the arm on its bench (cameras "front", "oblique", "close")."""
 
     @classmethod
     def from_params(cls, params: TwinParams, control_period: float | None = None) -> SRArmPhysics:
@@ -53,7 +50,6 @@ class SRArmPhysics(dm_mujoco.Physics):
         return physics
 
     def _attach(self, params: TwinParams, control_period: float | None) -> None:
-        """The project's plant on this physics' own model and data (chain, delay, motor law)."""
         self.params = params
         self.twin = Twin(params, control_period=control_period, model=self.model.ptr, data=self.data.ptr)
 
@@ -82,13 +78,12 @@ class SRArmPhysics(dm_mujoco.Physics):
         return self.twin.velocity
 
     def current(self) -> float:
-        """Motor current, A: the twin's (the dcmotor's state with inductance, else its terminal
-        law at the current control, within the current or torque limit)."""
+        """Motor current, A (`Twin.truth`)."""
         return self.twin.truth()["current"]
 
     # -- the DAQ side ---------------------------------------------------------------------
     def measure(self) -> float:
-        """The potentiometer reading now, volts (conditioning, noise, ADC); one noise draw."""
+        """The sensor reading now, volts (`Twin.measure`; one noise draw)."""
         return self.twin.measure()
 
     def apply_command(self, volts: float) -> None:
@@ -117,9 +112,8 @@ class Tracking(base.Task):
     """Follow a reference (volts) with the arm.
 
     references: (n,) r(k), V; final_reference: r(n), V. output_range: (low, high) DAQ volts.
-    Action: BoundedArray (1,) in output_range (clamped as SafetyStage). Observation: (1,) float64
-    angle rad, velocity rad/s (truth), measurement V, reference V, error V = r − y. Reward:
-    `rewards.tolerance` of the error, 1 within ±tolerance V, Gaussian falloff."""
+    Action: (1,) volts, clamped into output_range. Observation: (1,) float64 each of OBSERVATIONS
+    (truth: angle rad, velocity rad/s; measurement V, reference V, error V = r − y). Reward: `TrackingConfig`."""
 
     def __init__(self, references: np.ndarray, final_reference: float, *,
                  output_range: tuple[float, float] = (-10.0, 10.0),

@@ -4,18 +4,11 @@
   ctrl = chain.command_to_ctrl(u_volts)        # DAC -> amplifier -> dcmotor control
   y = chain.angle_to_volts(q_rad, noise)       # potentiometer -> conditioning -> ADC
 
-Each stage is as `core.params` defines it (DAQParams, AmplifierParams, SensorParams). Command
-path: the DAC's code, then the amplifier's offset, dead zone and gain on that side of zero make
-the dcmotor's control: terminal volts (voltage mode), the torque K·i (current mode) or a PWM
-bridge's mean volts (pwm mode; the bridge's R_on is in the model's winding resistance, a
-coasting bridge's off phase is added each physics step by `coast_kernel`). Rails and current
-limits are the model's `ctrlrange`, so MuJoCo clamps them, in single and batched runs alike.
-Sensor path: a potentiometer through the ADC, or a motor-shaft encoder's whole counts.
-Input delay (amplifier.delay, any value >= 0 s): the drive reaching the motor is the held
-command delayed by d, averaged over each physics step (`HeldSignal.average`; `DelayLine` is
-the same on a uniform tick grid, for the twin's per-tick stepping). Each stage is defined once,
-as a scalar kernel of python floats (`quantize_kernel`, `drive_kernel`, ...); `plant.loops`
-compiles them and runs them over arrays, a coefficient row per variant (`SignalChain.coefficients`).
+Each stage is as `core.params` defines it, one scalar kernel of python floats (`quantize_kernel`,
+`drive_kernel`, ...) that `plant.loops` compiles and runs over arrays, a coefficient row per
+variant (`SignalChain.coefficients`). Rails and current limits are the model's `ctrlrange`
+(MuJoCo clamps them). Input delay: the held command delayed by d, averaged over each physics
+step (`HeldSignal.average`; `DelayLine` on the twin's tick grid).
 """
 
 from __future__ import annotations
@@ -38,16 +31,14 @@ COLUMNS = ("dac_lsb", "full_scale", "riser", "amp_offset", "deadband", "ctrl_gai
            "noise_std", "sensor_range", "counts_per_rad", "wrap", "encoder", "coast", "emf_per_joint_velocity")
 
 
-# -- the scalar chain: plain Python that numba compiles as it is (`srarm_twin.plant.loops`), so the
-# per-tick path, the batch loops and the compiled chunks share one definition; each a leaf.
+# -- the scalar chain: plain Python that numba compiles as it is (`srarm_twin.plant.loops`)
 
 def quantize_kernel(volts: float, lsb: float, full_scale: float, riser: float) -> float:
     """A bipolar converter's reading of volts over ±full_scale; lsb = 0 means ideal (only the range clips).
 
-    riser 0 (mid-tread): the nearest code, 0 V is a code, within [-full_scale, full_scale - lsb].
-    riser 1 (mid-riser): (floor(v / lsb) + ½)·lsb, no code at 0 V, within
-    [-full_scale + lsb/2, full_scale - lsb/2]. A NaN reading stays NaN (the loop's finite check
-    trips on it) and ±inf goes to the rail, as no code is computed for them."""
+    riser 0 (mid-tread): the nearest code, within [-full_scale, full_scale - lsb]. riser 1
+    (mid-riser): (floor(v / lsb) + ½)·lsb, within [-full_scale + lsb/2, full_scale - lsb/2].
+    NaN stays NaN (the loop's finite check trips on it); ±inf goes to the rail."""
     lo, hi = -full_scale, full_scale
     if lsb == 0.0:
         v = volts
@@ -66,8 +57,8 @@ def quantize_kernel(volts: float, lsb: float, full_scale: float, riser: float) -
 
 def drive_kernel(volts: float, amp_offset: float, deadband: float, gain: float, gain_negative: float,
                  pwm: float, pwm_counts: float, duty_dead_zone: float, supply: float) -> float:
-    """The dcmotor control for one DAC output volts (already quantised): offset, dead zone,
-    the gain on that side of zero and, with pwm, the bridge's duty stage (see the module docstring)."""
+    """The dcmotor control for one DAC output volts (already quantised): offset, dead zone, the gain
+    on that side of zero (terminal V, K·i in current mode) and, with pwm, the duty stage (mean V)."""
     v = volts + amp_offset
     if deadband:
         m = abs(v) - deadband
@@ -106,9 +97,8 @@ def encoder_kernel(angle: float, counts_per_rad: float, wrap: float) -> float:
 
 
 def coast_kernel(drive: float, joint_velocity: float, supply: float, emf_per_joint_velocity: float) -> float:
-    """The dcmotor's voltage for a coasting PWM bridge: drive (the brake-mode mean volts
-    |d|·supply·sign, after any delay) plus the back-EMF of the off phase, (1 − |drive|/supply)·K·r·q̇,
-    so that the mean current is |d|·(±supply − K·ω_m)/R. joint_velocity: the motor's hinge, rad/s."""
+    """A coasting PWM bridge's voltage: drive (brake-mode mean volts |d|·supply·sign) plus the off
+    phase's back-EMF (1 − |drive|/supply)·K·r·q̇; mean current |d|·(±supply − K·ω_m)/R. joint_velocity: rad/s."""
     return drive + (1.0 - abs(drive) / supply) * emf_per_joint_velocity * joint_velocity
 
 
@@ -128,34 +118,22 @@ class SignalChain:
 
     def __init__(self, params: TwinParams) -> None:
         daq, amp, sensor, motor = params.daq, params.amplifier, params.sensor, params.motor
-        self.full_scale = daq.dac_full_scale
-        self.adc_full_scale = daq.adc_full_scale
-        self.dac_lsb = daq.dac_lsb
-        self.adc_lsb = daq.adc_lsb
+        self.full_scale, self.adc_full_scale = daq.dac_full_scale, daq.adc_full_scale
+        self.dac_lsb, self.adc_lsb = daq.dac_lsb, daq.adc_lsb
         self.riser = 1.0 if daq.transfer == "mid-riser" else 0.0
-        # amplifier: ctrl = ctrl_gain * (u + offset); current mode hands K·i to the dcmotor;
-        # pwm mode: ctrl_gain is duty per volt and the duty stage below makes it volts
+        # amplifier: ctrl = ctrl_gain * (u + offset), the gain on that side of zero; current mode
+        # hands K·i to the dcmotor; pwm mode: ctrl_gain is duty per volt, the duty stage makes it volts
         pwm = amp.mode == "pwm"
         unit = motor.k if amp.mode == "current" else 1.0 / daq.dac_full_scale if pwm else 1.0
-        self.ctrl_gain = amp.gain * unit
-        self.amp_offset = amp.offset
-        # direction asymmetry and dead zone of the drive (neutral by default)
-        negative = amp.gain if amp.gain_negative is None else amp.gain_negative
-        self.ctrl_gain_negative = negative * unit
-        self.deadband = amp.deadband
-        # the PWM bridge's duty stage (pwm = 0: none)
-        self.pwm = 1.0 if pwm else 0.0
-        self.pwm_counts = float(amp.pwm_counts)
-        self.duty_dead_zone = amp.duty_dead_zone
+        self.ctrl_gain, self.amp_offset, self.deadband = amp.gain * unit, amp.offset, amp.deadband
+        self.ctrl_gain_negative = (amp.gain if amp.gain_negative is None else amp.gain_negative) * unit
+        self.pwm, self.pwm_counts, self.duty_dead_zone = 1.0 if pwm else 0.0, float(amp.pwm_counts), amp.duty_dead_zone
         self.supply = amp.supply if pwm else 0.0
-        # a coasting bridge: the back-EMF acts only during the pulse (see `coast_kernel`)
-        self.coast = 1.0 if pwm and amp.off_phase == "coast" else 0.0
+        self.coast = 1.0 if pwm and amp.off_phase == "coast" else 0.0  # back-EMF only in the pulse
         self.emf_per_joint_velocity = motor.k * params.gear.ratio
-        self.volts_per_rad = sensor.volts_per_rad
-        self.sensor_offset = sensor.offset
-        self.sensor_range = sensor.range
-        self.noise_std = sensor.noise
-        # an encoder on the motor shaft: counts per rad at the load, the register's wrap (0: none)
+        self.volts_per_rad, self.sensor_offset = sensor.volts_per_rad, sensor.offset
+        self.sensor_range, self.noise_std = sensor.range, sensor.noise
+        # a motor-shaft encoder: counts per rad at the load, the register's wrap (0: none)
         self.encoder = 1.0 if sensor.kind == "encoder" else 0.0
         self.counts_per_rad = (sensor.cpr * params.gear.ratio / (2.0 * math.pi)) if sensor.cpr else 1.0
         self.wrap = float(sensor.wrap or 0)
@@ -181,8 +159,7 @@ class SignalChain:
         return stacked
 
     def _each(self, loop: Callable[..., None], *arrays: npt.ArrayLike) -> np.ndarray:
-        """loop over the arrays broadcast together and as (n, B) (B: this chain's variants, the last
-        axis; one chain: any shape), out in their shape."""
+        """loop over the arrays broadcast together as (n, B) (B variants the last axis; one chain: any shape)."""
         parts = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in arrays))
         nb = self.coefficients.shape[0]
         flat = [np.ascontiguousarray(a).reshape(-1, nb) for a in parts]
@@ -271,13 +248,11 @@ class DelayLine:
     """The input delay on the twin's tick grid: `HeldSignal.average` of the commands held one
     period each, delayed by d, over each physics substep, in closed form (`delay_block_kernel`).
 
-    delay: (B,) s (>= 0: AmplifierParams checks it). period: the control period, s; substeps: physics steps a period.
-    before: (B,) the drive before the first tick (the DAQ's 0 V through the chain).
-    write(ctrl) sets tick k's drive (B,) (a later write in the same tick replaces it: the
-    output held when physics advances is the one that acts); block() is (B, substeps): the
-    drive over substep j of tick k, ctrl(k − m) or ctrl(k − m − 1) (d = m·period + f) or their
-    mean where a step straddles the delayed hold boundary; tick() moves to tick k + 1, the
-    command held. The ring of drives: hist (B, depth), row b variant b's.
+    delay: (B,) s (>= 0). period: the control period, s; substeps: physics steps a period.
+    before: (B,) the drive before the first tick. write(ctrl) sets tick k's drive (B,) (a later
+    write in the tick replaces it); block() is (B, substeps): substep j's drive, ctrl(k − m) or
+    ctrl(k − m − 1) (d = m·period + f) or their mean across the delayed hold boundary; tick()
+    moves to tick k + 1, the command held. hist (B, depth): the ring of drives.
     """
 
     def __init__(self, delay: npt.ArrayLike, period: float, substeps: int, before: npt.ArrayLike) -> None:

@@ -3,8 +3,7 @@
   daq = open_daq("twin://lab-arm")          # or twin:///path/to/params.toml
   clock = daq.native_clock(1e-3)            # lockstep: each tick advances physics one period
 
-Volts at the seam, through the twin's amplifier and sensor chain. No wall time: the
-lockstep clock's tick is the physics step, so a 100 s run takes as long as the CPU needs.
+Volts at the seam, through the twin's chain. No wall time: the lockstep clock's tick is the physics step.
 """
 
 from __future__ import annotations

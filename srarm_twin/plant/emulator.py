@@ -5,16 +5,12 @@
       daq = open_daq(f"serial://{emu.path}")       # the host side cannot tell it from a board
   emu.faults.record, emu.device.stats              # what was injected, what the device saw
 
-The emulator is `hardware.device.BridgeDevice` (the firmware's state machine) with the twin as
-its analog front end, paced by a `RealTimeClock` at the twin's control period. Each tick it
-steps physics one period with the command on its DAC, samples the sensor and sends a Sample;
-between ticks it services the host's frames as they arrive, so a command that answers tick n
-before tick n+1 is due acts over [n, n+1), exactly as in the lockstep loop. Commands that come
-later act one tick late (counted by the device, `late_commands`, and seen by the host in each
-Sample's cmd_tick). Faults (`hardware.faults`) are injected on the wire and in the sensor, at
-device time counted from the host's first Start (`stall=1.0:0.5` hangs the device 1.0 s into
-the run, however long the host took to connect; before the Start no timed fault fires).
-A disconnected sensor reads the rail, so the device reports a sensor fault (SENSOR_FAULT).
+`hardware.device.BridgeDevice` (the firmware's state machine) with the twin as its front end,
+paced by a `RealTimeClock` at the control period: each tick it samples and sends a Sample, then
+steps physics one period; between ticks it serves the host's frames, so a command answering tick n
+before n+1 acts over [n, n+1) as in the lockstep loop (later ones act a tick late: the device's
+`late_commands`). Faults (`hardware.faults`) act on the wire and the sensor at device time from
+the host's first Start (none timed before it); a disconnected sensor reads the rail (SENSOR_FAULT).
 """
 
 from __future__ import annotations
@@ -46,22 +42,18 @@ class EmulatorStats:
     rx_bytes: int = 0
     unplugged: bool = False
     frames: list[bytes] = field(default_factory=list)   # every frame offered, before faults
-    #: (device tick, periods skipped) each time the emulator itself was late: the physics after
-    #: that tick's sample ran 1 + skipped periods before the next sample (the device counts one)
+    #: (device tick, periods skipped) each time the emulator was late: 1 + skipped periods of physics
     overruns_at: list[tuple[int, int]] = field(default_factory=list)
 
 
 class Emulator:
-    """The SR-ARM bridge device, emulated on a pty (see the module docstring).
+    """The SR-ARM bridge device, emulated on a pty.
 
-    params: the twin's parameters. faults: what to inject (seeded by `seed`). watchdog_ms: the
-    device watchdog's default (the host's Hello may change it). keep_frames: remember every
-    frame offered (for tests). link: also make a symlink at this path to the pty. fifo: serve
-    under SCHED_FIFO at this priority (1-99, `hardware.tuning`) where permitted, undone when
-    serving ends (`fifo_result` says whether it was).
-    live: a loop Recorder (a srarm_twin.live.LiveView) told each device tick while the host has
-    started it: the sample sent, the output held, the twin's ground truth (no reference or
-    controller: the host has those).
+    rate: Hz. faults: what to inject (seeded by `seed`). watchdog_ms: the watchdog's default (the
+    host's Hello may change it). keep_frames: remember every frame offered. link: a symlink to the
+    pty at this path. fifo: serve under SCHED_FIFO at this priority (1-99) where permitted
+    (`fifo_result`). live: a Recorder (`live.LiveView`) told each started device tick's sample,
+    output and ground truth.
     """
 
     def __init__(self, params: TwinParams, *, rate: float = 1000.0, faults: FaultSpec | None = None,

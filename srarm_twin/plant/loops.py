@@ -1,10 +1,8 @@
 """The plant's scalar kernels compiled (numba), and the loops that run them over B variants.
 
-`drive`, `reading` and `coast` compose `srarm_twin.plant.chain`'s kernels for one chain's
-coefficient row c (K,) (`SignalChain.coefficients`, columns `chain.COLUMNS`); every loop calls
-them per element, row b for variant b: one definition for `Twin`, `BatchTwin` and the fused
-chunk. Compiled on first call, cached beside this module (numba cache=True); without numba they
-run as plain Python, as with NUMBA_DISABLE_JIT=1 (the same numbers).
+`drive`, `reading` and `coast` compose `plant.chain`'s kernels for one coefficient row c (K,)
+(`SignalChain.coefficients`, columns `chain.COLUMNS`); the loops call them with row b for variant b.
+Cached beside this module (numba cache=True); without numba they run as plain Python (the same numbers).
 """
 
 from __future__ import annotations

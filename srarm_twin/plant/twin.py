@@ -6,12 +6,9 @@
   y = twin.measure()             # potentiometer volts through the sensor chain and ADC
   twin.angle, twin.truth()       # ground truth (rad, rad/s, A, N·m)
 
-`BatchTwin` is the same for B variants at once, on `mujoco.batch.Batch`, with each
-variant compiled from its own parameter set; arrays of shape (B,) in and out. `Twin` is its
-scalar fast path (python floats; the batch test holds the two to the same numbers bit for bit).
-This is the one plant: the signal chain (`srarm_twin.plant.chain`), the input delay (`DelayLine`),
-the motor law and the link-angle readout (hinge + backlash) are used from here by twin runs,
-validation, replay/rerun, calibration and the dm_control environment.
+`BatchTwin` is the same for B variants at once on `mujoco.batch.Batch`, (B,) arrays in and out;
+`Twin` is its scalar fast path (python floats, the same numbers bit for bit). The one plant
+(docs/ARCHITECTURE.md, "One of each").
 """
 
 from __future__ import annotations
@@ -46,8 +43,7 @@ def substeps_per_period(control_period: float, timestep: float) -> int:
     return n
 
 
-# mj_step = checks, mj_forward, mj_checkAcc, then the integrator: the last two, by integrator
-# (the integrator's function and its arguments after (model, data))
+# mj_step = checks, mj_forward, mj_checkAcc, then the integrator: its function and arguments after (m, d)
 _INTEGRATE = {
     int(mujoco.mjtIntegrator.mjINT_EULER): (mujoco.mj_Euler, ()),
     int(mujoco.mjtIntegrator.mjINT_RK4): (mujoco.mj_RungeKutta, (4,)),
@@ -90,8 +86,7 @@ def shared_layout(models: Sequence[mujoco.MjModel], variants: Sequence[TwinParam
 
 def motor_current_kernel(ctrl: float, motor_joint_velocity: float, k: float, r: float, gear: float,
                          current_mode: float, rail: float, i_max: float, ctrl_lo: float, ctrl_hi: float) -> float:
-    """The motor current, A, of `motor_law` for python floats: plain Python that numba compiles as it is
-    (`srarm_twin.plant.loops`), the one definition for every path. min(max()) written out, NaN passing."""
+    """The motor current, A, of `motor_law` for python floats (compiled by `plant.loops`; NaN passes)."""
     ctrl = ctrl_lo if ctrl_lo > ctrl else ctrl
     ctrl = ctrl_hi if ctrl_hi < ctrl else ctrl
     emf = k * gear * motor_joint_velocity
@@ -106,13 +101,9 @@ def motor_current_kernel(ctrl: float, motor_joint_velocity: float, k: float, r: 
 
 
 def motor_law(params: TwinParams, model: mujoco.MjModel, layout: _Layout) -> tuple[float, ...]:
-    """The dcmotor's current law for ground truth: `motor_current_kernel`'s arguments after
-    (ctrl, velocity) for one model.
-
-    Exact with inductance (the state); otherwise i = (V - K·ω_m)/R clipped at the current
-    limit, with V the amplifier's voltage (voltage mode) or the drive voltage that delivers
-    the commanded torque within its rail (current mode), as MuJoCo's dcmotor computes it.
-    """
+    """`motor_current_kernel`'s arguments after (ctrl, velocity) for one model: i = (V - K·ω_m)/R
+    clipped at the current limit, V the amplifier's volts (voltage mode) or those that deliver the
+    commanded torque within the rail (current mode), as MuJoCo's dcmotor computes it."""
     mp, ap = params.motor, params.amplifier
     i_max = (mp.torque_limit / mp.k if mp.torque_limit is not None
              else mp.current_limit if mp.current_limit is not None else math.inf)
@@ -162,19 +153,13 @@ class Twin:
         if self._delay is not None:
             self._delay.reset()
             self._block = np.full(self.substeps, self.data.ctrl[0])  # the drive over each substep
-        self.reset_sensor()
-        self._fresh = False
+        self._rng = np.random.default_rng(self.params.sensor.seed)  # the sensor noise restarted
         mujoco.mj_forward(self.model, self.data)
         self._fresh = True
 
     def state_changed(self) -> None:
-        """The state was written from outside (MjData directly): forget the forward dynamics
-        `truth()` ran, so the next `advance` runs its own."""
+        """The state was written from outside (MjData directly): the next `advance` runs its own forward."""
         self._fresh = False
-
-    def reset_sensor(self) -> None:
-        """Restart the sensor noise from params.sensor.seed."""
-        self._rng = np.random.default_rng(self.params.sensor.seed)
 
     # -- the DAQ side -------------------------------------------------------------------------
     def apply_command(self, volts: float) -> None:
@@ -195,20 +180,15 @@ class Twin:
         return self._loops.coast(drive, self._qvel.item(self._layout.motor_dof), self._row)
 
     def measure(self) -> float:
-        """The sensor's reading at this instant, volts (a potentiometer after conditioning and ADC,
-        or a motor-shaft encoder's count of the gear output angle)."""
+        """The sensor's reading now, volts (a potentiometer through the ADC, or an encoder's gear output count)."""
         noise = self._rng.standard_normal() if self._noisy else 0.0
         # a motor-shaft encoder sees the gear output, not the play
         angle = self._qpos.item(self._qadr) if self._rigid or self._encoder_at_hinge else self.angle
         return self._loops.reading(angle, noise, self._row)
 
     def advance(self, periods: int = 1) -> None:
-        """Step physics by whole control periods with the command held.
-
-        When `truth()` has just run the forward dynamics on this very state and command,
-        the first step reuses them instead of running mj_step's own mj_forward again: the
-        same calls in the same order, so the result is bit for bit that of mj_step.
-        """
+        """Step physics by whole control periods with the command held (the first step reuses the
+        forward dynamics `truth()` just ran on this state and command: bit for bit mj_step)."""
         if self._delay is None and not self._coast:
             self._steps(self.substeps * periods)
             return
@@ -245,18 +225,14 @@ class Twin:
     @property
     def angle(self) -> float:
         """Link angle, rad (0 hanging down)."""
-        qpos = self.data.qpos
-        if self._rigid:
-            return float(qpos[self._qadr])
-        return float(qpos[self._layout.angle_qpos[0]] + qpos[self._layout.angle_qpos[1]])
+        q, a = self.data.qpos, self._layout.angle_qpos
+        return float(q[a[0]]) if self._rigid else float(q[a[0]] + q[a[1]])
 
     @property
     def velocity(self) -> float:
         """Link angular velocity, rad/s."""
-        qvel = self.data.qvel
-        if self._rigid:
-            return float(qvel[self._dadr])
-        return float(qvel[self._layout.angle_dof[0]] + qvel[self._layout.angle_dof[1]])
+        v, a = self.data.qvel, self._layout.angle_dof
+        return float(v[a[0]]) if self._rigid else float(v[a[0]] + v[a[1]])
 
     def truth(self) -> dict[str, float]:
         """{"q" rad, "qdot" rad/s, "current" A, "torque" N·m at the link} at this instant,
@@ -267,13 +243,9 @@ class Twin:
             mujoco.mj_checkVel(m, d)
             mujoco.mj_forward(m, d)
             self._fresh = True
-        layout = self._layout
-        motor_dof = layout.motor_dof
-        qvel = self._qvel
-        if layout.current_act >= 0:
-            current = self._act.item(layout.current_act)
-        else:
-            current = motor_current_kernel(self._ctrl.item(0), qvel.item(motor_dof), *self._law)
+        act, motor_dof, qvel = self._layout.current_act, self._layout.motor_dof, self._qvel
+        current = (self._act.item(act) if act >= 0
+                   else motor_current_kernel(self._ctrl.item(0), qvel.item(motor_dof), *self._law))
         if self._rigid:  # the angle and velocity properties, inlined (this runs every logged tick)
             q, qdot = self._qpos.item(self._qadr), qvel.item(self._dadr)
         else:
@@ -284,10 +256,8 @@ class Twin:
 class BatchTwin:
     """B variants of the SR-ARM stepped together by `mujoco.batch`; (B,) arrays in and out.
 
-    Every variant is compiled from its own parameter set, so a variant in the batch steps
-    exactly as a `Twin` of the same parameters does. Variants must share a model layout
-    (all with backlash or none, inductance and LuGre alike); input delays may differ.
-    """
+    Each variant is compiled from its own parameter set and steps exactly as its `Twin`. Variants
+    share a model layout (backlash, inductance and LuGre alike); input delays may differ."""
 
     def __init__(self, variants: Sequence[TwinParams], *, control_period: float, nthread: int = 0,
                  models: Sequence[mujoco.MjModel] | None = None) -> None:
@@ -309,12 +279,9 @@ class BatchTwin:
             self.batch.set_models(self.models)
         self._laws: np.ndarray | None = None  # (B, 8) `motor_law`s, built on the first truth()
         self._motor_dof = layout.motor_dof
-        self._qpos = self.batch.bind("qpos")
-        self._qvel = self.batch.bind("qvel")
-        self._ctrl = self.batch.bind("ctrl")
         # derived fields are copied out only after calls made once they are bound: bind them now
-        self._qfrc_actuator = self.batch.bind("qfrc_actuator")
-        self._act = self.batch.bind("act")
+        self._qpos, self._qvel, self._ctrl, self._qfrc_actuator, self._act = (
+            self.batch.bind(f) for f in ("qpos", "qvel", "ctrl", "qfrc_actuator", "act"))
         chains: dict[int, SignalChain] = {}  # variants repeated (replay's segments) share a chain
         self._chain = SignalChain.stack([chains.setdefault(id(p), SignalChain(p)) for p in self.variants])
         delays = np.array([p.amplifier.delay for p in self.variants])
@@ -427,11 +394,8 @@ class BatchTwin:
 
 
 class _NoiseBlocks:
-    """Standard normal draws, one per variant per call, from each variant's own generator.
-
-    Drawn a block at a time (a Generator's block is the same stream as its single draws);
-    variants without noise draw nothing and read 0.
-    """
+    """Standard normal draws, one per variant per call, from each variant's own generator, drawn a
+    block at a time (the same stream as single draws); variants without noise read 0."""
 
     def __init__(self, seeds: Sequence[int], noisy: Sequence[bool], block: int = 1024) -> None:
         self._rngs = [np.random.default_rng(s) if on else None for s, on in zip(seeds, noisy)]

@@ -28,11 +28,8 @@ MAPPING = EXAMPLES / "mappings" / "synthetic_rig.toml"   # the logs' columns
 PERIOD = 0.005        # s, the firmware's tick (200 Hz)
 DUTY_VOLTS = 10.0 / 255   # V at the DAQ seam per duty count (±255 = ±10 V = ±100 % duty)
 
-#: the rig as built, against the catalogue values of RIG (each 15-40 % off) plus what RIG leaves
-#: out: the encoder's offset (its index is not at the hanging rest, 0.05 rad) and noise (0.16 mrad,
-#: a few counts; the firmware feeds it back, which a rerun of the twin cannot replay: at 4x this
-#: noise the fitted values move by up to 6 %). amplifier.bridge_resistance stays the datasheet's
-#: (fitted too, it trades against tip mass and friction: a second minimum 20-60 % off)
+#: the rig as built: RIG's catalogue values 15-40 % off, plus the encoder's offset (0.05 rad from
+#: the hanging rest) and noise (0.16 mrad); amplifier.bridge_resistance stays the datasheet's
 TRUE = {"link.tip_mass": 0.028, "joint.frictionloss": 0.026, "motor.rotor_inertia": 3.6e-6,
         "amplifier.duty_dead_zone": 0.04, "sensor.offset": 0.05 * 10 / math.pi, "sensor.noise": 0.0005}
 #: what a campaign fits, with its box (the start is RIG's own values, sensor.offset 0)
@@ -56,8 +53,7 @@ def true_params(seed: int = 0) -> TwinParams:
     return start_params().with_values({**TRUE, "sensor.seed": seed})
 
 
-#: the firmware's fields (V, rad): its gravity gain, 0.51 V at 90°, is the firmware writer's
-#: figure from RIG's catalogue values (m g l · 10 R / (V_supply k_t r)), not the truth
+#: the firmware's fields (V, rad); gravity (0.51 V at 90°) from RIG's catalogue values, not the truth
 FIRMWARE_CONFIG = {
     "closed": {"kp": 20.0, "ki": 10.0, "kd": 0.5, "gravity": 0.51, "friction": 0.3},
     "open": {"kp": 0.0, "ki": 0.0, "kd": 0.0, "gravity": 0.51, "friction": 0.0},
