@@ -62,7 +62,7 @@ FIRMWARE_CONFIG = {
 
 def drive(kind: str, seed: int, n: int) -> tuple[np.ndarray, np.ndarray]:
     """(reference rad, excitation V), each (n,): closed runs step the reference every 0.5 s to
-    a random angle within ±0.8 rad; open runs hold it at 0 and excite with three sines
+    a random angle within ±STEP_RANGE rad; open runs hold it at 0 and excite with three sines
     (0.4-3 Hz, random phases, about ±1.5 V)."""
     rng = np.random.default_rng(seed)
     t = np.arange(n) * PERIOD
@@ -95,18 +95,15 @@ def record(kind: str, seed: int, duration: float = DURATION, params: TwinParams 
             "duty": res.command[0] / DUTY_VOLTS, "excitation": exc / DUTY_VOLTS}
 
 
-def write_csv(path: Path, columns: Mapping[str, np.ndarray]) -> Path:
-    """columns as a CSV file with a header row (5 decimals)."""
-    np.savetxt(path, np.column_stack(list(columns.values())), fmt="%.5f", delimiter=",", header=",".join(columns),
-               comments="")
-    return path
-
-
 def write_rig(folder: str | Path, runs: Mapping[str, tuple[str, int]] = RUNS, **kwargs: Any) -> list[Path]:
-    """Every run of `runs` recorded (record's kwargs) as folder/NAME.csv; the paths."""
+    """Every run of `runs` recorded (record's kwargs) as folder/NAME.csv (a header row, 5 decimals); the paths."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    return [write_csv(folder / f"{name}.csv", record(kind, seed, **kwargs)) for name, (kind, seed) in runs.items()]
+    for name, (kind, seed) in runs.items():
+        columns = record(kind, seed, **kwargs)
+        np.savetxt(folder / f"{name}.csv", np.column_stack(list(columns.values())), fmt="%.5f", delimiter=",",
+                   header=",".join(columns), comments="")
+    return [folder / f"{name}.csv" for name in runs]
 
 
 def main(argv: list[str] | None = None) -> int:
