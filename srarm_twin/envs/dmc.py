@@ -68,7 +68,6 @@ class SRArmPhysics(dm_mujoco.Physics):
         with self.check_invalid_state():
             self.twin.advance(periods)
 
-    # -- ground truth ---------------------------------------------------------------------
     def angle(self) -> float:
         """Link angle, rad (0 hanging down); hinge plus the gear play where backlash is modelled."""
         return self.twin.angle
@@ -81,7 +80,6 @@ class SRArmPhysics(dm_mujoco.Physics):
         """Motor current, A (`Twin.truth`)."""
         return self.twin.truth()["current"]
 
-    # -- the DAQ side ---------------------------------------------------------------------
     def measure(self) -> float:
         """The sensor reading now, volts (`Twin.measure`; one noise draw)."""
         return self.twin.measure()
@@ -182,9 +180,8 @@ def make_env(scenario: str = "square", preset: str | None = None, duration: floa
              seed: int = 0, *, rate: float = 1000.0, reward: TrackingConfig = TrackingConfig()) -> control.Environment:
     """The twin of `srarm-twin run --scenario S [--preset P] [--duration T] --seed N` as an environment.
 
-    scenario: name or TOML file; preset: name or TOML file (default: the scenario's); duration: s
-    (default: the scenario's); seed: sensor noise seed and the task's random state; rate: Hz, a
-    whole number of physics steps per period."""
+    scenario, preset: name or TOML file (preset, duration s: default the scenario's); seed: sensor
+    noise seed and the task's random state; rate: Hz, a whole number of physics steps per period."""
     from srarm_twin.experiments.experiment import RunConfig, prepare  # deferred: experiment pulls in plotting
 
     prep = prepare(RunConfig(scenario=scenario, params=preset, duration=duration, rate=rate, seed=seed,

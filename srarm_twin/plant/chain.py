@@ -180,9 +180,8 @@ class SignalChain:
         return gain * self.supply if self.pwm else gain
 
     def angle_to_volts(self, angle: float | npt.ArrayLike, noise: float | npt.ArrayLike = 0.0) -> float | np.ndarray:
-        """The sensor's reading, volts, for a link angle in rad (an encoder: the gear output
-        angle, without backlash play; `encoder_kernel`); noise: standard normal draws. A python
-        float, or arrays as `command_to_ctrl` takes them."""
+        """The sensor's volts for a link angle, rad (an encoder: the gear output's, without backlash play);
+        noise: standard normal draws. A python float, or arrays as `command_to_ctrl` takes them."""
         if isinstance(angle, float):
             return self._loops.reading(angle, float(noise), self._row)
         return self._each(self._loops.readings, angle, noise)
@@ -245,15 +244,13 @@ class HeldSignal:
 
 
 class DelayLine:
-    """The input delay on the twin's tick grid: `HeldSignal.average` of the commands held one
-    period each, delayed by d, over each physics substep, in closed form (`delay_block_kernel`).
+    """`HeldSignal.average` of the commands, held a period each and delayed by d, over each physics
+    substep, in closed form on the twin's tick grid (`delay_block_kernel`).
 
-    delay: (B,) s (>= 0). period: the control period, s; substeps: physics steps a period.
-    before: (B,) the drive before the first tick. write(ctrl) sets tick k's drive (B,) (a later
-    write in the tick replaces it); block() is (B, substeps): substep j's drive, ctrl(k − m) or
-    ctrl(k − m − 1) (d = m·period + f) or their mean across the delayed hold boundary; tick()
-    moves to tick k + 1, the command held. hist (B, depth): the ring of drives.
-    """
+    delay: (B,) s (>= 0). period: s; substeps: physics steps a period. before: (B,) the drive before
+    tick 0. write(ctrl) sets tick k's drive (B,) (a later write in the tick replaces it); block():
+    (B, substeps) substep j's drive, ctrl(k − m), ctrl(k − m − 1) (d = m·period + f) or their mean
+    across the hold boundary; tick(): to tick k + 1, the command held. hist (B, depth): the ring."""
 
     def __init__(self, delay: npt.ArrayLike, period: float, substeps: int, before: npt.ArrayLike) -> None:
         d = np.atleast_1d(np.asarray(delay, dtype=float))

@@ -20,10 +20,8 @@ from srarm_twin.plant.twin import BatchTwin, Twin
 
 
 class TwinDAQ(DAQ):
-    """A DAQ whose bench is a `Twin` (or a `BatchTwin`: then volts are (B,) arrays).
-
-    truth: "full" (ground_truth is `twin.truth()`: angle, velocity, current, torque) or "angle"
-    ({"q": the link angle, rad}: no forward dynamics, cheap enough for every batched tick)."""
+    """A DAQ whose bench is a `Twin` (or a `BatchTwin`: then volts are (B,) arrays). truth: "full"
+    (ground_truth is `twin.truth()`) or "angle" ({"q": link angle, rad}: no forward dynamics)."""
 
     def __init__(self, twin: Twin | BatchTwin, *, url: str = "twin://", truth: str = "full") -> None:
         if truth not in ("full", "angle"):
@@ -49,8 +47,7 @@ class TwinDAQ(DAQ):
 
     def compiled_ticks(self, controller: object, clock: Clock, safety: object, recorder: object,
                        feeds: object) -> object | None:
-        """The run's ticks in compiled chunks (`srarm_twin.plant.fused.FusedTicks`), or None where
-        this run is not one they cover (run_loop then runs each tick in Python)."""
+        """The run's ticks in compiled chunks (`plant.fused.FusedTicks`), or None where they do not cover it."""
         from srarm_twin.plant.fused import fused_ticks  # numba: imported for twin runs only
 
         return fused_ticks(controller, self, clock, safety, recorder, feeds)

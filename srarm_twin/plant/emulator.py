@@ -5,12 +5,8 @@
       daq = open_daq(f"serial://{emu.path}")       # the host side cannot tell it from a board
   emu.faults.record, emu.device.stats              # what was injected, what the device saw
 
-`hardware.device.BridgeDevice` (the firmware's state machine) with the twin as its front end,
-paced by a `RealTimeClock` at the control period: each tick it samples and sends a Sample, then
-steps physics one period; between ticks it serves the host's frames, so a command answering tick n
-before n+1 acts over [n, n+1) as in the lockstep loop (later ones act a tick late: the device's
-`late_commands`). Faults (`hardware.faults`) act on the wire and the sensor at device time from
-the host's first Start (none timed before it); a disconnected sensor reads the rail (SENSOR_FAULT).
+`hardware.device.BridgeDevice` with the twin as its front end, paced by a `RealTimeClock`; its
+timing and fault clock: docs/ARCHITECTURE.md ("Fitting, validating, watching": emulator).
 """
 
 from __future__ import annotations
@@ -46,15 +42,13 @@ class EmulatorStats:
     overruns_at: list[tuple[int, int]] = field(default_factory=list)
 
 
-class Emulator:
+class Emulator(contextlib.AbstractContextManager):
     """The SR-ARM bridge device, emulated on a pty.
 
     rate: Hz. faults: what to inject (seeded by `seed`). watchdog_ms: the watchdog's default (the
     host's Hello may change it). keep_frames: remember every frame offered. link: a symlink to the
-    pty at this path. fifo: serve under SCHED_FIFO at this priority (1-99) where permitted
-    (`fifo_result`). live: a Recorder (`live.LiveView`) told each started device tick's sample,
-    output and ground truth.
-    """
+    pty at this path. fifo: SCHED_FIFO priority (1-99) where permitted (`fifo_result`). live: a
+    Recorder (`live.LiveView`) told each started device tick's sample, output and ground truth."""
 
     def __init__(self, params: TwinParams, *, rate: float = 1000.0, faults: FaultSpec | None = None,
                  seed: int = 0, watchdog_ms: int = 50, keep_frames: bool = False, link: str | None = None,
@@ -101,7 +95,6 @@ class Emulator:
     def apply(self, volts: float) -> None:
         self.twin.apply_command(volts)
 
-    # -- wire ---------------------------------------------------------------------------------------
     def _send(self, frame: bytes) -> None:
         if self.keep_frames:
             self.stats.frames.append(frame)
@@ -141,7 +134,6 @@ class Emulator:
             self.stats.rx_bytes += len(data)
             self.device.receive(self.faults.incoming(data))
 
-    # -- the device's clock ---------------------------------------------------------------------------
     def serve(self, duration: float | None = None) -> None:
         """Run the device until stop(), `duration` s of device time, or an unplug fault; the
         output is at 0 V when this returns or raises."""
@@ -195,7 +187,6 @@ class Emulator:
             with contextlib.suppress(OSError):
                 os.close(fd)
 
-    # -- lifecycle ----------------------------------------------------------------------------------
     def start(self, duration: float | None = None) -> Emulator:
         """Serve in a background thread."""
         self._thread = threading.Thread(target=self._serve_quietly, args=(duration,), name="srarm-emulator",
@@ -221,9 +212,6 @@ class Emulator:
             self.stats.unplugged = False
         if self.link and os.path.islink(self.link):
             os.unlink(self.link)
-
-    def __enter__(self) -> Emulator:
-        return self
 
     def __exit__(self, *exc: object) -> None:
         self.close()

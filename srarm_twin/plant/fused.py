@@ -47,8 +47,8 @@ _DONE, _MEASUREMENT, _CONTROLLER_INPUT, _CONTROLLER_NAN, _COMMAND = 0, 1, 2, 3, 
 
 def _mujoco_functions() -> dict[str, int]:
     """Addresses of the MuJoCo C functions the chunk calls, from the library the bindings load."""
-    found = sorted(glob.glob(os.path.join(os.path.dirname(mujoco.__file__), "libmujoco.so*"))
-                   + glob.glob(os.path.join(os.path.dirname(mujoco.__file__), "libmujoco*.dylib")))
+    here = os.path.dirname(mujoco.__file__)
+    found = sorted(glob.glob(os.path.join(here, "libmujoco.so*")) + glob.glob(os.path.join(here, "libmujoco*.dylib")))
     if not found:
         raise ImportError(f"libmujoco not found beside {mujoco.__file__}")
     lib = ctypes.CDLL(found[0])
@@ -222,9 +222,9 @@ def per_tick() -> Iterator[None]:
 
 def fused_ticks(controller: Any, daq: TwinDAQ, clock: Any, safety: Any, recorder: Any,
                 feeds: Any = None) -> FusedTicks | None:
-    """The fused path for this run, or None when some part of it is not one the chunk knows
-    (another DAQ, clock, safety stage or controller, a batch, recorded inputs, a coasting
-    bridge, a recorder without `record_block`, angle-only truth, no numba)."""
+    """The fused path for this run, or None where a part is not one the chunk knows (another DAQ, clock,
+    safety stage or controller, a batch, recorded inputs, a coasting bridge, angle-only truth, a
+    recorder without `record_block`, no numba)."""
     twin = daq.twin
     known = (AVAILABLE and feeds is None and type(daq) is TwinDAQ and type(twin) is Twin and not daq._angle_only
              and type(clock) is LockstepClock and clock.twin is twin and type(safety) is SafetyStage
@@ -261,10 +261,9 @@ class FusedTicks:
         self._no_delay = (np.zeros(1), np.zeros(2, np.int64), np.zeros(2), np.zeros(1))
 
     def run(self, k: int, end: int, references: Any) -> tuple[int, Callable[[], None] | None]:
-        """Ticks k..end-1 (at most CHUNK of them) of the run's references (n,) (a sequence that
-        slices to an array). Returns (the first tick not completed, None) or, when tick j tripped
-        or the controller failed at it, (j, a function that raises what the per-tick path raises
-        there)."""
+        """Ticks k..end-1 (at most CHUNK) of the run's references (n,) (a sequence that slices to an array).
+        Returns (the first tick not completed, None) or, where tick j tripped or the controller failed,
+        (j, a function that raises what the per-tick path raises there)."""
         ctl, twin, out = self.controller, self.twin, self._out
         end = min(end, k + CHUNK)
         refs = np.ascontiguousarray(references[k:end], dtype=np.float64)

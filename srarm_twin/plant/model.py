@@ -54,10 +54,8 @@ def _built(params: TwinParams, scene: bool) -> tuple[mujoco.MjSpec, mujoco.MjMod
         hinge.limited = mujoco.mjtLimited.mjLIMITED_TRUE
         hinge.range = list(params.joint.range)
     if params.link.tip_mass > 0:
-        link.add_geom(
-            name="tip_mass", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[params.link.tip_radius, 0, 0],
-            pos=[0, 0, -params.link.length], contype=0, conaffinity=0, group=1, material="tip",
-        )
+        link.add_geom(name="tip_mass", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[params.link.tip_radius, 0, 0],
+                      pos=[0, 0, -params.link.length], contype=0, conaffinity=0, group=1, material="tip")
     if params.gear.backlash > 0:
         _add_backlash(spec, params, link, hinge)
     _apply_motor(params, named("actuator", "motor"))
@@ -118,17 +116,15 @@ def _add_backlash(spec: mujoco.MjSpec, params: TwinParams, link, hinge) -> None:
 def _apply_motor(params: TwinParams, act) -> None:
     mp, ap = params.motor, params.amplifier
     current_mode = ap.mode == "current"
-    lugre = list(mp.lugre) if mp.lugre is not None else [0.0] * 5
     act.set_to_dcmotor(
         motorconst=[mp.kt, mp.ke],
         resistance=mp.resistance + ap.winding_resistance_extra,  # a PWM bridge's R_on in series
         inductance=[mp.inductance, 0.0],
         saturation=[mp.torque_limit or 0.0, mp.current_limit or 0.0, 0.0],
-        lugre=lugre,
+        lugre=list(mp.lugre) if mp.lugre is not None else [0.0] * 5,
         # current mode: the dcmotor's controller makes a torque command volts (v = R/K τ + K l̇) within the rail
         controller=[0.0, 0.0, 0.0, 0.0, 0.0, (ap.rail or 0.0) if current_mode else 0.0],
-        ctrlspec=int(mujoco.mjtCtrlInput.mjINPUT_FF if current_mode else mujoco.mjtCtrlInput.mjINPUT_VOLTAGE),
-    )
+        ctrlspec=int(mujoco.mjtCtrlInput.mjINPUT_FF if current_mode else mujoco.mjtCtrlInput.mjINPUT_VOLTAGE))
     act.gear = [params.gear.ratio, 0, 0, 0, 0, 0]
     act.armature = mp.rotor_inertia
     act.damping = [mp.viscous, 0.0, 0.0]
@@ -139,7 +135,6 @@ def _apply_motor(params: TwinParams, act) -> None:
         act.ctrlrange = [-limit, limit]
 
 
-# --------------------------------------------------------------------------- the plant in closed form
 @dataclass(frozen=True)
 class PlantCoefficients:
     """q'' + λ1 q' + λ2 sin q = b u (+ friction), u in DAQ volts, q in rad, with λ1 = damping/inertia,

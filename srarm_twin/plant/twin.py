@@ -36,10 +36,8 @@ def substeps_per_period(control_period: float, timestep: float) -> int:
         raise TwinError(f"control period must be > 0 s, got {control_period!r}")
     n = round(control_period / timestep)
     if n < 1 or not math.isclose(n * timestep, control_period, rel_tol=1e-9):
-        raise TwinError(
-            f"control period ({control_period:g} s) must be a whole number of physics timesteps "
-            f"(sim.timestep = {timestep:g} s); ratio is {control_period / timestep:g}"
-        )
+        raise TwinError(f"control period ({control_period:g} s) must be a whole number of physics timesteps "
+                        f"(sim.timestep = {timestep:g} s); ratio is {control_period / timestep:g}")
     return n
 
 
@@ -161,7 +159,6 @@ class Twin:
         """The state was written from outside (MjData directly): the next `advance` runs its own forward."""
         self._fresh = False
 
-    # -- the DAQ side -------------------------------------------------------------------------
     def apply_command(self, volts: float) -> None:
         """Set the DAQ output, volts; held (zero-order) until the next call, reaching the
         motor amplifier.delay later."""
@@ -216,11 +213,6 @@ class Twin:
         if n:
             mujoco.mj_step(m, d, nstep=n)
         self._fresh = False
-
-    # -- ground truth -------------------------------------------------------------------------
-    @property
-    def time(self) -> float:
-        return self.data.time
 
     @property
     def angle(self) -> float:
@@ -389,8 +381,8 @@ class BatchTwin:
             self._current_act = np.array([lay.current_act for lay in layouts], dtype=np.int64)
         current = np.empty(self.nsim)
         self._loops.currents(self._ctrl, self._qvel, self._motor_dof, self._laws, self._act, self._current_act, current)
-        torque = self._qfrc_actuator[:, self._motor_dof].copy()
-        return {"q": self.angle, "qdot": self.velocity, "current": current, "torque": torque}
+        return {"q": self.angle, "qdot": self.velocity, "current": current,
+                "torque": self._qfrc_actuator[:, self._motor_dof].copy()}
 
 
 class _NoiseBlocks:

@@ -1,6 +1,5 @@
-"""The gkeiel rig's firmware laws live in examples/rigs/gkeiel.py (not the product); this is
-compare's look-up of the law a gkeiel recording ran, read from that file in a checkout, and
-the laws' old names ("srarm_twin.rigs.gkeiel:GkeielPID", in logs made before the move).
+"""Compare's look-up of the law a gkeiel recording ran, from examples/rigs/gkeiel.py in a checkout,
+and those laws under their old names ("srarm_twin.rigs.gkeiel:GkeielPID", in earlier logs).
 
   name, config = run_controller("dc_motor_position_control_pid_step")   # ("/…/gkeiel.py:GkeielPID", {…})
 """
