@@ -324,6 +324,19 @@ class ReturnsRail(AFIRController):  # type: ignore[misc, valid-type]
         return 12.0 if isinstance(r, float) else 12.0 + 0 * r
 
 
+def keep_frames(emu) -> list[bytes]:
+    """The list every frame an `Emulator`'s device offers from now on is appended to (before faults)."""
+    frames: list[bytes] = []
+    send = emu.device.send_bytes
+
+    def keep(frame: bytes) -> None:
+        frames.append(frame)
+        send(frame)
+
+    emu.device.send_bytes = keep
+    return frames
+
+
 def validation_stub(path, config, *, passed: bool = True):
     """A validation.json for RunConfig `config` as `srarm-twin validate` writes it (the fields
     the interlock reads: schema, verdict, controller name, rate, hashes, the run's scenario as

@@ -22,6 +22,7 @@ import pytest
 from controllers import OpenLoopController
 from hardware.faults import FaultSpec
 from srarm_twin.cli import main
+from hw_fakes import keep_frames
 from srarm_twin.plant.emulator import Emulator
 from srarm_twin.experiments.experiment import RunConfig, run_experiment
 from srarm_twin.experiments.hw import HardwareOptions, run_hardware
@@ -588,7 +589,8 @@ def test_the_device_holds_a_longer_watchdog_to_its_bound_and_the_firmware_has_th
 
 @pytest.mark.realtime
 def test_after_a_host_sigkill_the_device_is_at_0_V_within_its_bounded_watchdog(tmp_path):
-    with Emulator(LAB, keep_frames=True) as emu:
+    with Emulator(LAB) as emu:
+        offered = keep_frames(emu)
         emu.start()
         env = {**os.environ, "PYTHONPATH": str(REPO / "tests")}
         proc = subprocess.Popen([sys.executable, "-m", "srarm_twin",
@@ -609,7 +611,7 @@ def test_after_a_host_sigkill_the_device_is_at_0_V_within_its_bounded_watchdog(t
         finally:
             if proc.poll() is None:
                 proc.kill()
-        frames = list(emu.stats.frames)
+        frames = list(offered)
     from hardware.framing import unframe
     from hardware.protocol import Fault, FaultCode, Sample, decode
 

@@ -21,7 +21,7 @@ from hardware import OverrunPolicy, TuningRequest, open_daq
 from hardware.faults import FaultSpec, FaultSpecError
 from hardware.framing import unframe
 from hardware.serial_daq import SerialDAQ
-from hw_fakes import validation_stub
+from hw_fakes import keep_frames, validation_stub
 from srarm_twin.plant.emulator import Emulator
 from srarm_twin.experiments.experiment import RunConfig, run_experiment
 from srarm_twin.experiments.hw import HardwareOptions, run_hardware
@@ -56,7 +56,8 @@ class Const:
 @pytest.mark.realtime
 def test_with_dropped_frames_and_bit_flips_no_corrupt_frame_is_accepted_and_every_loss_counted():
     spec = FaultSpec(drop=0.02, flip=0.02, rx_drop=0.02, rx_flip=0.02)
-    with Emulator(LAB, faults=spec, seed=3, keep_frames=True) as emu:
+    with Emulator(LAB, faults=spec, seed=3) as emu:
+        frames = keep_frames(emu)
         emu.start()
         port = serial.serial_for_url(emu.path, timeout=0.005)
         with SerialDAQ(port, url=emu.url, timeout=0.5, watchdog_ms=500, keep_frames=True) as daq:
@@ -66,7 +67,7 @@ def test_with_dropped_frames_and_bit_flips_no_corrupt_frame_is_accepted_and_ever
             device_rx_errors = daq.device_rx_errors
         link, accepted = daq.link.stats, daq.link.accepted   # from Hello to close
         emu.stop()
-        offered = [unframe(f[:-1]) for f in emu.stats.frames]
+        offered = [unframe(f[:-1]) for f in frames]
         damaged = set(emu.faults.record.damaged)
     assert result.completed, result.detail
     index = {p: i for i, p in enumerate(offered)}
@@ -172,14 +173,15 @@ def test_a_disconnected_sensor_makes_the_device_report_a_sensor_fault(tmp_path):
     assert run["/srarm/command"]["volts"][-1] == 0.0
 
 
-def _twin_with_the_same_timing(config: RunConfig, emu: Emulator, host_ticks: np.ndarray,
+def _twin_with_the_same_timing(config: RunConfig, emu: Emulator, frames: list[bytes], host_ticks: np.ndarray,
                                host_y: np.ndarray) -> np.ndarray:
     """The emulator run replayed on a lockstep twin with the same timing: the controller steps
     only on the ticks the host ran (`host_ticks`, counted from the device tick its clock started
     on), over each device period the twin holds the command the device had on its DAC then
     (each Sample's cmd_tick: late commands act late), periods the emulator itself overran are
     stepped too, and what crossed the wire is rounded to float32 as the protocol does.
-    host_y: the readings the host logged (they place its tick 0 among the device's).
+    frames: what the device offered (`keep_frames`). host_y: the readings the host logged (they place its
+    tick 0 among the device's).
     Returns the replayed angle volts at host_ticks."""
     from hardware import SafetyLimits, SafetySupervisor, VoltageRange
     from hardware.protocol import NO_TICK, Sample, decode
@@ -187,7 +189,7 @@ def _twin_with_the_same_timing(config: RunConfig, emu: Emulator, host_ticks: np.
     from srarm_twin.plant.twin import Twin
 
     f32 = lambda v: float(np.float32(v))  # noqa: E731
-    samples = [m for m in (decode(unframe(f[:-1]))[0] for f in emu.stats.frames) if type(m) is Sample]
+    samples = [m for m in (decode(unframe(f[:-1]))[0] for f in frames) if type(m) is Sample]
     samples = samples[next(i for i, m in enumerate(samples) if m.tick == 0 and m.cmd_tick == NO_TICK):]
     assert [m.tick for m in samples] == list(range(len(samples)))
     # the host's tick 0 is the device tick its clock started on (0, or later when the host came
@@ -232,7 +234,8 @@ def test_afir_through_the_emulator_tracks_like_the_twin(tmp_path, capsys):
     twin = run_experiment(config)
     validation = validation_stub(tmp_path / "validation.json", config)
     # real time on a shared 2-core machine: both sides ask for SCHED_FIFO (granted or not)
-    with Emulator(LAB, fifo=20, keep_frames=True) as emu:
+    with Emulator(LAB, fifo=20) as emu:
+        frames = keep_frames(emu)
         emu.start()
         hw = run_hardware(dataclasses.replace(config, out=tmp_path / "emu"),
                           options(f"{emu.url}?timeout=0.5&watchdog_ms=500", override_interlock=False,
@@ -245,7 +248,7 @@ def test_afir_through_the_emulator_tracks_like_the_twin(tmp_path, capsys):
         b = load_run(hw.log_path)
         t_emu, y_emu = b.time("/srarm/measurement"), b["/srarm/measurement"]["volts"]
         ticks = np.round(t_emu / 1e-3).astype(int)     # ticks the host missed are not in its log
-        same_timing = _twin_with_the_same_timing(config, emu, ticks, y_emu)
+        same_timing = _twin_with_the_same_timing(config, emu, frames, ticks, y_emu)
         overruns = emu.stats.overruns
     assert hw.summary["hardware"]["interlock"] == "passed"
     y_twin = load_run(twin.log_path)["/srarm/measurement"]["volts"]

@@ -7,8 +7,7 @@
     ctl = make_controller("afir", {"seed": 0}, dt=env.control_timestep())
     ts = env.reset()                  # dm_env.TimeStep, observation at t = 0
     while not ts.last():
-        obs = ts.observation
-        u = ctl.step(float(obs["reference"][0]), float(obs["measurement"][0]))
+        u = ctl.step(float(ts.observation["reference"][0]), float(ts.observation["measurement"][0]))
         ts = env.step([u])            # command volts, held for one 1 ms period
 
 That episode is `srarm-twin run --scenario square --preset thesis-square --duration 5 --seed 0`
@@ -38,8 +37,7 @@ OBSERVATIONS = ("angle", "velocity", "measurement", "reference", "error")
 
 
 class SRArmPhysics(dm_mujoco.Physics):
-    """The SR-ARM's MuJoCo physics stepped by `plant.twin.Twin` (its chain, delay and motor law).
-
+    """The SR-ARM's MuJoCo physics stepped by `plant.twin.Twin` (its chain, delay and motor law);
     `from_params(params)`: the arm on its bench (cameras "front", "oblique", "close")."""
 
     @classmethod
@@ -107,11 +105,11 @@ class TrackingConfig:
 
 
 class Tracking(base.Task):
-    """Follow a reference (volts) with the arm.
+    """Follow a reference (volts) with the arm. references: (n,) r(k), V; final_reference: r(n), V.
 
-    references: (n,) r(k), V; final_reference: r(n), V. output_range: (low, high) DAQ volts.
-    Action: (1,) volts, clamped into output_range. Observation: (1,) float64 each of OBSERVATIONS
-    (truth: angle rad, velocity rad/s; measurement V, reference V, error V = r − y). Reward: `TrackingConfig`."""
+    output_range: (low, high) DAQ volts. Action: (1,) volts, clamped into output_range. Observation:
+    (1,) float64 each of OBSERVATIONS (truth: angle rad, velocity rad/s; measurement V, reference V,
+    error V = r − y). Reward: `TrackingConfig`."""
 
     def __init__(self, references: np.ndarray, final_reference: float, *,
                  output_range: tuple[float, float] = (-10.0, 10.0),

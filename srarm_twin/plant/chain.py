@@ -4,11 +4,9 @@
   ctrl = chain.command_to_ctrl(u_volts)        # DAC -> amplifier -> dcmotor control
   y = chain.angle_to_volts(q_rad, noise)       # potentiometer -> conditioning -> ADC
 
-Each stage is as `core.params` defines it, one scalar kernel of python floats (`quantize_kernel`,
-`drive_kernel`, ...) that `plant.loops` compiles and runs over arrays, a coefficient row per
-variant (`SignalChain.coefficients`). Rails and current limits are the model's `ctrlrange`
-(MuJoCo clamps them). Input delay: the held command delayed by d, averaged over each physics
-step (`HeldSignal.average`; `DelayLine` on the twin's tick grid).
+Each stage (as `core.params` defines it) is one scalar kernel of python floats that `plant.loops`
+compiles and runs over arrays, a coefficient row per variant (`SignalChain.coefficients`). Rails and
+current limits are the model's `ctrlrange`. The input delay: `HeldSignal.average`, `DelayLine`.
 """
 
 from __future__ import annotations
@@ -24,8 +22,7 @@ from srarm_twin.core.params import TwinParams
 _TOL = 1e-9  # relative to a physics step: instants this close to a hold's boundary sit on it
 
 
-#: the columns of `SignalChain.coefficients`, one chain's numbers in the order the compiled
-#: loops (`srarm_twin.plant.loops`) and the fused chunk read them
+#: the columns of `SignalChain.coefficients`, in the order `plant.loops` and the fused chunk read them
 COLUMNS = ("dac_lsb", "full_scale", "riser", "amp_offset", "deadband", "ctrl_gain", "ctrl_gain_negative", "pwm",
            "pwm_counts", "duty_dead_zone", "supply", "adc_lsb", "adc_full_scale", "volts_per_rad", "sensor_offset",
            "noise_std", "sensor_range", "counts_per_rad", "wrap", "encoder", "coast", "emf_per_joint_velocity")
@@ -34,8 +31,7 @@ COLUMNS = ("dac_lsb", "full_scale", "riser", "amp_offset", "deadband", "ctrl_gai
 # -- the scalar chain: plain Python that numba compiles as it is (`srarm_twin.plant.loops`)
 
 def quantize_kernel(volts: float, lsb: float, full_scale: float, riser: float) -> float:
-    """A bipolar converter's reading of volts over ±full_scale; lsb = 0 means ideal (only the range clips).
-
+    """A bipolar converter's reading of volts over ±full_scale; lsb = 0 means ideal (only the range clips);
     riser 0 (mid-tread): the nearest code, within [-full_scale, full_scale - lsb]. riser 1
     (mid-riser): (floor(v / lsb) + ½)·lsb, within [-full_scale + lsb/2, full_scale - lsb/2].
     NaN stays NaN (the loop's finite check trips on it); ±inf goes to the rail."""
@@ -188,9 +184,8 @@ class SignalChain:
 
 
 class HeldSignal:
-    """Piecewise-constant signals values[b, i] held on [times[i], times[i+1]), one row per
-    variant; `before[b]` before times[0] (default: values[:, 0]), values[:, -1] after the last.
-
+    """Piecewise-constant signals values[b, i] held on [times[i], times[i+1]), a row per variant;
+    `before[b]` before times[0] (default values[:, 0]), values[:, -1] after the last.
     times: (n,) s, strictly increasing. values: (B, n). before: (B,) or None."""
 
     def __init__(self, times: npt.ArrayLike, values: npt.ArrayLike, before: npt.ArrayLike | None = None) -> None:
@@ -219,17 +214,15 @@ class HeldSignal:
         return np.where(idx < 0, self.before[:, None] * (x - self.times[0]), inside)
 
     def average(self, starts: npt.ArrayLike, width: float, delay: npt.ArrayLike = 0.0) -> np.ndarray:
-        """(B, J) mean of each row's signal s(t − delay[b]) over [starts[j], starts[j] + width).
-
-        starts: (J,) s. width: s (> 0). delay: scalar or (B,) s (>= 0). Exactly the held
-        value where an interval lies within one hold (to a tolerance of 1e-9·width)."""
+        """(B, J) mean of each row's signal s(t − delay[b]) over [starts[j], starts[j] + width); starts:
+        (J,) s. width: s (> 0). delay: scalar or (B,) s (>= 0). Exactly the held value where an interval
+        lies within one hold (to a tolerance of 1e-9·width)."""
         starts = np.asarray(starts, dtype=float)
         d = np.broadcast_to(np.asarray(delay, dtype=float), self.before.shape)[:, None]
         a = starts[None, :] - d
         b = a + width
         tol = _TOL * width
-        ia = self._index(a + tol)
-        ib = self._index(b - tol)
+        ia, ib = self._index(a + tol), self._index(b - tol)
         out = self._value(ia)
         mixed = ia != ib
         if mixed.any():

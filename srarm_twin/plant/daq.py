@@ -65,10 +65,8 @@ class LockstepClock(StepClock):
     def __init__(self, twin: Twin | BatchTwin, period: float) -> None:
         super().__init__(period)
         if abs(twin.control_period - self.period) > 1e-12 * self.period:
-            raise ValueError(
-                f"lockstep clock period ({self.period:g} s) must equal the twin's control period "
-                f"({twin.control_period:g} s)"
-            )
+            raise ValueError(f"lockstep clock period ({self.period:g} s) must equal the twin's control period "
+                             f"({twin.control_period:g} s)")
         self.twin = twin
 
     def tick(self) -> int:

@@ -37,7 +37,6 @@ class EmulatorStats:
     tx_overflow: int = 0
     rx_bytes: int = 0
     unplugged: bool = False
-    frames: list[bytes] = field(default_factory=list)   # every frame offered, before faults
     #: (device tick, periods skipped) each time the emulator was late: 1 + skipped periods of physics
     overruns_at: list[tuple[int, int]] = field(default_factory=list)
 
@@ -45,14 +44,14 @@ class EmulatorStats:
 class Emulator(contextlib.AbstractContextManager):
     """The SR-ARM bridge device, emulated on a pty.
 
-    rate: Hz. faults: what to inject (seeded by `seed`). watchdog_ms: the watchdog's default (the
-    host's Hello may change it). keep_frames: remember every frame offered. link: a symlink to the
-    pty at this path. fifo: SCHED_FIFO priority (1-99) where permitted (`fifo_result`). live: a
-    Recorder (`live.LiveView`) told each started device tick's sample, output and ground truth."""
+    rate: Hz. faults: what to inject (seeded by `seed`). watchdog_ms: the watchdog's default (the host's
+    Hello may change it). link: a symlink to the pty at this path. fifo: SCHED_FIFO priority (1-99)
+    where permitted (`fifo_result`). live: a Recorder (`live.LiveView`) told each started device
+    tick's sample, output and ground truth. What the device sends passes through `device.send_bytes`."""
 
     def __init__(self, params: TwinParams, *, rate: float = 1000.0, faults: FaultSpec | None = None,
-                 seed: int = 0, watchdog_ms: int = 50, keep_frames: bool = False, link: str | None = None,
-                 fifo: int | None = None, live: Any = None) -> None:
+                 seed: int = 0, watchdog_ms: int = 50, link: str | None = None, fifo: int | None = None,
+                 live: Any = None) -> None:
         self.live = live
         self._k0: int | None = None  # the device tick of the host's first Start: fault time 0
         self.params = params
@@ -61,7 +60,6 @@ class Emulator(contextlib.AbstractContextManager):
         self._override: float | None = None   # a disconnected sensor's reading
         self.faults = FaultInjector(faults or FaultSpec(), seed=seed)
         self.stats = EmulatorStats()
-        self.keep_frames = keep_frames
         self._tuning = TuningRequest(fifo=fifo)
         self.fifo_result = "not asked"
         self._master, self._slave = os.openpty()
@@ -96,8 +94,6 @@ class Emulator(contextlib.AbstractContextManager):
         self.twin.apply_command(volts)
 
     def _send(self, frame: bytes) -> None:
-        if self.keep_frames:
-            self.stats.frames.append(frame)
         out = self.faults.outgoing(frame, self._t)
         if not out or not self._open:
             return

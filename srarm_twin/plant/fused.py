@@ -3,10 +3,9 @@
   ticks = fused_ticks(controller, daq, clock, safety, recorder)   # None: not this run
   k, failure = ticks.run(k, end, references)   # ticks k..end-1 in one compiled call
 
-What it covers and why it is the same tick: docs/ARCHITECTURE.md ("A tick"). The kernels are
-the per-tick path's own functions compiled; the physics is MuJoCo's C functions on the twin's
-MjModel/MjData. Without numba (`AVAILABLE` False; also with $SRARM_NO_FUSED set, or inside
-`per_tick()`) run_loop runs every tick in Python. Kernels are cached beside their modules.
+What it covers and why it is the same tick: docs/ARCHITECTURE.md ("A tick"). Without numba
+(`AVAILABLE` False; also with $SRARM_NO_FUSED set, or inside `per_tick()`) run_loop runs every
+tick in Python. Kernels are cached beside their modules.
 """
 
 from __future__ import annotations
@@ -76,8 +75,7 @@ if AVAILABLE:
             f = builder.inttoptr(args[0], ir.FunctionType(ir.VoidType(), [i64, i64, i32]).as_pointer())
             builder.call(f, [args[1], args[2], builder.trunc(args[3], i32)])
             return context.get_dummy_value()
-        sig = numba.types.void(numba.types.int64, numba.types.int64, numba.types.int64, numba.types.int64)
-        return sig, codegen
+        return numba.types.void(*(numba.types.int64,) * 4), codegen
 
     from srarm_twin.plant.loops import delay_block as _delay_block, drive as _drive, reading as _reading
     from srarm_twin.plant.loops import motor_current as _current
@@ -101,8 +99,7 @@ if AVAILABLE:
     @numba.njit(cache=True, nogil=True)  # the GIL released: the log's hand-over threads run meanwhile
     def _chunk(k0, k1, refs, fn, lay, ch, law, qpos, qvel, ctrl, act, qfrc, noise,
                theta, theta_used, x, ctl, safe, log, rec, rec_w, out, hist, dk, dw, block):
-        """Ticks k0..k1-1 of a twin run, refs (k1 - k0,) their references; returns the first
-        tick not completed.
+        """Ticks k0..k1-1 of a twin run, refs (k1 - k0,) their references; returns the first tick not completed.
 
         fn: int64 [m, d, mj_step, checkPos, checkVel, forward, checkAcc, integrator, rk4_n].
         lay: int64 [qpos a, qpos b (-1: rigid), dof a, dof b, motor dof, current act (-1: law),
@@ -116,11 +113,8 @@ if AVAILABLE:
         int64, [before] + each substep's weight, the drive over each substep (J,)), when lay[9].
         out: float64 [stop code, tick, the reading or command that stopped it, clamps, first
         clamp's tick, its volts, noise draws used]."""
-        m, d = fn[0], fn[1]
-        substeps = lay[6]
-        nz = 0
-        clamps = 0
-        code = 0
+        m, d, substeps = fn[0], fn[1], lay[6]
+        nz = clamps = code = 0
         k = k0
         while k < k1:
             i = k - k0
@@ -156,8 +150,7 @@ if AVAILABLE:
                 break
             if verdict == COMMAND_CLAMPED:
                 if clamps == 0:
-                    out[4] = k
-                    out[5] = c
+                    out[4], out[5] = k, c
                 clamps += 1
             # write: Twin.apply_command (no coasting bridge)
             drive = _drive(u, ch)
@@ -179,11 +172,8 @@ if AVAILABLE:
                     rec[4, i], rec[5, i] = qpos[lay[0]], qvel[lay[2]]
                 else:
                     rec[4, i], rec[5, i] = qpos[lay[0]] + qpos[lay[1]], qvel[lay[2]] + qvel[lay[3]]
-                if lay[5] >= 0:
-                    rec[6, i] = act[lay[5]]
-                else:
-                    rec[6, i] = _current(ctrl[0], qvel[lay[4]], law[0], law[1], law[2], law[3], law[4], law[5],
-                                         law[6], law[7])
+                rec[6, i] = act[lay[5]] if lay[5] >= 0 else _current(ctrl[0], qvel[lay[4]], law[0], law[1], law[2],
+                                                                     law[3], law[4], law[5], law[6], law[7])
                 rec[7, i] = qfrc[lay[4]]
                 fresh = True
             if lay[9]:  # Twin.advance with a delay: each substep's drive
@@ -202,10 +192,7 @@ if AVAILABLE:
                 for _ in range(substeps - 1):
                     _c_call(fn[2], m, d)
             k += 1
-        out[0] = code
-        out[1] = k
-        out[3] = clamps
-        out[6] = nz
+        out[0], out[1], out[3], out[6] = code, k, clamps, nz
         return k
 
 

@@ -33,8 +33,7 @@ def drive(volts, c):
 
 @_jit
 def reading(angle, noise, c):
-    """The sensor's volts for a link angle, rad (an encoder's: the gear output), and a standard
-    normal draw noise, through the chain c (K,)."""
+    """The sensor's volts for a link angle, rad (an encoder's: the gear output), noise a N(0, 1) draw, c (K,)."""
     if c[_ENCODER]:
         return c[13] * _encoder(angle, c[17], c[18]) + c[14] + c[15] * noise
     return _quantize(_pot(angle, noise, c[13], c[14], c[15], c[16]), c[11], c[12], c[2])

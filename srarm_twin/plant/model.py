@@ -105,12 +105,9 @@ def _add_backlash(spec: mujoco.MjSpec, params: TwinParams, link, hinge) -> None:
         hinge.limited = mujoco.mjtLimited.mjLIMITED_FALSE
         tendon.limited = mujoco.mjtLimited.mjLIMITED_TRUE
         tendon.range = list(params.joint.range)
-    for sensor in spec.sensors:
-        if sensor.name in ("angle", "velocity"):
-            sensor.type = (mujoco.mjtSensor.mjSENS_TENDONPOS if sensor.name == "angle"
-                           else mujoco.mjtSensor.mjSENS_TENDONVEL)
-            sensor.objtype = mujoco.mjtObj.mjOBJ_TENDON
-            sensor.objname = "link_angle"
+    for name, kind in (("angle", mujoco.mjtSensor.mjSENS_TENDONPOS), ("velocity", mujoco.mjtSensor.mjSENS_TENDONVEL)):
+        sensor = spec.sensor(name)
+        sensor.type, sensor.objtype, sensor.objname = kind, mujoco.mjtObj.mjOBJ_TENDON, "link_angle"
 
 
 def _apply_motor(params: TwinParams, act) -> None:
@@ -141,8 +138,7 @@ class PlantCoefficients:
     λ2 = gravity/inertia, b = torque_per_volt/inertia.
 
     inertia: J = J_link + r² J_m, kg·m². damping: B = B_l + r² B_m (+ r² Kt Ke / R in voltage
-    mode), N·m·s/rad. gravity: M g l_c, N·m. torque_per_volt: link torque per DAQ volt, N·m/V.
-    """
+    mode), N·m·s/rad. gravity: M g l_c, N·m. torque_per_volt: link torque per DAQ volt, N·m/V."""
 
     inertia: float
     damping: float
@@ -171,8 +167,7 @@ def linearize(model: mujoco.MjModel, qpos: float = 0.0, ctrl: float = 0.0, *,
               timestep: float = 1e-5) -> tuple[np.ndarray, np.ndarray]:
     """Continuous-time (A, B) of the arm at qpos (rad) and ctrl, from MuJoCo's `mjd_transitionFD` of one
     semi-implicit Euler step of `timestep` s (the model's integrator and timestep put back after):
-    A = (A_d − I)/dt, B = B_d/dt (error O(λ·dt)). State (qpos, qvel, act); shapes (nx, nx), (nx, nu).
-    """
+    A = (A_d − I)/dt, B = B_d/dt (error O(λ·dt)). State (qpos, qvel, act); shapes (nx, nx), (nx, nu)."""
     kept = model.opt.integrator, model.opt.timestep
     model.opt.integrator, model.opt.timestep = mujoco.mjtIntegrator.mjINT_EULER, timestep
     try:

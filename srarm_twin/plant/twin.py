@@ -42,12 +42,9 @@ def substeps_per_period(control_period: float, timestep: float) -> int:
 
 
 # mj_step = checks, mj_forward, mj_checkAcc, then the integrator: its function and arguments after (m, d)
-_INTEGRATE = {
-    int(mujoco.mjtIntegrator.mjINT_EULER): (mujoco.mj_Euler, ()),
-    int(mujoco.mjtIntegrator.mjINT_RK4): (mujoco.mj_RungeKutta, (4,)),
-    int(mujoco.mjtIntegrator.mjINT_IMPLICIT): (mujoco.mj_implicit, ()),
-    int(mujoco.mjtIntegrator.mjINT_IMPLICITFAST): (mujoco.mj_implicit, ()),
-}
+_I = mujoco.mjtIntegrator
+_INTEGRATE = {int(_I.mjINT_EULER): (mujoco.mj_Euler, ()), int(_I.mjINT_RK4): (mujoco.mj_RungeKutta, (4,)),
+              int(_I.mjINT_IMPLICIT): (mujoco.mj_implicit, ()), int(_I.mjINT_IMPLICITFAST): (mujoco.mj_implicit, ())}
 
 
 class _Layout:
@@ -55,16 +52,12 @@ class _Layout:
 
     def __init__(self, model: mujoco.MjModel, params: TwinParams) -> None:
         self.motor_id = model.actuator("motor").id
-        self.motor_dof = model.joint("hinge").dofadr[0]
         # link angle = hinge, plus the gear play where backlash is modelled
-        self.angle_qpos = [model.joint("hinge").qposadr[0]]
-        self.angle_dof = [self.motor_dof]
-        if params.gear.backlash > 0:
-            self.angle_qpos.append(model.joint("backlash").qposadr[0])
-            self.angle_dof.append(model.joint("backlash").dofadr[0])
+        joints = [model.joint("hinge")] + ([model.joint("backlash")] if params.gear.backlash > 0 else [])
+        self.angle_qpos, self.angle_dof = [j.qposadr[0] for j in joints], [j.dofadr[0] for j in joints]
+        self.motor_dof = self.angle_dof[0]
         # the armature current is an activation state only when inductance is modelled
-        act = model.actuator_actadr[self.motor_id]
-        self.current_act = act if params.motor.inductance > 0 else -1
+        self.current_act = model.actuator_actadr[self.motor_id] if params.motor.inductance > 0 else -1
 
 
 def shared_layout(models: Sequence[mujoco.MjModel], variants: Sequence[TwinParams]) -> _Layout:
@@ -179,7 +172,6 @@ class Twin:
     def measure(self) -> float:
         """The sensor's reading now, volts (a potentiometer through the ADC, or an encoder's gear output count)."""
         noise = self._rng.standard_normal() if self._noisy else 0.0
-        # a motor-shaft encoder sees the gear output, not the play
         angle = self._qpos.item(self._qadr) if self._rigid or self._encoder_at_hinge else self.angle
         return self._loops.reading(angle, noise, self._row)
 
@@ -247,7 +239,6 @@ class Twin:
 
 class BatchTwin:
     """B variants of the SR-ARM stepped together by `mujoco.batch`; (B,) arrays in and out.
-
     Each variant is compiled from its own parameter set and steps exactly as its `Twin`. Variants
     share a model layout (backlash, inductance and LuGre alike); input delays may differ."""
 
@@ -286,9 +277,8 @@ class BatchTwin:
         self.reset()
 
     def reset(self, angle: npt.ArrayLike = 0.0, velocity: npt.ArrayLike = 0.0, play: npt.ArrayLike = 0.0) -> None:
-        """Every variant back to rest (or the given link angles, rad, and velocities, rad/s),
-        command 0 V; play: where the link sits in the gear's backlash, rad (link − gear output,
-        0 = centred; backlash models only)."""
+        """Every variant back to rest (or the given link angles, rad, and velocities, rad/s), command 0 V;
+        play: the link's place in the gear's backlash, rad (link − gear output, 0 centred; backlash only)."""
         self.batch.reset()
         self._qpos[:, self._angle_qpos[0]] = angle
         if len(self._angle_qpos) > 1:
@@ -352,9 +342,8 @@ class BatchTwin:
         return self._qvel[:, self._angle_dof].sum(axis=1)
 
     def rollout(self, drive: np.ndarray) -> np.ndarray:
-        """Open loop: drive (B, N) is the motor's control over each of N physics steps as it
-        reaches the motor (chain and delay already applied, e.g. by `HeldSignal.average`);
-        returns (B, N) the link angle, rad, after each step."""
+        """Open loop: drive (B, N) the motor's control over each of N physics steps (chain and delay
+        applied, e.g. by `HeldSignal.average`); returns (B, N) the link angle, rad, after each step."""
         drive = np.asarray(drive, dtype=float)
         if self._chain.coasts:
             return self._coasting_steps(drive, record=True)

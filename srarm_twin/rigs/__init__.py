@@ -1,2 +1,1 @@
-"""Other rigs' recordings: which documented firmware law ran them (gkeiel; the laws: examples/rigs/),
-and the synthetic rig of issue 18 whose recordings the twin makes (synthetic)."""
+"""Other rigs: the law a gkeiel recording ran (gkeiel), the synthetic rig of issue 18 (synthetic)."""
