@@ -20,7 +20,6 @@ import numpy as np
 
 from srarm_twin.core.params import TwinParams, load_params
 
-
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"   # the repository's: the rig file, its firmware
 RIG = EXAMPLES / "rigs" / "pwm-encoder-rig.toml"
 FIRMWARE = f"{EXAMPLES / 'controllers' / 'rig_firmware.py'}:RigFirmware"
