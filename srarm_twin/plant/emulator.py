@@ -5,16 +5,8 @@
       daq = open_daq(f"serial://{emu.path}")       # the host side cannot tell it from a board
   emu.faults.record, emu.device.stats              # what was injected, what the device saw
 
-The emulator is `hardware.device.BridgeDevice` (the firmware's state machine) with the twin as
-its analog front end, paced by a `RealTimeClock` at the twin's control period. Each tick it
-steps physics one period with the command on its DAC, samples the sensor and sends a Sample;
-between ticks it services the host's frames as they arrive, so a command that answers tick n
-before tick n+1 is due acts over [n, n+1), exactly as in the lockstep loop. Commands that come
-later act one tick late (counted by the device, `late_commands`, and seen by the host in each
-Sample's cmd_tick). Faults (`hardware.faults`) are injected on the wire and in the sensor, at
-device time counted from the host's first Start (`stall=1.0:0.5` hangs the device 1.0 s into
-the run, however long the host took to connect; before the Start no timed fault fires).
-A disconnected sensor reads the rail, so the device reports a sensor fault (SENSOR_FAULT).
+`hardware.device.BridgeDevice` with the twin as its front end, paced by a `RealTimeClock`; its
+timing and fault clock: docs/ARCHITECTURE.md ("Fitting, validating, watching": emulator).
 """
 
 from __future__ import annotations
@@ -45,28 +37,21 @@ class EmulatorStats:
     tx_overflow: int = 0
     rx_bytes: int = 0
     unplugged: bool = False
-    frames: list[bytes] = field(default_factory=list)   # every frame offered, before faults
-    #: (device tick, periods skipped) each time the emulator itself was late: the physics after
-    #: that tick's sample ran 1 + skipped periods before the next sample (the device counts one)
+    #: (device tick, periods skipped) each time the emulator was late: 1 + skipped periods of physics
     overruns_at: list[tuple[int, int]] = field(default_factory=list)
 
 
-class Emulator:
-    """The SR-ARM bridge device, emulated on a pty (see the module docstring).
+class Emulator(contextlib.AbstractContextManager):
+    """The SR-ARM bridge device, emulated on a pty.
 
-    params: the twin's parameters. faults: what to inject (seeded by `seed`). watchdog_ms: the
-    device watchdog's default (the host's Hello may change it). keep_frames: remember every
-    frame offered (for tests). link: also make a symlink at this path to the pty. fifo: serve
-    under SCHED_FIFO at this priority (1-99, `hardware.tuning`) where permitted, undone when
-    serving ends (`fifo_result` says whether it was).
-    live: a loop Recorder (a srarm_twin.live.LiveView) told each device tick while the host has
-    started it: the sample sent, the output held, the twin's ground truth (no reference or
-    controller: the host has those).
-    """
+    rate: Hz. faults: what to inject (seeded by `seed`). watchdog_ms: the watchdog's default (the host's
+    Hello may change it). link: a symlink to the pty at this path. fifo: SCHED_FIFO priority (1-99)
+    where permitted (`fifo_result`). live: a Recorder (`live.LiveView`) told each started device
+    tick's sample, output and ground truth. What the device sends passes through `device.send_bytes`."""
 
     def __init__(self, params: TwinParams, *, rate: float = 1000.0, faults: FaultSpec | None = None,
-                 seed: int = 0, watchdog_ms: int = 50, keep_frames: bool = False, link: str | None = None,
-                 fifo: int | None = None, live: Any = None) -> None:
+                 seed: int = 0, watchdog_ms: int = 50, link: str | None = None, fifo: int | None = None,
+                 live: Any = None) -> None:
         self.live = live
         self._k0: int | None = None  # the device tick of the host's first Start: fault time 0
         self.params = params
@@ -75,7 +60,6 @@ class Emulator:
         self._override: float | None = None   # a disconnected sensor's reading
         self.faults = FaultInjector(faults or FaultSpec(), seed=seed)
         self.stats = EmulatorStats()
-        self.keep_frames = keep_frames
         self._tuning = TuningRequest(fifo=fifo)
         self.fifo_result = "not asked"
         self._master, self._slave = os.openpty()
@@ -109,10 +93,7 @@ class Emulator:
     def apply(self, volts: float) -> None:
         self.twin.apply_command(volts)
 
-    # -- wire ---------------------------------------------------------------------------------------
     def _send(self, frame: bytes) -> None:
-        if self.keep_frames:
-            self.stats.frames.append(frame)
         out = self.faults.outgoing(frame, self._t)
         if not out or not self._open:
             return
@@ -149,7 +130,6 @@ class Emulator:
             self.stats.rx_bytes += len(data)
             self.device.receive(self.faults.incoming(data))
 
-    # -- the device's clock ---------------------------------------------------------------------------
     def serve(self, duration: float | None = None) -> None:
         """Run the device until stop(), `duration` s of device time, or an unplug fault; the
         output is at 0 V when this returns or raises."""
@@ -203,7 +183,6 @@ class Emulator:
             with contextlib.suppress(OSError):
                 os.close(fd)
 
-    # -- lifecycle ----------------------------------------------------------------------------------
     def start(self, duration: float | None = None) -> Emulator:
         """Serve in a background thread."""
         self._thread = threading.Thread(target=self._serve_quietly, args=(duration,), name="srarm-emulator",
@@ -229,9 +208,6 @@ class Emulator:
             self.stats.unplugged = False
         if self.link and os.path.islink(self.link):
             os.unlink(self.link)
-
-    def __enter__(self) -> Emulator:
-        return self
 
     def __exit__(self, *exc: object) -> None:
         self.close()
