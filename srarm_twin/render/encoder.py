@@ -8,7 +8,7 @@
 from __future__ import annotations
 
 import os
-from contextlib import AbstractContextManager
+from contextlib import AbstractContextManager, suppress
 from fractions import Fraction
 from pathlib import Path
 
@@ -106,10 +106,8 @@ class VideoWriter(AbstractContextManager):
         """Drop the partial file (the target is left as it was)."""
         if not self._done:
             self._done = True
-            try:
+            with suppress(Exception):  # the file is being thrown away
                 self._container.close()
-            except Exception:  # noqa: BLE001 - the file is being thrown away
-                pass
             self._tmp.unlink(missing_ok=True)
 
     def __exit__(self, exc_type, *exc: object) -> None:

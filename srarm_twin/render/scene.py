@@ -10,7 +10,7 @@ import ctypes
 import dataclasses
 import math
 from collections.abc import Mapping
-from contextlib import AbstractContextManager
+from contextlib import AbstractContextManager, suppress
 from dataclasses import dataclass
 
 import mujoco
@@ -141,8 +141,7 @@ class ArmView(AbstractContextManager):
 
     def qpos_address(self, joint: str) -> int:
         """The qpos index of a hinge of the scene ("hinge": the link, "ghost_<name>_hinge")."""
-        jid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, joint)
-        return int(self.model.jnt_qposadr[jid])
+        return int(self.model.joint(joint).qposadr[0])
 
     def frame(self, angle: float, ghosts: Mapping[str, float | None] | None = None,
               out: np.ndarray | None = None) -> np.ndarray:
@@ -188,7 +187,5 @@ class ArmView(AbstractContextManager):
         self.close()
 
     def __del__(self) -> None:
-        try:
+        with suppress(Exception):  # interpreter shutdown
             self.close()
-        except Exception:  # noqa: BLE001 - interpreter shutdown
-            pass
