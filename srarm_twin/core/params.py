@@ -36,24 +36,16 @@ def _finite(x: Any) -> bool:
     return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
 
 
-def _positive(obj: Any, name: str, unit: str) -> None:
-    v = getattr(obj, name)
-    _check(_finite(v) and v > 0, f"{obj._section}.{name}", v, f"a finite number > 0 {unit}".rstrip())
-
-
-def _nonnegative(obj: Any, name: str, unit: str) -> None:
-    v = getattr(obj, name)
-    _check(_finite(v) and v >= 0, f"{obj._section}.{name}", v, f"a finite number >= 0 {unit}".rstrip())
-
-
-def _real(obj: Any, name: str, unit: str) -> None:
-    v = getattr(obj, name)
-    _check(_finite(v), f"{obj._section}.{name}", v, f"a finite number {unit}".rstrip())
-
-
-def _optional_positive(obj: Any, name: str, unit: str) -> None:
-    if getattr(obj, name) is not None:
-        _positive(obj, name, unit)
+def _numbers(obj: Any, op: str, **units: str) -> None:
+    """Each named field of obj a finite number, op "> 0", ">= 0" or "" (any); "?" before op: None allowed too.
+    units: field name -> its unit, for the message."""
+    optional, op = op.startswith("?"), op.lstrip("?")
+    for name, unit in units.items():
+        v = getattr(obj, name)
+        if optional and v is None:
+            continue
+        ok = _finite(v) and (v > 0 if op == "> 0" else v >= 0 if op == ">= 0" else True)
+        _check(ok, f"{obj._section}.{name}", v, " ".join(w for w in ("a finite number", op, unit) if w))
 
 
 def _count(x: Any, low: int, high: int) -> bool:
@@ -81,11 +73,9 @@ class LinkParams:
     tip_radius: float = 0.015
 
     def __post_init__(self) -> None:
-        for name in ("length", "mass", "width", "thickness", "tip_radius"):
-            _positive(self, name, "m" if name != "mass" else "kg")
-        _nonnegative(self, "tip_mass", "kg")
-        _optional_positive(self, "com", "m")
-        _optional_positive(self, "inertia_com", "kg·m²")
+        _numbers(self, "> 0", length="m", mass="kg", width="m", thickness="m", tip_radius="m")
+        _numbers(self, ">= 0", tip_mass="kg")
+        _numbers(self, "?> 0", com="m", inertia_com="kg·m²")
         if self.com is not None:
             _check(self.com <= self.length, "link.com", self.com, f"<= link.length ({self.length} m)")
 
@@ -97,18 +87,12 @@ class LinkParams:
     @property
     def bar_inertia_com(self) -> float:
         """Bar inertia about its centre of mass, kg·m²."""
-        if self.inertia_com is not None:
-            return self.inertia_com
-        return self.mass * (self.length**2 + self.thickness**2) / 12.0
+        return self.mass * (self.length**2 + self.thickness**2) / 12.0 if self.inertia_com is None else self.inertia_com
 
     @property
     def inertia_hinge(self) -> float:
         """Link inertia about the hinge (bar and tip mass), kg·m²."""
-        return (
-            self.bar_inertia_com
-            + self.mass * self.com_distance**2
-            + self.tip_mass * self.length**2
-        )
+        return self.bar_inertia_com + self.mass * self.com_distance**2 + self.tip_mass * self.length**2
 
     @property
     def gravity_moment(self) -> float:
@@ -127,16 +111,11 @@ class JointParams:
     range: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
-        _nonnegative(self, "damping", "N·m·s/rad")
-        _nonnegative(self, "frictionloss", "N·m")
+        _numbers(self, ">= 0", damping="N·m·s/rad", frictionloss="N·m")
         if self.range is not None:
             r = tuple(self.range)
-            _check(
-                len(r) == 2 and all(_finite(x) for x in r) and r[0] < 0.0 < r[1],
-                "joint.range",
-                self.range,
-                "two finite angles (low, high) in rad with low < 0 < high",
-            )
+            _check(len(r) == 2 and all(_finite(x) for x in r) and r[0] < 0.0 < r[1], "joint.range", self.range,
+                   "two finite angles (low, high) in rad with low < 0 < high")
             object.__setattr__(self, "range", (float(r[0]), float(r[1])))
 
 
@@ -151,9 +130,9 @@ class GearParams:
     output_inertia: float = 1e-5
 
     def __post_init__(self) -> None:
-        _positive(self, "ratio", "")
-        _nonnegative(self, "backlash", "rad")
-        _positive(self, "output_inertia", "kg·m²")
+        _numbers(self, "> 0", ratio="")
+        _numbers(self, ">= 0", backlash="rad")
+        _numbers(self, "> 0", output_inertia="kg·m²")
         _check(self.backlash < 0.5, "gear.backlash", self.backlash, "< 0.5 rad")
 
 
@@ -178,22 +157,13 @@ class MotorParams:
     lugre: tuple[float, float, float, float, float] | None = None
 
     def __post_init__(self) -> None:
-        _positive(self, "resistance", "Ohm")
-        _positive(self, "kt", "N·m/A")
-        _positive(self, "ke", "V·s/rad")
-        _nonnegative(self, "inductance", "H")
-        _nonnegative(self, "rotor_inertia", "kg·m²")
-        _nonnegative(self, "viscous", "N·m·s/rad")
-        _optional_positive(self, "current_limit", "A")
-        _optional_positive(self, "torque_limit", "N·m")
+        _numbers(self, "> 0", resistance="Ohm", kt="N·m/A", ke="V·s/rad")
+        _numbers(self, ">= 0", inductance="H", rotor_inertia="kg·m²", viscous="N·m·s/rad")
+        _numbers(self, "?> 0", current_limit="A", torque_limit="N·m")
         if self.lugre is not None:
             v = tuple(self.lugre)
-            _check(
-                len(v) == 5 and all(_finite(x) and x >= 0 for x in v) and v[0] > 0,
-                "motor.lugre",
-                self.lugre,
-                "five numbers >= 0 (stiffness > 0, damping, coulomb, static, stribeck)",
-            )
+            _check(len(v) == 5 and all(_finite(x) and x >= 0 for x in v) and v[0] > 0, "motor.lugre", self.lugre,
+                   "five numbers >= 0 (stiffness > 0, damping, coulomb, static, stribeck)")
             object.__setattr__(self, "lugre", tuple(float(x) for x in v))
 
     @property
@@ -243,18 +213,17 @@ class AmplifierParams:
         _check(self.mode in ("voltage", "current", "pwm"), "amplifier.mode", self.mode,
                '"voltage", "current" or "pwm"')
         _check(_finite(self.gain) and self.gain != 0, "amplifier.gain", self.gain, "a finite nonzero number")
-        _real(self, "offset", "V")
-        _optional_positive(self, "rail", "V")
-        _optional_positive(self, "current_limit", "A")
-        _nonnegative(self, "delay", "s")
+        _numbers(self, "", offset="V")
+        _numbers(self, "?> 0", rail="V", current_limit="A")
+        _numbers(self, ">= 0", delay="s")
         if self.gain_negative is not None:
             _check(_finite(self.gain_negative) and self.gain_negative != 0 and (self.gain_negative > 0) == (self.gain > 0),
                    "amplifier.gain_negative", self.gain_negative, "None or a finite nonzero number of the sign of gain")
-        _nonnegative(self, "deadband", "V")
-        _optional_positive(self, "supply", "V")
+        _numbers(self, ">= 0", deadband="V")
+        _numbers(self, "?> 0", supply="V")
         _check(_count(self.pwm_counts, 0, 2**24), "amplifier.pwm_counts", self.pwm_counts,
                "an integer in 0..16777216 (0: ideal duty)")
-        _nonnegative(self, "bridge_resistance", "Ohm")
+        _numbers(self, ">= 0", bridge_resistance="Ohm")
         _check(_finite(self.duty_dead_zone) and 0 <= self.duty_dead_zone < 1, "amplifier.duty_dead_zone",
                self.duty_dead_zone, "a duty fraction in [0, 1)")
         _check(self.off_phase in ("brake", "coast"), "amplifier.off_phase", self.off_phase, '"brake" or "coast"')
@@ -304,13 +273,11 @@ class SensorParams:
     wrap: int | None = None
 
     def __post_init__(self) -> None:
-        _check(
-            _finite(self.volts_per_rad) and self.volts_per_rad != 0,
-            "sensor.volts_per_rad", self.volts_per_rad, "a finite nonzero number of V/rad",
-        )
-        _real(self, "offset", "V")
-        _nonnegative(self, "noise", "V")
-        _positive(self, "range", "V")
+        _check(_finite(self.volts_per_rad) and self.volts_per_rad != 0, "sensor.volts_per_rad", self.volts_per_rad,
+               "a finite nonzero number of V/rad")
+        _numbers(self, "", offset="V")
+        _numbers(self, ">= 0", noise="V")
+        _numbers(self, "> 0", range="V")
         _check(isinstance(self.seed, int) and not isinstance(self.seed, bool), "sensor.seed", self.seed, "an integer")
         _check(self.kind in ("potentiometer", "encoder"), "sensor.kind", self.kind, '"potentiometer" or "encoder"')
         if self.kind == "encoder":
@@ -345,9 +312,8 @@ class DAQParams:
         for name in ("adc_bits", "dac_bits"):
             v = getattr(self, name)
             _check(_count(v, 0, 24), f"daq.{name}", v, "an integer in 0..24")
-        _positive(self, "range", "V")
-        _optional_positive(self, "adc_range", "V")
-        _optional_positive(self, "dac_range", "V")
+        _numbers(self, "> 0", range="V")
+        _numbers(self, "?> 0", adc_range="V", dac_range="V")
         _check(self.transfer in ("mid-tread", "mid-riser"), "daq.transfer", self.transfer,
                '"mid-tread" or "mid-riser"')
 
@@ -386,10 +352,10 @@ class SimParams:
     gravity: float = 9.81
 
     def __post_init__(self) -> None:
-        _positive(self, "timestep", "s")
+        _numbers(self, "> 0", timestep="s")
         _check(self.integrator in ("RK4", "implicitfast", "implicit", "Euler"), "sim.integrator",
                self.integrator, '"RK4", "implicitfast", "implicit" or "Euler"')
-        _nonnegative(self, "gravity", "m/s²")
+        _numbers(self, ">= 0", gravity="m/s²")
 
 
 _SECTIONS: dict[str, type] = {k._section: k for k in (LinkParams, JointParams, GearParams, MotorParams, AmplifierParams,
