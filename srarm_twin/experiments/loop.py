@@ -3,17 +3,8 @@
   result = run_loop(controller, daq, clock, references, safety=SafetyStage(daq.output_range),
                     recorder=logger)
 
-At tick k: read y(k), check it, compute u(k) from r(k) and y(k) (and the recorded inputs the
-controller declares, `Controller.inputs`, at tick k), condition it through the
-safety stage, write it, let the recorder note the tick, and let the clock advance to the
-next tick. Nothing here knows what is behind the DAQ: the twin, a serial bridge, a card,
-or a scripted fake in a test. The output is at 0 V before the first tick and on every way
-out (normal end, safety trip, exception of any kind, and every signal that would end the
-process: `STOP_SIGNALS`); a signal stops the run at once while the loop waits on the device
-or the clock, otherwise at the end of the tick, and is reported as reason "interrupted" with
-its number (the CLI exits 128 + signum). The 0 V is commanded before the run is reported,
-and what is known of it (confirmed by the device, or not) is in the result.
-"""
+A tick: read y(k), check it, u(k) = step(r(k), y(k)), condition, write, record, clock.tick().
+0 V before the first tick and on every way out (docs/ARCHITECTURE.md, "A tick")."""
 
 from __future__ import annotations
 
@@ -28,22 +19,19 @@ import numpy as np
 
 from hardware import Clock, DAQ, SafetyStage, SafetyTrip
 
-from srarm_twin.core.stopsignals import STOP_SIGNALS, RunInterrupted, signal_name, stop_signals_caught, stop_signals_raise
+from srarm_twin.core.stopsignals import RunInterrupted, stop_signals_caught
 
-__all__ = ["LoopResult", "Recorder", "RunError", "RunInterrupted", "SAFE_STATES", "STOP_SIGNALS", "describe_error", "run_loop",
-           "signal_name", "stop_signals_caught", "stop_signals_raise"]
+__all__ = ["LoopResult", "Recorder", "RunError", "SAFE_STATES", "TickArrays", "describe_error", "run_loop"]
 
 
 class RunError(RuntimeError):
-    """A BaseException that is not an Exception (SystemExit, KeyboardInterrupt, ...) raised
-    inside a run, re-raised by run_loop(catch=False) as an ordinary error: the run is a fault,
-    not the program's wish to exit."""
+    """A non-Exception BaseException (SystemExit, KeyboardInterrupt, ...) raised inside a run,
+    re-raised by run_loop(catch=False): the run is a fault, not the program's wish to exit."""
 
 
 class Recorder(Protocol):
-    """What listens to the loop: the logger, an in-memory recorder, a live display; ready(), if any,
-    runs before the clock starts (RunLogger: its writer process has the file); reads_state, if
-    False, says record() ignores controller_state (the loop then gives None, building no state)."""
+    """What listens to the loop (logger, live view). Optional: ready(), called before the clock
+    starts; reads_state = False: record() gets controller_state None."""
 
     def record(self, tick: int, reference: Any, measurement: Any, command: Any,
                controller_state: Mapping[str, Any] | None, truth: Mapping[str, Any] | None) -> None:
@@ -64,11 +52,9 @@ SAFE_STATES = {
 
 @dataclass(frozen=True)
 class LoopResult:
-    """How a run ended. ticks: ticks completed. missed: ticks the clock skipped.
-    reason: "completed", "safety", "interrupted", "error". detail: the message.
-    signum: the signal that stopped an "interrupted" run (0 otherwise). error: the exception
-    of an "error" run (run_loop(catch=True)). safe_state: what is known of the 0 V commanded
-    at the stop, a key of `SAFE_STATES`; safe_state_detail: why it was not confirmed."""
+    """How a run ended. ticks: completed; missed: skipped by the clock; reason: "completed",
+    "safety", "interrupted" (signum: its signal) or "error" (error: the exception, catch=True);
+    wall_time: s; safe_state: a `SAFE_STATES` key, safe_state_detail: why it was not confirmed."""
 
     ticks: int
     missed: int
@@ -91,14 +77,8 @@ class LoopResult:
 
 
 class _Interrupts:
-    """Stop signals during a run, honoured at tick boundaries.
-
-    While the loop waits — in the DAQ's read() or the clock's tick(), where a device can
-    block — a signal raises RunInterrupted at once; anywhere else it is noted and raised at
-    the next wait, so a stop never splits a tick (tick k is either logged whole or not at
-    all, and the 0 V lands on the first tick not run). Once the run is stopping (`stopping`)
-    a signal is only noted: the 0 V and the recorder's stop are never cut short.
-    """
+    """Stop signals during a run: RunInterrupted at once while waiting (read, tick), else at the
+    next wait, so a tick is logged whole or not at all; once `stopping`, only noted (`late`)."""
 
     def __init__(self) -> None:
         self.pending = 0
@@ -122,9 +102,8 @@ class _Interrupts:
 
     @contextlib.contextmanager
     def installed(self) -> Iterator[_Interrupts]:
-        """Within the block the handler catches every stop signal it may take (main thread
-        only); a signal noted while stopping is raised again once the handlers are back, so
-        it takes effect as it would have without the run (after the output is at 0 V)."""
+        """The handler on every takeable stop signal; one noted while stopping is raised again
+        after the block, once the output is at 0 V."""
         with stop_signals_caught(self.handler, interpreter_ignored=True):
             yield self
         for signum in self.late[:1]:
@@ -146,18 +125,12 @@ def run_loop(
 ) -> LoopResult:
     """Run len(references) ticks (or until a stop) and return how the run ended.
 
-    references: r(k) in volts, shape (n,) for one bench or (n, B) for a batch. The
-    controller's dt must equal the clock period (RateMismatchError otherwise). A safety
-    trip or a stop signal ends the run cleanly (reported in the result). Any other exception
-    (BaseException: SystemExit and KeyboardInterrupt raised by a controller too) ends it with
-    the output at 0 V and the recorder told; it is then re-raised (a non-Exception as a
-    RunError, so that it cannot end the program silently), or with catch=True returned as
-    reason "error" (`LoopResult.error`), as the run drivers do. A DAQ that does
-    not confirm the 0 V never hides why the run stopped: it is reported in
-    `LoopResult.safe_state` (and a run that had completed becomes an "error").
-    inputs: name -> (n,) or (n, B) recorded signals; those the controller declares in its
-    ``inputs`` reach step(r, y, inputs) at tick k (others are ignored; a missing one is an error).
-    """
+    references: r(k), V, (n,) or (n, B) for a batch. inputs: name -> (n,) or (n, B) recorded
+    signals; those in controller.inputs reach step(r, y, inputs) at tick k. Raises
+    RateMismatchError (controller.dt is not the clock's period), ValueError (a declared input
+    missing). A trip or a stop signal is a result; any other exception is re-raised after the
+    0 V (a non-Exception as RunError), or with catch=True returned as reason "error". An
+    unconfirmed 0 V turns a completed run into an "error"."""
     clock.check_rate(controller.dt)
     safety = safety if safety is not None else SafetyStage(daq.output_range)
     refs = references.tolist() if isinstance(references, np.ndarray) and references.ndim == 1 else references
@@ -236,9 +209,8 @@ def run_loop(
 
 
 class TickInputs:
-    """The declared recorded inputs by tick: `feeds[k]` is {name: value at tick k} (a python
-    float from an (n,) column, a (B,) row from an (n, B) one), built when the tick asks for it,
-    so the columns are all that is held, whatever the run's length."""
+    """feeds[k]: {name: value at tick k} (a float from an (n,) column, a (B,) row of an (n, B) one),
+    built on demand."""
 
     def __init__(self, names: tuple[str, ...], columns: list[Any]) -> None:
         self.names, self.columns = names, columns
@@ -270,8 +242,7 @@ def tick_inputs(controller: Any, inputs: Mapping[str, Any] | None, n: int) -> Ti
 
 
 def describe_error(exc: BaseException) -> str:
-    """"ZeroDivisionError: controller bug (raised by the controller at tick 3)": the type, the
-    message (if any) and the notes added on the way (PEP 678)."""
+    """"ZeroDivisionError: bug (raised by the controller at tick 3)": type, message, PEP 678 notes."""
     text = type(exc).__name__ + (f": {exc}" if str(exc) else "")
     notes = getattr(exc, "__notes__", None) or []
     return text + "".join(f" ({note})" for note in notes)
@@ -279,10 +250,8 @@ def describe_error(exc: BaseException) -> str:
 
 def _stop(daq: DAQ, clock: Clock, recorder: Recorder | None, tick: int, reason: str,
           detail: str) -> tuple[str, str, str, str]:
-    """Output to 0 V first, then tell the recorder and release the clock. Returns (reason,
-    detail, safe_state, safe_state_detail): a DAQ that raises here is reported, never raised,
-    so the cause of the stop stays what the caller sees; the log's stop event says when the
-    0 V was not confirmed, and a completed run whose 0 V was not confirmed becomes an "error"."""
+    """0 V, then the recorder's stop, then the clock's. Returns (reason, detail, safe_state,
+    safe_state_detail); a DAQ raising here is reported, never raised."""
     safe, safe_detail = "commanded", ""
     try:
         confirmed = daq.safe_state()

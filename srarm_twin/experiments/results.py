@@ -13,7 +13,8 @@ from pathlib import Path
 from typing import Any
 
 from srarm_twin.core.jsonout import JsonRecord
-from srarm_twin.experiments.loop import LoopResult, signal_name
+from srarm_twin.core.stopsignals import signal_name
+from srarm_twin.experiments.loop import LoopResult
 from srarm_twin.logs.summary import Figures
 
 __all__ = ["HardwareReport", "RunOutcome", "RunSummary", "SafetyCounts", "StopSummary"]
