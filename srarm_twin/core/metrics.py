@@ -1,15 +1,10 @@
-"""The figures of merit, defined once: tracking (steady state, last 40 %), steps (overshoot,
-settling), oscillation (sign changes), slew, trends; and how well one signal matches another.
+"""The figures of merit, defined once: steady state, last 40 %, steps, sign changes, slew, trends, fit.
 
   m = signal_metrics(t, y_real, y_twin)          # SignalMetrics(fit=97.1, rmse=..., lag=0.004, ...)
-  steps = step_table(t, reference, y_real, y_twin)  # step figures per reference step, real and twin
   e_ss = steady_state_error(t, e, end=10.0)      # mean error over the last 0.1 s before 10 s
   e[last40(len(e))]                              # the last 40 % of a run
-  slope, p = decreasing_trend(times, values)     # least-squares slope and its one-sided p-value
 
-fit: NRMSE fit %, 100·(1 − ‖y − ŷ‖/‖y − ȳ‖) (100 perfect, 0 no better than the mean). lag: s,
-ŷ behind y by cross-correlation (positive: the twin is late). Signals (n,) at the same
-instants t (s, strictly increasing, irregular allowed)."""
+Signals (n,) at the same instants t (s, strictly increasing, irregular allowed)."""
 
 from __future__ import annotations
 
@@ -29,8 +24,8 @@ class MetricsError(ValueError):
 
 @dataclass(frozen=True)
 class SignalMetrics(JsonRecord):
-    """One signal, real against twin. fit: NRMSE fit, %. rmse, max_error: in the signal's
-    unit. lag: twin behind real, s (nan where the search found no peak). n: samples."""
+    """One signal, real against twin. fit: `nrmse_fit`, %. rmse, max_error: the signal's unit.
+    lag: twin behind real, s (`estimate_lag`). n: samples."""
 
     fit: float
     rmse: float
@@ -62,6 +57,7 @@ def nrmse_fit(y: npt.ArrayLike, yhat: npt.ArrayLike) -> float:
 
 
 def rmse(y: npt.ArrayLike, yhat: npt.ArrayLike) -> float:
+    """Root mean square of y − ŷ, y's unit; MetricsError as `_pair`."""
     y, yhat = _pair(y, yhat)
     return float(np.sqrt(np.mean((y - yhat) ** 2)))
 
@@ -81,12 +77,10 @@ def uniform_grid(t: npt.ArrayLike) -> tuple[np.ndarray, float]:
     return t[0] + dt * np.arange(m), dt
 
 
-def estimate_lag(t: npt.ArrayLike, y: npt.ArrayLike, yhat: npt.ArrayLike, *, max_lag: float | None = None) -> float:
-    """Delay of yhat behind y, s, at the peak of their normalised cross-correlation.
-
-    Resampled onto a uniform grid at the median period; shifts within ±max_lag (default a quarter
-    of the duration, at most 1 s); Pearson correlation over each overlap, so a delayed copy
-    scores exactly 1; sub-sample by a parabola through the peak. nan when either is constant."""
+def estimate_lag(t: npt.ArrayLike, y: npt.ArrayLike, yhat: npt.ArrayLike) -> float:
+    """Delay of yhat behind y, s (positive: yhat late), at the peak of the Pearson correlation over
+    each overlap, on `uniform_grid`, shifts within ±min(duration/4, 1 s), sub-sample by a parabola
+    through the peak; nan when either is constant."""
     t = np.asarray(t, dtype=float)
     y, yhat = _pair(y, yhat)
     grid, dt = uniform_grid(t)
@@ -95,7 +89,7 @@ def estimate_lag(t: npt.ArrayLike, y: npt.ArrayLike, yhat: npt.ArrayLike, *, max
         return math.nan
     n = len(grid)
     duration = grid[-1] - grid[0]
-    max_lag = min(duration / 4, 1.0) if max_lag is None else float(max_lag)
+    max_lag = min(duration / 4, 1.0)
     kmax = max(1, min(n - 3, int(round(max_lag / dt))))
     nfft = 1 << int(math.ceil(math.log2(2 * n)))
     # cross[k] = sum_i a[i] b[i + k] (b delayed by k samples matches a at k)
@@ -122,17 +116,10 @@ def estimate_lag(t: npt.ArrayLike, y: npt.ArrayLike, yhat: npt.ArrayLike, *, max
     return shift * dt
 
 
-def signal_metrics(t: npt.ArrayLike, y: npt.ArrayLike, yhat: npt.ArrayLike, *,
-                   max_lag: float | None = None) -> SignalMetrics:
+def signal_metrics(t: npt.ArrayLike, y: npt.ArrayLike, yhat: npt.ArrayLike) -> SignalMetrics:
     """Fit, RMSE, max error and lag of yhat (twin) against y (real), sampled at t (s)."""
     y, yhat = _pair(y, yhat)
-    return SignalMetrics(
-        fit=nrmse_fit(y, yhat),
-        rmse=rmse(y, yhat),
-        max_error=max_error(y, yhat),
-        lag=estimate_lag(t, y, yhat, max_lag=max_lag),
-        n=int(y.size),
-    )
+    return SignalMetrics(nrmse_fit(y, yhat), rmse(y, yhat), max_error(y, yhat), estimate_lag(t, y, yhat), int(y.size))
 
 
 # --------------------------------------------------------------------------- steps
@@ -158,16 +145,15 @@ class Step:
     end: float
 
 
-def find_steps(t: npt.ArrayLike, reference: npt.ArrayLike, *, min_hold: float = 0.2,
-               rel_size: float = 0.05) -> list[Step]:
-    """The reference's jumps: changes between consecutive samples larger than rel_size of its
-    full span, followed by a level held (within 0.5 % of the span) for at least min_hold s."""
+def find_steps(t: npt.ArrayLike, reference: npt.ArrayLike, *, min_hold: float = 0.2) -> list[Step]:
+    """The reference's jumps: changes between consecutive samples over 5 % of its full span,
+    followed by a level held (within 0.5 % of the span) for at least min_hold s."""
     t = np.asarray(t, dtype=float)
     r = np.asarray(reference, dtype=float)
     span = float(np.ptp(r)) if r.size else 0.0
     if span == 0.0:
         return []
-    jumps = np.flatnonzero(np.abs(np.diff(r)) > rel_size * span) + 1
+    jumps = np.flatnonzero(np.abs(np.diff(r)) > 0.05 * span) + 1
     steps: list[Step] = []
     for n, j in enumerate(jumps):
         stop = jumps[n + 1] if n + 1 < len(jumps) else len(r)
@@ -219,12 +205,12 @@ def step_response(t: npt.ArrayLike, y: npt.ArrayLike, step: Step, *, band: float
     return StepResponse(rise_time=rise, overshoot=overshoot, settling_time=settling, steady_state_error=sse)
 
 
-def step_table(t: npt.ArrayLike, reference: npt.ArrayLike, y: npt.ArrayLike, yhat: npt.ArrayLike,
-               **find: float) -> list[dict[str, object]]:
+def step_table(t: npt.ArrayLike, reference: npt.ArrayLike, y: npt.ArrayLike,
+               yhat: npt.ArrayLike) -> list[dict[str, object]]:
     """For each reference step: its time and levels, and the real and twin step figures side by side."""
     return [{"time": step.time, "from": step.before, "to": step.after,
              "real": step_response(t, y, step).to_dict(), "twin": step_response(t, yhat, step).to_dict()}
-            for step in find_steps(t, reference, **find)]
+            for step in find_steps(t, reference)]
 
 
 def lowpass(t: npt.ArrayLike, y: npt.ArrayLike, cutoff: float, *, order: int = 2) -> np.ndarray:
@@ -246,29 +232,21 @@ def lowpass(t: npt.ArrayLike, y: npt.ArrayLike, cutoff: float, *, order: int = 2
     return np.interp(t, grid, sosfiltfilt(sos, yg))
 
 
-def hold_level(t: npt.ArrayLike, y: npt.ArrayLike, step: Step, *, tail: float = 0.25) -> float:
-    """The mean of y over the last `tail` fraction of a reference step's hold (e.g. the command
-    that holds the arm at the new level), in y's unit; nan with no sample there."""
+def hold_level(t: npt.ArrayLike, y: npt.ArrayLike, step: Step) -> float:
+    """The mean of y over the last quarter of a reference step's hold (e.g. the command that holds
+    the arm at the new level), y's unit; nan with no sample there."""
     t = np.asarray(t, dtype=float)
     y = np.asarray(y, dtype=float)
-    start = step.end - tail * (step.end - step.time)
+    start = step.end - 0.25 * (step.end - step.time)
     sel = (t >= start) & (t <= step.end)
     return float(y[sel].mean()) if sel.any() else math.nan
 
 
 # --------------------------------------------------------------------------- a run's figures
-FULL_SCALE = 10.0
-"""V: the potentiometer's and the DAQ's span (±10 V = ±π rad); 1 % of full scale is 0.1 V."""
-
-STEADY_WINDOW = 0.1
-"""s: the steady state of a constant segment is the mean error over its last 0.1 s."""
-
-TAIL_START = 0.6
-"""The "last 40 %" of a run starts at sample int(0.6·n)."""
-
-ADAPTATION = 40.0
-"""s: the AFIR weights' adaptation, two leak time constants 1/(1 − γ) = 20 s at the thesis's γ;
-steady-state figures of the converged controller are scored after it."""
+FULL_SCALE = 10.0  # V: the potentiometer's and the DAQ's span (±10 V = ±π rad); 1 % is 0.1 V
+STEADY_WINDOW = 0.1  # s: a constant segment's steady state is the mean error over its last 0.1 s
+TAIL_START = 0.6  # the "last 40 %" of a run starts at sample int(0.6·n)
+ADAPTATION = 40.0  # s: two AFIR leak time constants 1/(1 − γ) at the thesis's γ; converged figures after it
 
 
 def last40(n: int) -> slice:
@@ -296,11 +274,10 @@ def steady_state_error(t: np.ndarray, e: np.ndarray, end: float,
     return float(out) if np.ndim(out) == 0 else out
 
 
-def steady_state_errors(t: np.ndarray, e: np.ndarray, segment_ends: np.ndarray,
-                        window: float = STEADY_WINDOW) -> list[dict[str, float]]:
+def steady_state_errors(t: np.ndarray, e: np.ndarray, segment_ends: np.ndarray) -> list[dict[str, float]]:
     """`steady_state_error` at each segment end that has samples: [{"t_end", "error"}], s and V."""
     return [{"t_end": float(end), "error": v} for end in segment_ends
-            if (v := steady_state_error(t, e, float(end), window)) is not None]
+            if (v := steady_state_error(t, e, float(end))) is not None]
 
 
 def hysteresis_changes(x: np.ndarray, h: float) -> np.ndarray:
@@ -378,8 +355,5 @@ def decreasing_trend(x: npt.ArrayLike, y: npt.ArrayLike) -> Trend:
     if x.size < 3:
         return Trend(math.nan, math.nan, math.nan, int(x.size))
     fit = stats.linregress(x, y)
-    if fit.stderr == 0:
-        p = 0.0 if fit.slope < 0 else 1.0
-    else:
-        p = float(stats.t.cdf(fit.slope / fit.stderr, x.size - 2))
+    p = (0.0 if fit.slope < 0 else 1.0) if fit.stderr == 0 else float(stats.t.cdf(fit.slope / fit.stderr, x.size - 2))
     return Trend(float(fit.slope), float(fit.stderr), p, int(x.size))

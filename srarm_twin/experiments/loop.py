@@ -110,19 +110,10 @@ class _Interrupts:
             signal.raise_signal(signum)
 
 
-def run_loop(
-    controller: Any,
-    daq: DAQ,
-    clock: Clock,
-    references: Sequence[float] | np.ndarray,
-    *,
-    safety: SafetyStage | None = None,
-    recorder: Recorder | None = None,
-    progress: Callable[[int, int], None] | None = None,
-    progress_every: int = 1000,
-    catch: bool = False,
-    inputs: Mapping[str, Sequence[float] | np.ndarray] | None = None,
-) -> LoopResult:
+def run_loop(controller: Any, daq: DAQ, clock: Clock, references: Sequence[float] | np.ndarray, *,
+             safety: SafetyStage | None = None, recorder: Recorder | None = None,
+             progress: Callable[[int, int], None] | None = None, progress_every: int = 1000, catch: bool = False,
+             inputs: Mapping[str, Sequence[float] | np.ndarray] | None = None) -> LoopResult:
     """Run len(references) ticks (or until a stop) and return how the run ended.
 
     references: r(k), V, (n,) or (n, B) for a batch. inputs: name -> (n,) or (n, B) recorded
