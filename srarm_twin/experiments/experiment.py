@@ -75,9 +75,9 @@ class References(Sequence):
 
     refs[k]: a float; refs[a:b]: (m,); np.asarray(refs): (n,). Same float64 values either way."""
 
-    def __init__(self, scenario: Scenario, n: int, period: float, block: int | None = None) -> None:
+    def __init__(self, scenario: Scenario, n: int, period: float) -> None:
         self.scenario, self.n, self.period = scenario, int(n), float(period)
-        self.block = block or max(1, round(1.0 / period))
+        self.block = max(1, round(1.0 / period))   # ticks: a second's worth
         self._start, self._values = -1, []
 
     def __len__(self) -> int:
@@ -94,12 +94,10 @@ class References(Sequence):
             k += self.n
         if not 0 <= k < self.n:
             raise IndexError(f"reference tick {k} outside 0..{self.n - 1}")
-        i = k - self._start
-        if self._start < 0 or not 0 <= i < len(self._values):
+        if not self._start <= k < self._start + len(self._values):
             self._start = k - k % self.block
             self._values = self._at(self._start, min(self._start + self.block, self.n)).tolist()
-            i = k - self._start
-        return self._values[i]
+        return self._values[k - self._start]
 
     def blocks(self) -> Iterator[np.ndarray]:
         """All n values, a block at a time (arrays of up to `block` values)."""
@@ -171,11 +169,8 @@ def run_metadata(prep: Prepared, daq: DAQ, config: RunConfig) -> dict[str, str]:
 
 
 class TwinGuard:
-    """The steps of `run_pipeline` that differ by where a run runs; this base is the twin's,
-    `hw.BenchGuard` the bench's. In order: check(prep); open(prep, config) the DAQ (a context
-    manager); clock(daq, prep); metadata(meta, daq, clock); open_log(path, ...); safety(daq, log,
-    clock); recorders(daq, prep, clock); running(log) around the loop; finished(log, clock, daq,
-    ticks) however it ended; plant(prep, daq); report() once the DAQ is closed."""
+    """The steps of `run_pipeline` that differ by where a run runs, in the order it calls them;
+    this base is the twin's, `hw.BenchGuard` the bench's."""
 
     #: where the live view's "listening" line goes (None: stderr)
     stream: TextIO | None = None
@@ -239,10 +234,8 @@ class Tee:
 
 def run_pipeline(config: RunConfig, guard: TwinGuard, *, progress: Callable[[int, int], None] | None = None,
                  live: LiveOptions | None = None) -> RunOutcome:
-    """The one experiment pipeline (`run` and `hw run`); guard supplies the steps that differ.
-
-    live: also publish on a Foxglove WebSocket (srarm_twin.live); a lockstep clock then goes at
-    wall-clock pace. progress: progress(k, n), every 1000 ticks."""
+    """The one experiment pipeline (`run` and `hw run`); guard supplies the steps that differ. live:
+    also publish on a Foxglove WebSocket at wall-clock pace. progress: progress(k, n), every 1000 ticks."""
     prep = prepare(config)
     guard.check(prep)
     out = Path(config.out)
@@ -290,9 +283,7 @@ def run_pipeline(config: RunConfig, guard: TwinGuard, *, progress: Callable[[int
 def run_experiment(config: RunConfig, *, progress: Callable[[int, int], None] | None = None,
                    live: LiveOptions | None = None) -> RunOutcome:
     """Run config's experiment on the twin: run.mcap, summary.json and plots under config.out.
-
-    config.daq must be None or twin://: any other DAQ raises ValueError (use `hw.run_hardware`).
-    live: also publish on a Foxglove WebSocket at wall-clock pace (counts in summary's "live")."""
+    ValueError for a config.daq other than None or twin:// (`hw.run_hardware`). live: as `run_pipeline`."""
     if config.daq is not None and parse_daq_url(config.daq).scheme != "twin":
         raise ValueError(f"run_experiment runs the twin only (daq None or 'twin://PRESET'), got daq={config.daq!r}: "
                          "real hardware needs the validation interlock, the safety supervisor and the e-stop; "
@@ -302,9 +293,8 @@ def run_experiment(config: RunConfig, *, progress: Callable[[int, int], None] | 
 
 def summarize_log(log_path: Path, prep: Prepared, *, title: str, plots: bool = True,
                   tap: ChunkTap | None = None) -> tuple[Figures, list[Path]]:
-    """The figures (and plots) of a logged run. tap: the run's chunks as its logger wrote them
-    (`ChunkTap`): the figures come from it and the log is read only for the plots; without one
-    (or one that could not keep a text state's weights) from the log in one pass, a chunk at a time."""
+    """The figures (and plots) of a logged run: from tap (`ChunkTap`, the chunks as logged) where it is
+    complete, else from the log in one pass, a chunk at a time; the log is read for the plots."""
     from_tap = tap is not None and tap.complete
     if from_tap and not plots:
         return tap.figures(), []
@@ -326,11 +316,9 @@ def summarize_log(log_path: Path, prep: Prepared, *, title: str, plots: bool = T
 
 def rerun_config(log_path: str | Path, out: str | Path, *, plots: bool = True,
                  params: str | None = None) -> RunConfig:
-    """The RunConfig that runs a logged experiment again, built from the log alone.
-
-    Writes scenario.toml, params.toml, controller.toml into out and points the config at them
-    (logged controller, rate, ticks; seeds inside). params: a preset or TOML file instead of the
-    logged one (needed for a hardware log). Raises ValueError (LogError) when the log lacks one."""
+    """The RunConfig that reruns a logged experiment: scenario.toml, params.toml, controller.toml
+    written into out (seeds inside). params: a preset or TOML file instead of the logged one (needed
+    for a hardware log). Raises LogError (a ValueError) when the log lacks what it needs."""
     import tomli_w
 
     from srarm_twin.logs.reader import LogError
