@@ -1,10 +1,8 @@
-"""Reference signals, in volts at the potentiometer scale (±10 V = ±π rad).
+"""Reference signals, in volts at the potentiometer scale (±10 V = ±π rad); named ones and user TOML ones.
 
   sc = scenario("square")              # the thesis's ±4 V, 20 s square wave
   r = sc.reference(np.arange(100_000) * 1e-3)      # (n,) volts
-
-Named scenarios carry their default preset, duration and controller; `Scenario.from_mapping`
-builds user ones (e.g. from TOML)."""
+"""
 
 from __future__ import annotations
 
@@ -49,27 +47,32 @@ def check_rate(rate: Any, *, what: str = "rate", error: type[Exception] = Scenar
 
 
 # --------------------------------------------------------------------------- signal kinds
-def _check_fields(signal: Any, *, positive: tuple[str, ...] = (), nonnegative: tuple[str, ...] = ()) -> None:
-    """Every number finite (seeds whole); `positive` fields > 0, `nonnegative` >= 0; a PRBS bit or a
-    hold ≥ one tick at MAX_RATE_HZ. ScenarioError otherwise (range: `check_reference_range`)."""
-    kind = type(signal).__name__
-    for f in dataclasses.fields(signal):
-        v = getattr(signal, f.name)
-        if f.name == "seed":
-            if not (isinstance(v, int) and not isinstance(v, bool)):
-                raise ScenarioError(f"{kind}.seed must be an integer, got {v!r}")
-            continue
-        if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)):
-            raise ScenarioError(f"{kind}.{f.name} must be a finite number, got {v!r}")
-        if f.name in positive and not v > 0:
-            raise ScenarioError(f"{kind}.{f.name} must be > 0, got {v!r}")
-        if f.name in nonnegative and not v >= 0:
-            raise ScenarioError(f"{kind}.{f.name} must be >= 0, got {v!r}")
-    for name in ("bit_time", "hold"):
-        v = getattr(signal, name, None)
-        if v is not None and v < 1.0 / MAX_RATE_HZ:
-            raise ScenarioError(f"{kind}.{name} must be at least one tick at {MAX_RATE_HZ:g} Hz "
-                                f"({1.0 / MAX_RATE_HZ:g} s), got {v!r}")
+class _Signal:
+    """A signal kind's checks on construction: every number finite (seeds whole), the `positive` fields
+    > 0, the `nonnegative` >= 0, a PRBS bit or a hold ≥ one tick at MAX_RATE_HZ; else ScenarioError."""
+
+    positive: tuple[str, ...] = ()
+    nonnegative: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        kind = type(self).__name__
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if f.name == "seed":
+                if not (isinstance(v, int) and not isinstance(v, bool)):
+                    raise ScenarioError(f"{kind}.seed must be an integer, got {v!r}")
+                continue
+            if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)):
+                raise ScenarioError(f"{kind}.{f.name} must be a finite number, got {v!r}")
+            if f.name in self.positive and not v > 0:
+                raise ScenarioError(f"{kind}.{f.name} must be > 0, got {v!r}")
+            if f.name in self.nonnegative and not v >= 0:
+                raise ScenarioError(f"{kind}.{f.name} must be >= 0, got {v!r}")
+        for name in ("bit_time", "hold"):
+            v = getattr(self, name, None)
+            if v is not None and v < 1.0 / MAX_RATE_HZ:
+                raise ScenarioError(f"{kind}.{name} must be at least one tick at {MAX_RATE_HZ:g} Hz "
+                                    f"({1.0 / MAX_RATE_HZ:g} s), got {v!r}")
 
 
 def check_reference_range(name: str, reference: np.ndarray, full_scale: float, *, plant: str = "") -> None:
@@ -82,15 +85,13 @@ def check_reference_range(name: str, reference: np.ndarray, full_scale: float, *
 
 
 @dataclass(frozen=True)
-class Square:
+class Square(_Signal):
     """±amplitude V square wave of `period` s, starting at +amplitude (plus offset V)."""
 
     amplitude: float = 4.0
     period: float = 20.0
     offset: float = 0.0
-
-    def __post_init__(self) -> None:
-        _check_fields(self, positive=("period",))
+    positive = ("period",)
 
     def __call__(self, t: np.ndarray) -> np.ndarray:
         phase = np.floor(2.0 * t / self.period).astype(np.int64) % 2
@@ -103,33 +104,28 @@ class Square:
 
 
 @dataclass(frozen=True)
-class Sine:
+class Sine(_Signal):
     """amplitude·sin(2π·frequency·t) V (+ offset V)."""
 
     amplitude: float = 4.0
     frequency: float = 0.05
     offset: float = 0.0
-
-    def __post_init__(self) -> None:
-        _check_fields(self, nonnegative=("frequency",))
+    nonnegative = ("frequency",)
 
     def __call__(self, t: np.ndarray) -> np.ndarray:
         return self.offset + self.amplitude * np.sin(2 * np.pi * self.frequency * t)
 
 
 @dataclass(frozen=True)
-class SampledSine:
-    """The sine sampled every `hold` s and held (a staircase).
-
-    The thesis's "10 seconds per sample" would sample its 20 s sine only at zeros; read as 10
-    samples per period: hold = period/10 = 2 s by default."""
+class SampledSine(_Signal):
+    """The sine sampled every `hold` s and held (a staircase); the thesis's "10 seconds per sample"
+    read as 10 samples per period (at 10 s the 20 s sine is sampled at its zeros only)."""
 
     amplitude: float = 4.0
     frequency: float = 0.05
     hold: float = 2.0
-
-    def __post_init__(self) -> None:
-        _check_fields(self, nonnegative=("frequency",), positive=("hold",))
+    nonnegative = ("frequency",)
+    positive = ("hold",)
 
     def __call__(self, t: np.ndarray) -> np.ndarray:
         held = np.floor(t / self.hold + 1e-9) * self.hold
@@ -140,7 +136,7 @@ class SampledSine:
 
 
 @dataclass(frozen=True)
-class TimeVarying:
+class TimeVarying(_Signal):
     """A slowly varying reference with abrupt changes in 0–10 s and 60–70 s (thesis figs. 6.15–6.17).
 
     The thesis shows the figure, not the formula; this one is defined here:
@@ -154,25 +150,19 @@ class TimeVarying:
     def __call__(self, t: np.ndarray) -> np.ndarray:
         slow1 = 2.0 * np.sin(2 * np.pi * (t - 10.0) / 50.0) - 2.0 * (1.0 - (t - 10.0) / 50.0)
         slow2 = 2.5 * np.sin(2 * np.pi * (t - 70.0) / 60.0)
-        return np.select(
-            [t < 5.0, t < 10.0, t < 60.0, t < 65.0, t < 70.0],
-            [3.0, -2.0, slow1, 3.0, -3.0],
-            slow2,
-        )
+        return np.select([t < 5.0, t < 10.0, t < 60.0, t < 65.0, t < 70.0], [3.0, -2.0, slow1, 3.0, -3.0], slow2)
 
     def segment_ends(self, duration: float) -> np.ndarray:
         return np.array([e for e in (5.0, 10.0, 65.0, 70.0) if e <= duration + 1e-12])
 
 
 @dataclass(frozen=True)
-class Step:
+class Step(_Signal):
     """0 V, then `amplitude` V from t_step s on."""
 
     amplitude: float = 2.0
     t_step: float = 1.0
-
-    def __post_init__(self) -> None:
-        _check_fields(self, nonnegative=("t_step",))
+    nonnegative = ("t_step",)
 
     def __call__(self, t: np.ndarray) -> np.ndarray:
         return np.where(t >= self.t_step, self.amplitude, 0.0)
@@ -182,16 +172,15 @@ class Step:
 
 
 @dataclass(frozen=True)
-class Chirp:
+class Chirp(_Signal):
     """amplitude·sin of a linear sweep from f0 to f1 Hz over `sweep` s (then it repeats)."""
 
     amplitude: float = 3.0
     f0: float = 0.05
     f1: float = 2.0
     sweep: float = 20.0
-
-    def __post_init__(self) -> None:
-        _check_fields(self, nonnegative=("f0", "f1"), positive=("sweep",))
+    nonnegative = ("f0", "f1")
+    positive = ("sweep",)
 
     def __call__(self, t: np.ndarray) -> np.ndarray:
         tau = np.mod(t, self.sweep)
@@ -199,15 +188,13 @@ class Chirp:
 
 
 @dataclass(frozen=True)
-class PRBS:
+class PRBS(_Signal):
     """A pseudo-random binary sequence of ±amplitude V, one bit per `bit_time` s (seeded)."""
 
     amplitude: float = 2.0
     bit_time: float = 0.2
     seed: int = 0
-
-    def __post_init__(self) -> None:
-        _check_fields(self, positive=("bit_time",))
+    positive = ("bit_time",)
 
     def __call__(self, t: np.ndarray) -> np.ndarray:
         nbits = int(np.max(t, initial=0.0) // self.bit_time) + 1
@@ -270,8 +257,7 @@ class Scenario:
         name = data.pop("name", kind)
         meta_keys = ("description", "preset", "duration", "controller", "thesis")
         meta = {k: data.pop(k) for k in meta_keys if k in data}
-        signal_fields = dict(data.pop("signal", {}))
-        signal_fields.update(data)
+        signal_fields = {**data.pop("signal", {}), **data}
         klass = KINDS[kind]
         known = {f.name for f in dataclasses.fields(klass)}
         for key in signal_fields:

@@ -1,10 +1,8 @@
-"""A run on the bench: `srarm-twin run`'s experiment, through a hardware DAQ, supervised.
+"""A run on the bench: `experiment.run_pipeline` through a hardware DAQ with the bench's steps (`BenchGuard`).
 
   outcome = run_hardware(RunConfig(scenario="square", duration=30, out=Path("runs/hw1")),
                          HardwareOptions(daq="serial:///dev/ttyACM0", validation=Path("val/validation.json")))
-
-`experiment.run_pipeline` with the bench's steps (`BenchGuard`): interlock, `SafetySupervisor`
-and e-stop, device or real-time clock, tuning, live line, counts logged to /srarm/event."""
+"""
 
 from __future__ import annotations
 
@@ -78,12 +76,11 @@ class HardwareOptions:
 class LiveLine:
     """A loop Recorder drawing one refreshed terminal line: angle, error, command, overruns."""
 
-    def __init__(self, stream: TextIO, *, period: float, volts_per_rad: float, clock: Any, daq: DAQ,
-                 interval: float = 0.25) -> None:
-        self.stream, self.period, self.vpr = stream, period, volts_per_rad
-        self.clock, self.daq, self.interval = clock, daq, interval
-        self._next = 0.0
-        self._drawn = False
+    interval = 0.25  # s between redraws
+
+    def __init__(self, stream: TextIO, *, period: float, volts_per_rad: float, clock: Any, daq: DAQ) -> None:
+        self.stream, self.period, self.vpr, self.clock, self.daq = stream, period, volts_per_rad, clock, daq
+        self._next, self._drawn = 0.0, False
 
     def record(self, tick: int, reference: Any, measurement: Any, command: Any,
                controller_state: Mapping[str, Any], truth: Mapping[str, Any] | None) -> None:
@@ -110,10 +107,8 @@ class LiveLine:
 
 
 def check_interlock(options: HardwareOptions, prep: Prepared) -> dict[str, Any]:
-    """The interlock's verdict for the log metadata; raises InterlockError (a RuntimeError).
-
-    prep's controller, rate, scenario and duration must be covered by the validation record, with
-    its config and parameter hashes."""
+    """The interlock's verdict for the log metadata; InterlockError (a RuntimeError) unless the validation
+    record covers prep's controller, rate, scenario, duration, config and parameters (their hashes)."""
     if options.override_interlock:
         return {"status": "OVERRIDDEN", "validation": str(options.validation) if options.validation else None}
     from srarm_twin.validate.interlock import InterlockError, require_validation
@@ -266,11 +261,9 @@ class BenchGuard(TwinGuard):
 def run_hardware(config: RunConfig, options: HardwareOptions, *, stream: TextIO | None = None,
                  live: LiveOptions | None = None,
                  progress: Callable[[int, int], None] | None = None) -> RunOutcome:
-    """Run config's experiment on options.daq: run.mcap, summary.json and plots under config.out.
-
-    config.params names the plant (required unless twin://PRESET; `hardware_params`). stream:
-    warnings and the live line (default stderr). live: also publish on a Foxglove WebSocket.
-    progress: progress(k, n), every 1000 ticks. The outcome's `hardware` holds the counts."""
+    """Run config's experiment on options.daq: run.mcap, summary.json and plots under config.out;
+    config.params names the plant (`hardware_params`). stream: warnings and the live line (default
+    stderr). live, progress: as `run_pipeline`. The outcome's `hardware` holds the counts."""
     stream = sys.stderr if stream is None else stream
     config = dataclasses.replace(config, daq=options.daq, params=hardware_params(config, options.daq))
     return run_pipeline(config, BenchGuard(options, stream), progress=progress, live=live)
