@@ -2,9 +2,7 @@
 
   hw run --daq twin://mystery --preset lab-arm ...      # (?seed=N: another mystery arm)
   true = mystery_params(seed=0)                          # what a test compares a calibration with
-
-lab-arm with MYSTERY_NAMES moved by half to all of their validation spread, drawn from
-`seed`. No ground truth, no preset in its metadata."""
+"""
 
 from __future__ import annotations
 
@@ -17,22 +15,17 @@ from srarm_twin.core.params import TwinParams, load_params
 from srarm_twin.plant.twin import Twin
 from srarm_twin.plant.daq import TwinDAQ
 
-MYSTERY_BASE = "lab-arm"
-"""The preset a mystery arm is drawn around (the twin a user starts from)."""
-
+MYSTERY_BASE = "lab-arm"   # the preset a mystery arm is drawn around (the twin a user starts from)
+#: The parameters a mystery arm differs in: those the README's bench day calibrates, which a step identifies.
 MYSTERY_NAMES = ("amplifier.gain", "joint.frictionloss")
-"""The parameters a mystery arm differs in: the ones the README's bench day calibrates, and a
-step on lab-arm identifies (its bearing damping, 1e-3 N·m·s/rad against 0.7 N·m of Coulomb
-friction, does not show in any run; nor, without a current measurement, does the motor's
-resistance apart from the amplifier gain)."""
 
 
-def mystery_values(seed: int = 0, base: TwinParams | None = None) -> dict[str, float]:
-    """The mystery arm's values of MYSTERY_NAMES, by dotted name (the fields' units): base·(1 ± d),
+def mystery_values(seed: int = 0) -> dict[str, float]:
+    """The mystery arm's values of MYSTERY_NAMES, by dotted name (the fields' units): lab-arm's·(1 ± d),
     d uniform in [w/2, w], w the name's relative validation spread, from default_rng([seed, 7])."""
     from srarm_twin.validate.spreads import default_spreads
 
-    base = load_params(MYSTERY_BASE) if base is None else base
+    base = load_params(MYSTERY_BASE)
     spreads = default_spreads()
     rng = np.random.default_rng([int(seed), 7])
     out: dict[str, float] = {}
@@ -46,11 +39,10 @@ def mystery_values(seed: int = 0, base: TwinParams | None = None) -> dict[str, f
     return out
 
 
-def mystery_params(seed: int = 0, base: TwinParams | None = None) -> TwinParams:
-    """The mystery arm: base (default: the lab-arm preset) with `mystery_values(seed)`, named "mystery"
-    and without its description and sources (they would describe the preset, not this arm)."""
-    base = load_params(MYSTERY_BASE) if base is None else base
-    arm = base.with_values(mystery_values(seed, base))
+def mystery_params(seed: int = 0) -> TwinParams:
+    """The mystery arm: lab-arm with `mystery_values(seed)`, named "mystery", without the preset's
+    description and sources (they would describe the preset, not this arm)."""
+    arm = load_params(MYSTERY_BASE).with_values(mystery_values(seed))
     return dataclasses.replace(arm, name="mystery", description="", sources={})
 
 

@@ -1,8 +1,6 @@
-"""What a `twin://` DAQ URL opens: a preset's or a parameter file's twin, or the mystery bench.
+"""What a `twin://` DAQ URL opens (here, above the plant: the mystery bench draws on validate's spreads).
 
   daq = open_daq("twin://lab-arm?rate=500")      # registered when srarm_twin is imported
-
-Here, above the plant, because the mystery bench draws on the validation spreads.
 """
 
 from __future__ import annotations
