@@ -192,10 +192,6 @@ class TwinGuard:
     def metadata(self, meta: dict[str, str], daq: DAQ, clock: Any) -> dict[str, str]:
         return meta
 
-    def open_log(self, path: Path, **kwargs: Any) -> RunLogger:
-        """The run's logger (`RunLogger(path, **kwargs)`), before the safety stage and the loop."""
-        return RunLogger(path, **kwargs)
-
     def safety(self, daq: DAQ, log: RunLogger, clock: Any) -> SafetyStage:
         """The command policy and the clamp into the DAQ's output range (`hardware.SafetyStage`)."""
         return SafetyStage(daq.output_range, on_event=log.event)
@@ -257,8 +253,8 @@ def run_pipeline(config: RunConfig, guard: TwinGuard, *, progress: Callable[[int
                 paced = clock if clock is not unpaced else None
             # the figures from the chunks as logged, so the log is not read back for them
             tap = ChunkTap(prep.period, prep.scenario.segment_ends, len(prep.references))
-            log = stack.enter_context(guard.open_log(log_path, period=prep.period, metadata=meta,
-                                                     attachments=attachments, on_chunk=tap))
+            log = stack.enter_context(RunLogger(log_path, period=prep.period, metadata=meta, attachments=attachments,
+                                                on_chunk=tap))
             stage = guard.safety(daq, log, clock)
             beside = [r for r in (*guard.recorders(daq, prep, clock), view) if r is not None]
             recorder = Tee(log, *beside) if beside else log   # no Tee on the twin's hot path without one

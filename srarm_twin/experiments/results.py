@@ -1,6 +1,5 @@
 """What a run leaves behind, typed: `RunOutcome` holds the `RunSummary` that summary.json is.
 
-  outcome = run_experiment(config)
   outcome.summary.figures.rms_error_last40, outcome.summary.stop.reason   # typed
   outcome.summary["rms_error_last40"], outcome.summary["stop"]["reason"]  # as summary.json reads
 """
@@ -79,12 +78,9 @@ class HardwareReport(JsonRecord):
 
     def counts(self) -> dict[str, Any]:
         """clock, supervisor, trips and link: the log's "hardware counts" event."""
-        stats = self.clock
-        out = {"clock": stats.to_dict() if hasattr(stats, "to_dict") else vars(stats).copy(),
-               "supervisor": self.supervisor, "trips": list(self.trips)}
-        if self.link is not None:
-            out["link"] = self.link
-        return out
+        clock = self.clock.to_dict() if hasattr(self.clock, "to_dict") else vars(self.clock).copy()
+        link = {} if self.link is None else {"link": self.link}
+        return {"clock": clock, "supervisor": self.supervisor, "trips": list(self.trips), **link}
 
     def to_dict(self) -> dict[str, Any]:
         return {"interlock": self.interlock, "tuning": self.tuning, **self.counts(),
@@ -107,13 +103,9 @@ class RunSummary(JsonRecord):
     live: Mapping[str, Any] | None = None
 
     def to_dict(self) -> dict[str, Any]:
-        out = {**self.figures.to_dict(), "scenario": self.scenario, "controller": self.controller,
-               "preset": self.preset, "stop": self.stop, "safety": self.safety, "wall_time": self.wall_time}
-        if self.hardware is not None:
-            out["hardware"] = self.hardware
-        if self.live is not None:
-            out["live"] = self.live
-        return out
+        extra = {k: v for k, v in (("hardware", self.hardware), ("live", self.live)) if v is not None}
+        return {**self.figures.to_dict(), "scenario": self.scenario, "controller": self.controller,
+                "preset": self.preset, "stop": self.stop, "safety": self.safety, "wall_time": self.wall_time, **extra}
 
 
 @dataclass(frozen=True)

@@ -29,9 +29,7 @@ from srarm_twin.core.metrics import (ADAPTATION, FULL_SCALE, decreasing_trend, f
 from srarm_twin.logs.reader import load_run  # noqa: E402
 from srarm_twin.core.stopsignals import RunInterrupted  # noqa: E402
 
-BENCH = "lab-arm"
-"""The preset chapter 6 runs on unless reproduce_thesis is given another bench."""
-
+BENCH = "lab-arm"  # the preset chapter 6 runs on unless reproduce_thesis is given another bench
 ONE_PERCENT = FULL_SCALE / 100  # V
 NEAR_ONE_PERCENT = (0.5 * ONE_PERCENT, 2.0 * ONE_PERCENT)  # V: "≈ 1 %" read as 0.5–2 % of full scale
 LATE = ADAPTATION  # s: steady states of the converged controller are scored after it
@@ -188,8 +186,7 @@ def errors_settle(s: dict[str, Any], d: RunData) -> Verdict:
     steps = find_steps(d.t, d.r)
     if not steps:
         return Verdict("the reference has no steps", False)
-    times = [step_response(d.t, d.y, st, band=0.05).settling_time for st in steps]
-    worst = max(times)
+    worst = max(step_response(d.t, d.y, st, band=0.05).settling_time for st in steps)
     ok = math.isfinite(worst)
     return Verdict(f"5 % settling time after each of the {len(steps)} edges: up to "
                    f"{worst:.2f} s" if ok else "an edge never settles within 5 % before the next", ok, worst)
@@ -201,11 +198,8 @@ def no_oscillations(s: dict[str, Any], d: RunData) -> Verdict:
     steps = find_steps(d.t, d.r)
     if not steps:
         return Verdict("the reference has no steps", False)
-    over, cross = [], []
-    for st in steps:
-        over.append(step_response(d.t, d.y, st).overshoot)
-        seg = (d.t >= st.time) & (d.t <= st.end)
-        cross.append(hysteresis_crossings(d.e[seg], CROSSING_BAND))
+    over = [step_response(d.t, d.y, st).overshoot for st in steps]
+    cross = [hysteresis_crossings(d.e[(d.t >= st.time) & (d.t <= st.end)], CROSSING_BAND) for st in steps]
     worst = int(np.argmax(over))
     ok = max(over) < OVERSHOOT_LIMIT and max(cross) <= CROSSINGS_LIMIT
     return Verdict(f"overshoot after the {len(steps)} edges: max {max(over):.2f} % of the step (at "
