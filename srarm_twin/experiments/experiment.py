@@ -131,8 +131,7 @@ def prepare(config: RunConfig) -> Prepared:
     name = config.controller or sc.controller
     controller = make_controller(name, config.controller_config, dt=period)
     if config.seed is not None and hasattr(controller.config, "seed"):
-        seeded = dataclasses.replace(controller.config, seed=config.seed)
-        controller = controller_class(name)(seeded, period)
+        controller = controller_class(name)(dataclasses.replace(controller.config, seed=config.seed), period)
     n = tick_count(config.duration or sc.duration, period)
     refs = References(sc, n, period)
     if params is not None:
@@ -144,27 +143,17 @@ def prepare(config: RunConfig) -> Prepared:
 
 def run_metadata(prep: Prepared, daq: DAQ, config: RunConfig) -> dict[str, str]:
     """The "srarm" metadata record: enough to rerun the experiment from the log alone."""
-    meta = {
-        "scenario": json.dumps(prep.scenario.to_mapping()),
-        "controller": prep.controller_name,
-        "controller_config": prep.controller.config_toml(),
-        "rate": repr(1.0 / prep.period),
-        "period": repr(prep.period),
-        "ticks": str(len(prep.references)),
-        "daq": daq.url,
-        "daq_info": json.dumps(dict(daq.metadata()), default=str),
-        "version": __version__,
-        "mujoco": mujoco.__version__,
-        "numpy": np.__version__,
-        "python": platform.python_version(),
-        "command_line": config.command_line,
-        "start_time": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
-        "host": socket.gethostname(),
-        "run_config": dumps(config, indent=None),   # core.jsonout's rule: paths as text
-    }
+    meta = {"scenario": json.dumps(prep.scenario.to_mapping()), "controller": prep.controller_name,
+            "controller_config": prep.controller.config_toml(), "rate": repr(1.0 / prep.period),
+            "period": repr(prep.period), "ticks": str(len(prep.references)), "daq": daq.url,
+            "daq_info": json.dumps(dict(daq.metadata()), default=str), "version": __version__,
+            "mujoco": mujoco.__version__, "numpy": np.__version__, "python": platform.python_version(),
+            "command_line": config.command_line,
+            "start_time": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
+            "host": socket.gethostname(),
+            "run_config": dumps(config, indent=None)}   # core.jsonout's rule: paths as text
     if prep.params is not None:
-        meta["params"] = prep.params.to_toml()
-        meta["preset"] = prep.params.name
+        meta.update(params=prep.params.to_toml(), preset=prep.params.name)
     return meta
 
 
@@ -330,18 +319,14 @@ def rerun_config(log_path: str | Path, out: str | Path, *, plots: bool = True,
     if params is None and "params" not in meta:
         raise LogError(f"{log_path}: the log has no parameter set (a hardware run?); give the twin's "
                        "parameters to rerun it on the twin")
-    original = json.loads(meta.get("run_config", "{}") or "{}")
-    rate = float(original.get("rate") or meta["rate"])
+    rate = float(json.loads(meta.get("run_config", "{}") or "{}").get("rate") or meta["rate"])
     out.mkdir(parents=True, exist_ok=True)
-    scenario_file = out / "scenario.toml"
+    scenario_file, controller_file, params_file = out / "scenario.toml", out / "controller.toml", out / "params.toml"
     scenario_file.write_text(tomli_w.dumps(json.loads(meta["scenario"])))
-    controller_file = out / "controller.toml"
     controller_file.write_text(meta["controller_config"])
     if params is None:
-        params_file = out / "params.toml"
         params_file.write_text(meta["params"])
         params = str(params_file)
-    ticks = int(meta["ticks"])
     return RunConfig(scenario=str(scenario_file), params=params, controller=meta["controller"],
-                     controller_config=str(controller_file), duration=ticks / rate, rate=rate, seed=None,
+                     controller_config=str(controller_file), duration=int(meta["ticks"]) / rate, rate=rate, seed=None,
                      out=out, plots=plots)
