@@ -470,13 +470,11 @@ def preset_names() -> list[str]:
 def load_params(preset_or_path: str | Path) -> TwinParams:
     """A shipped preset by name, or a TOML file by path."""
     text_name = str(preset_or_path)
-    path = Path(text_name)
-    if text_name.endswith(".toml") or path.exists():
-        text = read_text(path, what="parameter", error=ParameterError)
+    if text_name.endswith(".toml") or Path(text_name).exists():
+        text = read_text(Path(text_name), what="parameter", error=ParameterError)
         return TwinParams.from_toml(text, origin=text_name)
     names = preset_names()
     if text_name not in names:
         hint = did_you_mean(text_name, names)
         raise ParameterError(f"unknown preset {text_name!r}{hint} (presets: {', '.join(names)})")
-    resource = _PRESETS / f"{text_name}.toml"
-    return TwinParams.from_toml(resource.read_text(), origin=f"preset {text_name!r}")
+    return TwinParams.from_toml((_PRESETS / f"{text_name}.toml").read_text(), origin=f"preset {text_name!r}")

@@ -3,8 +3,7 @@
   with stop_signals_raise():          # the CLI, around a whole command: RunInterrupted(signum)
       with stop_signals_caught(h):    # the loop, the emulator: h(signum, frame) instead
           ...
-
-One set (`STOP_SIGNALS`), one rule for which handlers may be taken (`_takeable`). numpy-free."""
+"""
 
 from __future__ import annotations
 

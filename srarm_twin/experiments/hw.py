@@ -164,8 +164,8 @@ class BenchGuard(TwinGuard):
         self.soft_limits = soft_limits_volts(o.soft_limits, prep.params.joint.range, sensor.volts_per_rad,
                                              sensor.offset, plant=prep.params.name)
         self.off = limits_off(o)
-        all_off = self.off == list(SUPERVISOR_LIMITS)
-        self.limit_warnings = ["every safety supervisor limit is off: " + ", ".join(self.off)] if all_off else []
+        self.limit_warnings = (["every safety supervisor limit is off: " + ", ".join(self.off)]
+                               if self.off == list(SUPERVISOR_LIMITS) else [])
 
     @contextlib.contextmanager
     def open(self, prep: Prepared, config: RunConfig) -> Iterator[DAQ]:
