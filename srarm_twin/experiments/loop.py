@@ -81,9 +81,7 @@ class _Interrupts:
     next wait, so a tick is logged whole or not at all; once `stopping`, only noted (`late`)."""
 
     def __init__(self) -> None:
-        self.pending = 0
-        self.waiting = False
-        self.stopping = False
+        self.pending, self.waiting, self.stopping = 0, False, False
         self.late: list[int] = []    # signals noted while stopping
 
     def handler(self, signum: int, _frame: Any) -> None:
@@ -92,12 +90,6 @@ class _Interrupts:
             return
         self.pending = self.pending or signum
         if self.waiting:
-            raise RunInterrupted(self.pending)
-
-    def wait(self) -> None:
-        """About to block: raise a signal that came during the tick, take the next at once."""
-        self.waiting = True
-        if self.pending:
             raise RunInterrupted(self.pending)
 
     @contextlib.contextmanager
@@ -139,7 +131,9 @@ def run_loop(controller: Any, daq: DAQ, clock: Clock, references: Sequence[float
     with irq.installed():
         try:
             try:
-                irq.wait()
+                irq.waiting = True  # about to block: a signal from now on is raised at once
+                if irq.pending:
+                    raise RunInterrupted(irq.pending)
                 daq.safe_state()  # 0 V before enabling
                 if hasattr(recorder, "ready"):
                     recorder.ready()  # its writer up before the clock starts
@@ -155,7 +149,7 @@ def run_loop(controller: Any, daq: DAQ, clock: Clock, references: Sequence[float
                     if progress is not None and k % progress_every == 0:
                         progress(k, n)
                 while k < n:
-                    irq.waiting = True  # irq.wait() inlined (it runs twice a tick): about to block in read
+                    irq.waiting = True  # about to block in read
                     if irq.pending:
                         raise RunInterrupted(irq.pending)
                     y = read()
