@@ -35,8 +35,7 @@ class SignalMetrics(JsonRecord):
 
 
 def _pair(y: npt.ArrayLike, yhat: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
-    y = np.asarray(y, dtype=float)
-    yhat = np.asarray(yhat, dtype=float)
+    y, yhat = np.asarray(y, dtype=float), np.asarray(yhat, dtype=float)
     if y.shape != yhat.shape or y.ndim != 1:
         raise MetricsError(f"real and twin signals must be (n,) arrays of one length, got shapes {y.shape} and {yhat.shape}")
     if y.size < 2:
@@ -88,9 +87,7 @@ def estimate_lag(t: npt.ArrayLike, y: npt.ArrayLike, yhat: npt.ArrayLike) -> flo
     if not (np.ptp(a) > 0 and np.ptp(b) > 0):
         return math.nan
     n = len(grid)
-    duration = grid[-1] - grid[0]
-    max_lag = min(duration / 4, 1.0)
-    kmax = max(1, min(n - 3, int(round(max_lag / dt))))
+    kmax = max(1, min(n - 3, int(round(min((grid[-1] - grid[0]) / 4, 1.0) / dt))))
     nfft = 1 << int(math.ceil(math.log2(2 * n)))
     # cross[k] = sum_i a[i] b[i + k] (b delayed by k samples matches a at k)
     cross = np.fft.irfft(np.conj(np.fft.rfft(a, nfft)) * np.fft.rfft(b, nfft), nfft)
@@ -148,8 +145,7 @@ class Step:
 def find_steps(t: npt.ArrayLike, reference: npt.ArrayLike, *, min_hold: float = 0.2) -> list[Step]:
     """The reference's jumps: changes between consecutive samples over 5 % of its full span,
     followed by a level held (within 0.5 % of the span) for at least min_hold s."""
-    t = np.asarray(t, dtype=float)
-    r = np.asarray(reference, dtype=float)
+    t, r = np.asarray(t, dtype=float), np.asarray(reference, dtype=float)
     span = float(np.ptp(r)) if r.size else 0.0
     if span == 0.0:
         return []
@@ -181,8 +177,7 @@ def settling_time(since: np.ndarray, deviation: np.ndarray, band: float | np.nda
 
 def step_response(t: npt.ArrayLike, y: npt.ArrayLike, step: Step, *, band: float = 0.02) -> StepResponse:
     """Rise time, overshoot, settling time and steady-state error of y over one step."""
-    t = np.asarray(t, dtype=float)
-    y = np.asarray(y, dtype=float)
+    t, y = np.asarray(t, dtype=float), np.asarray(y, dtype=float)
     sel = (t >= step.time) & (t <= step.end)
     ts, ys = t[sel], y[sel]
     size = step.after - step.before
@@ -192,17 +187,14 @@ def step_response(t: npt.ArrayLike, y: npt.ArrayLike, step: Step, *, band: float
     progress = sign * (ys - step.before) / abs(size)       # 0 at the old level, 1 at the new
     tail = max(1, ts.size // 10)
     final = float(ys[-tail:].mean())
-    sse = step.after - final
 
     def first(level: float) -> float:
         idx = np.flatnonzero(progress >= level)
         return float(ts[idx[0]]) if idx.size else math.nan
 
-    rise = first(0.9) - first(0.1)
-    peak = float(progress.max())
-    overshoot = max(0.0, 100.0 * (peak - 1.0))
-    settling = settling_time(ts - step.time, ys - final, band * abs(size))
-    return StepResponse(rise_time=rise, overshoot=overshoot, settling_time=settling, steady_state_error=sse)
+    return StepResponse(rise_time=first(0.9) - first(0.1), overshoot=max(0.0, 100.0 * (float(progress.max()) - 1.0)),
+                        settling_time=settling_time(ts - step.time, ys - final, band * abs(size)),
+                        steady_state_error=step.after - final)
 
 
 def step_table(t: npt.ArrayLike, reference: npt.ArrayLike, y: npt.ArrayLike,
@@ -218,8 +210,7 @@ def lowpass(t: npt.ArrayLike, y: npt.ArrayLike, cutoff: float, *, order: int = 2
     back at t); unchanged at or above the grid's Nyquist frequency or with too few samples."""
     from scipy.signal import butter, sosfiltfilt
 
-    t = np.asarray(t, dtype=float)
-    y = np.asarray(y, dtype=float)
+    t, y = np.asarray(t, dtype=float), np.asarray(y, dtype=float)
     if not cutoff > 0:
         raise MetricsError(f"low-pass cutoff must be > 0 Hz, got {cutoff!r}")
     grid, dt = uniform_grid(t)
@@ -235,8 +226,7 @@ def lowpass(t: npt.ArrayLike, y: npt.ArrayLike, cutoff: float, *, order: int = 2
 def hold_level(t: npt.ArrayLike, y: npt.ArrayLike, step: Step) -> float:
     """The mean of y over the last quarter of a reference step's hold (e.g. the command that holds
     the arm at the new level), y's unit; nan with no sample there."""
-    t = np.asarray(t, dtype=float)
-    y = np.asarray(y, dtype=float)
+    t, y = np.asarray(t, dtype=float), np.asarray(y, dtype=float)
     start = step.end - 0.25 * (step.end - step.time)
     sel = (t >= start) & (t <= step.end)
     return float(y[sel].mean()) if sel.any() else math.nan
