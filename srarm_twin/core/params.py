@@ -390,8 +390,7 @@ class TwinParams:
     def from_mapping(cls, data: Mapping[str, Any], *, origin: str = "parameters") -> TwinParams:
         """Build from nested mappings as TOML gives them; unknown names are refused."""
         data = dict(data)
-        top = {"name", "description", "sources", *(_SECTIONS)}
-        refuse_unknown(data, sorted(top), where=origin, error=ParameterError)
+        refuse_unknown(data, sorted({"name", "description", "sources", *_SECTIONS}), where=origin, error=ParameterError)
         kwargs: dict[str, Any] = {k: data[k] for k in ("name", "description") if k in data}
         kwargs["sources"] = dict(data.get("sources", {}))
         for section, klass in _SECTIONS.items():
@@ -418,11 +417,8 @@ class TwinParams:
         out: dict[str, Any] = {"name": self.name, "description": self.description}
         for section in _SECTIONS:
             sub = getattr(self, section)
-            out[section] = {
-                f.name: (list(v) if isinstance(v, tuple) else v)
-                for f in fields(sub)
-                if (v := getattr(sub, f.name)) is not None
-            }
+            out[section] = {f.name: (list(v) if isinstance(v, tuple) else v) for f in fields(sub)
+                            if (v := getattr(sub, f.name)) is not None}
         if self.sources:
             out["sources"] = dict(self.sources)
         return out
