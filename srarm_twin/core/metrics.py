@@ -24,8 +24,7 @@ class MetricsError(ValueError):
 
 @dataclass(frozen=True)
 class SignalMetrics(JsonRecord):
-    """One signal, real against twin. fit: `nrmse_fit`, %. rmse, max_error: the signal's unit.
-    lag: twin behind real, s (`estimate_lag`). n: samples."""
+    """Real against twin: fit (`nrmse_fit`, %), rmse and max_error (signal's unit), lag (s), n samples."""
 
     fit: float
     rmse: float
@@ -224,8 +223,7 @@ def lowpass(t: npt.ArrayLike, y: npt.ArrayLike, cutoff: float, *, order: int = 2
 
 
 def hold_level(t: npt.ArrayLike, y: npt.ArrayLike, step: Step) -> float:
-    """The mean of y over the last quarter of a reference step's hold (e.g. the command that holds
-    the arm at the new level), y's unit; nan with no sample there."""
+    """The mean of y over the last quarter of a reference step's hold, y's unit; nan with no sample there."""
     t, y = np.asarray(t, dtype=float), np.asarray(y, dtype=float)
     start = step.end - 0.25 * (step.end - step.time)
     sel = (t >= start) & (t <= step.end)
@@ -318,8 +316,7 @@ def slew_rates(t: np.ndarray, u: np.ndarray, period: float, *, previous: tuple[f
 
 
 def max_slew(t: np.ndarray, u: np.ndarray, period: float, previous: tuple[float, Any] | None = None) -> float:
-    """max `slew_rates` (over a batch too), V/s; nan for no samples. previous: (time s,
-    command) of the sample before t[0], for the later parts of a run given part by part."""
+    """max `slew_rates` (a batch's too), V/s; nan for no samples. previous: (time s, command) before t[0]."""
     u = np.asarray(u, dtype=float)
     if not len(u):
         return float("nan")
@@ -328,8 +325,7 @@ def max_slew(t: np.ndarray, u: np.ndarray, period: float, previous: tuple[float,
 
 @dataclass(frozen=True)
 class Trend:
-    """A least-squares line through (x, y): slope (y per x), its standard error, and the
-    one-sided p-value of "slope < 0" (Student's t with n − 2 degrees of freedom). n: points."""
+    """Least-squares line through n points (x, y): slope (y per x), its stderr, the one-sided p of slope < 0."""
 
     slope: float
     stderr: float

@@ -34,8 +34,7 @@ def signal_name(signum: int) -> str:
 
 
 class RunInterrupted(BaseException):
-    """A stop signal (one of `STOP_SIGNALS`) arrived during a run (a BaseException, like
-    KeyboardInterrupt); `signum` is its number, the conventional exit status 128 + signum."""
+    """A stop signal `signum` (`STOP_SIGNALS`) during a run; a BaseException, like KeyboardInterrupt."""
 
     def __init__(self, signum: int) -> None:
         self.signum = signum
@@ -84,6 +83,5 @@ def stop_signals_caught(handler: Callable[[int, Any], None], *,
 
 
 def stop_signals_raise() -> contextlib.AbstractContextManager[tuple[int, ...]]:
-    """Within the block every stop signal raises RunInterrupted (SIGINT included), so context
-    managers unwind (0 V) and the CLI exits 128 + signum."""
+    """Within the block every stop signal raises RunInterrupted (SIGINT included): the CLI exits 128 + signum."""
     return stop_signals_caught(_raise_interrupted)

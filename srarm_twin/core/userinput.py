@@ -66,6 +66,5 @@ def read_text(path: str | os.PathLike, *, what: str, error: type[Exception]) -> 
 
 
 def read_toml(path: str | os.PathLike, *, what: str, error: type[Exception]) -> dict[str, Any]:
-    """The table of the TOML file `path`; `error` as `read_text`, or "... is not valid TOML: ..."
-    (the path as given)."""
+    """The table of the TOML file `path`; `error` as `read_text`, or "... is not valid TOML: ..."."""
     return load_toml(read_text(path, what=what, error=error), origin=f"{what} file {str(path)!r}", error=error)

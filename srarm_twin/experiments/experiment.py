@@ -158,8 +158,7 @@ def run_metadata(prep: Prepared, daq: DAQ, config: RunConfig) -> dict[str, str]:
 
 
 class TwinGuard:
-    """The steps of `run_pipeline` that differ by where a run runs, in the order it calls them;
-    this base is the twin's, `hw.BenchGuard` the bench's."""
+    """`run_pipeline`'s steps that differ by where a run runs, in call order: the twin's (`hw.BenchGuard`)."""
 
     #: where the live view's "listening" line goes (None: stderr)
     stream: TextIO | None = None
@@ -278,8 +277,7 @@ def run_experiment(config: RunConfig, *, progress: Callable[[int, int], None] | 
 
 def summarize_log(log_path: Path, prep: Prepared, *, title: str, plots: bool = True,
                   tap: ChunkTap | None = None) -> tuple[Figures, list[Path]]:
-    """The figures (and plots) of a logged run: from tap (`ChunkTap`, the chunks as logged) where it is
-    complete, else from the log in one pass, a chunk at a time; the log is read for the plots."""
+    """The figures (and plots) of a logged run: from tap (`ChunkTap`) where complete, else from the log."""
     from_tap = tap is not None and tap.complete
     if from_tap and not plots:
         return tap.figures(), []

@@ -169,8 +169,7 @@ class BenchGuard(TwinGuard):
 
     @contextlib.contextmanager
     def open(self, prep: Prepared, config: RunConfig) -> Iterator[DAQ]:
-        """options.daq, after the warnings; closed (0 V, released) when the block ends, an error
-        closing it kept in close_errors (summary.json)."""
+        """options.daq, after the warnings; closed when the block ends (an error closing it: close_errors)."""
         daq = open_daq(self.options.daq)
         try:
             for warning, shown in ((OVERRIDE_WARNING, self.options.override_interlock),

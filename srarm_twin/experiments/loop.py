@@ -25,8 +25,7 @@ __all__ = ["LoopResult", "Recorder", "RunError", "SAFE_STATES", "TickArrays", "d
 
 
 class RunError(RuntimeError):
-    """A non-Exception BaseException (SystemExit, KeyboardInterrupt, ...) raised inside a run,
-    re-raised by run_loop(catch=False): the run is a fault, not the program's wish to exit."""
+    """A non-Exception BaseException (SystemExit, ...) raised inside a run, re-raised by run_loop(catch=False)."""
 
 
 class Recorder(Protocol):
@@ -94,8 +93,7 @@ class _Interrupts:
 
     @contextlib.contextmanager
     def installed(self) -> Iterator[_Interrupts]:
-        """The handler on every takeable stop signal; one noted while stopping is raised again
-        after the block, once the output is at 0 V."""
+        """The handler on the takeable stop signals; one noted while stopping is raised after the block."""
         with stop_signals_caught(self.handler, interpreter_ignored=True):
             yield self
         for signum in self.late[:1]:
@@ -194,8 +192,7 @@ def run_loop(controller: Any, daq: DAQ, clock: Clock, references: Sequence[float
 
 
 class TickInputs:
-    """feeds[k]: {name: value at tick k} (a float from an (n,) column, a (B,) row of an (n, B) one),
-    built on demand."""
+    """feeds[k]: {name: value at tick k}, a float of an (n,) column, a (B,) row of an (n, B) one."""
 
     def __init__(self, names: tuple[str, ...], columns: list[Any]) -> None:
         self.names, self.columns = names, columns

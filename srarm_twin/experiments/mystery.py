@@ -40,8 +40,7 @@ def mystery_values(seed: int = 0) -> dict[str, float]:
 
 
 def mystery_params(seed: int = 0) -> TwinParams:
-    """The mystery arm: lab-arm with `mystery_values(seed)`, named "mystery", without the preset's
-    description and sources (they would describe the preset, not this arm)."""
+    """The mystery arm: lab-arm with `mystery_values(seed)`, named "mystery", no description or sources."""
     arm = load_params(MYSTERY_BASE).with_values(mystery_values(seed))
     return dataclasses.replace(arm, name="mystery", description="", sources={})
 

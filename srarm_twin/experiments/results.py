@@ -89,8 +89,7 @@ class HardwareReport(JsonRecord):
 
 @dataclass(frozen=True)
 class RunSummary(JsonRecord):
-    """summary.json: figures (`Figures`), what ran, how it stopped, the safety stage's counts, loop
-    wall time (s), and where present the hardware's and the live view's counts."""
+    """summary.json: figures (`Figures`), what ran, the stop, safety counts, loop wall time (s), hardware, live."""
 
     figures: Figures
     scenario: str

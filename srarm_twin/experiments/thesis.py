@@ -81,8 +81,7 @@ class Claim:
 
 @dataclass(frozen=True)
 class Experiment:
-    """One thesis experiment: a scenario on a preset, the claims its figures make, and what
-    the twin does differently (notes, for the report)."""
+    """One thesis experiment: a scenario on a preset, its figures' claims, and notes for the report."""
 
     key: str
     title: str
