@@ -239,11 +239,8 @@ class Scenario:
 
     def to_mapping(self) -> dict[str, Any]:
         """Everything needed to rebuild this scenario (for logs and reruns)."""
-        return {
-            "name": self.name, "kind": self.kind, "description": self.description, "preset": self.preset,
-            "duration": self.duration, "controller": self.controller,
-            "signal": dataclasses.asdict(self.signal),
-        }
+        return {"name": self.name, "kind": self.kind, "description": self.description, "preset": self.preset,
+                "duration": self.duration, "controller": self.controller, "signal": dataclasses.asdict(self.signal)}
 
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any], *, origin: str = "scenario") -> Scenario:

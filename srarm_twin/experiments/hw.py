@@ -218,10 +218,8 @@ class BenchGuard(TwinGuard):
         return self.supervisor
 
     def recorders(self, daq: DAQ, prep: Prepared, clock: Any) -> list[Any]:
-        if not (self.options.live and isatty(self.stream)):
-            return []
-        return [LiveLine(self.stream, period=prep.period, volts_per_rad=prep.params.sensor.volts_per_rad,
-                         clock=clock, daq=daq)]
+        return [LiveLine(self.stream, period=prep.period, volts_per_rad=prep.params.sensor.volts_per_rad, clock=clock,
+                         daq=daq)] if self.options.live and isatty(self.stream) else []
 
     @contextlib.contextmanager
     def running(self, log: RunLogger) -> Iterator[None]:
@@ -258,8 +256,7 @@ class BenchGuard(TwinGuard):
 
 
 def run_hardware(config: RunConfig, options: HardwareOptions, *, stream: TextIO | None = None,
-                 live: LiveOptions | None = None,
-                 progress: Callable[[int, int], None] | None = None) -> RunOutcome:
+                 live: LiveOptions | None = None, progress: Callable[[int, int], None] | None = None) -> RunOutcome:
     """Run config's experiment on options.daq: run.mcap, summary.json and plots under config.out;
     config.params names the plant (`hardware_params`). stream: warnings and the live line (default
     stderr). live, progress: as `run_pipeline`. The outcome's `hardware` holds the counts."""

@@ -264,9 +264,8 @@ class TickArrays:
         return type(self).record is not TickArrays.record
 
     def __init__(self, n: int, batch: int | None = None) -> None:
-        b = 1 if batch is None else batch
-        self.n, self.batch = n, b
-        self.y, self.u, self.q = (np.full((n, b), np.nan) for _ in range(3))
+        self.n, self.batch = n, 1 if batch is None else batch
+        self.y, self.u, self.q = (np.full((n, self.batch), np.nan) for _ in range(3))
         self.stop: tuple[int, str, str] | None = None
 
     def record(self, tick: int, reference: Any, measurement: Any, command: Any,

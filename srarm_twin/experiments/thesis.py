@@ -373,9 +373,7 @@ def _zoom_plot(t: np.ndarray, e: np.ndarray, out: Path, *, half_height: float, t
     ax.plot(t, e, color="tab:red", lw=0.8)
     for level in (-ONE_PERCENT, ONE_PERCENT):
         ax.axhline(level, color="0.5", lw=0.6, ls=":")
-    ax.set_ylim(-half_height, half_height)
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel("error r − y (V)")
+    ax.set(ylim=(-half_height, half_height), xlabel="time (s)", ylabel="error r − y (V)")
     ax.set_title(f"{title} — zoomed error (dotted: ±1 % of full scale)", fontsize=10)
     ax.grid(alpha=0.3)
     fig.tight_layout()
