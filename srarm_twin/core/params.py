@@ -172,10 +172,6 @@ class MotorParams:
         return math.sqrt(self.kt * self.ke)
 
 
-AmplifierMode = Literal["voltage", "current", "pwm"]
-OffPhase = Literal["brake", "coast"]
-
-
 @dataclass(frozen=True)
 class AmplifierParams:
     """The servo amplifier between the DAQ output and the motor terminals.
@@ -195,7 +191,7 @@ class AmplifierParams:
     duty_dead_zone: fraction in [0, 1). off_phase: "brake" | "coast" (pwm)."""
 
     _section = "amplifier"
-    mode: AmplifierMode = "voltage"
+    mode: Literal["voltage", "current", "pwm"] = "voltage"
     gain: float = 1.0
     offset: float = 0.0
     rail: float | None = None
@@ -207,7 +203,7 @@ class AmplifierParams:
     pwm_counts: int = 0
     bridge_resistance: float = 0.0
     duty_dead_zone: float = 0.0
-    off_phase: OffPhase = "brake"
+    off_phase: Literal["brake", "coast"] = "brake"
 
     def __post_init__(self) -> None:
         _check(self.mode in ("voltage", "current", "pwm"), "amplifier.mode", self.mode,
@@ -246,10 +242,6 @@ class AmplifierParams:
         return self.bridge_resistance if self.mode == "pwm" else 0.0
 
 
-SensorKind = Literal["potentiometer", "encoder"]
-Transfer = Literal["mid-tread", "mid-riser"]
-
-
 @dataclass(frozen=True)
 class SensorParams:
     """The angle sensor and its signal conditioning, angle to volts.
@@ -268,7 +260,7 @@ class SensorParams:
     noise: float = 0.0
     range: float = 10.0
     seed: int = 0
-    kind: SensorKind = "potentiometer"
+    kind: Literal["potentiometer", "encoder"] = "potentiometer"
     cpr: int | None = None
     wrap: int | None = None
 
@@ -306,7 +298,7 @@ class DAQParams:
     range: float = 10.0
     adc_range: float | None = None
     dac_range: float | None = None
-    transfer: Transfer = "mid-tread"
+    transfer: Literal["mid-tread", "mid-riser"] = "mid-tread"
 
     def __post_init__(self) -> None:
         for name in ("adc_bits", "dac_bits"):
@@ -338,9 +330,6 @@ class DAQParams:
         return 0.0 if self.dac_bits == 0 else 2.0 * self.dac_full_scale / 2**self.dac_bits
 
 
-Integrator = Literal["RK4", "implicitfast", "implicit", "Euler"]
-
-
 @dataclass(frozen=True)
 class SimParams:
     """Physics settings. timestep: MuJoCo step, s (the control period must be a whole
@@ -348,7 +337,7 @@ class SimParams:
 
     _section = "sim"
     timestep: float = 0.001
-    integrator: Integrator = "RK4"
+    integrator: Literal["RK4", "implicitfast", "implicit", "Euler"] = "RK4"
     gravity: float = 9.81
 
     def __post_init__(self) -> None:
