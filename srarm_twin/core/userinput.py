@@ -3,8 +3,7 @@
   raise ParameterError(f"unknown preset {name!r}{did_you_mean(name, presets)}")
   refuse_unknown(data, known, where=origin, error=RecordingError, label="keys")
   data = read_toml(path, what="threshold", error=ThresholdError)   # missing, binary, > 1 MiB, bad TOML
-
-Each helper raises the error class it is given; the wording is built here once."""
+"""
 
 from __future__ import annotations
 

@@ -3,9 +3,7 @@
   report = reproduce_thesis(Path("runs/thesis"))      # -> runs/thesis/report.md
   outcome, data, verdicts = run_claims(EXPERIMENTS[4], out=Path("runs/x"))   # one experiment
 
-Chapter 5 on the thesis presets, chapter 6 on `lab-arm` (or `bench`). Claims as bands, fitted
-trends and counts; "within ±10 V" and "no abrupt changes" on the raw output θᵀx, before the
-clamp and slew limit. e = r − y in V; full scale 10 V, so 0.1 V = 1 %."""
+e = r − y in V; full scale 10 V, so 0.1 V = 1 %. How each claim is read: the report and DIFFERENCES."""
 
 from __future__ import annotations
 
