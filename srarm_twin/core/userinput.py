@@ -3,8 +3,7 @@
   raise ParameterError(f"unknown preset {name!r}{did_you_mean(name, presets)}")
   refuse_unknown(data, known, where=origin, error=RecordingError, label="keys")
   data = read_toml(path, what="threshold", error=ThresholdError)   # missing, binary, > 1 MiB, bad TOML
-
-Each helper raises the error class it is given; the wording is built here once."""
+"""
 
 from __future__ import annotations
 
@@ -66,6 +65,5 @@ def read_text(path: str | os.PathLike, *, what: str, error: type[Exception]) -> 
 
 
 def read_toml(path: str | os.PathLike, *, what: str, error: type[Exception]) -> dict[str, Any]:
-    """The table of the TOML file `path`; `error` as `read_text`, or "... is not valid TOML: ..."
-    (the path as given)."""
+    """The table of the TOML file `path`; `error` as `read_text`, or "... is not valid TOML: ..."."""
     return load_toml(read_text(path, what=what, error=error), origin=f"{what} file {str(path)!r}", error=error)
