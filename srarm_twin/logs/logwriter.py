@@ -7,33 +7,9 @@
   writer.write_batch(assemble_batch(layout, buffers, n, loose))   # what a RunLogger chunk becomes
   writer.finish()                # data end, summary, summary offsets, footer
 
-Why our own chunk encoder (and not mcap.writer.Writer, which this module uses for every
-record but the chunks): the library's writer takes one message at a time, each a Python call
-that builds its record field by field, and each payload must be formatted as JSON on its
-own; a tick logs ten messages with about 35 numbers. `python -m benchmarks.logs
---writers` writes the same messages both ways (medians of interleaved repeats): the library
-path costs several times ours, more than the physics tick. So the loop only stores numbers
-(runlog.RunLogger) into preallocated per-field buffers and hands the full buffers over once
-per chunk (~1 s of ticks); everything after that happens away from the loop thread:
-`assemble_batch` stacks the columns, computes the Foxglove transforms (sin/cos of the half
-angle) and the scene message, and `encode_chunk` formats each channel from a fixed-width
-template: orjson writes each column's floats as their shortest round-trip text, left-justified
-in a 24-character field (JSON reads the number followed by blanks). Every message of a channel
-then has the same length, so the payloads, the message records, their index and the chunk
-are assembled with numpy rather than one by one (each channel's payloads filled by one
-%-template; tests/test_logs_encoding.py). Reading is the library's (srarm_twin.logs.logindex).
-Where the encoding runs (right there, on a thread, or in a child process) is
-srarm_twin.logs.logsink's business; `child_main` is that child process, and `write_frame` /
-`read_frame` are how operations reach it (pickle protocol 5, the numpy buffers out of band).
-
-Crash behaviour: schemas, channels, metadata and attachments are written before the first
-chunk, and every chunk (with its message indexes) in one write as soon as it is encoded,
-then flushed to the OS; so a process killed with SIGKILL leaves a file whose complete
-chunks all read back (srarm_twin.logs.logindex recovers them; only summary and footer are
-missing).
-
-This module imports nothing from the project (numpy, orjson, zstandard, mcap.records only),
-so the child process can load it from its file without importing srarm_twin, mujoco and friends.
+Why our own chunk encoder, and the crash guarantees: docs/ARCHITECTURE.md, "Logs".
+`child_main` is the writer process of srarm_twin.logs.logsink; `write_frame` / `read_frame` carry
+its operations. Imports nothing from the project, so the child loads it from its file alone.
 """
 
 from __future__ import annotations
@@ -91,8 +67,7 @@ _FIELD = re.compile(rb"%%|%-(\d+)(?:\.\d+)?([dg])")
 @functools.lru_cache(maxsize=256)
 def _parse_template(template: bytes) -> tuple[tuple[bytes, ...], tuple[tuple[int, bool], ...]]:
     """Literal segments (m + 1, with %% unescaped) and the m fields between them as
-    (width, is_integer) — %-Nd fields are integers, %-N.Mg fields floats. Cached: a log's
-    templates are the same every chunk."""
+    (width, is_integer): %-Nd fields are integers, %-N.Mg fields floats."""
     literals, fields, pos, current = [], [], 0, b""
     for match in _FIELD.finditer(template):
         current += template[pos:match.start()]
@@ -124,11 +99,8 @@ def format_block(template: bytes, values: np.ndarray) -> tuple[bytes, int] | lis
     """The n payloads of one channel: the template filled with each row of values (n, m).
 
     Returns (data, L) when every payload has the same length L (data is the n payloads back
-    to back), else the list of payloads. Each field is padded with blanks to its width
-    (JSON reads the number followed by white space), so a template's payloads all have the
-    same length unless a number outgrows its field. Floats are the shortest text that reads
-    back as exactly the same float64; integer fields (%-Nd) are truncated as %d does;
-    non-finite numbers are null (JSON has no nan or inf).
+    to back), else the list of payloads (a number outgrew its blank-padded field). Floats are
+    their shortest round-trip text, %-Nd fields truncated as %d does, non-finite numbers null.
     """
     n, m = values.shape
     literals, fields = _parse_template(template)
@@ -222,9 +194,9 @@ def encode_chunk(batch: Mapping[str, Any]) -> tuple[bytes, dict[int, tuple[np.nd
 
 def _fixed_body(blocks: Sequence[tuple[int, bytes | None, Any]], n: int, seq: np.ndarray,
                 times: np.ndarray) -> tuple[np.ndarray, list[int]] | None:
-    """The chunk's n ticks of message records as one (n, row) uint8 array, each tick's messages
-    in block order, with each block's offset in a row; None for a block of ready payloads
-    (template None) or when a number outgrows its field. The payloads are `format_block`'s."""
+    """The chunk's n ticks of message records as one (n, row) uint8 array (each tick's messages
+    in block order) and each block's offset in a row; None for a block of ready payloads
+    (template None) or when a number outgrows its field."""
     if any(tpl is None for _, tpl, _ in blocks):
         return None
     sizes = [_payload_size(tpl) for _, tpl, _ in blocks]
@@ -284,8 +256,6 @@ def assemble_batch(layout: Mapping[str, Any], buffers: Mapping[str, Any] | None,
     for channel, template, names in layout["blocks"]:
         if template is None:
             blocks.append((channel, None, [_payload(d) for d in buffers[names[0]][:n]]))
-        elif len(names) == 1:
-            blocks.append((channel, template, np.asarray(buffers[names[0]][:n]).reshape(n, -1)))
         else:
             blocks.append((channel, template, np.column_stack([np.asarray(buffers[k][:n]).reshape(n, -1)
                                                                for k in names])))
@@ -320,8 +290,7 @@ class McapChunkWriter:
     """Writes one MCAP file: header, schemas, channels, metadata, attachments, chunks, summary.
 
     Schema and channel ids are chosen by the caller (so a caller in another process knows them).
-    compression: "zstd" (default), "lz4" or "" (none); level: the zstd level (1: on twin logs both
-    the fastest and the smallest of levels 1-12 measured).
+    compression: "zstd" (default), "lz4" or "" (none); level: the zstd level.
     """
 
     def __init__(self, path: str | Path, *, compression: str = "zstd", level: int = 1,
@@ -428,10 +397,7 @@ class McapChunkWriter:
         at = chunk_start + len(chunk) + len(compressed)
         index_offsets = {}
         for channel in sorted(index):
-            t, o = index[channel]
-            pairs = np.empty((len(t), 2), "<u8")
-            pairs[:, 0], pairs[:, 1] = t, o
-            raw = pairs.tobytes()
+            raw = np.column_stack(index[channel]).astype("<u8").tobytes()  # (k, 2) log time, offset
             rec = struct.pack("<BQHI", OP_MESSAGE_INDEX, 6 + len(raw), channel, len(raw)) + raw
             index_offsets[channel] = at
             at += len(rec)
@@ -493,29 +459,17 @@ class McapChunkWriter:
 
 # --------------------------------------------------------------------------- the writer process
 def _dispatch(writer: McapChunkWriter, op: str, args: Sequence[Any]) -> None:
-    if op == "schema":
-        writer.add_schema(*args)
-    elif op == "channel":
-        writer.add_channel(*args)
-    elif op == "metadata":
-        writer.add_metadata(*args)
-    elif op == "attachment":
-        writer.add_attachment(*args)
-    elif op == "batch":
-        writer.write_batch(*args)
-    elif op == "chunk":
-        writer.write_batch(assemble_batch(*args))
-    elif op == "finish":
-        writer.finish()
-    else:
+    ops = {"schema": writer.add_schema, "channel": writer.add_channel, "metadata": writer.add_metadata,
+           "attachment": writer.add_attachment, "batch": writer.write_batch, "finish": writer.finish,
+           "chunk": lambda *chunk: writer.write_batch(assemble_batch(*chunk))}
+    if op not in ops:
         raise ValueError(f"unknown log writer operation {op!r}")
+    ops[op](*args)
 
 
 def leave_realtime() -> None:
-    """Drop what a hardware run's tuning may have handed down to this process: SCHED_FIFO (back
-    to SCHED_OTHER), a pin to the loop's CPU (all CPUs again), and nice +5, so the writer never
-    competes with the control loop. Each step is skipped where the OS or permissions refuse it;
-    the nice step is done once per process (the child's bootstrap and child_main both call this)."""
+    """Drop a hardware run's tuning handed down to this process: SCHED_FIFO (to SCHED_OTHER), a CPU
+    pin (to all CPUs); add nice +5 once per process. Each step is skipped where the OS refuses it."""
     try:
         os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
     except (AttributeError, OSError):
@@ -563,30 +517,20 @@ def read_frame(stream: BinaryIO) -> Any:
     if head is None:
         return None
     size, count = struct.unpack("<QI", head)
-    sizes = _read_exact(stream, 8 * count) if count else bytearray()
-    if sizes is None:
-        return None
-    data = _read_exact(stream, size)
+    sizes = _read_exact(stream, 8 * count)
+    data = None if sizes is None else _read_exact(stream, size)
     if data is None:
         return None
-    buffers = []
-    for (length,) in struct.iter_unpack("<Q", sizes):
-        raw = _read_exact(stream, length)
-        if raw is None:
-            return None
-        buffers.append(raw)
-    return pickle.loads(data, buffers=buffers)
+    buffers = [_read_exact(stream, length) for (length,) in struct.iter_unpack("<Q", sizes)]
+    return None if None in buffers else pickle.loads(data, buffers=buffers)
 
 
 def child_main() -> None:
-    """The writer process: leaves any real-time scheduling it inherited (`leave_realtime`), says
-    "R" on stdout, then runs the operations of `write_frame` from stdin ("adopt" the open file
-    first) until "finish", or until EOF: then the run's process is gone, and the file is
-    finished here. After each chunk ("batch" or "chunk") is in the file it says "W" on stdout,
-    so the run's process knows which buffers it may reuse."""
+    """The writer process: says "R" on stdout, then runs the operations of `write_frame` from
+    stdin ("adopt" the open file first) until "finish", or until EOF (the run's process is gone:
+    the file is finished here). It says "W" after each chunk ("batch" or "chunk") is in the file."""
     leave_realtime()
-    # what a terminal sends the whole group (Ctrl-C, Ctrl-\, a hangup) and SIGTERM: the run's
-    # process decides when the log ends
+    # the run's process decides when the log ends, not a terminal's signals to the group
     for name in ("SIGINT", "SIGQUIT", "SIGHUP", "SIGTERM"):
         if hasattr(signal, name):
             signal.signal(getattr(signal, name), signal.SIG_IGN)
