@@ -20,40 +20,8 @@ Topics (JSON messages, each channel with a registered JSON schema; log_time = k�
 Metadata records: "srarm" (the caller's: scenario, parameters, controller config, rate,
 versions, ...), "srarm.log" (this logger's format facts) and, once closed, "srarm.log.end"
 (ticks, chunks, and whether the loop ever waited for the writer). Batch runs ((B,) values)
-log lists per message and no transforms.
-
-Ticks and time: every tick the loop ran is logged once on each per-tick topic, at log_time
-= k·period (integer ns; the message's sequence is k). A tick the clock skipped (a hardware
-run's missed deadline) is absent from every topic: the log times then have a gap, so read
-the times (Run.time), never index·period, and compute rates from differences of times
-(summary.summarize does). /srarm/command has exactly one message more, the 0 V safe state,
-at the first tick not run (`stopped`'s tick; when the loop reports a tick already logged,
-the tick after the last one logged), so no tick ever has two commands.
-
-Off the hot path: what the loop thread does (tests/test_logs_handover.py checks it; the
-benchmark `python -m benchmarks.logs` measures it):
-  - record(): copies the tick's numbers into preallocated buffers;
-  - a chunk boundary (every flush_every ticks, default ~1 s): swaps to the other buffer set
-    and puts the full one on the writer's queue; nothing is assembled, formatted or written
-    there (O(1) in the chunk size);
-  - tick 0: learns the shapes, registers the channels, allocates two buffer sets;
-  - the constructor, before the run: opens the file, queues metadata and attachments, starts
-    the writer process (run_loop waits until it has the file, `ready`, before the clock starts);
-  - the loop waits at a boundary only when the writer is still a whole chunk behind (the
-    buffer set it holds comes back once its chunk is in the file); such waits are counted in
-    "srarm.log.end".
-Everything else (stacking the columns, the transforms' sin/cos, the scene message, the JSON
-formatting, compression and writing: logwriter.assemble_batch and encode_chunk) runs in the
-writer child process ("process", the default), on a thread ("thread"; it shares the GIL, so
-a tick can wait for it up to the interpreter's switch interval) or right there ("inline",
-the whole chunk's encoding on the loop thread: tests and offline tools); see srarm_twin.logs.logsink.
-
-A killed process loses at most the chunk in progress and the one before it (see logsink for
-the exact guarantees). SIGINT/SIGTERM end the run through the loop at a tick boundary, whose
-stop this logger records (0 V at the stop tick) before the summary is written; `stopped` and
-`close` defer those signals until they are done. record() does not (swapping signal handlers
-at every boundary would cost more than the boundary itself): outside run_loop a KeyboardInterrupt in the middle of a hand-over can lose that
-chunk, never the file.
+log lists per message and no transforms. Ticks and times, the loop thread's share of the work,
+the writer modes and what a crash loses: docs/ARCHITECTURE.md, "Logs".
 """
 
 from __future__ import annotations
@@ -145,22 +113,16 @@ def truth_schema(truth: Mapping[str, Any]) -> dict[str, Any]:
 
 def _field(shape: tuple[int, ...]) -> bytes:
     """A fixed-width JSON number (or nested list of them) of that shape."""
-    if not shape:
-        return FLOAT
-    inner = _field(shape[1:])
-    return b"[" + b",".join([inner] * shape[0]) + b"]"
+    return b"[" + b",".join([_field(shape[1:])] * shape[0]) + b"]" if shape else FLOAT
 
 
 def _template(layout: list[tuple[str, tuple[int, ...]]]) -> bytes:
-    parts = []
-    for key, shape in layout:
-        parts.append(json.dumps(key).replace("%", "%%").encode() + b":" + _field(shape))
-    return b"{" + b",".join(parts) + b"}"
+    return b"{" + b",".join(json.dumps(k).replace("%", "%%").encode() + b":" + _field(s) for k, s in layout) + b"}"
 
 
 def _numeric_shape(value: Any) -> tuple[int, ...] | None:
     """The shape of a number or numeric array; None for anything else (logged the slow way)."""
-    if isinstance(value, bool) or isinstance(value, np.bool_):
+    if isinstance(value, (bool, np.bool_)):
         return None
     if isinstance(value, (int, float, np.integer, np.floating)):
         return ()
@@ -184,11 +146,7 @@ def _scene_pieces(geometry: foxglove.ArmGeometry, truth: bool) -> list[bytes]:
     """json.dumps(foxglove.arm_scene(t, geometry, truth=truth)) cut at its time stamps: the writer
     joins the pieces with the chunk's {"sec", "nsec"} (logwriter.assemble_batch)."""
     stamp = json.dumps(foxglove.stamp(_SCENE_SENTINEL_NS)).encode()
-    text = json.dumps(foxglove.arm_scene(_SCENE_SENTINEL_NS, geometry, truth=truth)).encode()
-    pieces = text.split(stamp)
-    if len(pieces) < 2:
-        raise AssertionError("the scene's time stamps were not found")
-    return pieces
+    return json.dumps(foxglove.arm_scene(_SCENE_SENTINEL_NS, geometry, truth=truth)).encode().split(stamp)
 
 
 def _media_type(name: str, data: str | bytes) -> str:
@@ -197,12 +155,9 @@ def _media_type(name: str, data: str | bytes) -> str:
 
 @contextlib.contextmanager
 def _signals_deferred():
-    """Stop signals (`stopsignals.STOP_SIGNALS`: SIGINT, SIGTERM, SIGHUP, ...) that arrive in
-    the block take effect when it is done, so the stop, the last chunk and the summary are
-    written whole: `stopped` and `close` run after the loop has put its own handlers back,
-    where a signal would otherwise raise or end the process in the middle. (Main thread only;
-    elsewhere a no-op. Not used per chunk: swapping handlers costs more than a boundary, see
-    the module docstring.)"""
+    """Stop signals (`stopsignals.STOP_SIGNALS`) that arrive in the block take effect when it is
+    done, so the stop, the last chunk and the summary are written whole (main thread only;
+    elsewhere a no-op). Not used per chunk: swapping handlers costs more than a boundary."""
     caught: list[int] = []
     with stop_signals_caught(lambda signum, _frame: caught.append(signum)):
         yield
@@ -235,12 +190,10 @@ class RunLogger:
     truth's), or ["json"] (a text state's dicts); valid only during the call (the set is reused).
 
     Create it before the run (and before any real-time tuning of the loop's thread): that is
-    when the file is opened, the metadata and attachments are queued and, in "process" mode,
-    the writer process is started (what the loop thread pays is in the module docstring).
+    when the file is opened and, in "process" mode, the writer process is started.
     """
 
-    #: buffer sets: the one being filled and one with the writer (a set comes back once its
-    #: chunk is in the file), so at most two chunks are ever missing from the file.
+    #: buffer sets: the one being filled and one with the writer, so at most two chunks are missing
     BUFFER_SETS = 2
 
     def __init__(self, path: str | Path, *, period: float, metadata: Mapping[str, Any] | None = None,
@@ -275,8 +228,7 @@ class RunLogger:
         self._channels: dict[str, int] = {}
         self._schemas: dict[str, int] = {}
         self._layout: dict[str, Any] | None = None
-        self._writer_layout: dict[str, Any] = {"period_ns": self.period_ns, "blocks": [], "transforms": [],
-                                               "scene": None}
+        self._writer_layout: dict[str, Any] = {"period_ns": self.period_ns}  # until _setup: no ticks
         self._free: queue.SimpleQueue = queue.SimpleQueue()
         self._loose: list[tuple[int, int, Any]] = []
         self._n = 0
@@ -363,8 +315,7 @@ class RunLogger:
                 bufs["json"] = []
             return bufs
 
-        self._layout = {"state": [] if text_state else numeric_state, "truth": truth_layout or [],
-                        "text": text_state}
+        self._layout = {"state": [] if text_state else numeric_state, "truth": truth_layout or []}
         self._writer_layout = {"period_ns": self.period_ns, "blocks": blocks, "transforms": transforms,
                                "scene": scene}
         self._new_set = new_set
@@ -412,7 +363,7 @@ class RunLogger:
     def record(self, tick: int, reference: Any, measurement: Any, command: Any,
                controller_state: Mapping[str, Any], truth: Mapping[str, Any] | None) -> None:
         """One tick: copy the numbers into the buffers; every flush_every ticks, hand
-        the full buffers to the writer (O(1), see the module docstring)."""
+        the full buffers to the writer (O(1))."""
         if self._layout is None or self._closed:
             if self._closed:
                 raise LogWriteError(f"{self.path}: record() after close()")
@@ -487,8 +438,7 @@ class RunLogger:
             tick = self._last_tick + 1
         t = tick * self.period_ns
         self._loose.append((self._channels["/srarm/command"], t, b'{"volts":0.0}'))
-        self._loose.append((self._channels[EVENT_TOPIC], t,
-                            {"tick": tick, "kind": "stop", "reason": reason, "detail": detail}))
+        self.event(tick, "stop", reason, detail)
         self.flush()
 
     def event(self, tick: int, kind: str, reason: str, detail: str = "") -> None:
