@@ -6,39 +6,11 @@
   sink.submit_chunk(layout, buffers, n, loose, release)   # see logwriter.assemble_batch
   sink.close()                                     # summary, index, footer; raises on failure
 
-The buffers handed to submit_chunk stay the sink's until it calls release() (from its
-own thread), once their chunk is in the file (written and flushed to the OS). That hand-back
-is the logger's backpressure: runlog.RunLogger has two buffer sets, so at most the chunk
-being filled and the one before it are ever missing from the file.
-
-"inline" assembles, encodes and writes inside submit_chunk, on the caller's thread (~5-10 ms
-a chunk: for tests and offline tools, not for a 1 kHz loop). "thread" and "process" only put
-the operation on an unbounded queue (queue.SimpleQueue: never waits); all the work happens
-elsewhere:
-
-- "thread": a background thread assembles, encodes and writes. The loop thread does none of
-  it but shares the GIL with it: the worker releases the GIL in numpy, zstd and the file
-  write, not in orjson and the template fill, so a tick can wait for the GIL while a chunk is
-  encoded (at most the interpreter's switch interval, sys.getswitchinterval(), 5 ms by
-  default). A twin run gains nothing from it (the GIL serialises the work).
-- "process" (runlog.RunLogger's default): opening the sink starts a child Python process
-  running logwriter.child_main, before the run (so it inherits nothing from a hardware run's
-  real-time tuning; it also drops SCHED_FIFO, a CPU pin and adds nice +5 itself, see
-  logwriter.leave_realtime). Until the child says it is ready (~0.1-0.3 s of imports) a
-  background thread encodes as in "thread" (`ready` waits until the child has the file; run_loop
-  calls it before the clock starts); then that thread hands the child the open file
-  (McapChunkWriter.export_state) and from then on only writes each operation into a pipe
-  (logwriter.write_frame: pickle protocol 5, the buffers written straight from the arrays,
-  with the GIL released during the write). Assembly, encoding, compression and writing then
-  run in the child, on another core, under its own GIL. The child acknowledges each chunk it
-  has written ("W"), and only then are its buffers released. A child that cannot start or
-  dies before taking the file changes nothing: the thread goes on encoding.
-
-Crash behaviour in "process" mode: a child whose parent vanished (its pipe closed without
-"finish") finishes the file itself and notes it in a metadata record "srarm.writer", so
-killing only the run's process loses only the ticks not yet piped (the chunk in progress;
-a full chunk is piped right after its boundary). Killing everything, or the run before the
-child took over, can also lose the chunk being encoded at that moment: at most two chunks.
+The buffers handed to submit_chunk stay the sink's until it calls release() (from its own
+thread), once their chunk is in the file: the logger's backpressure. "inline" works inside
+submit_chunk; "thread" and "process" put the operation on an unbounded queue (never waits).
+Why and how ("process" hands the open file to logwriter.child_main), and what a crash loses:
+docs/ARCHITECTURE.md, "Logs".
 """
 
 from __future__ import annotations
@@ -196,9 +168,8 @@ class _ThreadSink(_Queued):
 
 
 def _bootstrap_code() -> str:
-    """The child's -c program: leave real-time scheduling before anything else (the imports
-    take ~0.1 s of CPU), then load logwriter from its file under its own name (not the package,
-    which would import srarm_twin, mujoco and friends) and run it."""
+    """The child's -c program: leave real-time scheduling before the imports, then load logwriter
+    from its file under its own name (not the package: that would import mujoco and friends)."""
     return ("import os\n" + inspect.getsource(logwriter.leave_realtime) + "\nleave_realtime()\n"
             "import importlib.util as u, sys\n"
             f"s = u.spec_from_file_location({logwriter.__name__!r}, sys.argv[1])\n"
@@ -382,11 +353,7 @@ class _ProcessSink(_Queued):
 
 def open_sink(path: str | Path, *, mode: str = "process", **options: Any) -> _InlineSink | _ThreadSink | _ProcessSink:
     """A writer for path in one of MODES; options go to McapChunkWriter (compression, level, library)."""
-    path = Path(path)
-    if mode == "inline":
-        return _InlineSink(path, options)
-    if mode == "thread":
-        return _ThreadSink(path, options)
-    if mode == "process":
-        return _ProcessSink(path, options)
-    raise ValueError(f"log writer mode must be one of {', '.join(MODES)}, got {mode!r}")
+    sinks = {"inline": _InlineSink, "thread": _ThreadSink, "process": _ProcessSink}
+    if mode not in sinks:
+        raise ValueError(f"log writer mode must be one of {', '.join(MODES)}, got {mode!r}")
+    return sinks[mode](Path(path), options)
