@@ -7,12 +7,11 @@
   for t, r, y, u, w in chunks: acc.add(t, r, y, u, w)
   s = acc.result()                                        # or acc.figures(): typed, `Figures`
 
-  tap = ChunkTap(1e-3, scenario.segment_ends, planned=n); RunLogger(path, period=1e-3, on_chunk=tap)
-  ...the run...; tap.figures()                              # the same figures, the log not read back
+  tap = ChunkTap(1e-3, scenario.segment_ends, planned=n)   # RunLogger(..., on_chunk=tap), then
+  tap.figures()                                            # the same figures, the log not read back
 
-Errors e = r − y in V (10 V = π rad, full scale 10 V). Times are the log's, s: rates come from
-time differences (a hardware log skips missed ticks). The accumulator's memory is bounded by a
-chunk; it equals `summarize` up to the rounding of (compensated) sums of squares."""
+Errors e = r − y in V (10 V = π rad, full scale 10 V); times are the log's, s. The accumulator
+equals `summarize` up to the rounding of (compensated) sums of squares."""
 
 from __future__ import annotations
 
@@ -212,9 +211,7 @@ def summarize(t: np.ndarray, r: np.ndarray, y: np.ndarray, u: np.ndarray, *, per
 
 class ChunkTap:
     """A run's figures fed from the chunks its RunLogger hands the writer (`RunLogger(on_chunk=
-    tap)`), so they equal `summarize` of the log read back chunk by chunk (the same parts,
-    times and float64 values: the log's numbers round-trip) without reading it. The run may
-    stop early: an `Accumulator` of unknown length, with the planned run's segment ends.
+    tap)`): equal to `summarize` of the log read back chunk by chunk, without reading it.
     complete is False once a chunk came whose state is text (its weights are not kept here).
 
     period: s; segment_ends(duration s): the scenario's constant segments' ends; planned: ticks."""
