@@ -7,14 +7,14 @@ from __future__ import annotations
 import numpy as np
 
 from srarm_twin.experiments.experiment import RunConfig, run_experiment
-from srarm_twin.logs.plots import _Envelope
+from srarm_twin.logs.plots import MAX_POINTS, PlotSeries
 
 
 def test_bins_match_numpy_when_a_part_lacks_a_series() -> None:
     rng = np.random.default_rng(0)
     n, width = 10_000, 3                                  # 10 000 = 3 · 3333 + 1: one sample left over
     t, w = np.arange(n) * 1e-3, rng.standard_normal((n, 4))
-    env = _Envelope(width)
+    env = PlotSeries(width * MAX_POINTS)  # bins of `width` ticks
     for lo in range(0, n, 1000):
         env.add_series({"t": t[lo:lo + 1000], "w": w[lo:lo + 1000]})
     env.add_series({"t": t[:0]})                                 # the last part: no weights in it

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from srarm_twin.logs.plots import _Envelope
+from srarm_twin.logs.plots import MAX_POINTS, PlotSeries
 from srarm_twin.logs.summary import Accumulator, summarize
 
 PERIOD = 1e-3
@@ -57,7 +57,7 @@ def test_plot_bins_keep_each_bins_extremes(width):
     v = rng.normal(size=n)
     v[7_777] = 50.0  # a one-tick spike
     w = rng.normal(size=(n, 3))
-    env = _Envelope(width)
+    env = PlotSeries(width * MAX_POINTS)  # bins of `width` ticks
     for part in _parts(n, rng):
         env.add_series({"t": t[part], "v": v[part], "w": w[part]})
     out = env.result()

@@ -25,14 +25,18 @@ from srarm_twin.logs.summary import tick_series  # noqa: E402
 MAX_POINTS = 4000  #: samples drawn per series at most (then min/max per bin of ticks)
 
 
-class _Envelope:
-    """Series fed in consecutive parts, kept as bins of `width` samples: each bin's first time
-    and, per series, its minimum and maximum as a (low, high) pair (width 1: the samples)."""
+class PlotSeries:
+    """What the figures draw, fed a run of n ticks in consecutive parts (`add`: a Run of a chunk,
+    or of the whole run), kept as bins of `width` samples: each bin's first time and, per series,
+    its minimum and maximum as a (low, high) pair (width 1: the samples)."""
 
-    def __init__(self, width: int) -> None:
-        self.width = width
+    def __init__(self, n: int) -> None:
+        self.width = max(1, -(-n // MAX_POINTS))
         self.carry: dict[str, np.ndarray] = {}
         self.bins: dict[str, list[Any]] = {}
+
+    def add(self, part: Run) -> None:
+        self.add_series(tick_series(part))
 
     def add_series(self, series: dict[str, np.ndarray], final: bool = False) -> None:
         # each series binned on its own: a part may lack one (a last chunk without /srarm/controller)
@@ -65,17 +69,6 @@ class _Envelope:
             else:
                 out[key] = np.concatenate(pieces)
         return out
-
-
-class PlotSeries(_Envelope):
-    """What the figures draw, fed a run of n ticks in consecutive parts (`add`: a Run of a
-    chunk, or of the whole run); memory bounded by MAX_POINTS bins and a part."""
-
-    def __init__(self, n: int) -> None:
-        super().__init__(max(1, -(-n // MAX_POINTS)))
-
-    def add(self, part: Run) -> None:
-        self.add_series(tick_series(part))
 
 
 def _draw(ax, t: np.ndarray, v: Any, **style: Any) -> None:
