@@ -196,10 +196,7 @@ class LogIndex:
                     self.metadata.setdefault(record.name, {}).update(record.metadata)
                 elif isinstance(record, Attachment):
                     self.attachments[record.name] = record.data
-                elif isinstance(record, DataEnd):
-                    footer = True  # the data are complete (a summary without chunk indexes follows)
-                    break
-                elif isinstance(record, Footer):
+                elif isinstance(record, (DataEnd, Footer)):  # DataEnd: a summary without chunk indexes follows
                     footer = True
                     break
         except (McapError, struct.error, ValueError, UnicodeDecodeError, MemoryError) as exc:
