@@ -90,7 +90,7 @@ def test_fused_run_logs_what_the_per_tick_path_logs(name, tmp_path, monkeypatch)
     assert ra.completed and rb.completed and ra.ticks == rb.ticks == len(refs)
     assert sa.counts() == sb.counts()
     assert_same_logs(la, lb)
-    assert la.count("/srarm/measurement") == len(refs)
+    assert len(la.time("/srarm/measurement")) == len(refs)
 
 
 def test_clamps_and_a_trip_end_the_run_as_the_per_tick_path_does(tmp_path, monkeypatch):
@@ -215,4 +215,4 @@ def test_a_signal_during_a_fused_chunks_log_hand_over_stops_the_run_after_it(tmp
     assert result.reason == "interrupted" and result.signum == signal.SIGTERM
     ticks = np.concatenate(fed)
     assert np.array_equal(ticks, np.arange(len(ticks))) and 1000 <= len(ticks) < 3000
-    assert load_run(tmp_path / "run.mcap").count("/srarm/measurement") == len(ticks)
+    assert len(load_run(tmp_path / "run.mcap").time("/srarm/measurement")) == len(ticks)

@@ -165,7 +165,7 @@ def test_kill_9_a_long_cli_run_midway(tmp_path):
     assert np.array_equal(ticks, np.arange(len(ticks)))
     assert run.recovery.truncated and run.recovery.planned_duration == pytest.approx(600.0)
     assert f"{run.recovery.last_time:.3f} s of a planned 600.000 s" in run.recovery.note
-    assert run.count("/srarm/transform") == len(ticks) and run.metadata["srarm"]["scenario"]
+    assert len(run.time("/srarm/transform")) == len(ticks) and run.metadata["srarm"]["scenario"]
 
 
 @pytest.mark.parametrize("sig, to_group", [(signal.SIGINT, True), (signal.SIGTERM, False)],
@@ -187,10 +187,10 @@ def test_interrupt_midway_leaves_a_complete_indexed_file_ending_at_0_V(tmp_path,
     with warnings.catch_warnings():
         warnings.simplefilter("error", TruncatedLogWarning)
         run = load_run(tmp_path / "run.mcap")
-    assert run.complete
+    assert run.recovery is None
     stop = run.stop_event()
     assert stop["reason"] == "interrupted" and signal.Signals(sig).name in stop["detail"]
-    n = run.count("/srarm/measurement")
+    n = len(run.time("/srarm/measurement"))
     assert n >= 3000
     # the contract, exactly: each per-tick topic once at every tick 0..n-1, and the command once
     # more, 0 V, at tick n, the first tick not run (never a second command at a logged tick)

@@ -46,14 +46,14 @@ def _record(log: RunLogger, v: dict[str, np.ndarray], ticks, on_tick=None) -> No
 
 def _assert_logged(path, v: dict[str, np.ndarray], n: int) -> None:
     run = load_run(path)
-    assert run.complete
+    assert run.recovery is None
     assert run["/srarm/measurement"]["volts"].tobytes() == v["y"][:n].tobytes()
     assert run["/srarm/command"]["volts"][:n].tobytes() == v["u"][:n].tobytes()
     assert run["/srarm/controller"]["weights"].tobytes() == v["w"][:n].tobytes()
     assert run["/srarm/twin"]["torque"].tobytes() == v["truth"][:n, 3].copy().tobytes()
     q = (v["y"][:n] - 0.0) / (10.0 / np.pi)  # the default arm's potentiometer
     assert run["/srarm/transform"]["rotation.y"].tobytes() == np.sin(q / 2).tobytes()
-    assert run.count("/srarm/scene") == -(-n // 100)
+    assert len(run.time("/srarm/scene")) == -(-n // 100)
 
 
 @pytest.mark.parametrize("writer", ["thread", "process"])
@@ -252,4 +252,4 @@ def test_run_loop_starts_the_clock_once_the_writer_process_has_the_file(tmp_path
     assert order == [("ready", True, True), ("clock", None, None)]
     assert calls == [], "the child process assembles every chunk"
     run = load_run(tmp_path / "run.mcap")
-    assert run.complete and run.count("/srarm/measurement") == len(refs)
+    assert run.recovery is None and len(run.time("/srarm/measurement")) == len(refs)

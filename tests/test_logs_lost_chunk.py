@@ -61,12 +61,12 @@ def test_the_reader_keeps_every_other_chunk(damaged):
     np.testing.assert_array_equal(run.log_times_ns["/srarm/measurement"], t[keep])
     assert run["/srarm/controller"]["weights"].tobytes() == whole["/srarm/controller"]["weights"][keep].tobytes()
     (gone,) = run.lost
-    per_tick = sum(n for n in lost["counts"].values()) - whole.count("/srarm/scene")
+    per_tick = sum(n for n in lost["counts"].values()) - len(whole.time("/srarm/scene"))
     assert gone.number == LOST and gone.messages == (len(t) - keep.sum()) * per_tick // len(t) + 1  # + its scene
-    assert not run.complete and _named(run.recovery.note, lost)
+    assert run.recovery is not None and _named(run.recovery.note, lost)
     with pytest.warns(LostChunkWarning):
         parts = list(read_parts(broken, ["/srarm/measurement"]))
-    assert len(parts) == 4 and sum(p.count("/srarm/measurement") for p in parts) == keep.sum()
+    assert len(parts) == 4 and sum(len(p.time("/srarm/measurement")) for p in parts) == keep.sum()
 
 
 def test_info_export_render_and_compare_name_the_lost_chunk(damaged, tmp_path, capsys):

@@ -84,7 +84,7 @@ def test_logging_changes_nothing_and_logs_exactly_what_the_loop_had(bare, tmp_pa
         assert a[key].tobytes() == b[key].tobytes(), key
 
     run = load_run(path)
-    assert run.complete
+    assert run.recovery is None
     np.testing.assert_array_equal(run.log_times_ns["/srarm/measurement"], b["tick"] * 1_000_000)
     assert run["/srarm/reference"]["volts"].tobytes() == b["r"].tobytes()
     assert run["/srarm/measurement"]["volts"].tobytes() == b["y"].tobytes()
@@ -99,7 +99,7 @@ def test_logging_changes_nothing_and_logs_exactly_what_the_loop_had(bare, tmp_pa
     assert run["/srarm/transform"]["rotation.y"].tobytes() == np.sin(q / 2).tobytes()
     assert run["/srarm/transform"]["rotation.w"].tobytes() == np.cos(q / 2).tobytes()
     assert run["/srarm/transform_true"]["rotation.y"].tobytes() == np.sin(b["truth"][:, 0] / 2).tobytes()
-    assert run.count("/srarm/scene") == n // 500
+    assert len(run.time("/srarm/scene")) == n // 500
     assert run.metadata["srarm.log.end"]["ticks"] == str(n)
 
 

@@ -40,7 +40,7 @@ def test_round_trip_is_exact_in_every_writer_mode(tmp_path, writer):
     logged = _write(tmp_path / "run.mcap", writer)
     run = load_run(tmp_path / "run.mcap")
     n = logged["n"]
-    assert run.complete and run.recovery is None
+    assert run.recovery is None
     for topic, key in (("/srarm/reference", "r"), ("/srarm/measurement", "y")):
         assert run[topic]["volts"].tobytes() == logged[key].tobytes()
     assert run["/srarm/command"]["volts"][:n].tobytes() == logged["u"].tobytes()
@@ -53,7 +53,7 @@ def test_round_trip_is_exact_in_every_writer_mode(tmp_path, writer):
     assert run.stop_event() == {"tick": n, "kind": "stop", "reason": "completed", "detail": ""}
     assert run.metadata["srarm"] == {"ticks": str(n), "note": "ünïcode"}
     assert run.metadata["srarm.log"]["ticks_per_chunk"] == "1000" and run.attachments["a.txt"] == b"hello"
-    assert run.count("/srarm/scene") == 3  # one per chunk
+    assert len(run.time("/srarm/scene")) == 3  # one per chunk
     assert run.period == 1e-3 and run.duration == pytest.approx(2.5)
 
 
@@ -141,7 +141,7 @@ def test_a_file_killed_before_any_chunk_has_metadata_but_no_messages(complete, t
     part.write_bytes(data[:_chunks(data)[0][1] - 50])  # inside the first chunk
     with pytest.warns(TruncatedLogWarning):
         run = load_run(part)
-    assert run.recovery.chunks == 0 and run.count("/srarm/measurement") == 0
+    assert run.recovery.chunks == 0 and len(run.time("/srarm/measurement")) == 0
     assert run["/srarm/measurement"]["volts"].shape == (0,)  # empty, with the schema's fields
     assert run.metadata["srarm"]["ticks"] == "3500" and run.attachments["a.txt"] == b"hello"
 
@@ -182,7 +182,7 @@ def test_corruption_inside_a_chunk_costs_that_chunk_only(complete, tmp_path):
     path.write_bytes(bytes(garbage))
     with pytest.warns(LostChunkWarning, match="chunk 1 lost .*no chunk record at byte"):
         run = load_run(path)
-    assert run.count("/srarm/measurement") == 2500 and [c.number for c in run.lost] == [1]
+    assert len(run.time("/srarm/measurement")) == 2500 and [c.number for c in run.lost] == [1]
     path.write_bytes(bytes(garbage[:ends[2]]))  # no summary: the walk skips the record it cannot name
     with pytest.warns(TruncatedLogWarning, match="recovered 2 complete chunks"):
         run = load_run(path)
@@ -208,7 +208,7 @@ def test_a_damaged_message_index_falls_back_to_the_librarys_split_and_a_damaged_
     path.write_bytes(data[:start + 25] + b"\xff" * 8 + data[start + 33:])  # chunk 2's uncompressed size
     with pytest.warns(LostChunkWarning, match="chunk 2 lost"):
         run = load_run(path)
-    assert run.count("/srarm/measurement") == 2500
+    assert len(run.time("/srarm/measurement")) == 2500
 
 
 def test_missing_file_and_unknown_names(complete, tmp_path):
@@ -347,5 +347,5 @@ def test_a_cut_inside_a_chunks_message_indexes_keeps_all_of_that_chunk(complete,
         assert run.recovery.chunks == 2
         for topic in whole.topics:
             expected = np.count_nonzero(whole.log_times_ns[topic] <= upto)
-            assert run.count(topic) == expected, (cut, topic)
+            assert len(run.time(topic)) == expected, (cut, topic)
             assert len(run[topic][next(iter(run[topic]))]) == expected

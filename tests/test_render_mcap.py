@@ -56,7 +56,7 @@ def test_frames_are_compressed_images_beside_every_original_record(log):
         assert image.format == "JPEG" and image.size == (160, 120)
     # the project's own reader still loads the rewritten log
     rewritten = load_run(log)
-    assert rewritten.count(CAMERA_TOPIC) == 10 and rewritten.complete
+    assert len(rewritten.time(CAMERA_TOPIC)) == 10 and rewritten.recovery is None
 
 
 def test_rendering_twice_replaces_the_camera_topic(log):

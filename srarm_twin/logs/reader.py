@@ -31,10 +31,6 @@ import orjson
 from srarm_twin.logs.logindex import ChunkLost, LogError, LogIndex, LostChunk
 from srarm_twin.core.userinput import did_you_mean
 
-__all__ = ["LogError", "LostChunk", "LostChunkWarning", "Recovery", "Run", "TruncatedLogWarning", "describe",
-           "load_run", "read_parts"]
-
-
 class TruncatedLogWarning(UserWarning):
     """A log was cut short (its writer never finished); what could be read was recovered."""
 
@@ -146,15 +142,6 @@ class Run:
         if name not in fields:
             raise LogError(_unknown(self.path, f"field of {topic!r}", name, list(fields)))
         return fields[name]
-
-    def count(self, topic: str) -> int:
-        """Messages on topic."""
-        return len(self.time(topic))
-
-    @property
-    def complete(self) -> bool:
-        """The file was finished properly, every chunk read and the run logged its stop."""
-        return self.recovery is None
 
     @property
     def duration(self) -> float:
