@@ -299,23 +299,20 @@ class McapChunkWriter:
         self._compression, self._level = compression, level
         self._compress = _codec(compression, level)
         self._file: BinaryIO = open(self.path, "wb")
-        self._crc = 0
-        self._offset = 0
+        self._crc = self._offset = 0
         self._schemas: dict[int, Schema] = {}
         self._channels: dict[int, Channel] = {}
+        self._counts: dict[int, int] = {}  # messages per channel id
         self._chunk_indexes: list[ChunkIndex] = []
         self._attachment_indexes: list[AttachmentIndex] = []
         self._metadata_indexes: list[MetadataIndex] = []
-        self._counts: dict[int, int] = {}
-        self._times: list[int] = []
-        self._attachments = 0
         self._finished = False
         self._write(MAGIC)
         self._record(Header(profile="", library=library))
 
     # -- handing the file to another process
     _STATE = ("path", "_compression", "_level", "_crc", "_offset", "_schemas", "_channels", "_chunk_indexes",
-              "_attachment_indexes", "_metadata_indexes", "_counts", "_times", "_attachments", "_finished")
+              "_attachment_indexes", "_metadata_indexes", "_counts", "_finished")
 
     def export_state(self) -> dict[str, Any]:
         """Everything needed to go on writing this file elsewhere (picklable); closes it here."""
@@ -375,7 +372,6 @@ class McapChunkWriter:
         self._attachment_indexes.append(AttachmentIndex(
             offset=start, length=self._offset - start, log_time=log_time, create_time=create_time,
             data_size=len(data), name=name, media_type=media_type))
-        self._attachments += 1
 
     def write_batch(self, batch: Mapping[str, Any]) -> None:
         """Encode one batch (see `encode_chunk`) as a chunk and its message indexes, and flush."""
@@ -386,15 +382,13 @@ class McapChunkWriter:
             if channel not in self._channels:
                 raise LogWriteError(f"message on channel {channel}, which was never registered")
             self._counts[channel] += len(t)
-        self._times += [start, end]
         compressed = self._compress(records)
-        comp = self._compression.encode()
-        head = struct.pack("<QQQI", start, end, len(records), zlib.crc32(records))
-        body = head + struct.pack("<I", len(comp)) + comp + struct.pack("<Q", len(compressed))
-        chunk = struct.pack("<BQ", OP_CHUNK, len(body) + len(compressed)) + body
+        comp = self._compression.encode()  # the record's fixed fields are 40 bytes, then the codec and the data
+        chunk = struct.pack("<BQQQQII", OP_CHUNK, 40 + len(comp) + len(compressed), start, end, len(records),
+                            zlib.crc32(records), len(comp)) + comp + struct.pack("<Q", len(compressed))
         chunk_start = self._offset
         pieces = [chunk, compressed]
-        at = chunk_start + len(chunk) + len(compressed)
+        chunk_end = at = chunk_start + len(chunk) + len(compressed)
         index_offsets = {}
         for channel in sorted(index):
             raw = np.column_stack(index[channel]).astype("<u8").tobytes()  # (k, 2) log time, offset
@@ -406,8 +400,8 @@ class McapChunkWriter:
         self._file.flush()
         self._chunk_indexes.append(ChunkIndex(
             message_start_time=start, message_end_time=end, chunk_start_offset=chunk_start,
-            chunk_length=len(chunk) + len(compressed), message_index_offsets=index_offsets,
-            message_index_length=at - (chunk_start + len(chunk) + len(compressed)),
+            chunk_length=chunk_end - chunk_start, message_index_offsets=index_offsets,
+            message_index_length=at - chunk_end,
             compression=self._compression, compressed_size=len(compressed), uncompressed_size=len(records)))
 
     def finish(self) -> None:
@@ -433,10 +427,10 @@ class McapChunkWriter:
         group(OP_CHANNEL, list(self._channels.values()))
         group(OP_STATISTICS, [Statistics(
             message_count=sum(self._counts.values()), schema_count=len(self._schemas),
-            channel_count=len(self._channels), attachment_count=self._attachments,
+            channel_count=len(self._channels), attachment_count=len(self._attachment_indexes),
             metadata_count=len(self._metadata_indexes), chunk_count=len(self._chunk_indexes),
-            message_start_time=min(self._times) if self._times else 0,
-            message_end_time=max(self._times) if self._times else 0,
+            message_start_time=min((c.message_start_time for c in self._chunk_indexes), default=0),
+            message_end_time=max((c.message_end_time for c in self._chunk_indexes), default=0),
             channel_message_counts=dict(self._counts))])
         group(OP_CHUNK_INDEX, self._chunk_indexes)
         group(OP_ATTACHMENT_INDEX, self._attachment_indexes)
