@@ -46,8 +46,8 @@ def _sliced(args: tuple) -> tuple:
 class _InlineSink:
     """Runs every operation on the caller's thread."""
 
-    def __init__(self, path: Path, options: Mapping[str, Any]) -> None:
-        self._writer = McapChunkWriter(path, **options)
+    def __init__(self, path: Path) -> None:
+        self._writer = McapChunkWriter(path)
 
     def submit(self, op: str, *args: Any) -> None:
         _dispatch(self._writer, op, args)
@@ -145,9 +145,9 @@ class _Queued:
 class _ThreadSink(_Queued):
     """Assembles, encodes and writes on a background thread."""
 
-    def __init__(self, path: Path, options: Mapping[str, Any]) -> None:
+    def __init__(self, path: Path) -> None:
         super().__init__()
-        self._writer = McapChunkWriter(path, **options)
+        self._writer = McapChunkWriter(path)
         self._thread.start()
 
     def _run(self, op: str, args: tuple, release: Release | None) -> Release | None:
@@ -180,9 +180,9 @@ class _ProcessSink(_Queued):
     """Encodes on a background thread until the child process (logwriter.child_main, started
     here, before the run) is ready, then hands it the file and pipes it every operation."""
 
-    def __init__(self, path: Path, options: Mapping[str, Any]) -> None:
+    def __init__(self, path: Path) -> None:
         super().__init__()
-        self._writer: McapChunkWriter | None = McapChunkWriter(path, **options)
+        self._writer: McapChunkWriter | None = McapChunkWriter(path)
         self._ready = threading.Event()
         self._lock = threading.Lock()
         self._unacked: collections.deque[Release] = collections.deque()
@@ -351,9 +351,9 @@ class _ProcessSink(_Queued):
             raise LogWriteError(f"log writer process failed: {detail}")
 
 
-def open_sink(path: str | Path, *, mode: str = "process", **options: Any) -> _InlineSink | _ThreadSink | _ProcessSink:
-    """A writer for path in one of MODES; options go to McapChunkWriter (compression, level, library)."""
+def open_sink(path: str | Path, *, mode: str = "process") -> _InlineSink | _ThreadSink | _ProcessSink:
+    """A writer for path in one of MODES."""
     sinks = {"inline": _InlineSink, "thread": _ThreadSink, "process": _ProcessSink}
     if mode not in sinks:
         raise ValueError(f"log writer mode must be one of {', '.join(MODES)}, got {mode!r}")
-    return sinks[mode](Path(path), options)
+    return sinks[mode](Path(path))

@@ -29,6 +29,7 @@ from typing import Any, BinaryIO
 
 import numpy as np
 import orjson
+import zstandard
 from mcap.data_stream import RecordBuilder
 from mcap.records import (
     Attachment,
@@ -274,30 +275,16 @@ def assemble_batch(layout: Mapping[str, Any], buffers: Mapping[str, Any] | None,
 
 
 # --------------------------------------------------------------------------- the file
-def _codec(compression: str, level: int):
-    if compression == "zstd":
-        import zstandard
-        return zstandard.ZstdCompressor(level=level).compress
-    if compression == "lz4":
-        import lz4.frame
-        return lz4.frame.compress
-    if compression == "":
-        return bytes
-    raise ValueError(f"compression must be 'zstd', 'lz4' or '', got {compression!r}")
-
-
 class McapChunkWriter:
     """Writes one MCAP file: header, schemas, channels, metadata, attachments, chunks, summary.
 
     Schema and channel ids are chosen by the caller (so a caller in another process knows them).
-    compression: "zstd" (default), "lz4" or "" (none); level: the zstd level.
+    Chunks are zstd level 1 (on twin logs both the fastest and the smallest level).
     """
 
-    def __init__(self, path: str | Path, *, compression: str = "zstd", level: int = 1,
-                 library: str = "srarm-twin") -> None:
+    def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
-        self._compression, self._level = compression, level
-        self._compress = _codec(compression, level)
+        self._compress = zstandard.ZstdCompressor(level=1).compress
         self._file: BinaryIO = open(self.path, "wb")
         self._crc = self._offset = 0
         self._schemas: dict[int, Schema] = {}
@@ -308,10 +295,10 @@ class McapChunkWriter:
         self._metadata_indexes: list[MetadataIndex] = []
         self._finished = False
         self._write(MAGIC)
-        self._record(Header(profile="", library=library))
+        self._record(Header(profile="", library="srarm-twin"))
 
     # -- handing the file to another process
-    _STATE = ("path", "_compression", "_level", "_crc", "_offset", "_schemas", "_channels", "_chunk_indexes",
+    _STATE = ("path", "_crc", "_offset", "_schemas", "_channels", "_chunk_indexes",
               "_attachment_indexes", "_metadata_indexes", "_counts", "_finished")
 
     def export_state(self) -> dict[str, Any]:
@@ -327,7 +314,7 @@ class McapChunkWriter:
         self = cls.__new__(cls)
         for name in cls._STATE:
             setattr(self, name, state[name])
-        self._compress = _codec(self._compression, self._level)
+        self._compress = zstandard.ZstdCompressor(level=1).compress
         self._file = open(self.path, "r+b")
         self._file.seek(self._offset)
         self._file.truncate()
@@ -383,9 +370,9 @@ class McapChunkWriter:
                 raise LogWriteError(f"message on channel {channel}, which was never registered")
             self._counts[channel] += len(t)
         compressed = self._compress(records)
-        comp = self._compression.encode()  # the record's fixed fields are 40 bytes, then the codec and the data
-        chunk = struct.pack("<BQQQQII", OP_CHUNK, 40 + len(comp) + len(compressed), start, end, len(records),
-                            zlib.crc32(records), len(comp)) + comp + struct.pack("<Q", len(compressed))
+        # times, size, CRC, the codec "zstd" (length-prefixed), the data's length: 44 bytes before the data
+        chunk = struct.pack("<BQQQQII4sQ", OP_CHUNK, 44 + len(compressed), start, end, len(records),
+                            zlib.crc32(records), 4, b"zstd", len(compressed))
         chunk_start = self._offset
         pieces = [chunk, compressed]
         chunk_end = at = chunk_start + len(chunk) + len(compressed)
@@ -402,7 +389,7 @@ class McapChunkWriter:
             message_start_time=start, message_end_time=end, chunk_start_offset=chunk_start,
             chunk_length=chunk_end - chunk_start, message_index_offsets=index_offsets,
             message_index_length=at - chunk_end,
-            compression=self._compression, compressed_size=len(compressed), uncompressed_size=len(records)))
+            compression="zstd", compressed_size=len(compressed), uncompressed_size=len(records)))
 
     def finish(self) -> None:
         """Data end, the summary (schemas, channels, statistics, indexes), its offsets, the footer."""
