@@ -14,6 +14,7 @@ its operations. Imports nothing from the project, so the child loads it from its
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import json
 import os
@@ -451,20 +452,14 @@ def _dispatch(writer: McapChunkWriter, op: str, args: Sequence[Any]) -> None:
 def leave_realtime() -> None:
     """Drop a hardware run's tuning handed down to this process: SCHED_FIFO (to SCHED_OTHER), a CPU
     pin (to all CPUs); add nice +5 once per process. Each step is skipped where the OS refuses it."""
-    try:
+    with contextlib.suppress(AttributeError, OSError):
         os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
-    except (AttributeError, OSError):
-        pass
-    try:
+    with contextlib.suppress(AttributeError, OSError, ValueError):
         os.sched_setaffinity(0, range(os.cpu_count() or 1))
-    except (AttributeError, OSError, ValueError):
-        pass
     if os.environ.get("_SRARM_LOGWRITER_NICED") != "1":
         os.environ["_SRARM_LOGWRITER_NICED"] = "1"
-        try:
+        with contextlib.suppress(AttributeError, OSError):
             os.nice(5)
-        except (AttributeError, OSError):
-            pass
 
 
 def write_frame(stream: BinaryIO, item: Any) -> None:
@@ -555,10 +550,8 @@ def child_main() -> None:
     except BaseException as exc:
         print(f"{type(exc).__name__}: {exc}", file=sys.stderr)
         if writer is not None:
-            try:
+            with contextlib.suppress(BaseException):
                 writer.finish()
-            except BaseException:
-                pass
         os._exit(1)
     finally:
         if writer is not None:
