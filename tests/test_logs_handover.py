@@ -119,7 +119,7 @@ def test_a_writer_process_that_dies_mid_run_is_an_error_not_a_hang(tmp_path):
     assert np.array_equal(ticks, np.arange(len(ticks))) and len(ticks) >= 300
 
 
-def _spawn_from(tmp_path, tune) -> logsink._ProcessSink:
+def _spawn_from(tmp_path, tune) -> logsink._QueuedSink:
     """Open a process sink from a thread tuned by tune() (as a hardware run's loop thread is)."""
     out: dict = {}
 

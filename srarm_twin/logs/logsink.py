@@ -16,6 +16,7 @@ docs/ARCHITECTURE.md, "Logs".
 from __future__ import annotations
 
 import collections
+import contextlib
 import inspect
 import queue
 import subprocess
@@ -74,21 +75,38 @@ class _InlineSink:
             self._writer.close()
 
 
-class _Queued:
-    """Operations run in order by a background thread; errors surface on the next submit/close."""
+def _bootstrap_code() -> str:
+    """The child's -c program: leave real-time scheduling before the imports, then load logwriter
+    from its file under its own name (not the package: that would import mujoco and friends)."""
+    return ("import contextlib, os\n" + inspect.getsource(logwriter.leave_realtime) + "\nleave_realtime()\n"
+            "import importlib.util as u, sys\n"
+            f"s = u.spec_from_file_location({logwriter.__name__!r}, sys.argv[1])\n"
+            "m = u.module_from_spec(s); sys.modules[s.name] = m; s.loader.exec_module(m); m.child_main()\n")
 
-    def __init__(self) -> None:
+
+class _QueuedSink:
+    """Operations run in order by a background thread; errors surface on the next submit/close.
+    child ("process"): the thread encodes only until the child process (logwriter.child_main,
+    started here, before the run) is ready, then hands it the file and pipes it every operation."""
+
+    def __init__(self, path: Path, child: bool) -> None:
         self._queue: queue.SimpleQueue = queue.SimpleQueue()
         self._error: BaseException | None = None
-        self._closed = False
+        self._closed = self._closing = False
         self._done = threading.Condition()
         self._submitted = 0  # by the caller's thread
         self._handled = 0    # by the worker, under _done
+        self._writer: McapChunkWriter | None = McapChunkWriter(path)
+        self._ready = threading.Event()
+        self._lock = threading.Lock()
+        self._unacked: collections.deque[Release] = collections.deque()
+        self._child_gone = not child
+        self._proc: subprocess.Popen | None = None
+        self._reader: threading.Thread | None = None
         self._thread = threading.Thread(target=self._work, name="srarm-log-writer", daemon=True)
-
-    def _run(self, op: str, args: tuple, release: Release | None) -> Release | None:
-        """Run one operation; returns the release still to call (None: someone else will)."""
-        raise NotImplementedError
+        if child:
+            self._spawn()
+        self._thread.start()
 
     def _work(self) -> None:
         while True:
@@ -108,10 +126,6 @@ class _Queued:
                     self._handled += 1
                     self._done.notify_all()
 
-    def _raise(self) -> None:
-        if self._error is not None:
-            raise LogWriteError(f"log writer failed: {self._error}") from self._error
-
     def check(self) -> None:
         """Raise LogWriteError if writing failed."""
         self._raise()
@@ -127,71 +141,16 @@ class _Queued:
         self._submitted += 1
         self._queue.put(("chunk", (layout, buffers, n, loose), release if buffers is not None else None))
 
-    def _idle(self) -> bool:
-        return self._handled >= self._submitted
-
     def drain(self, timeout: float | None = None) -> bool:
         """Wait until everything submitted so far is in the file (False: not within timeout s)."""
         deadline = None if timeout is None else time.monotonic() + timeout
         with self._done:
-            while not self._idle():
+            while not (self._handled >= self._submitted and not self._unacked):
                 left = None if deadline is None else deadline - time.monotonic()
                 if left is not None and left <= 0:
                     return False
                 self._done.wait(0.5 if left is None else min(left, 0.5))
         return True
-
-
-class _ThreadSink(_Queued):
-    """Assembles, encodes and writes on a background thread."""
-
-    def __init__(self, path: Path) -> None:
-        super().__init__()
-        self._writer = McapChunkWriter(path)
-        self._thread.start()
-
-    def _run(self, op: str, args: tuple, release: Release | None) -> Release | None:
-        _dispatch(self._writer, op, args)
-        return release
-
-    def close(self) -> None:
-        if self._closed:
-            return
-        self._closed = True
-        self._queue.put(None)
-        self._thread.join()
-        try:
-            self._raise()
-            self._writer.finish()
-        finally:
-            self._writer.close()
-
-
-def _bootstrap_code() -> str:
-    """The child's -c program: leave real-time scheduling before the imports, then load logwriter
-    from its file under its own name (not the package: that would import mujoco and friends)."""
-    return ("import os\n" + inspect.getsource(logwriter.leave_realtime) + "\nleave_realtime()\n"
-            "import importlib.util as u, sys\n"
-            f"s = u.spec_from_file_location({logwriter.__name__!r}, sys.argv[1])\n"
-            "m = u.module_from_spec(s); sys.modules[s.name] = m; s.loader.exec_module(m); m.child_main()\n")
-
-
-class _ProcessSink(_Queued):
-    """Encodes on a background thread until the child process (logwriter.child_main, started
-    here, before the run) is ready, then hands it the file and pipes it every operation."""
-
-    def __init__(self, path: Path) -> None:
-        super().__init__()
-        self._writer: McapChunkWriter | None = McapChunkWriter(path)
-        self._ready = threading.Event()
-        self._lock = threading.Lock()
-        self._unacked: collections.deque[Release] = collections.deque()
-        self._child_gone = False
-        self._closing = False
-        self._proc: subprocess.Popen | None = None
-        self._reader: threading.Thread | None = None
-        self._spawn()
-        self._thread.start()
 
     @property
     def handed_over(self) -> bool:
@@ -206,11 +165,9 @@ class _ProcessSink(_Queued):
         except (OSError, ValueError, TypeError):  # no interpreter to start, no source to give it
             self._child_gone = True  # no child: the worker thread does it all
             return
-        try:  # a pipe that holds a whole chunk survives this process: the child still reads it
-            import fcntl
+        with contextlib.suppress(ImportError, OSError):  # a pipe that holds a whole chunk survives
+            import fcntl                                  # this process: the child still reads it
             fcntl.fcntl(self._proc.stdin.fileno(), getattr(fcntl, "F_SETPIPE_SZ", 1031), 1 << 20)
-        except (ImportError, OSError):
-            pass
         self._reader = threading.Thread(target=self._read_child, name="srarm-log-acks", daemon=True)
         self._reader.start()
 
@@ -240,9 +197,6 @@ class _ProcessSink(_Queued):
                 self._error = LogWriteError(f"the log writer process ended: {self._child_error()}")
             with self._done:
                 self._done.notify_all()
-
-    def _idle(self) -> bool:
-        return self._handled >= self._submitted and not self._unacked
 
     def _adopt(self) -> None:
         state = self._writer.export_state()
@@ -314,16 +268,13 @@ class _ProcessSink(_Queued):
         if self._reader is not None:
             self._reader.join(timeout=10)
         for stream in (self._proc.stdin, self._proc.stdout, self._proc.stderr):
-            try:
+            with contextlib.suppress(OSError):
                 stream.close()
-            except OSError:
-                pass
 
     def close(self) -> None:
         if self._closed:
             return
-        self._closed = True
-        self._closing = True  # the child's end after "finish" is no error
+        self._closed = self._closing = True  # closing: the child's end after "finish" is no error
         self._queue.put(("finish", (), None))
         self._queue.put(None)
         self._thread.join()
@@ -332,10 +283,8 @@ class _ProcessSink(_Queued):
             self._dismiss()
             self._raise()
             return
-        try:
+        with contextlib.suppress(OSError):
             self._proc.stdin.close()
-        except OSError:
-            pass
         try:
             status = self._proc.wait(timeout=120)
         except subprocess.TimeoutExpired:
@@ -351,9 +300,8 @@ class _ProcessSink(_Queued):
             raise LogWriteError(f"log writer process failed: {detail}")
 
 
-def open_sink(path: str | Path, *, mode: str = "process") -> _InlineSink | _ThreadSink | _ProcessSink:
+def open_sink(path: str | Path, *, mode: str = "process") -> _InlineSink | _QueuedSink:
     """A writer for path in one of MODES."""
-    sinks = {"inline": _InlineSink, "thread": _ThreadSink, "process": _ProcessSink}
-    if mode not in sinks:
+    if mode not in MODES:
         raise ValueError(f"log writer mode must be one of {', '.join(MODES)}, got {mode!r}")
-    return sinks[mode](Path(path))
+    return _InlineSink(Path(path)) if mode == "inline" else _QueuedSink(Path(path), child=mode == "process")

@@ -477,7 +477,7 @@ class RunLogger:
 
     def ready(self, timeout: float = 10.0) -> bool:
         """Wait (at most timeout s) for the writer process to have the file (other modes: True at once)."""
-        return not hasattr(self._sink, "ready") or self._sink.ready(timeout)
+        return self.writer != "process" or self._sink.ready(timeout)
 
     def close(self) -> None:
         """Write what is buffered, the summary and the index; harmless twice.
