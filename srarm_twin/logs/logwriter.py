@@ -353,13 +353,11 @@ class McapChunkWriter:
         start = self._record(Metadata(name=name, metadata={str(k): str(v) for k, v in data.items()}))
         self._metadata_indexes.append(MetadataIndex(offset=start, length=self._offset - start, name=name))
 
-    def add_attachment(self, name: str, media_type: str, data: bytes, log_time: int = 0,
-                       create_time: int = 0) -> None:
-        start = self._record(Attachment(create_time=create_time, log_time=log_time, name=name,
-                                        media_type=media_type, data=data))
-        self._attachment_indexes.append(AttachmentIndex(
-            offset=start, length=self._offset - start, log_time=log_time, create_time=create_time,
-            data_size=len(data), name=name, media_type=media_type))
+    def add_attachment(self, name: str, media_type: str, data: bytes) -> None:
+        start = self._record(Attachment(create_time=0, log_time=0, name=name, media_type=media_type, data=data))
+        self._attachment_indexes.append(AttachmentIndex(offset=start, length=self._offset - start, log_time=0,
+                                                        create_time=0, data_size=len(data), name=name,
+                                                        media_type=media_type))
 
     def write_batch(self, batch: Mapping[str, Any]) -> None:
         """Encode one batch (see `encode_chunk`) as a chunk and its message indexes, and flush."""

@@ -73,12 +73,7 @@ TWIN_SCHEMA = {
 EVENT_SCHEMA = {
     "type": "object",
     "title": "srarm.Event",
-    "properties": {
-        "tick": {"type": "integer"},
-        "kind": {"type": "string"},
-        "reason": {"type": "string"},
-        "detail": {"type": "string"},
-    },
+    "properties": {"tick": {"type": "integer"}, **{k: {"type": "string"} for k in ("kind", "reason", "detail")}},
     "required": ["tick", "kind", "reason"],
 }
 _MEDIA = {".xml": "application/xml", ".toml": "application/toml", ".json": "application/json",
@@ -224,7 +219,6 @@ class RunLogger:
             "tf_true": foxglove.frame_transform_template("world", "link_true", self.geometry.hinge)}
         self._sink = open_sink(self.path, mode=self.writer)
         self._closed = False
-        self._ids = {"schema": 0, "channel": 0}
         self._channels: dict[str, int] = {}
         self._schemas: dict[str, int] = {}
         self._layout: dict[str, Any] | None = None
@@ -245,7 +239,7 @@ class RunLogger:
             self._sink.submit("metadata", "srarm", {str(k): str(v) for k, v in metadata.items()})
         for name, data in (attachments or {}).items():
             payload = data.encode() if isinstance(data, str) else bytes(data)
-            self._sink.submit("attachment", name, _media_type(name, data), payload, 0, 0)
+            self._sink.submit("attachment", name, _media_type(name, data), payload)
 
     # -- registration ---------------------------------------------------------------------------
     def _channel(self, topic: str, schema: Mapping[str, Any] | tuple[str, bytes]) -> int:
@@ -253,13 +247,11 @@ class RunLogger:
         if topic not in self._channels:
             title, data = schema if isinstance(schema, tuple) else (schema["title"], json.dumps(schema).encode())
             key = f"{title}\0{data!r}"
-            if key not in self._schemas:
-                self._ids["schema"] += 1
-                self._schemas[key] = self._ids["schema"]
+            if key not in self._schemas:  # ids 1, 2, ... in registration order
+                self._schemas[key] = len(self._schemas) + 1
                 self._sink.submit("schema", self._schemas[key], title, "jsonschema", data)
-            self._ids["channel"] += 1
-            self._channels[topic] = self._ids["channel"]
-            self._sink.submit("channel", self._ids["channel"], topic, self._schemas[key], "json", {})
+            self._channels[topic] = len(self._channels) + 1
+            self._sink.submit("channel", self._channels[topic], topic, self._schemas[key], "json", {})
         return self._channels[topic]
 
     def _setup(self, reference: Any, measurement: Any, command: Any, state: Mapping[str, Any],
@@ -281,27 +273,26 @@ class RunLogger:
         blocks: list[tuple[int, bytes | None, tuple[str, ...]]] = [
             (ch[topic], b'{"volts":' + _field(shapes[name]) + b"}", (name,))
             for topic, name in zip(TOPICS[:3], ("reference", "measurement", "command"))]
-        self._channel("/srarm/controller", controller_schema(state))
+        controller = self._channel("/srarm/controller", controller_schema(state))
         if text_state:  # a state with text in it: this topic is JSON-encoded message by message
-            blocks.append((ch["/srarm/controller"], None, ("json",)))
+            blocks.append((controller, None, ("json",)))
         elif numeric_state:
-            blocks.append((ch["/srarm/controller"], _template(numeric_state), tuple("s." + k for k, _ in numeric_state)))
+            blocks.append((controller, _template(numeric_state), tuple("s." + k for k, _ in numeric_state)))
         if truth_layout is not None:
-            self._channel("/srarm/twin", truth_schema(truth))
+            twin = self._channel("/srarm/twin", truth_schema(truth))
             if truth_layout:
-                blocks.append((ch["/srarm/twin"], _template(truth_layout), tuple("t." + k for k, _ in truth_layout)))
+                blocks.append((twin, _template(truth_layout), tuple("t." + k for k, _ in truth_layout)))
         transforms: list[tuple[int, bytes, str, float | None, float | None]] = []
         scene = None
         if shapes["measurement"] == ():
             g, fox = self.geometry, self._foxglove
-            self._channel(TRANSFORM_TOPIC, fox["tf_schema"])
-            transforms.append((ch[TRANSFORM_TOPIC], fox["tf"], "measurement", g.offset, g.volts_per_rad))
+            transforms.append((self._channel(TRANSFORM_TOPIC, fox["tf_schema"]), fox["tf"], "measurement",
+                               g.offset, g.volts_per_rad))
             has_true = truth_layout is not None and dict(truth_layout).get("q") == ()
             if has_true:
-                self._channel(TRUE_TRANSFORM_TOPIC, fox["tf_schema"])
-                transforms.append((ch[TRUE_TRANSFORM_TOPIC], fox["tf_true"], "t.q", None, None))
-            self._channel(SCENE_TOPIC, fox["scene_schema"])
-            scene = (ch[SCENE_TOPIC], self._scenes[has_true])
+                transforms.append((self._channel(TRUE_TRANSFORM_TOPIC, fox["tf_schema"]), fox["tf_true"], "t.q",
+                                   None, None))
+            scene = (self._channel(SCENE_TOPIC, fox["scene_schema"]), self._scenes[has_true])
         cap = self.flush_every
         fields = {"tick": ((), np.int64), **{n: (s, np.float64) for n, s in shapes.items()}}
         if not text_state:
