@@ -293,13 +293,26 @@ def test_describe_mentions_the_metadata(tmp_path):
     assert "command line: srarm-twin run --scenario square" in text and "stopped at tick 2: completed" in text
 
 
-def test_export_a_chunk_at_a_time_writes_what_the_whole_loaded_run_writes(complete, tmp_path):
-    from srarm_twin.logs.csvexport import export_csv
-    streamed = export_csv(complete, tmp_path / "streamed")  # 4 chunks, read one at a time
-    whole = export_csv(load_run(complete), tmp_path / "whole")  # every topic decoded at once
-    assert [p.name for p in streamed] == [p.name for p in whole] and len(whole) == 9
-    for a, b in zip(streamed, whole):
-        assert a.read_bytes() == b.read_bytes(), a.name
+def test_export_a_chunk_at_a_time_holds_every_message_of_the_whole_loaded_run(complete, tmp_path):
+    import csv
+
+    from srarm_twin.logs.csvexport import export_csv, topic_filename
+    run = load_run(complete)  # every topic decoded at once
+    paths = export_csv(complete, tmp_path / "csv")  # 4 chunks, read one at a time
+    assert [p.name for p in paths] == [topic_filename(t) for t in sorted(run.topics)] and len(paths) == 9
+    for topic in run.topics:
+        with open(tmp_path / "csv" / topic_filename(topic), newline="") as f:
+            header, *rows = csv.reader(f)
+        assert header[0] == "time" and [float(r[0]) for r in rows] == run.time(topic).tolist(), topic
+        for name, values in run[topic].items():
+            if values.dtype != object:  # numbers round-trip; a list's items are NAME[i]
+                names = [name] if values.ndim == 1 else [f"{name}[{i}]" for i in range(values.shape[1])]
+                got = [[float(r[header.index(c)]) for c in names] for r in rows]
+                assert got == values.reshape(len(values), -1).tolist(), (topic, name)
+            else:  # text as it is, anything else as JSON
+                want = [v if isinstance(v, str) else json.loads(json.dumps(v)) for v in values.tolist()]
+                got = [r[header.index(name)] for r in rows]
+                assert [g if isinstance(w, str) else json.loads(g) for g, w in zip(got, want)] == want, (topic, name)
 
 
 def test_named_topics_decompress_each_chunk_once_and_read_as_all_topics_do(complete, tmp_path, monkeypatch):

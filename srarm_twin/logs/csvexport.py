@@ -41,19 +41,13 @@ def _columns(run: Run, topic: str) -> tuple[list[str], list[np.ndarray]]:
     return names, cols
 
 
-def export_csv(run: Run | str | Path, out_dir: str | Path, topics: Iterable[str] | None = None) -> list[Path]:
-    """Write one CSV per topic (all, or `topics`) into out_dir, a chunk at a time; returns the paths.
-    Lost chunks and truncation are warned of (reader.read_parts)."""
+def export_csv(path: str | Path, out_dir: str | Path, topics: Iterable[str] | None = None) -> list[Path]:
+    """Write one CSV per topic (all, or `topics`) of the log at path into out_dir, a chunk at a time;
+    returns the paths. Lost chunks and truncation are warned of (reader.read_parts)."""
     out = Path(out_dir)
-    if isinstance(run, Run):
-        chosen = list(run.topics) if topics is None else list(topics)
-        for topic in chosen:
-            run[topic]  # LogError, with a suggestion, for an unknown topic
-        parts: Iterable[Run] = [run]
-    else:
-        reading = read_parts(run, topics)
-        first = next(reading, None)  # unknown topics refused here, before any folder is made
-        parts = itertools.chain([first] if first is not None else [], reading)
+    reading = read_parts(path, topics)
+    first = next(reading, None)  # unknown topics refused here, before any folder is made
+    parts = itertools.chain([first] if first is not None else [], reading)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
