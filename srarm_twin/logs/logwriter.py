@@ -152,16 +152,16 @@ def encode_chunk(batch: Mapping[str, Any]) -> tuple[bytes, dict[int, tuple[np.nd
     offset = 0
     all_times: list[int] = []
 
-    def loose(items: Sequence[tuple[int, int, bytes]]) -> None:
+    def add(channel: int, sequence: int, log_time: int, payload: bytes) -> None:
         nonlocal offset
-        for channel, log_time, payload in items:
-            rec = _message_record(channel, 0, log_time, payload)
-            index.setdefault(channel, []).append((np.array([log_time]), np.array([offset])))
-            parts.append(rec)
-            offset += len(rec)
-            all_times.append(log_time)
+        rec = _message_record(channel, sequence, log_time, payload)
+        index.setdefault(channel, []).append((np.array([log_time]), np.array([offset])))
+        parts.append(rec)
+        offset += len(rec)
+        all_times.append(log_time)
 
-    loose(batch.get("first", ()))
+    for channel, log_time, payload in batch.get("first", ()):
+        add(channel, 0, log_time, payload)
     n = len(times)
     body = _fixed_body(blocks, n, seq, times) if n and blocks else None
     if body is not None:  # every payload of a channel the same length: one (n, row) array
@@ -178,12 +178,9 @@ def encode_chunk(batch: Mapping[str, Any]) -> tuple[bytes, dict[int, tuple[np.nd
                     for f in formatted]
         for k in range(n):
             for (channel, _, _), msgs in zip(blocks, payloads):
-                rec = _message_record(channel, int(seq[k]), int(times[k]), msgs[k])
-                index.setdefault(channel, []).append((times[k:k + 1], np.array([offset])))
-                parts.append(rec)
-                offset += len(rec)
-        all_times += [int(times.min()), int(times.max())]
-    loose(batch.get("last", ()))
+                add(channel, int(seq[k]), int(times[k]), msgs[k])
+    for channel, log_time, payload in batch.get("last", ()):
+        add(channel, 0, log_time, payload)
     merged = {}
     for channel, pieces in index.items():
         t = np.concatenate([p[0] for p in pieces]).astype(np.uint64)

@@ -169,10 +169,7 @@ class Run:
     def stop_event(self) -> dict[str, Any] | None:
         """The run's stop event ({"tick", "kind", "reason", "detail"}) or None."""
         ev = self.topics.get("/srarm/event")
-        if not ev or "kind" not in ev:
-            return None
-        kinds = ev["kind"]
-        hits = np.flatnonzero(kinds == "stop")
+        hits = np.flatnonzero(ev["kind"] == "stop") if ev and "kind" in ev else ()
         if not len(hits):
             return None
         i = int(hits[-1])
