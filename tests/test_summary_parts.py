@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from srarm_twin.logs.plots import MAX_POINTS, PlotSeries
-from srarm_twin.logs.summary import Accumulator, summarize
+from srarm_twin.logs.summary import Accumulator
 
 PERIOD = 1e-3
 
@@ -30,7 +30,7 @@ def test_chunked_figures_equal_the_whole_run():
     acc = Accumulator(n, period=PERIOD, segment_ends=ends)
     for part in _parts(n, rng):
         acc.add(t[part], r[part], y[part], u[part], w[part])
-    s = acc.result()
+    s = dict(acc.figures())
     e = r - y
     tail = e[int(0.6 * n):]
     assert s["ticks"] == n and s["duration"] == n * PERIOD
@@ -44,7 +44,9 @@ def test_chunked_figures_equal_the_whole_run():
     assert s["max_abs_steady_state"] == max(np.abs(expected))
     assert s["max_abs_steady_state_late"] == max(np.abs(expected)[ends > 0.4 * n * PERIOD])  # ends after 8 s
     assert s["final_weights"] == w[-1].tolist()
-    whole = summarize(t, r, y, u, period=PERIOD, segment_ends=ends, weights=w)
+    one = Accumulator(n, period=PERIOD, segment_ends=ends)
+    one.add(t, r, y, u, w)  # the whole run as one part
+    whole = dict(one.figures())
     assert whole["rms_error"] == np.sqrt(np.mean(e**2))  # one part: numpy's figure exactly
     assert {k: v for k, v in whole.items() if "rms" not in k} == {k: v for k, v in s.items() if "rms" not in k}
 

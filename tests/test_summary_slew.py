@@ -8,7 +8,7 @@ import pytest
 from srarm_twin.logs.reader import load_run
 from srarm_twin.logs.runlog import RunLogger
 from srarm_twin.core.metrics import max_slew
-from srarm_twin.logs.summary import summarize
+from srarm_twin.logs.summary import Accumulator
 
 
 def test_gapless_log_gives_the_per_tick_change_over_the_period():
@@ -35,8 +35,9 @@ def test_a_gap_of_skipped_ticks_spreads_the_change_over_the_gap(tmp_path):
     t = run.time("/srarm/measurement")
     np.testing.assert_array_equal(run.log_times_ns["/srarm/measurement"], ticks * 1_000_000)
     logged_u = run["/srarm/command"]["volts"][:len(ticks)]
-    s = summarize(t, np.zeros(len(t)), np.zeros(len(t)), logged_u, period=period)
-    assert s["max_slew"] == pytest.approx(0.5 / 5e-3)  # 100 V/s
+    acc = Accumulator(len(t), period=period)
+    acc.add(t, np.zeros(len(t)), np.zeros(len(t)), logged_u)
+    assert acc.figures().max_slew == pytest.approx(0.5 / 5e-3)  # 100 V/s
     assert np.max(np.abs(np.diff(logged_u, prepend=0.0))) / period == pytest.approx(500.0)  # the old reading
 
 

@@ -1,17 +1,14 @@
 """A run's figures of merit, from the arrays of its log (or of a recorder).
 
-  s = summarize(t, r, y, u, period=1e-3, segment_ends=sc.segment_ends(100.0), weights=theta)
-  s["rms_error_last40"], s["steady_state"], s["max_slew"]
-
-  acc = Accumulator(n, period=1e-3, segment_ends=ends)    # the same figures, a chunk at a time
+  acc = Accumulator(n, period=1e-3, segment_ends=ends)    # a run's figures, a chunk at a time
   for t, r, y, u, w in chunks: acc.add(t, r, y, u, w)
-  s = acc.result()                                        # or acc.figures(): typed, `Figures`
+  s = acc.figures()                                       # `Figures`: s.rms_error_last40, s.max_slew
 
   tap = ChunkTap(1e-3, scenario.segment_ends, planned=n)   # RunLogger(..., on_chunk=tap), then
   tap.figures()                                            # the same figures, the log not read back
 
 Errors e = r − y in V (10 V = π rad, full scale 10 V); times are the log's, s. The accumulator
-equals `summarize` up to the rounding of (compensated) sums of squares."""
+fed in parts equals it fed the whole run up to the rounding of (compensated) sums of squares."""
 
 from __future__ import annotations
 
@@ -52,7 +49,7 @@ class SteadyState(JsonRecord):
 
 @dataclass(frozen=True)
 class Figures(JsonRecord):
-    """A run's figures of merit (`summarize`), V and s; NaN where the run has no samples for one.
+    """A run's figures of merit (`Accumulator`), V and s; NaN where the run has no samples for one.
 
     steady_state: per segment end with samples (None: no constant segments); max_abs_steady_state,
     and _late over the ends in the last 60 % of the run (all ends where none is);
@@ -76,7 +73,7 @@ class Figures(JsonRecord):
 
 
 class Accumulator:
-    """The figures of `summarize`, fed consecutive parts (`add`). n: samples in the whole run;
+    """A run's `Figures`, fed consecutive parts (`add`). n: samples in the whole run;
     None: known only once the run ended (a run that may stop early), at the cost of keeping the
     errors of the samples that may yet be in its last 40 % (from 60 % of those seen, 8 B each);
     segment_ends then are those of the planned run, and `figures(segment_ends=...)` keeps those
@@ -153,8 +150,8 @@ class Accumulator:
             self.steady_state += steady_state_errors(t, e, np.array([end]))
 
     def figures(self, segment_ends: np.ndarray | None = None) -> Figures:
-        """The figures of the samples added (see `summarize`). segment_ends (n None only): the
-        run's as it ended, a leading part of those given at the start (the others are left out)."""
+        """The figures of the samples added (max_slew: `metrics.max_slew`; duration: n × period, s).
+        segment_ends (n None only): the run's as it ended, a leading part of those given at the start."""
         for end in list(self._ends):
             self._close(end)
         self._ends = []
@@ -194,24 +191,10 @@ class Accumulator:
             max_abs_steady_state_late=max(abs(s.error) for s in late) if late else None,
             final_weights=weights, weight_mean=mean, weight_spread=spread)
 
-    def result(self) -> dict[str, Any]:
-        """`figures()` as the dict summary.json holds (see `summarize`)."""
-        return dict(self.figures())
-
-
-def summarize(t: np.ndarray, r: np.ndarray, y: np.ndarray, u: np.ndarray, *, period: float,
-              segment_ends: np.ndarray | None = None, weights: np.ndarray | None = None) -> dict[str, Any]:
-    """Tracking, effort and adaptation figures of one run; t (n,) s (log times), r, y, u (n,) V, weights (n, N).
-
-    "max_slew": `max_slew(t, u, period)`; "duration": n × period, s."""
-    acc = Accumulator(len(t), period=period, segment_ends=segment_ends)
-    acc.add(t, r, y, u, weights)
-    return acc.result()
-
 
 class ChunkTap:
     """A run's figures fed from the chunks its RunLogger hands the writer (`RunLogger(on_chunk=
-    tap)`): equal to `summarize` of the log read back chunk by chunk, without reading it.
+    tap)`): equal to an `Accumulator` fed the log read back chunk by chunk, without reading it.
     complete is False once a chunk came whose state is text (its weights are not kept here).
 
     period: s; segment_ends(duration s): the scenario's constant segments' ends; planned: ticks."""
