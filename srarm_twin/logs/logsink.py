@@ -36,14 +36,6 @@ MODES = ("inline", "thread", "process")
 Release = Callable[[], None]
 
 
-def _sliced(args: tuple) -> tuple:
-    """A chunk's (layout, buffers, n, loose) with each buffer cut to its n rows (what is sent)."""
-    layout, buffers, n, loose = args
-    if buffers is not None:
-        buffers = {k: v[:n] for k, v in buffers.items()}
-    return layout, buffers, n, loose
-
-
 class _InlineSink:
     """Runs every operation on the caller's thread."""
 
@@ -226,7 +218,8 @@ class _QueuedSink:
             return release
         entry = None
         if op == "chunk":
-            args = _sliced(args)
+            layout, buffers, n, loose = args  # each buffer cut to its n rows: what is sent
+            args = (layout, None if buffers is None else {k: v[:n] for k, v in buffers.items()}, n, loose)
             if release is not None:
                 with self._lock:
                     if not self._child_gone:  # released by the reader on the child's "W" (or its end)

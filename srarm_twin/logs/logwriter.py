@@ -128,11 +128,6 @@ def _table(values: Any, n: int) -> np.ndarray:
     return arr.reshape(n, -1) if arr.size else np.zeros((n, 0))
 
 
-def _message_record(channel: int, sequence: int, log_time: int, payload: bytes) -> bytes:
-    return struct.pack("<BQHIQQ", OP_MESSAGE, 22 + len(payload), channel, sequence & 0xFFFFFFFF,
-                       log_time, log_time) + payload
-
-
 def encode_chunk(batch: Mapping[str, Any]) -> tuple[bytes, dict[int, tuple[np.ndarray, np.ndarray]], int, int]:
     """The uncompressed records of one chunk and where each channel's messages sit in it.
 
@@ -154,7 +149,8 @@ def encode_chunk(batch: Mapping[str, Any]) -> tuple[bytes, dict[int, tuple[np.nd
 
     def add(channel: int, sequence: int, log_time: int, payload: bytes) -> None:
         nonlocal offset
-        rec = _message_record(channel, sequence, log_time, payload)
+        rec = struct.pack("<BQHIQQ", OP_MESSAGE, 22 + len(payload), channel, sequence & 0xFFFFFFFF,
+                          log_time, log_time) + payload
         index.setdefault(channel, []).append((np.array([log_time]), np.array([offset])))
         parts.append(rec)
         offset += len(rec)

@@ -144,10 +144,6 @@ def _scene_pieces(geometry: foxglove.ArmGeometry, truth: bool) -> list[bytes]:
     return json.dumps(foxglove.arm_scene(_SCENE_SENTINEL_NS, geometry, truth=truth)).encode().split(stamp)
 
 
-def _media_type(name: str, data: str | bytes) -> str:
-    return _MEDIA.get(Path(name).suffix.lower(), "text/plain" if isinstance(data, str) else "application/octet-stream")
-
-
 @contextlib.contextmanager
 def _signals_deferred():
     """Stop signals (`stopsignals.STOP_SIGNALS`) that arrive in the block take effect when it is
@@ -238,8 +234,9 @@ class RunLogger:
         if metadata:
             self._sink.submit("metadata", "srarm", {str(k): str(v) for k, v in metadata.items()})
         for name, data in (attachments or {}).items():
-            payload = data.encode() if isinstance(data, str) else bytes(data)
-            self._sink.submit("attachment", name, _media_type(name, data), payload)
+            text = isinstance(data, str)
+            media = _MEDIA.get(Path(name).suffix.lower(), "text/plain" if text else "application/octet-stream")
+            self._sink.submit("attachment", name, media, data.encode() if text else bytes(data))
 
     # -- registration ---------------------------------------------------------------------------
     def _channel(self, topic: str, schema: Mapping[str, Any] | tuple[str, bytes]) -> int:
