@@ -32,6 +32,7 @@ import numpy as np
 import orjson
 import zstandard
 from mcap.data_stream import RecordBuilder
+from mcap.opcode import Opcode
 from mcap.records import (
     Attachment,
     AttachmentIndex,
@@ -48,8 +49,6 @@ from mcap.records import (
 )
 
 MAGIC = b"\x89MCAP0\r\n"
-OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK, OP_MESSAGE_INDEX = 0x03, 0x04, 0x05, 0x06, 0x07
-OP_CHUNK_INDEX, OP_ATTACHMENT_INDEX, OP_STATISTICS, OP_METADATA_INDEX = 0x08, 0x0A, 0x0B, 0x0D
 
 # A message record's fixed part: opcode, record length, channel id, sequence, log and publish time.
 _MESSAGE_HEAD = np.dtype([("op", "u1"), ("length", "<u8"), ("channel", "<u2"), ("sequence", "<u4"),
@@ -149,7 +148,7 @@ def encode_chunk(batch: Mapping[str, Any]) -> tuple[bytes, dict[int, tuple[np.nd
 
     def add(channel: int, sequence: int, log_time: int, payload: bytes) -> None:
         nonlocal offset
-        rec = struct.pack("<BQHIQQ", OP_MESSAGE, 22 + len(payload), channel, sequence & 0xFFFFFFFF,
+        rec = struct.pack("<BQHIQQ", Opcode.MESSAGE, 22 + len(payload), channel, sequence & 0xFFFFFFFF,
                           log_time, log_time) + payload
         index.setdefault(channel, []).append((np.array([log_time]), np.array([offset])))
         parts.append(rec)
@@ -198,7 +197,7 @@ def _fixed_body(blocks: Sequence[tuple[int, bytes | None, Any]], n: int, seq: np
     starts = np.concatenate([[0], np.cumsum([31 + size for size in sizes])]).tolist()
     body = np.empty((n, starts[-1]), np.uint8)
     head = np.empty(n, _MESSAGE_HEAD)
-    head["op"] = OP_MESSAGE
+    head["op"] = Opcode.MESSAGE
     head["sequence"] = seq
     head["log_time"] = times
     head["publish_time"] = times
@@ -363,7 +362,7 @@ class McapChunkWriter:
             self._counts[channel] += len(t)
         compressed = self._compress(records)
         # times, size, CRC, the codec "zstd" (length-prefixed), the data's length: 44 bytes before the data
-        chunk = struct.pack("<BQQQQII4sQ", OP_CHUNK, 44 + len(compressed), start, end, len(records),
+        chunk = struct.pack("<BQQQQII4sQ", Opcode.CHUNK, 44 + len(compressed), start, end, len(records),
                             zlib.crc32(records), 4, b"zstd", len(compressed))
         chunk_start = self._offset
         pieces = [chunk, compressed]
@@ -371,7 +370,7 @@ class McapChunkWriter:
         index_offsets = {}
         for channel in sorted(index):
             raw = np.column_stack(index[channel]).astype("<u8").tobytes()  # (k, 2) log time, offset
-            rec = struct.pack("<BQHI", OP_MESSAGE_INDEX, 6 + len(raw), channel, len(raw)) + raw
+            rec = struct.pack("<BQHI", Opcode.MESSAGE_INDEX, 6 + len(raw), channel, len(raw)) + raw
             index_offsets[channel] = at
             at += len(rec)
             pieces.append(rec)
@@ -402,18 +401,18 @@ class McapChunkWriter:
             offsets.append(SummaryOffset(group_opcode=opcode, group_start=summary_start + begin,
                                          group_length=builder.count - begin))
 
-        group(OP_SCHEMA, list(self._schemas.values()))
-        group(OP_CHANNEL, list(self._channels.values()))
-        group(OP_STATISTICS, [Statistics(
+        group(Opcode.SCHEMA, list(self._schemas.values()))
+        group(Opcode.CHANNEL, list(self._channels.values()))
+        group(Opcode.STATISTICS, [Statistics(
             message_count=sum(self._counts.values()), schema_count=len(self._schemas),
             channel_count=len(self._channels), attachment_count=len(self._attachment_indexes),
             metadata_count=len(self._metadata_indexes), chunk_count=len(self._chunk_indexes),
             message_start_time=min((c.message_start_time for c in self._chunk_indexes), default=0),
             message_end_time=max((c.message_end_time for c in self._chunk_indexes), default=0),
             channel_message_counts=dict(self._counts))])
-        group(OP_CHUNK_INDEX, self._chunk_indexes)
-        group(OP_ATTACHMENT_INDEX, self._attachment_indexes)
-        group(OP_METADATA_INDEX, self._metadata_indexes)
+        group(Opcode.CHUNK_INDEX, self._chunk_indexes)
+        group(Opcode.ATTACHMENT_INDEX, self._attachment_indexes)
+        group(Opcode.METADATA_INDEX, self._metadata_indexes)
         offset_start = summary_start + builder.count
         for off in offsets:
             off.write(builder)
