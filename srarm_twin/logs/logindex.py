@@ -5,11 +5,9 @@
       records = log.chunk_records(chunk)   # decompressed and CRC-checked, or ChunkLost
       found = log.messages(chunk, records, {channel_id, ...})   # {channel: (log times ns, payloads)}
 
-A finished file is read through its summary (`SeekingReader`), one chunk at a time; one
-without a usable summary is walked with `StreamReader` up to the first record that does not
-fit (`truncated`, `discarded_bytes`). A chunk that does not decompress, fails its CRC or is
-not where its index says becomes a `LostChunk`. Messages are located by the chunk's message
-indexes (read as numpy arrays), else by `breakup_chunk`."""
+A file without a usable summary is walked up to the first record that does not fit
+(`truncated`, `discarded_bytes`); a chunk that cannot be read becomes a `LostChunk`
+(docs/ARCHITECTURE.md, "Logs")."""
 
 from __future__ import annotations
 
@@ -183,7 +181,6 @@ class LogIndex:
                 elif isinstance(record, Chunk):
                     self.chunks.append(ChunkRef(len(self.chunks), start, record.message_start_time,
                                                 record.message_end_time))
-                    self._last(record.message_end_time)
                     group_end = done
                 elif isinstance(record, MessageIndex):
                     if self.chunks and start == group_end:  # not after a record the library skipped
@@ -191,7 +188,6 @@ class LogIndex:
                         group_end = done
                 elif isinstance(record, Message):
                     self.loose.append((record.channel_id, record.log_time, record.data))
-                    self._last(record.log_time)
                 elif isinstance(record, Metadata):
                     self.metadata.setdefault(record.name, {}).update(record.metadata)
                 elif isinstance(record, Attachment):
@@ -203,14 +199,12 @@ class LogIndex:
             self.stop_reason = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
             if done >= size or not any(self._read_at(done, min(size - done, 1 << 20))):
                 self.stop_reason = ""  # cut short (or a zero-filled tail): a plain truncation
+        self.last_log_time = max([c.end_ns for c in self.chunks] + [t for _, t, _ in self.loose], default=None)
         if not footer:
             self.truncated = True
             self.discarded_bytes = size - done
             if self.chunks and group_end == done:  # cut within (or right after) its message indexes:
                 self.chunks[-1].index_offsets = {}  # they may be incomplete; the chunk is split instead
-
-    def _last(self, t: int) -> None:
-        self.last_log_time = t if self.last_log_time is None else max(self.last_log_time, t)
 
     def _read_at(self, offset: int, n: int) -> bytes:
         self._file.seek(offset)
