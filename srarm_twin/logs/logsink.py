@@ -122,16 +122,14 @@ class _QueuedSink:
         """Raise LogWriteError if writing failed."""
         self._raise()
 
-    def submit(self, op: str, *args: Any) -> None:
+    def submit(self, op: str, *args: Any, release: Release | None = None) -> None:
         self._raise()
         self._submitted += 1
-        self._queue.put((op, args, None))
+        self._queue.put((op, args, release))
 
     def submit_chunk(self, layout: Mapping[str, Any], buffers: Any, n: int, loose: list,
                      release: Release | None = None) -> None:
-        self._raise()
-        self._submitted += 1
-        self._queue.put(("chunk", (layout, buffers, n, loose), release if buffers is not None else None))
+        self.submit("chunk", layout, buffers, n, loose, release=release if buffers is not None else None)
 
     def drain(self, timeout: float | None = None) -> bool:
         """Wait until everything submitted so far is in the file (False: not within timeout s)."""
