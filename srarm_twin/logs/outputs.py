@@ -4,10 +4,9 @@
   out = claim.path                                      # args.out, or OUT-2, OUT-3, ... (claim.note says why)
   claim_file(args.output, force=args.force)
 
-A non-empty folder or an existing file is refused unless `force` (then files are written over,
-nothing deleted). A hardware log (an .mcap in the folder or one level down recorded through a
-DAQ other than the twin, or with unreadable metadata) is never overwritten: the output goes to
-the first free OUT-2, OUT-3, ... Nothing is created here."""
+A non-empty folder or an existing file is refused unless `force` (files are then written over,
+nothing deleted). A hardware log (`hardware_logs`) is never overwritten: the output goes to the
+first free OUT-2, OUT-3, ... Nothing is created here."""
 
 from __future__ import annotations
 

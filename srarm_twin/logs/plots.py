@@ -5,8 +5,7 @@
   paths = write_plots(series.result(), out_dir, title="square on thesis-square")
 
 Plus one stacked `overview.png`. Volts on every axis (10 V = π rad), time in s. A run longer
-than MAX_POINTS ticks is drawn as bins of whole ticks, each a min..max band (a one-tick
-spike still shows); memory is bounded by a chunk and the bins."""
+than MAX_POINTS ticks is drawn as bins of whole ticks, each a min..max band."""
 
 from __future__ import annotations
 

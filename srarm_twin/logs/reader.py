@@ -10,10 +10,9 @@
   for part in read_parts("run.mcap", ["/srarm/measurement"]):   # one Run per chunk: memory
       part["/srarm/measurement"]["volts"]                         # bounded by a chunk, not the run
 
-Twin and hardware runs alike (hardware runs have no /srarm/twin), any MCAP of JSON messages.
-A truncated file yields every complete chunk (`Run.recovery`, TruncatedLogWarning); a damaged
-chunk costs only itself (`Run.lost`, LostChunkWarning). Not MCAP, or undecodable JSON in a
-chunk that reads: LogError."""
+Any MCAP of JSON messages. A truncated file yields every complete chunk (`Run.recovery`,
+TruncatedLogWarning); a damaged chunk costs only itself (`Run.lost`, LostChunkWarning).
+Not MCAP, or undecodable JSON in a chunk that reads: LogError."""
 
 from __future__ import annotations
 
@@ -187,10 +186,9 @@ def _unknown(path: Path, what: str, name: str, known: Sequence[str]) -> str:
 def load_run(path: str | Path, *, topics: Iterable[str] | None = None, if_present: bool = False) -> Run:
     """Read an MCAP run log into arrays (only `topics` if given; topics=() metadata and attachments).
 
-    Unknown topics raise LogError unless if_present. Payloads are decoded when first asked for.
-    Topics given by name are cut out of each chunk in the one pass that checks it (each chunk
-    decompressed once; their payloads held until decoded); topics=None (all, as `info` reads a
-    log) keeps only the times and cuts a topic's payloads when it is first asked for."""
+    Unknown topics raise LogError unless if_present. Payloads are decoded when first asked for;
+    topics given by name are cut out in the one pass that checks each chunk, topics=None (all)
+    keeps only the times and cuts a topic's payloads out when it is first asked for."""
     eager = topics is not None
     with LogIndex.open(path) as index:
         run, channels = _new_run(index, topics, if_present)
