@@ -11,6 +11,7 @@ A file without a usable summary is walked up to the first record that does not f
 
 from __future__ import annotations
 
+import contextlib
 import io
 import struct
 from dataclasses import dataclass, field
@@ -79,7 +80,7 @@ class ChunkLost(Exception):
 
 
 @dataclass
-class LogIndex:
+class LogIndex(contextlib.AbstractContextManager):
     """What an MCAP file holds, and where. loose: messages outside any chunk, (channel,
     log time ns, payload), in file order."""
 
@@ -131,9 +132,6 @@ class LogIndex:
         if self._file is not None:
             self._file.close()
             self._file = None
-
-    def __enter__(self) -> LogIndex:
-        return self
 
     def __exit__(self, *exc: object) -> None:
         self.close()

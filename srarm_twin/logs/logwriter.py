@@ -425,8 +425,7 @@ class McapChunkWriter:
         self._file.flush()
 
     def close(self) -> None:
-        if not self._file.closed:
-            self._file.close()
+        self._file.close()  # a no-op once closed
 
 
 # --------------------------------------------------------------------------- the writer process

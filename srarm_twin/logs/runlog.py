@@ -130,11 +130,7 @@ def _numeric_shape(value: Any) -> tuple[int, ...] | None:
 
 def _plain(value: Any) -> Any:
     """JSON-ready: floats and (nested) lists of floats."""
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, (np.floating, np.integer, np.bool_)):
-        return value.item()
-    return value
+    return value.tolist() if isinstance(value, (np.ndarray, np.floating, np.integer, np.bool_)) else value
 
 
 def _scene_pieces(geometry: foxglove.ArmGeometry, truth: bool) -> list[bytes]:
@@ -164,7 +160,7 @@ def default_writer_mode() -> str:
     return mode
 
 
-class RunLogger:
+class RunLogger(contextlib.AbstractContextManager):
     """Writes one run's MCAP file; a loop Recorder and a context manager.
 
     path: the .mcap to write (its folder is created). period: the tick period, s.
@@ -484,9 +480,6 @@ class RunLogger:
                     "boundary_waits": str(self._waits), "boundary_wait_s": f"{self._wait_s:.6f}"})
             finally:
                 self._sink.close()
-
-    def __enter__(self) -> RunLogger:
-        return self
 
     def __exit__(self, *exc: object) -> None:
         self.close()
