@@ -45,7 +45,7 @@ KILLER = textwrap.dedent("""
                 assert log._sink._ready.wait(30), "the writer process did not start"
             if tick == kill_at:
                 if wait == "drain":
-                    assert log.drain(60), "the writer did not write the chunks handed over"
+                    assert log._sink.drain(60), "the writer did not write the chunks handed over"
                 (out / "state.json").write_text(json.dumps({"handed_over": getattr(log._sink, "handed_over", None)}))
                 os.killpg(0, signal.SIGKILL) if who == "group" else os.kill(os.getpid(), signal.SIGKILL)
 

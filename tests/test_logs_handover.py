@@ -74,7 +74,7 @@ def test_the_loop_thread_never_assembles_and_reuses_two_buffer_sets(tmp_path, mo
             assert log._sink._proc is not None, "the writer process starts with the logger"
             assert log._sink._ready.wait(60), "the writer process did not come up"
         _record(log, v, range(n), on_tick=lambda k: sets.add(id(log._bufs)))
-        assert log.drain(60)
+        assert log._sink.drain(60)
         if writer == "process":
             assert log._sink.handed_over
         log.stopped(n, "completed", "")
@@ -104,7 +104,7 @@ def test_a_writer_process_that_dies_mid_run_is_an_error_not_a_hang(tmp_path):
     log = RunLogger(tmp_path / "run.mcap", period=1e-3, flush_every=100, writer="process")
     assert log._sink._ready.wait(60)
     _record(log, v, range(300))
-    assert log.drain(60) and log._sink.handed_over
+    assert log._sink.drain(60) and log._sink.handed_over
     os.kill(log._sink._proc.pid, signal.SIGKILL)
     log._sink._proc.wait(30)
     with pytest.raises(LogWriteError, match="log writer"):

@@ -143,8 +143,7 @@ def _scene_pieces(geometry: foxglove.ArmGeometry, truth: bool) -> list[bytes]:
 @contextlib.contextmanager
 def _signals_deferred():
     """Stop signals (`stopsignals.STOP_SIGNALS`) that arrive in the block take effect when it is
-    done, so the stop, the last chunk and the summary are written whole (main thread only;
-    elsewhere a no-op). Not used per chunk: swapping handlers costs more than a boundary."""
+    done, so the stop, the last chunk and the summary are written whole (main thread only)."""
     caught: list[int] = []
     with stop_signals_caught(lambda signum, _frame: caught.append(signum)):
         yield
@@ -175,9 +174,7 @@ class RunLogger(contextlib.AbstractContextManager):
     each chunk's buffers just before they go to the writer: buffers["tick"][:n], ["reference"],
     ["measurement"], ["command"], ["s.KEY"] (the controller state's KEY), ["t.KEY"] (ground
     truth's), or ["json"] (a text state's dicts); valid only during the call (the set is reused).
-
-    Create it before the run (and before any real-time tuning of the loop's thread): that is
-    when the file is opened and, in "process" mode, the writer process is started.
+    Create it before the run (and its real-time tuning): it opens the file and starts the writer.
     """
 
     #: buffer sets: the one being filled and one with the writer, so at most two chunks are missing
@@ -454,10 +451,6 @@ class RunLogger(contextlib.AbstractContextManager):
             self._chunks += 1
         self._sink.submit_chunk(self._writer_layout, bufs, n, loose,
                                 functools.partial(self._release, bufs) if bufs is not None else None)
-
-    def drain(self, timeout: float | None = None) -> bool:
-        """Wait until every chunk handed over so far is in the file (False: not within timeout s)."""
-        return self._sink.drain(timeout)
 
     def ready(self, timeout: float = 10.0) -> bool:
         """Wait (at most timeout s) for the writer process to have the file (other modes: True at once)."""

@@ -172,10 +172,9 @@ class Accumulator:
         late = steady and ([s for s in steady if s.t_end > 0.4 * n * self.period] or steady)
         weights = mean = spread = None
         if self.final_weights is not None:
-            final = self.final_weights
-            mean = float(np.mean(final))
-            weights = tuple(final.tolist())
-            spread = float(np.std(final) / abs(mean)) if mean != 0 else float("inf")
+            mean = float(np.mean(self.final_weights))
+            weights = tuple(self.final_weights.tolist())
+            spread = float(np.std(self.final_weights) / abs(mean)) if mean != 0 else float("inf")
         return Figures(
             ticks=n,
             duration=n * self.period,
