@@ -39,9 +39,8 @@ class PlotSeries:
 
     def add_series(self, series: dict[str, np.ndarray], final: bool = False) -> None:
         # each series binned on its own: a part may lack one (a last chunk without /srarm/controller)
-        joined = dict(self.carry)
-        for k, v in series.items():
-            joined[k] = np.concatenate([self.carry[k], v]) if k in self.carry else v
+        joined = {**self.carry, **{k: np.concatenate([self.carry[k], v]) if k in self.carry else v
+                                   for k, v in series.items()}}
         self.carry = {}
         for key, v in joined.items():
             whole = len(v) if final else len(v) - len(v) % self.width
@@ -61,13 +60,8 @@ class PlotSeries:
     def result(self) -> dict[str, Any]:
         """"t" (m,) s and per series its values, or (low, high) per bin once binned."""
         self.add_series({k: v[:0] for k, v in self.carry.items()}, final=True)
-        out: dict[str, Any] = {}
-        for key, pieces in self.bins.items():
-            if pieces and isinstance(pieces[0], tuple):
-                out[key] = tuple(np.concatenate(side) for side in zip(*pieces))
-            else:
-                out[key] = np.concatenate(pieces)
-        return out
+        return {key: tuple(np.concatenate(side) for side in zip(*pieces)) if isinstance(pieces[0], tuple)
+                else np.concatenate(pieces) for key, pieces in self.bins.items()}
 
 
 def _draw(ax, t: np.ndarray, v: Any, **style: Any) -> None:

@@ -16,6 +16,7 @@ Not MCAP, or undecodable JSON in a chunk that reads: LogError."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import warnings
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
@@ -360,12 +361,10 @@ def _decode(path: Path, topic: str, payloads: list[bytes]) -> list[Any]:
         return []
     text = b"[" + b",".join(payloads) + b"]"
     for loads in (orjson.loads, json.loads):  # orjson: the fast path; json: NaN, Infinity
-        try:
+        with contextlib.suppress(ValueError, UnicodeDecodeError):
             items = loads(text)
             if len(items) == len(payloads):
                 return items
-        except (ValueError, UnicodeDecodeError):
-            pass
     for i, data in enumerate(payloads):
         try:
             json.loads(data)
@@ -464,19 +463,16 @@ def describe(run: Run) -> list[str]:
     meta = run.metadata.get("srarm", {})
     if meta:
         scenario = meta.get("scenario", "")
-        try:
+        with contextlib.suppress(ValueError, AttributeError):  # a JSON scenario: its name
             scenario = json.loads(scenario).get("name", scenario)
-        except (ValueError, AttributeError):
-            pass
         facts = [("scenario", scenario), ("preset", meta.get("preset")), ("controller", meta.get("controller")),
                  ("rate", f"{float(meta['rate']):g} Hz" if "rate" in meta else None), ("ticks", meta.get("ticks")),
                  ("daq", meta.get("daq")), ("started", meta.get("start_time")), ("host", meta.get("host")),
-                 ("version", meta.get("version")), ("mujoco", meta.get("mujoco")),
-                 ("command", meta.get("command_line"))]
+                 ("version", meta.get("version")), ("mujoco", meta.get("mujoco"))]
         lines.append("  metadata 'srarm': " + ", ".join(f"{k} {v}" for k, v in facts[:5] if v))
-        lines.append("    " + ", ".join(f"{k} {v}" for k, v in facts[5:10] if v))
-        if facts[10][1]:
-            lines.append(f"    command line: {facts[10][1]}")
+        lines.append("    " + ", ".join(f"{k} {v}" for k, v in facts[5:] if v))
+        if meta.get("command_line"):
+            lines.append(f"    command line: {meta['command_line']}")
     others = [name for name in run.metadata if name != "srarm"]
     if others:
         lines.append(f"  other metadata: {', '.join(others)}")
