@@ -322,9 +322,8 @@ class McapChunkWriter:
     def _record(self, record: Any) -> int:
         builder = RecordBuilder()
         record.write(builder)
-        data = builder.end()
         start = self._offset
-        self._write(data)
+        self._write(builder.end())
         return start
 
     # -- what the caller registers
@@ -416,12 +415,10 @@ class McapChunkWriter:
         offset_start = summary_start + builder.count
         for off in offsets:
             off.write(builder)
-        summary = builder.end()
-        crc = zlib.crc32(struct.pack("<BQQQ", 0x02, 20, summary_start, offset_start), zlib.crc32(summary))
-        self._file.write(summary)
-        footer = RecordBuilder()
-        Footer(summary_start=summary_start, summary_offset_start=offset_start, summary_crc=crc).write(footer)
-        self._file.write(footer.end() + MAGIC)
+        summary = builder.end()  # (the builder starts afresh: the footer next)
+        crc = zlib.crc32(struct.pack("<BQQQ", Opcode.FOOTER, 20, summary_start, offset_start), zlib.crc32(summary))
+        Footer(summary_start=summary_start, summary_offset_start=offset_start, summary_crc=crc).write(builder)
+        self._file.write(summary + builder.end() + MAGIC)
         self._file.flush()
 
     def close(self) -> None:
@@ -459,9 +456,7 @@ def write_frame(stream: BinaryIO, item: Any) -> None:
     data = pickle.dumps(item, protocol=5, buffer_callback=buffers.append)
     raws = [b.raw() for b in buffers]
     stream.write(struct.pack("<QI", len(data), len(raws)) + b"".join(struct.pack("<Q", r.nbytes) for r in raws))
-    stream.write(data)
-    for raw in raws:
-        stream.write(raw)
+    stream.writelines([data, *raws])
     stream.flush()
 
 

@@ -306,12 +306,11 @@ class RunLogger(contextlib.AbstractContextManager):
 
     def _bind(self, bufs: dict[str, Any]) -> None:
         """Make bufs the set record() fills."""
-        lay = self._layout
         self._bufs = bufs
         self._b_tick, self._b_r = bufs["tick"], bufs["reference"]
         self._b_y, self._b_u = bufs["measurement"], bufs["command"]
-        self._b_state = [(bufs["s." + k], k) for k, _ in lay["state"]]
-        self._b_truth = [(bufs["t." + k], k) for k, _ in lay["truth"]]
+        self._b_state = [(bufs["s." + k], k) for k, _ in self._layout["state"]]
+        self._b_truth = [(bufs["t." + k], k) for k, _ in self._layout["truth"]]
         self._b_json = bufs.get("json")
 
     def _release(self, bufs: dict[str, Any]) -> None:
@@ -323,10 +322,8 @@ class RunLogger(contextlib.AbstractContextManager):
     def _take(self) -> dict[str, Any]:
         """A free buffer set. Waits (and counts it) only when the writer is a whole chunk
         behind; a set lost to an interrupt in the middle of a hand-over is replaced."""
-        try:
+        with contextlib.suppress(queue.Empty):
             return self._free.get_nowait()
-        except queue.Empty:
-            pass
         started = time.perf_counter()
         self._waits += 1
         try:
@@ -397,11 +394,10 @@ class RunLogger(contextlib.AbstractContextManager):
                 self._flush()
                 i = 0
             take = min(c - done, self.flush_every - i)
-            bufs = self._bufs
-            bufs["tick"][i:i + take] = np.arange(first_tick + done, first_tick + done + take)
+            self._bufs["tick"][i:i + take] = np.arange(first_tick + done, first_tick + done + take)
             try:
                 for name, col in columns.items():
-                    bufs[name][i:i + take] = col[done:done + take]
+                    self._bufs[name][i:i + take] = col[done:done + take]
             except (KeyError, ValueError) as exc:
                 raise LogWriteError(f"ticks from {first_tick}: cannot log them like the first one "
                                     f"({type(exc).__name__}: {exc})") from None
@@ -417,8 +413,7 @@ class RunLogger(contextlib.AbstractContextManager):
         recorded) is moved to the tick after the last one, so no tick ever gets two commands."""
         if self._last_tick is not None and tick <= self._last_tick:
             tick = self._last_tick + 1
-        t = tick * self.period_ns
-        self._loose.append((self._channels["/srarm/command"], t, b'{"volts":0.0}'))
+        self._loose.append((self._channels["/srarm/command"], tick * self.period_ns, b'{"volts":0.0}'))
         self.event(tick, "stop", reason, detail)
         self.flush()
 
@@ -440,9 +435,8 @@ class RunLogger(contextlib.AbstractContextManager):
         if not n and not loose:
             return
         self._loose = []
-        bufs = None
+        bufs = self._bufs if n else None
         if n:
-            bufs = self._bufs
             if self.on_chunk is not None:
                 self.on_chunk(self.period_ns, bufs, n)
             self._bind(self._take())
