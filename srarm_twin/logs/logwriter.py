@@ -199,8 +199,7 @@ def _fixed_body(blocks: Sequence[tuple[int, bytes | None, Any]], n: int, seq: np
     head = np.empty(n, _MESSAGE_HEAD)
     head["op"] = Opcode.MESSAGE
     head["sequence"] = seq
-    head["log_time"] = times
-    head["publish_time"] = times
+    head["log_time"] = head["publish_time"] = times
     for (channel, tpl, vals), size, start in zip(blocks, sizes, starts):
         head["length"] = 22 + size
         head["channel"] = channel

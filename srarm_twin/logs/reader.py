@@ -180,8 +180,7 @@ class Run:
 
 
 def _unknown(path: Path, what: str, name: str, known: Sequence[str]) -> str:
-    hint = did_you_mean(name, known)
-    return f"{path}: no {what} {name!r}{hint} ({what}s: {', '.join(sorted(known)) or 'none'})"
+    return f"{path}: no {what} {name!r}{did_you_mean(name, known)} ({what}s: {', '.join(sorted(known)) or 'none'})"
 
 
 def load_run(path: str | Path, *, topics: Iterable[str] | None = None, if_present: bool = False) -> Run:
