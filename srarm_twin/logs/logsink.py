@@ -207,6 +207,7 @@ class _QueuedSink:
         return self.drain(max(0.0, deadline - time.monotonic())) and self.handed_over
 
     def _run(self, op: str, args: tuple, release: Release | None) -> Release | None:
+        """Run one operation; returns the release still to call (None: the ack reader will)."""
         if self._writer is not None and self._ready.is_set() and not self._child_gone:
             self._adopt()
         if op == "hand over":  # `ready`'s: the adoption above was all of it

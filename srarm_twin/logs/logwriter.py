@@ -327,15 +327,13 @@ class McapChunkWriter:
 
     # -- what the caller registers
     def add_schema(self, schema_id: int, name: str, encoding: str, data: bytes) -> None:
-        schema = Schema(id=schema_id, name=name, encoding=encoding, data=data)
-        self._schemas[schema_id] = schema
+        self._schemas[schema_id] = schema = Schema(id=schema_id, name=name, encoding=encoding, data=data)
         self._record(schema)
 
     def add_channel(self, channel_id: int, topic: str, schema_id: int, message_encoding: str = "json",
                     metadata: Mapping[str, str] | None = None) -> None:
-        channel = Channel(id=channel_id, topic=topic, message_encoding=message_encoding,
-                          schema_id=schema_id, metadata=dict(metadata or {}))
-        self._channels[channel_id] = channel
+        self._channels[channel_id] = channel = Channel(id=channel_id, topic=topic, message_encoding=message_encoding,
+                                                       schema_id=schema_id, metadata=dict(metadata or {}))
         self._counts.setdefault(channel_id, 0)
         self._record(channel)
 
