@@ -3,8 +3,7 @@
   daq = open_daq("twin://lab-arm")          # or twin:///path/to/params.toml
   clock = daq.native_clock(1e-3)            # lockstep: each tick advances physics one period
 
-Volts at the seam, through the twin's amplifier and sensor chain. No wall time: the
-lockstep clock's tick is the physics step, so a 100 s run takes as long as the CPU needs.
+Volts at the seam, through the twin's chain. No wall time: the lockstep clock's tick is the physics step.
 """
 
 from __future__ import annotations
@@ -21,10 +20,8 @@ from srarm_twin.plant.twin import BatchTwin, Twin
 
 
 class TwinDAQ(DAQ):
-    """A DAQ whose bench is a `Twin` (or a `BatchTwin`: then volts are (B,) arrays).
-
-    truth: "full" (ground_truth is `twin.truth()`: angle, velocity, current, torque) or "angle"
-    ({"q": the link angle, rad}: no forward dynamics, cheap enough for every batched tick)."""
+    """A DAQ whose bench is a `Twin` (or a `BatchTwin`: then volts are (B,) arrays). truth: "full"
+    (ground_truth is `twin.truth()`) or "angle" ({"q": link angle, rad}: no forward dynamics)."""
 
     def __init__(self, twin: Twin | BatchTwin, *, url: str = "twin://", truth: str = "full") -> None:
         if truth not in ("full", "angle"):
@@ -50,8 +47,7 @@ class TwinDAQ(DAQ):
 
     def compiled_ticks(self, controller: object, clock: Clock, safety: object, recorder: object,
                        feeds: object) -> object | None:
-        """The run's ticks in compiled chunks (`srarm_twin.plant.fused.FusedTicks`), or None where
-        this run is not one they cover (run_loop then runs each tick in Python)."""
+        """The run's ticks in compiled chunks (`plant.fused.FusedTicks`), or None where they do not cover it."""
         from srarm_twin.plant.fused import fused_ticks  # numba: imported for twin runs only
 
         return fused_ticks(controller, self, clock, safety, recorder, feeds)
@@ -69,10 +65,8 @@ class LockstepClock(StepClock):
     def __init__(self, twin: Twin | BatchTwin, period: float) -> None:
         super().__init__(period)
         if abs(twin.control_period - self.period) > 1e-12 * self.period:
-            raise ValueError(
-                f"lockstep clock period ({self.period:g} s) must equal the twin's control period "
-                f"({twin.control_period:g} s)"
-            )
+            raise ValueError(f"lockstep clock period ({self.period:g} s) must equal the twin's control period "
+                             f"({twin.control_period:g} s)")
         self.twin = twin
 
     def tick(self) -> int:
