@@ -13,7 +13,7 @@ from srarm_twin.plant.chain import SignalChain
 from srarm_twin.experiments.loop import run_loop
 from srarm_twin.core.params import load_params
 from srarm_twin.plant.chain import HeldSignal
-from srarm_twin.fit.playback import prepare_variants, replay, rerun, smooth_velocity, windows
+from srarm_twin.fit.playback import prepare_variants, replay, rerun, smooth_state, windows
 from srarm_twin.plant.twin import Twin
 from srarm_twin.plant.daq import open_twin_daq
 
@@ -167,7 +167,7 @@ def test_windows_restarted_from_the_true_state_reproduce_the_replay(arm) -> None
 def test_smooth_velocity_of_a_quantised_ramp() -> None:
     t = np.arange(0, 4, 2e-3)
     angle = np.round(1.5 * t / 0.0614) * 0.0614   # 1.5 rad/s through 3.5 degree steps
-    v = smooth_velocity(t, angle, window=0.3)
+    v = smooth_state(t, angle, window=0.3)[1]
     assert np.abs(v[200:-200] - 1.5).max() < 0.1
 
 

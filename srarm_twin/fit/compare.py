@@ -76,21 +76,16 @@ class CompareConfig:
         if self.restart is not None and not (self.restart > 0 and self.mode == "rerun"):
             raise CompareError(f"restart (closed-loop windows, s) must be > 0 and needs mode rerun, got "
                                f"{self.restart!r} with mode {self.mode!r}")
-        if not (self.command_cutoff > 0):
-            raise CompareError(f"command_cutoff must be > 0 Hz, got {self.command_cutoff!r}")
         if self.initial not in INITIAL:
             raise CompareError(f"initial must be one of {', '.join(INITIAL)}, got {self.initial!r}")
         if self.mode not in MODES:
             hint = did_you_mean(str(self.mode), MODES)
             raise CompareError(f"mode must be one of {', '.join(MODES)}, got {self.mode!r}{hint}")
-        if not (self.window > 0):
-            raise CompareError(f"window must be > 0 s, got {self.window!r}")
-        if self.rate is not None and not (self.rate > 0):
-            raise CompareError(f"rate must be > 0 Hz, got {self.rate!r}")
+        for name, unit in (("command_cutoff", "Hz"), ("window", "s"), ("rate", "Hz"), ("velocity_window", "s")):
+            if getattr(self, name) is not None and not (getattr(self, name) > 0):
+                raise CompareError(f"{name} must be > 0 {unit}, got {getattr(self, name)!r}")
         if self.delay is not None and not (self.delay >= 0):
             raise CompareError(f"delay must be >= 0 s, got {self.delay!r}")
-        if not (self.velocity_window > 0):
-            raise CompareError(f"velocity_window must be > 0 s, got {self.velocity_window!r}")
 
 
 @dataclass(frozen=True)
@@ -170,8 +165,7 @@ class Comparison:
 
 # --------------------------------------------------------------------------- checks
 def check_recording(rec: RecordingLike) -> None:
-    """One clear error for a recording too short to drive the twin (a Recording checks the rest: shapes,
-    finite values, time strictly increasing)."""
+    """CompareError for a recording of fewer than 2 samples (a Recording checks the rest)."""
     if len(rec.time) < 2:
         raise CompareError(f"recording {rec.name!r} needs at least 2 samples, got {len(rec.time)}")
 
@@ -181,7 +175,7 @@ def time_span(rec: RecordingLike, t0: float | None, t1: float | None) -> Recordi
     span does not overlap the recording or leaves fewer than 2 samples."""
     if t0 is None and t1 is None:
         return rec
-    t = np.asarray(rec.time, dtype=float)
+    t = rec.time
     lo = float(t[0]) if t0 is None else float(t0)
     hi = float(t[-1]) if t1 is None else float(t1)
     if not hi > lo:
@@ -214,21 +208,19 @@ def rerun_period(rec: RecordingLike, config: CompareConfig) -> float:
         return 1.0 / config.rate
     meta = _meta(rec)
     for key, conv in (("period", float), ("rate", lambda v: 1.0 / float(v))):
-        if key in meta:
-            try:
-                value = conv(meta[key])
-            except (TypeError, ValueError, ZeroDivisionError):
-                continue
-            if value > 0 and math.isfinite(value):
-                return value
+        try:
+            value = conv(meta[key])
+        except (KeyError, TypeError, ValueError, ZeroDivisionError):
+            continue
+        if value > 0 and math.isfinite(value):
+            return value
     return rec.period
 
 
 def _meta(rec: RecordingLike) -> dict[str, Any]:
     """The recording's metadata, with the "srarm" record of an MCAP run of this project
     (controller, controller_config, rate, period, params) merged in."""
-    meta = dict(rec.meta)
-    return {**meta.pop("srarm", {}), **meta}
+    return {**rec.meta.get("srarm", {}), **{k: v for k, v in rec.meta.items() if k != "srarm"}}
 
 
 def recording_params(rec: RecordingLike) -> TwinParams | None:
@@ -247,13 +239,12 @@ def resolve_controller(rec: RecordingLike, config: CompareConfig) -> tuple[str, 
         return str(meta["controller"]), config.controller_config or meta.get("controller_config") or None
     from srarm_twin.rigs.gkeiel import run_controller
 
-    for key in (meta.get("source"), meta.get("path"), rec.name):
-        if key:
-            try:
-                name, cfg = run_controller(str(key))
-            except LookupError:
-                continue
-            return name, config.controller_config or cfg
+    for key in filter(None, (meta.get("source"), meta.get("path"), rec.name)):
+        try:
+            name, cfg = run_controller(str(key))
+        except LookupError:
+            continue
+        return name, config.controller_config or cfg
     raise CompareError(
         f"rerun needs the controller the rig ran: recording {rec.name!r} names none in its metadata; "
         "give one (--controller NAME or module:Class, with --config FILE)")
@@ -279,9 +270,7 @@ def predict(rec: RecordingLike, params: TwinParams, config: CompareConfig, *,
     check_recording(rec)
     vs = [_with_delay(p, config.delay) for p in (variants or [params])]
     vs = vs if models is None else prepare_variants(vs, models=models)
-    t = np.asarray(rec.time, dtype=float)
-    y = np.asarray(rec.angle, dtype=float)
-    u = np.asarray(rec.command, dtype=float)
+    t, y, u = rec.time, rec.angle, rec.command
     out: dict[str, Any] = {"command": None, "measured": None, "windows": None, "controller": None, "period": None}
     fit0 = y if config.initial in ("angle", "state") else None
     fitv = config.initial == "state"
@@ -318,7 +307,7 @@ def predict_reruns(recs: list[RecordingLike], config: CompareConfig, variants: l
     vpr = np.asarray(vs.chain.volts_per_rad)[:, None]
     out = []
     for r, (rec, (_, _, _, ticks, _, _)) in enumerate(zip(recs, setups)):
-        rows, k, t = slice(r * nb, (r + 1) * nb), ticks.size, np.asarray(rec.time, dtype=float)
+        rows, k, t = slice(r * nb, (r + 1) * nb), ticks.size, rec.time
         out.append({"angle": np.array([np.interp(t, ticks, a[:k]) for a in res.angle[rows]]),
                     "command": HeldSignal(ticks, res.command[rows, :k]).at(t),
                     "measured": HeldSignal(ticks, res.measurement[rows, :k] / vpr[rows]).at(t),
@@ -353,22 +342,22 @@ def restarted_rerun(rec: RecordingLike, params: TwinParams, config: CompareConfi
     period, name, ccfg, ticks, ref, tick_in = _rerun_setup(rec, config)
     p = _with_delay(params, config.delay)
     segs = windows(ticks, float(config.restart))
-    t = np.asarray(rec.time, dtype=float)
-    y = np.asarray(rec.angle, dtype=float)
-    q_s, qd_s = measured_state(rec, config.velocity_window)
+    t, y = rec.time, rec.angle
     starts = np.array([ticks[a] for a, _ in segs])
-    q0 = np.interp(starts, t, q_s)
-    qd0 = np.interp(starts, t, qd_s)
+    q0, qd0 = (np.interp(starts, t, x) for x in measured_state(rec, config.velocity_window))
     width = max(b - a for a, b in segs)
-    refs = np.stack([np.concatenate([ref[a:b], np.full(width - (b - a), ref[b - 1])]) for a, b in segs], axis=1)
+
+    def padded(x: np.ndarray) -> np.ndarray:
+        """(width, S): x at each window's ticks, held at its last."""
+        return np.stack([np.concatenate([x[a:b], np.full(width - (b - a), x[b - 1])]) for a, b in segs], axis=1)
+
+    refs = padded(ref)
     h = rerun_model_timestep(period, p.sim.timestep)
     eq = 1e-3
     vpr = p.sensor.volts_per_rad
     seen = HeldSignal(t, y).at(ticks)[0]                                   # what the firmware read, rad
     lead = max(a for a, _ in segs)
-    # the recorded inputs per window (width, S)
-    win_in = {k: np.stack([np.concatenate([v[a:b], np.full(width - (b - a), v[b - 1])]) for a, b in segs], axis=1)
-              for k, v in tick_in.items()}
+    win_in = {k: padded(v) for k, v in tick_in.items()}
 
     def warmed(copies: int) -> Any:
         """The controller for `copies` batches of the windows, stepped through each window's history."""
@@ -436,8 +425,8 @@ def compare(rec: RecordingLike, params: TwinParams, config: CompareConfig = Comp
     """Drive the twin of params as config says and measure it against the recording."""
     started = time.perf_counter()
     pred = predict(rec, params, config)
-    t = np.asarray(rec.time, dtype=float)
-    real = {"angle": np.asarray(rec.angle, dtype=float)}
+    t = rec.time
+    real = {"angle": rec.angle}
     p = _with_delay(params, config.delay)
     # like for like: the twin's angle as its own sensor reads it (noise, ADC), as the recording's is
     twin = {"angle": pred["measured"][0] if pred["measured"] is not None else sensor_reading(p, pred["angle"][0])}
@@ -449,27 +438,16 @@ def compare(rec: RecordingLike, params: TwinParams, config: CompareConfig = Comp
         if not np.all(np.isfinite(twin[name])):
             raise CompareError(f"the twin's {name} is not finite (it diverged): check the parameters")
     metrics = {name: signal_metrics(t, real[name], twin[name]) for name in real}
-    after = None
-    if config.after is not None:
-        sel = t >= config.after
-        if sel.sum() < 3:
-            raise CompareError(f"after {config.after:g} s leaves {int(sel.sum())} sample(s) of {rec.name!r} "
-                               f"(it spans {t[0]:g}..{t[-1]:g} s); need 3")
-        after = AfterFigures(float(config.after),
-                             {name: signal_metrics(t[sel], real[name][sel], twin[name][sel]) for name in real})
     steps = step_table(t, rec.reference, real["angle"], twin["angle"]) if rec.reference is not None else []
     if steps and "command" in real:
         for row, step in zip(steps, find_steps(t, rec.reference)):
             row["hold_command"] = {side: hold_level(t, sig["command"], step) for side, sig in
                                    (("real", real), ("twin", twin))}
     wins = []
-    if pred["windows"] is not None:
-        for a, b in pred["windows"]:
-            seg = slice(a, b)
-            m = signal_metrics(t[seg], real["angle"][seg], twin["angle"][seg])
-            # a window where the real angle does not move has no fit % (nothing to explain)
-            fit = m.fit if np.ptp(real["angle"][seg]) > 0 else math.nan
-            wins.append({"t0": float(t[a]), "t1": float(t[b - 1]), "fit": fit, "rmse": m.rmse})
+    for a, b in pred["windows"] or ():
+        m = signal_metrics(t[a:b], real["angle"][a:b], twin["angle"][a:b])
+        fit = m.fit if np.ptp(real["angle"][a:b]) > 0 else math.nan       # a still window: nothing to explain
+        wins.append({"t0": float(t[a]), "t1": float(t[b - 1]), "fit": fit, "rmse": m.rmse})
     info: dict[str, Any] = {
         "config": {k: v for k, v in dataclasses.asdict(config).items() if not isinstance(v, Mapping)},
         "delay": p.amplifier.delay,
@@ -479,22 +457,24 @@ def compare(rec: RecordingLike, params: TwinParams, config: CompareConfig = Comp
     }
     if pred["controller"] is not None:
         name, ccfg = pred["controller"]
-        info["controller"] = name
-        info["controller_config"] = ccfg if isinstance(ccfg, (Mapping, str, type(None))) else str(ccfg)
-        info["rate"] = 1.0 / pred["period"]
+        ccfg = ccfg if isinstance(ccfg, (Mapping, str, type(None))) else str(ccfg)
+        info.update(controller=name, controller_config=ccfg, rate=1.0 / pred["period"])
     if "dq" in pred:
-        info["initial"] = config.initial
-        info["initial_correction_rad"] = float(np.max(np.abs(pred["dq"][0])))
-        info["initial_correction_rad_s"] = float(np.max(np.abs(pred["dv"][0])))
-    if after is not None:
-        info["after"] = after
+        info.update(initial=config.initial, initial_correction_rad=float(np.max(np.abs(pred["dq"][0]))),
+                    initial_correction_rad_s=float(np.max(np.abs(pred["dv"][0]))))
+    if config.after is not None:
+        sel = t >= config.after
+        if sel.sum() < 3:
+            raise CompareError(f"after {config.after:g} s leaves {int(sel.sum())} sample(s) of {rec.name!r} "
+                               f"(it spans {t[0]:g}..{t[-1]:g} s); need 3")
+        info["after"] = AfterFigures(float(config.after),
+                                     {name: signal_metrics(t[sel], real[name][sel], twin[name][sel]) for name in real})
     if config.restart is not None:
         info["restarted"] = restarted_rerun(rec, params, config)
     if wins:
         fits = [w["fit"] for w in wins if math.isfinite(w["fit"])]
         info["window_fit_median"] = float(np.median(fits)) if fits else math.nan
-    ref = None if rec.reference is None else np.asarray(rec.reference, dtype=float)
-    return Comparison(rec.name, config.mode, params, t, real, twin, metrics, ref, steps, wins, info)
+    return Comparison(rec.name, config.mode, params, t, real, twin, metrics, rec.reference, steps, wins, info)
 
 
 # --------------------------------------------------------------------------- output
@@ -515,9 +495,8 @@ def plot_comparison(result: Comparison, path: Path) -> Path:
         ax[0].axvline(w["t0"] - result.time[0], color="0.85", lw=0.6, zorder=0)
     ax[0].set_ylabel("angle, deg")
     ax[0].legend(loc="upper right")
-    ax[0].set_title(f"{result.name}: {result.mode} on {result.params.name} — angle fit {m.fit:.1f} %, "
-                    f"RMSE {m.rmse * deg:.2f}°, lag {1e3 * m.lag:.1f} ms" if math.isfinite(m.lag)
-                    else f"{result.name}: {result.mode} on {result.params.name} — angle fit {m.fit:.1f} %")
+    lag = f", RMSE {m.rmse * deg:.2f}°, lag {1e3 * m.lag:.1f} ms" if math.isfinite(m.lag) else ""
+    ax[0].set_title(f"{result.name}: {result.mode} on {result.params.name} — angle fit {m.fit:.1f} %{lag}")
     ax[1].plot(t, (result.twin["angle"] - result.real["angle"]) * deg, color="tab:red", lw=0.8)
     ax[1].axhline(0, color="0.5", lw=0.5)
     ax[1].set_ylabel("twin − real, deg")

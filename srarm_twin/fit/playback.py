@@ -4,34 +4,23 @@
   angles = replay(variants, t, u, segments=windows(t, 1.0), q0=..., qd0=...)  # restarted windows
   out = rerun(variants, reference_rad, period=2e-3, controller=ctl, q0=0.0)  # closed loop
 
-B parameter variants run together on `mujoco.batch.Batch` (one compiled model each), so a
-finite-difference Jacobian or a global search is one batched rollout.
-
-Timing. A recorded command u[i] is held (zero-order) from its own instant t[i] until
-t[i+1] — never interpolated — and the physics runs at its own step h (`sim.timestep`),
-which need not divide the recording's periods: each physics step receives the mean of the
-held (and delayed) drive signal over that step (`srarm_twin.plant.chain.HeldSignal.average`, the
-plant's one input-delay model, which the twin's `DelayLine` applies on its tick grid), so a
-sub-step input delay or an off-grid instant is a smooth function of time. Before the first
-instant the command is 0 V, the DAQ's safe state, as before every run of the loop. The
-closed-loop rerun is `run_loop` over a `BatchTwin` of the variants.
-
-Angles. The twin's prediction of a recorded angle is the sensor's view without noise or
-quantisation: q + sensor.offset / sensor.volts_per_rad, rad; an initial measured angle y0
-puts the link at q = y0 − offset / volts_per_rad.
-"""
+B parameter variants run together on `mujoco.batch.Batch` (one compiled model each). A recorded
+command is held from its instant to the next (0 V before the first); each physics step gets its
+mean (`HeldSignal.average`, with the input delay). Predicted angles are the sensor's view without
+noise or ADC: q + sensor.offset / sensor.volts_per_rad, rad (docs/ARCHITECTURE.md, "Fitting")."""
 
 from __future__ import annotations
 
 import math
 import os
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import mujoco
 import numpy as np
 import numpy.typing as npt
 
+from srarm_twin.core.metrics import uniform_grid
 from srarm_twin.plant.chain import HeldSignal, SignalChain
 from srarm_twin.plant.model import compile_model
 from srarm_twin.core.params import TwinParams
@@ -109,7 +98,7 @@ def windows(times: npt.ArrayLike, length: float) -> list[tuple[int, int]]:
 def replay(variants: Sequence[TwinParams] | Variants, times: npt.ArrayLike, command: npt.ArrayLike, *,
            q0: npt.ArrayLike, qd0: npt.ArrayLike = 0.0, segments: Sequence[tuple[int, int]] | None = None,
            fit_initial_to: npt.ArrayLike | None = None, fit_velocity: bool = False,
-           initial_out: dict | None = None, nthread: int | None = None) -> np.ndarray:
+           initial_out: dict | None = None) -> np.ndarray:
     """Open-loop predictions of the measured angle at the recorded instants, rad.
 
     times, command: (n,) the recording's instants (s) and commands at the DAQ seam, each
@@ -117,16 +106,10 @@ def replay(variants: Sequence[TwinParams] | Variants, times: npt.ArrayLike, comm
     its own initial state (q0[s], qd0[s]): measured angle (rad) and velocity (rad/s) at
     t[i0] (scalars broadcast). Default: one segment over the whole recording.
 
-    fit_initial_to: the measured angle (n,) rad; then each segment's initial angle (and with
-    fit_velocity its velocity too) is corrected by the δq (δv) that best fits it, to first
-    order: one (two) more rollouts per segment give the sensitivities of the prediction to the
-    initial angle (velocity), and a least-squares solve per variant and segment removes the
-    part of the misfit an initial-state error explains (as system identification tools
-    estimate initial conditions; a quantised or noisy first sample otherwise biases everything
-    after it — for a horizontal arm a wrong start angle never decays). Estimating the velocity
-    as well lets each window absorb part of a wrong inertia; the angle alone does not. With
-    gear backlash the play's position at each start (no recording holds it) is chosen among
-    centred and either contact, whichever fits the segment best after the correction.
+    fit_initial_to: the measured angle (n,) rad; then each segment's initial angle (with
+    fit_velocity its velocity too) is corrected by the δq (δv) that fits it best to first order
+    (one more rollout each gives the sensitivity). With gear backlash the play's start position
+    is chosen among centred and either contact, by the residual after the correction.
     initial_out, a dict, receives "dq", "dv": (B, S) the corrections.
     Returns (B, n): predictions at every instant inside a segment, nan elsewhere.
     """
@@ -142,8 +125,6 @@ def replay(variants: Sequence[TwinParams] | Variants, times: npt.ArrayLike, comm
     fit = fit_initial_to is not None
     eq, ev = 1e-4, 1e-3
     groups = (3 if fit_velocity else 2) if fit else 1       # the state, then its perturbations
-    # with backlash and a fit, the play's position (a state no recording holds) is chosen per
-    # segment among centred and the two contacts, by the residual after the correction
     plays = (0.0, -0.5, 0.5) if fit and any(p.gear.backlash > 0 for p in v.params) else (0.0,)
     sim_q0 = np.tile(np.concatenate([q0, q0 + eq, q0][:groups]), len(plays))
     sim_qd0 = np.tile(np.concatenate([qd0, qd0, qd0 + ev][:groups]), len(plays))
@@ -153,14 +134,13 @@ def replay(variants: Sequence[TwinParams] | Variants, times: npt.ArrayLike, comm
     h = v.timestep
     starts = np.array([t[a] for a, _ in sim_segs])
     nstep = max(1, int(max(math.ceil((t[b - 1] - t[a]) / h - 1e-9) for a, b in segs)))
-    # each variant's drive at the instants, (B, n); before the first instant the DAQ's safe state,
-    # 0 V (what a delay reaches back to)
+    # each variant's drive at the instants, (B, n); before the first one 0 V, the DAQ's safe state
     drive = v.chain.command_to_ctrl(np.broadcast_to(u[:, None], (u.size, v.size))).T
     held = HeldSignal(t, drive, before=v.chain.command_to_ctrl(np.zeros(v.size)))
     # control (B, S, N): the mean drive over each physics step of each segment
     step_starts = (starts[:, None] + np.arange(nstep)[None, :] * h).ravel()
     control = held.average(step_starts, h, v.delay).reshape(v.size, nsim, nstep)
-    threads = min(os.cpu_count() or 1, v.size * nsim) if nthread is None else nthread
+    threads = min(os.cpu_count() or 1, v.size * nsim)
     twin = BatchTwin([p for p in v.params for _ in range(nsim)], control_period=h, nthread=threads,
                      models=[m for m in v.models for _ in range(nsim)])
     initial = np.tile(sim_q0, v.size) - np.repeat(v.offset_rad, nsim)
@@ -207,7 +187,7 @@ def replay(variants: Sequence[TwinParams] | Variants, times: npt.ArrayLike, comm
 # --------------------------------------------------------------------------- closed loop
 @dataclass(frozen=True)
 class RerunResult:
-    """A closed-loop rerun at the tick instants t0 + k·period. angle: (B, K) the twin's
+    """A closed-loop rerun at the tick instants k·period, s. angle: (B, K) the twin's
     angle (noise-free sensor view, rad); measurement: (B, K) what the controller read (V);
     command: (B, K) what it wrote (V); reference: (K,) or (K, B) the reference angle, rad."""
 
@@ -226,8 +206,7 @@ def rerun_model_timestep(period: float, timestep: float) -> float | None:
 
 
 def rerun(variants: Sequence[TwinParams] | Variants, reference: npt.ArrayLike, *, period: float,
-          controller: object, q0: npt.ArrayLike = 0.0, qd0: npt.ArrayLike = 0.0, t0: float = 0.0,
-          nthread: int | None = None, progress: Callable[[int, int], None] | None = None,
+          controller: object, q0: npt.ArrayLike = 0.0, qd0: npt.ArrayLike = 0.0,
           inputs: Mapping[str, npt.ArrayLike] | None = None, reset_controller: bool = True) -> RerunResult:
     """The recorded reference drives `controller` around each variant through `run_loop`.
 
@@ -235,15 +214,11 @@ def rerun(variants: Sequence[TwinParams] | Variants, reference: npt.ArrayLike, *
     to the controller in the sensor's volts, volts_per_rad · r, per variant). q0, qd0: the
     initial measured angle (sensor frame, rad) and velocity (rad/s), scalars or (B,).
     reset_controller: False keeps the controller's state as given (e.g. warmed up on a
-    recording's history). controller: a batched Controller (batch = B, dt =
-    period) or a callable B -> such a controller (called with None for one variant: a
-    single-copy controller). The loop is the project's one loop over a `BatchTwin` of the
-    variants, or the `Twin` of the one variant a factory is given (the one plant: sensor chain,
-    noise, ADC, DAC, amplifier, input delay; the two agree bit for bit), the commands clamped
-    to the DAQ range by its safety stage. inputs: name -> (K,)
-    recorded signals at the ticks, for a controller that declares it reads them
-    (`Controller.inputs`: e.g. a recorded excitation the firmware adds its feedback to).
-    """
+    recording's history). controller: a batched Controller (batch = B, dt = period) or a callable
+    B -> such a controller (called with None for one variant: a single-copy controller on the
+    scalar `Twin`, bit for bit a batch of one). inputs: name -> (K,) recorded signals at the
+    ticks, for a controller that reads them (`Controller.inputs`). Raises PlaybackError: a
+    reference, batch or dt that does not fit, or a loop that stopped early."""
     v = variants if isinstance(variants, Variants) else prepare_variants(
         variants, timestep=rerun_model_timestep(period, variants[0].sim.timestep))
     factory = callable(controller) and not hasattr(controller, "step")
@@ -251,9 +226,6 @@ def rerun(variants: Sequence[TwinParams] | Variants, reference: npt.ArrayLike, *
     if not (r_rad.ndim == 1 or (r_rad.ndim == 2 and r_rad.shape[1] == v.size)):
         raise PlaybackError(f"rerun reference must be (K,) or (K, {v.size}), got shape {r_rad.shape}")
     nk = r_rad.shape[0]
-    # one variant from a controller factory: the twin's scalar fast path (`Twin` and a single-copy
-    # controller give the same numbers as a batch of one, bit for bit); a per-tick numpy call
-    # on a (1,) array costs more than the physics of the tick
     single = factory and v.size == 1
     ctl = controller(None if single else v.size) if factory else controller
     if getattr(ctl, "batch", None) != (None if single else v.size):
@@ -271,18 +243,17 @@ def rerun(variants: Sequence[TwinParams] | Variants, reference: npt.ArrayLike, *
         inputs = None if inputs is None else {k: (a if np.ndim(a) == 1 else np.asarray(a)[:, 0])
                                               for k, a in inputs.items()}
     else:
-        # a tick's step is short: a thread pool's hand-off each tick pays only with some hundreds of variants
-        threads = (1 if v.size < 256 else min(os.cpu_count() or 1, v.size)) if nthread is None else nthread
+        threads = 1 if v.size < 256 else min(os.cpu_count() or 1, v.size)     # a pool pays from ~256 variants
         twin = BatchTwin(v.params, control_period=period, nthread=threads, models=v.models)
         twin.reset(angle=angle0, velocity=velocity0)
     trace = TickArrays(nk, v.size)
     if reset_controller:
         ctl.reset()
     with TwinDAQ(twin, url="twin://rerun", truth="angle") as daq:
-        result = run_loop(ctl, daq, daq.native_clock(period), refs, recorder=trace, progress=progress, inputs=inputs)
+        result = run_loop(ctl, daq, daq.native_clock(period), refs, recorder=trace, inputs=inputs)
     if not result.completed:
         raise PlaybackError(f"the rerun stopped at tick {result.ticks} of {nk}: {result.detail}")
-    return RerunResult(t0 + np.arange(nk) * period, trace.q.T + v.offset_rad[:, None], trace.y.T, trace.u.T, r_rad)
+    return RerunResult(np.arange(nk) * period, trace.q.T + v.offset_rad[:, None], trace.y.T, trace.u.T, r_rad)
 
 
 # --------------------------------------------------------------------------- state estimates
@@ -294,21 +265,11 @@ def smooth_state(times: npt.ArrayLike, angle: npt.ArrayLike, *, window: float = 
 
     t = np.asarray(times, dtype=float)
     y = np.asarray(angle, dtype=float)
-    dt = float(np.median(np.diff(t)))
-    m = int(math.floor((t[-1] - t[0]) / dt + 1e-9)) + 1
-    grid = t[0] + dt * np.arange(m)
+    grid, dt = uniform_grid(t)
+    m = grid.size
     yg = np.interp(grid, t, y)
-    npts = max(5, int(round(window / dt)) | 1)
-    if npts > m:
-        npts = m if m % 2 else m - 1
+    npts = min(max(5, int(round(window / dt)) | 1), m if m % 2 else m - 1)      # odd, at most the grid
     if npts < 3:
         return y.copy(), np.gradient(y, t)
-    order = min(2, npts - 1)
-    pos = savgol_filter(yg, npts, order, mode="interp")
-    vel = savgol_filter(yg, npts, order, deriv=1, delta=dt, mode="interp")
+    pos, vel = (savgol_filter(yg, npts, 2, deriv=d, delta=dt, mode="interp") for d in (0, 1))
     return np.interp(t, grid, pos), np.interp(t, grid, vel)
-
-
-def smooth_velocity(times: npt.ArrayLike, angle: npt.ArrayLike, *, window: float = 0.1) -> np.ndarray:
-    """Angular velocity, rad/s, from a (quantised, noisy) angle; see `smooth_state`."""
-    return smooth_state(times, angle, window=window)[1]
