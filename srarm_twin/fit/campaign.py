@@ -110,9 +110,8 @@ def load_campaign(path: str | Path) -> Campaign:
     if not isinstance(raw, list) or not raw:
         raise CampaignError(f"{path}: no recordings; add [[recording]] tables (path, mapping, mode, ...)")
     base = path.parent
-    params = None
-    if "params" in data:
-        params = load_params(_resolve(base, data["params"]) if _looks_like_file(data["params"]) else data["params"])
+    given = data.get("params")
+    params = None if given is None else load_params(_resolve(base, given) if _looks_like_file(given) else given)
     fit = data.get("fit")
     if fit is not None:
         fit = [fit] if isinstance(fit, str) else list(fit)
@@ -176,22 +175,20 @@ def _entry(item: Mapping[str, Any], base: Path, label: str) -> CampaignEntry:
     if span is not None:
         span = _span(span, rec, label)
         rec = rec.window(*span)
-    weight = item.get("weight", 1.0)
     held = item.get("held_out", False)
     if not isinstance(held, bool):
         raise CampaignError(f"{label}: held_out must be true or false, got {held!r}")
     cfg = {k: item[k] for k in _COMPARE_KEYS if k in item}
     if "config" in cfg:
-        cfg["controller_config"] = cfg.pop("config")
-        if isinstance(cfg["controller_config"], str) and _looks_like_file(cfg["controller_config"]):
-            cfg["controller_config"] = str(_resolve(base, cfg["controller_config"]))
+        ccfg = cfg.pop("config")
+        cfg["controller_config"] = str(_resolve(base, ccfg)) if _looks_like_file(ccfg) else ccfg
     ctl = cfg.get("controller")
     if isinstance(ctl, str) and ".py:" in ctl and not Path(ctl.partition(".py:")[0]).is_absolute():
         cfg["controller"] = str(base / ctl)                                   # a firmware file beside the campaign
     cfg.setdefault("mode", "windows")
     try:
         cmp = CompareConfig(**cfg)
-        setup = RecordingSetup(cmp, weight)
+        setup = RecordingSetup(cmp, item.get("weight", 1.0))
     except (CompareError, CalibrationError, TypeError) as exc:
         raise CampaignError(f"{label}: {exc}") from None
     if cmp.mode == "rerun":
@@ -225,9 +222,8 @@ def _check_rerun(rec: Recording, cmp: CompareConfig, label: str) -> None:
         name, ccfg = resolve_controller(rec, cmp)
     except CompareError as exc:
         raise CampaignError(f"{label}: {exc}") from None
-    period = rerun_period(rec, cmp)
     try:
-        make_controller(name, ccfg, dt=period, batch=1)
+        make_controller(name, ccfg, dt=rerun_period(rec, cmp), batch=1)
     except (ImportError, ValueError, TypeError, OSError) as exc:
         raise CampaignError(f"{label}: controller {name!r}: {exc}") from None
 
@@ -260,9 +256,9 @@ def calibrate_campaign(campaign: Campaign, *, params: TwinParams | None = None, 
     if not spec:
         raise CampaignError(f"{campaign.path}: nothing to fit; add fit = \"NAME[=lo:hi],...\" or give --fit")
     config = calibration_config(campaign, **overrides)
-    fitted, held = campaign.fitted, campaign.held_out
+    fitted = campaign.fitted
     return calibrate([e.recording for e in fitted], start, parse_fit(spec, start), config,
-                     setups=[e.setup for e in fitted], held_out=[(e.recording, e.setup) for e in held],
+                     setups=[e.setup for e in fitted], held_out=[(e.recording, e.setup) for e in campaign.held_out],
                      progress=progress)
 
 
