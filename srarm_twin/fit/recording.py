@@ -82,10 +82,8 @@ class Recording:
                                  f"(t = {float(t[i])!r} s after {float(t[i - 1])!r} s)")
         set_ = object.__setattr__
         set_(self, "time", t)
-        for name in ("command", "angle"):
-            set_(self, name, _vector(name, getattr(self, name), len(t)))
-        for name in ("reference", "velocity"):
-            if getattr(self, name) is not None:
+        for name in ("command", "angle", "reference", "velocity"):
+            if name in ("command", "angle") or getattr(self, name) is not None:
                 set_(self, name, _vector(name, getattr(self, name), len(t)))
         set_(self, "meta", MappingProxyType(dict(self.meta)))
         set_(self, "inputs", MappingProxyType({str(k): _vector(f"inputs[{k!r}]", v, len(t))
@@ -196,6 +194,7 @@ class ColumnMapping:
             if not isinstance(getattr(self, name), Mapping):
                 raise RecordingError(f"column mapping: {name} must be a table of input name -> "
                                      f"{'column' if name == 'inputs' else 'number'}, got {getattr(self, name)!r}")
+            object.__setattr__(self, name, MappingProxyType(dict(getattr(self, name))))
         for name, column in self.inputs.items():
             if not (isinstance(name, str) and name.isidentifier()):
                 raise RecordingError(f"column mapping: input name {name!r} must be a Python identifier "
@@ -210,9 +209,6 @@ class ColumnMapping:
                 if not _real(value) or (table == "input_scale" and value == 0):
                     raise RecordingError(f"column mapping: {table}.{name} must be a finite"
                                          f"{' nonzero' if table == 'input_scale' else ''} number, got {value!r}")
-        set_ = object.__setattr__
-        for name in ("inputs", "input_scale", "input_offset"):
-            set_(self, name, MappingProxyType(dict(getattr(self, name))))
 
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any], *, origin: str = "column mapping") -> ColumnMapping:
