@@ -268,23 +268,21 @@ def predict(rec: RecordingLike, params: TwinParams, config: CompareConfig, *,
     sensor reading in rerun, else None; "command": (B, n) or None; "windows"; "controller": (name,
     config) or None; "period": rerun period, s, or None}."""
     check_recording(rec)
+    out: dict[str, Any] = {"command": None, "measured": None, "windows": None, "controller": None, "period": None}
+    if config.mode == "rerun":
+        return {**out, **predict_reruns([rec], config, variants or [params], models)[0]}
     vs = [_with_delay(p, config.delay) for p in (variants or [params])]
     vs = vs if models is None else prepare_variants(vs, models=models)
-    t, y, u = rec.time, rec.angle, rec.command
-    out: dict[str, Any] = {"command": None, "measured": None, "windows": None, "controller": None, "period": None}
-    fit0 = y if config.initial in ("angle", "state") else None
-    fitv = config.initial == "state"
-    if config.mode == "replay":
-        qd0 = rec.velocity[0] if rec.velocity is not None else 0.0
-        out["angle"] = replay(vs, t, u, q0=y[0], qd0=qd0, fit_initial_to=fit0, fit_velocity=fitv, initial_out=out)
-    elif config.mode == "windows":
+    t, y = rec.time, rec.angle
+    if config.mode == "windows":
         segs = windows(t, config.window)
         q0, qd0 = (x[[a for a, _ in segs]] for x in measured_state(rec, config.velocity_window))
-        out["angle"] = replay(vs, t, u, q0=q0, qd0=qd0, segments=segs, fit_initial_to=fit0, fit_velocity=fitv,
-                              initial_out=out)
-        out["windows"] = segs
     else:
-        out.update(predict_reruns([rec], config, variants or [params], models)[0])
+        segs, q0, qd0 = None, y[0], rec.velocity[0] if rec.velocity is not None else 0.0
+    out["angle"] = replay(vs, t, rec.command, q0=q0, qd0=qd0, segments=segs, initial_out=out,
+                          fit_initial_to=y if config.initial in ("angle", "state") else None,
+                          fit_velocity=config.initial == "state")
+    out["windows"] = segs
     return out
 
 

@@ -72,12 +72,9 @@ def prepare_variants(variants: Sequence[TwinParams], *, timestep: float | None =
         shared_layout(models, params)
     except TwinError as exc:
         raise PlaybackError(str(exc)) from None
-    return Variants(
-        params=params, models=models, chain=SignalChain.stack([SignalChain(p) for p in params]),
-        delay=np.array([p.amplifier.delay for p in params]),
-        offset_rad=np.array([p.sensor.offset / p.sensor.volts_per_rad for p in params]),
-        timestep=float(steps.pop()),
-    )
+    return Variants(params, models, SignalChain.stack([SignalChain(p) for p in params]),
+                    np.array([p.amplifier.delay for p in params]),
+                    np.array([p.sensor.offset / p.sensor.volts_per_rad for p in params]), float(steps.pop()))
 
 
 # --------------------------------------------------------------------------- open loop
