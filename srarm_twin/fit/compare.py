@@ -319,7 +319,7 @@ def _rerun_setup(rec: RecordingLike, config: CompareConfig) -> tuple[float, str,
     if rec.reference is None:
         raise CompareError(f"rerun needs the recorded reference, and recording {rec.name!r} has none; "
                            "use --mode replay or windows")
-    t = np.asarray(rec.time, dtype=float)
+    t = rec.time
     period = rerun_period(rec, config)
     name, ccfg = resolve_controller(rec, config)
     nk = int(math.floor((t[-1] - t[0]) / period + 1e-9)) + 1
@@ -350,7 +350,6 @@ def restarted_rerun(rec: RecordingLike, params: TwinParams, config: CompareConfi
         return np.stack([np.concatenate([x[a:b], np.full(width - (b - a), x[b - 1])]) for a, b in segs], axis=1)
 
     refs = padded(ref)
-    h = rerun_model_timestep(period, p.sim.timestep)
     eq = 1e-3
     vpr = p.sensor.volts_per_rad
     seen = HeldSignal(t, y).at(ticks)[0]                                   # what the firmware read, rad
@@ -376,11 +375,11 @@ def restarted_rerun(rec: RecordingLike, params: TwinParams, config: CompareConfi
         return ctl
 
     def run(q: np.ndarray, qd: np.ndarray, r: np.ndarray) -> np.ndarray:
-        vs = prepare_variants([p] * q.size, timestep=h)
+        """(B, width): the angle at the windows' ticks."""
+        vs = prepare_variants([p] * q.size, timestep=rerun_model_timestep(period, p.sim.timestep))
         copies = q.size // len(segs)
-        res = rerun(vs, r, period=period, q0=q, qd0=qd, controller=warmed(copies), reset_controller=False,
-                    inputs={k: np.tile(v, copies) for k, v in win_in.items()})
-        return res.angle                                                   # (B, width) at the window's ticks
+        return rerun(vs, r, period=period, q0=q, qd0=qd, controller=warmed(copies), reset_controller=False,
+                     inputs={k: np.tile(v, copies) for k, v in win_in.items()}).angle
 
     def at_instants(angle: np.ndarray, s: int) -> tuple[np.ndarray, np.ndarray]:
         a, b = segs[s]
@@ -546,9 +545,8 @@ def twin_run_log(result: Comparison, path: Path) -> Path:
             "mode": result.mode}
     with RunLogger(path, period=period, metadata=meta, params=p, writer="inline") as log:
         for k in range(grid.size):
-            q = float(angle[k] - off / vpr)
             log.record(k, float(reference[k] * vpr), float(angle[k] * vpr), float(command[k]), {},
-                       {"q": q, "qdot": 0.0, "current": 0.0, "torque": 0.0})
+                       {"q": float(angle[k] - off / vpr), "qdot": 0.0, "current": 0.0, "torque": 0.0})
         log.stopped(grid.size, "completed", f"twin side of compare ({result.mode})")
     return path
 

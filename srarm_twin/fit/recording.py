@@ -233,15 +233,9 @@ class ColumnMapping:
 
     def to_mapping(self) -> dict[str, Any]:
         """The non-default fields (what a TOML file would hold)."""
-        out = {}
-        for f in dataclasses.fields(self):
-            value = getattr(self, f.name)
-            if isinstance(value, Mapping):
-                if value:
-                    out[f.name] = dict(value)
-            elif value is not None and (f.default is dataclasses.MISSING or value != f.default):
-                out[f.name] = value
-        return out
+        kept = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
+                if getattr(self, f.name) is not None and getattr(self, f.name) != f.default}
+        return {k: dict(v) if isinstance(v, Mapping) else v for k, v in kept.items() if v or not isinstance(v, Mapping)}
 
 
 def _real(x: Any) -> bool:
