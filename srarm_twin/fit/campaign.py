@@ -4,27 +4,8 @@
   result = calibrate_campaign(campaign)           # one parameter set fitted to the fitted entries
   comparisons = compare_campaign(campaign, params)
 
-The file (paths relative to it):
-
-  params = "gkeiel-servo"                  # start parameters: a preset or a TOML file
-  fit = "amplifier.gain=0.3:5,joint.frictionloss=0.05:5"   # or a list of such items
-  [options]                                # CalibrationConfig fields (global_samples, starts, ...)
-  max_iters = 20
-
-  [[recording]]
-  name = "step"                            # default: the file's stem (its folder's name for data.csv)
-  path = "data/step.csv"
-  mapping = "rig_mapping.toml"             # or an inline table {command = "u", angle = "y", ...}
-  mode = "rerun"                           # replay | windows | rerun (default windows)
-  controller = "srarm_twin.rigs.gkeiel:GkeielPID"   # rerun (or "firmware.py:Class", beside this file);
-                                                    # default: the recording's own
-  config = { kp = 30.0 }                   # the controller's fields (or a TOML file)
-  span = [0.5, 5.0]                        # s of the recording's own time (default: all of it)
-  weight = 1.0                             # its share of the cost (default 1)
-  held_out = false                         # true: only compared, never fitted
-  window = 1.0, rate = 200, initial = "angle", velocity_window = 0.1, after = 1.0, restart = 1.0   # CompareConfig
-
-Every error is one line naming the campaign file and the entry (CampaignError).
+The file format (keys TOP_KEYS and ENTRY_KEYS, paths relative to the file): docs/ARCHITECTURE.md,
+"Campaign files". Every error is one line naming the campaign file and the entry (CampaignError).
 """
 
 from __future__ import annotations

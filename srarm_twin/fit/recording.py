@@ -6,16 +6,8 @@
   rec.time, rec.command, rec.angle, rec.reference     # s, V (after the mapping), rad, rad
   rec.inputs["excitation"]                            # a mapped extra column, for a controller to read
 
-A CSV or .mat needs a `ColumnMapping` (TOML, examples/mappings/, or `mapping_from_args`):
-
-  time      = time_scale · raw                                   s
-  command   = command_scale · raw + command_offset               command_unit (V at the DAQ seam)
-  angle     = to_rad(angle_scale · raw + angle_offset)           rad (angle_unit: "rad" | "deg")
-  reference = to_rad(reference_scale · raw + reference_offset)   rad (scale/offset default to angle's)
-  velocity  = to_rad(velocity_scale · raw)                       rad/s (scale defaults to angle's)
-  inputs[n] = input_scale[n] · raw + input_offset[n]             the unit the controller reads (V)
-
-(a sign convention: a negative scale; % duty to volts: command_scale = 0.1; ms: time_scale = 0.001)."""
+A CSV or .mat needs a `ColumnMapping` (TOML, examples/mappings/, or `mapping_from_args`; its
+formulas: docs/ARCHITECTURE.md, "Column mappings")."""
 
 from __future__ import annotations
 
@@ -128,7 +120,8 @@ _TO_RAD = {"rad": 1.0, "deg": math.pi / 180.0}
 
 @dataclass(frozen=True)
 class ColumnMapping:
-    """How a CSV's columns (or a .mat's variables) become a Recording (formulas: module docstring).
+    """How a CSV's columns (or a .mat's variables) become a Recording, each value scale · raw + offset
+    (velocity: no offset): time s, command in command_unit, angle, reference rad, velocity rad/s.
 
     time: the time column, or None with `period` (s per row, after dropped padding rows). command,
     angle: required. reference, velocity: optional. *_scale, *_offset: linear maps (reference and
