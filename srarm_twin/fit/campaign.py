@@ -17,9 +17,9 @@ from pathlib import Path
 from typing import Any
 
 from srarm_twin.fit.calibrate import CalibrationConfig, CalibrationError, CalibrationResult, RecordingSetup, calibrate, parse_fit
-from srarm_twin.fit.compare import CompareConfig, CompareError, Comparison, compare, rerun_period, resolve_controller
+from srarm_twin.fit.compare import CompareConfig, Comparison, compare, rerun_period, resolve_controller
 from srarm_twin.core.params import TwinParams, load_params
-from srarm_twin.fit.recording import ColumnMapping, Recording, RecordingError, load_recording
+from srarm_twin.fit.recording import ColumnMapping, Recording, load_recording
 from srarm_twin.core.userinput import load_toml, read_text, refuse_unknown
 
 
@@ -146,10 +146,7 @@ def _entry(item: Mapping[str, Any], base: Path, label: str) -> CampaignEntry:
         mapping = ColumnMapping.from_toml(_resolve(base, mapping))
     elif mapping is not None:
         raise CampaignError(f"{label}: mapping must be a file name or an inline table, got {mapping!r}")
-    try:
-        rec = load_recording(path, mapping)
-    except RecordingError as exc:
-        raise CampaignError(f"{label}: {exc}") from None
+    rec = load_recording(path, mapping)                                        # its errors: load_campaign's label
     name = item.get("name") or (path.parent.name if path.stem == "data" else path.stem)
     rec = dataclasses.replace(rec, name=str(name))
     span = item.get("span")
@@ -167,11 +164,8 @@ def _entry(item: Mapping[str, Any], base: Path, label: str) -> CampaignEntry:
     if isinstance(ctl, str) and ".py:" in ctl and not Path(ctl.partition(".py:")[0]).is_absolute():
         cfg["controller"] = str(base / ctl)                                   # a firmware file beside the campaign
     cfg.setdefault("mode", "windows")
-    try:
-        cmp = CompareConfig(**cfg)
-        setup = RecordingSetup(cmp, item.get("weight", 1.0))
-    except (CompareError, CalibrationError, TypeError) as exc:
-        raise CampaignError(f"{label}: {exc}") from None
+    cmp = CompareConfig(**cfg)
+    setup = RecordingSetup(cmp, item.get("weight", 1.0))
     if cmp.mode == "rerun":
         _check_rerun(rec, cmp, label)
     return CampaignEntry(str(name), path, rec, setup, held, span)
@@ -199,10 +193,7 @@ def _check_rerun(rec: Recording, cmp: CompareConfig, label: str) -> None:
     if rec.reference is None:
         raise CampaignError(f"{label}: mode rerun needs a reference column, and the recording has none; "
                             "map one or use mode windows/replay")
-    try:
-        name, ccfg = resolve_controller(rec, cmp)
-    except CompareError as exc:
-        raise CampaignError(f"{label}: {exc}") from None
+    name, ccfg = resolve_controller(rec, cmp)
     try:
         make_controller(name, ccfg, dt=rerun_period(rec, cmp), batch=1)
     except (ImportError, ValueError, TypeError, OSError) as exc:
