@@ -117,8 +117,7 @@ def replay(variants: Sequence[TwinParams] | Variants, times: npt.ArrayLike, comm
         raise PlaybackError(f"replay needs (n,) times and commands, n >= 2, got shapes {t.shape} and {u.shape}")
     segs = [(0, t.size)] if segments is None else list(segments)
     ns = len(segs)
-    q0 = np.broadcast_to(np.asarray(q0, dtype=float), (ns,))
-    qd0 = np.broadcast_to(np.asarray(qd0, dtype=float), (ns,))
+    q0, qd0 = (np.broadcast_to(np.asarray(x, dtype=float), (ns,)) for x in (q0, qd0))
     fit = fit_initial_to is not None
     eq, ev = 1e-4, 1e-3
     groups = (3 if fit_velocity else 2) if fit else 1       # the state, then its perturbations
@@ -162,9 +161,7 @@ def replay(variants: Sequence[TwinParams] | Variants, times: npt.ArrayLike, comm
                 base = at(k, first)
                 d = np.zeros(2)
                 if fit:
-                    cols = [(at(k, first + ns) - base) / eq]
-                    if fit_velocity:
-                        cols.append((at(k, first + 2 * ns) - base) / ev)
+                    cols = [(at(k, first + j * ns) - base) / step for j, step in ((1, eq), (2, ev))[:groups - 1]]
                     A = np.stack(cols, axis=1)
                     r = y[a:e] - base
                     if np.isfinite(A).all() and np.isfinite(r).all():

@@ -22,7 +22,6 @@ from types import MappingProxyType
 from typing import Any, Literal
 
 import numpy as np
-import numpy.typing as npt
 
 from srarm_twin.core.userinput import close_match, load_toml, read_text, refuse_unknown
 
@@ -107,10 +106,9 @@ class Recording:
         if not keep.any():
             raise RecordingError(f"recording {self.name!r} has no samples in [{t0}, {t1}] s "
                                  f"(it spans {self.time[0]:g}–{self.time[-1]:g} s)")
-        pick = (lambda a: None if a is None else a[keep])
-        return dataclasses.replace(self, time=self.time[keep], command=self.command[keep],
-                                   angle=self.angle[keep], reference=pick(self.reference),
-                                   velocity=pick(self.velocity), meta={**self.meta, "window": [float(t0), float(t1)]},
+        cut = {k: None if getattr(self, k) is None else getattr(self, k)[keep]
+               for k in ("time", "command", "angle", "reference", "velocity")}
+        return dataclasses.replace(self, **cut, meta={**self.meta, "window": [float(t0), float(t1)]},
                                    inputs={k: v[keep] for k, v in self.inputs.items()})
 
 
@@ -490,10 +488,8 @@ def add_mapping_arguments(parser: argparse.ArgumentParser) -> None:
 def mapping_from_args(args: argparse.Namespace) -> ColumnMapping | None:
     """The ColumnMapping the options describe (None when none was given)."""
     base = ColumnMapping.from_toml(args.mapping).to_mapping() if getattr(args, "mapping", None) else {}
-    given = {dest: getattr(args, f"map_{dest}") for _, dest, _, _ in _CLI
+    given = {dest: getattr(args, f"map_{dest}") for dest in [*(c[1] for c in _CLI), "drop_leading_zero_rows"]
              if getattr(args, f"map_{dest}", None) is not None}
-    if getattr(args, "map_drop_leading_zero_rows", None):
-        given["drop_leading_zero_rows"] = True
     for item in getattr(args, "map_inputs", None) or ():
         name, sep, column = item.partition("=")
         if not sep or not name or not column:
