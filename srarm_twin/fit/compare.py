@@ -176,9 +176,8 @@ def time_span(rec: RecordingLike, t0: float | None, t1: float | None) -> Recordi
     if hi < t[0] or lo > t[-1]:
         raise CompareError(f"time span {lo:g}..{hi:g} s does not overlap recording {rec.name!r}, "
                            f"which spans {t[0]:g}..{t[-1]:g} s")
-    keep = (t >= lo) & (t <= hi)
-    if keep.sum() < 2:
-        raise CompareError(f"time span {lo:g}..{hi:g} s holds {int(keep.sum())} sample(s) of {rec.name!r}; need 2")
+    if (n := int(np.count_nonzero((t >= lo) & (t <= hi)))) < 2:
+        raise CompareError(f"time span {lo:g}..{hi:g} s holds {n} sample(s) of {rec.name!r}; need 2")
     return rec.window(lo, hi)
 
 

@@ -447,8 +447,7 @@ def _from_table(path: Path, m: ColumnMapping, header: list[str], values: np.ndar
     inputs = {n: m.input_scale.get(n, 1.0) * col(f"input {n}") + m.input_offset.get(n, 0.0) for n in m.inputs}
     meta = {"source": str(path), "format": fmt, "mapping": m.to_mapping(), "rows": len(values),
             "padding_rows": padding, "first_line": lines[0],
-            "units": {"time": "s", "command": m.command_unit, "angle": "rad", "reference": "rad",
-                      "velocity": "rad/s"},
+            "units": {"time": "s", "command": m.command_unit, "angle": "rad", "reference": "rad", "velocity": "rad/s"},
             "notes": [f"time = row index × {m.period} s" if m.time is None else f"time from column {m.time!r}"]}
     name = f"{path.parent.name}/{path.stem}" if path.stem in ("data", "data_measured", "data_desired") else path.stem
     return Recording(name, t, command, angle, reference, velocity, meta, inputs)
