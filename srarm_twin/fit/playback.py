@@ -252,9 +252,8 @@ def rerun(variants: Sequence[TwinParams] | Variants, reference: npt.ArrayLike, *
 
 # --------------------------------------------------------------------------- state estimates
 def smooth_state(times: npt.ArrayLike, angle: npt.ArrayLike, *, window: float = 0.1) -> tuple[np.ndarray, np.ndarray]:
-    """(angle rad, velocity rad/s) at times from a (quantised, noisy) angle: a Savitzky–Golay
-    fit (quadratic over `window` s, centred) on a uniform grid at the median period, read
-    back at times. Smoothing the angle too takes out most of a coarse sensor's rounding."""
+    """(angle rad, velocity rad/s), (n,) each, at times (n,) from a quantised, noisy angle (n,): a
+    Savitzky–Golay fit (quadratic over `window` s, centred) on a uniform grid at the median period."""
     from scipy.signal import savgol_filter
 
     t = np.asarray(times, dtype=float)

@@ -118,15 +118,15 @@ _TO_RAD = {"rad": 1.0, "deg": math.pi / 180.0}
 
 @dataclass(frozen=True)
 class ColumnMapping:
-    """How a CSV's columns (or a .mat's variables) become a Recording, each value scale · raw + offset
-    (velocity: no offset): time s, command in command_unit, angle, reference rad, velocity rad/s.
+    """How a CSV's columns (or a .mat's variables) become a Recording: each value scale · raw + offset
+    (velocity: no offset; reference and velocity default to angle's), then time s, command in
+    command_unit ("V" unless e.g. "N*m"), angle and reference rad (angle_unit: the unit after the
+    scale), velocity rad/s.
 
     time: the time column, or None with `period` (s per row, after dropped padding rows). command,
-    angle: required. reference, velocity: optional. *_scale, *_offset: linear maps (reference and
-    velocity default to angle's). angle_unit: after the scale. command_unit: "V" unless e.g.
-    "N*m". drop_leading_zero_rows: drop all-zero top rows. delimiter: CSV separator. inputs:
-    name -> column; input_scale, input_offset: name -> map (default 1, 0). In a .mat a column is
-    a variable, "struct.field" or "matrix[k]" (0-based)."""
+    angle: required. reference, velocity: optional. drop_leading_zero_rows: drop all-zero top rows.
+    delimiter: CSV separator. inputs: name -> column; input_scale, input_offset: name -> map
+    (default 1, 0). In a .mat a column is a variable, "struct.field" or "matrix[k]" (0-based)."""
 
     time: str | None
     command: str
@@ -338,20 +338,16 @@ def _csv_values(path: Path, header: list[str], rows: list[list[str]], lines: lis
     """The (n, columns) numbers of a CSV's data rows; a cell that is not one is named."""
     if not rows:
         raise RecordingError(f"{path}: no data rows after the header")
-    try:
-        values = np.array([[float(cell) for cell in row] for row in rows], dtype=float)
-    except ValueError:
-        values = None
-    if values is None or values.ndim != 2 or values.shape[1] != len(header):
-        for row, line in zip(rows, lines):
-            if len(row) != len(header):
-                raise RecordingError(f"{path}: line {line} has {len(row)} fields, the header has {len(header)}")
-            for col, cell in zip(header, row):
-                try:
-                    float(cell)
-                except ValueError:
-                    raise RecordingError(f"{path}: line {line}, column {col!r}: {cell!r} is not a number") from None
-    return values
+    values = []
+    for row, line in zip(rows, lines):
+        if len(row) != len(header):
+            raise RecordingError(f"{path}: line {line} has {len(row)} fields, the header has {len(header)}")
+        for col, cell in zip(header, row):
+            try:
+                values.append(float(cell))
+            except ValueError:
+                raise RecordingError(f"{path}: line {line}, column {col!r}: {cell!r} is not a number") from None
+    return np.array(values, dtype=float).reshape(len(rows), len(header))
 
 
 def _read_mat(path: Path, m: ColumnMapping) -> tuple[list[str], np.ndarray, list[int]]:
