@@ -474,24 +474,21 @@ def plot_comparison(result: Comparison, path: Path) -> Path:
     fig, ax = plt.subplots(rows, 1, figsize=(10, 2.6 * rows), sharex=True, constrained_layout=True)
     deg = 180 / math.pi
     m = result.metrics["angle"]
-    ax[0].plot(t, result.real["angle"] * deg, color="0.2", lw=1.0, label="real")
-    ax[0].plot(t, result.twin["angle"] * deg, color="tab:orange", lw=1.0, label="twin")
+    for a, key, scale, lw in ((ax[0], "angle", deg, 1.0), (ax[-1], "command", 1.0, 0.8))[:rows - 1]:
+        a.plot(t, result.real[key] * scale, color="0.2", lw=lw, label="real")
+        a.plot(t, result.twin[key] * scale, color="tab:orange", lw=lw, label="twin")
+        a.legend(loc="upper right")
     for w in result.windows:
         ax[0].axvline(w["t0"] - result.time[0], color="0.85", lw=0.6, zorder=0)
     ax[0].set_ylabel("angle, deg")
-    ax[0].legend(loc="upper right")
     lag = f", RMSE {m.rmse * deg:.2f}°, lag {1e3 * m.lag:.1f} ms" if math.isfinite(m.lag) else ""
     ax[0].set_title(f"{result.name}: {result.mode} on {result.params.name} — angle fit {m.fit:.1f} %{lag}")
     ax[1].plot(t, (result.twin["angle"] - result.real["angle"]) * deg, color="tab:red", lw=0.8)
     ax[1].axhline(0, color="0.5", lw=0.5)
     ax[1].set_ylabel("twin − real, deg")
     if rows == 3:
-        mc = result.metrics["command"]
-        ax[2].plot(t, result.real["command"], color="0.2", lw=0.8, label="real")
-        ax[2].plot(t, result.twin["command"], color="tab:orange", lw=0.8, label="twin")
         ax[2].set_ylabel("command")
-        ax[2].set_title(f"command fit {mc.fit:.1f} %", fontsize=9)
-        ax[2].legend(loc="upper right")
+        ax[2].set_title(f"command fit {result.metrics['command'].fit:.1f} %", fontsize=9)
     ax[-1].set_xlabel("time, s")
     fig.savefig(path, dpi=110)
     plt.close(fig)
