@@ -155,7 +155,7 @@ def replay(variants: Sequence[TwinParams] | Variants, times: npt.ArrayLike, comm
     y = None if not fit else np.asarray(fit_initial_to, dtype=float)
     for s, (a, e) in enumerate(segs):
         for k in range(v.size):
-            best = None
+            tries = []
             for i in range(len(plays)):
                 first = i * groups * ns + s
                 base = at(k, first)
@@ -170,9 +170,8 @@ def replay(variants: Sequence[TwinParams] | Variants, times: npt.ArrayLike, comm
                         d[: A.shape[1]] = np.linalg.solve(ata, A.T @ r)
                         base = base + A @ d[: A.shape[1]]
                 miss = float(np.sum((y[a:e] - base) ** 2)) if fit else 0.0
-                if best is None or miss < best[0]:
-                    best = (miss, base, d)
-            _, out[k, a:e], (dq[k, s], dv[k, s]) = best
+                tries.append((miss, base, d))
+            _, out[k, a:e], (dq[k, s], dv[k, s]) = min(tries, key=lambda x: x[0])     # the first best play
     if initial_out is not None:
         initial_out["dq"], initial_out["dv"] = dq, dv
     return out
