@@ -20,7 +20,6 @@ import numpy as np
 
 from srarm_twin.core.params import TwinParams, load_params
 
-
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"   # the repository's: the rig file, its firmware
 RIG = EXAMPLES / "rigs" / "pwm-encoder-rig.toml"
 FIRMWARE = f"{EXAMPLES / 'controllers' / 'rig_firmware.py'}:RigFirmware"
@@ -28,11 +27,8 @@ MAPPING = EXAMPLES / "mappings" / "synthetic_rig.toml"   # the logs' columns
 PERIOD = 0.005        # s, the firmware's tick (200 Hz)
 DUTY_VOLTS = 10.0 / 255   # V at the DAQ seam per duty count (±255 = ±10 V = ±100 % duty)
 
-#: the rig as built, against the catalogue values of RIG (each 15-40 % off) plus what RIG leaves
-#: out: the encoder's offset (its index is not at the hanging rest, 0.05 rad) and noise (0.16 mrad,
-#: a few counts; the firmware feeds it back, which a rerun of the twin cannot replay: at 4x this
-#: noise the fitted values move by up to 6 %). amplifier.bridge_resistance stays the datasheet's
-#: (fitted too, it trades against tip mass and friction: a second minimum 20-60 % off)
+#: the rig as built: RIG's catalogue values 15-40 % off, plus the encoder's offset (0.05 rad from
+#: the hanging rest) and noise (0.16 mrad); amplifier.bridge_resistance stays the datasheet's
 TRUE = {"link.tip_mass": 0.028, "joint.frictionloss": 0.026, "motor.rotor_inertia": 3.6e-6,
         "amplifier.duty_dead_zone": 0.04, "sensor.offset": 0.05 * 10 / math.pi, "sensor.noise": 0.0005}
 #: what a campaign fits, with its box (the start is RIG's own values, sensor.offset 0)
@@ -56,8 +52,7 @@ def true_params(seed: int = 0) -> TwinParams:
     return start_params().with_values({**TRUE, "sensor.seed": seed})
 
 
-#: the firmware's fields (V, rad): its gravity gain, 0.51 V at 90°, is the firmware writer's
-#: figure from RIG's catalogue values (m g l · 10 R / (V_supply k_t r)), not the truth
+#: the firmware's fields (V, rad); gravity (0.51 V at 90°) from RIG's catalogue values, not the truth
 FIRMWARE_CONFIG = {
     "closed": {"kp": 20.0, "ki": 10.0, "kd": 0.5, "gravity": 0.51, "friction": 0.3},
     "open": {"kp": 0.0, "ki": 0.0, "kd": 0.0, "gravity": 0.51, "friction": 0.0},
@@ -66,7 +61,7 @@ FIRMWARE_CONFIG = {
 
 def drive(kind: str, seed: int, n: int) -> tuple[np.ndarray, np.ndarray]:
     """(reference rad, excitation V), each (n,): closed runs step the reference every 0.5 s to
-    a random angle within ±0.8 rad; open runs hold it at 0 and excite with three sines
+    a random angle within ±STEP_RANGE rad; open runs hold it at 0 and excite with three sines
     (0.4-3 Hz, random phases, about ±1.5 V)."""
     rng = np.random.default_rng(seed)
     t = np.arange(n) * PERIOD
@@ -99,18 +94,15 @@ def record(kind: str, seed: int, duration: float = DURATION, params: TwinParams 
             "duty": res.command[0] / DUTY_VOLTS, "excitation": exc / DUTY_VOLTS}
 
 
-def write_csv(path: Path, columns: Mapping[str, np.ndarray]) -> Path:
-    """columns as a CSV file with a header row (5 decimals)."""
-    np.savetxt(path, np.column_stack(list(columns.values())), fmt="%.5f", delimiter=",", header=",".join(columns),
-               comments="")
-    return path
-
-
 def write_rig(folder: str | Path, runs: Mapping[str, tuple[str, int]] = RUNS, **kwargs: Any) -> list[Path]:
-    """Every run of `runs` recorded (record's kwargs) as folder/NAME.csv; the paths."""
+    """Every run of `runs` recorded (record's kwargs) as folder/NAME.csv (a header row, 5 decimals); the paths."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    return [write_csv(folder / f"{name}.csv", record(kind, seed, **kwargs)) for name, (kind, seed) in runs.items()]
+    for name, (kind, seed) in runs.items():
+        columns = record(kind, seed, **kwargs)
+        np.savetxt(folder / f"{name}.csv", np.column_stack(list(columns.values())), fmt="%.5f", delimiter=",",
+                   header=",".join(columns), comments="")
+    return [folder / f"{name}.csv" for name in runs]
 
 
 def main(argv: list[str] | None = None) -> int:
