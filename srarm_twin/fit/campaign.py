@@ -4,27 +4,8 @@
   result = calibrate_campaign(campaign)           # one parameter set fitted to the fitted entries
   comparisons = compare_campaign(campaign, params)
 
-The file (paths relative to it):
-
-  params = "gkeiel-servo"                  # start parameters: a preset or a TOML file
-  fit = "amplifier.gain=0.3:5,joint.frictionloss=0.05:5"   # or a list of such items
-  [options]                                # CalibrationConfig fields (global_samples, starts, ...)
-  max_iters = 20
-
-  [[recording]]
-  name = "step"                            # default: the file's stem (its folder's name for data.csv)
-  path = "data/step.csv"
-  mapping = "rig_mapping.toml"             # or an inline table {command = "u", angle = "y", ...}
-  mode = "rerun"                           # replay | windows | rerun (default windows)
-  controller = "srarm_twin.rigs.gkeiel:GkeielPID"   # rerun (or "firmware.py:Class", beside this file);
-                                                    # default: the recording's own
-  config = { kp = 30.0 }                   # the controller's fields (or a TOML file)
-  span = [0.5, 5.0]                        # s of the recording's own time (default: all of it)
-  weight = 1.0                             # its share of the cost (default 1)
-  held_out = false                         # true: only compared, never fitted
-  window = 1.0, rate = 200, initial = "angle", velocity_window = 0.1, after = 1.0, restart = 1.0   # CompareConfig
-
-Every error is one line naming the campaign file and the entry (CampaignError).
+The file format (keys TOP_KEYS and ENTRY_KEYS, paths relative to the file): docs/ARCHITECTURE.md,
+"Campaign files". Every error is one line naming the campaign file and the entry (CampaignError).
 """
 
 from __future__ import annotations
@@ -36,9 +17,9 @@ from pathlib import Path
 from typing import Any
 
 from srarm_twin.fit.calibrate import CalibrationConfig, CalibrationError, CalibrationResult, RecordingSetup, calibrate, parse_fit
-from srarm_twin.fit.compare import CompareConfig, CompareError, Comparison, compare, rerun_period, resolve_controller
+from srarm_twin.fit.compare import CompareConfig, Comparison, compare, rerun_period, resolve_controller
 from srarm_twin.core.params import TwinParams, load_params
-from srarm_twin.fit.recording import ColumnMapping, Recording, RecordingError, load_recording
+from srarm_twin.fit.recording import ColumnMapping, Recording, load_recording
 from srarm_twin.core.userinput import load_toml, read_text, refuse_unknown
 
 
@@ -110,9 +91,8 @@ def load_campaign(path: str | Path) -> Campaign:
     if not isinstance(raw, list) or not raw:
         raise CampaignError(f"{path}: no recordings; add [[recording]] tables (path, mapping, mode, ...)")
     base = path.parent
-    params = None
-    if "params" in data:
-        params = load_params(_resolve(base, data["params"]) if _looks_like_file(data["params"]) else data["params"])
+    given = data.get("params")
+    params = None if given is None else load_params(_resolve(base, given) if _looks_like_file(given) else given)
     fit = data.get("fit")
     if fit is not None:
         fit = [fit] if isinstance(fit, str) else list(fit)
@@ -166,34 +146,26 @@ def _entry(item: Mapping[str, Any], base: Path, label: str) -> CampaignEntry:
         mapping = ColumnMapping.from_toml(_resolve(base, mapping))
     elif mapping is not None:
         raise CampaignError(f"{label}: mapping must be a file name or an inline table, got {mapping!r}")
-    try:
-        rec = load_recording(path, mapping)
-    except RecordingError as exc:
-        raise CampaignError(f"{label}: {exc}") from None
+    rec = load_recording(path, mapping)                                        # its errors: load_campaign's label
     name = item.get("name") or (path.parent.name if path.stem == "data" else path.stem)
     rec = dataclasses.replace(rec, name=str(name))
     span = item.get("span")
     if span is not None:
         span = _span(span, rec, label)
         rec = rec.window(*span)
-    weight = item.get("weight", 1.0)
     held = item.get("held_out", False)
     if not isinstance(held, bool):
         raise CampaignError(f"{label}: held_out must be true or false, got {held!r}")
     cfg = {k: item[k] for k in _COMPARE_KEYS if k in item}
     if "config" in cfg:
-        cfg["controller_config"] = cfg.pop("config")
-        if isinstance(cfg["controller_config"], str) and _looks_like_file(cfg["controller_config"]):
-            cfg["controller_config"] = str(_resolve(base, cfg["controller_config"]))
+        ccfg = cfg.pop("config")
+        cfg["controller_config"] = str(_resolve(base, ccfg)) if _looks_like_file(ccfg) else ccfg
     ctl = cfg.get("controller")
     if isinstance(ctl, str) and ".py:" in ctl and not Path(ctl.partition(".py:")[0]).is_absolute():
         cfg["controller"] = str(base / ctl)                                   # a firmware file beside the campaign
     cfg.setdefault("mode", "windows")
-    try:
-        cmp = CompareConfig(**cfg)
-        setup = RecordingSetup(cmp, weight)
-    except (CompareError, CalibrationError, TypeError) as exc:
-        raise CampaignError(f"{label}: {exc}") from None
+    cmp = CompareConfig(**cfg)
+    setup = RecordingSetup(cmp, item.get("weight", 1.0))
     if cmp.mode == "rerun":
         _check_rerun(rec, cmp, label)
     return CampaignEntry(str(name), path, rec, setup, held, span)
@@ -221,13 +193,9 @@ def _check_rerun(rec: Recording, cmp: CompareConfig, label: str) -> None:
     if rec.reference is None:
         raise CampaignError(f"{label}: mode rerun needs a reference column, and the recording has none; "
                             "map one or use mode windows/replay")
+    name, ccfg = resolve_controller(rec, cmp)
     try:
-        name, ccfg = resolve_controller(rec, cmp)
-    except CompareError as exc:
-        raise CampaignError(f"{label}: {exc}") from None
-    period = rerun_period(rec, cmp)
-    try:
-        make_controller(name, ccfg, dt=period, batch=1)
+        make_controller(name, ccfg, dt=rerun_period(rec, cmp), batch=1)
     except (ImportError, ValueError, TypeError, OSError) as exc:
         raise CampaignError(f"{label}: controller {name!r}: {exc}") from None
 
@@ -260,9 +228,9 @@ def calibrate_campaign(campaign: Campaign, *, params: TwinParams | None = None, 
     if not spec:
         raise CampaignError(f"{campaign.path}: nothing to fit; add fit = \"NAME[=lo:hi],...\" or give --fit")
     config = calibration_config(campaign, **overrides)
-    fitted, held = campaign.fitted, campaign.held_out
+    fitted = campaign.fitted
     return calibrate([e.recording for e in fitted], start, parse_fit(spec, start), config,
-                     setups=[e.setup for e in fitted], held_out=[(e.recording, e.setup) for e in held],
+                     setups=[e.setup for e in fitted], held_out=[(e.recording, e.setup) for e in campaign.held_out],
                      progress=progress)
 
 
