@@ -81,9 +81,11 @@ class CompareConfig:
         if self.mode not in MODES:
             hint = did_you_mean(str(self.mode), MODES)
             raise CompareError(f"mode must be one of {', '.join(MODES)}, got {self.mode!r}{hint}")
-        for name, unit in (("command_cutoff", "Hz"), ("window", "s"), ("rate", "Hz"), ("velocity_window", "s")):
-            if getattr(self, name) is not None and not (getattr(self, name) > 0):
-                raise CompareError(f"{name} must be > 0 {unit}, got {getattr(self, name)!r}")
+        for name, unit, optional in (("command_cutoff", "Hz", True), ("window", "s", False), ("rate", "Hz", True),
+                                     ("velocity_window", "s", False)):
+            value = getattr(self, name)
+            if not ((optional and value is None) or (value is not None and value > 0)):
+                raise CompareError(f"{name} must be > 0 {unit}, got {value!r}")
         if self.delay is not None and not (self.delay >= 0):
             raise CompareError(f"delay must be >= 0 s, got {self.delay!r}")
 
