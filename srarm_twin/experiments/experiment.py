@@ -75,9 +75,9 @@ class References(Sequence):
 
     refs[k]: a float; refs[a:b]: (m,); np.asarray(refs): (n,). Same float64 values either way."""
 
-    def __init__(self, scenario: Scenario, n: int, period: float, block: int | None = None) -> None:
+    def __init__(self, scenario: Scenario, n: int, period: float) -> None:
         self.scenario, self.n, self.period = scenario, int(n), float(period)
-        self.block = block or max(1, round(1.0 / period))
+        self.block = max(1, round(1.0 / period))   # ticks: a second's worth
         self._start, self._values = -1, []
 
     def __len__(self) -> int:
@@ -94,12 +94,10 @@ class References(Sequence):
             k += self.n
         if not 0 <= k < self.n:
             raise IndexError(f"reference tick {k} outside 0..{self.n - 1}")
-        i = k - self._start
-        if self._start < 0 or not 0 <= i < len(self._values):
+        if not self._start <= k < self._start + len(self._values):
             self._start = k - k % self.block
             self._values = self._at(self._start, min(self._start + self.block, self.n)).tolist()
-            i = k - self._start
-        return self._values[i]
+        return self._values[k - self._start]
 
     def blocks(self) -> Iterator[np.ndarray]:
         """All n values, a block at a time (arrays of up to `block` values)."""
@@ -133,8 +131,7 @@ def prepare(config: RunConfig) -> Prepared:
     name = config.controller or sc.controller
     controller = make_controller(name, config.controller_config, dt=period)
     if config.seed is not None and hasattr(controller.config, "seed"):
-        seeded = dataclasses.replace(controller.config, seed=config.seed)
-        controller = controller_class(name)(seeded, period)
+        controller = controller_class(name)(dataclasses.replace(controller.config, seed=config.seed), period)
     n = tick_count(config.duration or sc.duration, period)
     refs = References(sc, n, period)
     if params is not None:
@@ -146,36 +143,22 @@ def prepare(config: RunConfig) -> Prepared:
 
 def run_metadata(prep: Prepared, daq: DAQ, config: RunConfig) -> dict[str, str]:
     """The "srarm" metadata record: enough to rerun the experiment from the log alone."""
-    meta = {
-        "scenario": json.dumps(prep.scenario.to_mapping()),
-        "controller": prep.controller_name,
-        "controller_config": prep.controller.config_toml(),
-        "rate": repr(1.0 / prep.period),
-        "period": repr(prep.period),
-        "ticks": str(len(prep.references)),
-        "daq": daq.url,
-        "daq_info": json.dumps(dict(daq.metadata()), default=str),
-        "version": __version__,
-        "mujoco": mujoco.__version__,
-        "numpy": np.__version__,
-        "python": platform.python_version(),
-        "command_line": config.command_line,
-        "start_time": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
-        "host": socket.gethostname(),
-        "run_config": dumps(config, indent=None),   # core.jsonout's rule: paths as text
-    }
+    meta = {"scenario": json.dumps(prep.scenario.to_mapping()), "controller": prep.controller_name,
+            "controller_config": prep.controller.config_toml(), "rate": repr(1.0 / prep.period),
+            "period": repr(prep.period), "ticks": str(len(prep.references)), "daq": daq.url,
+            "daq_info": json.dumps(dict(daq.metadata()), default=str), "version": __version__,
+            "mujoco": mujoco.__version__, "numpy": np.__version__, "python": platform.python_version(),
+            "command_line": config.command_line,
+            "start_time": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
+            "host": socket.gethostname(),
+            "run_config": dumps(config, indent=None)}   # core.jsonout's rule: paths as text
     if prep.params is not None:
-        meta["params"] = prep.params.to_toml()
-        meta["preset"] = prep.params.name
+        meta.update(params=prep.params.to_toml(), preset=prep.params.name)
     return meta
 
 
 class TwinGuard:
-    """The steps of `run_pipeline` that differ by where a run runs; this base is the twin's,
-    `hw.BenchGuard` the bench's. In order: check(prep); open(prep, config) the DAQ (a context
-    manager); clock(daq, prep); metadata(meta, daq, clock); open_log(path, ...); safety(daq, log,
-    clock); recorders(daq, prep, clock); running(log) around the loop; finished(log, clock, daq,
-    ticks) however it ended; plant(prep, daq); report() once the DAQ is closed."""
+    """`run_pipeline`'s steps that differ by where a run runs, in call order: the twin's (`hw.BenchGuard`)."""
 
     #: where the live view's "listening" line goes (None: stderr)
     stream: TextIO | None = None
@@ -196,10 +179,6 @@ class TwinGuard:
 
     def metadata(self, meta: dict[str, str], daq: DAQ, clock: Any) -> dict[str, str]:
         return meta
-
-    def open_log(self, path: Path, **kwargs: Any) -> RunLogger:
-        """The run's logger (`RunLogger(path, **kwargs)`), before the safety stage and the loop."""
-        return RunLogger(path, **kwargs)
 
     def safety(self, daq: DAQ, log: RunLogger, clock: Any) -> SafetyStage:
         """The command policy and the clamp into the DAQ's output range (`hardware.SafetyStage`)."""
@@ -239,10 +218,8 @@ class Tee:
 
 def run_pipeline(config: RunConfig, guard: TwinGuard, *, progress: Callable[[int, int], None] | None = None,
                  live: LiveOptions | None = None) -> RunOutcome:
-    """The one experiment pipeline (`run` and `hw run`); guard supplies the steps that differ.
-
-    live: also publish on a Foxglove WebSocket (srarm_twin.live); a lockstep clock then goes at
-    wall-clock pace. progress: progress(k, n), every 1000 ticks."""
+    """The one experiment pipeline (`run` and `hw run`); guard supplies the steps that differ. live:
+    also publish on a Foxglove WebSocket at wall-clock pace. progress: progress(k, n), every 1000 ticks."""
     prep = prepare(config)
     guard.check(prep)
     out = Path(config.out)
@@ -264,8 +241,8 @@ def run_pipeline(config: RunConfig, guard: TwinGuard, *, progress: Callable[[int
                 paced = clock if clock is not unpaced else None
             # the figures from the chunks as logged, so the log is not read back for them
             tap = ChunkTap(prep.period, prep.scenario.segment_ends, len(prep.references))
-            log = stack.enter_context(guard.open_log(log_path, period=prep.period, metadata=meta,
-                                                     attachments=attachments, on_chunk=tap))
+            log = stack.enter_context(RunLogger(log_path, period=prep.period, metadata=meta, attachments=attachments,
+                                                on_chunk=tap))
             stage = guard.safety(daq, log, clock)
             beside = [r for r in (*guard.recorders(daq, prep, clock), view) if r is not None]
             recorder = Tee(log, *beside) if beside else log   # no Tee on the twin's hot path without one
@@ -290,9 +267,7 @@ def run_pipeline(config: RunConfig, guard: TwinGuard, *, progress: Callable[[int
 def run_experiment(config: RunConfig, *, progress: Callable[[int, int], None] | None = None,
                    live: LiveOptions | None = None) -> RunOutcome:
     """Run config's experiment on the twin: run.mcap, summary.json and plots under config.out.
-
-    config.daq must be None or twin://: any other DAQ raises ValueError (use `hw.run_hardware`).
-    live: also publish on a Foxglove WebSocket at wall-clock pace (counts in summary's "live")."""
+    ValueError for a config.daq other than None or twin:// (`hw.run_hardware`). live: as `run_pipeline`."""
     if config.daq is not None and parse_daq_url(config.daq).scheme != "twin":
         raise ValueError(f"run_experiment runs the twin only (daq None or 'twin://PRESET'), got daq={config.daq!r}: "
                          "real hardware needs the validation interlock, the safety supervisor and the e-stop; "
@@ -302,9 +277,7 @@ def run_experiment(config: RunConfig, *, progress: Callable[[int, int], None] | 
 
 def summarize_log(log_path: Path, prep: Prepared, *, title: str, plots: bool = True,
                   tap: ChunkTap | None = None) -> tuple[Figures, list[Path]]:
-    """The figures (and plots) of a logged run. tap: the run's chunks as its logger wrote them
-    (`ChunkTap`): the figures come from it and the log is read only for the plots; without one
-    (or one that could not keep a text state's weights) from the log in one pass, a chunk at a time."""
+    """The figures (and plots) of a logged run: from tap (`ChunkTap`) where complete, else from the log."""
     from_tap = tap is not None and tap.complete
     if from_tap and not plots:
         return tap.figures(), []
@@ -326,11 +299,9 @@ def summarize_log(log_path: Path, prep: Prepared, *, title: str, plots: bool = T
 
 def rerun_config(log_path: str | Path, out: str | Path, *, plots: bool = True,
                  params: str | None = None) -> RunConfig:
-    """The RunConfig that runs a logged experiment again, built from the log alone.
-
-    Writes scenario.toml, params.toml, controller.toml into out and points the config at them
-    (logged controller, rate, ticks; seeds inside). params: a preset or TOML file instead of the
-    logged one (needed for a hardware log). Raises ValueError (LogError) when the log lacks one."""
+    """The RunConfig that reruns a logged experiment: scenario.toml, params.toml, controller.toml
+    written into out (seeds inside). params: a preset or TOML file instead of the logged one (needed
+    for a hardware log). Raises LogError (a ValueError) when the log lacks what it needs."""
     import tomli_w
 
     from srarm_twin.logs.reader import LogError
@@ -346,18 +317,14 @@ def rerun_config(log_path: str | Path, out: str | Path, *, plots: bool = True,
     if params is None and "params" not in meta:
         raise LogError(f"{log_path}: the log has no parameter set (a hardware run?); give the twin's "
                        "parameters to rerun it on the twin")
-    original = json.loads(meta.get("run_config", "{}") or "{}")
-    rate = float(original.get("rate") or meta["rate"])
+    rate = float(json.loads(meta.get("run_config", "{}") or "{}").get("rate") or meta["rate"])
     out.mkdir(parents=True, exist_ok=True)
-    scenario_file = out / "scenario.toml"
+    scenario_file, controller_file, params_file = out / "scenario.toml", out / "controller.toml", out / "params.toml"
     scenario_file.write_text(tomli_w.dumps(json.loads(meta["scenario"])))
-    controller_file = out / "controller.toml"
     controller_file.write_text(meta["controller_config"])
     if params is None:
-        params_file = out / "params.toml"
         params_file.write_text(meta["params"])
         params = str(params_file)
-    ticks = int(meta["ticks"])
     return RunConfig(scenario=str(scenario_file), params=params, controller=meta["controller"],
-                     controller_config=str(controller_file), duration=ticks / rate, rate=rate, seed=None,
+                     controller_config=str(controller_file), duration=int(meta["ticks"]) / rate, rate=rate, seed=None,
                      out=out, plots=plots)

@@ -6,16 +6,8 @@
   rec.time, rec.command, rec.angle, rec.reference     # s, V (after the mapping), rad, rad
   rec.inputs["excitation"]                            # a mapped extra column, for a controller to read
 
-A CSV or .mat needs a `ColumnMapping` (TOML, examples/mappings/, or `mapping_from_args`):
-
-  time      = time_scale · raw                                   s
-  command   = command_scale · raw + command_offset               command_unit (V at the DAQ seam)
-  angle     = to_rad(angle_scale · raw + angle_offset)           rad (angle_unit: "rad" | "deg")
-  reference = to_rad(reference_scale · raw + reference_offset)   rad (scale/offset default to angle's)
-  velocity  = to_rad(velocity_scale · raw)                       rad/s (scale defaults to angle's)
-  inputs[n] = input_scale[n] · raw + input_offset[n]             the unit the controller reads (V)
-
-(a sign convention: a negative scale; % duty to volts: command_scale = 0.1; ms: time_scale = 0.001)."""
+A CSV or .mat needs a `ColumnMapping` (TOML, examples/mappings/, or `mapping_from_args`; its
+formulas: docs/ARCHITECTURE.md, "Column mappings")."""
 
 from __future__ import annotations
 
@@ -30,7 +22,6 @@ from types import MappingProxyType
 from typing import Any, Literal
 
 import numpy as np
-import numpy.typing as npt
 
 from srarm_twin.core.userinput import close_match, load_toml, read_text, refuse_unknown
 
@@ -82,10 +73,8 @@ class Recording:
                                  f"(t = {float(t[i])!r} s after {float(t[i - 1])!r} s)")
         set_ = object.__setattr__
         set_(self, "time", t)
-        for name in ("command", "angle"):
-            set_(self, name, _vector(name, getattr(self, name), len(t)))
-        for name in ("reference", "velocity"):
-            if getattr(self, name) is not None:
+        for name in ("command", "angle", "reference", "velocity"):
+            if name in ("command", "angle") or getattr(self, name) is not None:
                 set_(self, name, _vector(name, getattr(self, name), len(t)))
         set_(self, "meta", MappingProxyType(dict(self.meta)))
         set_(self, "inputs", MappingProxyType({str(k): _vector(f"inputs[{k!r}]", v, len(t))
@@ -117,10 +106,9 @@ class Recording:
         if not keep.any():
             raise RecordingError(f"recording {self.name!r} has no samples in [{t0}, {t1}] s "
                                  f"(it spans {self.time[0]:g}–{self.time[-1]:g} s)")
-        pick = (lambda a: None if a is None else a[keep])
-        return dataclasses.replace(self, time=self.time[keep], command=self.command[keep],
-                                   angle=self.angle[keep], reference=pick(self.reference),
-                                   velocity=pick(self.velocity), meta={**self.meta, "window": [float(t0), float(t1)]},
+        cut = {k: None if getattr(self, k) is None else getattr(self, k)[keep]
+               for k in ("time", "command", "angle", "reference", "velocity")}
+        return dataclasses.replace(self, **cut, meta={**self.meta, "window": [float(t0), float(t1)]},
                                    inputs={k: v[keep] for k, v in self.inputs.items()})
 
 
@@ -130,14 +118,15 @@ _TO_RAD = {"rad": 1.0, "deg": math.pi / 180.0}
 
 @dataclass(frozen=True)
 class ColumnMapping:
-    """How a CSV's columns (or a .mat's variables) become a Recording (formulas: module docstring).
+    """How a CSV's columns (or a .mat's variables) become a Recording: each value scale · raw + offset
+    (velocity: no offset; reference and velocity default to angle's), then time s, command in
+    command_unit ("V" unless e.g. "N*m"), angle and reference rad (angle_unit: the unit after the
+    scale), velocity rad/s.
 
     time: the time column, or None with `period` (s per row, after dropped padding rows). command,
-    angle: required. reference, velocity: optional. *_scale, *_offset: linear maps (reference and
-    velocity default to angle's). angle_unit: after the scale. command_unit: "V" unless e.g.
-    "N*m". drop_leading_zero_rows: drop all-zero top rows. delimiter: CSV separator. inputs:
-    name -> column; input_scale, input_offset: name -> map (default 1, 0). In a .mat a column is
-    a variable, "struct.field" or "matrix[k]" (0-based)."""
+    angle: required. reference, velocity: optional. drop_leading_zero_rows: drop all-zero top rows.
+    delimiter: CSV separator. inputs: name -> column; input_scale, input_offset: name -> map
+    (default 1, 0). In a .mat a column is a variable, "struct.field" or "matrix[k]" (0-based)."""
 
     time: str | None
     command: str
@@ -196,6 +185,7 @@ class ColumnMapping:
             if not isinstance(getattr(self, name), Mapping):
                 raise RecordingError(f"column mapping: {name} must be a table of input name -> "
                                      f"{'column' if name == 'inputs' else 'number'}, got {getattr(self, name)!r}")
+            object.__setattr__(self, name, MappingProxyType(dict(getattr(self, name))))
         for name, column in self.inputs.items():
             if not (isinstance(name, str) and name.isidentifier()):
                 raise RecordingError(f"column mapping: input name {name!r} must be a Python identifier "
@@ -210,9 +200,6 @@ class ColumnMapping:
                 if not _real(value) or (table == "input_scale" and value == 0):
                     raise RecordingError(f"column mapping: {table}.{name} must be a finite"
                                          f"{' nonzero' if table == 'input_scale' else ''} number, got {value!r}")
-        set_ = object.__setattr__
-        for name in ("inputs", "input_scale", "input_offset"):
-            set_(self, name, MappingProxyType(dict(getattr(self, name))))
 
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any], *, origin: str = "column mapping") -> ColumnMapping:
@@ -237,15 +224,9 @@ class ColumnMapping:
 
     def to_mapping(self) -> dict[str, Any]:
         """The non-default fields (what a TOML file would hold)."""
-        out = {}
-        for f in dataclasses.fields(self):
-            value = getattr(self, f.name)
-            if isinstance(value, Mapping):
-                if value:
-                    out[f.name] = dict(value)
-            elif value is not None and (f.default is dataclasses.MISSING or value != f.default):
-                out[f.name] = value
-        return out
+        kept = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
+                if getattr(self, f.name) is not None and getattr(self, f.name) != f.default}
+        return {k: dict(v) if isinstance(v, Mapping) else v for k, v in kept.items() if v or not isinstance(v, Mapping)}
 
 
 def _real(x: Any) -> bool:
@@ -357,20 +338,16 @@ def _csv_values(path: Path, header: list[str], rows: list[list[str]], lines: lis
     """The (n, columns) numbers of a CSV's data rows; a cell that is not one is named."""
     if not rows:
         raise RecordingError(f"{path}: no data rows after the header")
-    try:
-        values = np.array([[float(cell) for cell in row] for row in rows], dtype=float)
-    except ValueError:
-        values = None
-    if values is None or values.ndim != 2 or values.shape[1] != len(header):
-        for row, line in zip(rows, lines):
-            if len(row) != len(header):
-                raise RecordingError(f"{path}: line {line} has {len(row)} fields, the header has {len(header)}")
-            for col, cell in zip(header, row):
-                try:
-                    float(cell)
-                except ValueError:
-                    raise RecordingError(f"{path}: line {line}, column {col!r}: {cell!r} is not a number") from None
-    return values
+    values = []
+    for row, line in zip(rows, lines):
+        if len(row) != len(header):
+            raise RecordingError(f"{path}: line {line} has {len(row)} fields, the header has {len(header)}")
+        for col, cell in zip(header, row):
+            try:
+                values.append(float(cell))
+            except ValueError:
+                raise RecordingError(f"{path}: line {line}, column {col!r}: {cell!r} is not a number") from None
+    return np.array(values, dtype=float).reshape(len(rows), len(header))
 
 
 def _read_mat(path: Path, m: ColumnMapping) -> tuple[list[str], np.ndarray, list[int]]:
@@ -466,8 +443,7 @@ def _from_table(path: Path, m: ColumnMapping, header: list[str], values: np.ndar
     inputs = {n: m.input_scale.get(n, 1.0) * col(f"input {n}") + m.input_offset.get(n, 0.0) for n in m.inputs}
     meta = {"source": str(path), "format": fmt, "mapping": m.to_mapping(), "rows": len(values),
             "padding_rows": padding, "first_line": lines[0],
-            "units": {"time": "s", "command": m.command_unit, "angle": "rad", "reference": "rad",
-                      "velocity": "rad/s"},
+            "units": {"time": "s", "command": m.command_unit, "angle": "rad", "reference": "rad", "velocity": "rad/s"},
             "notes": [f"time = row index × {m.period} s" if m.time is None else f"time from column {m.time!r}"]}
     name = f"{path.parent.name}/{path.stem}" if path.stem in ("data", "data_measured", "data_desired") else path.stem
     return Recording(name, t, command, angle, reference, velocity, meta, inputs)
@@ -507,10 +483,8 @@ def add_mapping_arguments(parser: argparse.ArgumentParser) -> None:
 def mapping_from_args(args: argparse.Namespace) -> ColumnMapping | None:
     """The ColumnMapping the options describe (None when none was given)."""
     base = ColumnMapping.from_toml(args.mapping).to_mapping() if getattr(args, "mapping", None) else {}
-    given = {dest: getattr(args, f"map_{dest}") for _, dest, _, _ in _CLI
+    given = {dest: getattr(args, f"map_{dest}") for dest in [*(c[1] for c in _CLI), "drop_leading_zero_rows"]
              if getattr(args, f"map_{dest}", None) is not None}
-    if getattr(args, "map_drop_leading_zero_rows", None):
-        given["drop_leading_zero_rows"] = True
     for item in getattr(args, "map_inputs", None) or ():
         name, sep, column = item.partition("=")
         if not sep or not name or not column:
