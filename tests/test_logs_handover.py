@@ -46,14 +46,14 @@ def _record(log: RunLogger, v: dict[str, np.ndarray], ticks, on_tick=None) -> No
 
 def _assert_logged(path, v: dict[str, np.ndarray], n: int) -> None:
     run = load_run(path)
-    assert run.complete
+    assert run.recovery is None
     assert run["/srarm/measurement"]["volts"].tobytes() == v["y"][:n].tobytes()
     assert run["/srarm/command"]["volts"][:n].tobytes() == v["u"][:n].tobytes()
     assert run["/srarm/controller"]["weights"].tobytes() == v["w"][:n].tobytes()
     assert run["/srarm/twin"]["torque"].tobytes() == v["truth"][:n, 3].copy().tobytes()
     q = (v["y"][:n] - 0.0) / (10.0 / np.pi)  # the default arm's potentiometer
     assert run["/srarm/transform"]["rotation.y"].tobytes() == np.sin(q / 2).tobytes()
-    assert run.count("/srarm/scene") == -(-n // 100)
+    assert len(run.time("/srarm/scene")) == -(-n // 100)
 
 
 @pytest.mark.parametrize("writer", ["thread", "process"])
@@ -74,7 +74,7 @@ def test_the_loop_thread_never_assembles_and_reuses_two_buffer_sets(tmp_path, mo
             assert log._sink._proc is not None, "the writer process starts with the logger"
             assert log._sink._ready.wait(60), "the writer process did not come up"
         _record(log, v, range(n), on_tick=lambda k: sets.add(id(log._bufs)))
-        assert log.drain(60)
+        assert log._sink.drain(60)
         if writer == "process":
             assert log._sink.handed_over
         log.stopped(n, "completed", "")
@@ -104,7 +104,7 @@ def test_a_writer_process_that_dies_mid_run_is_an_error_not_a_hang(tmp_path):
     log = RunLogger(tmp_path / "run.mcap", period=1e-3, flush_every=100, writer="process")
     assert log._sink._ready.wait(60)
     _record(log, v, range(300))
-    assert log.drain(60) and log._sink.handed_over
+    assert log._sink.drain(60) and log._sink.handed_over
     os.kill(log._sink._proc.pid, signal.SIGKILL)
     log._sink._proc.wait(30)
     with pytest.raises(LogWriteError, match="log writer"):
@@ -119,7 +119,7 @@ def test_a_writer_process_that_dies_mid_run_is_an_error_not_a_hang(tmp_path):
     assert np.array_equal(ticks, np.arange(len(ticks))) and len(ticks) >= 300
 
 
-def _spawn_from(tmp_path, tune) -> logsink._ProcessSink:
+def _spawn_from(tmp_path, tune) -> logsink._QueuedSink:
     """Open a process sink from a thread tuned by tune() (as a hardware run's loop thread is)."""
     out: dict = {}
 
@@ -252,4 +252,4 @@ def test_run_loop_starts_the_clock_once_the_writer_process_has_the_file(tmp_path
     assert order == [("ready", True, True), ("clock", None, None)]
     assert calls == [], "the child process assembles every chunk"
     run = load_run(tmp_path / "run.mcap")
-    assert run.complete and run.count("/srarm/measurement") == len(refs)
+    assert run.recovery is None and len(run.time("/srarm/measurement")) == len(refs)

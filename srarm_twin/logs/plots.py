@@ -5,8 +5,7 @@
   paths = write_plots(series.result(), out_dir, title="square on thesis-square")
 
 Plus one stacked `overview.png`. Volts on every axis (10 V = π rad), time in s. A run longer
-than MAX_POINTS ticks is drawn as bins of whole ticks, each a min..max band (a one-tick
-spike still shows); memory is bounded by a chunk and the bins."""
+than MAX_POINTS ticks is drawn as bins of whole ticks, each a min..max band."""
 
 from __future__ import annotations
 
@@ -25,20 +24,23 @@ from srarm_twin.logs.summary import tick_series  # noqa: E402
 MAX_POINTS = 4000  #: samples drawn per series at most (then min/max per bin of ticks)
 
 
-class _Envelope:
-    """Series fed in consecutive parts, kept as bins of `width` samples: each bin's first time
-    and, per series, its minimum and maximum as a (low, high) pair (width 1: the samples)."""
+class PlotSeries:
+    """What the figures draw, fed a run of n ticks in consecutive parts (`add`: a Run of a chunk,
+    or of the whole run), kept as bins of `width` samples: each bin's first time and, per series,
+    its minimum and maximum as a (low, high) pair (width 1: the samples)."""
 
-    def __init__(self, width: int) -> None:
-        self.width = width
+    def __init__(self, n: int) -> None:
+        self.width = max(1, -(-n // MAX_POINTS))
         self.carry: dict[str, np.ndarray] = {}
         self.bins: dict[str, list[Any]] = {}
 
+    def add(self, part: Run) -> None:
+        self.add_series(tick_series(part))
+
     def add_series(self, series: dict[str, np.ndarray], final: bool = False) -> None:
         # each series binned on its own: a part may lack one (a last chunk without /srarm/controller)
-        joined = dict(self.carry)
-        for k, v in series.items():
-            joined[k] = np.concatenate([self.carry[k], v]) if k in self.carry else v
+        joined = {**self.carry, **{k: np.concatenate([self.carry[k], v]) if k in self.carry else v
+                                   for k, v in series.items()}}
         self.carry = {}
         for key, v in joined.items():
             whole = len(v) if final else len(v) - len(v) % self.width
@@ -58,24 +60,8 @@ class _Envelope:
     def result(self) -> dict[str, Any]:
         """"t" (m,) s and per series its values, or (low, high) per bin once binned."""
         self.add_series({k: v[:0] for k, v in self.carry.items()}, final=True)
-        out: dict[str, Any] = {}
-        for key, pieces in self.bins.items():
-            if pieces and isinstance(pieces[0], tuple):
-                out[key] = tuple(np.concatenate(side) for side in zip(*pieces))
-            else:
-                out[key] = np.concatenate(pieces)
-        return out
-
-
-class PlotSeries(_Envelope):
-    """What the figures draw, fed a run of n ticks in consecutive parts (`add`: a Run of a
-    chunk, or of the whole run); memory bounded by MAX_POINTS bins and a part."""
-
-    def __init__(self, n: int) -> None:
-        super().__init__(max(1, -(-n // MAX_POINTS)))
-
-    def add(self, part: Run) -> None:
-        self.add_series(tick_series(part))
+        return {key: tuple(np.concatenate(side) for side in zip(*pieces)) if isinstance(pieces[0], tuple)
+                else np.concatenate(pieces) for key, pieces in self.bins.items()}
 
 
 def _draw(ax, t: np.ndarray, v: Any, **style: Any) -> None:

@@ -10,13 +10,13 @@
   for part in read_parts("run.mcap", ["/srarm/measurement"]):   # one Run per chunk: memory
       part["/srarm/measurement"]["volts"]                         # bounded by a chunk, not the run
 
-Twin and hardware runs alike (hardware runs have no /srarm/twin), any MCAP of JSON messages.
-A truncated file yields every complete chunk (`Run.recovery`, TruncatedLogWarning); a damaged
-chunk costs only itself (`Run.lost`, LostChunkWarning). Not MCAP, or undecodable JSON in a
-chunk that reads: LogError."""
+Any MCAP of JSON messages. A truncated file yields every complete chunk (`Run.recovery`,
+TruncatedLogWarning); a damaged chunk costs only itself (`Run.lost`, LostChunkWarning).
+Not MCAP, or undecodable JSON in a chunk that reads: LogError."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import warnings
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
@@ -30,10 +30,6 @@ import orjson
 
 from srarm_twin.logs.logindex import ChunkLost, LogError, LogIndex, LostChunk
 from srarm_twin.core.userinput import did_you_mean
-
-__all__ = ["LogError", "LostChunk", "LostChunkWarning", "Recovery", "Run", "TruncatedLogWarning", "describe",
-           "load_run", "read_parts"]
-
 
 class TruncatedLogWarning(UserWarning):
     """A log was cut short (its writer never finished); what could be read was recovered."""
@@ -147,15 +143,6 @@ class Run:
             raise LogError(_unknown(self.path, f"field of {topic!r}", name, list(fields)))
         return fields[name]
 
-    def count(self, topic: str) -> int:
-        """Messages on topic."""
-        return len(self.time(topic))
-
-    @property
-    def complete(self) -> bool:
-        """The file was finished properly, every chunk read and the run logged its stop."""
-        return self.recovery is None
-
     @property
     def duration(self) -> float:
         """Last minus first log time over all topics, s (0 for an empty log)."""
@@ -182,10 +169,7 @@ class Run:
     def stop_event(self) -> dict[str, Any] | None:
         """The run's stop event ({"tick", "kind", "reason", "detail"}) or None."""
         ev = self.topics.get("/srarm/event")
-        if not ev or "kind" not in ev:
-            return None
-        kinds = ev["kind"]
-        hits = np.flatnonzero(kinds == "stop")
+        hits = np.flatnonzero(ev["kind"] == "stop") if ev and "kind" in ev else ()
         if not len(hits):
             return None
         i = int(hits[-1])
@@ -196,17 +180,15 @@ class Run:
 
 
 def _unknown(path: Path, what: str, name: str, known: Sequence[str]) -> str:
-    hint = did_you_mean(name, known)
-    return f"{path}: no {what} {name!r}{hint} ({what}s: {', '.join(sorted(known)) or 'none'})"
+    return f"{path}: no {what} {name!r}{did_you_mean(name, known)} ({what}s: {', '.join(sorted(known)) or 'none'})"
 
 
 def load_run(path: str | Path, *, topics: Iterable[str] | None = None, if_present: bool = False) -> Run:
     """Read an MCAP run log into arrays (only `topics` if given; topics=() metadata and attachments).
 
-    Unknown topics raise LogError unless if_present. Payloads are decoded when first asked for.
-    Topics given by name are cut out of each chunk in the one pass that checks it (each chunk
-    decompressed once; their payloads held until decoded); topics=None (all, as `info` reads a
-    log) keeps only the times and cuts a topic's payloads when it is first asked for."""
+    Unknown topics raise LogError unless if_present. Payloads are decoded when first asked for;
+    topics given by name are cut out in the one pass that checks each chunk, topics=None (all)
+    keeps only the times and cuts a topic's payloads out when it is first asked for."""
     eager = topics is not None
     with LogIndex.open(path) as index:
         run, channels = _new_run(index, topics, if_present)
@@ -378,12 +360,10 @@ def _decode(path: Path, topic: str, payloads: list[bytes]) -> list[Any]:
         return []
     text = b"[" + b",".join(payloads) + b"]"
     for loads in (orjson.loads, json.loads):  # orjson: the fast path; json: NaN, Infinity
-        try:
+        with contextlib.suppress(ValueError, UnicodeDecodeError):
             items = loads(text)
             if len(items) == len(payloads):
                 return items
-        except (ValueError, UnicodeDecodeError):
-            pass
     for i, data in enumerate(payloads):
         try:
             json.loads(data)
@@ -482,19 +462,16 @@ def describe(run: Run) -> list[str]:
     meta = run.metadata.get("srarm", {})
     if meta:
         scenario = meta.get("scenario", "")
-        try:
+        with contextlib.suppress(ValueError, AttributeError):  # a JSON scenario: its name
             scenario = json.loads(scenario).get("name", scenario)
-        except (ValueError, AttributeError):
-            pass
         facts = [("scenario", scenario), ("preset", meta.get("preset")), ("controller", meta.get("controller")),
                  ("rate", f"{float(meta['rate']):g} Hz" if "rate" in meta else None), ("ticks", meta.get("ticks")),
                  ("daq", meta.get("daq")), ("started", meta.get("start_time")), ("host", meta.get("host")),
-                 ("version", meta.get("version")), ("mujoco", meta.get("mujoco")),
-                 ("command", meta.get("command_line"))]
+                 ("version", meta.get("version")), ("mujoco", meta.get("mujoco"))]
         lines.append("  metadata 'srarm': " + ", ".join(f"{k} {v}" for k, v in facts[:5] if v))
-        lines.append("    " + ", ".join(f"{k} {v}" for k, v in facts[5:10] if v))
-        if facts[10][1]:
-            lines.append(f"    command line: {facts[10][1]}")
+        lines.append("    " + ", ".join(f"{k} {v}" for k, v in facts[5:] if v))
+        if meta.get("command_line"):
+            lines.append(f"    command line: {meta['command_line']}")
     others = [name for name in run.metadata if name != "srarm"]
     if others:
         lines.append(f"  other metadata: {', '.join(others)}")
