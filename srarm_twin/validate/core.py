@@ -1,13 +1,13 @@
-"""A controller proves itself on the twin: the scenario suite on the nominal twin and a
-Monte-Carlo robustness sweep, every check pass/fail with its worst case.
+"""The scenario suite on the nominal twin and a Monte-Carlo robustness sweep, every check
+pass/fail with its worst case.
 
   result = validate(ValidationConfig(controller="afir", params="lab-arm", variants=256))
   result.passed, result.failed           # ["sweep/square/steady_state", ...]
-  write_outputs(result, Path("runs/val"))  # validation.json, validation.md, plots
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import datetime as _dt
 import math
@@ -30,8 +30,8 @@ from srarm_twin.core.scenarios import Scenario, ScenarioError, check_duration, c
 from srarm_twin.core.userinput import read_toml
 from srarm_twin.validate.checks import Check, Figure, Limits, judge
 from srarm_twin.validate.harness import run_variants
-from srarm_twin.validate.spreads import Spread, Variant, load_spreads, nominal_variant, sample_variants, spreads_from_mapping, \
-    spreads_to_mapping
+from srarm_twin.validate.spreads import (Spread, Variant, load_spreads, nominal_variant, sample_variants,
+                                         spreads_from_mapping)
 from srarm_twin.validate.sweep import RunTask, TaskResult, chunk_tasks, dask_executor, local_executor, run_tasks
 from srarm_twin.validate.thresholds import Thresholds, load_thresholds
 
@@ -124,13 +124,13 @@ class ValidationResult:
     def hashes(self) -> dict[str, str]:
         return {"controller_config": config_hash(self.controller_toml), "params": params_hash(self.params_toml)}
 
+    @property
+    def sweep(self) -> TaskResult | None:
+        """The merged sweep run (None without variants)."""
+        return next((r for s, r in self.results.items() if s.startswith("sweep/")), None)
+
 
 # --------------------------------------------------------------------------- inputs
-def _controller_toml(name: str, config: Any, period: float) -> str:
-    """The controller's full config as TOML (every field): what the interlock hashes."""
-    return make_controller(name, config, dt=period).config_toml()
-
-
 def load_user_scenarios(path: str | os.PathLike) -> list[Scenario]:
     """Scenarios from a TOML file: [[scenario]] tables, or one scenario at the top level."""
     data = read_toml(path, what="scenario", error=ScenarioError)
@@ -143,28 +143,16 @@ def load_user_scenarios(path: str | os.PathLike) -> list[Scenario]:
     return [Scenario.from_mapping(data, origin=str(path))]
 
 
-def _spreads(config: ValidationConfig) -> dict[str, Spread]:
-    if isinstance(config.spreads, Mapping):
-        return spreads_from_mapping(config.spreads)
-    return load_spreads(config.spreads)
-
-
-def _thresholds(config: ValidationConfig) -> Thresholds:
-    th = config.thresholds
-    if isinstance(th, Thresholds):
-        return th
-    if isinstance(th, Mapping):
-        return Thresholds.from_mapping(th)
-    return load_thresholds(th)
-
-
 def plan(config: ValidationConfig) -> tuple[list[RunTask], list[RunTask], dict[str, Any]]:
     """The nominal tasks, the sweep tasks and the resolved inputs of a validation."""
     period = 1.0 / config.rate
     params = load_params(config.params)
-    ctoml = _controller_toml(config.controller, config.controller_config, period)
-    th = _thresholds(config)
-    spreads = _spreads(config)
+    ctoml = make_controller(config.controller, config.controller_config, dt=period).config_toml()  # every field
+    th = config.thresholds
+    th = th if isinstance(th, Thresholds) else Thresholds.from_mapping(th) if isinstance(th, Mapping) else \
+        load_thresholds(th)
+    spreads = (spreads_from_mapping(config.spreads) if isinstance(config.spreads, Mapping) else
+               load_spreads(config.spreads))
     limits = Limits.of(params, th)
     suite = [scenario(s) for s in config.suite]
     if config.user_scenarios:
@@ -182,20 +170,16 @@ def plan(config: ValidationConfig) -> tuple[list[RunTask], list[RunTask], dict[s
 
     nominal_tasks = [task(f"nominal/{sc.name}", (nominal,), sc, config.duration or sc.duration, True) for sc in suite]
     variants = sample_variants(params, spreads, config.variants, seed=config.seed)
+    # one chunk per worker, but at least ~32 variants a chunk (a batch step has a fixed per-tick cost)
     chunks = config.chunks or (math.ceil(config.variants / 64) if config.dask else
-                               default_chunks(config.variants, config.workers))
+                               max(1, min(config.workers, math.ceil(config.variants / 32))))
     sweep_tasks = chunk_tasks(variants, chunks=chunks,
                               make=lambda tag, vs: task(f"sweep/{sweep_sc.name}#{tag}", vs, sweep_sc,
                                                         config.sweep_duration, False)) if variants else []
     inputs = {"params": params, "controller_toml": ctoml, "thresholds": th, "spreads": spreads,
               "variants": variants, "period": period, "scenarios": {s.name: s for s in [*suite, sweep_sc]},
-              "sweep_scenario": sweep_sc, "limits": limits}
+              "sweep_scenario": sweep_sc}
     return nominal_tasks, sweep_tasks, inputs
-
-
-def default_chunks(variants: int, workers: int) -> int:
-    """One chunk per worker, but at least ~32 variants a chunk (a batch step has a fixed per-tick cost)."""
-    return max(1, min(workers, math.ceil(variants / 32)))
 
 
 # --------------------------------------------------------------------------- running
@@ -211,29 +195,21 @@ def validate(config: ValidationConfig, *, executor: Any = None,
     tasks = [*sweep_tasks, *nominal_tasks]  # the long ones first
     report = (lambda d, n, r: progress(d, n, r.scope)) if progress else None
     sweep_started = time.perf_counter()
-    if executor is not None:
-        results = run_tasks(tasks, executor, progress=report)
-    elif config.dask:
-        with dask_executor(config.dask) as ex:
-            results = run_tasks(tasks, ex, progress=report)
-    else:
-        with local_executor(config.workers) as ex:
-            results = run_tasks(tasks, ex, progress=report)
+    with (contextlib.nullcontext(executor) if executor is not None else
+          dask_executor(config.dask) if config.dask else local_executor(config.workers)) as ex:
+        results = run_tasks(tasks, ex, progress=report)
     sweep_wall = time.perf_counter() - sweep_started
     by_scope = {r.scope: r for r in results}
     checks: list[Check] = []
     merged: dict[str, TaskResult] = {}
     nominal = nominal_variant(inputs["params"])
     for t in nominal_tasks:
-        r = by_scope[t.scope]
-        merged[t.scope] = r
-        checks += judge(r.figures, [nominal], scope=t.scope)
+        merged[t.scope] = by_scope[t.scope]
+        checks += judge(by_scope[t.scope].figures, [nominal], scope=t.scope)
     variants: list[Variant] = inputs["variants"]
     if sweep_tasks:
         scope = f"sweep/{inputs['sweep_scenario'].name}"
-        parts = [by_scope[t.scope] for t in sweep_tasks]
-        sweep = merge_results(scope, parts)
-        merged[scope] = sweep
+        merged[scope] = sweep = merge_results(scope, [by_scope[t.scope] for t in sweep_tasks])
         by_id = {v.id: v for v in variants}
         checks += judge(sweep.figures, [by_id[i] for i in sweep.ids], scope=scope)
     result = ValidationResult(
@@ -270,7 +246,7 @@ def merge_results(scope: str, parts: Sequence[TaskResult]) -> TaskResult:
 
 def worst_variant(result: ValidationResult) -> Variant | None:
     """The variant furthest past (or nearest to) its thresholds over the sweep's checks."""
-    sweep = next((r for s, r in result.results.items() if s.startswith("sweep/")), None)
+    sweep = result.sweep
     if sweep is None or not sweep.ids:
         return None
     score = np.zeros(len(sweep.ids))
@@ -292,8 +268,7 @@ def worst_variant(result: ValidationResult) -> Variant | None:
 
 def rerun_variant(result: ValidationResult, variant: Variant):
     """The variant alone, on a Twin, on the sweep scenario: its full-rate arrays for the report."""
-    sc = next(r for s, r in result.results.items() if s.startswith("sweep/"))
-    sweep_sc = result.scenarios[sc.scope.split("/", 1)[1]]
+    sweep_sc = result.scenarios[result.sweep.scope.split("/", 1)[1]]
     n = tick_count(result.config.sweep_duration, result.period)
     refs = sweep_sc.reference(np.arange(n) * result.period)
     return run_variants([variant], result.controller_name, result.controller_toml, refs, period=result.period,
@@ -307,11 +282,9 @@ def software_versions() -> dict[str, str]:
     from srarm_twin import __version__
     out = {"srarm_twin": __version__, "python": platform.python_version(), "numpy": np.__version__,
            "scipy": scipy.__version__, "mujoco": mujoco.__version__, "platform": platform.platform()}
-    try:
+    with contextlib.suppress(ImportError):   # the optional cluster extra
         import distributed
         out["distributed"] = distributed.__version__
-    except ImportError:
-        pass
     return out
 
 
@@ -325,15 +298,14 @@ def to_record(result: ValidationResult) -> dict[str, Any]:
         s["passed"] &= c.passed
     for scope, r in result.results.items():
         if scope in scopes:
-            scopes[scope].update(ticks=r.ticks, stop=r.stop, wall_time=r.wall_time)
             sc = result.scenarios[scope.split("/", 1)[1].split("#")[0]]
-            scopes[scope]["scenario"] = sc.to_mapping()
-            scopes[scope]["duration"] = r.ticks * result.period
+            scopes[scope].update(ticks=r.ticks, stop=r.stop, wall_time=r.wall_time, scenario=sc.to_mapping(),
+                                 duration=r.ticks * result.period)
             if scope.startswith("nominal/") and r.margins and r.margins[0] is not None:
                 scopes[scope]["margins"] = r.margins[0]
             if r.final_weights is not None and scope.startswith("nominal/"):
                 scopes[scope]["final_weights"] = r.final_weights[0].tolist()
-    sweep = next((r for s, r in result.results.items() if s.startswith("sweep/")), None)
+    sweep = result.sweep
     record: dict[str, Any] = {
         "schema": SCHEMA,
         "passed": result.passed,
@@ -347,7 +319,7 @@ def to_record(result: ValidationResult) -> dict[str, Any]:
         "rate_hz": cfg.rate,
         "seed": cfg.seed,
         "variants": len(result.variants),
-        "spreads": spreads_to_mapping(result.spreads),
+        "spreads": {name: s.to_mapping() for name, s in sorted(result.spreads.items())},
         "thresholds": result.thresholds.to_mapping(),
         "limits": dataclasses.asdict(Limits.of(result.params, result.thresholds)),
         "sweep": {"scenario": cfg.sweep_scenario, "duration": cfg.sweep_duration, "variants": len(result.variants),

@@ -241,10 +241,6 @@ def nominal_variant(params: TwinParams) -> Variant:
     return Variant(-1, params, 0, {})
 
 
-def spreads_to_mapping(spreads: Mapping[str, Spread]) -> dict[str, dict[str, Any]]:
-    return {name: spreads[name].to_mapping() for name in sorted(spreads)}
-
-
 def check_variant_layout(variants: Sequence[Variant]) -> None:
     """All variants must share backlash-or-not (BatchTwin's one model layout; the input delay
     is the plant's, so it may differ per variant)."""
