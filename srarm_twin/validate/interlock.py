@@ -3,11 +3,7 @@
   record = require_validation("runs/val/validation.json", controller_name="afir", rate_hz=1000.0,
                               controller_config_toml=controller.config_toml(),
                               params_toml=params.to_toml())       # raises InterlockError otherwise
-
-The record must have passed and match the controller name ("module:Class" as run), rate,
-`config_hash` and `params_hash`. Hashes are of the TOML's content (parsed, canonical JSON),
-after completing partial files with their defaults; the parameter hash leaves out
-`PARAMS_HASH_IGNORES` (sensor.seed, name, description, sources)."""
+"""
 
 from __future__ import annotations
 
@@ -23,10 +19,7 @@ from srarm_twin.core.params import TwinParams
 from srarm_twin.core.userinput import load_toml
 
 SCHEMA = "srarm-twin/validation/3"
-"""Version 3: the record carries a digest of its own content and the sha256 of the code that
-wrote it; the interlock also checks the suite (the hardware run's scenario, at least as long)
-and the number of variants. Version 2 added `params_hash`, rate and controller name. An older
-record must be validated again."""
+"""The record's schema; a record of another must be validated again."""
 
 MIN_VARIANTS = 64
 """The fewest Monte-Carlo variants a validation that unlocks hardware must have passed."""
@@ -34,8 +27,7 @@ MIN_VARIANTS = 64
 PACKAGES = ("controllers", "hardware", "srarm_twin")
 """The packages whose source `code_hash` covers (.py, .xml, .toml files)."""
 
-#: Dotted keys of a parameter set that `params_hash` leaves out: simulation-only (the sensor
-#: noise generator's seed) and documentation. Everything else is the twin and is hashed.
+#: Dotted keys that `params_hash` leaves out: the simulated noise's seed and documentation.
 PARAMS_HASH_IGNORES = ("sensor.seed", "name", "description", "sources")
 
 
@@ -90,8 +82,8 @@ def code_hash(controller_name: str = "afir") -> str:
         for f in sorted(root.rglob("*")):
             if f.suffix in (".py", ".xml", ".toml") and "__pycache__" not in f.parts and f.is_file():
                 digest.update(str(f.relative_to(root.parent)).encode() + b"\0" + f.read_bytes() + b"\0")
-    module = str(controller_name).split(":", 1)[0] if ":" in str(controller_name) else None
-    if module:
+    module, colon, _ = str(controller_name).partition(":")
+    if colon and module:
         spec = importlib.util.find_spec(module) if not module.endswith(".py") else None
         origin = Path(module) if spec is None else Path(spec.origin or "")
         if origin.is_file():
@@ -101,8 +93,7 @@ def code_hash(controller_name: str = "afir") -> str:
 
 def record_digest(record: dict[str, Any]) -> str:
     """sha256 (hex) of a validation record's content, its "digest" field left out."""
-    body = {k: v for k, v in record.items() if k != "digest"}
-    return _data_hash(body)
+    return _data_hash({k: v for k, v in record.items() if k != "digest"})
 
 
 def full_controller_toml(controller: str, toml_text: str) -> str:
@@ -129,10 +120,9 @@ def require_validation(validation_path: str | Path, *, controller_name: str, rat
     intact (digest), from this code (`code_hash`), with ≥ 1 check and MIN_VARIANTS variants."""
     path = Path(validation_path)
     if not path.is_file():
-        raise InterlockError(
-            f"no validation at {str(path)!r}: run `srarm-twin validate --out {path.parent}` with this controller "
-            "config and parameter set first (or pass --override-interlock, which is logged)"
-        )
+        raise InterlockError(f"no validation at {str(path)!r}: run `srarm-twin validate --out {path.parent}` with "
+                             "this controller config and parameter set first (or pass --override-interlock, which is "
+                             "logged)")
     try:
         record = json.loads(path.read_text())
     except (OSError, json.JSONDecodeError) as exc:
@@ -157,10 +147,9 @@ def require_validation(validation_path: str | Path, *, controller_name: str, rat
     _require_coverage(record, path, scenario, duration)
     validated = (record.get("controller") or {}).get("name")
     if validated is None or _controller_key(validated) != _controller_key(controller_name):
-        raise InterlockError(
-            f"controller {controller_name!r} is not the validated one: {str(path)!r} validated {validated!r}; "
-            "another controller class is another controller, even with the same config fields: validate it first"
-        )
+        raise InterlockError(f"controller {controller_name!r} is not the validated one: {str(path)!r} validated "
+                             f"{validated!r}; another controller class is another controller, even with the same "
+                             "config fields: validate it first")
     if record.get("code") != code_hash(controller_name):
         raise InterlockError(f"validation {str(path)!r} was written by other code (code sha256 "
                              f"{str(record.get('code'))[:12]}…, this srarm-twin and controller are "
@@ -171,28 +160,24 @@ def require_validation(validation_path: str | Path, *, controller_name: str, rat
     except (TypeError, ValueError):
         same_rate = False
     if not same_rate:
-        raise InterlockError(
-            f"control rate {float(rate_hz):g} Hz is not the validated one: {str(path)!r} validated at "
-            f"{want_rate!r} Hz; a controller is validated at the rate it runs (validate with --rate {float(rate_hz):g})"
-        )
-    hashes = record["hashes"]
+        raise InterlockError(f"control rate {float(rate_hz):g} Hz is not the validated one: {str(path)!r} validated "
+                             f"at {want_rate!r} Hz; a controller is validated at the rate it runs (validate with "
+                             f"--rate {float(rate_hz):g})")
     try:
         got_c = config_hash(full_controller_toml(controller_name, controller_config_toml))
     except (ValueError, TypeError, LookupError, ImportError):
         got_c = config_hash(controller_config_toml)   # not a valid config: hash what it says (it will not match)
     got_p = params_hash(params_toml)
-    want_c, want_p = hashes.get("controller_config"), hashes.get("params")
+    want_c, want_p = record["hashes"].get("controller_config"), record["hashes"].get("params")
     if got_c != want_c:
-        raise InterlockError(
-            f"controller config does not match the validated one: sha256 {got_c[:12]}… here, {str(want_c)[:12]}… "
-            f"in {str(path)!r} (validated {validated!r} config); validate this config first"
-        )
+        raise InterlockError(f"controller config does not match the validated one: sha256 {got_c[:12]}… here, "
+                             f"{str(want_c)[:12]}… in {str(path)!r} (validated {validated!r} config); validate this "
+                             "config first")
     if got_p != want_p:
         name = record.get("params", {}).get("name", "?")
-        raise InterlockError(
-            f"parameter set does not match the validated one: sha256 {got_p[:12]}… here, {str(want_p)[:12]}… "
-            f"in {str(path)!r} (validated on {name!r}); validate against these parameters first"
-        )
+        raise InterlockError(f"parameter set does not match the validated one: sha256 {got_p[:12]}… here, "
+                             f"{str(want_p)[:12]}… in {str(path)!r} (validated on {name!r}); validate against these "
+                             "parameters first")
     return record
 
 
