@@ -44,7 +44,7 @@ def write_outputs(result: ValidationResult, out: Path, *, plots: bool = True) ->
     images: list[Path] = []
     if plots:
         images += plot_nominal(result, out)
-        if _sweep(result) is not None:
+        if result.sweep is not None:
             images += plot_envelopes(result, out)
             if result.worst_variant is not None:
                 images += plot_worst(result, out)
@@ -52,10 +52,6 @@ def write_outputs(result: ValidationResult, out: Path, *, plots: bool = True) ->
     md = out / "validation.md"
     md.write_text(markdown(result, record, [p.name for p in images]))
     return ValidationOutputs(json_path, md, images)
-
-
-def _sweep(result: ValidationResult):
-    return next((r for s, r in result.results.items() if s.startswith("sweep/")), None)
 
 
 def _nominal_margins(result: ValidationResult) -> list[tuple[str, dict[str, Any]]]:
@@ -73,7 +69,7 @@ def _pm_gm(m: dict[str, Any]) -> tuple[float, ...]:
 # --------------------------------------------------------------------------- plots
 def plot_envelopes(result: ValidationResult, out: Path) -> list[Path]:
     """envelopes.png: error and command over time, every variant of the sweep."""
-    sweep = _sweep(result)
+    sweep = result.sweep
     tr = sweep.traces
     t, e, u = tr["t"], tr["e"].astype(float), tr["u"].astype(float)
     worst = sweep.ids.index(result.worst_variant.id) if result.worst_variant is not None else None
@@ -109,17 +105,14 @@ def plot_worst(result: ValidationResult, out: Path) -> list[Path]:
     fig, axes = plt.subplots(3, 1, figsize=(10, 7), dpi=110, sharex=True)
     axes[0].plot(t, r, color="0.35", ls="--", lw=1.0, label="reference r")
     axes[0].plot(t, y, color="tab:blue", lw=0.9, label="output y")
-    axes[0].set_ylabel("position (V)")
     axes[0].legend(loc="upper right", fontsize=8)
     axes[1].plot(t, r - y, color="tab:red", lw=0.7)
-    th = result.thresholds.steady_state
-    for s in (th, -th):
+    for s in (result.thresholds.steady_state, -result.thresholds.steady_state):
         axes[1].axhline(s, color="0.3", ls=":", lw=0.8)
-    axes[1].set_ylabel("error (V)")
     axes[2].plot(t, u, color="tab:green", lw=0.7)
-    axes[2].set_ylabel("command (V)")
     axes[2].set_xlabel("time (s)")
-    for ax in axes:
+    for ax, label in zip(axes, ("position (V)", "error (V)", "command (V)")):
+        ax.set_ylabel(label)
         ax.grid(alpha=0.3)
     vals = ", ".join(f"{k}={_fmt(x)}" for k, x in v.values.items() if k != "sensor.seed")
     fig.suptitle(f"worst variant #{v.id}: {vals}", fontsize=7, wrap=True)
@@ -132,6 +125,7 @@ def plot_nominal(result: ValidationResult, out: Path) -> list[Path]:
     if not scopes:
         return []
     fig, axes = plt.subplots(len(scopes), 2, figsize=(11, 2.2 * len(scopes)), dpi=100, squeeze=False)
+    th = result.thresholds.steady_state
     for row, scope in zip(axes, scopes):
         tr = result.results[scope].traces
         t, r, e = tr["t"], tr["r"].astype(float).ravel(), tr["e"][:, 0].astype(float)
@@ -139,17 +133,16 @@ def plot_nominal(result: ValidationResult, out: Path) -> list[Path]:
         row[0].plot(t, r - e, color="tab:blue", lw=0.8)
         row[0].set_ylabel(scope.split("/", 1)[1], fontsize=8)
         row[1].plot(t, e, color="tab:red", lw=0.6)
-        th = result.thresholds.steady_state
-        row[1].axhline(th, color="0.3", ls=":", lw=0.7)
-        row[1].axhline(-th, color="0.3", ls=":", lw=0.7)
+        for s in (th, -th):
+            row[1].axhline(s, color="0.3", ls=":", lw=0.7)
         row[1].set_ylim(-max(1.0, 3 * th), max(1.0, 3 * th))
         for ax in row:
             ax.grid(alpha=0.3)
             ax.tick_params(labelsize=7)
     axes[0][0].set_title("reference (dashed) and output, V", fontsize=9)
     axes[0][1].set_title("error, V (clipped)", fontsize=9)
-    axes[-1][0].set_xlabel("time (s)")
-    axes[-1][1].set_xlabel("time (s)")
+    for ax in axes[-1]:
+        ax.set_xlabel("time (s)")
     return _save(fig, out / "nominal.png")
 
 
@@ -169,15 +162,12 @@ def plot_margins(result: ValidationResult, out: Path) -> list[Path]:
             ph_ax.semilogx(w, np.degrees(np.unwrap(np.angle(row))), **kw)
         if not sweep:
             mag_ax.lines[-1].set_label(scope)
-    mag_ax.axhline(0, color="0.3", lw=0.8)
-    mag_ax.set_ylabel("|L| (dB)")
     mag_ax.legend(fontsize=6, loc="lower left")
-    ph_ax.axhline(-180, color="0.3", lw=0.8)
-    ph_ax.set_ylabel("∠L (deg)")
-    for ax in (mag_ax, ph_ax):
-        ax.set_xlabel("ω (rad/s)")
+    for ax, level, label in ((mag_ax, 0, "|L| (dB)"), (ph_ax, -180, "∠L (deg)")):
+        ax.axhline(level, color="0.3", lw=0.8)
+        ax.set(xlabel="ω (rad/s)", ylabel=label)
         ax.grid(alpha=0.3, which="both")
-    sweep = _sweep(result)
+    sweep = result.sweep
     th = result.thresholds
     points = [_pm_gm(m) for m in (sweep.margins or []) if m] if sweep is not None else []
     if points:
@@ -189,8 +179,7 @@ def plot_margins(result: ValidationResult, out: Path) -> list[Path]:
     sc_ax.axhline(th.gain_margin, color="tab:red", ls=":", lw=0.8)
     sc_ax.axvline(th.sweep_phase_margin, color="tab:orange", ls=":", lw=0.8, label="variant thresholds")
     sc_ax.axhline(th.sweep_gain_margin, color="tab:orange", ls=":", lw=0.8)
-    sc_ax.set_xlabel("phase margin (deg)")
-    sc_ax.set_ylabel("gain margin (dB)")
+    sc_ax.set(xlabel="phase margin (deg)", ylabel="gain margin (dB)")
     sc_ax.legend(fontsize=6)
     sc_ax.grid(alpha=0.3)
     fig.suptitle("loop L = C(z)·P(z)·z^-d, converged controller, linearised twin", fontsize=10)
@@ -222,8 +211,7 @@ def markdown(result: ValidationResult, record: dict[str, Any], images: list[str]
     """The readable report: verdict, failing checks, every check, spreads, margins, plots."""
     cfg = result.config
     lines = [f"# Validation of `{result.controller_name}` on `{result.params.name}`", ""]
-    verdict = "PASSED" if result.passed else "FAILED"
-    lines += [f"**{verdict}** — {sum(c.passed for c in result.checks)} of {len(result.checks)} checks pass"
+    lines += [f"**{'PASSED' if result.passed else 'FAILED'}** — {sum(c.passed for c in result.checks)} of {len(result.checks)} checks pass"
               f" ({sum(not c.applicable for c in result.checks)} not applicable).", ""]
     if not result.passed:
         lines += ["Failing checks:", ""]
@@ -260,7 +248,7 @@ def markdown(result: ValidationResult, record: dict[str, Any], images: list[str]
                   "Chosen as the variant furthest past (or nearest to) its thresholds over the sweep's checks.", "",
                   "| parameter | value | nominal |", "|---|---|---|"]
         for k, x in v.values.items():
-            nominal = "0" if k == "loop.delay" else _fmt(_nominal(result, k))
+            nominal = "0" if k == "loop.delay" else _fmt(nominal_value(result.params, k))
             lines.append(f"| {k} | {_fmt(x)} | {nominal} |")
         lines.append("")
     lines += ["## Robustness set", "",
@@ -293,10 +281,3 @@ def markdown(result: ValidationResult, record: dict[str, Any], images: list[str]
         lines += [f"![{name}]({name})", ""]
     lines += ["## Software", ""] + [f"- {k} {v}" for k, v in record["versions"].items()] + [""]
     return "\n".join(lines)
-
-
-def _nominal(result: ValidationResult, name: str) -> Any:
-    try:
-        return nominal_value(result.params, name)
-    except ValueError:
-        return "—"
