@@ -1,17 +1,8 @@
 """What a validation run puts around the one loop: an in-memory recorder and a safety stage
-that remembers the raw commands. A variant's loop delay (whole ticks between computing a
-command and its reaching the amplifier) is added to its amplifier.delay: the plant's one
-input delay (`srarm_twin.plant.chain.DelayLine`).
+that remembers the raw commands.
 
-  daq = TwinDAQ(BatchTwin(with_loop_delay(variants, 1e-3), control_period=1e-3), truth="angle")
-  rec = ArrayRecorder(n_ticks, batch=B)
-  result = run_loop(controller, daq, daq.native_clock(1e-3), refs, safety=RecordingSafety(daq, rec),
-                    recorder=rec)
-  rec.y, rec.u, rec.raw, rec.q      # (n, B) arrays, volts and rad
-
-`run_variants` does exactly that for a list of variants (one `BatchTwin`, the controller's
-batched step) or, with `single=True`, for one variant on a plain `Twin`; the two give the
-same numbers bit for bit (the batch test holds them to it).
+  run = run_variants(variants, "afir", None, refs, period=1e-3)   # one BatchTwin (single=True: a Twin)
+  run.recorder.y, .u, .raw, .q      # (n, B) arrays, volts and rad
 """
 
 from __future__ import annotations
@@ -49,20 +40,17 @@ class ArrayRecorder(TickArrays):
     def record(self, tick: int, reference: Any, measurement: Any, command: Any,
                controller_state: Mapping[str, Any], truth: Mapping[str, Any] | None) -> None:
         super().record(tick, reference, measurement, command, controller_state, truth)
-        if tick % self.every == 0 or tick == self.n - 1:
-            self._sample_state(controller_state)
-
-    def _sample_state(self, state: Mapping[str, Any]) -> None:
+        if tick % self.every != 0 and tick != self.n - 1:
+            return
         b = self.batch
-        for key, value in state.items():
+        for key, value in controller_state.items():
             if key == "error":  # an input of the law, bounded by the sensor; not a state
                 continue
             a = np.abs(np.asarray(value, dtype=float)).reshape(b, -1) if np.size(value) else np.zeros((b, 1))
             finite = np.isfinite(a).all(axis=1)
             self.nonfinite_state |= ~finite
             m = np.where(finite, a.max(axis=1, initial=0.0), np.inf)
-            prev = self.state_max.get(key)
-            self.state_max[key] = m if prev is None else np.maximum(prev, m)
+            self.state_max[key] = np.maximum(self.state_max.get(key, m), m)
 
 
 class RecordingSafety(SafetyStage):
@@ -81,9 +69,8 @@ class RecordingSafety(SafetyStage):
 class BatchRun:
     """The arrays of one validation run over B variants (B = 1 for a single run).
 
-    references: (n,) or (n, B) volts. final_state: the controller's weights after the last
-    update, (B, N), where it has them (AFIR), else None.
-    """
+    references: (n,) or (n, B) volts. final_weights: the controller's weights after the last
+    update, (B, N), where it has them (AFIR), else None."""
 
     variants: list[Variant]
     period: float
@@ -94,20 +81,18 @@ class BatchRun:
 
 
 def with_loop_delay(variants: Sequence[Variant], period: float) -> list[Any]:
-    """Each variant's parameters with its loop delay (ticks of `period` s) added to amplifier.delay."""
+    """Each variant's parameters with its loop delay (ticks of `period` s) added to amplifier.delay,
+    the plant's one input delay (`plant.chain.DelayLine`)."""
     return [v.params if not v.loop_delay else
             v.params.with_values({"amplifier.delay": v.params.amplifier.delay + v.loop_delay * period})
             for v in variants]
 
 
 def run_variants(variants: Sequence[Variant], controller_name: str, controller_config: Any,
-                 references: np.ndarray, *, period: float, single: bool = False,
-                 every: int = 10, progress=None) -> BatchRun:
+                 references: np.ndarray, *, period: float, single: bool = False) -> BatchRun:
     """Run the variants through `run_loop` together (one BatchTwin, the controller's batched
-    step) or, with single=True, the one variant on a `Twin` with a single-copy controller.
-
-    references: (n,) volts for every variant, or (n, B).
-    """
+    step) or, with single=True, the one variant on a `Twin` with a single-copy controller (the
+    same numbers bit for bit). references: (n,) volts for every variant, or (n, B)."""
     variants = list(variants)
     refs = np.asarray(references, dtype=float)
     if single:
@@ -124,11 +109,10 @@ def run_variants(variants: Sequence[Variant], controller_name: str, controller_c
         if refs.ndim == 2 and refs.shape[1] != batch:
             raise ValueError(f"references must be (n,) or (n, {batch}), got {refs.shape}")
     controller = make_controller(controller_name, controller_config, dt=period, batch=batch)
-    n = refs.shape[0]
-    rec = ArrayRecorder(n, batch, every=every)
+    rec = ArrayRecorder(refs.shape[0], batch)
     with TwinDAQ(twin, url="twin://validation", truth="angle") as daq:
         result = run_loop(controller, daq, daq.native_clock(period), refs,
-                          safety=RecordingSafety(daq, rec), recorder=rec, progress=progress)
+                          safety=RecordingSafety(daq, rec), recorder=rec)
     weights = getattr(controller, "weights", None)
     final = None if weights is None else np.atleast_2d(np.asarray(weights, dtype=float))
     return BatchRun(variants, period, refs, rec, result, final)
