@@ -4,11 +4,8 @@
   with local_executor(workers=2) as ex:          # or dask_executor("tcp://scheduler:8786")
       results = run_tasks(tasks, ex)             # TaskResult per task, in task order
 
-A task is plain data (variants, scenario, controller name and full config TOML, thresholds)
-and `execute_task` is a module-level function, so a process pool or a Dask cluster can run
-it anywhere the package is installed. Each task builds its own BatchTwin; a task's figures
-depend only on its variants, so any chunking and any executor give the same numbers.
-"""
+A task is plain, picklable data; its figures depend only on its variants (any chunking and
+executor give the same numbers)."""
 
 from __future__ import annotations
 
@@ -54,7 +51,6 @@ class RunTask:
     limits: Limits
     single: bool = False
     trace_every: int = 10
-    margins: bool = True
 
 
 @dataclass
@@ -85,11 +81,10 @@ def execute_task(task: RunTask) -> TaskResult:
     run = run_variants(task.variants, task.controller, task.controller_config, refs,
                        period=task.period, single=task.single)
     figures = measure(run, task.scenario, task.thresholds, task.limits)
-    margin_figures, margin_rows, responses = _margin_figures(task, run.final_weights, refs) if task.margins else ({}, [], None)
+    margin_figures, margin_rows, responses = _margin_figures(task, run.final_weights, refs)
     figures.update(margin_figures)
-    every = max(1, task.trace_every)
     k = run.result.ticks
-    sl = slice(0, k, every)
+    sl = slice(0, k, max(1, task.trace_every))
     r = run.references
     traces = {
         "t": np.arange(k)[sl] * task.period,
@@ -111,10 +106,8 @@ def _margin_figures(task: RunTask, weights: np.ndarray | None, refs: np.ndarray
                     ) -> tuple[dict[str, Figure], list[dict[str, Any] | None], np.ndarray | None]:
     """stability (spectral radius < 1), gain_margin (dB), phase_margin (deg) per variant; the
     report's rows per variant (None without a linear form) and L at `loop_grid`, (B, m) complex64 or None."""
-    b = len(task.variants)
-    sweep = not task.single
-    gm_min = task.thresholds.sweep_gain_margin if sweep else task.thresholds.gain_margin
-    pm_min = task.thresholds.sweep_phase_margin if sweep else task.thresholds.phase_margin
+    b, th = len(task.variants), task.thresholds
+    gm_min, pm_min = (th.gain_margin, th.phase_margin) if task.single else (th.sweep_gain_margin, th.sweep_phase_margin)
     cfg = controller_class(task.controller).config_class.from_toml(task.controller_config)
     r_end = float(np.asarray(refs)[-1] if np.ndim(refs) == 1 else np.asarray(refs)[-1, 0]) if len(refs) else 0.0
     angles = [(r_end - v.params.sensor.offset) / v.params.sensor.volts_per_rad for v in task.variants]
@@ -167,17 +160,15 @@ class InlineExecutor(cf.Executor):
         return future
 
 
-#: The environment of a pool's workers: one BLAS thread each. The workers already fill the
-#: cores, and a multi-threaded BLAS spinning up its threads for the margins' 3×3 matrix
-#: exponentials (scipy's expm) costs tens of ms a call where one thread takes under 1 ms.
+#: The environment of a pool's workers: one BLAS thread each (the workers already fill the cores).
 WORKER_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
 
 @contextlib.contextmanager
-def worker_environment(env: dict[str, str] = WORKER_ENV) -> Iterator[None]:
-    """os.environ with `env` set (the variables a user set stay theirs) while the block runs,
+def worker_environment() -> Iterator[None]:
+    """os.environ with `WORKER_ENV` set (the variables a user set stay theirs) while the block runs,
     restored after: a spawned worker reads it when it starts, before it imports numpy."""
-    added = {k: v for k, v in env.items() if k not in os.environ}
+    added = {k: v for k, v in WORKER_ENV.items() if k not in os.environ}
     os.environ.update(added)
     try:
         yield
@@ -220,7 +211,7 @@ def run_tasks(tasks: Sequence[RunTask], executor: cf.Executor, *,
               progress: Callable[[int, int, TaskResult], None] | None = None) -> list[TaskResult]:
     """Submit every task, wait for all; results in task order. progress(done, total, result)."""
     futures = {executor.submit(execute_task, t): i for i, t in enumerate(tasks)}
-    results: list[TaskResult | None] = [None] * len(tasks)
+    results: list[Any] = [None] * len(tasks)
     try:
         for done, fut in enumerate(cf.as_completed(futures), 1):
             results[futures[fut]] = fut.result()
@@ -230,4 +221,4 @@ def run_tasks(tasks: Sequence[RunTask], executor: cf.Executor, *,
         for fut in futures:
             fut.cancel()
         raise
-    return [r for r in results if r is not None]
+    return results
