@@ -4,14 +4,11 @@
   ctl = controller_polynomials("afir", config, weights=theta, dt=1e-3)
   (m,) = loop_margins(plants, [ctl])    # m.gain_margin (dB), m.phase_margin (deg), m.stable
 
-P(z): MuJoCo's Jacobian (`plant.model.linearize`) at rest at the operating angle, held by the
-gravity-balancing command, zero-order-hold discretised; DAQ volts in, sensor volts out, one
-tick inherent, loop and amplifier delay as z^−d. Coulomb friction, backlash and converters
-are left out. C(z): the frozen AFIR weights Σ θ_i z^−i, or the discrete PID. Margins from
-L = C·P·z^−d on the unit circle; stability from the poles of 1 + L = 0."""
+Margins from L = C·P·z^−d on the unit circle; stability from the poles of 1 + L = 0."""
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 from dataclasses import dataclass
@@ -67,8 +64,7 @@ class Margins:
     spectral_radius: float
 
     def to_mapping(self) -> dict[str, Any]:
-        return {k: json_ready(getattr(self, k)) for k in
-                ("gain_margin", "phase_margin", "w_pc", "w_gc", "stable", "spectral_radius")}
+        return {k: json_ready(v) for k, v in dataclasses.asdict(self).items()}
 
 
 def _horner(rows: Sequence[np.ndarray], q: np.ndarray) -> np.ndarray:
@@ -86,9 +82,9 @@ def holding_command(params: TwinParams, angle: float) -> float:
     pc = plant_coefficients(params)
     amp = params.amplifier
     need = pc.gravity * math.sin(angle) / pc.torque_per_volt  # at the amplifier's input, positive gain
-    if need < 0 and getattr(amp, "gain_negative", None) is not None:
+    if need < 0 and amp.gain_negative is not None:
         need *= amp.gain / amp.gain_negative
-    if need != 0 and getattr(amp, "deadband", 0.0):
+    if need != 0 and amp.deadband:
         need += math.copysign(amp.deadband, need)
     return need - amp.offset
 
@@ -115,7 +111,7 @@ def continuous_plant(params: TwinParams, *, period: float, angle: float, loop_de
                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, int, str]:
     """(A (nx, nx), B (nx, 1), C (1, nx), hold V, delay whole ticks, note): the twin's plant
     linearised at rest at `angle` (rad), DAQ volts in, sensor volts out, and what it leaves out."""
-    lin = params.with_values({"joint.frictionloss": 0.0, "gear.backlash": 0.0})  # see the module docstring
+    lin = params.with_values({"joint.frictionloss": 0.0, "gear.backlash": 0.0})  # not differentiable: left out
     model = compile_model(lin)
     chain = SignalChain(lin)
     hold = holding_command(lin, angle)
@@ -131,7 +127,7 @@ def continuous_plant(params: TwinParams, *, period: float, angle: float, loop_de
     c = np.zeros((1, a.shape[0]))
     c[0, 0] = chain.volts_per_rad  # qpos of the hinge (the only joint without backlash)
     notes = ["Coulomb friction and backlash left out", "converters ideal"]
-    if getattr(params.amplifier, "deadband", 0.0):
+    if params.amplifier.deadband:
         notes.append(f"amplifier dead zone ±{params.amplifier.deadband:g} V left out")
     amp_ticks = params.amplifier.delay / period
     delay = int(loop_delay) + int(round(amp_ticks))
