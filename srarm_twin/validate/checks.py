@@ -155,7 +155,6 @@ def measure(run: BatchRun, scenario: Scenario, th: Thresholds, limits: Limits) -
     r2 = (r[:k, None] if r.ndim == 1 else r[:k]) * np.ones((1, rec.batch))
     y, u, raw, q = rec.y[:k], rec.u[:k], rec.raw[:k], rec.q[:k]
     e = r2 - y
-    b = rec.batch
     figs: dict[str, Figure] = {}
     t_of = lambda i: f"t = {i * dt:.3f} s"  # noqa: E731
 
@@ -170,7 +169,7 @@ def measure(run: BatchRun, scenario: Scenario, th: Thresholds, limits: Limits) -
 
     figs["soft_limits"] = _reached(q, limits.soft, "<=", "× limit", "soft limits", t_of)
     figs["hard_stops"] = (_reached(q, limits.hard, "<", "× stop", "stops", t_of) if limits.hard is not None else
-                          Figure(np.zeros(b), 1.0, "<", "× stop", applicable=False,
+                          Figure(np.zeros(rec.batch), 1.0, "<", "× stop", applicable=False,
                                  note="the twin has no hard stops (joint.range unset)"))
 
     segments = scored_segments(r2[:, 0], scenario, dt, th)
@@ -204,14 +203,15 @@ def _nanmax0(a: np.ndarray) -> np.ndarray:
 def _tracking(t: np.ndarray, e: np.ndarray, segments: Sequence[Segment], dt: float, th: Thresholds,
               scenario: Scenario, k: int) -> dict[str, Figure]:
     b = e.shape[1]
+    na = lambda thr, unit, note: Figure(np.zeros(b), thr, "<=", unit, applicable=False, note=note)  # noqa: E731
     figs: dict[str, Figure] = {}
+    t0 = th.transient_of(k * dt)
     if segments:
         ss = np.stack([np.abs(steady_state_error(t, e, s.end * dt, max(th.steady_window, dt)))
                        for s in segments])  # (S, B)
         worst = np.argmax(np.where(np.isnan(ss), np.inf, ss), axis=0)
         figs["steady_state"] = Figure(_nanmax0(ss), th.steady_state, "<=", "V",
                                       [f"segment ending at {segments[i].end * dt:g} s" for i in worst])
-        t0 = th.transient_of(k * dt)
         jumps = [s for s in segments if s.start > 0 and s.start * dt >= t0 - 1e-9 and s.jump != 0.0]
         if jumps:
             bands = [max(th.settling_band * abs(s.jump), th.steady_state) for s in jumps]
@@ -223,21 +223,17 @@ def _tracking(t: np.ndarray, e: np.ndarray, segments: Sequence[Segment], dt: flo
                 [f"jump of {jumps[i].jump:+.2f} V at {jumps[i].start * dt:g} s, band ±{bands[i]:.3g} V"
                  + (" (never settled)" if not np.isfinite(settle[i, j]) else "") for j, i in enumerate(worst)])
         else:
-            figs["settling"] = Figure(np.zeros(b), th.settling_time, "<=", "s", applicable=False,
-                                      note=f"no reference jump after the transient ({th.transient_of(k * dt):g} s)")
+            figs["settling"] = na(th.settling_time, "s", f"no reference jump after the transient ({t0:g} s)")
     else:
         why = ("the reference has no constant segments" if not hasattr(scenario.signal, "segment_ends")
-               else f"no constant segment ends after the transient ({th.transient_of(k * dt):g} s)")
-        for name, unit in (("steady_state", "V"), ("settling", "s")):
-            figs[name] = Figure(np.zeros(b), getattr(th, name if name == "steady_state" else "settling_time"),
-                                "<=", unit, applicable=False, note=why)
+               else f"no constant segment ends after the transient ({t0:g} s)")
+        figs["steady_state"], figs["settling"] = na(th.steady_state, "V", why), na(th.settling_time, "s", why)
     if not hasattr(scenario.signal, "segment_ends") and k:  # a reference without constant segments
         tail = last40(k)
         figs["rms_last40"] = Figure(rms(e[tail], axis=0), th.rms_last40, "<=", "V",
                                     [f"over {tail.start * dt:g}–{k * dt:g} s"] * b)
     else:
-        figs["rms_last40"] = Figure(np.zeros(b), th.rms_last40, "<=", "V", applicable=False,
-                                    note="the reference has constant segments (scored by steady_state)")
+        figs["rms_last40"] = na(th.rms_last40, "V", "the reference has constant segments (scored by steady_state)")
     return figs
 
 
@@ -258,23 +254,21 @@ def _moving_average(x: np.ndarray, w: int) -> np.ndarray:
 def _oscillation(e: np.ndarray, segments: Sequence[Segment], dt: float, th: Thresholds) -> Figure:
     """Amplitude (√2·RMS, V) of a sustained oscillation in the steady windows; 0 where none."""
     k, b = e.shape
-    windows: list[tuple[np.ndarray, float, str]] = []  # (residual, length s, label)
-    if segments:
-        for s in segments:
-            a = s.start + (s.end - s.start) // 2
-            win = e[a:s.end]
-            if len(win) > 2:
-                windows.append((win - win.mean(axis=0), len(win) * dt, f"{a * dt:g}–{s.end * dt:g} s"))
-    elif k:
+    windows: list[tuple[np.ndarray, str]] = []  # (residual, label)
+    for s in segments:
+        a = s.start + (s.end - s.start) // 2
+        if s.end - a > 2:
+            windows.append((e[a:s.end] - e[a:s.end].mean(axis=0), f"{a * dt:g}–{s.end * dt:g} s"))
+    if not segments and k:
         a = last40(k).start
         w = max(1, int(round(th.oscillation_highpass / dt)))
         win = e[a:]
         if len(win) > w + 2:
             res = win[w // 2: w // 2 + len(win) - w + 1] - _moving_average(win, w)
-            windows.append((res, len(res) * dt, f"{a * dt:g}–{k * dt:g} s"))
+            windows.append((res, f"{a * dt:g}–{k * dt:g} s"))
     value = np.zeros(b)
-    where = ["no steady window"] * b if not windows else ["none"] * b
-    for res, length, label in windows:
+    where = ["none" if windows else "no steady window"] * b
+    for res, label in windows:
         amp = np.sqrt(2.0 * np.mean(res**2, axis=0))
         cycles = hysteresis_cycles(res, th.oscillation_amplitude / 2)
         amp = np.where(np.isfinite(amp), amp, np.inf)
