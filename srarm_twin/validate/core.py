@@ -143,8 +143,8 @@ def load_user_scenarios(path: str | os.PathLike) -> list[Scenario]:
     return [Scenario.from_mapping(data, origin=str(path))]
 
 
-def plan(config: ValidationConfig) -> tuple[list[RunTask], list[RunTask], dict[str, Any]]:
-    """The nominal tasks, the sweep tasks and the resolved inputs of a validation."""
+def plan(config: ValidationConfig) -> tuple[list[RunTask], list[RunTask], ValidationResult]:
+    """The nominal tasks, the sweep tasks and the result they fill (resolved inputs, no checks yet)."""
     period = 1.0 / config.rate
     params = load_params(config.params)
     ctoml = make_controller(config.controller, config.controller_config, dt=period).config_toml()  # every field
@@ -176,10 +176,9 @@ def plan(config: ValidationConfig) -> tuple[list[RunTask], list[RunTask], dict[s
     sweep_tasks = chunk_tasks(variants, chunks=chunks,
                               make=lambda tag, vs: task(f"sweep/{sweep_sc.name}#{tag}", vs, sweep_sc,
                                                         config.sweep_duration, False)) if variants else []
-    inputs = {"params": params, "controller_toml": ctoml, "thresholds": th, "spreads": spreads,
-              "variants": variants, "period": period, "scenarios": {s.name: s for s in [*suite, sweep_sc]},
-              "sweep_scenario": sweep_sc}
-    return nominal_tasks, sweep_tasks, inputs
+    result = ValidationResult(config, params, config.controller, ctoml, params.to_toml(), th, spreads, variants, [],
+                              {}, {s.name: s for s in [*suite, sweep_sc]}, period, 0.0, 0.0, len(sweep_tasks))
+    return nominal_tasks, sweep_tasks, result
 
 
 # --------------------------------------------------------------------------- running
@@ -191,33 +190,24 @@ def validate(config: ValidationConfig, *, executor: Any = None,
     or Dask at config.dask; a calling script needs the `if __name__ == "__main__":` guard).
     progress(done, total, label): as each task finishes."""
     started = time.perf_counter()
-    nominal_tasks, sweep_tasks, inputs = plan(config)
+    nominal_tasks, sweep_tasks, result = plan(config)
     tasks = [*sweep_tasks, *nominal_tasks]  # the long ones first
     report = (lambda d, n, r: progress(d, n, r.scope)) if progress else None
     sweep_started = time.perf_counter()
     with (contextlib.nullcontext(executor) if executor is not None else
           dask_executor(config.dask) if config.dask else local_executor(config.workers)) as ex:
         results = run_tasks(tasks, ex, progress=report)
-    sweep_wall = time.perf_counter() - sweep_started
+    result.sweep_wall_time = time.perf_counter() - sweep_started
     by_scope = {r.scope: r for r in results}
-    checks: list[Check] = []
-    merged: dict[str, TaskResult] = {}
-    nominal = nominal_variant(inputs["params"])
     for t in nominal_tasks:
-        merged[t.scope] = by_scope[t.scope]
-        checks += judge(by_scope[t.scope].figures, [nominal], scope=t.scope)
-    variants: list[Variant] = inputs["variants"]
+        result.results[t.scope] = by_scope[t.scope]
+        result.checks += judge(by_scope[t.scope].figures, [nominal_variant(result.params)], scope=t.scope)
     if sweep_tasks:
-        scope = f"sweep/{inputs['sweep_scenario'].name}"
-        merged[scope] = sweep = merge_results(scope, [by_scope[t.scope] for t in sweep_tasks])
-        by_id = {v.id: v for v in variants}
-        checks += judge(sweep.figures, [by_id[i] for i in sweep.ids], scope=scope)
-    result = ValidationResult(
-        config=config, params=inputs["params"], controller_name=config.controller,
-        controller_toml=inputs["controller_toml"], params_toml=inputs["params"].to_toml(),
-        thresholds=inputs["thresholds"], spreads=inputs["spreads"], variants=variants, checks=checks,
-        results=merged, scenarios=inputs["scenarios"], period=inputs["period"],
-        wall_time=time.perf_counter() - started, sweep_wall_time=sweep_wall, chunks=len(sweep_tasks))
+        scope = f"sweep/{sweep_tasks[0].scenario.name}"
+        result.results[scope] = sweep = merge_results(scope, [by_scope[t.scope] for t in sweep_tasks])
+        by_id = {v.id: v for v in result.variants}
+        result.checks += judge(sweep.figures, [by_id[i] for i in sweep.ids], scope=scope)
+    result.wall_time = time.perf_counter() - started
     if sweep_tasks:
         result.worst_variant = worst_variant(result)
     return result
@@ -296,29 +286,23 @@ def to_record(result: ValidationResult) -> dict[str, Any]:
         s = scopes.setdefault(c.scope, {"passed": True, "checks": []})
         s["checks"].append(c.to_mapping())
         s["passed"] &= c.passed
-    for scope, r in result.results.items():
-        if scope in scopes:
-            sc = result.scenarios[scope.split("/", 1)[1].split("#")[0]]
-            scopes[scope].update(ticks=r.ticks, stop=r.stop, wall_time=r.wall_time, scenario=sc.to_mapping(),
-                                 duration=r.ticks * result.period)
-            if scope.startswith("nominal/") and r.margins and r.margins[0] is not None:
-                scopes[scope]["margins"] = r.margins[0]
-            if r.final_weights is not None and scope.startswith("nominal/"):
-                scopes[scope]["final_weights"] = r.final_weights[0].tolist()
+    for scope, s in scopes.items():   # every check's scope is a run's
+        r, nominal = result.results[scope], scope.startswith("nominal/")
+        s.update(ticks=r.ticks, stop=r.stop, wall_time=r.wall_time,
+                 scenario=result.scenarios[scope.split("/", 1)[1].split("#")[0]].to_mapping(),
+                 duration=r.ticks * result.period)
+        if nominal and r.margins and r.margins[0] is not None:
+            s["margins"] = r.margins[0]
+        if nominal and r.final_weights is not None:
+            s["final_weights"] = r.final_weights[0].tolist()
     sweep = result.sweep
     record: dict[str, Any] = {
-        "schema": SCHEMA,
-        "passed": result.passed,
-        "failed": result.failed,
+        "schema": SCHEMA, "passed": result.passed, "failed": result.failed,
         "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-        "command_line": cfg.command_line,
-        "hashes": result.hashes,
-        "code": code_hash(result.controller_name),
+        "command_line": cfg.command_line, "hashes": result.hashes, "code": code_hash(result.controller_name),
         "controller": {"name": result.controller_name, "config_toml": result.controller_toml},
         "params": {"name": result.params.name, "source": cfg.params, "toml": result.params_toml},
-        "rate_hz": cfg.rate,
-        "seed": cfg.seed,
-        "variants": len(result.variants),
+        "rate_hz": cfg.rate, "seed": cfg.seed, "variants": len(result.variants),
         "spreads": {name: s.to_mapping() for name, s in sorted(result.spreads.items())},
         "thresholds": result.thresholds.to_mapping(),
         "limits": dataclasses.asdict(Limits.of(result.params, result.thresholds)),

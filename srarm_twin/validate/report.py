@@ -19,7 +19,7 @@ import numpy as np  # noqa: E402
 
 from srarm_twin.core.jsonout import JsonRecord, dumps, write_json  # noqa: E402
 from srarm_twin.validate.interlock import record_digest  # noqa: E402
-from srarm_twin.validate.checks import CHECKS, Check  # noqa: E402
+from srarm_twin.validate.checks import CHECKS  # noqa: E402
 from srarm_twin.validate.core import ValidationResult, rerun_variant, to_record  # noqa: E402
 from srarm_twin.validate.spreads import nominal_value  # noqa: E402
 from srarm_twin.validate.sweep import loop_grid  # noqa: E402
@@ -199,20 +199,12 @@ def _fmt(x: Any) -> str:
 
 
 # --------------------------------------------------------------------------- markdown
-def _cell(c: Check) -> tuple[str, str, str]:
-    if not c.applicable:
-        return "n/a", "—", "—"
-    value = f"{c.value:.4g} {c.unit}".strip()
-    thr = f"{c.relation} {c.threshold:.4g} {c.unit}".strip()
-    return ("PASS" if c.passed else "**FAIL**"), value, thr
-
-
 def markdown(result: ValidationResult, record: dict[str, Any], images: list[str]) -> str:
     """The readable report: verdict, failing checks, every check, spreads, margins, plots."""
     cfg = result.config
     lines = [f"# Validation of `{result.controller_name}` on `{result.params.name}`", ""]
-    lines += [f"**{'PASSED' if result.passed else 'FAILED'}** — {sum(c.passed for c in result.checks)} of {len(result.checks)} checks pass"
-              f" ({sum(not c.applicable for c in result.checks)} not applicable).", ""]
+    lines += [f"**{'PASSED' if result.passed else 'FAILED'}** — {sum(c.passed for c in result.checks)} of "
+              f"{len(result.checks)} checks pass ({sum(not c.applicable for c in result.checks)} not applicable).", ""]
     if not result.passed:
         lines += ["Failing checks:", ""]
         for c in result.checks:
@@ -233,13 +225,13 @@ def markdown(result: ValidationResult, record: dict[str, Any], images: list[str]
         "The interlock (`srarm-twin hw run`) accepts this file only for exactly this controller, its "
         "config, this control rate and this parameter set (their sha256 above, in full in validation.json).", "",
     ]
-    lines += ["## Checks", ""]
-    lines += ["| scope | check | verdict | worst value | threshold | worst variant | where |",
+    lines += ["## Checks", "", "| scope | check | verdict | worst value | threshold | worst variant | where |",
               "|---|---|---|---|---|---|---|"]
     for c in result.checks:
-        verdict_c, value, thr = _cell(c)
+        shown = ("PASS" if c.passed else "**FAIL**", f"{c.value:.4g} {c.unit}".strip(),
+                 f"{c.relation} {c.threshold:.4g} {c.unit}".strip()) if c.applicable else ("n/a", "—", "—")
         who = "nominal" if c.worst_variant == -1 else ("—" if c.worst_variant is None else f"#{c.worst_variant}")
-        cells = [c.scope, c.name, verdict_c, value, thr, who, c.detail]
+        cells = [c.scope, c.name, *shown, who, c.detail]
         lines.append("| " + " | ".join(x.replace("|", "\\|") for x in cells) + " |")
     lines.append("")
     if result.worst_variant is not None:
@@ -247,20 +239,16 @@ def markdown(result: ValidationResult, record: dict[str, Any], images: list[str]
         lines += [f"## Worst variant: #{v.id}", "",
                   "Chosen as the variant furthest past (or nearest to) its thresholds over the sweep's checks.", "",
                   "| parameter | value | nominal |", "|---|---|---|"]
-        for k, x in v.values.items():
-            nominal = "0" if k == "loop.delay" else _fmt(nominal_value(result.params, k))
-            lines.append(f"| {k} | {_fmt(x)} | {nominal} |")
-        lines.append("")
+        lines += [f"| {k} | {_fmt(x)} | {'0' if k == 'loop.delay' else _fmt(nominal_value(result.params, k))} |"
+                  for k, x in v.values.items()] + [""]
     lines += ["## Robustness set", "",
               f"{len(result.variants)} variants drawn with numpy `default_rng([seed, id])`, seed {cfg.seed}; each "
               "variant also gets its own sensor-noise seed. Loop delay: the command reaches the amplifier that "
               "many whole ticks late.", "",
               "| parameter | spread | note |", "|---|---|---|"]
-    for name, s in sorted(result.spreads.items()):
-        lines.append(f"| {name} | {s.describe()} | {s.note} |")
+    lines += [f"| {name} | {s.describe()} | {s.note} |" for name, s in sorted(result.spreads.items())]
     lines += ["", "## Thresholds", "", "| threshold | value |", "|---|---|"]
-    for k, x in result.thresholds.to_mapping().items():
-        lines.append(f"| {k} | {x} |")
+    lines += [f"| {k} | {x} |" for k, x in result.thresholds.to_mapping().items()]
     lim = record["limits"]
     lines += ["", f"Soft limits {lim['soft']} rad, hard stops {lim['hard']} rad, command range ±{lim['command_range']:g} V, "
               f"slew {lim['slew']:g} V/s.", ""]
@@ -277,7 +265,6 @@ def markdown(result: ValidationResult, record: dict[str, Any], images: list[str]
                      f"{_fmt(m['phase_margin'])} | {'—' if dm is None else f'{1e3 * dm:.1f}'} | "
                      f"{m['spectral_radius']:.5f} |")
     lines.append("")
-    for name in images:
-        lines += [f"![{name}]({name})", ""]
+    lines += [x for name in images for x in (f"![{name}]({name})", "")]
     lines += ["## Software", ""] + [f"- {k} {v}" for k, v in record["versions"].items()] + [""]
     return "\n".join(lines)
