@@ -282,8 +282,7 @@ def _oscillation(e: np.ndarray, segments: Sequence[Segment], dt: float, th: Thre
 
 
 def _divergence(run: BatchRun, y, u, raw, q, th: Thresholds) -> Figure:
-    rec = run.recorder
-    b = rec.batch
+    rec, b = run.recorder, run.recorder.batch
     keys = sorted(rec.state_max)
     state = np.stack([rec.state_max[kk] for kk in keys]) if keys else np.zeros((1, b))
     value = state.max(axis=0)
@@ -308,12 +307,9 @@ def judge(figures: Mapping[str, Figure], variants: Sequence[Variant], *, scope: 
             out.append(Check(name, scope, True, math.nan, fig.threshold, fig.relation, fig.unit, None, {},
                              0, n, fig.note or "not applicable", applicable=False))
             continue
-        ok = fig.passed_each()
-        i = fig.worst_index()
+        ok, i = fig.passed_each(), fig.worst_index()
         v = variants[i]
-        detail = fig.where[i] if fig.where else ""
-        if fig.note:
-            detail = f"{detail}; {fig.note}" if detail else fig.note
+        detail = "; ".join(x for x in (fig.where[i] if fig.where else "", fig.note) if x)
         ties = int(np.sum(fig.values == fig.values[i]))
         if n > 1 and ties > 1:
             detail += f"; {ties} of {n} variants reach this value"

@@ -27,8 +27,7 @@ class ArrayRecorder(TickArrays):
     """The loop's recorder for validation: `TickArrays` (y, u, q, stop) and raw: the
     controller's command before the safety stage, V (filled by RecordingSafety). state_max: per
     state key but "error", the largest |value| per variant over ticks k ≡ 0 (mod every) and the
-    last tick; nonfinite_state: per variant, whether any sampled state value was not finite.
-    """
+    last tick; nonfinite_state: per variant, whether any sampled state value was not finite."""
 
     def __init__(self, n: int, batch: int | None = None, *, every: int = 10) -> None:
         super().__init__(n, batch)

@@ -48,11 +48,9 @@ def params_hash(params_toml: str) -> str:
     except (ValueError, TypeError, LookupError):
         text = params_toml   # not a valid parameter set: hash what it says (it will not match)
     data = load_toml(text, origin="cannot hash: the text", error=ValueError)
-    for dotted in PARAMS_HASH_IGNORES:
-        *parents, leaf = dotted.split(".")
-        table = data
-        for key in parents:
-            table = table.get(key) if isinstance(table, dict) else None
+    for dotted in PARAMS_HASH_IGNORES:   # top-level keys or "section.key"
+        section, _, leaf = dotted.rpartition(".")
+        table = data.get(section) if section else data
         if isinstance(table, dict):
             table.pop(leaf, None)
     return _data_hash(data)
@@ -71,12 +69,9 @@ def code_hash(controller_name: str = "afir") -> str:
 
     digest = hashlib.sha256()
     package = Path(__file__).resolve().parents[1]   # srarm_twin/, beside controllers/ and hardware/
-    roots = [package.parent / name for name in PACKAGES]
-    models = package / "models"
-    if not models.is_dir():
-        models = package.parent / "models"   # a source checkout: package-dir maps srarm_twin.models to models/
-    roots.append(models)
-    for root in roots:
+    # in a source checkout package-dir maps srarm_twin.models to models/
+    models = package / "models" if (package / "models").is_dir() else package.parent / "models"
+    for root in [*(package.parent / name for name in PACKAGES), models]:
         if not root.is_dir():  # a moved package would otherwise hash as no code at all
             raise RuntimeError(f"code_hash: expected the package folder {root}, found none")
         for f in sorted(root.rglob("*")):

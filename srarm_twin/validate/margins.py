@@ -187,11 +187,10 @@ def frequency_grid(period: float, n: int = 4000) -> np.ndarray:
     return np.logspace(-3, math.log10(math.pi / period), n)
 
 
-def loop_margins(plants: Sequence[DiscretePlant], ctls: Sequence[ControllerPolynomials], *, n: int = 4000
-                 ) -> list[Margins]:
-    """Gain and phase margins of each L = C·P (negative feedback; one period), on one n-point grid, and stability."""
+def loop_margins(plants: Sequence[DiscretePlant], ctls: Sequence[ControllerPolynomials]) -> list[Margins]:
+    """Gain and phase margins of each L = C·P (negative feedback; one period) on `frequency_grid`, and stability."""
     period = plants[0].period
-    w = frequency_grid(period, n)
+    w = frequency_grid(period)
     lw = loop_responses(plants, ctls, w)
     mags = np.abs(lw)
     phases = np.unwrap(np.angle(lw), axis=1)

@@ -2,18 +2,9 @@
 
   spreads = load_spreads("my_spreads.toml")          # defaults, overridden per name from a TOML file
   variants = sample_variants(load_params("lab-arm"), spreads, n=256, seed=0)
-  variants[3].params, variants[3].loop_delay, variants[3].values
 
-A spread names a dotted TwinParams field or ``loop.delay`` (whole ticks before a command
-reaches the amplifier, 0-2 by default). Kinds:
-
-  relative  nominal·(1 + d), d uniform in ±width or normal with σ = width (cut at ±3σ)
-  absolute  nominal + d, d as above, in the field's unit
-  range     uniform in [low, high], in the field's unit
-  choice    one of `values`, equally likely (integers such as daq.adc_bits, loop.delay)
-
-TOML: one ``[spread."NAME"]`` table per name replaces its default; ``kind = "off"`` drops it;
-``defaults = false`` at top level starts from none."""
+TOML: one ``[spread."NAME"]`` table (a `Spread`'s fields) per name replaces its default;
+``kind = "off"`` drops it; ``defaults = false`` at top level starts from none."""
 
 from __future__ import annotations
 
@@ -45,11 +36,12 @@ class SpreadError(ValueError):
 
 @dataclass(frozen=True)
 class Spread:
-    """How one parameter varies across the variants (kinds: the module docstring).
+    """How one parameter varies across the variants.
 
-    name: dotted field or "loop.delay". width: relative (fraction) or absolute (field unit)
-    half-width of a uniform draw, or σ of a normal one. low, high: a range's bounds. values: the
-    choices. dist: "uniform" or "normal" (relative/absolute only)."""
+    name: dotted TwinParams field or "loop.delay" (whole ticks before a command reaches the
+    amplifier). kind: "relative" nominal·(1 + d) or "absolute" nominal + d, d uniform in ±width
+    (dist "uniform") or normal with σ = width cut at ±3σ (dist "normal"), width a fraction or in the
+    field's unit; "range" uniform in [low, high], field unit; "choice" one of `values`, equally likely."""
 
     name: str
     kind: Kind

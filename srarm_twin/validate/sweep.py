@@ -37,8 +37,7 @@ class RunTask:
 
     controller_config: the controller's full config as TOML text. single: run the one
     variant on a plain Twin (the nominal suite) instead of a BatchTwin. trace_every: ticks
-    between the samples of error and command kept for the report's envelopes.
-    """
+    between the samples of error and command kept for the report's envelopes."""
 
     scope: str
     variants: tuple[Variant, ...]
@@ -57,9 +56,8 @@ class RunTask:
 class TaskResult:
     """What a task sends back: per-variant figures, thinned traces and the final weights.
 
-    traces: {"t": (m,), "r": (m,) or (m, B), "e": (m, B), "u": (m, B)} float32 (t float64).
-    margins: per variant {"gain_margin", ..., "angle_rad", ...} (or None), for the report.
-    """
+    traces: {"t": (m,), "r": (m,), "e": (m, B), "u": (m, B)} float32 (t float64).
+    margins: per variant {"gain_margin", ..., "angle_rad", ...} (or None), for the report."""
 
     scope: str
     ids: list[int]
@@ -83,15 +81,11 @@ def execute_task(task: RunTask) -> TaskResult:
     figures = measure(run, task.scenario, task.thresholds, task.limits)
     margin_figures, margin_rows, responses = _margin_figures(task, run.final_weights, refs)
     figures.update(margin_figures)
-    k = run.result.ticks
+    k, r = run.result.ticks, run.references   # r: (n,), the scenario's
     sl = slice(0, k, max(1, task.trace_every))
-    r = run.references
-    traces = {
-        "t": np.arange(k)[sl] * task.period,
-        "r": np.asarray(r[sl], dtype=np.float32),
-        "e": np.asarray((r[sl] if r.ndim == 2 else r[sl, None]) - run.recorder.y[sl], dtype=np.float32),
-        "u": np.asarray(run.recorder.u[sl], dtype=np.float32),
-    }
+    traces = {"t": np.arange(k)[sl] * task.period, "r": np.asarray(r[sl], dtype=np.float32),
+              "e": np.asarray(r[sl, None] - run.recorder.y[sl], dtype=np.float32),
+              "u": np.asarray(run.recorder.u[sl], dtype=np.float32)}
     return TaskResult(task.scope, [v.id for v in task.variants], figures, traces, run.final_weights, margin_rows,
                       k, run.result.reason if run.result.completed else f"{run.result.reason}: {run.result.detail}",
                       run.result.wall_time, responses)
@@ -109,7 +103,7 @@ def _margin_figures(task: RunTask, weights: np.ndarray | None, refs: np.ndarray
     b, th = len(task.variants), task.thresholds
     gm_min, pm_min = (th.gain_margin, th.phase_margin) if task.single else (th.sweep_gain_margin, th.sweep_phase_margin)
     cfg = controller_class(task.controller).config_class.from_toml(task.controller_config)
-    r_end = float(np.asarray(refs)[-1] if np.ndim(refs) == 1 else np.asarray(refs)[-1, 0]) if len(refs) else 0.0
+    r_end = float(refs[-1]) if len(refs) else 0.0   # refs: (n,) V
     angles = [(r_end - v.params.sensor.offset) / v.params.sensor.volts_per_rad for v in task.variants]
     ctls = [controller_polynomials(task.controller, cfg, weights=w, dt=task.period)
             for w in (weights if weights is not None else [None] * b)]

@@ -3,8 +3,7 @@
   th = Thresholds()                                  # thesis defaults
   th = load_thresholds("strict.toml")                # fields at top level, e.g. steady_state = 0.1
 
-Volts are at the potentiometer scale (full scale 10 V = π rad); times in seconds.
-"""
+Volts are at the potentiometer scale (full scale 10 V = π rad); times in seconds."""
 
 from __future__ import annotations
 
@@ -42,8 +41,7 @@ class Thresholds:
       (None: the DAQ's). soft_limits: (low, high) rad (None: hardware.default_soft_limits).
     state_bound: largest |controller state| taken as bounded (AFIR weights settle near 2).
     gain_margin, phase_margin: dB, deg, nominal twin (6 dB, 30°). sweep_gain_margin,
-      sweep_phase_margin: the same for every variant.
-    """
+      sweep_phase_margin: the same for every variant."""
 
     steady_state: float = 0.15
     steady_window: float = STEADY_WINDOW
