@@ -107,17 +107,13 @@ class Check:
         return f"{self.scope}/{self.name}"
 
     def to_mapping(self) -> dict[str, Any]:
-        return {
-            "name": self.name, "scope": self.scope, "description": CHECKS.get(self.name, self.name),
-            "passed": self.passed, "applicable": self.applicable,
-            "value": json_number(self.value), "threshold": json_number(self.threshold), "relation": self.relation,
-            "unit": self.unit, "variants": self.variants, "failing_variants": self.failing_variants,
-            "worst": {"variant": self.worst_variant, "values": dict(self.worst_values)},
-            "detail": self.detail,
-        }
+        return {"name": self.name, "scope": self.scope, "description": CHECKS.get(self.name, self.name),
+                "passed": self.passed, "applicable": self.applicable, "value": json_number(self.value),
+                "threshold": json_number(self.threshold), "relation": self.relation, "unit": self.unit,
+                "variants": self.variants, "failing_variants": self.failing_variants,
+                "worst": {"variant": self.worst_variant, "values": dict(self.worst_values)}, "detail": self.detail}
 
 
-# --------------------------------------------------------------------------- segments
 @dataclass(frozen=True)
 class Segment:
     """A constant stretch of the reference, ticks [start, end); jump: the step into it, V."""
@@ -129,8 +125,7 @@ class Segment:
 
 def scored_segments(reference: np.ndarray, scenario: Scenario, period: float, th: Thresholds) -> list[Segment]:
     """The constant segments ending after the transient, each at least steady_window long."""
-    n = len(reference)
-    duration = n * period
+    n, duration = len(reference), len(reference) * period
     out = []
     for t_end in scenario.segment_ends(duration):
         end = min(n, int(round(t_end / period)))
@@ -141,12 +136,10 @@ def scored_segments(reference: np.ndarray, scenario: Scenario, period: float, th
         start = int(differs[-1] + 1) if differs.size else 0
         if (end - start) * period < th.steady_window - 1e-12:
             continue
-        jump = float(level - (reference[start - 1] if start > 0 else 0.0))
-        out.append(Segment(start, end, jump))
+        out.append(Segment(start, end, float(level - (reference[start - 1] if start > 0 else 0.0))))
     return out
 
 
-# --------------------------------------------------------------------------- figures
 def measure(run: BatchRun, scenario: Scenario, th: Thresholds, limits: Limits) -> dict[str, Figure]:
     """Every tracking, limit and divergence figure of a run, per variant."""
     rec, dt = run.recorder, run.period
@@ -297,7 +290,6 @@ def _divergence(run: BatchRun, y, u, raw, q, th: Thresholds) -> Figure:
     return Figure(value, th.state_bound, "<=", "", where)
 
 
-# --------------------------------------------------------------------------- verdicts
 def judge(figures: Mapping[str, Figure], variants: Sequence[Variant], *, scope: str) -> list[Check]:
     """One Check per figure: passed when every variant passes; the worst variant named."""
     out = []

@@ -20,10 +20,13 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+import mujoco
 import numpy as np
+import scipy
 
 from controllers import make_controller
 
+from srarm_twin import __version__
 from srarm_twin.validate.interlock import SCHEMA, code_hash, config_hash, params_hash
 from srarm_twin.core.params import TwinParams, load_params
 from srarm_twin.core.scenarios import Scenario, ScenarioError, check_duration, check_rate, scenario, tick_count
@@ -130,7 +133,6 @@ class ValidationResult:
         return next((r for s, r in self.results.items() if s.startswith("sweep/")), None)
 
 
-# --------------------------------------------------------------------------- inputs
 def load_user_scenarios(path: str | os.PathLike) -> list[Scenario]:
     """Scenarios from a TOML file: [[scenario]] tables, or one scenario at the top level."""
     data = read_toml(path, what="scenario", error=ScenarioError)
@@ -181,7 +183,6 @@ def plan(config: ValidationConfig) -> tuple[list[RunTask], list[RunTask], Valida
     return nominal_tasks, sweep_tasks, result
 
 
-# --------------------------------------------------------------------------- running
 def validate(config: ValidationConfig, *, executor: Any = None,
              progress: Callable[[int, int, str], None] | None = None) -> ValidationResult:
     """Run the suite and the sweep and judge every check.
@@ -246,11 +247,8 @@ def worst_variant(result: ValidationResult) -> Variant | None:
         v = np.nan_to_num(fig.values.astype(float), nan=np.inf, posinf=1e6, neginf=-1e6)
         if np.ptp(v) <= 1e-12 * max(abs(fig.threshold), 1.0):
             continue  # every variant alike (all saturate at the DAQ range, say): says nothing of which is worst
-        if fig.relation == ">=":
-            # margins: how far below the threshold (1 = on it), relative to the threshold's size
-            s = 1.0 + (fig.threshold - v) / max(abs(fig.threshold), 1e-9)
-        else:
-            s = v / fig.threshold
+        # margins (>=): how far below the threshold (1 = on it), relative to the threshold's size
+        s = 1.0 + (fig.threshold - v) / max(abs(fig.threshold), 1e-9) if fig.relation == ">=" else v / fig.threshold
         score = np.maximum(score, s)
     by_id = {v.id: v for v in result.variants}
     return by_id[sweep.ids[int(np.argmax(score))]]
@@ -266,10 +264,6 @@ def rerun_variant(result: ValidationResult, variant: Variant):
 
 
 def software_versions() -> dict[str, str]:
-    import mujoco
-    import scipy
-
-    from srarm_twin import __version__
     out = {"srarm_twin": __version__, "python": platform.python_version(), "numpy": np.__version__,
            "scipy": scipy.__version__, "mujoco": mujoco.__version__, "platform": platform.platform()}
     with contextlib.suppress(ImportError):   # the optional cluster extra

@@ -8,11 +8,14 @@
 from __future__ import annotations
 
 import hashlib
+import importlib.util
 import json
 import math
 import tomllib
 from pathlib import Path
 from typing import Any
+
+from controllers import controller_class
 
 from srarm_twin.core.jsonout import dumps
 from srarm_twin.core.params import TwinParams
@@ -65,8 +68,6 @@ def _data_hash(data: dict[str, Any]) -> str:
 def code_hash(controller_name: str = "afir") -> str:
     """sha256 (hex) of the code a validation ran: every .py, .xml and .toml of PACKAGES (path and
     content), plus a "module:Class" controller's module source."""
-    import importlib.util
-
     digest = hashlib.sha256()
     package = Path(__file__).resolve().parents[1]   # srarm_twin/, beside controllers/ and hardware/
     # in a source checkout package-dir maps srarm_twin.models to models/
@@ -93,8 +94,6 @@ def record_digest(record: dict[str, Any]) -> str:
 
 def full_controller_toml(controller: str, toml_text: str) -> str:
     """The controller config as its full TOML (every field), from possibly partial TOML text."""
-    from controllers import controller_class
-
     return controller_class(controller).config_class.from_mapping(tomllib.loads(toml_text)).to_toml()
 
 

@@ -66,7 +66,6 @@ def _pm_gm(m: dict[str, Any]) -> tuple[float, ...]:
                  for k, cap in (("phase_margin", 180.0), ("gain_margin", 60.0)))
 
 
-# --------------------------------------------------------------------------- plots
 def plot_envelopes(result: ValidationResult, out: Path) -> list[Path]:
     """envelopes.png: error and command over time, every variant of the sweep."""
     sweep = result.sweep
@@ -152,8 +151,7 @@ def plot_margins(result: ValidationResult, out: Path) -> list[Path]:
     curves = [(s, r.loop_response) for s, r in result.results.items() if r.loop_response is not None]
     if not curves:
         return []
-    fig, axes = plt.subplots(1, 3, figsize=(14, 4.2), dpi=100)
-    mag_ax, ph_ax, sc_ax = axes
+    fig, (mag_ax, ph_ax, sc_ax) = plt.subplots(1, 3, figsize=(14, 4.2), dpi=100)
     for scope, resp in sorted(curves, key=lambda c: not c[0].startswith("sweep/")):  # variants underneath
         sweep = scope.startswith("sweep/")
         for row in resp:
@@ -167,8 +165,7 @@ def plot_margins(result: ValidationResult, out: Path) -> list[Path]:
         ax.axhline(level, color="0.3", lw=0.8)
         ax.set(xlabel="ω (rad/s)", ylabel=label)
         ax.grid(alpha=0.3, which="both")
-    sweep = result.sweep
-    th = result.thresholds
+    sweep, th = result.sweep, result.thresholds
     points = [_pm_gm(m) for m in (sweep.margins or []) if m] if sweep is not None else []
     if points:
         sc_ax.scatter(*zip(*points), s=8, color="tab:blue", alpha=0.6, label="variants")
@@ -198,7 +195,6 @@ def _fmt(x: Any) -> str:
     return f"{x:.4g}" if isinstance(x, float) else str(x)
 
 
-# --------------------------------------------------------------------------- markdown
 def markdown(result: ValidationResult, record: dict[str, Any], images: list[str]) -> str:
     """The readable report: verdict, failing checks, every check, spreads, margins, plots."""
     cfg = result.config

@@ -84,7 +84,6 @@ class Spread:
                     isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= 100 for v in self.values):
                 raise SpreadError(f"{where}: loop delays are whole ticks 0..100, got {list(self.values)!r}")
 
-    # ---------------------------------------------------------------- drawing
     def draw(self, nominal: Any, rng: np.random.Generator) -> Any:
         """One value; `nominal` is the nominal twin's value (None for an unset field)."""
         if self.kind == "choice":
@@ -172,12 +171,10 @@ def spreads_from_mapping(data: Mapping[str, Any], *, origin: str = "spreads") ->
 
 def load_spreads(path: str | Path | None = None) -> dict[str, Spread]:
     """The default spreads, overridden from a TOML file when given."""
-    if path is None:
-        return default_spreads()
-    return spreads_from_mapping(read_toml(path, what="spread", error=SpreadError), origin=str(path))
+    return default_spreads() if path is None else \
+        spreads_from_mapping(read_toml(path, what="spread", error=SpreadError), origin=str(path))
 
 
-# --------------------------------------------------------------------------- variants
 @dataclass(frozen=True)
 class Variant:
     """One member of the robustness set. id: its index. params: the twin it runs.
@@ -236,12 +233,8 @@ def nominal_variant(params: TwinParams) -> Variant:
 def check_variant_layout(variants: Sequence[Variant]) -> None:
     """All variants must share backlash-or-not (BatchTwin's one model layout; the input delay
     is the plant's, so it may differ per variant)."""
-    if not variants:
-        return
-    first = variants[0].params
-    for v in variants:
-        if (v.params.gear.backlash > 0) != (first.gear.backlash > 0):
-            raise SpreadError(
-                f"variant {v.id} has backlash {v.params.gear.backlash:g} rad, variant {variants[0].id} has "
-                f"{first.gear.backlash:g} rad; spread backlash over every variant (or none)"
-            )
+    for v in variants[1:]:
+        first = variants[0]
+        if (v.params.gear.backlash > 0) != (first.params.gear.backlash > 0):
+            raise SpreadError(f"variant {v.id} has backlash {v.params.gear.backlash:g} rad, variant {first.id} has "
+                              f"{first.params.gear.backlash:g} rad; spread backlash over every variant (or none)")

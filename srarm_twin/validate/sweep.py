@@ -141,7 +141,6 @@ def chunk_tasks(variants: Sequence[Variant], *, chunks: int, make: Callable[[str
     return [make(f"chunk{i}", tuple(variants[a:b])) for i, (a, b) in enumerate(zip(bounds[:-1], bounds[1:])) if b > a]
 
 
-# --------------------------------------------------------------------------- executors
 class InlineExecutor(cf.Executor):
     """Runs each task at submit time in this process (no pool): for debugging and tiny runs."""
 
@@ -195,10 +194,8 @@ def dask_executor(address: str, *, timeout: float = 30.0) -> Iterator[cf.Executo
         client = Client(address, timeout=timeout, set_as_default=False)
     except (OSError, TimeoutError) as exc:
         raise OSError(f"cannot reach the Dask scheduler at {address!r}: {exc}") from None
-    try:
+    with client:   # closed after
         yield client.get_executor(pure=False)
-    finally:
-        client.close()
 
 
 def run_tasks(tasks: Sequence[RunTask], executor: cf.Executor, *,
