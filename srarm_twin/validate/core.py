@@ -228,11 +228,10 @@ def merge_results(scope: str, parts: Sequence[TaskResult]) -> TaskResult:
               "e": np.concatenate([p.traces["e"][:m] for p in parts], axis=1),
               "u": np.concatenate([p.traces["u"][:m] for p in parts], axis=1)}
     weights = None if any(p.final_weights is None for p in parts) else np.vstack([p.final_weights for p in parts])
-    stops = sorted({p.stop for p in parts})
     loops = None if any(p.loop_response is None for p in parts) else np.vstack([p.loop_response for p in parts])
     return TaskResult(scope, [i for p in parts for i in p.ids], figures, traces, weights,
                       [row for p in parts for row in p.margins], min(p.ticks for p in parts),
-                      "; ".join(stops), max(p.wall_time for p in parts), loops)
+                      "; ".join(sorted({p.stop for p in parts})), max(p.wall_time for p in parts), loops)
 
 
 def worst_variant(result: ValidationResult) -> Variant | None:

@@ -69,8 +69,7 @@ def _pm_gm(m: dict[str, Any]) -> tuple[float, ...]:
 def plot_envelopes(result: ValidationResult, out: Path) -> list[Path]:
     """envelopes.png: error and command over time, every variant of the sweep."""
     sweep = result.sweep
-    tr = sweep.traces
-    t, e, u = tr["t"], tr["e"].astype(float), tr["u"].astype(float)
+    t, e, u = sweep.traces["t"], sweep.traces["e"].astype(float), sweep.traces["u"].astype(float)
     worst = sweep.ids.index(result.worst_variant.id) if result.worst_variant is not None else None
     fig, axes = plt.subplots(2, 1, figsize=(10, 6.5), dpi=110, sharex=True)
     for ax, x, label in ((axes[0], e, "error r − y (V)"), (axes[1], u, "command u (V)")):

@@ -158,28 +158,21 @@ WORKER_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THRE
 
 
 @contextlib.contextmanager
-def worker_environment() -> Iterator[None]:
-    """os.environ with `WORKER_ENV` set (the variables a user set stay theirs) while the block runs,
-    restored after: a spawned worker reads it when it starts, before it imports numpy."""
-    added = {k: v for k, v in WORKER_ENV.items() if k not in os.environ}
-    os.environ.update(added)
-    try:
-        yield
-    finally:
-        for k in added:
-            os.environ.pop(k, None)
-
-
-@contextlib.contextmanager
 def local_executor(workers: int = 2) -> Iterator[cf.Executor]:
-    """A process pool of `workers` (spawned, so no thread state is forked; each worker with one
-    BLAS thread, `WORKER_ENV`); 1 runs inline."""
+    """A process pool of `workers` (spawned, so no thread state is forked); 1 runs inline. os.environ has
+    `WORKER_ENV` set while the pool runs (a spawned worker reads it before it imports numpy; the variables a
+    user set stay theirs), restored after."""
     if workers <= 1:
         yield InlineExecutor()
         return
-    with worker_environment(), cf.ProcessPoolExecutor(max_workers=workers,
-                                                      mp_context=multiprocessing.get_context("spawn")) as ex:
-        yield ex
+    added = {k: v for k, v in WORKER_ENV.items() if k not in os.environ}
+    os.environ.update(added)
+    try:
+        with cf.ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as ex:
+            yield ex
+    finally:
+        for k in added:
+            os.environ.pop(k, None)
 
 
 @contextlib.contextmanager
