@@ -197,9 +197,8 @@ def validate(config: ValidationConfig, *, executor: Any = None,
     sweep_started = time.perf_counter()
     with (contextlib.nullcontext(executor) if executor is not None else
           dask_executor(config.dask) if config.dask else local_executor(config.workers)) as ex:
-        results = run_tasks(tasks, ex, progress=report)
+        by_scope = {r.scope: r for r in run_tasks(tasks, ex, progress=report)}
     result.sweep_wall_time = time.perf_counter() - sweep_started
-    by_scope = {r.scope: r for r in results}
     for t in nominal_tasks:
         result.results[t.scope] = by_scope[t.scope]
         result.checks += judge(by_scope[t.scope].figures, [nominal_variant(result.params)], scope=t.scope)

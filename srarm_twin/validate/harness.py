@@ -97,14 +97,11 @@ def run_variants(variants: Sequence[Variant], controller_name: str, controller_c
     if single:
         if len(variants) != 1:
             raise ValueError(f"single=True runs one variant, got {len(variants)}")
-        twin: Twin | BatchTwin = Twin(with_loop_delay(variants, period)[0], control_period=period)
-        batch = None
-        if refs.ndim == 2:
-            refs = refs[:, 0]
+        twin, batch = Twin(with_loop_delay(variants, period)[0], control_period=period), None
+        refs = refs[:, 0] if refs.ndim == 2 else refs
     else:
         check_variant_layout(variants)
-        twin = BatchTwin(with_loop_delay(variants, period), control_period=period, nthread=1)
-        batch = len(variants)
+        twin, batch = BatchTwin(with_loop_delay(variants, period), control_period=period, nthread=1), len(variants)
         if refs.ndim == 2 and refs.shape[1] != batch:
             raise ValueError(f"references must be (n,) or (n, {batch}), got {refs.shape}")
     controller = make_controller(controller_name, controller_config, dt=period, batch=batch)

@@ -107,12 +107,12 @@ def _margin_figures(task: RunTask, weights: np.ndarray | None, refs: np.ndarray
     angles = [(r_end - v.params.sensor.offset) / v.params.sensor.volts_per_rad for v in task.variants]
     ctls = [controller_polynomials(task.controller, cfg, weights=w, dt=task.period)
             for w in (weights if weights is not None else [None] * b)]
+    specs = {"stability": ("spectral_radius", 1.0, "<", ""), "gain_margin": ("gain_margin", gm_min, ">=", "dB"),
+             "phase_margin": ("phase_margin", pm_min, ">=", "deg")}   # check: Margins field, threshold, relation, unit
     if any(c is None for c in ctls):
         note = f"no linear form known for controller {task.controller!r}"
-        return {name: Figure(np.zeros(b), thr, rel, unit, applicable=False, note=note)
-                for name, thr, rel, unit in (("stability", 1.0, "<", ""),
-                                             ("gain_margin", gm_min, ">=", "dB"),
-                                             ("phase_margin", pm_min, ">=", "deg"))}, [None] * b, None
+        return {name: Figure(np.zeros(b), *spec, applicable=False, note=note) for name, (_, *spec) in specs.items()}, \
+            [None] * b, None
     plants = discrete_plants([v.params for v in task.variants], period=task.period, angles=angles,
                              loop_delays=[v.loop_delay for v in task.variants])
     margins = loop_margins(plants, ctls)
@@ -125,12 +125,10 @@ def _margin_figures(task: RunTask, weights: np.ndarray | None, refs: np.ndarray
                      "note": plant.note})
         where.append(f"at q = {angle:.3f} rad (reference {r_end:+.2f} V at the end), delay {plant.delay} ticks, "
                      f"crossovers {m.w_gc:.3g} rad/s (gain), {m.w_pc:.3g} rad/s (phase); {plant.note}")
-    col = lambda key: np.array([getattr(m, key) for m in margins])  # noqa: E731
-    return {
-        "stability": Figure(col("spectral_radius"), 1.0, "<", "", where, note="value: the largest closed-loop pole modulus"),
-        "gain_margin": Figure(col("gain_margin"), gm_min, ">=", "dB", where),
-        "phase_margin": Figure(col("phase_margin"), pm_min, ">=", "deg", where),
-    }, rows, loop_responses(plants, ctls, loop_grid(task.period)).astype(np.complex64)
+    figures = {name: Figure(np.array([getattr(m, key) for m in margins]), *spec, where)
+               for name, (key, *spec) in specs.items()}
+    figures["stability"].note = "value: the largest closed-loop pole modulus"
+    return figures, rows, loop_responses(plants, ctls, loop_grid(task.period)).astype(np.complex64)
 
 
 def chunk_tasks(variants: Sequence[Variant], *, chunks: int, make: Callable[[str, tuple[Variant, ...]], RunTask]
