@@ -145,7 +145,6 @@ def default_spreads() -> dict[str, Spread]:
 
 def spreads_from_mapping(data: Mapping[str, Any], *, origin: str = "spreads") -> dict[str, Spread]:
     """Defaults overridden by `data` ({"defaults": bool, "spread": {name: {kind, ...}}})."""
-    data = dict(data)
     refuse_unknown(data, ("defaults", "spread"), where=origin, error=SpreadError)
     use_defaults = data.get("defaults", True)
     if not isinstance(use_defaults, bool):
@@ -155,7 +154,6 @@ def spreads_from_mapping(data: Mapping[str, Any], *, origin: str = "spreads") ->
     for name, table in dict(data.get("spread", {})).items():
         if not isinstance(table, Mapping):
             raise SpreadError(f"{origin}: [spread.{name!r}] must be a table, got {table!r}")
-        table = dict(table)
         if table.get("kind") == "off":
             spreads.pop(name, None)
             continue
