@@ -151,8 +151,8 @@ def plan(config: ValidationConfig) -> tuple[list[RunTask], list[RunTask], Valida
     params = load_params(config.params)
     ctoml = make_controller(config.controller, config.controller_config, dt=period).config_toml()  # every field
     th = config.thresholds
-    th = th if isinstance(th, Thresholds) else Thresholds.from_mapping(th) if isinstance(th, Mapping) else \
-        load_thresholds(th)
+    th = th if isinstance(th, Thresholds) else (Thresholds.from_mapping(th) if isinstance(th, Mapping) else
+                                                load_thresholds(th))
     spreads = (spreads_from_mapping(config.spreads) if isinstance(config.spreads, Mapping) else
                load_spreads(config.spreads))
     limits = Limits.of(params, th)

@@ -169,8 +169,8 @@ def spreads_from_mapping(data: Mapping[str, Any], *, origin: str = "spreads") ->
 
 def load_spreads(path: str | Path | None = None) -> dict[str, Spread]:
     """The default spreads, overridden from a TOML file when given."""
-    return default_spreads() if path is None else \
-        spreads_from_mapping(read_toml(path, what="spread", error=SpreadError), origin=str(path))
+    return default_spreads() if path is None else spreads_from_mapping(
+        read_toml(path, what="spread", error=SpreadError), origin=str(path))
 
 
 @dataclass(frozen=True)

@@ -111,8 +111,8 @@ def _margin_figures(task: RunTask, weights: np.ndarray | None, refs: np.ndarray
              "phase_margin": ("phase_margin", pm_min, ">=", "deg")}   # check: Margins field, threshold, relation, unit
     if any(c is None for c in ctls):
         note = f"no linear form known for controller {task.controller!r}"
-        return {name: Figure(np.zeros(b), *spec, applicable=False, note=note) for name, (_, *spec) in specs.items()}, \
-            [None] * b, None
+        figures = {name: Figure(np.zeros(b), *spec, applicable=False, note=note) for name, (_, *spec) in specs.items()}
+        return figures, [None] * b, None
     plants = discrete_plants([v.params for v in task.variants], period=task.period, angles=angles,
                              loop_delays=[v.loop_delay for v in task.variants])
     margins = loop_margins(plants, ctls)

@@ -100,8 +100,8 @@ class Thresholds:
 
 def load_thresholds(path: str | Path | None = None) -> Thresholds:
     """The thesis defaults, with any fields a TOML file sets (at top level)."""
-    return Thresholds() if path is None else \
-        Thresholds.from_mapping(read_toml(path, what="threshold", error=ThresholdError), origin=str(path))
+    return Thresholds() if path is None else Thresholds.from_mapping(
+        read_toml(path, what="threshold", error=ThresholdError), origin=str(path))
 
 
 def _real(v: Any) -> bool:
