@@ -178,8 +178,10 @@ def plan(config: ValidationConfig) -> tuple[list[RunTask], list[RunTask], Valida
     sweep_tasks = chunk_tasks(variants, chunks=chunks,
                               make=lambda tag, vs: task(f"sweep/{sweep_sc.name}#{tag}", vs, sweep_sc,
                                                         config.sweep_duration, False)) if variants else []
-    result = ValidationResult(config, params, config.controller, ctoml, params.to_toml(), th, spreads, variants, [],
-                              {}, {s.name: s for s in [*suite, sweep_sc]}, period, 0.0, 0.0, len(sweep_tasks))
+    result = ValidationResult(config=config, params=params, controller_name=config.controller, controller_toml=ctoml,
+                              params_toml=params.to_toml(), thresholds=th, spreads=spreads, variants=variants,
+                              checks=[], results={}, scenarios={s.name: s for s in [*suite, sweep_sc]}, period=period,
+                              wall_time=0.0, sweep_wall_time=0.0, chunks=len(sweep_tasks))
     return nominal_tasks, sweep_tasks, result
 
 
