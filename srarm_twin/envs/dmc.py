@@ -7,14 +7,11 @@
     ctl = make_controller("afir", {"seed": 0}, dt=env.control_timestep())
     ts = env.reset()                  # dm_env.TimeStep, observation at t = 0
     while not ts.last():
-        obs = ts.observation
-        u = ctl.step(float(obs["reference"][0]), float(obs["measurement"][0]))
+        u = ctl.step(float(ts.observation["reference"][0]), float(ts.observation["measurement"][0]))
         ts = env.step([u])            # command volts, held for one 1 ms period
 
 That episode is `srarm-twin run --scenario square --preset thesis-square --duration 5 --seed 0`
-tick for tick. `SRArmPhysics` (stepped by `plant.twin.Twin`), `Tracking` (the task), `make_env`.
-reset() returns state 0 (y(0), r(0)); step(u(k)) applies u(k), advances one period and returns
-state k+1. LAST (discount 1.0, a time limit) after the scenario's n ticks, as the run has."""
+tick for tick: reset() returns state 0, step(u(k)) returns state k+1, LAST (discount 1.0) after n ticks."""
 
 from __future__ import annotations
 
@@ -40,10 +37,8 @@ OBSERVATIONS = ("angle", "velocity", "measurement", "reference", "error")
 
 
 class SRArmPhysics(dm_mujoco.Physics):
-    """The SR-ARM's MuJoCo physics with named readers and the DAQ's signal chain.
-
-    `SRArmPhysics.from_params(params)`: the arm on its bench (cameras "front", "oblique", "close").
-    angle() rad, angular_velocity() rad/s, current() A; measure() V; apply_command(volts)."""
+    """The SR-ARM's MuJoCo physics stepped by `plant.twin.Twin` (its chain, delay and motor law);
+    `from_params(params)`: the arm on its bench (cameras "front", "oblique", "close")."""
 
     @classmethod
     def from_params(cls, params: TwinParams, control_period: float | None = None) -> SRArmPhysics:
@@ -53,7 +48,6 @@ class SRArmPhysics(dm_mujoco.Physics):
         return physics
 
     def _attach(self, params: TwinParams, control_period: float | None) -> None:
-        """The project's plant on this physics' own model and data (chain, delay, motor law)."""
         self.params = params
         self.twin = Twin(params, control_period=control_period, model=self.model.ptr, data=self.data.ptr)
 
@@ -72,7 +66,6 @@ class SRArmPhysics(dm_mujoco.Physics):
         with self.check_invalid_state():
             self.twin.advance(periods)
 
-    # -- ground truth ---------------------------------------------------------------------
     def angle(self) -> float:
         """Link angle, rad (0 hanging down); hinge plus the gear play where backlash is modelled."""
         return self.twin.angle
@@ -82,13 +75,11 @@ class SRArmPhysics(dm_mujoco.Physics):
         return self.twin.velocity
 
     def current(self) -> float:
-        """Motor current, A: the twin's (the dcmotor's state with inductance, else its terminal
-        law at the current control, within the current or torque limit)."""
+        """Motor current, A (`Twin.truth`)."""
         return self.twin.truth()["current"]
 
-    # -- the DAQ side ---------------------------------------------------------------------
     def measure(self) -> float:
-        """The potentiometer reading now, volts (conditioning, noise, ADC); one noise draw."""
+        """The sensor reading now, volts (`Twin.measure`; one noise draw)."""
         return self.twin.measure()
 
     def apply_command(self, volts: float) -> None:
@@ -114,12 +105,11 @@ class TrackingConfig:
 
 
 class Tracking(base.Task):
-    """Follow a reference (volts) with the arm.
+    """Follow a reference (volts) with the arm. references: (n,) r(k), V; final_reference: r(n), V.
 
-    references: (n,) r(k), V; final_reference: r(n), V. output_range: (low, high) DAQ volts.
-    Action: BoundedArray (1,) in output_range (clamped as SafetyStage). Observation: (1,) float64
-    angle rad, velocity rad/s (truth), measurement V, reference V, error V = r − y. Reward:
-    `rewards.tolerance` of the error, 1 within ±tolerance V, Gaussian falloff."""
+    output_range: (low, high) DAQ volts. Action: (1,) volts, clamped into output_range. Observation:
+    (1,) float64 each of OBSERVATIONS (truth: angle rad, velocity rad/s; measurement V, reference V,
+    error V = r − y). Reward: `TrackingConfig`."""
 
     def __init__(self, references: np.ndarray, final_reference: float, *,
                  output_range: tuple[float, float] = (-10.0, 10.0),
@@ -188,9 +178,8 @@ def make_env(scenario: str = "square", preset: str | None = None, duration: floa
              seed: int = 0, *, rate: float = 1000.0, reward: TrackingConfig = TrackingConfig()) -> control.Environment:
     """The twin of `srarm-twin run --scenario S [--preset P] [--duration T] --seed N` as an environment.
 
-    scenario: name or TOML file; preset: name or TOML file (default: the scenario's); duration: s
-    (default: the scenario's); seed: sensor noise seed and the task's random state; rate: Hz, a
-    whole number of physics steps per period."""
+    scenario, preset: name or TOML file (preset, duration s: default the scenario's); seed: sensor
+    noise seed and the task's random state; rate: Hz, a whole number of physics steps per period."""
     from srarm_twin.experiments.experiment import RunConfig, prepare  # deferred: experiment pulls in plotting
 
     prep = prepare(RunConfig(scenario=scenario, params=preset, duration=duration, rate=rate, seed=seed,
