@@ -3,9 +3,7 @@
   report = reproduce_thesis(Path("runs/thesis"))      # -> runs/thesis/report.md
   outcome, data, verdicts = run_claims(EXPERIMENTS[4], out=Path("runs/x"))   # one experiment
 
-Chapter 5 on the thesis presets, chapter 6 on `lab-arm` (or `bench`). Claims as bands, fitted
-trends and counts; "within ±10 V" and "no abrupt changes" on the raw output θᵀx, before the
-clamp and slew limit. e = r − y in V; full scale 10 V, so 0.1 V = 1 %."""
+e = r − y in V; full scale 10 V, so 0.1 V = 1 %. How each claim is read: the report and DIFFERENCES."""
 
 from __future__ import annotations
 
@@ -29,9 +27,7 @@ from srarm_twin.core.metrics import (ADAPTATION, FULL_SCALE, decreasing_trend, f
 from srarm_twin.logs.reader import load_run  # noqa: E402
 from srarm_twin.core.stopsignals import RunInterrupted  # noqa: E402
 
-BENCH = "lab-arm"
-"""The preset chapter 6 runs on unless reproduce_thesis is given another bench."""
-
+BENCH = "lab-arm"  # the preset chapter 6 runs on unless reproduce_thesis is given another bench
 ONE_PERCENT = FULL_SCALE / 100  # V
 NEAR_ONE_PERCENT = (0.5 * ONE_PERCENT, 2.0 * ONE_PERCENT)  # V: "≈ 1 %" read as 0.5–2 % of full scale
 LATE = ADAPTATION  # s: steady states of the converged controller are scored after it
@@ -83,8 +79,7 @@ class Claim:
 
 @dataclass(frozen=True)
 class Experiment:
-    """One thesis experiment: a scenario on a preset, the claims its figures make, and what
-    the twin does differently (notes, for the report)."""
+    """One thesis experiment: a scenario on a preset, its figures' claims, and notes for the report."""
 
     key: str
     title: str
@@ -188,8 +183,7 @@ def errors_settle(s: dict[str, Any], d: RunData) -> Verdict:
     steps = find_steps(d.t, d.r)
     if not steps:
         return Verdict("the reference has no steps", False)
-    times = [step_response(d.t, d.y, st, band=0.05).settling_time for st in steps]
-    worst = max(times)
+    worst = max(step_response(d.t, d.y, st, band=0.05).settling_time for st in steps)
     ok = math.isfinite(worst)
     return Verdict(f"5 % settling time after each of the {len(steps)} edges: up to "
                    f"{worst:.2f} s" if ok else "an edge never settles within 5 % before the next", ok, worst)
@@ -201,11 +195,8 @@ def no_oscillations(s: dict[str, Any], d: RunData) -> Verdict:
     steps = find_steps(d.t, d.r)
     if not steps:
         return Verdict("the reference has no steps", False)
-    over, cross = [], []
-    for st in steps:
-        over.append(step_response(d.t, d.y, st).overshoot)
-        seg = (d.t >= st.time) & (d.t <= st.end)
-        cross.append(hysteresis_crossings(d.e[seg], CROSSING_BAND))
+    over = [step_response(d.t, d.y, st).overshoot for st in steps]
+    cross = [hysteresis_crossings(d.e[(d.t >= st.time) & (d.t <= st.end)], CROSSING_BAND) for st in steps]
     worst = int(np.argmax(over))
     ok = max(over) < OVERSHOOT_LIMIT and max(cross) <= CROSSINGS_LIMIT
     return Verdict(f"overshoot after the {len(steps)} edges: max {max(over):.2f} % of the step (at "
@@ -380,9 +371,7 @@ def _zoom_plot(t: np.ndarray, e: np.ndarray, out: Path, *, half_height: float, t
     ax.plot(t, e, color="tab:red", lw=0.8)
     for level in (-ONE_PERCENT, ONE_PERCENT):
         ax.axhline(level, color="0.5", lw=0.6, ls=":")
-    ax.set_ylim(-half_height, half_height)
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel("error r − y (V)")
+    ax.set(ylim=(-half_height, half_height), xlabel="time (s)", ylabel="error r − y (V)")
     ax.set_title(f"{title} — zoomed error (dotted: ±1 % of full scale)", fontsize=10)
     ax.grid(alpha=0.3)
     fig.tight_layout()
