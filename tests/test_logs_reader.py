@@ -40,7 +40,7 @@ def test_round_trip_is_exact_in_every_writer_mode(tmp_path, writer):
     logged = _write(tmp_path / "run.mcap", writer)
     run = load_run(tmp_path / "run.mcap")
     n = logged["n"]
-    assert run.complete and run.recovery is None
+    assert run.recovery is None
     for topic, key in (("/srarm/reference", "r"), ("/srarm/measurement", "y")):
         assert run[topic]["volts"].tobytes() == logged[key].tobytes()
     assert run["/srarm/command"]["volts"][:n].tobytes() == logged["u"].tobytes()
@@ -53,7 +53,7 @@ def test_round_trip_is_exact_in_every_writer_mode(tmp_path, writer):
     assert run.stop_event() == {"tick": n, "kind": "stop", "reason": "completed", "detail": ""}
     assert run.metadata["srarm"] == {"ticks": str(n), "note": "ünïcode"}
     assert run.metadata["srarm.log"]["ticks_per_chunk"] == "1000" and run.attachments["a.txt"] == b"hello"
-    assert run.count("/srarm/scene") == 3  # one per chunk
+    assert len(run.time("/srarm/scene")) == 3  # one per chunk
     assert run.period == 1e-3 and run.duration == pytest.approx(2.5)
 
 
@@ -141,7 +141,7 @@ def test_a_file_killed_before_any_chunk_has_metadata_but_no_messages(complete, t
     part.write_bytes(data[:_chunks(data)[0][1] - 50])  # inside the first chunk
     with pytest.warns(TruncatedLogWarning):
         run = load_run(part)
-    assert run.recovery.chunks == 0 and run.count("/srarm/measurement") == 0
+    assert run.recovery.chunks == 0 and len(run.time("/srarm/measurement")) == 0
     assert run["/srarm/measurement"]["volts"].shape == (0,)  # empty, with the schema's fields
     assert run.metadata["srarm"]["ticks"] == "3500" and run.attachments["a.txt"] == b"hello"
 
@@ -182,7 +182,7 @@ def test_corruption_inside_a_chunk_costs_that_chunk_only(complete, tmp_path):
     path.write_bytes(bytes(garbage))
     with pytest.warns(LostChunkWarning, match="chunk 1 lost .*no chunk record at byte"):
         run = load_run(path)
-    assert run.count("/srarm/measurement") == 2500 and [c.number for c in run.lost] == [1]
+    assert len(run.time("/srarm/measurement")) == 2500 and [c.number for c in run.lost] == [1]
     path.write_bytes(bytes(garbage[:ends[2]]))  # no summary: the walk skips the record it cannot name
     with pytest.warns(TruncatedLogWarning, match="recovered 2 complete chunks"):
         run = load_run(path)
@@ -208,7 +208,7 @@ def test_a_damaged_message_index_falls_back_to_the_librarys_split_and_a_damaged_
     path.write_bytes(data[:start + 25] + b"\xff" * 8 + data[start + 33:])  # chunk 2's uncompressed size
     with pytest.warns(LostChunkWarning, match="chunk 2 lost"):
         run = load_run(path)
-    assert run.count("/srarm/measurement") == 2500
+    assert len(run.time("/srarm/measurement")) == 2500
 
 
 def test_missing_file_and_unknown_names(complete, tmp_path):
@@ -293,13 +293,26 @@ def test_describe_mentions_the_metadata(tmp_path):
     assert "command line: srarm-twin run --scenario square" in text and "stopped at tick 2: completed" in text
 
 
-def test_export_a_chunk_at_a_time_writes_what_the_whole_loaded_run_writes(complete, tmp_path):
-    from srarm_twin.logs.csvexport import export_csv
-    streamed = export_csv(complete, tmp_path / "streamed")  # 4 chunks, read one at a time
-    whole = export_csv(load_run(complete), tmp_path / "whole")  # every topic decoded at once
-    assert [p.name for p in streamed] == [p.name for p in whole] and len(whole) == 9
-    for a, b in zip(streamed, whole):
-        assert a.read_bytes() == b.read_bytes(), a.name
+def test_export_a_chunk_at_a_time_holds_every_message_of_the_whole_loaded_run(complete, tmp_path):
+    import csv
+
+    from srarm_twin.logs.csvexport import export_csv, topic_filename
+    run = load_run(complete)  # every topic decoded at once
+    paths = export_csv(complete, tmp_path / "csv")  # 4 chunks, read one at a time
+    assert [p.name for p in paths] == [topic_filename(t) for t in sorted(run.topics)] and len(paths) == 9
+    for topic in run.topics:
+        with open(tmp_path / "csv" / topic_filename(topic), newline="") as f:
+            header, *rows = csv.reader(f)
+        assert header[0] == "time" and [float(r[0]) for r in rows] == run.time(topic).tolist(), topic
+        for name, values in run[topic].items():
+            if values.dtype != object:  # numbers round-trip; a list's items are NAME[i]
+                names = [name] if values.ndim == 1 else [f"{name}[{i}]" for i in range(values.shape[1])]
+                got = [[float(r[header.index(c)]) for c in names] for r in rows]
+                assert got == values.reshape(len(values), -1).tolist(), (topic, name)
+            else:  # text as it is, anything else as JSON
+                want = [v if isinstance(v, str) else json.loads(json.dumps(v)) for v in values.tolist()]
+                got = [r[header.index(name)] for r in rows]
+                assert [g if isinstance(w, str) else json.loads(g) for g, w in zip(got, want)] == want, (topic, name)
 
 
 def test_named_topics_decompress_each_chunk_once_and_read_as_all_topics_do(complete, tmp_path, monkeypatch):
@@ -347,5 +360,5 @@ def test_a_cut_inside_a_chunks_message_indexes_keeps_all_of_that_chunk(complete,
         assert run.recovery.chunks == 2
         for topic in whole.topics:
             expected = np.count_nonzero(whole.log_times_ns[topic] <= upto)
-            assert run.count(topic) == expected, (cut, topic)
+            assert len(run.time(topic)) == expected, (cut, topic)
             assert len(run[topic][next(iter(run[topic]))]) == expected

@@ -7,37 +7,14 @@
   writer.write_batch(assemble_batch(layout, buffers, n, loose))   # what a RunLogger chunk becomes
   writer.finish()                # data end, summary, summary offsets, footer
 
-Why our own chunk encoder (and not mcap.writer.Writer, which this module uses for every
-record but the chunks): the library's writer takes one message at a time, each a Python call
-that builds its record field by field, and each payload must be formatted as JSON on its
-own; a tick logs ten messages with about 35 numbers. `python -m benchmarks.logs
---writers` writes the same messages both ways (medians of interleaved repeats): the library
-path costs several times ours, more than the physics tick. So the loop only stores numbers
-(runlog.RunLogger) into preallocated per-field buffers and hands the full buffers over once
-per chunk (~1 s of ticks); everything after that happens away from the loop thread:
-`assemble_batch` stacks the columns, computes the Foxglove transforms (sin/cos of the half
-angle) and the scene message, and `encode_chunk` formats each channel from a fixed-width
-template: orjson writes each column's floats as their shortest round-trip text, left-justified
-in a 24-character field (JSON reads the number followed by blanks). Every message of a channel
-then has the same length, so the payloads, the message records, their index and the chunk
-are assembled with numpy rather than one by one (each channel's payloads filled by one
-%-template; tests/test_logs_encoding.py). Reading is the library's (srarm_twin.logs.logindex).
-Where the encoding runs (right there, on a thread, or in a child process) is
-srarm_twin.logs.logsink's business; `child_main` is that child process, and `write_frame` /
-`read_frame` are how operations reach it (pickle protocol 5, the numpy buffers out of band).
-
-Crash behaviour: schemas, channels, metadata and attachments are written before the first
-chunk, and every chunk (with its message indexes) in one write as soon as it is encoded,
-then flushed to the OS; so a process killed with SIGKILL leaves a file whose complete
-chunks all read back (srarm_twin.logs.logindex recovers them; only summary and footer are
-missing).
-
-This module imports nothing from the project (numpy, orjson, zstandard, mcap.records only),
-so the child process can load it from its file without importing srarm_twin, mujoco and friends.
+Why our own chunk encoder, and the crash guarantees: docs/ARCHITECTURE.md, "Logs".
+`child_main` is the writer process of srarm_twin.logs.logsink; `write_frame` / `read_frame` carry
+its operations. Imports nothing from the project, so the child loads it from its file alone.
 """
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import json
 import os
@@ -53,7 +30,9 @@ from typing import Any, BinaryIO
 
 import numpy as np
 import orjson
+import zstandard
 from mcap.data_stream import RecordBuilder
+from mcap.opcode import Opcode
 from mcap.records import (
     Attachment,
     AttachmentIndex,
@@ -70,8 +49,6 @@ from mcap.records import (
 )
 
 MAGIC = b"\x89MCAP0\r\n"
-OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK, OP_MESSAGE_INDEX = 0x03, 0x04, 0x05, 0x06, 0x07
-OP_CHUNK_INDEX, OP_ATTACHMENT_INDEX, OP_STATISTICS, OP_METADATA_INDEX = 0x08, 0x0A, 0x0B, 0x0D
 
 # A message record's fixed part: opcode, record length, channel id, sequence, log and publish time.
 _MESSAGE_HEAD = np.dtype([("op", "u1"), ("length", "<u8"), ("channel", "<u2"), ("sequence", "<u4"),
@@ -91,8 +68,7 @@ _FIELD = re.compile(rb"%%|%-(\d+)(?:\.\d+)?([dg])")
 @functools.lru_cache(maxsize=256)
 def _parse_template(template: bytes) -> tuple[tuple[bytes, ...], tuple[tuple[int, bool], ...]]:
     """Literal segments (m + 1, with %% unescaped) and the m fields between them as
-    (width, is_integer) — %-Nd fields are integers, %-N.Mg fields floats. Cached: a log's
-    templates are the same every chunk."""
+    (width, is_integer): %-Nd fields are integers, %-N.Mg fields floats."""
     literals, fields, pos, current = [], [], 0, b""
     for match in _FIELD.finditer(template):
         current += template[pos:match.start()]
@@ -124,11 +100,8 @@ def format_block(template: bytes, values: np.ndarray) -> tuple[bytes, int] | lis
     """The n payloads of one channel: the template filled with each row of values (n, m).
 
     Returns (data, L) when every payload has the same length L (data is the n payloads back
-    to back), else the list of payloads. Each field is padded with blanks to its width
-    (JSON reads the number followed by white space), so a template's payloads all have the
-    same length unless a number outgrows its field. Floats are the shortest text that reads
-    back as exactly the same float64; integer fields (%-Nd) are truncated as %d does;
-    non-finite numbers are null (JSON has no nan or inf).
+    to back), else the list of payloads (a number outgrew its blank-padded field). Floats are
+    their shortest round-trip text, %-Nd fields truncated as %d does, non-finite numbers null.
     """
     n, m = values.shape
     literals, fields = _parse_template(template)
@@ -154,11 +127,6 @@ def _table(values: Any, n: int) -> np.ndarray:
     return arr.reshape(n, -1) if arr.size else np.zeros((n, 0))
 
 
-def _message_record(channel: int, sequence: int, log_time: int, payload: bytes) -> bytes:
-    return struct.pack("<BQHIQQ", OP_MESSAGE, 22 + len(payload), channel, sequence & 0xFFFFFFFF,
-                       log_time, log_time) + payload
-
-
 def encode_chunk(batch: Mapping[str, Any]) -> tuple[bytes, dict[int, tuple[np.ndarray, np.ndarray]], int, int]:
     """The uncompressed records of one chunk and where each channel's messages sit in it.
 
@@ -178,16 +146,17 @@ def encode_chunk(batch: Mapping[str, Any]) -> tuple[bytes, dict[int, tuple[np.nd
     offset = 0
     all_times: list[int] = []
 
-    def loose(items: Sequence[tuple[int, int, bytes]]) -> None:
+    def add(channel: int, sequence: int, log_time: int, payload: bytes) -> None:
         nonlocal offset
-        for channel, log_time, payload in items:
-            rec = _message_record(channel, 0, log_time, payload)
-            index.setdefault(channel, []).append((np.array([log_time]), np.array([offset])))
-            parts.append(rec)
-            offset += len(rec)
-            all_times.append(log_time)
+        rec = struct.pack("<BQHIQQ", Opcode.MESSAGE, 22 + len(payload), channel, sequence & 0xFFFFFFFF,
+                          log_time, log_time) + payload
+        index.setdefault(channel, []).append((np.array([log_time]), np.array([offset])))
+        parts.append(rec)
+        offset += len(rec)
+        all_times.append(log_time)
 
-    loose(batch.get("first", ()))
+    for channel, log_time, payload in batch.get("first", ()):
+        add(channel, 0, log_time, payload)
     n = len(times)
     body = _fixed_body(blocks, n, seq, times) if n and blocks else None
     if body is not None:  # every payload of a channel the same length: one (n, row) array
@@ -204,12 +173,9 @@ def encode_chunk(batch: Mapping[str, Any]) -> tuple[bytes, dict[int, tuple[np.nd
                     for f in formatted]
         for k in range(n):
             for (channel, _, _), msgs in zip(blocks, payloads):
-                rec = _message_record(channel, int(seq[k]), int(times[k]), msgs[k])
-                index.setdefault(channel, []).append((times[k:k + 1], np.array([offset])))
-                parts.append(rec)
-                offset += len(rec)
-        all_times += [int(times.min()), int(times.max())]
-    loose(batch.get("last", ()))
+                add(channel, int(seq[k]), int(times[k]), msgs[k])
+    for channel, log_time, payload in batch.get("last", ()):
+        add(channel, 0, log_time, payload)
     merged = {}
     for channel, pieces in index.items():
         t = np.concatenate([p[0] for p in pieces]).astype(np.uint64)
@@ -222,19 +188,18 @@ def encode_chunk(batch: Mapping[str, Any]) -> tuple[bytes, dict[int, tuple[np.nd
 
 def _fixed_body(blocks: Sequence[tuple[int, bytes | None, Any]], n: int, seq: np.ndarray,
                 times: np.ndarray) -> tuple[np.ndarray, list[int]] | None:
-    """The chunk's n ticks of message records as one (n, row) uint8 array, each tick's messages
-    in block order, with each block's offset in a row; None for a block of ready payloads
-    (template None) or when a number outgrows its field. The payloads are `format_block`'s."""
+    """The chunk's n ticks of message records as one (n, row) uint8 array (each tick's messages
+    in block order) and each block's offset in a row; None for a block of ready payloads
+    (template None) or when a number outgrows its field."""
     if any(tpl is None for _, tpl, _ in blocks):
         return None
     sizes = [_payload_size(tpl) for _, tpl, _ in blocks]
     starts = np.concatenate([[0], np.cumsum([31 + size for size in sizes])]).tolist()
     body = np.empty((n, starts[-1]), np.uint8)
     head = np.empty(n, _MESSAGE_HEAD)
-    head["op"] = OP_MESSAGE
+    head["op"] = Opcode.MESSAGE
     head["sequence"] = seq
-    head["log_time"] = times
-    head["publish_time"] = times
+    head["log_time"] = head["publish_time"] = times
     for (channel, tpl, vals), size, start in zip(blocks, sizes, starts):
         head["length"] = 22 + size
         head["channel"] = channel
@@ -284,8 +249,6 @@ def assemble_batch(layout: Mapping[str, Any], buffers: Mapping[str, Any] | None,
     for channel, template, names in layout["blocks"]:
         if template is None:
             blocks.append((channel, None, [_payload(d) for d in buffers[names[0]][:n]]))
-        elif len(names) == 1:
-            blocks.append((channel, template, np.asarray(buffers[names[0]][:n]).reshape(n, -1)))
         else:
             blocks.append((channel, template, np.column_stack([np.asarray(buffers[k][:n]).reshape(n, -1)
                                                                for k in names])))
@@ -304,49 +267,31 @@ def assemble_batch(layout: Mapping[str, Any], buffers: Mapping[str, Any] | None,
 
 
 # --------------------------------------------------------------------------- the file
-def _codec(compression: str, level: int):
-    if compression == "zstd":
-        import zstandard
-        return zstandard.ZstdCompressor(level=level).compress
-    if compression == "lz4":
-        import lz4.frame
-        return lz4.frame.compress
-    if compression == "":
-        return bytes
-    raise ValueError(f"compression must be 'zstd', 'lz4' or '', got {compression!r}")
-
-
 class McapChunkWriter:
     """Writes one MCAP file: header, schemas, channels, metadata, attachments, chunks, summary.
 
     Schema and channel ids are chosen by the caller (so a caller in another process knows them).
-    compression: "zstd" (default), "lz4" or "" (none); level: the zstd level (1: on twin logs both
-    the fastest and the smallest of levels 1-12 measured).
+    Chunks are zstd level 1 (on twin logs both the fastest and the smallest level).
     """
 
-    def __init__(self, path: str | Path, *, compression: str = "zstd", level: int = 1,
-                 library: str = "srarm-twin") -> None:
+    def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
-        self._compression, self._level = compression, level
-        self._compress = _codec(compression, level)
+        self._compress = zstandard.ZstdCompressor(level=1).compress
         self._file: BinaryIO = open(self.path, "wb")
-        self._crc = 0
-        self._offset = 0
+        self._crc = self._offset = 0
         self._schemas: dict[int, Schema] = {}
         self._channels: dict[int, Channel] = {}
+        self._counts: dict[int, int] = {}  # messages per channel id
         self._chunk_indexes: list[ChunkIndex] = []
         self._attachment_indexes: list[AttachmentIndex] = []
         self._metadata_indexes: list[MetadataIndex] = []
-        self._counts: dict[int, int] = {}
-        self._times: list[int] = []
-        self._attachments = 0
         self._finished = False
         self._write(MAGIC)
-        self._record(Header(profile="", library=library))
+        self._record(Header(profile="", library="srarm-twin"))
 
     # -- handing the file to another process
-    _STATE = ("path", "_compression", "_level", "_crc", "_offset", "_schemas", "_channels", "_chunk_indexes",
-              "_attachment_indexes", "_metadata_indexes", "_counts", "_times", "_attachments", "_finished")
+    _STATE = ("path", "_crc", "_offset", "_schemas", "_channels", "_chunk_indexes",
+              "_attachment_indexes", "_metadata_indexes", "_counts", "_finished")
 
     def export_state(self) -> dict[str, Any]:
         """Everything needed to go on writing this file elsewhere (picklable); closes it here."""
@@ -361,7 +306,7 @@ class McapChunkWriter:
         self = cls.__new__(cls)
         for name in cls._STATE:
             setattr(self, name, state[name])
-        self._compress = _codec(self._compression, self._level)
+        self._compress = zstandard.ZstdCompressor(level=1).compress
         self._file = open(self.path, "r+b")
         self._file.seek(self._offset)
         self._file.truncate()
@@ -376,22 +321,19 @@ class McapChunkWriter:
     def _record(self, record: Any) -> int:
         builder = RecordBuilder()
         record.write(builder)
-        data = builder.end()
         start = self._offset
-        self._write(data)
+        self._write(builder.end())
         return start
 
     # -- what the caller registers
     def add_schema(self, schema_id: int, name: str, encoding: str, data: bytes) -> None:
-        schema = Schema(id=schema_id, name=name, encoding=encoding, data=data)
-        self._schemas[schema_id] = schema
+        self._schemas[schema_id] = schema = Schema(id=schema_id, name=name, encoding=encoding, data=data)
         self._record(schema)
 
     def add_channel(self, channel_id: int, topic: str, schema_id: int, message_encoding: str = "json",
                     metadata: Mapping[str, str] | None = None) -> None:
-        channel = Channel(id=channel_id, topic=topic, message_encoding=message_encoding,
-                          schema_id=schema_id, metadata=dict(metadata or {}))
-        self._channels[channel_id] = channel
+        self._channels[channel_id] = channel = Channel(id=channel_id, topic=topic, message_encoding=message_encoding,
+                                                       schema_id=schema_id, metadata=dict(metadata or {}))
         self._counts.setdefault(channel_id, 0)
         self._record(channel)
 
@@ -399,14 +341,11 @@ class McapChunkWriter:
         start = self._record(Metadata(name=name, metadata={str(k): str(v) for k, v in data.items()}))
         self._metadata_indexes.append(MetadataIndex(offset=start, length=self._offset - start, name=name))
 
-    def add_attachment(self, name: str, media_type: str, data: bytes, log_time: int = 0,
-                       create_time: int = 0) -> None:
-        start = self._record(Attachment(create_time=create_time, log_time=log_time, name=name,
-                                        media_type=media_type, data=data))
-        self._attachment_indexes.append(AttachmentIndex(
-            offset=start, length=self._offset - start, log_time=log_time, create_time=create_time,
-            data_size=len(data), name=name, media_type=media_type))
-        self._attachments += 1
+    def add_attachment(self, name: str, media_type: str, data: bytes) -> None:
+        start = self._record(Attachment(create_time=0, log_time=0, name=name, media_type=media_type, data=data))
+        self._attachment_indexes.append(AttachmentIndex(offset=start, length=self._offset - start, log_time=0,
+                                                        create_time=0, data_size=len(data), name=name,
+                                                        media_type=media_type))
 
     def write_batch(self, batch: Mapping[str, Any]) -> None:
         """Encode one batch (see `encode_chunk`) as a chunk and its message indexes, and flush."""
@@ -417,22 +356,17 @@ class McapChunkWriter:
             if channel not in self._channels:
                 raise LogWriteError(f"message on channel {channel}, which was never registered")
             self._counts[channel] += len(t)
-        self._times += [start, end]
         compressed = self._compress(records)
-        comp = self._compression.encode()
-        head = struct.pack("<QQQI", start, end, len(records), zlib.crc32(records))
-        body = head + struct.pack("<I", len(comp)) + comp + struct.pack("<Q", len(compressed))
-        chunk = struct.pack("<BQ", OP_CHUNK, len(body) + len(compressed)) + body
+        # times, size, CRC, the codec "zstd" (length-prefixed), the data's length: 44 bytes before the data
+        chunk = struct.pack("<BQQQQII4sQ", Opcode.CHUNK, 44 + len(compressed), start, end, len(records),
+                            zlib.crc32(records), 4, b"zstd", len(compressed))
         chunk_start = self._offset
         pieces = [chunk, compressed]
-        at = chunk_start + len(chunk) + len(compressed)
+        chunk_end = at = chunk_start + len(chunk) + len(compressed)
         index_offsets = {}
         for channel in sorted(index):
-            t, o = index[channel]
-            pairs = np.empty((len(t), 2), "<u8")
-            pairs[:, 0], pairs[:, 1] = t, o
-            raw = pairs.tobytes()
-            rec = struct.pack("<BQHI", OP_MESSAGE_INDEX, 6 + len(raw), channel, len(raw)) + raw
+            raw = np.column_stack(index[channel]).astype("<u8").tobytes()  # (k, 2) log time, offset
+            rec = struct.pack("<BQHI", Opcode.MESSAGE_INDEX, 6 + len(raw), channel, len(raw)) + raw
             index_offsets[channel] = at
             at += len(rec)
             pieces.append(rec)
@@ -440,9 +374,9 @@ class McapChunkWriter:
         self._file.flush()
         self._chunk_indexes.append(ChunkIndex(
             message_start_time=start, message_end_time=end, chunk_start_offset=chunk_start,
-            chunk_length=len(chunk) + len(compressed), message_index_offsets=index_offsets,
-            message_index_length=at - (chunk_start + len(chunk) + len(compressed)),
-            compression=self._compression, compressed_size=len(compressed), uncompressed_size=len(records)))
+            chunk_length=chunk_end - chunk_start, message_index_offsets=index_offsets,
+            message_index_length=at - chunk_end,
+            compression="zstd", compressed_size=len(compressed), uncompressed_size=len(records)))
 
     def finish(self) -> None:
         """Data end, the summary (schemas, channels, statistics, indexes), its offsets, the footer."""
@@ -463,73 +397,52 @@ class McapChunkWriter:
             offsets.append(SummaryOffset(group_opcode=opcode, group_start=summary_start + begin,
                                          group_length=builder.count - begin))
 
-        group(OP_SCHEMA, list(self._schemas.values()))
-        group(OP_CHANNEL, list(self._channels.values()))
-        group(OP_STATISTICS, [Statistics(
+        group(Opcode.SCHEMA, list(self._schemas.values()))
+        group(Opcode.CHANNEL, list(self._channels.values()))
+        group(Opcode.STATISTICS, [Statistics(
             message_count=sum(self._counts.values()), schema_count=len(self._schemas),
-            channel_count=len(self._channels), attachment_count=self._attachments,
+            channel_count=len(self._channels), attachment_count=len(self._attachment_indexes),
             metadata_count=len(self._metadata_indexes), chunk_count=len(self._chunk_indexes),
-            message_start_time=min(self._times) if self._times else 0,
-            message_end_time=max(self._times) if self._times else 0,
+            message_start_time=min((c.message_start_time for c in self._chunk_indexes), default=0),
+            message_end_time=max((c.message_end_time for c in self._chunk_indexes), default=0),
             channel_message_counts=dict(self._counts))])
-        group(OP_CHUNK_INDEX, self._chunk_indexes)
-        group(OP_ATTACHMENT_INDEX, self._attachment_indexes)
-        group(OP_METADATA_INDEX, self._metadata_indexes)
+        group(Opcode.CHUNK_INDEX, self._chunk_indexes)
+        group(Opcode.ATTACHMENT_INDEX, self._attachment_indexes)
+        group(Opcode.METADATA_INDEX, self._metadata_indexes)
         offset_start = summary_start + builder.count
         for off in offsets:
             off.write(builder)
-        summary = builder.end()
-        crc = zlib.crc32(struct.pack("<BQQQ", 0x02, 20, summary_start, offset_start), zlib.crc32(summary))
-        self._file.write(summary)
-        footer = RecordBuilder()
-        Footer(summary_start=summary_start, summary_offset_start=offset_start, summary_crc=crc).write(footer)
-        self._file.write(footer.end() + MAGIC)
+        summary = builder.end()  # (the builder starts afresh: the footer next)
+        crc = zlib.crc32(struct.pack("<BQQQ", Opcode.FOOTER, 20, summary_start, offset_start), zlib.crc32(summary))
+        Footer(summary_start=summary_start, summary_offset_start=offset_start, summary_crc=crc).write(builder)
+        self._file.write(summary + builder.end() + MAGIC)
         self._file.flush()
 
     def close(self) -> None:
-        if not self._file.closed:
-            self._file.close()
+        self._file.close()  # a no-op once closed
 
 
 # --------------------------------------------------------------------------- the writer process
 def _dispatch(writer: McapChunkWriter, op: str, args: Sequence[Any]) -> None:
-    if op == "schema":
-        writer.add_schema(*args)
-    elif op == "channel":
-        writer.add_channel(*args)
-    elif op == "metadata":
-        writer.add_metadata(*args)
-    elif op == "attachment":
-        writer.add_attachment(*args)
-    elif op == "batch":
-        writer.write_batch(*args)
-    elif op == "chunk":
-        writer.write_batch(assemble_batch(*args))
-    elif op == "finish":
-        writer.finish()
-    else:
+    ops = {"schema": writer.add_schema, "channel": writer.add_channel, "metadata": writer.add_metadata,
+           "attachment": writer.add_attachment, "batch": writer.write_batch, "finish": writer.finish,
+           "chunk": lambda *chunk: writer.write_batch(assemble_batch(*chunk))}
+    if op not in ops:
         raise ValueError(f"unknown log writer operation {op!r}")
+    ops[op](*args)
 
 
 def leave_realtime() -> None:
-    """Drop what a hardware run's tuning may have handed down to this process: SCHED_FIFO (back
-    to SCHED_OTHER), a pin to the loop's CPU (all CPUs again), and nice +5, so the writer never
-    competes with the control loop. Each step is skipped where the OS or permissions refuse it;
-    the nice step is done once per process (the child's bootstrap and child_main both call this)."""
-    try:
+    """Drop a hardware run's tuning handed down to this process: SCHED_FIFO (to SCHED_OTHER), a CPU
+    pin (to all CPUs); add nice +5 once per process. Each step is skipped where the OS refuses it."""
+    with contextlib.suppress(AttributeError, OSError):
         os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
-    except (AttributeError, OSError):
-        pass
-    try:
+    with contextlib.suppress(AttributeError, OSError, ValueError):
         os.sched_setaffinity(0, range(os.cpu_count() or 1))
-    except (AttributeError, OSError, ValueError):
-        pass
     if os.environ.get("_SRARM_LOGWRITER_NICED") != "1":
         os.environ["_SRARM_LOGWRITER_NICED"] = "1"
-        try:
+        with contextlib.suppress(AttributeError, OSError):
             os.nice(5)
-        except (AttributeError, OSError):
-            pass
 
 
 def write_frame(stream: BinaryIO, item: Any) -> None:
@@ -540,9 +453,7 @@ def write_frame(stream: BinaryIO, item: Any) -> None:
     data = pickle.dumps(item, protocol=5, buffer_callback=buffers.append)
     raws = [b.raw() for b in buffers]
     stream.write(struct.pack("<QI", len(data), len(raws)) + b"".join(struct.pack("<Q", r.nbytes) for r in raws))
-    stream.write(data)
-    for raw in raws:
-        stream.write(raw)
+    stream.writelines([data, *raws])
     stream.flush()
 
 
@@ -563,30 +474,20 @@ def read_frame(stream: BinaryIO) -> Any:
     if head is None:
         return None
     size, count = struct.unpack("<QI", head)
-    sizes = _read_exact(stream, 8 * count) if count else bytearray()
-    if sizes is None:
-        return None
-    data = _read_exact(stream, size)
+    sizes = _read_exact(stream, 8 * count)
+    data = None if sizes is None else _read_exact(stream, size)
     if data is None:
         return None
-    buffers = []
-    for (length,) in struct.iter_unpack("<Q", sizes):
-        raw = _read_exact(stream, length)
-        if raw is None:
-            return None
-        buffers.append(raw)
-    return pickle.loads(data, buffers=buffers)
+    buffers = [_read_exact(stream, length) for (length,) in struct.iter_unpack("<Q", sizes)]
+    return None if None in buffers else pickle.loads(data, buffers=buffers)
 
 
 def child_main() -> None:
-    """The writer process: leaves any real-time scheduling it inherited (`leave_realtime`), says
-    "R" on stdout, then runs the operations of `write_frame` from stdin ("adopt" the open file
-    first) until "finish", or until EOF: then the run's process is gone, and the file is
-    finished here. After each chunk ("batch" or "chunk") is in the file it says "W" on stdout,
-    so the run's process knows which buffers it may reuse."""
+    """The writer process: says "R" on stdout, then runs the operations of `write_frame` from
+    stdin ("adopt" the open file first) until "finish", or until EOF (the run's process is gone:
+    the file is finished here). It says "W" after each chunk ("batch" or "chunk") is in the file."""
     leave_realtime()
-    # what a terminal sends the whole group (Ctrl-C, Ctrl-\, a hangup) and SIGTERM: the run's
-    # process decides when the log ends
+    # the run's process decides when the log ends, not a terminal's signals to the group
     for name in ("SIGINT", "SIGQUIT", "SIGHUP", "SIGTERM"):
         if hasattr(signal, name):
             signal.signal(getattr(signal, name), signal.SIG_IGN)
@@ -630,10 +531,8 @@ def child_main() -> None:
     except BaseException as exc:
         print(f"{type(exc).__name__}: {exc}", file=sys.stderr)
         if writer is not None:
-            try:
+            with contextlib.suppress(BaseException):
                 writer.finish()
-            except BaseException:
-                pass
         os._exit(1)
     finally:
         if writer is not None:

@@ -20,40 +20,8 @@ Topics (JSON messages, each channel with a registered JSON schema; log_time = k�
 Metadata records: "srarm" (the caller's: scenario, parameters, controller config, rate,
 versions, ...), "srarm.log" (this logger's format facts) and, once closed, "srarm.log.end"
 (ticks, chunks, and whether the loop ever waited for the writer). Batch runs ((B,) values)
-log lists per message and no transforms.
-
-Ticks and time: every tick the loop ran is logged once on each per-tick topic, at log_time
-= k·period (integer ns; the message's sequence is k). A tick the clock skipped (a hardware
-run's missed deadline) is absent from every topic: the log times then have a gap, so read
-the times (Run.time), never index·period, and compute rates from differences of times
-(summary.summarize does). /srarm/command has exactly one message more, the 0 V safe state,
-at the first tick not run (`stopped`'s tick; when the loop reports a tick already logged,
-the tick after the last one logged), so no tick ever has two commands.
-
-Off the hot path: what the loop thread does (tests/test_logs_handover.py checks it; the
-benchmark `python -m benchmarks.logs` measures it):
-  - record(): copies the tick's numbers into preallocated buffers;
-  - a chunk boundary (every flush_every ticks, default ~1 s): swaps to the other buffer set
-    and puts the full one on the writer's queue; nothing is assembled, formatted or written
-    there (O(1) in the chunk size);
-  - tick 0: learns the shapes, registers the channels, allocates two buffer sets;
-  - the constructor, before the run: opens the file, queues metadata and attachments, starts
-    the writer process (run_loop waits until it has the file, `ready`, before the clock starts);
-  - the loop waits at a boundary only when the writer is still a whole chunk behind (the
-    buffer set it holds comes back once its chunk is in the file); such waits are counted in
-    "srarm.log.end".
-Everything else (stacking the columns, the transforms' sin/cos, the scene message, the JSON
-formatting, compression and writing: logwriter.assemble_batch and encode_chunk) runs in the
-writer child process ("process", the default), on a thread ("thread"; it shares the GIL, so
-a tick can wait for it up to the interpreter's switch interval) or right there ("inline",
-the whole chunk's encoding on the loop thread: tests and offline tools); see srarm_twin.logs.logsink.
-
-A killed process loses at most the chunk in progress and the one before it (see logsink for
-the exact guarantees). SIGINT/SIGTERM end the run through the loop at a tick boundary, whose
-stop this logger records (0 V at the stop tick) before the summary is written; `stopped` and
-`close` defer those signals until they are done. record() does not (swapping signal handlers
-at every boundary would cost more than the boundary itself): outside run_loop a KeyboardInterrupt in the middle of a hand-over can lose that
-chunk, never the file.
+log lists per message and no transforms. Ticks and times, the loop thread's share of the work,
+the writer modes and what a crash loses: docs/ARCHITECTURE.md, "Logs".
 """
 
 from __future__ import annotations
@@ -105,12 +73,7 @@ TWIN_SCHEMA = {
 EVENT_SCHEMA = {
     "type": "object",
     "title": "srarm.Event",
-    "properties": {
-        "tick": {"type": "integer"},
-        "kind": {"type": "string"},
-        "reason": {"type": "string"},
-        "detail": {"type": "string"},
-    },
+    "properties": {"tick": {"type": "integer"}, **{k: {"type": "string"} for k in ("kind", "reason", "detail")}},
     "required": ["tick", "kind", "reason"],
 }
 _MEDIA = {".xml": "application/xml", ".toml": "application/toml", ".json": "application/json",
@@ -145,22 +108,16 @@ def truth_schema(truth: Mapping[str, Any]) -> dict[str, Any]:
 
 def _field(shape: tuple[int, ...]) -> bytes:
     """A fixed-width JSON number (or nested list of them) of that shape."""
-    if not shape:
-        return FLOAT
-    inner = _field(shape[1:])
-    return b"[" + b",".join([inner] * shape[0]) + b"]"
+    return b"[" + b",".join([_field(shape[1:])] * shape[0]) + b"]" if shape else FLOAT
 
 
 def _template(layout: list[tuple[str, tuple[int, ...]]]) -> bytes:
-    parts = []
-    for key, shape in layout:
-        parts.append(json.dumps(key).replace("%", "%%").encode() + b":" + _field(shape))
-    return b"{" + b",".join(parts) + b"}"
+    return b"{" + b",".join(json.dumps(k).replace("%", "%%").encode() + b":" + _field(s) for k, s in layout) + b"}"
 
 
 def _numeric_shape(value: Any) -> tuple[int, ...] | None:
     """The shape of a number or numeric array; None for anything else (logged the slow way)."""
-    if isinstance(value, bool) or isinstance(value, np.bool_):
+    if isinstance(value, (bool, np.bool_)):
         return None
     if isinstance(value, (int, float, np.integer, np.floating)):
         return ()
@@ -173,36 +130,20 @@ def _numeric_shape(value: Any) -> tuple[int, ...] | None:
 
 def _plain(value: Any) -> Any:
     """JSON-ready: floats and (nested) lists of floats."""
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, (np.floating, np.integer, np.bool_)):
-        return value.item()
-    return value
+    return value.tolist() if isinstance(value, (np.ndarray, np.floating, np.integer, np.bool_)) else value
 
 
 def _scene_pieces(geometry: foxglove.ArmGeometry, truth: bool) -> list[bytes]:
     """json.dumps(foxglove.arm_scene(t, geometry, truth=truth)) cut at its time stamps: the writer
     joins the pieces with the chunk's {"sec", "nsec"} (logwriter.assemble_batch)."""
     stamp = json.dumps(foxglove.stamp(_SCENE_SENTINEL_NS)).encode()
-    text = json.dumps(foxglove.arm_scene(_SCENE_SENTINEL_NS, geometry, truth=truth)).encode()
-    pieces = text.split(stamp)
-    if len(pieces) < 2:
-        raise AssertionError("the scene's time stamps were not found")
-    return pieces
-
-
-def _media_type(name: str, data: str | bytes) -> str:
-    return _MEDIA.get(Path(name).suffix.lower(), "text/plain" if isinstance(data, str) else "application/octet-stream")
+    return json.dumps(foxglove.arm_scene(_SCENE_SENTINEL_NS, geometry, truth=truth)).encode().split(stamp)
 
 
 @contextlib.contextmanager
 def _signals_deferred():
-    """Stop signals (`stopsignals.STOP_SIGNALS`: SIGINT, SIGTERM, SIGHUP, ...) that arrive in
-    the block take effect when it is done, so the stop, the last chunk and the summary are
-    written whole: `stopped` and `close` run after the loop has put its own handlers back,
-    where a signal would otherwise raise or end the process in the middle. (Main thread only;
-    elsewhere a no-op. Not used per chunk: swapping handlers costs more than a boundary, see
-    the module docstring.)"""
+    """Stop signals (`stopsignals.STOP_SIGNALS`) that arrive in the block take effect when it is
+    done, so the stop, the last chunk and the summary are written whole (main thread only)."""
     caught: list[int] = []
     with stop_signals_caught(lambda signum, _frame: caught.append(signum)):
         yield
@@ -218,7 +159,7 @@ def default_writer_mode() -> str:
     return mode
 
 
-class RunLogger:
+class RunLogger(contextlib.AbstractContextManager):
     """Writes one run's MCAP file; a loop Recorder and a context manager.
 
     path: the .mcap to write (its folder is created). period: the tick period, s.
@@ -233,14 +174,10 @@ class RunLogger:
     each chunk's buffers just before they go to the writer: buffers["tick"][:n], ["reference"],
     ["measurement"], ["command"], ["s.KEY"] (the controller state's KEY), ["t.KEY"] (ground
     truth's), or ["json"] (a text state's dicts); valid only during the call (the set is reused).
-
-    Create it before the run (and before any real-time tuning of the loop's thread): that is
-    when the file is opened, the metadata and attachments are queued and, in "process" mode,
-    the writer process is started (what the loop thread pays is in the module docstring).
+    Create it before the run (and its real-time tuning): it opens the file and starts the writer.
     """
 
-    #: buffer sets: the one being filled and one with the writer (a set comes back once its
-    #: chunk is in the file), so at most two chunks are ever missing from the file.
+    #: buffer sets: the one being filled and one with the writer, so at most two chunks are missing
     BUFFER_SETS = 2
 
     def __init__(self, path: str | Path, *, period: float, metadata: Mapping[str, Any] | None = None,
@@ -271,12 +208,10 @@ class RunLogger:
             "tf_true": foxglove.frame_transform_template("world", "link_true", self.geometry.hinge)}
         self._sink = open_sink(self.path, mode=self.writer)
         self._closed = False
-        self._ids = {"schema": 0, "channel": 0}
         self._channels: dict[str, int] = {}
         self._schemas: dict[str, int] = {}
         self._layout: dict[str, Any] | None = None
-        self._writer_layout: dict[str, Any] = {"period_ns": self.period_ns, "blocks": [], "transforms": [],
-                                               "scene": None}
+        self._writer_layout: dict[str, Any] = {"period_ns": self.period_ns}  # until _setup: no ticks
         self._free: queue.SimpleQueue = queue.SimpleQueue()
         self._loose: list[tuple[int, int, Any]] = []
         self._n = 0
@@ -292,8 +227,9 @@ class RunLogger:
         if metadata:
             self._sink.submit("metadata", "srarm", {str(k): str(v) for k, v in metadata.items()})
         for name, data in (attachments or {}).items():
-            payload = data.encode() if isinstance(data, str) else bytes(data)
-            self._sink.submit("attachment", name, _media_type(name, data), payload, 0, 0)
+            text = isinstance(data, str)
+            media = _MEDIA.get(Path(name).suffix.lower(), "text/plain" if text else "application/octet-stream")
+            self._sink.submit("attachment", name, media, data.encode() if text else bytes(data))
 
     # -- registration ---------------------------------------------------------------------------
     def _channel(self, topic: str, schema: Mapping[str, Any] | tuple[str, bytes]) -> int:
@@ -301,13 +237,11 @@ class RunLogger:
         if topic not in self._channels:
             title, data = schema if isinstance(schema, tuple) else (schema["title"], json.dumps(schema).encode())
             key = f"{title}\0{data!r}"
-            if key not in self._schemas:
-                self._ids["schema"] += 1
-                self._schemas[key] = self._ids["schema"]
+            if key not in self._schemas:  # ids 1, 2, ... in registration order
+                self._schemas[key] = len(self._schemas) + 1
                 self._sink.submit("schema", self._schemas[key], title, "jsonschema", data)
-            self._ids["channel"] += 1
-            self._channels[topic] = self._ids["channel"]
-            self._sink.submit("channel", self._ids["channel"], topic, self._schemas[key], "json", {})
+            self._channels[topic] = len(self._channels) + 1
+            self._sink.submit("channel", self._channels[topic], topic, self._schemas[key], "json", {})
         return self._channels[topic]
 
     def _setup(self, reference: Any, measurement: Any, command: Any, state: Mapping[str, Any],
@@ -329,27 +263,26 @@ class RunLogger:
         blocks: list[tuple[int, bytes | None, tuple[str, ...]]] = [
             (ch[topic], b'{"volts":' + _field(shapes[name]) + b"}", (name,))
             for topic, name in zip(TOPICS[:3], ("reference", "measurement", "command"))]
-        self._channel("/srarm/controller", controller_schema(state))
+        controller = self._channel("/srarm/controller", controller_schema(state))
         if text_state:  # a state with text in it: this topic is JSON-encoded message by message
-            blocks.append((ch["/srarm/controller"], None, ("json",)))
+            blocks.append((controller, None, ("json",)))
         elif numeric_state:
-            blocks.append((ch["/srarm/controller"], _template(numeric_state), tuple("s." + k for k, _ in numeric_state)))
+            blocks.append((controller, _template(numeric_state), tuple("s." + k for k, _ in numeric_state)))
         if truth_layout is not None:
-            self._channel("/srarm/twin", truth_schema(truth))
+            twin = self._channel("/srarm/twin", truth_schema(truth))
             if truth_layout:
-                blocks.append((ch["/srarm/twin"], _template(truth_layout), tuple("t." + k for k, _ in truth_layout)))
+                blocks.append((twin, _template(truth_layout), tuple("t." + k for k, _ in truth_layout)))
         transforms: list[tuple[int, bytes, str, float | None, float | None]] = []
         scene = None
         if shapes["measurement"] == ():
             g, fox = self.geometry, self._foxglove
-            self._channel(TRANSFORM_TOPIC, fox["tf_schema"])
-            transforms.append((ch[TRANSFORM_TOPIC], fox["tf"], "measurement", g.offset, g.volts_per_rad))
+            transforms.append((self._channel(TRANSFORM_TOPIC, fox["tf_schema"]), fox["tf"], "measurement",
+                               g.offset, g.volts_per_rad))
             has_true = truth_layout is not None and dict(truth_layout).get("q") == ()
             if has_true:
-                self._channel(TRUE_TRANSFORM_TOPIC, fox["tf_schema"])
-                transforms.append((ch[TRUE_TRANSFORM_TOPIC], fox["tf_true"], "t.q", None, None))
-            self._channel(SCENE_TOPIC, fox["scene_schema"])
-            scene = (ch[SCENE_TOPIC], self._scenes[has_true])
+                transforms.append((self._channel(TRUE_TRANSFORM_TOPIC, fox["tf_schema"]), fox["tf_true"], "t.q",
+                                   None, None))
+            scene = (self._channel(SCENE_TOPIC, fox["scene_schema"]), self._scenes[has_true])
         cap = self.flush_every
         fields = {"tick": ((), np.int64), **{n: (s, np.float64) for n, s in shapes.items()}}
         if not text_state:
@@ -363,8 +296,7 @@ class RunLogger:
                 bufs["json"] = []
             return bufs
 
-        self._layout = {"state": [] if text_state else numeric_state, "truth": truth_layout or [],
-                        "text": text_state}
+        self._layout = {"state": [] if text_state else numeric_state, "truth": truth_layout or []}
         self._writer_layout = {"period_ns": self.period_ns, "blocks": blocks, "transforms": transforms,
                                "scene": scene}
         self._new_set = new_set
@@ -374,12 +306,11 @@ class RunLogger:
 
     def _bind(self, bufs: dict[str, Any]) -> None:
         """Make bufs the set record() fills."""
-        lay = self._layout
         self._bufs = bufs
         self._b_tick, self._b_r = bufs["tick"], bufs["reference"]
         self._b_y, self._b_u = bufs["measurement"], bufs["command"]
-        self._b_state = [(bufs["s." + k], k) for k, _ in lay["state"]]
-        self._b_truth = [(bufs["t." + k], k) for k, _ in lay["truth"]]
+        self._b_state = [(bufs["s." + k], k) for k, _ in self._layout["state"]]
+        self._b_truth = [(bufs["t." + k], k) for k, _ in self._layout["truth"]]
         self._b_json = bufs.get("json")
 
     def _release(self, bufs: dict[str, Any]) -> None:
@@ -391,10 +322,8 @@ class RunLogger:
     def _take(self) -> dict[str, Any]:
         """A free buffer set. Waits (and counts it) only when the writer is a whole chunk
         behind; a set lost to an interrupt in the middle of a hand-over is replaced."""
-        try:
+        with contextlib.suppress(queue.Empty):
             return self._free.get_nowait()
-        except queue.Empty:
-            pass
         started = time.perf_counter()
         self._waits += 1
         try:
@@ -412,7 +341,7 @@ class RunLogger:
     def record(self, tick: int, reference: Any, measurement: Any, command: Any,
                controller_state: Mapping[str, Any], truth: Mapping[str, Any] | None) -> None:
         """One tick: copy the numbers into the buffers; every flush_every ticks, hand
-        the full buffers to the writer (O(1), see the module docstring)."""
+        the full buffers to the writer (O(1))."""
         if self._layout is None or self._closed:
             if self._closed:
                 raise LogWriteError(f"{self.path}: record() after close()")
@@ -465,11 +394,10 @@ class RunLogger:
                 self._flush()
                 i = 0
             take = min(c - done, self.flush_every - i)
-            bufs = self._bufs
-            bufs["tick"][i:i + take] = np.arange(first_tick + done, first_tick + done + take)
+            self._bufs["tick"][i:i + take] = np.arange(first_tick + done, first_tick + done + take)
             try:
                 for name, col in columns.items():
-                    bufs[name][i:i + take] = col[done:done + take]
+                    self._bufs[name][i:i + take] = col[done:done + take]
             except (KeyError, ValueError) as exc:
                 raise LogWriteError(f"ticks from {first_tick}: cannot log them like the first one "
                                     f"({type(exc).__name__}: {exc})") from None
@@ -485,10 +413,8 @@ class RunLogger:
         recorded) is moved to the tick after the last one, so no tick ever gets two commands."""
         if self._last_tick is not None and tick <= self._last_tick:
             tick = self._last_tick + 1
-        t = tick * self.period_ns
-        self._loose.append((self._channels["/srarm/command"], t, b'{"volts":0.0}'))
-        self._loose.append((self._channels[EVENT_TOPIC], t,
-                            {"tick": tick, "kind": "stop", "reason": reason, "detail": detail}))
+        self._loose.append((self._channels["/srarm/command"], tick * self.period_ns, b'{"volts":0.0}'))
+        self.event(tick, "stop", reason, detail)
         self.flush()
 
     def event(self, tick: int, kind: str, reason: str, detail: str = "") -> None:
@@ -509,9 +435,8 @@ class RunLogger:
         if not n and not loose:
             return
         self._loose = []
-        bufs = None
+        bufs = self._bufs if n else None
         if n:
-            bufs = self._bufs
             if self.on_chunk is not None:
                 self.on_chunk(self.period_ns, bufs, n)
             self._bind(self._take())
@@ -521,13 +446,9 @@ class RunLogger:
         self._sink.submit_chunk(self._writer_layout, bufs, n, loose,
                                 functools.partial(self._release, bufs) if bufs is not None else None)
 
-    def drain(self, timeout: float | None = None) -> bool:
-        """Wait until every chunk handed over so far is in the file (False: not within timeout s)."""
-        return self._sink.drain(timeout)
-
     def ready(self, timeout: float = 10.0) -> bool:
         """Wait (at most timeout s) for the writer process to have the file (other modes: True at once)."""
-        return not hasattr(self._sink, "ready") or self._sink.ready(timeout)
+        return self.writer != "process" or self._sink.ready(timeout)
 
     def close(self) -> None:
         """Write what is buffered, the summary and the index; harmless twice.
@@ -546,9 +467,6 @@ class RunLogger:
                     "boundary_waits": str(self._waits), "boundary_wait_s": f"{self._wait_s:.6f}"})
             finally:
                 self._sink.close()
-
-    def __enter__(self) -> RunLogger:
-        return self
 
     def __exit__(self, *exc: object) -> None:
         self.close()
