@@ -1,13 +1,13 @@
-"""A controller proves itself on the twin: the scenario suite on the nominal twin and a
-Monte-Carlo robustness sweep, every check pass/fail with its worst case.
+"""The scenario suite on the nominal twin and a Monte-Carlo robustness sweep, every check
+pass/fail with its worst case.
 
   result = validate(ValidationConfig(controller="afir", params="lab-arm", variants=256))
   result.passed, result.failed           # ["sweep/square/steady_state", ...]
-  write_outputs(result, Path("runs/val"))  # validation.json, validation.md, plots
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import datetime as _dt
 import math
@@ -20,18 +20,21 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+import mujoco
 import numpy as np
+import scipy
 
 from controllers import make_controller
 
+from srarm_twin import __version__
 from srarm_twin.validate.interlock import SCHEMA, code_hash, config_hash, params_hash
 from srarm_twin.core.params import TwinParams, load_params
 from srarm_twin.core.scenarios import Scenario, ScenarioError, check_duration, check_rate, scenario, tick_count
 from srarm_twin.core.userinput import read_toml
 from srarm_twin.validate.checks import Check, Figure, Limits, judge
 from srarm_twin.validate.harness import run_variants
-from srarm_twin.validate.spreads import Spread, Variant, load_spreads, nominal_variant, sample_variants, spreads_from_mapping, \
-    spreads_to_mapping
+from srarm_twin.validate.spreads import (Spread, Variant, load_spreads, nominal_variant, sample_variants,
+                                         spreads_from_mapping)
 from srarm_twin.validate.sweep import RunTask, TaskResult, chunk_tasks, dask_executor, local_executor, run_tasks
 from srarm_twin.validate.thresholds import Thresholds, load_thresholds
 
@@ -124,11 +127,10 @@ class ValidationResult:
     def hashes(self) -> dict[str, str]:
         return {"controller_config": config_hash(self.controller_toml), "params": params_hash(self.params_toml)}
 
-
-# --------------------------------------------------------------------------- inputs
-def _controller_toml(name: str, config: Any, period: float) -> str:
-    """The controller's full config as TOML (every field): what the interlock hashes."""
-    return make_controller(name, config, dt=period).config_toml()
+    @property
+    def sweep(self) -> TaskResult | None:
+        """The merged sweep run (None without variants)."""
+        return next((r for s, r in self.results.items() if s.startswith("sweep/")), None)
 
 
 def load_user_scenarios(path: str | os.PathLike) -> list[Scenario]:
@@ -143,28 +145,16 @@ def load_user_scenarios(path: str | os.PathLike) -> list[Scenario]:
     return [Scenario.from_mapping(data, origin=str(path))]
 
 
-def _spreads(config: ValidationConfig) -> dict[str, Spread]:
-    if isinstance(config.spreads, Mapping):
-        return spreads_from_mapping(config.spreads)
-    return load_spreads(config.spreads)
-
-
-def _thresholds(config: ValidationConfig) -> Thresholds:
-    th = config.thresholds
-    if isinstance(th, Thresholds):
-        return th
-    if isinstance(th, Mapping):
-        return Thresholds.from_mapping(th)
-    return load_thresholds(th)
-
-
-def plan(config: ValidationConfig) -> tuple[list[RunTask], list[RunTask], dict[str, Any]]:
-    """The nominal tasks, the sweep tasks and the resolved inputs of a validation."""
+def plan(config: ValidationConfig) -> tuple[list[RunTask], list[RunTask], ValidationResult]:
+    """The nominal tasks, the sweep tasks and the result they fill (resolved inputs, no checks yet)."""
     period = 1.0 / config.rate
     params = load_params(config.params)
-    ctoml = _controller_toml(config.controller, config.controller_config, period)
-    th = _thresholds(config)
-    spreads = _spreads(config)
+    ctoml = make_controller(config.controller, config.controller_config, dt=period).config_toml()  # every field
+    th = config.thresholds
+    th = th if isinstance(th, Thresholds) else (Thresholds.from_mapping(th) if isinstance(th, Mapping) else
+                                                load_thresholds(th))
+    spreads = (spreads_from_mapping(config.spreads) if isinstance(config.spreads, Mapping) else
+               load_spreads(config.spreads))
     limits = Limits.of(params, th)
     suite = [scenario(s) for s in config.suite]
     if config.user_scenarios:
@@ -182,23 +172,19 @@ def plan(config: ValidationConfig) -> tuple[list[RunTask], list[RunTask], dict[s
 
     nominal_tasks = [task(f"nominal/{sc.name}", (nominal,), sc, config.duration or sc.duration, True) for sc in suite]
     variants = sample_variants(params, spreads, config.variants, seed=config.seed)
+    # one chunk per worker, but at least ~32 variants a chunk (a batch step has a fixed per-tick cost)
     chunks = config.chunks or (math.ceil(config.variants / 64) if config.dask else
-                               default_chunks(config.variants, config.workers))
+                               max(1, min(config.workers, math.ceil(config.variants / 32))))
     sweep_tasks = chunk_tasks(variants, chunks=chunks,
                               make=lambda tag, vs: task(f"sweep/{sweep_sc.name}#{tag}", vs, sweep_sc,
                                                         config.sweep_duration, False)) if variants else []
-    inputs = {"params": params, "controller_toml": ctoml, "thresholds": th, "spreads": spreads,
-              "variants": variants, "period": period, "scenarios": {s.name: s for s in [*suite, sweep_sc]},
-              "sweep_scenario": sweep_sc, "limits": limits}
-    return nominal_tasks, sweep_tasks, inputs
+    result = ValidationResult(config=config, params=params, controller_name=config.controller, controller_toml=ctoml,
+                              params_toml=params.to_toml(), thresholds=th, spreads=spreads, variants=variants,
+                              checks=[], results={}, scenarios={s.name: s for s in [*suite, sweep_sc]}, period=period,
+                              wall_time=0.0, sweep_wall_time=0.0, chunks=len(sweep_tasks))
+    return nominal_tasks, sweep_tasks, result
 
 
-def default_chunks(variants: int, workers: int) -> int:
-    """One chunk per worker, but at least ~32 variants a chunk (a batch step has a fixed per-tick cost)."""
-    return max(1, min(workers, math.ceil(variants / 32)))
-
-
-# --------------------------------------------------------------------------- running
 def validate(config: ValidationConfig, *, executor: Any = None,
              progress: Callable[[int, int, str], None] | None = None) -> ValidationResult:
     """Run the suite and the sweep and judge every check.
@@ -207,41 +193,23 @@ def validate(config: ValidationConfig, *, executor: Any = None,
     or Dask at config.dask; a calling script needs the `if __name__ == "__main__":` guard).
     progress(done, total, label): as each task finishes."""
     started = time.perf_counter()
-    nominal_tasks, sweep_tasks, inputs = plan(config)
+    nominal_tasks, sweep_tasks, result = plan(config)
     tasks = [*sweep_tasks, *nominal_tasks]  # the long ones first
     report = (lambda d, n, r: progress(d, n, r.scope)) if progress else None
     sweep_started = time.perf_counter()
-    if executor is not None:
-        results = run_tasks(tasks, executor, progress=report)
-    elif config.dask:
-        with dask_executor(config.dask) as ex:
-            results = run_tasks(tasks, ex, progress=report)
-    else:
-        with local_executor(config.workers) as ex:
-            results = run_tasks(tasks, ex, progress=report)
-    sweep_wall = time.perf_counter() - sweep_started
-    by_scope = {r.scope: r for r in results}
-    checks: list[Check] = []
-    merged: dict[str, TaskResult] = {}
-    nominal = nominal_variant(inputs["params"])
+    with (contextlib.nullcontext(executor) if executor is not None else
+          dask_executor(config.dask) if config.dask else local_executor(config.workers)) as ex:
+        by_scope = {r.scope: r for r in run_tasks(tasks, ex, progress=report)}
+    result.sweep_wall_time = time.perf_counter() - sweep_started
     for t in nominal_tasks:
-        r = by_scope[t.scope]
-        merged[t.scope] = r
-        checks += judge(r.figures, [nominal], scope=t.scope)
-    variants: list[Variant] = inputs["variants"]
+        result.results[t.scope] = by_scope[t.scope]
+        result.checks += judge(by_scope[t.scope].figures, [nominal_variant(result.params)], scope=t.scope)
     if sweep_tasks:
-        scope = f"sweep/{inputs['sweep_scenario'].name}"
-        parts = [by_scope[t.scope] for t in sweep_tasks]
-        sweep = merge_results(scope, parts)
-        merged[scope] = sweep
-        by_id = {v.id: v for v in variants}
-        checks += judge(sweep.figures, [by_id[i] for i in sweep.ids], scope=scope)
-    result = ValidationResult(
-        config=config, params=inputs["params"], controller_name=config.controller,
-        controller_toml=inputs["controller_toml"], params_toml=inputs["params"].to_toml(),
-        thresholds=inputs["thresholds"], spreads=inputs["spreads"], variants=variants, checks=checks,
-        results=merged, scenarios=inputs["scenarios"], period=inputs["period"],
-        wall_time=time.perf_counter() - started, sweep_wall_time=sweep_wall, chunks=len(sweep_tasks))
+        scope = f"sweep/{sweep_tasks[0].scenario.name}"
+        result.results[scope] = sweep = merge_results(scope, [by_scope[t.scope] for t in sweep_tasks])
+        by_id = {v.id: v for v in result.variants}
+        result.checks += judge(sweep.figures, [by_id[i] for i in sweep.ids], scope=scope)
+    result.wall_time = time.perf_counter() - started
     if sweep_tasks:
         result.worst_variant = worst_variant(result)
     return result
@@ -261,16 +229,15 @@ def merge_results(scope: str, parts: Sequence[TaskResult]) -> TaskResult:
               "e": np.concatenate([p.traces["e"][:m] for p in parts], axis=1),
               "u": np.concatenate([p.traces["u"][:m] for p in parts], axis=1)}
     weights = None if any(p.final_weights is None for p in parts) else np.vstack([p.final_weights for p in parts])
-    stops = sorted({p.stop for p in parts})
     loops = None if any(p.loop_response is None for p in parts) else np.vstack([p.loop_response for p in parts])
     return TaskResult(scope, [i for p in parts for i in p.ids], figures, traces, weights,
                       [row for p in parts for row in p.margins], min(p.ticks for p in parts),
-                      "; ".join(stops), max(p.wall_time for p in parts), loops)
+                      "; ".join(sorted({p.stop for p in parts})), max(p.wall_time for p in parts), loops)
 
 
 def worst_variant(result: ValidationResult) -> Variant | None:
     """The variant furthest past (or nearest to) its thresholds over the sweep's checks."""
-    sweep = next((r for s, r in result.results.items() if s.startswith("sweep/")), None)
+    sweep = result.sweep
     if sweep is None or not sweep.ids:
         return None
     score = np.zeros(len(sweep.ids))
@@ -280,11 +247,8 @@ def worst_variant(result: ValidationResult) -> Variant | None:
         v = np.nan_to_num(fig.values.astype(float), nan=np.inf, posinf=1e6, neginf=-1e6)
         if np.ptp(v) <= 1e-12 * max(abs(fig.threshold), 1.0):
             continue  # every variant alike (all saturate at the DAQ range, say): says nothing of which is worst
-        if fig.relation == ">=":
-            # margins: how far below the threshold (1 = on it), relative to the threshold's size
-            s = 1.0 + (fig.threshold - v) / max(abs(fig.threshold), 1e-9)
-        else:
-            s = v / fig.threshold
+        # margins (>=): how far below the threshold (1 = on it), relative to the threshold's size
+        s = 1.0 + (fig.threshold - v) / max(abs(fig.threshold), 1e-9) if fig.relation == ">=" else v / fig.threshold
         score = np.maximum(score, s)
     by_id = {v.id: v for v in result.variants}
     return by_id[sweep.ids[int(np.argmax(score))]]
@@ -292,8 +256,7 @@ def worst_variant(result: ValidationResult) -> Variant | None:
 
 def rerun_variant(result: ValidationResult, variant: Variant):
     """The variant alone, on a Twin, on the sweep scenario: its full-rate arrays for the report."""
-    sc = next(r for s, r in result.results.items() if s.startswith("sweep/"))
-    sweep_sc = result.scenarios[sc.scope.split("/", 1)[1]]
+    sweep_sc = result.scenarios[result.sweep.scope.split("/", 1)[1]]
     n = tick_count(result.config.sweep_duration, result.period)
     refs = sweep_sc.reference(np.arange(n) * result.period)
     return run_variants([variant], result.controller_name, result.controller_toml, refs, period=result.period,
@@ -301,17 +264,11 @@ def rerun_variant(result: ValidationResult, variant: Variant):
 
 
 def software_versions() -> dict[str, str]:
-    import mujoco
-    import scipy
-
-    from srarm_twin import __version__
     out = {"srarm_twin": __version__, "python": platform.python_version(), "numpy": np.__version__,
            "scipy": scipy.__version__, "mujoco": mujoco.__version__, "platform": platform.platform()}
-    try:
+    with contextlib.suppress(ImportError):   # the optional cluster extra
         import distributed
         out["distributed"] = distributed.__version__
-    except ImportError:
-        pass
     return out
 
 
@@ -323,31 +280,24 @@ def to_record(result: ValidationResult) -> dict[str, Any]:
         s = scopes.setdefault(c.scope, {"passed": True, "checks": []})
         s["checks"].append(c.to_mapping())
         s["passed"] &= c.passed
-    for scope, r in result.results.items():
-        if scope in scopes:
-            scopes[scope].update(ticks=r.ticks, stop=r.stop, wall_time=r.wall_time)
-            sc = result.scenarios[scope.split("/", 1)[1].split("#")[0]]
-            scopes[scope]["scenario"] = sc.to_mapping()
-            scopes[scope]["duration"] = r.ticks * result.period
-            if scope.startswith("nominal/") and r.margins and r.margins[0] is not None:
-                scopes[scope]["margins"] = r.margins[0]
-            if r.final_weights is not None and scope.startswith("nominal/"):
-                scopes[scope]["final_weights"] = r.final_weights[0].tolist()
-    sweep = next((r for s, r in result.results.items() if s.startswith("sweep/")), None)
+    for scope, s in scopes.items():   # every check's scope is a run's
+        r, nominal = result.results[scope], scope.startswith("nominal/")
+        s.update(ticks=r.ticks, stop=r.stop, wall_time=r.wall_time,
+                 scenario=result.scenarios[scope.split("/", 1)[1].split("#")[0]].to_mapping(),
+                 duration=r.ticks * result.period)
+        if nominal and r.margins and r.margins[0] is not None:
+            s["margins"] = r.margins[0]
+        if nominal and r.final_weights is not None:
+            s["final_weights"] = r.final_weights[0].tolist()
+    sweep = result.sweep
     record: dict[str, Any] = {
-        "schema": SCHEMA,
-        "passed": result.passed,
-        "failed": result.failed,
+        "schema": SCHEMA, "passed": result.passed, "failed": result.failed,
         "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-        "command_line": cfg.command_line,
-        "hashes": result.hashes,
-        "code": code_hash(result.controller_name),
+        "command_line": cfg.command_line, "hashes": result.hashes, "code": code_hash(result.controller_name),
         "controller": {"name": result.controller_name, "config_toml": result.controller_toml},
         "params": {"name": result.params.name, "source": cfg.params, "toml": result.params_toml},
-        "rate_hz": cfg.rate,
-        "seed": cfg.seed,
-        "variants": len(result.variants),
-        "spreads": spreads_to_mapping(result.spreads),
+        "rate_hz": cfg.rate, "seed": cfg.seed, "variants": len(result.variants),
+        "spreads": {name: s.to_mapping() for name, s in sorted(result.spreads.items())},
         "thresholds": result.thresholds.to_mapping(),
         "limits": dataclasses.asdict(Limits.of(result.params, result.thresholds)),
         "sweep": {"scenario": cfg.sweep_scenario, "duration": cfg.sweep_duration, "variants": len(result.variants),

@@ -19,7 +19,7 @@ import numpy as np  # noqa: E402
 
 from srarm_twin.core.jsonout import JsonRecord, dumps, write_json  # noqa: E402
 from srarm_twin.validate.interlock import record_digest  # noqa: E402
-from srarm_twin.validate.checks import CHECKS, Check  # noqa: E402
+from srarm_twin.validate.checks import CHECKS  # noqa: E402
 from srarm_twin.validate.core import ValidationResult, rerun_variant, to_record  # noqa: E402
 from srarm_twin.validate.spreads import nominal_value  # noqa: E402
 from srarm_twin.validate.sweep import loop_grid  # noqa: E402
@@ -44,7 +44,7 @@ def write_outputs(result: ValidationResult, out: Path, *, plots: bool = True) ->
     images: list[Path] = []
     if plots:
         images += plot_nominal(result, out)
-        if _sweep(result) is not None:
+        if result.sweep is not None:
             images += plot_envelopes(result, out)
             if result.worst_variant is not None:
                 images += plot_worst(result, out)
@@ -52,10 +52,6 @@ def write_outputs(result: ValidationResult, out: Path, *, plots: bool = True) ->
     md = out / "validation.md"
     md.write_text(markdown(result, record, [p.name for p in images]))
     return ValidationOutputs(json_path, md, images)
-
-
-def _sweep(result: ValidationResult):
-    return next((r for s, r in result.results.items() if s.startswith("sweep/")), None)
 
 
 def _nominal_margins(result: ValidationResult) -> list[tuple[str, dict[str, Any]]]:
@@ -70,12 +66,10 @@ def _pm_gm(m: dict[str, Any]) -> tuple[float, ...]:
                  for k, cap in (("phase_margin", 180.0), ("gain_margin", 60.0)))
 
 
-# --------------------------------------------------------------------------- plots
 def plot_envelopes(result: ValidationResult, out: Path) -> list[Path]:
     """envelopes.png: error and command over time, every variant of the sweep."""
-    sweep = _sweep(result)
-    tr = sweep.traces
-    t, e, u = tr["t"], tr["e"].astype(float), tr["u"].astype(float)
+    sweep = result.sweep
+    t, e, u = sweep.traces["t"], sweep.traces["e"].astype(float), sweep.traces["u"].astype(float)
     worst = sweep.ids.index(result.worst_variant.id) if result.worst_variant is not None else None
     fig, axes = plt.subplots(2, 1, figsize=(10, 6.5), dpi=110, sharex=True)
     for ax, x, label in ((axes[0], e, "error r − y (V)"), (axes[1], u, "command u (V)")):
@@ -109,17 +103,14 @@ def plot_worst(result: ValidationResult, out: Path) -> list[Path]:
     fig, axes = plt.subplots(3, 1, figsize=(10, 7), dpi=110, sharex=True)
     axes[0].plot(t, r, color="0.35", ls="--", lw=1.0, label="reference r")
     axes[0].plot(t, y, color="tab:blue", lw=0.9, label="output y")
-    axes[0].set_ylabel("position (V)")
     axes[0].legend(loc="upper right", fontsize=8)
     axes[1].plot(t, r - y, color="tab:red", lw=0.7)
-    th = result.thresholds.steady_state
-    for s in (th, -th):
+    for s in (result.thresholds.steady_state, -result.thresholds.steady_state):
         axes[1].axhline(s, color="0.3", ls=":", lw=0.8)
-    axes[1].set_ylabel("error (V)")
     axes[2].plot(t, u, color="tab:green", lw=0.7)
-    axes[2].set_ylabel("command (V)")
     axes[2].set_xlabel("time (s)")
-    for ax in axes:
+    for ax, label in zip(axes, ("position (V)", "error (V)", "command (V)")):
+        ax.set_ylabel(label)
         ax.grid(alpha=0.3)
     vals = ", ".join(f"{k}={_fmt(x)}" for k, x in v.values.items() if k != "sensor.seed")
     fig.suptitle(f"worst variant #{v.id}: {vals}", fontsize=7, wrap=True)
@@ -132,6 +123,7 @@ def plot_nominal(result: ValidationResult, out: Path) -> list[Path]:
     if not scopes:
         return []
     fig, axes = plt.subplots(len(scopes), 2, figsize=(11, 2.2 * len(scopes)), dpi=100, squeeze=False)
+    th = result.thresholds.steady_state
     for row, scope in zip(axes, scopes):
         tr = result.results[scope].traces
         t, r, e = tr["t"], tr["r"].astype(float).ravel(), tr["e"][:, 0].astype(float)
@@ -139,17 +131,16 @@ def plot_nominal(result: ValidationResult, out: Path) -> list[Path]:
         row[0].plot(t, r - e, color="tab:blue", lw=0.8)
         row[0].set_ylabel(scope.split("/", 1)[1], fontsize=8)
         row[1].plot(t, e, color="tab:red", lw=0.6)
-        th = result.thresholds.steady_state
-        row[1].axhline(th, color="0.3", ls=":", lw=0.7)
-        row[1].axhline(-th, color="0.3", ls=":", lw=0.7)
+        for s in (th, -th):
+            row[1].axhline(s, color="0.3", ls=":", lw=0.7)
         row[1].set_ylim(-max(1.0, 3 * th), max(1.0, 3 * th))
         for ax in row:
             ax.grid(alpha=0.3)
             ax.tick_params(labelsize=7)
     axes[0][0].set_title("reference (dashed) and output, V", fontsize=9)
     axes[0][1].set_title("error, V (clipped)", fontsize=9)
-    axes[-1][0].set_xlabel("time (s)")
-    axes[-1][1].set_xlabel("time (s)")
+    for ax in axes[-1]:
+        ax.set_xlabel("time (s)")
     return _save(fig, out / "nominal.png")
 
 
@@ -159,8 +150,7 @@ def plot_margins(result: ValidationResult, out: Path) -> list[Path]:
     curves = [(s, r.loop_response) for s, r in result.results.items() if r.loop_response is not None]
     if not curves:
         return []
-    fig, axes = plt.subplots(1, 3, figsize=(14, 4.2), dpi=100)
-    mag_ax, ph_ax, sc_ax = axes
+    fig, (mag_ax, ph_ax, sc_ax) = plt.subplots(1, 3, figsize=(14, 4.2), dpi=100)
     for scope, resp in sorted(curves, key=lambda c: not c[0].startswith("sweep/")):  # variants underneath
         sweep = scope.startswith("sweep/")
         for row in resp:
@@ -169,16 +159,12 @@ def plot_margins(result: ValidationResult, out: Path) -> list[Path]:
             ph_ax.semilogx(w, np.degrees(np.unwrap(np.angle(row))), **kw)
         if not sweep:
             mag_ax.lines[-1].set_label(scope)
-    mag_ax.axhline(0, color="0.3", lw=0.8)
-    mag_ax.set_ylabel("|L| (dB)")
     mag_ax.legend(fontsize=6, loc="lower left")
-    ph_ax.axhline(-180, color="0.3", lw=0.8)
-    ph_ax.set_ylabel("∠L (deg)")
-    for ax in (mag_ax, ph_ax):
-        ax.set_xlabel("ω (rad/s)")
+    for ax, level, label in ((mag_ax, 0, "|L| (dB)"), (ph_ax, -180, "∠L (deg)")):
+        ax.axhline(level, color="0.3", lw=0.8)
+        ax.set(xlabel="ω (rad/s)", ylabel=label)
         ax.grid(alpha=0.3, which="both")
-    sweep = _sweep(result)
-    th = result.thresholds
+    sweep, th = result.sweep, result.thresholds
     points = [_pm_gm(m) for m in (sweep.margins or []) if m] if sweep is not None else []
     if points:
         sc_ax.scatter(*zip(*points), s=8, color="tab:blue", alpha=0.6, label="variants")
@@ -189,8 +175,7 @@ def plot_margins(result: ValidationResult, out: Path) -> list[Path]:
     sc_ax.axhline(th.gain_margin, color="tab:red", ls=":", lw=0.8)
     sc_ax.axvline(th.sweep_phase_margin, color="tab:orange", ls=":", lw=0.8, label="variant thresholds")
     sc_ax.axhline(th.sweep_gain_margin, color="tab:orange", ls=":", lw=0.8)
-    sc_ax.set_xlabel("phase margin (deg)")
-    sc_ax.set_ylabel("gain margin (dB)")
+    sc_ax.set(xlabel="phase margin (deg)", ylabel="gain margin (dB)")
     sc_ax.legend(fontsize=6)
     sc_ax.grid(alpha=0.3)
     fig.suptitle("loop L = C(z)·P(z)·z^-d, converged controller, linearised twin", fontsize=10)
@@ -209,22 +194,12 @@ def _fmt(x: Any) -> str:
     return f"{x:.4g}" if isinstance(x, float) else str(x)
 
 
-# --------------------------------------------------------------------------- markdown
-def _cell(c: Check) -> tuple[str, str, str]:
-    if not c.applicable:
-        return "n/a", "—", "—"
-    value = f"{c.value:.4g} {c.unit}".strip()
-    thr = f"{c.relation} {c.threshold:.4g} {c.unit}".strip()
-    return ("PASS" if c.passed else "**FAIL**"), value, thr
-
-
 def markdown(result: ValidationResult, record: dict[str, Any], images: list[str]) -> str:
     """The readable report: verdict, failing checks, every check, spreads, margins, plots."""
     cfg = result.config
     lines = [f"# Validation of `{result.controller_name}` on `{result.params.name}`", ""]
-    verdict = "PASSED" if result.passed else "FAILED"
-    lines += [f"**{verdict}** — {sum(c.passed for c in result.checks)} of {len(result.checks)} checks pass"
-              f" ({sum(not c.applicable for c in result.checks)} not applicable).", ""]
+    lines += [f"**{'PASSED' if result.passed else 'FAILED'}** — {sum(c.passed for c in result.checks)} of "
+              f"{len(result.checks)} checks pass ({sum(not c.applicable for c in result.checks)} not applicable).", ""]
     if not result.passed:
         lines += ["Failing checks:", ""]
         for c in result.checks:
@@ -245,13 +220,13 @@ def markdown(result: ValidationResult, record: dict[str, Any], images: list[str]
         "The interlock (`srarm-twin hw run`) accepts this file only for exactly this controller, its "
         "config, this control rate and this parameter set (their sha256 above, in full in validation.json).", "",
     ]
-    lines += ["## Checks", ""]
-    lines += ["| scope | check | verdict | worst value | threshold | worst variant | where |",
+    lines += ["## Checks", "", "| scope | check | verdict | worst value | threshold | worst variant | where |",
               "|---|---|---|---|---|---|---|"]
     for c in result.checks:
-        verdict_c, value, thr = _cell(c)
+        shown = ("PASS" if c.passed else "**FAIL**", f"{c.value:.4g} {c.unit}".strip(),
+                 f"{c.relation} {c.threshold:.4g} {c.unit}".strip()) if c.applicable else ("n/a", "—", "—")
         who = "nominal" if c.worst_variant == -1 else ("—" if c.worst_variant is None else f"#{c.worst_variant}")
-        cells = [c.scope, c.name, verdict_c, value, thr, who, c.detail]
+        cells = [c.scope, c.name, *shown, who, c.detail]
         lines.append("| " + " | ".join(x.replace("|", "\\|") for x in cells) + " |")
     lines.append("")
     if result.worst_variant is not None:
@@ -259,20 +234,16 @@ def markdown(result: ValidationResult, record: dict[str, Any], images: list[str]
         lines += [f"## Worst variant: #{v.id}", "",
                   "Chosen as the variant furthest past (or nearest to) its thresholds over the sweep's checks.", "",
                   "| parameter | value | nominal |", "|---|---|---|"]
-        for k, x in v.values.items():
-            nominal = "0" if k == "loop.delay" else _fmt(_nominal(result, k))
-            lines.append(f"| {k} | {_fmt(x)} | {nominal} |")
-        lines.append("")
+        lines += [f"| {k} | {_fmt(x)} | {'0' if k == 'loop.delay' else _fmt(nominal_value(result.params, k))} |"
+                  for k, x in v.values.items()] + [""]
     lines += ["## Robustness set", "",
               f"{len(result.variants)} variants drawn with numpy `default_rng([seed, id])`, seed {cfg.seed}; each "
               "variant also gets its own sensor-noise seed. Loop delay: the command reaches the amplifier that "
               "many whole ticks late.", "",
               "| parameter | spread | note |", "|---|---|---|"]
-    for name, s in sorted(result.spreads.items()):
-        lines.append(f"| {name} | {s.describe()} | {s.note} |")
+    lines += [f"| {name} | {s.describe()} | {s.note} |" for name, s in sorted(result.spreads.items())]
     lines += ["", "## Thresholds", "", "| threshold | value |", "|---|---|"]
-    for k, x in result.thresholds.to_mapping().items():
-        lines.append(f"| {k} | {x} |")
+    lines += [f"| {k} | {x} |" for k, x in result.thresholds.to_mapping().items()]
     lim = record["limits"]
     lines += ["", f"Soft limits {lim['soft']} rad, hard stops {lim['hard']} rad, command range ±{lim['command_range']:g} V, "
               f"slew {lim['slew']:g} V/s.", ""]
@@ -289,14 +260,6 @@ def markdown(result: ValidationResult, record: dict[str, Any], images: list[str]
                      f"{_fmt(m['phase_margin'])} | {'—' if dm is None else f'{1e3 * dm:.1f}'} | "
                      f"{m['spectral_radius']:.5f} |")
     lines.append("")
-    for name in images:
-        lines += [f"![{name}]({name})", ""]
+    lines += [x for name in images for x in (f"![{name}]({name})", "")]
     lines += ["## Software", ""] + [f"- {k} {v}" for k, v in record["versions"].items()] + [""]
     return "\n".join(lines)
-
-
-def _nominal(result: ValidationResult, name: str) -> Any:
-    try:
-        return nominal_value(result.params, name)
-    except ValueError:
-        return "—"

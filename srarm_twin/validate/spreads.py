@@ -2,18 +2,9 @@
 
   spreads = load_spreads("my_spreads.toml")          # defaults, overridden per name from a TOML file
   variants = sample_variants(load_params("lab-arm"), spreads, n=256, seed=0)
-  variants[3].params, variants[3].loop_delay, variants[3].values
 
-A spread names a dotted TwinParams field or ``loop.delay`` (whole ticks before a command
-reaches the amplifier, 0-2 by default). Kinds:
-
-  relative  nominal·(1 + d), d uniform in ±width or normal with σ = width (cut at ±3σ)
-  absolute  nominal + d, d as above, in the field's unit
-  range     uniform in [low, high], in the field's unit
-  choice    one of `values`, equally likely (integers such as daq.adc_bits, loop.delay)
-
-TOML: one ``[spread."NAME"]`` table per name replaces its default; ``kind = "off"`` drops it;
-``defaults = false`` at top level starts from none."""
+TOML: one ``[spread."NAME"]`` table (a `Spread`'s fields) per name replaces its default;
+``kind = "off"`` drops it; ``defaults = false`` at top level starts from none."""
 
 from __future__ import annotations
 
@@ -45,11 +36,12 @@ class SpreadError(ValueError):
 
 @dataclass(frozen=True)
 class Spread:
-    """How one parameter varies across the variants (kinds: the module docstring).
+    """How one parameter varies across the variants.
 
-    name: dotted field or "loop.delay". width: relative (fraction) or absolute (field unit)
-    half-width of a uniform draw, or σ of a normal one. low, high: a range's bounds. values: the
-    choices. dist: "uniform" or "normal" (relative/absolute only)."""
+    name: dotted TwinParams field or "loop.delay" (whole ticks before a command reaches the
+    amplifier). kind: "relative" nominal·(1 + d) or "absolute" nominal + d, d uniform in ±width
+    (dist "uniform") or normal with σ = width cut at ±3σ (dist "normal"), width a fraction or in the
+    field's unit; "range" uniform in [low, high], field unit; "choice" one of `values`, equally likely."""
 
     name: str
     kind: Kind
@@ -92,7 +84,6 @@ class Spread:
                     isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= 100 for v in self.values):
                 raise SpreadError(f"{where}: loop delays are whole ticks 0..100, got {list(self.values)!r}")
 
-    # ---------------------------------------------------------------- drawing
     def draw(self, nominal: Any, rng: np.random.Generator) -> Any:
         """One value; `nominal` is the nominal twin's value (None for an unset field)."""
         if self.kind == "choice":
@@ -154,7 +145,6 @@ def default_spreads() -> dict[str, Spread]:
 
 def spreads_from_mapping(data: Mapping[str, Any], *, origin: str = "spreads") -> dict[str, Spread]:
     """Defaults overridden by `data` ({"defaults": bool, "spread": {name: {kind, ...}}})."""
-    data = dict(data)
     refuse_unknown(data, ("defaults", "spread"), where=origin, error=SpreadError)
     use_defaults = data.get("defaults", True)
     if not isinstance(use_defaults, bool):
@@ -164,7 +154,6 @@ def spreads_from_mapping(data: Mapping[str, Any], *, origin: str = "spreads") ->
     for name, table in dict(data.get("spread", {})).items():
         if not isinstance(table, Mapping):
             raise SpreadError(f"{origin}: [spread.{name!r}] must be a table, got {table!r}")
-        table = dict(table)
         if table.get("kind") == "off":
             spreads.pop(name, None)
             continue
@@ -180,12 +169,10 @@ def spreads_from_mapping(data: Mapping[str, Any], *, origin: str = "spreads") ->
 
 def load_spreads(path: str | Path | None = None) -> dict[str, Spread]:
     """The default spreads, overridden from a TOML file when given."""
-    if path is None:
-        return default_spreads()
-    return spreads_from_mapping(read_toml(path, what="spread", error=SpreadError), origin=str(path))
+    return default_spreads() if path is None else spreads_from_mapping(
+        read_toml(path, what="spread", error=SpreadError), origin=str(path))
 
 
-# --------------------------------------------------------------------------- variants
 @dataclass(frozen=True)
 class Variant:
     """One member of the robustness set. id: its index. params: the twin it runs.
@@ -241,19 +228,11 @@ def nominal_variant(params: TwinParams) -> Variant:
     return Variant(-1, params, 0, {})
 
 
-def spreads_to_mapping(spreads: Mapping[str, Spread]) -> dict[str, dict[str, Any]]:
-    return {name: spreads[name].to_mapping() for name in sorted(spreads)}
-
-
 def check_variant_layout(variants: Sequence[Variant]) -> None:
     """All variants must share backlash-or-not (BatchTwin's one model layout; the input delay
     is the plant's, so it may differ per variant)."""
-    if not variants:
-        return
-    first = variants[0].params
-    for v in variants:
-        if (v.params.gear.backlash > 0) != (first.gear.backlash > 0):
-            raise SpreadError(
-                f"variant {v.id} has backlash {v.params.gear.backlash:g} rad, variant {variants[0].id} has "
-                f"{first.gear.backlash:g} rad; spread backlash over every variant (or none)"
-            )
+    for v in variants[1:]:
+        first = variants[0]
+        if (v.params.gear.backlash > 0) != (first.params.gear.backlash > 0):
+            raise SpreadError(f"variant {v.id} has backlash {v.params.gear.backlash:g} rad, variant {first.id} has "
+                              f"{first.params.gear.backlash:g} rad; spread backlash over every variant (or none)")

@@ -4,11 +4,8 @@
   with local_executor(workers=2) as ex:          # or dask_executor("tcp://scheduler:8786")
       results = run_tasks(tasks, ex)             # TaskResult per task, in task order
 
-A task is plain data (variants, scenario, controller name and full config TOML, thresholds)
-and `execute_task` is a module-level function, so a process pool or a Dask cluster can run
-it anywhere the package is installed. Each task builds its own BatchTwin; a task's figures
-depend only on its variants, so any chunking and any executor give the same numbers.
-"""
+A task is plain, picklable data; its figures depend only on its variants (any chunking and
+executor give the same numbers)."""
 
 from __future__ import annotations
 
@@ -40,8 +37,7 @@ class RunTask:
 
     controller_config: the controller's full config as TOML text. single: run the one
     variant on a plain Twin (the nominal suite) instead of a BatchTwin. trace_every: ticks
-    between the samples of error and command kept for the report's envelopes.
-    """
+    between the samples of error and command kept for the report's envelopes."""
 
     scope: str
     variants: tuple[Variant, ...]
@@ -54,16 +50,14 @@ class RunTask:
     limits: Limits
     single: bool = False
     trace_every: int = 10
-    margins: bool = True
 
 
 @dataclass
 class TaskResult:
     """What a task sends back: per-variant figures, thinned traces and the final weights.
 
-    traces: {"t": (m,), "r": (m,) or (m, B), "e": (m, B), "u": (m, B)} float32 (t float64).
-    margins: per variant {"gain_margin", ..., "angle_rad", ...} (or None), for the report.
-    """
+    traces: {"t": (m,), "r": (m,), "e": (m, B), "u": (m, B)} float32 (t float64).
+    margins: per variant {"gain_margin", ..., "angle_rad", ...} (or None), for the report."""
 
     scope: str
     ids: list[int]
@@ -85,18 +79,13 @@ def execute_task(task: RunTask) -> TaskResult:
     run = run_variants(task.variants, task.controller, task.controller_config, refs,
                        period=task.period, single=task.single)
     figures = measure(run, task.scenario, task.thresholds, task.limits)
-    margin_figures, margin_rows, responses = _margin_figures(task, run.final_weights, refs) if task.margins else ({}, [], None)
+    margin_figures, margin_rows, responses = _margin_figures(task, run.final_weights, refs)
     figures.update(margin_figures)
-    every = max(1, task.trace_every)
-    k = run.result.ticks
-    sl = slice(0, k, every)
-    r = run.references
-    traces = {
-        "t": np.arange(k)[sl] * task.period,
-        "r": np.asarray(r[sl], dtype=np.float32),
-        "e": np.asarray((r[sl] if r.ndim == 2 else r[sl, None]) - run.recorder.y[sl], dtype=np.float32),
-        "u": np.asarray(run.recorder.u[sl], dtype=np.float32),
-    }
+    k, r = run.result.ticks, run.references   # r: (n,), the scenario's
+    sl = slice(0, k, max(1, task.trace_every))
+    traces = {"t": np.arange(k)[sl] * task.period, "r": np.asarray(r[sl], dtype=np.float32),
+              "e": np.asarray(r[sl, None] - run.recorder.y[sl], dtype=np.float32),
+              "u": np.asarray(run.recorder.u[sl], dtype=np.float32)}
     return TaskResult(task.scope, [v.id for v in task.variants], figures, traces, run.final_weights, margin_rows,
                       k, run.result.reason if run.result.completed else f"{run.result.reason}: {run.result.detail}",
                       run.result.wall_time, responses)
@@ -111,21 +100,19 @@ def _margin_figures(task: RunTask, weights: np.ndarray | None, refs: np.ndarray
                     ) -> tuple[dict[str, Figure], list[dict[str, Any] | None], np.ndarray | None]:
     """stability (spectral radius < 1), gain_margin (dB), phase_margin (deg) per variant; the
     report's rows per variant (None without a linear form) and L at `loop_grid`, (B, m) complex64 or None."""
-    b = len(task.variants)
-    sweep = not task.single
-    gm_min = task.thresholds.sweep_gain_margin if sweep else task.thresholds.gain_margin
-    pm_min = task.thresholds.sweep_phase_margin if sweep else task.thresholds.phase_margin
+    b, th = len(task.variants), task.thresholds
+    gm_min, pm_min = (th.gain_margin, th.phase_margin) if task.single else (th.sweep_gain_margin, th.sweep_phase_margin)
     cfg = controller_class(task.controller).config_class.from_toml(task.controller_config)
-    r_end = float(np.asarray(refs)[-1] if np.ndim(refs) == 1 else np.asarray(refs)[-1, 0]) if len(refs) else 0.0
+    r_end = float(refs[-1]) if len(refs) else 0.0   # refs: (n,) V
     angles = [(r_end - v.params.sensor.offset) / v.params.sensor.volts_per_rad for v in task.variants]
     ctls = [controller_polynomials(task.controller, cfg, weights=w, dt=task.period)
             for w in (weights if weights is not None else [None] * b)]
+    specs = {"stability": ("spectral_radius", 1.0, "<", ""), "gain_margin": ("gain_margin", gm_min, ">=", "dB"),
+             "phase_margin": ("phase_margin", pm_min, ">=", "deg")}   # check: Margins field, threshold, relation, unit
     if any(c is None for c in ctls):
         note = f"no linear form known for controller {task.controller!r}"
-        return {name: Figure(np.zeros(b), thr, rel, unit, applicable=False, note=note)
-                for name, thr, rel, unit in (("stability", 1.0, "<", ""),
-                                             ("gain_margin", gm_min, ">=", "dB"),
-                                             ("phase_margin", pm_min, ">=", "deg"))}, [None] * b, None
+        figures = {name: Figure(np.zeros(b), *spec, applicable=False, note=note) for name, (_, *spec) in specs.items()}
+        return figures, [None] * b, None
     plants = discrete_plants([v.params for v in task.variants], period=task.period, angles=angles,
                              loop_delays=[v.loop_delay for v in task.variants])
     margins = loop_margins(plants, ctls)
@@ -138,12 +125,10 @@ def _margin_figures(task: RunTask, weights: np.ndarray | None, refs: np.ndarray
                      "note": plant.note})
         where.append(f"at q = {angle:.3f} rad (reference {r_end:+.2f} V at the end), delay {plant.delay} ticks, "
                      f"crossovers {m.w_gc:.3g} rad/s (gain), {m.w_pc:.3g} rad/s (phase); {plant.note}")
-    col = lambda key: np.array([getattr(m, key) for m in margins])  # noqa: E731
-    return {
-        "stability": Figure(col("spectral_radius"), 1.0, "<", "", where, note="value: the largest closed-loop pole modulus"),
-        "gain_margin": Figure(col("gain_margin"), gm_min, ">=", "dB", where),
-        "phase_margin": Figure(col("phase_margin"), pm_min, ">=", "deg", where),
-    }, rows, loop_responses(plants, ctls, loop_grid(task.period)).astype(np.complex64)
+    figures = {name: Figure(np.array([getattr(m, key) for m in margins]), *spec, where)
+               for name, (key, *spec) in specs.items()}
+    figures["stability"].note = "value: the largest closed-loop pole modulus"
+    return figures, rows, loop_responses(plants, ctls, loop_grid(task.period)).astype(np.complex64)
 
 
 def chunk_tasks(variants: Sequence[Variant], *, chunks: int, make: Callable[[str, tuple[Variant, ...]], RunTask]
@@ -154,7 +139,6 @@ def chunk_tasks(variants: Sequence[Variant], *, chunks: int, make: Callable[[str
     return [make(f"chunk{i}", tuple(variants[a:b])) for i, (a, b) in enumerate(zip(bounds[:-1], bounds[1:])) if b > a]
 
 
-# --------------------------------------------------------------------------- executors
 class InlineExecutor(cf.Executor):
     """Runs each task at submit time in this process (no pool): for debugging and tiny runs."""
 
@@ -167,35 +151,26 @@ class InlineExecutor(cf.Executor):
         return future
 
 
-#: The environment of a pool's workers: one BLAS thread each. The workers already fill the
-#: cores, and a multi-threaded BLAS spinning up its threads for the margins' 3×3 matrix
-#: exponentials (scipy's expm) costs tens of ms a call where one thread takes under 1 ms.
+#: The environment of a pool's workers: one BLAS thread each (the workers already fill the cores).
 WORKER_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
 
 @contextlib.contextmanager
-def worker_environment(env: dict[str, str] = WORKER_ENV) -> Iterator[None]:
-    """os.environ with `env` set (the variables a user set stay theirs) while the block runs,
-    restored after: a spawned worker reads it when it starts, before it imports numpy."""
-    added = {k: v for k, v in env.items() if k not in os.environ}
-    os.environ.update(added)
-    try:
-        yield
-    finally:
-        for k in added:
-            os.environ.pop(k, None)
-
-
-@contextlib.contextmanager
 def local_executor(workers: int = 2) -> Iterator[cf.Executor]:
-    """A process pool of `workers` (spawned, so no thread state is forked; each worker with one
-    BLAS thread, `WORKER_ENV`); 1 runs inline."""
+    """A process pool of `workers` (spawned, so no thread state is forked); 1 runs inline. os.environ has
+    `WORKER_ENV` set while the pool runs (a spawned worker reads it before it imports numpy; the variables a
+    user set stay theirs), restored after."""
     if workers <= 1:
         yield InlineExecutor()
         return
-    with worker_environment(), cf.ProcessPoolExecutor(max_workers=workers,
-                                                      mp_context=multiprocessing.get_context("spawn")) as ex:
-        yield ex
+    added = {k: v for k, v in WORKER_ENV.items() if k not in os.environ}
+    os.environ.update(added)
+    try:
+        with cf.ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as ex:
+            yield ex
+    finally:
+        for k in added:
+            os.environ.pop(k, None)
 
 
 @contextlib.contextmanager
@@ -210,17 +185,15 @@ def dask_executor(address: str, *, timeout: float = 30.0) -> Iterator[cf.Executo
         client = Client(address, timeout=timeout, set_as_default=False)
     except (OSError, TimeoutError) as exc:
         raise OSError(f"cannot reach the Dask scheduler at {address!r}: {exc}") from None
-    try:
+    with client:   # closed after
         yield client.get_executor(pure=False)
-    finally:
-        client.close()
 
 
 def run_tasks(tasks: Sequence[RunTask], executor: cf.Executor, *,
               progress: Callable[[int, int, TaskResult], None] | None = None) -> list[TaskResult]:
     """Submit every task, wait for all; results in task order. progress(done, total, result)."""
     futures = {executor.submit(execute_task, t): i for i, t in enumerate(tasks)}
-    results: list[TaskResult | None] = [None] * len(tasks)
+    results: list[Any] = [None] * len(tasks)
     try:
         for done, fut in enumerate(cf.as_completed(futures), 1):
             results[futures[fut]] = fut.result()
@@ -230,4 +203,4 @@ def run_tasks(tasks: Sequence[RunTask], executor: cf.Executor, *,
         for fut in futures:
             fut.cancel()
         raise
-    return [r for r in results if r is not None]
+    return results
