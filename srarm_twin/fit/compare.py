@@ -76,18 +76,21 @@ class CompareConfig:
         if self.restart is not None and not (self.restart > 0 and self.mode == "rerun"):
             raise CompareError(f"restart (closed-loop windows, s) must be > 0 and needs mode rerun, got "
                                f"{self.restart!r} with mode {self.mode!r}")
+        if not (self.command_cutoff > 0):
+            raise CompareError(f"command_cutoff must be > 0 Hz, got {self.command_cutoff!r}")
         if self.initial not in INITIAL:
             raise CompareError(f"initial must be one of {', '.join(INITIAL)}, got {self.initial!r}")
         if self.mode not in MODES:
             hint = did_you_mean(str(self.mode), MODES)
             raise CompareError(f"mode must be one of {', '.join(MODES)}, got {self.mode!r}{hint}")
-        for name, unit, optional in (("command_cutoff", "Hz", True), ("window", "s", False), ("rate", "Hz", True),
-                                     ("velocity_window", "s", False)):
-            value = getattr(self, name)
-            if not ((optional and value is None) or (value is not None and value > 0)):
-                raise CompareError(f"{name} must be > 0 {unit}, got {value!r}")
+        if not (self.window > 0):
+            raise CompareError(f"window must be > 0 s, got {self.window!r}")
+        if self.rate is not None and not (self.rate > 0):
+            raise CompareError(f"rate must be > 0 Hz, got {self.rate!r}")
         if self.delay is not None and not (self.delay >= 0):
             raise CompareError(f"delay must be >= 0 s, got {self.delay!r}")
+        if not (self.velocity_window > 0):
+            raise CompareError(f"velocity_window must be > 0 s, got {self.velocity_window!r}")
 
 
 @dataclass(frozen=True)
