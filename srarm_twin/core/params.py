@@ -87,7 +87,9 @@ class LinkParams:
     @property
     def bar_inertia_com(self) -> float:
         """Bar inertia about its centre of mass, kg·m²."""
-        return self.mass * (self.length**2 + self.thickness**2) / 12.0 if self.inertia_com is None else self.inertia_com
+        if self.inertia_com is not None:
+            return self.inertia_com
+        return self.mass * (self.length**2 + self.thickness**2) / 12.0
 
     @property
     def inertia_hinge(self) -> float:
@@ -379,7 +381,8 @@ class TwinParams:
     def from_mapping(cls, data: Mapping[str, Any], *, origin: str = "parameters") -> TwinParams:
         """Build from nested mappings as TOML gives them; unknown names are refused."""
         data = dict(data)
-        refuse_unknown(data, sorted({"name", "description", "sources", *_SECTIONS}), where=origin, error=ParameterError)
+        top = {"name", "description", "sources", *_SECTIONS}
+        refuse_unknown(data, sorted(top), where=origin, error=ParameterError)
         kwargs: dict[str, Any] = {k: data[k] for k in ("name", "description") if k in data}
         kwargs["sources"] = dict(data.get("sources", {}))
         for section, klass in _SECTIONS.items():

@@ -254,7 +254,7 @@ class Scenario:
         name = data.pop("name", kind)
         meta_keys = ("description", "preset", "duration", "controller", "thesis")
         meta = {k: data.pop(k) for k in meta_keys if k in data}
-        signal_fields = {**data.pop("signal", {}), **data}
+        signal_fields = {**dict(data.pop("signal", {})), **data}
         klass = KINDS[kind]
         known = {f.name for f in dataclasses.fields(klass)}
         for key in signal_fields:

@@ -143,22 +143,32 @@ def prepare(config: RunConfig) -> Prepared:
 
 def run_metadata(prep: Prepared, daq: DAQ, config: RunConfig) -> dict[str, str]:
     """The "srarm" metadata record: enough to rerun the experiment from the log alone."""
-    meta = {"scenario": json.dumps(prep.scenario.to_mapping()), "controller": prep.controller_name,
-            "controller_config": prep.controller.config_toml(), "rate": repr(1.0 / prep.period),
-            "period": repr(prep.period), "ticks": str(len(prep.references)), "daq": daq.url,
-            "daq_info": json.dumps(dict(daq.metadata()), default=str), "version": __version__,
-            "mujoco": mujoco.__version__, "numpy": np.__version__, "python": platform.python_version(),
-            "command_line": config.command_line,
-            "start_time": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
-            "host": socket.gethostname(),
-            "run_config": dumps(config, indent=None)}   # core.jsonout's rule: paths as text
+    meta = {
+        "scenario": json.dumps(prep.scenario.to_mapping()),
+        "controller": prep.controller_name,
+        "controller_config": prep.controller.config_toml(),
+        "rate": repr(1.0 / prep.period),
+        "period": repr(prep.period),
+        "ticks": str(len(prep.references)),
+        "daq": daq.url,
+        "daq_info": json.dumps(dict(daq.metadata()), default=str),
+        "version": __version__,
+        "mujoco": mujoco.__version__,
+        "numpy": np.__version__,
+        "python": platform.python_version(),
+        "command_line": config.command_line,
+        "start_time": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
+        "host": socket.gethostname(),
+        "run_config": dumps(config, indent=None),   # core.jsonout's rule: paths as text
+    }
     if prep.params is not None:
         meta.update(params=prep.params.to_toml(), preset=prep.params.name)
     return meta
 
 
 class TwinGuard:
-    """`run_pipeline`'s steps that differ by where a run runs, in call order: the twin's (`hw.BenchGuard`)."""
+    """`run_pipeline`'s steps that differ by where a run runs, in call order; this base is the
+    twin's, `hw.BenchGuard` the bench's."""
 
     #: where the live view's "listening" line goes (None: stderr)
     stream: TextIO | None = None

@@ -53,7 +53,7 @@ SAFE_STATES = {
 class LoopResult:
     """How a run ended. ticks: completed; missed: skipped by the clock; reason: "completed",
     "safety", "interrupted" (signum: its signal) or "error" (error: the exception, catch=True);
-    wall_time: s; safe_state: a `SAFE_STATES` key, safe_state_detail: why it was not confirmed."""
+    detail: the message; wall_time: s; safe_state: a `SAFE_STATES` key, safe_state_detail: why it was not confirmed."""
 
     ticks: int
     missed: int

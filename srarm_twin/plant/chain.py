@@ -121,13 +121,18 @@ class SignalChain:
         # hands K·i to the dcmotor; pwm mode: ctrl_gain is duty per volt, the duty stage makes it volts
         pwm = amp.mode == "pwm"
         unit = motor.k if amp.mode == "current" else 1.0 / daq.dac_full_scale if pwm else 1.0
-        self.ctrl_gain, self.amp_offset, self.deadband = amp.gain * unit, amp.offset, amp.deadband
+        self.ctrl_gain = amp.gain * unit
+        self.amp_offset = amp.offset
+        self.deadband = amp.deadband
         self.ctrl_gain_negative = (amp.gain if amp.gain_negative is None else amp.gain_negative) * unit
-        self.pwm, self.pwm_counts, self.duty_dead_zone = 1.0 if pwm else 0.0, float(amp.pwm_counts), amp.duty_dead_zone
+        self.pwm = 1.0 if pwm else 0.0
+        self.pwm_counts = float(amp.pwm_counts)
+        self.duty_dead_zone = amp.duty_dead_zone
         self.supply = amp.supply if pwm else 0.0
         self.coast = 1.0 if pwm and amp.off_phase == "coast" else 0.0  # back-EMF only in the pulse
         self.emf_per_joint_velocity = motor.k * params.gear.ratio
-        self.volts_per_rad, self.sensor_offset = sensor.volts_per_rad, sensor.offset
+        self.volts_per_rad = sensor.volts_per_rad
+        self.sensor_offset = sensor.offset
         self.sensor_range, self.noise_std = sensor.range, sensor.noise
         # a motor-shaft encoder: counts per rad at the load, the register's wrap (0: none)
         self.encoder = 1.0 if sensor.kind == "encoder" else 0.0

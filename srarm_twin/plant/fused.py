@@ -192,7 +192,10 @@ if AVAILABLE:
                 for _ in range(substeps - 1):
                     _c_call(fn[2], m, d)
             k += 1
-        out[0], out[1], out[3], out[6] = code, k, clamps, nz
+        out[0] = code
+        out[1] = k
+        out[3] = clamps
+        out[6] = nz
         return k
 
 

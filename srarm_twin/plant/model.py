@@ -147,8 +147,8 @@ class PlantCoefficients:
 
 
 def plant_coefficients(params: TwinParams) -> PlantCoefficients:
-    """λ1, λ2 and b from the parameters alone (no MuJoCo): the thesis's eq. 3.2 with the
-    motor reflected through the gear by r² (backlash, friction and limits ignored)."""
+    """The thesis's eq. 3.2 coefficients (`PlantCoefficients`) from the parameters alone (no
+    MuJoCo), the motor reflected through the gear by r² (backlash, friction and limits ignored)."""
     r, mp, ap = params.gear.ratio, params.motor, params.amplifier
     inertia = params.link.inertia_hinge + r**2 * mp.rotor_inertia
     damping = params.joint.damping + r**2 * mp.viscous
