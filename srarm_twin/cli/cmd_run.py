@@ -77,7 +77,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def execute(config: RunConfig, *, command: str = "run", debug: bool = False, live: LiveOptions | None = None) -> int:
-    """Run with a progress bar (and live view), print the headline figures; the exit status (`finish`)."""
+    """Run with a progress bar (and a live view when asked), print the headline figures; the exit
+    status (`finish`; `command` names the CLI command in its messages)."""
     sc = scenario(config.scenario)
     period = 1.0 / config.rate
     n = tick_count(config.duration or sc.duration, period)

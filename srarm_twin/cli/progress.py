@@ -29,9 +29,13 @@ class Progress(AbstractContextManager):
         self.stream = sys.stderr if stream is None else stream
         self.label, self.unit, self.every, self.quiet, self.number = label, unit, every, quiet, number
         self.total, self.note = total, ""
-        self._started, self._next, self._printed = time.monotonic(), every, False
-        self._bar = (tqdm(total=total, desc=label, unit=unit or "it", file=self.stream, leave=False, dynamic_ncols=True)
-                     if isatty(self.stream) else None)
+        self._started = time.monotonic()
+        self._next = every
+        self._printed = False
+        self._bar = None
+        if isatty(self.stream):
+            self._bar = tqdm(total=total, desc=label, unit=unit or "it", file=self.stream, leave=False,
+                             dynamic_ncols=True)
 
     def update(self, done: float, total: float | None = None, note: str = "") -> None:
         if total is not None:

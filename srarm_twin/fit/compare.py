@@ -155,10 +155,17 @@ class Comparison:
 
     def to_dict(self) -> dict[str, Any]:
         """Every figure, JSON-ready (compare.json)."""
-        return {"recording": self.name, "mode": self.mode, "params": self.params.name, "samples": int(self.time.size),
-                "duration": float(self.time[-1] - self.time[0]),
-                "metrics": {k: m.to_dict() for k, m in self.metrics.items()}, "steps": self.steps,
-                "windows": self.windows, **self.info}
+        return {
+            "recording": self.name,
+            "mode": self.mode,
+            "params": self.params.name,
+            "samples": int(self.time.size),
+            "duration": float(self.time[-1] - self.time[0]),
+            "metrics": {k: m.to_dict() for k, m in self.metrics.items()},
+            "steps": self.steps,
+            "windows": self.windows,
+            **self.info,
+        }
 
 
 # --------------------------------------------------------------------------- checks
@@ -442,9 +449,13 @@ def compare(rec: RecordingLike, params: TwinParams, config: CompareConfig = Comp
         m = signal_metrics(t[a:b], real["angle"][a:b], twin["angle"][a:b])
         fit = m.fit if np.ptp(real["angle"][a:b]) > 0 else math.nan       # a still window: nothing to explain
         wins.append({"t0": float(t[a]), "t1": float(t[b - 1]), "fit": fit, "rmse": m.rmse})
-    settings = {k: v for k, v in dataclasses.asdict(config).items() if not isinstance(v, Mapping)}
-    info: dict[str, Any] = {"config": settings, "delay": p.amplifier.delay, "physics_timestep": p.sim.timestep,
-                            "initial_angle": float(real["angle"][0]), "wall_time": time.perf_counter() - started}
+    info: dict[str, Any] = {
+        "config": {k: v for k, v in dataclasses.asdict(config).items() if not isinstance(v, Mapping)},
+        "delay": p.amplifier.delay,
+        "physics_timestep": p.sim.timestep,
+        "initial_angle": float(real["angle"][0]),
+        "wall_time": time.perf_counter() - started,
+    }
     if pred["controller"] is not None:
         name, ccfg = pred["controller"]
         ccfg = ccfg if isinstance(ccfg, (Mapping, str, type(None))) else str(ccfg)

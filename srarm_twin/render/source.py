@@ -5,7 +5,8 @@
   real = load_trajectory("real.csv", mapping="real.toml", params=replay.params)
 
 A CSV trajectory's mapping (TOML) has the keys time, rate, time_scale, angle, angle_scale,
-angle_offset, label (`srarm-twin render --help`), or is a recording import's column mapping.
+angle_offset, label (`srarm-twin render --help`), or is a recording import's column mapping. A
+CSV's times are shifted to start at 0 s.
 """
 
 from __future__ import annotations

@@ -291,12 +291,18 @@ def to_record(result: ValidationResult) -> dict[str, Any]:
             s["final_weights"] = r.final_weights[0].tolist()
     sweep = result.sweep
     record: dict[str, Any] = {
-        "schema": SCHEMA, "passed": result.passed, "failed": result.failed,
+        "schema": SCHEMA,
+        "passed": result.passed,
+        "failed": result.failed,
         "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-        "command_line": cfg.command_line, "hashes": result.hashes, "code": code_hash(result.controller_name),
+        "command_line": cfg.command_line,
+        "hashes": result.hashes,
+        "code": code_hash(result.controller_name),
         "controller": {"name": result.controller_name, "config_toml": result.controller_toml},
         "params": {"name": result.params.name, "source": cfg.params, "toml": result.params_toml},
-        "rate_hz": cfg.rate, "seed": cfg.seed, "variants": len(result.variants),
+        "rate_hz": cfg.rate,
+        "seed": cfg.seed,
+        "variants": len(result.variants),
         "spreads": {name: s.to_mapping() for name, s in sorted(result.spreads.items())},
         "thresholds": result.thresholds.to_mapping(),
         "limits": dataclasses.asdict(Limits.of(result.params, result.thresholds)),
