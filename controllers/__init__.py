@@ -9,7 +9,7 @@ Never imports mujoco, ``hardware`` or ``srarm_twin``.
 
 from __future__ import annotations
 
-from controllers.afir import AFIRConfig, AFIRController, fir_output, nlms_update
+from controllers.afir import AFIRConfig, AFIRController, fir_output
 from controllers.base import Controller
 from controllers.conditioning import OutputConditioner
 from controllers.config import ConfigError, ControllerConfig
@@ -32,5 +32,4 @@ __all__ = [
     "controller_names",
     "fir_output",
     "make_controller",
-    "nlms_update",
 ]

@@ -15,7 +15,7 @@ The law, with e(k) = reference - measurement (volts) and x(k) = [e(k), e(k-1), .
 Arithmetic order is explicit (dot product and norm accumulated tap by tap, newest tap first), and
 the one definition, `afir_kernel` (on `fir_kernel` and `nlms_kernel`), runs on every path: one copy,
 a batch (`afir_batch_kernel`, one compiled call over the copies), the fused chunk and
-`fir_output`/`nlms_update`; so a batch agrees with single copies bit for bit.
+`fir_output`; so a batch agrees with single copies bit for bit.
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ from controllers.conditioning import NAN_COMMAND, OutputConditioner, condition_b
 from controllers.config import ConfigError, ControllerConfig, check_float, check_int
 
 __all__ = ["AFIRConfig", "AFIRController", "afir_batch_kernel", "afir_kernel", "compiled_afir_kernel", "fir_kernel",
-           "fir_output", "nlms_kernel", "nlms_update"]
+           "fir_output", "nlms_kernel"]
 
 INIT_NAMES = ("randn", "zeros")
 
@@ -50,57 +50,14 @@ def fir_output(theta: npt.ArrayLike, x: npt.ArrayLike) -> float | np.ndarray:
 
     Summed tap by tap from tap 0 (`fir_kernel`), the order the controllers use.
     """
-    th, xx = _pair(theta, x)
-    out = np.empty(th.shape[0])
-    _rows()(th, xx, out, out, 1.0, 1.0, 1.0, False)
-    return float(out[0]) if np.ndim(theta) == 1 else out
-
-
-def nlms_update(
-    theta: npt.ArrayLike,
-    x: npt.ArrayLike,
-    error: npt.ArrayLike,
-    *,
-    step_size: float,
-    leakage: float = 1.0,
-    eps: float = 1e-9,
-) -> np.ndarray:
-    """One leaky-NLMS step, pure: returns new weights, the inputs are untouched.
-
-        theta' = leakage·theta + step_size·error·x / (eps + ‖x‖²)
-        theta' = theta where error == 0
-
-    Usable for system identification with error = d - θᵀx (see :func:`fir_output`).
-
-    Args:
-      theta: weights, shape (N,) or (B, N).
-      x: regressor, same shape as ``theta``.
-      error: the error that drives the update, a scalar or shape (B,).
-      step_size: alpha (> 0). leakage: gamma in (0, 1]. eps: regulariser (> 0), units of x².
-
-    Returns:
-      The new weights, a new float64 array shaped like ``theta``.
-    """
-    th, xx = _pair(theta, x)
-    e = np.asarray(error, dtype=np.float64)
-    if e.shape != np.shape(theta)[:-1]:
-        raise ValueError(
-            f"error must have shape {np.shape(theta)[:-1]} for weights of shape {np.shape(theta)}, got {e.shape}"
-        )
-    _rows()(th, xx, np.ascontiguousarray(e.reshape(-1)), np.empty(th.shape[0]), float(step_size), float(leakage),
-            float(eps), True)
-    return th.reshape(np.shape(theta))
-
-
-def _pair(theta: npt.ArrayLike, x: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
-    """(B, N) C-contiguous float64 copies of theta and x ((N,) as one row)."""
-    th = np.array(theta, dtype=np.float64, ndmin=2, order="C")
-    xx = np.array(x, dtype=np.float64, ndmin=2, order="C")
     if np.ndim(theta) not in (1, 2) or np.shape(theta) != np.shape(x):
         raise ValueError(
             f"theta and x must have the same shape, (N,) or (B, N); got {np.shape(theta)} and {np.shape(x)}"
         )
-    return th, xx
+    th = np.array(theta, dtype=np.float64, ndmin=2, order="C")
+    out = np.empty(th.shape[0])
+    _rows()(th, np.array(x, dtype=np.float64, ndmin=2, order="C"), out)
+    return float(out[0]) if np.ndim(theta) == 1 else out
 
 
 def fir_kernel(theta: np.ndarray, x: np.ndarray) -> tuple[float, float]:
@@ -158,23 +115,17 @@ def afir_batch_kernel(theta: np.ndarray, theta_used: np.ndarray, x: np.ndarray, 
     return 0 if condition_batch_kernel(u, u_prev, u_max, max_change) else 2
 
 
-def _rows_kernel(theta: np.ndarray, x: np.ndarray, e: np.ndarray, out: np.ndarray, alpha: float, gamma: float,
-                 eps: float, update: bool) -> None:
-    """`fir_output` (out[b] = θᵀx of row b) and, where update, `nlms_update` (theta's rows in
-    place by error e[b]) on (B, N) C-contiguous theta and x, (B,) e and out."""
+def _rows_kernel(theta: np.ndarray, x: np.ndarray, out: np.ndarray) -> None:
+    """`fir_output`: out[b] = θᵀx of row b, on (B, N) C-contiguous theta and x, (B,) out."""
     for b in range(x.shape[0]):
-        dot, norm = fir_kernel(theta[b], x[b])
-        out[b] = dot
-        if update:
-            nlms_kernel(theta[b], x[b], e[b], norm, alpha, gamma, eps)
+        out[b] = fir_kernel(theta[b], x[b])[0]
 
 
 #: the kernels' one signature each: (N,) or (B, N) contiguous float64 arrays, floats
 _SIGNATURE = "float64(float64[::1], float64[::1], float64[::1], float64, float64, float64, float64)"
 _BATCH_SIGNATURE = ("int64(float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[::1], float64[::1], "
                     "float64[::1], float64, float64, float64, float64, float64)")
-_ROWS_SIGNATURE = ("none(float64[:, ::1], float64[:, ::1], float64[::1], float64[::1], float64, float64, float64, "
-                   "boolean)")
+_ROWS_SIGNATURE = "none(float64[:, ::1], float64[:, ::1], float64[::1])"
 
 
 def compiled_afir_kernel() -> Callable[..., float]:
@@ -189,7 +140,7 @@ def compiled_afir_kernel() -> Callable[..., float]:
 
 def _rows() -> Callable[..., None]:
     """`_rows_kernel` compiled (`controllers.base.compiled`)."""
-    return compiled(_rows_kernel, _ROWS_SIGNATURE, fir_kernel, nlms_kernel)
+    return compiled(_rows_kernel, _ROWS_SIGNATURE, fir_kernel)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -10,7 +10,8 @@ import numpy as np
 import padasip as pa
 import pytest
 
-from controllers import AFIRConfig, AFIRController, fir_output, nlms_update
+from controllers import AFIRConfig, AFIRController, fir_output
+from controllers.afir import fir_kernel, nlms_kernel
 from controllers.conditioning import NAN_COMMAND
 
 DT = 1e-3
@@ -20,6 +21,24 @@ def regressors(signal: np.ndarray, n: int) -> np.ndarray:
     """Rows x(k) = [s(k), s(k-1), ..., s(k-n+1)], zeros before the start: shape (K, n)."""
     padded = np.concatenate([np.zeros(n - 1), signal])
     return np.stack([padded[k : k + n][::-1] for k in range(len(signal))])
+
+
+def nlms_update(theta, x, error, *, step_size, leakage=1.0, eps=1e-9) -> np.ndarray:
+    """One leaky-NLMS step by the controller's own kernels, pure: new weights shaped like theta.
+
+    theta and x: (N,) or (B, N); error: a scalar or (B,). For system identification, error = d - θᵀx.
+    """
+    if np.ndim(theta) not in (1, 2) or np.shape(theta) != np.shape(x):
+        raise ValueError(
+            f"theta and x must have the same shape, (N,) or (B, N); got {np.shape(theta)} and {np.shape(x)}"
+        )
+    e = np.asarray(error, dtype=np.float64)
+    if e.shape != np.shape(theta)[:-1]:
+        raise ValueError(f"error must have shape {np.shape(theta)[:-1]} for weights of shape {np.shape(theta)}")
+    th = np.array(theta, dtype=np.float64, ndmin=2)
+    for t, xb, eb in zip(th, np.array(x, dtype=np.float64, ndmin=2), e.reshape(-1)):
+        nlms_kernel(t, xb, float(eb), fir_kernel(t, xb)[1], step_size, leakage, eps)
+    return th.reshape(np.shape(theta))
 
 
 @pytest.fixture(scope="module")
