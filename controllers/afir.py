@@ -32,7 +32,7 @@ import numpy.typing as npt
 
 from controllers.base import Controller, as_batch_input, as_scalar_input, compiled
 from controllers.conditioning import NAN_COMMAND, OutputConditioner, condition_batch_kernel, condition_kernel
-from controllers.config import ConfigError, ControllerConfig, check_float, check_int
+from controllers.config import ConfigError, ControllerConfig, check_float, check_int, check_output_stage
 
 __all__ = ["AFIRConfig", "AFIRController", "afir_batch_kernel", "afir_kernel", "compiled_afir_kernel", "fir_kernel",
            "fir_output", "nlms_kernel"]
@@ -177,11 +177,7 @@ class AFIRConfig(ControllerConfig):
         check_float(self, "leakage", expected="a number in (0, 1]", ok=lambda v: 0 < v <= 1)
         check_float(self, "eps", expected="a finite number > 0 (V²)", ok=lambda v: v > 0)
         check_int(self, "seed", expected="an integer", ok=lambda v: True)
-        check_float(self, "u_max", expected="a finite number of volts > 0", ok=lambda v: v > 0)
-        check_float(
-            self, "slew_rate", expected='"off"/None or a finite number of V/s > 0',
-            ok=lambda v: v > 0, allow_off=True,
-        )
+        check_output_stage(self)
         object.__setattr__(self, "init", self._checked_init(self.init))
 
     def _checked_init(self, init: Any) -> str | tuple:

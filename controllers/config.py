@@ -76,18 +76,13 @@ def check_choice(owner: object, field: str, choices: tuple[str, ...]) -> None:
         raise ConfigError(f"{type(owner).__name__}.{field} must be {expected}, got {value!r}{hint}")
 
 
-def _looks_like_path(source: str | os.PathLike) -> bool:
-    if isinstance(source, os.PathLike):
-        return True
-    return "\n" not in source and "=" not in source and source.strip() != ""
-
-
-def _to_toml_value(value: Any) -> Any:
-    if value is None:
-        return OFF
-    if isinstance(value, tuple):
-        return [_to_toml_value(v) for v in value]
-    return value
+def check_output_stage(owner: object) -> None:
+    """The shared output stage's fields: ``u_max`` (volts > 0), ``slew_rate`` (V/s > 0, or None / "off")."""
+    check_float(owner, "u_max", expected="a finite number of volts > 0", ok=lambda v: v > 0)
+    check_float(
+        owner, "slew_rate", expected='"off"/None or a finite number of V/s > 0',
+        ok=lambda v: v > 0, allow_off=True,
+    )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -128,21 +123,19 @@ class ControllerConfig:
 
         A string with no ``=`` and no newline is taken as a path; the fields sit at top level.
         """
-        if _looks_like_path(source):
+        if isinstance(source, os.PathLike) or ("\n" not in source and "=" not in source and source.strip()):
+            where = os.fspath(source)
             try:
                 with open(source, "rb") as f:
                     data = tomllib.load(f)
             except FileNotFoundError:
-                where = os.fspath(source)
                 raise ConfigError(f"{cls.__name__}: no TOML file at {where!r}") from None
             except tomllib.TOMLDecodeError as err:
-                where = os.fspath(source)
                 raise ConfigError(f"{cls.__name__}: invalid TOML in {where!r}: {err}") from err
             except UnicodeDecodeError as err:
-                where = os.fspath(source)
                 raise ConfigError(f"{cls.__name__}: {where!r} is not UTF-8 text (a binary file?): {err}") from None
             except IsADirectoryError:
-                raise ConfigError(f"{cls.__name__}: {os.fspath(source)!r} is a folder, not a TOML file") from None
+                raise ConfigError(f"{cls.__name__}: {where!r} is a folder, not a TOML file") from None
         else:
             try:
                 data = tomllib.loads(str(source))
@@ -162,4 +155,4 @@ class ControllerConfig:
         """Every field as TOML text (``None`` written as ``"off"``); ``from_toml`` inverts it."""
         import tomli_w  # soft import: only TOML writing needs it
 
-        return tomli_w.dumps({k: _to_toml_value(getattr(self, k)) for k in self.field_names()})
+        return tomli_w.dumps({k: OFF if v is None else v for k, v in self.to_mapping().items()})

@@ -18,7 +18,7 @@ import numpy.typing as npt
 
 from controllers.base import Controller, as_batch_input, as_scalar_input
 from controllers.conditioning import OutputConditioner
-from controllers.config import ControllerConfig, check_float
+from controllers.config import ControllerConfig, check_output_stage
 
 __all__ = ["OpenLoopConfig", "OpenLoopController"]
 
@@ -36,11 +36,7 @@ class OpenLoopConfig(ControllerConfig):
     slew_rate: float | None = None
 
     def __post_init__(self) -> None:
-        check_float(self, "u_max", expected="a finite number of volts > 0", ok=lambda v: v > 0)
-        check_float(
-            self, "slew_rate", expected='"off"/None or a finite number of V/s > 0',
-            ok=lambda v: v > 0, allow_off=True,
-        )
+        check_output_stage(self)
 
 
 class OpenLoopController(Controller):

@@ -30,7 +30,7 @@ import numpy.typing as npt
 
 from controllers.base import Controller, as_batch_input, as_scalar_input
 from controllers.conditioning import OutputConditioner
-from controllers.config import ControllerConfig, check_choice, check_float
+from controllers.config import ControllerConfig, check_choice, check_float, check_output_stage
 
 __all__ = ["PIDConfig", "PIDController"]
 
@@ -69,11 +69,7 @@ class PIDConfig(ControllerConfig):
             check_float(self, name, expected="a finite number", ok=lambda v: True)
         check_float(self, "tf", expected="a finite number of seconds >= 0", ok=lambda v: v >= 0)
         check_choice(self, "derivative_on", ("measurement", "error"))
-        check_float(self, "u_max", expected="a finite number of volts > 0", ok=lambda v: v > 0)
-        check_float(
-            self, "slew_rate", expected='"off"/None or a finite number of V/s > 0',
-            ok=lambda v: v > 0, allow_off=True,
-        )
+        check_output_stage(self)
 
 
 class PIDController(Controller):
