@@ -12,10 +12,8 @@ The law, with e(k) = reference - measurement (volts) and x(k) = [e(k), e(k-1), .
     theta(k+1) = theta(k) exactly (no leakage either) when e(k) == 0      (thesis eq. 5.1)
     u(k)       = saturation ±u_max, then slew limit ±slew_rate·dt        (OutputConditioner)
 
-Arithmetic order is explicit (dot product and norm accumulated tap by tap, newest tap first), and
-the one definition, `afir_kernel` (on `fir_kernel` and `nlms_kernel`), runs on every path: one copy,
-a batch (`afir_batch_kernel`, one compiled call over the copies), the fused chunk and
-`fir_output`; so a batch agrees with single copies bit for bit.
+Sums run tap by tap, newest tap first; `afir_kernel` (on `fir_kernel` and `nlms_kernel`) is the one
+definition on every path (one copy, `afir_batch_kernel`, the fused chunk), so a batch is bit for bit.
 """
 
 from __future__ import annotations
@@ -39,9 +37,8 @@ __all__ = ["AFIRConfig", "AFIRController", "afir_batch_kernel", "afir_kernel", "
 
 INIT_NAMES = ("randn", "zeros")
 
-#: The longest FIR a config may ask for: 1 s of error history at 1 kHz (the thesis uses 10).
-#: Each tick sums N products and a run's log keeps all N weights of every tick (8 kB a tick
-#: at the limit: 0.8 GB for the thesis's 100 s), so this bounds the log as well as the loop.
+#: The longest FIR a config may ask for: 1 s of error history at 1 kHz (the thesis uses 10);
+#: a run's log keeps all N weights of every tick, so this bounds the log as well as the loop.
 MAX_TAPS = 1000
 
 
@@ -86,9 +83,8 @@ def afir_kernel(theta: np.ndarray, theta_used: np.ndarray, x: np.ndarray, e: flo
     """One single-copy step of the law on (N,) float64 arrays, in place; returns u_raw(k).
 
     x (the error history) is shifted and e(k) put first; theta_used gets theta(k) (the weights
-    that compute u(k)); theta becomes theta(k+1), untouched when e == 0. Plain Python that
-    numba compiles as it is (`compiled_afir_kernel`): the one definition of the scalar law, for
-    the loop's per-tick path, the batch step and the compiled chunks alike."""
+    that compute u(k)); theta becomes theta(k+1), untouched when e == 0. Compiled by numba as it
+    is (`compiled_afir_kernel`)."""
     n = x.shape[0]
     for j in range(n - 1, 0, -1):
         x[j] = x[j - 1]
@@ -129,10 +125,8 @@ _ROWS_SIGNATURE = "none(float64[:, ::1], float64[:, ::1], float64[::1])"
 
 
 def compiled_afir_kernel() -> Callable[..., float]:
-    """`afir_kernel` compiled by numba as it is, once (`controllers.base.compiled`: cached beside
-    this module, a fresh checkout's first call compiles, later ones load), or `afir_kernel`
-    itself where numba is missing or $SRARM_NO_FUSED is set. The controller takes it at
-    construction, before any clock starts."""
+    """`afir_kernel` compiled (`controllers.base.compiled`), or `afir_kernel` itself where numba
+    is missing or $SRARM_NO_FUSED is set."""
     if os.environ.get("SRARM_NO_FUSED", ""):
         return afir_kernel
     return compiled(afir_kernel, _SIGNATURE, fir_kernel, nlms_kernel)
@@ -151,9 +145,8 @@ class AFIRConfig(ControllerConfig):
       taps: N, the FIR length (int in 1..MAX_TAPS = 1000).
       step_size: alpha, the NLMS step size (> 0).
       leakage: gamma, the leakage factor in (0, 1]; 1 is no leakage.
-      eps: NLMS regulariser, V² (> 0). Default 1e-9 V²: far below one 12-bit ±10 V ADC count
-        squared ((20 V / 4096)² ≈ 2.4e-5 V²), so it only guards an exactly-zero ‖x‖²; for any
-        ‖x‖² of a count or more the update is the thesis's alpha·e·x/‖x‖² to 4 parts in 10⁵.
+      eps: NLMS regulariser, V² (> 0); the default, far below one ADC count squared, only guards
+        an exactly-zero ‖x‖².
       init: theta(0): "randn" (seeded standard normal), "zeros", or explicit weights, a sequence
         of N floats, or (batch only) B rows of N floats, one per copy.
       seed: seed of ``numpy.random.default_rng`` for "randn"; every copy of a batch starts
@@ -243,7 +236,6 @@ class AFIRController(Controller):
         self._w0 = cfg.initial_weights(self._batch)  # validates init against batch
         self._out = OutputConditioner(cfg.u_max, cfg.slew_rate, dt=self._dt, batch=self._batch)
         self._law = (cfg.step_size, cfg.leakage, cfg.eps)
-        self._max_change = math.inf if self._out.max_change is None else self._out.max_change
         self._kernel = compiled_afir_kernel() if self._batch is None else compiled(
             afir_batch_kernel, _BATCH_SIGNATURE, afir_kernel, fir_kernel, nlms_kernel, condition_batch_kernel,
             condition_kernel)
@@ -284,7 +276,7 @@ class AFIRController(Controller):
             e = as_batch_input(reference, "reference", b) - as_batch_input(measurement, "measurement", b)
         u = np.empty(b)
         failed = self._kernel(self._theta, self._theta_used, self._x, e, u, self._out._u_prev, *self._law,
-                              self._out.u_max, self._max_change)
+                              self._out.u_max, self._out.max_change)
         if failed == 1:
             as_batch_input(reference, "reference", b)  # name the input and the copy
             as_batch_input(measurement, "measurement", b)

@@ -26,8 +26,7 @@ NAN_COMMAND = "raw command is NaN; refusing to pass it to the output"
 
 def condition_kernel(u_raw: float, u_prev: float, u_max: float, max_change: float) -> float:
     """One single-copy output: u_raw clipped to ±u_max, then to u_prev ± max_change (V; inf: no
-    slew limit). u_raw must not be NaN (the caller refuses it). Plain Python that numba compiles
-    as it is (`srarm_twin.plant.fused`): the one definition for both paths."""
+    slew limit). u_raw must not be NaN (the caller refuses it); numba compiles it as it is."""
     u = u_max if u_raw > u_max else (-u_max if u_raw < -u_max else u_raw)
     hi = u_prev + max_change
     lo = u_prev - max_change
@@ -36,8 +35,7 @@ def condition_kernel(u_raw: float, u_prev: float, u_max: float, max_change: floa
 
 def condition_batch_kernel(u: np.ndarray, u_prev: np.ndarray, u_max: float, max_change: float) -> bool:
     """B outputs in place, (B,) float64 V: u[b] = `condition_kernel`(u[b], u_prev[b], ...) and
-    u_prev[b] = u[b]. False, and nothing changed, when some u[b] is NaN. Plain Python that numba
-    compiles as it is (`OutputConditioner`'s batch path and `controllers.afir`'s batch step)."""
+    u_prev[b] = u[b]. False, and nothing changed, when some u[b] is NaN."""
     for b in range(u.shape[0]):
         if u[b] != u[b]:
             return False
@@ -85,8 +83,8 @@ class OutputConditioner:
         self.slew_rate = None if slew_rate is None else float(slew_rate)
         self.dt = check_dt(dt)
         self.batch = check_batch(batch)
-        self.max_change = None if slew_rate is None else self.slew_rate * self.dt
-        """Largest change per step, volts (slew_rate·dt), or ``None``."""
+        self.max_change = math.inf if slew_rate is None else self.slew_rate * self.dt
+        """Largest change per step, volts (slew_rate·dt), or ``math.inf`` for no slew limit."""
         self._kernel = None if self.batch is None else compiled(condition_batch_kernel, _SIGNATURE, condition_kernel)
         self.reset()
 
@@ -102,10 +100,6 @@ class OutputConditioner:
     def bounds(self) -> tuple[float, float] | tuple[np.ndarray, np.ndarray]:
         """(lo, hi): the interval the next output can reach, volts; floats or (B,) arrays."""
         u_max, step, prev = self.u_max, self.max_change, self._u_prev
-        if step is None:
-            if self.batch is None:
-                return -u_max, u_max
-            return np.full(self.batch, -u_max), np.full(self.batch, u_max)
         if self.batch is None:
             return max(-u_max, prev - step), min(u_max, prev + step)
         return np.maximum(-u_max, prev - step), np.minimum(u_max, prev + step)
@@ -116,11 +110,10 @@ class OutputConditioner:
         Raises:
           ValueError: the raw command is NaN (a bug upstream; never passed on silently).
         """
-        u_max, step = self.u_max, self.max_change
         if self.batch is None:
             if u_raw != u_raw:
                 raise ValueError(NAN_COMMAND)
-            u = float(condition_kernel(u_raw, self._u_prev, u_max, math.inf if step is None else step))
+            u = float(condition_kernel(u_raw, self._u_prev, self.u_max, self.max_change))
             self._u_prev = u
             return u
         u = np.array(u_raw, dtype=np.float64)  # a new array: conditioned in place, returned
@@ -128,11 +121,9 @@ class OutputConditioner:
             raise ValueError(
                 f"raw command must have shape ({self.batch},), got shape {u.shape}"
             )
-        if not self._kernel(u, self._u_prev, u_max, math.inf if step is None else step):
+        if not self._kernel(u, self._u_prev, self.u_max, self.max_change):
             raise ValueError(NAN_COMMAND)
         return u
-
-    __call__ = apply
 
     def __repr__(self) -> str:
         return (

@@ -39,12 +39,8 @@ __all__ = ["PIDConfig", "PIDController"]
 class PIDConfig(ControllerConfig):
     """PID gains and output stage, in volts.
 
-    Defaults suit the thesis plant q'' + 5 q' + 2 sin q = u (u in volts, measurement 10 V = π
-    rad, i.e. g = 10/π V/rad): linearised about q = 0 the loop is s³ + 7.5 s² + 27.5 s + 25.5,
-    poles -3.1 ± 3.1j and -1.3 rad/s. On the thesis ±4 V, 20 s square wave with the ±10 V and
-    50 V/s limits it settles to within 0.04 V in about 1.8 s (overshoot 0.03 V; 0.15 V on a
-    0 -> 4 V step from rest); the integral removes the gravity offset. tf = 20 ms keeps the
-    derivative's response to one 12-bit ADC count (4.9 mV) near 0.2 V, 10x faster than the loop.
+    Defaults suit the thesis plant q'' + 5 q' + 2 sin q = u (10 V = π rad): linearised about
+    q = 0, poles -3.1 ± 3.1j and -1.3 rad/s; tf = 20 ms keeps one ADC count's D kick near 0.2 V.
 
     Attributes:
       kp: proportional gain, V/V (finite).
