@@ -30,12 +30,11 @@ import numpy.typing as npt
 
 from controllers.base import Controller, as_batch_input, as_scalar_input, compiled
 from controllers.conditioning import NAN_COMMAND, OutputConditioner, condition_batch_kernel, condition_kernel
-from controllers.config import ConfigError, ControllerConfig, check_float, check_int, check_output_stage
+from controllers.config import (ConfigError, ControllerConfig, check_float, check_int,
+                                check_output_stage)
 
 __all__ = ["AFIRConfig", "AFIRController", "afir_batch_kernel", "afir_kernel", "compiled_afir_kernel", "fir_kernel",
            "fir_output", "nlms_kernel"]
-
-INIT_NAMES = ("randn", "zeros")
 
 #: The longest FIR a config may ask for: 1 s of error history at 1 kHz (the thesis uses 10);
 #: a run's log keeps all N weights of every tick, so this bounds the log as well as the loop.
@@ -52,8 +51,9 @@ def fir_output(theta: npt.ArrayLike, x: npt.ArrayLike) -> float | np.ndarray:
             f"theta and x must have the same shape, (N,) or (B, N); got {np.shape(theta)} and {np.shape(x)}"
         )
     th = np.array(theta, dtype=np.float64, ndmin=2, order="C")
+    xx = np.array(x, dtype=np.float64, ndmin=2, order="C")
     out = np.empty(th.shape[0])
-    _rows()(th, np.array(x, dtype=np.float64, ndmin=2, order="C"), out)
+    compiled(_rows_kernel, _ROWS_SIGNATURE, fir_kernel)(th, xx, out)
     return float(out[0]) if np.ndim(theta) == 1 else out
 
 
@@ -132,11 +132,6 @@ def compiled_afir_kernel() -> Callable[..., float]:
     return compiled(afir_kernel, _SIGNATURE, fir_kernel, nlms_kernel)
 
 
-def _rows() -> Callable[..., None]:
-    """`_rows_kernel` compiled (`controllers.base.compiled`)."""
-    return compiled(_rows_kernel, _ROWS_SIGNATURE, fir_kernel)
-
-
 @dataclasses.dataclass(frozen=True)
 class AFIRConfig(ControllerConfig):
     """Parameters of the AFIR / leaky-NLMS law (thesis ch. 5 defaults).
@@ -176,7 +171,7 @@ class AFIRConfig(ControllerConfig):
     def _checked_init(self, init: Any) -> str | tuple:
         n = self.taps
         if isinstance(init, str):
-            if init not in INIT_NAMES:
+            if init not in ("randn", "zeros"):
                 raise ConfigError(
                     f'AFIRConfig.init must be "randn", "zeros" or a sequence of {n} weights, '
                     f"got {init!r}"

@@ -6,16 +6,7 @@
 
 A batch is B independent copies of ONE configured controller (same config, same initial state),
 each driven by its own plant; stepping them together equals stepping them one by one, bit for bit.
-
-Recorded inputs: a law that reads more than reference and measurement (a rig firmware's
-excitation, feed-forward or mode flag) names them in the class attribute ``inputs``; the loop
-then calls ``step(reference, measurement, inputs)`` with ``inputs`` a mapping of each name to
-this tick's value (a float, or a (B,) array for a batch run that gives one per copy):
-
-    class RigPID(Controller):
-        inputs = ("excitation",)
-        def step(self, reference, measurement, inputs):
-            return pid(reference, measurement) + gravity(measurement) + inputs["excitation"]
+A law that reads recorded inputs besides reference and measurement names them in ``inputs``.
 """
 
 from __future__ import annotations

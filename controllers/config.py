@@ -4,9 +4,8 @@
     text = cfg.to_toml()              # every field, defaults included
     assert AFIRConfig.from_toml(text) == cfg
 
-Each law's config is a frozen dataclass that subclasses :class:`ControllerConfig` and validates
-itself in ``__post_init__`` with the ``check_*`` helpers below. TOML has no null, so a field whose
-value is ``None`` ("off") is written as the string ``"off"`` and read back as ``None``.
+Each law's config is a frozen :class:`ControllerConfig` dataclass that validates itself in
+``__post_init__`` with the ``check_*`` helpers below; a ``None`` field is ``"off"`` in TOML.
 """
 
 from __future__ import annotations
