@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from controllers.base import Controller, as_batch_input, as_scalar_input, compiled
+from controllers.base import Controller, as_batch_input, as_scalar_input, compiled, read_only
 from controllers.conditioning import NAN_COMMAND, OutputConditioner, condition_batch_kernel, condition_kernel
 from controllers.config import (ConfigError, ControllerConfig, check_float, check_int,
                                 check_output_stage)
@@ -287,11 +287,7 @@ class AFIRController(Controller):
         batch's are read-only views (the weights' buffer is overwritten by the next step)."""
         if self._batch is None:  # a tuple: read-only, and cheap on the per-tick path
             return MappingProxyType({"error": self._error, "weights": tuple(self._theta_used.tolist())})
-        w = self._theta_used.view()
-        w.flags.writeable = False
-        err = self._error.view()
-        err.flags.writeable = False
-        return MappingProxyType({"error": err, "weights": w})
+        return MappingProxyType({"error": read_only(self._error), "weights": read_only(self._theta_used)})
 
     @property
     def weights(self) -> np.ndarray:

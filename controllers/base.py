@@ -23,7 +23,7 @@ import numpy.typing as npt
 from controllers.config import ConfigError, ControllerConfig
 
 __all__ = ["Controller", "as_batch_input", "as_scalar_input", "check_batch", "check_dt", "check_input_names",
-           "compiled"]
+           "compiled", "read_only"]
 
 
 @functools.cache
@@ -107,6 +107,13 @@ def as_batch_input(value: npt.ArrayLike, name: str, batch: int) -> np.ndarray:
         bad = int(np.flatnonzero(~finite)[0])
         raise ValueError(f"{name} must be finite (volts), got {arr[bad]!r} at copy {bad}")
     return arr
+
+
+def read_only(arr: np.ndarray) -> np.ndarray:
+    """A read-only view of arr (a batch's state, whose buffer the next step overwrites)."""
+    view = arr.view()
+    view.flags.writeable = False
+    return view
 
 
 class Controller(abc.ABC):

@@ -92,11 +92,6 @@ class OutputConditioner:
         """Previous output back to 0 V."""
         self._u_prev = 0.0 if self.batch is None else np.zeros(self.batch)
 
-    @property
-    def u_prev(self) -> float | np.ndarray:
-        """The last output, volts: a float or a copy of the (B,) array."""
-        return self._u_prev if self.batch is None else self._u_prev.copy()
-
     def bounds(self) -> tuple[float, float] | tuple[np.ndarray, np.ndarray]:
         """(lo, hi): the interval the next output can reach, volts; floats or (B,) arrays."""
         u_max, step, prev = self.u_max, self.max_change, self._u_prev

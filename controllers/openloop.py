@@ -16,7 +16,7 @@ from types import MappingProxyType
 import numpy as np
 import numpy.typing as npt
 
-from controllers.base import Controller, as_batch_input, as_scalar_input
+from controllers.base import Controller, as_batch_input, as_scalar_input, read_only
 from controllers.conditioning import OutputConditioner
 from controllers.config import ControllerConfig, check_output_stage
 
@@ -82,6 +82,5 @@ class OpenLoopController(Controller):
         """``{"error"}``, volts: a float, or a read-only (B,) array."""
         e = self._e
         if self._batch is not None:
-            e = e.view()
-            e.flags.writeable = False
+            e = read_only(e)
         return MappingProxyType({"error": e})

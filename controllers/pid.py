@@ -28,7 +28,7 @@ from types import MappingProxyType
 import numpy as np
 import numpy.typing as npt
 
-from controllers.base import Controller, as_batch_input, as_scalar_input
+from controllers.base import Controller, as_batch_input, as_scalar_input, read_only
 from controllers.conditioning import OutputConditioner
 from controllers.config import ControllerConfig, check_choice, check_float, check_output_stage
 
@@ -165,8 +165,5 @@ class PIDController(Controller):
         """``{"error", "p", "i", "d"}``, volts: floats, or read-only (B,) arrays."""
         items = {"error": self._e, "p": self._p, "i": self._i, "d": self._d}
         if self._batch is not None:
-            for key, arr in items.items():
-                view = arr.view()
-                view.flags.writeable = False
-                items[key] = view
+            items = {key: read_only(arr) for key, arr in items.items()}
         return MappingProxyType(items)

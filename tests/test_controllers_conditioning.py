@@ -40,7 +40,7 @@ def test_clip_then_slew_from_zero():
     assert out.apply(-7.0) == pytest.approx(0.0)
     assert out.apply(0.01) == pytest.approx(0.01)
     out.reset()
-    assert out.u_prev == 0.0
+    assert out.apply(7.0) == pytest.approx(0.05)  # from u_prev = 0 V again
     free = OutputConditioner(10.0, None, dt=0.001)
     assert [free.apply(v) for v in (12.0, -30.0, 3.0)] == [10.0, -10.0, 3.0]
 
