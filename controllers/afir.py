@@ -215,12 +215,7 @@ class AFIRConfig(ControllerConfig):
 
 
 class AFIRController(Controller):
-    """Adaptive FIR controller with leaky-NLMS weights; see the module docstring for the law.
-
-    ``state``: ``{"error": e(k), "weights": theta(k)}``, theta(k) being the weights that computed
-    u(k) (before this step's update): a float and a tuple of N floats for one copy, (B,) and
-    (B, N) read-only arrays for a batch.
-    """
+    """Adaptive FIR controller with leaky-NLMS weights; see the module docstring for the law."""
 
     config_class = AFIRConfig
     config: AFIRConfig
@@ -283,8 +278,9 @@ class AFIRController(Controller):
 
     @property
     def state(self) -> Mapping[str, float | np.ndarray]:
-        """``{"error", "weights"}`` of the step just taken (before any step: 0 and theta(0)); a
-        batch's are read-only views (the weights' buffer is overwritten by the next step)."""
+        """``{"error": e(k), "weights": theta(k)}`` of the step just taken, theta(k) the weights that
+        computed u(k) (before any step: 0 and theta(0)): a float and a tuple of N floats for one
+        copy, read-only (B,) and (B, N) views for a batch (overwritten by the next step)."""
         if self._batch is None:  # a tuple: read-only, and cheap on the per-tick path
             return MappingProxyType({"error": self._error, "weights": tuple(self._theta_used.tolist())})
         return MappingProxyType({"error": read_only(self._error), "weights": read_only(self._theta_used)})

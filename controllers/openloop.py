@@ -40,10 +40,7 @@ class OpenLoopConfig(ControllerConfig):
 
 
 class OpenLoopController(Controller):
-    """u(k) = conditioner(reference(k)); the measurement is checked and logged, never fed back.
-
-    ``state``: ``{"error": reference - measurement}`` of the step just taken (0 before any).
-    """
+    """u(k) = conditioner(reference(k)); the measurement is checked and logged, never fed back."""
 
     config_class = OpenLoopConfig
     config: OpenLoopConfig
@@ -79,7 +76,8 @@ class OpenLoopController(Controller):
 
     @property
     def state(self) -> Mapping[str, float | np.ndarray]:
-        """``{"error"}``, volts: a float, or a read-only (B,) array."""
+        """``{"error": reference - measurement}`` of the step just taken (0 before any), volts: a
+        float, or a read-only (B,) array."""
         e = self._e
         if self._batch is not None:
             e = read_only(e)

@@ -69,11 +69,7 @@ class PIDConfig(ControllerConfig):
 
 
 class PIDController(Controller):
-    """Parallel PID; see the module docstring for the discretisation.
-
-    ``state``: ``{"error", "p", "i", "d"}`` of the step just taken (volts; (B,) for a batch):
-    the error and the three terms that made u_raw(k). All 0 before any step.
-    """
+    """Parallel PID; see the module docstring for the discretisation."""
 
     config_class = PIDConfig
     config: PIDConfig
@@ -162,7 +158,8 @@ class PIDController(Controller):
 
     @property
     def state(self) -> Mapping[str, float | np.ndarray]:
-        """``{"error", "p", "i", "d"}``, volts: floats, or read-only (B,) arrays."""
+        """``{"error", "p", "i", "d"}`` of the step just taken: the error and the three terms that
+        made u_raw(k), volts (all 0 before any step): floats, or read-only (B,) arrays."""
         items = {"error": self._e, "p": self._p, "i": self._i, "d": self._d}
         if self._batch is not None:
             items = {key: read_only(arr) for key, arr in items.items()}
