@@ -242,8 +242,7 @@ class FusedTicks:
         self._ch, self._law = twin.chain.coefficients[0], np.array(twin._law, dtype=np.float64)
         self._views = (d.qpos, d.qvel, d.ctrl, d.act, d.qfrc_actuator)
         cfg, out, rng = controller.config, controller._out, safety.output_range
-        self._ctl = np.array([cfg.step_size, cfg.leakage, cfg.eps, out.u_max,
-                              np.inf if out.max_change is None else out.max_change, 0.0, 0.0])
+        self._ctl = np.array([cfg.step_size, cfg.leakage, cfg.eps, out.u_max, out.max_change, 0.0, 0.0])
         self._safe = np.array([rng.low, rng.high, safety.command_bound])
         self._rec, self._rec_w = np.empty((8, CHUNK)), np.empty((CHUNK, cfg.taps))
         self._out = np.zeros(7)
