@@ -236,7 +236,7 @@ def rerun(variants: Sequence[TwinParams] | Variants, reference: npt.ArrayLike, *
         inputs = None if inputs is None else {k: (a if np.ndim(a) == 1 else np.asarray(a)[:, 0])
                                               for k, a in inputs.items()}
     else:
-        threads = 1 if v.size < 256 else min(os.cpu_count() or 1, v.size)     # a pool pays from ~256 variants
+        threads = 1 if v.size < 8 else min(os.cpu_count() or 1, v.size)   # the batch's hand-off pays from a few
         twin = BatchTwin(v.params, control_period=period, nthread=threads, models=v.models)
         twin.reset(angle=angle0, velocity=velocity0)
     trace = TickArrays(nk, v.size)
