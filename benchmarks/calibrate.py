@@ -156,9 +156,9 @@ def benchmark_calibration(seconds: float = 10.0, *, quick: bool = False, repeats
                  "values": pair["ratio"], "target": ("<=", 3.0),
                  "what": (f"benchmarks.calibrate.rerun_vs_replay: wall of the rerun calibration over the replay one, "
                           f"{repeats} interleaved pairs after an untimed warm-up; rerun closes the loop in Python "
-                          "each tick (run_loop over one BatchTwin: each candidate with its finite-difference "
-                          "Jacobian's points, for both recordings at once), replay is one batched rollout per "
-                          "call on every core; CPU-time ratio, median "
+                          "each tick (run_loop over one BatchTwin, its physics on every core: each candidate with "
+                          "its finite-difference Jacobian's points, for both recordings at once), replay is one "
+                          "batched rollout per call on every core; CPU-time ratio, median "
                           f"{statistics.median(pair['cpu_ratio']):.2f} (CPU s, medians: replay "
                           f"{statistics.median(pair['cpu']['replay']):.3g}, rerun {statistics.median(pair['cpu']['rerun']):.3g})")})
     rig_seconds = QUICK_RIG_SECONDS if quick else seconds / 2
