@@ -144,7 +144,6 @@ def encode_chunk(batch: Mapping[str, Any]) -> tuple[bytes, dict[int, tuple[np.nd
     index: dict[int, list[tuple[np.ndarray, np.ndarray]]] = {}
     parts: list[bytes] = []
     offset = 0
-    all_times: list[int] = []
 
     def add(channel: int, sequence: int, log_time: int, payload: bytes) -> None:
         nonlocal offset
@@ -153,7 +152,6 @@ def encode_chunk(batch: Mapping[str, Any]) -> tuple[bytes, dict[int, tuple[np.nd
         index.setdefault(channel, []).append((np.array([log_time]), np.array([offset])))
         parts.append(rec)
         offset += len(rec)
-        all_times.append(log_time)
 
     for channel, log_time, payload in batch.get("first", ()):
         add(channel, 0, log_time, payload)
@@ -166,7 +164,6 @@ def encode_chunk(batch: Mapping[str, Any]) -> tuple[bytes, dict[int, tuple[np.nd
             index.setdefault(channel, []).append((times, offset + start + rows * array.shape[1]))
         parts.append(array.data)  # joined below: one copy, not two
         offset += array.size
-        all_times += [int(times.min()), int(times.max())]
     elif n and blocks:  # some payloads differ in length (or were given): message by message
         formatted = [list(vals) if tpl is None else format_block(tpl, _table(vals, n)) for _, tpl, vals in blocks]
         payloads = [f if isinstance(f, list) else [f[0][k * f[1]:(k + 1) * f[1]] for k in range(n)]
@@ -182,7 +179,9 @@ def encode_chunk(batch: Mapping[str, Any]) -> tuple[bytes, dict[int, tuple[np.nd
         o = np.concatenate([p[1] for p in pieces]).astype(np.uint64)
         order = np.lexsort((o, t))
         merged[channel] = (t[order], o[order])
-    start, end = (min(all_times), max(all_times)) if all_times else (0, 0)
+    if not merged:
+        return b"".join(parts), merged, 0, 0
+    start, end = min(int(t[0]) for t, _ in merged.values()), max(int(t[-1]) for t, _ in merged.values())
     return b"".join(parts), merged, start, end
 
 
