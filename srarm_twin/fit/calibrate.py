@@ -480,11 +480,12 @@ def _columns(out: tuple, cols: slice) -> tuple:
 
 def _forward_points(x: np.ndarray, eps: float, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """(p, p): the points, a column per parameter, at which mujoco.minimize.jacobian_fd takes its
-    forward differences around x (p,) in the box [lo, hi]: a step eps·max(1, |x_j|), backwards
-    from the box's upper half, clipped to the box."""
+    forward differences around x (p,) in the box [lo, hi], as jacobian_fd itself asks for them."""
+    seen: list[np.ndarray] = []
     x, lo, hi = (np.reshape(a, (-1, 1)) for a in (x, lo, hi))
-    e = np.where((x > 0.5 * lo + 0.5 * hi) | (x == hi), -eps, eps) * np.maximum(1.0, np.abs(x))
-    return np.clip(x + np.diag(e.ravel()), lo, hi)
+    minimize.jacobian_fd(lambda xh: seen.append(xh.copy()) or np.zeros((1, xh.shape[1])), x, np.zeros((1, 1)),
+                         eps, 0, [lo, hi])
+    return seen[0]
 
 
 class _Stalled(Exception):
@@ -514,6 +515,8 @@ class _StallGuard:
             return self.ahead[1] if self.ahead[0] == x.tobytes() else self.residual_fn(x, params, **kwargs)
         if self.last[0] == x.tobytes():
             out = self.last[1]
+        elif self.ahead[0] == x.tobytes():  # one parameter: its (1, 1) difference point looks like a candidate
+            out = self.ahead[1]
         elif self.fd_points is None:
             out = self.residual_fn(x, params, **kwargs)
         else:
