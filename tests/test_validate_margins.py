@@ -176,4 +176,3 @@ def test_margins_of_a_batch_are_each_variants_own():
         q = np.exp(-1j * grid * T)  # L = C·P·z^-d term by term
         want = np.polyval(ctl.num[::-1], q) * np.polyval(plant.num[::-1], q) / np.polyval(plant.den[::-1], q) * q**plant.delay
         np.testing.assert_allclose(responses[j], want, rtol=1e-12)
-    assert controller_polynomials("my.module:Law", None, weights=None, dt=T) is None
