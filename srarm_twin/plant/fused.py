@@ -77,7 +77,8 @@ if AVAILABLE:
             return context.get_dummy_value()
         return numba.types.void(*(numba.types.int64,) * 4), codegen
 
-    from srarm_twin.plant.loops import delay_block as _delay_block, drive as _drive, reading as _reading
+    from srarm_twin.plant.loops import delay_block as _delay_block, delay_write as _delay_write, drive as _drive
+    from srarm_twin.plant.loops import reading as _reading
     from srarm_twin.plant.loops import motor_current as _current
 
     _jit = numba.njit(cache=True)
@@ -155,8 +156,7 @@ if AVAILABLE:
             # write: Twin.apply_command (no coasting bridge)
             drive = _drive(u, ch)
             if lay[9]:  # DelayLine.write, one variant
-                hist[dk[0] % hist.shape[0]] = drive
-                _delay_block(hist, dk[0], dk[1], dw[1:], dw[0], block)
+                _delay_write(drive, hist, dk[0], dk[1], dw[1:], dw[0], block)
                 ctrl[0] = block[0]
             else:
                 ctrl[0] = drive
@@ -239,7 +239,7 @@ class FusedTicks:
         self._lay = np.array([qa[0], qa[1] if len(qa) > 1 else -1, da[0], da[1] if len(da) > 1 else -1,
                               layout.motor_dof, layout.current_act, twin.substeps, twin._encoder_at_hinge,
                               twin._noisy, twin._delay is not None], dtype=np.int64)
-        self._ch, self._law = twin.chain.coefficients[0], np.array(twin._law, dtype=np.float64)
+        self._ch, self._law = twin._row, np.array(twin._law, dtype=np.float64)
         self._views = (d.qpos, d.qvel, d.ctrl, d.act, d.qfrc_actuator)
         cfg, out, rng = controller.config, controller._out, safety.output_range
         self._ctl = np.array([cfg.step_size, cfg.leakage, cfg.eps, out.u_max, out.max_change, 0.0, 0.0])

@@ -72,13 +72,20 @@ def measure(qpos, hinge, play, noise, c, out):
 
 
 @_jit
+def delay_write(d, hist, k, m, w, before, block):
+    """`DelayLine.write` for one chain: tick k's drive d into its ring hist (depth,), the drive over
+    each substep into block (J,) (`delay_block_kernel`: m whole periods, w (J,), before)."""
+    hist[k % hist.shape[0]] = d
+    delay_block(hist, k, m, w, before, block)
+
+
+@_jit
 def apply(u, c, hist, k, m, w, before, block, ctrl, qvel, dof):
     """Tick k's commands u (B,) volts: each chain's drive into the delay line's ring hist
     (B, depth), block (B, J) the drive over each substep (`delay_block_kernel`: m (B,) whole
     periods, w (B, J), before (B,)); ctrl[b, 0] what acts now (coasting: at qvel[b, dof])."""
     for b in range(u.shape[0]):
-        hist[b, k % hist.shape[1]] = drive(u[b], c[b])
-        delay_block(hist[b], k, m[b], w[b], before[b], block[b])
+        delay_write(drive(u[b], c[b]), hist[b], k, m[b], w[b], before[b], block[b])
         ctrl[b, 0] = coast(block[b, 0], qvel[b, dof], c[b])
 
 

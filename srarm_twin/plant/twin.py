@@ -122,7 +122,7 @@ class Twin:
         self._rigid = len(self._layout.angle_qpos) == 1
         self._encoder_at_hinge = params.sensor.kind == "encoder" and not self._rigid
         self._coast = self.chain.coasts
-        self._loops, self._row = self.chain._loops, self.chain.coefficients[0]  # the compiled chain
+        self._loops, self._row = self.chain._loops, self.chain._row  # the compiled chain
         self._qadr, self._dadr = self._layout.angle_qpos[0], self._layout.angle_dof[0]
         # views of the MjData buffers (fixed for its life), so the per-tick reads skip the binding
         self._qpos, self._qvel, self._ctrl = self.data.qpos, self.data.qvel, self.data.ctrl
@@ -131,6 +131,8 @@ class Twin:
                                                  if self.model.nhistory == 0 else (None, ()))
         self._delay = (DelayLine(params.amplifier.delay, self.control_period, self.substeps,
                                  self.chain.command_to_ctrl(0.0)) if params.amplifier.delay > 0 else None)
+        if self._delay is not None:  # its one variant's (m, w (J,), before) for `loops.delay_write`
+            self._delay_terms = (int(self._delay.m[0]), self._delay.w[0], float(self._delay.before[0]))
         self.reset()
 
     def reset(self, angle: float = 0.0, velocity: float = 0.0) -> None:
@@ -158,8 +160,9 @@ class Twin:
         ctrl = self._drive = self._loops.drive(float(volts), self._row)
         if self._delay is None:
             self._ctrl[0] = ctrl
-        else:
-            self._block = self._delay.write(ctrl)[0]
+        else:  # `DelayLine.write` of this one variant, into the substeps' drives in place
+            line = self._delay
+            self._loops.delay_write(ctrl, line.hist[0], line.k, *self._delay_terms, self._block)
             self._ctrl[0] = self._block[0]
         if self._coast:
             self._ctrl[0] = self._coasting(self._ctrl.item(0))
@@ -191,8 +194,8 @@ class Twin:
                     self._fresh = False
                 self._steps(1)
             if delayed:
-                self._delay.tick()  # the command held: the next period's delayed drive
-                self._block = self._delay.block()[0]
+                self._delay.tick()  # the command held: the next period's delayed drive, in place
+                self._loops.delay_block(self._delay.hist[0], self._delay.k, *self._delay_terms, self._block)
             drive = float(self._block[0]) if delayed else self._drive
             self._ctrl[0] = self._coasting(drive) if self._coast else drive
 
