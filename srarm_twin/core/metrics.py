@@ -115,7 +115,8 @@ def estimate_lag(t: npt.ArrayLike, y: npt.ArrayLike, yhat: npt.ArrayLike) -> flo
 def signal_metrics(t: npt.ArrayLike, y: npt.ArrayLike, yhat: npt.ArrayLike) -> SignalMetrics:
     """Fit, RMSE, max error and lag of yhat (twin) against y (real), sampled at t (s)."""
     y, yhat = _pair(y, yhat)
-    return SignalMetrics(nrmse_fit(y, yhat), rmse(y, yhat), max_error(y, yhat), estimate_lag(t, y, yhat), int(y.size))
+    return SignalMetrics(fit=nrmse_fit(y, yhat), rmse=rmse(y, yhat), max_error=max_error(y, yhat),
+                         lag=estimate_lag(t, y, yhat), n=int(y.size))
 
 
 # --------------------------------------------------------------------------- steps
@@ -341,5 +342,8 @@ def decreasing_trend(x: npt.ArrayLike, y: npt.ArrayLike) -> Trend:
     if x.size < 3:
         return Trend(math.nan, math.nan, math.nan, int(x.size))
     fit = stats.linregress(x, y)
-    p = (0.0 if fit.slope < 0 else 1.0) if fit.stderr == 0 else float(stats.t.cdf(fit.slope / fit.stderr, x.size - 2))
+    if fit.stderr == 0:
+        p = 0.0 if fit.slope < 0 else 1.0
+    else:
+        p = float(stats.t.cdf(fit.slope / fit.stderr, x.size - 2))
     return Trend(float(fit.slope), float(fit.stderr), p, int(x.size))
