@@ -4,6 +4,7 @@
   python -m benchmarks.logs --duration 20     # prints the table
   writers = writer_comparison(ticks=10_000)       # the mcap library's Writer vs ours, same messages
   python -m benchmarks.logs --writers         # prints that
+  python -m benchmarks.logs --zstd            # the chunks' zstd parameters against zstd's levels
 
 Each repeat runs the same scenario on the same preset three ways in this process: no
 recorder (bare), a recorder that does nothing (the loop's own cost of handing the tick to
@@ -196,6 +197,39 @@ def benchmark_writers(*, quick: bool = False) -> dict[str, Any]:
             "target": (">=", 1.0)}
 
 
+def compression_comparison(*, duration: float = 10.0, repeats: int = 5) -> dict[str, Any]:
+    """The chunks of a logged twin run (square, AFIR, `duration` s) compressed with the log's own
+    zstd parameters (logwriter._compressor) and with zstd levels -1, 1 and 3: {"chunks", "bytes_in",
+    "median_s": {name: s for all chunks, median of interleaved repeats}, "bytes_out": {name: bytes}}."""
+    import statistics
+
+    import zstandard
+    from mcap.records import Chunk
+    from mcap.stream_reader import StreamReader
+
+    from srarm_twin.logs.logwriter import _compressor
+    from srarm_twin.logs.runlog import RunLogger
+
+    with tempfile.TemporaryDirectory(prefix="srarm-logbench-") as tmp:
+        path = Path(tmp) / "run.mcap"
+        _one("square", duration, lambda prep: RunLogger(path, period=prep.period, params=prep.params, writer="inline"))
+        with open(path, "rb") as f:
+            chunks = [zstandard.ZstdDecompressor().decompress(r.data, max_output_size=r.uncompressed_size)
+                      for r in StreamReader(f, skip_magic=False, emit_chunks=True).records if isinstance(r, Chunk)]
+    compressors = {"ours": _compressor(), **{f"level {k}": zstandard.ZstdCompressor(level=k).compress
+                                              for k in (-1, 1, 3)}}
+    times: dict[str, list[float]] = {name: [] for name in compressors}
+    for _ in range(repeats):
+        for name, compress in compressors.items():
+            start = time.perf_counter()
+            for chunk in chunks:
+                compress(chunk)
+            times[name].append(time.perf_counter() - start)
+    return {"chunks": len(chunks), "bytes_in": sum(map(len, chunks)),
+            "median_s": {name: statistics.median(v) for name, v in times.items()},
+            "bytes_out": {name: sum(len(compress(c)) for c in chunks) for name, compress in compressors.items()}}
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m benchmarks.logs", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -205,7 +239,17 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--modes", default="process,thread,inline", help="writer modes, comma separated")
     p.add_argument("--writers", action="store_true",
                    help="instead: the mcap library's Writer against ours on the same 10 s of ticks")
+    p.add_argument("--zstd", action="store_true",
+                   help="instead: a --duration s run's chunks under the log's zstd parameters and zstd's levels")
     args = p.parse_args(argv)
+    if args.zstd:
+        r = compression_comparison(duration=args.duration, repeats=max(args.repeats, 5))
+        base_s, base_b = r["median_s"]["level 1"], r["bytes_out"]["level 1"]
+        print(f"{r['chunks']} chunks, {r['bytes_in']} bytes of records, median of {max(args.repeats, 5)} interleaved:")
+        for name, t in r["median_s"].items():
+            print(f"  {name:<9} {t * 1e3:7.2f} ms  ({t / base_s:.2f}× level 1)  {r['bytes_out'][name]:>9} bytes"
+                  f"  ({r['bytes_out'][name] / base_b:.2f}× level 1)")
+        return 0
     if args.writers:
         r = writer_comparison(repeats=args.repeats)
         if r["counts"]["ours"] != r["counts"]["library"]:

@@ -83,11 +83,24 @@ def _parse_template(template: bytes) -> tuple[tuple[bytes, ...], tuple[tuple[int
     return tuple(literals), tuple(fields)
 
 
-def _column_texts(column: np.ndarray, integer: bool) -> list[bytes]:
-    """Each number of a column as its shortest round-trip JSON text (orjson; NaN and ±inf
-    become null), or as an integer (truncated, as %d does)."""
-    values = column.astype(np.int64) if integer else np.ascontiguousarray(column, dtype=np.float64)
-    return orjson.dumps(values, option=orjson.OPT_SERIALIZE_NUMPY)[1:-1].split(b",")
+def _texts(values: np.ndarray, integer: Sequence[bool]) -> list[bytes]:
+    """The n * m numbers of values (n, m), row by row, each as its shortest round-trip JSON text
+    (orjson; NaN and ±inf become null), or, in the columns marked integer, as an integer
+    (truncated, as %d does). One orjson call per kind of column, not one per column."""
+    n, m = values.shape
+    texts: list[bytes] = []
+    for kind in (False, True):
+        columns = [j for j in range(m) if integer[j] == kind]
+        if not columns:
+            continue
+        part = values[:, columns].astype(np.int64) if kind else np.asarray(values[:, columns], dtype=np.float64)
+        got = orjson.dumps(part.ravel(), option=orjson.OPT_SERIALIZE_NUMPY)[1:-1].split(b",")
+        if len(columns) == m:
+            return got
+        texts = texts or [b""] * (n * m)
+        for i, j in enumerate(columns):  # C-speed slice assignments, column by column
+            texts[j::m] = got[i::len(columns)]
+    return texts
 
 
 def _payload_size(template: bytes) -> int:
@@ -112,8 +125,7 @@ def format_block(template: bytes, values: np.ndarray) -> tuple[bytes, int] | lis
         text_template += b"%%-%ds" % width + literal.replace(b"%", b"%%")
     if m == 0:
         return text_template.replace(b"%%", b"%") * n, len(literals[0])
-    columns = [_column_texts(values[:, j], integer) for j, (_, integer) in enumerate(fields)]
-    args = columns[0] if m == 1 else [x for row in zip(*columns) for x in row]
+    args = _texts(values, [integer for _, integer in fields])
     data = (text_template * n) % tuple(args)
     size = _payload_size(template)
     if len(data) == n * size:
@@ -266,16 +278,26 @@ def assemble_batch(layout: Mapping[str, Any], buffers: Mapping[str, Any] | None,
 
 
 # --------------------------------------------------------------------------- the file
+def _compressor() -> Any:
+    """zstd's "fast" strategy with a 512-entry hash table (fits in L1) and 7-byte matches: a
+    chunk's ticks repeat every row, so this finds the repeats of level 1 with fewer cache misses.
+    On twin chunks it is faster than level 1 and smaller too (`python -m benchmarks.logs --zstd`
+    measures it against levels -1, 1 and 3); any zstd decoder reads it (window 256 KiB)."""
+    return zstandard.ZstdCompressor(compression_params=zstandard.ZstdCompressionParameters(
+        window_log=18, hash_log=9, chain_log=9, search_log=1, min_match=7, target_length=0,
+        strategy=zstandard.STRATEGY_FAST)).compress
+
+
 class McapChunkWriter:
     """Writes one MCAP file: header, schemas, channels, metadata, attachments, chunks, summary.
 
     Schema and channel ids are chosen by the caller (so a caller in another process knows them).
-    Chunks are zstd level 1 (on twin logs both the fastest and the smallest level).
+    Chunks are zstd, with `_compressor`'s parameters.
     """
 
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
-        self._compress = zstandard.ZstdCompressor(level=1).compress
+        self._compress = _compressor()
         self._file: BinaryIO = open(self.path, "wb")
         self._crc = self._offset = 0
         self._schemas: dict[int, Schema] = {}
@@ -305,7 +327,7 @@ class McapChunkWriter:
         self = cls.__new__(cls)
         for name in cls._STATE:
             setattr(self, name, state[name])
-        self._compress = zstandard.ZstdCompressor(level=1).compress
+        self._compress = _compressor()
         self._file = open(self.path, "r+b")
         self._file.seek(self._offset)
         self._file.truncate()
