@@ -18,6 +18,7 @@ from __future__ import annotations
 import collections
 import contextlib
 import inspect
+import os
 import queue
 import subprocess
 import sys
@@ -74,6 +75,17 @@ def _bootstrap_code() -> str:
             "import importlib.util as u, sys\n"
             f"s = u.spec_from_file_location({logwriter.__name__!r}, sys.argv[1])\n"
             "m = u.module_from_spec(s); sys.modules[s.name] = m; s.loader.exec_module(m); m.child_main()\n")
+
+
+def _child_environment() -> dict[str, str]:
+    """This process's environment, with glibc's malloc told to keep a chunk's few-MB buffers on
+    its heap (mallopt(3): below 32 MiB no mmap, free memory kept up to 64 MiB). By default each
+    chunk's arrays are mapped afresh and page-faulted in: a quarter to a third of the child's
+    time per chunk. Other C libraries ignore the names; a value the user set is kept."""
+    env = dict(os.environ)
+    env.setdefault("MALLOC_MMAP_THRESHOLD_", str(32 << 20))
+    env.setdefault("MALLOC_TRIM_THRESHOLD_", str(64 << 20))
+    return env
 
 
 class _QueuedSink:
@@ -151,7 +163,7 @@ class _QueuedSink:
         try:
             self._proc = subprocess.Popen(
                 [sys.executable, "-P", "-c", _bootstrap_code(), str(Path(logwriter.__file__).resolve())],
-                stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+                stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=_child_environment())
         except (OSError, ValueError, TypeError):  # no interpreter to start, no source to give it
             self._child_gone = True  # no child: the worker thread does it all
             return
