@@ -503,6 +503,18 @@ def read_frame(stream: BinaryIO) -> Any:
     return None if None in buffers else pickle.loads(data, buffers=buffers)
 
 
+def _warm_up() -> None:
+    """Before the run: a small chunk encoded and compressed (each path's first call is slow), and
+    8 MiB of heap touched and freed, which malloc keeps (logsink._child_environment), so the
+    run's first chunk pays neither the first calls nor the page faults."""
+    n = 64
+    records = encode_chunk({"log_times": np.arange(n) * 1_000_000, "sequence": np.arange(n),
+                            "blocks": [(1, b'{"sec":%-10d,"x":%-24.17g}', np.ones((n, 2)))],
+                            "first": [(2, 0, b"{}")]})[0]
+    zlib.crc32(_compressor()(records))
+    np.ones(1 << 20).sum()
+
+
 def child_main() -> None:
     """The writer process: says "R" on stdout, then runs the operations of `write_frame` from
     stdin ("adopt" the open file first) until "finish", or until EOF (the run's process is gone:
@@ -526,6 +538,7 @@ def child_main() -> None:
             except OSError:  # the run's process is gone: go on writing the file
                 acks = False
 
+    _warm_up()
     say(b"R")  # imports done: ready to take the file over
     try:
         while True:
