@@ -504,13 +504,15 @@ def read_frame(stream: BinaryIO) -> Any:
 
 
 def _warm_up() -> None:
-    """Before the run: a small chunk encoded and compressed (each path's first call is slow), and
-    8 MiB of heap touched and freed, which malloc keeps (logsink._child_environment), so the
-    run's first chunk pays neither the first calls nor the page faults."""
-    n = 64
+    """Before the run: a chunk the size of a twin run's encoded and compressed (each path's first
+    call is slow, and its numbers' small objects claim Python's arenas), and 8 MiB of heap touched
+    and freed, which malloc keeps (logsink._child_environment): the run's first chunk then costs
+    what the others do. Takes about a chunk's time, before the child says it is ready."""
+    n, m = 1000, 24
+    template = b'{"sec":%-10d,"x":[' + b",".join([FLOAT] * m) + b"]}"
+    values = np.column_stack([np.arange(n), np.sin(np.arange(n * m)).reshape(n, m)])
     records = encode_chunk({"log_times": np.arange(n) * 1_000_000, "sequence": np.arange(n),
-                            "blocks": [(1, b'{"sec":%-10d,"x":%-24.17g}', np.ones((n, 2)))],
-                            "first": [(2, 0, b"{}")]})[0]
+                            "blocks": [(1, template, values)], "first": [(2, 0, b"{}")]})[0]
     zlib.crc32(_compressor()(records))
     np.ones(1 << 20).sum()
 
