@@ -507,7 +507,7 @@ def _warm_up() -> None:
     """Before the run: a chunk the size of a twin run's encoded and compressed (each path's first
     call is slow, and its numbers' small objects claim Python's arenas), and 8 MiB of heap touched
     and freed, which malloc keeps (logsink._child_environment): the run's first chunk then costs
-    what the others do. Takes about a chunk's time, before the child says it is ready."""
+    what the others do. Takes about two chunks' time, before the child says it is ready."""
     n, m = 1000, 24
     template = b'{"sec":%-10d,"x":[' + b",".join([FLOAT] * m) + b"]}"
     values = np.column_stack([np.arange(n), np.sin(np.arange(n * m)).reshape(n, m)])
