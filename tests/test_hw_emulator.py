@@ -315,3 +315,18 @@ def test_emulate_command_prints_the_pty_and_serves_a_host(tmp_path):
     assert proc.returncode == 128 + signal.SIGTERM and "stopped by SIGTERM; output at 0 V" in err
     assert json.loads((tmp_path / "stats.json").read_text()) == report
     assert "connect with --daq serial://" in err
+
+
+def test_a_failure_of_the_background_device_thread_is_raised_when_it_is_stopped():
+    emu = Emulator(LAB)
+
+    def failing_tick(skipped: int) -> None:
+        raise ValueError("an ADC that cannot be read")
+
+    emu.device.on_tick = failing_tick
+    emu.start()
+    emu._thread.join(timeout=5.0)  # the first tick fails: the thread ends by itself
+    with pytest.raises(RuntimeError, match="device's thread failed: ValueError: an ADC that cannot be read"):
+        emu.close()
+    assert not emu._open and emu.device.output == 0.0, "closed and at 0 V all the same"
+    emu.close()  # raised once: a second close is quiet

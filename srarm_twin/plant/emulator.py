@@ -191,23 +191,29 @@ class Emulator(contextlib.AbstractContextManager):
         return self
 
     def _serve_quietly(self, duration: float | None) -> None:
-        with contextlib.suppress(BaseException):  # kept in self.error
+        with contextlib.suppress(BaseException):  # kept in self.error, raised by stop()
             self.serve(duration)
 
     def stop(self) -> None:
+        """Stop serving; if the background thread of `start` failed, raise its error here (once)."""
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout=5.0)
             self._thread = None
+            error, self.error = self.error, None
+            if error is not None:
+                raise RuntimeError(f"the emulated device's thread failed: {type(error).__name__}: {error}") from error
 
     def close(self) -> None:
-        """Stop serving and close the pty; harmless twice."""
-        self.stop()
-        if self._open:
-            self._unplug()
-            self.stats.unplugged = False
-        if self.link and os.path.islink(self.link):
-            os.unlink(self.link)
+        """Stop serving and close the pty; harmless twice. Raises as `stop` does, the pty closed."""
+        try:
+            self.stop()
+        finally:
+            if self._open:
+                self._unplug()
+                self.stats.unplugged = False
+            if self.link and os.path.islink(self.link):
+                os.unlink(self.link)
 
     def __exit__(self, *exc: object) -> None:
         self.close()
