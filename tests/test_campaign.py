@@ -197,6 +197,15 @@ def test_bad_entry_is_one_line_naming_it(rig: Path, capsys, old, new, entry, why
     assert not (rig / "c.toml").exists() and not (rig / "c").exists()    # refused before anything was written
 
 
+@pytest.mark.parametrize("value", ["3", "{ gain = 1 }", '["amplifier.gain", 2]'])
+def test_a_fit_that_is_not_names_is_refused_naming_it(rig: Path, value: str) -> None:
+    path = _campaign(rig, ENTRIES)
+    path.write_text(path.read_text().replace('fit = "amplifier.gain=0.3:5,amplifier.gain_negative=0.3:5"',
+                                             f"fit = {value}", 1))
+    with pytest.raises(CampaignError, match="fit must be a string or a list of strings"):
+        load_campaign(path)
+
+
 def test_span_inside_cuts_the_recording(rig: Path) -> None:
     camp = load_campaign(_campaign(rig, ENTRIES.replace('mode = "replay"', 'mode = "replay"\n    span = [0.5, 2.5]')))
     t = camp.entries[0].recording.time
