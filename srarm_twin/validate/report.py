@@ -18,6 +18,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from srarm_twin.core.jsonout import JsonRecord, dumps, write_json  # noqa: E402
+from srarm_twin.experiments.thesis import table_cell  # noqa: E402
 from srarm_twin.validate.interlock import record_digest  # noqa: E402
 from srarm_twin.validate.checks import CHECKS  # noqa: E402
 from srarm_twin.validate.core import ValidationResult, rerun_variant, to_record  # noqa: E402
@@ -227,7 +228,7 @@ def markdown(result: ValidationResult, record: dict[str, Any], images: list[str]
                  f"{c.relation} {c.threshold:.4g} {c.unit}".strip()) if c.applicable else ("n/a", "—", "—")
         who = "nominal" if c.worst_variant == -1 else ("—" if c.worst_variant is None else f"#{c.worst_variant}")
         cells = [c.scope, c.name, *shown, who, c.detail]
-        lines.append("| " + " | ".join(x.replace("|", "\\|") for x in cells) + " |")
+        lines.append("| " + " | ".join(map(table_cell, cells)) + " |")
     lines.append("")
     if result.worst_variant is not None:
         v = result.worst_variant
