@@ -95,8 +95,8 @@ def load_campaign(path: str | Path) -> Campaign:
     params = None if given is None else load_params(_resolve(base, given) if _looks_like_file(given) else given)
     fit = data.get("fit")
     if fit is not None:
-        fit = [fit] if isinstance(fit, str) else list(fit) if isinstance(fit, list) else None
-        if fit is None or not all(isinstance(f, str) for f in fit):
+        fit = [fit] if isinstance(fit, str) else fit
+        if not (isinstance(fit, list) and all(isinstance(f, str) for f in fit)):
             raise CampaignError(f"{path}: fit must be a string or a list of strings, got {data['fit']!r}")
     options = data.get("options", {})
     if not isinstance(options, Mapping):

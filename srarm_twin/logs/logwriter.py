@@ -280,10 +280,10 @@ def assemble_batch(layout: Mapping[str, Any], buffers: Mapping[str, Any] | None,
 # --------------------------------------------------------------------------- the file
 def _compressor() -> Any:
     """zstd's "fast" strategy with a 512-entry hash table (fits in L1) and 7-byte matches: a
-    chunk's ticks repeat every row, so this finds the repeats of level 1 with fewer cache misses.
-    On twin chunks it is faster than level 1 and smaller too (`python -m benchmarks.logs --zstd`
-    measures it against levels -1, 1 and 3); on a batch run's wide rows (B = 64) still faster, but
-    about a tenth larger. Any zstd decoder reads it (window 256 KiB)."""
+    chunk's ticks repeat row after row, and a table that small finds those repeats with few
+    cache misses. On twin chunks it is faster than level 1 and smaller too (`python -m
+    benchmarks.logs --zstd` measures it against levels -1, 1 and 3); on a batch run's wide rows
+    (B = 64) still faster, but about a tenth larger. Any zstd decoder reads it (window 256 KiB)."""
     return zstandard.ZstdCompressor(compression_params=zstandard.ZstdCompressionParameters(
         window_log=18, hash_log=9, chain_log=9, search_log=1, min_match=7, target_length=0,
         strategy=zstandard.STRATEGY_FAST)).compress
