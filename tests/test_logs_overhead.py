@@ -108,3 +108,13 @@ def test_the_benchmark_runs_and_reports_every_case(capsys):
     assert main(["--duration", "0.2", "--repeats", "1", "--modes", "thread,process"]) == 0
     out = capsys.readouterr().out
     assert "bare loop" in out and "RunLogger thread" in out and "RunLogger process" in out
+
+
+def test_the_zstd_comparison_compresses_the_same_chunks_every_way(capsys):
+    from benchmarks.logs import compression_comparison, main
+    r = compression_comparison(duration=2.0, repeats=1)
+    assert r["chunks"] == 3 and r["bytes_in"] > 0  # 2000 ticks of ~1 s chunks, and the stop's
+    assert set(r["bytes_out"]) == {"ours", "level -1", "level 1", "level 3"}
+    assert all(0 < size < r["bytes_in"] for size in r["bytes_out"].values())
+    assert main(["--zstd", "--duration", "0.5", "--repeats", "1"]) == 0
+    assert "× level 1" in capsys.readouterr().out
