@@ -293,6 +293,34 @@ def test_describe_mentions_the_metadata(tmp_path):
     assert "command line: srarm-twin run --scenario square" in text and "stopped at tick 2: completed" in text
 
 
+def test_describe_says_how_the_log_was_written_and_whether_the_loop_waited(tmp_path, monkeypatch):
+    """A thread writer slowed to 50 ms a chunk while the loop hands it chunks at once: the loop
+    waits, and info reports the waits the logger counted."""
+    import time
+
+    from srarm_twin.logs import logsink
+    from srarm_twin.logs.reader import describe
+    real = logsink._dispatch
+
+    def slow(writer, op, args):
+        if op == "chunk":
+            time.sleep(0.05)
+        return real(writer, op, args)
+
+    monkeypatch.setattr(logsink, "_dispatch", slow)
+    path = tmp_path / "w.mcap"
+    with RunLogger(path, period=1e-3, writer="thread", flush_every=10) as log:
+        for k in range(50):
+            log.record(k, 0.0, 0.0, 0.0, {"error": 0.0}, None)
+        log.stopped(50, "completed", "")
+        waits = log._waits
+    assert waits >= 2, "five chunks handed over at once to a writer that takes 50 ms each"
+    line = next(x for x in describe(load_run(path)) if x.startswith("  log: "))
+    assert line.startswith("  log: writer thread, 5 chunks of 10 ticks, the loop waited for the writer at "
+                           f"{waits} chunk boundaries (") and line.endswith(" ms in all)"), line
+    assert not any(x.startswith("  other metadata") for x in describe(load_run(path))), "not listed twice"
+
+
 def test_export_a_chunk_at_a_time_holds_every_message_of_the_whole_loaded_run(complete, tmp_path):
     import csv
 

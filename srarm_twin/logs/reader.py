@@ -448,6 +448,21 @@ def _recovery(run: Run, index: LogIndex) -> Recovery | None:
                     tuple(run.lost))
 
 
+def _log_writer_line(log: Mapping[str, str], end: Mapping[str, str]) -> str | None:
+    """The "srarm.log" and "srarm.log.end" records as one line: the writer, the chunks, and
+    whether the loop ever waited for the writer (None for a log with neither record)."""
+    parts = [f"writer {log['writer']}"] if log.get("writer") else []
+    if end.get("chunks"):
+        per = f" of {log['ticks_per_chunk']} ticks" if log.get("ticks_per_chunk") else ""
+        parts.append(f"{end['chunks']} chunks{per}")
+    with contextlib.suppress(KeyError, ValueError):
+        waits, wait_s = int(end["boundary_waits"]), float(end["boundary_wait_s"])
+        parts.append("the loop never waited for the writer" if not waits else
+                     f"the loop waited for the writer at {waits} chunk boundar{'y' if waits == 1 else 'ies'} "
+                     f"({wait_s * 1e3:.1f} ms in all)")
+    return "  log: " + ", ".join(parts) if parts else None
+
+
 def describe(run: Run) -> list[str]:
     """Lines for `srarm-twin info`: topics and counts, duration, metadata, attachments, recovery."""
     lines = [f"{run.path}", f"  duration {run.duration:.3f} s, {len(run.topics)} topics"
@@ -472,7 +487,10 @@ def describe(run: Run) -> list[str]:
         lines.append("    " + ", ".join(f"{k} {v}" for k, v in facts[5:] if v))
         if meta.get("command_line"):
             lines.append(f"    command line: {meta['command_line']}")
-    others = [name for name in run.metadata if name != "srarm"]
+    log_line = _log_writer_line(run.metadata.get("srarm.log", {}), run.metadata.get("srarm.log.end", {}))
+    if log_line:
+        lines.append(log_line)
+    others = [name for name in run.metadata if name not in ("srarm", "srarm.log", "srarm.log.end")]
     if others:
         lines.append(f"  other metadata: {', '.join(others)}")
     for name, data in run.attachments.items():
