@@ -6,8 +6,8 @@
 #   make test-fast   the suite without the tests marked slow or realtime, on two workers (goal: under 3 minutes)
 #   make test-realtime   only the realtime ones (the emulator and clocks in wall time), serially
 #   (each lists its 15 slowest tests: where the time goes, run after run; WORKERS=N sets the workers, 0 runs in one process)
-# Measured from a fresh clone on a quiet 2-core machine (README "Tests"): make test 5:16-6:17 of tests
-# (4:09-5:03 on two workers, then 1:07-1:14 realtime; 6:17-7:30 with the set-up), make test-fast 1:25.
+# Measured from a fresh clone on a quiet 2-core machine (README "Tests"): make test 4:30-4:47 of tests
+# (3:30-3:43 on two workers, then 1:02-1:05 realtime; 5:28-5:43 with the set-up), make test-fast 1:24.
 PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
