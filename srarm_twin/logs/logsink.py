@@ -251,7 +251,7 @@ class _QueuedSink:
 
     def _raise(self) -> None:
         if self._error is not None:
-            raise LogWriteError(f"log writer failed: {self._error}") from None
+            raise LogWriteError(f"log writer failed: {self._error}") from self._error
 
     def _child_error(self) -> str:
         if self._proc is None:
