@@ -204,18 +204,16 @@ def compression_comparison(*, duration: float = 10.0, repeats: int = 5) -> dict[
     import statistics
 
     import zstandard
-    from mcap.records import Chunk
-    from mcap.stream_reader import StreamReader
 
+    from srarm_twin.logs.logindex import LogIndex
     from srarm_twin.logs.logwriter import _compressor
     from srarm_twin.logs.runlog import RunLogger
 
     with tempfile.TemporaryDirectory(prefix="srarm-logbench-") as tmp:
         path = Path(tmp) / "run.mcap"
         _one("square", duration, lambda prep: RunLogger(path, period=prep.period, params=prep.params, writer="inline"))
-        with open(path, "rb") as f:
-            chunks = [zstandard.ZstdDecompressor().decompress(r.data, max_output_size=r.uncompressed_size)
-                      for r in StreamReader(f, skip_magic=False, emit_chunks=True).records if isinstance(r, Chunk)]
+        with LogIndex.open(path) as log:
+            chunks = [log.chunk_records(chunk) for chunk in log.chunks]
     compressors = {"ours": _compressor(), **{f"level {k}": zstandard.ZstdCompressor(level=k).compress
                                               for k in (-1, 1, 3)}}
     times: dict[str, list[float]] = {name: [] for name in compressors}
@@ -243,9 +241,10 @@ def main(argv: list[str] | None = None) -> int:
                    help="instead: a --duration s run's chunks under the log's zstd parameters and zstd's levels")
     args = p.parse_args(argv)
     if args.zstd:
-        r = compression_comparison(duration=args.duration, repeats=max(args.repeats, 5))
+        repeats = max(args.repeats, 5)
+        r = compression_comparison(duration=args.duration, repeats=repeats)
         base_s, base_b = r["median_s"]["level 1"], r["bytes_out"]["level 1"]
-        print(f"{r['chunks']} chunks, {r['bytes_in']} bytes of records, median of {max(args.repeats, 5)} interleaved:")
+        print(f"{r['chunks']} chunks, {r['bytes_in']} bytes of records, median of {repeats} interleaved:")
         for name, t in r["median_s"].items():
             print(f"  {name:<9} {t * 1e3:7.2f} ms  ({t / base_s:.2f}× level 1)  {r['bytes_out'][name]:>9} bytes"
                   f"  ({r['bytes_out'][name] / base_b:.2f}× level 1)")
