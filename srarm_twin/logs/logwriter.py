@@ -93,7 +93,8 @@ def _texts(values: np.ndarray, integer: Sequence[bool]) -> list[bytes]:
         columns = [j for j in range(m) if integer[j] == kind]
         if not columns:
             continue
-        part = values[:, columns].astype(np.int64) if kind else np.asarray(values[:, columns], dtype=np.float64)
+        picked = values[:, columns] if len(columns) < m else values  # a list index copies: only when needed
+        part = picked.astype(np.int64) if kind else np.asarray(picked, dtype=np.float64)
         got = orjson.dumps(part.ravel(), option=orjson.OPT_SERIALIZE_NUMPY)[1:-1].split(b",")
         if len(columns) == m:
             return got
