@@ -5,9 +5,9 @@
       records = log.chunk_records(chunk)   # decompressed and CRC-checked, or ChunkLost
       found = log.messages(chunk, records, {channel_id, ...})   # {channel: (log times ns, payloads)}
 
-A file without a usable summary is walked up to the first record that does not fit
-(`truncated`, `discarded_bytes`); a chunk that cannot be read becomes a `LostChunk`
-(docs/ARCHITECTURE.md, "Logs")."""
+A finished file is read through its summary (the library's `SeekingReader`); one without a
+usable summary is walked up to the first record that does not fit (`truncated`,
+`discarded_bytes`); a chunk that cannot be read becomes a `LostChunk` (docs/ARCHITECTURE.md, "Logs")."""
 
 from __future__ import annotations
 
