@@ -246,9 +246,10 @@ class DelayLine:
     substep, in closed form on the twin's tick grid (`delay_block_kernel`).
 
     delay: (B,) s (>= 0). period: s; substeps: physics steps a period. before: (B,) the drive before
-    tick 0. write(ctrl) sets tick k's drive (B,) (a later write in the tick replaces it); block():
-    (B, substeps) substep j's drive, ctrl(k − m), ctrl(k − m − 1) (d = m·period + f) or their mean
-    across the hold boundary; tick(): to tick k + 1, the command held. hist (B, depth): the ring."""
+    tick 0. write(ctrl) sets tick k's drive (B,) (a later write in the tick replaces it); tick():
+    to tick k + 1, the command held. Each returns the tick's block (B, substeps): substep j's drive,
+    ctrl(k − m), ctrl(k − m − 1) (d = m·period + f) or their mean across the hold boundary (the
+    kernels of `loops`, which `Twin`, `BatchTwin` and the fused chunk call). hist (B, depth): the ring."""
 
     def __init__(self, delay: npt.ArrayLike, period: float, substeps: int, before: npt.ArrayLike) -> None:
         d = np.atleast_1d(np.asarray(delay, dtype=float))
@@ -259,9 +260,9 @@ class DelayLine:
         self.w = np.where(a + tol >= 0, 0.0, np.where(a + h - tol <= 0, 1.0, -a / h))  # weight of ctrl(k−m−1)
         self._depth = int(self.m.max(initial=0)) + 2
         self.before = np.broadcast_to(np.asarray(before, dtype=float), d.shape).copy()
-        from srarm_twin.plant.loops import delay_blocks
+        from srarm_twin.plant import loops
 
-        self._blocks = delay_blocks
+        self._loops = loops
         self.reset()
 
     def reset(self) -> None:
@@ -270,15 +271,15 @@ class DelayLine:
         self.k = 0
 
     def write(self, ctrl: npt.ArrayLike) -> np.ndarray:
-        """Tick k's drive is ctrl (B,); returns `block()`."""
-        self.hist[:, self.k % self._depth] = ctrl
-        return self.block()
-
-    def tick(self) -> None:
-        self.k += 1
-        self.hist[:, self.k % self._depth] = self.hist[:, (self.k - 1) % self._depth]
-
-    def block(self) -> np.ndarray:
+        """Tick k's drive is ctrl (B,); returns its block (`loops.delay_write`, chain by chain)."""
         out = np.empty(self.w.shape)
-        self._blocks(self.hist, self.k, self.m, self.w, self.before, out)
+        for b, d in enumerate(np.broadcast_to(np.asarray(ctrl, dtype=float), self.m.shape)):
+            self._loops.delay_write(d, self.hist[b], self.k, self.m[b], self.w[b], self.before[b], out[b])
+        return out
+
+    def tick(self) -> np.ndarray:
+        """The next tick, the command held (`loops.delay_holds`); returns its block."""
+        out = np.empty(self.w.shape)
+        self._loops.delay_holds(self.hist, self.k, self.m, self.w, self.before, out)
+        self.k += 1
         return out

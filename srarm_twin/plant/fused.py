@@ -77,7 +77,7 @@ if AVAILABLE:
             return context.get_dummy_value()
         return numba.types.void(*(numba.types.int64,) * 4), codegen
 
-    from srarm_twin.plant.loops import delay_block as _delay_block, delay_write as _delay_write, drive as _drive
+    from srarm_twin.plant.loops import delay_hold as _delay_hold, delay_write as _delay_write, drive as _drive
     from srarm_twin.plant.loops import reading as _reading
     from srarm_twin.plant.loops import motor_current as _current
 
@@ -183,9 +183,8 @@ if AVAILABLE:
                         fresh = False
                     _physics_step(fn, m, d, fresh)
                     fresh = False
-                dk[0] += 1  # DelayLine.tick, then block
-                hist[dk[0] % hist.shape[0]] = hist[(dk[0] - 1) % hist.shape[0]]
-                _delay_block(hist, dk[0], dk[1], dw[1:], dw[0], block)
+                _delay_hold(hist, dk[0], dk[1], dw[1:], dw[0], block)  # DelayLine.tick
+                dk[0] += 1
                 ctrl[0] = block[0]
             else:
                 _physics_step(fn, m, d, fresh)

@@ -80,6 +80,21 @@ def delay_write(d, hist, k, m, w, before, block):
 
 
 @_jit
+def delay_hold(hist, k, m, w, before, block):
+    """`DelayLine.tick` for one chain: tick k + 1 holds tick k's drive in the ring hist (depth,),
+    and block (J,) is tick k + 1's drive over each substep (`delay_block_kernel`)."""
+    hist[(k + 1) % hist.shape[0]] = hist[k % hist.shape[0]]
+    delay_block(hist, k + 1, m, w, before, block)
+
+
+@_jit
+def delay_holds(hist, k, m, w, before, out):
+    """`delay_hold` for each variant: hist (B, depth), m (B,), w (B, J), before (B,), out (B, J)."""
+    for b in range(out.shape[0]):
+        delay_hold(hist[b], k, m[b], w[b], before[b], out[b])
+
+
+@_jit
 def apply(u, c, hist, k, m, w, before, block, ctrl, qvel, dof):
     """Tick k's commands u (B,) volts: each chain's drive into the delay line's ring hist
     (B, depth), block (B, J) the drive over each substep (`delay_block_kernel`: m (B,) whole
@@ -94,13 +109,6 @@ def coasts(drive_in, c, ctrl, qvel, dof):
     """ctrl[b, 0] = coast(drive_in[b], qvel[b, dof], c[b]) for drives (B,) before one physics step."""
     for b in range(drive_in.shape[0]):
         ctrl[b, 0] = coast(drive_in[b], qvel[b, dof], c[b])
-
-
-@_jit
-def delay_blocks(hist, k, m, w, before, out):
-    """out (B, J): each variant's `delay_block_kernel` at tick k (hist (B, depth), m (B,), w (B, J))."""
-    for b in range(out.shape[0]):
-        delay_block(hist[b], k, m[b], w[b], before[b], out[b])
 
 
 @_jit

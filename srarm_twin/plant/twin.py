@@ -193,9 +193,10 @@ class Twin:
                     self._ctrl[0] = ctrl
                     self._fresh = False
                 self._steps(1)
-            if delayed:
-                self._delay.tick()  # the command held: the next period's delayed drive, in place
-                self._loops.delay_block(self._delay.hist[0], self._delay.k, *self._delay_terms, self._block)
+            if delayed:  # the command held: the next period's delayed drive, in place
+                line = self._delay
+                self._loops.delay_hold(line.hist[0], line.k, *self._delay_terms, self._block)
+                line.k += 1
             drive = float(self._block[0]) if delayed else self._drive
             self._ctrl[0] = self._coasting(drive) if self._coast else drive
 
@@ -318,8 +319,7 @@ class BatchTwin:
         if self._chain.coasts:
             for _ in range(periods):
                 self._coasting_steps(self._block)
-                self._delay.tick()
-                self._block = self._delay.block()
+                self._block = self._delay.tick()
                 self._loops.coasts(self._block[:, 0], self._coef, self._ctrl, self._qvel, self._motor_dof)
             return
         if not self._delayed:
@@ -330,8 +330,7 @@ class BatchTwin:
                 self.batch.step(nstep=1)
             else:
                 self.batch.rollout(self.substeps, control=self._block[:, :, None], record=())
-            self._delay.tick()  # the command held: the next period's delayed drive
-            self._block = self._delay.block()
+            self._block = self._delay.tick()  # the command held: the next period's delayed drive
             self._ctrl[:, 0] = self._block[:, 0]
 
     @property
