@@ -330,3 +330,16 @@ def test_a_failure_of_the_background_device_thread_is_raised_when_it_is_stopped(
         emu.close()
     assert not emu._open and emu.device.output == 0.0, "closed and at 0 V all the same"
     emu.close()  # raised once: a second close is quiet
+
+
+def test_an_error_in_the_with_block_is_not_hidden_by_the_device_threads_failure():
+    def failing_tick(skipped: int) -> None:
+        raise ValueError("an ADC that cannot be read")
+
+    with pytest.raises(KeyError, match="the block's own") as exc:
+        with Emulator(LAB) as emu:
+            emu.device.on_tick = failing_tick
+            emu.start()
+            emu._thread.join(timeout=5.0)
+            raise KeyError("the block's own")
+    assert any("device's thread failed: ValueError" in note for note in exc.value.__notes__)

@@ -215,8 +215,13 @@ class Emulator(contextlib.AbstractContextManager):
             if self.link and os.path.islink(self.link):
                 os.unlink(self.link)
 
-    def __exit__(self, *exc: object) -> None:
-        self.close()
+    def __exit__(self, exc_type: object, exc: BaseException | None, tb: object) -> None:
+        try:
+            self.close()
+        except RuntimeError as failed:  # the device's thread failed too: the block's error stays the one raised
+            if exc is None:
+                raise
+            exc.add_note(str(failed))
 
     def report(self) -> dict[str, object]:
         """Counts for a person or a test: ticks, overruns, faults injected, device counters."""
