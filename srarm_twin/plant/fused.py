@@ -214,7 +214,7 @@ def fused_ticks(controller: Any, daq: TwinDAQ, clock: Any, safety: Any, recorder
     """The fused path for this run, or None where a part is not one the chunk knows (another DAQ, clock,
     safety stage or controller, a batch, recorded inputs, a coasting bridge, angle-only truth, a
     recorder without `record_block`, no numba)."""
-    twin = daq.twin
+    twin = getattr(daq, "twin", None)
     known = (AVAILABLE and feeds is None and type(daq) is TwinDAQ and type(twin) is Twin and not daq._angle_only
              and type(clock) is LockstepClock and clock.twin is twin and type(safety) is SafetyStage
              and type(controller) is AFIRController and controller.batch is None

@@ -213,14 +213,14 @@ class Twin:
     @property
     def angle(self) -> float:
         """Link angle, rad (0 hanging down)."""
-        q, a = self.data.qpos, self._layout.angle_qpos
-        return float(q[a[0]]) if self._rigid else float(q[a[0]] + q[a[1]])
+        q, a = self._qpos, self._layout.angle_qpos
+        return q.item(a[0]) if self._rigid else q.item(a[0]) + q.item(a[1])
 
     @property
     def velocity(self) -> float:
         """Link angular velocity, rad/s."""
-        v, a = self.data.qvel, self._layout.angle_dof
-        return float(v[a[0]]) if self._rigid else float(v[a[0]] + v[a[1]])
+        v, a = self._qvel, self._layout.angle_dof
+        return v.item(a[0]) if self._rigid else v.item(a[0]) + v.item(a[1])
 
     def truth(self) -> dict[str, float]:
         """{"q" rad, "qdot" rad/s, "current" A, "torque" N·m at the link} at this instant,
