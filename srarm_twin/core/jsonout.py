@@ -5,7 +5,8 @@
 
 NaN → null; ±inf → "inf"/"-inf" (`json_number`); numpy scalars → numbers, arrays and tuples →
 lists; a dataclass → its `to_dict()` or fields; Path, Enum, anything else → `str()`.
-`JsonRecord`: a dataclass that writes as one JSON object and reads as it (`record["key"]`)."""
+`JsonRecord`: a dataclass that writes as one JSON object and reads as it (`record["key"]`).
+`table_cell`: text for a cell of the Markdown tables the reports write beside their JSON."""
 
 from __future__ import annotations
 
@@ -91,3 +92,8 @@ class JsonRecord(Mapping):
 
     def __len__(self) -> int:
         return len(self._mapping)
+
+
+def table_cell(text: str) -> str:
+    """text for a Markdown table cell: its | (as in |e|) escaped."""
+    return text.replace("|", "\\|")

@@ -25,6 +25,7 @@ from srarm_twin.experiments.experiment import RunConfig, RunOutcome, run_experim
 from srarm_twin.core.metrics import (ADAPTATION, FULL_SCALE, decreasing_trend, find_steps, hysteresis_crossings,  # noqa: E402
                       last40, rms, slew_rates, step_response)
 from srarm_twin.logs.reader import load_run  # noqa: E402
+from srarm_twin.core.jsonout import table_cell  # noqa: E402  (in __all__: the thesis report's cells)
 from srarm_twin.core.stopsignals import RunInterrupted  # noqa: E402
 
 BENCH = "lab-arm"  # the preset chapter 6 runs on unless reproduce_thesis is given another bench
@@ -360,11 +361,6 @@ DIFFERENCES = """\
 
 
 # --------------------------------------------------------------------------- running
-def table_cell(text: str) -> str:
-    """text for a Markdown table cell: its | (as in |e|) escaped."""
-    return text.replace("|", "\\|")
-
-
 def _zoom_plot(t: np.ndarray, e: np.ndarray, out: Path, *, half_height: float, title: str) -> Path:
     """The thesis's zoomed error figures (6.5, 6.11, 6.13, 6.17): the error at a scale that shows 1 %."""
     fig, ax = plt.subplots(figsize=(8, 3.2), dpi=110)

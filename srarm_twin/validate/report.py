@@ -17,8 +17,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from srarm_twin.core.jsonout import JsonRecord, dumps, write_json  # noqa: E402
-from srarm_twin.experiments.thesis import table_cell  # noqa: E402
+from srarm_twin.core.jsonout import JsonRecord, dumps, table_cell, write_json  # noqa: E402
 from srarm_twin.validate.interlock import record_digest  # noqa: E402
 from srarm_twin.validate.checks import CHECKS  # noqa: E402
 from srarm_twin.validate.core import ValidationResult, rerun_variant, to_record  # noqa: E402
