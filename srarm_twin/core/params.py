@@ -19,7 +19,7 @@ from typing import Any, Literal
 
 import tomli_w
 
-from srarm_twin.core.userinput import did_you_mean, load_toml, read_text, refuse_unknown
+from srarm_twin.core.userinput import did_you_mean, finite_number, load_toml, read_text, refuse_unknown
 
 
 class ParameterError(ValueError):
@@ -32,10 +32,6 @@ def _check(ok: bool, where: str, value: Any, expected: str) -> None:
         raise ParameterError(f"{where} must be {expected}, got {value!r}")
 
 
-def _finite(x: Any) -> bool:
-    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
-
-
 def _numbers(obj: Any, op: str, **units: str) -> None:
     """Each named field of obj a finite number, op "> 0", ">= 0" or "" (any); "?" before op: None allowed too.
     units: field name -> its unit, for the message."""
@@ -44,7 +40,7 @@ def _numbers(obj: Any, op: str, **units: str) -> None:
         v = getattr(obj, name)
         if optional and v is None:
             continue
-        ok = _finite(v) and (v > 0 if op == "> 0" else v >= 0 if op == ">= 0" else True)
+        ok = finite_number(v) and (v > 0 if op == "> 0" else v >= 0 if op == ">= 0" else True)
         _check(ok, f"{obj._section}.{name}", v, " ".join(w for w in ("a finite number", op, unit) if w))
 
 
@@ -116,7 +112,7 @@ class JointParams:
         _numbers(self, ">= 0", damping="N·m·s/rad", frictionloss="N·m")
         if self.range is not None:
             r = tuple(self.range)
-            _check(len(r) == 2 and all(_finite(x) for x in r) and r[0] < 0.0 < r[1], "joint.range", self.range,
+            _check(len(r) == 2 and all(finite_number(x) for x in r) and r[0] < 0.0 < r[1], "joint.range", self.range,
                    "two finite angles (low, high) in rad with low < 0 < high")
             object.__setattr__(self, "range", (float(r[0]), float(r[1])))
 
@@ -164,7 +160,7 @@ class MotorParams:
         _numbers(self, "?> 0", current_limit="A", torque_limit="N·m")
         if self.lugre is not None:
             v = tuple(self.lugre)
-            _check(len(v) == 5 and all(_finite(x) and x >= 0 for x in v) and v[0] > 0, "motor.lugre", self.lugre,
+            _check(len(v) == 5 and all(finite_number(x) and x >= 0 for x in v) and v[0] > 0, "motor.lugre", self.lugre,
                    "five numbers >= 0 (stiffness > 0, damping, coulomb, static, stribeck)")
             object.__setattr__(self, "lugre", tuple(float(x) for x in v))
 
@@ -210,19 +206,19 @@ class AmplifierParams:
     def __post_init__(self) -> None:
         _check(self.mode in ("voltage", "current", "pwm"), "amplifier.mode", self.mode,
                '"voltage", "current" or "pwm"')
-        _check(_finite(self.gain) and self.gain != 0, "amplifier.gain", self.gain, "a finite nonzero number")
+        _check(finite_number(self.gain) and self.gain != 0, "amplifier.gain", self.gain, "a finite nonzero number")
         _numbers(self, "", offset="V")
         _numbers(self, "?> 0", rail="V", current_limit="A")
         _numbers(self, ">= 0", delay="s")
         if self.gain_negative is not None:
-            _check(_finite(self.gain_negative) and self.gain_negative != 0 and (self.gain_negative > 0) == (self.gain > 0),
+            _check(finite_number(self.gain_negative) and self.gain_negative != 0 and (self.gain_negative > 0) == (self.gain > 0),
                    "amplifier.gain_negative", self.gain_negative, "None or a finite nonzero number of the sign of gain")
         _numbers(self, ">= 0", deadband="V")
         _numbers(self, "?> 0", supply="V")
         _check(_count(self.pwm_counts, 0, 2**24), "amplifier.pwm_counts", self.pwm_counts,
                "an integer in 0..16777216 (0: ideal duty)")
         _numbers(self, ">= 0", bridge_resistance="Ohm")
-        _check(_finite(self.duty_dead_zone) and 0 <= self.duty_dead_zone < 1, "amplifier.duty_dead_zone",
+        _check(finite_number(self.duty_dead_zone) and 0 <= self.duty_dead_zone < 1, "amplifier.duty_dead_zone",
                self.duty_dead_zone, "a duty fraction in [0, 1)")
         _check(self.off_phase in ("brake", "coast"), "amplifier.off_phase", self.off_phase, '"brake" or "coast"')
         if self.mode == "pwm":
@@ -267,7 +263,7 @@ class SensorParams:
     wrap: int | None = None
 
     def __post_init__(self) -> None:
-        _check(_finite(self.volts_per_rad) and self.volts_per_rad != 0, "sensor.volts_per_rad", self.volts_per_rad,
+        _check(finite_number(self.volts_per_rad) and self.volts_per_rad != 0, "sensor.volts_per_rad", self.volts_per_rad,
                "a finite nonzero number of V/rad")
         _numbers(self, "", offset="V")
         _numbers(self, ">= 0", noise="V")

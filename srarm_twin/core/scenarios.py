@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from srarm_twin.core.userinput import did_you_mean, read_toml
+from srarm_twin.core.userinput import did_you_mean, finite_number, read_toml
 
 
 class ScenarioError(ValueError):
@@ -62,7 +62,7 @@ class _Signal:
                 if not (isinstance(v, int) and not isinstance(v, bool)):
                     raise ScenarioError(f"{kind}.seed must be an integer, got {v!r}")
                 continue
-            if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)):
+            if not finite_number(v):
                 raise ScenarioError(f"{kind}.{f.name} must be a finite number, got {v!r}")
             if f.name in self.positive and not v > 0:
                 raise ScenarioError(f"{kind}.{f.name} must be > 0, got {v!r}")

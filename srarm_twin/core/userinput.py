@@ -8,11 +8,17 @@
 from __future__ import annotations
 
 import difflib
+import math
 import os
 import tomllib
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
+
+
+def finite_number(x: Any) -> bool:
+    """Whether x is a finite int or float (a bool is not a number here)."""
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
 
 
 def close_match(name: str, choices: Iterable[str], *, cutoff: float = 0.6) -> str | None:

@@ -23,7 +23,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from srarm_twin.core.userinput import close_match, load_toml, read_text, refuse_unknown
+from srarm_twin.core.userinput import close_match, finite_number, load_toml, read_text, refuse_unknown
 
 
 class RecordingError(ValueError):
@@ -161,14 +161,14 @@ class ColumnMapping:
         if self.time is not None and self.period is not None:
             raise RecordingError(f"column mapping: give a time column ({self.time!r}) or a period "
                                  f"({self.period!r} s), not both")
-        if self.period is not None and not (_real(self.period) and self.period > 0):
+        if self.period is not None and not (finite_number(self.period) and self.period > 0):
             raise RecordingError(f"column mapping: period must be > 0 s, got {self.period!r}")
         for f in dataclasses.fields(self):
             if f.name.endswith(("_scale", "_offset")) and not f.name.startswith("input_"):
                 value = getattr(self, f.name)
                 if value is None and f.name.startswith(("reference", "velocity")):
                     continue
-                if not _real(value) or (f.name.endswith("_scale") and value == 0):
+                if not finite_number(value) or (f.name.endswith("_scale") and value == 0):
                     raise RecordingError(f"column mapping: {f.name} must be a finite"
                                          f"{' nonzero' if f.name.endswith('_scale') else ''} number, got {value!r}")
         if self.angle_unit not in _TO_RAD:
@@ -197,7 +197,7 @@ class ColumnMapping:
                 if name not in self.inputs:
                     raise RecordingError(f"column mapping: {table}.{name} has no input {name!r} "
                                          f"(inputs: {', '.join(self.inputs) or 'none'})")
-                if not _real(value) or (table == "input_scale" and value == 0):
+                if not finite_number(value) or (table == "input_scale" and value == 0):
                     raise RecordingError(f"column mapping: {table}.{name} must be a finite"
                                          f"{' nonzero' if table == 'input_scale' else ''} number, got {value!r}")
 
@@ -227,10 +227,6 @@ class ColumnMapping:
         kept = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
                 if getattr(self, f.name) is not None and getattr(self, f.name) != f.default}
         return {k: dict(v) if isinstance(v, Mapping) else v for k, v in kept.items() if v or not isinstance(v, Mapping)}
-
-
-def _real(x: Any) -> bool:
-    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
 
 
 # --------------------------------------------------------------------------- loading

@@ -8,7 +8,6 @@ Volts are at the potentiometer scale (full scale 10 V = π rad); times in second
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -17,7 +16,7 @@ from typing import Any
 from hardware import HARDWARE_DEFAULTS
 
 from srarm_twin.core.metrics import ADAPTATION, STEADY_WINDOW, TAIL_START
-from srarm_twin.core.userinput import read_toml, refuse_unknown
+from srarm_twin.core.userinput import finite_number, read_toml, refuse_unknown
 
 
 class ThresholdError(ValueError):
@@ -66,19 +65,19 @@ class Thresholds:
                     "oscillation_amplitude", "oscillation_highpass", "slew_limit", "state_bound")
         for name in positive + ("gain_margin", "phase_margin", "sweep_gain_margin", "sweep_phase_margin"):
             v, above = getattr(self, name), " > 0" if name in positive else ""
-            if not _real(v) or (above and not v > 0):
+            if not finite_number(v) or (above and not v > 0):
                 raise ThresholdError(f"threshold {name} must be a finite number{above}, got {v!r}")
             object.__setattr__(self, name, float(v))
-        if not _real(self.transient) or not self.transient >= 0:
+        if not finite_number(self.transient) or not self.transient >= 0:
             raise ThresholdError(f"threshold transient must be a number of seconds >= 0, got {self.transient!r}")
         c = self.oscillation_cycles
         if not isinstance(c, int) or isinstance(c, bool) or c < 1:
             raise ThresholdError(f"threshold oscillation_cycles must be an integer >= 1, got {c!r}")
-        if self.command_range is not None and (not _real(self.command_range) or self.command_range <= 0):
+        if self.command_range is not None and (not finite_number(self.command_range) or self.command_range <= 0):
             raise ThresholdError(f"threshold command_range must be a number of volts > 0, got {self.command_range!r}")
         if self.soft_limits is not None:
             lim = tuple(self.soft_limits)
-            if not (len(lim) == 2 and all(_real(x) for x in lim) and lim[0] < 0 < lim[1]):
+            if not (len(lim) == 2 and all(finite_number(x) for x in lim) and lim[0] < 0 < lim[1]):
                 raise ThresholdError(f"threshold soft_limits must be two angles (low, high) in rad with low < 0 < high, "
                                      f"got {self.soft_limits!r}")
             object.__setattr__(self, "soft_limits", (float(lim[0]), float(lim[1])))
@@ -102,7 +101,3 @@ def load_thresholds(path: str | Path | None = None) -> Thresholds:
     """The thesis defaults, with any fields a TOML file sets (at top level)."""
     return Thresholds() if path is None else Thresholds.from_mapping(
         read_toml(path, what="threshold", error=ThresholdError), origin=str(path))
-
-
-def _real(v: Any) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
