@@ -511,11 +511,12 @@ class _StallGuard:
 
     def __call__(self, x: np.ndarray, params: Any, **kwargs: Any):
         x = np.asarray(x, dtype=float)
+        key = x.tobytes()
         if x.ndim == 2 and x.shape[1] > 1:  # a finite-difference batch, not a candidate
-            return self.ahead[1] if self.ahead[0] == x.tobytes() else self.residual_fn(x, params, **kwargs)
-        if self.last[0] == x.tobytes():
+            return self.ahead[1] if self.ahead[0] == key else self.residual_fn(x, params, **kwargs)
+        if self.last[0] == key:
             out = self.last[1]
-        elif self.ahead[0] == x.tobytes():  # one parameter: its (1, 1) difference point looks like a candidate
+        elif self.ahead[0] == key:  # one parameter: its (1, 1) difference point looks like a candidate
             out = self.ahead[1]
         elif self.fd_points is None:
             out = self.residual_fn(x, params, **kwargs)
@@ -523,7 +524,7 @@ class _StallGuard:
             xh = self.fd_points(x)
             both = self.residual_fn(np.hstack([x.reshape(-1, 1), xh]), params, **kwargs)
             out, self.ahead = _columns(both, slice(0, 1)), (xh.tobytes(), _columns(both, slice(1, None)))
-        self.last = (x.tobytes(), out)
+        self.last = (key, out)
         self.evaluations += 1
         c = 0.5 * float(sum(np.sum(np.asarray(r) ** 2) for r in out[0]))
         if c < self.best_cost * (1.0 - self.tol) or self.best_z is None:

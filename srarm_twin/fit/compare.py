@@ -490,7 +490,8 @@ def plot_comparison(result: Comparison, path: Path) -> Path:
     fig, ax = plt.subplots(rows, 1, figsize=(10, 2.6 * rows), sharex=True, constrained_layout=True)
     deg = 180 / math.pi
     m = result.metrics["angle"]
-    for a, key, scale, lw in ((ax[0], "angle", deg, 1.0), (ax[-1], "command", 1.0, 0.8))[:rows - 1]:
+    panels = [(ax[0], "angle", deg, 1.0)] + ([(ax[2], "command", 1.0, 0.8)] if rows == 3 else [])
+    for a, key, scale, lw in panels:
         a.plot(t, result.real[key] * scale, color="0.2", lw=lw, label="real")
         a.plot(t, result.twin[key] * scale, color="tab:orange", lw=lw, label="twin")
         a.legend(loc="upper right")

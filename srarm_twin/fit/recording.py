@@ -224,9 +224,15 @@ class ColumnMapping:
 
     def to_mapping(self) -> dict[str, Any]:
         """The non-default fields (what a TOML file would hold)."""
-        kept = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
-                if getattr(self, f.name) is not None and getattr(self, f.name) != f.default}
-        return {k: dict(v) if isinstance(v, Mapping) else v for k, v in kept.items() if v or not isinstance(v, Mapping)}
+        out: dict[str, Any] = {}
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, Mapping):
+                if v:
+                    out[f.name] = dict(v)
+            elif v is not None and v != f.default:
+                out[f.name] = v
+        return out
 
 
 # --------------------------------------------------------------------------- loading
