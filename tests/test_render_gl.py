@@ -94,9 +94,9 @@ def test_failure_midway_leaves_no_partial_video(log, tmp_path, monkeypatch, stag
         return original(self, k, frame)
 
     monkeypatch.setattr(FrameSource, stage, failing)
+    if not overlap:
+        monkeypatch.setattr("srarm_twin.render.run.write_frames", serial_frames)
     with pytest.raises(RuntimeError, match="disk on fire"):
-        if not overlap:
-            monkeypatch.setattr("srarm_twin.render.run.write_frames", serial_frames)
         render_run(log, out, width=160, height=120, progress=False)
     assert out.read_bytes() == b"an older video"
     assert _leftovers(tmp_path) == ["run.mp4"]
