@@ -231,8 +231,8 @@ def nominal_variant(params: TwinParams) -> Variant:
 def check_variant_layout(variants: Sequence[Variant]) -> None:
     """All variants must share backlash-or-not (BatchTwin's one model layout; the input delay
     is the plant's, so it may differ per variant)."""
+    first = variants[0] if variants else None
     for v in variants[1:]:
-        first = variants[0]
         if (v.params.gear.backlash > 0) != (first.params.gear.backlash > 0):
             raise SpreadError(f"variant {v.id} has backlash {v.params.gear.backlash:g} rad, variant {first.id} has "
                               f"{first.params.gear.backlash:g} rad; spread backlash over every variant (or none)")
